@@ -1,0 +1,3 @@
+from spinestudy.cli import main
+
+main()
