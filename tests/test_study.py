@@ -1,0 +1,46 @@
+"""The study file is validated on load with messages that name the field."""
+
+from pathlib import Path
+
+import pytest
+
+from spinestudy.errors import SpineStudyError
+from spinestudy.study import load_study
+
+SHIPPED = Path(__file__).resolve().parents[1] / "data" / "study.toml"
+
+
+def test_shipped_study_reproduces_the_paper() -> None:
+    study = load_study(SHIPPED)
+    assert study.baseline == "fixed"
+    assert len(study.strategies) == 4
+    assert {g: (c.vx, c.wz) for g, c in study.gaits.items()} == {
+        "walk": (0.3, 0.0),
+        "trot": (0.6, 0.0),
+        "turn": (0.3, -0.5),
+    }
+    assert study.exclusion.same_most_least_min_trials == 3
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (("vx = 0.6", "vx = nan"), "gaits.trot.vx must be finite"),
+        (('most_least_policy = "warn"', 'most_least_policy = "maybe"'), "most_least_policy must be one of"),
+        (("duration_s = 10.0", "duration_s = -1.0"), "duration_s must be a positive"),
+        (("[render]", "[render]\ncolour = 1"), "[render] has unknown key(s) colour"),
+        (("seed = 24607", 'seed = "x"'), "study.seed must be of type int"),
+    ],
+)
+def test_bad_study_is_rejected_with_the_field_named(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
+    bad = tmp_path / "study.toml"
+    bad.write_text(SHIPPED.read_text().replace(*edit, 1))
+    with pytest.raises(SpineStudyError) as err:
+        load_study(bad)
+    assert message in str(err.value)
+    assert str(bad) in str(err.value)
+
+
+def test_missing_study_file_is_named(tmp_path: Path) -> None:
+    with pytest.raises(SpineStudyError, match="study file not found"):
+        load_study(tmp_path / "none.toml")
