@@ -1,0 +1,94 @@
+"""SO(3) helpers shared by the kinematics, the controllers and the run log.
+
+Euler angles everywhere in spinestudy are roll, pitch, yaw with
+R = Rz(yaw) · Ry(pitch) · Rx(roll), the convention of the run log.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_SMALL_ANGLE = 1e-9
+
+
+def hat(w: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix with hat(w) @ v == cross(w, v)."""
+    x, y, z = np.asarray(w, dtype=float)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def vee(S: np.ndarray) -> np.ndarray:
+    """Inverse of `hat` (takes the antisymmetric part, so it tolerates round-off)."""
+    S = np.asarray(S, dtype=float)
+    return 0.5 * np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
+
+
+def exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rotation by angle |w| about w/|w| (Rodrigues)."""
+    w = np.asarray(w, dtype=float)
+    angle = float(np.linalg.norm(w))
+    K = hat(w)
+    if angle < _SMALL_ANGLE:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + np.sin(angle) / angle * K + (1.0 - np.cos(angle)) / angle**2 * K @ K
+
+
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector w with exp_so3(w) == R, |w| in [0, pi]."""
+    R = np.asarray(R, dtype=float)
+    cos_angle = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
+    angle = float(np.arccos(cos_angle))
+    if angle < _SMALL_ANGLE:
+        return vee(R - np.eye(3))
+    if np.pi - angle < 1e-6:
+        # near pi the antisymmetric part vanishes: read the axis from R + I = 2 a aᵀ
+        B = 0.5 * (R + np.eye(3))
+        axis = B[:, int(np.argmax(np.diag(B)))]
+        axis = axis / np.linalg.norm(axis)
+        return angle * axis
+    return angle / (2.0 * np.sin(angle)) * np.array(
+        [R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]
+    )
+
+
+def rot_x(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) · Ry(pitch) · Rx(roll), also the URDF `rpy` convention."""
+    return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+
+
+def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) with pitch in [-pi/2, pi/2]; inverse of `rpy_to_matrix`."""
+    R = np.asarray(R, dtype=float)
+    pitch = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
+    if abs(R[2, 0]) > 1.0 - 1e-12:
+        # gimbal lock: only roll - yaw (or roll + yaw) is defined; put it all in yaw
+        return np.array([0.0, pitch, float(np.arctan2(-R[0, 1], R[1, 1]))])
+    return np.array([float(np.arctan2(R[2, 1], R[2, 2])), pitch, float(np.arctan2(R[1, 0], R[0, 0]))])
+
+
+def transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Homogeneous 4x4 from a rotation and a translation."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by `angle` about the unit vector `axis`."""
+    return exp_so3(np.asarray(axis, dtype=float) * angle)
