@@ -1,0 +1,136 @@
+"""Gaits and the phase clock (CPG): which leg is in stance when.
+
+A gait is data (sim/config/gaits.toml). The clock is a sawtooth phase phi in
+[0, 1) per gait cycle; leg i has its own phase (phi + psi_i) mod 1, where 0 is
+its touchdown and it is in stance while that phase is below the duty factor.
+The front-left phase is the reference the spine strategies follow.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spinestudy.errors import SpineStudyError
+
+LEGS = ("fl", "fr", "rl", "rr")
+GAITS_FILE = Path(__file__).with_name("config") / "gaits.toml"
+_KEYS = {"stance_s", "swing_s", "offsets", "max_stride_m"}
+
+
+@dataclass(frozen=True)
+class GaitSpec:
+    name: str
+    stance_s: float
+    swing_s: float
+    offsets: tuple[float, float, float, float]  # LEGS order
+    max_stride_m: float | None = None
+
+    def stance_at(self, vx: float) -> float:
+        """Stance time at forward speed vx: the table value, capped so a stance covers <= max_stride_m."""
+        if self.max_stride_m is None or abs(vx) < 1e-9:
+            return self.stance_s
+        return min(self.stance_s, self.max_stride_m / abs(vx))
+
+    def cycle_at(self, vx: float) -> float:
+        return self.stance_at(vx) + self.swing_s
+
+    def duty_at(self, vx: float) -> float:
+        return self.stance_at(vx) / self.cycle_at(vx)
+
+    def touchdown_order(self) -> tuple[str, ...]:
+        """Legs in the order they touch down within one FL-referenced cycle (FL first)."""
+        touchdown_phi = [(1.0 - psi) % 1.0 for psi in self.offsets]
+        return tuple(leg for _, leg in sorted(zip(touchdown_phi, LEGS)))
+
+
+def load_gaits(path: Path = GAITS_FILE) -> dict[str, GaitSpec]:
+    """Read and validate every gait of a gaits file."""
+    try:
+        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SpineStudyError(f"gaits file not found: {path}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
+    if not raw:
+        raise SpineStudyError(f"{path}: defines no gait")
+    return {name: _parse_gait(name, body, path) for name, body in raw.items()}
+
+
+def load_gait(name: str, path: Path = GAITS_FILE) -> GaitSpec:
+    gaits = load_gaits(path)
+    if name not in gaits:
+        raise SpineStudyError(f"unknown gait {name!r}; valid gaits: {', '.join(sorted(gaits))}")
+    return gaits[name]
+
+
+def _parse_gait(name: str, body: Any, path: Path) -> GaitSpec:
+    where = f"{path}: gait {name!r}"
+    if not isinstance(body, dict):
+        raise SpineStudyError(f"{where} must be a table")
+    unknown = set(body) - _KEYS
+    if unknown:
+        raise SpineStudyError(f"{where} has unknown key(s) {', '.join(sorted(unknown))}")
+    stance = _positive(body, "stance_s", where)
+    swing = _positive(body, "swing_s", where)
+    offsets_raw = body.get("offsets")
+    if not isinstance(offsets_raw, dict) or set(offsets_raw) != set(LEGS):
+        raise SpineStudyError(f"{where}: offsets must give exactly {', '.join(LEGS)}")
+    offsets = tuple(_number(offsets_raw, leg, f"{where}: offsets") for leg in LEGS)
+    if any(not 0.0 <= psi < 1.0 for psi in offsets):
+        raise SpineStudyError(f"{where}: offsets must lie in [0, 1)")
+    stride = _positive(body, "max_stride_m", where) if "max_stride_m" in body else None
+    return GaitSpec(name, stance, swing, offsets, stride)  # type: ignore[arg-type]
+
+
+def _number(table: dict[str, Any], key: str, where: str) -> float:
+    value = table.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SpineStudyError(f"{where}.{key} must be a finite number, not {value!r}")
+    return float(value)
+
+
+def _positive(table: dict[str, Any], key: str, where: str) -> float:
+    value = _number(table, key, where)
+    if value <= 0.0:
+        raise SpineStudyError(f"{where}.{key} must be positive, not {value}")
+    return value
+
+
+def leg_phases(phi: float, gait: GaitSpec) -> np.ndarray:
+    """Each leg's own phase in [0, 1), LEGS order; 0 is that leg's touchdown."""
+    return np.mod(phi + np.asarray(gait.offsets), 1.0)
+
+
+def planned_stance(phi: float, gait: GaitSpec, vx: float) -> np.ndarray:
+    """(4,) bool: legs the gait puts in stance at reference phase phi."""
+    return leg_phases(phi, gait) < gait.duty_at(vx)
+
+
+def contact_schedule(phi: float, gait: GaitSpec, vx: float, steps: int, dt: float) -> np.ndarray:
+    """(steps, 4) bool planned stance over an MPC horizon.
+
+    Step 0 is the stance now (its force is applied now); step k >= 1 is the
+    stance at the middle of its interval, [k dt, (k + 1) dt] from now.
+    """
+    ahead = np.concatenate(([0.0], (np.arange(1, steps) + 0.5) * dt))
+    phis = phi + ahead / gait.cycle_at(vx)
+    phases = np.mod(phis[:, None] + np.asarray(gait.offsets)[None, :], 1.0)
+    return phases < gait.duty_at(vx)
+
+
+class PhaseClock:
+    """The sawtooth phase phi, advanced by dt / t_cycle so the cycle may change with speed."""
+
+    def __init__(self, gait: GaitSpec, phi0: float = 0.0) -> None:
+        self.gait = gait
+        self.phi = phi0 % 1.0
+
+    def advance(self, dt: float, vx: float) -> float:
+        self.phi = (self.phi + dt / self.gait.cycle_at(vx)) % 1.0
+        return self.phi

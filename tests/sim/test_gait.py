@@ -1,0 +1,85 @@
+"""Gait table, phase offsets and the contact schedule, against the paper's numbers."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.gait import PhaseClock, contact_schedule, leg_phases, load_gait, load_gaits, planned_stance
+from spinestudy.errors import SpineStudyError
+
+
+def test_shipped_gaits_are_the_paper_table() -> None:
+    gaits = load_gaits()
+    assert set(gaits) == {"walk", "trot", "turn"}
+    walk, trot = gaits["walk"], gaits["trot"]
+    assert (walk.stance_s, walk.swing_s, walk.offsets) == (0.3, 0.1, (0.0, 0.5, 0.75, 0.25))
+    assert (trot.stance_s, trot.swing_s, trot.offsets) == (0.2, 0.1, (0.0, 0.5, 0.5, 0.0))
+    assert gaits["turn"].offsets == walk.offsets and gaits["turn"].cycle_at(0.3) == walk.cycle_at(0.3)
+    assert walk.duty_at(0.3) == pytest.approx(0.75)
+    assert trot.duty_at(0.0) == pytest.approx(2 / 3)
+
+
+def test_stance_is_capped_by_the_stride_at_speed() -> None:
+    trot = load_gait("trot")
+    assert trot.stance_at(0.5) == pytest.approx(0.2)  # 0.11 / 0.5 = 0.22 > 0.2: table value
+    assert trot.stance_at(0.6) == pytest.approx(0.11 / 0.6)
+    assert trot.duty_at(1.1) == pytest.approx(0.1 / 0.2)
+
+
+def test_leg_phases_and_stance_follow_the_offsets() -> None:
+    walk = load_gait("walk")
+    # at phi = 0.3: FL 0.3, FR 0.8, RL 0.05, RR 0.55; duty 0.75 -> FR swings
+    np.testing.assert_allclose(leg_phases(0.3, walk), [0.3, 0.8, 0.05, 0.55])
+    assert planned_stance(0.3, walk, 0.3).tolist() == [True, False, True, True]
+    assert walk.touchdown_order() == ("fl", "rl", "fr", "rr")
+    assert set(load_gait("trot").touchdown_order()[:2]) == {"fl", "rr"}
+
+
+def test_phase_clock_is_a_sawtooth_of_the_cycle() -> None:
+    clock = PhaseClock(load_gait("walk"))
+    phis = [clock.advance(0.005, 0.3) for _ in range(100)]  # 0.5 s = 1.25 cycles of 0.4 s
+    assert phis[39] == pytest.approx(0.5)  # 0.2 s
+    assert phis[-1] == pytest.approx(0.25)
+    assert all(0.0 <= p < 1.0 for p in phis)
+
+
+def test_contact_schedule_samples_interval_middles() -> None:
+    trot = load_gait("trot")  # cycle 0.3 s at rest, duty 2/3
+    schedule = contact_schedule(0.0, trot, 0.0, 6, 0.08)
+    # step k >= 1 samples t = (k + 0.5) 0.08: phases 0.4, 0.667, 0.933, 0.2, 0.467 for FL
+    assert schedule[:, 0].tolist() == [True, True, False, False, True, True]
+    # FR half a cycle on: phases 0.5, 0.9, 0.167, 0.433, 0.7, 0.967
+    assert schedule[:, 1].tolist() == [True, False, True, True, False, False]
+    assert (schedule[:, 0] == schedule[:, 3]).all() and (schedule[:, 1] == schedule[:, 2]).all()
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (("swing_s = 0.1", "swing_s = nan"), "swing_s must be a finite number"),
+        (("stance_s = 0.2", "stance_s = -0.2"), "stance_s must be positive"),
+        (("rr = 0.0 }", "rr = 1.5 }"), "offsets must lie in [0, 1)"),
+        (("max_stride_m = 0.11\n\n[turn]", "stride = 1\n\n[turn]"), "unknown key(s) stride"),
+    ],
+)
+def test_bad_gait_file_is_rejected(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
+    from sim.gait import GAITS_FILE
+
+    text = GAITS_FILE.read_text()
+    bad = tmp_path / "gaits.toml"
+    bad.write_text(text.replace(*edit, 1) if "turn" in edit[0] else _in_trot(text, edit))
+    with pytest.raises(SpineStudyError) as err:
+        load_gaits(bad)
+    assert message in str(err.value)
+
+
+def _in_trot(text: str, edit: tuple[str, str]) -> str:
+    head, trot = text.split("[trot]")
+    trot, tail = trot.split("[turn]")
+    return head + "[trot]" + trot.replace(*edit, 1) + "[turn]" + tail
+
+
+def test_unknown_gait_lists_the_valid_ones() -> None:
+    with pytest.raises(SpineStudyError, match="unknown gait 'gallop'; valid gaits: trot, turn, walk"):
+        load_gait("gallop")
