@@ -1,0 +1,261 @@
+"""Spine strategies: what the four spine joints aim for, and how stiffly, at each control step.
+
+A strategy maps (gait phase, robot state, feet in the base frame) to a target angle,
+a stiffness Kp and a damping Kd per spine joint; the locomotion controller applies
+τ = Kp·(θ_d − θ) − Kd·θ̇ + τ_ff. The numbers live in `sim/config/strategies.toml`,
+one table per strategy, gait and joint, so a study can change them without code.
+Adding a strategy is one class here plus one entry in `STRATEGIES`.
+Formulas, sources and where the paper and the original code disagree: docs/strategies.md.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, ClassVar, Mapping, Protocol
+
+import numpy as np
+
+from sim.state import RobotState
+from spinestudy.errors import SpineStudyError
+
+STRATEGY_FILE = Path(__file__).parent / "config" / "strategies.toml"
+
+# TOML table names of the spine joints, in sim.model.SPINE_JOINTS order (FP, FY, RP, RY)
+JOINT_KEYS = ("front_pitch", "front_yaw", "rear_pitch", "rear_yaw")
+_PITCH = (0, 2)  # indices of the pitch joints in JOINT_KEYS
+_FL, _FR, _RL, _RR = range(4)  # sim.model.LEGS order
+
+
+@dataclass(frozen=True)
+class SpineCommand:
+    """Per spine joint, SPINE_JOINTS order: target angle (rad), Kp (Nm/rad), Kd (Nm·s/rad)."""
+
+    target: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+
+
+class Strategy(Protocol):
+    name: str
+    locks_spine: bool
+
+    def command(
+        self, phase: float, state: RobotState, feet_body: np.ndarray, neutral_feet_body: np.ndarray
+    ) -> SpineCommand:
+        """Spine command at FL phase `phase` in [0, 1); feet (4, 3) in the base frame, LEGS order."""
+        ...
+
+
+@dataclass(frozen=True)
+class StiffnessJoint:
+    kp_amplitude: float  # Nm/rad
+    kp_phase_deg: float
+    kp_offset: float  # Nm/rad
+    kd: float  # Nm·s/rad
+
+
+@dataclass(frozen=True)
+class FootJoint:
+    gain: float  # pitch: rad per m of fore-aft foot offset; yaw: rad per rad of foot-line angle
+    kp: float
+    kd: float
+
+
+@dataclass(frozen=True)
+class TimeJoint:
+    amplitude_deg: float
+    phase_deg: float
+    kp: float
+    kd: float
+
+
+class FixedSpine:
+    """The baseline: the world locks the spine at 0, so it takes no torque and no power."""
+
+    Joint: ClassVar[type | None] = None
+    locks_spine = True
+
+    def __init__(self, name: str, joints: tuple[Any, ...]) -> None:
+        self.name = name
+
+    def command(
+        self, phase: float, state: RobotState, feet_body: np.ndarray, neutral_feet_body: np.ndarray
+    ) -> SpineCommand:
+        return SpineCommand(np.zeros(4), np.zeros(4), np.zeros(4))
+
+
+class StiffnessSpine:
+    """A straight spine whose stiffness rises and falls once per gait cycle: Kp = |A·sin(2πφ + B) + C|."""
+
+    Joint: ClassVar[type] = StiffnessJoint
+    locks_spine = False
+
+    def __init__(self, name: str, joints: tuple[StiffnessJoint, ...]) -> None:
+        self.name = name
+        self._amplitude = np.array([j.kp_amplitude for j in joints])
+        self._phase = np.radians([j.kp_phase_deg for j in joints])
+        self._offset = np.array([j.kp_offset for j in joints])
+        self._kd = np.array([j.kd for j in joints])
+
+    def command(
+        self, phase: float, state: RobotState, feet_body: np.ndarray, neutral_feet_body: np.ndarray
+    ) -> SpineCommand:
+        # abs as in the original: a negative stiffness would push the spine away from straight
+        kp = np.abs(self._amplitude * np.sin(2.0 * math.pi * phase + self._phase) + self._offset)
+        return SpineCommand(np.zeros(4), kp, self._kd.copy())
+
+
+def foot_line_angle(left: np.ndarray, right: np.ndarray) -> float:
+    """Signed angle (rad, about +z) that turns the +y axis onto the right-to-left foot vector.
+
+    0 when the feet are side by side; negative when the left foot leads (is further
+    forward). The paper's acos is unsigned and so could only ever bend the spine one way.
+    """
+    d = np.asarray(left, dtype=float) - np.asarray(right, dtype=float)
+    return math.atan2(-d[0], d[1])
+
+
+class FootTrackingSpine:
+    """The spine follows the feet: pitch with their fore-aft reach, yaw with the line between them."""
+
+    Joint: ClassVar[type] = FootJoint
+    locks_spine = False
+
+    def __init__(self, name: str, joints: tuple[FootJoint, ...]) -> None:
+        self.name = name
+        self._gain = np.array([j.gain for j in joints])
+        self._kp = np.array([j.kp for j in joints])
+        self._kd = np.array([j.kd for j in joints])
+
+    def command(
+        self, phase: float, state: RobotState, feet_body: np.ndarray, neutral_feet_body: np.ndarray
+    ) -> SpineCommand:
+        offset_x = feet_body[:, 0] - neutral_feet_body[:, 0]
+        signal = np.array(
+            [
+                0.5 * (offset_x[_FL] + offset_x[_FR]),
+                foot_line_angle(feet_body[_FL, :2], feet_body[_FR, :2]),
+                0.5 * (offset_x[_RL] + offset_x[_RR]),
+                foot_line_angle(feet_body[_RL, :2], feet_body[_RR, :2]),
+            ]
+        )
+        return SpineCommand(self._gain * signal, self._kp.copy(), self._kd.copy())
+
+
+class TimeVaryingSpine:
+    """A spine wave locked to the gait clock: pitch twice per cycle, yaw once (as in the original)."""
+
+    Joint: ClassVar[type] = TimeJoint
+    locks_spine = False
+    CYCLES_PER_GAIT_CYCLE = np.array([2.0, 1.0, 2.0, 1.0])  # FP, FY, RP, RY
+
+    def __init__(self, name: str, joints: tuple[TimeJoint, ...]) -> None:
+        self.name = name
+        self._amplitude = np.radians([j.amplitude_deg for j in joints])
+        self._phase = np.radians([j.phase_deg for j in joints])
+        self._kp = np.array([j.kp for j in joints])
+        self._kd = np.array([j.kd for j in joints])
+
+    def command(
+        self, phase: float, state: RobotState, feet_body: np.ndarray, neutral_feet_body: np.ndarray
+    ) -> SpineCommand:
+        angle = 2.0 * math.pi * self.CYCLES_PER_GAIT_CYCLE * phase + self._phase
+        return SpineCommand(self._amplitude * np.sin(angle), self._kp.copy(), self._kd.copy())
+
+
+# strategy name (the TOML section) -> class; time-real and time-opt differ only in their numbers
+STRATEGIES: dict[str, type] = {
+    "fixed": FixedSpine,
+    "stiffness": StiffnessSpine,
+    "foot": FootTrackingSpine,
+    "time-real": TimeVaryingSpine,
+    "time-opt": TimeVaryingSpine,
+}
+STRATEGY_NAMES: tuple[str, ...] = tuple(STRATEGIES)
+
+
+def _check_name(name: str) -> type:
+    if name not in STRATEGIES:
+        raise SpineStudyError(f"unknown strategy {name!r}; valid strategies: {', '.join(STRATEGY_NAMES)}")
+    return STRATEGIES[name]
+
+
+def _parse_joint(cls: type, raw: Any, where: str) -> Any:
+    if not isinstance(raw, dict):
+        raise SpineStudyError(f"{where} must be a table of {', '.join(f.name for f in fields(cls))}")
+    names = [f.name for f in fields(cls)]
+    missing = [n for n in names if n not in raw]
+    unknown = sorted(set(raw) - set(names))
+    if missing or unknown:
+        raise SpineStudyError(
+            f"{where}: missing {missing or 'nothing'}, unknown {unknown or 'nothing'}; expected {', '.join(names)}"
+        )
+    values: dict[str, float] = {}
+    for n in names:
+        v = raw[n]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise SpineStudyError(f"{where}.{n} must be a finite number, got {v!r}")
+        if n in ("kp", "kd") and v < 0:
+            raise SpineStudyError(f"{where}.{n} must be >= 0, got {v}")
+        values[n] = float(v)
+    return cls(**values)
+
+
+def parse_gait_params(name: str, gait_table: Any, where: str = "") -> tuple[Any, ...]:
+    """Validate one strategy's table for one gait; returns one parameter set per spine joint."""
+    cls = _check_name(name).Joint
+    where = where or name
+    if not isinstance(gait_table, dict):
+        raise SpineStudyError(f"{where} must be a table")
+    if cls is None:
+        if gait_table:
+            raise SpineStudyError(f"{where}: strategy {name!r} takes no parameters, got {sorted(gait_table)}")
+        return ()
+    unknown = sorted(set(gait_table) - set(JOINT_KEYS))
+    if unknown:
+        raise SpineStudyError(f"{where}: unknown joints {unknown}; valid joints: {', '.join(JOINT_KEYS)}")
+    return tuple(_parse_joint(cls, gait_table.get(key), f"{where}.{key}") for key in JOINT_KEYS)
+
+
+def read_strategy_file(path: Path | None = None) -> dict[str, dict[str, dict[str, Any]]]:
+    """The whole strategy file, every table validated: strategy -> gait -> raw joint tables."""
+    path = Path(path) if path is not None else STRATEGY_FILE
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise SpineStudyError(f"cannot read strategy file {path}: {err.strerror}") from err
+    except tomllib.TOMLDecodeError as err:
+        raise SpineStudyError(f"strategy file {path} is not valid TOML: {err}") from err
+    for name, gaits in raw.items():
+        _check_name(name)
+        if not isinstance(gaits, dict) or not gaits:
+            raise SpineStudyError(f"{path}: [{name}] must hold one table per gait")
+        for gait, table in gaits.items():
+            parse_gait_params(name, table, f"{path}: {name}.{gait}")
+    return raw
+
+
+def strategy_params(name: str, gait: str, params_file: Path | None = None) -> dict[str, Any]:
+    """The raw parameter tables of one strategy and gait: what a run records and hashes."""
+    _check_name(name)
+    raw = read_strategy_file(params_file)
+    gaits = raw.get(name)
+    if gaits is None:
+        raise SpineStudyError(f"strategy file {params_file or STRATEGY_FILE} has no [{name}] section")
+    if gait not in gaits:
+        raise SpineStudyError(f"strategy {name!r} has no parameters for gait {gait!r}; valid gaits: {', '.join(gaits)}")
+    return gaits[gait]
+
+
+def build_strategy(name: str, gait_table: Mapping[str, Any]) -> Strategy:
+    """A strategy from its raw parameter tables (e.g. the ones stored in a RunConfig)."""
+    joints = parse_gait_params(name, dict(gait_table))
+    return STRATEGIES[name](name, joints)
+
+
+def load_strategy(name: str, gait: str, params_file: Path | None = None) -> Strategy:
+    """The named strategy with its parameters for `gait` from the strategy file."""
+    return build_strategy(name, strategy_params(name, gait, params_file))
