@@ -1,0 +1,42 @@
+"""Bezier end points, lift height and Raibert foothold against hand values."""
+
+import numpy as np
+import pytest
+
+from sim.swing import SwingParams, bezier, foothold_offset
+
+PARAMS = SwingParams()
+START = np.array([0.1, 0.2, 0.0])
+END = np.array([0.2, 0.25, 0.0])
+
+
+def test_swing_starts_at_liftoff_and_ends_at_the_foothold_at_rest() -> None:
+    p0, v0 = bezier(START, END, 0.0, PARAMS)
+    p1, v1 = bezier(START, END, 1.0, PARAMS)
+    np.testing.assert_allclose(p0, START)
+    np.testing.assert_allclose(p1, END)
+    np.testing.assert_allclose(v0, [0.0, 0.0, 4 * 0.03])  # lifts straight up: P1 = P0 + (0, 0, 0.03)
+    np.testing.assert_allclose(v1, 0.0, atol=1e-12)  # lands at rest: P3 = P4
+
+
+def test_lift_peaks_at_the_hand_value() -> None:
+    # z(s) = 4 s (1-s)^3 0.03 + 6 s^2 (1-s)^2 0.05; at s = 0.41 that is 0.02766
+    z = [bezier(START, END, s, PARAMS)[0][2] for s in np.linspace(0, 1, 1001)]
+    assert max(z) == pytest.approx(0.0277, abs=2e-4)
+    assert np.argmax(z) / 1000 == pytest.approx(0.41, abs=0.02)
+
+
+def test_derivative_matches_a_finite_difference() -> None:
+    s, h = 0.3, 1e-6
+    p_plus, _ = bezier(START, END, s + h, PARAMS)
+    p_minus, _ = bezier(START, END, s - h, PARAMS)
+    np.testing.assert_allclose(bezier(START, END, s, PARAMS)[1], (p_plus - p_minus) / (2 * h), rtol=1e-6)
+
+
+def test_foothold_offset_raibert_and_clip() -> None:
+    # on command at 0.3 m/s, 0.3 s stance: half a stance ahead, 0.045 m
+    np.testing.assert_allclose(foothold_offset(np.array([0.3, 0.0]), np.array([0.3, 0.0]), 0.3, PARAMS), [0.045, 0.0])
+    # 0.1 m/s too fast sideways: K * 0.1 = 0.0101 m
+    np.testing.assert_allclose(foothold_offset(np.array([0.0, 0.1]), np.zeros(2), 0.3, PARAMS), [0.0, 0.0101])
+    # far too fast: clipped to (0.055, 0.015)
+    np.testing.assert_allclose(foothold_offset(np.array([2.0, -1.0]), np.zeros(2), 0.3, PARAMS), [0.055, -0.015])
