@@ -1,0 +1,91 @@
+"""Reading the survey's responses export (docs/responses.md) and checking it against the manifest.
+
+Analysis trusts nothing it reads: a missing column, a clip the manifest does
+not know or a panel answer that is not L/M/R stops the run with one line
+saying what is wrong, before any score is computed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from spinestudy.errors import SpineStudyError
+from survey_app.manifest import PANELS, Manifest
+
+RESPONSE_COLUMNS = [
+    "participant_id", "platform", "clip_id", "gait", "triad", "trial_index", "variant", "panels",
+    "most_natural_panel", "least_natural_panel", "interact_panel",
+    "most_natural_strategy", "least_natural_strategy", "interact_strategy",
+    "reason", "watched_to_end", "replays", "answer_latency_s", "started_at", "answered_at",
+    "completed", "excluded", "exclusion_reason",
+]
+_TEXT_COLUMNS = ["participant_id", "platform", "clip_id", "gait", "triad", "panels", "reason", "exclusion_reason",
+                 "most_natural_panel", "least_natural_panel", "interact_panel"]
+_BOOL_COLUMNS = ["watched_to_end", "completed", "excluded"]
+
+
+def read_responses(path: Path) -> pd.DataFrame:
+    """An export file, CSV or Parquet by its suffix."""
+    path = Path(path)
+    if not path.is_file():
+        raise SpineStudyError(f"responses file not found: {path}")
+    try:
+        if path.suffix.lower() == ".parquet":
+            frame = pd.read_parquet(path)
+        elif path.suffix.lower() == ".csv":
+            frame = pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False)
+        else:
+            raise SpineStudyError(f"{path}: responses must be a .csv or .parquet export, not {path.suffix or 'no suffix'}")
+    except (ValueError, OSError, pd.errors.ParserError) as err:
+        raise SpineStudyError(f"{path}: cannot read responses: {err}") from None
+    return frame
+
+
+def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
+    """Validate an export against the schema and the manifest; return it with normalised types."""
+    missing = [c for c in RESPONSE_COLUMNS if c not in frame.columns]
+    if missing:
+        raise SpineStudyError(f"responses lack column(s) {', '.join(missing)} (see docs/responses.md)")
+    if frame.empty:
+        raise SpineStudyError("responses are empty: no answered trials to analyse")
+    frame = frame[RESPONSE_COLUMNS].copy()
+    for column in _TEXT_COLUMNS:
+        frame[column] = frame[column].fillna("").astype(str)
+    for column in _BOOL_COLUMNS:
+        frame[column] = _as_bool(frame[column], column)
+    clips = {clip.clip_id: clip for clip in manifest.clips}
+    unknown = sorted(set(frame["clip_id"]) - set(clips))
+    if unknown:
+        shown = ", ".join(unknown[:5]) + (" …" if len(unknown) > 5 else "")
+        raise SpineStudyError(f"responses name {len(unknown)} clip id(s) not in the manifest: {shown}")
+    for column in ("most_natural_panel", "least_natural_panel", "interact_panel"):
+        bad = sorted(set(frame[column]) - set(PANELS))
+        if bad:
+            raise SpineStudyError(f"responses column {column} holds {bad[:5]}; only L, M, R are valid")
+    expected = frame["clip_id"].map(lambda c: "|".join(clips[c].panels))
+    wrong = frame.index[frame["panels"] != expected]
+    if len(wrong):
+        row = frame.loc[wrong[0]]
+        raise SpineStudyError(
+            f"responses row for {row['participant_id']}/{row['clip_id']} shows panels {row['panels']!r}, "
+            f"the manifest says {expected[wrong[0]]!r}"
+        )
+    duplicated = frame.duplicated(["participant_id", "clip_id"])
+    if duplicated.any():
+        row = frame[duplicated].iloc[0]
+        raise SpineStudyError(f"participant {row['participant_id']} answered clip {row['clip_id']} more than once")
+    frame["gait"] = frame["clip_id"].map(lambda c: clips[c].gait)
+    return frame
+
+
+def _as_bool(column: pd.Series, name: str) -> pd.Series:
+    if column.dtype == bool:
+        return column
+    text = column.astype(str).str.strip().str.lower()
+    mapping = {"true": True, "1": True, "false": False, "0": False}
+    bad = sorted(set(text) - set(mapping))
+    if bad:
+        raise SpineStudyError(f"responses column {name} must be true/false, found {bad[:5]}")
+    return text.map(mapping).astype(bool)
