@@ -1,0 +1,78 @@
+"""Leg FK matches the model, IK round-trips, Jacobians and the stance-torque sign by hand."""
+
+import numpy as np
+import pytest
+
+from sim.kinematics import Kinematics, composite_body, stance_torques
+from sim.model import ACTUATED, load_robot
+from sim.rotation import rpy_to_matrix, transform
+
+MODEL = load_robot()
+KIN = Kinematics(MODEL)
+BASE = transform(rpy_to_matrix(0.05, -0.1, 0.3), np.array([0.2, -0.1, 0.22]))
+
+
+def _bent(seed: int) -> np.ndarray:
+    q = MODEL.standing_pose()
+    q += np.random.default_rng(seed).uniform(-0.2, 0.2, size=q.shape)
+    return q
+
+
+def test_feet_match_the_model_and_the_fact_sheet() -> None:
+    q = _bent(1)
+    feet, hips, _ = KIN.evaluate(BASE, q)
+    np.testing.assert_allclose(feet, MODEL.foot_positions(BASE, q), atol=1e-12)
+    # standing, base at the origin: F (0.09907, +-0.10945, -0.24106), R (-0.16522, +-0.10845, -0.24284)
+    feet0, hips0, _ = KIN.evaluate(np.eye(4), MODEL.standing_pose())
+    np.testing.assert_allclose(feet0[0], [0.09907, 0.10945, -0.24106], atol=2e-4)
+    np.testing.assert_allclose(feet0[3], [-0.16522, -0.10845, -0.24284], atol=2e-4)
+    # front roll joints at (0.11438, +-0.0638, -0.04097); the front hip frame is pitched -45 deg
+    np.testing.assert_allclose(hips0[0][:3, 3], [0.11438, 0.0638, -0.04097], atol=1e-4)
+    np.testing.assert_allclose(hips0[0][:3, 0], [np.sqrt(0.5), 0.0, np.sqrt(0.5)], atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_ik_round_trips_through_fk(seed: int) -> None:
+    q = _bent(seed)
+    feet, hips, _ = KIN.evaluate(BASE, q)
+    for leg in range(4):
+        foot_hip = np.linalg.solve(hips[leg], np.append(feet[leg], 1.0))[:3]
+        angles, reachable = KIN.inverse(leg, foot_hip)
+        assert reachable
+        np.testing.assert_allclose(angles, q[KIN.leg_columns(leg)], atol=1e-9)
+
+
+def test_unreachable_target_is_flagged() -> None:
+    _, reachable = KIN.inverse(0, np.array([0.0, 0.05, -0.5]))
+    assert not reachable
+
+
+def test_jacobian_matches_a_finite_difference() -> None:
+    q, h = _bent(3), 1e-6
+    _, _, jac = KIN.evaluate(BASE, q)
+    for j in range(len(ACTUATED)):
+        dq = np.zeros(len(ACTUATED))
+        dq[j] = h
+        diff = (KIN.evaluate(BASE, q + dq)[0] - KIN.evaluate(BASE, q - dq)[0]) / (2 * h)
+        np.testing.assert_allclose(jac[:, :, j], diff, atol=1e-7)
+
+
+def test_stance_torque_sign_by_hand() -> None:
+    # one joint about y at the origin, foot 0.2 m below: J = y x (0, 0, -0.2) = (-0.2, 0, 0) per rad.
+    # The ground pushing the foot backwards (-x) by 10 N needs the leg to push forward on the ground,
+    # tau = -J^T f = -(-0.2)(-10) = -2 Nm about y (which swings the foot forward, against the ground).
+    jac = np.zeros((4, 3, 16))
+    jac[0, :, 5] = [-0.2, 0.0, 0.0]
+    forces = np.zeros((4, 3))
+    forces[0] = [-10.0, 0.0, 30.0]
+    tau = stance_torques(jac, forces)
+    assert tau[5] == pytest.approx(-2.0)
+    assert np.count_nonzero(tau) == 1
+
+
+def test_composite_body_of_the_standing_robot() -> None:
+    mass, com, inertia = composite_body(MODEL, np.zeros(16))
+    assert mass == pytest.approx(MODEL.total_mass)
+    # fact sheet (no feet, no head, zero pose): COM (-0.0557, -0.0045, -0.0532), Ixx 0.0744, Iyy 0.1336
+    np.testing.assert_allclose(com, [-0.0557, -0.0045, -0.0532], atol=3e-3)
+    np.testing.assert_allclose(np.diag(inertia), [0.0744, 0.1336, 0.1239], rtol=0.08)
