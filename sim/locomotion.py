@@ -1,0 +1,231 @@
+"""The walking, trotting and turning controller: phase clock, swing legs, MPC stance forces.
+
+Each control step (200 Hz): ramp the commands, advance the phase clock, plan
+each swing foot's Bezier arc to its Raibert foothold and track it with joint PD
+on the inverse kinematics, solve the RF-MPC for the stance forces and map them
+to joint torques with tau = -J^T f. The spine follows its strategy with PD plus
+the feed-forward torque it needs to carry the stance feet's forces; the fixed
+strategy has the world lock it instead.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim.gait import GaitSpec, PhaseClock, contact_schedule, leg_phases
+from sim.kinematics import Kinematics, composite_body, stance_torques
+from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
+from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc
+from sim.reference import CommandedPose, heading, horizon_reference, ramp
+from sim.rotation import rot_z
+from sim.state import RobotState
+from sim.strategies import Strategy
+from sim.swing import SwingParams, bezier, foothold_offset
+from spinestudy.errors import SpineStudyError
+
+LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
+_SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])
+
+
+@dataclass(frozen=True)
+class SwingGains:
+    lift_m: tuple[float, float]
+    raibert_gain_s: float
+    clip_m: tuple[float, float]
+    kp: tuple[float, float, float]  # roll, pitch, knee
+    kd: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class LocomotionParams:
+    height_m: float
+    accel_mps2: float
+    yaw_accel_radps2: float
+    leash_m: float
+    leash_rad: float
+    swing: SwingGains
+    mpc: MpcParams
+
+
+def load_locomotion_params(path: Path = LOCOMOTION_FILE) -> LocomotionParams:
+    """Read and validate the controller parameters; errors name the file and the key."""
+    try:
+        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as err:
+        raise SpineStudyError(f"cannot read locomotion parameters {path}: {err.strerror}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
+    top = {k: v for k, v in raw.items() if k not in ("swing", "mpc")}
+    return LocomotionParams(
+        **_numbers(LocomotionParams, top, f"{path}", skip=("swing", "mpc")),
+        swing=SwingGains(**_numbers(SwingGains, raw.get("swing", {}), f"{path} [swing]")),
+        mpc=MpcParams(**_numbers(MpcParams, raw.get("mpc", {}), f"{path} [mpc]")),
+    )
+
+
+def _numbers(cls: type, table: dict[str, Any], where: str, skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Fields of a dataclass of non-negative finite numbers (and tuples of them) from a TOML table."""
+    wanted = {f.name: f for f in fields(cls) if f.name not in skip}
+    unknown = sorted(set(table) - set(wanted))
+    if unknown:
+        raise SpineStudyError(f"{where}: unknown key(s) {', '.join(unknown)}")
+    values: dict[str, Any] = {}
+    for name, spec in wanted.items():
+        if name not in table:
+            raise SpineStudyError(f"{where}: missing '{name}'")
+        value = table[name]
+        items = value if isinstance(value, list) else [value]
+        if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 for v in items):
+            raise SpineStudyError(f"{where}: '{name}' must be non-negative finite number(s), not {value!r}")
+        if "tuple" in str(spec.type):
+            size = str(spec.type).count("float")
+            if not isinstance(value, list) or (size > 1 and len(value) != size):
+                raise SpineStudyError(f"{where}: '{name}' must be a list of {size if size > 1 else 'n'} numbers")
+            values[name] = tuple(float(v) for v in value)
+        elif spec.type == "int":
+            if not isinstance(value, int) or value < 1:
+                raise SpineStudyError(f"{where}: '{name}' must be a positive integer, not {value!r}")
+            values[name] = value
+        else:
+            values[name] = float(value)
+    return values
+
+
+class LocomotionController:
+    """Implements sim.control.Controller for walk, trot and turn."""
+
+    def __init__(
+        self,
+        model: RobotModel,
+        gait: GaitSpec,
+        cmd_vx: float,
+        cmd_wz: float,
+        strategy: Strategy,
+        params: LocomotionParams | None = None,
+    ) -> None:
+        self.params = params or load_locomotion_params()
+        self.gait = gait
+        self.strategy = strategy
+        self.target_vx, self.target_wz = float(cmd_vx), float(cmd_wz)
+        self.locked_joints: tuple[str, ...] = SPINE_JOINTS if strategy.locks_spine else ()
+        self.kin = Kinematics(model)
+        mass, self._com_base, inertia = composite_body(model, model.standing_pose())
+        self.body = RigidBody(mass, inertia)
+        self.mpc = StanceMpc(self.params.mpc, self.body)
+        swing = self.params.swing
+        self._swing = SwingParams(swing.lift_m, swing.raibert_gain_s, swing.clip_m)
+        self._kp, self._kd = np.array(swing.kp), np.array(swing.kd)
+        neutral, _, _ = self.kin.evaluate(np.eye(4), model.standing_pose())
+        neutral[:, 2] = -(self.params.height_m - model.foot_radius)
+        self.neutral_feet = neutral  # (4, 3) base frame: under the standing feet, on the ground
+        self.clock = PhaseClock(gait)
+        self.vx = self.wz = 0.0
+        self._t_prev: float | None = None
+        self._pose: CommandedPose | None = None
+        self._was_stance = np.ones(4, dtype=bool)
+        self._liftoff = np.zeros((4, 3))
+        self._footholds = np.zeros((4, 3))
+        self._forces = np.zeros((4, 3))
+        self._forces[:, 2] = mass * -GRAVITY[2] / 4
+
+    def torques(self, state: RobotState) -> np.ndarray:
+        dt = 0.0 if self._t_prev is None else state.t - self._t_prev
+        self._t_prev = state.t
+        p = self.params
+        self.vx = ramp(self.vx, self.target_vx, p.accel_mps2, dt)
+        self.wz = ramp(self.wz, self.target_wz, p.yaw_accel_radps2, dt)
+        yaw = heading(state.base_rot)
+        if self._pose is None:
+            self._pose = CommandedPose(state.base_pos[:2], yaw, p.leash_m, p.leash_rad)
+        self._pose.advance(self.vx, self.wz, dt, state.base_pos[:2], yaw)
+        phi = self.clock.advance(dt, self.vx)
+
+        feet, hips, jac = self.kin.evaluate(state.base_pose, state.q)
+        phases = leg_phases(phi, self.gait)
+        duty = self.gait.duty_at(self.vx)
+        stance = phases < duty
+        lifting = self._was_stance & ~stance
+        self._liftoff[lifting] = feet[lifting]
+        self._was_stance = stance
+
+        swing_s = self.gait.swing_s
+        progress = np.clip((phases - duty) / (1.0 - duty), 0.0, 1.0)
+        self._plan_footholds(state, yaw, (1.0 - progress) * swing_s)
+
+        forces = self._stance_forces(state, feet, phi)
+        tau = stance_torques(jac, np.where(stance[:, None], forces, 0.0))
+        tau[_SPINE] = 0.0
+        for leg in np.flatnonzero(~stance):
+            cols = self.kin.leg_columns(leg)
+            tau[cols] = self._swing_torque(state, leg, hips[leg], jac[leg][:, cols], progress[leg], swing_s)
+        if not self.strategy.locks_spine:
+            tau[_SPINE] = self._spine_torque(state, phi, jac, forces)
+        return tau
+
+    def _plan_footholds(self, state: RobotState, yaw: float, remaining_s: np.ndarray) -> None:
+        """World touchdown points: each hip's neutral foothold when the foot lands, plus Raibert."""
+        v_world = state.base_vel[:2]
+        heading_rot = rot_z(yaw)[:2, :2]
+        v_heading = heading_rot.T @ v_world
+        wz_actual = state.base_omega[2]
+        stance_s = self.gait.stance_at(self.vx)
+        for leg in range(4):
+            n = self.neutral_feet[leg, :2]
+            spin = np.array([-n[1], n[0]])  # d(R n)/d(yaw), heading frame
+            v_hip = v_heading + wz_actual * spin
+            v_cmd_hip = np.array([self.vx, 0.0]) + self.wz * spin
+            offset = foothold_offset(v_hip, v_cmd_hip, stance_s, self._swing)
+            t = remaining_s[leg]
+            landing_rot = rot_z(yaw + self.wz * t)[:2, :2]
+            xy = state.base_pos[:2] + v_world * t + landing_rot @ (n + offset)
+            self._footholds[leg] = [xy[0], xy[1], self._liftoff[leg, 2] if self._liftoff[leg, 2] > 0 else 0.0]
+
+    def _stance_forces(self, state: RobotState, feet: np.ndarray, phi: float) -> np.ndarray:
+        mp = self.params.mpc
+        R = state.base_rot
+        com = state.base_pos + R @ self._com_base
+        omega_body = R.T @ state.base_omega
+        com_vel = state.base_vel + np.cross(state.base_omega, R @ self._com_base)
+        schedule = contact_schedule(phi, self.gait, self.vx, mp.horizon, mp.dt_s)
+        planned_feet = np.where(schedule[0][:, None], feet, self._footholds)
+        reference = horizon_reference(
+            self._pose, self.vx, self.wz, self.params.height_m, self._com_base, R, mp.horizon, mp.dt_s
+        )
+        problem = MpcProblem(R, com, com_vel, omega_body, planned_feet - com, schedule, reference, self._forces)
+        self._forces = self.mpc.solve(problem)
+        return self._forces
+
+    def _swing_torque(
+        self, state: RobotState, leg: int, hip: np.ndarray, jac_leg: np.ndarray, progress: float, swing_s: float
+    ) -> np.ndarray:
+        target, d_target = bezier(self._liftoff[leg], self._footholds[leg], progress, self._swing)
+        foot_hip = hip[:3, :3].T @ (target - hip[:3, 3])
+        q_des, _ = self.kin.inverse(leg, foot_hip)
+        cols = self.kin.leg_columns(leg)
+        # joint velocity that moves the foot along the arc relative to the moving base
+        carried = state.base_vel + np.cross(state.base_omega, target - state.base_pos)
+        dq_des = np.linalg.lstsq(jac_leg, d_target / swing_s - carried, rcond=None)[0]
+        return self._kp * (q_des - state.q[cols]) + self._kd * (dq_des - state.dq[cols])
+
+    def _spine_torque(self, state: RobotState, phi: float, jac: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        neutral = self.neutral_feet
+        command = self.strategy.command(phi, state, state.feet_in_base(), neutral)
+        in_contact = np.where(state.contacts[:, None], forces, 0.0)
+        feed_forward = stance_torques(jac, in_contact)[_SPINE]
+        theta, dtheta = state.q[_SPINE], state.dq[_SPINE]
+        return command.kp * (command.target - theta) - command.kd * dtheta + feed_forward
+
+    def telemetry(self) -> dict[str, float]:
+        return {
+            "cmd_vx": self.vx,
+            "cmd_wz": self.wz,
+            "phase": self.clock.phi,
+            "mpc_build_ms": 1e3 * self.mpc.build_s,
+            "mpc_solve_ms": 1e3 * self.mpc.solve_s,
+        }
