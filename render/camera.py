@@ -1,0 +1,123 @@
+"""The filming camera: a fixed eye that turns to track a target path, as in the original videos.
+
+Pure numpy. The eye stays at one world point relative to the start; only the
+look-at point moves. The target path is a smoothed base path: for one clip the
+run's own, for stimuli the mean over every strategy of a gait, so that all clips
+of a gait are filmed from an identical camera path (see docs/render.md).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spinestudy.errors import SpineStudyError
+
+
+@dataclass(frozen=True)
+class CameraSettings:
+    eye: tuple[float, float, float] = (1.68, 1.57, 1.22)  # m, relative to the start point on the ground
+    look_at_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, added to the tracked target
+    fov_deg: float = 30.0  # vertical field of view
+    smoothing_s: float = 0.5  # moving-average window of the tracked path; removes the gait's bob
+    near_m: float = 0.05
+    far_m: float = 60.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(self).items()}
+
+
+def load_camera(path: Path) -> CameraSettings:
+    """Read the `[camera]` table of a TOML file; every problem names the file and the key."""
+    try:
+        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SpineStudyError(f"camera file not found: {path}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
+    try:
+        return parse_camera(raw.get("camera", {}))
+    except SpineStudyError as err:
+        raise SpineStudyError(f"{path}: {err}") from None
+
+
+def parse_camera(table: dict[str, Any]) -> CameraSettings:
+    known = {f.name for f in fields(CameraSettings)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise SpineStudyError(f"[camera] has unknown key(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
+    values: dict[str, Any] = {}
+    for key, value in table.items():
+        if key in ("eye", "look_at_offset"):
+            if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value)):
+                raise SpineStudyError(f"camera.{key} must be a list of three numbers (m), not {value!r}")
+            values[key] = tuple(float(v) for v in value)
+        elif _is_number(value):
+            values[key] = float(value)
+        else:
+            raise SpineStudyError(f"camera.{key} must be a number, not {value!r}")
+    camera = CameraSettings(**values)
+    if not 1.0 <= camera.fov_deg <= 150.0:
+        raise SpineStudyError(f"camera.fov_deg must lie in [1, 150] degrees, not {camera.fov_deg}")
+    if camera.smoothing_s < 0:
+        raise SpineStudyError(f"camera.smoothing_s must not be negative, not {camera.smoothing_s}")
+    if not 0 < camera.near_m < camera.far_m:
+        raise SpineStudyError(f"camera needs 0 < near_m < far_m, not {camera.near_m}, {camera.far_m}")
+    return camera
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def smooth_path(times: np.ndarray, points: np.ndarray, window_s: float) -> np.ndarray:
+    """Centred moving average of (n, 3) points over window_s, shrinking at the ends."""
+    if window_s <= 0 or len(times) < 2:
+        return points.copy()
+    half = window_s / 2.0 + 1e-9  # inclusive on both sides despite rounding in the time stamps
+    cumulative = np.vstack([np.zeros((1, points.shape[1])), np.cumsum(points, axis=0)])
+    low = np.searchsorted(times, times - half, side="left")
+    high = np.searchsorted(times, times + half, side="right")
+    return (cumulative[high] - cumulative[low]) / (high - low)[:, None]
+
+
+def eye_position(camera: CameraSettings, start: np.ndarray) -> np.ndarray:
+    """World eye: the start point's ground projection plus the eye offset."""
+    return np.array([start[0], start[1], 0.0]) + np.asarray(camera.eye)
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
+    """World-to-camera 4x4 (OpenGL convention: the camera looks down its -z)."""
+    forward = target - eye
+    forward = forward / np.linalg.norm(forward)
+    right = np.cross(forward, up)
+    right = right / np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = right, true_up, -forward
+    view[:3, 3] = -view[:3, :3] @ eye
+    return view
+
+
+def perspective(fov_deg: float, aspect: float, near: float, far: float) -> np.ndarray:
+    f = 1.0 / math.tan(math.radians(fov_deg) / 2.0)
+    return np.array(
+        [
+            [f / aspect, 0.0, 0.0, 0.0],
+            [0.0, f, 0.0, 0.0],
+            [0.0, 0.0, (far + near) / (near - far), 2.0 * far * near / (near - far)],
+            [0.0, 0.0, -1.0, 0.0],
+        ]
+    )
+
+
+def project(view_projection: np.ndarray, point: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Pixel (column, row from the top) of a world point."""
+    clip = view_projection @ np.append(point, 1.0)
+    ndc = clip[:3] / clip[3]
+    return np.array([(ndc[0] + 1.0) / 2.0 * width, (1.0 - ndc[1]) / 2.0 * height])

@@ -1,0 +1,96 @@
+"""VP9/WebM clips that browsers play, written atomically, and read back frame by frame.
+
+PyAV (FFmpeg's libvpx) encodes: OpenCV's VP90 writer runs at about 16 fps here
+and exposes no speed setting, PyAV with row threading runs several times faster.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import av
+import numpy as np
+
+from spinestudy.errors import SpineStudyError
+
+# crf: lower is better; masters are re-encoded by the splicer, so they keep more detail
+MASTER_CRF = 16
+CLIP_CRF = 30
+_ENCODER_OPTIONS = {"deadline": "good", "cpu-used": "5", "row-mt": "1", "b": "0"}
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    width: int
+    height: int
+    fps: int
+    frames: int
+
+    @property
+    def duration_s(self) -> float:
+        return self.frames / self.fps
+
+
+def check_size(width: int, height: int) -> None:
+    """VP9 in 4:2:0 needs even sides."""
+    if width % 2 or height % 2 or width < 16 or height < 16:
+        raise SpineStudyError(f"video size {width}x{height} must be even and at least 16 pixels per side")
+
+
+def temporary_path(path: Path) -> Path:
+    """A sibling name for writing before the rename, keeping the extension for format detection."""
+    return path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
+
+
+def encode_clip(frames: Iterable[np.ndarray], path: Path, fps: int, crf: int = CLIP_CRF) -> VideoInfo:
+    """Encode RGB uint8 frames to VP9 WebM; the file appears only once complete."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = temporary_path(path)
+    count, width, height = 0, 0, 0
+    try:
+        with av.open(str(partial), mode="w", format="webm") as container:
+            stream = None
+            for frame in frames:
+                if stream is None:
+                    height, width = frame.shape[:2]
+                    check_size(width, height)
+                    stream = container.add_stream("libvpx-vp9", rate=Fraction(fps), options={**_ENCODER_OPTIONS, "crf": str(crf)})
+                    stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
+                container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")))
+                count += 1
+            if stream is None:
+                raise SpineStudyError(f"no frames to encode into {path}")
+            container.mux(stream.encode(None))
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
+    return VideoInfo(width, height, fps, count)
+
+
+def read_frames(path: Path) -> Iterator[np.ndarray]:
+    """Decoded RGB uint8 frames of a clip, in order."""
+    try:
+        container = av.open(str(path))
+    except (FileNotFoundError, av.error.FileNotFoundError):
+        raise SpineStudyError(f"clip not found: {path}") from None
+    except av.error.InvalidDataError:
+        raise SpineStudyError(f"{path} is not a video file") from None
+    with container:
+        if not container.streams.video:
+            raise SpineStudyError(f"{path} has no video stream")
+        for frame in container.decode(video=0):
+            yield frame.to_ndarray(format="rgb24")
+
+
+def probe(path: Path) -> VideoInfo:
+    """Size, frame rate and frame count of a clip as decoded (WebM headers carry no frame count)."""
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        fps = stream.average_rate or stream.guessed_rate
+        frames = sum(1 for _ in container.decode(stream))
+        return VideoInfo(stream.codec_context.width, stream.codec_context.height, round(float(fps)), frames)

@@ -1,0 +1,73 @@
+"""Camera maths: look-at, projection, tracking-path smoothing, and the camera file."""
+
+import numpy as np
+import pytest
+
+from render.camera import CameraSettings, eye_position, load_camera, look_at, perspective, project, smooth_path
+from spinestudy.errors import SpineStudyError
+
+
+def _view_projection(eye, target, fov_deg=30.0, width=640, height=480):
+    return perspective(fov_deg, width / height, 0.05, 60.0) @ look_at(eye, target)
+
+
+def test_the_look_at_point_projects_to_the_image_centre() -> None:
+    eye = eye_position(CameraSettings(), np.array([2.0, -1.0, 0.25]))
+    np.testing.assert_allclose(eye, [3.68, 0.57, 1.22])
+    target = np.array([2.0, -1.0, 0.25])
+    np.testing.assert_allclose(project(_view_projection(eye, target), target, 640, 480), [320, 240], atol=1e-9)
+
+
+def test_forward_motion_appears_right_to_left() -> None:
+    eye = eye_position(CameraSettings(), np.zeros(3))
+    vp = _view_projection(eye, np.array([0.0, 0.0, 0.2]))
+    behind, ahead = project(vp, np.array([-0.3, 0.0, 0.2]), 640, 480), project(vp, np.array([0.3, 0.0, 0.2]), 640, 480)
+    assert ahead[0] < 320 < behind[0]
+
+
+def test_a_point_at_half_the_field_of_view_lands_on_the_top_edge() -> None:
+    # camera at the origin looking along +x; a point 1 m ahead and tan(15 deg) m up is at the top edge for 30 deg
+    vp = _view_projection(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    row = project(vp, np.array([1.0, 0.0, np.tan(np.radians(15.0))]), 640, 480)[1]
+    assert row == pytest.approx(0.0, abs=1e-9)
+
+
+def test_smoothing_keeps_a_straight_path_and_removes_the_gait_bob() -> None:
+    t = np.arange(0.0, 10.0, 0.01)
+    line = np.stack([0.3 * t, np.zeros_like(t), 0.22 + 0.01 * np.sin(2 * np.pi * t / 0.5)], axis=1)
+    smooth = smooth_path(t, line, 0.5)
+    inner = slice(50, -50)
+    np.testing.assert_allclose(smooth[inner, 0], line[inner, 0], atol=1e-9)
+    np.testing.assert_allclose(smooth[inner, 2], 0.22, atol=3e-4)  # a 0.5 s window spans one 0.5 s bob
+    np.testing.assert_array_equal(smooth_path(t, line, 0.0), line)
+
+
+def test_camera_file_overrides_defaults(tmp_path) -> None:
+    path = tmp_path / "camera.toml"
+    path.write_text("[camera]\neye = [2, 1.5, 1.0]\nfov_deg = 40\n")
+    camera = load_camera(path)
+    assert camera.eye == (2.0, 1.5, 1.0) and camera.fov_deg == 40.0
+    assert camera.look_at_offset == CameraSettings().look_at_offset
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[camera]\nzoom = 2\n", "unknown key\\(s\\) zoom"),
+        ("[camera]\neye = [1, 2]\n", "camera.eye must be a list of three numbers"),
+        ("[camera]\nfov_deg = 200\n", "fov_deg must lie in \\[1, 150\\]"),
+        ("[camera]\nfov_deg = 'wide'\n", "fov_deg must be a number"),
+        ("[camera]\nnear_m = 5\nfar_m = 1\n", "0 < near_m < far_m"),
+        ("[camera\n", "not valid TOML"),
+    ],
+)
+def test_bad_camera_files_name_the_problem(tmp_path, text, message) -> None:
+    path = tmp_path / "camera.toml"
+    path.write_text(text)
+    with pytest.raises(SpineStudyError, match=message):
+        load_camera(path)
+
+
+def test_a_missing_camera_file_is_named(tmp_path) -> None:
+    with pytest.raises(SpineStudyError, match="camera file not found: .*nope.toml"):
+        load_camera(tmp_path / "nope.toml")
