@@ -18,7 +18,9 @@ from spinestudy.errors import SpineStudyError
 log = logging.getLogger("spinestudy")
 
 # subcommand name -> "module:attribute" of its click command
-STAGES: dict[str, str] = {}
+STAGES: dict[str, str] = {
+    "survey": "survey_app.cli:survey",
+}
 
 
 class StageGroup(click.Group):

@@ -1,0 +1,131 @@
+"""`spinestudy survey ...`: serve, init-db, export, set-password, simulate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from sqlalchemy import Engine
+
+from spinestudy.study import DEFAULT_STUDY_FILE, load_study
+from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
+
+db_option = click.option(
+    "--db", "database_url", envvar="DATABASE_URL", default=DEFAULT_DATABASE_URL, show_default=True,
+    help="SQLAlchemy URL: sqlite:///file.db or postgresql://user:pass@host/db (env DATABASE_URL).",
+)
+study_option = click.option(
+    "--study", "study_file", type=click.Path(path_type=Path), default=DEFAULT_STUDY_FILE, show_default=True,
+    help="The study TOML (consent text, policies, exclusion rules).",
+)
+
+
+@click.group()
+def survey() -> None:
+    """Run the web survey, export its responses, simulate participants."""
+
+
+@survey.command()
+@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
+@db_option
+@study_option
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", default=5000, show_default=True, type=click.IntRange(1, 65535))
+@click.option("--secure-cookies", is_flag=True, help="Mark cookies Secure (behind HTTPS).")
+def serve(stimuli_dir: Path, database_url: str, study_file: Path, host: str, port: int, secure_cookies: bool) -> None:
+    """Run the development server (production: gunicorn, see docs/deploy.md)."""
+    from survey_app.app import create_app
+
+    app = create_app(SurveyConfig(database_url, stimuli_dir, study_file, secure_cookies))
+    click.echo(f"survey on http://{host}:{port}/  admin on http://{host}:{port}/admin", err=True)
+    app.run(host=host, port=port, threaded=True, use_reloader=False)
+
+
+@survey.command("init-db")
+@db_option
+def init_db(database_url: str) -> None:
+    """Create or upgrade the survey's tables (the server also does this at start)."""
+    engine = _existing_engine(database_url)
+    click.echo(f"database at {engine.url.render_as_string(hide_password=True)} is up to date")
+
+
+@survey.command()
+@db_option
+@study_option
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="responses.csv or responses.parquet")
+def export(database_url: str, study_file: Path, out: Path) -> None:
+    """Write all responses, one row per trial, with exclusions (docs/responses.md)."""
+    from survey_app.db import session_factory
+    from survey_app.export import responses_frame, write_responses
+
+    study = load_study(study_file)
+    with session_factory(_existing_engine(database_url))() as session:
+        frame = responses_frame(session, study.name, study.exclusion)
+    write_responses(frame, out)
+    click.echo(f"wrote {len(frame)} responses of {frame['participant_id'].nunique()} participants to {out}")
+
+
+@survey.command("set-password")
+@db_option
+@click.option("--print-hash", is_flag=True, help="Only print the hash, for the environment variable instead of the database.")
+@click.password_option("--password", prompt="Admin password", help="Prompted for when not given.")
+def set_password(database_url: str, print_hash: bool, password: str) -> None:
+    """Set the /admin password (stored as a salted hash)."""
+    from survey_app import credentials
+    from survey_app.db import session_factory
+
+    if print_hash:
+        click.echo(credentials.hash_password(password))
+        return
+    with session_factory(_existing_engine(database_url))() as session:
+        credentials.set_admin_password(session, password)
+    click.echo("admin password set")
+
+
+def _existing_engine(database_url: str) -> Engine:
+    """An engine on an up-to-date schema, so a fresh database URL works as well as an old one."""
+    from survey_app.db import make_engine, schema_lock, upgrade
+
+    engine = make_engine(database_url)
+    with schema_lock(engine):
+        upgrade(engine)
+    return engine
+
+
+@survey.command()
+@click.option("--n", "n", type=click.IntRange(1), required=True, help="Number of simulated participants.")
+@click.option("--preferences", type=click.Path(path_type=Path), required=True, help="Preferences TOML (docs/survey.md).")
+@click.option("--url", default=None, help="A running survey to drive over HTTP, e.g. http://127.0.0.1:5000.")
+@click.option("--db", "database_url", default=None, help="Write straight into this database instead (large offline studies).")
+@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
+@click.option("--seed", default=0, show_default=True, help="Seeds choices and participant ids.")
+@click.option("--concurrency", default=8, show_default=True, type=click.IntRange(1, 500), help="Participants at once (HTTP).")
+def simulate(
+    n: int, preferences: Path, url: str | None, database_url: str | None, stimuli_dir: Path, seed: int, concurrency: int
+) -> None:
+    """Simulated participants with known preferences take the study."""
+    from analysis.participants import load_preferences
+    from survey_app import simulate as sim
+    from survey_app.db import session_factory
+    from survey_app.manifest import load_manifest
+
+    if (url is None) == (database_url is None):
+        raise click.UsageError("give exactly one of --url (drive a running survey) or --db (write directly)")
+    prefs = load_preferences(preferences)
+    manifest = load_manifest(stimuli_dir)
+    if url is not None:
+        outcomes = sim.simulate_http(url, manifest, prefs, n, seed, concurrency)
+        answers = sum(len(o.acknowledged) for o in outcomes)
+        errors = sum(o.errors for o in outcomes)
+        click.echo(f"{sum(o.completed for o in outcomes)}/{n} participants completed, {answers} answers acknowledged, {errors} errors")
+        if errors:
+            raise click.ClickException(f"{errors} answers were refused; see the server log")
+        return
+    from survey_app import store
+
+    engine = _existing_engine(database_url)  # type: ignore[arg-type]
+    with session_factory(engine)() as session:
+        study = store.sync_stimuli(session, manifest, stimuli_dir.resolve())
+        session.commit()
+        stored = sim.simulate_db(session, study.id, manifest, prefs, n, seed)
+    click.echo(f"{n} participants written, {stored} answers")

@@ -1,0 +1,51 @@
+"""Per-request access to what `create_app` prepared: the DB session, the study, the participant."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from flask import current_app, g, session
+from sqlalchemy.orm import Session
+
+from spinestudy.study import Study
+from survey_app.config import SurveyConfig
+from survey_app.manifest import Manifest
+from survey_app.models import Participant
+
+
+def _ext() -> dict[str, Any]:
+    return current_app.extensions["spinestudy"]
+
+
+def db() -> Session:
+    if "db" not in g:
+        g.db = _ext()["sessions"]()
+    return g.db
+
+
+def study() -> Study:
+    return _ext()["study"]
+
+
+def study_id() -> int:
+    return _ext()["study_id"]
+
+
+def manifest() -> Manifest:
+    return _ext()["manifest"]
+
+
+def config() -> SurveyConfig:
+    return _ext()["config"]
+
+
+def current_participant() -> Participant | None:
+    """The participant this browser session belongs to, if they have consented."""
+    participant_id = session.get("participant")
+    if participant_id is None:
+        return None
+    participant = db().get(Participant, participant_id)
+    if participant is None or participant.study_id != study_id():
+        session.pop("participant", None)
+        return None
+    return participant

@@ -1,0 +1,132 @@
+"""The responses export (docs/responses.md): one row per answered trial, with exclusions.
+
+Used by `spinestudy survey export`, the admin page and analysis' `--db`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from sqlalchemy.orm import Session
+
+from spinestudy.errors import SpineStudyError
+from spinestudy.study import ExclusionRules
+from survey_app import store
+from survey_app.exclusion import ParticipantRow, TrialRow, exclusion_reasons
+from survey_app.models import Participant, Study
+
+COLUMNS = (
+    "participant_id",
+    "platform",
+    "clip_id",
+    "gait",
+    "triad",
+    "trial_index",
+    "variant",
+    "panels",
+    "most_natural_panel",
+    "least_natural_panel",
+    "interact_panel",
+    "most_natural_strategy",
+    "least_natural_strategy",
+    "interact_strategy",
+    "reason",
+    "watched_to_end",
+    "replays",
+    "answer_latency_s",
+    "started_at",
+    "answered_at",
+    "completed",
+    "excluded",
+    "exclusion_reason",
+)
+DTYPES = {"trial_index": "int64", "variant": "int64", "replays": "int64", "answer_latency_s": "float64"}
+
+
+def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int, list[str]]:
+    """Exclusion reasons per participant database id, over every study in the database."""
+    spans = store.trial_spans(session)
+    people = []
+    for person in store.participants(session):
+        if person.consent != "given":
+            continue
+        first, last = spans.get(person.id, (None, None))
+        total = (last - first).total_seconds() if first is not None and last is not None else None
+        platform_id = "" if person.platform == "anonymous" else person.participant_key
+        people.append(ParticipantRow(str(person.id), person.platform, platform_id, total))
+    trials = [
+        TrialRow(str(participant.id), response.most_natural, response.least_natural, response.watched_to_end, stimulus.duration_s)
+        for study in session.query(Study).all()
+        for response, _a, stimulus, participant in store.trial_records(session, study.id)
+    ]
+    return {int(pid): reasons for pid, reasons in exclusion_reasons(people, trials, rules).items()}
+
+
+def responses_frame(session: Session, study_name: str, rules: ExclusionRules) -> pd.DataFrame:
+    try:
+        study = store.study_by_name(session, study_name)
+    except LookupError as err:
+        raise SpineStudyError(str(err)) from None
+    reasons = participant_exclusions(session, rules)
+    rows = [
+        _row(response, assignment, stimulus, participant, reasons.get(participant.id, []))
+        for response, assignment, stimulus, participant in store.trial_records(session, study.id)
+    ]
+    return pd.DataFrame(rows, columns=list(COLUMNS)).astype(DTYPES)
+
+
+def _row(response: Any, assignment: Any, stimulus: Any, participant: Participant, reasons: list[str]) -> dict[str, Any]:
+    ended = assignment.first_ended_at
+    return {
+        "participant_id": participant.participant_key,
+        "platform": participant.platform,
+        "clip_id": stimulus.clip_id,
+        "gait": stimulus.gait,
+        "triad": stimulus.triad,
+        "trial_index": assignment.trial_index,
+        "variant": participant.variant,
+        "panels": stimulus.panels,
+        "most_natural_panel": response.most_natural,
+        "least_natural_panel": response.least_natural,
+        "interact_panel": response.interact,
+        "most_natural_strategy": stimulus.panel_strategy(response.most_natural),
+        "least_natural_strategy": stimulus.panel_strategy(response.least_natural),
+        "interact_strategy": stimulus.panel_strategy(response.interact),
+        "reason": response.reason,
+        "watched_to_end": bool(response.watched_to_end),
+        "replays": max(assignment.plays - 1, 0),
+        "answer_latency_s": (response.answered_at - ended).total_seconds() if ended is not None else float("nan"),
+        "started_at": _iso(assignment.started_at),
+        "answered_at": _iso(response.answered_at),
+        "completed": participant.completed_at is not None,
+        "excluded": bool(reasons),
+        "exclusion_reason": ";".join(reasons),
+    }
+
+
+def _iso(moment: Any) -> str:
+    return "" if moment is None else moment.isoformat().replace("+00:00", "Z")
+
+
+def write_responses(frame: pd.DataFrame, out: Path) -> None:
+    """CSV or Parquet by the file's suffix, written to a temp file and renamed into place."""
+    out = Path(out)
+    if out.suffix not in (".csv", ".parquet"):
+        raise SpineStudyError(f"export file must end in .csv or .parquet, not {out.name!r}")
+    if not out.parent.is_dir():
+        raise SpineStudyError(f"folder {out.parent} does not exist")
+    handle, temp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    os.close(handle)
+    try:
+        if out.suffix == ".csv":
+            frame.to_csv(temp, index=False)
+        else:
+            frame.to_parquet(temp, index=False)
+        os.replace(temp, out)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,101 @@
+"""The stimulus manifest (docs/stimulus-manifest.md) as the survey reads it.
+
+Only the fields the survey needs are kept; a manifest that would make the
+survey show the wrong thing (missing files, a triad without all its variants)
+is refused at start-up instead of failing mid-study.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from spinestudy.errors import SpineStudyError
+
+PANELS = ("L", "M", "R")
+
+
+@dataclass(frozen=True)
+class Clip:
+    clip_id: str
+    gait: str
+    triad: str
+    variant: int
+    panels: tuple[str, str, str]
+    path: Path
+    duration_s: float
+    width: int
+    height: int
+
+
+@dataclass(frozen=True)
+class Manifest:
+    study: str
+    baseline: str
+    variants: int
+    practice: Clip
+    clips: tuple[Clip, ...]
+
+    def clips_for_variant(self, variant: int) -> list[Clip]:
+        return [clip for clip in self.clips if clip.variant == variant]
+
+
+def load_manifest(stimuli_dir: Path) -> Manifest:
+    """Read `manifest.json` in `stimuli_dir`; every problem names the field."""
+    path = Path(stimuli_dir) / "manifest.json"
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SpineStudyError(f"no stimulus manifest at {path}; run `spinestudy stimuli` or pass --stimuli DIR") from None
+    except json.JSONDecodeError as err:
+        raise SpineStudyError(f"{path}: not valid JSON: {err}") from None
+    try:
+        return _parse(raw, path.parent)
+    except (KeyError, TypeError, ValueError) as err:
+        raise SpineStudyError(f"{path}: malformed manifest: {err!r}") from None
+
+
+def _parse(raw: dict[str, Any], root: Path) -> Manifest:
+    variants = int(raw["variants"])
+    clips = tuple(_clip(body, root) for body in raw["clips"])
+    if not clips:
+        raise SpineStudyError(f"{root / 'manifest.json'}: lists no clips")
+    ids = [clip.clip_id for clip in clips]
+    if len(set(ids)) != len(ids):
+        raise SpineStudyError(f"{root / 'manifest.json'}: clip_id values are not unique")
+    triads = {clip.triad for clip in clips}
+    for triad in sorted(triads):
+        seen = sorted(clip.variant for clip in clips if clip.triad == triad)
+        if seen != list(range(variants)):
+            raise SpineStudyError(
+                f"{root / 'manifest.json'}: triad {triad!r} has variants {seen}, expected 0..{variants - 1}"
+            )
+    return Manifest(
+        study=str(raw["study"]),
+        baseline=str(raw["baseline"]),
+        variants=variants,
+        practice=_clip(raw["practice"], root),
+        clips=clips,
+    )
+
+
+def _clip(body: dict[str, Any], root: Path) -> Clip:
+    panels = tuple(str(p) for p in body["panels"])
+    if len(panels) != 3:
+        raise ValueError(f"clip {body.get('clip_id')!r} must have 3 panels, has {len(panels)}")
+    path = root / str(body["file"])
+    if not path.is_file():
+        raise SpineStudyError(f"clip file missing: {path}")
+    return Clip(
+        clip_id=str(body["clip_id"]),
+        gait=str(body["gait"]),
+        triad=str(body["triad"]),
+        variant=int(body["variant"]),
+        panels=panels,  # type: ignore[arg-type]
+        path=path,
+        duration_s=float(body["duration_s"]),
+        width=int(body["width"]),
+        height=int(body["height"]),
+    )

@@ -1,0 +1,176 @@
+"""The survey's tables: study, stimulus, participant, assignment, trial response, event.
+
+The constraints carry the "never lost, never double-counted" promise: one
+response per (participant, clip) and per idempotency key, enforced by the
+database whichever process or worker writes.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+from sqlalchemy import (
+    Boolean,
+    CheckConstraint,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    String,
+    Text,
+    TypeDecorator,
+    UniqueConstraint,
+)
+from sqlalchemy.engine import Dialect
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+PANEL_CHECK = "IN ('L', 'M', 'R')"
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class UTCDateTime(TypeDecorator[datetime]):
+    """Stores naive UTC, returns aware UTC: SQLite keeps no zone, PostgreSQL would convert."""
+
+    impl = DateTime
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            raise ValueError("naive datetime given; use survey_app.models.utcnow()")
+        return value.astimezone(UTC).replace(tzinfo=None)
+
+    def process_result_value(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        return None if value is None else value.replace(tzinfo=UTC)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class Study(Base):
+    __tablename__ = "study"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    baseline: Mapped[str] = mapped_column(String(100))
+    variants: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class Stimulus(Base):
+    __tablename__ = "stimulus"
+    __table_args__ = (UniqueConstraint("study_id", "clip_id"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id"))
+    clip_id: Mapped[str] = mapped_column(String(200))
+    gait: Mapped[str] = mapped_column(String(100))
+    triad: Mapped[str] = mapped_column(String(200))
+    variant: Mapped[int] = mapped_column(Integer)
+    panels: Mapped[str] = mapped_column(String(300))  # strategies left to right, "|"-joined
+    file: Mapped[str] = mapped_column(String(500))  # relative to the stimuli folder
+    duration_s: Mapped[float] = mapped_column(Float)
+    is_practice: Mapped[bool] = mapped_column(Boolean, default=False)
+
+    def panel_strategy(self, panel: str) -> str:
+        return self.panels.split("|")["LMR".index(panel)]
+
+
+class Participant(Base):
+    __tablename__ = "participant"
+    __table_args__ = (UniqueConstraint("study_id", "platform", "participant_key"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id"))
+    participant_key: Mapped[str] = mapped_column(String(200))  # platform id, or generated
+    platform: Mapped[str] = mapped_column(String(20))  # prolific, mturk, anonymous
+    platform_study_id: Mapped[str] = mapped_column(String(200), default="")
+    platform_session_id: Mapped[str] = mapped_column(String(200), default="")
+    consent: Mapped[str] = mapped_column(String(10))  # given, declined
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    browser: Mapped[str | None] = mapped_column(String(50))
+    device_class: Mapped[str | None] = mapped_column(String(20))
+    screen_width: Mapped[int | None] = mapped_column(Integer)
+    screen_height: Mapped[int | None] = mapped_column(Integer)
+    variant: Mapped[int | None] = mapped_column(Integer)
+    order_seed: Mapped[int | None] = mapped_column(Integer)
+    assigned_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+    assignments: Mapped[list[Assignment]] = relationship(
+        back_populates="participant", order_by="Assignment.trial_index"
+    )
+
+
+class Assignment(Base):
+    """One clip in one participant's order; trial_index -1 is the practice trial."""
+
+    __tablename__ = "assignment"
+    __table_args__ = (
+        UniqueConstraint("participant_id", "stimulus_id"),
+        UniqueConstraint("participant_id", "trial_index"),
+    )
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participant.id"))
+    stimulus_id: Mapped[int] = mapped_column(ForeignKey("stimulus.id"))
+    trial_index: Mapped[int] = mapped_column(Integer)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    first_ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    plays: Mapped[int] = mapped_column(Integer, default=0)
+
+    participant: Mapped[Participant] = relationship(back_populates="assignments")
+    stimulus: Mapped[Stimulus] = relationship()
+    response: Mapped[TrialResponse | None] = relationship(back_populates="assignment")
+
+
+class TrialResponse(Base):
+    __tablename__ = "trial_response"
+    __table_args__ = (
+        UniqueConstraint("participant_id", "stimulus_id"),
+        CheckConstraint(f"most_natural {PANEL_CHECK}", name="most_natural_panel"),
+        CheckConstraint(f"least_natural {PANEL_CHECK}", name="least_natural_panel"),
+        CheckConstraint(f"interact {PANEL_CHECK}", name="interact_panel"),
+    )
+    id: Mapped[int] = mapped_column(primary_key=True)
+    assignment_id: Mapped[int] = mapped_column(ForeignKey("assignment.id"), unique=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participant.id"))
+    stimulus_id: Mapped[int] = mapped_column(ForeignKey("stimulus.id"))
+    idempotency_key: Mapped[str] = mapped_column(String(64), unique=True)
+    most_natural: Mapped[str] = mapped_column(String(1))
+    least_natural: Mapped[str] = mapped_column(String(1))
+    interact: Mapped[str] = mapped_column(String(1))
+    reason: Mapped[str] = mapped_column(Text, default="")
+    same_confirmed: Mapped[bool] = mapped_column(Boolean, default=False)
+    watched_to_end: Mapped[bool] = mapped_column(Boolean)
+    answered_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    assignment: Mapped[Assignment] = relationship(back_populates="response")
+
+
+class Event(Base):
+    """A playback event as the browser reported it, stamped with the server clock."""
+
+    __tablename__ = "event"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    assignment_id: Mapped[int] = mapped_column(ForeignKey("assignment.id"), index=True)
+    kind: Mapped[str] = mapped_column(String(20))
+    media_time_s: Mapped[float | None] = mapped_column(Float)
+    server_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class Setting(Base):
+    """Server-wide secrets shared by all workers: the session key and the admin password hash."""
+
+    __tablename__ = "setting"
+    key: Mapped[str] = mapped_column(String(100), primary_key=True)
+    value: Mapped[str] = mapped_column(Text)
+
+
+class LoginAttempt(Base):
+    __tablename__ = "login_attempt"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    remote_addr: Mapped[str] = mapped_column(String(100), index=True)
+    at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    success: Mapped[bool] = mapped_column(Boolean)

@@ -1,0 +1,228 @@
+"""The participant's pages: entry, consent, screen check, instructions, trials, completion.
+
+Every page first asks `next_step` where this participant should be, so a
+reload, the back button or a browser restart always lands on the right page.
+"""
+
+from __future__ import annotations
+
+import re
+import secrets
+from typing import Any
+
+from flask import Blueprint, abort, redirect, render_template, request, send_file, session, url_for
+from sqlalchemy.exc import IntegrityError
+from werkzeug.datastructures import MultiDict
+from werkzeug.wrappers import Response
+
+from survey_app import store
+from survey_app.answers import Rejected
+from survey_app.context import config, current_participant, db, manifest, study, study_id
+from survey_app.device import browser_family, device_class
+from survey_app.models import Participant
+from survey_app.store import PRACTICE_INDEX, Identity
+
+bp = Blueprint("participant", __name__)
+
+PLATFORM_ID = re.compile(r"^[A-Za-z0-9_-]{1,100}$")
+MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
+
+
+def identity_from_args(args: MultiDict[str, str]) -> Identity | None:
+    """The recruiting platform's ids from the entry URL; None when there are none."""
+    if "PROLIFIC_PID" in args:
+        names, platform = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID"), "prolific"
+    elif "workerId" in args:
+        names, platform = ("workerId", "hitId", "assignmentId"), "mturk"
+    else:
+        return None
+    values = [args.get(name, "") for name in names]
+    for name, value in zip(names, values, strict=True):
+        if value and not PLATFORM_ID.match(value):
+            raise Rejected("invalid", f"the link's {name} is malformed; please use the link from the study page")
+    if not values[0]:
+        raise Rejected("invalid", f"the link's {names[0]} is empty; please use the link from the study page")
+    return Identity(platform, values[0], values[1], values[2])
+
+
+def next_step(participant: Participant | None) -> str:
+    if participant is None:
+        return url_for(".consent") if "pending" in session else url_for(".entry")
+    if participant.consent == "declined":
+        return url_for(".screenout")
+    if participant.completed_at is not None:
+        return url_for(".complete")
+    if participant.assigned_at is None:
+        return url_for(".screen")
+    current = store.current_assignment(db(), participant.id)
+    if current is not None and current.trial_index == PRACTICE_INDEX and current.started_at is None:
+        return url_for(".instructions")
+    return url_for(".trial")
+
+
+def _page(status: int, title: str, message: str, code: str = "") -> tuple[str, int]:
+    return render_template("message.html", title=title, message=message, code=code), status
+
+
+def _elsewhere(participant: Participant | None) -> Response | None:
+    """A redirect when this page is not the participant's current step."""
+    target = next_step(participant)
+    return None if target == request.path else redirect(target)
+
+
+@bp.get("/")
+def entry() -> Any:
+    if request.args.get("assignmentId") == MTURK_PREVIEW:
+        return _page(200, "Preview", "Please accept the HIT to take part in the study.")
+    try:
+        identity = identity_from_args(request.args)
+    except Rejected as err:
+        return _page(400, "Invalid study link", err.message)
+    if identity is None:
+        if current_participant() is not None or "pending" in session:
+            return redirect(next_step(current_participant()))
+        if not study().survey.allow_anonymous:
+            return _page(400, "Study link needed", "Please open the study from your recruiting platform's link.")
+        identity = Identity("anonymous", f"anon-{secrets.token_hex(8)}")
+    existing = store.find_participant(db(), study_id(), identity)
+    session.permanent = True
+    session.pop("pending", None)
+    if existing is None:
+        session.pop("participant", None)
+        session["pending"] = identity.__dict__
+        return redirect(url_for(".consent"))
+    if existing.completed_at is not None:
+        return _page(403, "Already completed", "You have already completed this study. Thank you for taking part!")
+    session["participant"] = existing.id
+    return redirect(next_step(existing))
+
+
+@bp.route("/consent", methods=["GET", "POST"])
+def consent() -> Any:
+    pending = session.get("pending")
+    if pending is None:
+        return redirect(next_step(current_participant()))
+    if request.method == "GET":
+        return render_template("consent.html", consent_text=study().survey.consent_text)
+    choice = request.form.get("consent")
+    if choice not in ("accept", "decline"):
+        return _page(400, "Please choose", "Please choose whether you agree to take part.")
+    identity = Identity(**pending)
+    try:
+        participant = store.add_participant(db(), study_id(), identity, "given" if choice == "accept" else "declined")
+        db().commit()
+    except IntegrityError:  # the same person consented in another tab a moment ago
+        db().rollback()
+        participant = store.find_participant(db(), study_id(), identity)
+        if participant is None:
+            raise
+    session.pop("pending")
+    session["participant"] = participant.id
+    return redirect(next_step(participant))
+
+
+@bp.get("/screenout")
+def screenout() -> Any:
+    participant = current_participant()
+    if participant is None or participant.consent != "declined":
+        return redirect(next_step(participant))
+    return _page(
+        200, "Thank you", "You chose not to take part. Nothing but your choice was recorded.", study().survey.screenout_code
+    )
+
+
+def required_screen() -> tuple[int, int]:
+    """The window needed to show the three panels at full width (and the config's floor)."""
+    widest = max(clip.width for clip in (manifest().practice, *manifest().clips))
+    tallest = max(clip.height for clip in (manifest().practice, *manifest().clips))
+    settings = study().survey
+    return max(settings.min_screen_width_px, widest), max(settings.min_screen_height_px, tallest)
+
+
+@bp.route("/screen", methods=["GET", "POST"])
+def screen() -> Any:
+    participant = current_participant()
+    if (elsewhere := _elsewhere(participant)) is not None:
+        return elsewhere
+    assert participant is not None
+    need_w, need_h = required_screen()
+    if request.method == "GET":
+        return render_template("screen.html", need_w=need_w, need_h=need_h)
+    try:
+        width, height = int(request.form["width"]), int(request.form["height"])
+    except (KeyError, ValueError):
+        return _page(400, "Screen check failed", "The screen size was not sent; please enable JavaScript and reload.")
+    agent = request.headers.get("User-Agent", "")
+    store.record_screen(db(), participant, width, height, browser_family(agent), device_class(agent))
+    if width < need_w or height < need_h:
+        db().commit()
+        return render_template("too_small.html", width=width, height=height, need_w=need_w, need_h=need_h)
+    store.assign(db(), participant)
+    db().commit()
+    return redirect(next_step(participant))
+
+
+@bp.get("/instructions")
+def instructions() -> Any:
+    participant = current_participant()
+    if (elsewhere := _elsewhere(participant)) is not None:
+        return elsewhere
+    return render_template("instructions.html", trials=len(manifest().clips_for_variant(0)))
+
+
+@bp.get("/start-practice")
+def start_practice() -> Any:
+    """Leaving the instructions: the practice trial counts as started from here on."""
+    participant = current_participant()
+    if participant is None or next_step(participant) != url_for(".instructions"):
+        return redirect(next_step(participant))
+    practice = store.current_assignment(db(), participant.id)
+    assert practice is not None
+    store.mark_started(practice)
+    db().commit()
+    return redirect(url_for(".trial"))
+
+
+@bp.get("/trial")
+def trial() -> Any:
+    participant = current_participant()
+    if (elsewhere := _elsewhere(participant)) is not None:
+        return elsewhere
+    assert participant is not None
+    assignment = store.current_assignment(db(), participant.id)
+    assert assignment is not None
+    store.mark_started(assignment)
+    db().commit()
+    return render_template(
+        "trial.html",
+        assignment=assignment,
+        clip=assignment.stimulus,
+        total=store.trial_count(db(), participant.id),
+        key=secrets.token_urlsafe(24),
+        policy=study().survey.most_least_policy,
+        reason_max=study().survey.reason_max_chars,
+    )
+
+
+@bp.get("/complete")
+def complete() -> Any:
+    participant = current_participant()
+    if (elsewhere := _elsewhere(participant)) is not None:
+        return elsewhere
+    settings = study().survey
+    url = settings.completion_url.format(code=settings.completion_code) if settings.completion_url else ""
+    return render_template("complete.html", code=settings.completion_code, url=url)
+
+
+@bp.get("/media/<clip_id>")
+def media(clip_id: str) -> Any:
+    """A clip of the participant's own assignment, with HTTP range support for seeking players."""
+    participant = current_participant()
+    if participant is None:
+        abort(403)
+    try:
+        assignment = store.assignment_for_clip(db(), participant, clip_id)
+    except Rejected:
+        abort(404)
+    path = config().stimuli_dir / assignment.stimulus.file
+    return send_file(path, mimetype="video/webm", conditional=True, max_age=3600)

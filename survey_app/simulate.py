@@ -1,0 +1,182 @@
+"""Simulated participants driving the real survey, over HTTP or straight into the database.
+
+Over HTTP each participant is one cookie jar going through the same pages a
+browser does (consent, screen check, practice, trials), with CSRF tokens and
+playback events, and retries every request until the server answers, as the
+trial page's JavaScript does. Choices come from analysis.participants, the
+known-preference model the analysis must recover.
+"""
+
+from __future__ import annotations
+
+import re
+import secrets
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import httpx
+import numpy as np
+from sqlalchemy.orm import Session
+from tqdm import tqdm
+
+from analysis.participants import Preferences, Responder, choose, draw_responder
+from spinestudy.errors import SpineStudyError
+from survey_app import store
+from survey_app.answers import Answer as PostedAnswer
+from survey_app.manifest import Manifest
+from survey_app.store import Identity
+
+CSRF = re.compile(r'<meta name="csrf-token" content="([^"]+)"')
+TRIAL = re.compile(r'<section id="trial" data-clip-id="([^"]+)" data-key="([^"]+)"')
+SCREEN = {"width": "1280", "height": "800"}
+USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0 Safari/537.36"
+
+ChoiceFn = Callable[[str], tuple[str, str, str, str]]  # clip_id -> most, least, interact, reason
+
+
+@dataclass
+class Outcome:
+    """What one simulated participant saw acknowledged, for checks against the database."""
+
+    participant_id: str
+    acknowledged: dict[str, tuple[str, str, str]] = field(default_factory=dict)  # clip_id -> choices
+    latencies_s: list[float] = field(default_factory=list)  # of answer POSTs
+    errors: int = 0  # unexpected 4xx/5xx answers (a retried network failure is not one)
+    completed: bool = False
+
+
+class Participant:
+    """One browser's worth of state: cookies, the CSRF token, retries."""
+
+    def __init__(self, http: httpx.Client, retry_for_s: float = 60.0) -> None:
+        self.http = http
+        self.retry_for_s = retry_for_s
+        self.csrf = ""
+
+    def request(self, method: str, url: str, **kwargs: object) -> httpx.Response:
+        """Send until the server answers below 500, like the page's JavaScript; give up after `retry_for_s`."""
+        deadline = time.monotonic() + self.retry_for_s
+        delay = 0.05
+        while True:
+            try:
+                response = self.http.request(method, url, follow_redirects=True, **kwargs)  # type: ignore[arg-type]
+                if response.status_code < 500:
+                    found = CSRF.search(response.text) if "text/html" in response.headers.get("content-type", "") else None
+                    if found:
+                        self.csrf = found.group(1)
+                    return response
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise SpineStudyError(f"the survey at {self.http.base_url} did not answer {method} {url} in {self.retry_for_s:.0f} s")
+            time.sleep(delay)
+            delay = min(delay * 2, 1.0)
+
+    def post_json(self, url: str, body: dict[str, object]) -> httpx.Response:
+        return self.request("POST", url, json=body, headers={"X-CSRFToken": self.csrf})
+
+    def post_form(self, url: str, form: dict[str, str]) -> httpx.Response:
+        return self.request("POST", url, data={**form, "csrf_token": self.csrf})
+
+
+def take_part(
+    http: httpx.Client,
+    participant_id: str,
+    choice: ChoiceFn,
+    rng: np.random.Generator,
+    duplicate_share: float = 0.0,
+    retry_for_s: float = 60.0,
+) -> Outcome:
+    """Complete the whole study as one Prolific participant; returns what was acknowledged.
+
+    With `duplicate_share`, that share of answers is also re-posted: once with
+    the same idempotency key (a retry) and once with a fresh key (a back-button
+    re-post from a stale page). Neither may store a second answer.
+    """
+    me = Participant(http, retry_for_s)
+    outcome = Outcome(participant_id)
+    page = me.request("GET", "/", params={"PROLIFIC_PID": participant_id, "STUDY_ID": "sim", "SESSION_ID": secrets.token_hex(6)})
+    if page.url.path == "/consent":
+        page = me.post_form("/consent", {"consent": "accept"})
+    if page.url.path == "/screen":
+        page = me.post_form("/screen", SCREEN)
+    if page.url.path == "/instructions":
+        page = me.request("GET", "/start-practice")
+    while page.url.path == "/trial":
+        clip_id, key = TRIAL.search(page.text).groups()  # type: ignore[union-attr]
+        for kind in ("play", "ended"):
+            me.post_json("/api/event", {"clip_id": clip_id, "kind": kind, "media_time_s": 0.0})
+        most, least, interact, reason = choice(clip_id)
+        body = {"clip_id": clip_id, "idempotency_key": key, "most_natural": most, "least_natural": least,
+                "interact": interact, "reason": reason, "confirm_same": True}
+        started = time.perf_counter()
+        response = me.post_json("/api/answer", body)
+        outcome.latencies_s.append(time.perf_counter() - started)
+        if response.status_code == 200:
+            outcome.acknowledged[clip_id] = (most, least, interact)
+        else:
+            outcome.errors += 1
+        if rng.random() < duplicate_share:
+            outcome.errors += me.post_json("/api/answer", body).status_code != 200
+            stale = me.post_json("/api/answer", {**body, "idempotency_key": secrets.token_urlsafe(24)})
+            outcome.errors += stale.status_code != 409
+        page = me.request("GET", "/")
+    outcome.completed = page.url.path == "/complete"
+    return outcome
+
+
+def preference_chooser(manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator) -> ChoiceFn:
+    clips = {clip.clip_id: clip for clip in (manifest.practice, *manifest.clips)}
+
+    def chooser(clip_id: str) -> tuple[str, str, str, str]:
+        clip = clips[clip_id]
+        if clip_id == manifest.practice.clip_id:
+            return "L", "R", "L", ""
+        answer = choose(clip.panels, clip.gait, prefs, responder, rng)
+        return answer.most, answer.least, answer.interact, answer.reason
+
+    return chooser
+
+
+def simulate_http(
+    url: str, manifest: Manifest, prefs: Preferences, n: int, seed: int, concurrency: int = 8
+) -> list[Outcome]:
+    """`n` participants with known preferences complete the survey at `url`, `concurrency` at a time."""
+    prefs.check_covers(sorted({c.gait for c in manifest.clips}), sorted({s for c in manifest.clips for s in c.panels}))
+    rngs = [np.random.default_rng([seed, i]) for i in range(n)]
+
+    def one(i: int) -> Outcome:
+        rng = rngs[i]
+        with httpx.Client(base_url=url, headers={"User-Agent": USER_AGENT}, timeout=30.0) as http:
+            chooser = preference_chooser(manifest, prefs, draw_responder(prefs, rng), rng)
+            return take_part(http, f"sim{seed}x{i:06d}", chooser, rng)
+
+    with ThreadPoolExecutor(max_workers=concurrency) as pool:
+        return list(tqdm(pool.map(one, range(n)), total=n, desc="participants", unit="p"))
+
+
+def simulate_db(session: Session, study_id: int, manifest: Manifest, prefs: Preferences, n: int, seed: int) -> int:
+    """Write `n` participants straight into the database through the survey's own rules; returns answers stored."""
+    prefs.check_covers(sorted({c.gait for c in manifest.clips}), sorted({s for c in manifest.clips for s in c.panels}))
+    stored = 0
+    for i in tqdm(range(n), desc="participants", unit="p"):
+        rng = np.random.default_rng([seed, i])
+        chooser = preference_chooser(manifest, prefs, draw_responder(prefs, rng), rng)
+        identity = Identity("prolific", f"sim{seed}x{i:06d}", "sim", "db")
+        if store.find_participant(session, study_id, identity) is not None:
+            raise SpineStudyError(f"participant {identity.key} already exists; use another --seed")
+        participant = store.add_participant(session, study_id, identity, "given")
+        store.record_screen(session, participant, 1280, 800, "simulated", "desktop")
+        store.assign(session, participant)
+        while (assignment := store.current_assignment(session, participant.id)) is not None:
+            store.mark_started(assignment)
+            clip_id = assignment.stimulus.clip_id
+            store.record_event(session, participant, clip_id, "play", 0.0)
+            store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s)
+            most, least, interact, reason = chooser(clip_id)
+            answer = PostedAnswer(clip_id, secrets.token_urlsafe(24), most, least, interact, reason, True)
+            store.submit_answer(session, participant, answer, "allow")
+            stored += assignment.trial_index >= 0
+    return stored

@@ -1,0 +1,194 @@
+"""Fixtures for the survey: a small real manifest of VP9 clips, and a database per backend.
+
+Every database fixture runs once on SQLite and once on PostgreSQL; each test
+module gets a fresh PostgreSQL database, dropped afterwards.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import secrets
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import httpx
+import numpy as np
+import pytest
+from flask import Flask
+from sqlalchemy import create_engine, text
+from sqlalchemy.engine import make_url
+
+from survey_app.app import create_app
+from survey_app.config import SurveyConfig
+
+POSTGRES_ENV = "SPINESTUDY_TEST_POSTGRES_URL"
+STRATEGIES = ("stiffness", "foot", "time-real")
+BASELINE = "fixed"
+VARIANTS = 2
+CLIP_S = 1.0
+FPS = 15
+PANEL = (128, 96)  # width, height of one panel
+COLOURS = {"fixed": (0, 0, 255), "stiffness": (0, 200, 0), "foot": (255, 0, 0), "time-real": (0, 200, 200)}
+REPO = Path(__file__).resolve().parents[2]
+
+STUDY_TOML = """
+[study]
+name = "survey-test"
+seed = 1
+baseline = "fixed"
+strategies = ["stiffness", "foot", "time-real"]
+duration_s = 1.0
+variants = 2
+
+[gaits.walk]
+vx = 0.3
+
+[survey]
+consent_text = "Test consent: you will watch short robot videos.\\n\\nSecond paragraph."
+completion_code = "TEST-DONE-42"
+screenout_code = "TEST-OUT-7"
+"""
+
+
+def write_clip(path: Path, panels: tuple[str, ...]) -> None:
+    """A few coloured shapes moving left to right, one per panel, as VP9 WebM."""
+    width, height = PANEL[0] * len(panels), PANEL[1]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP90"), FPS, (width, height))
+    frames = int(CLIP_S * FPS)
+    for i in range(frames):
+        frame = np.full((height, width, 3), 30, np.uint8)
+        for k, strategy in enumerate(panels):
+            x = k * PANEL[0] + 16 + int((PANEL[0] - 32) * i / frames)
+            cv2.circle(frame, (x, height // 2), 12, COLOURS[strategy], -1)
+        writer.write(frame)
+    writer.release()
+
+
+def clip_entry(root: Path, clip_id: str, triad: str, variant: int, panels: tuple[str, ...]) -> dict[str, object]:
+    write_clip(root / "clips" / f"{clip_id}.webm", panels)
+    return {
+        "clip_id": clip_id, "gait": "walk" if triad != "practice" else "practice", "triad": triad, "variant": variant,
+        "panels": list(panels), "file": f"clips/{clip_id}.webm", "sha256": "0" * 64, "duration_s": CLIP_S,
+        "width": PANEL[0] * 3, "height": PANEL[1], "fps": FPS, "runs": [],
+    }
+
+
+def build_stimuli(root: Path) -> Path:
+    (root / "clips").mkdir(parents=True)
+    clips = []
+    pairs = [(a, b) for i, a in enumerate(STRATEGIES) for b in STRATEGIES[i + 1 :]]
+    for a, b in pairs:
+        first, second = sorted((a, b))
+        for variant in range(VARIANTS):
+            panels = (first, BASELINE, second) if variant == 0 else (BASELINE, second, first)
+            clips.append(clip_entry(root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels))
+    manifest = {
+        "schema": 1, "study": "survey-test", "seed": 1, "baseline": BASELINE, "strategies": list(STRATEGIES),
+        "variants": VARIANTS, "render": {}, "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness")),
+        "clips": clips,
+    }
+    (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    (root / "study.toml").write_text(STUDY_TOML)
+    return root
+
+
+@pytest.fixture(scope="session")
+def stimuli(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_stimuli(tmp_path_factory.mktemp("stimuli"))
+
+
+def postgres_server_url() -> str:
+    url = os.environ.get(POSTGRES_ENV)
+    if not url:
+        pytest.fail(f"{POSTGRES_ENV} is not set: run the suite with `make test`, or export the URL `bash scripts/postgres.sh` prints")
+    return url
+
+
+@pytest.fixture(scope="module", params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def db_url(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path_factory.mktemp('db') / 'survey.db'}"
+        return
+    server = make_url(postgres_server_url())
+    name = f"spinestudy_test_{secrets.token_hex(4)}"
+    admin = create_engine(server, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    yield server.set(database=name).render_as_string(hide_password=False)
+    with admin.connect() as conn:
+        conn.execute(text(f'DROP DATABASE "{name}" WITH (FORCE)'))
+    admin.dispose()
+
+
+@pytest.fixture(scope="module")
+def survey_config(db_url: str, stimuli: Path) -> SurveyConfig:
+    return SurveyConfig(database_url=db_url, stimuli_dir=stimuli, study_file=stimuli / "study.toml")
+
+
+@pytest.fixture(scope="module")
+def app(survey_config: SurveyConfig) -> Iterator[Flask]:
+    app = create_app(survey_config)
+    yield app
+    app.extensions["spinestudy"]["engine"].dispose()
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+class Server:
+    """The survey under gunicorn as a real subprocess on 127.0.0.1, restartable after a kill."""
+
+    def __init__(self, config: SurveyConfig, workers: int = 2) -> None:
+        self.config = config
+        self.workers = workers
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> None:
+        env = {
+            **os.environ,
+            "DATABASE_URL": self.config.database_url,
+            "SPINESTUDY_STIMULI": str(self.config.stimuli_dir),
+            "SPINESTUDY_STUDY": str(self.config.study_file),
+        }
+        command = [
+            sys.executable, "-m", "gunicorn", "--workers", str(self.workers), "--bind", f"127.0.0.1:{self.port}",
+            "--graceful-timeout", "1", "survey_app.app:create_app()",
+        ]
+        self.proc = subprocess.Popen(command, env=env, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"gunicorn exited: {self.proc.stderr.read().decode()[-2000:]}")  # type: ignore[union-attr]
+            try:
+                if httpx.get(f"{self.url}/admin/login", timeout=1).status_code in (200, 503):
+                    return
+            except httpx.TransportError:
+                time.sleep(0.1)
+        raise RuntimeError("gunicorn did not start in 30 s")
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group: master and workers die without any cleanup."""
+        assert self.proc is not None
+        os.killpg(self.proc.pid, 9)
+        self.proc.wait()
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, 15)
+            self.proc.wait(timeout=10)
+
+
+def participant_page_data(html: str) -> dict[str, str]:
+    return dict(re.findall(r'data-([a-z-]+)="([^"]*)"', html))
