@@ -1,0 +1,129 @@
+"""The parameter-search cost of one run: the paper's eleven weighted terms, from its run log.
+
+cost = Σ W_i · term_i, lower is better. Each term is computed from `timeseries.csv`
+columns over the whole run (the paper averages over its 10 s runs). Where the paper
+and the original code differ, docs/search.md says which one we follow and why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+import pandas as pd
+
+from sim.footfall import debounce
+from sim.model import LEGS, SPINE_JOINTS
+from sim.rotation import log_so3, rot_z, rpy_to_matrix
+
+PEAK_FORCE_SKIP_S = 1.0  # the first second (settling onto the feet) does not count for the peak force
+
+
+@dataclass(frozen=True)
+class CostTerms:
+    """Unweighted terms, in the paper's order W1..W11."""
+
+    pos_err: float  # m: |mean (p − p_cmd)|
+    rot_err: float  # rad: |mean log(R_cmdᵀ R)|
+    vel_err: float  # m/s: |mean (v − R_cmd·v_cmd)|
+    omega_err: float  # rad/s: |mean (ω − ω_cmd)|
+    touchdown_std: float  # m: Σ_feet ‖std of the touchdown position, base frame‖
+    liftoff_std: float  # m: Σ_feet ‖std of the lift-off position, base frame‖
+    mean_force: float  # N: Σ_feet mean |f|
+    peak_force: float  # N: Σ_feet max |f| after the first second
+    spine_err: float  # rad: Σ_joints mean |θ_d − θ|
+    spine_range: float  # rad: Σ_joints (max θ − min θ)
+    spine_power: float  # W: mean spine electrical + mechanical power
+
+    def weighted(self, weights: "CostWeights") -> float:
+        return float(sum(getattr(self, f.name) * getattr(weights, f.name) for f in fields(self)))
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """W1..W11, one per CostTerms field (same names)."""
+
+    pos_err: float
+    rot_err: float
+    vel_err: float
+    omega_err: float
+    touchdown_std: float
+    liftoff_std: float
+    mean_force: float
+    peak_force: float
+    spine_err: float
+    spine_range: float
+    spine_power: float
+
+
+def _mean_norm(vectors: np.ndarray) -> float:
+    return float(np.linalg.norm(vectors.mean(axis=0)))
+
+
+def commanded_path(log: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Commanded xy (n, 2) and heading (n,): the body-frame commands integrated from the first pose."""
+    t = log["t"].to_numpy(float)
+    dt = np.diff(t, prepend=t[0])
+    yaw = log["base_yaw"].iloc[0] + np.cumsum(log["cmd_wz"].to_numpy(float) * dt)
+    step = (log["cmd_vx"].to_numpy(float) * dt)[:, None] * np.column_stack((np.cos(yaw), np.sin(yaw)))
+    xy = log[["base_x", "base_y"]].iloc[0].to_numpy(float) + np.cumsum(step, axis=0)
+    return xy, yaw
+
+
+def _feet_in_base(log: pd.DataFrame, leg: str, rows: np.ndarray) -> np.ndarray:
+    """Foot positions (k, 3) in the base frame at the given rows."""
+    out = []
+    for i in rows:
+        r = log.iloc[i]
+        R = rpy_to_matrix(r["base_roll"], r["base_pitch"], r["base_yaw"])
+        p = np.array([r[f"foot_{leg}_{a}"] for a in "xyz"]) - np.array([r["base_x"], r["base_y"], r["base_z"]])
+        out.append(R.T @ p)
+    return np.array(out).reshape(-1, 3)
+
+
+def _event_spread(positions: np.ndarray) -> float:
+    return float(np.linalg.norm(positions.std(axis=0))) if len(positions) >= 2 else 0.0
+
+
+def _force_norm(log: pd.DataFrame, leg: str) -> np.ndarray:
+    axes = [f"grf_{leg}_{a}" for a in "xyz" if f"grf_{leg}_{a}" in log]
+    return np.linalg.norm(log[axes].to_numpy(float), axis=1)
+
+
+def cost_terms(log: pd.DataFrame, spine_targets: np.ndarray) -> CostTerms:
+    """All eleven terms of one run; spine_targets (n, 4) is θ_d per row in SPINE_JOINTS order."""
+    xy_cmd, yaw_cmd = commanded_path(log)
+    pos = log[["base_x", "base_y", "base_z"]].to_numpy(float)
+    pos_error = np.column_stack((pos[:, :2] - xy_cmd, pos[:, 2] - pos[0, 2]))
+    rot_error, vel_error = [], []
+    vel = log[["base_vx", "base_vy", "base_vz"]].to_numpy(float)
+    rpy = log[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float)
+    for i in range(len(log)):
+        R_cmd = rot_z(yaw_cmd[i])
+        rot_error.append(log_so3(R_cmd.T @ rpy_to_matrix(*rpy[i])))
+        vel_error.append(vel[i] - R_cmd @ np.array([log["cmd_vx"].iat[i], 0.0, 0.0]))
+    omega_error = log[["base_wx", "base_wy", "base_wz"]].to_numpy(float)
+    omega_error[:, 2] -= log["cmd_wz"].to_numpy(float)
+
+    touchdown, liftoff = 0.0, 0.0
+    for leg in LEGS:
+        contact = debounce(log[f"contact_{leg}"].to_numpy(bool), 3).astype(int)
+        edges = np.diff(contact)
+        touchdown += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == 1) + 1))
+        liftoff += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == -1)))
+    late = log["t"].to_numpy(float) >= PEAK_FORCE_SKIP_S
+    forces = [_force_norm(log, leg) for leg in LEGS]
+    spine = log[[f"q_{j}" for j in SPINE_JOINTS]].to_numpy(float)
+    return CostTerms(
+        pos_err=_mean_norm(pos_error),
+        rot_err=_mean_norm(np.array(rot_error)),
+        vel_err=_mean_norm(np.array(vel_error)),
+        omega_err=_mean_norm(omega_error),
+        touchdown_std=touchdown,
+        liftoff_std=liftoff,
+        mean_force=float(sum(f.mean() for f in forces)),
+        peak_force=float(sum(f[late].max() if late.any() else f.max() for f in forces)),
+        spine_err=float(np.abs(spine_targets - spine).mean(axis=0).sum()),
+        spine_range=float((spine.max(axis=0) - spine.min(axis=0)).sum()),
+        spine_power=float(log["power_spine"].mean()),
+    )
