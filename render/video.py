@@ -74,23 +74,33 @@ def encode_clip(frames: Iterable[np.ndarray], path: Path, fps: int, crf: int = C
 
 def read_frames(path: Path) -> Iterator[np.ndarray]:
     """Decoded RGB uint8 frames of a clip, in order."""
-    try:
-        container = av.open(str(path))
-    except (FileNotFoundError, av.error.FileNotFoundError):
-        raise SpineStudyError(f"clip not found: {path}") from None
-    except av.error.InvalidDataError:
-        raise SpineStudyError(f"{path} is not a video file") from None
-    with container:
-        if not container.streams.video:
-            raise SpineStudyError(f"{path} has no video stream")
+    with _open(path) as container:
         for frame in container.decode(video=0):
             yield frame.to_ndarray(format="rgb24")
 
 
-def probe(path: Path) -> VideoInfo:
-    """Size, frame rate and frame count of a clip as decoded (WebM headers carry no frame count)."""
-    with av.open(str(path)) as container:
+def _open(path: Path) -> av.container.InputContainer:
+    try:
+        container = av.open(str(path))
+    except (FileNotFoundError, av.error.FileNotFoundError):
+        raise SpineStudyError(f"clip not found: {path}") from None
+    except av.error.FFmpegError as err:
+        raise SpineStudyError(f"{path} is not a readable video: {err}") from None
+    if not container.streams.video:
+        container.close()
+        raise SpineStudyError(f"{path} has no video stream")
+    return container
+
+
+def video_format(path: Path) -> tuple[int, int, int]:
+    """(width, height, fps) from the clip's header."""
+    with _open(path) as container:
         stream = container.streams.video[0]
         fps = stream.average_rate or stream.guessed_rate
-        frames = sum(1 for _ in container.decode(stream))
-        return VideoInfo(stream.codec_context.width, stream.codec_context.height, round(float(fps)), frames)
+        return stream.codec_context.width, stream.codec_context.height, round(float(fps))
+
+
+def probe(path: Path) -> VideoInfo:
+    """Size, frame rate and frame count of a clip as decoded (WebM headers carry no frame count)."""
+    width, height, fps = video_format(path)
+    return VideoInfo(width, height, fps, sum(1 for _ in read_frames(path)))

@@ -20,6 +20,7 @@ log = logging.getLogger("spinestudy")
 # subcommand name -> "module:attribute" of its click command
 STAGES: dict[str, str] = {
     "survey": "survey_app.cli:survey",
+    "splice": "render.splice:splice",
 }
 
 
