@@ -17,7 +17,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from sim.rotation import axis_angle, matrix_to_rpy, rpy_to_matrix, transform
+from sim.rotation import hat, matrix_to_rpy, rpy_to_matrix, transform
 from spinestudy.errors import SpineStudyError
 
 ROBOT_FILE = Path(__file__).parent / "robot" / "ester.toml"
@@ -89,6 +89,21 @@ class RobotModel:
         self._by_name = {joint.name: joint for joint in joints}
         self._actuated = tuple(self._by_name[name] for name in ACTUATED)
         self._q_index = {name: i for i, name in enumerate(ACTUATED)}
+        by_child = {joint.child: joint for joint in joints}
+        self._paths: dict[str, tuple[Joint, ...]] = {}
+        for name in links:
+            path, link = [], name
+            while link != root:
+                path.append(by_child[link])
+                link = by_child[link].parent
+            self._paths[name] = tuple(reversed(path))
+        self._hats = [hat(joint.axis) for joint in joints]
+        self._hats_squared = [K @ K for K in self._hats]
+        self._masses = np.array([link.mass for link in links.values()])
+        # (16, n_links): 1 where the link moves with the actuated joint (is in its subtree)
+        self._subtrees = np.array(
+            [[joint.name in {j.name for j in self._paths[n]} for n in links] for joint in self._actuated], dtype=float
+        )
 
     def joint(self, name: str) -> Joint:
         return self._by_name[name]
@@ -123,10 +138,13 @@ class RobotModel:
         if q.shape != (len(ACTUATED),):
             raise ValueError(f"q must have shape ({len(ACTUATED)},), got {q.shape}")
         poses = {self.root: np.asarray(base, dtype=float)}
-        for joint in self.joints:
+        for joint, K, K2 in zip(self.joints, self._hats, self._hats_squared):
             T = poses[joint.parent] @ joint.origin
             if joint.kind == "revolute":
-                T = T @ transform(axis_angle(joint.axis, q[self._q_index[joint.name]]), np.zeros(3))
+                angle = q[self._q_index[joint.name]]
+                motion = np.eye(4)
+                motion[:3, :3] += np.sin(angle) * K + (1.0 - np.cos(angle)) * K2  # Rodrigues, unit axis
+                T = T @ motion
             poses[joint.child] = T
         return poses
 
@@ -134,6 +152,52 @@ class RobotModel:
         """Foot sphere centres (4, 3) in the frame `base` is given in, LEGS order."""
         poses = self.link_poses(base, q)
         return np.array([poses[self.feet[leg]][:3, 3] for leg in LEGS])
+
+    def point_jacobian(
+        self,
+        base: np.ndarray,
+        q: np.ndarray,
+        link: str,
+        point: np.ndarray | None = None,
+        poses: dict[str, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """d(point position)/dq (3, 16) in the frame `base` is given in; `point` in link coordinates.
+
+        Column j is axis_j x (p - p_j) for joints on the path from the root to `link`, zero otherwise.
+        Pass `poses` (from `link_poses(base, q)`) to reuse them across several links.
+        """
+        poses = self.link_poses(base, q) if poses is None else poses
+        local = np.zeros(3) if point is None else np.asarray(point, dtype=float)
+        p = poses[link][:3, :3] @ local + poses[link][:3, 3]
+        J = np.zeros((3, len(ACTUATED)))
+        path = [j for j in self._paths[link] if j.kind == "revolute"]
+        if path:
+            axes = np.array([poses[j.child][:3, :3] @ j.axis for j in path])
+            origins = np.array([poses[j.child][:3, 3] for j in path])
+            J[:, [self._q_index[j.name] for j in path]] = np.cross(axes, p - origins).T
+        return J
+
+    def com(self, base: np.ndarray, q: np.ndarray, poses: dict[str, np.ndarray] | None = None) -> np.ndarray:
+        """Whole-robot centre of mass (3,) in the frame `base` is given in."""
+        poses = self.link_poses(base, q) if poses is None else poses
+        return self._masses @ self._link_coms(poses) / self.total_mass
+
+    def gravity_torques(
+        self, base: np.ndarray, q: np.ndarray, gravity: np.ndarray, poses: dict[str, np.ndarray] | None = None
+    ) -> np.ndarray:
+        """Joint torques (16,) that hold every link still against `gravity` (given in the frame of `base`)
+        with the base held: minus the moment of each joint's subtree weight about its axis."""
+        poses = self.link_poses(base, q) if poses is None else poses
+        weighted = self._subtrees @ (self._masses[:, None] * self._link_coms(poses))  # (16, 3) sum of m·c
+        subtree_mass = self._subtrees @ self._masses
+        axes = np.array([poses[j.child][:3, :3] @ j.axis for j in self._actuated])
+        origins = np.array([poses[j.child][:3, 3] for j in self._actuated])
+        moments = np.cross(weighted - subtree_mass[:, None] * origins, np.asarray(gravity, dtype=float))
+        return -np.einsum("ij,ij->i", axes, moments)
+
+    def _link_coms(self, poses: dict[str, np.ndarray]) -> np.ndarray:
+        """(n_links, 3) link COMs, `links` order."""
+        return np.array([poses[name][:3, :3] @ link.com + poses[name][:3, 3] for name, link in self.links.items()])
 
     def to_urdf(self) -> str:
         """The URDF DART loads: generated here so it never drifts from the description."""
@@ -158,8 +222,8 @@ def _urdf_geometry(shape: Shape) -> str:
     if shape.kind == "box":
         return f'<box size="{_num(shape.size)}"/>'
     if shape.kind == "cylinder":
-        return f'<cylinder radius="{shape.size[0]!r}" length="{shape.size[1]!r}"/>'
-    return f'<sphere radius="{shape.size[0]!r}"/>'
+        return f'<cylinder radius="{_num(shape.size[0])}" length="{_num(shape.size[1])}"/>'
+    return f'<sphere radius="{_num(shape.size[0])}"/>'
 
 
 def _urdf_link(link: Link) -> list[str]:
@@ -168,9 +232,9 @@ def _urdf_link(link: Link) -> list[str]:
         f"  <link name={quoteattr(link.name)}>",
         "    <inertial>",
         f'      <origin xyz="{_num(link.com)}" rpy="0 0 0"/>',
-        f'      <mass value="{link.mass!r}"/>',
-        f'      <inertia ixx="{I[0, 0]!r}" iyy="{I[1, 1]!r}" izz="{I[2, 2]!r}" '
-        f'ixy="{I[0, 1]!r}" ixz="{I[0, 2]!r}" iyz="{I[1, 2]!r}"/>',
+        f'      <mass value="{_num(link.mass)}"/>',
+        f'      <inertia ixx="{_num(I[0, 0])}" iyy="{_num(I[1, 1])}" izz="{_num(I[2, 2])}" '
+        f'ixy="{_num(I[0, 1])}" ixz="{_num(I[0, 2])}" iyz="{_num(I[1, 2])}"/>',
         "    </inertial>",
     ]
     for shape in link.shapes:
@@ -192,9 +256,9 @@ def _urdf_joint(joint: Joint) -> list[str]:
     if joint.kind == "revolute":
         lines += [
             f'    <axis xyz="{_num(joint.axis)}"/>',
-            f'    <limit lower="{joint.lower!r}" upper="{joint.upper!r}" '
-            f'effort="{joint.effort!r}" velocity="{joint.velocity!r}"/>',
-            f'    <dynamics damping="{joint.damping!r}" friction="0.0"/>',
+            f'    <limit lower="{_num(joint.lower)}" upper="{_num(joint.upper)}" '
+            f'effort="{_num(joint.effort)}" velocity="{_num(joint.velocity)}"/>',
+            f'    <dynamics damping="{_num(joint.damping)}" friction="0.0"/>',
         ]
     lines.append("  </joint>")
     return lines

@@ -88,7 +88,3 @@ def transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     T[:3, 3] = p
     return T
 
-
-def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation by `angle` about the unit vector `axis`."""
-    return exp_so3(np.asarray(axis, dtype=float) * angle)

@@ -1,0 +1,200 @@
+"""Standing in place: the controller every run starts with and the `stand` gait.
+
+Two parts, both torque commands:
+- a joint PD toward a posture whose feet sit under the hips at the commanded
+  height (solved once by inverse kinematics on the model);
+- stance forces: the base wrench that carries m·g and holds the base pose is
+  split over the feet in contact (minimum-norm forces that produce it about the
+  COM) and mapped to joint torques with τ = Jᵀ(−f), f being the force the ground
+  must push on each foot with.
+Pure numpy on `RobotModel`; gains come from `sim/config/stand.toml`.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim.model import ACTUATED, LEGS, RobotModel
+from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
+from sim.state import RobotState
+from spinestudy.errors import SpineStudyError
+
+STAND_FILE = Path(__file__).parent / "config" / "stand.toml"
+GRAVITY = 9.81  # m/s^2
+GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
+HEIGHT_RATE_M_S = 0.1  # how fast the base height target moves from landing to height_m
+_JOINT_GROUPS = ("spine", "roll", "pitch", "knee")
+_IK_TOLERANCE_M = 1e-9
+
+
+@dataclass(frozen=True)
+class StandGains:
+    height_m: float
+    joint_kp: np.ndarray  # (16,) Nm/rad, ACTUATED order
+    joint_kd: np.ndarray  # (16,) Nm s/rad
+    kp_pos: np.ndarray  # (3,) N/m
+    kd_pos: np.ndarray  # (3,) N s/m
+    kp_rot: np.ndarray  # (3,) Nm/rad
+    kd_rot: np.ndarray  # (3,) Nm s/rad
+
+
+def _group(joint: str) -> str:
+    return "spine" if joint.startswith("spine") else joint.split("_")[1]
+
+
+def _positive_vector(table: dict[str, Any], key: str, n: int, where: str) -> np.ndarray:
+    value = np.asarray(table.get(key, []), dtype=float)
+    if value.shape != (n,) or not np.all(np.isfinite(value)) or np.any(value < 0):
+        raise SpineStudyError(f"{where}: '{key}' must be {n} non-negative numbers")
+    return value
+
+
+def _per_joint(table: dict[str, Any], where: str) -> np.ndarray:
+    if set(table) != set(_JOINT_GROUPS):
+        raise SpineStudyError(f"{where}: give exactly {', '.join(_JOINT_GROUPS)}, got {sorted(table)}")
+    by_group = _positive_vector({"v": [table[g] for g in _JOINT_GROUPS]}, "v", 4, where)
+    return np.array([by_group[_JOINT_GROUPS.index(_group(name))] for name in ACTUATED])
+
+
+def load_stand_gains(path: Path = STAND_FILE) -> StandGains:
+    """Read and validate the stand gains; errors name the file and the key."""
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except OSError as err:
+        raise SpineStudyError(f"cannot read stand gains {path}: {err.strerror}") from err
+    except tomllib.TOMLDecodeError as err:
+        raise SpineStudyError(f"stand gains {path} are not valid TOML: {err}") from err
+    unknown = sorted(set(raw) - {"height_m", "joint", "base"})
+    if unknown:
+        raise SpineStudyError(f"{path}: unknown keys {unknown}")
+    height = raw.get("height_m")
+    if not isinstance(height, (int, float)) or not 0.1 < height < 0.3:
+        raise SpineStudyError(f"{path}: height_m must be a number between 0.1 and 0.3 m, got {height!r}")
+    try:
+        joint, base = raw["joint"], raw["base"]
+        return StandGains(
+            height_m=float(height),
+            joint_kp=_per_joint(joint["kp"], f"{path} [joint] kp"),
+            joint_kd=_per_joint(joint["kd"], f"{path} [joint] kd"),
+            kp_pos=_positive_vector(base, "kp_pos", 3, f"{path} [base]"),
+            kd_pos=_positive_vector(base, "kd_pos", 3, f"{path} [base]"),
+            kp_rot=_positive_vector(base, "kp_rot", 3, f"{path} [base]"),
+            kd_rot=_positive_vector(base, "kd_rot", 3, f"{path} [base]"),
+        )
+    except (KeyError, TypeError) as err:
+        raise SpineStudyError(f"{path}: missing or malformed table ({err})") from err
+
+
+def standing_posture(model: RobotModel, height_m: float) -> np.ndarray:
+    """Joint angles (16,) with the spine straight and each foot at its standing-pose x, y
+    in the base frame and at z = −(height − foot radius): the feet on the ground under a level base."""
+    q = model.standing_pose()
+    base = np.eye(4)
+    targets = model.foot_positions(base, q)
+    targets[:, 2] = -(height_m - model.foot_radius)
+    for i, leg in enumerate(LEGS):
+        columns = [ACTUATED.index(f"{leg}_{j}") for j in ("roll", "pitch", "knee")]
+        for _ in range(50):
+            error = targets[i] - model.foot_positions(base, q)[i]
+            if np.linalg.norm(error) < _IK_TOLERANCE_M:
+                break
+            J = model.point_jacobian(base, q, model.feet[leg])[:, columns]
+            q[columns] += np.linalg.solve(J, error)
+        else:
+            raise SpineStudyError(f"no standing posture reaches height {height_m} m with leg {leg}")
+    return q
+
+
+def stance_forces(feet: np.ndarray, com: np.ndarray, force: np.ndarray, moment: np.ndarray) -> np.ndarray:
+    """Minimum-norm ground forces (n, 3) on feet at `feet` (n, 3) whose sum is `force` and
+    whose moment about `com` is `moment`."""
+    A = np.vstack([np.hstack([np.eye(3)] * len(feet)), np.hstack([hat(p - com) for p in feet])])
+    f, *_ = np.linalg.lstsq(A, np.concatenate([force, moment]), rcond=None)
+    return f.reshape(-1, 3)
+
+
+class StandController:
+    """Holds the base level at the commanded height over where it first touched down.
+
+    The joint PD target follows the stance feet: each step, one Newton step of leg
+    inverse kinematics moves it toward the angles that put the desired base pose
+    over the actual footholds, so the joint PD and the stance forces agree.
+    """
+
+    locked_joints: tuple[str, ...] = ()
+
+    def __init__(self, model: RobotModel, gains: StandGains) -> None:
+        self.model = model
+        self.gains = gains
+        self.posture = standing_posture(model, gains.height_m)
+        self._target_q = self.posture.copy()
+        self._start_q = model.standing_pose()  # held until touchdown
+        self._hold: tuple[np.ndarray, float, float, float] | None = None  # landing x, y, yaw, z, t
+        self._leg_columns = [[ACTUATED.index(f"{leg}_{j}") for j in ("roll", "pitch", "knee")] for leg in LEGS]
+
+    def target_base_pose(self, t: float) -> np.ndarray | None:
+        """The world 4x4 base pose to hold at time t, None until all four feet have touched down.
+
+        After landing the height target moves to `height_m` at `HEIGHT_RATE_M_S` rather
+        than stepping, so the stance forces never ask for a jump.
+        """
+        if self._hold is None:
+            return None
+        xy, yaw, z_land, t_land = self._hold
+        travel = HEIGHT_RATE_M_S * max(t - t_land, 0.0)
+        z = z_land - float(np.clip(z_land - self.gains.height_m, -travel, travel))
+        T = np.eye(4)
+        T[:3, :3] = rpy_to_matrix(0.0, 0.0, yaw)
+        T[:3, 3] = [xy[0], xy[1], z]
+        return T
+
+    def torques(self, state: RobotState) -> np.ndarray:
+        g = self.gains
+        if state.contacts.all() and self._hold is None:  # landed on all four feet: hold that pose
+            yaw = float(matrix_to_rpy(state.base_rot)[2])
+            self._hold = (state.base_pos[:2].copy(), yaw, float(state.base_pos[2]), state.t)
+            self._target_q = self._start_q.copy()  # IK tracking starts from the landing posture
+        target = self.target_base_pose(state.t)
+        base = state.base_pose
+        poses = self.model.link_poses(base, state.q)
+        legs = np.flatnonzero(state.contacts)
+        weight = self.model.total_mass * GRAVITY
+        if target is None:  # landing: each foot down takes a quarter of the weight, no pose control yet
+            tau = g.joint_kp * (self._start_q - state.q) - g.joint_kd * state.dq
+            forces = np.tile([0.0, 0.0, weight / len(LEGS)], (legs.size, 1))
+        else:
+            self._track_footholds(state, target)
+            tau = g.joint_kp * (self._target_q - state.q) - g.joint_kd * state.dq
+            if legs.size == 0:  # bounced off the ground: nothing to push against
+                return tau
+            tau += self.model.gravity_torques(base, state.q, GRAVITY_VECTOR, poses)
+            force = weight * np.array([0.0, 0.0, 1.0]) + g.kp_pos * (target[:3, 3] - state.base_pos) - g.kd_pos * state.base_vel
+            rotation_error = log_so3(target[:3, :3].T @ state.base_rot)
+            moment = state.base_rot @ (-g.kp_rot * rotation_error - g.kd_rot * (state.base_rot.T @ state.base_omega))
+            forces = stance_forces(state.foot_pos[legs], self.model.com(base, state.q, poses), force, moment)
+        for leg, f in zip(legs, forces):
+            tau -= self.model.point_jacobian(base, state.q, self.model.feet[LEGS[leg]], poses=poses).T @ f
+        return tau
+
+    def _track_footholds(self, state: RobotState, target: np.ndarray) -> None:
+        poses = self.model.link_poses(target, self._target_q)
+        for leg in np.flatnonzero(state.contacts):
+            foot = self.model.feet[LEGS[leg]]
+            columns = self._leg_columns[leg]
+            J = self.model.point_jacobian(target, self._target_q, foot, poses=poses)[:, columns]
+            error = state.foot_pos[leg] - poses[foot][:3, 3]
+            step = np.linalg.solve(J, error)
+            self._target_q[columns] = np.clip(
+                self._target_q[columns] + step,
+                self.model.lower_limits[columns],
+                self.model.upper_limits[columns],
+            )
+
+    def telemetry(self) -> dict[str, float]:
+        return {"cmd_vx": 0.0, "cmd_wz": 0.0, "phase": 0.0}
