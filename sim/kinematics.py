@@ -12,15 +12,14 @@ the joint torques are tau = -J^T f with J the foot's linear Jacobian (world axes
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from sim.model import ACTUATED, LEGS, Joint, RobotModel
-from sim.rotation import rot_x, rot_y, rot_z
 from spinestudy.errors import SpineStudyError
 
-_ROTATIONS = {0: rot_x, 1: rot_y, 2: rot_z}
 _TOL = 1e-9
 
 
@@ -49,8 +48,9 @@ class Kinematics:
         self.model = model
         by_child = {joint.child: joint for joint in model.joints}
         index = {name: i for i, name in enumerate(ACTUATED)}
-        self._chains: list[list[tuple[np.ndarray, int, int]]] = []  # (origin, q index or -1, axis index)
-        self._hip_depth: list[int] = []  # position in the chain of the roll joint
+        # per joint: origin rotation, origin translation, q index or -1, axis index
+        self._chains: list[list[tuple[np.ndarray | None, np.ndarray, int, int]]] = []
+        self._hip_depths: list[int] = []  # position in the chain of the roll joint
         geometry = []
         standing = model.standing_pose()
         for leg in LEGS:
@@ -61,13 +61,23 @@ class Kinematics:
                 link = joints[-1].parent
             joints.reverse()
             chain = [
-                (j.origin, index[j.name] if j.kind == "revolute" else -1, _axis_index(j) if j.kind == "revolute" else 0)
+                (
+                    j.origin[:3, :3].copy(),
+                    j.origin[:3, 3].copy(),
+                    index[j.name] if j.kind == "revolute" else -1,
+                    _axis_index(j) if j.kind == "revolute" else 0,
+                )
                 for j in joints
             ]
             self._chains.append(chain)
-            self._hip_depth.append([j.name for j in joints].index(f"{leg}_roll"))
+            self._hip_depths.append([j.name for j in joints].index(f"{leg}_roll"))
             geometry.append(_leg_geometry(model, leg, np.sign(standing[index[f"{leg}_knee"]])))
         self._geometry = tuple(geometry)
+        self._layers, self._hip_depth = _stack_chains(self._chains, self._hip_depths)
+        revolute = [[qi for _, _, qi, _ in chain if qi >= 0] for chain in self._chains]
+        self._n_revolute = len(revolute[0])
+        self._jac_legs = np.repeat(np.arange(4), self._n_revolute)
+        self._jac_cols = np.array(revolute).ravel()
         self._leg_columns = [np.array([index[f"{leg}_{j}"] for j in ("roll", "pitch", "knee")]) for leg in LEGS]
 
     def leg_columns(self, leg: int) -> np.ndarray:
@@ -77,29 +87,30 @@ class Kinematics:
     def evaluate(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Feet (4, 3), hip frames (4, 4, 4) and foot Jacobians (4, 3, 16), all world.
 
-        The Jacobian column of joint j is axis_j x (p_foot - p_j): how fast the foot
-        moves per rad/s of that joint with the base held still.
+        The four chains have the same layout, so each depth is one batched step over
+        the legs. The Jacobian column of joint j is axis_j x (p_foot - p_j): how fast
+        the foot moves per rad/s of that joint with the base held still.
         """
-        feet = np.zeros((4, 3))
+        R: np.ndarray = base[:3, :3]  # broadcasts against the stacked legs from the first layer on
+        p: np.ndarray = base[:3, 3]
+        axes = np.empty((4, self._n_revolute, 3))
+        points = np.empty((4, self._n_revolute, 3))
         hips = np.zeros((4, 4, 4))
+        hips[:, 3, 3] = 1.0
+        n = 0
+        for depth, (origin_R, origin_p, qi, axis) in enumerate(self._layers):
+            p = p + (R @ origin_p[:, :, None])[:, :, 0]
+            if origin_R is not None:
+                R = R @ origin_R
+            if depth == self._hip_depth:
+                hips[:, :3, :3], hips[:, :3, 3] = R, p
+            if qi is not None:
+                R = R @ _rotations(axis, q[qi])
+                axes[:, n], points[:, n] = R[:, :, axis], p
+                n += 1
         jac = np.zeros((4, 3, len(ACTUATED)))
-        for leg, chain in enumerate(self._chains):
-            T = base
-            axes, points, cols = [], [], []
-            for depth, (origin, qi, axis) in enumerate(chain):
-                T = T @ origin
-                if depth == self._hip_depth[leg]:
-                    hips[leg] = T
-                if qi >= 0:
-                    R = np.eye(4)
-                    R[:3, :3] = _ROTATIONS[axis](q[qi])
-                    T = T @ R
-                    axes.append(T[:3, axis])
-                    points.append(T[:3, 3])
-                    cols.append(qi)
-            feet[leg] = T[:3, 3]
-            jac[leg][:, cols] = np.cross(np.array(axes), feet[leg] - np.array(points)).T
-        return feet, hips, jac
+        jac[self._jac_legs, :, self._jac_cols] = cross(axes, p[:, None, :] - points).reshape(-1, 3)
+        return p, hips, jac
 
     def inverse(self, leg: int, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:
         """Roll, pitch, knee (3,) putting the foot at `foot_hip` (hip frame); False if out of reach.
@@ -107,23 +118,51 @@ class Kinematics:
         Out of reach the nearest reachable pose in the same direction is returned.
         """
         g = self._geometry[leg]
-        x, y, z = foot_hip
+        x, y, z = (float(v) for v in foot_hip)
         reachable = True
         radial_sq = y * y + z * z - g.lateral_m**2
         if radial_sq <= 0.0:
             radial_sq, reachable = 0.0, False
-        z_rolled = -np.sqrt(radial_sq)  # the foot is below the hip
-        roll = np.arctan2(z, y) - np.arctan2(z_rolled, g.lateral_m)
+        z_rolled = -math.sqrt(radial_sq)  # the foot is below the hip
+        roll = math.atan2(z, y) - math.atan2(z_rolled, g.lateral_m)
         L1, L2 = g.thigh_m, g.shank_m
         cos_knee = (x * x + z_rolled * z_rolled - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
         if not -1.0 <= cos_knee <= 1.0:
-            cos_knee, reachable = float(np.clip(cos_knee, -1.0, 1.0)), False
-        knee = g.knee_sign * np.arccos(cos_knee)
+            cos_knee, reachable = min(max(cos_knee, -1.0), 1.0), False
+        knee = g.knee_sign * math.acos(cos_knee)
         # (-x, -z) = r (sin theta, cos theta) = r (sin(a + gamma), cos(a + gamma)), a = pitch_zero + pitch
-        gamma = np.arctan2(L2 * np.sin(knee), L1 + L2 * np.cos(knee))
-        pitch = np.arctan2(-x, -z_rolled) - gamma - g.pitch_zero
-        roll = (roll + np.pi) % (2.0 * np.pi) - np.pi
+        gamma = math.atan2(L2 * math.sin(knee), L1 + L2 * math.cos(knee))
+        pitch = math.atan2(-x, -z_rolled) - gamma - g.pitch_zero
+        roll = (roll + math.pi) % (2.0 * math.pi) - math.pi
         return np.array([roll, pitch, knee]), reachable
+
+
+def _rotations(axis: int, angles: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotations by `angles` about the unit x, y or z axis."""
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.zeros((len(angles), 3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    out[:, axis, axis] = 1.0
+    out[:, i, i] = out[:, j, j] = c
+    out[:, j, i] = s
+    out[:, i, j] = -s
+    return out
+
+
+def _stack_chains(chains: list[list[tuple]], hip_depths: list[int]) -> tuple[list[tuple], int]:
+    """One layer per depth with the four legs' origins stacked (None: no rotation at that depth)."""
+    shapes = {tuple((qi >= 0, axis) for _, _, qi, axis in chain) for chain in chains}
+    if len(shapes) != 1 or len(set(hip_depths)) != 1:
+        raise SpineStudyError("kinematics expects the four leg chains to have the same joint layout")
+    layers = []
+    for depth in range(len(chains[0])):
+        column = [chain[depth] for chain in chains]
+        origin_R = np.stack([c[0] for c in column])
+        if np.allclose(origin_R, np.eye(3)):
+            origin_R = None  # skip the product
+        qi = np.array([c[2] for c in column]) if column[0][2] >= 0 else None
+        layers.append((origin_R, np.stack([c[1] for c in column]), qi, column[0][3]))
+    return layers, hip_depths[0]
 
 
 def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry:
@@ -147,6 +186,15 @@ def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry
         pitch_zero=float(np.arctan2(R_pitch[0, 2], R_pitch[0, 0])),
         knee_sign=float(knee_sign) or 1.0,
     )
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (length 3) of equal-shape arrays; much cheaper than np.cross on small arrays."""
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:

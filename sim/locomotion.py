@@ -19,11 +19,10 @@ from typing import Any
 import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule, leg_phases
-from sim.kinematics import Kinematics, composite_body, stance_torques
+from sim.kinematics import Kinematics, composite_body, cross, stance_torques
 from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
-from sim.rotation import rot_z
 from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, foothold_offset
@@ -170,28 +169,26 @@ class LocomotionController:
 
     def _plan_footholds(self, state: RobotState, yaw: float, remaining_s: np.ndarray) -> None:
         """World touchdown points: each hip's neutral foothold when the foot lands, plus Raibert."""
+        c, s = np.cos(yaw), np.sin(yaw)
         v_world = state.base_vel[:2]
-        heading_rot = rot_z(yaw)[:2, :2]
-        v_heading = heading_rot.T @ v_world
-        wz_actual = state.base_omega[2]
-        stance_s = self.gait.stance_at(self.vx)
-        for leg in range(4):
-            n = self.neutral_feet[leg, :2]
-            spin = np.array([-n[1], n[0]])  # d(R n)/d(yaw), heading frame
-            v_hip = v_heading + wz_actual * spin
-            v_cmd_hip = np.array([self.vx, 0.0]) + self.wz * spin
-            offset = foothold_offset(v_hip, v_cmd_hip, stance_s, self._swing)
-            t = remaining_s[leg]
-            landing_rot = rot_z(yaw + self.wz * t)[:2, :2]
-            xy = state.base_pos[:2] + v_world * t + landing_rot @ (n + offset)
-            self._footholds[leg] = [xy[0], xy[1], self._liftoff[leg, 2] if self._liftoff[leg, 2] > 0 else 0.0]
+        v_heading = np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]])
+        neutral = self.neutral_feet[:, :2]
+        spin = np.stack([-neutral[:, 1], neutral[:, 0]], axis=1)  # d(R n)/d(yaw), heading frame
+        v_hip = v_heading + state.base_omega[2] * spin
+        v_cmd_hip = np.array([self.vx, 0.0]) + self.wz * spin
+        local = neutral + foothold_offset(v_hip, v_cmd_hip, self.gait.stance_at(self.vx), self._swing)
+        landing = yaw + self.wz * remaining_s
+        cl, sl = np.cos(landing), np.sin(landing)
+        self._footholds[:, 0] = state.base_pos[0] + v_world[0] * remaining_s + cl * local[:, 0] - sl * local[:, 1]
+        self._footholds[:, 1] = state.base_pos[1] + v_world[1] * remaining_s + sl * local[:, 0] + cl * local[:, 1]
+        self._footholds[:, 2] = np.maximum(self._liftoff[:, 2], 0.0)
 
     def _stance_forces(self, state: RobotState, feet: np.ndarray, phi: float) -> np.ndarray:
         mp = self.params.mpc
         R = state.base_rot
         com = state.base_pos + R @ self._com_base
         omega_body = R.T @ state.base_omega
-        com_vel = state.base_vel + np.cross(state.base_omega, R @ self._com_base)
+        com_vel = state.base_vel + cross(state.base_omega, R @ self._com_base)
         schedule = contact_schedule(phi, self.gait, self.vx, mp.horizon, mp.dt_s)
         planned_feet = np.where(schedule[0][:, None], feet, self._footholds)
         reference = horizon_reference(
@@ -209,8 +206,11 @@ class LocomotionController:
         q_des, _ = self.kin.inverse(leg, foot_hip)
         cols = self.kin.leg_columns(leg)
         # joint velocity that moves the foot along the arc relative to the moving base
-        carried = state.base_vel + np.cross(state.base_omega, target - state.base_pos)
-        dq_des = np.linalg.lstsq(jac_leg, d_target / swing_s - carried, rcond=None)[0]
+        carried = state.base_vel + cross(state.base_omega, target - state.base_pos)
+        try:
+            dq_des = np.linalg.solve(jac_leg, d_target / swing_s - carried)
+        except np.linalg.LinAlgError:  # a straight leg: no feed-forward velocity
+            dq_des = np.zeros(3)
         return self._kp * (q_des - state.q[cols]) + self._kd * (dq_des - state.dq[cols])
 
     def _spine_torque(self, state: RobotState, phi: float, jac: np.ndarray, forces: np.ndarray) -> np.ndarray:

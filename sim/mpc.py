@@ -17,12 +17,14 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
+from sim.kinematics import cross
 from sim.rotation import hat
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 _INF = 1e30  # daqp's "no bound"
 _NX = 12  # r, v, eta, omega
 _NU = 12  # 4 feet x (fx, fy, fz)
+_FORCE_SUM = np.tile(np.eye(3), 4)  # (3, 12): sum of the four feet's forces
 
 
 @dataclass(frozen=True)
@@ -58,24 +60,31 @@ class MpcProblem:
     forces_op: np.ndarray  # (4, 3) the forces the linearisation is taken about (last solution)
 
 
-def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def continuous_model(
+    body: RigidBody, problem: MpcProblem, inertia_inv: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A_c, B_c, d_c of xdot = A_c x + B_c u + d_c, linearised about the problem's state."""
-    I, Iinv = body.inertia, np.linalg.inv(body.inertia)
+    I = body.inertia
+    Iinv = np.linalg.inv(I) if inertia_inv is None else inertia_inv
     Rt = problem.rot.T
     A = np.zeros((_NX, _NX))
     A[0:3, 3:6] = np.eye(3)
     A[6:9, 9:12] = np.eye(3)
-    torque_op_body = Rt @ np.cross(problem.feet_rel, problem.forces_op).sum(axis=0)
+    torque_op_body = Rt @ cross(problem.feet_rel, problem.forces_op).sum(axis=0)
     A[9:12, 6:9] = Iinv @ hat(torque_op_body)  # tilting the body turns the same world torque
     w = problem.omega_body
-    A[9:12, 9:12] = Iinv @ (hat(I @ w) - hat(w) @ I)  # linearised gyroscopic term
+    Iw = I @ w
+    A[9:12, 9:12] = Iinv @ (hat(Iw) - hat(w) @ I)  # linearised gyroscopic term
     B = np.zeros((_NX, _NU))
-    B[3:6] = np.tile(np.eye(3) / body.mass, 4)
-    arms = np.stack([hat(p) for p in problem.feet_rel])  # (4, 3, 3)
-    B[9:12] = np.concatenate(Iinv @ Rt @ arms, axis=1)
+    B[3:6] = _FORCE_SUM / body.mass
+    x, y, z = problem.feet_rel.T
+    arms = np.zeros((4, 3, 3))  # hat(p_i)
+    arms[:, 0, 1], arms[:, 0, 2], arms[:, 1, 2] = -z, y, -x
+    arms[:, 1, 0], arms[:, 2, 0], arms[:, 2, 1] = z, -y, x
+    B[9:12] = ((Iinv @ Rt) @ arms).transpose(1, 0, 2).reshape(3, _NU)
     d = np.zeros(_NX)
     d[3:6] = GRAVITY
-    d[9:12] = Iinv @ np.cross(w, I @ w)
+    d[9:12] = Iinv @ np.array([w[1] * Iw[2] - w[2] * Iw[1], w[2] * Iw[0] - w[0] * Iw[2], w[0] * Iw[1] - w[1] * Iw[0]])
     return A, B, d
 
 
@@ -85,6 +94,21 @@ def discretise(A_c: np.ndarray, B_c: np.ndarray, d_c: np.ndarray, dt: float) -> 
     A = np.eye(_NX) + Adt + 0.5 * Adt @ Adt
     G = dt * (np.eye(_NX) + 0.5 * Adt)
     return A, G @ B_c, G @ d_c
+
+
+@dataclass(frozen=True)
+class _Pattern:
+    """Index arrays, weights and constraints for one contact schedule."""
+
+    cols: np.ndarray  # stance variables among U's 12 H entries
+    power: np.ndarray  # (12 H, n) which A^n B each condensed entry comes from (H: zero)
+    row: np.ndarray  # (12 H, 1) its row in A^n B
+    col: np.ndarray  # (1, n) its column in A^n B
+    qu: np.ndarray  # (n,) force weights
+    qu_uref: np.ndarray  # (n,) force weights times the reference forces
+    rows: np.ndarray  # friction pyramid rows
+    upper: np.ndarray  # bounds, then row upper limits
+    lower: np.ndarray
 
 
 class StanceMpc:
@@ -101,6 +125,8 @@ class StanceMpc:
         self._friction = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu]])
         self._friction_lo = np.array([-_INF, 0.0, -_INF, 0.0])
         self._friction_hi = np.array([0.0, _INF, 0.0, _INF])
+        self._inertia_inv = np.linalg.inv(body.inertia)
+        self._patterns: dict[bytes, _Pattern] = {}
         self.build_s = 0.0
         self.solve_s = 0.0
         self.last_exitflag = 1
@@ -108,26 +134,24 @@ class StanceMpc:
     def condense(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hessian, gradient and the stance columns of U = (u_0, .., u_{H-1}) for the stance forces."""
         H, nx = self.params.horizon, _NX
-        A, B, d = discretise(*continuous_model(self.body, problem), self.params.dt_s)
-        powers = [np.eye(nx)]
-        for _ in range(H):
-            powers.append(A @ powers[-1])
-        AB = [P @ B for P in powers[:H]]
-        gamma = np.zeros((H * nx, H * _NU))
-        free = np.zeros(H * nx)  # x_k with no force: A^k x0 + sum A^j d
-        x = np.concatenate([problem.com, problem.com_vel, np.zeros(3), problem.omega_body])
-        for k in range(H):
+        pattern = self.pattern(problem.schedule)
+        A, B, d = discretise(*continuous_model(self.body, problem, self._inertia_inv), self.params.dt_s)
+        AB = np.empty((H + 1, nx, _NU))  # AB[n] = A^n B; AB[H] = 0 fills the blocks above the diagonal
+        AB[0] = B
+        free = np.empty((H, nx))  # x_k with no force: A^k x0 + sum A^j d
+        x = A @ np.concatenate([problem.com, problem.com_vel, np.zeros(3), problem.omega_body]) + d
+        free[0] = x
+        for n in range(1, H):
+            AB[n] = A @ AB[n - 1]
             x = A @ x + d
-            free[k * nx:(k + 1) * nx] = x
-            for j in range(k + 1):
-                gamma[k * nx:(k + 1) * nx, j * _NU:(j + 1) * _NU] = AB[k - j]
-        cols = np.flatnonzero(np.repeat(problem.schedule.reshape(-1), 3))
-        gamma_s = gamma[:, cols]
+            free[n] = x
+        AB[H] = 0.0
+        gamma_s = AB[pattern.power, pattern.row, pattern.col]  # (H nx, n): stance columns only
         weighted = gamma_s * self._qx[:, None]
-        hessian = gamma_s.T @ weighted + np.diag(self._qu[cols])
-        u_ref = self._force_reference(problem.schedule)
-        gradient = weighted.T @ (free - problem.reference.ravel()) - self._qu[cols] * u_ref[cols]
-        return hessian, gradient, cols
+        hessian = gamma_s.T @ weighted
+        hessian.flat[:: len(pattern.cols) + 1] += pattern.qu
+        gradient = weighted.T @ (free.ravel() - problem.reference.ravel()) - pattern.qu_uref
+        return hessian, gradient, pattern.cols
 
     def _force_reference(self, schedule: np.ndarray) -> np.ndarray:
         """u_d: each stance foot carries an equal share of the weight."""
@@ -137,24 +161,50 @@ class StanceMpc:
         u[:, :, 2] = fz
         return u.ravel()
 
+    def pattern(self, schedule: np.ndarray) -> _Pattern:
+        """What depends on the contact pattern only; a gait repeats a few, so each is built once."""
+        key = schedule.tobytes()
+        if key not in self._patterns:
+            self._patterns[key] = self._build_pattern(schedule)
+        return self._patterns[key]
+
     def constraints(self, schedule: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Bounds on every variable (0 <= fz <= fz_max) followed by the friction pyramid rows."""
+        pattern = self.pattern(schedule)
+        return pattern.rows, pattern.upper, pattern.lower
+
+    def _build_pattern(self, schedule: np.ndarray) -> _Pattern:
+        H = self.params.horizon
+        cols = np.flatnonzero(np.repeat(schedule.reshape(-1), 3))
+        step = cols // _NU  # the step each variable acts at
+        k = np.repeat(np.arange(H), _NX)[:, None]  # the state x_{k+1} each row predicts
+        power = np.where(step[None, :] <= k, k - step[None, :], H)  # row block k, column step j: A^(k-j) B
+        row = np.tile(np.arange(_NX), H)[:, None]
+        qu = self._qu[cols]
         n_feet = int(schedule.sum())
         n_stance = np.repeat(schedule.sum(axis=1), schedule.sum(axis=1))  # per stance foot, in order
         fz_max = self.params.fz_max_factor * self.body.mass * -GRAVITY[2] / n_stance
-        lo = np.tile([-_INF, -_INF, 0.0], n_feet)
-        hi = np.tile([_INF, _INF, 0.0], n_feet)
-        hi[2::3] = fz_max
-        rows = np.kron(np.eye(n_feet), self._friction)
-        return rows, np.concatenate([hi, np.tile(self._friction_hi, n_feet)]), np.concatenate(
-            [lo, np.tile(self._friction_lo, n_feet)]
+        lower = np.tile([-_INF, -_INF, 0.0], n_feet)
+        upper = np.tile([_INF, _INF, 0.0], n_feet)
+        upper[2::3] = fz_max
+        return _Pattern(
+            cols=cols,
+            power=power,
+            row=row,
+            col=(cols % _NU)[None, :],
+            qu=qu,
+            qu_uref=qu * self._force_reference(schedule)[cols],
+            rows=np.kron(np.eye(n_feet), self._friction),
+            upper=np.concatenate([upper, np.tile(self._friction_hi, n_feet)]),
+            lower=np.concatenate([lower, np.tile(self._friction_lo, n_feet)]),
         )
 
     def solve(self, problem: MpcProblem) -> np.ndarray:
         """Step-0 forces (4, 3), zero for the legs not in stance now."""
         start = time.perf_counter()
         hessian, gradient, cols = self.condense(problem)
-        rows, hi, lo = self.constraints(problem.schedule)
+        pattern = self.pattern(problem.schedule)
+        rows, hi, lo = pattern.rows, pattern.upper, pattern.lower
         built = time.perf_counter()
         solution, _, exitflag, _ = daqp.solve(hessian, gradient, rows, hi, lo)
         self.build_s, self.solve_s = built - start, time.perf_counter() - built

@@ -9,15 +9,16 @@ horizon extends that pose along the commanded arc.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from sim.rotation import log_so3, matrix_to_rpy, rot_z
 
 
 def ramp(current: float, target: float, rate: float, dt: float) -> float:
     """Move `current` towards `target` by at most rate * dt."""
     step = rate * dt
-    return current + float(np.clip(target - current, -step, step))
+    return current + min(max(target - current, -step), step)
 
 
 def arc(xy: np.ndarray, yaw: float, vx: float, wz: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -41,15 +42,18 @@ class CommandedPose:
         self.leash_rad = leash_rad
 
     def advance(self, vx: float, wz: float, dt: float, base_xy: np.ndarray, base_yaw: float) -> None:
-        positions, headings = arc(self.xy, self.yaw, vx, wz, np.array([dt]))
-        self.xy, self.yaw = positions[0], float(headings[0])
+        mid = self.yaw + 0.5 * wz * dt  # the chord of a short arc points along the mid heading
+        x = self.xy[0] + vx * dt * math.cos(mid)
+        y = self.xy[1] + vx * dt * math.sin(mid)
+        self.yaw += wz * dt
         # a pushed or slipping robot is not asked to make up more than the leash
-        error = self.xy - base_xy
-        distance = float(np.linalg.norm(error))
+        ex, ey = x - base_xy[0], y - base_xy[1]
+        distance = math.hypot(ex, ey)
         if distance > self.leash_m:
-            self.xy = base_xy + error * (self.leash_m / distance)
-        yaw_error = (self.yaw - base_yaw + np.pi) % (2 * np.pi) - np.pi
-        self.yaw = base_yaw + float(np.clip(yaw_error, -self.leash_rad, self.leash_rad))
+            x, y = base_xy[0] + ex * self.leash_m / distance, base_xy[1] + ey * self.leash_m / distance
+        self.xy = np.array([x, y])
+        yaw_error = (self.yaw - base_yaw + math.pi) % (2 * math.pi) - math.pi
+        self.yaw = base_yaw + min(max(yaw_error, -self.leash_rad), self.leash_rad)
 
 
 def horizon_reference(
@@ -69,19 +73,33 @@ def horizon_reference(
     """
     t = dt * np.arange(1, steps + 1)
     positions, headings = arc(pose.xy, pose.yaw, vx, wz, t)
+    c, s = np.cos(headings), np.sin(headings)
+    offset_x = c * com_base[0] - s * com_base[1]  # R_d com_base, R_d = Rz(heading)
+    offset_y = s * com_base[0] + c * com_base[1]
     reference = np.zeros((steps, 12))
-    omega = np.array([0.0, 0.0, wz])
-    for k in range(steps):
-        R_d = rot_z(headings[k])
-        com_offset = R_d @ com_base
-        reference[k, 0:2] = positions[k] + com_offset[:2]
-        reference[k, 2] = height_m + com_offset[2]
-        reference[k, 3:6] = R_d @ np.array([vx, 0.0, 0.0]) + np.cross(omega, com_offset)
-        reference[k, 6:9] = log_so3(rot_now.T @ R_d)
-        reference[k, 9:12] = omega
+    reference[:, 0] = positions[:, 0] + offset_x
+    reference[:, 1] = positions[:, 1] + offset_y
+    reference[:, 2] = height_m + com_base[2]
+    reference[:, 3] = c * vx - wz * offset_y  # R_d (vx, 0, 0) + (0, 0, wz) x offset
+    reference[:, 4] = s * vx + wz * offset_x
+    desired = np.zeros((steps, 3, 3))
+    desired[:, 0, 0], desired[:, 0, 1], desired[:, 1, 0], desired[:, 1, 1] = c, -s, s, c
+    desired[:, 2, 2] = 1.0
+    reference[:, 6:9] = _log_many(rot_now.T @ desired)
+    reference[:, 11] = wz
     return reference
 
 
+def _log_many(R: np.ndarray) -> np.ndarray:
+    """log_so3 of a stack (n, 3, 3) of rotations well away from pi (the leash keeps them so)."""
+    cos_angle = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    angle = np.arccos(cos_angle)
+    sin_angle = np.sin(angle)
+    scale = np.where(angle < 1e-9, 0.5, angle / (2.0 * np.where(angle < 1e-9, 1.0, sin_angle)))
+    axis = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    return scale[:, None] * axis
+
+
 def heading(rot: np.ndarray) -> float:
-    """Yaw of a base attitude, rad."""
-    return float(matrix_to_rpy(rot)[2])
+    """Yaw of a base attitude (R = Rz(yaw) Ry(pitch) Rx(roll)), rad."""
+    return math.atan2(rot[1, 0], rot[0, 0])
