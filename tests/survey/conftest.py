@@ -14,7 +14,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import cv2
@@ -27,6 +27,8 @@ from sqlalchemy.engine import make_url
 
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
+from survey_app.simulate import USER_AGENT
+from survey_app.simulate import Participant as SurveyParticipant
 
 POSTGRES_ENV = "SPINESTUDY_TEST_POSTGRES_URL"
 STRATEGIES = ("stiffness", "foot", "time-real")
@@ -54,6 +56,9 @@ vx = 0.3
 consent_text = "Test consent: you will watch short robot videos.\\n\\nSecond paragraph."
 completion_code = "TEST-DONE-42"
 screenout_code = "TEST-OUT-7"
+
+[exclusion]
+speeder_fraction = 0.0  # simulated visitors answer instantly; test_admin_export checks the rule on its own
 """
 
 
@@ -192,3 +197,51 @@ class Server:
 
 def participant_page_data(html: str) -> dict[str, str]:
     return dict(re.findall(r'data-([a-z-]+)="([^"]*)"', html))
+
+
+class Visitor(SurveyParticipant):
+    """A browser without JavaScript on the in-process app: follows the pages, keeps the cookies."""
+
+    def enter(self, **params: str) -> httpx.Response:
+        return self.request("GET", "/", params=params)
+
+    def consent_and_check_screen(self, **params: str) -> httpx.Response:
+        self.enter(**params)
+        self.post_form("/consent", {"consent": "accept"})
+        return self.post_form("/screen", {"width": "1280", "height": "800"})
+
+    def watch(self, clip_id: str) -> None:
+        for kind in ("play", "ended"):
+            assert self.post_json("/api/event", {"clip_id": clip_id, "kind": kind, "media_time_s": 0.0}).status_code == 200
+
+    def answer(self, most: str = "L", least: str = "R", interact: str = "L", **extra: object) -> httpx.Response:
+        """Watch and answer the current trial."""
+        page = participant_page_data(self.request("GET", "/trial").text)
+        self.watch(page["clip-id"])
+        body = {"clip_id": page["clip-id"], "idempotency_key": page["key"], "most_natural": most,
+                "least_natural": least, "interact": interact, **extra}
+        return self.post_json("/api/answer", body)
+
+    def start(self, pid: str) -> dict[str, str]:
+        """Consent, pass the screen check, answer the practice; returns the first counted trial's page data."""
+        self.consent_and_check_screen(PROLIFIC_PID=pid, STUDY_ID="S", SESSION_ID="X")
+        self.request("GET", "/start-practice")
+        assert self.answer().status_code == 200
+        return participant_page_data(self.request("GET", "/trial").text)
+
+
+@pytest.fixture
+def visitor(app: Flask) -> Iterator[Callable[..., Visitor]]:
+    clients: list[httpx.Client] = []
+
+    def make(remote_addr: str = "127.0.0.1", user_agent: str = USER_AGENT) -> Visitor:
+        http = httpx.Client(
+            transport=httpx.WSGITransport(app=app, remote_addr=remote_addr), base_url="http://testserver",
+            headers={"User-Agent": user_agent},
+        )
+        clients.append(http)
+        return Visitor(http, retry_for_s=0)
+
+    yield make
+    for http in clients:
+        http.close()

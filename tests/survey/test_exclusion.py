@@ -1,0 +1,78 @@
+"""The exclusion rules on hand-made participants, each breaking exactly one rule."""
+
+from dataclasses import replace
+
+from spinestudy.study import ExclusionRules
+from survey_app.exclusion import (
+    DUPLICATE_PLATFORM_ID,
+    NOT_WATCHED,
+    POSITION_LINING,
+    SAME_MOST_LEAST,
+    SPEEDER,
+    ParticipantRow,
+    TrialRow,
+    exclusion_reasons,
+)
+
+RULES = ExclusionRules()  # N = 3, speeders < 0.5 x clip time, lining >= 90 %
+
+
+def trials(pid: str, answers: list[str], watched: bool = True, duration_s: float = 10.0) -> list[TrialRow]:
+    """answers: "most least" panel pairs, e.g. "LR"."""
+    return [TrialRow(pid, a[0], a[1], watched, duration_s) for a in answers]
+
+
+def person(pid: str, total_s: float | None = 1000.0, platform_id: str | None = None) -> ParticipantRow:
+    return ParticipantRow(pid, "prolific", platform_id or pid, total_s)
+
+
+VARIED = ["LR", "MR", "RL", "LM", "ML", "RM", "LR", "MR", "RL", "LM"]  # 10 trials, most shares L/M/R = 4/3/3
+
+
+def test_an_attentive_participant_is_included() -> None:
+    assert exclusion_reasons([person("a")], trials("a", VARIED), RULES) == {"a": []}
+
+
+def test_same_most_least_three_times_is_the_papers_rule() -> None:
+    two = VARIED[:8] + ["LL", "MM"]
+    three = VARIED[:7] + ["LL", "MM", "RR"]
+    got = exclusion_reasons([person("two"), person("three")], trials("two", two) + trials("three", three), RULES)
+    assert got == {"two": [], "three": [SAME_MOST_LEAST]}
+    assert exclusion_reasons([person("x")], trials("x", three), replace(RULES, same_most_least_min_trials=4)) == {"x": []}
+
+
+def test_one_unwatched_clip_excludes() -> None:
+    rows = trials("a", VARIED[:9]) + trials("a", ["LR"], watched=False)
+    assert exclusion_reasons([person("a")], rows, RULES) == {"a": [NOT_WATCHED]}
+
+
+def test_speeders_are_below_the_fraction_of_summed_clip_time() -> None:
+    # 10 clips x 10 s = 100 s; half of it is 50 s
+    got = exclusion_reasons([person("fast", 49.0), person("ok", 50.0)], trials("fast", VARIED) + trials("ok", VARIED), RULES)
+    assert got == {"fast": [SPEEDER], "ok": []}
+
+
+def test_position_lining_at_ninety_percent() -> None:
+    nine = ["LR"] * 9 + ["MR"]  # 9 of 10 = 90 %
+    eight = ["LR"] * 8 + ["MR", "RL"]
+    got = exclusion_reasons([person("nine"), person("eight")], trials("nine", nine) + trials("eight", eight), RULES)
+    assert got == {"nine": [POSITION_LINING], "eight": []}
+
+
+def test_share_rules_wait_for_three_trials() -> None:
+    assert exclusion_reasons([person("a")], trials("a", ["LR", "LR"]), RULES) == {"a": []}
+
+
+def test_duplicate_platform_ids_exclude_both_records() -> None:
+    people = [person("1", platform_id="P"), person("2", platform_id="P"), person("3", platform_id="Q")]
+    rows = trials("1", VARIED) + trials("2", VARIED) + trials("3", VARIED)
+    assert exclusion_reasons(people, rows, RULES) == {"1": [DUPLICATE_PLATFORM_ID], "2": [DUPLICATE_PLATFORM_ID], "3": []}
+    anonymous = [ParticipantRow("4", "anonymous", "", 1000.0), ParticipantRow("5", "anonymous", "", 1000.0)]
+    assert exclusion_reasons(anonymous, [], RULES) == {"4": [], "5": []}
+
+
+def test_disabled_rules_exclude_nobody() -> None:
+    off = ExclusionRules(0, False, 0.0, 0.0, False)
+    rows = trials("a", ["LL"] * 10, watched=False)
+    people = [person("a", 1.0, "P"), person("b", 1.0, "P")]
+    assert exclusion_reasons(people, rows, off) == {"a": [], "b": []}

@@ -1,0 +1,169 @@
+"""The participant flow on the real app and database (SQLite and PostgreSQL)."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import pytest
+from flask import Flask
+from sqlalchemy import select
+
+from survey_app.models import Assignment, Event, Participant, TrialResponse
+from tests.survey.conftest import VARIANTS, participant_page_data
+
+MOBILE_UA = "Mozilla/5.0 (iPhone; CPU iPhone OS 17_0 like Mac OS X) AppleWebKit/605.1.15 Mobile/15E148 Safari/604.1"
+
+
+def rows(app: Flask, model: type, **where: object) -> list:
+    with app.extensions["spinestudy"]["sessions"]() as session:
+        return list(session.scalars(select(model).filter_by(**where)))
+
+
+def participant(app: Flask, key: str) -> Participant:
+    (found,) = rows(app, Participant, participant_key=key)
+    return found
+
+
+def test_consent_page_shows_the_configured_text(visitor) -> None:
+    page = visitor().enter(PROLIFIC_PID="consent1", STUDY_ID="S", SESSION_ID="X")
+    assert page.url.path == "/consent"
+    assert "Test consent: you will watch short robot videos." in page.text
+    assert "<p>Second paragraph.</p>" in page.text
+
+
+def test_declining_records_only_the_refusal_and_shows_the_screenout_code(app, visitor) -> None:
+    me = visitor()
+    me.enter(PROLIFIC_PID="decliner", STUDY_ID="S", SESSION_ID="X")
+    page = me.post_form("/consent", {"consent": "decline"})
+    assert page.url.path == "/screenout" and "TEST-OUT-7" in page.text
+    person = participant(app, "decliner")
+    assert person.consent == "declined"
+    assert (person.browser, person.screen_width, person.variant, person.assigned_at) == (None, None, None, None)
+    assert rows(app, Assignment, participant_id=person.id) == []
+    assert "TEST-OUT-7" in visitor().enter(PROLIFIC_PID="decliner").text
+
+
+def test_too_small_screens_are_refused_with_an_explanation(app, visitor) -> None:
+    me = visitor(user_agent=MOBILE_UA)
+    me.enter(PROLIFIC_PID="small1", STUDY_ID="S", SESSION_ID="X")
+    me.post_form("/consent", {"consent": "accept"})
+    page = me.post_form("/screen", {"width": "390", "height": "844"})
+    assert "at least 800 × 600 pixels" in page.text and "yours is 390 × 844" in page.text
+    person = participant(app, "small1")
+    assert (person.screen_width, person.device_class, person.browser, person.assigned_at) == (390, "mobile", "safari", None)
+    assert me.request("GET", "/trial").url.path == "/screen"  # no way round the check
+
+
+def test_whole_flow_practice_not_counted_order_stored_completion(app, visitor) -> None:
+    me = visitor()
+    page = me.consent_and_check_screen(PROLIFIC_PID="flow1", STUDY_ID="S", SESSION_ID="X")
+    assert page.url.path == "/instructions"
+    person = participant(app, "flow1")
+    assert (person.browser, person.device_class) == ("chrome", "desktop")
+    assignments = rows(app, Assignment, participant_id=person.id)
+    assert sorted(a.trial_index for a in assignments) == [-1, 0, 1, 2]
+    practice = me.request("GET", "/start-practice")
+    assert "Practice video (not counted)" in practice.text
+    assert me.answer().json()["trial_index"] == -1
+    seen = []
+    for _ in range(3):
+        page = participant_page_data(me.request("GET", "/trial").text)
+        seen.append(page["clip-id"])
+        assert me.answer(reason="<script>alert(1)</script>").status_code == 200
+    stored_order = [a.stimulus_id for a in sorted(assignments, key=lambda a: a.trial_index) if a.trial_index >= 0]
+    answered = sorted(rows(app, TrialResponse, participant_id=person.id), key=lambda r: r.answered_at)
+    assert [r.stimulus_id for r in answered[1:]] == stored_order  # shown in the stored order
+    done = me.request("GET", "/")
+    assert done.url.path == "/complete" and "TEST-DONE-42" in done.text
+    assert participant(app, "flow1").completed_at is not None
+    refused = visitor().enter(PROLIFIC_PID="flow1", STUDY_ID="S", SESSION_ID="Y")
+    assert refused.status_code == 403 and "already completed" in refused.text
+
+
+def test_returning_participant_resumes_at_the_same_trial_in_a_new_browser(visitor) -> None:
+    first = visitor()
+    trial = first.start("resume1")
+    assert first.answer().status_code == 200
+    where = participant_page_data(first.request("GET", "/trial").text)
+    assert where["trial-index"] == "1" and where["clip-id"] != trial["clip-id"]
+    again = visitor().enter(PROLIFIC_PID="resume1", STUDY_ID="S", SESSION_ID="X")  # no cookies: a browser restart
+    assert again.url.path == "/trial"
+    assert participant_page_data(again.text)["clip-id"] == where["clip-id"]
+
+
+def test_playback_events_are_logged_with_server_times(app, visitor) -> None:
+    me = visitor()
+    trial = me.start("events1")
+    for kind in ("play", "ended", "play", "ended"):
+        me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": kind, "media_time_s": 1.0})
+    assert me.answer().status_code == 200  # plays once more and ends before answering
+    person = participant(app, "events1")
+    (assignment,) = [a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0]
+    kinds = [e.kind for e in sorted(rows(app, Event, assignment_id=assignment.id), key=lambda e: e.id)]
+    assert kinds == ["play", "ended"] * 3
+    assert assignment.plays == 3 and assignment.first_ended_at is not None
+
+
+def test_variants_stay_balanced_across_participants(app, visitor) -> None:
+    for i in range(2 * VARIANTS):
+        visitor().consent_and_check_screen(PROLIFIC_PID=f"balance{i}", STUDY_ID="S", SESSION_ID="X")
+    counts = Counter(p.variant for p in rows(app, Participant) if p.variant is not None)
+    assert max(counts.values()) - min(counts.values()) <= 1
+
+
+def test_anonymous_entry_gets_a_generated_id(app, visitor) -> None:
+    me = visitor()
+    assert me.enter().url.path == "/consent"
+    me.post_form("/consent", {"consent": "accept"})
+    anonymous = [p for p in rows(app, Participant) if p.platform == "anonymous"]
+    assert len(anonymous) == 1 and anonymous[0].participant_key.startswith("anon-")
+
+
+def test_mturk_ids_are_recorded(app, visitor) -> None:
+    visitor().consent_and_check_screen(workerId="W123", assignmentId="A9", hitId="H5")
+    person = participant(app, "W123")
+    assert (person.platform, person.platform_study_id, person.platform_session_id) == ("mturk", "H5", "A9")
+    assert "accept the HIT" in visitor().enter(workerId="W1", assignmentId="ASSIGNMENT_ID_NOT_AVAILABLE").text
+
+
+def test_video_is_served_as_webm_with_range_support(visitor, stimuli) -> None:
+    me = visitor()
+    trial = me.start("media1")
+    whole = me.request("GET", f"/media/{trial['clip-id']}")
+    assert whole.status_code == 200 and whole.headers["content-type"] == "video/webm"
+    assert whole.headers["accept-ranges"] == "bytes"
+    assert whole.content == (stimuli / "clips" / f"{trial['clip-id']}.webm").read_bytes()
+    part = me.request("GET", f"/media/{trial['clip-id']}", headers={"Range": "bytes=10-29"})
+    assert part.status_code == 206 and part.content == whole.content[10:30]
+    assert part.headers["content-range"] == f"bytes 10-29/{len(whole.content)}"
+
+
+def test_most_equals_least_is_confirmed_under_warn_and_recorded(app, visitor) -> None:
+    me = visitor()
+    me.start("same1")
+    asked = me.answer(most="M", least="M")
+    assert asked.status_code == 422 and "confirm" in asked.json()["error"]
+    assert me.answer(most="M", least="M", confirm_same=True).status_code == 200
+    (stored,) = [r for r in rows(app, TrialResponse, participant_id=participant(app, "same1").id) if r.most_natural == "M"]
+    assert stored.least_natural == "M" and stored.same_confirmed
+
+
+def test_session_cookie_is_httponly_and_lax(visitor) -> None:
+    page = visitor().enter(PROLIFIC_PID="cookie1", STUDY_ID="S", SESSION_ID="X")
+    cookie = page.history[0].headers["set-cookie"]
+    assert "HttpOnly" in cookie and "SameSite=Lax" in cookie and "Secure" not in cookie
+
+
+def test_secret_key_is_generated_once_and_kept(app, survey_config) -> None:
+    from survey_app.app import create_app
+
+    key = app.config["SECRET_KEY"]
+    assert len(key) == 64 and key != "dev"
+    again = create_app(survey_config)
+    assert again.config["SECRET_KEY"] == key
+    again.extensions["spinestudy"]["engine"].dispose()
+
+
+@pytest.mark.parametrize("path", ["/trial", "/instructions", "/complete", "/screen"])
+def test_pages_without_a_session_go_back_to_the_entry(visitor, path: str) -> None:
+    assert visitor().request("GET", path).url.path in ("/consent", "/")
