@@ -1,0 +1,100 @@
+"""The whole analysis of one study's responses, as data (no files, no plots).
+
+exclusions -> rankings of the included trials -> scores, position effects,
+reliability and hypotheses, all sharing one set of bootstrap resamples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from analysis import bootstrap, hypotheses, scores
+from analysis.cot import cot_at_commands
+from analysis.exclusions import exclusions, rule_counts
+from analysis.rankings import encode
+from analysis.responses import check_responses
+from spinestudy.errors import SpineStudyError
+from spinestudy.study import Study
+from survey_app.manifest import Manifest
+
+DEFAULT_RESAMPLES = 1000
+DEFAULT_SPLITS = 200
+REAL_DOG = "time-real"  # the hand-tuned strategy copied from real dogs (H3)
+
+
+@dataclass(frozen=True)
+class Results:
+    scores: pd.DataFrame  # scores.csv
+    position_bias: pd.DataFrame  # position_bias.csv
+    exclusions: pd.DataFrame  # exclusions.csv
+    hypotheses: dict[str, Any]  # hypotheses.json
+    responses: pd.DataFrame  # the checked export, every participant
+    cot: pd.DataFrame | None  # the sweep's table, when given
+
+
+def analyse(
+    responses: pd.DataFrame,
+    manifest: Manifest,
+    study: Study,
+    cot: pd.DataFrame | None = None,
+    n_resamples: int = DEFAULT_RESAMPLES,
+    seed: int | None = None,
+    real_dog: str = REAL_DOG,
+) -> Results:
+    if real_dog not in study.strategies:
+        raise SpineStudyError(f"the real-dog strategy {real_dog!r} is not one of the study's: {', '.join(study.strategies)}")
+    if manifest.baseline != study.baseline:
+        raise SpineStudyError(f"the manifest's baseline {manifest.baseline!r} is not the study's {study.baseline!r}")
+    frame = check_responses(responses, manifest)
+    excluded = exclusions(frame, manifest, study.exclusion)
+    included = frame[frame["participant_id"].isin(excluded.loc[~excluded["excluded"], "participant_id"])]
+    if included.empty:
+        raise SpineStudyError(f"all {len(excluded)} participants are excluded; nothing left to analyse")
+    r = encode(included, study.baseline, study.strategies, tuple(study.gaits))
+    rng = np.random.default_rng(study.seed if seed is None else seed)
+    weights = bootstrap.resample_weights(len(r.participants), n_resamples, rng)
+    at_commands = None if cot is None else cot_at_commands(cot, study)
+    h3, h4 = hypotheses.h3_h4_extremes(r, weights, real_dog)
+    summary = {
+        "study": study.name,
+        "participants": {"total": int(len(excluded)), "included": len(r.participants),
+                         "excluded": int(excluded["excluded"].sum()),
+                         "incomplete": int((~frame.groupby("participant_id")["completed"].all()).sum())},
+        "trials_analysed": r.n_trials,
+        "exclusion_rules": _rules_applied(study, excluded),
+        "bootstrap": {"resamples": n_resamples, "unit": "participant", "ci": bootstrap.CI_LEVEL},
+        "reliability": scores.split_half_reliability(r, DEFAULT_SPLITS, rng),
+        "H1": hypotheses.h1_interaction(r, weights),
+        "H2": hypotheses.h2_efficiency(r, weights, at_commands),
+        "H3": h3,
+        "H4": h4,
+    }
+    return Results(
+        scores=scores.score_table(r, weights),
+        position_bias=scores.position_table(r, weights),
+        exclusions=excluded,
+        hypotheses=summary,
+        responses=frame,
+        cot=cot,
+    )
+
+
+def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]:
+    rules = study.exclusion
+    settings = {
+        "same-most-least": (rules.same_most_least_min_trials > 0,
+                            f"the same robot chosen most and least natural in >= {rules.same_most_least_min_trials} trials"),
+        "not-watched": (rules.require_watched_to_end, "a clip answered without being watched to the end"),
+        "speeder": (rules.speeder_fraction > 0,
+                    f"total time below {rules.speeder_fraction:g} x the summed clip durations"),
+        "position-lining": (rules.position_lining_share > 0,
+                            f"the same panel chosen most natural in >= {rules.position_lining_share:.0%} of trials"),
+        "duplicate-platform-id": (rules.exclude_duplicate_platform_ids, "a platform id seen in more than one session"),
+    }
+    removed = rule_counts(excluded)
+    return [{"rule": name, "applied": on, "description": text, "removed": removed.get(name, 0)}
+            for name, (on, text) in settings.items()]

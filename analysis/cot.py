@@ -1,0 +1,57 @@
+"""A sweep's cost-of-transport table (`cot.csv`), as analysis reads it.
+
+Each gait is filmed at one velocity command (study.toml `[gaits]`); H2
+compares naturalness with the CoT measured at that command.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from spinestudy.errors import SpineStudyError
+from spinestudy.study import Study
+
+COT_COLUMNS = ["gait", "strategy", "cmd_vx", "cmd_wz", "stable", "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir"]
+_COMMAND_TOLERANCE = 1e-6
+
+
+def read_cot(path: Path) -> pd.DataFrame:
+    path = Path(path)
+    if not path.is_file():
+        raise SpineStudyError(f"CoT table not found: {path}")
+    try:
+        frame = pd.read_csv(path, dtype={"gait": str, "strategy": str, "run_dir": str}, keep_default_na=False)
+    except (ValueError, pd.errors.ParserError) as err:
+        raise SpineStudyError(f"{path}: cannot read the CoT table: {err}") from None
+    missing = [c for c in COT_COLUMNS if c not in frame.columns]
+    if missing:
+        raise SpineStudyError(f"{path}: CoT table lacks column(s) {', '.join(missing)}")
+    if frame.empty:
+        raise SpineStudyError(f"{path}: CoT table has no rows")
+    for column in ("cmd_vx", "cmd_wz", "cot", "cot_legs", "mean_vx", "mean_wz"):
+        frame[column] = pd.to_numeric(frame[column], errors="coerce")
+        if frame[column].isna().any() and column in ("cmd_vx", "cmd_wz"):
+            raise SpineStudyError(f"{path}: column {column} must be numeric")
+    frame["stable"] = frame["stable"].astype(str).str.strip().str.lower().isin(["true", "1"])
+    return frame
+
+
+def cot_at_commands(cot: pd.DataFrame, study: Study) -> pd.DataFrame:
+    """Per (gait, strategy): the stable run at the gait's filmed command; NaN CoT where there is none."""
+    rows = []
+    for gait, command in study.gaits.items():
+        at_command = cot[
+            (cot["gait"] == gait)
+            & (np.abs(cot["cmd_vx"] - command.vx) < _COMMAND_TOLERANCE)
+            & (np.abs(cot["cmd_wz"] - command.wz) < _COMMAND_TOLERANCE)
+        ]
+        for strategy in (study.baseline, *study.strategies):
+            run = at_command[(at_command["strategy"] == strategy) & at_command["stable"]]
+            rows.append({
+                "gait": gait, "strategy": strategy, "cmd_vx": command.vx, "cmd_wz": command.wz,
+                "cot": float(run["cot"].mean()) if len(run) else float("nan"),
+            })
+    return pd.DataFrame(rows)

@@ -1,0 +1,67 @@
+"""Apply the study's `[exclusion]` rules to an export, with the survey's own rule logic.
+
+The rules live once, in survey_app/exclusion.py (pure, Flask-free); here they
+are fed from the export's rows, so the analysis applies the study file it is
+given, whatever the survey showed live. The one rule the export cannot
+recompute is a duplicate platform id (the survey sees the sessions, the export
+one id): a `duplicate-platform-id` the survey recorded is kept while that rule is on.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from spinestudy.study import ExclusionRules
+from survey_app.exclusion import DUPLICATE_PLATFORM_ID, RULES, ParticipantRow, TrialRow, exclusion_reasons
+from survey_app.manifest import Manifest
+
+EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason"]
+
+
+def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -> pd.DataFrame:
+    """One row per participant: whether they are excluded and why (`;`-separated rule names)."""
+    durations = {clip.clip_id: clip.duration_s for clip in manifest.clips}
+    started = pd.to_datetime(frame["started_at"], utc=True, format="ISO8601")
+    answered = pd.to_datetime(frame["answered_at"], utc=True, format="ISO8601")
+    spans = pd.DataFrame({"participant_id": frame["participant_id"], "start": started, "end": answered})
+    span = spans.groupby("participant_id").agg(start=("start", "min"), end=("end", "max"))
+    people = frame.groupby("participant_id").agg(
+        platform=("platform", "first"), trials=("clip_id", "size"), recorded=("exclusion_reason", _recorded)
+    )
+    total_s = (span["end"] - span["start"]).dt.total_seconds()
+    participant_rows = [
+        ParticipantRow(pid, row.platform, "" if row.platform == "anonymous" else pid, float(total_s[pid]))
+        for pid, row in people.iterrows()
+    ]
+    trial_rows = [
+        TrialRow(pid, most, least, bool(watched), durations[clip])
+        for pid, most, least, watched, clip in zip(
+            frame["participant_id"], frame["most_natural_panel"], frame["least_natural_panel"],
+            frame["watched_to_end"], frame["clip_id"],
+        )
+    ]
+    found = exclusion_reasons(participant_rows, trial_rows, rules)
+    if rules.exclude_duplicate_platform_ids:
+        for pid in people.index[people["recorded"].map(lambda r: DUPLICATE_PLATFORM_ID in r)]:
+            found[pid] = [*found[pid], DUPLICATE_PLATFORM_ID]
+    reasons = [";".join(sorted(set(found[pid]), key=RULES.index)) for pid in people.index]
+    return pd.DataFrame({
+        "participant_id": people.index.to_list(),
+        "platform": people["platform"].to_list(),
+        "trials": people["trials"].to_list(),
+        "excluded": [bool(r) for r in reasons],
+        "reason": reasons,
+    })[EXCLUSION_COLUMNS]
+
+
+def rule_counts(table: pd.DataFrame) -> dict[str, int]:
+    """Participants removed by each rule (one participant may break several)."""
+    counts = {rule: 0 for rule in RULES}
+    for reason in table.loc[table["excluded"], "reason"]:
+        for rule in reason.split(";"):
+            counts[rule] += 1
+    return counts
+
+
+def _recorded(reasons: pd.Series) -> set[str]:
+    return {part for text in reasons for part in str(text).split(";") if part}

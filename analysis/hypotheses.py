@@ -1,0 +1,167 @@
+"""The original study's four hypotheses, tested on the included participants.
+
+H1 naturalness goes with the wish to interact; H2 naturalness goes with
+energy efficiency; H3 the real-dog strategy is the most natural; H4 the fixed
+baseline is the least natural. Each returns a plain dict for hypotheses.json
+with a verdict of "supported", "not supported" or "unclear".
+"""
+
+from __future__ import annotations
+
+import math
+from itertools import permutations
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from analysis import bootstrap
+from analysis.rankings import Rankings
+from analysis.scores import ALL_GAITS, tally
+
+ORIGINAL_H1 = {"agree": 862, "trials": 882, "share": 862 / 882, "participants": 49}
+CHANCE_AGREEMENT = 1 / 3  # would-interact picked at random among three panels
+DECISIVE = 0.95  # bootstrap probability for H3/H4 verdicts
+
+
+def h1_interaction(r: Rankings, weights: np.ndarray) -> dict[str, Any]:
+    """Share of trials where most natural == would interact, with a participant-bootstrap CI."""
+    n_people = len(r.participants)
+    agree = np.bincount(r.participant, weights=(r.most == r.interact).astype(float), minlength=n_people)[:, None]
+    trials = np.bincount(r.participant, minlength=n_people).astype(float)[:, None]
+    share = float(agree.sum() / trials.sum())
+    low, high = bootstrap.percentile_ci(bootstrap.ratio(agree, trials, weights))
+    verdict = "supported" if low[0] > CHANCE_AGREEMENT else "not supported" if high[0] < CHANCE_AGREEMENT else "unclear"
+    return {
+        "hypothesis": "H1: the most natural robot is the one people would most like to interact with",
+        "agree": int(agree.sum()), "trials": int(trials.sum()), "share": share,
+        "ci_low": float(low[0]), "ci_high": float(high[0]), "chance": CHANCE_AGREEMENT,
+        "original": ORIGINAL_H1, "verdict": verdict,
+        "test": "supported when the 95% CI lies above chance (1/3)",
+    }
+
+
+def _naturalness_by_gait(r: Rankings, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Point (gaits+1, strategies) and resampled (B, gaits+1, strategies) naturalness; baseline 0."""
+    t = tally(r)
+    shape = (len(t.grid.gaits) + 1, len(t.grid.strategies))
+    point = bootstrap.ratio(t.natural_mean, t.natural_shown, np.ones((1, len(r.participants))))[0].reshape(shape)
+    resampled = bootstrap.ratio(t.natural_mean, t.natural_shown, weights).reshape(-1, *shape)
+    point[:, 0] = 0.0
+    resampled[:, :, 0] = 0.0
+    return point, resampled
+
+
+def h3_h4_extremes(r: Rankings, weights: np.ndarray, real_dog: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """H3 (real-dog most natural) and H4 (baseline least natural), per gait and overall.
+
+    The verdict uses the bootstrap probability that the strategy is ranked
+    first (H3) or the baseline last (H4) overall: supported at >= 0.95, not
+    supported at <= 0.05, unclear between.
+    """
+    point, resampled = _naturalness_by_gait(r, weights)
+    dog = r.strategies.index(real_dog)
+    names = (*r.gaits, ALL_GAITS)
+    valid = ~np.isnan(resampled).any(axis=2)
+    top = np.where(valid, np.nanargmax(np.nan_to_num(resampled, nan=-np.inf), axis=2) == dog, False)
+    bottom = np.where(valid, (resampled[:, :, 1:] > 0).all(axis=2), False)
+    p_top = top.sum(axis=0) / np.maximum(valid.sum(axis=0), 1)
+    p_bottom = bottom.sum(axis=0) / np.maximum(valid.sum(axis=0), 1)
+
+    def rank_of(row: np.ndarray, index: int) -> int:
+        return int(1 + np.sum(row > row[index]))
+
+    per_gait_h3 = {g: {"rank": rank_of(point[i], dog), "naturalness": float(point[i, dog]),
+                       "p_most_natural": float(p_top[i])} for i, g in enumerate(names)}
+    per_gait_h4 = {g: {"rank": rank_of(point[i], 0), "of": len(r.strategies),
+                       "p_least_natural": float(p_bottom[i])} for i, g in enumerate(names)}
+    h3 = {
+        "hypothesis": f"H3: the real-dog strategy ({real_dog}) is the most natural",
+        "per_gait": per_gait_h3, "verdict": _verdict(p_top[-1]),
+        "test": "bootstrap probability of ranking first overall: supported >= 0.95, not supported <= 0.05",
+        "original": "not supported (real-dog scored below the fixed baseline)",
+    }
+    h4 = {
+        "hypothesis": f"H4: the fixed baseline ({r.strategies[0]}) is the least natural",
+        "per_gait": per_gait_h4, "verdict": _verdict(p_bottom[-1]),
+        "test": "bootstrap probability that every strategy scores above the baseline overall: "
+                "supported >= 0.95, not supported <= 0.05",
+        "original": "not supported (stiffness and real-dog scored below fixed)",
+    }
+    return h3, h4
+
+
+def _verdict(probability: float) -> str:
+    return "supported" if probability >= DECISIVE else "not supported" if probability <= 1 - DECISIVE else "unclear"
+
+
+def exact_rank_tests(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+    """Spearman's rho and Kendall's tau of x vs y, with exact permutation p-values over all n! orders of y."""
+    n = x.size
+    rho = float(stats.spearmanr(x, y).statistic)
+    tau = float(stats.kendalltau(x, y).statistic)
+    orders = np.array(list(permutations(range(n))))
+    shuffled = y[orders]
+    rx = stats.rankdata(x)
+    ry = stats.rankdata(shuffled, axis=1)
+    rx_c = rx - rx.mean()
+    ry_c = ry - ry.mean(axis=1, keepdims=True)
+    rhos = (ry_c @ rx_c) / np.sqrt((rx_c**2).sum() * (ry_c**2).sum(axis=1))
+    i, j = np.triu_indices(n, 1)
+    concordance = np.sign(x[j] - x[i])[None, :] * np.sign(shuffled[:, j] - shuffled[:, i])
+    ties_x = np.sum(np.sign(x[j] - x[i]) != 0)
+    ties_y = np.sum(np.sign(shuffled[:, j] - shuffled[:, i]) != 0, axis=1)
+    taus = concordance.sum(axis=1) / np.sqrt(ties_x * ties_y)
+    eps = 1e-12
+    return {
+        "n": n, "spearman_rho": rho, "kendall_tau": tau,
+        "spearman_p_two_sided": float(np.mean(np.abs(rhos) >= abs(rho) - eps)),
+        "spearman_p_one_sided": float(np.mean(rhos >= rho - eps)),
+        "kendall_p_two_sided": float(np.mean(np.abs(taus) >= abs(tau) - eps)),
+        "kendall_p_one_sided": float(np.mean(taus >= tau - eps)),
+        "smallest_possible_p_two_sided": 2 / math.factorial(n),
+    }
+
+
+def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None) -> dict[str, Any]:
+    """Per gait: naturalness (baseline 0) against efficiency (−CoT at the filmed command)."""
+    base = {
+        "hypothesis": "H2: more natural strategies are more energy-efficient (lower cost of transport)",
+        "test": "per gait, Spearman and Kendall between naturalness and −CoT over the strategies and the "
+                "baseline, exact permutation p-values (one-sided: positive association)",
+    }
+    if cot is None:
+        return {**base, "verdict": "not tested", "note": "no cot.csv given (--cot)"}
+    point, _ = _naturalness_by_gait(r, weights)
+    per_gait: dict[str, Any] = {}
+    for g, gait in enumerate(r.gaits):
+        rows = cot[cot["gait"] == gait].set_index("strategy")
+        costs = np.array([rows["cot"].get(s, np.nan) for s in r.strategies], dtype=float)
+        known = np.isfinite(costs) & np.isfinite(point[g])
+        if known.sum() < 3:
+            per_gait[gait] = {"note": f"CoT known for {int(known.sum())} strategies at the filmed command; need 3"}
+            continue
+        result = exact_rank_tests(point[g][known], -costs[known])
+        per_gait[gait] = {
+            **result,
+            "strategies": [s for s, k in zip(r.strategies, known) if k],
+            "naturalness": point[g][known].tolist(), "cot": costs[known].tolist(),
+        }
+    tested = [v for v in per_gait.values() if "spearman_p_one_sided" in v]
+    if not tested:
+        verdict = "not tested"
+    elif all(v["spearman_p_one_sided"] < 0.05 for v in tested):
+        verdict = "supported"
+    else:
+        verdict = "unclear"
+    n_max = max((v["n"] for v in tested), default=0)
+    weakness = (
+        f"With only {n_max} strategies per gait there are {math.factorial(n_max)} possible orders: the smallest "
+        f"attainable two-sided p is {2 / math.factorial(n_max):.3f}, and one swapped pair changes Spearman's rho "
+        f"by {6 * 2 / (n_max * (n_max**2 - 1)):.2f}. With 4 strategies (the paper's) no ordering can reach "
+        "two-sided p < 0.05 (2/24 = 0.083). A non-significant result here says little either way."
+        if n_max else ""
+    )
+    return {**base, "per_gait": per_gait, "verdict": verdict, "weakness": weakness,
+            "original": "unclear"}

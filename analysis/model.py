@@ -1,0 +1,105 @@
+"""Plackett-Luce utilities, with one item fixed at 0 (the baseline, or the middle panel).
+
+A trial ranked top > middle > bottom has likelihood
+    exp(θ_top) / Σ_{top,mid,bot} exp(θ) · exp(θ_mid) / Σ_{mid,bot} exp(θ)
+(Plackett 1975; Luce 1959). The point estimate is choix's I-LSR
+(Maystre & Grossglauser 2015). The bootstrap refits the same likelihood
+thousands of times, which choix cannot do fast (it has no weighted data),
+so resamples are fitted here by batched Newton steps on the counts of each
+distinct ranking: a trial design has few of them (60 for 5 strategies), so
+one resample costs a few (B, 120, 5, 5) array operations, whatever the
+number of participants.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import choix
+import numpy as np
+
+_MAX_NEWTON_STEPS = 60
+_MAX_STEP = 2.0  # per Newton step, in utility units: keeps early steps from overshooting
+_DIVERGED = 15.0  # |θ| beyond this means the MLE does not exist (an item always wins or loses)
+
+
+@dataclass(frozen=True)
+class RankingCounts:
+    """How often each participant gave each distinct ranking (top, middle, bottom item indices)."""
+
+    events: np.ndarray  # (E, 3)
+    counts: np.ndarray  # (participants, E)
+
+
+def tally(participant: np.ndarray, ordered: np.ndarray, n_participants: int, n_items: int) -> RankingCounts:
+    """Count rankings `ordered` (n, 3) per participant."""
+    code = (ordered[:, 0] * n_items + ordered[:, 1]) * n_items + ordered[:, 2]
+    distinct, event = np.unique(code, return_inverse=True)
+    events = np.stack([distinct // (n_items * n_items), distinct // n_items % n_items, distinct % n_items], axis=1)
+    flat = participant * distinct.size + event.ravel()
+    counts = np.bincount(flat, minlength=n_participants * distinct.size).reshape(n_participants, distinct.size)
+    return RankingCounts(events=events, counts=counts.astype(np.float64))
+
+
+def fit(n_items: int, ordered: np.ndarray, fixed: int) -> np.ndarray:
+    """Maximum-likelihood utilities of all rankings `ordered` (n, 3), θ[fixed] = 0; NaN if none exists."""
+    if ordered.shape[0] == 0 or not _estimable(n_items, ordered):
+        return np.full(n_items, np.nan)
+    try:
+        theta = choix.ilsr_rankings(n_items, list(map(tuple, ordered.tolist())), tol=1e-10)
+    except RuntimeError:  # choix's I-LSR did not converge
+        return np.full(n_items, np.nan)
+    return theta - theta[fixed]
+
+
+def fit_resamples(
+    n_items: int, events: np.ndarray, counts: np.ndarray, fixed: int, start: np.ndarray | None = None
+) -> np.ndarray:
+    """(B, n_items) maximum-likelihood utilities for each row of ranking counts (B, E); NaN where none exists."""
+    n_resamples = counts.shape[0]
+    sets, chosen = _choice_sets(events, n_items)  # (J, n) membership, (J,) chosen item
+    set_counts = np.concatenate([counts, counts], axis=1)  # each ranking gives a 3-way and a 2-way choice
+    wins = set_counts @ np.eye(n_items)[chosen]  # (B, n)
+    free = np.array([i for i in range(n_items) if i != fixed])
+    theta = np.zeros((n_resamples, n_items)) if start is None else np.tile(np.nan_to_num(start), (n_resamples, 1))
+    converged = np.zeros(n_resamples, dtype=bool)
+    for _ in range(_MAX_NEWTON_STEPS):
+        weight = np.exp(theta - theta.max(axis=1, keepdims=True))[:, None, :] * sets  # (B, J, n)
+        p = weight / weight.sum(axis=2, keepdims=True)
+        expected = np.einsum("bj,bjn->bn", set_counts, p)
+        grad = wins - expected
+        info = np.einsum("bj,bjn,bjm->bnm", set_counts, p, p)
+        info = expected[:, :, None] * np.eye(n_items) - info  # Fisher information, = -Hessian
+        step = np.linalg.solve(info[:, free][:, :, free] + 1e-9 * np.eye(free.size), grad[:, free, None])[..., 0]
+        step = np.clip(step, -_MAX_STEP, _MAX_STEP)
+        theta[:, free] += np.where(converged[:, None], 0.0, step)
+        converged |= np.abs(step).max(axis=1) < 1e-9
+        if converged.all():
+            break
+    theta[~converged | (np.abs(theta).max(axis=1) > _DIVERGED)] = np.nan
+    return theta
+
+
+def _choice_sets(events: np.ndarray, n_items: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each ranking (a, b, c) is a choice of a from {a, b, c}, then of b from {b, c}."""
+    full = np.zeros((events.shape[0], n_items))
+    rows = np.arange(events.shape[0])
+    for k in range(3):
+        full[rows, events[:, k]] = 1.0
+    pair = full.copy()
+    pair[rows, events[:, 0]] = 0.0
+    return np.concatenate([full, pair]), np.concatenate([events[:, 0], events[:, 1]])
+
+
+def _estimable(n_items: int, ordered: np.ndarray) -> bool:
+    """The MLE exists iff the 'ranked above' graph is strongly connected (Hunter 2004)."""
+    above = np.zeros((n_items, n_items), dtype=bool)
+    for hi, lo in ((0, 1), (0, 2), (1, 2)):
+        above[ordered[:, hi], ordered[:, lo]] = True
+    shown = np.unique(ordered)
+    if shown.size < n_items:
+        return False
+    reach = above | np.eye(n_items, dtype=bool)
+    for _ in range(n_items):
+        reach = reach | (reach.astype(int) @ reach.astype(int) > 0)
+    return bool(reach.all())

@@ -1,0 +1,93 @@
+"""Answers as rankings: each trial's most/least answers rank its three panels.
+
+Every score is a function of these integer arrays, so the scoring and the
+bootstrap never touch strings or DataFrames row by row.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from spinestudy.errors import SpineStudyError
+from survey_app.manifest import PANELS
+
+TOP, MIDDLE, BOTTOM = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Rankings:
+    """One row per trial; strategy index 0 is the baseline."""
+
+    participants: tuple[str, ...]
+    gaits: tuple[str, ...]
+    strategies: tuple[str, ...]  # baseline first
+    participant: np.ndarray  # (n,) index into participants
+    gait: np.ndarray  # (n,) index into gaits
+    panel_strategy: np.ndarray  # (n, 3) strategy index shown in L, M, R
+    most: np.ndarray  # (n,) panel index
+    least: np.ndarray
+    interact: np.ndarray
+
+    @property
+    def n_trials(self) -> int:
+        return int(self.participant.size)
+
+    @property
+    def conflict(self) -> np.ndarray:
+        """most == least: the answers do not rank the panels."""
+        return self.most == self.least
+
+    def panel_rank(self) -> np.ndarray:
+        """(n, 3) TOP / MIDDLE / BOTTOM per panel; meaningless on conflict rows."""
+        rank = np.full((self.n_trials, 3), MIDDLE)
+        rows = np.arange(self.n_trials)
+        rank[rows, self.least] = BOTTOM
+        rank[rows, self.most] = TOP
+        return rank
+
+    def ordered_strategies(self) -> np.ndarray:
+        """(n, 3) strategy indices top, middle, bottom; meaningless on conflict rows."""
+        middle = 3 - self.most - self.least
+        rows = np.arange(self.n_trials)
+        return np.stack([self.panel_strategy[rows, k] for k in (self.most, middle, self.least)], axis=1)
+
+    def baseline_panel(self) -> np.ndarray:
+        return np.argmax(self.panel_strategy == 0, axis=1)
+
+
+def encode(frame: pd.DataFrame, baseline: str, strategies: Sequence[str], gaits: Sequence[str]) -> Rankings:
+    """Turn checked responses (analysis.responses.check_responses) into Rankings."""
+    names = (baseline, *strategies)
+    index = {name: i for i, name in enumerate(names)}
+    shown = frame["panels"].str.split("|", expand=True)
+    if shown.shape[1] != 3:
+        raise SpineStudyError("every trial must show exactly 3 panels")
+    unknown = sorted(set(shown.to_numpy().ravel()) - set(index))
+    if unknown:
+        raise SpineStudyError(f"responses show strategy(ies) {', '.join(map(str, unknown))} that the study does not list")
+    panel_strategy = np.stack([shown[k].map(index).to_numpy(int) for k in range(3)], axis=1)
+    baseline_count = (panel_strategy == 0).sum(axis=1)
+    if (baseline_count != 1).any():
+        bad = frame["clip_id"].to_numpy()[baseline_count != 1][0]
+        raise SpineStudyError(f"clip {bad} does not show the baseline {baseline!r} in exactly one panel")
+    unknown_gaits = sorted(set(frame["gait"]) - set(gaits))
+    if unknown_gaits:
+        raise SpineStudyError(f"responses have gait(s) {', '.join(unknown_gaits)} that the study does not list")
+    present_gaits = tuple(g for g in gaits if g in set(frame["gait"]))
+    participant_codes, participants = pd.factorize(frame["participant_id"], sort=True)
+    panel_index = {p: i for i, p in enumerate(PANELS)}
+    return Rankings(
+        participants=tuple(participants),
+        gaits=present_gaits,
+        strategies=names,
+        participant=participant_codes.astype(int),
+        gait=frame["gait"].map({g: i for i, g in enumerate(present_gaits)}).to_numpy(int),
+        panel_strategy=panel_strategy,
+        most=frame["most_natural_panel"].map(panel_index).to_numpy(int),
+        least=frame["least_natural_panel"].map(panel_index).to_numpy(int),
+        interact=frame["interact_panel"].map(panel_index).to_numpy(int),
+    )
