@@ -61,15 +61,24 @@ def load_locomotion_params(path: Path = LOCOMOTION_FILE) -> LocomotionParams:
     except tomllib.TOMLDecodeError as err:
         raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
     top = {k: v for k, v in raw.items() if k not in ("swing", "mpc")}
+    mpc = MpcParams(**_numbers(MpcParams, raw.get("mpc", {}), f"{path} [mpc]"))
+    if len(mpc.q_x) != 12 or len(mpc.q_u) != 3:
+        raise SpineStudyError(f"{path} [mpc]: q_x needs 12 weights (r, v, eta, omega) and q_u 3 (fx, fy, fz)")
+    if not (mpc.dt_s > 0 and 0 < mpc.decay <= 1 and mpc.mu > 0 and mpc.fz_max_factor > 0):
+        raise SpineStudyError(f"{path} [mpc]: dt_s, mu and fz_max_factor must be positive and decay in (0, 1]")
     return LocomotionParams(
         **_numbers(LocomotionParams, top, f"{path}", skip=("swing", "mpc")),
         swing=SwingGains(**_numbers(SwingGains, raw.get("swing", {}), f"{path} [swing]")),
-        mpc=MpcParams(**_numbers(MpcParams, raw.get("mpc", {}), f"{path} [mpc]")),
+        mpc=mpc,
     )
 
 
 def _numbers(cls: type, table: dict[str, Any], where: str, skip: tuple[str, ...] = ()) -> dict[str, Any]:
-    """Fields of a dataclass of non-negative finite numbers (and tuples of them) from a TOML table."""
+    """Fields of a dataclass of non-negative finite numbers (and tuples of them) from a TOML table.
+
+    The field's annotation says the shape: `int`, `float`, `tuple[float, float]` (that
+    many values) or `tuple[float, ...]` (any number).
+    """
     wanted = {f.name: f for f in fields(cls) if f.name not in skip}
     unknown = sorted(set(table) - set(wanted))
     if unknown:

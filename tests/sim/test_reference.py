@@ -43,3 +43,15 @@ def test_horizon_reference_is_level_on_the_arc() -> None:
     np.testing.assert_allclose(ref[0, 3:6], [0.0, 0.4, 0.0], atol=1e-12)
     np.testing.assert_allclose(ref[0, 6:9], [0.0, 0.0, -0.1], atol=1e-12)  # yaw back by 0.1 rad
     np.testing.assert_allclose(ref[:, 9:12], 0.0)
+
+
+def test_rotation_error_matches_log_so3_for_a_tilted_body() -> None:
+    from sim.rotation import log_so3, rpy_to_matrix
+
+    pose = CommandedPose(np.zeros(2), 0.2, 0.1, 0.2)
+    now = rpy_to_matrix(0.1, -0.05, 0.3)
+    ref = horizon_reference(pose, 0.3, -0.5, 0.22, np.zeros(3), now, steps=6, dt=0.08)
+    for k in range(6):
+        desired = rot_z(0.2 - 0.5 * 0.08 * (k + 1))
+        np.testing.assert_allclose(ref[k, 6:9], log_so3(now.T @ desired), atol=1e-12)
+    np.testing.assert_allclose(ref[:, 11], -0.5)
