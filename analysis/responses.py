@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from spinestudy.errors import SpineStudyError
+from spinestudy.study import Study
 from survey_app.manifest import PANELS, Manifest
 
 RESPONSE_COLUMNS = [
@@ -41,6 +42,29 @@ def read_responses(path: Path) -> pd.DataFrame:
     except (ValueError, OSError, pd.errors.ParserError) as err:
         raise SpineStudyError(f"{path}: cannot read responses: {err}") from None
     return frame
+
+
+def read_responses_db(url: str, study: Study) -> pd.DataFrame:
+    """The survey's own export (survey_app.export) straight from its database."""
+    from sqlalchemy import inspect
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from survey_app.db import make_engine, normalise_url, session_factory
+    from survey_app.export import responses_frame
+
+    parsed = make_url(normalise_url(url))
+    if parsed.drivername == "sqlite" and not Path(parsed.database or "").is_file():
+        raise SpineStudyError(f"no survey database at {parsed.database}")
+    try:
+        engine = make_engine(url)
+        if not inspect(engine).has_table("trial_response"):
+            raise SpineStudyError(f"{parsed.render_as_string(hide_password=True)} holds no survey tables")
+        with session_factory(engine)() as session:
+            return responses_frame(session, study.name, study.exclusion)
+    except SQLAlchemyError as err:
+        raise SpineStudyError(f"cannot read responses from {parsed.render_as_string(hide_password=True)}: "
+                              f"{str(err).splitlines()[0]}") from None
 
 
 def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:

@@ -21,6 +21,8 @@ log = logging.getLogger("spinestudy")
 STAGES: dict[str, str] = {
     "survey": "survey_app.cli:survey",
     "splice": "render.splice:splice",
+    "render": "render.clip:render",
+    "analyse": "analysis.cli:analyse",
 }
 
 

@@ -1,0 +1,70 @@
+"""The report's figures, drawn from the tidy tables (matplotlib's object API, no pyplot state)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from analysis.scores import ALL_GAITS
+from spinestudy.study import Study
+
+
+def score_bars(scores: pd.DataFrame, metric: str, label: str) -> Figure:
+    """One panel per gait (and all gaits): a metric per strategy with its 95% CI."""
+    rows = scores[scores["metric"] == metric]
+    gaits = list(dict.fromkeys(rows["gait"]))
+    fig = Figure(figsize=(3.2 * len(gaits), 3.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(gaits), sharey=True))
+    for ax, gait in zip(axes, gaits):
+        part = rows[rows["gait"] == gait]
+        y = np.arange(len(part))
+        err = np.vstack([part["value"] - part["ci_low"], part["ci_high"] - part["value"]])
+        colours = ["tab:green" if v > 0 else "tab:red" for v in part["value"]]
+        ax.barh(y, part["value"], xerr=np.nan_to_num(err), color=colours, alpha=0.8, capsize=3)
+        ax.set_yticks(y, part["strategy"])
+        ax.axvline(0, color="black", lw=0.8)
+        ax.set_title(gait)
+        ax.set_xlabel(label)
+    axes[0].invert_yaxis()
+    return fig
+
+
+def vote_counts(scores: pd.DataFrame) -> Figure:
+    """Most- and least-natural votes per strategy and gait, the baseline's halved (the paper's figure)."""
+    gaits = [g for g in dict.fromkeys(scores["gait"]) if g != ALL_GAITS]
+    fig = Figure(figsize=(3.6 * len(gaits), 3.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(gaits), sharey=True))
+    for ax, gait in zip(axes, gaits):
+        most = scores[(scores["gait"] == gait) & (scores["metric"] == "most_votes")]
+        least = scores[(scores["gait"] == gait) & (scores["metric"] == "least_votes")]
+        x = np.arange(len(most))
+        ax.bar(x - 0.2, most["value"], 0.4, label="most natural", color="tab:green")
+        ax.bar(x + 0.2, least["value"], 0.4, label="least natural", color="tab:red")
+        ax.set_xticks(x, most["strategy"], rotation=30, ha="right")
+        ax.set_title(gait)
+    axes[0].set_ylabel("votes (baseline halved)")
+    axes[0].legend(fontsize="small")
+    return fig
+
+
+def cot_against_speed(cot: pd.DataFrame, study: Study) -> Figure:
+    """Stable runs' CoT against the command, one panel per gait, the filmed command marked."""
+    gaits = [g for g in study.gaits if (cot["gait"] == g).any()]
+    fig = Figure(figsize=(4 * max(len(gaits), 1), 3.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, max(len(gaits), 1)))
+    for ax, gait in zip(axes, gaits):
+        rows = cot[(cot["gait"] == gait) & cot["stable"]]
+        command = study.gaits[gait]
+        turning = rows["cmd_wz"].nunique() > 1 and rows["cmd_vx"].nunique() == 1
+        axis, filmed = ("cmd_wz", command.wz) if turning else ("cmd_vx", command.vx)
+        for strategy, part in rows.groupby("strategy"):
+            part = part.sort_values(axis)
+            ax.plot(part[axis], part["cot"], "o-", ms=3, label=strategy)
+        ax.axvline(filmed, color="grey", ls="--", lw=0.8)
+        ax.set_xlabel("commanded yaw rate (rad/s)" if turning else "commanded speed (m/s)")
+        ax.set_ylabel("cost of transport")
+        ax.set_title(gait)
+    if gaits:
+        axes[0].legend(fontsize="small")
+    return fig

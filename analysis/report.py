@@ -1,0 +1,150 @@
+"""`report.html`: one offline page with every table and figure (PNGs embedded as base64)."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from typing import Any
+
+import pandas as pd
+
+from analysis.analyse import Results
+
+METHOD = """
+<p><b>Baseline-relative naturalness.</b> A trial's answers rank its three panels: most natural &gt;
+the unchosen panel &gt; least natural. A strategy <i>s</i> shown with the fixed baseline <i>b</i> scores
++1 in that trial if it ranks above <i>b</i> and −1 if below; when the participant chose the same panel
+as both most and least natural the ranking is undetermined and the trial scores 0. A participant's score
+for <i>s</i> is the mean over their trials showing <i>s</i>; the study score is the mean over the included
+participants, per gait and over all gaits. It lies in [−1, 1]; positive means more natural than the baseline.</p>
+<p><b>Votes</b> count most- and least-natural answers per strategy; the baseline's are halved because it
+appears in every triad, twice as often as any other strategy. <b>Best–worst</b> is (most − least votes) /
+appearances. <b>Plackett–Luce</b> utilities (choix, I-LSR) are fitted per gait to the ranked trials (most
+≠ least) with the baseline fixed at 0; panel-position effects are estimated apart (position bias table).</p>
+<p><b>Uncertainty.</b> 95% percentile intervals from a cluster bootstrap that resamples participants, never
+single votes. The sign test asks whether more participants score a strategy above the baseline than below.
+Split-half reliability is the mean Spearman correlation of the naturalness ranking between random halves of
+the participants (with the Spearman–Brown step-up).</p>
+"""
+
+
+def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str:
+    h = results.hypotheses
+    parts = [
+        "<!doctype html><html lang='en'><head><meta charset='utf-8'>",
+        f"<title>{_e(h['study'])}: naturalness analysis</title>",
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+        "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}"
+        "th{background:#eee}td:first-child,th:first-child{text-align:left}img{max-width:100%}</style>",
+        "</head><body>",
+        f"<h1>{_e(h['study'])}: which spine strategies look natural?</h1>",
+        _participants(h),
+        "<h2>Hypotheses</h2>", _hypotheses(h),
+        "<h2>Naturalness scores</h2>", _figure(figures, "naturalness.png"),
+        _table(_pivot(results.scores, "naturalness")),
+        "<h2>Plackett–Luce utilities (baseline = 0)</h2>", _figure(figures, "pl_utility.png"),
+        _table(_pivot(results.scores, "pl_utility")),
+        "<h2>Votes</h2>", _figure(figures, "votes.png"),
+        _table(_pivot(results.scores, "best_worst")),
+        "<h2>Panel position</h2>", _table(_position(results.position_bias)),
+        "<h2>Reliability</h2>", _table(pd.DataFrame(
+            [{"ranking": k, "split-half Spearman": v} for k, v in h["reliability"].items() if "brown" not in k]
+            + [{"ranking": k, "split-half Spearman": v} for k, v in h["reliability"].items() if "brown" in k]
+        )) if h["reliability"] else "<p>Too few participants to split.</p>",
+    ]
+    if "cot.png" in figures:
+        parts += ["<h2>Cost of transport</h2>", _figure(figures, "cot.png")]
+    parts += [f"<h2>Hildebrand: {_e(name[11:-4])}</h2>" + _figure(figures, name)
+              for name in sorted(figures) if name.startswith("hildebrand-")]
+    if notes:
+        parts += ["<h2>Notes</h2><ul>", *[f"<li>{_e(n)}</li>" for n in notes], "</ul>"]
+    parts += ["<h2>Method</h2>", METHOD, "</body></html>"]
+    return "\n".join(parts)
+
+
+def _participants(h: dict[str, Any]) -> str:
+    p = h["participants"]
+    rules = pd.DataFrame([
+        {"rule": r["rule"], "description": r["description"], "applied": "yes" if r["applied"] else "no",
+         "participants removed": r["removed"]}
+        for r in h["exclusion_rules"]
+    ])
+    return (
+        f"<p>{p['total']} participants answered; {p['excluded']} were excluded and {p['included']} analysed "
+        f"({h['trials_analysed']} trials; {p['incomplete']} did not finish and are kept with the trials they "
+        "answered). A participant can break several rules.</p>" + _table(rules)
+    )
+
+
+def _hypotheses(h: dict[str, Any]) -> str:
+    h1 = h["H1"]
+    rows = [
+        {"hypothesis": h1["hypothesis"], "result": f"{h1['share']:.1%} [{h1['ci_low']:.1%}, {h1['ci_high']:.1%}] "
+         f"of {h1['trials']} trials (original {h1['original']['agree']}/{h1['original']['trials']} = "
+         f"{h1['original']['share']:.1%})", "verdict": h1["verdict"]},
+        {"hypothesis": h["H2"]["hypothesis"], "result": _h2_result(h["H2"]), "verdict": h["H2"]["verdict"]},
+        {"hypothesis": h["H3"]["hypothesis"], "result": "; ".join(
+            f"{g}: rank {v['rank']}, P(first) {v['p_most_natural']:.2f}" for g, v in h["H3"]["per_gait"].items()),
+         "verdict": h["H3"]["verdict"]},
+        {"hypothesis": h["H4"]["hypothesis"], "result": "; ".join(
+            f"{g}: rank {v['rank']} of {v['of']}, P(last) {v['p_least_natural']:.2f}"
+            for g, v in h["H4"]["per_gait"].items()), "verdict": h["H4"]["verdict"]},
+    ]
+    weakness = f"<p>{_e(h['H2']['weakness'])}</p>" if h["H2"].get("weakness") else ""
+    return _table(pd.DataFrame(rows)) + weakness
+
+
+def _h2_result(h2: dict[str, Any]) -> str:
+    if "per_gait" not in h2:
+        return h2.get("note", "")
+    return "; ".join(
+        f"{g}: rho {v['spearman_rho']:.2f} (p {v['spearman_p_one_sided']:.3f}), tau {v['kendall_tau']:.2f} "
+        f"(p {v['kendall_p_one_sided']:.3f})" if "spearman_rho" in v else f"{g}: {v['note']}"
+        for g, v in h2["per_gait"].items()
+    )
+
+
+def _pivot(scores: pd.DataFrame, metric: str) -> pd.DataFrame:
+    rows = scores[scores["metric"] == metric]
+    cell = rows.apply(lambda r: f"{r['value']:+.3f} [{r['ci_low']:+.3f}, {r['ci_high']:+.3f}]", axis=1)
+    return rows.assign(cell=cell).pivot(index="strategy", columns="gait", values="cell").reset_index()
+
+
+def _position(position: pd.DataFrame) -> pd.DataFrame:
+    rows = position[position["gait"] == "all"]
+    cell = rows.apply(lambda r: f"{r['value']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]", axis=1)
+    return rows.assign(cell=cell).pivot(index="metric", columns="panel", values="cell").reset_index()
+
+
+def _figure(figures: dict[str, bytes], name: str) -> str:
+    if name not in figures:
+        return ""
+    data = base64.b64encode(figures[name]).decode("ascii")
+    return f"<p><img alt='{_e(name)}' src='data:image/png;base64,{data}'></p>"
+
+
+def _table(frame: pd.DataFrame) -> str:
+    return frame.to_html(index=False, escape=True, na_rep="", float_format=lambda v: f"{v:.3f}")
+
+
+def _e(text: Any) -> str:
+    return html.escape(str(text))
+
+
+def hypotheses_json(results: Results) -> str:
+    """Strict JSON: numpy scalars as numbers, NaN (not estimable) as null."""
+    return json.dumps(_plain(results.hypotheses), indent=2, allow_nan=False) + "\n"
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if hasattr(value, "item"):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
