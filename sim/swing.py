@@ -11,9 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_BINOMIAL = np.array([1.0, 4.0, 6.0, 4.0, 1.0])
-
-
 @dataclass(frozen=True)
 class SwingParams:
     lift_m: tuple[float, float] = (0.03, 0.05)  # z raise of control points 1 and 2
@@ -22,17 +19,21 @@ class SwingParams:
 
 
 def bezier(start: np.ndarray, end: np.ndarray, s: float, params: SwingParams) -> tuple[np.ndarray, np.ndarray]:
-    """Position and d/ds at progress s in [0, 1] of the swing from `start` to `end` (world, m)."""
-    lift = np.array([0.0, *params.lift_m, 0.0, 0.0])
-    points = np.array([start, start, end, end, end], dtype=float)
-    points[:, 2] += lift
-    s = float(np.clip(s, 0.0, 1.0))
-    i = np.arange(5)
-    weights = _BINOMIAL * s**i * (1.0 - s) ** (4 - i)
-    # derivative of a degree-4 Bezier: 4 sum_i C(3, i) s^i (1-s)^(3-i) (P_{i+1} - P_i)
-    j = np.arange(4)
-    d_weights = 4.0 * np.array([1.0, 3.0, 3.0, 1.0]) * s**j * (1.0 - s) ** (3 - j)
-    return weights @ points, d_weights @ np.diff(points, axis=0)
+    """Position and d/ds at progress s in [0, 1] of the swing from `start` to `end` (world, m).
+
+    Control points P0 = P1 = start, P2 = P3 = P4 = end, with P1 and P2 raised by
+    lift_m; the Bernstein weights are written out because this runs every step.
+    """
+    s = min(max(float(s), 0.0), 1.0)
+    r = 1.0 - s
+    b0, b1, b2, b3, b4 = r**4, 4.0 * s * r**3, 6.0 * s * s * r * r, 4.0 * s**3 * r, s**4
+    h1, h2 = params.lift_m
+    position = (b0 + b1) * start + (b2 + b3 + b4) * end
+    position[2] += b1 * h1 + b2 * h2
+    # d/ds = 4 sum_i C(3, i) s^i r^(3-i) (P_{i+1} - P_i); only P2 - P1 moves horizontally
+    velocity = (12.0 * s * r * r) * (end - start)
+    velocity[2] += 4.0 * (r**3 * h1 + 3.0 * s * r * r * (h2 - h1) - 3.0 * s * s * r * h2)
+    return position, velocity
 
 
 def foothold_offset(v_xy: np.ndarray, v_cmd_xy: np.ndarray, stance_s: float, params: SwingParams) -> np.ndarray:
