@@ -159,6 +159,7 @@ class Server:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.proc: subprocess.Popen[bytes] | None = None
+        self.log = Path(f"{config.stimuli_dir}.gunicorn-{self.port}.log")
 
     def start(self) -> None:
         env = {
@@ -171,11 +172,12 @@ class Server:
             sys.executable, "-m", "gunicorn", "--workers", str(self.workers), "--bind", f"127.0.0.1:{self.port}",
             "--graceful-timeout", "1", "survey_app.app:create_app()",
         ]
-        self.proc = subprocess.Popen(command, env=env, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        with open(self.log, "ab") as log:
+            self.proc = subprocess.Popen(command, env=env, cwd=REPO, stdout=log, stderr=log, start_new_session=True)
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
-                raise RuntimeError(f"gunicorn exited: {self.proc.stderr.read().decode()[-2000:]}")  # type: ignore[union-attr]
+                raise RuntimeError(f"gunicorn exited: {self.log.read_text()[-2000:]}")
             try:
                 if httpx.get(f"{self.url}/admin/login", timeout=1).status_code in (200, 503):
                     return
