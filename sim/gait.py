@@ -59,18 +59,24 @@ def load_gaits(path: Path = GAITS_FILE) -> dict[str, GaitSpec]:
         raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
     if not raw:
         raise SpineStudyError(f"{path}: defines no gait")
-    return {name: _parse_gait(name, body, path) for name, body in raw.items()}
+    return {name: parse_gait(name, body, str(path)) for name, body in raw.items()}
 
 
 def load_gait(name: str, path: Path = GAITS_FILE) -> GaitSpec:
+    return parse_gait(name, gait_table(name, path), str(path))
+
+
+def gait_table(name: str, path: Path = GAITS_FILE) -> dict[str, Any]:
+    """The raw TOML table of one gait (what a run records and hashes), validated."""
     gaits = load_gaits(path)
     if name not in gaits:
         raise SpineStudyError(f"unknown gait {name!r}; valid gaits: {', '.join(sorted(gaits))}")
-    return gaits[name]
+    return tomllib.loads(Path(path).read_text(encoding="utf-8"))[name]
 
 
-def _parse_gait(name: str, body: Any, path: Path) -> GaitSpec:
-    where = f"{path}: gait {name!r}"
+def parse_gait(name: str, body: Any, source: str) -> GaitSpec:
+    """A validated gait from its raw table; errors name the source, the gait and the key."""
+    where = f"{source}: gait {name!r}"
     if not isinstance(body, dict):
         raise SpineStudyError(f"{where} must be a table")
     unknown = set(body) - _KEYS

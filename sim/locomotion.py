@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.gait import GaitSpec, PhaseClock, contact_schedule, leg_phases
+from sim.gait import GaitSpec, PhaseClock, contact_schedule, gait_table, leg_phases, parse_gait
 from sim.kinematics import Kinematics, composite_body, cross, stance_torques
 from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc
@@ -52,25 +52,51 @@ class LocomotionParams:
     mpc: MpcParams
 
 
-def load_locomotion_params(path: Path = LOCOMOTION_FILE) -> LocomotionParams:
-    """Read and validate the controller parameters; errors name the file and the key."""
+def read_locomotion_file(path: Path = LOCOMOTION_FILE) -> dict[str, Any]:
+    """The raw parameter table (what a run records and hashes), validated."""
     try:
         raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except OSError as err:
         raise SpineStudyError(f"cannot read locomotion parameters {path}: {err.strerror}") from None
     except tomllib.TOMLDecodeError as err:
         raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
+    parse_locomotion_params(raw, str(path))
+    return raw
+
+
+def load_locomotion_params(path: Path = LOCOMOTION_FILE) -> LocomotionParams:
+    return parse_locomotion_params(read_locomotion_file(path), str(path))
+
+
+def parse_locomotion_params(raw: dict[str, Any], source: str) -> LocomotionParams:
+    """Typed parameters from the raw table; errors name the source and the key."""
     top = {k: v for k, v in raw.items() if k not in ("swing", "mpc")}
-    mpc = MpcParams(**_numbers(MpcParams, raw.get("mpc", {}), f"{path} [mpc]"))
+    mpc = MpcParams(**_numbers(MpcParams, raw.get("mpc", {}), f"{source} [mpc]"))
     if len(mpc.q_x) != 12 or len(mpc.q_u) != 3:
-        raise SpineStudyError(f"{path} [mpc]: q_x needs 12 weights (r, v, eta, omega) and q_u 3 (fx, fy, fz)")
+        raise SpineStudyError(f"{source} [mpc]: q_x needs 12 weights (r, v, eta, omega) and q_u 3 (fx, fy, fz)")
     if not (mpc.dt_s > 0 and 0 < mpc.decay <= 1 and mpc.mu > 0 and mpc.fz_max_factor > 0):
-        raise SpineStudyError(f"{path} [mpc]: dt_s, mu and fz_max_factor must be positive and decay in (0, 1]")
+        raise SpineStudyError(f"{source} [mpc]: dt_s, mu and fz_max_factor must be positive and decay in (0, 1]")
     return LocomotionParams(
-        **_numbers(LocomotionParams, top, f"{path}", skip=("swing", "mpc")),
-        swing=SwingGains(**_numbers(SwingGains, raw.get("swing", {}), f"{path} [swing]")),
+        **_numbers(LocomotionParams, top, source, skip=("swing", "mpc")),
+        swing=SwingGains(**_numbers(SwingGains, raw.get("swing", {}), f"{source} [swing]")),
         mpc=mpc,
     )
+
+
+def run_params(gait: str) -> dict[str, Any]:
+    """The raw tables a walk, trot or turn run records and hashes: its gait and the controller's."""
+    return {"gait": gait_table(gait), "locomotion": read_locomotion_file()}
+
+
+def build_locomotion(
+    model: RobotModel, gait: str, cmd_vx: float, cmd_wz: float, strategy: Strategy, params: dict[str, Any]
+) -> LocomotionController:
+    """The controller for a run, from the raw tables `run_params` gave (possibly edited)."""
+    if set(params) != {"gait", "locomotion"}:
+        raise SpineStudyError(f"locomotion run parameters need 'gait' and 'locomotion' tables, got {sorted(params)}")
+    spec = parse_gait(gait, params["gait"], "run parameters")
+    controller_params = parse_locomotion_params(params["locomotion"], "run parameters")
+    return LocomotionController(model, spec, cmd_vx, cmd_wz, strategy, controller_params)
 
 
 def _numbers(cls: type, table: dict[str, Any], where: str, skip: tuple[str, ...] = ()) -> dict[str, Any]:
