@@ -8,6 +8,7 @@ later with an obscure error; the user gets one line naming the Debian package.
 from __future__ import annotations
 
 import ctypes
+import logging
 import os
 from typing import TYPE_CHECKING
 
@@ -47,6 +48,7 @@ def _check_osmesa() -> None:
 def opengl() -> tuple[ModuleType, ModuleType]:
     """The PyOpenGL `GL` and `osmesa` modules, imported once OSMesa is known to load."""
     _check_osmesa()
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # it announces optional accelerators at INFO
     from OpenGL import GL, osmesa
 
     return GL, osmesa
