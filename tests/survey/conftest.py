@@ -34,7 +34,7 @@ POSTGRES_ENV = "SPINESTUDY_TEST_POSTGRES_URL"
 STRATEGIES = ("stiffness", "foot", "time-real")
 BASELINE = "fixed"
 VARIANTS = 2
-CLIP_S = 1.0
+CLIP_S = 2.0
 FPS = 15
 PANEL = (128, 96)  # width, height of one panel
 COLOURS = {"fixed": (0, 0, 255), "stiffness": (0, 200, 0), "foot": (255, 0, 0), "time-real": (0, 200, 200)}
@@ -46,7 +46,7 @@ name = "survey-test"
 seed = 1
 baseline = "fixed"
 strategies = ["stiffness", "foot", "time-real"]
-duration_s = 1.0
+duration_s = 2.0
 variants = 2
 
 [gaits.walk]
