@@ -124,9 +124,9 @@ def contact_schedule(phi: float, gait: GaitSpec, vx: float, steps: int, dt: floa
     Step 0 is the stance now (its force is applied now); step k >= 1 is the
     stance at the middle of its interval, [k dt, (k + 1) dt] from now.
     """
-    ahead = np.concatenate(([0.0], (np.arange(1, steps) + 0.5) * dt))
-    phis = phi + ahead / gait.cycle_at(vx)
-    phases = np.mod(phis[:, None] + np.asarray(gait.offsets)[None, :], 1.0)
+    ahead = (np.arange(steps) + 0.5) * dt
+    ahead[0] = 0.0
+    phases = (phi + ahead[:, None] / gait.cycle_at(vx) + np.asarray(gait.offsets)) % 1.0
     return phases < gait.duty_at(vx)
 
 

@@ -197,6 +197,16 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def solve3(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """x with J x = b for a 3x3 J (Cramer's rule; np.linalg.solve costs more at this size); None if singular."""
+    c0, c1, c2 = J[:, 0], J[:, 1], J[:, 2]
+    c12 = cross(c1, c2)
+    det = float(c0 @ c12)
+    if abs(det) < 1e-12:
+        return None
+    return np.array([b @ c12, c0 @ cross(b, c2), c0 @ cross(c1, b)]) / det
+
+
 def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:
     """Joint torques (16,) that make the ground exert `forces` (4, 3) on the feet: tau = -sum J_i^T f_i.
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule, gait_table, leg_phases, parse_gait
-from sim.kinematics import Kinematics, composite_body, cross, stance_torques
+from sim.kinematics import Kinematics, composite_body, cross, solve3, stance_torques
 from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
@@ -242,9 +242,8 @@ class LocomotionController:
         cols = self.kin.leg_columns(leg)
         # joint velocity that moves the foot along the arc relative to the moving base
         carried = state.base_vel + cross(state.base_omega, target - state.base_pos)
-        try:
-            dq_des = np.linalg.solve(jac_leg, d_target / swing_s - carried)
-        except np.linalg.LinAlgError:  # a straight leg: no feed-forward velocity
+        dq_des = solve3(jac_leg, d_target / swing_s - carried)
+        if dq_des is None:  # a straight leg: no feed-forward velocity
             dq_des = np.zeros(3)
         return self._kp * (q_des - state.q[cols]) + self._kd * (dq_des - state.dq[cols])
 

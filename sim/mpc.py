@@ -12,7 +12,7 @@ Forces are what the ground exerts on each foot, world axes, N.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import daqp
 import numpy as np
@@ -24,7 +24,9 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 _INF = 1e30  # daqp's "no bound"
 _NX = 12  # r, v, eta, omega
 _NU = 12  # 4 feet x (fx, fy, fz)
-_FORCE_SUM = np.tile(np.eye(3), 4)  # (3, 12): sum of the four feet's forces
+_A_KINEMATIC = np.zeros((_NX, _NX))  # r' = v, eta' = omega
+_A_KINEMATIC[0:3, 3:6] = _A_KINEMATIC[6:9, 9:12] = np.eye(3)
+_EYE = np.eye(_NX)
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,12 @@ class RigidBody:
 
     mass: float
     inertia: np.ndarray  # (3, 3)
+    inertia_inv: np.ndarray = field(init=False, repr=False)
+    force_map: np.ndarray = field(init=False, repr=False)  # (3, 12): COM acceleration per foot force
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "inertia_inv", np.linalg.inv(self.inertia))
+        object.__setattr__(self, "force_map", np.tile(np.eye(3), 4) / self.mass)
 
 
 @dataclass(frozen=True)
@@ -60,23 +68,18 @@ class MpcProblem:
     forces_op: np.ndarray  # (4, 3) the forces the linearisation is taken about (last solution)
 
 
-def continuous_model(
-    body: RigidBody, problem: MpcProblem, inertia_inv: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A_c, B_c, d_c of xdot = A_c x + B_c u + d_c, linearised about the problem's state."""
-    I = body.inertia
-    Iinv = np.linalg.inv(I) if inertia_inv is None else inertia_inv
+    I, Iinv = body.inertia, body.inertia_inv
     Rt = problem.rot.T
-    A = np.zeros((_NX, _NX))
-    A[0:3, 3:6] = np.eye(3)
-    A[6:9, 9:12] = np.eye(3)
+    A = _A_KINEMATIC.copy()
     torque_op_body = Rt @ cross(problem.feet_rel, problem.forces_op).sum(axis=0)
     A[9:12, 6:9] = Iinv @ hat(torque_op_body)  # tilting the body turns the same world torque
     w = problem.omega_body
     Iw = I @ w
     A[9:12, 9:12] = Iinv @ (hat(Iw) - hat(w) @ I)  # linearised gyroscopic term
     B = np.zeros((_NX, _NU))
-    B[3:6] = _FORCE_SUM / body.mass
+    B[3:6] = body.force_map
     x, y, z = problem.feet_rel.T
     arms = np.zeros((4, 3, 3))  # hat(p_i)
     arms[:, 0, 1], arms[:, 0, 2], arms[:, 1, 2] = -z, y, -x
@@ -91,8 +94,9 @@ def continuous_model(
 def discretise(A_c: np.ndarray, B_c: np.ndarray, d_c: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
     """Second-order hold: exact for the double integrators r, v and eta, omega."""
     Adt = A_c * dt
-    A = np.eye(_NX) + Adt + 0.5 * Adt @ Adt
-    G = dt * (np.eye(_NX) + 0.5 * Adt)
+    G = _EYE + 0.5 * Adt
+    A = _EYE + Adt @ G
+    G *= dt
     return A, G @ B_c, G @ d_c
 
 
@@ -125,7 +129,6 @@ class StanceMpc:
         self._friction = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu]])
         self._friction_lo = np.array([-_INF, 0.0, -_INF, 0.0])
         self._friction_hi = np.array([0.0, _INF, 0.0, _INF])
-        self._inertia_inv = np.linalg.inv(body.inertia)
         self._patterns: dict[bytes, _Pattern] = {}
         self.build_s = 0.0
         self.solve_s = 0.0
@@ -135,7 +138,7 @@ class StanceMpc:
         """Hessian, gradient and the stance columns of U = (u_0, .., u_{H-1}) for the stance forces."""
         H, nx = self.params.horizon, _NX
         pattern = self.pattern(problem.schedule)
-        A, B, d = discretise(*continuous_model(self.body, problem, self._inertia_inv), self.params.dt_s)
+        A, B, d = discretise(*continuous_model(self.body, problem), self.params.dt_s)
         AB = np.empty((H + 1, nx, _NU))  # AB[n] = A^n B; AB[H] = 0 fills the blocks above the diagonal
         AB[0] = B
         free = np.empty((H, nx))  # x_k with no force: A^k x0 + sum A^j d

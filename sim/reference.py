@@ -92,12 +92,12 @@ def horizon_reference(
 
 def _log_many(R: np.ndarray) -> np.ndarray:
     """log_so3 of a stack (n, 3, 3) of rotations well away from pi (the leash keeps them so)."""
-    cos_angle = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    cos_angle = np.clip(0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0), -1.0, 1.0)
     angle = np.arccos(cos_angle)
-    sin_angle = np.sin(angle)
-    scale = np.where(angle < 1e-9, 0.5, angle / (2.0 * np.where(angle < 1e-9, 1.0, sin_angle)))
-    axis = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    return scale[:, None] * axis
+    small = angle < 1e-6
+    scale = np.where(small, 0.5, 0.5 * angle / np.sin(np.where(small, 1.0, angle)))
+    skew = R - R.transpose(0, 2, 1)
+    return scale[:, None] * skew[:, [2, 0, 1], [1, 2, 0]]
 
 
 def heading(rot: np.ndarray) -> float:

@@ -76,3 +76,13 @@ def test_composite_body_of_the_standing_robot() -> None:
     # fact sheet (no feet, no head, zero pose): COM (-0.0557, -0.0045, -0.0532), Ixx 0.0744, Iyy 0.1336
     np.testing.assert_allclose(com, [-0.0557, -0.0045, -0.0532], atol=3e-3)
     np.testing.assert_allclose(np.diag(inertia), [0.0744, 0.1336, 0.1239], rtol=0.08)
+
+
+def test_solve3_matches_numpy_and_flags_singular_legs() -> None:
+    from sim.kinematics import solve3
+
+    J = np.array([[0.1, -0.02, 0.03], [0.0, 0.12, -0.01], [0.05, 0.0, 0.2]])
+    b = np.array([0.3, -0.1, 0.2])
+    np.testing.assert_allclose(solve3(J, b), np.linalg.solve(J, b), rtol=1e-12)
+    J[:, 2] = J[:, 0] + J[:, 1]  # a straight leg: dependent columns
+    assert solve3(J, b) is None
