@@ -12,7 +12,7 @@ PYTEST_ARGS ?=
 .PHONY: run test setup system clean
 
 run: setup
-	$(BIN)/spinestudy --help
+	$(BIN)/spinestudy simulate --gait stand --duration 10 --out data/runs/stand
 
 test: setup
 	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(BIN)/python -m pytest $(PYTEST_ARGS)

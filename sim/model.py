@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import functools
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ import numpy as np
 
 from sim.rotation import hat, matrix_to_rpy, rpy_to_matrix, transform
 from spinestudy.errors import SpineStudyError
+from spinestudy.tomlfile import read_toml
 
 ROBOT_FILE = Path(__file__).parent / "robot" / "ester.toml"
 
@@ -368,13 +368,7 @@ def parse_robot(raw: dict[str, Any], source: str = "robot description") -> Robot
 
 def read_robot(path: Path) -> RobotModel:
     """Read a robot description file; a missing or malformed file is a SpineStudyError."""
-    try:
-        raw = tomllib.loads(Path(path).read_text())
-    except OSError as err:
-        raise SpineStudyError(f"cannot read robot description {path}: {err.strerror}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"robot description {path} is not valid TOML: {err}") from err
-    return parse_robot(raw, str(path))
+    return parse_robot(read_toml(path, "robot description"), str(path))
 
 
 @functools.cache

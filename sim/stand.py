@@ -13,7 +13,6 @@ Pure numpy on `RobotModel`; gains come from `sim/config/stand.toml`.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
 from sim.state import RobotState
 from spinestudy.errors import SpineStudyError
+from spinestudy.tomlfile import read_toml
 
 STAND_FILE = Path(__file__).parent / "config" / "stand.toml"
 GRAVITY = 9.81  # m/s^2
@@ -56,39 +56,44 @@ def _positive_vector(table: dict[str, Any], key: str, n: int, where: str) -> np.
 
 
 def _per_joint(table: dict[str, Any], where: str) -> np.ndarray:
-    if set(table) != set(_JOINT_GROUPS):
-        raise SpineStudyError(f"{where}: give exactly {', '.join(_JOINT_GROUPS)}, got {sorted(table)}")
+    if not isinstance(table, dict) or set(table) != set(_JOINT_GROUPS):
+        raise SpineStudyError(f"{where}: give exactly {', '.join(_JOINT_GROUPS)}, got {table!r}")
     by_group = _positive_vector({"v": [table[g] for g in _JOINT_GROUPS]}, "v", 4, where)
     return np.array([by_group[_JOINT_GROUPS.index(_group(name))] for name in ACTUATED])
 
 
-def load_stand_gains(path: Path = STAND_FILE) -> StandGains:
-    """Read and validate the stand gains; errors name the file and the key."""
-    try:
-        raw = tomllib.loads(Path(path).read_text())
-    except OSError as err:
-        raise SpineStudyError(f"cannot read stand gains {path}: {err.strerror}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"stand gains {path} are not valid TOML: {err}") from err
+def read_stand_file(path: Path = STAND_FILE) -> dict[str, Any]:
+    """The raw stand table (what a run records and hashes), validated."""
+    raw = read_toml(path, "stand gains")
+    parse_stand_gains(raw, str(path))
+    return raw
+
+
+def parse_stand_gains(raw: dict[str, Any], source: str) -> StandGains:
+    """Typed gains from the raw table; errors name the source and the key."""
     unknown = sorted(set(raw) - {"height_m", "joint", "base"})
     if unknown:
-        raise SpineStudyError(f"{path}: unknown keys {unknown}")
+        raise SpineStudyError(f"{source}: unknown keys {unknown}")
     height = raw.get("height_m")
-    if not isinstance(height, (int, float)) or not 0.1 < height < 0.3:
-        raise SpineStudyError(f"{path}: height_m must be a number between 0.1 and 0.3 m, got {height!r}")
+    if isinstance(height, bool) or not isinstance(height, (int, float)) or not 0.1 < height < 0.3:
+        raise SpineStudyError(f"{source}: height_m must be a number between 0.1 and 0.3 m, got {height!r}")
     try:
         joint, base = raw["joint"], raw["base"]
         return StandGains(
             height_m=float(height),
-            joint_kp=_per_joint(joint["kp"], f"{path} [joint] kp"),
-            joint_kd=_per_joint(joint["kd"], f"{path} [joint] kd"),
-            kp_pos=_positive_vector(base, "kp_pos", 3, f"{path} [base]"),
-            kd_pos=_positive_vector(base, "kd_pos", 3, f"{path} [base]"),
-            kp_rot=_positive_vector(base, "kp_rot", 3, f"{path} [base]"),
-            kd_rot=_positive_vector(base, "kd_rot", 3, f"{path} [base]"),
+            joint_kp=_per_joint(joint["kp"], f"{source} [joint] kp"),
+            joint_kd=_per_joint(joint["kd"], f"{source} [joint] kd"),
+            kp_pos=_positive_vector(base, "kp_pos", 3, f"{source} [base]"),
+            kd_pos=_positive_vector(base, "kd_pos", 3, f"{source} [base]"),
+            kp_rot=_positive_vector(base, "kp_rot", 3, f"{source} [base]"),
+            kd_rot=_positive_vector(base, "kd_rot", 3, f"{source} [base]"),
         )
-    except (KeyError, TypeError) as err:
-        raise SpineStudyError(f"{path}: missing or malformed table ({err})") from err
+    except (KeyError, TypeError, ValueError) as err:
+        raise SpineStudyError(f"{source}: missing or malformed table ({err})") from err
+
+
+def load_stand_gains(path: Path = STAND_FILE) -> StandGains:
+    return parse_stand_gains(read_stand_file(path), str(path))
 
 
 def standing_posture(model: RobotModel, height_m: float) -> np.ndarray:
@@ -127,11 +132,10 @@ class StandController:
     over the actual footholds, so the joint PD and the stance forces agree.
     """
 
-    locked_joints: tuple[str, ...] = ()
-
-    def __init__(self, model: RobotModel, gains: StandGains) -> None:
+    def __init__(self, model: RobotModel, gains: StandGains, locked_joints: tuple[str, ...] = ()) -> None:
         self.model = model
         self.gains = gains
+        self.locked_joints = locked_joints
         self.posture = standing_posture(model, gains.height_m)
         self._target_q = self.posture.copy()
         self._start_q = model.standing_pose()  # held until touchdown

@@ -23,6 +23,7 @@ STAGES: dict[str, str] = {
     "splice": "render.splice:splice",
     "render": "render.clip:render",
     "analyse": "analysis.cli:analyse",
+    "simulate": "sim.cli:simulate_command",
 }
 
 

@@ -1,0 +1,28 @@
+"""`spinestudy simulate`: one run of the simulation, written as a run directory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from sim.run import RunConfig, simulate
+
+
+@click.command("simulate")
+@click.option("--gait", required=True, help="stand, or a gait of sim/config/gaits.toml (walk, trot, turn).")
+@click.option("--strategy", default="fixed", show_default=True, help="Spine strategy (fixed locks the spine).")
+@click.option("--vx", "cmd_vx", type=float, default=0.0, show_default=True, help="Forward velocity command, m/s.")
+@click.option("--wz", "cmd_wz", type=float, default=0.0, show_default=True, help="Yaw rate command, rad/s.")
+@click.option("--duration", type=float, default=10.0, show_default=True, help="Simulated time, s.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Recorded with the run.")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True, help="Run directory to write.")
+def simulate_command(
+    gait: str, strategy: str, cmd_vx: float, cmd_wz: float, duration: float, seed: int, out_dir: Path
+) -> None:
+    """Simulate one run in DART and write OUT/meta.json and OUT/timeseries.csv (docs/run-log.md)."""
+    config = RunConfig.create(gait=gait, strategy=strategy, cmd_vx=cmd_vx, cmd_wz=cmd_wz, duration=duration, seed=seed)
+    summary = simulate(config, out_dir, progress=True)
+    verdict = "stable" if summary.stable else f"FELL at {summary.fall_time:.2f} s"
+    cot = "" if summary.cot is None else f", CoT {summary.cot:.3f}"
+    click.echo(f"{config.gait}/{config.strategy}: {verdict}{cot} -> {out_dir}")

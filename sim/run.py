@@ -1,0 +1,281 @@
+"""One simulation run: config in, run directory (meta.json + timeseries.csv) out.
+
+The loop is the paper's: 2.5 ms physics steps, the controller called every
+second step (200 Hz) with its torques held in between. A fall (base below
+0.10 m, roll or pitch beyond 60°, or anything but a foot touching the ground)
+stops the run cleanly; the log up to the fall is kept and the run is marked
+unstable. Output is staged and renamed into place, so a failed or interrupted
+run leaves no half-written directory.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+import subprocess
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from sim.control import Controller
+from sim.energy import cost_of_transport, joint_power, split_power
+from sim.gait import load_gaits
+from sim.model import ACTUATED, LEGS, ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
+from sim.rotation import matrix_to_rpy
+from sim.runlog import BASE_COLUMNS, REQUIRED_COLUMNS, staged_run_dir, write_run
+from sim.stand import StandController, parse_stand_gains, read_stand_file
+from sim.state import RobotState
+from sim.strategies import STRATEGY_NAMES, strategy_params
+from sim.world import DT_SIM, FRICTION, World
+from spinestudy import __version__
+from spinestudy.errors import SpineStudyError
+
+STAND_GAIT = "stand"
+STEPS_PER_CONTROL = 2  # 200 Hz control over 400 Hz physics
+DT_CONTROL = STEPS_PER_CONTROL * DT_SIM
+START_DROP_M = 0.01  # the feet start this far above the ground, in the standing pose
+STEADY_SETTLE_S = 1.0  # the steady window starts this long after the command is reached
+MAX_DURATION_S = 600.0
+FALL_HEIGHT_M = 0.10
+FALL_TILT_RAD = math.radians(60.0)
+
+
+def gait_names() -> tuple[str, ...]:
+    """Every gait `simulate` accepts: stand plus the gaits of sim/config/gaits.toml."""
+    return (STAND_GAIT, *sorted(load_gaits()))
+
+
+def controller_params(gait: str) -> dict[str, Any]:
+    """The controller's raw parameter table for a gait, recorded in (and hashed with) the config."""
+    if gait == STAND_GAIT:
+        return read_stand_file()
+    return {}
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that determines a run; `digest` is the sweep cache key."""
+
+    gait: str
+    strategy: str = "fixed"
+    cmd_vx: float = 0.0  # m/s, body forward
+    cmd_wz: float = 0.0  # rad/s, yaw rate
+    duration: float = 10.0  # s of simulated time
+    seed: int = 0  # recorded for repeat runs; the simulation itself is deterministic
+    strategy_params: dict[str, Any] = field(default_factory=dict)  # raw strategy tables (empty for stand)
+    params: dict[str, Any] = field(default_factory=dict)  # raw controller tables (see controller_params)
+
+    @classmethod
+    def create(
+        cls,
+        gait: str,
+        strategy: str = "fixed",
+        cmd_vx: float = 0.0,
+        cmd_wz: float = 0.0,
+        duration: float = 10.0,
+        seed: int = 0,
+        strategy_params: dict[str, Any] | None = None,
+        params: dict[str, Any] | None = None,
+    ) -> RunConfig:
+        """A validated config; parameters not given are read from the packaged TOML files."""
+        config = cls(gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed))
+        config.validate()
+        if strategy_params is None:
+            strategy_params = {} if gait == STAND_GAIT else strategy_params_for(strategy, gait)
+        return cls(
+            gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed),
+            dict(strategy_params), dict(controller_params(gait) if params is None else params),
+        )  # fmt: skip
+
+    def validate(self) -> None:
+        gaits = gait_names()
+        if self.gait not in gaits:
+            raise SpineStudyError(f"unknown gait {self.gait!r}; valid gaits: {', '.join(gaits)}")
+        if self.strategy not in STRATEGY_NAMES:
+            raise SpineStudyError(f"unknown strategy {self.strategy!r}; valid strategies: {', '.join(STRATEGY_NAMES)}")
+        for name in ("cmd_vx", "cmd_wz", "duration"):
+            if not math.isfinite(getattr(self, name)):
+                raise SpineStudyError(f"{name} must be a finite number, got {getattr(self, name)}")
+        if not 0.0 < self.duration <= MAX_DURATION_S:
+            raise SpineStudyError(f"duration must be in (0, {MAX_DURATION_S:g}] s, got {self.duration:g}")
+        if self.gait == STAND_GAIT and (self.cmd_vx != 0.0 or self.cmd_wz != 0.0):
+            raise SpineStudyError("gait 'stand' holds still: give no velocity command (cmd_vx = cmd_wz = 0)")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The full parameter set: config fields plus the robot description's hash."""
+        return {**asdict(self), "robot_sha256": _robot_digest()}
+
+    def digest(self) -> str:
+        canonical = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
+
+
+def strategy_params_for(strategy: str, gait: str) -> dict[str, Any]:
+    return strategy_params(strategy, gait)
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    stable: bool
+    fall_time: float | None
+    mean_vx: float | None
+    mean_wz: float | None
+    cot: float | None
+    cot_legs: float | None
+    run_dir: Path
+
+
+def build_controller(config: RunConfig, model: RobotModel) -> Controller:
+    """The controller for a gait. Stand uses the stand controller (spine locked for 'fixed')."""
+    if config.gait == STAND_GAIT:
+        locked = SPINE_JOINTS if config.strategy == "fixed" else ()
+        return StandController(model, parse_stand_gains(config.params, "stand parameters"), locked)
+    raise SpineStudyError(f"gait {config.gait!r} has no controller yet")
+
+
+def start_height(model: RobotModel) -> float:
+    """Base height that puts the lowest foot START_DROP_M above the ground in the standing pose."""
+    feet = model.foot_positions(np.eye(4), model.standing_pose())
+    return float(-feet[:, 2].min() + model.foot_radius + START_DROP_M)
+
+
+def fall_reason(state: RobotState, body_on_ground: bool) -> str | None:
+    roll, pitch, _ = matrix_to_rpy(state.base_rot)
+    if state.base_pos[2] < FALL_HEIGHT_M:
+        return f"base height {state.base_pos[2]:.3f} m below {FALL_HEIGHT_M} m"
+    if abs(roll) > FALL_TILT_RAD or abs(pitch) > FALL_TILT_RAD:
+        return f"tilted beyond 60 degrees (roll {math.degrees(roll):.0f}, pitch {math.degrees(pitch):.0f})"
+    if body_on_ground:
+        return "the body touched the ground"
+    return None
+
+
+def simulate(config: RunConfig, out_dir: Path, progress: bool = False) -> RunSummary:
+    """Run one simulation and write its run directory atomically."""
+    config.validate()
+    with staged_run_dir(out_dir) as staging:
+        model = load_robot()
+        controller = build_controller(config, model)
+        world = World(model, [0.0, 0.0, start_height(model)], model.standing_pose(), locked_joints=controller.locked_joints)
+        steps = int(round(config.duration / DT_CONTROL))
+        rows: list[np.ndarray] = []
+        extra_keys: list[str] | None = None
+        fall: tuple[float, str] | None = None
+        started = time.perf_counter()
+        for _ in tqdm(range(steps), desc=f"simulate {config.gait}", unit="step", disable=not progress, leave=False):
+            state = world.state()
+            reason = fall_reason(state, world.body_on_ground())
+            tau = world.apply(controller.torques(state))
+            telemetry = controller.telemetry()
+            if extra_keys is None:
+                extra_keys = sorted(set(telemetry) - set(BASE_COLUMNS))
+            if reason is None:
+                world.step(STEPS_PER_CONTROL)
+            dq_after = world.state().dq
+            rows.append(_row(state, tau, telemetry, joint_power(tau, dq_after), extra_keys))
+            if reason is not None:
+                fall = (state.t, reason)
+                break
+        wall = time.perf_counter() - started
+        table = pd.DataFrame(np.array(rows), columns=list(REQUIRED_COLUMNS) + (extra_keys or []))
+        summary_fields = _summarise(config, table, world.mass, fall is None)
+        simulated = float(table["t"].iloc[-1] + DT_CONTROL) if fall is None else fall[0]
+        meta = {
+            "gait": config.gait,
+            "strategy": config.strategy,
+            "cmd_vx": config.cmd_vx,
+            "cmd_wz": config.cmd_wz,
+            "duration": config.duration,
+            "dt_sim": DT_SIM,
+            "dt_control": DT_CONTROL,
+            "stable": fall is None,
+            "fall_time": None if fall is None else fall[0],
+            "fall_reason": None if fall is None else fall[1],
+            **summary_fields,
+            "mass": world.mass,
+            "friction": FRICTION,
+            "params": config.to_dict(),
+            "digest": config.digest(),
+            "seed": config.seed,
+            "version": __version__,
+            "git_revision": git_revision(),
+            "wall_time_s": wall,
+            "real_time_factor": simulated / wall if wall > 0 else 0.0,
+            "rows": len(table),
+        }
+        write_run(staging, meta, table)
+    return RunSummary(
+        stable=fall is None,
+        fall_time=meta["fall_time"],
+        mean_vx=meta["mean_vx"],
+        mean_wz=meta["mean_wz"],
+        cot=meta["cot"],
+        cot_legs=meta["cot_legs"],
+        run_dir=Path(out_dir),
+    )
+
+
+def _row(
+    state: RobotState, tau: np.ndarray, telemetry: dict[str, float], power: np.ndarray, extra_keys: list[str]
+) -> np.ndarray:
+    total, spine, legs = split_power(power)
+    values = [
+        [state.t],
+        state.base_pos,
+        matrix_to_rpy(state.base_rot),
+        state.base_vel,
+        state.base_omega,
+        [telemetry.get("cmd_vx", 0.0), telemetry.get("cmd_wz", 0.0), telemetry.get("phase", 0.0)],
+        state.q,
+        state.dq,
+        tau,
+        np.column_stack([state.contacts, state.grf, state.foot_pos]).ravel(),
+        [total, spine, legs],
+        [telemetry[key] for key in extra_keys],
+    ]
+    return np.concatenate([np.asarray(v, dtype=float).ravel() for v in values])
+
+
+def _summarise(config: RunConfig, table: pd.DataFrame, mass: float, stable: bool) -> dict[str, float | None]:
+    """Steady-window means: from STEADY_SETTLE_S after the logged command first equals the config's."""
+    reached = np.isclose(table["cmd_vx"], config.cmd_vx, atol=1e-9) & np.isclose(table["cmd_wz"], config.cmd_wz, atol=1e-9)
+    empty = {"steady_start": None, "mean_vx": None, "mean_wz": None, "cot": None, "cot_legs": None}
+    if not reached.any():
+        return empty
+    steady_start = float(table["t"].to_numpy()[reached][0] + STEADY_SETTLE_S)
+    window = table[table["t"] >= steady_start]
+    if window.empty:
+        return empty
+    yaw = window["base_yaw"].to_numpy()
+    forward = window["base_vx"].to_numpy() * np.cos(yaw) + window["base_vy"].to_numpy() * np.sin(yaw)
+    return {
+        "steady_start": steady_start,
+        "mean_vx": float(forward.mean()),
+        "mean_wz": float(window["base_wz"].mean()),
+        "cot": cost_of_transport(window["power_total"], mass, config.cmd_vx) if stable else None,
+        "cot_legs": cost_of_transport(window["power_legs"], mass, config.cmd_vx) if stable else None,
+    }
+
+
+@functools.cache
+def git_revision() -> str | None:
+    """The source tree's git commit, or None outside a checkout."""
+    try:
+        result = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=5, check=True
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return result.stdout.strip() or None
+
+
+@functools.cache
+def _robot_digest() -> str:
+    return hashlib.sha256(ROBOT_FILE.read_bytes()).hexdigest()

@@ -1,0 +1,132 @@
+"""The run-log schema: complete on a real run, validated on read, written atomically."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from sim.model import ACTUATED, LEGS
+from sim.run import RunSummary
+from sim.runlog import META_FIELDS, REQUIRED_COLUMNS, read_run, staged_run_dir
+from spinestudy.errors import SpineStudyError
+
+ISSUE_COLUMNS = (
+    ["t", "base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw"]
+    + ["base_vx", "base_vy", "base_vz", "base_wx", "base_wy", "base_wz", "cmd_vx", "cmd_wz", "phase"]
+    + [f"{k}_{j}" for j in ACTUATED for k in ("q", "dq", "tau")]
+    + [c for leg in LEGS for c in (f"contact_{leg}", f"grf_{leg}_z", f"foot_{leg}_x", f"foot_{leg}_y", f"foot_{leg}_z")]
+    + ["power_total", "power_spine", "power_legs"]
+)
+ISSUE_META = ["gait", "strategy", "cmd_vx", "cmd_wz", "duration", "dt_sim", "dt_control", "stable", "fall_time",
+              "mean_vx", "mean_wz", "cot", "cot_legs", "params", "seed", "version", "git_revision",
+              "wall_time_s", "real_time_factor"]  # fmt: skip
+
+
+@pytest.fixture()
+def run_copy(stand_run: RunSummary, tmp_path: Path) -> Path:
+    target = tmp_path / "run"
+    shutil.copytree(stand_run.run_dir, target)
+    return target
+
+
+def test_schema_covers_every_column_and_field_the_issue_requires() -> None:
+    assert set(ISSUE_COLUMNS) <= set(REQUIRED_COLUMNS)
+    assert set(ISSUE_META) <= set(META_FIELDS)
+    assert len(ACTUATED) * 3 == sum(c.startswith(("q_", "dq_", "tau_")) for c in REQUIRED_COLUMNS)
+
+
+@pytest.mark.slow
+def test_a_real_run_has_the_complete_schema(stand_run: RunSummary) -> None:
+    run = read_run(stand_run.run_dir)
+    assert list(run.timeseries.columns[: len(REQUIRED_COLUMNS)]) == list(REQUIRED_COLUMNS)
+    assert len(run.timeseries) == 2000  # one row per 5 ms control step over 10 s
+    meta = run.meta
+    assert (meta["gait"], meta["strategy"], meta["dt_sim"], meta["dt_control"]) == ("stand", "fixed", 0.0025, 0.005)
+    assert meta["stable"] is True and meta["fall_time"] is None
+    assert meta["cot"] is None  # no transport while standing
+    assert abs(meta["mean_vx"]) < 1e-3 and abs(meta["mean_wz"]) < 1e-3
+    assert meta["params"]["gait"] == "stand" and meta["params"]["params"]["height_m"] == 0.22
+    assert len(meta["digest"]) == 64 and meta["real_time_factor"] > 0
+    # the fixed spine is locked: no spine torque, no spine power
+    assert run.timeseries[[f"tau_{j}" for j in ACTUATED[:4]]].abs().max().max() == 0.0
+    assert run.timeseries["power_spine"].abs().max() == 0.0
+    assert (run.timeseries["power_total"] - run.timeseries["power_legs"]).abs().max() < 1e-9
+
+
+def test_reading_a_corrupt_meta_is_a_clear_error(run_copy: Path) -> None:
+    (run_copy / "meta.json").write_text("{not json")
+    with pytest.raises(SpineStudyError, match="meta.json is not valid JSON"):
+        read_run(run_copy)
+
+
+def test_reading_a_meta_without_fields_names_them(run_copy: Path) -> None:
+    meta = json.loads((run_copy / "meta.json").read_text())
+    del meta["stable"], meta["cot"]
+    (run_copy / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(SpineStudyError, match=r"missing fields \['stable', 'cot'\]"):
+        read_run(run_copy)
+
+
+def test_reading_a_meta_with_a_wrong_type_names_the_field(run_copy: Path) -> None:
+    meta = json.loads((run_copy / "meta.json").read_text())
+    meta["stable"] = "yes"
+    (run_copy / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(SpineStudyError, match="field 'stable' has the wrong type"):
+        read_run(run_copy)
+
+
+def test_reading_a_truncated_timeseries_is_a_clear_error(run_copy: Path) -> None:
+    lines = (run_copy / "timeseries.csv").read_text().splitlines()
+    (run_copy / "timeseries.csv").write_text("\n".join(lines[:100]) + "\n")
+    with pytest.raises(SpineStudyError, match="has 99 rows but meta.json says 2000: truncated"):
+        read_run(run_copy)
+
+
+def test_reading_a_timeseries_without_columns_names_them(run_copy: Path) -> None:
+    table = pd.read_csv(run_copy / "timeseries.csv").drop(columns=["base_z", "grf_fl_z"])
+    table.to_csv(run_copy / "timeseries.csv", index=False)
+    with pytest.raises(SpineStudyError, match="missing 2 required columns"):
+        read_run(run_copy)
+
+
+def test_reading_a_timeseries_with_garbage_values_is_a_clear_error(run_copy: Path) -> None:
+    table = pd.read_csv(run_copy / "timeseries.csv")
+    table["base_z"] = table["base_z"].astype(object)
+    table.loc[5, "base_z"] = "oops"
+    table.to_csv(run_copy / "timeseries.csv", index=False)
+    with pytest.raises(SpineStudyError, match="non-numeric values in columns \\['base_z'\\]"):
+        read_run(run_copy)
+
+
+def test_reading_something_that_is_not_a_run(tmp_path: Path) -> None:
+    with pytest.raises(SpineStudyError, match="is not a run directory: meta.json is missing"):
+        read_run(tmp_path)
+
+
+def test_a_failed_write_leaves_no_directory(tmp_path: Path) -> None:
+    out = tmp_path / "deep" / "run"
+    with pytest.raises(RuntimeError):
+        with staged_run_dir(out) as staging:
+            (staging / "half.csv").write_text("t\n0\n")
+            raise RuntimeError("simulated crash")
+    assert not out.exists() and not (tmp_path / "deep").exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_replaces_a_previous_run_but_never_other_data(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "meta.json").write_text("{}")
+    with staged_run_dir(out) as staging:
+        (staging / "meta.json").write_text('{"new": true}')
+    assert json.loads((out / "meta.json").read_text()) == {"new": True}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+    precious = tmp_path / "precious"
+    precious.mkdir()
+    (precious / "thesis.tex").write_text("...")
+    with pytest.raises(SpineStudyError, match="exists and is not a run directory"):
+        with staged_run_dir(precious):
+            pass
+    assert (precious / "thesis.tex").exists()
