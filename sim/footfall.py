@@ -9,13 +9,17 @@ Contacts flicker for a step or two at touchdown and lift-off; runs shorter than
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from sim.gait import GaitSpec, planned_stance
+from sim.gait import GaitSpec, load_gait, planned_stance
 from sim.model import LEGS
+from sim.runlog import read_run
+from spinestudy.errors import SpineStudyError
+from spinestudy.files import write_atomic
 
 PHASE_BINS = 100
 LEG_LABELS = ("FL", "FR", "RL", "RR")
@@ -132,3 +136,32 @@ def consistency_figure(footfall: Footfall, title: str) -> Figure:
     spread.set_ylabel("touchdown phase std (% cycle)")
     fig.suptitle(title)
     return fig
+
+
+def save_footfall_plots(run_dir: Path) -> list[Path]:
+    """hildebrand.png and footfall.png for a run, from its steady window, beside its log."""
+    run = read_run(run_dir)
+    gait_name, vx = run.meta["gait"], float(run.meta["cmd_vx"])
+    try:
+        gait = load_gait(gait_name)
+    except SpineStudyError:
+        raise SpineStudyError(f"gait {gait_name!r} has no footfall pattern to plot") from None
+    log = run.timeseries
+    start = run.meta.get("steady_start")
+    steady = log[log["t"] >= start] if start is not None else log
+    if len(steady) < 2:
+        raise SpineStudyError(f"{run_dir}: the run has no steady window to analyse")
+    footfall = analyse_footfall(steady["phase"].to_numpy(), steady[[f"contact_{leg}" for leg in LEGS]].to_numpy(bool))
+    title = f"{gait_name} {vx:g} m/s, {run.meta['strategy']} spine"
+    if float(run.meta["cmd_wz"]):
+        title += f", {float(run.meta['cmd_wz']):g} rad/s"
+    figures = {
+        "hildebrand.png": hildebrand_figure(footfall, commanded_pattern(gait, vx), title),
+        "footfall.png": consistency_figure(footfall, title),
+    }
+    paths = []
+    for name, figure in figures.items():
+        path = Path(run_dir) / name
+        write_atomic(path, lambda p, f=figure: f.savefig(p, dpi=120, format="png"))
+        paths.append(path)
+    return paths

@@ -22,8 +22,11 @@ STAGES: dict[str, str] = {
     "survey": "survey_app.cli:survey",
     "splice": "render.splice:splice",
     "render": "render.clip:render",
+    "stimuli": "render.stimuli:stimuli",
     "analyse": "analysis.cli:analyse",
     "simulate": "sim.cli:simulate_command",
+    "sweep": "sim.sweep:sweep",
+    "search": "sim.search:search",
 }
 
 

@@ -1,0 +1,260 @@
+"""Cost-of-transport sweeps: every strategy over a grid of speed commands, and the walk-trot crossover.
+
+`spinestudy sweep --gait walk|trot|turn ...` simulates the grid through `sim.batch`
+(Dask, cached by run digest) and writes into `--out`:
+  cot.csv          one row per run (rows of earlier sweeps into the same directory are kept,
+                   so a walk sweep and a trot sweep end up in one table)
+  cot.png          CoT against speed per strategy, walk solid, trot dashed, crossovers marked;
+                   CoT against yaw rate for turning
+  cot_legs.png     the same for the legs-only CoT
+  transitions.csv  per strategy: the walk-trot crossover speed and the stable ranges
+Schemas: docs/sweeps.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import click
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from sim.batch import BatchReport, check_output_dir, check_workers, run_batch
+from sim.run import RunConfig
+from sim.strategies import STRATEGY_NAMES
+from spinestudy.errors import SpineStudyError
+from spinestudy.files import write_atomic
+
+SWEEP_GAITS = ("walk", "trot", "turn")
+# gait -> (vx range, wz range) as a:b:step; the original study's grids
+DEFAULT_GRIDS = {
+    "walk": ("0.1:1.0:0.05", "0"),
+    "trot": ("0.1:1.8:0.05", "0"),
+    "turn": ("0.3", "-1.2:1.2:0.1"),
+}
+COT_COLUMNS = ("gait", "strategy", "cmd_vx", "cmd_wz", "stable", "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir", "error")
+MAX_GRID_POINTS = 1000
+
+
+def parse_range(text: str, option: str) -> np.ndarray:
+    """Values of 'a:b:step' (both ends included) or a single number 'a'."""
+    parts = text.split(":")
+    if len(parts) not in (1, 3):
+        raise SpineStudyError(f"{option} must be a:b:step or a single number, got {text!r}")
+    try:
+        numbers = [float(p) for p in parts]
+    except ValueError:
+        raise SpineStudyError(f"{option} must be a:b:step with numbers, got {text!r}") from None
+    if not all(math.isfinite(n) for n in numbers):
+        raise SpineStudyError(f"{option} values must be finite, got {text!r}")
+    if len(numbers) == 1:
+        return np.array(numbers)
+    start, stop, step = numbers
+    if step <= 0:
+        raise SpineStudyError(f"{option}: step must be positive, got {step:g} in {text!r}")
+    if stop < start:
+        raise SpineStudyError(f"{option}: end {stop:g} is below start {start:g} in {text!r}")
+    count = math.floor((stop - start) / step + 1e-9) + 1
+    if count > MAX_GRID_POINTS:
+        raise SpineStudyError(f"{option}: {text!r} gives {count} values, more than {MAX_GRID_POINTS}")
+    return np.round(start + step * np.arange(count), 10)
+
+
+def strategies_for(choice: str) -> tuple[str, ...]:
+    if choice == "all":
+        return STRATEGY_NAMES
+    if choice not in STRATEGY_NAMES:
+        raise SpineStudyError(f"unknown strategy {choice!r}; use all or one of: {', '.join(STRATEGY_NAMES)}")
+    return (choice,)
+
+
+def sweep_configs(
+    gait: str, strategies: Sequence[str], vx: Sequence[float], wz: Sequence[float], duration: float
+) -> list[RunConfig]:
+    """One RunConfig per strategy and command, with each strategy's packaged parameters."""
+    if gait not in SWEEP_GAITS:
+        raise SpineStudyError(f"unknown sweep gait {gait!r}; valid gaits: {', '.join(SWEEP_GAITS)}")
+    return [
+        RunConfig.create(gait=gait, strategy=s, cmd_vx=float(v), cmd_wz=float(w), duration=duration)
+        for s in strategies
+        for v in vx
+        for w in wz
+    ]
+
+
+def cot_table(report: BatchReport) -> pd.DataFrame:
+    """One cot.csv row per run; a failed run keeps its command and error, and counts as unstable."""
+    rows = []
+    for o in report.outcomes:
+        meta = o.meta or {}
+        rows.append(
+            {
+                "gait": o.config.gait,
+                "strategy": o.config.strategy,
+                "cmd_vx": o.config.cmd_vx,
+                "cmd_wz": o.config.cmd_wz,
+                "stable": bool(meta.get("stable", False)),
+                "cot": meta.get("cot"),
+                "cot_legs": meta.get("cot_legs"),
+                "mean_vx": meta.get("mean_vx"),
+                "mean_wz": meta.get("mean_wz"),
+                "run_dir": str(o.run_dir),
+                "error": o.error or "",
+            }
+        )
+    table = pd.DataFrame(rows, columns=list(COT_COLUMNS))
+    for column in ("cot", "cot_legs", "mean_vx", "mean_wz"):
+        table[column] = pd.to_numeric(table[column])
+    return table
+
+
+def merge_tables(old: pd.DataFrame | None, new: pd.DataFrame) -> pd.DataFrame:
+    """New rows replace old rows with the same gait, strategy and command; the rest are kept."""
+    if old is None or old.empty:
+        return new.reset_index(drop=True)
+
+    def key(t: pd.DataFrame) -> pd.Series:
+        return t["gait"] + "|" + t["strategy"] + "|" + t["cmd_vx"].round(6).astype(str) + "|" + t["cmd_wz"].round(6).astype(str)
+
+    kept = old[~key(old).isin(set(key(new)))]
+    merged = pd.concat([kept, new], ignore_index=True)
+    return merged.sort_values(["gait", "strategy", "cmd_wz", "cmd_vx"], kind="stable").reset_index(drop=True)
+
+
+def _stable_curve(table: pd.DataFrame, gait: str, strategy: str, column: str) -> tuple[np.ndarray, np.ndarray]:
+    rows = table[(table.gait == gait) & (table.strategy == strategy) & table.stable & table[column].notna()]
+    rows = rows[np.isclose(rows.cmd_wz, 0.0)].sort_values("cmd_vx")
+    return rows.cmd_vx.to_numpy(float), rows[column].to_numpy(float)
+
+
+def crossover_speed(walk: tuple[np.ndarray, np.ndarray], trot: tuple[np.ndarray, np.ndarray]) -> float:
+    """The lowest speed at which trotting becomes cheaper than walking (linear interpolation).
+
+    Both curves are interpolated onto the speeds of either within their common stable
+    range; NaN if the curves do not overlap or trot is never (or always) cheaper there.
+    """
+    (vw, cw), (vt, ct) = walk, trot
+    if len(vw) < 2 or len(vt) < 2:
+        return math.nan
+    low, high = max(vw[0], vt[0]), min(vw[-1], vt[-1])
+    speeds = np.unique(np.concatenate((vw, vt)))
+    speeds = speeds[(speeds >= low - 1e-9) & (speeds <= high + 1e-9)]
+    if len(speeds) < 2:
+        return math.nan
+    gap = np.interp(speeds, vt, ct) - np.interp(speeds, vw, cw)  # > 0: walking is cheaper
+    for i in range(len(speeds) - 1):
+        if gap[i] > 0 >= gap[i + 1]:
+            return float(speeds[i] + (speeds[i + 1] - speeds[i]) * gap[i] / (gap[i] - gap[i + 1]))
+    return math.nan
+
+
+def _stable_span(table: pd.DataFrame, gait: str, strategy: str, column: str) -> tuple[float, float]:
+    values = table[(table.gait == gait) & (table.strategy == strategy) & table.stable][column]
+    return (float(values.min()), float(values.max())) if len(values) else (math.nan, math.nan)
+
+
+def transitions_table(table: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    for strategy in [s for s in STRATEGY_NAMES if s in set(table.strategy)]:
+        row: dict[str, object] = {"strategy": strategy}
+        for column, name in (("cot", "crossover_vx"), ("cot_legs", "crossover_vx_legs")):
+            row[name] = crossover_speed(
+                _stable_curve(table, "walk", strategy, column), _stable_curve(table, "trot", strategy, column)
+            )
+        for gait, column in (("walk", "cmd_vx"), ("trot", "cmd_vx"), ("turn", "cmd_wz")):
+            row[f"{gait}_stable_{column}_min"], row[f"{gait}_stable_{column}_max"] = _stable_span(
+                table, gait, strategy, column
+            )
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> Figure:
+    """CoT (or legs-only CoT) of the stable runs: vs speed for walk/trot, vs yaw rate for turn."""
+    turning = table[(table.gait == "turn") & table.stable]
+    fig = Figure(figsize=(12 if len(turning) else 7, 4.5), layout="constrained")
+    axes = fig.subplots(1, 2 if len(turning) else 1, squeeze=False)[0]
+    label = "CoT" if column == "cot" else "legs-only CoT"
+    crossover = "crossover_vx" if column == "cot" else "crossover_vx_legs"
+    for i, strategy in enumerate(s for s in STRATEGY_NAMES if s in set(table.strategy)):
+        colour = f"C{i}"
+        for gait, style in (("walk", "-"), ("trot", "--")):
+            v, c = _stable_curve(table, gait, strategy, column)
+            if len(v):
+                axes[0].plot(v, c, style, color=colour, marker=".", label=f"{strategy} {gait}")
+        cross = transitions.loc[transitions.strategy == strategy, crossover]
+        if len(cross) and math.isfinite(cross.iloc[0]):
+            v, c = _stable_curve(table, "walk", strategy, column)
+            axes[0].plot(cross.iloc[0], np.interp(cross.iloc[0], v, c), "X", color=colour, ms=11, mec="k")
+        rows = turning[turning.strategy == strategy].sort_values("cmd_wz")
+        if len(rows) and len(axes) > 1:
+            axes[1].plot(rows.cmd_wz, rows[column], "-", color=colour, marker=".", label=strategy)
+    axes[0].set_xlabel("commanded speed (m/s)")
+    axes[0].set_ylabel(label)
+    axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover")
+    axes[0].legend(fontsize="small", ncols=2)
+    if len(axes) > 1:
+        axes[1].set_xlabel("commanded yaw rate (rad/s)")
+        axes[1].set_ylabel(label)
+        axes[1].set_title(f"{label} turning at {turning.cmd_vx.iloc[0]:g} m/s")
+        axes[1].legend(fontsize="small")
+    return fig
+
+
+def write_sweep_outputs(out: Path, new_rows: pd.DataFrame) -> pd.DataFrame:
+    """Merge into out/cot.csv and redraw the figures and transitions from the whole table."""
+    cot_path = out / "cot.csv"
+    old = pd.read_csv(cot_path, keep_default_na=True).fillna({"error": ""}) if cot_path.exists() else None
+    table = merge_tables(old, new_rows)
+    transitions = transitions_table(table)
+    write_atomic(cot_path, lambda p: table.to_csv(p, index=False))
+    write_atomic(out / "transitions.csv", lambda p: transitions.to_csv(p, index=False))
+    for column, name in (("cot", "cot.png"), ("cot_legs", "cot_legs.png")):
+        figure = cot_figure(table, transitions, column)
+        write_atomic(out / name, lambda p, f=figure: f.savefig(p, dpi=120, format="png"))
+    return table
+
+
+def run_sweep(
+    gait: str,
+    strategy: str,
+    out: Path,
+    vx: str | None = None,
+    wz: str | None = None,
+    duration: float = 10.0,
+    scheduler: str | None = None,
+    workers: int | None = None,
+) -> BatchReport:
+    """Validate everything, simulate what is not cached, then write the outputs."""
+    if gait not in SWEEP_GAITS:
+        raise SpineStudyError(f"unknown sweep gait {gait!r}; valid gaits: {', '.join(SWEEP_GAITS)}")
+    default_vx, default_wz = DEFAULT_GRIDS[gait]
+    configs = sweep_configs(
+        gait, strategies_for(strategy), parse_range(vx or default_vx, "--vx"), parse_range(wz or default_wz, "--wz"), duration
+    )
+    out = Path(out)
+    check_workers(workers)
+    check_output_dir(out)
+    report = run_batch(configs, out / "runs", scheduler=scheduler, workers=workers, desc=f"sweep {gait}")
+    out.mkdir(parents=True, exist_ok=True)
+    write_sweep_outputs(out, cot_table(report))
+    return report
+
+
+@click.command("sweep")
+@click.option("--gait", required=True, help="walk, trot or turn.")
+@click.option("--strategy", default="all", show_default=True, help=f"all or one of {', '.join(STRATEGY_NAMES)}.")
+@click.option("--vx", default=None, help="Forward speeds a:b:step in m/s (default: walk 0.1:1.0:0.05, trot 0.1:1.8:0.05, turn 0.3).")
+@click.option("--wz", default=None, help="Yaw rates a:b:step in rad/s (default: 0; turn -1.2:1.2:0.1).")
+@click.option("--duration", type=float, default=10.0, show_default=True, help="Seconds per run.")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs are cached in OUT/runs).")
+@click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
+@click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
+def sweep(gait: str, strategy: str, vx: str | None, wz: str | None, duration: float, out: Path, scheduler: str | None, workers: int | None) -> None:
+    """Sweep speed commands for the spine strategies and plot cost of transport."""
+    report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers)
+    click.echo(report.line(f"sweep {gait}"))
+    click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png, transitions.csv")
