@@ -6,7 +6,9 @@ from pathlib import Path
 
 import click
 
-from sim.run import RunConfig, simulate
+from sim.footfall import save_footfall_plots
+from sim.run import STAND_GAIT, RunConfig, simulate
+from spinestudy.errors import SpineStudyError
 
 
 @click.command("simulate")
@@ -17,12 +19,18 @@ from sim.run import RunConfig, simulate
 @click.option("--duration", type=float, default=10.0, show_default=True, help="Simulated time, s.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Recorded with the run.")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True, help="Run directory to write.")
+@click.option("--plots", is_flag=True, help="Also save the Hildebrand and footfall-consistency plots in OUT.")
 def simulate_command(
-    gait: str, strategy: str, cmd_vx: float, cmd_wz: float, duration: float, seed: int, out_dir: Path
+    gait: str, strategy: str, cmd_vx: float, cmd_wz: float, duration: float, seed: int, out_dir: Path, plots: bool
 ) -> None:
     """Simulate one run in DART and write OUT/meta.json and OUT/timeseries.csv (docs/run-log.md)."""
     config = RunConfig.create(gait=gait, strategy=strategy, cmd_vx=cmd_vx, cmd_wz=cmd_wz, duration=duration, seed=seed)
+    if plots and gait == STAND_GAIT:
+        raise SpineStudyError("--plots shows footfalls: give a walking gait, not stand")
     summary = simulate(config, out_dir, progress=True)
+    if plots:
+        for path in save_footfall_plots(out_dir):
+            click.echo(f"wrote {path}")
     verdict = "stable" if summary.stable else f"FELL at {summary.fall_time:.2f} s"
     cot = "" if summary.cot is None else f", CoT {summary.cot:.3f}"
     click.echo(f"{config.gait}/{config.strategy}: {verdict}{cot} -> {out_dir}")

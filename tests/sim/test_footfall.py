@@ -78,3 +78,14 @@ def test_figures_have_both_panels() -> None:
     assert [ax.get_title() for ax in fig.axes][1] == "commanded"
     assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == ["FL", "FR", "RL", "RR"]
     assert len(consistency_figure(ff, "walk 0.3").axes) == 2
+
+
+def test_plots_of_a_stand_run_are_refused_before_simulating(tmp_path) -> None:
+    from click.testing import CliRunner
+
+    from spinestudy.cli import cli
+
+    out = tmp_path / "run"
+    result = CliRunner().invoke(cli, ["simulate", "--gait", "stand", "--duration", "1", "--plots", "--out", str(out)])
+    assert result.exit_code != 0 and "give a walking gait, not stand" in result.output
+    assert not out.exists()
