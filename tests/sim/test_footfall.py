@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import math
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
 from sim.footfall import analyse_footfall, commanded_pattern, consistency_figure, debounce, hildebrand_figure
 from sim.gait import load_gait
+from spinestudy.cli import cli
 
 SAMPLES_PER_CYCLE = 80  # 0.4 s walk cycle at 200 Hz
 
@@ -80,11 +84,7 @@ def test_figures_have_both_panels() -> None:
     assert len(consistency_figure(ff, "walk 0.3").axes) == 2
 
 
-def test_plots_of_a_stand_run_are_refused_before_simulating(tmp_path) -> None:
-    from click.testing import CliRunner
-
-    from spinestudy.cli import cli
-
+def test_plots_of_a_stand_run_are_refused_before_simulating(tmp_path: Path) -> None:
     out = tmp_path / "run"
     result = CliRunner().invoke(cli, ["simulate", "--gait", "stand", "--duration", "1", "--plots", "--out", str(out)])
     assert result.exit_code != 0 and "give a walking gait, not stand" in result.output
