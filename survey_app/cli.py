@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import click
@@ -45,8 +47,8 @@ def serve(stimuli_dir: Path, database_url: str, study_file: Path, host: str, por
 @db_option
 def init_db(database_url: str) -> None:
     """Create or upgrade the survey's tables (the server also does this at start)."""
-    engine = _existing_engine(database_url)
-    click.echo(f"database at {engine.url.render_as_string(hide_password=True)} is up to date")
+    with _existing_engine(database_url) as engine:
+        click.echo(f"database at {engine.url.render_as_string(hide_password=True)} is up to date")
 
 
 @survey.command()
@@ -56,10 +58,11 @@ def init_db(database_url: str) -> None:
 def export(database_url: str, study_file: Path, out: Path) -> None:
     """Write all responses, one row per trial, with exclusions (docs/responses.md)."""
     from survey_app.db import session_factory
-    from survey_app.export import responses_frame, write_responses
+    from survey_app.export import check_destination, responses_frame, write_responses
 
+    check_destination(out)
     study = load_study(study_file)
-    with session_factory(_existing_engine(database_url))() as session:
+    with _existing_engine(database_url) as engine, session_factory(engine)() as session:
         frame = responses_frame(session, study.name, study.exclusion)
     write_responses(frame, out)
     click.echo(f"wrote {len(frame)} responses of {frame['participant_id'].nunique()} participants to {out}")
@@ -77,19 +80,23 @@ def set_password(database_url: str, print_hash: bool, password: str) -> None:
     if print_hash:
         click.echo(credentials.hash_password(password))
         return
-    with session_factory(_existing_engine(database_url))() as session:
+    with _existing_engine(database_url) as engine, session_factory(engine)() as session:
         credentials.set_admin_password(session, password)
     click.echo("admin password set")
 
 
-def _existing_engine(database_url: str) -> Engine:
+@contextmanager
+def _existing_engine(database_url: str) -> Iterator[Engine]:
     """An engine on an up-to-date schema, so a fresh database URL works as well as an old one."""
     from survey_app.db import make_engine, schema_lock, upgrade
 
     engine = make_engine(database_url)
-    with schema_lock(engine):
-        upgrade(engine)
-    return engine
+    try:
+        with schema_lock(engine):
+            upgrade(engine)
+        yield engine
+    finally:
+        engine.dispose()
 
 
 @survey.command()
@@ -123,8 +130,7 @@ def simulate(
         return
     from survey_app import store
 
-    engine = _existing_engine(database_url)  # type: ignore[arg-type]
-    with session_factory(engine)() as session:
+    with _existing_engine(database_url) as engine, session_factory(engine)() as session:
         study = store.sync_stimuli(session, manifest, stimuli_dir.resolve())
         session.commit()
         stored = sim.simulate_db(session, study.id, manifest, prefs, n, seed)

@@ -17,7 +17,7 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.study import ExclusionRules
 from survey_app import store
 from survey_app.exclusion import ParticipantRow, TrialRow, exclusion_reasons
-from survey_app.models import Participant, Study
+from survey_app.models import Participant
 
 COLUMNS = (
     "participant_id",
@@ -60,8 +60,7 @@ def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int,
         people.append(ParticipantRow(str(person.id), person.platform, platform_id, total))
     trials = [
         TrialRow(str(participant.id), response.most_natural, response.least_natural, response.watched_to_end, stimulus.duration_s)
-        for study in session.query(Study).all()
-        for response, _a, stimulus, participant in store.trial_records(session, study.id)
+        for response, _a, stimulus, participant in store.trial_records(session, None)
     ]
     return {int(pid): reasons for pid, reasons in exclusion_reasons(people, trials, rules).items()}
 
@@ -112,13 +111,18 @@ def _iso(moment: Any) -> str:
     return "" if moment is None else moment.isoformat().replace("+00:00", "Z")
 
 
-def write_responses(frame: pd.DataFrame, out: Path) -> None:
-    """CSV or Parquet by the file's suffix, written to a temp file and renamed into place."""
-    out = Path(out)
+def check_destination(out: Path) -> None:
+    """Refuse an unusable export path before any work is done."""
     if out.suffix not in (".csv", ".parquet"):
         raise SpineStudyError(f"export file must end in .csv or .parquet, not {out.name!r}")
     if not out.parent.is_dir():
         raise SpineStudyError(f"folder {out.parent} does not exist")
+
+
+def write_responses(frame: pd.DataFrame, out: Path) -> None:
+    """CSV or Parquet by the file's suffix, written to a temp file and renamed into place."""
+    out = Path(out)
+    check_destination(out)
     handle, temp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
     os.close(handle)
     try:

@@ -294,16 +294,21 @@ def record_login(session: Session, remote_addr: str, success: bool) -> None:
     session.add(LoginAttempt(remote_addr=remote_addr, success=success))
 
 
-def trial_records(session: Session, study_id: int) -> list[tuple[TrialResponse, Assignment, Stimulus, Participant]]:
-    """Every counted answer of a study with what it was an answer to, in a stable order."""
-    rows = session.execute(
+def trial_records(
+    session: Session, study_id: int | None
+) -> list[tuple[TrialResponse, Assignment, Stimulus, Participant]]:
+    """Every counted answer of a study (None: of all studies) with what it answered, in a stable order."""
+    query = (
         select(TrialResponse, Assignment, Stimulus, Participant)
         .join(Assignment, TrialResponse.assignment_id == Assignment.id)
         .join(Stimulus, TrialResponse.stimulus_id == Stimulus.id)
         .join(Participant, TrialResponse.participant_id == Participant.id)
-        .where(Participant.study_id == study_id, Stimulus.is_practice.is_(False))
+        .where(Stimulus.is_practice.is_(False))
         .order_by(Participant.id, Assignment.trial_index)
     )
+    if study_id is not None:
+        query = query.where(Participant.study_id == study_id)
+    rows = session.execute(query)
     return [tuple(row) for row in rows]  # type: ignore[misc]
 
 

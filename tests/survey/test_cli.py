@@ -1,0 +1,135 @@
+"""`spinestudy survey ...` commands: one clear line on bad input, real files and rows otherwise."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import httpx
+import pandas as pd
+import pytest
+from click.testing import CliRunner, Result
+
+from spinestudy.cli import cli
+from survey_app import credentials
+from survey_app.app import create_app
+from survey_app.config import SurveyConfig
+from survey_app.export import COLUMNS
+from tests.survey.conftest import Server, Visitor
+
+PREFERENCES = """
+[utilities]
+fixed = 0.0
+stiffness = 1.0
+foot = 0.5
+time-real = 2.0
+
+[participants]
+noise = 0.5
+careless_share = 0.0
+"""
+
+
+def run(*args: str, **env: str) -> Result:
+    return CliRunner().invoke(cli, list(args), env=env or None, catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def preferences(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("prefs") / "preferences.toml"
+    path.write_text(PREFERENCES)
+    return path
+
+
+def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, preferences: Path, tmp_path: Path) -> None:
+    study = str(stimuli / "study.toml")
+    done = run("survey", "simulate", "--n", "6", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli))
+    assert done.exit_code == 0, done.output
+    assert "6 participants written, 18 answers" in done.output
+    for suffix in ("csv", "parquet"):
+        out = tmp_path / f"responses.{suffix}"
+        exported = run("survey", "export", "--db", db_url, "--study", study, "--out", str(out))
+        assert exported.exit_code == 0, exported.output
+        frame = pd.read_csv(out) if suffix == "csv" else pd.read_parquet(out)
+        assert list(frame.columns) == list(COLUMNS)
+        sims = frame[frame.participant_id.str.startswith("sim0x")]
+        assert len(sims) == 18 and sims.groupby("participant_id").size().eq(3).all()
+        # strong preferences, little noise: time-real (utility 2) wins most of its trials
+        shown = sims[sims.panels.str.contains("time-real")]
+        assert (shown.most_natural_strategy == "time-real").mean() > 0.6
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["responses.csv", "responses.parquet"]  # no temp files left
+    again = run("survey", "simulate", "--n", "1", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli))
+    assert again.exit_code == 1 and "already exists; use another --seed" in again.output
+
+
+def test_set_password_then_log_in(db_url: str, stimuli: Path) -> None:
+    short = run("survey", "set-password", "--db", db_url, "--password", "short")
+    assert short.exit_code == 1 and "at least 10 characters" in short.output
+    assert run("survey", "set-password", "--db", db_url, "--password", "a long admin secret").exit_code == 0
+    app = create_app(SurveyConfig(db_url, stimuli, stimuli / "study.toml"))
+    with httpx.Client(transport=httpx.WSGITransport(app=app, remote_addr="10.1.1.1"), base_url="http://t") as http:
+        me = Visitor(http, retry_for_s=0)
+        me.request("GET", "/admin/login")
+        assert me.post_form("/admin/login", {"password": "a long admin secret"}).url.path == "/admin"
+    app.extensions["spinestudy"]["engine"].dispose()
+
+
+def test_admin_hash_from_the_environment(db_url: str, stimuli: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    printed = run("survey", "set-password", "--print-hash", "--password", "from the environment")
+    assert printed.exit_code == 0
+    monkeypatch.setenv(credentials.ADMIN_HASH_ENV, printed.output.strip())
+    app = create_app(SurveyConfig(db_url, stimuli, stimuli / "study.toml"))
+    with httpx.Client(transport=httpx.WSGITransport(app=app, remote_addr="10.1.1.2"), base_url="http://t") as http:
+        me = Visitor(http, retry_for_s=0)
+        me.request("GET", "/admin/login")
+        assert me.post_form("/admin/login", {"password": "from the environment"}).url.path == "/admin"
+    app.extensions["spinestudy"]["engine"].dispose()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["export", "--db", "nonsense", "--out", "x.csv"], "not a database URL: 'nonsense'"),
+        (["export", "--db", "mysql://u@h/d", "--out", "x.csv"], "unsupported database 'mysql'"),
+        (["export", "--db", "sqlite://", "--out", "x.csv"], "needs a SQLite file"),
+        (["serve", "--stimuli", "/nonexistent", "--study", "data/study.toml"], "no stimulus manifest at /nonexistent/manifest.json"),
+        (["simulate", "--n", "2", "--preferences", "data/study.toml"], "give exactly one of --url"),
+    ],
+)
+def test_bad_input_is_one_line(args: list[str], message: str) -> None:
+    result = run("survey", *args)
+    assert result.exit_code != 0
+    assert message in result.output and "Traceback" not in result.output
+
+
+def test_export_refuses_a_bad_file_name_and_an_empty_database(stimuli: Path, tmp_path: Path) -> None:
+    empty = f"sqlite:///{tmp_path / 'empty.db'}"
+    study = str(stimuli / "study.toml")
+    wrong = run("survey", "export", "--db", empty, "--study", study, "--out", str(tmp_path / "out.xlsx"))
+    assert wrong.exit_code == 1 and "must end in .csv or .parquet, not 'out.xlsx'" in wrong.output
+    nowhere = run("survey", "export", "--db", empty, "--study", study, "--out", str(tmp_path / "no" / "out.csv"))
+    assert nowhere.exit_code == 1 and "does not exist" in nowhere.output
+    empty_db = run("survey", "export", "--db", empty, "--study", study, "--out", str(tmp_path / "out.csv"))
+    assert empty_db.exit_code == 1 and "study 'survey-test' is not in the database" in empty_db.output
+    assert not (tmp_path / "out.csv").exists()
+    assert run("survey", "init-db", "--db", empty).exit_code == 0
+
+
+def test_mismatched_study_and_stimuli_are_refused(stimuli: Path, tmp_path: Path) -> None:
+    result = run("survey", "serve", "--stimuli", str(stimuli), "--study", "data/study.toml", "--db", f"sqlite:///{tmp_path / 'x.db'}")
+    assert result.exit_code == 1 and "are for study 'survey-test'" in result.output
+
+
+@pytest.mark.slow
+def test_simulate_drives_the_real_survey_over_http(stimuli: Path, preferences: Path, tmp_path: Path) -> None:
+    server = Server(SurveyConfig(f"sqlite:///{tmp_path / 'sim.db'}", stimuli, stimuli / "study.toml"), workers=2)
+    server.start()
+    try:
+        result = run("survey", "simulate", "--n", "5", "--preferences", str(preferences), "--url", server.url,
+                     "--stimuli", str(stimuli), "--seed", "3")
+    finally:
+        server.stop()
+    assert result.exit_code == 0, result.output
+    assert "5/5 participants completed, 20 answers acknowledged, 0 errors" in result.output
+    out = tmp_path / "r.csv"
+    assert run("survey", "export", "--db", server.config.database_url, "--study", str(stimuli / "study.toml"), "--out", str(out)).exit_code == 0
+    assert len(pd.read_csv(out)) == 15
