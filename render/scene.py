@@ -46,7 +46,7 @@ void main() {
 }
 """
 
-_LIT_FRAGMENT = """
+_SHADING = """
 #version 330 core
 in vec3 v_world;
 in vec3 v_normal;
@@ -56,17 +56,11 @@ out vec4 frag;
 uniform sampler2DShadow u_shadow;
 uniform vec3 u_sun;
 uniform vec3 u_eye;
-uniform int u_ground;
 uniform vec3 u_horizon;
-const float CHECKER = CHECKER_M;
 const float SHADOW_TEXEL = 1.0 / SHADOW_MAP_SIZE.0;
-
-// box-filtered checker: 0 or 1 per square, grey where a pixel covers many squares
-float checker(vec2 p) {
-    vec2 w = fwidth(p) + 1e-4;
-    vec2 i = 2.0 * (abs(fract((p - 0.5 * w) * 0.5) - 0.5) - abs(fract((p + 0.5 * w) * 0.5) - 0.5)) / w;
-    return 0.5 - 0.5 * i.x * i.y;
-}
+const vec3 SKY_AMBIENT = vec3(0.38, 0.42, 0.50);
+const vec3 GROUND_AMBIENT = vec3(0.22, 0.20, 0.18);
+const float SUN = 0.95;
 
 float lit_fraction(float bias) {
     vec3 p = v_light.xyz / v_light.w * 0.5 + 0.5;
@@ -80,28 +74,41 @@ float lit_fraction(float bias) {
     return 0.25 * sum;
 }
 
+// display gamma 2 rather than 2.2: a square root is much cheaper than pow in llvmpipe
+vec4 display(vec3 linear) {
+    return vec4(sqrt(linear), 1.0);
+}
+"""
+
+_ROBOT_FRAGMENT = _SHADING + """
 void main() {
     vec3 n = normalize(v_normal);
     if (!gl_FrontFacing) n = -n;
-    vec3 albedo = v_colour;
-    float shininess = 48.0;
-    float specular_strength = 0.35;
-    if (u_ground == 1) {
-        albedo = mix(vec3(0.62, 0.64, 0.60), vec3(0.36, 0.39, 0.36), checker(v_world.xy / CHECKER));
-        specular_strength = 0.05;
-    }
     float diffuse = max(dot(n, u_sun), 0.0);
-    float bias = 0.0015 + 0.003 * (1.0 - diffuse);
-    float light = lit_fraction(bias);
+    float light = lit_fraction(0.0015 + 0.003 * (1.0 - diffuse));
     vec3 view = normalize(u_eye - v_world);
-    float specular = pow(max(dot(n, normalize(u_sun + view)), 0.0), shininess) * specular_strength;
-    vec3 ambient = mix(vec3(0.22, 0.20, 0.18), vec3(0.38, 0.42, 0.50), 0.5 + 0.5 * n.z);
-    vec3 colour = albedo * (ambient + 0.95 * diffuse * light) + specular * light;
-    if (u_ground == 1) {
-        float fog = smoothstep(6.0, 30.0, distance(u_eye, v_world));
-        colour = mix(colour, u_horizon, fog);
-    }
-    frag = vec4(pow(colour, vec3(1.0 / 2.2)), 1.0);
+    float specular = 0.35 * pow(max(dot(n, normalize(u_sun + view)), 0.0), 48.0);
+    vec3 ambient = mix(GROUND_AMBIENT, SKY_AMBIENT, 0.5 + 0.5 * n.z);
+    frag = display(v_colour * (ambient + SUN * diffuse * light) + specular * light);
+}
+"""
+
+# the ground is flat: its normal is +z, so the lighting is a constant but for the shadow
+_GROUND_FRAGMENT = _SHADING + """
+const float CHECKER = CHECKER_M;
+
+// box-filtered checker: 0 or 1 per square, grey where a pixel covers many squares
+float checker(vec2 p) {
+    vec2 w = fwidth(p) + 1e-4;
+    vec2 i = 2.0 * (abs(fract((p - 0.5 * w) * 0.5) - 0.5) - abs(fract((p + 0.5 * w) * 0.5) - 0.5)) / w;
+    return 0.5 - 0.5 * i.x * i.y;
+}
+
+void main() {
+    vec3 albedo = mix(vec3(0.56, 0.58, 0.54), vec3(0.30, 0.33, 0.30), checker(v_world.xy / CHECKER));
+    vec3 colour = albedo * (SKY_AMBIENT + SUN * u_sun.z * lit_fraction(0.0015));
+    float fog = smoothstep(6.0, 30.0, distance(u_eye, v_world));
+    frag = display(mix(colour, u_horizon, fog));
 }
 """
 
@@ -143,7 +150,7 @@ void main() {
     vec3 direction = normalize(far.xyz / far.w - u_eye);
     vec3 zenith = vec3(0.20, 0.38, 0.68);
     vec3 colour = mix(u_horizon, zenith, smoothstep(0.0, 0.5, direction.z));
-    frag = vec4(pow(colour, vec3(1.0 / 2.2)), 1.0);
+    frag = vec4(sqrt(colour), 1.0);
 }
 """
 
@@ -188,7 +195,8 @@ class SceneRenderer:
                 text = text.replace(key, value)
             return text
 
-        self.lit = compile_program(GL, source(_LIT_VERTEX), source(_LIT_FRAGMENT))
+        self.robot = compile_program(GL, source(_LIT_VERTEX), source(_ROBOT_FRAGMENT))
+        self.ground = compile_program(GL, source(_LIT_VERTEX), source(_GROUND_FRAGMENT))
         self.depth = compile_program(GL, source(_DEPTH_VERTEX), _DEPTH_FRAGMENT)
         self.sky = compile_program(GL, _SKY_VERTEX, _SKY_FRAGMENT)
         self.robot_vao, self.robot_count = vertex_array(GL, robot, LAYOUT), len(robot)
@@ -196,10 +204,10 @@ class SceneRenderer:
         self.empty_vao = GL.glGenVertexArrays(1)
         self._uniforms = {
             (program, name): GL.glGetUniformLocation(program, name)
-            for program in (self.lit, self.depth, self.sky)
+            for program in (self.robot, self.ground, self.depth, self.sky)
             for name in (
                 "u_links", "u_view_projection", "u_light_view_projection", "u_shadow", "u_sun", "u_eye",
-                "u_ground", "u_horizon", "u_inverse_view_projection",
+                "u_horizon", "u_inverse_view_projection",
             )
         }  # fmt: skip
         self._make_shadow_map()
@@ -266,18 +274,17 @@ class SceneRenderer:
         GL.glViewport(0, 0, self.width, self.height)
         GL.glClear(GL.GL_DEPTH_BUFFER_BIT)
 
-        GL.glUseProgram(self.lit)
-        self._matrix(self.lit, "u_links", self._links)
-        self._matrix(self.lit, "u_view_projection", view_projection)
-        self._matrix(self.lit, "u_light_view_projection", light_view_projection)
-        self._vector(self.lit, "u_sun", SUN_DIRECTION)
-        self._vector(self.lit, "u_eye", eye)
-        self._vector(self.lit, "u_horizon", HORIZON)
         GL.glActiveTexture(GL.GL_TEXTURE0)
         GL.glBindTexture(GL.GL_TEXTURE_2D, self.shadow_texture)
-        GL.glUniform1i(self._uniforms[self.lit, "u_shadow"], 0)
-        for vao, count, ground in ((self.robot_vao, self.robot_count, 0), (self.ground_vao, 6, 1)):
-            GL.glUniform1i(self._uniforms[self.lit, "u_ground"], ground)
+        for program, vao, count in ((self.robot, self.robot_vao, self.robot_count), (self.ground, self.ground_vao, 6)):
+            GL.glUseProgram(program)
+            self._matrix(program, "u_links", self._links)
+            self._matrix(program, "u_view_projection", view_projection)
+            self._matrix(program, "u_light_view_projection", light_view_projection)
+            self._vector(program, "u_sun", SUN_DIRECTION)
+            self._vector(program, "u_eye", eye)
+            self._vector(program, "u_horizon", HORIZON)
+            GL.glUniform1i(self._uniforms[program, "u_shadow"], 0)
             GL.glBindVertexArray(vao)
             GL.glDrawArrays(GL.GL_TRIANGLES, 0, count)
 

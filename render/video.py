@@ -1,7 +1,9 @@
 """VP9/WebM clips that browsers play, written atomically, and read back frame by frame.
 
 PyAV (FFmpeg's libvpx) encodes: OpenCV's VP90 writer runs at about 16 fps here
-and exposes no speed setting, PyAV with row threading runs several times faster.
+and exposes no speed setting. libvpx's realtime mode at cpu-used 6 encodes about
+150 frames/s on one core with the same PSNR (about 40 dB on our scenes at crf 16)
+as its "good" mode at 25 frames/s, for files about 1.5 times larger.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from spinestudy.errors import SpineStudyError
 # crf: lower is better; masters are re-encoded by the splicer, so they keep more detail
 MASTER_CRF = 16
 CLIP_CRF = 30
-_ENCODER_OPTIONS = {"deadline": "good", "cpu-used": "5", "row-mt": "1", "b": "0"}
+_ENCODER_OPTIONS = {"deadline": "realtime", "cpu-used": "6", "row-mt": "1", "b": "0"}
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,101 @@
+"""One run log -> one clip: plan the shot (frames and camera), draw it, encode it.
+
+A shot's camera is fixed at the eye and looks at a target per frame. For a
+single clip the target is the run's own smoothed base path; `shared_camera`
+gives every shot of a gait the same eye and the mean path, which the stimuli
+use so that all strategies of a gait are filmed identically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import click
+import numpy as np
+
+from render.camera import CameraSettings, eye_position, load_camera, look_at, perspective
+from render.playback import Motion, frame_times, link_pose_stack, resample, tracking_path
+from render.scene import SceneRenderer
+from render.video import MASTER_CRF, VideoInfo, check_size, encode_clip
+from sim.model import ACTUATED, RobotModel, load_robot
+from sim.runlog import read_run
+from spinestudy.study import RenderSettings
+
+
+def load_motion(run_dir: Path) -> Motion:
+    """The base pose and joint angles of a run log (validated by sim.runlog)."""
+    table = read_run(run_dir).timeseries
+    return Motion(
+        t=table["t"].to_numpy(float),
+        base_pos=table[["base_x", "base_y", "base_z"]].to_numpy(float),
+        base_rpy=table[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float),
+        q=table[[f"q_{joint}" for joint in ACTUATED]].to_numpy(float),
+    )
+
+
+@dataclass(frozen=True)
+class Shot:
+    """What to draw: the motion at every frame, and where the camera is and looks."""
+
+    motion: Motion  # one row per frame
+    eye: np.ndarray  # (3,) world
+    targets: np.ndarray  # (frames, 3) world look-at points
+
+    @property
+    def frames(self) -> int:
+        return len(self.motion.t)
+
+
+def plan_shot(motion: Motion, fps: int, camera: CameraSettings) -> Shot:
+    frames = resample(motion, frame_times(motion.duration_s, fps, float(motion.t[0])))
+    return Shot(frames, eye_position(camera, frames.base_pos[0]), tracking_path(frames, camera))
+
+
+def shared_camera(shots: Sequence[Shot]) -> list[Shot]:
+    """The same eye and look-at path for every shot (their means), cut to the shortest shot."""
+    count = min(shot.frames for shot in shots)
+    eye = np.mean([shot.eye for shot in shots], axis=0)
+    targets = np.mean([shot.targets[:count] for shot in shots], axis=0)
+    return [
+        replace(shot, motion=resample(shot.motion, shot.motion.t[:count]), eye=eye, targets=targets) for shot in shots
+    ]
+
+
+def draw_shot(model: RobotModel, shot: Shot, width: int, height: int, camera: CameraSettings) -> Iterator[np.ndarray]:
+    """RGB frames of the shot; the OSMesa context lives as long as the iteration."""
+    renderer = SceneRenderer(model, width, height)
+    projection = perspective(camera.fov_deg, width / height, camera.near_m, camera.far_m)
+    m = shot.motion
+    try:
+        for i in range(shot.frames):
+            links = link_pose_stack(model, renderer.link_names, m.base_pos[i], m.base_rpy[i], m.q[i])
+            yield renderer.draw(links, shot.eye, look_at(shot.eye, shot.targets[i]), projection)
+    finally:
+        renderer.free()
+
+
+def render_run(
+    run_dir: Path, out: Path, settings: RenderSettings, camera: CameraSettings, shot: Shot | None = None
+) -> VideoInfo:
+    """Render one run to `out` (atomically); `shot` overrides the run's own camera path."""
+    check_size(settings.width, settings.height)
+    if shot is None:
+        shot = plan_shot(load_motion(run_dir), settings.fps, camera)
+    frames = draw_shot(load_robot(), shot, settings.width, settings.height, camera)
+    return encode_clip(frames, out, settings.fps, MASTER_CRF)
+
+
+@click.command("render")
+@click.argument("run_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="WebM clip to write.")
+@click.option("--fps", default=RenderSettings.fps, show_default=True, type=click.IntRange(1, 240))
+@click.option("--width", default=RenderSettings.width, show_default=True, type=click.IntRange(16, 4096))
+@click.option("--height", default=RenderSettings.height, show_default=True, type=click.IntRange(16, 4096))
+@click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
+def render(run_dir: Path, out: Path, fps: int, width: int, height: int, camera_file: Path | None) -> None:
+    """Film one run log as a VP9 WebM clip, the camera tracking the robot."""
+    camera = load_camera(camera_file) if camera_file else CameraSettings()
+    info = render_run(run_dir, out, RenderSettings(width=width, height=height, fps=fps), camera)
+    click.echo(f"wrote {out}: {info.width}x{info.height}, {info.frames} frames at {info.fps} fps")

@@ -1,0 +1,122 @@
+"""Rendered pixels: the robot is visible, centred while tracked, its links and shadow move with the log."""
+
+import numpy as np
+import pytest
+
+from render.camera import CameraSettings, eye_position, look_at, perspective, project
+from render.clip import Shot, draw_shot, load_motion, plan_shot
+from render.playback import Motion, link_pose_stack
+from render.scene import SUN_DIRECTION, SceneRenderer
+from sim.model import ACTUATED, load_robot
+from tests.render.runlogs import STAND_Z, walking_log
+
+WIDTH, HEIGHT = 320, 240
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def renderer(model):
+    scene = SceneRenderer(model, WIDTH, HEIGHT)
+    yield scene
+    scene.free()
+
+
+def _draw(renderer, model, base_pos, q=None, target=(0.0, 0.0, STAND_Z)):
+    q = model.standing_pose() if q is None else q
+    camera = CameraSettings()
+    eye = eye_position(camera, np.zeros(3))
+    view = look_at(eye, np.asarray(target, dtype=float))
+    projection = perspective(camera.fov_deg, WIDTH / HEIGHT, camera.near_m, camera.far_m)
+    links = link_pose_stack(model, renderer.link_names, np.asarray(base_pos, dtype=float), np.zeros(3), q)
+    return renderer.draw(links, eye, view, projection), projection @ view
+
+
+def _changed(a: np.ndarray, b: np.ndarray, threshold: int = 30) -> np.ndarray:
+    return np.abs(a.astype(int) - b.astype(int)).max(axis=2) > threshold
+
+
+def _centroid(mask: np.ndarray) -> np.ndarray:
+    rows, cols = np.nonzero(mask)
+    return np.array([cols.mean(), rows.mean()])
+
+
+@pytest.fixture(scope="module")
+def background(renderer, model):
+    frame, _ = _draw(renderer, model, (50.0, -50.0, -5.0))  # the robot far below the ground
+    return frame
+
+
+def test_the_robot_is_drawn_at_the_look_at_point(renderer, model, background) -> None:
+    frame, view_projection = _draw(renderer, model, (0.0, 0.0, STAND_Z))
+    assert frame.shape == (HEIGHT, WIDTH, 3) and frame.dtype == np.uint8
+    robot = _changed(frame, background)
+    assert 0.02 < robot.mean() < 0.3  # a small dog in a wide shot, not an empty or a full frame
+    centre = _centroid(robot)
+    assert np.linalg.norm(centre - [WIDTH / 2, HEIGHT / 2]) < 0.1 * WIDTH
+    trunk = frame[robot].astype(int)
+    assert (trunk[:, 0] - trunk[:, 2] > 60).mean() > 0.3  # the orange trunk colour is there
+
+
+def test_frames_are_reproducible(renderer, model) -> None:
+    first, _ = _draw(renderer, model, (0.0, 0.0, STAND_Z))
+    second, _ = _draw(renderer, model, (0.0, 0.0, STAND_Z))
+    np.testing.assert_array_equal(first, second)
+
+
+def test_a_moved_leg_moves_on_screen_and_nothing_else_does(renderer, model, background) -> None:
+    standing = model.standing_pose()
+    bent = standing.copy()
+    bent[ACTUATED.index("fl_pitch")] += 0.8
+    before, vp = _draw(renderer, model, (0.0, 0.0, STAND_Z), standing)
+    after, _ = _draw(renderer, model, (0.0, 0.0, STAND_Z), bent)
+    moved = _changed(before, after)
+    assert moved.sum() > 100
+    base = np.eye(4)
+    base[2, 3] = STAND_Z
+    old_foot = project(vp, model.link_poses(base, standing)["fl_foot"][:3, 3], WIDTH, HEIGHT)
+    new_foot = project(vp, model.link_poses(base, bent)["fl_foot"][:3, 3], WIDTH, HEIGHT)
+    col, row = project(vp, model.link_poses(base, standing)["rl_foot"][:3, 3], WIDTH, HEIGHT).round().astype(int)
+    assert np.linalg.norm(new_foot - old_foot) > 10
+    rows, cols = np.nonzero(moved)
+    lo, hi = np.array([cols.min(), rows.min()]) - 3, np.array([cols.max(), rows.max()]) + 3
+    assert np.all((lo <= new_foot) & (new_foot <= hi)) and np.all((lo <= old_foot) & (old_foot <= hi))
+    rear_foot = (slice(row - 3, row + 4), slice(col - 3, col + 4))
+    assert _changed(before, background)[rear_foot].any()  # the rear left foot is in view
+    assert not moved[rear_foot].any()  # and stays put
+
+
+def test_the_shadow_falls_on_the_ground_away_from_the_sun(renderer, model, background) -> None:
+    lifted = (0.0, 0.0, 0.6)  # in the air, so the shadow is separate from the body
+    frame, vp = _draw(renderer, model, lifted, target=(0.0, 0.0, 0.3))
+    empty, _ = _draw(renderer, model, (50.0, -50.0, -5.0), target=(0.0, 0.0, 0.3))
+    trunk_centre = np.array([-0.05, 0.0, 0.6 - 0.05])
+    shadow_point = trunk_centre - trunk_centre[2] / SUN_DIRECTION[2] * SUN_DIRECTION
+    col, row = np.round(project(vp, shadow_point, WIDTH, HEIGHT)).astype(int)
+    patch = (slice(row - 2, row + 3), slice(col - 2, col + 3))
+    assert frame[patch].mean() < 0.75 * empty[patch].mean()
+    beside = project(vp, shadow_point + [0.0, 0.6, 0.0], WIDTH, HEIGHT).round().astype(int)
+    np.testing.assert_array_equal(frame[beside[1], beside[0]], empty[beside[1], beside[0]])
+
+
+def test_the_tracking_camera_keeps_a_walking_robot_centred_and_it_moves_right_to_left(model, tmp_path) -> None:
+    camera = CameraSettings()
+    shot = plan_shot(load_motion(walking_log(tmp_path / "walk", seconds=3.0)), 10, camera)
+    assert shot.frames == 30
+    frames = list(draw_shot(model, shot, WIDTH, HEIGHT, camera))
+    still = Shot(shot.motion, shot.eye, np.tile(shot.targets[0], (shot.frames, 1)))
+    untracked = list(draw_shot(model, still, WIDTH, HEIGHT, camera))
+    def without_robot(planned: Shot) -> list[np.ndarray]:
+        m = planned.motion
+        hidden = Motion(m.t, m.base_pos + [50.0, -50.0, -5.0], m.base_rpy, m.q)
+        return list(draw_shot(model, Shot(hidden, planned.eye, planned.targets), WIDTH, HEIGHT, camera))
+
+    empty, empty_still = without_robot(shot), without_robot(still)
+    for index in (0, 15, 29):
+        centre = _centroid(_changed(frames[index], empty[index]))
+        assert np.linalg.norm(centre - [WIDTH / 2, HEIGHT / 2]) < 0.1 * WIDTH, index
+    start, end = (_centroid(_changed(untracked[i], empty_still[i])) for i in (0, 29))
+    assert end[0] < start[0] - 0.15 * WIDTH  # 0.87 m forward (+x) is far to the left
