@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -33,7 +32,7 @@ from sim.runlog import read_run
 from sim.state import RobotState
 from sim.strategies import JOINT_KEYS, STRATEGIES, build_strategy, parse_gait_params
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import write_atomic
+from spinestudy.files import read_toml, write_atomic
 
 SEARCH_FILE = Path(__file__).parent / "config" / "search.toml"
 SEARCH_GAITS = ("walk", "trot", "turn")
@@ -91,12 +90,7 @@ def _numbers(values: Any, where: str) -> list[float]:
 def load_grid(family: str, path: Path | None = None) -> SearchGrid:
     """One family's grid and weights, validated against the strategy's parameter fields."""
     path = Path(path) if path is not None else SEARCH_FILE
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise SpineStudyError(f"cannot read grid file {path}: {err.strerror}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"grid file {path} is not valid TOML: {err}") from None
+    raw = read_toml(path, "grid file")
     if family not in raw:
         raise SpineStudyError(f"grid file {path} has no [{family}] section; it has: {', '.join(raw) or 'none'}")
     section = raw[family]

@@ -11,7 +11,6 @@ Formulas, sources and where the paper and the original code disagree: docs/strat
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, ClassVar, Mapping, Protocol
@@ -20,6 +19,7 @@ import numpy as np
 
 from sim.state import RobotState
 from spinestudy.errors import SpineStudyError
+from spinestudy.files import read_toml
 
 STRATEGY_FILE = Path(__file__).parent / "config" / "strategies.toml"
 
@@ -223,12 +223,7 @@ def parse_gait_params(name: str, gait_table: Any, where: str = "") -> tuple[Any,
 def read_strategy_file(path: Path | None = None) -> dict[str, dict[str, dict[str, Any]]]:
     """The whole strategy file, every table validated: strategy -> gait -> raw joint tables."""
     path = Path(path) if path is not None else STRATEGY_FILE
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise SpineStudyError(f"cannot read strategy file {path}: {err.strerror}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"strategy file {path} is not valid TOML: {err}") from err
+    raw = read_toml(path, "strategy file")
     for name, gaits in raw.items():
         _check_name(name)
         if not isinstance(gaits, dict) or not gaits:

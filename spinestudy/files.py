@@ -1,11 +1,25 @@
-"""Writing result files so that no reader ever sees half of one."""
+"""Reading configuration files with clear errors; writing results so no reader sees half a file."""
 
 from __future__ import annotations
 
 import os
 import tempfile
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+from spinestudy.errors import SpineStudyError
+
+
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """A TOML file as a dict; a missing, unreadable or malformed file is a SpineStudyError naming `what`."""
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as err:
+        raise SpineStudyError(f"cannot read {what} {path}: {err.strerror}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SpineStudyError(f"{what} {path} is not valid TOML: {err}") from None
 
 
 def write_atomic(path: Path, write: Callable[[Path], object]) -> None:
