@@ -27,12 +27,15 @@ from tqdm import tqdm
 from sim.control import Controller
 from sim.energy import cost_of_transport, joint_power, split_power
 from sim.gait import load_gaits
+from sim.locomotion import build_locomotion
+from sim.locomotion import run_params as locomotion_run_params
 from sim.model import ACTUATED, LEGS, ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
 from sim.rotation import matrix_to_rpy
 from sim.runlog import BASE_COLUMNS, REQUIRED_COLUMNS, staged_run_dir, write_run
 from sim.stand import StandController, parse_stand_gains, read_stand_file
 from sim.state import RobotState
-from sim.strategies import STRATEGY_NAMES, strategy_params
+from sim.strategies import STRATEGY_NAMES, build_strategy
+from sim.strategies import strategy_params as packaged_strategy_params
 from sim.world import DT_SIM, FRICTION, World
 from spinestudy import __version__
 from spinestudy.errors import SpineStudyError
@@ -56,7 +59,7 @@ def controller_params(gait: str) -> dict[str, Any]:
     """The controller's raw parameter table for a gait, recorded in (and hashed with) the config."""
     if gait == STAND_GAIT:
         return read_stand_file()
-    return {}
+    return locomotion_run_params(gait)
 
 
 @dataclass(frozen=True)
@@ -88,7 +91,7 @@ class RunConfig:
         config = cls(gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed))
         config.validate()
         if strategy_params is None:
-            strategy_params = {} if gait == STAND_GAIT else strategy_params_for(strategy, gait)
+            strategy_params = {} if gait == STAND_GAIT else packaged_strategy_params(strategy, gait)
         return cls(
             gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed),
             dict(strategy_params), dict(controller_params(gait) if params is None else params),
@@ -117,10 +120,6 @@ class RunConfig:
         return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
 
 
-def strategy_params_for(strategy: str, gait: str) -> dict[str, Any]:
-    return strategy_params(strategy, gait)
-
-
 @dataclass(frozen=True)
 class RunSummary:
     stable: bool
@@ -133,11 +132,12 @@ class RunSummary:
 
 
 def build_controller(config: RunConfig, model: RobotModel) -> Controller:
-    """The controller for a gait. Stand uses the stand controller (spine locked for 'fixed')."""
+    """The controller for a gait: stand (spine locked for 'fixed'), or locomotion for walk, trot and turn."""
     if config.gait == STAND_GAIT:
         locked = SPINE_JOINTS if config.strategy == "fixed" else ()
         return StandController(model, parse_stand_gains(config.params, "stand parameters"), locked)
-    raise SpineStudyError(f"gait {config.gait!r} has no controller yet")
+    strategy = build_strategy(config.strategy, config.strategy_params)
+    return build_locomotion(model, config.gait, config.cmd_vx, config.cmd_wz, strategy, config.params)
 
 
 def start_height(model: RobotModel) -> float:
@@ -169,20 +169,21 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False) -> RunSum
         extra_keys: list[str] | None = None
         fall: tuple[float, str] | None = None
         started = time.perf_counter()
+        state = world.state()
         for _ in tqdm(range(steps), desc=f"simulate {config.gait}", unit="step", disable=not progress, leave=False):
-            state = world.state()
             reason = fall_reason(state, world.body_on_ground())
             tau = world.apply(controller.torques(state))
             telemetry = controller.telemetry()
             if extra_keys is None:
                 extra_keys = sorted(set(telemetry) - set(BASE_COLUMNS))
-            if reason is None:
-                world.step(STEPS_PER_CONTROL)
-            dq_after = world.state().dq
-            rows.append(_row(state, tau, telemetry, joint_power(tau, dq_after), extra_keys))
             if reason is not None:
+                rows.append(_row(state, tau, telemetry, joint_power(tau, state.dq), extra_keys))
                 fall = (state.t, reason)
                 break
+            world.step(STEPS_PER_CONTROL)
+            after = world.state()
+            rows.append(_row(state, tau, telemetry, joint_power(tau, after.dq), extra_keys))
+            state = after
         wall = time.perf_counter() - started
         table = pd.DataFrame(np.array(rows), columns=list(REQUIRED_COLUMNS) + (extra_keys or []))
         summary_fields = _summarise(config, table, world.mass, fall is None)

@@ -4,9 +4,11 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
+from sim.energy import joint_power
 from sim.model import ACTUATED, LEGS
 from sim.run import RunSummary
 from sim.runlog import META_FIELDS, REQUIRED_COLUMNS, read_run, staged_run_dir
@@ -53,6 +55,17 @@ def test_a_real_run_has_the_complete_schema(stand_run: RunSummary) -> None:
     assert run.timeseries[[f"tau_{j}" for j in ACTUATED[:4]]].abs().max().max() == 0.0
     assert run.timeseries["power_spine"].abs().max() == 0.0
     assert (run.timeseries["power_total"] - run.timeseries["power_legs"]).abs().max() < 1e-9
+
+
+@pytest.mark.slow
+def test_logged_power_is_the_motor_model_of_the_logged_torques(stand_run: RunSummary) -> None:
+    """Row i's power is the interval after it: τ_i with the joint velocity of row i + 1."""
+    log = read_run(stand_run.run_dir).timeseries
+    tau = log[[f"tau_{j}" for j in ACTUATED]].to_numpy()
+    dq = log[[f"dq_{j}" for j in ACTUATED]].to_numpy()
+    expected = joint_power(tau[:-1], dq[1:]).sum(axis=1)
+    np.testing.assert_allclose(log["power_total"].to_numpy()[:-1], expected, rtol=1e-6, atol=1e-9)
+    assert 1.0 < log["power_total"].mean() < 20.0  # holding 4.2 kg up costs a few watts of copper loss
 
 
 def test_reading_a_corrupt_meta_is_a_clear_error(run_copy: Path) -> None:

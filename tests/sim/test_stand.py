@@ -1,12 +1,13 @@
 """Standing: the 10 s stand meets its tolerances, and the stand controller's parts."""
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from sim.model import LEGS, load_robot
-from sim.run import RunSummary, controller_params
+from sim.model import LEGS, SPINE_JOINTS, load_robot
+from sim.run import RunConfig, RunSummary, controller_params, simulate
 from sim.runlog import read_run
 from sim.stand import parse_stand_gains, stance_forces, standing_posture
 from sim.world import GRAVITY
@@ -40,6 +41,18 @@ def test_standing_still_the_logged_vertical_grf_is_plus_m_g_within_2_percent(sta
     assert weight == pytest.approx(4.182187 * 9.81, rel=1e-6)
     assert np.all(np.abs(total - weight) < 0.02 * weight)
     assert np.all(settled[[f"grf_{leg}_z" for leg in LEGS]].to_numpy() > 0)
+
+
+@pytest.mark.slow
+def test_a_free_spine_stands_too(tmp_path: Path) -> None:
+    """With a non-fixed strategy the spine is not locked: the stand controller holds it straight."""
+    summary = simulate(RunConfig.create(gait="stand", strategy="stiffness", duration=4.0), tmp_path / "free")
+    log = read_run(summary.run_dir).timeseries
+    settled = log[log["t"] >= SETTLED_S]
+    assert summary.stable
+    assert (settled["base_z"] - 0.22).abs().max() < 0.01
+    assert settled[[f"q_{j}" for j in SPINE_JOINTS]].abs().max().max() < np.radians(1.0)
+    assert settled["power_spine"].mean() > 0.0  # the unlocked spine motors carry load
 
 
 def test_standing_posture_puts_the_feet_on_the_ground_under_a_level_base() -> None:
