@@ -1,0 +1,78 @@
+"""Locomotion cost: closed-loop vs physics-only real-time factor, MPC build and solve times.
+
+Runs a 10 s fixed-spine trot at 0.6 m/s from standing (the run loop of sim/run.py:
+controller every second 2.5 ms step, torques held) and times each part in the same run.
+Targets on the 2-core study machine: closed-loop RTF >= 5, controller <= 4x the physics
+step, MPC build + solve median <= 0.5 ms and p99 <= 2 ms. Use an otherwise idle machine:
+    .venv/bin/python bench/locomotion.py [--gait trot] [--vx 0.6] [--wz 0] [--duration 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from sim.locomotion import build_locomotion, run_params
+from sim.model import load_robot
+from sim.run import STEPS_PER_CONTROL, start_height
+from sim.strategies import load_strategy
+from sim.world import DT_SIM, World
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--gait", default="trot")
+    parser.add_argument("--vx", type=float, default=0.6)
+    parser.add_argument("--wz", type=float, default=0.0)
+    parser.add_argument("--duration", type=float, default=10.0)
+    args = parser.parse_args()
+
+    model = load_robot()
+    controller = build_locomotion(
+        model, args.gait, args.vx, args.wz, load_strategy("fixed", args.gait), run_params(args.gait)
+    )
+    world = World(model, [0.0, 0.0, start_height(model)], model.standing_pose(), locked_joints=controller.locked_joints)
+    calls = int(round(args.duration / (STEPS_PER_CONTROL * DT_SIM)))
+    t_state = t_control = t_physics = 0.0
+    control_s, build_s, solve_s = np.zeros(calls), np.zeros(calls), np.zeros(calls)
+    load_before = os.getloadavg()[0]
+    cpu_start, start = time.process_time(), time.perf_counter()
+    for i in tqdm(range(calls), desc=f"{args.gait} {args.vx:g} m/s", unit="step", leave=False):
+        t0 = time.perf_counter()
+        state = world.state()
+        t1 = time.perf_counter()
+        tau = controller.torques(state)
+        t2 = time.perf_counter()
+        world.apply(tau)
+        world.step(STEPS_PER_CONTROL)
+        t3 = time.perf_counter()
+        t_state, t_control, t_physics = t_state + t1 - t0, t_control + t2 - t1, t_physics + t3 - t2
+        control_s[i], build_s[i], solve_s[i] = t2 - t1, controller.mpc.build_s, controller.mpc.solve_s
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    state = world.state()
+    simulated = calls * STEPS_PER_CONTROL * DT_SIM
+    physics_step_ms = 1e3 * t_physics / (calls * STEPS_PER_CONTROL)
+    mpc_ms = 1e3 * (build_s + solve_s)
+
+    print(f"{args.duration:g} s {args.gait} at {args.vx:g} m/s, {args.wz:g} rad/s (fixed spine); "
+          f"base travelled {state.base_pos[0]:.2f} m, height {state.base_pos[2]:.3f} m at the end")
+    print(f"  load average before the run  : {load_before:.2f} on {os.cpu_count()} cores (others slow this down)")
+    print(f"  closed-loop real-time factor : {simulated / wall:6.2f}   (target >= 5); "
+          f"{simulated / cpu:.2f} per CPU second of this process")
+    print(f"  physics-only real-time factor: {simulated / t_physics:6.2f}   (world.step alone)")
+    print(f"  physics step                 : {physics_step_ms:6.3f} ms")
+    print(f"  state snapshot per call      : {1e3 * t_state / calls:6.3f} ms")
+    print(f"  controller per call (200 Hz) : median {1e3 * np.median(control_s):.3f} ms, "
+          f"p99 {1e3 * np.percentile(control_s, 99):.3f} ms = {1e3 * np.median(control_s) / physics_step_ms:.1f}x "
+          f"the physics step (target <= 4x)")
+    for name, values in (("build", 1e3 * build_s), ("solve", 1e3 * solve_s), ("build + solve", mpc_ms)):
+        print(f"  MPC {name:13s}: median {np.median(values):.3f} ms, p99 {np.percentile(values, 99):.3f} ms")
+    print("  (targets: build + solve median <= 0.5 ms, p99 <= 2 ms)")
+
+
+if __name__ == "__main__":
+    main()
