@@ -25,24 +25,25 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
     answered = pd.to_datetime(frame["answered_at"], utc=True, format="ISO8601")
     spans = pd.DataFrame({"participant_id": frame["participant_id"], "start": started, "end": answered})
     span = spans.groupby("participant_id").agg(start=("start", "min"), end=("end", "max"))
-    people = frame.groupby("participant_id").agg(
-        platform=("platform", "first"), trials=("clip_id", "size"), recorded=("exclusion_reason", _recorded)
-    )
+    people = frame.groupby("participant_id").agg(platform=("platform", "first"), trials=("clip_id", "size"))
     total_s = (span["end"] - span["start"]).dt.total_seconds()
     participant_rows = [
-        ParticipantRow(pid, row.platform, "" if row.platform == "anonymous" else pid, float(total_s[pid]))
-        for pid, row in people.iterrows()
+        ParticipantRow(pid, platform, "" if platform == "anonymous" else pid, float(total))
+        for pid, platform, total in zip(people.index.tolist(), people["platform"].tolist(),
+                                        total_s.reindex(people.index).tolist())
     ]
     trial_rows = [
-        TrialRow(pid, most, least, bool(watched), durations[clip])
-        for pid, most, least, watched, clip in zip(
-            frame["participant_id"], frame["most_natural_panel"], frame["least_natural_panel"],
-            frame["watched_to_end"], frame["clip_id"],
+        TrialRow(*row)
+        for row in zip(
+            frame["participant_id"].tolist(), frame["most_natural_panel"].tolist(),
+            frame["least_natural_panel"].tolist(), frame["watched_to_end"].astype(bool).tolist(),
+            frame["clip_id"].map(durations).astype(float).tolist(),
         )
     ]
     found = exclusion_reasons(participant_rows, trial_rows, rules)
     if rules.exclude_duplicate_platform_ids:
-        for pid in people.index[people["recorded"].map(lambda r: DUPLICATE_PLATFORM_ID in r)]:
+        recorded = frame["exclusion_reason"].str.contains(DUPLICATE_PLATFORM_ID, regex=False)
+        for pid in set(frame.loc[recorded, "participant_id"]):
             found[pid] = [*found[pid], DUPLICATE_PLATFORM_ID]
     reasons = [";".join(sorted(set(found[pid]), key=RULES.index)) for pid in people.index]
     return pd.DataFrame({
@@ -61,7 +62,3 @@ def rule_counts(table: pd.DataFrame) -> dict[str, int]:
         for rule in reason.split(";"):
             counts[rule] += 1
     return counts
-
-
-def _recorded(reasons: pd.Series) -> set[str]:
-    return {part for text in reasons for part in str(text).split(";") if part}

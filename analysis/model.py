@@ -2,13 +2,13 @@
 
 A trial ranked top > middle > bottom has likelihood
     exp(θ_top) / Σ_{top,mid,bot} exp(θ) · exp(θ_mid) / Σ_{mid,bot} exp(θ)
-(Plackett 1975; Luce 1959). The point estimate is choix's I-LSR
+(Plackett 1975; Luce 1959). The strategies' point estimate is choix's I-LSR
 (Maystre & Grossglauser 2015). The bootstrap refits the same likelihood
-thousands of times, which choix cannot do fast (it has no weighted data),
-so resamples are fitted here by batched Newton steps on the counts of each
-distinct ranking: a trial design has few of them (60 for 5 strategies), so
-one resample costs a few (B, 120, 5, 5) array operations, whatever the
-number of participants.
+thousands of times, which choix cannot do fast (it takes one tuple per
+trial and has no weighted data), so resamples are fitted here by batched
+Newton steps on the counts of each distinct ranking: a design has few of
+them (60 for 5 strategies), so one resample costs a few (B, 120, 5, 5) array
+operations, whatever the number of participants. Tests check the two agree.
 """
 
 from __future__ import annotations

@@ -63,13 +63,14 @@ def encode(frame: pd.DataFrame, baseline: str, strategies: Sequence[str], gaits:
     """Turn checked responses (analysis.responses.check_responses) into Rankings."""
     names = (baseline, *strategies)
     index = {name: i for i, name in enumerate(names)}
-    shown = frame["panels"].str.split("|", expand=True)
-    if shown.shape[1] != 3:
+    order_code, orders = pd.factorize(frame["panels"])  # a study shows few distinct panel orders
+    shown = [order.split("|") for order in orders]
+    if any(len(order) != 3 for order in shown):
         raise SpineStudyError("every trial must show exactly 3 panels")
-    unknown = sorted(set(shown.to_numpy().ravel()) - set(index))
+    unknown = sorted({name for order in shown for name in order} - set(index))
     if unknown:
-        raise SpineStudyError(f"responses show strategy(ies) {', '.join(map(str, unknown))} that the study does not list")
-    panel_strategy = np.stack([shown[k].map(index).to_numpy(int) for k in range(3)], axis=1)
+        raise SpineStudyError(f"responses show strategy(ies) {', '.join(unknown)} that the study does not list")
+    panel_strategy = np.array([[index[name] for name in order] for order in shown], dtype=int)[order_code]
     baseline_count = (panel_strategy == 0).sum(axis=1)
     if (baseline_count != 1).any():
         bad = frame["clip_id"].to_numpy()[baseline_count != 1][0]

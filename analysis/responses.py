@@ -88,7 +88,7 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
         bad = sorted(set(frame[column]) - set(PANELS))
         if bad:
             raise SpineStudyError(f"responses column {column} holds {bad[:5]}; only L, M, R are valid")
-    expected = frame["clip_id"].map(lambda c: "|".join(clips[c].panels))
+    expected = frame["clip_id"].map({c: "|".join(clip.panels) for c, clip in clips.items()})
     wrong = frame.index[frame["panels"] != expected]
     if len(wrong):
         row = frame.loc[wrong[0]]
@@ -100,7 +100,7 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     if duplicated.any():
         row = frame[duplicated].iloc[0]
         raise SpineStudyError(f"participant {row['participant_id']} answered clip {row['clip_id']} more than once")
-    frame["gait"] = frame["clip_id"].map(lambda c: clips[c].gait)
+    frame["gait"] = frame["clip_id"].map({c: clip.gait for c, clip in clips.items()})
     return frame
 
 

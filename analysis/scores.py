@@ -179,8 +179,8 @@ def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
             frames.append(_position_rows(gait, metric, value, low, high, int(rows.sum())))
         ranked = rows & ~r.conflict
         order = np.stack([r.most, 3 - r.most - r.least, r.least], axis=1)[ranked]
-        theta = model.fit(3, order, fixed=1)
         counts = model.tally(r.participant[ranked], order, n_people, 3)
+        theta = model.fit_resamples(3, counts.events, counts.counts.sum(axis=0, keepdims=True), fixed=1)[0]
         low, high = bootstrap.percentile_ci(
             model.fit_resamples(3, counts.events, weights @ counts.counts, fixed=1, start=theta)
         )

@@ -1,0 +1,93 @@
+"""Time the full analysis of a large study: 10,000 participants x 18 trials, 1000 bootstrap resamples.
+
+Simulates the participants from data/preferences.toml on an ESTER-shaped
+manifest (not timed), writes the export as Parquet, then times what
+`spinestudy analyse --responses` does: read, check, exclude, score with
+cluster-bootstrap CIs, test H1-H4, and write every table, plot and report.html.
+Target: < 30 s on the 2-core study machine.
+
+    .venv/bin/python bench/analysis.py [--participants 10000] [--resamples 1000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from itertools import combinations
+from pathlib import Path
+
+# This file is named like the package it times: drop its own folder from the import path,
+# or `import analysis` would import this script.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import numpy as np  # noqa: E402
+
+from analysis.analyse import analyse  # noqa: E402
+from analysis.outputs import write_outputs  # noqa: E402
+from analysis.participants import load_preferences, simulate_responses  # noqa: E402
+from analysis.responses import read_responses  # noqa: E402
+from spinestudy.study import DEFAULT_STUDY_FILE, load_study  # noqa: E402
+from survey_app.manifest import load_manifest  # noqa: E402
+
+TARGET_S = 30.0
+
+
+def write_stimuli(root: Path, gaits: list[str], strategies: tuple[str, ...], baseline: str, variants: int) -> Path:
+    """A manifest with empty clip files: the analysis reads clip ids, panels and durations only."""
+    clips = []
+    for gait in gaits:
+        for a, b in combinations(sorted(strategies), 2):
+            for v in range(variants):
+                order = [a, baseline, b]
+                clip_id = f"{gait}-{a}-{b}-v{v}"
+                clips.append({"clip_id": clip_id, "gait": gait, "triad": f"{gait}:{a}+{b}", "variant": v,
+                              "panels": order[v % 3:] + order[: v % 3], "file": f"clips/{clip_id}.webm",
+                              "duration_s": 10.0, "width": 768, "height": 480})
+    practice = {**clips[0], "clip_id": "practice", "triad": "practice", "file": "clips/practice.webm"}
+    (root / "clips").mkdir(parents=True)
+    for clip in [*clips, practice]:
+        (root / clip["file"]).write_bytes(b"")
+    manifest = {"schema": 1, "study": "bench", "seed": 1, "baseline": baseline, "strategies": list(strategies),
+                "variants": variants, "clips": clips, "practice": practice}
+    (root / "manifest.json").write_text(json.dumps(manifest), encoding="utf-8")
+    return root
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--participants", type=int, default=10_000)
+    parser.add_argument("--resamples", type=int, default=1000)
+    args = parser.parse_args()
+
+    study = load_study(DEFAULT_STUDY_FILE)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        stimuli = write_stimuli(root / "stimuli", list(study.gaits), study.strategies, study.baseline, study.variants)
+        manifest = load_manifest(stimuli)
+        prefs = load_preferences(Path("data/preferences.toml"))
+        started = time.perf_counter()
+        frame, _ = simulate_responses(manifest, prefs, args.participants, np.random.default_rng(1))
+        frame.to_parquet(root / "responses.parquet", index=False)
+        print(f"simulated {len(frame)} trials of {args.participants} participants "
+              f"in {time.perf_counter() - started:.1f} s (not timed)")
+
+        t0 = time.perf_counter()
+        responses = read_responses(root / "responses.parquet")
+        t1 = time.perf_counter()
+        results = analyse(responses, load_manifest(stimuli), study, n_resamples=args.resamples)
+        t2 = time.perf_counter()
+        write_outputs(results, study, root / "out", notes=[])
+        t3 = time.perf_counter()
+
+    total = t3 - t0
+    print(f"read {t1 - t0:.2f} s, analyse (exclusions, scores, {args.resamples} resamples, H1-H4) {t2 - t1:.2f} s, "
+          f"outputs (plots, report) {t3 - t2:.2f} s")
+    print(f"full analysis: {total:.1f} s for {args.participants} participants x 18 trials "
+          f"(target < {TARGET_S:.0f} s: {'met' if total < TARGET_S else 'MISSED'})")
+
+
+if __name__ == "__main__":
+    main()
