@@ -9,7 +9,6 @@ of a gait are filmed from an identical camera path (see docs/render.md).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from spinestudy.errors import SpineStudyError
+from spinestudy.files import read_toml
 
 
 @dataclass(frozen=True)
@@ -34,12 +34,7 @@ class CameraSettings:
 
 def load_camera(path: Path) -> CameraSettings:
     """Read the `[camera]` table of a TOML file; every problem names the file and the key."""
-    try:
-        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SpineStudyError(f"camera file not found: {path}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
+    raw = read_toml(path, "camera file")
     try:
         return parse_camera(raw.get("camera", {}))
     except SpineStudyError as err:

@@ -32,6 +32,7 @@ from render.video import probe
 from sim.batch import check_output_dir, run_batch
 from sim.run import RunConfig
 from spinestudy.errors import SpineStudyError
+from spinestudy.files import write_atomic
 from spinestudy.study import DEFAULT_STUDY_FILE, RenderSettings, Study, load_study
 
 SCHEMA = 1
@@ -100,7 +101,12 @@ def _parallel(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], worker
         futures = [pool.submit(function, *arguments) for function, arguments in jobs]
         with tqdm(total=len(futures), desc=desc, unit="clip") as bar:
             for future in as_completed(futures):
-                future.result()
+                try:
+                    future.result()
+                except BaseException:
+                    for pending in futures:
+                        pending.cancel()
+                    raise
                 bar.update()
 
 
@@ -129,17 +135,10 @@ def practice_clip(study: Study) -> Clip:
     return Clip(gait, (study.baseline, study.baseline), 0, (study.baseline,) * 3)
 
 
-def _clip_path(out: Path, clip: Clip, practice: bool = False) -> Path:
-    return out / CLIPS / f"{PRACTICE if practice else clip.clip_id}.webm"
-
-
 def splice_design(
-    clips: Sequence[Clip], practice: Clip, masters: dict[RunKey, Path], out: Path, study: Study, workers: int
+    files: Sequence[tuple[Clip, Path]], masters: dict[RunKey, Path], panel_width: int, workers: int
 ) -> None:
-    jobs = [
-        (splice_clips, ([masters[clip.gait, name] for name in clip.panels], _clip_path(out, clip, clip is practice), study.render.panel_width))
-        for clip in (practice, *clips)
-    ]
+    jobs = [(splice_clips, ([masters[clip.gait, name] for name in clip.panels], path, panel_width)) for clip, path in files]
     _parallel(jobs, workers, "splice")
 
 
@@ -151,8 +150,9 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def clip_entry(clip: Clip, path: Path, runs: dict[RunKey, Path], out: Path, study: Study, practice: bool) -> dict[str, Any]:
+def clip_entry(clip: Clip, path: Path, runs: dict[RunKey, Path], out: Path, study: Study) -> dict[str, Any]:
     info = probe(path)
+    practice = path.stem == PRACTICE
     return {
         "clip_id": PRACTICE if practice else clip.clip_id,
         "gait": clip.gait,
@@ -172,12 +172,7 @@ def clip_entry(clip: Clip, path: Path, runs: dict[RunKey, Path], out: Path, stud
 
 def write_manifest(out: Path, manifest: dict[str, Any]) -> Path:
     path = out / MANIFEST
-    partial = path.with_name(f".{MANIFEST}.{os.getpid()}.partial")
-    try:
-        partial.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-        os.replace(partial, path)
-    finally:
-        partial.unlink(missing_ok=True)
+    write_atomic(path, lambda partial: partial.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8"))
     return path
 
 
@@ -191,8 +186,9 @@ def build_stimuli(
     design = make_design(study)
     runs = simulate_runs(study, out, scheduler, workers)
     masters = render_masters(study, runs, out, camera, workers)
-    practice = practice_clip(study)
-    splice_design(design, practice, masters, out, study, workers)
+    practice = (practice_clip(study), out / CLIPS / f"{PRACTICE}.webm")
+    files = [practice, *((clip, out / CLIPS / f"{clip.clip_id}.webm") for clip in design)]
+    splice_design(files, masters, study.render.panel_width, workers)
     manifest = {
         "schema": SCHEMA,
         "study": study.name,
@@ -201,8 +197,8 @@ def build_stimuli(
         "strategies": list(study.strategies),
         "variants": study.variants,
         "render": {**_settings_dict(study.render), "camera": camera.to_dict()},
-        "practice": clip_entry(practice, _clip_path(out, practice, True), runs, out, study, True),
-        "clips": [clip_entry(clip, _clip_path(out, clip), runs, out, study, False) for clip in design],
+        "practice": clip_entry(*practice, runs, out, study),
+        "clips": [clip_entry(clip, path, runs, out, study) for clip, path in files[1:]],
     }
     write_manifest(out, manifest)
     return manifest

@@ -8,7 +8,6 @@ as its "good" mode at 25 frames/s, for files about 1.5 times larger.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from fractions import Fraction
@@ -18,6 +17,7 @@ import av
 import numpy as np
 
 from spinestudy.errors import SpineStudyError
+from spinestudy.files import write_atomic
 
 # crf: lower is better; masters are re-encoded by the splicer, so they keep more detail
 MASTER_CRF = 16
@@ -43,34 +43,30 @@ def check_size(width: int, height: int) -> None:
         raise SpineStudyError(f"video size {width}x{height} must be even and at least 16 pixels per side")
 
 
-def temporary_path(path: Path) -> Path:
-    """A sibling name for writing before the rename, keeping the extension for format detection."""
-    return path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
-
-
 def encode_clip(frames: Iterable[np.ndarray], path: Path, fps: int, crf: int = CLIP_CRF) -> VideoInfo:
     """Encode RGB uint8 frames to VP9 WebM; the file appears only once complete."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    partial = temporary_path(path)
+    written: list[VideoInfo] = []
+    write_atomic(path, lambda partial: written.append(_encode(frames, partial, fps, crf)))
+    return written[0]
+
+
+def _encode(frames: Iterable[np.ndarray], path: Path, fps: int, crf: int) -> VideoInfo:
     count, width, height = 0, 0, 0
-    try:
-        with av.open(str(partial), mode="w", format="webm") as container:
-            stream = None
-            for frame in frames:
-                if stream is None:
-                    height, width = frame.shape[:2]
-                    check_size(width, height)
-                    stream = container.add_stream("libvpx-vp9", rate=Fraction(fps), options={**_ENCODER_OPTIONS, "crf": str(crf)})
-                    stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-                container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")))
-                count += 1
+    with av.open(str(path), mode="w", format="webm") as container:
+        stream = None
+        for frame in frames:
             if stream is None:
-                raise SpineStudyError(f"no frames to encode into {path}")
-            container.mux(stream.encode(None))
-        os.replace(partial, path)
-    finally:
-        partial.unlink(missing_ok=True)
+                height, width = frame.shape[:2]
+                check_size(width, height)
+                stream = container.add_stream("libvpx-vp9", rate=Fraction(fps), options={**_ENCODER_OPTIONS, "crf": str(crf)})
+                stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")))
+            count += 1
+        if stream is None:
+            raise SpineStudyError(f"no frames to encode into {path}")
+        container.mux(stream.encode(None))
     return VideoInfo(width, height, fps, count)
 
 

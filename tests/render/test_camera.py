@@ -58,7 +58,7 @@ def test_camera_file_overrides_defaults(tmp_path) -> None:
         ("[camera]\nfov_deg = 200\n", "fov_deg must lie in \\[1, 150\\]"),
         ("[camera]\nfov_deg = 'wide'\n", "fov_deg must be a number"),
         ("[camera]\nnear_m = 5\nfar_m = 1\n", "0 < near_m < far_m"),
-        ("[camera\n", "not valid TOML"),
+        ("[camera\n", "camera file .*camera.toml is not valid TOML"),
     ],
 )
 def test_bad_camera_files_name_the_problem(tmp_path, text, message) -> None:
@@ -69,5 +69,5 @@ def test_bad_camera_files_name_the_problem(tmp_path, text, message) -> None:
 
 
 def test_a_missing_camera_file_is_named(tmp_path) -> None:
-    with pytest.raises(SpineStudyError, match="camera file not found: .*nope.toml"):
+    with pytest.raises(SpineStudyError, match="cannot read camera file .*nope.toml: No such file"):
         load_camera(tmp_path / "nope.toml")

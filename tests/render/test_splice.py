@@ -108,7 +108,7 @@ def test_bad_splice_input_is_one_clear_error_and_writes_nothing(sources, tmp_pat
     assert message in result.output
     assert "Traceback" not in result.output
     assert not Path("triad.webm").exists()
-    assert not list(tmp_path.glob(".*partial*"))
+    assert not list(tmp_path.glob(".*"))  # no partial file left behind
 
 
 def test_an_odd_frame_size_is_refused_before_any_file_appears(tmp_path) -> None:
