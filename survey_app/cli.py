@@ -107,8 +107,16 @@ def _existing_engine(database_url: str) -> Iterator[Engine]:
 @click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
 @click.option("--seed", default=0, show_default=True, help="Seeds choices and participant ids.")
 @click.option("--concurrency", default=8, show_default=True, type=click.IntRange(1, 500), help="Participants at once (HTTP).")
+@click.option("--realtime", is_flag=True, help="Watch every clip for its duration (HTTP); else answer at once, like speeders.")
 def simulate(
-    n: int, preferences: Path, url: str | None, database_url: str | None, stimuli_dir: Path, seed: int, concurrency: int
+    n: int,
+    preferences: Path,
+    url: str | None,
+    database_url: str | None,
+    stimuli_dir: Path,
+    seed: int,
+    concurrency: int,
+    realtime: bool,
 ) -> None:
     """Simulated participants with known preferences take the study."""
     from analysis.participants import load_preferences
@@ -121,7 +129,7 @@ def simulate(
     prefs = load_preferences(preferences)
     manifest = load_manifest(stimuli_dir)
     if url is not None:
-        outcomes = sim.simulate_http(url, manifest, prefs, n, seed, concurrency)
+        outcomes = sim.simulate_http(url, manifest, prefs, n, seed, concurrency, realtime)
         answers = sum(len(o.acknowledged) for o in outcomes)
         errors = sum(o.errors for o in outcomes)
         click.echo(f"{sum(o.completed for o in outcomes)}/{n} participants completed, {answers} answers acknowledged, {errors} errors")

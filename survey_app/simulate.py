@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from datetime import timedelta
 
 import httpx
 import numpy as np
@@ -26,6 +27,7 @@ from spinestudy.errors import SpineStudyError
 from survey_app import store
 from survey_app.answers import Answer as PostedAnswer
 from survey_app.manifest import Manifest
+from survey_app.models import utcnow
 from survey_app.store import Identity
 
 CSRF = re.compile(r'<meta name="csrf-token" content="([^"]+)"')
@@ -34,6 +36,17 @@ SCREEN = {"width": "1280", "height": "800"}
 USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0 Safari/537.36"
 
 ChoiceFn = Callable[[str], tuple[str, str, str, str]]  # clip_id -> most, least, interact, reason
+PaceFn = Callable[[str], "Pace"]
+PAGE_LOAD_S = 1.5  # from a trial page load to the first play, as analysis.participants assumes
+
+
+@dataclass(frozen=True)
+class Pace:
+    """How one simulated participant watches one clip."""
+
+    replays: int
+    watch_s: float  # the clip once plus its replays
+    latency_s: float  # from the first `ended` to the answer
 
 
 @dataclass
@@ -88,12 +101,15 @@ def take_part(
     rng: np.random.Generator,
     duplicate_share: float = 0.0,
     retry_for_s: float = 60.0,
+    pace: PaceFn | None = None,
 ) -> Outcome:
     """Complete the whole study as one Prolific participant; returns what was acknowledged.
 
     With `duplicate_share`, that share of answers is also re-posted: once with
     the same idempotency key (a retry) and once with a fresh key (a back-button
-    re-post from a stale page). Neither may store a second answer.
+    re-post from a stale page). Neither may store a second answer. With `pace`
+    the participant takes real time to watch and answer; without, they answer
+    at once (and the speeder rule will flag them).
     """
     me = Participant(http, retry_for_s)
     outcome = Outcome(participant_id)
@@ -106,8 +122,13 @@ def take_part(
         page = me.request("GET", "/start-practice")
     while page.url.path == "/trial":
         clip_id, key = TRIAL.search(page.text).groups()  # type: ignore[union-attr]
-        for kind in ("play", "ended"):
-            me.post_json("/api/event", {"clip_id": clip_id, "kind": kind, "media_time_s": 0.0})
+        watching = pace(clip_id) if pace else Pace(0, 0.0, 0.0)
+        time.sleep(PAGE_LOAD_S if pace else 0.0)
+        for _ in range(1 + watching.replays):
+            me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0})
+            time.sleep(watching.watch_s / (1 + watching.replays))
+            me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
+        time.sleep(watching.latency_s)
         most, least, interact, reason = choice(clip_id)
         body = {"clip_id": clip_id, "idempotency_key": key, "most_natural": most, "least_natural": least,
                 "interact": interact, "reason": reason, "confirm_same": True}
@@ -140,43 +161,79 @@ def preference_chooser(manifest: Manifest, prefs: Preferences, responder: Respon
     return chooser
 
 
+def preference_pace(manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator) -> PaceFn:
+    """Replays and answer latency as analysis.participants models them; the careless never replay and answer fast."""
+    durations = {clip.clip_id: clip.duration_s for clip in (manifest.practice, *manifest.clips)}
+
+    def pace(clip_id: str) -> Pace:
+        if responder.careless:
+            return Pace(0, durations[clip_id], float(rng.uniform(0.2, 0.6)))
+        replays = int(rng.poisson(prefs.replay_mean))
+        return Pace(replays, durations[clip_id] * (1 + replays), float(rng.exponential(prefs.latency_mean_s)))
+
+    return pace
+
+
 def simulate_http(
-    url: str, manifest: Manifest, prefs: Preferences, n: int, seed: int, concurrency: int = 8
+    url: str, manifest: Manifest, prefs: Preferences, n: int, seed: int, concurrency: int = 8, realtime: bool = False
 ) -> list[Outcome]:
-    """`n` participants with known preferences complete the survey at `url`, `concurrency` at a time."""
+    """`n` participants with known preferences complete the survey at `url`, `concurrency` at a time.
+
+    With `realtime` they watch every clip for its duration, so the server's
+    clock sees plausible times; without, they are instant (speeders).
+    """
     prefs.check_covers(sorted({c.gait for c in manifest.clips}), sorted({s for c in manifest.clips for s in c.panels}))
     rngs = [np.random.default_rng([seed, i]) for i in range(n)]
 
     def one(i: int) -> Outcome:
         rng = rngs[i]
         with httpx.Client(base_url=url, headers={"User-Agent": USER_AGENT}, timeout=30.0) as http:
-            chooser = preference_chooser(manifest, prefs, draw_responder(prefs, rng), rng)
-            return take_part(http, f"sim{seed}x{i:06d}", chooser, rng)
+            responder = draw_responder(prefs, rng)
+            chooser = preference_chooser(manifest, prefs, responder, rng)
+            pace = preference_pace(manifest, prefs, responder, rng) if realtime else None
+            return take_part(http, f"sim{seed}x{i:06d}", chooser, rng, pace=pace)
 
     with ThreadPoolExecutor(max_workers=concurrency) as pool:
         return list(tqdm(pool.map(one, range(n)), total=n, desc="participants", unit="p"))
 
 
 def simulate_db(session: Session, study_id: int, manifest: Manifest, prefs: Preferences, n: int, seed: int) -> int:
-    """Write `n` participants straight into the database through the survey's own rules; returns answers stored."""
+    """Write `n` participants straight into the database through the survey's own rules; returns answers stored.
+
+    Times follow a simulated clock (page load, watching, replays, latency), one
+    participant starting every minute up to now, so the timing rules see
+    plausible participants.
+    """
     prefs.check_covers(sorted({c.gait for c in manifest.clips}), sorted({s for c in manifest.clips for s in c.panels}))
     stored = 0
+    first_start = utcnow() - timedelta(minutes=n + 60)
     for i in tqdm(range(n), desc="participants", unit="p"):
         rng = np.random.default_rng([seed, i])
-        chooser = preference_chooser(manifest, prefs, draw_responder(prefs, rng), rng)
+        responder = draw_responder(prefs, rng)
+        chooser = preference_chooser(manifest, prefs, responder, rng)
+        pace = preference_pace(manifest, prefs, responder, rng)
+        clock = first_start + timedelta(minutes=i)
         identity = Identity("prolific", f"sim{seed}x{i:06d}", "sim", "db")
         if store.find_participant(session, study_id, identity) is not None:
             raise SpineStudyError(f"participant {identity.key} already exists; use another --seed")
-        participant = store.add_participant(session, study_id, identity, "given")
+        participant = store.add_participant(session, study_id, identity, "given", at=clock)
         store.record_screen(session, participant, 1280, 800, "simulated", "desktop")
-        store.assign(session, participant)
+        store.assign(session, participant, at=clock)
         while (assignment := store.current_assignment(session, participant.id)) is not None:
-            store.mark_started(assignment)
             clip_id = assignment.stimulus.clip_id
-            store.record_event(session, participant, clip_id, "play", 0.0)
-            store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s)
+            watching = pace(clip_id)
+            store.mark_started(assignment, at=clock)
+            clock += timedelta(seconds=PAGE_LOAD_S)
+            store.record_event(session, participant, clip_id, "play", 0.0, at=clock)
+            clock += timedelta(seconds=watching.watch_s / (1 + watching.replays))
+            store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s, at=clock)
+            for _ in range(watching.replays):
+                store.record_event(session, participant, clip_id, "play", 0.0, at=clock)
+                clock += timedelta(seconds=watching.watch_s / (1 + watching.replays))
+                store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s, at=clock)
+            clock += timedelta(seconds=watching.latency_s)
             most, least, interact, reason = chooser(clip_id)
             answer = PostedAnswer(clip_id, secrets.token_urlsafe(24), most, least, interact, reason, True)
-            store.submit_answer(session, participant, answer, "allow")
+            store.submit_answer(session, participant, answer, "allow", at=clock)
             stored += assignment.trial_index >= 0
     return stored

@@ -98,9 +98,12 @@ def find_participant(session: Session, study_id: int, identity: Identity) -> Par
     )
 
 
-def add_participant(session: Session, study_id: int, identity: Identity, consent: str) -> Participant:
+def add_participant(
+    session: Session, study_id: int, identity: Identity, consent: str, at: datetime | None = None
+) -> Participant:
     """Record consent given or declined; a declined participant gets nothing else stored."""
     participant = Participant(
+        created_at=at or utcnow(),
         study_id=study_id,
         participant_key=identity.key,
         platform=identity.platform,
@@ -113,14 +116,16 @@ def add_participant(session: Session, study_id: int, identity: Identity, consent
     return participant
 
 
-def record_screen(session: Session, participant: Participant, width: int, height: int, browser: str, device: str) -> None:
+def record_screen(
+    session: Session, participant: Participant, width: int, height: int, browser: str, device: str
+) -> None:
     participant.screen_width = width
     participant.screen_height = height
     participant.browser = browser
     participant.device_class = device
 
 
-def assign(session: Session, participant: Participant) -> None:
+def assign(session: Session, participant: Participant, at: datetime | None = None) -> None:
     """Give the participant the least-used variant and a seeded random order of its clips."""
     if participant.assigned_at is not None:
         return
@@ -148,7 +153,7 @@ def assign(session: Session, participant: Participant) -> None:
         session.add(Assignment(participant_id=participant.id, stimulus_id=stimulus.id, trial_index=index))
     participant.variant = variant
     participant.order_seed = seed
-    participant.assigned_at = utcnow()
+    participant.assigned_at = at or utcnow()
 
 
 def current_assignment(session: Session, participant_id: int) -> Assignment | None:
@@ -184,18 +189,26 @@ def assignment_for_clip(session: Session, participant: Participant, clip_id: str
     return assignment
 
 
-def mark_started(assignment: Assignment) -> None:
+def mark_started(assignment: Assignment, at: datetime | None = None) -> None:
+    """Stamp the first page load; `at` lets offline simulation replay a realistic clock."""
     if assignment.started_at is None:
-        assignment.started_at = utcnow()
+        assignment.started_at = at or utcnow()
 
 
-def record_event(session: Session, participant: Participant, clip_id: str, kind: str, media_time_s: float | None) -> None:
+def record_event(
+    session: Session,
+    participant: Participant,
+    clip_id: str,
+    kind: str,
+    media_time_s: float | None,
+    at: datetime | None = None,
+) -> None:
     if kind not in EVENT_KINDS:
         raise Rejected("invalid", f"unknown event {kind!r}; expected one of {', '.join(EVENT_KINDS)}")
     assignment = assignment_for_clip(session, participant, clip_id)
     if assignment.response is not None:
         raise Rejected("conflict", f"clip {clip_id!r} is already answered")
-    now = utcnow()
+    now = at or utcnow()
     if kind == "play":
         assignment.plays += 1
     if kind == "ended" and assignment.first_ended_at is None:
@@ -203,7 +216,9 @@ def record_event(session: Session, participant: Participant, clip_id: str, kind:
     session.add(Event(assignment_id=assignment.id, kind=kind, media_time_s=media_time_s, server_at=now))
 
 
-def submit_answer(session: Session, participant: Participant, answer: Answer, policy: str) -> Ack:
+def submit_answer(
+    session: Session, participant: Participant, answer: Answer, policy: str, at: datetime | None = None
+) -> Ack:
     """Validate and store one answer, committed before returning.
 
     A repeat of an idempotency key returns the first acknowledgement; a second
@@ -222,7 +237,7 @@ def submit_answer(session: Session, participant: Participant, answer: Answer, po
     if assignment.first_ended_at is None:
         raise Rejected("conflict", "the clip must be watched to its end before answering")
     confirmed = check_most_least(answer, policy)
-    now = utcnow()
+    now = at or utcnow()
     session.add(
         TrialResponse(
             assignment_id=assignment.id,

@@ -153,9 +153,10 @@ def free_port() -> int:
 class Server:
     """The survey under gunicorn as a real subprocess on 127.0.0.1, restartable after a kill."""
 
-    def __init__(self, config: SurveyConfig, workers: int = 2) -> None:
+    def __init__(self, config: SurveyConfig, workers: int = 2, threads: int = 1) -> None:
         self.config = config
         self.workers = workers
+        self.threads = threads
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.proc: subprocess.Popen[bytes] | None = None
@@ -169,7 +170,8 @@ class Server:
             "SPINESTUDY_STUDY": str(self.config.study_file),
         }
         command = [
-            sys.executable, "-m", "gunicorn", "--workers", str(self.workers), "--bind", f"127.0.0.1:{self.port}",
+            sys.executable, "-m", "gunicorn", "--workers", str(self.workers), "--threads", str(self.threads),
+            "--bind", f"127.0.0.1:{self.port}",
             "--graceful-timeout", "1", "survey_app.app:create_app()",
         ]
         with open(self.log, "ab") as log:

@@ -10,10 +10,12 @@ import pytest
 from click.testing import CliRunner, Result
 
 from spinestudy.cli import cli
-from survey_app import credentials
+from spinestudy.study import ExclusionRules
+from survey_app import credentials, store
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
-from survey_app.export import COLUMNS
+from survey_app.db import make_engine, session_factory
+from survey_app.export import COLUMNS, participant_exclusions
 from tests.survey.conftest import Server, Visitor
 
 PREFERENCES = """
@@ -57,6 +59,15 @@ def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, pre
         shown = sims[sims.panels.str.contains("time-real")]
         assert (shown.most_natural_strategy == "time-real").mean() > 0.6
     assert sorted(p.name for p in tmp_path.iterdir()) == ["responses.csv", "responses.parquet"]  # no temp files left
+    # the simulated clock: page load 1.5 s + a 2 s clip at least, before each answer
+    spent = pd.to_datetime(sims.answered_at) - pd.to_datetime(sims.started_at)
+    assert (spent.dt.total_seconds() >= 3.5).all() and (sims.answer_latency_s >= 0).all()
+    engine = make_engine(db_url)
+    with session_factory(engine)() as session:
+        reasons = participant_exclusions(session, ExclusionRules())  # default rules, speeders included
+        simulated = [p.id for p in store.participants(session) if p.participant_key.startswith("sim0x")]
+    engine.dispose()
+    assert not any("speeder" in reasons[pid] for pid in simulated)
     again = run("survey", "simulate", "--n", "1", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli))
     assert again.exit_code == 1 and "already exists; use another --seed" in again.output
 
