@@ -37,6 +37,7 @@ class SwingGains:
     lift_m: tuple[float, float]
     raibert_gain_s: float
     clip_m: tuple[float, float]
+    touchdown_depth_m: float  # the arc ends this far below the lift-off height, so a lagging foot still lands on time
     kp: tuple[float, float, float]  # roll, pitch, knee
     kd: tuple[float, float, float]
 
@@ -216,7 +217,7 @@ class LocomotionController:
         cl, sl = np.cos(landing), np.sin(landing)
         self._footholds[:, 0] = state.base_pos[0] + v_world[0] * remaining_s + cl * local[:, 0] - sl * local[:, 1]
         self._footholds[:, 1] = state.base_pos[1] + v_world[1] * remaining_s + sl * local[:, 0] + cl * local[:, 1]
-        self._footholds[:, 2] = np.maximum(self._liftoff[:, 2], 0.0)
+        self._footholds[:, 2] = np.maximum(self._liftoff[:, 2], 0.0) - self.params.swing.touchdown_depth_m
 
     def _stance_forces(self, state: RobotState, feet: np.ndarray, phi: float) -> np.ndarray:
         mp = self.params.mpc

@@ -64,7 +64,14 @@ def _check_footfall(run: GaitRun) -> None:
     duty = run.gait.duty_at(run.vx)
     assert footfall.cycles >= 10
     np.testing.assert_allclose(footfall.duty, duty, atol=0.15)
-    assert footfall.touchdown_order() == run.gait.touchdown_order()
+    # each foot lands within 0.1 cycle of its commanded touchdown phase (1 - psi), every cycle alike
+    commanded = (1.0 - np.asarray(run.gait.offsets)) % 1.0
+    error = (footfall.touchdown_phase_mean - commanded + 0.5) % 1.0 - 0.5
+    assert np.all(np.abs(error) < 0.1), error
+    assert np.all(footfall.touchdown_phase_std < 0.05)
+    # and in the commanded order (legs the gait lands together may come in either order)
+    measured = commanded + error  # unwrapped next to the commanded phase
+    assert np.all(np.diff(commanded[np.argsort(measured)]) >= 0), measured
 
 
 def _check_physical(run: GaitRun) -> None:
