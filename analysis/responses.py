@@ -56,8 +56,8 @@ def read_responses_db(url: str, study: Study) -> pd.DataFrame:
     parsed = make_url(normalise_url(url))
     if parsed.drivername == "sqlite" and not Path(parsed.database or "").is_file():
         raise SpineStudyError(f"no survey database at {parsed.database}")
+    engine = make_engine(url)
     try:
-        engine = make_engine(url)
         if not inspect(engine).has_table("trial_response"):
             raise SpineStudyError(f"{parsed.render_as_string(hide_password=True)} holds no survey tables")
         with session_factory(engine)() as session:
@@ -65,6 +65,8 @@ def read_responses_db(url: str, study: Study) -> pd.DataFrame:
     except SQLAlchemyError as err:
         raise SpineStudyError(f"cannot read responses from {parsed.render_as_string(hide_password=True)}: "
                               f"{str(err).splitlines()[0]}") from None
+    finally:
+        engine.dispose()
 
 
 def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:

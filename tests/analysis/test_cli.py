@@ -1,0 +1,206 @@
+"""`spinestudy analyse` end to end: files written, the report offline, and one-line errors on bad input."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner, Result
+
+from analysis.participants import Preferences, simulate_responses
+from spinestudy.cli import cli
+from survey_app.manifest import Manifest
+from tests.survey.conftest import db_url  # noqa: F401  (the survey's SQLite / PostgreSQL fixture)
+
+STUDY = "data/study.toml"
+OUTPUTS = {"scores.csv", "position_bias.csv", "exclusions.csv", "hypotheses.json", "report.html",
+           "naturalness.png", "pl_utility.png", "votes.png"}
+
+
+@pytest.fixture(scope="module")
+def export(manifest: Manifest, prefs: Preferences, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    frame, _ = simulate_responses(manifest, prefs, 40, np.random.default_rng(8))
+    path = tmp_path_factory.mktemp("export") / "responses.csv"
+    frame.to_csv(path, index=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def cot_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A hand-made sweep table: three commands per gait, fixed the cheapest, time-real the dearest."""
+    cost = {"fixed": 2.0, "time-opt": 2.2, "foot": 2.3, "stiffness": 2.5, "time-real": 3.5}
+    rows = []
+    for gait, (vx, wz) in {"walk": (0.3, 0.0), "trot": (0.6, 0.0), "turn": (0.3, -0.5)}.items():
+        for strategy, c in cost.items():
+            for d in (-0.1, 0.0, 0.1):
+                cmd = (vx, wz + d) if gait == "turn" else (vx + d, wz)
+                rows.append({"gait": gait, "strategy": strategy, "cmd_vx": round(cmd[0], 3),
+                             "cmd_wz": round(cmd[1], 3), "stable": True, "cot": c + d, "cot_legs": c - 0.5,
+                             "mean_vx": cmd[0], "mean_wz": cmd[1], "run_dir": f"runs/{gait}-{strategy}-{d}"})
+    path = tmp_path_factory.mktemp("cot") / "cot.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    return path
+
+
+def _analyse(*args: str) -> Result:
+    return CliRunner().invoke(cli, ["analyse", *args])
+
+
+@pytest.fixture(scope="module")
+def run(export: Path, stimuli: Path, cot_csv: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "out"
+    result = _analyse("--responses", str(export), "--stimuli", str(stimuli), "--cot", str(cot_csv),
+                      "--study", STUDY, "--out", str(out), "--resamples", "200")
+    assert result.exit_code == 0, result.output
+    assert "analysed" in result.output
+    return out
+
+
+def test_every_output_is_written(run: Path) -> None:
+    assert {p.name for p in run.iterdir()} == OUTPUTS | {"cot.png"}
+    scores = pd.read_csv(run / "scores.csv")
+    assert list(scores.columns) == ["gait", "strategy", "metric", "value", "ci_low", "ci_high", "n"]
+    assert set(scores["metric"]) == {"naturalness", "best_worst", "most_votes", "least_votes", "sign_test_p", "pl_utility"}
+    assert set(scores["gait"]) == {"walk", "trot", "turn", "all"}
+    exclusions = pd.read_csv(run / "exclusions.csv", keep_default_na=False)
+    assert len(exclusions) == 40 and exclusions["participant_id"].is_unique
+    bias = pd.read_csv(run / "position_bias.csv")
+    assert set(bias["panel"]) == {"L", "M", "R"}
+    for name in OUTPUTS:
+        if name.endswith(".png"):
+            assert (run / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_hypotheses_json_is_strict_and_uses_the_cot_at_the_filmed_command(run: Path) -> None:
+    h = json.loads((run / "hypotheses.json").read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
+    assert h["H1"]["original"]["agree"] == 862 and h["H1"]["original"]["trials"] == 882
+    walk = h["H2"]["per_gait"]["walk"]
+    # the rows at the filmed command (0.3 m/s): the table's base costs, not the ±0.1 neighbours
+    assert dict(zip(walk["strategies"], walk["cot"])) == {
+        "fixed": 2.0, "stiffness": 2.5, "foot": 2.3, "time-real": 3.5, "time-opt": 2.2}
+    assert walk["smallest_possible_p_two_sided"] == pytest.approx(2 / 120)
+    assert "no ordering can reach" in h["H2"]["weakness"]
+    assert {h[k]["verdict"] for k in ("H1", "H2", "H3", "H4")} <= {"supported", "not supported", "unclear"}
+
+
+def test_report_is_one_offline_page(run: Path) -> None:
+    page = (run / "report.html").read_text()
+    assert not re.search(r"""(src|href)\s*=\s*['"]?(https?:)?//""", page)  # nothing fetched from the network
+    images = re.findall(r"src='data:image/png;base64,", page)
+    assert len(images) == 4  # naturalness, Plackett-Luce, votes, CoT
+    for rule in ("same-most-least", "not-watched", "speeder", "position-lining", "duplicate-platform-id"):
+        assert rule in page
+    assert "97.7%" in page and "Method" in page
+
+
+def test_parquet_export_gives_the_same_scores(export: Path, stimuli: Path, run: Path, tmp_path: Path) -> None:
+    parquet = tmp_path / "responses.parquet"
+    pd.read_csv(export, keep_default_na=False, dtype={"reason": str}).to_parquet(parquet, index=False)
+    result = _analyse("--responses", str(parquet), "--stimuli", str(stimuli), "--study", STUDY,
+                      "--out", str(tmp_path / "out"), "--resamples", "200")
+    assert result.exit_code == 0, result.output
+    a = pd.read_csv(run / "scores.csv")
+    b = pd.read_csv(tmp_path / "out" / "scores.csv")
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_reads_the_survey_database(db_url: str, stimuli: Path, tmp_path: Path) -> None:  # noqa: F811
+    prefs = tmp_path / "prefs.toml"
+    shutil.copy("data/preferences.toml", prefs)
+    made = CliRunner().invoke(cli, ["survey", "simulate", "--n", "12", "--preferences", str(prefs),
+                                    "--db", db_url, "--stimuli", str(stimuli), "--seed", "3"])
+    assert made.exit_code == 0, made.output
+    out = tmp_path / "out"
+    result = _analyse("--db", db_url, "--stimuli", str(stimuli), "--study", STUDY, "--out", str(out),
+                      "--resamples", "50")
+    assert result.exit_code == 0, result.output
+    exclusions = pd.read_csv(out / "exclusions.csv")
+    assert len(exclusions) == 12
+
+
+def _bad(tmp_path: Path, frame: pd.DataFrame) -> Path:
+    path = tmp_path / "bad.csv"
+    frame.to_csv(path, index=False)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda f: f.drop(columns=["interact_panel", "panels"]), "responses lack column(s) panels, interact_panel"),
+        (lambda f: f.iloc[:0], "responses are empty"),
+        (lambda f: f.assign(clip_id=f["clip_id"].where(f.index != 3, "walk-nope-v9")),
+         "responses name 1 clip id(s) not in the manifest: walk-nope-v9"),
+        (lambda f: f.assign(most_natural_panel=f["most_natural_panel"].where(f.index != 0, "X")),
+         "most_natural_panel holds ['X']; only L, M, R are valid"),
+        (lambda f: pd.concat([f, f.iloc[[0]]]), "more than once"),
+        (lambda f: f.assign(watched_to_end="maybe"), "watched_to_end must be true/false"),
+    ],
+)
+def test_bad_responses_are_one_line_errors_and_write_nothing(
+    export: Path, stimuli: Path, tmp_path: Path, change: object, message: str
+) -> None:
+    frame = pd.read_csv(export, keep_default_na=False, dtype={"reason": str})
+    out = tmp_path / "out"
+    result = _analyse("--responses", str(_bad(tmp_path, change(frame))), "--stimuli", str(stimuli),  # type: ignore[operator]
+                      "--study", STUDY, "--out", str(out))
+    assert result.exit_code == 1
+    assert message in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ([], "give exactly one of --db URL or --responses FILE"),
+        (["--db", "sqlite:///x.db", "--responses", "{export}"], "give exactly one of --db URL or --responses FILE"),
+        (["--responses", "{tmp}/none.csv"], "responses file not found"),
+        (["--responses", "{tmp}/r.json"], "responses file not found"),
+        (["--db", "sqlite:///{tmp}/none.db"], "no survey database at"),
+        (["--db", "mysql://h/db"], "unsupported database 'mysql'"),
+        (["--responses", "{export}", "--cot", "{tmp}/none.csv"], "CoT table not found"),
+        (["--responses", "{export}", "--real-dog", "wolf"], "real-dog strategy 'wolf' is not one of the study's"),
+        (["--responses", "{export}", "--study", "{tmp}/none.toml"], "study file not found"),
+    ],
+)
+def test_bad_arguments_are_one_line_errors(
+    export: Path, stimuli: Path, tmp_path: Path, args: list[str], message: str
+) -> None:
+    filled = [a.format(export=export, tmp=tmp_path) for a in args]
+    study = [] if "--study" in filled else ["--study", STUDY]
+    result = _analyse(*filled, "--stimuli", str(stimuli), *study, "--out", str(tmp_path / "out"))
+    assert result.exit_code == 1, result.output
+    assert message in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_wrong_suffix_and_broken_cot_are_refused(export: Path, stimuli: Path, tmp_path: Path) -> None:
+    json_export = tmp_path / "r.json"
+    json_export.write_text("{}")
+    result = _analyse("--responses", str(json_export), "--stimuli", str(stimuli), "--study", STUDY,
+                      "--out", str(tmp_path / "out"))
+    assert "must be a .csv or .parquet export, not .json" in result.output
+    cot = tmp_path / "cot.csv"
+    cot.write_text("gait,strategy,cot\nwalk,fixed,2.0\n")
+    result = _analyse("--responses", str(export), "--stimuli", str(stimuli), "--study", STUDY,
+                      "--cot", str(cot), "--out", str(tmp_path / "out"))
+    assert result.exit_code == 1
+    assert "CoT table lacks column(s) cmd_vx, cmd_wz, stable" in result.output
+
+
+def test_missing_manifest_and_all_excluded_are_refused(export: Path, stimuli: Path, tmp_path: Path) -> None:
+    result = _analyse("--responses", str(export), "--stimuli", str(tmp_path), "--study", STUDY,
+                      "--out", str(tmp_path / "out"))
+    assert result.exit_code == 1 and "no stimulus manifest" in result.output
+    frame = pd.read_csv(export, keep_default_na=False, dtype={"reason": str})
+    frame["least_natural_panel"] = frame["most_natural_panel"]
+    result = _analyse("--responses", str(_bad(tmp_path, frame)), "--stimuli", str(stimuli), "--study", STUDY,
+                      "--out", str(tmp_path / "out"))
+    assert result.exit_code == 1 and "all 40 participants are excluded" in result.output
