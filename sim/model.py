@@ -105,28 +105,14 @@ class RobotModel:
             [[joint.name in {j.name for j in self._paths[n]} for n in links] for joint in self._actuated], dtype=float
         )
 
+        # (16,) per-joint arrays, ACTUATED order, read-only
+        self.lower_limits, self.upper_limits, self.effort_limits, self.velocity_limits, self.gear_ratios = (
+            _frozen([getattr(j, field) for j in self._actuated])
+            for field in ("lower", "upper", "effort", "velocity", "gear_ratio")
+        )
+
     def joint(self, name: str) -> Joint:
         return self._by_name[name]
-
-    @property
-    def lower_limits(self) -> np.ndarray:
-        return np.array([j.lower for j in self._actuated])
-
-    @property
-    def upper_limits(self) -> np.ndarray:
-        return np.array([j.upper for j in self._actuated])
-
-    @property
-    def effort_limits(self) -> np.ndarray:
-        return np.array([j.effort for j in self._actuated])
-
-    @property
-    def velocity_limits(self) -> np.ndarray:
-        return np.array([j.velocity for j in self._actuated])
-
-    @property
-    def gear_ratios(self) -> np.ndarray:
-        return np.array([j.gear_ratio for j in self._actuated])
 
     def standing_pose(self) -> np.ndarray:
         """Joint angles (16,) the original world nodes start from."""
@@ -208,6 +194,12 @@ class RobotModel:
             lines += _urdf_joint(joint)
         lines.append("</robot>")
         return "\n".join(lines) + "\n"
+
+
+def _frozen(values: list[float]) -> np.ndarray:
+    array = np.array(values, dtype=float)
+    array.flags.writeable = False
+    return array
 
 
 def _num(values: Any) -> str:
