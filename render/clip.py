@@ -18,6 +18,7 @@ import numpy as np
 from render.camera import CameraSettings, eye_position, load_camera, look_at, perspective
 from render.playback import Motion, frame_times, link_pose_stack, resample, tracking_path
 from render.scene import SceneRenderer
+from render.splice import central_crop
 from render.video import MASTER_CRF, VideoInfo, check_size, encode_clip
 from sim.model import ACTUATED, RobotModel, load_robot
 from sim.runlog import read_run
@@ -77,13 +78,24 @@ def draw_shot(model: RobotModel, shot: Shot, width: int, height: int, camera: Ca
 
 
 def render_run(
-    run_dir: Path, out: Path, settings: RenderSettings, camera: CameraSettings, shot: Shot | None = None
+    run_dir: Path,
+    out: Path,
+    settings: RenderSettings,
+    camera: CameraSettings,
+    shot: Shot | None = None,
+    crop: int = 0,
 ) -> VideoInfo:
-    """Render one run to `out` (atomically); `shot` overrides the run's own camera path."""
+    """Render one run to `out` (atomically); `shot` overrides the run's own camera path.
+
+    `crop` keeps only the central columns that a triad panel shows: the splicer
+    then decodes and the encoder compresses 2.5 times fewer pixels.
+    """
     check_size(settings.width, settings.height)
     if shot is None:
         shot = plan_shot(load_motion(run_dir), settings.fps, camera)
     frames = draw_shot(load_robot(), shot, settings.width, settings.height, camera)
+    if crop:
+        frames = (central_crop(frame, crop) for frame in frames)
     return encode_clip(frames, out, settings.fps, MASTER_CRF)
 
 

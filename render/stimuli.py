@@ -2,8 +2,9 @@
 
 Stages, each skipping work already on disk:
 1. simulate each (gait, strategy) once through sim.batch (Dask, cached by the run's digest);
-2. render each run to a master clip, all strategies of a gait from one shared camera path
-   (cached by a key over the gait's runs, the render settings and the camera);
+2. render each run to a master clip of the panel's central columns, all strategies of a
+   gait from one shared camera path (cached by a key over the gait's runs, the render
+   settings and the camera);
 3. splice every triad variant of the design, and the practice clip;
 4. write manifest.json (docs/stimulus-manifest.md) atomically, last, so a manifest
    never names a clip that is not there.
@@ -28,7 +29,7 @@ from render.camera import CameraSettings, load_camera
 from render.clip import load_motion, plan_shot, render_run, shared_camera
 from render.design import Clip, describe_balance, make_design
 from render.splice import splice_clips
-from render.video import probe
+from render.video import VideoInfo, probe
 from sim.batch import check_output_dir, run_batch
 from sim.run import RunConfig
 from spinestudy.errors import SpineStudyError
@@ -39,7 +40,7 @@ SCHEMA = 1
 MANIFEST = "manifest.json"
 RUNS, MASTERS, CLIPS = "runs", "masters", "clips"
 PRACTICE = "practice"
-RENDER_VERSION = 1  # bump when the scene changes, so cached masters are redrawn
+RENDER_VERSION = 2  # bump when the scene changes, so cached masters are redrawn
 
 RunKey = tuple[str, str]  # (gait, strategy)
 
@@ -92,10 +93,10 @@ def _single_threaded_gl() -> None:
     os.environ["LP_NUM_THREADS"] = "1"
 
 
-def _parallel(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], workers: int, desc: str) -> None:
-    """Run independent jobs in worker processes with a progress bar; the first error stops the stage."""
+def _parallel(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], workers: int, desc: str) -> list[Any]:
+    """Results of independent jobs run in worker processes, in job order; the first error stops the stage."""
     if not jobs:
-        return
+        return []
     context = multiprocessing.get_context("spawn")  # no GL or Dask state inherited by a fork
     with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context, initializer=_single_threaded_gl) as pool:
         futures = [pool.submit(function, *arguments) for function, arguments in jobs]
@@ -108,6 +109,7 @@ def _parallel(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], worker
                         pending.cancel()
                     raise
                 bar.update()
+    return [future.result() for future in futures]
 
 
 def render_masters(
@@ -124,7 +126,7 @@ def render_masters(
             path = out / MASTERS / f"{key[0]}-{key[1]}-{digest}.webm"
             masters[key] = path
             if not path.exists():
-                jobs.append((render_run, (runs[key], path, study.render, camera, shot)))
+                jobs.append((render_run, (runs[key], path, study.render, camera, shot, study.render.panel_width)))
     _parallel(jobs, workers, "render")
     return masters
 
@@ -135,11 +137,15 @@ def practice_clip(study: Study) -> Clip:
     return Clip(gait, (study.baseline, study.baseline), 0, (study.baseline,) * 3)
 
 
-def splice_design(
-    files: Sequence[tuple[Clip, Path]], masters: dict[RunKey, Path], panel_width: int, workers: int
-) -> None:
-    jobs = [(splice_clips, ([masters[clip.gait, name] for name in clip.panels], path, panel_width)) for clip, path in files]
-    _parallel(jobs, workers, "splice")
+def _splice_and_probe(paths: list[Path], out: Path) -> VideoInfo:
+    """A worker's job: splice the (already cropped) masters, then decode the result for the manifest."""
+    splice_clips(paths, out, panel_width=0)
+    return probe(out)
+
+
+def splice_design(files: Sequence[tuple[Clip, Path]], masters: dict[RunKey, Path], workers: int) -> list[VideoInfo]:
+    jobs = [(_splice_and_probe, ([masters[clip.gait, name] for name in clip.panels], path)) for clip, path in files]
+    return _parallel(jobs, workers, "splice")
 
 
 def _sha256(path: Path) -> str:
@@ -150,8 +156,9 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def clip_entry(clip: Clip, path: Path, runs: dict[RunKey, Path], out: Path, study: Study) -> dict[str, Any]:
-    info = probe(path)
+def clip_entry(
+    clip: Clip, path: Path, info: VideoInfo, runs: dict[RunKey, Path], out: Path, study: Study
+) -> dict[str, Any]:
     practice = path.stem == PRACTICE
     return {
         "clip_id": PRACTICE if practice else clip.clip_id,
@@ -188,7 +195,8 @@ def build_stimuli(
     masters = render_masters(study, runs, out, camera, workers)
     practice = (practice_clip(study), out / CLIPS / f"{PRACTICE}.webm")
     files = [practice, *((clip, out / CLIPS / f"{clip.clip_id}.webm") for clip in design)]
-    splice_design(files, masters, study.render.panel_width, workers)
+    infos = splice_design(files, masters, workers)
+    entries = [clip_entry(clip, path, info, runs, out, study) for (clip, path), info in zip(files, infos)]
     manifest = {
         "schema": SCHEMA,
         "study": study.name,
@@ -197,8 +205,8 @@ def build_stimuli(
         "strategies": list(study.strategies),
         "variants": study.variants,
         "render": {**_settings_dict(study.render), "camera": camera.to_dict()},
-        "practice": clip_entry(*practice, runs, out, study),
-        "clips": [clip_entry(clip, path, runs, out, study) for clip, path in files[1:]],
+        "practice": entries[0],
+        "clips": entries[1:],
     }
     write_manifest(out, manifest)
     return manifest
