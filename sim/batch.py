@@ -106,7 +106,7 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         n_workers=n,
         threads_per_worker=1,  # DART and numpy are CPU-bound: one process per core
         processes=True,
-        dashboard_address=None,
+        dashboard_address=":0",  # a free port: a fixed one may be taken by another cluster
         silence_logs=logging.ERROR,
     ) as cluster, Client(cluster) as client:
         yield client

@@ -207,7 +207,8 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
 def write_sweep_outputs(out: Path, new_rows: pd.DataFrame) -> pd.DataFrame:
     """Merge into out/cot.csv and redraw the figures and transitions from the whole table."""
     cot_path = out / "cot.csv"
-    old = pd.read_csv(cot_path, keep_default_na=True).fillna({"error": ""}) if cot_path.exists() else None
+    numeric = {column: [""] for column in ("cot", "cot_legs", "mean_vx", "mean_wz")}
+    old = pd.read_csv(cot_path, keep_default_na=False, na_values=numeric) if cot_path.exists() else None
     table = merge_tables(old, new_rows)
     transitions = transitions_table(table)
     write_atomic(cot_path, lambda p: table.to_csv(p, index=False))
