@@ -29,7 +29,7 @@ from sim.energy import cost_of_transport, joint_power, split_power
 from sim.gait import load_gaits
 from sim.locomotion import build_locomotion
 from sim.locomotion import run_params as locomotion_run_params
-from sim.model import ACTUATED, LEGS, ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
+from sim.model import ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
 from sim.rotation import matrix_to_rpy
 from sim.runlog import BASE_COLUMNS, REQUIRED_COLUMNS, staged_run_dir, write_run
 from sim.stand import StandController, parse_stand_gains, read_stand_file

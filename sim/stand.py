@@ -12,7 +12,6 @@ Pure numpy on `RobotModel`; gains come from `sim/config/stand.toml`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
