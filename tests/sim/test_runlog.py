@@ -27,9 +27,9 @@ ISSUE_META = ["gait", "strategy", "cmd_vx", "cmd_wz", "duration", "dt_sim", "dt_
 
 
 @pytest.fixture()
-def run_copy(stand_run: RunSummary, tmp_path: Path) -> Path:
+def run_copy(short_run: RunSummary, tmp_path: Path) -> Path:
     target = tmp_path / "run"
-    shutil.copytree(stand_run.run_dir, target)
+    shutil.copytree(short_run.run_dir, target)
     return target
 
 
@@ -93,7 +93,7 @@ def test_reading_a_meta_with_a_wrong_type_names_the_field(run_copy: Path) -> Non
 def test_reading_a_truncated_timeseries_is_a_clear_error(run_copy: Path) -> None:
     lines = (run_copy / "timeseries.csv").read_text().splitlines()
     (run_copy / "timeseries.csv").write_text("\n".join(lines[:100]) + "\n")
-    with pytest.raises(SpineStudyError, match="has 99 rows but meta.json says 2000: truncated"):
+    with pytest.raises(SpineStudyError, match="has 99 rows but meta.json says 200: truncated"):
         read_run(run_copy)
 
 
