@@ -126,11 +126,11 @@ def consistency_figure(footfall: Footfall, title: str) -> Figure:
     fig = Figure(figsize=(10, 3.2), layout="constrained")
     steps, spread = fig.subplots(1, 2)
     for i, label in enumerate(LEG_LABELS):
-        td = footfall.touchdown_phases[i]
-        steps.plot(np.arange(len(td)), td * 100, "o", ms=3, label=label)
+        td, mean = footfall.touchdown_phases[i], footfall.touchdown_phase_mean[i]
+        unwrapped = mean + np.mod(td - mean + 0.5, 1.0) - 0.5  # around its mean, so FL's 0/100 % stays one band
+        steps.plot(np.arange(len(td)), unwrapped * 100, "o", ms=3, label=label)
     steps.set_xlabel("step")
     steps.set_ylabel("touchdown phase (% cycle)")
-    steps.set_ylim(0, 100)
     steps.legend(ncols=4, fontsize="small")
     spread.bar(LEG_LABELS, np.nan_to_num(footfall.touchdown_phase_std) * 100, color="0.4")
     spread.set_ylabel("touchdown phase std (% cycle)")
