@@ -1,0 +1,52 @@
+"""Every strategy walks, trots and turns for 10 s in DART without falling, its spine moving.
+
+The 15 runs share one session fixture and run in parallel on a two-worker LocalCluster.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.batch import RunOutcome, run_batch
+from sim.model import SPINE_JOINTS
+from sim.run import RunConfig
+from sim.runlog import read_run
+from sim.strategies import STRATEGY_NAMES
+
+COMMANDS = {"walk": (0.3, 0.0), "trot": (0.6, 0.0), "turn": (0.3, -0.5)}
+CASES = [(s, g) for g in COMMANDS for s in STRATEGY_NAMES]
+
+
+@pytest.fixture(scope="session")
+def spine_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], RunOutcome]:
+    configs = [RunConfig.create(gait=g, strategy=s, cmd_vx=COMMANDS[g][0], cmd_wz=COMMANDS[g][1], duration=10.0) for s, g in CASES]
+    report = run_batch(configs, tmp_path_factory.mktemp("spine") / "runs", workers=2, desc="spine runs")
+    return {case: outcome for case, outcome in zip(CASES, report.outcomes)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("strategy", "gait"), CASES)
+def test_strategy_runs_ten_seconds_with_its_spine_moving(
+    spine_runs: dict[tuple[str, str], RunOutcome], strategy: str, gait: str
+) -> None:
+    outcome = spine_runs[(strategy, gait)]
+    assert outcome.error is None
+    assert outcome.meta["stable"], f"fell at {outcome.meta['fall_time']} s: {outcome.meta['fall_reason']}"
+    log = read_run(Path(outcome.run_dir)).timeseries
+    assert log["t"].iloc[-1] == pytest.approx(10.0, abs=0.01)
+    spine = np.degrees(log[[f"q_{j}" for j in SPINE_JOINTS]].to_numpy())
+    spine_range = spine.max(axis=0) - spine.min(axis=0)
+    if strategy == "fixed":
+        assert np.all(spine_range == 0.0) and np.all(log["power_spine"] == 0.0)
+    else:
+        assert spine_range.max() > 0.5, f"spine range {spine_range} deg"
+        assert log["power_spine"].mean() > 0.0
+    vx, wz = COMMANDS[gait]
+    assert outcome.meta["mean_vx"] == pytest.approx(vx, rel=0.25)
+    if wz:
+        assert outcome.meta["mean_wz"] == pytest.approx(wz, rel=0.25)
+    assert math.isfinite(outcome.meta["cot"]) and outcome.meta["cot"] > 0
