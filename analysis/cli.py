@@ -8,14 +8,12 @@ import click
 
 from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG, analyse as run_analysis
 from analysis.cot import read_cot
+from analysis.footfalls import hildebrand_pngs
 from analysis.outputs import write_outputs
 from analysis.responses import read_responses, read_responses_db
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import DEFAULT_STUDY_FILE, load_study
 from survey_app.manifest import load_manifest
-
-HILDEBRAND_NOTE = ("Hildebrand plots skipped: analysis has no run-log reader to feed sim/footfall.py "
-                   "(docs/run-log.md is not yet written).")
 
 
 @click.command()
@@ -43,7 +41,8 @@ def analyse(
     responses = read_responses(responses_file) if responses_file else read_responses_db(database_url, study)
     cot = read_cot(cot_file) if cot_file else None
     results = run_analysis(responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog)
-    names = write_outputs(results, study, out, notes=[HILDEBRAND_NOTE])
+    footfalls, notes = hildebrand_pngs(stimuli_dir)
+    names = write_outputs(results, study, out, notes=notes, extra_images=footfalls)
     h = results.hypotheses
     click.echo(f"analysed {h['participants']['included']} of {h['participants']['total']} participants "
                f"({h['participants']['excluded']} excluded); wrote {', '.join(names)} to {out}")

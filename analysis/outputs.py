@@ -38,13 +38,15 @@ def _png(fig: Figure) -> bytes:
     return buffer.getvalue()
 
 
-def write_outputs(results: Results, study: Study, out: Path, notes: list[str]) -> list[str]:
-    """Write every output file into `out`; returns their names."""
+def write_outputs(
+    results: Results, study: Study, out: Path, notes: list[str], extra_images: dict[str, bytes] | None = None
+) -> list[str]:
+    """Write every output file into `out` (with `extra_images`, e.g. Hildebrand plots); returns their names."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SpineStudyError(f"--out {out} exists and is not a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
-    images = figures(results, study)
+    images = {**figures(results, study), **(extra_images or {})}
     temp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
     try:
         results.scores.to_csv(temp / "scores.csv", index=False)

@@ -15,6 +15,7 @@ from click.testing import CliRunner, Result
 from analysis.participants import Preferences, simulate_responses
 from spinestudy.cli import cli
 from survey_app.manifest import Manifest
+from tests.analysis.study_data import make_clips, write_stimuli
 from tests.survey.conftest import db_url  # noqa: F401  (the survey's SQLite / PostgreSQL fixture)
 
 STUDY = "data/study.toml"
@@ -204,3 +205,27 @@ def test_missing_manifest_and_all_excluded_are_refused(export: Path, stimuli: Pa
     result = _analyse("--responses", str(_bad(tmp_path, frame)), "--stimuli", str(stimuli), "--study", STUDY,
                       "--out", str(tmp_path / "out"))
     assert result.exit_code == 1 and "all 40 participants are excluded" in result.output
+
+
+@pytest.mark.slow
+def test_hildebrand_plots_of_the_filmed_runs(export: Path, tmp_path: Path) -> None:
+    """A real (short) DART walk run stands behind every walk panel; its footfall plot reaches the report."""
+    run_dir = tmp_path / "stimuli" / "runs" / "walk-fixed"
+    simulated = CliRunner().invoke(cli, ["simulate", "--gait", "walk", "--vx", "0.3", "--duration", "3",
+                                         "--out", str(run_dir)])
+    assert simulated.exit_code == 0, simulated.output
+    clips = make_clips()
+    for clip in clips:
+        if clip["gait"] == "walk":
+            clip["runs"] = ["runs/walk-fixed"] * 3
+    clips[-1]["runs"] = ["runs/missing"] * 3  # a turn clip whose logs are gone
+    stimuli = write_stimuli(tmp_path / "stimuli", clips)
+    out = tmp_path / "out"
+    result = _analyse("--responses", str(export), "--stimuli", str(stimuli), "--study", STUDY,
+                      "--out", str(out), "--resamples", "50")
+    assert result.exit_code == 0, result.output
+    walk = {f"hildebrand-walk-{s}.png" for s in ("fixed", "foot", "stiffness", "time-opt", "time-real")}
+    assert walk <= {p.name for p in out.iterdir()}
+    page = (out / "report.html").read_text()
+    assert page.count("alt='hildebrand-walk-") == 5
+    assert "Hildebrand plot for turn/" in page and "is not a run directory" in page

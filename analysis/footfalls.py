@@ -1,0 +1,42 @@
+"""Hildebrand plots of the filmed runs, for the report, drawn by sim/footfall.py.
+
+The manifest lists the run directories each clip's panels were filmed from;
+each (gait, strategy)'s run gets sim's own footfall plots, saved beside its
+log as `spinestudy simulate --plots` does, and read back for the report.
+Missing or unreadable run logs only skip their plot, with a note saying why.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from spinestudy.errors import SpineStudyError
+
+
+def filmed_runs(stimuli_dir: Path) -> dict[tuple[str, str], Path]:
+    """(gait, strategy) -> the run directory its panels were filmed from, per the manifest's `runs`."""
+    raw = json.loads((Path(stimuli_dir) / "manifest.json").read_text(encoding="utf-8"))
+    runs: dict[tuple[str, str], Path] = {}
+    for clip in raw.get("clips", []):
+        for strategy, run in zip(clip.get("panels", []), clip.get("runs", [])):
+            runs.setdefault((str(clip["gait"]), str(strategy)), Path(stimuli_dir) / str(run))
+    return runs
+
+
+def hildebrand_pngs(stimuli_dir: Path) -> tuple[dict[str, bytes], list[str]]:
+    """`hildebrand-<gait>-<strategy>.png` images, and notes on any that could not be drawn."""
+    runs = filmed_runs(stimuli_dir)
+    if not runs:
+        return {}, ["Hildebrand plots skipped: the manifest lists no run logs for its clips."]
+    from sim.footfall import save_footfall_plots
+
+    images: dict[str, bytes] = {}
+    notes: list[str] = []
+    for (gait, strategy), run_dir in sorted(runs.items()):
+        try:
+            saved = {path.name: path for path in save_footfall_plots(run_dir)}
+            images[f"hildebrand-{gait}-{strategy}.png"] = saved["hildebrand.png"].read_bytes()
+        except (SpineStudyError, OSError) as err:
+            notes.append(f"Hildebrand plot for {gait}/{strategy} skipped: {err}")
+    return images, notes
