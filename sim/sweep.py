@@ -195,12 +195,13 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
     axes[0].set_xlabel("commanded speed (m/s)")
     axes[0].set_ylabel(label)
     axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover")
-    axes[0].legend(fontsize="small", ncols=2)
     if len(axes) > 1:
         axes[1].set_xlabel("commanded yaw rate (rad/s)")
         axes[1].set_ylabel(label)
         axes[1].set_title(f"{label} turning at {turning.cmd_vx.iloc[0]:g} m/s")
-        axes[1].legend(fontsize="small")
+    for ax in axes:
+        if ax.get_legend_handles_labels()[0]:  # a sweep may hold only turning or only straight runs
+            ax.legend(fontsize="small", ncols=2)
     return fig
 
 

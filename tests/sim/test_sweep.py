@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from sim.sweep import crossover_speed, merge_tables, parse_range, transitions_table
+from sim.sweep import cot_figure, crossover_speed, merge_tables, parse_range, transitions_table
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 
@@ -97,3 +97,17 @@ def test_sweep_cli_rejects_unwritable_output(tmp_path: Path) -> None:
     blocker.write_text("")
     result = CliRunner().invoke(cli, ["sweep", "--gait", "walk", "--vx", "0.3", "--out", str(blocker / "out")])
     assert result.exit_code != 0 and "is not a directory" in result.output
+
+
+def test_figures_draw_straight_and_turning_runs() -> None:
+    v = [0.2, 0.3, 0.4, 0.5]
+    rows = [row("walk", "foot", x, 1 + 2 * x) for x in v] + [row("trot", "foot", x, 2 - x) for x in v]
+    turning = [dict(row("turn", "foot", 0.3, 3.0 + abs(w)), cmd_wz=w) for w in (-0.5, 0.0, 0.5)]
+    table = pd.DataFrame(rows + turning)
+    fig = cot_figure(table, transitions_table(table), "cot")
+    straight, turn = fig.axes
+    assert len(straight.get_lines()) == 3  # walk, trot and the crossover marker
+    assert straight.get_lines()[2].get_xdata()[0] == pytest.approx(1 / 3)
+    assert turn.get_lines()[0].get_xdata().tolist() == [-0.5, 0.0, 0.5]
+    only_turning = pd.DataFrame(turning)
+    assert len(cot_figure(only_turning, transitions_table(only_turning), "cot_legs").axes) == 2
