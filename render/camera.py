@@ -23,7 +23,7 @@ from spinestudy.files import read_toml
 class CameraSettings:
     eye: tuple[float, float, float] = (1.68, 1.57, 1.22)  # m, relative to the start point on the ground
     look_at_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, added to the tracked target
-    fov_deg: float = 30.0  # vertical field of view
+    fov_deg: float = 35.0  # vertical; 30 (OSG's default) lets the passing robot overflow a 256 px panel
     smoothing_s: float = 0.5  # moving-average window of the tracked path; removes the gait's bob
     near_m: float = 0.05
     far_m: float = 60.0

@@ -82,7 +82,8 @@ def test_a_moved_leg_moves_on_screen_and_nothing_else_does(renderer, model, back
     col, row = project(vp, model.link_poses(base, standing)["rl_foot"][:3, 3], WIDTH, HEIGHT).round().astype(int)
     assert np.linalg.norm(new_foot - old_foot) > 10
     rows, cols = np.nonzero(moved)
-    lo, hi = np.array([cols.min(), rows.min()]) - 3, np.array([cols.max(), rows.max()]) + 3
+    # a margin: the black foot sphere on its own dark shadow may change by less than the threshold
+    lo, hi = np.array([cols.min(), rows.min()]) - 6, np.array([cols.max(), rows.max()]) + 6
     assert np.all((lo <= new_foot) & (new_foot <= hi)) and np.all((lo <= old_foot) & (old_foot <= hi))
     rear_foot = (slice(row - 3, row + 4), slice(col - 3, col + 4))
     assert _changed(before, background)[rear_foot].any()  # the rear left foot is in view
