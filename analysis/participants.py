@@ -23,7 +23,6 @@ them; liners also trip the position-lining rule.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -34,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from spinestudy.errors import SpineStudyError
+from spinestudy.files import read_toml
 from analysis.responses import RESPONSE_COLUMNS
 from survey_app.manifest import PANELS, Clip, Manifest
 
@@ -100,12 +100,7 @@ class Answer:
 
 def load_preferences(path: Path) -> Preferences:
     """Read and validate a preferences file; every problem names the file and the field."""
-    try:
-        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SpineStudyError(f"preferences file not found: {path}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
+    raw = read_toml(path, "preferences file")
     try:
         return parse_preferences(raw)
     except SpineStudyError as err:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -148,18 +149,16 @@ def test_preferences_file_gives_defaults_and_per_gait_overrides(tmp_path: Path) 
     ],
 )
 def test_bad_preferences_are_refused_with_the_field_named(text: str, message: str) -> None:
-    import tomllib
-
     with pytest.raises(SpineStudyError, match=message):
         parse_preferences(tomllib.loads(text))
 
 
 def test_missing_or_broken_preferences_file_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(SpineStudyError, match="preferences file not found"):
+    with pytest.raises(SpineStudyError, match="cannot read preferences file .*nope.toml"):
         load_preferences(tmp_path / "nope.toml")
     broken = tmp_path / "broken.toml"
     broken.write_text("[utilities\n", encoding="utf-8")
-    with pytest.raises(SpineStudyError, match="broken.toml: not valid TOML"):
+    with pytest.raises(SpineStudyError, match="broken.toml is not valid TOML"):
         load_preferences(broken)
 
 
