@@ -30,16 +30,15 @@ from spinestudy.errors import SpineStudyError
 
 LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
 _SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])
+_TABLES = ("swing", "swing_pd", "mpc")
 
 
 @dataclass(frozen=True)
 class SwingGains:
-    lift_m: tuple[float, float]
-    raibert_gain_s: float
-    clip_m: tuple[float, float]
-    touchdown_depth_m: float  # the arc ends this far below the lift-off height, so a lagging foot still lands on time
-    kp: tuple[float, float, float]  # roll, pitch, knee
-    kd: tuple[float, float, float]
+    """Joint PD that tracks the swing arc, per roll, pitch, knee."""
+
+    kp: tuple[float, float, float]  # Nm/rad
+    kd: tuple[float, float, float]  # Nm s/rad
 
 
 @dataclass(frozen=True)
@@ -49,7 +48,8 @@ class LocomotionParams:
     yaw_accel_radps2: float
     leash_m: float
     leash_rad: float
-    swing: SwingGains
+    swing: SwingParams
+    swing_pd: SwingGains
     mpc: MpcParams
 
 
@@ -71,15 +71,16 @@ def load_locomotion_params(path: Path = LOCOMOTION_FILE) -> LocomotionParams:
 
 def parse_locomotion_params(raw: dict[str, Any], source: str) -> LocomotionParams:
     """Typed parameters from the raw table; errors name the source and the key."""
-    top = {k: v for k, v in raw.items() if k not in ("swing", "mpc")}
+    top = {k: v for k, v in raw.items() if k not in _TABLES}
     mpc = MpcParams(**_numbers(MpcParams, raw.get("mpc", {}), f"{source} [mpc]"))
     if len(mpc.q_x) != 12 or len(mpc.q_u) != 3:
         raise SpineStudyError(f"{source} [mpc]: q_x needs 12 weights (r, v, eta, omega) and q_u 3 (fx, fy, fz)")
     if not (mpc.dt_s > 0 and 0 < mpc.decay <= 1 and mpc.mu > 0 and mpc.fz_max_factor > 0):
         raise SpineStudyError(f"{source} [mpc]: dt_s, mu and fz_max_factor must be positive and decay in (0, 1]")
     return LocomotionParams(
-        **_numbers(LocomotionParams, top, source, skip=("swing", "mpc")),
-        swing=SwingGains(**_numbers(SwingGains, raw.get("swing", {}), f"{source} [swing]")),
+        **_numbers(LocomotionParams, top, source, skip=_TABLES),
+        swing=SwingParams(**_numbers(SwingParams, raw.get("swing", {}), f"{source} [swing]")),
+        swing_pd=SwingGains(**_numbers(SwingGains, raw.get("swing_pd", {}), f"{source} [swing_pd]")),
         mpc=mpc,
     )
 
@@ -153,9 +154,8 @@ class LocomotionController:
         mass, self._com_base, inertia = composite_body(model, model.standing_pose())
         self.body = RigidBody(mass, inertia)
         self.mpc = StanceMpc(self.params.mpc, self.body)
-        swing = self.params.swing
-        self._swing = SwingParams(swing.lift_m, swing.raibert_gain_s, swing.clip_m)
-        self._kp, self._kd = np.array(swing.kp), np.array(swing.kd)
+        self._swing = self.params.swing
+        self._kp, self._kd = np.array(self.params.swing_pd.kp), np.array(self.params.swing_pd.kd)
         neutral, _, _ = self.kin.evaluate(np.eye(4), model.standing_pose())
         neutral[:, 2] = -(self.params.height_m - model.foot_radius)
         self.neutral_feet = neutral  # (4, 3) base frame: under the standing feet, on the ground
@@ -217,7 +217,7 @@ class LocomotionController:
         cl, sl = np.cos(landing), np.sin(landing)
         self._footholds[:, 0] = state.base_pos[0] + v_world[0] * remaining_s + cl * local[:, 0] - sl * local[:, 1]
         self._footholds[:, 1] = state.base_pos[1] + v_world[1] * remaining_s + sl * local[:, 0] + cl * local[:, 1]
-        self._footholds[:, 2] = np.maximum(self._liftoff[:, 2], 0.0) - self.params.swing.touchdown_depth_m
+        self._footholds[:, 2] = np.maximum(self._liftoff[:, 2], 0.0) - self._swing.touchdown_depth_m
 
     def _stance_forces(self, state: RobotState, feet: np.ndarray, phi: float) -> np.ndarray:
         mp = self.params.mpc

@@ -16,6 +16,7 @@ class SwingParams:
     lift_m: tuple[float, float] = (0.03, 0.05)  # z raise of control points 1 and 2
     raibert_gain_s: float = 0.101  # K in K (v - v_cmd)
     clip_m: tuple[float, float] = (0.055, 0.015)  # |x|, |y| limit of the foothold offset
+    touchdown_depth_m: float = 0.0  # the arc ends this far below the lift-off height, so a lagging foot lands on time
 
 
 def bezier(start: np.ndarray, end: np.ndarray, s: float, params: SwingParams) -> tuple[np.ndarray, np.ndarray]:

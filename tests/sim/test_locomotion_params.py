@@ -13,7 +13,9 @@ def test_shipped_parameters_are_the_fact_sheet_values() -> None:
     assert params.height_m == 0.22 and params.accel_mps2 == 0.5 and params.yaw_accel_radps2 == 1.0
     assert (params.mpc.horizon, params.mpc.dt_s, params.mpc.decay, params.mpc.mu) == (6, 0.08, 0.95, 0.5)
     assert params.mpc.q_x[:3] == (1e5, 2e5, 3e5) and params.mpc.q_u == (0.1, 0.2, 0.1)
+    assert params.mpc.q_x[8] == 1e4  # yaw: stronger than the fact sheet (docs/control.md)
     assert params.swing.lift_m == (0.03, 0.05) and params.swing.clip_m == (0.055, 0.015)
+    assert params.swing_pd.kd[2] < 2 * 2e-4 / 0.005  # stable under the 5 ms torque hold
 
 
 @pytest.mark.parametrize(
