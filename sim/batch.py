@@ -94,7 +94,7 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
 
     if scheduler:
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout="5s")
         except (OSError, TimeoutError) as err:
             raise SpineStudyError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from None
         with client:

@@ -6,9 +6,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from click.testing import CliRunner
+from distributed import LocalCluster
 
 from sim.batch import run_dir_for
 from sim.sweep import COT_COLUMNS, run_sweep, strategies_for, sweep_configs
+from spinestudy.cli import cli
 
 SPEEDS = "0.3:0.5:0.2"
 DURATION_S = 4.0  # ramp to 0.5 m/s (1 s) + 1 s settling leaves a 2 s steady window
@@ -31,7 +34,9 @@ def test_sweep_writes_everything_and_caches(tmp_path: Path) -> None:
 
     run_dir_for(blocked, out / "runs").unlink()
     assert run_sweep("walk", "fixed", out, vx=SPEEDS, duration=DURATION_S, workers=2).simulated == 1
-    trot = run_sweep("trot", "fixed", out, vx=SPEEDS, duration=DURATION_S, workers=2)
+    # the trot half goes to an already running cluster, as `--scheduler tcp://host:port` does
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster:
+        trot = run_sweep("trot", "fixed", out, vx=SPEEDS, duration=DURATION_S, scheduler=cluster.scheduler_address)
     assert (trot.simulated, trot.failed) == (2, 0)
 
     table = pd.read_csv(out / "cot.csv")
@@ -48,3 +53,12 @@ def test_sweep_writes_everything_and_caches(tmp_path: Path) -> None:
     again = [run_sweep(g, "fixed", out, vx=SPEEDS, duration=DURATION_S, workers=2) for g in ("walk", "trot")]
     assert [r.simulated for r in again] == [0, 0] and [r.cached for r in again] == [2, 2]
     assert {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/meta.json")} == stamp
+
+
+@pytest.mark.slow
+def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    args = ["sweep", "--gait", "walk", "--vx", "0.3", "--out", str(out), "--scheduler", "tcp://127.0.0.1:1"]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code != 0 and "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in result.output
+    assert not out.exists()
