@@ -92,6 +92,7 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
     """A client on `scheduler`, or on a LocalCluster with one single-threaded worker per core."""
     from distributed import Client, LocalCluster
 
+    logging.getLogger("distributed").setLevel(logging.WARNING)  # its INFO chatter would bury the progress bar
     if scheduler:
         try:
             client = Client(scheduler, timeout="5s")
