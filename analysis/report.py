@@ -36,8 +36,8 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         "<!doctype html><html lang='en'><head><meta charset='utf-8'>",
         f"<title>{_e(h['study'])}: naturalness analysis</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-        "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}"
-        "th{background:#eee}td:first-child,th:first-child{text-align:left}img{max-width:100%}</style>",
+        "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;text-align:left}"
+        "th{background:#eee}img{max-width:100%}</style>",
         "</head><body>",
         f"<h1>{_e(h['study'])}: which spine strategies look natural?</h1>",
         _participants(h),
@@ -47,12 +47,10 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         "<h2>Plackett–Luce utilities (baseline = 0)</h2>", _figure(figures, "pl_utility.png"),
         _table(_pivot(results.scores, "pl_utility")),
         "<h2>Votes</h2>", _figure(figures, "votes.png"),
+        "<h3>Best–worst score: (most − least votes) / appearances</h3>",
         _table(_pivot(results.scores, "best_worst")),
         "<h2>Panel position</h2>", _table(_position(results.position_bias)),
-        "<h2>Reliability</h2>", _table(pd.DataFrame(
-            [{"ranking": k, "split-half Spearman": v} for k, v in h["reliability"].items() if "brown" not in k]
-            + [{"ranking": k, "split-half Spearman": v} for k, v in h["reliability"].items() if "brown" in k]
-        )) if h["reliability"] else "<p>Too few participants to split.</p>",
+        "<h2>Reliability</h2>", _reliability(h["reliability"]),
     ]
     if "cot.png" in figures:
         parts += ["<h2>Cost of transport</h2>", _figure(figures, "cot.png")]
@@ -107,15 +105,33 @@ def _h2_result(h2: dict[str, Any]) -> str:
 
 
 def _pivot(scores: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Strategies down, gaits across (in study order), 'value [low, high]' cells."""
     rows = scores[scores["metric"] == metric]
     cell = rows.apply(lambda r: f"{r['value']:+.3f} [{r['ci_low']:+.3f}, {r['ci_high']:+.3f}]", axis=1)
-    return rows.assign(cell=cell).pivot(index="strategy", columns="gait", values="cell").reset_index()
+    return _grid(rows.assign(cell=cell), "strategy", "gait")
 
 
 def _position(position: pd.DataFrame) -> pd.DataFrame:
     rows = position[position["gait"] == "all"]
     cell = rows.apply(lambda r: f"{r['value']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]", axis=1)
-    return rows.assign(cell=cell).pivot(index="metric", columns="panel", values="cell").reset_index()
+    return _grid(rows.assign(cell=cell), "metric", "panel")
+
+
+def _grid(rows: pd.DataFrame, down: str, across: str) -> pd.DataFrame:
+    table = rows.pivot(index=down, columns=across, values="cell")
+    table = table.reindex(index=list(dict.fromkeys(rows[down])), columns=list(dict.fromkeys(rows[across])))
+    return table.rename_axis(index=None, columns=None).reset_index(names=down)
+
+
+def _reliability(reliability: dict[str, float]) -> str:
+    if not reliability:
+        return "<p>Too few participants to split.</p>"
+    names = [k for k in reliability if not k.endswith("_spearman_brown")]
+    return _table(pd.DataFrame({
+        "ranking": names,
+        "split-half Spearman": [reliability[k] for k in names],
+        "Spearman-Brown (full length)": [reliability[f"{k}_spearman_brown"] for k in names],
+    }))
 
 
 def _figure(figures: dict[str, bytes], name: str) -> str:
