@@ -2,6 +2,8 @@
 
 Runs a 10 s fixed-spine trot at 0.6 m/s from standing (the run loop of sim/run.py:
 controller every second 2.5 ms step, torques held) and times each part in the same run.
+The real-time factors are wall-clock (and per CPU second of this process); the per-part costs
+and the MPC timings are thread CPU time, so a busy machine inflates the first but not the second.
 Targets on the 2-core study machine: closed-loop RTF >= 5, controller <= 4x the physics
 step, MPC build + solve median <= 0.5 ms and p99 <= 2 ms. Use an otherwise idle machine:
     .venv/bin/python bench/locomotion.py [--gait trot] [--vx 0.6] [--wz 0] [--duration 10]
@@ -41,15 +43,16 @@ def main() -> None:
     control_s, build_s, solve_s = np.zeros(calls), np.zeros(calls), np.zeros(calls)
     load_before = os.getloadavg()[0]
     cpu_start, start = time.process_time(), time.perf_counter()
+    clock = time.thread_time  # CPU time of this thread: parts are not inflated by other processes
     for i in tqdm(range(calls), desc=f"{args.gait} {args.vx:g} m/s", unit="step", leave=False):
-        t0 = time.perf_counter()
+        t0 = clock()
         state = world.state()
-        t1 = time.perf_counter()
+        t1 = clock()
         tau = controller.torques(state)
-        t2 = time.perf_counter()
+        t2 = clock()
         world.apply(tau)
         world.step(STEPS_PER_CONTROL)
-        t3 = time.perf_counter()
+        t3 = clock()
         t_state, t_control, t_physics = t_state + t1 - t0, t_control + t2 - t1, t_physics + t3 - t2
         control_s[i], build_s[i], solve_s[i] = t2 - t1, controller.mpc.build_s, controller.mpc.solve_s
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
@@ -63,7 +66,8 @@ def main() -> None:
     print(f"  load average before the run  : {load_before:.2f} on {os.cpu_count()} cores (others slow this down)")
     print(f"  closed-loop real-time factor : {simulated / wall:6.2f}   (target >= 5); "
           f"{simulated / cpu:.2f} per CPU second of this process")
-    print(f"  physics-only real-time factor: {simulated / t_physics:6.2f}   (world.step alone)")
+    print(f"  physics-only real-time factor: {simulated / t_physics:6.2f}   (world.step alone, CPU time)")
+    print("  per-part costs below are CPU time of this thread")
     print(f"  physics step                 : {physics_step_ms:6.3f} ms")
     print(f"  state snapshot per call      : {1e3 * t_state / calls:6.3f} ms")
     print(f"  controller per call (200 Hz) : median {1e3 * np.median(control_s):.3f} ms, "

@@ -137,16 +137,17 @@ class Kinematics:
         return np.array([roll, pitch, knee]), reachable
 
 
+_AXIS_SKEW = [np.array(m, dtype=float) for m in (
+    [[0, 0, 0], [0, 0, -1], [0, 1, 0]], [[0, 0, 1], [0, 0, 0], [-1, 0, 0]], [[0, -1, 0], [1, 0, 0], [0, 0, 0]]
+)]
+_AXIS_SKEW_SQ = [K @ K for K in _AXIS_SKEW]
+
+
 def _rotations(axis: int, angles: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotations by `angles` about the unit x, y or z axis."""
-    c, s = np.cos(angles), np.sin(angles)
-    out = np.zeros((len(angles), 3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    out[:, axis, axis] = 1.0
-    out[:, i, i] = out[:, j, j] = c
-    out[:, j, i] = s
-    out[:, i, j] = -s
-    return out
+    """(n, 3, 3) rotations by `angles` about the unit x, y or z axis: I + sin K + (1 - cos) K^2."""
+    s = np.sin(angles)[:, None, None]
+    one_minus_c = (1.0 - np.cos(angles))[:, None, None]
+    return np.eye(3) + s * _AXIS_SKEW[axis] + one_minus_c * _AXIS_SKEW_SQ[axis]
 
 
 def _stack_chains(chains: list[list[tuple]], hip_depths: list[int]) -> tuple[list[tuple], int]:
@@ -198,13 +199,18 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def solve3(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """x with J x = b for a 3x3 J (Cramer's rule; np.linalg.solve costs more at this size); None if singular."""
-    c0, c1, c2 = J[:, 0], J[:, 1], J[:, 2]
-    c12 = cross(c1, c2)
-    det = float(c0 @ c12)
+    """x with J x = b for a 3x3 J by Cramer's rule in plain floats (np.linalg.solve costs more at
+    this size); None if J is singular."""
+    (a, b_, c), (d, e, f), (g, h, i) = J.tolist()
+    r0, r1, r2 = b.tolist()
+    m0, m1, m2 = e * i - f * h, d * i - f * g, d * h - e * g
+    det = a * m0 - b_ * m1 + c * m2
     if abs(det) < 1e-12:
         return None
-    return np.array([b @ c12, c0 @ cross(b, c2), c0 @ cross(c1, b)]) / det
+    x0 = r0 * m0 - b_ * (r1 * i - f * r2) + c * (r1 * h - e * r2)
+    x1 = a * (r1 * i - f * r2) - r0 * m1 + c * (d * r2 - r1 * g)
+    x2 = a * (e * r2 - r1 * h) - b_ * (d * r2 - r1 * g) + r0 * m2
+    return np.array([x0, x1, x2]) / det
 
 
 def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:

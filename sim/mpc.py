@@ -27,6 +27,7 @@ _NU = 12  # 4 feet x (fx, fy, fz)
 _A_KINEMATIC = np.zeros((_NX, _NX))  # r' = v, eta' = omega
 _A_KINEMATIC[0:3, 3:6] = _A_KINEMATIC[6:9, 9:12] = np.eye(3)
 _EYE = np.eye(_NX)
+_HAT_BASIS = np.array([hat(e) for e in np.eye(3)])  # hat(p) = sum_k p_k _HAT_BASIS[k]
 
 
 @dataclass(frozen=True)
@@ -80,10 +81,7 @@ def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, 
     A[9:12, 9:12] = Iinv @ (hat(Iw) - hat(w) @ I)  # linearised gyroscopic term
     B = np.zeros((_NX, _NU))
     B[3:6] = body.force_map
-    x, y, z = problem.feet_rel.T
-    arms = np.zeros((4, 3, 3))  # hat(p_i)
-    arms[:, 0, 1], arms[:, 0, 2], arms[:, 1, 2] = -z, y, -x
-    arms[:, 1, 0], arms[:, 2, 0], arms[:, 2, 1] = z, -y, x
+    arms = np.tensordot(problem.feet_rel, _HAT_BASIS, axes=1)  # (4, 3, 3): hat(p_i)
     B[9:12] = ((Iinv @ Rt) @ arms).transpose(1, 0, 2).reshape(3, _NU)
     d = np.zeros(_NX)
     d[3:6] = GRAVITY
@@ -116,7 +114,10 @@ class _Pattern:
 
 
 class StanceMpc:
-    """Builds and solves the condensed QP; keeps the timings of the last call for the benchmark."""
+    """Builds and solves the condensed QP; keeps the timings of the last call for the benchmark.
+
+    Timings are this thread's CPU time, so other processes on a busy machine do not inflate them.
+    """
 
     def __init__(self, params: MpcParams, body: RigidBody) -> None:
         self.params = params
@@ -204,13 +205,13 @@ class StanceMpc:
 
     def solve(self, problem: MpcProblem) -> np.ndarray:
         """Step-0 forces (4, 3), zero for the legs not in stance now."""
-        start = time.perf_counter()
+        start = time.thread_time()
         hessian, gradient, cols = self.condense(problem)
         pattern = self.pattern(problem.schedule)
         rows, hi, lo = pattern.rows, pattern.upper, pattern.lower
-        built = time.perf_counter()
+        built = time.thread_time()
         solution, _, exitflag, _ = daqp.solve(hessian, gradient, rows, hi, lo)
-        self.build_s, self.solve_s = built - start, time.perf_counter() - built
+        self.build_s, self.solve_s = built - start, time.thread_time() - built
         self.last_exitflag = int(exitflag)
         forces = np.zeros(self.params.horizon * _NU)
         if exitflag >= 1:
