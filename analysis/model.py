@@ -8,7 +8,9 @@ thousands of times, which choix cannot do fast (it takes one tuple per
 trial and has no weighted data), so resamples are fitted here by batched
 Newton steps on the counts of each distinct ranking: a design has few of
 them (60 for 5 strategies), so one resample costs a few (B, 120, 5, 5) array
-operations, whatever the number of participants. Tests check the two agree.
+operations, whatever the number of participants. The same solver on the
+full counts warm-starts choix, so its I-LSR needs a pass or two over the
+trials instead of several. Tests check the two agree.
 """
 
 from __future__ import annotations
@@ -41,12 +43,16 @@ def tally(participant: np.ndarray, ordered: np.ndarray, n_participants: int, n_i
     return RankingCounts(events=events, counts=counts.astype(np.float64))
 
 
-def fit(n_items: int, ordered: np.ndarray, fixed: int) -> np.ndarray:
-    """Maximum-likelihood utilities of all rankings `ordered` (n, 3), θ[fixed] = 0; NaN if none exists."""
+def fit(n_items: int, ordered: np.ndarray, fixed: int, start: np.ndarray | None = None) -> np.ndarray:
+    """Maximum-likelihood utilities of all rankings `ordered` (n, 3), θ[fixed] = 0; NaN if none exists.
+
+    `start` warm-starts choix's iterations (each one a pass over every trial).
+    """
     if ordered.shape[0] == 0 or not _estimable(n_items, ordered):
         return np.full(n_items, np.nan)
+    initial = start if start is not None and np.isfinite(start).all() else None
     try:
-        theta = choix.ilsr_rankings(n_items, list(map(tuple, ordered.tolist())), tol=1e-10)
+        theta = choix.ilsr_rankings(n_items, list(map(tuple, ordered.tolist())), initial_params=initial, tol=1e-10)
     except RuntimeError:  # choix's I-LSR did not converge
         return np.full(n_items, np.nan)
     return theta - theta[fixed]

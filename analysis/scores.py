@@ -147,8 +147,9 @@ def plackett_luce_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
     rows = []
     for g, gait in enumerate(r.gaits):
         keep = ranked & (r.gait == g)
-        theta = model.fit(n_items, ordered[keep], fixed=0)
         counts = model.tally(r.participant[keep], ordered[keep], len(r.participants), n_items)
+        start = model.fit_resamples(n_items, counts.events, counts.counts.sum(axis=0, keepdims=True), fixed=0)[0]
+        theta = model.fit(n_items, ordered[keep], fixed=0, start=start)
         resampled = model.fit_resamples(n_items, counts.events, weights @ counts.counts, fixed=0, start=theta)
         low, high = bootstrap.percentile_ci(resampled)
         rows.append(pd.DataFrame({
