@@ -101,3 +101,13 @@ def test_intervals_cover_the_truth_95_percent_of_the_time(manifest: Manifest, st
         true = np.array([PREFS.pl_utility(g, s, study.baseline) for g, s in zip(rows["gait"], rows["strategy"])])
         hits += list((rows["ci_low"] <= true) & (true <= rows["ci_high"]))
     assert 0.90 <= np.mean(hits) <= 0.99
+
+
+def test_split_half_reliability_separates_real_from_absent_preferences(
+    recovered: tuple[Results, pd.DataFrame], manifest: Manifest, study: Study
+) -> None:
+    assert recovered[0].hypotheses["reliability"]["all"] > 0.9
+    indifferent = Preferences(utilities={"*": {s: 0.0 for s in (study.baseline, *study.strategies)}})
+    frame, _ = simulate_responses(manifest, indifferent, 200, np.random.default_rng(5))
+    reliability = analyse(frame, manifest, study, n_resamples=50).hypotheses["reliability"]
+    assert abs(reliability["all"]) < 0.5  # halves agree only by chance (|r| up to ~0.45 over seeds)

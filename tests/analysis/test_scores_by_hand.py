@@ -196,3 +196,13 @@ def test_bootstrap_resamples_participants_not_votes() -> None:
     assert values.tolist() == [-1.0, 0.0, 1.0]
     np.testing.assert_allclose(counts / 4000, [0.25, 0.5, 0.25], atol=0.03)
     assert (weights.sum(axis=1) == 2).all()
+
+
+def test_h3_h4_ranks(hand: tuple[Results, pd.DataFrame]) -> None:
+    # all gaits: F .25 > S .167 > T .083 > fixed 0, so the "real dog" (F here) ranks 1st and fixed last;
+    # trot: S 1/3 > F = T = fixed = 0, ranks count only strictly better strategies: F and fixed rank 2nd
+    h = hand[0].hypotheses
+    assert h["H3"]["per_gait"]["all"]["rank"] == 1
+    assert (h["H4"]["per_gait"]["all"]["rank"], h["H4"]["per_gait"]["all"]["of"]) == (4, 4)
+    assert h["H3"]["per_gait"]["trot"]["rank"] == 2 and h["H4"]["per_gait"]["trot"]["rank"] == 2
+    assert h["reliability"] == {}  # three participants are too few to split
