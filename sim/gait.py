@@ -9,7 +9,6 @@ The front-left phase is the reference the spine strategies follow.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from spinestudy.errors import SpineStudyError
+from spinestudy.files import read_toml
 
 LEGS = ("fl", "fr", "rl", "rr")
 GAITS_FILE = Path(__file__).with_name("config") / "gaits.toml"
@@ -51,12 +51,7 @@ class GaitSpec:
 
 def load_gaits(path: Path = GAITS_FILE) -> dict[str, GaitSpec]:
     """Read and validate every gait of a gaits file."""
-    try:
-        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SpineStudyError(f"gaits file not found: {path}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
+    raw = read_toml(path, "gaits file")
     if not raw:
         raise SpineStudyError(f"{path}: defines no gait")
     return {name: parse_gait(name, body, str(path)) for name, body in raw.items()}
@@ -71,7 +66,7 @@ def gait_table(name: str, path: Path = GAITS_FILE) -> dict[str, Any]:
     gaits = load_gaits(path)
     if name not in gaits:
         raise SpineStudyError(f"unknown gait {name!r}; valid gaits: {', '.join(sorted(gaits))}")
-    return tomllib.loads(Path(path).read_text(encoding="utf-8"))[name]
+    return read_toml(path, "gaits file")[name]
 
 
 def parse_gait(name: str, body: Any, source: str) -> GaitSpec:

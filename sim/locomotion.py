@@ -11,7 +11,6 @@ strategy has the world lock it instead.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -27,6 +26,7 @@ from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, foothold_offset
 from spinestudy.errors import SpineStudyError
+from spinestudy.files import read_toml
 
 LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
 _SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])
@@ -55,12 +55,7 @@ class LocomotionParams:
 
 def read_locomotion_file(path: Path = LOCOMOTION_FILE) -> dict[str, Any]:
     """The raw parameter table (what a run records and hashes), validated."""
-    try:
-        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as err:
-        raise SpineStudyError(f"cannot read locomotion parameters {path}: {err.strerror}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
+    raw = read_toml(path, "locomotion parameters")
     parse_locomotion_params(raw, str(path))
     return raw
 

@@ -83,3 +83,12 @@ def _in_trot(text: str, edit: tuple[str, str]) -> str:
 def test_unknown_gait_lists_the_valid_ones() -> None:
     with pytest.raises(SpineStudyError, match="unknown gait 'gallop'; valid gaits: trot, turn, walk"):
         load_gait("gallop")
+
+
+def test_missing_or_broken_gait_file_is_one_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(SpineStudyError, match="cannot read gaits file"):
+        load_gaits(tmp_path / "nope.toml")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[walk\nstance_s = 0.3")
+    with pytest.raises(SpineStudyError, match="is not valid TOML"):
+        load_gaits(broken)
