@@ -2,7 +2,10 @@
 
 Runs on 127.0.0.1 only, first on SQLite, then on PostgreSQL (the server
 `scripts/postgres.sh` starts). Each participant goes through the whole study
-once (consent, screen check, practice, trials), so the load is bounded.
+once (consent, screen check, practice, trials), so the load is bounded. By
+default participants behave like people: they start within the first
+`--ramp-s` seconds, watch each clip for its duration and take a moment to
+answer; `--no-pace` makes them fire requests back to back (a throughput test).
 Prints answers per second, answer latency p50/p99, errors and lost answers
 (acknowledged by the server but not in the database).
 
@@ -32,15 +35,19 @@ sys.path.insert(0, str(REPO))
 from survey_app.config import SurveyConfig  # noqa: E402
 from survey_app.db import make_engine, session_factory  # noqa: E402
 from survey_app.models import Participant, Stimulus, TrialResponse  # noqa: E402
-from survey_app.simulate import Outcome, take_part  # noqa: E402
-from tests.survey.conftest import Server, build_stimuli  # noqa: E402
+from survey_app.simulate import Outcome, Pace, take_part  # noqa: E402
+from tests.survey.conftest import CLIP_S, Server, build_stimuli  # noqa: E402
+
+ANSWER_MEAN_S = 3.0  # time from a clip's end to the answer, exponential
 
 
-def participants(url: str, ids: list[str]) -> list[Outcome]:
+def participants(url: str, ids: list[str], paced: bool, ramp_s: float, clip_s: float) -> list[Outcome]:
     """One client process: a thread per participant, all at once."""
 
     def one(pid: str) -> Outcome:
-        rng = np.random.default_rng(abs(hash(pid)) % 2**32)
+        rng = np.random.default_rng(int(pid.rsplit("x", 1)[1]))
+        pace = (lambda _clip: Pace(0, clip_s, float(rng.exponential(ANSWER_MEAN_S)))) if paced else None
+        time.sleep(rng.uniform(0, ramp_s) if paced else 0.0)
 
         def choose(_clip: str) -> tuple[str, str, str, str]:
             most, least, interact = rng.choice(["L", "M", "R"], size=3)
@@ -48,19 +55,20 @@ def participants(url: str, ids: list[str]) -> list[Outcome]:
 
         limits = httpx.Limits(max_connections=2)
         with httpx.Client(base_url=url, timeout=30.0, limits=limits) as http:
-            return take_part(http, pid, choose, rng, duplicate_share=0.1, retry_for_s=120)
+            return take_part(http, pid, choose, rng, duplicate_share=0.1, retry_for_s=120, pace=pace)
 
     with ThreadPoolExecutor(max_workers=len(ids)) as pool:
         return list(pool.map(one, ids))
 
 
-def run_load(url: str, n: int, processes: int) -> tuple[list[Outcome], float]:
+def run_load(url: str, args: argparse.Namespace) -> tuple[list[Outcome], float]:
     run = secrets.token_hex(3)
-    ids = [f"bench{run}x{i}" for i in range(n)]
-    chunks = [ids[k::processes] for k in range(processes)]
+    ids = [f"bench{run}x{i}" for i in range(args.participants)]
+    k = args.client_processes
     started = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=processes) as pool:
-        outcomes = [o for chunk in pool.map(participants, [url] * processes, chunks) for o in chunk]
+    with ProcessPoolExecutor(max_workers=k) as pool:
+        chunks = pool.map(participants, [url] * k, [ids[i::k] for i in range(k)], [args.pace] * k, [args.ramp_s] * k, [CLIP_S] * k)
+        outcomes = [o for chunk in chunks for o in chunk]
     return outcomes, time.perf_counter() - started
 
 
@@ -101,7 +109,7 @@ def bench(backend: str, database_url: str, stimuli: Path, args: argparse.Namespa
     server = Server(SurveyConfig(database_url, stimuli, stimuli / "study.toml"), workers=args.workers, threads=args.threads)
     server.start()
     try:
-        outcomes, wall_s = run_load(server.url, args.participants, args.client_processes)
+        outcomes, wall_s = run_load(server.url, args)
     finally:
         server.stop()
     latencies_ms = np.array([lat for o in outcomes for lat in o.latencies_s]) * 1000
@@ -112,7 +120,7 @@ def bench(backend: str, database_url: str, stimuli: Path, args: argparse.Namespa
         f"answers={answers} answers/s={answers / wall_s:.0f} "
         f"p50={np.percentile(latencies_ms, 50):.1f}ms p99={np.percentile(latencies_ms, 99):.1f}ms "
         f"errors={errors} lost={lost_answers(database_url, outcomes)} completed={sum(o.completed for o in outcomes)} "
-        f"wall={wall_s:.1f}s",
+        f"wall={wall_s:.1f}s paced={args.pace} load-average={os.getloadavg()[0]:.1f}",
         flush=True,
     )
 
@@ -124,6 +132,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=4, help="threads per gunicorn worker")
     parser.add_argument("--client-processes", type=int, default=2)
     parser.add_argument("--backends", default="sqlite,postgresql")
+    parser.add_argument("--pace", action=argparse.BooleanOptionalAction, default=True, help="watch clips in real time")
+    parser.add_argument("--ramp-s", type=float, default=10.0, help="participants arrive within this many seconds")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         stimuli = build_stimuli(Path(tmp) / "stimuli")

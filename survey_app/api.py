@@ -69,6 +69,6 @@ def answer() -> Any:
             "trial_index": ack.trial_index,
             "replay": ack.replay,
             "completed": ack.completed,
-            "next": url_for("participant.entry"),
+            "next": url_for("participant.complete" if ack.completed else "participant.trial"),
         }
     )

@@ -135,15 +135,17 @@ def take_part(
         started = time.perf_counter()
         response = me.post_json("/api/answer", body)
         outcome.latencies_s.append(time.perf_counter() - started)
+        next_page = "/"
         if response.status_code == 200:
             outcome.acknowledged[clip_id] = (most, least, interact)
+            next_page = response.json()["next"]
         else:
             outcome.errors += 1
         if rng.random() < duplicate_share:
             outcome.errors += me.post_json("/api/answer", body).status_code != 200
             stale = me.post_json("/api/answer", {**body, "idempotency_key": secrets.token_urlsafe(24)})
             outcome.errors += stale.status_code != 409
-        page = me.request("GET", "/")
+        page = me.request("GET", next_page)
     outcome.completed = page.url.path == "/complete"
     return outcome
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import Session, joinedload
 
 from survey_app.answers import Answer, Rejected, check_most_least
 from survey_app.manifest import Clip, Manifest
@@ -163,9 +163,15 @@ def current_assignment(session: Session, participant_id: int) -> Assignment | No
         .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
         .where(Assignment.participant_id == participant_id, TrialResponse.id.is_(None))
         .order_by(Assignment.trial_index)
-        .options(selectinload(Assignment.stimulus))
+        .options(joinedload(Assignment.stimulus))
         .limit(1)
     )
+
+
+def _has_later_trial(session: Session, participant_id: int, trial_index: int) -> bool:
+    """Trials are answered in order, so any later assignment is still open."""
+    later = select(Assignment.id).where(Assignment.participant_id == participant_id, Assignment.trial_index > trial_index)
+    return session.scalar(later.limit(1)) is not None
 
 
 def trial_count(session: Session, participant_id: int) -> int:
@@ -229,10 +235,10 @@ def submit_answer(
     if replay is not None:
         return replay
     assignment = assignment_for_clip(session, participant, answer.clip_id)
-    if assignment.response is not None:
-        raise Rejected("conflict", f"clip {answer.clip_id!r} is already answered")
     current = current_assignment(session, participant.id)
     if current is None or current.id != assignment.id:
+        if assignment.response is not None:
+            raise Rejected("conflict", f"clip {answer.clip_id!r} is already answered")
         raise Rejected("conflict", "this is not your current trial; answer the trials in order")
     if assignment.first_ended_at is None:
         raise Rejected("conflict", "the clip must be watched to its end before answering")
@@ -254,7 +260,7 @@ def submit_answer(
         )
     )
     session.flush()
-    completed = current_assignment(session, participant.id) is None
+    completed = not _has_later_trial(session, participant.id, assignment.trial_index)
     if completed:
         participant.completed_at = now
     try:
