@@ -72,28 +72,30 @@ def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, pre
     assert again.exit_code == 1 and "already exists; use another --seed" in again.output
 
 
+def admin_login_lands_on(db_url: str, stimuli: Path, password: str, remote_addr: str) -> str:
+    """Log in to a freshly started app; returns the path the login ends on."""
+    app = create_app(SurveyConfig(db_url, stimuli, stimuli / "study.toml"))
+    with httpx.Client(transport=httpx.WSGITransport(app=app, remote_addr=remote_addr), base_url="http://t") as http:
+        me = Visitor(http, retry_for_s=0)
+        me.request("GET", "/admin/login")
+        path = me.post_form("/admin/login", {"password": password}).url.path
+    app.extensions["spinestudy"]["engine"].dispose()
+    return path
+
+
 def test_set_password_then_log_in(db_url: str, stimuli: Path) -> None:
     short = run("survey", "set-password", "--db", db_url, "--password", "short")
     assert short.exit_code == 1 and "at least 10 characters" in short.output
     assert run("survey", "set-password", "--db", db_url, "--password", "a long admin secret").exit_code == 0
-    app = create_app(SurveyConfig(db_url, stimuli, stimuli / "study.toml"))
-    with httpx.Client(transport=httpx.WSGITransport(app=app, remote_addr="10.1.1.1"), base_url="http://t") as http:
-        me = Visitor(http, retry_for_s=0)
-        me.request("GET", "/admin/login")
-        assert me.post_form("/admin/login", {"password": "a long admin secret"}).url.path == "/admin"
-    app.extensions["spinestudy"]["engine"].dispose()
+    assert admin_login_lands_on(db_url, stimuli, "a long admin secret", "10.1.1.1") == "/admin"
+    assert admin_login_lands_on(db_url, stimuli, "a wrong admin secret", "10.1.1.1") == "/admin/login"
 
 
 def test_admin_hash_from_the_environment(db_url: str, stimuli: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     printed = run("survey", "set-password", "--print-hash", "--password", "from the environment")
     assert printed.exit_code == 0
     monkeypatch.setenv(credentials.ADMIN_HASH_ENV, printed.output.strip())
-    app = create_app(SurveyConfig(db_url, stimuli, stimuli / "study.toml"))
-    with httpx.Client(transport=httpx.WSGITransport(app=app, remote_addr="10.1.1.2"), base_url="http://t") as http:
-        me = Visitor(http, retry_for_s=0)
-        me.request("GET", "/admin/login")
-        assert me.post_form("/admin/login", {"password": "from the environment"}).url.path == "/admin"
-    app.extensions["spinestudy"]["engine"].dispose()
+    assert admin_login_lands_on(db_url, stimuli, "from the environment", "10.1.1.2") == "/admin"
 
 
 @pytest.mark.parametrize(

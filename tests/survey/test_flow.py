@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 
 import pytest
 from flask import Flask
@@ -167,3 +168,26 @@ def test_secret_key_is_generated_once_and_kept(app, survey_config) -> None:
 @pytest.mark.parametrize("path", ["/trial", "/instructions", "/complete", "/screen"])
 def test_pages_without_a_session_go_back_to_the_entry(visitor, path: str) -> None:
     assert visitor().request("GET", path).url.path in ("/consent", "/")
+
+
+def test_secure_cookies_when_configured(survey_config) -> None:
+    import httpx
+
+    from survey_app.app import create_app
+
+    secure = create_app(replace(survey_config, secure_cookies=True))
+    with httpx.Client(transport=httpx.WSGITransport(app=secure), base_url="https://testserver") as http:
+        cookie = http.get("/", params={"PROLIFIC_PID": "secure1"}).headers["set-cookie"]
+    secure.extensions["spinestudy"]["engine"].dispose()
+    assert "Secure" in cookie and "HttpOnly" in cookie
+
+
+def test_migrations_build_exactly_the_models_schema(app) -> None:
+    from alembic.autogenerate import compare_metadata
+    from alembic.migration import MigrationContext
+
+    from survey_app.models import Base
+
+    with app.extensions["spinestudy"]["engine"].connect() as conn:
+        drift = compare_metadata(MigrationContext.configure(conn), Base.metadata)
+    assert drift == []
