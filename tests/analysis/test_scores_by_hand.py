@@ -29,7 +29,6 @@ all F .75/3=.25, S .5/3, T .25/3.
 from __future__ import annotations
 
 from datetime import datetime, timedelta, timezone
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
