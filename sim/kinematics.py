@@ -48,7 +48,7 @@ class Kinematics:
         self.model = model
         by_child = {joint.child: joint for joint in model.joints}
         index = {name: i for i, name in enumerate(ACTUATED)}
-        # per joint: origin rotation, origin translation, q index or -1, axis index
+        # per joint (fixed ones folded into the next): origin rotation, translation, q index or -1, axis index
         self._chains: list[list[tuple[np.ndarray | None, np.ndarray, int, int]]] = []
         self._hip_depths: list[int] = []  # position in the chain of the roll joint
         geometry = []
@@ -60,23 +60,24 @@ class Kinematics:
                 joints.append(by_child[link])
                 link = joints[-1].parent
             joints.reverse()
-            chain = [
-                (
-                    j.origin[:3, :3].copy(),
-                    j.origin[:3, 3].copy(),
-                    index[j.name] if j.kind == "revolute" else -1,
-                    _axis_index(j) if j.kind == "revolute" else 0,
-                )
-                for j in joints
-            ]
+            chain, names = [], []
+            pending = np.eye(4)  # fixed joints fold into the next joint's origin
+            for j in joints:
+                origin = pending @ j.origin
+                if j.kind == "fixed" and j is not joints[-1]:
+                    pending = origin
+                    continue
+                pending = np.eye(4)
+                qi, axis = (index[j.name], _axis_index(j)) if j.kind == "revolute" else (-1, 0)
+                chain.append((origin[:3, :3], origin[:3, 3], qi, axis))
+                names.append(j.name)
             self._chains.append(chain)
-            self._hip_depths.append([j.name for j in joints].index(f"{leg}_roll"))
+            self._hip_depths.append(names.index(f"{leg}_roll"))
             geometry.append(_leg_geometry(model, leg, np.sign(standing[index[f"{leg}_knee"]])))
         self._geometry = tuple(geometry)
         self._layers, self._hip_depth = _stack_chains(self._chains, self._hip_depths)
         revolute = [[qi for _, _, qi, _ in chain if qi >= 0] for chain in self._chains]
-        self._n_revolute = len(revolute[0])
-        self._jac_legs = np.repeat(np.arange(4), self._n_revolute)
+        self._jac_legs = np.repeat(np.arange(4), len(revolute[0]))
         self._jac_cols = np.array(revolute).ravel()
         self._leg_columns = [np.array([index[f"{leg}_{j}"] for j in ("roll", "pitch", "knee")]) for leg in LEGS]
 
@@ -93,11 +94,9 @@ class Kinematics:
         """
         R: np.ndarray = base[:3, :3]  # broadcasts against the stacked legs from the first layer on
         p: np.ndarray = base[:3, 3]
-        axes = np.empty((4, self._n_revolute, 3))
-        points = np.empty((4, self._n_revolute, 3))
+        axes, points = [], []
         hips = np.zeros((4, 4, 4))
         hips[:, 3, 3] = 1.0
-        n = 0
         for depth, (origin_R, origin_p, qi, axis) in enumerate(self._layers):
             p = p + (R @ origin_p[:, :, None])[:, :, 0]
             if origin_R is not None:
@@ -106,10 +105,11 @@ class Kinematics:
                 hips[:, :3, :3], hips[:, :3, 3] = R, p
             if qi is not None:
                 R = R @ _rotations(axis, q[qi])
-                axes[:, n], points[:, n] = R[:, :, axis], p
-                n += 1
+                axes.append(R[:, :, axis])
+                points.append(p)
         jac = np.zeros((4, 3, len(ACTUATED)))
-        jac[self._jac_legs, :, self._jac_cols] = cross(axes, p[:, None, :] - points).reshape(-1, 3)
+        lever = p[:, None, :] - np.stack(points, axis=1)
+        jac[self._jac_legs, :, self._jac_cols] = cross(np.stack(axes, axis=1), lever).reshape(-1, 3)
         return p, hips, jac
 
     def inverse(self, leg: int, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:

@@ -154,6 +154,7 @@ class LocomotionController:
         neutral, _, _ = self.kin.evaluate(np.eye(4), model.standing_pose())
         neutral[:, 2] = -(self.params.height_m - model.foot_radius)
         self.neutral_feet = neutral  # (4, 3) base frame: under the standing feet, on the ground
+        self._neutral_xy = neutral[:, :2].tolist()
         self.clock = PhaseClock(gait)
         self.vx = self.wz = 0.0
         self._t_prev: float | None = None
@@ -186,7 +187,7 @@ class LocomotionController:
 
         swing_s = self.gait.swing_s
         progress = np.clip((phases - duty) / (1.0 - duty), 0.0, 1.0)
-        self._plan_footholds(state, yaw, (1.0 - progress) * swing_s)
+        self._plan_footholds(state, yaw, (1.0 - progress) * swing_s, ~stance)
 
         forces = self._stance_forces(state, feet, phi)
         tau = stance_torques(jac, np.where(stance[:, None], forces, 0.0))
@@ -198,21 +199,26 @@ class LocomotionController:
             tau[_SPINE] = self._spine_torque(state, phi, jac, forces)
         return tau
 
-    def _plan_footholds(self, state: RobotState, yaw: float, remaining_s: np.ndarray) -> None:
-        """World touchdown points: each hip's neutral foothold when the foot lands, plus Raibert."""
-        c, s = np.cos(yaw), np.sin(yaw)
-        v_world = state.base_vel[:2]
-        v_heading = np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]])
-        neutral = self.neutral_feet[:, :2]
-        spin = np.stack([-neutral[:, 1], neutral[:, 0]], axis=1)  # d(R n)/d(yaw), heading frame
-        v_hip = v_heading + state.base_omega[2] * spin
-        v_cmd_hip = np.array([self.vx, 0.0]) + self.wz * spin
-        local = neutral + foothold_offset(v_hip, v_cmd_hip, self.gait.stance_at(self.vx), self._swing)
-        landing = yaw + self.wz * remaining_s
-        cl, sl = np.cos(landing), np.sin(landing)
-        self._footholds[:, 0] = state.base_pos[0] + v_world[0] * remaining_s + cl * local[:, 0] - sl * local[:, 1]
-        self._footholds[:, 1] = state.base_pos[1] + v_world[1] * remaining_s + sl * local[:, 0] + cl * local[:, 1]
-        self._footholds[:, 2] = np.maximum(self._liftoff[:, 2], 0.0) - self._swing.touchdown_depth_m
+    def _plan_footholds(self, state: RobotState, yaw: float, remaining_s: np.ndarray, swinging: np.ndarray) -> None:
+        """World touchdown points of the swing legs: the hip's neutral foothold where the hip will be
+        at touchdown, plus the Raibert offset. Plain floats: this is 2-vector arithmetic."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        vx_w, vy_w = state.base_vel[0], state.base_vel[1]
+        v_heading = np.array([c * vx_w + s * vy_w, -s * vx_w + c * vy_w])
+        wz_actual = state.base_omega[2]
+        stance_s = self.gait.stance_at(self.vx)
+        for leg in np.flatnonzero(swinging):
+            nx, ny = self._neutral_xy[leg]
+            spin = np.array([-ny, nx])  # d(R n)/d(yaw), heading frame
+            v_cmd_hip = np.array([self.vx - self.wz * ny, self.wz * nx])
+            ox, oy = foothold_offset(v_heading + wz_actual * spin, v_cmd_hip, stance_s, self._swing)
+            t = remaining_s[leg]
+            landing = yaw + self.wz * t
+            cl, sl = math.cos(landing), math.sin(landing)
+            lx, ly = nx + ox, ny + oy
+            self._footholds[leg, 0] = state.base_pos[0] + vx_w * t + cl * lx - sl * ly
+            self._footholds[leg, 1] = state.base_pos[1] + vy_w * t + sl * lx + cl * ly
+            self._footholds[leg, 2] = max(self._liftoff[leg, 2], 0.0) - self._swing.touchdown_depth_m
 
     def _stance_forces(self, state: RobotState, feet: np.ndarray, phi: float) -> np.ndarray:
         mp = self.params.mpc
