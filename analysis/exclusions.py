@@ -19,11 +19,10 @@ EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason
 
 
 def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -> pd.DataFrame:
-    """One row per participant: whether they are excluded and why (`;`-separated rule names)."""
+    """One row per participant of a checked export (analysis.responses.check_responses): excluded, and why."""
     durations = {clip.clip_id: clip.duration_s for clip in manifest.clips}
-    started = pd.to_datetime(frame["started_at"], utc=True, format="ISO8601")
-    answered = pd.to_datetime(frame["answered_at"], utc=True, format="ISO8601")
-    spans = pd.DataFrame({"participant_id": frame["participant_id"], "start": started, "end": answered})
+    spans = pd.DataFrame({"participant_id": frame["participant_id"], "start": frame["started_at"],
+                          "end": frame["answered_at"]})
     span = spans.groupby("participant_id").agg(start=("start", "min"), end=("end", "max"))
     people = frame.groupby("participant_id").agg(platform=("platform", "first"), trials=("clip_id", "size"))
     total_s = (span["end"] - span["start"]).dt.total_seconds()

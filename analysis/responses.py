@@ -81,6 +81,8 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
         frame[column] = frame[column].fillna("").astype(str)
     for column in _BOOL_COLUMNS:
         frame[column] = _as_bool(frame[column], column)
+    for column in ("started_at", "answered_at"):
+        frame[column] = _as_time(frame[column], column)
     clips = {clip.clip_id: clip for clip in manifest.clips}
     unknown = sorted(set(frame["clip_id"]) - set(clips))
     if unknown:
@@ -104,6 +106,16 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
         raise SpineStudyError(f"participant {row['participant_id']} answered clip {row['clip_id']} more than once")
     frame["gait"] = frame["clip_id"].map({c: clip.gait for c, clip in clips.items()})
     return frame
+
+
+def _as_time(column: pd.Series, name: str) -> pd.Series:
+    """ISO 8601 text to UTC times; empty stays missing (NaT), anything else is an error."""
+    text = column.fillna("").astype(str)
+    times = pd.to_datetime(text, utc=True, format="ISO8601", errors="coerce")
+    bad = text[times.isna() & (text.str.strip() != "")]
+    if len(bad):
+        raise SpineStudyError(f"responses column {name} holds {bad.iloc[0]!r}, not an ISO 8601 time")
+    return times
 
 
 def _as_bool(column: pd.Series, name: str) -> pd.Series:

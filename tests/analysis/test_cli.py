@@ -141,6 +141,8 @@ def _bad(tmp_path: Path, frame: pd.DataFrame) -> Path:
          "most_natural_panel holds ['X']; only L, M, R are valid"),
         (lambda f: pd.concat([f, f.iloc[[0]]]), "more than once"),
         (lambda f: f.assign(watched_to_end="maybe"), "watched_to_end must be true/false"),
+        (lambda f: f.assign(answered_at=f["answered_at"].where(f.index != 2, "yesterday")),
+         "answered_at holds 'yesterday', not an ISO 8601 time"),
     ],
 )
 def test_bad_responses_are_one_line_errors_and_write_nothing(
