@@ -28,12 +28,25 @@ def ratio(numerator: np.ndarray, denominator: np.ndarray | None, weights: np.nda
     Without a denominator it is the weighted sum (a count). Cells with no
     weight in the denominator are NaN.
     """
-    top = weights @ numerator
-    if denominator is None:
-        return top
-    bottom = weights @ denominator
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), np.nan)
+    return ratios([(numerator, denominator)], weights)[0]
+
+
+def ratios(pairs: list[tuple[np.ndarray, np.ndarray | None]], weights: np.ndarray) -> list[np.ndarray]:
+    """`ratio` for several statistics with one pass over the (large) weight matrix."""
+    blocks = [block for pair in pairs for block in pair if block is not None]
+    sums = weights @ np.hstack(blocks)
+    out, start = [], 0
+    for numerator, denominator in pairs:
+        top = sums[:, start:start + numerator.shape[1]]
+        start += numerator.shape[1]
+        if denominator is None:
+            out.append(top)
+            continue
+        bottom = sums[:, start:start + denominator.shape[1]]
+        start += denominator.shape[1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out.append(np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), np.nan))
+    return out
 
 
 def percentile_ci(resampled: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

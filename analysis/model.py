@@ -10,7 +10,7 @@ Newton steps on the counts of each distinct ranking: a design has few of
 them (60 for 5 strategies), so one resample costs a few (B, 120, 5, 5) array
 operations, whatever the number of participants. The same solver on the
 full counts warm-starts choix, so its I-LSR needs a pass or two over the
-trials instead of several. Tests check the two agree.
+trials instead of several (choix's default tolerance, 1e-8). Tests check the two agree.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def fit(n_items: int, ordered: np.ndarray, fixed: int, start: np.ndarray | None 
         return np.full(n_items, np.nan)
     initial = start if start is not None and np.isfinite(start).all() else None
     try:
-        theta = choix.ilsr_rankings(n_items, list(map(tuple, ordered.tolist())), initial_params=initial, tol=1e-10)
+        theta = choix.ilsr_rankings(n_items, list(map(tuple, ordered.tolist())), initial_params=initial)
     except RuntimeError:  # choix's I-LSR did not converge
         return np.full(n_items, np.nan)
     return theta - theta[fixed]

@@ -41,6 +41,7 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         "</head><body>",
         f"<h1>{_e(h['study'])}: which spine strategies look natural?</h1>",
         _participants(h),
+        "<h2>Ranking</h2>", _ranking(results.scores),
         "<h2>Hypotheses</h2>", _hypotheses(h),
         "<h2>Naturalness scores</h2>", _figure(figures, "naturalness.png"),
         _table(_pivot(results.scores, "naturalness")),
@@ -74,6 +75,30 @@ def _participants(h: dict[str, Any]) -> str:
         f"({h['trials_analysed']} trials; {p['incomplete']} did not finish and are kept with the trials they "
         "answered). A participant can break several rules.</p>" + _table(rules)
     )
+
+
+def ranking(scores: pd.DataFrame) -> dict[str, tuple[str, list[str]]]:
+    """Per gait (in table order): the metric ranked by and the strategies from most to least natural.
+
+    Plackett–Luce utility where it is estimable for every strategy of the gait; else (e.g. one
+    strategy always chosen first, so its maximum-likelihood utility is infinite) the best–worst score.
+    """
+    ranked = {}
+    for gait, group in scores.groupby("gait", sort=False):
+        pl = group[group["metric"] == "pl_utility"]
+        metric = "pl_utility" if len(pl) and pl["value"].notna().all() else "best_worst"
+        rows = group[group["metric"] == metric].sort_values("value", ascending=False, kind="stable")
+        ranked[str(gait)] = (metric, rows["strategy"].tolist())
+    return ranked
+
+
+def _ranking(scores: pd.DataFrame) -> str:
+    names = {"pl_utility": "Plackett–Luce utility", "best_worst": "best–worst score (Plackett–Luce not estimable)"}
+    items = "".join(
+        f"<li>{_e(gait)}: {' &gt; '.join(map(_e, order))} <small>by {names[metric]}</small></li>"
+        for gait, (metric, order) in ranking(scores).items()
+    )
+    return f"<p>Most to least natural, per gait:</p><ul>{items}</ul>"
 
 
 def _hypotheses(h: dict[str, Any]) -> str:

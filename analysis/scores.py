@@ -101,12 +101,14 @@ def score_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
         "most_votes": (t.most * halve, None, t.appearances.sum(axis=0)),
         "least_votes": (t.least * halve, None, t.appearances.sum(axis=0)),
     }
+    pairs = [(numerator, denominator) for numerator, denominator, _ in statistics.values()]
+    values = bootstrap.ratios(pairs, full)
+    resampled = bootstrap.ratios(pairs, weights)
     frames = []
-    for metric, (numerator, denominator, n) in statistics.items():
-        value = bootstrap.ratio(numerator, denominator, full)[0]
-        low, high = bootstrap.percentile_ci(bootstrap.ratio(numerator, denominator, weights))
+    for metric, value, draws in zip(statistics, values, resampled):
+        low, high = bootstrap.percentile_ci(draws)
         keep = ~baseline_cells if metric == "naturalness" else np.ones_like(baseline_cells)
-        frames.append(_rows(t.grid, metric, value, low, high, n, keep))
+        frames.append(_rows(t.grid, metric, value[0], low, high, statistics[metric][2], keep))
     frames.append(_sign_tests(t))
     frames.append(plackett_luce_table(r, weights))
     return pd.concat(frames, ignore_index=True)[SCORE_COLUMNS]
@@ -167,17 +169,21 @@ def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
     themselves with the middle panel at 0, from the same ranked trials.
     """
     n_people = len(r.participants)
+    full = np.ones((1, n_people))
+    questions = {"most_share": r.most, "least_share": r.least, "interact_share": r.interact}
     frames = []
     for gait_index, gait in [*enumerate(r.gaits), (-1, ALL_GAITS)]:
         rows = np.ones(r.n_trials, bool) if gait_index < 0 else r.gait == gait_index
         person = r.participant[rows]
         trials = np.repeat(np.bincount(person, minlength=n_people)[:, None], 3, axis=1).astype(np.float64)
-        for metric, answer in (("most_share", r.most), ("least_share", r.least), ("interact_share", r.interact)):
-            chosen = np.bincount(person * 3 + answer[rows], minlength=n_people * 3).reshape(n_people, 3)
-            chosen = chosen.astype(np.float64)
-            value = bootstrap.ratio(chosen, trials, np.ones((1, n_people)))[0]
-            low, high = bootstrap.percentile_ci(bootstrap.ratio(chosen, trials, weights))
-            frames.append(_position_rows(gait, metric, value, low, high, int(rows.sum())))
+        pairs = [
+            (np.bincount(person * 3 + answer[rows], minlength=n_people * 3).reshape(n_people, 3).astype(np.float64),
+             trials)
+            for answer in questions.values()
+        ]
+        for metric, value, draws in zip(questions, bootstrap.ratios(pairs, full), bootstrap.ratios(pairs, weights)):
+            low, high = bootstrap.percentile_ci(draws)
+            frames.append(_position_rows(gait, metric, value[0], low, high, int(rows.sum())))
         ranked = rows & ~r.conflict
         order = np.stack([r.most, 3 - r.most - r.least, r.least], axis=1)[ranked]
         counts = model.tally(r.participant[ranked], order, n_people, 3)

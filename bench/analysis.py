@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -74,19 +75,20 @@ def main() -> None:
         print(f"simulated {len(frame)} trials of {args.participants} participants "
               f"in {time.perf_counter() - started:.1f} s (not timed)")
 
-        t0 = time.perf_counter()
+        cpu0, t0 = time.process_time(), time.perf_counter()
         responses = read_responses(root / "responses.parquet")
         t1 = time.perf_counter()
         results = analyse(responses, load_manifest(stimuli), study, n_resamples=args.resamples)
         t2 = time.perf_counter()
         write_outputs(results, study, root / "out", notes=[])
-        t3 = time.perf_counter()
+        t3, cpu3 = time.perf_counter(), time.process_time()
 
     total = t3 - t0
     print(f"read {t1 - t0:.2f} s, analyse (exclusions, scores, {args.resamples} resamples, H1-H4) {t2 - t1:.2f} s, "
           f"outputs (plots, report) {t3 - t2:.2f} s")
     print(f"full analysis: {total:.1f} s for {args.participants} participants x 18 trials "
-          f"(target < {TARGET_S:.0f} s: {'met' if total < TARGET_S else 'MISSED'})")
+          f"(target < {TARGET_S:.0f} s: {'met' if total < TARGET_S else 'MISSED'}); "
+          f"CPU {cpu3 - cpu0:.1f} s, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":
