@@ -238,7 +238,8 @@ def run_search(
 @click.option("--top", type=int, default=5, show_default=True, help="How many best candidates to write as TOML.")
 def search(family: str, gait: str, grid_file: Path | None, out: Path, scheduler: str | None, workers: int | None, top: int) -> None:
     """Grid-search a strategy's parameters with the paper's cost function."""
-    command = " ".join(["spinestudy search", f"--strategy {family}", f"--gait {gait}"] + ([f"--grid {grid_file}"] if grid_file else []) + [f"--top {top}"])
+    grid = [f"--grid {grid_file}"] if grid_file else []
+    command = " ".join(["spinestudy search", f"--strategy {family}", f"--gait {gait}", *grid, f"--out {out}", f"--top {top}"])
     report, table = run_search(family, gait, out, grid_file, scheduler, workers, top, command)
     click.echo(report.line(f"search {family} {gait}"))
     click.echo(f"{len(table)} stable candidates ranked in {out / 'candidates.csv'}")
