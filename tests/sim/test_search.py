@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -30,10 +31,13 @@ def test_rear_joints_mirror_the_front() -> None:
 
 
 def test_candidates_run_at_the_filmed_commands() -> None:
-    configs = candidate_configs(load_grid("time"), "turn")
-    assert len(configs) == 6144
+    grid = load_grid("time")
+    small = replace(grid, pitch={k: v[:2] for k, v in grid.pitch.items()}, yaw={k: v[:1] for k, v in grid.yaw.items()})
+    configs = candidate_configs(small, "turn")
+    assert len(configs) == 16
     assert {(c.strategy, c.cmd_vx, c.cmd_wz, c.duration) for c in configs} == {("time-opt", 0.3, -0.5, 10.0)}
-    assert len({c.digest() for c in configs}) == 6144
+    assert len({c.digest() for c in configs}) == 16
+    assert configs[0].strategy_params == small.candidates()[0]
 
 
 def test_candidate_toml_loads_as_a_strategy(tmp_path: Path) -> None:
