@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis import bootstrap, hypotheses, scores
+from analysis import bootstrap, hypotheses, positions, reliability, scores
 from analysis.cot import cot_at_commands
 from analysis.exclusions import exclusions, rule_counts
 from analysis.rankings import encode
@@ -67,7 +67,7 @@ def analyse(
         "trials_analysed": r.n_trials,
         "exclusion_rules": _rules_applied(study, excluded),
         "bootstrap": {"resamples": n_resamples, "unit": "participant", "ci": bootstrap.CI_LEVEL},
-        "reliability": scores.split_half_reliability(r, DEFAULT_SPLITS, rng),
+        "reliability": reliability.split_half_reliability(r, DEFAULT_SPLITS, rng),
         "H1": hypotheses.h1_interaction(r, weights),
         "H2": hypotheses.h2_efficiency(r, weights, at_commands),
         "H3": h3,
@@ -75,7 +75,7 @@ def analyse(
     }
     return Results(
         scores=scores.score_table(r, weights),
-        position_bias=scores.position_table(r, weights),
+        position_bias=positions.position_table(r, weights),
         exclusions=excluded,
         hypotheses=summary,
         responses=frame,

@@ -6,6 +6,7 @@ import base64
 import html
 import json
 import math
+from collections.abc import Callable
 from typing import Any
 
 import pandas as pd
@@ -45,6 +46,8 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         "<h2>Hypotheses</h2>", _hypotheses(h),
         "<h2>Naturalness scores</h2>", _figure(figures, "naturalness.png"),
         _table(_pivot(results.scores, "naturalness")),
+        "<h3>Sign test against the baseline: two-sided p (participants above or below it)</h3>",
+        _table(_pivot(results.scores, "sign_test_p", _p_value)),
         "<h2>Plackett–Luce utilities (baseline = 0)</h2>", _figure(figures, "pl_utility.png"),
         _table(_pivot(results.scores, "pl_utility")),
         "<h2>Votes</h2>", _figure(figures, "votes.png"),
@@ -129,11 +132,18 @@ def _h2_result(h2: dict[str, Any]) -> str:
     )
 
 
-def _pivot(scores: pd.DataFrame, metric: str) -> pd.DataFrame:
-    """Strategies down, gaits across (in study order), 'value [low, high]' cells."""
+def _with_ci(row: pd.Series) -> str:
+    return f"{row['value']:+.3f} [{row['ci_low']:+.3f}, {row['ci_high']:+.3f}]"
+
+
+def _p_value(row: pd.Series) -> str:
+    return f"{row['value']:.3g} (n = {row['n']})"
+
+
+def _pivot(scores: pd.DataFrame, metric: str, cell: Callable[[pd.Series], str] = _with_ci) -> pd.DataFrame:
+    """Strategies down, gaits across (in study order), one formatted cell each."""
     rows = scores[scores["metric"] == metric]
-    cell = rows.apply(lambda r: f"{r['value']:+.3f} [{r['ci_low']:+.3f}, {r['ci_high']:+.3f}]", axis=1)
-    return _grid(rows.assign(cell=cell), "strategy", "gait")
+    return _grid(rows.assign(cell=rows.apply(cell, axis=1)), "strategy", "gait")
 
 
 def _position(position: pd.DataFrame) -> pd.DataFrame:
