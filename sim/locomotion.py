@@ -258,10 +258,5 @@ class LocomotionController:
         return command.kp * (command.target - theta) - command.kd * dtheta + feed_forward
 
     def telemetry(self) -> dict[str, float]:
-        return {
-            "cmd_vx": self.vx,
-            "cmd_wz": self.wz,
-            "phase": self.clock.phi,
-            "mpc_build_ms": 1e3 * self.mpc.build_s,
-            "mpc_solve_ms": 1e3 * self.mpc.solve_s,
-        }
+        """The commands after their ramps and the FL phase (timings stay out: a run log is reproducible)."""
+        return {"cmd_vx": self.vx, "cmd_wz": self.wz, "phase": self.clock.phi}
