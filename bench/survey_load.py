@@ -4,8 +4,8 @@ Runs on 127.0.0.1 only, first on SQLite, then on PostgreSQL (the server
 `scripts/postgres.sh` starts). Each participant goes through the whole study
 once (consent, screen check, practice, trials), so the load is bounded. By
 default participants behave like people: they start within the first
-`--ramp-s` seconds, watch each clip for its duration and take a moment to
-answer; `--no-pace` makes them fire requests back to back (a throughput test).
+`--ramp-s` seconds, watch each clip for `--watch-s` seconds (the study's
+clip length) and take a moment to answer; `--no-pace` makes them fire requests back to back (a throughput test).
 Prints answers per second, answer latency p50/p99, errors and lost answers
 (acknowledged by the server but not in the database).
 
@@ -36,17 +36,17 @@ from survey_app.config import SurveyConfig  # noqa: E402
 from survey_app.db import make_engine, session_factory  # noqa: E402
 from survey_app.models import Participant, Stimulus, TrialResponse  # noqa: E402
 from survey_app.simulate import Outcome, Pace, take_part  # noqa: E402
-from tests.survey.conftest import CLIP_S, Server, build_stimuli  # noqa: E402
+from tests.survey.conftest import Server, build_stimuli  # noqa: E402
 
 ANSWER_MEAN_S = 3.0  # time from a clip's end to the answer, exponential
 
 
-def participants(url: str, ids: list[str], paced: bool, ramp_s: float, clip_s: float) -> list[Outcome]:
+def participants(url: str, ids: list[str], paced: bool, ramp_s: float, watch_s: float) -> list[Outcome]:
     """One client process: a thread per participant, all at once."""
 
     def one(pid: str) -> Outcome:
         rng = np.random.default_rng(int(pid.rsplit("x", 1)[1]))
-        pace = (lambda _clip: Pace(0, clip_s, float(rng.exponential(ANSWER_MEAN_S)))) if paced else None
+        pace = (lambda _clip: Pace(0, watch_s, float(rng.exponential(ANSWER_MEAN_S)))) if paced else None
         time.sleep(rng.uniform(0, ramp_s) if paced else 0.0)
 
         def choose(_clip: str) -> tuple[str, str, str, str]:
@@ -67,7 +67,9 @@ def run_load(url: str, args: argparse.Namespace) -> tuple[list[Outcome], float]:
     k = args.client_processes
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=k) as pool:
-        chunks = pool.map(participants, [url] * k, [ids[i::k] for i in range(k)], [args.pace] * k, [args.ramp_s] * k, [CLIP_S] * k)
+        chunks = pool.map(
+            participants, [url] * k, [ids[i::k] for i in range(k)], [args.pace] * k, [args.ramp_s] * k, [args.watch_s] * k
+        )
         outcomes = [o for chunk in chunks for o in chunk]
     return outcomes, time.perf_counter() - started
 
@@ -134,6 +136,7 @@ def main() -> None:
     parser.add_argument("--backends", default="sqlite,postgresql")
     parser.add_argument("--pace", action=argparse.BooleanOptionalAction, default=True, help="watch clips in real time")
     parser.add_argument("--ramp-s", type=float, default=10.0, help="participants arrive within this many seconds")
+    parser.add_argument("--watch-s", type=float, default=10.0, help="time spent watching each clip (the study's clips are 10 s)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         stimuli = build_stimuli(Path(tmp) / "stimuli")

@@ -54,6 +54,11 @@
     playButton.disabled = true;
     sendEvent("play");
   });
+  video.addEventListener("pause", () => {
+    if (video.ended) return;
+    playButton.disabled = false;  // paused by the browser or a background tab: let the participant resume
+    sendEvent("pause");
+  });
   video.addEventListener("timeupdate", () => {
     if (!video.seeking) furthest = Math.max(furthest, video.currentTime);
   });

@@ -49,6 +49,19 @@ def controls_disabled(page: Page) -> list[bool]:
     return page.eval_on_selector_all(ANSWER_CONTROLS, "els => els.map(e => e.disabled)")
 
 
+def try_to_skip_ahead(page: Page) -> None:
+    """Seeking past what was watched is undone, and the answers stay locked."""
+    page.click("#play")
+    page.wait_for_function("document.getElementById('clip').currentTime > 0.2")
+    page.evaluate("() => { const v = document.getElementById('clip'); v.currentTime = v.duration - 0.05; }")
+    page.wait_for_timeout(300)
+    position = page.evaluate("document.getElementById('clip').currentTime")
+    duration = page.evaluate("document.getElementById('clip').duration")
+    assert position < duration - 0.5, "seeking ahead was not undone"
+    assert all(controls_disabled(page))
+    page.evaluate("() => { const v = document.getElementById('clip'); v.pause(); v.currentTime = 0; }")
+
+
 def watch_to_end(page: Page) -> None:
     """Play the clip; the controls stay locked while it plays and unlock only after `ended`."""
     page.evaluate("""() => {
@@ -97,6 +110,7 @@ def test_a_participant_completes_the_study_in_chromium(server: Server, browser: 
     expect(page.locator("#progress")).to_have_text("Practice video (not counted)")
     video = page.locator("#clip")
     assert video.evaluate("v => v.muted && v.hasAttribute('playsinline') && !v.controls")
+    try_to_skip_ahead(page)
     watch_to_end(page)
     answer(page, "L", "R", "L")
     submit_and_wait(page)
