@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import sqlite3
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
@@ -231,3 +233,13 @@ def test_hildebrand_plots_of_the_filmed_runs(export: Path, tmp_path: Path) -> No
     page = (out / "report.html").read_text()
     assert page.count("alt='hildebrand-walk-") == 5
     assert "Hildebrand plot for turn/" in page and "is not a run directory" in page
+
+
+def test_a_database_without_the_survey_is_refused(stimuli: Path, tmp_path: Path) -> None:
+    path = tmp_path / "other.db"
+    with closing(sqlite3.connect(path)) as conn:
+        conn.execute("create table unrelated (x int)")
+    result = _analyse("--db", f"sqlite:///{path}", "--stimuli", str(stimuli), "--study", STUDY,
+                      "--out", str(tmp_path / "out"))
+    assert result.exit_code == 1
+    assert "holds no survey tables" in result.output and len(result.output.strip().splitlines()) == 1
