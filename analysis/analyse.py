@@ -32,7 +32,6 @@ class Results:
     position_bias: pd.DataFrame  # position_bias.csv
     exclusions: pd.DataFrame  # exclusions.csv
     hypotheses: dict[str, Any]  # hypotheses.json
-    responses: pd.DataFrame  # the checked export, every participant
     cot: pd.DataFrame | None  # the sweep's table, when given
 
 
@@ -78,7 +77,6 @@ def analyse(
         position_bias=positions.position_table(r, weights),
         exclusions=excluded,
         hypotheses=summary,
-        responses=frame,
         cot=cot,
     )
 
