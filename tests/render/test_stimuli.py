@@ -133,3 +133,20 @@ def test_bad_stimuli_input_is_one_clear_error(tmp_path) -> None:
     result = CliRunner().invoke(cli, ["stimuli", "--study", str(study), "--out", str(blocker / "stimuli")])
     assert result.exit_code == 1 and "is not a directory" in result.output
     assert "Traceback" not in result.output
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('strategies = ["foot", "stiffness"]', 'strategies = ["foot", "bogus"]', "unknown strategy 'bogus'"),
+        ("[gaits.stand]", "[gaits.gallop]", "gallop"),
+    ],
+)
+def test_a_study_naming_what_sim_cannot_run_fails_before_anything_is_written(tmp_path, old, new, message) -> None:
+    study = tmp_path / "study.toml"
+    study.write_text(STUDY.replace(old, new))
+    out = tmp_path / "stimuli"
+    result = CliRunner().invoke(cli, ["stimuli", "--study", str(study), "--out", str(out)])
+    assert result.exit_code == 1
+    assert message in result.output and "Traceback" not in result.output
+    assert not out.exists()
