@@ -5,7 +5,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -13,6 +12,7 @@ from click.testing import CliRunner
 from render.gl import LIBRARY_ENV
 from render.video import probe
 from spinestudy.cli import cli
+from tests.render.opencv import decode_with_opencv
 from tests.render.runlogs import walking_log
 
 
@@ -21,25 +21,13 @@ def run_dir(tmp_path_factory) -> Path:
     return walking_log(tmp_path_factory.mktemp("runs") / "walk", seconds=1.0)
 
 
-def _decode_with_opencv(path: Path) -> list[np.ndarray]:
-    capture = cv2.VideoCapture(str(path))
-    frames = []
-    while True:
-        ok, frame = capture.read()
-        if not ok:
-            break
-        frames.append(frame)
-    capture.release()
-    return frames
-
-
 def test_render_writes_a_clip_opencv_decodes(run_dir, tmp_path) -> None:
     out = tmp_path / "clip.webm"
     args = ["render", str(run_dir), "--out", str(out), "--fps", "12", "--width", "320", "--height", "240"]
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
     assert "320x240, 12 frames at 12 fps" in result.output
-    frames = _decode_with_opencv(out)
+    frames = decode_with_opencv(out)
     assert len(frames) == 12 and frames[0].shape == (240, 320, 3)
     info = probe(out)
     assert (info.fps, info.duration_s) == (12, 1.0)
@@ -54,7 +42,7 @@ def test_a_camera_file_moves_the_view(run_dir, tmp_path) -> None:
         out = tmp_path / f"{name}.webm"
         args = ["render", str(run_dir), "--out", str(out), "--fps", "2", "--width", "160", "--height", "120", *extra]
         assert CliRunner().invoke(cli, args).exit_code == 0
-        outs.append(_decode_with_opencv(out)[0])
+        outs.append(decode_with_opencv(out)[0])
     assert np.abs(outs[0].astype(int) - outs[1].astype(int)).mean() > 10
 
 

@@ -2,7 +2,6 @@
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -11,6 +10,7 @@ from render.splice import central_crop, splice_clips
 from render.video import encode_clip, probe, read_frames
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
+from tests.render.opencv import decode_with_opencv
 
 WIDTH, HEIGHT, FPS = 640, 480, 30
 
@@ -46,14 +46,7 @@ def sources(tmp_path_factory) -> tuple[list[Path], list[list[np.ndarray]]]:
 
 def test_encoded_clips_decode_in_opencv_with_their_size_and_length(sources) -> None:
     paths, _ = sources
-    capture = cv2.VideoCapture(str(paths[0]))
-    decoded = []
-    while True:
-        ok, frame = capture.read()
-        if not ok:
-            break
-        decoded.append(frame)
-    capture.release()
+    decoded = decode_with_opencv(paths[0])
     assert len(decoded) == 12 and decoded[0].shape == (HEIGHT, WIDTH, 3)
     info = probe(paths[0])
     assert (info.width, info.height, info.fps, info.frames, info.duration_s) == (WIDTH, HEIGHT, FPS, 12, 0.4)
