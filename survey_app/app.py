@@ -59,14 +59,16 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         "study_id": study_id,
         "engine": engine,
         "sessions": make_session,
+        "read_sessions": session_factory(engine, write=False),
     }
     CSRFProtect(app)
 
     @app.teardown_appcontext
     def close_db(_exc: BaseException | None) -> None:
-        session: Session | None = g.pop("db", None)
-        if session is not None:
-            session.close()
+        for name in ("db", "write_db"):
+            session: Session | None = g.pop(name, None)
+            if session is not None:
+                session.close()
 
     from survey_app import admin, api, errors, participant
 

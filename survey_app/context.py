@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from flask import current_app, g, session
+from flask import current_app, g, request, session
 from sqlalchemy.orm import Session
 
 from spinestudy.study import Study
@@ -18,9 +18,17 @@ def _ext() -> dict[str, Any]:
 
 
 def db() -> Session:
+    """This request's session: read-only for GET, so page loads and videos never wait for writers."""
     if "db" not in g:
-        g.db = _ext()["sessions"]()
+        g.db = _ext()["read_sessions" if request.method in ("GET", "HEAD") else "sessions"]()
     return g.db
+
+
+def write_db() -> Session:
+    """A writing session for the few GET pages that stamp a time."""
+    if "write_db" not in g:
+        g.write_db = _ext()["sessions"]()
+    return g.write_db
 
 
 def study() -> Study:

@@ -1,10 +1,11 @@
 """Engines, schema migrations and the per-request session.
 
 SQLite is the embedded default: WAL so readers never block the writer,
-foreign keys on, synchronous=FULL so an acknowledged commit survives a crash,
-and every transaction `BEGIN IMMEDIATE` so concurrent gunicorn workers queue
-for the write lock instead of failing on a stale snapshot. PostgreSQL is used
-as it comes, through psycopg 3.
+foreign keys on, synchronous=FULL so an acknowledged commit survives a crash.
+Sessions made for writing begin `BEGIN IMMEDIATE`, so concurrent gunicorn
+workers queue for the write lock instead of failing on a stale snapshot;
+read-only sessions begin a plain deferred transaction and never take it.
+PostgreSQL is used as it comes, through psycopg 3.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from spinestudy.errors import SpineStudyError
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 SQLITE_BUSY_TIMEOUT_S = 30.0
 MIGRATION_LOCK_ID = 24607  # any constant; names the advisory lock all workers queue on
+WRITE_OPTION = "spinestudy_write"  # execution option marking sessions that will write
 
 
 def normalise_url(url: str) -> str:
@@ -51,7 +53,7 @@ def make_engine(url: str) -> Engine:
         path.parent.mkdir(parents=True, exist_ok=True)
         engine = create_engine(url, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "isolation_level": None})
         event.listen(engine, "connect", _sqlite_pragmas)
-        event.listen(engine, "begin", lambda conn: conn.exec_driver_sql("BEGIN IMMEDIATE"))
+        event.listen(engine, "begin", _sqlite_begin)
         return engine
     return create_engine(url, pool_size=10, max_overflow=20, pool_recycle=3600)
 
@@ -62,6 +64,10 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor.execute("PRAGMA foreign_keys=ON")
     cursor.execute("PRAGMA synchronous=FULL")
     cursor.close()
+
+
+def _sqlite_begin(conn: Any) -> None:
+    conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get(WRITE_OPTION) else "BEGIN")
 
 
 @contextmanager
@@ -92,5 +98,7 @@ def upgrade(engine: Engine) -> None:
         command.upgrade(config, "head")
 
 
-def session_factory(engine: Engine) -> sessionmaker[Session]:
-    return sessionmaker(engine, expire_on_commit=False)
+def session_factory(engine: Engine, write: bool = True) -> sessionmaker[Session]:
+    """Sessions for writing (the default), or read-only ones that never hold SQLite's write lock."""
+    bind = engine.execution_options(**{WRITE_OPTION: True}) if write else engine
+    return sessionmaker(bind, expire_on_commit=False)

@@ -41,7 +41,8 @@ def register(app: Flask) -> None:
     @app.errorhandler(Exception)
     def unexpected(err: Exception) -> Any:
         log.exception("unhandled error on %s", request.path)
-        session = g.get("db")
-        if session is not None:
-            session.rollback()
+        for name in ("db", "write_db"):
+            session = g.get(name)
+            if session is not None:
+                session.rollback()
         return _respond(500, MESSAGES[InternalServerError.code])

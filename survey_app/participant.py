@@ -17,7 +17,7 @@ from werkzeug.wrappers import Response
 
 from survey_app import store
 from survey_app.answers import Rejected
-from survey_app.context import config, current_participant, db, manifest, study, study_id
+from survey_app.context import config, current_participant, db, manifest, study, study_id, write_db
 from survey_app.device import browser_family, device_class
 from survey_app.models import Participant
 from survey_app.store import PRACTICE_INDEX, Identity
@@ -178,8 +178,8 @@ def start_practice() -> Any:
         return redirect(next_step(participant))
     practice = store.current_assignment(db(), participant.id)
     assert practice is not None
-    store.mark_started(practice)
-    db().commit()
+    store.stamp_started(write_db(), practice.id)
+    write_db().commit()
     return redirect(url_for(".trial"))
 
 
@@ -191,8 +191,9 @@ def trial() -> Any:
     assert participant is not None
     assignment = store.current_assignment(db(), participant.id)
     assert assignment is not None
-    store.mark_started(assignment)
-    db().commit()
+    if assignment.started_at is None:
+        store.stamp_started(write_db(), assignment.id)
+        write_db().commit()
     return render_template(
         "trial.html",
         assignment=assignment,

@@ -224,7 +224,7 @@ def simulate_db(session: Session, study_id: int, manifest: Manifest, prefs: Pref
         while (assignment := store.current_assignment(session, participant.id)) is not None:
             clip_id = assignment.stimulus.clip_id
             watching = pace(clip_id)
-            store.mark_started(assignment, at=clock)
+            store.stamp_started(session, assignment.id, at=clock)
             clock += timedelta(seconds=PAGE_LOAD_S)
             store.record_event(session, participant, clip_id, "play", 0.0, at=clock)
             clock += timedelta(seconds=watching.watch_s / (1 + watching.replays))

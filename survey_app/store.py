@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from pathlib import Path
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
@@ -181,24 +181,28 @@ def trial_count(session: Session, participant_id: int) -> int:
 
 
 def assignment_for_clip(session: Session, participant: Participant, clip_id: str) -> Assignment:
-    """The participant's own assignment of a clip; anything else is refused."""
-    stimulus = session.scalar(
-        select(Stimulus).where(Stimulus.study_id == participant.study_id, Stimulus.clip_id == clip_id)
-    )
-    if stimulus is None:
-        raise Rejected("unknown", f"there is no clip {clip_id!r} in this study")
+    """The participant's own assignment of a clip (with its stimulus and answer); anything else is refused."""
     assignment = session.scalar(
-        select(Assignment).where(Assignment.participant_id == participant.id, Assignment.stimulus_id == stimulus.id)
+        select(Assignment)
+        .join(Stimulus, Assignment.stimulus_id == Stimulus.id)
+        .where(Assignment.participant_id == participant.id, Stimulus.clip_id == clip_id)
+        .options(joinedload(Assignment.stimulus), joinedload(Assignment.response))
     )
-    if assignment is None:
-        raise Rejected("forbidden", f"clip {clip_id!r} is not assigned to you")
-    return assignment
+    if assignment is not None:
+        return assignment
+    known = session.scalar(select(Stimulus.id).where(Stimulus.study_id == participant.study_id, Stimulus.clip_id == clip_id))
+    if known is None:
+        raise Rejected("unknown", f"there is no clip {clip_id!r} in this study")
+    raise Rejected("forbidden", f"clip {clip_id!r} is not assigned to you")
 
 
-def mark_started(assignment: Assignment, at: datetime | None = None) -> None:
-    """Stamp the first page load; `at` lets offline simulation replay a realistic clock."""
-    if assignment.started_at is None:
-        assignment.started_at = at or utcnow()
+def stamp_started(session: Session, assignment_id: int, at: datetime | None = None) -> None:
+    """Stamp the first page load only (a reload keeps it); `at` lets offline simulation replay a clock."""
+    session.execute(
+        update(Assignment)
+        .where(Assignment.id == assignment_id, Assignment.started_at.is_(None))
+        .values(started_at=at or utcnow())
+    )
 
 
 def record_event(

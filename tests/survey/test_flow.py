@@ -191,3 +191,32 @@ def test_migrations_build_exactly_the_models_schema(app) -> None:
     with app.extensions["spinestudy"]["engine"].connect() as conn:
         drift = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     assert drift == []
+
+
+def test_page_loads_do_not_wait_for_sqlite_writers(stimuli, tmp_path) -> None:
+    """Another worker holding SQLite's write lock delays answers, never reading pages or videos."""
+    import sqlite3
+    import time
+
+    import httpx
+
+    from survey_app.app import create_app
+    from survey_app.config import SurveyConfig
+    from tests.survey.conftest import Visitor
+
+    path = tmp_path / "locked.db"
+    app = create_app(SurveyConfig(f"sqlite:///{path}", stimuli, stimuli / "study.toml"))
+    with httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://t") as http:
+        me = Visitor(http, retry_for_s=0)
+        trial = me.start("lock1")
+        writer = sqlite3.connect(path, isolation_level=None)
+        writer.execute("BEGIN IMMEDIATE")
+        started = time.monotonic()
+        page = me.request("GET", "/trial")
+        video = me.request("GET", f"/media/{trial['clip-id']}")
+        elapsed = time.monotonic() - started
+        writer.execute("ROLLBACK")
+        writer.close()
+    app.extensions["spinestudy"]["engine"].dispose()
+    assert page.status_code == 200 and video.status_code == 200
+    assert elapsed < 1.0
