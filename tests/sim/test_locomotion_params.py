@@ -21,7 +21,7 @@ def test_shipped_parameters_are_the_fact_sheet_values() -> None:
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (("kp = [5.0, 5.0, 5.0]", "kp = [5.0, -5.0, 5.0]"), "'kp' must be non-negative finite"),
+        (("kp = [5.0, 10.0, 8.0]", "kp = [5.0, -10.0, 8.0]"), "'kp' must be non-negative finite"),
         (("accel_mps2 = 0.5", "accel_mps2 = nan"), "'accel_mps2' must be non-negative finite"),
         (("clip_m = [0.055, 0.015]", "clip_m = [0.055]"), "'clip_m' must be a list of 2 numbers"),
         (("horizon = 6", "horizon = 0"), "'horizon' must be a positive integer"),
