@@ -252,6 +252,7 @@ class SceneRenderer:
     def draw(self, link_poses: np.ndarray, eye: np.ndarray, view: np.ndarray, projection: np.ndarray) -> np.ndarray:
         """One frame, (height, width, 3) uint8 RGB top row first; link_poses is (links, 4, 4) world."""
         GL = self.GL
+        self.context.make_current()  # another renderer in this process may have taken over
         self._links[: self.ground_slot] = link_poses
         centre = link_poses[self.root_index, :3, 3]
         light_view = look_at(centre + 2.0 * SUN_DIRECTION, centre)

@@ -8,7 +8,7 @@ from render.clip import Shot, draw_shot, load_motion, plan_shot
 from render.playback import Motion, link_pose_stack
 from render.scene import SUN_DIRECTION, SceneRenderer
 from sim.model import ACTUATED, load_robot
-from tests.render.runlogs import STAND_Z, walking_log
+from tests.render.runlogs import STAND_Z, walking_log, write_run_log
 
 WIDTH, HEIGHT = 320, 240
 
@@ -67,12 +67,18 @@ def test_frames_are_reproducible(renderer, model) -> None:
     np.testing.assert_array_equal(first, second)
 
 
-def test_a_moved_leg_moves_on_screen_and_nothing_else_does(renderer, model, background) -> None:
+def test_a_leg_moved_in_the_log_moves_on_screen_and_nothing_else_does(model, background, tmp_path) -> None:
     standing = model.standing_pose()
     bent = standing.copy()
     bent[ACTUATED.index("fl_pitch")] += 0.8
-    before, vp = _draw(renderer, model, (0.0, 0.0, STAND_Z), standing)
-    after, _ = _draw(renderer, model, (0.0, 0.0, STAND_Z), bent)
+    t = np.arange(0.0, 1.0, 0.005)
+    q = np.where((t < 0.5)[:, None], standing, bent)  # the front left hip swings halfway through the log
+    base_pos = np.tile([0.0, 0.0, STAND_Z], (len(t), 1))
+    camera = CameraSettings()
+    shot = plan_shot(load_motion(write_run_log(tmp_path / "run", t, base_pos, q)), 10, camera)
+    frames = list(draw_shot(model, shot, WIDTH, HEIGHT, camera))
+    before, after = frames[0], frames[-1]
+    vp = perspective(camera.fov_deg, WIDTH / HEIGHT, camera.near_m, camera.far_m) @ look_at(shot.eye, shot.targets[0])
     moved = _changed(before, after)
     assert moved.sum() > 100
     base = np.eye(4)
