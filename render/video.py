@@ -1,9 +1,10 @@
 """VP9/WebM clips that browsers play, written atomically, and read back frame by frame.
 
 PyAV (FFmpeg's libvpx) encodes: OpenCV's VP90 writer runs at about 16 fps here
-and exposes no speed setting. libvpx's realtime mode at cpu-used 6 encodes about
-150 frames/s on one core with the same PSNR (about 40 dB on our scenes at crf 16)
-as its "good" mode at 25 frames/s, for files about 1.5 times larger.
+and exposes no speed setting. libvpx's realtime mode at cpu-used 6 encodes
+100-180 frames/s of 640x480 on one core (less when the ground moves) with the same
+PSNR (about 40 dB on our scenes at crf 16) as its "good" mode at 25 frames/s, for
+files about 1.5 times larger.
 """
 
 from __future__ import annotations
