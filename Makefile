@@ -1,5 +1,5 @@
 # Two entry points, each doing all of its own setup on a fresh Debian machine (as root):
-#   make run   - build the stimuli and serve the survey
+#   make run   - build the stimuli and serve the survey (spinestudy run; Ctrl-C stops it)
 #   make test  - run the whole test suite
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -12,7 +12,7 @@ PYTEST_ARGS ?=
 .PHONY: run test setup system clean
 
 run: setup
-	$(BIN)/spinestudy simulate --gait stand --duration 10 --out data/runs/stand
+	$(BIN)/spinestudy run
 
 test: setup
 	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(BIN)/python -m pytest $(PYTEST_ARGS)

@@ -123,7 +123,7 @@ def run_batch(
     """Simulate every config not already in `runs_dir`, in parallel, with a progress bar."""
     from distributed import as_completed
 
-    runs_dir = Path(runs_dir)
+    runs_dir = Path(runs_dir).absolute()  # a worker elsewhere (shared filesystem) must not resolve it from its own cwd
     unique = {config.digest(): config for config in configs}
     todo = {d: c for d, c in unique.items() if read_meta(runs_dir / d) is None}
     errors: dict[str, str] = {}

@@ -27,6 +27,7 @@ STAGES: dict[str, str] = {
     "simulate": "sim.cli:simulate_command",
     "sweep": "sim.sweep:sweep",
     "search": "sim.search:search",
+    "run": "spinestudy.run:run",
 }
 
 

@@ -1,0 +1,237 @@
+"""`spinestudy run`: the whole study in one command, on a reduced study.
+
+The slow tests run the real thing as a user does, as a subprocess: DART runs,
+OSMesa clips, the survey on a real port, simulated participants over HTTP,
+the analysis and its report. One reduced study (time-real and time-opt
+against the fixed baseline, one gait, 2.5 s clips at 320x240) keeps that under
+about two minutes; the Ctrl-C and bad-input runs reuse its cached stimuli.
+"""
+
+from __future__ import annotations
+
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+from click.testing import CliRunner
+
+from spinestudy.cli import cli
+from spinestudy.run import announce, entry_links
+from spinestudy.study import load_study
+
+REPO = Path(__file__).resolve().parents[1]
+SPINESTUDY = [sys.executable, "-m", "spinestudy"]
+
+REDUCED_STUDY = """
+[study]
+name = "run-demo-test"
+seed = 7
+baseline = "fixed"
+strategies = ["time-real", "time-opt"]
+duration_s = 2.5
+variants = 2
+
+[gaits.walk]
+vx = 0.3
+
+[render]
+width = 320
+height = 240
+fps = 15
+panel_width = 128
+
+[exclusion]
+position_lining_share = 0.0   # one trial per participant: everyone would 'line'
+"""
+
+# clearly separated utilities, so 30 participants with one trial each recover the order
+PREFERENCES = """
+[participants]
+noise = 1.0
+careless_share = 0.0
+latency_mean_s = 0.5
+replay_mean = 0.0
+
+[utilities]
+fixed = 0.0
+time-real = 1.5
+time-opt = 3.0
+"""
+PARTICIPANTS = 30
+TRUE_ORDER = "time-opt > time-real > fixed"
+
+
+@dataclass(frozen=True)
+class Demo:
+    root: Path
+    study: Path
+    stimuli: Path
+    demo_dir: Path
+    proc: subprocess.CompletedProcess[str]
+
+
+def _write_inputs(root: Path) -> tuple[Path, Path]:
+    study, prefs = root / "study.toml", root / "preferences.toml"
+    study.write_text(REDUCED_STUDY, encoding="utf-8")
+    prefs.write_text(PREFERENCES, encoding="utf-8")
+    return study, prefs
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory: pytest.TempPathFactory) -> Demo:
+    root = tmp_path_factory.mktemp("run-demo")
+    study, prefs = _write_inputs(root)
+    stimuli, demo_dir = root / "stimuli", root / "demo"
+    proc = subprocess.run(
+        [*SPINESTUDY, "run", "--demo", "--study", str(study), "--stimuli", str(stimuli), "--port", "0",
+         "--participants", str(PARTICIPANTS), "--preferences", str(prefs), "--demo-dir", str(demo_dir)],
+        capture_output=True, text=True, cwd=root, timeout=900,
+    )
+    return Demo(root, study, stimuli, demo_dir, proc)
+
+
+@pytest.mark.slow
+def test_demo_serves_votes_analyses_and_reports_the_recovered_ranking(demo: Demo) -> None:
+    out, err = demo.proc.stdout, demo.proc.stderr
+    assert demo.proc.returncode == 0, err[-3000:]
+    assert "Traceback" not in err
+    answers = 2 * PARTICIPANTS  # the practice trial and the one triad
+    assert f"{PARTICIPANTS}/{PARTICIPANTS} participants completed, {answers} answers acknowledged, 0 errors" in out
+    assert f"analysed {PARTICIPANTS} of {PARTICIPANTS} participants (0 excluded)" in out
+    assert f"recovered ranking, walk: {TRUE_ORDER}" in out
+    report = demo.demo_dir / "report" / "report.html"
+    assert f"report: {report.resolve()}" in out
+    html = report.read_text(encoding="utf-8")
+    assert "walk: " + TRUE_ORDER.replace(">", "&gt;") in html
+    assert "?PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}" in out
+    assert (demo.stimuli / "manifest.json").is_file() and (demo.demo_dir / "survey.db").is_file()
+
+
+class Server:
+    """`spinestudy run` as a background process; its stdout lines arrive on a queue."""
+
+    def __init__(self, args: list[str], cwd: Path) -> None:
+        self.proc = subprocess.Popen(
+            [*SPINESTUDY, "run", *args], cwd=cwd, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.out: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.put(line)
+
+    def wait_for(self, text: str, timeout_s: float = 300.0) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=1.0)
+            except queue.Empty:
+                if self.proc.poll() is not None:
+                    break
+                continue
+            self.out.append(line)
+            if text in line:
+                return line
+        raise AssertionError(f"no {text!r} in the output; got {''.join(self.out)}")
+
+    def stop(self, sig: int) -> tuple[int, str, str]:
+        self.proc.send_signal(sig)
+        _, stderr = self.proc.communicate(timeout=60)
+        while not self.lines.empty():
+            self.out.append(self.lines.get())
+        return self.proc.returncode, "".join(self.out), stderr
+
+
+def serve_args(demo: Demo, tmp_path: Path) -> list[str]:
+    """Serve the demo's cached stimuli from a fresh database."""
+    return ["--study", str(demo.study), "--stimuli", str(demo.stimuli), "--port", "0",
+            "--db", f"sqlite:///{tmp_path / 'survey.db'}"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_signal_stops_the_serving_survey_cleanly(demo: Demo, tmp_path: Path, sig: int) -> None:
+    server = Server(serve_args(demo, tmp_path), tmp_path)
+    try:
+        base = server.wait_for("survey:").split()[1].rstrip("/")
+        server.wait_for("serving until Ctrl-C")
+        entry = httpx.get(f"{base}/", params={"PROLIFIC_PID": "p1", "STUDY_ID": "s", "SESSION_ID": "x"}, follow_redirects=True)
+        assert entry.status_code == 200 and "consent" in entry.url.path
+    finally:
+        code, out, err = server.stop(sig)
+    assert code == 0, err[-3000:]
+    assert "Traceback" not in err and "Aborted" not in err
+    assert "survey stopped" in out
+    with pytest.raises(httpx.ConnectError):
+        httpx.get(f"{base}/")
+
+
+def test_a_taken_port_is_one_clear_error_before_any_work(tmp_path: Path) -> None:
+    study, _ = _write_inputs(tmp_path)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = CliRunner().invoke(cli, ["run", "--study", str(study), "--stimuli", str(tmp_path / "stimuli"),
+                                          "--port", str(port), "--db", f"sqlite:///{tmp_path / 'survey.db'}"])
+    assert result.exit_code == 1
+    assert f"Error: cannot serve on 127.0.0.1:{port}: Address already in use" in result.output
+    assert not (tmp_path / "stimuli").exists() and not (tmp_path / "survey.db").exists()
+
+
+@pytest.mark.slow
+def test_the_demo_refuses_a_database_with_participants(demo: Demo, tmp_path: Path) -> None:
+    used = f"sqlite:///{demo.demo_dir / 'survey.db'}"
+    proc = subprocess.run(
+        [*SPINESTUDY, "run", "--demo", "--study", str(demo.study), "--stimuli", str(demo.stimuli), "--port", "0",
+         "--db", used, "--preferences", str(demo.root / "preferences.toml"), "--demo-dir", str(tmp_path / "demo")],
+        capture_output=True, text=True, cwd=tmp_path, timeout=300,
+    )
+    assert proc.returncode == 1
+    assert f"Error: the demo needs an empty database, but {used} already has participants" in proc.stderr
+    assert not (tmp_path / "demo" / "report").exists()
+
+
+def test_a_demo_without_the_real_dog_strategy_fails_before_any_work(tmp_path: Path) -> None:
+    study, prefs = _write_inputs(tmp_path)
+    study.write_text(REDUCED_STUDY.replace('"time-real", "time-opt"', '"foot", "time-opt"'), encoding="utf-8")
+    result = CliRunner().invoke(cli, ["run", "--demo", "--study", str(study), "--preferences", str(prefs),
+                                      "--stimuli", str(tmp_path / "stimuli"), "--demo-dir", str(tmp_path / "demo")])
+    assert result.exit_code == 1
+    assert "the demo's analysis tests H3 on 'time-real'; add it to study.strategies" in result.output
+    assert not (tmp_path / "stimuli").exists() and not (tmp_path / "demo").exists()
+
+
+def test_a_missing_preferences_file_fails_before_any_work(tmp_path: Path) -> None:
+    study, _ = _write_inputs(tmp_path)
+    result = CliRunner().invoke(cli, ["run", "--demo", "--study", str(study), "--preferences", str(tmp_path / "nope.toml"),
+                                      "--stimuli", str(tmp_path / "stimuli"), "--demo-dir", str(tmp_path / "demo")])
+    assert result.exit_code == 1
+    assert "nope.toml" in result.output
+    assert not (tmp_path / "stimuli").exists() and not (tmp_path / "demo").exists()
+
+
+def test_entry_links_carry_each_platforms_placeholders() -> None:
+    links = entry_links("https://survey.example.org")
+    assert links["Prolific"] == ("https://survey.example.org/?PROLIFIC_PID={{%PROLIFIC_PID%}}"
+                                 "&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}")
+    assert links["MTurk"] == "https://survey.example.org/?workerId=WORKER_ID&assignmentId=ASSIGNMENT_ID&hitId=HIT_ID"
+
+
+def test_the_announcement_says_how_to_set_a_missing_admin_password() -> None:
+    study = load_study(REPO / "data" / "study.toml")
+    unset = "\n".join(announce("http://h:1", study, "sqlite:///x.db", password_set=False))
+    assert "spinestudy survey set-password --db sqlite:///x.db" in unset
+    assert "SPINESTUDY_ADMIN_PASSWORD_HASH" in unset
+    assert "not set" not in "\n".join(announce("http://h:1", study, "sqlite:///x.db", password_set=True))
