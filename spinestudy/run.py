@@ -112,8 +112,9 @@ def serving(app: object, host: str, sock: socket.socket) -> Iterator[int]:
     """Serve `app` on a threaded WSGI server from a background thread; yields the port.
 
     The main thread stays free to wait for Ctrl-C or to run the demo. Leaving
-    the block stops accepting, waits for the serving loop and closes the socket;
-    answers commit before their response is sent, so none is half-stored.
+    the block stops the serving loop and closes the socket. Answers commit
+    before their response is sent, so a request cut at exit is retried by the
+    participant's page and stored once (its idempotency key).
     """
     from werkzeug.serving import make_server
 
