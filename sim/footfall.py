@@ -42,8 +42,12 @@ class Footfall:
         Touchdowns within `tolerance` cycles of each other (a trot's diagonal pair) count
         as simultaneous and keep LEGS order, as `GaitSpec.touchdown_order` does for ties.
         """
-        lag = np.mod(self.touchdown_phase_mean - self.touchdown_phase_mean[0] + tolerance / 2, 1.0) - tolerance / 2
-        return tuple(LEGS[i] for i in np.lexsort((np.arange(4), np.round(lag / tolerance))))
+        # legs landing up to `tolerance` before FL belong to FL's beat, not to the end of the cycle
+        lag = np.mod(self.touchdown_phase_mean - self.touchdown_phase_mean[0] + tolerance, 1.0) - tolerance
+        by_lag = np.argsort(lag, kind="stable")
+        beat = np.zeros(4, dtype=int)  # a new beat starts where the gap to the previous touchdown exceeds tolerance
+        beat[by_lag] = np.concatenate(([0], np.cumsum(np.diff(lag[by_lag]) > tolerance)))
+        return tuple(LEGS[i] for i in np.lexsort((np.arange(4), beat)))
 
 
 def debounce(contact: np.ndarray, min_samples: int) -> np.ndarray:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.model import ACTUATED, LEGS, Joint, RobotModel
+from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, RobotModel
 from spinestudy.errors import SpineStudyError
 
 _TOL = 1e-9
@@ -224,13 +224,48 @@ def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:
 
 def composite_body(model: RobotModel, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """Mass, COM (base frame) and inertia about the COM (base axes) of the whole robot frozen at q."""
-    poses = model.link_poses(np.eye(4), q)
-    mass = model.total_mass
-    coms = {name: poses[name][:3, :3] @ link.com + poses[name][:3, 3] for name, link in model.links.items()}
-    com = sum(link.mass * coms[name] for name, link in model.links.items()) / mass
-    inertia = np.zeros((3, 3))
-    for name, link in model.links.items():
-        R = poses[name][:3, :3]
-        r = coms[name] - com
-        inertia += R @ link.inertia @ R.T + link.mass * (r @ r * np.eye(3) - np.outer(r, r))
+    mass, com, inertia, _ = _inertia_about_com(model, q, model.links)
     return mass, com, inertia
+
+
+def spine_inertia_shares(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(4, 3) per spine joint: its axis (base frame) scaled by the share of the whole robot's
+    inertia about that axis that the joint moves.
+
+    Turning a spine joint by dθ turns the robot's locked-inertia ("average") attitude by about
+    share · dθ about the axis, so sum_j shares_j θ_j is how far the trunk as a whole is rotated
+    from the base link, and sum_j shares_j dθ_j how fast.
+    """
+    _, com, inertia, poses = _inertia_about_com(model, q, model.links)
+    children: dict[str, list[str]] = {}
+    for joint in model.joints:
+        children.setdefault(joint.parent, []).append(joint.child)
+    shares = np.zeros((len(SPINE_JOINTS), 3))
+    for i, name in enumerate(SPINE_JOINTS):
+        joint = model.joint(name)
+        subtree, stack = [], [joint.child]
+        while stack:
+            link = stack.pop()
+            subtree.append(link)
+            stack.extend(children.get(link, []))
+        axis = poses[joint.child][:3, :3] @ joint.axis
+        moved = _inertia_about_com(model, q, {k: model.links[k] for k in subtree}, com)[2]
+        shares[i] = axis * (axis @ moved @ axis) / (axis @ inertia @ axis)
+    return shares
+
+
+def _inertia_about_com(
+    model: RobotModel, q: np.ndarray, links: dict, about: np.ndarray | None = None
+) -> tuple[float, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Mass, COM, inertia (about `about`, default their own COM) of some links frozen at q, base frame."""
+    poses = model.link_poses(np.eye(4), q)
+    mass = float(sum(link.mass for link in links.values()))
+    coms = {name: poses[name][:3, :3] @ link.com + poses[name][:3, 3] for name, link in links.items()}
+    com = sum(link.mass * coms[name] for name, link in links.items()) / mass
+    centre = com if about is None else about
+    inertia = np.zeros((3, 3))
+    for name, link in links.items():
+        R = poses[name][:3, :3]
+        r = coms[name] - centre
+        inertia += R @ link.inertia @ R.T + link.mass * (r @ r * np.eye(3) - np.outer(r, r))
+    return mass, com, inertia, poses

@@ -18,10 +18,11 @@ from typing import Any
 import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule, gait_table, leg_phases, parse_gait
-from sim.kinematics import Kinematics, composite_body, cross, solve3, stance_torques
+from sim.kinematics import Kinematics, composite_body, cross, solve3, spine_inertia_shares, stance_torques
 from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
+from sim.rotation import exp_so3
 from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, foothold_offset
@@ -148,6 +149,7 @@ class LocomotionController:
         self.kin = Kinematics(model)
         mass, self._com_base, inertia = composite_body(model, model.standing_pose())
         self.body = RigidBody(mass, inertia)
+        self._spine_shares = spine_inertia_shares(model, model.standing_pose())
         self.mpc = StanceMpc(self.params.mpc, self.body)
         self._swing = self.params.swing
         self._kp, self._kd = np.array(self.params.swing_pd.kp), np.array(self.params.swing_pd.kd)
@@ -226,6 +228,11 @@ class LocomotionController:
         com = state.base_pos + R @ self._com_base
         omega_body = R.T @ state.base_omega
         com_vel = state.base_vel + cross(state.base_omega, R @ self._com_base)
+        if not self.strategy.locks_spine:
+            # the MPC's body is the whole trunk, not the light centre link between the spine joints:
+            # turn the base's attitude and rate by the inertia-weighted spine angles and rates
+            R = R @ exp_so3(self._spine_shares.T @ state.q[_SPINE])
+            omega_body = omega_body + self._spine_shares.T @ state.dq[_SPINE]
         schedule = contact_schedule(phi, self.gait, self.vx, mp.horizon, mp.dt_s)
         planned_feet = np.where(schedule[0][:, None], feet, self._footholds)
         reference = horizon_reference(

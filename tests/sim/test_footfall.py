@@ -89,3 +89,11 @@ def test_plots_of_a_stand_run_are_refused_before_simulating(tmp_path: Path) -> N
     result = CliRunner().invoke(cli, ["simulate", "--gait", "stand", "--duration", "1", "--plots", "--out", str(out)])
     assert result.exit_code != 0 and "give a walking gait, not stand" in result.output
     assert not out.exists()
+
+
+def test_a_partner_landing_just_before_fl_shares_its_beat() -> None:
+    from sim.footfall import Footfall
+
+    # RR lands 0.027 cycle before FL, RL 0.012 before FR: within the 0.05 tolerance of each other
+    footfall = Footfall(np.zeros(4), np.zeros((4, 100)), (), np.array([0.03, 0.518, 0.506, 0.003]), np.zeros(4), 8)
+    assert footfall.touchdown_order() == ("fl", "rr", "fr", "rl")

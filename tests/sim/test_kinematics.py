@@ -86,3 +86,15 @@ def test_solve3_matches_numpy_and_flags_singular_legs() -> None:
     np.testing.assert_allclose(solve3(J, b), np.linalg.solve(J, b), rtol=1e-12)
     J[:, 2] = J[:, 0] + J[:, 1]  # a straight leg: dependent columns
     assert solve3(J, b) is None
+
+
+def test_spine_shares_split_the_trunk_inertia() -> None:
+    from sim.kinematics import spine_inertia_shares
+
+    shares = spine_inertia_shares(MODEL, MODEL.standing_pose())
+    pitch, yaw = shares[[0, 2], 1], shares[[1, 3], 2]
+    np.testing.assert_allclose(shares[[0, 2]][:, [0, 2]], 0.0, atol=1e-12)  # pitch joints turn about y only
+    # the front and rear ends plus the centre link make up the robot, so the two shares sum below 1,
+    # the heavy rear end (rear_spine_yaw 1.38 kg) taking the larger part
+    assert 0.85 < pitch.sum() < 1.0 and 0.85 < yaw.sum() < 1.0
+    assert pitch[1] > 2 * pitch[0]
