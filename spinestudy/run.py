@@ -29,17 +29,14 @@ import pandas as pd
 
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study
+from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
 
-DEFAULT_DATABASE_URL = "sqlite:///data/survey.db"
-DEFAULT_STIMULI_DIR = Path("data/stimuli")
 DEFAULT_DEMO_DIR = Path("data/demo")
 DEFAULT_PREFERENCES = Path("data/preferences.toml")
 DEMO_CONCURRENCY = 50  # simulated participants at once; the threaded server takes them all
 PROLIFIC_QUERY = "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
 MTURK_QUERY = "workerId=WORKER_ID&assignmentId=ASSIGNMENT_ID&hitId=HIT_ID"
 WILDCARDS = ("0.0.0.0", "::", "")
-
-log = logging.getLogger(__name__)
 
 
 def entry_links(base_url: str) -> dict[str, str]:
