@@ -107,20 +107,32 @@ def drop_postgres(server: str, url: str) -> None:
     engine.dispose()
 
 
+def server_answer_ms(access_log: Path) -> np.ndarray:
+    """Answer handling times as gunicorn measured them, without the client's queueing."""
+    seconds = [float(line.split()[3]) for line in access_log.read_text().splitlines() if line.startswith("POST /api/answer ")]
+    return np.array(seconds) * 1000
+
+
 def bench(backend: str, database_url: str, stimuli: Path, args: argparse.Namespace) -> None:
-    server = Server(SurveyConfig(database_url, stimuli, stimuli / "study.toml"), workers=args.workers, threads=args.threads)
+    access_log = stimuli.parent / f"access-{backend}.log"
+    server = Server(
+        SurveyConfig(database_url, stimuli, stimuli / "study.toml"), workers=args.workers, threads=args.threads,
+        access_log=access_log,
+    )
     server.start()
     try:
         outcomes, wall_s = run_load(server.url, args)
     finally:
         server.stop()
     latencies_ms = np.array([lat for o in outcomes for lat in o.latencies_s]) * 1000
+    served_ms = server_answer_ms(access_log)
     answers = sum(len(o.acknowledged) for o in outcomes)
     errors = sum(o.errors for o in outcomes)
     print(
         f"{backend:10s} participants={args.participants} workers={args.workers}x{args.threads} "
         f"answers={answers} answers/s={answers / wall_s:.0f} "
         f"p50={np.percentile(latencies_ms, 50):.1f}ms p99={np.percentile(latencies_ms, 99):.1f}ms "
+        f"(in server p50={np.percentile(served_ms, 50):.1f}ms p99={np.percentile(served_ms, 99):.1f}ms) "
         f"errors={errors} lost={lost_answers(database_url, outcomes)} completed={sum(o.completed for o in outcomes)} "
         f"wall={wall_s:.1f}s paced={args.pace} load-average={os.getloadavg()[0]:.1f}",
         flush=True,

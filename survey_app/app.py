@@ -59,7 +59,8 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         "study_id": study_id,
         "engine": engine,
         "sessions": make_session,
-        "read_sessions": session_factory(engine, write=False),
+        "fast_sessions": session_factory(engine, "fast"),
+        "read_sessions": session_factory(engine, "read"),
     }
     CSRFProtect(app)
 

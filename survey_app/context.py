@@ -17,17 +17,25 @@ def _ext() -> dict[str, Any]:
     return current_app.extensions["spinestudy"]
 
 
+FAST_ENDPOINTS = ("api.event",)  # playback events: many, small, re-sent by a retrying page
+
+
 def db() -> Session:
-    """This request's session: read-only for GET, so page loads and videos never wait for writers."""
+    """This request's session: read-only for GET, so page loads and videos never wait for writers;
+    durable for every POST but the playback events (survey_app.db explains the kinds)."""
     if "db" not in g:
-        g.db = _ext()["read_sessions" if request.method in ("GET", "HEAD") else "sessions"]()
+        if request.method in ("GET", "HEAD"):
+            kind = "read_sessions"
+        else:
+            kind = "fast_sessions" if request.endpoint in FAST_ENDPOINTS else "sessions"
+        g.db = _ext()[kind]()
     return g.db
 
 
 def write_db() -> Session:
-    """A writing session for the few GET pages that stamp a time."""
+    """A fast writing session for the GET pages that stamp a page load."""
     if "write_db" not in g:
-        g.write_db = _ext()["sessions"]()
+        g.write_db = _ext()["fast_sessions"]()
     return g.write_db
 
 

@@ -1,11 +1,20 @@
 """Engines, schema migrations and the per-request session.
 
-SQLite is the embedded default: WAL so readers never block the writer,
-foreign keys on, synchronous=FULL so an acknowledged commit survives a crash.
-Sessions made for writing begin `BEGIN IMMEDIATE`, so concurrent gunicorn
-workers queue for the write lock instead of failing on a stale snapshot;
-read-only sessions begin a plain deferred transaction and never take it.
-PostgreSQL is used as it comes, through psycopg 3.
+Sessions come in three kinds:
+
+- `durable` (answers, consent, CLI work): the commit is on disk before it
+  returns, SQLite synchronous=FULL or PostgreSQL's default, so an
+  acknowledged answer survives even a power cut;
+- `fast` (playback events, page-load stamps): the commit survives the server
+  process being killed but may be lost with the machine (SQLite
+  synchronous=NORMAL in WAL mode, PostgreSQL synchronous_commit=off); the
+  next durable commit makes everything before it durable too;
+- `read` (GET pages and videos): never take SQLite's write lock.
+
+SQLite runs in WAL mode, so readers never block the writer, with foreign keys
+on; writing sessions begin `BEGIN IMMEDIATE`, so concurrent gunicorn workers
+queue for the write lock instead of failing on a stale snapshot. PostgreSQL
+is used through psycopg 3.
 """
 
 from __future__ import annotations
@@ -14,7 +23,7 @@ import fcntl
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from alembic import command
 from alembic.config import Config
@@ -28,7 +37,8 @@ from spinestudy.errors import SpineStudyError
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 SQLITE_BUSY_TIMEOUT_S = 30.0
 MIGRATION_LOCK_ID = 24607  # any constant; names the advisory lock all workers queue on
-WRITE_OPTION = "spinestudy_write"  # execution option marking sessions that will write
+WRITE_OPTION = "spinestudy_write"  # execution option: "durable" or "fast" for sessions that write
+SessionKind = Literal["durable", "fast", "read"]
 
 
 def normalise_url(url: str) -> str:
@@ -55,19 +65,30 @@ def make_engine(url: str) -> Engine:
         event.listen(engine, "connect", _sqlite_pragmas)
         event.listen(engine, "begin", _sqlite_begin)
         return engine
-    return create_engine(url, pool_size=10, max_overflow=20, pool_recycle=3600)
+    engine = create_engine(url, pool_size=10, max_overflow=20, pool_recycle=3600)
+    event.listen(engine, "begin", _postgres_begin)
+    return engine
 
 
 def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA journal_mode=WAL")
     cursor.execute("PRAGMA foreign_keys=ON")
-    cursor.execute("PRAGMA synchronous=FULL")
     cursor.close()
 
 
 def _sqlite_begin(conn: Any) -> None:
-    conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get(WRITE_OPTION) else "BEGIN")
+    kind = conn.get_execution_options().get(WRITE_OPTION)
+    if kind is None:
+        conn.exec_driver_sql("BEGIN")
+        return
+    conn.exec_driver_sql(f"PRAGMA synchronous={'FULL' if kind == 'durable' else 'NORMAL'}")
+    conn.exec_driver_sql("BEGIN IMMEDIATE")
+
+
+def _postgres_begin(conn: Any) -> None:
+    if conn.get_execution_options().get(WRITE_OPTION) == "fast":
+        conn.exec_driver_sql("SET LOCAL synchronous_commit = off")
 
 
 @contextmanager
@@ -98,7 +119,7 @@ def upgrade(engine: Engine) -> None:
         command.upgrade(config, "head")
 
 
-def session_factory(engine: Engine, write: bool = True) -> sessionmaker[Session]:
-    """Sessions for writing (the default), or read-only ones that never hold SQLite's write lock."""
-    bind = engine.execution_options(**{WRITE_OPTION: True}) if write else engine
+def session_factory(engine: Engine, kind: SessionKind = "durable") -> sessionmaker[Session]:
+    """Sessions of one kind (see the module docstring); durable unless there is a reason."""
+    bind = engine if kind == "read" else engine.execution_options(**{WRITE_OPTION: kind})
     return sessionmaker(bind, expire_on_commit=False)

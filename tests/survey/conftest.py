@@ -153,10 +153,11 @@ def free_port() -> int:
 class Server:
     """The survey under gunicorn as a real subprocess on 127.0.0.1, restartable after a kill."""
 
-    def __init__(self, config: SurveyConfig, workers: int = 2, threads: int = 1) -> None:
+    def __init__(self, config: SurveyConfig, workers: int = 2, threads: int = 1, access_log: Path | None = None) -> None:
         self.config = config
         self.workers = workers
         self.threads = threads
+        self.access_log = access_log  # "<method> <path> <status> <seconds>" per request
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.proc: subprocess.Popen[bytes] | None = None
@@ -174,6 +175,8 @@ class Server:
             "--bind", f"127.0.0.1:{self.port}",
             "--graceful-timeout", "1", "survey_app.app:create_app()",
         ]
+        if self.access_log is not None:
+            command[-1:-1] = ["--access-logfile", str(self.access_log), "--access-logformat", "%(m)s %(U)s %(s)s %(L)s"]
         with open(self.log, "ab") as log:
             self.proc = subprocess.Popen(command, env=env, cwd=REPO, stdout=log, stderr=log, start_new_session=True)
         deadline = time.monotonic() + 30

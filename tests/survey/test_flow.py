@@ -220,3 +220,17 @@ def test_page_loads_do_not_wait_for_sqlite_writers(stimuli, tmp_path) -> None:
     app.extensions["spinestudy"]["engine"].dispose()
     assert page.status_code == 200 and video.status_code == 200
     assert elapsed < 1.0
+
+
+@pytest.mark.parametrize(("kind", "sqlite_level", "postgres_level"), [("durable", 2, "on"), ("fast", 1, "off")])
+def test_durable_sessions_flush_to_disk_and_fast_ones_do_not(app, kind: str, sqlite_level: int, postgres_level: str) -> None:
+    from sqlalchemy import text
+
+    from survey_app.db import session_factory
+
+    engine = app.extensions["spinestudy"]["engine"]
+    with session_factory(engine, kind)() as session:  # type: ignore[arg-type]
+        if engine.dialect.name == "sqlite":
+            assert session.execute(text("PRAGMA synchronous")).scalar() == sqlite_level  # 2 = FULL, 1 = NORMAL
+        else:
+            assert session.execute(text("SHOW synchronous_commit")).scalar() == postgres_level
