@@ -193,7 +193,9 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
         if len(rows) and len(axes) > 1:
             axes[1].plot(rows.cmd_wz, rows[column], "-", color=colour, marker=".", label=strategy)
     axes[0].set_xlabel("commanded speed (m/s)")
-    axes[0].set_ylabel(label)
+    axes[0].set_ylabel(f"{label} (log scale: slow runs cost many times more)")
+    if axes[0].get_lines():
+        axes[0].set_yscale("log")
     axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover")
     if len(axes) > 1:
         axes[1].set_xlabel("commanded yaw rate (rad/s)")
