@@ -18,9 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, RobotModel
+from sim.rotation import hat
 from spinestudy.errors import SpineStudyError
 
 _TOL = 1e-9
+_AXIS_SKEW = np.array([hat(e) for e in np.eye(3)])  # hat() of the unit x, y and z axes
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,10 @@ class Kinematics:
             geometry.append(_leg_geometry(model, leg, np.sign(standing[index[f"{leg}_knee"]])))
         self._geometry = tuple(geometry)
         self._layers, self._hip_depth = _stack_chains(self._chains, self._hip_depths)
+        revolute_layers = [(qi, axis) for _, _, qi, axis in self._layers if qi is not None]
+        self._joint_q = np.array([qi for qi, _ in revolute_layers])  # (joints per leg, 4) q indices
+        self._skew = np.array([_AXIS_SKEW[axis] for _, axis in revolute_layers])[:, None]  # (n, 1, 3, 3)
+        self._skew_sq = self._skew @ self._skew
         revolute = [[qi for _, _, qi, _ in chain if qi >= 0] for chain in self._chains]
         self._jac_legs = np.repeat(np.arange(4), len(revolute[0]))
         self._jac_cols = np.array(revolute).ravel()
@@ -97,6 +103,11 @@ class Kinematics:
         axes, points = [], []
         hips = np.zeros((4, 4, 4))
         hips[:, 3, 3] = 1.0
+        # every joint's rotation at once: I + sin K + (1 - cos) K^2, K the axis' skew matrix
+        angles = q[self._joint_q]
+        rotations = np.eye(3) + np.sin(angles)[:, :, None, None] * self._skew
+        rotations += (1.0 - np.cos(angles))[:, :, None, None] * self._skew_sq
+        n = 0
         for depth, (origin_R, origin_p, qi, axis) in enumerate(self._layers):
             p = p + (R @ origin_p[:, :, None])[:, :, 0]
             if origin_R is not None:
@@ -104,9 +115,10 @@ class Kinematics:
             if depth == self._hip_depth:
                 hips[:, :3, :3], hips[:, :3, 3] = R, p
             if qi is not None:
-                R = R @ _rotations(axis, q[qi])
+                R = R @ rotations[n]
                 axes.append(R[:, :, axis])
                 points.append(p)
+                n += 1
         jac = np.zeros((4, 3, len(ACTUATED)))
         lever = p[:, None, :] - np.stack(points, axis=1)
         jac[self._jac_legs, :, self._jac_cols] = cross(np.stack(axes, axis=1), lever).reshape(-1, 3)
@@ -136,18 +148,6 @@ class Kinematics:
         roll = (roll + math.pi) % (2.0 * math.pi) - math.pi
         return np.array([roll, pitch, knee]), reachable
 
-
-_AXIS_SKEW = [np.array(m, dtype=float) for m in (
-    [[0, 0, 0], [0, 0, -1], [0, 1, 0]], [[0, 0, 1], [0, 0, 0], [-1, 0, 0]], [[0, -1, 0], [1, 0, 0], [0, 0, 0]]
-)]
-_AXIS_SKEW_SQ = [K @ K for K in _AXIS_SKEW]
-
-
-def _rotations(axis: int, angles: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotations by `angles` about the unit x, y or z axis: I + sin K + (1 - cos) K^2."""
-    s = np.sin(angles)[:, None, None]
-    one_minus_c = (1.0 - np.cos(angles))[:, None, None]
-    return np.eye(3) + s * _AXIS_SKEW[axis] + one_minus_c * _AXIS_SKEW_SQ[axis]
 
 
 def _stack_chains(chains: list[list[tuple]], hip_depths: list[int]) -> tuple[list[tuple], int]:
