@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import read_toml
+from spinestudy.tomlfile import read_toml
 from analysis.responses import RESPONSE_COLUMNS
 from survey_app.manifest import PANELS, Clip, Manifest
 

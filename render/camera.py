@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import read_toml
+from spinestudy.tomlfile import read_toml
 
 
 @dataclass(frozen=True)

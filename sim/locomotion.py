@@ -27,7 +27,7 @@ from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, foothold_offset
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import read_toml
+from spinestudy.tomlfile import read_toml
 
 LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
 _SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])

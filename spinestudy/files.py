@@ -1,25 +1,19 @@
-"""Reading configuration files with clear errors; writing results so no reader sees half a file."""
+"""Writing results so no reader ever sees half a file.
+
+`read_toml` lives in `spinestudy.tomlfile`; it is re-exported here for the
+modules that still import it from this one.
+"""
 
 from __future__ import annotations
 
 import os
 import tempfile
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
-from spinestudy.errors import SpineStudyError
+from spinestudy.tomlfile import read_toml
 
-
-def read_toml(path: Path, what: str) -> dict[str, Any]:
-    """A TOML file as a dict; a missing, unreadable or malformed file is a SpineStudyError naming `what`."""
-    try:
-        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as err:
-        raise SpineStudyError(f"cannot read {what} {path}: {err.strerror}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SpineStudyError(f"{what} {path} is not valid TOML: {err}") from None
+__all__ = ["read_toml", "write_atomic"]
 
 
 def write_atomic(path: Path, write: Callable[[Path], object]) -> None:
