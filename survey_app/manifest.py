@@ -44,7 +44,7 @@ class Manifest:
 
 def load_manifest(stimuli_dir: Path) -> Manifest:
     """Read `manifest.json` in `stimuli_dir`; every problem names the field."""
-    path = Path(stimuli_dir) / "manifest.json"
+    path = Path(stimuli_dir).resolve() / "manifest.json"  # clip paths absolute, as the database stores them relative to the resolved folder
     try:
         raw = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:

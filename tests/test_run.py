@@ -154,15 +154,15 @@ class Server:
 
 
 def serve_args(demo: Demo, tmp_path: Path) -> list[str]:
-    """Serve the demo's cached stimuli from a fresh database."""
-    return ["--study", str(demo.study), "--stimuli", str(demo.stimuli), "--port", "0",
+    """Serve the demo's cached stimuli from a fresh database; relative paths from demo.root, as `make run` has."""
+    return ["--study", demo.study.name, "--stimuli", demo.stimuli.name, "--port", "0",
             "--db", f"sqlite:///{tmp_path / 'survey.db'}"]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
 def test_a_signal_stops_the_serving_survey_cleanly(demo: Demo, tmp_path: Path, sig: int) -> None:
-    server = Server(serve_args(demo, tmp_path), tmp_path)
+    server = Server(serve_args(demo, tmp_path), demo.root)
     try:
         base = server.wait_for("survey:").split()[1].rstrip("/")
         server.wait_for("serving until Ctrl-C")
