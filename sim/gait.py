@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml
+from spinestudy.tomlfile import read_toml, read_validated
 
 LEGS = ("fl", "fr", "rl", "rr")
 GAITS_FILE = Path(__file__).with_name("config") / "gaits.toml"
@@ -51,10 +51,13 @@ class GaitSpec:
 
 def load_gaits(path: Path = GAITS_FILE) -> dict[str, GaitSpec]:
     """Read and validate every gait of a gaits file."""
-    raw = read_toml(path, "gaits file")
+    return parse_gaits(read_toml(path, "gaits file"), str(path))
+
+
+def parse_gaits(raw: dict[str, Any], source: str) -> dict[str, GaitSpec]:
     if not raw:
-        raise SpineStudyError(f"{path}: defines no gait")
-    return {name: parse_gait(name, body, str(path)) for name, body in raw.items()}
+        raise SpineStudyError(f"{source}: defines no gait")
+    return {name: parse_gait(name, body, source) for name, body in raw.items()}
 
 
 def load_gait(name: str, path: Path = GAITS_FILE) -> GaitSpec:
@@ -63,10 +66,10 @@ def load_gait(name: str, path: Path = GAITS_FILE) -> GaitSpec:
 
 def gait_table(name: str, path: Path = GAITS_FILE) -> dict[str, Any]:
     """The raw TOML table of one gait (what a run records and hashes), validated."""
-    gaits = load_gaits(path)
+    gaits = read_validated(path, "gaits file", parse_gaits)
     if name not in gaits:
         raise SpineStudyError(f"unknown gait {name!r}; valid gaits: {', '.join(sorted(gaits))}")
-    return read_toml(path, "gaits file")[name]
+    return gaits[name]
 
 
 def parse_gait(name: str, body: Any, source: str) -> GaitSpec:

@@ -27,7 +27,7 @@ from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, foothold_offset
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml
+from spinestudy.tomlfile import read_validated
 
 LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
 _SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])
@@ -56,9 +56,7 @@ class LocomotionParams:
 
 def read_locomotion_file(path: Path = LOCOMOTION_FILE) -> dict[str, Any]:
     """The raw parameter table (what a run records and hashes), validated."""
-    raw = read_toml(path, "locomotion parameters")
-    parse_locomotion_params(raw, str(path))
-    return raw
+    return read_validated(path, "locomotion parameters", parse_locomotion_params)
 
 
 def load_locomotion_params(path: Path = LOCOMOTION_FILE) -> LocomotionParams:

@@ -22,7 +22,7 @@ from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
 from sim.state import RobotState
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml
+from spinestudy.tomlfile import read_validated
 
 STAND_FILE = Path(__file__).parent / "config" / "stand.toml"
 GRAVITY = 9.81  # m/s^2
@@ -63,9 +63,7 @@ def _per_joint(table: dict[str, Any], where: str) -> np.ndarray:
 
 def read_stand_file(path: Path = STAND_FILE) -> dict[str, Any]:
     """The raw stand table (what a run records and hashes), validated."""
-    raw = read_toml(path, "stand gains")
-    parse_stand_gains(raw, str(path))
-    return raw
+    return read_validated(path, "stand gains", parse_stand_gains)
 
 
 def parse_stand_gains(raw: dict[str, Any], source: str) -> StandGains:
