@@ -7,24 +7,39 @@ from pathlib import Path
 import click
 
 from sim.footfall import save_footfall_plots
-from sim.run import STAND_GAIT, RunConfig, simulate
+from sim.run import STAND_GAIT, RunConfig, default_command, simulate
 from spinestudy.errors import SpineStudyError
 
 
 @click.command("simulate")
 @click.option("--gait", required=True, help="stand, or a gait of sim/config/gaits.toml (walk, trot, turn).")
 @click.option("--strategy", default="fixed", show_default=True, help="Spine strategy (fixed locks the spine).")
-@click.option("--vx", "cmd_vx", type=float, default=0.0, show_default=True, help="Forward velocity command, m/s.")
-@click.option("--wz", "cmd_wz", type=float, default=0.0, show_default=True, help="Yaw rate command, rad/s.")
+@click.option("--vx", "cmd_vx", type=float, help="Forward velocity command, m/s  [default: the gait's, see gaits.toml]")
+@click.option("--wz", "cmd_wz", type=float, help="Yaw rate command, rad/s  [default: the gait's, see gaits.toml]")
 @click.option("--duration", type=float, default=10.0, show_default=True, help="Simulated time, s.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Recorded with the run.")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True, help="Run directory to write.")
 @click.option("--plots", is_flag=True, help="Also save the Hildebrand and footfall-consistency plots in OUT.")
 def simulate_command(
-    gait: str, strategy: str, cmd_vx: float, cmd_wz: float, duration: float, seed: int, out_dir: Path, plots: bool
+    gait: str,
+    strategy: str,
+    cmd_vx: float | None,
+    cmd_wz: float | None,
+    duration: float,
+    seed: int,
+    out_dir: Path,
+    plots: bool,
 ) -> None:
     """Simulate one run in DART and write OUT/meta.json and OUT/timeseries.csv (docs/run-log.md)."""
-    config = RunConfig.create(gait=gait, strategy=strategy, cmd_vx=cmd_vx, cmd_wz=cmd_wz, duration=duration, seed=seed)
+    default_vx, default_wz = default_command(gait)
+    config = RunConfig.create(
+        gait=gait,
+        strategy=strategy,
+        cmd_vx=default_vx if cmd_vx is None else cmd_vx,
+        cmd_wz=default_wz if cmd_wz is None else cmd_wz,
+        duration=duration,
+        seed=seed,
+    )
     if plots and gait == STAND_GAIT:
         raise SpineStudyError("--plots shows footfalls: give a walking gait, not stand")
     summary = simulate(config, out_dir, progress=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -20,7 +20,9 @@ from spinestudy.tomlfile import read_toml, read_validated
 
 LEGS = ("fl", "fr", "rl", "rr")
 GAITS_FILE = Path(__file__).with_name("config") / "gaits.toml"
-_KEYS = {"stance_s", "swing_s", "offsets", "max_stride_m"}
+_KEYS = {"stance_s", "swing_s", "offsets", "command", "max_stride_m"}
+_T = TypeVar("_T")
+_NOT_RUN_PARAMS = ("command",)  # a run records its own command as cmd_vx, cmd_wz
 
 
 @dataclass(frozen=True)
@@ -30,6 +32,7 @@ class GaitSpec:
     swing_s: float
     offsets: tuple[float, float, float, float]  # LEGS order
     max_stride_m: float | None = None
+    command: tuple[float, float] = (0.0, 0.0)  # (vx m/s, wz rad/s) when a run is given none
 
     def stance_at(self, vx: float) -> float:
         """Stance time at forward speed vx: the table value, capped so a stance covers <= max_stride_m."""
@@ -61,12 +64,20 @@ def parse_gaits(raw: dict[str, Any], source: str) -> dict[str, GaitSpec]:
 
 
 def load_gait(name: str, path: Path = GAITS_FILE) -> GaitSpec:
-    return parse_gait(name, gait_table(name, path), str(path))
+    return _pick(load_gaits(path), name)
 
 
 def gait_table(name: str, path: Path = GAITS_FILE) -> dict[str, Any]:
-    """The raw TOML table of one gait (what a run records and hashes), validated."""
-    gaits = read_validated(path, "gaits file", parse_gaits)
+    """The raw TOML table of one gait (what a run records and hashes), validated.
+
+    The default command is left out: it is not what a run uses (that is recorded
+    as cmd_vx, cmd_wz), and leaving it out keeps the digests of cached runs.
+    """
+    table = _pick(read_validated(path, "gaits file", parse_gaits), name)
+    return {key: value for key, value in table.items() if key not in _NOT_RUN_PARAMS}
+
+
+def _pick(gaits: dict[str, _T], name: str) -> _T:
     if name not in gaits:
         raise SpineStudyError(f"unknown gait {name!r}; valid gaits: {', '.join(sorted(gaits))}")
     return gaits[name]
@@ -89,7 +100,11 @@ def parse_gait(name: str, body: Any, source: str) -> GaitSpec:
     if any(not 0.0 <= psi < 1.0 for psi in offsets):
         raise SpineStudyError(f"{where}: offsets must lie in [0, 1)")
     stride = _positive(body, "max_stride_m", where) if "max_stride_m" in body else None
-    return GaitSpec(name, stance, swing, offsets, stride)  # type: ignore[arg-type]
+    command = body.get("command", {"vx": 0.0, "wz": 0.0})
+    if not isinstance(command, dict) or set(command) != {"vx", "wz"}:
+        raise SpineStudyError(f"{where}: command must give exactly vx, wz")
+    vx, wz = (_number(command, key, f"{where}: command") for key in ("vx", "wz"))
+    return GaitSpec(name, stance, swing, offsets, stride, (vx, wz))  # type: ignore[arg-type]
 
 
 def _number(table: dict[str, Any], key: str, where: str) -> float:

@@ -55,6 +55,19 @@ def gait_names() -> tuple[str, ...]:
     return (STAND_GAIT, *sorted(load_gaits()))
 
 
+def default_command(gait: str) -> tuple[float, float]:
+    """The (cmd_vx, cmd_wz) a gait runs at when none is given: none for stand, else the gait's
+    `command` in sim/config/gaits.toml (the paper's), so `--gait walk` walks rather than treads."""
+    check_gait(gait)
+    return (0.0, 0.0) if gait == STAND_GAIT else load_gaits()[gait].command
+
+
+def check_gait(gait: str) -> None:
+    gaits = gait_names()
+    if gait not in gaits:
+        raise SpineStudyError(f"unknown gait {gait!r}; valid gaits: {', '.join(gaits)}")
+
+
 def controller_params(gait: str) -> dict[str, Any]:
     """The controller's raw parameter table for a gait, recorded in (and hashed with) the config."""
     if gait == STAND_GAIT:
@@ -98,9 +111,7 @@ class RunConfig:
         )  # fmt: skip
 
     def validate(self) -> None:
-        gaits = gait_names()
-        if self.gait not in gaits:
-            raise SpineStudyError(f"unknown gait {self.gait!r}; valid gaits: {', '.join(gaits)}")
+        check_gait(self.gait)
         if self.strategy not in STRATEGY_NAMES:
             raise SpineStudyError(f"unknown strategy {self.strategy!r}; valid strategies: {', '.join(STRATEGY_NAMES)}")
         for name in ("cmd_vx", "cmd_wz", "duration"):

@@ -19,6 +19,14 @@ def test_simulate_writes_a_run_directory(tmp_path: Path) -> None:
     assert len(run.timeseries) == 100 and run.meta["duration"] == 0.5
 
 
+def test_a_gait_runs_at_its_own_command_unless_a_flag_overrides_it(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    result = CliRunner().invoke(cli, ["simulate", "--gait", "turn", "--wz", "-0.2", "--duration", "0.05", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    meta = read_run(out).meta
+    assert (meta["cmd_vx"], meta["cmd_wz"]) == (0.3, -0.2)  # vx from gaits.toml, wz from the flag
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

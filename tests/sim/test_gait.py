@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.gait import PhaseClock, contact_schedule, leg_phases, load_gait, load_gaits, planned_stance
+from sim.gait import GAITS_FILE, PhaseClock, contact_schedule, leg_phases, load_gait, load_gaits, planned_stance
 from spinestudy.errors import SpineStudyError
 
 
@@ -92,3 +92,33 @@ def test_missing_or_broken_gait_file_is_one_clear_error(tmp_path: Path) -> None:
     broken.write_text("[walk\nstance_s = 0.3")
     with pytest.raises(SpineStudyError, match="is not valid TOML"):
         load_gaits(broken)
+
+
+def test_each_gait_has_the_papers_default_command_which_runs_do_not_hash() -> None:
+    from sim.gait import gait_table
+    from sim.run import default_command
+
+    assert {name: spec.command for name, spec in load_gaits().items()} == {
+        "walk": (0.3, 0.0),
+        "trot": (0.6, 0.0),
+        "turn": (0.3, -0.5),
+    }
+    assert default_command("turn") == (0.3, -0.5) and default_command("stand") == (0.0, 0.0)
+    assert "command" not in gait_table("walk")
+    with pytest.raises(SpineStudyError, match="unknown gait 'gallop'; valid gaits: stand, trot, turn, walk"):
+        default_command("gallop")
+
+
+@pytest.mark.parametrize(
+    ("command", "message"),
+    [
+        ("{ vx = 0.6 }", "command must give exactly vx, wz"),
+        ('{ vx = "fast", wz = 0.0 }', "command.vx must be a finite number"),
+    ],
+)
+def test_bad_default_command_is_rejected(tmp_path: Path, command: str, message: str) -> None:
+    bad = tmp_path / "gaits.toml"
+    bad.write_text(_in_trot(GAITS_FILE.read_text(), ("{ vx = 0.6, wz = 0.0 }", command)))
+    with pytest.raises(SpineStudyError) as err:
+        load_gaits(bad)
+    assert message in str(err.value)
