@@ -62,8 +62,12 @@ def make_engine(url: str) -> Engine:
         path = Path(make_url(url).database or "")
         path.parent.mkdir(parents=True, exist_ok=True)
         engine = create_engine(url, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "isolation_level": None})
+        queue = WriterQueue(Path(f"{path}.writers"))
         event.listen(engine, "connect", _sqlite_pragmas)
-        event.listen(engine, "begin", _sqlite_begin)
+        event.listen(engine, "connect", queue.open)
+        event.listen(engine, "begin", queue.begin)
+        event.listen(engine, "checkin", queue.release)
+        event.listen(engine, "close", queue.close)
         return engine
     engine = create_engine(url, pool_size=10, max_overflow=20, pool_recycle=3600)
     event.listen(engine, "begin", _postgres_begin)
@@ -77,13 +81,39 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor.close()
 
 
-def _sqlite_begin(conn: Any) -> None:
-    kind = conn.get_execution_options().get(WRITE_OPTION)
-    if kind is None:
-        conn.exec_driver_sql("BEGIN")
-        return
-    conn.exec_driver_sql(f"PRAGMA synchronous={'FULL' if kind == 'durable' else 'NORMAL'}")
-    conn.exec_driver_sql("BEGIN IMMEDIATE")
+class WriterQueue:
+    """Makes SQLite writers of all workers wait in a blocking `flock` instead of SQLite's busy handler.
+
+    The busy handler polls with sleeps growing to 100 ms, so under contention a
+    writer waits far longer than the lock is held; a writer blocked in flock
+    wakes the moment the previous one returns its connection to the pool.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def open(self, _dbapi_connection: Any, record: Any) -> None:
+        record.info["writers"] = open(self.path, "a")  # closed with the connection, by close()
+
+    def begin(self, conn: Any) -> None:
+        kind = conn.get_execution_options().get(WRITE_OPTION)
+        if kind is None:
+            conn.exec_driver_sql("BEGIN")
+            return
+        fcntl.flock(conn.connection.info["writers"], fcntl.LOCK_EX)
+        conn.connection.info["writing"] = True
+        conn.exec_driver_sql(f"PRAGMA synchronous={'FULL' if kind == 'durable' else 'NORMAL'}")
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
+
+    def release(self, _dbapi_connection: Any, record: Any) -> None:
+        """On return to the pool, after the commit or rollback."""
+        if record.info.pop("writing", False):
+            fcntl.flock(record.info["writers"], fcntl.LOCK_UN)
+
+    def close(self, _dbapi_connection: Any, record: Any) -> None:
+        handle = record.info.pop("writers", None)
+        if handle is not None:
+            handle.close()
 
 
 def _postgres_begin(conn: Any) -> None:

@@ -234,3 +234,39 @@ def test_durable_sessions_flush_to_disk_and_fast_ones_do_not(app, kind: str, sql
             assert session.execute(text("PRAGMA synchronous")).scalar() == sqlite_level  # 2 = FULL, 1 = NORMAL
         else:
             assert session.execute(text("SHOW synchronous_commit")).scalar() == postgres_level
+
+
+def test_sqlite_writers_queue_behind_each_other(tmp_path) -> None:
+    import threading
+    import time
+
+    from sqlalchemy import text
+
+    from survey_app.db import make_engine, session_factory
+
+    engine = make_engine(f"sqlite:///{tmp_path / 'queue.db'}")
+    with engine.begin() as conn:
+        conn.execute(text("CREATE TABLE t (x INTEGER)"))
+    sessions = session_factory(engine)
+    first = sessions()
+    first.execute(text("INSERT INTO t VALUES (1)"))  # holds the writer lock
+    waited: list[float] = []
+
+    def second() -> None:
+        started = time.monotonic()
+        with sessions() as session:
+            session.execute(text("INSERT INTO t VALUES (2)"))
+            waited.append(time.monotonic() - started)
+            session.commit()
+
+    thread = threading.Thread(target=second)
+    thread.start()
+    time.sleep(0.5)
+    assert not waited  # still queued behind the first writer
+    first.commit()
+    first.close()
+    thread.join(timeout=5)
+    assert 0.5 <= waited[0] < 0.8  # proceeded once the first writer committed
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT x FROM t ORDER BY x")).scalars().all() == [1, 2]
+    engine.dispose()
