@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from sim.batch import RunOutcome, run_batch
-from sim.model import SPINE_JOINTS
+from sim.footfall import analyse_footfall, save_footfall_plots
+from sim.gait import load_gait
+from sim.model import LEGS, SPINE_JOINTS
 from sim.run import RunConfig
 from sim.runlog import read_run
 from sim.strategies import STRATEGY_NAMES
@@ -50,3 +52,18 @@ def test_strategy_runs_ten_seconds_with_its_spine_moving(
     if wz:
         assert outcome.meta["mean_wz"] == pytest.approx(wz, rel=0.25)
     assert math.isfinite(outcome.meta["cot"]) and outcome.meta["cot"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gait", ["walk", "trot"])
+def test_footfall_plots_of_a_real_run(spine_runs: dict[tuple[str, str], RunOutcome], gait: str) -> None:
+    run_dir = Path(spine_runs[("foot", gait)].run_dir)
+    paths = save_footfall_plots(run_dir)
+    assert [p.name for p in paths] == ["hildebrand.png", "footfall.png"]
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
+    run = read_run(run_dir)
+    steady = run.timeseries[run.timeseries.t >= run.meta["steady_start"]]
+    footfall = analyse_footfall(steady.phase.to_numpy(), steady[[f"contact_{leg}" for leg in LEGS]].to_numpy(bool))
+    gait_spec = load_gait(gait)
+    np.testing.assert_allclose(footfall.duty, gait_spec.duty_at(COMMANDS[gait][0]), atol=0.15)
+    assert footfall.touchdown_order() == gait_spec.touchdown_order()
