@@ -32,7 +32,8 @@ from sim.runlog import read_run
 from sim.state import RobotState
 from sim.strategies import JOINT_KEYS, STRATEGIES, build_strategy, parse_gait_params
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import read_toml, write_atomic
+from spinestudy.files import write_atomic
+from spinestudy.tomlfile import read_toml
 
 SEARCH_FILE = Path(__file__).parent / "config" / "search.toml"
 SEARCH_GAITS = ("walk", "trot", "turn")

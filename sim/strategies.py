@@ -19,7 +19,7 @@ import numpy as np
 
 from sim.state import RobotState
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import read_toml
+from spinestudy.tomlfile import read_toml
 
 STRATEGY_FILE = Path(__file__).parent / "config" / "strategies.toml"
 

@@ -1,8 +1,4 @@
-"""Writing results so no reader ever sees half a file.
-
-`read_toml` lives in `spinestudy.tomlfile`; it is re-exported here for the
-modules that still import it from this one.
-"""
+"""Writing results so no reader ever sees half a file."""
 
 from __future__ import annotations
 
@@ -10,10 +6,6 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-
-from spinestudy.tomlfile import read_toml
-
-__all__ = ["read_toml", "write_atomic"]
 
 
 def write_atomic(path: Path, write: Callable[[Path], object]) -> None:
