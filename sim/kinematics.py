@@ -100,7 +100,7 @@ class Kinematics:
         """
         R: np.ndarray = base[:3, :3]  # broadcasts against the stacked legs from the first layer on
         p: np.ndarray = base[:3, 3]
-        axes, points = [], []
+        axes, points = np.empty((2, 4, len(self._joint_q), 3))  # per leg and joint: axis, position
         hips = np.zeros((4, 4, 4))
         hips[:, 3, 3] = 1.0
         # every joint's rotation at once: I + sin K + (1 - cos) K^2, K the axis' skew matrix
@@ -116,12 +116,10 @@ class Kinematics:
                 hips[:, :3, :3], hips[:, :3, 3] = R, p
             if qi is not None:
                 R = R @ rotations[n]
-                axes.append(R[:, :, axis])
-                points.append(p)
+                axes[:, n], points[:, n] = R[:, :, axis], p
                 n += 1
         jac = np.zeros((4, 3, len(ACTUATED)))
-        lever = p[:, None, :] - np.stack(points, axis=1)
-        jac[self._jac_legs, :, self._jac_cols] = cross(np.stack(axes, axis=1), lever).reshape(-1, 3)
+        jac[self._jac_legs, :, self._jac_cols] = cross(axes, p[:, None, :] - points).reshape(-1, 3)
         return p, hips, jac
 
     def inverse(self, leg: int, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -147,7 +145,6 @@ class Kinematics:
         pitch = math.atan2(-x, -z_rolled) - gamma - g.pitch_zero
         roll = (roll + math.pi) % (2.0 * math.pi) - math.pi
         return np.array([roll, pitch, knee]), reachable
-
 
 
 def _stack_chains(chains: list[list[tuple]], hip_depths: list[int]) -> tuple[list[tuple], int]:
@@ -219,7 +216,7 @@ def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:
     The spine columns of J give the spine feed-forward: the torque the spine joints
     need to carry the feet's forces with the trunk rigid.
     """
-    return -np.einsum("lij,li->j", jacobians, forces)
+    return -(forces.reshape(-1) @ jacobians.reshape(-1, len(ACTUATED)))  # a matmul costs a third of np.einsum
 
 
 def composite_body(model: RobotModel, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

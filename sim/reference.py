@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+_VEE = (np.array([2, 0, 1]), np.array([1, 2, 0]))  # (row, column) of the skew part's x, y, z
 
 
 def ramp(current: float, target: float, rate: float, dt: float) -> float:
@@ -97,7 +98,7 @@ def _log_many(R: np.ndarray) -> np.ndarray:
     small = angle < 1e-6
     scale = np.where(small, 0.5, 0.5 * angle / np.sin(np.where(small, 1.0, angle)))
     skew = R - R.transpose(0, 2, 1)
-    return scale[:, None] * skew[:, [2, 0, 1], [1, 2, 0]]
+    return scale[:, None] * skew[:, _VEE[0], _VEE[1]]
 
 
 def heading(rot: np.ndarray) -> float:

@@ -51,6 +51,7 @@ class World:
         if self._robot is None or self._robot.getNumDofs() != 6 + len(ACTUATED):
             raise SpineStudyError("DART could not build the robot from the generated URDF")
         self._ground = _ground_skeleton()
+        self._ground_name = self._ground.getName()  # asked per contact; each getName() costs a string copy
         self._world.addSkeleton(self._robot)
         self._world.addSkeleton(self._ground)
         for skeleton in (self._robot, self._ground):
@@ -163,9 +164,9 @@ class World:
             body1 = contact.collisionObject1.getShapeFrame().asShapeNode().getBodyNodePtr()
             body2 = contact.collisionObject2.getShapeFrame().asShapeNode().getBodyNodePtr()
             force = np.asarray(contact.force, dtype=float)
-            if body2.getSkeleton().getName() == self._ground.getName():
+            if body2.getSkeleton().getName() == self._ground_name:
                 yield body1.getName(), force
-            elif body1.getSkeleton().getName() == self._ground.getName():
+            elif body1.getSkeleton().getName() == self._ground_name:
                 yield body2.getName(), -force
 
     def _foot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
