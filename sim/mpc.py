@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 import daqp
 import numpy as np
 
-from sim.kinematics import cross
 from sim.rotation import hat
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -73,16 +72,17 @@ def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, 
     """A_c, B_c, d_c of xdot = A_c x + B_c u + d_c, linearised about the problem's state."""
     I, Iinv = body.inertia, body.inertia_inv
     Rt = problem.rot.T
+    # world torque about the COM per foot force: (hat(p_1) .. hat(p_4)); np.tensordot costs 10x more
+    arms = (problem.feet_rel @ _HAT_BASIS).reshape(4, 3, 3).transpose(1, 0, 2).reshape(3, _NU)
     A = _A_KINEMATIC.copy()
-    torque_op_body = Rt @ cross(problem.feet_rel, problem.forces_op).sum(axis=0)
+    torque_op_body = Rt @ (arms @ problem.forces_op.ravel())
     A[9:12, 6:9] = Iinv @ hat(torque_op_body)  # tilting the body turns the same world torque
     w = problem.omega_body
     Iw = I @ w
     A[9:12, 9:12] = Iinv @ (hat(Iw) - hat(w) @ I)  # linearised gyroscopic term
     B = np.zeros((_NX, _NU))
     B[3:6] = body.force_map
-    arms = (problem.feet_rel @ _HAT_BASIS).reshape(4, 3, 3)  # hat(p_i); np.tensordot costs 10x more
-    B[9:12] = ((Iinv @ Rt) @ arms).transpose(1, 0, 2).reshape(3, _NU)
+    B[9:12] = (Iinv @ Rt) @ arms
     d = np.zeros(_NX)
     d[3:6] = GRAVITY
     d[9:12] = Iinv @ np.array([w[1] * Iw[2] - w[2] * Iw[1], w[2] * Iw[0] - w[0] * Iw[2], w[0] * Iw[1] - w[1] * Iw[0]])

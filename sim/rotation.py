@@ -13,7 +13,7 @@ _SMALL_ANGLE = 1e-9
 
 def hat(w: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix with hat(w) @ v == cross(w, v)."""
-    x, y, z = np.asarray(w, dtype=float)
+    x, y, z = np.asarray(w, dtype=float).tolist()  # plain floats build the array faster than numpy scalars
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
