@@ -2,8 +2,6 @@
 
 import hashlib
 import json
-from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
