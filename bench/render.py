@@ -14,6 +14,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 # this file's folder comes first on sys.path and its name would hide the render package
@@ -54,7 +55,7 @@ def main() -> None:
         shot = plan_shot(load_motion(run), args.fps, camera)
         print(f"run {run}: {shot.frames} frames at {args.width}x{args.height}, {args.fps} fps, shadows on, one core")
 
-        def timed(label: str, work) -> None:
+        def timed(label: str, work: Callable[[], object]) -> None:
             wall, cpu = time.perf_counter(), time.process_time()
             work()
             wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
