@@ -77,7 +77,9 @@ def load_study(path: Path = DEFAULT_STUDY_FILE) -> Study:
         raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SpineStudyError(f"study file not found: {path}") from None
-    except tomllib.TOMLDecodeError as err:
+    except OSError as err:
+        raise SpineStudyError(f"cannot read study file {path}: {err.strerror}") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         raise SpineStudyError(f"{path}: not valid TOML: {err}") from None
     try:
         return parse_study(raw)

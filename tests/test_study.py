@@ -44,3 +44,12 @@ def test_bad_study_is_rejected_with_the_field_named(tmp_path: Path, edit: tuple[
 def test_missing_study_file_is_named(tmp_path: Path) -> None:
     with pytest.raises(SpineStudyError, match="study file not found"):
         load_study(tmp_path / "none.toml")
+
+
+def test_unreadable_or_undecodable_study_file_is_one_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(SpineStudyError, match="cannot read study file .*: Is a directory"):
+        load_study(tmp_path)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe[study]")
+    with pytest.raises(SpineStudyError, match="binary.toml: not valid TOML"):
+        load_study(binary)
