@@ -17,7 +17,6 @@ import os
 import sys
 import tempfile
 import time
-from itertools import combinations
 from pathlib import Path
 
 # This file is named like the package it times: drop its own folder from the import path,
@@ -30,29 +29,28 @@ from analysis.analyse import analyse  # noqa: E402
 from analysis.outputs import write_outputs  # noqa: E402
 from analysis.participants import load_preferences, simulate_responses  # noqa: E402
 from analysis.responses import read_responses  # noqa: E402
-from spinestudy.study import DEFAULT_STUDY_FILE, load_study  # noqa: E402
+from render.design import make_design  # noqa: E402
+from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study  # noqa: E402
 from survey_app.manifest import load_manifest  # noqa: E402
 
 TARGET_S = 30.0
 
 
-def write_stimuli(root: Path, gaits: list[str], strategies: tuple[str, ...], baseline: str, variants: int) -> Path:
-    """A manifest with empty clip files: the analysis reads clip ids, panels and durations only."""
-    clips = []
-    for gait in gaits:
-        for a, b in combinations(sorted(strategies), 2):
-            for v in range(variants):
-                order = [a, baseline, b]
-                clip_id = f"{gait}-{a}-{b}-v{v}"
-                clips.append({"clip_id": clip_id, "gait": gait, "triad": f"{gait}:{a}+{b}", "variant": v,
-                              "panels": order[v % 3:] + order[: v % 3], "file": f"clips/{clip_id}.webm",
-                              "duration_s": 10.0, "width": 768, "height": 480})
+def write_stimuli(root: Path, study: Study) -> Path:
+    """The study's own clip design as a manifest of empty clip files: the analysis reads clip ids,
+    panels and durations only, so nothing needs rendering."""
+    clips = [
+        {"clip_id": clip.clip_id, "gait": clip.gait, "triad": clip.triad, "variant": clip.variant,
+         "panels": list(clip.panels), "file": f"clips/{clip.clip_id}.webm",
+         "duration_s": study.duration_s, "width": 768, "height": 480}
+        for clip in make_design(study)
+    ]  # fmt: skip
     practice = {**clips[0], "clip_id": "practice", "triad": "practice", "file": "clips/practice.webm"}
     (root / "clips").mkdir(parents=True)
     for clip in [*clips, practice]:
         (root / clip["file"]).write_bytes(b"")
-    manifest = {"schema": 1, "study": "bench", "seed": 1, "baseline": baseline, "strategies": list(strategies),
-                "variants": variants, "clips": clips, "practice": practice}
+    manifest = {"schema": 1, "study": study.name, "seed": study.seed, "baseline": study.baseline,
+                "strategies": list(study.strategies), "variants": study.variants, "clips": clips, "practice": practice}
     (root / "manifest.json").write_text(json.dumps(manifest), encoding="utf-8")
     return root
 
@@ -66,7 +64,7 @@ def main() -> None:
     study = load_study(DEFAULT_STUDY_FILE)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        stimuli = write_stimuli(root / "stimuli", list(study.gaits), study.strategies, study.baseline, study.variants)
+        stimuli = write_stimuli(root / "stimuli", study)
         manifest = load_manifest(stimuli)
         prefs = load_preferences(Path("data/preferences.toml"))
         started = time.perf_counter()
