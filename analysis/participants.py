@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml
+from spinestudy.tomlfile import read_toml, reject_unknown_keys
 from analysis.responses import RESPONSE_COLUMNS
 from survey_app.manifest import PANELS, Clip, Manifest
 
@@ -116,9 +116,7 @@ def parse_preferences(raw: Mapping[str, Any]) -> Preferences:
         "noise", "position_bias", "careless_share", "careless_lining_share",
         "interact_agreement", "reason_share", "latency_mean_s", "replay_mean",
     }
-    unknown = sorted(set(body) - known)
-    if unknown:
-        raise SpineStudyError(f"[participants] has unknown key(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
+    reject_unknown_keys(body, known, "[participants]")
     values: dict[str, Any] = {}
     for key, value in body.items():
         if key == "position_bias":

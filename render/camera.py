@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml
+from spinestudy.tomlfile import read_toml, reject_unknown_keys
 
 
 @dataclass(frozen=True)
@@ -42,10 +42,7 @@ def load_camera(path: Path) -> CameraSettings:
 
 
 def parse_camera(table: dict[str, Any]) -> CameraSettings:
-    known = {f.name for f in fields(CameraSettings)}
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise SpineStudyError(f"[camera] has unknown key(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
+    reject_unknown_keys(table, [f.name for f in fields(CameraSettings)], "[camera]")
     values: dict[str, Any] = {}
     for key, value in table.items():
         if key in ("eye", "look_at_offset"):

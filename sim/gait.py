@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml, read_validated
+from spinestudy.tomlfile import read_toml, read_validated, reject_unknown_keys
 
 LEGS = ("fl", "fr", "rl", "rr")
 GAITS_FILE = Path(__file__).with_name("config") / "gaits.toml"
@@ -88,9 +88,7 @@ def parse_gait(name: str, body: Any, source: str) -> GaitSpec:
     where = f"{source}: gait {name!r}"
     if not isinstance(body, dict):
         raise SpineStudyError(f"{where} must be a table")
-    unknown = set(body) - _KEYS
-    if unknown:
-        raise SpineStudyError(f"{where} has unknown key(s) {', '.join(sorted(unknown))}")
+    reject_unknown_keys(body, _KEYS, where)
     stance = _positive(body, "stance_s", where)
     swing = _positive(body, "swing_s", where)
     offsets_raw = body.get("offsets")

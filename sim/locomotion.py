@@ -27,7 +27,7 @@ from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, foothold_offset
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_validated
+from spinestudy.tomlfile import read_validated, reject_unknown_keys
 
 LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
 _SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])
@@ -102,9 +102,7 @@ def _numbers(cls: type, table: dict[str, Any], where: str, skip: tuple[str, ...]
     many values) or `tuple[float, ...]` (any number).
     """
     wanted = {f.name: f for f in fields(cls) if f.name not in skip}
-    unknown = sorted(set(table) - set(wanted))
-    if unknown:
-        raise SpineStudyError(f"{where}: unknown key(s) {', '.join(unknown)}")
+    reject_unknown_keys(table, wanted, where)
     values: dict[str, Any] = {}
     for name, spec in wanted.items():
         if name not in table:

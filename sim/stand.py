@@ -22,7 +22,7 @@ from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
 from sim.state import RobotState
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_validated
+from spinestudy.tomlfile import read_validated, reject_unknown_keys
 
 STAND_FILE = Path(__file__).parent / "config" / "stand.toml"
 GRAVITY = 9.81  # m/s^2
@@ -68,9 +68,7 @@ def read_stand_file(path: Path = STAND_FILE) -> dict[str, Any]:
 
 def parse_stand_gains(raw: dict[str, Any], source: str) -> StandGains:
     """Typed gains from the raw table; errors name the source and the key."""
-    unknown = sorted(set(raw) - {"height_m", "joint", "base"})
-    if unknown:
-        raise SpineStudyError(f"{source}: unknown keys {unknown}")
+    reject_unknown_keys(raw, ("height_m", "joint", "base"), source)
     height = raw.get("height_m")
     if isinstance(height, bool) or not isinstance(height, (int, float)) or not 0.1 < height < 0.3:
         raise SpineStudyError(f"{source}: height_m must be a number between 0.1 and 0.3 m, got {height!r}")

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from spinestudy.errors import SpineStudyError
+from spinestudy.tomlfile import reject_unknown_keys
 
 DEFAULT_STUDY_FILE = Path("data/study.toml")
 MOST_LEAST_POLICIES = ("block", "warn", "allow")
@@ -121,9 +122,7 @@ def _typed(table: dict[str, Any], key: str, kind: type, where: str) -> Any:
 def _section(cls: type, body: dict[str, Any], where: str) -> Any:
     """Build a dataclass from a TOML table, refusing unknown keys and wrong types."""
     known = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(body) - set(known))
-    if unknown:
-        raise SpineStudyError(f"[{where}] has unknown key(s) {', '.join(unknown)}; valid: {', '.join(known)}")
+    reject_unknown_keys(body, known, f"[{where}]")
     values: dict[str, Any] = {}
     for key, value in body.items():
         expected = known[key].type
