@@ -92,11 +92,6 @@ class World:
     def num_dofs(self) -> int:
         return int(self._robot.getNumDofs())
 
-    @property
-    def applied_torques(self) -> np.ndarray:
-        """Torques (16,) held since the last `apply`, after saturation."""
-        return self._tau.copy()
-
     def reset(self, base_pos: Iterable[float], q: np.ndarray, base_rpy: Iterable[float] = (0.0, 0.0, 0.0)) -> None:
         """Place the robot at rest: base pose in the world, joint angles (16,)."""
         q = np.asarray(q, dtype=float)
