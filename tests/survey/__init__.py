@@ -1,0 +1,1 @@
+"""Survey tests: real app, real databases (SQLite and PostgreSQL), real browser."""
