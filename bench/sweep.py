@@ -8,6 +8,7 @@ otherwise idle machine:  .venv/bin/python bench/sweep.py [--runs 8] [--duration 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -33,9 +34,11 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=8, help="runs per measurement")
     parser.add_argument("--duration", type=float, default=4.0, help="simulated seconds per run")
     args = parser.parse_args()
+    load_before = os.getloadavg()[0]
     one = throughput(1, args.runs, args.duration)
     two = throughput(2, args.runs, args.duration)
     print(f"sweep throughput, {args.runs} walk runs of {args.duration:g} s each (cluster start-up included)")
+    print(f"  load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after on {os.cpu_count()} cores")
     print(f"  1 worker : {one:7.1f} runs/min")
     print(f"  2 workers: {two:7.1f} runs/min")
     print(f"  speed-up : {two / one:7.2f}x (target >= 1.7x)")
