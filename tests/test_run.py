@@ -16,8 +16,10 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 import httpx
 import pytest
@@ -116,7 +118,11 @@ def test_demo_serves_votes_analyses_and_reports_the_recovered_ranking(demo: Demo
 
 
 class Server:
-    """`spinestudy run` as a background process; its stdout lines arrive on a queue."""
+    """`spinestudy run` as a background process; both output streams are drained by threads.
+
+    Reading stderr all along keeps a chatty process from blocking on a full
+    pipe; joining the readers after exit makes sure no last line is missed.
+    """
 
     def __init__(self, args: list[str], cwd: Path) -> None:
         self.proc = subprocess.Popen(
@@ -124,12 +130,19 @@ class Server:
         )
         self.lines: queue.Queue[str] = queue.Queue()
         self.out: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
+        self.err: list[str] = []
+        self.readers = [
+            threading.Thread(target=self._read, args=(self.proc.stdout, self.lines.put), daemon=True),
+            threading.Thread(target=self._read, args=(self.proc.stderr, self.err.append), daemon=True),
+        ]
+        for reader in self.readers:
+            reader.start()
 
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.put(line)
+    @staticmethod
+    def _read(stream: IO[str] | None, sink: Callable[[str], None]) -> None:
+        assert stream is not None
+        for line in stream:
+            sink(line)
 
     def wait_for(self, text: str, timeout_s: float = 300.0) -> str:
         deadline = time.monotonic() + timeout_s
@@ -147,10 +160,15 @@ class Server:
 
     def stop(self, sig: int) -> tuple[int, str, str]:
         self.proc.send_signal(sig)
-        _, stderr = self.proc.communicate(timeout=60)
+        code = self.proc.wait(timeout=60)
+        for reader in self.readers:
+            reader.join(timeout=10)
+        for stream in (self.proc.stdout, self.proc.stderr):
+            assert stream is not None
+            stream.close()
         while not self.lines.empty():
             self.out.append(self.lines.get())
-        return self.proc.returncode, "".join(self.out), stderr
+        return code, "".join(self.out), "".join(self.err)
 
 
 def serve_args(demo: Demo, tmp_path: Path) -> list[str]:
