@@ -5,7 +5,8 @@ Stages, each skipping work already on disk:
 2. render each run to a master clip of the panel's central columns, all strategies of a
    gait from one shared camera path (cached by a key over the gait's runs, the render
    settings and the camera);
-3. splice every triad variant of the design, and the practice clip;
+3. splice every triad variant of the design, and the practice clip (cached by a key over
+   its masters' contents in panel order and the splice settings, recorded beside the clip);
 4. write manifest.json (docs/stimulus-manifest.md) atomically, last, so a manifest
    never names a clip that is not there.
 An unstable or failed run stops the pipeline before any clip is made from it.
@@ -15,10 +16,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +32,7 @@ from render.camera import CameraSettings, load_camera
 from render.clip import load_motion, plan_shot, render_run, shared_camera
 from render.design import Clip, describe_balance, make_design
 from render.splice import splice_clips
-from render.video import VideoInfo, probe
+from render.video import CLIP_CRF, VideoInfo, probe
 from sim.batch import check_output_dir, run_batch
 from sim.run import RunConfig
 from spinestudy.errors import SpineStudyError
@@ -41,6 +44,11 @@ MANIFEST = "manifest.json"
 RUNS, MASTERS, CLIPS = "runs", "masters", "clips"
 PRACTICE = "practice"
 RENDER_VERSION = 2  # bump when the scene changes, so cached masters are redrawn
+SPLICE_VERSION = 1  # bump when splicing changes, so cached clips are spliced again
+SPLICE_PANEL_WIDTH = 0  # masters are already cropped to the panel
+SPLICE_RECORD = ".splice.json"  # beside each clip: its key, SHA-256 and decoded size
+
+log = logging.getLogger(__name__)
 
 RunKey = tuple[str, str]  # (gait, strategy)
 
@@ -137,17 +145,6 @@ def practice_clip(study: Study) -> Clip:
     return Clip(gait, (study.baseline, study.baseline), 0, (study.baseline,) * 3)
 
 
-def _splice_and_probe(paths: list[Path], out: Path) -> VideoInfo:
-    """A worker's job: splice the (already cropped) masters, then decode the result for the manifest."""
-    splice_clips(paths, out, panel_width=0)
-    return probe(out)
-
-
-def splice_design(files: Sequence[tuple[Clip, Path]], masters: dict[RunKey, Path], workers: int) -> list[VideoInfo]:
-    jobs = [(_splice_and_probe, ([masters[clip.gait, name] for name in clip.panels], path)) for clip, path in files]
-    return _parallel(jobs, workers, "splice")
-
-
 def _sha256(path: Path) -> str:
     digest = hashlib.sha256()
     with path.open("rb") as handle:
@@ -156,8 +153,56 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _splice_key(master_digests: Sequence[str]) -> str:
+    """Digest of everything a spliced clip depends on: its masters' contents in panel order, the splice settings."""
+    payload = {"masters": list(master_digests), "panel_width": SPLICE_PANEL_WIDTH, "crf": CLIP_CRF, "version": SPLICE_VERSION}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _record_path(clip: Path) -> Path:
+    return clip.with_name(f"{clip.stem}{SPLICE_RECORD}")
+
+
+def _splice_and_probe(paths: list[Path], out: Path, key: str) -> tuple[VideoInfo, str]:
+    """A worker's job: splice the masters, decode the result for the manifest, record both under the clip's key."""
+    splice_clips(paths, out, panel_width=SPLICE_PANEL_WIDTH, crf=CLIP_CRF)
+    info, sha256 = probe(out), _sha256(out)
+    record = {"key": key, "sha256": sha256, "video": asdict(info)}
+    write_atomic(_record_path(out), lambda partial: partial.write_text(json.dumps(record) + "\n", encoding="utf-8"))
+    return info, sha256
+
+
+def _reusable(out: Path, key: str) -> tuple[VideoInfo, str] | None:
+    """What a clip spliced earlier from the same inputs recorded, if the file is still the one it wrote."""
+    try:
+        record = json.loads(_record_path(out).read_text(encoding="utf-8"))
+        if record["key"] != key or not out.is_file() or _sha256(out) != record["sha256"]:
+            return None
+        return VideoInfo(**record["video"]), record["sha256"]
+    except (OSError, ValueError, KeyError, TypeError):  # no record, or one this version cannot read: splice again
+        return None
+
+
+def splice_design(
+    files: Sequence[tuple[Clip, Path]], masters: dict[RunKey, Path], workers: int
+) -> list[tuple[VideoInfo, str]]:
+    """(video info, SHA-256) of every clip, splicing only those whose record is missing or stale."""
+    digests = {key: _sha256(path) for key, path in masters.items()}
+    results: list[tuple[VideoInfo, str] | None] = []
+    jobs = []
+    for clip, path in files:
+        panels = [(clip.gait, name) for name in clip.panels]
+        key = _splice_key([digests[panel] for panel in panels])
+        results.append(_reusable(path, key))
+        if results[-1] is None:
+            jobs.append((_splice_and_probe, ([masters[panel] for panel in panels], path, key)))
+    log.info("splice: %d clips to splice, %d unchanged and reused", len(jobs), len(files) - len(jobs))
+    spliced = iter(_parallel(jobs, workers, "splice"))
+    return [result or next(spliced) for result in results]
+
+
 def clip_entry(
-    clip: Clip, path: Path, info: VideoInfo, runs: dict[RunKey, Path], out: Path, study: Study
+    clip: Clip, path: Path, info: VideoInfo, sha256: str, runs: dict[RunKey, Path], out: Path, study: Study
 ) -> dict[str, Any]:
     practice = path.stem == PRACTICE
     return {
@@ -167,7 +212,7 @@ def clip_entry(
         "variant": clip.variant,
         "panels": list(clip.panels),
         "file": path.relative_to(out).as_posix(),
-        "sha256": _sha256(path),
+        "sha256": sha256,
         "duration_s": info.duration_s,
         "width": info.width,
         "height": info.height,
@@ -195,8 +240,8 @@ def build_stimuli(
     masters = render_masters(study, runs, out, camera, workers)
     practice = (practice_clip(study), out / CLIPS / f"{PRACTICE}.webm")
     files = [practice, *((clip, out / CLIPS / f"{clip.clip_id}.webm") for clip in design)]
-    infos = splice_design(files, masters, workers)
-    entries = [clip_entry(clip, path, info, runs, out, study) for (clip, path), info in zip(files, infos)]
+    spliced = splice_design(files, masters, workers)
+    entries = [clip_entry(clip, path, info, sha256, runs, out, study) for (clip, path), (info, sha256) in zip(files, spliced)]
     manifest = {
         "schema": SCHEMA,
         "study": study.name,

@@ -2,6 +2,8 @@
 
 import hashlib
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -97,14 +99,62 @@ def test_each_panel_comes_from_the_run_it_names(built) -> None:
             assert np.abs(panel - central_crop(source[index], 64)).mean() < 4.0
 
 
+def mtimes(folder: Path, pattern: str) -> dict[str, int]:
+    return {p.name: p.stat().st_mtime_ns for p in folder.glob(pattern)}
+
+
 @pytest.mark.slow
-def test_a_rerun_reuses_the_runs_and_renders(study, built) -> None:
+def test_a_rerun_reuses_the_runs_renders_and_clips(study, built) -> None:
     out, manifest = built
     stamps = {p: p.stat().st_mtime_ns for p in [*(out / "runs").glob("*/meta.json"), *(out / "masters").glob("*")]}
     assert len(stamps) == 3 + 3
+    clips = mtimes(out / "clips", "*")
+    assert len(clips) == 2 * 3  # practice and two variants, each with its splice record
     again = build_stimuli(study, out, CameraSettings(), workers=1)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
-    assert [c["clip_id"] for c in again["clips"]] == [c["clip_id"] for c in manifest["clips"]]
+    assert mtimes(out / "clips", "*") == clips  # nothing spliced again
+    assert again == manifest == json.loads((out / "manifest.json").read_text())
+
+
+@pytest.fixture
+def copied(built, tmp_path):
+    """The built stimuli folder, copied so that a test may change it."""
+    out, manifest = built
+    shutil.copytree(out, tmp_path / "stimuli")
+    return tmp_path / "stimuli", manifest
+
+
+@pytest.mark.slow
+def test_a_changed_master_or_clip_resplices_only_the_clips_made_from_it(study, copied) -> None:
+    out, manifest = copied
+    masters = {p.name.split("-")[1]: p for p in (out / "masters").glob("*.webm")}
+    masters["foot"].write_bytes(masters["stiffness"].read_bytes())  # same name, other content
+    before = mtimes(out / "clips", "*.webm")
+    again = build_stimuli(study, out, CameraSettings(), workers=1)
+    after = mtimes(out / "clips", "*.webm")
+    changed = sorted(name for name in before if after[name] != before[name])
+    assert changed == sorted(f"{c['clip_id']}.webm" for c in manifest["clips"])
+    assert again["practice"] == manifest["practice"]  # fixed only: not made from the foot master
+    v1 = out / again["clips"][1]["file"]
+    v1.write_bytes(b"not the clip the record names")
+    before = after
+    again = build_stimuli(study, out, CameraSettings(), workers=1)
+    after = mtimes(out / "clips", "*.webm")
+    assert [name for name in before if after[name] != before[name]] == [v1.name]
+    assert hashlib.sha256(v1.read_bytes()).hexdigest() == again["clips"][1]["sha256"]
+    assert len(list(read_frames(v1))) == 10
+
+
+@pytest.mark.slow
+def test_a_new_panel_width_resplices_every_clip(copied, tmp_path) -> None:
+    out, manifest = copied
+    path = tmp_path / "narrow.toml"
+    path.write_text(STUDY.replace("panel_width = 64", "panel_width = 32"))
+    before = mtimes(out / "clips", "*.webm")
+    again = build_stimuli(load_study(path), out, CameraSettings(), workers=2)
+    after = mtimes(out / "clips", "*.webm")
+    assert set(after) == set(before) and all(after[name] != before[name] for name in before)
+    assert [(c["width"], c["render"]["panel_width"]) for c in [again["practice"], *again["clips"]]] == [(96, 32)] * 3
 
 
 @pytest.mark.slow
