@@ -13,7 +13,6 @@ The stages are reused through their own commands (`stimuli`, `survey simulate`,
 
 from __future__ import annotations
 
-import logging
 import math
 import os
 import signal
@@ -29,6 +28,7 @@ import pandas as pd
 
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study
+from survey_app.cli import quiet
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
 
 DEFAULT_DEMO_DIR = Path("data/demo")
@@ -81,13 +81,6 @@ def demo_seconds(clip_seconds: list[float], n: int, replay_mean: float, latency_
 
     one = sum(PAGE_LOAD_S + d * (1 + replay_mean) + latency_mean_s for d in clip_seconds)
     return one * math.ceil(n / DEMO_CONCURRENCY)
-
-
-def quiet(*loggers: str) -> None:
-    """Keep libraries' INFO lines (migrations, each HTTP request) out of the output, unless --verbose."""
-    if logging.getLogger().getEffectiveLevel() > logging.DEBUG:
-        for name in loggers:
-            logging.getLogger(name).setLevel(logging.WARNING)
 
 
 def listen(host: str, port: int) -> socket.socket:

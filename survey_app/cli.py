@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,9 +23,17 @@ study_option = click.option(
 )
 
 
+def quiet(*loggers: str) -> None:
+    """Keep libraries' INFO lines (migrations, each HTTP request) out of the output, unless --verbose."""
+    if logging.getLogger().getEffectiveLevel() > logging.DEBUG:
+        for name in loggers:
+            logging.getLogger(name).setLevel(logging.WARNING)
+
+
 @click.group()
 def survey() -> None:
     """Run the web survey, export its responses, simulate participants."""
+    quiet("alembic", "httpx")
 
 
 @survey.command()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import httpx
@@ -146,3 +148,11 @@ def test_simulate_drives_the_real_survey_over_http(stimuli: Path, preferences: P
     out = tmp_path / "r.csv"
     assert run("survey", "export", "--db", server.config.database_url, "--study", str(stimuli / "study.toml"), "--out", str(out)).exit_code == 0
     assert len(pd.read_csv(out)) == 15
+
+
+@pytest.mark.parametrize(("flags", "logged"), [([], False), (["--verbose"], True)])
+def test_migrations_are_logged_only_with_verbose(tmp_path: Path, flags: list[str], logged: bool) -> None:
+    """alembic's INFO lines (like httpx's, one per request) are noise unless asked for."""
+    command = [sys.executable, "-m", "spinestudy", *flags, "survey", "init-db", "--db", f"sqlite:///{tmp_path / 'new.db'}"]
+    proc = subprocess.run(command, capture_output=True, text=True, check=True)
+    assert ("INFO alembic.runtime.migration: Running upgrade" in proc.stderr) == logged
