@@ -103,9 +103,7 @@ class _Pattern:
     """Index arrays, weights and constraints for one contact schedule."""
 
     cols: np.ndarray  # stance variables among U's 12 H entries
-    power: np.ndarray  # (12 H, n) which A^n B each condensed entry comes from (H: zero)
-    row: np.ndarray  # (12 H, 1) its row in A^n B
-    col: np.ndarray  # (1, n) its column in A^n B
+    gather: np.ndarray  # (12 H, n) flat index into the stacked A^n B (n = H: zero) of each condensed entry
     qu: np.ndarray  # (n,) force weights
     qu_uref: np.ndarray  # (n,) force weights times the reference forces
     rows: np.ndarray  # friction pyramid rows
@@ -150,7 +148,7 @@ class StanceMpc:
             x = A @ x + d
             free[n] = x
         AB[H] = 0.0
-        gamma_s = AB[pattern.power, pattern.row, pattern.col]  # (H nx, n): stance columns only
+        gamma_s = AB.ravel()[pattern.gather]  # (H nx, n): stance columns only; one flat gather is cheapest
         weighted = gamma_s * self._qx[:, None]
         hessian = gamma_s.T @ weighted
         hessian.flat[:: len(pattern.cols) + 1] += pattern.qu
@@ -184,6 +182,7 @@ class StanceMpc:
         k = np.repeat(np.arange(H), _NX)[:, None]  # the state x_{k+1} each row predicts
         power = np.where(step[None, :] <= k, k - step[None, :], H)  # row block k, column step j: A^(k-j) B
         row = np.tile(np.arange(_NX), H)[:, None]
+        col = (cols % _NU)[None, :]
         qu = self._qu[cols]
         n_feet = int(schedule.sum())
         n_stance = np.repeat(schedule.sum(axis=1), schedule.sum(axis=1))  # per stance foot, in order
@@ -193,9 +192,7 @@ class StanceMpc:
         upper[2::3] = fz_max
         return _Pattern(
             cols=cols,
-            power=power,
-            row=row,
-            col=(cols % _NU)[None, :],
+            gather=(power * _NX + row) * _NU + col,
             qu=qu,
             qu_uref=qu * self._force_reference(schedule)[cols],
             rows=np.kron(np.eye(n_feet), self._friction),
