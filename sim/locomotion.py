@@ -201,15 +201,16 @@ class LocomotionController:
         """World touchdown points of the swing legs: the hip's neutral foothold where the hip will be
         at touchdown, plus the Raibert offset. Plain floats: this is 2-vector arithmetic."""
         c, s = math.cos(yaw), math.sin(yaw)
-        vx_w, vy_w = state.base_vel[0], state.base_vel[1]
-        v_heading = np.array([c * vx_w + s * vy_w, -s * vx_w + c * vy_w])
-        wz_actual = state.base_omega[2]
+        vx_w, vy_w = state.base_vel[:2].tolist()
+        vx_heading, vy_heading = c * vx_w + s * vy_w, -s * vx_w + c * vy_w
+        wz_actual = float(state.base_omega[2])
         stance_s = self.gait.stance_at(self.vx)
         for leg in np.flatnonzero(swinging):
             nx, ny = self._neutral_xy[leg]
-            spin = np.array([-ny, nx])  # d(R n)/d(yaw), heading frame
-            v_cmd_hip = np.array([self.vx - self.wz * ny, self.wz * nx])
-            ox, oy = foothold_offset(v_heading + wz_actual * spin, v_cmd_hip, stance_s, self._swing)
+            # the hip's velocity adds the yaw rate times d(R n)/d(yaw) = (-ny, nx), heading frame
+            v_hip = (vx_heading - wz_actual * ny, vy_heading + wz_actual * nx)
+            v_cmd_hip = (self.vx - self.wz * ny, self.wz * nx)
+            ox, oy = foothold_offset(v_hip, v_cmd_hip, stance_s, self._swing)
             t = remaining_s[leg]
             landing = yaw + self.wz * t
             cl, sl = math.cos(landing), math.sin(landing)

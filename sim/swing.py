@@ -7,6 +7,7 @@ foot clears the ground early and lands nearly vertically.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,12 +38,18 @@ def bezier(start: np.ndarray, end: np.ndarray, s: float, params: SwingParams) ->
     return position, velocity
 
 
-def foothold_offset(v_xy: np.ndarray, v_cmd_xy: np.ndarray, stance_s: float, params: SwingParams) -> np.ndarray:
+def foothold_offset(
+    v_xy: Sequence[float], v_cmd_xy: Sequence[float], stance_s: float, params: SwingParams
+) -> tuple[float, float]:
     """Raibert offset (x, y) of the touchdown from the neutral foothold, heading frame.
 
     Half a stance ahead along the commanded velocity centres the stance under the
     hip; K (v - v_cmd) steps further out when the body is faster than commanded.
+    Plain floats: this is 2-vector arithmetic for each swing leg every control step.
     """
-    offset = params.raibert_gain_s * (np.asarray(v_xy) - v_cmd_xy) + 0.5 * stance_s * np.asarray(v_cmd_xy)
-    clip = np.asarray(params.clip_m)
-    return np.clip(offset, -clip, clip)
+    k = params.raibert_gain_s
+    x, y = (
+        min(max(k * (v - v_cmd) + 0.5 * stance_s * v_cmd, -clip), clip)
+        for v, v_cmd, clip in zip(v_xy, v_cmd_xy, params.clip_m)
+    )
+    return x, y
