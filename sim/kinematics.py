@@ -195,6 +195,13 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors in plain floats; `cross` is built for stacks and costs three times more here."""
+    ax, ay, az = a.tolist()
+    bx, by, bz = b.tolist()
+    return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
+
+
 def solve3(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     """x with J x = b for a 3x3 J by Cramer's rule in plain floats (np.linalg.solve costs more at
     this size); None if J is singular."""

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule, gait_table, leg_phases, parse_gait
-from sim.kinematics import Kinematics, composite_body, cross, solve3, spine_inertia_shares, stance_torques
+from sim.kinematics import Kinematics, composite_body, cross3, solve3, spine_inertia_shares, stance_torques
 from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
@@ -224,7 +224,7 @@ class LocomotionController:
         R = state.base_rot
         com = state.base_pos + R @ self._com_base
         omega_body = R.T @ state.base_omega
-        com_vel = state.base_vel + cross(state.base_omega, R @ self._com_base)
+        com_vel = state.base_vel + cross3(state.base_omega, R @ self._com_base)
         if not self.strategy.locks_spine:
             # the MPC's body is the whole trunk, not the light centre link between the spine joints:
             # turn the base's attitude and rate by the inertia-weighted spine angles and rates
@@ -247,7 +247,7 @@ class LocomotionController:
         q_des, _ = self.kin.inverse(leg, foot_hip)
         cols = self.kin.leg_columns(leg)
         # joint velocity that moves the foot along the arc relative to the moving base
-        carried = state.base_vel + cross(state.base_omega, target - state.base_pos)
+        carried = state.base_vel + cross3(state.base_omega, target - state.base_pos)
         dq_des = solve3(jac_leg, d_target / swing_s - carried)
         if dq_des is None:  # a straight leg: no feed-forward velocity
             dq_des = np.zeros(3)

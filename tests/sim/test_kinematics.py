@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.kinematics import Kinematics, composite_body, stance_torques
+from sim.kinematics import Kinematics, composite_body, cross, cross3, stance_torques
 from sim.model import ACTUATED, load_robot
 from sim.rotation import rpy_to_matrix, transform
 
@@ -98,3 +98,12 @@ def test_spine_shares_split_the_trunk_inertia() -> None:
     # the heavy rear end (rear_spine_yaw 1.38 kg) taking the larger part
     assert 0.85 < pitch.sum() < 1.0 and 0.85 < yaw.sum() < 1.0
     assert pitch[1] > 2 * pitch[0]
+
+
+def test_cross_helpers_match_numpy() -> None:
+    a, b = np.array([0.3, -1.2, 2.0]), np.array([-0.7, 0.4, 1.5])
+    # hand: (ay bz - az by, az bx - ax bz, ax by - ay bx)
+    expected = np.array([-1.2 * 1.5 - 2.0 * 0.4, 2.0 * -0.7 - 0.3 * 1.5, 0.3 * 0.4 - -1.2 * -0.7])
+    np.testing.assert_allclose(cross3(a, b), expected)
+    stack_a, stack_b = np.tile(a, (2, 3, 1)), np.tile(b, (2, 3, 1))
+    np.testing.assert_allclose(cross(stack_a, stack_b), np.cross(stack_a, stack_b))
