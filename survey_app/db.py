@@ -61,7 +61,14 @@ def make_engine(url: str) -> Engine:
     if url.startswith("sqlite"):
         path = Path(make_url(url).database or "")
         path.parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "isolation_level": None})
+        # Unbounded overflow: a GET page holds a read and a stamping connection at once,
+        # so a bounded pool deadlocks once every pooled connection waits for a second one.
+        engine = create_engine(
+            url,
+            connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "isolation_level": None},
+            pool_size=10,
+            max_overflow=-1,
+        )
         queue = WriterQueue(Path(f"{path}.writers"))
         event.listen(engine, "connect", _sqlite_pragmas)
         event.listen(engine, "connect", queue.open)
