@@ -5,8 +5,6 @@ Used by `spinestudy survey export`, the admin page and analysis' `--db`.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +12,7 @@ import pandas as pd
 from sqlalchemy.orm import Session
 
 from spinestudy.errors import SpineStudyError
+from spinestudy.files import write_atomic
 from spinestudy.study import ExclusionRules
 from survey_app import store
 from survey_app.exclusion import ParticipantRow, TrialRow, exclusion_reasons
@@ -123,14 +122,7 @@ def write_responses(frame: pd.DataFrame, out: Path) -> None:
     """CSV or Parquet by the file's suffix, written to a temp file and renamed into place."""
     out = Path(out)
     check_destination(out)
-    handle, temp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        if out.suffix == ".csv":
-            frame.to_csv(temp, index=False)
-        else:
-            frame.to_parquet(temp, index=False)
-        os.replace(temp, out)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
+    if out.suffix == ".csv":
+        write_atomic(out, lambda temp: frame.to_csv(temp, index=False))
+    else:
+        write_atomic(out, lambda temp: frame.to_parquet(temp, index=False))
