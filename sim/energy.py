@@ -14,8 +14,8 @@ import math
 import numpy as np
 
 from sim.model import ACTUATED, SPINE_JOINTS, load_robot
+from spinestudy.constants import GRAVITY_MPS2
 
-GRAVITY = 9.81  # m/s^2, as in the original CoT
 MOTOR_KV_RPM_PER_V = 270.0
 MOTOR_KV_RAD_S_PER_V = MOTOR_KV_RPM_PER_V * 2.0 * math.pi / 60.0  # 28.274
 WINDING_RESISTANCE_OHM = 0.27
@@ -47,4 +47,4 @@ def cost_of_transport(power: np.ndarray, mass: float, v_cmd: float) -> float | N
     power = np.asarray(power, dtype=float)
     if v_cmd == 0.0 or power.size == 0:
         return None
-    return float(power.mean() / (mass * GRAVITY * abs(v_cmd)))
+    return float(power.mean() / (mass * GRAVITY_MPS2 * abs(v_cmd)))

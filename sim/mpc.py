@@ -18,8 +18,9 @@ import daqp
 import numpy as np
 
 from sim.rotation import hat
+from spinestudy.constants import GRAVITY_MPS2
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
+GRAVITY = np.array([0.0, 0.0, -GRAVITY_MPS2])
 _INF = 1e30  # daqp's "no bound"
 _NX = 12  # r, v, eta, omega
 _NU = 12  # 4 feet x (fx, fy, fz)

@@ -21,12 +21,12 @@ import numpy as np
 from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
 from sim.state import RobotState
+from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_validated, reject_unknown_keys
 
 STAND_FILE = Path(__file__).parent / "config" / "stand.toml"
-GRAVITY = 9.81  # m/s^2
-GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
+GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY_MPS2])
 HEIGHT_RATE_M_S = 0.1  # how fast the base height target moves from landing to height_m
 _JOINT_GROUPS = ("spine", "roll", "pitch", "knee")
 _IK_TOLERANCE_M = 1e-9
@@ -163,7 +163,7 @@ class StandController:
         base = state.base_pose
         poses = self.model.link_poses(base, state.q)
         legs = np.flatnonzero(state.contacts)
-        weight = self.model.total_mass * GRAVITY
+        weight = self.model.total_mass * GRAVITY_MPS2
         if target is None:  # landing: each foot down takes a quarter of the weight, no pose control yet
             tau = g.joint_kp * (self._start_q - state.q) - g.joint_kd * state.dq
             forces = np.tile([0.0, 0.0, weight / len(LEGS)], (legs.size, 1))

@@ -21,10 +21,10 @@ import numpy as np
 from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import rpy_to_matrix
 from sim.state import RobotState
+from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.errors import SpineStudyError
 
 DT_SIM = 0.0025  # s, the paper's 400 Hz physics
-GRAVITY = 9.81  # m/s^2
 # Coulomb friction at every robot-ground contact. 1.0 is DART's default, which the
 # original simulation used without setting it (the MPC assumes the safer 0.5).
 FRICTION = 1.0
@@ -46,7 +46,7 @@ class World:
         self.model = model
         self._world = dart.simulation.World()
         self._world.setTimeStep(DT_SIM)
-        self._world.setGravity([0.0, 0.0, -GRAVITY])
+        self._world.setGravity([0.0, 0.0, -GRAVITY_MPS2])
         self._robot = dart.utils.DartLoader().parseSkeletonString(model.to_urdf(), "")
         if self._robot is None or self._robot.getNumDofs() != 6 + len(ACTUATED):
             raise SpineStudyError("DART could not build the robot from the generated URDF")

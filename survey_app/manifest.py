@@ -12,9 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
-
-PANELS = ("L", "M", "R")
 
 
 @dataclass(frozen=True)

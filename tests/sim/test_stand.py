@@ -10,7 +10,7 @@ from sim.model import LEGS, SPINE_JOINTS, load_robot
 from sim.run import RunConfig, RunSummary, controller_params, simulate
 from sim.runlog import read_run
 from sim.stand import parse_stand_gains, stance_forces, standing_posture
-from sim.world import GRAVITY
+from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.errors import SpineStudyError
 
 ROBOT = load_robot()
@@ -37,7 +37,7 @@ def test_standing_still_the_logged_vertical_grf_is_plus_m_g_within_2_percent(sta
     run = read_run(stand_run.run_dir)
     settled = run.timeseries[run.timeseries["t"] >= SETTLED_S]
     total = settled[[f"grf_{leg}_z" for leg in LEGS]].sum(axis=1).to_numpy()
-    weight = run.meta["mass"] * GRAVITY
+    weight = run.meta["mass"] * GRAVITY_MPS2
     assert weight == pytest.approx(4.182187 * 9.81, rel=1e-6)
     assert np.all(np.abs(total - weight) < 0.02 * weight)
     assert np.all(settled[[f"grf_{leg}_z" for leg in LEGS]].to_numpy() > 0)

@@ -5,7 +5,8 @@ import pytest
 
 from sim.model import ACTUATED, SPINE_JOINTS, load_robot
 from sim.stand import StandController, load_stand_gains
-from sim.world import DT_SIM, GRAVITY, World
+from sim.world import DT_SIM, World
+from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.errors import SpineStudyError
 
 ROBOT = load_robot()
@@ -116,6 +117,6 @@ def test_standing_feet_carry_exactly_the_weight_upward() -> None:
             assert state.contacts.all()
             totals.append(state.grf.sum(axis=0))
     totals = np.array(totals)
-    weight = world.mass * GRAVITY
+    weight = world.mass * GRAVITY_MPS2
     assert np.all(np.abs(totals[:, 2] - weight) < 0.02 * weight)
     assert np.all(np.abs(totals[:, :2]) < 0.02 * weight)  # and no net push sideways
