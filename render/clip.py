@@ -102,9 +102,9 @@ def render_run(
 @click.command("render")
 @click.argument("run_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="WebM clip to write.")
-@click.option("--fps", default=RenderSettings.fps, show_default=True, type=click.IntRange(1, 240))
-@click.option("--width", default=RenderSettings.width, show_default=True, type=click.IntRange(16, 4096))
-@click.option("--height", default=RenderSettings.height, show_default=True, type=click.IntRange(16, 4096))
+@click.option("--fps", default=RenderSettings().fps, show_default=True, type=click.IntRange(1, 240))
+@click.option("--width", default=RenderSettings().width, show_default=True, type=click.IntRange(16, 4096))
+@click.option("--height", default=RenderSettings().height, show_default=True, type=click.IntRange(16, 4096))
 @click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
 def render(run_dir: Path, out: Path, fps: int, width: int, height: int, camera_file: Path | None) -> None:
     """Film one run log as a VP9 WebM clip, the camera tracking the robot."""

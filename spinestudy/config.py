@@ -60,5 +60,8 @@ def describe(err: ValidationError) -> str:
         return f"{owner}: needs at least {first['loc'][-1] + 1} values, got {first.get('input')!r}"
     if first["type"] == "missing":
         return f"missing key {key!r}"
+    if first["type"] == "value_error":  # a model's own consistency check
+        message = first["msg"].removeprefix("Value error, ")
+        return message if not first["loc"] else f"{key}: {message}"
     more = f" (and {err.error_count() - 1} more problem(s))" if err.error_count() > 1 else ""
     return f"{key}: {first['msg'].rstrip('.')}, got {first.get('input')!r}{more}"

@@ -25,11 +25,14 @@ def test_shipped_study_reproduces_the_paper() -> None:
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (("vx = 0.6", "vx = nan"), "gaits.trot.vx must be finite"),
-        (('most_least_policy = "warn"', 'most_least_policy = "maybe"'), "most_least_policy must be one of"),
-        (("duration_s = 10.0", "duration_s = -1.0"), "duration_s must be a positive"),
-        (("[render]", "[render]\ncolour = 1"), "[render] has unknown key(s) colour"),
-        (("seed = 24607", 'seed = "x"'), "study.seed must be of type int"),
+        (("vx = 0.6", "vx = nan"), "gaits.trot.vx: Input should be a finite number, got nan"),
+        (('most_least_policy = "warn"', 'most_least_policy = "maybe"'), "survey.most_least_policy: Input should be 'block', 'warn' or 'allow'"),
+        (("duration_s = 10.0", "duration_s = -1.0"), "study.duration_s: Input should be greater than 0, got -1.0"),
+        (("[render]", "[render]\ncolour = 1"), "unknown key 'render.colour'"),
+        (("seed = 24607", 'seed = "x"'), "study.seed: Input should be a valid integer, got 'x'"),
+        (("min_screen_width_px = 800", 'min_screen_width_px = "800"'), "survey.min_screen_width_px: Input should be a valid integer, got '800'"),
+        (("allow_anonymous = true", "allow_anonymous = 1"), "survey.allow_anonymous: Input should be a valid boolean, got 1"),
+        (('baseline = "fixed"', 'baseline = "foot"'), "study.baseline 'foot' must not also be listed in study.strategies"),
     ],
 )
 def test_bad_study_is_rejected_with_the_field_named(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
@@ -51,5 +54,5 @@ def test_unreadable_or_undecodable_study_file_is_one_clear_error(tmp_path: Path)
         load_study(tmp_path)
     binary = tmp_path / "binary.toml"
     binary.write_bytes(b"\xff\xfe[study]")
-    with pytest.raises(SpineStudyError, match="binary.toml: not valid TOML"):
+    with pytest.raises(SpineStudyError, match="binary.toml is not valid TOML"):
         load_study(binary)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +40,7 @@ def test_rules_come_from_the_study_file(frame: tuple[pd.DataFrame, pd.DataFrame]
     strict = exclusions(checked, manifest, study.exclusion)
     assert set(strict.loc[strict["excluded"], "participant_id"]) == careless
     # with the paper's rule off only the liners remain excluded, by position-lining alone
-    lenient = dataclasses.replace(study.exclusion, same_most_least_min_trials=0)
+    lenient = study.exclusion.model_copy(update={"same_most_least_min_trials": 0})
     table = exclusions(checked, manifest, lenient).set_index("participant_id")
     assert set(table.index[table["excluded"]]) == liners
     assert set(table.loc[list(liners), "reason"]) == {"position-lining"}
@@ -56,7 +55,7 @@ def test_a_duplicate_platform_id_the_survey_recorded_is_kept(frame: tuple[pd.Dat
     checked = check_responses(marked, manifest)
     table = exclusions(checked, manifest, study.exclusion).set_index("participant_id")
     assert table.at[attentive, "reason"] == "duplicate-platform-id"
-    off = dataclasses.replace(study.exclusion, exclude_duplicate_platform_ids=False)
+    off = study.exclusion.model_copy(update={"exclude_duplicate_platform_ids": False})
     assert not exclusions(checked, manifest, off).set_index("participant_id").at[attentive, "excluded"]
 
 

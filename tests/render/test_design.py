@@ -1,6 +1,5 @@
 """The stimulus design: every pair once per gait, panel positions counterbalanced, reproducible."""
 
-from dataclasses import replace
 
 import pytest
 
@@ -61,12 +60,12 @@ def test_variant_orders_rotate_then_mirror() -> None:
 
 def test_design_is_deterministic_for_a_seed(study, design) -> None:
     assert make_design(study) == design
-    others = [make_design(replace(study, seed=seed)) for seed in (1, 2, 3)]
+    others = [make_design(study.with_study(seed=seed)) for seed in (1, 2, 3)]
     assert any(other != design for other in others)
 
 
 def test_three_strategies_are_balanced_as_evenly_as_possible(study) -> None:
-    small = replace(study, strategies=("foot", "stiffness", "time-opt"), variants=1)
+    small = study.with_study(strategies=("foot", "stiffness", "time-opt"), variants=1)
     clips = make_design(small)
     assert len(clips) == 3 * 3
     for table in position_counts(clips).values():
@@ -84,6 +83,6 @@ def test_a_repeated_pair_fails_validation(study, design) -> None:
 def test_an_unbalanced_design_fails_validation(study, design) -> None:
     walk = [clip for clip in design if clip.gait == "walk" and clip.variant == 0]
     baseline_left = [Clip(c.gait, c.pair, c.variant, ("fixed", *c.pair)) for c in walk]
-    one_gait = replace(study, gaits={"walk": study.gaits["walk"]}, variants=1)
+    one_gait = study.with_study(variants=1).model_copy(update={"gaits": {"walk": study.gaits["walk"]}})
     with pytest.raises(SpineStudyError, match="unbalanced: fixed in walk variant 0 has positions \\[6, 0, 0\\]"):
         validate_design(baseline_left, one_gait)

@@ -1,6 +1,5 @@
 """The exclusion rules on hand-made participants, each breaking exactly one rule."""
 
-from dataclasses import replace
 
 from spinestudy.study import ExclusionRules
 from survey_app.exclusion import (
@@ -38,7 +37,7 @@ def test_same_most_least_three_times_is_the_papers_rule() -> None:
     three = VARIED[:7] + ["LL", "MM", "RR"]
     got = exclusion_reasons([person("two"), person("three")], trials("two", two) + trials("three", three), RULES)
     assert got == {"two": [], "three": [SAME_MOST_LEAST]}
-    assert exclusion_reasons([person("x")], trials("x", three), replace(RULES, same_most_least_min_trials=4)) == {"x": []}
+    assert exclusion_reasons([person("x")], trials("x", three), RULES.model_copy(update={"same_most_least_min_trials": 4})) == {"x": []}
 
 
 def test_one_unwatched_clip_excludes() -> None:
@@ -72,7 +71,7 @@ def test_duplicate_platform_ids_exclude_both_records() -> None:
 
 
 def test_disabled_rules_exclude_nobody() -> None:
-    off = ExclusionRules(0, False, 0.0, 0.0, False)
+    off = ExclusionRules(same_most_least_min_trials=0, require_watched_to_end=False, speeder_fraction=0.0, position_lining_share=0.0, exclude_duplicate_platform_ids=False)
     rows = trials("a", ["LL"] * 10, watched=False)
     people = [person("a", 1.0, "P"), person("b", 1.0, "P")]
     assert exclusion_reasons(people, rows, off) == {"a": [], "b": []}
