@@ -1,28 +1,42 @@
-"""Triangle meshes of the robot's primitive shapes, built once from the robot model.
+"""The robot's triangles, built once: ESTER's visual meshes, or the model's primitive shapes.
 
-Pure numpy. The robot becomes one vertex buffer in link frames, tagged with the
-link index, so a frame only uploads one 4x4 matrix per link; colour comes from
-the shape's part alone, so no strategy looks different from another.
+Pure numpy. The robot becomes one indexed vertex buffer in link frames, tagged
+with the link index, so a frame only uploads one 4x4 matrix per link; colour
+and shine come from the part alone, so no strategy looks different from another.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cache
+from typing import Literal
 
 import numpy as np
 
+from render.visuals import LinkMesh, Material, load_visuals, robot_meshes
 from sim.model import RobotModel, Shape
 
-# linear RGB per part: one scheme for every strategy
-PART_COLOURS: dict[str, tuple[float, float, float]] = {
-    "trunk": (0.80, 0.36, 0.10),
-    "head": (0.92, 0.55, 0.22),
-    "leg": (0.16, 0.17, 0.19),
-    "foot": (0.04, 0.04, 0.04),
-}
+RobotLook = Literal["meshes", "boxes"]
+# the material (render/visuals.py's file) of each of the model's shape parts: one scheme for every strategy
+SHAPE_MATERIALS = {"trunk": "trunk", "head": "head", "leg": "shank", "foot": "foot"}
 SPHERE_STACKS, SPHERE_SLICES = 12, 24
 CYLINDER_SLICES = 24
-VERTEX_FLOATS = 10  # position (3), normal (3), colour (3), link index (1)
+VERTEX_FLOATS = 12  # position (3), normal (3), colour (3), specular (1), shininess (1), link index (1)
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """What the renderer uploads once: the robot's triangles in link frames, tagged with the link index."""
+
+    link_names: tuple[str, ...]
+    vertices: np.ndarray  # (n, VERTEX_FLOATS) float32
+    indices: np.ndarray  # (3t,) uint32 triangle corners
+    bounds: dict[str, np.ndarray]  # link -> (2, 3) bounding box of its visuals in the link frame
+    shadow_caster: RobotGeometry | None = None  # what the shadow map is drawn from; None: this geometry itself
+
+    @property
+    def triangles(self) -> int:
+        return len(self.indices) // 3
 
 
 def _quads_to_triangles(quads: np.ndarray) -> np.ndarray:
@@ -97,14 +111,49 @@ def shape_triangles(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
     return positions * scale @ rotation.T + offset, scaled_normals @ rotation.T
 
 
-def robot_vertices(model: RobotModel) -> tuple[tuple[str, ...], np.ndarray]:
-    """The link order and the robot's interleaved vertex array (n, VERTEX_FLOATS), float32."""
+def _rows(positions: np.ndarray, normals: np.ndarray, material: Material, link: int) -> np.ndarray:
+    n = len(positions)
+    surface = np.broadcast_to([*material.colour, material.specular, material.shininess], (n, 5))
+    return np.hstack([positions, normals, surface, np.full((n, 1), float(link))])
+
+
+def robot_geometry(model: RobotModel, look: RobotLook = "meshes") -> RobotGeometry:
+    """The robot as one indexed vertex buffer in link frames, for either look.
+
+    `meshes`: ESTER's visual meshes where a link has one, and the model's primitive
+    shapes elsewhere (the foot spheres); its shadow caster is the same meshes
+    decimated (visuals.toml `shadow_share`). `boxes`: the model's primitive shapes
+    only, which are also its collision geometry, and their own shadow caster.
+    """
+    if look == "boxes":
+        return _geometry(model, {}, None)
+    caster = _geometry(model, {m.link: m for m in robot_meshes(keep=load_visuals().shadow_share)}, None)
+    return _geometry(model, {m.link: m for m in robot_meshes()}, caster)
+
+
+def _geometry(model: RobotModel, meshes: dict[str, LinkMesh], caster: RobotGeometry | None) -> RobotGeometry:
+    materials = load_visuals().materials
     names = tuple(model.links)
-    chunks = []
+    chunks: list[np.ndarray] = []
+    indices: list[np.ndarray] = []
+    bounds: dict[str, np.ndarray] = {}
+    count = 0
     for index, name in enumerate(names):
-        for shape in model.links[name].shapes:
-            positions, normals = shape_triangles(shape)
-            colour = np.broadcast_to(PART_COLOURS[shape.part], positions.shape)
-            link = np.full((len(positions), 1), float(index))
-            chunks.append(np.hstack([positions, normals, colour, link]))
-    return names, np.concatenate(chunks).astype(np.float32)
+        parts: list[np.ndarray] = []
+        if name in meshes:
+            mesh = meshes[name]
+            parts.append(_rows(mesh.positions, mesh.normals, mesh.material, index))
+            indices.append(mesh.triangles.ravel() + count)
+            count += len(mesh.positions)
+        else:
+            for shape in model.links[name].shapes:
+                positions, normals = shape_triangles(shape)
+                parts.append(_rows(positions, normals, materials[SHAPE_MATERIALS[shape.part]], index))
+                indices.append(np.arange(count, count + len(positions)))
+                count += len(positions)
+        if parts:
+            chunks.extend(parts)
+            points = np.concatenate([part[:, :3] for part in parts])
+            bounds[name] = np.array([points.min(axis=0), points.max(axis=0)])
+    vertices, corners = np.concatenate(chunks).astype(np.float32), np.concatenate(indices).astype(np.uint32)
+    return RobotGeometry(names, vertices, corners, bounds, caster)

@@ -1,9 +1,33 @@
-"""Primitive meshes and the robot's vertex buffer, checked against closed-form geometry."""
+"""Primitive meshes, ESTER's visual meshes and the robot's vertex buffer, against closed-form
+geometry and the original URDF's numbers (fact sheet: ester-robot.json)."""
 
 import numpy as np
+import pytest
 
-from render.meshes import PART_COLOURS, robot_vertices, shape_triangles, unit_box, unit_cylinder, unit_sphere
+from render.meshes import SHAPE_MATERIALS, robot_geometry, shape_triangles, unit_box, unit_cylinder, unit_sphere
+from render.visuals import MESH_DIR, crease_normals, load_visuals, read_stl, robot_meshes
 from sim.model import Shape, load_robot
+
+# triangles per STL file, as counted in the fact sheet's ester-robot.json (meshes_unit_scale_aabb_m)
+FILE_TRIANGLES = {
+    "spine/spine_center.stl": 1006, "spine/front_spine_pitch.stl": 2066, "spine/rear_spine_pitch.stl": 2063,
+    "spine/front_spine_yaw.stl": 2017, "spine/rear_spine_yaw.stl": 1992, "leg/front_hip_aa.stl": 1009,
+    "leg/front_hip_fe.stl": 2034, "leg/front_upper_leg.stl": 2033, "leg/front_lower_leg.stl": 1434,
+    "leg/rear_hip_fe.stl": 2034, "leg/rear_upper_leg.stl": 2032, "leg/rear_lower_leg.stl": 1368,
+    "head/skull.stl": 2065,
+}  # fmt: skip
+# link-frame bounding boxes (min, max) after scale and visual origin, from ester-robot.json links.*.visual
+LINK_BOUNDS = {
+    "base": ((-0.07521, -0.0723, -0.09102), (0.07521, 0.07744, 0.01739)),
+    "rear_spine_yaw": ((-0.21339, -0.0785, -0.13464), (0.01948, 0.0785, 0.03087)),
+    "head": ((-0.0342, -0.05717, 0.0), (0.10234, 0.05717, 0.08891)),
+    "fl_hip_mount": ((0.0, -0.026, -0.02213), (0.03877, 0.10916, 0.02213)),
+    "fl_hip": ((-0.07602, -0.0259, -0.05352), (0.02878, 0.014, 0.02407)),
+    "fr_hip": ((-0.07602, -0.014, -0.05052), (0.02878, 0.0259, 0.02707)),  # mirrored in y, no z offset
+    "rl_hip": ((-0.03518, -0.0259, -0.05352), (0.06962, 0.014, 0.02407)),  # mirrored in x
+    "rr_thigh": ((-0.0235, -0.041, -0.16144), (0.0235, 0.003, 0.01481)),
+    "fr_shank": ((-0.01345, -0.02, -0.11738), (0.01345, 0.005, 0.01338)),
+}
 
 
 def _area(triangles: np.ndarray) -> float:
@@ -48,14 +72,70 @@ def test_a_cylinder_lies_along_local_z() -> None:
     np.testing.assert_allclose(np.hypot(positions[:, 0], positions[:, 1]).max(), 0.02)
 
 
-def test_robot_vertices_tag_every_link_and_colour_by_part() -> None:
+def test_every_shipped_mesh_loads_with_the_fact_sheets_triangle_count() -> None:
+    assert {p.relative_to(MESH_DIR).as_posix() for p in MESH_DIR.glob("*/*.stl")} == set(FILE_TRIANGLES)
+    for name, count in FILE_TRIANGLES.items():
+        assert len(read_stl(MESH_DIR / name).faces) == count, name
+    assert (MESH_DIR / "LICENSE").read_text().startswith("MIT License")
+
+
+def test_meshes_sit_in_their_link_frames_with_the_urdfs_bounding_boxes() -> None:
+    meshes = {mesh.link: mesh for mesh in robot_meshes()}
+    assert len(meshes) == 22  # every link but the four feet
+    for link, (low, high) in LINK_BOUNDS.items():
+        np.testing.assert_allclose(meshes[link].bounds, [low, high], atol=2e-5, err_msg=link)
     model = load_robot()
-    names, vertices = robot_vertices(model)
-    assert names == tuple(model.links)
-    indices = set(vertices[:, 9].astype(int))
-    assert indices == {i for i, n in enumerate(names) if model.links[n].shapes}
-    head = vertices[vertices[:, 9] == names.index("head")]
-    np.testing.assert_allclose(head[:, 6:9], np.broadcast_to(PART_COLOURS["head"], head[:, 6:9].shape), rtol=1e-6)
-    palette = np.array(list(PART_COLOURS.values()), dtype=np.float32)
-    assert len(np.unique(vertices[:, 6:9], axis=0)) == len(palette)
-    assert np.isin(vertices[:, 6:9], palette).all()
+    for link, mesh in meshes.items():  # the simulator's boxes are these bounding boxes too
+        box = model.links[link].shapes[0]
+        centre, size = box.origin[:3, 3], np.asarray(box.size)
+        np.testing.assert_allclose(mesh.bounds, [centre - size / 2, centre + size / 2], atol=2e-5, err_msg=link)
+    drawn = sum(len(mesh.triangles) for mesh in meshes.values())
+    files = sum(FILE_TRIANGLES[v.mesh] for v in load_visuals().visuals)
+    assert 0.99 * files < drawn <= files  # only zero-area slivers are dropped
+
+
+def _signed_volume(mesh) -> float:
+    corners = mesh.positions[mesh.triangles] - mesh.positions.mean(axis=0)
+    return float(np.einsum("ij,ij->", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])) / 6.0)
+
+
+@pytest.mark.parametrize(("link", "unmirrored"), [("fr_hip", "fl_hip"), ("rl_hip", "rr_hip")])
+def test_a_mirrored_mesh_still_faces_outwards(link, unmirrored) -> None:
+    meshes = {mesh.link: mesh for mesh in robot_meshes()}
+    # counter-clockwise seen from outside like its unmirrored twin; the volume is the same
+    assert _signed_volume(meshes[link]) == pytest.approx(_signed_volume(meshes[unmirrored]), rel=0.01)
+    assert _signed_volume(meshes[link]) > 0
+
+
+def test_normals_are_smooth_within_the_crease_angle_and_split_at_a_cube_edge() -> None:
+    positions, normals = unit_box()
+    vertices, index = np.unique(positions, axis=0, return_inverse=True)
+    out_positions, out_normals, triangles = crease_normals(vertices, index.reshape(-1, 3), 35.0)
+    assert len(out_positions) == 24  # 8 corners x 3 faces: every cube edge is a crease
+    np.testing.assert_allclose(np.abs(out_normals).max(axis=1), 1.0)  # each normal is a face's axis
+    theta = np.linspace(0, 2 * np.pi, 13)[:-1]  # a 12-sided prism side: 30 degrees between faces
+    ring = np.column_stack([np.cos(theta), np.sin(theta)])
+    prism = np.vstack([np.column_stack([ring, np.zeros(12)]), np.column_stack([ring, np.ones(12)])])
+    side = [[i, (i + 1) % 12, 12 + (i + 1) % 12] for i in range(12)] + [[i, 12 + (i + 1) % 12, 12 + i] for i in range(12)]
+    out_positions, out_normals, _ = crease_normals(prism, np.array(side), 35.0)
+    assert len(out_positions) == 24  # smooth: one vertex per corner
+    np.testing.assert_allclose(out_normals[:, :2] / np.linalg.norm(out_normals[:, :2], axis=1, keepdims=True), out_positions[:, :2], atol=1e-9)
+
+
+def test_robot_geometry_tags_every_link_and_takes_materials_from_the_visuals_file() -> None:
+    model = load_robot()
+    materials = load_visuals().materials
+    for look in ("meshes", "boxes"):
+        geometry = robot_geometry(model, look)
+        assert geometry.link_names == tuple(model.links)
+        vertices = geometry.vertices
+        assert set(vertices[:, 11].astype(int)) == {i for i, n in enumerate(geometry.link_names) if model.links[n].shapes}
+        assert geometry.indices.max() < len(vertices) and len(geometry.indices) % 3 == 0
+        head = vertices[vertices[:, 11] == geometry.link_names.index("head")]
+        np.testing.assert_allclose(head[:, 6:9], np.broadcast_to(materials["head"].colour, head[:, 6:9].shape), rtol=1e-6)
+        foot = vertices[vertices[:, 11] == geometry.link_names.index("fl_foot")]
+        np.testing.assert_allclose(np.linalg.norm(foot[:, :3], axis=1), model.foot_radius, rtol=1e-6)  # the sphere
+    boxes, meshes = robot_geometry(model, "boxes"), robot_geometry(model, "meshes")
+    assert boxes.triangles == 2568 and meshes.triangles == 39353
+    assert meshes.shadow_caster is not None and meshes.shadow_caster.triangles < 0.35 * meshes.triangles
+    assert set(SHAPE_MATERIALS.values()) <= set(materials)

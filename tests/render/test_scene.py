@@ -127,3 +127,25 @@ def test_the_tracking_camera_keeps_a_walking_robot_centred_and_it_moves_right_to
         assert np.linalg.norm(centre - [WIDTH / 2, HEIGHT / 2]) < 0.1 * WIDTH, index
     start, end = (_centroid(_changed(untracked[i], empty_still[i])) for i in (0, 29))
     assert end[0] < start[0] - 0.15 * WIDTH  # 0.87 m forward (+x) is far to the left
+
+
+def test_silhouettes_are_anti_aliased_and_the_background_is_untouched(model, renderer, background) -> None:
+    aliased = SceneRenderer(model, WIDTH, HEIGHT, supersample=1)
+    try:
+        sharp, _ = _draw(aliased, model, (0.0, 0.0, STAND_Z))
+    finally:
+        aliased.free()
+    smooth, _ = _draw(renderer, model, (0.0, 0.0, STAND_Z))
+    robot = _changed(sharp, background)
+    near = robot.copy()
+    for axis in (0, 1):
+        for step in (-1, 1):
+            near |= np.roll(robot, step, axis=axis)
+    silhouette = near & ~robot | robot & ~np.roll(robot, 1, 0) | robot & ~np.roll(robot, -1, 0)
+    a, s, b = (x[silhouette].astype(int) for x in (smooth, sharp, background))
+    between = (np.abs(a - b).max(axis=1) > 12) & (np.abs(a - s).max(axis=1) > 12)
+    assert between.mean() > 0.3  # edge pixels mix robot and background; unfiltered ones are one or the other
+    far = ~near
+    for _ in range(3):
+        far &= np.roll(far, 1, 0) & np.roll(far, -1, 0) & np.roll(far, 1, 1) & np.roll(far, -1, 1)
+    assert np.abs(smooth[far].astype(int) - sharp[far].astype(int)).max() <= 1  # no seam round the robot's window
