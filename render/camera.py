@@ -108,6 +108,24 @@ def perspective(fov_deg: float, aspect: float, near: float, far: float) -> np.nd
     )
 
 
+def panel_projection(camera: CameraSettings, width: int, height: int, panel_width: int) -> np.ndarray:
+    """The projection of the central panel_width columns of a width x height frame (0: the whole frame).
+
+    An off-axis sub-frustum: a panel rendered with it is exactly the central crop
+    of the full frame, so the renderer draws 2.5 times fewer pixels for a 256 of 640 px panel.
+    """
+    projection = perspective(camera.fov_deg, width / height, camera.near_m, camera.far_m)
+    if panel_width in (0, width):
+        return projection
+    left = (width - panel_width) // 2
+    shift = (width - 2 * left - panel_width) / panel_width  # 0 unless the margins differ by a pixel
+    crop = np.eye(4)
+    crop[0, 0], crop[0, 3] = width / panel_width, 0.0
+    projection = crop @ projection
+    projection[0] += shift * projection[3]
+    return projection
+
+
 def project(view_projection: np.ndarray, point: np.ndarray, width: int, height: int) -> np.ndarray:
     """Pixel (column, row from the top) of a world point."""
     clip = view_projection @ np.append(point, 1.0)

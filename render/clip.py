@@ -3,7 +3,8 @@
 A shot's camera is fixed at the eye and looks at a target per frame. For a
 single clip the target is the run's own smoothed base path; `shared_camera`
 gives every shot of a gait the same eye and the mean path, which the stimuli
-use so that all strategies of a gait are filmed identically.
+use so that all strategies of a gait are filmed identically. A shot may be drawn
+whole or as its central panel only (the stimuli's triads show 256 of 640 px).
 """
 
 from __future__ import annotations
@@ -15,11 +16,10 @@ from pathlib import Path
 import click
 import numpy as np
 
-from render.camera import CameraSettings, eye_position, load_camera, look_at, perspective
+from render.camera import CameraSettings, eye_position, load_camera, look_at, panel_projection
 from render.playback import Motion, frame_times, link_pose_stack, resample, tracking_path
 from render.scene import SceneRenderer
-from render.splice import central_crop
-from render.video import MASTER_CRF, VideoInfo, check_size, encode_clip
+from render.video import CLIP_CRF, VideoInfo, check_size, encode_clip
 from sim.model import ACTUATED, RobotModel, load_robot
 from sim.runlog import read_run
 from spinestudy.study import RenderSettings
@@ -48,6 +48,10 @@ class Shot:
     def frames(self) -> int:
         return len(self.motion.t)
 
+    @property
+    def start_s(self) -> float:
+        return float(self.motion.t[0])
+
 
 def plan_shot(motion: Motion, fps: int, camera: CameraSettings) -> Shot:
     frames = resample(motion, frame_times(motion.duration_s, fps, float(motion.t[0])))
@@ -55,19 +59,24 @@ def plan_shot(motion: Motion, fps: int, camera: CameraSettings) -> Shot:
 
 
 def shared_camera(shots: Sequence[Shot]) -> list[Shot]:
-    """The same eye and look-at path for every shot (their means), cut to the shortest shot."""
+    """The same eye and look-at path for every shot: their means, over the frames all of them have.
+
+    Shots keep their own length: that triads' panels have equal frame counts is a
+    stimulus check (render/checks.py) that names a short run, not a silent cut.
+    """
     count = min(shot.frames for shot in shots)
     eye = np.mean([shot.eye for shot in shots], axis=0)
-    targets = np.mean([shot.targets[:count] for shot in shots], axis=0)
-    return [
-        replace(shot, motion=resample(shot.motion, shot.motion.t[:count]), eye=eye, targets=targets) for shot in shots
-    ]
+    mean = np.mean([shot.targets[:count] for shot in shots], axis=0)
+    return [replace(shot, eye=eye, targets=np.vstack([mean, shot.targets[count:]])) for shot in shots]
 
 
-def draw_shot(model: RobotModel, shot: Shot, width: int, height: int, camera: CameraSettings) -> Iterator[np.ndarray]:
-    """RGB frames of the shot; the OSMesa context lives as long as the iteration."""
-    renderer = SceneRenderer(model, width, height)
-    projection = perspective(camera.fov_deg, width / height, camera.near_m, camera.far_m)
+def draw_shot(
+    model: RobotModel, shot: Shot, settings: RenderSettings, camera: CameraSettings, panel: bool = False
+) -> Iterator[np.ndarray]:
+    """RGB frames of the shot, the whole frame or its central panel; the OSMesa context lives as long as the iteration."""
+    width = settings.panel_width if panel and settings.panel_width else settings.width
+    renderer = SceneRenderer(model, width, settings.height, settings.robot_look, settings.supersample)
+    projection = panel_projection(camera, settings.width, settings.height, width)
     m = shot.motion
     try:
         for i in range(shot.frames):
@@ -77,26 +86,11 @@ def draw_shot(model: RobotModel, shot: Shot, width: int, height: int, camera: Ca
         renderer.free()
 
 
-def render_run(
-    run_dir: Path,
-    out: Path,
-    settings: RenderSettings,
-    camera: CameraSettings,
-    shot: Shot | None = None,
-    crop: int = 0,
-) -> VideoInfo:
-    """Render one run to `out` (atomically); `shot` overrides the run's own camera path.
-
-    `crop` keeps only the central columns that a triad panel shows: the splicer
-    then decodes and the encoder compresses 2.5 times fewer pixels.
-    """
+def render_run(run_dir: Path, out: Path, settings: RenderSettings, camera: CameraSettings) -> VideoInfo:
+    """Render one run to the WebM `out` (atomically), the camera tracking the run's own path."""
     check_size(settings.width, settings.height)
-    if shot is None:
-        shot = plan_shot(load_motion(run_dir), settings.fps, camera)
-    frames = draw_shot(load_robot(), shot, settings.width, settings.height, camera)
-    if crop:
-        frames = (central_crop(frame, crop) for frame in frames)
-    return encode_clip(frames, out, settings.fps, MASTER_CRF)
+    shot = plan_shot(load_motion(run_dir), settings.fps, camera)
+    return encode_clip(draw_shot(load_robot(), shot, settings, camera), out, settings.fps, CLIP_CRF)
 
 
 @click.command("render")
@@ -105,9 +99,11 @@ def render_run(
 @click.option("--fps", default=RenderSettings().fps, show_default=True, type=click.IntRange(1, 240))
 @click.option("--width", default=RenderSettings().width, show_default=True, type=click.IntRange(16, 4096))
 @click.option("--height", default=RenderSettings().height, show_default=True, type=click.IntRange(16, 4096))
+@click.option("--look", type=click.Choice(["meshes", "boxes"]), default="meshes", show_default=True, help="ESTER's meshes or the collision boxes.")
 @click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
-def render(run_dir: Path, out: Path, fps: int, width: int, height: int, camera_file: Path | None) -> None:
+def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: str, camera_file: Path | None) -> None:
     """Film one run log as a VP9 WebM clip, the camera tracking the robot."""
     camera = load_camera(camera_file) if camera_file else CameraSettings()
-    info = render_run(run_dir, out, RenderSettings(width=width, height=height, fps=fps), camera)
+    settings = RenderSettings(width=width, height=height, fps=fps, robot_look=look)  # type: ignore[arg-type]
+    info = render_run(run_dir, out, settings, camera)
     click.echo(f"wrote {out}: {info.width}x{info.height}, {info.frames} frames at {info.fps} fps")

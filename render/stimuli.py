@@ -1,15 +1,20 @@
-"""`spinestudy stimuli`: the study file in, every clip and its manifest out.
+"""`spinestudy stimuli`: the study file in, every clip, its review page and its manifest out.
 
 Stages, each skipping work already on disk:
 1. simulate each (gait, strategy) once through sim.batch (Dask, cached by the run's digest);
-2. render each run to a master clip of the panel's central columns, all strategies of a
-   gait from one shared camera path (cached by a key over the gait's runs, the render
-   settings and the camera);
-3. splice every triad variant of the design, and the practice clip (cached by a key over
-   its masters' contents in panel order and the splice settings, recorded beside the clip);
-4. write manifest.json (docs/stimulus-manifest.md) atomically, last, so a manifest
-   never names a clip that is not there.
-An unstable or failed run stops the pipeline before any clip is made from it.
+   an unstable or failed run stops the build, naming the first clip that would show it;
+2. plan every panel's shot (all strategies of a gait from one shared camera path) and check
+   every clip (render/checks.py): equal panel lengths and start times, the robot inside
+   its panel on every frame; the first failing clip stops the build, in one line;
+3. render each run's panel once into a raw yuv420p store (render/panels.py), only for
+   panels that a clip to be encoded needs;
+4. compose and encode every clip of the design and the practice clip that is not already
+   on disk unchanged, in every format of `[render] formats`, with its contact sheet
+   (cached by a key over its panels, recorded beside the clip and checked by SHA-256);
+5. write review/index.html for the researcher, then manifest.json (docs/stimulus-manifest.md)
+   atomically, last, so a manifest never names a clip that is not there.
+A clip is a list of panels, each a run's key: another kind of clip (an attention-check
+triad from another run) only needs its runs simulated and its panels named.
 """
 
 from __future__ import annotations
@@ -19,9 +24,10 @@ import json
 import logging
 import multiprocessing
 import os
+import shutil
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,24 +35,29 @@ import click
 from tqdm import tqdm
 
 from render.camera import CameraSettings, load_camera
-from render.clip import load_motion, plan_shot, render_run, shared_camera
+from render.checks import PanelFit, fit_problem, panel_fit, run_problem, timing_problem
+from render.clip import Shot, load_motion, plan_shot, shared_camera
 from render.design import Clip, describe_balance, make_design
-from render.splice import splice_clips
-from render.video import CLIP_CRF, VideoInfo, probe
+from render.framing import link_corners
+from render.meshes import robot_geometry
+from render.panels import PanelStore, encode_clip_files, render_panel
+from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
+from render.video import CODEC_NAMES, ENCODINGS, VideoInfo
 from sim.batch import check_output_dir, run_batch
+from sim.model import load_robot
 from sim.run import RunConfig
+from sim.runlog import META_FILE, TIMESERIES_FILE
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.study import DEFAULT_STUDY_FILE, RenderSettings, Study, load_study
 
-SCHEMA = 1
+SCHEMA = 2
 MANIFEST = "manifest.json"
-RUNS, MASTERS, CLIPS = "runs", "masters", "clips"
+RUNS, CLIPS, PANEL_STORES, REVIEW = "runs", "clips", ".panels", "review"
 PRACTICE = "practice"
-RENDER_VERSION = 2  # bump when the scene changes, so cached masters are redrawn
-SPLICE_VERSION = 1  # bump when splicing changes, so cached clips are spliced again
-SPLICE_PANEL_WIDTH = 0  # masters are already cropped to the panel
-SPLICE_RECORD = ".splice.json"  # beside each clip: its key, SHA-256 and decoded size
+RENDER_VERSION = 3  # bump when the scene changes, so cached clips are drawn again
+ENCODE_VERSION = 2  # bump when composing or encoding changes, so cached clips are encoded again
+CLIP_RECORD = ".record.json"  # beside each clip: its key, its files' SHA-256 and its decoded size
 
 log = logging.getLogger(__name__)
 
@@ -64,36 +75,113 @@ def run_configs(study: Study) -> dict[RunKey, RunConfig]:
     }
 
 
-def simulate_runs(study: Study, out: Path, scheduler: str | None, workers: int | None) -> dict[RunKey, Path]:
-    """Run directories of every (gait, strategy); stops on the first failed or unstable run."""
+@dataclass(frozen=True)
+class ClipPlan:
+    """A clip to show: its design entry, its id and file stem, and the runs of its panels, left to right."""
+
+    clip: Clip
+    clip_id: str
+    triad: str
+    panels: tuple[RunKey, ...]
+
+
+def clip_plans(study: Study, design: Sequence[Clip]) -> list[ClipPlan]:
+    """The practice clip (the first gait's baseline in all three panels, so nothing is compared), then the design."""
+    gait = next(iter(study.gaits))
+    practice = Clip(gait, (study.baseline, study.baseline), 0, (study.baseline,) * 3)
+    plans = [ClipPlan(practice, PRACTICE, PRACTICE, tuple((gait, name) for name in practice.panels))]
+    plans += [ClipPlan(c, c.clip_id, c.triad, tuple((c.gait, name) for name in c.panels)) for c in design]
+    return plans
+
+
+def _first_clip(plans: Sequence[ClipPlan], key: RunKey) -> str:
+    return next(plan.clip_id for plan in plans if key in plan.panels)
+
+
+def simulate_runs(
+    study: Study, plans: Sequence[ClipPlan], out: Path, scheduler: str | None, workers: int | None
+) -> tuple[dict[RunKey, Path], dict[RunKey, dict[str, Any]]]:
+    """Run directories and metadata of every (gait, strategy); stops on the first failed or unstable run."""
     configs = run_configs(study)
     report = run_batch(list(configs.values()), out / RUNS, scheduler, workers, desc="simulate")
-    for (gait, strategy), outcome in zip(configs, report.outcomes):
-        where = f"run {gait}/{strategy} ({outcome.run_dir})"
+    for key, outcome in zip(configs, report.outcomes):
+        where = f"clip {_first_clip(plans, key)}: run {key[0]}/{key[1]} ({outcome.run_dir})"
         if outcome.meta is None:
             raise SpineStudyError(f"{where} failed: {outcome.error}; no clips were made")
-        if not outcome.meta["stable"]:
-            raise SpineStudyError(
-                f"{where} is unstable: the robot fell at t = {outcome.meta['fall_time']} s "
-                f"({outcome.meta['fall_reason']}); no clips were made"
-            )
-    return {key: outcome.run_dir for key, outcome in zip(configs, report.outcomes)}
+        problem = run_problem(outcome.meta)
+        if problem:
+            raise SpineStudyError(f"{where} {problem}; no clips were made")
+    runs = {key: outcome.run_dir for key, outcome in zip(configs, report.outcomes)}
+    return runs, {key: outcome.meta for key, outcome in zip(configs, report.outcomes)}
 
 
-def _settings_dict(settings: RenderSettings) -> dict[str, int]:
-    return {"width": settings.width, "height": settings.height, "fps": settings.fps, "panel_width": settings.panel_width}
-
-
-def _master_key(gait_runs: Sequence[Path], run_dir: Path, settings: RenderSettings, camera: CameraSettings) -> str:
-    """Digest of everything a master clip depends on: its run, its gait's camera path, the look."""
-    payload = {
-        "run": run_dir.name,
-        "gait_runs": sorted(p.name for p in gait_runs),
-        "render": _settings_dict(settings),
-        "camera": camera.to_dict(),
-        "version": RENDER_VERSION,
-    }
+def _digest(payload: object) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _run_contents(run_dir: Path) -> str:
+    return _digest([_sha256(run_dir / META_FILE), _sha256(run_dir / TIMESERIES_FILE)])
+
+
+def _render_dict(settings: RenderSettings) -> dict[str, Any]:
+    keys = ("width", "height", "fps", "panel_width", "robot_look", "supersample")
+    return {key: getattr(settings, key) for key in keys}
+
+
+@dataclass(frozen=True)
+class PanelPlan:
+    """A run's panel: its shot, its cache key and how it fits the panel."""
+
+    key: str
+    shot: Shot
+    fit: PanelFit
+
+
+def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) -> dict[RunKey, PanelPlan]:
+    """Every run's shot (a gait's shots share one camera path) and its fit in the panel.
+
+    A panel's key covers everything its pixels depend on: its run's contents, the
+    gait's runs (they set the camera path), the render settings, the camera and
+    RENDER_VERSION.
+    """
+    model = load_robot()
+    geometry = robot_geometry(model, study.render.robot_look)
+    boxes = link_corners(geometry)
+    contents = {key: _run_contents(path) for key, path in runs.items()}
+    plans: dict[RunKey, PanelPlan] = {}
+    for gait in study.gaits:
+        keys = [key for key in runs if key[0] == gait]
+        shots = shared_camera([plan_shot(load_motion(runs[key]), study.render.fps, camera) for key in keys])
+        for key, shot in zip(keys, shots):
+            payload = {
+                "run": contents[key],
+                "gait_runs": sorted(contents[k] for k in keys),
+                "render": _render_dict(study.render),
+                "camera": camera.to_dict(),
+                "version": RENDER_VERSION,
+            }
+            fit = panel_fit(model, geometry.link_names, boxes, shot, study.render, camera)
+            plans[key] = PanelPlan(_digest(payload), shot, fit)
+    return plans
+
+
+def check_clips(plans: Sequence[ClipPlan], panels: dict[RunKey, PanelPlan]) -> None:
+    """The first clip whose panels would not play in step or lose the robot stops the build, in one line."""
+    for plan in plans:
+        names = plan.clip.panels
+        problem = timing_problem(names, [panels[key].shot for key in plan.panels]) or fit_problem(
+            names, [panels[key].fit for key in plan.panels]
+        )
+        if problem:
+            raise SpineStudyError(f"clip {plan.clip_id}: {problem}; no clips were made")
 
 
 def _single_threaded_gl() -> None:
@@ -101,14 +189,14 @@ def _single_threaded_gl() -> None:
     os.environ["LP_NUM_THREADS"] = "1"
 
 
-def _parallel(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], workers: int, desc: str) -> list[Any]:
+def _parallel(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], workers: int, desc: str, unit: str) -> list[Any]:
     """Results of independent jobs run in worker processes, in job order; the first error stops the stage."""
     if not jobs:
         return []
     context = multiprocessing.get_context("spawn")  # no GL or Dask state inherited by a fork
     with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context, initializer=_single_threaded_gl) as pool:
         futures = [pool.submit(function, *arguments) for function, arguments in jobs]
-        with tqdm(total=len(futures), desc=desc, unit="clip") as bar:
+        with tqdm(total=len(futures), desc=desc, unit=unit) as bar:
             for future in as_completed(futures):
                 try:
                     future.result()
@@ -120,106 +208,136 @@ def _parallel(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], worker
     return [future.result() for future in futures]
 
 
-def render_masters(
-    study: Study, runs: dict[RunKey, Path], out: Path, camera: CameraSettings, workers: int
-) -> dict[RunKey, Path]:
-    """One master clip per run; every strategy of a gait shares the gait's camera path."""
-    masters: dict[RunKey, Path] = {}
-    jobs = []
-    for gait in study.gaits:
-        keys = [key for key in runs if key[0] == gait]
-        shots = shared_camera([plan_shot(load_motion(runs[key]), study.render.fps, camera) for key in keys])
-        for key, shot in zip(keys, shots):
-            digest = _master_key([runs[k] for k in keys], runs[key], study.render, camera)
-            path = out / MASTERS / f"{key[0]}-{key[1]}-{digest}.webm"
-            masters[key] = path
-            if not path.exists():
-                jobs.append((render_run, (runs[key], path, study.render, camera, shot, study.render.panel_width)))
-    _parallel(jobs, workers, "render")
-    return masters
+@dataclass(frozen=True)
+class ClipFiles:
+    """What was written for a clip: one file per format, its contact sheet, its decoded size."""
+
+    files: dict[str, tuple[Path, str]]  # format -> (path, SHA-256)
+    sheet: Path
+    video: VideoInfo
 
 
-def practice_clip(study: Study) -> Clip:
-    """Shown once before the trials: the first gait's baseline in all three panels, so nothing is compared."""
-    gait = next(iter(study.gaits))
-    return Clip(gait, (study.baseline, study.baseline), 0, (study.baseline,) * 3)
+def _clip_paths(out: Path, clip_id: str, formats: Sequence[str]) -> tuple[dict[str, Path], Path]:
+    return {name: out / CLIPS / f"{clip_id}.{name}" for name in formats}, out / REVIEW / "sheets" / f"{clip_id}.jpg"
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+def _record_path(out: Path, clip_id: str) -> Path:
+    return out / CLIPS / f"{clip_id}{CLIP_RECORD}"
 
 
-def _splice_key(master_digests: Sequence[str]) -> str:
-    """Digest of everything a spliced clip depends on: its masters' contents in panel order, the splice settings."""
-    payload = {"masters": list(master_digests), "panel_width": SPLICE_PANEL_WIDTH, "crf": CLIP_CRF, "version": SPLICE_VERSION}
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+def _clip_key(panel_keys: Sequence[str], settings: RenderSettings) -> str:
+    """Digest of everything a clip's files depend on: its panels in order, the formats and their encoders."""
+    encoders = {name: {**asdict(ENCODINGS[name])} for name in settings.formats}
+    return _digest({"panels": list(panel_keys), "formats": encoders, "fps": settings.fps, "version": ENCODE_VERSION})
 
 
-def _record_path(clip: Path) -> Path:
-    return clip.with_name(f"{clip.stem}{SPLICE_RECORD}")
+def _encode_and_record(stores: list[PanelStore], paths: dict[str, Path], sheet: Path, fps: int, record: Path, key: str) -> None:
+    """A worker's job: compose and encode the clip, then record its key and hashes beside it."""
+    info = encode_clip_files(stores, paths, fps, sheet)
+    body = {"key": key, "sha256": {name: _sha256(path) for name, path in paths.items()}, "video": asdict(info)}
+    write_atomic(record, lambda partial: partial.write_text(json.dumps(body) + "\n", encoding="utf-8"))
 
 
-def _splice_and_probe(paths: list[Path], out: Path, key: str) -> tuple[VideoInfo, str]:
-    """A worker's job: splice the masters, decode the result for the manifest, record both under the clip's key."""
-    splice_clips(paths, out, panel_width=SPLICE_PANEL_WIDTH, crf=CLIP_CRF)
-    info, sha256 = probe(out), _sha256(out)
-    record = {"key": key, "sha256": sha256, "video": asdict(info)}
-    write_atomic(_record_path(out), lambda partial: partial.write_text(json.dumps(record) + "\n", encoding="utf-8"))
-    return info, sha256
-
-
-def _reusable(out: Path, key: str) -> tuple[VideoInfo, str] | None:
-    """What a clip spliced earlier from the same inputs recorded, if the file is still the one it wrote."""
+def _reusable(out: Path, clip_id: str, key: str, formats: Sequence[str]) -> ClipFiles | None:
+    """What a clip made earlier from the same inputs recorded, if its files are still the ones it wrote."""
+    paths, sheet = _clip_paths(out, clip_id, formats)
     try:
-        record = json.loads(_record_path(out).read_text(encoding="utf-8"))
-        if record["key"] != key or not out.is_file() or _sha256(out) != record["sha256"]:
+        record = json.loads(_record_path(out, clip_id).read_text(encoding="utf-8"))
+        if record["key"] != key or not sheet.is_file():
             return None
-        return VideoInfo(**record["video"]), record["sha256"]
-    except (OSError, ValueError, KeyError, TypeError):  # no record, or one this version cannot read: splice again
+        files = {}
+        for name, path in paths.items():
+            if not path.is_file() or _sha256(path) != record["sha256"][name]:
+                return None
+            files[name] = (path, record["sha256"][name])
+        return ClipFiles(files, sheet, VideoInfo(**record["video"]))
+    except (OSError, ValueError, KeyError, TypeError):  # no record, or one this version cannot read: encode again
         return None
 
 
-def splice_design(
-    files: Sequence[tuple[Clip, Path]], masters: dict[RunKey, Path], workers: int
-) -> list[tuple[VideoInfo, str]]:
-    """(video info, SHA-256) of every clip, splicing only those whose record is missing or stale."""
-    digests = {key: _sha256(path) for key, path in masters.items()}
-    results: list[tuple[VideoInfo, str] | None] = []
-    jobs = []
-    for clip, path in files:
-        panels = [(clip.gait, name) for name in clip.panels]
-        key = _splice_key([digests[panel] for panel in panels])
-        results.append(_reusable(path, key))
-        if results[-1] is None:
-            jobs.append((_splice_and_probe, ([masters[panel] for panel in panels], path, key)))
-    log.info("splice: %d clips to splice, %d unchanged and reused", len(jobs), len(files) - len(jobs))
-    spliced = iter(_parallel(jobs, workers, "splice"))
-    return [result or next(spliced) for result in results]
-
-
-def clip_entry(
-    clip: Clip, path: Path, info: VideoInfo, sha256: str, runs: dict[RunKey, Path], out: Path, study: Study
-) -> dict[str, Any]:
-    practice = path.stem == PRACTICE
-    return {
-        "clip_id": PRACTICE if practice else clip.clip_id,
-        "gait": clip.gait,
-        "triad": PRACTICE if practice else clip.triad,
-        "variant": clip.variant,
-        "panels": list(clip.panels),
-        "file": path.relative_to(out).as_posix(),
-        "sha256": sha256,
-        "duration_s": info.duration_s,
-        "width": info.width,
-        "height": info.height,
-        "fps": info.fps,
-        "runs": [runs[clip.gait, name].relative_to(out).as_posix() for name in clip.panels],
-        "render": _settings_dict(study.render),
+def make_clips(
+    study: Study, plans: Sequence[ClipPlan], panels: dict[RunKey, PanelPlan], out: Path, camera: CameraSettings, workers: int
+) -> list[ClipFiles]:
+    """Every clip's files, rendering only the panels and encoding only the clips whose record is missing or stale."""
+    settings, formats = study.render, study.render.formats
+    keys = [_clip_key([panels[k].key for k in plan.panels], settings) for plan in plans]
+    done = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys)]
+    stale = [i for i, files in enumerate(done) if files is None]
+    log.info("clips: %d to make, %d unchanged and reused", len(stale), len(plans) - len(stale))
+    if not stale:
+        return [files for files in done if files is not None]
+    width = settings.panel_width or settings.width
+    needed = sorted({k for i in stale for k in plans[i].panels})
+    stores = {
+        k: PanelStore(out / PANEL_STORES / f"{panels[k].key}.yuv", panels[k].shot.frames, width, settings.height)
+        for k in needed
     }
+    try:
+        _parallel([(render_panel, (panels[k].shot, settings, camera, stores[k])) for k in needed], workers, "render", "panel")
+        jobs = []
+        for i in stale:
+            paths, sheet = _clip_paths(out, plans[i].clip_id, formats)
+            clip_stores = [stores[k] for k in plans[i].panels]
+            jobs.append((_encode_and_record, (clip_stores, paths, sheet, settings.fps, _record_path(out, plans[i].clip_id), keys[i])))
+        _parallel(jobs, workers, "encode", "clip")
+    finally:
+        shutil.rmtree(out / PANEL_STORES, ignore_errors=True)  # about 55 MB per run: not worth keeping
+    made = [_reusable(out, plans[i].clip_id, keys[i], formats) for i in range(len(plans))]
+    if any(files is None for files in made):
+        raise SpineStudyError(f"a clip in {out / CLIPS} changed while it was written; run `spinestudy stimuli` again")
+    return [files for files in made if files is not None]
+
+
+def clip_entry(plan: ClipPlan, files: ClipFiles, runs: dict[RunKey, Path], panels: dict[RunKey, PanelPlan], out: Path, study: Study) -> dict[str, Any]:
+    formats = study.render.formats
+    listed = {
+        name: {"file": path.relative_to(out).as_posix(), "sha256": sha256, "codec": CODEC_NAMES[name]}
+        for name, (path, sha256) in files.files.items()
+    }
+    shots = [panels[k] for k in plan.panels]
+    return {
+        "clip_id": plan.clip_id,
+        "gait": plan.clip.gait,
+        "triad": plan.triad,
+        "variant": plan.clip.variant,
+        "panels": list(plan.clip.panels),
+        "file": listed[formats[0]]["file"],
+        "sha256": listed[formats[0]]["sha256"],
+        "files": listed,
+        "duration_s": files.video.duration_s,
+        "frames": files.video.frames,
+        "start_s": shots[0].shot.start_s,
+        "width": files.video.width,
+        "height": files.video.height,
+        "fps": files.video.fps,
+        "runs": [runs[k].relative_to(out).as_posix() for k in plan.panels],
+        "render": _render_dict(study.render),
+        "checks": {"stable": True, "panels_in_step": True, "in_panel_margin_px": round(min(p.fit.margin_px for p in shots), 1)},
+        "sheet": files.sheet.relative_to(out).as_posix(),
+    }
+
+
+def _reviews(
+    plans: Sequence[ClipPlan], entries: Sequence[dict[str, Any]], metas: dict[RunKey, dict[str, Any]], panels: dict[RunKey, PanelPlan]
+) -> list[TriadReview]:
+    """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
+    rows: dict[str, TriadReview] = {}
+    for plan, entry in zip(plans, entries):
+        if plan.triad in rows:
+            rows[plan.triad].variants.append(entry)
+            continue
+        reviews = [
+            PanelReview(
+                strategy=key[1],
+                cot=metas[key].get("cot"),
+                spine_amplitude_deg=spine_amplitude_deg(panels[key].shot.motion, metas[key].get("steady_start")),
+                stability=run_problem(metas[key]) or "stable",
+                fit=panels[key].fit.describe(),
+            )
+            for key in dict.fromkeys(plan.panels)
+        ]
+        rows[plan.triad] = TriadReview(plan.triad, plan.clip.gait, reviews, [entry])
+    return list(rows.values())
 
 
 def write_manifest(out: Path, manifest: dict[str, Any]) -> Path:
@@ -235,13 +353,13 @@ def build_stimuli(
     out = Path(out).absolute()
     check_output_dir(out)
     workers = workers or os.cpu_count() or 1
-    design = make_design(study)
-    runs = simulate_runs(study, out, scheduler, workers)
-    masters = render_masters(study, runs, out, camera, workers)
-    practice = (practice_clip(study), out / CLIPS / f"{PRACTICE}.webm")
-    files = [practice, *((clip, out / CLIPS / f"{clip.clip_id}.webm") for clip in design)]
-    spliced = splice_design(files, masters, workers)
-    entries = [clip_entry(clip, path, info, sha256, runs, out, study) for (clip, path), (info, sha256) in zip(files, spliced)]
+    plans = clip_plans(study, make_design(study))
+    runs, metas = simulate_runs(study, plans, out, scheduler, workers)
+    panels = plan_panels(study, runs, camera)
+    check_clips(plans, panels)
+    made = make_clips(study, plans, panels, out, camera, workers)
+    entries = [clip_entry(plan, files, runs, panels, out, study) for plan, files in zip(plans, made)]
+    write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, metas, panels), out)
     manifest = {
         "schema": SCHEMA,
         "study": study.name,
@@ -249,7 +367,9 @@ def build_stimuli(
         "baseline": study.baseline,
         "strategies": list(study.strategies),
         "variants": study.variants,
-        "render": {**_settings_dict(study.render), "camera": camera.to_dict()},
+        "formats": list(study.render.formats),
+        "render": {**_render_dict(study.render), "camera": camera.to_dict()},
+        "review": f"{REVIEW}/index.html",
         "practice": entries[0],
         "clips": entries[1:],
     }
@@ -261,13 +381,14 @@ def build_stimuli(
 @click.option("--study", "study_file", default=DEFAULT_STUDY_FILE, show_default=True, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", default=Path("data/stimuli"), show_default=True, type=click.Path(file_okay=False, path_type=Path))
 @click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
-@click.option("--workers", type=click.IntRange(1, 64), help="Processes for simulating, rendering and splicing (default: all cores).")
+@click.option("--workers", type=click.IntRange(1, 64), help="Processes for simulating, rendering and encoding (default: all cores).")
 @click.option("--scheduler", help="Dask scheduler address for the simulations (default: a local cluster).")
 def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int | None, scheduler: str | None) -> None:
-    """Simulate, render and splice every clip of the study, and write its manifest."""
+    """Simulate, check, render and encode every clip of the study; write its review page and manifest."""
     study = load_study(study_file)
     camera = load_camera(camera_file) if camera_file else CameraSettings()
     for line in describe_balance(make_design(study)):
         click.echo(line)
     manifest = build_stimuli(study, out, camera, workers, scheduler)
-    click.echo(f"wrote {out / MANIFEST}: {len(manifest['clips'])} clips and a practice clip")
+    click.echo(f"wrote {out / MANIFEST}: {len(manifest['clips'])} clips and a practice clip, in {', '.join(manifest['formats'])}")
+    click.echo(f"review them before fielding: {out / manifest['review']}")

@@ -1,16 +1,18 @@
-"""VP9/WebM clips that browsers play, written atomically, and read back frame by frame.
+"""Clips that browsers play, VP9/WebM and H.264/MP4, written atomically, and read back frame by frame.
 
-PyAV (FFmpeg's libvpx) encodes: OpenCV's VP90 writer runs at about 16 fps here
-and exposes no speed setting. libvpx's realtime mode at cpu-used 6 encodes
-100-180 frames/s of 640x480 on one core (less when the ground moves) with the same
-PSNR (about 40 dB on our scenes at crf 16) as its "good" mode at 25 frames/s, for
-files about 1.5 times larger.
+PyAV encodes: FFmpeg's libvpx for WebM and libx264 (in PyAV's wheels) for MP4.
+OpenCV's VP90 writer runs at about 16 fps here and exposes no speed setting.
+libvpx's realtime mode at cpu-used 6 encodes 100-180 frames/s of 640x480 on one
+core (less when the ground moves) with the same PSNR (about 40 dB on our scenes
+at crf 16) as its "good" mode at 25 frames/s, for files about 1.5 times larger.
+The MP4 is what Safari and older browsers play: yuv420p, High profile, its index
+(`moov`) before the media data (faststart) so playback starts before the download ends.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 
@@ -24,6 +26,27 @@ from spinestudy.files import write_atomic
 MASTER_CRF = 16
 CLIP_CRF = 30
 _ENCODER_OPTIONS = {"deadline": "realtime", "cpu-used": "6", "row-mt": "1", "b": "0"}
+
+
+@dataclass(frozen=True)
+class Encoding:
+    """How one file format is written: container, codec and their options."""
+
+    container: str
+    codec: str
+    options: Mapping[str, str]
+    container_options: Mapping[str, str] = field(default_factory=dict)
+
+
+# One thread for x264 (the stimuli's process pool already uses every core) and a bit-exact WebM
+# muxer (no random segment id): the same frames give the same bytes, so a remade clip keeps its hash.
+ENCODINGS = {
+    "webm": Encoding("webm", "libvpx-vp9", {**_ENCODER_OPTIONS, "crf": str(CLIP_CRF)}, {"fflags": "+bitexact"}),
+    "mp4": Encoding(
+        "mp4", "libx264", {"preset": "veryfast", "crf": "21", "profile": "high", "threads": "1"}, {"movflags": "+faststart"}
+    ),
+}
+CODEC_NAMES = {"webm": "vp9", "mp4": "h264"}  # as a decoder reports them
 
 
 @dataclass(frozen=True)
@@ -71,6 +94,74 @@ def _encode(frames: Iterable[np.ndarray], path: Path, fps: int, crf: int) -> Vid
     return VideoInfo(width, height, fps, count)
 
 
+def i420_frame(planes: tuple[np.ndarray, np.ndarray, np.ndarray]) -> av.VideoFrame:
+    """A yuv420p frame from its Y (h, w), U and V (h/2, w/2) planes."""
+    y, u, v = planes
+    height, width = y.shape
+    packed = np.concatenate([y.ravel(), u.ravel(), v.ravel()]).reshape(height * 3 // 2, width)
+    return av.VideoFrame.from_ndarray(packed, format="yuv420p")
+
+
+def i420_planes(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Y, U and V planes of an RGB uint8 frame (BT.601, as FFmpeg converts by default)."""
+    height, width = rgb.shape[:2]
+    check_size(width, height)
+    packed = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format="yuv420p").to_ndarray().ravel()
+    luma, chroma = height * width, (height // 2) * (width // 2)
+    return (
+        packed[:luma].reshape(height, width),
+        packed[luma : luma + chroma].reshape(height // 2, width // 2),
+        packed[luma + chroma :].reshape(height // 2, width // 2),
+    )
+
+
+def encode_formats(frames: Iterable[av.VideoFrame], paths: Mapping[str, Path], fps: int) -> VideoInfo:
+    """Encode the same yuv420p frames into one file per format at once; every file appears only once all are complete."""
+    for path in paths.values():
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+    written: list[VideoInfo] = []
+    _write_all(list(paths.items()), {}, lambda partials: written.append(_encode_all(frames, partials, fps)))
+    return written[0]
+
+
+def _write_all(pending: list[tuple[str, Path]], partials: dict[str, Path], write: Callable[[dict[str, Path]], object]) -> None:
+    if not pending:
+        write(partials)
+        return
+    (name, path), rest = pending[0], pending[1:]
+    write_atomic(path, lambda partial: _write_all(rest, {**partials, name: partial}, write))
+
+
+def _encode_all(frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], fps: int) -> VideoInfo:
+    containers = {
+        name: av.open(str(path), mode="w", format=ENCODINGS[name].container, container_options=dict(ENCODINGS[name].container_options))
+        for name, path in partials.items()
+    }
+    try:
+        streams: dict[str, av.video.stream.VideoStream] = {}
+        count, width, height = 0, 0, 0
+        for frame in frames:
+            if not streams:
+                width, height = frame.width, frame.height
+                check_size(width, height)
+                for name, container in containers.items():
+                    encoding = ENCODINGS[name]
+                    stream = container.add_stream(encoding.codec, rate=Fraction(fps), options=dict(encoding.options))
+                    stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
+                    streams[name] = stream
+            for name, stream in streams.items():
+                containers[name].mux(stream.encode(frame))
+            count += 1
+        if not streams:
+            raise SpineStudyError(f"no frames to encode into {', '.join(map(str, partials.values()))}")
+        for name, stream in streams.items():
+            containers[name].mux(stream.encode(None))
+    finally:
+        for container in containers.values():
+            container.close()
+    return VideoInfo(width, height, fps, count)
+
+
 def read_frames(path: Path) -> Iterator[np.ndarray]:
     """Decoded RGB uint8 frames of a clip, in order."""
     with _open(path) as container:
@@ -89,6 +180,13 @@ def _open(path: Path) -> av.container.InputContainer:
         container.close()
         raise SpineStudyError(f"{path} has no video stream")
     return container
+
+
+def codec_of(path: Path) -> tuple[str, str]:
+    """(codec name, pixel format) of a clip's video stream, from its header."""
+    with _open(path) as container:
+        context = container.streams.video[0].codec_context
+        return context.name, str(context.pix_fmt)
 
 
 def video_format(path: Path) -> tuple[int, int, int]:

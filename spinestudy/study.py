@@ -34,6 +34,15 @@ class RenderSettings(ConfigModel):
     height: Int = Field(480, gt=0)
     fps: Int = Field(30, gt=0)
     panel_width: Int = Field(256, ge=0)  # central crop per panel; 0 keeps the full width
+    robot_look: Literal["meshes", "boxes"] = "meshes"  # ESTER's visual meshes, or the collision boxes
+    supersample: Int = Field(2, ge=1, le=4)  # anti-aliasing of the robot: samples per pixel side; 1 turns it off
+    formats: tuple[Literal["webm", "mp4"], ...] = ("webm", "mp4")  # files written per clip; the first is `file`
+
+    @model_validator(mode="after")
+    def _distinct_formats(self) -> RenderSettings:
+        if not self.formats or len(set(self.formats)) != len(self.formats):
+            raise ValueError(f"render.formats must name each of webm and mp4 at most once, and at least one, not {list(self.formats)}")
+        return self
 
 
 class SurveySettings(ConfigModel):

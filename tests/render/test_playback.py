@@ -40,11 +40,11 @@ def test_every_strategy_of_a_gait_gets_the_same_eye_and_look_at_path() -> None:
     camera = CameraSettings()
     shots = [plan_shot(m, 30, camera) for m in (_line(0.3, 10.0), _line(0.2, 10.0, y=0.1), _line(0.3, 9.0))]
     shared = shared_camera(shots)
-    assert [s.frames for s in shared] == [270, 270, 270]  # cut to the shortest run
+    assert [s.frames for s in shared] == [300, 300, 270]  # a short run stays short: the stimulus checks name it
     for shot in shared[1:]:
         np.testing.assert_array_equal(shot.eye, shared[0].eye)
-        np.testing.assert_array_equal(shot.targets, shared[0].targets)
+        np.testing.assert_array_equal(shot.targets[:270], shared[0].targets[:270])
     expected = np.mean([s.targets[:270] for s in shots], axis=0)
-    np.testing.assert_allclose(shared[0].targets, expected)
+    np.testing.assert_allclose(shared[0].targets[:270], expected)
     np.testing.assert_allclose(shared[0].eye, [1.68, 1.57 + 0.1 / 3, 1.22])
-    np.testing.assert_array_equal(shared[1].motion.base_pos, shots[1].motion.base_pos[:270])  # each robot keeps its own motion
+    np.testing.assert_array_equal(shared[1].motion.base_pos, shots[1].motion.base_pos)  # each robot keeps its own motion

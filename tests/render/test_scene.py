@@ -8,9 +8,11 @@ from render.clip import Shot, draw_shot, load_motion, plan_shot
 from render.playback import Motion, link_pose_stack
 from render.scene import SUN_DIRECTION, SceneRenderer
 from sim.model import ACTUATED, load_robot
+from spinestudy.study import RenderSettings
 from tests.render.runlogs import STAND_Z, walking_log, write_run_log
 
 WIDTH, HEIGHT = 320, 240
+SETTINGS = RenderSettings(width=WIDTH, height=HEIGHT)
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +78,7 @@ def test_a_leg_moved_in_the_log_moves_on_screen_and_nothing_else_does(model, bac
     base_pos = np.tile([0.0, 0.0, STAND_Z], (len(t), 1))
     camera = CameraSettings()
     shot = plan_shot(load_motion(write_run_log(tmp_path / "run", t, base_pos, q)), 10, camera)
-    frames = list(draw_shot(model, shot, WIDTH, HEIGHT, camera))
+    frames = list(draw_shot(model, shot, SETTINGS, camera))
     before, after = frames[0], frames[-1]
     vp = perspective(camera.fov_deg, WIDTH / HEIGHT, camera.near_m, camera.far_m) @ look_at(shot.eye, shot.targets[0])
     moved = _changed(before, after)
@@ -113,13 +115,13 @@ def test_the_tracking_camera_keeps_a_walking_robot_centred_and_it_moves_right_to
     camera = CameraSettings()
     shot = plan_shot(load_motion(walking_log(tmp_path / "walk", seconds=3.0)), 10, camera)
     assert shot.frames == 30
-    frames = list(draw_shot(model, shot, WIDTH, HEIGHT, camera))
+    frames = list(draw_shot(model, shot, SETTINGS, camera))
     still = Shot(shot.motion, shot.eye, np.tile(shot.targets[0], (shot.frames, 1)))
-    untracked = list(draw_shot(model, still, WIDTH, HEIGHT, camera))
+    untracked = list(draw_shot(model, still, SETTINGS, camera))
     def without_robot(planned: Shot) -> list[np.ndarray]:
         m = planned.motion
         hidden = Motion(m.t, m.base_pos + [50.0, -50.0, -5.0], m.base_rpy, m.q)
-        return list(draw_shot(model, Shot(hidden, planned.eye, planned.targets), WIDTH, HEIGHT, camera))
+        return list(draw_shot(model, Shot(hidden, planned.eye, planned.targets), SETTINGS, camera))
 
     empty, empty_still = without_robot(shot), without_robot(still)
     for index in (0, 15, 29):
@@ -149,3 +151,15 @@ def test_silhouettes_are_anti_aliased_and_the_background_is_untouched(model, ren
     for _ in range(3):
         far &= np.roll(far, 1, 0) & np.roll(far, -1, 0) & np.roll(far, 1, 1) & np.roll(far, -1, 1)
     assert np.abs(smooth[far].astype(int) - sharp[far].astype(int)).max() <= 1  # no seam round the robot's window
+
+
+def test_a_panel_is_drawn_as_the_central_crop_of_the_whole_frame(model, tmp_path) -> None:
+    camera = CameraSettings()
+    shot = plan_shot(load_motion(walking_log(tmp_path / "walk", seconds=0.3)), 10, camera)
+    settings = SETTINGS.model_copy(update={"panel_width": 128})
+    whole = list(draw_shot(model, shot, settings, camera))
+    panel = list(draw_shot(model, shot, settings, camera, panel=True))
+    assert panel[0].shape == (HEIGHT, 128, 3)
+    for full, cropped in zip(whole, panel):
+        difference = np.abs(full[:, 96:224].astype(int) - cropped.astype(int))
+        assert difference.mean() < 0.5 and (difference > 40).mean() < 0.002  # the robot's window may snap by a pixel

@@ -2,18 +2,22 @@
 
 import hashlib
 import json
+import re
 import shutil
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from render.camera import CameraSettings
-from render.splice import central_crop
-from render.stimuli import build_stimuli, run_configs
-from render.video import read_frames
+from render.clip import draw_shot
+from render.stimuli import build_stimuli, plan_panels, run_configs
+from render.video import codec_of, probe, read_frames
+from sim.model import load_robot
 from sim.runlog import read_run
+from tests.render.opencv import decode_with_opencv
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
@@ -38,10 +42,11 @@ fps = 10
 panel_width = 64
 """
 CLIP_FIELDS = {
-    "clip_id", "gait", "triad", "variant", "panels", "file", "sha256",
-    "duration_s", "width", "height", "fps", "runs", "render",
+    "clip_id", "gait", "triad", "variant", "panels", "file", "sha256", "files", "duration_s", "frames", "start_s",
+    "width", "height", "fps", "runs", "render", "checks", "sheet",
 }  # fmt: skip
-TOP_FIELDS = {"schema", "study", "seed", "baseline", "strategies", "variants", "render", "practice", "clips"}
+TOP_FIELDS = {"schema", "study", "seed", "baseline", "strategies", "variants", "formats", "render", "review", "practice", "clips"}
+RENDER = {"width": 160, "height": 120, "fps": 10, "panel_width": 64, "robot_look": "meshes", "supersample": 2}
 
 
 @pytest.fixture(scope="module")
@@ -64,13 +69,16 @@ def test_the_manifest_has_the_documented_fields_and_every_clip(built) -> None:
     on_disk = json.loads((out / "manifest.json").read_text())
     assert on_disk == manifest
     assert set(manifest) == TOP_FIELDS
-    assert (manifest["schema"], manifest["study"], manifest["seed"], manifest["variants"]) == (1, "reduced", 5, 2)
-    assert manifest["render"]["camera"]["eye"] == [1.68, 1.57, 1.22]
+    assert (manifest["schema"], manifest["study"], manifest["seed"], manifest["variants"]) == (2, "reduced", 5, 2)
+    assert manifest["formats"] == ["webm", "mp4"] and manifest["render"]["camera"]["eye"] == [1.68, 1.57, 1.22]
     assert [c["clip_id"] for c in manifest["clips"]] == ["stand-foot-stiffness-v0", "stand-foot-stiffness-v1"]
     for clip in [manifest["practice"], *manifest["clips"]]:
         assert set(clip) == CLIP_FIELDS
-        assert (clip["width"], clip["height"], clip["fps"], clip["duration_s"]) == (192, 120, 10, 1.0)
-        assert clip["render"] == {"width": 160, "height": 120, "fps": 10, "panel_width": 64}
+        assert (clip["width"], clip["height"], clip["fps"], clip["duration_s"], clip["frames"]) == (192, 120, 10, 1.0, 10)
+        assert clip["render"] == RENDER and clip["start_s"] == 0.0
+        assert clip["file"] == clip["files"]["webm"]["file"] == f"clips/{clip['clip_id']}.webm"  # schema 1 readers still work
+        assert clip["files"]["mp4"]["file"] == f"clips/{clip['clip_id']}.mp4"
+        assert clip["checks"]["stable"] and clip["checks"]["panels_in_step"] and clip["checks"]["in_panel_margin_px"] > 0
     assert manifest["practice"]["panels"] == ["fixed"] * 3 and manifest["practice"]["triad"] == "practice"
     v0, v1 = (c["panels"] for c in manifest["clips"])
     assert sorted(v0) == sorted(v1) == ["fixed", "foot", "stiffness"] and v0 != v1
@@ -81,22 +89,56 @@ def test_the_manifest_hashes_match_its_files(built) -> None:
     out, manifest = built
     for clip in [manifest["practice"], *manifest["clips"]]:
         assert hashlib.sha256((out / clip["file"]).read_bytes()).hexdigest() == clip["sha256"]
+        for listed in clip["files"].values():
+            assert hashlib.sha256((out / listed["file"]).read_bytes()).hexdigest() == listed["sha256"]
 
 
 @pytest.mark.slow
-def test_each_panel_comes_from_the_run_it_names(built) -> None:
+def test_both_formats_decode_to_the_same_pictures(built) -> None:
     out, manifest = built
-    masters = {p.name.split("-")[1]: p for p in (out / "masters").glob("*.webm")}
+    clip = manifest["clips"][0]
+    webm, mp4 = (out / clip["files"][name]["file"] for name in ("webm", "mp4"))
+    assert codec_of(webm) == ("vp9", "yuv420p") and codec_of(mp4) == ("h264", "yuv420p")
+    data = mp4.read_bytes()
+    assert 0 < data.find(b"moov") < data.find(b"mdat")  # faststart: the index comes first
+    for path in (webm, mp4):
+        assert probe(path).frames == 10 and len(decode_with_opencv(path)) == 10  # PyAV and an independent decoder
+    for a, b in zip(read_frames(webm), read_frames(mp4)):
+        assert np.abs(a.astype(int) - b.astype(int)).mean() < 5.0  # two lossy codecs of one picture
+
+
+@pytest.mark.slow
+def test_each_panel_shows_the_run_it_names_as_the_renderer_draws_it(study, built) -> None:
+    out, manifest = built
     clip = manifest["clips"][0]
     frames = list(read_frames(out / clip["file"]))
     assert len(frames) == 10
+    runs = {(read_run(out / run).meta["gait"], read_run(out / run).meta["strategy"]): out / run for run in clip["runs"]}
+    panels = plan_panels(study, runs, CameraSettings())
     for position, (strategy, run) in enumerate(zip(clip["panels"], clip["runs"])):
         meta = read_run(out / run).meta
         assert (meta["gait"], meta["strategy"], meta["stable"]) == ("stand", strategy, True)
-        source = list(read_frames(masters[strategy]))
+        drawn = list(draw_shot(load_robot(), panels["stand", strategy].shot, study.render, CameraSettings(), panel=True))
         for index in (0, 9):
             panel = frames[index][:, 64 * position : 64 * (position + 1)].astype(int)
-            assert np.abs(panel - central_crop(source[index], 64)).mean() < 4.0
+            assert np.abs(panel - drawn[index]).mean() < 4.0
+
+
+@pytest.mark.slow
+def test_the_review_page_lists_every_triad_with_its_sheet_and_clip(built) -> None:
+    out, manifest = built
+    html = (out / manifest["review"]).read_text()
+    rows = re.findall(r'<tr class="triad" id="([^"]+)">', html)
+    assert rows == ["practice", "stand:foot+stiffness"]  # one row per triad, the practice clip first
+    for clip in [manifest["practice"], *manifest["clips"]]:
+        assert (out / clip["sheet"]).is_file() and f"../{clip['sheet']}" in html or clip["variant"] > 0
+        for listed in clip["files"].values():
+            assert f'../{listed["file"]}' in html
+    sheet = cv2.imread(str(out / manifest["clips"][0]["sheet"]))
+    assert sheet.shape == (240, 5 * 384, 3)  # frames at 0, 2.5, 5, 7.5 and 10 s (the last held), 240 px high
+    for strategy in ("fixed", "foot", "stiffness"):
+        assert f"<td>{strategy}</td>" in html
+    assert html.count("✓ runs stable") == 2 and "inside its panel on every frame" in html
 
 
 def mtimes(folder: Path, pattern: str) -> dict[str, int]:
@@ -104,16 +146,17 @@ def mtimes(folder: Path, pattern: str) -> dict[str, int]:
 
 
 @pytest.mark.slow
-def test_a_rerun_reuses_the_runs_renders_and_clips(study, built) -> None:
+def test_a_rerun_reuses_the_runs_and_clips(study, built) -> None:
     out, manifest = built
-    stamps = {p: p.stat().st_mtime_ns for p in [*(out / "runs").glob("*/meta.json"), *(out / "masters").glob("*")]}
-    assert len(stamps) == 3 + 3
-    clips = mtimes(out / "clips", "*")
-    assert len(clips) == 2 * 3  # practice and two variants, each with its splice record
+    runs = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/meta.json")}
+    assert len(runs) == 3
+    clips, sheets = mtimes(out / "clips", "*"), mtimes(out / "review" / "sheets", "*")
+    assert len(clips) == 3 * 3  # practice and two variants: webm, mp4 and the record of each
     again = build_stimuli(study, out, CameraSettings(), workers=1)
-    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
-    assert mtimes(out / "clips", "*") == clips  # nothing spliced again
+    assert {p: p.stat().st_mtime_ns for p in runs} == runs
+    assert mtimes(out / "clips", "*") == clips and mtimes(out / "review" / "sheets", "*") == sheets  # nothing made again
     assert again == manifest == json.loads((out / "manifest.json").read_text())
+    assert not (out / ".panels").exists()  # the raw panel frames are gone after a build
 
 
 @pytest.fixture
@@ -125,50 +168,65 @@ def copied(built, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_changed_master_or_clip_resplices_only_the_clips_made_from_it(study, copied) -> None:
+def test_a_damaged_clip_is_made_again_alone(study, copied) -> None:
     out, manifest = copied
-    masters = {p.name.split("-")[1]: p for p in (out / "masters").glob("*.webm")}
-    masters["foot"].write_bytes(masters["stiffness"].read_bytes())  # same name, other content
-    before = mtimes(out / "clips", "*.webm")
-    again = build_stimuli(study, out, CameraSettings(), workers=1)
-    after = mtimes(out / "clips", "*.webm")
-    changed = sorted(name for name in before if after[name] != before[name])
-    assert changed == sorted(f"{c['clip_id']}.webm" for c in manifest["clips"])
-    assert again["practice"] == manifest["practice"]  # fixed only: not made from the foot master
-    v1 = out / again["clips"][1]["file"]
+    v1 = out / manifest["clips"][1]["files"]["mp4"]["file"]
     v1.write_bytes(b"not the clip the record names")
-    before = after
+    before = mtimes(out / "clips", "*.*[a-z4]")
     again = build_stimuli(study, out, CameraSettings(), workers=1)
-    after = mtimes(out / "clips", "*.webm")
-    assert [name for name in before if after[name] != before[name]] == [v1.name]
-    assert hashlib.sha256(v1.read_bytes()).hexdigest() == again["clips"][1]["sha256"]
+    after = mtimes(out / "clips", "*.*[a-z4]")
+    changed = sorted(name for name in before if after[name] != before[name])
+    assert changed == sorted([v1.name, v1.with_suffix(".webm").name, f"{manifest['clips'][1]['clip_id']}.record.json"])
+    assert again == manifest  # the same bytes again: the encoders are deterministic
     assert len(list(read_frames(v1))) == 10
 
 
 @pytest.mark.slow
-def test_a_new_panel_width_resplices_every_clip(copied, tmp_path) -> None:
+def test_a_new_panel_width_or_formats_remake_every_clip(copied, tmp_path) -> None:
     out, manifest = copied
     path = tmp_path / "narrow.toml"
-    path.write_text(STUDY.replace("panel_width = 64", "panel_width = 32"))
-    before = mtimes(out / "clips", "*.webm")
+    path.write_text(STUDY.replace("panel_width = 64", 'panel_width = 48\nformats = ["mp4"]'))
+    before = mtimes(out / "clips", "*.mp4")
     again = build_stimuli(load_study(path), out, CameraSettings(), workers=2)
-    after = mtimes(out / "clips", "*.webm")
+    after = mtimes(out / "clips", "*.mp4")
     assert set(after) == set(before) and all(after[name] != before[name] for name in before)
-    assert [(c["width"], c["render"]["panel_width"]) for c in [again["practice"], *again["clips"]]] == [(96, 32)] * 3
+    assert [(c["width"], c["render"]["panel_width"]) for c in [again["practice"], *again["clips"]]] == [(144, 48)] * 3
+    assert again["formats"] == ["mp4"] and all(set(c["files"]) == {"mp4"} and c["file"].endswith(".mp4") for c in again["clips"])
 
 
 @pytest.mark.slow
-def test_an_unstable_run_stops_the_pipeline_naming_it(study, tmp_path) -> None:
+def test_an_unstable_run_stops_the_build_naming_the_clip_and_the_reason(study, tmp_path) -> None:
     configs = run_configs(study)
     fallen = configs["stand", "foot"]
     walking_log(
-        tmp_path / "runs" / fallen.digest(), seconds=0.4, gait="stand", strategy="foot",
-        stable=False, fall_time=0.4, fall_reason="body touched the ground", digest=fallen.digest(),
+        tmp_path / "runs" / fallen.digest(), seconds=1.0, gait="stand", strategy="foot", stable=False, fall_time=None,
+        unstable_reason="more than 0.2 m from the commanded path", digest=fallen.digest(),
     )  # fmt: skip
-    with pytest.raises(SpineStudyError, match=r"run stand/foot \(.*\) is unstable: the robot fell at t = 0.4 s"):
+    with pytest.raises(SpineStudyError) as caught:
         build_stimuli(study, tmp_path, CameraSettings(), workers=1)
-    assert not (tmp_path / "manifest.json").exists()
-    assert not (tmp_path / "clips").exists()
+    message = str(caught.value)
+    assert "\n" not in message
+    assert re.fullmatch(
+        r"clip stand-foot-stiffness-v0: run stand/foot \(.*\) is unstable: more than 0.2 m from the commanded path; no clips were made",
+        message,
+    )
+    assert not (tmp_path / "manifest.json").exists() and not (tmp_path / "clips").exists()
+
+
+@pytest.mark.slow
+def test_a_camera_that_loses_the_robot_stops_the_build_before_anything_is_drawn(study, copied) -> None:
+    out, _ = copied
+    shutil.rmtree(out / "clips")
+    (out / "manifest.json").unlink()
+    away = CameraSettings(look_at_offset=(0.0, 0.0, 1.2))  # looks over the robot: it drops out of the bottom
+    with pytest.raises(SpineStudyError) as caught:
+        build_stimuli(study, out, away, workers=1)
+    assert re.fullmatch(
+        r"clip practice: the robot in the left panel \(fixed\) leaves its panel at t = [0-9.]+ s: "
+        r"[0-9.]+ px past the bottom edge; no clips were made",
+        str(caught.value),
+    )
+    assert not (out / "clips").exists() and not (out / "manifest.json").exists()
 
 
 def test_bad_stimuli_input_is_one_clear_error(tmp_path) -> None:

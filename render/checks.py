@@ -1,0 +1,101 @@
+"""Stimulus checks: what must hold for a clip before participants may see it.
+
+Pure: run metadata and planned shots in, findings out; nothing is rendered. A
+clip passes when its runs are stable (the simulator's criterion, `stable` in
+meta.json), its three panels have the same frame count and start time, and the
+robot stays inside its panel on every frame, judged by projecting the corners of
+every link's bounding box through the panel's camera (a conservative outline:
+the robot lies within the hull of its boxes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from render.camera import CameraSettings, look_at, panel_projection
+from render.clip import Shot
+from render.framing import LinkBoxes, screen_extent
+from render.playback import link_pose_stack
+from sim.model import RobotModel
+from spinestudy.study import RenderSettings
+
+EDGES = ("left", "top", "right", "bottom")
+POSITIONS = ("left", "middle", "right")
+
+
+@dataclass(frozen=True)
+class PanelFit:
+    """How close the robot came to its panel's edge over a shot; a negative margin means it left."""
+
+    margin_px: float  # the smallest distance of a box corner to the edge (-inf: a corner behind the eye)
+    frame: int  # where that happened
+    time_s: float
+    edge: str
+
+    @property
+    def inside(self) -> bool:
+        return self.margin_px >= 0.0
+
+    def describe(self) -> str:
+        if self.inside:
+            return f"inside its panel on every frame (at least {self.margin_px:.0f} px from the edge)"
+        if np.isinf(self.margin_px):
+            return f"leaves its panel at t = {self.time_s:.2f} s: part of the robot is behind the camera"
+        return f"leaves its panel at t = {self.time_s:.2f} s: {-self.margin_px:.1f} px past the {self.edge} edge"
+
+
+def panel_fit(
+    model: RobotModel,
+    link_names: tuple[str, ...],
+    boxes: LinkBoxes,
+    shot: Shot,
+    settings: RenderSettings,
+    camera: CameraSettings,
+) -> PanelFit:
+    """The robot's closest approach to its panel's edges over every frame of the shot."""
+    width = settings.panel_width or settings.width
+    projection = panel_projection(camera, settings.width, settings.height, width)
+    m = shot.motion
+    worst = PanelFit(np.inf, 0, float(m.t[0]), "")
+    for i in range(shot.frames):
+        poses = link_pose_stack(model, link_names, m.base_pos[i], m.base_rpy[i], m.q[i])
+        extent = screen_extent(projection @ look_at(shot.eye, shot.targets[i]), poses, boxes, width, settings.height)
+        if extent is None:
+            return PanelFit(-np.inf, i, float(m.t[i]), "")
+        left, top, right, bottom = extent
+        margins = np.array([left, top, width - right, settings.height - bottom])
+        edge = int(np.argmin(margins))
+        if margins[edge] < worst.margin_px:
+            worst = PanelFit(float(margins[edge]), i, float(m.t[i]), EDGES[edge])
+    return worst
+
+
+def run_problem(meta: dict[str, Any]) -> str | None:
+    """Why a run may not be shown, or None: unstable by the simulator's criterion (meta.json `stable`)."""
+    if meta.get("stable", False):
+        return None
+    reason = meta.get("unstable_reason") or meta.get("fall_reason") or "no reason recorded"
+    when = f" at t = {meta['fall_time']} s" if meta.get("fall_time") is not None else ""
+    return f"is unstable: {reason}{when}"
+
+
+def timing_problem(strategies: Sequence[str], shots: Sequence[Shot]) -> str | None:
+    """Why a triad's panels would not play in step, or None: unequal frame counts or start times."""
+    if len({shot.frames for shot in shots}) == 1 and len({round(shot.start_s, 9) for shot in shots}) == 1:
+        return None
+    panels = ", ".join(
+        f"{name} {shot.frames} frames from t = {shot.start_s:.3f} s" for name, shot in zip(strategies, shots)
+    )
+    return f"its panels differ in length or start: {panels}"
+
+
+def fit_problem(strategies: Sequence[str], fits: Sequence[PanelFit]) -> str | None:
+    """Why the robot would not be wholly visible, or None; names the first panel it leaves."""
+    for position, (name, fit) in enumerate(zip(strategies, fits)):
+        if not fit.inside:
+            return f"the robot in the {POSITIONS[position]} panel ({name}) {fit.describe()}"
+    return None
