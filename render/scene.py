@@ -24,7 +24,7 @@ from sim.model import RobotModel
 
 SHADERS = Path(__file__).parent / "shaders"
 SUN_DIRECTION = np.array([0.35, 0.55, 1.0]) / np.linalg.norm([0.35, 0.55, 1.0])  # towards the sun
-SHADOW_HALF_SIZE_M = 0.6  # the sun's orthographic view around the robot
+SHADOW_HALF_SIZE_M = 0.4  # the sun's orthographic view around the robot: its body, legs and a fall
 SHADOW_MAP_SIZE = 512  # 2.3 mm texels, about a screen pixel at the closest approach
 GROUND_HALF_SIZE_M = 40.0
 CHECKER_M = 0.25
@@ -128,6 +128,7 @@ class SceneRenderer:
         self.target = colour_depth_framebuffer(GL, width * supersample, height * supersample) if supersample > 1 else 0
         GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glDepthFunc(GL.GL_LEQUAL)
+        GL.glEnable(GL.GL_CULL_FACE)  # the robot's triangles all face out; the ground and sky face the eye
 
     def _make_shadow_map(self) -> None:
         GL = self.GL

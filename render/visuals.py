@@ -6,7 +6,7 @@ their duplicated corners; the normals are computed here per triangle corner
 from the neighbouring faces within the crease angle. trimesh's own
 `smooth_shade` groups faces into smoothly connected patches instead, and a
 patch that wraps round to meet itself at a sharp edge (a filleted block) would
-average across that edge. Pure numpy once loaded: no OpenGL here.
+average across that edge. Which triangles are kept, and which way round, comes from render/visibility.py.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 import trimesh
 from pydantic import Field
 
+from render.visibility import surveyed_triangles
 from sim.model import ROBOT_FILE
 from sim.rotation import rpy_to_matrix, transform
 from spinestudy.config import ConfigModel, Float, Str, load_config
@@ -135,18 +136,20 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def link_mesh(visual: Visual, material: Material, crease_deg: float, folder: Path = MESH_DIR, keep: float = 1.0) -> LinkMesh:
-    """One visual in its link frame; a mirroring scale reverses the triangles so they still face out.
+    """One visual in its link frame: its visible triangles wound outwards (render/visibility.py);
+    a mirroring scale reverses them so they still face out.
 
     keep < 1 decimates the mesh (quadric error, fast-simplification through trimesh)
     to that share of its triangles: the shadow caster, whose small holes the shadow
     filter blurs away.
     """
     mesh = read_stl(folder / visual.mesh)
+    outward = trimesh.Trimesh(mesh.vertices, surveyed_triangles(mesh.vertices, mesh.faces), process=False)
     if keep < 1.0:
-        mesh = mesh.simplify_quadric_decimation(percent=1.0 - keep)
+        outward = outward.simplify_quadric_decimation(percent=1.0 - keep)
     T = visual_transform(visual)
-    positions = np.asarray(mesh.vertices, dtype=float) @ T[:3, :3].T + T[:3, 3]
-    triangles = np.asarray(mesh.faces, dtype=np.int64)
+    positions = np.asarray(outward.vertices, dtype=float) @ T[:3, :3].T + T[:3, 3]
+    triangles = np.asarray(outward.faces, dtype=np.int64)
     if np.linalg.det(T[:3, :3]) < 0:
         triangles = triangles[:, ::-1]
     positions, normals, triangles = crease_normals(positions, triangles, crease_deg)

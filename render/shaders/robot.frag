@@ -1,7 +1,6 @@
-// The lighting was done per vertex (robot.vert): show the side that faces the eye.
-in vec3 v_front;
-in vec3 v_back;
+// The lighting was done per vertex (robot.vert).
+in vec3 v_colour;
 out vec4 frag;
 void main() {
-    frag = vec4(gl_FrontFacing ? v_front : v_back, 1.0);
+    frag = vec4(v_colour, 1.0);
 }

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from render.meshes import SHAPE_MATERIALS, robot_geometry, shape_triangles, unit_box, unit_cylinder, unit_sphere
+from render.visibility import CACHE_ENV, surveyed_triangles
 from render.visuals import MESH_DIR, crease_normals, load_visuals, read_stl, robot_meshes
 from sim.model import Shape, load_robot
 
@@ -91,7 +92,7 @@ def test_meshes_sit_in_their_link_frames_with_the_urdfs_bounding_boxes() -> None
         np.testing.assert_allclose(mesh.bounds, [centre - size / 2, centre + size / 2], atol=2e-5, err_msg=link)
     drawn = sum(len(mesh.triangles) for mesh in meshes.values())
     files = sum(FILE_TRIANGLES[v.mesh] for v in load_visuals().visuals)
-    assert 0.99 * files < drawn <= files  # only zero-area slivers are dropped
+    assert 0.9 * files < drawn < files  # hidden triangles dropped, thin sheets doubled (render/visibility.py)
 
 
 def _signed_volume(mesh) -> float:
@@ -136,6 +137,25 @@ def test_robot_geometry_tags_every_link_and_takes_materials_from_the_visuals_fil
         foot = vertices[vertices[:, 11] == geometry.link_names.index("fl_foot")]
         np.testing.assert_allclose(np.linalg.norm(foot[:, :3], axis=1), model.foot_radius, rtol=1e-6)  # the sphere
     boxes, meshes = robot_geometry(model, "boxes"), robot_geometry(model, "meshes")
-    assert boxes.triangles == 2568 and meshes.triangles == 39353
+    sphere = len(unit_sphere()[0]) // 3
+    assert boxes.triangles == 2568 and meshes.triangles == sum(len(m.triangles) for m in robot_meshes()) + 4 * sphere
     assert meshes.shadow_caster is not None and meshes.shadow_caster.triangles < 0.35 * meshes.triangles
     assert set(SHAPE_MATERIALS.values()) <= set(materials)
+
+
+def test_the_visibility_survey_drops_hidden_triangles_turns_inward_ones_and_doubles_sheets(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    positions, _ = unit_box()
+    vertices, index = np.unique(positions, axis=0, return_inverse=True)
+    cube = index.reshape(-1, 3)  # 12 triangles, counter-clockwise seen from outside
+    inner = len(vertices) + np.array([[0, 1, 2]])  # a triangle inside the cube
+    sheet = len(vertices) + 3 + np.array([[0, 1, 2]])  # a triangle standing free beside it
+    points = np.vstack([vertices, [[-0.2, -0.2, 0], [0.2, -0.2, 0], [0, 0.2, 0]], [[2, 0, 0], [3, 0, 0], [2.5, 0, 1]]])
+    triangles = np.vstack([cube[:1, ::-1], cube[1:], inner, sheet])  # the first cube triangle wound inwards
+    kept = surveyed_triangles(points, triangles)
+    assert len(kept) == 11 + 1 + 2  # the cube, outward; not the inner one; the sheet both ways round
+    faces = {tuple(np.roll(t, -int(np.argmin(t)))) for t in kept}
+    assert all(tuple(np.roll(t, -int(np.argmin(t)))) in faces for t in cube)  # every cube triangle faces out
+    assert tuple(np.roll(inner[0], -int(np.argmin(inner[0])))) not in faces
+    assert list(tmp_path.glob("visibility/*.npz"))  # cached by the mesh's contents
+    np.testing.assert_array_equal(surveyed_triangles(points, triangles), kept)
