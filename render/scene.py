@@ -19,7 +19,7 @@ import numpy as np
 from render.camera import look_at
 from render.framing import link_corners, robot_window
 from render.gl import OffscreenContext, colour_depth_framebuffer, compile_program, vertex_array
-from render.meshes import VERTEX_FLOATS, RobotLook, robot_geometry
+from render.meshes import RobotLook, robot_geometry
 from sim.model import RobotModel
 
 SHADERS = Path(__file__).parent / "shaders"

@@ -255,34 +255,50 @@ def _reusable(out: Path, clip_id: str, key: str, formats: Sequence[str]) -> Clip
         return None
 
 
+def clip_keys(study: Study, plans: Sequence[ClipPlan], panels: dict[RunKey, PanelPlan]) -> list[str]:
+    return [_clip_key([panels[k].key for k in plan.panels], study.render) for plan in plans]
+
+
+def render_stores(
+    study: Study, needed: Sequence[RunKey], panels: dict[RunKey, PanelPlan], out: Path, camera: CameraSettings, workers: int
+) -> dict[RunKey, PanelStore]:
+    """Draw the needed runs' panels into raw stores under out/.panels (the caller removes them)."""
+    width = study.render.panel_width or study.render.width
+    stores = {
+        k: PanelStore(out / PANEL_STORES / f"{panels[k].key}.yuv", panels[k].shot.frames, width, study.render.height)
+        for k in needed
+    }
+    _parallel([(render_panel, (panels[k].shot, study.render, camera, stores[k])) for k in needed], workers, "render", "panel")
+    return stores
+
+
+def encode_clips(
+    study: Study, chosen: Sequence[tuple[ClipPlan, str]], stores: dict[RunKey, PanelStore], out: Path, workers: int
+) -> None:
+    """Compose and encode the chosen (clip, key) pairs in every format, each recorded beside its files."""
+    jobs = []
+    for plan, key in chosen:
+        paths, sheet = _clip_paths(out, plan.clip_id, study.render.formats)
+        clip_stores = [stores[k] for k in plan.panels]
+        jobs.append((_encode_and_record, (clip_stores, paths, sheet, study.render.fps, _record_path(out, plan.clip_id), key)))
+    _parallel(jobs, workers, "encode", "clip")
+
+
 def make_clips(
     study: Study, plans: Sequence[ClipPlan], panels: dict[RunKey, PanelPlan], out: Path, camera: CameraSettings, workers: int
 ) -> list[ClipFiles]:
     """Every clip's files, rendering only the panels and encoding only the clips whose record is missing or stale."""
-    settings, formats = study.render, study.render.formats
-    keys = [_clip_key([panels[k].key for k in plan.panels], settings) for plan in plans]
-    done = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys)]
-    stale = [i for i, files in enumerate(done) if files is None]
+    formats = study.render.formats
+    keys = clip_keys(study, plans, panels)
+    stale = [(plan, key) for plan, key in zip(plans, keys) if _reusable(out, plan.clip_id, key, formats) is None]
     log.info("clips: %d to make, %d unchanged and reused", len(stale), len(plans) - len(stale))
-    if not stale:
-        return [files for files in done if files is not None]
-    width = settings.panel_width or settings.width
-    needed = sorted({k for i in stale for k in plans[i].panels})
-    stores = {
-        k: PanelStore(out / PANEL_STORES / f"{panels[k].key}.yuv", panels[k].shot.frames, width, settings.height)
-        for k in needed
-    }
-    try:
-        _parallel([(render_panel, (panels[k].shot, settings, camera, stores[k])) for k in needed], workers, "render", "panel")
-        jobs = []
-        for i in stale:
-            paths, sheet = _clip_paths(out, plans[i].clip_id, formats)
-            clip_stores = [stores[k] for k in plans[i].panels]
-            jobs.append((_encode_and_record, (clip_stores, paths, sheet, settings.fps, _record_path(out, plans[i].clip_id), keys[i])))
-        _parallel(jobs, workers, "encode", "clip")
-    finally:
-        shutil.rmtree(out / PANEL_STORES, ignore_errors=True)  # about 55 MB per run: not worth keeping
-    made = [_reusable(out, plans[i].clip_id, keys[i], formats) for i in range(len(plans))]
+    if stale:
+        try:
+            needed = sorted({k for plan, _ in stale for k in plan.panels})
+            encode_clips(study, stale, render_stores(study, needed, panels, out, camera, workers), out, workers)
+        finally:
+            shutil.rmtree(out / PANEL_STORES, ignore_errors=True)  # about 55 MB per run: not worth keeping
+    made = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys)]
     if any(files is None for files in made):
         raise SpineStudyError(f"a clip in {out / CLIPS} changed while it was written; run `spinestudy stimuli` again")
     return [files for files in made if files is not None]

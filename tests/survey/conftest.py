@@ -10,6 +10,7 @@ import json
 import os
 import re
 import secrets
+import shutil
 import socket
 import subprocess
 import sys
@@ -38,6 +39,9 @@ CLIP_S = 2.0
 FPS = 15
 PANEL = (128, 96)  # width, height of one panel
 COLOURS = {"fixed": (0, 0, 255), "stiffness": (0, 200, 0), "foot": (255, 0, 0), "time-real": (0, 200, 200)}
+# a real triad clip made by `spinestudy stimuli`: if set, every clip is a copy of it, so that the
+# browser test's screenshot (docs/survey-trial.png) shows the robot participants see
+SCREENSHOT_CLIP_ENV = "SPINESTUDY_SCREENSHOT_CLIP"
 REPO = Path(__file__).resolve().parents[2]
 
 STUDY_TOML = """
@@ -77,11 +81,20 @@ def write_clip(path: Path, panels: tuple[str, ...]) -> None:
 
 
 def clip_entry(root: Path, clip_id: str, triad: str, variant: int, panels: tuple[str, ...]) -> dict[str, object]:
-    write_clip(root / "clips" / f"{clip_id}.webm", panels)
+    path = root / "clips" / f"{clip_id}.webm"
+    duration, width, height = CLIP_S, PANEL[0] * 3, PANEL[1]
+    if os.environ.get(SCREENSHOT_CLIP_ENV):
+        from render.video import probe
+
+        shutil.copy(os.environ[SCREENSHOT_CLIP_ENV], path)
+        info = probe(path)
+        duration, width, height = info.duration_s, info.width, info.height
+    else:
+        write_clip(path, panels)
     return {
         "clip_id": clip_id, "gait": "walk" if triad != "practice" else "practice", "triad": triad, "variant": variant,
-        "panels": list(panels), "file": f"clips/{clip_id}.webm", "sha256": "0" * 64, "duration_s": CLIP_S,
-        "width": PANEL[0] * 3, "height": PANEL[1], "fps": FPS, "runs": [],
+        "panels": list(panels), "file": f"clips/{clip_id}.webm", "sha256": "0" * 64, "duration_s": duration,
+        "width": width, "height": height, "fps": FPS, "runs": [],
     }
 
 
