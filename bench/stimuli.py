@@ -50,7 +50,7 @@ def main() -> None:
 
     study, camera = load_study(args.study), CameraSettings()
     print(f"load before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    with tempfile.TemporaryDirectory(dir=Path.cwd()) as folder:
+    with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "cold"
         manifest: dict[str, object] = {}
         cold = timed(lambda: manifest.update(build_stimuli(study, out, camera, args.workers)))
