@@ -15,6 +15,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from sim.jit import kernel
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml, read_validated, reject_unknown_keys
 
@@ -135,10 +136,19 @@ def contact_schedule(phi: float, gait: GaitSpec, vx: float, steps: int, dt: floa
     Step 0 is the stance now (its force is applied now); step k >= 1 is the
     stance at the middle of its interval, [k dt, (k + 1) dt] from now.
     """
-    ahead = (np.arange(steps) + 0.5) * dt
-    ahead[0] = 0.0
-    phases = (phi + ahead[:, None] / gait.cycle_at(vx) + np.asarray(gait.offsets)) % 1.0
-    return phases < gait.duty_at(vx)
+    return _contact_schedule(phi, gait.offsets, gait.cycle_at(vx), gait.duty_at(vx), steps, dt)
+
+
+@kernel
+def _contact_schedule(
+    phi: float, offsets: tuple[float, float, float, float], cycle: float, duty: float, steps: int, dt: float
+) -> np.ndarray:
+    schedule = np.empty((steps, 4), dtype=np.bool_)
+    for k in range(steps):
+        ahead = 0.0 if k == 0 else (k + 0.5) * dt
+        for leg in range(4):
+            schedule[k, leg] = (phi + ahead / cycle + offsets[leg]) % 1.0 < duty
+    return schedule
 
 
 class PhaseClock:

@@ -18,11 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, RobotModel
+from sim.jit import cross3_kernel, kernel, matmul3, matvec3
 from sim.rotation import hat
 from spinestudy.errors import SpineStudyError
 
 _TOL = 1e-9
 _AXIS_SKEW = np.array([hat(e) for e in np.eye(3)])  # hat() of the unit x, y and z axes
+_AXIS_SKEW_SQ = _AXIS_SKEW @ _AXIS_SKEW
 
 
 @dataclass(frozen=True)
@@ -51,8 +53,8 @@ class Kinematics:
         by_child = {joint.child: joint for joint in model.joints}
         index = {name: i for i, name in enumerate(ACTUATED)}
         # per joint (fixed ones folded into the next): origin rotation, translation, q index or -1, axis index
-        self._chains: list[list[tuple[np.ndarray | None, np.ndarray, int, int]]] = []
-        self._hip_depths: list[int] = []  # position in the chain of the roll joint
+        chains: list[list[tuple[np.ndarray, np.ndarray, int, int]]] = []
+        hip_depths: list[int] = []  # position in the chain of the roll joint
         geometry = []
         standing = model.standing_pose()
         for leg in LEGS:
@@ -73,18 +75,11 @@ class Kinematics:
                 qi, axis = (index[j.name], _axis_index(j)) if j.kind == "revolute" else (-1, 0)
                 chain.append((origin[:3, :3], origin[:3, 3], qi, axis))
                 names.append(j.name)
-            self._chains.append(chain)
-            self._hip_depths.append(names.index(f"{leg}_roll"))
+            chains.append(chain)
+            hip_depths.append(names.index(f"{leg}_roll"))
             geometry.append(_leg_geometry(model, leg, np.sign(standing[index[f"{leg}_knee"]])))
         self._geometry = tuple(geometry)
-        self._layers, self._hip_depth = _stack_chains(self._chains, self._hip_depths)
-        revolute_layers = [(qi, axis) for _, _, qi, axis in self._layers if qi is not None]
-        self._joint_q = np.array([qi for qi, _ in revolute_layers])  # (joints per leg, 4) q indices
-        self._skew = np.array([_AXIS_SKEW[axis] for _, axis in revolute_layers])[:, None]  # (n, 1, 3, 3)
-        self._skew_sq = self._skew @ self._skew
-        revolute = [[qi for _, _, qi, _ in chain if qi >= 0] for chain in self._chains]
-        self._jac_legs = np.repeat(np.arange(4), len(revolute[0]))
-        self._jac_cols = np.array(revolute).ravel()
+        self._layers = _stack_chains(chains, hip_depths)
         self._leg_columns = [np.array([index[f"{leg}_{j}"] for j in ("roll", "pitch", "knee")]) for leg in LEGS]
 
     def leg_columns(self, leg: int) -> np.ndarray:
@@ -94,33 +89,14 @@ class Kinematics:
     def evaluate(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Feet (4, 3), hip frames (4, 4, 4) and foot Jacobians (4, 3, 16), all world.
 
-        The four chains have the same layout, so each depth is one batched step over
-        the legs. The Jacobian column of joint j is axis_j x (p_foot - p_j): how fast
-        the foot moves per rad/s of that joint with the base held still.
+        The Jacobian column of joint j is axis_j x (p_foot - p_j): how fast the foot
+        moves per rad/s of that joint with the base held still.
         """
-        R: np.ndarray = base[:3, :3]  # broadcasts against the stacked legs from the first layer on
-        p: np.ndarray = base[:3, 3]
-        axes, points = np.empty((2, 4, len(self._joint_q), 3))  # per leg and joint: axis, position
-        hips = np.zeros((4, 4, 4))
-        hips[:, 3, 3] = 1.0
-        # every joint's rotation at once: I + sin K + (1 - cos) K^2, K the axis' skew matrix
-        angles = q[self._joint_q]
-        rotations = np.eye(3) + np.sin(angles)[:, :, None, None] * self._skew
-        rotations += (1.0 - np.cos(angles))[:, :, None, None] * self._skew_sq
-        n = 0
-        for depth, (origin_R, origin_p, qi, axis) in enumerate(self._layers):
-            p = p + (R @ origin_p[:, :, None])[:, :, 0]
-            if origin_R is not None:
-                R = R @ origin_R
-            if depth == self._hip_depth:
-                hips[:, :3, :3], hips[:, :3, 3] = R, p
-            if qi is not None:
-                R = R @ rotations[n]
-                axes[:, n], points[:, n] = R[:, :, axis], p
-                n += 1
-        jac = np.zeros((4, 3, len(ACTUATED)))
-        jac[self._jac_legs, :, self._jac_cols] = cross(axes, p[:, None, :] - points).reshape(-1, 3)
-        return p, hips, jac
+        layers = self._layers
+        return _leg_kinematics(
+            np.ascontiguousarray(base, dtype=float), np.ascontiguousarray(q, dtype=float), layers.origin_R,
+            layers.rotates, layers.origin_p, layers.joint_q, layers.axis, layers.hip_depth, len(ACTUATED),
+        )  # fmt: skip
 
     def inverse(self, leg: int, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:
         """Roll, pitch, knee (3,) putting the foot at `foot_hip` (hip frame); False if out of reach.
@@ -147,20 +123,65 @@ class Kinematics:
         return np.array([roll, pitch, knee]), reachable
 
 
-def _stack_chains(chains: list[list[tuple]], hip_depths: list[int]) -> tuple[list[tuple], int]:
-    """One layer per depth with the four legs' origins stacked (None: no rotation at that depth)."""
+@dataclass(frozen=True)
+class _Layers:
+    """The four leg chains stacked by depth (they have the same joint layout), for the kernel."""
+
+    origin_R: np.ndarray  # (depth, 4, 3, 3) origin rotation of each leg's joint at that depth
+    rotates: np.ndarray  # (depth,) bool: False where every origin rotation is the identity (skipped)
+    origin_p: np.ndarray  # (depth, 4, 3) origin translation
+    joint_q: np.ndarray  # (depth, 4) index into q of a revolute joint, -1 for a fixed one
+    axis: np.ndarray  # (depth,) the joint's axis: 0, 1, 2 for x, y, z
+    hip_depth: int  # the depth of the roll joint, whose frame is the hip frame
+
+
+def _stack_chains(chains: list[list[tuple]], hip_depths: list[int]) -> _Layers:
     shapes = {tuple((qi >= 0, axis) for _, _, qi, axis in chain) for chain in chains}
     if len(shapes) != 1 or len(set(hip_depths)) != 1:
         raise SpineStudyError("kinematics expects the four leg chains to have the same joint layout")
-    layers = []
-    for depth in range(len(chains[0])):
-        column = [chain[depth] for chain in chains]
-        origin_R = np.stack([c[0] for c in column])
-        if np.allclose(origin_R, np.eye(3)):
-            origin_R = None  # skip the product
-        qi = np.array([c[2] for c in column]) if column[0][2] >= 0 else None
-        layers.append((origin_R, np.stack([c[1] for c in column]), qi, column[0][3]))
-    return layers, hip_depths[0]
+    depths = range(len(chains[0]))
+    origin_R = np.array([[chain[depth][0] for chain in chains] for depth in depths])
+    return _Layers(
+        origin_R=origin_R,
+        rotates=np.array([not np.allclose(R, np.eye(3)) for R in origin_R]),
+        origin_p=np.array([[chain[depth][1] for chain in chains] for depth in depths]),
+        joint_q=np.array([[chain[depth][2] for chain in chains] for depth in depths], dtype=np.int64),
+        axis=np.array([chains[0][depth][3] for depth in depths], dtype=np.int64),
+        hip_depth=hip_depths[0],
+    )
+
+
+@kernel
+def _leg_kinematics(
+    base: np.ndarray, q: np.ndarray, origin_R: np.ndarray, rotates: np.ndarray, origin_p: np.ndarray,
+    joint_q: np.ndarray, axis: np.ndarray, hip_depth: int, n_joints: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Kinematics.evaluate: walk each leg's chain from the base, joint rotation I + sin K + (1 - cos) K^2."""
+    depths = origin_p.shape[0]
+    feet = np.empty((4, 3))
+    hips = np.zeros((4, 4, 4))
+    jac = np.zeros((4, 3, n_joints))
+    axes, points = np.empty((depths, 3)), np.empty((depths, 3))
+    for leg in range(4):
+        R = base[:3, :3].copy()
+        p = base[:3, 3].copy()
+        for depth in range(depths):
+            p = p + matvec3(R, origin_p[depth, leg])
+            if rotates[depth]:
+                R = matmul3(R, origin_R[depth, leg])
+            if depth == hip_depth:
+                hips[leg, :3, :3], hips[leg, :3, 3], hips[leg, 3, 3] = R, p, 1.0
+            if joint_q[depth, leg] >= 0:
+                angle = q[joint_q[depth, leg]]
+                rotation = np.eye(3) + np.sin(angle) * _AXIS_SKEW[axis[depth]]
+                rotation += (1.0 - np.cos(angle)) * _AXIS_SKEW_SQ[axis[depth]]
+                R = matmul3(R, rotation)
+                axes[depth], points[depth] = R[:, axis[depth]], p
+        feet[leg] = p
+        for depth in range(depths):
+            if joint_q[depth, leg] >= 0:
+                jac[leg, :, joint_q[depth, leg]] = cross3_kernel(axes[depth], p - points[depth])
+    return feet, hips, jac
 
 
 def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry:

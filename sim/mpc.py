@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import daqp
 import numpy as np
 
-from sim.rotation import hat
+from sim.jit import cross3_kernel, hat_kernel, kernel, matmul3, matvec3
 from spinestudy.constants import GRAVITY_MPS2
 
 GRAVITY = np.array([0.0, 0.0, -GRAVITY_MPS2])
@@ -27,7 +27,6 @@ _NU = 12  # 4 feet x (fx, fy, fz)
 _A_KINEMATIC = np.zeros((_NX, _NX))  # r' = v, eta' = omega
 _A_KINEMATIC[0:3, 3:6] = _A_KINEMATIC[6:9, 9:12] = np.eye(3)
 _EYE = np.eye(_NX)
-_HAT_BASIS = np.array([hat(e) for e in np.eye(3)]).reshape(3, 9)  # hat(p) = (p @ _HAT_BASIS).reshape(3, 3)
 
 
 @dataclass(frozen=True)
@@ -71,32 +70,86 @@ class MpcProblem:
 
 def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A_c, B_c, d_c of xdot = A_c x + B_c u + d_c, linearised about the problem's state."""
-    I, Iinv = body.inertia, body.inertia_inv
-    Rt = problem.rot.T
-    # world torque about the COM per foot force: (hat(p_1) .. hat(p_4)); np.tensordot costs 10x more
-    arms = (problem.feet_rel @ _HAT_BASIS).reshape(4, 3, 3).transpose(1, 0, 2).reshape(3, _NU)
+    return _continuous_model(
+        body.inertia, body.inertia_inv, body.mass, problem.rot, problem.feet_rel, problem.forces_op, problem.omega_body
+    )
+
+
+@kernel
+def _continuous_model(
+    I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,
+    w: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    Rt = np.ascontiguousarray(rot.T)
+    # world torque about the COM per foot force: arms = (hat(p_1) .. hat(p_4))
+    arms = np.zeros((3, _NU))
+    for leg in range(4):
+        x, y, z = feet_rel[leg, 0], feet_rel[leg, 1], feet_rel[leg, 2]
+        c = 3 * leg
+        arms[0, c + 1], arms[0, c + 2] = -z, y
+        arms[1, c], arms[1, c + 2] = z, -x
+        arms[2, c], arms[2, c + 1] = -y, x
+    torque_op = np.zeros(3)
+    for leg in range(4):
+        torque_op += cross3_kernel(feet_rel[leg], forces_op[leg])
     A = _A_KINEMATIC.copy()
-    torque_op_body = Rt @ (arms @ problem.forces_op.ravel())
-    A[9:12, 6:9] = Iinv @ hat(torque_op_body)  # tilting the body turns the same world torque
-    w = problem.omega_body
-    Iw = I @ w
-    A[9:12, 9:12] = Iinv @ (hat(Iw) - hat(w) @ I)  # linearised gyroscopic term
+    A[9:12, 6:9] = matmul3(Iinv, hat_kernel(matvec3(Rt, torque_op)))  # tilting the body turns the same world torque
+    Iw = matvec3(I, w)
+    A[9:12, 9:12] = matmul3(Iinv, hat_kernel(Iw) - matmul3(hat_kernel(w), I))  # linearised gyroscopic term
     B = np.zeros((_NX, _NU))
-    B[3:6] = body.force_map
-    B[9:12] = (Iinv @ Rt) @ arms
+    for leg in range(4):
+        for axis in range(3):
+            B[3 + axis, 3 * leg + axis] = 1.0 / mass
+    IinvRt = matmul3(Iinv, Rt)
+    for i in range(3):
+        for j in range(_NU):
+            B[9 + i, j] = IinvRt[i, 0] * arms[0, j] + IinvRt[i, 1] * arms[1, j] + IinvRt[i, 2] * arms[2, j]
     d = np.zeros(_NX)
     d[3:6] = GRAVITY
-    d[9:12] = Iinv @ np.array([w[1] * Iw[2] - w[2] * Iw[1], w[2] * Iw[0] - w[0] * Iw[2], w[0] * Iw[1] - w[1] * Iw[0]])
+    d[9:12] = matvec3(Iinv, cross3_kernel(w, Iw))
     return A, B, d
 
 
-def discretise(A_c: np.ndarray, B_c: np.ndarray, d_c: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+@kernel
+def discretise(A_c: np.ndarray, B_c: np.ndarray, d_c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Second-order hold: exact for the double integrators r, v and eta, omega."""
     Adt = A_c * dt
     G = _EYE + 0.5 * Adt
     A = _EYE + Adt @ G
     G *= dt
     return A, G @ B_c, G @ d_c
+
+
+@kernel
+def _condense(
+    A: np.ndarray, B: np.ndarray, d: np.ndarray, x0: np.ndarray, reference: np.ndarray, gather: np.ndarray,
+    qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Hessian and gradient of the QP in the stance forces (see StanceMpc.condense)."""
+    H = reference.shape[0]
+    AB = np.zeros((H + 1, _NX, _NU))  # AB[n] = A^n B; AB[H] = 0 fills the blocks above the diagonal
+    AB[0] = B
+    error = np.empty(H * _NX)  # x_k with no force (A^k x0 + sum A^j d) minus the reference
+    x = A @ x0 + d
+    error[:_NX] = x - reference[0]
+    for n in range(1, H):
+        AB[n] = A @ AB[n - 1]
+        x = A @ x + d
+        error[n * _NX : (n + 1) * _NX] = x - reference[n]
+    flat = AB.ravel()
+    rows, n_vars = gather.shape
+    gamma_s = np.empty((rows, n_vars))  # (H nx, n): the prediction matrix's stance columns only
+    weighted = np.empty((rows, n_vars))
+    for r in range(rows):
+        for c in range(n_vars):
+            g = flat[gather[r, c]]
+            gamma_s[r, c] = g
+            weighted[r, c] = g * qx[r]
+    hessian = gamma_s.T @ weighted
+    for c in range(n_vars):
+        hessian[c, c] += qu[c]
+    gradient = weighted.T @ error - qu_uref
+    return hessian, gradient
 
 
 @dataclass(frozen=True)
@@ -136,24 +189,10 @@ class StanceMpc:
 
     def condense(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hessian, gradient and the stance columns of U = (u_0, .., u_{H-1}) for the stance forces."""
-        H, nx = self.params.horizon, _NX
         pattern = self.pattern(problem.schedule)
         A, B, d = discretise(*continuous_model(self.body, problem), self.params.dt_s)
-        AB = np.empty((H + 1, nx, _NU))  # AB[n] = A^n B; AB[H] = 0 fills the blocks above the diagonal
-        AB[0] = B
-        free = np.empty((H, nx))  # x_k with no force: A^k x0 + sum A^j d
-        x = A @ np.concatenate([problem.com, problem.com_vel, np.zeros(3), problem.omega_body]) + d
-        free[0] = x
-        for n in range(1, H):
-            AB[n] = A @ AB[n - 1]
-            x = A @ x + d
-            free[n] = x
-        AB[H] = 0.0
-        gamma_s = AB.ravel()[pattern.gather]  # (H nx, n): stance columns only; one flat gather is cheapest
-        weighted = gamma_s * self._qx[:, None]
-        hessian = gamma_s.T @ weighted
-        hessian.flat[:: len(pattern.cols) + 1] += pattern.qu
-        gradient = weighted.T @ (free.ravel() - problem.reference.ravel()) - pattern.qu_uref
+        x0 = np.concatenate((problem.com, problem.com_vel, np.zeros(3), problem.omega_body))
+        hessian, gradient = _condense(A, B, d, x0, problem.reference, pattern.gather, self._qx, pattern.qu, pattern.qu_uref)
         return hessian, gradient, pattern.cols
 
     def _force_reference(self, schedule: np.ndarray) -> np.ndarray:

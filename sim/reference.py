@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-_VEE = (np.array([2, 0, 1]), np.array([1, 2, 0]))  # (row, column) of the skew part's x, y, z
+from sim.jit import kernel
 
 
 def ramp(current: float, target: float, rate: float, dt: float) -> float:
@@ -22,15 +22,19 @@ def ramp(current: float, target: float, rate: float, dt: float) -> float:
     return current + min(max(target - current, -step), step)
 
 
+@kernel
 def arc(xy: np.ndarray, yaw: float, vx: float, wz: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Positions (n, 2) and headings (n,) after times t along a body-frame (vx, wz) arc."""
     headings = yaw + wz * t
+    positions = np.empty((len(t), 2))
     if abs(wz) < 1e-9:
-        step = vx * t[:, None] * np.array([np.cos(yaw), np.sin(yaw)])
+        positions[:, 0] = xy[0] + vx * t * np.cos(yaw)
+        positions[:, 1] = xy[1] + vx * t * np.sin(yaw)
     else:
         radius = vx / wz
-        step = radius * np.stack([np.sin(headings) - np.sin(yaw), np.cos(yaw) - np.cos(headings)], axis=1)
-    return xy + step, headings
+        positions[:, 0] = xy[0] + radius * (np.sin(headings) - np.sin(yaw))
+        positions[:, 1] = xy[1] + radius * (np.cos(yaw) - np.cos(headings))
+    return positions, headings
 
 
 class CommandedPose:
@@ -72,33 +76,39 @@ def horizon_reference(
     The body is wanted level at `height_m`, on the commanded arc; eta is the rotation
     from the current attitude to the desired one, log(R_now^T R_d).
     """
+    return _horizon_reference(pose.xy, pose.yaw, vx, wz, height_m, com_base, rot_now, steps, dt)
+
+
+@kernel
+def _horizon_reference(
+    xy: np.ndarray, yaw: float, vx: float, wz: float, height_m: float, com_base: np.ndarray, rot_now: np.ndarray,
+    steps: int, dt: float,
+) -> np.ndarray:  # fmt: skip
     t = dt * np.arange(1, steps + 1)
-    positions, headings = arc(pose.xy, pose.yaw, vx, wz, t)
-    c, s = np.cos(headings), np.sin(headings)
-    offset_x = c * com_base[0] - s * com_base[1]  # R_d com_base, R_d = Rz(heading)
-    offset_y = s * com_base[0] + c * com_base[1]
+    positions, headings = arc(xy, yaw, vx, wz, t)
     reference = np.zeros((steps, 12))
-    reference[:, 0] = positions[:, 0] + offset_x
-    reference[:, 1] = positions[:, 1] + offset_y
-    reference[:, 2] = height_m + com_base[2]
-    reference[:, 3] = c * vx - wz * offset_y  # R_d (vx, 0, 0) + (0, 0, wz) x offset
-    reference[:, 4] = s * vx + wz * offset_x
-    desired = np.zeros((steps, 3, 3))
-    desired[:, 0, 0], desired[:, 0, 1], desired[:, 1, 0], desired[:, 1, 1] = c, -s, s, c
-    desired[:, 2, 2] = 1.0
-    reference[:, 6:9] = _log_many(rot_now.T @ desired)
-    reference[:, 11] = wz
+    for k in range(steps):
+        c, s = np.cos(headings[k]), np.sin(headings[k])
+        offset_x = c * com_base[0] - s * com_base[1]  # R_d com_base, R_d = Rz(heading)
+        offset_y = s * com_base[0] + c * com_base[1]
+        reference[k, 0] = positions[k, 0] + offset_x
+        reference[k, 1] = positions[k, 1] + offset_y
+        reference[k, 2] = height_m + com_base[2]
+        reference[k, 3] = c * vx - wz * offset_y  # R_d (vx, 0, 0) + (0, 0, wz) x offset
+        reference[k, 4] = s * vx + wz * offset_x
+        # R_now^T R_d, whose log is eta; the leash keeps its angle well away from pi
+        error = np.empty((3, 3))
+        for i in range(3):
+            error[i, 0] = rot_now[0, i] * c + rot_now[1, i] * s
+            error[i, 1] = -rot_now[0, i] * s + rot_now[1, i] * c
+            error[i, 2] = rot_now[2, i]
+        angle = np.arccos(min(max(0.5 * (error[0, 0] + error[1, 1] + error[2, 2] - 1.0), -1.0), 1.0))
+        scale = 0.5 if angle < 1e-6 else 0.5 * angle / np.sin(angle)
+        reference[k, 6] = scale * (error[2, 1] - error[1, 2])
+        reference[k, 7] = scale * (error[0, 2] - error[2, 0])
+        reference[k, 8] = scale * (error[1, 0] - error[0, 1])
+        reference[k, 11] = wz
     return reference
-
-
-def _log_many(R: np.ndarray) -> np.ndarray:
-    """log_so3 of a stack (n, 3, 3) of rotations well away from pi (the leash keeps them so)."""
-    cos_angle = np.clip(0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0), -1.0, 1.0)
-    angle = np.arccos(cos_angle)
-    small = angle < 1e-6
-    scale = np.where(small, 0.5, 0.5 * angle / np.sin(np.where(small, 1.0, angle)))
-    skew = R - R.transpose(0, 2, 1)
-    return scale[:, None] * skew[:, _VEE[0], _VEE[1]]
 
 
 def heading(rot: np.ndarray) -> float:
