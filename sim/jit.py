@@ -28,10 +28,16 @@ def kernel(function: _F) -> _F:
 def matmul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a @ b for 3x3 matrices (numba's @ goes through BLAS, which costs more at this size)."""
     out = np.empty((3, 3))
+    matmul3_into(a, b, out)
+    return out
+
+
+@kernel
+def matmul3_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out = a @ b for 3x3 matrices, without allocating; out must not be a or b."""
     for i in range(3):
         for j in range(3):
             out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
-    return out
 
 
 @kernel

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, RobotModel
-from sim.jit import cross3_kernel, kernel, matmul3, matvec3
+from sim.jit import kernel, matmul3_into
 from sim.rotation import hat
 from spinestudy.errors import SpineStudyError
 
@@ -104,7 +104,7 @@ class Kinematics:
         Out of reach the nearest reachable pose in the same direction is returned.
         """
         g = self._geometry[leg]
-        x, y, z = (float(v) for v in foot_hip)
+        x, y, z = np.asarray(foot_hip, dtype=float).tolist()
         reachable = True
         radial_sq = y * y + z * z - g.lateral_m**2
         if radial_sq <= 0.0:
@@ -156,31 +156,50 @@ def _leg_kinematics(
     base: np.ndarray, q: np.ndarray, origin_R: np.ndarray, rotates: np.ndarray, origin_p: np.ndarray,
     joint_q: np.ndarray, axis: np.ndarray, hip_depth: int, n_joints: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """Kinematics.evaluate: walk each leg's chain from the base, joint rotation I + sin K + (1 - cos) K^2."""
+    """Kinematics.evaluate: walk each leg's chain from the base, joint rotation I + sin K + (1 - cos) K^2.
+
+    In place on scratch arrays: at this size allocating the intermediate results costs more than the arithmetic.
+    """
     depths = origin_p.shape[0]
     feet = np.empty((4, 3))
     hips = np.zeros((4, 4, 4))
     jac = np.zeros((4, 3, n_joints))
     axes, points = np.empty((depths, 3)), np.empty((depths, 3))
+    R, product, rotation = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    p = np.empty(3)
     for leg in range(4):
-        R = base[:3, :3].copy()
-        p = base[:3, 3].copy()
+        R[:] = base[:3, :3]
+        p[:] = base[:3, 3]
         for depth in range(depths):
-            p = p + matvec3(R, origin_p[depth, leg])
+            offset = origin_p[depth, leg]
+            for i in range(3):
+                p[i] += R[i, 0] * offset[0] + R[i, 1] * offset[1] + R[i, 2] * offset[2]
             if rotates[depth]:
-                R = matmul3(R, origin_R[depth, leg])
+                matmul3_into(R, origin_R[depth, leg], product)
+                R[:] = product
             if depth == hip_depth:
-                hips[leg, :3, :3], hips[leg, :3, 3], hips[leg, 3, 3] = R, p, 1.0
-            if joint_q[depth, leg] >= 0:
-                angle = q[joint_q[depth, leg]]
-                rotation = np.eye(3) + np.sin(angle) * _AXIS_SKEW[axis[depth]]
-                rotation += (1.0 - np.cos(angle)) * _AXIS_SKEW_SQ[axis[depth]]
-                R = matmul3(R, rotation)
-                axes[depth], points[depth] = R[:, axis[depth]], p
+                hips[leg, :3, :3] = R
+                hips[leg, :3, 3] = p
+                hips[leg, 3, 3] = 1.0
+            qi = joint_q[depth, leg]
+            if qi >= 0:
+                sin, one_minus_cos = np.sin(q[qi]), 1.0 - np.cos(q[qi])
+                skew, skew_sq = _AXIS_SKEW[axis[depth]], _AXIS_SKEW_SQ[axis[depth]]
+                for i in range(3):
+                    for j in range(3):
+                        rotation[i, j] = (1.0 if i == j else 0.0) + sin * skew[i, j] + one_minus_cos * skew_sq[i, j]
+                matmul3_into(R, rotation, product)
+                R[:] = product
+                axes[depth] = R[:, axis[depth]]
+                points[depth] = p
         feet[leg] = p
         for depth in range(depths):
-            if joint_q[depth, leg] >= 0:
-                jac[leg, :, joint_q[depth, leg]] = cross3_kernel(axes[depth], p - points[depth])
+            qi = joint_q[depth, leg]
+            if qi >= 0:
+                a, r = axes[depth], p - points[depth]
+                jac[leg, 0, qi] = a[1] * r[2] - a[2] * r[1]
+                jac[leg, 1, qi] = a[2] * r[0] - a[0] * r[2]
+                jac[leg, 2, qi] = a[0] * r[1] - a[1] * r[0]
     return feet, hips, jac
 
 

@@ -20,12 +20,12 @@ import numpy as np
 from sim.gait import GaitSpec, PhaseClock, contact_schedule, gait_table, leg_phases, parse_gait
 from sim.kinematics import Kinematics, composite_body, cross3, solve3, spine_inertia_shares, stance_torques
 from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
-from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc
+from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
 from sim.rotation import exp_so3
 from sim.state import RobotState
 from sim.strategies import Strategy
-from sim.swing import SwingParams, bezier, foothold_offset
+from sim.swing import SwingParams, bezier, plan_footholds
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_validated, reject_unknown_keys
 
@@ -152,7 +152,6 @@ class LocomotionController:
         neutral, _, _ = self.kin.evaluate(np.eye(4), model.standing_pose())
         neutral[:, 2] = -(self.params.height_m - model.foot_radius)
         self.neutral_feet = neutral  # (4, 3) base frame: under the standing feet, on the ground
-        self._neutral_xy = neutral[:, :2].tolist()
         self.clock = PhaseClock(gait)
         self.vx = self.wz = 0.0
         self._t_prev: float | None = None
@@ -199,32 +198,16 @@ class LocomotionController:
 
     def _plan_footholds(self, state: RobotState, yaw: float, remaining_s: np.ndarray, swinging: np.ndarray) -> None:
         """World touchdown points of the swing legs: the hip's neutral foothold where the hip will be
-        at touchdown, plus the Raibert offset. Plain floats: this is 2-vector arithmetic."""
-        c, s = math.cos(yaw), math.sin(yaw)
-        vx_w, vy_w = state.base_vel[:2].tolist()
-        vx_heading, vy_heading = c * vx_w + s * vy_w, -s * vx_w + c * vy_w
-        wz_actual = float(state.base_omega[2])
-        stance_s = self.gait.stance_at(self.vx)
-        for leg in np.flatnonzero(swinging):
-            nx, ny = self._neutral_xy[leg]
-            # the hip's velocity adds the yaw rate times d(R n)/d(yaw) = (-ny, nx), heading frame
-            v_hip = (vx_heading - wz_actual * ny, vy_heading + wz_actual * nx)
-            v_cmd_hip = (self.vx - self.wz * ny, self.wz * nx)
-            ox, oy = foothold_offset(v_hip, v_cmd_hip, stance_s, self._swing)
-            t = remaining_s[leg]
-            landing = yaw + self.wz * t
-            cl, sl = math.cos(landing), math.sin(landing)
-            lx, ly = nx + ox, ny + oy
-            self._footholds[leg, 0] = state.base_pos[0] + vx_w * t + cl * lx - sl * ly
-            self._footholds[leg, 1] = state.base_pos[1] + vy_w * t + sl * lx + cl * ly
-            self._footholds[leg, 2] = max(self._liftoff[leg, 2], 0.0) - self._swing.touchdown_depth_m
+        at touchdown, plus the Raibert offset (sim.swing.plan_footholds)."""
+        plan_footholds(
+            self._footholds, swinging, remaining_s, self._liftoff, self.neutral_feet, state.base_pos, state.base_vel,
+            float(state.base_omega[2]), yaw, self.vx, self.wz, self.gait.stance_at(self.vx), self._swing,
+        )  # fmt: skip
 
     def _stance_forces(self, state: RobotState, feet: np.ndarray, phi: float) -> np.ndarray:
         mp = self.params.mpc
         R = state.base_rot
-        com = state.base_pos + R @ self._com_base
-        omega_body = R.T @ state.base_omega
-        com_vel = state.base_vel + cross3(state.base_omega, R @ self._com_base)
+        com, com_vel, omega_body = com_motion(R, state.base_pos, state.base_vel, state.base_omega, self._com_base)
         if not self.strategy.locks_spine:
             # the MPC's body is the whole trunk, not the light centre link between the spine joints:
             # turn the base's attitude and rate by the inertia-weighted spine angles and rates

@@ -68,6 +68,19 @@ class MpcProblem:
     forces_op: np.ndarray  # (4, 3) the forces the linearisation is taken about (last solution)
 
 
+@kernel
+def com_motion(
+    rot: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray, com_base: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """COM position and velocity (world) and body-frame angular velocity of a rigid body whose frame
+    is at `base_pos` with attitude `rot` (body -> world), its COM at `com_base` in that frame."""
+    arm = matvec3(rot, com_base)
+    omega_body = np.empty(3)
+    for i in range(3):
+        omega_body[i] = rot[0, i] * base_omega[0] + rot[1, i] * base_omega[1] + rot[2, i] * base_omega[2]
+    return base_pos + arm, base_vel + cross3_kernel(base_omega, arm), omega_body
+
+
 def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A_c, B_c, d_c of xdot = A_c x + B_c u + d_c, linearised about the problem's state."""
     return _continuous_model(
@@ -121,11 +134,15 @@ def discretise(A_c: np.ndarray, B_c: np.ndarray, d_c: np.ndarray, dt: float) -> 
 
 
 @kernel
-def _condense(
-    A: np.ndarray, B: np.ndarray, d: np.ndarray, x0: np.ndarray, reference: np.ndarray, gather: np.ndarray,
-    qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
+def _condensed_qp(
+    I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,
+    omega_body: np.ndarray, com: np.ndarray, com_vel: np.ndarray, reference: np.ndarray, dt: float,
+    gather: np.ndarray, qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Hessian and gradient of the QP in the stance forces (see StanceMpc.condense)."""
+    A, B, d = discretise(*_continuous_model(I, Iinv, mass, rot, feet_rel, forces_op, omega_body), dt)
+    x0 = np.zeros(_NX)
+    x0[0:3], x0[3:6], x0[9:12] = com, com_vel, omega_body
     H = reference.shape[0]
     AB = np.zeros((H + 1, _NX, _NU))  # AB[n] = A^n B; AB[H] = 0 fills the blocks above the diagonal
     AB[0] = B
@@ -190,9 +207,12 @@ class StanceMpc:
     def condense(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hessian, gradient and the stance columns of U = (u_0, .., u_{H-1}) for the stance forces."""
         pattern = self.pattern(problem.schedule)
-        A, B, d = discretise(*continuous_model(self.body, problem), self.params.dt_s)
-        x0 = np.concatenate((problem.com, problem.com_vel, np.zeros(3), problem.omega_body))
-        hessian, gradient = _condense(A, B, d, x0, problem.reference, pattern.gather, self._qx, pattern.qu, pattern.qu_uref)
+        body = self.body
+        hessian, gradient = _condensed_qp(
+            body.inertia, body.inertia_inv, body.mass, problem.rot, problem.feet_rel, problem.forces_op,
+            problem.omega_body, problem.com, problem.com_vel, problem.reference, self.params.dt_s, pattern.gather,
+            self._qx, pattern.qu, pattern.qu_uref,
+        )  # fmt: skip
         return hessian, gradient, pattern.cols
 
     def _force_reference(self, schedule: np.ndarray) -> np.ndarray:

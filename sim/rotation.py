@@ -6,6 +6,8 @@ R = Rz(yaw) · Ry(pitch) · Rx(roll), the convention of the run log.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _SMALL_ANGLE = 1e-9
@@ -24,13 +26,24 @@ def vee(S: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(w: np.ndarray) -> np.ndarray:
-    """Rotation by angle |w| about w/|w| (Rodrigues)."""
-    w = np.asarray(w, dtype=float)
-    angle = float(np.linalg.norm(w))
-    K = hat(w)
+    """Rotation by angle |w| about w/|w| (Rodrigues): I + sin(a)/a K + (1 - cos a)/a^2 K^2, K = hat(w).
+
+    Written out in plain floats: the controller calls this every step on one 3-vector.
+    """
+    x, y, z = np.asarray(w, dtype=float).tolist()
+    angle = math.sqrt(x * x + y * y + z * z)
     if angle < _SMALL_ANGLE:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + np.sin(angle) / angle * K + (1.0 - np.cos(angle)) / angle**2 * K @ K
+        a, b = 1.0, 0.5
+    else:
+        a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle**2
+    # K^2 = w w^T - |w|^2 I
+    return np.array(
+        [
+            [1.0 + b * (-z * z - y * y), -a * z + b * (x * y), a * y + b * (x * z)],
+            [a * z + b * (x * y), 1.0 + b * (-z * z - x * x), -a * x + b * (y * z)],
+            [-a * y + b * (x * z), a * x + b * (y * z), 1.0 + b * (-y * y - x * x)],
+        ]
+    )
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:

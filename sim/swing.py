@@ -12,6 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.jit import kernel
+
+
 @dataclass(frozen=True)
 class SwingParams:
     lift_m: tuple[float, float] = (0.03, 0.05)  # z raise of control points 1 and 2
@@ -26,10 +29,14 @@ def bezier(start: np.ndarray, end: np.ndarray, s: float, params: SwingParams) ->
     Control points P0 = P1 = start, P2 = P3 = P4 = end, with P1 and P2 raised by
     lift_m; the Bernstein weights are written out because this runs every step.
     """
-    s = min(max(float(s), 0.0), 1.0)
+    h1, h2 = params.lift_m
+    return _bezier(start, end, min(max(float(s), 0.0), 1.0), h1, h2)
+
+
+@kernel
+def _bezier(start: np.ndarray, end: np.ndarray, s: float, h1: float, h2: float) -> tuple[np.ndarray, np.ndarray]:
     r = 1.0 - s
     b0, b1, b2, b3, b4 = r**4, 4.0 * s * r**3, 6.0 * s * s * r * r, 4.0 * s**3 * r, s**4
-    h1, h2 = params.lift_m
     position = (b0 + b1) * start + (b2 + b3 + b4) * end
     position[2] += b1 * h1 + b2 * h2
     # d/ds = 4 sum_i C(3, i) s^i r^(3-i) (P_{i+1} - P_i); only P2 - P1 moves horizontally
@@ -45,11 +52,66 @@ def foothold_offset(
 
     Half a stance ahead along the commanded velocity centres the stance under the
     hip; K (v - v_cmd) steps further out when the body is faster than commanded.
-    Plain floats: this is 2-vector arithmetic for each swing leg every control step.
     """
     k = params.raibert_gain_s
-    x, y = (
-        min(max(k * (v - v_cmd) + 0.5 * stance_s * v_cmd, -clip), clip)
-        for v, v_cmd, clip in zip(v_xy, v_cmd_xy, params.clip_m)
+    return tuple(  # type: ignore[return-value]
+        _raibert(float(v), float(v_cmd), stance_s, k, clip) for v, v_cmd, clip in zip(v_xy, v_cmd_xy, params.clip_m)
     )
-    return x, y
+
+
+@kernel
+def _raibert(v: float, v_cmd: float, stance_s: float, gain_s: float, clip_m: float) -> float:
+    return min(max(gain_s * (v - v_cmd) + 0.5 * stance_s * v_cmd, -clip_m), clip_m)
+
+
+def plan_footholds(
+    footholds: np.ndarray,
+    swinging: np.ndarray,
+    remaining_s: np.ndarray,
+    liftoff: np.ndarray,
+    neutral: np.ndarray,
+    base_pos: np.ndarray,
+    base_vel: np.ndarray,
+    wz: float,
+    yaw: float,
+    cmd_vx: float,
+    cmd_wz: float,
+    stance_s: float,
+    params: SwingParams,
+) -> None:
+    """Write the world touchdown points of the swinging legs into `footholds` (4, 3).
+
+    Each is the hip's neutral foothold (`neutral`, base frame) where the hip will be at
+    touchdown, `remaining_s` from now, on the commanded heading, plus the Raibert offset
+    from the hip's velocity (base velocity plus the yaw rate `wz` about the base);
+    its height is the lift-off height (`liftoff`, world) less the touchdown depth.
+    """
+    _plan_footholds(
+        footholds, swinging, remaining_s, liftoff, neutral, base_pos, base_vel, wz, yaw, cmd_vx, cmd_wz, stance_s,
+        params.raibert_gain_s, params.clip_m[0], params.clip_m[1], params.touchdown_depth_m,
+    )  # fmt: skip
+
+
+@kernel
+def _plan_footholds(
+    footholds: np.ndarray, swinging: np.ndarray, remaining_s: np.ndarray, liftoff: np.ndarray, neutral: np.ndarray,
+    base_pos: np.ndarray, base_vel: np.ndarray, wz: float, yaw: float, cmd_vx: float, cmd_wz: float, stance_s: float,
+    gain_s: float, clip_x: float, clip_y: float, touchdown_depth_m: float,
+) -> None:  # fmt: skip
+    c, s = np.cos(yaw), np.sin(yaw)
+    vx_w, vy_w = base_vel[0], base_vel[1]
+    vx_heading, vy_heading = c * vx_w + s * vy_w, -s * vx_w + c * vy_w
+    for leg in range(4):
+        if not swinging[leg]:
+            continue
+        nx, ny = neutral[leg, 0], neutral[leg, 1]
+        # the hip's velocity adds the yaw rate times d(R n)/d(yaw) = (-ny, nx), heading frame
+        ox = _raibert(vx_heading - wz * ny, cmd_vx - cmd_wz * ny, stance_s, gain_s, clip_x)
+        oy = _raibert(vy_heading + wz * nx, cmd_wz * nx, stance_s, gain_s, clip_y)
+        t = remaining_s[leg]
+        landing = yaw + cmd_wz * t
+        cl, sl = np.cos(landing), np.sin(landing)
+        lx, ly = nx + ox, ny + oy
+        footholds[leg, 0] = base_pos[0] + vx_w * t + cl * lx - sl * ly
+        footholds[leg, 1] = base_pos[1] + vy_w * t + sl * lx + cl * ly
+        footholds[leg, 2] = max(liftoff[leg, 2], 0.0) - touchdown_depth_m
