@@ -4,7 +4,9 @@ Runs a 10 s fixed-spine trot at 0.6 m/s from standing (the run loop of sim/run.p
 controller every second 2.5 ms step, torques held) and times each part in the same run.
 The real-time factors are wall-clock (and per CPU second of this process); the per-part costs
 and the MPC timings are thread CPU time, so a busy machine inflates the first but not the second.
-Targets on the 2-core study machine: closed-loop RTF >= 5, controller <= 4x the physics
+The controller's compiled kernels (sim/jit.py) are loaded by a throwaway controller first and
+that one-off cost is printed on its own: a process pays it once, not per run.
+Targets on the 2-core study machine: closed-loop RTF >= 9, controller <= 2.5x the physics
 step, MPC build + solve median <= 0.5 ms and p99 <= 2 ms. Use an otherwise idle machine:
     .venv/bin/python bench/locomotion.py [--gait trot] [--vx 0.6] [--wz 0] [--duration 10]
 """
@@ -13,14 +15,16 @@ from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from sim.locomotion import build_locomotion, run_params
-from sim.model import load_robot
-from sim.run import STEPS_PER_CONTROL, start_height
+from sim.locomotion import LocomotionController, build_locomotion, run_params
+from sim.model import RobotModel, load_robot
+from sim.run import STEPS_PER_CONTROL, RunConfig, simulate, start_height
 from sim.strategies import load_strategy
 from sim.world import DT_SIM, World
 
@@ -34,10 +38,10 @@ def main() -> None:
     args = parser.parse_args()
 
     model = load_robot()
-    controller = build_locomotion(
-        model, args.gait, args.vx, args.wz, load_strategy("fixed", args.gait), run_params(args.gait)
-    )
-    world = World(model, [0.0, 0.0, start_height(model)], model.standing_pose(), locked_joints=controller.locked_joints)
+    kernels_start = time.perf_counter()
+    build(model, args)[0].torques(World(model, [0.0, 0.0, start_height(model)], model.standing_pose()).state())
+    kernels_s = time.perf_counter() - kernels_start
+    controller, world = build(model, args)
     calls = int(round(args.duration / (STEPS_PER_CONTROL * DT_SIM)))
     t_state = t_control = t_physics = 0.0
     control_s, build_s, solve_s = np.zeros(calls), np.zeros(calls), np.zeros(calls)
@@ -64,7 +68,8 @@ def main() -> None:
     print(f"{args.duration:g} s {args.gait} at {args.vx:g} m/s, {args.wz:g} rad/s (fixed spine); "
           f"base travelled {state.base_pos[0]:.2f} m, height {state.base_pos[2]:.3f} m at the end")
     print(f"  load average before the run  : {load_before:.2f} on {os.cpu_count()} cores (others slow this down)")
-    print(f"  closed-loop real-time factor : {simulated / wall:6.2f}   (target >= 5); "
+    print(f"  first control call in a process (kernels load or compile), not timed below: {kernels_s:.2f} s")
+    print(f"  closed-loop real-time factor : {simulated / wall:6.2f}   (target >= 9); "
           f"{simulated / cpu:.2f} per CPU second of this process")
     print(f"  physics-only real-time factor: {simulated / t_physics:6.2f}   (world.step alone, CPU time)")
     print("  per-part costs below are CPU time of this thread")
@@ -72,10 +77,31 @@ def main() -> None:
     print(f"  state snapshot per call      : {1e3 * t_state / calls:6.3f} ms")
     print(f"  controller per call (200 Hz) : median {1e3 * np.median(control_s):.3f} ms, "
           f"p99 {1e3 * np.percentile(control_s, 99):.3f} ms = {1e3 * np.median(control_s) / physics_step_ms:.1f}x "
-          f"the physics step (target <= 4x)")
+          f"the physics step (target <= 2.5x)")
     for name, values in (("build", 1e3 * build_s), ("solve", 1e3 * solve_s), ("build + solve", mpc_ms)):
         print(f"  MPC {name:13s}: median {np.median(values):.3f} ms, p99 {np.percentile(values, 99):.3f} ms")
     print("  (targets: build + solve median <= 0.5 ms, p99 <= 2 ms)")
+    run_cpu, run_wall = simulate_cost(args)
+    print(f"  sim.run.simulate, same run with its fall checks and log rows: real-time factor {simulated / run_wall:.2f}, "
+          f"{simulated / run_cpu:.2f} per CPU second")
+
+
+def simulate_cost(args: argparse.Namespace) -> tuple[float, float]:
+    """CPU and wall seconds of the same run through sim.run.simulate, which the sweeps and searches use."""
+    config = RunConfig.create(gait=args.gait, cmd_vx=args.vx, cmd_wz=args.wz, duration=args.duration)
+    with tempfile.TemporaryDirectory() as tmp:
+        cpu_start, start = time.process_time(), time.perf_counter()
+        simulate(config, Path(tmp) / "run")
+        return time.process_time() - cpu_start, time.perf_counter() - start
+
+
+def build(model: RobotModel, args: argparse.Namespace) -> tuple[LocomotionController, World]:
+    """A fixed-spine controller for the command and the world it runs in, standing."""
+    controller = build_locomotion(
+        model, args.gait, args.vx, args.wz, load_strategy("fixed", args.gait), run_params(args.gait)
+    )
+    world = World(model, [0.0, 0.0, start_height(model)], model.standing_pose(), locked_joints=controller.locked_joints)
+    return controller, world
 
 
 if __name__ == "__main__":
