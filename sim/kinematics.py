@@ -226,17 +226,8 @@ def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry
     )
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (length 3) of equal-shape arrays; much cheaper than np.cross on small arrays."""
-    out = np.empty(a.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b of two 3-vectors in plain floats; `cross` is built for stacks and costs three times more here."""
+    """a x b of two 3-vectors in plain floats (np.cross costs ten times more at this size)."""
     ax, ay, az = a.tolist()
     bx, by, bz = b.tolist()
     return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from sim.kinematics import Kinematics, composite_body, cross, cross3, stance_torques
+from sim.jit import cross3_kernel
+from sim.kinematics import Kinematics, composite_body, cross3, stance_torques
 from sim.model import ACTUATED, load_robot
 from sim.rotation import rpy_to_matrix, transform
 
@@ -105,5 +106,4 @@ def test_cross_helpers_match_numpy() -> None:
     # hand: (ay bz - az by, az bx - ax bz, ax by - ay bx)
     expected = np.array([-1.2 * 1.5 - 2.0 * 0.4, 2.0 * -0.7 - 0.3 * 1.5, 0.3 * 0.4 - -1.2 * -0.7])
     np.testing.assert_allclose(cross3(a, b), expected)
-    stack_a, stack_b = np.tile(a, (2, 3, 1)), np.tile(b, (2, 3, 1))
-    np.testing.assert_allclose(cross(stack_a, stack_b), np.cross(stack_a, stack_b))
+    np.testing.assert_allclose(cross3_kernel(a, b), expected)

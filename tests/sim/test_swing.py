@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.swing import SwingParams, bezier, foothold_offset
+from sim.swing import SwingParams, bezier, foothold_offset, plan_footholds
 
 PARAMS = SwingParams()
 START = np.array([0.1, 0.2, 0.0])
@@ -40,3 +40,19 @@ def test_foothold_offset_raibert_and_clip() -> None:
     np.testing.assert_allclose(foothold_offset(np.array([0.0, 0.1]), np.zeros(2), 0.3, PARAMS), [0.0, 0.0101])
     # far too fast: clipped to (0.055, 0.015)
     np.testing.assert_allclose(foothold_offset(np.array([2.0, -1.0]), np.zeros(2), 0.3, PARAMS), [0.055, -0.015])
+
+
+def test_footholds_of_the_swing_legs_by_hand() -> None:
+    footholds = np.full((4, 3), 9.0)
+    swinging = np.array([True, False, False, True])
+    neutral = np.array([[0.2, 0.1, -0.2], [0.2, -0.1, -0.2], [-0.2, 0.1, -0.2], [-0.2, -0.1, -0.2]])
+    liftoff = np.array([[0.0, 0.0, 0.01]] * 4)
+    # heading 90 deg, moving at the commanded 0.3 m/s along +y; 0.1 s to touchdown; stance 0.3 s
+    plan_footholds(
+        footholds, swinging, np.full(4, 0.1), liftoff, neutral, np.array([1.0, 2.0, 0.2]), np.array([0.0, 0.3, 0.0]),
+        0.0, np.pi / 2, 0.3, 0.0, 0.3, PARAMS,
+    )  # fmt: skip
+    # offset: 0.101 (0.3 - 0.3) + 0.5 * 0.3 * 0.3 = 0.045 forward; hip at (1, 2.03) + Rz(90) (n + offset)
+    np.testing.assert_allclose(footholds[0], [1.0 - 0.1, 2.03 + 0.245, 0.01], atol=1e-12)
+    np.testing.assert_allclose(footholds[3], [1.0 + 0.1, 2.03 - 0.155, 0.01], atol=1e-12)
+    np.testing.assert_array_equal(footholds[[1, 2]], 9.0)  # stance legs keep theirs

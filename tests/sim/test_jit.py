@@ -1,0 +1,29 @@
+"""The compiled helpers against numpy, and the kernels' on-disk cache (the start-up cost of every process)."""
+
+import numpy as np
+from numba.core.caching import NullCache
+
+from sim import gait, kinematics, mpc, reference, swing
+from sim.jit import hat_kernel, matmul3, matmul3_into, matvec3
+from sim.rotation import hat
+
+RNG = np.random.default_rng(3)
+
+
+def test_small_products_match_numpy() -> None:
+    a, b, v = RNG.normal(size=(3, 3)), RNG.normal(size=(3, 3)), RNG.normal(size=3)
+    np.testing.assert_allclose(matmul3(a, b), a @ b, rtol=1e-14)
+    out = np.empty((3, 3))
+    matmul3_into(a, b, out)
+    np.testing.assert_allclose(out, a @ b, rtol=1e-14)
+    np.testing.assert_allclose(matvec3(a, v), a @ v, rtol=1e-14)
+    np.testing.assert_array_equal(hat_kernel(v), hat(v))
+
+
+def test_controller_kernels_are_cached_on_disk() -> None:
+    kernels = (
+        kinematics._leg_kinematics, mpc._condensed_qp, mpc.com_motion, reference._horizon_reference,
+        gait._contact_schedule, swing._bezier, swing._plan_footholds,
+    )  # fmt: skip
+    for dispatcher in kernels:
+        assert not isinstance(dispatcher._cache, NullCache), dispatcher.py_func.__name__
