@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, RobotModel
 from sim.jit import kernel, matmul3_into
+from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, RobotModel
 from sim.rotation import hat
 from spinestudy.errors import SpineStudyError
 

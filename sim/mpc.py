@@ -47,11 +47,9 @@ class RigidBody:
     mass: float
     inertia: np.ndarray  # (3, 3)
     inertia_inv: np.ndarray = field(init=False, repr=False)
-    force_map: np.ndarray = field(init=False, repr=False)  # (3, 12): COM acceleration per foot force
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inertia_inv", np.linalg.inv(self.inertia))
-        object.__setattr__(self, "force_map", np.tile(np.eye(3), 4) / self.mass)
 
 
 @dataclass(frozen=True)
@@ -96,14 +94,13 @@ def _continuous_model(
     Rt = np.ascontiguousarray(rot.T)
     # world torque about the COM per foot force: arms = (hat(p_1) .. hat(p_4))
     arms = np.zeros((3, _NU))
+    torque_op = np.zeros(3)  # and the world torque of the forces the linearisation is taken about
     for leg in range(4):
         x, y, z = feet_rel[leg, 0], feet_rel[leg, 1], feet_rel[leg, 2]
         c = 3 * leg
         arms[0, c + 1], arms[0, c + 2] = -z, y
         arms[1, c], arms[1, c + 2] = z, -x
         arms[2, c], arms[2, c + 1] = -y, x
-    torque_op = np.zeros(3)
-    for leg in range(4):
         torque_op += cross3_kernel(feet_rel[leg], forces_op[leg])
     A = _A_KINEMATIC.copy()
     A[9:12, 6:9] = matmul3(Iinv, hat_kernel(matvec3(Rt, torque_op)))  # tilting the body turns the same world torque
