@@ -89,6 +89,8 @@ def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]
         "not-watched": (rules.require_watched_to_end, "a clip answered without being watched to the end"),
         "speeder": (rules.speeder_fraction > 0,
                     f"total time below {rules.speeder_fraction:g} x the summed clip durations"),
+        "missing-timing": (rules.speeder_fraction > 0,
+                           "a blank trial start or answer time, so the speeder rule cannot be checked"),
         "position-lining": (rules.position_lining_share > 0,
                             f"the same panel chosen most natural in >= {rules.position_lining_share:.0%} of trials"),
         "duplicate-platform-id": (rules.exclude_duplicate_platform_ids, "a platform id seen in more than one session"),

@@ -1,17 +1,39 @@
-"""Cluster bootstrap over participants, vectorised as weight matrices.
+"""Cluster bootstrap over participants, vectorised as weight matrices, with studentised intervals.
 
 A participant's trials are not independent (one person's taste runs through
 all of them), so the resampling unit is the participant, never a single vote.
 A resample is a vector of how often each participant was drawn; every
-statistic here is a ratio of participant-level sums, so all resamples are one
-matrix product: (B, participants) @ (participants, cells).
+ratio statistic here is a ratio of participant-level sums, so all resamples
+are one matrix product: (B, participants) @ (participants, cells).
+
+The intervals are **studentised** (bootstrap-t, Efron & Tibshirani 1993,
+ch. 12): each resample's statistic is divided by its own cluster-robust
+standard error, and the quantiles of that pivot scale the point estimate's
+standard error. Percentile intervals of a mean are too narrow by about the
+factor a Student t quantile corrects (coverage 94.4-94.7 % at 120
+participants, lower for smaller studies); the pivot carries that correction
+and the skewness of bounded scores, at the cost of one more matrix product
+for the standard errors (docs/analysis.md, "Uncertainty").
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 CI_LEVEL = 0.95
+
+
+@dataclass(frozen=True)
+class Intervals:
+    """Per cell: the point estimate, its cluster-robust standard error and the 95 % interval."""
+
+    value: np.ndarray
+    se: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    resampled: np.ndarray  # (B, K) the statistic in every resample
 
 
 def resample_weights(n_participants: int, n_resamples: int, rng: np.random.Generator) -> np.ndarray:
@@ -28,33 +50,90 @@ def ratio(numerator: np.ndarray, denominator: np.ndarray | None, weights: np.nda
     Without a denominator it is the weighted sum (a count). Cells with no
     weight in the denominator are NaN.
     """
-    return ratios([(numerator, denominator)], weights)[0]
+    sums = weights @ np.hstack([numerator] if denominator is None else [numerator, denominator])
+    if denominator is None:
+        return sums
+    k = numerator.shape[1]
+    return _divide(sums[:, :k], sums[:, k:])
 
 
-def ratios(pairs: list[tuple[np.ndarray, np.ndarray | None]], weights: np.ndarray) -> list[np.ndarray]:
-    """`ratio` for several statistics with one pass over the (large) weight matrix."""
-    blocks = [block for pair in pairs for block in pair if block is not None]
-    sums = weights @ np.hstack(blocks)
+def ratio_intervals(
+    pairs: list[tuple[np.ndarray, np.ndarray | None]], weights: np.ndarray,
+    bounds: list[tuple[float, float]] | None = None,
+) -> list[Intervals]:
+    """Studentised intervals of ratio statistics Σ a / Σ b (a sum where b is None), one pass over `weights`.
+
+    The cluster-robust (linearised) variance of a ratio R = Σ a / Σ b over m
+    participants with b > 0 is m/(m−1) Σ (a − R b)² / (Σ b)²; in a resample the
+    sums are weighted, so Σ w a², Σ w a b, Σ w b² and Σ w [b > 0] come from the
+    same matrix product as the statistic itself. A sum is n times the ratio with
+    b = 1. `bounds` clip each statistic's interval to its range (e.g. [−1, 1]).
+    """
+    n = weights.shape[1]
+    blocks: list[np.ndarray] = []
+    for a, b in pairs:
+        b = np.ones_like(a) if b is None else b
+        blocks += [a, b, a * a, a * b, b * b, (b > 0).astype(np.float64)]
+    columns = np.hstack(blocks)
+    full = np.ones((1, n)) @ columns
+    resampled = weights @ columns
     out, start = [], 0
-    for numerator, denominator in pairs:
-        top = sums[:, start:start + numerator.shape[1]]
-        start += numerator.shape[1]
-        if denominator is None:
-            out.append(top)
-            continue
-        bottom = sums[:, start:start + denominator.shape[1]]
-        start += denominator.shape[1]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out.append(np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), np.nan))
+    for i, (a, b) in enumerate(pairs):
+        k = a.shape[1]
+        parts = [(full[:, start + j * k:start + (j + 1) * k], resampled[:, start + j * k:start + (j + 1) * k])
+                 for j in range(6)]
+        start += 6 * k
+        (value, value_se), (draws, draws_se) = (_ratio_and_se(*(p[which] for p in parts)) for which in (0, 1))
+        scale = n if b is None else 1.0
+        low, high = studentised_ci(value[0], value_se[0], draws, draws_se, None)
+        interval = Intervals(scale * value[0], scale * value_se[0], scale * low, scale * high, scale * draws)
+        out.append(_clipped(interval, None if bounds is None else bounds[i]))
     return out
 
 
-def percentile_ci(resampled: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Percentile interval per column of (B, K) resampled statistics, ignoring failed (NaN) resamples."""
-    tail = 100 * (1 - CI_LEVEL) / 2
-    low = np.full(resampled.shape[1], np.nan)
+def _ratio_and_se(sa: np.ndarray, sb: np.ndarray, saa: np.ndarray, sab: np.ndarray, sbb: np.ndarray,
+                  m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    value = _divide(sa, sb)
+    r = np.nan_to_num(value)
+    residual = np.maximum(saa - 2 * r * sab + r * r * sbb, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        se = np.sqrt(residual * np.where(m > 1, m / (m - 1), np.nan)) / sb
+    return value, np.where(sb > 0, se, np.nan)
+
+
+def studentised_ci(value: np.ndarray, se: np.ndarray, resampled: np.ndarray, resampled_se: np.ndarray,
+                   bounds: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Bootstrap-t interval per cell: [θ − q₉₇.₅ se, θ − q₂.₅ se], q the quantiles of (θ* − θ) / se*.
+
+    A resample whose standard error is 0 (every drawn participant scored alike)
+    has an infinite pivot unless it reproduces θ; failed resamples (NaN) are
+    ignored. A point estimate with se = 0 gets the degenerate interval [θ, θ].
+    """
+    tail = (1 - CI_LEVEL) / 2
+    diff = resampled - value[None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pivot = np.where(resampled_se > 0, diff / resampled_se, np.sign(diff) * np.inf)
+    pivot[np.isnan(resampled) | np.isnan(resampled_se)] = np.nan
+    low = np.full(value.shape, np.nan)
     high = low.copy()
-    ok = ~np.isnan(resampled).all(axis=0)
+    ok = np.isfinite(value) & np.isfinite(se) & (np.isfinite(pivot).sum(axis=0) > 1)
     if ok.any():
-        low[ok], high[ok] = np.nanpercentile(resampled[:, ok], [tail, 100 - tail], axis=0)
+        q_low, q_high = np.nanquantile(pivot[:, ok], [tail, 1 - tail], axis=0, method="inverted_cdf")
+        with np.errstate(invalid="ignore"):
+            low[ok] = np.where(se[ok] > 0, value[ok] - q_high * se[ok], value[ok])
+            high[ok] = np.where(se[ok] > 0, value[ok] - q_low * se[ok], value[ok])
+    if bounds is not None:
+        low, high = np.clip(low, *bounds), np.clip(high, *bounds)
     return low, high
+
+
+def _clipped(interval: Intervals, bounds: tuple[float, float] | None) -> Intervals:
+    if bounds is None:
+        return interval
+    return Intervals(interval.value, interval.se, np.clip(interval.low, *bounds), np.clip(interval.high, *bounds),
+                     interval.resampled)
+
+
+def _divide(top: np.ndarray, bottom: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), np.nan)

@@ -5,6 +5,10 @@ are fed from the export's rows, so the analysis applies the study file it is
 given, whatever the survey showed live. The one rule the export cannot
 recompute is a duplicate platform id (the survey sees the sessions, the export
 one id): a `duplicate-platform-id` the survey recorded is kept while that rule is on.
+
+One rule is the analysis' own: with the speeder rule on, a participant with a
+blank `started_at` or `answered_at` has no measurable total time, so they are
+flagged `missing-timing` instead of passing the speeder check unseen.
 """
 
 from __future__ import annotations
@@ -12,10 +16,12 @@ from __future__ import annotations
 import pandas as pd
 
 from spinestudy.study import ExclusionRules
-from survey_app.exclusion import DUPLICATE_PLATFORM_ID, RULES, ParticipantRow, TrialRow, exclusion_reasons
+from survey_app.exclusion import DUPLICATE_PLATFORM_ID, RULES, SPEEDER, ParticipantRow, TrialRow, exclusion_reasons
 from survey_app.manifest import Manifest
 
 EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason"]
+MISSING_TIMING = "missing-timing"
+ANALYSIS_RULES = (*RULES[:RULES.index(SPEEDER) + 1], MISSING_TIMING, *RULES[RULES.index(SPEEDER) + 1:])
 
 
 def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -> pd.DataFrame:
@@ -25,9 +31,10 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
                           "end": frame["answered_at"]})
     span = spans.groupby("participant_id").agg(start=("start", "min"), end=("end", "max"))
     people = frame.groupby("participant_id").agg(platform=("platform", "first"), trials=("clip_id", "size"))
-    total_s = (span["end"] - span["start"]).dt.total_seconds()
+    untimed = spans[["start", "end"]].isna().any(axis=1).groupby(spans["participant_id"]).any()
+    total_s = (span["end"] - span["start"]).dt.total_seconds().where(~untimed)
     participant_rows = [
-        ParticipantRow(pid, platform, "" if platform == "anonymous" else pid, float(total))
+        ParticipantRow(pid, platform, "" if platform == "anonymous" else pid, None if pd.isna(total) else float(total))
         for pid, platform, total in zip(people.index.tolist(), people["platform"].tolist(),
                                         total_s.reindex(people.index).tolist())
     ]
@@ -44,7 +51,10 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
         recorded = frame["exclusion_reason"].str.contains(DUPLICATE_PLATFORM_ID, regex=False)
         for pid in set(frame.loc[recorded, "participant_id"]):
             found[pid] = [*found[pid], DUPLICATE_PLATFORM_ID]
-    reasons = [";".join(sorted(set(found[pid]), key=RULES.index)) for pid in people.index]
+    if rules.speeder_fraction > 0:
+        for pid in untimed.index[untimed]:
+            found[pid] = [*found[pid], MISSING_TIMING]
+    reasons = [";".join(sorted(set(found[pid]), key=ANALYSIS_RULES.index)) for pid in people.index]
     return pd.DataFrame({
         "participant_id": people.index.to_list(),
         "platform": people["platform"].to_list(),
@@ -56,7 +66,7 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
 
 def rule_counts(table: pd.DataFrame) -> dict[str, int]:
     """Participants removed by each rule (one participant may break several)."""
-    counts = {rule: 0 for rule in RULES}
+    counts = {rule: 0 for rule in ANALYSIS_RULES}
     for reason in table.loc[table["excluded"], "reason"]:
         for rule in reason.split(";"):
             counts[rule] += 1

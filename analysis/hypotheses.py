@@ -30,8 +30,8 @@ def h1_interaction(r: Rankings, weights: np.ndarray) -> dict[str, Any]:
     n_people = len(r.participants)
     agree = np.bincount(r.participant, weights=(r.most == r.interact).astype(float), minlength=n_people)[:, None]
     trials = np.bincount(r.participant, minlength=n_people).astype(float)[:, None]
-    share = float(agree.sum() / trials.sum())
-    low, high = bootstrap.percentile_ci(bootstrap.ratio(agree, trials, weights))
+    ci = bootstrap.ratio_intervals([(agree, trials)], weights, bounds=[(0.0, 1.0)])[0]
+    share, low, high = float(ci.value[0]), ci.low, ci.high
     verdict = "supported" if low[0] > CHANCE_AGREEMENT else "not supported" if high[0] < CHANCE_AGREEMENT else "unclear"
     return {
         "hypothesis": "H1: the most natural robot is the one people would most like to interact with",

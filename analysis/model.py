@@ -19,9 +19,11 @@ from dataclasses import dataclass
 
 import choix
 import numpy as np
+from scipy import sparse
 
 _MAX_NEWTON_STEPS = 60
 _MAX_STEP = 2.0  # per Newton step, in utility units: keeps early steps from overshooting
+_SE_CHUNK = 100  # resamples per block of the sandwich: (participants, 100, items) floats at a time
 _DIVERGED = 15.0  # |θ| beyond this means the MLE does not exist (an item always wins or loses)
 
 
@@ -30,7 +32,7 @@ class RankingCounts:
     """How often each participant gave each distinct ranking (top, middle, bottom item indices)."""
 
     events: np.ndarray  # (E, 3)
-    counts: np.ndarray  # (participants, E)
+    counts: sparse.csr_matrix  # (participants, E); a participant gives few of the E rankings
 
 
 def tally(participant: np.ndarray, ordered: np.ndarray, n_participants: int, n_items: int) -> RankingCounts:
@@ -38,9 +40,9 @@ def tally(participant: np.ndarray, ordered: np.ndarray, n_participants: int, n_i
     code = (ordered[:, 0] * n_items + ordered[:, 1]) * n_items + ordered[:, 2]
     distinct, event = np.unique(code, return_inverse=True)
     events = np.stack([distinct // (n_items * n_items), distinct // n_items % n_items, distinct % n_items], axis=1)
-    flat = participant * distinct.size + event.ravel()
-    counts = np.bincount(flat, minlength=n_participants * distinct.size).reshape(n_participants, distinct.size)
-    return RankingCounts(events=events, counts=counts.astype(np.float64))
+    ones = np.ones(participant.size)
+    counts = sparse.csr_matrix((ones, (participant, event.ravel())), shape=(n_participants, distinct.size))
+    return RankingCounts(events=events, counts=counts)
 
 
 def fit(n_items: int, ordered: np.ndarray, fixed: int, start: np.ndarray | None = None) -> np.ndarray:
@@ -70,20 +72,79 @@ def fit_resamples(
     theta = np.zeros((n_resamples, n_items)) if start is None else np.tile(np.nan_to_num(start), (n_resamples, 1))
     converged = np.zeros(n_resamples, dtype=bool)
     for _ in range(_MAX_NEWTON_STEPS):
-        weight = np.exp(theta - theta.max(axis=1, keepdims=True))[:, None, :] * sets  # (B, J, n)
-        p = weight / weight.sum(axis=2, keepdims=True)
+        p = _probabilities(theta, sets)
         expected = np.einsum("bj,bjn->bn", set_counts, p)
         grad = wins - expected
-        info = np.einsum("bj,bjn,bjm->bnm", set_counts, p, p)
-        info = expected[:, :, None] * np.eye(n_items) - info  # Fisher information, = -Hessian
+        info = _information(set_counts, p, expected)
         step = np.linalg.solve(info[:, free][:, :, free] + 1e-9 * np.eye(free.size), grad[:, free, None])[..., 0]
         step = np.clip(step, -_MAX_STEP, _MAX_STEP)
         theta[:, free] += np.where(converged[:, None], 0.0, step)
         converged |= np.abs(step).max(axis=1) < 1e-9
         if converged.all():
             break
-    theta[~converged | (np.abs(theta).max(axis=1) > _DIVERGED)] = np.nan
+    unseen = (set_counts @ sets)[:, free].min(axis=1) == 0  # an item never shown has no estimate
+    theta[~converged | unseen | (np.abs(theta).max(axis=1) > _DIVERGED)] = np.nan
     return theta
+
+
+def robust_se(
+    n_items: int, events: np.ndarray, counts: sparse.csr_matrix, weights: np.ndarray, theta: np.ndarray, fixed: int
+) -> np.ndarray:
+    """(B, n_items) cluster-robust (sandwich) standard errors of `theta` (B, n_items), participants as clusters.
+
+    `counts` (participants, E) are each participant's ranking counts and
+    `weights` (B, participants) how often each was drawn. The variance is
+    I⁻¹ M I⁻¹ with I the Fisher information and M = m/(m−1) Σ_p w_p s_p s_pᵀ over
+    the participants' score vectors s_p at θ, m the participants drawn: it stays
+    right when one participant's trials are correlated (a taste of their own),
+    where the model's I⁻¹ alone would be too small. The fixed item's SE is 0.
+    """
+    sets, chosen = _choice_sets(events, n_items)
+    n_events = events.shape[0]
+    outcome = np.eye(n_items)[chosen]
+    free = np.array([i for i in range(n_items) if i != fixed])
+    se = np.full(theta.shape, np.nan)
+    se[:, fixed] = 0.0
+    for chunk in np.array_split(np.arange(theta.shape[0]), max(1, theta.shape[0] // _SE_CHUNK)):
+        ok = chunk[np.isfinite(theta[chunk]).all(axis=1)]
+        if ok.size == 0:
+            continue
+        p = _probabilities(theta[ok], sets)  # (b, J, n)
+        set_counts = np.tile(resampled_counts(counts, weights[ok]), 2)  # (b, J)
+        info = _information(set_counts, p, np.einsum("bj,bjn->bn", set_counts, p))[:, free][:, :, free]
+        per_set = (outcome[None] - p)[:, :, free]  # score of each choice set
+        per_event = per_set[:, :n_events] + per_set[:, n_events:]  # (b, E, f)
+        flat = per_event.transpose(1, 0, 2).reshape(n_events, -1)
+        person = np.asarray(counts @ flat).reshape(counts.shape[0], ok.size, free.size)  # (participants, b, f)
+        weighted = person * weights[ok].T[:, :, None]
+        meat = np.einsum("pbk,pbl->bkl", weighted, person)
+        drawn = weights[ok] @ (np.asarray(counts.sum(axis=1)).ravel() > 0)  # participants drawn, with repeats
+        with np.errstate(invalid="ignore", divide="ignore"):
+            meat *= np.where(drawn > 1, drawn / (drawn - 1), np.nan)[:, None, None]
+        try:
+            inverse = np.linalg.inv(info)
+        except np.linalg.LinAlgError:
+            continue
+        variance = np.einsum("bij,bjk,bkl->bil", inverse, meat, inverse)
+        se[np.ix_(ok, free)] = np.sqrt(np.maximum(np.diagonal(variance, axis1=1, axis2=2), 0.0))
+    return se
+
+
+def resampled_counts(counts: sparse.csr_matrix, weights: np.ndarray) -> np.ndarray:
+    """(B, E) ranking counts of each resample: weights (B, participants) @ counts (participants, E)."""
+    return np.asarray(counts.T @ weights.T).T
+
+
+def _probabilities(theta: np.ndarray, sets: np.ndarray) -> np.ndarray:
+    """(B, J, n) choice probabilities of every item in every choice set."""
+    weight = np.exp(theta - theta.max(axis=1, keepdims=True))[:, None, :] * sets
+    return weight / weight.sum(axis=2, keepdims=True)
+
+
+def _information(set_counts: np.ndarray, p: np.ndarray, expected: np.ndarray) -> np.ndarray:
+    """(B, n, n) Fisher information (= −Hessian of the log-likelihood)."""
+    n_items = p.shape[2]
+    return expected[:, :, None] * np.eye(n_items) - np.einsum("bj,bjn,bjm->bnm", set_counts, p, p)
 
 
 def _choice_sets(events: np.ndarray, n_items: int) -> tuple[np.ndarray, np.ndarray]:

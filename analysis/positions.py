@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from analysis import bootstrap, model
+from analysis import bootstrap
 from analysis.rankings import Rankings
-from analysis.scores import ALL_GAITS
+from analysis.scores import ALL_GAITS, plackett_luce
 
 
 def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
@@ -23,7 +23,6 @@ def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
     themselves with the middle panel at 0, from the same ranked trials.
     """
     n_people = len(r.participants)
-    full = np.ones((1, n_people))
     questions = {"most_share": r.most, "least_share": r.least, "interact_share": r.interact}
     frames = []
     for gait_index, gait in [*enumerate(r.gaits), (-1, ALL_GAITS)]:
@@ -35,20 +34,15 @@ def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
              trials)
             for answer in questions.values()
         ]
-        for metric, value, draws in zip(questions, bootstrap.ratios(pairs, full), bootstrap.ratios(pairs, weights)):
-            low, high = bootstrap.percentile_ci(draws)
-            frames.append(_position_rows(gait, metric, value[0], low, high, int(rows.sum())))
+        intervals = bootstrap.ratio_intervals(pairs, weights, bounds=[(0.0, 1.0)] * len(pairs))
+        for metric, ci in zip(questions, intervals):
+            frames.append(_position_rows(gait, metric, ci, int(rows.sum())))
         ranked = rows & ~r.conflict
-        order = np.stack([r.most, 3 - r.most - r.least, r.least], axis=1)[ranked]
-        counts = model.tally(r.participant[ranked], order, n_people, 3)
-        theta = model.fit_resamples(3, counts.events, counts.counts.sum(axis=0, keepdims=True), fixed=1)[0]
-        low, high = bootstrap.percentile_ci(
-            model.fit_resamples(3, counts.events, weights @ counts.counts, fixed=1, start=theta)
-        )
-        frames.append(_position_rows(gait, "pl_utility", theta, low, high, int(ranked.sum())))
+        ci = plackett_luce(3, r.participant[ranked], r.ordered_panels(ranked), n_people, weights, fixed=1)
+        frames.append(_position_rows(gait, "pl_utility", ci, int(ranked.sum())))
     return pd.concat(frames, ignore_index=True)
 
 
-def _position_rows(gait: str, metric: str, value: np.ndarray, low: np.ndarray, high: np.ndarray, n: int) -> pd.DataFrame:
+def _position_rows(gait: str, metric: str, ci: bootstrap.Intervals, n: int) -> pd.DataFrame:
     return pd.DataFrame({"gait": gait, "panel": ["L", "M", "R"], "metric": metric,
-                         "value": value, "ci_low": low, "ci_high": high, "n": n})
+                         "value": ci.value, "ci_low": ci.low, "ci_high": ci.high, "n": n})

@@ -49,11 +49,20 @@ class Rankings:
         rank[rows, self.most] = TOP
         return rank
 
-    def ordered_strategies(self) -> np.ndarray:
-        """(n, 3) strategy indices top, middle, bottom; meaningless on conflict rows."""
-        middle = 3 - self.most - self.least
-        rows = np.arange(self.n_trials)
-        return np.stack([self.panel_strategy[rows, k] for k in (self.most, middle, self.least)], axis=1)
+    def ordered_panels(self, rows: np.ndarray) -> np.ndarray:
+        """(k, 3) panel indices top, middle, bottom of the trials selected by the mask `rows`.
+
+        Only a trial with most != least has a middle panel, so asking for the order of
+        a conflict trial is a bug in the caller, not a property of the data.
+        """
+        if (rows & self.conflict).any():
+            raise ValueError("conflict trials (most == least) have no ranking order")
+        most, least = self.most[rows], self.least[rows]
+        return np.stack([most, 3 - most - least, least], axis=1)
+
+    def ordered_strategies(self, rows: np.ndarray) -> np.ndarray:
+        """(k, 3) strategy indices top, middle, bottom of the ranked trials selected by `rows`."""
+        return np.take_along_axis(self.panel_strategy[rows], self.ordered_panels(rows), axis=1)
 
     def baseline_panel(self) -> np.ndarray:
         return np.argmax(self.panel_strategy == 0, axis=1)

@@ -58,12 +58,24 @@ def baseline_relative(r: Rankings) -> np.ndarray:
     return score
 
 
+def paper_relative(r: Rankings) -> np.ndarray:
+    """(n, 3) per panel, the paper's scale: ((most − least) − (most_b − least_b)) / 2, half the rank difference.
+
+    A panel's most − least is +1 on top, 0 in the middle, −1 at the bottom, and
+    0 for every panel of a most == least trial, so that trial scores 0 too.
+    """
+    panel = np.arange(3)[None, :]
+    votes = (panel == r.most[:, None]).astype(np.float64) - (panel == r.least[:, None])
+    return (votes - votes[np.arange(r.n_trials), r.baseline_panel()][:, None]) / 2
+
+
 @dataclass(frozen=True)
 class Tallies:
     """Participant-level sums behind every score; the bootstrap's only input."""
 
     grid: Grid
     natural_mean: np.ndarray  # participant's mean baseline-relative score (0 where not shown)
+    paper_mean: np.ndarray  # the same on the paper's half-rank-difference scale
     natural_shown: np.ndarray  # 1 where the participant saw the strategy (with the baseline)
     most: np.ndarray
     least: np.ndarray
@@ -74,14 +86,17 @@ def tally(r: Rankings) -> Tallies:
     grid = Grid(r.gaits, r.strategies)
     everywhere = np.ones((r.n_trials, 3), dtype=bool)
     non_baseline = r.panel_strategy != 0
-    sums = participant_sums(r, grid, baseline_relative(r), non_baseline)
     shown = participant_sums(r, grid, np.ones((r.n_trials, 3)), non_baseline)
     panel = np.arange(3)[None, :]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(shown > 0, sums / np.where(shown > 0, shown, 1), 0.0)
+
+    def mean(values: np.ndarray) -> np.ndarray:
+        sums = participant_sums(r, grid, values, non_baseline)
+        return np.where(shown > 0, sums / np.where(shown > 0, shown, 1), 0.0)
+
     return Tallies(
         grid=grid,
-        natural_mean=mean,
+        natural_mean=mean(baseline_relative(r)),
+        paper_mean=mean(paper_relative(r)),
         natural_shown=(shown > 0).astype(np.float64),
         most=participant_sums(r, grid, panel == r.most[:, None], everywhere),
         least=participant_sums(r, grid, panel == r.least[:, None], everywhere),
@@ -89,41 +104,43 @@ def tally(r: Rankings) -> Tallies:
     )
 
 
+def baseline_cells(grid: Grid) -> np.ndarray:
+    return np.array([s == 0 for _ in (*grid.gaits, ALL_GAITS) for s in range(len(grid.strategies))])
+
+
 def score_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
     """All scores in scores.csv's tidy layout; `weights` are the bootstrap resamples (B, participants)."""
     t = tally(r)
-    full = np.ones((1, len(r.participants)))
-    baseline_cells = np.array([s == 0 for _ in (*t.grid.gaits, ALL_GAITS) for s in range(len(t.grid.strategies))])
-    halve = np.where(baseline_cells, 0.5, 1.0)
-    statistics = {
-        "naturalness": (t.natural_mean, t.natural_shown, t.natural_shown.sum(axis=0)),
-        "best_worst": (t.most - t.least, t.appearances, t.appearances.sum(axis=0)),
-        "most_votes": (t.most * halve, None, t.appearances.sum(axis=0)),
-        "least_votes": (t.least * halve, None, t.appearances.sum(axis=0)),
+    base = baseline_cells(t.grid)
+    halve = np.where(base, 0.5, 1.0)
+    unit, counts = (-1.0, 1.0), (0.0, np.inf)
+    statistics = {  # metric: (numerator, denominator, n, range, rows kept)
+        "naturalness": (t.natural_mean, t.natural_shown, t.natural_shown.sum(axis=0), unit, ~base),
+        "naturalness_paper": (t.paper_mean, t.natural_shown, t.natural_shown.sum(axis=0), unit, ~base),
+        "best_worst": (t.most - t.least, t.appearances, t.appearances.sum(axis=0), unit, None),
+        "most_votes": (t.most * halve, None, t.appearances.sum(axis=0), counts, None),
+        "least_votes": (t.least * halve, None, t.appearances.sum(axis=0), counts, None),
     }
-    pairs = [(numerator, denominator) for numerator, denominator, _ in statistics.values()]
-    values = bootstrap.ratios(pairs, full)
-    resampled = bootstrap.ratios(pairs, weights)
-    frames = []
-    for metric, value, draws in zip(statistics, values, resampled):
-        low, high = bootstrap.percentile_ci(draws)
-        keep = ~baseline_cells if metric == "naturalness" else np.ones_like(baseline_cells)
-        frames.append(_rows(t.grid, metric, value[0], low, high, statistics[metric][2], keep))
+    intervals = bootstrap.ratio_intervals([(a, b) for a, b, *_ in statistics.values()], weights,
+                                          bounds=[bounds for *_, bounds, _ in statistics.values()])
+    frames = [
+        _rows(t.grid, metric, ci, n, np.ones_like(base) if keep is None else keep)
+        for (metric, (_, _, n, _, keep)), ci in zip(statistics.items(), intervals)
+    ]
     frames.append(_sign_tests(t))
     frames.append(plackett_luce_table(r, weights))
     return pd.concat(frames, ignore_index=True)[SCORE_COLUMNS]
 
 
-def _rows(grid: Grid, metric: str, value: np.ndarray, low: np.ndarray, high: np.ndarray,
-          n: np.ndarray, keep: np.ndarray) -> pd.DataFrame:
+def _rows(grid: Grid, metric: str, ci: bootstrap.Intervals, n: np.ndarray, keep: np.ndarray) -> pd.DataFrame:
     labels = grid.labels()
     return pd.DataFrame({
         "gait": [labels[i][0] for i in np.flatnonzero(keep)],
         "strategy": [labels[i][1] for i in np.flatnonzero(keep)],
         "metric": metric,
-        "value": value[keep],
-        "ci_low": low[keep],
-        "ci_high": high[keep],
+        "value": ci.value[keep],
+        "ci_low": ci.low[keep],
+        "ci_high": ci.high[keep],
         "n": n[keep].astype(int),
     })
 
@@ -136,26 +153,41 @@ def _sign_tests(t: Tallies) -> pd.DataFrame:
     p = np.array([
         stats.binomtest(int(k), int(k + m), 0.5).pvalue if k + m else np.nan for k, m in zip(positive, negative)
     ])
-    keep = np.array([s != 0 for _ in (*t.grid.gaits, ALL_GAITS) for s in range(len(t.grid.strategies))])
     nan = np.full(p.size, np.nan)
-    return _rows(t.grid, "sign_test_p", p, nan, nan, positive + negative, keep)
+    return _rows(t.grid, "sign_test_p", bootstrap.Intervals(p, nan, nan, nan, nan[None]), positive + negative,
+                 ~baseline_cells(t.grid))
 
 
 def plackett_luce_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
-    """Plackett-Luce utilities per gait, baseline 0, from trials that rank (most != least)."""
+    """Plackett-Luce utilities per gait and pooled over every gait, baseline 0, from the ranked trials."""
     ranked = ~r.conflict
-    ordered = r.ordered_strategies()
-    n_items = len(r.strategies)
     rows = []
-    for g, gait in enumerate(r.gaits):
-        keep = ranked & (r.gait == g)
-        counts = model.tally(r.participant[keep], ordered[keep], len(r.participants), n_items)
-        start = model.fit_resamples(n_items, counts.events, counts.counts.sum(axis=0, keepdims=True), fixed=0)[0]
-        theta = model.fit(n_items, ordered[keep], fixed=0, start=start)
-        resampled = model.fit_resamples(n_items, counts.events, weights @ counts.counts, fixed=0, start=theta)
-        low, high = bootstrap.percentile_ci(resampled)
+    for g, gait in [*enumerate(r.gaits), (None, ALL_GAITS)]:
+        keep = ranked if g is None else ranked & (r.gait == g)
+        ci = plackett_luce(len(r.strategies), r.participant[keep], r.ordered_strategies(keep),
+                           len(r.participants), weights, fixed=0)
         rows.append(pd.DataFrame({
             "gait": gait, "strategy": list(r.strategies), "metric": "pl_utility",
-            "value": theta, "ci_low": low, "ci_high": high, "n": int(keep.sum()),
+            "value": ci.value, "ci_low": ci.low, "ci_high": ci.high, "n": int(keep.sum()),
         }))
     return pd.concat(rows, ignore_index=True)
+
+
+def plackett_luce(n_items: int, participant: np.ndarray, ordered: np.ndarray, n_participants: int,
+                  weights: np.ndarray, fixed: int) -> bootstrap.Intervals:
+    """Plackett-Luce utilities of rankings `ordered` (k, 3), item `fixed` at 0, with studentised intervals.
+
+    The point estimate is choix's; every resample is refitted by the batched
+    Newton solver, and both get cluster-robust (sandwich) standard errors.
+    """
+    counts = model.tally(participant, ordered, n_participants, n_items)
+    full = np.ones((1, n_participants))
+    start = model.fit_resamples(n_items, counts.events, model.resampled_counts(counts.counts, full), fixed=fixed)[0]
+    theta = model.fit(n_items, ordered, fixed=fixed, start=start)
+    resampled = model.fit_resamples(n_items, counts.events, model.resampled_counts(counts.counts, weights),
+                                    fixed=fixed, start=theta)
+    se = model.robust_se(n_items, counts.events, counts.counts, full, theta[None], fixed)[0]
+    resampled_se = model.robust_se(n_items, counts.events, counts.counts, weights, resampled, fixed)
+    low, high = bootstrap.studentised_ci(theta, se, resampled, resampled_se)
+    low[fixed] = high[fixed] = 0.0 if np.isfinite(theta[fixed]) else np.nan
+    return bootstrap.Intervals(theta, se, low, high, resampled)

@@ -68,7 +68,7 @@ def test_every_output_is_written(run: Path) -> None:
     assert {p.name for p in run.iterdir()} == OUTPUTS | {"cot.png"}
     scores = pd.read_csv(run / "scores.csv")
     assert list(scores.columns) == ["gait", "strategy", "metric", "value", "ci_low", "ci_high", "n"]
-    assert set(scores["metric"]) == {"naturalness", "best_worst", "most_votes", "least_votes", "sign_test_p", "pl_utility"}
+    assert set(scores["metric"]) == {"naturalness", "naturalness_paper", "best_worst", "most_votes", "least_votes", "sign_test_p", "pl_utility"}
     assert set(scores["gait"]) == {"walk", "trot", "turn", "all"}
     exclusions = pd.read_csv(run / "exclusions.csv", keep_default_na=False)
     assert len(exclusions) == 40 and exclusions["participant_id"].is_unique
@@ -145,6 +145,20 @@ def _bad(tmp_path: Path, frame: pd.DataFrame) -> Path:
         (lambda f: f.assign(watched_to_end="maybe"), "watched_to_end must be true/false"),
         (lambda f: f.assign(answered_at=f["answered_at"].where(f.index != 2, "yesterday")),
          "answered_at holds 'yesterday', not an ISO 8601 time"),
+        (lambda f: f.assign(participant_id=f["participant_id"].where(f.index != 5, "")),
+         "1 row(s) without a participant_id (blank, NaN or whitespace), the first at data row 6"),
+        (lambda f: f.assign(participant_id=f["participant_id"].where(f.index % 7 != 3, "   ")),
+         "row(s) without a participant_id (blank, NaN or whitespace), the first at data row 4"),
+        (lambda f: f.assign(participant_id=f["participant_id"].where(f.index != 0, "NaN")),
+         "1 row(s) without a participant_id"),
+        (lambda f: f.assign(gait=f["gait"].where(f.index != 1, "gallop")), "has gait 'gallop', the manifest says"),
+        (lambda f: f.assign(triad=f["triad"].where(f.index != 1, "walk:foot+foot")),
+         "has triad 'walk:foot+foot', the manifest says"),
+        (lambda f: f.assign(variant=f["variant"].where(f.index != 4, f["variant"] + 1)), "has variant"),
+        (lambda f: f.assign(most_natural_strategy=f["least_natural_strategy"]),
+         "its most_natural_panel shows"),
+        (lambda f: f.assign(platform=f["platform"].where(f.index != 2, "prolific")),
+         "has more than one platform in the responses"),
     ],
 )
 def test_bad_responses_are_one_line_errors_and_write_nothing(
@@ -206,6 +220,7 @@ def test_missing_manifest_and_all_excluded_are_refused(export: Path, stimuli: Pa
     assert result.exit_code == 1 and "no stimulus manifest" in result.output
     frame = pd.read_csv(export, keep_default_na=False, dtype={"reason": str})
     frame["least_natural_panel"] = frame["most_natural_panel"]
+    frame["least_natural_strategy"] = frame["most_natural_strategy"]
     result = _analyse("--responses", str(_bad(tmp_path, frame)), "--stimuli", str(stimuli), "--study", STUDY,
                       "--out", str(tmp_path / "out"))
     assert result.exit_code == 1 and "all 40 participants are excluded" in result.output

@@ -23,7 +23,7 @@ def test_batched_newton_reproduces_choix_on_the_full_data() -> None:
     participant = np.arange(3000) // 6
     reference = model.fit(5, ordered, fixed=0)  # choix I-LSR
     counts = model.tally(participant, ordered, 500, 5)
-    newton = model.fit_resamples(5, counts.events, counts.counts.sum(axis=0, keepdims=True), fixed=0)[0]
+    newton = model.fit_resamples(5, counts.events, model.resampled_counts(counts.counts, np.ones((1, 500))), fixed=0)[0]
     np.testing.assert_allclose(newton, reference, atol=1e-6)
     assert np.abs(reference - utilities).max() < 0.15
 
@@ -32,7 +32,7 @@ def test_tally_counts_each_participants_rankings() -> None:
     ordered = np.array([[0, 1, 2], [0, 1, 2], [2, 1, 0], [0, 1, 2]])
     counts = model.tally(np.array([0, 0, 1, 1]), ordered, 2, 3)
     assert counts.events.tolist() == [[0, 1, 2], [2, 1, 0]]
-    assert counts.counts.tolist() == [[2, 0], [1, 1]]
+    assert counts.counts.toarray().tolist() == [[2, 0], [1, 1]]
 
 
 def test_plackett_luce_by_hand_on_a_symmetric_design() -> None:
@@ -43,7 +43,7 @@ def test_plackett_luce_by_hand_on_a_symmetric_design() -> None:
     expected = np.log((1 + np.sqrt(17)) / 4)
     np.testing.assert_allclose(model.fit(3, ordered, fixed=2), [expected, expected, 0.0], atol=1e-7)
     counts = model.tally(np.zeros(4, int), ordered, 1, 3)
-    np.testing.assert_allclose(model.fit_resamples(3, counts.events, counts.counts, fixed=2)[0],
+    np.testing.assert_allclose(model.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=2)[0],
                                [expected, expected, 0.0], atol=1e-9)
 
 
@@ -51,7 +51,7 @@ def test_no_mle_when_a_strategy_always_wins() -> None:
     ordered = np.array([[0, 1, 2], [0, 2, 1], [0, 1, 2]])
     assert np.isnan(model.fit(3, ordered, fixed=1)).all()
     counts = model.tally(np.zeros(3, int), ordered, 1, 3)
-    assert np.isnan(model.fit_resamples(3, counts.events, counts.counts, fixed=1)).all()
+    assert np.isnan(model.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=1)).all()
 
 
 def test_exact_spearman_p_by_hand() -> None:

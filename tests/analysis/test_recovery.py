@@ -55,7 +55,7 @@ def test_recovered_ranking_matches_the_truth(recovered: tuple[Results, pd.DataFr
 
 
 def test_every_true_utility_lies_in_its_95_percent_interval(recovered: tuple[Results, pd.DataFrame], study: Study) -> None:
-    rows = recovered[0].scores.query("metric == 'pl_utility'")
+    rows = recovered[0].scores.query("metric == 'pl_utility' and gait != 'all'")  # pooled: no single truth
     for row in rows.itertuples():
         true = PREFS.pl_utility(row.gait, row.strategy, study.baseline)
         assert row.ci_low <= true <= row.ci_high, f"{row.gait}/{row.strategy}: {true} not in [{row.ci_low}, {row.ci_high}]"

@@ -1,0 +1,90 @@
+"""What the export must say for the analysis to trust it: timing, participant ids, agreement with the manifest."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.analyse import analyse
+from analysis.exclusions import exclusions
+from analysis.participants import Preferences, simulate_responses
+from analysis.responses import check_responses
+from spinestudy.errors import SpineStudyError
+from spinestudy.study import Study, load_study
+from survey_app.manifest import Manifest
+from tests.analysis.study_data import TRUE_UTILITIES
+
+
+@pytest.fixture(scope="module")
+def study() -> Study:
+    return load_study(Path("data/study.toml"))
+
+
+@pytest.fixture(scope="module")
+def frame(manifest: Manifest) -> pd.DataFrame:
+    """Twelve attentive participants: nobody is excluded until a test breaks something."""
+    return simulate_responses(manifest, Preferences(utilities=TRUE_UTILITIES), 12, np.random.default_rng(2))[0]
+
+
+@pytest.mark.parametrize("column", ["started_at", "answered_at"])
+def test_a_blank_timestamp_flags_missing_timing(frame: pd.DataFrame, manifest: Manifest, study: Study,
+                                                column: str) -> None:
+    """Without a time the speeder rule cannot fire, so the participant is flagged instead of passed."""
+    person = frame["participant_id"].iloc[0]
+    blanked = frame.copy()
+    blanked.loc[blanked.index[blanked["participant_id"] == person][-1], column] = ""
+    table = exclusions(check_responses(blanked, manifest), manifest, study.exclusion).set_index("participant_id")
+    assert table.at[person, "reason"] == "missing-timing" and table.at[person, "excluded"]
+    assert not table.drop(index=person)["excluded"].any()
+    off = study.exclusion.model_copy(update={"speeder_fraction": 0.0})
+    assert not exclusions(check_responses(blanked, manifest), manifest, off)["excluded"].any()
+    removed = {r["rule"]: r["removed"] for r in analyse(blanked, manifest, study, n_resamples=20)
+               .hypotheses["exclusion_rules"]}
+    assert removed["missing-timing"] == 1 and removed["speeder"] == 0
+
+
+def test_a_blank_timestamp_still_lets_a_speeder_with_times_be_caught(frame: pd.DataFrame, manifest: Manifest,
+                                                                     study: Study) -> None:
+    """The flag is added to what the timed rules find, never instead of it."""
+    fast = frame.copy()
+    person = fast["participant_id"].iloc[0]
+    rows = fast.index[fast["participant_id"] == person]
+    start = pd.Timestamp("2026-01-05T09:00:00Z")
+    fast.loc[rows, "started_at"] = [(start + pd.Timedelta(seconds=3 * i)).isoformat() for i in range(len(rows))]
+    fast.loc[rows, "answered_at"] = [(start + pd.Timedelta(seconds=3 * i + 2)).isoformat() for i in range(len(rows))]
+    table = exclusions(check_responses(fast, manifest), manifest, study.exclusion).set_index("participant_id")
+    assert table.at[person, "reason"] == "speeder"
+
+
+@pytest.mark.parametrize("missing", [None, np.nan, "", " \t", "nan", "None"])
+def test_a_missing_participant_id_is_refused(frame: pd.DataFrame, manifest: Manifest, missing: object) -> None:
+    broken = frame.astype({"participant_id": object})
+    broken.loc[7, "participant_id"] = missing
+    with pytest.raises(SpineStudyError, match=r"1 row\(s\) without a participant_id .*first at data row 8"):
+        check_responses(broken, manifest)
+
+
+def test_extra_columns_from_a_newer_survey_are_ignored(frame: pd.DataFrame, manifest: Manifest) -> None:
+    extra = frame.assign(attention_check_passed=True, device="desktop", SESSION_ID="abc")
+    pd.testing.assert_frame_equal(check_responses(extra, manifest), check_responses(frame, manifest))
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "message"),
+    [
+        ("gait", "trot", "has gait 'trot', the manifest says 'walk'"),
+        ("panels", "foot|fixed|stiffness", "the manifest says"),
+        ("interact_strategy", "wolf", "has interact_strategy 'wolf', its interact_panel shows"),
+        ("variant", "x", "variant must hold whole numbers, found 'x'"),
+    ],
+)
+def test_denormalised_columns_must_agree_with_the_manifest(frame: pd.DataFrame, manifest: Manifest, column: str,
+                                                           value: str, message: str) -> None:
+    walk = frame.index[(frame["gait"] == "walk") & (frame["panels"] != "foot|fixed|stiffness")][0]
+    broken = frame.astype({column: object})
+    broken.loc[walk, column] = value
+    with pytest.raises(SpineStudyError, match=message):
+        check_responses(broken, manifest)
