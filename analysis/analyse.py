@@ -43,7 +43,9 @@ def analyse(
     n_resamples: int = DEFAULT_RESAMPLES,
     seed: int | None = None,
     real_dog: str = REAL_DOG,
+    filmed_cot: pd.DataFrame | None = None,
 ) -> Results:
+    """`cot` is a sweep's table (read_cot); without one, `filmed_cot` (gait, strategy, cot) of the filmed runs."""
     if real_dog not in study.strategies:
         raise SpineStudyError(f"the real-dog strategy {real_dog!r} is not one of the study's: {', '.join(study.strategies)}")
     if manifest.baseline != study.baseline:
@@ -56,7 +58,10 @@ def analyse(
     r = encode(included, study.baseline, study.strategies, tuple(study.gaits))
     rng = np.random.default_rng(study.seed if seed is None else seed)
     weights = bootstrap.resample_weights(len(r.participants), n_resamples, rng)
-    at_commands = None if cot is None else cot_at_commands(cot, study)
+    if cot is not None:
+        at_commands, cot_source = cot_at_commands(cot, study), "the sweep's stable runs at the filmed commands (--cot)"
+    else:
+        at_commands, cot_source = filmed_cot, "the stimuli's filmed runs (their meta.json)"
     h3, h4 = hypotheses.h3_h4_extremes(r, weights, real_dog)
     summary = {
         "study": study.name,
@@ -68,7 +73,7 @@ def analyse(
         "bootstrap": {"resamples": n_resamples, "unit": "participant", "ci": bootstrap.CI_LEVEL},
         "reliability": reliability.split_half_reliability(r, DEFAULT_SPLITS, rng),
         "H1": hypotheses.h1_interaction(r, weights),
-        "H2": hypotheses.h2_efficiency(r, weights, at_commands),
+        "H2": hypotheses.h2_efficiency(r, weights, at_commands, cot_source),
         "H3": h3,
         "H4": h4,
     }

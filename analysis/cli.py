@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG, analyse as run_analysis
-from analysis.cot import read_cot
+from analysis.cot import cot_of_filmed_runs, read_cot
 from analysis.footfalls import hildebrand_pngs
 from analysis.outputs import write_outputs
 from analysis.responses import read_responses, read_responses_db
@@ -40,8 +40,11 @@ def analyse(
     manifest = load_manifest(stimuli_dir)
     responses = read_responses(responses_file) if responses_file else read_responses_db(database_url, study)
     cot = read_cot(cot_file) if cot_file else None
-    results = run_analysis(responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog)
+    filmed_cot, cot_notes = (None, []) if cot is not None else cot_of_filmed_runs(stimuli_dir)
+    results = run_analysis(responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog,
+                           filmed_cot=filmed_cot)
     footfalls, notes = hildebrand_pngs(stimuli_dir)
+    notes += cot_notes
     names = write_outputs(results, study, out, notes=notes, extra_images=footfalls)
     h = results.hypotheses
     click.echo(f"analysed {h['participants']['included']} of {h['participants']['total']} participants "

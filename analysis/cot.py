@@ -1,11 +1,14 @@
-"""A sweep's cost-of-transport table (`cot.csv`), as analysis reads it.
+"""Cost of transport at the filmed commands, from a sweep's `cot.csv` or the stimuli's own run logs.
 
 Each gait is filmed at one velocity command (study.toml `[gaits]`); H2
-compares naturalness with the CoT measured at that command.
+compares naturalness with the CoT measured at that command: a sweep's row at
+that command when a sweep is given, else the `cot` the filmed run's meta.json
+recorded (docs/run-log.md).
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -55,3 +58,33 @@ def cot_at_commands(cot: pd.DataFrame, study: Study) -> pd.DataFrame:
                 "cot": float(run["cot"].mean()) if len(run) else float("nan"),
             })
     return pd.DataFrame(rows)
+
+
+def cot_of_filmed_runs(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str]]:
+    """Per (gait, strategy): the CoT its filmed run recorded; None when the manifest lists no runs.
+
+    An unstable run, a run without a CoT or an unreadable meta.json leaves that
+    strategy out (NaN), with a note saying which and why.
+    """
+    from analysis.footfalls import filmed_runs
+    from sim.runlog import META_FILE, validate_meta
+
+    runs = filmed_runs(stimuli_dir)
+    if not runs:
+        return None, []
+    rows, notes = [], []
+    for (gait, strategy), run_dir in sorted(runs.items()):
+        cot = float("nan")
+        try:
+            path = run_dir / META_FILE
+            meta = validate_meta(json.loads(path.read_text(encoding="utf-8")), str(path))
+        except (OSError, ValueError, SpineStudyError) as err:
+            notes.append(f"CoT of {gait}/{strategy} unknown: {err}")
+        else:
+            if not meta["stable"] or meta.get("cot") is None:
+                notes.append(f"CoT of {gait}/{strategy} unknown: its filmed run "
+                             f"{'fell' if not meta['stable'] else 'recorded no CoT'}")
+            else:
+                cot = float(meta["cot"])
+        rows.append({"gait": gait, "strategy": strategy, "cot": cot})
+    return pd.DataFrame(rows), notes

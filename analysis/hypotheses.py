@@ -124,44 +124,115 @@ def exact_rank_tests(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
     }
 
 
-def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None) -> dict[str, Any]:
-    """Per gait: naturalness (baseline 0) against efficiency (−CoT at the filmed command)."""
+def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, source: str = "") -> dict[str, Any]:
+    """H2 pooled over the gaits (the verdict) and per gait (descriptive), naturalness against efficiency (−CoT).
+
+    `cot` holds (gait, strategy, cot) at the filmed commands; `source` says where it came from.
+    """
     base = {
         "hypothesis": "H2: more natural strategies are more energy-efficient (lower cost of transport)",
-        "test": "per gait, Spearman and Kendall between naturalness and −CoT over the strategies and the "
-                "baseline, exact permutation p-values (one-sided: positive association)",
+        "test": "pooled over the gaits: Pearson correlation of naturalness and −CoT over the strategy × gait "
+                "points, both centred within each gait, exact permutation p over every within-gait reordering "
+                "(one-sided: positive association), bootstrap CI over participants; per gait: Spearman and "
+                "Kendall over the strategies and the baseline, exact permutation p",
     }
     if cot is None:
-        return {**base, "verdict": "not tested", "note": "no cot.csv given (--cot)"}
-    point, _ = _naturalness_by_gait(r, weights)
+        return {**base, "verdict": "not tested", "note": "no CoT: neither a sweep (--cot) nor run logs of the stimuli"}
+    point, resampled = _naturalness_by_gait(r, weights)
+    costs = np.array([[_cot_of(cot, gait, s) for s in r.strategies] for gait in r.gaits])  # (gaits, strategies)
     per_gait: dict[str, Any] = {}
     for g, gait in enumerate(r.gaits):
-        rows = cot[cot["gait"] == gait].set_index("strategy")
-        costs = np.array([rows["cot"].get(s, np.nan) for s in r.strategies], dtype=float)
-        known = np.isfinite(costs) & np.isfinite(point[g])
+        known = np.isfinite(costs[g]) & np.isfinite(point[g])
         if known.sum() < 3:
             per_gait[gait] = {"note": f"CoT known for {int(known.sum())} strategies at the filmed command; need 3"}
             continue
-        result = exact_rank_tests(point[g][known], -costs[known])
         per_gait[gait] = {
-            **result,
+            **exact_rank_tests(point[g][known], -costs[g][known]),
             "strategies": [s for s, k in zip(r.strategies, known) if k],
-            "naturalness": point[g][known].tolist(), "cot": costs[known].tolist(),
+            "naturalness": point[g][known].tolist(), "cot": costs[g][known].tolist(),
         }
+    pooled = pooled_efficiency(point[:-1, 1:], resampled[:, :-1, 1:], costs[:, 1:], r.gaits, r.strategies[1:])
     tested = [v for v in per_gait.values() if "spearman_p_one_sided" in v]
-    if not tested:
-        verdict = "not tested"
-    elif all(v["spearman_p_one_sided"] < 0.05 for v in tested):
-        verdict = "supported"
-    else:
-        verdict = "unclear"
     n_max = max((v["n"] for v in tested), default=0)
     weakness = (
-        f"With only {n_max} strategies per gait there are {math.factorial(n_max)} possible orders: the smallest "
+        f"Per gait, with only {n_max} strategies there are {math.factorial(n_max)} possible orders: the smallest "
         f"attainable two-sided p is {2 / math.factorial(n_max):.3f}, and one swapped pair changes Spearman's rho "
         f"by {6 * 2 / (n_max * (n_max**2 - 1)):.2f}. With 4 strategies (the paper's) no ordering can reach "
-        "two-sided p < 0.05 (2/24 = 0.083). A non-significant result here says little either way."
+        "two-sided p < 0.05 (2/24 = 0.083), which is why the verdict rests on the pooled test."
         if n_max else ""
     )
-    return {**base, "per_gait": per_gait, "verdict": verdict, "weakness": weakness,
-            "original": "unclear"}
+    return {**base, "cot_source": source, "pooled": pooled, "per_gait": per_gait,
+            "verdict": pooled.get("verdict", "not tested"), "weakness": weakness, "original": "unclear"}
+
+
+def _cot_of(cot: pd.DataFrame, gait: str, strategy: str) -> float:
+    rows = cot[(cot["gait"] == gait) & (cot["strategy"] == strategy)]["cot"]
+    return float(rows.iloc[0]) if len(rows) else float("nan")
+
+
+_EXACT_LIMIT = 200_000  # within-gait reorderings enumerated exactly up to this many; sampled beyond
+_SAMPLED = 100_000
+
+
+def pooled_efficiency(natural: np.ndarray, resampled: np.ndarray, costs: np.ndarray, gaits: tuple[str, ...],
+                      strategies: tuple[str, ...], rng: np.random.Generator | None = None) -> dict[str, Any]:
+    """Pooled H2 over (gaits, strategies) points: naturalness (G, S), its resamples (B, G, S), CoT (G, S).
+
+    Both are centred within each gait, so a gait that is cheaper or better liked
+    as a whole adds nothing; the statistic is the Pearson correlation of the
+    centred values. Under the null, within each gait any assignment of the CoTs
+    to the strategies is equally likely, so the p-value counts all Π k_g!
+    within-gait reorderings (a random 100,000 of them when there are more).
+    The CI resamples participants (the naturalness); the CoT is a measurement
+    of the filmed runs and stays fixed.
+    """
+    known = np.isfinite(costs) & np.isfinite(natural)
+    groups = [np.flatnonzero(known[g]) for g in range(len(gaits))]
+    used = [g for g, members in enumerate(groups) if members.size >= 2]
+    points = sum(groups[g].size for g in used)
+    if len(used) == 0 or points < 3:
+        return {"verdict": "not tested", "points": points,
+                "note": "CoT and naturalness known for fewer than 3 strategy × gait points in gaits with 2 or more"}
+    x = np.concatenate([natural[g, groups[g]] - natural[g, groups[g]].mean() for g in used])
+    y = np.concatenate([costs[g, groups[g]].mean() - costs[g, groups[g]] for g in used])  # −CoT, centred
+    offsets = np.cumsum([0] + [groups[g].size for g in used])
+    orders = _within_group_orders([groups[g].size for g in used], rng or np.random.default_rng(0))
+    shuffled = np.concatenate([y[offsets[i]:offsets[i + 1]][o] for i, o in enumerate(orders)], axis=1)
+    r = _pearson(x, y)
+    null = shuffled @ x / np.sqrt((x @ x) * (y @ y))
+    exact = orders[0].shape[0] == math.prod(math.factorial(groups[g].size) for g in used)
+    eps = 1e-12
+    draws = np.concatenate([resampled[:, g, groups[g]] - resampled[:, g, groups[g]].mean(axis=1, keepdims=True)
+                            for g in used], axis=1)
+    finite = np.isfinite(draws).all(axis=1)
+    rs = np.array([_pearson(d, y) for d in draws[finite]])
+    low, high = np.nanpercentile(rs, [2.5, 97.5]) if rs.size else (np.nan, np.nan)
+    p_one = float(np.mean(null >= r - eps)) if exact else float((1 + np.sum(null >= r - eps)) / (1 + null.size))
+    p_two = float(np.mean(np.abs(null) >= abs(r) - eps)) if exact else \
+        float((1 + np.sum(np.abs(null) >= abs(r) - eps)) / (1 + null.size))
+    verdict = "supported" if p_one < 0.05 and r > 0 else "not supported" if r < 0 and p_two < 0.05 else "unclear"
+    return {
+        "points": points, "gaits": [gaits[g] for g in used],
+        "strategies": {gaits[g]: [strategies[i] for i in groups[g]] for g in used},
+        "pearson_r": r, "ci_low": float(low), "ci_high": float(high),
+        "p_one_sided": p_one, "p_two_sided": p_two,
+        "permutations": int(null.size), "exact": exact,
+        "smallest_possible_p_one_sided": 1 / null.size if exact else 1 / (1 + null.size),
+        "verdict": verdict,
+    }
+
+
+def _within_group_orders(sizes: list[int], rng: np.random.Generator) -> list[np.ndarray]:
+    """Per group, (M, k) index orders; row m across the groups is one joint within-group reordering."""
+    total = math.prod(math.factorial(k) for k in sizes)
+    if total <= _EXACT_LIMIT:
+        per_group = [np.array(list(permutations(range(k)))) for k in sizes]
+        grid = np.array(np.meshgrid(*[np.arange(len(p)) for p in per_group], indexing="ij")).reshape(len(sizes), -1)
+        return [p[grid[i]] for i, p in enumerate(per_group)]
+    return [np.argsort(rng.random((_SAMPLED, k)), axis=1) for k in sizes]
+
+
+def _pearson(x: np.ndarray, y: np.ndarray) -> float:
+    x, y = x - x.mean(), y - y.mean()
+    denominator = np.sqrt((x @ x) * (y @ y))
+    return float(x @ y / denominator) if denominator > 0 else float("nan")

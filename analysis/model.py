@@ -72,14 +72,15 @@ def fit_resamples(
     theta = np.zeros((n_resamples, n_items)) if start is None else np.tile(np.nan_to_num(start), (n_resamples, 1))
     converged = np.zeros(n_resamples, dtype=bool)
     for _ in range(_MAX_NEWTON_STEPS):
-        p = _probabilities(theta, sets)
-        expected = np.einsum("bj,bjn->bn", set_counts, p)
-        grad = wins - expected
-        info = _information(set_counts, p, expected)
+        active = np.flatnonzero(~converged)  # converged resamples are left alone
+        p = _probabilities(theta[active], sets)
+        expected = _expected(set_counts[active], p)
+        grad = wins[active] - expected
+        info = _information(set_counts[active], p, expected)
         step = np.linalg.solve(info[:, free][:, :, free] + 1e-9 * np.eye(free.size), grad[:, free, None])[..., 0]
         step = np.clip(step, -_MAX_STEP, _MAX_STEP)
-        theta[:, free] += np.where(converged[:, None], 0.0, step)
-        converged |= np.abs(step).max(axis=1) < 1e-9
+        theta[np.ix_(active, free)] += step
+        converged[active] = np.abs(step).max(axis=1) < 1e-9
         if converged.all():
             break
     unseen = (set_counts @ sets)[:, free].min(axis=1) == 0  # an item never shown has no estimate
@@ -111,13 +112,13 @@ def robust_se(
             continue
         p = _probabilities(theta[ok], sets)  # (b, J, n)
         set_counts = np.tile(resampled_counts(counts, weights[ok]), 2)  # (b, J)
-        info = _information(set_counts, p, np.einsum("bj,bjn->bn", set_counts, p))[:, free][:, :, free]
+        info = _information(set_counts, p, _expected(set_counts, p))[:, free][:, :, free]
         per_set = (outcome[None] - p)[:, :, free]  # score of each choice set
         per_event = per_set[:, :n_events] + per_set[:, n_events:]  # (b, E, f)
         flat = per_event.transpose(1, 0, 2).reshape(n_events, -1)
         person = np.asarray(counts @ flat).reshape(counts.shape[0], ok.size, free.size)  # (participants, b, f)
         weighted = person * weights[ok].T[:, :, None]
-        meat = np.einsum("pbk,pbl->bkl", weighted, person)
+        meat = weighted.transpose(1, 2, 0) @ person.transpose(1, 0, 2)  # Σ_p w_p s_p s_pᵀ per resample
         drawn = weights[ok] @ (np.asarray(counts.sum(axis=1)).ravel() > 0)  # participants drawn, with repeats
         with np.errstate(invalid="ignore", divide="ignore"):
             meat *= np.where(drawn > 1, drawn / (drawn - 1), np.nan)[:, None, None]
@@ -125,7 +126,7 @@ def robust_se(
             inverse = np.linalg.inv(info)
         except np.linalg.LinAlgError:
             continue
-        variance = np.einsum("bij,bjk,bkl->bil", inverse, meat, inverse)
+        variance = inverse @ meat @ inverse
         se[np.ix_(ok, free)] = np.sqrt(np.maximum(np.diagonal(variance, axis1=1, axis2=2), 0.0))
     return se
 
@@ -141,10 +142,15 @@ def _probabilities(theta: np.ndarray, sets: np.ndarray) -> np.ndarray:
     return weight / weight.sum(axis=2, keepdims=True)
 
 
+def _expected(set_counts: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(B, n) expected number of choices of each item."""
+    return (set_counts[:, None, :] @ p)[:, 0]
+
+
 def _information(set_counts: np.ndarray, p: np.ndarray, expected: np.ndarray) -> np.ndarray:
     """(B, n, n) Fisher information (= −Hessian of the log-likelihood)."""
     n_items = p.shape[2]
-    return expected[:, :, None] * np.eye(n_items) - np.einsum("bj,bjn,bjm->bnm", set_counts, p, p)
+    return expected[:, :, None] * np.eye(n_items) - (p * set_counts[:, :, None]).transpose(0, 2, 1) @ p
 
 
 def _choice_sets(events: np.ndarray, n_items: int) -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ them; liners also trip the position-lining rule.
 from __future__ import annotations
 
 import math
+from itertools import permutations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -34,6 +35,7 @@ import pandas as pd
 
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml, reject_unknown_keys
+from analysis.rankings import Rankings
 from analysis.responses import RESPONSE_COLUMNS
 from survey_app.manifest import PANELS, Clip, Manifest
 
@@ -245,6 +247,90 @@ def simulate_responses(
     return trials, truth
 
 
+def _answers(
+    clips: list[Clip], careless: np.ndarray, lining: np.ndarray, prefs: Preferences, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Trial order and answers of participants who all see `clips` (one variant), flattened per trial.
+
+    Returns the clip position of each trial and the panel indices of most, least and interact.
+    """
+    n_p, n_c = careless.size, len(clips)
+    order = np.argsort(rng.random((n_p, n_c)), axis=1)  # trial_index -> clip position
+    clip_pos = order.ravel()
+    utilities = np.array([[prefs.utility(c.gait, s) for s in c.panels] for c in clips])[clip_pos]
+    most, least, interact = choose_many(utilities, prefs, np.repeat(careless, n_c), rng,
+                                        lining=np.repeat(lining, n_c))
+    return clip_pos, most, least, interact
+
+
+def simulate_rankings(
+    manifest: Manifest, prefs: Preferences, n_participants: int, rng: np.random.Generator,
+    strategies: Sequence[str], gaits: Sequence[str],
+) -> Rankings:
+    """Attentive participants' answers straight as Rankings, without the export's text and timestamps.
+
+    The same choice model and variant rotation as `simulate_responses`, for
+    studies simulated by the thousand (the power analysis): no careless
+    responders, so no one the exclusion rules would remove.
+    """
+    names = (manifest.baseline, *strategies)
+    index = {name: i for i, name in enumerate(names)}
+    gait_index = {g: i for i, g in enumerate(gaits)}
+    parts = []
+    for v in range(manifest.variants):
+        members = np.arange(v, n_participants, manifest.variants)
+        if not members.size:
+            continue
+        clips = manifest.clips_for_variant(v)
+        clip_pos, most, least, interact = _answers(clips, np.zeros(members.size, bool),
+                                                   np.full(members.size, -1), prefs, rng)
+        shown = np.array([[index[s] for s in c.panels] for c in clips])
+        parts.append((np.repeat(members, len(clips)), np.array([gait_index[c.gait] for c in clips])[clip_pos],
+                      shown[clip_pos], most, least, interact))
+    person, gait, panels, most, least, interact = (np.concatenate(column) for column in zip(*parts))
+    return Rankings(
+        participants=tuple(f"sim-{i:06d}" for i in range(n_participants)), gaits=tuple(gaits), strategies=names,
+        participant=person, gait=gait, panel_strategy=panels, most=most, least=least, interact=interact,
+    )
+
+
+def expected_scores(
+    manifest: Manifest, prefs: Preferences, strategies: Sequence[str], gaits: Sequence[str]
+) -> dict[str, np.ndarray]:
+    """An attentive participant's expected naturalness on both scales, per variant: (variants, gaits + all, strategies).
+
+    Exact under the choice model: each clip's six rankings have Plackett–Luce
+    probabilities, and a panel's rank value is +1 on top, 0 in the middle, −1 at
+    the bottom; "naturalness" averages sign(v_s − v_b), "naturalness_paper"
+    (v_s − v_b) / 2. A participant's score is the mean over their variant's
+    clips, so the study's true score is the mean of these over its participants' variants.
+    """
+    names = (manifest.baseline, *strategies)
+    orders = np.array(list(permutations(range(3))))  # (6, 3) panels top, middle, bottom
+    value = np.empty((6, 3))
+    value[np.arange(6)[:, None], orders] = [1.0, 0.0, -1.0]
+    out = {scale: np.zeros((manifest.variants, len(gaits) + 1, len(names))) for scale in ("naturalness", "naturalness_paper")}
+    for v in range(manifest.variants):
+        sums = {scale: np.zeros((len(gaits) + 1, len(names))) for scale in out}
+        shown = np.zeros((len(gaits) + 1, len(names)))
+        for clip in manifest.clips_for_variant(v):
+            w = np.array([prefs.utility(clip.gait, s) + b for s, b in zip(clip.panels, prefs.position_bias)]) / prefs.noise
+            e = np.exp(w - w.max())[orders]
+            p = e[:, 0] / e.sum(axis=1) * e[:, 1] / e[:, 1:].sum(axis=1)  # (6,) Plackett–Luce probabilities
+            b = clip.panels.index(manifest.baseline)
+            for k, strategy in enumerate(clip.panels):
+                if k == b:
+                    continue
+                diff = value[:, k] - value[:, b]
+                for g in (gaits.index(clip.gait), len(gaits)):
+                    sums["naturalness"][g, names.index(strategy)] += p @ np.sign(diff)
+                    sums["naturalness_paper"][g, names.index(strategy)] += p @ diff / 2
+                    shown[g, names.index(strategy)] += 1
+        for scale in out:
+            out[scale][v] = np.divide(sums[scale], shown, out=np.full_like(shown, np.nan), where=shown > 0)
+    return out
+
+
 def _variant_trials(
     clips: list[Clip],
     variant: int,
@@ -255,13 +341,11 @@ def _variant_trials(
 ) -> pd.DataFrame:
     """All trials of the participants `members`, who all see the clips of one variant."""
     n_p, n_c = members.size, len(clips)
-    order = np.argsort(rng.random((n_p, n_c)), axis=1)  # trial_index -> clip position
-    clip_pos = order.ravel()
+    careless_people = np.array([responders[p].careless for p in members])
+    clip_pos, most, least, interact = _answers(clips, careless_people,
+                                               np.array([_panel_index(responders[p]) for p in members]), prefs, rng)
     panels = np.array([list(c.panels) for c in clips], dtype=object)[clip_pos]  # (n, 3)
-    utilities = np.array([[prefs.utility(c.gait, s) for s in c.panels] for c in clips])[clip_pos]
-    careless = np.repeat([responders[p].careless for p in members], n_c)
-    lining = np.repeat([_panel_index(responders[p]) for p in members], n_c)
-    most, least, interact = choose_many(utilities, prefs, careless, rng, lining=lining)
+    careless = np.repeat(careless_people, n_c)
 
     n = n_p * n_c
     duration = np.array([c.duration_s for c in clips])[clip_pos]

@@ -64,6 +64,17 @@ class Rankings:
         """(k, 3) strategy indices top, middle, bottom of the ranked trials selected by `rows`."""
         return np.take_along_axis(self.panel_strategy[rows], self.ordered_panels(rows), axis=1)
 
+    def of_participants(self, keep: np.ndarray) -> Rankings:
+        """The trials of the participants selected by the mask `keep` (over `participants`), re-indexed."""
+        rows = keep[self.participant]
+        index = np.cumsum(keep) - 1
+        return Rankings(
+            participants=tuple(np.asarray(self.participants, dtype=object)[keep]), gaits=self.gaits,
+            strategies=self.strategies, participant=index[self.participant[rows]], gait=self.gait[rows],
+            panel_strategy=self.panel_strategy[rows], most=self.most[rows], least=self.least[rows],
+            interact=self.interact[rows],
+        )
+
     def baseline_panel(self) -> np.ndarray:
         return np.argmax(self.panel_strategy == 0, axis=1)
 

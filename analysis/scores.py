@@ -110,6 +110,12 @@ def baseline_cells(grid: Grid) -> np.ndarray:
 
 def score_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
     """All scores in scores.csv's tidy layout; `weights` are the bootstrap resamples (B, participants)."""
+    frames = [ratio_scores(r, weights), _sign_tests(tally(r)), plackett_luce_table(r, weights)]
+    return pd.concat(frames, ignore_index=True)[SCORE_COLUMNS]
+
+
+def ratio_scores(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
+    """The scores that are ratios of participant sums (naturalness on both scales, best–worst, votes)."""
     t = tally(r)
     base = baseline_cells(t.grid)
     halve = np.where(base, 0.5, 1.0)
@@ -123,13 +129,10 @@ def score_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
     }
     intervals = bootstrap.ratio_intervals([(a, b) for a, b, *_ in statistics.values()], weights,
                                           bounds=[bounds for *_, bounds, _ in statistics.values()])
-    frames = [
+    return pd.concat([
         _rows(t.grid, metric, ci, n, np.ones_like(base) if keep is None else keep)
         for (metric, (_, _, n, _, keep)), ci in zip(statistics.items(), intervals)
-    ]
-    frames.append(_sign_tests(t))
-    frames.append(plackett_luce_table(r, weights))
-    return pd.concat(frames, ignore_index=True)[SCORE_COLUMNS]
+    ], ignore_index=True)
 
 
 def _rows(grid: Grid, metric: str, ci: bootstrap.Intervals, n: np.ndarray, keep: np.ndarray) -> pd.DataFrame:

@@ -110,6 +110,17 @@ def test_naturalness_matches_the_hand_computation(hand: tuple[Results, pd.DataFr
     assert (n == 3).all()  # three included participants, P4 excluded
 
 
+def test_the_papers_scale_is_half_the_rank_difference(hand: tuple[Results, pd.DataFrame]) -> None:
+    # ((most - least)_s - (most - least)_fixed) / 2, rank values top +1, middle 0, bottom -1; walk:
+    # P1  F+S: F > fixed > S -> F +.5, S -.5   F+T: T > F > fixed -> F +.5, T +1   S+T: T > fixed > S -> S -.5, T +.5
+    # P2  F+S: fixed > S > F -> F -1, S -.5    F+T: most = least -> F 0, T 0       S+T: S > fixed > T -> S +.5, T -.5
+    # P3  F+S: S > F > fixed -> F +.5, S +1    F+T: F > fixed > T -> F +.5, T -.5  S+T: T > S > fixed -> S +.5, T +1
+    # participant means F (.5, -.5, .5), S (-.5, 0, .75), T (.75, -.25, .25); study F .5/3, S .25/3, T .75/3:
+    # the order is T > F > S, where the project's sign scale gives F > T > S
+    got = _metric(hand[0], "naturalness_paper").loc["walk"]
+    assert got.to_dict() == pytest.approx({F: 0.5 / 3, S: 0.25 / 3, T: 0.75 / 3})
+
+
 def test_votes_halve_the_baseline(hand: tuple[Results, pd.DataFrame]) -> None:
     # walk most: F {P1 F+S, P3 F+T} 2; S {P2 S+T, P3 F+S} 2; T {P1 F+T, P1 S+T, P2 F+T, P3 S+T} 4; fixed 1 -> 0.5
     # walk least: F {P2 F+S} 1; S {P1 F+S, P1 S+T} 2; T {P2 F+T, P2 S+T, P3 F+T} 3; fixed 3 -> 1.5
@@ -148,8 +159,8 @@ def test_exclusion_names_every_rule_broken(hand: tuple[Results, pd.DataFrame]) -
     assert table.loc["P4", "reason"] == "same-most-least;speeder;position-lining"
     assert table["excluded"].to_dict() == {"P1": False, "P2": False, "P3": False, "P4": True}
     removed = {r["rule"]: r["removed"] for r in hand[0].hypotheses["exclusion_rules"]}
-    assert removed == {"same-most-least": 1, "not-watched": 0, "speeder": 1, "position-lining": 1,
-                       "duplicate-platform-id": 0}
+    assert removed == {"same-most-least": 1, "not-watched": 0, "speeder": 1, "missing-timing": 0,
+                       "position-lining": 1, "duplicate-platform-id": 0}
 
 
 def test_h1_share_of_interact_equal_to_most(hand: tuple[Results, pd.DataFrame]) -> None:
