@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis import bootstrap, hypotheses, positions, reliability, scores
+from analysis import bootstrap, hypotheses, positions, power, reliability, scores
+from analysis.participants import Preferences
 from analysis.cot import cot_at_commands
 from analysis.exclusions import exclusions, rule_counts
 from analysis.rankings import encode
@@ -63,8 +64,17 @@ def analyse(
     else:
         at_commands, cot_source = filmed_cot, "the stimuli's filmed runs (their meta.json)"
     h3, h4 = hypotheses.h3_h4_extremes(r, weights, real_dog)
+    score_rows = scores.score_table(r, weights)
+    position_rows = positions.position_table(r, weights)
+    h1 = hypotheses.h1_interaction(r, weights)
+    try:
+        fitted = power.preferences_from_results(score_rows, position_rows, h1["share"],
+                                                float(excluded["excluded"].mean()), study)
+    except SpineStudyError:
+        fitted = None  # the report says why there is no achieved power
     summary = {
         "study": study.name,
+        "baseline": study.baseline,
         "participants": {"total": int(len(excluded)), "included": len(r.participants),
                          "excluded": int(excluded["excluded"].sum()),
                          "incomplete": int((~frame.groupby("participant_id")["completed"].all()).sum())},
@@ -72,18 +82,26 @@ def analyse(
         "exclusion_rules": _rules_applied(study, excluded),
         "bootstrap": {"resamples": n_resamples, "unit": "participant", "ci": bootstrap.CI_LEVEL},
         "reliability": reliability.split_half_reliability(r, DEFAULT_SPLITS, rng),
-        "H1": hypotheses.h1_interaction(r, weights),
+        "H1": h1,
         "H2": hypotheses.h2_efficiency(r, weights, at_commands, cot_source),
         "H3": h3,
         "H4": h4,
+        "power": _achieved_power(manifest, study, fitted, len(r.participants), rng),
     }
     return Results(
-        scores=scores.score_table(r, weights),
-        position_bias=positions.position_table(r, weights),
+        scores=score_rows,
+        position_bias=position_rows,
         exclusions=excluded,
         hypotheses=summary,
         cot=cot,
     )
+
+
+def _achieved_power(manifest: Manifest, study: Study, fitted: Preferences | None, n: int,
+                    rng: np.random.Generator) -> dict[str, Any]:
+    if fitted is None:
+        return {"note": "not computed: a Plackett–Luce utility is not estimable, so no preferences reproduce the study"}
+    return power.achieved_power(manifest, study, fitted, n, rng)
 
 
 def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]:

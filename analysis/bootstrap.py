@@ -68,26 +68,29 @@ def ratio_intervals(
     sums are weighted, so Σ w a², Σ w a b, Σ w b² and Σ w [b > 0] come from the
     same matrix product as the statistic itself. A sum is n times the ratio with
     b = 1. `bounds` clip each statistic's interval to its range (e.g. [−1, 1]).
+
+    Shapes: weights (..., B, n) and each a, b (..., n, K), the leading axes
+    (e.g. many simulated studies at once) shared; results (..., K) and (..., B, K).
     """
-    n = weights.shape[1]
+    n = weights.shape[-1]
     blocks: list[np.ndarray] = []
     for a, b in pairs:
         b = np.ones_like(a) if b is None else b
         blocks += [a, b, a * a, a * b, b * b, (b > 0).astype(np.float64)]
-    columns = np.hstack(blocks)
-    full = np.ones((1, n)) @ columns
+    columns = np.concatenate(blocks, axis=-1)
+    full = columns.sum(axis=-2, keepdims=True)
     resampled = weights @ columns
     out, start = [], 0
     for i, (a, b) in enumerate(pairs):
-        k = a.shape[1]
-        parts = [(full[:, start + j * k:start + (j + 1) * k], resampled[:, start + j * k:start + (j + 1) * k])
+        k = a.shape[-1]
+        parts = [(full[..., start + j * k:start + (j + 1) * k], resampled[..., start + j * k:start + (j + 1) * k])
                  for j in range(6)]
         start += 6 * k
         (value, value_se), (draws, draws_se) = (_ratio_and_se(*(p[which] for p in parts)) for which in (0, 1))
         scale = n if b is None else 1.0
-        low, high = studentised_ci(value[0], value_se[0], draws, draws_se, None)
-        interval = Intervals(scale * value[0], scale * value_se[0], scale * low, scale * high, scale * draws)
-        out.append(_clipped(interval, None if bounds is None else bounds[i]))
+        value, value_se = value[..., 0, :], value_se[..., 0, :]
+        low, high = studentised_ci(value, value_se, draws, draws_se, None if bounds is None else bounds[i])
+        out.append(Intervals(scale * value, scale * value_se, scale * low, scale * high, scale * draws))
     return out
 
 
@@ -105,33 +108,26 @@ def studentised_ci(value: np.ndarray, se: np.ndarray, resampled: np.ndarray, res
                    bounds: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Bootstrap-t interval per cell: [θ − q₉₇.₅ se, θ − q₂.₅ se], q the quantiles of (θ* − θ) / se*.
 
-    A resample whose standard error is 0 (every drawn participant scored alike)
-    has an infinite pivot unless it reproduces θ; failed resamples (NaN) are
-    ignored. A point estimate with se = 0 gets the degenerate interval [θ, θ].
+    value, se (..., K); resampled, resampled_se (..., B, K). A resample whose
+    standard error is 0 (every drawn participant scored alike) has an infinite
+    pivot unless it reproduces θ; failed resamples (NaN) are ignored. A point
+    estimate with se = 0 gets the degenerate interval [θ, θ]; a scale's `bounds`
+    clip the interval to its range.
     """
     tail = (1 - CI_LEVEL) / 2
-    diff = resampled - value[None, :]
+    diff = resampled - value[..., None, :]
     with np.errstate(invalid="ignore", divide="ignore"):
         pivot = np.where(resampled_se > 0, diff / resampled_se, np.sign(diff) * np.inf)
     pivot[np.isnan(resampled) | np.isnan(resampled_se)] = np.nan
-    low = np.full(value.shape, np.nan)
-    high = low.copy()
-    ok = np.isfinite(value) & np.isfinite(se) & (np.isfinite(pivot).sum(axis=0) > 1)
-    if ok.any():
-        q_low, q_high = np.nanquantile(pivot[:, ok], [tail, 1 - tail], axis=0, method="inverted_cdf")
-        with np.errstate(invalid="ignore"):
-            low[ok] = np.where(se[ok] > 0, value[ok] - q_high * se[ok], value[ok])
-            high[ok] = np.where(se[ok] > 0, value[ok] - q_low * se[ok], value[ok])
+    ok = np.isfinite(value) & np.isfinite(se) & (np.isfinite(pivot).sum(axis=-2) > 1)
+    pivot = np.where(ok[..., None, :], pivot, 0.0)  # cells without an interval: no all-NaN quantile
+    q_low, q_high = np.nanquantile(pivot, [tail, 1 - tail], axis=-2, method="inverted_cdf")
+    with np.errstate(invalid="ignore"):
+        low = np.where(ok, np.where(se > 0, value - q_high * se, value), np.nan)
+        high = np.where(ok, np.where(se > 0, value - q_low * se, value), np.nan)
     if bounds is not None:
         low, high = np.clip(low, *bounds), np.clip(high, *bounds)
     return low, high
-
-
-def _clipped(interval: Intervals, bounds: tuple[float, float] | None) -> Intervals:
-    if bounds is None:
-        return interval
-    return Intervals(interval.value, interval.se, np.clip(interval.low, *bounds), np.clip(interval.high, *bounds),
-                     interval.resampled)
 
 
 def _divide(top: np.ndarray, bottom: np.ndarray) -> np.ndarray:

@@ -29,10 +29,10 @@ def figures(results: Results, study: Study) -> dict[str, bytes]:
     }
     if results.cot is not None:
         drawn["cot.png"] = plots.cot_against_speed(results.cot, study)
-    return {name: _png(fig) for name, fig in drawn.items()}
+    return {name: png(fig) for name, fig in drawn.items()}
 
 
-def _png(fig: Figure) -> bytes:
+def png(fig: Figure) -> bytes:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
     return buffer.getvalue()
@@ -42,20 +42,32 @@ def write_outputs(
     results: Results, study: Study, out: Path, notes: list[str], extra_images: dict[str, bytes] | None = None
 ) -> list[str]:
     """Write every output file into `out` (with `extra_images`, e.g. Hildebrand plots); returns their names."""
+    images = {**figures(results, study), **(extra_images or {})}
+    files: dict[str, bytes | str] = {
+        "scores.csv": results.scores.to_csv(index=False),
+        "headline.csv": report.headline_table(results).to_csv(index=False),
+        "position_bias.csv": results.position_bias.to_csv(index=False),
+        "exclusions.csv": results.exclusions.to_csv(index=False),
+        "hypotheses.json": report.hypotheses_json(results),
+        **images,
+        "report.html": report.render(results, images, notes),
+    }
+    return write_folder(out, files)
+
+
+def write_folder(out: Path, files: dict[str, bytes | str]) -> list[str]:
+    """Write `files` (name -> content) into `out` all together: staged in a sibling folder, then moved in."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SpineStudyError(f"--out {out} exists and is not a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
-    images = {**figures(results, study), **(extra_images or {})}
     temp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
     try:
-        results.scores.to_csv(temp / "scores.csv", index=False)
-        results.position_bias.to_csv(temp / "position_bias.csv", index=False)
-        results.exclusions.to_csv(temp / "exclusions.csv", index=False)
-        (temp / "hypotheses.json").write_text(report.hypotheses_json(results), encoding="utf-8")
-        for name, data in images.items():
-            (temp / name).write_bytes(data)
-        (temp / "report.html").write_text(report.render(results, images, notes), encoding="utf-8")
+        for name, content in files.items():
+            if isinstance(content, str):
+                (temp / name).write_text(content, encoding="utf-8")
+            else:
+                (temp / name).write_bytes(content)
         out.mkdir(exist_ok=True)
         names = sorted(p.name for p in temp.iterdir())
         for name in names:

@@ -1,112 +1,155 @@
-"""`report.html`: one offline page with every table and figure (PNGs embedded as base64)."""
+"""`report.html`: one offline page with every table and figure, from a Jinja2 template.
+
+The page (analysis/templates/report.html.j2) reads on a phone: a viewport,
+figures that scale down, tables that scroll sideways. Every figure carries
+alt text that says what it shows and its main values. Images are embedded as
+base64 so the page works without its folder.
+"""
 
 from __future__ import annotations
 
 import base64
-import html
 import json
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
+import jinja2
+import numpy as np
 import pandas as pd
 
 from analysis.analyse import Results
+from analysis.scores import ALL_GAITS
 
-METHOD = """
-<p><b>Baseline-relative naturalness.</b> A trial's answers rank its three panels: most natural &gt;
-the unchosen panel &gt; least natural. A strategy <i>s</i> shown with the fixed baseline <i>b</i> scores
-+1 in that trial if it ranks above <i>b</i> and −1 if below; when the participant chose the same panel
-as both most and least natural the ranking is undetermined and the trial scores 0. A participant's score
-for <i>s</i> is the mean over their trials showing <i>s</i>; the study score is the mean over the included
-participants, per gait and over all gaits. It lies in [−1, 1]; positive means more natural than the baseline.</p>
-<p><b>Votes</b> count most- and least-natural answers per strategy; the baseline's are halved because it
-appears in every triad, twice as often as any other strategy. <b>Best–worst</b> is (most − least votes) /
-appearances. <b>Plackett–Luce</b> utilities (choix, I-LSR) are fitted per gait to the ranked trials (most
-≠ least) with the baseline fixed at 0; panel-position effects are estimated apart (position bias table).</p>
-<p><b>Uncertainty.</b> 95% percentile intervals from a cluster bootstrap that resamples participants, never
-single votes. The sign test asks whether more participants score a strategy above the baseline than below.
-Split-half reliability is the mean Spearman correlation of the naturalness ranking between random halves of
-the participants (with the Spearman–Brown step-up).</p>
-"""
+HEADLINE = "naturalness"  # the score the report leads with (docs/analysis.md, "Which score the report headlines")
+_TEMPLATES = jinja2.Environment(
+    loader=jinja2.FileSystemLoader(Path(__file__).parent / "templates"),
+    autoescape=True, undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
+)
+_METRIC_NAMES = {"pl_utility": "Plackett–Luce utility", "naturalness": "naturalness (Plackett–Luce not estimable)"}
 
 
 def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str:
     h = results.hypotheses
-    parts = [
-        "<!doctype html><html lang='en'><head><meta charset='utf-8'>",
-        f"<title>{_e(h['study'])}: naturalness analysis</title>",
-        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-        "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;text-align:left}"
-        "th{background:#eee}img{max-width:100%}</style>",
-        "</head><body>",
-        f"<h1>{_e(h['study'])}: which spine strategies look natural?</h1>",
-        _participants(h),
-        "<h2>Ranking</h2>", _ranking(results.scores),
-        "<h2>Hypotheses</h2>", _hypotheses(h),
-        "<h2>Naturalness scores</h2>", _figure(figures, "naturalness.png"),
-        _table(_pivot(results.scores, "naturalness")),
-        "<h3>Sign test against the baseline: two-sided p (participants above or below it)</h3>",
-        _table(_pivot(results.scores, "sign_test_p", _p_value)),
-        "<h2>Plackett–Luce utilities (baseline = 0)</h2>", _figure(figures, "pl_utility.png"),
-        _table(_pivot(results.scores, "pl_utility")),
-        "<h2>Votes</h2>", _figure(figures, "votes.png"),
-        "<h3>Best–worst score: (most − least votes) / appearances</h3>",
-        _table(_pivot(results.scores, "best_worst")),
-        "<h2>Panel position</h2>", _table(_position(results.position_bias)),
-        "<h2>Reliability</h2>", _reliability(h["reliability"]),
+    scores = results.scores
+    sections = [
+        _section("Naturalness scores", [_figure(figures, "naturalness.png", results)],
+                 [("", _pivot(scores, "naturalness")),
+                  ("The paper's score: half the rank difference", _pivot(scores, "naturalness_paper")),
+                  ("Sign test against the baseline: two-sided p (participants above or below it)",
+                   _pivot(scores, "sign_test_p", _p_value))]),
+        _section("Plackett–Luce utilities (baseline = 0)", [_figure(figures, "pl_utility.png", results)],
+                 [("", _pivot(scores, "pl_utility"))]),
+        _section("Votes", [_figure(figures, "votes.png", results)],
+                 [("Best–worst score: (most − least votes) / appearances", _pivot(scores, "best_worst"))]),
+        _section("Panel position", [], [("", _position(results.position_bias))]),
+        _section("Reliability", [], [("", _reliability(h["reliability"]))],
+                 "" if h["reliability"] else "Too few participants to split."),
+        _section("Achieved power", [], [("", _power_table(h["power"]))], _power_text(h["power"])),
     ]
     if "cot.png" in figures:
-        parts += ["<h2>Cost of transport</h2>", _figure(figures, "cot.png")]
-    parts += [f"<h2>Hildebrand: {_e(name[11:-4])}</h2>" + _figure(figures, name)
-              for name in sorted(figures) if name.startswith("hildebrand-")]
-    if notes:
-        parts += ["<h2>Notes</h2><ul>", *[f"<li>{_e(n)}</li>" for n in notes], "</ul>"]
-    parts += ["<h2>Method</h2>", METHOD, "</body></html>"]
-    return "\n".join(parts)
-
-
-def _participants(h: dict[str, Any]) -> str:
-    p = h["participants"]
-    rules = pd.DataFrame([
-        {"rule": r["rule"], "description": r["description"], "applied": "yes" if r["applied"] else "no",
-         "participants removed": r["removed"]}
-        for r in h["exclusion_rules"]
-    ])
-    return (
-        f"<p>{p['total']} participants answered; {p['excluded']} were excluded and {p['included']} analysed "
-        f"({h['trials_analysed']} trials; {p['incomplete']} did not finish and are kept with the trials they "
-        "answered). A participant can break several rules.</p>" + _table(rules)
+        sections.append(_section("Cost of transport", [_figure(figures, "cot.png", results)], []))
+    sections += [_section(f"Hildebrand: {name[11:-4]}", [_figure(figures, name, results)], [])
+                 for name in sorted(figures) if name.startswith("hildebrand-")]
+    return _TEMPLATES.get_template("report.html.j2").render(
+        study=h["study"], baseline=h["baseline"],
+        participants=h["participants"], trials=h["trials_analysed"], rules=_html(_rules(h)),
+        headline=_html(_headline_cells(headline_table(results))), ranking=_ranking_lines(scores),
+        hypotheses=_html(_hypotheses(h)), h2_weakness=h["H2"].get("weakness", ""), sections=sections,
+        notes=notes, resamples=h["bootstrap"]["resamples"],
     )
 
 
-def ranking(scores: pd.DataFrame) -> dict[str, tuple[str, list[str]]]:
-    """Per gait (in table order): the metric ranked by and the strategies from most to least natural.
+def headline_table(results: Results) -> pd.DataFrame:
+    """The headline table (headline.csv): per gait and strategy, both naturalness scales, the Plackett–Luce
+    utility with its rank, and the achieved power; the baseline's naturalness is 0 by definition."""
+    scores = results.scores
+    order = ranking(scores)
+    power = results.hypotheses["power"].get("per_gait", {})
+    rows = []
+    for gait, group in scores.groupby("gait", sort=False):
+        pl = group[group["metric"] == "pl_utility"].set_index("strategy")
+        for strategy in pl.index:
+            row: dict[str, Any] = {"gait": gait, "strategy": strategy}
+            for metric in ("naturalness", "naturalness_paper", "pl_utility"):
+                cell = group[(group["metric"] == metric) & (group["strategy"] == strategy)]
+                value, low, high = (cell.iloc[0][["value", "ci_low", "ci_high"]].tolist() if len(cell)
+                                    else [0.0, np.nan, np.nan])  # the baseline against itself
+                row |= {metric: value, f"{metric}_ci_low": low, f"{metric}_ci_high": high}
+            row["rank"] = order[str(gait)][1].index(strategy) + 1
+            row["achieved_power"] = power.get(gait, {}).get(strategy, np.nan)
+            row["participants"] = int(group[(group["metric"] == "naturalness")]["n"].max())
+            rows.append(row)
+    return pd.DataFrame(rows)
 
-    Plackett–Luce utility where it is estimable for every strategy of the gait; else (e.g. one
-    strategy always chosen first, so its maximum-likelihood utility is infinite) the best–worst score.
+
+def ranking(scores: pd.DataFrame) -> dict[str, tuple[str, list[str]]]:
+    """Per gait and `all` (in table order): the metric ranked by and the strategies from most to least natural.
+
+    Plackett–Luce utility where it is estimable for every strategy of the gait, the pooled fit for `all`;
+    else (e.g. one strategy always chosen first, so its maximum-likelihood utility is infinite) the headline
+    naturalness, the baseline at its defined 0.
     """
     ranked = {}
     for gait, group in scores.groupby("gait", sort=False):
         pl = group[group["metric"] == "pl_utility"]
-        metric = "pl_utility" if len(pl) and pl["value"].notna().all() else "best_worst"
-        rows = group[group["metric"] == metric].sort_values("value", ascending=False, kind="stable")
-        ranked[str(gait)] = (metric, rows["strategy"].tolist())
+        if len(pl) and pl["value"].notna().all():
+            ranked[str(gait)] = ("pl_utility", _order(pl))
+        else:
+            ranked[str(gait)] = ("naturalness", _order(_naturalness_with_baseline(group)))
     return ranked
 
 
-def _ranking(scores: pd.DataFrame) -> str:
-    names = {"pl_utility": "Plackett–Luce utility", "best_worst": "best–worst score (Plackett–Luce not estimable)"}
-    items = "".join(
-        f"<li>{_e(gait)}: {' &gt; '.join(map(_e, order))} <small>by {names[metric]}</small></li>"
-        for gait, (metric, order) in ranking(scores).items()
-    )
-    return f"<p>Most to least natural, per gait:</p><ul>{items}</ul>"
+def _naturalness_with_baseline(group: pd.DataFrame) -> pd.DataFrame:
+    natural = group[group["metric"] == "naturalness"][["strategy", "value"]]
+    shown = set(natural["strategy"])
+    baseline = [s for s in dict.fromkeys(group["strategy"]) if s not in shown]
+    return pd.concat([pd.DataFrame({"strategy": baseline, "value": 0.0}), natural], ignore_index=True)
 
 
-def _hypotheses(h: dict[str, Any]) -> str:
+def _order(rows: pd.DataFrame) -> list[str]:
+    return rows.sort_values("value", ascending=False, kind="stable")["strategy"].tolist()
+
+
+def _ranking_lines(scores: pd.DataFrame) -> list[tuple[str, dict[str, Any]]]:
+    lines = []
+    for gait, (metric, order) in ranking(scores).items():
+        natural = _order(_naturalness_with_baseline(scores[scores["gait"] == gait]))
+        lines.append((gait, {"metric": _METRIC_NAMES[metric], "order": order,
+                             "differs": natural if natural != order else []}))
+    return lines
+
+
+def _headline_cells(table: pd.DataFrame) -> pd.DataFrame:
+    def ci(metric: str) -> pd.Series:
+        return table.apply(lambda r: _interval(r[metric], r[f"{metric}_ci_low"], r[f"{metric}_ci_high"]), axis=1)
+
+    return pd.DataFrame({
+        "gait": table["gait"], "strategy": table["strategy"], "rank": table["rank"],
+        "naturalness (headline)": ci("naturalness"), "paper's score": ci("naturalness_paper"),
+        "Plackett–Luce utility": ci("pl_utility"),
+        "achieved power": table["achieved_power"].map(lambda p: "" if not np.isfinite(p) else f"{p:.0%}"),
+    })
+
+
+def _interval(value: float, low: float, high: float) -> str:
+    if not np.isfinite(value):
+        return "not estimable"
+    return f"{value:+.3f}" if not np.isfinite(low) else f"{value:+.3f} [{low:+.3f}, {high:+.3f}]"
+
+
+def _rules(h: dict[str, Any]) -> pd.DataFrame:
+    return pd.DataFrame([
+        {"rule": r["rule"], "description": r["description"], "applied": "yes" if r["applied"] else "no",
+         "participants removed": r["removed"]}
+        for r in h["exclusion_rules"]
+    ])
+
+
+def _hypotheses(h: dict[str, Any]) -> pd.DataFrame:
     h1 = h["H1"]
-    rows = [
+    return pd.DataFrame([
         {"hypothesis": h1["hypothesis"], "result": f"{h1['share']:.1%} [{h1['ci_low']:.1%}, {h1['ci_high']:.1%}] "
          f"of {h1['trials']} trials (original {h1['original']['agree']}/{h1['original']['trials']} = "
          f"{h1['original']['share']:.1%})", "verdict": h1["verdict"]},
@@ -117,27 +160,47 @@ def _hypotheses(h: dict[str, Any]) -> str:
         {"hypothesis": h["H4"]["hypothesis"], "result": "; ".join(
             f"{g}: rank {v['rank']} of {v['of']}, P(last) {v['p_least_natural']:.2f}"
             for g, v in h["H4"]["per_gait"].items()), "verdict": h["H4"]["verdict"]},
-    ]
-    weakness = f"<p>{_e(h['H2']['weakness'])}</p>" if h["H2"].get("weakness") else ""
-    return _table(pd.DataFrame(rows)) + weakness
+    ])
 
 
 def _h2_result(h2: dict[str, Any]) -> str:
     if "per_gait" not in h2:
         return h2.get("note", "")
-    return "; ".join(
+    pooled = h2["pooled"]
+    head = (f"pooled over {pooled['points']} strategy × gait points (CoT: {h2['cot_source']}): r {pooled['pearson_r']:+.2f} "
+            f"[{pooled['ci_low']:+.2f}, {pooled['ci_high']:+.2f}], one-sided p {pooled['p_one_sided']:.4f} "
+            f"({'exact' if pooled['exact'] else 'sampled'}, {pooled['permutations']} within-gait orders)"
+            if "pearson_r" in pooled else f"pooled: {pooled.get('note', '')}")
+    per_gait = "; ".join(
         f"{g}: rho {v['spearman_rho']:.2f} (p {v['spearman_p_one_sided']:.3f}), tau {v['kendall_tau']:.2f} "
         f"(p {v['kendall_p_one_sided']:.3f})" if "spearman_rho" in v else f"{g}: {v['note']}"
         for g, v in h2["per_gait"].items()
     )
+    return f"{head}. Per gait: {per_gait}"
 
 
-def _with_ci(row: pd.Series) -> str:
-    return f"{row['value']:+.3f} [{row['ci_low']:+.3f}, {row['ci_high']:+.3f}]"
+def _power_text(power: dict[str, Any]) -> str:
+    if "per_gait" not in power:
+        return f"Achieved power {power.get('note', 'not computed')}."
+    return (f"The power of a study of {power['participants']} analysed participants to find each observed effect "
+            f"(its naturalness interval excludes 0), from {power['studies']} studies simulated from preferences "
+            "fitted to this one. It is a function of the observed effect and its interval, so it says how "
+            "fragile a result is, not whether it is true; use `spinestudy power` to plan a study.")
+
+
+def _power_table(power: dict[str, Any]) -> pd.DataFrame:
+    if "per_gait" not in power:
+        return pd.DataFrame()
+    table = pd.DataFrame(power["per_gait"]).map(lambda p: f"{p:.0%}")
+    return table.rename_axis(None).reset_index(names="strategy")
 
 
 def _p_value(row: pd.Series) -> str:
     return f"{row['value']:.3g} (n = {row['n']})"
+
+
+def _with_ci(row: pd.Series) -> str:
+    return _interval(row["value"], row["ci_low"], row["ci_high"])
 
 
 def _pivot(scores: pd.DataFrame, metric: str, cell: Callable[[pd.Series], str] = _with_ci) -> pd.DataFrame:
@@ -147,7 +210,7 @@ def _pivot(scores: pd.DataFrame, metric: str, cell: Callable[[pd.Series], str] =
 
 
 def _position(position: pd.DataFrame) -> pd.DataFrame:
-    rows = position[position["gait"] == "all"]
+    rows = position[position["gait"] == ALL_GAITS]
     cell = rows.apply(lambda r: f"{r['value']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]", axis=1)
     return _grid(rows.assign(cell=cell), "metric", "panel")
 
@@ -158,30 +221,65 @@ def _grid(rows: pd.DataFrame, down: str, across: str) -> pd.DataFrame:
     return table.rename_axis(index=None, columns=None).reset_index(names=down)
 
 
-def _reliability(reliability: dict[str, float]) -> str:
-    if not reliability:
-        return "<p>Too few participants to split.</p>"
+def _reliability(reliability: dict[str, float]) -> pd.DataFrame:
     names = [k for k in reliability if not k.endswith("_spearman_brown")]
-    return _table(pd.DataFrame({
+    return pd.DataFrame({
         "ranking": names,
         "split-half Spearman": [reliability[k] for k in names],
         "Spearman-Brown (full length)": [reliability[f"{k}_spearman_brown"] for k in names],
-    }))
+    })
 
 
-def _figure(figures: dict[str, bytes], name: str) -> str:
+def _section(title: str, figures: list[dict[str, str] | None], tables: list[tuple[str, pd.DataFrame]],
+             text: str = "") -> dict[str, Any]:
+    return {"title": title, "text": text, "figures": [f for f in figures if f],
+            "tables": [{"title": t, "html": _html(frame)} for t, frame in tables if not frame.empty]}
+
+
+def _figure(figures: dict[str, bytes], name: str, results: Results) -> dict[str, str] | None:
     if name not in figures:
-        return ""
-    data = base64.b64encode(figures[name]).decode("ascii")
-    return f"<p><img alt='{_e(name)}' src='data:image/png;base64,{data}'></p>"
+        return None
+    alt, caption = figure_text(name, results)
+    return {"data": base64.b64encode(figures[name]).decode("ascii"), "alt": alt, "caption": caption}
 
 
-def _table(frame: pd.DataFrame) -> str:
-    return frame.to_html(index=False, escape=True, na_rep="", float_format=lambda v: f"{v:.3f}")
+def figure_text(name: str, results: Results) -> tuple[str, str]:
+    """(alt text, caption) of a figure: what it shows and, for the score plots, its extremes."""
+    scores = results.scores
+    if name in ("naturalness.png", "pl_utility.png"):
+        metric = "naturalness" if name == "naturalness.png" else "pl_utility"
+        label = ("naturalness score against the baseline (−1 to 1, 0 = as natural as the baseline)"
+                 if metric == "naturalness" else "Plackett–Luce utility (baseline 0; e to the power of it is the "
+                 "odds of being chosen over the baseline)")
+        return (f"Horizontal bar charts of the {label}, with 95% intervals, one panel per gait and one over all "
+                f"gaits. {_extremes(scores, metric)}", f"{label[0].upper()}{label[1:]}, with 95% intervals.")
+    if name == "votes.png":
+        return ("Grouped bar charts of most-natural (green) and least-natural (red) votes per strategy, one panel "
+                "per gait; the baseline's counts are halved because it is shown twice as often.",
+                "Most- and least-natural votes, the baseline's halved (as in the paper's figure).")
+    if name == "cot.png":
+        return ("Line charts of the cost of transport of the stable sweep runs against the commanded speed (or yaw "
+                "rate for turning), one line per strategy and one panel per gait; a dashed line marks the filmed "
+                "command.", "Cost of transport of the sweep, the filmed command dashed.")
+    gait, strategy = name[11:-4].split("-", 1)
+    return (f"Hildebrand footfall diagram of the filmed {gait} run with the {strategy} spine strategy: when each "
+            "of the four legs is in stance over one gait cycle, measured beside commanded.",
+            f"Footfall pattern of the filmed {gait} run, {strategy}.")
 
 
-def _e(text: Any) -> str:
-    return html.escape(str(text))
+def _extremes(scores: pd.DataFrame, metric: str) -> str:
+    parts = []
+    for gait, group in scores[scores["metric"] == metric].groupby("gait", sort=False):
+        valid = group[group["value"].notna()].sort_values("value")
+        if len(valid):
+            top, bottom = valid.iloc[-1], valid.iloc[0]
+            parts.append(f"{gait}: highest {top['strategy']} {top['value']:+.2f}, lowest {bottom['strategy']} "
+                         f"{bottom['value']:+.2f}")
+    return "; ".join(parts) + "."
+
+
+def _html(frame: pd.DataFrame) -> str:
+    return frame.to_html(index=False, escape=True, na_rep="", float_format=lambda v: f"{v:.3f}", border=0)
 
 
 def hypotheses_json(results: Results) -> str:

@@ -85,23 +85,27 @@ class Tallies:
 def tally(r: Rankings) -> Tallies:
     grid = Grid(r.gaits, r.strategies)
     everywhere = np.ones((r.n_trials, 3), dtype=bool)
-    non_baseline = r.panel_strategy != 0
-    shown = participant_sums(r, grid, np.ones((r.n_trials, 3)), non_baseline)
     panel = np.arange(3)[None, :]
-
-    def mean(values: np.ndarray) -> np.ndarray:
-        sums = participant_sums(r, grid, values, non_baseline)
-        return np.where(shown > 0, sums / np.where(shown > 0, shown, 1), 0.0)
-
+    natural, shown = participant_means(r, baseline_relative(r))
     return Tallies(
         grid=grid,
-        natural_mean=mean(baseline_relative(r)),
-        paper_mean=mean(paper_relative(r)),
-        natural_shown=(shown > 0).astype(np.float64),
+        natural_mean=natural,
+        paper_mean=participant_means(r, paper_relative(r))[0],
+        natural_shown=shown,
         most=participant_sums(r, grid, panel == r.most[:, None], everywhere),
         least=participant_sums(r, grid, panel == r.least[:, None], everywhere),
         appearances=participant_sums(r, grid, np.ones((r.n_trials, 3)), everywhere),
     )
+
+
+def participant_means(r: Rankings, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(participants, cells): each participant's mean of a baseline-relative score `values` (n, 3) over
+    their trials showing the strategy, 0 where they never saw it; and 1 where they did."""
+    grid = Grid(r.gaits, r.strategies)
+    non_baseline = r.panel_strategy != 0
+    shown = participant_sums(r, grid, np.ones((r.n_trials, 3)), non_baseline)
+    sums = participant_sums(r, grid, values, non_baseline)
+    return np.where(shown > 0, sums / np.where(shown > 0, shown, 1), 0.0), (shown > 0).astype(np.float64)
 
 
 def baseline_cells(grid: Grid) -> np.ndarray:

@@ -21,7 +21,7 @@ from tests.analysis.study_data import make_clips, write_stimuli
 from tests.survey.conftest import db_url  # noqa: F401  (the survey's SQLite / PostgreSQL fixture)
 
 STUDY = "data/study.toml"
-OUTPUTS = {"scores.csv", "position_bias.csv", "exclusions.csv", "hypotheses.json", "report.html",
+OUTPUTS = {"scores.csv", "headline.csv", "position_bias.csv", "exclusions.csv", "hypotheses.json", "report.html",
            "naturalness.png", "pl_utility.png", "votes.png"}
 
 
@@ -94,11 +94,47 @@ def test_hypotheses_json_is_strict_and_uses_the_cot_at_the_filmed_command(run: P
 def test_report_is_one_offline_page(run: Path) -> None:
     page = (run / "report.html").read_text()
     assert not re.search(r"""(src|href)\s*=\s*['"]?(https?:)?//""", page)  # nothing fetched from the network
-    images = re.findall(r"src='data:image/png;base64,", page)
-    assert len(images) == 4  # naturalness, Plackett-Luce, votes, CoT
-    for rule in ("same-most-least", "not-watched", "speeder", "position-lining", "duplicate-platform-id"):
+    images = re.findall(r"<img [^>]*>", page)
+    assert len(images) == 4 and all("src=\"data:image/png;base64," in img for img in images)  # 3 scores + CoT
+    for rule in ("same-most-least", "not-watched", "speeder", "missing-timing", "position-lining",
+                 "duplicate-platform-id"):
         assert rule in page
     assert "97.7%" in page and "Method" in page
+
+
+def test_report_reads_on_a_phone_and_describes_every_figure(run: Path) -> None:
+    page = (run / "report.html").read_text()
+    assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in page
+    assert "max-width: 100%" in page and "overflow-x: auto" in page  # figures shrink, wide tables scroll
+    assert page.count('<div class="scroll">') >= page.count("<table")  # every table in a scroller
+    alts = re.findall(r'<img [^>]*alt="([^"]*)"', page)
+    assert len(alts) == page.count("<img") == 4
+    assert all(len(alt) > 60 for alt in alts)
+    scores = pd.read_csv(run / "scores.csv")
+    best = scores.query("metric == 'naturalness' and gait == 'walk'").sort_values("value").iloc[-1]
+    assert f"walk: highest {best['strategy']} {best['value']:+.2f}" in alts[0]
+
+
+def test_headline_table_is_also_a_csv(run: Path) -> None:
+    headline = pd.read_csv(run / "headline.csv")
+    scores = pd.read_csv(run / "scores.csv")
+    assert list(headline.columns) == [
+        "gait", "strategy", "naturalness", "naturalness_ci_low", "naturalness_ci_high", "naturalness_paper",
+        "naturalness_paper_ci_low", "naturalness_paper_ci_high", "pl_utility", "pl_utility_ci_low",
+        "pl_utility_ci_high", "rank", "achieved_power", "participants"]
+    assert len(headline) == 4 * 5  # three gaits and all, the baseline and four strategies
+    cell = headline.set_index(["gait", "strategy"])
+    natural = scores.query("metric == 'naturalness'").set_index(["gait", "strategy"])
+    for key, row in natural.iterrows():
+        assert cell.at[key, "naturalness"] == pytest.approx(row["value"])
+        assert cell.at[key, "naturalness_ci_low"] == pytest.approx(row["ci_low"])
+    assert (cell.xs("fixed", level="strategy")["naturalness"] == 0).all()
+    for gait, part in headline.groupby("gait"):
+        assert sorted(part["rank"]) == [1, 2, 3, 4, 5]
+        assert part.sort_values("rank")["pl_utility"].is_monotonic_decreasing
+    assert headline["achieved_power"].dropna().between(0, 1).all()
+    page = (run / "report.html").read_text()
+    assert "naturalness (headline)" in page and "headline.csv" in page
 
 
 def test_parquet_export_gives_the_same_scores(export: Path, stimuli: Path, run: Path, tmp_path: Path) -> None:
@@ -246,7 +282,7 @@ def test_hildebrand_plots_of_the_filmed_runs(export: Path, tmp_path: Path) -> No
     walk = {f"hildebrand-walk-{s}.png" for s in ("fixed", "foot", "stiffness", "time-opt", "time-real")}
     assert walk <= {p.name for p in out.iterdir()}
     page = (out / "report.html").read_text()
-    assert page.count("alt='hildebrand-walk-") == 5
+    assert page.count('alt="Hildebrand footfall diagram of the filmed walk run') == 5
     assert "Hildebrand plot for turn/" in page and "is not a run directory" in page
 
 
