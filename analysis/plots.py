@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from analysis.power import TARGET_POWER, PowerCurve
 from analysis.scores import ALL_GAITS
 from spinestudy.study import Study
 
@@ -67,4 +70,22 @@ def cot_against_speed(cot: pd.DataFrame, study: Study) -> Figure:
         ax.set_title(gait)
     if gaits:
         axes[0].legend(fontsize="small")
+    return fig
+
+
+def power_curves(curves: Sequence[PowerCurve]) -> Figure:
+    """Power against analysed participants, one line per effect, the 80 % target and each crossing marked."""
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
+    for curve in curves:
+        line, = ax.plot(curve.participants, curve.power, "o-", ms=4,
+                        label=f"Δ {curve.effect.delta:+.2f} ({curve.effect.gait}/{curve.effect.strategy})")
+        if curve.needed is not None:
+            ax.axvline(curve.needed, color=line.get_color(), ls=":", lw=1)
+    ax.axhline(TARGET_POWER, color="grey", ls="--", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("analysed participants (log scale)")
+    ax.set_ylabel("power (95% CI excludes 0)")
+    ax.legend(fontsize="small")
     return fig

@@ -161,7 +161,7 @@ def _crossing(sizes: Sequence[int], power: Sequence[float]) -> int | None:
             if i == 0:
                 return sizes[0]
             n0, n1, p0 = sizes[i - 1], sizes[i], power[i - 1]
-            return math.ceil(n0 + (TARGET_POWER - p0) / (p - p0) * (n1 - n0))
+            return math.ceil(n0 + (TARGET_POWER - p0) / (p - p0) * (n1 - n0) - 1e-9)
     return None
 
 

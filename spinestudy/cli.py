@@ -24,6 +24,7 @@ STAGES: dict[str, str] = {
     "render": "render.clip:render",
     "stimuli": "render.stimuli:stimuli",
     "analyse": "analysis.cli:analyse",
+    "power": "analysis.cli:power",
     "simulate": "sim.cli:simulate_command",
     "sweep": "sim.sweep:sweep",
     "search": "sim.search:search",
