@@ -2,28 +2,26 @@
 
 A trial ranked top > middle > bottom has likelihood
     exp(θ_top) / Σ_{top,mid,bot} exp(θ) · exp(θ_mid) / Σ_{mid,bot} exp(θ)
-(Plackett 1975; Luce 1959). The strategies' point estimate is choix's I-LSR
-(Maystre & Grossglauser 2015). The bootstrap refits the same likelihood
-thousands of times, which choix cannot do fast (it takes one tuple per
-trial and has no weighted data), so resamples are fitted here by batched
-Newton steps on the counts of each distinct ranking: a design has few of
-them (60 for 5 strategies), so one resample costs a few (B, 120, 5, 5) array
-operations, whatever the number of participants. The same solver on the
-full counts warm-starts choix, so its I-LSR needs a pass or two over the
-trials instead of several (choix's default tolerance, 1e-8). Tests check the two agree.
+(Plackett 1975; Luce 1959). The likelihood depends on the data only through
+how often each distinct ranking occurs, and a design has few of them (36 per
+gait for 5 strategies), so the maximum-likelihood fit is batched Newton steps
+on those counts: the point estimate and every bootstrap resample (a row of
+counts each) cost a few (B, 72, 5) array operations, whatever the number of
+participants. choix's I-LSR (Maystre & Grossglauser 2015) fits the same
+likelihood but takes one Python tuple per trial and no weights, about a
+second per fit at 10,000 participants and no way to batch the resamples; it
+stays the reference the tests compare against (equal to 1e-6).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import choix
 import numpy as np
 from scipy import sparse
 
 _MAX_NEWTON_STEPS = 60
 _MAX_STEP = 2.0  # per Newton step, in utility units: keeps early steps from overshooting
-_SE_CHUNK = 100  # resamples per block of the sandwich: (participants, 100, items) floats at a time
 _DIVERGED = 15.0  # |θ| beyond this means the MLE does not exist (an item always wins or loses)
 
 
@@ -45,19 +43,12 @@ def tally(participant: np.ndarray, ordered: np.ndarray, n_participants: int, n_i
     return RankingCounts(events=events, counts=counts)
 
 
-def fit(n_items: int, ordered: np.ndarray, fixed: int, start: np.ndarray | None = None) -> np.ndarray:
-    """Maximum-likelihood utilities of all rankings `ordered` (n, 3), θ[fixed] = 0; NaN if none exists.
-
-    `start` warm-starts choix's iterations (each one a pass over every trial).
-    """
-    if ordered.shape[0] == 0 or not _estimable(n_items, ordered):
+def fit(n_items: int, counts: RankingCounts, fixed: int) -> np.ndarray:
+    """Maximum-likelihood utilities of all the counted rankings, θ[fixed] = 0; NaN if none exists."""
+    if counts.events.shape[0] == 0 or not _estimable(n_items, counts.events):
         return np.full(n_items, np.nan)
-    initial = start if start is not None and np.isfinite(start).all() else None
-    try:
-        theta = choix.ilsr_rankings(n_items, list(map(tuple, ordered.tolist())), initial_params=initial)
-    except RuntimeError:  # choix's I-LSR did not converge
-        return np.full(n_items, np.nan)
-    return theta - theta[fixed]
+    total = np.asarray(counts.counts.sum(axis=0))
+    return fit_resamples(n_items, counts.events, total, fixed)[0]
 
 
 def fit_resamples(
@@ -89,51 +80,57 @@ def fit_resamples(
 
 
 def robust_se(
-    n_items: int, events: np.ndarray, counts: sparse.csr_matrix, weights: np.ndarray, theta: np.ndarray, fixed: int
+    n_items: int, counts: RankingCounts, weights: np.ndarray, theta: np.ndarray, point: np.ndarray, fixed: int
 ) -> np.ndarray:
     """(B, n_items) cluster-robust (sandwich) standard errors of `theta` (B, n_items), participants as clusters.
 
-    `counts` (participants, E) are each participant's ranking counts and
-    `weights` (B, participants) how often each was drawn. The variance is
-    I⁻¹ M I⁻¹ with I the Fisher information and M = m/(m−1) Σ_p w_p s_p s_pᵀ over
-    the participants' score vectors s_p at θ, m the participants drawn: it stays
-    right when one participant's trials are correlated (a taste of their own),
-    where the model's I⁻¹ alone would be too small. The fixed item's SE is 0.
+    `weights` (B, participants) say how often each participant was drawn. The
+    variance is I⁻¹ M I⁻¹: I the Fisher information at θ (B rows) and M = m/(m−1)
+    times the weighted covariance of the participants' score vectors s_p, m the
+    participants drawn. It stays right when one participant's trials are
+    correlated (a taste of their own), where I⁻¹ alone would be too small. The
+    scores are taken at the full-data estimate `point`, so they are computed
+    once and every resample's M is one matrix product (B, participants) @
+    (participants, k²); with θ* − θ̂ of order 1/√n this changes the standard
+    error by a relative O(1/√n), the order the studentised interval tolerates.
+    The fixed item's SE is 0.
     """
-    sets, chosen = _choice_sets(events, n_items)
-    n_events = events.shape[0]
-    outcome = np.eye(n_items)[chosen]
+    sets, chosen = _choice_sets(counts.events, n_items)
+    n_events = counts.events.shape[0]
     free = np.array([i for i in range(n_items) if i != fixed])
     se = np.full(theta.shape, np.nan)
     se[:, fixed] = 0.0
-    for chunk in np.array_split(np.arange(theta.shape[0]), max(1, theta.shape[0] // _SE_CHUNK)):
-        ok = chunk[np.isfinite(theta[chunk]).all(axis=1)]
-        if ok.size == 0:
-            continue
-        p = _probabilities(theta[ok], sets)  # (b, J, n)
-        set_counts = np.tile(resampled_counts(counts, weights[ok]), 2)  # (b, J)
-        info = _information(set_counts, p, _expected(set_counts, p))[:, free][:, :, free]
-        per_set = (outcome[None] - p)[:, :, free]  # score of each choice set
-        per_event = per_set[:, :n_events] + per_set[:, n_events:]  # (b, E, f)
-        flat = per_event.transpose(1, 0, 2).reshape(n_events, -1)
-        person = np.asarray(counts @ flat).reshape(counts.shape[0], ok.size, free.size)  # (participants, b, f)
-        weighted = person * weights[ok].T[:, :, None]
-        meat = weighted.transpose(1, 2, 0) @ person.transpose(1, 0, 2)  # Σ_p w_p s_p s_pᵀ per resample
-        drawn = weights[ok] @ (np.asarray(counts.sum(axis=1)).ravel() > 0)  # participants drawn, with repeats
-        with np.errstate(invalid="ignore", divide="ignore"):
-            meat *= np.where(drawn > 1, drawn / (drawn - 1), np.nan)[:, None, None]
-        try:
-            inverse = np.linalg.inv(info)
-        except np.linalg.LinAlgError:
-            continue
-        variance = inverse @ meat @ inverse
-        se[np.ix_(ok, free)] = np.sqrt(np.maximum(np.diagonal(variance, axis1=1, axis2=2), 0.0))
+    if not np.isfinite(point).all():
+        return se
+    per_set = (np.eye(n_items)[chosen] - _probabilities(point[None], sets)[0])[:, free]  # score of each choice
+    person = np.asarray(counts.counts @ (per_set[:n_events] + per_set[n_events:]))  # (participants, k)
+    k = free.size
+    has_trials = (np.asarray(counts.counts.sum(axis=1)).ravel() > 0).astype(np.float64)
+    sums = weights @ np.hstack([has_trials[:, None], person, (person[:, :, None] * person[:, None, :]).reshape(-1, k * k)])
+    drawn, first, second = sums[:, 0], sums[:, 1:1 + k], sums[:, 1 + k:].reshape(-1, k, k)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        meat = (second - first[:, :, None] * first[:, None, :] / drawn[:, None, None]) \
+            * np.where(drawn > 1, drawn / (drawn - 1), np.nan)[:, None, None]
+    ok = np.isfinite(theta).all(axis=1) & np.isfinite(meat).all(axis=(1, 2))
+    if not ok.any():
+        return se
+    set_counts = np.tile(resampled_counts(counts.counts, weights[ok]), 2)
+    p = _probabilities(theta[ok], sets)
+    info = _information(set_counts, p, _expected(set_counts, p))[:, free][:, :, free]
+    invertible = np.abs(np.linalg.det(info)) > 1e-12
+    inverse = np.linalg.inv(np.where(invertible[:, None, None], info, np.eye(k)))
+    variance = inverse @ meat[ok] @ inverse
+    diagonal = np.sqrt(np.maximum(np.diagonal(variance, axis1=1, axis2=2), 0.0))
+    se[np.ix_(np.flatnonzero(ok), free)] = np.where(invertible[:, None], diagonal, np.nan)
     return se
 
 
 def resampled_counts(counts: sparse.csr_matrix, weights: np.ndarray) -> np.ndarray:
-    """(B, E) ranking counts of each resample: weights (B, participants) @ counts (participants, E)."""
-    return np.asarray(counts.T @ weights.T).T
+    """(B, E) ranking counts of each resample: weights (B, participants) @ counts (participants, E).
+
+    Dense on purpose: E is a few dozen, so the dense copy is small and the product is one BLAS call.
+    """
+    return weights @ counts.toarray()
 
 
 def _probabilities(theta: np.ndarray, sets: np.ndarray) -> np.ndarray:

@@ -185,14 +185,15 @@ def preferences_from_results(scores: pd.DataFrame, position_bias: pd.DataFrame, 
 
 def achieved_power(
     manifest: Manifest, study: Study, prefs: Preferences, n_participants: int, rng: np.random.Generator,
-    budget: int = 200_000, n_resamples: int = 200,
+    budget: int = 100_000, n_resamples: int = 200,
 ) -> dict[str, object]:
     """Power of a study of this size for the effects it observed (`prefs` fitted to it), per cell.
 
     The number of simulated studies keeps the simulated participants within
-    `budget` (200 studies up to 1,000 participants, at least 20 beyond).
+    `budget`: 200 studies up to 500 participants, fewer beyond, and at least 10
+    (at 10,000 participants every effect the size of an interval's width has power near 1).
     """
-    n_studies = int(min(200, max(20, budget // max(n_participants, 1))))
+    n_studies = int(min(200, max(10, budget // max(n_participants, 1))))
     power = detection_power(manifest, study, prefs, n_participants, n_studies, n_resamples, rng)
     names = (study.baseline, *study.strategies)
     return {

@@ -18,9 +18,9 @@ from survey_app.manifest import PANELS
 TOP, MIDDLE, BOTTOM = 0, 1, 2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Rankings:
-    """One row per trial; strategy index 0 is the baseline."""
+    """One row per trial; strategy index 0 is the baseline. Compared (and hashed) by identity."""
 
     participants: tuple[str, ...]
     gaits: tuple[str, ...]

@@ -108,10 +108,9 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     for column, field in (("gait", "gait"), ("triad", "triad"), ("variant", "variant"), ("panels", "panels")):
         expected = frame["clip_id"].map({c: _field(clip, field) for c, clip in clips.items()})
         _agree(frame, column, expected, "the manifest says")
-    panel_index = {p: i for i, p in enumerate(PANELS)}
-    shown = frame["panels"].str.split("|")
+    shows = {f"{c}\t{p}": s for c, clip in clips.items() for p, s in zip(PANELS, clip.panels)}
     for panel_column, strategy_column in zip(_PANEL_COLUMNS, _STRATEGY_COLUMNS):
-        expected = pd.Series([s[panel_index[p]] for s, p in zip(shown, frame[panel_column])], index=frame.index)
+        expected = (frame["clip_id"] + "\t" + frame[panel_column]).map(shows)
         _agree(frame, strategy_column, expected, f"its {panel_column} shows")
     for column in ("platform", "variant", "completed"):
         varies = frame.groupby("participant_id")[column].nunique()

@@ -7,6 +7,7 @@ bootstrap resample all of them with a single weight matrix.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,7 +83,9 @@ class Tallies:
     appearances: np.ndarray
 
 
+@functools.lru_cache(maxsize=2)
 def tally(r: Rankings) -> Tallies:
+    """The participant sums of one Rankings, computed once however many scores and tests need them."""
     grid = Grid(r.gaits, r.strategies)
     everywhere = np.ones((r.n_trials, 3), dtype=bool)
     panel = np.arange(3)[None, :]
@@ -184,17 +187,15 @@ def plackett_luce(n_items: int, participant: np.ndarray, ordered: np.ndarray, n_
                   weights: np.ndarray, fixed: int) -> bootstrap.Intervals:
     """Plackett-Luce utilities of rankings `ordered` (k, 3), item `fixed` at 0, with studentised intervals.
 
-    The point estimate is choix's; every resample is refitted by the batched
-    Newton solver, and both get cluster-robust (sandwich) standard errors.
+    The point estimate and every resample are maximum-likelihood fits of the
+    ranking counts (analysis.model), each with its cluster-robust standard error.
     """
     counts = model.tally(participant, ordered, n_participants, n_items)
-    full = np.ones((1, n_participants))
-    start = model.fit_resamples(n_items, counts.events, model.resampled_counts(counts.counts, full), fixed=fixed)[0]
-    theta = model.fit(n_items, ordered, fixed=fixed, start=start)
+    theta = model.fit(n_items, counts, fixed=fixed)
     resampled = model.fit_resamples(n_items, counts.events, model.resampled_counts(counts.counts, weights),
                                     fixed=fixed, start=theta)
-    se = model.robust_se(n_items, counts.events, counts.counts, full, theta[None], fixed)[0]
-    resampled_se = model.robust_se(n_items, counts.events, counts.counts, weights, resampled, fixed)
+    se = model.robust_se(n_items, counts, np.ones((1, n_participants)), theta[None], theta, fixed)[0]
+    resampled_se = model.robust_se(n_items, counts, weights, resampled, theta, fixed)
     low, high = bootstrap.studentised_ci(theta, se, resampled, resampled_se)
     low[fixed] = high[fixed] = 0.0 if np.isfinite(theta[fixed]) else np.nan
     return bootstrap.Intervals(theta, se, low, high, resampled)

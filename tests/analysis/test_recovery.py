@@ -15,8 +15,8 @@ from survey_app.manifest import Manifest
 from tests.analysis.study_data import TRUE_UTILITIES
 
 # Twelve 95 % intervals all cover the truth in only about half of all simulated studies
-# (0.95^12 = 0.54), so this one study's seed is one where they do; the slow calibration test
-# below checks the coverage rate itself over many seeds.
+# (0.95^12 = 0.54), so this one study's seed is one where they do; test_calibration.py
+# checks the coverage rate itself over 200 studies.
 STUDY_SEED = 2024
 SCALE = 1.5  # utilities and noise both x 1.5: the Plackett-Luce scale is unchanged, TRUE_UTILITIES
 PREFS = Preferences(
@@ -83,24 +83,6 @@ def test_h1_recovers_the_simulated_agreement(recovered: tuple[Results, pd.DataFr
     h1 = recovered[0].hypotheses["H1"]
     assert h1["ci_low"] <= PREFS.interact_agreement <= h1["ci_high"]
     assert h1["verdict"] == "supported"
-
-
-@pytest.mark.slow
-def test_intervals_cover_the_truth_95_percent_of_the_time(manifest: Manifest, study: Study) -> None:
-    """Calibration over repeated studies: 30 x 12 intervals; 95 % coverage within sampling error.
-
-    Too-narrow intervals (votes resampled as if independent) or a scale mismatch
-    between the simulation and the fit would push coverage far below 0.9.
-    """
-    rng = np.random.default_rng(99)
-    hits = []
-    for _ in range(30):
-        frame, _ = simulate_responses(manifest, PREFS, 120, rng)
-        rows = analyse(frame, manifest, study, n_resamples=400, seed=int(rng.integers(1 << 30))).scores
-        rows = rows.query("metric == 'pl_utility' and strategy != @study.baseline")
-        true = np.array([PREFS.pl_utility(g, s, study.baseline) for g, s in zip(rows["gait"], rows["strategy"])])
-        hits += list((rows["ci_low"] <= true) & (true <= rows["ci_high"]))
-    assert 0.90 <= np.mean(hits) <= 0.99
 
 
 def test_split_half_reliability_separates_real_from_absent_preferences(
