@@ -55,7 +55,7 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
     return _TEMPLATES.get_template("report.html.j2").render(
         study=h["study"], baseline=h["baseline"],
         participants=h["participants"], trials=h["trials_analysed"], rules=_html(_rules(h)),
-        headline=_html(_headline_cells(headline_table(results))), ranking=_ranking_lines(scores),
+        headline=_html(_headline_cells(headline_table(results), h["baseline"])), ranking=_ranking_lines(scores),
         hypotheses=_html(_hypotheses(h)), h2_weakness=h["H2"].get("weakness", ""), sections=sections,
         notes=notes, resamples=h["bootstrap"]["resamples"],
     )
@@ -121,9 +121,10 @@ def _ranking_lines(scores: pd.DataFrame) -> list[tuple[str, dict[str, Any]]]:
     return lines
 
 
-def _headline_cells(table: pd.DataFrame) -> pd.DataFrame:
+def _headline_cells(table: pd.DataFrame, baseline: str) -> pd.DataFrame:
     def ci(metric: str) -> pd.Series:
-        return table.apply(lambda r: _interval(r[metric], r[f"{metric}_ci_low"], r[f"{metric}_ci_high"]), axis=1)
+        cells = table.apply(lambda r: _interval(r[metric], r[f"{metric}_ci_low"], r[f"{metric}_ci_high"]), axis=1)
+        return cells.where(table["strategy"] != baseline, "0 (the baseline)")
 
     return pd.DataFrame({
         "gait": table["gait"], "strategy": table["strategy"], "rank": table["rank"],
@@ -185,7 +186,7 @@ def _power_text(power: dict[str, Any]) -> str:
     return (f"The power of a study of {power['participants']} analysed participants to find each observed effect "
             f"(its naturalness interval excludes 0), from {power['studies']} studies simulated from preferences "
             "fitted to this one. It is a function of the observed effect and its interval, so it says how "
-            "fragile a result is, not whether it is true; use `spinestudy power` to plan a study.")
+            "fragile a result is, not whether it is true; plan a study with spinestudy power.")
 
 
 def _power_table(power: dict[str, Any]) -> pd.DataFrame:
