@@ -13,9 +13,9 @@ import numpy as np
 import pandas as pd
 
 from analysis import bootstrap, hypotheses, positions, power, reliability, scores
-from analysis.participants import Preferences
 from analysis.cot import cot_at_commands
 from analysis.exclusions import exclusions, rule_counts
+from analysis.participants import Preferences
 from analysis.rankings import encode
 from analysis.responses import check_responses
 from spinestudy.errors import SpineStudyError

@@ -46,9 +46,11 @@ def test_a_blank_timestamp_flags_missing_timing(frame: pd.DataFrame, manifest: M
     assert removed["missing-timing"] == 1 and removed["speeder"] == 0
 
 
-def test_a_blank_timestamp_still_lets_a_speeder_with_times_be_caught(frame: pd.DataFrame, manifest: Manifest,
-                                                                     study: Study) -> None:
-    """The flag is added to what the timed rules find, never instead of it."""
+def test_a_fast_participant_is_a_speeder_with_times_and_missing_timing_without(frame: pd.DataFrame,
+                                                                               manifest: Manifest,
+                                                                               study: Study) -> None:
+    """3 s per 10 s clip: the speeder rule fires while every stamp is there; one blank and it cannot,
+    so the flag takes its place, next to what the other rules find."""
     fast = frame.copy()
     person = fast["participant_id"].iloc[0]
     rows = fast.index[fast["participant_id"] == person]
@@ -57,6 +59,10 @@ def test_a_blank_timestamp_still_lets_a_speeder_with_times_be_caught(frame: pd.D
     fast.loc[rows, "answered_at"] = [(start + pd.Timedelta(seconds=3 * i + 2)).isoformat() for i in range(len(rows))]
     table = exclusions(check_responses(fast, manifest), manifest, study.exclusion).set_index("participant_id")
     assert table.at[person, "reason"] == "speeder"
+    fast.loc[rows[3], "answered_at"] = ""
+    fast.loc[rows, "watched_to_end"] = False
+    table = exclusions(check_responses(fast, manifest), manifest, study.exclusion).set_index("participant_id")
+    assert table.at[person, "reason"] == "not-watched;missing-timing"
 
 
 @pytest.mark.parametrize("missing", [None, np.nan, "", " \t", "nan", "None"])
