@@ -195,6 +195,9 @@ def pooled_efficiency(natural: np.ndarray, resampled: np.ndarray, costs: np.ndar
                 "note": "CoT and naturalness known for fewer than 3 strategy × gait points in gaits with 2 or more"}
     x = np.concatenate([natural[g, groups[g]] - natural[g, groups[g]].mean() for g in used])
     y = np.concatenate([costs[g, groups[g]].mean() - costs[g, groups[g]] for g in used])  # −CoT, centred
+    if (x @ x) * (y @ y) == 0:
+        return {"verdict": "not tested", "points": points,
+                "note": "naturalness or CoT does not vary within any gait: no correlation to test"}
     offsets = np.cumsum([0] + [groups[g].size for g in used])
     orders = _within_group_orders([groups[g].size for g in used], rng or np.random.default_rng(0))
     shuffled = np.concatenate([y[offsets[i]:offsets[i + 1]][o] for i, o in enumerate(orders)], axis=1)

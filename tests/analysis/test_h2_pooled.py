@@ -76,6 +76,12 @@ def test_a_gait_without_enough_cot_is_left_out() -> None:
     assert result["gaits"] == ["walk"] and result["points"] == 4 and result["permutations"] == 24
 
 
+def test_no_spread_is_not_tested() -> None:
+    natural = np.array([[0.4, 0.1, -0.2, -0.5], [0.3, 0.2, 0.0, -0.1]])
+    result = _pooled(natural, np.full((2, 4), 2.0))
+    assert result["verdict"] == "not tested" and "does not vary" in result["note"]
+
+
 def _meta(gait: str, strategy: str, cot: float | None, stable: bool = True) -> dict:
     return {"gait": gait, "strategy": strategy, "cmd_vx": 0.3, "cmd_wz": 0.0, "duration": 10.0, "dt_sim": 0.0025,
             "dt_control": 0.005, "stable": stable, "fall_time": None if stable else 3.0,
