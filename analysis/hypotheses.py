@@ -146,6 +146,9 @@ def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, so
         if known.sum() < 3:
             per_gait[gait] = {"note": f"CoT known for {int(known.sum())} strategies at the filmed command; need 3"}
             continue
+        if np.ptp(costs[g][known]) == 0 or np.ptp(point[g][known]) == 0:
+            per_gait[gait] = {"note": "naturalness or CoT is the same for every strategy: no rank correlation"}
+            continue
         per_gait[gait] = {
             **exact_rank_tests(point[g][known], -costs[g][known]),
             "strategies": [s for s, k in zip(r.strategies, known) if k],

@@ -8,6 +8,7 @@ from itertools import permutations, product
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from analysis.analyse import analyse
@@ -15,7 +16,7 @@ from analysis.cot import cot_of_filmed_runs
 from analysis.hypotheses import pooled_efficiency
 from analysis.participants import Preferences, simulate_responses
 from spinestudy.study import load_study
-from survey_app.manifest import load_manifest
+from survey_app.manifest import Manifest, load_manifest
 from tests.analysis.study_data import STRATEGIES, TRUE_UTILITIES, make_clips, write_stimuli
 
 GAITS = ("walk", "trot", "turn")
@@ -76,10 +77,15 @@ def test_a_gait_without_enough_cot_is_left_out() -> None:
     assert result["gaits"] == ["walk"] and result["points"] == 4 and result["permutations"] == 24
 
 
-def test_no_spread_is_not_tested() -> None:
+def test_no_spread_is_not_tested(manifest: Manifest) -> None:
     natural = np.array([[0.4, 0.1, -0.2, -0.5], [0.3, 0.2, 0.0, -0.1]])
     result = _pooled(natural, np.full((2, 4), 2.0))
     assert result["verdict"] == "not tested" and "does not vary" in result["note"]
+    # every walk panel filmed from one run: one CoT for all, no correlation per gait either
+    frame, _ = simulate_responses(manifest, Preferences(utilities=TRUE_UTILITIES), 12, np.random.default_rng(1))
+    same = pd.DataFrame({"gait": "walk", "strategy": ["fixed", *STRATEGIES], "cot": 2.0})
+    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=20, filmed_cot=same).hypotheses["H2"]
+    assert "no rank correlation" in h2["per_gait"]["walk"]["note"] and h2["verdict"] == "not tested"
 
 
 def _meta(gait: str, strategy: str, cot: float | None, stable: bool = True) -> dict:
