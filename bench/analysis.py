@@ -3,7 +3,8 @@
 Simulates the participants from data/preferences.toml on an ESTER-shaped
 manifest (not timed), writes the export as Parquet, then times what
 `spinestudy analyse --responses` does: read, check, exclude, score with
-cluster-bootstrap CIs, test H1-H4, and write every table, plot and report.html.
+studentised cluster-bootstrap CIs, test H1-H4, simulate the achieved power,
+and write every table, plot and report.html.
 Target: < 30 s on the 2-core study machine.
 
     .venv/bin/python bench/analysis.py [--participants 10000] [--resamples 1000]
@@ -82,7 +83,7 @@ def main() -> None:
         t3, cpu3 = time.perf_counter(), time.process_time()
 
     total = t3 - t0
-    print(f"read {t1 - t0:.2f} s, analyse (exclusions, scores, {args.resamples} resamples, H1-H4) {t2 - t1:.2f} s, "
+    print(f"read {t1 - t0:.2f} s, analyse (exclusions, scores, {args.resamples} resamples, H1-H4, achieved power) {t2 - t1:.2f} s, "
           f"outputs (plots, report) {t3 - t2:.2f} s")
     print(f"full analysis: {total:.1f} s for {args.participants} participants x 18 trials "
           f"(target < {TARGET_S:.0f} s: {'met' if total < TARGET_S else 'MISSED'}); "
