@@ -21,11 +21,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analysis.analyse import analyse
+from analysis.participants import Preferences, simulate_responses
 from analysis.responses import RESPONSE_COLUMNS
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import ExclusionRules, Study, load_study
 from survey_app.manifest import PANELS, Manifest
+from tests.analysis.study_data import TRUE_UTILITIES
 
 BOUNDED = ("naturalness", "naturalness_paper", "best_worst")
 START = pd.Timestamp("2026-02-01T10:00:00Z")
@@ -118,3 +120,18 @@ def test_random_legal_exports_make_a_whole_report(manifest: Manifest, stimuli: P
             assert (out / "report.html").is_file()
 
     check()
+
+
+@pytest.mark.parametrize("panel", PANELS)
+def test_one_kept_most_equals_least_trial_in_any_panel(manifest: Manifest, study: Study, panel: str) -> None:
+    """The held-out crash: a kept trial with most == least (allowed under "warn") reached a middle panel 3."""
+    frame, _ = simulate_responses(manifest, Preferences(utilities=TRUE_UTILITIES), 9, np.random.default_rng(5))
+    row = frame.index[0]
+    clip = next(c for c in manifest.clips if c.clip_id == frame.at[row, "clip_id"])
+    strategy = clip.panels[PANELS.index(panel)]
+    frame.loc[row, ["most_natural_panel", "least_natural_panel"]] = panel
+    frame.loc[row, ["most_natural_strategy", "least_natural_strategy"]] = strategy
+    results = analyse(frame, manifest, study, n_resamples=50)  # one such trial is below the rule's 3
+    assert not results.exclusions["excluded"].any()
+    pl = results.scores.query("metric == 'pl_utility'")
+    assert pl["value"].notna().all() and pl["n"].isin([9 * 6 - 1, 9 * 18 - 1, 9 * 6]).all()
