@@ -12,9 +12,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis import bootstrap, hypotheses, positions, reliability, scores
+from analysis import bootstrap, hypotheses, positions, power, reliability, scores
 from analysis.cot import cot_at_commands
 from analysis.exclusions import exclusions, rule_counts
+from analysis.participants import Preferences
 from analysis.rankings import encode
 from analysis.responses import check_responses
 from spinestudy.errors import SpineStudyError
@@ -43,7 +44,9 @@ def analyse(
     n_resamples: int = DEFAULT_RESAMPLES,
     seed: int | None = None,
     real_dog: str = REAL_DOG,
+    filmed_cot: pd.DataFrame | None = None,
 ) -> Results:
+    """`cot` is a sweep's table (read_cot); without one, `filmed_cot` (gait, strategy, cot) of the filmed runs."""
     if real_dog not in study.strategies:
         raise SpineStudyError(f"the real-dog strategy {real_dog!r} is not one of the study's: {', '.join(study.strategies)}")
     if manifest.baseline != study.baseline:
@@ -56,10 +59,22 @@ def analyse(
     r = encode(included, study.baseline, study.strategies, tuple(study.gaits))
     rng = np.random.default_rng(study.seed if seed is None else seed)
     weights = bootstrap.resample_weights(len(r.participants), n_resamples, rng)
-    at_commands = None if cot is None else cot_at_commands(cot, study)
+    if cot is not None:
+        at_commands, cot_source = cot_at_commands(cot, study), "the sweep's stable runs at the filmed commands (--cot)"
+    else:
+        at_commands, cot_source = filmed_cot, "the stimuli's filmed runs (their meta.json)"
     h3, h4 = hypotheses.h3_h4_extremes(r, weights, real_dog)
+    score_rows = scores.score_table(r, weights)
+    position_rows = positions.position_table(r, weights)
+    h1 = hypotheses.h1_interaction(r, weights)
+    try:
+        fitted = power.preferences_from_results(score_rows, position_rows, h1["share"],
+                                                float(excluded["excluded"].mean()), study)
+    except SpineStudyError:
+        fitted = None  # the report says why there is no achieved power
     summary = {
         "study": study.name,
+        "baseline": study.baseline,
         "participants": {"total": int(len(excluded)), "included": len(r.participants),
                          "excluded": int(excluded["excluded"].sum()),
                          "incomplete": int((~frame.groupby("participant_id")["completed"].all()).sum())},
@@ -67,18 +82,26 @@ def analyse(
         "exclusion_rules": _rules_applied(study, excluded),
         "bootstrap": {"resamples": n_resamples, "unit": "participant", "ci": bootstrap.CI_LEVEL},
         "reliability": reliability.split_half_reliability(r, DEFAULT_SPLITS, rng),
-        "H1": hypotheses.h1_interaction(r, weights),
-        "H2": hypotheses.h2_efficiency(r, weights, at_commands),
+        "H1": h1,
+        "H2": hypotheses.h2_efficiency(r, weights, at_commands, cot_source),
         "H3": h3,
         "H4": h4,
+        "power": _achieved_power(manifest, study, fitted, len(r.participants), rng),
     }
     return Results(
-        scores=scores.score_table(r, weights),
-        position_bias=positions.position_table(r, weights),
+        scores=score_rows,
+        position_bias=position_rows,
         exclusions=excluded,
         hypotheses=summary,
         cot=cot,
     )
+
+
+def _achieved_power(manifest: Manifest, study: Study, fitted: Preferences | None, n: int,
+                    rng: np.random.Generator) -> dict[str, Any]:
+    if fitted is None:
+        return {"note": "not computed: a Plackett–Luce utility is not estimable, so no preferences reproduce the study"}
+    return power.achieved_power(manifest, study, fitted, n, rng)
 
 
 def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]:
@@ -89,6 +112,8 @@ def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]
         "not-watched": (rules.require_watched_to_end, "a clip answered without being watched to the end"),
         "speeder": (rules.speeder_fraction > 0,
                     f"total time below {rules.speeder_fraction:g} x the summed clip durations"),
+        "missing-timing": (rules.speeder_fraction > 0,
+                           "a blank trial start or answer time, so the speeder rule cannot be checked"),
         "position-lining": (rules.position_lining_share > 0,
                             f"the same panel chosen most natural in >= {rules.position_lining_share:.0%} of trials"),
         "duplicate-platform-id": (rules.exclude_duplicate_platform_ids, "a platform id seen in more than one session"),
