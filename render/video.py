@@ -22,9 +22,7 @@ import numpy as np
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 
-# crf: lower is better; masters are re-encoded by the splicer, so they keep more detail
-MASTER_CRF = 16
-CLIP_CRF = 30
+CLIP_CRF = 30  # VP9 constant quality: lower is better
 _ENCODER_OPTIONS = {"deadline": "realtime", "cpu-used": "6", "row-mt": "1", "b": "0"}
 
 
