@@ -57,7 +57,8 @@ def run_configs(study: Study) -> dict[RunKey, RunConfig]:
     """One run per gait and strategy (the baseline included), at the gait's command."""
     return {
         (gait, strategy): RunConfig.create(
-            gait=gait, strategy=strategy, cmd_vx=command.vx, cmd_wz=command.wz, duration=study.duration_s
+            gait=gait, strategy=strategy, cmd_vx=command.vx, cmd_wz=command.wz, duration=study.duration_s,
+            compat=study.study.compat,
         )
         for gait, command in study.gaits.items()
         for strategy in (study.baseline, *study.strategies)

@@ -20,6 +20,8 @@ from spinestudy.errors import SpineStudyError
 @click.option("--seed", type=int, default=0, show_default=True, help="Recorded with the run.")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True, help="Run directory to write.")
 @click.option("--plots", is_flag=True, help="Also save the Hildebrand and footfall-consistency plots in OUT.")
+@click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
+@click.option("--compat", default="none", show_default=True, help="Comparison arm: none, or original (the original study's biases).")
 def simulate_command(
     gait: str,
     strategy: str,
@@ -29,6 +31,8 @@ def simulate_command(
     seed: int,
     out_dir: Path,
     plots: bool,
+    timing: str | None,
+    compat: str,
 ) -> None:
     """Simulate one run in DART and write OUT/meta.json and OUT/timeseries.csv (docs/run-log.md)."""
     default_vx, default_wz = default_command(gait)
@@ -39,6 +43,8 @@ def simulate_command(
         cmd_wz=default_wz if cmd_wz is None else cmd_wz,
         duration=duration,
         seed=seed,
+        compat=compat,
+        timing=timing,
     )
     if plots and gait == STAND_GAIT:
         raise SpineStudyError("--plots shows footfalls: give a walking gait, not stand")
@@ -46,6 +52,11 @@ def simulate_command(
     if plots:
         for path in save_footfall_plots(out_dir):
             click.echo(f"wrote {path}")
-    verdict = "stable" if summary.stable else f"FELL at {summary.fall_time:.2f} s"
+    if summary.stable:
+        verdict = "stable"
+    elif summary.fall_time is not None:
+        verdict = f"UNSTABLE (fell at {summary.fall_time:.2f} s)"
+    else:
+        verdict = f"UNSTABLE ({summary.unstable_reason})"
     cot = "" if summary.cot is None else f", CoT {summary.cot:.3f}"
     click.echo(f"{config.gait}/{config.strategy}: {verdict}{cot} -> {out_dir}")

@@ -1,8 +1,10 @@
 """The parameter-search cost of one run: the paper's eleven weighted terms, from its run log.
 
 cost = Σ W_i · term_i, lower is better. Each term is computed from `timeseries.csv`
-columns over the whole run (the paper averages over its 10 s runs). Where the paper
-and the original code differ, docs/search.md says which one we follow and why.
+columns over the whole run (the paper averages over its 10 s runs). The tracking terms
+W1–W4 are the paper's mean of |error| (the norm of each sample's error vector, averaged),
+so an oscillation about the command costs as much as an offset. Where the paper and the
+original code differ, docs/search.md says which one we follow and why.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import pandas as pd
 from sim.footfall import debounce
 from sim.model import LEGS, SPINE_JOINTS
 from sim.rotation import log_so3, rot_z, rpy_to_matrix
+from sim.stability import commanded_path as stability_commanded_path
 
 PEAK_FORCE_SKIP_S = 1.0  # the first second (settling onto the feet) does not count for the peak force
 
@@ -23,10 +26,10 @@ PEAK_FORCE_SKIP_S = 1.0  # the first second (settling onto the feet) does not co
 class CostTerms:
     """Unweighted terms, in the paper's order W1..W11."""
 
-    pos_err: float  # m: |mean (p − p_cmd)|
-    rot_err: float  # rad: |mean log(R_cmdᵀ R)|
-    vel_err: float  # m/s: |mean (v − R_cmd·v_cmd)|
-    omega_err: float  # rad/s: |mean (ω − ω_cmd)|
+    pos_err: float  # m: mean |p − p_cmd|
+    rot_err: float  # rad: mean |log(R_cmdᵀ R)|
+    vel_err: float  # m/s: mean |v − R_cmd·v_cmd|
+    omega_err: float  # rad/s: mean |ω − ω_cmd|
     touchdown_std: float  # m: Σ_feet ‖std of the touchdown position, base frame‖
     liftoff_std: float  # m: Σ_feet ‖std of the lift-off position, base frame‖
     mean_force: float  # N: Σ_feet mean |f|
@@ -56,18 +59,18 @@ class CostWeights:
     spine_power: float
 
 
-def _mean_norm(vectors: np.ndarray) -> float:
-    return float(np.linalg.norm(vectors.mean(axis=0)))
+def _mean_abs(vectors: np.ndarray) -> float:
+    """The paper's mean of |error|: each sample's error norm, averaged over the samples."""
+    return float(np.linalg.norm(vectors, axis=1).mean())
 
 
 def commanded_path(log: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-    """Commanded xy (n, 2) and heading (n,): the body-frame commands integrated from the first pose."""
-    t = log["t"].to_numpy(float)
-    dt = np.diff(t, prepend=t[0])
-    yaw = log["base_yaw"].iloc[0] + np.cumsum(log["cmd_wz"].to_numpy(float) * dt)
-    step = (log["cmd_vx"].to_numpy(float) * dt)[:, None] * np.column_stack((np.cos(yaw), np.sin(yaw)))
-    xy = log[["base_x", "base_y"]].iloc[0].to_numpy(float) + np.cumsum(step, axis=0)
-    return xy, yaw
+    """Commanded xy (n, 2) and heading (n,): the body-frame commands integrated from the first pose
+    (the same path the stability check measures the base against)."""
+    return stability_commanded_path(
+        log["t"].to_numpy(float), log[["base_x", "base_y"]].iloc[0].to_numpy(float), float(log["base_yaw"].iloc[0]),
+        log["cmd_vx"].to_numpy(float), log["cmd_wz"].to_numpy(float),
+    )  # fmt: skip
 
 
 def _feet_in_base(log: pd.DataFrame, leg: str, rows: np.ndarray) -> np.ndarray:
@@ -115,10 +118,10 @@ def cost_terms(log: pd.DataFrame, spine_targets: np.ndarray) -> CostTerms:
     forces = [_force_norm(log, leg) for leg in LEGS]
     spine = log[[f"q_{j}" for j in SPINE_JOINTS]].to_numpy(float)
     return CostTerms(
-        pos_err=_mean_norm(pos_error),
-        rot_err=_mean_norm(np.array(rot_error)),
-        vel_err=_mean_norm(np.array(vel_error)),
-        omega_err=_mean_norm(omega_error),
+        pos_err=_mean_abs(pos_error),
+        rot_err=_mean_abs(np.array(rot_error)),
+        vel_err=_mean_abs(np.array(vel_error)),
+        omega_err=_mean_abs(omega_error),
         touchdown_std=touchdown,
         liftoff_std=liftoff,
         mean_force=float(sum(f.mean() for f in forces)),

@@ -48,3 +48,17 @@ def cost_of_transport(power: np.ndarray, mass: float, v_cmd: float) -> float | N
     if v_cmd == 0.0 or power.size == 0:
         return None
     return float(power.mean() / (mass * GRAVITY_MPS2 * abs(v_cmd)))
+
+
+def limit_shares(
+    tau: np.ndarray, dq: np.ndarray, effort: np.ndarray, velocity: np.ndarray, tolerance: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint (16,), the share of physics steps (rows) at the velocity limit and at the torque limit.
+
+    tau, dq: (n, 16). A joint counts as at a limit within `tolerance` (relative) of it: the world
+    clips torques exactly, DART clamps velocities exactly.
+    """
+    tau, dq = np.atleast_2d(tau), np.atleast_2d(dq)
+    at_velocity = np.abs(dq) >= (1.0 - tolerance) * np.asarray(velocity)
+    at_torque = np.abs(tau) >= (1.0 - tolerance) * np.asarray(effort)
+    return at_velocity.mean(axis=0), at_torque.mean(axis=0)

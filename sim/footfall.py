@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from sim.gait import GaitSpec, load_gait, planned_stance
+from sim.gait import GaitSpec, load_gait, parse_gait, planned_stance
 from sim.model import LEGS
 from sim.runlog import read_run
 from spinestudy.errors import SpineStudyError
@@ -23,6 +23,7 @@ from spinestudy.files import write_atomic
 
 PHASE_BINS = 100
 LEG_LABELS = ("FL", "FR", "RL", "RR")
+SLIP_SPEED_MPS = 0.05  # a foot in contact moving faster than this over the ground is slipping
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,15 @@ class Footfall:
         beat = np.zeros(4, dtype=int)  # a new beat starts where the gap to the previous touchdown exceeds tolerance
         beat[by_lag] = np.concatenate(([0], np.cumsum(np.diff(lag[by_lag]) > tolerance)))
         return tuple(LEGS[i] for i in np.lexsort((np.arange(4), beat)))
+
+
+def slip_shares(contacts: np.ndarray, slip_speed: np.ndarray, threshold: float = SLIP_SPEED_MPS) -> np.ndarray:
+    """Per foot (4,), the share of its contact steps in which its lowest point slides faster than
+    `threshold` over the ground; NaN for a foot never in contact. contacts, slip_speed: (n, 4)."""
+    contacts = np.asarray(contacts, dtype=bool)
+    slipping = (np.asarray(slip_speed) > threshold) & contacts
+    steps = contacts.sum(axis=0)
+    return np.where(steps > 0, slipping.sum(axis=0) / np.maximum(steps, 1), np.nan)
 
 
 def debounce(contact: np.ndarray, min_samples: int) -> np.ndarray:
@@ -146,8 +156,9 @@ def save_footfall_plots(run_dir: Path) -> list[Path]:
     """hildebrand.png and footfall.png for a run, from its steady window, beside its log."""
     run = read_run(run_dir)
     gait_name, vx = run.meta["gait"], float(run.meta["cmd_vx"])
+    recorded = run.meta["params"].get("params", {}).get("gait")  # the timing the run used, preset included
     try:
-        gait = load_gait(gait_name)
+        gait = parse_gait(gait_name, recorded, str(run_dir)) if isinstance(recorded, dict) else load_gait(gait_name)
     except SpineStudyError:
         raise SpineStudyError(f"gait {gait_name!r} has no footfall pattern to plot") from None
     log = run.timeseries

@@ -19,7 +19,7 @@ import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule, gait_table, leg_phases, parse_gait
 from sim.kinematics import Kinematics, composite_body, cross3, solve3, spine_inertia_shares, stance_torques
-from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
+from sim.model import ACTUATED, LEGS, SPINE_JOINTS, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
 from sim.rotation import exp_so3
@@ -36,15 +36,23 @@ _TABLES = ("swing", "swing_pd", "mpc")
 
 @dataclass(frozen=True)
 class SwingGains:
-    """Joint PD that tracks the swing arc, per roll, pitch, knee."""
+    """Joint PD that tracks the swing arc, shaped by the leg's inertia: tau = M0 (wn² e + 2 zeta wn ė).
 
-    kp: tuple[float, float, float]  # Nm/rad
-    kd: tuple[float, float, float]  # Nm s/rad
+    M0 is the leg's joint-space inertia (roll, pitch, knee) at mid-swing, so every direction of the
+    leg gets the same natural frequency and damping ratio; docs/control.md explains why diagonal
+    gains chattered under the 5 ms torque hold.
+    """
+
+    natural_frequency_radps: float
+    damping_ratio: float
+    touchdown_progress: float  # from this share of the swing on, a foot that touches the ground is held there
 
 
 @dataclass(frozen=True)
 class LocomotionParams:
     height_m: float
+    neutral_front_m: tuple[float, float]  # front feet's neutral foothold: x ahead of the base, |y|
+    neutral_rear_m: tuple[float, float]  # rear feet's: x behind the base, |y|
     accel_mps2: float
     yaw_accel_radps2: float
     leash_m: float
@@ -71,17 +79,23 @@ def parse_locomotion_params(raw: dict[str, Any], source: str) -> LocomotionParam
         raise SpineStudyError(f"{source} [mpc]: q_x needs 12 weights (r, v, eta, omega) and q_u 3 (fx, fy, fz)")
     if not (mpc.dt_s > 0 and 0 < mpc.decay <= 1 and mpc.mu > 0 and mpc.fz_max_factor > 0):
         raise SpineStudyError(f"{source} [mpc]: dt_s, mu and fz_max_factor must be positive and decay in (0, 1]")
+    swing_pd = SwingGains(**_numbers(SwingGains, raw.get("swing_pd", {}), f"{source} [swing_pd]"))
+    if not (swing_pd.natural_frequency_radps > 0 and swing_pd.damping_ratio > 0 and swing_pd.touchdown_progress <= 1):
+        raise SpineStudyError(
+            f"{source} [swing_pd]: natural_frequency_radps and damping_ratio must be positive, touchdown_progress in [0, 1]"
+        )
     return LocomotionParams(
         **_numbers(LocomotionParams, top, source, skip=_TABLES),
         swing=SwingParams(**_numbers(SwingParams, raw.get("swing", {}), f"{source} [swing]")),
-        swing_pd=SwingGains(**_numbers(SwingGains, raw.get("swing_pd", {}), f"{source} [swing_pd]")),
+        swing_pd=swing_pd,
         mpc=mpc,
     )
 
 
-def run_params(gait: str) -> dict[str, Any]:
-    """The raw tables a walk, trot or turn run records and hashes: its gait and the controller's."""
-    return {"gait": gait_table(gait), "locomotion": read_locomotion_file()}
+def run_params(gait: str, timing: str | None = None) -> dict[str, Any]:
+    """The raw tables a walk, trot or turn run records and hashes: its gait (at a timing preset, None for
+    the gait's default) and the controller's."""
+    return {"gait": gait_table(gait, timing), "locomotion": read_locomotion_file()}
 
 
 def build_locomotion(
@@ -148,17 +162,20 @@ class LocomotionController:
         self._spine_shares = spine_inertia_shares(model, model.standing_pose())
         self.mpc = StanceMpc(self.params.mpc, self.body)
         self._swing = self.params.swing
-        self._kp, self._kd = np.array(self.params.swing_pd.kp), np.array(self.params.swing_pd.kd)
-        neutral, _, _ = self.kin.evaluate(np.eye(4), model.standing_pose())
+        _, hips, _ = self.kin.evaluate(np.eye(4), model.standing_pose())
+        (fx, fy), (rx, ry) = self.params.neutral_front_m, self.params.neutral_rear_m
+        neutral = np.array([[fx, fy, 0.0], [fx, -fy, 0.0], [-rx, ry, 0.0], [-rx, -ry, 0.0]])
         neutral[:, 2] = -(self.params.height_m - model.foot_radius)
-        self.neutral_feet = neutral  # (4, 3) base frame: under the standing feet, on the ground
+        self.neutral_feet = neutral  # (4, 3) base frame: the original's neutral footholds, on the ground
         self._neutral_xy = neutral[:, :2].tolist()
+        self._swing_kp, self._swing_kd = self._swing_gains(model, hips)
         self.clock = PhaseClock(gait)
         self.vx = self.wz = 0.0
         self._t_prev: float | None = None
         self._pose: CommandedPose | None = None
         self._was_stance = np.ones(4, dtype=bool)
         self._liftoff = np.zeros((4, 3))
+        self._landed: list[np.ndarray | None] = [None] * 4  # where an early-touching swing foot is held
         self._footholds = np.zeros((4, 3))
         self._forces = np.zeros((4, 3))
         self._forces[:, 2] = mass * -GRAVITY[2] / 4
@@ -181,9 +198,11 @@ class LocomotionController:
         stance = phases < duty
         lifting = self._was_stance & ~stance
         self._liftoff[lifting] = feet[lifting]
+        for leg in np.flatnonzero(lifting):
+            self._landed[leg] = None
         self._was_stance = stance
 
-        swing_s = self.gait.swing_s
+        swing_s = self.gait.swing_at(self.vx)
         progress = np.clip((phases - duty) / (1.0 - duty), 0.0, 1.0)
         self._plan_footholds(state, yaw, (1.0 - progress) * swing_s, ~stance)
 
@@ -192,7 +211,7 @@ class LocomotionController:
         tau[_SPINE] = 0.0
         for leg in np.flatnonzero(~stance):
             cols = self.kin.leg_columns(leg)
-            tau[cols] = self._swing_torque(state, leg, hips[leg], jac[leg][:, cols], progress[leg], swing_s)
+            tau[cols] = self._swing_torque(state, leg, feet[leg], hips[leg], jac[leg], progress[leg], swing_s)
         if not self.strategy.locks_spine:
             tau[_SPINE] = self._spine_torque(state, phi, jac, forces)
         return tau
@@ -239,19 +258,50 @@ class LocomotionController:
         self._forces = self.mpc.solve(problem)
         return self._forces
 
+    def _swing_gains(self, model: RobotModel, hips: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Per leg, the 3x3 stiffness and damping wn² M0 and 2 zeta wn M0, M0 the leg's inertia at mid-swing
+        (the neutral foothold raised by the arc's peak lift; the inertia hardly changes over a swing)."""
+        gains = self.params.swing_pd
+        wn, zeta = gains.natural_frequency_radps, gains.damping_ratio
+        peak = bezier(np.zeros(3), np.zeros(3), 0.41, self._swing)[0][2]
+        kp, kd = [], []
+        for leg, name in enumerate(LEGS):
+            foot = self.neutral_feet[leg] + np.array([0.0, 0.0, peak])
+            q = model.standing_pose()
+            q[self.kin.leg_columns(leg)] = self.kin.inverse(leg, hips[leg][:3, :3].T @ (foot - hips[leg][:3, 3]))[0]
+            inertia = model.joint_inertia(q, tuple(f"{name}_{j}" for j in ("roll", "pitch", "knee")))
+            kp.append(wn * wn * inertia)
+            kd.append(2.0 * zeta * wn * inertia)
+        return kp, kd
+
     def _swing_torque(
-        self, state: RobotState, leg: int, hip: np.ndarray, jac_leg: np.ndarray, progress: float, swing_s: float
+        self,
+        state: RobotState,
+        leg: int,
+        foot: np.ndarray,
+        hip: np.ndarray,
+        jac: np.ndarray,
+        progress: float,
+        swing_s: float,
     ) -> np.ndarray:
-        target, d_target = bezier(self._liftoff[leg], self._footholds[leg], progress, self._swing)
+        late = progress >= self.params.swing_pd.touchdown_progress
+        if late and state.contacts[leg] and self._landed[leg] is None:
+            self._landed[leg] = foot.copy()  # landed early: hold it there, do not drag it along the rest of the arc
+        if self._landed[leg] is not None:
+            target, d_target = self._landed[leg], np.zeros(3)
+        else:
+            target, d_target = bezier(self._liftoff[leg], self._footholds[leg], progress, self._swing)
+            if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
+                target, d_target = self._liftoff[leg] + (0.0, 0.0, target[2] - self._liftoff[leg][2]), d_target * (0.0, 0.0, 1.0)
         foot_hip = hip[:3, :3].T @ (target - hip[:3, 3])
         q_des, _ = self.kin.inverse(leg, foot_hip)
         cols = self.kin.leg_columns(leg)
-        # joint velocity that moves the foot along the arc relative to the moving base
-        carried = state.base_vel + cross3(state.base_omega, target - state.base_pos)
-        dq_des = solve3(jac_leg, d_target / swing_s - carried)
+        # joint velocity that moves the foot along the arc relative to the base and the spine, both moving
+        carried = state.base_vel + cross3(state.base_omega, target - state.base_pos) + jac[:, _SPINE] @ state.dq[_SPINE]
+        dq_des = solve3(jac[:, cols], d_target / swing_s - carried)
         if dq_des is None:  # a straight leg: no feed-forward velocity
             dq_des = np.zeros(3)
-        return self._kp * (q_des - state.q[cols]) + self._kd * (dq_des - state.dq[cols])
+        return self._swing_kp[leg] @ (q_des - state.q[cols]) + self._swing_kd[leg] @ (dq_des - state.dq[cols])
 
     def _spine_torque(self, state: RobotState, phi: float, jac: np.ndarray, forces: np.ndarray) -> np.ndarray:
         neutral = self.neutral_feet

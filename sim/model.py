@@ -84,6 +84,7 @@ class RobotModel:
         self.root = root
         self.feet = {leg: f"{leg}_foot" for leg in LEGS}
         self.foot_radius = foot_radius
+        self._standing_table = dict(standing)
         self.total_mass = float(sum(link.mass for link in links.values()))
         self._standing = np.array([standing.get(name, 0.0) for name in ACTUATED])
         self._by_name = {joint.name: joint for joint in joints}
@@ -113,6 +114,13 @@ class RobotModel:
 
     def joint(self, name: str) -> Joint:
         return self._by_name[name]
+
+    def with_link(self, link: Link) -> RobotModel:
+        """A copy with one link (matched by name) replaced, e.g. a different inertial."""
+        if link.name not in self.links:
+            raise SpineStudyError(f"the robot has no link {link.name!r}")
+        links = {name: link if name == link.name else old for name, old in self.links.items()}
+        return RobotModel(links, self.joints, self.root, self.foot_radius, self._standing_table)
 
     def standing_pose(self) -> np.ndarray:
         """Joint angles (16,) the original world nodes start from."""
@@ -162,6 +170,26 @@ class RobotModel:
             origins = np.array([poses[j.child][:3, 3] for j in path])
             J[:, [self._q_index[j.name] for j in path]] = np.cross(axes, p - origins).T
         return J
+
+    def joint_inertia(self, q: np.ndarray, joints: tuple[str, ...]) -> np.ndarray:
+        """Joint-space inertia matrix (n, n) of `joints` (a chain, parent first) at q, everything else held.
+
+        M = sum over the links the chain moves of m Jvᵀ Jv + Jwᵀ I Jw, with Jv the link COM's
+        Jacobian and Jw the rotation axes of the chain's joints above the link.
+        """
+        poses = self.link_poses(np.eye(4), q)
+        columns = [self._q_index[name] for name in joints]
+        axes = {name: poses[self.joint(name).child][:3, :3] @ self.joint(name).axis for name in joints}
+        M = np.zeros((len(joints), len(joints)))
+        for name, link in self.links.items():
+            above = {j.name for j in self._paths[name]}
+            if joints[0] not in above:
+                continue
+            Jv = self.point_jacobian(np.eye(4), q, name, link.com, poses)[:, columns]
+            Jw = np.column_stack([axes[j] if j in above else np.zeros(3) for j in joints])
+            R = poses[name][:3, :3]
+            M += link.mass * Jv.T @ Jv + Jw.T @ (R @ link.inertia @ R.T) @ Jw
+        return M
 
     def com(self, base: np.ndarray, q: np.ndarray, poses: dict[str, np.ndarray] | None = None) -> np.ndarray:
         """Whole-robot centre of mass (3,) in the frame `base` is given in."""

@@ -37,6 +37,7 @@ class MpcParams:
     decay: float = 0.95  # weight of step k is decay**k
     mu: float = 0.5  # friction pyramid |fx|, |fy| <= mu fz
     fz_max_factor: float = 3.0  # fz <= factor * m g / n_stance
+    fz_min_n: float = 0.0  # fz >= this for every stance foot: an unloaded stance foot slides
     q_x: tuple[float, ...] = (1e5, 2e5, 3e5, 5e2, 1e3, 1e3, 1e4, 2e4, 8e2, 40.0, 40.0, 10.0)
     q_u: tuple[float, float, float] = (0.1, 0.2, 0.1)
 
@@ -172,7 +173,7 @@ class StanceMpc:
         return self._patterns[key]
 
     def constraints(self, schedule: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Bounds on every variable (0 <= fz <= fz_max) followed by the friction pyramid rows."""
+        """Bounds on every variable (fz_min <= fz <= fz_max) followed by the friction pyramid rows."""
         pattern = self.pattern(schedule)
         return pattern.rows, pattern.upper, pattern.lower
 
@@ -188,7 +189,7 @@ class StanceMpc:
         n_feet = int(schedule.sum())
         n_stance = np.repeat(schedule.sum(axis=1), schedule.sum(axis=1))  # per stance foot, in order
         fz_max = self.params.fz_max_factor * self.body.mass * -GRAVITY[2] / n_stance
-        lower = np.tile([-_INF, -_INF, 0.0], n_feet)
+        lower = np.tile([-_INF, -_INF, self.params.fz_min_n], n_feet)
         upper = np.tile([_INF, _INF, 0.0], n_feet)
         upper[2::3] = fz_max
         return _Pattern(

@@ -1,11 +1,14 @@
 """One simulation run: config in, run directory (meta.json + timeseries.csv) out.
 
 The loop is the paper's: 2.5 ms physics steps, the controller called every
-second step (200 Hz) with its torques held in between. A fall (base below
-0.10 m, roll or pitch beyond 60°, or anything but a foot touching the ground)
-stops the run cleanly; the log up to the fall is kept and the run is marked
-unstable. Output is staged and renamed into place, so a failed or interrupted
-run leaves no half-written directory.
+second step (200 Hz) with its torques held in between. After every physics step
+the joint velocities, foot contacts and foot slip are sampled, so power and energy
+are integrated per physics step (torque held over the step times the velocity after
+it), not from the 5 ms log. A fall (base below 0.10 m, roll or pitch beyond 60°, or
+anything but a foot touching the ground) stops the run cleanly; the log up to the
+fall is kept. `sim.stability` decides whether the run counts (`stable`,
+`unstable_reason`). Output is staged and renamed into place, so a failed or
+interrupted run leaves no half-written directory.
 """
 
 from __future__ import annotations
@@ -24,14 +27,17 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from sim.compat import biases, check_arm, physics_model
 from sim.control import Controller
-from sim.energy import cost_of_transport, joint_power, split_power
-from sim.gait import load_gaits
+from sim.energy import cost_of_transport, joint_power, limit_shares, split_power
+from sim.footfall import slip_shares
+from sim.gait import gait_presets, load_gaits
 from sim.locomotion import build_locomotion
 from sim.locomotion import run_params as locomotion_run_params
-from sim.model import ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
+from sim.model import ACTUATED, LEGS, ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
 from sim.rotation import matrix_to_rpy
-from sim.runlog import BASE_COLUMNS, REQUIRED_COLUMNS, staged_run_dir, write_run
+from sim.runlog import BASE_COLUMNS, POWER_COLUMNS, REQUIRED_COLUMNS, staged_run_dir, write_run
+from sim.stability import judge, path_error
 from sim.stand import StandController, parse_stand_gains, read_stand_file
 from sim.state import RobotState
 from sim.strategies import STRATEGY_NAMES, build_strategy
@@ -68,11 +74,28 @@ def check_gait(gait: str) -> None:
         raise SpineStudyError(f"unknown gait {gait!r}; valid gaits: {', '.join(gaits)}")
 
 
-def controller_params(gait: str) -> dict[str, Any]:
-    """The controller's raw parameter table for a gait, recorded in (and hashed with) the config."""
+def controller_params(gait: str, timing: str | None = None) -> dict[str, Any]:
+    """The controller's raw parameter table for a gait (at a timing preset), recorded in (and hashed with)
+    the config."""
     if gait == STAND_GAIT:
         return read_stand_file()
-    return locomotion_run_params(gait)
+    return locomotion_run_params(gait, timing)
+
+
+def resolve_timing(gait: str, timing: str | None, compat: str) -> str | None:
+    """The timing preset a run uses: the one asked for, else the arm's, else the gait's default; None for a
+    gait with a single timing. An arm's preset wins: the original arm is the original code's timing."""
+    check_gait(gait)
+    presets = () if gait == STAND_GAIT else gait_presets(gait)
+    arm_timing = biases(compat).timing
+    if not presets:
+        if timing is not None:
+            raise SpineStudyError(f"gait {gait!r} has a single timing; --timing {timing} applies to a gait with presets")
+        return None
+    chosen = arm_timing if arm_timing in presets else (timing or presets[0])
+    if chosen not in presets:
+        raise SpineStudyError(f"unknown timing preset {chosen!r} for gait {gait!r}; presets: {', '.join(presets)}")
+    return chosen
 
 
 @dataclass(frozen=True)
@@ -87,6 +110,8 @@ class RunConfig:
     seed: int = 0  # recorded for repeat runs; the simulation itself is deterministic
     strategy_params: dict[str, Any] = field(default_factory=dict)  # raw strategy tables (empty for stand)
     params: dict[str, Any] = field(default_factory=dict)  # raw controller tables (see controller_params)
+    compat: str = "none"  # comparison arm, sim.compat: "none" or "original"
+    timing: str | None = None  # the gait's timing preset (gaits.toml), None for a gait with one timing
 
     @classmethod
     def create(
@@ -99,19 +124,23 @@ class RunConfig:
         seed: int = 0,
         strategy_params: dict[str, Any] | None = None,
         params: dict[str, Any] | None = None,
+        compat: str = "none",
+        timing: str | None = None,
     ) -> RunConfig:
         """A validated config; parameters not given are read from the packaged TOML files."""
-        config = cls(gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed))
+        config = cls(gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed), compat=compat)
         config.validate()
+        timing = resolve_timing(gait, timing, compat)
         if strategy_params is None:
             strategy_params = {} if gait == STAND_GAIT else packaged_strategy_params(strategy, gait)
         return cls(
             gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed),
-            dict(strategy_params), dict(controller_params(gait) if params is None else params),
+            dict(strategy_params), dict(controller_params(gait, timing) if params is None else params), compat, timing,
         )  # fmt: skip
 
     def validate(self) -> None:
         check_gait(self.gait)
+        check_arm(self.compat)
         if self.strategy not in STRATEGY_NAMES:
             raise SpineStudyError(f"unknown strategy {self.strategy!r}; valid strategies: {', '.join(STRATEGY_NAMES)}")
         for name in ("cmd_vx", "cmd_wz", "duration"):
@@ -134,6 +163,7 @@ class RunConfig:
 @dataclass(frozen=True)
 class RunSummary:
     stable: bool
+    unstable_reason: str | None
     fall_time: float | None
     mean_vx: float | None
     mean_wz: float | None
@@ -147,7 +177,7 @@ def build_controller(config: RunConfig, model: RobotModel) -> Controller:
     if config.gait == STAND_GAIT:
         locked = SPINE_JOINTS if config.strategy == "fixed" else ()
         return StandController(model, parse_stand_gains(config.params, "stand parameters"), locked)
-    strategy = build_strategy(config.strategy, config.strategy_params)
+    strategy = build_strategy(config.strategy, config.strategy_params, config.compat)
     return build_locomotion(model, config.gait, config.cmd_vx, config.cmd_wz, strategy, config.params)
 
 
@@ -168,46 +198,74 @@ def fall_reason(state: RobotState, body_on_ground: bool) -> str | None:
     return None
 
 
+@dataclass
+class _Steps:
+    """Per physics step: the torque held over it, and the robot sampled after it."""
+
+    t: np.ndarray  # (n,) end of the step, s
+    tau: np.ndarray  # (n, 16)
+    dq: np.ndarray  # (n, 16)
+    contacts: np.ndarray  # (n, 4) bool
+    slip: np.ndarray  # (n, 4) m/s
+
+    @classmethod
+    def empty(cls, n: int) -> _Steps:
+        return cls(np.zeros(n), np.zeros((n, 16)), np.zeros((n, 16)), np.zeros((n, 4), bool), np.zeros((n, 4)))
+
+    def head(self, n: int) -> _Steps:
+        return _Steps(self.t[:n], self.tau[:n], self.dq[:n], self.contacts[:n], self.slip[:n])
+
+
 def simulate(config: RunConfig, out_dir: Path, progress: bool = False) -> RunSummary:
     """Run one simulation and write its run directory atomically."""
     config.validate()
     with staged_run_dir(out_dir) as staging:
         model = load_robot()
         controller = build_controller(config, model)
-        world = World(model, [0.0, 0.0, start_height(model)], model.standing_pose(), locked_joints=controller.locked_joints)
-        steps = int(round(config.duration / DT_CONTROL))
+        world = World(
+            physics_model(model, config.compat), [0.0, 0.0, start_height(model)], model.standing_pose(),
+            locked_joints=controller.locked_joints,
+        )  # fmt: skip
+        calls = int(round(config.duration / DT_CONTROL))
         rows: list[np.ndarray] = []
+        steps, k = _Steps.empty(calls * STEPS_PER_CONTROL), 0
         extra_keys: list[str] | None = None
         fall: tuple[float, str] | None = None
         started = time.perf_counter()
         state = world.state()
-        for _ in tqdm(range(steps), desc=f"simulate {config.gait}", unit="step", disable=not progress, leave=False):
+        for _ in tqdm(range(calls), desc=f"simulate {config.gait}", unit="step", disable=not progress, leave=False):
             reason = fall_reason(state, world.body_on_ground())
             tau = world.apply(controller.torques(state))
             telemetry = controller.telemetry()
             if extra_keys is None:
                 extra_keys = sorted(set(telemetry) - set(BASE_COLUMNS))
+            rows.append(_row(state, tau, telemetry, extra_keys))
             if reason is not None:
-                rows.append(_row(state, tau, telemetry, joint_power(tau, state.dq), extra_keys))
                 fall = (state.t, reason)
                 break
-            world.step(STEPS_PER_CONTROL)
-            after = world.state()
-            rows.append(_row(state, tau, telemetry, joint_power(tau, after.dq), extra_keys))
-            state = after
+            for _ in range(STEPS_PER_CONTROL):
+                world.step()
+                sample = world.sample(state.foot_pos)
+                steps.t[k], steps.tau[k], steps.dq[k] = sample.t, tau, sample.dq
+                steps.contacts[k], steps.slip[k] = sample.contacts, sample.slip_speed
+                k += 1
+            state = world.state()
         wall = time.perf_counter() - started
+        steps = steps.head(k)
         table = pd.DataFrame(np.array(rows), columns=list(REQUIRED_COLUMNS) + (extra_keys or []))
-        summary_fields = _summarise(config, table, world.mass, fall is None)
+        _log_power(table, steps, fall is not None)
+        summary_fields = _summarise(config, table, steps, world.mass, model, fall)
         simulated = float(table["t"].iloc[-1] + DT_CONTROL) if fall is None else fall[0]
         meta = {
             "gait": config.gait,
             "strategy": config.strategy,
+            "compat": config.compat,
+            "timing": config.timing,
             "cmd_vx": config.cmd_vx,
             "cmd_wz": config.cmd_wz,
             "duration": config.duration,
             "dt_sim": DT_SIM,
             "dt_control": DT_CONTROL,
-            "stable": fall is None,
             "fall_time": None if fall is None else fall[0],
             "fall_reason": None if fall is None else fall[1],
             **summary_fields,
@@ -224,7 +282,8 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False) -> RunSum
         }
         write_run(staging, meta, table)
     return RunSummary(
-        stable=fall is None,
+        stable=meta["stable"],
+        unstable_reason=meta["unstable_reason"],
         fall_time=meta["fall_time"],
         mean_vx=meta["mean_vx"],
         mean_wz=meta["mean_wz"],
@@ -234,10 +293,8 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False) -> RunSum
     )
 
 
-def _row(
-    state: RobotState, tau: np.ndarray, telemetry: dict[str, float], power: np.ndarray, extra_keys: list[str]
-) -> np.ndarray:
-    total, spine, legs = split_power(power)
+def _row(state: RobotState, tau: np.ndarray, telemetry: dict[str, float], extra_keys: list[str]) -> np.ndarray:
+    """One log row; its power columns are filled in from the physics steps afterwards (`_log_power`)."""
     values = [
         [state.t],
         state.base_pos,
@@ -249,31 +306,78 @@ def _row(
         state.dq,
         tau,
         np.column_stack([state.contacts, state.grf, state.foot_pos]).ravel(),
-        [total, spine, legs],
+        np.zeros(len(POWER_COLUMNS)),
         [telemetry[key] for key in extra_keys],
     ]
     return np.concatenate([np.asarray(v, dtype=float).ravel() for v in values])
 
 
-def _summarise(config: RunConfig, table: pd.DataFrame, mass: float, stable: bool) -> dict[str, float | None]:
-    """Steady-window means: from STEADY_SETTLE_S after the logged command first equals the config's."""
+def _log_power(table: pd.DataFrame, steps: _Steps, fell: bool) -> None:
+    """Each log row's power: the mean over the physics steps of its 5 ms interval, so the log's mean is the
+    per-step integral. The row at which a fall is detected has no interval after it: its power is the held
+    torque at the velocity read then."""
+    power = joint_power(steps.tau, steps.dq).reshape(-1, STEPS_PER_CONTROL, len(ACTUATED)).mean(axis=1)
+    if fell:
+        last = table.iloc[-1]
+        tau = last[[f"tau_{j}" for j in ACTUATED]].to_numpy(float)
+        dq = last[[f"dq_{j}" for j in ACTUATED]].to_numpy(float)
+        power = np.vstack([power, joint_power(tau, dq)])
+    for column, values in zip(POWER_COLUMNS, split_power(power)):
+        table[column] = values
+
+
+def _summarise(
+    config: RunConfig, table: pd.DataFrame, steps: _Steps, mass: float, model: RobotModel, fall: tuple[float, str] | None
+) -> dict[str, Any]:
+    """Stability, means over the steady window (from STEADY_SETTLE_S after the logged command first equals the
+    config's), and the energy, limit and slip accounting over the CoT window (the steady window, or with
+    compat "original" the whole run from t = 0)."""
+    t = table["t"].to_numpy()
+    yaw = table["base_yaw"].to_numpy()
+    deviation = path_error(
+        t, table[["base_x", "base_y"]].to_numpy(), float(yaw[0]), table["cmd_vx"].to_numpy(), table["cmd_wz"].to_numpy()
+    )
+    out: dict[str, Any] = {
+        "steady_start": None, "mean_vx": None, "mean_wz": None, "max_path_error_m": float(deviation.max()),
+        "cot_window_start": None, "cot": None, "cot_legs": None, "mean_power_w": None, "mean_power_spine_w": None,
+        "mean_power_legs_w": None, "energy_j": None, "joint_limits": None, "foot_slip": None,
+    }  # fmt: skip
     reached = np.isclose(table["cmd_vx"], config.cmd_vx, atol=1e-9) & np.isclose(table["cmd_wz"], config.cmd_wz, atol=1e-9)
-    empty = {"steady_start": None, "mean_vx": None, "mean_wz": None, "cot": None, "cot_legs": None}
-    if not reached.any():
-        return empty
-    steady_start = float(table["t"].to_numpy()[reached][0] + STEADY_SETTLE_S)
-    window = table[table["t"] >= steady_start]
-    if window.empty:
-        return empty
-    yaw = window["base_yaw"].to_numpy()
-    forward = window["base_vx"].to_numpy() * np.cos(yaw) + window["base_vy"].to_numpy() * np.sin(yaw)
-    return {
-        "steady_start": steady_start,
-        "mean_vx": float(forward.mean()),
-        "mean_wz": float(window["base_wz"].mean()),
-        "cot": cost_of_transport(window["power_total"], mass, config.cmd_vx) if stable else None,
-        "cot_legs": cost_of_transport(window["power_legs"], mass, config.cmd_vx) if stable else None,
-    }
+    if reached.any() and t[-1] >= t[reached][0] + STEADY_SETTLE_S:
+        out["steady_start"] = steady_start = float(t[reached][0] + STEADY_SETTLE_S)
+        window = t >= steady_start
+        forward = table["base_vx"].to_numpy() * np.cos(yaw) + table["base_vy"].to_numpy() * np.sin(yaw)
+        out["mean_vx"] = float(forward[window].mean())
+        out["mean_wz"] = float(table["base_wz"].to_numpy()[window].mean())
+        out["cot_window_start"] = 0.0 if biases(config.compat).cot_from_start else steady_start
+    verdict = judge(None if fall is None else fall[1], out["max_path_error_m"], config.cmd_vx, config.cmd_wz,
+                    out["mean_vx"], out["mean_wz"])  # fmt: skip
+    out["stable"] = verdict is None
+    out["unstable_reason"] = None if verdict is None else verdict.kind
+    out["unstable_detail"] = None if verdict is None else verdict.detail
+    if out["cot_window_start"] is None or fall is not None:
+        return out
+    counted = steps.t - DT_SIM >= out["cot_window_start"] - 1e-9  # steps that start inside the window
+    power = joint_power(steps.tau[counted], steps.dq[counted])
+    total, spine, legs = split_power(power)
+    velocity_share, torque_share = limit_shares(
+        steps.tau[counted], steps.dq[counted], model.effort_limits, model.velocity_limits
+    )
+    slip = slip_shares(steps.contacts[counted], steps.slip[counted])
+    out.update({
+        "cot": cost_of_transport(total, mass, config.cmd_vx),
+        "cot_legs": cost_of_transport(legs, mass, config.cmd_vx),
+        "mean_power_w": float(total.mean()),
+        "mean_power_spine_w": float(spine.mean()),
+        "mean_power_legs_w": float(legs.mean()),
+        "energy_j": float(total.sum() * DT_SIM),
+        "joint_limits": {
+            joint: {"velocity": float(v), "torque": float(tq), "peak_velocity": float(peak)}
+            for joint, v, tq, peak in zip(ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0))
+        },
+        "foot_slip": {leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip)},
+    })  # fmt: skip
+    return out
 
 
 @functools.cache

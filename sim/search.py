@@ -23,8 +23,7 @@ import pandas as pd
 
 from sim.batch import BatchReport, RunOutcome, check_output_dir, check_workers, run_batch
 from sim.cost import CostTerms, CostWeights, cost_terms
-from sim.gait import load_gait
-from sim.locomotion import LocomotionController
+from sim.locomotion import build_locomotion
 from sim.model import LEGS, load_robot
 from sim.rotation import rpy_to_matrix
 from sim.run import RunConfig
@@ -144,9 +143,9 @@ def replay_spine_targets(log: pd.DataFrame, config: RunConfig) -> np.ndarray:
     The run log does not record spine targets, but every strategy is a pure function of
     the phase and the feet, so replaying it on the logged rows gives them exactly.
     """
-    strategy = build_strategy(config.strategy, config.strategy_params)
+    strategy = build_strategy(config.strategy, config.strategy_params, config.compat)
     model = load_robot()
-    neutral = LocomotionController(model, load_gait(config.gait), config.cmd_vx, config.cmd_wz, strategy).neutral_feet
+    neutral = build_locomotion(model, config.gait, config.cmd_vx, config.cmd_wz, strategy, config.params).neutral_feet
     targets = np.zeros((len(log), 4))
     foot_cols = [f"foot_{leg}_{a}" for leg in LEGS for a in "xyz"]
     base = log[["base_x", "base_y", "base_z"]].to_numpy(float)

@@ -17,6 +17,7 @@ from typing import Any, ClassVar, Mapping, Protocol
 
 import numpy as np
 
+from sim.compat import biases
 from sim.state import RobotState
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
@@ -78,7 +79,7 @@ class FixedSpine:
     Joint: ClassVar[type | None] = None
     locks_spine = True
 
-    def __init__(self, name: str, joints: tuple[Any, ...]) -> None:
+    def __init__(self, name: str, joints: tuple[Any, ...], compat: str = "none") -> None:
         self.name = name
 
     def command(
@@ -93,7 +94,7 @@ class StiffnessSpine:
     Joint: ClassVar[type] = StiffnessJoint
     locks_spine = False
 
-    def __init__(self, name: str, joints: tuple[StiffnessJoint, ...]) -> None:
+    def __init__(self, name: str, joints: tuple[StiffnessJoint, ...], compat: str = "none") -> None:
         self.name = name
         self._amplitude = np.array([j.kp_amplitude for j in joints])
         self._phase = np.radians([j.kp_phase_deg for j in joints])
@@ -119,13 +120,18 @@ def foot_line_angle(left: np.ndarray, right: np.ndarray) -> float:
 
 
 class FootTrackingSpine:
-    """The spine follows the feet: pitch with their fore-aft reach, yaw with the line between them."""
+    """The spine follows the feet: pitch with their fore-aft reach, yaw with the line between them.
+
+    With compat "original" the pitch signal is the original code's: the larger absolute fore-aft
+    position of that end's feet, not their mean offset from neutral (docs/strategies.md).
+    """
 
     Joint: ClassVar[type] = FootJoint
     locks_spine = False
 
-    def __init__(self, name: str, joints: tuple[FootJoint, ...]) -> None:
+    def __init__(self, name: str, joints: tuple[FootJoint, ...], compat: str = "none") -> None:
         self.name = name
+        self._pitch_from_max_x = biases(compat).foot_pitch_from_max_x
         self._gain = np.array([j.gain for j in joints])
         self._kp = np.array([j.kp for j in joints])
         self._kd = np.array([j.kd for j in joints])
@@ -133,12 +139,17 @@ class FootTrackingSpine:
     def command(
         self, phase: float, state: RobotState, feet_body: np.ndarray, neutral_feet_body: np.ndarray
     ) -> SpineCommand:
-        offset_x = feet_body[:, 0] - neutral_feet_body[:, 0]
+        if self._pitch_from_max_x:
+            x = feet_body[:, 0]
+            front_pitch, rear_pitch = max(x[_FL], x[_FR]), max(x[_RL], x[_RR])
+        else:
+            offset_x = feet_body[:, 0] - neutral_feet_body[:, 0]
+            front_pitch, rear_pitch = 0.5 * (offset_x[_FL] + offset_x[_FR]), 0.5 * (offset_x[_RL] + offset_x[_RR])
         signal = np.array(
             [
-                0.5 * (offset_x[_FL] + offset_x[_FR]),
+                front_pitch,
                 foot_line_angle(feet_body[_FL, :2], feet_body[_FR, :2]),
-                0.5 * (offset_x[_RL] + offset_x[_RR]),
+                rear_pitch,
                 foot_line_angle(feet_body[_RL, :2], feet_body[_RR, :2]),
             ]
         )
@@ -152,7 +163,7 @@ class TimeVaryingSpine:
     locks_spine = False
     CYCLES_PER_GAIT_CYCLE = np.array([2.0, 1.0, 2.0, 1.0])  # FP, FY, RP, RY
 
-    def __init__(self, name: str, joints: tuple[TimeJoint, ...]) -> None:
+    def __init__(self, name: str, joints: tuple[TimeJoint, ...], compat: str = "none") -> None:
         self.name = name
         self._amplitude = np.radians([j.amplitude_deg for j in joints])
         self._phase = np.radians([j.phase_deg for j in joints])
@@ -245,12 +256,12 @@ def strategy_params(name: str, gait: str, params_file: Path | None = None) -> di
     return gaits[gait]
 
 
-def build_strategy(name: str, gait_table: Mapping[str, Any]) -> Strategy:
-    """A strategy from its raw parameter tables (e.g. the ones stored in a RunConfig)."""
+def build_strategy(name: str, gait_table: Mapping[str, Any], compat: str = "none") -> Strategy:
+    """A strategy from its raw parameter tables (e.g. the ones stored in a RunConfig), in a compat arm."""
     joints = parse_gait_params(name, dict(gait_table))
-    return STRATEGIES[name](name, joints)
+    return STRATEGIES[name](name, joints, compat)
 
 
-def load_strategy(name: str, gait: str, params_file: Path | None = None) -> Strategy:
-    """The named strategy with its parameters for `gait` from the strategy file."""
-    return build_strategy(name, strategy_params(name, gait, params_file))
+def load_strategy(name: str, gait: str, params_file: Path | None = None, compat: str = "none") -> Strategy:
+    """The named strategy with its parameters for `gait` from the strategy file, in a compat arm."""
+    return build_strategy(name, strategy_params(name, gait, params_file), compat)

@@ -3,11 +3,13 @@
 `spinestudy sweep --gait walk|trot|turn ...` simulates the grid through `sim.batch`
 (Dask, cached by run digest) and writes into `--out`:
   cot.csv          one row per run (rows of earlier sweeps into the same directory are kept,
-                   so a walk sweep and a trot sweep end up in one table)
+                   so a walk sweep and a trot sweep, or the two compat arms, end up in one table)
   cot.png          CoT against speed per strategy, walk solid, trot dashed, crossovers marked;
-                   CoT against yaw rate for turning
+                   CoT against yaw rate for turning; one row of panels per compat arm
   cot_legs.png     the same for the legs-only CoT
-  transitions.csv  per strategy: the walk-trot crossover speed and the stable ranges
+  transitions.csv  per arm and strategy: the walk-trot crossover speed and the stable ranges
+A run that is unstable (sim/stability.py) counts as a failure: it stays in cot.csv with its
+`unstable_reason` and is left out of the curves, crossovers and stable ranges.
 Schemas: docs/sweeps.md.
 """
 
@@ -35,7 +37,11 @@ DEFAULT_GRIDS = {
     "trot": ("0.1:1.8:0.05", "0"),
     "turn": ("0.3", "-1.2:1.2:0.1"),
 }
-COT_COLUMNS = ("gait", "strategy", "cmd_vx", "cmd_wz", "stable", "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir", "error")
+COT_COLUMNS = (
+    "arm", "gait", "timing", "strategy", "cmd_vx", "cmd_wz", "stable", "unstable_reason",
+    "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir", "error",
+)  # fmt: skip
+DEFAULT_ARM = "none"
 MAX_GRID_POINTS = 1000
 
 
@@ -72,13 +78,21 @@ def strategies_for(choice: str) -> tuple[str, ...]:
 
 
 def sweep_configs(
-    gait: str, strategies: Sequence[str], vx: Sequence[float], wz: Sequence[float], duration: float
+    gait: str,
+    strategies: Sequence[str],
+    vx: Sequence[float],
+    wz: Sequence[float],
+    duration: float,
+    compat: str = DEFAULT_ARM,
+    timing: str | None = None,
 ) -> list[RunConfig]:
     """One RunConfig per strategy and command, with each strategy's packaged parameters."""
     if gait not in SWEEP_GAITS:
         raise SpineStudyError(f"unknown sweep gait {gait!r}; valid gaits: {', '.join(SWEEP_GAITS)}")
     return [
-        RunConfig.create(gait=gait, strategy=s, cmd_vx=float(v), cmd_wz=float(w), duration=duration)
+        RunConfig.create(
+            gait=gait, strategy=s, cmd_vx=float(v), cmd_wz=float(w), duration=duration, compat=compat, timing=timing
+        )
         for s in strategies
         for v in vx
         for w in wz
@@ -92,11 +106,14 @@ def cot_table(report: BatchReport) -> pd.DataFrame:
         meta = o.meta or {}
         rows.append(
             {
+                "arm": o.config.compat,
                 "gait": o.config.gait,
+                "timing": o.config.timing or "",
                 "strategy": o.config.strategy,
                 "cmd_vx": o.config.cmd_vx,
                 "cmd_wz": o.config.cmd_wz,
                 "stable": bool(meta.get("stable", False)),
+                "unstable_reason": meta.get("unstable_reason") or ("" if o.meta else "failed"),
                 "cot": meta.get("cot"),
                 "cot_legs": meta.get("cot_legs"),
                 "mean_vx": meta.get("mean_vx"),
@@ -111,20 +128,35 @@ def cot_table(report: BatchReport) -> pd.DataFrame:
     return table
 
 
+def with_arm(table: pd.DataFrame) -> pd.DataFrame:
+    """A table of an older sweep (no arm, timing or unstable_reason columns) as this version writes it."""
+    table = table.copy()
+    for column, default in (("arm", DEFAULT_ARM), ("timing", ""), ("unstable_reason", "")):
+        if column not in table:
+            table[column] = default
+    return table[[c for c in COT_COLUMNS if c in table] + [c for c in table if c not in COT_COLUMNS]]
+
+
 def merge_tables(old: pd.DataFrame | None, new: pd.DataFrame) -> pd.DataFrame:
-    """New rows replace old rows with the same gait, strategy and command; the rest are kept."""
+    """New rows replace old rows with the same arm, gait, strategy and command; the rest are kept."""
+    new = with_arm(new)
     if old is None or old.empty:
         return new.reset_index(drop=True)
+    old = with_arm(old)
 
     def key(t: pd.DataFrame) -> pd.Series:
-        return t["gait"] + "|" + t["strategy"] + "|" + t["cmd_vx"].round(6).astype(str) + "|" + t["cmd_wz"].round(6).astype(str)
+        return (
+            t["arm"] + "|" + t["gait"] + "|" + t["strategy"] + "|"
+            + t["cmd_vx"].round(6).astype(str) + "|" + t["cmd_wz"].round(6).astype(str)
+        )  # fmt: skip
 
     kept = old[~key(old).isin(set(key(new)))]
     merged = pd.concat([kept, new], ignore_index=True)
-    return merged.sort_values(["gait", "strategy", "cmd_wz", "cmd_vx"], kind="stable").reset_index(drop=True)
+    return merged.sort_values(["arm", "gait", "strategy", "cmd_wz", "cmd_vx"], kind="stable").reset_index(drop=True)
 
 
 def _stable_curve(table: pd.DataFrame, gait: str, strategy: str, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """(speeds, values) of one strategy's stable straight runs; `table` holds one arm."""
     rows = table[(table.gait == gait) & (table.strategy == strategy) & table.stable & table[column].notna()]
     rows = rows[np.isclose(rows.cmd_wz, 0.0)].sort_values("cmd_vx")
     return rows.cmd_vx.to_numpy(float), rows[column].to_numpy(float)
@@ -156,10 +188,20 @@ def _stable_span(table: pd.DataFrame, gait: str, strategy: str, column: str) -> 
     return (float(values.min()), float(values.max())) if len(values) else (math.nan, math.nan)
 
 
+def _arms(table: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
+    table = with_arm(table)
+    return [(arm, table[table.arm == arm]) for arm in sorted(set(table.arm), key=lambda a: (a != DEFAULT_ARM, a))]
+
+
 def transitions_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per arm and strategy: the crossovers and the stable ranges."""
+    return pd.concat([_transitions(arm, rows) for arm, rows in _arms(table)], ignore_index=True)
+
+
+def _transitions(arm: str, table: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for strategy in [s for s in STRATEGY_NAMES if s in set(table.strategy)]:
-        row: dict[str, object] = {"strategy": strategy}
+        row: dict[str, object] = {"arm": arm, "strategy": strategy}
         for column, name in (("cot", "crossover_vx"), ("cot_legs", "crossover_vx_legs")):
             row[name] = crossover_speed(
                 _stable_curve(table, "walk", strategy, column), _stable_curve(table, "trot", strategy, column)
@@ -173,12 +215,25 @@ def transitions_table(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> Figure:
-    """CoT (or legs-only CoT) of the stable runs: vs speed for walk/trot, vs yaw rate for turn."""
-    turning = table[(table.gait == "turn") & table.stable]
-    fig = Figure(figsize=(12 if len(turning) else 7, 4.5), layout="constrained")
-    axes = fig.subplots(1, 2 if len(turning) else 1, squeeze=False)[0]
+    """CoT (or legs-only CoT) of the stable runs: vs speed for walk/trot, vs yaw rate for turn; a row per arm."""
+    arms = _arms(table)
+    turning_any = bool(((table.gait == "turn") & table.stable).any())
+    fig = Figure(figsize=(12 if turning_any else 7, 4.5 * len(arms)), layout="constrained")
+    grid = fig.subplots(len(arms), 2 if turning_any else 1, squeeze=False)
     label = "CoT" if column == "cot" else "legs-only CoT"
     crossover = "crossover_vx" if column == "cot" else "crossover_vx_legs"
+    for axes, (arm, rows) in zip(grid, arms):
+        _draw_arm(axes, rows, transitions[transitions.arm == arm] if "arm" in transitions else transitions, column,
+                  label, crossover)  # fmt: skip
+        suffix = "" if len(arms) == 1 and arm == DEFAULT_ARM else f" [arm: {arm}]"
+        axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover{suffix}")
+        if len(axes) > 1:
+            axes[1].set_title(axes[1].get_title() + suffix)
+    return fig
+
+
+def _draw_arm(axes: np.ndarray, table: pd.DataFrame, transitions: pd.DataFrame, column: str, label: str, crossover: str) -> None:
+    turning = table[(table.gait == "turn") & table.stable]
     for i, strategy in enumerate(s for s in STRATEGY_NAMES if s in set(table.strategy)):
         colour = f"C{i}"
         for gait, style in (("walk", "-"), ("trot", "--")):
@@ -193,18 +248,17 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
         if len(rows) and len(axes) > 1:
             axes[1].plot(rows.cmd_wz, rows[column], "-", color=colour, marker=".", label=strategy)
     axes[0].set_xlabel("commanded speed (m/s)")
-    axes[0].set_ylabel(f"{label} (log scale: slow runs cost many times more)")
+    axes[0].set_ylabel(f"{label} (log scale)")
     if axes[0].get_lines():
         axes[0].set_yscale("log")
-    axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover")
     if len(axes) > 1:
         axes[1].set_xlabel("commanded yaw rate (rad/s)")
         axes[1].set_ylabel(label)
-        axes[1].set_title(f"{label} turning at {turning.cmd_vx.iloc[0]:g} m/s")
+        if len(turning):
+            axes[1].set_title(f"{label} turning at {turning.cmd_vx.iloc[0]:g} m/s")
     for ax in axes:
         if ax.get_legend_handles_labels()[0]:  # a sweep may hold only turning or only straight runs
             ax.legend(fontsize="small", ncols=2)
-    return fig
 
 
 def write_sweep_outputs(out: Path, new_rows: pd.DataFrame) -> pd.DataFrame:
@@ -212,6 +266,8 @@ def write_sweep_outputs(out: Path, new_rows: pd.DataFrame) -> pd.DataFrame:
     cot_path = out / "cot.csv"
     numeric = {column: [""] for column in ("cot", "cot_legs", "mean_vx", "mean_wz")}
     old = pd.read_csv(cot_path, keep_default_na=False, na_values=numeric) if cot_path.exists() else None
+    if old is not None:
+        old["stable"] = old["stable"].astype(str).str.lower().isin(["true", "1"])
     table = merge_tables(old, new_rows)
     transitions = transitions_table(table)
     write_atomic(cot_path, lambda p: table.to_csv(p, index=False))
@@ -231,14 +287,17 @@ def run_sweep(
     duration: float = 10.0,
     scheduler: str | None = None,
     workers: int | None = None,
+    compat: str = DEFAULT_ARM,
+    timing: str | None = None,
 ) -> BatchReport:
     """Validate everything, simulate what is not cached, then write the outputs."""
     if gait not in SWEEP_GAITS:
         raise SpineStudyError(f"unknown sweep gait {gait!r}; valid gaits: {', '.join(SWEEP_GAITS)}")
     default_vx, default_wz = DEFAULT_GRIDS[gait]
     configs = sweep_configs(
-        gait, strategies_for(strategy), parse_range(vx or default_vx, "--vx"), parse_range(wz or default_wz, "--wz"), duration
-    )
+        gait, strategies_for(strategy), parse_range(vx or default_vx, "--vx"), parse_range(wz or default_wz, "--wz"),
+        duration, compat, timing,
+    )  # fmt: skip
     out = Path(out)
     check_workers(workers)
     check_output_dir(out)
@@ -257,8 +316,17 @@ def run_sweep(
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs are cached in OUT/runs).")
 @click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
 @click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
-def sweep(gait: str, strategy: str, vx: str | None, wz: str | None, duration: float, out: Path, scheduler: str | None, workers: int | None) -> None:
+@click.option("--compat", default=DEFAULT_ARM, show_default=True, help="Comparison arm: none, or original (docs/control.md).")
+@click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
+def sweep(
+    gait: str, strategy: str, vx: str | None, wz: str | None, duration: float, out: Path, scheduler: str | None,
+    workers: int | None, compat: str, timing: str | None,
+) -> None:  # fmt: skip
     """Sweep speed commands for the spine strategies and plot cost of transport."""
-    report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers)
+    report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers, compat, timing)
     click.echo(report.line(f"sweep {gait}"))
+    unstable = [(o.config, o.meta) for o in report.outcomes if o.meta and not o.meta["stable"]]
+    for config, meta in unstable:
+        click.echo(f"  unstable: {config.strategy} {config.cmd_vx:g} m/s {config.cmd_wz:g} rad/s: "
+                   f"{meta['unstable_reason']} ({meta['unstable_detail']})")  # fmt: skip
     click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png, transitions.csv")

@@ -13,7 +13,9 @@ chosen per contact from which side the foot is on.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 import dartpy as dart
 import numpy as np
@@ -29,6 +31,17 @@ DT_SIM = 0.0025  # s, the paper's 400 Hz physics
 # original simulation used without setting it (the MPC assumes the safer 0.5).
 FRICTION = 1.0
 GROUND_SIZE = (100.0, 100.0, 0.1)  # m; the top face is the plane z = 0
+_WORLD = dart.dynamics.Frame.World()
+
+
+@dataclass(frozen=True)
+class StepSample:
+    """The robot after one physics step, for the per-step energy, limit and slip accounting."""
+
+    t: float  # s
+    dq: np.ndarray  # (16,) joint velocities after the step, rad/s
+    contacts: np.ndarray  # (4,) bool, LEGS order: the ground pushes on the foot
+    slip_speed: np.ndarray  # (4,) horizontal speed of each foot sphere's lowest point, m/s
 
 
 class World:
@@ -133,6 +146,38 @@ class World:
             forces[self._dofs] = self._tau
             self._robot.setForces(forces)
             self._world.step()
+
+    def sample(self, feet_near: np.ndarray) -> StepSample:
+        """What the energy and slip accounting needs after every physics step, cheaply.
+
+        A foot counts as in contact when the ground pushes on it. DART lets a loaded sphere sink
+        about 3 mm, so at lift-off a foot still overlaps the ground for a step or two while it rises
+        with no force on it; that is not contact. A contact belongs to the foot whose centre is within
+        two radii of its point: `feet_near` (4, 3) may be a step or two old (feet move millimetres per
+        step, and feet are 0.2 m apart), which saves asking DART which body each contact is on.
+        """
+        result = self._world.getLastCollisionResult()
+        r = self.model.foot_radius
+        reach = (2.0 * r) ** 2
+        centres = feet_near.tolist()  # plain floats: numpy costs microseconds per call on 3-vectors
+        loaded = [False] * len(centres)
+        for i in range(result.getNumContacts()):
+            contact = result.getContact(i)
+            fx, fy, fz = contact.force.tolist()
+            if fx == 0.0 and fy == 0.0 and fz == 0.0:
+                continue
+            px, py, pz = contact.point.tolist()
+            for leg, (cx, cy, cz) in enumerate(centres):
+                if (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2 <= reach:
+                    loaded[leg] = True
+        slip = []
+        for foot in self._feet:
+            # the material point at the bottom of the sphere: v_centre + omega x (0, 0, -r)
+            wx, wy, _, vx, vy, _ = foot.getSpatialVelocity(_WORLD, _WORLD).tolist()
+            slip.append(math.hypot(vx - wy * r, vy + wx * r))
+        return StepSample(
+            t=self.time, dq=self._robot.getVelocities()[self._dofs], contacts=np.array(loaded), slip_speed=np.array(slip)
+        )
 
     def state(self) -> RobotState:
         """Snapshot after the last step, contacts and forces from its collision result."""

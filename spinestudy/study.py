@@ -63,6 +63,7 @@ class StudySection(ConfigModel):
     strategies: tuple[Str, ...]
     duration_s: Float = Field(10.0, gt=0)
     variants: Int = Field(3, ge=1)
+    compat: Literal["none", "original"] = "none"  # simulation arm (sim/compat.py): "original" puts back its biases
 
 
 class Study(ConfigModel):

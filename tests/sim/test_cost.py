@@ -86,3 +86,24 @@ def test_weighted_sum_by_hand() -> None:
     weights = CostWeights(50, 50, 50, 10, 4, 4, 0.1, 1 / 800, 0, -2, 0.002)
     expected = 50 + 100 + 150 + 40 + 20 + 24 + 0.7 + 0.01 + 0 - 20 + 0.022
     assert terms.weighted(weights) == pytest.approx(expected)
+
+
+def test_tracking_terms_are_the_mean_of_the_absolute_error() -> None:
+    """An oscillation about the command costs its mean |error| (the paper's W1-W4), not |mean error| = 0."""
+    log = straight_log()
+    t = log["t"].to_numpy()
+    wave = np.sin(2 * math.pi * t / 0.4)  # whole periods over the 4 s: mean 0, mean |sin| = 2/pi
+    log["base_y"] = 0.02 * wave
+    log["base_roll"] = 0.1 * wave
+    log["base_vy"] = 0.05 * wave
+    log["base_wz"] = 0.3 * wave
+    terms = cost_terms(log, np.zeros((len(log), 4)))
+    assert terms.pos_err == pytest.approx(0.02 * 2 / math.pi, rel=0.02)
+    assert terms.rot_err == pytest.approx(0.1 * 2 / math.pi, rel=0.01)
+    assert terms.vel_err == pytest.approx(0.05 * 2 / math.pi, rel=0.01)
+    assert terms.omega_err == pytest.approx(0.3 * 2 / math.pi, rel=0.01)
+    # mean |(3, 4)| = 5 for a constant offset: the vector's norm, per sample
+    log = straight_log()
+    log["base_vx"] += 0.03
+    log["base_vy"] = 0.04
+    assert cost_terms(log, np.zeros((len(log), 4))).vel_err == pytest.approx(0.05)

@@ -5,14 +5,30 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.gait import GAITS_FILE, PhaseClock, contact_schedule, leg_phases, load_gait, load_gaits, planned_stance
+from sim.gait import (
+    GAITS_FILE,
+    GaitSpec,
+    PhaseClock,
+    contact_schedule,
+    gait_presets,
+    gait_table,
+    leg_phases,
+    load_gait,
+    load_gaits,
+    parse_gait,
+    planned_stance,
+)
 from spinestudy.errors import SpineStudyError
+
+
+def _trot(preset: str) -> GaitSpec:
+    return parse_gait("trot", gait_table("trot", preset), "test")
 
 
 def test_shipped_gaits_are_the_paper_table() -> None:
     gaits = load_gaits()
     assert set(gaits) == {"walk", "trot", "turn"}
-    walk, trot = gaits["walk"], gaits["trot"]
+    walk, trot = gaits["walk"], _trot("paper-table")
     assert (walk.stance_s, walk.swing_s, walk.offsets) == (0.3, 0.1, (0.0, 0.5, 0.75, 0.25))
     assert (trot.stance_s, trot.swing_s, trot.offsets) == (0.2, 0.1, (0.0, 0.5, 0.5, 0.0))
     assert gaits["turn"].offsets == walk.offsets and gaits["turn"].cycle_at(0.3) == walk.cycle_at(0.3)
@@ -20,8 +36,26 @@ def test_shipped_gaits_are_the_paper_table() -> None:
     assert trot.duty_at(0.0) == pytest.approx(2 / 3)
 
 
+def test_trot_timing_presets_and_the_default() -> None:
+    # the default is the original code's timing, which produced the paper's figures (docs/control.md)
+    assert gait_presets("trot") == ("original-code", "paper-table") and gait_presets("walk") == ()
+    assert gait_table("trot") == gait_table("trot", "original-code") != gait_table("trot", "paper-table")
+    code = load_gait("trot")
+    # swing ratio 0.52: 0.2 * 0.52 / 0.48 = 0.21667 s at rest, duty 0.48 at every speed
+    assert code.swing_at(0.0) == pytest.approx(0.2 * 0.52 / 0.48) == pytest.approx(0.21667, abs=1e-5)
+    assert code.duty_at(0.0) == pytest.approx(0.48) and code.duty_at(1.2) == pytest.approx(0.48)
+    # at 0.6 m/s the stance is capped to 0.11 / 0.6 = 0.18333 s and the swing follows: 0.19861 s
+    assert (code.stance_at(0.6), code.swing_at(0.6)) == (pytest.approx(0.18333, abs=1e-5), pytest.approx(0.19861, abs=1e-5))
+    table = _trot("paper-table")
+    assert table.swing_at(0.6) == 0.1 and table.cycle_at(0.6) == pytest.approx(0.11 / 0.6 + 0.1)
+    with pytest.raises(SpineStudyError, match="unknown timing preset 'gallop'; presets: original-code, paper-table"):
+        gait_table("trot", "gallop")
+    with pytest.raises(SpineStudyError, match="unknown timing preset 'paper-table'; presets: none"):
+        gait_table("walk", "paper-table")
+
+
 def test_stance_is_capped_by_the_stride_at_speed() -> None:
-    trot = load_gait("trot")
+    trot = _trot("paper-table")
     assert trot.stance_at(0.5) == pytest.approx(0.2)  # 0.11 / 0.5 = 0.22 > 0.2: table value
     assert trot.stance_at(0.6) == pytest.approx(0.11 / 0.6)
     assert trot.duty_at(1.1) == pytest.approx(0.1 / 0.2)
@@ -45,7 +79,7 @@ def test_phase_clock_is_a_sawtooth_of_the_cycle() -> None:
 
 
 def test_contact_schedule_samples_interval_middles() -> None:
-    trot = load_gait("trot")  # cycle 0.3 s at rest, duty 2/3
+    trot = _trot("paper-table")  # cycle 0.3 s at rest, duty 2/3
     schedule = contact_schedule(0.0, trot, 0.0, 6, 0.08)
     # step k >= 1 samples t = (k + 0.5) 0.08: phases 0.4, 0.667, 0.933, 0.2, 0.467 for FL
     assert schedule[:, 0].tolist() == [True, True, False, False, True, True]
@@ -58,9 +92,13 @@ def test_contact_schedule_samples_interval_middles() -> None:
     ("edit", "message"),
     [
         (("swing_s = 0.1", "swing_s = nan"), "swing_s must be a finite number"),
+        (("swing_ratio = 0.52", "swing_ratio = 1.5"), "swing_ratio must be below 1"),
+        (("swing_ratio = 0.52", "swing_ratio = 0.52\nswing_s = 0.2"), "give exactly one of swing_s and swing_ratio"),
+        (('preset = "original-code"', 'preset = "fast"'), "unknown timing preset 'fast'"),
+        (("swing_ratio = 0.52", "offsets = { fl = 0.0, fr = 0.5, rl = 0.5, rr = 0.0 }"), "may set only stance_s"),
         (("stance_s = 0.2", "stance_s = -0.2"), "stance_s must be positive"),
         (("rr = 0.0 }", "rr = 1.5 }"), "offsets must lie in [0, 1)"),
-        (("max_stride_m = 0.11\n\n[turn]", "stride = 1\n\n[turn]"), "unknown key(s) stride"),
+        (("max_stride_m = 0.11\n", "stride = 1\n"), "unknown key(s) stride"),
     ],
 )
 def test_bad_gait_file_is_rejected(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
@@ -68,7 +106,8 @@ def test_bad_gait_file_is_rejected(tmp_path: Path, edit: tuple[str, str], messag
 
     text = GAITS_FILE.read_text()
     bad = tmp_path / "gaits.toml"
-    bad.write_text(text.replace(*edit, 1) if "turn" in edit[0] else _in_trot(text, edit))
+    assert edit[0] in text.split("[trot]")[1].split("[turn]")[0]
+    bad.write_text(_in_trot(text, edit))
     with pytest.raises(SpineStudyError) as err:
         load_gaits(bad)
     assert message in str(err.value)

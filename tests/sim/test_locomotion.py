@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.gait import load_gait
+from sim.gait import gait_table, load_gait, parse_gait
 from sim.kinematics import stance_torques
 from sim.locomotion import LocomotionController, load_locomotion_params
 from sim.model import ACTUATED, SPINE_JOINTS, load_robot
@@ -25,8 +25,11 @@ def _standing(t: float = 0.0) -> RobotState:
     )  # fmt: skip
 
 
-def _controller(gait: str, strategy: str, vx: float = 0.3, wz: float = 0.0) -> LocomotionController:
-    return LocomotionController(MODEL, load_gait(gait), vx, wz, load_strategy(strategy, gait), load_locomotion_params())
+def _controller(
+    gait: str, strategy: str, vx: float = 0.3, wz: float = 0.0, timing: str | None = None
+) -> LocomotionController:
+    spec = parse_gait(gait, gait_table(gait, timing), "test") if timing else load_gait(gait)
+    return LocomotionController(MODEL, spec, vx, wz, load_strategy(strategy, gait), load_locomotion_params())
 
 
 def test_fixed_spine_is_locked_and_takes_no_torque() -> None:
@@ -37,11 +40,11 @@ def test_fixed_spine_is_locked_and_takes_no_torque() -> None:
 
 
 def test_stance_torques_carry_the_weight_through_the_stance_legs() -> None:
-    controller = _controller("trot", "fixed", vx=0.0)
+    controller = _controller("trot", "fixed", vx=0.0, timing="paper-table")
     state = _standing()
     tau = controller.torques(state)
     forces = controller._forces
-    # trot at rest, phi = 0: all four legs in stance (duty 2/3, FR/RL at phase 0.5); weight carried
+    # paper-table trot at rest, phi = 0: all four legs in stance (duty 2/3, FR/RL at phase 0.5); weight carried
     assert forces[:, 2].sum() == pytest.approx(MODEL.total_mass * 9.81, rel=0.1)
     _, _, jac = controller.kin.evaluate(state.base_pose, state.q)
     expected = stance_torques(jac, forces)

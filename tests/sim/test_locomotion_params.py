@@ -15,13 +15,18 @@ def test_shipped_parameters_are_the_fact_sheet_values() -> None:
     assert params.mpc.q_x[:3] == (1e5, 2e5, 3e5) and params.mpc.q_u == (0.1, 0.2, 0.1)
     assert params.mpc.q_x[8] == 1e4  # yaw: stronger than the fact sheet (docs/control.md)
     assert params.swing.lift_m == (0.03, 0.05) and params.swing.clip_m == (0.055, 0.015)
-    assert params.swing_pd.kd[2] < 2 * 2e-4 / 0.005  # stable under the 5 ms torque hold
+    # inertia-shaped swing PD: every mode of the leg gets wn, zeta; wn dt and 2 zeta wn dt stay well below the
+    # discrete limits (a 5 ms hold destabilises a mode once 2 zeta wn dt nears 2)
+    assert 2 * params.swing_pd.damping_ratio * params.swing_pd.natural_frequency_radps * 0.005 < 1.0
+    assert params.neutral_front_m == (0.114, 0.134) and params.neutral_rear_m == (0.174, 0.134)  # fact sheet §2
+    assert params.mpc.fz_min_n > 0
 
 
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (("kp = [5.0, 10.0, 8.0]", "kp = [5.0, -10.0, 8.0]"), "'kp' must be non-negative finite"),
+        (("damping_ratio = 0.8", "damping_ratio = -0.8"), "'damping_ratio' must be non-negative finite"),
+        (("natural_frequency_radps = 75.0", "natural_frequency_radps = 0.0"), "must be positive"),
         (("accel_mps2 = 0.5", "accel_mps2 = nan"), "'accel_mps2' must be non-negative finite"),
         (("clip_m = [0.055, 0.015]", "clip_m = [0.055]"), "'clip_m' must be a list of 2 numbers"),
         (("horizon = 6", "horizon = 0"), "'horizon' must be a positive integer"),

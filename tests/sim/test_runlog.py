@@ -59,12 +59,20 @@ def test_a_real_run_has_the_complete_schema(stand_run: RunSummary) -> None:
 
 @pytest.mark.slow
 def test_logged_power_is_the_motor_model_of_the_logged_torques(stand_run: RunSummary) -> None:
-    """Row i's power is the interval after it: τ_i with the joint velocity of row i + 1."""
-    log = read_run(stand_run.run_dir).timeseries
+    """Row i's power is the interval after it: τ_i held over two physics steps, each with the joint velocity
+    after it (the middle one is not logged), averaged. Its copper loss depends on τ_i alone; the shaft power
+    of the last step is |τ_i · q̇_{i+1}|, so the row lies within half that of the copper loss plus it."""
+    run = read_run(stand_run.run_dir)
+    log = run.timeseries
     tau = log[[f"tau_{j}" for j in ACTUATED]].to_numpy()
     dq = log[[f"dq_{j}" for j in ACTUATED]].to_numpy()
-    expected = joint_power(tau[:-1], dq[1:]).sum(axis=1)
-    np.testing.assert_allclose(log["power_total"].to_numpy()[:-1], expected, rtol=1e-6, atol=1e-9)
+    heat = joint_power(tau, np.zeros_like(dq)).sum(axis=1)
+    shaft_last = np.abs(tau[:-1] * dq[1:]).sum(axis=1)
+    power = log["power_total"].to_numpy()[:-1]
+    assert np.all(power >= heat[:-1] + 0.5 * shaft_last - 1e-9)
+    steady = log.t >= run.meta["steady_start"]
+    np.testing.assert_allclose(power[steady[:-1]], (heat[:-1] + shaft_last)[steady[:-1]], rtol=1e-3, atol=1e-6)
+    assert log["power_total"][steady].mean() == pytest.approx(run.meta["mean_power_w"], rel=1e-9)
     assert 1.0 < log["power_total"].mean() < 20.0  # holding 4.2 kg up costs a few watts of copper loss
 
 

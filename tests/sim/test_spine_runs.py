@@ -1,6 +1,6 @@
-"""Every strategy walks, trots and turns for 10 s in DART without falling, its spine moving.
+"""Every strategy walks, trots and turns (both ways) for 10 s in DART, stable, its spine moving.
 
-The 15 runs share one session fixture and run in parallel on a two-worker LocalCluster.
+The 20 runs share one session fixture and run in parallel on a two-worker LocalCluster.
 """
 
 from __future__ import annotations
@@ -21,13 +21,21 @@ from sim.strategies import STRATEGY_NAMES
 
 COMMANDS = {"walk": (0.3, 0.0), "trot": (0.6, 0.0), "turn": (0.3, -0.5)}
 CASES = [(s, g) for g in COMMANDS for s in STRATEGY_NAMES]
+LEFT_TURNS = [(s, "turn+") for s in STRATEGY_NAMES]  # the same turn the other way, for the symmetry test
 
 
 @pytest.fixture(scope="session")
 def spine_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], RunOutcome]:
-    configs = [RunConfig.create(gait=g, strategy=s, cmd_vx=COMMANDS[g][0], cmd_wz=COMMANDS[g][1], duration=10.0) for s, g in CASES]
+    def command(gait: str) -> tuple[float, float]:
+        return (0.3, 0.5) if gait == "turn+" else COMMANDS[gait]
+
+    cases = CASES + LEFT_TURNS
+    configs = [
+        RunConfig.create(gait=g.rstrip("+"), strategy=s, cmd_vx=command(g)[0], cmd_wz=command(g)[1], duration=10.0)
+        for s, g in cases
+    ]
     report = run_batch(configs, tmp_path_factory.mktemp("spine") / "runs", workers=2, desc="spine runs")
-    return {case: outcome for case, outcome in zip(CASES, report.outcomes)}
+    return {case: outcome for case, outcome in zip(cases, report.outcomes)}
 
 
 @pytest.mark.slow
@@ -37,7 +45,7 @@ def test_strategy_runs_ten_seconds_with_its_spine_moving(
 ) -> None:
     outcome = spine_runs[(strategy, gait)]
     assert outcome.error is None
-    assert outcome.meta["stable"], f"fell at {outcome.meta['fall_time']} s: {outcome.meta['fall_reason']}"
+    assert outcome.meta["stable"], f"{outcome.meta['unstable_reason']}: {outcome.meta['unstable_detail']}"
     log = read_run(Path(outcome.run_dir)).timeseries
     assert log["t"].iloc[-1] == pytest.approx(10.0, abs=0.01)
     spine = np.degrees(log[[f"q_{j}" for j in SPINE_JOINTS]].to_numpy())
@@ -67,3 +75,13 @@ def test_footfall_plots_of_a_real_run(spine_runs: dict[tuple[str, str], RunOutco
     gait_spec = load_gait(gait)
     np.testing.assert_allclose(footfall.duty, gait_spec.duty_at(COMMANDS[gait][0]), atol=0.15)
     assert footfall.touchdown_order() == gait_spec.touchdown_order()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("strategy", STRATEGY_NAMES)
+def test_turning_costs_the_same_either_way(spine_runs: dict[tuple[str, str], RunOutcome], strategy: str) -> None:
+    """|CoT(+0.5) - CoT(-0.5)| / mean <= 10 % (on main the fixed spine cost 2.83 one way and 1.95 the other)."""
+    right, left = spine_runs[(strategy, "turn")].meta, spine_runs[(strategy, "turn+")].meta
+    assert right["stable"] and left["stable"]
+    assert (right["cmd_wz"], left["cmd_wz"]) == (-0.5, 0.5)
+    assert abs(left["cot"] - right["cot"]) / (0.5 * (left["cot"] + right["cot"])) <= 0.10
