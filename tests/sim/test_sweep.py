@@ -52,8 +52,9 @@ def test_crossover_by_hand() -> None:
 
 
 def row(gait: str, strategy: str, vx: float, cot: float, stable: bool = True) -> dict:
-    return {"gait": gait, "strategy": strategy, "cmd_vx": vx, "cmd_wz": 0.0, "stable": stable, "cot": cot, "cot_legs": cot,
-            "mean_vx": vx, "mean_wz": 0.0, "run_dir": "x", "error": ""}
+    return {"arm": "none", "gait": gait, "timing": "", "strategy": strategy, "cmd_vx": vx, "cmd_wz": 0.0, "stable": stable,
+            "unstable_reason": "" if stable else "off-path", "cot": cot, "cot_legs": cot, "mean_vx": vx, "mean_wz": 0.0,
+            "run_dir": "x", "error": ""}
 
 
 def test_merge_replaces_only_the_same_runs() -> None:
@@ -111,3 +112,27 @@ def test_figures_draw_straight_and_turning_runs() -> None:
     assert turn.get_lines()[0].get_xdata().tolist() == [-0.5, 0.0, 0.5]
     only_turning = pd.DataFrame(turning)
     assert len(cot_figure(only_turning, transitions_table(only_turning), "cot_legs").axes) == 2
+
+
+def test_each_arm_gets_its_own_curves_and_crossovers() -> None:
+    v = [0.2, 0.3, 0.4, 0.5]
+    none = [row("walk", "foot", x, 1 + 2 * x) for x in v] + [row("trot", "foot", x, 2 - x) for x in v]
+    # the original arm: walk CoT 1 + 4v against the same trot, crossing at v = 1/5
+    original = [dict(row("walk", "foot", x, 1 + 4 * x), arm="original") for x in v]
+    original += [dict(row("trot", "foot", x, 2 - x), arm="original") for x in [0.1, *v]]
+    original += [dict(row("walk", "foot", 0.1, 1.4), arm="original")]
+    table = merge_tables(pd.DataFrame(none), pd.DataFrame(original))
+    assert len(table) == len(none) + len(original) and set(table.arm) == {"none", "original"}
+    t = transitions_table(table).set_index("arm")
+    assert t.loc["none", "crossover_vx"] == pytest.approx(1 / 3)
+    assert t.loc["original", "crossover_vx"] == pytest.approx(0.2)
+    assert len(cot_figure(table, transitions_table(table), "cot").axes) == 2  # a row of panels per arm
+    # an older table without the column is the default arm: a rerun of it replaces its rows
+    again = merge_tables(pd.DataFrame(none).drop(columns="arm"), pd.DataFrame([row("walk", "foot", 0.2, 9.0)]))
+    assert len(again) == len(none) and again.loc[again.cmd_vx == 0.2].query("gait == 'walk'").cot.item() == 9.0
+
+
+def test_sweep_cli_rejects_an_unknown_arm(tmp_path: Path) -> None:
+    result = CliRunner().invoke(cli, ["sweep", "--gait", "walk", "--compat", "paper", "--out", str(tmp_path / "out")])
+    assert result.exit_code != 0 and "unknown compat arm 'paper'; valid arms: none, original" in result.output
+    assert not (tmp_path / "out").exists()
