@@ -8,6 +8,7 @@ import click
 
 from sim.footfall import save_footfall_plots
 from sim.run import STAND_GAIT, RunConfig, default_command, simulate
+from sim.strategies import strategy_params
 from spinestudy.errors import SpineStudyError
 
 
@@ -22,6 +23,10 @@ from spinestudy.errors import SpineStudyError
 @click.option("--plots", is_flag=True, help="Also save the Hildebrand and footfall-consistency plots in OUT.")
 @click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
 @click.option("--compat", default="none", show_default=True, help="Comparison arm: none, or original (the original study's biases).")
+@click.option(
+    "--strategy-params", "params_file", type=click.Path(path_type=Path), default=None,
+    help="A strategies.toml-format file; its table for this strategy and gait replaces the shipped one.",
+)  # fmt: skip
 def simulate_command(
     gait: str,
     strategy: str,
@@ -33,6 +38,7 @@ def simulate_command(
     plots: bool,
     timing: str | None,
     compat: str,
+    params_file: Path | None,
 ) -> None:
     """Simulate one run in DART and write OUT/meta.json and OUT/timeseries.csv (docs/run-log.md)."""
     default_vx, default_wz = default_command(gait)
@@ -45,10 +51,11 @@ def simulate_command(
         seed=seed,
         compat=compat,
         timing=timing,
+        strategy_params=None if params_file is None or gait == STAND_GAIT else strategy_params(strategy, gait, params_file),
     )
     if plots and gait == STAND_GAIT:
         raise SpineStudyError("--plots shows footfalls: give a walking gait, not stand")
-    summary = simulate(config, out_dir, progress=True)
+    summary = simulate(config, out_dir, progress=True, search_cost=True)
     if plots:
         for path in save_footfall_plots(out_dir):
             click.echo(f"wrote {path}")
@@ -59,4 +66,5 @@ def simulate_command(
     else:
         verdict = f"UNSTABLE ({summary.unstable_reason})"
     cot = "" if summary.cot is None else f", CoT {summary.cot:.3f}"
+    cot += "" if summary.search_cost is None else f", search cost {summary.search_cost:.4f}"
     click.echo(f"{config.gait}/{config.strategy}: {verdict}{cot} -> {out_dir}")

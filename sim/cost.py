@@ -16,7 +16,6 @@ import pandas as pd
 
 from sim.footfall import debounce
 from sim.model import LEGS, SPINE_JOINTS
-from sim.rotation import log_so3, rot_z, rpy_to_matrix
 from sim.stability import commanded_path as stability_commanded_path
 
 PEAK_FORCE_SKIP_S = 1.0  # the first second (settling onto the feet) does not count for the peak force
@@ -73,15 +72,31 @@ def commanded_path(log: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     )  # fmt: skip
 
 
-def _feet_in_base(log: pd.DataFrame, leg: str, rows: np.ndarray) -> np.ndarray:
+def _rotations(rpy: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) for each row of rpy (n, 3): (n, 3, 3), the run log's convention."""
+    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy.T), np.sin(rpy.T)
+    return np.stack(
+        [
+            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], axis=-1),
+            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], axis=-1),
+            np.stack([-sp, cp * sr, cp * cr], axis=-1),
+        ],
+        axis=1,
+    )
+
+
+def _logs(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors (n, 3) of rotations (n, 3, 3) well away from pi (tracking errors are small)."""
+    angle = np.arccos(np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0))
+    scale = np.where(angle < 1e-9, 0.5, 0.5 * angle / np.sin(np.maximum(angle, 1e-9)))
+    return scale[:, None] * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+
+
+def _feet_in_base(log: pd.DataFrame, leg: str, rows: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     """Foot positions (k, 3) in the base frame at the given rows."""
-    out = []
-    for i in rows:
-        r = log.iloc[i]
-        R = rpy_to_matrix(r["base_roll"], r["base_pitch"], r["base_yaw"])
-        p = np.array([r[f"foot_{leg}_{a}"] for a in "xyz"]) - np.array([r["base_x"], r["base_y"], r["base_z"]])
-        out.append(R.T @ p)
-    return np.array(out).reshape(-1, 3)
+    feet = log[[f"foot_{leg}_{a}" for a in "xyz"]].to_numpy(float)[rows]
+    base = log[["base_x", "base_y", "base_z"]].to_numpy(float)[rows]
+    return np.einsum("kji,kj->ki", rotations[rows], feet - base).reshape(-1, 3)
 
 
 def _event_spread(positions: np.ndarray) -> float:
@@ -98,29 +113,27 @@ def cost_terms(log: pd.DataFrame, spine_targets: np.ndarray) -> CostTerms:
     xy_cmd, yaw_cmd = commanded_path(log)
     pos = log[["base_x", "base_y", "base_z"]].to_numpy(float)
     pos_error = np.column_stack((pos[:, :2] - xy_cmd, pos[:, 2] - pos[0, 2]))
-    rot_error, vel_error = [], []
+    rotations = _rotations(log[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float))
+    commanded = _rotations(np.column_stack((np.zeros((len(log), 2)), yaw_cmd)))
+    rot_error = _logs(np.einsum("nji,njk->nik", commanded, rotations))  # log(R_cmdᵀ R)
     vel = log[["base_vx", "base_vy", "base_vz"]].to_numpy(float)
-    rpy = log[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float)
-    for i in range(len(log)):
-        R_cmd = rot_z(yaw_cmd[i])
-        rot_error.append(log_so3(R_cmd.T @ rpy_to_matrix(*rpy[i])))
-        vel_error.append(vel[i] - R_cmd @ np.array([log["cmd_vx"].iat[i], 0.0, 0.0]))
-    omega_error = log[["base_wx", "base_wy", "base_wz"]].to_numpy(float)
+    vel_error = vel - commanded[:, :, 0] * log["cmd_vx"].to_numpy(float)[:, None]  # v − R_cmd (v_cmd, 0, 0)
+    omega_error = log[["base_wx", "base_wy", "base_wz"]].to_numpy(float, copy=True)
     omega_error[:, 2] -= log["cmd_wz"].to_numpy(float)
 
     touchdown, liftoff = 0.0, 0.0
     for leg in LEGS:
         contact = debounce(log[f"contact_{leg}"].to_numpy(bool), 3).astype(int)
         edges = np.diff(contact)
-        touchdown += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == 1) + 1))
-        liftoff += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == -1)))
+        touchdown += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == 1) + 1, rotations))
+        liftoff += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == -1), rotations))
     late = log["t"].to_numpy(float) >= PEAK_FORCE_SKIP_S
     forces = [_force_norm(log, leg) for leg in LEGS]
     spine = log[[f"q_{j}" for j in SPINE_JOINTS]].to_numpy(float)
     return CostTerms(
         pos_err=_mean_abs(pos_error),
-        rot_err=_mean_abs(np.array(rot_error)),
-        vel_err=_mean_abs(np.array(vel_error)),
+        rot_err=_mean_abs(rot_error),
+        vel_err=_mean_abs(vel_error),
         omega_err=_mean_abs(omega_error),
         touchdown_std=touchdown,
         liftoff_std=liftoff,

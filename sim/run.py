@@ -169,6 +169,7 @@ class RunSummary:
     mean_wz: float | None
     cot: float | None
     cot_legs: float | None
+    search_cost: float | None
     run_dir: Path
 
 
@@ -216,8 +217,12 @@ class _Steps:
         return _Steps(self.t[:n], self.tau[:n], self.dq[:n], self.contacts[:n], self.slip[:n])
 
 
-def simulate(config: RunConfig, out_dir: Path, progress: bool = False) -> RunSummary:
-    """Run one simulation and write its run directory atomically."""
+def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_cost: bool = False) -> RunSummary:
+    """Run one simulation and write its run directory atomically.
+
+    With `search_cost`, meta.json also records the paper's search cost of the run (sim.search; it takes
+    a fraction of a second, so sweeps leave it out).
+    """
     config.validate()
     with staged_run_dir(out_dir) as staging:
         model = load_robot()
@@ -279,6 +284,7 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False) -> RunSum
             "wall_time_s": wall,
             "real_time_factor": simulated / wall if wall > 0 else 0.0,
             "rows": len(table),
+            "search_cost": _search_cost(config, table) if search_cost and summary_fields["stable"] else None,
         }
         write_run(staging, meta, table)
     return RunSummary(
@@ -289,8 +295,17 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False) -> RunSum
         mean_wz=meta["mean_wz"],
         cot=meta["cot"],
         cot_legs=meta["cot_legs"],
+        search_cost=meta["search_cost"],
         run_dir=Path(out_dir),
     )
+
+
+def _search_cost(config: RunConfig, table: pd.DataFrame) -> float | None:
+    """The paper's search cost of a run with its strategy family's weights; None for the fixed spine or stand."""
+    from sim.search import family_weights, run_cost  # sim.search builds on this module
+
+    weights = None if config.gait == STAND_GAIT else family_weights(config.strategy)
+    return None if weights is None else run_cost(table, config, weights)
 
 
 def _row(state: RobotState, tau: np.ndarray, telemetry: dict[str, float], extra_keys: list[str]) -> np.ndarray:

@@ -88,7 +88,9 @@ META_FIELDS: dict[str, tuple[tuple[type, ...], bool]] = {
     "wall_time_s": (_NUMBER, False),
     "real_time_factor": (_NUMBER, False),
     "rows": ((int,), False),
+    "search_cost": (_NUMBER, True),
 }
+OPTIONAL_META_FIELDS = {"search_cost"}  # added later: runs written before it read as null
 
 
 @dataclass(frozen=True)
@@ -101,11 +103,11 @@ class RunLog:
 def validate_meta(meta: Any, source: str) -> dict[str, Any]:
     if not isinstance(meta, dict):
         raise SpineStudyError(f"{source}: expected a JSON object")
-    missing = [name for name in META_FIELDS if name not in meta]
+    missing = [name for name in META_FIELDS if name not in meta and name not in OPTIONAL_META_FIELDS]
     if missing:
         raise SpineStudyError(f"{source}: missing fields {missing}")
     for name, (types, nullable) in META_FIELDS.items():
-        value = meta[name]
+        value = meta.get(name)
         if value is None and nullable:
             continue
         is_bool = isinstance(value, bool)

@@ -1,12 +1,11 @@
-"""Grid search over a strategy family's parameters, scored by the paper's cost function.
+"""Parameter search over a strategy family, scored by the paper's cost function.
 
-`spinestudy search --strategy stiffness|foot|time --gait walk|trot|turn ...` expands
-the grid of `sim/config/search.toml` (or `--grid FILE`), simulates every candidate
-through `sim.batch` (Dask, the same digest cache as sweeps), drops the runs that fell,
-scores the rest with `sim.cost` and writes into `--out`:
-  candidates.csv        ranked, one column per parameter and per cost term
-  candidate-NN.toml     the top K, each a strategy file `load_strategy` reads
-Grids, terms and weights: docs/search.md.
+`spinestudy search --strategy stiffness|foot|time --gait walk|trot|turn --method optuna|grid ...`
+searches the family's parameters (the front pitch and yaw joints; the rear ones follow by the
+family's mirror rules) at the gait's filmed command. `--method optuna` samples the paper's ranges
+continuously with Optuna's TPE; `--method grid` walks the paper's grid. Both go through
+`sim.optimiser`: trials on Dask, the study in an Optuna storage (resumable), runs cached by digest.
+This module holds the grids, the search space, the seeds and the scoring. Docs: docs/search.md.
 """
 
 from __future__ import annotations
@@ -21,20 +20,21 @@ import click
 import numpy as np
 import pandas as pd
 
-from sim.batch import BatchReport, RunOutcome, check_output_dir, check_workers, run_batch
 from sim.cost import CostTerms, CostWeights, cost_terms
 from sim.locomotion import build_locomotion
 from sim.model import LEGS, load_robot
 from sim.rotation import rpy_to_matrix
-from sim.run import RunConfig
+from sim.run import RunConfig, simulate
 from sim.runlog import read_run
 from sim.state import RobotState
-from sim.strategies import JOINT_KEYS, STRATEGIES, build_strategy, parse_gait_params
+from sim.strategies import JOINT_KEYS, STRATEGIES, build_strategy, parse_gait_params, strategy_params
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import write_atomic
 from spinestudy.tomlfile import read_toml
 
 SEARCH_FILE = Path(__file__).parent / "config" / "search.toml"
+ORIGINAL_STRATEGY_FILE = Path(__file__).parent / "config" / "original-strategies.toml"
+FAMILY_OF = {"stiffness": "stiffness", "foot": "foot", "time-opt": "time", "time-real": "time"}
+UNSTABLE_COST = 1000.0  # what an unstable trial reports to the sampler: worse than any run that counts
 SEARCH_GAITS = ("walk", "trot", "turn")
 # the study's filmed commands (fact sheet §8): the search tunes each gait where it is shown
 SEARCH_COMMANDS = {"walk": (0.3, 0.0), "trot": (0.6, 0.0), "turn": (0.3, -0.5)}
@@ -125,16 +125,89 @@ def load_grid(family: str, path: Path | None = None) -> SearchGrid:
     return grid
 
 
-def candidate_configs(grid: SearchGrid, gait: str) -> list[RunConfig]:
+def candidate_configs(grid: SearchGrid, gait: str, compat: str = "none", duration: float = SEARCH_DURATION_S) -> list[RunConfig]:
+    return [search_config(grid, gait, table, compat, duration) for table in grid.candidates()]
+
+
+def search_config(
+    grid: SearchGrid, gait: str, table: dict[str, dict[str, float]], compat: str = "none", duration: float = SEARCH_DURATION_S
+) -> RunConfig:
+    """The run that scores one parameter table: the gait's filmed command, `duration` seconds from standing."""
     if gait not in SEARCH_GAITS:
         raise SpineStudyError(f"unknown search gait {gait!r}; valid gaits: {', '.join(SEARCH_GAITS)}")
     vx, wz = SEARCH_COMMANDS[gait]
-    return [
-        RunConfig.create(
-            gait=gait, strategy=grid.strategy, cmd_vx=vx, cmd_wz=wz, duration=SEARCH_DURATION_S, strategy_params=table
-        )
-        for table in grid.candidates()
-    ]
+    return RunConfig.create(
+        gait=gait, strategy=grid.strategy, cmd_vx=vx, cmd_wz=wz, duration=duration, strategy_params=table, compat=compat
+    )
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One searched parameter of the front joints: a continuous range spanning the paper's grid values."""
+
+    joint: str  # "pitch" | "yaw"
+    field: str
+    low: float
+    high: float
+    log: bool
+
+    @property
+    def name(self) -> str:
+        return f"{self.joint}.{self.field}"
+
+
+def search_space(grid: SearchGrid) -> tuple[list[Dimension], dict[str, float]]:
+    """The continuous ranges the optimiser samples, and the fields the paper's grid holds fixed.
+
+    Each range spans the grid's values; a phase whose grid steps evenly round the circle is the
+    whole circle [0, 360); a range spanning a factor of 4 or more is sampled on a log scale.
+    """
+    dims, fixed = [], {}
+    for joint, table in (("pitch", grid.pitch), ("yaw", grid.yaw)):
+        for field, values in table.items():
+            low, high = min(values), max(values)
+            if low == high:
+                fixed[f"{joint}.{field}"] = low
+                continue
+            steps = np.diff(sorted(values))
+            if field.endswith("_deg") and "phase" in field and len(values) >= 3 and np.allclose(steps, 360.0 / len(values)):
+                low, high = 0.0, 360.0
+            dims.append(Dimension(joint, field, low, high, log=low > 0 and high / low >= 4.0))
+    return dims, fixed
+
+
+def table_from_params(grid: SearchGrid, params: dict[str, float], fixed: dict[str, float]) -> dict[str, dict[str, float]]:
+    """The strategy table of one point: its front values, the rear ones by the family's mirror rules."""
+    values = {**fixed, **params}
+    front_pitch = {field: float(values[f"pitch.{field}"]) for field in grid.pitch}
+    front_yaw = {field: float(values[f"yaw.{field}"]) for field in grid.yaw}
+    return {
+        "front_pitch": front_pitch,
+        "front_yaw": front_yaw,
+        "rear_pitch": _mirror(front_pitch, grid.rear["pitch"]),
+        "rear_yaw": _mirror(front_yaw, grid.rear["yaw"]),
+    }
+
+
+def params_of_table(grid: SearchGrid, table: dict[str, dict[str, Any]], dims: list[Dimension]) -> dict[str, float]:
+    """The searched front values of a full table (a seed), clipped into their ranges (phases mod 360)."""
+    params = {}
+    for dim in dims:
+        value = float(table[f"front_{dim.joint}"][dim.field])
+        if dim.high == 360.0 and dim.low == 0.0:
+            value %= 360.0
+        params[dim.name] = min(max(value, dim.low), dim.high)
+    return params
+
+
+def seed_tables(grid: SearchGrid, gait: str) -> list[tuple[str, dict[str, dict[str, Any]]]]:
+    """(label, table) of the original's published parameters and the currently shipped ones, in that
+    order, without repeats: every search evaluates them first."""
+    seeds = [("original", strategy_params(grid.strategy, gait, ORIGINAL_STRATEGY_FILE))]
+    shipped = strategy_params(grid.strategy, gait)
+    if shipped != seeds[0][1]:
+        seeds.append(("shipped", shipped))
+    return seeds
 
 
 def replay_spine_targets(log: pd.DataFrame, config: RunConfig) -> np.ndarray:
@@ -161,32 +234,34 @@ def replay_spine_targets(log: pd.DataFrame, config: RunConfig) -> np.ndarray:
     return targets
 
 
-def score(outcome: RunOutcome, weights: CostWeights) -> dict[str, float] | None:
-    """Cost terms and total of a stable run; None for a run that fell or failed."""
-    if outcome.meta is None or not outcome.meta.get("stable", False):
-        return None
-    log = read_run(outcome.run_dir).timeseries
-    terms = cost_terms(log, replay_spine_targets(log, outcome.config))
-    row = {f.name: getattr(terms, f.name) for f in fields(CostTerms)}
-    row["cost"] = terms.weighted(weights)
-    return row
+def score_run(run_dir: Path, config: RunConfig, weights: CostWeights) -> dict[str, Any]:
+    """The paper's cost of a finished run and its terms; an unstable run has no cost, only its reason."""
+    run = read_run(run_dir)
+    if not run.meta["stable"]:
+        return {"cost": None, "unstable_reason": run.meta["unstable_reason"], "unstable_detail": run.meta["unstable_detail"]}
+    terms = cost_terms(run.timeseries, replay_spine_targets(run.timeseries, config))
+    return {"cost": terms.weighted(weights), "unstable_reason": None, **{f.name: getattr(terms, f.name) for f in fields(CostTerms)}}
 
 
-def candidates_table(report: BatchReport, weights: CostWeights) -> pd.DataFrame:
-    """Stable candidates ranked by cost, with every parameter and cost term as a column."""
-    rows = []
-    for outcome in report.outcomes:
-        scored = score(outcome, weights)
-        if scored is None:
-            continue
-        params = {f"{j}.{k}": v for j, table in outcome.config.strategy_params.items() for k, v in table.items()}
-        rows.append({"cost": scored.pop("cost"), **scored, **params, "run_dir": str(outcome.run_dir)})
-    table = pd.DataFrame(rows)
-    if table.empty:
-        return table
-    table = table.sort_values("cost", kind="stable").reset_index(drop=True)
-    table.insert(0, "rank", np.arange(1, len(table) + 1))
-    return table
+def run_cost(log: pd.DataFrame, config: RunConfig, weights: CostWeights) -> float:
+    """The paper's cost of one run's log."""
+    return cost_terms(log, replay_spine_targets(log, config)).weighted(weights)
+
+
+def evaluate(config: RunConfig, run_dir: Path, weights: CostWeights) -> dict[str, Any]:
+    """Worker task of a search: simulate (unless the run is cached) and score; errors come back as text."""
+    try:
+        if not (run_dir / "meta.json").is_file():
+            simulate(config, run_dir)
+        return score_run(run_dir, config, weights)
+    except Exception as err:  # a trial must not take the search down
+        return {"cost": None, "unstable_reason": "failed", "unstable_detail": f"{type(err).__name__}: {err}"}
+
+
+def family_weights(strategy: str) -> CostWeights | None:
+    """The cost weights of a strategy's search family; None for a strategy no search tunes (fixed)."""
+    family = FAMILY_OF.get(strategy)
+    return None if family is None else load_grid(family).weights
 
 
 def candidate_toml(strategy: str, gait: str, params: dict[str, dict[str, float]], note: str) -> str:
@@ -198,48 +273,41 @@ def candidate_toml(strategy: str, gait: str, params: dict[str, dict[str, float]]
     return "\n".join(lines) + "\n"
 
 
-def run_search(
-    family: str,
-    gait: str,
-    out: Path,
-    grid_file: Path | None = None,
-    scheduler: str | None = None,
-    workers: int | None = None,
-    top: int = 5,
-    command: str = "",
-) -> tuple[BatchReport, pd.DataFrame]:
-    if top < 1:
-        raise SpineStudyError(f"--top must be at least 1, got {top}")
-    grid = load_grid(family, grid_file)
-    configs = candidate_configs(grid, gait)
-    out = Path(out)
-    check_workers(workers)
-    check_output_dir(out)
-    report = run_batch(configs, out / "runs", scheduler=scheduler, workers=workers, desc=f"search {family} {gait}")
-    out.mkdir(parents=True, exist_ok=True)
-    table = candidates_table(report, grid.weights)
-    write_atomic(out / "candidates.csv", lambda p: table.to_csv(p, index=False))
-    by_dir = {str(o.run_dir): o for o in report.outcomes}
-    for rank, row in table.head(top).iterrows():
-        outcome = by_dir[row["run_dir"]]
-        note = f"rank {rank + 1} of {len(table)} stable candidates, cost {row['cost']:.4f}\nproduced by: {command}"
-        text = candidate_toml(grid.strategy, gait, outcome.config.strategy_params, note)
-        write_atomic(out / f"candidate-{rank + 1:02d}.toml", lambda p, t=text: p.write_text(t))
-    return report, table
-
-
 @click.command("search")
 @click.option("--strategy", "family", required=True, help="Strategy family: stiffness, foot or time.")
 @click.option("--gait", required=True, help="walk, trot or turn.")
-@click.option("--grid", "grid_file", type=click.Path(path_type=Path), default=None, help="Grid file (default: the paper's grids).")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs are cached in OUT/runs).")
+@click.option("--method", type=click.Choice(["optuna", "grid"]), default="optuna", show_default=True,
+              help="optuna: TPE over the paper's ranges; grid: the paper's grid.")  # fmt: skip
+@click.option("--trials", type=int, default=None, help="Trials the study should have when done (default: 100; grid: all).")
+@click.option("--timeout", type=float, default=None, help="Stop starting trials after this many seconds.")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs cached in OUT/runs).")
+@click.option("--storage", default=None, help="Optuna storage URL (default: sqlite:///OUT/study.db; postgresql+psycopg://...).")
+@click.option("--study-name", default=None, help="Study name in the storage (default: FAMILY-GAIT-METHOD-ARM).")
+@click.option("--grid", "grid_file", type=click.Path(path_type=Path), default=None, help="Grid file (default: the paper's).")
+@click.option("--compat", default="none", show_default=True, help="Comparison arm of the runs: none or original.")
+@click.option("--duration", type=float, default=SEARCH_DURATION_S, show_default=True, help="Seconds per run.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Sampler seed.")
 @click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
 @click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
 @click.option("--top", type=int, default=5, show_default=True, help="How many best candidates to write as TOML.")
-def search(family: str, gait: str, grid_file: Path | None, out: Path, scheduler: str | None, workers: int | None, top: int) -> None:
-    """Grid-search a strategy's parameters with the paper's cost function."""
-    grid = [f"--grid {grid_file}"] if grid_file else []
-    command = " ".join(["spinestudy search", f"--strategy {family}", f"--gait {gait}", *grid, f"--out {out}", f"--top {top}"])
-    report, table = run_search(family, gait, out, grid_file, scheduler, workers, top, command)
-    click.echo(report.line(f"search {family} {gait}"))
-    click.echo(f"{len(table)} stable candidates ranked in {out / 'candidates.csv'}")
+def search(
+    family: str, gait: str, method: str, trials: int | None, timeout: float | None, out: Path, storage: str | None,
+    study_name: str | None, grid_file: Path | None, compat: str, duration: float, seed: int, scheduler: str | None,
+    workers: int | None, top: int,
+) -> None:  # fmt: skip
+    """Search a strategy's parameters with the paper's cost function (resumable: rerun the same command)."""
+    from sim.optimiser import SearchSettings, run_search
+
+    parts = ["spinestudy search", f"--strategy {family}", f"--gait {gait}", f"--method {method}"]
+    parts += [f"--trials {trials}"] if trials is not None else []
+    parts += [f"--grid {grid_file}"] if grid_file else []
+    parts += [f"--compat {compat}"] if compat != "none" else []
+    parts += [f"--duration {duration:g}"] if duration != SEARCH_DURATION_S else []
+    parts += [f"--seed {seed}", f"--out {out}"]
+    settings = SearchSettings(
+        family=family, gait=gait, method=method, trials=trials, timeout_s=timeout, out=Path(out), storage=storage,
+        study_name=study_name, grid_file=grid_file, compat=compat, duration_s=duration, seed=seed, top=top,
+        command=" ".join(parts),
+    )  # fmt: skip
+    result = run_search(settings, scheduler=scheduler, workers=workers)
+    click.echo(result.summary())

@@ -1,0 +1,185 @@
+"""The parameter search for real: the search space, the seeds, a small Optuna study on Dask that is
+SIGKILLed and resumed, the PostgreSQL storage, and `simulate --strategy-params`."""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from optuna.trial import TrialState
+from sqlalchemy import create_engine, make_url, text
+from sqlalchemy.exc import OperationalError
+
+from sim.search import load_grid, params_of_table, search_space, seed_tables, table_from_params
+from sim.strategies import strategy_params
+from spinestudy.cli import cli
+
+SPINESTUDY = [sys.executable, "-m", "spinestudy"]
+SMALL = ["search", "--strategy", "time", "--gait", "walk", "--duration", "1", "--workers", "1"]
+
+
+def test_the_search_space_spans_the_papers_grid_continuously() -> None:
+    dims, fixed = search_space(load_grid("time"))
+    ranges = {d.name: (d.low, d.high, d.log) for d in dims}
+    assert ranges["pitch.amplitude_deg"] == (0.5, 4.0, True)  # grid {4, 2, 1, 0.5}°: a factor of 8, log scale
+    assert ranges["pitch.phase_deg"] == (0.0, 360.0, False)  # {0, 90, 180, 270}: the whole circle
+    assert ranges["yaw.phase_deg"] == (0.0, 360.0, False)  # {151.2, 241.2, 331.2, 61.2}
+    assert ranges["yaw.kp"] == (2.0, 8.0, True) and ranges["pitch.kd"] == (0.25, 0.6, False)
+    assert fixed == {}
+    stiffness_dims, stiffness_fixed = search_space(load_grid("stiffness"))
+    assert stiffness_fixed == {"pitch.kd": 0.6, "yaw.kp_phase_deg": 180.0}
+    assert {d.name: (d.low, d.high) for d in stiffness_dims}["pitch.kp_phase_deg"] == (11.25, 33.75)
+
+
+def test_a_point_becomes_a_mirrored_strategy_table() -> None:
+    grid = load_grid("stiffness")
+    dims, fixed = search_space(grid)
+    point = {d.name: d.low for d in dims}
+    table = table_from_params(grid, point, fixed)
+    assert table["front_pitch"] == {"kp_amplitude": 2.0, "kp_phase_deg": 11.25, "kp_offset": 2.0, "kd": 0.6}
+    assert table["rear_pitch"] == {"kp_amplitude": 4.0, "kp_phase_deg": 191.25, "kp_offset": 4.0, "kd": 0.6}
+    assert table["rear_yaw"]["kp_phase_deg"] == 360.0
+    assert params_of_table(grid, table, dims) == point
+
+
+def test_the_seeds_are_the_originals_published_parameters_then_the_shipped_ones() -> None:
+    seeds = seed_tables(load_grid("time"), "walk")
+    assert [label for label, _ in seeds][0] == "original"
+    original = dict(seeds)["original"]
+    # fact sheet §5, opt walk: FP (2°, π/2, 32, .6), FY (0.575°, 1.84π, 2, .8), RY 3.84π
+    assert original["front_pitch"] == {"amplitude_deg": 2.0, "phase_deg": 90.0, "kp": 32.0, "kd": 0.6}
+    assert original["front_yaw"]["phase_deg"] == pytest.approx(331.2) and original["rear_yaw"]["phase_deg"] == pytest.approx(691.2)
+    shipped = strategy_params("time-opt", "walk")
+    assert seeds == [("original", original)] + ([("shipped", shipped)] if shipped != original else [])
+
+
+def _trials(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
+    if not Path(url.removeprefix("sqlite:///")).exists():
+        return []  # the search has not made its study yet
+    try:
+        storage = optuna.storages.RDBStorage(url)
+    except OperationalError:  # the search is creating its tables
+        return []
+    try:
+        return optuna.load_study(study_name=name, storage=storage).get_trials()
+    except (KeyError, OperationalError):  # not created yet, or being created
+        return []
+    finally:
+        storage.engine.dispose()
+
+
+@pytest.mark.slow
+def test_a_search_killed_mid_way_resumes_where_it_stopped(tmp_path: Path) -> None:
+    out = tmp_path / "search"
+    storage = f"sqlite:///{out / 'study.db'}"
+    command = [*SPINESTUDY, *SMALL, "--trials", "5", "--out", str(out)]
+    search = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            done = [t for t in _trials(storage, "time-walk-optuna-none") if t.state == TrialState.COMPLETE]
+            if len(done) >= 2:
+                break
+            time.sleep(0.5)
+        assert len(done) >= 2, "the search finished no trial in time"
+    finally:
+        os.killpg(search.pid, signal.SIGKILL)  # the search and its Dask workers, as a crash would
+        search.wait()
+    before = {t.number: t.value for t in _trials(storage, "time-walk-optuna-none") if t.state == TrialState.COMPLETE}
+    assert not (out / "candidates.csv").exists()  # it never got to its outputs
+
+    result = subprocess.run(command, capture_output=True, text=True, timeout=400)
+    assert result.returncode == 0, result.stderr[-2000:]
+    trials = _trials(storage, "time-walk-optuna-none")
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(complete) == 5
+    assert {t.number: t.value for t in complete if t.number in before} == before  # nothing redone or lost
+    # the seeds ran first: the original's published parameters, then the shipped ones
+    by_number = sorted(complete, key=lambda t: t.number)
+    assert [t.user_attrs.get("seed") for t in by_number[:2]] == ["original", "shipped"]
+    assert by_number[0].user_attrs["table"] == strategy_params("time-opt", "walk", Path("sim/config/original-strategies.toml"))
+    # a trial killed while running was failed and its parameters run again
+    for failed in (t for t in trials if t.state == TrialState.FAIL):
+        assert any(t.params == failed.params for t in complete)
+    table = pd.read_csv(out / "candidates.csv")
+    assert len(table) == 5 and table.cost.is_monotonic_increasing
+    for name in ("convergence.png", "importance.png"):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    best = (out / "candidate-01.toml").read_text()
+    assert "produced by: spinestudy search --strategy time --gait walk --method optuna --trials 5" in best
+
+
+@pytest.mark.slow
+@pytest.mark.postgres
+def test_a_search_keeps_its_study_in_postgresql(tmp_path: Path) -> None:
+    server = os.environ.get("SPINESTUDY_TEST_POSTGRES_URL")
+    if not server:
+        pytest.fail("SPINESTUDY_TEST_POSTGRES_URL is not set: run the suite with `make test`")
+    admin = create_engine(make_url(server), isolation_level="AUTOCOMMIT")
+    name = f"spinestudy_test_{secrets.token_hex(4)}"
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    url = make_url(server).set(database=name).render_as_string(hide_password=False)
+    try:
+        result = CliRunner().invoke(cli, [*SMALL, "--trials", "2", "--storage", url, "--out", str(tmp_path / "out")])
+        assert result.exit_code == 0, result.output
+        storage = optuna.storages.RDBStorage(url)
+        trials = optuna.load_study(study_name="time-walk-optuna-none", storage=storage).get_trials()
+        storage.engine.dispose()  # the storage pools its connections
+        assert [t.user_attrs["seed"] for t in trials] == ["original", "shipped"]
+        assert all(t.state == TrialState.COMPLETE and t.value > 0 for t in trials)
+    finally:
+        with admin.connect() as conn:
+            conn.execute(text(f'DROP DATABASE "{name}" WITH (FORCE)'))
+        admin.dispose()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--trials", "0"], "--trials must be at least 1"),
+        (["--timeout", "-1"], "--timeout must be positive"),
+        (["--compat", "paper"], "unknown compat arm 'paper'"),
+        (["--storage", "nosuchdb://x"], "cannot open the Optuna storage nosuchdb://x"),
+    ],
+)
+def test_search_options_are_checked_before_anything_runs(tmp_path: Path, args: list[str], message: str) -> None:
+    out = tmp_path / "out"
+    result = CliRunner().invoke(cli, [*SMALL, *args, "--out", str(out)])
+    assert result.exit_code != 0 and message in result.output and "Traceback" not in result.output
+    assert not (out / "runs").exists()
+
+
+@pytest.mark.slow
+def test_strategy_params_replaces_only_the_named_table(tmp_path: Path) -> None:
+    params = tmp_path / "params.toml"
+    params.write_text(
+        "[time-opt.walk]\n"
+        'front_pitch = { amplitude_deg = 1.0, phase_deg = 90.0, kp = 32.0, kd = 0.6 }\n'
+        'front_yaw = { amplitude_deg = 0.5, phase_deg = 0.0, kp = 2.0, kd = 0.8 }\n'
+        'rear_pitch = { amplitude_deg = 1.0, phase_deg = 270.0, kp = 32.0, kd = 0.6 }\n'
+        'rear_yaw = { amplitude_deg = 0.5, phase_deg = 180.0, kp = 2.0, kd = 0.8 }\n'
+    )
+    out = tmp_path / "run"
+    args = ["simulate", "--gait", "walk", "--strategy", "time-opt", "--duration", "1.5", "--strategy-params", str(params)]
+    result = CliRunner().invoke(cli, [*args, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["params"]["strategy_params"]["front_yaw"] == {"amplitude_deg": 0.5, "phase_deg": 0.0, "kp": 2.0, "kd": 0.8}
+    assert isinstance(meta["search_cost"], float) and meta["search_cost"] > 0
+    # the file has no trot table: asking for one names what it has, and writes nothing
+    trot = CliRunner().invoke(cli, [*args[:2], "trot", *args[3:], "--out", str(tmp_path / "trot")])
+    assert trot.exit_code != 0 and "has no parameters for gait 'trot'; valid gaits: walk" in trot.output
+    assert not (tmp_path / "trot").exists()
+    # the packaged file is untouched: a run without the option uses the shipped table
+    assert strategy_params("time-opt", "walk")["front_yaw"] != meta["params"]["strategy_params"]["front_yaw"]
