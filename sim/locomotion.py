@@ -292,7 +292,8 @@ class LocomotionController:
         else:
             target, d_target = bezier(self._liftoff[leg], self._footholds[leg], progress, self._swing)
             if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
-                target, d_target = self._liftoff[leg] + (0.0, 0.0, target[2] - self._liftoff[leg][2]), d_target * (0.0, 0.0, 1.0)
+                rise = target[2] - self._liftoff[leg][2]
+                target, d_target = self._liftoff[leg] + (0.0, 0.0, rise), d_target * (0.0, 0.0, 1.0)
         foot_hip = hip[:3, :3].T @ (target - hip[:3, 3])
         q_des, _ = self.kin.inverse(leg, foot_hip)
         cols = self.kin.leg_columns(leg)

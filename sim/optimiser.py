@@ -69,6 +69,8 @@ class SearchSettings:
     seed: int = 0
     top: int = 5
     command: str = ""
+    enqueue_seeds: bool = True  # bench/search.py measures the sampler alone
+    stop_at_cost: float | None = None  # stop starting trials once a stable trial costs this or less
 
     def storage_url(self) -> str:
         return self.storage or f"sqlite:///{(Path(self.out).absolute() / 'study.db').as_posix()}"
@@ -124,7 +126,7 @@ def run_search(settings: SearchSettings, scheduler: str | None = None, workers: 
     storage, study = _open_study(settings, grid, dims)
     try:
         _recover_interrupted(study)
-        if not study.user_attrs.get("seeded"):
+        if settings.enqueue_seeds and not study.user_attrs.get("seeded"):
             for label, table in seeds:  # the first trials: the original's published parameters, then the shipped ones
                 study.enqueue_trial(params_of_table(grid, table, dims), user_attrs={"seed": label, "table": table})
             study.set_user_attr("seeded", True)
@@ -207,6 +209,7 @@ def _optimise(
     distributions = _distributions(dims)
     deadline = math.inf if settings.timeout_s is None else time.monotonic() + settings.timeout_s
     evaluated = 0
+    reached = False
     with dask_client(scheduler, workers) as client:
         slots = max(1, sum(client.nthreads().values()))
         pending: dict[Any, Any] = {}  # future -> trial
@@ -214,7 +217,7 @@ def _optimise(
             while True:
                 while (
                     len(pending) < slots and finished() + len(pending) < target and time.monotonic() < deadline
-                    and not _exhausted(study)
+                    and not reached and not _exhausted(study)
                 ):  # fmt: skip
                     trial = study.ask(distributions)
                     table = trial.user_attrs.get("table") or table_from_params(grid, trial.params, fixed)
@@ -237,6 +240,8 @@ def _optimise(
                             trial.set_user_attr(key, value)
                     study.tell(trial, UNSTABLE_COST if outcome["cost"] is None else outcome["cost"])
                     evaluated += 1
+                    stop = settings.stop_at_cost
+                    reached = reached or (stop is not None and outcome["cost"] is not None and outcome["cost"] <= stop)
                     bar.update()
 
 

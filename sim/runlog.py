@@ -65,7 +65,7 @@ META_FIELDS: dict[str, tuple[tuple[type, ...], bool]] = {
     "unstable_detail": ((str,), True),
     "fall_time": (_NUMBER, True),
     "fall_reason": ((str,), True),
-    "max_path_error_m": (_NUMBER, False),
+    "max_path_error_m": (_NUMBER, True),
     "steady_start": (_NUMBER, True),
     "mean_vx": (_NUMBER, True),
     "mean_wz": (_NUMBER, True),
@@ -90,7 +90,12 @@ META_FIELDS: dict[str, tuple[tuple[type, ...], bool]] = {
     "rows": ((int,), False),
     "search_cost": (_NUMBER, True),
 }
-OPTIONAL_META_FIELDS = {"search_cost"}  # added later: runs written before it read as null
+# fields added after the first run logs: a log written before them reads with these values
+OPTIONAL_META_FIELDS: dict[str, Any] = {
+    "compat": "none", "timing": None, "unstable_reason": None, "unstable_detail": None, "max_path_error_m": None,
+    "cot_window_start": None, "mean_power_w": None, "mean_power_spine_w": None, "mean_power_legs_w": None,
+    "energy_j": None, "joint_limits": None, "foot_slip": None, "search_cost": None,
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -106,6 +111,8 @@ def validate_meta(meta: Any, source: str) -> dict[str, Any]:
     missing = [name for name in META_FIELDS if name not in meta and name not in OPTIONAL_META_FIELDS]
     if missing:
         raise SpineStudyError(f"{source}: missing fields {missing}")
+    for name, default in OPTIONAL_META_FIELDS.items():
+        meta.setdefault(name, default)
     for name, (types, nullable) in META_FIELDS.items():
         value = meta.get(name)
         if value is None and nullable:
