@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -105,3 +106,14 @@ def test_a_run_within_every_band_is_stable() -> None:
     assert judge(None, 0.05, 0.3, -0.5, 0.3, -0.4) is None  # 20 % off
     assert judge(None, 0.05, -0.3, 0.0, -0.29, 0.0) is None  # backwards, at 97 %
     assert judge(None, 0.05, 0.3, 0.0, None, None) is None  # the command was never reached: nothing to judge
+
+
+def test_the_study_file_can_film_the_original_arm() -> None:
+    from render.stimuli import run_configs
+    from spinestudy.study import load_study
+
+    study = load_study(Path("data/study.toml"))
+    assert study.study.compat == "none" and {c.compat for c in run_configs(study).values()} == {"none"}
+    original = run_configs(study.with_study(compat="original"))
+    assert {c.compat for c in original.values()} == {"original"}
+    assert original[("trot", "fixed")].timing == "original-code"
