@@ -4,9 +4,9 @@ against the paper's grid on the same family, in the same run.
 The target is the cost, in this simulator, of the original's published parameters for the family and
 gait (sim/config/original-strategies.toml). TPE runs without the seeds (they would hit the target at
 trial 1) from several sampler seeds, each stopping at the first trial at or below the target. The grid
-runs in a random order (Optuna's grid sampler) until it reaches the target or its budget; the expected
-number of grid trials to the first hit in a random order is (N + 1) / (k + 1), k the grid points at or
-below the target, estimated from the share among the points it evaluated. Runs are cached in OUT/runs,
+runs in a random order (Optuna's grid sampler) for its whole budget; the expected number of grid trials
+to the first hit in a random order is (N + 1) / (k + 1), k the grid points at or below the target,
+estimated from their share among the points it evaluated (a random sample of the grid). Runs are cached in OUT/runs,
 so a rerun costs only what is new. Several hundred 10 s runs: run it under nice on an idle machine.
 
     .venv/bin/python bench/search.py [--family stiffness] [--gait walk] [--seeds 3] [--max-trials 150]
@@ -55,10 +55,12 @@ def main() -> None:
         raise SystemExit("the original's published parameters are unstable in this simulator: no target")
 
     def search(method: str, seed: int, trials: int) -> pd.DataFrame:
+        """TPE stops at its first hit; the grid runs its whole budget, so its hit share is unbiased."""
         out = args.out / f"{method}-{seed}"
         settings = SearchSettings(
             family=args.family, gait=args.gait, method=method, trials=trials, timeout_s=None, out=out,
-            storage=None, study_name=None, seed=seed, enqueue_seeds=False, stop_at_cost=target,
+            storage=None, study_name=None, seed=seed, enqueue_seeds=False,
+            stop_at_cost=target if method == "optuna" else None,
         )  # fmt: skip
         run_search(settings, workers=args.workers)
         return pd.read_csv(out / "candidates.csv")

@@ -12,6 +12,7 @@ from sim.rotation import rpy_to_matrix
 from sim.run import RunConfig, controller_params, fall_reason, simulate, start_height
 from sim.runlog import read_run
 from sim.state import RobotState
+from sim.strategies import strategy_params
 from spinestudy.errors import SpineStudyError
 
 
@@ -41,7 +42,8 @@ def test_bad_configs_are_rejected(kwargs: dict, message: str) -> None:
 
 def test_walk_config_records_the_packaged_strategy_parameters() -> None:
     config = RunConfig.create(gait="walk", strategy="stiffness", cmd_vx=0.3)
-    assert config.strategy_params["front_pitch"]["kp_amplitude"] == 4.0
+    assert config.strategy_params == strategy_params("stiffness", "walk")
+    assert set(config.strategy_params) == {"front_pitch", "front_yaw", "rear_pitch", "rear_yaw"}
     assert RunConfig.create(gait="walk", strategy="fixed", cmd_vx=0.3).strategy_params == {}
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from sim.state import RobotState
+from sim.search import ORIGINAL_STRATEGY_FILE
 from sim.strategies import (
     STRATEGY_FILE,
     STRATEGY_NAMES,
@@ -35,7 +36,9 @@ NEUTRAL = np.array([[0.114, 0.134, -0.22], [0.114, -0.134, -0.22], [-0.174, 0.13
 
 
 def command(name: str, gait: str, phase: float, feet: np.ndarray = NEUTRAL):
-    return load_strategy(name, gait).command(phase, STATE, feet, NEUTRAL)
+    """The command of the original's published parameters (the hand calculations use them; the shipped
+    stiffness, foot and time-opt tables are our searches' results)."""
+    return load_strategy(name, gait, ORIGINAL_STRATEGY_FILE).command(phase, STATE, feet, NEUTRAL)
 
 
 def test_every_strategy_has_parameters_for_walk_trot_and_turn() -> None:
@@ -65,8 +68,11 @@ def test_stiffness_walk_by_hand() -> None:
     assert not at0.target.any()
 
 
-def test_stiffness_turn_uses_the_trot_numbers() -> None:
+def test_turning_uses_the_original_gaits_numbers() -> None:
+    """As in the original: stiffness turns with its trot numbers, foot and time-opt with their walk ones."""
     assert strategy_params("stiffness", "turn") == strategy_params("stiffness", "trot")
+    assert strategy_params("foot", "turn") == strategy_params("foot", "walk")
+    assert strategy_params("time-opt", "turn") == strategy_params("time-opt", "walk")
 
 
 def test_foot_pitch_follows_the_mean_fore_aft_offset() -> None:
