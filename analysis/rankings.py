@@ -18,9 +18,9 @@ from survey_app.manifest import PANELS
 TOP, MIDDLE, BOTTOM = 0, 1, 2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Rankings:
-    """One row per trial; strategy index 0 is the baseline."""
+    """One row per trial; strategy index 0 is the baseline. Compared (and hashed) by identity."""
 
     participants: tuple[str, ...]
     gaits: tuple[str, ...]
@@ -49,11 +49,31 @@ class Rankings:
         rank[rows, self.most] = TOP
         return rank
 
-    def ordered_strategies(self) -> np.ndarray:
-        """(n, 3) strategy indices top, middle, bottom; meaningless on conflict rows."""
-        middle = 3 - self.most - self.least
-        rows = np.arange(self.n_trials)
-        return np.stack([self.panel_strategy[rows, k] for k in (self.most, middle, self.least)], axis=1)
+    def ordered_panels(self, rows: np.ndarray) -> np.ndarray:
+        """(k, 3) panel indices top, middle, bottom of the trials selected by the mask `rows`.
+
+        Only a trial with most != least has a middle panel, so asking for the order of
+        a conflict trial is a bug in the caller, not a property of the data.
+        """
+        if (rows & self.conflict).any():
+            raise ValueError("conflict trials (most == least) have no ranking order")
+        most, least = self.most[rows], self.least[rows]
+        return np.stack([most, 3 - most - least, least], axis=1)
+
+    def ordered_strategies(self, rows: np.ndarray) -> np.ndarray:
+        """(k, 3) strategy indices top, middle, bottom of the ranked trials selected by `rows`."""
+        return np.take_along_axis(self.panel_strategy[rows], self.ordered_panels(rows), axis=1)
+
+    def of_participants(self, keep: np.ndarray) -> Rankings:
+        """The trials of the participants selected by the mask `keep` (over `participants`), re-indexed."""
+        rows = keep[self.participant]
+        index = np.cumsum(keep) - 1
+        return Rankings(
+            participants=tuple(np.asarray(self.participants, dtype=object)[keep]), gaits=self.gaits,
+            strategies=self.strategies, participant=index[self.participant[rows]], gait=self.gait[rows],
+            panel_strategy=self.panel_strategy[rows], most=self.most[rows], least=self.least[rows],
+            interact=self.interact[rows],
+        )
 
     def baseline_panel(self) -> np.ndarray:
         return np.argmax(self.panel_strategy == 0, axis=1)
