@@ -1,8 +1,10 @@
 """The parameter-search cost of one run: the paper's eleven weighted terms, from its run log.
 
 cost = Σ W_i · term_i, lower is better. Each term is computed from `timeseries.csv`
-columns over the whole run (the paper averages over its 10 s runs). Where the paper
-and the original code differ, docs/search.md says which one we follow and why.
+columns over the whole run (the paper averages over its 10 s runs). The tracking terms
+W1–W4 are the paper's mean of |error| (the norm of each sample's error vector, averaged),
+so an oscillation about the command costs as much as an offset. Where the paper and the
+original code differ, docs/search.md says which one we follow and why.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import pandas as pd
 
 from sim.footfall import debounce
 from sim.model import LEGS, SPINE_JOINTS
-from sim.rotation import log_so3, rot_z, rpy_to_matrix
+from sim.stability import commanded_path as stability_commanded_path
 
 PEAK_FORCE_SKIP_S = 1.0  # the first second (settling onto the feet) does not count for the peak force
 
@@ -23,10 +25,10 @@ PEAK_FORCE_SKIP_S = 1.0  # the first second (settling onto the feet) does not co
 class CostTerms:
     """Unweighted terms, in the paper's order W1..W11."""
 
-    pos_err: float  # m: |mean (p − p_cmd)|
-    rot_err: float  # rad: |mean log(R_cmdᵀ R)|
-    vel_err: float  # m/s: |mean (v − R_cmd·v_cmd)|
-    omega_err: float  # rad/s: |mean (ω − ω_cmd)|
+    pos_err: float  # m: mean |p − p_cmd|
+    rot_err: float  # rad: mean |log(R_cmdᵀ R)|
+    vel_err: float  # m/s: mean |v − R_cmd·v_cmd|
+    omega_err: float  # rad/s: mean |ω − ω_cmd|
     touchdown_std: float  # m: Σ_feet ‖std of the touchdown position, base frame‖
     liftoff_std: float  # m: Σ_feet ‖std of the lift-off position, base frame‖
     mean_force: float  # N: Σ_feet mean |f|
@@ -56,29 +58,45 @@ class CostWeights:
     spine_power: float
 
 
-def _mean_norm(vectors: np.ndarray) -> float:
-    return float(np.linalg.norm(vectors.mean(axis=0)))
+def _mean_abs(vectors: np.ndarray) -> float:
+    """The paper's mean of |error|: each sample's error norm, averaged over the samples."""
+    return float(np.linalg.norm(vectors, axis=1).mean())
 
 
 def commanded_path(log: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-    """Commanded xy (n, 2) and heading (n,): the body-frame commands integrated from the first pose."""
-    t = log["t"].to_numpy(float)
-    dt = np.diff(t, prepend=t[0])
-    yaw = log["base_yaw"].iloc[0] + np.cumsum(log["cmd_wz"].to_numpy(float) * dt)
-    step = (log["cmd_vx"].to_numpy(float) * dt)[:, None] * np.column_stack((np.cos(yaw), np.sin(yaw)))
-    xy = log[["base_x", "base_y"]].iloc[0].to_numpy(float) + np.cumsum(step, axis=0)
-    return xy, yaw
+    """Commanded xy (n, 2) and heading (n,): the body-frame commands integrated from the first pose
+    (the same path the stability check measures the base against)."""
+    return stability_commanded_path(
+        log["t"].to_numpy(float), log[["base_x", "base_y"]].iloc[0].to_numpy(float), float(log["base_yaw"].iloc[0]),
+        log["cmd_vx"].to_numpy(float), log["cmd_wz"].to_numpy(float),
+    )  # fmt: skip
 
 
-def _feet_in_base(log: pd.DataFrame, leg: str, rows: np.ndarray) -> np.ndarray:
+def _rotations(rpy: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) for each row of rpy (n, 3): (n, 3, 3), the run log's convention."""
+    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy.T), np.sin(rpy.T)
+    return np.stack(
+        [
+            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], axis=-1),
+            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], axis=-1),
+            np.stack([-sp, cp * sr, cp * cr], axis=-1),
+        ],
+        axis=1,
+    )
+
+
+def _logs(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors (n, 3) of rotations (n, 3, 3) well away from pi (tracking errors are small)."""
+    angle = np.arccos(np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0))
+    scale = np.where(angle < 1e-9, 0.5, 0.5 * angle / np.sin(np.maximum(angle, 1e-9)))
+    return scale[:, None] * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+
+
+def _feet_in_base(log: pd.DataFrame, leg: str, rows: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     """Foot positions (k, 3) in the base frame at the given rows."""
-    out = []
-    for i in rows:
-        r = log.iloc[i]
-        R = rpy_to_matrix(r["base_roll"], r["base_pitch"], r["base_yaw"])
-        p = np.array([r[f"foot_{leg}_{a}"] for a in "xyz"]) - np.array([r["base_x"], r["base_y"], r["base_z"]])
-        out.append(R.T @ p)
-    return np.array(out).reshape(-1, 3)
+    feet = log[[f"foot_{leg}_{a}" for a in "xyz"]].to_numpy(float)[rows]
+    base = log[["base_x", "base_y", "base_z"]].to_numpy(float)[rows]
+    return np.einsum("kji,kj->ki", rotations[rows], feet - base).reshape(-1, 3)
 
 
 def _event_spread(positions: np.ndarray) -> float:
@@ -95,30 +113,28 @@ def cost_terms(log: pd.DataFrame, spine_targets: np.ndarray) -> CostTerms:
     xy_cmd, yaw_cmd = commanded_path(log)
     pos = log[["base_x", "base_y", "base_z"]].to_numpy(float)
     pos_error = np.column_stack((pos[:, :2] - xy_cmd, pos[:, 2] - pos[0, 2]))
-    rot_error, vel_error = [], []
+    rotations = _rotations(log[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float))
+    commanded = _rotations(np.column_stack((np.zeros((len(log), 2)), yaw_cmd)))
+    rot_error = _logs(np.einsum("nji,njk->nik", commanded, rotations))  # log(R_cmdᵀ R)
     vel = log[["base_vx", "base_vy", "base_vz"]].to_numpy(float)
-    rpy = log[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float)
-    for i in range(len(log)):
-        R_cmd = rot_z(yaw_cmd[i])
-        rot_error.append(log_so3(R_cmd.T @ rpy_to_matrix(*rpy[i])))
-        vel_error.append(vel[i] - R_cmd @ np.array([log["cmd_vx"].iat[i], 0.0, 0.0]))
-    omega_error = log[["base_wx", "base_wy", "base_wz"]].to_numpy(float)
+    vel_error = vel - commanded[:, :, 0] * log["cmd_vx"].to_numpy(float)[:, None]  # v − R_cmd (v_cmd, 0, 0)
+    omega_error = log[["base_wx", "base_wy", "base_wz"]].to_numpy(float, copy=True)
     omega_error[:, 2] -= log["cmd_wz"].to_numpy(float)
 
     touchdown, liftoff = 0.0, 0.0
     for leg in LEGS:
         contact = debounce(log[f"contact_{leg}"].to_numpy(bool), 3).astype(int)
         edges = np.diff(contact)
-        touchdown += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == 1) + 1))
-        liftoff += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == -1)))
+        touchdown += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == 1) + 1, rotations))
+        liftoff += _event_spread(_feet_in_base(log, leg, np.flatnonzero(edges == -1), rotations))
     late = log["t"].to_numpy(float) >= PEAK_FORCE_SKIP_S
     forces = [_force_norm(log, leg) for leg in LEGS]
     spine = log[[f"q_{j}" for j in SPINE_JOINTS]].to_numpy(float)
     return CostTerms(
-        pos_err=_mean_norm(pos_error),
-        rot_err=_mean_norm(np.array(rot_error)),
-        vel_err=_mean_norm(np.array(vel_error)),
-        omega_err=_mean_norm(omega_error),
+        pos_err=_mean_abs(pos_error),
+        rot_err=_mean_abs(rot_error),
+        vel_err=_mean_abs(vel_error),
+        omega_err=_mean_abs(omega_error),
         touchdown_std=touchdown,
         liftoff_std=liftoff,
         mean_force=float(sum(f.mean() for f in forces)),

@@ -53,19 +53,31 @@ _NUMBER = (int, float)
 META_FIELDS: dict[str, tuple[tuple[type, ...], bool]] = {
     "gait": ((str,), False),
     "strategy": ((str,), False),
+    "compat": ((str,), False),
+    "timing": ((str,), True),
     "cmd_vx": (_NUMBER, False),
     "cmd_wz": (_NUMBER, False),
     "duration": (_NUMBER, False),
     "dt_sim": (_NUMBER, False),
     "dt_control": (_NUMBER, False),
     "stable": ((bool,), False),
+    "unstable_reason": ((str,), True),
+    "unstable_detail": ((str,), True),
     "fall_time": (_NUMBER, True),
     "fall_reason": ((str,), True),
+    "max_path_error_m": (_NUMBER, True),
     "steady_start": (_NUMBER, True),
     "mean_vx": (_NUMBER, True),
     "mean_wz": (_NUMBER, True),
+    "cot_window_start": (_NUMBER, True),
     "cot": (_NUMBER, True),
     "cot_legs": (_NUMBER, True),
+    "mean_power_w": (_NUMBER, True),
+    "mean_power_spine_w": (_NUMBER, True),
+    "mean_power_legs_w": (_NUMBER, True),
+    "energy_j": (_NUMBER, True),
+    "joint_limits": ((dict,), True),
+    "foot_slip": ((dict,), True),
     "mass": (_NUMBER, False),
     "friction": (_NUMBER, False),
     "params": ((dict,), False),
@@ -76,7 +88,14 @@ META_FIELDS: dict[str, tuple[tuple[type, ...], bool]] = {
     "wall_time_s": (_NUMBER, False),
     "real_time_factor": (_NUMBER, False),
     "rows": ((int,), False),
+    "search_cost": (_NUMBER, True),
 }
+# fields added after the first run logs: a log written before them reads with these values
+OPTIONAL_META_FIELDS: dict[str, Any] = {
+    "compat": "none", "timing": None, "unstable_reason": None, "unstable_detail": None, "max_path_error_m": None,
+    "cot_window_start": None, "mean_power_w": None, "mean_power_spine_w": None, "mean_power_legs_w": None,
+    "energy_j": None, "joint_limits": None, "foot_slip": None, "search_cost": None,
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -89,11 +108,13 @@ class RunLog:
 def validate_meta(meta: Any, source: str) -> dict[str, Any]:
     if not isinstance(meta, dict):
         raise SpineStudyError(f"{source}: expected a JSON object")
-    missing = [name for name in META_FIELDS if name not in meta]
+    missing = [name for name in META_FIELDS if name not in meta and name not in OPTIONAL_META_FIELDS]
     if missing:
         raise SpineStudyError(f"{source}: missing fields {missing}")
+    for name, default in OPTIONAL_META_FIELDS.items():
+        meta.setdefault(name, default)
     for name, (types, nullable) in META_FIELDS.items():
-        value = meta[name]
+        value = meta.get(name)
         if value is None and nullable:
             continue
         is_bool = isinstance(value, bool)
