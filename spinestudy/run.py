@@ -196,7 +196,7 @@ def run(
 
     with closing(listen(host, port)) as sock:
         ctx.invoke(stimuli, study_file=study_file, out=stimuli_dir, workers=workers)
-        app = create_app(SurveyConfig(database_url, stimuli_dir, study_file))
+        app = create_app(SurveyConfig(database_url, stimuli_dir, study_file, demo=demo))
         engine = app.extensions["spinestudy"]["engine"]
         try:
             if demo:
@@ -205,7 +205,7 @@ def run(
                 password_set = credentials.admin_password_hash(session) is not None
             with serving(app, host, sock) as bound_port:
                 base_url = public_base_url(host, bound_port)
-                for line in announce(base_url, study, database_url, password_set):
+                for line in announce(base_url, app.extensions["spinestudy"]["study"], database_url, password_set):
                     click.echo(line)
                 if demo:
                     local_url = f"http://127.0.0.1:{bound_port}" if host in WILDCARDS else base_url

@@ -38,14 +38,17 @@ class RenderSettings(ConfigModel):
 
 class SurveySettings(ConfigModel):
     consent_text: Str = "You will watch short videos of simulated robots and answer three questions about each."
-    allow_anonymous: Bool = True
+    allow_anonymous: Bool = False
     most_least_policy: Literal["block", "warn", "allow"] = "warn"
     completion_code: Str = "SPINE-COMPLETE"
     completion_url: Str = ""  # e.g. "https://app.prolific.com/submissions/complete?cc={code}"
     screenout_code: Str = "SPINE-SCREENOUT"
     min_screen_width_px: Int = Field(800, ge=0)
     min_screen_height_px: Int = Field(600, ge=0)
-    reason_max_chars: Int = Field(1000, gt=0)
+    reason_max_chars: Int = Field(1000, gt=0, le=10_000)
+    entry_limit_per_address: Int = Field(20, ge=0)  # new participants per address and window; 0: no limit
+    entry_limit_window_min: Float = Field(60.0, gt=0)
+    max_events_per_trial: Int = Field(200, ge=10)  # playback events accepted per trial (plays, pauses, ...)
 
 
 class ExclusionRules(ConfigModel):

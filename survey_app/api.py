@@ -1,38 +1,25 @@
 """The JSON endpoints the trial page posts to: playback events and answers.
 
 An answer is acknowledged (HTTP 200) only after its transaction committed;
-every refusal is a 4xx with a message and leaves the database unchanged.
+every refusal is a 4xx with a message and leaves the database unchanged
+(survey_app.errors renders `Rejected` and rolls the session back).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from flask import Blueprint, jsonify, request, url_for
+from flask import Blueprint, g, jsonify, url_for
 
 from survey_app import store
-from survey_app.answers import Rejected, parse_answer
 from survey_app.context import current_participant, db, study
+from survey_app.inputs import Answer, EventBody, Rejected, accepts, limit_reason
+from survey_app.models import Participant
 
 bp = Blueprint("api", __name__, url_prefix="/api")
 
-STATUS = {"unknown": 404, "forbidden": 403, "conflict": 409, "invalid": 400, "confirm": 422}
 
-
-def refusal(err: Rejected) -> tuple[Any, int]:
-    db().rollback()
-    body = {"error": err.message, "kind": err.kind, "next": url_for("participant.entry")}
-    return jsonify(body), STATUS[err.kind]
-
-
-def _json() -> Any:
-    payload = request.get_json(silent=True)
-    if payload is None:
-        raise Rejected("invalid", "send the request body as JSON (Content-Type: application/json)")
-    return payload
-
-
-def _participant() -> Any:
+def _participant() -> Participant:
     participant = current_participant()
     if participant is None or participant.assigned_at is None:
         raise Rejected("forbidden", "no study session; please open the study link again")
@@ -40,28 +27,21 @@ def _participant() -> Any:
 
 
 @bp.post("/event")
+@accepts(body=EventBody)
 def event() -> Any:
-    try:
-        participant = _participant()
-        payload = _json()
-        media_time = payload.get("media_time_s")
-        if media_time is not None and not isinstance(media_time, int | float):
-            raise Rejected("invalid", "media_time_s must be a number")
-        store.record_event(db(), participant, str(payload.get("clip_id", "")), str(payload.get("kind", "")), media_time)
-        db().commit()
-    except Rejected as err:
-        return refusal(err)
+    participant = _participant()
+    body: EventBody = g.body
+    store.record_event(db(), participant, body.clip_id, body.kind, body.media_time_s, study().survey.max_events_per_trial)
+    db().commit()
     return jsonify({"ok": True})
 
 
 @bp.post("/answer")
+@accepts(body=Answer)
 def answer() -> Any:
-    try:
-        participant = _participant()
-        parsed = parse_answer(_json(), study().survey.reason_max_chars)
-        ack = store.submit_answer(db(), participant, parsed, study().survey.most_least_policy)
-    except Rejected as err:
-        return refusal(err)
+    participant = _participant()
+    parsed = limit_reason(g.body, study().survey.reason_max_chars)
+    ack = store.submit_answer(db(), participant, parsed, study().survey.most_least_policy)
     return jsonify(
         {
             "ok": True,

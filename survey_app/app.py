@@ -6,11 +6,14 @@ workers start it: `gunicorn -w 4 'survey_app.app:create_app()'`.
 
 from __future__ import annotations
 
+import logging
 from datetime import timedelta
 
-from flask import Flask, g
+from flask import Flask, g, request
 from flask_wtf.csrf import CSRFProtect
 from sqlalchemy.orm import Session
+from werkzeug.middleware.proxy_fix import ProxyFix
+from werkzeug.wrappers import Response
 
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
@@ -19,12 +22,38 @@ from survey_app.config import SurveyConfig
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
 from survey_app.manifest import load_manifest
 
-SESSION_LIFETIME = timedelta(days=30)  # a participant may come back after closing the browser
+log = logging.getLogger(__name__)
+
+# A participant may come back after closing the browser; after a lost cookie the platform link recovers them.
+SESSION_LIFETIME = timedelta(days=7)
+CONTENT_SECURITY_POLICY = "; ".join(
+    (
+        "default-src 'self'",
+        "script-src 'self'",
+        "style-src 'self'",
+        "img-src 'self' data:",
+        "media-src 'self'",
+        "object-src 'none'",
+        "base-uri 'none'",
+        "form-action 'self'",
+        "frame-ancestors 'none'",
+    )
+)
+SECURITY_HEADERS = {
+    "Content-Security-Policy": CONTENT_SECURITY_POLICY,
+    "X-Frame-Options": "DENY",
+    "X-Content-Type-Options": "nosniff",
+    "Referrer-Policy": "same-origin",  # CSRF checks the referrer under HTTPS, so same-origin requests keep it
+    "Cross-Origin-Opener-Policy": "same-origin",
+    "Permissions-Policy": "camera=(), microphone=(), geolocation=(), payment=()",
+}
 
 
 def create_app(config: SurveyConfig | None = None) -> Flask:
     config = config or SurveyConfig.from_env()
     study = load_study(config.study_file)
+    if config.demo:
+        study = study.model_copy(update={"survey": study.survey.model_copy(update={"allow_anonymous": True})})
     manifest = load_manifest(config.stimuli_dir)
     if manifest.study != study.name:
         raise SpineStudyError(
@@ -36,11 +65,14 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
     with schema_lock(engine):
         upgrade(engine)
         with make_session() as session:
-            study_id = store.sync_stimuli(session, manifest, config.stimuli_dir.resolve()).id
+            where = engine.url.render_as_string(hide_password=True)
+            study_id = store.sync_stimuli(session, manifest, config.stimuli_dir.resolve(), where).id
             session.commit()
             key = credentials.secret_key(session)
 
     app = Flask(__name__)
+    if config.proxies:
+        app.wsgi_app = ProxyFix(app.wsgi_app, x_for=config.proxies, x_proto=config.proxies, x_host=config.proxies)  # type: ignore[method-assign]
     app.config.update(
         SECRET_KEY=key,
         MAX_CONTENT_LENGTH=config.max_request_bytes,
@@ -66,10 +98,30 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
 
     @app.teardown_appcontext
     def close_db(_exc: BaseException | None) -> None:
-        for name in ("db", "write_db"):
-            session: Session | None = g.pop(name, None)
-            if session is not None:
-                session.close()
+        session: Session | None = g.pop("db", None)
+        if session is not None:
+            session.close()
+
+    @app.after_request
+    def security_headers(response: Response) -> Response:
+        response.headers.update(SECURITY_HEADERS)
+        if config.secure_cookies:
+            response.headers["Strict-Transport-Security"] = "max-age=31536000"
+        if request.endpoint not in ("static", "participant.media"):
+            response.headers["Cache-Control"] = "no-store"
+        return response
+
+    if not config.proxies:
+        warned: list[bool] = []
+
+        @app.before_request
+        def warn_unexpected_proxy() -> None:
+            if not warned and "X-Forwarded-For" in request.headers:
+                warned.append(True)
+                log.warning(
+                    "requests carry X-Forwarded-For but SPINESTUDY_PROXIES is 0: every participant seems to come "
+                    "from the proxy's address, so the per-address limits count them together (docs/deploy.md)"
+                )
 
     from survey_app import admin, api, errors, participant
 
@@ -77,4 +129,7 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
     app.register_blueprint(api.bp)
     app.register_blueprint(admin.bp)
     errors.register(app)
+    undeclared = [name for name, view in app.view_functions.items() if name != "static" and not hasattr(view, "accepts")]
+    if undeclared:
+        raise RuntimeError(f"views without declared inputs (survey_app.inputs.accepts): {undeclared}")
     return app

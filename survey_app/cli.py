@@ -1,8 +1,9 @@
-"""`spinestudy survey ...`: serve, init-db, export, set-password, simulate."""
+"""`spinestudy survey ...`: serve, init-db, export, set-password, unlock-admin, rotate-secret, migrate-manifest, simulate."""
 
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -92,6 +93,57 @@ def set_password(database_url: str, print_hash: bool, password: str) -> None:
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
         credentials.set_admin_password(session, password)
     click.echo("admin password set")
+
+
+@survey.command("unlock-admin")
+@db_option
+def unlock_admin(database_url: str) -> None:
+    """Clear every admin-login lock (per address, per browser and global), e.g. after an attack."""
+    from survey_app import store
+    from survey_app.db import session_factory
+
+    with _existing_engine(database_url) as engine, session_factory(engine)() as session:
+        cleared = store.unlock_logins(session)
+        session.commit()
+    click.echo(f"admin logins unlocked ({cleared} counters cleared)")
+
+
+@survey.command("rotate-secret")
+@db_option
+def rotate_secret(database_url: str) -> None:
+    """Replace the stored session key and end every admin session; restart the server afterwards."""
+    from survey_app import credentials
+    from survey_app.db import session_factory
+
+    with _existing_engine(database_url) as engine, session_factory(engine)() as session:
+        credentials.rotate_secret_key(session)
+    click.echo(
+        "new session key stored; admin sessions ended. Restart the server: old participant cookies then stop "
+        "working, and participants continue where they were through their platform link."
+    )
+    if os.environ.get(credentials.SECRET_KEY_ENV):
+        click.echo(f"note: {credentials.SECRET_KEY_ENV} is set and overrides the stored key; change it too", err=True)
+
+
+@survey.command("migrate-manifest")
+@db_option
+@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
+def migrate_manifest(database_url: str, stimuli_dir: Path) -> None:
+    """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
+    from survey_app import store
+    from survey_app.db import session_factory
+    from survey_app.manifest import load_manifest
+
+    manifest = load_manifest(stimuli_dir)
+    with _existing_engine(database_url) as engine, session_factory(engine)() as session:
+        try:
+            changes = store.migrate_manifest(session, manifest, stimuli_dir.resolve())
+        except LookupError as err:
+            raise click.ClickException(str(err)) from None
+        session.commit()
+    for change in changes:
+        click.echo(f"  {change}")
+    click.echo(f"{len(changes)} change(s) adopted from {stimuli_dir / 'manifest.json'}")
 
 
 @contextmanager

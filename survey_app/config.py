@@ -10,6 +10,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from spinestudy.errors import SpineStudyError
 from spinestudy.study import DEFAULT_STUDY_FILE
 
 DEFAULT_DATABASE_URL = "sqlite:///data/survey.db"
@@ -24,13 +25,20 @@ class SurveyConfig:
     study_file: Path = DEFAULT_STUDY_FILE
     secure_cookies: bool = False  # set behind HTTPS
     max_request_bytes: int = MAX_REQUEST_BYTES
+    proxies: int = 0  # reverse proxies in front that append X-Forwarded-For (nginx: 1); 0 trusts no header
+    demo: bool = False  # `spinestudy run --demo`: anonymous visitors, no per-address entry limit (all on 127.0.0.1)
 
     @classmethod
     def from_env(cls) -> SurveyConfig:
-        """The settings gunicorn workers get: DATABASE_URL, SPINESTUDY_STIMULI, SPINESTUDY_STUDY, SPINESTUDY_SECURE_COOKIES."""
+        """The settings gunicorn workers get: DATABASE_URL, SPINESTUDY_STIMULI, SPINESTUDY_STUDY,
+        SPINESTUDY_SECURE_COOKIES, SPINESTUDY_PROXIES."""
+        proxies = os.environ.get("SPINESTUDY_PROXIES", "0")
+        if not proxies.isdigit() or int(proxies) > 10:
+            raise SpineStudyError(f"SPINESTUDY_PROXIES must be the number of reverse proxies (0-10), not {proxies!r}")
         return cls(
             database_url=os.environ.get("DATABASE_URL", DEFAULT_DATABASE_URL),
             stimuli_dir=Path(os.environ.get("SPINESTUDY_STIMULI", DEFAULT_STIMULI_DIR)),
             study_file=Path(os.environ.get("SPINESTUDY_STUDY", DEFAULT_STUDY_FILE)),
             secure_cookies=os.environ.get("SPINESTUDY_SECURE_COOKIES", "") in ("1", "true", "yes"),
+            proxies=int(proxies),
         )

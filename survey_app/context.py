@@ -8,6 +8,7 @@ from flask import current_app, g, request, session
 from sqlalchemy.orm import Session
 
 from spinestudy.study import Study
+from survey_app import db as database
 from survey_app.config import SurveyConfig
 from survey_app.manifest import Manifest
 from survey_app.models import Participant
@@ -21,7 +22,7 @@ FAST_ENDPOINTS = ("api.event",)  # playback events: many, small, re-sent by a re
 
 
 def db() -> Session:
-    """This request's session: read-only for GET, so page loads and videos never wait for writers;
+    """This request's one session: reading for GET, so page loads and videos never wait for writers;
     durable for every POST but the playback events (survey_app.db explains the kinds)."""
     if "db" not in g:
         if request.method in ("GET", "HEAD"):
@@ -32,11 +33,9 @@ def db() -> Session:
     return g.db
 
 
-def write_db() -> Session:
-    """A fast writing session for the GET pages that stamp a page load."""
-    if "write_db" not in g:
-        g.write_db = _ext()["fast_sessions"]()
-    return g.write_db
+def begin_write() -> None:
+    """Let a GET page stamp something: its session's next transaction writes (fast)."""
+    database.begin_write(db(), "fast")
 
 
 def study() -> Study:

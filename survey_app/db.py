@@ -11,6 +11,16 @@ Sessions come in three kinds:
   next durable commit makes everything before it durable too;
 - `read` (GET pages and videos): never take SQLite's write lock.
 
+A request has exactly one Session (survey_app.context): POSTs write with
+their kind from the first statement on; a GET page that must stamp a page
+load ends its read transaction and begins a `fast` one on the same Session
+(`begin_write`).
+
+A database that cannot take the work right now (SQLite locked by another
+process, a full disk, PostgreSQL waiting on a lock or refusing connections) is
+an *outage* (`is_outage`): requests wait at most `BUSY_TIMEOUT_S` for a lock
+and are then answered 503 with a page that retries, never a 500.
+
 SQLite runs in WAL mode, so readers never block the writer, with foreign keys
 on; writing sessions begin `BEGIN IMMEDIATE`, so concurrent gunicorn workers
 queue for the write lock instead of failing on a stale snapshot. PostgreSQL
@@ -20,6 +30,8 @@ is used through psycopg 3.
 from __future__ import annotations
 
 import fcntl
+import sqlite3
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -29,16 +41,40 @@ from alembic import command
 from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
-from sqlalchemy.exc import ArgumentError
+from sqlalchemy.exc import ArgumentError, DBAPIError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from sqlalchemy.orm import Session, sessionmaker
 
 from spinestudy.errors import SpineStudyError
 
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
-SQLITE_BUSY_TIMEOUT_S = 30.0
+BUSY_TIMEOUT_S = 5.0  # longest wait for a lock before a request gets 503 (gunicorn kills a worker at 30 s)
 MIGRATION_LOCK_ID = 24607  # any constant; names the advisory lock all workers queue on
-WRITE_OPTION = "spinestudy_write"  # execution option: "durable" or "fast" for sessions that write
+WRITE_OPTION = "spinestudy_write"  # execution option: the SessionKind of a request's transaction
 SessionKind = Literal["durable", "fast", "read"]
+# PostgreSQL SQLSTATE classes and codes that mean "not now" rather than "bad request":
+# 08 connection, 53 insufficient resources (53100 disk full), 55P03 lock timeout, 57 operator intervention.
+POSTGRES_OUTAGE_STATES = ("08", "53", "55P03", "57")
+SQLITE_OUTAGE_MESSAGES = ("database is locked", "database or disk is full", "disk i/o error", "unable to open database")
+
+
+class DatabaseBusy(Exception):
+    """SQLite's write lock was not free within BUSY_TIMEOUT_S (another process holds it)."""
+
+
+def is_outage(err: BaseException) -> bool:
+    """Whether `err` means the database is temporarily unable to work (answered 503), not a bug."""
+    if isinstance(err, DatabaseBusy | PoolTimeout):
+        return True
+    if not isinstance(err, DBAPIError):
+        return False
+    if err.connection_invalidated:
+        return True
+    original = err.orig
+    if isinstance(original, sqlite3.OperationalError):
+        return str(original).lower().startswith(SQLITE_OUTAGE_MESSAGES)
+    state = getattr(original, "sqlstate", None) or ""
+    return state.startswith(POSTGRES_OUTAGE_STATES)
 
 
 def normalise_url(url: str) -> str:
@@ -61,22 +97,22 @@ def make_engine(url: str) -> Engine:
     if url.startswith("sqlite"):
         path = Path(make_url(url).database or "")
         path.parent.mkdir(parents=True, exist_ok=True)
-        # Unbounded overflow: a GET page holds a read and a stamping connection at once,
-        # so a bounded pool deadlocks once every pooled connection waits for a second one.
+        # A request holds one connection at a time (one Session), so a bounded pool cannot deadlock.
         engine = create_engine(
             url,
-            connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "isolation_level": None},
+            connect_args={"timeout": BUSY_TIMEOUT_S, "isolation_level": None},
             pool_size=10,
-            max_overflow=-1,
+            max_overflow=20,
+            pool_timeout=BUSY_TIMEOUT_S,
         )
-        queue = WriterQueue(Path(f"{path}.writers"))
+        queue = WriterQueue(Path(f"{path}.writers"), BUSY_TIMEOUT_S)
         event.listen(engine, "connect", _sqlite_pragmas)
         event.listen(engine, "connect", queue.open)
         event.listen(engine, "begin", queue.begin)
         event.listen(engine, "checkin", queue.release)
         event.listen(engine, "close", queue.close)
         return engine
-    engine = create_engine(url, pool_size=10, max_overflow=20, pool_recycle=3600)
+    engine = create_engine(url, pool_size=10, max_overflow=20, pool_recycle=3600, pool_timeout=BUSY_TIMEOUT_S)
     event.listen(engine, "begin", _postgres_begin)
     return engine
 
@@ -94,21 +130,32 @@ class WriterQueue:
     The busy handler polls with sleeps growing to 100 ms, so under contention a
     writer waits far longer than the lock is held; a writer blocked in flock
     wakes the moment the previous one returns its connection to the pool.
+
+    Waiting is bounded: every holder of the flock is one of our writers, which
+    gives up at its own deadline, so after the flock a writer waits in SQLite's
+    busy handler only for what is left of its `timeout_s`, and fails with
+    DatabaseBusy once nothing is left (another process holding the lock).
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, timeout_s: float) -> None:
         self.path = path
+        self.timeout_s = timeout_s
 
     def open(self, _dbapi_connection: Any, record: Any) -> None:
         record.info["writers"] = open(self.path, "a")  # closed with the connection, by close()
 
     def begin(self, conn: Any) -> None:
         kind = conn.get_execution_options().get(WRITE_OPTION)
-        if kind is None:
+        if kind in (None, "read"):
             conn.exec_driver_sql("BEGIN")
             return
+        deadline = time.monotonic() + self.timeout_s
         fcntl.flock(conn.connection.info["writers"], fcntl.LOCK_EX)
         conn.connection.info["writing"] = True
+        left_ms = int((deadline - time.monotonic()) * 1000)
+        if left_ms <= 0:
+            raise DatabaseBusy("the database stayed locked by another writer")
+        conn.exec_driver_sql(f"PRAGMA busy_timeout={left_ms}")
         conn.exec_driver_sql(f"PRAGMA synchronous={'FULL' if kind == 'durable' else 'NORMAL'}")
         conn.exec_driver_sql("BEGIN IMMEDIATE")
 
@@ -124,8 +171,15 @@ class WriterQueue:
 
 
 def _postgres_begin(conn: Any) -> None:
-    if conn.get_execution_options().get(WRITE_OPTION) == "fast":
-        conn.exec_driver_sql("SET LOCAL synchronous_commit = off")
+    """Request transactions wait at most BUSY_TIMEOUT_S for a lock (start-up work, unmarked, waits as long as it takes)."""
+    kind = conn.get_execution_options().get(WRITE_OPTION)
+    if kind is None:
+        return
+    commit = "off" if kind == "fast" else "on"
+    conn.exec_driver_sql(
+        f"SELECT set_config('lock_timeout', '{int(BUSY_TIMEOUT_S * 1000)}ms', true), "
+        f"set_config('synchronous_commit', '{commit}', true)"
+    )
 
 
 @contextmanager
@@ -157,6 +211,18 @@ def upgrade(engine: Engine) -> None:
 
 
 def session_factory(engine: Engine, kind: SessionKind = "durable") -> sessionmaker[Session]:
-    """Sessions of one kind (see the module docstring); durable unless there is a reason."""
-    bind = engine if kind == "read" else engine.execution_options(**{WRITE_OPTION: kind})
-    return sessionmaker(bind, expire_on_commit=False)
+    """Sessions whose transactions are of one kind (see the module docstring); durable unless there is a reason."""
+    return sessionmaker(engine, expire_on_commit=False, execution_options={WRITE_OPTION: kind})
+
+
+def begin_write(session: Session, kind: SessionKind = "fast") -> None:
+    """Make the session's next transaction a writing one of `kind`, ending a read transaction first.
+
+    For a GET that stamps something: reads so far stay loaded (expire_on_commit
+    is off); the write then runs in its own short transaction, and the session
+    goes back to reading after its commit.
+    """
+    if session.new or session.dirty or session.deleted:
+        raise RuntimeError("begin_write with unflushed changes in a read transaction")
+    session.commit()  # ends the read transaction, writing nothing
+    session.connection(execution_options={WRITE_OPTION: kind})

@@ -44,6 +44,7 @@ COLUMNS = (
     "exclusion_reason",
 )
 DTYPES = {"trial_index": "int64", "variant": "int64", "replays": "int64", "answer_latency_s": "float64"}
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula
 
 
 def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int, list[str]]:
@@ -110,6 +111,16 @@ def _iso(moment: Any) -> str:
     return "" if moment is None else moment.isoformat().replace("+00:00", "Z")
 
 
+def csv_safe(frame: pd.DataFrame) -> pd.DataFrame:
+    """A copy whose text cells cannot run as spreadsheet formulas: those starting with = + - @ or a
+    control character get a leading apostrophe (OWASP's advice). Parquet keeps the text as typed."""
+    safe = frame.copy()
+    for column in safe.columns:
+        if pd.api.types.is_string_dtype(safe[column]) or pd.api.types.is_object_dtype(safe[column]):
+            safe[column] = safe[column].map(lambda v: f"'{v}" if isinstance(v, str) and v.startswith(FORMULA_START) else v)
+    return safe
+
+
 def check_destination(out: Path) -> None:
     """Refuse an unusable export path before any work is done."""
     if out.suffix not in (".csv", ".parquet"):
@@ -123,6 +134,6 @@ def write_responses(frame: pd.DataFrame, out: Path) -> None:
     out = Path(out)
     check_destination(out)
     if out.suffix == ".csv":
-        write_atomic(out, lambda temp: frame.to_csv(temp, index=False))
+        write_atomic(out, lambda temp: csv_safe(frame).to_csv(temp, index=False))
     else:
         write_atomic(out, lambda temp: frame.to_parquet(temp, index=False))

@@ -8,12 +8,15 @@ is refused at start-up instead of failing mid-study.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
+
+CLIP_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+:-]{0,199}")  # the survey's ClipId input (survey_app.inputs)
 
 
 @dataclass(frozen=True)
@@ -27,6 +30,7 @@ class Clip:
     duration_s: float
     width: int
     height: int
+    sha256: str | None = None  # of the file, as render wrote it
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,8 @@ def _parse(raw: dict[str, Any], root: Path) -> Manifest:
 
 
 def _clip(body: dict[str, Any], root: Path) -> Clip:
+    if not CLIP_ID.fullmatch(str(body["clip_id"])):
+        raise ValueError(f"clip_id {body['clip_id']!r} must be letters, digits and _ . + : - (it appears in URLs)")
     panels = tuple(str(p) for p in body["panels"])
     if len(panels) != 3:
         raise ValueError(f"clip {body.get('clip_id')!r} must have 3 panels, has {len(panels)}")
@@ -97,4 +103,5 @@ def _clip(body: dict[str, Any], root: Path) -> Clip:
         duration_s=float(body["duration_s"]),
         width=int(body["width"]),
         height=int(body["height"]),
+        sha256=str(body["sha256"]) if body.get("sha256") else None,
     )

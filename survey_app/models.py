@@ -72,6 +72,7 @@ class Stimulus(Base):
     variant: Mapped[int] = mapped_column(Integer)
     panels: Mapped[str] = mapped_column(String(300))  # strategies left to right, "|"-joined
     file: Mapped[str] = mapped_column(String(500))  # relative to the stimuli folder
+    sha256: Mapped[str | None] = mapped_column(String(64))  # of the file; None in databases from before 0002
     duration_s: Mapped[float] = mapped_column(Float)
     is_practice: Mapped[bool] = mapped_column(Boolean, default=False)
 
@@ -119,6 +120,7 @@ class Assignment(Base):
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     first_ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     plays: Mapped[int] = mapped_column(Integer, default=0)
+    events: Mapped[int] = mapped_column(Integer, default=0, server_default="0")  # capped per trial
 
     participant: Mapped[Participant] = relationship(back_populates="assignments")
     stimulus: Mapped[Stimulus] = relationship()
@@ -169,8 +171,42 @@ class Setting(Base):
 
 
 class LoginAttempt(Base):
+    """Every admin login attempt that was checked, for the record (the limits are in `throttle`)."""
+
     __tablename__ = "login_attempt"
     id: Mapped[int] = mapped_column(primary_key=True)
     remote_addr: Mapped[str] = mapped_column(String(100), index=True)
     at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     success: Mapped[bool] = mapped_column(Boolean)
+
+
+class Throttle(Base):
+    """A counter per scope (an address's admin logins, all logins, an address's entries), locked row by row.
+
+    Every check-and-count happens in one transaction holding this row
+    (SELECT ... FOR UPDATE on PostgreSQL, the write lock on SQLite), so
+    concurrent requests from many workers are counted exactly.
+    """
+
+    __tablename__ = "throttle"
+    scope: Mapped[str] = mapped_column(String(200), primary_key=True)
+    count: Mapped[int] = mapped_column(Integer, default=0)
+    window_start: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
+    locked_until: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class AdminSession(Base):
+    """A logged-in admin, server-side: logout, a new password or a rotated key delete the row."""
+
+    __tablename__ = "admin_session"
+    token_hash: Mapped[str] = mapped_column(String(64), primary_key=True)  # SHA-256 of the cookie's token
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(UTCDateTime)
+
+
+class AdminDevice(Base):
+    """A browser that logged in before: it has its own login budget, so others' failures cannot lock it out."""
+
+    __tablename__ = "admin_device"
+    token_hash: Mapped[str] = mapped_column(String(64), primary_key=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)

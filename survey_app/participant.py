@@ -6,43 +6,40 @@ reload, the back button or a browser restart always lands on the right page.
 
 from __future__ import annotations
 
-import re
+import hashlib
+import hmac
 import secrets
+from datetime import timedelta
 from typing import Any
 
-from flask import Blueprint, abort, redirect, render_template, request, send_file, session, url_for
+from flask import Blueprint, current_app, g, redirect, render_template, request, send_file, session, url_for
 from sqlalchemy.exc import IntegrityError
-from werkzeug.datastructures import MultiDict
 from werkzeug.wrappers import Response
 
 from survey_app import store
-from survey_app.answers import Rejected
-from survey_app.context import config, current_participant, db, manifest, study, study_id, write_db
+from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
 from survey_app.device import browser_family, device_class
+from survey_app.inputs import ConsentForm, EntryQuery, Rejected, ScreenForm, accepts
 from survey_app.models import Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 
 bp = Blueprint("participant", __name__)
 
-PLATFORM_ID = re.compile(r"^[A-Za-z0-9_-]{1,100}$")
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
+LINK_NEEDED = "Please open the study from your recruiting platform's link; if you had started, you continue where you left off."
 
 
-def identity_from_args(args: MultiDict[str, str]) -> Identity | None:
+def identity_from_args(args: EntryQuery) -> Identity | None:
     """The recruiting platform's ids from the entry URL; None when there are none."""
-    if "PROLIFIC_PID" in args:
-        names, platform = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID"), "prolific"
-    elif "workerId" in args:
-        names, platform = ("workerId", "hitId", "assignmentId"), "mturk"
-    else:
-        return None
-    values = [args.get(name, "") for name in names]
-    for name, value in zip(names, values, strict=True):
-        if value and not PLATFORM_ID.match(value):
-            raise Rejected("invalid", f"the link's {name} is malformed; please use the link from the study page")
-    if not values[0]:
-        raise Rejected("invalid", f"the link's {names[0]} is empty; please use the link from the study page")
-    return Identity(platform, values[0], values[1], values[2])
+    if args.PROLIFIC_PID is not None:
+        if args.STUDY_ID is None:
+            raise Rejected("invalid", "the link's STUDY_ID is missing; please use the link from the study page")
+        return Identity("prolific", args.PROLIFIC_PID, args.STUDY_ID, args.SESSION_ID or "")
+    if args.workerId is not None:
+        return Identity("mturk", args.workerId, args.hitId or "", args.assignmentId or "")
+    if args.STUDY_ID or args.SESSION_ID or args.hitId or args.assignmentId:
+        raise Rejected("invalid", "the link lacks the participant id (PROLIFIC_PID or workerId); please use the link from the study page")
+    return None
 
 
 def next_step(participant: Participant | None) -> str:
@@ -71,18 +68,20 @@ def _elsewhere(participant: Participant | None) -> Response | None:
 
 
 @bp.get("/")
+@accepts(query=EntryQuery)
 def entry() -> Any:
-    if request.args.get("assignmentId") == MTURK_PREVIEW:
+    args: EntryQuery = g.inputs
+    if args.assignmentId == MTURK_PREVIEW:
         return _page(200, "Preview", "Please accept the HIT to take part in the study.")
     try:
-        identity = identity_from_args(request.args)
+        identity = identity_from_args(args)
     except Rejected as err:
         return _page(400, "Invalid study link", err.message)
     if identity is None:
         if current_participant() is not None or "pending" in session:
             return redirect(next_step(current_participant()))
         if not study().survey.allow_anonymous:
-            return _page(400, "Study link needed", "Please open the study from your recruiting platform's link.")
+            return _page(403, "Study link needed", LINK_NEEDED)
         identity = Identity("anonymous", f"anon-{secrets.token_hex(8)}")
     existing = store.find_participant(db(), study_id(), identity)
     session.permanent = True
@@ -91,25 +90,38 @@ def entry() -> Any:
         session.pop("participant", None)
         session["pending"] = identity.__dict__
         return redirect(url_for(".consent"))
+    if existing.platform_study_id != identity.platform_study_id:
+        session.pop("participant", None)
+        return _page(403, "Another study", "This id took part through another study link; please use the link you started with.")
     if existing.completed_at is not None:
         return _page(403, "Already completed", "You have already completed this study. Thank you for taking part!")
-    session["participant"] = existing.id
+    session["participant"] = existing.id  # recovered by platform id + study id, whatever happened to the old cookie
     return redirect(next_step(existing))
 
 
+def address_scope() -> str:
+    """The entry throttle's key for this client address: keyed-hashed, so no address is stored."""
+    key = current_app.config["SECRET_KEY"].encode()
+    digest = hmac.new(key, (request.remote_addr or "unknown").encode(), hashlib.sha256).hexdigest()
+    return f"entry:{digest[:32]}"
+
+
 @bp.route("/consent", methods=["GET", "POST"])
+@accepts(form=ConsentForm)
 def consent() -> Any:
     pending = session.get("pending")
     if pending is None:
         return redirect(next_step(current_participant()))
     if request.method == "GET":
         return render_template("consent.html", consent_text=study().survey.consent_text)
-    choice = request.form.get("consent")
-    if choice not in ("accept", "decline"):
-        return _page(400, "Please choose", "Please choose whether you agree to take part.")
+    form: ConsentForm = g.form
     identity = Identity(**pending)
+    settings = study().survey
     try:
-        participant = store.add_participant(db(), study_id(), identity, "given" if choice == "accept" else "declined")
+        if settings.entry_limit_per_address and not config().demo:
+            window = timedelta(minutes=settings.entry_limit_window_min)
+            store.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
+        participant = store.add_participant(db(), study_id(), identity, "given" if form.consent == "accept" else "declined")
         db().commit()
     except IntegrityError:  # the same person consented in another tab a moment ago
         db().rollback()
@@ -122,6 +134,7 @@ def consent() -> Any:
 
 
 @bp.get("/screenout")
+@accepts()
 def screenout() -> Any:
     participant = current_participant()
     if participant is None or participant.consent != "declined":
@@ -140,6 +153,7 @@ def required_screen() -> tuple[int, int]:
 
 
 @bp.route("/screen", methods=["GET", "POST"])
+@accepts(form=ScreenForm)
 def screen() -> Any:
     participant = current_participant()
     if (elsewhere := _elsewhere(participant)) is not None:
@@ -148,11 +162,8 @@ def screen() -> Any:
     need_w, need_h = required_screen()
     if request.method == "GET":
         return render_template("screen.html", need_w=need_w, need_h=need_h)
-    try:
-        width, height = int(request.form["width"]), int(request.form["height"])
-    except (KeyError, ValueError):
-        return _page(400, "Screen check failed", "The screen size was not sent; please enable JavaScript and reload.")
-    agent = request.headers.get("User-Agent", "")
+    width, height = g.form.width, g.form.height
+    agent = request.headers.get("User-Agent", "")[:1000]
     store.record_screen(db(), participant, width, height, browser_family(agent), device_class(agent))
     if width < need_w or height < need_h:
         db().commit()
@@ -163,6 +174,7 @@ def screen() -> Any:
 
 
 @bp.get("/instructions")
+@accepts()
 def instructions() -> Any:
     participant = current_participant()
     if (elsewhere := _elsewhere(participant)) is not None:
@@ -171,6 +183,7 @@ def instructions() -> Any:
 
 
 @bp.get("/start-practice")
+@accepts()
 def start_practice() -> Any:
     """Leaving the instructions: the practice trial counts as started from here on."""
     participant = current_participant()
@@ -178,12 +191,15 @@ def start_practice() -> Any:
         return redirect(next_step(participant))
     practice = store.current_assignment(db(), participant.id)
     assert practice is not None
-    store.stamp_started(write_db(), practice.id)
-    write_db().commit()
+    if request.method == "GET":  # not HEAD: a link checker or prefetch must not start the practice
+        begin_write()
+        store.stamp_started(db(), practice.id)
+        db().commit()
     return redirect(url_for(".trial"))
 
 
 @bp.get("/trial")
+@accepts()
 def trial() -> Any:
     participant = current_participant()
     if (elsewhere := _elsewhere(participant)) is not None:
@@ -191,9 +207,10 @@ def trial() -> Any:
     assert participant is not None
     assignment = store.current_assignment(db(), participant.id)
     assert assignment is not None
-    if assignment.started_at is None:
-        store.stamp_started(write_db(), assignment.id)
-        write_db().commit()
+    if assignment.started_at is None and request.method == "GET":  # HEAD shows nothing, so starts nothing
+        begin_write()
+        store.stamp_started(db(), assignment.id)
+        db().commit()
     return render_template(
         "trial.html",
         assignment=assignment,
@@ -206,6 +223,7 @@ def trial() -> Any:
 
 
 @bp.get("/complete")
+@accepts()
 def complete() -> Any:
     participant = current_participant()
     if (elsewhere := _elsewhere(participant)) is not None:
@@ -216,14 +234,18 @@ def complete() -> Any:
 
 
 @bp.get("/media/<clip_id>")
+@accepts()
 def media(clip_id: str) -> Any:
     """A clip of the participant's own assignment, with HTTP range support for seeking players."""
     participant = current_participant()
     if participant is None:
-        abort(403)
+        raise Rejected("forbidden", "no study session; please open the study link again")
     try:
         assignment = store.assignment_for_clip(db(), participant, clip_id)
     except Rejected:
-        abort(404)
+        raise Rejected("unknown", "there is no such video for you") from None
     path = config().stimuli_dir / assignment.stimulus.file
+    if not path.is_file():
+        current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
+        raise Rejected("gone", "this video is missing on the server; please tell the researchers")
     return send_file(path, mimetype="video/webm", conditional=True, max_age=3600)

@@ -25,7 +25,7 @@ from tqdm import tqdm
 from analysis.participants import Preferences, Responder, choose, draw_responder
 from spinestudy.errors import SpineStudyError
 from survey_app import store
-from survey_app.answers import Answer as PostedAnswer
+from survey_app.inputs import Answer as PostedAnswer
 from survey_app.manifest import Manifest
 from survey_app.models import utcnow
 from survey_app.store import Identity
@@ -38,6 +38,7 @@ USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Ge
 ChoiceFn = Callable[[str], tuple[str, str, str, str]]  # clip_id -> most, least, interact, reason
 PaceFn = Callable[[str], "Pace"]
 PAGE_LOAD_S = 1.5  # from a trial page load to the first play, as analysis.participants assumes
+OFFLINE_EVENT_LIMIT = 2**31 - 1  # simulate_db writes its own events; the per-trial cap guards the web API
 
 
 @dataclass(frozen=True)
@@ -226,16 +227,16 @@ def simulate_db(session: Session, study_id: int, manifest: Manifest, prefs: Pref
             watching = pace(clip_id)
             store.stamp_started(session, assignment.id, at=clock)
             clock += timedelta(seconds=PAGE_LOAD_S)
-            store.record_event(session, participant, clip_id, "play", 0.0, at=clock)
-            clock += timedelta(seconds=watching.watch_s / (1 + watching.replays))
-            store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s, at=clock)
-            for _ in range(watching.replays):
-                store.record_event(session, participant, clip_id, "play", 0.0, at=clock)
+            for _ in range(1 + watching.replays):
+                store.record_event(session, participant, clip_id, "play", 0.0, OFFLINE_EVENT_LIMIT, at=clock)
                 clock += timedelta(seconds=watching.watch_s / (1 + watching.replays))
-                store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s, at=clock)
+                store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s, OFFLINE_EVENT_LIMIT, at=clock)
             clock += timedelta(seconds=watching.latency_s)
             most, least, interact, reason = chooser(clip_id)
-            answer = PostedAnswer(clip_id, secrets.token_urlsafe(24), most, least, interact, reason, True)
+            answer = PostedAnswer(
+                clip_id=clip_id, idempotency_key=secrets.token_urlsafe(24), most_natural=most, least_natural=least,
+                interact=interact, reason=reason, confirm_same=True,
+            )
             store.submit_answer(session, participant, answer, "allow", at=clock)
             stored += assignment.trial_index >= 0
     return stored

@@ -1,5 +1,7 @@
 // The trial page: play the clip, unlock the answers after it ended once, save the answer.
-// Every POST is retried until the server answers; the page moves on only after a 200.
+// A POST is retried through network failures and 503 (server busy) for up to two minutes and
+// through a few other 5xx; a 4xx is final. The page moves on only after a 200, and says plainly
+// when an answer was not stored (another tab answered first, the server gave up).
 "use strict";
 (function () {
   const root = document.getElementById("trial");
@@ -8,6 +10,7 @@
   const form = document.getElementById("answer");
   const status = document.getElementById("status");
   const warning = document.getElementById("warning");
+  const continueLink = document.getElementById("continue");
   const csrf = document.querySelector('meta[name="csrf-token"]').content;
   const clipId = root.dataset.clipId;
   let furthest = 0;  // seconds watched so far; seeking beyond it is undone
@@ -15,25 +18,53 @@
   let confirmSame = false;
   let events = Promise.resolve();
 
+  const MAX_SERVER_ERRORS = 4;  // 5xx other than 503 in a row before giving up
+  const MAX_RETRY_MS = 120000;  // network failures and 503 are retried this long
+  const GAVE_UP = "Your answer could not be saved just now. Please check your connection and press Next again, " +
+    "or reload the page in a minute; your earlier answers are saved.";
+
   const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
   async function post(url, body) {
+    const started = Date.now();
+    let serverErrors = 0;
     for (let attempt = 0; ; attempt++) {
+      let response = null;
       try {
-        const response = await fetch(url, {
+        response = await fetch(url, {
           method: "POST",
           headers: {"Content-Type": "application/json", "X-CSRFToken": csrf},
           body: JSON.stringify(body),
           credentials: "same-origin",
         });
-        if (response.status < 500) {
-          return {status: response.status, data: await response.json()};
-        }
       } catch (err) {
-        // network failure: retry below
+        response = null;  // network failure: retried below
       }
-      status.textContent = "saving… (retrying)";
+      if (response !== null && response.status < 500) {
+        let data;
+        try {
+          data = await response.json();
+        } catch (err) {
+          data = {error: "The server's answer was not understood; please reload the page.", kind: "error"};
+        }
+        return {status: response.status, data: data};
+      }
+      if (response !== null && response.status !== 503) serverErrors += 1;
+      if (serverErrors >= MAX_SERVER_ERRORS || Date.now() - started > MAX_RETRY_MS) {
+        return {status: response === null ? 0 : response.status, data: {error: GAVE_UP, kind: "gave-up"}};
+      }
+      status.textContent = response !== null && response.status === 503 ? "the server is busy; retrying…" : "saving… (retrying)";
       await sleep(Math.min(500 * 2 ** attempt, 5000));
+    }
+  }
+
+  function showProblem(result) {
+    status.textContent = "";
+    warning.textContent = result.data.error;
+    warning.hidden = false;
+    if (result.status === 409 || result.status === 403) {
+      continueLink.href = result.data.next || "/";
+      continueLink.hidden = false;
     }
   }
 
@@ -79,7 +110,7 @@
       setEnabled(true);
       document.getElementById("watch-hint").hidden = true;
     } else {
-      status.textContent = result.data.error;
+      showProblem(result);
     }
   });
 
@@ -109,15 +140,17 @@
     setEnabled(false);
     status.textContent = "saving…";
     const result = await post(root.dataset.answerUrl, body);
-    if (result.status === 200 || (result.status === 409 && result.data.kind === "conflict")) {
+    if (result.status === 200) {
       status.textContent = "saved";
       window.location.assign(result.data.next);
       return;
     }
+    showProblem(result);
+    if (result.status === 409) {
+      status.textContent = "not saved";
+      return;  // answered elsewhere or out of order: only moving on helps
+    }
     setEnabled(true);
-    status.textContent = "";
-    warning.textContent = result.data.error;
-    warning.hidden = false;
     if (result.status === 422) {
       confirmSame = true;
       document.getElementById("submit").textContent = "Yes, submit anyway";

@@ -56,6 +56,8 @@ vx = 0.3
 consent_text = "Test consent: you will watch short robot videos.\\n\\nSecond paragraph."
 completion_code = "TEST-DONE-42"
 screenout_code = "TEST-OUT-7"
+allow_anonymous = true
+entry_limit_per_address = 0  # every visitor comes from 127.0.0.1; test_hardening checks the limit on its own
 
 [exclusion]
 speeder_fraction = 0.0  # simulated visitors answer instantly; test_admin_export checks the rule on its own

@@ -32,7 +32,8 @@ def test_forged_clip_id(app, visitor) -> None:
     trial = me.start("bad-forged")
     me.watch(trial["clip-id"])
     refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "clip_id": "walk-nope-v9"}), 404, "there is no clip 'walk-nope-v9'")
-    refused(app, lambda: me.post_json("/api/event", {"clip_id": "../../etc/passwd", "kind": "play"}), 404, "there is no clip")
+    refused(app, lambda: me.post_json("/api/event", {"clip_id": "walk-nope-v9", "kind": "play"}), 404, "there is no clip")
+    refused(app, lambda: me.post_json("/api/event", {"clip_id": "../../etc/passwd", "kind": "play"}), 400, "clip_id must be a clip id")
 
 
 def test_another_participants_assignment(app, visitor) -> None:
@@ -75,9 +76,9 @@ def test_invalid_choices_and_too_long_reason(app, visitor) -> None:
     me = visitor()
     trial = me.start("bad-choice")
     me.watch(trial["clip-id"])
-    refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "most_natural": "Left"}), 400, "most_natural must be one of L, M, R")
+    refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "most_natural": "Left"}), 400, "most_natural must be one of 'L', 'M' or 'R', not 'Left'")
     refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "reason": "y" * 1001}), 400, "at most 1000 are allowed")
-    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "skip"}), 400, "unknown event 'skip'")
+    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "skip"}), 400, "kind must be one of 'play', 'ended', 'pause' or 'seek-blocked', not 'skip'")
     refused(app, lambda: me.request("POST", "/api/answer", content=b"not json", headers={"X-CSRFToken": me.csrf}), 400, "as JSON")
 
 
@@ -114,10 +115,12 @@ def test_no_session_cannot_post(app) -> None:
     with httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver") as http:
         page = http.get("/admin/login")
         token = page.text.split('name="csrf-token" content="')[1].split('"')[0]
-        response = http.post("/api/answer", json={}, headers={"X-CSRFToken": token})
+        body = {"clip_id": "practice", "idempotency_key": "k" * 32, "most_natural": "L", "least_natural": "R", "interact": "L"}
+        response = http.post("/api/answer", json=body, headers={"X-CSRFToken": token})
     assert response.status_code == 403 and "no study session" in response.json()["error"]
 
 
 def test_malformed_platform_id_gets_a_clear_page(visitor) -> None:
     page = visitor().enter(PROLIFIC_PID="<script>", STUDY_ID="S")
-    assert page.status_code == 400 and "PROLIFIC_PID is malformed" in page.text and "<script>" not in page.text
+    assert page.status_code == 400 and "Invalid study link" in page.text and "PROLIFIC_PID must be" in page.text
+    assert "<script>" not in page.text

@@ -52,7 +52,7 @@ def controls_disabled(page: Page) -> list[bool]:
 def try_to_skip_ahead(page: Page) -> None:
     """Seeking past what was watched is undone, and the answers stay locked."""
     page.click("#play")
-    page.wait_for_function("document.getElementById('clip').currentTime > 0.2")
+    page.wait_for_function("() => document.getElementById('clip').currentTime > 0.2")
     page.evaluate("() => { const v = document.getElementById('clip'); v.currentTime = v.duration - 0.05; }")
     page.wait_for_timeout(300)
     position = page.evaluate("document.getElementById('clip').currentTime")
@@ -71,10 +71,10 @@ def watch_to_end(page: Page) -> None:
     }""")
     assert all(controls_disabled(page))
     page.click("#play")
-    page.wait_for_function("document.getElementById('clip').currentTime > 0.3")
+    page.wait_for_function("() => document.getElementById('clip').currentTime > 0.3")
     early = page.evaluate("document.getElementById('clip').currentTime")
     assert all(controls_disabled(page))
-    page.wait_for_function(f"document.getElementById('clip').currentTime > {early} + 0.3 || window.__endedAt !== null")
+    page.wait_for_function(f"() => document.getElementById('clip').currentTime > {early} + 0.3 || window.__endedAt !== null")
     later = page.evaluate("document.getElementById('clip').currentTime")
     assert later > early, "the video is not playing"
     expect(page.locator("#submit")).to_be_enabled(timeout=10_000)
@@ -95,7 +95,7 @@ def submit_and_wait(page: Page) -> None:
     old = page.get_attribute("#trial", "data-clip-id") if page.locator("#trial").count() else None
     page.click("#submit")
     page.wait_for_function(
-        f"!document.getElementById('trial') || document.getElementById('trial').dataset.clipId !== {old!r}"
+        f"() => !document.getElementById('trial') || document.getElementById('trial').dataset.clipId !== {old!r}"
     )
 
 

@@ -87,7 +87,11 @@ def admin_login_lands_on(db_url: str, stimuli: Path, password: str, remote_addr:
 
 def test_set_password_then_log_in(db_url: str, stimuli: Path) -> None:
     short = run("survey", "set-password", "--db", db_url, "--password", "short")
-    assert short.exit_code == 1 and "at least 10 characters" in short.output
+    assert short.exit_code == 1 and "at least 12 characters" in short.output
+    weak = run("survey", "set-password", "--db", db_url, "--password", "password1234")
+    assert weak.exit_code == 1 and "too easy to guess: this is a very common password" in weak.output
+    repeated = run("survey", "set-password", "--print-hash", "--password", "aaaaaaaaaaaaaaaa")
+    assert repeated.exit_code == 1 and "too easy to guess" in repeated.output
     assert run("survey", "set-password", "--db", db_url, "--password", "a long admin secret").exit_code == 0
     assert admin_login_lands_on(db_url, stimuli, "a long admin secret", "10.1.1.1") == "/admin"
     assert admin_login_lands_on(db_url, stimuli, "a wrong admin secret", "10.1.1.1") == "/admin/login"

@@ -41,7 +41,7 @@ def test_declining_records_only_the_refusal_and_shows_the_screenout_code(app, vi
     assert person.consent == "declined"
     assert (person.browser, person.screen_width, person.variant, person.assigned_at) == (None, None, None, None)
     assert rows(app, Assignment, participant_id=person.id) == []
-    assert "TEST-OUT-7" in visitor().enter(PROLIFIC_PID="decliner").text
+    assert "TEST-OUT-7" in visitor().enter(PROLIFIC_PID="decliner", STUDY_ID="S").text
 
 
 def test_too_small_screens_are_refused_with_an_explanation(app, visitor) -> None:
