@@ -26,7 +26,7 @@ from survey_app import credentials, store
 from survey_app.context import db, study, study_id
 from survey_app.dashboard import summarise
 from survey_app.export import csv_safe, responses_frame
-from survey_app.inputs import FormInput, LoginForm, Rejected, accepts
+from survey_app.inputs import ExportPath, FormInput, LoginForm, accepts
 from survey_app.models import AdminDevice, AdminSession, utcnow
 
 bp = Blueprint("admin", __name__, url_prefix="/admin")
@@ -82,7 +82,7 @@ def login() -> Any:
     stored = credentials.admin_password_hash(db())
     if stored is None:
         return _login_page(503, "No admin password is set. Run `spinestudy survey set-password`.")
-    if request.method == "GET":
+    if request.method != "POST":
         return _login_page(200, "")
     addr = request.remote_addr or "unknown"
     device = _device_hash()
@@ -136,11 +136,9 @@ def dashboard() -> Any:
 
 
 @bp.get("/export.<fmt>")
-@accepts()
+@accepts(path=ExportPath)
 @admin_required
 def export(fmt: str) -> Any:
-    if fmt not in ("csv", "parquet"):
-        raise Rejected("unknown", f"there is no {fmt!r} export; use export.csv or export.parquet")
     frame = responses_frame(db(), study().name, study().exclusion)
     buffer = io.BytesIO()
     if fmt == "csv":

@@ -62,13 +62,17 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         )
     engine = make_engine(config.database_url)
     make_session = session_factory(engine)
-    with schema_lock(engine):
-        upgrade(engine)
-        with make_session() as session:
-            where = engine.url.render_as_string(hide_password=True)
-            study_id = store.sync_stimuli(session, manifest, config.stimuli_dir.resolve(), where).id
-            session.commit()
-            key = credentials.secret_key(session)
+    try:
+        with schema_lock(engine):
+            upgrade(engine)
+            with make_session() as session:
+                where = engine.url.render_as_string(hide_password=True)
+                study_id = store.sync_stimuli(session, manifest, config.stimuli_dir.resolve(), where).id
+                session.commit()
+                key = credentials.secret_key(session)
+    except BaseException:  # e.g. a changed manifest: refuse to start, leaving no connection open
+        engine.dispose()
+        raise
 
     app = Flask(__name__)
     if config.proxies:

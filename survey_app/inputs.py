@@ -134,6 +134,14 @@ class ScreenForm(FormInput):
     height: Pixels
 
 
+class MediaPath(Input):
+    clip_id: ClipId
+
+
+class ExportPath(Input):
+    fmt: Literal["csv", "parquet"]
+
+
 class LoginForm(FormInput):
     password: Annotated[Text, Field(max_length=1000)]
 
@@ -221,16 +229,21 @@ def json_body() -> Any:
 
 
 def accepts(
-    query: type[Input] = NoInput, form: type[Input] | None = None, body: type[Input] | None = None
+    query: type[Input] = NoInput,
+    form: type[Input] | None = None,
+    body: type[Input] | None = None,
+    path: type[Input] = NoInput,
 ) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Declare a view's inputs; they are validated before it runs: `g.inputs`, `g.form`, `g.body`.
 
+    `path` validates the URL's variable parts (the view gets them parsed);
     GET and HEAD take only `query`; POST takes `query` and either a `form` or a JSON `body`.
     """
 
     def decorate(view: Callable[..., Any]) -> Callable[..., Any]:
         @wraps(view)
         def wrapped(*args: Any, **kwargs: Any) -> Any:
+            kwargs = dict(parse(path, kwargs))
             g.inputs = parse(query, _single_values(request.args, "link"))
             if request.method == "POST" and form is not None:
                 g.form = parse(form, _single_values(request.form, "form"))
@@ -238,7 +251,7 @@ def accepts(
                 g.body = parse(body, json_body())
             return view(*args, **kwargs)
 
-        wrapped.accepts = (query, form, body)  # type: ignore[attr-defined]
+        wrapped.accepts = (query, form, body, path)  # type: ignore[attr-defined]
         return wrapped
 
     return decorate

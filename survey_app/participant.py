@@ -19,7 +19,7 @@ from werkzeug.wrappers import Response
 from survey_app import store
 from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
 from survey_app.device import browser_family, device_class
-from survey_app.inputs import ConsentForm, EntryQuery, Rejected, ScreenForm, accepts
+from survey_app.inputs import ConsentForm, EntryQuery, MediaPath, Rejected, ScreenForm, accepts
 from survey_app.models import Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 
@@ -112,7 +112,7 @@ def consent() -> Any:
     pending = session.get("pending")
     if pending is None:
         return redirect(next_step(current_participant()))
-    if request.method == "GET":
+    if request.method != "POST":
         return render_template("consent.html", consent_text=study().survey.consent_text)
     form: ConsentForm = g.form
     identity = Identity(**pending)
@@ -160,7 +160,7 @@ def screen() -> Any:
         return elsewhere
     assert participant is not None
     need_w, need_h = required_screen()
-    if request.method == "GET":
+    if request.method != "POST":
         return render_template("screen.html", need_w=need_w, need_h=need_h)
     width, height = g.form.width, g.form.height
     agent = request.headers.get("User-Agent", "")[:1000]
@@ -234,7 +234,7 @@ def complete() -> Any:
 
 
 @bp.get("/media/<clip_id>")
-@accepts()
+@accepts(path=MediaPath)
 def media(clip_id: str) -> Any:
     """A clip of the participant's own assignment, with HTTP range support for seeking players."""
     participant = current_participant()

@@ -6,6 +6,7 @@ module gets a fresh PostgreSQL database, dropped afterwards.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -57,6 +58,7 @@ consent_text = "Test consent: you will watch short robot videos.\\n\\nSecond par
 completion_code = "TEST-DONE-42"
 screenout_code = "TEST-OUT-7"
 allow_anonymous = true
+max_events_per_trial = 30
 entry_limit_per_address = 0  # every visitor comes from 127.0.0.1; test_hardening checks the limit on its own
 
 [exclusion]
@@ -171,6 +173,7 @@ class Server:
             "DATABASE_URL": self.config.database_url,
             "SPINESTUDY_STIMULI": str(self.config.stimuli_dir),
             "SPINESTUDY_STUDY": str(self.config.study_file),
+            "SPINESTUDY_PROXIES": str(self.config.proxies),
         }
         command = [
             sys.executable, "-m", "gunicorn", "--workers", str(self.workers), "--threads", str(self.threads),
@@ -202,6 +205,20 @@ class Server:
         if self.proc is not None and self.proc.poll() is None:
             os.killpg(self.proc.pid, 15)
             self.proc.wait(timeout=10)
+
+
+def database_digest(app: Flask, skip: tuple[str, ...] = ()) -> dict[str, str]:
+    """A hash of every table's rows, to show that a refused request changed nothing."""
+    from survey_app.models import Base
+
+    digest = {}
+    with app.extensions["spinestudy"]["read_sessions"]() as session:
+        for table in Base.metadata.sorted_tables:
+            if table.name in skip:
+                continue
+            rows = session.execute(table.select().order_by(*table.primary_key.columns)).all()
+            digest[table.name] = hashlib.sha256(repr(rows).encode()).hexdigest()
+    return digest
 
 
 def participant_page_data(html: str) -> dict[str, str]:
