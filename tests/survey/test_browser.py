@@ -152,3 +152,71 @@ def test_a_small_window_is_refused(server: Server, browser: Browser) -> None:
     expect(page.locator("#too-small")).to_contain_text("yours is 700 × 900")
     page.screenshot(path=str(ARTIFACTS / "survey-too-small.png"))
     page.close()
+
+
+def start_practice(server: Server, browser: Browser, pid: str) -> tuple[object, Page]:
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page = context.new_page()
+    page.goto(f"{server.url}/?PROLIFIC_PID={pid}&STUDY_ID=S&SESSION_ID=X")
+    page.click("#accept")
+    page.wait_for_url("**/instructions")
+    page.click("#start-practice")
+    expect(page.locator("#progress")).to_have_text("Practice video (not counted)")
+    return context, page
+
+
+def test_the_page_stops_on_4xx_gives_up_after_repeated_5xx_and_rides_out_503(server: Server, browser: Browser) -> None:
+    context, page = start_practice(server, browser, "browser-retry")
+    watch_to_end(page)
+    answer(page, "L", "R", "L")
+    seen: list[int] = []
+
+    def fail_with(status: int, times: int | None = None):
+        def handle(route) -> None:  # type: ignore[no-untyped-def]
+            if times is not None and len(seen) >= times:
+                route.continue_()
+                return
+            seen.append(status)
+            route.fulfill(status=status, content_type="application/json",
+                          body='{"error": "refused by the test", "kind": "invalid"}' if status < 500 else "{}")
+        return handle
+
+    page.route("**/api/answer", fail_with(500))
+    page.click("#submit")
+    expect(page.locator("#warning")).to_contain_text("could not be saved just now", timeout=15_000)
+    assert seen == [500] * 4 and not page.locator("#submit").is_disabled()  # gave up after 4, Next works again
+    page.unroute("**/api/answer")
+
+    seen.clear()
+    page.route("**/api/answer", fail_with(400, times=1))
+    page.click("#submit")
+    expect(page.locator("#warning")).to_have_text("refused by the test")
+    page.wait_for_timeout(1500)
+    assert seen == [400]  # a 4xx is final: no retry
+    page.unroute("**/api/answer")
+
+    seen.clear()
+    page.route("**/api/answer", fail_with(503, times=2))
+    submit_and_wait(page)  # busy twice, then stored: the page moved on to the first trial
+    expect(page.locator("#progress")).to_have_text("Video 1 of 3")
+    assert seen == [503, 503]
+    context.close()
+
+
+def test_a_second_tab_says_its_answer_was_not_saved(server: Server, browser: Browser) -> None:
+    context, first = start_practice(server, browser, "browser-tabs")
+    second = context.new_page()
+    second.goto(f"{server.url}/trial")
+    expect(second.locator("#progress")).to_have_text("Practice video (not counted)")
+    for page in (first, second):
+        watch_to_end(page)
+    answer(first, "L", "R", "L")
+    submit_and_wait(first)
+    answer(second, "M", "R", "M")
+    second.click("#submit")
+    expect(second.locator("#warning")).to_contain_text("already answered, perhaps in another tab")
+    expect(second.locator("#status")).to_have_text("not saved")
+    expect(second.locator("#continue")).to_be_visible()
+    second.click("#continue")
+    expect(second.locator("#progress")).to_have_text("Video 1 of 3")
+    context.close()

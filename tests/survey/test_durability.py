@@ -27,7 +27,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def server(survey_config: SurveyConfig) -> Iterator[Server]:
-    running = Server(survey_config, workers=2)
+    running = Server(survey_config, workers=2, threads=4)
     running.start()
     yield running
     running.stop()
@@ -45,7 +45,7 @@ def run_participants(url: str, prefix: str, n: int, duplicate_share: float) -> l
     def one(i: int) -> Outcome:
         rng = np.random.default_rng(i)
         with httpx.Client(base_url=url, timeout=10.0) as http:
-            return take_part(http, f"{prefix}{i}", random_choices(rng), rng, duplicate_share, retry_for_s=60)
+            return take_part(http, f"{prefix}{i}", random_choices(rng), rng, duplicate_share, retry_for_s=90)
 
     with ThreadPoolExecutor(max_workers=n) as pool:
         return list(pool.map(one, range(n)))
@@ -77,32 +77,37 @@ def assert_each_acknowledged_answer_stored_once(outcomes: list[Outcome], stored:
     assert set(by_key) == set(acknowledged)  # nothing stored that was never acknowledged either
 
 
-def test_fifty_concurrent_participants_with_retries_and_duplicates(server: Server, survey_config: SurveyConfig) -> None:
-    outcomes = run_participants(server.url, "conc", 50, duplicate_share=0.5)
-    assert all(o.completed for o in outcomes)
-    assert sum(o.errors for o in outcomes) == 0
-    assert sum(len(o.acknowledged) for o in outcomes) == 50 * 4  # practice + 3 trials each
-    assert_each_acknowledged_answer_stored_once(outcomes, stored_answers(survey_config.database_url, "conc"))
+PARTICIPANTS = 200
+KILLS_AT = (150, 350, 550)  # stored answers at which the whole server is SIGKILLed; 200 x 4 = 800 in all
 
 
-def test_sigkill_mid_load_loses_no_acknowledged_answer(server: Server, survey_config: SurveyConfig) -> None:
+def test_two_hundred_participants_through_three_sigkills_lose_and_double_nothing(
+    server: Server, survey_config: SurveyConfig
+) -> None:
+    """200 concurrent participants, a third of answers re-posted (retries and stale pages), three SIGKILLs of
+    gunicorn's master and workers mid-load: every acknowledged answer is stored exactly once."""
     engine = make_engine(survey_config.database_url)
     results: list[Outcome] = []
-    load = threading.Thread(target=lambda: results.extend(run_participants(server.url, "kill", 30, duplicate_share=0.3)))
+    load = threading.Thread(target=lambda: results.extend(run_participants(server.url, "kill", PARTICIPANTS, 0.3)))
     load.start()
-    deadline = time.monotonic() + 30
     count = select(func.count(TrialResponse.id)).join(Participant).where(Participant.participant_key.startswith("kill"))
+    stored_at_kills = []
     with session_factory(engine)() as session:
-        while (stored_at_kill := session.scalar(count)) < 30:
-            assert time.monotonic() < deadline, "the load never got going"
+        for threshold in KILLS_AT:
+            deadline = time.monotonic() + 120
+            while (stored := session.scalar(count)) < threshold:
+                assert time.monotonic() < deadline and load.is_alive(), "the load stalled"
+                session.rollback()
+                time.sleep(0.02)
             session.rollback()
-            time.sleep(0.02)
-        server.kill()
+            server.kill()
+            stored_at_kills.append(stored)
+            time.sleep(0.3)
+            server.start()
     engine.dispose()
-    time.sleep(0.5)
-    server.start()
-    load.join(timeout=120)
+    load.join(timeout=300)
     assert not load.is_alive()
-    assert all(o.completed for o in results)
-    assert stored_at_kill < sum(len(o.acknowledged) for o in results) == 30 * 4  # killed mid-load
+    assert all(o.completed for o in results) and sum(o.errors for o in results) == 0
+    acknowledged = sum(len(o.acknowledged) for o in results)
+    assert stored_at_kills[-1] < acknowledged == PARTICIPANTS * 4  # practice + 3 trials each; killed mid-load
     assert_each_acknowledged_answer_stored_once(results, stored_answers(survey_config.database_url, "kill"))
