@@ -76,7 +76,8 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
 
     app = Flask(__name__)
     if config.proxies:
-        app.wsgi_app = ProxyFix(app.wsgi_app, x_for=config.proxies, x_proto=config.proxies, x_host=config.proxies)  # type: ignore[method-assign]
+        # X-Forwarded-For and -Proto only: nginx sets Host itself, so a client's X-Forwarded-Host is never trusted
+        app.wsgi_app = ProxyFix(app.wsgi_app, x_for=config.proxies, x_proto=config.proxies)  # type: ignore[method-assign]
     app.config.update(
         SECRET_KEY=key,
         MAX_CONTENT_LENGTH=config.max_request_bytes,
