@@ -31,7 +31,7 @@ def test_shipped_study_reproduces_the_paper() -> None:
         (("[render]", "[render]\ncolour = 1"), "unknown key 'render.colour'"),
         (("seed = 24607", 'seed = "x"'), "study.seed: Input should be a valid integer, got 'x'"),
         (("min_screen_width_px = 800", 'min_screen_width_px = "800"'), "survey.min_screen_width_px: Input should be a valid integer, got '800'"),
-        (("allow_anonymous = true", "allow_anonymous = 1"), "survey.allow_anonymous: Input should be a valid boolean, got 1"),
+        (("allow_anonymous = false", "allow_anonymous = 1"), "survey.allow_anonymous: Input should be a valid boolean, got 1"),
         (('baseline = "fixed"', 'baseline = "foot"'), "study.baseline 'foot' must not also be listed in study.strategies"),
     ],
 )

@@ -632,3 +632,9 @@ def test_each_request_holds_one_connection_at_a_time(tmp_path, own_app) -> None:
     me.answer()
     assert out["most"] == 1 and out["now"] == 0
     engine.dispose()
+
+
+def test_every_view_declares_its_inputs(app) -> None:
+    """The one validation layer: create_app refuses a view without `accepts`; here is the list it checked."""
+    declared = {name: view.accepts for name, view in app.view_functions.items() if name != "static"}
+    assert {"participant.entry", "participant.consent", "api.answer", "api.event", "admin.login", "admin.export"} <= set(declared)
