@@ -24,12 +24,14 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
     spans = pd.DataFrame({"participant_id": frame["participant_id"], "start": frame["started_at"],
                           "end": frame["answered_at"]})
     span = spans.groupby("participant_id").agg(start=("start", "min"), end=("end", "max"))
-    people = frame.groupby("participant_id").agg(platform=("platform", "first"), trials=("clip_id", "size"))
+    failed = frame["failed_attention_checks"] if "failed_attention_checks" in frame.columns else 0
+    people = frame.assign(failed=failed).groupby("participant_id").agg(
+        platform=("platform", "first"), trials=("clip_id", "size"), failed=("failed", "max"))
     total_s = (span["end"] - span["start"]).dt.total_seconds()
     participant_rows = [
-        ParticipantRow(pid, platform, "" if platform == "anonymous" else pid, float(total))
-        for pid, platform, total in zip(people.index.tolist(), people["platform"].tolist(),
-                                        total_s.reindex(people.index).tolist())
+        ParticipantRow(pid, platform, "" if platform == "anonymous" else pid, float(total), int(fails))
+        for pid, platform, total, fails in zip(people.index.tolist(), people["platform"].tolist(),
+                                               total_s.reindex(people.index).tolist(), people["failed"].tolist())
     ]
     trial_rows = [
         TrialRow(*row)

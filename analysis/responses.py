@@ -22,6 +22,7 @@ RESPONSE_COLUMNS = [
     "reason", "watched_to_end", "replays", "answer_latency_s", "started_at", "answered_at",
     "completed", "excluded", "exclusion_reason",
 ]
+OPTIONAL_COLUMNS = ["failed_attention_checks"]  # kept when present: the survey's attention-check rule needs it
 _TEXT_COLUMNS = ["participant_id", "platform", "clip_id", "gait", "triad", "panels", "reason", "exclusion_reason",
                  "most_natural_panel", "least_natural_panel", "interact_panel"]
 _BOOL_COLUMNS = ["watched_to_end", "completed", "excluded"]
@@ -76,7 +77,11 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
         raise SpineStudyError(f"responses lack column(s) {', '.join(missing)} (see docs/responses.md)")
     if frame.empty:
         raise SpineStudyError("responses are empty: no answered trials to analyse")
-    frame = frame[RESPONSE_COLUMNS].copy()
+    optional = [c for c in OPTIONAL_COLUMNS if c in frame.columns]  # newer exports; older ones count as 0
+    frame = frame[RESPONSE_COLUMNS + optional].copy()
+    if "failed_attention_checks" not in frame.columns:
+        frame["failed_attention_checks"] = 0
+    frame["failed_attention_checks"] = pd.to_numeric(frame["failed_attention_checks"], errors="coerce").fillna(0).astype(int)
     for column in _TEXT_COLUMNS:
         frame[column] = frame[column].fillna("").astype(str)
     for column in _BOOL_COLUMNS:

@@ -59,8 +59,8 @@ def announce(base_url: str, study: Study, database_url: str, password_set: bool)
         f"Prolific:  {links['Prolific']}",
         f"MTurk:     {links['MTurk']}",
         f"           (an ExternalQuestion at {base_url}/ gets these ids appended by MTurk)",
-        f"completion code: {study.survey.completion_code}"
-        + (f" (participants are sent to {study.survey.completion_url})" if study.survey.completion_url else ""),
+        f"completion code: {study.survey.endings.completed.code}"
+        + (f" (participants are sent to {study.survey.endings.completed.url})" if study.survey.endings.completed.url else ""),
     ]
     if study.survey.allow_anonymous:
         lines.append(f"without platform ids, {base_url}/ gives each visitor a generated id")

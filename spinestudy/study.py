@@ -36,13 +36,54 @@ class RenderSettings(ConfigModel):
     panel_width: Int = Field(256, ge=0)  # central crop per panel; 0 keeps the full width
 
 
+class Ending(ConfigModel):
+    """Where one path out of the study leads: a code to show and, if set, a URL to send the participant to."""
+
+    code: Str = Field(min_length=1)
+    url: Str = ""  # e.g. "https://app.prolific.com/submissions/complete?cc={code}"; {code} is replaced
+
+    def target(self) -> str:
+        return self.url.replace("{code}", self.code)
+
+
+class Endings(ConfigModel):
+    completed: Ending = Ending(code="SPINE-COMPLETE")
+    no_consent: Ending = Ending(code="SPINE-NOCONSENT")
+    screened_out: Ending = Ending(code="SPINE-SCREENOUT")  # screen too small, a phone or tablet
+    technical_problem: Ending = Ending(code="SPINE-TECHNICAL")
+    failed_attention: Ending = Ending(code="SPINE-ATTENTION")
+
+
+class AttentionChecks(ConfigModel):
+    """P.910-style checks among the trials: trap triads from the manifest and/or instructed-response items."""
+
+    count: Int = Field(2, ge=0)
+    positions: tuple[Int, ...] = ()  # 0-based places in the whole sequence; empty: spread evenly
+    kind: Literal["auto", "trap", "instructed"] = "auto"  # auto: the manifest's trap clips if any, else instructed
+    fail_limit: Int = Field(2, ge=1)  # this many failures end the study (failed_attention) and list for rejection
+
+    @model_validator(mode="after")
+    def _positions(self) -> AttentionChecks:
+        if self.positions and (len(self.positions) != self.count or len(set(self.positions)) != self.count):
+            raise ValueError(f"positions must list {self.count} distinct places (one per check), got {list(self.positions)}")
+        if any(position < 0 for position in self.positions):
+            raise ValueError("positions must be 0 or more")
+        return self
+
+
 class SurveySettings(ConfigModel):
     consent_text: Str = "You will watch short videos of simulated robots and answer three questions about each."
     allow_anonymous: Bool = False
     most_least_policy: Literal["block", "warn", "allow"] = "warn"
-    completion_code: Str = "SPINE-COMPLETE"
-    completion_url: Str = ""  # e.g. "https://app.prolific.com/submissions/complete?cc={code}"
-    screenout_code: Str = "SPINE-SCREENOUT"
+    endings: Endings = Endings()
+    attention: AttentionChecks = AttentionChecks()
+    allow_mobile: Bool = False
+    allow_tablet: Bool = False
+    min_watch_fraction: Float = Field(0.95, gt=0, le=1)  # of a clip's duration, on the server clock, play to ended
+    max_playback_failures: Int = Field(3, ge=1)  # player errors before the technical-problem page
+    max_stall_s: Float = Field(60.0, gt=0)  # seconds stuck buffering before the technical-problem page
+    abandon_after_min: Float = Field(60.0, gt=0)  # an unfinished participant idle this long stops counting in balancing
+    bonus_amount: Float = Field(0.0, ge=0)  # per approved participant in the Prolific bonus list; 0: no bonus list
     min_screen_width_px: Int = Field(800, ge=0)
     min_screen_height_px: Int = Field(600, ge=0)
     reason_max_chars: Int = Field(1000, gt=0, le=10_000)
@@ -57,6 +98,7 @@ class ExclusionRules(ConfigModel):
     speeder_fraction: Float = Field(0.5, ge=0)  # total time < fraction x summed clip durations; 0 disables it
     position_lining_share: Float = Field(0.9, ge=0, le=1)  # 0 disables it
     exclude_duplicate_platform_ids: Bool = True
+    failed_attention_checks_min: Int = Field(1, ge=0)  # exclude with at least this many failed checks; 0 disables it
 
 
 class StudySection(ConfigModel):

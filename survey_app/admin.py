@@ -1,7 +1,7 @@
 """`/admin`: password login (throttled), the live dashboard and the exports.
 
 Logins are throttled per client address and over all addresses, with
-exponential backoff, counted atomically in the database (store.reserve_login).
+exponential backoff, counted atomically in the database (throttle.reserve_login).
 A browser that logged in before carries a device cookie and has a budget of
 its own, so an attacker's failures cannot lock the real admin out; the
 `spinestudy survey unlock-admin` command clears every lock. A login is a
@@ -19,14 +19,14 @@ from datetime import timedelta
 from functools import wraps
 from typing import Any, Callable
 
-from flask import Blueprint, g, make_response, redirect, render_template, request, send_file, session, url_for
+from flask import Blueprint, g, jsonify, make_response, redirect, render_template, request, send_file, session, url_for
 from sqlalchemy import delete
 
-from survey_app import credentials, store
+from survey_app import credentials, review, throttle
 from survey_app.context import db, study, study_id
 from survey_app.dashboard import summarise
 from survey_app.export import csv_safe, responses_frame
-from survey_app.inputs import ExportPath, FormInput, LoginForm, accepts
+from survey_app.inputs import ExportPath, FormInput, LoginForm, ParticipantsQuery, TablePath, accepts
 from survey_app.models import AdminDevice, AdminSession, utcnow
 
 bp = Blueprint("admin", __name__, url_prefix="/admin")
@@ -35,9 +35,9 @@ SESSION_LIFETIME = timedelta(hours=8)
 DEVICE_COOKIE = "spinestudy_admin_device"
 DEVICE_LIFETIME = timedelta(days=365)
 FORGET = timedelta(hours=1)
-ADDRESS_BACKOFF = store.Backoff(free=5, base_s=2.0, cap_s=900.0, forget_after=FORGET)
-GLOBAL_BACKOFF = store.Backoff(free=50, base_s=2.0, cap_s=900.0, forget_after=FORGET)
-DEVICE_BACKOFF = store.Backoff(free=5, base_s=2.0, cap_s=900.0, forget_after=FORGET)
+ADDRESS_BACKOFF = throttle.Backoff(free=5, base_s=2.0, cap_s=900.0, forget_after=FORGET)
+GLOBAL_BACKOFF = throttle.Backoff(free=50, base_s=2.0, cap_s=900.0, forget_after=FORGET)
+DEVICE_BACKOFF = throttle.Backoff(free=5, base_s=2.0, cap_s=900.0, forget_after=FORGET)
 GLOBAL_SCOPE = "login-global"
 
 
@@ -91,7 +91,7 @@ def login() -> Any:
         if device
         else {f"login-address:{addr}": ADDRESS_BACKOFF, GLOBAL_SCOPE: GLOBAL_BACKOFF}
     )
-    locked_until, attempt = store.reserve_login(db(), scopes, addr)
+    locked_until, attempt = throttle.reserve_login(db(), scopes, addr)
     db().commit()
     if locked_until is not None:
         wait_s = (locked_until - utcnow()).total_seconds()
@@ -100,7 +100,7 @@ def login() -> Any:
     form: LoginForm = g.form
     if not credentials.password_matches(stored, form.password):
         return _login_page(401, "Wrong password.")
-    store.login_succeeded(db(), list(scopes), [scope for scope in scopes if scope != GLOBAL_SCOPE], attempt)
+    throttle.login_succeeded(db(), list(scopes), [scope for scope in scopes if scope != GLOBAL_SCOPE], attempt)
     token, device_token = secrets.token_urlsafe(32), request.cookies.get(DEVICE_COOKIE, "")
     db().add(AdminSession(token_hash=token_hash(token), expires_at=utcnow() + SESSION_LIFETIME))
     if device is None:
@@ -133,6 +133,40 @@ def logout() -> Any:
 def dashboard() -> Any:
     summary = summarise(db(), study_id(), study().variants, study().exclusion)
     return render_template("admin/dashboard.html", summary=summary, study=study())
+
+
+@bp.get("/participants")
+@accepts(query=ParticipantsQuery)
+@admin_required
+def participants() -> Any:
+    """Every participant with status, progress, time, exclusions, attention results and device; filterable."""
+    people = review.participants_frame(db(), study(), study_id())
+    wanted: ParticipantsQuery = g.inputs
+    shown = people
+    if wanted.status:
+        shown = shown[shown["status"] == wanted.status]
+    if wanted.excluded:
+        shown = shown[shown["excluded"] == (wanted.excluded == "yes")]
+    counts = people["status"].value_counts().to_dict()
+    return render_template(
+        "admin/participants.html", people=review.records(shown), statuses=review.STATUSES, counts=counts,
+        wanted=wanted, tables=list(review.CODEBOOK), study=study(),
+    )
+
+
+@bp.get("/export/<table>.<fmt>")
+@accepts(path=TablePath)
+@admin_required
+def export_table(table: str, fmt: str) -> Any:
+    """Any export as CSV (formula-safe) or JSON; the bonus CSV is Prolific's bulk format, `id,amount` without header."""
+    responses = responses_frame(db(), study().name, study().exclusion) if table == "responses" else None
+    frame = review.table(db(), study(), study_id(), table, responses)
+    if fmt == "json":
+        response = jsonify(review.records(frame))
+        response.headers["Content-Disposition"] = f"attachment; filename={table}.json"
+        return response
+    text = csv_safe(frame).to_csv(index=False, header=table != "bonus")
+    return send_file(io.BytesIO(text.encode("utf-8")), mimetype="text/csv", as_attachment=True, download_name=f"{table}.csv")
 
 
 @bp.get("/export.<fmt>")

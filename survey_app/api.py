@@ -13,7 +13,7 @@ from flask import Blueprint, g, jsonify, url_for
 
 from survey_app import store
 from survey_app.context import current_participant, db, study
-from survey_app.inputs import Answer, EventBody, Rejected, accepts, limit_reason
+from survey_app.inputs import Answer, EventBody, ProblemBody, Rejected, accepts, limit_reason
 from survey_app.models import Participant
 
 bp = Blueprint("api", __name__, url_prefix="/api")
@@ -31,17 +31,36 @@ def _participant() -> Participant:
 def event() -> Any:
     participant = _participant()
     body: EventBody = g.body
-    store.record_event(db(), participant, body.clip_id, body.kind, body.media_time_s, study().survey.max_events_per_trial)
+    settings = study().survey
+    rules = store.WatchRules(settings.max_events_per_trial, settings.min_watch_fraction)
+    store.record_event(db(), participant, body.clip_id, body.kind, body.media_time_s, rules)
     db().commit()
     return jsonify({"ok": True})
+
+
+@bp.post("/problem")
+@accepts(body=ProblemBody)
+def problem() -> Any:
+    """The page could not play the clip (errors, or stuck buffering): the technical-problem ending."""
+    participant = _participant()
+    body: ProblemBody = g.body
+    store.report_problem(db(), participant, body.clip_id, body.reason)
+    db().commit()
+    return jsonify({"ok": True, "next": url_for("participant.ending_technical_problem")})
 
 
 @bp.post("/answer")
 @accepts(body=Answer)
 def answer() -> Any:
     participant = _participant()
-    parsed = limit_reason(g.body, study().survey.reason_max_chars)
-    ack = store.submit_answer(db(), participant, parsed, study().survey.most_least_policy)
+    settings = study().survey
+    parsed = limit_reason(g.body, settings.reason_max_chars)
+    rules = store.AnswerRules(settings.most_least_policy, settings.attention.fail_limit)
+    ack = store.submit_answer(db(), participant, parsed, rules)
+    if ack.ended:
+        target = url_for("participant.ending_failed_attention")
+    else:
+        target = url_for("participant.ending_completed" if ack.completed else "participant.trial")
     return jsonify(
         {
             "ok": True,
@@ -49,6 +68,7 @@ def answer() -> Any:
             "trial_index": ack.trial_index,
             "replay": ack.replay,
             "completed": ack.completed,
-            "next": url_for("participant.complete" if ack.completed else "participant.trial"),
+            "ended": ack.ended,
+            "next": target,
         }
     )

@@ -17,8 +17,9 @@ from werkzeug.wrappers import Response
 
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
-from survey_app import credentials, store
-from survey_app.config import SurveyConfig
+from survey_app import attention, credentials
+from survey_app.stimuli import sync_stimuli
+from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
 from survey_app.manifest import load_manifest
 
@@ -52,6 +53,8 @@ SECURITY_HEADERS = {
 def create_app(config: SurveyConfig | None = None) -> Flask:
     config = config or SurveyConfig.from_env()
     study = load_study(config.study_file)
+    if config.media_sender not in MEDIA_SENDERS:
+        raise SpineStudyError(f"media_sender must be one of {', '.join(MEDIA_SENDERS)}, not {config.media_sender!r}")
     if config.demo:
         study = study.model_copy(update={"survey": study.survey.model_copy(update={"allow_anonymous": True})})
     manifest = load_manifest(config.stimuli_dir)
@@ -60,6 +63,10 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
             f"the stimuli in {config.stimuli_dir} are for study {manifest.study!r}, "
             f"but {config.study_file} describes {study.name!r}"
         )
+    checks = attention.resolve_kind(study.survey.attention, len(manifest.attention))
+    if checks is not None:  # the configured places must fit every variant's sequence
+        for variant in range(manifest.variants):
+            attention.positions(len(manifest.clips_for_variant(variant)), study.survey.attention)
     engine = make_engine(config.database_url)
     make_session = session_factory(engine)
     try:
@@ -67,7 +74,8 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
             upgrade(engine)
             with make_session() as session:
                 where = engine.url.render_as_string(hide_password=True)
-                study_id = store.sync_stimuli(session, manifest, config.stimuli_dir.resolve(), where).id
+                instructed = study.survey.attention.count if checks == "instructed" else 0
+                study_id = sync_stimuli(session, manifest, config.stimuli_dir.resolve(), where, instructed).id
                 session.commit()
                 key = credentials.secret_key(session)
     except BaseException:  # e.g. a changed manifest: refuse to start, leaving no connection open
@@ -88,6 +96,7 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         WTF_CSRF_TIME_LIMIT=None,  # a token lives as long as the session: trials may take long
         WTF_CSRF_SSL_STRICT=config.secure_cookies,
         PROPAGATE_EXCEPTIONS=False,
+        USE_X_SENDFILE=config.media_sender == "x-sendfile",
     )
     app.extensions["spinestudy"] = {
         "config": config,

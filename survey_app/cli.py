@@ -11,8 +11,9 @@ from pathlib import Path
 import click
 from sqlalchemy import Engine
 
-from spinestudy.study import DEFAULT_STUDY_FILE, load_study
+from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
+from survey_app.manifest import Manifest
 
 db_option = click.option(
     "--db", "database_url", envvar="DATABASE_URL", default=DEFAULT_DATABASE_URL, show_default=True,
@@ -99,11 +100,11 @@ def set_password(database_url: str, print_hash: bool, password: str) -> None:
 @db_option
 def unlock_admin(database_url: str) -> None:
     """Clear every admin-login lock (per address, per browser and global), e.g. after an attack."""
-    from survey_app import store
+    from survey_app import throttle
     from survey_app.db import session_factory
 
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
-        cleared = store.unlock_logins(session)
+        cleared = throttle.unlock_logins(session)
         session.commit()
     click.echo(f"admin logins unlocked ({cleared} counters cleared)")
 
@@ -128,22 +129,29 @@ def rotate_secret(database_url: str) -> None:
 @survey.command("migrate-manifest")
 @db_option
 @click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
-def migrate_manifest(database_url: str, stimuli_dir: Path) -> None:
+@study_option
+def migrate_manifest(database_url: str, stimuli_dir: Path, study_file: Path) -> None:
     """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
-    from survey_app import store
+    from survey_app import stimuli
     from survey_app.db import session_factory
     from survey_app.manifest import load_manifest
 
     manifest = load_manifest(stimuli_dir)
+    instructed = instructed_items(load_study(study_file), manifest)
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
-        try:
-            changes = store.migrate_manifest(session, manifest, stimuli_dir.resolve())
-        except LookupError as err:
-            raise click.ClickException(str(err)) from None
+        changes = stimuli.migrate_manifest(session, manifest, stimuli_dir.resolve(), instructed)
         session.commit()
     for change in changes:
         click.echo(f"  {change}")
     click.echo(f"{len(changes)} change(s) adopted from {stimuli_dir / 'manifest.json'}")
+
+
+def instructed_items(study: Study, manifest: Manifest) -> int:
+    """How many instructed-response attention items the study's database holds (as create_app makes them)."""
+    from survey_app.attention import resolve_kind
+
+    kind = resolve_kind(study.survey.attention, len(manifest.attention))
+    return study.survey.attention.count if kind == "instructed" else 0
 
 
 @contextmanager
@@ -168,7 +176,9 @@ def _existing_engine(database_url: str) -> Iterator[Engine]:
 @click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
 @click.option("--seed", default=0, show_default=True, help="Seeds choices and participant ids.")
 @click.option("--concurrency", default=8, show_default=True, type=click.IntRange(1, 500), help="Participants at once (HTTP).")
-@click.option("--realtime", is_flag=True, help="Watch every clip for its duration (HTTP); else answer at once, like speeders.")
+@click.option("--realtime", is_flag=True,
+              help="Watch every clip for its duration and take time to answer (HTTP); else only as long as the server requires.")
+@study_option
 def simulate(
     n: int,
     preferences: Path,
@@ -178,6 +188,7 @@ def simulate(
     seed: int,
     concurrency: int,
     realtime: bool,
+    study_file: Path,
 ) -> None:
     """Simulated participants with known preferences take the study."""
     from analysis.participants import load_preferences
@@ -197,10 +208,13 @@ def simulate(
         if errors:
             raise click.ClickException(f"{errors} answers were refused; see the server log")
         return
-    from survey_app import store
+    from survey_app.stimuli import sync_stimuli
 
+    settings = load_study(study_file)
+    if settings.name != manifest.study:
+        raise click.ClickException(f"the stimuli are for study {manifest.study!r}, but {study_file} describes {settings.name!r}")
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
-        study = store.sync_stimuli(session, manifest, stimuli_dir.resolve())
+        study = sync_stimuli(session, manifest, stimuli_dir.resolve(), instructed=instructed_items(settings, manifest))
         session.commit()
-        stored = sim.simulate_db(session, study.id, manifest, prefs, n, seed)
+        stored = sim.simulate_db(session, study.id, manifest, prefs, n, seed, settings.survey)
     click.echo(f"{n} participants written, {stored} answers")

@@ -15,6 +15,7 @@ from spinestudy.study import DEFAULT_STUDY_FILE
 
 DEFAULT_DATABASE_URL = "sqlite:///data/survey.db"
 DEFAULT_STIMULI_DIR = Path("data/stimuli")
+MEDIA_SENDERS = ("app", "x-accel-redirect", "x-sendfile")
 MAX_REQUEST_BYTES = 64 * 1024  # an answer is < 2 KiB; anything near this is not a participant
 
 
@@ -27,18 +28,28 @@ class SurveyConfig:
     max_request_bytes: int = MAX_REQUEST_BYTES
     proxies: int = 0  # reverse proxies in front that append X-Forwarded-For (nginx: 1); 0 trusts no header
     demo: bool = False  # `spinestudy run --demo`: anonymous visitors, no per-address entry limit (all on 127.0.0.1)
+    media_sender: str = "app"  # who sends clip bytes once the app authorised them: app, x-accel-redirect, x-sendfile
+    media_prefix: str = "/protected-stimuli/"  # X-Accel-Redirect: nginx's internal location for the stimuli folder
 
     @classmethod
     def from_env(cls) -> SurveyConfig:
         """The settings gunicorn workers get: DATABASE_URL, SPINESTUDY_STIMULI, SPINESTUDY_STUDY,
-        SPINESTUDY_SECURE_COOKIES, SPINESTUDY_PROXIES."""
+        SPINESTUDY_SECURE_COOKIES, SPINESTUDY_PROXIES, SPINESTUDY_MEDIA_SENDER, SPINESTUDY_MEDIA_PREFIX."""
         proxies = os.environ.get("SPINESTUDY_PROXIES", "0")
         if not proxies.isdigit() or int(proxies) > 10:
             raise SpineStudyError(f"SPINESTUDY_PROXIES must be the number of reverse proxies (0-10), not {proxies!r}")
+        sender = os.environ.get("SPINESTUDY_MEDIA_SENDER", "app")
+        if sender not in MEDIA_SENDERS:
+            raise SpineStudyError(f"SPINESTUDY_MEDIA_SENDER must be one of {', '.join(MEDIA_SENDERS)}, not {sender!r}")
+        prefix = os.environ.get("SPINESTUDY_MEDIA_PREFIX", "/protected-stimuli/")
+        if not (prefix.startswith("/") and prefix.endswith("/")):
+            raise SpineStudyError(f"SPINESTUDY_MEDIA_PREFIX must start and end with '/', not {prefix!r}")
         return cls(
             database_url=os.environ.get("DATABASE_URL", DEFAULT_DATABASE_URL),
             stimuli_dir=Path(os.environ.get("SPINESTUDY_STIMULI", DEFAULT_STIMULI_DIR)),
             study_file=Path(os.environ.get("SPINESTUDY_STUDY", DEFAULT_STUDY_FILE)),
             secure_cookies=os.environ.get("SPINESTUDY_SECURE_COOKIES", "") in ("1", "true", "yes"),
             proxies=int(proxies),
+            media_sender=sender,
+            media_prefix=prefix,
         )

@@ -24,6 +24,8 @@ class Summary:
     responses_per_clip: list[tuple[str, int]]
     variant_use: dict[int, int]
     median_completion_s: float | None
+    ended_early: dict[str, int]  # screened-out, technical-problem, failed-attention
+    attention_checks: tuple[int, int]  # answered, failed
 
 
 def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRules) -> Summary:
@@ -34,6 +36,8 @@ def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRu
     excluded = [p for p in consented if reasons.get(p.id)]
     durations = [(p.completed_at - p.created_at).total_seconds() for p in completed if p.completed_at is not None]
     used = Counter(p.variant for p in consented if p.variant is not None)
+    results = store.attention_results(session)
+    checks = [results[p.id] for p in consented if p.id in results]
     return Summary(
         started=len(consented),
         declined=len(people) - len(consented),
@@ -44,4 +48,6 @@ def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRu
         responses_per_clip=store.responses_per_clip(session, study_id),
         variant_use={v: used[v] for v in range(variants)},
         median_completion_s=statistics.median(durations) if durations else None,
+        ended_early=dict(Counter((p.ended_reason or "").split(":")[0] for p in consented if p.ended_reason)),
+        attention_checks=(sum(a for a, _ in checks), sum(f for _, f in checks)),
     )

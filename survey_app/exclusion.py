@@ -21,7 +21,8 @@ NOT_WATCHED = "not-watched"
 SPEEDER = "speeder"
 POSITION_LINING = "position-lining"
 DUPLICATE_PLATFORM_ID = "duplicate-platform-id"
-RULES = (SAME_MOST_LEAST, NOT_WATCHED, SPEEDER, POSITION_LINING, DUPLICATE_PLATFORM_ID)
+FAILED_ATTENTION = "failed-attention"
+RULES = (SAME_MOST_LEAST, NOT_WATCHED, SPEEDER, POSITION_LINING, DUPLICATE_PLATFORM_ID, FAILED_ATTENTION)
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class ParticipantRow:
     platform: str
     platform_id: str  # the recruiting platform's person id; "" for anonymous
     total_time_s: float | None  # first trial page load to last answer; None before any answer
+    failed_attention_checks: int = 0
 
 
 def exclusion_reasons(
@@ -56,6 +58,8 @@ def exclusion_reasons(
         found = [rule for rule, broken in _trial_rules(person, rows, rules).items() if broken]
         if (person.platform, person.platform_id) in duplicates:
             found.append(DUPLICATE_PLATFORM_ID)
+        if rules.failed_attention_checks_min > 0 and person.failed_attention_checks >= rules.failed_attention_checks_min:
+            found.append(FAILED_ATTENTION)
         reasons[person.participant_id] = found
     return reasons
 

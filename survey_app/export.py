@@ -42,14 +42,21 @@ COLUMNS = (
     "completed",
     "excluded",
     "exclusion_reason",
+    "failed_attention_checks",
+    "session_id",
+    "device_class",
 )
-DTYPES = {"trial_index": "int64", "variant": "int64", "replays": "int64", "answer_latency_s": "float64"}
+DTYPES = {
+    "trial_index": "int64", "variant": "int64", "replays": "int64", "answer_latency_s": "float64",
+    "failed_attention_checks": "int64",
+}
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula
 
 
 def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int, list[str]]:
     """Exclusion reasons per participant database id, over every study in the database."""
     spans = store.trial_spans(session)
+    checks = store.attention_results(session)
     people = []
     for person in store.participants(session):
         if person.consent != "given":
@@ -57,7 +64,8 @@ def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int,
         first, last = spans.get(person.id, (None, None))
         total = (last - first).total_seconds() if first is not None and last is not None else None
         platform_id = "" if person.platform == "anonymous" else person.participant_key
-        people.append(ParticipantRow(str(person.id), person.platform, platform_id, total))
+        failed = checks.get(person.id, (0, 0))[1]
+        people.append(ParticipantRow(str(person.id), person.platform, platform_id, total, failed))
     trials = [
         TrialRow(str(participant.id), response.most_natural, response.least_natural, response.watched_to_end, stimulus.duration_s)
         for response, _a, stimulus, participant in store.trial_records(session, None)
@@ -71,14 +79,17 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules) ->
     except LookupError as err:
         raise SpineStudyError(str(err)) from None
     reasons = participant_exclusions(session, rules)
+    checks = store.attention_results(session)
     rows = [
-        _row(response, assignment, stimulus, participant, reasons.get(participant.id, []))
+        _row(response, assignment, stimulus, participant, reasons.get(participant.id, []), checks.get(participant.id, (0, 0))[1])
         for response, assignment, stimulus, participant in store.trial_records(session, study.id)
     ]
     return pd.DataFrame(rows, columns=list(COLUMNS)).astype(DTYPES)
 
 
-def _row(response: Any, assignment: Any, stimulus: Any, participant: Participant, reasons: list[str]) -> dict[str, Any]:
+def _row(
+    response: Any, assignment: Any, stimulus: Any, participant: Participant, reasons: list[str], failed_checks: int
+) -> dict[str, Any]:
     ended = assignment.first_ended_at
     return {
         "participant_id": participant.participant_key,
@@ -104,6 +115,9 @@ def _row(response: Any, assignment: Any, stimulus: Any, participant: Participant
         "completed": participant.completed_at is not None,
         "excluded": bool(reasons),
         "exclusion_reason": ";".join(reasons),
+        "failed_attention_checks": failed_checks,
+        "session_id": participant.platform_session_id,
+        "device_class": participant.device_class or "",
     }
 
 

@@ -47,6 +47,7 @@ STATUS = {
     "unknown": 404,
     "conflict": 409,
     "answered": 409,
+    "unwatched": 409,
     "gone": 410,
     "confirm": 422,
     "too-many": 429,
@@ -132,10 +133,26 @@ class ConsentForm(FormInput):
 class ScreenForm(FormInput):
     width: Pixels
     height: Pixels
+    pointer: Literal["coarse", "fine", "none"] | None = None  # the page's (pointer: coarse) / (pointer: fine)
+
+
+MediaToken = _token(r"[A-Za-z0-9_-]{16,64}", "a media token")
 
 
 class MediaPath(Input):
-    clip_id: ClipId
+    token: MediaToken
+    fmt: Literal["webm", "mp4"]
+
+
+class ParticipantsQuery(Input):
+    status: Literal["declined", "screened-out", "in-progress", "abandoned", "completed", "technical-problem",
+                    "failed-attention"] | None = None
+    excluded: Literal["yes", "no"] | None = None
+
+
+class TablePath(Input):
+    table: Literal["responses", "participants", "events", "approve", "reject", "bonus", "codebook"]
+    fmt: Literal["csv", "json"]
 
 
 class ExportPath(Input):
@@ -148,8 +165,13 @@ class LoginForm(FormInput):
 
 class EventBody(Input):
     clip_id: ClipId
-    kind: Literal["play", "ended", "pause", "seek-blocked"]
+    kind: Literal["play", "ended", "pause", "seek-blocked", "ratechange", "error", "stalled", "waiting"]
     media_time_s: MediaTime | None = None
+
+
+class ProblemBody(Input):
+    clip_id: ClipId
+    reason: Literal["error", "stalled"]
 
 
 class Answer(Input):

@@ -19,6 +19,18 @@ from spinestudy.errors import SpineStudyError
 CLIP_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+:-]{0,199}")  # the survey's ClipId input (survey_app.inputs)
 
 
+MIME_TYPES = {"webm": "video/webm", "mp4": "video/mp4"}
+
+
+@dataclass(frozen=True)
+class Source:
+    """One file of a clip: schema 2 lists a WebM and an H.264 MP4 per clip, schema 1 the WebM alone."""
+
+    format: str  # webm, mp4
+    path: Path
+    sha256: str | None
+
+
 @dataclass(frozen=True)
 class Clip:
     clip_id: str
@@ -31,6 +43,8 @@ class Clip:
     width: int
     height: int
     sha256: str | None = None  # of the file, as render wrote it
+    sources: tuple[Source, ...] = ()  # every format, the manifest's first (`file`) first
+    broken_panel: str | None = None  # an attention-check trap: the panel whose robot has fallen or lies still
 
 
 @dataclass(frozen=True)
@@ -40,6 +54,7 @@ class Manifest:
     variants: int
     practice: Clip
     clips: tuple[Clip, ...]
+    attention: tuple[Clip, ...] = ()  # trap triads for attention checks (optional)
 
     def clips_for_variant(self, variant: int) -> list[Clip]:
         return [clip for clip in self.clips if clip.variant == variant]
@@ -75,12 +90,18 @@ def _parse(raw: dict[str, Any], root: Path) -> Manifest:
             raise SpineStudyError(
                 f"{root / 'manifest.json'}: triad {triad!r} has variants {seen}, expected 0..{variants - 1}"
             )
+    traps = tuple(_clip(body, root) for body in raw.get("attention", ()))
+    if any(trap.broken_panel not in PANELS for trap in traps):
+        raise SpineStudyError(f"{root / 'manifest.json'}: every attention clip needs broken_panel L, M or R")
+    if {trap.clip_id for trap in traps} & {*ids, str(raw["practice"]["clip_id"])}:
+        raise SpineStudyError(f"{root / 'manifest.json'}: attention clip ids must differ from the other clip ids")
     return Manifest(
         study=str(raw["study"]),
         baseline=str(raw["baseline"]),
         variants=variants,
         practice=_clip(raw["practice"], root),
         clips=clips,
+        attention=traps,
     )
 
 
@@ -91,8 +112,17 @@ def _clip(body: dict[str, Any], root: Path) -> Clip:
     if len(panels) != 3:
         raise ValueError(f"clip {body.get('clip_id')!r} must have 3 panels, has {len(panels)}")
     path = root / str(body["file"])
-    if not path.is_file():
-        raise SpineStudyError(f"clip file missing: {path}")
+    files = body.get("files") or {Path(str(body["file"])).suffix.lstrip("."): {"file": body["file"], "sha256": body.get("sha256")}}
+    sources = tuple(
+        Source(str(name), root / str(entry["file"]), str(entry["sha256"]) if entry.get("sha256") else None)
+        for name, entry in files.items()
+        if name in MIME_TYPES
+    )
+    for source in (path, *(source.path for source in sources)):
+        if not source.is_file():
+            raise SpineStudyError(f"clip file missing: {source}")
+    if not sources:
+        raise ValueError(f"clip {body.get('clip_id')!r} has no WebM or MP4 file")
     return Clip(
         clip_id=str(body["clip_id"]),
         gait=str(body["gait"]),
@@ -104,4 +134,6 @@ def _clip(body: dict[str, Any], root: Path) -> Clip:
         width=int(body["width"]),
         height=int(body["height"]),
         sha256=str(body["sha256"]) if body.get("sha256") else None,
+        sources=sources,
+        broken_panel=str(body["broken_panel"]) if "broken_panel" in body else None,
     )

@@ -7,6 +7,7 @@ database whichever process or worker writes.
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime
 
 from sqlalchemy import (
@@ -20,6 +21,7 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     UniqueConstraint,
+    false,
 )
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
@@ -73,11 +75,20 @@ class Stimulus(Base):
     panels: Mapped[str] = mapped_column(String(300))  # strategies left to right, "|"-joined
     file: Mapped[str] = mapped_column(String(500))  # relative to the stimuli folder
     sha256: Mapped[str | None] = mapped_column(String(64))  # of the file; None in databases from before 0002
+    sources: Mapped[str | None] = mapped_column(Text)  # JSON {format: {"file", "sha256"}}, WebM first; None before 0003
     duration_s: Mapped[float] = mapped_column(Float)
     is_practice: Mapped[bool] = mapped_column(Boolean, default=False)
+    is_attention: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    attention_panel: Mapped[str | None] = mapped_column(String(1))  # a trap clip's broken robot
 
     def panel_strategy(self, panel: str) -> str:
         return self.panels.split("|")["LMR".index(panel)]
+
+    def media(self) -> dict[str, dict[str, str]]:
+        """The clip's files by format (webm, mp4), in the manifest's order."""
+        if self.sources:
+            return json.loads(self.sources)
+        return {"webm": {"file": self.file, "sha256": self.sha256 or ""}}
 
 
 class Participant(Base):
@@ -95,10 +106,14 @@ class Participant(Base):
     device_class: Mapped[str | None] = mapped_column(String(20))
     screen_width: Mapped[int | None] = mapped_column(Integer)
     screen_height: Mapped[int | None] = mapped_column(Integer)
+    pointer_coarse: Mapped[bool | None] = mapped_column(Boolean)  # the page's `(pointer: coarse)`: a touch screen
+    os: Mapped[str | None] = mapped_column(String(50))
     variant: Mapped[int | None] = mapped_column(Integer)
     order_seed: Mapped[int | None] = mapped_column(Integer)
     assigned_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # left early: screened out, technical problem, ...
+    ended_reason: Mapped[str | None] = mapped_column(String(100))  # e.g. "screened-out:mobile", "technical-problem:error"
 
     assignments: Mapped[list[Assignment]] = relationship(
         back_populates="participant", order_by="Assignment.trial_index"
@@ -121,6 +136,12 @@ class Assignment(Base):
     first_ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     plays: Mapped[int] = mapped_column(Integer, default=0)
     events: Mapped[int] = mapped_column(Integer, default=0, server_default="0")  # capped per trial
+    expected_answer: Mapped[str | None] = mapped_column(String(3))  # an attention check's (survey_app.attention)
+    media_token: Mapped[str | None] = mapped_column(String(64), unique=True)  # names this assignment's media URLs
+    media_bytes: Mapped[int] = mapped_column(Integer, default=0, server_default="0")  # clip bytes sent, server count
+    media_size: Mapped[int | None] = mapped_column(Integer)  # size of the file being sent
+    media_first_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # first byte request, server clock
+    play_started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # first accepted play, server clock
 
     participant: Mapped[Participant] = relationship(back_populates="assignments")
     stimulus: Mapped[Stimulus] = relationship()

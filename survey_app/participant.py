@@ -16,11 +16,12 @@ from flask import Blueprint, current_app, g, redirect, render_template, request,
 from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
-from survey_app import store
+from survey_app import attention, store, throttle
 from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
-from survey_app.device import browser_family, device_class
-from survey_app.inputs import ConsentForm, EntryQuery, MediaPath, Rejected, ScreenForm, accepts
-from survey_app.models import Participant
+from survey_app.device import device_class, parse_user_agent
+from survey_app.inputs import ConsentForm, EntryQuery, FormInput, MediaPath, Rejected, ScreenForm, accepts
+from survey_app.manifest import MIME_TYPES
+from survey_app.models import Assignment, Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 
 bp = Blueprint("participant", __name__)
@@ -42,13 +43,41 @@ def identity_from_args(args: EntryQuery) -> Identity | None:
     return None
 
 
+# How each way out of the study is shown: its [survey.endings] entry, page title and message.
+ENDINGS = {
+    "completed": ("Thank you!", "You have completed the study."),
+    "no_consent": ("Thank you", "You chose not to take part. Nothing but your choice was recorded."),
+    "screened_out": ("This study needs another device", ""),
+    "technical_problem": ("A technical problem", "The videos could not be played on your device or connection. "
+                          "We are sorry; your time so far is recorded."),
+    "failed_attention": ("The study has ended", "You did not pass the attention checks, so the study ends here."),
+}
+ENDING_PATHS = {"completed": "/complete", "no_consent": "/screenout", "screened_out": "/screened-out",
+                "technical_problem": "/technical-problem", "failed_attention": "/failed-attention"}
+SCREENED_OUT = {
+    "mobile": "This study needs a computer with a larger screen; it cannot be done on a phone.",
+    "tablet": "This study needs a computer with a mouse or trackpad; it cannot be done on a tablet.",
+    "small-screen": "Your screen or window is too small to show the three robots side by side at full size.",
+}
+ANSWER_OVERHEAD_S = 15.0  # time per video besides watching it, for the participant's "time left"
+
+
+def ending_of(participant: Participant) -> str | None:
+    if participant.consent == "declined":
+        return "no_consent"
+    if participant.completed_at is not None:
+        return "completed"
+    if participant.ended_reason is not None:
+        return participant.ended_reason.split(":")[0].replace("-", "_")
+    return None
+
+
 def next_step(participant: Participant | None) -> str:
     if participant is None:
         return url_for(".consent") if "pending" in session else url_for(".entry")
-    if participant.consent == "declined":
-        return url_for(".screenout")
-    if participant.completed_at is not None:
-        return url_for(".complete")
+    ending = ending_of(participant)
+    if ending is not None:
+        return url_for(f".ending_{ending}")
     if participant.assigned_at is None:
         return url_for(".screen")
     current = store.current_assignment(db(), participant.id)
@@ -120,7 +149,7 @@ def consent() -> Any:
     try:
         if settings.entry_limit_per_address and not config().demo:
             window = timedelta(minutes=settings.entry_limit_window_min)
-            store.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
+            throttle.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
         participant = store.add_participant(db(), study_id(), identity, "given" if form.consent == "accept" else "declined")
         db().commit()
     except IntegrityError:  # the same person consented in another tab a moment ago
@@ -133,15 +162,24 @@ def consent() -> Any:
     return redirect(next_step(participant))
 
 
-@bp.get("/screenout")
 @accepts()
-def screenout() -> Any:
+def ending() -> Any:
+    """Every way out of the study: its code, and a redirect to the recruiting platform when a URL is set."""
     participant = current_participant()
-    if participant is None or participant.consent != "declined":
-        return redirect(next_step(participant))
-    return _page(
-        200, "Thank you", "You chose not to take part. Nothing but your choice was recorded.", study().survey.screenout_code
-    )
+    if (elsewhere := _elsewhere(participant)) is not None:
+        return elsewhere
+    assert participant is not None
+    name = ending_of(participant)
+    assert name is not None
+    title, message = ENDINGS[name]
+    if name == "screened_out":
+        message = SCREENED_OUT.get((participant.ended_reason or "").partition(":")[2], message)
+    settings = getattr(study().survey.endings, name)
+    return render_template("ending.html", title=title, message=message, code=settings.code, url=settings.target(), ending=name)
+
+
+for _name, _path in ENDING_PATHS.items():
+    bp.add_url_rule(_path, endpoint=f"ending_{_name}", view_func=ending, methods=["GET"])
 
 
 def required_screen() -> tuple[int, int]:
@@ -162,14 +200,34 @@ def screen() -> Any:
     need_w, need_h = required_screen()
     if request.method != "POST":
         return render_template("screen.html", need_w=need_w, need_h=need_h)
-    width, height = g.form.width, g.form.height
+    form: ScreenForm = g.form
     agent = request.headers.get("User-Agent", "")[:1000]
-    store.record_screen(db(), participant, width, height, browser_family(agent), device_class(agent))
-    if width < need_w or height < need_h:
+    coarse = form.pointer == "coarse"
+    found = parse_user_agent(agent)
+    kind = device_class(agent, coarse)
+    pointer = None if form.pointer is None else coarse
+    store.record_screen(db(), participant, form.width, form.height, found.browser, kind, found.os, pointer)
+    settings = study().survey
+    if (kind == "mobile" and not settings.allow_mobile) or (kind == "tablet" and not settings.allow_tablet):
+        store.end(participant, f"screened-out:{kind}")
         db().commit()
-        return render_template("too_small.html", width=width, height=height, need_w=need_w, need_h=need_h)
-    store.assign(db(), participant)
+        return redirect(next_step(participant))
+    if form.width < need_w or form.height < need_h:
+        db().commit()
+        return render_template("too_small.html", width=form.width, height=form.height, need_w=need_w, need_h=need_h)
+    store.assign(db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min))
     db().commit()
+    return redirect(next_step(participant))
+
+
+@bp.post("/screen/leave")
+@accepts(form=FormInput)
+def leave_small_screen() -> Any:
+    """A participant who cannot make the window large enough leaves with the screened-out code."""
+    participant = current_participant()
+    if participant is not None and participant.assigned_at is None and participant.screen_width is not None:
+        store.end(participant, "screened-out:small-screen")
+        db().commit()
     return redirect(next_step(participant))
 
 
@@ -179,7 +237,10 @@ def instructions() -> Any:
     participant = current_participant()
     if (elsewhere := _elsewhere(participant)) is not None:
         return elsewhere
-    return render_template("instructions.html", trials=len(manifest().clips_for_variant(0)))
+    assert participant is not None
+    total = store.trial_count(db(), participant.id)
+    checks = study().survey.attention.count if total > len(manifest().clips_for_variant(0)) else 0
+    return render_template("instructions.html", trials=total, checks=checks)
 
 
 @bp.get("/start-practice")
@@ -198,6 +259,14 @@ def start_practice() -> Any:
     return redirect(url_for(".trial"))
 
 
+def media_sources(assignment: Assignment) -> list[tuple[str, str]]:
+    """(URL, MIME type) of each file of the assignment's clip, WebM first: the `<source>` elements."""
+    return [
+        (url_for(".media", token=assignment.media_token, fmt=fmt), MIME_TYPES[fmt])
+        for fmt in assignment.stimulus.media()
+    ]
+
+
 @bp.get("/trial")
 @accepts()
 def trial() -> Any:
@@ -211,41 +280,69 @@ def trial() -> Any:
         begin_write()
         store.stamp_started(db(), assignment.id)
         db().commit()
+    upcoming = store.open_assignments(db(), participant.id)
+    total = store.trial_count(db(), participant.id)
+    settings = study().survey
+    check = assignment.expected_answer
+    trap = assignment.stimulus.attention_panel is not None
+    left_s = sum(a.stimulus.duration_s + ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
     return render_template(
         "trial.html",
         assignment=assignment,
         clip=assignment.stimulus,
-        total=store.trial_count(db(), participant.id),
+        sources=media_sources(assignment),
+        next_sources=media_sources(upcoming[1]) if len(upcoming) > 1 else [],
+        total=total,
+        done=max(assignment.trial_index, 0),
+        minutes_left=max(1, round(left_s / 60)),
         key=secrets.token_urlsafe(24),
-        policy=study().survey.most_least_policy,
-        reason_max=study().survey.reason_max_chars,
+        policy="allow" if check else settings.most_least_policy,
+        instruction=attention.instruction(check, trap) if check else "",
+        reason_max=settings.reason_max_chars,
+        max_failures=settings.max_playback_failures,
+        max_stall_s=settings.max_stall_s,
     )
 
 
-@bp.get("/complete")
-@accepts()
-def complete() -> Any:
-    participant = current_participant()
-    if (elsewhere := _elsewhere(participant)) is not None:
-        return elsewhere
-    settings = study().survey
-    url = settings.completion_url.format(code=settings.completion_code) if settings.completion_url else ""
-    return render_template("complete.html", code=settings.completion_code, url=url)
+def requested_bytes(size: int) -> int:
+    """How many bytes this request asks for (the whole file without a usable Range header)."""
+    wanted = request.range.range_for_length(size) if request.range is not None else None
+    return size if wanted is None else wanted[1] - wanted[0]
 
 
-@bp.get("/media/<clip_id>")
+@bp.get("/media/<token>.<fmt>")
 @accepts(path=MediaPath)
-def media(clip_id: str) -> Any:
-    """A clip of the participant's own assignment, with HTTP range support for seeking players."""
+def media(token: str, fmt: str) -> Any:
+    """A clip file of one of the participant's own assignments, by its per-assignment URL.
+
+    The bytes asked for are counted on the server, which believes an `ended`
+    only after the whole clip was sent. The app sends the file itself (with
+    range support) or, in production, hands it to nginx (X-Accel-Redirect) or
+    another server (X-Sendfile) after authorising and counting.
+    """
     participant = current_participant()
     if participant is None:
         raise Rejected("forbidden", "no study session; please open the study link again")
-    try:
-        assignment = store.assignment_for_clip(db(), participant, clip_id)
-    except Rejected:
-        raise Rejected("unknown", "there is no such video for you") from None
-    path = config().stimuli_dir / assignment.stimulus.file
+    assignment = store.media_assignment(db(), participant, token)
+    files = assignment.stimulus.media()
+    if fmt not in files:
+        raise Rejected("unknown", f"this video has no {fmt} file")
+    relative = files[fmt]["file"]
+    path = config().stimuli_dir / relative
     if not path.is_file():
         current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
         raise Rejected("gone", "this video is missing on the server; please tell the researchers")
-    return send_file(path, mimetype="video/webm", conditional=True, max_age=3600)
+    size = path.stat().st_size
+    if request.method == "GET" and assignment.media_bytes < size:
+        begin_write()
+        store.record_media(db(), assignment.id, requested_bytes(size), size)
+        db().commit()
+    sender = config().media_sender
+    if sender == "x-accel-redirect":
+        response = Response(status=200, mimetype=MIME_TYPES[fmt])
+        response.headers["X-Accel-Redirect"] = config().media_prefix + relative
+    else:
+        response = send_file(path, mimetype=MIME_TYPES[fmt], conditional=True, max_age=3600)
+    response.cache_control.public = False
+    response.cache_control.private = True
+    return response

@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from analysis.participants import Preferences, Responder, choose, draw_responder
 from spinestudy.errors import SpineStudyError
+from spinestudy.study import SurveySettings
 from survey_app import store
 from survey_app.inputs import Answer as PostedAnswer
 from survey_app.manifest import Manifest
@@ -32,6 +33,10 @@ from survey_app.store import Identity
 
 CSRF = re.compile(r'<meta name="csrf-token" content="([^"]+)"')
 TRIAL = re.compile(r'<section id="trial" data-clip-id="([^"]+)" data-key="([^"]+)"')
+SOURCE = re.compile(r'<source src="([^"]+)"')
+CHECK = re.compile(r'data-check="(trap|instructed)"')
+INSTRUCTED = re.compile(r"answer (Left|Middle|Right) for the most natural, (Left|Middle|Right) for the least natural "
+                        r"and (Left|Middle|Right) for")
 SCREEN = {"width": "1280", "height": "800"}
 USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0 Safari/537.36"
 
@@ -103,14 +108,18 @@ def take_part(
     duplicate_share: float = 0.0,
     retry_for_s: float = 60.0,
     pace: PaceFn | None = None,
+    trap_panels: dict[str, str] | None = None,
 ) -> Outcome:
     """Complete the whole study as one Prolific participant; returns what was acknowledged.
 
     With `duplicate_share`, that share of answers is also re-posted: once with
     the same idempotency key (a retry) and once with a fresh key (a back-button
-    re-post from a stale page). Neither may store a second answer. With `pace`
-    the participant takes real time to watch and answer; without, they answer
-    at once (and the speeder rule will flag them).
+    re-post from a stale page). Neither may store a second answer. Each clip
+    is downloaded, as the browser does, before it is "played". With `pace` the
+    participant takes real time to watch and answer; without, they wait only as
+    long as the server requires before it believes a clip ended (and the speeder
+    rule will flag them). Attention checks are answered as instructed; trap
+    clips by `trap_panels` (clip id -> the broken robot's panel).
     """
     me = Participant(http, retry_for_s)
     outcome = Outcome(participant_id)
@@ -124,13 +133,19 @@ def take_part(
     while page.url.path == "/trial":
         clip_id, key = TRIAL.search(page.text).groups()  # type: ignore[union-attr]
         watching = pace(clip_id) if pace else Pace(0, 0.0, 0.0)
+        source = SOURCE.search(page.text)
+        if source:  # the video element's preload
+            me.request("GET", source.group(1))
         time.sleep(PAGE_LOAD_S if pace else 0.0)
         for _ in range(1 + watching.replays):
             me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0})
             time.sleep(watching.watch_s / (1 + watching.replays))
-            me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
+            ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
+            while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:  # the server's clock says: not yet
+                time.sleep(ended.json()["wait_s"])
+                ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
         time.sleep(watching.latency_s)
-        most, least, interact, reason = choice(clip_id)
+        most, least, interact, reason = checked_answer(page.text, (trap_panels or {}).get(clip_id)) or choice(clip_id)
         body = {"clip_id": clip_id, "idempotency_key": key, "most_natural": most, "least_natural": least,
                 "interact": interact, "reason": reason, "confirm_same": True}
         started = time.perf_counter()
@@ -151,6 +166,22 @@ def take_part(
     return outcome
 
 
+def checked_answer(page: str, trap_panel: str | None) -> tuple[str, str, str, str] | None:
+    """The answer an attentive participant gives to an attention check on this page; None for a normal trial."""
+    check = CHECK.search(page)
+    if check is None:
+        return None
+    if check.group(1) == "trap":
+        least = trap_panel or "R"
+        other = next(panel for panel in "LMR" if panel != least)
+        return other, least, other, ""
+    named = INSTRUCTED.search(page)
+    if named is None:
+        return None
+    most, least, interact = (name[0] for name in named.groups())
+    return most, least, interact, ""
+
+
 def preference_chooser(manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator) -> ChoiceFn:
     clips = {clip.clip_id: clip for clip in (manifest.practice, *manifest.clips)}
 
@@ -166,13 +197,14 @@ def preference_chooser(manifest: Manifest, prefs: Preferences, responder: Respon
 
 def preference_pace(manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator) -> PaceFn:
     """Replays and answer latency as analysis.participants models them; the careless never replay and answer fast."""
-    durations = {clip.clip_id: clip.duration_s for clip in (manifest.practice, *manifest.clips)}
+    durations = {clip.clip_id: clip.duration_s for clip in (manifest.practice, *manifest.clips, *manifest.attention)}
 
     def pace(clip_id: str) -> Pace:
+        duration = durations.get(clip_id, manifest.practice.duration_s)  # instructed checks show the practice clip
         if responder.careless:
-            return Pace(0, durations[clip_id], float(rng.uniform(0.2, 0.6)))
+            return Pace(0, duration, float(rng.uniform(0.2, 0.6)))
         replays = int(rng.poisson(prefs.replay_mean))
-        return Pace(replays, durations[clip_id] * (1 + replays), float(rng.exponential(prefs.latency_mean_s)))
+        return Pace(replays, duration * (1 + replays), float(rng.exponential(prefs.latency_mean_s)))
 
     return pace
 
@@ -194,13 +226,16 @@ def simulate_http(
             responder = draw_responder(prefs, rng)
             chooser = preference_chooser(manifest, prefs, responder, rng)
             pace = preference_pace(manifest, prefs, responder, rng) if realtime else None
-            return take_part(http, f"sim{seed}x{i:06d}", chooser, rng, pace=pace)
+            traps = {clip.clip_id: clip.broken_panel or "" for clip in manifest.attention}
+            return take_part(http, f"sim{seed}x{i:06d}", chooser, rng, pace=pace, trap_panels=traps)
 
     with ThreadPoolExecutor(max_workers=concurrency) as pool:
         return list(tqdm(pool.map(one, range(n)), total=n, desc="participants", unit="p"))
 
 
-def simulate_db(session: Session, study_id: int, manifest: Manifest, prefs: Preferences, n: int, seed: int) -> int:
+def simulate_db(
+    session: Session, study_id: int, manifest: Manifest, prefs: Preferences, n: int, seed: int, settings: SurveySettings
+) -> int:
     """Write `n` participants straight into the database through the survey's own rules; returns answers stored.
 
     Times follow a simulated clock (page load, watching, replays, latency), one
@@ -210,6 +245,9 @@ def simulate_db(session: Session, study_id: int, manifest: Manifest, prefs: Pref
     prefs.check_covers(sorted({c.gait for c in manifest.clips}), sorted({s for c in manifest.clips for s in c.panels}))
     stored = 0
     first_start = utcnow() - timedelta(minutes=n + 60)
+    files = {clip.clip_id: clip.path for clip in (manifest.practice, *manifest.clips, *manifest.attention)}
+    watch = store.WatchRules(OFFLINE_EVENT_LIMIT, settings.min_watch_fraction)
+    rules = store.AnswerRules("allow", settings.attention.fail_limit)
     for i in tqdm(range(n), desc="participants", unit="p"):
         rng = np.random.default_rng([seed, i])
         responder = draw_responder(prefs, rng)
@@ -221,22 +259,31 @@ def simulate_db(session: Session, study_id: int, manifest: Manifest, prefs: Pref
             raise SpineStudyError(f"participant {identity.key} already exists; use another --seed")
         participant = store.add_participant(session, study_id, identity, "given", at=clock)
         store.record_screen(session, participant, 1280, 800, "simulated", "desktop")
-        store.assign(session, participant, at=clock)
+        store.assign(session, participant, settings.attention, timedelta(minutes=settings.abandon_after_min), at=clock)
         while (assignment := store.current_assignment(session, participant.id)) is not None:
             clip_id = assignment.stimulus.clip_id
             watching = pace(clip_id)
             store.stamp_started(session, assignment.id, at=clock)
+            size = files.get(clip_id, manifest.practice.path).stat().st_size
+            store.record_media(session, assignment.id, size, size, at=clock)  # the browser downloads the clip
             clock += timedelta(seconds=PAGE_LOAD_S)
             for _ in range(1 + watching.replays):
-                store.record_event(session, participant, clip_id, "play", 0.0, OFFLINE_EVENT_LIMIT, at=clock)
+                store.record_event(session, participant, clip_id, "play", 0.0, watch, at=clock)
                 clock += timedelta(seconds=watching.watch_s / (1 + watching.replays))
-                store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s, OFFLINE_EVENT_LIMIT, at=clock)
+                store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s, watch, at=clock)
             clock += timedelta(seconds=watching.latency_s)
-            most, least, interact, reason = chooser(clip_id)
+            expected = assignment.expected_answer
+            if expected is None:
+                most, least, interact, reason = chooser(clip_id)
+            elif len(expected) == 1:  # a trap: its broken robot is the least natural
+                other = next(panel for panel in "LMR" if panel != expected)
+                most, least, interact, reason = other, expected, other, ""
+            else:
+                (most, least, interact), reason = expected, ""
             answer = PostedAnswer(
                 clip_id=clip_id, idempotency_key=secrets.token_urlsafe(24), most_natural=most, least_natural=least,
                 interact=interact, reason=reason, confirm_same=True,
             )
-            store.submit_answer(session, participant, answer, "allow", at=clock)
-            stored += assignment.trial_index >= 0
+            store.submit_answer(session, participant, answer, rules, at=clock)
+            stored += assignment.trial_index >= 0 and expected is None
     return stored

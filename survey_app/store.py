@@ -9,36 +9,35 @@ from __future__ import annotations
 import random
 import secrets
 from collections import Counter
-from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
-from pathlib import Path
 
-from sqlalchemy import delete, func, select, update
-from sqlalchemy.dialects.postgresql import insert as postgres_insert
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
-from spinestudy.errors import SpineStudyError
+from spinestudy.study import AttentionChecks
+from survey_app import attention
 from survey_app.inputs import Answer, Rejected
-from survey_app.manifest import Clip, Manifest
-from survey_app.models import (
-    Assignment,
-    Event,
-    LoginAttempt,
-    Participant,
-    Setting,
-    Stimulus,
-    Study,
-    Throttle,
-    TrialResponse,
-    utcnow,
-)
+from survey_app.models import Assignment, Event, Participant, Setting, Stimulus, Study, TrialResponse, utcnow
+from survey_app.stimuli import INSTRUCTED
 
 PRACTICE_INDEX = -1
-MEANING = ("gait", "triad", "variant", "panels", "is_practice")  # what an answer to a clip is about
-MEDIA = ("file", "sha256", "duration_s")  # how it is shown; migrate-manifest may change these
+REFUSED_ENDED = "ended-refused"  # logged when the server does not believe an `ended`
+
+
+@dataclass(frozen=True)
+class WatchRules:
+    """What the server needs before it believes a clip was watched (study.toml [survey])."""
+
+    max_events: int
+    min_watch_fraction: float  # of the clip's duration, first play to `ended`, on the server's clock
+
+
+@dataclass(frozen=True)
+class AnswerRules:
+    most_least_policy: str
+    attention_fail_limit: int  # failed checks that end the study
 
 
 @dataclass(frozen=True)
@@ -57,104 +56,7 @@ class Ack:
     trial_index: int
     replay: bool
     completed: bool
-
-
-class ManifestChanged(SpineStudyError):
-    """The manifest shows something else under clip ids the database already has."""
-
-
-def sync_stimuli(session: Session, manifest: Manifest, stimuli_dir: Path, database: str = "the database") -> Study:
-    """Create the study and the stimulus rows the database lacks; refuse a manifest that changed existing clips.
-
-    Stored answers name clips by id, so a clip whose panels, file or hash
-    differ from what the database recorded would silently relabel them.
-    """
-    study = session.scalar(select(Study).where(Study.name == manifest.study))
-    if study is None:
-        study = Study(name=manifest.study, baseline=manifest.baseline, variants=manifest.variants)
-        session.add(study)
-        session.flush()
-    changes = manifest_changes(session, study, manifest, stimuli_dir)
-    if changes:
-        shown = "; ".join(changes[:3]) + (f"; and {len(changes) - 3} more" if len(changes) > 3 else "")
-        raise ManifestChanged(
-            f"{stimuli_dir / 'manifest.json'} differs from the stimuli recorded in {database} ({shown}): "
-            "use a new database for new stimuli, or, if only the video files were re-encoded or moved, "
-            f"run `spinestudy survey migrate-manifest --db URL --stimuli {stimuli_dir}`"
-        )
-    known = set(session.scalars(select(Stimulus.clip_id).where(Stimulus.study_id == study.id)))
-    for clip, practice in _clips(manifest):
-        if clip.clip_id not in known:
-            session.add(_stimulus(study, clip, practice, stimuli_dir))
-    return study
-
-
-def _clips(manifest: Manifest) -> list[tuple[Clip, bool]]:
-    return [(manifest.practice, True), *((c, False) for c in manifest.clips)]
-
-
-def manifest_changes(
-    session: Session, study: Study, manifest: Manifest, stimuli_dir: Path, fields: Sequence[str] = (*MEANING, *MEDIA)
-) -> list[str]:
-    """What the manifest changes in `fields` of the stored stimuli (and the study), one phrase each."""
-    changes = [
-        f"study {name} {getattr(study, name)!r} -> {getattr(manifest, name)!r}"
-        for name in ("baseline", "variants")
-        if getattr(study, name) != getattr(manifest, name)
-    ]
-    stored = {row.clip_id: row for row in session.scalars(select(Stimulus).where(Stimulus.study_id == study.id))}
-    listed = {clip.clip_id: (clip, practice) for clip, practice in _clips(manifest)}
-    for clip_id, row in sorted(stored.items()):
-        if clip_id not in listed:
-            changes.append(f"clip {clip_id} is no longer listed")
-            continue
-        new = _stimulus(study, *listed[clip_id], stimuli_dir)
-        for name in fields:
-            old_value, new_value = getattr(row, name), getattr(new, name)
-            if name == "sha256" and old_value is None:
-                continue  # recorded before hashes were kept: adopted by migrate-manifest
-            if old_value != new_value:
-                changes.append(f"clip {clip_id} {name} {old_value!r} -> {new_value!r}")
-    return changes
-
-
-def migrate_manifest(session: Session, manifest: Manifest, stimuli_dir: Path) -> list[str]:
-    """Adopt re-encoded or moved files for the same clips; refuse any change to what a clip shows.
-
-    Returns the media changes made (the caller commits). New clips are added
-    as `sync_stimuli` would add them.
-    """
-    study = study_by_name(session, manifest.study)
-    meaning = manifest_changes(session, study, manifest, stimuli_dir, MEANING)
-    if meaning:
-        raise ManifestChanged(
-            f"{stimuli_dir / 'manifest.json'} changes what stored clips show ({'; '.join(meaning[:3])}): "
-            "answers already given would be mislabelled, so these stimuli need a new database"
-        )
-    changes = manifest_changes(session, study, manifest, stimuli_dir, MEDIA)
-    listed = {clip.clip_id: (clip, practice) for clip, practice in _clips(manifest)}
-    for row in session.scalars(select(Stimulus).where(Stimulus.study_id == study.id)):
-        new = _stimulus(study, *listed[row.clip_id], stimuli_dir)
-        for name in MEDIA:
-            setattr(row, name, getattr(new, name))
-    session.flush()
-    sync_stimuli(session, manifest, stimuli_dir)
-    return changes
-
-
-def _stimulus(study: Study, clip: Clip, practice: bool, stimuli_dir: Path) -> Stimulus:
-    return Stimulus(
-        study_id=study.id,
-        clip_id=clip.clip_id,
-        gait=clip.gait,
-        triad=clip.triad,
-        variant=clip.variant,
-        panels="|".join(clip.panels),
-        file=str(clip.path.relative_to(stimuli_dir)),
-        sha256=clip.sha256,
-        duration_s=clip.duration_s,
-        is_practice=practice,
-    )
+    ended: str | None = None  # the participant left the study with this answer (e.g. "failed-attention")
 
 
 def study_by_name(session: Session, name: str) -> Study:
@@ -193,43 +95,87 @@ def add_participant(
 
 
 def record_screen(
-    session: Session, participant: Participant, width: int, height: int, browser: str, device: str
+    session: Session, participant: Participant, width: int, height: int, browser: str, device: str,
+    os: str | None = None, pointer_coarse: bool | None = None,
 ) -> None:
     participant.screen_width = width
     participant.screen_height = height
     participant.browser = browser
     participant.device_class = device
+    participant.os = os
+    participant.pointer_coarse = pointer_coarse
 
 
-def assign(session: Session, participant: Participant, at: datetime | None = None) -> None:
-    """Give the participant the least-used variant and a seeded random order of its clips."""
+def end(participant: Participant, reason: str, at: datetime | None = None) -> None:
+    """The participant leaves the study early (screened out, technical problem, failed attention checks)."""
+    if participant.completed_at is None and participant.ended_at is None:
+        participant.ended_at = at or utcnow()
+        participant.ended_reason = reason
+
+
+def variant_use(session: Session, study_id: int, abandon_after: timedelta, now: datetime) -> Counter[int]:
+    """Participants per variant who count for balancing: completed, or still active within `abandon_after`.
+
+    Someone who left early (screened out, a technical problem) or went idle
+    before finishing no longer holds their variant's place.
+    """
+    rows = session.execute(
+        select(Participant.variant, Participant.assigned_at, Participant.completed_at, func.max(TrialResponse.answered_at))
+        .outerjoin(TrialResponse, TrialResponse.participant_id == Participant.id)
+        .where(Participant.study_id == study_id, Participant.variant.is_not(None), Participant.ended_at.is_(None))
+        .group_by(Participant.id)
+    )
+    return Counter(
+        variant
+        for variant, assigned, completed, last_answer in rows
+        if completed is not None or max(assigned, last_answer or assigned) >= now - abandon_after
+    )
+
+
+def assign(
+    session: Session,
+    participant: Participant,
+    checks: AttentionChecks,
+    abandon_after: timedelta,
+    at: datetime | None = None,
+) -> None:
+    """Give the participant the least-used variant, a seeded random order of its clips and the attention checks."""
     if participant.assigned_at is not None:
         return
+    now = at or utcnow()
     study = session.get_one(Study, participant.study_id)
-    used = Counter(
-        session.scalars(
-            select(Participant.variant).where(Participant.study_id == study.id, Participant.variant.is_not(None))
-        )
-    )
+    used = variant_use(session, study.id, abandon_after, now)
     variant = min(range(study.variants), key=lambda v: (used[v], v))
     seed = secrets.randbits(31)
-    stimuli = list(
+    rng = random.Random(seed)
+    of_study = select(Stimulus).where(Stimulus.study_id == study.id)
+    trials = list(
         session.scalars(
-            select(Stimulus)
-            .where(Stimulus.study_id == study.id, Stimulus.variant == variant, Stimulus.is_practice.is_(False))
+            of_study.where(Stimulus.variant == variant, Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
             .order_by(Stimulus.clip_id)
         )
     )
-    random.Random(seed).shuffle(stimuli)
-    practice = session.scalars(
-        select(Stimulus).where(Stimulus.study_id == study.id, Stimulus.is_practice.is_(True))
-    ).one()
-    session.add(Assignment(participant_id=participant.id, stimulus_id=practice.id, trial_index=PRACTICE_INDEX))
-    for index, stimulus in enumerate(stimuli):
-        session.add(Assignment(participant_id=participant.id, stimulus_id=stimulus.id, trial_index=index))
+    rng.shuffle(trials)
+    order: list[tuple[Stimulus, str | None]] = [(stimulus, None) for stimulus in trials]
+    items = list(session.scalars(of_study.where(Stimulus.is_attention.is_(True)).order_by(Stimulus.clip_id)))
+    traps = [s for s in items if s.attention_panel is not None]
+    kind = attention.resolve_kind(checks, len(traps))
+    if kind is not None:
+        chosen = rng.sample(traps, checks.count) if kind == "trap" else [s for s in items if s.triad == INSTRUCTED][: checks.count]
+        for place, item in zip(attention.positions(len(trials), checks), chosen, strict=True):
+            expected = item.attention_panel if kind == "trap" else "".join(rng.sample("LMR", 3))
+            order.insert(place, (item, expected))
+    practice = session.scalars(of_study.where(Stimulus.is_practice.is_(True))).one()
+    for index, (stimulus, expected) in enumerate([(practice, None), *order], start=PRACTICE_INDEX):
+        session.add(
+            Assignment(
+                participant_id=participant.id, stimulus_id=stimulus.id, trial_index=index, expected_answer=expected,
+                media_token=secrets.token_urlsafe(24),
+            )
+        )
     participant.variant = variant
     participant.order_seed = seed
-    participant.assigned_at = at or utcnow()
+    participant.assigned_at = now
 
 
 def current_assignment(session: Session, participant_id: int) -> Assignment | None:
@@ -241,6 +187,19 @@ def current_assignment(session: Session, participant_id: int) -> Assignment | No
         .order_by(Assignment.trial_index)
         .options(joinedload(Assignment.stimulus))
         .limit(1)
+    )
+
+
+def open_assignments(session: Session, participant_id: int) -> list[Assignment]:
+    """The participant's unanswered assignments in order, the current one first."""
+    return list(
+        session.scalars(
+            select(Assignment)
+            .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
+            .where(Assignment.participant_id == participant_id, TrialResponse.id.is_(None))
+            .order_by(Assignment.trial_index)
+            .options(joinedload(Assignment.stimulus))
+        )
     )
 
 
@@ -308,29 +267,97 @@ def record_event(
     clip_id: str,
     kind: str,
     media_time_s: float | None,
-    max_events: int,
+    rules: WatchRules,
     at: datetime | None = None,
 ) -> None:
-    """Log a playback event of the current, shown trial; at most `max_events` per trial."""
+    """Log a playback event of the current, shown trial; at most `rules.max_events` per trial.
+
+    The first `play` starts the server's watch clock. The first `ended` counts
+    only if this participant's browser fetched the whole clip and at least
+    `min_watch_fraction` of its duration passed since that play: otherwise the
+    refusal is logged (`ended-refused`, committed) and answered 409.
+    """
     assignment = current_shown(session, participant, clip_id)
     counted = session.execute(
         update(Assignment)
-        .where(Assignment.id == assignment.id, Assignment.events < max_events)
+        .where(Assignment.id == assignment.id, Assignment.events < rules.max_events)
         .values(events=Assignment.events + 1)
         .execution_options(synchronize_session=False)
     )
     if counted.rowcount != 1:  # type: ignore[attr-defined]
-        raise Rejected("too-many", f"this trial has reached its limit of {max_events} playback events")
+        raise Rejected("too-many", f"this trial has reached its limit of {rules.max_events} playback events")
     now = at or utcnow()
     if kind == "play":
         assignment.plays += 1
+        if assignment.play_started_at is None:
+            assignment.play_started_at = now
     if kind == "ended" and assignment.first_ended_at is None:
+        problem = _not_watched(assignment, rules, now)
+        if problem is not None:
+            session.add(Event(assignment_id=assignment.id, kind=REFUSED_ENDED, media_time_s=media_time_s, server_at=now))
+            session.commit()
+            raise Rejected("unwatched", problem[0], wait_s=problem[1])
         assignment.first_ended_at = now
     session.add(Event(assignment_id=assignment.id, kind=kind, media_time_s=media_time_s, server_at=now))
 
 
+def _not_watched(assignment: Assignment, rules: WatchRules, now: datetime) -> tuple[str, float] | None:
+    """Why an `ended` is not believed (and how many seconds of watching are missing), or None."""
+    if assignment.media_first_at is None or assignment.media_size is None or assignment.media_bytes < assignment.media_size:
+        return "The video did not load from the server; please reload the page and watch it again.", 0.0
+    if assignment.play_started_at is None:
+        return "Please press Play and watch the video.", 0.0
+    needed_s = rules.min_watch_fraction * assignment.stimulus.duration_s
+    watched_s = (now - assignment.play_started_at).total_seconds()
+    if watched_s < needed_s:
+        return (
+            "The video ended sooner than it can at normal speed; please watch it again, at normal speed, to its end.",
+            round(needed_s - watched_s, 3),
+        )
+    return None
+
+
+def media_assignment(session: Session, participant: Participant, token: str) -> Assignment:
+    """The participant's own assignment behind a media URL; anyone else's token is unknown."""
+    assignment = session.scalar(
+        select(Assignment).where(Assignment.media_token == token).options(joinedload(Assignment.stimulus))
+    )
+    if assignment is None or assignment.participant_id != participant.id:
+        raise Rejected("unknown", "there is no such video for you")
+    return assignment
+
+
+def record_media(session: Session, assignment_id: int, sent: int, size: int, at: datetime | None = None) -> None:
+    """Count clip bytes sent (or handed to the proxy to send) for an assignment, on the server's clock."""
+    now = at or utcnow()
+    session.execute(
+        update(Assignment)
+        .where(Assignment.id == assignment_id)
+        .values(
+            media_bytes=Assignment.media_bytes + sent,
+            media_size=size,
+            media_first_at=func.coalesce(Assignment.media_first_at, now),
+        )
+        .execution_options(synchronize_session="fetch")  # a loaded assignment sees the new count
+    )
+
+
+def report_problem(session: Session, participant: Participant, clip_id: str, reason: str) -> None:
+    """The page gave up on a clip that would not play: the participant leaves with the technical-problem code."""
+    assignment = current_shown(session, participant, clip_id)
+    troubles = session.scalar(
+        select(func.count(Event.id)).where(
+            Event.assignment_id == assignment.id, Event.kind.in_(("error", "stalled", "waiting"))
+        )
+    )
+    if not troubles:
+        raise Rejected("conflict", "no playback problem was reported for this video")
+    session.add(Event(assignment_id=assignment.id, kind="technical-problem", media_time_s=None, server_at=utcnow()))
+    end(participant, f"technical-problem:{reason}")
+
+
 def submit_answer(
-    session: Session, participant: Participant, answer: Answer, policy: str, at: datetime | None = None
+    session: Session, participant: Participant, answer: Answer, rules: AnswerRules, at: datetime | None = None
 ) -> Ack:
     """Validate and store one answer, committed before returning.
 
@@ -349,9 +376,10 @@ def submit_answer(
         raise Rejected("conflict", "this is not your current trial; answer the trials in order")
     if assignment.first_ended_at is None:
         raise Rejected("conflict", "the clip must be watched to its end before answering")
-    confirmed = check_most_least(answer, policy)
+    check = assignment.expected_answer is not None
+    confirmed = False if check else check_most_least(answer, rules.most_least_policy)
     now = at or utcnow()
-    completed = False
+    completed, ended = False, None
     try:  # a concurrent duplicate may fail at the flush (PostgreSQL) or at the commit (SQLite)
         session.add(
             TrialResponse(
@@ -369,9 +397,13 @@ def submit_answer(
             )
         )
         session.flush()
-        completed = not _has_later_trial(session, participant.id, assignment.trial_index)
-        if completed:
-            participant.completed_at = now
+        if check and failed_checks(session, participant.id) >= rules.attention_fail_limit:
+            ended = "failed-attention"
+            end(participant, ended, now)
+        else:
+            completed = not _has_later_trial(session, participant.id, assignment.trial_index)
+            if completed:
+                participant.completed_at = now
         session.commit()
     except IntegrityError:
         session.rollback()
@@ -379,7 +411,29 @@ def submit_answer(
         if replay is not None:
             return replay
         raise already_answered(assignment) from None
-    return Ack(answer.clip_id, assignment.trial_index, replay=False, completed=completed)
+    return Ack(answer.clip_id, assignment.trial_index, replay=False, completed=completed, ended=ended)
+
+
+def attention_results(session: Session, participant_id: int | None = None) -> dict[int, tuple[int, int]]:
+    """(checks answered, checks failed) per participant id."""
+    query = (
+        select(Assignment.participant_id, Assignment.expected_answer, Stimulus.attention_panel,
+               TrialResponse.most_natural, TrialResponse.least_natural, TrialResponse.interact)
+        .join(TrialResponse, TrialResponse.assignment_id == Assignment.id)
+        .join(Stimulus, Assignment.stimulus_id == Stimulus.id)
+        .where(Assignment.expected_answer.is_not(None))
+    )
+    if participant_id is not None:
+        query = query.where(Assignment.participant_id == participant_id)
+    results: dict[int, tuple[int, int]] = {}
+    for pid, expected, trap_panel, most, least, interact in session.execute(query):
+        answered, failed = results.get(pid, (0, 0))
+        results[pid] = (answered + 1, failed + (not attention.passed(expected, trap_panel is not None, most, least, interact)))
+    return results
+
+
+def failed_checks(session: Session, participant_id: int) -> int:
+    return attention_results(session, participant_id).get(participant_id, (0, 0))[1]
 
 
 def check_most_least(answer: Answer, policy: str) -> bool:
@@ -404,11 +458,13 @@ def _replay(session: Session, participant: Participant, key: str) -> Ack | None:
     if stored.participant_id != participant.id:
         raise Rejected("forbidden", "this idempotency key belongs to another participant")
     assignment = stored.assignment
+    person = session.get_one(Participant, participant.id)
     return Ack(
         assignment.stimulus.clip_id,
         assignment.trial_index,
         replay=True,
-        completed=session.get_one(Participant, participant.id).completed_at is not None,
+        completed=person.completed_at is not None,
+        ended=person.ended_reason,
     )
 
 
@@ -425,93 +481,6 @@ def put_setting(session: Session, key: str, value: str) -> None:
         row.value = value
 
 
-def locked_throttles(session: Session, scopes: Sequence[str], now: datetime) -> dict[str, Throttle]:
-    """The throttle rows of `scopes`, created if missing, locked for this transaction (in one order: no deadlock)."""
-    ordered = sorted(set(scopes))
-    insert = postgres_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
-    session.execute(
-        insert(Throttle)
-        .values([{"scope": scope, "count": 0, "window_start": now} for scope in ordered])
-        .on_conflict_do_nothing(index_elements=["scope"])
-    )
-    rows = session.scalars(
-        select(Throttle).where(Throttle.scope.in_(ordered)).order_by(Throttle.scope).with_for_update()
-        .execution_options(populate_existing=True)
-    )
-    return {row.scope: row for row in rows}
-
-
-@dataclass(frozen=True)
-class Backoff:
-    """`free` failures are allowed; every further one locks the scope for `base_s` doubling up to `cap_s`."""
-
-    free: int
-    base_s: float
-    cap_s: float
-    forget_after: timedelta  # a scope without failures for this long starts again from zero
-
-    def lock_for(self, failures: int) -> timedelta:
-        doublings = min(max(failures - self.free, 0), 30)
-        return timedelta(seconds=min(self.base_s * 2**doublings, self.cap_s))
-
-
-def reserve_login(
-    session: Session, scopes: dict[str, Backoff], remote_addr: str, now: datetime | None = None
-) -> tuple[datetime | None, int | None]:
-    """Count one login attempt against every scope, unless one is locked; the caller commits.
-
-    The attempt counts as a failure until `login_succeeded` says otherwise, so
-    concurrent guesses are counted before any is checked. Returns (the time a
-    locked scope opens again, None) when refused, else (None, the attempt's id).
-    """
-    now = now or utcnow()
-    rows = locked_throttles(session, list(scopes), now)
-    locked = [row.locked_until for row in rows.values() if row.locked_until is not None and row.locked_until > now]
-    if locked:
-        return max(locked), None
-    for scope, policy in scopes.items():
-        row = rows[scope]
-        if now - row.window_start > policy.forget_after:
-            row.count = 0
-        row.count += 1
-        row.window_start = now
-        if row.count >= policy.free:
-            row.locked_until = now + policy.lock_for(row.count)
-    attempt = LoginAttempt(remote_addr=remote_addr, at=now, success=False)
-    session.add(attempt)
-    session.flush()
-    return None, attempt.id
-
-
-def login_succeeded(session: Session, scopes: Sequence[str], reset: Sequence[str], attempt_id: int) -> None:
-    """Undo a checked attempt's count: `reset` scopes (the address, the browser) start again, others lose one."""
-    rows = locked_throttles(session, scopes, utcnow())
-    for scope, row in rows.items():
-        if scope in reset:
-            row.count, row.locked_until = 0, None
-        else:
-            row.count = max(row.count - 1, 0)
-    session.execute(update(LoginAttempt).where(LoginAttempt.id == attempt_id).values(success=True))
-
-
-def count_entry(session: Session, scope: str, limit: int, window: timedelta, now: datetime | None = None) -> None:
-    """Count one new participant against `scope` (an address) in a fixed window; refused over `limit`."""
-    now = now or utcnow()
-    session.execute(delete(Throttle).where(Throttle.scope.startswith("entry:"), Throttle.window_start < now - window))
-    row = locked_throttles(session, [scope], now)[scope]
-    if now - row.window_start >= window:
-        row.count, row.window_start = 0, now
-    if row.count >= limit:
-        minutes = max(1, round((row.window_start + window - now).total_seconds() / 60))
-        raise Rejected("too-many", f"Too many people have started the study from your network; please try again in {minutes} min.")
-    row.count += 1
-
-
-def unlock_logins(session: Session) -> int:
-    """Clear every admin-login lock and count (the `unlock-admin` command); returns the scopes cleared."""
-    return session.execute(delete(Throttle).where(Throttle.scope.startswith("login"))).rowcount  # type: ignore[attr-defined]
-
-
 def trial_records(
     session: Session, study_id: int | None
 ) -> list[tuple[TrialResponse, Assignment, Stimulus, Participant]]:
@@ -521,7 +490,7 @@ def trial_records(
         .join(Assignment, TrialResponse.assignment_id == Assignment.id)
         .join(Stimulus, TrialResponse.stimulus_id == Stimulus.id)
         .join(Participant, TrialResponse.participant_id == Participant.id)
-        .where(Stimulus.is_practice.is_(False))
+        .where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
         .order_by(Participant.id, Assignment.trial_index)
     )
     if study_id is not None:
@@ -550,7 +519,7 @@ def responses_per_clip(session: Session, study_id: int) -> list[tuple[str, int]]
     rows = session.execute(
         select(Stimulus.clip_id, func.count(TrialResponse.id))
         .outerjoin(TrialResponse, TrialResponse.stimulus_id == Stimulus.id)
-        .where(Stimulus.study_id == study_id, Stimulus.is_practice.is_(False))
+        .where(Stimulus.study_id == study_id, Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
         .group_by(Stimulus.clip_id)
         .order_by(Stimulus.clip_id)
     )

@@ -5,13 +5,25 @@ from pathlib import Path
 import pytest
 
 from spinestudy.config import ConfigModel
-from spinestudy.study import ExclusionRules, GaitCommand, RenderSettings, Study, StudySection, SurveySettings
+from spinestudy.study import (
+    AttentionChecks,
+    Ending,
+    Endings,
+    ExclusionRules,
+    GaitCommand,
+    RenderSettings,
+    Study,
+    StudySection,
+    SurveySettings,
+)
 
 DOC = (Path(__file__).resolve().parents[1] / "docs" / "study-config.md").read_text()
 
 
-@pytest.mark.parametrize("section", [Study, StudySection, GaitCommand, RenderSettings, SurveySettings, ExclusionRules])
+@pytest.mark.parametrize(
+    "section", [Study, StudySection, GaitCommand, RenderSettings, SurveySettings, Endings, Ending, AttentionChecks, ExclusionRules]
+)
 def test_every_study_field_is_documented(section: type[ConfigModel]) -> None:
-    nested = {"study", "gaits", "render", "survey", "exclusion"}
+    nested = {"study", "gaits", "render", "survey", "exclusion", "endings", "attention"}
     missing = [name for name in section.model_fields if name not in nested and f"`{name}`" not in DOC]
     assert not missing, f"undocumented in docs/study-config.md: {missing}"

@@ -2,6 +2,10 @@
 // A POST is retried through network failures and 503 (server busy) for up to two minutes and
 // through a few other 5xx; a 4xx is final. The page moves on only after a 200, and says plainly
 // when an answer was not stored (another tab answered first, the server gave up).
+// The server decides whether the clip was watched (it counts the bytes it sent and times play to
+// ended on its own clock); the page only reports. A playback rate other than 1 is undone and
+// reported. A clip that fails to play or stays stuck buffering leads, after the study's limits,
+// to the technical-problem page.
 "use strict";
 (function () {
   const root = document.getElementById("trial");
@@ -13,7 +17,14 @@
   const continueLink = document.getElementById("continue");
   const csrf = document.querySelector('meta[name="csrf-token"]').content;
   const clipId = root.dataset.clipId;
+  const buffering = document.getElementById("buffering");
+  const nextClip = document.getElementById("next-clip");
+  const maxFailures = Number(root.dataset.maxFailures);
+  const maxStallMs = Number(root.dataset.maxStallS) * 1000;
   let furthest = 0;  // seconds watched so far; seeking beyond it is undone
+  let failures = 0;  // playback errors so far
+  let stuckSince = null;  // when playback last stopped making progress while it should play
+  let reported = false;
   let unlocked = false;
   let confirmSame = false;
   let events = Promise.resolve();
@@ -78,12 +89,67 @@
     form.querySelectorAll("input, textarea, button").forEach((el) => { el.disabled = !enabled; });
   }
 
+  async function reportProblem(reason) {
+    if (reported) return;
+    reported = true;
+    const result = await post(root.dataset.problemUrl, {clip_id: clipId, reason: reason});
+    if (result.status === 200) {
+      window.location.assign(result.data.next);
+    } else {
+      reported = false;
+      showProblem(result);
+    }
+  }
+
+  function stuck(kind) {
+    buffering.hidden = false;
+    if (stuckSince === null) {
+      stuckSince = Date.now();
+      sendEvent(kind);
+    }
+  }
+
+  function progressing() {
+    buffering.hidden = true;
+    stuckSince = null;
+  }
+
+  function failed() {
+    failures += 1;
+    buffering.hidden = false;
+    buffering.textContent = "The video could not be played; trying again…";
+    sendEvent("error").then(() => {
+      if (failures >= maxFailures) {
+        reportProblem("error");
+      } else {
+        setTimeout(() => { video.load(); playButton.disabled = false; }, 1000 * failures);
+      }
+    });
+  }
+
   playButton.addEventListener("click", () => {
-    video.play();
+    if (stuckSince === null) stuckSince = Date.now();  // until it plays, it is stuck
+    video.play().catch(() => {});  // a failure arrives as an error event
   });
   video.addEventListener("play", () => {
     playButton.disabled = true;
     sendEvent("play");
+  });
+  video.addEventListener("playing", progressing);
+  video.addEventListener("waiting", () => stuck("waiting"));
+  video.addEventListener("stalled", () => { if (!video.paused) stuck("stalled"); });
+  video.addEventListener("error", failed);
+  const sources = video.querySelectorAll("source");
+  if (sources.length) sources[sources.length - 1].addEventListener("error", failed);  // every source failed
+  setInterval(() => {
+    if (stuckSince !== null && !reported && Date.now() - stuckSince > maxStallMs) reportProblem("stalled");
+  }, 1000);
+  video.addEventListener("ratechange", () => {
+    if (video.playbackRate !== 1) {
+      sendEvent("ratechange");
+      video.playbackRate = 1;
+      video.defaultPlaybackRate = 1;
+    }
   });
   video.addEventListener("pause", () => {
     if (video.ended) return;
@@ -91,7 +157,10 @@
     sendEvent("pause");
   });
   video.addEventListener("timeupdate", () => {
-    if (!video.seeking) furthest = Math.max(furthest, video.currentTime);
+    if (!video.seeking && video.currentTime > furthest) {
+      furthest = video.currentTime;
+      progressing();
+    }
   });
   video.addEventListener("seeking", () => {
     if (video.currentTime > furthest + 0.25) {
@@ -104,13 +173,23 @@
     playButton.disabled = false;
     furthest = video.duration;
     if (unlocked) return;
+    stuckSince = null;
     const result = await sendEvent("ended");
     if (result.status === 200) {
       unlocked = true;
       setEnabled(true);
       document.getElementById("watch-hint").hidden = true;
+      warning.hidden = true;
+      if (nextClip) {  // load the next video while this one is answered
+        nextClip.preload = "auto";
+        nextClip.load();
+      }
     } else {
       showProblem(result);
+      if (result.status === 409 && result.data.kind === "unwatched") {
+        furthest = 0;  // watch it again, from the start
+        continueLink.hidden = true;
+      }
     }
   });
 

@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import av
 import cv2
 import httpx
 import numpy as np
@@ -28,7 +29,7 @@ from sqlalchemy.engine import make_url
 
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
-from survey_app.simulate import USER_AGENT
+from survey_app.simulate import SOURCE, USER_AGENT
 from survey_app.simulate import Participant as SurveyParticipant
 
 POSTGRES_ENV = "SPINESTUDY_TEST_POSTGRES_URL"
@@ -55,36 +56,62 @@ vx = 0.3
 
 [survey]
 consent_text = "Test consent: you will watch short robot videos.\\n\\nSecond paragraph."
-completion_code = "TEST-DONE-42"
-screenout_code = "TEST-OUT-7"
 allow_anonymous = true
 max_events_per_trial = 30
 entry_limit_per_address = 0  # every visitor comes from 127.0.0.1; test_hardening checks the limit on its own
+min_watch_fraction = 0.05  # simulated visitors wait only this long; test_watching checks the real rule
+
+[survey.endings.completed]
+code = "TEST-DONE-42"
+
+[survey.endings.no_consent]
+code = "TEST-OUT-7"
+
+[survey.attention]
+count = 0  # test_watching and the browser tests run studies with attention checks
 
 [exclusion]
 speeder_fraction = 0.0  # simulated visitors answer instantly; test_admin_export checks the rule on its own
 """
 
 
-def write_clip(path: Path, panels: tuple[str, ...]) -> None:
-    """A few coloured shapes moving left to right, one per panel, as VP9 WebM."""
+def clip_frames(panels: tuple[str, ...]) -> list[np.ndarray]:
+    """A few coloured discs moving left to right, one per panel (BGR)."""
     width, height = PANEL[0] * len(panels), PANEL[1]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP90"), FPS, (width, height))
     frames = int(CLIP_S * FPS)
+    images = []
     for i in range(frames):
         frame = np.full((height, width, 3), 30, np.uint8)
         for k, strategy in enumerate(panels):
             x = k * PANEL[0] + 16 + int((PANEL[0] - 32) * i / frames)
             cv2.circle(frame, (x, height // 2), 12, COLOURS[strategy], -1)
+        images.append(frame)
+    return images
+
+
+def write_clip(path: Path, panels: tuple[str, ...]) -> None:
+    """The clip as VP9 WebM (OpenCV) and H.264 MP4 (PyAV's libx264, yuv420p, faststart), as render writes both."""
+    images = clip_frames(panels)
+    height, width = images[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP90"), FPS, (width, height))
+    for frame in images:
         writer.write(frame)
     writer.release()
+    with av.open(str(path.with_suffix(".mp4")), "w", options={"movflags": "+faststart"}) as container:
+        stream = container.add_stream("libx264", rate=FPS, options={"preset": "veryfast", "threads": "1"})
+        stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
+        for frame in images:
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="bgr24").reformat(format="yuv420p")))
+        container.mux(stream.encode(None))
 
 
 def clip_entry(root: Path, clip_id: str, triad: str, variant: int, panels: tuple[str, ...]) -> dict[str, object]:
     write_clip(root / "clips" / f"{clip_id}.webm", panels)
+    files = {fmt: {"file": f"clips/{clip_id}.{fmt}", "sha256": "0" * 64, "codec": codec}
+             for fmt, codec in (("webm", "vp9"), ("mp4", "h264"))}
     return {
         "clip_id": clip_id, "gait": "walk" if triad != "practice" else "practice", "triad": triad, "variant": variant,
-        "panels": list(panels), "file": f"clips/{clip_id}.webm", "sha256": "0" * 64, "duration_s": CLIP_S,
+        "panels": list(panels), "file": f"clips/{clip_id}.webm", "sha256": "0" * 64, "files": files, "duration_s": CLIP_S,
         "width": PANEL[0] * 3, "height": PANEL[1], "fps": FPS, "runs": [],
     }
 
@@ -99,7 +126,7 @@ def build_stimuli(root: Path) -> Path:
             panels = (first, BASELINE, second) if variant == 0 else (BASELINE, second, first)
             clips.append(clip_entry(root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels))
     manifest = {
-        "schema": 1, "study": "survey-test", "seed": 1, "baseline": BASELINE, "strategies": list(STRATEGIES),
+        "schema": 2, "study": "survey-test", "formats": ["webm", "mp4"], "seed": 1, "baseline": BASELINE, "strategies": list(STRATEGIES),
         "variants": VARIANTS, "render": {}, "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness")),
         "clips": clips,
     }
@@ -237,8 +264,16 @@ class Visitor(SurveyParticipant):
         return self.post_form("/screen", {"width": "1280", "height": "800"})
 
     def watch(self, clip_id: str) -> None:
-        for kind in ("play", "ended"):
-            assert self.post_json("/api/event", {"clip_id": clip_id, "kind": kind, "media_time_s": 0.0}).status_code == 200
+        """Download the current trial's clip as the player does, play it, and end it once the server agrees."""
+        page = self.request("GET", "/trial").text
+        assert participant_page_data(page)["clip-id"] == clip_id
+        self.request("GET", SOURCE.search(page).group(1))  # type: ignore[union-attr]
+        assert self.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0}).status_code == 200
+        ended = self.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
+        while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:
+            time.sleep(ended.json()["wait_s"])
+            ended = self.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
+        assert ended.status_code == 200, ended.text
 
     def answer(self, most: str = "L", least: str = "R", interact: str = "L", **extra: object) -> httpx.Response:
         """Watch and answer the current trial."""

@@ -7,6 +7,7 @@ from flask import Flask
 from sqlalchemy import func, select
 
 from survey_app.models import Event, TrialResponse
+from survey_app.simulate import SOURCE
 from tests.survey.conftest import participant_page_data
 
 
@@ -46,7 +47,8 @@ def test_another_participants_assignment(app, visitor) -> None:
     not_mine = f"{stem}-v{1 - int(variant)}"
     refused(app, lambda: me.post_json("/api/answer", {**good_body(mine), "clip_id": not_mine}), 403, "is not assigned to you")
     refused(app, lambda: me.post_json("/api/event", {"clip_id": not_mine, "kind": "ended"}), 403, "is not assigned to you")
-    assert me.request("GET", f"/media/{not_mine}").status_code == 404
+    their_video = SOURCE.search(other.request("GET", "/trial").text).group(1)
+    assert me.request("GET", their_video).status_code == 404  # another participant's media URL is no one else's
     # their idempotency key cannot be replayed to read or overwrite their answer
     other.watch(theirs["clip-id"])
     assert other.post_json("/api/answer", good_body(theirs)).status_code == 200
@@ -78,7 +80,7 @@ def test_invalid_choices_and_too_long_reason(app, visitor) -> None:
     me.watch(trial["clip-id"])
     refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "most_natural": "Left"}), 400, "most_natural must be one of 'L', 'M' or 'R', not 'Left'")
     refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "reason": "y" * 1001}), 400, "at most 1000 are allowed")
-    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "skip"}), 400, "kind must be one of 'play', 'ended', 'pause' or 'seek-blocked', not 'skip'")
+    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "skip"}), 400, "kind must be one of 'play', 'ended', 'pause', 'seek-blocked', 'ratechange', 'error', 'stalled' or 'waiting', not 'skip'")
     refused(app, lambda: me.request("POST", "/api/answer", content=b"not json", headers={"X-CSRFToken": me.csrf}), 400, "as JSON")
 
 

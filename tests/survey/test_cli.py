@@ -46,7 +46,8 @@ def preferences(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, preferences: Path, tmp_path: Path) -> None:
     study = str(stimuli / "study.toml")
-    done = run("survey", "simulate", "--n", "6", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli))
+    done = run("survey", "simulate", "--n", "6", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli),
+               "--study", study)
     assert done.exit_code == 0, done.output
     assert "6 participants written, 18 answers" in done.output
     for suffix in ("csv", "parquet"):
@@ -70,7 +71,8 @@ def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, pre
         simulated = [p.id for p in store.participants(session) if p.participant_key.startswith("sim0x")]
     engine.dispose()
     assert not any("speeder" in reasons[pid] for pid in simulated)
-    again = run("survey", "simulate", "--n", "1", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli))
+    again = run("survey", "simulate", "--n", "1", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli),
+                "--study", study)
     assert again.exit_code == 1 and "already exists; use another --seed" in again.output
 
 

@@ -10,9 +10,12 @@ from flask import Flask
 from sqlalchemy import select
 
 from survey_app.models import Assignment, Event, Participant, TrialResponse
+from survey_app.simulate import SOURCE
 from tests.survey.conftest import VARIANTS, participant_page_data
 
 MOBILE_UA = "Mozilla/5.0 (iPhone; CPU iPhone OS 17_0 like Mac OS X) AppleWebKit/605.1.15 Mobile/15E148 Safari/604.1"
+IPAD_UA = "Mozilla/5.0 (iPad; CPU OS 17_0 like Mac OS X) AppleWebKit/605.1.15 (KHTML, like Gecko) Version/17.0 Mobile/15E148 Safari/604.1"
+MAC_SAFARI_UA = "Mozilla/5.0 (Macintosh; Intel Mac OS X 10_15_7) AppleWebKit/605.1.15 (KHTML, like Gecko) Version/17.0 Safari/605.1.15"
 
 
 def rows(app: Flask, model: type, **where: object) -> list:
@@ -45,14 +48,33 @@ def test_declining_records_only_the_refusal_and_shows_the_screenout_code(app, vi
 
 
 def test_too_small_screens_are_refused_with_an_explanation(app, visitor) -> None:
-    me = visitor(user_agent=MOBILE_UA)
+    me = visitor()
     me.enter(PROLIFIC_PID="small1", STUDY_ID="S", SESSION_ID="X")
     me.post_form("/consent", {"consent": "accept"})
-    page = me.post_form("/screen", {"width": "390", "height": "844"})
-    assert "at least 800 × 600 pixels" in page.text and "yours is 390 × 844" in page.text
+    page = me.post_form("/screen", {"width": "700", "height": "500", "pointer": "fine"})
+    assert "at least 800 × 600 pixels" in page.text and "yours is 700 × 500" in page.text
     person = participant(app, "small1")
-    assert (person.screen_width, person.device_class, person.browser, person.assigned_at) == (390, "mobile", "safari", None)
+    assert (person.screen_width, person.device_class, person.browser, person.assigned_at) == (700, "desktop", "chrome", None)
     assert me.request("GET", "/trial").url.path == "/screen"  # no way round the check
+    left = me.post_form("/screen/leave", {})
+    assert left.url.path == "/screened-out" and "SPINE-SCREENOUT" in left.text and "too small" in left.text
+    assert participant(app, "small1").ended_reason == "screened-out:small-screen"
+
+
+@pytest.mark.parametrize(("pid", "agent", "pointer", "kind"), [
+    ("phone1", MOBILE_UA, "coarse", "mobile"),
+    ("ipad1", IPAD_UA, "coarse", "tablet"),
+    ("ipad-desktop-mode", MAC_SAFARI_UA, "coarse", "tablet"),  # iPadOS says Macintosh; the pointer tells
+])
+def test_phones_and_tablets_are_screened_out_with_the_code(app, visitor, pid: str, agent: str, pointer: str, kind: str) -> None:
+    me = visitor(user_agent=agent)
+    me.enter(PROLIFIC_PID=pid, STUDY_ID="S", SESSION_ID="X")
+    me.post_form("/consent", {"consent": "accept"})
+    page = me.post_form("/screen", {"width": "1024", "height": "1366", "pointer": pointer})  # an iPad's size passes
+    assert page.url.path == "/screened-out" and "SPINE-SCREENOUT" in page.text
+    person = participant(app, pid)
+    assert (person.device_class, person.ended_reason, person.assigned_at) == (kind, f"screened-out:{kind}", None)
+    assert me.request("GET", "/trial").url.path == "/screened-out"
 
 
 def test_whole_flow_practice_not_counted_order_stored_completion(app, visitor) -> None:
@@ -95,13 +117,13 @@ def test_returning_participant_resumes_at_the_same_trial_in_a_new_browser(visito
 def test_playback_events_are_logged_with_server_times(app, visitor) -> None:
     me = visitor()
     trial = me.start("events1")
-    for kind in ("play", "ended", "play", "ended"):
-        me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": kind, "media_time_s": 1.0})
+    me.watch(trial["clip-id"])
+    me.watch(trial["clip-id"])
     assert me.answer().status_code == 200  # plays once more and ends before answering
     person = participant(app, "events1")
     (assignment,) = [a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0]
     kinds = [e.kind for e in sorted(rows(app, Event, assignment_id=assignment.id), key=lambda e: e.id)]
-    assert kinds == ["play", "ended"] * 3
+    assert [kind for kind in kinds if kind != "ended-refused"] == ["play", "ended"] * 3  # refused: too soon after play
     assert assignment.plays == 3 and assignment.first_ended_at is not None
 
 
@@ -127,14 +149,19 @@ def test_mturk_ids_are_recorded(app, visitor) -> None:
     assert "accept the HIT" in visitor().enter(workerId="W1", assignmentId="ASSIGNMENT_ID_NOT_AVAILABLE").text
 
 
-def test_video_is_served_as_webm_with_range_support(visitor, stimuli) -> None:
+def test_video_is_served_as_webm_and_mp4_with_range_support(visitor, stimuli) -> None:
     me = visitor()
     trial = me.start("media1")
-    whole = me.request("GET", f"/media/{trial['clip-id']}")
+    page = me.request("GET", "/trial").text
+    webm, mp4 = SOURCE.findall(page)[:2]  # then the next clip's, preloaded later
+    assert trial["clip-id"] not in webm and webm.endswith(".webm") and mp4.endswith(".mp4")  # per-assignment URLs
+    whole = me.request("GET", webm)
     assert whole.status_code == 200 and whole.headers["content-type"] == "video/webm"
-    assert whole.headers["accept-ranges"] == "bytes"
+    assert whole.headers["accept-ranges"] == "bytes" and "private" in whole.headers["cache-control"]
     assert whole.content == (stimuli / "clips" / f"{trial['clip-id']}.webm").read_bytes()
-    part = me.request("GET", f"/media/{trial['clip-id']}", headers={"Range": "bytes=10-29"})
+    other = me.request("GET", mp4)
+    assert other.headers["content-type"] == "video/mp4" and other.content == (stimuli / "clips" / f"{trial['clip-id']}.mp4").read_bytes()
+    part = me.request("GET", webm, headers={"Range": "bytes=10-29"})
     assert part.status_code == 206 and part.content == whole.content[10:30]
     assert part.headers["content-range"] == f"bytes 10-29/{len(whole.content)}"
 
@@ -209,11 +236,13 @@ def test_page_loads_do_not_wait_for_sqlite_writers(stimuli, tmp_path) -> None:
     with httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://t") as http:
         me = Visitor(http, retry_for_s=0)
         trial = me.start("lock1")
+        clip = SOURCE.search(me.request("GET", "/trial").text).group(1)
+        me.request("GET", clip)  # the first download is counted (a short write); later ones only read
         writer = sqlite3.connect(path, isolation_level=None)
         writer.execute("BEGIN IMMEDIATE")
         started = time.monotonic()
         page = me.request("GET", "/trial")
-        video = me.request("GET", f"/media/{trial['clip-id']}")
+        video = me.request("GET", clip)
         elapsed = time.monotonic() - started
         writer.execute("ROLLBACK")
         writer.close()

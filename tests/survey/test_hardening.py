@@ -22,11 +22,13 @@ from sqlalchemy import create_engine, event, select, text, update
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
-from survey_app import credentials, db, store
+from survey_app import credentials, db, store, throttle
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.inputs import Answer
+from survey_app.stimuli import ManifestChanged
 from survey_app.models import AdminSession, Assignment, Participant, Stimulus, TrialResponse, utcnow
+from survey_app.simulate import SOURCE
 from tests.survey.conftest import REPO, STUDY_TOML, Visitor, database_digest, participant_page_data
 
 PASSWORD = "hardening tests use this secret"
@@ -136,8 +138,9 @@ def test_a_missing_clip_file_is_a_clear_410(tmp_path, own_app) -> None:
     app, stimuli = own_app(tmp_path)
     me = client(app)
     trial = me.start("h-renamed")
+    video = SOURCE.search(me.request("GET", "/trial").text).group(1)
     (stimuli / "clips" / f"{trial['clip-id']}.webm").rename(stimuli / "clips" / "renamed.webm")
-    refused(app, lambda: me.request("GET", f"/media/{trial['clip-id']}"), 410, "missing on the server")
+    refused(app, lambda: me.request("GET", video), 410, "missing on the server")
     app.extensions["spinestudy"]["engine"].dispose()
 
 
@@ -162,7 +165,7 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
                 answer = Answer(clip_id=trial["clip-id"], idempotency_key="s" * 32, most_natural="M",
                                 least_natural="R", interact="M")
                 try:
-                    outcome.append(store.submit_answer(other, racer, answer, "warn"))
+                    outcome.append(store.submit_answer(other, racer, answer, store.AnswerRules("warn", 2)))
                 except Exception as err:  # noqa: BLE001 - the test reports what was raised
                     outcome.append(err)
 
@@ -337,23 +340,23 @@ def test_a_rotated_key_drops_participant_cookies_and_the_link_recovers_them(tmp_
 # --- the login throttle -----------------------------------------------------------------------
 
 def test_backoff_doubles_after_the_free_failures_and_is_forgotten() -> None:
-    policy = store.Backoff(free=5, base_s=2.0, cap_s=900.0, forget_after=timedelta(hours=1))
+    policy = throttle.Backoff(free=5, base_s=2.0, cap_s=900.0, forget_after=timedelta(hours=1))
     assert [policy.lock_for(n).total_seconds() for n in (5, 6, 7, 8, 20)] == [2, 4, 8, 16, 900]
 
 
 def test_reserved_attempts_lock_and_unlock_on_the_database_clock(admin_app) -> None:
-    policy = store.Backoff(free=3, base_s=10.0, cap_s=900.0, forget_after=timedelta(hours=1))
+    policy = throttle.Backoff(free=3, base_s=10.0, cap_s=900.0, forget_after=timedelta(hours=1))
     scopes = {"login-address:test-clock": policy}
     start = utcnow()
     with admin_app.extensions["spinestudy"]["sessions"]() as session:
         outcomes = []
         for offset_s in (0, 1, 2, 3, 13, 14, 34):
-            locked, _attempt = store.reserve_login(session, scopes, "test", start + timedelta(seconds=offset_s))
+            locked, _attempt = throttle.reserve_login(session, scopes, "test", start + timedelta(seconds=offset_s))
             session.commit()
             outcomes.append(locked is None)
         # 3 free (the third locks 10 s); at 3 s still locked; at 13 s one more (locks 20 s); 14 s locked; 34 s open
         assert outcomes == [True, True, True, False, True, False, True]
-        store.unlock_logins(session)
+        throttle.unlock_logins(session)
         session.commit()
 
 
@@ -457,7 +460,7 @@ def test_security_headers_on_pages_api_and_media(visitor) -> None:
     me = visitor()
     trial = me.start("h-headers")
     for response in (me.request("GET", "/trial"), me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "pause"}),
-                     me.request("GET", f"/media/{trial['clip-id']}")):
+                     me.request("GET", SOURCE.search(me.request("GET", "/trial").text).group(1))):
         headers = response.headers
         assert "frame-ancestors 'none'" in headers["content-security-policy"]
         assert "script-src 'self'" in headers["content-security-policy"]
@@ -495,7 +498,7 @@ def test_a_changed_manifest_is_refused_with_what_to_do(tmp_path, own_app) -> Non
     original = json.dumps(manifest)
     manifest["clips"][0]["panels"] = list(reversed(manifest["clips"][0]["panels"]))
     (stimuli / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(store.ManifestChanged, match="panels") as err:
+    with pytest.raises(ManifestChanged, match="panels") as err:
         create_app(config)
     assert "use a new database" in str(err.value) and "spinestudy survey migrate-manifest" in str(err.value)
     assert "\n" not in str(err.value)
