@@ -24,6 +24,7 @@
   let furthest = 0;  // seconds watched so far; seeking beyond it is undone
   let failures = 0;  // playback errors so far
   let stuckSince = null;  // when playback last stopped making progress while it should play
+  let stallSent = false;  // this stall was reported as an event
   let reported = false;
   let unlocked = false;
   let confirmSame = false;
@@ -103,8 +104,9 @@
 
   function stuck(kind) {
     buffering.hidden = false;
-    if (stuckSince === null) {
-      stuckSince = Date.now();
+    if (stuckSince === null) stuckSince = Date.now();
+    if (!stallSent) {
+      stallSent = true;
       sendEvent(kind);
     }
   }
@@ -112,6 +114,7 @@
   function progressing() {
     buffering.hidden = true;
     stuckSince = null;
+    stallSent = false;
   }
 
   function failed() {
@@ -142,11 +145,15 @@
   const sources = video.querySelectorAll("source");
   if (sources.length) sources[sources.length - 1].addEventListener("error", failed);  // every source failed
   setInterval(() => {
-    if (stuckSince !== null && !reported && Date.now() - stuckSince > maxStallMs) reportProblem("stalled");
+    if (stuckSince === null || reported || Date.now() - stuckSince <= maxStallMs) return;
+    if (!stallSent) stuck("stalled");  // e.g. no data at all: no waiting event came
+    events.then(() => reportProblem("stalled"));  // after the server has the stall
   }, 1000);
+  let rateReported = false;  // once per page: an extension may fight the reset many times a second
   video.addEventListener("ratechange", () => {
     if (video.playbackRate !== 1) {
-      sendEvent("ratechange");
+      if (!rateReported) sendEvent("ratechange");
+      rateReported = true;
       video.playbackRate = 1;
       video.defaultPlaybackRate = 1;
     }

@@ -1,7 +1,11 @@
-"""One participant completes the study in Debian's headless Chromium, driven by Playwright.
+"""Participants in Debian's headless Chromium, driven by Playwright.
 
-The video must really play (currentTime advancing) and fire `ended` before the
-answer controls unlock; a reload mid-study resumes the same trial.
+The video must really play (currentTime advancing) and the server must accept
+its `ended` before the answer controls unlock; a reload mid-study resumes the
+same trial. The study here has two instructed attention checks (places 1 and
+2), needs 80 % of a clip's duration from play to ended on the server's clock,
+and sends screened-out and technical-problem participants back to a
+(intercepted) Prolific URL with their codes.
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ import pytest
 from playwright.sync_api import Browser, Page, expect, sync_playwright
 
 from survey_app.config import SurveyConfig
-from tests.survey.conftest import REPO, Server
+from survey_app.simulate import checked_answer
+from tests.survey.conftest import REPO, STUDY_TOML, Server
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -28,9 +33,36 @@ DOC_SCREENSHOT = REPO / "docs" / "survey-trial.png"
 ANSWER_CONTROLS = "#answer input, #answer textarea, #submit"
 
 
+PROLIFIC = "https://app.prolific.test"
+BROWSER_STUDY = STUDY_TOML.replace("min_watch_fraction = 0.05", "min_watch_fraction = 0.8").replace(
+    STUDY_TOML[STUDY_TOML.index("[survey.attention]"):STUDY_TOML.index("[exclusion]")],
+    f"""[survey.attention]
+count = 2
+positions = [1, 2]
+kind = "instructed"
+fail_limit = 2
+
+[survey.endings.screened_out]
+code = "SMALL-77"
+url = "{PROLIFIC}/submissions/complete?cc={{code}}"
+
+[survey.endings.technical_problem]
+code = "TECH-88"
+url = "{PROLIFIC}/submissions/complete?cc={{code}}"
+
+[survey.endings.failed_attention]
+code = "ATTN-99"
+
+""",
+).replace("[survey]\n", "[survey]\nmax_playback_failures = 2\nmax_stall_s = 3.0\n")
+TOTAL = 5  # 3 trials + 2 attention checks
+
+
 @pytest.fixture(scope="module")
 def server(stimuli: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    config = SurveyConfig(f"sqlite:///{tmp_path_factory.mktemp('browser') / 'survey.db'}", stimuli, stimuli / "study.toml")
+    folder = tmp_path_factory.mktemp("browser")
+    (folder / "study.toml").write_text(BROWSER_STUDY)
+    config = SurveyConfig(f"sqlite:///{folder / 'survey.db'}", stimuli, folder / "study.toml")
     running = Server(config, workers=2)
     running.start()
     yield running
@@ -99,23 +131,35 @@ def submit_and_wait(page: Page) -> None:
     )
 
 
-def test_a_participant_completes_the_study_in_chromium(server: Server, browser: Browser) -> None:
+def answer_check(page: Page, fail: bool = False) -> None:
+    """Follow (or, failing, ignore) an attention check's instruction."""
+    assert page.locator("#instruction").is_visible()
+    most, least, interact, _ = checked_answer(page.content(), None)  # type: ignore[misc]
+    if fail:
+        most, least = least, most
+    answer(page, most, least, interact)
+
+
+def test_a_participant_completes_the_study_with_attention_checks_in_chromium(server: Server, browser: Browser) -> None:
     ARTIFACTS.mkdir(exist_ok=True)
     page = browser.new_page(viewport={"width": 1280, "height": 800})
     page.goto(f"{server.url}/?PROLIFIC_PID=browser1&STUDY_ID=S&SESSION_ID=X")
     expect(page.locator("h1")).to_have_text("Information and consent")
     page.click("#accept")
     page.wait_for_url("**/instructions")
+    expect(page.locator("main")).to_contain_text("2 of the videos are attention checks")
     page.click("#start-practice")
     expect(page.locator("#progress")).to_have_text("Practice video (not counted)")
     video = page.locator("#clip")
     assert video.evaluate("v => v.muted && v.hasAttribute('playsinline') && !v.controls")
+    assert video.evaluate("v => [...v.querySelectorAll('source')].map(s => s.type)") == ["video/webm", "video/mp4"]
     try_to_skip_ahead(page)
     watch_to_end(page)
     answer(page, "L", "R", "L")
     submit_and_wait(page)
 
-    expect(page.locator("#progress")).to_have_text("Video 1 of 3")
+    expect(page.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
+    expect(page.locator("#time-left")).to_contain_text("min left")
     watch_to_end(page)
     answer(page, "M", "M", "M")  # most == least: the warn policy asks to confirm
     page.click("#submit")
@@ -123,11 +167,22 @@ def test_a_participant_completes_the_study_in_chromium(server: Server, browser: 
     expect(page.locator("#submit")).to_have_text("Yes, submit anyway")
     submit_and_wait(page)
 
-    expect(page.locator("#progress")).to_have_text("Video 2 of 3")
+    expect(page.locator("#progress")).to_have_text(f"Video 2 of {TOTAL}")
+    assert page.get_attribute("#progress-bar", "value") == "1"
     clip_before = page.get_attribute("#trial", "data-clip-id")
     page.reload()
-    expect(page.locator("#progress")).to_have_text("Video 2 of 3")
+    expect(page.locator("#progress")).to_have_text(f"Video 2 of {TOTAL}")
     assert page.get_attribute("#trial", "data-clip-id") == clip_before
+    watch_to_end(page)
+    answer_check(page)  # attention check 1 of 2
+    submit_and_wait(page)
+
+    expect(page.locator("#progress")).to_have_text(f"Video 3 of {TOTAL}")
+    watch_to_end(page)
+    answer_check(page)
+    submit_and_wait(page)
+
+    expect(page.locator("#progress")).to_have_text(f"Video 4 of {TOTAL}")
     watch_to_end(page)
     answer(page, "R", "L", "R", reason="The right one's back <moves> like a dog's.")
     page.screenshot(path=str(ARTIFACTS / "survey-trial.png"))
@@ -135,7 +190,7 @@ def test_a_participant_completes_the_study_in_chromium(server: Server, browser: 
         shutil.copy(ARTIFACTS / "survey-trial.png", DOC_SCREENSHOT)
     submit_and_wait(page)
 
-    expect(page.locator("#progress")).to_have_text("Video 3 of 3")
+    expect(page.locator("#progress")).to_have_text(f"Video 5 of {TOTAL}")
     watch_to_end(page)
     answer(page, "L", "M", "L")
     submit_and_wait(page)
@@ -145,13 +200,87 @@ def test_a_participant_completes_the_study_in_chromium(server: Server, browser: 
     page.close()
 
 
-def test_a_small_window_is_refused(server: Server, browser: Browser) -> None:
-    page = browser.new_page(viewport={"width": 700, "height": 900})
+def start_trials(server: Server, browser: Browser, pid: str) -> tuple[object, Page]:
+    """Consent and the practice, done: the page is on the first counted video."""
+    context, page = start_practice(server, browser, pid)
+    watch_to_end(page)
+    answer(page, "L", "R", "L")
+    submit_and_wait(page)
+    expect(page.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
+    return context, page
+
+
+def test_failing_both_attention_checks_ends_with_their_code(server: Server, browser: Browser) -> None:
+    context, page = start_trials(server, browser, "browser-inattentive")
+    watch_to_end(page)
+    answer(page, "L", "R", "M")
+    submit_and_wait(page)
+    for _ in range(2):
+        watch_to_end(page)
+        answer_check(page, fail=True)
+        submit_and_wait(page)
+    expect(page.locator("#code")).to_have_text("ATTN-99")
+    assert page.url.endswith("/failed-attention")
+    context.close()
+
+
+def returned_to_prolific(context: object) -> list[str]:
+    """Intercept the recruiting platform: the redirect's URL is what counts."""
+    seen: list[str] = []
+
+    def handle(route) -> None:  # type: ignore[no-untyped-def]
+        seen.append(route.request.url)
+        route.fulfill(status=200, content_type="text/html", body="<h1>Prolific</h1>")
+
+    context.route(f"{PROLIFIC}/**", handle)  # type: ignore[attr-defined]
+    return seen
+
+
+@pytest.mark.parametrize("trouble", ["broken", "stalled"])
+def test_a_clip_that_will_not_play_reaches_the_technical_problem_code(server: Server, browser: Browser, trouble: str) -> None:
+    context, page = start_trials(server, browser, f"browser-{trouble}")
+    seen = returned_to_prolific(context)
+    # the next video's files: refused outright, or never answered (stuck buffering)
+    context.route("**/media/**", (lambda route: route.abort()) if trouble == "broken" else (lambda route: None))  # type: ignore[attr-defined]
+    page.reload()
+    page.click("#play")
+    expect(page.locator("#buffering")).to_be_visible(timeout=10_000)
+    page.wait_for_url("**/technical-problem", timeout=20_000)
+    expect(page.locator("#code")).to_have_text("TECH-88")
+    page.wait_for_url(f"{PROLIFIC}/**", timeout=10_000)
+    assert seen == [f"{PROLIFIC}/submissions/complete?cc=TECH-88"]
+    context.close()
+
+
+def test_a_playback_rate_of_16_is_undone_and_refused(server: Server, browser: Browser) -> None:
+    context, page = start_trials(server, browser, "browser-fast")
+    page.click("#play")
+    page.wait_for_function("() => document.getElementById('clip').currentTime > 0.1")
+    page.evaluate("document.getElementById('clip').playbackRate = 16")
+    page.wait_for_timeout(200)
+    assert page.evaluate("document.getElementById('clip').playbackRate") == 1  # the page undid it
+    page.evaluate("() => { const v = document.getElementById('clip'); v.pause(); v.currentTime = 0; }")
+    # an extension that pins 16x, so the page cannot undo it: the clip "ends" in 0.13 s, and the server does not believe it
+    page.evaluate("""() => { const v = document.getElementById('clip'); v.playbackRate = 16;
+        Object.defineProperty(v, 'playbackRate', {get: () => 16, set: () => {}, configurable: true}); v.play(); }""")
+    expect(page.locator("#warning")).to_contain_text("normal speed", timeout=10_000)
+    assert all(controls_disabled(page))
+    context.close()
+
+
+def test_a_small_window_reaches_its_screen_out_code_and_redirect(server: Server, browser: Browser) -> None:
+    context = browser.new_context(viewport={"width": 700, "height": 900})
+    seen = returned_to_prolific(context)
+    page = context.new_page()
     page.goto(f"{server.url}/?PROLIFIC_PID=browser-small&STUDY_ID=S&SESSION_ID=X")
     page.click("#accept")
     expect(page.locator("#too-small")).to_contain_text("yours is 700 × 900")
     page.screenshot(path=str(ARTIFACTS / "survey-too-small.png"))
-    page.close()
+    page.click("#leave")
+    expect(page.locator("#code")).to_have_text("SMALL-77")
+    page.wait_for_url(f"{PROLIFIC}/**", timeout=10_000)
+    assert seen == [f"{PROLIFIC}/submissions/complete?cc=SMALL-77"]
+    context.close()
 
 
 def start_practice(server: Server, browser: Browser, pid: str) -> tuple[object, Page]:
@@ -198,7 +327,7 @@ def test_the_page_stops_on_4xx_gives_up_after_repeated_5xx_and_rides_out_503(ser
     seen.clear()
     page.route("**/api/answer", fail_with(503, times=2))
     submit_and_wait(page)  # busy twice, then stored: the page moved on to the first trial
-    expect(page.locator("#progress")).to_have_text("Video 1 of 3")
+    expect(page.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
     assert seen == [503, 503]
     context.close()
 
@@ -218,5 +347,5 @@ def test_a_second_tab_says_its_answer_was_not_saved(server: Server, browser: Bro
     expect(second.locator("#status")).to_have_text("not saved")
     expect(second.locator("#continue")).to_be_visible()
     second.click("#continue")
-    expect(second.locator("#progress")).to_have_text("Video 1 of 3")
+    expect(second.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
     context.close()
