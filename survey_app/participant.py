@@ -184,8 +184,8 @@ for _name, _path in ENDING_PATHS.items():
 
 def required_screen() -> tuple[int, int]:
     """The window needed to show the three panels at full width (and the config's floor)."""
-    widest = max(clip.width for clip in (manifest().practice, *manifest().clips))
-    tallest = max(clip.height for clip in (manifest().practice, *manifest().clips))
+    widest = max(clip.width for clip in (manifest().practice, *manifest().clips, *manifest().attention))
+    tallest = max(clip.height for clip in (manifest().practice, *manifest().clips, *manifest().attention))
     settings = study().survey
     return max(settings.min_screen_width_px, widest), max(settings.min_screen_height_px, tallest)
 
@@ -238,9 +238,8 @@ def instructions() -> Any:
     if (elsewhere := _elsewhere(participant)) is not None:
         return elsewhere
     assert participant is not None
-    total = store.trial_count(db(), participant.id)
-    checks = study().survey.attention.count if total > len(manifest().clips_for_variant(0)) else 0
-    return render_template("instructions.html", trials=total, checks=checks)
+    checks = sum(a.expected_answer is not None for a in store.open_assignments(db(), participant.id))
+    return render_template("instructions.html", trials=store.trial_count(db(), participant.id), checks=checks)
 
 
 @bp.get("/start-practice")

@@ -63,7 +63,12 @@ class Outcome:
     acknowledged: dict[str, tuple[str, str, str]] = field(default_factory=dict)  # clip_id -> choices
     latencies_s: list[float] = field(default_factory=list)  # of answer POSTs
     errors: int = 0  # unexpected 4xx/5xx answers (a retried network failure is not one)
+    problems: list[str] = field(default_factory=list)  # what each error was
     completed: bool = False
+
+    def unexpected(self, what: str, response: httpx.Response) -> None:
+        self.errors += 1
+        self.problems.append(f"{self.participant_id} {what}: {response.status_code} {response.text[:200]}")
 
 
 class Participant:
@@ -156,11 +161,14 @@ def take_part(
             outcome.acknowledged[clip_id] = (most, least, interact)
             next_page = response.json()["next"]
         else:
-            outcome.errors += 1
+            outcome.unexpected(f"answer {clip_id}", response)
         if rng.random() < duplicate_share:
-            outcome.errors += me.post_json("/api/answer", body).status_code != 200
+            retry = me.post_json("/api/answer", body)
+            if retry.status_code != 200:
+                outcome.unexpected(f"retried answer {clip_id}", retry)
             stale = me.post_json("/api/answer", {**body, "idempotency_key": secrets.token_urlsafe(24)})
-            outcome.errors += stale.status_code != 409
+            if stale.status_code != 409:
+                outcome.unexpected(f"stale answer {clip_id}", stale)
         page = me.request("GET", next_page)
     outcome.completed = page.url.path == "/complete"
     return outcome

@@ -107,7 +107,8 @@ def test_two_hundred_participants_through_three_sigkills_lose_and_double_nothing
     engine.dispose()
     load.join(timeout=300)
     assert not load.is_alive()
-    assert all(o.completed for o in results) and sum(o.errors for o in results) == 0
+    assert all(o.completed for o in results)
+    assert sum(o.errors for o in results) == 0, [problem for o in results for problem in o.problems]
     acknowledged = sum(len(o.acknowledged) for o in results)
     assert stored_at_kills[-1] < acknowledged == PARTICIPANTS * 4  # practice + 3 trials each; killed mid-load
     assert_each_acknowledged_answer_stored_once(results, stored_answers(survey_config.database_url, "kill"))
