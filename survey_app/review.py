@@ -17,13 +17,12 @@ from datetime import datetime, timedelta
 from typing import Any
 
 import pandas as pd
-from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from spinestudy.study import Study
 from survey_app import store
 from survey_app.export import participant_exclusions
-from survey_app.models import Assignment, Event, Participant, Stimulus, TrialResponse, utcnow
+from survey_app.models import Participant, utcnow
 
 STATUSES = ("declined", "screened-out", "in-progress", "abandoned", "completed", "technical-problem", "failed-attention")
 
@@ -128,25 +127,8 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
     abandon_after = timedelta(minutes=study.survey.abandon_after_min)
     reasons = participant_exclusions(session, study.exclusion)
     checks = store.attention_results(session)
-    counts = dict(
-        session.execute(
-            select(Assignment.participant_id, func.count(Assignment.id))
-            .join(Stimulus, Assignment.stimulus_id == Stimulus.id)
-            .where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
-            .group_by(Assignment.participant_id)
-        ).all()
-    )
-    answers = dict(
-        session.execute(
-            select(TrialResponse.participant_id, func.count(TrialResponse.id))
-            .join(Stimulus, TrialResponse.stimulus_id == Stimulus.id)
-            .where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
-            .group_by(TrialResponse.participant_id)
-        ).all()
-    )
-    last_answers = dict(
-        session.execute(select(TrialResponse.participant_id, func.max(TrialResponse.answered_at)).group_by(TrialResponse.participant_id)).all()
-    )
+    trials = store.counted_trials(session)
+    last_answers = store.last_answers(session)
     rows = []
     for person in store.participants(session):
         if person.study_id != study_id:
@@ -165,8 +147,8 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
             "started_at": _iso(person.created_at),
             "finished_at": _iso(finished),
             "time_taken_s": (finished - person.created_at).total_seconds() if finished else float("nan"),
-            "answered": answers.get(person.id, 0),
-            "trials": counts.get(person.id, 0),
+            "answered": trials.get(person.id, (0, 0))[1],
+            "trials": trials.get(person.id, (0, 0))[0],
             "attention_checks": answered,
             "failed_attention_checks": failed,
             "excluded": bool(found),
@@ -185,15 +167,7 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
 
 
 def events_frame(session: Session, study_id: int) -> pd.DataFrame:
-    rows = session.execute(
-        select(Participant.participant_key, Stimulus.clip_id, Assignment.trial_index, Event.kind, Event.media_time_s, Event.server_at)
-        .join(Assignment, Event.assignment_id == Assignment.id)
-        .join(Participant, Assignment.participant_id == Participant.id)
-        .join(Stimulus, Assignment.stimulus_id == Stimulus.id)
-        .where(Participant.study_id == study_id)
-        .order_by(Event.id)
-    )
-    frame = pd.DataFrame([tuple(row) for row in rows], columns=list(CODEBOOK["events"]))
+    frame = pd.DataFrame(store.event_rows(session, study_id), columns=list(CODEBOOK["events"]))
     frame["server_at"] = [_iso(moment) for moment in frame["server_at"]]
     return frame
 

@@ -140,15 +140,21 @@ def take_part(
         watching = pace(clip_id) if pace else Pace(0, 0.0, 0.0)
         source = SOURCE.search(page.text)
         if source:  # the video element's preload
-            me.request("GET", source.group(1))
+            video = me.request("GET", source.group(1))
+            if video.status_code != 200:
+                outcome.unexpected(f"video {clip_id}", video)
         time.sleep(PAGE_LOAD_S if pace else 0.0)
         for _ in range(1 + watching.replays):
-            me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0})
+            played = me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0})
+            if played.status_code != 200:
+                outcome.unexpected(f"play {clip_id}", played)
             time.sleep(watching.watch_s / (1 + watching.replays))
             ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
             while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:  # the server's clock says: not yet
                 time.sleep(ended.json()["wait_s"])
                 ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
+            if ended.status_code != 200:
+                outcome.unexpected(f"ended {clip_id}", ended)
         time.sleep(watching.latency_s)
         most, least, interact, reason = checked_answer(page.text, (trap_panels or {}).get(clip_id)) or choice(clip_id)
         body = {"clip_id": clip_id, "idempotency_key": key, "most_natural": most, "least_natural": least,

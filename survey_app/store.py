@@ -368,12 +368,7 @@ def submit_answer(
     replay = _replay(session, participant, answer.idempotency_key)
     if replay is not None:
         return replay
-    assignment = assignment_for_clip(session, participant, answer.clip_id)
-    if assignment.response is not None:
-        raise already_answered(assignment)
-    current = current_assignment(session, participant.id)
-    if current is None or current.id != assignment.id:
-        raise Rejected("conflict", "this is not your current trial; answer the trials in order")
+    assignment = current_shown(session, participant, answer.clip_id)
     if assignment.first_ended_at is None:
         raise Rejected("conflict", "the clip must be watched to its end before answering")
     check = assignment.expected_answer is not None
@@ -513,6 +508,38 @@ def trial_spans(session: Session) -> dict[int, tuple[datetime | None, datetime |
         .group_by(Assignment.participant_id)
     )
     return {pid: (first, last) for pid, first, last in rows}
+
+
+def counted_trials(session: Session) -> dict[int, tuple[int, int]]:
+    """(counted trials assigned, answered) per participant id: not the practice, not attention checks."""
+    counted = select(Stimulus.id).where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
+    rows = session.execute(
+        select(Assignment.participant_id, func.count(Assignment.id), func.count(TrialResponse.id))
+        .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
+        .where(Assignment.stimulus_id.in_(counted))
+        .group_by(Assignment.participant_id)
+    )
+    return {pid: (assigned, answered) for pid, assigned, answered in rows}
+
+
+def last_answers(session: Session) -> dict[int, datetime]:
+    return dict(session.execute(  # type: ignore[arg-type]
+        select(TrialResponse.participant_id, func.max(TrialResponse.answered_at)).group_by(TrialResponse.participant_id)
+    ).all())
+
+
+def event_rows(session: Session, study_id: int) -> list[tuple[str, str, int, str, float | None, datetime]]:
+    """Every playback event of a study: participant key, clip id, trial index, kind, media time, server time."""
+    rows = session.execute(
+        select(Participant.participant_key, Stimulus.clip_id, Assignment.trial_index, Event.kind, Event.media_time_s,
+               Event.server_at)
+        .join(Assignment, Event.assignment_id == Assignment.id)
+        .join(Participant, Assignment.participant_id == Participant.id)
+        .join(Stimulus, Assignment.stimulus_id == Stimulus.id)
+        .where(Participant.study_id == study_id)
+        .order_by(Event.id)
+    )
+    return [tuple(row) for row in rows]  # type: ignore[misc]
 
 
 def responses_per_clip(session: Session, study_id: int) -> list[tuple[str, int]]:

@@ -181,6 +181,9 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
+START_TIMEOUT_S = 90.0  # workers import pandas and check the schema; slow on a loaded 2-core machine
+
+
 class Server:
     """The survey under gunicorn as a real subprocess on 127.0.0.1, restartable after a kill."""
 
@@ -211,7 +214,7 @@ class Server:
             command[-1:-1] = ["--access-logfile", str(self.access_log), "--access-logformat", "%(m)s %(U)s %(s)s %(L)s"]
         with open(self.log, "ab") as log:
             self.proc = subprocess.Popen(command, env=env, cwd=REPO, stdout=log, stderr=log, start_new_session=True)
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + START_TIMEOUT_S
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
                 raise RuntimeError(f"gunicorn exited: {self.log.read_text()[-2000:]}")
@@ -220,7 +223,7 @@ class Server:
                     return
             except httpx.TransportError:
                 time.sleep(0.1)
-        raise RuntimeError("gunicorn did not start in 30 s")
+        raise RuntimeError(f"gunicorn did not start in {START_TIMEOUT_S:.0f} s")
 
     def kill(self) -> None:
         """SIGKILL the whole process group: master and workers die without any cleanup."""

@@ -349,3 +349,42 @@ def test_the_codebook_describes_every_responses_column() -> None:
     from survey_app.export import COLUMNS
 
     assert tuple(CODEBOOK["responses"]) == COLUMNS
+
+
+def test_trap_triads_from_the_manifest_are_checked_by_their_broken_robot(stimuli: Path, tmp_path: Path) -> None:
+    """A manifest's `attention` clips (rendered by the stimuli stage) are used before instructed items."""
+    copy = tmp_path / "traps"
+    shutil.copytree(stimuli, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    manifest["attention"] = [
+        {**manifest["practice"], "clip_id": f"trap-fallen-{n}", "triad": "attention", "broken_panel": panel}
+        for n, panel in ((1, "R"), (2, "L"))
+    ]
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    (copy / "study.toml").write_text(study_toml({}, attention='[survey.attention]\ncount = 2\nfail_limit = 2\n\n'))
+    app = create_app(SurveyConfig(f"sqlite:///{tmp_path / 'traps.db'}", copy, copy / "study.toml"))
+    try:
+        me = client(app)
+        start(me, "trapped")
+        checks = 0
+        while (page := me.request("GET", "/trial")).url.path == "/trial":
+            data = participant_page_data(page.text)
+            if data.get("check") != "trap":
+                assert me.answer(most="L", least="M").status_code == 200
+                continue
+            assert "has fallen over or does not move" in page.text
+            broken = {"trap-fallen-1": "R", "trap-fallen-2": "L"}[data["clip-id"]]
+            least = broken if checks == 0 else next(panel for panel in "LMR" if panel != broken)  # pass, then fail
+            most = next(panel for panel in "LMR" if panel != least)
+            me.watch(data["clip-id"])
+            assert me.post_json("/api/answer", answer_body(data, most, least, most)).status_code == 200
+            checks += 1
+        assert checks == 2
+        person = rows(app, Participant, participant_key="trapped")[0]
+        assert person.completed_at is not None  # one trap passed, one failed: below fail_limit
+        with app.extensions["spinestudy"]["sessions"]() as session:
+            from survey_app.store import attention_results
+
+            assert attention_results(session)[person.id] == (2, 1)
+    finally:
+        app.extensions["spinestudy"]["engine"].dispose()
