@@ -92,6 +92,8 @@ def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]
         "position-lining": (rules.position_lining_share > 0,
                             f"the same panel chosen most natural in >= {rules.position_lining_share:.0%} of trials"),
         "duplicate-platform-id": (rules.exclude_duplicate_platform_ids, "a platform id seen in more than one session"),
+        "failed-attention": (rules.failed_attention_checks_min > 0,
+                             f"at least {rules.failed_attention_checks_min} failed attention check(s)"),
     }
     removed = rule_counts(excluded)
     return [{"rule": name, "applied": on, "description": text, "removed": removed.get(name, 0)}

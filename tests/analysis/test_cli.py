@@ -96,7 +96,7 @@ def test_report_is_one_offline_page(run: Path) -> None:
     assert not re.search(r"""(src|href)\s*=\s*['"]?(https?:)?//""", page)  # nothing fetched from the network
     images = re.findall(r"src='data:image/png;base64,", page)
     assert len(images) == 4  # naturalness, Plackett-Luce, votes, CoT
-    for rule in ("same-most-least", "not-watched", "speeder", "position-lining", "duplicate-platform-id"):
+    for rule in ("same-most-least", "not-watched", "speeder", "position-lining", "duplicate-platform-id", "failed-attention"):
         assert rule in page
     assert "97.7%" in page and "Method" in page
 

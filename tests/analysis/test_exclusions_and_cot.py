@@ -46,6 +46,19 @@ def test_rules_come_from_the_study_file(frame: tuple[pd.DataFrame, pd.DataFrame]
     assert set(table.loc[list(liners), "reason"]) == {"position-lining"}
 
 
+def test_failed_attention_checks_in_the_export_exclude(frame: tuple[pd.DataFrame, pd.DataFrame], manifest: Manifest,
+                                                        study: Study) -> None:
+    responses, truth = frame
+    attentive = truth.loc[~truth["careless"], "participant_id"].iloc[0]
+    older = check_responses(responses.drop(columns=["failed_attention_checks"], errors="ignore"), manifest)
+    assert not exclusions(older, manifest, study.exclusion).set_index("participant_id").at[attentive, "excluded"]
+    marked = responses.assign(failed_attention_checks=np.where(responses["participant_id"] == attentive, 1, 0))
+    table = exclusions(check_responses(marked, manifest), manifest, study.exclusion).set_index("participant_id")
+    assert table.at[attentive, "reason"] == "failed-attention"  # the survey's rule, from the export's column
+    off = study.exclusion.model_copy(update={"failed_attention_checks_min": 0})
+    assert not exclusions(check_responses(marked, manifest), manifest, off).set_index("participant_id").at[attentive, "excluded"]
+
+
 def test_a_duplicate_platform_id_the_survey_recorded_is_kept(frame: tuple[pd.DataFrame, pd.DataFrame],
                                                              manifest: Manifest, study: Study) -> None:
     responses, truth = frame

@@ -149,7 +149,7 @@ def test_exclusion_names_every_rule_broken(hand: tuple[Results, pd.DataFrame]) -
     assert table["excluded"].to_dict() == {"P1": False, "P2": False, "P3": False, "P4": True}
     removed = {r["rule"]: r["removed"] for r in hand[0].hypotheses["exclusion_rules"]}
     assert removed == {"same-most-least": 1, "not-watched": 0, "speeder": 1, "position-lining": 1,
-                       "duplicate-platform-id": 0}
+                       "duplicate-platform-id": 0, "failed-attention": 0}
 
 
 def test_h1_share_of_interact_equal_to_most(hand: tuple[Results, pd.DataFrame]) -> None:
