@@ -183,7 +183,7 @@ def pay_lists(people: pd.DataFrame, study: Study) -> dict[str, pd.DataFrame]:
         "approve": pd.DataFrame({"participant_id": approve["participant_id"], "reason": "completed"}),
         "reject": pd.DataFrame({
             "participant_id": failed["participant_id"],
-            "reason": [f"failed {n} of {m} attention checks" for n, m in zip(failed["failed_attention_checks"], failed["attention_checks"])],
+            "reason": [f"failed {n} of {m} attention checks" for n, m in zip(failed["failed_attention_checks"], failed["attention_checks"], strict=True)],
         }),
         "bonus": pd.DataFrame({"participant_id": bonus["participant_id"], "amount": study.survey.bonus_amount}),
     }
