@@ -105,7 +105,7 @@ def test_demo_serves_votes_analyses_and_reports_the_recovered_ranking(demo: Demo
     out, err = demo.proc.stdout, demo.proc.stderr
     assert demo.proc.returncode == 0, err[-3000:]
     assert "Traceback" not in err
-    answers = 2 * PARTICIPANTS  # the practice trial and the one triad
+    answers = 4 * PARTICIPANTS  # the practice trial, the one triad and the default two attention checks
     assert f"{PARTICIPANTS}/{PARTICIPANTS} participants completed, {answers} answers acknowledged, 0 errors" in out
     assert f"analysed {PARTICIPANTS} of {PARTICIPANTS} participants (0 excluded)" in out
     assert f"recovered ranking, walk: {TRUE_ORDER}" in out
