@@ -6,41 +6,86 @@ workers start it: `gunicorn -w 4 'survey_app.app:create_app()'`.
 
 from __future__ import annotations
 
+import logging
 from datetime import timedelta
 
-from flask import Flask, g
+from flask import Flask, g, request
 from flask_wtf.csrf import CSRFProtect
 from sqlalchemy.orm import Session
+from werkzeug.middleware.proxy_fix import ProxyFix
+from werkzeug.wrappers import Response
 
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
-from survey_app import credentials, store
-from survey_app.config import SurveyConfig
+from survey_app import attention, credentials
+from survey_app.stimuli import sync_stimuli
+from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
 from survey_app.manifest import load_manifest
 
-SESSION_LIFETIME = timedelta(days=30)  # a participant may come back after closing the browser
+log = logging.getLogger(__name__)
+
+# A participant may come back after closing the browser; after a lost cookie the platform link recovers them.
+SESSION_LIFETIME = timedelta(days=7)
+CONTENT_SECURITY_POLICY = "; ".join(
+    (
+        "default-src 'self'",
+        "script-src 'self'",
+        "style-src 'self'",
+        "img-src 'self' data:",
+        "media-src 'self'",
+        "object-src 'none'",
+        "base-uri 'none'",
+        "form-action 'self'",
+        "frame-ancestors 'none'",
+    )
+)
+SECURITY_HEADERS = {
+    "Content-Security-Policy": CONTENT_SECURITY_POLICY,
+    "X-Frame-Options": "DENY",
+    "X-Content-Type-Options": "nosniff",
+    "Referrer-Policy": "same-origin",  # CSRF checks the referrer under HTTPS, so same-origin requests keep it
+    "Cross-Origin-Opener-Policy": "same-origin",
+    "Permissions-Policy": "camera=(), microphone=(), geolocation=(), payment=()",
+}
 
 
 def create_app(config: SurveyConfig | None = None) -> Flask:
     config = config or SurveyConfig.from_env()
     study = load_study(config.study_file)
+    if config.media_sender not in MEDIA_SENDERS:
+        raise SpineStudyError(f"media_sender must be one of {', '.join(MEDIA_SENDERS)}, not {config.media_sender!r}")
+    if config.demo:
+        study = study.model_copy(update={"survey": study.survey.model_copy(update={"allow_anonymous": True})})
     manifest = load_manifest(config.stimuli_dir)
     if manifest.study != study.name:
         raise SpineStudyError(
             f"the stimuli in {config.stimuli_dir} are for study {manifest.study!r}, "
             f"but {config.study_file} describes {study.name!r}"
         )
+    checks = attention.resolve_kind(study.survey.attention, len(manifest.attention))
+    if checks is not None:  # the configured places must fit every variant's sequence
+        for variant in range(manifest.variants):
+            attention.positions(len(manifest.clips_for_variant(variant)), study.survey.attention)
     engine = make_engine(config.database_url)
     make_session = session_factory(engine)
-    with schema_lock(engine):
-        upgrade(engine)
-        with make_session() as session:
-            study_id = store.sync_stimuli(session, manifest, config.stimuli_dir.resolve()).id
-            session.commit()
-            key = credentials.secret_key(session)
+    try:
+        with schema_lock(engine):
+            upgrade(engine)
+            with make_session() as session:
+                where = engine.url.render_as_string(hide_password=True)
+                instructed = study.survey.attention.count if checks == "instructed" else 0
+                study_id = sync_stimuli(session, manifest, config.stimuli_dir.resolve(), where, instructed).id
+                session.commit()
+                key = credentials.secret_key(session)
+    except BaseException:  # e.g. a changed manifest: refuse to start, leaving no connection open
+        engine.dispose()
+        raise
 
     app = Flask(__name__)
+    if config.proxies:
+        # X-Forwarded-For and -Proto only: nginx sets Host itself, so a client's X-Forwarded-Host is never trusted
+        app.wsgi_app = ProxyFix(app.wsgi_app, x_for=config.proxies, x_proto=config.proxies)  # type: ignore[method-assign]
     app.config.update(
         SECRET_KEY=key,
         MAX_CONTENT_LENGTH=config.max_request_bytes,
@@ -51,6 +96,7 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         WTF_CSRF_TIME_LIMIT=None,  # a token lives as long as the session: trials may take long
         WTF_CSRF_SSL_STRICT=config.secure_cookies,
         PROPAGATE_EXCEPTIONS=False,
+        USE_X_SENDFILE=config.media_sender == "x-sendfile",
     )
     app.extensions["spinestudy"] = {
         "config": config,
@@ -66,10 +112,30 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
 
     @app.teardown_appcontext
     def close_db(_exc: BaseException | None) -> None:
-        for name in ("db", "write_db"):
-            session: Session | None = g.pop(name, None)
-            if session is not None:
-                session.close()
+        session: Session | None = g.pop("db", None)
+        if session is not None:
+            session.close()
+
+    @app.after_request
+    def security_headers(response: Response) -> Response:
+        response.headers.update(SECURITY_HEADERS)
+        if config.secure_cookies:
+            response.headers["Strict-Transport-Security"] = "max-age=31536000"
+        if request.endpoint not in ("static", "participant.media"):
+            response.headers["Cache-Control"] = "no-store"
+        return response
+
+    if not config.proxies:
+        warned: list[bool] = []
+
+        @app.before_request
+        def warn_unexpected_proxy() -> None:
+            if not warned and "X-Forwarded-For" in request.headers:
+                warned.append(True)
+                log.warning(
+                    "requests carry X-Forwarded-For but SPINESTUDY_PROXIES is 0: every participant seems to come "
+                    "from the proxy's address, so the per-address limits count them together (docs/deploy.md)"
+                )
 
     from survey_app import admin, api, errors, participant
 
@@ -77,4 +143,7 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
     app.register_blueprint(api.bp)
     app.register_blueprint(admin.bp)
     errors.register(app)
+    undeclared = [name for name, view in app.view_functions.items() if name != "static" and not hasattr(view, "accepts")]
+    if undeclared:
+        raise RuntimeError(f"views without declared inputs (survey_app.inputs.accepts): {undeclared}")
     return app

@@ -42,13 +42,21 @@ COLUMNS = (
     "completed",
     "excluded",
     "exclusion_reason",
+    "failed_attention_checks",
+    "session_id",
+    "device_class",
 )
-DTYPES = {"trial_index": "int64", "variant": "int64", "replays": "int64", "answer_latency_s": "float64"}
+DTYPES = {
+    "trial_index": "int64", "variant": "int64", "replays": "int64", "answer_latency_s": "float64",
+    "failed_attention_checks": "int64",
+}
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula
 
 
 def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int, list[str]]:
     """Exclusion reasons per participant database id, over every study in the database."""
     spans = store.trial_spans(session)
+    checks = store.attention_results(session)
     people = []
     for person in store.participants(session):
         if person.consent != "given":
@@ -56,7 +64,8 @@ def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int,
         first, last = spans.get(person.id, (None, None))
         total = (last - first).total_seconds() if first is not None and last is not None else None
         platform_id = "" if person.platform == "anonymous" else person.participant_key
-        people.append(ParticipantRow(str(person.id), person.platform, platform_id, total))
+        failed = checks.get(person.id, (0, 0))[1]
+        people.append(ParticipantRow(str(person.id), person.platform, platform_id, total, failed))
     trials = [
         TrialRow(str(participant.id), response.most_natural, response.least_natural, response.watched_to_end, stimulus.duration_s)
         for response, _a, stimulus, participant in store.trial_records(session, None)
@@ -70,14 +79,17 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules) ->
     except LookupError as err:
         raise SpineStudyError(str(err)) from None
     reasons = participant_exclusions(session, rules)
+    checks = store.attention_results(session)
     rows = [
-        _row(response, assignment, stimulus, participant, reasons.get(participant.id, []))
+        _row(response, assignment, stimulus, participant, reasons.get(participant.id, []), checks.get(participant.id, (0, 0))[1])
         for response, assignment, stimulus, participant in store.trial_records(session, study.id)
     ]
     return pd.DataFrame(rows, columns=list(COLUMNS)).astype(DTYPES)
 
 
-def _row(response: Any, assignment: Any, stimulus: Any, participant: Participant, reasons: list[str]) -> dict[str, Any]:
+def _row(
+    response: Any, assignment: Any, stimulus: Any, participant: Participant, reasons: list[str], failed_checks: int
+) -> dict[str, Any]:
     ended = assignment.first_ended_at
     return {
         "participant_id": participant.participant_key,
@@ -103,11 +115,24 @@ def _row(response: Any, assignment: Any, stimulus: Any, participant: Participant
         "completed": participant.completed_at is not None,
         "excluded": bool(reasons),
         "exclusion_reason": ";".join(reasons),
+        "failed_attention_checks": failed_checks,
+        "session_id": participant.platform_session_id,
+        "device_class": participant.device_class or "",
     }
 
 
 def _iso(moment: Any) -> str:
     return "" if moment is None else moment.isoformat().replace("+00:00", "Z")
+
+
+def csv_safe(frame: pd.DataFrame) -> pd.DataFrame:
+    """A copy whose text cells cannot run as spreadsheet formulas: those starting with = + - @ or a
+    control character get a leading apostrophe (OWASP's advice). Parquet keeps the text as typed."""
+    safe = frame.copy()
+    for column in safe.columns:
+        if pd.api.types.is_string_dtype(safe[column]) or pd.api.types.is_object_dtype(safe[column]):
+            safe[column] = safe[column].map(lambda v: f"'{v}" if isinstance(v, str) and v.startswith(FORMULA_START) else v)
+    return safe
 
 
 def check_destination(out: Path) -> None:
@@ -123,6 +148,6 @@ def write_responses(frame: pd.DataFrame, out: Path) -> None:
     out = Path(out)
     check_destination(out)
     if out.suffix == ".csv":
-        write_atomic(out, lambda temp: frame.to_csv(temp, index=False))
+        write_atomic(out, lambda temp: csv_safe(frame).to_csv(temp, index=False))
     else:
         write_atomic(out, lambda temp: frame.to_parquet(temp, index=False))

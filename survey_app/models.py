@@ -7,6 +7,7 @@ database whichever process or worker writes.
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime
 
 from sqlalchemy import (
@@ -20,6 +21,7 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     UniqueConstraint,
+    false,
 )
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
@@ -72,11 +74,21 @@ class Stimulus(Base):
     variant: Mapped[int] = mapped_column(Integer)
     panels: Mapped[str] = mapped_column(String(300))  # strategies left to right, "|"-joined
     file: Mapped[str] = mapped_column(String(500))  # relative to the stimuli folder
+    sha256: Mapped[str | None] = mapped_column(String(64))  # of the file; None in databases from before 0002
+    sources: Mapped[str | None] = mapped_column(Text)  # JSON {format: {"file", "sha256"}}, WebM first; None before 0003
     duration_s: Mapped[float] = mapped_column(Float)
     is_practice: Mapped[bool] = mapped_column(Boolean, default=False)
+    is_attention: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    attention_panel: Mapped[str | None] = mapped_column(String(1))  # a trap clip's broken robot
 
     def panel_strategy(self, panel: str) -> str:
         return self.panels.split("|")["LMR".index(panel)]
+
+    def media(self) -> dict[str, dict[str, str]]:
+        """The clip's files by format (webm, mp4), in the manifest's order."""
+        if self.sources:
+            return json.loads(self.sources)
+        return {"webm": {"file": self.file, "sha256": self.sha256 or ""}}
 
 
 class Participant(Base):
@@ -94,10 +106,14 @@ class Participant(Base):
     device_class: Mapped[str | None] = mapped_column(String(20))
     screen_width: Mapped[int | None] = mapped_column(Integer)
     screen_height: Mapped[int | None] = mapped_column(Integer)
+    pointer_coarse: Mapped[bool | None] = mapped_column(Boolean)  # the page's `(pointer: coarse)`: a touch screen
+    os: Mapped[str | None] = mapped_column(String(50))
     variant: Mapped[int | None] = mapped_column(Integer)
     order_seed: Mapped[int | None] = mapped_column(Integer)
     assigned_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # left early: screened out, technical problem, ...
+    ended_reason: Mapped[str | None] = mapped_column(String(100))  # e.g. "screened-out:mobile", "technical-problem:error"
 
     assignments: Mapped[list[Assignment]] = relationship(
         back_populates="participant", order_by="Assignment.trial_index"
@@ -119,6 +135,13 @@ class Assignment(Base):
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     first_ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     plays: Mapped[int] = mapped_column(Integer, default=0)
+    events: Mapped[int] = mapped_column(Integer, default=0, server_default="0")  # capped per trial
+    expected_answer: Mapped[str | None] = mapped_column(String(3))  # an attention check's (survey_app.attention)
+    media_token: Mapped[str | None] = mapped_column(String(64), unique=True)  # names this assignment's media URLs
+    media_bytes: Mapped[int] = mapped_column(Integer, default=0, server_default="0")  # clip bytes sent, server count
+    media_size: Mapped[int | None] = mapped_column(Integer)  # size of the file being sent
+    media_first_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # first byte request, server clock
+    play_started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # first accepted play, server clock
 
     participant: Mapped[Participant] = relationship(back_populates="assignments")
     stimulus: Mapped[Stimulus] = relationship()
@@ -169,8 +192,42 @@ class Setting(Base):
 
 
 class LoginAttempt(Base):
+    """Every admin login attempt that was checked, for the record (the limits are in `throttle`)."""
+
     __tablename__ = "login_attempt"
     id: Mapped[int] = mapped_column(primary_key=True)
     remote_addr: Mapped[str] = mapped_column(String(100), index=True)
     at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     success: Mapped[bool] = mapped_column(Boolean)
+
+
+class Throttle(Base):
+    """A counter per scope (an address's admin logins, all logins, an address's entries), locked row by row.
+
+    Every check-and-count happens in one transaction holding this row
+    (SELECT ... FOR UPDATE on PostgreSQL, the write lock on SQLite), so
+    concurrent requests from many workers are counted exactly.
+    """
+
+    __tablename__ = "throttle"
+    scope: Mapped[str] = mapped_column(String(200), primary_key=True)
+    count: Mapped[int] = mapped_column(Integer, default=0)
+    window_start: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
+    locked_until: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class AdminSession(Base):
+    """A logged-in admin, server-side: logout, a new password or a rotated key delete the row."""
+
+    __tablename__ = "admin_session"
+    token_hash: Mapped[str] = mapped_column(String(64), primary_key=True)  # SHA-256 of the cookie's token
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(UTCDateTime)
+
+
+class AdminDevice(Base):
+    """A browser that logged in before: it has its own login budget, so others' failures cannot lock it out."""
+
+    __tablename__ = "admin_device"
+    token_hash: Mapped[str] = mapped_column(String(64), primary_key=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)

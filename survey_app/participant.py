@@ -6,52 +6,78 @@ reload, the back button or a browser restart always lands on the right page.
 
 from __future__ import annotations
 
-import re
+import hashlib
+import hmac
 import secrets
+from datetime import timedelta
 from typing import Any
 
-from flask import Blueprint, abort, redirect, render_template, request, send_file, session, url_for
+from flask import Blueprint, current_app, g, redirect, render_template, request, send_file, session, url_for
 from sqlalchemy.exc import IntegrityError
-from werkzeug.datastructures import MultiDict
 from werkzeug.wrappers import Response
 
-from survey_app import store
-from survey_app.answers import Rejected
-from survey_app.context import config, current_participant, db, manifest, study, study_id, write_db
-from survey_app.device import browser_family, device_class
-from survey_app.models import Participant
+from survey_app import attention, store, throttle
+from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
+from survey_app.device import device_class, parse_user_agent
+from survey_app.inputs import ConsentForm, EntryQuery, FormInput, MediaPath, Rejected, ScreenForm, accepts
+from survey_app.manifest import MIME_TYPES
+from survey_app.models import Assignment, Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 
 bp = Blueprint("participant", __name__)
 
-PLATFORM_ID = re.compile(r"^[A-Za-z0-9_-]{1,100}$")
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
+LINK_NEEDED = "Please open the study from your recruiting platform's link; if you had started, you continue where you left off."
 
 
-def identity_from_args(args: MultiDict[str, str]) -> Identity | None:
+def identity_from_args(args: EntryQuery) -> Identity | None:
     """The recruiting platform's ids from the entry URL; None when there are none."""
-    if "PROLIFIC_PID" in args:
-        names, platform = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID"), "prolific"
-    elif "workerId" in args:
-        names, platform = ("workerId", "hitId", "assignmentId"), "mturk"
-    else:
-        return None
-    values = [args.get(name, "") for name in names]
-    for name, value in zip(names, values, strict=True):
-        if value and not PLATFORM_ID.match(value):
-            raise Rejected("invalid", f"the link's {name} is malformed; please use the link from the study page")
-    if not values[0]:
-        raise Rejected("invalid", f"the link's {names[0]} is empty; please use the link from the study page")
-    return Identity(platform, values[0], values[1], values[2])
+    if args.PROLIFIC_PID is not None:
+        if args.STUDY_ID is None:
+            raise Rejected("invalid", "the link's STUDY_ID is missing; please use the link from the study page")
+        return Identity("prolific", args.PROLIFIC_PID, args.STUDY_ID, args.SESSION_ID or "")
+    if args.workerId is not None:
+        return Identity("mturk", args.workerId, args.hitId or "", args.assignmentId or "")
+    if args.STUDY_ID or args.SESSION_ID or args.hitId or args.assignmentId:
+        raise Rejected("invalid", "the link lacks the participant id (PROLIFIC_PID or workerId); please use the link from the study page")
+    return None
+
+
+# How each way out of the study is shown: its [survey.endings] entry, page title and message.
+ENDINGS = {
+    "completed": ("Thank you!", "You have completed the study."),
+    "no_consent": ("Thank you", "You chose not to take part. Nothing but your choice was recorded."),
+    "screened_out": ("This study needs another device", ""),
+    "technical_problem": ("A technical problem", "The videos could not be played on your device or connection. "
+                          "We are sorry; your time so far is recorded."),
+    "failed_attention": ("The study has ended", "You did not pass the attention checks, so the study ends here."),
+}
+ENDING_PATHS = {"completed": "/complete", "no_consent": "/screenout", "screened_out": "/screened-out",
+                "technical_problem": "/technical-problem", "failed_attention": "/failed-attention"}
+SCREENED_OUT = {
+    "mobile": "This study needs a computer with a larger screen; it cannot be done on a phone.",
+    "tablet": "This study needs a computer with a mouse or trackpad; it cannot be done on a tablet.",
+    "small-screen": "Your screen or window is too small to show the three robots side by side at full size.",
+}
+ANSWER_OVERHEAD_S = 15.0  # time per video besides watching it, for the participant's "time left"
+
+
+def ending_of(participant: Participant) -> str | None:
+    if participant.consent == "declined":
+        return "no_consent"
+    if participant.completed_at is not None:
+        return "completed"
+    if participant.ended_reason is not None:
+        return participant.ended_reason.split(":")[0].replace("-", "_")
+    return None
 
 
 def next_step(participant: Participant | None) -> str:
     if participant is None:
         return url_for(".consent") if "pending" in session else url_for(".entry")
-    if participant.consent == "declined":
-        return url_for(".screenout")
-    if participant.completed_at is not None:
-        return url_for(".complete")
+    ending = ending_of(participant)
+    if ending is not None:
+        return url_for(f".ending_{ending}")
     if participant.assigned_at is None:
         return url_for(".screen")
     current = store.current_assignment(db(), participant.id)
@@ -71,18 +97,20 @@ def _elsewhere(participant: Participant | None) -> Response | None:
 
 
 @bp.get("/")
+@accepts(query=EntryQuery)
 def entry() -> Any:
-    if request.args.get("assignmentId") == MTURK_PREVIEW:
+    args: EntryQuery = g.inputs
+    if args.assignmentId == MTURK_PREVIEW:
         return _page(200, "Preview", "Please accept the HIT to take part in the study.")
     try:
-        identity = identity_from_args(request.args)
+        identity = identity_from_args(args)
     except Rejected as err:
         return _page(400, "Invalid study link", err.message)
     if identity is None:
         if current_participant() is not None or "pending" in session:
             return redirect(next_step(current_participant()))
         if not study().survey.allow_anonymous:
-            return _page(400, "Study link needed", "Please open the study from your recruiting platform's link.")
+            return _page(403, "Study link needed", LINK_NEEDED)
         identity = Identity("anonymous", f"anon-{secrets.token_hex(8)}")
     existing = store.find_participant(db(), study_id(), identity)
     session.permanent = True
@@ -91,25 +119,38 @@ def entry() -> Any:
         session.pop("participant", None)
         session["pending"] = identity.__dict__
         return redirect(url_for(".consent"))
+    if existing.platform_study_id != identity.platform_study_id:
+        session.pop("participant", None)
+        return _page(403, "Another study", "This id took part through another study link; please use the link you started with.")
     if existing.completed_at is not None:
         return _page(403, "Already completed", "You have already completed this study. Thank you for taking part!")
-    session["participant"] = existing.id
+    session["participant"] = existing.id  # recovered by platform id + study id, whatever happened to the old cookie
     return redirect(next_step(existing))
 
 
+def address_scope() -> str:
+    """The entry throttle's key for this client address: keyed-hashed, so no address is stored."""
+    key = current_app.config["SECRET_KEY"].encode()
+    digest = hmac.new(key, (request.remote_addr or "unknown").encode(), hashlib.sha256).hexdigest()
+    return f"entry:{digest[:32]}"
+
+
 @bp.route("/consent", methods=["GET", "POST"])
+@accepts(form=ConsentForm)
 def consent() -> Any:
     pending = session.get("pending")
     if pending is None:
         return redirect(next_step(current_participant()))
-    if request.method == "GET":
+    if request.method != "POST":
         return render_template("consent.html", consent_text=study().survey.consent_text)
-    choice = request.form.get("consent")
-    if choice not in ("accept", "decline"):
-        return _page(400, "Please choose", "Please choose whether you agree to take part.")
+    form: ConsentForm = g.form
     identity = Identity(**pending)
+    settings = study().survey
     try:
-        participant = store.add_participant(db(), study_id(), identity, "given" if choice == "accept" else "declined")
+        if settings.entry_limit_per_address and not config().demo:
+            window = timedelta(minutes=settings.entry_limit_window_min)
+            throttle.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
+        participant = store.add_participant(db(), study_id(), identity, "given" if form.consent == "accept" else "declined")
         db().commit()
     except IntegrityError:  # the same person consented in another tab a moment ago
         db().rollback()
@@ -121,56 +162,88 @@ def consent() -> Any:
     return redirect(next_step(participant))
 
 
-@bp.get("/screenout")
-def screenout() -> Any:
+@accepts()
+def ending() -> Any:
+    """Every way out of the study: its code, and a redirect to the recruiting platform when a URL is set."""
     participant = current_participant()
-    if participant is None or participant.consent != "declined":
-        return redirect(next_step(participant))
-    return _page(
-        200, "Thank you", "You chose not to take part. Nothing but your choice was recorded.", study().survey.screenout_code
-    )
+    if (elsewhere := _elsewhere(participant)) is not None:
+        return elsewhere
+    assert participant is not None
+    name = ending_of(participant)
+    assert name is not None
+    title, message = ENDINGS[name]
+    if name == "screened_out":
+        message = SCREENED_OUT.get((participant.ended_reason or "").partition(":")[2], message)
+    settings = getattr(study().survey.endings, name)
+    return render_template("ending.html", title=title, message=message, code=settings.code, url=settings.target(), ending=name)
+
+
+for _name, _path in ENDING_PATHS.items():
+    bp.add_url_rule(_path, endpoint=f"ending_{_name}", view_func=ending, methods=["GET"])
 
 
 def required_screen() -> tuple[int, int]:
     """The window needed to show the three panels at full width (and the config's floor)."""
-    widest = max(clip.width for clip in (manifest().practice, *manifest().clips))
-    tallest = max(clip.height for clip in (manifest().practice, *manifest().clips))
+    widest = max(clip.width for clip in (manifest().practice, *manifest().clips, *manifest().attention))
+    tallest = max(clip.height for clip in (manifest().practice, *manifest().clips, *manifest().attention))
     settings = study().survey
     return max(settings.min_screen_width_px, widest), max(settings.min_screen_height_px, tallest)
 
 
 @bp.route("/screen", methods=["GET", "POST"])
+@accepts(form=ScreenForm)
 def screen() -> Any:
     participant = current_participant()
     if (elsewhere := _elsewhere(participant)) is not None:
         return elsewhere
     assert participant is not None
     need_w, need_h = required_screen()
-    if request.method == "GET":
+    if request.method != "POST":
         return render_template("screen.html", need_w=need_w, need_h=need_h)
-    try:
-        width, height = int(request.form["width"]), int(request.form["height"])
-    except (KeyError, ValueError):
-        return _page(400, "Screen check failed", "The screen size was not sent; please enable JavaScript and reload.")
-    agent = request.headers.get("User-Agent", "")
-    store.record_screen(db(), participant, width, height, browser_family(agent), device_class(agent))
-    if width < need_w or height < need_h:
+    form: ScreenForm = g.form
+    agent = request.headers.get("User-Agent", "")[:1000]
+    coarse = form.pointer == "coarse"
+    found = parse_user_agent(agent)
+    kind = device_class(agent, coarse)
+    pointer = None if form.pointer is None else coarse
+    store.record_screen(db(), participant, form.width, form.height, found.browser, kind, found.os, pointer)
+    settings = study().survey
+    if (kind == "mobile" and not settings.allow_mobile) or (kind == "tablet" and not settings.allow_tablet):
+        store.end(participant, f"screened-out:{kind}")
         db().commit()
-        return render_template("too_small.html", width=width, height=height, need_w=need_w, need_h=need_h)
-    store.assign(db(), participant)
+        return redirect(next_step(participant))
+    if form.width < need_w or form.height < need_h:
+        db().commit()
+        return render_template("too_small.html", width=form.width, height=form.height, need_w=need_w, need_h=need_h)
+    store.assign(db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min))
     db().commit()
     return redirect(next_step(participant))
 
 
+@bp.post("/screen/leave")
+@accepts(form=FormInput)
+def leave_small_screen() -> Any:
+    """A participant who cannot make the window large enough leaves with the screened-out code."""
+    participant = current_participant()
+    if participant is not None and participant.assigned_at is None and participant.screen_width is not None:
+        store.end(participant, "screened-out:small-screen")
+        db().commit()
+    return redirect(next_step(participant))
+
+
 @bp.get("/instructions")
+@accepts()
 def instructions() -> Any:
     participant = current_participant()
     if (elsewhere := _elsewhere(participant)) is not None:
         return elsewhere
-    return render_template("instructions.html", trials=len(manifest().clips_for_variant(0)))
+    assert participant is not None
+    checks = sum(a.expected_answer is not None for a in store.open_assignments(db(), participant.id))
+    return render_template("instructions.html", trials=store.trial_count(db(), participant.id), checks=checks)
 
 
 @bp.get("/start-practice")
+@accepts()
 def start_practice() -> Any:
     """Leaving the instructions: the practice trial counts as started from here on."""
     participant = current_participant()
@@ -178,12 +251,23 @@ def start_practice() -> Any:
         return redirect(next_step(participant))
     practice = store.current_assignment(db(), participant.id)
     assert practice is not None
-    store.stamp_started(write_db(), practice.id)
-    write_db().commit()
+    if request.method == "GET":  # not HEAD: a link checker or prefetch must not start the practice
+        begin_write()
+        store.stamp_started(db(), practice.id)
+        db().commit()
     return redirect(url_for(".trial"))
 
 
+def media_sources(assignment: Assignment) -> list[tuple[str, str]]:
+    """(URL, MIME type) of each file of the assignment's clip, WebM first: the `<source>` elements."""
+    return [
+        (url_for(".media", token=assignment.media_token, fmt=fmt), MIME_TYPES[fmt])
+        for fmt in assignment.stimulus.media()
+    ]
+
+
 @bp.get("/trial")
+@accepts()
 def trial() -> Any:
     participant = current_participant()
     if (elsewhere := _elsewhere(participant)) is not None:
@@ -191,39 +275,73 @@ def trial() -> Any:
     assert participant is not None
     assignment = store.current_assignment(db(), participant.id)
     assert assignment is not None
-    if assignment.started_at is None:
-        store.stamp_started(write_db(), assignment.id)
-        write_db().commit()
+    if assignment.started_at is None and request.method == "GET":  # HEAD shows nothing, so starts nothing
+        begin_write()
+        store.stamp_started(db(), assignment.id)
+        db().commit()
+    upcoming = store.open_assignments(db(), participant.id)
+    total = store.trial_count(db(), participant.id)
+    settings = study().survey
+    check = assignment.expected_answer
+    trap = assignment.stimulus.attention_panel is not None
+    left_s = sum(a.stimulus.duration_s + ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
     return render_template(
         "trial.html",
         assignment=assignment,
         clip=assignment.stimulus,
-        total=store.trial_count(db(), participant.id),
+        sources=media_sources(assignment),
+        next_sources=media_sources(upcoming[1]) if len(upcoming) > 1 else [],
+        total=total,
+        done=max(assignment.trial_index, 0),
+        minutes_left=max(1, round(left_s / 60)),
         key=secrets.token_urlsafe(24),
-        policy=study().survey.most_least_policy,
-        reason_max=study().survey.reason_max_chars,
+        policy="allow" if check else settings.most_least_policy,
+        instruction=attention.instruction(check, trap) if check else "",
+        reason_max=settings.reason_max_chars,
+        max_failures=settings.max_playback_failures,
+        max_stall_s=settings.max_stall_s,
     )
 
 
-@bp.get("/complete")
-def complete() -> Any:
-    participant = current_participant()
-    if (elsewhere := _elsewhere(participant)) is not None:
-        return elsewhere
-    settings = study().survey
-    url = settings.completion_url.format(code=settings.completion_code) if settings.completion_url else ""
-    return render_template("complete.html", code=settings.completion_code, url=url)
+def requested_bytes(size: int) -> int:
+    """How many bytes this request asks for (the whole file without a usable Range header)."""
+    wanted = request.range.range_for_length(size) if request.range is not None else None
+    return size if wanted is None else wanted[1] - wanted[0]
 
 
-@bp.get("/media/<clip_id>")
-def media(clip_id: str) -> Any:
-    """A clip of the participant's own assignment, with HTTP range support for seeking players."""
+@bp.get("/media/<token>.<fmt>")
+@accepts(path=MediaPath)
+def media(token: str, fmt: str) -> Any:
+    """A clip file of one of the participant's own assignments, by its per-assignment URL.
+
+    The bytes asked for are counted on the server, which believes an `ended`
+    only after the whole clip was sent. The app sends the file itself (with
+    range support) or, in production, hands it to nginx (X-Accel-Redirect) or
+    another server (X-Sendfile) after authorising and counting.
+    """
     participant = current_participant()
     if participant is None:
-        abort(403)
-    try:
-        assignment = store.assignment_for_clip(db(), participant, clip_id)
-    except Rejected:
-        abort(404)
-    path = config().stimuli_dir / assignment.stimulus.file
-    return send_file(path, mimetype="video/webm", conditional=True, max_age=3600)
+        raise Rejected("forbidden", "no study session; please open the study link again")
+    assignment = store.media_assignment(db(), participant, token)
+    files = assignment.stimulus.media()
+    if fmt not in files:
+        raise Rejected("unknown", f"this video has no {fmt} file")
+    relative = files[fmt]["file"]
+    path = config().stimuli_dir / relative
+    if not path.is_file():
+        current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
+        raise Rejected("gone", "this video is missing on the server; please tell the researchers")
+    size = path.stat().st_size
+    if request.method == "GET" and assignment.media_bytes < size:
+        begin_write()
+        store.record_media(db(), assignment.id, requested_bytes(size), size)
+        db().commit()
+    sender = config().media_sender
+    if sender == "x-accel-redirect":
+        response = Response(status=200, mimetype=MIME_TYPES[fmt])
+        response.headers["X-Accel-Redirect"] = config().media_prefix + relative
+    else:
+        response = send_file(path, mimetype=MIME_TYPES[fmt], conditional=True, max_age=3600)
+    response.cache_control.public = False
+    response.cache_control.private = True
+    return response

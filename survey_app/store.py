@@ -11,28 +11,33 @@ import secrets
 from collections import Counter
 from dataclasses import dataclass
 from datetime import datetime, timedelta
-from pathlib import Path
 
 from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
-from survey_app.answers import Answer, Rejected, check_most_least
-from survey_app.manifest import Clip, Manifest
-from survey_app.models import (
-    Assignment,
-    Event,
-    LoginAttempt,
-    Participant,
-    Setting,
-    Stimulus,
-    Study,
-    TrialResponse,
-    utcnow,
-)
+from spinestudy.study import AttentionChecks
+from survey_app import attention
+from survey_app.inputs import Answer, Rejected
+from survey_app.models import Assignment, Event, Participant, Setting, Stimulus, Study, TrialResponse, utcnow
+from survey_app.stimuli import INSTRUCTED
 
-EVENT_KINDS = ("play", "ended", "pause", "seek-blocked")
 PRACTICE_INDEX = -1
+REFUSED_ENDED = "ended-refused"  # logged when the server does not believe an `ended`
+
+
+@dataclass(frozen=True)
+class WatchRules:
+    """What the server needs before it believes a clip was watched (study.toml [survey])."""
+
+    max_events: int
+    min_watch_fraction: float  # of the clip's duration, first play to `ended`, on the server's clock
+
+
+@dataclass(frozen=True)
+class AnswerRules:
+    most_least_policy: str
+    attention_fail_limit: int  # failed checks that end the study
 
 
 @dataclass(frozen=True)
@@ -51,34 +56,7 @@ class Ack:
     trial_index: int
     replay: bool
     completed: bool
-
-
-def sync_stimuli(session: Session, manifest: Manifest, stimuli_dir: Path) -> Study:
-    """Create the study and any stimulus rows the database lacks; existing rows are kept."""
-    study = session.scalar(select(Study).where(Study.name == manifest.study))
-    if study is None:
-        study = Study(name=manifest.study, baseline=manifest.baseline, variants=manifest.variants)
-        session.add(study)
-        session.flush()
-    known = set(session.scalars(select(Stimulus.clip_id).where(Stimulus.study_id == study.id)))
-    for clip, practice in [(manifest.practice, True), *((c, False) for c in manifest.clips)]:
-        if clip.clip_id not in known:
-            session.add(_stimulus(study, clip, practice, stimuli_dir))
-    return study
-
-
-def _stimulus(study: Study, clip: Clip, practice: bool, stimuli_dir: Path) -> Stimulus:
-    return Stimulus(
-        study_id=study.id,
-        clip_id=clip.clip_id,
-        gait=clip.gait,
-        triad=clip.triad,
-        variant=clip.variant,
-        panels="|".join(clip.panels),
-        file=str(clip.path.relative_to(stimuli_dir)),
-        duration_s=clip.duration_s,
-        is_practice=practice,
-    )
+    ended: str | None = None  # the participant left the study with this answer (e.g. "failed-attention")
 
 
 def study_by_name(session: Session, name: str) -> Study:
@@ -117,43 +95,87 @@ def add_participant(
 
 
 def record_screen(
-    session: Session, participant: Participant, width: int, height: int, browser: str, device: str
+    session: Session, participant: Participant, width: int, height: int, browser: str, device: str,
+    os: str | None = None, pointer_coarse: bool | None = None,
 ) -> None:
     participant.screen_width = width
     participant.screen_height = height
     participant.browser = browser
     participant.device_class = device
+    participant.os = os
+    participant.pointer_coarse = pointer_coarse
 
 
-def assign(session: Session, participant: Participant, at: datetime | None = None) -> None:
-    """Give the participant the least-used variant and a seeded random order of its clips."""
+def end(participant: Participant, reason: str, at: datetime | None = None) -> None:
+    """The participant leaves the study early (screened out, technical problem, failed attention checks)."""
+    if participant.completed_at is None and participant.ended_at is None:
+        participant.ended_at = at or utcnow()
+        participant.ended_reason = reason
+
+
+def variant_use(session: Session, study_id: int, abandon_after: timedelta, now: datetime) -> Counter[int]:
+    """Participants per variant who count for balancing: completed, or still active within `abandon_after`.
+
+    Someone who left early (screened out, a technical problem) or went idle
+    before finishing no longer holds their variant's place.
+    """
+    rows = session.execute(
+        select(Participant.variant, Participant.assigned_at, Participant.completed_at, func.max(TrialResponse.answered_at))
+        .outerjoin(TrialResponse, TrialResponse.participant_id == Participant.id)
+        .where(Participant.study_id == study_id, Participant.variant.is_not(None), Participant.ended_at.is_(None))
+        .group_by(Participant.id)
+    )
+    return Counter(
+        variant
+        for variant, assigned, completed, last_answer in rows
+        if completed is not None or max(assigned, last_answer or assigned) >= now - abandon_after
+    )
+
+
+def assign(
+    session: Session,
+    participant: Participant,
+    checks: AttentionChecks,
+    abandon_after: timedelta,
+    at: datetime | None = None,
+) -> None:
+    """Give the participant the least-used variant, a seeded random order of its clips and the attention checks."""
     if participant.assigned_at is not None:
         return
+    now = at or utcnow()
     study = session.get_one(Study, participant.study_id)
-    used = Counter(
-        session.scalars(
-            select(Participant.variant).where(Participant.study_id == study.id, Participant.variant.is_not(None))
-        )
-    )
+    used = variant_use(session, study.id, abandon_after, now)
     variant = min(range(study.variants), key=lambda v: (used[v], v))
     seed = secrets.randbits(31)
-    stimuli = list(
+    rng = random.Random(seed)
+    of_study = select(Stimulus).where(Stimulus.study_id == study.id)
+    trials = list(
         session.scalars(
-            select(Stimulus)
-            .where(Stimulus.study_id == study.id, Stimulus.variant == variant, Stimulus.is_practice.is_(False))
+            of_study.where(Stimulus.variant == variant, Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
             .order_by(Stimulus.clip_id)
         )
     )
-    random.Random(seed).shuffle(stimuli)
-    practice = session.scalars(
-        select(Stimulus).where(Stimulus.study_id == study.id, Stimulus.is_practice.is_(True))
-    ).one()
-    session.add(Assignment(participant_id=participant.id, stimulus_id=practice.id, trial_index=PRACTICE_INDEX))
-    for index, stimulus in enumerate(stimuli):
-        session.add(Assignment(participant_id=participant.id, stimulus_id=stimulus.id, trial_index=index))
+    rng.shuffle(trials)
+    order: list[tuple[Stimulus, str | None]] = [(stimulus, None) for stimulus in trials]
+    items = list(session.scalars(of_study.where(Stimulus.is_attention.is_(True)).order_by(Stimulus.clip_id)))
+    traps = [s for s in items if s.attention_panel is not None]
+    kind = attention.resolve_kind(checks, len(traps))
+    if kind is not None:
+        chosen = rng.sample(traps, checks.count) if kind == "trap" else [s for s in items if s.triad == INSTRUCTED][: checks.count]
+        for place, item in zip(attention.positions(len(trials), checks), chosen, strict=True):
+            expected = item.attention_panel if kind == "trap" else "".join(rng.sample("LMR", 3))
+            order.insert(place, (item, expected))
+    practice = session.scalars(of_study.where(Stimulus.is_practice.is_(True))).one()
+    for index, (stimulus, expected) in enumerate([(practice, None), *order], start=PRACTICE_INDEX):
+        session.add(
+            Assignment(
+                participant_id=participant.id, stimulus_id=stimulus.id, trial_index=index, expected_answer=expected,
+                media_token=secrets.token_urlsafe(24),
+            )
+        )
     participant.variant = variant
     participant.order_seed = seed
-    participant.assigned_at = at or utcnow()
+    participant.assigned_at = now
 
 
 def current_assignment(session: Session, participant_id: int) -> Assignment | None:
@@ -165,6 +187,19 @@ def current_assignment(session: Session, participant_id: int) -> Assignment | No
         .order_by(Assignment.trial_index)
         .options(joinedload(Assignment.stimulus))
         .limit(1)
+    )
+
+
+def open_assignments(session: Session, participant_id: int) -> list[Assignment]:
+    """The participant's unanswered assignments in order, the current one first."""
+    return list(
+        session.scalars(
+            select(Assignment)
+            .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
+            .where(Assignment.participant_id == participant_id, TrialResponse.id.is_(None))
+            .order_by(Assignment.trial_index)
+            .options(joinedload(Assignment.stimulus))
+        )
     )
 
 
@@ -205,29 +240,124 @@ def stamp_started(session: Session, assignment_id: int, at: datetime | None = No
     )
 
 
+def current_shown(session: Session, participant: Participant, clip_id: str) -> Assignment:
+    """The participant's current trial, if it is `clip_id` and its page was shown; else refused with why."""
+    assignment = assignment_for_clip(session, participant, clip_id)
+    if assignment.response is not None:
+        raise already_answered(assignment)
+    current = current_assignment(session, participant.id)
+    if current is None or current.id != assignment.id:
+        raise Rejected("conflict", "this is not your current trial; answer the trials in order")
+    if assignment.started_at is None:
+        raise Rejected("conflict", "this trial's page has not been shown yet")
+    return assignment
+
+
+def already_answered(assignment: Assignment) -> Rejected:
+    return Rejected(
+        "answered",
+        "This video was already answered, perhaps in another tab or window; that first answer is kept.",
+        next="/trial",
+    )
+
+
 def record_event(
     session: Session,
     participant: Participant,
     clip_id: str,
     kind: str,
     media_time_s: float | None,
+    rules: WatchRules,
     at: datetime | None = None,
 ) -> None:
-    if kind not in EVENT_KINDS:
-        raise Rejected("invalid", f"unknown event {kind!r}; expected one of {', '.join(EVENT_KINDS)}")
-    assignment = assignment_for_clip(session, participant, clip_id)
-    if assignment.response is not None:
-        raise Rejected("conflict", f"clip {clip_id!r} is already answered")
+    """Log a playback event of the current, shown trial; at most `rules.max_events` per trial.
+
+    The first `play` starts the server's watch clock. The first `ended` counts
+    only if this participant's browser fetched the whole clip and at least
+    `min_watch_fraction` of its duration passed since that play: otherwise the
+    refusal is logged (`ended-refused`, committed) and answered 409.
+    """
+    assignment = current_shown(session, participant, clip_id)
+    counted = session.execute(
+        update(Assignment)
+        .where(Assignment.id == assignment.id, Assignment.events < rules.max_events)
+        .values(events=Assignment.events + 1)
+        .execution_options(synchronize_session=False)
+    )
+    if counted.rowcount != 1:  # type: ignore[attr-defined]
+        raise Rejected("too-many", f"this trial has reached its limit of {rules.max_events} playback events")
     now = at or utcnow()
     if kind == "play":
         assignment.plays += 1
+        if assignment.play_started_at is None:
+            assignment.play_started_at = now
     if kind == "ended" and assignment.first_ended_at is None:
+        problem = _not_watched(assignment, rules, now)
+        if problem is not None:
+            session.add(Event(assignment_id=assignment.id, kind=REFUSED_ENDED, media_time_s=media_time_s, server_at=now))
+            session.commit()
+            raise Rejected("unwatched", problem[0], wait_s=problem[1])
         assignment.first_ended_at = now
     session.add(Event(assignment_id=assignment.id, kind=kind, media_time_s=media_time_s, server_at=now))
 
 
+def _not_watched(assignment: Assignment, rules: WatchRules, now: datetime) -> tuple[str, float] | None:
+    """Why an `ended` is not believed (and how many seconds of watching are missing), or None."""
+    if assignment.media_first_at is None or assignment.media_size is None or assignment.media_bytes < assignment.media_size:
+        return "The video did not load from the server; please reload the page and watch it again.", 0.0
+    if assignment.play_started_at is None:
+        return "Please press Play and watch the video.", 0.0
+    needed_s = rules.min_watch_fraction * assignment.stimulus.duration_s
+    watched_s = (now - assignment.play_started_at).total_seconds()
+    if watched_s < needed_s:
+        return (
+            "The video ended sooner than it can at normal speed; please watch it again, at normal speed, to its end.",
+            round(needed_s - watched_s, 3),
+        )
+    return None
+
+
+def media_assignment(session: Session, participant: Participant, token: str) -> Assignment:
+    """The participant's own assignment behind a media URL; anyone else's token is unknown."""
+    assignment = session.scalar(
+        select(Assignment).where(Assignment.media_token == token).options(joinedload(Assignment.stimulus))
+    )
+    if assignment is None or assignment.participant_id != participant.id:
+        raise Rejected("unknown", "there is no such video for you")
+    return assignment
+
+
+def record_media(session: Session, assignment_id: int, sent: int, size: int, at: datetime | None = None) -> None:
+    """Count clip bytes sent (or handed to the proxy to send) for an assignment, on the server's clock."""
+    now = at or utcnow()
+    session.execute(
+        update(Assignment)
+        .where(Assignment.id == assignment_id)
+        .values(
+            media_bytes=Assignment.media_bytes + sent,
+            media_size=size,
+            media_first_at=func.coalesce(Assignment.media_first_at, now),
+        )
+        .execution_options(synchronize_session="fetch")  # a loaded assignment sees the new count
+    )
+
+
+def report_problem(session: Session, participant: Participant, clip_id: str, reason: str) -> None:
+    """The page gave up on a clip that would not play: the participant leaves with the technical-problem code."""
+    assignment = current_shown(session, participant, clip_id)
+    troubles = session.scalar(
+        select(func.count(Event.id)).where(
+            Event.assignment_id == assignment.id, Event.kind.in_(("error", "stalled", "waiting"))
+        )
+    )
+    if not troubles:
+        raise Rejected("conflict", "no playback problem was reported for this video")
+    session.add(Event(assignment_id=assignment.id, kind="technical-problem", media_time_s=None, server_at=utcnow()))
+    end(participant, f"technical-problem:{reason}")
+
+
 def submit_answer(
-    session: Session, participant: Participant, answer: Answer, policy: str, at: datetime | None = None
+    session: Session, participant: Participant, answer: Answer, rules: AnswerRules, at: datetime | None = None
 ) -> Ack:
     """Validate and store one answer, committed before returning.
 
@@ -238,44 +368,82 @@ def submit_answer(
     replay = _replay(session, participant, answer.idempotency_key)
     if replay is not None:
         return replay
-    assignment = assignment_for_clip(session, participant, answer.clip_id)
-    current = current_assignment(session, participant.id)
-    if current is None or current.id != assignment.id:
-        if assignment.response is not None:
-            raise Rejected("conflict", f"clip {answer.clip_id!r} is already answered")
-        raise Rejected("conflict", "this is not your current trial; answer the trials in order")
+    assignment = current_shown(session, participant, answer.clip_id)
     if assignment.first_ended_at is None:
         raise Rejected("conflict", "the clip must be watched to its end before answering")
-    confirmed = check_most_least(answer, policy)
+    check = assignment.expected_answer is not None
+    confirmed = False if check else check_most_least(answer, rules.most_least_policy)
     now = at or utcnow()
-    session.add(
-        TrialResponse(
-            assignment_id=assignment.id,
-            participant_id=participant.id,
-            stimulus_id=assignment.stimulus_id,
-            idempotency_key=answer.idempotency_key,
-            most_natural=answer.most_natural,
-            least_natural=answer.least_natural,
-            interact=answer.interact,
-            reason=answer.reason,
-            same_confirmed=confirmed,
-            watched_to_end=assignment.first_ended_at <= now,
-            answered_at=now,
+    completed, ended = False, None
+    try:  # a concurrent duplicate may fail at the flush (PostgreSQL) or at the commit (SQLite)
+        session.add(
+            TrialResponse(
+                assignment_id=assignment.id,
+                participant_id=participant.id,
+                stimulus_id=assignment.stimulus_id,
+                idempotency_key=answer.idempotency_key,
+                most_natural=answer.most_natural,
+                least_natural=answer.least_natural,
+                interact=answer.interact,
+                reason=answer.reason,
+                same_confirmed=confirmed,
+                watched_to_end=assignment.first_ended_at <= now,
+                answered_at=now,
+            )
         )
-    )
-    session.flush()
-    completed = not _has_later_trial(session, participant.id, assignment.trial_index)
-    if completed:
-        participant.completed_at = now
-    try:
+        session.flush()
+        if check and failed_checks(session, participant.id) >= rules.attention_fail_limit:
+            ended = "failed-attention"
+            end(participant, ended, now)
+        else:
+            completed = not _has_later_trial(session, participant.id, assignment.trial_index)
+            if completed:
+                participant.completed_at = now
         session.commit()
     except IntegrityError:
         session.rollback()
         replay = _replay(session, participant, answer.idempotency_key)
         if replay is not None:
             return replay
-        raise Rejected("conflict", f"clip {answer.clip_id!r} is already answered") from None
-    return Ack(answer.clip_id, assignment.trial_index, replay=False, completed=completed)
+        raise already_answered(assignment) from None
+    return Ack(answer.clip_id, assignment.trial_index, replay=False, completed=completed, ended=ended)
+
+
+def attention_results(session: Session, participant_id: int | None = None) -> dict[int, tuple[int, int]]:
+    """(checks answered, checks failed) per participant id."""
+    query = (
+        select(Assignment.participant_id, Assignment.expected_answer, Stimulus.attention_panel,
+               TrialResponse.most_natural, TrialResponse.least_natural, TrialResponse.interact)
+        .join(TrialResponse, TrialResponse.assignment_id == Assignment.id)
+        .join(Stimulus, Assignment.stimulus_id == Stimulus.id)
+        .where(Assignment.expected_answer.is_not(None))
+    )
+    if participant_id is not None:
+        query = query.where(Assignment.participant_id == participant_id)
+    results: dict[int, tuple[int, int]] = {}
+    for pid, expected, trap_panel, most, least, interact in session.execute(query):
+        answered, failed = results.get(pid, (0, 0))
+        results[pid] = (answered + 1, failed + (not attention.passed(expected, trap_panel is not None, most, least, interact)))
+    return results
+
+
+def failed_checks(session: Session, participant_id: int) -> int:
+    return attention_results(session, participant_id).get(participant_id, (0, 0))[1]
+
+
+def check_most_least(answer: Answer, policy: str) -> bool:
+    """Apply the study's most == least policy; returns whether the participant confirmed it."""
+    if answer.most_natural != answer.least_natural:
+        return False
+    if policy == "block":
+        raise Rejected("invalid", "the most natural and the least natural robot must be different")
+    if policy == "warn" and not answer.confirm_same:
+        raise Rejected(
+            "confirm",
+            "You chose the same robot as most and least natural. Please check your answer, "
+            "or confirm that you mean it.",
+        )
+    return policy == "warn"
 
 
 def _replay(session: Session, participant: Participant, key: str) -> Ack | None:
@@ -285,11 +453,13 @@ def _replay(session: Session, participant: Participant, key: str) -> Ack | None:
     if stored.participant_id != participant.id:
         raise Rejected("forbidden", "this idempotency key belongs to another participant")
     assignment = stored.assignment
+    person = session.get_one(Participant, participant.id)
     return Ack(
         assignment.stimulus.clip_id,
         assignment.trial_index,
         replay=True,
-        completed=session.get_one(Participant, participant.id).completed_at is not None,
+        completed=person.completed_at is not None,
+        ended=person.ended_reason,
     )
 
 
@@ -306,19 +476,6 @@ def put_setting(session: Session, key: str, value: str) -> None:
         row.value = value
 
 
-def recent_login_failures(session: Session, remote_addr: str, window: timedelta) -> int:
-    since: datetime = utcnow() - window
-    return session.scalar(
-        select(func.count()).where(
-            LoginAttempt.remote_addr == remote_addr, LoginAttempt.at >= since, LoginAttempt.success.is_(False)
-        )
-    ) or 0
-
-
-def record_login(session: Session, remote_addr: str, success: bool) -> None:
-    session.add(LoginAttempt(remote_addr=remote_addr, success=success))
-
-
 def trial_records(
     session: Session, study_id: int | None
 ) -> list[tuple[TrialResponse, Assignment, Stimulus, Participant]]:
@@ -328,7 +485,7 @@ def trial_records(
         .join(Assignment, TrialResponse.assignment_id == Assignment.id)
         .join(Stimulus, TrialResponse.stimulus_id == Stimulus.id)
         .join(Participant, TrialResponse.participant_id == Participant.id)
-        .where(Stimulus.is_practice.is_(False))
+        .where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
         .order_by(Participant.id, Assignment.trial_index)
     )
     if study_id is not None:
@@ -353,11 +510,43 @@ def trial_spans(session: Session) -> dict[int, tuple[datetime | None, datetime |
     return {pid: (first, last) for pid, first, last in rows}
 
 
+def counted_trials(session: Session) -> dict[int, tuple[int, int]]:
+    """(counted trials assigned, answered) per participant id: not the practice, not attention checks."""
+    counted = select(Stimulus.id).where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
+    rows = session.execute(
+        select(Assignment.participant_id, func.count(Assignment.id), func.count(TrialResponse.id))
+        .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
+        .where(Assignment.stimulus_id.in_(counted))
+        .group_by(Assignment.participant_id)
+    )
+    return {pid: (assigned, answered) for pid, assigned, answered in rows}
+
+
+def last_answers(session: Session) -> dict[int, datetime]:
+    return dict(session.execute(  # type: ignore[arg-type]
+        select(TrialResponse.participant_id, func.max(TrialResponse.answered_at)).group_by(TrialResponse.participant_id)
+    ).all())
+
+
+def event_rows(session: Session, study_id: int) -> list[tuple[str, str, int, str, float | None, datetime]]:
+    """Every playback event of a study: participant key, clip id, trial index, kind, media time, server time."""
+    rows = session.execute(
+        select(Participant.participant_key, Stimulus.clip_id, Assignment.trial_index, Event.kind, Event.media_time_s,
+               Event.server_at)
+        .join(Assignment, Event.assignment_id == Assignment.id)
+        .join(Participant, Assignment.participant_id == Participant.id)
+        .join(Stimulus, Assignment.stimulus_id == Stimulus.id)
+        .where(Participant.study_id == study_id)
+        .order_by(Event.id)
+    )
+    return [tuple(row) for row in rows]  # type: ignore[misc]
+
+
 def responses_per_clip(session: Session, study_id: int) -> list[tuple[str, int]]:
     rows = session.execute(
         select(Stimulus.clip_id, func.count(TrialResponse.id))
         .outerjoin(TrialResponse, TrialResponse.stimulus_id == Stimulus.id)
-        .where(Stimulus.study_id == study_id, Stimulus.is_practice.is_(False))
+        .where(Stimulus.study_id == study_id, Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
         .group_by(Stimulus.clip_id)
         .order_by(Stimulus.clip_id)
     )

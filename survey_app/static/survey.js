@@ -1,5 +1,11 @@
 // The trial page: play the clip, unlock the answers after it ended once, save the answer.
-// Every POST is retried until the server answers; the page moves on only after a 200.
+// A POST is retried through network failures and 503 (server busy) for up to two minutes and
+// through a few other 5xx; a 4xx is final. The page moves on only after a 200, and says plainly
+// when an answer was not stored (another tab answered first, the server gave up).
+// The server decides whether the clip was watched (it counts the bytes it sent and times play to
+// ended on its own clock); the page only reports. A playback rate other than 1 is undone and
+// reported. A clip that fails to play or stays stuck buffering leads, after the study's limits,
+// to the technical-problem page.
 "use strict";
 (function () {
   const root = document.getElementById("trial");
@@ -8,32 +14,69 @@
   const form = document.getElementById("answer");
   const status = document.getElementById("status");
   const warning = document.getElementById("warning");
+  const continueLink = document.getElementById("continue");
   const csrf = document.querySelector('meta[name="csrf-token"]').content;
   const clipId = root.dataset.clipId;
+  const buffering = document.getElementById("buffering");
+  const nextClip = document.getElementById("next-clip");
+  const maxFailures = Number(root.dataset.maxFailures);
+  const maxStallMs = Number(root.dataset.maxStallS) * 1000;
   let furthest = 0;  // seconds watched so far; seeking beyond it is undone
+  let failures = 0;  // playback errors so far
+  let stuckSince = null;  // when playback last stopped making progress while it should play
+  let stallSent = false;  // this stall was reported as an event
+  let reported = false;
   let unlocked = false;
   let confirmSame = false;
   let events = Promise.resolve();
 
+  const MAX_SERVER_ERRORS = 4;  // 5xx other than 503 in a row before giving up
+  const MAX_RETRY_MS = 120000;  // network failures and 503 are retried this long
+  const GAVE_UP = "Your answer could not be saved just now. Please check your connection and press Next again, " +
+    "or reload the page in a minute; your earlier answers are saved.";
+
   const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
   async function post(url, body) {
+    const started = Date.now();
+    let serverErrors = 0;
     for (let attempt = 0; ; attempt++) {
+      let response = null;
       try {
-        const response = await fetch(url, {
+        response = await fetch(url, {
           method: "POST",
           headers: {"Content-Type": "application/json", "X-CSRFToken": csrf},
           body: JSON.stringify(body),
           credentials: "same-origin",
         });
-        if (response.status < 500) {
-          return {status: response.status, data: await response.json()};
-        }
       } catch (err) {
-        // network failure: retry below
+        response = null;  // network failure: retried below
       }
-      status.textContent = "saving… (retrying)";
+      if (response !== null && response.status < 500) {
+        let data;
+        try {
+          data = await response.json();
+        } catch (err) {
+          data = {error: "The server's answer was not understood; please reload the page.", kind: "error"};
+        }
+        return {status: response.status, data: data};
+      }
+      if (response !== null && response.status !== 503) serverErrors += 1;
+      if (serverErrors >= MAX_SERVER_ERRORS || Date.now() - started > MAX_RETRY_MS) {
+        return {status: response === null ? 0 : response.status, data: {error: GAVE_UP, kind: "gave-up"}};
+      }
+      status.textContent = response !== null && response.status === 503 ? "the server is busy; retrying…" : "saving… (retrying)";
       await sleep(Math.min(500 * 2 ** attempt, 5000));
+    }
+  }
+
+  function showProblem(result) {
+    status.textContent = "";
+    warning.textContent = result.data.error;
+    warning.hidden = false;
+    if (result.status === 409 || result.status === 403) {
+      continueLink.href = result.data.next || "/";
+      continueLink.hidden = false;
     }
   }
 
@@ -47,12 +90,73 @@
     form.querySelectorAll("input, textarea, button").forEach((el) => { el.disabled = !enabled; });
   }
 
+  async function reportProblem(reason) {
+    if (reported) return;
+    reported = true;
+    const result = await post(root.dataset.problemUrl, {clip_id: clipId, reason: reason});
+    if (result.status === 200) {
+      window.location.assign(result.data.next);
+    } else {
+      reported = false;
+      showProblem(result);
+    }
+  }
+
+  function stuck(kind) {
+    buffering.hidden = false;
+    if (stuckSince === null) stuckSince = Date.now();
+    if (!stallSent) {
+      stallSent = true;
+      sendEvent(kind);
+    }
+  }
+
+  function progressing() {
+    buffering.hidden = true;
+    stuckSince = null;
+    stallSent = false;
+  }
+
+  function failed() {
+    failures += 1;
+    buffering.hidden = false;
+    buffering.textContent = "The video could not be played; trying again…";
+    sendEvent("error").then(() => {
+      if (failures >= maxFailures) {
+        reportProblem("error");
+      } else {
+        setTimeout(() => { video.load(); playButton.disabled = false; }, 1000 * failures);
+      }
+    });
+  }
+
   playButton.addEventListener("click", () => {
-    video.play();
+    if (stuckSince === null) stuckSince = Date.now();  // until it plays, it is stuck
+    video.play().catch(() => {});  // a failure arrives as an error event
   });
   video.addEventListener("play", () => {
     playButton.disabled = true;
     sendEvent("play");
+  });
+  video.addEventListener("playing", progressing);
+  video.addEventListener("waiting", () => stuck("waiting"));
+  video.addEventListener("stalled", () => { if (!video.paused) stuck("stalled"); });
+  video.addEventListener("error", failed);
+  const sources = video.querySelectorAll("source");
+  if (sources.length) sources[sources.length - 1].addEventListener("error", failed);  // every source failed
+  setInterval(() => {
+    if (stuckSince === null || reported || Date.now() - stuckSince <= maxStallMs) return;
+    if (!stallSent) stuck("stalled");  // e.g. no data at all: no waiting event came
+    events.then(() => reportProblem("stalled"));  // after the server has the stall
+  }, 1000);
+  let rateReported = false;  // once per page: an extension may fight the reset many times a second
+  video.addEventListener("ratechange", () => {
+    if (video.playbackRate !== 1) {
+      if (!rateReported) sendEvent("ratechange");
+      rateReported = true;
+      video.playbackRate = 1;
+      video.defaultPlaybackRate = 1;
+    }
   });
   video.addEventListener("pause", () => {
     if (video.ended) return;
@@ -60,7 +164,10 @@
     sendEvent("pause");
   });
   video.addEventListener("timeupdate", () => {
-    if (!video.seeking) furthest = Math.max(furthest, video.currentTime);
+    if (!video.seeking && video.currentTime > furthest) {
+      furthest = video.currentTime;
+      progressing();
+    }
   });
   video.addEventListener("seeking", () => {
     if (video.currentTime > furthest + 0.25) {
@@ -73,13 +180,23 @@
     playButton.disabled = false;
     furthest = video.duration;
     if (unlocked) return;
+    stuckSince = null;
     const result = await sendEvent("ended");
     if (result.status === 200) {
       unlocked = true;
       setEnabled(true);
       document.getElementById("watch-hint").hidden = true;
+      warning.hidden = true;
+      if (nextClip) {  // load the next video while this one is answered
+        nextClip.preload = "auto";
+        nextClip.load();
+      }
     } else {
-      status.textContent = result.data.error;
+      showProblem(result);
+      if (result.status === 409 && result.data.kind === "unwatched") {
+        furthest = 0;  // watch it again, from the start
+        continueLink.hidden = true;
+      }
     }
   });
 
@@ -109,15 +226,17 @@
     setEnabled(false);
     status.textContent = "saving…";
     const result = await post(root.dataset.answerUrl, body);
-    if (result.status === 200 || (result.status === 409 && result.data.kind === "conflict")) {
+    if (result.status === 200) {
       status.textContent = "saved";
       window.location.assign(result.data.next);
       return;
     }
+    showProblem(result);
+    if (result.status === 409) {
+      status.textContent = "not saved";
+      return;  // answered elsewhere or out of order: only moving on helps
+    }
     setEnabled(true);
-    status.textContent = "";
-    warning.textContent = result.data.error;
-    warning.hidden = false;
     if (result.status === 422) {
       confirmSame = true;
       document.getElementById("submit").textContent = "Yes, submit anyway";

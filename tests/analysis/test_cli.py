@@ -97,7 +97,7 @@ def test_report_is_one_offline_page(run: Path) -> None:
     images = re.findall(r"<img [^>]*>", page)
     assert len(images) == 4 and all("src=\"data:image/png;base64," in img for img in images)  # 3 scores + CoT
     for rule in ("same-most-least", "not-watched", "speeder", "missing-timing", "position-lining",
-                 "duplicate-platform-id"):
+                 "duplicate-platform-id", "failed-attention"):
         assert rule in page
     assert "97.7%" in page and "Method" in page
 

@@ -7,6 +7,7 @@ from flask import Flask
 from sqlalchemy import func, select
 
 from survey_app.models import Event, TrialResponse
+from survey_app.simulate import SOURCE
 from tests.survey.conftest import participant_page_data
 
 
@@ -32,7 +33,8 @@ def test_forged_clip_id(app, visitor) -> None:
     trial = me.start("bad-forged")
     me.watch(trial["clip-id"])
     refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "clip_id": "walk-nope-v9"}), 404, "there is no clip 'walk-nope-v9'")
-    refused(app, lambda: me.post_json("/api/event", {"clip_id": "../../etc/passwd", "kind": "play"}), 404, "there is no clip")
+    refused(app, lambda: me.post_json("/api/event", {"clip_id": "walk-nope-v9", "kind": "play"}), 404, "there is no clip")
+    refused(app, lambda: me.post_json("/api/event", {"clip_id": "../../etc/passwd", "kind": "play"}), 400, "clip_id must be a clip id")
 
 
 def test_another_participants_assignment(app, visitor) -> None:
@@ -45,7 +47,8 @@ def test_another_participants_assignment(app, visitor) -> None:
     not_mine = f"{stem}-v{1 - int(variant)}"
     refused(app, lambda: me.post_json("/api/answer", {**good_body(mine), "clip_id": not_mine}), 403, "is not assigned to you")
     refused(app, lambda: me.post_json("/api/event", {"clip_id": not_mine, "kind": "ended"}), 403, "is not assigned to you")
-    assert me.request("GET", f"/media/{not_mine}").status_code == 404
+    their_video = SOURCE.search(other.request("GET", "/trial").text).group(1)
+    assert me.request("GET", their_video).status_code == 404  # another participant's media URL is no one else's
     # their idempotency key cannot be replayed to read or overwrite their answer
     other.watch(theirs["clip-id"])
     assert other.post_json("/api/answer", good_body(theirs)).status_code == 200
@@ -75,9 +78,9 @@ def test_invalid_choices_and_too_long_reason(app, visitor) -> None:
     me = visitor()
     trial = me.start("bad-choice")
     me.watch(trial["clip-id"])
-    refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "most_natural": "Left"}), 400, "most_natural must be one of L, M, R")
+    refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "most_natural": "Left"}), 400, "most_natural must be one of 'L', 'M' or 'R', not 'Left'")
     refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "reason": "y" * 1001}), 400, "at most 1000 are allowed")
-    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "skip"}), 400, "unknown event 'skip'")
+    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "skip"}), 400, "kind must be one of 'play', 'ended', 'pause', 'seek-blocked', 'ratechange', 'error', 'stalled' or 'waiting', not 'skip'")
     refused(app, lambda: me.request("POST", "/api/answer", content=b"not json", headers={"X-CSRFToken": me.csrf}), 400, "as JSON")
 
 
@@ -114,10 +117,12 @@ def test_no_session_cannot_post(app) -> None:
     with httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver") as http:
         page = http.get("/admin/login")
         token = page.text.split('name="csrf-token" content="')[1].split('"')[0]
-        response = http.post("/api/answer", json={}, headers={"X-CSRFToken": token})
+        body = {"clip_id": "practice", "idempotency_key": "k" * 32, "most_natural": "L", "least_natural": "R", "interact": "L"}
+        response = http.post("/api/answer", json=body, headers={"X-CSRFToken": token})
     assert response.status_code == 403 and "no study session" in response.json()["error"]
 
 
 def test_malformed_platform_id_gets_a_clear_page(visitor) -> None:
     page = visitor().enter(PROLIFIC_PID="<script>", STUDY_ID="S")
-    assert page.status_code == 400 and "PROLIFIC_PID is malformed" in page.text and "<script>" not in page.text
+    assert page.status_code == 400 and "Invalid study link" in page.text and "PROLIFIC_PID must be" in page.text
+    assert "<script>" not in page.text

@@ -46,7 +46,8 @@ def preferences(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, preferences: Path, tmp_path: Path) -> None:
     study = str(stimuli / "study.toml")
-    done = run("survey", "simulate", "--n", "6", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli))
+    done = run("survey", "simulate", "--n", "6", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli),
+               "--study", study)
     assert done.exit_code == 0, done.output
     assert "6 participants written, 18 answers" in done.output
     for suffix in ("csv", "parquet"):
@@ -70,7 +71,8 @@ def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, pre
         simulated = [p.id for p in store.participants(session) if p.participant_key.startswith("sim0x")]
     engine.dispose()
     assert not any("speeder" in reasons[pid] for pid in simulated)
-    again = run("survey", "simulate", "--n", "1", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli))
+    again = run("survey", "simulate", "--n", "1", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli),
+                "--study", study)
     assert again.exit_code == 1 and "already exists; use another --seed" in again.output
 
 
@@ -87,7 +89,11 @@ def admin_login_lands_on(db_url: str, stimuli: Path, password: str, remote_addr:
 
 def test_set_password_then_log_in(db_url: str, stimuli: Path) -> None:
     short = run("survey", "set-password", "--db", db_url, "--password", "short")
-    assert short.exit_code == 1 and "at least 10 characters" in short.output
+    assert short.exit_code == 1 and "at least 12 characters" in short.output
+    weak = run("survey", "set-password", "--db", db_url, "--password", "password1234")
+    assert weak.exit_code == 1 and "too easy to guess: this is a very common password" in weak.output
+    repeated = run("survey", "set-password", "--print-hash", "--password", "aaaaaaaaaaaaaaaa")
+    assert repeated.exit_code == 1 and "too easy to guess" in repeated.output
     assert run("survey", "set-password", "--db", db_url, "--password", "a long admin secret").exit_code == 0
     assert admin_login_lands_on(db_url, stimuli, "a long admin secret", "10.1.1.1") == "/admin"
     assert admin_login_lands_on(db_url, stimuli, "a wrong admin secret", "10.1.1.1") == "/admin/login"
