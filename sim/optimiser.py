@@ -140,15 +140,13 @@ def run_search(settings: SearchSettings, scheduler: str | None = None, workers: 
 def _open_study(settings: SearchSettings, grid: SearchGrid, dims: list[Dimension]) -> tuple[Any, Any]:
     """(the storage, the study in it), created or loaded, its identity checked and its sampler set."""
     import optuna
-    from sqlalchemy.exc import ArgumentError, OperationalError
+    from sqlalchemy.exc import ArgumentError, IntegrityError, OperationalError
 
     url = settings.storage_url()
     try:
-        storage = optuna.storages.RDBStorage(url)
-        study = optuna.load_study(study_name=settings.name(), storage=storage) if settings.name() in {
-            s.study_name for s in optuna.get_all_study_summaries(storage)
-        } else optuna.create_study(study_name=settings.name(), storage=storage)
-    except (ArgumentError, OperationalError, ValueError, ImportError) as err:
+        storage = _rdb_storage(url)
+        study = optuna.create_study(study_name=settings.name(), storage=storage, load_if_exists=True)
+    except (ArgumentError, OperationalError, IntegrityError, ValueError, ImportError) as err:
         raise SpineStudyError(f"cannot open the Optuna storage {url}: {err}".splitlines()[0]) from None
     # a resumed search must not redraw the points it drew before: seed the sampler past them
     seed = settings.seed + len(study.trials)
@@ -170,8 +168,27 @@ def _open_study(settings: SearchSettings, grid: SearchGrid, dims: list[Dimension
     return storage, study
 
 
+def _rdb_storage(url: str, attempts: int = 5) -> Any:
+    """Optuna's RDB storage at `url`. Two processes opening a new storage at once (a search and a
+    monitor, or searches sharing one database) race to create its tables, and the loser gets
+    "table already exists" or an IntegrityError from the schema's version row; by the next
+    attempt the tables exist. A storage that is really unreachable fails on the last attempt."""
+    import optuna
+    from sqlalchemy.exc import IntegrityError, OperationalError
+
+    for attempt in range(attempts - 1):
+        try:
+            return optuna.storages.RDBStorage(url)
+        except (IntegrityError, OperationalError):
+            time.sleep(0.2 * (attempt + 1))
+    return optuna.storages.RDBStorage(url)
+
+
 def _recover_interrupted(study: Any) -> None:
-    """Trials left running by a killed search: mark them failed and run their parameters again."""
+    """Trials left running by a killed search: mark them failed and run their parameters again.
+
+    A search killed inside `ask` leaves a trial with only some of its parameters drawn; the
+    repeat keeps those and draws the rest."""
     from optuna.trial import TrialState
 
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):

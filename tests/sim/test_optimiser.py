@@ -7,9 +7,13 @@ import json
 import os
 import secrets
 import signal
+import sqlite3
 import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import closing
 from pathlib import Path
 
 import optuna
@@ -20,6 +24,7 @@ from optuna.trial import TrialState
 from sqlalchemy import create_engine, make_url, text
 from sqlalchemy.exc import OperationalError
 
+from sim.optimiser import _rdb_storage
 from sim.search import load_grid, params_of_table, search_space, seed_tables, table_from_params
 from sim.strategies import strategy_params
 from spinestudy.cli import cli
@@ -64,11 +69,20 @@ def test_the_seeds_are_the_originals_published_parameters_then_the_shipped_ones(
 
 
 def _trials(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
-    if not Path(url.removeprefix("sqlite:///")).exists():
-        return []  # the search has not made its study yet
+    """The study's trials as the search stored them; [] until the search has made its study.
+
+    Only a read-only look decides that the study exists: opening an RDBStorage on a new file
+    creates Optuna's tables, and would race the search doing the same."""
+    path = Path(url.removeprefix("sqlite:///"))
+    try:
+        with closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as db:
+            if not db.execute("select 1 from studies where study_name = ?", (name,)).fetchone():
+                return []
+    except sqlite3.Error:  # no file yet, or no tables yet
+        return []
     try:
         storage = optuna.storages.RDBStorage(url)
-    except OperationalError:  # the search is creating its tables
+    except OperationalError:  # busy
         return []
     try:
         return optuna.load_study(study_name=name, storage=storage).get_trials()
@@ -78,20 +92,37 @@ def _trials(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
         storage.engine.dispose()
 
 
+def test_processes_opening_a_new_storage_at_once_all_get_it(tmp_path: Path) -> None:
+    """Opening a new RDB storage creates Optuna's tables; several openers at once race to do it
+    ("table already exists", a duplicate version row) and every one must still get the storage."""
+    for attempt in range(5):
+        url = f"sqlite:///{tmp_path / f'study-{attempt}.db'}"
+        start = threading.Barrier(6)
+
+        def open_storage(_: int) -> None:
+            start.wait()
+            _rdb_storage(url).engine.dispose()
+
+        with ThreadPoolExecutor(6) as pool:
+            list(pool.map(open_storage, range(6)))
+
+
 @pytest.mark.slow
 def test_a_search_killed_mid_way_resumes_where_it_stopped(tmp_path: Path) -> None:
     out = tmp_path / "search"
     storage = f"sqlite:///{out / 'study.db'}"
     command = [*SPINESTUDY, *SMALL, "--trials", "5", "--out", str(out)]
-    search = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    log = tmp_path / "search.err"
+    with log.open("w") as stderr:
+        search = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and search.poll() is None:
             done = [t for t in _trials(storage, "time-walk-optuna-none") if t.state == TrialState.COMPLETE]
             if len(done) >= 2:
                 break
             time.sleep(0.5)
-        assert len(done) >= 2, "the search finished no trial in time"
+        assert len(done) >= 2, f"the search finished {len(done)} trials in time: {log.read_text()[-2000:]}"
     finally:
         os.killpg(search.pid, signal.SIGKILL)  # the search and its Dask workers, as a crash would
         search.wait()
@@ -108,9 +139,9 @@ def test_a_search_killed_mid_way_resumes_where_it_stopped(tmp_path: Path) -> Non
     by_number = sorted(complete, key=lambda t: t.number)
     assert [t.user_attrs.get("seed") for t in by_number[:2]] == ["original", "shipped"]
     assert by_number[0].user_attrs["table"] == strategy_params("time-opt", "walk", Path("sim/config/original-strategies.toml"))
-    # a trial killed while running was failed and its parameters run again
+    # a trial killed while running was failed and run again with the parameters it had drawn
     for failed in (t for t in trials if t.state == TrialState.FAIL):
-        assert any(t.params == failed.params for t in complete)
+        assert any(failed.params.items() <= t.params.items() for t in complete)
     table = pd.read_csv(out / "candidates.csv")
     assert len(table) == 5 and table.cost.is_monotonic_increasing
     for name in ("convergence.png", "importance.png"):
