@@ -19,6 +19,7 @@ triad from another run) only needs its runs simulated and its panels named.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
@@ -43,20 +44,20 @@ from render.meshes import robot_geometry
 from render.panels import PanelStore, encode_clip_files, render_panel
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
 from render.video import CODEC_NAMES, ENCODINGS, VideoInfo
+from render.visuals import MESH_DIR
 from sim.batch import check_output_dir, run_batch
 from sim.model import load_robot
 from sim.run import RunConfig
 from sim.runlog import META_FILE, TIMESERIES_FILE
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
+from spinestudy.sourcehash import source_digest
 from spinestudy.study import DEFAULT_STUDY_FILE, RenderSettings, Study, load_study
 
 SCHEMA = 2
 MANIFEST = "manifest.json"
 RUNS, CLIPS, PANEL_STORES, REVIEW = "runs", "clips", ".panels", "review"
 PRACTICE = "practice"
-RENDER_VERSION = 3  # bump when the scene changes, so cached clips are drawn again
-ENCODE_VERSION = 2  # bump when composing or encoding changes, so cached clips are encoded again
 CLIP_RECORD = ".record.json"  # beside each clip: its key, its files' SHA-256 and its decoded size
 
 log = logging.getLogger(__name__)
@@ -132,6 +133,14 @@ def _run_contents(run_dir: Path) -> str:
     return _digest([_sha256(run_dir / META_FILE), _sha256(run_dir / TIMESERIES_FILE)])
 
 
+@functools.cache
+def render_source_digest() -> str:
+    """The render code's version: a hash of the render package's Python source and shaders, and of the
+    robot's visual meshes and materials (sim/robot/meshes), so changed drawing code never reuses a
+    cached panel or clip. Cached: the source does not change while a process runs."""
+    return _digest([source_digest(Path(__file__).parent, ("*.py", "shaders/*")), source_digest(MESH_DIR, ("*",))])
+
+
 def _render_dict(settings: RenderSettings) -> dict[str, Any]:
     keys = ("width", "height", "fps", "panel_width", "robot_look", "supersample")
     return {key: getattr(settings, key) for key in keys}
@@ -150,8 +159,8 @@ def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) 
     """Every run's shot (a gait's shots share one camera path) and its fit in the panel.
 
     A panel's key covers everything its pixels depend on: its run's contents, the
-    gait's runs (they set the camera path), the render settings, the camera and
-    RENDER_VERSION.
+    gait's runs (they set the camera path), the render settings, the camera and the
+    render code (`render_source_digest`).
     """
     model = load_robot()
     geometry = robot_geometry(model, study.render.robot_look)
@@ -167,7 +176,7 @@ def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) 
                 "gait_runs": sorted(contents[k] for k in keys),
                 "render": _render_dict(study.render),
                 "camera": camera.to_dict(),
-                "version": RENDER_VERSION,
+                "code": render_source_digest(),
             }
             fit = panel_fit(model, geometry.link_names, boxes, shot, study.render, camera)
             plans[key] = PanelPlan(_digest(payload), shot, fit)
@@ -227,9 +236,10 @@ def _record_path(out: Path, clip_id: str) -> Path:
 
 
 def _clip_key(panel_keys: Sequence[str], settings: RenderSettings) -> str:
-    """Digest of everything a clip's files depend on: its panels in order, the formats and their encoders."""
+    """Digest of everything a clip's files depend on: its panels in order (their keys cover the render
+    code, composing and encoding included), the formats and their encoders."""
     encoders = {name: {**asdict(ENCODINGS[name])} for name in settings.formats}
-    return _digest({"panels": list(panel_keys), "formats": encoders, "fps": settings.fps, "version": ENCODE_VERSION})
+    return _digest({"panels": list(panel_keys), "formats": encoders, "fps": settings.fps})
 
 
 def _encode_and_record(stores: list[PanelStore], paths: dict[str, Path], sheet: Path, fps: int, record: Path, key: str) -> None:

@@ -45,6 +45,7 @@ from sim.strategies import strategy_params as packaged_strategy_params
 from sim.world import DT_SIM, FRICTION, World
 from spinestudy import __version__
 from spinestudy.errors import SpineStudyError
+from spinestudy.sourcehash import source_digest
 
 STAND_GAIT = "stand"
 STEPS_PER_CONTROL = 2  # 200 Hz control over 400 Hz physics
@@ -100,7 +101,7 @@ def resolve_timing(gait: str, timing: str | None, compat: str) -> str | None:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything that determines a run; `digest` is the sweep cache key."""
+    """Everything that determines a run; `digest` is the sweep cache key, and covers the sim code too."""
 
     gait: str
     strategy: str = "fixed"
@@ -152,8 +153,8 @@ class RunConfig:
             raise SpineStudyError("gait 'stand' holds still: give no velocity command (cmd_vx = cmd_wz = 0)")
 
     def to_dict(self) -> dict[str, Any]:
-        """The full parameter set: config fields plus the robot description's hash."""
-        return {**asdict(self), "robot_sha256": _robot_digest()}
+        """The full parameter set: config fields plus the robot description's and the sim code's hashes."""
+        return {**asdict(self), "robot_sha256": _robot_digest(), "sim_source_sha256": sim_source_digest()}
 
     def digest(self) -> str:
         canonical = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
@@ -410,3 +411,13 @@ def git_revision() -> str | None:
 @functools.cache
 def _robot_digest() -> str:
     return hashlib.sha256(ROBOT_FILE.read_bytes()).hexdigest()
+
+
+@functools.cache
+def sim_source_digest() -> str:
+    """The sim code's version: a hash of the sim package's Python source, and of the one configuration
+    file a run reads without recording it (the search weights behind `search_cost`). The other
+    configuration files are recorded as raw tables in `params`, the robot as `robot_sha256`.
+    Cached: the source does not change while a process runs."""
+    package = Path(__file__).parent
+    return source_digest(package, ("*.py",), extra=(package / "config" / "search.toml",))

@@ -229,6 +229,14 @@ def test_a_camera_that_loses_the_robot_stops_the_build_before_anything_is_drawn(
     assert not (out / "clips").exists() and not (out / "manifest.json").exists()
 
 
+def test_a_panel_key_changes_with_the_render_code(study, tmp_path, monkeypatch) -> None:
+    runs = {("stand", "fixed"): walking_log(tmp_path / "run", seconds=0.5, vx=0.0)}
+    before = plan_panels(study, runs, CameraSettings())["stand", "fixed"].key
+    assert plan_panels(study, runs, CameraSettings())["stand", "fixed"].key == before
+    monkeypatch.setattr("render.stimuli.render_source_digest", lambda: "another render code")
+    assert plan_panels(study, runs, CameraSettings())["stand", "fixed"].key != before
+
+
 def test_bad_stimuli_input_is_one_clear_error(tmp_path) -> None:
     missing = CliRunner().invoke(cli, ["stimuli", "--study", str(tmp_path / "none.toml"), "--out", str(tmp_path / "s")])
     assert missing.exit_code == 1 and "study file not found" in missing.output

@@ -9,7 +9,7 @@ import pytest
 
 from sim.model import load_robot
 from sim.rotation import rpy_to_matrix
-from sim.run import RunConfig, controller_params, fall_reason, simulate, start_height
+from sim.run import RunConfig, controller_params, fall_reason, sim_source_digest, simulate, start_height
 from sim.runlog import read_run
 from sim.state import RobotState
 from sim.strategies import strategy_params
@@ -60,6 +60,15 @@ def test_digest_is_stable_and_changes_with_any_parameter() -> None:
     ]
     assert len({a.digest(), *(c.digest() for c in changed)}) == 5
     assert a.to_dict()["robot_sha256"] and a.to_dict()["cmd_vx"] == 0.3
+
+
+def test_digest_changes_with_the_sim_code(monkeypatch: pytest.MonkeyPatch) -> None:
+    config = RunConfig.create(gait="walk", strategy="fixed", cmd_vx=0.3)
+    assert config.to_dict()["sim_source_sha256"] == sim_source_digest()
+    before = config.digest()
+    real = sim_source_digest()
+    monkeypatch.setattr("sim.run.sim_source_digest", lambda: real[:-1] + ("0" if real[-1] != "0" else "1"))
+    assert config.digest() != before
 
 
 def test_fall_rules() -> None:
