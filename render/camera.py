@@ -9,62 +9,43 @@ of a gait are filmed from an identical camera path (see docs/render.md).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field, model_validator
 
-from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml, reject_unknown_keys
+from spinestudy.config import ConfigModel, Float, load_config
 
 
-@dataclass(frozen=True)
-class CameraSettings:
-    eye: tuple[float, float, float] = (1.68, 1.57, 1.22)  # m, relative to the start point on the ground
-    look_at_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, added to the tracked target
-    fov_deg: float = 35.0  # vertical; 30 (OSG's default) lets the passing robot overflow a 256 px panel
-    smoothing_s: float = 0.5  # moving-average window of the tracked path; removes the gait's bob
-    near_m: float = 0.05
-    far_m: float = 60.0
+class CameraSettings(ConfigModel):
+    """The `[camera]` table of a camera file; every field has the original videos' value as default."""
+
+    eye_m: tuple[Float, Float, Float] = (1.68, 1.57, 1.22)  # relative to the start point on the ground
+    look_at_offset_m: tuple[Float, Float, Float] = (0.0, 0.0, 0.0)  # added to the tracked target
+    fov_deg: Annotated[Float, Field(ge=1.0, le=150.0)] = 35.0  # vertical; 30 (OSG's default) lets the passing
+    # robot overflow a 256 px panel
+    smoothing_s: Annotated[Float, Field(ge=0.0)] = 0.5  # moving-average window of the tracked path; removes the bob
+    near_m: Annotated[Float, Field(gt=0.0)] = 0.05
+    far_m: Float = 60.0
+
+    @model_validator(mode="after")
+    def _clip_planes(self) -> CameraSettings:
+        if not self.near_m < self.far_m:
+            raise ValueError(f"camera needs 0 < near_m < far_m, not {self.near_m}, {self.far_m}")
+        return self
 
     def to_dict(self) -> dict[str, Any]:
-        return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(self).items()}
+        return self.model_dump(mode="json")
+
+
+class CameraFile(ConfigModel):
+    camera: CameraSettings = CameraSettings()
 
 
 def load_camera(path: Path) -> CameraSettings:
     """Read the `[camera]` table of a TOML file; every problem names the file and the key."""
-    raw = read_toml(path, "camera file")
-    try:
-        return parse_camera(raw.get("camera", {}))
-    except SpineStudyError as err:
-        raise SpineStudyError(f"{path}: {err}") from None
-
-
-def parse_camera(table: dict[str, Any]) -> CameraSettings:
-    reject_unknown_keys(table, [f.name for f in fields(CameraSettings)], "[camera]")
-    values: dict[str, Any] = {}
-    for key, value in table.items():
-        if key in ("eye", "look_at_offset"):
-            if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value)):
-                raise SpineStudyError(f"camera.{key} must be a list of three numbers (m), not {value!r}")
-            values[key] = tuple(float(v) for v in value)
-        elif _is_number(value):
-            values[key] = float(value)
-        else:
-            raise SpineStudyError(f"camera.{key} must be a number, not {value!r}")
-    camera = CameraSettings(**values)
-    if not 1.0 <= camera.fov_deg <= 150.0:
-        raise SpineStudyError(f"camera.fov_deg must lie in [1, 150] degrees, not {camera.fov_deg}")
-    if camera.smoothing_s < 0:
-        raise SpineStudyError(f"camera.smoothing_s must not be negative, not {camera.smoothing_s}")
-    if not 0 < camera.near_m < camera.far_m:
-        raise SpineStudyError(f"camera needs 0 < near_m < far_m, not {camera.near_m}, {camera.far_m}")
-    return camera
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    return load_config(path, CameraFile, "camera file").camera
 
 
 def smooth_path(times: np.ndarray, points: np.ndarray, window_s: float) -> np.ndarray:
@@ -80,7 +61,7 @@ def smooth_path(times: np.ndarray, points: np.ndarray, window_s: float) -> np.nd
 
 def eye_position(camera: CameraSettings, start: np.ndarray) -> np.ndarray:
     """World eye: the start point's ground projection plus the eye offset."""
-    return np.array([start[0], start[1], 0.0]) + np.asarray(camera.eye)
+    return np.array([start[0], start[1], 0.0]) + np.asarray(camera.eye_m)
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:

@@ -61,4 +61,4 @@ def link_pose_stack(model: RobotModel, names: tuple[str, ...], pos: np.ndarray, 
 
 def tracking_path(motion: Motion, camera: CameraSettings) -> np.ndarray:
     """Where the camera looks at each sample: the smoothed base path plus the look-at offset."""
-    return smooth_path(motion.t, motion.base_pos, camera.smoothing_s) + np.asarray(camera.look_at_offset)
+    return smooth_path(motion.t, motion.base_pos, camera.smoothing_s) + np.asarray(camera.look_at_offset_m)

@@ -8,23 +8,80 @@ The front-left phase is the reference the spine strategies follow.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from sim.jit import kernel
+from spinestudy.config import ConfigModel, Float, Str, parse_config
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml, read_validated, reject_unknown_keys
+from spinestudy.tomlfile import read_toml
 
 LEGS = ("fl", "fr", "rl", "rr")
 GAITS_FILE = Path(__file__).with_name("config") / "gaits.toml"
-_KEYS = {"stance_s", "swing_s", "swing_ratio", "offsets", "command", "max_stride_m"}
 _PRESET_KEYS = {"preset", "presets"}
 _T = TypeVar("_T")
 _NOT_RUN_PARAMS = ("command",)  # a run records its own command as cmd_vx, cmd_wz
+
+Positive = Annotated[Float, Field(gt=0.0)]
+Offset = Annotated[Float, Field(ge=0.0, lt=1.0)]  # a share of the cycle
+Ratio = Annotated[Float, Field(gt=0.0, lt=1.0)]
+
+
+class LegOffsets(ConfigModel):
+    """Phase offset psi of each leg (a share of the cycle): its own phase is (phi + psi) mod 1."""
+
+    fl: Offset
+    fr: Offset
+    rl: Offset
+    rr: Offset
+
+
+class VelocityCommand(ConfigModel):
+    vx: Float  # m/s forward
+    wz: Float  # rad/s yaw rate
+
+
+class Timing(ConfigModel):
+    """A named timing preset: it may override these keys of its gait only."""
+
+    stance_s: Positive | None = None
+    swing_s: Positive | None = None
+    swing_ratio: Ratio | None = None
+    max_stride_m: Positive | None = None
+
+
+class GaitTable(ConfigModel):
+    """One gait at one timing: the table a run records and hashes (its presets merged in)."""
+
+    stance_s: Positive
+    swing_s: Positive | None = None
+    swing_ratio: Ratio | None = None  # if set, swing = stance * r / (1 - r) at every speed
+    offsets: LegOffsets
+    command: VelocityCommand = VelocityCommand(vx=0.0, wz=0.0)
+    max_stride_m: Positive | None = None
+
+    @model_validator(mode="after")
+    def _one_swing(self) -> GaitTable:
+        if (self.swing_s is None) == (self.swing_ratio is None):
+            raise ValueError("give exactly one of swing_s and swing_ratio")
+        return self
+
+
+class GaitEntry(ConfigModel):
+    """A gait's table in gaits.toml: a GaitTable whose timing may come from named presets."""
+
+    stance_s: Positive | None = None
+    swing_s: Positive | None = None
+    swing_ratio: Ratio | None = None
+    offsets: LegOffsets
+    command: VelocityCommand = VelocityCommand(vx=0.0, wz=0.0)
+    max_stride_m: Positive | None = None
+    preset: Str | None = None
+    presets: dict[Str, Timing] = {}
 
 
 @dataclass(frozen=True)
@@ -71,7 +128,7 @@ def parse_gaits(raw: dict[str, Any], source: str) -> dict[str, GaitSpec]:
     if not raw:
         raise SpineStudyError(f"{source}: defines no gait")
     for name, body in raw.items():
-        for preset in body.get("presets", {}) if isinstance(body, dict) and isinstance(body.get("presets"), dict) else ():
+        for preset in parse_config(body, GaitEntry, f"{source}: gait {name!r}").presets:
             parse_gait(name, resolve_preset(name, body, preset, source), f"{source} (preset {preset!r})")
     return {name: parse_gait(name, resolve_preset(name, body, None, source), source) for name, body in raw.items()}
 
@@ -82,10 +139,9 @@ def load_gait(name: str, path: Path = GAITS_FILE) -> GaitSpec:
 
 def gait_presets(name: str, path: Path = GAITS_FILE) -> tuple[str, ...]:
     """The timing presets a gait offers (its default first); empty if it has one timing only."""
-    body = _pick(read_toml(path, "gaits file"), name)
-    presets = body.get("presets", {}) if isinstance(body, dict) else {}
-    default = body.get("preset")
-    return tuple(sorted(presets, key=lambda p: (p != default, p))) if isinstance(presets, dict) else ()
+    raw = read_toml(path, "gaits file")
+    entry = parse_config(_pick(raw, name), GaitEntry, f"{path}: gait {name!r}")
+    return tuple(sorted(entry.presets, key=lambda p: (p != entry.preset, p)))
 
 
 def gait_table(name: str, preset: str | None = None, path: Path = GAITS_FILE) -> dict[str, Any]:
@@ -95,34 +151,28 @@ def gait_table(name: str, preset: str | None = None, path: Path = GAITS_FILE) ->
     The default command is left out: it is not what a run uses (that is recorded
     as cmd_vx, cmd_wz), and leaving it out keeps the digests of cached runs.
     """
-    raw = read_validated(path, "gaits file", parse_gaits)
+    raw = read_toml(path, "gaits file")
+    parse_gaits(raw, str(path))
     table = resolve_preset(name, _pick(raw, name), preset, str(path))
-    parse_gait(name, table, str(path))
     return {key: value for key, value in table.items() if key not in _NOT_RUN_PARAMS}
 
 
 def resolve_preset(name: str, body: Any, preset: str | None, source: str) -> Any:
-    """A gait table with its timing preset (`preset`, or the table's own default) merged in.
+    """A gait's raw table with its timing preset (`preset`, or the table's own default) merged in.
 
     A gait may offer named timings, e.g. the trot's `paper-table` and `original-code`:
-    `[trot.presets.NAME]` tables override keys of `[trot]`, whose `preset` names the default.
+    `[trot.presets.NAME]` tables override timing keys of `[trot]`, whose `preset` names the default.
     """
     if not isinstance(body, dict) or not (_PRESET_KEYS & set(body) or preset):
         return body
     where = f"{source}: gait {name!r}"
-    presets = body.get("presets", {})
-    if not isinstance(presets, dict) or not all(isinstance(p, dict) for p in presets.values()):
-        raise SpineStudyError(f"{where}: presets must be tables, e.g. [{name}.presets.NAME]")
-    chosen = preset or body.get("preset")
-    if chosen not in presets:
-        offered = ", ".join(sorted(presets)) or "none"
+    entry = parse_config(body, GaitEntry, where)
+    chosen = preset or entry.preset
+    if chosen not in entry.presets:
+        offered = ", ".join(sorted(entry.presets)) or "none"
         raise SpineStudyError(f"{where}: unknown timing preset {chosen!r}; presets: {offered}")
-    timing = ("stance_s", "swing_s", "swing_ratio", "max_stride_m")
-    for key in presets[chosen]:
-        if key not in timing:
-            raise SpineStudyError(f"{where}: preset {chosen!r} may set only {', '.join(timing)}, not {key!r}")
     base = {key: value for key, value in body.items() if key not in _PRESET_KEYS}
-    return {**base, **presets[chosen]}
+    return {**base, **body["presets"][chosen]}
 
 
 def _pick(gaits: dict[str, _T], name: str) -> _T:
@@ -132,44 +182,16 @@ def _pick(gaits: dict[str, _T], name: str) -> _T:
 
 
 def parse_gait(name: str, body: Any, source: str) -> GaitSpec:
-    """A validated gait from its raw table; errors name the source, the gait and the key."""
-    where = f"{source}: gait {name!r}"
-    if not isinstance(body, dict):
-        raise SpineStudyError(f"{where} must be a table")
-    reject_unknown_keys(body, _KEYS, where)
-    stance = _positive(body, "stance_s", where)
-    if ("swing_s" in body) == ("swing_ratio" in body):
-        raise SpineStudyError(f"{where}: give exactly one of swing_s and swing_ratio")
-    ratio = _positive(body, "swing_ratio", where) if "swing_ratio" in body else None
-    if ratio is not None and ratio >= 1.0:
-        raise SpineStudyError(f"{where}.swing_ratio must be below 1, not {ratio}")
-    swing = _positive(body, "swing_s", where) if ratio is None else stance * ratio / (1.0 - ratio)
-    offsets_raw = body.get("offsets")
-    if not isinstance(offsets_raw, dict) or set(offsets_raw) != set(LEGS):
-        raise SpineStudyError(f"{where}: offsets must give exactly {', '.join(LEGS)}")
-    offsets = tuple(_number(offsets_raw, leg, f"{where}: offsets") for leg in LEGS)
-    if any(not 0.0 <= psi < 1.0 for psi in offsets):
-        raise SpineStudyError(f"{where}: offsets must lie in [0, 1)")
-    stride = _positive(body, "max_stride_m", where) if "max_stride_m" in body else None
-    command = body.get("command", {"vx": 0.0, "wz": 0.0})
-    if not isinstance(command, dict) or set(command) != {"vx", "wz"}:
-        raise SpineStudyError(f"{where}: command must give exactly vx, wz")
-    vx, wz = (_number(command, key, f"{where}: command") for key in ("vx", "wz"))
-    return GaitSpec(name, stance, swing, offsets, stride, (vx, wz), ratio)  # type: ignore[arg-type]
-
-
-def _number(table: dict[str, Any], key: str, where: str) -> float:
-    value = table.get(key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SpineStudyError(f"{where}.{key} must be a finite number, not {value!r}")
-    return float(value)
-
-
-def _positive(table: dict[str, Any], key: str, where: str) -> float:
-    value = _number(table, key, where)
-    if value <= 0.0:
-        raise SpineStudyError(f"{where}.{key} must be positive, not {value}")
-    return value
+    """A validated gait from its raw table (one timing); errors name the source, the gait and the key."""
+    table = parse_config(body, GaitTable, f"{source}: gait {name!r}")
+    ratio = table.swing_ratio
+    swing = table.swing_s if ratio is None else table.stance_s * ratio / (1.0 - ratio)
+    assert swing is not None  # GaitTable holds exactly one of swing_s and swing_ratio
+    offsets = table.offsets
+    return GaitSpec(
+        name, table.stance_s, swing, (offsets.fl, offsets.fr, offsets.rl, offsets.rr), table.max_stride_m,
+        (table.command.vx, table.command.wz), ratio,
+    )  # fmt: skip
 
 
 def leg_phases(phi: float, gait: GaitSpec) -> np.ndarray:

@@ -10,12 +10,11 @@ strategy has the world lock it instead.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule, gait_table, leg_phases, parse_gait
 from sim.kinematics import Kinematics, composite_body, cross3, solve3, spine_inertia_shares, stance_torques
@@ -26,16 +25,19 @@ from sim.rotation import exp_so3
 from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, plan_footholds
+from spinestudy.config import ConfigModel, Float, parse_config
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_validated, reject_unknown_keys
+from spinestudy.tomlfile import read_validated
 
 LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
 _SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])
-_TABLES = ("swing", "swing_pd", "mpc")
 
 
-@dataclass(frozen=True)
-class SwingGains:
+NonNegative = Annotated[Float, Field(ge=0.0)]
+Positive = Annotated[Float, Field(gt=0.0)]
+
+
+class SwingGains(ConfigModel):
     """Joint PD that tracks the swing arc, shaped by the leg's inertia: tau = M0 (wn² e + 2 zeta wn ė).
 
     M0 is the leg's joint-space inertia (roll, pitch, knee) at mid-swing, so every direction of the
@@ -43,20 +45,22 @@ class SwingGains:
     gains chattered under the 5 ms torque hold.
     """
 
-    natural_frequency_radps: float
-    damping_ratio: float
-    touchdown_progress: float  # from this share of the swing on, a foot that touches the ground is held there
+    natural_frequency_radps: Positive
+    damping_ratio: Positive
+    touchdown_progress: Annotated[Float, Field(ge=0.0, le=1.0)]  # from this share of the swing on, a foot
+    # that touches the ground is held there
 
 
-@dataclass(frozen=True)
-class LocomotionParams:
-    height_m: float
-    neutral_front_m: tuple[float, float]  # front feet's neutral foothold: x ahead of the base, |y|
-    neutral_rear_m: tuple[float, float]  # rear feet's: x behind the base, |y|
-    accel_mps2: float
-    yaw_accel_radps2: float
-    leash_m: float
-    leash_rad: float
+class LocomotionParams(ConfigModel):
+    """sim/config/locomotion.toml: every key required, none unknown."""
+
+    height_m: Positive
+    neutral_front_m: tuple[NonNegative, NonNegative]  # front feet's neutral foothold: x ahead of the base, |y|
+    neutral_rear_m: tuple[NonNegative, NonNegative]  # rear feet's: x behind the base, |y|
+    accel_mps2: NonNegative
+    yaw_accel_radps2: NonNegative
+    leash_m: NonNegative
+    leash_rad: NonNegative
     swing: SwingParams
     swing_pd: SwingGains
     mpc: MpcParams
@@ -73,23 +77,7 @@ def load_locomotion_params(path: Path = LOCOMOTION_FILE) -> LocomotionParams:
 
 def parse_locomotion_params(raw: dict[str, Any], source: str) -> LocomotionParams:
     """Typed parameters from the raw table; errors name the source and the key."""
-    top = {k: v for k, v in raw.items() if k not in _TABLES}
-    mpc = MpcParams(**_numbers(MpcParams, raw.get("mpc", {}), f"{source} [mpc]"))
-    if len(mpc.q_x) != 12 or len(mpc.q_u) != 3:
-        raise SpineStudyError(f"{source} [mpc]: q_x needs 12 weights (r, v, eta, omega) and q_u 3 (fx, fy, fz)")
-    if not (mpc.dt_s > 0 and 0 < mpc.decay <= 1 and mpc.mu > 0 and mpc.fz_max_factor > 0):
-        raise SpineStudyError(f"{source} [mpc]: dt_s, mu and fz_max_factor must be positive and decay in (0, 1]")
-    swing_pd = SwingGains(**_numbers(SwingGains, raw.get("swing_pd", {}), f"{source} [swing_pd]"))
-    if not (swing_pd.natural_frequency_radps > 0 and swing_pd.damping_ratio > 0 and swing_pd.touchdown_progress <= 1):
-        raise SpineStudyError(
-            f"{source} [swing_pd]: natural_frequency_radps and damping_ratio must be positive, touchdown_progress in [0, 1]"
-        )
-    return LocomotionParams(
-        **_numbers(LocomotionParams, top, source, skip=_TABLES),
-        swing=SwingParams(**_numbers(SwingParams, raw.get("swing", {}), f"{source} [swing]")),
-        swing_pd=swing_pd,
-        mpc=mpc,
-    )
+    return parse_config(raw, LocomotionParams, source)
 
 
 def run_params(gait: str, timing: str | None = None) -> dict[str, Any]:
@@ -107,36 +95,6 @@ def build_locomotion(
     spec = parse_gait(gait, params["gait"], "run parameters")
     controller_params = parse_locomotion_params(params["locomotion"], "run parameters")
     return LocomotionController(model, spec, cmd_vx, cmd_wz, strategy, controller_params)
-
-
-def _numbers(cls: type, table: dict[str, Any], where: str, skip: tuple[str, ...] = ()) -> dict[str, Any]:
-    """Fields of a dataclass of non-negative finite numbers (and tuples of them) from a TOML table.
-
-    The field's annotation says the shape: `int`, `float`, `tuple[float, float]` (that
-    many values) or `tuple[float, ...]` (any number).
-    """
-    wanted = {f.name: f for f in fields(cls) if f.name not in skip}
-    reject_unknown_keys(table, wanted, where)
-    values: dict[str, Any] = {}
-    for name, spec in wanted.items():
-        if name not in table:
-            raise SpineStudyError(f"{where}: missing '{name}'")
-        value = table[name]
-        items = value if isinstance(value, list) else [value]
-        if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 for v in items):
-            raise SpineStudyError(f"{where}: '{name}' must be non-negative finite number(s), not {value!r}")
-        if "tuple" in str(spec.type):
-            size = str(spec.type).count("float")
-            if not isinstance(value, list) or (size > 1 and len(value) != size):
-                raise SpineStudyError(f"{where}: '{name}' must be a list of {size if size > 1 else 'n'} numbers")
-            values[name] = tuple(float(v) for v in value)
-        elif spec.type == "int":
-            if not isinstance(value, int) or value < 1:
-                raise SpineStudyError(f"{where}: '{name}' must be a positive integer, not {value!r}")
-            values[name] = value
-        else:
-            values[name] = float(value)
-    return values
 
 
 class LocomotionController:

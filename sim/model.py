@@ -11,12 +11,14 @@ import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from sim.rotation import hat, matrix_to_rpy, rpy_to_matrix, transform
+from spinestudy.config import Bool, ConfigModel, Float, Int, Str, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
@@ -28,8 +30,6 @@ LEG_JOINTS = tuple(f"{leg}_{j}" for leg in LEGS for j in ("roll", "pitch", "knee
 ACTUATED = SPINE_JOINTS + LEG_JOINTS
 
 SHAPE_KINDS = {"box": 3, "cylinder": 2, "sphere": 1}  # kind -> number of size values
-PARTS = ("trunk", "leg", "foot", "head")
-JOINT_KINDS = ("revolute", "fixed")
 
 
 @dataclass(frozen=True)
@@ -284,84 +284,117 @@ def _urdf_joint(joint: Joint) -> list[str]:
     return lines
 
 
-def _vector(raw: dict[str, Any], key: str, n: int, where: str, default: list[float] | None = None) -> np.ndarray:
-    value = raw.get(key, default)
-    if value is None:
-        raise SpineStudyError(f"{where}: missing '{key}'")
-    array = np.asarray(value, dtype=float)
-    if array.shape != (n,) or not np.all(np.isfinite(array)):
-        raise SpineStudyError(f"{where}: '{key}' must be {n} finite numbers, got {value!r}")
-    return array
+Vector3 = tuple[Float, Float, Float]
+Positive = Annotated[Float, Field(gt=0.0)]
 
 
-def _frame(raw: dict[str, Any], where: str) -> np.ndarray:
-    xyz = _vector(raw, "xyz", 3, where)
-    rpy = _vector(raw, "rpy", 3, where, default=[0.0, 0.0, 0.0])
-    return transform(rpy_to_matrix(*rpy), xyz)
+class ShapeTable(ConfigModel):
+    kind: Literal["box", "cylinder", "sphere"]
+    size: tuple[Positive, ...]  # box (lx, ly, lz), cylinder (radius, length), sphere (radius,), m
+    xyz: Vector3  # m, in the link frame
+    rpy: Vector3 = (0.0, 0.0, 0.0)  # rad
+    part: Literal["trunk", "leg", "foot", "head"]
+    collides: Bool = True
+
+    @model_validator(mode="after")
+    def _size(self) -> ShapeTable:
+        if len(self.size) != SHAPE_KINDS[self.kind]:
+            raise ValueError(f"a {self.kind} needs {SHAPE_KINDS[self.kind]} size values, got {list(self.size)}")
+        return self
 
 
-def _parse_shape(raw: dict[str, Any], where: str) -> Shape:
-    kind = raw.get("kind")
-    if kind not in SHAPE_KINDS:
-        raise SpineStudyError(f"{where}: shape kind must be one of {sorted(SHAPE_KINDS)}, got {kind!r}")
-    size = _vector(raw, "size", SHAPE_KINDS[kind], where)
-    if np.any(size <= 0):
-        raise SpineStudyError(f"{where}: shape size must be positive, got {size.tolist()}")
-    part = raw.get("part")
-    if part not in PARTS:
-        raise SpineStudyError(f"{where}: shape part must be one of {PARTS}, got {part!r}")
-    return Shape(kind, tuple(float(s) for s in size), _frame(raw, where), part, bool(raw.get("collides", True)))
+class LinkTable(ConfigModel):
+    name: Str
+    mass: Positive  # kg; DART needs it positive
+    com: Vector3  # m, link frame
+    com_rpy: Vector3 = (0.0, 0.0, 0.0)  # rad: the inertial frame in the link frame
+    inertia: tuple[Float, Float, Float, Float, Float, Float]  # ixx, iyy, izz, ixy, ixz, iyz, kg m^2
+    shapes: tuple[ShapeTable, ...] = ()
 
 
-def _parse_link(raw: dict[str, Any]) -> Link:
-    name = str(raw.get("name", "?"))
-    where = f"link {name!r}"
-    mass = float(raw.get("mass", 0.0))
-    if not mass > 0:
-        raise SpineStudyError(f"{where}: mass must be positive (DART needs it), got {mass}")
-    ixx, iyy, izz, ixy, ixz, iyz = _vector(raw, "inertia", 6, where)
+class JointTable(ConfigModel):
+    name: Str
+    kind: Literal["revolute", "fixed"]
+    parent: Str
+    child: Str
+    xyz: Vector3  # m: the child frame at q = 0 in the parent frame
+    rpy: Vector3 = (0.0, 0.0, 0.0)  # rad
+    axis: Vector3 | None = None  # unit, child frame; revolute joints only (as the rest below)
+    lower: Float | None = None  # rad
+    upper: Float | None = None  # rad
+    effort: Positive | None = None  # Nm
+    velocity: Positive | None = None  # rad/s
+    gear_ratio: Annotated[Int, Field(ge=1)] | None = None  # motor turns per joint turn
+    damping: Annotated[Float, Field(ge=0.0)] = 0.0  # Nm s/rad
+
+    @model_validator(mode="after")
+    def _revolute(self) -> JointTable:
+        limits = (self.axis, self.lower, self.upper, self.effort, self.velocity, self.gear_ratio)
+        if self.kind == "revolute" and any(value is None for value in limits):
+            raise ValueError(f"revolute joint {self.name!r} needs axis, lower, upper, effort, velocity and gear_ratio")
+        return self
+
+
+class RobotSection(ConfigModel):
+    name: Str
+    root: Str
+    foot_radius: Positive = 0.015  # m
+
+
+class RobotFile(ConfigModel):
+    """sim/robot/ester.toml."""
+
+    robot: RobotSection
+    standing_pose: dict[Str, Float] = {}  # rad; unlisted actuated joints start at 0
+    links: tuple[LinkTable, ...]
+    joints: tuple[JointTable, ...]
+
+
+def _frame(xyz: tuple[float, float, float], rpy: tuple[float, float, float]) -> np.ndarray:
+    return transform(rpy_to_matrix(*np.asarray(rpy, dtype=float)), np.asarray(xyz, dtype=float))
+
+
+def _shape(table: ShapeTable) -> Shape:
+    return Shape(table.kind, table.size, _frame(table.xyz, table.rpy), table.part, table.collides)
+
+
+def _link(table: LinkTable) -> Link:
+    ixx, iyy, izz, ixy, ixz, iyz = table.inertia
     inertia_local = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    R = rpy_to_matrix(*_vector(raw, "com_rpy", 3, where, default=[0.0, 0.0, 0.0]))
+    R = rpy_to_matrix(*np.asarray(table.com_rpy, dtype=float))
     inertia = R @ inertia_local @ R.T
     if np.min(np.linalg.eigvalsh(inertia)) <= 0:
-        raise SpineStudyError(f"{where}: inertia is not positive definite")
-    shapes = tuple(_parse_shape(s, where) for s in raw.get("shapes", []))
-    return Link(name, mass, _vector(raw, "com", 3, where), inertia, shapes)
+        raise SpineStudyError(f"link {table.name!r}: inertia is not positive definite")
+    return Link(table.name, table.mass, np.asarray(table.com, dtype=float), inertia, tuple(map(_shape, table.shapes)))
 
 
-def _parse_joint(raw: dict[str, Any]) -> Joint:
-    name = str(raw.get("name", "?"))
-    where = f"joint {name!r}"
-    kind = raw.get("kind")
-    if kind not in JOINT_KINDS:
-        raise SpineStudyError(f"{where}: kind must be one of {JOINT_KINDS}, got {kind!r}")
-    origin = _frame(raw, where)
-    if kind == "fixed":
-        return Joint(name, kind, str(raw["parent"]), str(raw["child"]), origin, np.zeros(3), 0.0, 0.0, 0.0, 0.0, 1)
-    axis = _vector(raw, "axis", 3, where)
+def _joint(table: JointTable) -> Joint:
+    where = f"joint {table.name!r}"
+    origin = _frame(table.xyz, table.rpy)
+    if table.kind == "fixed":
+        return Joint(table.name, table.kind, table.parent, table.child, origin, np.zeros(3), 0.0, 0.0, 0.0, 0.0, 1)
+    assert table.axis is not None and table.lower is not None and table.upper is not None  # JointTable checked
+    assert table.effort is not None and table.velocity is not None and table.gear_ratio is not None
+    axis = np.asarray(table.axis, dtype=float)
     if not math.isclose(float(np.linalg.norm(axis)), 1.0, rel_tol=1e-9):
         raise SpineStudyError(f"{where}: axis must be a unit vector, got {axis.tolist()}")
-    lower, upper = float(raw["lower"]), float(raw["upper"])
-    if not lower < upper:
-        raise SpineStudyError(f"{where}: lower limit {lower} must be below upper limit {upper}")
-    effort, velocity, gear = float(raw["effort"]), float(raw["velocity"]), int(raw["gear_ratio"])
-    if effort <= 0 or velocity <= 0 or gear < 1:
-        raise SpineStudyError(f"{where}: effort, velocity and gear_ratio must be positive")
+    if not table.lower < table.upper:
+        raise SpineStudyError(f"{where}: lower limit {table.lower} must be below upper limit {table.upper}")
     return Joint(
-        name, kind, str(raw["parent"]), str(raw["child"]), origin, axis,
-        lower, upper, effort, velocity, gear, float(raw.get("damping", 0.0)),
-    )
+        table.name, table.kind, table.parent, table.child, origin, axis,
+        table.lower, table.upper, table.effort, table.velocity, table.gear_ratio, table.damping,
+    )  # fmt: skip
 
 
 def parse_robot(raw: dict[str, Any], source: str = "robot description") -> RobotModel:
     """Build and validate a RobotModel from the parsed TOML tables."""
+    description = parse_config(raw, RobotFile, source)
     try:
-        robot = raw["robot"]
-        links = {link.name: link for link in map(_parse_link, raw["links"])}
-        joints = tuple(map(_parse_joint, raw["joints"]))
-    except (KeyError, TypeError, ValueError) as err:
-        raise SpineStudyError(f"{source}: malformed robot description ({type(err).__name__}: {err})") from err
-    root = robot.get("root")
+        links = {link.name: link for link in map(_link, description.links)}
+        joints = tuple(map(_joint, description.joints))
+    except SpineStudyError as err:
+        raise SpineStudyError(f"{source}: {err}") from None
+    root = description.robot.root
     if root not in links:
         raise SpineStudyError(f"{source}: root link {root!r} is not defined")
     placed = {root}
@@ -379,11 +412,11 @@ def parse_robot(raw: dict[str, Any], source: str = "robot description") -> Robot
     missing_feet = [f"{leg}_foot" for leg in LEGS if f"{leg}_foot" not in links]
     if missing_feet:
         raise SpineStudyError(f"{source}: missing foot links {missing_feet}")
-    standing = {str(k): float(v) for k, v in raw.get("standing_pose", {}).items()}
+    standing = dict(description.standing_pose)
     unknown = sorted(set(standing) - set(ACTUATED))
     if unknown:
         raise SpineStudyError(f"{source}: standing_pose names unknown joints {unknown}")
-    return RobotModel(links, joints, root, float(robot.get("foot_radius", 0.015)), standing)
+    return RobotModel(links, joints, root, description.robot.foot_radius, standing)
 
 
 def read_robot(path: Path) -> RobotModel:

@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import daqp
 import numpy as np
+from pydantic import Field
 
 from sim.jit import cross3_kernel, hat_kernel, kernel, matmul3, matvec3
+from spinestudy.config import ConfigModel, Float, Int
 from spinestudy.constants import GRAVITY_MPS2
 
 GRAVITY = np.array([0.0, 0.0, -GRAVITY_MPS2])
@@ -29,16 +32,47 @@ _A_KINEMATIC[0:3, 3:6] = _A_KINEMATIC[6:9, 9:12] = np.eye(3)
 _EYE = np.eye(_NX)
 
 
-@dataclass(frozen=True)
-class MpcParams:
-    horizon: int = 6
-    dt_s: float = 0.08
-    decay: float = 0.95  # weight of step k is decay**k
-    mu: float = 0.5  # friction pyramid |fx|, |fy| <= mu fz
-    fz_max_factor: float = 3.0  # fz <= factor * m g / n_stance
-    fz_min_n: float = 0.0  # fz >= this for every stance foot: an unloaded stance foot slides
-    q_x: tuple[float, ...] = (1e5, 2e5, 3e5, 5e2, 1e3, 1e3, 1e4, 2e4, 8e2, 40.0, 40.0, 10.0)
-    q_u: tuple[float, float, float] = (0.1, 0.2, 0.1)
+NonNegative = Annotated[Float, Field(ge=0.0)]
+Positive = Annotated[Float, Field(gt=0.0)]
+
+
+class AxisWeights(ConfigModel):
+    """One weight per axis of a 3-vector."""
+
+    x: NonNegative
+    y: NonNegative
+    z: NonNegative
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.z)
+
+
+class StateWeights(ConfigModel):
+    """The diagonal of Q, named: the weight of each state error per axis, in the state's order
+    r (COM position, world), v (COM velocity, world), eta (rotation error, body), omega (angular velocity, body)."""
+
+    position: AxisWeights
+    velocity: AxisWeights
+    orientation: AxisWeights
+    angular_velocity: AxisWeights
+
+    def q_x(self) -> tuple[float, ...]:
+        """The 12 weights in state order."""
+        parts = (self.position, self.velocity, self.orientation, self.angular_velocity)
+        return tuple(w for part in parts for w in part.as_tuple())
+
+
+class MpcParams(ConfigModel):
+    """The MPC's table of sim/config/locomotion.toml ([mpc])."""
+
+    horizon: Annotated[Int, Field(ge=1)]  # steps
+    dt_s: Positive
+    decay: Annotated[Float, Field(gt=0.0, le=1.0)]  # weight of step k is decay**k
+    mu: Positive  # friction pyramid |fx|, |fy| <= mu fz
+    fz_max_factor: Positive  # fz <= factor * m g / n_stance
+    fz_min_n: NonNegative  # fz >= this for every stance foot: an unloaded stance foot slides
+    state_weights: StateWeights  # Q
+    force_weights: AxisWeights  # R, per foot: fx, fy, fz
 
 
 @dataclass(frozen=True)
@@ -191,8 +225,8 @@ class StanceMpc:
         self.body = body
         H = params.horizon
         weights = params.decay ** np.arange(H)
-        self._qx = (weights[:, None] * np.asarray(params.q_x)[None, :]).ravel()  # x_1..x_H
-        self._qu = (weights[:, None] * np.tile(params.q_u, 4)[None, :]).ravel()  # u_0..u_{H-1}
+        self._qx = (weights[:, None] * np.asarray(params.state_weights.q_x())[None, :]).ravel()  # x_1..x_H
+        self._qu = (weights[:, None] * np.tile(params.force_weights.as_tuple(), 4)[None, :]).ravel()  # u_0..u_{H-1}
         mu = params.mu
         self._friction = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu]])
         self._friction_lo = np.array([-_INF, 0.0, -_INF, 0.0])

@@ -14,11 +14,12 @@ import itertools
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import click
 import numpy as np
 import pandas as pd
+from pydantic import Field, model_validator
 
 from sim.cost import CostTerms, CostWeights, cost_terms
 from sim.locomotion import build_locomotion
@@ -28,6 +29,7 @@ from sim.run import RunConfig, simulate
 from sim.runlog import read_run
 from sim.state import RobotState
 from sim.strategies import JOINT_KEYS, STRATEGIES, build_strategy, parse_gait_params, strategy_params
+from spinestudy.config import ConfigModel, Float, Str, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
@@ -78,13 +80,46 @@ def _mirror(front: dict[str, float], rules: dict[str, dict[str, float]]) -> dict
     return rear
 
 
-def _numbers(values: Any, where: str) -> list[float]:
-    if not isinstance(values, list) or not values:
-        raise SpineStudyError(f"{where} must be a non-empty list of numbers")
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise SpineStudyError(f"{where} must hold finite numbers, got {v!r}")
-    return [float(v) for v in values]
+Values = Annotated[tuple[Float, ...], Field(min_length=1)]
+
+
+class MirrorRule(ConfigModel):
+    """How a rear joint's value follows the front one's: value * scale + add."""
+
+    add: Float = 0.0
+    scale: Float = 1.0
+
+
+class RearRules(ConfigModel):
+    pitch: dict[Str, MirrorRule] = {}
+    yaw: dict[Str, MirrorRule] = {}
+
+
+class GridSection(ConfigModel):
+    """One family's section of search.toml."""
+
+    strategy: Str
+    pitch: dict[Str, Values]  # field -> values tried for the front pitch joint
+    yaw: dict[Str, Values]
+    rear: RearRules = RearRules()
+    weights: dict[Str, Float]  # W1..W11 by CostTerms name
+
+    @model_validator(mode="after")
+    def _fields_of_the_strategy(self) -> GridSection:
+        joint_params = STRATEGIES[self.strategy].Joint if self.strategy in STRATEGIES else None
+        if joint_params is None:
+            raise ValueError(f"strategy must name a strategy with parameters, got {self.strategy!r}")
+        names = list(joint_params.model_fields)
+        for joint, table in (("pitch", self.pitch), ("yaw", self.yaw)):
+            if sorted(table) != sorted(names):
+                raise ValueError(f"{joint} must list values for exactly {', '.join(names)}")
+            unknown = sorted(set(getattr(self.rear, joint)) - set(names))
+            if unknown:
+                raise ValueError(f"rear.{joint} names {', '.join(unknown)}, not one of {', '.join(names)}")
+        weight_names = [f.name for f in fields(CostWeights)]
+        if sorted(self.weights) != sorted(weight_names):
+            raise ValueError(f"weights must give exactly {', '.join(weight_names)}")
+        return self
 
 
 def load_grid(family: str, path: Path | None = None) -> SearchGrid:
@@ -93,35 +128,19 @@ def load_grid(family: str, path: Path | None = None) -> SearchGrid:
     raw = read_toml(path, "grid file")
     if family not in raw:
         raise SpineStudyError(f"grid file {path} has no [{family}] section; it has: {', '.join(raw) or 'none'}")
-    section = raw[family]
     where = f"{path}: [{family}]"
-    strategy = section.get("strategy")
-    if strategy not in STRATEGIES or STRATEGIES[strategy].Joint is None:
-        raise SpineStudyError(f"{where}.strategy must name a strategy with parameters, got {strategy!r}")
-    names = [f.name for f in fields(STRATEGIES[strategy].Joint)]
-    grids = {}
-    for joint in ("pitch", "yaw"):
-        table = section.get(joint)
-        if not isinstance(table, dict) or sorted(table) != sorted(names):
-            raise SpineStudyError(f"{where}.{joint} must list values for exactly {', '.join(names)}")
-        grids[joint] = {n: _numbers(table[n], f"{where}.{joint}.{n}") for n in names}
-    rear = section.get("rear", {})
-    if not isinstance(rear, dict) or not set(rear) <= {"pitch", "yaw"}:
-        raise SpineStudyError(f"{where}.rear must be a table with pitch and/or yaw rules")
-    rules: dict[str, dict[str, dict[str, float]]] = {}
-    for joint in ("pitch", "yaw"):
-        rules[joint] = {}
-        for name, rule in rear.get(joint, {}).items():
-            if name not in names or not isinstance(rule, dict) or not set(rule) <= {"add", "scale"} or not rule:
-                raise SpineStudyError(f"{where}.rear.{joint}.{name} must be {{ add = x }} or {{ scale = k }} on one of {', '.join(names)}")
-            rules[joint][name] = {k: _numbers([v], f"{where}.rear.{joint}.{name}.{k}")[0] for k, v in rule.items()}
-    weights_raw = section.get("weights", {})
-    weight_names = [f.name for f in fields(CostWeights)]
-    if not isinstance(weights_raw, dict) or sorted(weights_raw) != sorted(weight_names):
-        raise SpineStudyError(f"{where}.weights must give exactly {', '.join(weight_names)}")
-    weights = CostWeights(**{n: _numbers([weights_raw[n]], f"{where}.weights.{n}")[0] for n in weight_names})
-    grid = SearchGrid(family, strategy, grids["pitch"], grids["yaw"], rules, weights)
-    parse_gait_params(strategy, grid.candidates()[0], where)  # the mirrored values must be valid too
+    section = parse_config(raw[family], GridSection, where)
+    rules = {
+        joint: {name: {"add": rule.add, "scale": rule.scale} for name, rule in getattr(section.rear, joint).items()}
+        for joint in ("pitch", "yaw")
+    }
+    grid = SearchGrid(
+        family, section.strategy,
+        {name: list(values) for name, values in section.pitch.items()},
+        {name: list(values) for name, values in section.yaw.items()},
+        rules, CostWeights(**section.weights),
+    )  # fmt: skip
+    parse_gait_params(section.strategy, grid.candidates()[0], where)  # the mirrored values must be valid too
     return grid
 
 

@@ -14,22 +14,60 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field
 
 from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
 from sim.state import RobotState
 from spinestudy.constants import GRAVITY_MPS2
+from spinestudy.config import ConfigModel, Float, parse_config
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_validated, reject_unknown_keys
+from spinestudy.tomlfile import read_validated
 
 STAND_FILE = Path(__file__).parent / "config" / "stand.toml"
 GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY_MPS2])
 HEIGHT_RATE_M_S = 0.1  # how fast the base height target moves from landing to height_m
-_JOINT_GROUPS = ("spine", "roll", "pitch", "knee")
 _IK_TOLERANCE_M = 1e-9
+
+
+NonNegative = Annotated[Float, Field(ge=0.0)]
+PerAxis = tuple[NonNegative, NonNegative, NonNegative]
+
+
+class GroupGains(ConfigModel):
+    """One gain per joint group; every joint of a group gets its group's."""
+
+    spine: NonNegative
+    roll: NonNegative
+    pitch: NonNegative
+    knee: NonNegative
+
+    def per_joint(self) -> np.ndarray:
+        """(16,) ACTUATED order."""
+        return np.array([getattr(self, _group(name)) for name in ACTUATED], dtype=float)
+
+
+class JointGains(ConfigModel):
+    kp: GroupGains  # Nm/rad
+    kd: GroupGains  # Nm s/rad
+
+
+class BaseGains(ConfigModel):
+    kp_pos: PerAxis  # N/m, world x, y, z
+    kd_pos: PerAxis  # N s/m
+    kp_rot: PerAxis  # Nm/rad, roll, pitch, yaw
+    kd_rot: PerAxis  # Nm s/rad
+
+
+class StandTable(ConfigModel):
+    """sim/config/stand.toml."""
+
+    height_m: Annotated[Float, Field(gt=0.1, lt=0.3)]
+    joint: JointGains
+    base: BaseGains
 
 
 @dataclass(frozen=True)
@@ -47,20 +85,6 @@ def _group(joint: str) -> str:
     return "spine" if joint.startswith("spine") else joint.split("_")[1]
 
 
-def _positive_vector(table: dict[str, Any], key: str, n: int, where: str) -> np.ndarray:
-    value = np.asarray(table.get(key, []), dtype=float)
-    if value.shape != (n,) or not np.all(np.isfinite(value)) or np.any(value < 0):
-        raise SpineStudyError(f"{where}: '{key}' must be {n} non-negative numbers")
-    return value
-
-
-def _per_joint(table: dict[str, Any], where: str) -> np.ndarray:
-    if not isinstance(table, dict) or set(table) != set(_JOINT_GROUPS):
-        raise SpineStudyError(f"{where}: give exactly {', '.join(_JOINT_GROUPS)}, got {table!r}")
-    by_group = _positive_vector({"v": [table[g] for g in _JOINT_GROUPS]}, "v", 4, where)
-    return np.array([by_group[_JOINT_GROUPS.index(_group(name))] for name in ACTUATED])
-
-
 def read_stand_file(path: Path = STAND_FILE) -> dict[str, Any]:
     """The raw stand table (what a run records and hashes), validated."""
     return read_validated(path, "stand gains", parse_stand_gains)
@@ -68,23 +92,17 @@ def read_stand_file(path: Path = STAND_FILE) -> dict[str, Any]:
 
 def parse_stand_gains(raw: dict[str, Any], source: str) -> StandGains:
     """Typed gains from the raw table; errors name the source and the key."""
-    reject_unknown_keys(raw, ("height_m", "joint", "base"), source)
-    height = raw.get("height_m")
-    if isinstance(height, bool) or not isinstance(height, (int, float)) or not 0.1 < height < 0.3:
-        raise SpineStudyError(f"{source}: height_m must be a number between 0.1 and 0.3 m, got {height!r}")
-    try:
-        joint, base = raw["joint"], raw["base"]
-        return StandGains(
-            height_m=float(height),
-            joint_kp=_per_joint(joint["kp"], f"{source} [joint] kp"),
-            joint_kd=_per_joint(joint["kd"], f"{source} [joint] kd"),
-            kp_pos=_positive_vector(base, "kp_pos", 3, f"{source} [base]"),
-            kd_pos=_positive_vector(base, "kd_pos", 3, f"{source} [base]"),
-            kp_rot=_positive_vector(base, "kp_rot", 3, f"{source} [base]"),
-            kd_rot=_positive_vector(base, "kd_rot", 3, f"{source} [base]"),
-        )
-    except (KeyError, TypeError, ValueError) as err:
-        raise SpineStudyError(f"{source}: missing or malformed table ({err})") from err
+    table = parse_config(raw, StandTable, source)
+    base = table.base
+    return StandGains(
+        height_m=table.height_m,
+        joint_kp=table.joint.kp.per_joint(),
+        joint_kd=table.joint.kd.per_joint(),
+        kp_pos=np.array(base.kp_pos),
+        kd_pos=np.array(base.kd_pos),
+        kp_rot=np.array(base.kp_rot),
+        kd_rot=np.array(base.kd_rot),
+    )
 
 
 def load_stand_gains(path: Path = STAND_FILE) -> StandGains:

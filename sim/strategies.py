@@ -11,14 +11,16 @@ Formulas, sources and where the paper and the original code disagree: docs/strat
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, Mapping, Protocol
+from typing import Annotated, Any, ClassVar, Generic, Mapping, Protocol, TypeVar
 
 import numpy as np
+from pydantic import Field
 
 from sim.compat import biases
 from sim.state import RobotState
+from spinestudy.config import ConfigModel, Float, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
@@ -50,33 +52,68 @@ class Strategy(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class StiffnessJoint:
-    kp_amplitude: float  # Nm/rad
-    kp_phase_deg: float
-    kp_offset: float  # Nm/rad
-    kd: float  # Nm·s/rad
+NonNegative = Annotated[Float, Field(ge=0.0)]
 
 
-@dataclass(frozen=True)
-class FootJoint:
-    gain: float  # pitch: rad per m of fore-aft foot offset; yaw: rad per rad of foot-line angle
-    kp: float
-    kd: float
+class StiffnessJoint(ConfigModel):
+    kp_amplitude: Float  # Nm/rad
+    kp_phase_deg: Float
+    kp_offset: Float  # Nm/rad
+    kd: NonNegative  # Nm·s/rad
 
 
-@dataclass(frozen=True)
-class TimeJoint:
-    amplitude_deg: float
-    phase_deg: float
-    kp: float
-    kd: float
+class FootJoint(ConfigModel):
+    gain: Float  # pitch: rad per m of fore-aft foot offset; yaw: rad per rad of foot-line angle
+    kp: NonNegative  # Nm/rad
+    kd: NonNegative  # Nm·s/rad
+
+
+class TimeJoint(ConfigModel):
+    amplitude_deg: Float
+    phase_deg: Float
+    kp: NonNegative  # Nm/rad
+    kd: NonNegative  # Nm·s/rad
+
+
+J = TypeVar("J", StiffnessJoint, FootJoint, TimeJoint)
+
+
+class SpineJoints(ConfigModel, Generic[J]):
+    """One strategy's table for one gait: a parameter set per spine joint (JOINT_KEYS)."""
+
+    front_pitch: J
+    front_yaw: J
+    rear_pitch: J
+    rear_yaw: J
+
+    def in_order(self) -> tuple[J, J, J, J]:
+        """SPINE_JOINTS order."""
+        return (self.front_pitch, self.front_yaw, self.rear_pitch, self.rear_yaw)
+
+
+class NoParameters(ConfigModel):
+    """The table of a strategy that takes no parameters (fixed): empty."""
+
+
+JointParams = type[StiffnessJoint] | type[FootJoint] | type[TimeJoint]
+# one model per joint parameter set: pydantic builds a generic's parametrisation once
+_TABLES: dict[JointParams, type[SpineJoints[Any]]] = {
+    StiffnessJoint: SpineJoints[StiffnessJoint], FootJoint: SpineJoints[FootJoint], TimeJoint: SpineJoints[TimeJoint],
+}  # fmt: skip
+
+
+class StrategyClass(Protocol):
+    """A strategy class: its joint parameter model (None: no parameters) and its constructor."""
+
+    Joint: JointParams | None
+
+    def __call__(self, name: str, joints: tuple[Any, ...], compat: str = "none") -> Strategy: ...
 
 
 class FixedSpine:
     """The baseline: the world locks the spine at 0, so it takes no torque and no power."""
 
-    Joint: ClassVar[type | None] = None
+    Joint: ClassVar[JointParams | None] = None
     locks_spine = True
 
     def __init__(self, name: str, joints: tuple[Any, ...], compat: str = "none") -> None:
@@ -91,7 +128,7 @@ class FixedSpine:
 class StiffnessSpine:
     """A straight spine whose stiffness rises and falls once per gait cycle: Kp = |A·sin(2πφ + B) + C|."""
 
-    Joint: ClassVar[type] = StiffnessJoint
+    Joint: ClassVar[JointParams | None] = StiffnessJoint
     locks_spine = False
 
     def __init__(self, name: str, joints: tuple[StiffnessJoint, ...], compat: str = "none") -> None:
@@ -126,7 +163,7 @@ class FootTrackingSpine:
     position of that end's feet, not their mean offset from neutral (docs/strategies.md).
     """
 
-    Joint: ClassVar[type] = FootJoint
+    Joint: ClassVar[JointParams | None] = FootJoint
     locks_spine = False
 
     def __init__(self, name: str, joints: tuple[FootJoint, ...], compat: str = "none") -> None:
@@ -159,7 +196,7 @@ class FootTrackingSpine:
 class TimeVaryingSpine:
     """A spine wave locked to the gait clock: pitch twice per cycle, yaw once (as in the original)."""
 
-    Joint: ClassVar[type] = TimeJoint
+    Joint: ClassVar[JointParams | None] = TimeJoint
     locks_spine = False
     CYCLES_PER_GAIT_CYCLE = np.array([2.0, 1.0, 2.0, 1.0])  # FP, FY, RP, RY
 
@@ -178,7 +215,7 @@ class TimeVaryingSpine:
 
 
 # strategy name (the TOML section) -> class; time-real and time-opt differ only in their numbers
-STRATEGIES: dict[str, type] = {
+STRATEGIES: dict[str, StrategyClass] = {
     "fixed": FixedSpine,
     "stiffness": StiffnessSpine,
     "foot": FootTrackingSpine,
@@ -188,47 +225,20 @@ STRATEGIES: dict[str, type] = {
 STRATEGY_NAMES: tuple[str, ...] = tuple(STRATEGIES)
 
 
-def _check_name(name: str) -> type:
+def _check_name(name: str) -> StrategyClass:
     if name not in STRATEGIES:
         raise SpineStudyError(f"unknown strategy {name!r}; valid strategies: {', '.join(STRATEGY_NAMES)}")
     return STRATEGIES[name]
-
-
-def _parse_joint(cls: type, raw: Any, where: str) -> Any:
-    if not isinstance(raw, dict):
-        raise SpineStudyError(f"{where} must be a table of {', '.join(f.name for f in fields(cls))}")
-    names = [f.name for f in fields(cls)]
-    missing = [n for n in names if n not in raw]
-    unknown = sorted(set(raw) - set(names))
-    if missing or unknown:
-        raise SpineStudyError(
-            f"{where}: missing {missing or 'nothing'}, unknown {unknown or 'nothing'}; expected {', '.join(names)}"
-        )
-    values: dict[str, float] = {}
-    for n in names:
-        v = raw[n]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise SpineStudyError(f"{where}.{n} must be a finite number, got {v!r}")
-        if n in ("kp", "kd") and v < 0:
-            raise SpineStudyError(f"{where}.{n} must be >= 0, got {v}")
-        values[n] = float(v)
-    return cls(**values)
 
 
 def parse_gait_params(name: str, gait_table: Any, where: str = "") -> tuple[Any, ...]:
     """Validate one strategy's table for one gait; returns one parameter set per spine joint."""
     cls = _check_name(name).Joint
     where = where or name
-    if not isinstance(gait_table, dict):
-        raise SpineStudyError(f"{where} must be a table")
     if cls is None:
-        if gait_table:
-            raise SpineStudyError(f"{where}: strategy {name!r} takes no parameters, got {sorted(gait_table)}")
+        parse_config(gait_table, NoParameters, where)
         return ()
-    unknown = sorted(set(gait_table) - set(JOINT_KEYS))
-    if unknown:
-        raise SpineStudyError(f"{where}: unknown joints {unknown}; valid joints: {', '.join(JOINT_KEYS)}")
-    return tuple(_parse_joint(cls, gait_table.get(key), f"{where}.{key}") for key in JOINT_KEYS)
+    return parse_config(gait_table, _TABLES[cls], where).in_order()
 
 
 def read_strategy_file(path: Path | None = None) -> dict[str, dict[str, dict[str, Any]]]:

@@ -8,19 +8,24 @@ foot clears the ground early and lands nearly vertically.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
 
 from sim.jit import kernel
+from spinestudy.config import ConfigModel, Float
+
+NonNegative = Annotated[Float, Field(ge=0.0)]
 
 
-@dataclass(frozen=True)
-class SwingParams:
-    lift_m: tuple[float, float] = (0.03, 0.05)  # z raise of control points 1 and 2
-    raibert_gain_s: float = 0.101  # K in K (v - v_cmd)
-    clip_m: tuple[float, float] = (0.055, 0.015)  # |x|, |y| limit of the foothold offset
-    touchdown_depth_m: float = 0.0  # the arc ends this far below the lift-off height, so a lagging foot lands on time
+class SwingParams(ConfigModel):
+    """The swing table of sim/config/locomotion.toml ([swing])."""
+
+    lift_m: tuple[NonNegative, NonNegative]  # z raise of control points 1 and 2
+    raibert_gain_s: NonNegative  # K in K (v - v_cmd)
+    clip_m: tuple[NonNegative, NonNegative]  # |x|, |y| limit of the foothold offset
+    touchdown_depth_m: NonNegative  # the arc ends this far below the lift-off height, so a lagging foot lands on time
 
 
 def bezier(start: np.ndarray, end: np.ndarray, s: float, params: SwingParams) -> tuple[np.ndarray, np.ndarray]:

@@ -50,8 +50,12 @@ def load_config(path: Path, model: type[M], what: str) -> M:
 
 
 def describe(err: ValidationError) -> str:
-    """The first problem of a validation error as one line: `key.sub: message (got value)`."""
-    first = err.errors(include_url=False)[0]
+    """The first problem of a validation error as one line: `key.sub: message (got value)`.
+
+    An unknown key comes first: it is usually a misspelling of the key also reported missing.
+    """
+    problems = err.errors(include_url=False)
+    first = next((p for p in problems if p["type"] == "extra_forbidden"), problems[0])
     key = ".".join(str(part) for part in first["loc"]) or "(top level)"
     if first["type"] == "extra_forbidden":
         return f"unknown key {key!r}"

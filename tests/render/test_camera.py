@@ -44,20 +44,21 @@ def test_smoothing_keeps_a_straight_path_and_removes_the_gait_bob() -> None:
 
 def test_camera_file_overrides_defaults(tmp_path) -> None:
     path = tmp_path / "camera.toml"
-    path.write_text("[camera]\neye = [2, 1.5, 1.0]\nfov_deg = 40\n")
+    path.write_text("[camera]\neye_m = [2, 1.5, 1.0]\nfov_deg = 40\n")
     camera = load_camera(path)
-    assert camera.eye == (2.0, 1.5, 1.0) and camera.fov_deg == 40.0
-    assert camera.look_at_offset == CameraSettings().look_at_offset
+    assert camera.eye_m == (2.0, 1.5, 1.0) and camera.fov_deg == 40.0
+    assert camera.look_at_offset_m == CameraSettings().look_at_offset_m
 
 
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[camera]\nzoom = 2\n", "unknown key\\(s\\) zoom"),
-        ("[camera]\neye = [1, 2]\n", "camera.eye must be a list of three numbers"),
-        ("[camera]\nfov_deg = 200\n", "fov_deg must lie in \\[1, 150\\]"),
-        ("[camera]\nfov_deg = 'wide'\n", "fov_deg must be a number"),
-        ("[camera]\nnear_m = 5\nfar_m = 1\n", "0 < near_m < far_m"),
+        ("[camera]\nzoom = 2\n", "camera.toml: unknown key 'camera.zoom'"),
+        ("[camera]\neye = [1, 2, 3]\n", "unknown key 'camera.eye'"),  # the unit is in the name: eye_m
+        ("[camera]\neye_m = [1, 2]\n", "camera.eye_m: needs at least 3 values"),
+        ("[camera]\nfov_deg = 200\n", "camera.fov_deg: Input should be less than or equal to 150"),
+        ("[camera]\nfov_deg = 'wide'\n", "camera.fov_deg: Input should be a valid number"),
+        ("[camera]\nnear_m = 5\nfar_m = 1\n", "camera: camera needs 0 < near_m < far_m"),
         ("[camera\n", "camera file .*camera.toml is not valid TOML"),
     ],
 )

@@ -39,12 +39,12 @@ def test_a_camera_that_loses_the_robot_fails_naming_the_panel_edge_and_time(fitt
     fit, _ = fitting
     narrow = fit(CameraSettings(fov_deg=8.0))  # zoomed in: the robot overflows the panel's sides
     assert not narrow.inside and narrow.edge in ("left", "right")
-    beside = fit(CameraSettings(look_at_offset=(0.0, 0.6, 0.0)))  # looks past the robot
+    beside = fit(CameraSettings(look_at_offset_m=(0.0, 0.6, 0.0)))  # looks past the robot
     assert not beside.inside
     message = fit_problem(["foot", "fixed", "stiffness"], [fit(CameraSettings()), beside, fit(CameraSettings())])
     assert message.startswith("the robot in the middle panel (fixed) leaves its panel at t = ")
     assert f"px past the {beside.edge} edge" in message
-    behind = fit(CameraSettings(eye=(-0.1, 0.0, 0.3), look_at_offset=(3.0, 0.0, 0.0)))  # the eye inside the robot
+    behind = fit(CameraSettings(eye_m=(-0.1, 0.0, 0.3), look_at_offset_m=(3.0, 0.0, 0.0)))  # the eye inside the robot
     assert not behind.inside and "behind the camera" in behind.describe()
 
 

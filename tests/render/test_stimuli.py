@@ -218,7 +218,7 @@ def test_a_camera_that_loses_the_robot_stops_the_build_before_anything_is_drawn(
     out, _ = copied
     shutil.rmtree(out / "clips")
     (out / "manifest.json").unlink()
-    away = CameraSettings(look_at_offset=(0.0, 0.0, 1.2))  # looks over the robot: it drops out of the bottom
+    away = CameraSettings(look_at_offset_m=(0.0, 0.0, 1.2))  # looks over the robot: it drops out of the bottom
     with pytest.raises(SpineStudyError) as caught:
         build_stimuli(study, out, away, workers=1)
     assert re.fullmatch(

@@ -91,14 +91,14 @@ def test_contact_schedule_samples_interval_middles() -> None:
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (("swing_s = 0.1", "swing_s = nan"), "swing_s must be a finite number"),
-        (("swing_ratio = 0.52", "swing_ratio = 1.5"), "swing_ratio must be below 1"),
+        (("swing_s = 0.1", "swing_s = nan"), "swing_s: Input should be a finite number"),
+        (("swing_ratio = 0.52", "swing_ratio = 1.5"), "swing_ratio: Input should be less than 1"),
         (("swing_ratio = 0.52", "swing_ratio = 0.52\nswing_s = 0.2"), "give exactly one of swing_s and swing_ratio"),
         (('preset = "original-code"', 'preset = "fast"'), "unknown timing preset 'fast'"),
-        (("swing_ratio = 0.52", "offsets = { fl = 0.0, fr = 0.5, rl = 0.5, rr = 0.0 }"), "may set only stance_s"),
-        (("stance_s = 0.2", "stance_s = -0.2"), "stance_s must be positive"),
-        (("rr = 0.0 }", "rr = 1.5 }"), "offsets must lie in [0, 1)"),
-        (("max_stride_m = 0.11\n", "stride = 1\n"), "unknown key(s) stride"),
+        (("swing_ratio = 0.52", "offsets = { fl = 0.0, fr = 0.5, rl = 0.5, rr = 0.0 }"), "unknown key 'presets.original-code.offsets'"),
+        (("stance_s = 0.2", "stance_s = -0.2"), "stance_s: Input should be greater than 0"),
+        (("rr = 0.0 }", "rr = 1.5 }"), "offsets.rr: Input should be less than 1"),
+        (("max_stride_m = 0.11\n", "stride = 1\n"), "unknown key 'stride'"),
     ],
 )
 def test_bad_gait_file_is_rejected(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
@@ -151,8 +151,8 @@ def test_each_gait_has_the_papers_default_command_which_runs_do_not_hash() -> No
 @pytest.mark.parametrize(
     ("command", "message"),
     [
-        ("{ vx = 0.6 }", "command must give exactly vx, wz"),
-        ('{ vx = "fast", wz = 0.0 }', "command.vx must be a finite number"),
+        ("{ vx = 0.6 }", "missing key 'command.wz'"),
+        ('{ vx = "fast", wz = 0.0 }', "command.vx: Input should be a valid number"),
     ],
 )
 def test_bad_default_command_is_rejected(tmp_path: Path, command: str, message: str) -> None:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import quadprog
 
-from sim.mpc import MpcParams, MpcProblem, RigidBody, StanceMpc, continuous_model, discretise
+from sim.mpc import AxisWeights, MpcParams, MpcProblem, RigidBody, StanceMpc, continuous_model, discretise
 from sim.rotation import rot_x
 
 MASS = 4.0
@@ -12,6 +12,16 @@ BODY = RigidBody(MASS, np.diag([0.02, 0.04, 0.05]))
 WEIGHT = MASS * 9.81
 # feet symmetric about the COM, 0.2 m below it
 FEET = np.array([[0.12, 0.1, -0.2], [0.12, -0.1, -0.2], [-0.12, 0.1, -0.2], [-0.12, -0.1, -0.2]])
+PARAMS = MpcParams.model_validate(
+    {
+        "horizon": 6, "dt_s": 0.08, "decay": 0.95, "mu": 0.5, "fz_max_factor": 3.0, "fz_min_n": 0.0,
+        "state_weights": {  # the ESTER fact sheet's
+            "position": {"x": 1e5, "y": 2e5, "z": 3e5}, "velocity": {"x": 5e2, "y": 1e3, "z": 1e3},
+            "orientation": {"x": 1e4, "y": 2e4, "z": 8e2}, "angular_velocity": {"x": 40.0, "y": 40.0, "z": 10.0},
+        },
+        "force_weights": AxisWeights(x=0.1, y=0.2, z=0.1),
+    }
+)  # fmt: skip
 
 
 def _problem(schedule: np.ndarray, rot: np.ndarray = np.eye(3), com: np.ndarray = np.zeros(3)) -> MpcProblem:
@@ -36,7 +46,7 @@ def test_discrete_model_is_the_hand_double_integrator() -> None:
 
 
 def test_level_standing_body_carries_its_weight_evenly() -> None:
-    mpc = StanceMpc(MpcParams(), BODY)
+    mpc = StanceMpc(PARAMS, BODY)
     forces = mpc.solve(_problem(np.ones((6, 4), bool)))
     assert forces[:, 2].sum() == pytest.approx(WEIGHT, rel=1e-3)
     np.testing.assert_allclose(forces[:, 2], WEIGHT / 4, rtol=1e-3)
@@ -46,7 +56,7 @@ def test_level_standing_body_carries_its_weight_evenly() -> None:
 def test_swing_legs_have_no_variables_and_no_force() -> None:
     schedule = np.ones((6, 4), bool)
     schedule[:, [1, 2]] = False  # a trot pair in swing
-    mpc = StanceMpc(MpcParams(), BODY)
+    mpc = StanceMpc(PARAMS, BODY)
     problem = _problem(schedule)
     hessian, _, cols = mpc.condense(problem)
     assert hessian.shape == (6 * 2 * 3, 6 * 2 * 3) and len(cols) == 36
@@ -56,14 +66,14 @@ def test_swing_legs_have_no_variables_and_no_force() -> None:
 
 
 def test_lateral_offset_pushes_back_towards_the_reference() -> None:
-    mpc = StanceMpc(MpcParams(), BODY)
+    mpc = StanceMpc(PARAMS, BODY)
     forces = mpc.solve(_problem(np.ones((6, 4), bool), com=np.array([0.0, -0.01, 0.0])))
     assert forces[:, 1].sum() > 0.5  # push +y, back to y = 0
     assert np.all(np.abs(forces[:, 1]) <= 0.5 * forces[:, 2] + 1e-6)  # inside the friction pyramid
 
 
 def test_roll_error_is_corrected_with_the_right_sign() -> None:
-    mpc = StanceMpc(MpcParams(), BODY)
+    mpc = StanceMpc(PARAMS, BODY)
     rot = rot_x(0.05)  # rolled left side up; reference level: eta_d = log(R^T I) = (-0.05, 0, 0)
     problem = _problem(np.ones((6, 4), bool), rot=rot)
     reference = problem.reference.copy()
@@ -80,7 +90,7 @@ def test_daqp_matches_quadprog_on_a_constrained_trot_problem() -> None:
     schedule = np.zeros((6, 4), bool)
     schedule[:3, [0, 3]] = True
     schedule[3:, [1, 2]] = True
-    mpc = StanceMpc(MpcParams(), BODY)
+    mpc = StanceMpc(PARAMS, BODY)
     problem = MpcProblem(
         np.eye(3), np.array([0.0, 0.0, -0.01]), np.array([-0.2, 0.0, 0.0]), np.array([0.0, 0.0, 0.3]),
         FEET, schedule, np.tile([0.05, 0, 0, 0.6, 0, 0, 0, 0, 0, 0, 0, 0], (6, 1)).astype(float), np.zeros((4, 3)),

@@ -151,7 +151,7 @@ def test_unknown_gait_names_the_valid_ones() -> None:
 
 def test_nan_parameter_is_rejected(tmp_path: Path) -> None:
     text = STRATEGY_FILE.read_text().replace("kp = 32.0, kd = 0.8", "kp = nan, kd = 0.8", 1)
-    with pytest.raises(SpineStudyError, match=r"foot\.walk\.front_pitch\.kp must be a finite number"):
+    with pytest.raises(SpineStudyError, match=r"foot\.walk: front_pitch\.kp: Input should be a finite number, got nan"):
         load_strategy("fixed", "walk", write(tmp_path, text))
 
 
@@ -163,11 +163,11 @@ def test_unknown_strategy_section_is_rejected(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[foot.walk]\nfront_pitch = { gain = 1.0, kp = 3.0 }\n", r"missing \['kd'\]"),
-        ("[foot.walk]\nmiddle = { gain = 1.0, kp = 3.0, kd = 1.0 }\n", r"unknown joints \['middle'\]"),
-        ("[time-opt.walk]\nfront_pitch = { amplitude_deg = 1, phase_deg = 0, kp = 3, kd = -1 }\n", "kd must be >= 0"),
-        ("[fixed.walk]\nfront_pitch = { kp = 1 }\n", "takes no parameters"),
-        ("[foot.walk]\nfront_pitch = { gain = '1', kp = 3.0, kd = 1.0 }\n", "must be a finite number"),
+        ("[foot.walk]\nfront_pitch = { gain = 1.0, kp = 3.0 }\n", "missing key 'front_pitch.kd'"),
+        ("[foot.walk]\nmiddle = { gain = 1.0, kp = 3.0, kd = 1.0 }\n", "unknown key 'middle'"),
+        ("[time-opt.walk]\nfront_pitch = { amplitude_deg = 1, phase_deg = 0, kp = 3, kd = -1 }\n", "front_pitch.kd: Input should be greater than or equal to 0"),
+        ("[fixed.walk]\nfront_pitch = { kp = 1 }\n", "fixed.walk: unknown key 'front_pitch'"),
+        ("[foot.walk]\nfront_pitch = { gain = '1', kp = 3.0, kd = 1.0 }\n", "front_pitch.gain: Input should be a valid number"),
         ("[foot\n", "not valid TOML"),
     ],
 )
