@@ -67,7 +67,7 @@ def cot_of_filmed_runs(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str
     strategy out (NaN), with a note saying which and why.
     """
     from analysis.footfalls import filmed_runs
-    from sim.runlog import META_FILE, validate_meta
+    from sim.runlog import META_FILE, RunMeta
 
     runs = filmed_runs(stimuli_dir)
     if not runs:
@@ -77,14 +77,14 @@ def cot_of_filmed_runs(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str
         cot = float("nan")
         try:
             path = run_dir / META_FILE
-            meta = validate_meta(json.loads(path.read_text(encoding="utf-8")), str(path))
+            meta = RunMeta.from_json(json.loads(path.read_text(encoding="utf-8")), str(path))
         except (OSError, ValueError, SpineStudyError) as err:
             notes.append(f"CoT of {gait}/{strategy} unknown: {err}")
         else:
-            if not meta["stable"] or meta.get("cot") is None:
+            if not meta.stable or meta.cot is None:
                 notes.append(f"CoT of {gait}/{strategy} unknown: its filmed run "
-                             f"{'fell' if not meta['stable'] else 'recorded no CoT'}")
+                             f"{'fell' if not meta.stable else 'recorded no CoT'}")
             else:
-                cot = float(meta["cot"])
+                cot = float(meta.cot)
         rows.append({"gait": gait, "strategy": strategy, "cot": cot})
     return pd.DataFrame(rows), notes

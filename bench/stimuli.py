@@ -58,7 +58,7 @@ def main() -> None:
         print(f"cold build: {clips} clips in {cold[0]:.1f} s wall, {cold[1]:.1f} s CPU; load {os.getloadavg()[0]:.2f}")
 
         plans = clip_plans(study, make_design(study))
-        runs = {(m.meta["gait"], m.meta["strategy"]): m.run_dir for m in (read_run(d) for d in (out / "runs").iterdir() if d.is_dir())}
+        runs = {(m.meta.gait, m.meta.strategy): m.run_dir for m in (read_run(d) for d in (out / "runs").iterdir() if d.is_dir())}
         panels = plan_panels(study, runs, camera)
         scratch = Path(folder) / "encode-only"
         needed = sorted({k for plan in plans for k in plan.panels})

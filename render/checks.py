@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -21,6 +20,7 @@ from render.clip import Shot
 from render.framing import LinkBoxes, screen_extent
 from render.playback import link_pose_stack
 from sim.model import RobotModel
+from sim.runlog import RunMeta
 from spinestudy.study import RenderSettings
 
 EDGES = ("left", "top", "right", "bottom")
@@ -74,12 +74,12 @@ def panel_fit(
     return worst
 
 
-def run_problem(meta: dict[str, Any]) -> str | None:
+def run_problem(meta: RunMeta) -> str | None:
     """Why a run may not be shown, or None: unstable by the simulator's criterion (meta.json `stable`)."""
-    if meta.get("stable", False):
+    if meta.stable:
         return None
-    reason = meta.get("unstable_reason") or meta.get("fall_reason") or "no reason recorded"
-    when = f" at t = {meta['fall_time']} s" if meta.get("fall_time") is not None else ""
+    reason = meta.unstable_reason or meta.fall_reason or "no reason recorded"
+    when = f" at t = {meta.fall_time} s" if meta.fall_time is not None else ""
     return f"is unstable: {reason}{when}"
 
 

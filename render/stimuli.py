@@ -48,7 +48,7 @@ from render.visuals import MESH_DIR
 from sim.batch import check_output_dir, run_batch
 from sim.model import load_robot
 from sim.run import RunConfig
-from sim.runlog import META_FILE, TIMESERIES_FILE
+from sim.runlog import META_FILE, TIMESERIES_FILE, RunMeta
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.sourcehash import source_digest
@@ -102,10 +102,11 @@ def _first_clip(plans: Sequence[ClipPlan], key: RunKey) -> str:
 
 def simulate_runs(
     study: Study, plans: Sequence[ClipPlan], out: Path, scheduler: str | None, workers: int | None
-) -> tuple[dict[RunKey, Path], dict[RunKey, dict[str, Any]]]:
+) -> tuple[dict[RunKey, Path], dict[RunKey, RunMeta]]:
     """Run directories and metadata of every (gait, strategy); stops on the first failed or unstable run."""
     configs = run_configs(study)
     report = run_batch(list(configs.values()), out / RUNS, scheduler, workers, desc="simulate")
+    metas: dict[RunKey, RunMeta] = {}
     for key, outcome in zip(configs, report.outcomes):
         where = f"clip {_first_clip(plans, key)}: run {key[0]}/{key[1]} ({outcome.run_dir})"
         if outcome.meta is None:
@@ -113,8 +114,9 @@ def simulate_runs(
         problem = run_problem(outcome.meta)
         if problem:
             raise SpineStudyError(f"{where} {problem}; no clips were made")
+        metas[key] = outcome.meta
     runs = {key: outcome.run_dir for key, outcome in zip(configs, report.outcomes)}
-    return runs, {key: outcome.meta for key, outcome in zip(configs, report.outcomes)}
+    return runs, metas
 
 
 def _digest(payload: object) -> str:
@@ -345,7 +347,7 @@ def clip_entry(plan: ClipPlan, files: ClipFiles, runs: dict[RunKey, Path], panel
 
 
 def _reviews(
-    plans: Sequence[ClipPlan], entries: Sequence[dict[str, Any]], metas: dict[RunKey, dict[str, Any]], panels: dict[RunKey, PanelPlan]
+    plans: Sequence[ClipPlan], entries: Sequence[dict[str, Any]], metas: dict[RunKey, RunMeta], panels: dict[RunKey, PanelPlan]
 ) -> list[TriadReview]:
     """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
     rows: dict[str, TriadReview] = {}
@@ -356,8 +358,8 @@ def _reviews(
         reviews = [
             PanelReview(
                 strategy=key[1],
-                cot=metas[key].get("cot"),
-                spine_amplitude_deg=spine_amplitude_deg(panels[key].shot.motion, metas[key].get("steady_start")),
+                cot=metas[key].cot,
+                spine_amplitude_deg=spine_amplitude_deg(panels[key].shot.motion, metas[key].steady_start),
                 stability=run_problem(metas[key]) or "stable",
                 fit=panels[key].fit.describe(),
             )

@@ -10,7 +10,6 @@ rerun retries them.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 from collections.abc import Iterator, Sequence
@@ -22,6 +21,7 @@ from typing import Any
 from tqdm import tqdm
 
 from sim.run import RunConfig, simulate
+from sim.runlog import RunMeta, read_meta
 from spinestudy.errors import SpineStudyError
 
 log = logging.getLogger(__name__)
@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 class RunOutcome:
     config: RunConfig
     run_dir: Path
-    meta: dict[str, Any] | None  # the run's meta.json; None if it failed
+    meta: RunMeta | None  # the run's meta.json; None if it failed
     error: str | None
     cached: bool
 
@@ -52,14 +52,6 @@ class BatchReport:
 
 def run_dir_for(config: RunConfig, runs_dir: Path) -> Path:
     return runs_dir / config.digest()
-
-
-def read_meta(run_dir: Path) -> dict[str, Any] | None:
-    """The run's meta.json, or None if the run has not completed."""
-    try:
-        return json.loads((run_dir / "meta.json").read_text(encoding="utf-8"))
-    except (FileNotFoundError, NotADirectoryError):
-        return None
 
 
 def check_output_dir(out: Path) -> None:

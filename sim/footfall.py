@@ -155,21 +155,21 @@ def consistency_figure(footfall: Footfall, title: str) -> Figure:
 def save_footfall_plots(run_dir: Path) -> list[Path]:
     """hildebrand.png and footfall.png for a run, from its steady window, beside its log."""
     run = read_run(run_dir)
-    gait_name, vx = run.meta["gait"], float(run.meta["cmd_vx"])
-    recorded = run.meta["params"].get("params", {}).get("gait")  # the timing the run used, preset included
+    gait_name, vx = run.meta.gait, float(run.meta.cmd_vx)
+    recorded = run.meta.params.get("params", {}).get("gait")  # the timing the run used, preset included
     try:
         gait = parse_gait(gait_name, recorded, str(run_dir)) if isinstance(recorded, dict) else load_gait(gait_name)
     except SpineStudyError:
         raise SpineStudyError(f"gait {gait_name!r} has no footfall pattern to plot") from None
     log = run.timeseries
-    start = run.meta.get("steady_start")
+    start = run.meta.steady_start
     steady = log[log["t"] >= start] if start is not None else log
     if len(steady) < 2:
         raise SpineStudyError(f"{run_dir}: the run has no steady window to analyse")
     footfall = analyse_footfall(steady["phase"].to_numpy(), steady[[f"contact_{leg}" for leg in LEGS]].to_numpy(bool))
-    title = f"{gait_name} {vx:g} m/s, {run.meta['strategy']} spine"
-    if float(run.meta["cmd_wz"]):
-        title += f", {float(run.meta['cmd_wz']):g} rad/s"
+    title = f"{gait_name} {vx:g} m/s, {run.meta.strategy} spine"
+    if float(run.meta.cmd_wz):
+        title += f", {float(run.meta.cmd_wz):g} rad/s"
     figures = {
         "hildebrand.png": hildebrand_figure(footfall, commanded_pattern(gait, vx), title),
         "footfall.png": consistency_figure(footfall, title),

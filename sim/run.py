@@ -36,7 +36,7 @@ from sim.locomotion import build_locomotion
 from sim.locomotion import run_params as locomotion_run_params
 from sim.model import ACTUATED, LEGS, ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
 from sim.rotation import matrix_to_rpy
-from sim.runlog import BASE_COLUMNS, POWER_COLUMNS, REQUIRED_COLUMNS, staged_run_dir, write_run
+from sim.runlog import BASE_COLUMNS, POWER_COLUMNS, REQUIRED_COLUMNS, RunMeta, staged_run_dir, write_run
 from sim.stability import judge, path_error
 from sim.stand import StandController, parse_stand_gains, read_stand_file
 from sim.state import RobotState
@@ -262,41 +262,41 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
         _log_power(table, steps, fall is not None)
         summary_fields = _summarise(config, table, steps, world.mass, model, fall)
         simulated = float(table["t"].iloc[-1] + DT_CONTROL) if fall is None else fall[0]
-        meta = {
-            "gait": config.gait,
-            "strategy": config.strategy,
-            "compat": config.compat,
-            "timing": config.timing,
-            "cmd_vx": config.cmd_vx,
-            "cmd_wz": config.cmd_wz,
-            "duration": config.duration,
-            "dt_sim": DT_SIM,
-            "dt_control": DT_CONTROL,
-            "fall_time": None if fall is None else fall[0],
-            "fall_reason": None if fall is None else fall[1],
+        meta = RunMeta(
+            gait=config.gait,
+            strategy=config.strategy,
+            compat=config.compat,
+            timing=config.timing,
+            cmd_vx=config.cmd_vx,
+            cmd_wz=config.cmd_wz,
+            duration=config.duration,
+            dt_sim=DT_SIM,
+            dt_control=DT_CONTROL,
+            fall_time=None if fall is None else fall[0],
+            fall_reason=None if fall is None else fall[1],
             **summary_fields,
-            "mass": world.mass,
-            "friction": FRICTION,
-            "params": config.to_dict(),
-            "digest": config.digest(),
-            "seed": config.seed,
-            "version": __version__,
-            "git_revision": git_revision(),
-            "wall_time_s": wall,
-            "real_time_factor": simulated / wall if wall > 0 else 0.0,
-            "rows": len(table),
-            "search_cost": _search_cost(config, table) if search_cost and summary_fields["stable"] else None,
-        }
+            mass=world.mass,
+            friction=FRICTION,
+            params=config.to_dict(),
+            digest=config.digest(),
+            seed=config.seed,
+            version=__version__,
+            git_revision=git_revision(),
+            wall_time_s=wall,
+            real_time_factor=simulated / wall if wall > 0 else 0.0,
+            rows=len(table),
+            search_cost=_search_cost(config, table) if search_cost and summary_fields["stable"] else None,
+        )
         write_run(staging, meta, table)
     return RunSummary(
-        stable=meta["stable"],
-        unstable_reason=meta["unstable_reason"],
-        fall_time=meta["fall_time"],
-        mean_vx=meta["mean_vx"],
-        mean_wz=meta["mean_wz"],
-        cot=meta["cot"],
-        cot_legs=meta["cot_legs"],
-        search_cost=meta["search_cost"],
+        stable=meta.stable,
+        unstable_reason=meta.unstable_reason,
+        fall_time=meta.fall_time,
+        mean_vx=meta.mean_vx,
+        mean_wz=meta.mean_wz,
+        cot=meta.cot,
+        cot_legs=meta.cot_legs,
+        search_cost=meta.search_cost,
         run_dir=Path(out_dir),
     )
 

@@ -16,9 +16,10 @@ import os
 import shutil
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from types import UnionType
+from typing import Any, Union, get_args, get_origin, get_type_hints
 
 import numpy as np
 import pandas as pd
@@ -48,81 +49,100 @@ FOOT_COLUMNS = tuple(
 POWER_COLUMNS = ("power_total", "power_spine", "power_legs")
 REQUIRED_COLUMNS = BASE_COLUMNS + JOINT_COLUMNS + FOOT_COLUMNS + POWER_COLUMNS
 
-_NUMBER = (int, float)
-# field -> (accepted types, may be null)
-META_FIELDS: dict[str, tuple[tuple[type, ...], bool]] = {
-    "gait": ((str,), False),
-    "strategy": ((str,), False),
-    "compat": ((str,), False),
-    "timing": ((str,), True),
-    "cmd_vx": (_NUMBER, False),
-    "cmd_wz": (_NUMBER, False),
-    "duration": (_NUMBER, False),
-    "dt_sim": (_NUMBER, False),
-    "dt_control": (_NUMBER, False),
-    "stable": ((bool,), False),
-    "unstable_reason": ((str,), True),
-    "unstable_detail": ((str,), True),
-    "fall_time": (_NUMBER, True),
-    "fall_reason": ((str,), True),
-    "max_path_error_m": (_NUMBER, True),
-    "steady_start": (_NUMBER, True),
-    "mean_vx": (_NUMBER, True),
-    "mean_wz": (_NUMBER, True),
-    "cot_window_start": (_NUMBER, True),
-    "cot": (_NUMBER, True),
-    "cot_legs": (_NUMBER, True),
-    "mean_power_w": (_NUMBER, True),
-    "mean_power_spine_w": (_NUMBER, True),
-    "mean_power_legs_w": (_NUMBER, True),
-    "energy_j": (_NUMBER, True),
-    "joint_limits": ((dict,), True),
-    "foot_slip": ((dict,), True),
-    "mass": (_NUMBER, False),
-    "friction": (_NUMBER, False),
-    "params": ((dict,), False),
-    "digest": ((str,), False),
-    "seed": ((int,), False),
-    "version": ((str,), False),
-    "git_revision": ((str,), True),
-    "wall_time_s": (_NUMBER, False),
-    "real_time_factor": (_NUMBER, False),
-    "rows": ((int,), False),
-    "search_cost": (_NUMBER, True),
-}
-# fields added after the first run logs: a log written before them reads with these values
-OPTIONAL_META_FIELDS: dict[str, Any] = {
-    "compat": "none", "timing": None, "unstable_reason": None, "unstable_detail": None, "max_path_error_m": None,
-    "cot_window_start": None, "mean_power_w": None, "mean_power_spine_w": None, "mean_power_legs_w": None,
-    "energy_j": None, "joint_limits": None, "foot_slip": None, "search_cost": None,
-}  # fmt: skip
+@dataclass(frozen=True, kw_only=True)
+class RunMeta:
+    """meta.json, typed: one attribute per JSON key, same names (docs/run-log.md is the schema).
+
+    Fields with a default were added after the first run logs; a log written before them
+    reads with that default. `meta["key"]` reads a field by its JSON key, for code that
+    treats a run as a record.
+    """
+
+    gait: str
+    strategy: str
+    compat: str = "none"
+    timing: str | None = None
+    cmd_vx: float
+    cmd_wz: float
+    duration: float
+    dt_sim: float
+    dt_control: float
+    stable: bool
+    unstable_reason: str | None = None
+    unstable_detail: str | None = None
+    fall_time: float | None
+    fall_reason: str | None
+    max_path_error_m: float | None = None
+    steady_start: float | None
+    mean_vx: float | None
+    mean_wz: float | None
+    cot_window_start: float | None = None
+    cot: float | None
+    cot_legs: float | None
+    mean_power_w: float | None = None
+    mean_power_spine_w: float | None = None
+    mean_power_legs_w: float | None = None
+    energy_j: float | None = None
+    joint_limits: dict[str, dict[str, float]] | None = None
+    foot_slip: dict[str, float | None] | None = None
+    mass: float
+    friction: float
+    params: dict[str, Any]
+    digest: str
+    seed: int
+    version: str
+    git_revision: str | None
+    wall_time_s: float
+    real_time_factor: float
+    rows: int
+    search_cost: float | None = None
+
+    @classmethod
+    def from_json(cls, raw: Any, source: str) -> RunMeta:
+        """A validated RunMeta from a parsed meta.json; a missing field or a wrong type names the field."""
+        if not isinstance(raw, dict):
+            raise SpineStudyError(f"{source}: expected a JSON object")
+        missing = [f.name for f in fields(cls) if f.name not in raw and f.default is MISSING]
+        if missing:
+            raise SpineStudyError(f"{source}: missing fields {missing}")
+        values = {f.name: raw.get(f.name, f.default) for f in fields(cls)}
+        for name, value in values.items():
+            if not _has_type(value, _HINTS[name]):
+                raise SpineStudyError(f"{source}: field '{name}' has the wrong type ({type(value).__name__})")
+            if isinstance(value, float) and not math.isfinite(value):
+                raise SpineStudyError(f"{source}: field '{name}' is not finite")
+        return cls(**values)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON object meta.json holds."""
+        return asdict(self)
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in META_FIELDS:
+            raise KeyError(key)
+        return getattr(self, key)
+
+
+META_FIELDS = tuple(f.name for f in fields(RunMeta))
+_HINTS = get_type_hints(RunMeta)
+
+
+def _has_type(value: object, hint: Any) -> bool:
+    """Whether a JSON value fits a field's annotation: JSON has no int/float split, so an int is a
+    number, but a bool is neither."""
+    if get_origin(hint) in (Union, UnionType):
+        return any(_has_type(value, arg) for arg in get_args(hint))
+    if hint is type(None):
+        return value is None
+    expected = {float: (int, float)}.get(hint, get_origin(hint) or hint)
+    return isinstance(value, expected) and (not isinstance(value, bool) or hint is bool)
 
 
 @dataclass(frozen=True)
 class RunLog:
     run_dir: Path
-    meta: dict[str, Any]
+    meta: RunMeta
     timeseries: pd.DataFrame  # one row per control step, REQUIRED_COLUMNS first
-
-
-def validate_meta(meta: Any, source: str) -> dict[str, Any]:
-    if not isinstance(meta, dict):
-        raise SpineStudyError(f"{source}: expected a JSON object")
-    missing = [name for name in META_FIELDS if name not in meta and name not in OPTIONAL_META_FIELDS]
-    if missing:
-        raise SpineStudyError(f"{source}: missing fields {missing}")
-    for name, default in OPTIONAL_META_FIELDS.items():
-        meta.setdefault(name, default)
-    for name, (types, nullable) in META_FIELDS.items():
-        value = meta.get(name)
-        if value is None and nullable:
-            continue
-        is_bool = isinstance(value, bool)
-        if not isinstance(value, types) or (is_bool and bool not in types):
-            raise SpineStudyError(f"{source}: field '{name}' has the wrong type ({type(value).__name__})")
-        if isinstance(value, float) and not math.isfinite(value):
-            raise SpineStudyError(f"{source}: field '{name}' is not finite")
-    return meta
 
 
 def validate_timeseries(table: pd.DataFrame, source: str) -> pd.DataFrame:
@@ -143,19 +163,27 @@ def validate_timeseries(table: pd.DataFrame, source: str) -> pd.DataFrame:
     return table
 
 
+def read_meta(run_dir: Path) -> RunMeta | None:
+    """A run's validated meta.json, or None if the run has not completed (there is none)."""
+    path = Path(run_dir) / META_FILE
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except (OSError, UnicodeDecodeError) as err:
+        raise SpineStudyError(f"cannot read {path}: {err}") from err
+    except json.JSONDecodeError as err:
+        raise SpineStudyError(f"{path} is not valid JSON: {err}") from err
+    return RunMeta.from_json(raw, str(path))
+
+
 def read_run(run_dir: Path) -> RunLog:
     """Read and validate a run directory."""
     run_dir = Path(run_dir)
-    meta_path, table_path = run_dir / META_FILE, run_dir / TIMESERIES_FILE
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise SpineStudyError(f"{run_dir} is not a run directory: {META_FILE} is missing") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise SpineStudyError(f"cannot read {meta_path}: {err}") from err
-    except json.JSONDecodeError as err:
-        raise SpineStudyError(f"{meta_path} is not valid JSON: {err}") from err
-    validate_meta(meta, str(meta_path))
+    table_path = run_dir / TIMESERIES_FILE
+    run_meta = read_meta(run_dir)
+    if run_meta is None:
+        raise SpineStudyError(f"{run_dir} is not a run directory: {META_FILE} is missing")
     try:
         table = pd.read_csv(table_path)
     except FileNotFoundError as err:
@@ -163,9 +191,9 @@ def read_run(run_dir: Path) -> RunLog:
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
         raise SpineStudyError(f"{table_path} is not a readable CSV: {err}") from err
     validate_timeseries(table, str(table_path))
-    if len(table) != meta["rows"]:
-        raise SpineStudyError(f"{table_path} has {len(table)} rows but {META_FILE} says {meta['rows']}: truncated?")
-    return RunLog(run_dir, meta, table)
+    if len(table) != run_meta.rows:
+        raise SpineStudyError(f"{table_path} has {len(table)} rows but {META_FILE} says {run_meta.rows}: truncated?")
+    return RunLog(run_dir, run_meta, table)
 
 
 @contextlib.contextmanager
@@ -209,11 +237,12 @@ def _replaceable(path: Path) -> bool:
     return path.is_dir() and ((path / META_FILE).is_file() or not any(path.iterdir()))
 
 
-def write_run(staging: Path, meta: dict[str, Any], timeseries: pd.DataFrame) -> None:
+def write_run(staging: Path, meta: RunMeta, timeseries: pd.DataFrame) -> None:
     """Validate and write both files into a staging directory from `staged_run_dir`."""
-    validate_meta(meta, META_FILE)
+    raw = meta.to_json()
+    RunMeta.from_json(raw, META_FILE)  # a float field given NaN, or a mistyped value, never reaches disk
     validate_timeseries(timeseries, TIMESERIES_FILE)
-    if meta["rows"] != len(timeseries):
-        raise SpineStudyError(f"meta says {meta['rows']} rows but the time series has {len(timeseries)}")
+    if meta.rows != len(timeseries):
+        raise SpineStudyError(f"meta says {meta.rows} rows but the time series has {len(timeseries)}")
     timeseries.to_csv(staging / TIMESERIES_FILE, index=False, float_format="%.9g")
-    (staging / META_FILE).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    (staging / META_FILE).write_text(json.dumps(raw, indent=2, sort_keys=True) + "\n", encoding="utf-8")

@@ -256,8 +256,8 @@ def replay_spine_targets(log: pd.DataFrame, config: RunConfig) -> np.ndarray:
 def score_run(run_dir: Path, config: RunConfig, weights: CostWeights) -> dict[str, Any]:
     """The paper's cost of a finished run and its terms; an unstable run has no cost, only its reason."""
     run = read_run(run_dir)
-    if not run.meta["stable"]:
-        return {"cost": None, "unstable_reason": run.meta["unstable_reason"], "unstable_detail": run.meta["unstable_detail"]}
+    if not run.meta.stable:
+        return {"cost": None, "unstable_reason": run.meta.unstable_reason, "unstable_detail": run.meta.unstable_detail}
     terms = cost_terms(run.timeseries, replay_spine_targets(run.timeseries, config))
     return {"cost": terms.weighted(weights), "unstable_reason": None, **{f.name: getattr(terms, f.name) for f in fields(CostTerms)}}
 

@@ -103,7 +103,7 @@ def cot_table(report: BatchReport) -> pd.DataFrame:
     """One cot.csv row per run; a failed run keeps its command and error, and counts as unstable."""
     rows = []
     for o in report.outcomes:
-        meta = o.meta or {}
+        meta = o.meta
         rows.append(
             {
                 "arm": o.config.compat,
@@ -112,12 +112,12 @@ def cot_table(report: BatchReport) -> pd.DataFrame:
                 "strategy": o.config.strategy,
                 "cmd_vx": o.config.cmd_vx,
                 "cmd_wz": o.config.cmd_wz,
-                "stable": bool(meta.get("stable", False)),
-                "unstable_reason": meta.get("unstable_reason") or ("" if o.meta else "failed"),
-                "cot": meta.get("cot"),
-                "cot_legs": meta.get("cot_legs"),
-                "mean_vx": meta.get("mean_vx"),
-                "mean_wz": meta.get("mean_wz"),
+                "stable": meta is not None and meta.stable,
+                "unstable_reason": "failed" if meta is None else meta.unstable_reason or "",
+                "cot": None if meta is None else meta.cot,
+                "cot_legs": None if meta is None else meta.cot_legs,
+                "mean_vx": None if meta is None else meta.mean_vx,
+                "mean_wz": None if meta is None else meta.mean_wz,
                 "run_dir": str(o.run_dir),
                 "error": o.error or "",
             }
@@ -325,8 +325,8 @@ def sweep(
     """Sweep speed commands for the spine strategies and plot cost of transport."""
     report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers, compat, timing)
     click.echo(report.line(f"sweep {gait}"))
-    unstable = [(o.config, o.meta) for o in report.outcomes if o.meta and not o.meta["stable"]]
+    unstable = [(o.config, o.meta) for o in report.outcomes if o.meta is not None and not o.meta.stable]
     for config, meta in unstable:
         click.echo(f"  unstable: {config.strategy} {config.cmd_vx:g} m/s {config.cmd_wz:g} rad/s: "
-                   f"{meta['unstable_reason']} ({meta['unstable_detail']})")  # fmt: skip
+                   f"{meta.unstable_reason} ({meta.unstable_detail})")  # fmt: skip
     click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png, transitions.csv")

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from sim.model import ACTUATED, load_robot
-from sim.runlog import REQUIRED_COLUMNS, staged_run_dir, write_run
+from sim.runlog import REQUIRED_COLUMNS, RunMeta, staged_run_dir, write_run
 
 STAND_Z = 0.22
 
@@ -37,7 +37,7 @@ def write_run_log(
         "git_revision": None, "wall_time_s": 0.0, "real_time_factor": 1.0, "rows": n,
     } | meta_fields  # fmt: skip
     with staged_run_dir(run_dir) as staging:
-        write_run(staging, meta, table)
+        write_run(staging, RunMeta.from_json(meta, "test run log"), table)
     return run_dir
 
 

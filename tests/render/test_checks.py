@@ -9,6 +9,7 @@ from render.clip import load_motion, plan_shot
 from render.framing import link_corners
 from render.meshes import robot_geometry
 from sim.model import load_robot
+from sim.runlog import RunMeta, read_run
 from spinestudy.study import RenderSettings
 from tests.render.runlogs import walking_log
 
@@ -63,12 +64,15 @@ def test_panels_of_unequal_length_or_start_are_named(fitting, tmp_path) -> None:
     assert message == "its panels differ in length or start: a 30 frames from t = 0.000 s, b 25 frames from t = 0.000 s, c 30 frames from t = 0.000 s"
 
 
-def test_stability_follows_the_run_log_and_names_the_reason() -> None:
-    assert run_problem({"stable": True}) is None
-    assert run_problem({"stable": False, "unstable_reason": "mean speed below 85% of the command", "fall_reason": None}) == (
+def test_stability_follows_the_run_log_and_names_the_reason(tmp_path) -> None:
+    def meta(name: str, **fields: object) -> RunMeta:
+        return read_run(walking_log(tmp_path / name, seconds=0.1, **fields)).meta
+
+    assert run_problem(meta("stable", stable=True)) is None
+    assert run_problem(meta("slow", stable=False, unstable_reason="mean speed below 85% of the command")) == (
         "is unstable: mean speed below 85% of the command"
     )
-    assert run_problem({"stable": False, "fall_reason": "body touched the ground", "fall_time": 0.4}) == (
+    assert run_problem(meta("fell", stable=False, fall_reason="body touched the ground", fall_time=0.4)) == (
         "is unstable: body touched the ground at t = 0.4 s"
     )
 
