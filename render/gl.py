@@ -1,7 +1,8 @@
 """Offscreen OpenGL through OSMesa: a core-profile context with no X server and no display.
 
-Only this module and `render/scene.py` touch OpenGL. OSMesa is checked before
-PyOpenGL is imported, because PyOpenGL only logs a missing library and fails
+Only this module, `render/scene.py` and `render/visibility.py` touch OpenGL; every GLSL
+source is a file in `render/shaders/`, given its #version and #define preamble by
+`shader_source`. OSMesa is checked before PyOpenGL is imported, because PyOpenGL only logs a missing library and fails
 later with an obscure error; the user gets one line naming the Debian package.
 """
 
@@ -10,6 +11,8 @@ from __future__ import annotations
 import ctypes
 import logging
 import os
+from functools import cache
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import cv2
@@ -25,6 +28,19 @@ OSMESA_PACKAGE = "libosmesa6"
 LIBRARY_ENV = "SPINESTUDY_OSMESA_LIBRARY"
 DEFAULT_LIBRARIES = ("libOSMesa.so", *(f"libOSMesa.so.{n}" for n in range(9, -1, -1)))
 GL_VERSION = (3, 3)
+SHADERS = Path(__file__).parent / "shaders"  # every GLSL source: .vert, .frag, and .glsl parts shared by several
+
+
+@cache
+def _shader_text(name: str) -> str:
+    return (SHADERS / name).read_text(encoding="utf-8")
+
+
+def shader_source(defines: dict[str, object], *names: str) -> str:
+    """GLSL 3.30 source: the version line, a `#define` line per entry of `defines`, then the named files
+    of render/shaders/ in order. The files hold no #version line, so one preamble serves them all."""
+    lines = ["#version 330 core", *(f"#define {key} {value}" for key, value in defines.items())]
+    return "\n".join([*lines, *(_shader_text(name) for name in names)])
 
 
 def _check_osmesa() -> None:

@@ -11,18 +11,15 @@ indexed vertex buffer in link frames; a frame uploads only the link matrices.
 
 from __future__ import annotations
 
-from functools import cache
-from pathlib import Path
 
 import numpy as np
 
 from render.camera import look_at
 from render.framing import link_corners, robot_window
-from render.gl import OffscreenContext, colour_depth_framebuffer, compile_program, vertex_array
+from render.gl import OffscreenContext, colour_depth_framebuffer, compile_program, shader_source, vertex_array
 from render.meshes import RobotLook, robot_geometry
 from sim.model import RobotModel
 
-SHADERS = Path(__file__).parent / "shaders"
 SUN_DIRECTION = np.array([0.35, 0.55, 1.0]) / np.linalg.norm([0.35, 0.55, 1.0])  # towards the sun
 SHADOW_HALF_SIZE_M = 0.4  # the sun's orthographic view around the robot: its body, legs and a fall
 SHADOW_MAP_SIZE = 512  # 2.3 mm texels, about a screen pixel at the closest approach
@@ -35,17 +32,6 @@ UNIFORMS = (
     "u_links", "u_model", "u_view_projection", "u_light_view_projection", "u_shadow", "u_sun", "u_eye",
     "u_horizon", "u_inverse_view_projection",
 )  # fmt: skip
-
-
-@cache
-def _shader_text(name: str) -> str:
-    return (SHADERS / name).read_text(encoding="utf-8")
-
-
-def shader_source(defines: dict[str, object], *names: str) -> str:
-    """GLSL 3.30 source: the version line, the defines, then the named files in order."""
-    lines = ["#version 330 core", *(f"#define {key} {value}" for key, value in defines.items())]
-    return "\n".join([*lines, *(_shader_text(name) for name in names)])
 
 
 def _orthographic(half: float, near: float, far: float) -> np.ndarray:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from render.camera import look_at
-from render.gl import OffscreenContext, compile_program, vertex_array
+from render.gl import OffscreenContext, compile_program, shader_source, vertex_array
 from spinestudy.files import write_atomic
 
 SURVEY_DIRECTIONS = 96
@@ -32,25 +32,6 @@ MIN_PIXELS = 3  # a triangle seen in fewer pixels than this over all directions 
 TWO_SIDED_SHARE = 0.2  # a triangle whose lesser side has this share of its pixels is seen both ways round
 SURVEY_VERSION = 1
 CACHE_ENV = "SPINESTUDY_CACHE"
-
-_VERTEX = """
-#version 330 core
-layout(location = 0) in vec3 a_position;
-uniform mat4 u_view_projection;
-void main() { gl_Position = u_view_projection * vec4(a_position, 1.0); }
-"""
-
-# the triangle's index + 1 in 23 bits of RGB, and the side seen in the top bit of blue
-_FRAGMENT = """
-#version 330 core
-out vec4 frag;
-void main() {
-    int id = gl_PrimitiveID + 1;
-    float side = gl_FrontFacing ? 128.0 : 0.0;
-    frag = vec4(float(id & 255), float((id >> 8) & 255), float((id >> 16) & 127) + side, 255.0) / 255.0;
-}
-"""
-
 
 def sphere_directions(count: int) -> np.ndarray:
     """(count, 3) unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
@@ -70,7 +51,7 @@ def survey(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np
     back = np.zeros(len(triangles), dtype=np.int64)
     with OffscreenContext(SURVEY_PIXELS, SURVEY_PIXELS) as context:
         GL = context.GL
-        program = compile_program(GL, _VERTEX, _FRAGMENT)
+        program = compile_program(GL, shader_source({}, "visibility.vert"), shader_source({}, "visibility.frag"))
         location = GL.glGetUniformLocation(program, "u_view_projection")
         vao = vertex_array(GL, positions[triangles].reshape(-1, 3), ((0, 3),))
         GL.glEnable(GL.GL_DEPTH_TEST)

@@ -1,6 +1,7 @@
 """The walking, trotting and turning controller: phase clock, swing legs, MPC stance forces.
 
-Each control step (200 Hz): ramp the commands, advance the phase clock, plan
+The controller is made of parts (sim/locomotion_parts.py), each with reset and update, run in
+this order each control step (200 Hz): ramp the commands, advance the phase clock, plan
 each swing foot's Bezier arc to its Raibert foothold and track it with joint PD
 on the inverse kinematics, solve the RF-MPC for the stance forces and map them
 to joint torques with tau = -J^T f. The spine follows its strategy with PD plus
@@ -16,22 +17,19 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from sim.gait import GaitSpec, PhaseClock, contact_schedule, gait_table, leg_phases, parse_gait
-from sim.kinematics import Kinematics, composite_body, cross3, solve3, spine_inertia_shares, stance_torques
-from sim.model import ACTUATED, LEGS, SPINE_JOINTS, RobotModel
-from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion
-from sim.reference import CommandedPose, heading, horizon_reference, ramp
-from sim.rotation import exp_so3
+from sim.gait import GaitSpec, gait_table, parse_gait
+from sim.kinematics import Kinematics, composite_body, spine_inertia_shares, stance_torques
+from sim.locomotion_parts import SPINE, CommandRamp, GaitClock, SpineControl, StanceForces, SwingLegs
+from sim.model import SPINE_JOINTS, RobotModel
+from sim.mpc import MpcParams, RigidBody
 from sim.state import RobotState
 from sim.strategies import Strategy
-from sim.swing import SwingParams, bezier, plan_footholds
+from sim.swing import SwingParams
 from spinestudy.config import ConfigModel, Float, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_validated
 
 LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
-_SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])
-
 
 NonNegative = Annotated[Float, Field(ge=0.0)]
 Positive = Annotated[Float, Field(gt=0.0)]
@@ -98,7 +96,8 @@ def build_locomotion(
 
 
 class LocomotionController:
-    """Implements sim.control.Controller for walk, trot and turn."""
+    """Implements sim.control.Controller for walk, trot and turn, as a composition of parts
+    (sim.locomotion_parts): commands, gait clock, swing legs, stance MPC and spine, each with reset/update."""
 
     def __init__(
         self,
@@ -109,150 +108,62 @@ class LocomotionController:
         strategy: Strategy,
         params: LocomotionParams | None = None,
     ) -> None:
-        self.params = params or load_locomotion_params()
+        p = self.params = params or load_locomotion_params()
         self.gait = gait
         self.strategy = strategy
-        self.target_vx, self.target_wz = float(cmd_vx), float(cmd_wz)
         self.locked_joints: tuple[str, ...] = SPINE_JOINTS if strategy.locks_spine else ()
         self.kin = Kinematics(model)
-        mass, self._com_base, inertia = composite_body(model, model.standing_pose())
-        self.body = RigidBody(mass, inertia)
-        self._spine_shares = spine_inertia_shares(model, model.standing_pose())
-        self.mpc = StanceMpc(self.params.mpc, self.body)
-        self._swing = self.params.swing
+        mass, com_base, inertia = composite_body(model, model.standing_pose())
         _, hips, _ = self.kin.evaluate(np.eye(4), model.standing_pose())
-        (fx, fy), (rx, ry) = self.params.neutral_front_m, self.params.neutral_rear_m
+        (fx, fy), (rx, ry) = p.neutral_front_m, p.neutral_rear_m
         neutral = np.array([[fx, fy, 0.0], [fx, -fy, 0.0], [-rx, ry, 0.0], [-rx, -ry, 0.0]])
-        neutral[:, 2] = -(self.params.height_m - model.foot_radius)
+        neutral[:, 2] = -(p.height_m - model.foot_radius)
         self.neutral_feet = neutral  # (4, 3) base frame: the original's neutral footholds, on the ground
-        self._swing_kp, self._swing_kd = self._swing_gains(model, hips)
-        self.clock = PhaseClock(gait)
-        self.vx = self.wz = 0.0
+        self.commands = CommandRamp(cmd_vx, cmd_wz, p.accel_mps2, p.yaw_accel_radps2, p.leash_m, p.leash_rad)
+        self.clock = GaitClock(gait)
+        gains = p.swing_pd
+        self.swing = SwingLegs(
+            model, self.kin, neutral, hips, p.swing, gains.natural_frequency_radps, gains.damping_ratio,
+            gains.touchdown_progress,
+        )  # fmt: skip
+        self.stance = StanceForces(
+            gait, p.mpc, RigidBody(mass, inertia), com_base, spine_inertia_shares(model, model.standing_pose()),
+            p.height_m, spine_free=not strategy.locks_spine,
+        )  # fmt: skip
+        self.spine = SpineControl(strategy, neutral)
+        self.mpc = self.stance.mpc  # its timings of the last solve are the benchmark's
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the start of a run: from rest, phase 0, every leg in stance."""
         self._t_prev: float | None = None
-        self._pose: CommandedPose | None = None
-        self._was_stance = np.ones(4, dtype=bool)
-        self._liftoff = np.zeros((4, 3))
-        self._landed: list[np.ndarray | None] = [None] * 4  # where an early-touching swing foot is held
-        self._footholds = np.zeros((4, 3))
-        self._forces = np.zeros((4, 3))
-        self._forces[:, 2] = mass * -GRAVITY[2] / 4
+        for part in (self.commands, self.clock, self.swing, self.stance, self.spine):
+            part.reset()
+
+    @property
+    def _forces(self) -> np.ndarray:
+        """The stance forces (4, 3) of the last step (tests compare the torques with them)."""
+        return self.stance.forces
 
     def torques(self, state: RobotState) -> np.ndarray:
         dt = 0.0 if self._t_prev is None else state.t - self._t_prev
         self._t_prev = state.t
-        p = self.params
-        self.vx = ramp(self.vx, self.target_vx, p.accel_mps2, dt)
-        self.wz = ramp(self.wz, self.target_wz, p.yaw_accel_radps2, dt)
-        yaw = heading(state.base_rot)
-        if self._pose is None:
-            self._pose = CommandedPose(state.base_pos[:2], yaw, p.leash_m, p.leash_rad)
-        self._pose.advance(self.vx, self.wz, dt, state.base_pos[:2], yaw)
-        phi = self.clock.advance(dt, self.vx)
-
+        commands = self.commands
+        commands.update(state, dt)
+        phase = self.clock.update(dt, commands.vx)
         feet, hips, jac = self.kin.evaluate(state.base_pose, state.q)
-        phases = leg_phases(phi, self.gait)
-        duty = self.gait.duty_at(self.vx)
-        stance = phases < duty
-        lifting = self._was_stance & ~stance
-        self._liftoff[lifting] = feet[lifting]
-        for leg in np.flatnonzero(lifting):
-            self._landed[leg] = None
-        self._was_stance = stance
-
-        swing_s = self.gait.swing_at(self.vx)
-        progress = np.clip((phases - duty) / (1.0 - duty), 0.0, 1.0)
-        self._plan_footholds(state, yaw, (1.0 - progress) * swing_s, ~stance)
-
-        forces = self._stance_forces(state, feet, phi)
-        tau = stance_torques(jac, np.where(stance[:, None], forces, 0.0))
-        tau[_SPINE] = 0.0
-        for leg in np.flatnonzero(~stance):
-            cols = self.kin.leg_columns(leg)
-            tau[cols] = self._swing_torque(state, leg, feet[leg], hips[leg], jac[leg], progress[leg], swing_s)
+        self.swing.update(state, feet, phase, commands.vx, commands.wz, commands.yaw)
+        forces = self.stance.update(state, feet, self.swing.footholds, phase.phi, commands)
+        tau = stance_torques(jac, np.where(phase.stance[:, None], forces, 0.0))
+        tau[SPINE] = 0.0
+        for leg in phase.swinging():
+            tau[self.kin.leg_columns(leg)] = self.swing.torques(
+                state, leg, feet[leg], hips[leg], jac[leg], phase.progress[leg], phase.swing_s
+            )
         if not self.strategy.locks_spine:
-            tau[_SPINE] = self._spine_torque(state, phi, jac, forces)
+            tau[SPINE] = self.spine.torques(state, phase.phi, jac, forces)
         return tau
-
-    def _plan_footholds(self, state: RobotState, yaw: float, remaining_s: np.ndarray, swinging: np.ndarray) -> None:
-        """World touchdown points of the swing legs: the hip's neutral foothold where the hip will be
-        at touchdown, plus the Raibert offset (sim.swing.plan_footholds)."""
-        plan_footholds(
-            self._footholds, swinging, remaining_s, self._liftoff, self.neutral_feet, state.base_pos, state.base_vel,
-            float(state.base_omega[2]), yaw, self.vx, self.wz, self.gait.stance_at(self.vx), self._swing,
-        )  # fmt: skip
-
-    def _stance_forces(self, state: RobotState, feet: np.ndarray, phi: float) -> np.ndarray:
-        mp = self.params.mpc
-        R = state.base_rot
-        com, com_vel, omega_body = com_motion(R, state.base_pos, state.base_vel, state.base_omega, self._com_base)
-        if not self.strategy.locks_spine:
-            # the MPC's body is the whole trunk, not the light centre link between the spine joints:
-            # turn the base's attitude and rate by the inertia-weighted spine angles and rates
-            R = R @ exp_so3(self._spine_shares.T @ state.q[_SPINE])
-            omega_body = omega_body + self._spine_shares.T @ state.dq[_SPINE]
-        schedule = contact_schedule(phi, self.gait, self.vx, mp.horizon, mp.dt_s)
-        planned_feet = np.where(schedule[0][:, None], feet, self._footholds)
-        reference = horizon_reference(
-            self._pose, self.vx, self.wz, self.params.height_m, self._com_base, R, mp.horizon, mp.dt_s
-        )
-        problem = MpcProblem(R, com, com_vel, omega_body, planned_feet - com, schedule, reference, self._forces)
-        self._forces = self.mpc.solve(problem)
-        return self._forces
-
-    def _swing_gains(self, model: RobotModel, hips: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """Per leg, the 3x3 stiffness and damping wn² M0 and 2 zeta wn M0, M0 the leg's inertia at mid-swing
-        (the neutral foothold raised by the arc's peak lift; the inertia hardly changes over a swing)."""
-        gains = self.params.swing_pd
-        wn, zeta = gains.natural_frequency_radps, gains.damping_ratio
-        peak = bezier(np.zeros(3), np.zeros(3), 0.41, self._swing)[0][2]
-        kp, kd = [], []
-        for leg, name in enumerate(LEGS):
-            foot = self.neutral_feet[leg] + np.array([0.0, 0.0, peak])
-            q = model.standing_pose()
-            q[self.kin.leg_columns(leg)] = self.kin.inverse(leg, hips[leg][:3, :3].T @ (foot - hips[leg][:3, 3]))[0]
-            inertia = model.joint_inertia(q, tuple(f"{name}_{j}" for j in ("roll", "pitch", "knee")))
-            kp.append(wn * wn * inertia)
-            kd.append(2.0 * zeta * wn * inertia)
-        return kp, kd
-
-    def _swing_torque(
-        self,
-        state: RobotState,
-        leg: int,
-        foot: np.ndarray,
-        hip: np.ndarray,
-        jac: np.ndarray,
-        progress: float,
-        swing_s: float,
-    ) -> np.ndarray:
-        late = progress >= self.params.swing_pd.touchdown_progress
-        if late and state.contacts[leg] and self._landed[leg] is None:
-            self._landed[leg] = foot.copy()  # landed early: hold it there, do not drag it along the rest of the arc
-        if self._landed[leg] is not None:
-            target, d_target = self._landed[leg], np.zeros(3)
-        else:
-            target, d_target = bezier(self._liftoff[leg], self._footholds[leg], progress, self._swing)
-            if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
-                rise = target[2] - self._liftoff[leg][2]
-                target, d_target = self._liftoff[leg] + (0.0, 0.0, rise), d_target * (0.0, 0.0, 1.0)
-        foot_hip = hip[:3, :3].T @ (target - hip[:3, 3])
-        q_des, _ = self.kin.inverse(leg, foot_hip)
-        cols = self.kin.leg_columns(leg)
-        # joint velocity that moves the foot along the arc relative to the base and the spine, both moving
-        carried = state.base_vel + cross3(state.base_omega, target - state.base_pos) + jac[:, _SPINE] @ state.dq[_SPINE]
-        dq_des = solve3(jac[:, cols], d_target / swing_s - carried)
-        if dq_des is None:  # a straight leg: no feed-forward velocity
-            dq_des = np.zeros(3)
-        return self._swing_kp[leg] @ (q_des - state.q[cols]) + self._swing_kd[leg] @ (dq_des - state.dq[cols])
-
-    def _spine_torque(self, state: RobotState, phi: float, jac: np.ndarray, forces: np.ndarray) -> np.ndarray:
-        neutral = self.neutral_feet
-        command = self.strategy.command(phi, state, state.feet_in_base(), neutral)
-        in_contact = np.where(state.contacts[:, None], forces, 0.0)
-        feed_forward = stance_torques(jac, in_contact)[_SPINE]
-        theta, dtheta = state.q[_SPINE], state.dq[_SPINE]
-        return command.kp * (command.target - theta) - command.kd * dtheta + feed_forward
 
     def telemetry(self) -> dict[str, float]:
         """The commands after their ramps and the FL phase (timings stay out: a run log is reproducible)."""
-        return {"cmd_vx": self.vx, "cmd_wz": self.wz, "phase": self.clock.phi}
+        return {"cmd_vx": self.commands.vx, "cmd_wz": self.commands.wz, "phase": self.clock.phi}

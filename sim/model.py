@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 from pathlib import Path
 from typing import Annotated, Any, Literal
 from xml.sax.saxutils import quoteattr
@@ -24,7 +25,22 @@ from spinestudy.tomlfile import read_toml
 
 ROBOT_FILE = Path(__file__).parent / "robot" / "ester.toml"
 
-LEGS = ("fl", "fr", "rl", "rr")
+
+class Leg(IntEnum):
+    """A leg, typed: its value is its index in every per-leg (4, ...) array, in LEGS order."""
+
+    FL = 0
+    FR = 1
+    RL = 2
+    RR = 3
+
+    @property
+    def key(self) -> str:
+        """The leg's name in joint, link and log column names: "fl"."""
+        return self.name.lower()
+
+
+LEGS = tuple(leg.key for leg in Leg)  # ("fl", "fr", "rl", "rr")
 SPINE_JOINTS = ("spine_front_pitch", "spine_front_yaw", "spine_rear_pitch", "spine_rear_yaw")
 LEG_JOINTS = tuple(f"{leg}_{j}" for leg in LEGS for j in ("roll", "pitch", "knee"))
 ACTUATED = SPINE_JOINTS + LEG_JOINTS
@@ -194,7 +210,8 @@ class RobotModel:
     def com(self, base: np.ndarray, q: np.ndarray, poses: dict[str, np.ndarray] | None = None) -> np.ndarray:
         """Whole-robot centre of mass (3,) in the frame `base` is given in."""
         poses = self.link_poses(base, q) if poses is None else poses
-        return self._masses @ self._link_coms(poses) / self.total_mass
+        com: np.ndarray = self._masses @ self._link_coms(poses) / self.total_mass
+        return com
 
     def gravity_torques(
         self, base: np.ndarray, q: np.ndarray, gravity: np.ndarray, poses: dict[str, np.ndarray] | None = None
@@ -207,7 +224,8 @@ class RobotModel:
         axes = np.array([poses[j.child][:3, :3] @ j.axis for j in self._actuated])
         origins = np.array([poses[j.child][:3, 3] for j in self._actuated])
         moments = np.cross(weighted - subtree_mass[:, None] * origins, np.asarray(gravity, dtype=float))
-        return -np.einsum("ij,ij->i", axes, moments)
+        torques: np.ndarray = -np.einsum("ij,ij->i", axes, moments)
+        return torques
 
     def _link_coms(self, poses: dict[str, np.ndarray]) -> np.ndarray:
         """(n_links, 3) link COMs, `links` order."""

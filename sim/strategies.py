@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import Field
 
 from sim.compat import biases
+from sim.model import Leg
 from sim.state import RobotState
 from spinestudy.config import ConfigModel, Float, parse_config
 from spinestudy.errors import SpineStudyError
@@ -29,7 +30,6 @@ STRATEGY_FILE = Path(__file__).parent / "config" / "strategies.toml"
 # TOML table names of the spine joints, in sim.model.SPINE_JOINTS order (FP, FY, RP, RY)
 JOINT_KEYS = ("front_pitch", "front_yaw", "rear_pitch", "rear_yaw")
 _PITCH = (0, 2)  # indices of the pitch joints in JOINT_KEYS
-_FL, _FR, _RL, _RR = range(4)  # sim.model.LEGS order
 
 
 @dataclass(frozen=True)
@@ -178,16 +178,16 @@ class FootTrackingSpine:
     ) -> SpineCommand:
         if self._pitch_from_max_x:
             x = feet_body[:, 0]
-            front_pitch, rear_pitch = max(x[_FL], x[_FR]), max(x[_RL], x[_RR])
+            front_pitch, rear_pitch = max(x[Leg.FL], x[Leg.FR]), max(x[Leg.RL], x[Leg.RR])
         else:
             offset_x = feet_body[:, 0] - neutral_feet_body[:, 0]
-            front_pitch, rear_pitch = 0.5 * (offset_x[_FL] + offset_x[_FR]), 0.5 * (offset_x[_RL] + offset_x[_RR])
+            front_pitch, rear_pitch = 0.5 * (offset_x[Leg.FL] + offset_x[Leg.FR]), 0.5 * (offset_x[Leg.RL] + offset_x[Leg.RR])
         signal = np.array(
             [
                 front_pitch,
-                foot_line_angle(feet_body[_FL, :2], feet_body[_FR, :2]),
+                foot_line_angle(feet_body[Leg.FL, :2], feet_body[Leg.FR, :2]),
                 rear_pitch,
-                foot_line_angle(feet_body[_RL, :2], feet_body[_RR, :2]),
+                foot_line_angle(feet_body[Leg.RL, :2], feet_body[Leg.RR, :2]),
             ]
         )
         return SpineCommand(self._gain * signal, self._kp.copy(), self._kd.copy())

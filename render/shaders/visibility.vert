@@ -1,0 +1,4 @@
+// The visibility survey (render/visibility.py): each triangle drawn in an ID colour.
+layout(location = 0) in vec3 a_position;
+uniform mat4 u_view_projection;
+void main() { gl_Position = u_view_projection * vec4(a_position, 1.0); }

@@ -1,0 +1,244 @@
+"""The parts of the locomotion controller, each with its own state, `reset` and `update`.
+
+As in motion_imitation's `mpc_controller`, the controller is a composition: a
+command ramp, a gait clock that says which legs are in stance, a swing part for
+the legs in the air, a stance part that solves the MPC for the legs on the ground
+and a spine part that follows the strategy. `sim.locomotion.LocomotionController`
+calls them in that order every control step; each part reads the state and the
+outputs of the parts before it, so one part can be tested or replaced alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.gait import GaitSpec, PhaseClock, contact_schedule, leg_phases
+from sim.kinematics import Kinematics, cross3, solve3, stance_torques
+from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
+from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion
+from sim.reference import CommandedPose, heading, horizon_reference, ramp
+from sim.rotation import exp_so3
+from sim.state import RobotState
+from sim.strategies import Strategy
+from sim.swing import SwingParams, bezier, plan_footholds
+
+SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])  # the spine's columns of a (16,) torque
+
+
+class CommandRamp:
+    """The commands after their ramps, and the commanded pose they integrate to (kept on a leash)."""
+
+    def __init__(
+        self, target_vx: float, target_wz: float, accel_mps2: float, yaw_accel_radps2: float, leash_m: float,
+        leash_rad: float,
+    ) -> None:  # fmt: skip
+        self.target_vx, self.target_wz = float(target_vx), float(target_wz)
+        self._accel, self._yaw_accel = accel_mps2, yaw_accel_radps2
+        self._leash_m, self._leash_rad = leash_m, leash_rad
+        self.reset()
+
+    def reset(self) -> None:
+        """From rest; the commanded pose starts where the base is at the first update."""
+        self.vx = self.wz = 0.0
+        self.yaw = 0.0
+        self._pose: CommandedPose | None = None
+
+    @property
+    def pose(self) -> CommandedPose:
+        if self._pose is None:
+            raise RuntimeError("the command ramp has not been updated yet")
+        return self._pose
+
+    def update(self, state: RobotState, dt: float) -> None:
+        self.vx = ramp(self.vx, self.target_vx, self._accel, dt)
+        self.wz = ramp(self.wz, self.target_wz, self._yaw_accel, dt)
+        self.yaw = heading(state.base_rot)
+        if self._pose is None:
+            self._pose = CommandedPose(state.base_pos[:2], self.yaw, self._leash_m, self._leash_rad)
+        self._pose.advance(self.vx, self.wz, dt, state.base_pos[:2], self.yaw)
+
+
+@dataclass(frozen=True)
+class GaitPhase:
+    """Where the gait is at one control step, per leg in LEGS order."""
+
+    phi: float  # the FL reference phase in [0, 1)
+    stance: np.ndarray  # (4,) bool: the gait puts the leg on the ground
+    lifting: np.ndarray  # (4,) bool: the leg left stance at this step
+    progress: np.ndarray  # (4,) share of its swing a swinging leg has done, in [0, 1]
+    swing_s: float  # swing duration at the commanded speed
+    stance_s: float  # stance duration at the commanded speed
+
+    def swinging(self) -> tuple[Leg, ...]:
+        return tuple(leg for leg in Leg if not self.stance[leg])
+
+
+class GaitClock:
+    """The phase clock and each leg's state in the gait (motion_imitation's gait generator)."""
+
+    def __init__(self, gait: GaitSpec) -> None:
+        self.gait = gait
+        self._clock = PhaseClock(gait)
+        self.reset()
+
+    def reset(self) -> None:
+        """Phase 0, every leg in stance (the robot starts standing)."""
+        self._clock.phi = 0.0
+        self._was_stance = np.ones(4, dtype=bool)
+
+    @property
+    def phi(self) -> float:
+        return self._clock.phi
+
+    def update(self, dt: float, vx: float) -> GaitPhase:
+        phi = self._clock.advance(dt, vx)
+        phases = leg_phases(phi, self.gait)
+        duty = self.gait.duty_at(vx)
+        stance = phases < duty
+        lifting = self._was_stance & ~stance
+        self._was_stance = stance
+        swing_s = self.gait.swing_at(vx)
+        progress = np.clip((phases - duty) / (1.0 - duty), 0.0, 1.0)
+        return GaitPhase(phi, stance, lifting, progress, swing_s, self.gait.stance_at(vx))
+
+
+class SwingLegs:
+    """The legs in the air: a Bezier arc from lift-off to a Raibert foothold, tracked by an inertia-shaped
+    joint PD through inverse kinematics; a foot that lands early is held where it landed."""
+
+    def __init__(
+        self, model: RobotModel, kin: Kinematics, neutral_feet: np.ndarray, hips: np.ndarray, swing: SwingParams,
+        natural_frequency_radps: float, damping_ratio: float, touchdown_progress: float,
+    ) -> None:  # fmt: skip
+        self.kin = kin
+        self.neutral_feet = neutral_feet
+        self._swing = swing
+        self._touchdown_progress = touchdown_progress
+        self._kp, self._kd = self._gains(model, hips, natural_frequency_radps, damping_ratio)
+        self.reset()
+
+    def reset(self) -> None:
+        self._liftoff = np.zeros((4, 3))
+        self._landed: list[np.ndarray | None] = [None] * 4  # where an early-touching swing foot is held
+        self.footholds = np.zeros((4, 3))  # world touchdown points of the swing legs
+
+    def update(self, state: RobotState, feet: np.ndarray, phase: GaitPhase, vx: float, wz: float, yaw: float) -> None:
+        """Record the lift-off points of the legs that just left the ground and plan every swing leg's
+        foothold: the hip's neutral foothold where the hip will be at touchdown, plus the Raibert offset."""
+        self._liftoff[phase.lifting] = feet[phase.lifting]
+        for leg in np.flatnonzero(phase.lifting):
+            self._landed[leg] = None
+        plan_footholds(
+            self.footholds, ~phase.stance, (1.0 - phase.progress) * phase.swing_s, self._liftoff, self.neutral_feet,
+            state.base_pos, state.base_vel, float(state.base_omega[2]), yaw, vx, wz, phase.stance_s, self._swing,
+        )  # fmt: skip
+
+    def torques(
+        self, state: RobotState, leg: Leg, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, progress: float,
+        swing_s: float,
+    ) -> np.ndarray:  # fmt: skip
+        """The leg's (3,) roll, pitch, knee torques; `foot`, `hip` (4x4) and `jac` (3, 16) are the leg's, world."""
+        late = progress >= self._touchdown_progress
+        landed = self._landed[leg]
+        if late and state.contacts[leg] and landed is None:
+            landed = self._landed[leg] = foot.copy()  # landed early: hold it there, do not drag it along the arc
+        if landed is not None:
+            target, d_target = landed, np.zeros(3)
+        else:
+            target, d_target = bezier(self._liftoff[leg], self.footholds[leg], progress, self._swing)
+            if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
+                rise = target[2] - self._liftoff[leg][2]
+                target, d_target = self._liftoff[leg] + (0.0, 0.0, rise), d_target * (0.0, 0.0, 1.0)
+        foot_hip = hip[:3, :3].T @ (target - hip[:3, 3])
+        q_des, _ = self.kin.inverse(leg, foot_hip)
+        cols = self.kin.leg_columns(leg)
+        # joint velocity that moves the foot along the arc relative to the base and the spine, both moving
+        carried = state.base_vel + cross3(state.base_omega, target - state.base_pos) + jac[:, SPINE] @ state.dq[SPINE]
+        dq_des = solve3(jac[:, cols], d_target / swing_s - carried)
+        if dq_des is None:  # a straight leg: no feed-forward velocity
+            dq_des = np.zeros(3)
+        tau: np.ndarray = self._kp[leg] @ (q_des - state.q[cols]) + self._kd[leg] @ (dq_des - state.dq[cols])
+        return tau
+
+    def _gains(
+        self, model: RobotModel, hips: np.ndarray, wn: float, zeta: float
+    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Per leg, the 3x3 stiffness and damping wn² M0 and 2 zeta wn M0, M0 the leg's inertia at mid-swing
+        (the neutral foothold raised by the arc's peak lift; the inertia hardly changes over a swing)."""
+        peak = bezier(np.zeros(3), np.zeros(3), 0.41, self._swing)[0][2]
+        kp, kd = [], []
+        for leg in Leg:
+            foot = self.neutral_feet[leg] + np.array([0.0, 0.0, peak])
+            q = model.standing_pose()
+            q[self.kin.leg_columns(leg)] = self.kin.inverse(leg, hips[leg][:3, :3].T @ (foot - hips[leg][:3, 3]))[0]
+            inertia = model.joint_inertia(q, tuple(f"{LEGS[leg]}_{j}" for j in ("roll", "pitch", "knee")))
+            kp.append(wn * wn * inertia)
+            kd.append(2.0 * zeta * wn * inertia)
+        return kp, kd
+
+
+class StanceForces:
+    """The legs on the ground: the RF-MPC's ground forces on the stance feet over the horizon."""
+
+    def __init__(
+        self, gait: GaitSpec, params: MpcParams, body: RigidBody, com_base: np.ndarray, spine_shares: np.ndarray,
+        height_m: float, spine_free: bool,
+    ) -> None:  # fmt: skip
+        self.gait = gait
+        self.params = params
+        self.body = body
+        self.mpc = StanceMpc(params, body)
+        self._com_base = com_base
+        self._spine_shares = spine_shares
+        self._height_m = height_m
+        self._spine_free = spine_free
+        self.reset()
+
+    def reset(self) -> None:
+        """The weight shared over the four feet: the first solve's linearisation point."""
+        self.forces = np.zeros((4, 3))
+        self.forces[:, 2] = self.body.mass * -GRAVITY[2] / 4
+
+    def update(
+        self, state: RobotState, feet: np.ndarray, footholds: np.ndarray, phi: float, commands: CommandRamp
+    ) -> np.ndarray:
+        """(4, 3) world forces of the ground on each foot at this step (a swing leg's is not applied)."""
+        mp = self.params
+        R = state.base_rot
+        com, com_vel, omega_body = com_motion(R, state.base_pos, state.base_vel, state.base_omega, self._com_base)
+        if self._spine_free:
+            # the MPC's body is the whole trunk, not the light centre link between the spine joints:
+            # turn the base's attitude and rate by the inertia-weighted spine angles and rates
+            R = R @ exp_so3(self._spine_shares.T @ state.q[SPINE])
+            omega_body = omega_body + self._spine_shares.T @ state.dq[SPINE]
+        schedule = contact_schedule(phi, self.gait, commands.vx, mp.horizon, mp.dt_s)
+        planned_feet = np.where(schedule[0][:, None], feet, footholds)
+        reference = horizon_reference(
+            commands.pose, commands.vx, commands.wz, self._height_m, self._com_base, R, mp.horizon, mp.dt_s
+        )
+        problem = MpcProblem(R, com, com_vel, omega_body, planned_feet - com, schedule, reference, self.forces)
+        self.forces = self.mpc.solve(problem)
+        return self.forces
+
+
+class SpineControl:
+    """The spine: PD toward the strategy's target, plus the feed-forward torque that carries the stance
+    feet's forces through it. Stateless: the strategies are functions of the phase and the feet."""
+
+    def __init__(self, strategy: Strategy, neutral_feet: np.ndarray) -> None:
+        self.strategy = strategy
+        self.neutral_feet = neutral_feet
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def torques(self, state: RobotState, phi: float, jac: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        """(4,) SPINE_JOINTS order."""
+        command = self.strategy.command(phi, state, state.feet_in_base(), self.neutral_feet)
+        in_contact = np.where(state.contacts[:, None], forces, 0.0)
+        feed_forward = stance_torques(jac, in_contact)[SPINE]
+        theta, dtheta = state.q[SPINE], state.dq[SPINE]
+        tau: np.ndarray = command.kp * (command.target - theta) - command.kd * dtheta + feed_forward
+        return tau
