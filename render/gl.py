@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import logging
 import os
+from collections.abc import Mapping
 from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -36,7 +37,7 @@ def _shader_text(name: str) -> str:
     return (SHADERS / name).read_text(encoding="utf-8")
 
 
-def shader_source(defines: dict[str, object], *names: str) -> str:
+def shader_source(defines: Mapping[str, object], *names: str) -> str:
     """GLSL 3.30 source: the version line, a `#define` line per entry of `defines`, then the named files
     of render/shaders/ in order. The files hold no #version line, so one preamble serves them all."""
     lines = ["#version 330 core", *(f"#define {key} {value}" for key, value in defines.items())]

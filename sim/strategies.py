@@ -181,7 +181,8 @@ class FootTrackingSpine:
             front_pitch, rear_pitch = max(x[Leg.FL], x[Leg.FR]), max(x[Leg.RL], x[Leg.RR])
         else:
             offset_x = feet_body[:, 0] - neutral_feet_body[:, 0]
-            front_pitch, rear_pitch = 0.5 * (offset_x[Leg.FL] + offset_x[Leg.FR]), 0.5 * (offset_x[Leg.RL] + offset_x[Leg.RR])
+            front_pitch = 0.5 * (offset_x[Leg.FL] + offset_x[Leg.FR])
+            rear_pitch = 0.5 * (offset_x[Leg.RL] + offset_x[Leg.RR])
         signal = np.array(
             [
                 front_pitch,

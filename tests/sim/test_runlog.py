@@ -11,7 +11,7 @@ import pytest
 from sim.energy import joint_power
 from sim.model import ACTUATED, LEGS
 from sim.run import RunSummary
-from sim.runlog import META_FIELDS, REQUIRED_COLUMNS, read_run, staged_run_dir
+from sim.runlog import META_FIELDS, REQUIRED_COLUMNS, RunMeta, read_run, staged_run_dir
 from spinestudy.errors import SpineStudyError
 
 ISSUE_COLUMNS = (
@@ -74,6 +74,19 @@ def test_logged_power_is_the_motor_model_of_the_logged_torques(stand_run: RunSum
     np.testing.assert_allclose(power[steady[:-1]], (heat[:-1] + shaft_last)[steady[:-1]], rtol=1e-3, atol=1e-6)
     assert log["power_total"][steady].mean() == pytest.approx(run.meta["mean_power_w"], rel=1e-9)
     assert 1.0 < log["power_total"].mean() < 20.0  # holding 4.2 kg up costs a few watts of copper loss
+
+
+def test_run_meta_is_typed_and_writes_the_file_it_read(run_copy: Path) -> None:
+    raw = json.loads((run_copy / "meta.json").read_text())
+    meta = read_run(run_copy).meta
+    assert isinstance(meta, RunMeta) and meta.gait == raw["gait"] and meta.rows == raw["rows"]
+    assert meta.to_json() == raw  # the same keys and values: the file format is unchanged
+    old = {k: v for k, v in raw.items() if k not in ("compat", "foot_slip", "search_cost")}  # a log from before them
+    assert RunMeta.from_json(old, "old").compat == "none" and RunMeta.from_json(old, "old").foot_slip is None
+    with pytest.raises(SpineStudyError, match="field 'rows' has the wrong type"):
+        RunMeta.from_json({**raw, "rows": True}, "meta.json")  # JSON true is not a row count
+    with pytest.raises(SpineStudyError, match="field 'cot' has the wrong type"):
+        RunMeta.from_json({**raw, "cot": "2.1"}, "meta.json")
 
 
 def test_reading_a_corrupt_meta_is_a_clear_error(run_copy: Path) -> None:
