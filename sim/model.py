@@ -308,25 +308,25 @@ Positive = Annotated[Float, Field(gt=0.0)]
 
 class ShapeTable(ConfigModel):
     kind: Literal["box", "cylinder", "sphere"]
-    size: tuple[Positive, ...]  # box (lx, ly, lz), cylinder (radius, length), sphere (radius,), m
-    xyz: Vector3  # m, in the link frame
-    rpy: Vector3 = (0.0, 0.0, 0.0)  # rad
+    size_m: tuple[Positive, ...]  # box (lx, ly, lz), cylinder (radius, length), sphere (radius,)
+    xyz_m: Vector3  # in the link frame
+    rpy_rad: Vector3 = (0.0, 0.0, 0.0)
     part: Literal["trunk", "leg", "foot", "head"]
     collides: Bool = True
 
     @model_validator(mode="after")
     def _size(self) -> ShapeTable:
-        if len(self.size) != SHAPE_KINDS[self.kind]:
-            raise ValueError(f"a {self.kind} needs {SHAPE_KINDS[self.kind]} size values, got {list(self.size)}")
+        if len(self.size_m) != SHAPE_KINDS[self.kind]:
+            raise ValueError(f"a {self.kind} needs {SHAPE_KINDS[self.kind]} size values, got {list(self.size_m)}")
         return self
 
 
 class LinkTable(ConfigModel):
     name: Str
-    mass: Positive  # kg; DART needs it positive
-    com: Vector3  # m, link frame
-    com_rpy: Vector3 = (0.0, 0.0, 0.0)  # rad: the inertial frame in the link frame
-    inertia: tuple[Float, Float, Float, Float, Float, Float]  # ixx, iyy, izz, ixy, ixz, iyz, kg m^2
+    mass_kg: Positive  # DART needs it positive
+    com_m: Vector3  # link frame
+    com_rpy_rad: Vector3 = (0.0, 0.0, 0.0)  # the inertial frame in the link frame
+    inertia_kgm2: tuple[Float, Float, Float, Float, Float, Float]  # ixx, iyy, izz, ixy, ixz, iyz
     shapes: tuple[ShapeTable, ...] = ()
 
 
@@ -335,35 +335,37 @@ class JointTable(ConfigModel):
     kind: Literal["revolute", "fixed"]
     parent: Str
     child: Str
-    xyz: Vector3  # m: the child frame at q = 0 in the parent frame
-    rpy: Vector3 = (0.0, 0.0, 0.0)  # rad
+    xyz_m: Vector3  # the child frame at q = 0 in the parent frame
+    rpy_rad: Vector3 = (0.0, 0.0, 0.0)
     axis: Vector3 | None = None  # unit, child frame; revolute joints only (as the rest below)
-    lower: Float | None = None  # rad
-    upper: Float | None = None  # rad
-    effort: Positive | None = None  # Nm
-    velocity: Positive | None = None  # rad/s
+    lower_rad: Float | None = None
+    upper_rad: Float | None = None
+    effort_nm: Positive | None = None
+    velocity_radps: Positive | None = None
     gear_ratio: Annotated[Int, Field(ge=1)] | None = None  # motor turns per joint turn
-    damping: Annotated[Float, Field(ge=0.0)] = 0.0  # Nm s/rad
+    damping_nms_per_rad: Annotated[Float, Field(ge=0.0)] = 0.0
 
     @model_validator(mode="after")
     def _revolute(self) -> JointTable:
-        limits = (self.axis, self.lower, self.upper, self.effort, self.velocity, self.gear_ratio)
+        limits = (self.axis, self.lower_rad, self.upper_rad, self.effort_nm, self.velocity_radps, self.gear_ratio)
         if self.kind == "revolute" and any(value is None for value in limits):
-            raise ValueError(f"revolute joint {self.name!r} needs axis, lower, upper, effort, velocity and gear_ratio")
+            raise ValueError(
+                f"revolute joint {self.name!r} needs axis, lower_rad, upper_rad, effort_nm, velocity_radps and gear_ratio"
+            )
         return self
 
 
 class RobotSection(ConfigModel):
     name: Str
     root: Str
-    foot_radius: Positive = 0.015  # m
+    foot_radius_m: Positive = 0.015
 
 
 class RobotFile(ConfigModel):
     """sim/robot/ester.toml."""
 
     robot: RobotSection
-    standing_pose: dict[Str, Float] = {}  # rad; unlisted actuated joints start at 0
+    standing_pose_rad: dict[Str, Float] = {}  # unlisted actuated joints start at 0
     links: tuple[LinkTable, ...]
     joints: tuple[JointTable, ...]
 
@@ -373,34 +375,36 @@ def _frame(xyz: tuple[float, float, float], rpy: tuple[float, float, float]) -> 
 
 
 def _shape(table: ShapeTable) -> Shape:
-    return Shape(table.kind, table.size, _frame(table.xyz, table.rpy), table.part, table.collides)
+    return Shape(table.kind, table.size_m, _frame(table.xyz_m, table.rpy_rad), table.part, table.collides)
 
 
 def _link(table: LinkTable) -> Link:
-    ixx, iyy, izz, ixy, ixz, iyz = table.inertia
+    ixx, iyy, izz, ixy, ixz, iyz = table.inertia_kgm2
     inertia_local = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    R = rpy_to_matrix(*np.asarray(table.com_rpy, dtype=float))
+    R = rpy_to_matrix(*np.asarray(table.com_rpy_rad, dtype=float))
     inertia = R @ inertia_local @ R.T
     if np.min(np.linalg.eigvalsh(inertia)) <= 0:
         raise SpineStudyError(f"link {table.name!r}: inertia is not positive definite")
-    return Link(table.name, table.mass, np.asarray(table.com, dtype=float), inertia, tuple(map(_shape, table.shapes)))
+    shapes = tuple(map(_shape, table.shapes))
+    return Link(table.name, table.mass_kg, np.asarray(table.com_m, dtype=float), inertia, shapes)
 
 
 def _joint(table: JointTable) -> Joint:
     where = f"joint {table.name!r}"
-    origin = _frame(table.xyz, table.rpy)
+    origin = _frame(table.xyz_m, table.rpy_rad)
     if table.kind == "fixed":
         return Joint(table.name, table.kind, table.parent, table.child, origin, np.zeros(3), 0.0, 0.0, 0.0, 0.0, 1)
-    assert table.axis is not None and table.lower is not None and table.upper is not None  # JointTable checked
-    assert table.effort is not None and table.velocity is not None and table.gear_ratio is not None
+    lower, upper, effort, velocity = table.lower_rad, table.upper_rad, table.effort_nm, table.velocity_radps
+    assert table.axis is not None and lower is not None and upper is not None  # JointTable checked these
+    assert effort is not None and velocity is not None and table.gear_ratio is not None
     axis = np.asarray(table.axis, dtype=float)
     if not math.isclose(float(np.linalg.norm(axis)), 1.0, rel_tol=1e-9):
         raise SpineStudyError(f"{where}: axis must be a unit vector, got {axis.tolist()}")
-    if not table.lower < table.upper:
-        raise SpineStudyError(f"{where}: lower limit {table.lower} must be below upper limit {table.upper}")
+    if not lower < upper:
+        raise SpineStudyError(f"{where}: lower limit {lower} must be below upper limit {upper}")
     return Joint(
         table.name, table.kind, table.parent, table.child, origin, axis,
-        table.lower, table.upper, table.effort, table.velocity, table.gear_ratio, table.damping,
+        lower, upper, effort, velocity, table.gear_ratio, table.damping_nms_per_rad,
     )  # fmt: skip
 
 
@@ -430,11 +434,11 @@ def parse_robot(raw: dict[str, Any], source: str = "robot description") -> Robot
     missing_feet = [f"{leg}_foot" for leg in LEGS if f"{leg}_foot" not in links]
     if missing_feet:
         raise SpineStudyError(f"{source}: missing foot links {missing_feet}")
-    standing = dict(description.standing_pose)
+    standing = dict(description.standing_pose_rad)
     unknown = sorted(set(standing) - set(ACTUATED))
     if unknown:
-        raise SpineStudyError(f"{source}: standing_pose names unknown joints {unknown}")
-    return RobotModel(links, joints, root, description.robot.foot_radius, standing)
+        raise SpineStudyError(f"{source}: standing_pose_rad names unknown joints {unknown}")
+    return RobotModel(links, joints, root, description.robot.foot_radius_m, standing)
 
 
 def read_robot(path: Path) -> RobotModel:

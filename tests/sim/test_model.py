@@ -170,6 +170,13 @@ def test_a_malformed_description_is_a_clear_error(tmp_path: Path) -> None:
     (tmp_path / "bad.toml").write_text(text)
     with pytest.raises(SpineStudyError, match="revolute joints must be exactly"):
         read_robot(tmp_path / "bad.toml")
+    text = Path("sim/robot/ester.toml").read_text()
+    (tmp_path / "unitless.toml").write_text(text.replace("mass_kg = 0.412971", "mass = 0.412971", 1))
+    with pytest.raises(SpineStudyError, match=r"unitless.toml: unknown key 'links.0.mass'"):  # the unit is in the name
+        read_robot(tmp_path / "unitless.toml")
+    (tmp_path / "typed.toml").write_text(text.replace("gear_ratio = 16", "gear_ratio = 16.0", 1))
+    with pytest.raises(SpineStudyError, match=r"joints.\d+.gear_ratio: Input should be a valid integer, got 16.0"):
+        read_robot(tmp_path / "typed.toml")
     (tmp_path / "broken.toml").write_text("[robot\n")
     with pytest.raises(SpineStudyError, match="not valid TOML"):
         read_robot(tmp_path / "broken.toml")
