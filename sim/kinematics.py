@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.jit import kernel, matmul3_into
-from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, RobotModel
+from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, Leg, RobotModel
 from sim.rotation import hat
 from spinestudy.errors import SpineStudyError
 
@@ -82,7 +82,7 @@ class Kinematics:
         self._layers = _stack_chains(chains, hip_depths)
         self._leg_columns = [np.array([index[f"{leg}_{j}"] for j in ("roll", "pitch", "knee")]) for leg in LEGS]
 
-    def leg_columns(self, leg: int) -> np.ndarray:
+    def leg_columns(self, leg: Leg) -> np.ndarray:
         """Indices (3,) of a leg's roll, pitch and knee in ACTUATED order."""
         return self._leg_columns[leg]
 
@@ -98,7 +98,7 @@ class Kinematics:
             layers.rotates, layers.origin_p, layers.joint_q, layers.axis, layers.hip_depth, len(ACTUATED),
         )  # fmt: skip
 
-    def inverse(self, leg: int, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:
+    def inverse(self, leg: Leg, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:
         """Roll, pitch, knee (3,) putting the foot at `foot_hip` (hip frame); False if out of reach.
 
         Out of reach the nearest reachable pose in the same direction is returned.

@@ -5,7 +5,7 @@ import pytest
 
 from sim.jit import cross3_kernel
 from sim.kinematics import Kinematics, composite_body, cross3, stance_torques
-from sim.model import ACTUATED, load_robot
+from sim.model import ACTUATED, Leg, load_robot
 from sim.rotation import rpy_to_matrix, transform
 
 MODEL = load_robot()
@@ -36,7 +36,7 @@ def test_feet_match_the_model_and_the_fact_sheet() -> None:
 def test_ik_round_trips_through_fk(seed: int) -> None:
     q = _bent(seed)
     feet, hips, _ = KIN.evaluate(BASE, q)
-    for leg in range(4):
+    for leg in Leg:
         foot_hip = np.linalg.solve(hips[leg], np.append(feet[leg], 1.0))[:3]
         angles, reachable = KIN.inverse(leg, foot_hip)
         assert reachable
@@ -44,7 +44,7 @@ def test_ik_round_trips_through_fk(seed: int) -> None:
 
 
 def test_unreachable_target_is_flagged() -> None:
-    _, reachable = KIN.inverse(0, np.array([0.0, 0.05, -0.5]))
+    _, reachable = KIN.inverse(Leg.FL, np.array([0.0, 0.05, -0.5]))
     assert not reachable
 
 
