@@ -16,9 +16,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from sim.jit import kernel
-from spinestudy.config import ConfigModel, Float, Str, parse_config
+from spinestudy.config import ConfigModel, Float, Positive, Str, parse_config
 from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml
+from spinestudy.tomlfile import read_toml, read_validated
 
 LEGS = ("fl", "fr", "rl", "rr")
 GAITS_FILE = Path(__file__).with_name("config") / "gaits.toml"
@@ -26,7 +26,6 @@ _PRESET_KEYS = {"preset", "presets"}
 _T = TypeVar("_T")
 _NOT_RUN_PARAMS = ("command",)  # a run records its own command as cmd_vx, cmd_wz
 
-Positive = Annotated[Float, Field(gt=0.0)]
 Offset = Annotated[Float, Field(ge=0.0, lt=1.0)]  # a share of the cycle
 Ratio = Annotated[Float, Field(gt=0.0, lt=1.0)]
 
@@ -151,8 +150,7 @@ def gait_table(name: str, preset: str | None = None, path: Path = GAITS_FILE) ->
     The default command is left out: it is not what a run uses (that is recorded
     as cmd_vx, cmd_wz), and leaving it out keeps the digests of cached runs.
     """
-    raw = read_toml(path, "gaits file")
-    parse_gaits(raw, str(path))
+    raw = read_validated(path, "gaits file", parse_gaits)
     table = resolve_preset(name, _pick(raw, name), preset, str(path))
     return {key: value for key, value in table.items() if key not in _NOT_RUN_PARAMS}
 

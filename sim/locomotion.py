@@ -25,14 +25,11 @@ from sim.mpc import MpcParams, RigidBody
 from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams
-from spinestudy.config import ConfigModel, Float, parse_config
+from spinestudy.config import ConfigModel, Float, NonNegative, Positive, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_validated
 
 LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
-
-NonNegative = Annotated[Float, Field(ge=0.0)]
-Positive = Annotated[Float, Field(gt=0.0)]
 
 
 class SwingGains(ConfigModel):

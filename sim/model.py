@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from sim.rotation import hat, matrix_to_rpy, rpy_to_matrix, transform
-from spinestudy.config import Bool, ConfigModel, Float, Int, Str, parse_config
+from spinestudy.config import Bool, ConfigModel, Float, Int, Positive, Str, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
@@ -303,7 +303,6 @@ def _urdf_joint(joint: Joint) -> list[str]:
 
 
 Vector3 = tuple[Float, Float, Float]
-Positive = Annotated[Float, Field(gt=0.0)]
 
 
 class ShapeTable(ConfigModel):

@@ -20,7 +20,7 @@ import numpy as np
 from pydantic import Field
 
 from sim.jit import cross3_kernel, hat_kernel, kernel, matmul3, matvec3
-from spinestudy.config import ConfigModel, Float, Int
+from spinestudy.config import ConfigModel, Float, Int, NonNegative, Positive
 from spinestudy.constants import GRAVITY_MPS2
 
 GRAVITY = np.array([0.0, 0.0, -GRAVITY_MPS2])
@@ -30,10 +30,6 @@ _NU = 12  # 4 feet x (fx, fy, fz)
 _A_KINEMATIC = np.zeros((_NX, _NX))  # r' = v, eta' = omega
 _A_KINEMATIC[0:3, 3:6] = _A_KINEMATIC[6:9, 9:12] = np.eye(3)
 _EYE = np.eye(_NX)
-
-
-NonNegative = Annotated[Float, Field(ge=0.0)]
-Positive = Annotated[Float, Field(gt=0.0)]
 
 
 class AxisWeights(ConfigModel):

@@ -23,7 +23,7 @@ from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
 from sim.state import RobotState
 from spinestudy.constants import GRAVITY_MPS2
-from spinestudy.config import ConfigModel, Float, parse_config
+from spinestudy.config import ConfigModel, Float, NonNegative, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_validated
 
@@ -33,7 +33,6 @@ HEIGHT_RATE_M_S = 0.1  # how fast the base height target moves from landing to h
 _IK_TOLERANCE_M = 1e-9
 
 
-NonNegative = Annotated[Float, Field(ge=0.0)]
 PerAxis = tuple[NonNegative, NonNegative, NonNegative]
 
 

@@ -13,15 +13,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, Generic, Mapping, Protocol, TypeVar
+from typing import Any, ClassVar, Generic, Mapping, Protocol, TypeVar
 
 import numpy as np
-from pydantic import Field
 
 from sim.compat import biases
 from sim.model import Leg
 from sim.state import RobotState
-from spinestudy.config import ConfigModel, Float, parse_config
+from spinestudy.config import ConfigModel, Float, NonNegative, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
@@ -50,9 +49,6 @@ class Strategy(Protocol):
     ) -> SpineCommand:
         """Spine command at FL phase `phase` in [0, 1); feet (4, 3) in the base frame, LEGS order."""
         ...
-
-
-NonNegative = Annotated[Float, Field(ge=0.0)]
 
 
 class StiffnessJoint(ConfigModel):

@@ -8,15 +8,11 @@ foot clears the ground early and lands nearly vertically.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Annotated
 
 import numpy as np
-from pydantic import Field
 
 from sim.jit import kernel
-from spinestudy.config import ConfigModel, Float
-
-NonNegative = Annotated[Float, Field(ge=0.0)]
+from spinestudy.config import ConfigModel, NonNegative
 
 
 class SwingParams(ConfigModel):

@@ -7,8 +7,8 @@ fall back to a default), enforces types (`"800"` is not a number, `true` is not
 1) and refuses NaN and infinity. A rejection is one `SpineStudyError` line
 naming the file and the dotted key, never a pydantic traceback.
 
-Field types: use `Float`, `Int`, `Bool` and `Str` below rather than the bare
-builtins. They are strict, so TOML's own types must match, except that an
+Field types: use `Float`, `Int`, `Bool` and `Str` below (and `Positive`, `NonNegative`
+for numbers with a sign) rather than the bare builtins. They are strict, so TOML's own types must match, except that an
 integer is a valid float (`kp = 32`). Lists in TOML become tuples.
 """
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Strict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
@@ -26,6 +26,8 @@ Float = Annotated[float, Strict()]
 Int = Annotated[int, Strict()]
 Bool = Annotated[bool, Strict()]
 Str = Annotated[str, Strict()]
+Positive = Annotated[float, Strict(), Field(gt=0.0)]  # a gain, a duration, a length
+NonNegative = Annotated[float, Strict(), Field(ge=0.0)]  # a weight, a damping
 
 M = TypeVar("M", bound="ConfigModel")
 
