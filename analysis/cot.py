@@ -4,6 +4,11 @@ Each gait is filmed at one velocity command (study.toml `[gaits]`); H2
 compares naturalness with the CoT measured at that command: a sweep's row at
 that command when a sweep is given, else the `cot` the filmed run's meta.json
 recorded (docs/run-log.md).
+
+A sweep's table holds one row set per simulation arm (`arm`: "none" or
+"original", sim/compat.py); the analysis takes the arm the study names
+(study.toml `[study] compat`), since the other arm carries the original's
+known biases and mixing them would average two different simulators.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from spinestudy.study import Study
 
 COT_COLUMNS = ["gait", "strategy", "cmd_vx", "cmd_wz", "stable", "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir"]
 _COMMAND_TOLERANCE = 1e-6
+_DEFAULT_ARM = "none"  # a table without an `arm` column predates the original arm: it is the plain simulator
 
 
 def read_cot(path: Path) -> pd.DataFrame:
@@ -26,7 +32,8 @@ def read_cot(path: Path) -> pd.DataFrame:
     if not path.is_file():
         raise SpineStudyError(f"CoT table not found: {path}")
     try:
-        frame = pd.read_csv(path, dtype={"gait": str, "strategy": str, "run_dir": str}, keep_default_na=False)
+        frame = pd.read_csv(path, dtype={"gait": str, "strategy": str, "run_dir": str, "arm": str},
+                            keep_default_na=False)
     except (ValueError, pd.errors.ParserError) as err:
         raise SpineStudyError(f"{path}: cannot read the CoT table: {err}") from None
     missing = [c for c in COT_COLUMNS if c not in frame.columns]
@@ -39,11 +46,26 @@ def read_cot(path: Path) -> pd.DataFrame:
         if frame[column].isna().any() and column in ("cmd_vx", "cmd_wz"):
             raise SpineStudyError(f"{path}: column {column} must be numeric")
     frame["stable"] = frame["stable"].astype(str).str.strip().str.lower().isin(["true", "1"])
+    if "arm" not in frame.columns:
+        frame["arm"] = _DEFAULT_ARM
+    frame["arm"] = frame["arm"].str.strip()
     return frame
 
 
+def rows_of_arm(cot: pd.DataFrame, arm: str) -> pd.DataFrame:
+    """The rows of one simulation arm; an error naming the arms present when `arm` has none."""
+    arms = cot["arm"] if "arm" in cot.columns else pd.Series(_DEFAULT_ARM, index=cot.index)
+    chosen = cot[arms == arm]
+    if chosen.empty:
+        present = ", ".join(sorted(set(arms))) or "none at all"
+        raise SpineStudyError(f"the CoT table has no rows for arm {arm!r} (the study's [study] compat); "
+                              f"its arms: {present}")
+    return chosen
+
+
 def cot_at_commands(cot: pd.DataFrame, study: Study) -> pd.DataFrame:
-    """Per (gait, strategy): the stable run at the gait's filmed command; NaN CoT where there is none."""
+    """Per (gait, strategy): the stable run at the gait's filmed command, in the study's arm; NaN CoT where there is none."""
+    cot = rows_of_arm(cot, study.study.compat)
     rows = []
     for gait, command in study.gaits.items():
         at_command = cot[

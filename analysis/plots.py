@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from analysis.cot import rows_of_arm
 from analysis.power import TARGET_POWER, PowerCurve
 from analysis.scores import ALL_GAITS
 from spinestudy.study import Study
@@ -52,7 +53,8 @@ def vote_counts(scores: pd.DataFrame) -> Figure:
 
 
 def cot_against_speed(cot: pd.DataFrame, study: Study) -> Figure:
-    """Stable runs' CoT against the command, one panel per gait, the filmed command marked."""
+    """Stable runs' CoT against the command in the study's arm, one panel per gait, the filmed command marked."""
+    cot = rows_of_arm(cot, study.study.compat)
     gaits = [g for g in study.gaits if (cot["gait"] == g).any()]
     fig = Figure(figsize=(4 * max(len(gaits), 1), 3.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, max(len(gaits), 1)))

@@ -131,3 +131,24 @@ def test_cot_values_must_be_numbers(tmp_path: Path) -> None:
                    "cot_legs": 1, "mean_vx": 0.3, "mean_wz": 0, "run_dir": "r"}]).to_csv(path, index=False)
     with pytest.raises(SpineStudyError, match="column cmd_vx must be numeric"):
         read_cot(path)
+
+
+def test_cot_is_taken_from_the_studys_arm(tmp_path: Path, study: Study) -> None:
+    walk = {"fixed": 2.0, "stiffness": 2.5, "foot": 2.3, "time-real": 3.5, "time-opt": 2.2}
+    rows = [("walk", s, 0.3, 0.0, True, c) for s, c in walk.items()]
+    path = _cot_table(tmp_path / "cot.csv", rows)
+    table = pd.read_csv(path)
+    original = table.assign(arm="original", cot=table["cot"] + 10.0, cot_legs=table["cot_legs"] + 10.0)
+    pd.concat([table.assign(arm="none"), original]).to_csv(path, index=False)
+    both = read_cot(path)
+    assert study.study.compat == "none"
+    plain = cot_at_commands(both, study).set_index(["gait", "strategy"])
+    assert plain.loc["walk", "cot"].to_dict() == walk
+    as_original = study.model_copy(update={"study": study.study.model_copy(update={"compat": "original"})})
+    biased = cot_at_commands(both, as_original).set_index(["gait", "strategy"])
+    assert biased.loc["walk", "cot"].to_dict() == {s: c + 10.0 for s, c in walk.items()}
+    # an arm the sweep did not run is an error naming the arms it has, not a silent NaN table
+    only_none = read_cot(_cot_table(tmp_path / "none.csv", rows))  # no arm column: the plain simulator
+    assert cot_at_commands(only_none, study).set_index(["gait", "strategy"]).loc["walk", "cot"].to_dict() == walk
+    with pytest.raises(SpineStudyError, match=r"no rows for arm 'original'.*its arms: none"):
+        cot_at_commands(only_none, as_original)
