@@ -2,15 +2,19 @@
 against the paper's grid on the same family, in the same run.
 
 The target is the cost, in this simulator, of the original's published parameters for the family and
-gait (sim/config/original-strategies.toml). TPE runs without the seeds (they would hit the target at
-trial 1) from several sampler seeds, each stopping at the first trial at or below the target. The grid
-runs in a random order (Optuna's grid sampler) for its whole budget; the expected number of grid trials
-to the first hit in a random order is (N + 1) / (k + 1), k the grid points at or below the target,
-estimated from their share among the points it evaluated (a random sample of the grid). Runs are cached in OUT/runs,
-so a rerun costs only what is new. Several hundred 10 s runs: run it under nice on an idle machine.
+gait (sim/config/original-strategies.toml). TPE runs without the seeds (enqueued, the original's own
+point is trial 1 and hits by construction; the shipped point, itself the best of an earlier search, costs
+less, so a seeded search also hits at trial 1 or 2) from several sampler seeds, each stopping at the first
+trial at or below the target; a seed that does not get there within --max-trials counts as --max-trials,
+which only flatters the grid. The whole grid is too big to run for the time family (6144 points), so
+the grid is measured by a random sample of its points (Optuna's grid sampler, random order,
+--grid-trials of them): with K of its N points at or below the target, a random order needs
+(N + 1) / (K + 1) trials on average to the first hit; K / N is estimated from the sample, with its 95 %
+Clopper-Pearson interval (K >= 1 when the original's point lies on the grid). Runs are cached in
+OUT/FAMILY-GAIT/runs, so a rerun costs only what is new. A few hundred 10 s runs: run it under nice.
 
-    .venv/bin/python bench/search.py [--family stiffness] [--gait walk] [--seeds 3] [--max-trials 150]
-                                     [--grid-trials 200] [--workers 2] [--out /tmp/bench-search]
+    .venv/bin/python bench/search.py [--family time] [--gait trot] [--seeds 3] [--max-trials 80]
+                                     [--grid-trials 80] [--workers 2] [--out /tmp/bench-search]
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+from scipy.stats import beta
 
 from sim.optimiser import SearchSettings, run_search
 from sim.search import ORIGINAL_STRATEGY_FILE, evaluate, load_grid, search_config
@@ -34,13 +39,18 @@ def first_hit(candidates: pd.DataFrame, target: float) -> int | None:
     return None if hits.empty else int(hits.trial.min()) + 1
 
 
+def expected_trials(size: int, hits: float) -> float:
+    """Mean trials to the first of `hits` good points among `size`, drawn in a random order without replacement."""
+    return (size + 1) / (hits + 1)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--family", default="stiffness")
-    parser.add_argument("--gait", default="walk")
+    parser.add_argument("--family", default="time")
+    parser.add_argument("--gait", default="trot")
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--max-trials", type=int, default=150)
-    parser.add_argument("--grid-trials", type=int, default=200)
+    parser.add_argument("--max-trials", type=int, default=80)
+    parser.add_argument("--grid-trials", type=int, default=80)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("/tmp/bench-search"))
     args = parser.parse_args()
@@ -48,40 +58,50 @@ def main() -> None:
 
     grid = load_grid(args.family)
     original = strategy_params(grid.strategy, args.gait, ORIGINAL_STRATEGY_FILE)
-    config = search_config(grid, args.gait, original)
-    args.out.mkdir(parents=True, exist_ok=True)
-    target = evaluate(config, args.out / "original-run", grid.weights)["cost"]
+    shipped = strategy_params(grid.strategy, args.gait)
+    out = args.out / f"{args.family}-{args.gait}"
+    out.mkdir(parents=True, exist_ok=True)
+    target = evaluate(search_config(grid, args.gait, original), out / "original-run", grid.weights)["cost"]
     if target is None:
         raise SystemExit("the original's published parameters are unstable in this simulator: no target")
+    shipped_cost = evaluate(search_config(grid, args.gait, shipped), out / "shipped-run", grid.weights)["cost"]
+    on_grid = original in grid.candidates()
 
     def search(method: str, seed: int, trials: int) -> pd.DataFrame:
         """TPE stops at its first hit; the grid runs its whole budget, so its hit share is unbiased."""
-        out = args.out / f"{method}-{seed}"
+        where = out / f"{method}-{seed}"
         settings = SearchSettings(
-            family=args.family, gait=args.gait, method=method, trials=trials, timeout_s=None, out=out,
+            family=args.family, gait=args.gait, method=method, trials=trials, timeout_s=None, out=where,
             storage=None, study_name=None, seed=seed, enqueue_seeds=False,
             stop_at_cost=target if method == "optuna" else None,
         )  # fmt: skip
         run_search(settings, workers=args.workers)
-        return pd.read_csv(out / "candidates.csv")
+        return pd.read_csv(where / "candidates.csv")
 
     tpe = [first_hit(search("optuna", seed, args.max_trials), target) for seed in range(args.seeds)]
-    grid_trials = search("grid", 0, args.grid_trials)
-    grid_hit = first_hit(grid_trials, target)
-    evaluated = len(grid_trials)
-    share = (grid_trials.stable & (grid_trials.cost <= target + 1e-9)).sum() / evaluated
-    expected_grid = (grid.size() + 1) / (share * grid.size() + 1)
+    sample = search("grid", 0, args.grid_trials)
+    n, size = len(sample), grid.size()
+    hits = int((sample.stable & (sample.cost <= target + 1e-9)).sum())
+    low, high = (beta.ppf(0.025, hits, n - hits + 1) if hits else 0.0), (beta.ppf(0.975, hits + 1, n - hits) if hits < n else 1.0)
+    floor = 1.0 if on_grid else 0.0  # the original's own grid point reaches its cost
+    k_mid, k_low, k_high = (max(share * size, floor) for share in (hits / n, low, high))
+    grid_mid, grid_worst, grid_best = (expected_trials(size, k) for k in (k_mid, k_low, k_high))
+    counted = [args.max_trials if t is None else t for t in tpe]
+    tpe_median = statistics.median(counted)
 
-    reached = [n for n in tpe if n is not None]
-    print(f"search efficiency, {args.family} {args.gait}: target = the original's published parameters' cost {target:.4f}")
+    print(f"search efficiency, {args.family} {args.gait}: target = the original's published parameters' cost {target:.4f} "
+          f"({'on' if on_grid else 'off'} the paper's grid); the shipped parameters cost {shipped_cost:.4f}")
     print(f"  load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after on {os.cpu_count()} cores; "
           f"{time.perf_counter() - started:.0f} s wall")
-    print(f"  TPE (no seeds), trials to reach it: {tpe} (None = not within {args.max_trials}); "
-          f"median {statistics.median(reached) if reached else 'n/a'}")
-    print(f"  grid ({grid.size()} points, random order): first reached at trial {grid_hit} of {evaluated} evaluated; "
-          f"{share:.1%} of the evaluated points reach it, so a random order needs {expected_grid:.0f} trials on average")
-    if reached:
-        print(f"  ratio grid / TPE (medians): {expected_grid / statistics.median(reached):.1f}x (target >= 10x)")
+    print(f"  TPE without seeds, trials to reach the target per sampler seed: {tpe} (None = not within "
+          f"{args.max_trials}, counted as {args.max_trials}); median {tpe_median:g}")
+    print(f"  TPE seeded: 1 trial (the original's own point); with only the shipped seed: "
+          f"{1 if shipped_cost is not None and shipped_cost <= target + 1e-9 else 'more than 1'}")
+    print(f"  grid ({size} points): {hits} of {n} randomly drawn points reach the target (first at trial "
+          f"{first_hit(sample, target)}), K/N = {hits / n:.3f} (95 % CI {low:.3f}-{high:.3f}); a random order "
+          f"needs (N+1)/(K+1) = {grid_mid:.1f} trials on average ({grid_best:.1f}-{grid_worst:.1f})")
+    print(f"  ratio grid / TPE (median): {grid_mid / tpe_median:.1f}x ({grid_best / tpe_median:.1f}-"
+          f"{grid_worst / tpe_median:.1f}x over the CI of K/N; target >= 10x)")
 
 
 if __name__ == "__main__":

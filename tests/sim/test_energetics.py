@@ -13,11 +13,18 @@ import pytest
 from sim.model import ACTUATED, LEGS, load_robot
 from sim.run import RunConfig, simulate
 from sim.runlog import read_run
+from sim.strategies import STRATEGY_NAMES
 from spinestudy.constants import GRAVITY_MPS2
 
 pytestmark = pytest.mark.slow
 DURATION_S = 4.0
 KNEES = [j for j in ACTUATED if j.endswith("_knee")]
+PAPER_SPEEDS = {"walk": 0.3, "trot": 0.6}
+SPINE_STRATEGIES = [s for s in STRATEGY_NAMES if s != "fixed"]
+# The real-dog trot's front feet slip in 6-9 % of their contact steps: its pitch wave (4 deg at twice the
+# gait frequency) swings the front hips faster than the swing PD can hold a landing foot still, so the
+# first ~5 steps after a front touchdown slide at 60-130 mm/s (docs/control.md, "Touchdown slip").
+KNOWN_SLIP = {("trot", "time-real"): "the real-dog pitch wave drags the front feet at touchdown (docs/control.md)"}
 
 
 @pytest.fixture(scope="session")
@@ -29,6 +36,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
         "walk-0.3": RunConfig.create(gait="walk", cmd_vx=0.3, duration=DURATION_S),
         "trot-0.6": RunConfig.create(gait="trot", cmd_vx=0.6, duration=DURATION_S),
         "walk-0.3-original": RunConfig.create(gait="walk", cmd_vx=0.3, duration=DURATION_S, compat="original"),
+        **{f"{gait}-{vx}-{strategy}": RunConfig.create(gait=gait, strategy=strategy, cmd_vx=vx, duration=DURATION_S)
+           for gait, vx in PAPER_SPEEDS.items() for strategy in SPINE_STRATEGIES},
     }
     for name, config in configs.items():
         simulate(config, root / name)
@@ -59,10 +68,18 @@ def test_power_and_cot_come_from_the_physics_steps(runs: dict[str, dict]) -> Non
     assert all(0.0 <= share["torque"] <= 1.0 and 0.0 <= share["velocity"] <= 1.0 for share in meta["joint_limits"].values())
 
 
-@pytest.mark.parametrize("name", ["walk-0.3", "trot-0.6"])
-def test_stance_feet_hold_their_ground(runs: dict[str, dict], name: str) -> None:
-    """At the paper's speeds no foot slides faster than 50 mm/s in more than 5 % of its contact steps
-    (on main: 25-27 % for the front feet in the walk)."""
+@pytest.mark.parametrize(
+    "gait, strategy",
+    [
+        pytest.param(gait, strategy, marks=[pytest.mark.xfail(reason=KNOWN_SLIP[gait, strategy], strict=True)]
+                     if (gait, strategy) in KNOWN_SLIP else [])
+        for gait in PAPER_SPEEDS for strategy in STRATEGY_NAMES
+    ],
+)  # fmt: skip
+def test_stance_feet_hold_their_ground(runs: dict[str, dict], gait: str, strategy: str) -> None:
+    """At the paper's speeds no foot slides faster than 50 mm/s in more than 5 % of its contact steps, with
+    every strategy (on main before the energetics issue: 25-27 % for the front feet in the fixed walk)."""
+    name = f"{gait}-{PAPER_SPEEDS[gait]}" + ("" if strategy == "fixed" else f"-{strategy}")
     slip = runs[name]["foot_slip"]
     assert set(slip) == set(LEGS)
     assert all(share <= 0.05 for share in slip.values()), slip
