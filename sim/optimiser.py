@@ -226,7 +226,11 @@ def _optimise(
     distributions = _distributions(dims)
     deadline = math.inf if settings.timeout_s is None else time.monotonic() + settings.timeout_s
     evaluated = 0
-    reached = False
+    stop = settings.stop_at_cost
+    # a resumed study that already reached the stop cost starts no trial
+    reached = stop is not None and any(
+        t.value is not None and t.value <= stop for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    )
     with dask_client(scheduler, workers) as client:
         slots = max(1, sum(client.nthreads().values()))
         pending: dict[Any, Any] = {}  # future -> trial
@@ -257,7 +261,6 @@ def _optimise(
                             trial.set_user_attr(key, value)
                     study.tell(trial, UNSTABLE_COST if outcome["cost"] is None else outcome["cost"])
                     evaluated += 1
-                    stop = settings.stop_at_cost
                     reached = reached or (stop is not None and outcome["cost"] is not None and outcome["cost"] <= stop)
                     bar.update()
 

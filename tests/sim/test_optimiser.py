@@ -214,3 +214,17 @@ def test_strategy_params_replaces_only_the_named_table(tmp_path: Path) -> None:
     assert not (tmp_path / "trot").exists()
     # the packaged file is untouched: a run without the option uses the shipped table
     assert strategy_params("time-opt", "walk")["front_yaw"] != meta["params"]["strategy_params"]["front_yaw"]
+
+
+def test_a_search_stops_at_the_stop_cost_and_a_resumed_one_starts_nothing(tmp_path: Path) -> None:
+    """bench/search.py counts trials to a target cost: the search stops at its first trial at or below it,
+    and rerunning the finished study (its cached runs, its storage) must not add trials past the hit."""
+    from sim.optimiser import SearchSettings, run_search
+
+    settings = SearchSettings(
+        family="time", gait="walk", method="optuna", trials=5, timeout_s=None, out=tmp_path / "out", storage=None,
+        study_name=None, duration_s=1.0, enqueue_seeds=False, stop_at_cost=1e9,
+    )  # fmt: skip
+    for _ in range(2):
+        run_search(settings, workers=1)
+        assert len(pd.read_csv(tmp_path / "out" / "candidates.csv")) == 1
