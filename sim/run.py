@@ -188,8 +188,9 @@ def start_height(model: RobotModel) -> float:
     return float(-feet[:, 2].min() + model.foot_radius + START_DROP_M)
 
 
-def fall_reason(state: RobotState, body_on_ground: bool) -> str | None:
-    roll, pitch, _ = matrix_to_rpy(state.base_rot)
+def fall_reason(state: RobotState, body_on_ground: bool, rpy: np.ndarray | None = None) -> str | None:
+    """Why the run has fallen, or None; `rpy` is the base's roll, pitch and yaw when the caller has them."""
+    roll, pitch, _ = matrix_to_rpy(state.base_rot) if rpy is None else rpy
     if state.base_pos[2] < FALL_HEIGHT_M:
         return f"base height {state.base_pos[2]:.3f} m below {FALL_HEIGHT_M} m"
     if abs(roll) > FALL_TILT_RAD or abs(pitch) > FALL_TILT_RAD:
@@ -232,32 +233,38 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
             locked_joints=controller.locked_joints,
         )  # fmt: skip
         calls = int(round(config.duration / DT_CONTROL))
-        rows: list[np.ndarray] = []
+        log: np.ndarray | None = None  # one row per control call, allocated once the telemetry's keys are known
         steps, k = _Steps.empty(calls * STEPS_PER_CONTROL), 0
-        extra_keys: list[str] | None = None
+        step_t, step_tau, step_dq, step_contacts, step_slip = steps.t, steps.tau, steps.dq, steps.contacts, steps.slip
+        extra_keys: list[str] = []
         fall: tuple[float, str] | None = None
+        rows = 0
         started = time.perf_counter()
         state = world.state()
         for _ in tqdm(range(calls), desc=f"simulate {config.gait}", unit="step", disable=not progress, leave=False):
-            reason = fall_reason(state, world.body_on_ground())
+            rpy = matrix_to_rpy(state.base_rot)
+            reason = fall_reason(state, world.body_on_ground(), rpy)
             tau = world.apply(controller.torques(state))
             telemetry = controller.telemetry()
-            if extra_keys is None:
+            if log is None:
                 extra_keys = sorted(set(telemetry) - set(BASE_COLUMNS))
-            rows.append(_row(state, tau, telemetry, extra_keys))
+                log = np.zeros((calls, len(REQUIRED_COLUMNS) + len(extra_keys)))
+            _fill_row(log[rows], state, rpy, tau, telemetry, extra_keys)
+            rows += 1
             if reason is not None:
                 fall = (state.t, reason)
                 break
+            feet = state.foot_pos
             for _ in range(STEPS_PER_CONTROL):
                 world.step()
-                sample = world.sample(state.foot_pos)
-                steps.t[k], steps.tau[k], steps.dq[k] = sample.t, tau, sample.dq
-                steps.contacts[k], steps.slip[k] = sample.contacts, sample.slip_speed
+                sample = world.sample(feet)
+                step_t[k], step_tau[k], step_dq[k] = sample.t, tau, sample.dq
+                step_contacts[k], step_slip[k] = sample.contacts, sample.slip_speed
                 k += 1
             state = world.state()
         wall = time.perf_counter() - started
         steps = steps.head(k)
-        table = pd.DataFrame(np.array(rows), columns=list(REQUIRED_COLUMNS) + (extra_keys or []))
+        table = pd.DataFrame(log[:rows], columns=list(REQUIRED_COLUMNS) + extra_keys)
         _log_power(table, steps, fall is not None)
         summary_fields = _summarise(config, table, steps, world.mass, model, fall)
         simulated = float(table["t"].iloc[-1] + DT_CONTROL) if fall is None else fall[0]
@@ -308,23 +315,21 @@ def _search_cost(config: RunConfig, table: pd.DataFrame) -> float | None:
     return None if weights is None else run_cost(table, config, weights)
 
 
-def _row(state: RobotState, tau: np.ndarray, telemetry: dict[str, float], extra_keys: list[str]) -> np.ndarray:
-    """One log row; its power columns are filled in from the physics steps afterwards (`_log_power`)."""
-    values = [
-        [state.t],
-        state.base_pos,
-        matrix_to_rpy(state.base_rot),
-        state.base_vel,
-        state.base_omega,
-        [telemetry.get("cmd_vx", 0.0), telemetry.get("cmd_wz", 0.0), telemetry.get("phase", 0.0)],
-        state.q,
-        state.dq,
-        tau,
-        np.column_stack([state.contacts, state.grf, state.foot_pos]).ravel(),
-        np.zeros(len(POWER_COLUMNS)),
-        [telemetry[key] for key in extra_keys],
-    ]
-    return np.concatenate([np.asarray(v, dtype=float).ravel() for v in values])
+def _fill_row(
+    row: np.ndarray, state: RobotState, rpy: np.ndarray, tau: np.ndarray, telemetry: dict[str, float], extra_keys: list[str]
+) -> None:
+    """One log row, written in place in REQUIRED_COLUMNS order then `extra_keys`; its power columns stay 0 and
+    are filled in from the physics steps afterwards (`_log_power`)."""
+    row[0] = state.t
+    row[1:4], row[4:7], row[7:10], row[10:13] = state.base_pos, rpy, state.base_vel, state.base_omega
+    row[13], row[14], row[15] = telemetry.get("cmd_vx", 0.0), telemetry.get("cmd_wz", 0.0), telemetry.get("phase", 0.0)
+    n = len(ACTUATED)
+    row[16 : 16 + n], row[16 + n : 16 + 2 * n], row[16 + 2 * n : 16 + 3 * n] = state.q, state.dq, tau
+    feet = 16 + 3 * n
+    block = row[feet : feet + 7 * len(LEGS)].reshape(len(LEGS), 7)
+    block[:, 0], block[:, 1:4], block[:, 4:7] = state.contacts, state.grf, state.foot_pos
+    for i, key in enumerate(extra_keys):
+        row[len(REQUIRED_COLUMNS) + i] = telemetry[key]
 
 
 def _log_power(table: pd.DataFrame, steps: _Steps, fell: bool) -> None:

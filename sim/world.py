@@ -90,6 +90,7 @@ class World:
         self._effort = model.effort_limits
         self._velocity = model.velocity_limits
         self._tau = np.zeros(len(ACTUATED))
+        self._body_down: tuple[float, bool] | None = None  # (time, body on ground) from state()'s contact pass
         self.reset(base_pos, q, base_rpy)
 
     @property
@@ -121,6 +122,7 @@ class World:
         positions[self._dofs] = q
         self._robot.setPositions(positions)
         self._tau = np.zeros(len(ACTUATED))
+        self._body_down = None
 
     def saturate(self, tau: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Clip to the effort limits; drop torque that would drive a joint past its velocity limit."""
@@ -210,17 +212,25 @@ class World:
                 yield body2.getName(), -force
 
     def _foot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per foot: touching and the ground's force; also notes whether any other body touches (body_on_ground)."""
         contacts = np.zeros(len(LEGS), dtype=bool)
         grf = np.zeros((len(LEGS), 3))
+        down = False
         for body, force in self._ground_contacts():
             leg = self._foot_index.get(body)
             if leg is not None:
                 contacts[leg] = True
                 grf[leg] += force
+            else:
+                down = True
+        self._body_down = (self.time, down)
         return contacts, grf
 
     def body_on_ground(self) -> bool:
-        """True when anything but a foot touches the ground: a fall."""
+        """True when anything but a foot touches the ground: a fall. Taken from state()'s pass over the same
+        collision result when there has been no step since, which saves a second pass per control call."""
+        if self._body_down is not None and self._body_down[0] == self.time:
+            return self._body_down[1]
         return any(body not in self._foot_index for body, _ in self._ground_contacts())
 
 
