@@ -1,6 +1,7 @@
 # Two entry points, each doing all of its own setup on a fresh Debian machine (as root):
 #   make run   - build the stimuli and serve the survey (spinestudy run; Ctrl-C stops it)
 #   make test  - run the whole test suite
+#   make lint  - the static checks CI runs before the tests (LINTERS below)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -8,14 +9,22 @@ BIN := $(VENV)/bin
 SYSTEM_PACKAGES := libosmesa6 chromium postgresql
 INSTALLED := $(VENV)/.installed
 PYTEST_ARGS ?=
+# one target per static check; `make lint` runs them all (add a checker: a lint-NAME target and its name here)
+LINTERS := lint-imports
 
-.PHONY: run test setup system clean
+.PHONY: run test lint $(LINTERS) setup system clean
 
 run: setup
 	$(BIN)/spinestudy run
 
 test: setup
 	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(BIN)/python -m pytest $(PYTEST_ARGS)
+
+lint: $(LINTERS)
+
+# the layers of docs/architecture.md and "no click in library code" ([tool.importlinter] in pyproject.toml)
+lint-imports: setup
+	$(BIN)/lint-imports
 
 setup: system $(INSTALLED)
 

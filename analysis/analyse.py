@@ -15,12 +15,12 @@ import pandas as pd
 from analysis import bootstrap, hypotheses, positions, power, reliability, scores
 from analysis.cot import cot_at_commands
 from analysis.exclusions import exclusions, rule_counts
-from analysis.participants import Preferences
+from contracts.preferences import Preferences
 from analysis.rankings import encode
 from analysis.responses import check_responses
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 
 DEFAULT_RESAMPLES = 1000
 DEFAULT_SPLITS = 200

@@ -1,6 +1,6 @@
 """Apply the study's `[exclusion]` rules to an export, with the survey's own rule logic.
 
-The rules live once, in survey_app/exclusion.py (pure, Flask-free); here they
+The rules live once, in contracts/exclusion.py (pure, Flask-free); here they
 are fed from the export's rows, so the analysis applies the study file it is
 given, whatever the survey showed live. The one rule the export cannot
 recompute is a duplicate platform id (the survey sees the sessions, the export
@@ -16,8 +16,8 @@ from __future__ import annotations
 import pandas as pd
 
 from spinestudy.study import ExclusionRules
-from survey_app.exclusion import DUPLICATE_PLATFORM_ID, RULES, SPEEDER, ParticipantRow, TrialRow, exclusion_reasons
-from survey_app.manifest import Manifest
+from contracts.exclusion import DUPLICATE_PLATFORM_ID, RULES, SPEEDER, ParticipantRow, TrialRow, exclusion_reasons
+from contracts.manifest import Manifest
 
 EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason"]
 MISSING_TIMING = "missing-timing"

@@ -22,18 +22,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
 from analysis import bootstrap
-from analysis.participants import Preferences, expected_scores, simulate_rankings
+from analysis.participants import expected_scores, simulate_rankings
+from contracts.preferences import Preferences
 from analysis.scores import ALL_GAITS, baseline_relative, participant_means
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 
 TARGET_POWER = 0.8
 _CHUNK = 8_000_000  # weight-matrix elements per block of simulated studies (64 MB)
@@ -110,7 +111,7 @@ def with_effect(manifest: Manifest, study: Study, prefs: Preferences, effect: Ef
         table = {g: dict(values) for g, values in prefs.utilities.items()}
         for g in moved:
             table[g] = {**table.get(g, {}), effect.strategy: prefs.utility(g, effect.strategy) + offset}
-        return replace(prefs, utilities=table)
+        return prefs.model_copy(update={"utilities": table})
 
     def score(offset: float) -> float:
         return float(expected_scores(manifest, shifted(offset), study.strategies, gaits)["naturalness"]

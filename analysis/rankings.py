@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from spinestudy.errors import SpineStudyError
-from survey_app.manifest import PANELS
+from contracts.manifest import PANELS
 
 TOP, MIDDLE, BOTTOM = 0, 1, 2
 

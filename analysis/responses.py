@@ -13,17 +13,9 @@ import numpy as np
 import pandas as pd
 
 from spinestudy.errors import SpineStudyError
-from spinestudy.study import Study
-from survey_app.manifest import PANELS, Clip, Manifest
+from contracts.manifest import PANELS, Clip, Manifest
+from contracts.responses import FAILED_ATTENTION_CHECKS, RESPONSE_COLUMNS
 
-RESPONSE_COLUMNS = [
-    "participant_id", "platform", "clip_id", "gait", "triad", "trial_index", "variant", "panels",
-    "most_natural_panel", "least_natural_panel", "interact_panel",
-    "most_natural_strategy", "least_natural_strategy", "interact_strategy",
-    "reason", "watched_to_end", "replays", "answer_latency_s", "started_at", "answered_at",
-    "completed", "excluded", "exclusion_reason",
-]
-OPTIONAL_COLUMNS = ["failed_attention_checks"]  # kept when present: the survey's attention-check rule needs it
 _PANEL_COLUMNS = ["most_natural_panel", "least_natural_panel", "interact_panel"]
 _STRATEGY_COLUMNS = ["most_natural_strategy", "least_natural_strategy", "interact_strategy"]
 _TEXT_COLUMNS = ["participant_id", "platform", "clip_id", "gait", "triad", "panels", "reason", "exclusion_reason",
@@ -49,31 +41,6 @@ def read_responses(path: Path) -> pd.DataFrame:
     return frame
 
 
-def read_responses_db(url: str, study: Study) -> pd.DataFrame:
-    """The survey's own export (survey_app.export) straight from its database."""
-    from sqlalchemy import inspect
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import SQLAlchemyError
-
-    from survey_app.db import make_engine, normalise_url, session_factory
-    from survey_app.export import responses_frame
-
-    parsed = make_url(normalise_url(url))
-    if parsed.drivername == "sqlite" and not Path(parsed.database or "").is_file():
-        raise SpineStudyError(f"no survey database at {parsed.database}")
-    engine = make_engine(url)
-    try:
-        if not inspect(engine).has_table("trial_response"):
-            raise SpineStudyError(f"{parsed.render_as_string(hide_password=True)} holds no survey tables")
-        with session_factory(engine)() as session:
-            return responses_frame(session, study.name, study.exclusion)
-    except SQLAlchemyError as err:
-        raise SpineStudyError(f"cannot read responses from {parsed.render_as_string(hide_password=True)}: "
-                              f"{str(err).splitlines()[0]}") from None
-    finally:
-        engine.dispose()
-
-
 def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     """Validate an export against the schema and the manifest; return it with normalised types.
 
@@ -88,12 +55,12 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
         raise SpineStudyError(f"responses lack column(s) {', '.join(missing)} (see docs/responses.md)")
     if frame.empty:
         raise SpineStudyError("responses are empty: no answered trials to analyse")
-    optional = [c for c in OPTIONAL_COLUMNS if c in frame.columns]  # newer exports; older ones count as 0
-    frame = frame[RESPONSE_COLUMNS + optional].reset_index(drop=True)
+    optional = [FAILED_ATTENTION_CHECKS] if FAILED_ATTENTION_CHECKS in frame.columns else []  # older exports count 0
+    frame = frame[[*RESPONSE_COLUMNS, *optional]].reset_index(drop=True)
     _check_participant_ids(frame["participant_id"])
-    if "failed_attention_checks" not in frame.columns:
-        frame["failed_attention_checks"] = 0
-    frame["failed_attention_checks"] = pd.to_numeric(frame["failed_attention_checks"], errors="coerce").fillna(0).astype(int)
+    if FAILED_ATTENTION_CHECKS not in frame.columns:
+        frame[FAILED_ATTENTION_CHECKS] = 0
+    frame[FAILED_ATTENTION_CHECKS] = pd.to_numeric(frame[FAILED_ATTENTION_CHECKS], errors="coerce").fillna(0).astype(int)
     for column in _TEXT_COLUMNS:
         frame[column] = frame[column].fillna("").astype(str)
     for column in _BOOL_COLUMNS:

@@ -13,10 +13,9 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import click
 import numpy as np
 
-from render.camera import CameraSettings, eye_position, load_camera, look_at, panel_projection
+from render.camera import CameraSettings, eye_position, look_at, panel_projection
 from render.playback import Motion, frame_times, link_pose_stack, resample, tracking_path
 from render.scene import SceneRenderer
 from render.video import CLIP_CRF, VideoInfo, check_size, encode_clip
@@ -91,19 +90,3 @@ def render_run(run_dir: Path, out: Path, settings: RenderSettings, camera: Camer
     check_size(settings.width, settings.height)
     shot = plan_shot(load_motion(run_dir), settings.fps, camera)
     return encode_clip(draw_shot(load_robot(), shot, settings, camera), out, settings.fps, CLIP_CRF)
-
-
-@click.command("render")
-@click.argument("run_dir", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="WebM clip to write.")
-@click.option("--fps", default=RenderSettings().fps, show_default=True, type=click.IntRange(1, 240))
-@click.option("--width", default=RenderSettings().width, show_default=True, type=click.IntRange(16, 4096))
-@click.option("--height", default=RenderSettings().height, show_default=True, type=click.IntRange(16, 4096))
-@click.option("--look", type=click.Choice(["meshes", "boxes"]), default="meshes", show_default=True, help="ESTER's meshes or the collision boxes.")
-@click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
-def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: str, camera_file: Path | None) -> None:
-    """Film one run log as a VP9 WebM clip, the camera tracking the robot."""
-    camera = load_camera(camera_file) if camera_file else CameraSettings()
-    settings = RenderSettings(width=width, height=height, fps=fps, robot_look=look)  # type: ignore[arg-type]
-    info = render_run(run_dir, out, settings, camera)
-    click.echo(f"wrote {out}: {info.width}x{info.height}, {info.frames} frames at {info.fps} fps")

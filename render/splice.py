@@ -10,7 +10,6 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-import click
 import numpy as np
 
 from render.video import CLIP_CRF, VideoInfo, encode_clip, read_frames, video_format
@@ -57,14 +56,3 @@ def splice_clips(paths: Sequence[Path], out: Path, panel_width: int = DEFAULT_PA
     formats = [video_format(path) for path in paths]
     _check_inputs(formats, paths, panel_width)
     return encode_clip(spliced_frames(paths, panel_width), out, formats[0][2], crf)
-
-
-@click.command("splice")
-@click.argument("clips", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Spliced WebM clip to write.")
-@click.option("--panel-width", default=DEFAULT_PANEL_WIDTH, show_default=True, help="Central columns kept per panel.")
-@click.option("--full-width", is_flag=True, help="Keep every panel's full width (same as --panel-width 0).")
-def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: bool) -> None:
-    """Put three clips side by side, left to right in the given order, with no labels."""
-    info = splice_clips(clips, out, 0 if full_width else panel_width)
-    click.echo(f"wrote {out}: {info.width}x{info.height}, {info.frames} frames at {info.fps} fps")

@@ -31,7 +31,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import click
 from tqdm import tqdm
 
 from render.camera import CameraSettings, load_camera
@@ -49,7 +48,7 @@ from sim.run import RunConfig
 from sim.runlog import META_FILE, TIMESERIES_FILE
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
-from spinestudy.study import DEFAULT_STUDY_FILE, RenderSettings, Study, load_study
+from spinestudy.study import RenderSettings, Study, load_study
 
 SCHEMA = 2
 MANIFEST = "manifest.json"
@@ -394,18 +393,27 @@ def build_stimuli(
     return manifest
 
 
-@click.command("stimuli")
-@click.option("--study", "study_file", default=DEFAULT_STUDY_FILE, show_default=True, type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--out", default=Path("data/stimuli"), show_default=True, type=click.Path(file_okay=False, path_type=Path))
-@click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
-@click.option("--workers", type=click.IntRange(1, 64), help="Processes for simulating, rendering and encoding (default: all cores).")
-@click.option("--scheduler", help="Dask scheduler address for the simulations (default: a local cluster).")
-def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int | None, scheduler: str | None) -> None:
-    """Simulate, check, render and encode every clip of the study; write its review page and manifest."""
+@dataclass(frozen=True)
+class StimuliResult:
+    """What `make_stimuli` built: the manifest, the review page, the clips' count and formats."""
+
+    manifest: Path
+    review: Path
+    clips: int  # besides the practice clip
+    formats: tuple[str, ...]
+
+
+def make_stimuli(
+    study_file: Path, out: Path, camera_file: Path | None = None, workers: int | None = None,
+    scheduler: str | None = None, say: Callable[[str], object] = log.info,
+) -> StimuliResult:
+    """The stage from files: the study (and camera) TOML in, every clip, the review page and the manifest out.
+
+    `say` gets the design's position balance, one line each, before the long build starts.
+    """
     study = load_study(study_file)
     camera = load_camera(camera_file) if camera_file else CameraSettings()
     for line in describe_balance(make_design(study)):
-        click.echo(line)
+        say(line)
     manifest = build_stimuli(study, out, camera, workers, scheduler)
-    click.echo(f"wrote {out / MANIFEST}: {len(manifest['clips'])} clips and a practice clip, in {', '.join(manifest['formats'])}")
-    click.echo(f"review them before fielding: {out / manifest['review']}")
+    return StimuliResult(out / MANIFEST, out / manifest["review"], len(manifest["clips"]), tuple(manifest["formats"]))

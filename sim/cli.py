@@ -1,4 +1,4 @@
-"""`spinestudy simulate`: one run of the simulation, written as a run directory."""
+"""The sim stage's commands: `spinestudy simulate` (one run), `sweep` (CoT over speeds) and `search` (parameters)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,9 @@ import click
 
 from sim.footfall import save_footfall_plots
 from sim.run import STAND_GAIT, RunConfig, default_command, simulate
-from sim.strategies import strategy_params
+from sim.search import SEARCH_DURATION_S
+from sim.strategies import STRATEGY_NAMES, strategy_params
+from sim.sweep import DEFAULT_ARM, run_sweep
 from spinestudy.errors import SpineStudyError
 
 
@@ -68,3 +70,68 @@ def simulate_command(
     cot = "" if summary.cot is None else f", CoT {summary.cot:.3f}"
     cot += "" if summary.search_cost is None else f", search cost {summary.search_cost:.4f}"
     click.echo(f"{config.gait}/{config.strategy}: {verdict}{cot} -> {out_dir}")
+
+
+@click.command("sweep")
+@click.option("--gait", required=True, help="walk, trot or turn.")
+@click.option("--strategy", default="all", show_default=True, help=f"all or one of {', '.join(STRATEGY_NAMES)}.")
+@click.option("--vx", default=None, help="Forward speeds a:b:step in m/s (default: walk 0.1:1.0:0.05, trot 0.1:1.8:0.05, turn 0.3).")
+@click.option("--wz", default=None, help="Yaw rates a:b:step in rad/s (default: 0; turn -1.2:1.2:0.1).")
+@click.option("--duration", type=float, default=10.0, show_default=True, help="Seconds per run.")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs are cached in OUT/runs).")
+@click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
+@click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
+@click.option("--compat", default=DEFAULT_ARM, show_default=True, help="Comparison arm: none, or original (docs/control.md).")
+@click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
+def sweep_command(
+    gait: str, strategy: str, vx: str | None, wz: str | None, duration: float, out: Path, scheduler: str | None,
+    workers: int | None, compat: str, timing: str | None,
+) -> None:  # fmt: skip
+    """Sweep speed commands for the spine strategies and plot cost of transport."""
+    report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers, compat, timing)
+    click.echo(report.line(f"sweep {gait}"))
+    unstable = [(o.config, o.meta) for o in report.outcomes if o.meta and not o.meta["stable"]]
+    for config, meta in unstable:
+        click.echo(f"  unstable: {config.strategy} {config.cmd_vx:g} m/s {config.cmd_wz:g} rad/s: "
+                   f"{meta['unstable_reason']} ({meta['unstable_detail']})")  # fmt: skip
+    click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png, transitions.csv")
+
+
+@click.command("search")
+@click.option("--strategy", "family", required=True, help="Strategy family: stiffness, foot or time.")
+@click.option("--gait", required=True, help="walk, trot or turn.")
+@click.option("--method", type=click.Choice(["optuna", "grid"]), default="optuna", show_default=True,
+              help="optuna: TPE over the paper's ranges; grid: the paper's grid.")  # fmt: skip
+@click.option("--trials", type=int, default=None, help="Trials the study should have when done (default: 100; grid: all).")
+@click.option("--timeout", type=float, default=None, help="Stop starting trials after this many seconds.")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs cached in OUT/runs).")
+@click.option("--storage", default=None, help="Optuna storage URL (default: sqlite:///OUT/study.db; postgresql+psycopg://...).")
+@click.option("--study-name", default=None, help="Study name in the storage (default: FAMILY-GAIT-METHOD-ARM).")
+@click.option("--grid", "grid_file", type=click.Path(path_type=Path), default=None, help="Grid file (default: the paper's).")
+@click.option("--compat", default="none", show_default=True, help="Comparison arm of the runs: none or original.")
+@click.option("--duration", type=float, default=SEARCH_DURATION_S, show_default=True, help="Seconds per run.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Sampler seed.")
+@click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
+@click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
+@click.option("--top", type=int, default=5, show_default=True, help="How many best candidates to write as TOML.")
+def search_command(
+    family: str, gait: str, method: str, trials: int | None, timeout: float | None, out: Path, storage: str | None,
+    study_name: str | None, grid_file: Path | None, compat: str, duration: float, seed: int, scheduler: str | None,
+    workers: int | None, top: int,
+) -> None:  # fmt: skip
+    """Search a strategy's parameters with the paper's cost function (resumable: rerun the same command)."""
+    from sim.optimiser import SearchSettings, run_search
+
+    parts = ["spinestudy search", f"--strategy {family}", f"--gait {gait}", f"--method {method}"]
+    parts += [f"--trials {trials}"] if trials is not None else []
+    parts += [f"--grid {grid_file}"] if grid_file else []
+    parts += [f"--compat {compat}"] if compat != "none" else []
+    parts += [f"--duration {duration:g}"] if duration != SEARCH_DURATION_S else []
+    parts += [f"--seed {seed}", f"--out {out}"]
+    settings = SearchSettings(
+        family=family, gait=gait, method=method, trials=trials, timeout_s=timeout, out=Path(out), storage=storage,
+        study_name=study_name, grid_file=grid_file, compat=compat, duration_s=duration, seed=seed, top=top,
+        command=" ".join(parts),
+    )  # fmt: skip
+    result = run_search(settings, scheduler=scheduler, workers=workers)
+    click.echo(result.summary())

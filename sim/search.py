@@ -16,7 +16,6 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-import click
 import numpy as np
 import pandas as pd
 
@@ -271,43 +270,3 @@ def candidate_toml(strategy: str, gait: str, params: dict[str, dict[str, float]]
         fields_text = ", ".join(f"{k} = {v!r}" for k, v in params[joint].items())
         lines.append(f"{joint} = {{ {fields_text} }}")
     return "\n".join(lines) + "\n"
-
-
-@click.command("search")
-@click.option("--strategy", "family", required=True, help="Strategy family: stiffness, foot or time.")
-@click.option("--gait", required=True, help="walk, trot or turn.")
-@click.option("--method", type=click.Choice(["optuna", "grid"]), default="optuna", show_default=True,
-              help="optuna: TPE over the paper's ranges; grid: the paper's grid.")  # fmt: skip
-@click.option("--trials", type=int, default=None, help="Trials the study should have when done (default: 100; grid: all).")
-@click.option("--timeout", type=float, default=None, help="Stop starting trials after this many seconds.")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs cached in OUT/runs).")
-@click.option("--storage", default=None, help="Optuna storage URL (default: sqlite:///OUT/study.db; postgresql+psycopg://...).")
-@click.option("--study-name", default=None, help="Study name in the storage (default: FAMILY-GAIT-METHOD-ARM).")
-@click.option("--grid", "grid_file", type=click.Path(path_type=Path), default=None, help="Grid file (default: the paper's).")
-@click.option("--compat", default="none", show_default=True, help="Comparison arm of the runs: none or original.")
-@click.option("--duration", type=float, default=SEARCH_DURATION_S, show_default=True, help="Seconds per run.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Sampler seed.")
-@click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
-@click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
-@click.option("--top", type=int, default=5, show_default=True, help="How many best candidates to write as TOML.")
-def search(
-    family: str, gait: str, method: str, trials: int | None, timeout: float | None, out: Path, storage: str | None,
-    study_name: str | None, grid_file: Path | None, compat: str, duration: float, seed: int, scheduler: str | None,
-    workers: int | None, top: int,
-) -> None:  # fmt: skip
-    """Search a strategy's parameters with the paper's cost function (resumable: rerun the same command)."""
-    from sim.optimiser import SearchSettings, run_search
-
-    parts = ["spinestudy search", f"--strategy {family}", f"--gait {gait}", f"--method {method}"]
-    parts += [f"--trials {trials}"] if trials is not None else []
-    parts += [f"--grid {grid_file}"] if grid_file else []
-    parts += [f"--compat {compat}"] if compat != "none" else []
-    parts += [f"--duration {duration:g}"] if duration != SEARCH_DURATION_S else []
-    parts += [f"--seed {seed}", f"--out {out}"]
-    settings = SearchSettings(
-        family=family, gait=gait, method=method, trials=trials, timeout_s=timeout, out=Path(out), storage=storage,
-        study_name=study_name, grid_file=grid_file, compat=compat, duration_s=duration, seed=seed, top=top,
-        command=" ".join(parts),
-    )  # fmt: skip
-    result = run_search(settings, scheduler=scheduler, workers=workers)
-    click.echo(result.summary())

@@ -19,7 +19,6 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-import click
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
@@ -305,28 +304,3 @@ def run_sweep(
     out.mkdir(parents=True, exist_ok=True)
     write_sweep_outputs(out, cot_table(report))
     return report
-
-
-@click.command("sweep")
-@click.option("--gait", required=True, help="walk, trot or turn.")
-@click.option("--strategy", default="all", show_default=True, help=f"all or one of {', '.join(STRATEGY_NAMES)}.")
-@click.option("--vx", default=None, help="Forward speeds a:b:step in m/s (default: walk 0.1:1.0:0.05, trot 0.1:1.8:0.05, turn 0.3).")
-@click.option("--wz", default=None, help="Yaw rates a:b:step in rad/s (default: 0; turn -1.2:1.2:0.1).")
-@click.option("--duration", type=float, default=10.0, show_default=True, help="Seconds per run.")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs are cached in OUT/runs).")
-@click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
-@click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
-@click.option("--compat", default=DEFAULT_ARM, show_default=True, help="Comparison arm: none, or original (docs/control.md).")
-@click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
-def sweep(
-    gait: str, strategy: str, vx: str | None, wz: str | None, duration: float, out: Path, scheduler: str | None,
-    workers: int | None, compat: str, timing: str | None,
-) -> None:  # fmt: skip
-    """Sweep speed commands for the spine strategies and plot cost of transport."""
-    report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers, compat, timing)
-    click.echo(report.line(f"sweep {gait}"))
-    unstable = [(o.config, o.meta) for o in report.outcomes if o.meta and not o.meta["stable"]]
-    for config, meta in unstable:
-        click.echo(f"  unstable: {config.strategy} {config.cmd_vx:g} m/s {config.cmd_wz:g} rad/s: "
-                   f"{meta['unstable_reason']} ({meta['unstable_detail']})")  # fmt: skip
-    click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png, transitions.csv")

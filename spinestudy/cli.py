@@ -20,15 +20,16 @@ log = logging.getLogger("spinestudy")
 # subcommand name -> "module:attribute" of its click command
 STAGES: dict[str, str] = {
     "survey": "survey_app.cli:survey",
-    "splice": "render.splice:splice",
-    "render": "render.clip:render",
-    "stimuli": "render.stimuli:stimuli",
-    "analyse": "analysis.cli:analyse",
+    "splice": "render.cli:splice",
+    "render": "render.cli:render",
+    "stimuli": "render.cli:stimuli",
+    "analyse": "spinestudy.commands:analyse",
     "power": "analysis.cli:power",
     "simulate": "sim.cli:simulate_command",
-    "sweep": "sim.sweep:sweep",
-    "search": "sim.search:search",
-    "run": "spinestudy.run:run",
+    "sweep": "sim.cli:sweep_command",
+    "search": "sim.cli:search_command",
+    "init": "spinestudy.commands:init",
+    "run": "spinestudy.commands:run",
 }
 
 

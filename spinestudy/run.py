@@ -1,14 +1,17 @@
-"""`spinestudy run`: the whole study in one command.
+"""`spinestudy run`: the whole study, as plain functions the command calls.
 
 It builds the stimuli (reusing every cached run and clip), opens the survey
-database, prints what a researcher needs to recruit (the survey URL, the entry
+database, says what a researcher needs to recruit (the survey URL, the entry
 links for Prolific and MTurk, the admin password step) and serves the survey
-until Ctrl-C. `--demo` drives that same running server with simulated
+until Ctrl-C. The demo drives that same running server with simulated
 participants and analyses their votes, so a newcomer sees the whole loop,
 stimuli to report, before recruiting anyone.
 
-The stages are reused through their own commands (`stimuli`, `survey simulate`,
-`analyse`), so this module only sequences them and owns the server's lifetime.
+Each stage is reused through its own library function (`render.stimuli.make_stimuli`,
+`survey_app.simulate.simulate_http`, `analysis.stage.analyse_to_folder`), each
+returning a typed result; this module only sequences them and owns the server's
+lifetime. It sits on top of the stages and is the one place that imports
+both the survey and the analysis (docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -18,25 +21,31 @@ import os
 import signal
 import socket
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import closing, contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
 
-import click
 import pandas as pd
 
+from contracts.preferences import PAGE_LOAD_S
 from spinestudy.errors import SpineStudyError
-from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study
-from survey_app.cli import quiet
-from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
+from spinestudy.study import Study, load_study
+from survey_app.config import DEFAULT_DATABASE_URL
+
+if TYPE_CHECKING:  # the stages load only when the run starts, so `spinestudy --help` stays fast
+    from analysis.stage import AnalysisRun
+    from render.stimuli import StimuliResult
 
 DEFAULT_DEMO_DIR = Path("data/demo")
-DEFAULT_PREFERENCES = Path("data/preferences.toml")
 DEMO_CONCURRENCY = 50  # simulated participants at once; the threaded server takes them all
 PROLIFIC_QUERY = "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
 MTURK_QUERY = "workerId=WORKER_ID&assignmentId=ASSIGNMENT_ID&hitId=HIT_ID"
 WILDCARDS = ("0.0.0.0", "::", "")
+
+Say = Callable[[str], object]  # where the lines for the researcher go (the command passes click.echo)
 
 
 def entry_links(base_url: str) -> dict[str, str]:
@@ -77,8 +86,6 @@ def announce(base_url: str, study: Study, database_url: str, password_set: bool)
 
 def demo_seconds(clip_seconds: list[float], n: int, replay_mean: float, latency_mean_s: float) -> float:
     """Rough wall time of simulated participants who watch every clip in real time."""
-    from survey_app.simulate import PAGE_LOAD_S
-
     one = sum(PAGE_LOAD_S + d * (1 + replay_mean) + latency_mean_s for d in clip_seconds)
     return one * math.ceil(n / DEMO_CONCURRENCY)
 
@@ -153,50 +160,67 @@ def refuse_used_database(app: object, database_url: str) -> None:
             raise SpineStudyError(f"the demo needs an empty database, but {database_url} already has participants")
 
 
-@click.command("run")
-@click.option("--study", "study_file", default=DEFAULT_STUDY_FILE, show_default=True,
-              type=click.Path(dir_okay=False, path_type=Path), help="The study TOML (docs/study-config.md).")
-@click.option("--stimuli", "stimuli_dir", default=DEFAULT_STIMULI_DIR, show_default=True,
-              type=click.Path(file_okay=False, path_type=Path), help="Stimuli folder; cached runs and clips are reused.")
-@click.option("--db", "database_url", default=None,
-              help=f"Survey database URL (default: env DATABASE_URL, else {DEFAULT_DATABASE_URL}; "
-                   f"with --demo a fresh {DEFAULT_DEMO_DIR}/survey.db).")
-@click.option("--host", default="127.0.0.1", show_default=True, help="Address to serve on (0.0.0.0: every interface).")
-@click.option("--port", default=5000, show_default=True, type=click.IntRange(0, 65535), help="0 picks a free port.")
-@click.option("--workers", type=click.IntRange(1, 64), help="Processes for building the stimuli (default: all cores).")
-@click.option("--demo", is_flag=True, help="Drive the survey with simulated participants, analyse, write the report, stop.")
-@click.option("--participants", "n_participants", default=30, show_default=True, type=click.IntRange(1, 10_000),
-              help="Simulated participants (--demo).")
-@click.option("--preferences", default=DEFAULT_PREFERENCES, show_default=True,
-              type=click.Path(dir_okay=False, path_type=Path), help="Their known preferences (--demo; docs/analysis.md).")
-@click.option("--demo-dir", default=DEFAULT_DEMO_DIR, show_default=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Where --demo keeps its database and writes report/.")
-@click.pass_context
-def run(
-    ctx: click.Context, study_file: Path, stimuli_dir: Path, database_url: str | None, host: str, port: int,
-    workers: int | None, demo: bool, n_participants: int, preferences: Path, demo_dir: Path,
-) -> None:
-    """Build the stimuli, serve the survey until Ctrl-C; with --demo, also simulate, analyse and report."""
-    quiet("alembic", "httpx", *(["werkzeug"] if demo else []))  # serving: the request log shows participants arrive
+@dataclass(frozen=True)
+class DemoSettings:
+    """`--demo`: how many simulated participants, their preferences, where the demo keeps its files."""
+
+    participants: int
+    preferences: Path
+    directory: Path = DEFAULT_DEMO_DIR
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What the demo's simulated participants did and what the analysis of their votes recovered."""
+
+    completed: int
+    answers: int
+    errors: int
+    analysis: AnalysisRun
+    ranking: dict[str, tuple[str, list[str]]]  # gait -> (metric ranked by, strategies most to least natural)
+    report: Path
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What `run_study` did: the stimuli it built, where it served, and the demo when there was one."""
+
+    stimuli: StimuliResult
+    database_url: str
+    base_url: str
+    demo: DemoResult | None = None
+
+
+def run_study(
+    study_file: Path, stimuli_dir: Path, database_url: str | None, host: str, port: int, workers: int | None,
+    demo: DemoSettings | None = None, say: Say = print,
+) -> RunResult:
+    """Build the stimuli and serve the survey until Ctrl-C or SIGTERM; with `demo`, simulate, analyse, report, stop.
+
+    Every check that needs no work (the study, the preferences, the port, the
+    demo's database) runs before the stimuli are built.
+    """
     from analysis.analyse import REAL_DOG
-    from analysis.participants import load_preferences
-    from render.stimuli import stimuli
+    from contracts.preferences import load_preferences
+    from render.stimuli import make_stimuli
     from survey_app import credentials
     from survey_app.app import create_app
     from survey_app.config import SurveyConfig
 
     study = load_study(study_file)
     if demo:
-        load_preferences(preferences)  # a bad file fails now, not after the stimuli are built
+        load_preferences(demo.preferences)  # a bad file fails now, not after the stimuli are built
         if REAL_DOG not in study.strategies:
             raise SpineStudyError(f"the demo's analysis tests H3 on {REAL_DOG!r}; add it to study.strategies in {study_file}")
-        demo_dir.mkdir(parents=True, exist_ok=True)
-        database_url = database_url or fresh_sqlite(demo_dir)
+        demo.directory.mkdir(parents=True, exist_ok=True)
+        database_url = database_url or fresh_sqlite(demo.directory)
     database_url = database_url or os.environ.get("DATABASE_URL", DEFAULT_DATABASE_URL)
 
     with closing(listen(host, port)) as sock:
-        ctx.invoke(stimuli, study_file=study_file, out=stimuli_dir, workers=workers)
-        app = create_app(SurveyConfig(database_url, stimuli_dir, study_file, demo=demo))
+        stimuli = make_stimuli(study_file, stimuli_dir, workers=workers, say=say)
+        say(f"wrote {stimuli.manifest}: {stimuli.clips} clips and a practice clip, in {', '.join(stimuli.formats)}")
+        say(f"review them before fielding: {stimuli.review}")
+        app = create_app(SurveyConfig(database_url, stimuli_dir, study_file, demo=demo is not None))
         engine = app.extensions["spinestudy"]["engine"]
         try:
             if demo:
@@ -206,41 +230,50 @@ def run(
             with serving(app, host, sock) as bound_port:
                 base_url = public_base_url(host, bound_port)
                 for line in announce(base_url, app.extensions["spinestudy"]["study"], database_url, password_set):
-                    click.echo(line)
+                    say(line)
                 if demo:
                     local_url = f"http://127.0.0.1:{bound_port}" if host in WILDCARDS else base_url
-                    run_demo(ctx, study_file, stimuli_dir, database_url, local_url, n_participants, preferences, demo_dir)
-                    return
-                click.echo("serving until Ctrl-C")
+                    result = run_demo(study, stimuli_dir, database_url, local_url, demo, say)
+                    return RunResult(stimuli, database_url, base_url, result)
+                say("serving until Ctrl-C")
                 wait_for_interrupt()
-            click.echo("survey stopped; every acknowledged answer is in the database")
+            say("survey stopped; every acknowledged answer is in the database")
+            return RunResult(stimuli, database_url, base_url)
         finally:
             engine.dispose()
 
 
-def run_demo(
-    ctx: click.Context, study_file: Path, stimuli_dir: Path, database_url: str, url: str, n: int,
-    preferences: Path, demo_dir: Path,
-) -> None:
+def run_demo(study: Study, stimuli_dir: Path, database_url: str, url: str, demo: DemoSettings, say: Say = print) -> DemoResult:
     """Simulated participants take the running survey in real time; then the analysis of their votes."""
-    from analysis.cli import analyse
-    from analysis.participants import load_preferences
     from analysis.report import ranking
-    from survey_app.cli import simulate
-    from survey_app.manifest import load_manifest
+    from analysis.stage import analyse_to_folder
+    from contracts.manifest import load_manifest
+    from contracts.preferences import load_preferences
+    from survey_app.export import responses_from_database
+    from survey_app.simulate import simulate_http
 
-    prefs = load_preferences(preferences)
+    prefs = load_preferences(demo.preferences)
     manifest = load_manifest(stimuli_dir)
+    n = demo.participants
     seconds = [manifest.practice.duration_s, *(c.duration_s for c in manifest.clips_for_variant(0))]
     wall_s = demo_seconds(seconds, n, prefs.replay_mean, prefs.latency_mean_s)
     about = f"{wall_s:.0f} s" if wall_s < 120 else f"{wall_s / 60:.0f} min"
-    click.echo(f"demo: {n} simulated participants watch every clip in real time (about {about})")
-    ctx.invoke(simulate, n=n, preferences=preferences, url=url, stimuli_dir=stimuli_dir,
-               concurrency=min(n, DEMO_CONCURRENCY), realtime=True)
-    report_dir = demo_dir / "report"
-    ctx.invoke(analyse, database_url=database_url, stimuli_dir=stimuli_dir, study_file=study_file, out=report_dir)
-    for gait, (metric, order) in ranking(pd.read_csv(report_dir / "scores.csv")).items():
-        click.echo(f"recovered ranking, {gait}: {' > '.join(order)} (by {metric})")
-    click.echo(f"report: {(report_dir / 'report.html').resolve()}")
-    click.echo("to run the study for real: spinestudy run (make run)")
-
+    say(f"demo: {n} simulated participants watch every clip in real time (about {about})")
+    outcomes = simulate_http(url, manifest, prefs, n, seed=0, concurrency=min(n, DEMO_CONCURRENCY), realtime=True)
+    completed = sum(o.completed for o in outcomes)
+    answers = sum(len(o.acknowledged) for o in outcomes)
+    errors = sum(o.errors for o in outcomes)
+    say(f"{completed}/{n} participants completed, {answers} answers acknowledged, {errors} errors")
+    if errors:
+        raise SpineStudyError(f"{errors} answers were refused; see the server log")
+    report_dir = demo.directory / "report"
+    analysed = analyse_to_folder(responses_from_database(database_url, study.name, study.exclusion), stimuli_dir, study, report_dir)
+    say(f"analysed {analysed.included} of {analysed.participants} participants ({analysed.excluded} excluded); "
+        f"wrote {', '.join(analysed.files)} to {report_dir}")
+    ranked = ranking(pd.read_csv(report_dir / "scores.csv"))
+    for gait, (metric, order) in ranked.items():
+        say(f"recovered ranking, {gait}: {' > '.join(order)} (by {metric})")
+    report = (report_dir / "report.html").resolve()
+    say(f"report: {report}")
+    say("to run the study for real: spinestudy run (make run)")
+    return DemoResult(completed, answers, errors, analysed, ranked, report)

@@ -21,7 +21,7 @@ from survey_app import attention, credentials
 from survey_app.stimuli import sync_stimuli
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
-from survey_app.manifest import load_manifest
+from contracts.manifest import load_manifest
 
 log = logging.getLogger(__name__)
 

@@ -13,7 +13,7 @@ from sqlalchemy import Engine
 
 from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 
 db_option = click.option(
     "--db", "database_url", envvar="DATABASE_URL", default=DEFAULT_DATABASE_URL, show_default=True,
@@ -134,7 +134,7 @@ def migrate_manifest(database_url: str, stimuli_dir: Path, study_file: Path) -> 
     """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
     from survey_app import stimuli
     from survey_app.db import session_factory
-    from survey_app.manifest import load_manifest
+    from contracts.manifest import load_manifest
 
     manifest = load_manifest(stimuli_dir)
     instructed = instructed_items(load_study(study_file), manifest)
@@ -191,10 +191,10 @@ def simulate(
     study_file: Path,
 ) -> None:
     """Simulated participants with known preferences take the study."""
-    from analysis.participants import load_preferences
+    from contracts.preferences import load_preferences
     from survey_app import simulate as sim
     from survey_app.db import session_factory
-    from survey_app.manifest import load_manifest
+    from contracts.manifest import load_manifest
 
     if (url is None) == (database_url is None):
         raise click.UsageError("give exactly one of --url (drive a running survey) or --db (write directly)")

@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 from spinestudy.study import Study
 from survey_app import db as database
 from survey_app.config import SurveyConfig
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 from survey_app.models import Participant
 
 

@@ -15,41 +15,10 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.study import ExclusionRules
 from survey_app import store
-from survey_app.exclusion import ParticipantRow, TrialRow, exclusion_reasons
+from contracts.exclusion import ParticipantRow, TrialRow, exclusion_reasons
+from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES
 from survey_app.models import Participant
 
-COLUMNS = (
-    "participant_id",
-    "platform",
-    "clip_id",
-    "gait",
-    "triad",
-    "trial_index",
-    "variant",
-    "panels",
-    "most_natural_panel",
-    "least_natural_panel",
-    "interact_panel",
-    "most_natural_strategy",
-    "least_natural_strategy",
-    "interact_strategy",
-    "reason",
-    "watched_to_end",
-    "replays",
-    "answer_latency_s",
-    "started_at",
-    "answered_at",
-    "completed",
-    "excluded",
-    "exclusion_reason",
-    "failed_attention_checks",
-    "session_id",
-    "device_class",
-)
-DTYPES = {
-    "trial_index": "int64", "variant": "int64", "replays": "int64", "answer_latency_s": "float64",
-    "failed_attention_checks": "int64",
-}
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula
 
 
@@ -84,7 +53,31 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules) ->
         _row(response, assignment, stimulus, participant, reasons.get(participant.id, []), checks.get(participant.id, (0, 0))[1])
         for response, assignment, stimulus, participant in store.trial_records(session, study.id)
     ]
-    return pd.DataFrame(rows, columns=list(COLUMNS)).astype(DTYPES)
+    return pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
+
+
+def responses_from_database(url: str, study_name: str, rules: ExclusionRules) -> pd.DataFrame:
+    """The export of study `study_name` straight from a survey database (what `analyse --db` reads)."""
+    from sqlalchemy import inspect
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from survey_app.db import make_engine, normalise_url, session_factory
+
+    parsed = make_url(normalise_url(url))
+    if parsed.drivername == "sqlite" and not Path(parsed.database or "").is_file():
+        raise SpineStudyError(f"no survey database at {parsed.database}")
+    engine = make_engine(url)
+    try:
+        if not inspect(engine).has_table("trial_response"):
+            raise SpineStudyError(f"{parsed.render_as_string(hide_password=True)} holds no survey tables")
+        with session_factory(engine)() as session:
+            return responses_frame(session, study_name, rules)
+    except SQLAlchemyError as err:
+        raise SpineStudyError(f"cannot read responses from {parsed.render_as_string(hide_password=True)}: "
+                              f"{str(err).splitlines()[0]}") from None
+    finally:
+        engine.dispose()
 
 
 def _row(

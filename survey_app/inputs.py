@@ -22,7 +22,7 @@ from flask import g, request
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError
 from werkzeug.datastructures import MultiDict
 
-from survey_app.manifest import CLIP_ID
+from contracts.manifest import CLIP_ID
 
 
 MAX_TEXT_CHARS = 10_000  # no field is longer; the reason has its own, smaller, study limit

@@ -3,7 +3,7 @@
 Over HTTP each participant is one cookie jar going through the same pages a
 browser does (consent, screen check, practice, trials), with CSRF tokens and
 playback events, and retries every request until the server answers, as the
-trial page's JavaScript does. Choices come from analysis.participants, the
+trial page's JavaScript does. Choices come from contracts.preferences, the
 known-preference model the analysis must recover.
 """
 
@@ -22,12 +22,12 @@ import numpy as np
 from sqlalchemy.orm import Session
 from tqdm import tqdm
 
-from analysis.participants import Preferences, Responder, choose, draw_responder
+from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, choose, draw_responder
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import SurveySettings
 from survey_app import store
 from survey_app.inputs import Answer as PostedAnswer
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 from survey_app.models import utcnow
 from survey_app.store import Identity
 
@@ -42,7 +42,6 @@ USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Ge
 
 ChoiceFn = Callable[[str], tuple[str, str, str, str]]  # clip_id -> most, least, interact, reason
 PaceFn = Callable[[str], "Pace"]
-PAGE_LOAD_S = 1.5  # from a trial page load to the first play, as analysis.participants assumes
 OFFLINE_EVENT_LIMIT = 2**31 - 1  # simulate_db writes its own events; the per-trial cap guards the web API
 
 
@@ -210,7 +209,7 @@ def preference_chooser(manifest: Manifest, prefs: Preferences, responder: Respon
 
 
 def preference_pace(manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator) -> PaceFn:
-    """Replays and answer latency as analysis.participants models them; the careless never replay and answer fast."""
+    """Replays and answer latency as contracts.preferences models them; the careless never replay and answer fast."""
     durations = {clip.clip_id: clip.duration_s for clip in (manifest.practice, *manifest.clips, *manifest.attention)}
 
     def pace(clip_id: str) -> Pace:

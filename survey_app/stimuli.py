@@ -20,7 +20,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from spinestudy.errors import SpineStudyError
-from survey_app.manifest import Clip, Manifest
+from contracts.manifest import Clip, Manifest
 from survey_app.models import Stimulus, Study
 
 MEANING = ("gait", "triad", "variant", "panels", "is_practice", "is_attention", "attention_panel")  # what an answer is about

@@ -21,9 +21,10 @@ import numpy as np
 import pytest
 
 from analysis import bootstrap
-from analysis.participants import Preferences, expected_scores, simulate_rankings
+from analysis.participants import expected_scores, simulate_rankings
+from contracts.preferences import Preferences
 from analysis.scores import ALL_GAITS, plackett_luce, ratio_scores
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 from tests.analysis.study_data import BASELINE, GAITS, STRATEGIES, TRUE_UTILITIES
 
 STUDIES = 200

@@ -21,12 +21,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analysis.analyse import analyse
-from analysis.participants import Preferences, simulate_responses
-from analysis.responses import RESPONSE_COLUMNS
+from analysis.participants import simulate_responses
+from contracts.preferences import Preferences
+from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import ExclusionRules, Study, load_study
-from survey_app.manifest import PANELS, Manifest
+from contracts.manifest import PANELS, Manifest
 from tests.analysis.study_data import TRUE_UTILITIES
 
 BOUNDED = ("naturalness", "naturalness_paper", "best_worst")
@@ -68,7 +69,7 @@ def exports(draw: st.DrawFn, manifest: Manifest) -> pd.DataFrame:
                 "completed": len(shown) == len(clips), "excluded": bool(recorded),
                 "exclusion_reason": recorded,
             })
-    return pd.DataFrame(rows, columns=RESPONSE_COLUMNS)
+    return pd.DataFrame(rows, columns=list(RESPONSE_COLUMNS))
 
 
 rules = st.builds(

@@ -9,18 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis.participants import (
-    Preferences,
-    Responder,
-    choose,
-    choose_many,
-    load_preferences,
-    parse_preferences,
-    simulate_responses,
-)
-from analysis.responses import RESPONSE_COLUMNS
+from analysis.participants import simulate_responses
+from contracts.preferences import Preferences, Responder, choose, choose_many, load_preferences, parse_preferences
+from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.errors import SpineStudyError
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 
 N_DRAWS = 200_000
 
@@ -85,7 +78,7 @@ def test_choose_names_panels_and_uses_the_gaits_utilities() -> None:
 
 def test_simulated_export_follows_the_responses_contract(manifest: Manifest, prefs: Preferences) -> None:
     frame, truth = simulate_responses(manifest, prefs, 30, np.random.default_rng(5))
-    assert list(frame.columns) == RESPONSE_COLUMNS
+    assert tuple(frame.columns) == RESPONSE_COLUMNS
     assert len(frame) == 30 * 18 and frame["participant_id"].nunique() == 30
     # variants round-robin: 10 participants each, every one answering each clip of their variant once
     per_variant = frame.groupby("variant")["participant_id"].nunique()
@@ -138,19 +131,21 @@ def test_preferences_file_gives_defaults_and_per_gait_overrides(tmp_path: Path) 
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[participants]\nnoise = 0\n[utilities]\na = 1", "participants.noise must be positive"),
-        ("[participants]\nnoize = 1\n[utilities]\na = 1", r"unknown key\(s\) noize"),
-        ("[participants]\nposition_bias = [1, 2]\n[utilities]\na = 1", "list of 3 numbers"),
-        ("[participants]\ncareless_share = 1.5\n[utilities]\na = 1", r"careless_share must lie in \[0, 1\]"),
-        ("[utilities]\na = 'high'", "utilities.a must be a finite number"),
-        ("[utilities.walk]\na = true", "utilities.walk.a must be a finite number"),
-        ("[participants]\nnoise = 1", r"\[utilities\] must give a utility"),
-        ("[prefs]\n[utilities]\na = 1", r"unknown table\(s\) prefs"),
+        ("[participants]\nnoise = 0\n[utilities]\na = 1", "p.toml: participants.noise: Input should be greater than 0"),
+        ("[participants]\nnoize = 1\n[utilities]\na = 1", "unknown key 'participants.noize'"),
+        ("[participants]\nposition_bias = [1, 2]\n[utilities]\na = 1", "position_bias: needs at least 3 values"),
+        ("[participants]\ncareless_share = 1.5\n[utilities]\na = 1", "careless_share: Input should be less than or equal to 1"),
+        ("[participants]\nnoise = '1'\n[utilities]\na = 1", "participants.noise: Input should be a valid number"),
+        ("[utilities]\na = 'high'", "utilities: a must be a number, got 'high'"),
+        ("[utilities.walk]\na = true", "utilities: walk.a must be a number, got True"),
+        ("[participants]\nnoise = 1", "missing key 'utilities'"),
+        ("[utilities]\n", "utilities: Dictionary should have at least 1 item"),
+        ("[prefs]\n[utilities]\na = 1", "unknown key 'prefs'"),
     ],
 )
 def test_bad_preferences_are_refused_with_the_field_named(text: str, message: str) -> None:
     with pytest.raises(SpineStudyError, match=message):
-        parse_preferences(tomllib.loads(text))
+        parse_preferences(tomllib.loads(text), "p.toml")
 
 
 def test_missing_or_broken_preferences_file_is_a_clear_error(tmp_path: Path) -> None:

@@ -10,11 +10,12 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from analysis.participants import Preferences, expected_scores, load_preferences, simulate_responses
+from analysis.participants import expected_scores, simulate_responses
+from contracts.preferences import Preferences, load_preferences
 from analysis.power import Effect, _crossing, _grid, detection_power, with_effect
 from spinestudy.cli import cli
 from spinestudy.study import Study, load_study
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 
 STUDY = "data/study.toml"
 

@@ -6,10 +6,11 @@ import numpy as np
 import pandas as pd
 
 from analysis.analyse import analyse
-from analysis.participants import Preferences, simulate_responses
+from analysis.participants import simulate_responses
+from contracts.preferences import Preferences
 from analysis.report import ranking
 from spinestudy.study import load_study
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 from tests.analysis.study_data import TRUE_UTILITIES
 
 

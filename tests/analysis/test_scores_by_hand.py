@@ -35,9 +35,9 @@ import pandas as pd
 import pytest
 
 from analysis.analyse import Results, analyse
-from analysis.responses import RESPONSE_COLUMNS
+from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.study import Study, parse_study
-from survey_app.manifest import PANELS, Manifest, load_manifest
+from contracts.manifest import PANELS, Manifest, load_manifest
 from tests.analysis.study_data import make_clips, write_stimuli
 
 STRATEGIES = ("foot", "stiffness", "time-opt")
@@ -82,7 +82,7 @@ def _frame(manifest: Manifest) -> pd.DataFrame:
             "started_at": begun.isoformat(), "answered_at": (begun + timedelta(seconds=answer_s)).isoformat(),
             "completed": True, "excluded": False, "exclusion_reason": "",
         })
-    return pd.DataFrame(rows, columns=RESPONSE_COLUMNS)
+    return pd.DataFrame(rows, columns=list(RESPONSE_COLUMNS))
 
 
 @pytest.fixture(scope="module")

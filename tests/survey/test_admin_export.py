@@ -12,7 +12,8 @@ from flask import Flask
 
 from spinestudy.study import ExclusionRules
 from survey_app import credentials, store
-from survey_app.export import COLUMNS, participant_exclusions
+from contracts.responses import EXPORT_COLUMNS
+from survey_app.export import participant_exclusions
 from tests.survey.conftest import STRATEGIES, Visitor
 
 PASSWORD = "correct horse battery"
@@ -98,7 +99,7 @@ def test_export_has_exactly_the_documented_columns(populated, visitor_factory, f
     frame = export_frame(me, fmt)
     table_rows = [line.split("|")[1] for line in RESPONSES_DOC.read_text().splitlines() if line.startswith("| `")]
     documented = [name.strip("` ") for row in table_rows for name in row.split(",")]
-    assert list(frame.columns) == list(COLUMNS) == documented
+    assert list(frame.columns) == list(EXPORT_COLUMNS) == documented
     good = frame[frame.participant_id == "exp-good"].sort_values("trial_index")
     assert list(good.trial_index) == [0, 1, 2]  # practice is not exported
     assert list(good.most_natural_panel) == ["L", "M", "R"]

@@ -17,7 +17,8 @@ from survey_app import credentials, store
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.db import make_engine, session_factory
-from survey_app.export import COLUMNS, participant_exclusions
+from contracts.responses import EXPORT_COLUMNS
+from survey_app.export import participant_exclusions
 from tests.survey.conftest import Server, Visitor
 
 PREFERENCES = """
@@ -55,7 +56,7 @@ def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, pre
         exported = run("survey", "export", "--db", db_url, "--study", study, "--out", str(out))
         assert exported.exit_code == 0, exported.output
         frame = pd.read_csv(out) if suffix == "csv" else pd.read_parquet(out)
-        assert list(frame.columns) == list(COLUMNS)
+        assert list(frame.columns) == list(EXPORT_COLUMNS)
         sims = frame[frame.participant_id.str.startswith("sim0x")]
         assert len(sims) == 18 and sims.groupby("participant_id").size().eq(3).all()
         # strong preferences, little noise: time-real (utility 2) wins most of its trials

@@ -2,7 +2,7 @@
 
 
 from spinestudy.study import ExclusionRules
-from survey_app.exclusion import (
+from contracts.exclusion import (
     DUPLICATE_PLATFORM_ID,
     NOT_WATCHED,
     POSITION_LINING,

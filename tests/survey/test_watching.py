@@ -346,9 +346,9 @@ def test_without_the_download_ended_is_refused_on_both_databases(app, visitor) -
 
 
 def test_the_codebook_describes_every_responses_column() -> None:
-    from survey_app.export import COLUMNS
+    from contracts.responses import EXPORT_COLUMNS
 
-    assert tuple(CODEBOOK["responses"]) == COLUMNS
+    assert tuple(CODEBOOK["responses"]) == EXPORT_COLUMNS
 
 
 def test_trap_triads_from_the_manifest_are_checked_by_their_broken_robot(stimuli: Path, tmp_path: Path) -> None:

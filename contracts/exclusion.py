@@ -1,4 +1,4 @@
-"""Exclusion rules over plain rows, free of Flask and SQLAlchemy so analysis/ reuses them.
+"""Exclusion rules over plain rows, free of Flask and SQLAlchemy: the survey applies them, analysis re-applies them.
 
 Excluded participants stay in the data with their reasons; the rules only
 decide who is *used in analysis*. Rules and thresholds come from the study's

@@ -1,0 +1,55 @@
+"""The render stage's commands: `spinestudy render`, `splice` and `stimuli` (the library stays free of click)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from render.camera import CameraSettings, load_camera
+from render.clip import render_run
+from render.splice import DEFAULT_PANEL_WIDTH, splice_clips
+from render.stimuli import make_stimuli
+from spinestudy.study import DEFAULT_STUDY_FILE, RenderSettings
+
+DEFAULT_OUT = Path("data/stimuli")
+
+
+@click.command("render")
+@click.argument("run_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="WebM clip to write.")
+@click.option("--fps", default=RenderSettings().fps, show_default=True, type=click.IntRange(1, 240))
+@click.option("--width", default=RenderSettings().width, show_default=True, type=click.IntRange(16, 4096))
+@click.option("--height", default=RenderSettings().height, show_default=True, type=click.IntRange(16, 4096))
+@click.option("--look", type=click.Choice(["meshes", "boxes"]), default="meshes", show_default=True, help="ESTER's meshes or the collision boxes.")
+@click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
+def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: str, camera_file: Path | None) -> None:
+    """Film one run log as a VP9 WebM clip, the camera tracking the robot."""
+    camera = load_camera(camera_file) if camera_file else CameraSettings()
+    settings = RenderSettings(width=width, height=height, fps=fps, robot_look=look)  # type: ignore[arg-type]
+    info = render_run(run_dir, out, settings, camera)
+    click.echo(f"wrote {out}: {info.width}x{info.height}, {info.frames} frames at {info.fps} fps")
+
+
+@click.command("splice")
+@click.argument("clips", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Spliced WebM clip to write.")
+@click.option("--panel-width", default=DEFAULT_PANEL_WIDTH, show_default=True, help="Central columns kept per panel.")
+@click.option("--full-width", is_flag=True, help="Keep every panel's full width (same as --panel-width 0).")
+def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: bool) -> None:
+    """Put three clips side by side, left to right in the given order, with no labels."""
+    info = splice_clips(clips, out, 0 if full_width else panel_width)
+    click.echo(f"wrote {out}: {info.width}x{info.height}, {info.frames} frames at {info.fps} fps")
+
+
+@click.command("stimuli")
+@click.option("--study", "study_file", default=DEFAULT_STUDY_FILE, show_default=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", default=DEFAULT_OUT, show_default=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
+@click.option("--workers", type=click.IntRange(1, 64), help="Processes for simulating, rendering and encoding (default: all cores).")
+@click.option("--scheduler", help="Dask scheduler address for the simulations (default: a local cluster).")
+def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int | None, scheduler: str | None) -> None:
+    """Simulate, check, render and encode every clip of the study; write its review page and manifest."""
+    built = make_stimuli(study_file, out, camera_file, workers, scheduler, say=click.echo)
+    click.echo(f"wrote {built.manifest}: {built.clips} clips and a practice clip, in {', '.join(built.formats)}")
+    click.echo(f"review them before fielding: {built.review}")

@@ -1,0 +1,91 @@
+"""The commands that compose stages: `spinestudy init`, `run` and `analyse`.
+
+They sit on top of every stage (docs/architecture.md): `run` sequences all of
+them, and `analyse --db` reads the survey's database through the survey's own
+export before handing the responses to the analysis, so neither stage imports
+the other. Each command parses options, calls plain functions and prints their
+typed results; the work lives in spinestudy/run.py and the stages.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG
+from analysis.responses import read_responses
+from analysis.stage import analyse_to_folder
+from spinestudy.errors import SpineStudyError
+from spinestudy.run import DEFAULT_DEMO_DIR, DemoSettings, run_study
+from spinestudy.scaffold import PREFERENCES_FILE, find_study_file, init_study
+from spinestudy.study import DEFAULT_STUDY_FILE, load_study
+from survey_app.cli import quiet
+from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
+from survey_app.export import responses_from_database
+
+
+@click.command("init")
+@click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+def init(directory: Path) -> None:
+    """Write a study folder (study.toml, preferences.toml) to run the study from, anywhere."""
+    for path in init_study(directory):
+        click.echo(f"wrote {path}")
+    click.echo(f"edit {directory / 'study.toml'} (docs/study-config.md), then: cd {directory} && spinestudy run --demo")
+
+
+@click.command("run")
+@click.option("--study", "study_file", default=None, type=click.Path(dir_okay=False, path_type=Path),
+              help="The study TOML (docs/study-config.md)  [default: ./study.toml, else ./data/study.toml]")
+@click.option("--stimuli", "stimuli_dir", default=DEFAULT_STIMULI_DIR, show_default=True,
+              type=click.Path(file_okay=False, path_type=Path), help="Stimuli folder; cached runs and clips are reused.")
+@click.option("--db", "database_url", default=None,
+              help=f"Survey database URL (default: env DATABASE_URL, else {DEFAULT_DATABASE_URL}; "
+                   f"with --demo a fresh {DEFAULT_DEMO_DIR}/survey.db).")
+@click.option("--host", default="127.0.0.1", show_default=True, help="Address to serve on (0.0.0.0: every interface).")
+@click.option("--port", default=5000, show_default=True, type=click.IntRange(0, 65535), help="0 picks a free port.")
+@click.option("--workers", type=click.IntRange(1, 64), help="Processes for building the stimuli (default: all cores).")
+@click.option("--demo", is_flag=True, help="Drive the survey with simulated participants, analyse, write the report, stop.")
+@click.option("--participants", "n_participants", default=30, show_default=True, type=click.IntRange(1, 10_000),
+              help="Simulated participants (--demo).")
+@click.option("--preferences", default=None, type=click.Path(dir_okay=False, path_type=Path),
+              help=f"Their known preferences (--demo; docs/analysis.md)  [default: {PREFERENCES_FILE} beside the study]")
+@click.option("--demo-dir", default=DEFAULT_DEMO_DIR, show_default=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Where --demo keeps its database and writes report/.")
+def run(
+    study_file: Path | None, stimuli_dir: Path, database_url: str | None, host: str, port: int,
+    workers: int | None, demo: bool, n_participants: int, preferences: Path | None, demo_dir: Path,
+) -> None:
+    """Build the stimuli, serve the survey until Ctrl-C; with --demo, also simulate, analyse and report."""
+    quiet("alembic", "httpx", *(["werkzeug"] if demo else []))  # serving: the request log shows participants arrive
+    study_file = study_file or find_study_file()
+    settings = DemoSettings(n_participants, preferences or study_file.parent / PREFERENCES_FILE, demo_dir) if demo else None
+    run_study(study_file, stimuli_dir, database_url, host, port, workers, settings, say=click.echo)
+
+
+@click.command("analyse")
+@click.option("--db", "database_url", help="Survey database URL (sqlite:///… or postgresql://…).")
+@click.option("--responses", "responses_file", type=click.Path(path_type=Path),
+              help="An export from `spinestudy survey export` (.csv or .parquet).")
+@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), required=True,
+              help="The stimuli folder holding manifest.json.")
+@click.option("--cot", "cot_file", type=click.Path(path_type=Path), help="A sweep's cot.csv, for H2 and the CoT plot.")
+@click.option("--study", "study_file", type=click.Path(path_type=Path), default=DEFAULT_STUDY_FILE, show_default=True)
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output folder.")
+@click.option("--resamples", type=click.IntRange(10), default=DEFAULT_RESAMPLES, show_default=True,
+              help="Bootstrap resamples (participants).")
+@click.option("--seed", type=int, default=None, help="Bootstrap seed; default: the study's seed.")
+@click.option("--real-dog", default=REAL_DOG, show_default=True, help="The strategy H3 calls real-dog.")
+def analyse(
+    database_url: str | None, responses_file: Path | None, stimuli_dir: Path, cot_file: Path | None,
+    study_file: Path, out: Path, resamples: int, seed: int | None, real_dog: str,
+) -> None:
+    """Score naturalness, test H1-H4 and write tables, plots and report.html (docs/analysis.md)."""
+    if (database_url is None) == (responses_file is None):
+        raise SpineStudyError("give exactly one of --db URL or --responses FILE")
+    study = load_study(study_file)
+    responses = (read_responses(responses_file) if responses_file
+                 else responses_from_database(database_url, study.name, study.exclusion))  # type: ignore[arg-type]
+    done = analyse_to_folder(responses, stimuli_dir, study, out, cot_file, resamples, seed, real_dog)
+    click.echo(f"analysed {done.included} of {done.participants} participants ({done.excluded} excluded); "
+               f"wrote {', '.join(done.files)} to {out}")

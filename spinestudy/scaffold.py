@@ -1,0 +1,46 @@
+"""A study folder anywhere: `spinestudy init DIR`, and where `spinestudy run` finds its study file.
+
+The study and preferences templates ship inside the package: spinestudy/templates/
+links to the checkout's data/study.toml and data/preferences.toml, and the wheel
+holds their contents, so an installed wheel needs no checkout.
+"""
+
+from __future__ import annotations
+
+from importlib.resources import files
+from pathlib import Path
+
+from spinestudy.errors import SpineStudyError
+
+STUDY_FILE = "study.toml"
+PREFERENCES_FILE = "preferences.toml"
+TEMPLATES = (STUDY_FILE, PREFERENCES_FILE)
+CHECKOUT_DIR = Path("data")  # where a checkout keeps its study
+
+
+def init_study(directory: Path) -> list[Path]:
+    """Write the shipped study.toml and preferences.toml into `directory`; never overwrite a file."""
+    directory = Path(directory)
+    targets = [directory / name for name in TEMPLATES]
+    existing = [str(path) for path in targets if path.exists()]
+    if existing:
+        raise SpineStudyError(f"{', '.join(existing)} already exist(s); init writes only into a folder without them")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        for name, target in zip(TEMPLATES, targets):
+            target.write_text((files("spinestudy") / "templates" / name).read_text(encoding="utf-8"), encoding="utf-8")
+    except OSError as err:
+        raise SpineStudyError(f"cannot write the study folder {directory}: {err.strerror}") from None
+    return targets
+
+
+def find_study_file(cwd: Path | None = None) -> Path:
+    """The study of the folder a command runs in: ./study.toml (an init'ed folder), else ./data/study.toml (a checkout)."""
+    here = Path(cwd) if cwd is not None else Path()
+    for candidate in (here / STUDY_FILE, here / CHECKOUT_DIR / STUDY_FILE):
+        if candidate.is_file():
+            return candidate
+    raise SpineStudyError(
+        f"no {STUDY_FILE} in {here.absolute()} or its {CHECKOUT_DIR}/; "
+        "run `spinestudy init DIR` to write one, then run from DIR, or pass --study FILE"
+    )
