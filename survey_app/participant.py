@@ -327,7 +327,7 @@ def media(token: str, fmt: str) -> Any:
     if fmt not in files:
         raise Rejected("unknown", f"this video has no {fmt} file")
     relative = files[fmt]["file"]
-    path = config().stimuli_dir / relative
+    path = (config().stimuli_dir / relative).absolute()  # send_file would resolve a relative path against the package
     if not path.is_file():
         current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
         raise Rejected("gone", "this video is missing on the server; please tell the researchers")

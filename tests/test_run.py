@@ -9,11 +9,14 @@ about two minutes; the Ctrl-C and bad-input runs reuse its cached stimuli.
 
 from __future__ import annotations
 
+import os
 import queue
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import sysconfig
 import threading
 import time
 from collections.abc import Callable
@@ -115,6 +118,49 @@ def test_demo_serves_votes_analyses_and_reports_the_recovered_ranking(demo: Demo
     assert "walk: " + TRUE_ORDER.replace(">", "&gt;") in html
     assert "?PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}" in out
     assert (demo.stimuli / "manifest.json").is_file() and (demo.demo_dir / "survey.db").is_file()
+
+
+@pytest.mark.slow
+def test_an_installed_wheel_inits_and_runs_the_demo_outside_the_checkout(demo: Demo, tmp_path: Path) -> None:
+    """The wheel holds everything a study needs: `spinestudy init`, then `spinestudy run --demo` in that folder.
+
+    The wheel goes into a fresh virtualenv that reaches the heavy dependencies
+    through a .pth line to this one's site-packages (a .pth line adds a folder,
+    but does not run its .pth files, so the checkout's editable install stays out).
+    The demo's cached stimuli are copied in (the installed code finds every
+    run and clip cached), and a handful of quick participants keeps it short.
+    """
+    wheels = tmp_path / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(wheels),
+                    str(REPO)], check=True, capture_output=True, timeout=300)
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
+    python = venv / "bin" / "python"
+    purelib = subprocess.run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                             check=True, capture_output=True, text=True).stdout.strip()
+    Path(purelib, "heavy-dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n", encoding="utf-8")
+    subprocess.run([python, "-m", "pip", "install", "-q", "--no-deps", "--no-index", *wheels.glob("*.whl")],
+                   check=True, capture_output=True, timeout=300)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    spinestudy = str(venv / "bin" / "spinestudy")
+    where = tmp_path / "elsewhere"
+    where.mkdir()
+
+    init = subprocess.run([spinestudy, "init", "my-study"], cwd=where, env=env, capture_output=True, text=True, timeout=120)
+    assert init.returncode == 0, init.stderr
+    folder = where / "my-study"
+    assert (folder / "study.toml").read_text(encoding="utf-8") == (REPO / "data" / "study.toml").read_text(encoding="utf-8")
+    (folder / "study.toml").write_text(REDUCED_STUDY, encoding="utf-8")  # the shipped study takes an hour to film
+    (folder / "preferences.toml").write_text(PREFERENCES, encoding="utf-8")  # quick answers, no replays
+    shutil.copytree(demo.stimuli, folder / "data" / "stimuli")
+    proc = subprocess.run([spinestudy, "run", "--demo", "--port", "0", "--participants", "4"],
+                          cwd=folder, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "4/4 participants completed" in proc.stdout
+    assert f"report: {folder.resolve() / 'data' / 'demo' / 'report' / 'report.html'}" in proc.stdout
+    installed = subprocess.run([python, "-c", "import sim, survey_app, spinestudy; print(sim.__file__, survey_app.__file__)"],
+                               cwd=where, env=env, capture_output=True, text=True, check=True).stdout
+    assert str(REPO) not in installed and installed.count(purelib) == 2
 
 
 class Server:

@@ -144,6 +144,23 @@ def test_a_missing_clip_file_is_a_clear_410(tmp_path, own_app) -> None:
     app.extensions["spinestudy"]["engine"].dispose()
 
 
+def test_a_relative_stimuli_folder_serves_its_clips(tmp_path, stimuli, monkeypatch) -> None:
+    """`make run` passes data/stimuli relative to the cwd; Flask's send_file would resolve it against the package."""
+    shutil.copytree(stimuli, tmp_path / "stimuli")
+    (tmp_path / "stimuli" / "study.toml").write_text(study_toml())
+    monkeypatch.chdir(tmp_path)
+    app = create_app(SurveyConfig(f"sqlite:///{tmp_path / 'own.db'}", Path("stimuli"), Path("stimuli/study.toml")))
+    try:
+        me = client(app)
+        trial = me.start("h-relative")
+        video = SOURCE.search(me.request("GET", "/trial").text).group(1)
+        served = me.request("GET", video)
+        assert served.status_code == 200
+        assert served.content == (stimuli / "clips" / f"{trial['clip-id']}.webm").read_bytes()
+    finally:
+        app.extensions["spinestudy"]["engine"].dispose()
+
+
 def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> None:
     """The second of two answers racing for one trial: PostgreSQL raises at the flush, SQLite waits for the lock."""
     me = visitor()
