@@ -18,7 +18,8 @@ from analysis.responses import read_responses
 from contracts.manifest import load_manifest
 from contracts.preferences import load_preferences
 from spinestudy.errors import SpineStudyError
-from spinestudy.study import DEFAULT_STUDY_FILE, load_study
+from spinestudy.scaffold import STUDY_DEFAULT_HELP, default_study_file
+from spinestudy.study import load_study
 
 
 @click.command()
@@ -28,7 +29,8 @@ from spinestudy.study import DEFAULT_STUDY_FILE, load_study
               help="A pilot's export (.csv or .parquet): the participants are fitted to it.")
 @click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), required=True,
               help="The stimuli folder holding manifest.json: the design every simulated participant sees.")
-@click.option("--study", "study_file", type=click.Path(path_type=Path), default=DEFAULT_STUDY_FILE, show_default=True)
+@click.option("--study", "study_file", type=click.Path(path_type=Path), default=default_study_file,
+              show_default=STUDY_DEFAULT_HELP)
 @click.option("--delta", "deltas", type=float, multiple=True, required=True,
               help="Naturalness score to detect against the baseline, in (-1, 1); repeat for several.")
 @click.option("--gait", default=None, help="The gait of the effect, or 'all' for the score over all gaits. "

@@ -10,7 +10,8 @@ from render.camera import CameraSettings, load_camera
 from render.clip import render_run
 from render.splice import DEFAULT_PANEL_WIDTH, splice_clips
 from render.stimuli import make_stimuli
-from spinestudy.study import DEFAULT_STUDY_FILE, RenderSettings
+from spinestudy.scaffold import STUDY_DEFAULT_HELP, default_study_file
+from spinestudy.study import RenderSettings
 
 DEFAULT_OUT = Path("data/stimuli")
 
@@ -43,7 +44,8 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
 
 
 @click.command("stimuli")
-@click.option("--study", "study_file", default=DEFAULT_STUDY_FILE, show_default=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--study", "study_file", default=default_study_file, show_default=STUDY_DEFAULT_HELP,
+              type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", default=DEFAULT_OUT, show_default=True, type=click.Path(file_okay=False, path_type=Path))
 @click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
 @click.option("--workers", type=click.IntRange(1, 64), help="Processes for simulating, rendering and encoding (default: all cores).")

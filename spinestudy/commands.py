@@ -18,8 +18,8 @@ from analysis.responses import read_responses
 from analysis.stage import analyse_to_folder
 from spinestudy.errors import SpineStudyError
 from spinestudy.run import DEFAULT_DEMO_DIR, DemoSettings, run_study
-from spinestudy.scaffold import PREFERENCES_FILE, find_study_file, init_study
-from spinestudy.study import DEFAULT_STUDY_FILE, load_study
+from spinestudy.scaffold import PREFERENCES_FILE, STUDY_DEFAULT_HELP, default_study_file, find_study_file, init_study
+from spinestudy.study import load_study
 from survey_app.cli import quiet
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
 from survey_app.export import responses_from_database
@@ -36,7 +36,7 @@ def init(directory: Path) -> None:
 
 @click.command("run")
 @click.option("--study", "study_file", default=None, type=click.Path(dir_okay=False, path_type=Path),
-              help="The study TOML (docs/study-config.md)  [default: ./study.toml, else ./data/study.toml]")
+              help=f"The study TOML (docs/study-config.md)  [default: {STUDY_DEFAULT_HELP}]")
 @click.option("--stimuli", "stimuli_dir", default=DEFAULT_STIMULI_DIR, show_default=True,
               type=click.Path(file_okay=False, path_type=Path), help="Stimuli folder; cached runs and clips are reused.")
 @click.option("--db", "database_url", default=None,
@@ -70,7 +70,8 @@ def run(
 @click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), required=True,
               help="The stimuli folder holding manifest.json.")
 @click.option("--cot", "cot_file", type=click.Path(path_type=Path), help="A sweep's cot.csv, for H2 and the CoT plot.")
-@click.option("--study", "study_file", type=click.Path(path_type=Path), default=DEFAULT_STUDY_FILE, show_default=True)
+@click.option("--study", "study_file", type=click.Path(path_type=Path), default=default_study_file,
+              show_default=STUDY_DEFAULT_HELP)
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output folder.")
 @click.option("--resamples", type=click.IntRange(10), default=DEFAULT_RESAMPLES, show_default=True,
               help="Bootstrap resamples (participants).")

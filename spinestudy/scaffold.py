@@ -11,11 +11,13 @@ from importlib.resources import files
 from pathlib import Path
 
 from spinestudy.errors import SpineStudyError
+from spinestudy.study import DEFAULT_STUDY_FILE
 
 STUDY_FILE = "study.toml"
 PREFERENCES_FILE = "preferences.toml"
 TEMPLATES = (STUDY_FILE, PREFERENCES_FILE)
-CHECKOUT_DIR = Path("data")  # where a checkout keeps its study
+CHECKOUT_DIR = DEFAULT_STUDY_FILE.parent  # where a checkout keeps its study
+STUDY_DEFAULT_HELP = f"./{STUDY_FILE}, else ./{DEFAULT_STUDY_FILE}"  # what --study defaults to, for --help
 
 
 def init_study(directory: Path) -> list[Path]:
@@ -44,3 +46,11 @@ def find_study_file(cwd: Path | None = None) -> Path:
         f"no {STUDY_FILE} in {here.absolute()} or its {CHECKOUT_DIR}/; "
         "run `spinestudy init DIR` to write one, then run from DIR, or pass --study FILE"
     )
+
+
+def default_study_file() -> Path:
+    """The commands' default --study: the study found here, else data/study.toml, whose absence its loader reports."""
+    try:
+        return find_study_file()
+    except SpineStudyError:
+        return DEFAULT_STUDY_FILE

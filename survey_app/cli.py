@@ -11,7 +11,8 @@ from pathlib import Path
 import click
 from sqlalchemy import Engine
 
-from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study
+from spinestudy.scaffold import STUDY_DEFAULT_HELP, default_study_file
+from spinestudy.study import Study, load_study
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
 from contracts.manifest import Manifest
 
@@ -20,7 +21,7 @@ db_option = click.option(
     help="SQLAlchemy URL: sqlite:///file.db or postgresql://user:pass@host/db (env DATABASE_URL).",
 )
 study_option = click.option(
-    "--study", "study_file", type=click.Path(path_type=Path), default=DEFAULT_STUDY_FILE, show_default=True,
+    "--study", "study_file", type=click.Path(path_type=Path), default=default_study_file, show_default=STUDY_DEFAULT_HELP,
     help="The study TOML (consent text, policies, exclusion rules).",
 )
 

@@ -10,8 +10,8 @@ from click.testing import CliRunner
 from contracts.preferences import load_preferences
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
-from spinestudy.scaffold import find_study_file
-from spinestudy.study import load_study
+from spinestudy.scaffold import default_study_file, find_study_file
+from spinestudy.study import DEFAULT_STUDY_FILE, load_study
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -37,18 +37,21 @@ def test_init_never_overwrites_a_study(tmp_path: Path) -> None:
     assert not (tmp_path / "preferences.toml").exists()
 
 
-def test_the_study_is_found_in_the_folder_then_in_its_data(tmp_path: Path) -> None:
+def test_the_study_is_found_in_the_folder_then_in_its_data(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     (tmp_path / "data").mkdir()
     (tmp_path / "data" / "study.toml").touch()
     assert find_study_file(tmp_path) == tmp_path / "data" / "study.toml"
     (tmp_path / "study.toml").touch()
     assert find_study_file(tmp_path) == tmp_path / "study.toml"
+    monkeypatch.chdir(tmp_path)
+    assert default_study_file() == Path("study.toml")
 
 
 def test_run_without_a_study_says_to_run_init(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(SpineStudyError, match="no study.toml in .* or its data/; run `spinestudy init DIR`"):
         find_study_file(tmp_path)
     monkeypatch.chdir(tmp_path)
+    assert default_study_file() == DEFAULT_STUDY_FILE  # the other commands: their loader names the missing file
     result = CliRunner().invoke(cli, ["run", "--port", "0"])
     assert result.exit_code == 1
     assert "run `spinestudy init DIR` to write one" in result.output
