@@ -11,16 +11,17 @@ from pathlib import Path
 import click
 from sqlalchemy import Engine
 
-from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study
+from spinestudy.scaffold import STUDY_DEFAULT_HELP, default_study_file
+from spinestudy.study import Study, load_study
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
-from survey_app.manifest import Manifest
+from contracts.manifest import Manifest
 
 db_option = click.option(
     "--db", "database_url", envvar="DATABASE_URL", default=DEFAULT_DATABASE_URL, show_default=True,
     help="SQLAlchemy URL: sqlite:///file.db or postgresql://user:pass@host/db (env DATABASE_URL).",
 )
 study_option = click.option(
-    "--study", "study_file", type=click.Path(path_type=Path), default=DEFAULT_STUDY_FILE, show_default=True,
+    "--study", "study_file", type=click.Path(path_type=Path), default=default_study_file, show_default=STUDY_DEFAULT_HELP,
     help="The study TOML (consent text, policies, exclusion rules).",
 )
 
@@ -134,7 +135,7 @@ def migrate_manifest(database_url: str, stimuli_dir: Path, study_file: Path) -> 
     """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
     from survey_app import stimuli
     from survey_app.db import session_factory
-    from survey_app.manifest import load_manifest
+    from contracts.manifest import load_manifest
 
     manifest = load_manifest(stimuli_dir)
     instructed = instructed_items(load_study(study_file), manifest)
@@ -191,10 +192,10 @@ def simulate(
     study_file: Path,
 ) -> None:
     """Simulated participants with known preferences take the study."""
-    from analysis.participants import load_preferences
+    from contracts.preferences import load_preferences
     from survey_app import simulate as sim
     from survey_app.db import session_factory
-    from survey_app.manifest import load_manifest
+    from contracts.manifest import load_manifest
 
     if (url is None) == (database_url is None):
         raise click.UsageError("give exactly one of --url (drive a running survey) or --db (write directly)")

@@ -20,7 +20,7 @@ from survey_app import attention, store, throttle
 from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
 from survey_app.device import device_class, parse_user_agent
 from survey_app.inputs import ConsentForm, EntryQuery, FormInput, MediaPath, Rejected, ScreenForm, accepts
-from survey_app.manifest import MIME_TYPES
+from contracts.manifest import MIME_TYPES
 from survey_app.models import Assignment, Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 
@@ -327,7 +327,7 @@ def media(token: str, fmt: str) -> Any:
     if fmt not in files:
         raise Rejected("unknown", f"this video has no {fmt} file")
     relative = files[fmt]["file"]
-    path = config().stimuli_dir / relative
+    path = (config().stimuli_dir / relative).absolute()  # send_file would resolve a relative path against the package
     if not path.is_file():
         current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
         raise Rejected("gone", "this video is missing on the server; please tell the researchers")
