@@ -5,7 +5,8 @@ clip passes when its runs are stable (the simulator's criterion, `stable` in
 meta.json), its three panels have the same frame count and start time, and the
 robot stays inside its panel on every frame, judged by projecting the corners of
 every link's bounding box through the panel's camera (a conservative outline:
-the robot lies within the hull of its boxes).
+the robot lies within the hull of its boxes). An attention-check trap's broken
+panel is exempt from stability and the in-panel check; its run must have fallen.
 """
 
 from __future__ import annotations
@@ -74,6 +75,13 @@ def panel_fit(
     return worst
 
 
+def broken_problem(meta: dict[str, Any]) -> str | None:
+    """Why a trap's broken robot (its run, the controller switched off) would not read as broken, or None."""
+    if meta.get("fall_time") is not None:
+        return None
+    return "did not fall: an attention check's broken robot must collapse and lie still"
+
+
 def run_problem(meta: dict[str, Any]) -> str | None:
     """Why a run may not be shown, or None: unstable by the simulator's criterion (meta.json `stable`)."""
     if meta.get("stable", False):
@@ -93,9 +101,12 @@ def timing_problem(strategies: Sequence[str], shots: Sequence[Shot]) -> str | No
     return f"its panels differ in length or start: {panels}"
 
 
-def fit_problem(strategies: Sequence[str], fits: Sequence[PanelFit]) -> str | None:
-    """Why the robot would not be wholly visible, or None; names the first panel it leaves."""
+def fit_problem(strategies: Sequence[str], fits: Sequence[PanelFit], exempt: int | None = None) -> str | None:
+    """Why the robot would not be wholly visible, or None; names the first panel it leaves.
+
+    The `exempt` panel (a trap's broken robot, lying where it fell) is not checked.
+    """
     for position, (name, fit) in enumerate(zip(strategies, fits)):
-        if not fit.inside:
+        if position != exempt and not fit.inside:
             return f"the robot in the {POSITIONS[position]} panel ({name}) {fit.describe()}"
     return None

@@ -1,6 +1,6 @@
 """The researcher's review page: every triad on one page, to look at before fielding the study.
 
-One row per triad (and the practice clip): its contact sheet (frames at 0, 2.5,
+One row per triad (and the practice clip, and each attention-check trap): its contact sheet (frames at 0, 2.5,
 5, 7.5 and 10 s), its strategies with their cost of transport, spine amplitude
 and stability, the stimulus checks, and the clip itself, playable in both formats.
 Written with Jinja2 (render/templates/review.html); paths are relative to the page.
@@ -41,6 +41,7 @@ class TriadReview:
     gait: str
     panels: list[PanelReview]
     variants: list[dict[str, Any]] = field(default_factory=list)  # manifest entries, variant 0 first
+    broken: str | None = None  # an attention-check trap: its broken panel (L, M or R), exempt from the checks
 
 
 def spine_amplitude_deg(motion: Motion, steady_start: float | None) -> dict[str, float]:

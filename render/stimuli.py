@@ -13,8 +13,11 @@ Stages, each skipping work already on disk:
    (cached by a key over its panels, recorded beside the clip and checked by SHA-256);
 5. write review/index.html for the researcher, then manifest.json (docs/stimulus-manifest.md)
    atomically, last, so a manifest never names a clip that is not there.
-A clip is a list of panels, each a run's key: another kind of clip (an attention-check
-triad from another run) only needs its runs simulated and its panels named.
+A clip is a list of panels, each a run's key. An attention-check trap (as many as
+`[survey.attention] count`, unless its kind is "instructed") is such a clip: a gait's
+baseline and one strategy beside a robot whose controller is switched off (the `limp`
+gait: a real DART run in which it collapses and lies still); its broken panel is
+exempt from the stability and in-panel checks, but its run must have fallen.
 """
 
 from __future__ import annotations
@@ -32,10 +35,11 @@ from pathlib import Path
 from typing import Any
 
 import click
+import numpy as np
 from tqdm import tqdm
 
 from render.camera import CameraSettings, load_camera
-from render.checks import PanelFit, fit_problem, panel_fit, run_problem, timing_problem
+from render.checks import PanelFit, broken_problem, fit_problem, panel_fit, run_problem, timing_problem
 from render.clip import Shot, load_motion, plan_shot, shared_camera
 from render.design import Clip, describe_balance, make_design
 from render.framing import link_corners
@@ -45,7 +49,7 @@ from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_r
 from render.video import CODEC_NAMES, ENCODINGS, VideoInfo
 from sim.batch import check_output_dir, run_batch
 from sim.model import load_robot
-from sim.run import RunConfig
+from sim.run import LIMP_GAIT, RunConfig
 from sim.runlog import META_FILE, TIMESERIES_FILE
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
@@ -55,6 +59,8 @@ SCHEMA = 2
 MANIFEST = "manifest.json"
 RUNS, CLIPS, PANEL_STORES, REVIEW = "runs", "clips", ".panels", "review"
 PRACTICE = "practice"
+ATTENTION = "attention"  # the triad of every trap clip
+PANEL_LETTERS = "LMR"  # a trap's `broken_panel`, as the survey's answers name panels
 RENDER_VERSION = 3  # bump when the scene changes, so cached clips are drawn again
 ENCODE_VERSION = 2  # bump when composing or encoding changes, so cached clips are encoded again
 CLIP_RECORD = ".record.json"  # beside each clip: its key, its files' SHA-256 and its decoded size
@@ -84,6 +90,7 @@ class ClipPlan:
     clip_id: str
     triad: str
     panels: tuple[RunKey, ...]
+    broken: int | None = None  # an attention-check trap: the position of its broken (limp) robot
 
 
 def clip_plans(study: Study, design: Sequence[Clip]) -> list[ClipPlan]:
@@ -95,6 +102,35 @@ def clip_plans(study: Study, design: Sequence[Clip]) -> list[ClipPlan]:
     return plans
 
 
+def trap_plans(study: Study) -> list[ClipPlan]:
+    """The attention-check traps: each a gait's baseline and one strategy beside the limp robot.
+
+    Gaits and strategies take turns; the broken robot's position follows a seeded
+    permutation of left, middle and right, so that no position gives it away.
+    """
+    checks = study.survey.attention
+    if checks.kind == "instructed":
+        return []
+    gaits = list(study.gaits)
+    order = np.random.default_rng([study.seed, 15]).permutation(len(PANEL_LETTERS))
+    plans = []
+    for n in range(checks.count):
+        gait, strategy = gaits[n % len(gaits)], study.strategies[n % len(study.strategies)]
+        broken = int(order[n % len(order)])
+        keys = [(gait, study.baseline), (gait, strategy)]
+        keys.insert(broken, (LIMP_GAIT, study.baseline))
+        names = tuple(LIMP_GAIT if key[0] == LIMP_GAIT else key[1] for key in keys)
+        clip = Clip(gait, (study.baseline, strategy), 0, names)  # type: ignore[arg-type]
+        plans.append(ClipPlan(clip, f"trap-{n + 1}-{gait}", ATTENTION, tuple(keys), broken))
+    return plans
+
+
+def trap_configs(study: Study, plans: Sequence[ClipPlan]) -> dict[RunKey, RunConfig]:
+    """The traps' limp run: the controller switched off for the study's duration."""
+    keys = {plan.panels[plan.broken] for plan in plans if plan.broken is not None}
+    return {key: RunConfig.create(gait=LIMP_GAIT, strategy=key[1], duration=study.duration_s, compat=study.study.compat) for key in keys}
+
+
 def _first_clip(plans: Sequence[ClipPlan], key: RunKey) -> str:
     return next(plan.clip_id for plan in plans if key in plan.panels)
 
@@ -102,14 +138,15 @@ def _first_clip(plans: Sequence[ClipPlan], key: RunKey) -> str:
 def simulate_runs(
     study: Study, plans: Sequence[ClipPlan], out: Path, scheduler: str | None, workers: int | None
 ) -> tuple[dict[RunKey, Path], dict[RunKey, dict[str, Any]]]:
-    """Run directories and metadata of every (gait, strategy); stops on the first failed or unstable run."""
-    configs = run_configs(study)
+    """Run directories and metadata of every (gait, strategy); stops on the first failed or unstable run
+    (or, for a trap's broken robot, the first that did not fall)."""
+    configs = {**run_configs(study), **trap_configs(study, plans)}
     report = run_batch(list(configs.values()), out / RUNS, scheduler, workers, desc="simulate")
     for key, outcome in zip(configs, report.outcomes):
         where = f"clip {_first_clip(plans, key)}: run {key[0]}/{key[1]} ({outcome.run_dir})"
         if outcome.meta is None:
             raise SpineStudyError(f"{where} failed: {outcome.error}; no clips were made")
-        problem = run_problem(outcome.meta)
+        problem = broken_problem(outcome.meta) if key[0] == LIMP_GAIT else run_problem(outcome.meta)
         if problem:
             raise SpineStudyError(f"{where} {problem}; no clips were made")
     runs = {key: outcome.run_dir for key, outcome in zip(configs, report.outcomes)}
@@ -147,7 +184,7 @@ class PanelPlan:
 
 
 def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) -> dict[RunKey, PanelPlan]:
-    """Every run's shot (a gait's shots share one camera path) and its fit in the panel.
+    """Every run's shot (a gait's shots share one camera path; the limp run has its own) and its fit in the panel.
 
     A panel's key covers everything its pixels depend on: its run's contents, the
     gait's runs (they set the camera path), the render settings, the camera and
@@ -158,7 +195,7 @@ def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) 
     boxes = link_corners(geometry)
     contents = {key: _run_contents(path) for key, path in runs.items()}
     plans: dict[RunKey, PanelPlan] = {}
-    for gait in study.gaits:
+    for gait in dict.fromkeys(key[0] for key in runs):
         keys = [key for key in runs if key[0] == gait]
         shots = shared_camera([plan_shot(load_motion(runs[key]), study.render.fps, camera) for key in keys])
         for key, shot in zip(keys, shots):
@@ -179,7 +216,7 @@ def check_clips(plans: Sequence[ClipPlan], panels: dict[RunKey, PanelPlan]) -> N
     for plan in plans:
         names = plan.clip.panels
         problem = timing_problem(names, [panels[key].shot for key in plan.panels]) or fit_problem(
-            names, [panels[key].fit for key in plan.panels]
+            names, [panels[key].fit for key in plan.panels], plan.broken
         )
         if problem:
             raise SpineStudyError(f"clip {plan.clip_id}: {problem}; no clips were made")
@@ -312,6 +349,8 @@ def clip_entry(plan: ClipPlan, files: ClipFiles, runs: dict[RunKey, Path], panel
         for name, (path, sha256) in files.files.items()
     }
     shots = [panels[k] for k in plan.panels]
+    checked = [shot for position, shot in enumerate(shots) if position != plan.broken]
+    trap = {} if plan.broken is None else {"broken_panel": PANEL_LETTERS[plan.broken]}
     return {
         "clip_id": plan.clip_id,
         "gait": plan.clip.gait,
@@ -329,8 +368,9 @@ def clip_entry(plan: ClipPlan, files: ClipFiles, runs: dict[RunKey, Path], panel
         "fps": files.video.fps,
         "runs": [runs[k].relative_to(out).as_posix() for k in plan.panels],
         "render": _render_dict(study.render),
-        "checks": {"stable": True, "panels_in_step": True, "in_panel_margin_px": round(min(p.fit.margin_px for p in shots), 1)},
+        "checks": {"stable": True, "panels_in_step": True, "in_panel_margin_px": round(min(p.fit.margin_px for p in checked), 1)},
         "sheet": files.sheet.relative_to(out).as_posix(),
+        **trap,
     }
 
 
@@ -340,12 +380,13 @@ def _reviews(
     """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
     rows: dict[str, TriadReview] = {}
     for plan, entry in zip(plans, entries):
-        if plan.triad in rows:
-            rows[plan.triad].variants.append(entry)
+        row = plan.triad if plan.broken is None else plan.clip_id
+        if row in rows:
+            rows[row].variants.append(entry)
             continue
         reviews = [
             PanelReview(
-                strategy=key[1],
+                strategy=LIMP_GAIT if key[0] == LIMP_GAIT else key[1],
                 cot=metas[key].get("cot"),
                 spine_amplitude_deg=spine_amplitude_deg(panels[key].shot.motion, metas[key].get("steady_start")),
                 stability=run_problem(metas[key]) or "stable",
@@ -353,7 +394,7 @@ def _reviews(
             )
             for key in dict.fromkeys(plan.panels)
         ]
-        rows[plan.triad] = TriadReview(plan.triad, plan.clip.gait, reviews, [entry])
+        rows[row] = TriadReview(row, plan.clip.gait, reviews, [entry], entry.get("broken_panel"))
     return list(rows.values())
 
 
@@ -370,7 +411,7 @@ def build_stimuli(
     out = Path(out).absolute()
     check_output_dir(out)
     workers = workers or os.cpu_count() or 1
-    plans = clip_plans(study, make_design(study))
+    plans = clip_plans(study, make_design(study)) + trap_plans(study)
     runs, metas = simulate_runs(study, plans, out, scheduler, workers)
     panels = plan_panels(study, runs, camera)
     check_clips(plans, panels)
@@ -388,7 +429,8 @@ def build_stimuli(
         "render": {**_render_dict(study.render), "camera": camera.to_dict()},
         "review": f"{REVIEW}/index.html",
         "practice": entries[0],
-        "clips": entries[1:],
+        "clips": [entry for plan, entry in zip(plans[1:], entries[1:]) if plan.broken is None],
+        "attention": [entry for plan, entry in zip(plans, entries) if plan.broken is not None],
     }
     write_manifest(out, manifest)
     return manifest
@@ -407,5 +449,6 @@ def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int 
     for line in describe_balance(make_design(study)):
         click.echo(line)
     manifest = build_stimuli(study, out, camera, workers, scheduler)
-    click.echo(f"wrote {out / MANIFEST}: {len(manifest['clips'])} clips and a practice clip, in {', '.join(manifest['formats'])}")
+    traps = f", {len(manifest['attention'])} attention-check traps" if manifest["attention"] else ""
+    click.echo(f"wrote {out / MANIFEST}: {len(manifest['clips'])} clips{traps} and a practice clip, in {', '.join(manifest['formats'])}")
     click.echo(f"review them before fielding: {out / manifest['review']}")

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from sim.footfall import save_footfall_plots
-from sim.run import STAND_GAIT, RunConfig, default_command, simulate
+from sim.run import PASSIVE_GAITS, RunConfig, default_command, simulate
 from sim.strategies import strategy_params
 from spinestudy.errors import SpineStudyError
 
@@ -51,10 +51,10 @@ def simulate_command(
         seed=seed,
         compat=compat,
         timing=timing,
-        strategy_params=None if params_file is None or gait == STAND_GAIT else strategy_params(strategy, gait, params_file),
+        strategy_params=None if params_file is None or gait in PASSIVE_GAITS else strategy_params(strategy, gait, params_file),
     )
-    if plots and gait == STAND_GAIT:
-        raise SpineStudyError("--plots shows footfalls: give a walking gait, not stand")
+    if plots and gait in PASSIVE_GAITS:
+        raise SpineStudyError(f"--plots shows footfalls: give a walking gait, not {gait}")
     summary = simulate(config, out_dir, progress=True, search_cost=True)
     if plots:
         for path in save_footfall_plots(out_dir):

@@ -24,3 +24,18 @@ class Controller(Protocol):
     def telemetry(self) -> dict[str, float]:
         """Values for the run log after the latest `torques` call: at least cmd_vx, cmd_wz, phase."""
         ...
+
+
+class LimpController:
+    """The controller switched off: zero torque on every joint, so the robot collapses and lies still.
+
+    Only attention-check traps use it (the `limp` gait): a plainly broken robot filmed from a real run.
+    """
+
+    locked_joints: tuple[str, ...] = ()
+
+    def torques(self, state: RobotState) -> np.ndarray:
+        return np.zeros(len(state.q))
+
+    def telemetry(self) -> dict[str, float]:
+        return {"cmd_vx": 0.0, "cmd_wz": 0.0, "phase": 0.0}

@@ -6,7 +6,8 @@ the joint velocities, foot contacts and foot slip are sampled, so power and ener
 are integrated per physics step (torque held over the step times the velocity after
 it), not from the 5 ms log. A fall (base below 0.10 m, roll or pitch beyond 60°, or
 anything but a foot touching the ground) stops the run cleanly; the log up to the
-fall is kept. `sim.stability` decides whether the run counts (`stable`,
+fall is kept (the `limp` gait, the controller switched off, goes on after its fall so that the
+robot is filmed lying still). `sim.stability` decides whether the run counts (`stable`,
 `unstable_reason`). Output is staged and renamed into place, so a failed or
 interrupted run leaves no half-written directory.
 """
@@ -28,7 +29,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from sim.compat import biases, check_arm, physics_model
-from sim.control import Controller
+from sim.control import Controller, LimpController
 from sim.energy import cost_of_transport, joint_power, limit_shares, split_power
 from sim.footfall import slip_shares
 from sim.gait import gait_presets, load_gaits
@@ -47,6 +48,8 @@ from spinestudy import __version__
 from spinestudy.errors import SpineStudyError
 
 STAND_GAIT = "stand"
+LIMP_GAIT = "limp"  # zero torque: the robot collapses (attention-check traps, render/stimuli.py)
+PASSIVE_GAITS = (STAND_GAIT, LIMP_GAIT)  # gaits that hold no velocity command and have no strategy tables
 STEPS_PER_CONTROL = 2  # 200 Hz control over 400 Hz physics
 DT_CONTROL = STEPS_PER_CONTROL * DT_SIM
 START_DROP_M = 0.01  # the feet start this far above the ground, in the standing pose
@@ -57,15 +60,15 @@ FALL_TILT_RAD = math.radians(60.0)
 
 
 def gait_names() -> tuple[str, ...]:
-    """Every gait `simulate` accepts: stand plus the gaits of sim/config/gaits.toml."""
-    return (STAND_GAIT, *sorted(load_gaits()))
+    """Every gait `simulate` accepts: stand, limp and the gaits of sim/config/gaits.toml."""
+    return (*PASSIVE_GAITS, *sorted(load_gaits()))
 
 
 def default_command(gait: str) -> tuple[float, float]:
     """The (cmd_vx, cmd_wz) a gait runs at when none is given: none for stand, else the gait's
     `command` in sim/config/gaits.toml (the paper's), so `--gait walk` walks rather than treads."""
     check_gait(gait)
-    return (0.0, 0.0) if gait == STAND_GAIT else load_gaits()[gait].command
+    return (0.0, 0.0) if gait in PASSIVE_GAITS else load_gaits()[gait].command
 
 
 def check_gait(gait: str) -> None:
@@ -79,6 +82,8 @@ def controller_params(gait: str, timing: str | None = None) -> dict[str, Any]:
     the config."""
     if gait == STAND_GAIT:
         return read_stand_file()
+    if gait == LIMP_GAIT:
+        return {}
     return locomotion_run_params(gait, timing)
 
 
@@ -86,7 +91,7 @@ def resolve_timing(gait: str, timing: str | None, compat: str) -> str | None:
     """The timing preset a run uses: the one asked for, else the arm's, else the gait's default; None for a
     gait with a single timing. An arm's preset wins: the original arm is the original code's timing."""
     check_gait(gait)
-    presets = () if gait == STAND_GAIT else gait_presets(gait)
+    presets = () if gait in PASSIVE_GAITS else gait_presets(gait)
     arm_timing = biases(compat).timing
     if not presets:
         if timing is not None:
@@ -132,7 +137,7 @@ class RunConfig:
         config.validate()
         timing = resolve_timing(gait, timing, compat)
         if strategy_params is None:
-            strategy_params = {} if gait == STAND_GAIT else packaged_strategy_params(strategy, gait)
+            strategy_params = {} if gait in PASSIVE_GAITS else packaged_strategy_params(strategy, gait)
         return cls(
             gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed),
             dict(strategy_params), dict(controller_params(gait, timing) if params is None else params), compat, timing,
@@ -148,8 +153,8 @@ class RunConfig:
                 raise SpineStudyError(f"{name} must be a finite number, got {getattr(self, name)}")
         if not 0.0 < self.duration <= MAX_DURATION_S:
             raise SpineStudyError(f"duration must be in (0, {MAX_DURATION_S:g}] s, got {self.duration:g}")
-        if self.gait == STAND_GAIT and (self.cmd_vx != 0.0 or self.cmd_wz != 0.0):
-            raise SpineStudyError("gait 'stand' holds still: give no velocity command (cmd_vx = cmd_wz = 0)")
+        if self.gait in PASSIVE_GAITS and (self.cmd_vx != 0.0 or self.cmd_wz != 0.0):
+            raise SpineStudyError(f"gait {self.gait!r} holds still: give no velocity command (cmd_vx = cmd_wz = 0)")
 
     def to_dict(self) -> dict[str, Any]:
         """The full parameter set: config fields plus the robot description's hash."""
@@ -174,7 +179,10 @@ class RunSummary:
 
 
 def build_controller(config: RunConfig, model: RobotModel) -> Controller:
-    """The controller for a gait: stand (spine locked for 'fixed'), or locomotion for walk, trot and turn."""
+    """The controller for a gait: stand (spine locked for 'fixed'), none for limp, or locomotion for walk,
+    trot and turn."""
+    if config.gait == LIMP_GAIT:
+        return LimpController()
     if config.gait == STAND_GAIT:
         locked = SPINE_JOINTS if config.strategy == "fixed" else ()
         return StandController(model, parse_stand_gains(config.params, "stand parameters"), locked)
@@ -236,6 +244,7 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
         steps, k = _Steps.empty(calls * STEPS_PER_CONTROL), 0
         extra_keys: list[str] | None = None
         fall: tuple[float, str] | None = None
+        stopped = False  # the loop ended at the fall (every gait but limp)
         started = time.perf_counter()
         state = world.state()
         for _ in tqdm(range(calls), desc=f"simulate {config.gait}", unit="step", disable=not progress, leave=False):
@@ -245,8 +254,10 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
             if extra_keys is None:
                 extra_keys = sorted(set(telemetry) - set(BASE_COLUMNS))
             rows.append(_row(state, tau, telemetry, extra_keys))
-            if reason is not None:
+            if reason is not None and fall is None:
                 fall = (state.t, reason)
+            if fall is not None and config.gait != LIMP_GAIT:
+                stopped = True
                 break
             for _ in range(STEPS_PER_CONTROL):
                 world.step()
@@ -258,9 +269,9 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
         wall = time.perf_counter() - started
         steps = steps.head(k)
         table = pd.DataFrame(np.array(rows), columns=list(REQUIRED_COLUMNS) + (extra_keys or []))
-        _log_power(table, steps, fall is not None)
+        _log_power(table, steps, stopped)
         summary_fields = _summarise(config, table, steps, world.mass, model, fall)
-        simulated = float(table["t"].iloc[-1] + DT_CONTROL) if fall is None else fall[0]
+        simulated = fall[0] if stopped and fall is not None else float(table["t"].iloc[-1] + DT_CONTROL)
         meta = {
             "gait": config.gait,
             "strategy": config.strategy,
@@ -304,7 +315,7 @@ def _search_cost(config: RunConfig, table: pd.DataFrame) -> float | None:
     """The paper's search cost of a run with its strategy family's weights; None for the fixed spine or stand."""
     from sim.search import family_weights, run_cost  # sim.search builds on this module
 
-    weights = None if config.gait == STAND_GAIT else family_weights(config.strategy)
+    weights = None if config.gait in PASSIVE_GAITS else family_weights(config.strategy)
     return None if weights is None else run_cost(table, config, weights)
 
 

@@ -7,13 +7,15 @@ import shutil
 from pathlib import Path
 
 import cv2
+import httpx
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from sqlalchemy import select
 
 from render.camera import CameraSettings
 from render.clip import draw_shot
-from render.stimuli import build_stimuli, plan_panels, run_configs
+from render.stimuli import build_stimuli, plan_panels, run_configs, trap_configs, trap_plans
 from render.video import codec_of, probe, read_frames
 from sim.model import load_robot
 from sim.runlog import read_run
@@ -21,7 +23,12 @@ from tests.render.opencv import decode_with_opencv
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
+from survey_app.app import create_app
+from survey_app.config import SurveyConfig
+from survey_app.models import Participant
+from survey_app.store import attention_results
 from tests.render.runlogs import walking_log
+from tests.survey.conftest import Visitor, participant_page_data
 
 STUDY = """
 [study]
@@ -40,12 +47,24 @@ width = 160
 height = 120
 fps = 10
 panel_width = 64
+
+[survey.attention]
+count = 1
+"""
+SURVEY = """
+[survey]
+allow_anonymous = true
+min_watch_fraction = 0.05
+entry_limit_per_address = 0
 """
 CLIP_FIELDS = {
     "clip_id", "gait", "triad", "variant", "panels", "file", "sha256", "files", "duration_s", "frames", "start_s",
     "width", "height", "fps", "runs", "render", "checks", "sheet",
 }  # fmt: skip
-TOP_FIELDS = {"schema", "study", "seed", "baseline", "strategies", "variants", "formats", "render", "review", "practice", "clips"}
+TOP_FIELDS = {
+    "schema", "study", "seed", "baseline", "strategies", "variants", "formats", "render", "review", "practice", "clips",
+    "attention",
+}  # fmt: skip
 RENDER = {"width": 160, "height": 120, "fps": 10, "panel_width": 64, "robot_look": "meshes", "supersample": 2}
 
 
@@ -129,7 +148,7 @@ def test_the_review_page_lists_every_triad_with_its_sheet_and_clip(built) -> Non
     out, manifest = built
     html = (out / manifest["review"]).read_text()
     rows = re.findall(r'<tr class="triad" id="([^"]+)">', html)
-    assert rows == ["practice", "stand:foot+stiffness"]  # one row per triad, the practice clip first
+    assert rows == ["practice", "stand:foot+stiffness", "trap-1-stand"]  # one row per triad, the practice clip first
     for clip in [manifest["practice"], *manifest["clips"]]:
         assert (out / clip["sheet"]).is_file() and f"../{clip['sheet']}" in html or clip["variant"] > 0
         for listed in clip["files"].values():
@@ -138,7 +157,8 @@ def test_the_review_page_lists_every_triad_with_its_sheet_and_clip(built) -> Non
     assert sheet.shape == (240, 5 * 384, 3)  # frames at 0, 2.5, 5, 7.5 and 10 s (the last held), 240 px high
     for strategy in ("fixed", "foot", "stiffness"):
         assert f"<td>{strategy}</td>" in html
-    assert html.count("✓ runs stable") == 2 and "inside its panel on every frame" in html
+    assert html.count("✓ runs stable") == 3 and "inside its panel on every frame" in html
+    assert "limp (broken, exempt)" in html and f"the broken robot is in panel <b>{manifest['attention'][0]['broken_panel']}</b>" in html
 
 
 def mtimes(folder: Path, pattern: str) -> dict[str, int]:
@@ -149,9 +169,9 @@ def mtimes(folder: Path, pattern: str) -> dict[str, int]:
 def test_a_rerun_reuses_the_runs_and_clips(study, built) -> None:
     out, manifest = built
     runs = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/meta.json")}
-    assert len(runs) == 3
+    assert len(runs) == 4  # the baseline, two strategies and the trap's limp robot
     clips, sheets = mtimes(out / "clips", "*"), mtimes(out / "review" / "sheets", "*")
-    assert len(clips) == 3 * 3  # practice and two variants: webm, mp4 and the record of each
+    assert len(clips) == 4 * 3  # practice, two variants and a trap: webm, mp4 and the record of each
     again = build_stimuli(study, out, CameraSettings(), workers=1)
     assert {p: p.stat().st_mtime_ns for p in runs} == runs
     assert mtimes(out / "clips", "*") == clips and mtimes(out / "review" / "sheets", "*") == sheets  # nothing made again
@@ -256,3 +276,78 @@ def test_a_study_naming_what_sim_cannot_run_fails_before_anything_is_written(tmp
     assert result.exit_code == 1
     assert message in result.output and "Traceback" not in result.output
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_the_trap_shows_a_real_run_in_which_the_robot_fell_and_lies_still(built) -> None:
+    out, manifest = built
+    (trap,) = manifest["attention"]
+    assert set(trap) == CLIP_FIELDS | {"broken_panel"} and trap["triad"] == "attention"
+    assert (trap["frames"], trap["start_s"], trap["width"]) == (10, 0.0, 192)
+    broken = "LMR".index(trap["broken_panel"])
+    assert trap["panels"][broken] == "limp" and sorted(trap["panels"]) == ["fixed", "foot", "limp"]
+    run = read_run(out / trap["runs"][broken])
+    assert (run.meta["gait"], run.meta["stable"], run.meta["unstable_reason"]) == ("limp", False, "fell")
+    assert run.meta["fall_time"] < 0.5 and run.meta["rows"] == 200  # DART went on after the fall, to the end
+    lying = run.timeseries[run.timeseries["t"] >= 0.5][["base_x", "base_y", "base_z"]].to_numpy()
+    assert np.ptp(lying, axis=0).max() < 0.005 and lying[:, 2].max() < 0.2  # down and still
+    for position, path in enumerate(trap["runs"]):
+        if position != broken:
+            assert read_run(out / path).meta["stable"]
+    last = next(iter(reversed(list(read_frames(out / trap["file"])))))
+    panels = [last[:, 64 * i : 64 * (i + 1)].astype(int) for i in range(3)]
+    normal = [i for i in range(3) if i != broken]
+    assert np.abs(panels[broken] - panels[normal[0]]).mean() > 3 * np.abs(panels[normal[1]] - panels[normal[0]]).mean()
+
+
+@pytest.mark.slow
+def test_a_trap_whose_robot_does_not_fall_stops_the_build(study, tmp_path) -> None:
+    limp = trap_configs(study, trap_plans(study))["limp", "fixed"]
+    walking_log(
+        tmp_path / "runs" / limp.digest(), seconds=1.0, gait="limp", strategy="fixed", stable=True, fall_time=None,
+        digest=limp.digest(),
+    )  # fmt: skip
+    with pytest.raises(SpineStudyError) as caught:
+        build_stimuli(study, tmp_path, CameraSettings(), workers=1)
+    assert re.fullmatch(
+        r"clip trap-1-stand: run limp/fixed \(.*\) did not fall: an attention check's broken robot must collapse "
+        r"and lie still; no clips were made",
+        str(caught.value),
+    )
+
+
+@pytest.mark.slow
+def test_the_survey_serves_the_rendered_trap_as_an_attention_check(copied, tmp_path) -> None:
+    out, manifest = copied
+    (trap,) = manifest["attention"]
+    broken = trap["broken_panel"]
+    other = next(panel for panel in "LMR" if panel != broken)
+    study = tmp_path / "survey.toml"
+    study.write_text(STUDY.replace("count = 1", "count = 1\nfail_limit = 1") + SURVEY)
+    app = create_app(SurveyConfig(f"sqlite:///{tmp_path / 'survey.db'}", out, study))
+    try:
+        for pid, least in (("attentive", broken), ("careless", other)):
+            me = Visitor(httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver"), retry_for_s=0)
+            me.start(pid)
+            seen = []
+            while (page := me.request("GET", "/trial")).url.path == "/trial":
+                data = participant_page_data(page.text)
+                seen.append((data["clip-id"], data.get("check")))
+                if data.get("check") == "trap":
+                    assert "has fallen over or does not move" in page.text
+                    most = next(panel for panel in "LMR" if panel not in (least, broken))
+                    assert me.answer(most=most, least=least, interact=most).status_code == 200
+                else:
+                    assert me.answer(most="L", least="R").status_code == 200
+            assert (trap["clip_id"], "trap") in seen
+            if pid == "attentive":
+                assert len(seen) == 2  # the variant's one triad and the trap
+            else:
+                assert seen[-1] == (trap["clip_id"], "trap")  # fail_limit 1: the failed check ends the study
+            assert page.url.path == ("/complete" if pid == "attentive" else "/failed-attention"), page.url
+        with app.extensions["spinestudy"]["sessions"]() as session:
+            ids = {p.participant_key: p.id for p in session.scalars(select(Participant))}
+            results = attention_results(session)
+        assert results[ids["attentive"]] == (1, 0) and results[ids["careless"]] == (1, 1)
+    finally:
+        app.extensions["spinestudy"]["engine"].dispose()

@@ -30,7 +30,7 @@ def test_a_gait_runs_at_its_own_command_unless_a_flag_overrides_it(tmp_path: Pat
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--gait", "gallop"], "unknown gait 'gallop'; valid gaits: stand, trot, turn, walk"),
+        (["--gait", "gallop"], "unknown gait 'gallop'; valid gaits: stand, limp, trot, turn, walk"),
         (["--gait", "stand", "--duration", "-2"], "duration must be in (0, 600] s, got -2"),
         (["--gait", "walk", "--vx", "nan"], "cmd_vx must be a finite number, got nan"),
     ],
