@@ -25,7 +25,7 @@ from sim.model import RobotModel
 SHADERS = Path(__file__).parent / "shaders"
 SUN_DIRECTION = np.array([0.35, 0.55, 1.0]) / np.linalg.norm([0.35, 0.55, 1.0])  # towards the sun
 SHADOW_HALF_SIZE_M = 0.4  # the sun's orthographic view around the robot: its body, legs and a fall
-SHADOW_MAP_SIZE = 512  # 2.3 mm texels, about a screen pixel at the closest approach
+SHADOW_MAP_SIZE = 256  # 3.1 mm texels: the 4x4-texel tent makes a soft sun shadow of it; 512 cost 2.4 % more
 GROUND_HALF_SIZE_M = 40.0
 CHECKER_M = 0.25
 HORIZON = np.array([0.72, 0.80, 0.88])

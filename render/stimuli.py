@@ -61,7 +61,7 @@ RUNS, CLIPS, PANEL_STORES, REVIEW = "runs", "clips", ".panels", "review"
 PRACTICE = "practice"
 ATTENTION = "attention"  # the triad of every trap clip
 PANEL_LETTERS = "LMR"  # a trap's `broken_panel`, as the survey's answers name panels
-RENDER_VERSION = 3  # bump when the scene changes, so cached clips are drawn again
+RENDER_VERSION = 4  # bump when the scene changes, so cached clips are drawn again
 ENCODE_VERSION = 2  # bump when composing or encoding changes, so cached clips are encoded again
 CLIP_RECORD = ".record.json"  # beside each clip: its key, its files' SHA-256 and its decoded size
 

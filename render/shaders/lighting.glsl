@@ -21,6 +21,13 @@ float lit_fraction(vec3 world, float bias) {
     return 0.25 * sum;
 }
 
+// one bilinear comparison (a 2x2-texel filter): the robot's vertices, whose colours are interpolated anyway
+float lit_fraction_vertex(vec3 world, float bias) {
+    vec3 p = (u_light_view_projection * vec4(world, 1.0)).xyz * 0.5 + 0.5;
+    if (any(lessThan(p, vec3(0.0))) || any(greaterThan(p, vec3(1.0)))) return 1.0;
+    return textureLod(u_shadow, vec3(p.xy, p.z - bias), 0.0);
+}
+
 // display gamma 2 rather than 2.2: a square root is much cheaper than pow in llvmpipe
 vec3 display(vec3 linear) {
     return sqrt(linear);

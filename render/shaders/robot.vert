@@ -17,7 +17,7 @@ void main() {
     vec3 world = (model * vec4(a_position, 1.0)).xyz;
     vec3 n = normalize(mat3(model) * a_normal);  // rigid link motion: no inverse transpose needed
     float diffuse = max(dot(n, u_sun), 0.0);
-    float light = lit_fraction(world, 0.0015 + 0.003 * (1.0 - diffuse));
+    float light = lit_fraction_vertex(world, 0.0015 + 0.003 * (1.0 - diffuse));
     vec3 view = normalize(u_eye - world);
     float specular = a_shine.x * pow(max(dot(n, normalize(u_sun + view)), 0.0), a_shine.y);
     vec3 ambient = mix(GROUND_AMBIENT, SKY_AMBIENT, 0.5 + 0.5 * n.z);
