@@ -6,9 +6,9 @@ given, whatever the survey showed live. The one rule the export cannot
 recompute is a duplicate platform id (the survey sees the sessions, the export
 one id): a `duplicate-platform-id` the survey recorded is kept while that rule is on.
 
-One rule is the analysis' own: with the speeder rule on, a participant with a
-blank `started_at` or `answered_at` has no measurable total time, so they are
-flagged `missing-timing` instead of passing the speeder check unseen.
+With the speeder rule on, a participant with a blank `started_at` or
+`answered_at` has no measurable total time (None), so the shared rules flag them
+`missing-timing` instead of passing the speeder check unseen.
 """
 
 from __future__ import annotations
@@ -16,12 +16,10 @@ from __future__ import annotations
 import pandas as pd
 
 from spinestudy.study import ExclusionRules
-from survey_app.exclusion import DUPLICATE_PLATFORM_ID, RULES, SPEEDER, ParticipantRow, TrialRow, exclusion_reasons
+from survey_app.exclusion import DUPLICATE_PLATFORM_ID, RULES, ParticipantRow, TrialRow, exclusion_reasons
 from survey_app.manifest import Manifest
 
 EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason"]
-MISSING_TIMING = "missing-timing"
-ANALYSIS_RULES = (*RULES[:RULES.index(SPEEDER) + 1], MISSING_TIMING, *RULES[RULES.index(SPEEDER) + 1:])
 
 
 def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -> pd.DataFrame:
@@ -54,10 +52,7 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
         recorded = frame["exclusion_reason"].str.contains(DUPLICATE_PLATFORM_ID, regex=False)
         for pid in set(frame.loc[recorded, "participant_id"]):
             found[pid] = [*found[pid], DUPLICATE_PLATFORM_ID]
-    if rules.speeder_fraction > 0:
-        for pid in untimed.index[untimed]:
-            found[pid] = [*found[pid], MISSING_TIMING]
-    reasons = [";".join(sorted(set(found[pid]), key=ANALYSIS_RULES.index)) for pid in people.index]
+    reasons = [";".join(sorted(set(found[pid]), key=RULES.index)) for pid in people.index]
     return pd.DataFrame({
         "participant_id": people.index.to_list(),
         "platform": people["platform"].to_list(),
@@ -69,7 +64,7 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
 
 def rule_counts(table: pd.DataFrame) -> dict[str, int]:
     """Participants removed by each rule (one participant may break several)."""
-    counts = {rule: 0 for rule in ANALYSIS_RULES}
+    counts = {rule: 0 for rule in RULES}
     for reason in table.loc[table["excluded"], "reason"]:
         for rule in reason.split(";"):
             counts[rule] += 1

@@ -2,7 +2,10 @@
 
 Excluded participants stay in the data with their reasons; the rules only
 decide who is *used in analysis*. Rules and thresholds come from the study's
-`[exclusion]` table (spinestudy.study.ExclusionRules).
+`[exclusion]` table (spinestudy.study.ExclusionRules). With the speeder rule on,
+a participant with answers but no measurable total time (a blank start or answer
+time) is flagged `missing-timing`, as the analysis does; one with no answers
+is judged by nothing but the attention and duplicate rules.
 """
 
 from __future__ import annotations
@@ -19,10 +22,11 @@ MIN_TRIALS_FOR_SHARE_RULES = 3
 SAME_MOST_LEAST = "same-most-least"
 NOT_WATCHED = "not-watched"
 SPEEDER = "speeder"
+MISSING_TIMING = "missing-timing"  # the speeder rule is on but a participant's total time cannot be measured
 POSITION_LINING = "position-lining"
 DUPLICATE_PLATFORM_ID = "duplicate-platform-id"
 FAILED_ATTENTION = "failed-attention"
-RULES = (SAME_MOST_LEAST, NOT_WATCHED, SPEEDER, POSITION_LINING, DUPLICATE_PLATFORM_ID, FAILED_ATTENTION)
+RULES = (SAME_MOST_LEAST, NOT_WATCHED, SPEEDER, MISSING_TIMING, POSITION_LINING, DUPLICATE_PLATFORM_ID, FAILED_ATTENTION)
 
 
 @dataclass(frozen=True)
@@ -39,7 +43,7 @@ class ParticipantRow:
     participant_id: str
     platform: str
     platform_id: str  # the recruiting platform's person id; "" for anonymous
-    total_time_s: float | None  # first trial page load to last answer; None before any answer
+    total_time_s: float | None  # first trial page load to last answer; None when a start or an answer time is blank
     failed_attention_checks: int = 0
 
 
@@ -74,6 +78,8 @@ def _trial_rules(person: ParticipantRow, rows: list[TrialRow], rules: ExclusionR
         SPEEDER: rules.speeder_fraction > 0
         and person.total_time_s is not None
         and person.total_time_s < rules.speeder_fraction * watched_s,
+        # a participant who answered but whose time cannot be measured must not pass the speeder rule unseen
+        MISSING_TIMING: rules.speeder_fraction > 0 and bool(rows) and person.total_time_s is None,
         POSITION_LINING: rules.position_lining_share > 0
         and len(rows) >= MIN_TRIALS_FOR_SHARE_RULES
         and max(most.values()) >= rules.position_lining_share * len(rows),

@@ -4,6 +4,7 @@
 from spinestudy.study import ExclusionRules
 from survey_app.exclusion import (
     DUPLICATE_PLATFORM_ID,
+    MISSING_TIMING,
     NOT_WATCHED,
     POSITION_LINING,
     SAME_MOST_LEAST,
@@ -49,6 +50,32 @@ def test_speeders_are_below_the_fraction_of_summed_clip_time() -> None:
     # 10 clips x 10 s = 100 s; half of it is 50 s
     got = exclusion_reasons([person("fast", 49.0), person("ok", 50.0)], trials("fast", VARIED) + trials("ok", VARIED), RULES)
     assert got == {"fast": [SPEEDER], "ok": []}
+
+
+def test_answers_without_a_measurable_total_time_are_missing_timing_as_the_analysis_flags_them() -> None:
+    import pandas as pd
+
+    from analysis.exclusions import exclusions
+
+    got = exclusion_reasons([person("untimed", None), person("silent", None)], trials("untimed", VARIED), RULES)
+    assert got == {"untimed": [MISSING_TIMING], "silent": []}  # no answers: nothing for the speeder rule to judge
+    off = RULES.model_copy(update={"speeder_fraction": 0.0})
+    assert exclusion_reasons([person("untimed", None)], trials("untimed", VARIED), off) == {"untimed": []}
+
+    class Clips:  # the manifest's clip durations are all the analysis reads of it
+        clips = [type("Clip", (), {"clip_id": f"c{i}", "duration_s": 10.0}) for i in range(len(VARIED))]
+
+    start = pd.Timestamp("2026-01-01T10:00:00Z")
+    frame = pd.DataFrame({
+        "participant_id": "untimed", "platform": "prolific", "clip_id": [f"c{i}" for i in range(len(VARIED))],
+        "most_natural_panel": [a[0] for a in VARIED], "least_natural_panel": [a[1] for a in VARIED],
+        "watched_to_end": True, "exclusion_reason": "",
+        "started_at": [start + pd.Timedelta(minutes=i) for i in range(len(VARIED))],
+        "answered_at": [start + pd.Timedelta(minutes=i, seconds=30) for i in range(len(VARIED))],
+    })  # fmt: skip
+    frame.loc[3, "answered_at"] = pd.NaT
+    table = exclusions(frame, Clips(), RULES)  # type: ignore[arg-type]
+    assert table["reason"].tolist() == [MISSING_TIMING]  # the analysis and the survey agree
 
 
 def test_position_lining_at_ninety_percent() -> None:
