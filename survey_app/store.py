@@ -6,6 +6,8 @@ Functions take an open Session and leave committing to the caller, except
 
 from __future__ import annotations
 
+import math
+
 import random
 import secrets
 from collections import Counter
@@ -312,7 +314,7 @@ def _not_watched(assignment: Assignment, rules: WatchRules, now: datetime) -> tu
     if watched_s < needed_s:
         return (
             "The video ended sooner than it can at normal speed; please watch it again, at normal speed, to its end.",
-            round(needed_s - watched_s, 3),
+            math.ceil((needed_s - watched_s) * 1000.0) / 1000.0,  # never 0 while refusing: a client waits this long
         )
     return None
 

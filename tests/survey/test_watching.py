@@ -124,6 +124,31 @@ def test_ended_counts_only_after_the_clip_could_have_played_at_normal_speed(make
     assert me.post_json("/api/answer", answer_body(page)).status_code == 200
 
 
+def test_an_ended_a_fraction_of_a_millisecond_early_is_told_to_wait_not_given_up(make_app) -> None:
+    """A refusal for timing always names a wait above zero: a wait rounded to 0 made a simulated participant give
+    up on the clip (the durability test's rare 409 on the answer), and told a page there was nothing to wait for."""
+    from survey_app import store
+    from survey_app.inputs import Rejected
+
+    app = make_app(STRICT)
+    me = client(app)
+    page = start(me, "early1")
+    me.request("GET", SOURCE.search(me.request("GET", "/trial").text).group(1))
+    assert event(me, page["clip-id"], "play").status_code == 200
+    with app.extensions["spinestudy"]["sessions"]() as session:
+        person = session.scalars(select(Participant).filter_by(participant_key="early1")).one()
+        played = session.scalars(select(Assignment).filter_by(participant_id=person.id, first_ended_at=None)
+                                 .where(Assignment.play_started_at.is_not(None))).one().play_started_at
+        rules = store.WatchRules(30, 0.9)
+        with pytest.raises(Rejected) as refused:  # 1.8 s are needed; 0.2 ms are missing
+            store.record_event(session, person, page["clip-id"], "ended", None, rules, at=played + timedelta(seconds=1.7998))
+        assert refused.value.kind == "unwatched" and refused.value.extra["wait_s"] == 0.001
+        session.rollback()
+        store.record_event(session, person, page["clip-id"], "ended", None, rules, at=played + timedelta(seconds=1.8))
+        session.commit()
+    assert me.post_json("/api/answer", answer_body(page)).status_code == 200
+
+
 def test_part_of_the_clip_is_not_enough(make_app) -> None:
     app = make_app(STRICT)
     me = client(app)
