@@ -116,10 +116,14 @@ def clip_entry(root: Path, clip_id: str, triad: str, variant: int, panels: tuple
     if os.environ.get(SCREENSHOT_CLIP_ENV):
         from render.video import probe
 
-        shutil.copy(os.environ[SCREENSHOT_CLIP_ENV], path)
+        real = Path(os.environ[SCREENSHOT_CLIP_ENV])
+        shutil.copy(real, path)
         info = probe(path)
         duration, width, height = info.duration_s, info.width, info.height
-        formats = formats[:1]  # the real clip, as WebM
+        if real.with_suffix(".mp4").is_file():  # the stimuli stage writes both formats beside each other
+            shutil.copy(real.with_suffix(".mp4"), path.with_suffix(".mp4"))
+        else:
+            formats = formats[:1]  # the real clip, as WebM
     else:
         write_clip(path, panels)
     files = {fmt: {"file": f"clips/{clip_id}.{fmt}", "sha256": "0" * 64, "codec": codec} for fmt, codec in formats}

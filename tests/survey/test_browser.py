@@ -10,6 +10,7 @@ and sends screened-out and technical-problem participants back to a
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,7 +20,7 @@ from playwright.sync_api import Browser, Page, expect, sync_playwright
 
 from survey_app.config import SurveyConfig
 from survey_app.simulate import checked_answer
-from tests.survey.conftest import REPO, STUDY_TOML, Server
+from tests.survey.conftest import REPO, SCREENSHOT_CLIP_ENV, STUDY_TOML, Server
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -109,9 +110,9 @@ def watch_to_end(page: Page) -> None:
     page.wait_for_function(f"() => document.getElementById('clip').currentTime > {early} + 0.3 || window.__endedAt !== null")
     later = page.evaluate("document.getElementById('clip').currentTime")
     assert later > early, "the video is not playing"
-    expect(page.locator("#submit")).to_be_enabled(timeout=10_000)
-    ended_at = page.evaluate("window.__endedAt")
     duration = page.evaluate("document.getElementById('clip').duration")
+    expect(page.locator("#submit")).to_be_enabled(timeout=(duration + 8.0) * 1000)  # a real 10 s clip with SCREENSHOT_CLIP_ENV
+    ended_at = page.evaluate("window.__endedAt")
     assert ended_at is not None and ended_at == pytest.approx(duration, abs=0.1)
     assert not any(controls_disabled(page))
 
@@ -185,8 +186,8 @@ def test_a_participant_completes_the_study_with_attention_checks_in_chromium(ser
     expect(page.locator("#progress")).to_have_text(f"Video 4 of {TOTAL}")
     watch_to_end(page)
     answer(page, "R", "L", "R", reason="The right one's back <moves> like a dog's.")
-    page.screenshot(path=str(ARTIFACTS / "survey-trial.png"))
-    if not DOC_SCREENSHOT.exists():
+    page.screenshot(path=str(ARTIFACTS / "survey-trial.png"), full_page=True)  # from the progress bar to Next
+    if os.environ.get(SCREENSHOT_CLIP_ENV):  # a real triad in every clip: the picture for docs/survey.md
         shutil.copy(ARTIFACTS / "survey-trial.png", DOC_SCREENSHOT)
     submit_and_wait(page)
 
