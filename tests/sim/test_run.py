@@ -33,6 +33,7 @@ def _state(z: float, roll: float = 0.0, pitch: float = 0.0) -> RobotState:
         ({"gait": "walk", "cmd_wz": math.inf}, "cmd_wz must be a finite number"),
         ({"gait": "walk", "strategy": "wiggle"}, "unknown strategy 'wiggle'"),
         ({"gait": "stand", "cmd_vx": 0.3}, "gait 'stand' holds still"),
+        ({"gait": "limp", "cmd_wz": 0.5}, "gait 'limp' holds still"),
     ],
 )
 def test_bad_configs_are_rejected(kwargs: dict, message: str) -> None:
