@@ -53,5 +53,5 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
 def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int | None, scheduler: str | None) -> None:
     """Simulate, check, render and encode every clip of the study; write its review page and manifest."""
     built = make_stimuli(study_file, out, camera_file, workers, scheduler, say=click.echo)
-    click.echo(f"wrote {built.manifest}: {built.clips} clips and a practice clip, in {', '.join(built.formats)}")
-    click.echo(f"review them before fielding: {built.review}")
+    for line in built.lines():
+        click.echo(line)

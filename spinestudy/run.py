@@ -218,8 +218,8 @@ def run_study(
 
     with closing(listen(host, port)) as sock:
         stimuli = make_stimuli(study_file, stimuli_dir, workers=workers, say=say)
-        say(f"wrote {stimuli.manifest}: {stimuli.clips} clips and a practice clip, in {', '.join(stimuli.formats)}")
-        say(f"review them before fielding: {stimuli.review}")
+        for line in stimuli.lines():
+            say(line)
         app = create_app(SurveyConfig(database_url, stimuli_dir, study_file, demo=demo is not None))
         engine = app.extensions["spinestudy"]["engine"]
         try:
