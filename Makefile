@@ -1,6 +1,7 @@
 # Two entry points, each doing all of its own setup on a fresh Debian machine (as root):
 #   make run   - build the stimuli and serve the survey (spinestudy run; Ctrl-C stops it)
 #   make test  - run the whole test suite
+#   make lint  - ruff's lint rules and mypy (the config is in pyproject.toml)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -9,13 +10,21 @@ SYSTEM_PACKAGES := libosmesa6 chromium postgresql
 INSTALLED := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: run test setup system clean
+.PHONY: run test lint format-check setup system clean
 
 run: setup
 	$(BIN)/spinestudy run
 
 test: setup
 	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(BIN)/python -m pytest $(PYTEST_ARGS)
+
+lint: $(INSTALLED)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
+
+# the formatter's verdict, kept apart from lint until the tree has been formatted once
+format-check: $(INSTALLED)
+	$(BIN)/ruff format --check .
 
 setup: system $(INSTALLED)
 
