@@ -75,7 +75,7 @@ def analyse(
     summary = {
         "study": study.name,
         "baseline": study.baseline,
-        "participants": {"total": int(len(excluded)), "included": len(r.participants),
+        "participants": {"total": len(excluded), "included": len(r.participants),
                          "excluded": int(excluded["excluded"].sum()),
                          "incomplete": int((~frame.groupby("participant_id")["completed"].all()).sum())},
         "trials_analysed": r.n_trials,

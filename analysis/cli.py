@@ -9,7 +9,8 @@ import click
 import numpy as np
 import pandas as pd
 
-from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG, analyse as run_analysis
+from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG
+from analysis.analyse import analyse as run_analysis
 from analysis.cot import cot_of_filmed_runs, read_cot
 from analysis.footfalls import hildebrand_pngs
 from analysis.outputs import png, write_folder, write_outputs

@@ -39,14 +39,14 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
         ParticipantRow(pid, platform, "" if platform == "anonymous" else pid, None if pd.isna(total) else float(total),
                        int(fails))
         for pid, platform, total, fails in zip(people.index.tolist(), people["platform"].tolist(),
-                                               total_s.reindex(people.index).tolist(), people["failed"].tolist())
+                                               total_s.reindex(people.index).tolist(), people["failed"].tolist(), strict=True)
     ]
     trial_rows = [
         TrialRow(*row)
         for row in zip(
             frame["participant_id"].tolist(), frame["most_natural_panel"].tolist(),
             frame["least_natural_panel"].tolist(), frame["watched_to_end"].astype(bool).tolist(),
-            frame["clip_id"].map(durations).astype(float).tolist(),
+            frame["clip_id"].map(durations).astype(float).tolist(), strict=True,
         )
     ]
     found = exclusion_reasons(participant_rows, trial_rows, rules)

@@ -151,7 +151,7 @@ def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, so
             continue
         per_gait[gait] = {
             **exact_rank_tests(point[g][known], -costs[g][known]),
-            "strategies": [s for s, k in zip(r.strategies, known) if k],
+            "strategies": [s for s, k in zip(r.strategies, known, strict=True) if k],
             "naturalness": point[g][known].tolist(), "cot": costs[g][known].tolist(),
         }
     pooled = pooled_efficiency(point[:-1, 1:], resampled[:, :-1, 1:], costs[:, 1:], r.gaits, r.strategies[1:])

@@ -19,7 +19,7 @@ def score_bars(scores: pd.DataFrame, metric: str, label: str) -> Figure:
     gaits = list(dict.fromkeys(rows["gait"]))
     fig = Figure(figsize=(3.2 * len(gaits), 3.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(gaits), sharey=True))
-    for ax, gait in zip(axes, gaits):
+    for ax, gait in zip(axes, gaits, strict=True):
         part = rows[rows["gait"] == gait]
         y = np.arange(len(part))
         err = np.vstack([part["value"] - part["ci_low"], part["ci_high"] - part["value"]])
@@ -38,7 +38,7 @@ def vote_counts(scores: pd.DataFrame) -> Figure:
     gaits = [g for g in dict.fromkeys(scores["gait"]) if g != ALL_GAITS]
     fig = Figure(figsize=(3.6 * len(gaits), 3.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(gaits), sharey=True))
-    for ax, gait in zip(axes, gaits):
+    for ax, gait in zip(axes, gaits, strict=True):
         most = scores[(scores["gait"] == gait) & (scores["metric"] == "most_votes")]
         least = scores[(scores["gait"] == gait) & (scores["metric"] == "least_votes")]
         x = np.arange(len(most))
@@ -56,7 +56,7 @@ def cot_against_speed(cot: pd.DataFrame, study: Study) -> Figure:
     gaits = [g for g in study.gaits if (cot["gait"] == g).any()]
     fig = Figure(figsize=(4 * max(len(gaits), 1), 3.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, max(len(gaits), 1)))
-    for ax, gait in zip(axes, gaits):
+    for ax, gait in zip(axes, gaits, strict=False):  # no gait ran: one empty axis, no gait
         rows = cot[(cot["gait"] == gait) & cot["stable"]]
         command = study.gaits[gait]
         turning = rows["cmd_wz"].nunique() > 1 and rows["cmd_vx"].nunique() == 1

@@ -35,7 +35,7 @@ def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
             for answer in questions.values()
         ]
         intervals = bootstrap.ratio_intervals(pairs, weights, bounds=[(0.0, 1.0)] * len(pairs))
-        for metric, ci in zip(questions, intervals):
+        for metric, ci in zip(questions, intervals, strict=True):
             frames.append(_position_rows(gait, metric, ci, int(rows.sum())))
         ranked = rows & ~r.conflict
         ci = plackett_luce(3, r.participant[ranked], r.ordered_panels(ranked), n_people, weights, fixed=1)

@@ -170,7 +170,7 @@ def preferences_from_results(scores: pd.DataFrame, position_bias: pd.DataFrame, 
     """Preferences that reproduce a study: its Plackett–Luce utilities per gait (noise 1), position effects,
     would-interact agreement and careless share; the simulated participants of a pilot."""
     pl = scores[(scores["metric"] == "pl_utility") & (scores["gait"] != ALL_GAITS)]
-    utilities = {str(g): dict(zip(part["strategy"], part["value"].astype(float))) for g, part in pl.groupby("gait")}
+    utilities = {str(g): dict(zip(part["strategy"], part["value"].astype(float), strict=True)) for g, part in pl.groupby("gait")}
     for gait in study.gaits:
         for strategy in (study.baseline, *study.strategies):
             if not np.isfinite(utilities.get(gait, {}).get(strategy, np.nan)):

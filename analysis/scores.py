@@ -138,7 +138,7 @@ def ratio_scores(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
                                           bounds=[bounds for *_, bounds, _ in statistics.values()])
     return pd.concat([
         _rows(t.grid, metric, ci, n, np.ones_like(base) if keep is None else keep)
-        for (metric, (_, _, n, _, keep)), ci in zip(statistics.items(), intervals)
+        for (metric, (_, _, n, _, keep)), ci in zip(statistics.items(), intervals, strict=True)
     ], ignore_index=True)
 
 
@@ -161,7 +161,7 @@ def _sign_tests(t: Tallies) -> pd.DataFrame:
     positive = ((t.natural_mean > 0) & shown).sum(axis=0)
     negative = ((t.natural_mean < 0) & shown).sum(axis=0)
     p = np.array([
-        stats.binomtest(int(k), int(k + m), 0.5).pvalue if k + m else np.nan for k, m in zip(positive, negative)
+        stats.binomtest(int(k), int(k + m), 0.5).pvalue if k + m else np.nan for k, m in zip(positive, negative, strict=True)
     ])
     nan = np.full(p.size, np.nan)
     return _rows(t.grid, "sign_test_p", bootstrap.Intervals(p, nan, nan, nan, nan[None]), positive + negative,

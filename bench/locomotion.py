@@ -42,7 +42,7 @@ def main() -> None:
     build(model, args)[0].torques(World(model, [0.0, 0.0, start_height(model)], model.standing_pose()).state())
     kernels_s = time.perf_counter() - kernels_start
     controller, world = build(model, args)
-    calls = int(round(args.duration / (STEPS_PER_CONTROL * DT_SIM)))
+    calls = round(args.duration / (STEPS_PER_CONTROL * DT_SIM))
     t_state = t_control = t_physics = 0.0
     control_s, build_s, solve_s = np.zeros(calls), np.zeros(calls), np.zeros(calls)
     load_before = os.getloadavg()[0]

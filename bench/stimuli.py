@@ -44,7 +44,15 @@ def main() -> None:
 
     from render.camera import CameraSettings
     from render.design import make_design
-    from render.stimuli import PANEL_STORES, build_stimuli, clip_keys, clip_plans, encode_clips, plan_panels, render_stores
+    from render.stimuli import (
+        PANEL_STORES,
+        build_stimuli,
+        clip_keys,
+        clip_plans,
+        encode_clips,
+        plan_panels,
+        render_stores,
+    )
     from sim.runlog import read_run
     from spinestudy.study import load_study
 
@@ -63,7 +71,7 @@ def main() -> None:
         scratch = Path(folder) / "encode-only"
         needed = sorted({k for plan in plans for k in plan.panels})
         stores = render_stores(study, needed, panels, scratch, camera, args.workers)  # untimed: what the encodes read
-        chosen = list(zip(plans, clip_keys(study, plans, panels)))
+        chosen = list(zip(plans, clip_keys(study, plans, panels), strict=True))
         encode = timed(lambda: encode_clips(study, chosen, stores, scratch, args.workers))
         shutil.rmtree(scratch / PANEL_STORES, ignore_errors=True)
         print(f"encode only: {len(chosen)} clips in {encode[0]:.1f} s wall, {encode[1]:.1f} s CPU; load {os.getloadavg()[0]:.2f}")

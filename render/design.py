@@ -87,7 +87,7 @@ def make_design(study: Study) -> tuple[Clip, ...]:
     for gait in study.gaits:
         pairs = [tuple(sorted(pair)) for pair in combinations(study.strategies, 2)]
         orders = balanced_orders([(a, b, study.baseline) for a, b in pairs], rng)
-        for pair, order in zip(pairs, orders):
+        for pair, order in zip(pairs, orders, strict=True):
             clips.extend(Clip(gait, pair, v, variant_order(order, v)) for v in range(study.variants))
     validate_design(clips, study)
     return tuple(clips)

@@ -75,7 +75,7 @@ def composed_frames(stores: Sequence[PanelStore]) -> Iterator[av.VideoFrame]:
     """The clip's frames: its panels side by side, left to right, as yuv420p."""
     maps = [store.open() for store in stores]
     for index in range(stores[0].frames):
-        planes = [store.planes(index, data) for store, data in zip(stores, maps)]
+        planes = [store.planes(index, data) for store, data in zip(stores, maps, strict=True)]
         yield i420_frame(tuple(np.hstack([p[k] for p in planes]) for k in range(3)))  # type: ignore[arg-type]
 
 
@@ -99,7 +99,7 @@ def encode_clip_files(stores: Sequence[PanelStore], paths: dict[str, Path], fps:
     row = [kept[i] for i in sheet_indices(stores[0].frames, fps)]
     scale = SHEET_HEIGHT / row[0].shape[0]
     image = np.hstack([cv2.resize(frame, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) for frame in row])
-    ok, data = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 88])
+    _ok, data = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 88])
     sheet.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(sheet, lambda partial: partial.write_bytes(data.tobytes()))
     return info

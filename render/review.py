@@ -19,7 +19,7 @@ from jinja2 import Environment, PackageLoader, select_autoescape
 
 from render.panels import SHEET_TIMES_S
 from render.playback import Motion
-from sim.model import SPINE_JOINTS, ACTUATED
+from sim.model import ACTUATED, SPINE_JOINTS
 from spinestudy.files import write_atomic
 from spinestudy.study import Study
 

@@ -37,7 +37,7 @@ class CostTerms:
     spine_range: float  # rad: Σ_joints (max θ − min θ)
     spine_power: float  # W: mean spine electrical + mechanical power
 
-    def weighted(self, weights: "CostWeights") -> float:
+    def weighted(self, weights: CostWeights) -> float:
         return float(sum(getattr(self, f.name) * getattr(weights, f.name) for f in fields(self)))
 
 

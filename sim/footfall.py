@@ -8,6 +8,7 @@ Contacts flicker for a step or two at touchdown and lift-off; runs shorter than
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,7 +66,7 @@ def debounce(contact: np.ndarray, min_samples: int) -> np.ndarray:
     out = np.asarray(contact, dtype=bool).copy()
     for value in (False, True):
         edges = np.flatnonzero(np.diff(np.concatenate(([not out[0]], out, [not out[-1]]))))
-        for start, stop in zip(edges[:-1], edges[1:]):
+        for start, stop in itertools.pairwise(edges):
             inner = start > 0 and stop < len(out)  # leave runs that touch the window edges alone
             if out[start] == value and inner and stop - start < min_samples:
                 out[start:stop] = not value
@@ -128,7 +129,7 @@ def hildebrand_figure(footfall: Footfall, commanded: np.ndarray, title: str) -> 
     """Measured average stance (black = always in contact) beside the commanded pattern."""
     fig = Figure(figsize=(10, 3.2), layout="constrained")
     measured, planned = fig.subplots(1, 2, sharey=True)
-    duty = ", ".join(f"{label} {d:.2f}" for label, d in zip(LEG_LABELS, footfall.duty))
+    duty = ", ".join(f"{label} {d:.2f}" for label, d in zip(LEG_LABELS, footfall.duty, strict=True))
     _pattern(measured, footfall.stance_fraction, f"measured ({footfall.cycles} cycles)\nduty {duty}")
     _pattern(planned, commanded, "commanded")
     fig.suptitle(title)

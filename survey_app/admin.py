@@ -15,9 +15,10 @@ import hashlib
 import io
 import math
 import secrets
+from collections.abc import Callable
 from datetime import timedelta
 from functools import wraps
-from typing import Any, Callable
+from typing import Any
 
 from flask import Blueprint, g, jsonify, make_response, redirect, render_template, request, send_file, session, url_for
 from sqlalchemy import delete

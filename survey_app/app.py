@@ -18,10 +18,10 @@ from werkzeug.wrappers import Response
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
 from survey_app import attention, credentials
-from survey_app.stimuli import sync_stimuli
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
 from survey_app.manifest import load_manifest
+from survey_app.stimuli import sync_stimuli
 
 log = logging.getLogger(__name__)
 

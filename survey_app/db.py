@@ -142,7 +142,7 @@ class WriterQueue:
         self.timeout_s = timeout_s
 
     def open(self, _dbapi_connection: Any, record: Any) -> None:
-        record.info["writers"] = open(self.path, "a")  # closed with the connection, by close()
+        record.info["writers"] = open(self.path, "a")  # noqa: SIM115 - held for the connection's life, closed by close()
 
     def begin(self, conn: Any) -> None:
         kind = conn.get_execution_options().get(WRITE_OPTION)

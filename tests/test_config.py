@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from pydantic import ValidationError
 
 from spinestudy.config import Bool, ConfigModel, Float, Int, Str, load_config, parse_config
 from spinestudy.errors import SpineStudyError
@@ -28,7 +29,7 @@ def test_a_valid_table_becomes_a_frozen_model() -> None:
     assert config.gain == 32.0 and isinstance(config.gain, float)
     assert config.lift_m == (0.1, 0.2)
     assert config.render == Render(width_px=640, fps=60)
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError, match="frozen"):
         config.gain = 1.0  # type: ignore[misc]
 
 

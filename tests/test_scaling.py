@@ -64,7 +64,7 @@ def _runs_per_worker(address: str) -> dict[str, int]:
 
     with Client(address, timeout="30s") as client:
         return {info["name"]: count for info, count in zip(
-            client.scheduler_info()["workers"].values(), client.run(finished).values())}
+            client.scheduler_info()["workers"].values(), client.run(finished).values(), strict=True)}
 
 
 @pytest.mark.slow

@@ -50,9 +50,9 @@ def test_missing_study_file_is_named(tmp_path: Path) -> None:
 
 
 def test_unreadable_or_undecodable_study_file_is_one_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(SpineStudyError, match="cannot read study file .*: Is a directory"):
+    with pytest.raises(SpineStudyError, match=r"cannot read study file .*: Is a directory"):
         load_study(tmp_path)
     binary = tmp_path / "binary.toml"
     binary.write_bytes(b"\xff\xfe[study]")
-    with pytest.raises(SpineStudyError, match="binary.toml is not valid TOML"):
+    with pytest.raises(SpineStudyError, match=r"binary\.toml is not valid TOML"):
         load_study(binary)

@@ -84,7 +84,7 @@ def test_hypotheses_json_is_strict_and_uses_the_cot_at_the_filmed_command(run: P
     assert h["H1"]["original"]["agree"] == 862 and h["H1"]["original"]["trials"] == 882
     walk = h["H2"]["per_gait"]["walk"]
     # the rows at the filmed command (0.3 m/s): the table's base costs, not the ±0.1 neighbours
-    assert dict(zip(walk["strategies"], walk["cot"])) == {
+    assert dict(zip(walk["strategies"], walk["cot"], strict=True)) == {
         "fixed": 2.0, "stiffness": 2.5, "foot": 2.3, "time-real": 3.5, "time-opt": 2.2}
     assert walk["smallest_possible_p_two_sided"] == pytest.approx(2 / 120)
     assert "no ordering can reach" in h["H2"]["weakness"]
@@ -129,7 +129,7 @@ def test_headline_table_is_also_a_csv(run: Path) -> None:
         assert cell.at[key, "naturalness"] == pytest.approx(row["value"])
         assert cell.at[key, "naturalness_ci_low"] == pytest.approx(row["ci_low"])
     assert (cell.xs("fixed", level="strategy")["naturalness"] == 0).all()
-    for gait, part in headline.groupby("gait"):
+    for _gait, part in headline.groupby("gait"):
         assert sorted(part["rank"]) == [1, 2, 3, 4, 5]
         assert part.sort_values("rank")["pl_utility"].is_monotonic_decreasing
     assert headline["achieved_power"].dropna().between(0, 1).all()

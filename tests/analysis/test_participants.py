@@ -91,12 +91,12 @@ def test_simulated_export_follows_the_responses_contract(manifest: Manifest, pre
     per_variant = frame.groupby("variant")["participant_id"].nunique()
     assert per_variant.tolist() == [10, 10, 10]
     clips = {c.clip_id: c for c in manifest.clips}
-    assert all(clips[c].variant == v for c, v in zip(frame["clip_id"], frame["variant"]))
+    assert all(clips[c].variant == v for c, v in zip(frame["clip_id"], frame["variant"], strict=True))
     assert frame.groupby("participant_id")["trial_index"].apply(sorted).map(list).eq([list(range(18))] * 30).all()
     # strategy columns name the strategy shown in the chosen panel
     for question in ("most_natural", "least_natural", "interact"):
         idx = frame[f"{question}_panel"].map("LMR".index)
-        shown = [p.split("|")[k] for p, k in zip(frame["panels"], idx)]
+        shown = [p.split("|")[k] for p, k in zip(frame["panels"], idx, strict=True)]
         assert shown == frame[f"{question}_strategy"].tolist()
     # each participant's trials follow one another in time
     times = frame.assign(start=pd.to_datetime(frame["started_at"]), end=pd.to_datetime(frame["answered_at"]))
@@ -154,11 +154,11 @@ def test_bad_preferences_are_refused_with_the_field_named(text: str, message: st
 
 
 def test_missing_or_broken_preferences_file_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(SpineStudyError, match="cannot read preferences file .*nope.toml"):
+    with pytest.raises(SpineStudyError, match=r"cannot read preferences file .*nope\.toml"):
         load_preferences(tmp_path / "nope.toml")
     broken = tmp_path / "broken.toml"
     broken.write_text("[utilities\n", encoding="utf-8")
-    with pytest.raises(SpineStudyError, match="broken.toml is not valid TOML"):
+    with pytest.raises(SpineStudyError, match=r"broken\.toml is not valid TOML"):
         load_preferences(broken)
 
 

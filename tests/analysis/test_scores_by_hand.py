@@ -28,7 +28,7 @@ all F .75/3=.25, S .5/3, T .25/3.
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 
 import numpy as np
 import pandas as pd
@@ -62,7 +62,7 @@ def _study() -> Study:
 
 def _frame(manifest: Manifest) -> pd.DataFrame:
     clips = {(c.gait, c.triad.split(":")[1]): c for c in manifest.clips}
-    start = datetime(2026, 3, 1, 10, tzinfo=timezone.utc)
+    start = datetime(2026, 3, 1, 10, tzinfo=UTC)
     rows = []
     answers = ANSWERS + [("P4", g, pair, None, None, None) for g in ("walk", "trot") for pair in ((F, S), (F, T), (S, T))]
     for i, (pid, gait, pair, most, least, interact) in enumerate(answers):
@@ -77,7 +77,7 @@ def _frame(manifest: Manifest) -> pd.DataFrame:
             "triad": clip.triad, "trial_index": trial, "variant": 0, "panels": "|".join(clip.panels),
             "most_natural_panel": chosen[0], "least_natural_panel": chosen[1], "interact_panel": chosen[2],
             **{f"{q}_strategy": clip.panels[PANELS.index(c)]
-               for q, c in zip(("most_natural", "least_natural", "interact"), chosen)},
+               for q, c in zip(("most_natural", "least_natural", "interact"), chosen, strict=True)},
             "reason": "", "watched_to_end": True, "replays": 0, "answer_latency_s": 1.0,
             "started_at": begun.isoformat(), "answered_at": (begun + timedelta(seconds=answer_s)).isoformat(),
             "completed": True, "excluded": False, "exclusion_reason": "",
@@ -180,7 +180,7 @@ def test_position_shares(hand: tuple[Results, pd.DataFrame]) -> None:
 def test_plackett_luce_solves_its_score_equations(hand: tuple[Results, pd.DataFrame]) -> None:
     # At the MLE every strategy's observed choices equal their expected number:
     # sum over choice sets containing i of [i chosen] == sum of exp(θ_i) / Σ_S exp(θ).
-    results, frame = hand
+    results, _frame = hand
     theta = _metric(results, "pl_utility").loc["walk"]
     assert theta[B] == 0.0
     ranked = [a for a in ANSWERS if a[1] == "walk" and a[3] != a[4]]

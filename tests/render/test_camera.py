@@ -69,5 +69,5 @@ def test_bad_camera_files_name_the_problem(tmp_path, text, message) -> None:
 
 
 def test_a_missing_camera_file_is_named(tmp_path) -> None:
-    with pytest.raises(SpineStudyError, match="cannot read camera file .*nope.toml: No such file"):
+    with pytest.raises(SpineStudyError, match=r"cannot read camera file .*nope\.toml: No such file"):
         load_camera(tmp_path / "nope.toml")

@@ -109,9 +109,9 @@ def test_a_mirrored_mesh_still_faces_outwards(link, unmirrored) -> None:
 
 
 def test_normals_are_smooth_within_the_crease_angle_and_split_at_a_cube_edge() -> None:
-    positions, normals = unit_box()
+    positions, _normals = unit_box()
     vertices, index = np.unique(positions, axis=0, return_inverse=True)
-    out_positions, out_normals, triangles = crease_normals(vertices, index.reshape(-1, 3), 35.0)
+    out_positions, out_normals, _triangles = crease_normals(vertices, index.reshape(-1, 3), 35.0)
     assert len(out_positions) == 24  # 8 corners x 3 faces: every cube edge is a crease
     np.testing.assert_allclose(np.abs(out_normals).max(axis=1), 1.0)  # each normal is a face's axis
     theta = np.linspace(0, 2 * np.pi, 13)[:-1]  # a 12-sided prism side: 30 degrees between faces

@@ -53,7 +53,7 @@ def background(renderer, model):
 
 
 def test_the_robot_is_drawn_at_the_look_at_point(renderer, model, background) -> None:
-    frame, view_projection = _draw(renderer, model, (0.0, 0.0, STAND_Z))
+    frame, _view_projection = _draw(renderer, model, (0.0, 0.0, STAND_Z))
     assert frame.shape == (HEIGHT, WIDTH, 3) and frame.dtype == np.uint8
     robot = _changed(frame, background)
     assert 0.02 < robot.mean() < 0.3  # a small dog in a wide shot, not an empty or a full frame
@@ -107,7 +107,7 @@ def test_the_shadow_falls_on_the_ground_away_from_the_sun(renderer, model, backg
     col, row = np.round(project(vp, shadow_point, WIDTH, HEIGHT)).astype(int)
     patch = (slice(row - 2, row + 3), slice(col - 2, col + 3))
     assert frame[patch].mean() < 0.75 * empty[patch].mean()
-    beside = project(vp, shadow_point + [0.0, 0.6, 0.0], WIDTH, HEIGHT).round().astype(int)
+    beside = project(vp, [*shadow_point, 0.0, 0.6, 0.0], WIDTH, HEIGHT).round().astype(int)
     np.testing.assert_array_equal(frame[beside[1], beside[0]], empty[beside[1], beside[0]])
 
 
@@ -120,7 +120,7 @@ def test_the_tracking_camera_keeps_a_walking_robot_centred_and_it_moves_right_to
     untracked = list(draw_shot(model, still, SETTINGS, camera))
     def without_robot(planned: Shot) -> list[np.ndarray]:
         m = planned.motion
-        hidden = Motion(m.t, m.base_pos + [50.0, -50.0, -5.0], m.base_rpy, m.q)
+        hidden = Motion(m.t, [*m.base_pos, 50.0, -50.0, -5.0], m.base_rpy, m.q)
         return list(draw_shot(model, Shot(hidden, planned.eye, planned.targets), SETTINGS, camera))
 
     empty, empty_still = without_robot(shot), without_robot(still)
@@ -160,6 +160,6 @@ def test_a_panel_is_drawn_as_the_central_crop_of_the_whole_frame(model, tmp_path
     whole = list(draw_shot(model, shot, settings, camera))
     panel = list(draw_shot(model, shot, settings, camera, panel=True))
     assert panel[0].shape == (HEIGHT, 128, 3)
-    for full, cropped in zip(whole, panel):
+    for full, cropped in zip(whole, panel, strict=True):
         difference = np.abs(full[:, 96:224].astype(int) - cropped.astype(int))
         assert difference.mean() < 0.5 and (difference > 40).mean() < 0.002  # the robot's window may snap by a pixel

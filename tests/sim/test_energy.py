@@ -10,7 +10,7 @@ from sim.model import ACTUATED
 
 
 def test_kv_in_si_units() -> None:
-    assert MOTOR_KV_RAD_S_PER_V == pytest.approx(28.274, abs=1e-3)
+    assert pytest.approx(28.274, abs=1e-3) == MOTOR_KV_RAD_S_PER_V
 
 
 def test_a_knee_holding_one_newton_metre_still() -> None:

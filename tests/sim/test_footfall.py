@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import math
-
 from pathlib import Path
 
 import numpy as np
-import pytest
 from click.testing import CliRunner
 
 from sim.footfall import analyse_footfall, commanded_pattern, consistency_figure, debounce, hildebrand_figure

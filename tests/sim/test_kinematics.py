@@ -21,7 +21,7 @@ def _bent(seed: int) -> np.ndarray:
 
 def test_feet_match_the_model_and_the_fact_sheet() -> None:
     q = _bent(1)
-    feet, hips, _ = KIN.evaluate(BASE, q)
+    feet, _hips, _ = KIN.evaluate(BASE, q)
     np.testing.assert_allclose(feet, MODEL.foot_positions(BASE, q), atol=1e-12)
     # standing, base at the origin: F (0.09907, +-0.10945, -0.24106), R (-0.16522, +-0.10845, -0.24284)
     feet0, hips0, _ = KIN.evaluate(np.eye(4), MODEL.standing_pose())

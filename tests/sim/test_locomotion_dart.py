@@ -82,7 +82,7 @@ def _check_physical(run: GaitRun) -> None:
         integrated = np.trapezoid(run.table[f"base_v{axis}"].to_numpy(), t)
         assert travelled == pytest.approx(integrated, abs=0.02)
     taus = run.table[[c for c in run.table.columns if c.startswith("tau_")]].abs().max()
-    limits = dict(zip([f"tau_{name}" for name in ACTUATED], load_robot().effort_limits))
+    limits = dict(zip([f"tau_{name}" for name in ACTUATED], load_robot().effort_limits, strict=True))
     assert all(taus[name] <= limits[name] + 1e-9 for name in taus.index)
     assert taus.filter(like="_knee").min() > 0.1  # the legs really work
     assert run.steady["base_z"].between(0.19, 0.25).all()

@@ -12,9 +12,11 @@ BODY = RigidBody(MASS, np.diag([0.02, 0.04, 0.05]))
 WEIGHT = MASS * 9.81
 # feet symmetric about the COM, 0.2 m below it
 FEET = np.array([[0.12, 0.1, -0.2], [0.12, -0.1, -0.2], [-0.12, 0.1, -0.2], [-0.12, -0.1, -0.2]])
+LEVEL = np.eye(3)
+ORIGIN = np.zeros(3)
 
 
-def _problem(schedule: np.ndarray, rot: np.ndarray = np.eye(3), com: np.ndarray = np.zeros(3)) -> MpcProblem:
+def _problem(schedule: np.ndarray, rot: np.ndarray = LEVEL, com: np.ndarray = ORIGIN) -> MpcProblem:
     horizon = schedule.shape[0]
     reference = np.zeros((horizon, 12))  # hold the origin, level and still
     forces_op = np.zeros((4, 3))

@@ -14,6 +14,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import closing
+from functools import partial
 from pathlib import Path
 
 import optuna
@@ -59,7 +60,7 @@ def test_a_point_becomes_a_mirrored_strategy_table() -> None:
 
 def test_the_seeds_are_the_originals_published_parameters_then_the_shipped_ones() -> None:
     seeds = seed_tables(load_grid("time"), "walk")
-    assert [label for label, _ in seeds][0] == "original"
+    assert next(label for label, _ in seeds) == "original"
     original = dict(seeds)["original"]
     # fact sheet §5, opt walk: FP (2°, π/2, 32, .6), FY (0.575°, 1.84π, 2, .8), RY 3.84π
     assert original["front_pitch"] == {"amplitude_deg": 2.0, "phase_deg": 90.0, "kp": 32.0, "kd": 0.6}
@@ -97,14 +98,13 @@ def test_processes_opening_a_new_storage_at_once_all_get_it(tmp_path: Path) -> N
     ("table already exists", a duplicate version row) and every one must still get the storage."""
     for attempt in range(5):
         url = f"sqlite:///{tmp_path / f'study-{attempt}.db'}"
-        start = threading.Barrier(6)
-
-        def open_storage(_: int) -> None:
-            start.wait()
-            _rdb_storage(url).engine.dispose()
-
         with ThreadPoolExecutor(6) as pool:
-            list(pool.map(open_storage, range(6)))
+            list(pool.map(partial(_open_storage_together, threading.Barrier(6), url), range(6)))
+
+
+def _open_storage_together(start: threading.Barrier, url: str, _: int) -> None:
+    start.wait()
+    _rdb_storage(url).engine.dispose()
 
 
 @pytest.mark.slow

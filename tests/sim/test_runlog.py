@@ -78,7 +78,7 @@ def test_logged_power_is_the_motor_model_of_the_logged_torques(stand_run: RunSum
 
 def test_reading_a_corrupt_meta_is_a_clear_error(run_copy: Path) -> None:
     (run_copy / "meta.json").write_text("{not json")
-    with pytest.raises(SpineStudyError, match="meta.json is not valid JSON"):
+    with pytest.raises(SpineStudyError, match=r"meta\.json is not valid JSON"):
         read_run(run_copy)
 
 
@@ -101,7 +101,7 @@ def test_reading_a_meta_with_a_wrong_type_names_the_field(run_copy: Path) -> Non
 def test_reading_a_truncated_timeseries_is_a_clear_error(run_copy: Path) -> None:
     lines = (run_copy / "timeseries.csv").read_text().splitlines()
     (run_copy / "timeseries.csv").write_text("\n".join(lines[:100]) + "\n")
-    with pytest.raises(SpineStudyError, match="has 99 rows but meta.json says 200: truncated"):
+    with pytest.raises(SpineStudyError, match=r"has 99 rows but meta\.json says 200: truncated"):
         read_run(run_copy)
 
 
@@ -122,16 +122,15 @@ def test_reading_a_timeseries_with_garbage_values_is_a_clear_error(run_copy: Pat
 
 
 def test_reading_something_that_is_not_a_run(tmp_path: Path) -> None:
-    with pytest.raises(SpineStudyError, match="is not a run directory: meta.json is missing"):
+    with pytest.raises(SpineStudyError, match=r"is not a run directory: meta\.json is missing"):
         read_run(tmp_path)
 
 
 def test_a_failed_write_leaves_no_directory(tmp_path: Path) -> None:
     out = tmp_path / "deep" / "run"
-    with pytest.raises(RuntimeError):
-        with staged_run_dir(out) as staging:
-            (staging / "half.csv").write_text("t\n0\n")
-            raise RuntimeError("simulated crash")
+    with pytest.raises(RuntimeError), staged_run_dir(out) as staging:
+        (staging / "half.csv").write_text("t\n0\n")
+        raise RuntimeError("simulated crash")
     assert not out.exists() and not (tmp_path / "deep").exists()
     assert list(tmp_path.iterdir()) == []
 
@@ -147,7 +146,6 @@ def test_a_run_replaces_a_previous_run_but_never_other_data(tmp_path: Path) -> N
     precious = tmp_path / "precious"
     precious.mkdir()
     (precious / "thesis.tex").write_text("...")
-    with pytest.raises(SpineStudyError, match="exists and is not a run directory"):
-        with staged_run_dir(precious):
-            pass
+    with pytest.raises(SpineStudyError, match="exists and is not a run directory"), staged_run_dir(precious):
+        pass
     assert (precious / "thesis.tex").exists()

@@ -35,7 +35,7 @@ def spine_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str]
         for s, g in cases
     ]
     report = run_batch(configs, tmp_path_factory.mktemp("spine") / "runs", workers=2, desc="spine runs")
-    return {case: outcome for case, outcome in zip(cases, report.outcomes)}
+    return {case: outcome for case, outcome in zip(cases, report.outcomes, strict=True)}
 
 
 @pytest.mark.slow

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.state import RobotState
 from sim.search import ORIGINAL_STRATEGY_FILE
+from sim.state import RobotState
 from sim.strategies import (
     STRATEGY_FILE,
     STRATEGY_NAMES,

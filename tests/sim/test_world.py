@@ -109,7 +109,7 @@ def test_standing_feet_carry_exactly_the_weight_upward() -> None:
     world = World(ROBOT, [0.0, 0.0, base_z], q0)
     controller = StandController(ROBOT, load_stand_gains())
     totals = []
-    for step in range(int(3.0 / (2 * DT_SIM))):
+    for _step in range(int(3.0 / (2 * DT_SIM))):
         state = world.state()
         world.apply(controller.torques(state))
         world.step(2)

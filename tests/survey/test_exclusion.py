@@ -33,8 +33,8 @@ def test_an_attentive_participant_is_included() -> None:
 
 
 def test_same_most_least_three_times_is_the_papers_rule() -> None:
-    two = VARIED[:8] + ["LL", "MM"]
-    three = VARIED[:7] + ["LL", "MM", "RR"]
+    two = [*VARIED[:8], "LL", "MM"]
+    three = [*VARIED[:7], "LL", "MM", "RR"]
     got = exclusion_reasons([person("two"), person("three")], trials("two", two) + trials("three", three), RULES)
     assert got == {"two": [], "three": [SAME_MOST_LEAST]}
     assert exclusion_reasons([person("x")], trials("x", three), RULES.model_copy(update={"same_most_least_min_trials": 4})) == {"x": []}

@@ -26,9 +26,9 @@ from survey_app import credentials, db, store, throttle
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.inputs import Answer
-from survey_app.stimuli import ManifestChanged
 from survey_app.models import AdminSession, Assignment, Participant, Stimulus, TrialResponse, utcnow
 from survey_app.simulate import SOURCE
+from survey_app.stimuli import ManifestChanged
 from tests.survey.conftest import REPO, STUDY_TOML, Visitor, database_digest, participant_page_data
 
 PASSWORD = "hardening tests use this secret"
@@ -166,7 +166,7 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
                                 least_natural="R", interact="M")
                 try:
                     outcome.append(store.submit_answer(other, racer, answer, store.AnswerRules("warn", 2)))
-                except Exception as err:  # noqa: BLE001 - the test reports what was raised
+                except Exception as err:
                     outcome.append(err)
 
         thread = threading.Thread(target=second)
@@ -197,7 +197,7 @@ def test_ended_is_refused_for_a_trial_not_yet_shown(app, visitor) -> None:
     me.consent_and_check_screen(PROLIFIC_PID="h-unshown", STUDY_ID="S")
     me.request("GET", "/start-practice")
     person = rows(app, Participant, participant_key="h-unshown")[0]
-    later = [a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0][0]
+    later = next(a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0)
     clip_id = rows(app, Stimulus, id=later.stimulus_id)[0].clip_id
     refused(app, lambda: me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended"}), 409, "not your current trial")
 
@@ -211,10 +211,10 @@ def test_head_does_not_stamp_a_trial_as_started(app, visitor) -> None:
     me.request("GET", "/start-practice")
     me.answer()
     assert me.http.head("/trial").status_code == 200
-    first = [a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0][0]
+    first = next(a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0)
     assert first.started_at is None
     me.request("GET", "/trial")
-    assert [a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0][0].started_at is not None
+    assert next(a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0).started_at is not None
 
 
 # --- two tabs, lost sessions ------------------------------------------------------------------
@@ -364,9 +364,9 @@ def test_reserved_attempts_lock_and_unlock_on_the_database_clock(admin_app) -> N
 def login_server(survey_config: SurveyConfig, admin_app: Flask):
     from dataclasses import replace
 
-    from tests.survey.conftest import Server
-
     from werkzeug.security import generate_password_hash
+
+    from tests.survey.conftest import Server
 
     with admin_app.extensions["spinestudy"]["sessions"]() as session:  # a cheap hash: counting is tested, not scrypt
         store.put_setting(session, "admin_password_hash", generate_password_hash(PASSWORD, "pbkdf2:sha256:1000"))
