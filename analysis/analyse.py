@@ -59,6 +59,7 @@ def analyse(
     r = encode(included, study.baseline, study.strategies, tuple(study.gaits))
     rng = np.random.default_rng(study.seed if seed is None else seed)
     weights = bootstrap.resample_weights(len(r.participants), n_resamples, rng)
+    at_commands: pd.DataFrame | None
     if cot is not None:
         at_commands, cot_source = cot_at_commands(cot, study), "the sweep's stable runs at the filmed commands (--cot)"
     else:

@@ -18,6 +18,7 @@ for the standard errors (docs/analysis.md, "Uncertainty").
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,7 +58,7 @@ def ratio(numerator: np.ndarray, denominator: np.ndarray | None, weights: np.nda
     Without a denominator it is the weighted sum (a count). Cells with no
     weight in the denominator are NaN.
     """
-    sums = weights @ np.hstack([numerator] if denominator is None else [numerator, denominator])
+    sums: np.ndarray = weights @ np.hstack([numerator] if denominator is None else [numerator, denominator])
     if denominator is None:
         return sums
     k = numerator.shape[1]
@@ -65,7 +66,7 @@ def ratio(numerator: np.ndarray, denominator: np.ndarray | None, weights: np.nda
 
 
 def ratio_intervals(
-    pairs: list[tuple[np.ndarray, np.ndarray | None]], weights: np.ndarray,
+    pairs: Sequence[tuple[np.ndarray, np.ndarray | None]], weights: np.ndarray,
     bounds: list[tuple[float, float]] | None = None,
 ) -> list[Intervals]:
     """Studentised intervals of ratio statistics Σ a / Σ b (a sum where b is None), one pass over `weights`.

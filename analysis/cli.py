@@ -45,7 +45,11 @@ def analyse(
         raise SpineStudyError("give exactly one of --db URL or --responses FILE")
     study = load_study(study_file)
     manifest = load_manifest(stimuli_dir)
-    responses = read_responses(responses_file) if responses_file else read_responses_db(database_url, study)
+    if responses_file is not None:
+        responses = read_responses(responses_file)
+    else:
+        assert database_url is not None  # exactly one of the two, checked above
+        responses = read_responses_db(database_url, study)
     cot = read_cot(cot_file) if cot_file else None
     filmed_cot, cot_notes = (None, []) if cot is not None else cot_of_filmed_runs(stimuli_dir)
     results = run_analysis(responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog,
@@ -96,6 +100,7 @@ def power(
         prefs = preferences_from_results(pilot.scores, pilot.position_bias, h["H1"]["share"], excluded, study)
         source = f"fitted to the pilot {responses_file} ({h['participants']['included']} analysed participants)"
     else:
+        assert preferences_file is not None  # exactly one of the two, checked above
         prefs = load_preferences(preferences_file)
         prefs.check_covers(tuple(study.gaits), (study.baseline, *study.strategies))
         excluded = prefs.careless_share

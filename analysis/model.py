@@ -48,7 +48,8 @@ def fit(n_items: int, counts: RankingCounts, fixed: int) -> np.ndarray:
     if counts.events.shape[0] == 0 or not _estimable(n_items, counts.events):
         return np.full(n_items, np.nan)
     total = np.asarray(counts.counts.sum(axis=0))
-    return fit_resamples(n_items, counts.events, total, fixed)[0]
+    theta: np.ndarray = fit_resamples(n_items, counts.events, total, fixed)[0]
+    return theta
 
 
 def fit_resamples(
@@ -130,24 +131,28 @@ def resampled_counts(counts: sparse.csr_matrix, weights: np.ndarray) -> np.ndarr
 
     Dense on purpose: E is a few dozen, so the dense copy is small and the product is one BLAS call.
     """
-    return weights @ counts.toarray()
+    weighted: np.ndarray = weights @ counts.toarray()
+    return weighted
 
 
 def _probabilities(theta: np.ndarray, sets: np.ndarray) -> np.ndarray:
     """(B, J, n) choice probabilities of every item in every choice set."""
     weight = np.exp(theta - theta.max(axis=1, keepdims=True))[:, None, :] * sets
-    return weight / weight.sum(axis=2, keepdims=True)
+    p: np.ndarray = weight / weight.sum(axis=2, keepdims=True)
+    return p
 
 
 def _expected(set_counts: np.ndarray, p: np.ndarray) -> np.ndarray:
     """(B, n) expected number of choices of each item."""
-    return (set_counts[:, None, :] @ p)[:, 0]
+    expected: np.ndarray = (set_counts[:, None, :] @ p)[:, 0]
+    return expected
 
 
 def _information(set_counts: np.ndarray, p: np.ndarray, expected: np.ndarray) -> np.ndarray:
     """(B, n, n) Fisher information (= −Hessian of the log-likelihood)."""
     n_items = p.shape[2]
-    return expected[:, :, None] * np.eye(n_items) - (p * set_counts[:, :, None]).transpose(0, 2, 1) @ p
+    information: np.ndarray = expected[:, :, None] * np.eye(n_items) - (p * set_counts[:, :, None]).transpose(0, 2, 1) @ p
+    return information
 
 
 def _choice_sets(events: np.ndarray, n_items: int) -> tuple[np.ndarray, np.ndarray]:

@@ -54,7 +54,7 @@ def baseline_relative(r: Rankings) -> np.ndarray:
     """(n, 3) per panel: +1 if the panel ranks above the baseline, −1 if below, 0 on most == least."""
     rank = r.panel_rank()
     base = rank[np.arange(r.n_trials), r.baseline_panel()][:, None]
-    score = np.sign(base - rank)
+    score: np.ndarray = np.sign(base - rank)
     score[r.conflict] = 0
     return score
 
@@ -67,7 +67,8 @@ def paper_relative(r: Rankings) -> np.ndarray:
     """
     panel = np.arange(3)[None, :]
     votes = (panel == r.most[:, None]).astype(np.float64) - (panel == r.least[:, None])
-    return (votes - votes[np.arange(r.n_trials), r.baseline_panel()][:, None]) / 2
+    relative: np.ndarray = (votes - votes[np.arange(r.n_trials), r.baseline_panel()][:, None]) / 2
+    return relative
 
 
 @dataclass(frozen=True)

@@ -57,9 +57,10 @@ def run_dir_for(config: RunConfig, runs_dir: Path) -> Path:
 def read_meta(run_dir: Path) -> dict[str, Any] | None:
     """The run's meta.json, or None if the run has not completed."""
     try:
-        return json.loads((run_dir / "meta.json").read_text(encoding="utf-8"))
+        meta: dict[str, Any] = json.loads((run_dir / "meta.json").read_text(encoding="utf-8"))
     except (FileNotFoundError, NotADirectoryError):
         return None
+    return meta
 
 
 def check_output_dir(out: Path) -> None:

@@ -89,14 +89,17 @@ def _logs(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (n, 3) of rotations (n, 3, 3) well away from pi (tracking errors are small)."""
     angle = np.arccos(np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0))
     scale = np.where(angle < 1e-9, 0.5, 0.5 * angle / np.sin(np.maximum(angle, 1e-9)))
-    return scale[:, None] * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    vee = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    logs: np.ndarray = scale[:, None] * vee
+    return logs
 
 
 def _feet_in_base(log: pd.DataFrame, leg: str, rows: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     """Foot positions (k, 3) in the base frame at the given rows."""
     feet = log[[f"foot_{leg}_{a}" for a in "xyz"]].to_numpy(float)[rows]
     base = log[["base_x", "base_y", "base_z"]].to_numpy(float)[rows]
-    return np.einsum("kji,kj->ki", rotations[rows], feet - base).reshape(-1, 3)
+    in_base: np.ndarray = np.einsum("kji,kj->ki", rotations[rows], feet - base).reshape(-1, 3)
+    return in_base
 
 
 def _event_spread(positions: np.ndarray) -> float:
@@ -105,7 +108,8 @@ def _event_spread(positions: np.ndarray) -> float:
 
 def _force_norm(log: pd.DataFrame, leg: str) -> np.ndarray:
     axes = [f"grf_{leg}_{a}" for a in "xyz" if f"grf_{leg}_{a}" in log]
-    return np.linalg.norm(log[axes].to_numpy(float), axis=1)
+    norm: np.ndarray = np.linalg.norm(log[axes].to_numpy(float), axis=1)
+    return norm
 
 
 def cost_terms(log: pd.DataFrame, spine_targets: np.ndarray) -> CostTerms:

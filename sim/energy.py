@@ -30,7 +30,8 @@ def joint_power(tau: np.ndarray, dq: np.ndarray, gear_ratios: np.ndarray | None 
     tau, dq = np.asarray(tau, dtype=float), np.asarray(dq, dtype=float)
     ratios = load_robot().gear_ratios if gear_ratios is None else np.asarray(gear_ratios, dtype=float)
     current = tau * MOTOR_KV_RAD_S_PER_V / ratios
-    return current**2 * WINDING_RESISTANCE_OHM + np.abs(tau * dq)
+    power: np.ndarray = current**2 * WINDING_RESISTANCE_OHM + np.abs(tau * dq)
+    return power
 
 
 def split_power(power: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

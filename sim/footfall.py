@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +79,7 @@ def _circular(phases: np.ndarray) -> tuple[float, float]:
     if len(phases) == 0:
         return float("nan"), float("nan")
     z = np.mean(np.exp(2j * np.pi * phases))
-    resultant = min(abs(z), 1.0)
+    resultant = min(float(np.abs(z)), 1.0)
     std = np.sqrt(-2.0 * np.log(resultant)) / (2 * np.pi) if resultant > 0 else float("inf")
     return float(np.mod(np.angle(z) / (2 * np.pi), 1.0)), float(std)
 
@@ -178,6 +179,6 @@ def save_footfall_plots(run_dir: Path) -> list[Path]:
     paths = []
     for name, figure in figures.items():
         path = Path(run_dir) / name
-        write_atomic(path, lambda p, f=figure: f.savefig(p, dpi=120, format="png"))
+        write_atomic(path, partial(figure.savefig, dpi=120, format="png"))
         paths.append(path)
     return paths

@@ -11,7 +11,7 @@ the order of summation.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
@@ -21,7 +21,7 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 def kernel(function: _F) -> _F:
     """Compile `function` in nopython mode, cached on disk."""
-    return numba.njit(cache=True)(function)  # type: ignore[no-any-return]
+    return cast(_F, numba.njit(cache=True)(function))  # the dispatcher is called as the function it compiles
 
 
 @kernel

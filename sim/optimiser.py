@@ -20,6 +20,7 @@ import json
 import math
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -354,11 +355,11 @@ def _write_outputs(study: Any, settings: SearchSettings, grid: SearchGrid, evalu
     write_atomic(out / "candidates.csv", lambda p: table.to_csv(p, index=False))
     title = f"{settings.family} {settings.gait} ({settings.method}, arm {settings.compat})"
     for name, figure in (("convergence.png", convergence_figure(table, title)), ("importance.png", importance_figure(study, title))):
-        write_atomic(out / name, lambda p, f=figure: f.savefig(p, dpi=120, format="png"))
+        write_atomic(out / name, partial(figure.savefig, dpi=120, format="png"))
     stable = table[table.stable] if len(table) else table
     original = table[(table.seed == "original") & table.stable] if len(table) else table
     original_cost = float(original.cost.iloc[0]) if len(original) else None
-    for rank, row in stable.head(settings.top).reset_index(drop=True).iterrows():
+    for rank, (_, row) in enumerate(stable.head(settings.top).iterrows()):
         trial = study.trials[int(row.trial)]
         note = (
             f"{settings.method} search, rank {rank + 1} of {len(stable)} stable trials of {len(table)}, trial {int(row.trial)}, "
@@ -366,7 +367,7 @@ def _write_outputs(study: Any, settings: SearchSettings, grid: SearchGrid, evalu
             + f"\nstudy {settings.name()!r} in {settings.storage_url()}\nproduced by: {settings.command}"
         )  # fmt: skip
         text = candidate_toml(grid.strategy, settings.gait, trial.user_attrs["table"], note)
-        write_atomic(out / f"candidate-{rank + 1:02d}.toml", lambda p, t=text: p.write_text(t, encoding="utf-8"))
+        write_atomic(out / f"candidate-{rank + 1:02d}.toml", partial(Path.write_text, data=text, encoding="utf-8"))
     write_atomic(out / "search.json", lambda p: p.write_text(json.dumps({
         "study": settings.name(), "storage": settings.storage_url(), "command": settings.command,
         "trials": len(table), "stable": len(stable), "best_cost": None if stable.empty else float(stable.cost.iloc[0]),

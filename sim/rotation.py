@@ -58,10 +58,12 @@ def log_so3(R: np.ndarray) -> np.ndarray:
         B = 0.5 * (R + np.eye(3))
         axis = B[:, int(np.argmax(np.diag(B)))]
         axis = axis / np.linalg.norm(axis)
-        return angle * axis
-    return angle / (2.0 * np.sin(angle)) * np.array(
+        near_pi: np.ndarray = angle * axis
+        return near_pi
+    vector: np.ndarray = angle / (2.0 * np.sin(angle)) * np.array(
         [R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]
     )
+    return vector
 
 
 def rot_x(angle: float) -> np.ndarray:
@@ -81,7 +83,8 @@ def rot_z(angle: float) -> np.ndarray:
 
 def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) · Ry(pitch) · Rx(roll), also the URDF `rpy` convention."""
-    return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+    R: np.ndarray = rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+    return R
 
 
 def matrix_to_rpy(R: np.ndarray) -> np.ndarray:

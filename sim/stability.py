@@ -50,7 +50,8 @@ def commanded_path(
 def path_error(t: np.ndarray, xy: np.ndarray, yaw0: float, cmd_vx: np.ndarray, cmd_wz: np.ndarray) -> np.ndarray:
     """Distance (n,) of the base from the commanded path."""
     path, _ = commanded_path(t, xy[0], yaw0, cmd_vx, cmd_wz)
-    return np.linalg.norm(xy - path, axis=1)
+    distance: np.ndarray = np.linalg.norm(xy - path, axis=1)
+    return distance
 
 
 def judge(

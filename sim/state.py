@@ -35,4 +35,5 @@ class RobotState:
 
     def feet_in_base(self) -> np.ndarray:
         """Foot positions (4, 3) in the base frame: what the strategies and the swing planner use."""
-        return (self.foot_pos - self.base_pos) @ self.base_rot
+        feet: np.ndarray = (self.foot_pos - self.base_pos) @ self.base_rot
+        return feet
