@@ -107,7 +107,7 @@ def test_the_shadow_falls_on_the_ground_away_from_the_sun(renderer, model, backg
     col, row = np.round(project(vp, shadow_point, WIDTH, HEIGHT)).astype(int)
     patch = (slice(row - 2, row + 3), slice(col - 2, col + 3))
     assert frame[patch].mean() < 0.75 * empty[patch].mean()
-    beside = project(vp, [*shadow_point, 0.0, 0.6, 0.0], WIDTH, HEIGHT).round().astype(int)
+    beside = project(vp, shadow_point + [0.0, 0.6, 0.0], WIDTH, HEIGHT).round().astype(int)
     np.testing.assert_array_equal(frame[beside[1], beside[0]], empty[beside[1], beside[0]])
 
 
@@ -120,7 +120,7 @@ def test_the_tracking_camera_keeps_a_walking_robot_centred_and_it_moves_right_to
     untracked = list(draw_shot(model, still, SETTINGS, camera))
     def without_robot(planned: Shot) -> list[np.ndarray]:
         m = planned.motion
-        hidden = Motion(m.t, [*m.base_pos, 50.0, -50.0, -5.0], m.base_rpy, m.q)
+        hidden = Motion(m.t, m.base_pos + [50.0, -50.0, -5.0], m.base_rpy, m.q)
         return list(draw_shot(model, Shot(hidden, planned.eye, planned.targets), SETTINGS, camera))
 
     empty, empty_still = without_robot(shot), without_robot(still)
