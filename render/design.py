@@ -21,6 +21,7 @@ from spinestudy.study import Study
 
 POSITIONS = 3
 ORDERS = tuple(permutations(range(POSITIONS)))
+Triad = tuple[str, str, str]  # three strategies, one per panel
 SEARCH_RESTARTS = 64
 
 
@@ -31,7 +32,7 @@ class Clip:
     gait: str
     pair: tuple[str, str]  # the non-baseline strategies, sorted
     variant: int
-    panels: tuple[str, str, str]  # left to right
+    panels: Triad  # left to right
 
     @property
     def triad(self) -> str:
@@ -42,14 +43,20 @@ class Clip:
         return f"{self.gait}-{self.pair[0]}-{self.pair[1]}-v{self.variant}"
 
 
-def variant_order(order: tuple[str, ...], variant: int) -> tuple[str, ...]:
+def variant_order(order: Triad, variant: int) -> Triad:
     """Variant v rotates the panels by v; variants 3..5 mirror first, covering all six orders."""
     base = order[::-1] if (variant // POSITIONS) % 2 else order
     shift = variant % POSITIONS
-    return base[shift:] + base[:shift]
+    return base[shift], base[(shift + 1) % POSITIONS], base[(shift + 2) % POSITIONS]
 
 
-def _imbalance(orders: list[tuple[str, ...]]) -> float:
+def _arranged(triad: Triad, order: tuple[int, ...]) -> Triad:
+    """The triad's names in the panel order `order`, one of ORDERS."""
+    first, second, third = order
+    return triad[first], triad[second], triad[third]
+
+
+def _imbalance(orders: list[Triad]) -> float:
     """Squared distance of every name's position counts from an even spread."""
     counts: dict[str, np.ndarray] = {}
     for order in orders:
@@ -58,12 +65,12 @@ def _imbalance(orders: list[tuple[str, ...]]) -> float:
     return float(sum(((c - c.mean()) ** 2).sum() for c in counts.values()))
 
 
-def balanced_orders(triads: list[tuple[str, str, str]], rng: np.random.Generator) -> list[tuple[str, ...]]:
+def balanced_orders(triads: list[Triad], rng: np.random.Generator) -> list[Triad]:
     """Panel orders for the triads of one gait, by seeded restarts of a coordinate descent."""
-    best: list[tuple[str, ...]] = []
+    best: list[Triad] = []
     best_cost = np.inf
     for _ in range(SEARCH_RESTARTS):
-        orders = [tuple(triad[i] for i in ORDERS[rng.integers(len(ORDERS))]) for triad in triads]
+        orders = [_arranged(triad, ORDERS[rng.integers(len(ORDERS))]) for triad in triads]
         cost = _imbalance(orders)
         improved = True
         while improved:
@@ -71,7 +78,7 @@ def balanced_orders(triads: list[tuple[str, str, str]], rng: np.random.Generator
             for index in rng.permutation(len(triads)):
                 for choice in ORDERS:
                     candidate = orders.copy()
-                    candidate[index] = tuple(triads[index][i] for i in choice)
+                    candidate[index] = _arranged(triads[index], choice)
                     candidate_cost = _imbalance(candidate)
                     if candidate_cost < cost - 1e-12:
                         orders, cost, improved = candidate, candidate_cost, True
@@ -83,9 +90,9 @@ def balanced_orders(triads: list[tuple[str, str, str]], rng: np.random.Generator
 def make_design(study: Study) -> tuple[Clip, ...]:
     """Every clip of the study, gait by gait, triad by triad, variant by variant; deterministic for the seed."""
     rng = np.random.default_rng(study.seed)
-    clips = []
+    clips: list[Clip] = []
     for gait in study.gaits:
-        pairs = [tuple(sorted(pair)) for pair in combinations(study.strategies, 2)]
+        pairs = [(a, b) if a <= b else (b, a) for a, b in combinations(study.strategies, 2)]
         orders = balanced_orders([(a, b, study.baseline) for a, b in pairs], rng)
         for pair, order in zip(pairs, orders, strict=True):
             clips.extend(Clip(gait, pair, v, variant_order(order, v)) for v in range(study.variants))
@@ -106,9 +113,9 @@ def position_counts(clips: list[Clip] | tuple[Clip, ...]) -> dict[tuple[str, int
 def validate_design(clips: list[Clip] | tuple[Clip, ...], study: Study) -> None:
     """Each pair exactly once per gait and variant, the baseline in every clip, positions within one of even."""
     expected = Counter(
-        (gait, tuple(sorted(pair)), variant)
+        (gait, (a, b) if a <= b else (b, a), variant)
         for gait in study.gaits
-        for pair in combinations(study.strategies, 2)
+        for a, b in combinations(study.strategies, 2)
         for variant in range(study.variants)
     )
     found = Counter((clip.gait, clip.pair, clip.variant) for clip in clips)

@@ -78,7 +78,8 @@ def unit_cylinder() -> tuple[np.ndarray, np.ndarray]:
     """Cylinder of radius 1 and length 1 along z, centred at the origin, with caps."""
     phi = np.linspace(0.0, 2.0 * np.pi, CYLINDER_SLICES + 1)
     ring = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=-1)
-    low, high = ring + [0, 0, -0.5], ring + [0, 0, 0.5]
+    low: np.ndarray = ring + [0, 0, -0.5]
+    high: np.ndarray = ring + [0, 0, 0.5]
     side = np.stack([low[:-1], low[1:], high[1:], high[:-1]], axis=1)
     side_normals = np.stack([ring[:-1], ring[1:], ring[1:], ring[:-1]], axis=1)
     positions, normals = [_quads_to_triangles(side)], [_quads_to_triangles(side_normals)]

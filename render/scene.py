@@ -11,6 +11,7 @@ indexed vertex buffer in link frames; a frame uploads only the link matrices.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from functools import cache
 from pathlib import Path
 
@@ -42,7 +43,7 @@ def _shader_text(name: str) -> str:
     return (SHADERS / name).read_text(encoding="utf-8")
 
 
-def shader_source(defines: dict[str, object], *names: str) -> str:
+def shader_source(defines: Mapping[str, object], *names: str) -> str:
     """GLSL 3.30 source: the version line, the defines, then the named files in order."""
     lines = ["#version 330 core", *(f"#define {key} {value}" for key, value in defines.items())]
     return "\n".join([*lines, *(_shader_text(name) for name in names)])

@@ -145,6 +145,8 @@ def _encode_all(frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], f
                 for name, container in containers.items():
                     encoding = ENCODINGS[name]
                     stream = container.add_stream(encoding.codec, rate=Fraction(fps), options=dict(encoding.options))
+                    if not isinstance(stream, av.video.stream.VideoStream):
+                        raise SpineStudyError(f"{encoding.codec} is not a video codec")
                     stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
                     streams[name] = stream
             for name, stream in streams.items():
@@ -192,6 +194,8 @@ def video_format(path: Path) -> tuple[int, int, int]:
     with _open(path) as container:
         stream = container.streams.video[0]
         fps = stream.average_rate or stream.guessed_rate
+        if fps is None:
+            raise SpineStudyError(f"{path} does not say its frame rate")
         return stream.codec_context.width, stream.codec_context.height, round(float(fps))
 
 

@@ -210,6 +210,7 @@ def simulate(
         return
     from survey_app.stimuli import sync_stimuli
 
+    assert database_url is not None  # exactly one of --url and --db, checked above
     settings = load_study(study_file)
     if settings.name != manifest.study:
         raise click.ClickException(f"the stimuli are for study {manifest.study!r}, but {study_file} describes {settings.name!r}")

@@ -154,9 +154,10 @@ def consent() -> Any:
         db().commit()
     except IntegrityError:  # the same person consented in another tab a moment ago
         db().rollback()
-        participant = store.find_participant(db(), study_id(), identity)
-        if participant is None:
+        found = store.find_participant(db(), study_id(), identity)
+        if found is None:
             raise
+        participant = found
     session.pop("pending")
     session["participant"] = participant.id
     return redirect(next_step(participant))

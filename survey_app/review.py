@@ -211,5 +211,5 @@ def table(session: Session, study: Study, study_id: int, name: str, responses: p
 
 def records(frame: pd.DataFrame) -> list[dict[str, Any]]:
     """JSON-ready rows: missing values become null."""
-    return [{k: (None if pd.isna(v) else v) for k, v in row.items()} for row in frame.astype(object).to_dict("records")]
+    return [{str(k): (None if pd.isna(v) else v) for k, v in row.items()} for row in frame.astype(object).to_dict("records")]
 

@@ -128,7 +128,8 @@ def variant_use(session: Session, study_id: int, abandon_after: timedelta, now: 
     return Counter(
         variant
         for variant, assigned, completed, last_answer in rows
-        if completed is not None or max(assigned, last_answer or assigned) >= now - abandon_after
+        if variant is not None and assigned is not None  # always, by the query and assign(); said for the types
+        and (completed is not None or max(assigned, last_answer or assigned) >= now - abandon_after)
     )
 
 
@@ -422,6 +423,7 @@ def attention_results(session: Session, participant_id: int | None = None) -> di
         query = query.where(Assignment.participant_id == participant_id)
     results: dict[int, tuple[int, int]] = {}
     for pid, expected, trap_panel, most, least, interact in session.execute(query):
+        assert expected is not None  # the query keeps attention checks only
         answered, failed = results.get(pid, (0, 0))
         results[pid] = (answered + 1, failed + (not attention.passed(expected, trap_panel is not None, most, least, interact)))
     return results
@@ -523,7 +525,7 @@ def counted_trials(session: Session) -> dict[int, tuple[int, int]]:
 
 
 def last_answers(session: Session) -> dict[int, datetime]:
-    return dict(session.execute(  # type: ignore[arg-type]
+    return dict(session.execute(
         select(TrialResponse.participant_id, func.max(TrialResponse.answered_at)).group_by(TrialResponse.participant_id)
     ).all())
 
