@@ -19,7 +19,8 @@ def filmed_runs(stimuli_dir: Path) -> dict[tuple[str, str], Path]:
     raw = json.loads((Path(stimuli_dir) / "manifest.json").read_text(encoding="utf-8"))
     runs: dict[tuple[str, str], Path] = {}
     for clip in raw.get("clips", []):
-        for strategy, run in zip(clip.get("panels", []), clip.get("runs", []), strict=True):
+        # strict=False: a clip without `runs` (only the analysis reads them, the survey does not) adds none
+        for strategy, run in zip(clip.get("panels", []), clip.get("runs", []), strict=False):
             runs.setdefault((str(clip["gait"]), str(strategy)), Path(stimuli_dir) / str(run))
     return runs
 
