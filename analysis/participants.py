@@ -23,21 +23,22 @@ them; liners also trip the position-lining rule.
 from __future__ import annotations
 
 import math
-from itertools import permutations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
+from itertools import permutations
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from spinestudy.errors import SpineStudyError
-from spinestudy.tomlfile import read_toml, reject_unknown_keys
 from analysis.rankings import Rankings
 from analysis.responses import RESPONSE_COLUMNS
-from survey_app.manifest import PANELS, Clip, Manifest
+from spinestudy.constants import PANELS
+from spinestudy.errors import SpineStudyError
+from spinestudy.tomlfile import read_toml, reject_unknown_keys
+from survey_app.manifest import Clip, Manifest
 
 ALL_GAITS = "*"  # key of the utilities that apply to every gait unless overridden
 _REASONS = (
@@ -45,7 +46,7 @@ _REASONS = (
     "the {s} one looks smooth and relaxed",
     "the {s} one's back moves the way a dog's does",
 )
-_SIMULATION_EPOCH = datetime(2026, 1, 5, 9, 0, tzinfo=timezone.utc)
+_SIMULATION_EPOCH = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 _PAGE_LOAD_S = 1.5  # from the trial page load to the first play
 
 
@@ -198,7 +199,7 @@ def choose_many(
     agrees = rng.random(n) < prefs.interact_agreement
     other = np.where(rng.random(n) < 0.5, middle, least)
     interact = np.where(agrees, most, other)
-    clicked = rng.integers(0, 3, size=n)
+    clicked = np.asarray(rng.integers(0, 3, size=n))
     if lining is not None:
         clicked = np.where(lining >= 0, lining, clicked)
     return tuple(np.where(careless, clicked, answer) for answer in (most, least, interact))  # type: ignore[return-value]
@@ -214,7 +215,7 @@ def _reasons(
     """Optional free text: some attentive participants say why they chose their most natural."""
     writes = ~careless & (rng.random(most_strategy.size) < prefs.reason_share)
     template = rng.integers(len(_REASONS), size=most_strategy.size)
-    return [_REASONS[t].format(s=s) if w else "" for s, w, t in zip(most_strategy, writes, template)]
+    return [_REASONS[t].format(s=s) if w else "" for s, w, t in zip(most_strategy, writes, template, strict=True)]
 
 
 def simulate_responses(
@@ -287,7 +288,7 @@ def simulate_rankings(
         shown = np.array([[index[s] for s in c.panels] for c in clips])
         parts.append((np.repeat(members, len(clips)), np.array([gait_index[c.gait] for c in clips])[clip_pos],
                       shown[clip_pos], most, least, interact))
-    person, gait, panels, most, least, interact = (np.concatenate(column) for column in zip(*parts))
+    person, gait, panels, most, least, interact = (np.concatenate(column) for column in zip(*parts, strict=True))
     return Rankings(
         participants=tuple(f"sim-{i:06d}" for i in range(n_participants)), gaits=tuple(gaits), strategies=names,
         participant=person, gait=gait, panel_strategy=panels, most=most, least=least, interact=interact,
@@ -314,7 +315,7 @@ def expected_scores(
         sums = {scale: np.zeros((len(gaits) + 1, len(names))) for scale in out}
         shown = np.zeros((len(gaits) + 1, len(names)))
         for clip in manifest.clips_for_variant(v):
-            w = np.array([prefs.utility(clip.gait, s) + b for s, b in zip(clip.panels, prefs.position_bias)]) / prefs.noise
+            w = np.array([prefs.utility(clip.gait, s) + b for s, b in zip(clip.panels, prefs.position_bias, strict=True)]) / prefs.noise
             e = np.exp(w - w.max())[orders]
             p = e[:, 0] / e.sum(axis=1) * e[:, 1] / e[:, 1:].sum(axis=1)  # (6,) Plackett–Luce probabilities
             b = clip.panels.index(manifest.baseline)

@@ -83,7 +83,10 @@ def eye_position(camera: CameraSettings, start: np.ndarray) -> np.ndarray:
     return np.array([start[0], start[1], 0.0]) + np.asarray(camera.eye)
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
+WORLD_UP = np.array([0.0, 0.0, 1.0])
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = WORLD_UP) -> np.ndarray:
     """World-to-camera 4x4 (OpenGL convention: the camera looks down its -z)."""
     forward = target - eye
     forward = forward / np.linalg.norm(forward)

@@ -35,7 +35,7 @@ def splice_frames(frames: Sequence[np.ndarray], panel_width: int) -> np.ndarray:
 
 def _check_inputs(formats: Sequence[tuple[int, int, int]], paths: Sequence[Path], panel_width: int) -> None:
     if len({(height, fps) for _, height, fps in formats}) != 1:
-        sizes = ", ".join(f"{p.name}: {w}x{h} at {fps} fps" for p, (w, h, fps) in zip(paths, formats))
+        sizes = ", ".join(f"{p.name}: {w}x{h} at {fps} fps" for p, (w, h, fps) in zip(paths, formats, strict=True))
         raise SpineStudyError(f"clips to splice need the same height and frame rate, got {sizes}")
     narrowest = min(width for width, _, _ in formats)
     if panel_width < 0 or panel_width > narrowest or panel_width % 2:
@@ -45,7 +45,7 @@ def _check_inputs(formats: Sequence[tuple[int, int, int]], paths: Sequence[Path]
 def spliced_frames(paths: Sequence[Path], panel_width: int) -> Iterator[np.ndarray]:
     """Frames of the spliced clip; it ends with the shortest input, so every panel is always moving."""
     readers = [read_frames(path) for path in paths]
-    for frames in zip(*readers):
+    for frames in zip(*readers, strict=False):  # the shortest input ends the clip
         yield splice_frames(frames, panel_width)
 
 

@@ -58,7 +58,7 @@ class GaitSpec:
     def touchdown_order(self) -> tuple[str, ...]:
         """Legs in the order they touch down within one FL-referenced cycle (FL first)."""
         touchdown_phi = [(1.0 - psi) % 1.0 for psi in self.offsets]
-        return tuple(leg for _, leg in sorted(zip(touchdown_phi, LEGS)))
+        return tuple(leg for _, leg in sorted(zip(touchdown_phi, LEGS, strict=True)))
 
 
 def load_gaits(path: Path = GAITS_FILE) -> dict[str, GaitSpec]:

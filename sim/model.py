@@ -132,7 +132,7 @@ class RobotModel:
         if q.shape != (len(ACTUATED),):
             raise ValueError(f"q must have shape ({len(ACTUATED)},), got {q.shape}")
         poses = {self.root: np.asarray(base, dtype=float)}
-        for joint, K, K2 in zip(self.joints, self._hats, self._hats_squared):
+        for joint, K, K2 in zip(self.joints, self._hats, self._hats_squared, strict=True):
             T = poses[joint.parent] @ joint.origin
             if joint.kind == "revolute":
                 angle = q[self._q_index[joint.name]]
@@ -194,7 +194,8 @@ class RobotModel:
     def com(self, base: np.ndarray, q: np.ndarray, poses: dict[str, np.ndarray] | None = None) -> np.ndarray:
         """Whole-robot centre of mass (3,) in the frame `base` is given in."""
         poses = self.link_poses(base, q) if poses is None else poses
-        return self._masses @ self._link_coms(poses) / self.total_mass
+        com: np.ndarray = self._masses @ self._link_coms(poses) / self.total_mass
+        return com
 
     def gravity_torques(
         self, base: np.ndarray, q: np.ndarray, gravity: np.ndarray, poses: dict[str, np.ndarray] | None = None
@@ -207,7 +208,8 @@ class RobotModel:
         axes = np.array([poses[j.child][:3, :3] @ j.axis for j in self._actuated])
         origins = np.array([poses[j.child][:3, 3] for j in self._actuated])
         moments = np.cross(weighted - subtree_mass[:, None] * origins, np.asarray(gravity, dtype=float))
-        return -np.einsum("ij,ij->i", axes, moments)
+        tau: np.ndarray = -np.einsum("ij,ij->i", axes, moments)
+        return tau
 
     def _link_coms(self, poses: dict[str, np.ndarray]) -> np.ndarray:
         """(n_links, 3) link COMs, `links` order."""
@@ -247,7 +249,7 @@ def _urdf_geometry(shape: Shape) -> str:
 
 
 def _urdf_link(link: Link) -> list[str]:
-    I = link.inertia
+    I = link.inertia  # noqa: E741 - the inertia tensor's usual name
     lines = [
         f"  <link name={quoteattr(link.name)}>",
         "    <inertial>",

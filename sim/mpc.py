@@ -89,7 +89,7 @@ def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, 
 
 @kernel
 def _continuous_model(
-    I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,
+    I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,  # noqa: E741 - I: the inertia tensor
     w: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     Rt = np.ascontiguousarray(rot.T)
@@ -133,7 +133,7 @@ def discretise(A_c: np.ndarray, B_c: np.ndarray, d_c: np.ndarray, dt: float) -> 
 
 @kernel
 def _condensed_qp(
-    I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,
+    I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,  # noqa: E741 - I: the inertia tensor
     omega_body: np.ndarray, com: np.ndarray, com_vel: np.ndarray, reference: np.ndarray, dt: float,
     gather: np.ndarray, qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip

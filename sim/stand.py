@@ -116,7 +116,8 @@ def stance_forces(feet: np.ndarray, com: np.ndarray, force: np.ndarray, moment: 
     whose moment about `com` is `moment`."""
     A = np.vstack([np.hstack([np.eye(3)] * len(feet)), np.hstack([hat(p - com) for p in feet])])
     f, *_ = np.linalg.lstsq(A, np.concatenate([force, moment]), rcond=None)
-    return f.reshape(-1, 3)
+    forces: np.ndarray = f.reshape(-1, 3)
+    return forces
 
 
 class StandController:
@@ -165,7 +166,7 @@ class StandController:
         legs = np.flatnonzero(state.contacts)
         weight = self.model.total_mass * GRAVITY_MPS2
         if target is None:  # landing: each foot down takes a quarter of the weight, no pose control yet
-            tau = g.joint_kp * (self._start_q - state.q) - g.joint_kd * state.dq
+            tau: np.ndarray = g.joint_kp * (self._start_q - state.q) - g.joint_kd * state.dq
             forces = np.tile([0.0, 0.0, weight / len(LEGS)], (legs.size, 1))
         else:
             self._track_footholds(state, target)
@@ -177,7 +178,7 @@ class StandController:
             rotation_error = log_so3(target[:3, :3].T @ state.base_rot)
             moment = state.base_rot @ (-g.kp_rot * rotation_error - g.kd_rot * (state.base_rot.T @ state.base_omega))
             forces = stance_forces(state.foot_pos[legs], self.model.com(base, state.q, poses), force, moment)
-        for leg, f in zip(legs, forces):
+        for leg, f in zip(legs, forces, strict=True):
             tau -= self.model.point_jacobian(base, state.q, self.model.feet[LEGS[leg]], poses=poses).T @ f
         return tau
 

@@ -16,7 +16,8 @@ Schemas: docs/sweeps.md.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
+from functools import partial
 from pathlib import Path
 
 import click
@@ -80,8 +81,8 @@ def strategies_for(choice: str) -> tuple[str, ...]:
 def sweep_configs(
     gait: str,
     strategies: Sequence[str],
-    vx: Sequence[float],
-    wz: Sequence[float],
+    vx: Collection[float],
+    wz: Collection[float],
     duration: float,
     compat: str = DEFAULT_ARM,
     timing: str | None = None,
@@ -222,7 +223,7 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
     grid = fig.subplots(len(arms), 2 if turning_any else 1, squeeze=False)
     label = "CoT" if column == "cot" else "legs-only CoT"
     crossover = "crossover_vx" if column == "cot" else "crossover_vx_legs"
-    for axes, (arm, rows) in zip(grid, arms):
+    for axes, (arm, rows) in zip(grid, arms, strict=True):
         _draw_arm(axes, rows, transitions[transitions.arm == arm] if "arm" in transitions else transitions, column,
                   label, crossover)  # fmt: skip
         suffix = "" if len(arms) == 1 and arm == DEFAULT_ARM else f" [arm: {arm}]"
@@ -274,7 +275,7 @@ def write_sweep_outputs(out: Path, new_rows: pd.DataFrame) -> pd.DataFrame:
     write_atomic(out / "transitions.csv", lambda p: transitions.to_csv(p, index=False))
     for column, name in (("cot", "cot.png"), ("cot_legs", "cot_legs.png")):
         figure = cot_figure(table, transitions, column)
-        write_atomic(out / name, lambda p, f=figure: f.savefig(p, dpi=120, format="png"))
+        write_atomic(out / name, partial(figure.savefig, dpi=120, format="png"))
     return table
 
 

@@ -128,7 +128,7 @@ def _clip(body: dict[str, Any], root: Path) -> Clip:
         gait=str(body["gait"]),
         triad=str(body["triad"]),
         variant=int(body["variant"]),
-        panels=panels,  # type: ignore[arg-type]
+        panels=panels,
         path=path,
         duration_s=float(body["duration_s"]),
         width=int(body["width"]),
