@@ -197,7 +197,7 @@ class LocomotionController:
         stance = phases < duty
         lifting = self._was_stance & ~stance
         self._liftoff[lifting] = feet[lifting]
-        for leg in np.flatnonzero(lifting):
+        for leg in np.flatnonzero(lifting).tolist():
             self._landed[leg] = None
         self._was_stance = stance
 
@@ -208,7 +208,7 @@ class LocomotionController:
         forces = self._stance_forces(state, feet, phi)
         tau = stance_torques(jac, np.where(stance[:, None], forces, 0.0))
         tau[_SPINE] = 0.0
-        for leg in np.flatnonzero(~stance):
+        for leg in np.flatnonzero(~stance).tolist():
             cols = self.kin.leg_columns(leg)
             tau[cols] = self._swing_torque(state, leg, feet[leg], hips[leg], jac[leg], progress[leg], swing_s)
         if not self.strategy.locks_spine:
@@ -234,6 +234,7 @@ class LocomotionController:
             omega_body = omega_body + self._spine_shares.T @ state.dq[_SPINE]
         schedule = contact_schedule(phi, self.gait, self.vx, mp.horizon, mp.dt_s)
         planned_feet = np.where(schedule[0][:, None], feet, self._footholds)
+        assert self._pose is not None  # update() sets it before it asks for forces
         reference = horizon_reference(
             self._pose, self.vx, self.wz, self.params.height_m, self._com_base, R, mp.horizon, mp.dt_s
         )
@@ -285,7 +286,8 @@ class LocomotionController:
         dq_des = solve3(jac[:, cols], d_target / swing_s - carried)
         if dq_des is None:  # a straight leg: no feed-forward velocity
             dq_des = np.zeros(3)
-        return self._swing_kp[leg] @ (q_des - state.q[cols]) + self._swing_kd[leg] @ (dq_des - state.dq[cols])
+        tau: np.ndarray = self._swing_kp[leg] @ (q_des - state.q[cols]) + self._swing_kd[leg] @ (dq_des - state.dq[cols])
+        return tau
 
     def _spine_torque(self, state: RobotState, phi: float, jac: np.ndarray, forces: np.ndarray) -> np.ndarray:
         neutral = self.neutral_feet
@@ -293,7 +295,8 @@ class LocomotionController:
         in_contact = np.where(state.contacts[:, None], forces, 0.0)
         feed_forward = stance_torques(jac, in_contact)[_SPINE]
         theta, dtheta = state.q[_SPINE], state.dq[_SPINE]
-        return command.kp * (command.target - theta) - command.kd * dtheta + feed_forward
+        tau: np.ndarray = command.kp * (command.target - theta) - command.kd * dtheta + feed_forward
+        return tau
 
     def telemetry(self) -> dict[str, float]:
         """The commands after their ramps and the FL phase (timings stay out: a run log is reproducible)."""

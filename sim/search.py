@@ -96,9 +96,10 @@ def load_grid(family: str, path: Path | None = None) -> SearchGrid:
     section = raw[family]
     where = f"{path}: [{family}]"
     strategy = section.get("strategy")
-    if strategy not in STRATEGIES or STRATEGIES[strategy].Joint is None:
+    parameters = STRATEGIES[strategy].Joint if strategy in STRATEGIES else None
+    if parameters is None:
         raise SpineStudyError(f"{where}.strategy must name a strategy with parameters, got {strategy!r}")
-    names = [f.name for f in fields(STRATEGIES[strategy].Joint)]
+    names = [f.name for f in fields(parameters)]
     grids = {}
     for joint in ("pitch", "yaw"):
         table = section.get(joint)

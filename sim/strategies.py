@@ -178,8 +178,17 @@ class TimeVaryingSpine:
         return SpineCommand(self._amplitude * np.sin(angle), self._kp.copy(), self._kd.copy())
 
 
+class StrategyClass(Protocol):
+    """A strategy's class: built from its per-joint parameters, whose dataclass is `Joint` (None: it has none)."""
+
+    @property
+    def Joint(self) -> type[Any] | None: ...
+
+    def __call__(self, name: str, joints: tuple[Any, ...], compat: str = "none") -> Strategy: ...
+
+
 # strategy name (the TOML section) -> class; time-real and time-opt differ only in their numbers
-STRATEGIES: dict[str, type] = {
+STRATEGIES: dict[str, StrategyClass] = {
     "fixed": FixedSpine,
     "stiffness": StiffnessSpine,
     "foot": FootTrackingSpine,
@@ -189,7 +198,7 @@ STRATEGIES: dict[str, type] = {
 STRATEGY_NAMES: tuple[str, ...] = tuple(STRATEGIES)
 
 
-def _check_name(name: str) -> type:
+def _check_name(name: str) -> StrategyClass:
     if name not in STRATEGIES:
         raise SpineStudyError(f"unknown strategy {name!r}; valid strategies: {', '.join(STRATEGY_NAMES)}")
     return STRATEGIES[name]
