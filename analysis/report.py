@@ -168,7 +168,8 @@ def _h2_result(h2: dict[str, Any]) -> str:
     if "per_gait" not in h2:
         return str(h2.get("note", ""))
     pooled = h2["pooled"]
-    head = (f"pooled over {pooled['points']} strategy × gait points (CoT: {h2['cot_source']}): r {pooled['pearson_r']:+.2f} "
+    head = (f"pooled over {pooled['points']} strategy × gait points (CoT: {h2['cot_source']}): "
+            f"r {pooled['pearson_r']:+.2f} "
             f"[{pooled['ci_low']:+.2f}, {pooled['ci_high']:+.2f}], one-sided p {pooled['p_one_sided']:.4f} "
             f"({'exact' if pooled['exact'] else 'sampled'}, {pooled['permutations']} within-gait orders)"
             if "pearson_r" in pooled else f"pooled: {pooled.get('note', '')}")

@@ -83,7 +83,8 @@ def main() -> None:
         t3, cpu3 = time.perf_counter(), time.process_time()
 
     total = t3 - t0
-    print(f"read {t1 - t0:.2f} s, analyse (exclusions, scores, {args.resamples} resamples, H1-H4, achieved power) {t2 - t1:.2f} s, "
+    print(f"read {t1 - t0:.2f} s, "
+          f"analyse (exclusions, scores, {args.resamples} resamples, H1-H4, achieved power) {t2 - t1:.2f} s, "
           f"outputs (plots, report) {t3 - t2:.2f} s")
     print(f"full analysis: {total:.1f} s for {args.participants} participants x 18 trials "
           f"(target < {TARGET_S:.0f} s: {'met' if total < TARGET_S else 'MISSED'}); "

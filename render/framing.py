@@ -54,7 +54,8 @@ def screen_extent(view_projection: np.ndarray, link_poses: np.ndarray, boxes: Li
 def robot_window(
     view_projection: np.ndarray, link_poses: np.ndarray, boxes: LinkBoxes, width: int, height: int
 ) -> tuple[int, int, int, int] | None:
-    """(left, bottom, right, top) GL pixel rectangle around the robot, clamped to the image; None if it is off screen."""
+    """(left, bottom, right, top) GL pixel rectangle around the robot, clamped to the image;
+    None if it is off screen."""
     extent = screen_extent(view_projection, link_poses, boxes, width, height)
     if extent is None:  # part of the robot is behind the eye: the projection of its boxes is unbounded
         return 0, 0, width, height

@@ -133,7 +133,8 @@ def compile_program(GL: ModuleType, vertex_src: str, fragment_src: str) -> int:
 def vertex_array(
     GL: ModuleType, data: np.ndarray, layout: tuple[tuple[int, int], ...], indices: np.ndarray | None = None
 ) -> int:
-    """A VAO over one interleaved float32 VBO (and a uint32 index buffer); layout lists (attribute location, components)."""
+    """A VAO over one interleaved float32 VBO (and a uint32 index buffer);
+    layout lists (attribute location, components)."""
     data = np.ascontiguousarray(data, dtype=np.float32)
     vao = GL.glGenVertexArrays(1)
     GL.glBindVertexArray(vao)

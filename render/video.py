@@ -114,7 +114,8 @@ def i420_planes(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def encode_formats(frames: Iterable[av.VideoFrame], paths: Mapping[str, Path], fps: int) -> VideoInfo:
-    """Encode the same yuv420p frames into one file per format at once; every file appears only once all are complete."""
+    """Encode the same yuv420p frames into one file per format at once;
+    every file appears only once all are complete."""
     for path in paths.values():
         Path(path).parent.mkdir(parents=True, exist_ok=True)
     written: list[VideoInfo] = []

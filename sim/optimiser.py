@@ -362,8 +362,9 @@ def _write_outputs(study: Any, settings: SearchSettings, grid: SearchGrid, evalu
     for rank, (_, row) in enumerate(stable.head(settings.top).iterrows()):
         trial = study.trials[int(row.trial)]
         note = (
-            f"{settings.method} search, rank {rank + 1} of {len(stable)} stable trials of {len(table)}, trial {int(row.trial)}, "
-            f"cost {row.cost:.4f}" + ("" if original_cost is None else f" (the original's parameters: {original_cost:.4f})")
+            f"{settings.method} search, rank {rank + 1} of {len(stable)} stable trials of {len(table)}, "
+            f"trial {int(row.trial)}, cost {row.cost:.4f}"
+            + ("" if original_cost is None else f" (the original's parameters: {original_cost:.4f})")
             + f"\nstudy {settings.name()!r} in {settings.storage_url()}\nproduced by: {settings.command}"
         )  # fmt: skip
         text = candidate_toml(grid.strategy, settings.gait, trial.user_attrs["table"], note)

@@ -41,7 +41,10 @@ class RenderSettings(ConfigModel):
     @model_validator(mode="after")
     def _distinct_formats(self) -> RenderSettings:
         if not self.formats or len(set(self.formats)) != len(self.formats):
-            raise ValueError(f"render.formats must name each of webm and mp4 at most once, and at least one, not {list(self.formats)}")
+            raise ValueError(
+                "render.formats must name each of webm and mp4 at most once, and at least one, "
+                f"not {list(self.formats)}"
+            )
         return self
 
 

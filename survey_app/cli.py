@@ -1,4 +1,5 @@
-"""`spinestudy survey ...`: serve, init-db, export, set-password, unlock-admin, rotate-secret, migrate-manifest, simulate."""
+"""`spinestudy survey ...`: serve, init-db, export, set-password, unlock-admin, rotate-secret,
+migrate-manifest, simulate."""
 
 from __future__ import annotations
 
@@ -204,7 +205,10 @@ def simulate(
         outcomes = sim.simulate_http(url, manifest, prefs, n, seed, concurrency, realtime)
         answers = sum(len(o.acknowledged) for o in outcomes)
         errors = sum(o.errors for o in outcomes)
-        click.echo(f"{sum(o.completed for o in outcomes)}/{n} participants completed, {answers} answers acknowledged, {errors} errors")
+        click.echo(
+            f"{sum(o.completed for o in outcomes)}/{n} participants completed, "
+            f"{answers} answers acknowledged, {errors} errors"
+        )
         if errors:
             raise click.ClickException(f"{errors} answers were refused; see the server log")
         return

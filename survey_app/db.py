@@ -171,7 +171,8 @@ class WriterQueue:
 
 
 def _postgres_begin(conn: Any) -> None:
-    """Request transactions wait at most BUSY_TIMEOUT_S for a lock (start-up work, unmarked, waits as long as it takes)."""
+    """Request transactions wait at most BUSY_TIMEOUT_S for a lock
+    (start-up work, unmarked, waits as long as it takes)."""
     kind = conn.get_execution_options().get(WRITE_OPTION)
     if kind is None:
         return

@@ -60,7 +60,10 @@ def test_panels_of_unequal_length_or_start_are_named(fitting, tmp_path) -> None:
     short = plan_shot(load_motion(walking_log(tmp_path / "short", seconds=2.5)), 10, CameraSettings())
     assert timing_problem(["a", "b", "c"], [shot, shot, shot]) is None
     message = timing_problem(["a", "b", "c"], [shot, short, shot])
-    assert message == "its panels differ in length or start: a 30 frames from t = 0.000 s, b 25 frames from t = 0.000 s, c 30 frames from t = 0.000 s"
+    assert message == (
+        "its panels differ in length or start: "
+        "a 30 frames from t = 0.000 s, b 25 frames from t = 0.000 s, c 30 frames from t = 0.000 s"
+    )
 
 
 def test_stability_follows_the_run_log_and_names_the_reason() -> None:

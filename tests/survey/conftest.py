@@ -157,7 +157,10 @@ def stimuli(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def postgres_server_url() -> str:
     url = os.environ.get(POSTGRES_ENV)
     if not url:
-        pytest.fail(f"{POSTGRES_ENV} is not set: run the suite with `make test`, or export the URL `bash scripts/postgres.sh` prints")
+        pytest.fail(
+            f"{POSTGRES_ENV} is not set: run the suite with `make test`, "
+            "or export the URL `bash scripts/postgres.sh` prints"
+        )
     return url
 
 

@@ -80,7 +80,9 @@ def test_invalid_choices_and_too_long_reason(app, visitor) -> None:
     me.watch(trial["clip-id"])
     refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "most_natural": "Left"}), 400, "most_natural must be one of 'L', 'M' or 'R', not 'Left'")
     refused(app, lambda: me.post_json("/api/answer", {**good_body(trial), "reason": "y" * 1001}), 400, "at most 1000 are allowed")
-    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "skip"}), 400, "kind must be one of 'play', 'ended', 'pause', 'seek-blocked', 'ratechange', 'error', 'stalled' or 'waiting', not 'skip'")
+    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "skip"}), 400,
+            "kind must be one of 'play', 'ended', 'pause', 'seek-blocked', 'ratechange', 'error', 'stalled' "
+            "or 'waiting', not 'skip'")
     refused(app, lambda: me.request("POST", "/api/answer", content=b"not json", headers={"X-CSRFToken": me.csrf}), 400, "as JSON")
 
 

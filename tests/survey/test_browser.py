@@ -260,7 +260,8 @@ def test_a_playback_rate_of_16_is_undone_and_refused(server: Server, browser: Br
     page.wait_for_timeout(200)
     assert page.evaluate("document.getElementById('clip').playbackRate") == 1  # the page undid it
     page.evaluate("() => { const v = document.getElementById('clip'); v.pause(); v.currentTime = 0; }")
-    # an extension that pins 16x, so the page cannot undo it: the clip "ends" in 0.13 s, and the server does not believe it
+    # an extension that pins 16x, so the page cannot undo it: the clip "ends" in 0.13 s,
+    # and the server does not believe it
     page.evaluate("""() => { const v = document.getElementById('clip'); v.playbackRate = 16;
         Object.defineProperty(v, 'playbackRate', {get: () => 16, set: () => {}, configurable: true}); v.play(); }""")
     expect(page.locator("#warning")).to_contain_text("normal speed", timeout=10_000)

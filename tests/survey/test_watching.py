@@ -204,7 +204,8 @@ def test_every_ending_has_its_code_and_redirect(make_app) -> None:
 def test_tablets_can_be_allowed(make_app) -> None:
     app = make_app({"allow_tablet": True})
     me = Visitor(httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver", headers={
-        "User-Agent": "Mozilla/5.0 (iPad; CPU OS 17_0 like Mac OS X) AppleWebKit/605.1.15 (KHTML, like Gecko) Version/17.0 Mobile/15E148 Safari/604.1"}),
+        "User-Agent": "Mozilla/5.0 (iPad; CPU OS 17_0 like Mac OS X) AppleWebKit/605.1.15 (KHTML, like Gecko) "
+                      "Version/17.0 Mobile/15E148 Safari/604.1"}),
         retry_for_s=0)
     assert me.consent_and_check_screen(PROLIFIC_PID="ipad2", STUDY_ID="S").url.path == "/instructions"
 
