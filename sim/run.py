@@ -388,7 +388,9 @@ def _summarise(
         "energy_j": float(total.sum() * DT_SIM),
         "joint_limits": {
             joint: {"velocity": float(v), "torque": float(tq), "peak_velocity": float(peak)}
-            for joint, v, tq, peak in zip(ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0), strict=True)
+            for joint, v, tq, peak in zip(
+                ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0), strict=True
+            )
         },
         "foot_slip": {leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip, strict=True)},
     })  # fmt: skip
