@@ -59,6 +59,7 @@ def analyse(
     r = encode(included, study.baseline, study.strategies, tuple(study.gaits))
     rng = np.random.default_rng(study.seed if seed is None else seed)
     weights = bootstrap.resample_weights(len(r.participants), n_resamples, rng)
+    at_commands: pd.DataFrame | None
     if cot is not None:
         at_commands, cot_source = cot_at_commands(cot, study), "the sweep's stable runs at the filmed commands (--cot)"
     else:
@@ -75,7 +76,7 @@ def analyse(
     summary = {
         "study": study.name,
         "baseline": study.baseline,
-        "participants": {"total": int(len(excluded)), "included": len(r.participants),
+        "participants": {"total": len(excluded), "included": len(r.participants),
                          "excluded": int(excluded["excluded"].sum()),
                          "incomplete": int((~frame.groupby("participant_id")["completed"].all()).sum())},
         "trials_analysed": r.n_trials,

@@ -54,7 +54,7 @@ def baseline_relative(r: Rankings) -> np.ndarray:
     """(n, 3) per panel: +1 if the panel ranks above the baseline, −1 if below, 0 on most == least."""
     rank = r.panel_rank()
     base = rank[np.arange(r.n_trials), r.baseline_panel()][:, None]
-    score = np.sign(base - rank)
+    score: np.ndarray = np.sign(base - rank)
     score[r.conflict] = 0
     return score
 
@@ -67,7 +67,8 @@ def paper_relative(r: Rankings) -> np.ndarray:
     """
     panel = np.arange(3)[None, :]
     votes = (panel == r.most[:, None]).astype(np.float64) - (panel == r.least[:, None])
-    return (votes - votes[np.arange(r.n_trials), r.baseline_panel()][:, None]) / 2
+    relative: np.ndarray = (votes - votes[np.arange(r.n_trials), r.baseline_panel()][:, None]) / 2
+    return relative
 
 
 @dataclass(frozen=True)
@@ -138,7 +139,7 @@ def ratio_scores(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
                                           bounds=[bounds for *_, bounds, _ in statistics.values()])
     return pd.concat([
         _rows(t.grid, metric, ci, n, np.ones_like(base) if keep is None else keep)
-        for (metric, (_, _, n, _, keep)), ci in zip(statistics.items(), intervals)
+        for (metric, (_, _, n, _, keep)), ci in zip(statistics.items(), intervals, strict=True)
     ], ignore_index=True)
 
 
@@ -161,7 +162,7 @@ def _sign_tests(t: Tallies) -> pd.DataFrame:
     positive = ((t.natural_mean > 0) & shown).sum(axis=0)
     negative = ((t.natural_mean < 0) & shown).sum(axis=0)
     p = np.array([
-        stats.binomtest(int(k), int(k + m), 0.5).pvalue if k + m else np.nan for k, m in zip(positive, negative)
+        stats.binomtest(int(k), int(k + m), 0.5).pvalue if k + m else np.nan for k, m in zip(positive, negative, strict=True)
     ])
     nan = np.full(p.size, np.nan)
     return _rows(t.grid, "sign_test_p", bootstrap.Intervals(p, nan, nan, nan, nan[None]), positive + negative,

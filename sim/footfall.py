@@ -8,7 +8,9 @@ Contacts flicker for a step or two at touchdown and lift-off; runs shorter than
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +67,7 @@ def debounce(contact: np.ndarray, min_samples: int) -> np.ndarray:
     out = np.asarray(contact, dtype=bool).copy()
     for value in (False, True):
         edges = np.flatnonzero(np.diff(np.concatenate(([not out[0]], out, [not out[-1]]))))
-        for start, stop in zip(edges[:-1], edges[1:]):
+        for start, stop in itertools.pairwise(edges):
             inner = start > 0 and stop < len(out)  # leave runs that touch the window edges alone
             if out[start] == value and inner and stop - start < min_samples:
                 out[start:stop] = not value
@@ -77,7 +79,7 @@ def _circular(phases: np.ndarray) -> tuple[float, float]:
     if len(phases) == 0:
         return float("nan"), float("nan")
     z = np.mean(np.exp(2j * np.pi * phases))
-    resultant = min(abs(z), 1.0)
+    resultant = min(float(np.abs(z)), 1.0)
     std = np.sqrt(-2.0 * np.log(resultant)) / (2 * np.pi) if resultant > 0 else float("inf")
     return float(np.mod(np.angle(z) / (2 * np.pi), 1.0)), float(std)
 
@@ -128,7 +130,7 @@ def hildebrand_figure(footfall: Footfall, commanded: np.ndarray, title: str) -> 
     """Measured average stance (black = always in contact) beside the commanded pattern."""
     fig = Figure(figsize=(10, 3.2), layout="constrained")
     measured, planned = fig.subplots(1, 2, sharey=True)
-    duty = ", ".join(f"{label} {d:.2f}" for label, d in zip(LEG_LABELS, footfall.duty))
+    duty = ", ".join(f"{label} {d:.2f}" for label, d in zip(LEG_LABELS, footfall.duty, strict=True))
     _pattern(measured, footfall.stance_fraction, f"measured ({footfall.cycles} cycles)\nduty {duty}")
     _pattern(planned, commanded, "commanded")
     fig.suptitle(title)
@@ -177,6 +179,6 @@ def save_footfall_plots(run_dir: Path) -> list[Path]:
     paths = []
     for name, figure in figures.items():
         path = Path(run_dir) / name
-        write_atomic(path, lambda p, f=figure: f.savefig(p, dpi=120, format="png"))
+        write_atomic(path, partial(figure.savefig, dpi=120, format="png"))
         paths.append(path)
     return paths

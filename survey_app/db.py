@@ -142,7 +142,7 @@ class WriterQueue:
         self.timeout_s = timeout_s
 
     def open(self, _dbapi_connection: Any, record: Any) -> None:
-        record.info["writers"] = open(self.path, "a")  # closed with the connection, by close()
+        record.info["writers"] = open(self.path, "a")  # noqa: SIM115 - held for the connection's life, closed by close()
 
     def begin(self, conn: Any) -> None:
         kind = conn.get_execution_options().get(WRITE_OPTION)
@@ -171,7 +171,8 @@ class WriterQueue:
 
 
 def _postgres_begin(conn: Any) -> None:
-    """Request transactions wait at most BUSY_TIMEOUT_S for a lock (start-up work, unmarked, waits as long as it takes)."""
+    """Request transactions wait at most BUSY_TIMEOUT_S for a lock
+    (start-up work, unmarked, waits as long as it takes)."""
     kind = conn.get_execution_options().get(WRITE_OPTION)
     if kind is None:
         return

@@ -53,7 +53,7 @@ def background(renderer, model):
 
 
 def test_the_robot_is_drawn_at_the_look_at_point(renderer, model, background) -> None:
-    frame, view_projection = _draw(renderer, model, (0.0, 0.0, STAND_Z))
+    frame, _view_projection = _draw(renderer, model, (0.0, 0.0, STAND_Z))
     assert frame.shape == (HEIGHT, WIDTH, 3) and frame.dtype == np.uint8
     robot = _changed(frame, background)
     assert 0.02 < robot.mean() < 0.3  # a small dog in a wide shot, not an empty or a full frame
@@ -160,6 +160,6 @@ def test_a_panel_is_drawn_as_the_central_crop_of_the_whole_frame(model, tmp_path
     whole = list(draw_shot(model, shot, settings, camera))
     panel = list(draw_shot(model, shot, settings, camera, panel=True))
     assert panel[0].shape == (HEIGHT, 128, 3)
-    for full, cropped in zip(whole, panel):
+    for full, cropped in zip(whole, panel, strict=True):
         difference = np.abs(full[:, 96:224].astype(int) - cropped.astype(int))
         assert difference.mean() < 0.5 and (difference > 40).mean() < 0.002  # the robot's window may snap by a pixel

@@ -24,7 +24,7 @@ PARAMS = MpcParams.model_validate(
 )  # fmt: skip
 
 
-def _problem(schedule: np.ndarray, rot: np.ndarray = np.eye(3), com: np.ndarray = np.zeros(3)) -> MpcProblem:
+def _problem(schedule: np.ndarray, rot: np.ndarray = LEVEL, com: np.ndarray = ORIGIN) -> MpcProblem:
     horizon = schedule.shape[0]
     reference = np.zeros((horizon, 12))  # hold the origin, level and still
     forces_op = np.zeros((4, 3))
