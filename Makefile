@@ -1,7 +1,7 @@
 # Two entry points, each doing all of its own setup on a fresh Debian machine (as root):
 #   make run   - build the stimuli and serve the survey (spinestudy run; Ctrl-C stops it)
 #   make test  - run the whole test suite
-#   make lint  - the static checks CI runs before the tests (LINTERS below)
+#   make lint  - the static checks CI runs before the tests (LINTERS below; config in pyproject.toml)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -10,7 +10,7 @@ SYSTEM_PACKAGES := libosmesa6 chromium postgresql
 INSTALLED := $(VENV)/.installed
 PYTEST_ARGS ?=
 # one target per static check; `make lint` runs them all (add a checker: a lint-NAME target and its name here)
-LINTERS := lint-imports
+LINTERS := lint-imports lint-ruff lint-types
 
 .PHONY: run test lint $(LINTERS) setup system clean
 
@@ -25,6 +25,15 @@ lint: $(LINTERS)
 # the layers of docs/architecture.md and "no click in library code" ([tool.importlinter] in pyproject.toml)
 lint-imports: setup
 	$(BIN)/lint-imports
+
+# ruff's lint rules and its formatter's verdict
+lint-ruff: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+# mypy: every package checked, strict on sim, analysis, contracts and spinestudy
+lint-types: setup
+	$(BIN)/mypy
 
 setup: system $(INSTALLED)
 
