@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
 from contracts.manifest import PANELS
 
@@ -40,8 +39,7 @@ class Rankings:
     @property
     def conflict(self) -> np.ndarray:
         """most == least: the answers do not rank the panels."""
-        conflict: np.ndarray = self.most == self.least
-        return conflict
+        return self.most == self.least
 
     def panel_rank(self) -> np.ndarray:
         """(n, 3) TOP / MIDDLE / BOTTOM per panel; meaningless on conflict rows."""
@@ -78,8 +76,7 @@ class Rankings:
         )
 
     def baseline_panel(self) -> np.ndarray:
-        panel: np.ndarray = np.argmax(self.panel_strategy == 0, axis=1)
-        return panel
+        return np.argmax(self.panel_strategy == 0, axis=1)
 
 
 def encode(frame: pd.DataFrame, baseline: str, strategies: Sequence[str], gaits: Sequence[str]) -> Rankings:

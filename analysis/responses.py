@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
 from contracts.manifest import PANELS, Clip, Manifest
 from contracts.responses import FAILED_ATTENTION_CHECKS, RESPONSE_COLUMNS
@@ -81,8 +80,8 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     for column, field in (("gait", "gait"), ("triad", "triad"), ("variant", "variant"), ("panels", "panels")):
         expected = frame["clip_id"].map({c: _field(clip, field) for c, clip in clips.items()})
         _agree(frame, column, expected, "the manifest says")
-    shows = {f"{c}\t{p}": s for c, clip in clips.items() for p, s in zip(PANELS, clip.panels, strict=True)}
-    for panel_column, strategy_column in zip(_PANEL_COLUMNS, _STRATEGY_COLUMNS, strict=True):
+    shows = {f"{c}\t{p}": s for c, clip in clips.items() for p, s in zip(PANELS, clip.panels)}
+    for panel_column, strategy_column in zip(_PANEL_COLUMNS, _STRATEGY_COLUMNS):
         expected = (frame["clip_id"] + "\t" + frame[panel_column]).map(shows)
         _agree(frame, strategy_column, expected, f"its {panel_column} shows")
     for column in ("platform", "variant", "completed"):

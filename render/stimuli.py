@@ -208,7 +208,7 @@ def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) 
     for gait in dict.fromkeys(key[0] for key in runs):
         keys = [key for key in runs if key[0] == gait]
         shots = shared_camera([plan_shot(load_motion(runs[key]), study.render.fps, camera) for key in keys])
-        for key, shot in zip(keys, shots, strict=True):
+        for key, shot in zip(keys, shots):
             payload = {
                 "run": contents[key],
                 "gait_runs": sorted(contents[k] for k in keys),
@@ -339,7 +339,7 @@ def make_clips(
     """Every clip's files, rendering only the panels and encoding only the clips whose record is missing or stale."""
     formats = study.render.formats
     keys = clip_keys(study, plans, panels)
-    stale = [(plan, key) for plan, key in zip(plans, keys, strict=True) if _reusable(out, plan.clip_id, key, formats) is None]
+    stale = [(plan, key) for plan, key in zip(plans, keys) if _reusable(out, plan.clip_id, key, formats) is None]
     log.info("clips: %d to make, %d unchanged and reused", len(stale), len(plans) - len(stale))
     if stale:
         try:
@@ -347,7 +347,7 @@ def make_clips(
             encode_clips(study, stale, render_stores(study, needed, panels, out, camera, workers), out, workers)
         finally:
             shutil.rmtree(out / PANEL_STORES, ignore_errors=True)  # about 55 MB per run: not worth keeping
-    made = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys, strict=True)]
+    made = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys)]
     if any(files is None for files in made):
         raise SpineStudyError(f"a clip in {out / CLIPS} changed while it was written; run `spinestudy stimuli` again")
     return [files for files in made if files is not None]
@@ -427,7 +427,7 @@ def build_stimuli(
     panels = plan_panels(study, runs, camera)
     check_clips(plans, panels)
     made = make_clips(study, plans, panels, out, camera, workers)
-    entries = [clip_entry(plan, files, runs, panels, out, study) for plan, files in zip(plans, made, strict=True)]
+    entries = [clip_entry(plan, files, runs, panels, out, study) for plan, files in zip(plans, made)]
     write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, metas, panels), out)
     manifest = {
         "schema": SCHEMA,

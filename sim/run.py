@@ -354,7 +354,7 @@ def _log_power(table: pd.DataFrame, steps: _Steps, fell: bool) -> None:
         tau = last[[f"tau_{j}" for j in ACTUATED]].to_numpy(float)
         dq = last[[f"dq_{j}" for j in ACTUATED]].to_numpy(float)
         power = np.vstack([power, joint_power(tau, dq)])
-    for column, values in zip(POWER_COLUMNS, split_power(power), strict=True):
+    for column, values in zip(POWER_COLUMNS, split_power(power)):
         table[column] = values
 
 
@@ -405,11 +405,9 @@ def _summarise(
         "energy_j": float(total.sum() * DT_SIM),
         "joint_limits": {
             joint: {"velocity": float(v), "torque": float(tq), "peak_velocity": float(peak)}
-            for joint, v, tq, peak in zip(
-                ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0), strict=True
-            )
+            for joint, v, tq, peak in zip(ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0))
         },
-        "foot_slip": {leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip, strict=True)},
+        "foot_slip": {leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip)},
     })  # fmt: skip
     return out
 

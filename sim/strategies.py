@@ -211,15 +211,6 @@ class TimeVaryingSpine:
         return SpineCommand(self._amplitude * np.sin(angle), self._kp.copy(), self._kd.copy())
 
 
-class StrategyClass(Protocol):
-    """A strategy's class: built from its per-joint parameters, whose dataclass is `Joint` (None: it has none)."""
-
-    @property
-    def Joint(self) -> type[Any] | None: ...
-
-    def __call__(self, name: str, joints: tuple[Any, ...], compat: str = "none") -> Strategy: ...
-
-
 # strategy name (the TOML section) -> class; time-real and time-opt differ only in their numbers
 STRATEGIES: dict[str, StrategyClass] = {
     "fixed": FixedSpine,

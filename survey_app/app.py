@@ -18,6 +18,7 @@ from werkzeug.wrappers import Response
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
 from survey_app import attention, credentials
+from survey_app.stimuli import sync_stimuli
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
 from contracts.manifest import load_manifest

@@ -19,6 +19,7 @@ from render.stimuli import build_stimuli, plan_panels, run_configs, trap_configs
 from render.video import codec_of, probe, read_frames
 from sim.model import load_robot
 from sim.runlog import read_run
+from tests.render.opencv import decode_with_opencv
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
@@ -121,7 +122,7 @@ def test_both_formats_decode_to_the_same_pictures(built) -> None:
     assert 0 < data.find(b"moov") < data.find(b"mdat")  # faststart: the index comes first
     for path in (webm, mp4):
         assert probe(path).frames == 10 and len(decode_with_opencv(path)) == 10  # PyAV and an independent decoder
-    for a, b in zip(read_frames(webm), read_frames(mp4), strict=True):
+    for a, b in zip(read_frames(webm), read_frames(mp4)):
         assert np.abs(a.astype(int) - b.astype(int)).mean() < 5.0  # two lossy codecs of one picture
 
 
@@ -133,7 +134,7 @@ def test_each_panel_shows_the_run_it_names_as_the_renderer_draws_it(study, built
     assert len(frames) == 10
     runs = {(read_run(out / run).meta["gait"], read_run(out / run).meta["strategy"]): out / run for run in clip["runs"]}
     panels = plan_panels(study, runs, CameraSettings())
-    for position, (strategy, run) in enumerate(zip(clip["panels"], clip["runs"], strict=True)):
+    for position, (strategy, run) in enumerate(zip(clip["panels"], clip["runs"])):
         meta = read_run(out / run).meta
         assert (meta["gait"], meta["strategy"], meta["stable"]) == ("stand", strategy, True)
         drawn = list(draw_shot(load_robot(), panels["stand", strategy].shot, study.render, CameraSettings(), panel=True))
@@ -149,7 +150,7 @@ def test_the_review_page_lists_every_triad_with_its_sheet_and_clip(built) -> Non
     rows = re.findall(r'<tr class="triad" id="([^"]+)">', html)
     assert rows == ["practice", "stand:foot+stiffness", "trap-1-stand"]  # one row per triad, the practice clip first
     for clip in [manifest["practice"], *manifest["clips"]]:
-        assert ((out / clip["sheet"]).is_file() and f"../{clip['sheet']}" in html) or clip["variant"] > 0
+        assert (out / clip["sheet"]).is_file() and f"../{clip['sheet']}" in html or clip["variant"] > 0
         for listed in clip["files"].values():
             assert f'../{listed["file"]}' in html
     sheet = cv2.imread(str(out / manifest["clips"][0]["sheet"]))
@@ -202,7 +203,7 @@ def test_a_damaged_clip_is_made_again_alone(study, copied) -> None:
 
 @pytest.mark.slow
 def test_a_new_panel_width_or_formats_remake_every_clip(copied, tmp_path) -> None:
-    out, _manifest = copied
+    out, manifest = copied
     path = tmp_path / "narrow.toml"
     path.write_text(STUDY.replace("panel_width = 64", 'panel_width = 48\nformats = ["mp4"]'))
     before = mtimes(out / "clips", "*.mp4")

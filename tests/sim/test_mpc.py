@@ -22,6 +22,8 @@ PARAMS = MpcParams.model_validate(
         "force_weights": AxisWeights(x=0.1, y=0.2, z=0.1),
     }
 )  # fmt: skip
+LEVEL = np.eye(3)
+ORIGIN = np.zeros(3)
 
 
 def _problem(schedule: np.ndarray, rot: np.ndarray = LEVEL, com: np.ndarray = ORIGIN) -> MpcProblem:
