@@ -15,12 +15,12 @@ import pandas as pd
 from analysis import bootstrap, hypotheses, positions, power, reliability, scores
 from analysis.cot import cot_at_commands
 from analysis.exclusions import exclusions, rule_counts
-from contracts.preferences import Preferences
 from analysis.rankings import encode
 from analysis.responses import check_responses
+from contracts.manifest import Manifest
+from contracts.preferences import Preferences
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
-from contracts.manifest import Manifest
 
 DEFAULT_RESAMPLES = 1000
 DEFAULT_SPLITS = 200

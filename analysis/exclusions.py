@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import pandas as pd
 
-from spinestudy.study import ExclusionRules
 from contracts.exclusion import DUPLICATE_PLATFORM_ID, RULES, SPEEDER, ParticipantRow, TrialRow, exclusion_reasons
 from contracts.manifest import Manifest
+from spinestudy.study import ExclusionRules
 
 EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason"]
 MISSING_TIMING = "missing-timing"

@@ -30,11 +30,11 @@ from tqdm import tqdm
 
 from analysis import bootstrap
 from analysis.participants import expected_scores, simulate_rankings
-from contracts.preferences import Preferences
 from analysis.scores import ALL_GAITS, baseline_relative, participant_means
+from contracts.manifest import Manifest
+from contracts.preferences import Preferences
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
-from contracts.manifest import Manifest
 
 TARGET_POWER = 0.8
 _CHUNK = 8_000_000  # weight-matrix elements per block of simulated studies (64 MB)

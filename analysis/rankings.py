@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from spinestudy.errors import SpineStudyError
 from contracts.manifest import PANELS
+from spinestudy.errors import SpineStudyError
 
 TOP, MIDDLE, BOTTOM = 0, 1, 2
 

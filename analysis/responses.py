@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from spinestudy.errors import SpineStudyError
 from contracts.manifest import PANELS, Clip, Manifest
 from contracts.responses import FAILED_ATTENTION_CHECKS, RESPONSE_COLUMNS
+from spinestudy.errors import SpineStudyError
 
 _PANEL_COLUMNS = ["most_natural_panel", "least_natural_panel", "interact_panel"]
 _STRATEGY_COLUMNS = ["most_natural_strategy", "least_natural_strategy", "interact_strategy"]

@@ -29,11 +29,11 @@ import numpy as np  # noqa: E402
 from analysis.analyse import analyse  # noqa: E402
 from analysis.outputs import write_outputs  # noqa: E402
 from analysis.participants import simulate_responses  # noqa: E402
-from contracts.preferences import load_preferences  # noqa: E402
 from analysis.responses import read_responses  # noqa: E402
+from contracts.manifest import load_manifest  # noqa: E402
+from contracts.preferences import load_preferences  # noqa: E402
 from render.design import make_design  # noqa: E402
 from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study  # noqa: E402
-from contracts.manifest import load_manifest  # noqa: E402
 
 TARGET_S = 30.0
 

@@ -1,6 +1,6 @@
-"""The stimulus manifest (docs/stimulus-manifest.md) as the survey reads it.
+"""The stimulus manifest (docs/stimulus-manifest.md): render writes it, the survey and the analysis read it.
 
-Only the fields the survey needs are kept; a manifest that would make the
+Only the fields the readers need are kept; a manifest that would make the
 survey show the wrong thing (missing files, a triad without all its variants)
 is refused at start-up instead of failing mid-study.
 """
@@ -19,6 +19,8 @@ from spinestudy.errors import SpineStudyError
 CLIP_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+:-]{0,199}")  # the survey's ClipId input (survey_app.inputs)
 
 
+MANIFEST_FILE = "manifest.json"  # in the stimuli folder
+SCHEMA = 2  # what render writes; a schema 1 manifest (WebM only) still reads
 MIME_TYPES = {"webm": "video/webm", "mp4": "video/mp4"}
 
 
@@ -62,7 +64,7 @@ class Manifest:
 
 def load_manifest(stimuli_dir: Path) -> Manifest:
     """Read `manifest.json` in `stimuli_dir`; every problem names the field."""
-    path = Path(stimuli_dir).resolve() / "manifest.json"  # clip paths absolute, as the database stores them relative to the resolved folder
+    path = Path(stimuli_dir).resolve() / MANIFEST_FILE  # clip paths absolute, as the database stores them relative to the resolved folder
     try:
         raw = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -128,7 +130,7 @@ def _clip(body: dict[str, Any], root: Path) -> Clip:
         gait=str(body["gait"]),
         triad=str(body["triad"]),
         variant=int(body["variant"]),
-        panels=panels,  # type: ignore[arg-type]
+        panels=panels,
         path=path,
         duration_s=float(body["duration_s"]),
         width=int(body["width"]),

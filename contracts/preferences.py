@@ -177,7 +177,7 @@ def choose_many(
     agrees = rng.random(n) < prefs.interact_agreement
     other = np.where(rng.random(n) < 0.5, middle, least)
     interact = np.where(agrees, most, other)
-    clicked = rng.integers(0, 3, size=n)
+    clicked = rng.integers(0, 3, size=(n,))
     if lining is not None:
         clicked = np.where(lining >= 0, lining, clicked)
     return tuple(np.where(careless, clicked, answer) for answer in (most, least, interact))  # type: ignore[return-value]

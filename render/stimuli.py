@@ -42,6 +42,8 @@ from render.meshes import robot_geometry
 from render.panels import PanelStore, encode_clip_files, render_panel
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
 from render.video import CODEC_NAMES, ENCODINGS, VideoInfo
+from contracts.manifest import MANIFEST_FILE as MANIFEST
+from contracts.manifest import SCHEMA
 from sim.batch import check_output_dir, run_batch
 from sim.model import load_robot
 from sim.run import RunConfig
@@ -50,8 +52,6 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.study import RenderSettings, Study, load_study
 
-SCHEMA = 2
-MANIFEST = "manifest.json"
 RUNS, CLIPS, PANEL_STORES, REVIEW = "runs", "clips", ".panels", "review"
 PRACTICE = "practice"
 RENDER_VERSION = 3  # bump when the scene changes, so cached clips are drawn again

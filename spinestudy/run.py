@@ -10,8 +10,8 @@ stimuli to report, before recruiting anyone.
 Each stage is reused through its own library function (`render.stimuli.make_stimuli`,
 `survey_app.simulate.simulate_http`, `analysis.stage.analyse_to_folder`), each
 returning a typed result; this module only sequences them and owns the server's
-lifetime. It sits on top of the stages and is the one place that imports
-both the survey and the analysis (docs/architecture.md).
+lifetime. It sits on top of the stages: with spinestudy/commands.py, the only
+modules that import both the survey and the analysis (docs/architecture.md).
 """
 
 from __future__ import annotations

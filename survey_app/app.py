@@ -15,13 +15,13 @@ from sqlalchemy.orm import Session
 from werkzeug.middleware.proxy_fix import ProxyFix
 from werkzeug.wrappers import Response
 
+from contracts.manifest import load_manifest
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
 from survey_app import attention, credentials
-from survey_app.stimuli import sync_stimuli
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
-from contracts.manifest import load_manifest
+from survey_app.stimuli import sync_stimuli
 
 log = logging.getLogger(__name__)
 

@@ -11,10 +11,10 @@ from pathlib import Path
 import click
 from sqlalchemy import Engine
 
+from contracts.manifest import Manifest
 from spinestudy.scaffold import STUDY_DEFAULT_HELP, default_study_file
 from spinestudy.study import Study, load_study
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
-from contracts.manifest import Manifest
 
 db_option = click.option(
     "--db", "database_url", envvar="DATABASE_URL", default=DEFAULT_DATABASE_URL, show_default=True,
@@ -133,9 +133,9 @@ def rotate_secret(database_url: str) -> None:
 @study_option
 def migrate_manifest(database_url: str, stimuli_dir: Path, study_file: Path) -> None:
     """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
+    from contracts.manifest import load_manifest
     from survey_app import stimuli
     from survey_app.db import session_factory
-    from contracts.manifest import load_manifest
 
     manifest = load_manifest(stimuli_dir)
     instructed = instructed_items(load_study(study_file), manifest)
@@ -192,10 +192,10 @@ def simulate(
     study_file: Path,
 ) -> None:
     """Simulated participants with known preferences take the study."""
+    from contracts.manifest import load_manifest
     from contracts.preferences import load_preferences
     from survey_app import simulate as sim
     from survey_app.db import session_factory
-    from contracts.manifest import load_manifest
 
     if (url is None) == (database_url is None):
         raise click.UsageError("give exactly one of --url (drive a running survey) or --db (write directly)")

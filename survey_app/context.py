@@ -7,10 +7,10 @@ from typing import Any
 from flask import current_app, g, request, session
 from sqlalchemy.orm import Session
 
+from contracts.manifest import Manifest
 from spinestudy.study import Study
 from survey_app import db as database
 from survey_app.config import SurveyConfig
-from contracts.manifest import Manifest
 from survey_app.models import Participant
 
 

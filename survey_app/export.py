@@ -11,12 +11,12 @@ from typing import Any
 import pandas as pd
 from sqlalchemy.orm import Session
 
+from contracts.exclusion import ParticipantRow, TrialRow, exclusion_reasons
+from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.study import ExclusionRules
 from survey_app import store
-from contracts.exclusion import ParticipantRow, TrialRow, exclusion_reasons
-from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES
 from survey_app.models import Participant
 
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula

@@ -24,7 +24,6 @@ from werkzeug.datastructures import MultiDict
 
 from contracts.manifest import CLIP_ID
 
-
 MAX_TEXT_CHARS = 10_000  # no field is longer; the reason has its own, smaller, study limit
 MAX_MEDIA_TIME_S = 86_400.0
 MAX_SCREEN_PX = 100_000

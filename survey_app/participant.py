@@ -16,11 +16,11 @@ from flask import Blueprint, current_app, g, redirect, render_template, request,
 from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
+from contracts.manifest import MIME_TYPES
 from survey_app import attention, store, throttle
 from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
 from survey_app.device import device_class, parse_user_agent
 from survey_app.inputs import ConsentForm, EntryQuery, FormInput, MediaPath, Rejected, ScreenForm, accepts
-from contracts.manifest import MIME_TYPES
 from survey_app.models import Assignment, Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 

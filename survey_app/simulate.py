@@ -22,12 +22,12 @@ import numpy as np
 from sqlalchemy.orm import Session
 from tqdm import tqdm
 
+from contracts.manifest import Manifest
 from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, choose, draw_responder
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import SurveySettings
 from survey_app import store
 from survey_app.inputs import Answer as PostedAnswer
-from contracts.manifest import Manifest
 from survey_app.models import utcnow
 from survey_app.store import Identity
 

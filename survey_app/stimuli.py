@@ -19,8 +19,8 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from spinestudy.errors import SpineStudyError
 from contracts.manifest import Clip, Manifest
+from spinestudy.errors import SpineStudyError
 from survey_app.models import Stimulus, Study
 
 MEANING = ("gait", "triad", "variant", "panels", "is_practice", "is_attention", "attention_panel")  # what an answer is about

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from contracts.preferences import Preferences
 from contracts.manifest import Manifest, load_manifest
+from contracts.preferences import Preferences
 from tests.analysis.study_data import TRUE_UTILITIES, make_clips, write_stimuli
 
 

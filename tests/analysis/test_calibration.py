@@ -22,9 +22,9 @@ import pytest
 
 from analysis import bootstrap
 from analysis.participants import expected_scores, simulate_rankings
-from contracts.preferences import Preferences
 from analysis.scores import ALL_GAITS, plackett_luce, ratio_scores
 from contracts.manifest import Manifest
+from contracts.preferences import Preferences
 from tests.analysis.study_data import BASELINE, GAITS, STRATEGIES, TRUE_UTILITIES
 
 STUDIES = 200

@@ -15,9 +15,9 @@ import pytest
 from click.testing import CliRunner, Result
 
 from analysis.participants import simulate_responses
+from contracts.manifest import Manifest
 from contracts.preferences import Preferences
 from spinestudy.cli import cli
-from contracts.manifest import Manifest
 from tests.analysis.study_data import make_clips, write_stimuli
 from tests.survey.conftest import db_url  # noqa: F401  (the survey's SQLite / PostgreSQL fixture)
 

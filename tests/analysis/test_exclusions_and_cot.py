@@ -12,11 +12,11 @@ from analysis.analyse import analyse
 from analysis.cot import cot_at_commands, read_cot
 from analysis.exclusions import exclusions
 from analysis.participants import simulate_responses
-from contracts.preferences import Preferences
 from analysis.responses import check_responses
+from contracts.manifest import Manifest
+from contracts.preferences import Preferences
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study, load_study
-from contracts.manifest import Manifest
 
 
 @pytest.fixture(scope="module")

@@ -15,9 +15,9 @@ from analysis.analyse import analyse
 from analysis.cot import cot_of_filmed_runs
 from analysis.hypotheses import pooled_efficiency
 from analysis.participants import simulate_responses
+from contracts.manifest import Manifest, load_manifest
 from contracts.preferences import Preferences
 from spinestudy.study import load_study
-from contracts.manifest import Manifest, load_manifest
 from tests.analysis.study_data import STRATEGIES, TRUE_UTILITIES, make_clips, write_stimuli
 
 GAITS = ("walk", "trot", "turn")

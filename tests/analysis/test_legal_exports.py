@@ -22,12 +22,12 @@ from hypothesis import strategies as st
 
 from analysis.analyse import analyse
 from analysis.participants import simulate_responses
+from contracts.manifest import PANELS, Manifest
 from contracts.preferences import Preferences
 from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import ExclusionRules, Study, load_study
-from contracts.manifest import PANELS, Manifest
 from tests.analysis.study_data import TRUE_UTILITIES
 
 BOUNDED = ("naturalness", "naturalness_paper", "best_worst")

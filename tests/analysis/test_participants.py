@@ -10,10 +10,10 @@ import pandas as pd
 import pytest
 
 from analysis.participants import simulate_responses
+from contracts.manifest import Manifest
 from contracts.preferences import Preferences, Responder, choose, choose_many, load_preferences, parse_preferences
 from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.errors import SpineStudyError
-from contracts.manifest import Manifest
 
 N_DRAWS = 200_000
 

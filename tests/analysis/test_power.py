@@ -11,11 +11,11 @@ import pytest
 from click.testing import CliRunner
 
 from analysis.participants import expected_scores, simulate_responses
-from contracts.preferences import Preferences, load_preferences
 from analysis.power import Effect, _crossing, _grid, detection_power, with_effect
+from contracts.manifest import Manifest
+from contracts.preferences import Preferences, load_preferences
 from spinestudy.cli import cli
 from spinestudy.study import Study, load_study
-from contracts.manifest import Manifest
 
 STUDY = "data/study.toml"
 

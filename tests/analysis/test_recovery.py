@@ -10,9 +10,9 @@ import pytest
 
 from analysis.analyse import Results, analyse
 from analysis.participants import simulate_responses
+from contracts.manifest import Manifest
 from contracts.preferences import Preferences
 from spinestudy.study import Study, load_study
-from contracts.manifest import Manifest
 from tests.analysis.study_data import TRUE_UTILITIES
 
 # Twelve 95 % intervals all cover the truth in only about half of all simulated studies

@@ -7,10 +7,10 @@ import pandas as pd
 
 from analysis.analyse import analyse
 from analysis.participants import simulate_responses
-from contracts.preferences import Preferences
 from analysis.report import ranking
-from spinestudy.study import load_study
 from contracts.manifest import Manifest
+from contracts.preferences import Preferences
+from spinestudy.study import load_study
 from tests.analysis.study_data import TRUE_UTILITIES
 
 

@@ -35,9 +35,9 @@ import pandas as pd
 import pytest
 
 from analysis.analyse import Results, analyse
+from contracts.manifest import PANELS, Manifest, load_manifest
 from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.study import Study, parse_study
-from contracts.manifest import PANELS, Manifest, load_manifest
 from tests.analysis.study_data import make_clips, write_stimuli
 
 STRATEGIES = ("foot", "stiffness", "time-opt")

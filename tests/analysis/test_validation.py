@@ -11,11 +11,11 @@ import pytest
 from analysis.analyse import analyse
 from analysis.exclusions import exclusions
 from analysis.participants import simulate_responses
-from contracts.preferences import Preferences
 from analysis.responses import check_responses
+from contracts.manifest import Manifest
+from contracts.preferences import Preferences
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study, load_study
-from contracts.manifest import Manifest
 from tests.analysis.study_data import TRUE_UTILITIES
 
 

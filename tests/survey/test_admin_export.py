@@ -10,9 +10,9 @@ import pandas as pd
 import pytest
 from flask import Flask
 
+from contracts.responses import EXPORT_COLUMNS
 from spinestudy.study import ExclusionRules
 from survey_app import credentials, store
-from contracts.responses import EXPORT_COLUMNS
 from survey_app.export import participant_exclusions
 from tests.survey.conftest import STRATEGIES, Visitor
 

@@ -11,13 +11,13 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner, Result
 
+from contracts.responses import EXPORT_COLUMNS
 from spinestudy.cli import cli
 from spinestudy.study import ExclusionRules
 from survey_app import credentials, store
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.db import make_engine, session_factory
-from contracts.responses import EXPORT_COLUMNS
 from survey_app.export import participant_exclusions
 from tests.survey.conftest import Server, Visitor
 

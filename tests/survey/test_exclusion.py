@@ -1,7 +1,6 @@
 """The exclusion rules on hand-made participants, each breaking exactly one rule."""
 
 
-from spinestudy.study import ExclusionRules
 from contracts.exclusion import (
     DUPLICATE_PLATFORM_ID,
     NOT_WATCHED,
@@ -12,6 +11,7 @@ from contracts.exclusion import (
     TrialRow,
     exclusion_reasons,
 )
+from spinestudy.study import ExclusionRules
 
 RULES = ExclusionRules()  # N = 3, speeders < 0.5 x clip time, lining >= 90 %
 

@@ -26,9 +26,9 @@ from survey_app import credentials, db, store, throttle
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.inputs import Answer
-from survey_app.stimuli import ManifestChanged
 from survey_app.models import AdminSession, Assignment, Participant, Stimulus, TrialResponse, utcnow
 from survey_app.simulate import SOURCE
+from survey_app.stimuli import ManifestChanged
 from tests.survey.conftest import REPO, STUDY_TOML, Visitor, database_digest, participant_page_data
 
 PASSWORD = "hardening tests use this secret"
@@ -381,9 +381,9 @@ def test_reserved_attempts_lock_and_unlock_on_the_database_clock(admin_app) -> N
 def login_server(survey_config: SurveyConfig, admin_app: Flask):
     from dataclasses import replace
 
-    from tests.survey.conftest import Server
-
     from werkzeug.security import generate_password_hash
+
+    from tests.survey.conftest import Server
 
     with admin_app.extensions["spinestudy"]["sessions"]() as session:  # a cheap hash: counting is tested, not scrypt
         store.put_setting(session, "admin_password_hash", generate_password_hash(PASSWORD, "pbkdf2:sha256:1000"))
