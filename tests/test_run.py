@@ -130,9 +130,12 @@ def test_an_installed_wheel_inits_and_runs_the_demo_outside_the_checkout(demo: D
     The demo's cached stimuli are copied in (the installed code finds every
     run and clip cached), and a handful of quick participants keeps it short.
     """
+    source = tmp_path / "source"  # a clean copy: setuptools would add a stale build/lib of the checkout to the wheel
+    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
+        ".*", "build", "*.egg-info", "__pycache__", "test-artifacts", "stimuli", "demo", "survey.db*"))
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(wheels),
-                    str(REPO)], check=True, capture_output=True, timeout=300)
+                    str(source)], check=True, capture_output=True, timeout=300)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     python = venv / "bin" / "python"
