@@ -48,6 +48,8 @@ from render.panels import PanelStore, encode_clip_files, render_panel
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
 from render.video import CODEC_NAMES, ENCODINGS, VideoInfo
 from render.visuals import MESH_DIR
+from contracts.manifest import MANIFEST_FILE as MANIFEST
+from contracts.manifest import SCHEMA
 from sim.batch import check_output_dir, run_batch
 from sim.model import load_robot
 from sim.run import LIMP_GAIT, RunConfig
@@ -57,8 +59,6 @@ from spinestudy.files import write_atomic
 from spinestudy.sourcehash import source_digest
 from spinestudy.study import RenderSettings, Study, load_study
 
-SCHEMA = 2
-MANIFEST = "manifest.json"
 RUNS, CLIPS, PANEL_STORES, REVIEW = "runs", "clips", ".panels", "review"
 PRACTICE = "practice"
 ATTENTION = "attention"  # the triad of every trap clip
