@@ -1,7 +1,7 @@
 # Two entry points, each doing all of its own setup on a fresh Debian machine (as root):
 #   make run   - build the stimuli and serve the survey (spinestudy run; Ctrl-C stops it)
 #   make test  - run the whole test suite
-#   make lint  - ruff's lint rules and mypy (the config is in pyproject.toml)
+#   make lint  - the static checks CI runs before the tests (LINTERS below)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -9,8 +9,10 @@ BIN := $(VENV)/bin
 SYSTEM_PACKAGES := libosmesa6 chromium postgresql
 INSTALLED := $(VENV)/.installed
 PYTEST_ARGS ?=
+# one target per static check; `make lint` runs them all (add a checker: a lint-NAME target and its name here)
+LINTERS := lint-ruff lint-mypy
 
-.PHONY: run test lint format-check setup system clean
+.PHONY: run test lint $(LINTERS) format-check setup system clean
 
 run: setup
 	$(BIN)/spinestudy run
@@ -18,8 +20,13 @@ run: setup
 test: setup
 	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(BIN)/python -m pytest $(PYTEST_ARGS)
 
-lint: $(INSTALLED)
+lint: $(LINTERS)
+
+# ruff's lint rules and mypy, configured in pyproject.toml ([tool.ruff], [tool.mypy])
+lint-ruff: $(INSTALLED)
 	$(BIN)/ruff check .
+
+lint-mypy: $(INSTALLED)
 	$(BIN)/mypy
 
 # the formatter's verdict, kept apart from lint until the tree has been formatted once
