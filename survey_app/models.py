@@ -87,7 +87,8 @@ class Stimulus(Base):
     def media(self) -> dict[str, dict[str, str]]:
         """The clip's files by format (webm, mp4), in the manifest's order."""
         if self.sources:
-            return json.loads(self.sources)
+            sources: dict[str, dict[str, str]] = json.loads(self.sources)
+            return sources
         return {"webm": {"file": self.file, "sha256": self.sha256 or ""}}
 
 
