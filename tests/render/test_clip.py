@@ -36,7 +36,7 @@ def test_render_writes_a_clip_opencv_decodes(run_dir, tmp_path) -> None:
 
 def test_a_camera_file_moves_the_view(run_dir, tmp_path) -> None:
     camera = tmp_path / "camera.toml"
-    camera.write_text("[camera]\neye = [0.0, 2.5, 0.6]\nfov_deg = 40\n")
+    camera.write_text("[camera]\neye_m = [0.0, 2.5, 0.6]\nfov_deg = 40\n")
     outs = []
     for name, extra in (("default", []), ("side", ["--camera", str(camera)])):
         out = tmp_path / f"{name}.webm"

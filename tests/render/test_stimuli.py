@@ -70,7 +70,7 @@ def test_the_manifest_has_the_documented_fields_and_every_clip(built) -> None:
     assert on_disk == manifest
     assert set(manifest) == TOP_FIELDS
     assert (manifest["schema"], manifest["study"], manifest["seed"], manifest["variants"]) == (2, "reduced", 5, 2)
-    assert manifest["formats"] == ["webm", "mp4"] and manifest["render"]["camera"]["eye"] == [1.68, 1.57, 1.22]
+    assert manifest["formats"] == ["webm", "mp4"] and manifest["render"]["camera"]["eye_m"] == [1.68, 1.57, 1.22]
     assert [c["clip_id"] for c in manifest["clips"]] == ["stand-foot-stiffness-v0", "stand-foot-stiffness-v1"]
     for clip in [manifest["practice"], *manifest["clips"]]:
         assert set(clip) == CLIP_FIELDS
