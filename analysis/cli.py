@@ -61,6 +61,7 @@ def power(
         prefs = preferences_from_results(pilot.scores, pilot.position_bias, h["H1"]["share"], excluded, study)
         source = f"fitted to the pilot {responses_file} ({h['participants']['included']} analysed participants)"
     else:
+        assert preferences_file is not None  # exactly one of the two, checked above
         prefs = load_preferences(preferences_file)
         prefs.check_covers(tuple(study.gaits), (study.baseline, *study.strategies))
         excluded = prefs.careless_share

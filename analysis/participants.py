@@ -7,7 +7,7 @@ a study whose true utilities are known lets the analysis prove it recovers them.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from itertools import permutations
 
 import numpy as np
@@ -15,12 +15,20 @@ import pandas as pd
 
 from analysis.rankings import Rankings
 from contracts.manifest import Clip, Manifest
-from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, choose_many, draw_responder, panel_index, written_reasons
+from contracts.preferences import (
+    PAGE_LOAD_S,
+    Preferences,
+    Responder,
+    choose_many,
+    draw_responder,
+    panel_index,
+    written_reasons,
+)
 from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
 
-_SIMULATION_EPOCH = datetime(2026, 1, 5, 9, 0, tzinfo=timezone.utc)
+_SIMULATION_EPOCH = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 
 
 def simulate_responses(

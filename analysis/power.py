@@ -180,7 +180,7 @@ def preferences_from_results(scores: pd.DataFrame, position_bias: pd.DataFrame, 
                     "(no ranked trials, or a strategy always won or lost), so a larger study is needed")
     bias = position_bias.query("gait == @ALL_GAITS and metric == 'pl_utility'").set_index("panel")["value"]
     position = tuple(float(bias.get(p, 0.0)) if np.isfinite(bias.get(p, np.nan)) else 0.0 for p in ("L", "M", "R"))
-    return Preferences(utilities=utilities, noise=1.0, position_bias=position,  # type: ignore[arg-type]
+    return Preferences(utilities=utilities, noise=1.0, position_bias=position,
                        careless_share=excluded_share, interact_agreement=min(max(h1_share, 0.0), 1.0))
 
 

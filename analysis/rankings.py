@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from contracts.manifest import PANELS
+from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
 
 TOP, MIDDLE, BOTTOM = 0, 1, 2
@@ -39,7 +39,8 @@ class Rankings:
     @property
     def conflict(self) -> np.ndarray:
         """most == least: the answers do not rank the panels."""
-        return self.most == self.least
+        conflict: np.ndarray = self.most == self.least
+        return conflict
 
     def panel_rank(self) -> np.ndarray:
         """(n, 3) TOP / MIDDLE / BOTTOM per panel; meaningless on conflict rows."""
@@ -76,7 +77,8 @@ class Rankings:
         )
 
     def baseline_panel(self) -> np.ndarray:
-        return np.argmax(self.panel_strategy == 0, axis=1)
+        panel: np.ndarray = np.argmax(self.panel_strategy == 0, axis=1)
+        return panel
 
 
 def encode(frame: pd.DataFrame, baseline: str, strategies: Sequence[str], gaits: Sequence[str]) -> Rankings:

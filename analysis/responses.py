@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from contracts.manifest import PANELS, Clip, Manifest
+from contracts.manifest import Clip, Manifest
 from contracts.responses import FAILED_ATTENTION_CHECKS, RESPONSE_COLUMNS
+from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
 
 _PANEL_COLUMNS = ["most_natural_panel", "least_natural_panel", "interact_panel"]

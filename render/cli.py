@@ -27,7 +27,7 @@ DEFAULT_OUT = Path("data/stimuli")
 def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: str, camera_file: Path | None) -> None:
     """Film one run log as a VP9 WebM clip, the camera tracking the robot."""
     camera = load_camera(camera_file) if camera_file else CameraSettings()
-    settings = RenderSettings(width=width, height=height, fps=fps, robot_look=look)  # type: ignore[arg-type]
+    settings = RenderSettings(width=width, height=height, fps=fps, robot_look=look)
     info = render_run(run_dir, out, settings, camera)
     click.echo(f"wrote {out}: {info.width}x{info.height}, {info.frames} frames at {info.fps} fps")
 

@@ -11,7 +11,6 @@ indexed vertex buffer in link frames; a frame uploads only the link matrices.
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from render.camera import look_at

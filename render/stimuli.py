@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from contracts.manifest import MANIFEST_FILE as MANIFEST
+from contracts.manifest import SCHEMA
 from render.camera import CameraSettings, load_camera
 from render.checks import PanelFit, broken_problem, fit_problem, panel_fit, run_problem, timing_problem
 from render.clip import Shot, load_motion, plan_shot, shared_camera
@@ -48,8 +50,6 @@ from render.panels import PanelStore, encode_clip_files, render_panel
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
 from render.video import CODEC_NAMES, ENCODINGS, VideoInfo
 from render.visuals import MESH_DIR
-from contracts.manifest import MANIFEST_FILE as MANIFEST
-from contracts.manifest import SCHEMA
 from sim.batch import check_output_dir, run_batch
 from sim.model import load_robot
 from sim.run import LIMP_GAIT, RunConfig

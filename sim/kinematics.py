@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.jit import kernel, matmul3_into
-from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, Leg, RobotModel
+from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, Leg, Link, RobotModel
 from sim.rotation import hat
 from spinestudy.errors import SpineStudyError
 
@@ -135,7 +135,7 @@ class _Layers:
     hip_depth: int  # the depth of the roll joint, whose frame is the hip frame
 
 
-def _stack_chains(chains: list[list[tuple]], hip_depths: list[int]) -> _Layers:
+def _stack_chains(chains: list[list[tuple[np.ndarray, np.ndarray, int, int]]], hip_depths: list[int]) -> _Layers:
     shapes = {tuple((qi >= 0, axis) for _, _, qi, axis in chain) for chain in chains}
     if len(shapes) != 1 or len(set(hip_depths)) != 1:
         raise SpineStudyError("kinematics expects the four leg chains to have the same joint layout")
@@ -245,7 +245,8 @@ def solve3(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     x0 = r0 * m0 - b_ * (r1 * i - f * r2) + c * (r1 * h - e * r2)
     x1 = a * (r1 * i - f * r2) - r0 * m1 + c * (d * r2 - r1 * g)
     x2 = a * (e * r2 - r1 * h) - b_ * (d * r2 - r1 * g) + r0 * m2
-    return np.array([x0, x1, x2]) / det
+    x: np.ndarray = np.array([x0, x1, x2]) / det
+    return x
 
 
 def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:
@@ -254,7 +255,8 @@ def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:
     The spine columns of J give the spine feed-forward: the torque the spine joints
     need to carry the feet's forces with the trunk rigid.
     """
-    return -(forces.reshape(-1) @ jacobians.reshape(-1, len(ACTUATED)))  # a matmul costs a third of np.einsum
+    tau: np.ndarray = -(forces.reshape(-1) @ jacobians.reshape(-1, len(ACTUATED)))  # a third of np.einsum's cost
+    return tau
 
 
 def composite_body(model: RobotModel, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
@@ -290,7 +292,7 @@ def spine_inertia_shares(model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 def _inertia_about_com(
-    model: RobotModel, q: np.ndarray, links: dict, about: np.ndarray | None = None
+    model: RobotModel, q: np.ndarray, links: dict[str, Link], about: np.ndarray | None = None
 ) -> tuple[float, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """Mass, COM, inertia (about `about`, default their own COM) of some links frozen at q, base frame."""
     poses = model.link_poses(np.eye(4), q)

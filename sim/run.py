@@ -276,6 +276,7 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
             state = world.state()
         wall = time.perf_counter() - started
         steps = steps.head(k)
+        assert log is not None  # the loop ran at least once: calls >= 1
         table = pd.DataFrame(log[:rows], columns=list(REQUIRED_COLUMNS) + extra_keys)
         _log_power(table, steps, stopped)
         summary_fields = _summarise(config, table, steps, world.mass, model, fall)

@@ -22,8 +22,8 @@ from pydantic import Field
 from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
 from sim.state import RobotState
-from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.config import ConfigModel, Float, NonNegative, parse_config
+from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_validated
 

@@ -16,13 +16,14 @@ import math
 import re
 from collections.abc import Callable
 from functools import wraps
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Annotated, Any, Literal, TypeVar, cast
 
 from flask import g, request
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError
 from werkzeug.datastructures import MultiDict
 
 from contracts.manifest import CLIP_ID
+from spinestudy.constants import PANELS
 
 MAX_TEXT_CHARS = 10_000  # no field is longer; the reason has its own, smaller, study limit
 MAX_MEDIA_TIME_S = 86_400.0
@@ -63,8 +64,8 @@ def _text(value: str) -> str:
     return value
 
 
-def _token(pattern: str, description: str) -> Any:
-    """A string matching `pattern` in full: no trailing newline slips through as it would with `$`."""
+def _matching(pattern: str, description: str) -> Callable[[str], str]:
+    """A validator of strings matching `pattern` in full: no trailing newline slips through as it would with `$`."""
     compiled = re.compile(pattern)
 
     def check(value: str) -> str:
@@ -72,7 +73,7 @@ def _token(pattern: str, description: str) -> Any:
             raise ValueError(f"must be {description}")
         return value
 
-    return Annotated[str, Strict(), Field(max_length=MAX_TEXT_CHARS), AfterValidator(check)]
+    return check
 
 
 def _finite(value: float) -> float:
@@ -91,10 +92,25 @@ def _form_int(value: object) -> object:
 
 
 Text = Annotated[str, Strict(), Field(max_length=MAX_TEXT_CHARS), AfterValidator(_text)]
-PlatformId = _token(r"[A-Za-z0-9][A-Za-z0-9_-]{0,99}", "1-100 letters, digits, '_' or '-', starting with a letter or digit")
-ClipId = _token(CLIP_ID.pattern, "a clip id (letters, digits and _ . + : -)")
-IdempotencyKey = _token(r"[A-Za-z0-9_-]{16,64}", "16-64 letters, digits, '-' or '_'")
+_Token = Annotated[str, Strict(), Field(max_length=MAX_TEXT_CHARS)]
+PlatformId = Annotated[
+    _Token,
+    AfterValidator(
+        _matching(r"[A-Za-z0-9][A-Za-z0-9_-]{0,99}", "1-100 letters, digits, '_' or '-', starting with a letter or digit")
+    ),
+]
+ClipId = Annotated[_Token, AfterValidator(_matching(CLIP_ID.pattern, "a clip id (letters, digits and _ . + : -)"))]
+IdempotencyKey = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}", "16-64 letters, digits, '-' or '_'"))]
 Panel = Literal["L", "M", "R"]  # spinestudy.constants.PANELS
+
+
+def as_panel(letter: str) -> Panel:
+    """A panel letter made in code (the simulated participants' answers) as a Panel."""
+    if letter not in PANELS:
+        raise ValueError(f"{letter!r} is not a panel: one of {', '.join(PANELS)}")
+    return cast(Panel, letter)  # checked just above
+
+
 Pixels = Annotated[int, BeforeValidator(_form_int), Field(ge=1, le=MAX_SCREEN_PX)]
 MediaTime = Annotated[float, Strict(), Field(ge=0, le=MAX_MEDIA_TIME_S), AfterValidator(_finite)]
 
@@ -135,7 +151,7 @@ class ScreenForm(FormInput):
     pointer: Literal["coarse", "fine", "none"] | None = None  # the page's (pointer: coarse) / (pointer: fine)
 
 
-MediaToken = _token(r"[A-Za-z0-9_-]{16,64}", "a media token")
+MediaToken = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}", "a media token"))]
 
 
 class MediaPath(Input):

@@ -28,6 +28,7 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.study import SurveySettings
 from survey_app import store
 from survey_app.inputs import Answer as PostedAnswer
+from survey_app.inputs import as_panel
 from survey_app.models import utcnow
 from survey_app.store import Identity
 
@@ -292,10 +293,10 @@ def simulate_db(
                 other = next(panel for panel in "LMR" if panel != expected)
                 most, least, interact, reason = other, expected, other, ""
             else:
-                (most, least, interact), reason = expected, ""
+                (most, least, interact), reason = tuple(expected), ""
             answer = PostedAnswer(
-                clip_id=clip_id, idempotency_key=secrets.token_urlsafe(24), most_natural=most, least_natural=least,
-                interact=interact, reason=reason, confirm_same=True,
+                clip_id=clip_id, idempotency_key=secrets.token_urlsafe(24), most_natural=as_panel(most),
+                least_natural=as_panel(least), interact=as_panel(interact), reason=reason, confirm_same=True,
             )
             store.submit_answer(session, participant, answer, rules, at=clock)
             stored += assignment.trial_index >= 0 and expected is None

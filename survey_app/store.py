@@ -7,7 +7,6 @@ Functions take an open Session and leave committing to the caller, except
 from __future__ import annotations
 
 import math
-
 import random
 import secrets
 from collections import Counter

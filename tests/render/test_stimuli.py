@@ -19,7 +19,6 @@ from render.stimuli import build_stimuli, plan_panels, run_configs, trap_configs
 from render.video import codec_of, probe, read_frames
 from sim.model import load_robot
 from sim.runlog import read_run
-from tests.render.opencv import decode_with_opencv
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
@@ -27,6 +26,7 @@ from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.models import Participant
 from survey_app.store import attention_results
+from tests.render.opencv import decode_with_opencv
 from tests.render.runlogs import walking_log
 from tests.survey.conftest import Visitor, participant_page_data
 
@@ -150,7 +150,7 @@ def test_the_review_page_lists_every_triad_with_its_sheet_and_clip(built) -> Non
     rows = re.findall(r'<tr class="triad" id="([^"]+)">', html)
     assert rows == ["practice", "stand:foot+stiffness", "trap-1-stand"]  # one row per triad, the practice clip first
     for clip in [manifest["practice"], *manifest["clips"]]:
-        assert (out / clip["sheet"]).is_file() and f"../{clip['sheet']}" in html or clip["variant"] > 0
+        assert ((out / clip["sheet"]).is_file() and f"../{clip['sheet']}" in html) or clip["variant"] > 0
         for listed in clip["files"].values():
             assert f'../{listed["file"]}' in html
     sheet = cv2.imread(str(out / manifest["clips"][0]["sheet"]))
