@@ -80,7 +80,7 @@ class GaitEntry(ConfigModel):
     command: VelocityCommand = VelocityCommand(vx=0.0, wz=0.0)
     max_stride_m: Positive | None = None
     preset: Str | None = None
-    presets: dict[Str, Timing] = {}
+    presets: dict[Str, Timing] = Field(default_factory=dict)
 
 
 @dataclass(frozen=True)

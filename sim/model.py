@@ -265,14 +265,14 @@ def _urdf_geometry(shape: Shape) -> str:
 
 
 def _urdf_link(link: Link) -> list[str]:
-    I = link.inertia
+    inertia = link.inertia
     lines = [
         f"  <link name={quoteattr(link.name)}>",
         "    <inertial>",
         f'      <origin xyz="{_num(link.com)}" rpy="0 0 0"/>',
         f'      <mass value="{_num(link.mass)}"/>',
-        f'      <inertia ixx="{_num(I[0, 0])}" iyy="{_num(I[1, 1])}" izz="{_num(I[2, 2])}" '
-        f'ixy="{_num(I[0, 1])}" ixz="{_num(I[0, 2])}" iyz="{_num(I[1, 2])}"/>',
+        f'      <inertia ixx="{_num(inertia[0, 0])}" iyy="{_num(inertia[1, 1])}" izz="{_num(inertia[2, 2])}" '
+        f'ixy="{_num(inertia[0, 1])}" ixz="{_num(inertia[0, 2])}" iyz="{_num(inertia[1, 2])}"/>',
         "    </inertial>",
     ]
     for shape in link.shapes:
@@ -364,7 +364,7 @@ class RobotFile(ConfigModel):
     """sim/robot/ester.toml."""
 
     robot: RobotSection
-    standing_pose_rad: dict[Str, Float] = {}  # unlisted actuated joints start at 0
+    standing_pose_rad: dict[Str, Float] = Field(default_factory=dict)  # unlisted actuated joints start at 0
     links: tuple[LinkTable, ...]
     joints: tuple[JointTable, ...]
 

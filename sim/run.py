@@ -241,7 +241,7 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
             physics_model(model, config.compat), [0.0, 0.0, start_height(model)], model.standing_pose(),
             locked_joints=controller.locked_joints,
         )  # fmt: skip
-        calls = int(round(config.duration / DT_CONTROL))
+        calls = round(config.duration / DT_CONTROL)
         log: np.ndarray | None = None  # one row per control call, allocated once the telemetry's keys are known
         steps, k = _Steps.empty(calls * STEPS_PER_CONTROL), 0
         step_t, step_tau, step_dq, step_contacts, step_slip = steps.t, steps.tau, steps.dq, steps.contacts, steps.slip

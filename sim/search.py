@@ -90,8 +90,8 @@ class MirrorRule(ConfigModel):
 
 
 class RearRules(ConfigModel):
-    pitch: dict[Str, MirrorRule] = {}
-    yaw: dict[Str, MirrorRule] = {}
+    pitch: dict[Str, MirrorRule] = Field(default_factory=dict)
+    yaw: dict[Str, MirrorRule] = Field(default_factory=dict)
 
 
 class GridSection(ConfigModel):

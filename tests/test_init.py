@@ -48,7 +48,7 @@ def test_the_study_is_found_in_the_folder_then_in_its_data(tmp_path: Path, monke
 
 
 def test_run_without_a_study_says_to_run_init(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    with pytest.raises(SpineStudyError, match="no study.toml in .* or its data/; run `spinestudy init DIR`"):
+    with pytest.raises(SpineStudyError, match=r"no study\.toml in .* or its data/; run `spinestudy init DIR`"):
         find_study_file(tmp_path)
     monkeypatch.chdir(tmp_path)
     assert default_study_file() == DEFAULT_STUDY_FILE  # the other commands: their loader names the missing file

@@ -203,7 +203,7 @@ def test_a_damaged_clip_is_made_again_alone(study, copied) -> None:
 
 @pytest.mark.slow
 def test_a_new_panel_width_or_formats_remake_every_clip(copied, tmp_path) -> None:
-    out, manifest = copied
+    out, _ = copied
     path = tmp_path / "narrow.toml"
     path.write_text(STUDY.replace("panel_width = 64", 'panel_width = 48\nformats = ["mp4"]'))
     before = mtimes(out / "clips", "*.mp4")

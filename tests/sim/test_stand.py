@@ -78,13 +78,13 @@ def test_stance_forces_carry_the_weight_without_tipping() -> None:
 def test_bad_stand_gains_are_rejected_with_the_key() -> None:
     raw = copy.deepcopy(controller_params("stand"))
     raw["height_m"] = 0.5
-    with pytest.raises(SpineStudyError, match="stand.toml: height_m: Input should be less than 0.3"):
+    with pytest.raises(SpineStudyError, match=r"stand.toml: height_m: Input should be less than 0\.3"):
         parse_stand_gains(raw, "stand.toml")
     raw = copy.deepcopy(controller_params("stand"))
     raw["base"]["kp_pos"] = [1.0, -2.0, 3.0]
-    with pytest.raises(SpineStudyError, match="base.kp_pos.1: Input should be greater than or equal to 0"):
+    with pytest.raises(SpineStudyError, match=r"base\.kp_pos\.1: Input should be greater than or equal to 0"):
         parse_stand_gains(raw, "stand.toml")
     raw = copy.deepcopy(controller_params("stand"))
     raw["joint"]["kp"] = {"spine": 1.0}
-    with pytest.raises(SpineStudyError, match="missing key 'joint.kp.roll'"):
+    with pytest.raises(SpineStudyError, match=r"missing key 'joint\.kp\.roll'"):
         parse_stand_gains(raw, "stand.toml")

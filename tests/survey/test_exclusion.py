@@ -1,6 +1,8 @@
 """The exclusion rules on hand-made participants, each breaking exactly one rule."""
 
 
+from typing import ClassVar
+
 from contracts.exclusion import (
     DUPLICATE_PLATFORM_ID,
     MISSING_TIMING,
@@ -63,7 +65,7 @@ def test_answers_without_a_measurable_total_time_are_missing_timing_as_the_analy
     assert exclusion_reasons([person("untimed", None)], trials("untimed", VARIED), off) == {"untimed": []}
 
     class Clips:  # the manifest's clip durations are all the analysis reads of it
-        clips = [type("Clip", (), {"clip_id": f"c{i}", "duration_s": 10.0}) for i in range(len(VARIED))]
+        clips: ClassVar = [type("Clip", (), {"clip_id": f"c{i}", "duration_s": 10.0}) for i in range(len(VARIED))]
 
     start = pd.Timestamp("2026-01-01T10:00:00Z")
     frame = pd.DataFrame({
