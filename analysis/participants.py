@@ -101,7 +101,7 @@ def simulate_rankings(
         shown = np.array([[index[s] for s in c.panels] for c in clips])
         parts.append((np.repeat(members, len(clips)), np.array([gait_index[c.gait] for c in clips])[clip_pos],
                       shown[clip_pos], most, least, interact))
-    person, gait, panels, most, least, interact = (np.concatenate(column) for column in zip(*parts))
+    person, gait, panels, most, least, interact = (np.concatenate(column) for column in zip(*parts, strict=True))
     return Rankings(
         participants=tuple(f"sim-{i:06d}" for i in range(n_participants)), gaits=tuple(gaits), strategies=names,
         participant=person, gait=gait, panel_strategy=panels, most=most, least=least, interact=interact,
@@ -128,7 +128,7 @@ def expected_scores(
         sums = {scale: np.zeros((len(gaits) + 1, len(names))) for scale in out}
         shown = np.zeros((len(gaits) + 1, len(names)))
         for clip in manifest.clips_for_variant(v):
-            w = np.array([prefs.utility(clip.gait, s) + b for s, b in zip(clip.panels, prefs.position_bias)]) / prefs.noise
+            w = np.array([prefs.utility(clip.gait, s) + b for s, b in zip(clip.panels, prefs.position_bias, strict=True)]) / prefs.noise
             e = np.exp(w - w.max())[orders]
             p = e[:, 0] / e.sum(axis=1) * e[:, 1] / e[:, 1:].sum(axis=1)  # (6,) Plackett–Luce probabilities
             b = clip.panels.index(manifest.baseline)

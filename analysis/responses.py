@@ -81,8 +81,8 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     for column, field in (("gait", "gait"), ("triad", "triad"), ("variant", "variant"), ("panels", "panels")):
         expected = frame["clip_id"].map({c: _field(clip, field) for c, clip in clips.items()})
         _agree(frame, column, expected, "the manifest says")
-    shows = {f"{c}\t{p}": s for c, clip in clips.items() for p, s in zip(PANELS, clip.panels)}
-    for panel_column, strategy_column in zip(_PANEL_COLUMNS, _STRATEGY_COLUMNS):
+    shows = {f"{c}\t{p}": s for c, clip in clips.items() for p, s in zip(PANELS, clip.panels, strict=True)}
+    for panel_column, strategy_column in zip(_PANEL_COLUMNS, _STRATEGY_COLUMNS, strict=True):
         expected = (frame["clip_id"] + "\t" + frame[panel_column]).map(shows)
         _agree(frame, strategy_column, expected, f"its {panel_column} shows")
     for column in ("platform", "variant", "completed"):

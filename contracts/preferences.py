@@ -194,4 +194,4 @@ def written_reasons(
     """Optional free text: some attentive participants say why they chose their most natural."""
     writes = ~careless & (rng.random(most_strategy.size) < prefs.reason_share)
     template = rng.integers(len(REASONS), size=most_strategy.size)
-    return [REASONS[t].format(s=s) if w else "" for s, w, t in zip(most_strategy, writes, template)]
+    return [REASONS[t].format(s=s) if w else "" for s, w, t in zip(most_strategy, writes, template, strict=True)]

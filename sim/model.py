@@ -148,7 +148,7 @@ class RobotModel:
         if q.shape != (len(ACTUATED),):
             raise ValueError(f"q must have shape ({len(ACTUATED)},), got {q.shape}")
         poses = {self.root: np.asarray(base, dtype=float)}
-        for joint, K, K2 in zip(self.joints, self._hats, self._hats_squared):
+        for joint, K, K2 in zip(self.joints, self._hats, self._hats_squared, strict=True):
             T = poses[joint.parent] @ joint.origin
             if joint.kind == "revolute":
                 angle = q[self._q_index[joint.name]]

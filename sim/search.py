@@ -60,7 +60,7 @@ class SearchGrid:
         out = []
         for p in itertools.product(*self.pitch.values()):
             for y in itertools.product(*self.yaw.values()):
-                front_pitch, front_yaw = dict(zip(pitch_keys, p)), dict(zip(yaw_keys, y))
+                front_pitch, front_yaw = dict(zip(pitch_keys, p, strict=True)), dict(zip(yaw_keys, y, strict=True))
                 out.append(
                     {
                         "front_pitch": front_pitch,

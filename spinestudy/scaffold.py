@@ -29,7 +29,7 @@ def init_study(directory: Path) -> list[Path]:
         raise SpineStudyError(f"{', '.join(existing)} already exist(s); init writes only into a folder without them")
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        for name, target in zip(TEMPLATES, targets):
+        for name, target in zip(TEMPLATES, targets, strict=True):
             target.write_text((files("spinestudy") / "templates" / name).read_text(encoding="utf-8"), encoding="utf-8")
     except OSError as err:
         raise SpineStudyError(f"cannot write the study folder {directory}: {err.strerror}") from None
