@@ -53,7 +53,7 @@ def run_participants(url: str, prefix: str, n: int, duplicate_share: float) -> l
 
 def stored_answers(database_url: str, prefix: str) -> list[tuple[str, str, str, str, str]]:
     engine = make_engine(database_url)
-    with session_factory(engine)() as session:
+    with session_factory(engine, "read")() as session:  # counting only: never queue for the writers' lock
         rows = session.execute(
             select(Participant.participant_key, Stimulus.clip_id, TrialResponse.most_natural,
                    TrialResponse.least_natural, TrialResponse.interact)
@@ -92,7 +92,7 @@ def test_two_hundred_participants_through_three_sigkills_lose_and_double_nothing
     load.start()
     count = select(func.count(TrialResponse.id)).join(Participant).where(Participant.participant_key.startswith("kill"))
     stored_at_kills = []
-    with session_factory(engine)() as session:
+    with session_factory(engine, "read")() as session:  # counting only: never queue for the writers' lock
         for threshold in KILLS_AT:
             deadline = time.monotonic() + 120
             while (stored := session.scalar(count)) < threshold:
