@@ -96,7 +96,7 @@ def timing_problem(strategies: Sequence[str], shots: Sequence[Shot]) -> str | No
     if len({shot.frames for shot in shots}) == 1 and len({round(shot.start_s, 9) for shot in shots}) == 1:
         return None
     panels = ", ".join(
-        f"{name} {shot.frames} frames from t = {shot.start_s:.3f} s" for name, shot in zip(strategies, shots)
+        f"{name} {shot.frames} frames from t = {shot.start_s:.3f} s" for name, shot in zip(strategies, shots, strict=True)
     )
     return f"its panels differ in length or start: {panels}"
 
@@ -106,7 +106,7 @@ def fit_problem(strategies: Sequence[str], fits: Sequence[PanelFit], exempt: int
 
     The `exempt` panel (a trap's broken robot, lying where it fell) is not checked.
     """
-    for position, (name, fit) in enumerate(zip(strategies, fits)):
+    for position, (name, fit) in enumerate(zip(strategies, fits, strict=True)):
         if position != exempt and not fit.inside:
             return f"the robot in the {POSITIONS[position]} panel ({name}) {fit.describe()}"
     return None

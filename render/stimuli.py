@@ -143,7 +143,7 @@ def simulate_runs(
     configs = {**run_configs(study), **trap_configs(study, plans)}
     report = run_batch(list(configs.values()), out / RUNS, scheduler, workers, desc="simulate")
     metas: dict[RunKey, RunMeta] = {}
-    for key, outcome in zip(configs, report.outcomes):
+    for key, outcome in zip(configs, report.outcomes, strict=True):
         where = f"clip {_first_clip(plans, key)}: run {key[0]}/{key[1]} ({outcome.run_dir})"
         if outcome.meta is None:
             raise SpineStudyError(f"{where} failed: {outcome.error}; no clips were made")
@@ -151,7 +151,7 @@ def simulate_runs(
         if problem:
             raise SpineStudyError(f"{where} {problem}; no clips were made")
         metas[key] = outcome.meta
-    runs = {key: outcome.run_dir for key, outcome in zip(configs, report.outcomes)}
+    runs = {key: outcome.run_dir for key, outcome in zip(configs, report.outcomes, strict=True)}
     return runs, metas
 
 
@@ -208,7 +208,7 @@ def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) 
     for gait in dict.fromkeys(key[0] for key in runs):
         keys = [key for key in runs if key[0] == gait]
         shots = shared_camera([plan_shot(load_motion(runs[key]), study.render.fps, camera) for key in keys])
-        for key, shot in zip(keys, shots):
+        for key, shot in zip(keys, shots, strict=True):
             payload = {
                 "run": contents[key],
                 "gait_runs": sorted(contents[k] for k in keys),
@@ -339,7 +339,7 @@ def make_clips(
     """Every clip's files, rendering only the panels and encoding only the clips whose record is missing or stale."""
     formats = study.render.formats
     keys = clip_keys(study, plans, panels)
-    stale = [(plan, key) for plan, key in zip(plans, keys) if _reusable(out, plan.clip_id, key, formats) is None]
+    stale = [(plan, key) for plan, key in zip(plans, keys, strict=True) if _reusable(out, plan.clip_id, key, formats) is None]
     log.info("clips: %d to make, %d unchanged and reused", len(stale), len(plans) - len(stale))
     if stale:
         try:
@@ -347,7 +347,7 @@ def make_clips(
             encode_clips(study, stale, render_stores(study, needed, panels, out, camera, workers), out, workers)
         finally:
             shutil.rmtree(out / PANEL_STORES, ignore_errors=True)  # about 55 MB per run: not worth keeping
-    made = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys)]
+    made = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys, strict=True)]
     if any(files is None for files in made):
         raise SpineStudyError(f"a clip in {out / CLIPS} changed while it was written; run `spinestudy stimuli` again")
     return [files for files in made if files is not None]
@@ -390,7 +390,7 @@ def _reviews(
 ) -> list[TriadReview]:
     """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
     rows: dict[str, TriadReview] = {}
-    for plan, entry in zip(plans, entries):
+    for plan, entry in zip(plans, entries, strict=True):
         row = plan.triad if plan.broken is None else plan.clip_id
         if row in rows:
             rows[row].variants.append(entry)
@@ -427,7 +427,7 @@ def build_stimuli(
     panels = plan_panels(study, runs, camera)
     check_clips(plans, panels)
     made = make_clips(study, plans, panels, out, camera, workers)
-    entries = [clip_entry(plan, files, runs, panels, out, study) for plan, files in zip(plans, made)]
+    entries = [clip_entry(plan, files, runs, panels, out, study) for plan, files in zip(plans, made, strict=True)]
     write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, metas, panels), out)
     manifest = {
         "schema": SCHEMA,
@@ -440,8 +440,8 @@ def build_stimuli(
         "render": {**_render_dict(study.render), "camera": camera.to_dict()},
         "review": f"{REVIEW}/index.html",
         "practice": entries[0],
-        "clips": [entry for plan, entry in zip(plans[1:], entries[1:]) if plan.broken is None],
-        "attention": [entry for plan, entry in zip(plans, entries) if plan.broken is not None],
+        "clips": [entry for plan, entry in zip(plans[1:], entries[1:], strict=True) if plan.broken is None],
+        "attention": [entry for plan, entry in zip(plans, entries, strict=True) if plan.broken is not None],
     }
     write_manifest(out, manifest)
     return manifest

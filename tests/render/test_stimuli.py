@@ -122,7 +122,7 @@ def test_both_formats_decode_to_the_same_pictures(built) -> None:
     assert 0 < data.find(b"moov") < data.find(b"mdat")  # faststart: the index comes first
     for path in (webm, mp4):
         assert probe(path).frames == 10 and len(decode_with_opencv(path)) == 10  # PyAV and an independent decoder
-    for a, b in zip(read_frames(webm), read_frames(mp4)):
+    for a, b in zip(read_frames(webm), read_frames(mp4), strict=True):
         assert np.abs(a.astype(int) - b.astype(int)).mean() < 5.0  # two lossy codecs of one picture
 
 
@@ -134,7 +134,7 @@ def test_each_panel_shows_the_run_it_names_as_the_renderer_draws_it(study, built
     assert len(frames) == 10
     runs = {(read_run(out / run).meta["gait"], read_run(out / run).meta["strategy"]): out / run for run in clip["runs"]}
     panels = plan_panels(study, runs, CameraSettings())
-    for position, (strategy, run) in enumerate(zip(clip["panels"], clip["runs"])):
+    for position, (strategy, run) in enumerate(zip(clip["panels"], clip["runs"], strict=True)):
         meta = read_run(out / run).meta
         assert (meta["gait"], meta["strategy"], meta["stable"]) == ("stand", strategy, True)
         drawn = list(draw_shot(load_robot(), panels["stand", strategy].shot, study.render, CameraSettings(), panel=True))
