@@ -144,7 +144,7 @@ def test_each_gait_has_the_papers_default_command_which_runs_do_not_hash() -> No
     }
     assert default_command("turn") == (0.3, -0.5) and default_command("stand") == (0.0, 0.0)
     assert "command" not in gait_table("walk")
-    with pytest.raises(SpineStudyError, match="unknown gait 'gallop'; valid gaits: stand, trot, turn, walk"):
+    with pytest.raises(SpineStudyError, match="unknown gait 'gallop'; valid gaits: stand, limp, trot, turn, walk"):
         default_command("gallop")
 
 
