@@ -355,7 +355,7 @@ def _log_power(table: pd.DataFrame, steps: _Steps, fell: bool) -> None:
         tau = last[[f"tau_{j}" for j in ACTUATED]].to_numpy(float)
         dq = last[[f"dq_{j}" for j in ACTUATED]].to_numpy(float)
         power = np.vstack([power, joint_power(tau, dq)])
-    for column, values in zip(POWER_COLUMNS, split_power(power)):
+    for column, values in zip(POWER_COLUMNS, split_power(power), strict=True):
         table[column] = values
 
 
@@ -406,9 +406,9 @@ def _summarise(
         "energy_j": float(total.sum() * DT_SIM),
         "joint_limits": {
             joint: {"velocity": float(v), "torque": float(tq), "peak_velocity": float(peak)}
-            for joint, v, tq, peak in zip(ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0))
+            for joint, v, tq, peak in zip(ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0), strict=True)
         },
-        "foot_slip": {leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip)},
+        "foot_slip": {leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip, strict=True)},
     })  # fmt: skip
     return out
 
