@@ -48,7 +48,9 @@ def analyse(
 ) -> Results:
     """`cot` is a sweep's table (read_cot); without one, `filmed_cot` (gait, strategy, cot) of the filmed runs."""
     if real_dog not in study.strategies:
-        raise SpineStudyError(f"the real-dog strategy {real_dog!r} is not one of the study's: {', '.join(study.strategies)}")
+        raise SpineStudyError(
+            f"the real-dog strategy {real_dog!r} is not one of the study's: {', '.join(study.strategies)}"
+        )
     if manifest.baseline != study.baseline:
         raise SpineStudyError(f"the manifest's baseline {manifest.baseline!r} is not the study's {study.baseline!r}")
     frame = check_responses(responses, manifest)
@@ -69,16 +71,20 @@ def analyse(
     position_rows = positions.position_table(r, weights)
     h1 = hypotheses.h1_interaction(r, weights)
     try:
-        fitted = power.preferences_from_results(score_rows, position_rows, h1["share"],
-                                                float(excluded["excluded"].mean()), study)
+        fitted = power.preferences_from_results(
+            score_rows, position_rows, h1["share"], float(excluded["excluded"].mean()), study
+        )
     except SpineStudyError:
         fitted = None  # the report says why there is no achieved power
     summary = {
         "study": study.name,
         "baseline": study.baseline,
-        "participants": {"total": len(excluded), "included": len(r.participants),
-                         "excluded": int(excluded["excluded"].sum()),
-                         "incomplete": int((~frame.groupby("participant_id")["completed"].all()).sum())},
+        "participants": {
+            "total": len(excluded),
+            "included": len(r.participants),
+            "excluded": int(excluded["excluded"].sum()),
+            "incomplete": int((~frame.groupby("participant_id")["completed"].all()).sum()),
+        },
         "trials_analysed": r.n_trials,
         "exclusion_rules": _rules_applied(study, excluded),
         "bootstrap": {"resamples": n_resamples, "unit": "participant", "ci": bootstrap.CI_LEVEL},
@@ -98,8 +104,9 @@ def analyse(
     )
 
 
-def _achieved_power(manifest: Manifest, study: Study, fitted: Preferences | None, n: int,
-                    rng: np.random.Generator) -> dict[str, Any]:
+def _achieved_power(
+    manifest: Manifest, study: Study, fitted: Preferences | None, n: int, rng: np.random.Generator
+) -> dict[str, Any]:
     if fitted is None:
         return {"note": "not computed: a Plackett–Luce utility is not estimable, so no preferences reproduce the study"}
     return power.achieved_power(manifest, study, fitted, n, rng)
@@ -108,19 +115,31 @@ def _achieved_power(manifest: Manifest, study: Study, fitted: Preferences | None
 def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]:
     rules = study.exclusion
     settings = {
-        "same-most-least": (rules.same_most_least_min_trials > 0,
-                            f"the same robot chosen most and least natural in >= {rules.same_most_least_min_trials} trials"),
+        "same-most-least": (
+            rules.same_most_least_min_trials > 0,
+            f"the same robot chosen most and least natural in >= {rules.same_most_least_min_trials} trials",
+        ),
         "not-watched": (rules.require_watched_to_end, "a clip answered without being watched to the end"),
-        "speeder": (rules.speeder_fraction > 0,
-                    f"total time below {rules.speeder_fraction:g} x the summed clip durations"),
-        "missing-timing": (rules.speeder_fraction > 0,
-                           "a blank trial start or answer time, so the speeder rule cannot be checked"),
-        "position-lining": (rules.position_lining_share > 0,
-                            f"the same panel chosen most natural in >= {rules.position_lining_share:.0%} of trials"),
+        "speeder": (
+            rules.speeder_fraction > 0,
+            f"total time below {rules.speeder_fraction:g} x the summed clip durations",
+        ),
+        "missing-timing": (
+            rules.speeder_fraction > 0,
+            "a blank trial start or answer time, so the speeder rule cannot be checked",
+        ),
+        "position-lining": (
+            rules.position_lining_share > 0,
+            f"the same panel chosen most natural in >= {rules.position_lining_share:.0%} of trials",
+        ),
         "duplicate-platform-id": (rules.exclude_duplicate_platform_ids, "a platform id seen in more than one session"),
-        "failed-attention": (rules.failed_attention_checks_min > 0,
-                             f"at least {rules.failed_attention_checks_min} failed attention check(s)"),
+        "failed-attention": (
+            rules.failed_attention_checks_min > 0,
+            f"at least {rules.failed_attention_checks_min} failed attention check(s)",
+        ),
     }
     removed = rule_counts(excluded)
-    return [{"rule": name, "applied": on, "description": text, "removed": removed.get(name, 0)}
-            for name, (on, text) in settings.items()]
+    return [
+        {"rule": name, "applied": on, "description": text, "removed": removed.get(name, 0)}
+        for name, (on, text) in settings.items()
+    ]

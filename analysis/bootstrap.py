@@ -66,7 +66,8 @@ def ratio(numerator: np.ndarray, denominator: np.ndarray | None, weights: np.nda
 
 
 def ratio_intervals(
-    pairs: Sequence[tuple[np.ndarray, np.ndarray | None]], weights: np.ndarray,
+    pairs: Sequence[tuple[np.ndarray, np.ndarray | None]],
+    weights: np.ndarray,
     bounds: list[tuple[float, float]] | None = None,
 ) -> list[Intervals]:
     """Studentised intervals of ratio statistics Σ a / Σ b (a sum where b is None), one pass over `weights`.
@@ -91,8 +92,10 @@ def ratio_intervals(
     out, start = [], 0
     for i, (a, b) in enumerate(pairs):
         k = a.shape[-1]
-        parts = [(full[..., start + j * k:start + (j + 1) * k], resampled[..., start + j * k:start + (j + 1) * k])
-                 for j in range(6)]
+        parts = [
+            (full[..., start + j * k : start + (j + 1) * k], resampled[..., start + j * k : start + (j + 1) * k])
+            for j in range(6)
+        ]
         start += 6 * k
         (value, value_se), (draws, draws_se) = (_ratio_and_se(*(p[which] for p in parts)) for which in (0, 1))
         scale = n if b is None else 1.0
@@ -102,8 +105,9 @@ def ratio_intervals(
     return out
 
 
-def _ratio_and_se(sa: np.ndarray, sb: np.ndarray, saa: np.ndarray, sab: np.ndarray, sbb: np.ndarray,
-                  m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _ratio_and_se(
+    sa: np.ndarray, sb: np.ndarray, saa: np.ndarray, sab: np.ndarray, sbb: np.ndarray, m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     value = _divide(sa, sb)
     r = np.nan_to_num(value)
     residual = np.maximum(saa - 2 * r * sab + r * r * sbb, 0.0)
@@ -112,8 +116,13 @@ def _ratio_and_se(sa: np.ndarray, sb: np.ndarray, saa: np.ndarray, sab: np.ndarr
     return value, np.where(sb > 0, se, np.nan)
 
 
-def studentised_ci(value: np.ndarray, se: np.ndarray, resampled: np.ndarray, resampled_se: np.ndarray,
-                   bounds: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def studentised_ci(
+    value: np.ndarray,
+    se: np.ndarray,
+    resampled: np.ndarray,
+    resampled_se: np.ndarray,
+    bounds: tuple[float, float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Bootstrap-t interval per cell: [θ − q₉₇.₅ se, θ − q₂.₅ se], q the quantiles of (θ* − θ) / se*.
 
     value, se (..., K); resampled, resampled_se (..., B, K). A resample whose

@@ -23,31 +23,74 @@ from spinestudy.study import load_study
 
 
 @click.command()
-@click.option("--preferences", "preferences_file", type=click.Path(path_type=Path),
-              help="A preferences TOML (docs/analysis.md) describing the participants to expect.")
-@click.option("--responses", "responses_file", type=click.Path(path_type=Path),
-              help="A pilot's export (.csv or .parquet): the participants are fitted to it.")
-@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), required=True,
-              help="The stimuli folder holding manifest.json: the design every simulated participant sees.")
-@click.option("--study", "study_file", type=click.Path(path_type=Path), default=default_study_file,
-              show_default=STUDY_DEFAULT_HELP)
-@click.option("--delta", "deltas", type=float, multiple=True, required=True,
-              help="Naturalness score to detect against the baseline, in (-1, 1); repeat for several.")
-@click.option("--gait", default=None, help="The gait of the effect, or 'all' for the score over all gaits. "
-              "Default: the study's first gait.")
+@click.option(
+    "--preferences",
+    "preferences_file",
+    type=click.Path(path_type=Path),
+    help="A preferences TOML (docs/analysis.md) describing the participants to expect.",
+)
+@click.option(
+    "--responses",
+    "responses_file",
+    type=click.Path(path_type=Path),
+    help="A pilot's export (.csv or .parquet): the participants are fitted to it.",
+)
+@click.option(
+    "--stimuli",
+    "stimuli_dir",
+    type=click.Path(path_type=Path),
+    required=True,
+    help="The stimuli folder holding manifest.json: the design every simulated participant sees.",
+)
+@click.option(
+    "--study",
+    "study_file",
+    type=click.Path(path_type=Path),
+    default=default_study_file,
+    show_default=STUDY_DEFAULT_HELP,
+)
+@click.option(
+    "--delta",
+    "deltas",
+    type=float,
+    multiple=True,
+    required=True,
+    help="Naturalness score to detect against the baseline, in (-1, 1); repeat for several.",
+)
+@click.option(
+    "--gait",
+    default=None,
+    help="The gait of the effect, or 'all' for the score over all gaits. Default: the study's first gait.",
+)
 @click.option("--strategy", default=None, help="The strategy whose score is Δ. Default: the study's first.")
-@click.option("--studies", type=click.IntRange(20), default=200, show_default=True,
-              help="Simulated studies per sample size.")
-@click.option("--resamples", type=click.IntRange(50), default=400, show_default=True,
-              help="Bootstrap resamples per simulated study.")
-@click.option("--max-participants", type=click.IntRange(6), default=1000, show_default=True,
-              help="Largest sample size tried.")
+@click.option(
+    "--studies", type=click.IntRange(20), default=200, show_default=True, help="Simulated studies per sample size."
+)
+@click.option(
+    "--resamples",
+    type=click.IntRange(50),
+    default=400,
+    show_default=True,
+    help="Bootstrap resamples per simulated study.",
+)
+@click.option(
+    "--max-participants", type=click.IntRange(6), default=1000, show_default=True, help="Largest sample size tried."
+)
 @click.option("--seed", type=int, default=None, help="Default: the study's seed.")
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output folder (power.csv, power.png).")
 def power(
-    preferences_file: Path | None, responses_file: Path | None, stimuli_dir: Path, study_file: Path,
-    deltas: tuple[float, ...], gait: str | None, strategy: str | None, studies: int, resamples: int,
-    max_participants: int, seed: int | None, out: Path,
+    preferences_file: Path | None,
+    responses_file: Path | None,
+    stimuli_dir: Path,
+    study_file: Path,
+    deltas: tuple[float, ...],
+    gait: str | None,
+    strategy: str | None,
+    studies: int,
+    resamples: int,
+    max_participants: int,
+    seed: int | None,
+    out: Path,
 ) -> None:
     """Participants needed to detect a naturalness difference at 80 % power, by simulated studies (docs/analysis.md)."""
     if (preferences_file is None) == (responses_file is None):
@@ -68,22 +111,46 @@ def power(
         source = f"from {preferences_file}"
     rng = np.random.default_rng(study.seed if seed is None else seed)
     effects = [Effect(gait or next(iter(study.gaits)), strategy or study.strategies[0], d) for d in deltas]
-    curves = [power_curve(manifest, study, prefs, e, studies, resamples, max_participants, excluded, rng)
-              for e in effects]
+    curves = [
+        power_curve(manifest, study, prefs, e, studies, resamples, max_participants, excluded, rng) for e in effects
+    ]
     table = pd.concat([c.rows() for c in curves], ignore_index=True)
-    summary = {"participants": source, "excluded_share": excluded, "target_power": TARGET_POWER,
-               "studies": studies, "resamples": resamples,
-               "effects": [{"gait": c.effect.gait, "strategy": c.effect.strategy, "delta": c.effect.delta,
-                            "analysed_participants_needed": c.needed, "recruit": c.recruit} for c in curves]}
-    names = write_folder(out, {"power.csv": table.to_csv(index=False), "power.png": png(power_curves(curves)),
-                               "power.json": json.dumps(summary, indent=2) + "\n"})
+    summary = {
+        "participants": source,
+        "excluded_share": excluded,
+        "target_power": TARGET_POWER,
+        "studies": studies,
+        "resamples": resamples,
+        "effects": [
+            {
+                "gait": c.effect.gait,
+                "strategy": c.effect.strategy,
+                "delta": c.effect.delta,
+                "analysed_participants_needed": c.needed,
+                "recruit": c.recruit,
+            }
+            for c in curves
+        ],
+    }
+    names = write_folder(
+        out,
+        {
+            "power.csv": table.to_csv(index=False),
+            "power.png": png(power_curves(curves)),
+            "power.json": json.dumps(summary, indent=2) + "\n",
+        },
+    )
     click.echo(f"participants {source}; {excluded:.0%} expected to be excluded")
     for c in curves:
         where = f"{c.effect.gait}/{c.effect.strategy}"
         if c.needed is None:
-            click.echo(f"Δ {c.effect.delta:+.2f} ({where}): {TARGET_POWER:.0%} power not reached with "
-                       f"{c.participants[-1]} analysed participants (power {c.power[-1]:.0%}); raise --max-participants")
+            click.echo(
+                f"Δ {c.effect.delta:+.2f} ({where}): {TARGET_POWER:.0%} power not reached with "
+                f"{c.participants[-1]} analysed participants (power {c.power[-1]:.0%}); raise --max-participants"
+            )
         else:
-            click.echo(f"Δ {c.effect.delta:+.2f} ({where}): {TARGET_POWER:.0%} power at {c.needed} analysed "
-                       f"participants; recruit {c.recruit}")
+            click.echo(
+                f"Δ {c.effect.delta:+.2f} ({where}): {TARGET_POWER:.0%} power at {c.needed} analysed "
+                f"participants; recruit {c.recruit}"
+            )
     click.echo(f"wrote {', '.join(names)} to {out}")

@@ -32,8 +32,9 @@ def read_cot(path: Path) -> pd.DataFrame:
     if not path.is_file():
         raise SpineStudyError(f"CoT table not found: {path}")
     try:
-        frame = pd.read_csv(path, dtype={"gait": str, "strategy": str, "run_dir": str, "arm": str},
-                            keep_default_na=False)
+        frame = pd.read_csv(
+            path, dtype={"gait": str, "strategy": str, "run_dir": str, "arm": str}, keep_default_na=False
+        )
     except (ValueError, pd.errors.ParserError) as err:
         raise SpineStudyError(f"{path}: cannot read the CoT table: {err}") from None
     missing = [c for c in COT_COLUMNS if c not in frame.columns]
@@ -58,13 +59,17 @@ def rows_of_arm(cot: pd.DataFrame, arm: str) -> pd.DataFrame:
     chosen = cot[arms == arm]
     if chosen.empty:
         present = ", ".join(sorted(set(arms))) or "none at all"
-        raise SpineStudyError(f"the CoT table has no rows for arm {arm!r} (the study's [study] compat); "
-                              f"its arms: {present}")
+        raise SpineStudyError(
+            f"the CoT table has no rows for arm {arm!r} (the study's [study] compat); its arms: {present}"
+        )
     return chosen
 
 
 def cot_at_commands(cot: pd.DataFrame, study: Study) -> pd.DataFrame:
-    """Per (gait, strategy): the stable run at the gait's filmed command, in the study's arm; NaN CoT where there is none."""
+    """Per (gait, strategy): the stable run at the gait's filmed command, in the study's arm.
+
+    The CoT is NaN where there is none.
+    """
     cot = rows_of_arm(cot, study.study.compat)
     rows = []
     for gait, command in study.gaits.items():
@@ -75,10 +80,15 @@ def cot_at_commands(cot: pd.DataFrame, study: Study) -> pd.DataFrame:
         ]
         for strategy in (study.baseline, *study.strategies):
             run = at_command[(at_command["strategy"] == strategy) & at_command["stable"]]
-            rows.append({
-                "gait": gait, "strategy": strategy, "cmd_vx": command.vx, "cmd_wz": command.wz,
-                "cot": float(run["cot"].mean()) if len(run) else float("nan"),
-            })
+            rows.append(
+                {
+                    "gait": gait,
+                    "strategy": strategy,
+                    "cmd_vx": command.vx,
+                    "cmd_wz": command.wz,
+                    "cot": float(run["cot"].mean()) if len(run) else float("nan"),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -104,8 +114,10 @@ def cot_of_filmed_runs(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str
             notes.append(f"CoT of {gait}/{strategy} unknown: {err}")
         else:
             if not meta.stable or meta.cot is None:
-                notes.append(f"CoT of {gait}/{strategy} unknown: its filmed run "
-                             f"{'fell' if not meta.stable else 'recorded no CoT'}")
+                notes.append(
+                    f"CoT of {gait}/{strategy} unknown: its filmed run "
+                    f"{'fell' if not meta.stable else 'recorded no CoT'}"
+                )
             else:
                 cot = float(meta.cot)
         rows.append({"gait": gait, "strategy": strategy, "cot": cot})

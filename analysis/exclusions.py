@@ -25,26 +25,39 @@ EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason
 def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -> pd.DataFrame:
     """One row per participant of a checked export (analysis.responses.check_responses): excluded, and why."""
     durations = {clip.clip_id: clip.duration_s for clip in manifest.clips}
-    spans = pd.DataFrame({"participant_id": frame["participant_id"], "start": frame["started_at"],
-                          "end": frame["answered_at"]})
+    spans = pd.DataFrame(
+        {"participant_id": frame["participant_id"], "start": frame["started_at"], "end": frame["answered_at"]}
+    )
     span = spans.groupby("participant_id").agg(start=("start", "min"), end=("end", "max"))
     untimed = spans[["start", "end"]].isna().any(axis=1).groupby(spans["participant_id"]).any()
     total_s = (span["end"] - span["start"]).dt.total_seconds().where(~untimed)
     failed = frame["failed_attention_checks"] if "failed_attention_checks" in frame.columns else 0
-    people = frame.assign(failed=failed).groupby("participant_id").agg(
-        platform=("platform", "first"), trials=("clip_id", "size"), failed=("failed", "max"))
+    people = (
+        frame.assign(failed=failed)
+        .groupby("participant_id")
+        .agg(platform=("platform", "first"), trials=("clip_id", "size"), failed=("failed", "max"))
+    )
     participant_rows = [
-        ParticipantRow(pid, platform, "" if platform == "anonymous" else pid, None if pd.isna(total) else float(total),
-                       int(fails))
-        for pid, platform, total, fails in zip(people.index.tolist(), people["platform"].tolist(),
-                                               total_s.reindex(people.index).tolist(), people["failed"].tolist(), strict=True)
+        ParticipantRow(
+            pid, platform, "" if platform == "anonymous" else pid, None if pd.isna(total) else float(total), int(fails)
+        )
+        for pid, platform, total, fails in zip(
+            people.index.tolist(),
+            people["platform"].tolist(),
+            total_s.reindex(people.index).tolist(),
+            people["failed"].tolist(),
+            strict=True,
+        )
     ]
     trial_rows = [
         TrialRow(*row)
         for row in zip(
-            frame["participant_id"].tolist(), frame["most_natural_panel"].tolist(),
-            frame["least_natural_panel"].tolist(), frame["watched_to_end"].astype(bool).tolist(),
-            frame["clip_id"].map(durations).astype(float).tolist(), strict=True,
+            frame["participant_id"].tolist(),
+            frame["most_natural_panel"].tolist(),
+            frame["least_natural_panel"].tolist(),
+            frame["watched_to_end"].astype(bool).tolist(),
+            frame["clip_id"].map(durations).astype(float).tolist(),
+            strict=True,
         )
     ]
     found = exclusion_reasons(participant_rows, trial_rows, rules)
@@ -53,13 +66,15 @@ def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -
         for pid in set(frame.loc[recorded, "participant_id"]):
             found[pid] = [*found[pid], DUPLICATE_PLATFORM_ID]
     reasons = [";".join(sorted(set(found[pid]), key=RULES.index)) for pid in people.index]
-    return pd.DataFrame({
-        "participant_id": people.index.to_list(),
-        "platform": people["platform"].to_list(),
-        "trials": people["trials"].to_list(),
-        "excluded": [bool(r) for r in reasons],
-        "reason": reasons,
-    })[EXCLUSION_COLUMNS]
+    return pd.DataFrame(
+        {
+            "participant_id": people.index.to_list(),
+            "platform": people["platform"].to_list(),
+            "trials": people["trials"].to_list(),
+            "excluded": [bool(r) for r in reasons],
+            "reason": reasons,
+        }
+    )[EXCLUSION_COLUMNS]
 
 
 def rule_counts(table: pd.DataFrame) -> dict[str, int]:

@@ -35,9 +35,14 @@ def h1_interaction(r: Rankings, weights: np.ndarray) -> dict[str, Any]:
     verdict = "supported" if low[0] > CHANCE_AGREEMENT else "not supported" if high[0] < CHANCE_AGREEMENT else "unclear"
     return {
         "hypothesis": "H1: the most natural robot is the one people would most like to interact with",
-        "agree": int(agree.sum()), "trials": int(trials.sum()), "share": share,
-        "ci_low": float(low[0]), "ci_high": float(high[0]), "chance": CHANCE_AGREEMENT,
-        "original": ORIGINAL_H1, "verdict": verdict,
+        "agree": int(agree.sum()),
+        "trials": int(trials.sum()),
+        "share": share,
+        "ci_low": float(low[0]),
+        "ci_high": float(high[0]),
+        "chance": CHANCE_AGREEMENT,
+        "original": ORIGINAL_H1,
+        "verdict": verdict,
         "test": "supported when the 95% CI lies above chance (1/3)",
     }
 
@@ -72,21 +77,27 @@ def h3_h4_extremes(r: Rankings, weights: np.ndarray, real_dog: str) -> tuple[dic
     def rank_of(row: np.ndarray, index: int) -> int:
         return int(1 + np.sum(row > row[index]))
 
-    per_gait_h3 = {g: {"rank": rank_of(point[i], dog), "naturalness": float(point[i, dog]),
-                       "p_most_natural": float(p_top[i])} for i, g in enumerate(names)}
-    per_gait_h4 = {g: {"rank": rank_of(point[i], 0), "of": len(r.strategies),
-                       "p_least_natural": float(p_bottom[i])} for i, g in enumerate(names)}
+    per_gait_h3 = {
+        g: {"rank": rank_of(point[i], dog), "naturalness": float(point[i, dog]), "p_most_natural": float(p_top[i])}
+        for i, g in enumerate(names)
+    }
+    per_gait_h4 = {
+        g: {"rank": rank_of(point[i], 0), "of": len(r.strategies), "p_least_natural": float(p_bottom[i])}
+        for i, g in enumerate(names)
+    }
     h3 = {
         "hypothesis": f"H3: the real-dog strategy ({real_dog}) is the most natural",
-        "per_gait": per_gait_h3, "verdict": _verdict(p_top[-1]),
+        "per_gait": per_gait_h3,
+        "verdict": _verdict(p_top[-1]),
         "test": "bootstrap probability of ranking first overall: supported >= 0.95, not supported <= 0.05",
         "original": "not supported (real-dog scored below the fixed baseline)",
     }
     h4 = {
         "hypothesis": f"H4: the fixed baseline ({r.strategies[0]}) is the least natural",
-        "per_gait": per_gait_h4, "verdict": _verdict(p_bottom[-1]),
+        "per_gait": per_gait_h4,
+        "verdict": _verdict(p_bottom[-1]),
         "test": "bootstrap probability that every strategy scores above the baseline overall: "
-                "supported >= 0.95, not supported <= 0.05",
+        "supported >= 0.95, not supported <= 0.05",
         "original": "not supported (stiffness and real-dog scored below fixed)",
     }
     return h3, h4
@@ -115,7 +126,9 @@ def exact_rank_tests(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
     taus = concordance.sum(axis=1) / np.sqrt(ties_x * ties_y)
     eps = 1e-12
     return {
-        "n": n, "spearman_rho": rho, "kendall_tau": tau,
+        "n": n,
+        "spearman_rho": rho,
+        "kendall_tau": tau,
         "spearman_p_two_sided": float(np.mean(np.abs(rhos) >= abs(rho) - eps)),
         "spearman_p_one_sided": float(np.mean(rhos >= rho - eps)),
         "kendall_p_two_sided": float(np.mean(np.abs(taus) >= abs(tau) - eps)),
@@ -132,9 +145,9 @@ def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, so
     base = {
         "hypothesis": "H2: more natural strategies are more energy-efficient (lower cost of transport)",
         "test": "pooled over the gaits: Pearson correlation of naturalness and −CoT over the strategy × gait "
-                "points, both centred within each gait, exact permutation p over every within-gait reordering "
-                "(one-sided: positive association), bootstrap CI over participants; per gait: Spearman and "
-                "Kendall over the strategies and the baseline, exact permutation p",
+        "points, both centred within each gait, exact permutation p over every within-gait reordering "
+        "(one-sided: positive association), bootstrap CI over participants; per gait: Spearman and "
+        "Kendall over the strategies and the baseline, exact permutation p",
     }
     if cot is None:
         return {**base, "verdict": "not tested", "note": "no CoT: neither a sweep (--cot) nor run logs of the stimuli"}
@@ -152,7 +165,8 @@ def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, so
         per_gait[gait] = {
             **exact_rank_tests(point[g][known], -costs[g][known]),
             "strategies": [s for s, k in zip(r.strategies, known, strict=True) if k],
-            "naturalness": point[g][known].tolist(), "cot": costs[g][known].tolist(),
+            "naturalness": point[g][known].tolist(),
+            "cot": costs[g][known].tolist(),
         }
     pooled = pooled_efficiency(point[:-1, 1:], resampled[:, :-1, 1:], costs[:, 1:], r.gaits, r.strategies[1:])
     tested = [v for v in per_gait.values() if "spearman_p_one_sided" in v]
@@ -162,10 +176,18 @@ def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, so
         f"attainable two-sided p is {2 / math.factorial(n_max):.3f}, and one swapped pair changes Spearman's rho "
         f"by {6 * 2 / (n_max * (n_max**2 - 1)):.2f}. With 4 strategies (the paper's) no ordering can reach "
         "two-sided p < 0.05 (2/24 = 0.083), which is why the verdict rests on the pooled test."
-        if n_max else ""
+        if n_max
+        else ""
     )
-    return {**base, "cot_source": source, "pooled": pooled, "per_gait": per_gait,
-            "verdict": pooled.get("verdict", "not tested"), "weakness": weakness, "original": "unclear"}
+    return {
+        **base,
+        "cot_source": source,
+        "pooled": pooled,
+        "per_gait": per_gait,
+        "verdict": pooled.get("verdict", "not tested"),
+        "weakness": weakness,
+        "original": "unclear",
+    }
 
 
 def _cot_of(cot: pd.DataFrame, gait: str, strategy: str) -> float:
@@ -177,8 +199,14 @@ _EXACT_LIMIT = 200_000  # within-gait reorderings enumerated exactly up to this 
 _SAMPLED = 100_000
 
 
-def pooled_efficiency(natural: np.ndarray, resampled: np.ndarray, costs: np.ndarray, gaits: tuple[str, ...],
-                      strategies: tuple[str, ...], rng: np.random.Generator | None = None) -> dict[str, Any]:
+def pooled_efficiency(
+    natural: np.ndarray,
+    resampled: np.ndarray,
+    costs: np.ndarray,
+    gaits: tuple[str, ...],
+    strategies: tuple[str, ...],
+    rng: np.random.Generator | None = None,
+) -> dict[str, Any]:
     """Pooled H2 over (gaits, strategies) points: naturalness (G, S), its resamples (B, G, S), CoT (G, S).
 
     Both are centred within each gait, so a gait that is cheaper or better liked
@@ -194,35 +222,50 @@ def pooled_efficiency(natural: np.ndarray, resampled: np.ndarray, costs: np.ndar
     used = [g for g, members in enumerate(groups) if members.size >= 2]
     points = sum(groups[g].size for g in used)
     if len(used) == 0 or points < 3:
-        return {"verdict": "not tested", "points": points,
-                "note": "CoT and naturalness known for fewer than 3 strategy × gait points in gaits with 2 or more"}
+        return {
+            "verdict": "not tested",
+            "points": points,
+            "note": "CoT and naturalness known for fewer than 3 strategy × gait points in gaits with 2 or more",
+        }
     x = np.concatenate([natural[g, groups[g]] - natural[g, groups[g]].mean() for g in used])
     y = np.concatenate([costs[g, groups[g]].mean() - costs[g, groups[g]] for g in used])  # −CoT, centred
     if (x @ x) * (y @ y) == 0:
-        return {"verdict": "not tested", "points": points,
-                "note": "naturalness or CoT does not vary within any gait: no correlation to test"}
+        return {
+            "verdict": "not tested",
+            "points": points,
+            "note": "naturalness or CoT does not vary within any gait: no correlation to test",
+        }
     offsets = np.cumsum([0] + [groups[g].size for g in used])
     orders = _within_group_orders([groups[g].size for g in used], rng or np.random.default_rng(0))
-    shuffled = np.concatenate([y[offsets[i]:offsets[i + 1]][o] for i, o in enumerate(orders)], axis=1)
+    shuffled = np.concatenate([y[offsets[i] : offsets[i + 1]][o] for i, o in enumerate(orders)], axis=1)
     r = _pearson(x, y)
     null = shuffled @ x / np.sqrt((x @ x) * (y @ y))
     exact = orders[0].shape[0] == math.prod(math.factorial(groups[g].size) for g in used)
     eps = 1e-12
-    draws = np.concatenate([resampled[:, g, groups[g]] - resampled[:, g, groups[g]].mean(axis=1, keepdims=True)
-                            for g in used], axis=1)
+    draws = np.concatenate(
+        [resampled[:, g, groups[g]] - resampled[:, g, groups[g]].mean(axis=1, keepdims=True) for g in used], axis=1
+    )
     finite = np.isfinite(draws).all(axis=1)
     rs = np.array([_pearson(d, y) for d in draws[finite]])
     low, high = np.nanpercentile(rs, [2.5, 97.5]) if rs.size else (np.nan, np.nan)
     p_one = float(np.mean(null >= r - eps)) if exact else float((1 + np.sum(null >= r - eps)) / (1 + null.size))
-    p_two = float(np.mean(np.abs(null) >= abs(r) - eps)) if exact else \
-        float((1 + np.sum(np.abs(null) >= abs(r) - eps)) / (1 + null.size))
+    p_two = (
+        float(np.mean(np.abs(null) >= abs(r) - eps))
+        if exact
+        else float((1 + np.sum(np.abs(null) >= abs(r) - eps)) / (1 + null.size))
+    )
     verdict = "supported" if p_one < 0.05 and r > 0 else "not supported" if r < 0 and p_two < 0.05 else "unclear"
     return {
-        "points": points, "gaits": [gaits[g] for g in used],
+        "points": points,
+        "gaits": [gaits[g] for g in used],
         "strategies": {gaits[g]: [strategies[i] for i in groups[g]] for g in used},
-        "pearson_r": r, "ci_low": float(low), "ci_high": float(high),
-        "p_one_sided": p_one, "p_two_sided": p_two,
-        "permutations": int(null.size), "exact": exact,
+        "pearson_r": r,
+        "ci_low": float(low),
+        "ci_high": float(high),
+        "p_one_sided": p_one,
+        "p_two_sided": p_two,
+        "permutations": int(null.size),
+        "exact": exact,
         "smallest_possible_p_one_sided": 1 / null.size if exact else 1 / (1 + null.size),
         "verdict": verdict,
     }

@@ -107,11 +107,14 @@ def robust_se(
     person = np.asarray(counts.counts @ (per_set[:n_events] + per_set[n_events:]))  # (participants, k)
     k = free.size
     has_trials = (np.asarray(counts.counts.sum(axis=1)).ravel() > 0).astype(np.float64)
-    sums = weights @ np.hstack([has_trials[:, None], person, (person[:, :, None] * person[:, None, :]).reshape(-1, k * k)])
-    drawn, first, second = sums[:, 0], sums[:, 1:1 + k], sums[:, 1 + k:].reshape(-1, k, k)
+    sums = weights @ np.hstack(
+        [has_trials[:, None], person, (person[:, :, None] * person[:, None, :]).reshape(-1, k * k)]
+    )
+    drawn, first, second = sums[:, 0], sums[:, 1 : 1 + k], sums[:, 1 + k :].reshape(-1, k, k)
     with np.errstate(invalid="ignore", divide="ignore"):
-        meat = (second - first[:, :, None] * first[:, None, :] / drawn[:, None, None]) \
-            * np.where(drawn > 1, drawn / (drawn - 1), np.nan)[:, None, None]
+        meat = (second - first[:, :, None] * first[:, None, :] / drawn[:, None, None]) * np.where(
+            drawn > 1, drawn / (drawn - 1), np.nan
+        )[:, None, None]
     ok = np.isfinite(theta).all(axis=1) & np.isfinite(meat).all(axis=(1, 2))
     if not ok.any():
         return se
@@ -151,7 +154,9 @@ def _expected(set_counts: np.ndarray, p: np.ndarray) -> np.ndarray:
 def _information(set_counts: np.ndarray, p: np.ndarray, expected: np.ndarray) -> np.ndarray:
     """(B, n, n) Fisher information (= −Hessian of the log-likelihood)."""
     n_items = p.shape[2]
-    information: np.ndarray = expected[:, :, None] * np.eye(n_items) - (p * set_counts[:, :, None]).transpose(0, 2, 1) @ p
+    information: np.ndarray = (
+        expected[:, :, None] * np.eye(n_items) - (p * set_counts[:, :, None]).transpose(0, 2, 1) @ p
+    )
     return information
 
 

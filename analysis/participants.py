@@ -53,11 +53,13 @@ def simulate_responses(
     trials = pd.concat(groups, ignore_index=True)
     trials.insert(0, "participant_id", pids[trials.pop("participant")])
     trials = trials[list(RESPONSE_COLUMNS)].sort_values(["participant_id", "trial_index"], ignore_index=True)
-    truth = pd.DataFrame({
-        "participant_id": pids,
-        "careless": [r.careless for r in responders],
-        "lining_panel": [r.lining_panel or "" for r in responders],
-    })
+    truth = pd.DataFrame(
+        {
+            "participant_id": pids,
+            "careless": [r.careless for r in responders],
+            "lining_panel": [r.lining_panel or "" for r in responders],
+        }
+    )
     return trials, truth
 
 
@@ -72,14 +74,17 @@ def _answers(
     order = np.argsort(rng.random((n_p, n_c)), axis=1)  # trial_index -> clip position
     clip_pos = order.ravel()
     utilities = np.array([[prefs.utility(c.gait, s) for s in c.panels] for c in clips])[clip_pos]
-    most, least, interact = choose_many(utilities, prefs, np.repeat(careless, n_c), rng,
-                                        lining=np.repeat(lining, n_c))
+    most, least, interact = choose_many(utilities, prefs, np.repeat(careless, n_c), rng, lining=np.repeat(lining, n_c))
     return clip_pos, most, least, interact
 
 
 def simulate_rankings(
-    manifest: Manifest, prefs: Preferences, n_participants: int, rng: np.random.Generator,
-    strategies: Sequence[str], gaits: Sequence[str],
+    manifest: Manifest,
+    prefs: Preferences,
+    n_participants: int,
+    rng: np.random.Generator,
+    strategies: Sequence[str],
+    gaits: Sequence[str],
 ) -> Rankings:
     """Attentive participants' answers straight as Rankings, without the export's text and timestamps.
 
@@ -96,15 +101,31 @@ def simulate_rankings(
         if not members.size:
             continue
         clips = manifest.clips_for_variant(v)
-        clip_pos, most, least, interact = _answers(clips, np.zeros(members.size, bool),
-                                                   np.full(members.size, -1), prefs, rng)
+        clip_pos, most, least, interact = _answers(
+            clips, np.zeros(members.size, bool), np.full(members.size, -1), prefs, rng
+        )
         shown = np.array([[index[s] for s in c.panels] for c in clips])
-        parts.append((np.repeat(members, len(clips)), np.array([gait_index[c.gait] for c in clips])[clip_pos],
-                      shown[clip_pos], most, least, interact))
+        parts.append(
+            (
+                np.repeat(members, len(clips)),
+                np.array([gait_index[c.gait] for c in clips])[clip_pos],
+                shown[clip_pos],
+                most,
+                least,
+                interact,
+            )
+        )
     person, gait, panels, most, least, interact = (np.concatenate(column) for column in zip(*parts, strict=True))
     return Rankings(
-        participants=tuple(f"sim-{i:06d}" for i in range(n_participants)), gaits=tuple(gaits), strategies=names,
-        participant=person, gait=gait, panel_strategy=panels, most=most, least=least, interact=interact,
+        participants=tuple(f"sim-{i:06d}" for i in range(n_participants)),
+        gaits=tuple(gaits),
+        strategies=names,
+        participant=person,
+        gait=gait,
+        panel_strategy=panels,
+        most=most,
+        least=least,
+        interact=interact,
     )
 
 
@@ -123,12 +144,20 @@ def expected_scores(
     orders = np.array(list(permutations(range(3))))  # (6, 3) panels top, middle, bottom
     value = np.empty((6, 3))
     value[np.arange(6)[:, None], orders] = [1.0, 0.0, -1.0]
-    out = {scale: np.zeros((manifest.variants, len(gaits) + 1, len(names))) for scale in ("naturalness", "naturalness_paper")}
+    out = {
+        scale: np.zeros((manifest.variants, len(gaits) + 1, len(names)))
+        for scale in ("naturalness", "naturalness_paper")
+    }
     for v in range(manifest.variants):
         sums = {scale: np.zeros((len(gaits) + 1, len(names))) for scale in out}
         shown = np.zeros((len(gaits) + 1, len(names)))
         for clip in manifest.clips_for_variant(v):
-            w = np.array([prefs.utility(clip.gait, s) + b for s, b in zip(clip.panels, prefs.position_bias, strict=True)]) / prefs.noise
+            w = (
+                np.array(
+                    [prefs.utility(clip.gait, s) + b for s, b in zip(clip.panels, prefs.position_bias, strict=True)]
+                )
+                / prefs.noise
+            )
             e = np.exp(w - w.max())[orders]
             p = e[:, 0] / e.sum(axis=1) * e[:, 1] / e[:, 1:].sum(axis=1)  # (6,) Plackett–Luce probabilities
             b = clip.panels.index(manifest.baseline)
@@ -156,8 +185,9 @@ def _variant_trials(
     """All trials of the participants `members`, who all see the clips of one variant."""
     n_p, n_c = members.size, len(clips)
     careless_people = np.array([responders[p].careless for p in members])
-    clip_pos, most, least, interact = _answers(clips, careless_people,
-                                               np.array([panel_index(responders[p]) for p in members]), prefs, rng)
+    clip_pos, most, least, interact = _answers(
+        clips, careless_people, np.array([panel_index(responders[p]) for p in members]), prefs, rng
+    )
     panels = np.array([list(c.panels) for c in clips], dtype=object)[clip_pos]  # (n, 3)
     careless = np.repeat(careless_people, n_c)
 
@@ -169,31 +199,33 @@ def _variant_trials(
     elapsed = np.cumsum(trial_s.reshape(n_p, n_c), axis=1).ravel()
     start_s = np.repeat(members * 60.0, n_c) + elapsed - trial_s
     rows = np.arange(n)
-    return pd.DataFrame({
-        "participant": np.repeat(members, n_c),
-        "platform": "anonymous",
-        "clip_id": np.array([c.clip_id for c in clips], dtype=object)[clip_pos],
-        "gait": np.array([c.gait for c in clips], dtype=object)[clip_pos],
-        "triad": np.array([c.triad for c in clips], dtype=object)[clip_pos],
-        "trial_index": np.tile(np.arange(n_c), n_p),
-        "variant": variant,
-        "panels": ["|".join(p) for p in panels],
-        "most_natural_panel": np.array(PANELS)[most],
-        "least_natural_panel": np.array(PANELS)[least],
-        "interact_panel": np.array(PANELS)[interact],
-        "most_natural_strategy": panels[rows, most],
-        "least_natural_strategy": panels[rows, least],
-        "interact_strategy": panels[rows, interact],
-        "reason": written_reasons(panels[rows, most], careless, prefs, rng),
-        "watched_to_end": True,
-        "replays": replays,
-        "answer_latency_s": latency.round(3),
-        "started_at": _iso(start_s),
-        "answered_at": _iso(start_s + trial_s),
-        "completed": True,
-        "excluded": False,
-        "exclusion_reason": "",
-    })
+    return pd.DataFrame(
+        {
+            "participant": np.repeat(members, n_c),
+            "platform": "anonymous",
+            "clip_id": np.array([c.clip_id for c in clips], dtype=object)[clip_pos],
+            "gait": np.array([c.gait for c in clips], dtype=object)[clip_pos],
+            "triad": np.array([c.triad for c in clips], dtype=object)[clip_pos],
+            "trial_index": np.tile(np.arange(n_c), n_p),
+            "variant": variant,
+            "panels": ["|".join(p) for p in panels],
+            "most_natural_panel": np.array(PANELS)[most],
+            "least_natural_panel": np.array(PANELS)[least],
+            "interact_panel": np.array(PANELS)[interact],
+            "most_natural_strategy": panels[rows, most],
+            "least_natural_strategy": panels[rows, least],
+            "interact_strategy": panels[rows, interact],
+            "reason": written_reasons(panels[rows, most], careless, prefs, rng),
+            "watched_to_end": True,
+            "replays": replays,
+            "answer_latency_s": latency.round(3),
+            "started_at": _iso(start_s),
+            "answered_at": _iso(start_s + trial_s),
+            "completed": True,
+            "excluded": False,
+            "exclusion_reason": "",
+        }
+    )
 
 
 def _iso(seconds: np.ndarray) -> list[str]:

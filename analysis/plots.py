@@ -80,8 +80,13 @@ def power_curves(curves: Sequence[PowerCurve]) -> Figure:
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
     for curve in curves:
-        line, = ax.plot(curve.participants, curve.power, "o-", ms=4,
-                        label=f"Δ {curve.effect.delta:+.2f} ({curve.effect.gait}/{curve.effect.strategy})")
+        (line,) = ax.plot(
+            curve.participants,
+            curve.power,
+            "o-",
+            ms=4,
+            label=f"Δ {curve.effect.delta:+.2f} ({curve.effect.gait}/{curve.effect.strategy})",
+        )
         if curve.needed is not None:
             ax.axvline(curve.needed, color=line.get_color(), ls=":", lw=1)
     ax.axhline(TARGET_POWER, color="grey", ls="--", lw=0.8)

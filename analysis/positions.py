@@ -30,8 +30,10 @@ def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
         person = r.participant[rows]
         trials = np.repeat(np.bincount(person, minlength=n_people)[:, None], 3, axis=1).astype(np.float64)
         pairs = [
-            (np.bincount(person * 3 + answer[rows], minlength=n_people * 3).reshape(n_people, 3).astype(np.float64),
-             trials)
+            (
+                np.bincount(person * 3 + answer[rows], minlength=n_people * 3).reshape(n_people, 3).astype(np.float64),
+                trials,
+            )
             for answer in questions.values()
         ]
         intervals = bootstrap.ratio_intervals(pairs, weights, bounds=[(0.0, 1.0)] * len(pairs))
@@ -44,5 +46,14 @@ def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
 
 
 def _position_rows(gait: str, metric: str, ci: bootstrap.Intervals, n: int) -> pd.DataFrame:
-    return pd.DataFrame({"gait": gait, "panel": ["L", "M", "R"], "metric": metric,
-                         "value": ci.value, "ci_low": ci.low, "ci_high": ci.high, "n": n})
+    return pd.DataFrame(
+        {
+            "gait": gait,
+            "panel": ["L", "M", "R"],
+            "metric": metric,
+            "value": ci.value,
+            "ci_low": ci.low,
+            "ci_high": ci.high,
+            "n": n,
+        }
+    )

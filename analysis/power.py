@@ -59,12 +59,25 @@ class PowerCurve:
     recruit: int | None  # needed / (1 − excluded share), rounded up
 
     def rows(self) -> pd.DataFrame:
-        return pd.DataFrame({"gait": self.effect.gait, "strategy": self.effect.strategy, "delta": self.effect.delta,
-                             "participants": self.participants, "power": self.power, "studies": self.studies})
+        return pd.DataFrame(
+            {
+                "gait": self.effect.gait,
+                "strategy": self.effect.strategy,
+                "delta": self.effect.delta,
+                "participants": self.participants,
+                "power": self.power,
+                "studies": self.studies,
+            }
+        )
 
 
 def detection_power(
-    manifest: Manifest, study: Study, prefs: Preferences, n_participants: int, n_studies: int, n_resamples: int,
+    manifest: Manifest,
+    study: Study,
+    prefs: Preferences,
+    n_participants: int,
+    n_studies: int,
+    n_resamples: int,
     rng: np.random.Generator,
 ) -> np.ndarray:
     """(gaits + all, baseline + strategies) share of simulated studies whose naturalness CI excludes 0.
@@ -84,8 +97,9 @@ def detection_power(
         block = slice(start, min(start + per_block, n_studies))
         size = block.stop - block.start
         weights = bootstrap.resample_weights(n_participants, size * n_resamples, rng)
-        ci = bootstrap.ratio_intervals([(natural[block], shown[block])], weights.reshape(size, n_resamples, -1),
-                                       bounds=[(-1.0, 1.0)])[0]
+        ci = bootstrap.ratio_intervals(
+            [(natural[block], shown[block])], weights.reshape(size, n_resamples, -1), bounds=[(-1.0, 1.0)]
+        )[0]
         detected += ((ci.low > 0) | (ci.high < 0)).sum(axis=0)
     return (detected / n_studies).reshape(len(gaits) + 1, len(study.strategies) + 1)
 
@@ -114,8 +128,9 @@ def with_effect(manifest: Manifest, study: Study, prefs: Preferences, effect: Ef
         return prefs.model_copy(update={"utilities": table})
 
     def score(offset: float) -> float:
-        return float(expected_scores(manifest, shifted(offset), study.strategies, gaits)["naturalness"]
-                     [:, row, column].mean())
+        return float(
+            expected_scores(manifest, shifted(offset), study.strategies, gaits)["naturalness"][:, row, column].mean()
+        )
 
     low, high = -40.0 * prefs.noise, 40.0 * prefs.noise
     for _ in range(60):
@@ -125,8 +140,15 @@ def with_effect(manifest: Manifest, study: Study, prefs: Preferences, effect: Ef
 
 
 def power_curve(
-    manifest: Manifest, study: Study, prefs: Preferences, effect: Effect, n_studies: int, n_resamples: int,
-    max_participants: int, excluded_share: float, rng: np.random.Generator,
+    manifest: Manifest,
+    study: Study,
+    prefs: Preferences,
+    effect: Effect,
+    n_studies: int,
+    n_resamples: int,
+    max_participants: int,
+    excluded_share: float,
+    rng: np.random.Generator,
 ) -> PowerCurve:
     """Power against analysed participants, on a grid growing by half until it passes 90 % or the maximum."""
     simulated = with_effect(manifest, study, prefs, effect)
@@ -134,11 +156,14 @@ def power_curve(
     column = (study.baseline, *study.strategies).index(effect.strategy)
     grid = _grid(manifest.variants, max_participants)
     sizes, power = [], []
-    with tqdm(grid, desc=f"power for {effect.gait}/{effect.strategy} Δ={effect.delta:g}", unit="size",
-              leave=False) as bar:
+    with tqdm(
+        grid, desc=f"power for {effect.gait}/{effect.strategy} Δ={effect.delta:g}", unit="size", leave=False
+    ) as bar:
         for n in bar:
             sizes.append(n)
-            power.append(float(detection_power(manifest, study, simulated, n, n_studies, n_resamples, rng)[row, column]))
+            power.append(
+                float(detection_power(manifest, study, simulated, n, n_studies, n_resamples, rng)[row, column])
+            )
             bar.set_postfix(n=n, power=f"{power[-1]:.2f}")
             if power[-1] >= 0.9:
                 break
@@ -166,27 +191,41 @@ def _crossing(sizes: Sequence[int], power: Sequence[float]) -> int | None:
     return None
 
 
-def preferences_from_results(scores: pd.DataFrame, position_bias: pd.DataFrame, h1_share: float,
-                             excluded_share: float, study: Study) -> Preferences:
+def preferences_from_results(
+    scores: pd.DataFrame, position_bias: pd.DataFrame, h1_share: float, excluded_share: float, study: Study
+) -> Preferences:
     """Preferences that reproduce a study: its Plackett–Luce utilities per gait (noise 1), position effects,
     would-interact agreement and careless share; the simulated participants of a pilot."""
     pl = scores[(scores["metric"] == "pl_utility") & (scores["gait"] != ALL_GAITS)]
-    utilities = {str(g): dict(zip(part["strategy"], part["value"].astype(float), strict=True)) for g, part in pl.groupby("gait")}
+    utilities = {
+        str(g): dict(zip(part["strategy"], part["value"].astype(float), strict=True)) for g, part in pl.groupby("gait")
+    }
     for gait in study.gaits:
         for strategy in (study.baseline, *study.strategies):
             if not np.isfinite(utilities.get(gait, {}).get(strategy, np.nan)):
                 raise SpineStudyError(
                     f"the study cannot price {strategy} in {gait}: its Plackett–Luce utility is not estimable "
-                    "(no ranked trials, or a strategy always won or lost), so a larger study is needed")
+                    "(no ranked trials, or a strategy always won or lost), so a larger study is needed"
+                )
     bias = position_bias.query("gait == @ALL_GAITS and metric == 'pl_utility'").set_index("panel")["value"]
     position = tuple(float(bias.get(p, 0.0)) if np.isfinite(bias.get(p, np.nan)) else 0.0 for p in ("L", "M", "R"))
-    return Preferences(utilities=utilities, noise=1.0, position_bias=position,
-                       careless_share=excluded_share, interact_agreement=min(max(h1_share, 0.0), 1.0))
+    return Preferences(
+        utilities=utilities,
+        noise=1.0,
+        position_bias=position,
+        careless_share=excluded_share,
+        interact_agreement=min(max(h1_share, 0.0), 1.0),
+    )
 
 
 def achieved_power(
-    manifest: Manifest, study: Study, prefs: Preferences, n_participants: int, rng: np.random.Generator,
-    budget: int = 100_000, n_resamples: int = 200,
+    manifest: Manifest,
+    study: Study,
+    prefs: Preferences,
+    n_participants: int,
+    rng: np.random.Generator,
+    budget: int = 100_000,
+    n_resamples: int = 200,
 ) -> dict[str, object]:
     """Power of a study of this size for the effects it observed (`prefs` fitted to it), per cell.
 
@@ -198,8 +237,12 @@ def achieved_power(
     power = detection_power(manifest, study, prefs, n_participants, n_studies, n_resamples, rng)
     names = (study.baseline, *study.strategies)
     return {
-        "participants": n_participants, "studies": n_studies, "resamples": n_resamples,
+        "participants": n_participants,
+        "studies": n_studies,
+        "resamples": n_resamples,
         "method": "share of studies simulated from the fitted preferences whose naturalness 95% CI excludes 0",
-        "per_gait": {g: {s: float(power[i, j]) for j, s in enumerate(names) if j}
-                     for i, g in enumerate((*study.gaits, ALL_GAITS))},
+        "per_gait": {
+            g: {s: float(power[i, j]) for j, s in enumerate(names) if j}
+            for i, g in enumerate((*study.gaits, ALL_GAITS))
+        },
     }

@@ -70,9 +70,14 @@ class Rankings:
         rows = keep[self.participant]
         index = np.cumsum(keep) - 1
         return Rankings(
-            participants=tuple(np.asarray(self.participants, dtype=object)[keep]), gaits=self.gaits,
-            strategies=self.strategies, participant=index[self.participant[rows]], gait=self.gait[rows],
-            panel_strategy=self.panel_strategy[rows], most=self.most[rows], least=self.least[rows],
+            participants=tuple(np.asarray(self.participants, dtype=object)[keep]),
+            gaits=self.gaits,
+            strategies=self.strategies,
+            participant=index[self.participant[rows]],
+            gait=self.gait[rows],
+            panel_strategy=self.panel_strategy[rows],
+            most=self.most[rows],
+            least=self.least[rows],
             interact=self.interact[rows],
         )
 

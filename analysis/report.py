@@ -25,7 +25,9 @@ from analysis.scores import ALL_GAITS
 HEADLINE = "naturalness"  # the score the report leads with (docs/analysis.md, "Which score the report headlines")
 _TEMPLATES = jinja2.Environment(
     loader=jinja2.FileSystemLoader(Path(__file__).parent / "templates"),
-    autoescape=True, undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
+    autoescape=True,
+    undefined=jinja2.StrictUndefined,
+    keep_trailing_newline=True,
 )
 _METRIC_NAMES = {"pl_utility": "Plackett–Luce utility", "naturalness": "naturalness (Plackett–Luce not estimable)"}
 
@@ -34,30 +36,57 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
     h = results.hypotheses
     scores = results.scores
     sections = [
-        _section("Naturalness scores", [_figure(figures, "naturalness.png", results)],
-                 [("", _pivot(scores, "naturalness")),
-                  ("The paper's score: half the rank difference", _pivot(scores, "naturalness_paper")),
-                  ("Sign test against the baseline: two-sided p (participants above or below it)",
-                   _pivot(scores, "sign_test_p", _p_value))]),
-        _section("Plackett–Luce utilities (baseline = 0)", [_figure(figures, "pl_utility.png", results)],
-                 [("", _pivot(scores, "pl_utility"))]),
-        _section("Votes", [_figure(figures, "votes.png", results)],
-                 [("Best–worst score: (most − least votes) / appearances", _pivot(scores, "best_worst"))]),
+        _section(
+            "Naturalness scores",
+            [_figure(figures, "naturalness.png", results)],
+            [
+                ("", _pivot(scores, "naturalness")),
+                ("The paper's score: half the rank difference", _pivot(scores, "naturalness_paper")),
+                (
+                    "Sign test against the baseline: two-sided p (participants above or below it)",
+                    _pivot(scores, "sign_test_p", _p_value),
+                ),
+            ],
+        ),
+        _section(
+            "Plackett–Luce utilities (baseline = 0)",
+            [_figure(figures, "pl_utility.png", results)],
+            [("", _pivot(scores, "pl_utility"))],
+        ),
+        _section(
+            "Votes",
+            [_figure(figures, "votes.png", results)],
+            [("Best–worst score: (most − least votes) / appearances", _pivot(scores, "best_worst"))],
+        ),
         _section("Panel position", [], [("", _position(results.position_bias))]),
-        _section("Reliability", [], [("", _reliability(h["reliability"]))],
-                 "" if h["reliability"] else "Too few participants to split."),
+        _section(
+            "Reliability",
+            [],
+            [("", _reliability(h["reliability"]))],
+            "" if h["reliability"] else "Too few participants to split.",
+        ),
         _section("Achieved power", [], [("", _power_table(h["power"]))], _power_text(h["power"])),
     ]
     if "cot.png" in figures:
         sections.append(_section("Cost of transport", [_figure(figures, "cot.png", results)], []))
-    sections += [_section(f"Hildebrand: {name[11:-4]}", [_figure(figures, name, results)], [])
-                 for name in sorted(figures) if name.startswith("hildebrand-")]
+    sections += [
+        _section(f"Hildebrand: {name[11:-4]}", [_figure(figures, name, results)], [])
+        for name in sorted(figures)
+        if name.startswith("hildebrand-")
+    ]
     return _TEMPLATES.get_template("report.html.j2").render(
-        study=h["study"], baseline=h["baseline"],
-        participants=h["participants"], trials=h["trials_analysed"], rules=_html(_rules(h)),
-        headline=_html(_headline_cells(headline_table(results), h["baseline"])), ranking=_ranking_lines(scores),
-        hypotheses=_html(_hypotheses(h)), h2_weakness=h["H2"].get("weakness", ""), sections=sections,
-        notes=notes, resamples=h["bootstrap"]["resamples"],
+        study=h["study"],
+        baseline=h["baseline"],
+        participants=h["participants"],
+        trials=h["trials_analysed"],
+        rules=_html(_rules(h)),
+        headline=_html(_headline_cells(headline_table(results), h["baseline"])),
+        ranking=_ranking_lines(scores),
+        hypotheses=_html(_hypotheses(h)),
+        h2_weakness=h["H2"].get("weakness", ""),
+        sections=sections,
+        notes=notes,
+        resamples=h["bootstrap"]["resamples"],
     )
 
 
@@ -74,8 +103,9 @@ def headline_table(results: Results) -> pd.DataFrame:
             row: dict[str, Any] = {"gait": gait, "strategy": strategy}
             for metric in ("naturalness", "naturalness_paper", "pl_utility"):
                 cell = group[(group["metric"] == metric) & (group["strategy"] == strategy)]
-                value, low, high = (cell.iloc[0][["value", "ci_low", "ci_high"]].tolist() if len(cell)
-                                    else [0.0, np.nan, np.nan])  # the baseline against itself
+                value, low, high = (
+                    cell.iloc[0][["value", "ci_low", "ci_high"]].tolist() if len(cell) else [0.0, np.nan, np.nan]
+                )  # the baseline against itself
                 row |= {metric: value, f"{metric}_ci_low": low, f"{metric}_ci_high": high}
             row["rank"] = order[str(gait)][1].index(strategy) + 1
             row["achieved_power"] = power.get(gait, {}).get(strategy, np.nan)
@@ -116,8 +146,9 @@ def _ranking_lines(scores: pd.DataFrame) -> list[tuple[str, dict[str, Any]]]:
     lines = []
     for gait, (metric, order) in ranking(scores).items():
         natural = _order(_naturalness_with_baseline(scores[scores["gait"] == gait]))
-        lines.append((gait, {"metric": _METRIC_NAMES[metric], "order": order,
-                             "differs": natural if natural != order else []}))
+        lines.append(
+            (gait, {"metric": _METRIC_NAMES[metric], "order": order, "differs": natural if natural != order else []})
+        )
     return lines
 
 
@@ -126,12 +157,17 @@ def _headline_cells(table: pd.DataFrame, baseline: str) -> pd.DataFrame:
         cells = table.apply(lambda r: _interval(r[metric], r[f"{metric}_ci_low"], r[f"{metric}_ci_high"]), axis=1)
         return cells.where(table["strategy"] != baseline, "0 (the baseline)")
 
-    return pd.DataFrame({
-        "gait": table["gait"], "strategy": table["strategy"], "rank": table["rank"],
-        "naturalness (headline)": ci("naturalness"), "paper's score": ci("naturalness_paper"),
-        "Plackett–Luce utility": ci("pl_utility"),
-        "achieved power": table["achieved_power"].map(lambda p: "" if not np.isfinite(p) else f"{p:.0%}"),
-    })
+    return pd.DataFrame(
+        {
+            "gait": table["gait"],
+            "strategy": table["strategy"],
+            "rank": table["rank"],
+            "naturalness (headline)": ci("naturalness"),
+            "paper's score": ci("naturalness_paper"),
+            "Plackett–Luce utility": ci("pl_utility"),
+            "achieved power": table["achieved_power"].map(lambda p: "" if not np.isfinite(p) else f"{p:.0%}"),
+        }
+    )
 
 
 def _interval(value: float, low: float, high: float) -> str:
@@ -141,41 +177,67 @@ def _interval(value: float, low: float, high: float) -> str:
 
 
 def _rules(h: dict[str, Any]) -> pd.DataFrame:
-    return pd.DataFrame([
-        {"rule": r["rule"], "description": r["description"], "applied": "yes" if r["applied"] else "no",
-         "participants removed": r["removed"]}
-        for r in h["exclusion_rules"]
-    ])
+    return pd.DataFrame(
+        [
+            {
+                "rule": r["rule"],
+                "description": r["description"],
+                "applied": "yes" if r["applied"] else "no",
+                "participants removed": r["removed"],
+            }
+            for r in h["exclusion_rules"]
+        ]
+    )
 
 
 def _hypotheses(h: dict[str, Any]) -> pd.DataFrame:
     h1 = h["H1"]
-    return pd.DataFrame([
-        {"hypothesis": h1["hypothesis"], "result": f"{h1['share']:.1%} [{h1['ci_low']:.1%}, {h1['ci_high']:.1%}] "
-         f"of {h1['trials']} trials (original {h1['original']['agree']}/{h1['original']['trials']} = "
-         f"{h1['original']['share']:.1%})", "verdict": h1["verdict"]},
-        {"hypothesis": h["H2"]["hypothesis"], "result": _h2_result(h["H2"]), "verdict": h["H2"]["verdict"]},
-        {"hypothesis": h["H3"]["hypothesis"], "result": "; ".join(
-            f"{g}: rank {v['rank']}, P(first) {v['p_most_natural']:.2f}" for g, v in h["H3"]["per_gait"].items()),
-         "verdict": h["H3"]["verdict"]},
-        {"hypothesis": h["H4"]["hypothesis"], "result": "; ".join(
-            f"{g}: rank {v['rank']} of {v['of']}, P(last) {v['p_least_natural']:.2f}"
-            for g, v in h["H4"]["per_gait"].items()), "verdict": h["H4"]["verdict"]},
-    ])
+    return pd.DataFrame(
+        [
+            {
+                "hypothesis": h1["hypothesis"],
+                "result": f"{h1['share']:.1%} [{h1['ci_low']:.1%}, {h1['ci_high']:.1%}] "
+                f"of {h1['trials']} trials (original {h1['original']['agree']}/{h1['original']['trials']} = "
+                f"{h1['original']['share']:.1%})",
+                "verdict": h1["verdict"],
+            },
+            {"hypothesis": h["H2"]["hypothesis"], "result": _h2_result(h["H2"]), "verdict": h["H2"]["verdict"]},
+            {
+                "hypothesis": h["H3"]["hypothesis"],
+                "result": "; ".join(
+                    f"{g}: rank {v['rank']}, P(first) {v['p_most_natural']:.2f}" for g, v in h["H3"]["per_gait"].items()
+                ),
+                "verdict": h["H3"]["verdict"],
+            },
+            {
+                "hypothesis": h["H4"]["hypothesis"],
+                "result": "; ".join(
+                    f"{g}: rank {v['rank']} of {v['of']}, P(last) {v['p_least_natural']:.2f}"
+                    for g, v in h["H4"]["per_gait"].items()
+                ),
+                "verdict": h["H4"]["verdict"],
+            },
+        ]
+    )
 
 
 def _h2_result(h2: dict[str, Any]) -> str:
     if "per_gait" not in h2:
         return str(h2.get("note", ""))
     pooled = h2["pooled"]
-    head = (f"pooled over {pooled['points']} strategy × gait points (CoT: {h2['cot_source']}): "
-            f"r {pooled['pearson_r']:+.2f} "
-            f"[{pooled['ci_low']:+.2f}, {pooled['ci_high']:+.2f}], one-sided p {pooled['p_one_sided']:.4f} "
-            f"({'exact' if pooled['exact'] else 'sampled'}, {pooled['permutations']} within-gait orders)"
-            if "pearson_r" in pooled else f"pooled: {pooled.get('note', '')}")
+    head = (
+        f"pooled over {pooled['points']} strategy × gait points (CoT: {h2['cot_source']}): "
+        f"r {pooled['pearson_r']:+.2f} "
+        f"[{pooled['ci_low']:+.2f}, {pooled['ci_high']:+.2f}], one-sided p {pooled['p_one_sided']:.4f} "
+        f"({'exact' if pooled['exact'] else 'sampled'}, {pooled['permutations']} within-gait orders)"
+        if "pearson_r" in pooled
+        else f"pooled: {pooled.get('note', '')}"
+    )
     per_gait = "; ".join(
         f"{g}: rho {v['spearman_rho']:.2f} (p {v['spearman_p_one_sided']:.3f}), tau {v['kendall_tau']:.2f} "
-        f"(p {v['kendall_p_one_sided']:.3f})" if "spearman_rho" in v else f"{g}: {v['note']}"
+        f"(p {v['kendall_p_one_sided']:.3f})"
+        if "spearman_rho" in v
+        else f"{g}: {v['note']}"
         for g, v in h2["per_gait"].items()
     )
     return f"{head}. Per gait: {per_gait}"
@@ -184,10 +246,12 @@ def _h2_result(h2: dict[str, Any]) -> str:
 def _power_text(power: dict[str, Any]) -> str:
     if "per_gait" not in power:
         return f"Achieved power {power.get('note', 'not computed')}."
-    return (f"The power of a study of {power['participants']} analysed participants to find each observed effect "
-            f"(its naturalness interval excludes 0), from {power['studies']} studies simulated from preferences "
-            "fitted to this one. It is a function of the observed effect and its interval, so it says how "
-            "fragile a result is, not whether it is true; plan a study with spinestudy power.")
+    return (
+        f"The power of a study of {power['participants']} analysed participants to find each observed effect "
+        f"(its naturalness interval excludes 0), from {power['studies']} studies simulated from preferences "
+        "fitted to this one. It is a function of the observed effect and its interval, so it says how "
+        "fragile a result is, not whether it is true; plan a study with spinestudy power."
+    )
 
 
 def _power_table(power: dict[str, Any]) -> pd.DataFrame:
@@ -225,17 +289,24 @@ def _grid(rows: pd.DataFrame, down: str, across: str) -> pd.DataFrame:
 
 def _reliability(reliability: dict[str, float]) -> pd.DataFrame:
     names = [k for k in reliability if not k.endswith("_spearman_brown")]
-    return pd.DataFrame({
-        "ranking": names,
-        "split-half Spearman": [reliability[k] for k in names],
-        "Spearman-Brown (full length)": [reliability[f"{k}_spearman_brown"] for k in names],
-    })
+    return pd.DataFrame(
+        {
+            "ranking": names,
+            "split-half Spearman": [reliability[k] for k in names],
+            "Spearman-Brown (full length)": [reliability[f"{k}_spearman_brown"] for k in names],
+        }
+    )
 
 
-def _section(title: str, figures: list[dict[str, str] | None], tables: list[tuple[str, pd.DataFrame]],
-             text: str = "") -> dict[str, Any]:
-    return {"title": title, "text": text, "figures": [f for f in figures if f],
-            "tables": [{"title": t, "html": _html(frame)} for t, frame in tables if not frame.empty]}
+def _section(
+    title: str, figures: list[dict[str, str] | None], tables: list[tuple[str, pd.DataFrame]], text: str = ""
+) -> dict[str, Any]:
+    return {
+        "title": title,
+        "text": text,
+        "figures": [f for f in figures if f],
+        "tables": [{"title": t, "html": _html(frame)} for t, frame in tables if not frame.empty],
+    }
 
 
 def _figure(figures: dict[str, bytes], name: str, results: Results) -> dict[str, str] | None:
@@ -250,23 +321,36 @@ def figure_text(name: str, results: Results) -> tuple[str, str]:
     scores = results.scores
     if name in ("naturalness.png", "pl_utility.png"):
         metric = "naturalness" if name == "naturalness.png" else "pl_utility"
-        label = ("naturalness score against the baseline (−1 to 1, 0 = as natural as the baseline)"
-                 if metric == "naturalness" else "Plackett–Luce utility (baseline 0; e to the power of it is the "
-                 "odds of being chosen over the baseline)")
-        return (f"Horizontal bar charts of the {label}, with 95% intervals, one panel per gait and one over all "
-                f"gaits. {_extremes(scores, metric)}", f"{label[0].upper()}{label[1:]}, with 95% intervals.")
+        label = (
+            "naturalness score against the baseline (−1 to 1, 0 = as natural as the baseline)"
+            if metric == "naturalness"
+            else "Plackett–Luce utility (baseline 0; e to the power of it is the "
+            "odds of being chosen over the baseline)"
+        )
+        return (
+            f"Horizontal bar charts of the {label}, with 95% intervals, one panel per gait and one over all "
+            f"gaits. {_extremes(scores, metric)}",
+            f"{label[0].upper()}{label[1:]}, with 95% intervals.",
+        )
     if name == "votes.png":
-        return ("Grouped bar charts of most-natural (green) and least-natural (red) votes per strategy, one panel "
-                "per gait; the baseline's counts are halved because it is shown twice as often.",
-                "Most- and least-natural votes, the baseline's halved (as in the paper's figure).")
+        return (
+            "Grouped bar charts of most-natural (green) and least-natural (red) votes per strategy, one panel "
+            "per gait; the baseline's counts are halved because it is shown twice as often.",
+            "Most- and least-natural votes, the baseline's halved (as in the paper's figure).",
+        )
     if name == "cot.png":
-        return ("Line charts of the cost of transport of the stable sweep runs against the commanded speed (or yaw "
-                "rate for turning), one line per strategy and one panel per gait; a dashed line marks the filmed "
-                "command.", "Cost of transport of the sweep, the filmed command dashed.")
+        return (
+            "Line charts of the cost of transport of the stable sweep runs against the commanded speed (or yaw "
+            "rate for turning), one line per strategy and one panel per gait; a dashed line marks the filmed "
+            "command.",
+            "Cost of transport of the sweep, the filmed command dashed.",
+        )
     gait, strategy = name[11:-4].split("-", 1)
-    return (f"Hildebrand footfall diagram of the filmed {gait} run with the {strategy} spine strategy: when each "
-            "of the four legs is in stance over one gait cycle, measured beside commanded.",
-            f"Footfall pattern of the filmed {gait} run, {strategy}.")
+    return (
+        f"Hildebrand footfall diagram of the filmed {gait} run with the {strategy} spine strategy: when each "
+        "of the four legs is in stance over one gait cycle, measured beside commanded.",
+        f"Footfall pattern of the filmed {gait} run, {strategy}.",
+    )
 
 
 def _extremes(scores: pd.DataFrame, metric: str) -> str:
@@ -275,8 +359,10 @@ def _extremes(scores: pd.DataFrame, metric: str) -> str:
         valid = group[group["value"].notna()].sort_values("value")
         if len(valid):
             top, bottom = valid.iloc[-1], valid.iloc[0]
-            parts.append(f"{gait}: highest {top['strategy']} {top['value']:+.2f}, lowest {bottom['strategy']} "
-                         f"{bottom['value']:+.2f}")
+            parts.append(
+                f"{gait}: highest {top['strategy']} {top['value']:+.2f}, lowest {bottom['strategy']} "
+                f"{bottom['value']:+.2f}"
+            )
     return "; ".join(parts) + "."
 
 

@@ -19,8 +19,18 @@ from spinestudy.errors import SpineStudyError
 
 _PANEL_COLUMNS = ["most_natural_panel", "least_natural_panel", "interact_panel"]
 _STRATEGY_COLUMNS = ["most_natural_strategy", "least_natural_strategy", "interact_strategy"]
-_TEXT_COLUMNS = ["participant_id", "platform", "clip_id", "gait", "triad", "panels", "reason", "exclusion_reason",
-                 *_PANEL_COLUMNS, *_STRATEGY_COLUMNS]
+_TEXT_COLUMNS = [
+    "participant_id",
+    "platform",
+    "clip_id",
+    "gait",
+    "triad",
+    "panels",
+    "reason",
+    "exclusion_reason",
+    *_PANEL_COLUMNS,
+    *_STRATEGY_COLUMNS,
+]
 _MISSING_IDS = {"nan", "none", "null", "<na>", "nat"}  # what a missing value turns into as text
 _BOOL_COLUMNS = ["watched_to_end", "completed", "excluded"]
 
@@ -36,7 +46,9 @@ def read_responses(path: Path) -> pd.DataFrame:
         elif path.suffix.lower() == ".csv":
             frame = pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False)
         else:
-            raise SpineStudyError(f"{path}: responses must be a .csv or .parquet export, not {path.suffix or 'no suffix'}")
+            raise SpineStudyError(
+                f"{path}: responses must be a .csv or .parquet export, not {path.suffix or 'no suffix'}"
+            )
     except (ValueError, OSError, pd.errors.ParserError) as err:
         raise SpineStudyError(f"{path}: cannot read responses: {err}") from None
     return frame
@@ -61,7 +73,9 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     _check_participant_ids(frame["participant_id"])
     if FAILED_ATTENTION_CHECKS not in frame.columns:
         frame[FAILED_ATTENTION_CHECKS] = 0
-    frame[FAILED_ATTENTION_CHECKS] = pd.to_numeric(frame[FAILED_ATTENTION_CHECKS], errors="coerce").fillna(0).astype(int)
+    frame[FAILED_ATTENTION_CHECKS] = (
+        pd.to_numeric(frame[FAILED_ATTENTION_CHECKS], errors="coerce").fillna(0).astype(int)
+    )
     for column in _TEXT_COLUMNS:
         frame[column] = frame[column].fillna("").astype(str)
     for column in _BOOL_COLUMNS:
@@ -88,8 +102,10 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     for column in ("platform", "variant", "completed"):
         varies = frame.groupby("participant_id")[column].nunique()
         if (varies > 1).any():
-            raise SpineStudyError(f"participant {varies.index[varies > 1][0]} has more than one {column} "
-                                  "in the responses; it is one value per participant")
+            raise SpineStudyError(
+                f"participant {varies.index[varies > 1][0]} has more than one {column} "
+                "in the responses; it is one value per participant"
+            )
     duplicated = frame.duplicated(["participant_id", "clip_id"])
     if duplicated.any():
         row = frame[duplicated].iloc[0]

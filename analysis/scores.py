@@ -45,8 +45,9 @@ def participant_sums(r: Rankings, grid: Grid, values: np.ndarray, mask: np.ndarr
     person = r.participant[trial]
     out = np.zeros((len(r.participants), grid.size))
     for cell in (r.gait[trial] * n_s + strategy, len(grid.gaits) * n_s + strategy):
-        out += np.bincount(person * grid.size + cell, weights=weight,
-                           minlength=len(r.participants) * grid.size).reshape(out.shape)
+        out += np.bincount(
+            person * grid.size + cell, weights=weight, minlength=len(r.participants) * grid.size
+        ).reshape(out.shape)
     return out
 
 
@@ -135,25 +136,31 @@ def ratio_scores(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
         "most_votes": (t.most * halve, None, t.appearances.sum(axis=0), counts, None),
         "least_votes": (t.least * halve, None, t.appearances.sum(axis=0), counts, None),
     }
-    intervals = bootstrap.ratio_intervals([(a, b) for a, b, *_ in statistics.values()], weights,
-                                          bounds=[bounds for *_, bounds, _ in statistics.values()])
-    return pd.concat([
-        _rows(t.grid, metric, ci, n, np.ones_like(base) if keep is None else keep)
-        for (metric, (_, _, n, _, keep)), ci in zip(statistics.items(), intervals, strict=True)
-    ], ignore_index=True)
+    intervals = bootstrap.ratio_intervals(
+        [(a, b) for a, b, *_ in statistics.values()], weights, bounds=[bounds for *_, bounds, _ in statistics.values()]
+    )
+    return pd.concat(
+        [
+            _rows(t.grid, metric, ci, n, np.ones_like(base) if keep is None else keep)
+            for (metric, (_, _, n, _, keep)), ci in zip(statistics.items(), intervals, strict=True)
+        ],
+        ignore_index=True,
+    )
 
 
 def _rows(grid: Grid, metric: str, ci: bootstrap.Intervals, n: np.ndarray, keep: np.ndarray) -> pd.DataFrame:
     labels = grid.labels()
-    return pd.DataFrame({
-        "gait": [labels[i][0] for i in np.flatnonzero(keep)],
-        "strategy": [labels[i][1] for i in np.flatnonzero(keep)],
-        "metric": metric,
-        "value": ci.value[keep],
-        "ci_low": ci.low[keep],
-        "ci_high": ci.high[keep],
-        "n": n[keep].astype(int),
-    })
+    return pd.DataFrame(
+        {
+            "gait": [labels[i][0] for i in np.flatnonzero(keep)],
+            "strategy": [labels[i][1] for i in np.flatnonzero(keep)],
+            "metric": metric,
+            "value": ci.value[keep],
+            "ci_low": ci.low[keep],
+            "ci_high": ci.high[keep],
+            "n": n[keep].astype(int),
+        }
+    )
 
 
 def _sign_tests(t: Tallies) -> pd.DataFrame:
@@ -161,12 +168,20 @@ def _sign_tests(t: Tallies) -> pd.DataFrame:
     shown = t.natural_shown > 0
     positive = ((t.natural_mean > 0) & shown).sum(axis=0)
     negative = ((t.natural_mean < 0) & shown).sum(axis=0)
-    p = np.array([
-        stats.binomtest(int(k), int(k + m), 0.5).pvalue if k + m else np.nan for k, m in zip(positive, negative, strict=True)
-    ])
+    p = np.array(
+        [
+            stats.binomtest(int(k), int(k + m), 0.5).pvalue if k + m else np.nan
+            for k, m in zip(positive, negative, strict=True)
+        ]
+    )
     nan = np.full(p.size, np.nan)
-    return _rows(t.grid, "sign_test_p", bootstrap.Intervals(p, nan, nan, nan, nan[None]), positive + negative,
-                 ~baseline_cells(t.grid))
+    return _rows(
+        t.grid,
+        "sign_test_p",
+        bootstrap.Intervals(p, nan, nan, nan, nan[None]),
+        positive + negative,
+        ~baseline_cells(t.grid),
+    )
 
 
 def plackett_luce_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
@@ -175,17 +190,28 @@ def plackett_luce_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
     rows = []
     for g, gait in [*enumerate(r.gaits), (None, ALL_GAITS)]:
         keep = ranked if g is None else ranked & (r.gait == g)
-        ci = plackett_luce(len(r.strategies), r.participant[keep], r.ordered_strategies(keep),
-                           len(r.participants), weights, fixed=0)
-        rows.append(pd.DataFrame({
-            "gait": gait, "strategy": list(r.strategies), "metric": "pl_utility",
-            "value": ci.value, "ci_low": ci.low, "ci_high": ci.high, "n": int(keep.sum()),
-        }))
+        ci = plackett_luce(
+            len(r.strategies), r.participant[keep], r.ordered_strategies(keep), len(r.participants), weights, fixed=0
+        )
+        rows.append(
+            pd.DataFrame(
+                {
+                    "gait": gait,
+                    "strategy": list(r.strategies),
+                    "metric": "pl_utility",
+                    "value": ci.value,
+                    "ci_low": ci.low,
+                    "ci_high": ci.high,
+                    "n": int(keep.sum()),
+                }
+            )
+        )
     return pd.concat(rows, ignore_index=True)
 
 
-def plackett_luce(n_items: int, participant: np.ndarray, ordered: np.ndarray, n_participants: int,
-                  weights: np.ndarray, fixed: int) -> bootstrap.Intervals:
+def plackett_luce(
+    n_items: int, participant: np.ndarray, ordered: np.ndarray, n_participants: int, weights: np.ndarray, fixed: int
+) -> bootstrap.Intervals:
     """Plackett-Luce utilities of rankings `ordered` (k, 3), item `fixed` at 0, with studentised intervals.
 
     The point estimate and every resample are maximum-likelihood fits of the
@@ -193,8 +219,9 @@ def plackett_luce(n_items: int, participant: np.ndarray, ordered: np.ndarray, n_
     """
     counts = model.tally(participant, ordered, n_participants, n_items)
     theta = model.fit(n_items, counts, fixed=fixed)
-    resampled = model.fit_resamples(n_items, counts.events, model.resampled_counts(counts.counts, weights),
-                                    fixed=fixed, start=theta)
+    resampled = model.fit_resamples(
+        n_items, counts.events, model.resampled_counts(counts.counts, weights), fixed=fixed, start=theta
+    )
     se = model.robust_se(n_items, counts, np.ones((1, n_participants)), theta[None], theta, fixed)[0]
     resampled_se = model.robust_se(n_items, counts, weights, resampled, theta, fixed)
     low, high = bootstrap.studentised_ci(theta, se, resampled, resampled_se)

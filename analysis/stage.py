@@ -32,15 +32,22 @@ class AnalysisRun:
 
 
 def analyse_to_folder(
-    responses: pd.DataFrame, stimuli_dir: Path, study: Study, out: Path, cot_file: Path | None = None,
-    resamples: int = DEFAULT_RESAMPLES, seed: int | None = None, real_dog: str = REAL_DOG,
+    responses: pd.DataFrame,
+    stimuli_dir: Path,
+    study: Study,
+    out: Path,
+    cot_file: Path | None = None,
+    resamples: int = DEFAULT_RESAMPLES,
+    seed: int | None = None,
+    real_dog: str = REAL_DOG,
 ) -> AnalysisRun:
     """Score the responses against the stimuli's manifest, test H1-H4 and write every output into `out`."""
     manifest = load_manifest(stimuli_dir)
     cot = read_cot(cot_file) if cot_file else None
     filmed_cot, cot_notes = (None, []) if cot is not None else cot_of_filmed_runs(stimuli_dir)
-    results = analyse(responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog,
-                      filmed_cot=filmed_cot)
+    results = analyse(
+        responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog, filmed_cot=filmed_cot
+    )
     footfalls, notes = hildebrand_pngs(stimuli_dir)
     names = write_outputs(results, study, out, notes=[*notes, *cot_notes], extra_images=footfalls)
     counts = results.hypotheses["participants"]

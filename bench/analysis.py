@@ -51,8 +51,16 @@ def write_stimuli(root: Path, study: Study) -> Path:
     (root / "clips").mkdir(parents=True)
     for clip in [*clips, practice]:
         (root / clip["file"]).write_bytes(b"")
-    manifest = {"schema": 1, "study": study.name, "seed": study.seed, "baseline": study.baseline,
-                "strategies": list(study.strategies), "variants": study.variants, "clips": clips, "practice": practice}
+    manifest = {
+        "schema": 1,
+        "study": study.name,
+        "seed": study.seed,
+        "baseline": study.baseline,
+        "strategies": list(study.strategies),
+        "variants": study.variants,
+        "clips": clips,
+        "practice": practice,
+    }
     (root / "manifest.json").write_text(json.dumps(manifest), encoding="utf-8")
     return root
 
@@ -72,8 +80,10 @@ def main() -> None:
         started = time.perf_counter()
         frame, _ = simulate_responses(manifest, prefs, args.participants, np.random.default_rng(1))
         frame.to_parquet(root / "responses.parquet", index=False)
-        print(f"simulated {len(frame)} trials of {args.participants} participants "
-              f"in {time.perf_counter() - started:.1f} s (not timed)")
+        print(
+            f"simulated {len(frame)} trials of {args.participants} participants "
+            f"in {time.perf_counter() - started:.1f} s (not timed)"
+        )
 
         cpu0, t0 = time.process_time(), time.perf_counter()
         responses = read_responses(root / "responses.parquet")
@@ -84,12 +94,16 @@ def main() -> None:
         t3, cpu3 = time.perf_counter(), time.process_time()
 
     total = t3 - t0
-    print(f"read {t1 - t0:.2f} s, "
-          f"analyse (exclusions, scores, {args.resamples} resamples, H1-H4, achieved power) {t2 - t1:.2f} s, "
-          f"outputs (plots, report) {t3 - t2:.2f} s")
-    print(f"full analysis: {total:.1f} s for {args.participants} participants x 18 trials "
-          f"(target < {TARGET_S:.0f} s: {'met' if total < TARGET_S else 'MISSED'}); "
-          f"CPU {cpu3 - cpu0:.1f} s, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(
+        f"read {t1 - t0:.2f} s, "
+        f"analyse (exclusions, scores, {args.resamples} resamples, H1-H4, achieved power) {t2 - t1:.2f} s, "
+        f"outputs (plots, report) {t3 - t2:.2f} s"
+    )
+    print(
+        f"full analysis: {total:.1f} s for {args.participants} participants x 18 trials "
+        f"(target < {TARGET_S:.0f} s: {'met' if total < TARGET_S else 'MISSED'}); "
+        f"CPU {cpu3 - cpu0:.1f} s, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+    )
 
 
 if __name__ == "__main__":

@@ -65,25 +65,33 @@ def main() -> None:
     physics_step_ms = 1e3 * t_physics / (calls * STEPS_PER_CONTROL)
     mpc_ms = 1e3 * (build_s + solve_s)
 
-    print(f"{args.duration:g} s {args.gait} at {args.vx:g} m/s, {args.wz:g} rad/s (fixed spine); "
-          f"base travelled {state.base_pos[0]:.2f} m, height {state.base_pos[2]:.3f} m at the end")
+    print(
+        f"{args.duration:g} s {args.gait} at {args.vx:g} m/s, {args.wz:g} rad/s (fixed spine); "
+        f"base travelled {state.base_pos[0]:.2f} m, height {state.base_pos[2]:.3f} m at the end"
+    )
     print(f"  load average before the run  : {load_before:.2f} on {os.cpu_count()} cores (others slow this down)")
     print(f"  first control call in a process (kernels load or compile), not timed below: {kernels_s:.2f} s")
-    print(f"  closed-loop real-time factor : {simulated / wall:6.2f}   (target >= 9); "
-          f"{simulated / cpu:.2f} per CPU second of this process")
+    print(
+        f"  closed-loop real-time factor : {simulated / wall:6.2f}   (target >= 9); "
+        f"{simulated / cpu:.2f} per CPU second of this process"
+    )
     print(f"  physics-only real-time factor: {simulated / t_physics:6.2f}   (world.step alone, CPU time)")
     print("  per-part costs below are CPU time of this thread")
     print(f"  physics step                 : {physics_step_ms:6.3f} ms")
     print(f"  state snapshot per call      : {1e3 * t_state / calls:6.3f} ms")
-    print(f"  controller per call (200 Hz) : median {1e3 * np.median(control_s):.3f} ms, "
-          f"p99 {1e3 * np.percentile(control_s, 99):.3f} ms = {1e3 * np.median(control_s) / physics_step_ms:.1f}x "
-          f"the physics step (target <= 2.5x)")
+    print(
+        f"  controller per call (200 Hz) : median {1e3 * np.median(control_s):.3f} ms, "
+        f"p99 {1e3 * np.percentile(control_s, 99):.3f} ms = {1e3 * np.median(control_s) / physics_step_ms:.1f}x "
+        f"the physics step (target <= 2.5x)"
+    )
     for name, values in (("build", 1e3 * build_s), ("solve", 1e3 * solve_s), ("build + solve", mpc_ms)):
         print(f"  MPC {name:13s}: median {np.median(values):.3f} ms, p99 {np.percentile(values, 99):.3f} ms")
     print("  (targets: build + solve median <= 0.5 ms, p99 <= 2 ms)")
     run_cpu, run_wall = simulate_cost(args)
-    print(f"  sim.run.simulate, same run with its fall checks and log rows: real-time factor {simulated / run_wall:.2f}, "
-          f"{simulated / run_cpu:.2f} per CPU second")
+    print(
+        f"  sim.run.simulate, same run with its fall checks and log rows: real-time factor {simulated / run_wall:.2f}, "
+        f"{simulated / run_cpu:.2f} per CPU second"
+    )
 
 
 def simulate_cost(args: argparse.Namespace) -> tuple[float, float]:

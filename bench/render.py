@@ -71,7 +71,11 @@ def main() -> None:
         rows = [
             ("640x480, meshes, 2x2 supersampled", default, False),
             ("640x480, meshes, no anti-aliasing", default.model_copy(update={"supersample": 1}), False),
-            ("640x480, boxes, no anti-aliasing", default.model_copy(update={"robot_look": "boxes", "supersample": 1}), False),
+            (
+                "640x480, boxes, no anti-aliasing",
+                default.model_copy(update={"robot_look": "boxes", "supersample": 1}),
+                False,
+            ),
             ("256x480 panel, meshes, 2x2 supersampled", default, True),
         ]
         for label, settings, panel in rows:
@@ -82,7 +86,10 @@ def main() -> None:
             return lambda: encode_formats(frames, paths, args.fps)
 
         timed("256x480 panel: render + WebM", encoded({"webm": Path(folder) / "a.webm"}))
-        timed("256x480 panel: render + WebM + MP4", encoded({"webm": Path(folder) / "b.webm", "mp4": Path(folder) / "b.mp4"}))
+        timed(
+            "256x480 panel: render + WebM + MP4",
+            encoded({"webm": Path(folder) / "b.webm", "mp4": Path(folder) / "b.mp4"}),
+        )
         print(f"load average at the end: {os.getloadavg()[0]:.2f}")
 
 

@@ -82,26 +82,42 @@ def main() -> None:
     sample = search("grid", 0, args.grid_trials)
     n, size = len(sample), grid.size()
     hits = int((sample.stable & (sample.cost <= target + 1e-9)).sum())
-    low, high = (beta.ppf(0.025, hits, n - hits + 1) if hits else 0.0), (beta.ppf(0.975, hits + 1, n - hits) if hits < n else 1.0)
+    low, high = (
+        (beta.ppf(0.025, hits, n - hits + 1) if hits else 0.0),
+        (beta.ppf(0.975, hits + 1, n - hits) if hits < n else 1.0),
+    )
     floor = 1.0 if on_grid else 0.0  # the original's own grid point reaches its cost
     k_mid, k_low, k_high = (max(share * size, floor) for share in (hits / n, low, high))
     grid_mid, grid_worst, grid_best = (expected_trials(size, k) for k in (k_mid, k_low, k_high))
     counted = [args.max_trials if t is None else t for t in tpe]
     tpe_median = statistics.median(counted)
 
-    print(f"search efficiency, {args.family} {args.gait}: target = the original's published parameters' cost {target:.4f} "
-          f"({'on' if on_grid else 'off'} the paper's grid); the shipped parameters cost {shipped_cost:.4f}")
-    print(f"  load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after on {os.cpu_count()} cores; "
-          f"{time.perf_counter() - started:.0f} s wall")
-    print(f"  TPE without seeds, trials to reach the target per sampler seed: {tpe} (None = not within "
-          f"{args.max_trials}, counted as {args.max_trials}); median {tpe_median:g}")
-    print(f"  TPE seeded: 1 trial (the original's own point); with only the shipped seed: "
-          f"{1 if shipped_cost is not None and shipped_cost <= target + 1e-9 else 'more than 1'}")
-    print(f"  grid ({size} points): {hits} of {n} randomly drawn points reach the target (first at trial "
-          f"{first_hit(sample, target)}), K/N = {hits / n:.3f} (95 % CI {low:.3f}-{high:.3f}); a random order "
-          f"needs (N+1)/(K+1) = {grid_mid:.1f} trials on average ({grid_best:.1f}-{grid_worst:.1f})")
-    print(f"  ratio grid / TPE (median): {grid_mid / tpe_median:.1f}x ({grid_best / tpe_median:.1f}-"
-          f"{grid_worst / tpe_median:.1f}x over the CI of K/N; target >= 10x)")
+    print(
+        f"search efficiency, {args.family} {args.gait}: "
+        f"target = the original's published parameters' cost {target:.4f} "
+        f"({'on' if on_grid else 'off'} the paper's grid); the shipped parameters cost {shipped_cost:.4f}"
+    )
+    print(
+        f"  load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after on {os.cpu_count()} cores; "
+        f"{time.perf_counter() - started:.0f} s wall"
+    )
+    print(
+        f"  TPE without seeds, trials to reach the target per sampler seed: {tpe} (None = not within "
+        f"{args.max_trials}, counted as {args.max_trials}); median {tpe_median:g}"
+    )
+    print(
+        f"  TPE seeded: 1 trial (the original's own point); with only the shipped seed: "
+        f"{1 if shipped_cost is not None and shipped_cost <= target + 1e-9 else 'more than 1'}"
+    )
+    print(
+        f"  grid ({size} points): {hits} of {n} randomly drawn points reach the target (first at trial "
+        f"{first_hit(sample, target)}), K/N = {hits / n:.3f} (95 % CI {low:.3f}-{high:.3f}); a random order "
+        f"needs (N+1)/(K+1) = {grid_mid:.1f} trials on average ({grid_best:.1f}-{grid_worst:.1f})"
+    )
+    print(
+        f"  ratio grid / TPE (median): {grid_mid / tpe_median:.1f}x ({grid_best / tpe_median:.1f}-"
+        f"{grid_worst / tpe_median:.1f}x over the CI of K/N; target >= 10x)"
+    )
 
 
 if __name__ == "__main__":

@@ -36,8 +36,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         simulate(RunConfig.create(gait="stand", duration=10.0), Path(tmp) / "stand")
         info = json.loads((Path(tmp) / "stand" / "meta.json").read_text())
-    print(f"stand 10 s (200 Hz control): wall {info['wall_time_s']:.2f} s, "
-          f"real-time factor {info['real_time_factor']:.2f}")
+    print(
+        f"stand 10 s (200 Hz control): wall {info['wall_time_s']:.2f} s, "
+        f"real-time factor {info['real_time_factor']:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -66,7 +66,10 @@ def main() -> None:
         print(f"cold build: {clips} clips in {cold[0]:.1f} s wall, {cold[1]:.1f} s CPU; load {os.getloadavg()[0]:.2f}")
 
         plans = clip_plans(study, make_design(study))
-        runs = {(m.meta.gait, m.meta.strategy): m.run_dir for m in (read_run(d) for d in (out / "runs").iterdir() if d.is_dir())}
+        runs = {
+            (m.meta.gait, m.meta.strategy): m.run_dir
+            for m in (read_run(d) for d in (out / "runs").iterdir() if d.is_dir())
+        }
         panels = plan_panels(study, runs, camera)
         scratch = Path(folder) / "encode-only"
         needed = sorted({k for plan in plans for k in plan.panels})
@@ -74,8 +77,10 @@ def main() -> None:
         chosen = list(zip(plans, clip_keys(study, plans, panels), strict=True))
         encode = timed(lambda: encode_clips(study, chosen, stores, scratch, args.workers))
         shutil.rmtree(scratch / PANEL_STORES, ignore_errors=True)
-        print(f"encode only: {len(chosen)} clips in {encode[0]:.1f} s wall, {encode[1]:.1f} s CPU; "
-              f"load {os.getloadavg()[0]:.2f}")
+        print(
+            f"encode only: {len(chosen)} clips in {encode[0]:.1f} s wall, {encode[1]:.1f} s CPU; "
+            f"load {os.getloadavg()[0]:.2f}"
+        )
     print(f"cold build / encode only: {cold[0] / encode[0]:.2f} wall, {cold[1] / encode[1]:.2f} CPU")
     print(f"load after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 

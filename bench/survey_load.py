@@ -68,7 +68,12 @@ def run_load(url: str, args: argparse.Namespace) -> tuple[list[Outcome], float]:
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=k) as pool:
         chunks = pool.map(
-            participants, [url] * k, [ids[i::k] for i in range(k)], [args.pace] * k, [args.ramp_s] * k, [args.watch_s] * k
+            participants,
+            [url] * k,
+            [ids[i::k] for i in range(k)],
+            [args.pace] * k,
+            [args.ramp_s] * k,
+            [args.watch_s] * k,
         )
         outcomes = [o for chunk in chunks for o in chunk]
     return outcomes, time.perf_counter() - started
@@ -91,9 +96,12 @@ def lost_answers(database_url: str, outcomes: list[Outcome]) -> int:
 
 
 def postgres_database() -> tuple[str, str]:
-    server = os.environ.get("SPINESTUDY_TEST_POSTGRES_URL") or subprocess.run(
-        ["bash", str(REPO / "scripts" / "postgres.sh")], check=True, capture_output=True, text=True
-    ).stdout.strip()
+    server = (
+        os.environ.get("SPINESTUDY_TEST_POSTGRES_URL")
+        or subprocess.run(
+            ["bash", str(REPO / "scripts" / "postgres.sh")], check=True, capture_output=True, text=True
+        ).stdout.strip()
+    )
     name = f"spinestudy_bench_{secrets.token_hex(3)}"
     with create_engine(server, isolation_level="AUTOCOMMIT").connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
@@ -109,14 +117,18 @@ def drop_postgres(server: str, url: str) -> None:
 
 def server_answer_ms(access_log: Path) -> np.ndarray:
     """Answer handling times as gunicorn measured them, without the client's queueing."""
-    seconds = [float(line.split()[3]) for line in access_log.read_text().splitlines() if line.startswith("POST /api/answer ")]
+    seconds = [
+        float(line.split()[3]) for line in access_log.read_text().splitlines() if line.startswith("POST /api/answer ")
+    ]
     return np.array(seconds) * 1000
 
 
 def bench(backend: str, database_url: str, stimuli: Path, args: argparse.Namespace) -> None:
     access_log = stimuli.parent / f"access-{backend}.log"
     server = Server(
-        SurveyConfig(database_url, stimuli, stimuli / "study.toml"), workers=args.workers, threads=args.threads,
+        SurveyConfig(database_url, stimuli, stimuli / "study.toml"),
+        workers=args.workers,
+        threads=args.threads,
         access_log=access_log,
     )
     server.start()
@@ -148,7 +160,9 @@ def main() -> None:
     parser.add_argument("--backends", default="sqlite,postgresql")
     parser.add_argument("--pace", action=argparse.BooleanOptionalAction, default=True, help="watch clips in real time")
     parser.add_argument("--ramp-s", type=float, default=10.0, help="participants arrive within this many seconds")
-    parser.add_argument("--watch-s", type=float, default=10.0, help="time spent watching each clip (the study's clips are 10 s)")
+    parser.add_argument(
+        "--watch-s", type=float, default=10.0, help="time spent watching each clip (the study's clips are 10 s)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         stimuli = build_stimuli(Path(tmp) / "stimuli")

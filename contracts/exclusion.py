@@ -26,7 +26,15 @@ MISSING_TIMING = "missing-timing"  # the speeder rule is on but a participant's 
 POSITION_LINING = "position-lining"
 DUPLICATE_PLATFORM_ID = "duplicate-platform-id"
 FAILED_ATTENTION = "failed-attention"
-RULES = (SAME_MOST_LEAST, NOT_WATCHED, SPEEDER, MISSING_TIMING, POSITION_LINING, DUPLICATE_PLATFORM_ID, FAILED_ATTENTION)
+RULES = (
+    SAME_MOST_LEAST,
+    NOT_WATCHED,
+    SPEEDER,
+    MISSING_TIMING,
+    POSITION_LINING,
+    DUPLICATE_PLATFORM_ID,
+    FAILED_ATTENTION,
+)
 
 
 @dataclass(frozen=True)
@@ -62,7 +70,10 @@ def exclusion_reasons(
         found = [rule for rule, broken in _trial_rules(person, rows, rules).items() if broken]
         if (person.platform, person.platform_id) in duplicates:
             found.append(DUPLICATE_PLATFORM_ID)
-        if rules.failed_attention_checks_min > 0 and person.failed_attention_checks >= rules.failed_attention_checks_min:
+        if (
+            rules.failed_attention_checks_min > 0
+            and person.failed_attention_checks >= rules.failed_attention_checks_min
+        ):
             found.append(FAILED_ATTENTION)
         reasons[person.participant_id] = found
     return reasons

@@ -64,11 +64,15 @@ class Manifest:
 
 def load_manifest(stimuli_dir: Path) -> Manifest:
     """Read `manifest.json` in `stimuli_dir`; every problem names the field."""
-    path = Path(stimuli_dir).resolve() / MANIFEST_FILE  # clip paths absolute, as the database stores them relative to the resolved folder
+    path = (
+        Path(stimuli_dir).resolve() / MANIFEST_FILE
+    )  # clip paths absolute, as the database stores them relative to the resolved folder
     try:
         raw = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise SpineStudyError(f"no stimulus manifest at {path}; run `spinestudy stimuli` or pass --stimuli DIR") from None
+        raise SpineStudyError(
+            f"no stimulus manifest at {path}; run `spinestudy stimuli` or pass --stimuli DIR"
+        ) from None
     except json.JSONDecodeError as err:
         raise SpineStudyError(f"{path}: not valid JSON: {err}") from None
     try:
@@ -114,7 +118,9 @@ def _clip(body: dict[str, Any], root: Path) -> Clip:
     if len(panels) != 3:
         raise ValueError(f"clip {body.get('clip_id')!r} must have 3 panels, has {len(panels)}")
     path = root / str(body["file"])
-    files = body.get("files") or {Path(str(body["file"])).suffix.lstrip("."): {"file": body["file"], "sha256": body.get("sha256")}}
+    files = body.get("files") or {
+        Path(str(body["file"])).suffix.lstrip("."): {"file": body["file"], "sha256": body.get("sha256")}
+    }
     sources = tuple(
         Source(str(name), root / str(entry["file"]), str(entry["sha256"]) if entry.get("sha256") else None)
         for name, entry in files.items()

@@ -98,7 +98,9 @@ class PreferencesFile(ConfigModel):
         """Name a wrong leaf by its key, rather than by both members of the union it missed."""
         if isinstance(value, dict):
             for key, entry in value.items():
-                for where, leaf in ((f"{key}.{s}", v) for s, v in entry.items()) if isinstance(entry, dict) else [(key, entry)]:
+                for where, leaf in (
+                    ((f"{key}.{s}", v) for s, v in entry.items()) if isinstance(entry, dict) else [(key, entry)]
+                ):
                     if isinstance(leaf, bool) or not isinstance(leaf, int | float):
                         raise ValueError(f"{where} must be a number, got {leaf!r}")
         return value
@@ -153,8 +155,9 @@ def choose(
     if len(panels) != 3:
         raise SpineStudyError(f"a triad has 3 panels, not {len(panels)}: {list(panels)}")
     utilities = np.array([[prefs.utility(gait, s) for s in panels]])
-    most, least, interact = choose_many(utilities, prefs, np.array([responder.careless]), rng,
-                                        lining=np.array([panel_index(responder)]))
+    most, least, interact = choose_many(
+        utilities, prefs, np.array([responder.careless]), rng, lining=np.array([panel_index(responder)])
+    )
     reason = written_reasons(np.array([panels[most[0]]]), np.array([responder.careless]), prefs, rng)[0]
     return Answer(PANELS[most[0]], PANELS[least[0]], PANELS[interact[0]], reason)
 

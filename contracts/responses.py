@@ -8,16 +8,37 @@ older exports without them still load (a missing `failed_attention_checks` count
 from __future__ import annotations
 
 RESPONSE_COLUMNS: tuple[str, ...] = (
-    "participant_id", "platform", "clip_id", "gait", "triad", "trial_index", "variant", "panels",
-    "most_natural_panel", "least_natural_panel", "interact_panel",
-    "most_natural_strategy", "least_natural_strategy", "interact_strategy",
-    "reason", "watched_to_end", "replays", "answer_latency_s", "started_at", "answered_at",
-    "completed", "excluded", "exclusion_reason",
+    "participant_id",
+    "platform",
+    "clip_id",
+    "gait",
+    "triad",
+    "trial_index",
+    "variant",
+    "panels",
+    "most_natural_panel",
+    "least_natural_panel",
+    "interact_panel",
+    "most_natural_strategy",
+    "least_natural_strategy",
+    "interact_strategy",
+    "reason",
+    "watched_to_end",
+    "replays",
+    "answer_latency_s",
+    "started_at",
+    "answered_at",
+    "completed",
+    "excluded",
+    "exclusion_reason",
 )
 FAILED_ATTENTION_CHECKS = "failed_attention_checks"  # the attention-check rule needs it; analysis keeps it when present
 FIELDING_COLUMNS: tuple[str, ...] = (FAILED_ATTENTION_CHECKS, "session_id", "device_class")
 EXPORT_COLUMNS: tuple[str, ...] = (*RESPONSE_COLUMNS, *FIELDING_COLUMNS)  # what `spinestudy survey export` writes
 EXPORT_DTYPES = {
-    "trial_index": "int64", "variant": "int64", "replays": "int64", "answer_latency_s": "float64",
+    "trial_index": "int64",
+    "variant": "int64",
+    "replays": "int64",
+    "answer_latency_s": "float64",
     FAILED_ATTENTION_CHECKS: "int64",
 }

@@ -96,7 +96,8 @@ def timing_problem(strategies: Sequence[str], shots: Sequence[Shot]) -> str | No
     if len({shot.frames for shot in shots}) == 1 and len({round(shot.start_s, 9) for shot in shots}) == 1:
         return None
     panels = ", ".join(
-        f"{name} {shot.frames} frames from t = {shot.start_s:.3f} s" for name, shot in zip(strategies, shots, strict=True)
+        f"{name} {shot.frames} frames from t = {shot.start_s:.3f} s"
+        for name, shot in zip(strategies, shots, strict=True)
     )
     return f"its panels differ in length or start: {panels}"
 

@@ -22,8 +22,16 @@ DEFAULT_OUT = Path("data/stimuli")
 @click.option("--fps", default=RenderSettings().fps, show_default=True, type=click.IntRange(1, 240))
 @click.option("--width", default=RenderSettings().width, show_default=True, type=click.IntRange(16, 4096))
 @click.option("--height", default=RenderSettings().height, show_default=True, type=click.IntRange(16, 4096))
-@click.option("--look", type=click.Choice(["meshes", "boxes"]), default="meshes", show_default=True, help="ESTER's meshes or the collision boxes.")
-@click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
+@click.option(
+    "--look",
+    type=click.Choice(["meshes", "boxes"]),
+    default="meshes",
+    show_default=True,
+    help="ESTER's meshes or the collision boxes.",
+)
+@click.option(
+    "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."
+)
 def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: str, camera_file: Path | None) -> None:
     """Film one run log as a VP9 WebM clip, the camera tracking the robot."""
     camera = load_camera(camera_file) if camera_file else CameraSettings()
@@ -34,7 +42,9 @@ def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: st
 
 @click.command("splice")
 @click.argument("clips", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Spliced WebM clip to write.")
+@click.option(
+    "--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Spliced WebM clip to write."
+)
 @click.option("--panel-width", default=DEFAULT_PANEL_WIDTH, show_default=True, help="Central columns kept per panel.")
 @click.option("--full-width", is_flag=True, help="Keep every panel's full width (same as --panel-width 0).")
 def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: bool) -> None:
@@ -44,11 +54,22 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
 
 
 @click.command("stimuli")
-@click.option("--study", "study_file", default=default_study_file, show_default=STUDY_DEFAULT_HELP,
-              type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--study",
+    "study_file",
+    default=default_study_file,
+    show_default=STUDY_DEFAULT_HELP,
+    type=click.Path(dir_okay=False, path_type=Path),
+)
 @click.option("--out", default=DEFAULT_OUT, show_default=True, type=click.Path(file_okay=False, path_type=Path))
-@click.option("--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table.")
-@click.option("--workers", type=click.IntRange(1, 64), help="Processes for simulating, rendering and encoding (default: all cores).")
+@click.option(
+    "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1, 64),
+    help="Processes for simulating, rendering and encoding (default: all cores).",
+)
 @click.option("--scheduler", help="Dask scheduler address for the simulations (default: a local cluster).")
 def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int | None, scheduler: str | None) -> None:
     """Simulate, check, render and encode every clip of the study; write its review page and manifest."""

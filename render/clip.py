@@ -72,7 +72,10 @@ def shared_camera(shots: Sequence[Shot]) -> list[Shot]:
 def draw_shot(
     model: RobotModel, shot: Shot, settings: RenderSettings, camera: CameraSettings, panel: bool = False
 ) -> Iterator[np.ndarray]:
-    """RGB frames of the shot, the whole frame or its central panel; the OSMesa context lives as long as the iteration."""
+    """RGB frames of the shot, the whole frame or its central panel.
+
+    The OSMesa context lives as long as the iteration.
+    """
     width = settings.panel_width if panel and settings.panel_width else settings.width
     renderer = SceneRenderer(model, width, settings.height, settings.robot_look, settings.supersample)
     projection = panel_projection(camera, settings.width, settings.height, width)

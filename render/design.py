@@ -122,14 +122,18 @@ def validate_design(clips: list[Clip] | tuple[Clip, ...], study: Study) -> None:
     if found != expected:
         missing = sorted(expected - found)
         extra = sorted(found - expected)
-        raise SpineStudyError(f"design does not show each pair once per gait and variant: missing {missing}, extra {extra}")
+        raise SpineStudyError(
+            f"design does not show each pair once per gait and variant: missing {missing}, extra {extra}"
+        )
     for clip in clips:
         if sorted(clip.panels) != sorted((*clip.pair, study.baseline)):
             raise SpineStudyError(f"clip {clip.clip_id} shows {clip.panels}, not its pair beside {study.baseline}")
     for (gait, variant), table in position_counts(clips).items():
         for name, counts in table.items():
             if max(counts) - min(counts) > 1:
-                raise SpineStudyError(f"design is unbalanced: {name} in {gait} variant {variant} has positions {counts}")
+                raise SpineStudyError(
+                    f"design is unbalanced: {name} in {gait} variant {variant} has positions {counts}"
+                )
 
 
 def describe_balance(clips: tuple[Clip, ...]) -> list[str]:

@@ -28,7 +28,10 @@ class LinkBoxes:
 def link_corners(geometry: RobotGeometry) -> LinkBoxes:
     indices = [i for i, name in enumerate(geometry.link_names) if name in geometry.bounds]
     signs = np.array([[(c >> axis) & 1 for axis in range(3)] for c in range(8)])
-    corners = [np.where(signs, geometry.bounds[geometry.link_names[i]][1], geometry.bounds[geometry.link_names[i]][0]) for i in indices]
+    corners = [
+        np.where(signs, geometry.bounds[geometry.link_names[i]][1], geometry.bounds[geometry.link_names[i]][0])
+        for i in indices
+    ]
     return LinkBoxes(np.array(indices), np.array(corners))
 
 
@@ -40,7 +43,9 @@ def clip_corners(view_projection: np.ndarray, link_poses: np.ndarray, boxes: Lin
     return homogeneous @ np.asarray(view_projection).T
 
 
-def screen_extent(view_projection: np.ndarray, link_poses: np.ndarray, boxes: LinkBoxes, width: int, height: int) -> np.ndarray | None:
+def screen_extent(
+    view_projection: np.ndarray, link_poses: np.ndarray, boxes: LinkBoxes, width: int, height: int
+) -> np.ndarray | None:
     """(left, top, right, bottom) in pixels from the image's top-left corner, or None if a corner is behind the eye."""
     clip = clip_corners(view_projection, link_poses, boxes)
     if np.any(clip[:, 3] <= 1e-9):

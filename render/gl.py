@@ -176,7 +176,10 @@ def colour_depth_framebuffer(GL: ModuleType, width: int, height: int) -> int:
     """A framebuffer of an RGBA8 colour and a 24-bit depth renderbuffer."""
     fbo = GL.glGenFramebuffers(1)
     GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo)
-    for attachment, storage in ((GL.GL_COLOR_ATTACHMENT0, GL.GL_RGBA8), (GL.GL_DEPTH_ATTACHMENT, GL.GL_DEPTH_COMPONENT24)):
+    for attachment, storage in (
+        (GL.GL_COLOR_ATTACHMENT0, GL.GL_RGBA8),
+        (GL.GL_DEPTH_ATTACHMENT, GL.GL_DEPTH_COMPONENT24),
+    ):
         buffer = GL.glGenRenderbuffers(1)
         GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, buffer)
         GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, storage, width, height)

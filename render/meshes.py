@@ -65,7 +65,11 @@ def unit_sphere() -> tuple[np.ndarray, np.ndarray]:
     theta = np.linspace(0.0, np.pi, SPHERE_STACKS + 1)
     phi = np.linspace(0.0, 2.0 * np.pi, SPHERE_SLICES + 1)
     grid = np.stack(
-        [np.outer(np.sin(theta), np.cos(phi)), np.outer(np.sin(theta), np.sin(phi)), np.outer(np.cos(theta), np.ones_like(phi))],
+        [
+            np.outer(np.sin(theta), np.cos(phi)),
+            np.outer(np.sin(theta), np.sin(phi)),
+            np.outer(np.cos(theta), np.ones_like(phi)),
+        ],
         axis=-1,
     )
     quads = np.stack([grid[1:, :-1], grid[1:, 1:], grid[:-1, 1:], grid[:-1, :-1]], axis=2).reshape(-1, 4, 3)

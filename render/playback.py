@@ -53,7 +53,9 @@ def base_transform(pos: np.ndarray, rpy: np.ndarray) -> np.ndarray:
     return transform(rpy_to_matrix(*rpy), pos)
 
 
-def link_pose_stack(model: RobotModel, names: tuple[str, ...], pos: np.ndarray, rpy: np.ndarray, q: np.ndarray) -> np.ndarray:
+def link_pose_stack(
+    model: RobotModel, names: tuple[str, ...], pos: np.ndarray, rpy: np.ndarray, q: np.ndarray
+) -> np.ndarray:
     """(links, 4, 4) world poses in the order of `names` for one sample."""
     poses = model.link_poses(base_transform(pos, rpy), q)
     return np.stack([poses[name] for name in names])

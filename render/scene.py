@@ -90,7 +90,9 @@ class SceneRenderer:
         )
         self.patch, self.ground = (
             compile_program(
-                GL, shader_source({}, "ground.vert"), shader_source({**defines, "SHADOWED": shadowed}, "lighting.glsl", "ground.frag")
+                GL,
+                shader_source({}, "ground.vert"),
+                shader_source({**defines, "SHADOWED": shadowed}, "lighting.glsl", "ground.frag"),
             )
             for shadowed in (1, 0)
         )
@@ -180,7 +182,16 @@ class SceneRenderer:
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
             GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self.target)
             GL.glBlitFramebuffer(
-                left, bottom, right, top, k * left, k * bottom, k * right, k * top, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST
+                left,
+                bottom,
+                right,
+                top,
+                k * left,
+                k * bottom,
+                k * right,
+                k * top,
+                GL.GL_COLOR_BUFFER_BIT,
+                GL.GL_NEAREST,
             )
             GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.target)
             GL.glViewport(0, 0, self.width * k, self.height * k)

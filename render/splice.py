@@ -38,7 +38,9 @@ def _check_inputs(formats: Sequence[tuple[int, int, int]], paths: Sequence[Path]
         raise SpineStudyError(f"clips to splice need the same height and frame rate, got {sizes}")
     narrowest = min(width for width, _, _ in formats)
     if panel_width < 0 or panel_width > narrowest or panel_width % 2:
-        raise SpineStudyError(f"panel width {panel_width} must be even and between 0 and the narrowest clip's {narrowest} px")
+        raise SpineStudyError(
+            f"panel width {panel_width} must be even and between 0 and the narrowest clip's {narrowest} px"
+        )
 
 
 def spliced_frames(paths: Sequence[Path], panel_width: int) -> Iterator[np.ndarray]:
@@ -48,7 +50,9 @@ def spliced_frames(paths: Sequence[Path], panel_width: int) -> Iterator[np.ndarr
         yield splice_frames(frames, panel_width)
 
 
-def splice_clips(paths: Sequence[Path], out: Path, panel_width: int = DEFAULT_PANEL_WIDTH, crf: int = CLIP_CRF) -> VideoInfo:
+def splice_clips(
+    paths: Sequence[Path], out: Path, panel_width: int = DEFAULT_PANEL_WIDTH, crf: int = CLIP_CRF
+) -> VideoInfo:
     """Write the clips side by side into `out` (atomically) and return what was written."""
     paths = [Path(p) for p in paths]
     if len(paths) != PANELS:

@@ -74,7 +74,11 @@ def run_configs(study: Study) -> dict[RunKey, RunConfig]:
     """One run per gait and strategy (the baseline included), at the gait's command."""
     return {
         (gait, strategy): RunConfig.create(
-            gait=gait, strategy=strategy, cmd_vx=command.vx, cmd_wz=command.wz, duration=study.duration_s,
+            gait=gait,
+            strategy=strategy,
+            cmd_vx=command.vx,
+            cmd_wz=command.wz,
+            duration=study.duration_s,
             compat=study.study.compat,
         )
         for gait, command in study.gaits.items()
@@ -128,7 +132,10 @@ def trap_plans(study: Study) -> list[ClipPlan]:
 def trap_configs(study: Study, plans: Sequence[ClipPlan]) -> dict[RunKey, RunConfig]:
     """The traps' limp run: the controller switched off for the study's duration."""
     keys = {plan.panels[plan.broken] for plan in plans if plan.broken is not None}
-    return {key: RunConfig.create(gait=LIMP_GAIT, strategy=key[1], duration=study.duration_s, compat=study.study.compat) for key in keys}
+    return {
+        key: RunConfig.create(gait=LIMP_GAIT, strategy=key[1], duration=study.duration_s, compat=study.study.compat)
+        for key in keys
+    }
 
 
 def _first_clip(plans: Sequence[ClipPlan], key: RunKey) -> str:
@@ -237,7 +244,9 @@ def _single_threaded_gl() -> None:
     os.environ["LP_NUM_THREADS"] = "1"
 
 
-def _parallel(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], workers: int, desc: str, unit: str) -> list[Any]:
+def _parallel(
+    jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], workers: int, desc: str, unit: str
+) -> list[Any]:
     """Results of independent jobs run in worker processes, in job order; the first error stops the stage."""
     if not jobs:
         return []
@@ -280,7 +289,9 @@ def _clip_key(panel_keys: Sequence[str], settings: RenderSettings) -> str:
     return _digest({"panels": list(panel_keys), "formats": encoders, "fps": settings.fps})
 
 
-def _encode_and_record(stores: list[PanelStore], paths: dict[str, Path], sheet: Path, fps: int, record: Path, key: str) -> None:
+def _encode_and_record(
+    stores: list[PanelStore], paths: dict[str, Path], sheet: Path, fps: int, record: Path, key: str
+) -> None:
     """A worker's job: compose and encode the clip, then record its key and hashes beside it."""
     info = encode_clip_files(stores, paths, fps, sheet)
     body = {"key": key, "sha256": {name: _sha256(path) for name, path in paths.items()}, "video": asdict(info)}
@@ -309,7 +320,12 @@ def clip_keys(study: Study, plans: Sequence[ClipPlan], panels: dict[RunKey, Pane
 
 
 def render_stores(
-    study: Study, needed: Sequence[RunKey], panels: dict[RunKey, PanelPlan], out: Path, camera: CameraSettings, workers: int
+    study: Study,
+    needed: Sequence[RunKey],
+    panels: dict[RunKey, PanelPlan],
+    out: Path,
+    camera: CameraSettings,
+    workers: int,
 ) -> dict[RunKey, PanelStore]:
     """Draw the needed runs' panels into raw stores under out/.panels (the caller removes them)."""
     width = study.render.panel_width or study.render.width
@@ -317,7 +333,9 @@ def render_stores(
         k: PanelStore(out / PANEL_STORES / f"{panels[k].key}.yuv", panels[k].shot.frames, width, study.render.height)
         for k in needed
     }
-    _parallel([(render_panel, (panels[k].shot, study.render, camera, stores[k])) for k in needed], workers, "render", "panel")
+    _parallel(
+        [(render_panel, (panels[k].shot, study.render, camera, stores[k])) for k in needed], workers, "render", "panel"
+    )
     return stores
 
 
@@ -329,17 +347,26 @@ def encode_clips(
     for plan, key in chosen:
         paths, sheet = _clip_paths(out, plan.clip_id, study.render.formats)
         clip_stores = [stores[k] for k in plan.panels]
-        jobs.append((_encode_and_record, (clip_stores, paths, sheet, study.render.fps, _record_path(out, plan.clip_id), key)))
+        jobs.append(
+            (_encode_and_record, (clip_stores, paths, sheet, study.render.fps, _record_path(out, plan.clip_id), key))
+        )
     _parallel(jobs, workers, "encode", "clip")
 
 
 def make_clips(
-    study: Study, plans: Sequence[ClipPlan], panels: dict[RunKey, PanelPlan], out: Path, camera: CameraSettings, workers: int
+    study: Study,
+    plans: Sequence[ClipPlan],
+    panels: dict[RunKey, PanelPlan],
+    out: Path,
+    camera: CameraSettings,
+    workers: int,
 ) -> list[ClipFiles]:
     """Every clip's files, rendering only the panels and encoding only the clips whose record is missing or stale."""
     formats = study.render.formats
     keys = clip_keys(study, plans, panels)
-    stale = [(plan, key) for plan, key in zip(plans, keys, strict=True) if _reusable(out, plan.clip_id, key, formats) is None]
+    stale = [
+        (plan, key) for plan, key in zip(plans, keys, strict=True) if _reusable(out, plan.clip_id, key, formats) is None
+    ]
     log.info("clips: %d to make, %d unchanged and reused", len(stale), len(plans) - len(stale))
     if stale:
         try:
@@ -353,7 +380,9 @@ def make_clips(
     return [files for files in made if files is not None]
 
 
-def clip_entry(plan: ClipPlan, files: ClipFiles, runs: dict[RunKey, Path], panels: dict[RunKey, PanelPlan], out: Path, study: Study) -> dict[str, Any]:
+def clip_entry(
+    plan: ClipPlan, files: ClipFiles, runs: dict[RunKey, Path], panels: dict[RunKey, PanelPlan], out: Path, study: Study
+) -> dict[str, Any]:
     formats = study.render.formats
     listed = {
         name: {"file": path.relative_to(out).as_posix(), "sha256": sha256, "codec": CODEC_NAMES[name]}
@@ -379,14 +408,21 @@ def clip_entry(plan: ClipPlan, files: ClipFiles, runs: dict[RunKey, Path], panel
         "fps": files.video.fps,
         "runs": [runs[k].relative_to(out).as_posix() for k in plan.panels],
         "render": _render_dict(study.render),
-        "checks": {"stable": True, "panels_in_step": True, "in_panel_margin_px": round(min(p.fit.margin_px for p in checked), 1)},
+        "checks": {
+            "stable": True,
+            "panels_in_step": True,
+            "in_panel_margin_px": round(min(p.fit.margin_px for p in checked), 1),
+        },
         "sheet": files.sheet.relative_to(out).as_posix(),
         **trap,
     }
 
 
 def _reviews(
-    plans: Sequence[ClipPlan], entries: Sequence[dict[str, Any]], metas: dict[RunKey, RunMeta], panels: dict[RunKey, PanelPlan]
+    plans: Sequence[ClipPlan],
+    entries: Sequence[dict[str, Any]],
+    metas: dict[RunKey, RunMeta],
+    panels: dict[RunKey, PanelPlan],
 ) -> list[TriadReview]:
     """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
     rows: dict[str, TriadReview] = {}
@@ -467,8 +503,12 @@ class StimuliResult:
 
 
 def make_stimuli(
-    study_file: Path, out: Path, camera_file: Path | None = None, workers: int | None = None,
-    scheduler: str | None = None, say: Callable[[str], object] = log.info,
+    study_file: Path,
+    out: Path,
+    camera_file: Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    say: Callable[[str], object] = log.info,
 ) -> StimuliResult:
     """The stage from files: the study (and camera) TOML in, every clip, the review page and the manifest out.
 

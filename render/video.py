@@ -41,7 +41,10 @@ class Encoding:
 ENCODINGS = {
     "webm": Encoding("webm", "libvpx-vp9", {**_ENCODER_OPTIONS, "crf": str(CLIP_CRF)}, {"fflags": "+bitexact"}),
     "mp4": Encoding(
-        "mp4", "libx264", {"preset": "veryfast", "crf": "21", "profile": "high", "threads": "1"}, {"movflags": "+faststart"}
+        "mp4",
+        "libx264",
+        {"preset": "veryfast", "crf": "21", "profile": "high", "threads": "1"},
+        {"movflags": "+faststart"},
     ),
 }
 CODEC_NAMES = {"webm": "vp9", "mp4": "h264"}  # as a decoder reports them
@@ -82,7 +85,9 @@ def _encode(frames: Iterable[np.ndarray], path: Path, fps: int, crf: int) -> Vid
             if stream is None:
                 height, width = frame.shape[:2]
                 check_size(width, height)
-                stream = container.add_stream("libvpx-vp9", rate=Fraction(fps), options={**_ENCODER_OPTIONS, "crf": str(crf)})
+                stream = container.add_stream(
+                    "libvpx-vp9", rate=Fraction(fps), options={**_ENCODER_OPTIONS, "crf": str(crf)}
+                )
                 stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
             container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")))
             count += 1
@@ -123,7 +128,9 @@ def encode_formats(frames: Iterable[av.VideoFrame], paths: Mapping[str, Path], f
     return written[0]
 
 
-def _write_all(pending: list[tuple[str, Path]], partials: dict[str, Path], write: Callable[[dict[str, Path]], object]) -> None:
+def _write_all(
+    pending: list[tuple[str, Path]], partials: dict[str, Path], write: Callable[[dict[str, Path]], object]
+) -> None:
     if not pending:
         write(partials)
         return
@@ -133,7 +140,12 @@ def _write_all(pending: list[tuple[str, Path]], partials: dict[str, Path], write
 
 def _encode_all(frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], fps: int) -> VideoInfo:
     containers = {
-        name: av.open(str(path), mode="w", format=ENCODINGS[name].container, container_options=dict(ENCODINGS[name].container_options))
+        name: av.open(
+            str(path),
+            mode="w",
+            format=ENCODINGS[name].container,
+            container_options=dict(ENCODINGS[name].container_options),
+        )
         for name, path in partials.items()
     }
     try:

@@ -33,6 +33,7 @@ TWO_SIDED_SHARE = 0.2  # a triangle whose lesser side has this share of its pixe
 SURVEY_VERSION = 1
 CACHE_ENV = "SPINESTUDY_CACHE"
 
+
 def sphere_directions(count: int) -> np.ndarray:
     """(count, 3) unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
     i = np.arange(count) + 0.5

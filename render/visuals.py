@@ -95,7 +95,9 @@ def read_stl(path: Path) -> trimesh.Trimesh:
     return mesh
 
 
-def crease_normals(positions: np.ndarray, triangles: np.ndarray, crease_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def crease_normals(
+    positions: np.ndarray, triangles: np.ndarray, crease_deg: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split vertices at creases: (positions, normals, triangles) of an indexed smooth mesh.
 
     A corner's normal is the corner-angle-weighted mean of the face normals round
@@ -135,7 +137,9 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
-def link_mesh(visual: Visual, material: Material, crease_deg: float, folder: Path = MESH_DIR, keep: float = 1.0) -> LinkMesh:
+def link_mesh(
+    visual: Visual, material: Material, crease_deg: float, folder: Path = MESH_DIR, keep: float = 1.0
+) -> LinkMesh:
     """One visual in its link frame: its visible triangles wound outwards (render/visibility.py);
     a mirroring scale reverses them so they still face out.
 
@@ -161,4 +165,6 @@ def robot_meshes(path: Path = VISUALS_FILE, keep: float = 1.0) -> tuple[LinkMesh
     """Every visual mesh of the robot, in the file's order (cached: a renderer builds them once per process);
     keep < 1 decimates them (see `link_mesh`)."""
     visuals = load_visuals(path)
-    return tuple(link_mesh(v, visuals.materials[v.material], visuals.crease_deg, path.parent, keep) for v in visuals.visuals)
+    return tuple(
+        link_mesh(v, visuals.materials[v.material], visuals.crease_deg, path.parent, keep) for v in visuals.visuals
+    )

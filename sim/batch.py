@@ -95,13 +95,16 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         return
     check_workers(workers)
     n = (os.cpu_count() or 1) if workers is None else workers
-    with LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,  # DART and numpy are CPU-bound: one process per core
-        processes=True,
-        dashboard_address=":0",  # a free port: a fixed one may be taken by another cluster
-        silence_logs=logging.ERROR,
-    ) as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,  # DART and numpy are CPU-bound: one process per core
+            processes=True,
+            dashboard_address=":0",  # a free port: a fixed one may be taken by another cluster
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         yield client
 
 
@@ -125,7 +128,9 @@ def run_batch(
                 runs_dir.mkdir(parents=True, exist_ok=True)
             except OSError as err:
                 raise SpineStudyError(f"cannot create {runs_dir}: {err.strerror}") from None
-            futures = {client.submit(_simulate_one, c, runs_dir / d, key=f"run-{d}", pure=False): d for d, c in todo.items()}
+            futures = {
+                client.submit(_simulate_one, c, runs_dir / d, key=f"run-{d}", pure=False): d for d, c in todo.items()
+            }
             with tqdm(total=len(futures), desc=desc, unit="run") as bar:
                 for future in as_completed(futures):
                     digest = futures[future]

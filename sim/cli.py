@@ -24,7 +24,12 @@ from spinestudy.errors import SpineStudyError
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True, help="Run directory to write.")
 @click.option("--plots", is_flag=True, help="Also save the Hildebrand and footfall-consistency plots in OUT.")
 @click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
-@click.option("--compat", default="none", show_default=True, help="Comparison arm: none, or original (the original study's biases).")
+@click.option(
+    "--compat",
+    default="none",
+    show_default=True,
+    help="Comparison arm: none, or original (the original study's biases).",
+)
 @click.option(
     "--strategy-params", "params_file", type=click.Path(path_type=Path), default=None,
     help="A strategies.toml-format file; its table for this strategy and gait replaces the shipped one.",
@@ -53,7 +58,9 @@ def simulate_command(
         seed=seed,
         compat=compat,
         timing=timing,
-        strategy_params=None if params_file is None or gait in PASSIVE_GAITS else strategy_params(strategy, gait, params_file),
+        strategy_params=None
+        if params_file is None or gait in PASSIVE_GAITS
+        else strategy_params(strategy, gait, params_file),
     )
     if plots and gait in PASSIVE_GAITS:
         raise SpineStudyError(f"--plots shows footfalls: give a walking gait, not {gait}")
@@ -75,13 +82,21 @@ def simulate_command(
 @click.command("sweep")
 @click.option("--gait", required=True, help="walk, trot or turn.")
 @click.option("--strategy", default="all", show_default=True, help=f"all or one of {', '.join(STRATEGY_NAMES)}.")
-@click.option("--vx", default=None, help="Forward speeds a:b:step in m/s (default: walk 0.1:1.0:0.05, trot 0.1:1.8:0.05, turn 0.3).")
+@click.option(
+    "--vx",
+    default=None,
+    help="Forward speeds a:b:step in m/s (default: walk 0.1:1.0:0.05, trot 0.1:1.8:0.05, turn 0.3).",
+)
 @click.option("--wz", default=None, help="Yaw rates a:b:step in rad/s (default: 0; turn -1.2:1.2:0.1).")
 @click.option("--duration", type=float, default=10.0, show_default=True, help="Seconds per run.")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs are cached in OUT/runs).")
+@click.option(
+    "--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs are cached in OUT/runs)."
+)
 @click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
 @click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
-@click.option("--compat", default=DEFAULT_ARM, show_default=True, help="Comparison arm: none, or original (docs/control.md).")
+@click.option(
+    "--compat", default=DEFAULT_ARM, show_default=True, help="Comparison arm: none, or original (docs/control.md)."
+)
 @click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
 def sweep_command(
     gait: str, strategy: str, vx: str | None, wz: str | None, duration: float, out: Path, scheduler: str | None,
@@ -102,12 +117,20 @@ def sweep_command(
 @click.option("--gait", required=True, help="walk, trot or turn.")
 @click.option("--method", type=click.Choice(["optuna", "grid"]), default="optuna", show_default=True,
               help="optuna: TPE over the paper's ranges; grid: the paper's grid.")  # fmt: skip
-@click.option("--trials", type=int, default=None, help="Trials the study should have when done (default: 100; grid: all).")
+@click.option(
+    "--trials", type=int, default=None, help="Trials the study should have when done (default: 100; grid: all)."
+)
 @click.option("--timeout", type=float, default=None, help="Stop starting trials after this many seconds.")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs cached in OUT/runs).")
-@click.option("--storage", default=None, help="Optuna storage URL (default: sqlite:///OUT/study.db; postgresql+psycopg://...).")
+@click.option(
+    "--out", type=click.Path(path_type=Path), required=True, help="Output directory (runs cached in OUT/runs)."
+)
+@click.option(
+    "--storage", default=None, help="Optuna storage URL (default: sqlite:///OUT/study.db; postgresql+psycopg://...)."
+)
 @click.option("--study-name", default=None, help="Study name in the storage (default: FAMILY-GAIT-METHOD-ARM).")
-@click.option("--grid", "grid_file", type=click.Path(path_type=Path), default=None, help="Grid file (default: the paper's).")
+@click.option(
+    "--grid", "grid_file", type=click.Path(path_type=Path), default=None, help="Grid file (default: the paper's)."
+)
 @click.option("--compat", default="none", show_default=True, help="Comparison arm of the runs: none or original.")
 @click.option("--duration", type=float, default=SEARCH_DURATION_S, show_default=True, help="Seconds per run.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Sampler seed.")

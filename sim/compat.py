@@ -56,4 +56,3 @@ def physics_model(model: RobotModel, arm: str) -> RobotModel:
         return model
     head = model.links["head"]
     return model.with_link(replace(head, com=np.array(ORIGINAL_HEAD_COM_M)))
-

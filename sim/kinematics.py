@@ -210,9 +210,14 @@ def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry
     t_pitch, t_knee, t_foot = pitch.origin[:3, 3], knee.origin[:3, 3], foot.origin[:3, 3]
     R_pitch = pitch.origin[:3, :3]
     layout_ok = (
-        _axis_index(roll) == 0 and _axis_index(pitch) == 1 and _axis_index(knee) == 1
-        and abs(t_pitch[0]) < _TOL and abs(t_pitch[2]) < _TOL and abs(t_knee[0]) < _TOL
-        and np.allclose(t_foot[:2], 0.0, atol=_TOL) and np.allclose(knee.origin[:3, :3], np.eye(3))
+        _axis_index(roll) == 0
+        and _axis_index(pitch) == 1
+        and _axis_index(knee) == 1
+        and abs(t_pitch[0]) < _TOL
+        and abs(t_pitch[2]) < _TOL
+        and abs(t_knee[0]) < _TOL
+        and np.allclose(t_foot[:2], 0.0, atol=_TOL)
+        and np.allclose(knee.origin[:3, :3], np.eye(3))
         and np.isclose(R_pitch[1, 1], 1.0)
     )
     if not layout_ok:

@@ -349,7 +349,8 @@ class JointTable(ConfigModel):
         limits = (self.axis, self.lower_rad, self.upper_rad, self.effort_nm, self.velocity_radps, self.gear_ratio)
         if self.kind == "revolute" and any(value is None for value in limits):
             raise ValueError(
-                f"revolute joint {self.name!r} needs axis, lower_rad, upper_rad, effort_nm, velocity_radps and gear_ratio"
+                f"revolute joint {self.name!r} needs axis, lower_rad, upper_rad, effort_nm, "
+                "velocity_radps and gear_ratio"
             )
         return self
 

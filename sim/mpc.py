@@ -152,7 +152,9 @@ def _continuous_model(
 
 
 @kernel
-def discretise(A_c: np.ndarray, B_c: np.ndarray, d_c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def discretise(
+    A_c: np.ndarray, B_c: np.ndarray, d_c: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Second-order hold: exact for the double integrators r, v and eta, omega."""
     Adt = A_c * dt
     G = _EYE + 0.5 * Adt

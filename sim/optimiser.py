@@ -194,7 +194,9 @@ def _recover_interrupted(study: Any) -> None:
 
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         study._storage.set_trial_state_values(trial._trial_id, state=TrialState.FAIL)
-        study.enqueue_trial(trial.params, user_attrs={k: v for k, v in trial.user_attrs.items() if k in ("seed", "table")})
+        study.enqueue_trial(
+            trial.params, user_attrs={k: v for k, v in trial.user_attrs.items() if k in ("seed", "table")}
+        )
 
 
 def _distributions(dims: list[Dimension]) -> dict[str, Any]:
@@ -328,7 +330,11 @@ def importance_figure(study: Any, title: str) -> Figure:
     import optuna
     from optuna.trial import TrialState
 
-    stable = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)) if t.user_attrs.get("unstable_reason") is None]
+    stable = [
+        t
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        if t.user_attrs.get("unstable_reason") is None
+    ]
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
     importances: dict[str, float] = {}
@@ -357,7 +363,10 @@ def _write_outputs(study: Any, settings: SearchSettings, grid: SearchGrid, evalu
     table = trials_table(study)
     write_atomic(out / "candidates.csv", lambda p: table.to_csv(p, index=False))
     title = f"{settings.family} {settings.gait} ({settings.method}, arm {settings.compat})"
-    for name, figure in (("convergence.png", convergence_figure(table, title)), ("importance.png", importance_figure(study, title))):
+    for name, figure in (
+        ("convergence.png", convergence_figure(table, title)),
+        ("importance.png", importance_figure(study, title)),
+    ):
         write_atomic(out / name, partial(figure.savefig, dpi=120, format="png"))
     stable = table[table.stable] if len(table) else table
     original = table[(table.seed == "original") & table.stable] if len(table) else table
@@ -387,4 +396,3 @@ def _write_outputs(study: Any, settings: SearchSettings, grid: SearchGrid, evalu
         original_cost=original_cost,
         out=out,
     )
-

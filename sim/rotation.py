@@ -60,8 +60,8 @@ def log_so3(R: np.ndarray) -> np.ndarray:
         axis = axis / np.linalg.norm(axis)
         near_pi: np.ndarray = angle * axis
         return near_pi
-    vector: np.ndarray = angle / (2.0 * np.sin(angle)) * np.array(
-        [R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]
+    vector: np.ndarray = (
+        angle / (2.0 * np.sin(angle)) * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     )
     return vector
 
@@ -103,4 +103,3 @@ def transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     T[:3, :3] = R
     T[:3, 3] = p
     return T
-

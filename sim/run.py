@@ -96,7 +96,9 @@ def resolve_timing(gait: str, timing: str | None, compat: str) -> str | None:
     arm_timing = biases(compat).timing
     if not presets:
         if timing is not None:
-            raise SpineStudyError(f"gait {gait!r} has a single timing; --timing {timing} applies to a gait with presets")
+            raise SpineStudyError(
+                f"gait {gait!r} has a single timing; --timing {timing} applies to a gait with presets"
+            )
         return None
     chosen = arm_timing if arm_timing in presets else (timing or presets[0])
     if chosen not in presets:
@@ -329,7 +331,12 @@ def _search_cost(config: RunConfig, table: pd.DataFrame) -> float | None:
 
 
 def _fill_row(
-    row: np.ndarray, state: RobotState, rpy: np.ndarray, tau: np.ndarray, telemetry: dict[str, float], extra_keys: list[str]
+    row: np.ndarray,
+    state: RobotState,
+    rpy: np.ndarray,
+    tau: np.ndarray,
+    telemetry: dict[str, float],
+    extra_keys: list[str],
 ) -> None:
     """One log row, written in place in REQUIRED_COLUMNS order then `extra_keys`; its power columns stay 0 and
     are filled in from the physics steps afterwards (`_log_power`)."""
@@ -360,7 +367,12 @@ def _log_power(table: pd.DataFrame, steps: _Steps, fell: bool) -> None:
 
 
 def _summarise(
-    config: RunConfig, table: pd.DataFrame, steps: _Steps, mass: float, model: RobotModel, fall: tuple[float, str] | None
+    config: RunConfig,
+    table: pd.DataFrame,
+    steps: _Steps,
+    mass: float,
+    model: RobotModel,
+    fall: tuple[float, str] | None,
 ) -> dict[str, Any]:
     """Stability, means over the steady window (from STEADY_SETTLE_S after the logged command first equals the
     config's), and the energy, limit and slip accounting over the CoT window (the steady window, or with
@@ -375,7 +387,9 @@ def _summarise(
         "cot_window_start": None, "cot": None, "cot_legs": None, "mean_power_w": None, "mean_power_spine_w": None,
         "mean_power_legs_w": None, "energy_j": None, "joint_limits": None, "foot_slip": None,
     }  # fmt: skip
-    reached = np.isclose(table["cmd_vx"], config.cmd_vx, atol=1e-9) & np.isclose(table["cmd_wz"], config.cmd_wz, atol=1e-9)
+    reached = np.isclose(table["cmd_vx"], config.cmd_vx, atol=1e-9) & np.isclose(
+        table["cmd_wz"], config.cmd_wz, atol=1e-9
+    )
     if reached.any() and t[-1] >= t[reached][0] + STEADY_SETTLE_S:
         out["steady_start"] = steady_start = float(t[reached][0] + STEADY_SETTLE_S)
         window = t >= steady_start
@@ -406,7 +420,9 @@ def _summarise(
         "energy_j": float(total.sum() * DT_SIM),
         "joint_limits": {
             joint: {"velocity": float(v), "torque": float(tq), "peak_velocity": float(peak)}
-            for joint, v, tq, peak in zip(ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0), strict=True)
+            for joint, v, tq, peak in zip(
+                ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0), strict=True
+            )
         },
         "foot_slip": {leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip, strict=True)},
     })  # fmt: skip
@@ -418,7 +434,12 @@ def git_revision() -> str | None:
     """The source tree's git commit, or None outside a checkout."""
     try:
         result = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=5, check=True
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
         )
     except (OSError, subprocess.SubprocessError):
         return None

@@ -49,6 +49,7 @@ FOOT_COLUMNS = tuple(
 POWER_COLUMNS = ("power_total", "power_spine", "power_legs")
 REQUIRED_COLUMNS = BASE_COLUMNS + JOINT_COLUMNS + FOOT_COLUMNS + POWER_COLUMNS
 
+
 @dataclass(frozen=True, kw_only=True)
 class RunMeta:
     """meta.json, typed: one attribute per JSON key, same names (docs/run-log.md is the schema).

@@ -143,12 +143,18 @@ def load_grid(family: str, path: Path | None = None) -> SearchGrid:
     return grid
 
 
-def candidate_configs(grid: SearchGrid, gait: str, compat: str = "none", duration: float = SEARCH_DURATION_S) -> list[RunConfig]:
+def candidate_configs(
+    grid: SearchGrid, gait: str, compat: str = "none", duration: float = SEARCH_DURATION_S
+) -> list[RunConfig]:
     return [search_config(grid, gait, table, compat, duration) for table in grid.candidates()]
 
 
 def search_config(
-    grid: SearchGrid, gait: str, table: dict[str, dict[str, float]], compat: str = "none", duration: float = SEARCH_DURATION_S
+    grid: SearchGrid,
+    gait: str,
+    table: dict[str, dict[str, float]],
+    compat: str = "none",
+    duration: float = SEARCH_DURATION_S,
 ) -> RunConfig:
     """The run that scores one parameter table: the gait's filmed command, `duration` seconds from standing."""
     if gait not in SEARCH_GAITS:
@@ -188,13 +194,20 @@ def search_space(grid: SearchGrid) -> tuple[list[Dimension], dict[str, float]]:
                 fixed[f"{joint}.{field}"] = low
                 continue
             steps = np.diff(sorted(values))
-            if field.endswith("_deg") and "phase" in field and len(values) >= 3 and np.allclose(steps, 360.0 / len(values)):
+            if (
+                field.endswith("_deg")
+                and "phase" in field
+                and len(values) >= 3
+                and np.allclose(steps, 360.0 / len(values))
+            ):
                 low, high = 0.0, 360.0
             dims.append(Dimension(joint, field, low, high, log=low > 0 and high / low >= 4.0))
     return dims, fixed
 
 
-def table_from_params(grid: SearchGrid, params: dict[str, float], fixed: dict[str, float]) -> dict[str, dict[str, float]]:
+def table_from_params(
+    grid: SearchGrid, params: dict[str, float], fixed: dict[str, float]
+) -> dict[str, dict[str, float]]:
     """The strategy table of one point: its front values, the rear ones by the family's mirror rules."""
     values = {**fixed, **params}
     front_pitch = {field: float(values[f"pitch.{field}"]) for field in grid.pitch}
@@ -245,8 +258,16 @@ def replay_spine_targets(log: pd.DataFrame, config: RunConfig) -> np.ndarray:
     for i in range(len(log)):
         R = rpy_to_matrix(*rpy[i])
         state = RobotState(
-            t=float(log["t"].iat[i]), base_pos=base[i], base_rot=R, base_vel=np.zeros(3), base_omega=np.zeros(3),
-            q=np.zeros(16), dq=np.zeros(16), contacts=np.zeros(4, bool), grf=np.zeros((4, 3)), foot_pos=feet_world[i],
+            t=float(log["t"].iat[i]),
+            base_pos=base[i],
+            base_rot=R,
+            base_vel=np.zeros(3),
+            base_omega=np.zeros(3),
+            q=np.zeros(16),
+            dq=np.zeros(16),
+            contacts=np.zeros(4, bool),
+            grf=np.zeros((4, 3)),
+            foot_pos=feet_world[i],
         )
         targets[i] = strategy.command(float(log["phase"].iat[i]), state, state.feet_in_base(), neutral).target
     return targets
@@ -258,7 +279,11 @@ def score_run(run_dir: Path, config: RunConfig, weights: CostWeights) -> dict[st
     if not run.meta.stable:
         return {"cost": None, "unstable_reason": run.meta.unstable_reason, "unstable_detail": run.meta.unstable_detail}
     terms = cost_terms(run.timeseries, replay_spine_targets(run.timeseries, config))
-    return {"cost": terms.weighted(weights), "unstable_reason": None, **{f.name: getattr(terms, f.name) for f in fields(CostTerms)}}
+    return {
+        "cost": terms.weighted(weights),
+        "unstable_reason": None,
+        **{f.name: getattr(terms, f.name) for f in fields(CostTerms)},
+    }
 
 
 def run_cost(log: pd.DataFrame, config: RunConfig, weights: CostWeights) -> float:

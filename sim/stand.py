@@ -191,7 +191,11 @@ class StandController:
             if legs.size == 0:  # bounced off the ground: nothing to push against
                 return tau
             tau += self.model.gravity_torques(base, state.q, GRAVITY_VECTOR, poses)
-            force = weight * np.array([0.0, 0.0, 1.0]) + g.kp_pos * (target[:3, 3] - state.base_pos) - g.kd_pos * state.base_vel
+            force = (
+                weight * np.array([0.0, 0.0, 1.0])
+                + g.kp_pos * (target[:3, 3] - state.base_pos)
+                - g.kd_pos * state.base_vel
+            )
             rotation_error = log_so3(target[:3, :3].T @ state.base_rot)
             moment = state.base_rot @ (-g.kp_rot * rotation_error - g.kd_rot * (state.base_rot.T @ state.base_omega))
             forces = stance_forces(state.foot_pos[legs], self.model.com(base, state.q, poses), force, moment)

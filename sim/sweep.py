@@ -232,7 +232,9 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
     return fig
 
 
-def _draw_arm(axes: np.ndarray, table: pd.DataFrame, transitions: pd.DataFrame, column: str, label: str, crossover: str) -> None:
+def _draw_arm(
+    axes: np.ndarray, table: pd.DataFrame, transitions: pd.DataFrame, column: str, label: str, crossover: str
+) -> None:
     turning = table[(table.gait == "turn") & table.stable]
     for i, strategy in enumerate(s for s in STRATEGY_NAMES if s in set(table.strategy)):
         colour = f"C{i}"

@@ -56,7 +56,8 @@ def foothold_offset(
     """
     k = params.raibert_gain_s
     return tuple(  # type: ignore[return-value]
-        _raibert(float(v), float(v_cmd), stance_s, k, clip) for v, v_cmd, clip in zip(v_xy, v_cmd_xy, params.clip_m, strict=True)
+        _raibert(float(v), float(v_cmd), stance_s, k, clip)
+        for v, v_cmd, clip in zip(v_xy, v_cmd_xy, params.clip_m, strict=True)
     )
 
 

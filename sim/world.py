@@ -178,7 +178,10 @@ class World:
             wx, wy, _, vx, vy, _ = foot.getSpatialVelocity(_WORLD, _WORLD).tolist()
             slip.append(math.hypot(vx - wy * r, vy + wx * r))
         return StepSample(
-            t=self.time, dq=self._robot.getVelocities()[self._dofs], contacts=np.array(loaded), slip_speed=np.array(slip)
+            t=self.time,
+            dq=self._robot.getVelocities()[self._dofs],
+            contacts=np.array(loaded),
+            slip_speed=np.array(slip),
         )
 
     def state(self) -> RobotState:

@@ -35,58 +35,131 @@ def init(directory: Path) -> None:
 
 
 @click.command("run")
-@click.option("--study", "study_file", default=None, type=click.Path(dir_okay=False, path_type=Path),
-              help=f"The study TOML (docs/study-config.md)  [default: {STUDY_DEFAULT_HELP}]")
-@click.option("--stimuli", "stimuli_dir", default=DEFAULT_STIMULI_DIR, show_default=True,
-              type=click.Path(file_okay=False, path_type=Path), help="Stimuli folder; cached runs and clips are reused.")
-@click.option("--db", "database_url", default=None,
-              help=f"Survey database URL (default: env DATABASE_URL, else {DEFAULT_DATABASE_URL}; "
-                   f"with --demo a fresh {DEFAULT_DEMO_DIR}/survey.db).")
+@click.option(
+    "--study",
+    "study_file",
+    default=None,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help=f"The study TOML (docs/study-config.md)  [default: {STUDY_DEFAULT_HELP}]",
+)
+@click.option(
+    "--stimuli",
+    "stimuli_dir",
+    default=DEFAULT_STIMULI_DIR,
+    show_default=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Stimuli folder; cached runs and clips are reused.",
+)
+@click.option(
+    "--db",
+    "database_url",
+    default=None,
+    help=f"Survey database URL (default: env DATABASE_URL, else {DEFAULT_DATABASE_URL}; "
+    f"with --demo a fresh {DEFAULT_DEMO_DIR}/survey.db).",
+)
 @click.option("--host", default="127.0.0.1", show_default=True, help="Address to serve on (0.0.0.0: every interface).")
 @click.option("--port", default=5000, show_default=True, type=click.IntRange(0, 65535), help="0 picks a free port.")
 @click.option("--workers", type=click.IntRange(1, 64), help="Processes for building the stimuli (default: all cores).")
-@click.option("--demo", is_flag=True, help="Drive the survey with simulated participants, analyse, write the report, stop.")
-@click.option("--participants", "n_participants", default=30, show_default=True, type=click.IntRange(1, 10_000),
-              help="Simulated participants (--demo).")
-@click.option("--preferences", default=None, type=click.Path(dir_okay=False, path_type=Path),
-              help=f"Their known preferences (--demo; docs/analysis.md)  [default: {PREFERENCES_FILE} beside the study]")
-@click.option("--demo-dir", default=DEFAULT_DEMO_DIR, show_default=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Where --demo keeps its database and writes report/.")
+@click.option(
+    "--demo", is_flag=True, help="Drive the survey with simulated participants, analyse, write the report, stop."
+)
+@click.option(
+    "--participants",
+    "n_participants",
+    default=30,
+    show_default=True,
+    type=click.IntRange(1, 10_000),
+    help="Simulated participants (--demo).",
+)
+@click.option(
+    "--preferences",
+    default=None,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help=f"Their known preferences (--demo; docs/analysis.md)  [default: {PREFERENCES_FILE} beside the study]",
+)
+@click.option(
+    "--demo-dir",
+    default=DEFAULT_DEMO_DIR,
+    show_default=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Where --demo keeps its database and writes report/.",
+)
 def run(
-    study_file: Path | None, stimuli_dir: Path, database_url: str | None, host: str, port: int,
-    workers: int | None, demo: bool, n_participants: int, preferences: Path | None, demo_dir: Path,
+    study_file: Path | None,
+    stimuli_dir: Path,
+    database_url: str | None,
+    host: str,
+    port: int,
+    workers: int | None,
+    demo: bool,
+    n_participants: int,
+    preferences: Path | None,
+    demo_dir: Path,
 ) -> None:
     """Build the stimuli, serve the survey until Ctrl-C; with --demo, also simulate, analyse and report."""
     quiet("alembic", "httpx", *(["werkzeug"] if demo else []))  # serving: the request log shows participants arrive
     study_file = study_file or find_study_file()
-    settings = DemoSettings(n_participants, preferences or study_file.parent / PREFERENCES_FILE, demo_dir) if demo else None
+    settings = (
+        DemoSettings(n_participants, preferences or study_file.parent / PREFERENCES_FILE, demo_dir) if demo else None
+    )
     run_study(study_file, stimuli_dir, database_url, host, port, workers, settings, say=click.echo)
 
 
 @click.command("analyse")
 @click.option("--db", "database_url", help="Survey database URL (sqlite:///… or postgresql://…).")
-@click.option("--responses", "responses_file", type=click.Path(path_type=Path),
-              help="An export from `spinestudy survey export` (.csv or .parquet).")
-@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), required=True,
-              help="The stimuli folder holding manifest.json.")
+@click.option(
+    "--responses",
+    "responses_file",
+    type=click.Path(path_type=Path),
+    help="An export from `spinestudy survey export` (.csv or .parquet).",
+)
+@click.option(
+    "--stimuli",
+    "stimuli_dir",
+    type=click.Path(path_type=Path),
+    required=True,
+    help="The stimuli folder holding manifest.json.",
+)
 @click.option("--cot", "cot_file", type=click.Path(path_type=Path), help="A sweep's cot.csv, for H2 and the CoT plot.")
-@click.option("--study", "study_file", type=click.Path(path_type=Path), default=default_study_file,
-              show_default=STUDY_DEFAULT_HELP)
+@click.option(
+    "--study",
+    "study_file",
+    type=click.Path(path_type=Path),
+    default=default_study_file,
+    show_default=STUDY_DEFAULT_HELP,
+)
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output folder.")
-@click.option("--resamples", type=click.IntRange(10), default=DEFAULT_RESAMPLES, show_default=True,
-              help="Bootstrap resamples (participants).")
+@click.option(
+    "--resamples",
+    type=click.IntRange(10),
+    default=DEFAULT_RESAMPLES,
+    show_default=True,
+    help="Bootstrap resamples (participants).",
+)
 @click.option("--seed", type=int, default=None, help="Bootstrap seed; default: the study's seed.")
 @click.option("--real-dog", default=REAL_DOG, show_default=True, help="The strategy H3 calls real-dog.")
 def analyse(
-    database_url: str | None, responses_file: Path | None, stimuli_dir: Path, cot_file: Path | None,
-    study_file: Path, out: Path, resamples: int, seed: int | None, real_dog: str,
+    database_url: str | None,
+    responses_file: Path | None,
+    stimuli_dir: Path,
+    cot_file: Path | None,
+    study_file: Path,
+    out: Path,
+    resamples: int,
+    seed: int | None,
+    real_dog: str,
 ) -> None:
     """Score naturalness, test H1-H4 and write tables, plots and report.html (docs/analysis.md)."""
     if (database_url is None) == (responses_file is None):
         raise SpineStudyError("give exactly one of --db URL or --responses FILE")
     study = load_study(study_file)
-    responses = (read_responses(responses_file) if responses_file
-                 else responses_from_database(database_url, study.name, study.exclusion))  # type: ignore[arg-type]
+    if responses_file is not None:
+        responses = read_responses(responses_file)
+    else:
+        assert database_url is not None  # exactly one of the two, checked above
+        responses = responses_from_database(database_url, study.name, study.exclusion)
     done = analyse_to_folder(responses, stimuli_dir, study, out, cot_file, resamples, seed, real_dog)
-    click.echo(f"analysed {done.included} of {done.participants} participants ({done.excluded} excluded); "
-               f"wrote {', '.join(done.files)} to {out}")
+    click.echo(
+        f"analysed {done.included} of {done.participants} participants ({done.excluded} excluded); "
+        f"wrote {', '.join(done.files)} to {out}"
+    )

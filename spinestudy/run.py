@@ -69,7 +69,11 @@ def announce(base_url: str, study: Study, database_url: str, password_set: bool)
         f"MTurk:     {links['MTurk']}",
         f"           (an ExternalQuestion at {base_url}/ gets these ids appended by MTurk)",
         f"completion code: {study.survey.endings.completed.code}"
-        + (f" (participants are sent to {study.survey.endings.completed.url})" if study.survey.endings.completed.url else ""),
+        + (
+            f" (participants are sent to {study.survey.endings.completed.url})"
+            if study.survey.endings.completed.url
+            else ""
+        ),
     ]
     if study.survey.allow_anonymous:
         lines.append(f"without platform ids, {base_url}/ gives each visitor a generated id")
@@ -192,8 +196,14 @@ class RunResult:
 
 
 def run_study(
-    study_file: Path, stimuli_dir: Path, database_url: str | None, host: str, port: int, workers: int | None,
-    demo: DemoSettings | None = None, say: Say = print,
+    study_file: Path,
+    stimuli_dir: Path,
+    database_url: str | None,
+    host: str,
+    port: int,
+    workers: int | None,
+    demo: DemoSettings | None = None,
+    say: Say = print,
 ) -> RunResult:
     """Build the stimuli and serve the survey until Ctrl-C or SIGTERM; with `demo`, simulate, analyse, report, stop.
 
@@ -211,7 +221,9 @@ def run_study(
     if demo:
         load_preferences(demo.preferences)  # a bad file fails now, not after the stimuli are built
         if REAL_DOG not in study.strategies:
-            raise SpineStudyError(f"the demo's analysis tests H3 on {REAL_DOG!r}; add it to study.strategies in {study_file}")
+            raise SpineStudyError(
+                f"the demo's analysis tests H3 on {REAL_DOG!r}; add it to study.strategies in {study_file}"
+            )
         demo.directory.mkdir(parents=True, exist_ok=True)
         database_url = database_url or fresh_sqlite(demo.directory)
     database_url = database_url or os.environ.get("DATABASE_URL", DEFAULT_DATABASE_URL)
@@ -243,7 +255,9 @@ def run_study(
             engine.dispose()
 
 
-def run_demo(study: Study, stimuli_dir: Path, database_url: str, url: str, demo: DemoSettings, say: Say = print) -> DemoResult:
+def run_demo(
+    study: Study, stimuli_dir: Path, database_url: str, url: str, demo: DemoSettings, say: Say = print
+) -> DemoResult:
     """Simulated participants take the running survey in real time; then the analysis of their votes."""
     from analysis.report import ranking
     from analysis.stage import analyse_to_folder
@@ -267,9 +281,13 @@ def run_demo(study: Study, stimuli_dir: Path, database_url: str, url: str, demo:
     if errors:
         raise SpineStudyError(f"{errors} answers were refused; see the server log")
     report_dir = demo.directory / "report"
-    analysed = analyse_to_folder(responses_from_database(database_url, study.name, study.exclusion), stimuli_dir, study, report_dir)
-    say(f"analysed {analysed.included} of {analysed.participants} participants ({analysed.excluded} excluded); "
-        f"wrote {', '.join(analysed.files)} to {report_dir}")
+    analysed = analyse_to_folder(
+        responses_from_database(database_url, study.name, study.exclusion), stimuli_dir, study, report_dir
+    )
+    say(
+        f"analysed {analysed.included} of {analysed.participants} participants ({analysed.excluded} excluded); "
+        f"wrote {', '.join(analysed.files)} to {report_dir}"
+    )
     ranked = ranking(pd.read_csv(report_dir / "scores.csv"))
     for gait, (metric, order) in ranked.items():
         say(f"recovered ranking, {gait}: {' > '.join(order)} (by {metric})")

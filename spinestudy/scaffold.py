@@ -37,7 +37,10 @@ def init_study(directory: Path) -> list[Path]:
 
 
 def find_study_file(cwd: Path | None = None) -> Path:
-    """The study of the folder a command runs in: ./study.toml (an init'ed folder), else ./data/study.toml (a checkout)."""
+    """The study of the folder a command runs in.
+
+    That is ./study.toml (an init'ed folder), else ./data/study.toml (a checkout).
+    """
     here = Path(cwd) if cwd is not None else Path()
     for candidate in (here / STUDY_FILE, here / CHECKOUT_DIR / STUDY_FILE):
         if candidate.is_file():

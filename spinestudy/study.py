@@ -77,7 +77,9 @@ class AttentionChecks(ConfigModel):
     @model_validator(mode="after")
     def _positions(self) -> AttentionChecks:
         if self.positions and (len(self.positions) != self.count or len(set(self.positions)) != self.count):
-            raise ValueError(f"positions must list {self.count} distinct places (one per check), got {list(self.positions)}")
+            raise ValueError(
+                f"positions must list {self.count} distinct places (one per check), got {list(self.positions)}"
+            )
         if any(position < 0 for position in self.positions):
             raise ValueError("positions must be 0 or more")
         return self

@@ -112,8 +112,13 @@ def login() -> Any:
     session["admin"] = token
     response = redirect(url_for(".dashboard"))
     response.set_cookie(
-        DEVICE_COOKIE, device_token, max_age=int(DEVICE_LIFETIME.total_seconds()), httponly=True, samesite="Strict",
-        secure=request.is_secure, path=url_for(".login"),
+        DEVICE_COOKIE,
+        device_token,
+        max_age=int(DEVICE_LIFETIME.total_seconds()),
+        httponly=True,
+        samesite="Strict",
+        secure=request.is_secure,
+        path=url_for(".login"),
     )
     return response
 
@@ -150,8 +155,13 @@ def participants() -> Any:
         shown = shown[shown["excluded"] == (wanted.excluded == "yes")]
     counts = people["status"].value_counts().to_dict()
     return render_template(
-        "admin/participants.html", people=review.records(shown), statuses=review.STATUSES, counts=counts,
-        wanted=wanted, tables=list(review.CODEBOOK), study=study(),
+        "admin/participants.html",
+        people=review.records(shown),
+        statuses=review.STATUSES,
+        counts=counts,
+        wanted=wanted,
+        tables=list(review.CODEBOOK),
+        study=study(),
     )
 
 
@@ -167,7 +177,9 @@ def export_table(table: str, fmt: str) -> Any:
         response.headers["Content-Disposition"] = f"attachment; filename={table}.json"
         return response
     text = csv_safe(frame).to_csv(index=False, header=table != "bonus")
-    return send_file(io.BytesIO(text.encode("utf-8")), mimetype="text/csv", as_attachment=True, download_name=f"{table}.csv")
+    return send_file(
+        io.BytesIO(text.encode("utf-8")), mimetype="text/csv", as_attachment=True, download_name=f"{table}.csv"
+    )
 
 
 @bp.get("/export.<fmt>")

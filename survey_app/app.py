@@ -143,7 +143,9 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
     app.register_blueprint(api.bp)
     app.register_blueprint(admin.bp)
     errors.register(app)
-    undeclared = [name for name, view in app.view_functions.items() if name != "static" and not hasattr(view, "accepts")]
+    undeclared = [
+        name for name, view in app.view_functions.items() if name != "static" and not hasattr(view, "accepts")
+    ]
     if undeclared:
         raise RuntimeError(f"views without declared inputs (survey_app.inputs.accepts): {undeclared}")
     return app

@@ -28,7 +28,7 @@ def resolve_kind(settings: AttentionChecks, traps: int) -> str | None:
     if settings.kind == "trap" and traps < settings.count:
         raise SpineStudyError(
             f"[survey.attention] asks for {settings.count} trap checks but the manifest has {traps} trap clip(s); "
-            "render them with `spinestudy stimuli`, or set kind = \"instructed\""
+            'render them with `spinestudy stimuli`, or set kind = "instructed"'
         )
     if settings.kind == "instructed" or (settings.kind == "auto" and traps < settings.count):
         return "instructed"
@@ -57,8 +57,12 @@ def passed(expected: str, trap: bool, most: str, least: str, interact: str) -> b
 
 def instruction(expected: str, trap: bool) -> str:
     if trap:
-        return ("Attention check: in this video one robot has fallen over or does not move. "
-                "Please choose it as the least natural robot.")
+        return (
+            "Attention check: in this video one robot has fallen over or does not move. "
+            "Please choose it as the least natural robot."
+        )
     most, least, interact = (PANEL_NAMES[panel] for panel in expected)
-    return (f"Attention check: whatever you think of this video, please answer {most} for the most natural, "
-            f"{least} for the least natural and {interact} for the one you would most like to interact with.")
+    return (
+        f"Attention check: whatever you think of this video, please answer {most} for the most natural, "
+        f"{least} for the least natural and {interact} for the one you would most like to interact with."
+    )

@@ -18,11 +18,19 @@ from spinestudy.study import Study, load_study
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
 
 db_option = click.option(
-    "--db", "database_url", envvar="DATABASE_URL", default=DEFAULT_DATABASE_URL, show_default=True,
+    "--db",
+    "database_url",
+    envvar="DATABASE_URL",
+    default=DEFAULT_DATABASE_URL,
+    show_default=True,
     help="SQLAlchemy URL: sqlite:///file.db or postgresql://user:pass@host/db (env DATABASE_URL).",
 )
 study_option = click.option(
-    "--study", "study_file", type=click.Path(path_type=Path), default=default_study_file, show_default=STUDY_DEFAULT_HELP,
+    "--study",
+    "study_file",
+    type=click.Path(path_type=Path),
+    default=default_study_file,
+    show_default=STUDY_DEFAULT_HELP,
     help="The study TOML (consent text, policies, exclusion rules).",
 )
 
@@ -41,7 +49,9 @@ def survey() -> None:
 
 
 @survey.command()
-@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
+@click.option(
+    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
+)
 @db_option
 @study_option
 @click.option("--host", default="127.0.0.1", show_default=True)
@@ -83,7 +93,9 @@ def export(database_url: str, study_file: Path, out: Path) -> None:
 
 @survey.command("set-password")
 @db_option
-@click.option("--print-hash", is_flag=True, help="Only print the hash, for the environment variable instead of the database.")
+@click.option(
+    "--print-hash", is_flag=True, help="Only print the hash, for the environment variable instead of the database."
+)
 @click.password_option("--password", prompt="Admin password", help="Prompted for when not given.")
 def set_password(database_url: str, print_hash: bool, password: str) -> None:
     """Set the /admin password (stored as a salted hash)."""
@@ -130,7 +142,9 @@ def rotate_secret(database_url: str) -> None:
 
 @survey.command("migrate-manifest")
 @db_option
-@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
+@click.option(
+    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
+)
 @study_option
 def migrate_manifest(database_url: str, stimuli_dir: Path, study_file: Path) -> None:
     """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
@@ -172,14 +186,25 @@ def _existing_engine(database_url: str) -> Iterator[Engine]:
 
 @survey.command()
 @click.option("--n", "n", type=click.IntRange(1), required=True, help="Number of simulated participants.")
-@click.option("--preferences", type=click.Path(path_type=Path), required=True, help="Preferences TOML (docs/survey.md).")
+@click.option(
+    "--preferences", type=click.Path(path_type=Path), required=True, help="Preferences TOML (docs/survey.md)."
+)
 @click.option("--url", default=None, help="A running survey to drive over HTTP, e.g. http://127.0.0.1:5000.")
-@click.option("--db", "database_url", default=None, help="Write straight into this database instead (large offline studies).")
-@click.option("--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True)
+@click.option(
+    "--db", "database_url", default=None, help="Write straight into this database instead (large offline studies)."
+)
+@click.option(
+    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
+)
 @click.option("--seed", default=0, show_default=True, help="Seeds choices and participant ids.")
-@click.option("--concurrency", default=8, show_default=True, type=click.IntRange(1, 500), help="Participants at once (HTTP).")
-@click.option("--realtime", is_flag=True,
-              help="Watch every clip for its duration and take time to answer (HTTP); else only as long as the server requires.")
+@click.option(
+    "--concurrency", default=8, show_default=True, type=click.IntRange(1, 500), help="Participants at once (HTTP)."
+)
+@click.option(
+    "--realtime",
+    is_flag=True,
+    help="Watch every clip for its duration and take time to answer (HTTP); else only as long as the server requires.",
+)
 @study_option
 def simulate(
     n: int,
@@ -218,7 +243,9 @@ def simulate(
     assert database_url is not None  # exactly one of --url and --db, checked above
     settings = load_study(study_file)
     if settings.name != manifest.study:
-        raise click.ClickException(f"the stimuli are for study {manifest.study!r}, but {study_file} describes {settings.name!r}")
+        raise click.ClickException(
+            f"the stimuli are for study {manifest.study!r}, but {study_file} describes {settings.name!r}"
+        )
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
         study = sync_stimuli(session, manifest, stimuli_dir.resolve(), instructed=instructed_items(settings, manifest))
         session.commit()

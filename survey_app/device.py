@@ -12,7 +12,14 @@ from functools import lru_cache
 
 import ua_parser
 
-_BROWSERS = {"chrome": "chrome", "chromium": "chrome", "firefox": "firefox", "safari": "safari", "edge": "edge", "opera": "opera"}
+_BROWSERS = {
+    "chrome": "chrome",
+    "chromium": "chrome",
+    "firefox": "firefox",
+    "safari": "safari",
+    "edge": "edge",
+    "opera": "opera",
+}
 _MOBILE_OS = ("iOS", "Android", "Windows Phone", "BlackBerry OS", "KaiOS", "Firefox OS")
 
 
@@ -30,7 +37,12 @@ def parse_user_agent(user_agent: str) -> Device:
     browser = next((name for key, name in _BROWSERS.items() if key in agent), "other")
     os = result.os.family if result.os else "other"
     device, brand = (result.device.family, result.device.brand or "") if result.device else ("", "")
-    if device == "iPad" or "Tablet" in brand or device.startswith("Kindle") or (os == "Android" and "Mobile" not in user_agent):
+    if (
+        device == "iPad"
+        or "Tablet" in brand
+        or device.startswith("Kindle")
+        or (os == "Android" and "Mobile" not in user_agent)
+    ):
         kind = "tablet"
     elif os in _MOBILE_OS or device in ("iPhone", "iPod") or "Mobi" in user_agent:
         kind = "mobile"

@@ -44,7 +44,10 @@ def _respond(status: int, message: str, kind: str = "error", **extra: Any) -> An
         return jsonify({"error": message, "kind": kind, **extra}), status
     title = "Please wait" if status == 503 else f"Error {status}"
     if request.endpoint == "participant.entry" and status == 400:
-        title, message = "Invalid study link", f"This study link is not valid ({message}). Please use the link from the study page."
+        title, message = (
+            "Invalid study link",
+            f"This study link is not valid ({message}). Please use the link from the study page.",
+        )
     return render_template("message.html", title=title, message=message, code="", retry=status == 503), status
 
 

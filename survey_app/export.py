@@ -36,7 +36,13 @@ def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int,
         failed = checks.get(person.id, (0, 0))[1]
         people.append(ParticipantRow(str(person.id), person.platform, platform_id, total, failed))
     trials = [
-        TrialRow(str(participant.id), response.most_natural, response.least_natural, response.watched_to_end, stimulus.duration_s)
+        TrialRow(
+            str(participant.id),
+            response.most_natural,
+            response.least_natural,
+            response.watched_to_end,
+            stimulus.duration_s,
+        )
         for response, _a, stimulus, participant in store.trial_records(session, None)
     ]
     return {int(pid): reasons for pid, reasons in exclusion_reasons(people, trials, rules).items()}
@@ -50,7 +56,14 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules) ->
     reasons = participant_exclusions(session, rules)
     checks = store.attention_results(session)
     rows = [
-        _row(response, assignment, stimulus, participant, reasons.get(participant.id, []), checks.get(participant.id, (0, 0))[1])
+        _row(
+            response,
+            assignment,
+            stimulus,
+            participant,
+            reasons.get(participant.id, []),
+            checks.get(participant.id, (0, 0))[1],
+        )
         for response, assignment, stimulus, participant in store.trial_records(session, study.id)
     ]
     return pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
@@ -74,8 +87,9 @@ def responses_from_database(url: str, study_name: str, rules: ExclusionRules) ->
         with session_factory(engine)() as session:
             return responses_frame(session, study_name, rules)
     except SQLAlchemyError as err:
-        raise SpineStudyError(f"cannot read responses from {parsed.render_as_string(hide_password=True)}: "
-                              f"{str(err).splitlines()[0]}") from None
+        raise SpineStudyError(
+            f"cannot read responses from {parsed.render_as_string(hide_password=True)}: {str(err).splitlines()[0]}"
+        ) from None
     finally:
         engine.dispose()
 
@@ -124,7 +138,9 @@ def csv_safe(frame: pd.DataFrame) -> pd.DataFrame:
     safe = frame.copy()
     for column in safe.columns:
         if pd.api.types.is_string_dtype(safe[column]) or pd.api.types.is_object_dtype(safe[column]):
-            safe[column] = safe[column].map(lambda v: f"'{v}" if isinstance(v, str) and v.startswith(FORMULA_START) else v)
+            safe[column] = safe[column].map(
+                lambda v: f"'{v}" if isinstance(v, str) and v.startswith(FORMULA_START) else v
+            )
     return safe
 
 

@@ -96,11 +96,15 @@ _Token = Annotated[str, Strict(), Field(max_length=MAX_TEXT_CHARS)]
 PlatformId = Annotated[
     _Token,
     AfterValidator(
-        _matching(r"[A-Za-z0-9][A-Za-z0-9_-]{0,99}", "1-100 letters, digits, '_' or '-', starting with a letter or digit")
+        _matching(
+            r"[A-Za-z0-9][A-Za-z0-9_-]{0,99}", "1-100 letters, digits, '_' or '-', starting with a letter or digit"
+        )
     ),
 ]
 ClipId = Annotated[_Token, AfterValidator(_matching(CLIP_ID.pattern, "a clip id (letters, digits and _ . + : -)"))]
-IdempotencyKey = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}", "16-64 letters, digits, '-' or '_'"))]
+IdempotencyKey = Annotated[
+    _Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}", "16-64 letters, digits, '-' or '_'"))
+]
 Panel = Literal["L", "M", "R"]  # spinestudy.constants.PANELS
 
 
@@ -160,8 +164,12 @@ class MediaPath(Input):
 
 
 class ParticipantsQuery(Input):
-    status: Literal["declined", "screened-out", "in-progress", "abandoned", "completed", "technical-problem",
-                    "failed-attention"] | None = None
+    status: (
+        Literal[
+            "declined", "screened-out", "in-progress", "abandoned", "completed", "technical-problem", "failed-attention"
+        ]
+        | None
+    ) = None
     excluded: Literal["yes", "no"] | None = None
 
 

@@ -114,7 +114,9 @@ class Participant(Base):
     assigned_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # left early: screened out, technical problem, ...
-    ended_reason: Mapped[str | None] = mapped_column(String(100))  # e.g. "screened-out:mobile", "technical-problem:error"
+    ended_reason: Mapped[str | None] = mapped_column(
+        String(100)
+    )  # e.g. "screened-out:mobile", "technical-problem:error"
 
     assignments: Mapped[list[Assignment]] = relationship(
         back_populates="participant", order_by="Assignment.trial_index"

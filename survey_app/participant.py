@@ -27,7 +27,9 @@ from survey_app.store import PRACTICE_INDEX, Identity
 bp = Blueprint("participant", __name__)
 
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
-LINK_NEEDED = "Please open the study from your recruiting platform's link; if you had started, you continue where you left off."
+LINK_NEEDED = (
+    "Please open the study from your recruiting platform's link; if you had started, you continue where you left off."
+)
 
 
 def identity_from_args(args: EntryQuery) -> Identity | None:
@@ -39,7 +41,10 @@ def identity_from_args(args: EntryQuery) -> Identity | None:
     if args.workerId is not None:
         return Identity("mturk", args.workerId, args.hitId or "", args.assignmentId or "")
     if args.STUDY_ID or args.SESSION_ID or args.hitId or args.assignmentId:
-        raise Rejected("invalid", "the link lacks the participant id (PROLIFIC_PID or workerId); please use the link from the study page")
+        raise Rejected(
+            "invalid",
+            "the link lacks the participant id (PROLIFIC_PID or workerId); please use the link from the study page",
+        )
     return None
 
 
@@ -48,12 +53,19 @@ ENDINGS = {
     "completed": ("Thank you!", "You have completed the study."),
     "no_consent": ("Thank you", "You chose not to take part. Nothing but your choice was recorded."),
     "screened_out": ("This study needs another device", ""),
-    "technical_problem": ("A technical problem", "The videos could not be played on your device or connection. "
-                          "We are sorry; your time so far is recorded."),
+    "technical_problem": (
+        "A technical problem",
+        "The videos could not be played on your device or connection. We are sorry; your time so far is recorded.",
+    ),
     "failed_attention": ("The study has ended", "You did not pass the attention checks, so the study ends here."),
 }
-ENDING_PATHS = {"completed": "/complete", "no_consent": "/screenout", "screened_out": "/screened-out",
-                "technical_problem": "/technical-problem", "failed_attention": "/failed-attention"}
+ENDING_PATHS = {
+    "completed": "/complete",
+    "no_consent": "/screenout",
+    "screened_out": "/screened-out",
+    "technical_problem": "/technical-problem",
+    "failed_attention": "/failed-attention",
+}
 SCREENED_OUT = {
     "mobile": "This study needs a computer with a larger screen; it cannot be done on a phone.",
     "tablet": "This study needs a computer with a mouse or trackpad; it cannot be done on a tablet.",
@@ -121,7 +133,9 @@ def entry() -> Any:
         return redirect(url_for(".consent"))
     if existing.platform_study_id != identity.platform_study_id:
         session.pop("participant", None)
-        return _page(403, "Another study", "This id took part through another study link; please use the link you started with.")
+        return _page(
+            403, "Another study", "This id took part through another study link; please use the link you started with."
+        )
     if existing.completed_at is not None:
         return _page(403, "Already completed", "You have already completed this study. Thank you for taking part!")
     session["participant"] = existing.id  # recovered by platform id + study id, whatever happened to the old cookie
@@ -150,7 +164,9 @@ def consent() -> Any:
         if settings.entry_limit_per_address and not config().demo:
             window = timedelta(minutes=settings.entry_limit_window_min)
             throttle.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
-        participant = store.add_participant(db(), study_id(), identity, "given" if form.consent == "accept" else "declined")
+        participant = store.add_participant(
+            db(), study_id(), identity, "given" if form.consent == "accept" else "declined"
+        )
         db().commit()
     except IntegrityError:  # the same person consented in another tab a moment ago
         db().rollback()
@@ -176,7 +192,9 @@ def ending() -> Any:
     if name == "screened_out":
         message = SCREENED_OUT.get((participant.ended_reason or "").partition(":")[2], message)
     settings = getattr(study().survey.endings, name)
-    return render_template("ending.html", title=title, message=message, code=settings.code, url=settings.target(), ending=name)
+    return render_template(
+        "ending.html", title=title, message=message, code=settings.code, url=settings.target(), ending=name
+    )
 
 
 for _name, _path in ENDING_PATHS.items():

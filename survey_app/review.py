@@ -24,7 +24,15 @@ from survey_app import store
 from survey_app.export import participant_exclusions
 from survey_app.models import Participant, utcnow
 
-STATUSES = ("declined", "screened-out", "in-progress", "abandoned", "completed", "technical-problem", "failed-attention")
+STATUSES = (
+    "declined",
+    "screened-out",
+    "in-progress",
+    "abandoned",
+    "completed",
+    "technical-problem",
+    "failed-attention",
+)
 
 CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
     "responses": {
@@ -60,7 +68,10 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "platform": ("str", "prolific, mturk or anonymous"),
         "platform_study_id": ("str", "Prolific STUDY_ID or MTurk hitId"),
         "session_id": ("str", "Prolific SESSION_ID or MTurk assignmentId"),
-        "status": ("str", "declined, screened-out, in-progress, abandoned, completed, technical-problem or failed-attention"),
+        "status": (
+            "str",
+            "declined, screened-out, in-progress, abandoned, completed, technical-problem or failed-attention",
+        ),
         "ended_reason": ("str", "why the study ended early, e.g. screened-out:mobile, technical-problem:stalled"),
         "started_at": ("str", "ISO 8601 UTC: consent given or declined"),
         "finished_at": ("str", "ISO 8601 UTC: completed or ended early; empty while in progress"),
@@ -83,7 +94,10 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "participant_id": ("str", "the platform's participant id"),
         "clip_id": ("str", "the clip (attention-instructed-N: an instructed attention check)"),
         "trial_index": ("int", "-1: practice"),
-        "kind": ("str", "play, ended, ended-refused, pause, seek-blocked, ratechange, error, stalled, waiting, technical-problem"),
+        "kind": (
+            "str",
+            "play, ended, ended-refused, pause, seek-blocked, ratechange, error, stalled, waiting, technical-problem",
+        ),
         "media_time_s": ("float", "the player's position as the page reported it"),
         "server_at": ("str", "ISO 8601 UTC, server clock"),
     },
@@ -137,30 +151,32 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
         finished = person.completed_at or person.ended_at
         answered, failed = checks.get(person.id, (0, 0))
         found = reasons.get(person.id, [])
-        rows.append({
-            "participant_id": person.participant_key,
-            "platform": person.platform,
-            "platform_study_id": person.platform_study_id,
-            "session_id": person.platform_session_id,
-            "status": status(person, last, abandon_after, now),
-            "ended_reason": person.ended_reason or "",
-            "started_at": _iso(person.created_at),
-            "finished_at": _iso(finished),
-            "time_taken_s": (finished - person.created_at).total_seconds() if finished else float("nan"),
-            "answered": trials.get(person.id, (0, 0))[1],
-            "trials": trials.get(person.id, (0, 0))[0],
-            "attention_checks": answered,
-            "failed_attention_checks": failed,
-            "excluded": bool(found),
-            "exclusion_reason": ";".join(found),
-            "browser": person.browser or "",
-            "os": person.os or "",
-            "device_class": person.device_class or "",
-            "pointer_coarse": bool(person.pointer_coarse),
-            "screen_width": person.screen_width,
-            "screen_height": person.screen_height,
-            "variant": person.variant,
-        })
+        rows.append(
+            {
+                "participant_id": person.participant_key,
+                "platform": person.platform,
+                "platform_study_id": person.platform_study_id,
+                "session_id": person.platform_session_id,
+                "status": status(person, last, abandon_after, now),
+                "ended_reason": person.ended_reason or "",
+                "started_at": _iso(person.created_at),
+                "finished_at": _iso(finished),
+                "time_taken_s": (finished - person.created_at).total_seconds() if finished else float("nan"),
+                "answered": trials.get(person.id, (0, 0))[1],
+                "trials": trials.get(person.id, (0, 0))[0],
+                "attention_checks": answered,
+                "failed_attention_checks": failed,
+                "excluded": bool(found),
+                "exclusion_reason": ";".join(found),
+                "browser": person.browser or "",
+                "os": person.os or "",
+                "device_class": person.device_class or "",
+                "pointer_coarse": bool(person.pointer_coarse),
+                "screen_width": person.screen_width,
+                "screen_height": person.screen_height,
+                "variant": person.variant,
+            }
+        )
     return pd.DataFrame(rows, columns=list(CODEBOOK["participants"])).astype(
         {"screen_width": "Int64", "screen_height": "Int64", "variant": "Int64"}
     )
@@ -181,22 +197,33 @@ def pay_lists(people: pd.DataFrame, study: Study) -> dict[str, pd.DataFrame]:
     bonus = approve if study.survey.bonus_amount > 0 else approve.iloc[0:0]
     return {
         "approve": pd.DataFrame({"participant_id": approve["participant_id"], "reason": "completed"}),
-        "reject": pd.DataFrame({
-            "participant_id": failed["participant_id"],
-            "reason": [f"failed {n} of {m} attention checks" for n, m in zip(failed["failed_attention_checks"], failed["attention_checks"], strict=True)],
-        }),
+        "reject": pd.DataFrame(
+            {
+                "participant_id": failed["participant_id"],
+                "reason": [
+                    f"failed {n} of {m} attention checks"
+                    for n, m in zip(failed["failed_attention_checks"], failed["attention_checks"], strict=True)
+                ],
+            }
+        ),
         "bonus": pd.DataFrame({"participant_id": bonus["participant_id"], "amount": study.survey.bonus_amount}),
     }
 
 
 def codebook_frame() -> pd.DataFrame:
     return pd.DataFrame(
-        [(table, column, kind, meaning) for table, columns in CODEBOOK.items() for column, (kind, meaning) in columns.items()],
+        [
+            (table, column, kind, meaning)
+            for table, columns in CODEBOOK.items()
+            for column, (kind, meaning) in columns.items()
+        ],
         columns=list(CODEBOOK["codebook"]),
     )
 
 
-def table(session: Session, study: Study, study_id: int, name: str, responses: pd.DataFrame | None = None) -> pd.DataFrame:
+def table(
+    session: Session, study: Study, study_id: int, name: str, responses: pd.DataFrame | None = None
+) -> pd.DataFrame:
     """One export by name (the codebook's tables)."""
     if name == "codebook":
         return codebook_frame()
@@ -211,5 +238,6 @@ def table(session: Session, study: Study, study_id: int, name: str, responses: p
 
 def records(frame: pd.DataFrame) -> list[dict[str, Any]]:
     """JSON-ready rows: missing values become null."""
-    return [{str(k): (None if pd.isna(v) else v) for k, v in row.items()} for row in frame.astype(object).to_dict("records")]
-
+    return [
+        {str(k): (None if pd.isna(v) else v) for k, v in row.items()} for row in frame.astype(object).to_dict("records")
+    ]

@@ -36,8 +36,10 @@ CSRF = re.compile(r'<meta name="csrf-token" content="([^"]+)"')
 TRIAL = re.compile(r'<section id="trial" data-clip-id="([^"]+)" data-key="([^"]+)"')
 SOURCE = re.compile(r'<source src="([^"]+)"')
 CHECK = re.compile(r'data-check="(trap|instructed)"')
-INSTRUCTED = re.compile(r"answer (Left|Middle|Right) for the most natural, (Left|Middle|Right) for the least natural "
-                        r"and (Left|Middle|Right) for")
+INSTRUCTED = re.compile(
+    r"answer (Left|Middle|Right) for the most natural, (Left|Middle|Right) for the least natural "
+    r"and (Left|Middle|Right) for"
+)
 SCREEN = {"width": "1280", "height": "800"}
 USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0 Safari/537.36"
 
@@ -87,14 +89,18 @@ class Participant:
             try:
                 response = self.http.request(method, url, follow_redirects=True, **kwargs)  # type: ignore[arg-type]
                 if response.status_code < 500:
-                    found = CSRF.search(response.text) if "text/html" in response.headers.get("content-type", "") else None
+                    found = (
+                        CSRF.search(response.text) if "text/html" in response.headers.get("content-type", "") else None
+                    )
                     if found:
                         self.csrf = found.group(1)
                     return response
             except httpx.TransportError:
                 pass
             if time.monotonic() > deadline:
-                raise SpineStudyError(f"the survey at {self.http.base_url} did not answer {method} {url} in {self.retry_for_s:.0f} s")
+                raise SpineStudyError(
+                    f"the survey at {self.http.base_url} did not answer {method} {url} in {self.retry_for_s:.0f} s"
+                )
             time.sleep(delay)
             delay = min(delay * 2, 1.0)
 
@@ -128,7 +134,9 @@ def take_part(
     """
     me = Participant(http, retry_for_s)
     outcome = Outcome(participant_id)
-    page = me.request("GET", "/", params={"PROLIFIC_PID": participant_id, "STUDY_ID": "sim", "SESSION_ID": secrets.token_hex(6)})
+    page = me.request(
+        "GET", "/", params={"PROLIFIC_PID": participant_id, "STUDY_ID": "sim", "SESSION_ID": secrets.token_hex(6)}
+    )
     if page.url.path == "/consent":
         page = me.post_form("/consent", {"consent": "accept"})
     if page.url.path == "/screen":
@@ -157,8 +165,15 @@ def take_part(
                 outcome.unexpected(f"ended {clip_id}", ended)
         time.sleep(watching.latency_s)
         most, least, interact, reason = checked_answer(page.text, (trap_panels or {}).get(clip_id)) or choice(clip_id)
-        body = {"clip_id": clip_id, "idempotency_key": key, "most_natural": most, "least_natural": least,
-                "interact": interact, "reason": reason, "confirm_same": True}
+        body = {
+            "clip_id": clip_id,
+            "idempotency_key": key,
+            "most_natural": most,
+            "least_natural": least,
+            "interact": interact,
+            "reason": reason,
+            "confirm_same": True,
+        }
         started = time.perf_counter()
         response = me.post_json("/api/answer", body)
         outcome.latencies_s.append(time.perf_counter() - started)
@@ -196,7 +211,9 @@ def checked_answer(page: str, trap_panel: str | None) -> tuple[str, str, str, st
     return most, least, interact, ""
 
 
-def preference_chooser(manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator) -> ChoiceFn:
+def preference_chooser(
+    manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator
+) -> ChoiceFn:
     clips = {clip.clip_id: clip for clip in (manifest.practice, *manifest.clips)}
 
     def chooser(clip_id: str) -> tuple[str, str, str, str]:
@@ -284,7 +301,9 @@ def simulate_db(
             for _ in range(1 + watching.replays):
                 store.record_event(session, participant, clip_id, "play", 0.0, watch, at=clock)
                 clock += timedelta(seconds=watching.watch_s / (1 + watching.replays))
-                store.record_event(session, participant, clip_id, "ended", assignment.stimulus.duration_s, watch, at=clock)
+                store.record_event(
+                    session, participant, clip_id, "ended", assignment.stimulus.duration_s, watch, at=clock
+                )
             clock += timedelta(seconds=watching.latency_s)
             expected = assignment.expected_answer
             if expected is None:
@@ -295,8 +314,13 @@ def simulate_db(
             else:
                 (most, least, interact), reason = tuple(expected), ""
             answer = PostedAnswer(
-                clip_id=clip_id, idempotency_key=secrets.token_urlsafe(24), most_natural=as_panel(most),
-                least_natural=as_panel(least), interact=as_panel(interact), reason=reason, confirm_same=True,
+                clip_id=clip_id,
+                idempotency_key=secrets.token_urlsafe(24),
+                most_natural=as_panel(most),
+                least_natural=as_panel(least),
+                interact=as_panel(interact),
+                reason=reason,
+                confirm_same=True,
             )
             store.submit_answer(session, participant, answer, rules, at=clock)
             stored += assignment.trial_index >= 0 and expected is None

@@ -23,7 +23,15 @@ from contracts.manifest import Clip, Manifest
 from spinestudy.errors import SpineStudyError
 from survey_app.models import Stimulus, Study
 
-MEANING = ("gait", "triad", "variant", "panels", "is_practice", "is_attention", "attention_panel")  # what an answer is about
+MEANING = (
+    "gait",
+    "triad",
+    "variant",
+    "panels",
+    "is_practice",
+    "is_attention",
+    "attention_panel",
+)  # what an answer is about
 MEDIA = ("file", "sha256", "sources", "duration_s")  # how it is shown; migrate-manifest may change these
 INSTRUCTED = "attention-instructed"  # triad of the instructed-response items
 

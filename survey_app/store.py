@@ -96,8 +96,14 @@ def add_participant(
 
 
 def record_screen(
-    session: Session, participant: Participant, width: int, height: int, browser: str, device: str,
-    os: str | None = None, pointer_coarse: bool | None = None,
+    session: Session,
+    participant: Participant,
+    width: int,
+    height: int,
+    browser: str,
+    device: str,
+    os: str | None = None,
+    pointer_coarse: bool | None = None,
 ) -> None:
     participant.screen_width = width
     participant.screen_height = height
@@ -121,7 +127,9 @@ def variant_use(session: Session, study_id: int, abandon_after: timedelta, now: 
     before finishing no longer holds their variant's place.
     """
     rows = session.execute(
-        select(Participant.variant, Participant.assigned_at, Participant.completed_at, func.max(TrialResponse.answered_at))
+        select(
+            Participant.variant, Participant.assigned_at, Participant.completed_at, func.max(TrialResponse.answered_at)
+        )
         .outerjoin(TrialResponse, TrialResponse.participant_id == Participant.id)
         .where(Participant.study_id == study_id, Participant.variant.is_not(None), Participant.ended_at.is_(None))
         .group_by(Participant.id)
@@ -129,7 +137,8 @@ def variant_use(session: Session, study_id: int, abandon_after: timedelta, now: 
     return Counter(
         variant
         for variant, assigned, completed, last_answer in rows
-        if variant is not None and assigned is not None  # always, by the query and assign(); said for the types
+        if variant is not None
+        and assigned is not None  # always, by the query and assign(); said for the types
         and (completed is not None or max(assigned, last_answer or assigned) >= now - abandon_after)
     )
 
@@ -153,8 +162,9 @@ def assign(
     of_study = select(Stimulus).where(Stimulus.study_id == study.id)
     trials = list(
         session.scalars(
-            of_study.where(Stimulus.variant == variant, Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
-            .order_by(Stimulus.clip_id)
+            of_study.where(
+                Stimulus.variant == variant, Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False)
+            ).order_by(Stimulus.clip_id)
         )
     )
     rng.shuffle(trials)
@@ -163,7 +173,11 @@ def assign(
     traps = [s for s in items if s.attention_panel is not None]
     kind = attention.resolve_kind(checks, len(traps))
     if kind is not None:
-        chosen = rng.sample(traps, checks.count) if kind == "trap" else [s for s in items if s.triad == INSTRUCTED][: checks.count]
+        chosen = (
+            rng.sample(traps, checks.count)
+            if kind == "trap"
+            else [s for s in items if s.triad == INSTRUCTED][: checks.count]
+        )
         for place, item in zip(attention.positions(len(trials), checks), chosen, strict=True):
             expected = item.attention_panel if kind == "trap" else "".join(rng.sample("LMR", 3))
             order.insert(place, (item, expected))
@@ -171,7 +185,10 @@ def assign(
     for index, (stimulus, expected) in enumerate([(practice, None), *order], start=PRACTICE_INDEX):
         session.add(
             Assignment(
-                participant_id=participant.id, stimulus_id=stimulus.id, trial_index=index, expected_answer=expected,
+                participant_id=participant.id,
+                stimulus_id=stimulus.id,
+                trial_index=index,
+                expected_answer=expected,
                 media_token=secrets.token_urlsafe(24),
             )
         )
@@ -207,14 +224,19 @@ def open_assignments(session: Session, participant_id: int) -> list[Assignment]:
 
 def _has_later_trial(session: Session, participant_id: int, trial_index: int) -> bool:
     """Trials are answered in order, so any later assignment is still open."""
-    later = select(Assignment.id).where(Assignment.participant_id == participant_id, Assignment.trial_index > trial_index)
+    later = select(Assignment.id).where(
+        Assignment.participant_id == participant_id, Assignment.trial_index > trial_index
+    )
     return session.scalar(later.limit(1)) is not None
 
 
 def trial_count(session: Session, participant_id: int) -> int:
-    return session.scalar(
-        select(func.count()).where(Assignment.participant_id == participant_id, Assignment.trial_index >= 0)
-    ) or 0
+    return (
+        session.scalar(
+            select(func.count()).where(Assignment.participant_id == participant_id, Assignment.trial_index >= 0)
+        )
+        or 0
+    )
 
 
 def assignment_for_clip(session: Session, participant: Participant, clip_id: str) -> Assignment:
@@ -227,7 +249,9 @@ def assignment_for_clip(session: Session, participant: Participant, clip_id: str
     )
     if assignment is not None:
         return assignment
-    known = session.scalar(select(Stimulus.id).where(Stimulus.study_id == participant.study_id, Stimulus.clip_id == clip_id))
+    known = session.scalar(
+        select(Stimulus.id).where(Stimulus.study_id == participant.study_id, Stimulus.clip_id == clip_id)
+    )
     if known is None:
         raise Rejected("unknown", f"there is no clip {clip_id!r} in this study")
     raise Rejected("forbidden", f"clip {clip_id!r} is not assigned to you")
@@ -296,7 +320,9 @@ def record_event(
     if kind == "ended" and assignment.first_ended_at is None:
         problem = _not_watched(assignment, rules, now)
         if problem is not None:
-            session.add(Event(assignment_id=assignment.id, kind=REFUSED_ENDED, media_time_s=media_time_s, server_at=now))
+            session.add(
+                Event(assignment_id=assignment.id, kind=REFUSED_ENDED, media_time_s=media_time_s, server_at=now)
+            )
             session.commit()
             raise Rejected("unwatched", problem[0], wait_s=problem[1])
         assignment.first_ended_at = now
@@ -305,7 +331,11 @@ def record_event(
 
 def _not_watched(assignment: Assignment, rules: WatchRules, now: datetime) -> tuple[str, float] | None:
     """Why an `ended` is not believed (and how many seconds of watching are missing), or None."""
-    if assignment.media_first_at is None or assignment.media_size is None or assignment.media_bytes < assignment.media_size:
+    if (
+        assignment.media_first_at is None
+        or assignment.media_size is None
+        or assignment.media_bytes < assignment.media_size
+    ):
         return "The video did not load from the server; please reload the page and watch it again.", 0.0
     if assignment.play_started_at is None:
         return "Please press Play and watch the video.", 0.0
@@ -414,8 +444,14 @@ def submit_answer(
 def attention_results(session: Session, participant_id: int | None = None) -> dict[int, tuple[int, int]]:
     """(checks answered, checks failed) per participant id."""
     query = (
-        select(Assignment.participant_id, Assignment.expected_answer, Stimulus.attention_panel,
-               TrialResponse.most_natural, TrialResponse.least_natural, TrialResponse.interact)
+        select(
+            Assignment.participant_id,
+            Assignment.expected_answer,
+            Stimulus.attention_panel,
+            TrialResponse.most_natural,
+            TrialResponse.least_natural,
+            TrialResponse.interact,
+        )
         .join(TrialResponse, TrialResponse.assignment_id == Assignment.id)
         .join(Stimulus, Assignment.stimulus_id == Stimulus.id)
         .where(Assignment.expected_answer.is_not(None))
@@ -426,7 +462,10 @@ def attention_results(session: Session, participant_id: int | None = None) -> di
     for pid, expected, trap_panel, most, least, interact in session.execute(query):
         assert expected is not None  # the query keeps attention checks only
         answered, failed = results.get(pid, (0, 0))
-        results[pid] = (answered + 1, failed + (not attention.passed(expected, trap_panel is not None, most, least, interact)))
+        results[pid] = (
+            answered + 1,
+            failed + (not attention.passed(expected, trap_panel is not None, most, least, interact)),
+        )
     return results
 
 
@@ -526,16 +565,26 @@ def counted_trials(session: Session) -> dict[int, tuple[int, int]]:
 
 
 def last_answers(session: Session) -> dict[int, datetime]:
-    return dict(session.execute(
-        select(TrialResponse.participant_id, func.max(TrialResponse.answered_at)).group_by(TrialResponse.participant_id)
-    ).all())
+    return dict(
+        session.execute(
+            select(TrialResponse.participant_id, func.max(TrialResponse.answered_at)).group_by(
+                TrialResponse.participant_id
+            )
+        ).all()
+    )
 
 
 def event_rows(session: Session, study_id: int) -> list[tuple[str, str, int, str, float | None, datetime]]:
     """Every playback event of a study: participant key, clip id, trial index, kind, media time, server time."""
     rows = session.execute(
-        select(Participant.participant_key, Stimulus.clip_id, Assignment.trial_index, Event.kind, Event.media_time_s,
-               Event.server_at)
+        select(
+            Participant.participant_key,
+            Stimulus.clip_id,
+            Assignment.trial_index,
+            Event.kind,
+            Event.media_time_s,
+            Event.server_at,
+        )
         .join(Assignment, Event.assignment_id == Assignment.id)
         .join(Participant, Assignment.participant_id == Participant.id)
         .join(Stimulus, Assignment.stimulus_id == Stimulus.id)

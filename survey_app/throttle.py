@@ -29,7 +29,10 @@ def locked_throttles(session: Session, scopes: Sequence[str], now: datetime) -> 
         .on_conflict_do_nothing(index_elements=["scope"])
     )
     rows = session.scalars(
-        select(Throttle).where(Throttle.scope.in_(ordered)).order_by(Throttle.scope).with_for_update()
+        select(Throttle)
+        .where(Throttle.scope.in_(ordered))
+        .order_by(Throttle.scope)
+        .with_for_update()
         .execution_options(populate_existing=True)
     )
     return {row.scope: row for row in rows}
@@ -97,7 +100,9 @@ def count_entry(session: Session, scope: str, limit: int, window: timedelta, now
         row.count, row.window_start = 0, now
     if row.count >= limit:
         minutes = max(1, round((row.window_start + window - now).total_seconds() / 60))
-        raise Rejected("too-many", f"Too many people have started the study from your network; please try again in {minutes} min.")
+        raise Rejected(
+            "too-many", f"Too many people have started the study from your network; please try again in {minutes} min."
+        )
     row.count += 1
 
 

@@ -41,8 +41,14 @@ def test_a_valid_table_becomes_a_frozen_model() -> None:
         ({"name": "a", "gain": "800"}, "x.toml: gain: Input should be a valid number, got '800'"),
         ({"name": "a", "gain": True}, "x.toml: gain: Input should be a valid number, got True"),
         ({"name": "a", "gain": float("nan")}, "x.toml: gain: Input should be a finite number, got nan"),
-        ({"name": "a", "gain": 1, "render": {"width_px": 64.5}}, "x.toml: render.width_px: Input should be a valid integer, got 64.5"),
-        ({"name": "a", "gain": 1, "render": {"fps": "30"}}, "x.toml: render.fps: Input should be a valid integer, got '30'"),
+        (
+            {"name": "a", "gain": 1, "render": {"width_px": 64.5}},
+            "x.toml: render.width_px: Input should be a valid integer, got 64.5",
+        ),
+        (
+            {"name": "a", "gain": 1, "render": {"fps": "30"}},
+            "x.toml: render.fps: Input should be a valid integer, got '30'",
+        ),
         ({"name": "a", "gain": 1, "enabled": 1}, "x.toml: enabled: Input should be a valid boolean, got 1"),
         ({"name": "a", "gain": 1, "lift_m": [0.1]}, "x.toml: lift_m: needs at least 2 values, got [0.1]"),
     ],

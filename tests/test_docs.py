@@ -21,7 +21,18 @@ DOC = (Path(__file__).resolve().parents[1] / "docs" / "study-config.md").read_te
 
 
 @pytest.mark.parametrize(
-    "section", [Study, StudySection, GaitCommand, RenderSettings, SurveySettings, Endings, Ending, AttentionChecks, ExclusionRules]
+    "section",
+    [
+        Study,
+        StudySection,
+        GaitCommand,
+        RenderSettings,
+        SurveySettings,
+        Endings,
+        Ending,
+        AttentionChecks,
+        ExclusionRules,
+    ],
 )
 def test_every_study_field_is_documented(section: type[ConfigModel]) -> None:
     nested = {"study", "gaits", "render", "survey", "exclusion", "endings", "attention"}

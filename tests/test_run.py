@@ -96,9 +96,27 @@ def demo(tmp_path_factory: pytest.TempPathFactory) -> Demo:
     study, prefs = _write_inputs(root)
     stimuli, demo_dir = root / "stimuli", root / "demo"
     proc = subprocess.run(
-        [*SPINESTUDY, "run", "--demo", "--study", str(study), "--stimuli", str(stimuli), "--port", "0",
-         "--participants", str(PARTICIPANTS), "--preferences", str(prefs), "--demo-dir", str(demo_dir)],
-        capture_output=True, text=True, cwd=root, timeout=900,
+        [
+            *SPINESTUDY,
+            "run",
+            "--demo",
+            "--study",
+            str(study),
+            "--stimuli",
+            str(stimuli),
+            "--port",
+            "0",
+            "--participants",
+            str(PARTICIPANTS),
+            "--preferences",
+            str(prefs),
+            "--demo-dir",
+            str(demo_dir),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=root,
+        timeout=900,
     )
     return Demo(root, study, stimuli, demo_dir, proc)
 
@@ -131,38 +149,82 @@ def test_an_installed_wheel_inits_and_runs_the_demo_outside_the_checkout(demo: D
     run and clip cached), and a handful of quick participants keeps it short.
     """
     source = tmp_path / "source"  # a clean copy: setuptools would add a stale build/lib of the checkout to the wheel
-    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
-        ".*", "build", "*.egg-info", "__pycache__", "test-artifacts", "stimuli", "demo", "survey.db*"))
+    shutil.copytree(
+        REPO,
+        source,
+        ignore=shutil.ignore_patterns(
+            ".*", "build", "*.egg-info", "__pycache__", "test-artifacts", "stimuli", "demo", "survey.db*"
+        ),
+    )
     wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(wheels),
-                    str(source)], check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(wheels),
+            str(source),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     python = venv / "bin" / "python"
-    purelib = subprocess.run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                             check=True, capture_output=True, text=True).stdout.strip()
+    purelib = subprocess.run(
+        [python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     Path(purelib, "heavy-dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n", encoding="utf-8")
-    subprocess.run([python, "-m", "pip", "install", "-q", "--no-deps", "--no-index", *wheels.glob("*.whl")],
-                   check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [python, "-m", "pip", "install", "-q", "--no-deps", "--no-index", *wheels.glob("*.whl")],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     spinestudy = str(venv / "bin" / "spinestudy")
     where = tmp_path / "elsewhere"
     where.mkdir()
 
-    init = subprocess.run([spinestudy, "init", "my-study"], cwd=where, env=env, capture_output=True, text=True, timeout=120)
+    init = subprocess.run(
+        [spinestudy, "init", "my-study"], cwd=where, env=env, capture_output=True, text=True, timeout=120
+    )
     assert init.returncode == 0, init.stderr
     folder = where / "my-study"
-    assert (folder / "study.toml").read_text(encoding="utf-8") == (REPO / "data" / "study.toml").read_text(encoding="utf-8")
+    assert (folder / "study.toml").read_text(encoding="utf-8") == (REPO / "data" / "study.toml").read_text(
+        encoding="utf-8"
+    )
     (folder / "study.toml").write_text(REDUCED_STUDY, encoding="utf-8")  # the shipped study takes an hour to film
     (folder / "preferences.toml").write_text(PREFERENCES, encoding="utf-8")  # quick answers, no replays
     shutil.copytree(demo.stimuli, folder / "data" / "stimuli")
-    proc = subprocess.run([spinestudy, "run", "--demo", "--port", "0", "--participants", "4"],
-                          cwd=folder, env=env, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [spinestudy, "run", "--demo", "--port", "0", "--participants", "4"],
+        cwd=folder,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "4/4 participants completed" in proc.stdout
     assert f"report: {folder.resolve() / 'data' / 'demo' / 'report' / 'report.html'}" in proc.stdout
-    installed = subprocess.run([python, "-c", "import sim, survey_app, spinestudy; print(sim.__file__, survey_app.__file__)"],
-                               cwd=where, env=env, capture_output=True, text=True, check=True).stdout
+    installed = subprocess.run(
+        [python, "-c", "import sim, survey_app, spinestudy; print(sim.__file__, survey_app.__file__)"],
+        cwd=where,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert str(REPO) not in installed and installed.count(purelib) == 2
 
 
@@ -222,8 +284,16 @@ class Server:
 
 def serve_args(demo: Demo, tmp_path: Path) -> list[str]:
     """Serve the demo's cached stimuli from a fresh database; relative paths from demo.root, as `make run` has."""
-    return ["--study", demo.study.name, "--stimuli", demo.stimuli.name, "--port", "0",
-            "--db", f"sqlite:///{tmp_path / 'survey.db'}"]
+    return [
+        "--study",
+        demo.study.name,
+        "--stimuli",
+        demo.stimuli.name,
+        "--port",
+        "0",
+        "--db",
+        f"sqlite:///{tmp_path / 'survey.db'}",
+    ]
 
 
 @pytest.mark.slow
@@ -233,7 +303,9 @@ def test_a_signal_stops_the_serving_survey_cleanly(demo: Demo, tmp_path: Path, s
     try:
         base = server.wait_for("survey:").split()[1].rstrip("/")
         server.wait_for("serving until Ctrl-C")
-        entry = httpx.get(f"{base}/", params={"PROLIFIC_PID": "p1", "STUDY_ID": "s", "SESSION_ID": "x"}, follow_redirects=True)
+        entry = httpx.get(
+            f"{base}/", params={"PROLIFIC_PID": "p1", "STUDY_ID": "s", "SESSION_ID": "x"}, follow_redirects=True
+        )
         assert entry.status_code == 200 and "consent" in entry.url.path
     finally:
         code, out, err = server.stop(sig)
@@ -250,8 +322,20 @@ def test_a_taken_port_is_one_clear_error_before_any_work(tmp_path: Path) -> None
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        result = CliRunner().invoke(cli, ["run", "--study", str(study), "--stimuli", str(tmp_path / "stimuli"),
-                                          "--port", str(port), "--db", f"sqlite:///{tmp_path / 'survey.db'}"])
+        result = CliRunner().invoke(
+            cli,
+            [
+                "run",
+                "--study",
+                str(study),
+                "--stimuli",
+                str(tmp_path / "stimuli"),
+                "--port",
+                str(port),
+                "--db",
+                f"sqlite:///{tmp_path / 'survey.db'}",
+            ],
+        )
     assert result.exit_code == 1
     assert f"Error: cannot serve on 127.0.0.1:{port}: Address already in use" in result.output
     assert not (tmp_path / "stimuli").exists() and not (tmp_path / "survey.db").exists()
@@ -261,9 +345,27 @@ def test_a_taken_port_is_one_clear_error_before_any_work(tmp_path: Path) -> None
 def test_the_demo_refuses_a_database_with_participants(demo: Demo, tmp_path: Path) -> None:
     used = f"sqlite:///{demo.demo_dir / 'survey.db'}"
     proc = subprocess.run(
-        [*SPINESTUDY, "run", "--demo", "--study", str(demo.study), "--stimuli", str(demo.stimuli), "--port", "0",
-         "--db", used, "--preferences", str(demo.root / "preferences.toml"), "--demo-dir", str(tmp_path / "demo")],
-        capture_output=True, text=True, cwd=tmp_path, timeout=300,
+        [
+            *SPINESTUDY,
+            "run",
+            "--demo",
+            "--study",
+            str(demo.study),
+            "--stimuli",
+            str(demo.stimuli),
+            "--port",
+            "0",
+            "--db",
+            used,
+            "--preferences",
+            str(demo.root / "preferences.toml"),
+            "--demo-dir",
+            str(tmp_path / "demo"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
     )
     assert proc.returncode == 1
     assert f"Error: the demo needs an empty database, but {used} already has participants" in proc.stderr
@@ -273,8 +375,21 @@ def test_the_demo_refuses_a_database_with_participants(demo: Demo, tmp_path: Pat
 def test_a_demo_without_the_real_dog_strategy_fails_before_any_work(tmp_path: Path) -> None:
     study, prefs = _write_inputs(tmp_path)
     study.write_text(REDUCED_STUDY.replace('"time-real", "time-opt"', '"foot", "time-opt"'), encoding="utf-8")
-    result = CliRunner().invoke(cli, ["run", "--demo", "--study", str(study), "--preferences", str(prefs),
-                                      "--stimuli", str(tmp_path / "stimuli"), "--demo-dir", str(tmp_path / "demo")])
+    result = CliRunner().invoke(
+        cli,
+        [
+            "run",
+            "--demo",
+            "--study",
+            str(study),
+            "--preferences",
+            str(prefs),
+            "--stimuli",
+            str(tmp_path / "stimuli"),
+            "--demo-dir",
+            str(tmp_path / "demo"),
+        ],
+    )
     assert result.exit_code == 1
     assert "the demo's analysis tests H3 on 'time-real'; add it to study.strategies" in result.output
     assert not (tmp_path / "stimuli").exists() and not (tmp_path / "demo").exists()
@@ -282,8 +397,21 @@ def test_a_demo_without_the_real_dog_strategy_fails_before_any_work(tmp_path: Pa
 
 def test_a_missing_preferences_file_fails_before_any_work(tmp_path: Path) -> None:
     study, _ = _write_inputs(tmp_path)
-    result = CliRunner().invoke(cli, ["run", "--demo", "--study", str(study), "--preferences", str(tmp_path / "nope.toml"),
-                                      "--stimuli", str(tmp_path / "stimuli"), "--demo-dir", str(tmp_path / "demo")])
+    result = CliRunner().invoke(
+        cli,
+        [
+            "run",
+            "--demo",
+            "--study",
+            str(study),
+            "--preferences",
+            str(tmp_path / "nope.toml"),
+            "--stimuli",
+            str(tmp_path / "stimuli"),
+            "--demo-dir",
+            str(tmp_path / "demo"),
+        ],
+    )
     assert result.exit_code == 1
     assert "nope.toml" in result.output
     assert not (tmp_path / "stimuli").exists() and not (tmp_path / "demo").exists()
@@ -291,8 +419,10 @@ def test_a_missing_preferences_file_fails_before_any_work(tmp_path: Path) -> Non
 
 def test_entry_links_carry_each_platforms_placeholders() -> None:
     links = entry_links("https://survey.example.org")
-    assert links["Prolific"] == ("https://survey.example.org/?PROLIFIC_PID={{%PROLIFIC_PID%}}"
-                                 "&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}")
+    assert links["Prolific"] == (
+        "https://survey.example.org/?PROLIFIC_PID={{%PROLIFIC_PID%}}"
+        "&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
+    )
     assert links["MTurk"] == "https://survey.example.org/?workerId=WORKER_ID&assignmentId=ASSIGNMENT_ID&hitId=HIT_ID"
 
 

@@ -34,8 +34,21 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     logs = tmp_path_factory.mktemp("dask")
     address = f"tcp://127.0.0.1:{_free_port()}"
     commands = [[DASK, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1], "--no-dashboard"]]
-    commands += [[DASK, "worker", address, "--nthreads", "1", "--no-dashboard", "--local-directory", str(logs / f"w{i}"),
-                  "--name", f"worker-{i}"] for i in range(2)]
+    commands += [
+        [
+            DASK,
+            "worker",
+            address,
+            "--nthreads",
+            "1",
+            "--no-dashboard",
+            "--local-directory",
+            str(logs / f"w{i}"),
+            "--name",
+            f"worker-{i}",
+        ]
+        for i in range(2)
+    ]
     procs = []
     try:
         for i, command in enumerate(commands):
@@ -63,17 +76,37 @@ def _runs_per_worker(address: str) -> dict[str, int]:
         return len({entry[0] for entry in log if str(entry[0]).startswith("run-") and entry[2] == "memory"})
 
     with Client(address, timeout="30s") as client:
-        return {info["name"]: count for info, count in zip(
-            client.scheduler_info()["workers"].values(), client.run(finished).values(), strict=True)}
+        return {
+            info["name"]: count
+            for info, count in zip(
+                client.scheduler_info()["workers"].values(), client.run(finished).values(), strict=True
+            )
+        }
 
 
 @pytest.mark.slow
 def test_a_sweep_runs_on_a_separately_started_scheduler_and_workers(scheduler: str, tmp_path: Path) -> None:
     out = tmp_path / "sweep"
     proc = subprocess.run(
-        [*SPINESTUDY, "sweep", "--gait", "walk", "--strategy", "fixed", "--vx", "0.3:0.4:0.1",
-         "--duration", str(DURATION_S), "--out", str(out), "--scheduler", scheduler],
-        capture_output=True, text=True, timeout=600,
+        [
+            *SPINESTUDY,
+            "sweep",
+            "--gait",
+            "walk",
+            "--strategy",
+            "fixed",
+            "--vx",
+            "0.3:0.4:0.1",
+            "--duration",
+            str(DURATION_S),
+            "--out",
+            str(out),
+            "--scheduler",
+            scheduler,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     table = pd.read_csv(out / "cot.csv")

@@ -26,13 +26,25 @@ def test_shipped_study_reproduces_the_paper() -> None:
     ("edit", "message"),
     [
         (("vx = 0.6", "vx = nan"), "gaits.trot.vx: Input should be a finite number, got nan"),
-        (('most_least_policy = "warn"', 'most_least_policy = "maybe"'), "survey.most_least_policy: Input should be 'block', 'warn' or 'allow'"),
+        (
+            ('most_least_policy = "warn"', 'most_least_policy = "maybe"'),
+            "survey.most_least_policy: Input should be 'block', 'warn' or 'allow'",
+        ),
         (("duration_s = 10.0", "duration_s = -1.0"), "study.duration_s: Input should be greater than 0, got -1.0"),
         (("[render]", "[render]\ncolour = 1"), "unknown key 'render.colour'"),
         (("seed = 24607", 'seed = "x"'), "study.seed: Input should be a valid integer, got 'x'"),
-        (("min_screen_width_px = 800", 'min_screen_width_px = "800"'), "survey.min_screen_width_px: Input should be a valid integer, got '800'"),
-        (("allow_anonymous = false", "allow_anonymous = 1"), "survey.allow_anonymous: Input should be a valid boolean, got 1"),
-        (('baseline = "fixed"', 'baseline = "foot"'), "study.baseline 'foot' must not also be listed in study.strategies"),
+        (
+            ("min_screen_width_px = 800", 'min_screen_width_px = "800"'),
+            "survey.min_screen_width_px: Input should be a valid integer, got '800'",
+        ),
+        (
+            ("allow_anonymous = false", "allow_anonymous = 1"),
+            "survey.allow_anonymous: Input should be a valid boolean, got 1",
+        ),
+        (
+            ('baseline = "fixed"', 'baseline = "foot"'),
+            "study.baseline 'foot' must not also be listed in study.strategies",
+        ),
     ],
 )
 def test_bad_study_is_rejected_with_the_field_named(tmp_path: Path, edit: tuple[str, str], message: str) -> None:

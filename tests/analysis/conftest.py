@@ -24,6 +24,9 @@ def manifest(stimuli: Path) -> Manifest:
 @pytest.fixture(scope="session")
 def prefs() -> Preferences:
     return Preferences(
-        utilities=TRUE_UTILITIES, noise=1.0, position_bias=(0.15, 0.0, -0.15),
-        careless_share=0.1, careless_lining_share=0.5,
+        utilities=TRUE_UTILITIES,
+        noise=1.0,
+        position_bias=(0.15, 0.0, -0.15),
+        careless_share=0.1,
+        careless_lining_share=0.5,
     )

@@ -21,18 +21,20 @@ def make_clips(
         for a, b in combinations(sorted(strategies), 2):
             for v in range(variants):
                 base = [a, BASELINE, b]
-                panels = base[v % 3:] + base[: v % 3]
-                clips.append({
-                    "clip_id": f"{gait}-{a}-{b}-v{v}",
-                    "gait": gait,
-                    "triad": f"{gait}:{a}+{b}",
-                    "variant": v,
-                    "panels": panels,
-                    "file": f"clips/{gait}-{a}-{b}-v{v}.webm",
-                    "duration_s": 10.0,
-                    "width": 768,
-                    "height": 480,
-                })
+                panels = base[v % 3 :] + base[: v % 3]
+                clips.append(
+                    {
+                        "clip_id": f"{gait}-{a}-{b}-v{v}",
+                        "gait": gait,
+                        "triad": f"{gait}:{a}+{b}",
+                        "variant": v,
+                        "panels": panels,
+                        "file": f"clips/{gait}-{a}-{b}-v{v}.webm",
+                        "duration_s": 10.0,
+                        "width": 768,
+                        "height": 480,
+                    }
+                )
     return clips
 
 
@@ -43,8 +45,14 @@ def write_stimuli(root: Path, clips: list[dict[str, Any]], variants: int = 3) ->
         (root / clip["file"]).parent.mkdir(parents=True, exist_ok=True)
         (root / clip["file"]).write_bytes(b"")
     manifest = {
-        "schema": 1, "study": "ester-naturalness", "seed": 1, "baseline": BASELINE,
-        "strategies": list(STRATEGIES), "variants": variants, "clips": clips, "practice": practice,
+        "schema": 1,
+        "study": "ester-naturalness",
+        "seed": 1,
+        "baseline": BASELINE,
+        "strategies": list(STRATEGIES),
+        "variants": variants,
+        "clips": clips,
+        "practice": practice,
     }
     (root / "manifest.json").write_text(json.dumps(manifest), encoding="utf-8")
     return root

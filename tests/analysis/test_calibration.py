@@ -52,8 +52,9 @@ def test_intervals_cover_the_truth_95_percent_of_the_time(manifest: Manifest) ->
         natural_hits += list((natural["ci_low"] <= true) & (true <= natural["ci_high"]))
         for g in range(len(GAITS)):
             keep = ~r.conflict & (r.gait == g)
-            ci = plackett_luce(1 + len(STRATEGIES), r.participant[keep], r.ordered_strategies(keep),
-                               PARTICIPANTS, weights, fixed=0)
+            ci = plackett_luce(
+                1 + len(STRATEGIES), r.participant[keep], r.ordered_strategies(keep), PARTICIPANTS, weights, fixed=0
+            )
             pl_hits += list(((ci.low <= pl_truth[g]) & (pl_truth[g] <= ci.high))[1:])
     assert len(pl_hits) == STUDIES * 12 and len(natural_hits) == STUDIES * 16
     pl, natural = np.mean(pl_hits), np.mean(natural_hits)

@@ -22,8 +22,17 @@ from tests.analysis.study_data import make_clips, write_stimuli
 from tests.survey.conftest import db_url  # noqa: F401  (the survey's SQLite / PostgreSQL fixture)
 
 STUDY = "data/study.toml"
-OUTPUTS = {"scores.csv", "headline.csv", "position_bias.csv", "exclusions.csv", "hypotheses.json", "report.html",
-           "naturalness.png", "pl_utility.png", "votes.png"}
+OUTPUTS = {
+    "scores.csv",
+    "headline.csv",
+    "position_bias.csv",
+    "exclusions.csv",
+    "hypotheses.json",
+    "report.html",
+    "naturalness.png",
+    "pl_utility.png",
+    "votes.png",
+}
 
 
 @pytest.fixture(scope="module")
@@ -43,9 +52,20 @@ def cot_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
         for strategy, c in cost.items():
             for d in (-0.1, 0.0, 0.1):
                 cmd = (vx, wz + d) if gait == "turn" else (vx + d, wz)
-                rows.append({"gait": gait, "strategy": strategy, "cmd_vx": round(cmd[0], 3),
-                             "cmd_wz": round(cmd[1], 3), "stable": True, "cot": c + d, "cot_legs": c - 0.5,
-                             "mean_vx": cmd[0], "mean_wz": cmd[1], "run_dir": f"runs/{gait}-{strategy}-{d}"})
+                rows.append(
+                    {
+                        "gait": gait,
+                        "strategy": strategy,
+                        "cmd_vx": round(cmd[0], 3),
+                        "cmd_wz": round(cmd[1], 3),
+                        "stable": True,
+                        "cot": c + d,
+                        "cot_legs": c - 0.5,
+                        "mean_vx": cmd[0],
+                        "mean_wz": cmd[1],
+                        "run_dir": f"runs/{gait}-{strategy}-{d}",
+                    }
+                )
     path = tmp_path_factory.mktemp("cot") / "cot.csv"
     pd.DataFrame(rows).to_csv(path, index=False)
     return path
@@ -58,8 +78,20 @@ def _analyse(*args: str) -> Result:
 @pytest.fixture(scope="module")
 def run(export: Path, stimuli: Path, cot_csv: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run") / "out"
-    result = _analyse("--responses", str(export), "--stimuli", str(stimuli), "--cot", str(cot_csv),
-                      "--study", STUDY, "--out", str(out), "--resamples", "200")
+    result = _analyse(
+        "--responses",
+        str(export),
+        "--stimuli",
+        str(stimuli),
+        "--cot",
+        str(cot_csv),
+        "--study",
+        STUDY,
+        "--out",
+        str(out),
+        "--resamples",
+        "200",
+    )
     assert result.exit_code == 0, result.output
     assert "analysed" in result.output
     return out
@@ -69,7 +101,15 @@ def test_every_output_is_written(run: Path) -> None:
     assert {p.name for p in run.iterdir()} == OUTPUTS | {"cot.png"}
     scores = pd.read_csv(run / "scores.csv")
     assert list(scores.columns) == ["gait", "strategy", "metric", "value", "ci_low", "ci_high", "n"]
-    assert set(scores["metric"]) == {"naturalness", "naturalness_paper", "best_worst", "most_votes", "least_votes", "sign_test_p", "pl_utility"}
+    assert set(scores["metric"]) == {
+        "naturalness",
+        "naturalness_paper",
+        "best_worst",
+        "most_votes",
+        "least_votes",
+        "sign_test_p",
+        "pl_utility",
+    }
     assert set(scores["gait"]) == {"walk", "trot", "turn", "all"}
     exclusions = pd.read_csv(run / "exclusions.csv", keep_default_na=False)
     assert len(exclusions) == 40 and exclusions["participant_id"].is_unique
@@ -86,7 +126,12 @@ def test_hypotheses_json_is_strict_and_uses_the_cot_at_the_filmed_command(run: P
     walk = h["H2"]["per_gait"]["walk"]
     # the rows at the filmed command (0.3 m/s): the table's base costs, not the ±0.1 neighbours
     assert dict(zip(walk["strategies"], walk["cot"], strict=True)) == {
-        "fixed": 2.0, "stiffness": 2.5, "foot": 2.3, "time-real": 3.5, "time-opt": 2.2}
+        "fixed": 2.0,
+        "stiffness": 2.5,
+        "foot": 2.3,
+        "time-real": 3.5,
+        "time-opt": 2.2,
+    }
     assert walk["smallest_possible_p_two_sided"] == pytest.approx(2 / 120)
     assert "no ordering can reach" in h["H2"]["weakness"]
     assert {h[k]["verdict"] for k in ("H1", "H2", "H3", "H4")} <= {"supported", "not supported", "unclear"}
@@ -96,9 +141,16 @@ def test_report_is_one_offline_page(run: Path) -> None:
     page = (run / "report.html").read_text()
     assert not re.search(r"""(src|href)\s*=\s*['"]?(https?:)?//""", page)  # nothing fetched from the network
     images = re.findall(r"<img [^>]*>", page)
-    assert len(images) == 4 and all("src=\"data:image/png;base64," in img for img in images)  # 3 scores + CoT
-    for rule in ("same-most-least", "not-watched", "speeder", "missing-timing", "position-lining",
-                 "duplicate-platform-id", "failed-attention"):
+    assert len(images) == 4 and all('src="data:image/png;base64,' in img for img in images)  # 3 scores + CoT
+    for rule in (
+        "same-most-least",
+        "not-watched",
+        "speeder",
+        "missing-timing",
+        "position-lining",
+        "duplicate-platform-id",
+        "failed-attention",
+    ):
         assert rule in page
     assert "97.7%" in page and "Method" in page
 
@@ -120,9 +172,21 @@ def test_headline_table_is_also_a_csv(run: Path) -> None:
     headline = pd.read_csv(run / "headline.csv")
     scores = pd.read_csv(run / "scores.csv")
     assert list(headline.columns) == [
-        "gait", "strategy", "naturalness", "naturalness_ci_low", "naturalness_ci_high", "naturalness_paper",
-        "naturalness_paper_ci_low", "naturalness_paper_ci_high", "pl_utility", "pl_utility_ci_low",
-        "pl_utility_ci_high", "rank", "achieved_power", "participants"]
+        "gait",
+        "strategy",
+        "naturalness",
+        "naturalness_ci_low",
+        "naturalness_ci_high",
+        "naturalness_paper",
+        "naturalness_paper_ci_low",
+        "naturalness_paper_ci_high",
+        "pl_utility",
+        "pl_utility_ci_low",
+        "pl_utility_ci_high",
+        "rank",
+        "achieved_power",
+        "participants",
+    ]
     assert len(headline) == 4 * 5  # three gaits and all, the baseline and four strategies
     cell = headline.set_index(["gait", "strategy"])
     natural = scores.query("metric == 'naturalness'").set_index(["gait", "strategy"])
@@ -141,8 +205,18 @@ def test_headline_table_is_also_a_csv(run: Path) -> None:
 def test_parquet_export_gives_the_same_scores(export: Path, stimuli: Path, run: Path, tmp_path: Path) -> None:
     parquet = tmp_path / "responses.parquet"
     pd.read_csv(export, keep_default_na=False, dtype={"reason": str}).to_parquet(parquet, index=False)
-    result = _analyse("--responses", str(parquet), "--stimuli", str(stimuli), "--study", STUDY,
-                      "--out", str(tmp_path / "out"), "--resamples", "200")
+    result = _analyse(
+        "--responses",
+        str(parquet),
+        "--stimuli",
+        str(stimuli),
+        "--study",
+        STUDY,
+        "--out",
+        str(tmp_path / "out"),
+        "--resamples",
+        "200",
+    )
     assert result.exit_code == 0, result.output
     a = pd.read_csv(run / "scores.csv")
     b = pd.read_csv(tmp_path / "out" / "scores.csv")
@@ -152,12 +226,28 @@ def test_parquet_export_gives_the_same_scores(export: Path, stimuli: Path, run: 
 def test_reads_the_survey_database(db_url: str, stimuli: Path, tmp_path: Path) -> None:  # noqa: F811
     prefs = tmp_path / "prefs.toml"
     shutil.copy("data/preferences.toml", prefs)
-    made = CliRunner().invoke(cli, ["survey", "simulate", "--n", "12", "--preferences", str(prefs),
-                                    "--db", db_url, "--stimuli", str(stimuli), "--seed", "3"])
+    made = CliRunner().invoke(
+        cli,
+        [
+            "survey",
+            "simulate",
+            "--n",
+            "12",
+            "--preferences",
+            str(prefs),
+            "--db",
+            db_url,
+            "--stimuli",
+            str(stimuli),
+            "--seed",
+            "3",
+        ],
+    )
     assert made.exit_code == 0, made.output
     out = tmp_path / "out"
-    result = _analyse("--db", db_url, "--stimuli", str(stimuli), "--study", STUDY, "--out", str(out),
-                      "--resamples", "50")
+    result = _analyse(
+        "--db", db_url, "--stimuli", str(stimuli), "--study", STUDY, "--out", str(out), "--resamples", "50"
+    )
     assert result.exit_code == 0, result.output
     exclusions = pd.read_csv(out / "exclusions.csv")
     assert len(exclusions) == 12
@@ -174,28 +264,43 @@ def _bad(tmp_path: Path, frame: pd.DataFrame) -> Path:
     [
         (lambda f: f.drop(columns=["interact_panel", "panels"]), "responses lack column(s) panels, interact_panel"),
         (lambda f: f.iloc[:0], "responses are empty"),
-        (lambda f: f.assign(clip_id=f["clip_id"].where(f.index != 3, "walk-nope-v9")),
-         "responses name 1 clip id(s) not in the manifest: walk-nope-v9"),
-        (lambda f: f.assign(most_natural_panel=f["most_natural_panel"].where(f.index != 0, "X")),
-         "most_natural_panel holds ['X']; only L, M, R are valid"),
+        (
+            lambda f: f.assign(clip_id=f["clip_id"].where(f.index != 3, "walk-nope-v9")),
+            "responses name 1 clip id(s) not in the manifest: walk-nope-v9",
+        ),
+        (
+            lambda f: f.assign(most_natural_panel=f["most_natural_panel"].where(f.index != 0, "X")),
+            "most_natural_panel holds ['X']; only L, M, R are valid",
+        ),
         (lambda f: pd.concat([f, f.iloc[[0]]]), "more than once"),
         (lambda f: f.assign(watched_to_end="maybe"), "watched_to_end must be true/false"),
-        (lambda f: f.assign(answered_at=f["answered_at"].where(f.index != 2, "yesterday")),
-         "answered_at holds 'yesterday', not an ISO 8601 time"),
-        (lambda f: f.assign(participant_id=f["participant_id"].where(f.index != 5, "")),
-         "1 row(s) without a participant_id (blank, NaN or whitespace), the first at data row 6"),
-        (lambda f: f.assign(participant_id=f["participant_id"].where(f.index % 7 != 3, "   ")),
-         "row(s) without a participant_id (blank, NaN or whitespace), the first at data row 4"),
-        (lambda f: f.assign(participant_id=f["participant_id"].where(f.index != 0, "NaN")),
-         "1 row(s) without a participant_id"),
+        (
+            lambda f: f.assign(answered_at=f["answered_at"].where(f.index != 2, "yesterday")),
+            "answered_at holds 'yesterday', not an ISO 8601 time",
+        ),
+        (
+            lambda f: f.assign(participant_id=f["participant_id"].where(f.index != 5, "")),
+            "1 row(s) without a participant_id (blank, NaN or whitespace), the first at data row 6",
+        ),
+        (
+            lambda f: f.assign(participant_id=f["participant_id"].where(f.index % 7 != 3, "   ")),
+            "row(s) without a participant_id (blank, NaN or whitespace), the first at data row 4",
+        ),
+        (
+            lambda f: f.assign(participant_id=f["participant_id"].where(f.index != 0, "NaN")),
+            "1 row(s) without a participant_id",
+        ),
         (lambda f: f.assign(gait=f["gait"].where(f.index != 1, "gallop")), "has gait 'gallop', the manifest says"),
-        (lambda f: f.assign(triad=f["triad"].where(f.index != 1, "walk:foot+foot")),
-         "has triad 'walk:foot+foot', the manifest says"),
+        (
+            lambda f: f.assign(triad=f["triad"].where(f.index != 1, "walk:foot+foot")),
+            "has triad 'walk:foot+foot', the manifest says",
+        ),
         (lambda f: f.assign(variant=f["variant"].where(f.index != 4, f["variant"] + 1)), "has variant"),
-        (lambda f: f.assign(most_natural_strategy=f["least_natural_strategy"]),
-         "its most_natural_panel shows"),
-        (lambda f: f.assign(platform=f["platform"].where(f.index != 2, "prolific")),
-         "has more than one platform in the responses"),
+        (lambda f: f.assign(most_natural_strategy=f["least_natural_strategy"]), "its most_natural_panel shows"),
+        (
+            lambda f: f.assign(platform=f["platform"].where(f.index != 2, "prolific")),
+            "has more than one platform in the responses",
+        ),
     ],
 )
 def test_bad_responses_are_one_line_errors_and_write_nothing(
@@ -203,8 +308,16 @@ def test_bad_responses_are_one_line_errors_and_write_nothing(
 ) -> None:
     frame = pd.read_csv(export, keep_default_na=False, dtype={"reason": str})
     out = tmp_path / "out"
-    result = _analyse("--responses", str(_bad(tmp_path, change(frame))), "--stimuli", str(stimuli),  # type: ignore[operator]
-                      "--study", STUDY, "--out", str(out))
+    result = _analyse(
+        "--responses",
+        str(_bad(tmp_path, change(frame))),
+        "--stimuli",
+        str(stimuli),  # type: ignore[operator]
+        "--study",
+        STUDY,
+        "--out",
+        str(out),
+    )
     assert result.exit_code == 1
     assert message in result.output
     assert len(result.output.strip().splitlines()) == 1
@@ -240,26 +353,46 @@ def test_bad_arguments_are_one_line_errors(
 def test_wrong_suffix_and_broken_cot_are_refused(export: Path, stimuli: Path, tmp_path: Path) -> None:
     json_export = tmp_path / "r.json"
     json_export.write_text("{}")
-    result = _analyse("--responses", str(json_export), "--stimuli", str(stimuli), "--study", STUDY,
-                      "--out", str(tmp_path / "out"))
+    result = _analyse(
+        "--responses", str(json_export), "--stimuli", str(stimuli), "--study", STUDY, "--out", str(tmp_path / "out")
+    )
     assert "must be a .csv or .parquet export, not .json" in result.output
     cot = tmp_path / "cot.csv"
     cot.write_text("gait,strategy,cot\nwalk,fixed,2.0\n")
-    result = _analyse("--responses", str(export), "--stimuli", str(stimuli), "--study", STUDY,
-                      "--cot", str(cot), "--out", str(tmp_path / "out"))
+    result = _analyse(
+        "--responses",
+        str(export),
+        "--stimuli",
+        str(stimuli),
+        "--study",
+        STUDY,
+        "--cot",
+        str(cot),
+        "--out",
+        str(tmp_path / "out"),
+    )
     assert result.exit_code == 1
     assert "CoT table lacks column(s) cmd_vx, cmd_wz, stable" in result.output
 
 
 def test_missing_manifest_and_all_excluded_are_refused(export: Path, stimuli: Path, tmp_path: Path) -> None:
-    result = _analyse("--responses", str(export), "--stimuli", str(tmp_path), "--study", STUDY,
-                      "--out", str(tmp_path / "out"))
+    result = _analyse(
+        "--responses", str(export), "--stimuli", str(tmp_path), "--study", STUDY, "--out", str(tmp_path / "out")
+    )
     assert result.exit_code == 1 and "no stimulus manifest" in result.output
     frame = pd.read_csv(export, keep_default_na=False, dtype={"reason": str})
     frame["least_natural_panel"] = frame["most_natural_panel"]
     frame["least_natural_strategy"] = frame["most_natural_strategy"]
-    result = _analyse("--responses", str(_bad(tmp_path, frame)), "--stimuli", str(stimuli), "--study", STUDY,
-                      "--out", str(tmp_path / "out"))
+    result = _analyse(
+        "--responses",
+        str(_bad(tmp_path, frame)),
+        "--stimuli",
+        str(stimuli),
+        "--study",
+        STUDY,
+        "--out",
+        str(tmp_path / "out"),
+    )
     assert result.exit_code == 1 and "all 40 participants are excluded" in result.output
 
 
@@ -267,8 +400,9 @@ def test_missing_manifest_and_all_excluded_are_refused(export: Path, stimuli: Pa
 def test_hildebrand_plots_of_the_filmed_runs(export: Path, tmp_path: Path) -> None:
     """A real (short) DART walk run stands behind every walk panel; its footfall plot reaches the report."""
     run_dir = tmp_path / "stimuli" / "runs" / "walk-fixed"
-    simulated = CliRunner().invoke(cli, ["simulate", "--gait", "walk", "--vx", "0.3", "--duration", "3",
-                                         "--out", str(run_dir)])
+    simulated = CliRunner().invoke(
+        cli, ["simulate", "--gait", "walk", "--vx", "0.3", "--duration", "3", "--out", str(run_dir)]
+    )
     assert simulated.exit_code == 0, simulated.output
     clips = make_clips()
     for clip in clips:
@@ -277,8 +411,9 @@ def test_hildebrand_plots_of_the_filmed_runs(export: Path, tmp_path: Path) -> No
     clips[-1]["runs"] = ["runs/missing"] * 3  # a turn clip whose logs are gone
     stimuli = write_stimuli(tmp_path / "stimuli", clips)
     out = tmp_path / "out"
-    result = _analyse("--responses", str(export), "--stimuli", str(stimuli), "--study", STUDY,
-                      "--out", str(out), "--resamples", "50")
+    result = _analyse(
+        "--responses", str(export), "--stimuli", str(stimuli), "--study", STUDY, "--out", str(out), "--resamples", "50"
+    )
     assert result.exit_code == 0, result.output
     walk = {f"hildebrand-walk-{s}.png" for s in ("fixed", "foot", "stiffness", "time-opt", "time-real")}
     assert walk <= {p.name for p in out.iterdir()}
@@ -291,7 +426,8 @@ def test_a_database_without_the_survey_is_refused(stimuli: Path, tmp_path: Path)
     path = tmp_path / "other.db"
     with closing(sqlite3.connect(path)) as conn:
         conn.execute("create table unrelated (x int)")
-    result = _analyse("--db", f"sqlite:///{path}", "--stimuli", str(stimuli), "--study", STUDY,
-                      "--out", str(tmp_path / "out"))
+    result = _analyse(
+        "--db", f"sqlite:///{path}", "--stimuli", str(stimuli), "--study", STUDY, "--out", str(tmp_path / "out")
+    )
     assert result.exit_code == 1
     assert "holds no survey tables" in result.output and len(result.output.strip().splitlines()) == 1

@@ -26,13 +26,17 @@ def study() -> Study:
 
 @pytest.fixture(scope="module")
 def frame(manifest: Manifest) -> tuple[pd.DataFrame, pd.DataFrame]:
-    prefs = Preferences(utilities={"*": {"fixed": 0.0, "foot": 0.5, "stiffness": -0.5, "time-real": -1.0,
-                                          "time-opt": 1.0}}, careless_share=0.3, careless_lining_share=0.5)
+    prefs = Preferences(
+        utilities={"*": {"fixed": 0.0, "foot": 0.5, "stiffness": -0.5, "time-real": -1.0, "time-opt": 1.0}},
+        careless_share=0.3,
+        careless_lining_share=0.5,
+    )
     return simulate_responses(manifest, prefs, 30, np.random.default_rng(4))
 
 
-def test_rules_come_from_the_study_file(frame: tuple[pd.DataFrame, pd.DataFrame], manifest: Manifest,
-                                        study: Study) -> None:
+def test_rules_come_from_the_study_file(
+    frame: tuple[pd.DataFrame, pd.DataFrame], manifest: Manifest, study: Study
+) -> None:
     responses, truth = frame
     checked = check_responses(responses, manifest)
     careless = set(truth.loc[truth["careless"], "participant_id"])
@@ -47,8 +51,9 @@ def test_rules_come_from_the_study_file(frame: tuple[pd.DataFrame, pd.DataFrame]
     assert set(table.loc[list(liners), "reason"]) == {"position-lining"}
 
 
-def test_failed_attention_checks_in_the_export_exclude(frame: tuple[pd.DataFrame, pd.DataFrame], manifest: Manifest,
-                                                        study: Study) -> None:
+def test_failed_attention_checks_in_the_export_exclude(
+    frame: tuple[pd.DataFrame, pd.DataFrame], manifest: Manifest, study: Study
+) -> None:
     responses, truth = frame
     attentive = truth.loc[~truth["careless"], "participant_id"].iloc[0]
     older = check_responses(responses.drop(columns=["failed_attention_checks"], errors="ignore"), manifest)
@@ -57,15 +62,23 @@ def test_failed_attention_checks_in_the_export_exclude(frame: tuple[pd.DataFrame
     table = exclusions(check_responses(marked, manifest), manifest, study.exclusion).set_index("participant_id")
     assert table.at[attentive, "reason"] == "failed-attention"  # the survey's rule, from the export's column
     off = study.exclusion.model_copy(update={"failed_attention_checks_min": 0})
-    assert not exclusions(check_responses(marked, manifest), manifest, off).set_index("participant_id").at[attentive, "excluded"]
+    assert (
+        not exclusions(check_responses(marked, manifest), manifest, off)
+        .set_index("participant_id")
+        .at[attentive, "excluded"]
+    )
 
 
-def test_a_duplicate_platform_id_the_survey_recorded_is_kept(frame: tuple[pd.DataFrame, pd.DataFrame],
-                                                             manifest: Manifest, study: Study) -> None:
+def test_a_duplicate_platform_id_the_survey_recorded_is_kept(
+    frame: tuple[pd.DataFrame, pd.DataFrame], manifest: Manifest, study: Study
+) -> None:
     responses, truth = frame
     attentive = truth.loc[~truth["careless"], "participant_id"].iloc[0]
-    marked = responses.assign(exclusion_reason=np.where(
-        responses["participant_id"] == attentive, "duplicate-platform-id", responses["exclusion_reason"]))
+    marked = responses.assign(
+        exclusion_reason=np.where(
+            responses["participant_id"] == attentive, "duplicate-platform-id", responses["exclusion_reason"]
+        )
+    )
     checked = check_responses(marked, manifest)
     table = exclusions(checked, manifest, study.exclusion).set_index("participant_id")
     assert table.at[attentive, "reason"] == "duplicate-platform-id"
@@ -73,8 +86,9 @@ def test_a_duplicate_platform_id_the_survey_recorded_is_kept(frame: tuple[pd.Dat
     assert not exclusions(checked, manifest, off).set_index("participant_id").at[attentive, "excluded"]
 
 
-def test_csv_booleans_are_parsed_and_a_not_watched_clip_excludes(frame: tuple[pd.DataFrame, pd.DataFrame],
-                                                                 manifest: Manifest, study: Study) -> None:
+def test_csv_booleans_are_parsed_and_a_not_watched_clip_excludes(
+    frame: tuple[pd.DataFrame, pd.DataFrame], manifest: Manifest, study: Study
+) -> None:
     responses, truth = frame
     attentive = truth.loc[~truth["careless"], "participant_id"].iloc[1]
     text = responses.astype({"watched_to_end": str, "completed": str, "excluded": str})
@@ -86,29 +100,52 @@ def test_csv_booleans_are_parsed_and_a_not_watched_clip_excludes(frame: tuple[pd
 
 
 def _cot_table(path: Path, rows: list[tuple[str, str, float, float, bool, float]]) -> Path:
-    pd.DataFrame([
-        {"gait": g, "strategy": s, "cmd_vx": vx, "cmd_wz": wz, "stable": stable, "cot": cot, "cot_legs": cot,
-         "mean_vx": vx, "mean_wz": wz, "run_dir": f"runs/{g}-{s}-{vx}", "error": ""}
-        for g, s, vx, wz, stable, cot in rows
-    ]).to_csv(path, index=False)
+    pd.DataFrame(
+        [
+            {
+                "gait": g,
+                "strategy": s,
+                "cmd_vx": vx,
+                "cmd_wz": wz,
+                "stable": stable,
+                "cot": cot,
+                "cot_legs": cot,
+                "mean_vx": vx,
+                "mean_wz": wz,
+                "run_dir": f"runs/{g}-{s}-{vx}",
+                "error": "",
+            }
+            for g, s, vx, wz, stable, cot in rows
+        ]
+    ).to_csv(path, index=False)
     return path
 
 
 def test_cot_is_read_at_the_filmed_command_from_stable_runs(tmp_path: Path, study: Study) -> None:
-    rows = [("walk", s, 0.3, 0.0, True, c) for s, c in
-            {"fixed": 2.0, "stiffness": 2.5, "foot": 2.3, "time-real": 3.5, "time-opt": 2.2}.items()]
-    rows += [("walk", "fixed", 0.35, 0.0, True, 9.0),  # another speed: ignored
-             ("trot", "fixed", 0.6, 0.0, False, 1.0),  # fell: no CoT
-             ("trot", "foot", 0.6, 0.0, True, 2.8)]
+    rows = [
+        ("walk", s, 0.3, 0.0, True, c)
+        for s, c in {"fixed": 2.0, "stiffness": 2.5, "foot": 2.3, "time-real": 3.5, "time-opt": 2.2}.items()
+    ]
+    rows += [
+        ("walk", "fixed", 0.35, 0.0, True, 9.0),  # another speed: ignored
+        ("trot", "fixed", 0.6, 0.0, False, 1.0),  # fell: no CoT
+        ("trot", "foot", 0.6, 0.0, True, 2.8),
+    ]
     cot = cot_at_commands(read_cot(_cot_table(tmp_path / "cot.csv", rows)), study).set_index(["gait", "strategy"])
-    assert cot.loc["walk", "cot"].to_dict() == {"fixed": 2.0, "stiffness": 2.5, "foot": 2.3, "time-real": 3.5,
-                                                "time-opt": 2.2}
+    assert cot.loc["walk", "cot"].to_dict() == {
+        "fixed": 2.0,
+        "stiffness": 2.5,
+        "foot": 2.3,
+        "time-real": 3.5,
+        "time-opt": 2.2,
+    }
     assert np.isnan(cot.at[("trot", "fixed"), "cot"]) and cot.at[("trot", "foot"), "cot"] == 2.8
     assert cot.loc["turn", "cot"].isna().all()
 
 
-def test_h2_tests_only_gaits_with_enough_cot(tmp_path: Path, frame: tuple[pd.DataFrame, pd.DataFrame],
-                                             manifest: Manifest, study: Study) -> None:
+def test_h2_tests_only_gaits_with_enough_cot(
+    tmp_path: Path, frame: tuple[pd.DataFrame, pd.DataFrame], manifest: Manifest, study: Study
+) -> None:
     # walk CoT ordered exactly against the measured naturalness (the most natural the cheapest):
     # rho = tau = 1, and only the identity order reaches it, so one-sided p = 1/120
     scores = analyse(frame[0], manifest, study, n_resamples=50).scores
@@ -128,8 +165,22 @@ def test_h2_tests_only_gaits_with_enough_cot(tmp_path: Path, frame: tuple[pd.Dat
 
 def test_cot_values_must_be_numbers(tmp_path: Path) -> None:
     path = tmp_path / "cot.csv"
-    pd.DataFrame([{"gait": "walk", "strategy": "fixed", "cmd_vx": "fast", "cmd_wz": 0, "stable": True, "cot": 1,
-                   "cot_legs": 1, "mean_vx": 0.3, "mean_wz": 0, "run_dir": "r"}]).to_csv(path, index=False)
+    pd.DataFrame(
+        [
+            {
+                "gait": "walk",
+                "strategy": "fixed",
+                "cmd_vx": "fast",
+                "cmd_wz": 0,
+                "stable": True,
+                "cot": 1,
+                "cot_legs": 1,
+                "mean_vx": 0.3,
+                "mean_wz": 0,
+                "run_dir": "r",
+            }
+        ]
+    ).to_csv(path, index=False)
     with pytest.raises(SpineStudyError, match="column cmd_vx must be numeric"):
         read_cot(path)
 

@@ -90,12 +90,33 @@ def test_no_spread_is_not_tested(manifest: Manifest) -> None:
 
 
 def _meta(gait: str, strategy: str, cot: float | None, stable: bool = True) -> dict:
-    return {"gait": gait, "strategy": strategy, "cmd_vx": 0.3, "cmd_wz": 0.0, "duration": 10.0, "dt_sim": 0.0025,
-            "dt_control": 0.005, "stable": stable, "fall_time": None if stable else 3.0,
-            "fall_reason": None if stable else "roll beyond 60°", "steady_start": 2.0, "mean_vx": 0.3,
-            "mean_wz": 0.0, "cot": cot, "cot_legs": cot, "mass": 4.18, "friction": 1.0, "params": {},
-            "digest": "x", "seed": 0, "version": "0", "git_revision": None, "wall_time_s": 1.0,
-            "real_time_factor": 5.0, "rows": 10}
+    return {
+        "gait": gait,
+        "strategy": strategy,
+        "cmd_vx": 0.3,
+        "cmd_wz": 0.0,
+        "duration": 10.0,
+        "dt_sim": 0.0025,
+        "dt_control": 0.005,
+        "stable": stable,
+        "fall_time": None if stable else 3.0,
+        "fall_reason": None if stable else "roll beyond 60°",
+        "steady_start": 2.0,
+        "mean_vx": 0.3,
+        "mean_wz": 0.0,
+        "cot": cot,
+        "cot_legs": cot,
+        "mass": 4.18,
+        "friction": 1.0,
+        "params": {},
+        "digest": "x",
+        "seed": 0,
+        "version": "0",
+        "git_revision": None,
+        "wall_time_s": 1.0,
+        "real_time_factor": 5.0,
+        "rows": 10,
+    }
 
 
 def test_h2_reads_the_cot_of_the_filmed_runs_without_a_sweep(tmp_path: Path) -> None:
@@ -122,7 +143,9 @@ def test_h2_reads_the_cot_of_the_filmed_runs_without_a_sweep(tmp_path: Path) -> 
     manifest = load_manifest(root)
     prefs = Preferences(utilities=TRUE_UTILITIES, noise=1.0)
     frame, _ = simulate_responses(manifest, prefs, 60, np.random.default_rng(3))
-    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=100, filmed_cot=table).hypotheses["H2"]
+    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=100, filmed_cot=table).hypotheses[
+        "H2"
+    ]
     assert h2["cot_source"] == "the stimuli's filmed runs (their meta.json)"
     pooled = h2["pooled"]
     assert pooled["points"] == 4 + 3 + 3 and pooled["strategies"]["trot"] == ["stiffness", "time-real", "time-opt"]

@@ -54,21 +54,33 @@ def exports(draw: st.DrawFn, manifest: Manifest) -> pd.DataFrame:
             took = draw(st.floats(0.5, 60.0))
             started, clock = clock, clock + pd.Timedelta(seconds=took)
             stamp = draw(st.sampled_from(["both", "both", "both", "no start", "no answer"]))
-            rows.append({
-                "participant_id": f"p{person}", "platform": platform, "clip_id": clip.clip_id, "gait": clip.gait,
-                "triad": clip.triad, "trial_index": index, "variant": variant, "panels": "|".join(clip.panels),
-                "most_natural_panel": most, "least_natural_panel": least, "interact_panel": interact,
-                "most_natural_strategy": clip.panels[PANELS.index(most)],
-                "least_natural_strategy": clip.panels[PANELS.index(least)],
-                "interact_strategy": clip.panels[PANELS.index(interact)],
-                "reason": draw(st.sampled_from(["", "smooth", "😀 wie ein Hund, \"really\""])),
-                "watched_to_end": draw(st.booleans()), "replays": draw(st.integers(0, 3)),
-                "answer_latency_s": draw(st.sampled_from([float("nan"), 1.5])),
-                "started_at": "" if stamp == "no start" else started.isoformat(),
-                "answered_at": "" if stamp == "no answer" else clock.isoformat(),
-                "completed": len(shown) == len(clips), "excluded": bool(recorded),
-                "exclusion_reason": recorded,
-            })
+            rows.append(
+                {
+                    "participant_id": f"p{person}",
+                    "platform": platform,
+                    "clip_id": clip.clip_id,
+                    "gait": clip.gait,
+                    "triad": clip.triad,
+                    "trial_index": index,
+                    "variant": variant,
+                    "panels": "|".join(clip.panels),
+                    "most_natural_panel": most,
+                    "least_natural_panel": least,
+                    "interact_panel": interact,
+                    "most_natural_strategy": clip.panels[PANELS.index(most)],
+                    "least_natural_strategy": clip.panels[PANELS.index(least)],
+                    "interact_strategy": clip.panels[PANELS.index(interact)],
+                    "reason": draw(st.sampled_from(["", "smooth", '😀 wie ein Hund, "really"'])),
+                    "watched_to_end": draw(st.booleans()),
+                    "replays": draw(st.integers(0, 3)),
+                    "answer_latency_s": draw(st.sampled_from([float("nan"), 1.5])),
+                    "started_at": "" if stamp == "no start" else started.isoformat(),
+                    "answered_at": "" if stamp == "no answer" else clock.isoformat(),
+                    "completed": len(shown) == len(clips),
+                    "excluded": bool(recorded),
+                    "exclusion_reason": recorded,
+                }
+            )
     return pd.DataFrame(rows, columns=list(RESPONSE_COLUMNS))
 
 
@@ -106,15 +118,30 @@ def test_random_legal_exports_never_crash_and_scores_stay_in_range(manifest: Man
 def test_random_legal_exports_make_a_whole_report(manifest: Manifest, stimuli: Path, tmp_path: Path) -> None:
     """The CLI end to end (tables, plots, report) on a few of them: exit 0 or one clear line, never a traceback."""
 
-    @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                    HealthCheck.function_scoped_fixture])
+    @settings(
+        max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+    )
     @given(frame=exports(manifest))
     def check(frame: pd.DataFrame) -> None:
         path = tmp_path / "responses.csv"
         frame.to_csv(path, index=False)
         out = tmp_path / "out"
-        result = CliRunner().invoke(cli, ["analyse", "--responses", str(path), "--stimuli", str(stimuli),
-                                          "--study", "data/study.toml", "--out", str(out), "--resamples", "20"])
+        result = CliRunner().invoke(
+            cli,
+            [
+                "analyse",
+                "--responses",
+                str(path),
+                "--stimuli",
+                str(stimuli),
+                "--study",
+                "data/study.toml",
+                "--out",
+                str(out),
+                "--resamples",
+                "20",
+            ],
+        )
         if result.exit_code:
             assert "participants are excluded" in result.output, result.output
         else:

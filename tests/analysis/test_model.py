@@ -61,8 +61,9 @@ def test_plackett_luce_by_hand_on_a_symmetric_design() -> None:
     expected = np.log((1 + np.sqrt(17)) / 4)
     counts = model.tally(np.zeros(4, int), ordered, 1, 3)
     np.testing.assert_allclose(model.fit(3, counts, fixed=2), [expected, expected, 0.0], atol=1e-7)
-    np.testing.assert_allclose(model.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=2)[0],
-                               [expected, expected, 0.0], atol=1e-9)
+    np.testing.assert_allclose(
+        model.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=2)[0], [expected, expected, 0.0], atol=1e-9
+    )
 
 
 def test_no_mle_when_a_strategy_always_wins() -> None:

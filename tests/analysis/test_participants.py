@@ -28,8 +28,9 @@ def test_most_natural_follows_luces_choice_rule(noise: float) -> None:
     # Gumbel-max: P(most = i) = exp(u_i / noise) / sum_j exp(u_j / noise)
     u = np.array([0.5, 0.0, -1.0])
     prefs = Preferences(utilities={"*": {}}, noise=noise, interact_agreement=1.0)
-    most, least, interact = choose_many(np.tile(u, (N_DRAWS, 1)), prefs, np.zeros(N_DRAWS, bool),
-                                        np.random.default_rng(0))
+    most, least, interact = choose_many(
+        np.tile(u, (N_DRAWS, 1)), prefs, np.zeros(N_DRAWS, bool), np.random.default_rng(0)
+    )
     share = np.bincount(most, minlength=3) / N_DRAWS
     np.testing.assert_allclose(share, _softmax(u / noise), atol=0.005)
     # least natural is the top choice of the reversed PL: P(least = i) for the L panel is, by hand,
@@ -50,8 +51,7 @@ def test_position_bias_shifts_choices_like_a_utility() -> None:
 
 def test_interact_agrees_with_most_natural_at_the_given_rate() -> None:
     prefs = Preferences(utilities={"*": {}}, interact_agreement=0.8)
-    most, _, interact = choose_many(np.zeros((N_DRAWS, 3)), prefs, np.zeros(N_DRAWS, bool),
-                                    np.random.default_rng(2))
+    most, _, interact = choose_many(np.zeros((N_DRAWS, 3)), prefs, np.zeros(N_DRAWS, bool), np.random.default_rng(2))
     assert np.mean(interact == most) == pytest.approx(0.8, abs=0.005)
 
 
@@ -63,7 +63,7 @@ def test_careless_responders_click_one_panel_for_every_question() -> None:
     most, least, interact = choose_many(np.zeros((n, 3)), prefs, careless, np.random.default_rng(3), lining=lining)
     assert np.array_equal(most, least) and np.array_equal(most, interact)
     assert np.all(most[: n // 2] == 2)
-    np.testing.assert_allclose(np.bincount(most[n // 2:], minlength=3) / (n // 2), 1 / 3, atol=0.015)
+    np.testing.assert_allclose(np.bincount(most[n // 2 :], minlength=3) / (n // 2), 1 / 3, atol=0.015)
 
 
 def test_choose_names_panels_and_uses_the_gaits_utilities() -> None:
@@ -71,8 +71,7 @@ def test_choose_names_panels_and_uses_the_gaits_utilities() -> None:
     answer = choose(["b", "a", "c"], "walk", prefs, Responder(careless=False), np.random.default_rng(4))
     assert answer.most == "M" and answer.interact == "M"
     assert "the a one" in answer.reason
-    liner = choose(["b", "a", "c"], "walk", prefs, Responder(careless=True, lining_panel="L"),
-                   np.random.default_rng(4))
+    liner = choose(["b", "a", "c"], "walk", prefs, Responder(careless=True, lining_panel="L"), np.random.default_rng(4))
     assert (liner.most, liner.least, liner.interact, liner.reason) == ("L", "L", "L", "")
 
 
@@ -134,7 +133,10 @@ def test_preferences_file_gives_defaults_and_per_gait_overrides(tmp_path: Path) 
         ("[participants]\nnoise = 0\n[utilities]\na = 1", "p.toml: participants.noise: Input should be greater than 0"),
         ("[participants]\nnoize = 1\n[utilities]\na = 1", "unknown key 'participants.noize'"),
         ("[participants]\nposition_bias = [1, 2]\n[utilities]\na = 1", "position_bias: needs at least 3 values"),
-        ("[participants]\ncareless_share = 1.5\n[utilities]\na = 1", "careless_share: Input should be less than or equal to 1"),
+        (
+            "[participants]\ncareless_share = 1.5\n[utilities]\na = 1",
+            "careless_share: Input should be less than or equal to 1",
+        ),
         ("[participants]\nnoise = '1'\n[utilities]\na = 1", "participants.noise: Input should be a valid number"),
         ("[utilities]\na = 'high'", "utilities: a must be a number, got 'high'"),
         ("[utilities.walk]\na = true", "utilities: walk.a must be a number, got True"),

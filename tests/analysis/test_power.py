@@ -31,8 +31,9 @@ def prefs() -> Preferences:
 
 
 @pytest.mark.parametrize(("gait", "delta"), [("walk", 0.25), ("trot", -0.1), ("all", 0.15)])
-def test_the_effect_is_placed_exactly(manifest: Manifest, study: Study, prefs: Preferences, gait: str,
-                                      delta: float) -> None:
+def test_the_effect_is_placed_exactly(
+    manifest: Manifest, study: Study, prefs: Preferences, gait: str, delta: float
+) -> None:
     moved = with_effect(manifest, study, prefs, Effect(gait, "foot", delta))
     expected = expected_scores(manifest, moved, study.strategies, list(study.gaits))["naturalness"].mean(axis=0)
     row = [*study.gaits, "all"].index(gait)
@@ -44,8 +45,9 @@ def test_the_effect_is_placed_exactly(manifest: Manifest, study: Study, prefs: P
         np.testing.assert_allclose(expected[untouched, stiffness], other[untouched, stiffness], atol=0.02)
 
 
-def test_no_effect_is_found_about_five_percent_of_the_time(manifest: Manifest, study: Study,
-                                                           prefs: Preferences) -> None:
+def test_no_effect_is_found_about_five_percent_of_the_time(
+    manifest: Manifest, study: Study, prefs: Preferences
+) -> None:
     """Δ = 0: the detection rate is the CI's false-positive rate, nominally 5 %."""
     null = with_effect(manifest, study, prefs, Effect("walk", "foot", 0.0))
     rate = detection_power(manifest, study, null, 30, 400, 200, np.random.default_rng(1))
@@ -77,9 +79,28 @@ def _power(*args: str) -> object:
 
 def test_power_from_a_preferences_file(stimuli: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
-    result = _power("--preferences", "data/preferences.toml", "--stimuli", str(stimuli), "--study", STUDY,
-                    "--delta", "0.4", "--gait", "all", "--strategy", "foot", "--studies", "40", "--resamples", "100",
-                    "--max-participants", "60", "--out", str(out))
+    result = _power(
+        "--preferences",
+        "data/preferences.toml",
+        "--stimuli",
+        str(stimuli),
+        "--study",
+        STUDY,
+        "--delta",
+        "0.4",
+        "--gait",
+        "all",
+        "--strategy",
+        "foot",
+        "--studies",
+        "40",
+        "--resamples",
+        "100",
+        "--max-participants",
+        "60",
+        "--out",
+        str(out),
+    )
     assert result.exit_code == 0, result.output
     assert {p.name for p in out.iterdir()} == {"power.csv", "power.png", "power.json"}
     table = pd.read_csv(out / "power.csv")
@@ -94,13 +115,31 @@ def test_power_from_a_preferences_file(stimuli: Path, tmp_path: Path) -> None:
 
 def test_power_from_a_pilot_export(manifest: Manifest, stimuli: Path, tmp_path: Path) -> None:
     """A pilot of 30 with 10 % careless: its fitted utilities price every cell, its exclusion rate sets recruiting."""
-    truth = Preferences(utilities={"*": {"fixed": 0.0, "foot": 0.8, "stiffness": -0.4, "time-real": -0.8,
-                                         "time-opt": 0.5}}, careless_share=0.1)
+    truth = Preferences(
+        utilities={"*": {"fixed": 0.0, "foot": 0.8, "stiffness": -0.4, "time-real": -0.8, "time-opt": 0.5}},
+        careless_share=0.1,
+    )
     frame, people = simulate_responses(manifest, truth, 30, np.random.default_rng(9))
     pilot = tmp_path / "pilot.csv"
     frame.to_csv(pilot, index=False)
-    result = _power("--responses", str(pilot), "--stimuli", str(stimuli), "--study", STUDY, "--delta", "0.5",
-                    "--studies", "40", "--resamples", "100", "--max-participants", "40", "--out", str(tmp_path / "o"))
+    result = _power(
+        "--responses",
+        str(pilot),
+        "--stimuli",
+        str(stimuli),
+        "--study",
+        STUDY,
+        "--delta",
+        "0.5",
+        "--studies",
+        "40",
+        "--resamples",
+        "100",
+        "--max-participants",
+        "40",
+        "--out",
+        str(tmp_path / "o"),
+    )
     assert result.exit_code == 0, result.output
     assert "fitted to the pilot" in result.output
     summary = json.loads((tmp_path / "o" / "power.json").read_text())
@@ -114,16 +153,20 @@ def test_power_from_a_pilot_export(manifest: Manifest, stimuli: Path, tmp_path: 
         (["--delta", "0.2"], "give exactly one of --preferences FILE or --responses FILE"),
         (["--preferences", "data/preferences.toml", "--delta", "1.0"], "--delta must lie strictly between -1 and 1"),
         (["--preferences", "data/preferences.toml", "--delta", "0.2", "--gait", "gallop"], "unknown gait 'gallop'"),
-        (["--preferences", "data/preferences.toml", "--delta", "0.2", "--strategy", "wolf"],
-         "unknown strategy 'wolf'"),
+        (["--preferences", "data/preferences.toml", "--delta", "0.2", "--strategy", "wolf"], "unknown strategy 'wolf'"),
         (["--preferences", "{tmp}/none.toml", "--delta", "0.2"], "cannot read preferences file"),
         (["--responses", "{tmp}/pilot.csv", "--delta", "0.2"], "is not estimable"),
     ],
 )
-def test_bad_power_requests_are_one_line_errors(manifest: Manifest, stimuli: Path, tmp_path: Path,
-                                                args: list[str], message: str) -> None:
-    frame, _ = simulate_responses(manifest, Preferences(utilities={"*": {s: 0.0 for s in (
-        "fixed", "foot", "stiffness", "time-real", "time-opt")}}), 1, np.random.default_rng(0))
+def test_bad_power_requests_are_one_line_errors(
+    manifest: Manifest, stimuli: Path, tmp_path: Path, args: list[str], message: str
+) -> None:
+    frame, _ = simulate_responses(
+        manifest,
+        Preferences(utilities={"*": {s: 0.0 for s in ("fixed", "foot", "stiffness", "time-real", "time-opt")}}),
+        1,
+        np.random.default_rng(0),
+    )
     frame.to_csv(tmp_path / "pilot.csv", index=False)  # one participant: too few to price every cell
     filled = [a.format(tmp=tmp_path) for a in args]
     result = _power(*filled, "--stimuli", str(stimuli), "--study", STUDY, "--out", str(tmp_path / "out"))

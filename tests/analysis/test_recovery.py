@@ -55,11 +55,15 @@ def test_recovered_ranking_matches_the_truth(recovered: tuple[Results, pd.DataFr
     assert natural.sort_values(ascending=False).index.tolist() == truth.index.tolist()
 
 
-def test_every_true_utility_lies_in_its_95_percent_interval(recovered: tuple[Results, pd.DataFrame], study: Study) -> None:
+def test_every_true_utility_lies_in_its_95_percent_interval(
+    recovered: tuple[Results, pd.DataFrame], study: Study
+) -> None:
     rows = recovered[0].scores.query("metric == 'pl_utility' and gait != 'all'")  # pooled: no single truth
     for row in rows.itertuples():
         true = PREFS.pl_utility(row.gait, row.strategy, study.baseline)
-        assert row.ci_low <= true <= row.ci_high, f"{row.gait}/{row.strategy}: {true} not in [{row.ci_low}, {row.ci_high}]"
+        assert row.ci_low <= true <= row.ci_high, (
+            f"{row.gait}/{row.strategy}: {true} not in [{row.ci_low}, {row.ci_high}]"
+        )
 
 
 def test_careless_responders_are_exactly_the_excluded(recovered: tuple[Results, pd.DataFrame]) -> None:

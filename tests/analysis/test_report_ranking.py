@@ -19,24 +19,40 @@ def _scores(rows: list[tuple[str, str, str, float]]) -> pd.DataFrame:
 
 
 def test_strategies_are_ranked_by_plackett_luce_utility() -> None:
-    scores = _scores([
-        ("walk", "fixed", "pl_utility", 0.0), ("walk", "foot", "pl_utility", -0.4), ("walk", "time-opt", "pl_utility", 0.7),
-        ("walk", "fixed", "best_worst", 0.9), ("walk", "foot", "best_worst", 0.0), ("walk", "time-opt", "best_worst", 0.1),
-        ("trot", "fixed", "pl_utility", 0.0), ("trot", "foot", "pl_utility", 0.2), ("trot", "time-opt", "pl_utility", 0.1),
-    ])
-    assert ranking(scores) == {"walk": ("pl_utility", ["time-opt", "fixed", "foot"]),
-                               "trot": ("pl_utility", ["foot", "time-opt", "fixed"])}
+    scores = _scores(
+        [
+            ("walk", "fixed", "pl_utility", 0.0),
+            ("walk", "foot", "pl_utility", -0.4),
+            ("walk", "time-opt", "pl_utility", 0.7),
+            ("walk", "fixed", "best_worst", 0.9),
+            ("walk", "foot", "best_worst", 0.0),
+            ("walk", "time-opt", "best_worst", 0.1),
+            ("trot", "fixed", "pl_utility", 0.0),
+            ("trot", "foot", "pl_utility", 0.2),
+            ("trot", "time-opt", "pl_utility", 0.1),
+        ]
+    )
+    assert ranking(scores) == {
+        "walk": ("pl_utility", ["time-opt", "fixed", "foot"]),
+        "trot": ("pl_utility", ["foot", "time-opt", "fixed"]),
+    }
 
 
 def test_a_gait_without_finite_utilities_falls_back_on_the_headline_naturalness() -> None:
     # time-opt always first: its maximum-likelihood utility is infinite, the fit reports NaN; the baseline's
     # naturalness is 0 by definition, so foot (-0.2) ranks below it, whatever best-worst says
-    scores = _scores([
-        ("walk", "fixed", "pl_utility", math.nan), ("walk", "foot", "pl_utility", math.nan),
-        ("walk", "time-opt", "pl_utility", math.nan),
-        ("walk", "foot", "naturalness", -0.2), ("walk", "time-opt", "naturalness", 1.0),
-        ("walk", "fixed", "best_worst", -1.0), ("walk", "foot", "best_worst", 0.0), ("walk", "time-opt", "best_worst", 1.0),
-    ])
+    scores = _scores(
+        [
+            ("walk", "fixed", "pl_utility", math.nan),
+            ("walk", "foot", "pl_utility", math.nan),
+            ("walk", "time-opt", "pl_utility", math.nan),
+            ("walk", "foot", "naturalness", -0.2),
+            ("walk", "time-opt", "naturalness", 1.0),
+            ("walk", "fixed", "best_worst", -1.0),
+            ("walk", "foot", "best_worst", 0.0),
+            ("walk", "time-opt", "best_worst", 1.0),
+        ]
+    )
     assert ranking(scores) == {"walk": ("naturalness", ["time-opt", "fixed", "foot"])}
 
 

@@ -44,27 +44,43 @@ STRATEGIES = ("foot", "stiffness", "time-opt")
 F, S, T, B = "foot", "stiffness", "time-opt", "fixed"
 # (participant, gait, pair, most, least, interact) by strategy
 ANSWERS = [
-    ("P1", "walk", (F, S), F, S, F), ("P1", "walk", (F, T), T, B, T), ("P1", "walk", (S, T), T, S, T),
-    ("P1", "trot", (F, S), S, B, S), ("P1", "trot", (F, T), F, T, F), ("P1", "trot", (S, T), B, T, S),
-    ("P2", "walk", (F, S), B, F, B), ("P2", "walk", (F, T), T, T, T), ("P2", "walk", (S, T), S, T, S),
-    ("P2", "trot", (F, S), F, B, F), ("P2", "trot", (F, T), B, F, B), ("P2", "trot", (S, T), T, B, T),
-    ("P3", "walk", (F, S), S, B, S), ("P3", "walk", (F, T), F, T, F), ("P3", "walk", (S, T), T, B, B),
-    ("P3", "trot", (F, S), B, S, B), ("P3", "trot", (F, T), T, F, T), ("P3", "trot", (S, T), S, B, S),
+    ("P1", "walk", (F, S), F, S, F),
+    ("P1", "walk", (F, T), T, B, T),
+    ("P1", "walk", (S, T), T, S, T),
+    ("P1", "trot", (F, S), S, B, S),
+    ("P1", "trot", (F, T), F, T, F),
+    ("P1", "trot", (S, T), B, T, S),
+    ("P2", "walk", (F, S), B, F, B),
+    ("P2", "walk", (F, T), T, T, T),
+    ("P2", "walk", (S, T), S, T, S),
+    ("P2", "trot", (F, S), F, B, F),
+    ("P2", "trot", (F, T), B, F, B),
+    ("P2", "trot", (S, T), T, B, T),
+    ("P3", "walk", (F, S), S, B, S),
+    ("P3", "walk", (F, T), F, T, F),
+    ("P3", "walk", (S, T), T, B, B),
+    ("P3", "trot", (F, S), B, S, B),
+    ("P3", "trot", (F, T), T, F, T),
+    ("P3", "trot", (S, T), S, B, S),
 ]
 
 
 def _study() -> Study:
-    return parse_study({
-        "study": {"name": "hand", "seed": 7, "baseline": B, "strategies": list(STRATEGIES), "variants": 1},
-        "gaits": {"walk": {"vx": 0.3}, "trot": {"vx": 0.6}},
-    })
+    return parse_study(
+        {
+            "study": {"name": "hand", "seed": 7, "baseline": B, "strategies": list(STRATEGIES), "variants": 1},
+            "gaits": {"walk": {"vx": 0.3}, "trot": {"vx": 0.6}},
+        }
+    )
 
 
 def _frame(manifest: Manifest) -> pd.DataFrame:
     clips = {(c.gait, c.triad.split(":")[1]): c for c in manifest.clips}
     start = datetime(2026, 3, 1, 10, tzinfo=UTC)
     rows = []
-    answers = ANSWERS + [("P4", g, pair, None, None, None) for g in ("walk", "trot") for pair in ((F, S), (F, T), (S, T))]
+    answers = ANSWERS + [
+        ("P4", g, pair, None, None, None) for g in ("walk", "trot") for pair in ((F, S), (F, T), (S, T))
+    ]
     for i, (pid, gait, pair, most, least, interact) in enumerate(answers):
         clip = clips[(gait, "+".join(pair))]
         panel = {s: PANELS[k] for k, s in enumerate(clip.panels)}
@@ -72,16 +88,34 @@ def _frame(manifest: Manifest) -> pd.DataFrame:
         trial = i % 6
         step_s, answer_s = (3, 3) if pid == "P4" else (15, 12)
         begun = start + timedelta(hours=int(pid[1]), seconds=trial * step_s)
-        rows.append({
-            "participant_id": pid, "platform": "prolific", "clip_id": clip.clip_id, "gait": gait,
-            "triad": clip.triad, "trial_index": trial, "variant": 0, "panels": "|".join(clip.panels),
-            "most_natural_panel": chosen[0], "least_natural_panel": chosen[1], "interact_panel": chosen[2],
-            **{f"{q}_strategy": clip.panels[PANELS.index(c)]
-               for q, c in zip(("most_natural", "least_natural", "interact"), chosen, strict=True)},
-            "reason": "", "watched_to_end": True, "replays": 0, "answer_latency_s": 1.0,
-            "started_at": begun.isoformat(), "answered_at": (begun + timedelta(seconds=answer_s)).isoformat(),
-            "completed": True, "excluded": False, "exclusion_reason": "",
-        })
+        rows.append(
+            {
+                "participant_id": pid,
+                "platform": "prolific",
+                "clip_id": clip.clip_id,
+                "gait": gait,
+                "triad": clip.triad,
+                "trial_index": trial,
+                "variant": 0,
+                "panels": "|".join(clip.panels),
+                "most_natural_panel": chosen[0],
+                "least_natural_panel": chosen[1],
+                "interact_panel": chosen[2],
+                **{
+                    f"{q}_strategy": clip.panels[PANELS.index(c)]
+                    for q, c in zip(("most_natural", "least_natural", "interact"), chosen, strict=True)
+                },
+                "reason": "",
+                "watched_to_end": True,
+                "replays": 0,
+                "answer_latency_s": 1.0,
+                "started_at": begun.isoformat(),
+                "answered_at": (begun + timedelta(seconds=answer_s)).isoformat(),
+                "completed": True,
+                "excluded": False,
+                "exclusion_reason": "",
+            }
+        )
     return pd.DataFrame(rows, columns=list(RESPONSE_COLUMNS))
 
 
@@ -101,9 +135,15 @@ def _metric(results: Results, metric: str) -> pd.Series:
 def test_naturalness_matches_the_hand_computation(hand: tuple[Results, pd.DataFrame]) -> None:
     got = _metric(hand[0], "naturalness")
     expected = {
-        ("walk", F): 0.5, ("walk", S): 0.0, ("walk", T): 0.5 / 3,
-        ("trot", F): 0.0, ("trot", S): 1 / 3, ("trot", T): 0.0,
-        ("all", F): 0.25, ("all", S): 0.5 / 3, ("all", T): 0.25 / 3,
+        ("walk", F): 0.5,
+        ("walk", S): 0.0,
+        ("walk", T): 0.5 / 3,
+        ("trot", F): 0.0,
+        ("trot", S): 1 / 3,
+        ("trot", T): 0.0,
+        ("all", F): 0.25,
+        ("all", S): 0.5 / 3,
+        ("all", T): 0.25 / 3,
     }
     assert got.to_dict() == pytest.approx(expected)
     n = hand[0].scores.query("metric == 'naturalness'")["n"]
@@ -138,9 +178,18 @@ def test_best_worst_divides_by_appearances(hand: tuple[Results, pd.DataFrame]) -
     # (most - least) / appearances: each strategy is shown 6 times per gait, fixed 9 (unhalved)
     got = _metric(hand[0], "best_worst")
     expected = {
-        ("walk", F): 1 / 6, ("walk", S): 0.0, ("walk", T): 1 / 6, ("walk", B): (1 - 3) / 9,
-        ("trot", F): 0.0, ("trot", S): 1 / 6, ("trot", T): 0.0, ("trot", B): (3 - 4) / 9,
-        ("all", F): 1 / 12, ("all", S): 1 / 12, ("all", T): 1 / 12, ("all", B): (4 - 7) / 18,
+        ("walk", F): 1 / 6,
+        ("walk", S): 0.0,
+        ("walk", T): 1 / 6,
+        ("walk", B): (1 - 3) / 9,
+        ("trot", F): 0.0,
+        ("trot", S): 1 / 6,
+        ("trot", T): 0.0,
+        ("trot", B): (3 - 4) / 9,
+        ("all", F): 1 / 12,
+        ("all", S): 1 / 12,
+        ("all", T): 1 / 12,
+        ("all", B): (4 - 7) / 18,
     }
     assert got.to_dict() == pytest.approx(expected)
 
@@ -159,8 +208,15 @@ def test_exclusion_names_every_rule_broken(hand: tuple[Results, pd.DataFrame]) -
     assert table.loc["P4", "reason"] == "same-most-least;speeder;position-lining"
     assert table["excluded"].to_dict() == {"P1": False, "P2": False, "P3": False, "P4": True}
     removed = {r["rule"]: r["removed"] for r in hand[0].hypotheses["exclusion_rules"]}
-    assert removed == {"same-most-least": 1, "not-watched": 0, "speeder": 1, "missing-timing": 0,
-                       "position-lining": 1, "duplicate-platform-id": 0, "failed-attention": 0}
+    assert removed == {
+        "same-most-least": 1,
+        "not-watched": 0,
+        "speeder": 1,
+        "missing-timing": 0,
+        "position-lining": 1,
+        "duplicate-platform-id": 0,
+        "failed-attention": 0,
+    }
 
 
 def test_h1_share_of_interact_equal_to_most(hand: tuple[Results, pd.DataFrame]) -> None:
@@ -190,8 +246,9 @@ def test_plackett_luce_solves_its_score_equations(hand: tuple[Results, pd.DataFr
         sets += [((most, middle, least), most), ((middle, least), middle)]
     for item in (F, S, T):
         observed = sum(chosen == item for _, chosen in sets)
-        expected = sum(np.exp(theta[item]) / sum(np.exp(theta[x]) for x in members)
-                       for members, _ in sets if item in members)
+        expected = sum(
+            np.exp(theta[item]) / sum(np.exp(theta[x]) for x in members) for members, _ in sets if item in members
+        )
         assert expected == pytest.approx(observed, abs=1e-6)
 
 

@@ -31,8 +31,9 @@ def frame(manifest: Manifest) -> pd.DataFrame:
 
 
 @pytest.mark.parametrize("column", ["started_at", "answered_at"])
-def test_a_blank_timestamp_flags_missing_timing(frame: pd.DataFrame, manifest: Manifest, study: Study,
-                                                column: str) -> None:
+def test_a_blank_timestamp_flags_missing_timing(
+    frame: pd.DataFrame, manifest: Manifest, study: Study, column: str
+) -> None:
     """Without a time the speeder rule cannot fire, so the participant is flagged instead of passed."""
     person = frame["participant_id"].iloc[0]
     blanked = frame.copy()
@@ -42,14 +43,15 @@ def test_a_blank_timestamp_flags_missing_timing(frame: pd.DataFrame, manifest: M
     assert not table.drop(index=person)["excluded"].any()
     off = study.exclusion.model_copy(update={"speeder_fraction": 0.0})
     assert not exclusions(check_responses(blanked, manifest), manifest, off)["excluded"].any()
-    removed = {r["rule"]: r["removed"] for r in analyse(blanked, manifest, study, n_resamples=20)
-               .hypotheses["exclusion_rules"]}
+    removed = {
+        r["rule"]: r["removed"] for r in analyse(blanked, manifest, study, n_resamples=20).hypotheses["exclusion_rules"]
+    }
     assert removed["missing-timing"] == 1 and removed["speeder"] == 0
 
 
-def test_a_fast_participant_is_a_speeder_with_times_and_missing_timing_without(frame: pd.DataFrame,
-                                                                               manifest: Manifest,
-                                                                               study: Study) -> None:
+def test_a_fast_participant_is_a_speeder_with_times_and_missing_timing_without(
+    frame: pd.DataFrame, manifest: Manifest, study: Study
+) -> None:
     """3 s per 10 s clip: the speeder rule fires while every stamp is there; one blank and it cannot,
     so the flag takes its place, next to what the other rules find."""
     fast = frame.copy()
@@ -88,8 +90,9 @@ def test_extra_columns_from_a_newer_survey_are_ignored(frame: pd.DataFrame, mani
         ("variant", "x", "variant must hold whole numbers, found 'x'"),
     ],
 )
-def test_denormalised_columns_must_agree_with_the_manifest(frame: pd.DataFrame, manifest: Manifest, column: str,
-                                                           value: str, message: str) -> None:
+def test_denormalised_columns_must_agree_with_the_manifest(
+    frame: pd.DataFrame, manifest: Manifest, column: str, value: str, message: str
+) -> None:
     walk = frame.index[(frame["gait"] == "walk") & (frame["panels"] != "foot|fixed|stiffness")][0]
     broken = frame.astype({column: object})
     broken.loc[walk, column] = value

@@ -88,4 +88,6 @@ def test_a_panel_projection_is_the_central_crop_of_the_frame() -> None:
         panel = panel_projection(camera, 640, 480, width) @ view
         for point in ([0.0, 0.0, 0.2], [0.3, -0.2, 0.0], [-0.4, 0.1, 0.5]):
             column, row = project(full, np.array(point), 640, 480)
-            np.testing.assert_allclose(project(panel, np.array(point), width, 480), [column - (640 - width) // 2, row], atol=1e-9)
+            np.testing.assert_allclose(
+                project(panel, np.array(point), width, 480), [column - (640 - width) // 2, row], atol=1e-9
+            )

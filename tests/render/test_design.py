@@ -1,6 +1,5 @@
 """The stimulus design: every pair once per gait, panel positions counterbalanced, reproducible."""
 
-
 import pytest
 
 from render.design import Clip, describe_balance, make_design, position_counts, validate_design, variant_order

@@ -117,10 +117,14 @@ def test_normals_are_smooth_within_the_crease_angle_and_split_at_a_cube_edge() -
     theta = np.linspace(0, 2 * np.pi, 13)[:-1]  # a 12-sided prism side: 30 degrees between faces
     ring = np.column_stack([np.cos(theta), np.sin(theta)])
     prism = np.vstack([np.column_stack([ring, np.zeros(12)]), np.column_stack([ring, np.ones(12)])])
-    side = [[i, (i + 1) % 12, 12 + (i + 1) % 12] for i in range(12)] + [[i, 12 + (i + 1) % 12, 12 + i] for i in range(12)]
+    side = [[i, (i + 1) % 12, 12 + (i + 1) % 12] for i in range(12)] + [
+        [i, 12 + (i + 1) % 12, 12 + i] for i in range(12)
+    ]
     out_positions, out_normals, _ = crease_normals(prism, np.array(side), 35.0)
     assert len(out_positions) == 24  # smooth: one vertex per corner
-    np.testing.assert_allclose(out_normals[:, :2] / np.linalg.norm(out_normals[:, :2], axis=1, keepdims=True), out_positions[:, :2], atol=1e-9)
+    np.testing.assert_allclose(
+        out_normals[:, :2] / np.linalg.norm(out_normals[:, :2], axis=1, keepdims=True), out_positions[:, :2], atol=1e-9
+    )
 
 
 def test_robot_geometry_tags_every_link_and_takes_materials_from_the_visuals_file() -> None:
@@ -130,10 +134,14 @@ def test_robot_geometry_tags_every_link_and_takes_materials_from_the_visuals_fil
         geometry = robot_geometry(model, look)
         assert geometry.link_names == tuple(model.links)
         vertices = geometry.vertices
-        assert set(vertices[:, 11].astype(int)) == {i for i, n in enumerate(geometry.link_names) if model.links[n].shapes}
+        assert set(vertices[:, 11].astype(int)) == {
+            i for i, n in enumerate(geometry.link_names) if model.links[n].shapes
+        }
         assert geometry.indices.max() < len(vertices) and len(geometry.indices) % 3 == 0
         head = vertices[vertices[:, 11] == geometry.link_names.index("head")]
-        np.testing.assert_allclose(head[:, 6:9], np.broadcast_to(materials["head"].colour, head[:, 6:9].shape), rtol=1e-6)
+        np.testing.assert_allclose(
+            head[:, 6:9], np.broadcast_to(materials["head"].colour, head[:, 6:9].shape), rtol=1e-6
+        )
         foot = vertices[vertices[:, 11] == geometry.link_names.index("fl_foot")]
         np.testing.assert_allclose(np.linalg.norm(foot[:, :3], axis=1), model.foot_radius, rtol=1e-6)  # the sphere
     boxes, meshes = robot_geometry(model, "boxes"), robot_geometry(model, "meshes")
@@ -143,7 +151,9 @@ def test_robot_geometry_tags_every_link_and_takes_materials_from_the_visuals_fil
     assert set(SHAPE_MATERIALS.values()) <= set(materials)
 
 
-def test_the_visibility_survey_drops_hidden_triangles_turns_inward_ones_and_doubles_sheets(tmp_path, monkeypatch) -> None:
+def test_the_visibility_survey_drops_hidden_triangles_turns_inward_ones_and_doubles_sheets(
+    tmp_path, monkeypatch
+) -> None:
     monkeypatch.setenv(CACHE_ENV, str(tmp_path))
     positions, _ = unit_box()
     vertices, index = np.unique(positions, axis=0, return_inverse=True)

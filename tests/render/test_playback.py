@@ -47,4 +47,6 @@ def test_every_strategy_of_a_gait_gets_the_same_eye_and_look_at_path() -> None:
     expected = np.mean([s.targets[:270] for s in shots], axis=0)
     np.testing.assert_allclose(shared[0].targets[:270], expected)
     np.testing.assert_allclose(shared[0].eye, [1.68, 1.57 + 0.1 / 3, 1.22])
-    np.testing.assert_array_equal(shared[1].motion.base_pos, shots[1].motion.base_pos)  # each robot keeps its own motion
+    np.testing.assert_array_equal(
+        shared[1].motion.base_pos, shots[1].motion.base_pos
+    )  # each robot keeps its own motion

@@ -118,6 +118,7 @@ def test_the_tracking_camera_keeps_a_walking_robot_centred_and_it_moves_right_to
     frames = list(draw_shot(model, shot, SETTINGS, camera))
     still = Shot(shot.motion, shot.eye, np.tile(shot.targets[0], (shot.frames, 1)))
     untracked = list(draw_shot(model, still, SETTINGS, camera))
+
     def without_robot(planned: Shot) -> list[np.ndarray]:
         m = planned.motion
         hidden = Motion(m.t, m.base_pos + [50.0, -50.0, -5.0], m.base_rpy, m.q)

@@ -89,7 +89,9 @@ def test_full_width_splice_from_the_command_line(sources, tmp_path) -> None:
         (["b.webm", "b.webm", "b.webm", "--panel-width", "700"], "panel width 700 must be even and between 0 and"),
     ],
 )
-def test_bad_splice_input_is_one_clear_error_and_writes_nothing(sources, tmp_path, monkeypatch, arguments, message) -> None:
+def test_bad_splice_input_is_one_clear_error_and_writes_nothing(
+    sources, tmp_path, monkeypatch, arguments, message
+) -> None:
     paths, _ = sources
     monkeypatch.chdir(tmp_path)
     Path("b.webm").write_bytes(paths[1].read_bytes())

@@ -93,11 +93,21 @@ def test_the_manifest_has_the_documented_fields_and_every_clip(built) -> None:
     assert [c["clip_id"] for c in manifest["clips"]] == ["stand-foot-stiffness-v0", "stand-foot-stiffness-v1"]
     for clip in [manifest["practice"], *manifest["clips"]]:
         assert set(clip) == CLIP_FIELDS
-        assert (clip["width"], clip["height"], clip["fps"], clip["duration_s"], clip["frames"]) == (192, 120, 10, 1.0, 10)
+        assert (clip["width"], clip["height"], clip["fps"], clip["duration_s"], clip["frames"]) == (
+            192,
+            120,
+            10,
+            1.0,
+            10,
+        )
         assert clip["render"] == RENDER and clip["start_s"] == 0.0
-        assert clip["file"] == clip["files"]["webm"]["file"] == f"clips/{clip['clip_id']}.webm"  # schema 1 readers still work
+        assert (
+            clip["file"] == clip["files"]["webm"]["file"] == f"clips/{clip['clip_id']}.webm"
+        )  # schema 1 readers still work
         assert clip["files"]["mp4"]["file"] == f"clips/{clip['clip_id']}.mp4"
-        assert clip["checks"]["stable"] and clip["checks"]["panels_in_step"] and clip["checks"]["in_panel_margin_px"] > 0
+        assert (
+            clip["checks"]["stable"] and clip["checks"]["panels_in_step"] and clip["checks"]["in_panel_margin_px"] > 0
+        )
     assert manifest["practice"]["panels"] == ["fixed"] * 3 and manifest["practice"]["triad"] == "practice"
     v0, v1 = (c["panels"] for c in manifest["clips"])
     assert sorted(v0) == sorted(v1) == ["fixed", "foot", "stiffness"] and v0 != v1
@@ -137,7 +147,9 @@ def test_each_panel_shows_the_run_it_names_as_the_renderer_draws_it(study, built
     for position, (strategy, run) in enumerate(zip(clip["panels"], clip["runs"], strict=True)):
         meta = read_run(out / run).meta
         assert (meta["gait"], meta["strategy"], meta["stable"]) == ("stand", strategy, True)
-        drawn = list(draw_shot(load_robot(), panels["stand", strategy].shot, study.render, CameraSettings(), panel=True))
+        drawn = list(
+            draw_shot(load_robot(), panels["stand", strategy].shot, study.render, CameraSettings(), panel=True)
+        )
         for index in (0, 9):
             panel = frames[index][:, 64 * position : 64 * (position + 1)].astype(int)
             assert np.abs(panel - drawn[index]).mean() < 4.0
@@ -152,13 +164,16 @@ def test_the_review_page_lists_every_triad_with_its_sheet_and_clip(built) -> Non
     for clip in [manifest["practice"], *manifest["clips"]]:
         assert ((out / clip["sheet"]).is_file() and f"../{clip['sheet']}" in html) or clip["variant"] > 0
         for listed in clip["files"].values():
-            assert f'../{listed["file"]}' in html
+            assert f"../{listed['file']}" in html
     sheet = cv2.imread(str(out / manifest["clips"][0]["sheet"]))
     assert sheet.shape == (240, 5 * 384, 3)  # frames at 0, 2.5, 5, 7.5 and 10 s (the last held), 240 px high
     for strategy in ("fixed", "foot", "stiffness"):
         assert f"<td>{strategy}</td>" in html
     assert html.count("✓ runs stable") == 3 and "inside its panel on every frame" in html
-    assert "limp (broken, exempt)" in html and f"the broken robot is in panel <b>{manifest['attention'][0]['broken_panel']}</b>" in html
+    assert (
+        "limp (broken, exempt)" in html
+        and f"the broken robot is in panel <b>{manifest['attention'][0]['broken_panel']}</b>" in html
+    )
 
 
 def mtimes(folder: Path, pattern: str) -> dict[str, int]:
@@ -174,7 +189,9 @@ def test_a_rerun_reuses_the_runs_and_clips(study, built) -> None:
     assert len(clips) == 4 * 3  # practice, two variants and a trap: webm, mp4 and the record of each
     again = build_stimuli(study, out, CameraSettings(), workers=1)
     assert {p: p.stat().st_mtime_ns for p in runs} == runs
-    assert mtimes(out / "clips", "*") == clips and mtimes(out / "review" / "sheets", "*") == sheets  # nothing made again
+    assert (
+        mtimes(out / "clips", "*") == clips and mtimes(out / "review" / "sheets", "*") == sheets
+    )  # nothing made again
     assert again == manifest == json.loads((out / "manifest.json").read_text())
     assert not (out / ".panels").exists()  # the raw panel frames are gone after a build
 
@@ -211,7 +228,9 @@ def test_a_new_panel_width_or_formats_remake_every_clip(copied, tmp_path) -> Non
     after = mtimes(out / "clips", "*.mp4")
     assert set(after) == set(before) and all(after[name] != before[name] for name in before)
     assert [(c["width"], c["render"]["panel_width"]) for c in [again["practice"], *again["clips"]]] == [(144, 48)] * 3
-    assert again["formats"] == ["mp4"] and all(set(c["files"]) == {"mp4"} and c["file"].endswith(".mp4") for c in again["clips"])
+    assert again["formats"] == ["mp4"] and all(
+        set(c["files"]) == {"mp4"} and c["file"].endswith(".mp4") for c in again["clips"]
+    )
 
 
 @pytest.mark.slow
@@ -227,7 +246,8 @@ def test_an_unstable_run_stops_the_build_naming_the_clip_and_the_reason(study, t
     message = str(caught.value)
     assert "\n" not in message
     assert re.fullmatch(
-        r"clip stand-foot-stiffness-v0: run stand/foot \(.*\) is unstable: more than 0.2 m from the commanded path; no clips were made",
+        r"clip stand-foot-stiffness-v0: run stand/foot \(.*\) is unstable: "
+        r"more than 0.2 m from the commanded path; no clips were made",
         message,
     )
     assert not (tmp_path / "manifest.json").exists() and not (tmp_path / "clips").exists()
@@ -335,7 +355,9 @@ def test_the_survey_serves_the_rendered_trap_as_an_attention_check(copied, tmp_p
     app = create_app(SurveyConfig(f"sqlite:///{tmp_path / 'survey.db'}", out, study))
     try:
         for pid, least in (("attentive", broken), ("careless", other)):
-            me = Visitor(httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver"), retry_for_s=0)
+            me = Visitor(
+                httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver"), retry_for_s=0
+            )
             me.start(pid)
             seen = []
             while (page := me.request("GET", "/trial")).url.path == "/trial":

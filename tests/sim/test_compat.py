@@ -33,7 +33,9 @@ def test_head_slip_inflates_roll_and_pitch_inertia_as_in_the_fact_sheet() -> Non
 
 def test_the_world_simulates_the_slipped_head() -> None:
     """The free joint's rotational block of DART's mass matrix grows by m r² = 1.178e-4 kg x (32.37 m)² = 0.1234."""
-    worlds = [World(model, [0.0, 0.0, 1.0], MODEL.standing_pose()) for model in (MODEL, physics_model(MODEL, "original"))]
+    worlds = [
+        World(model, [0.0, 0.0, 1.0], MODEL.standing_pose()) for model in (MODEL, physics_model(MODEL, "original"))
+    ]
     pitch = [w._robot.getMassMatrix()[1, 1] for w in worlds]
     head = MODEL.links["head"].mass
     assert pitch[1] - pitch[0] == pytest.approx(head * (32.368**2 + 0.023956**2) - head * 0.03407**2, rel=0.02)

@@ -36,8 +36,11 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
         "walk-0.3": RunConfig.create(gait="walk", cmd_vx=0.3, duration=DURATION_S),
         "trot-0.6": RunConfig.create(gait="trot", cmd_vx=0.6, duration=DURATION_S),
         "walk-0.3-original": RunConfig.create(gait="walk", cmd_vx=0.3, duration=DURATION_S, compat="original"),
-        **{f"{gait}-{vx}-{strategy}": RunConfig.create(gait=gait, strategy=strategy, cmd_vx=vx, duration=DURATION_S)
-           for gait, vx in PAPER_SPEEDS.items() for strategy in SPINE_STRATEGIES},
+        **{
+            f"{gait}-{vx}-{strategy}": RunConfig.create(gait=gait, strategy=strategy, cmd_vx=vx, duration=DURATION_S)
+            for gait, vx in PAPER_SPEEDS.items()
+            for strategy in SPINE_STRATEGIES
+        },
     }
     for name, config in configs.items():
         simulate(config, root / name)
@@ -65,7 +68,9 @@ def test_power_and_cot_come_from_the_physics_steps(runs: dict[str, dict]) -> Non
     assert meta["cot"] == pytest.approx(meta["mean_power_w"] / (meta["mass"] * GRAVITY_MPS2 * 0.3), rel=1e-12)
     assert meta["mean_power_spine_w"] == 0.0 and meta["cot_legs"] == meta["cot"]
     assert set(meta["joint_limits"]) == set(ACTUATED)
-    assert all(0.0 <= share["torque"] <= 1.0 and 0.0 <= share["velocity"] <= 1.0 for share in meta["joint_limits"].values())
+    assert all(
+        0.0 <= share["torque"] <= 1.0 and 0.0 <= share["velocity"] <= 1.0 for share in meta["joint_limits"].values()
+    )
 
 
 @pytest.mark.parametrize(

@@ -63,14 +63,14 @@ def test_trot_duty_and_order() -> None:
 
 def test_flicker_is_not_a_step() -> None:
     flags = np.array([1, 1, 1, 0, 1, 1, 1, 0, 0, 0, 0, 1, 0, 0, 0, 1, 1, 1], dtype=bool)
-    np.testing.assert_array_equal(
-        debounce(flags, 3), [1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1]
-    )
+    np.testing.assert_array_equal(debounce(flags, 3), [1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1])
     phase, contacts = walk_log(6)
     contacts[100, 0] = not contacts[100, 0]  # one-sample glitch on FL
     contacts[130, 1] = not contacts[130, 1]
     ff = analyse_footfall(phase, contacts)
-    assert [len(td) for td in ff.touchdown_phases] == [len(td) for td in analyse_footfall(*walk_log(6)).touchdown_phases]
+    assert [len(td) for td in ff.touchdown_phases] == [
+        len(td) for td in analyse_footfall(*walk_log(6)).touchdown_phases
+    ]
 
 
 def test_figures_have_both_panels() -> None:

@@ -45,7 +45,10 @@ def test_trot_timing_presets_and_the_default() -> None:
     assert code.swing_at(0.0) == pytest.approx(0.2 * 0.52 / 0.48) == pytest.approx(0.21667, abs=1e-5)
     assert code.duty_at(0.0) == pytest.approx(0.48) and code.duty_at(1.2) == pytest.approx(0.48)
     # at 0.6 m/s the stance is capped to 0.11 / 0.6 = 0.18333 s and the swing follows: 0.19861 s
-    assert (code.stance_at(0.6), code.swing_at(0.6)) == (pytest.approx(0.18333, abs=1e-5), pytest.approx(0.19861, abs=1e-5))
+    assert (code.stance_at(0.6), code.swing_at(0.6)) == (
+        pytest.approx(0.18333, abs=1e-5),
+        pytest.approx(0.19861, abs=1e-5),
+    )
     table = _trot("paper-table")
     assert table.swing_at(0.6) == 0.1 and table.cycle_at(0.6) == pytest.approx(0.11 / 0.6 + 0.1)
     with pytest.raises(SpineStudyError, match="unknown timing preset 'gallop'; presets: original-code, paper-table"):
@@ -95,7 +98,10 @@ def test_contact_schedule_samples_interval_middles() -> None:
         (("swing_ratio = 0.52", "swing_ratio = 1.5"), "swing_ratio: Input should be less than 1"),
         (("swing_ratio = 0.52", "swing_ratio = 0.52\nswing_s = 0.2"), "give exactly one of swing_s and swing_ratio"),
         (('preset = "original-code"', 'preset = "fast"'), "unknown timing preset 'fast'"),
-        (("swing_ratio = 0.52", "offsets = { fl = 0.0, fr = 0.5, rl = 0.5, rr = 0.0 }"), "unknown key 'presets.original-code.offsets'"),
+        (
+            ("swing_ratio = 0.52", "offsets = { fl = 0.0, fr = 0.5, rl = 0.5, rr = 0.0 }"),
+            "unknown key 'presets.original-code.offsets'",
+        ),
         (("stance_s = 0.2", "stance_s = -0.2"), "stance_s: Input should be greater than 0"),
         (("rr = 0.0 }", "rr = 1.5 }"), "offsets.rr: Input should be less than 1"),
         (("max_stride_m = 0.11\n", "stride = 1\n"), "unknown key 'stride'"),

@@ -15,7 +15,20 @@ def test_shipped_parameters_are_the_fact_sheet_values() -> None:
     weights = params.mpc.state_weights
     assert weights.position.as_tuple() == (1e5, 2e5, 3e5) and params.mpc.force_weights.as_tuple() == (0.1, 0.2, 0.1)
     assert weights.orientation.z == 1e4  # yaw: stronger than the fact sheet (docs/control.md)
-    assert weights.q_x() == (1e5, 2e5, 3e5, 5e2, 1e3, 1e3, 1e4, 2e4, 1e4, 40.0, 40.0, 40.0)  # state order r, v, eta, omega
+    assert weights.q_x() == (
+        1e5,
+        2e5,
+        3e5,
+        5e2,
+        1e3,
+        1e3,
+        1e4,
+        2e4,
+        1e4,
+        40.0,
+        40.0,
+        40.0,
+    )  # state order r, v, eta, omega
     assert params.swing.lift_m == (0.03, 0.05) and params.swing.clip_m == (0.055, 0.015)
     # inertia-shaped swing PD: every mode of the leg gets wn, zeta; wn dt and 2 zeta wn dt stay well below the
     # discrete limits (a 5 ms hold destabilises a mode once 2 zeta wn dt nears 2)
@@ -28,7 +41,10 @@ def test_shipped_parameters_are_the_fact_sheet_values() -> None:
     ("edit", "message"),
     [
         (("damping_ratio = 0.8", "damping_ratio = -0.8"), "swing_pd.damping_ratio: Input should be greater than 0"),
-        (("natural_frequency_radps = 75.0", "natural_frequency_radps = 0.0"), "natural_frequency_radps: Input should be greater than 0"),
+        (
+            ("natural_frequency_radps = 75.0", "natural_frequency_radps = 0.0"),
+            "natural_frequency_radps: Input should be greater than 0",
+        ),
         (("accel_mps2 = 0.5", "accel_mps2 = nan"), "accel_mps2: Input should be a finite number"),
         (("clip_m = [0.055, 0.015]", "clip_m = [0.055]"), "swing.clip_m: needs at least 2 values"),
         (("horizon = 6", "horizon = 0"), "mpc.horizon: Input should be greater than or equal to 1"),

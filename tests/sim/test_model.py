@@ -65,7 +65,11 @@ def test_composite_body_matches_the_mpc_yaml_inertia() -> None:
     mass, com, inertia = _composite(body, ZERO)
     assert mass == pytest.approx(4.142069, abs=1e-5)
     np.testing.assert_allclose(com, [-0.055726, -0.004468, -0.053218], atol=2e-6)
-    expected = [[0.0744351, -0.0004102, 0.0047781], [-0.0004102, 0.1336131, 0.0023535], [0.0047781, 0.0023535, 0.123878]]
+    expected = [
+        [0.0744351, -0.0004102, 0.0047781],
+        [-0.0004102, 0.1336131, 0.0023535],
+        [0.0047781, 0.0023535, 0.123878],
+    ]
     np.testing.assert_allclose(inertia, expected, atol=2e-6)
 
 
@@ -76,9 +80,13 @@ def test_limits_follow_the_actuator_table() -> None:
     yaw = ROBOT.joint("spine_rear_yaw")
     assert (yaw.effort, yaw.velocity, yaw.gear_ratio) == (2.43, pytest.approx(83.3333333), 9)
     assert (ROBOT.joint("fl_roll").lower, ROBOT.joint("fl_roll").upper) == (
-        pytest.approx(-math.pi / 18), pytest.approx(math.pi / 4))
+        pytest.approx(-math.pi / 18),
+        pytest.approx(math.pi / 4),
+    )
     assert (ROBOT.joint("rr_roll").lower, ROBOT.joint("rr_roll").upper) == (
-        pytest.approx(-math.pi / 4), pytest.approx(math.pi / 18))
+        pytest.approx(-math.pi / 4),
+        pytest.approx(math.pi / 18),
+    )
     assert ROBOT.joint("rl_pitch").upper == pytest.approx(3 * math.pi / 4)
     assert ROBOT.joint("fr_knee").lower == pytest.approx(-4 * math.pi / 5)
     np.testing.assert_allclose(ROBOT.effort_limits[4:7], [2.43, 4.32, 4.32])
@@ -106,8 +114,12 @@ def test_feet_at_zero_and_standing_match_the_fact_sheet() -> None:
     q = ROBOT.standing_pose()
     assert q[ACTUATED.index("fl_pitch")] == 0.531 and q[ACTUATED.index("rr_knee")] == 1.053
     standing = ROBOT.foot_positions(np.eye(4), q)
-    expected = [[0.09907, 0.10945, -0.24106], [0.09907, -0.10945, -0.24106],
-                [-0.16522, 0.10845, -0.24284], [-0.16522, -0.10845, -0.24284]]
+    expected = [
+        [0.09907, 0.10945, -0.24106],
+        [0.09907, -0.10945, -0.24106],
+        [-0.16522, 0.10845, -0.24284],
+        [-0.16522, -0.10845, -0.24284],
+    ]
     np.testing.assert_allclose(standing, expected, atol=1e-5)
 
 

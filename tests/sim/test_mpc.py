@@ -94,8 +94,14 @@ def test_daqp_matches_quadprog_on_a_constrained_trot_problem() -> None:
     schedule[3:, [1, 2]] = True
     mpc = StanceMpc(PARAMS, BODY)
     problem = MpcProblem(
-        np.eye(3), np.array([0.0, 0.0, -0.01]), np.array([-0.2, 0.0, 0.0]), np.array([0.0, 0.0, 0.3]),
-        FEET, schedule, np.tile([0.05, 0, 0, 0.6, 0, 0, 0, 0, 0, 0, 0, 0], (6, 1)).astype(float), np.zeros((4, 3)),
+        np.eye(3),
+        np.array([0.0, 0.0, -0.01]),
+        np.array([-0.2, 0.0, 0.0]),
+        np.array([0.0, 0.0, 0.3]),
+        FEET,
+        schedule,
+        np.tile([0.05, 0, 0, 0.6, 0, 0, 0, 0, 0, 0, 0, 0], (6, 1)).astype(float),
+        np.zeros((4, 3)),
     )
     hessian, gradient, cols = mpc.condense(problem)
     rows, hi, lo = mpc.constraints(schedule)

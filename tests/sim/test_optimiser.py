@@ -64,7 +64,9 @@ def test_the_seeds_are_the_originals_published_parameters_then_the_shipped_ones(
     original = dict(seeds)["original"]
     # fact sheet §5, opt walk: FP (2°, π/2, 32, .6), FY (0.575°, 1.84π, 2, .8), RY 3.84π
     assert original["front_pitch"] == {"amplitude_deg": 2.0, "phase_deg": 90.0, "kp": 32.0, "kd": 0.6}
-    assert original["front_yaw"]["phase_deg"] == pytest.approx(331.2) and original["rear_yaw"]["phase_deg"] == pytest.approx(691.2)
+    assert original["front_yaw"]["phase_deg"] == pytest.approx(331.2) and original["rear_yaw"][
+        "phase_deg"
+    ] == pytest.approx(691.2)
     shipped = strategy_params("time-opt", "walk")
     assert seeds == [("original", original)] + ([("shipped", shipped)] if shipped != original else [])
 
@@ -138,7 +140,9 @@ def test_a_search_killed_mid_way_resumes_where_it_stopped(tmp_path: Path) -> Non
     # the seeds ran first: the original's published parameters, then the shipped ones
     by_number = sorted(complete, key=lambda t: t.number)
     assert [t.user_attrs.get("seed") for t in by_number[:2]] == ["original", "shipped"]
-    assert by_number[0].user_attrs["table"] == strategy_params("time-opt", "walk", Path("sim/config/original-strategies.toml"))
+    assert by_number[0].user_attrs["table"] == strategy_params(
+        "time-opt", "walk", Path("sim/config/original-strategies.toml")
+    )
     # a trial killed while running was failed and run again with the parameters it had drawn
     for failed in (t for t in trials if t.state == TrialState.FAIL):
         assert any(failed.params.items() <= t.params.items() for t in complete)
@@ -196,17 +200,32 @@ def test_strategy_params_replaces_only_the_named_table(tmp_path: Path) -> None:
     params = tmp_path / "params.toml"
     params.write_text(
         "[time-opt.walk]\n"
-        'front_pitch = { amplitude_deg = 1.0, phase_deg = 90.0, kp = 32.0, kd = 0.6 }\n'
-        'front_yaw = { amplitude_deg = 0.5, phase_deg = 0.0, kp = 2.0, kd = 0.8 }\n'
-        'rear_pitch = { amplitude_deg = 1.0, phase_deg = 270.0, kp = 32.0, kd = 0.6 }\n'
-        'rear_yaw = { amplitude_deg = 0.5, phase_deg = 180.0, kp = 2.0, kd = 0.8 }\n'
+        "front_pitch = { amplitude_deg = 1.0, phase_deg = 90.0, kp = 32.0, kd = 0.6 }\n"
+        "front_yaw = { amplitude_deg = 0.5, phase_deg = 0.0, kp = 2.0, kd = 0.8 }\n"
+        "rear_pitch = { amplitude_deg = 1.0, phase_deg = 270.0, kp = 32.0, kd = 0.6 }\n"
+        "rear_yaw = { amplitude_deg = 0.5, phase_deg = 180.0, kp = 2.0, kd = 0.8 }\n"
     )
     out = tmp_path / "run"
-    args = ["simulate", "--gait", "walk", "--strategy", "time-opt", "--duration", "1.5", "--strategy-params", str(params)]
+    args = [
+        "simulate",
+        "--gait",
+        "walk",
+        "--strategy",
+        "time-opt",
+        "--duration",
+        "1.5",
+        "--strategy-params",
+        str(params),
+    ]
     result = CliRunner().invoke(cli, [*args, "--out", str(out)])
     assert result.exit_code == 0, result.output
     meta = json.loads((out / "meta.json").read_text())
-    assert meta["params"]["strategy_params"]["front_yaw"] == {"amplitude_deg": 0.5, "phase_deg": 0.0, "kp": 2.0, "kd": 0.8}
+    assert meta["params"]["strategy_params"]["front_yaw"] == {
+        "amplitude_deg": 0.5,
+        "phase_deg": 0.0,
+        "kp": 2.0,
+        "kd": 0.8,
+    }
     assert isinstance(meta["search_cost"], float) and meta["search_cost"] > 0
     # the file has no trot table: asking for one names what it has, and writes nothing
     trot = CliRunner().invoke(cli, [*args[:2], "trot", *args[3:], "--out", str(tmp_path / "trot")])

@@ -165,9 +165,15 @@ def test_unknown_strategy_section_is_rejected(tmp_path: Path) -> None:
     [
         ("[foot.walk]\nfront_pitch = { gain = 1.0, kp = 3.0 }\n", "missing key 'front_pitch.kd'"),
         ("[foot.walk]\nmiddle = { gain = 1.0, kp = 3.0, kd = 1.0 }\n", "unknown key 'middle'"),
-        ("[time-opt.walk]\nfront_pitch = { amplitude_deg = 1, phase_deg = 0, kp = 3, kd = -1 }\n", "front_pitch.kd: Input should be greater than or equal to 0"),
+        (
+            "[time-opt.walk]\nfront_pitch = { amplitude_deg = 1, phase_deg = 0, kp = 3, kd = -1 }\n",
+            "front_pitch.kd: Input should be greater than or equal to 0",
+        ),
         ("[fixed.walk]\nfront_pitch = { kp = 1 }\n", "fixed.walk: unknown key 'front_pitch'"),
-        ("[foot.walk]\nfront_pitch = { gain = '1', kp = 3.0, kd = 1.0 }\n", "front_pitch.gain: Input should be a valid number"),
+        (
+            "[foot.walk]\nfront_pitch = { gain = '1', kp = 3.0, kd = 1.0 }\n",
+            "front_pitch.gain: Input should be a valid number",
+        ),
         ("[foot\n", "not valid TOML"),
     ],
 )

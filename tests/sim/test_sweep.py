@@ -16,7 +16,11 @@ from spinestudy.errors import SpineStudyError
 
 
 def test_default_grids_have_the_original_sizes() -> None:
-    walk, trot, turn = parse_range("0.1:1.0:0.05", "--vx"), parse_range("0.1:1.8:0.05", "--vx"), parse_range("-1.2:1.2:0.1", "--wz")
+    walk, trot, turn = (
+        parse_range("0.1:1.0:0.05", "--vx"),
+        parse_range("0.1:1.8:0.05", "--vx"),
+        parse_range("-1.2:1.2:0.1", "--wz"),
+    )
     assert (len(walk), len(trot), len(turn)) == (19, 35, 25)
     assert walk[0] == 0.1 and walk[-1] == 1.0 and trot[-1] == 1.8
     assert 0.0 in turn and turn[0] == -1.2 and turn[-1] == 1.2
@@ -52,9 +56,22 @@ def test_crossover_by_hand() -> None:
 
 
 def row(gait: str, strategy: str, vx: float, cot: float, stable: bool = True) -> dict:
-    return {"arm": "none", "gait": gait, "timing": "", "strategy": strategy, "cmd_vx": vx, "cmd_wz": 0.0, "stable": stable,
-            "unstable_reason": "" if stable else "off-path", "cot": cot, "cot_legs": cot, "mean_vx": vx, "mean_wz": 0.0,
-            "run_dir": "x", "error": ""}
+    return {
+        "arm": "none",
+        "gait": gait,
+        "timing": "",
+        "strategy": strategy,
+        "cmd_vx": vx,
+        "cmd_wz": 0.0,
+        "stable": stable,
+        "unstable_reason": "" if stable else "off-path",
+        "cot": cot,
+        "cot_legs": cot,
+        "mean_vx": vx,
+        "mean_wz": 0.0,
+        "run_dir": "x",
+        "error": "",
+    }
 
 
 def test_merge_replaces_only_the_same_runs() -> None:

@@ -128,9 +128,19 @@ def clip_entry(root: Path, clip_id: str, triad: str, variant: int, panels: tuple
         write_clip(path, panels)
     files = {fmt: {"file": f"clips/{clip_id}.{fmt}", "sha256": "0" * 64, "codec": codec} for fmt, codec in formats}
     return {
-        "clip_id": clip_id, "gait": "walk" if triad != "practice" else "practice", "triad": triad, "variant": variant,
-        "panels": list(panels), "file": f"clips/{clip_id}.webm", "sha256": "0" * 64, "files": files, "duration_s": duration,
-        "width": width, "height": height, "fps": FPS, "runs": [],
+        "clip_id": clip_id,
+        "gait": "walk" if triad != "practice" else "practice",
+        "triad": triad,
+        "variant": variant,
+        "panels": list(panels),
+        "file": f"clips/{clip_id}.webm",
+        "sha256": "0" * 64,
+        "files": files,
+        "duration_s": duration,
+        "width": width,
+        "height": height,
+        "fps": FPS,
+        "runs": [],
     }
 
 
@@ -142,10 +152,19 @@ def build_stimuli(root: Path) -> Path:
         first, second = sorted((a, b))
         for variant in range(VARIANTS):
             panels = (first, BASELINE, second) if variant == 0 else (BASELINE, second, first)
-            clips.append(clip_entry(root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels))
+            clips.append(
+                clip_entry(root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels)
+            )
     manifest = {
-        "schema": 2, "study": "survey-test", "formats": ["webm", "mp4"], "seed": 1, "baseline": BASELINE, "strategies": list(STRATEGIES),
-        "variants": VARIANTS, "render": {}, "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness")),
+        "schema": 2,
+        "study": "survey-test",
+        "formats": ["webm", "mp4"],
+        "seed": 1,
+        "baseline": BASELINE,
+        "strategies": list(STRATEGIES),
+        "variants": VARIANTS,
+        "render": {},
+        "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness")),
         "clips": clips,
     }
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
@@ -208,7 +227,9 @@ START_TIMEOUT_S = 90.0  # workers import pandas and check the schema; slow on a 
 class Server:
     """The survey under gunicorn as a real subprocess on 127.0.0.1, restartable after a kill."""
 
-    def __init__(self, config: SurveyConfig, workers: int = 2, threads: int = 1, access_log: Path | None = None) -> None:
+    def __init__(
+        self, config: SurveyConfig, workers: int = 2, threads: int = 1, access_log: Path | None = None
+    ) -> None:
         self.config = config
         self.workers = workers
         self.threads = threads
@@ -227,9 +248,18 @@ class Server:
             "SPINESTUDY_PROXIES": str(self.config.proxies),
         }
         command = [
-            sys.executable, "-m", "gunicorn", "--workers", str(self.workers), "--threads", str(self.threads),
-            "--bind", f"127.0.0.1:{self.port}",
-            "--graceful-timeout", "1", "survey_app.app:create_app()",
+            sys.executable,
+            "-m",
+            "gunicorn",
+            "--workers",
+            str(self.workers),
+            "--threads",
+            str(self.threads),
+            "--bind",
+            f"127.0.0.1:{self.port}",
+            "--graceful-timeout",
+            "1",
+            "survey_app.app:create_app()",
         ]
         if self.access_log is not None:
             command[-1:-1] = ["--access-logfile", str(self.access_log), "--access-logformat", "%(m)s %(U)s %(s)s %(L)s"]
@@ -292,7 +322,9 @@ class Visitor(SurveyParticipant):
         page = self.request("GET", "/trial").text
         assert participant_page_data(page)["clip-id"] == clip_id
         self.request("GET", SOURCE.search(page).group(1))  # type: ignore[union-attr]
-        assert self.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0}).status_code == 200
+        assert (
+            self.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0}).status_code == 200
+        )
         ended = self.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
         while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:
             time.sleep(ended.json()["wait_s"])
@@ -303,8 +335,14 @@ class Visitor(SurveyParticipant):
         """Watch and answer the current trial."""
         page = participant_page_data(self.request("GET", "/trial").text)
         self.watch(page["clip-id"])
-        body = {"clip_id": page["clip-id"], "idempotency_key": page["key"], "most_natural": most,
-                "least_natural": least, "interact": interact, **extra}
+        body = {
+            "clip_id": page["clip-id"],
+            "idempotency_key": page["key"],
+            "most_natural": most,
+            "least_natural": least,
+            "interact": interact,
+            **extra,
+        }
         return self.post_json("/api/answer", body)
 
     def start(self, pid: str) -> dict[str, str]:
@@ -321,7 +359,8 @@ def visitor(app: Flask) -> Iterator[Callable[..., Visitor]]:
 
     def make(remote_addr: str = "127.0.0.1", user_agent: str = USER_AGENT) -> Visitor:
         http = httpx.Client(
-            transport=httpx.WSGITransport(app=app, remote_addr=remote_addr), base_url="http://testserver",
+            transport=httpx.WSGITransport(app=app, remote_addr=remote_addr),
+            base_url="http://testserver",
             headers={"User-Agent": user_agent},
         )
         clients.append(http)

@@ -43,7 +43,9 @@ def visitor_factory(app: Flask):
     import httpx
 
     def make(remote_addr: str = "127.0.0.1") -> Visitor:
-        http = httpx.Client(transport=httpx.WSGITransport(app=app, remote_addr=remote_addr), base_url="http://testserver")
+        http = httpx.Client(
+            transport=httpx.WSGITransport(app=app, remote_addr=remote_addr), base_url="http://testserver"
+        )
         return Visitor(http, retry_for_s=0)
 
     return make
@@ -79,7 +81,11 @@ def table(html: str, table_id: str) -> dict[str, str]:
 def test_dashboard_shows_live_counts_and_exclusions(populated, visitor_factory) -> None:
     _, page = admin(visitor_factory)
     people = table(page.text, "participants")
-    assert (people["completed"], people["excluded"], people["used in analysis (completed, not excluded)"]) == ("2", "1", "1")
+    assert (people["completed"], people["excluded"], people["used in analysis (completed, not excluded)"]) == (
+        "2",
+        "1",
+        "1",
+    )
     assert table(page.text, "exclusions") == {"same-most-least": "1", "position-lining": "1"}
     assert sum(int(n) for n in table(page.text, "clips").values()) == 7  # 3 + 3 + 1 counted answers
     assert sum(int(n) for n in table(page.text, "variants").values()) == 3
@@ -90,7 +96,11 @@ def export_frame(me: Visitor, fmt: str) -> pd.DataFrame:
     response = me.request("GET", f"/admin/export.{fmt}")
     assert response.status_code == 200
     reader = pd.read_csv if fmt == "csv" else pd.read_parquet
-    return reader(io.BytesIO(response.content), keep_default_na=False) if fmt == "csv" else reader(io.BytesIO(response.content))
+    return (
+        reader(io.BytesIO(response.content), keep_default_na=False)
+        if fmt == "csv"
+        else reader(io.BytesIO(response.content))
+    )
 
 
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])

@@ -26,8 +26,13 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-    "--disable-sync", "--no-first-run", "--disable-quic",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
 ]
 ARTIFACTS = REPO / "test-artifacts"
 DOC_SCREENSHOT = REPO / "docs" / "survey-trial.png"
@@ -35,9 +40,11 @@ ANSWER_CONTROLS = "#answer input, #answer textarea, #submit"
 
 
 PROLIFIC = "https://app.prolific.test"
-BROWSER_STUDY = STUDY_TOML.replace("min_watch_fraction = 0.05", "min_watch_fraction = 0.8").replace(
-    STUDY_TOML[STUDY_TOML.index("[survey.attention]"):STUDY_TOML.index("[exclusion]")],
-    f"""[survey.attention]
+BROWSER_STUDY = (
+    STUDY_TOML.replace("min_watch_fraction = 0.05", "min_watch_fraction = 0.8")
+    .replace(
+        STUDY_TOML[STUDY_TOML.index("[survey.attention]") : STUDY_TOML.index("[exclusion]")],
+        f"""[survey.attention]
 count = 2
 positions = [1, 2]
 kind = "instructed"
@@ -55,7 +62,9 @@ url = "{PROLIFIC}/submissions/complete?cc={{code}}"
 code = "ATTN-99"
 
 """,
-).replace("[survey]\n", "[survey]\nmax_playback_failures = 2\nmax_stall_s = 3.0\n")
+    )
+    .replace("[survey]\n", "[survey]\nmax_playback_failures = 2\nmax_stall_s = 3.0\n")
+)
 TOTAL = 5  # 3 trials + 2 attention checks
 
 
@@ -107,11 +116,15 @@ def watch_to_end(page: Page) -> None:
     page.wait_for_function("() => document.getElementById('clip').currentTime > 0.3")
     early = page.evaluate("document.getElementById('clip').currentTime")
     assert all(controls_disabled(page))
-    page.wait_for_function(f"() => document.getElementById('clip').currentTime > {early} + 0.3 || window.__endedAt !== null")
+    page.wait_for_function(
+        f"() => document.getElementById('clip').currentTime > {early} + 0.3 || window.__endedAt !== null"
+    )
     later = page.evaluate("document.getElementById('clip').currentTime")
     assert later > early, "the video is not playing"
     duration = page.evaluate("document.getElementById('clip').duration")
-    expect(page.locator("#submit")).to_be_enabled(timeout=(duration + 8.0) * 1000)  # a real 10 s clip with SCREENSHOT_CLIP_ENV
+    expect(page.locator("#submit")).to_be_enabled(
+        timeout=(duration + 8.0) * 1000
+    )  # a real 10 s clip with SCREENSHOT_CLIP_ENV
     ended_at = page.evaluate("window.__endedAt")
     assert ended_at is not None and ended_at == pytest.approx(duration, abs=0.1)
     assert not any(controls_disabled(page))
@@ -238,7 +251,9 @@ def returned_to_prolific(context: object) -> list[str]:
 
 
 @pytest.mark.parametrize("trouble", ["broken", "stalled"])
-def test_a_clip_that_will_not_play_reaches_the_technical_problem_code(server: Server, browser: Browser, trouble: str) -> None:
+def test_a_clip_that_will_not_play_reaches_the_technical_problem_code(
+    server: Server, browser: Browser, trouble: str
+) -> None:
     context, page = start_trials(server, browser, f"browser-{trouble}")
     seen = returned_to_prolific(context)
     # the next video's files: refused outright, or never answered (stuck buffering)
@@ -308,8 +323,12 @@ def test_the_page_stops_on_4xx_gives_up_after_repeated_5xx_and_rides_out_503(ser
                 route.continue_()
                 return
             seen.append(status)
-            route.fulfill(status=status, content_type="application/json",
-                          body='{"error": "refused by the test", "kind": "invalid"}' if status < 500 else "{}")
+            route.fulfill(
+                status=status,
+                content_type="application/json",
+                body='{"error": "refused by the test", "kind": "invalid"}' if status < 500 else "{}",
+            )
+
         return handle
 
     page.route("**/api/answer", fail_with(500))

@@ -47,8 +47,20 @@ def preferences(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, preferences: Path, tmp_path: Path) -> None:
     study = str(stimuli / "study.toml")
-    done = run("survey", "simulate", "--n", "6", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli),
-               "--study", study)
+    done = run(
+        "survey",
+        "simulate",
+        "--n",
+        "6",
+        "--preferences",
+        str(preferences),
+        "--db",
+        db_url,
+        "--stimuli",
+        str(stimuli),
+        "--study",
+        study,
+    )
     assert done.exit_code == 0, done.output
     assert "6 participants written, 18 answers" in done.output
     for suffix in ("csv", "parquet"):
@@ -72,8 +84,20 @@ def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, pre
         simulated = [p.id for p in store.participants(session) if p.participant_key.startswith("sim0x")]
     engine.dispose()
     assert not any("speeder" in reasons[pid] for pid in simulated)
-    again = run("survey", "simulate", "--n", "1", "--preferences", str(preferences), "--db", db_url, "--stimuli", str(stimuli),
-                "--study", study)
+    again = run(
+        "survey",
+        "simulate",
+        "--n",
+        "1",
+        "--preferences",
+        str(preferences),
+        "--db",
+        db_url,
+        "--stimuli",
+        str(stimuli),
+        "--study",
+        study,
+    )
     assert again.exit_code == 1 and "already exists; use another --seed" in again.output
 
 
@@ -113,7 +137,10 @@ def test_admin_hash_from_the_environment(db_url: str, stimuli: Path, monkeypatch
         (["export", "--db", "nonsense", "--out", "x.csv"], "not a database URL: 'nonsense'"),
         (["export", "--db", "mysql://u@h/d", "--out", "x.csv"], "unsupported database 'mysql'"),
         (["export", "--db", "sqlite://", "--out", "x.csv"], "needs a SQLite file"),
-        (["serve", "--stimuli", "/nonexistent", "--study", "data/study.toml"], "no stimulus manifest at /nonexistent/manifest.json"),
+        (
+            ["serve", "--stimuli", "/nonexistent", "--study", "data/study.toml"],
+            "no stimulus manifest at /nonexistent/manifest.json",
+        ),
         (["simulate", "--n", "2", "--preferences", "data/study.toml"], "give exactly one of --url"),
     ],
 )
@@ -137,7 +164,16 @@ def test_export_refuses_a_bad_file_name_and_an_empty_database(stimuli: Path, tmp
 
 
 def test_mismatched_study_and_stimuli_are_refused(stimuli: Path, tmp_path: Path) -> None:
-    result = run("survey", "serve", "--stimuli", str(stimuli), "--study", "data/study.toml", "--db", f"sqlite:///{tmp_path / 'x.db'}")
+    result = run(
+        "survey",
+        "serve",
+        "--stimuli",
+        str(stimuli),
+        "--study",
+        "data/study.toml",
+        "--db",
+        f"sqlite:///{tmp_path / 'x.db'}",
+    )
     assert result.exit_code == 1 and "are for study 'survey-test'" in result.output
 
 
@@ -146,20 +182,53 @@ def test_simulate_drives_the_real_survey_over_http(stimuli: Path, preferences: P
     server = Server(SurveyConfig(f"sqlite:///{tmp_path / 'sim.db'}", stimuli, stimuli / "study.toml"), workers=2)
     server.start()
     try:
-        result = run("survey", "simulate", "--n", "5", "--preferences", str(preferences), "--url", server.url,
-                     "--stimuli", str(stimuli), "--seed", "3")
+        result = run(
+            "survey",
+            "simulate",
+            "--n",
+            "5",
+            "--preferences",
+            str(preferences),
+            "--url",
+            server.url,
+            "--stimuli",
+            str(stimuli),
+            "--seed",
+            "3",
+        )
     finally:
         server.stop()
     assert result.exit_code == 0, result.output
     assert "5/5 participants completed, 20 answers acknowledged, 0 errors" in result.output
     out = tmp_path / "r.csv"
-    assert run("survey", "export", "--db", server.config.database_url, "--study", str(stimuli / "study.toml"), "--out", str(out)).exit_code == 0
+    assert (
+        run(
+            "survey",
+            "export",
+            "--db",
+            server.config.database_url,
+            "--study",
+            str(stimuli / "study.toml"),
+            "--out",
+            str(out),
+        ).exit_code
+        == 0
+    )
     assert len(pd.read_csv(out)) == 15
 
 
 @pytest.mark.parametrize(("flags", "logged"), [([], False), (["--verbose"], True)])
 def test_migrations_are_logged_only_with_verbose(tmp_path: Path, flags: list[str], logged: bool) -> None:
     """alembic's INFO lines (like httpx's, one per request) are noise unless asked for."""
-    command = [sys.executable, "-m", "spinestudy", *flags, "survey", "init-db", "--db", f"sqlite:///{tmp_path / 'new.db'}"]
+    command = [
+        sys.executable,
+        "-m",
+        "spinestudy",
+        *flags,
+        "survey",
+        "init-db",
+        "--db",
+        f"sqlite:///{tmp_path / 'new.db'}",
+    ]
     proc = subprocess.run(command, capture_output=True, text=True, check=True)
     assert ("INFO alembic.runtime.migration: Running upgrade" in proc.stderr) == logged

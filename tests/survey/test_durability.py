@@ -55,8 +55,13 @@ def stored_answers(database_url: str, prefix: str) -> list[tuple[str, str, str, 
     engine = make_engine(database_url)
     with session_factory(engine, "read")() as session:  # counting only: never queue for the writers' lock
         rows = session.execute(
-            select(Participant.participant_key, Stimulus.clip_id, TrialResponse.most_natural,
-                   TrialResponse.least_natural, TrialResponse.interact)
+            select(
+                Participant.participant_key,
+                Stimulus.clip_id,
+                TrialResponse.most_natural,
+                TrialResponse.least_natural,
+                TrialResponse.interact,
+            )
             .join(Participant, TrialResponse.participant_id == Participant.id)
             .join(Stimulus, TrialResponse.stimulus_id == Stimulus.id)
             .where(Participant.participant_key.startswith(prefix))

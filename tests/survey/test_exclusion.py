@@ -1,6 +1,5 @@
 """The exclusion rules on hand-made participants, each breaking exactly one rule."""
 
-
 from typing import ClassVar
 
 from contracts.exclusion import (
@@ -40,7 +39,9 @@ def test_same_most_least_three_times_is_the_papers_rule() -> None:
     three = [*VARIED[:7], "LL", "MM", "RR"]
     got = exclusion_reasons([person("two"), person("three")], trials("two", two) + trials("three", three), RULES)
     assert got == {"two": [], "three": [SAME_MOST_LEAST]}
-    assert exclusion_reasons([person("x")], trials("x", three), RULES.model_copy(update={"same_most_least_min_trials": 4})) == {"x": []}
+    assert exclusion_reasons(
+        [person("x")], trials("x", three), RULES.model_copy(update={"same_most_least_min_trials": 4})
+    ) == {"x": []}
 
 
 def test_one_unwatched_clip_excludes() -> None:
@@ -50,7 +51,9 @@ def test_one_unwatched_clip_excludes() -> None:
 
 def test_speeders_are_below_the_fraction_of_summed_clip_time() -> None:
     # 10 clips x 10 s = 100 s; half of it is 50 s
-    got = exclusion_reasons([person("fast", 49.0), person("ok", 50.0)], trials("fast", VARIED) + trials("ok", VARIED), RULES)
+    got = exclusion_reasons(
+        [person("fast", 49.0), person("ok", 50.0)], trials("fast", VARIED) + trials("ok", VARIED), RULES
+    )
     assert got == {"fast": [SPEEDER], "ok": []}
 
 
@@ -94,13 +97,23 @@ def test_share_rules_wait_for_three_trials() -> None:
 def test_duplicate_platform_ids_exclude_both_records() -> None:
     people = [person("1", platform_id="P"), person("2", platform_id="P"), person("3", platform_id="Q")]
     rows = trials("1", VARIED) + trials("2", VARIED) + trials("3", VARIED)
-    assert exclusion_reasons(people, rows, RULES) == {"1": [DUPLICATE_PLATFORM_ID], "2": [DUPLICATE_PLATFORM_ID], "3": []}
+    assert exclusion_reasons(people, rows, RULES) == {
+        "1": [DUPLICATE_PLATFORM_ID],
+        "2": [DUPLICATE_PLATFORM_ID],
+        "3": [],
+    }
     anonymous = [ParticipantRow("4", "anonymous", "", 1000.0), ParticipantRow("5", "anonymous", "", 1000.0)]
     assert exclusion_reasons(anonymous, [], RULES) == {"4": [], "5": []}
 
 
 def test_disabled_rules_exclude_nobody() -> None:
-    off = ExclusionRules(same_most_least_min_trials=0, require_watched_to_end=False, speeder_fraction=0.0, position_lining_share=0.0, exclude_duplicate_platform_ids=False)
+    off = ExclusionRules(
+        same_most_least_min_trials=0,
+        require_watched_to_end=False,
+        speeder_fraction=0.0,
+        position_lining_share=0.0,
+        exclude_duplicate_platform_ids=False,
+    )
     rows = trials("a", ["LL"] * 10, watched=False)
     people = [person("a", 1.0, "P"), person("b", 1.0, "P")]
     assert exclusion_reasons(people, rows, off) == {"a": [], "b": []}

@@ -60,19 +60,29 @@ def test_too_small_screens_are_refused_with_an_explanation(app, visitor) -> None
     page = me.post_form("/screen", {"width": "700", "height": "500", "pointer": "fine"})
     assert "at least 800 × 600 pixels" in page.text and "yours is 700 × 500" in page.text
     person = participant(app, "small1")
-    assert (person.screen_width, person.device_class, person.browser, person.assigned_at) == (700, "desktop", "chrome", None)
+    assert (person.screen_width, person.device_class, person.browser, person.assigned_at) == (
+        700,
+        "desktop",
+        "chrome",
+        None,
+    )
     assert me.request("GET", "/trial").url.path == "/screen"  # no way round the check
     left = me.post_form("/screen/leave", {})
     assert left.url.path == "/screened-out" and "SPINE-SCREENOUT" in left.text and "too small" in left.text
     assert participant(app, "small1").ended_reason == "screened-out:small-screen"
 
 
-@pytest.mark.parametrize(("pid", "agent", "pointer", "kind"), [
-    ("phone1", MOBILE_UA, "coarse", "mobile"),
-    ("ipad1", IPAD_UA, "coarse", "tablet"),
-    ("ipad-desktop-mode", MAC_SAFARI_UA, "coarse", "tablet"),  # iPadOS says Macintosh; the pointer tells
-])
-def test_phones_and_tablets_are_screened_out_with_the_code(app, visitor, pid: str, agent: str, pointer: str, kind: str) -> None:
+@pytest.mark.parametrize(
+    ("pid", "agent", "pointer", "kind"),
+    [
+        ("phone1", MOBILE_UA, "coarse", "mobile"),
+        ("ipad1", IPAD_UA, "coarse", "tablet"),
+        ("ipad-desktop-mode", MAC_SAFARI_UA, "coarse", "tablet"),  # iPadOS says Macintosh; the pointer tells
+    ],
+)
+def test_phones_and_tablets_are_screened_out_with_the_code(
+    app, visitor, pid: str, agent: str, pointer: str, kind: str
+) -> None:
     me = visitor(user_agent=agent)
     me.enter(PROLIFIC_PID=pid, STUDY_ID="S", SESSION_ID="X")
     me.post_form("/consent", {"consent": "accept"})
@@ -166,7 +176,10 @@ def test_video_is_served_as_webm_and_mp4_with_range_support(visitor, stimuli) ->
     assert whole.headers["accept-ranges"] == "bytes" and "private" in whole.headers["cache-control"]
     assert whole.content == (stimuli / "clips" / f"{trial['clip-id']}.webm").read_bytes()
     other = me.request("GET", mp4)
-    assert other.headers["content-type"] == "video/mp4" and other.content == (stimuli / "clips" / f"{trial['clip-id']}.mp4").read_bytes()
+    assert (
+        other.headers["content-type"] == "video/mp4"
+        and other.content == (stimuli / "clips" / f"{trial['clip-id']}.mp4").read_bytes()
+    )
     part = me.request("GET", webm, headers={"Range": "bytes=10-29"})
     assert part.status_code == 206 and part.content == whole.content[10:30]
     assert part.headers["content-range"] == f"bytes 10-29/{len(whole.content)}"
@@ -178,7 +191,9 @@ def test_most_equals_least_is_confirmed_under_warn_and_recorded(app, visitor) ->
     asked = me.answer(most="M", least="M")
     assert asked.status_code == 422 and "confirm" in asked.json()["error"]
     assert me.answer(most="M", least="M", confirm_same=True).status_code == 200
-    (stored,) = [r for r in rows(app, TrialResponse, participant_id=participant(app, "same1").id) if r.most_natural == "M"]
+    (stored,) = [
+        r for r in rows(app, TrialResponse, participant_id=participant(app, "same1").id) if r.most_natural == "M"
+    ]
     assert stored.least_natural == "M" and stored.same_confirmed
 
 
@@ -258,7 +273,9 @@ def test_page_loads_do_not_wait_for_sqlite_writers(stimuli, tmp_path) -> None:
 
 
 @pytest.mark.parametrize(("kind", "sqlite_level", "postgres_level"), [("durable", 2, "on"), ("fast", 1, "off")])
-def test_durable_sessions_flush_to_disk_and_fast_ones_do_not(app, kind: str, sqlite_level: int, postgres_level: str) -> None:
+def test_durable_sessions_flush_to_disk_and_fast_ones_do_not(
+    app, kind: str, sqlite_level: int, postgres_level: str
+) -> None:
     from sqlalchemy import text
 
     from survey_app.db import session_factory

@@ -29,11 +29,30 @@ LOGIN_TABLES = ("throttle", "login_attempt")
 # Text as an attacker sends it: any code point, lone surrogates and NUL included, plus known troublemakers.
 nasty_text = st.one_of(
     st.text(st.characters(exclude_categories=()), max_size=40),
-    st.sampled_from(["\x00", "\ud800", "x\n", "=HYPERLINK(\"http://x\")", "-2+3", "@SUM(1)", "9" * 30, "L", "M", "R",
-                     "play", "ended", "practice", "walk-foot-stiffness-v0", "a" * 3000]),
+    st.sampled_from(
+        [
+            "\x00",
+            "\ud800",
+            "x\n",
+            '=HYPERLINK("http://x")',
+            "-2+3",
+            "@SUM(1)",
+            "9" * 30,
+            "L",
+            "M",
+            "R",
+            "play",
+            "ended",
+            "practice",
+            "walk-foot-stiffness-v0",
+            "a" * 3000,
+        ]
+    ),
 )
 numbers = st.one_of(
-    st.integers(), st.integers(min_value=2**31, max_value=2**70), st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(),
+    st.integers(min_value=2**31, max_value=2**70),
+    st.floats(allow_nan=True, allow_infinity=True),
 )
 json_values = st.recursive(
     st.one_of(st.none(), st.booleans(), numbers, nasty_text),
@@ -42,8 +61,13 @@ json_values = st.recursive(
 )
 EVENT_FIELDS = {"clip_id": nasty_text, "kind": nasty_text, "media_time_s": json_values}
 ANSWER_FIELDS = {
-    "clip_id": nasty_text, "idempotency_key": nasty_text, "most_natural": nasty_text, "least_natural": nasty_text,
-    "interact": nasty_text, "reason": nasty_text, "confirm_same": json_values,
+    "clip_id": nasty_text,
+    "idempotency_key": nasty_text,
+    "most_natural": nasty_text,
+    "least_natural": nasty_text,
+    "interact": nasty_text,
+    "reason": nasty_text,
+    "confirm_same": json_values,
 }
 
 
@@ -53,12 +77,15 @@ def shaped(fields: dict[str, st.SearchStrategy]) -> st.SearchStrategy:
 
 
 def raw_query(pairs: list[tuple[str, str]]) -> str:
-    return "&".join(f"{quote(k.encode('utf-8', 'surrogatepass'))}={quote(v.encode('utf-8', 'surrogatepass'))}" for k, v in pairs)
+    return "&".join(
+        f"{quote(k.encode('utf-8', 'surrogatepass'))}={quote(v.encode('utf-8', 'surrogatepass'))}" for k, v in pairs
+    )
 
 
 query_pairs = st.lists(
     st.tuples(
-        st.sampled_from(["PROLIFIC_PID", "STUDY_ID", "SESSION_ID", "workerId", "assignmentId", "hitId", "x"]) | nasty_text,
+        st.sampled_from(["PROLIFIC_PID", "STUDY_ID", "SESSION_ID", "workerId", "assignmentId", "hitId", "x"])
+        | nasty_text,
         nasty_text,
     ),
     max_size=4,
@@ -94,7 +121,9 @@ def people(fuzz_app: Flask) -> Iterator[dict[str, Visitor]]:
 def check(app: Flask, send, skip: tuple[str, ...] = ()) -> httpx.Response:
     before = database_digest(app, skip)
     response = send()
-    assert response.status_code < 500, response.get_data(as_text=True)[:500] if hasattr(response, "get_data") else response.text[:500]
+    assert response.status_code < 500, (
+        response.get_data(as_text=True)[:500] if hasattr(response, "get_data") else response.text[:500]
+    )
     if response.status_code >= 400:
         assert database_digest(app, skip) == before, f"a {response.status_code} changed the database"
     return response
@@ -105,8 +134,9 @@ def post_raw(me: Visitor, url: str, content: bytes, content_type: str = "applica
 
 
 @FUZZ
-@given(who=st.sampled_from(["participant", "stranger"]), url=st.sampled_from(["/api/event", "/api/answer"]),
-       data=st.data())
+@given(
+    who=st.sampled_from(["participant", "stranger"]), url=st.sampled_from(["/api/event", "/api/answer"]), data=st.data()
+)
 def test_api_bodies(fuzz_app: Flask, people: dict[str, Visitor], who: str, url: str, data: st.DataObject) -> None:
     body = data.draw(shaped(EVENT_FIELDS if url.endswith("event") else ANSWER_FIELDS))
     me = people[who]
@@ -114,31 +144,58 @@ def test_api_bodies(fuzz_app: Flask, people: dict[str, Visitor], who: str, url: 
 
 
 @FUZZ
-@given(url=st.sampled_from(["/api/event", "/api/answer"]), content=st.binary(max_size=200) | st.sampled_from(
-    [b"[" * 5000 + b"]" * 5000, b'{"clip_id": "\\ud800"}', b"\xff\xfe", b"null", b'"text"', b"1e999"]),
-    content_type=st.sampled_from(["application/json", "text/plain", "application/x-www-form-urlencoded", ""]))
-def test_api_raw_bodies(fuzz_app: Flask, people: dict[str, Visitor], url: str, content: bytes, content_type: str) -> None:
+@given(
+    url=st.sampled_from(["/api/event", "/api/answer"]),
+    content=st.binary(max_size=200)
+    | st.sampled_from(
+        [b"[" * 5000 + b"]" * 5000, b'{"clip_id": "\\ud800"}', b"\xff\xfe", b"null", b'"text"', b"1e999"]
+    ),
+    content_type=st.sampled_from(["application/json", "text/plain", "application/x-www-form-urlencoded", ""]),
+)
+def test_api_raw_bodies(
+    fuzz_app: Flask, people: dict[str, Visitor], url: str, content: bytes, content_type: str
+) -> None:
     check(fuzz_app, lambda: post_raw(people["participant"], url, content, content_type))
 
 
-PAGES = ["/", "/consent", "/screen", "/screenout", "/instructions", "/start-practice", "/trial", "/complete",
-         "/admin", "/admin/login", "/admin/export.csv", "/admin/export.parquet"]
+PAGES = [
+    "/",
+    "/consent",
+    "/screen",
+    "/screenout",
+    "/instructions",
+    "/start-practice",
+    "/trial",
+    "/complete",
+    "/admin",
+    "/admin/login",
+    "/admin/export.csv",
+    "/admin/export.parquet",
+]
 
 
 @FUZZ
-@given(who=st.sampled_from(["participant", "pending", "admin", "stranger"]), page=st.sampled_from(PAGES),
-       pairs=query_pairs, method=st.sampled_from(["GET", "HEAD"]))
-def test_pages_with_any_query(fuzz_app: Flask, people: dict[str, Visitor], who: str, page: str,
-                              pairs: list[tuple[str, str]], method: str) -> None:
+@given(
+    who=st.sampled_from(["participant", "pending", "admin", "stranger"]),
+    page=st.sampled_from(PAGES),
+    pairs=query_pairs,
+    method=st.sampled_from(["GET", "HEAD"]),
+)
+def test_pages_with_any_query(
+    fuzz_app: Flask, people: dict[str, Visitor], who: str, page: str, pairs: list[tuple[str, str]], method: str
+) -> None:
     me = people[who]
     check(fuzz_app, lambda: me.http.request(method, f"{page}?{raw_query(pairs)}" if pairs else page))
 
 
 @FUZZ
-@given(who=st.sampled_from(["participant", "pending", "admin", "stranger"]),
-       page=st.sampled_from(["/consent", "/screen", "/admin/login", "/admin/logout"]),
-       fields=st.lists(st.tuples(st.sampled_from(["consent", "width", "height", "password"]) | nasty_text, nasty_text),
-                       max_size=3))
+@given(
+    who=st.sampled_from(["participant", "pending", "admin", "stranger"]),
+    page=st.sampled_from(["/consent", "/screen", "/admin/login", "/admin/logout"]),
+    fields=st.lists(
+        st.tuples(st.sampled_from(["consent", "width", "height", "password"]) | nasty_text, nasty_text), max_size=3
+    ),
+)
 def test_forms(fuzz_app: Flask, people: dict[str, Visitor], who: str, page: str, fields: list[tuple[str, str]]) -> None:
     me = people[who]
     if page == "/admin/logout" and who == "admin":
@@ -149,13 +206,17 @@ def test_forms(fuzz_app: Flask, people: dict[str, Visitor], who: str, page: str,
 
 
 @FUZZ
-@given(who=st.sampled_from(["participant", "admin", "stranger"]), segment=nasty_text,
-       prefix=st.sampled_from(["/media/", "/admin/export."]))
+@given(
+    who=st.sampled_from(["participant", "admin", "stranger"]),
+    segment=nasty_text,
+    prefix=st.sampled_from(["/media/", "/admin/export."]),
+)
 def test_path_segments(fuzz_app: Flask, people: dict[str, Visitor], who: str, segment: str, prefix: str) -> None:
     # Werkzeug's own client: httpx's WSGI transport puts non-Latin-1 paths into the environ, which no server does.
     client = fuzz_app.test_client()
     client.set_cookie("session", people[who].http.cookies.get("session", ""))
     path = prefix + quote(segment.encode("utf-8", "surrogatepass"), safe="")
+
     def send():  # read and close the body: a streamed clip would otherwise keep its file open
         response = client.get(path)
         response.get_data()

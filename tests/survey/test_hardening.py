@@ -49,12 +49,20 @@ def refused(app: Flask, send, status: int, message: str) -> httpx.Response:
 
 
 def raw_json(me: Visitor, url: str, content: str) -> httpx.Response:
-    return me.http.post(url, content=content.encode(), headers={"Content-Type": "application/json", "X-CSRFToken": me.csrf})
+    return me.http.post(
+        url, content=content.encode(), headers={"Content-Type": "application/json", "X-CSRFToken": me.csrf}
+    )
 
 
 def answer_body(trial: dict[str, str], **change: object) -> dict[str, object]:
-    return {"clip_id": trial["clip-id"], "idempotency_key": trial["key"], "most_natural": "L", "least_natural": "R",
-            "interact": "L", **change}
+    return {
+        "clip_id": trial["clip-id"],
+        "idempotency_key": trial["key"],
+        "most_natural": "L",
+        "least_natural": "R",
+        "interact": "L",
+        **change,
+    }
 
 
 def study_toml(**survey: object) -> str:
@@ -89,12 +97,16 @@ def own_app(stimuli: Path):
 
 
 def client(app: Flask, remote_addr: str = "127.0.0.1", headers: dict[str, str] | None = None) -> Visitor:
-    http = httpx.Client(transport=httpx.WSGITransport(app=app, remote_addr=remote_addr), base_url="http://testserver",
-                        headers=headers or {})
+    http = httpx.Client(
+        transport=httpx.WSGITransport(app=app, remote_addr=remote_addr),
+        base_url="http://testserver",
+        headers=headers or {},
+    )
     return Visitor(http, retry_for_s=0)
 
 
 # --- input that used to give 500 --------------------------------------------------------------
+
 
 def test_inputs_that_gave_500_get_a_4xx_and_change_nothing(app, visitor) -> None:
     me = visitor()
@@ -170,17 +182,31 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
     with sessions() as first:
         person = first.scalars(select(Participant).filter_by(participant_key="h-race")).one()
         assignment = store.assignment_for_clip(first, person, trial["clip-id"])
-        first.add(TrialResponse(assignment_id=assignment.id, participant_id=person.id, stimulus_id=assignment.stimulus_id,
-                                idempotency_key="f" * 32, most_natural="L", least_natural="R", interact="L",
-                                watched_to_end=True))
+        first.add(
+            TrialResponse(
+                assignment_id=assignment.id,
+                participant_id=person.id,
+                stimulus_id=assignment.stimulus_id,
+                idempotency_key="f" * 32,
+                most_natural="L",
+                least_natural="R",
+                interact="L",
+                watched_to_end=True,
+            )
+        )
         first.flush()  # holds the unique keys (PostgreSQL) or the write lock (SQLite) until the commit
         outcome: list[object] = []
 
         def second() -> None:
             with sessions() as other:
                 racer = other.get(Participant, person.id)
-                answer = Answer(clip_id=trial["clip-id"], idempotency_key="s" * 32, most_natural="M",
-                                least_natural="R", interact="M")
+                answer = Answer(
+                    clip_id=trial["clip-id"],
+                    idempotency_key="s" * 32,
+                    most_natural="M",
+                    least_natural="R",
+                    interact="M",
+                )
                 try:
                     outcome.append(store.submit_answer(other, racer, answer, store.AnswerRules("warn", 2)))
                 except Exception as err:
@@ -193,11 +219,14 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
     thread.join(10)
     (result,) = outcome
     assert isinstance(result, store.Rejected) and result.kind == "answered", result
-    (stored,) = [r for r in rows(app, TrialResponse, participant_id=person.id) if r.stimulus_id == assignment.stimulus_id]
+    (stored,) = [
+        r for r in rows(app, TrialResponse, participant_id=person.id) if r.stimulus_id == assignment.stimulus_id
+    ]
     assert stored.idempotency_key == "f" * 32
 
 
 # --- playback events -------------------------------------------------------------------------
+
 
 def test_events_are_limited_per_trial(app, visitor, stimuli) -> None:
     me = visitor()
@@ -205,8 +234,12 @@ def test_events_are_limited_per_trial(app, visitor, stimuli) -> None:
     limit = load_study(stimuli / "study.toml").survey.max_events_per_trial
     for _ in range(limit):
         assert me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "pause"}).status_code == 200
-    refused(app, lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "play"}), 429,
-            f"limit of {limit} playback events")
+    refused(
+        app,
+        lambda: me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "play"}),
+        429,
+        f"limit of {limit} playback events",
+    )
 
 
 def test_ended_is_refused_for_a_trial_not_yet_shown(app, visitor) -> None:
@@ -216,7 +249,9 @@ def test_ended_is_refused_for_a_trial_not_yet_shown(app, visitor) -> None:
     person = rows(app, Participant, participant_key="h-unshown")[0]
     later = next(a for a in rows(app, Assignment, participant_id=person.id) if a.trial_index == 0)
     clip_id = rows(app, Stimulus, id=later.stimulus_id)[0].clip_id
-    refused(app, lambda: me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended"}), 409, "not your current trial")
+    refused(
+        app, lambda: me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended"}), 409, "not your current trial"
+    )
 
 
 def test_head_does_not_stamp_a_trial_as_started(app, visitor) -> None:
@@ -236,6 +271,7 @@ def test_head_does_not_stamp_a_trial_as_started(app, visitor) -> None:
 
 # --- two tabs, lost sessions ------------------------------------------------------------------
 
+
 def test_a_second_tab_is_told_its_different_answer_was_not_stored(app, visitor) -> None:
     me = visitor()
     me.start("h-tabs")
@@ -244,8 +280,12 @@ def test_a_second_tab_is_told_its_different_answer_was_not_stored(app, visitor) 
     assert tab_a["clip-id"] == tab_b["clip-id"] and tab_a["key"] != tab_b["key"]
     me.watch(tab_a["clip-id"])
     assert me.post_json("/api/answer", answer_body(tab_a)).status_code == 200
-    response = refused(app, lambda: me.post_json("/api/answer", answer_body(tab_b, most_natural="M", interact="M")), 409,
-                       "already answered, perhaps in another tab")
+    response = refused(
+        app,
+        lambda: me.post_json("/api/answer", answer_body(tab_b, most_natural="M", interact="M")),
+        409,
+        "already answered, perhaps in another tab",
+    )
     assert response.json()["kind"] == "answered" and response.json()["next"] == "/trial"
     person = rows(app, Participant, participant_key="h-tabs")[0]
     stored = [r for r in rows(app, TrialResponse, participant_id=person.id) if r.idempotency_key == tab_a["key"]]
@@ -283,6 +323,7 @@ def test_the_shipped_study_refuses_anonymous_visitors() -> None:
 
 
 # --- admin sessions and passwords -------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def admin_app(app: Flask) -> Flask:
@@ -356,6 +397,7 @@ def test_a_rotated_key_drops_participant_cookies_and_the_link_recovers_them(tmp_
 
 # --- the login throttle -----------------------------------------------------------------------
 
+
 def test_backoff_doubles_after_the_free_failures_and_is_forgotten() -> None:
     policy = throttle.Backoff(free=5, base_s=2.0, cap_s=900.0, forget_after=timedelta(hours=1))
     assert [policy.lock_for(n).total_seconds() for n in (5, 6, 7, 8, 20)] == [2, 4, 8, 16, 900]
@@ -394,8 +436,9 @@ def login_server(survey_config: SurveyConfig, admin_app: Flask):
     running.stop()
 
 
-def guess(url: str, addr: str, password: str, barrier: threading.Barrier | None = None,
-          http: httpx.Client | None = None) -> httpx.Response:
+def guess(
+    url: str, addr: str, password: str, barrier: threading.Barrier | None = None, http: httpx.Client | None = None
+) -> httpx.Response:
     own = http is None
     http = http or httpx.Client(base_url=url, timeout=30, headers={"X-Forwarded-For": addr})
     try:
@@ -418,8 +461,10 @@ def test_login_lockout_is_atomic_per_address_and_global_and_spares_the_real_admi
 
     barrier = threading.Barrier(60)
     results: list[int] = []
-    threads = [threading.Thread(target=lambda: results.append(guess(url, "10.1.0.1", "wrong guess", barrier).status_code))
-               for _ in range(60)]
+    threads = [
+        threading.Thread(target=lambda: results.append(guess(url, "10.1.0.1", "wrong guess", barrier).status_code))
+        for _ in range(60)
+    ]
     for thread in threads:
         thread.start()
     for thread in threads:
@@ -443,10 +488,16 @@ def test_login_lockout_is_atomic_per_address_and_global_and_spares_the_real_admi
 
 # --- entry rate limit -------------------------------------------------------------------------
 
+
 def test_entry_is_limited_per_address_behind_a_proxy(tmp_path, own_app) -> None:
     app, _ = own_app(tmp_path, {"entry_limit_per_address": 3}, proxies=1)
     for i in range(3):
-        assert client(app, headers={"X-Forwarded-For": "203.0.113.7"}).enter(PROLIFIC_PID=f"h-rate{i}", STUDY_ID="S").url.path == "/consent"
+        assert (
+            client(app, headers={"X-Forwarded-For": "203.0.113.7"})
+            .enter(PROLIFIC_PID=f"h-rate{i}", STUDY_ID="S")
+            .url.path
+            == "/consent"
+        )
         bot = client(app, headers={"X-Forwarded-For": "203.0.113.7"})
     bot.enter(PROLIFIC_PID="h-rate-bot", STUDY_ID="S")
     for i in range(3):
@@ -473,11 +524,15 @@ def test_without_proxies_a_forged_forwarded_for_does_not_dodge_the_limit(tmp_pat
 
 # --- security headers and CSV export ----------------------------------------------------------
 
+
 def test_security_headers_on_pages_api_and_media(visitor) -> None:
     me = visitor()
     trial = me.start("h-headers")
-    for response in (me.request("GET", "/trial"), me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "pause"}),
-                     me.request("GET", SOURCE.search(me.request("GET", "/trial").text).group(1))):
+    for response in (
+        me.request("GET", "/trial"),
+        me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "pause"}),
+        me.request("GET", SOURCE.search(me.request("GET", "/trial").text).group(1)),
+    ):
         headers = response.headers
         assert "frame-ancestors 'none'" in headers["content-security-policy"]
         assert "script-src 'self'" in headers["content-security-policy"]
@@ -493,12 +548,25 @@ def test_csv_exports_cannot_run_formulas(admin_app, visitor, tmp_path, survey_co
     for reason in reasons[:3]:
         assert me.answer(reason=reason).status_code == 200
     admin = logged_in(admin_app, "10.30.0.1")
-    exported = pd.read_csv(pd.io.common.BytesIO(admin.request("GET", "/admin/export.csv").content), keep_default_na=False)
+    exported = pd.read_csv(
+        pd.io.common.BytesIO(admin.request("GET", "/admin/export.csv").content), keep_default_na=False
+    )
     mine = exported[exported.participant_id == "h-formula"]
     assert sorted(mine.reason) == sorted(f"'{r}" for r in reasons[:3])
     out = tmp_path / "r.csv"
-    result = CliRunner().invoke(cli, ["survey", "export", "--db", survey_config.database_url, "--study",
-                                      str(survey_config.study_file), "--out", str(out)])
+    result = CliRunner().invoke(
+        cli,
+        [
+            "survey",
+            "export",
+            "--db",
+            survey_config.database_url,
+            "--study",
+            str(survey_config.study_file),
+            "--out",
+            str(out),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert all(not str(v).startswith(("=", "+", "@", "-")) for v in pd.read_csv(out, keep_default_na=False).reason)
     parquet = pd.read_parquet(pd.io.common.BytesIO(admin.request("GET", "/admin/export.parquet").content))
@@ -506,6 +574,7 @@ def test_csv_exports_cannot_run_formulas(admin_app, visitor, tmp_path, survey_co
 
 
 # --- manifest versioning ----------------------------------------------------------------------
+
 
 def test_a_changed_manifest_is_refused_with_what_to_do(tmp_path, own_app) -> None:
     app, stimuli = own_app(tmp_path)
@@ -519,7 +588,9 @@ def test_a_changed_manifest_is_refused_with_what_to_do(tmp_path, own_app) -> Non
         create_app(config)
     assert "use a new database" in str(err.value) and "spinestudy survey migrate-manifest" in str(err.value)
     assert "\n" not in str(err.value)
-    refused_migration = CliRunner().invoke(cli, ["survey", "migrate-manifest", "--db", config.database_url, "--stimuli", str(stimuli)])
+    refused_migration = CliRunner().invoke(
+        cli, ["survey", "migrate-manifest", "--db", config.database_url, "--stimuli", str(stimuli)]
+    )
     assert refused_migration.exit_code == 1 and "need a new database" in refused_migration.output
 
     manifest = json.loads(original)  # only a re-encoded file: a new hash under a new name
@@ -529,7 +600,9 @@ def test_a_changed_manifest_is_refused_with_what_to_do(tmp_path, own_app) -> Non
     (stimuli / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(SpineStudyError, match="sha256"):
         create_app(config)
-    migrated = CliRunner().invoke(cli, ["survey", "migrate-manifest", "--db", config.database_url, "--stimuli", str(stimuli)])
+    migrated = CliRunner().invoke(
+        cli, ["survey", "migrate-manifest", "--db", config.database_url, "--stimuli", str(stimuli)]
+    )
     assert migrated.exit_code == 0 and "2 change(s) adopted" in migrated.output, migrated.output
     again = create_app(config)
     assert rows(again, Stimulus, clip_id=clip["clip_id"])[0].file == "clips/reencoded.webm"
@@ -537,6 +610,7 @@ def test_a_changed_manifest_is_refused_with_what_to_do(tmp_path, own_app) -> Non
 
 
 # --- outages ----------------------------------------------------------------------------------
+
 
 @pytest.fixture
 def short_waits(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -551,7 +625,9 @@ def test_sqlite_locked_by_another_process_is_a_503_that_retries(tmp_path, short_
     holder.execute("BEGIN IMMEDIATE")
     try:
         started = time.monotonic()
-        busy = me.http.post("/api/event", json={"clip_id": trial["clip-id"], "kind": "play"}, headers={"X-CSRFToken": me.csrf})
+        busy = me.http.post(
+            "/api/event", json={"clip_id": trial["clip-id"], "kind": "play"}, headers={"X-CSRFToken": me.csrf}
+        )
         assert busy.status_code == 503 and busy.json()["kind"] == "unavailable" and busy.headers["retry-after"] == "5"
         assert time.monotonic() - started < 3
         assert me.http.get("/trial").status_code == 200  # reading pages goes on
@@ -585,7 +661,9 @@ def test_a_full_disk_is_a_friendly_503_page(tmp_path, short_waits, own_app) -> N
         clip_id = participant_page_data(me.http.get("/trial").text)["clip-id"]
         statuses = []
         for _ in range(25):  # SQLite reuses the WAL space it has; the first write needing more hits the full disk
-            response = me.http.post("/api/event", json={"clip_id": clip_id, "kind": "pause"}, headers={"X-CSRFToken": me.csrf})
+            response = me.http.post(
+                "/api/event", json={"clip_id": clip_id, "kind": "pause"}, headers={"X-CSRFToken": me.csrf}
+            )
             statuses.append(response.status_code)
             if response.status_code == 503:
                 break
@@ -612,7 +690,9 @@ def test_postgres_lock_waits_end_in_a_503(app, visitor, short_waits) -> None:
     with holder.connect() as conn:
         conn.execute(text("LOCK TABLE event IN ACCESS EXCLUSIVE MODE"))
         started = time.monotonic()
-        busy = me.http.post("/api/event", json={"clip_id": trial["clip-id"], "kind": "play"}, headers={"X-CSRFToken": me.csrf})
+        busy = me.http.post(
+            "/api/event", json={"clip_id": trial["clip-id"], "kind": "play"}, headers={"X-CSRFToken": me.csrf}
+        )
         assert busy.status_code == 503 and "busy" in busy.json()["error"]
         assert time.monotonic() - started < 3
         conn.rollback()
@@ -632,6 +712,7 @@ def test_outage_errors_are_told_from_bugs() -> None:
 
 
 # --- one database session per request ---------------------------------------------------------
+
 
 def test_each_request_holds_one_connection_at_a_time(tmp_path, own_app) -> None:
     app, _ = own_app(tmp_path)
@@ -657,4 +738,11 @@ def test_each_request_holds_one_connection_at_a_time(tmp_path, own_app) -> None:
 def test_every_view_declares_its_inputs(app) -> None:
     """The one validation layer: create_app refuses a view without `accepts`; here is the list it checked."""
     declared = {name: view.accepts for name, view in app.view_functions.items() if name != "static"}
-    assert {"participant.entry", "participant.consent", "api.answer", "api.event", "admin.login", "admin.export"} <= set(declared)
+    assert {
+        "participant.entry",
+        "participant.consent",
+        "api.answer",
+        "api.event",
+        "admin.login",
+        "admin.export",
+    } <= set(declared)

@@ -6,7 +6,13 @@ from survey_app.device import browser_family, device_class
 from survey_app.inputs import Answer, EntryQuery, EventBody, Rejected, ScreenForm, limit_reason, parse
 from survey_app.store import check_most_least
 
-GOOD = {"clip_id": "walk-a-b-v0", "idempotency_key": "k" * 32, "most_natural": "L", "least_natural": "R", "interact": "M"}
+GOOD = {
+    "clip_id": "walk-a-b-v0",
+    "idempotency_key": "k" * 32,
+    "most_natural": "L",
+    "least_natural": "R",
+    "interact": "M",
+}
 
 
 def answer(payload: object, reason_max: int = 1000) -> Answer:
@@ -98,13 +104,29 @@ def test_most_least_policies() -> None:
 @pytest.mark.parametrize(
     ("agent", "browser", "device"),
     [
-        ("Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0.0.0 Safari/537.36", "chrome", "desktop"),
+        (
+            "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0.0.0 Safari/537.36",
+            "chrome",
+            "desktop",
+        ),
         ("Mozilla/5.0 (Windows NT 10.0; Win64; x64; rv:133.0) Gecko/20100101 Firefox/133.0", "firefox", "desktop"),
-        ("Mozilla/5.0 (iPhone; CPU iPhone OS 17_0 like Mac OS X) AppleWebKit/605.1.15 (KHTML, like Gecko) "
-         "Version/17.0 Mobile/15E148 Safari/604.1", "safari", "mobile"),
-        ("Mozilla/5.0 (Linux; Android 14; SM-X710) AppleWebKit/537.36 (KHTML, like Gecko) "
-         "Chrome/130.0 Safari/537.36", "chrome", "tablet"),
-        ("Mozilla/5.0 (Windows NT 10.0) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0 Safari/537.36 Edg/130.0", "edge", "desktop"),
+        (
+            "Mozilla/5.0 (iPhone; CPU iPhone OS 17_0 like Mac OS X) AppleWebKit/605.1.15 (KHTML, like Gecko) "
+            "Version/17.0 Mobile/15E148 Safari/604.1",
+            "safari",
+            "mobile",
+        ),
+        (
+            "Mozilla/5.0 (Linux; Android 14; SM-X710) AppleWebKit/537.36 (KHTML, like Gecko) "
+            "Chrome/130.0 Safari/537.36",
+            "chrome",
+            "tablet",
+        ),
+        (
+            "Mozilla/5.0 (Windows NT 10.0) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0 Safari/537.36 Edg/130.0",
+            "edge",
+            "desktop",
+        ),
         ("curl/8.0", "other", "desktop"),
     ],
 )

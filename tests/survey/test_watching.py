@@ -27,7 +27,7 @@ PASSWORD = "review and pay with this secret"
 STRICT = {"min_watch_fraction": 0.9}  # a 2 s clip must take 1.8 s from play to ended
 
 
-ATTENTION_OFF = STUDY_TOML[STUDY_TOML.index("[survey.attention]"):STUDY_TOML.index("[exclusion]")]
+ATTENTION_OFF = STUDY_TOML[STUDY_TOML.index("[survey.attention]") : STUDY_TOML.index("[exclusion]")]
 
 
 def study_toml(survey: dict[str, object], tables: str = "", attention: str | None = None) -> str:
@@ -36,7 +36,7 @@ def study_toml(survey: dict[str, object], tables: str = "", attention: str | Non
     for header in (line for line in tables.splitlines() if line.startswith("[survey.endings.")):
         start = text.find(header)
         if start >= 0:  # the conftest's own entry for this ending gives way
-            text = text[:start] + text[text.index("\n\n", start) + 2:]
+            text = text[:start] + text[text.index("\n\n", start) + 2 :]
     lines = text.splitlines()
     for key, value in survey.items():
         found = [i for i, old in enumerate(lines) if old.startswith(f"{key} = ")]
@@ -52,7 +52,9 @@ def study_toml(survey: dict[str, object], tables: str = "", attention: str | Non
 def make_app(stimuli: Path, tmp_path: Path):
     made: list[Flask] = []
 
-    def make(survey: dict[str, object] | None = None, tables: str = "", attention: str | None = None, **config: object) -> Flask:
+    def make(
+        survey: dict[str, object] | None = None, tables: str = "", attention: str | None = None, **config: object
+    ) -> Flask:
         copy = tmp_path / f"stimuli{len(made)}"
         shutil.copytree(stimuli, copy)
         (copy / "study.toml").write_text(study_toml(survey or {}, tables, attention))
@@ -78,8 +80,13 @@ def event(me: Visitor, clip_id: str, kind: str) -> httpx.Response:
 
 
 def answer_body(page: dict[str, str], most: str = "L", least: str = "R", interact: str = "L") -> dict[str, object]:
-    return {"clip_id": page["clip-id"], "idempotency_key": page["key"], "most_natural": most, "least_natural": least,
-            "interact": interact}
+    return {
+        "clip_id": page["clip-id"],
+        "idempotency_key": page["key"],
+        "most_natural": most,
+        "least_natural": least,
+        "interact": interact,
+    }
 
 
 def start(me: Visitor, pid: str) -> dict[str, str]:
@@ -90,6 +97,7 @@ def start(me: Visitor, pid: str) -> dict[str, str]:
 
 # --- the server verifies watching -------------------------------------------------------------
 
+
 def test_a_client_that_never_fetches_the_clips_cannot_get_the_completion_code(make_app) -> None:
     app = make_app(STRICT)
     bot = client(app)
@@ -97,13 +105,19 @@ def test_a_client_that_never_fetches_the_clips_cannot_get_the_completion_code(ma
     assert event(bot, page["clip-id"], "play").status_code == 200
     time.sleep(2.1)  # longer than the clip: only the missing download gives it away
     refused = event(bot, page["clip-id"], "ended")
-    assert refused.status_code == 409 and refused.json()["kind"] == "unwatched" and "did not load" in refused.json()["error"]
+    assert (
+        refused.status_code == 409
+        and refused.json()["kind"] == "unwatched"
+        and "did not load" in refused.json()["error"]
+    )
     blocked = bot.post_json("/api/answer", answer_body(page))
     assert blocked.status_code == 409 and "watched to its end" in blocked.json()["error"]
     assert bot.request("GET", "/complete").url.path == "/trial"
     assert "TEST-DONE-42" not in bot.request("GET", "/").text
     person = rows(app, Participant, participant_key="bot1")[0]
-    kinds = [e.kind for a in rows(app, Assignment, participant_id=person.id) for e in rows(app, Event, assignment_id=a.id)]
+    kinds = [
+        e.kind for a in rows(app, Assignment, participant_id=person.id) for e in rows(app, Event, assignment_id=a.id)
+    ]
     assert "ended-refused" in kinds and person.completed_at is None
 
 
@@ -137,11 +151,20 @@ def test_an_ended_a_fraction_of_a_millisecond_early_is_told_to_wait_not_given_up
     assert event(me, page["clip-id"], "play").status_code == 200
     with app.extensions["spinestudy"]["sessions"]() as session:
         person = session.scalars(select(Participant).filter_by(participant_key="early1")).one()
-        played = session.scalars(select(Assignment).filter_by(participant_id=person.id, first_ended_at=None)
-                                 .where(Assignment.play_started_at.is_not(None))).one().play_started_at
+        played = (
+            session.scalars(
+                select(Assignment)
+                .filter_by(participant_id=person.id, first_ended_at=None)
+                .where(Assignment.play_started_at.is_not(None))
+            )
+            .one()
+            .play_started_at
+        )
         rules = store.WatchRules(30, 0.9)
         with pytest.raises(Rejected) as refused:  # 1.8 s are needed; 0.2 ms are missing
-            store.record_event(session, person, page["clip-id"], "ended", None, rules, at=played + timedelta(seconds=1.7998))
+            store.record_event(
+                session, person, page["clip-id"], "ended", None, rules, at=played + timedelta(seconds=1.7998)
+            )
         assert refused.value.kind == "unwatched" and refused.value.extra["wait_s"] == 0.001
         session.rollback()
         store.record_event(session, person, page["clip-id"], "ended", None, rules, at=played + timedelta(seconds=1.8))
@@ -181,8 +204,11 @@ def test_production_media_is_authorised_by_the_app_and_sent_by_the_proxy(make_ap
 
 # --- failed playback, endings ----------------------------------------------------------------
 
+
 def test_a_clip_that_fails_leads_to_the_technical_problem_code_and_leaves_balancing(make_app) -> None:
-    app = make_app({}, '[survey.endings.technical_problem]\ncode = "TECH-9"\nurl = "https://app.prolific.test/c?cc={code}"\n')
+    app = make_app(
+        {}, '[survey.endings.technical_problem]\ncode = "TECH-9"\nurl = "https://app.prolific.test/c?cc={code}"\n'
+    )
     me = client(app)
     page = start(me, "broken1")
     unfounded = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "error"})
@@ -228,16 +254,24 @@ def test_every_ending_has_its_code_and_redirect(make_app) -> None:
 
 def test_tablets_can_be_allowed(make_app) -> None:
     app = make_app({"allow_tablet": True})
-    me = Visitor(httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver", headers={
-        "User-Agent": "Mozilla/5.0 (iPad; CPU OS 17_0 like Mac OS X) AppleWebKit/605.1.15 (KHTML, like Gecko) "
-                      "Version/17.0 Mobile/15E148 Safari/604.1"}),
-        retry_for_s=0)
+    me = Visitor(
+        httpx.Client(
+            transport=httpx.WSGITransport(app=app),
+            base_url="http://testserver",
+            headers={
+                "User-Agent": "Mozilla/5.0 (iPad; CPU OS 17_0 like Mac OS X) AppleWebKit/605.1.15 (KHTML, like Gecko) "
+                "Version/17.0 Mobile/15E148 Safari/604.1"
+            },
+        ),
+        retry_for_s=0,
+    )
     assert me.consent_and_check_screen(PROLIFIC_PID="ipad2", STUDY_ID="S").url.path == "/instructions"
 
 
 # --- attention checks ------------------------------------------------------------------------
 
 CHECKS = '[survey.attention]\ncount = 2\npositions = [1, 3]\nkind = "instructed"\nfail_limit = 2\n\n'
+
 
 def run_through(me: Visitor, fail: int) -> list[str]:
     """Answer the whole study, failing the first `fail` attention checks; returns the instructions seen."""
@@ -302,6 +336,7 @@ def test_attention_checks_take_their_places_and_are_scored(make_app) -> None:
 
 # --- review and pay --------------------------------------------------------------------------
 
+
 def test_review_lists_everyone_and_every_table_downloads_with_its_codebook(make_app) -> None:
     app = make_app({"bonus_amount": 0.5})
     with app.extensions["spinestudy"]["sessions"]() as session:
@@ -320,9 +355,16 @@ def test_review_lists_everyone_and_every_table_downloads_with_its_codebook(make_
     filtered = admin.request("GET", "/admin/participants", params={"status": "completed"})
     assert 'data-participant="rev-done"' in filtered.text and 'data-participant="rev-silent"' not in filtered.text
     assert admin.request("GET", "/admin/participants", params={"status": "nonsense"}).status_code == 400
-    people = pd.read_csv(io.BytesIO(admin.request("GET", "/admin/export/participants.csv").content), keep_default_na=False)
+    people = pd.read_csv(
+        io.BytesIO(admin.request("GET", "/admin/export/participants.csv").content), keep_default_na=False
+    )
     silent_row = people[people.participant_id == "rev-silent"].iloc[0]
-    assert (silent_row.status, silent_row.answered, silent_row.session_id, silent_row.device_class) == ("in-progress", 0, "SESS-9", "desktop")
+    assert (silent_row.status, silent_row.answered, silent_row.session_id, silent_row.device_class) == (
+        "in-progress",
+        0,
+        "SESS-9",
+        "desktop",
+    )
     bonus = admin.request("GET", "/admin/export/bonus.csv").text
     assert bonus == "rev-done,0.5\n"  # Prolific's bulk bonus format: id,amount without a header
     codebook = admin.request("GET", "/admin/export/codebook.json").json()
@@ -355,7 +397,9 @@ def test_abandoned_participants_leave_the_balance(make_app) -> None:
     second.consent_and_check_screen(PROLIFIC_PID="fresh1", STUDY_ID="S")
     assert rows(app, Participant, participant_key="fresh1")[0].variant != gone.variant  # gone1 still counts
     with app.extensions["spinestudy"]["sessions"]() as session:
-        session.execute(update(Participant).where(Participant.id == gone.id).values(assigned_at=utcnow() - timedelta(minutes=31)))
+        session.execute(
+            update(Participant).where(Participant.id == gone.id).values(assigned_at=utcnow() - timedelta(minutes=31))
+        )
         session.commit()
     third = client(app)
     third.consent_and_check_screen(PROLIFIC_PID="fresh2", STUDY_ID="S")
@@ -387,7 +431,7 @@ def test_trap_triads_from_the_manifest_are_checked_by_their_broken_robot(stimuli
         for n, panel in ((1, "R"), (2, "L"))
     ]
     (copy / "manifest.json").write_text(json.dumps(manifest))
-    (copy / "study.toml").write_text(study_toml({}, attention='[survey.attention]\ncount = 2\nfail_limit = 2\n\n'))
+    (copy / "study.toml").write_text(study_toml({}, attention="[survey.attention]\ncount = 2\nfail_limit = 2\n\n"))
     app = create_app(SurveyConfig(f"sqlite:///{tmp_path / 'traps.db'}", copy, copy / "study.toml"))
     try:
         me = client(app)

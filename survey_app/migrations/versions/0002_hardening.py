@@ -18,25 +18,28 @@ def upgrade() -> None:
         batch_op.add_column(sa.Column("sha256", sa.String(length=64), nullable=True))
     with op.batch_alter_table("assignment", schema=None) as batch_op:
         batch_op.add_column(sa.Column("events", sa.Integer(), server_default="0", nullable=False))
-    op.create_table("throttle",
-    sa.Column("scope", sa.String(length=200), nullable=False),
-    sa.Column("count", sa.Integer(), nullable=False),
-    sa.Column("window_start", sa.DateTime(), nullable=False),
-    sa.Column("locked_until", sa.DateTime(), nullable=True),
-    sa.PrimaryKeyConstraint("scope")
+    op.create_table(
+        "throttle",
+        sa.Column("scope", sa.String(length=200), nullable=False),
+        sa.Column("count", sa.Integer(), nullable=False),
+        sa.Column("window_start", sa.DateTime(), nullable=False),
+        sa.Column("locked_until", sa.DateTime(), nullable=True),
+        sa.PrimaryKeyConstraint("scope"),
     )
     with op.batch_alter_table("throttle", schema=None) as batch_op:
         batch_op.create_index(batch_op.f("ix_throttle_window_start"), ["window_start"], unique=False)
-    op.create_table("admin_session",
-    sa.Column("token_hash", sa.String(length=64), nullable=False),
-    sa.Column("created_at", sa.DateTime(), nullable=False),
-    sa.Column("expires_at", sa.DateTime(), nullable=False),
-    sa.PrimaryKeyConstraint("token_hash")
+    op.create_table(
+        "admin_session",
+        sa.Column("token_hash", sa.String(length=64), nullable=False),
+        sa.Column("created_at", sa.DateTime(), nullable=False),
+        sa.Column("expires_at", sa.DateTime(), nullable=False),
+        sa.PrimaryKeyConstraint("token_hash"),
     )
-    op.create_table("admin_device",
-    sa.Column("token_hash", sa.String(length=64), nullable=False),
-    sa.Column("created_at", sa.DateTime(), nullable=False),
-    sa.PrimaryKeyConstraint("token_hash")
+    op.create_table(
+        "admin_device",
+        sa.Column("token_hash", sa.String(length=64), nullable=False),
+        sa.Column("created_at", sa.DateTime(), nullable=False),
+        sa.PrimaryKeyConstraint("token_hash"),
     )
 
 

@@ -45,7 +45,14 @@ def upgrade() -> None:
 def downgrade() -> None:
     with op.batch_alter_table("assignment", schema=None) as batch_op:
         batch_op.drop_constraint(batch_op.f("uq_assignment_media_token"), type_="unique")
-        for name in ("play_started_at", "media_first_at", "media_size", "media_bytes", "media_token", "expected_answer"):
+        for name in (
+            "play_started_at",
+            "media_first_at",
+            "media_size",
+            "media_bytes",
+            "media_token",
+            "expected_answer",
+        ):
             batch_op.drop_column(name)
     with op.batch_alter_table("participant", schema=None) as batch_op:
         for name in ("ended_reason", "ended_at", "os", "pointer_coarse"):
