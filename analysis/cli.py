@@ -18,7 +18,7 @@ from analysis.responses import read_responses
 from contracts.manifest import load_manifest
 from contracts.preferences import load_preferences
 from spinestudy.errors import SpineStudyError
-from spinestudy.scaffold import STUDY_DEFAULT_HELP, default_study_file
+from spinestudy.options import study_option
 from spinestudy.study import load_study
 
 
@@ -42,13 +42,7 @@ from spinestudy.study import load_study
     required=True,
     help="The stimuli folder holding manifest.json: the design every simulated participant sees.",
 )
-@click.option(
-    "--study",
-    "study_file",
-    type=click.Path(path_type=Path),
-    default=default_study_file,
-    show_default=STUDY_DEFAULT_HELP,
-)
+@study_option
 @click.option(
     "--delta",
     "deltas",

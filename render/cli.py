@@ -10,7 +10,7 @@ from render.camera import CameraSettings, load_camera
 from render.clip import render_run
 from render.splice import DEFAULT_PANEL_WIDTH, splice_clips
 from render.stimuli import make_stimuli
-from spinestudy.scaffold import STUDY_DEFAULT_HELP, default_study_file
+from spinestudy.options import study_option
 from spinestudy.study import RenderSettings
 
 DEFAULT_OUT = Path("data/stimuli")
@@ -54,13 +54,7 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
 
 
 @click.command("stimuli")
-@click.option(
-    "--study",
-    "study_file",
-    default=default_study_file,
-    show_default=STUDY_DEFAULT_HELP,
-    type=click.Path(dir_okay=False, path_type=Path),
-)
+@study_option
 @click.option("--out", default=DEFAULT_OUT, show_default=True, type=click.Path(file_okay=False, path_type=Path))
 @click.option(
     "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."

@@ -17,8 +17,9 @@ from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.responses import read_responses
 from analysis.stage import analyse_to_folder
 from spinestudy.errors import SpineStudyError
+from spinestudy.options import study_option
 from spinestudy.run import DEFAULT_DEMO_DIR, DemoSettings, run_study
-from spinestudy.scaffold import PREFERENCES_FILE, STUDY_DEFAULT_HELP, default_study_file, find_study_file, init_study
+from spinestudy.scaffold import PREFERENCES_FILE, STUDY_DEFAULT_HELP, find_study_file, init_study
 from spinestudy.study import load_study
 from survey_app.cli import quiet
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
@@ -121,13 +122,7 @@ def run(
     help="The stimuli folder holding manifest.json.",
 )
 @click.option("--cot", "cot_file", type=click.Path(path_type=Path), help="A sweep's cot.csv, for H2 and the CoT plot.")
-@click.option(
-    "--study",
-    "study_file",
-    type=click.Path(path_type=Path),
-    default=default_study_file,
-    show_default=STUDY_DEFAULT_HELP,
-)
+@study_option
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output folder.")
 @click.option(
     "--resamples",

@@ -13,7 +13,7 @@ import click
 from sqlalchemy import Engine
 
 from contracts.manifest import Manifest
-from spinestudy.scaffold import STUDY_DEFAULT_HELP, default_study_file
+from spinestudy.options import study_option
 from spinestudy.study import Study, load_study
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
 
@@ -24,14 +24,6 @@ db_option = click.option(
     default=DEFAULT_DATABASE_URL,
     show_default=True,
     help="SQLAlchemy URL: sqlite:///file.db or postgresql://user:pass@host/db (env DATABASE_URL).",
-)
-study_option = click.option(
-    "--study",
-    "study_file",
-    type=click.Path(path_type=Path),
-    default=default_study_file,
-    show_default=STUDY_DEFAULT_HELP,
-    help="The study TOML (consent text, policies, exclusion rules).",
 )
 
 
