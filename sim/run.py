@@ -268,10 +268,9 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
             if fall is not None and config.gait != LIMP_GAIT:
                 stopped = True
                 break
-            feet = state.foot_pos
             for _ in range(STEPS_PER_CONTROL):
                 world.step()
-                sample = world.sample(feet)
+                sample = world.sample()
                 step_t[k], step_tau[k], step_dq[k] = sample.t, tau, sample.dq
                 step_contacts[k], step_slip[k] = sample.contacts, sample.slip_speed
                 k += 1

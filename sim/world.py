@@ -9,6 +9,12 @@ Contact forces come from the constraint solver's last collision result. DART
 stores each contact's force as acting on `collisionObject1`, and which of the
 two objects comes first depends on the collision detector, so the sign is
 chosen per contact from which side the foot is on.
+
+The run loop asks for a snapshot at 200 Hz and a sample after every 2.5 ms step, so both
+read DART as little as it allows: each dartpy call costs microseconds, several times the
+arithmetic it stands for. Each contact's body is found by looking its shape node up in a table
+built once, and one pass over a step's collision result serves `state`, `sample` and
+`body_on_ground`.
 """
 
 from __future__ import annotations
@@ -32,6 +38,18 @@ DT_SIM = 0.0025  # s, the paper's 400 Hz physics
 FRICTION = 1.0
 GROUND_SIZE = (100.0, 100.0, 0.1)  # m; the top face is the plane z = 0
 _WORLD = dart.dynamics.Frame.World()
+_GROUND = -2  # what a shape node belongs to (see World._shape_owner): the ground,
+_BODY = -1  # a robot body that is not a foot, or else the foot's index in LEGS
+
+
+@dataclass(frozen=True)
+class _ContactPass:
+    """What one step's collision result says about the robot on the ground, LEGS order."""
+
+    touching: list[bool]  # the foot meets the ground
+    loaded: list[bool]  # and the ground pushes on it
+    grf: list[list[float]]  # (4, 3) the ground's force on the foot, world
+    body_down: bool  # anything but a foot meets the ground
 
 
 @dataclass(frozen=True)
@@ -64,7 +82,6 @@ class World:
         if self._robot is None or self._robot.getNumDofs() != 6 + len(ACTUATED):
             raise SpineStudyError("DART could not build the robot from the generated URDF")
         self._ground = _ground_skeleton()
-        self._ground_name = self._ground.getName()  # asked per contact; each getName() costs a string copy
         self._world.addSkeleton(self._robot)
         self._world.addSkeleton(self._ground)
         for skeleton in (self._robot, self._ground):
@@ -86,11 +103,23 @@ class World:
 
         self._base = self._robot.getBodyNode(model.root)
         self._feet = [self._robot.getBodyNode(model.feet[leg]) for leg in LEGS]
-        self._foot_index = {foot.getName(): i for i, foot in enumerate(self._feet)}
+        if any(np.any(foot.getLocalCOM() != 0.0) for foot in self._feet):
+            raise SpineStudyError("a foot link's COM must be its sphere's centre: state() reads the centre as the COM")
+        # the shape nodes are the robot's own objects, and dartpy hands back the same Python object for one
+        # each time, so a contact's body is a table look-up instead of five dartpy calls
+        owner = {foot: leg for leg, foot in enumerate(self._feet)}
+        self._shape_owner = {
+            node: owner.get(body, _BODY) if skeleton is self._robot else _GROUND
+            for skeleton in (self._robot, self._ground)
+            for body in (skeleton.getBodyNode(i) for i in range(skeleton.getNumBodyNodes()))
+            for node in (body.getShapeNode(j) for j in range(body.getNumShapeNodes()))
+        }
         self._effort = model.effort_limits
         self._velocity = model.velocity_limits
         self._tau = np.zeros(len(ACTUATED))
-        self._body_down: tuple[float, bool] | None = None  # (time, body on ground) from state()'s contact pass
+        self._forces = np.zeros(self._robot.getNumDofs())  # the held torques as DART's generalised forces
+        self._steps_taken = 0
+        self._contacts: tuple[int, _ContactPass] | None = None  # (steps taken, that step's contact pass)
         self.reset(base_pos, q, base_rpy)
 
     @property
@@ -122,13 +151,14 @@ class World:
         positions[self._dofs] = q
         self._robot.setPositions(positions)
         self._tau = np.zeros(len(ACTUATED))
-        self._body_down = None
+        self._forces = np.zeros(self._robot.getNumDofs())
+        self._contacts = None
 
     def saturate(self, tau: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Clip to the effort limits; drop torque that would drive a joint past its velocity limit."""
-        tau = np.clip(np.asarray(tau, dtype=float), -self._effort, self._effort)
-        overspeed = (np.abs(dq) >= self._velocity) & (tau * dq > 0)
-        return np.where(overspeed, 0.0, tau)
+        tau = np.minimum(np.maximum(np.asarray(tau, dtype=float), -self._effort), self._effort)
+        tau[(np.abs(dq) >= self._velocity) & (tau * dq > 0)] = 0.0  # overspeed
+        return tau
 
     def apply(self, tau: np.ndarray) -> np.ndarray:
         """Command joint torques (16,), held until the next call; returns them saturated.
@@ -138,40 +168,26 @@ class World:
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (len(ACTUATED),) or not np.all(np.isfinite(tau)):
             raise SpineStudyError(f"controller returned torques of shape {tau.shape} or non-finite values")
-        self._tau = np.where(self._free, self.saturate(tau, self._robot.getVelocities()[self._dofs]), 0.0)
+        self._tau = self.saturate(tau, self._robot.getVelocities()[self._dofs])
+        self._tau[~self._free] = 0.0
+        self._forces[self._dofs] = self._tau
         return self._tau.copy()
 
     def step(self, n: int = 1) -> None:
         """Advance n physics steps; DART clears joint forces every step, so re-apply the held torques."""
         for _ in range(n):
-            forces = np.zeros(self._robot.getNumDofs())
-            forces[self._dofs] = self._tau
-            self._robot.setForces(forces)
+            self._robot.setForces(self._forces)
             self._world.step()
+            self._steps_taken += 1
 
-    def sample(self, feet_near: np.ndarray) -> StepSample:
+    def sample(self) -> StepSample:
         """What the energy and slip accounting needs after every physics step, cheaply.
 
         A foot counts as in contact when the ground pushes on it. DART lets a loaded sphere sink
         about 3 mm, so at lift-off a foot still overlaps the ground for a step or two while it rises
-        with no force on it; that is not contact. A contact belongs to the foot whose centre is within
-        two radii of its point: `feet_near` (4, 3) may be a step or two old (feet move millimetres per
-        step, and feet are 0.2 m apart), which saves asking DART which body each contact is on.
+        with no force on it; that is not contact.
         """
-        result = self._world.getLastCollisionResult()
         r = self.model.foot_radius
-        reach = (2.0 * r) ** 2
-        centres = feet_near.tolist()  # plain floats: numpy costs microseconds per call on 3-vectors
-        loaded = [False] * len(centres)
-        for i in range(result.getNumContacts()):
-            contact = result.getContact(i)
-            fx, fy, fz = contact.force.tolist()
-            if fx == 0.0 and fy == 0.0 and fz == 0.0:
-                continue
-            px, py, pz = contact.point.tolist()
-            for leg, (cx, cy, cz) in enumerate(centres):
-                if (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2 <= reach:
-                    loaded[leg] = True
         slip = []
         for foot in self._feet:
             # the material point at the bottom of the sphere: v_centre + omega x (0, 0, -r)
@@ -180,61 +196,62 @@ class World:
         return StepSample(
             t=self.time,
             dq=self._robot.getVelocities()[self._dofs],
-            contacts=np.array(loaded),
+            contacts=np.array(self._contact_pass().loaded),
             slip_speed=np.array(slip),
         )
 
     def state(self) -> RobotState:
         """Snapshot after the last step, contacts and forces from its collision result."""
         positions, velocities = self._robot.getPositions(), self._robot.getVelocities()
-        T = self._base.getWorldTransform().matrix()
-        contacts, grf = self._foot_contacts()
+        T = self._base.getTransform().matrix()  # the world transform; getWorldTransform() costs twice as much
+        spatial = self._base.getSpatialVelocity(_WORLD, _WORLD)  # (angular, linear): one call for both
+        contacts = self._contact_pass()
         return RobotState(
             t=self.time,
             base_pos=T[:3, 3].copy(),
             base_rot=T[:3, :3].copy(),
-            base_vel=np.asarray(self._base.getLinearVelocity()).copy(),
-            base_omega=np.asarray(self._base.getAngularVelocity()).copy(),
-            q=positions[self._dofs].copy(),
-            dq=velocities[self._dofs].copy(),
-            contacts=contacts,
-            grf=grf,
-            foot_pos=np.array([foot.getWorldTransform().translation() for foot in self._feet]),
+            base_vel=spatial[3:],
+            base_omega=spatial[:3],
+            q=positions[self._dofs],
+            dq=velocities[self._dofs],
+            contacts=np.array(contacts.touching),
+            grf=np.array(contacts.grf),
+            foot_pos=np.array([foot.getCOM() for foot in self._feet]),  # the sphere centres (checked in __init__)
         )
 
-    def _ground_contacts(self) -> Iterable[tuple[str, np.ndarray]]:
-        """(robot body name, force on that body from the ground, world) for each robot-ground contact."""
-        result = self._world.getLastCollisionResult()
-        for contact in result.getContacts():
-            body1 = contact.collisionObject1.getShapeFrame().asShapeNode().getBodyNodePtr()
-            body2 = contact.collisionObject2.getShapeFrame().asShapeNode().getBodyNodePtr()
-            force = np.asarray(contact.force, dtype=float)
-            if body2.getSkeleton().getName() == self._ground_name:
-                yield body1.getName(), force
-            elif body1.getSkeleton().getName() == self._ground_name:
-                yield body2.getName(), -force
-
-    def _foot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per foot: touching and the ground's force; also notes whether any other body touches (body_on_ground)."""
-        contacts = np.zeros(len(LEGS), dtype=bool)
-        grf = np.zeros((len(LEGS), 3))
+    def _contact_pass(self) -> _ContactPass:
+        """The robot-ground contacts of the last step's collision result, read once per step."""
+        if self._contacts is not None and self._contacts[0] == self._steps_taken:
+            return self._contacts[1]
+        touching, loaded = [False] * len(LEGS), [False] * len(LEGS)
+        grf = [[0.0, 0.0, 0.0] for _ in LEGS]
         down = False
-        for body, force in self._ground_contacts():
-            leg = self._foot_index.get(body)
-            if leg is not None:
-                contacts[leg] = True
-                grf[leg] += force
+        owner = self._shape_owner
+        for contact in self._world.getLastCollisionResult().getContacts():
+            first = owner[contact.collisionObject1.getShapeFrame()]
+            second = owner[contact.collisionObject2.getShapeFrame()]
+            if second == _GROUND:
+                body, fx, fy, fz = first, *contact.force.tolist()  # DART's force acts on the first object
+            elif first == _GROUND:
+                body = second
+                fx, fy, fz = (-f for f in contact.force.tolist())
             else:
+                continue
+            if body == _BODY:
                 down = True
-        self._body_down = (self.time, down)
-        return contacts, grf
+                continue
+            touching[body] = True
+            loaded[body] = loaded[body] or fx != 0.0 or fy != 0.0 or fz != 0.0
+            force = grf[body]
+            force[0] += fx
+            force[1] += fy
+            force[2] += fz
+        self._contacts = (self._steps_taken, _ContactPass(touching, loaded, grf, down))
+        return self._contacts[1]
 
     def body_on_ground(self) -> bool:
-        """True when anything but a foot touches the ground: a fall. Taken from state()'s pass over the same
-        collision result when there has been no step since, which saves a second pass per control call."""
-        if self._body_down is not None and self._body_down[0] == self.time:
-            return self._body_down[1]
-        return any(body not in self._foot_index for body, _ in self._ground_contacts())
+        """True when anything but a foot touches the ground: a fall."""
+        return self._contact_pass().body_down
 
 
 def _ground_skeleton() -> dart.dynamics.Skeleton:
