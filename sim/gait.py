@@ -8,9 +8,9 @@ The front-left phase is the reference the spine strategies follow.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, NamedTuple, TypeVar
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -83,6 +83,15 @@ class GaitEntry(ConfigModel):
     presets: dict[Str, Timing] = Field(default_factory=dict)
 
 
+class GaitTiming(NamedTuple):
+    """A gait's timing at one forward speed."""
+
+    stance_s: float
+    swing_s: float
+    cycle_s: float
+    duty: float  # stance share of the cycle
+
+
 @dataclass(frozen=True)
 class GaitSpec:
     name: str
@@ -92,24 +101,35 @@ class GaitSpec:
     max_stride_m: float | None = None
     command: tuple[float, float] = (0.0, 0.0)  # (vx m/s, wz rad/s) when a run is given none
     swing_ratio: float | None = None  # if set, swing = stance * r / (1 - r) at every speed (swing_s at rest)
+    # timing_at's answers by speed: the controller asks several times per step, and a run holds one speed
+    _timings: dict[float, GaitTiming] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def timing_at(self, vx: float) -> GaitTiming:
+        """Stance, swing, cycle and duty at forward speed vx.
+
+        Stance is the table value, capped so a stance covers <= max_stride_m; swing is fixed, or (the
+        original code's rule) a fixed share of the cycle.
+        """
+        timing = self._timings.get(vx)
+        if timing is None:
+            stance = self.stance_s
+            if self.max_stride_m is not None and abs(vx) >= 1e-9:
+                stance = min(self.stance_s, self.max_stride_m / abs(vx))
+            swing = self.swing_s if self.swing_ratio is None else stance * self.swing_ratio / (1.0 - self.swing_ratio)
+            timing = self._timings[vx] = GaitTiming(stance, swing, stance + swing, stance / (stance + swing))
+        return timing
 
     def stance_at(self, vx: float) -> float:
-        """Stance time at forward speed vx: the table value, capped so a stance covers <= max_stride_m."""
-        if self.max_stride_m is None or abs(vx) < 1e-9:
-            return self.stance_s
-        return min(self.stance_s, self.max_stride_m / abs(vx))
+        return self.timing_at(vx).stance_s
 
     def swing_at(self, vx: float) -> float:
-        """Swing time at vx: fixed, or (the original code's rule) a fixed share of the cycle."""
-        if self.swing_ratio is None:
-            return self.swing_s
-        return self.stance_at(vx) * self.swing_ratio / (1.0 - self.swing_ratio)
+        return self.timing_at(vx).swing_s
 
     def cycle_at(self, vx: float) -> float:
-        return self.stance_at(vx) + self.swing_at(vx)
+        return self.timing_at(vx).cycle_s
 
     def duty_at(self, vx: float) -> float:
-        return self.stance_at(vx) / self.cycle_at(vx)
+        return self.timing_at(vx).duty
 
     def touchdown_order(self) -> tuple[str, ...]:
         """Legs in the order they touch down within one FL-referenced cycle (FL first)."""
@@ -208,7 +228,8 @@ def contact_schedule(phi: float, gait: GaitSpec, vx: float, steps: int, dt: floa
     Step 0 is the stance now (its force is applied now); step k >= 1 is the
     stance at the middle of its interval, [k dt, (k + 1) dt] from now.
     """
-    return _contact_schedule(phi, gait.offsets, gait.cycle_at(vx), gait.duty_at(vx), steps, dt)
+    timing = gait.timing_at(vx)
+    return _contact_schedule(phi, gait.offsets, timing.cycle_s, timing.duty, steps, dt)
 
 
 @kernel

@@ -78,7 +78,8 @@ class Kinematics:
             chains.append(chain)
             hip_depths.append(names.index(f"{leg}_roll"))
             geometry.append(_leg_geometry(model, leg, np.sign(standing[index[f"{leg}_knee"]])))
-        self._geometry = tuple(geometry)
+        # per leg (4, 5): what the compiled IK (`leg_inverse`) needs, in its order
+        self.ik_geometry = np.array([(g.lateral_m, g.thigh_m, g.shank_m, g.pitch_zero, g.knee_sign) for g in geometry])
         self._layers = _stack_chains(chains, hip_depths)
         self._leg_columns = [np.array([index[f"{leg}_{j}"] for j in ("roll", "pitch", "knee")]) for leg in LEGS]
 
@@ -92,10 +93,15 @@ class Kinematics:
         The Jacobian column of joint j is axis_j x (p_foot - p_j): how fast the foot
         moves per rad/s of that joint with the base held still.
         """
+        return self.evaluate_at(base[:3, :3], base[:3, 3], q)
+
+    def evaluate_at(self, rot: np.ndarray, pos: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`evaluate` for a base attitude (3, 3) and position (3,), without building the 4x4."""
         layers = self._layers
         return _leg_kinematics(
-            np.ascontiguousarray(base, dtype=float), np.ascontiguousarray(q, dtype=float), layers.origin_R,
-            layers.rotates, layers.origin_p, layers.joint_q, layers.axis, layers.hip_depth, len(ACTUATED),
+            np.ascontiguousarray(rot, dtype=float), np.ascontiguousarray(pos, dtype=float),
+            np.ascontiguousarray(q, dtype=float), layers.origin_R, layers.rotates, layers.origin_p, layers.joint_q,
+            layers.axis, layers.hip_depth, len(ACTUATED),
         )  # fmt: skip
 
     def inverse(self, leg: Leg, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -103,24 +109,9 @@ class Kinematics:
 
         Out of reach the nearest reachable pose in the same direction is returned.
         """
-        g = self._geometry[leg]
-        x, y, z = np.asarray(foot_hip, dtype=float).tolist()
-        reachable = True
-        radial_sq = y * y + z * z - g.lateral_m**2
-        if radial_sq <= 0.0:
-            radial_sq, reachable = 0.0, False
-        z_rolled = -math.sqrt(radial_sq)  # the foot is below the hip
-        roll = math.atan2(z, y) - math.atan2(z_rolled, g.lateral_m)
-        L1, L2 = g.thigh_m, g.shank_m
-        cos_knee = (x * x + z_rolled * z_rolled - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
-        if not -1.0 <= cos_knee <= 1.0:
-            cos_knee, reachable = min(max(cos_knee, -1.0), 1.0), False
-        knee = g.knee_sign * math.acos(cos_knee)
-        # (-x, -z) = r (sin theta, cos theta) = r (sin(a + gamma), cos(a + gamma)), a = pitch_zero + pitch
-        gamma = math.atan2(L2 * math.sin(knee), L1 + L2 * math.cos(knee))
-        pitch = math.atan2(-x, -z_rolled) - gamma - g.pitch_zero
-        roll = (roll + math.pi) % (2.0 * math.pi) - math.pi
-        return np.array([roll, pitch, knee]), reachable
+        q = np.empty(3)
+        reachable = leg_inverse(np.asarray(foot_hip, dtype=float), self.ik_geometry[leg], q)
+        return q, reachable
 
 
 @dataclass(frozen=True)
@@ -153,7 +144,7 @@ def _stack_chains(chains: list[list[tuple[np.ndarray, np.ndarray, int, int]]], h
 
 @kernel
 def _leg_kinematics(
-    base: np.ndarray, q: np.ndarray, origin_R: np.ndarray, rotates: np.ndarray, origin_p: np.ndarray,
+    rot: np.ndarray, pos: np.ndarray, q: np.ndarray, origin_R: np.ndarray, rotates: np.ndarray, origin_p: np.ndarray,
     joint_q: np.ndarray, axis: np.ndarray, hip_depth: int, n_joints: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Kinematics.evaluate: walk each leg's chain from the base, joint rotation I + sin K + (1 - cos) K^2.
@@ -168,8 +159,8 @@ def _leg_kinematics(
     R, product, rotation = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     p = np.empty(3)
     for leg in range(4):
-        R[:] = base[:3, :3]
-        p[:] = base[:3, 3]
+        R[:] = rot
+        p[:] = pos
         for depth in range(depths):
             offset = origin_p[depth, leg]
             for i in range(3):
@@ -201,6 +192,29 @@ def _leg_kinematics(
                 jac[leg, 1, qi] = a[2] * r[0] - a[0] * r[2]
                 jac[leg, 2, qi] = a[0] * r[1] - a[1] * r[0]
     return feet, hips, jac
+
+
+@kernel
+def leg_inverse(foot_hip: np.ndarray, geometry: np.ndarray, q: np.ndarray) -> bool:
+    """Kinematics.inverse into `q` (3,), for one leg's row of `Kinematics.ik_geometry`; False if out of reach."""
+    lateral, L1, L2, pitch_zero, knee_sign = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
+    x, y, z = foot_hip[0], foot_hip[1], foot_hip[2]
+    reachable = True
+    radial_sq = y * y + z * z - lateral**2
+    if radial_sq <= 0.0:
+        radial_sq, reachable = 0.0, False
+    z_rolled = -math.sqrt(radial_sq)  # the foot is below the hip
+    roll = math.atan2(z, y) - math.atan2(z_rolled, lateral)
+    cos_knee = (x * x + z_rolled * z_rolled - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
+    if not -1.0 <= cos_knee <= 1.0:
+        cos_knee, reachable = min(max(cos_knee, -1.0), 1.0), False
+    knee = knee_sign * math.acos(cos_knee)
+    # (-x, -z) = r (sin theta, cos theta) = r (sin(a + gamma), cos(a + gamma)), a = pitch_zero + pitch
+    gamma = math.atan2(L2 * math.sin(knee), L1 + L2 * math.cos(knee))
+    q[0] = (roll + math.pi) % (2.0 * math.pi) - math.pi
+    q[1] = math.atan2(-x, -z_rolled) - gamma - pitch_zero
+    q[2] = knee
+    return reachable
 
 
 def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry:
@@ -239,19 +253,25 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def solve3(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """x with J x = b for a 3x3 J by Cramer's rule in plain floats (np.linalg.solve costs more at
-    this size); None if J is singular."""
-    (a, b_, c), (d, e, f), (g, h, i) = J.tolist()
-    r0, r1, r2 = b.tolist()
+    """x with J x = b for a 3x3 J by Cramer's rule (np.linalg.solve costs more at this size); None if J is
+    singular."""
+    x = np.empty(3)
+    return x if solve3_into(J, b, x) else None
+
+
+@kernel
+def solve3_into(J: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
+    """solve3 into `x`, inside a kernel; False (x untouched) if J is singular."""
+    a, b_, c, d, e, f, g, h, i = J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2], J[2, 0], J[2, 1], J[2, 2]
+    r0, r1, r2 = b[0], b[1], b[2]
     m0, m1, m2 = e * i - f * h, d * i - f * g, d * h - e * g
     det = a * m0 - b_ * m1 + c * m2
     if abs(det) < 1e-12:
-        return None
-    x0 = r0 * m0 - b_ * (r1 * i - f * r2) + c * (r1 * h - e * r2)
-    x1 = a * (r1 * i - f * r2) - r0 * m1 + c * (d * r2 - r1 * g)
-    x2 = a * (e * r2 - r1 * h) - b_ * (d * r2 - r1 * g) + r0 * m2
-    x: np.ndarray = np.array([x0, x1, x2]) / det
-    return x
+        return False
+    x[0] = (r0 * m0 - b_ * (r1 * i - f * r2) + c * (r1 * h - e * r2)) / det
+    x[1] = (a * (r1 * i - f * r2) - r0 * m1 + c * (d * r2 - r1 * g)) / det
+    x[2] = (a * (e * r2 - r1 * h) - b_ * (d * r2 - r1 * g) + r0 * m2) / det
+    return True
 
 
 def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:

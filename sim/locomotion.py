@@ -148,7 +148,7 @@ class LocomotionController:
         commands = self.commands
         commands.update(state, dt)
         phase = self.clock.update(dt, commands.vx)
-        feet, hips, jac = self.kin.evaluate(state.base_pose, state.q)
+        feet, hips, jac = self.kin.evaluate_at(state.base_rot, state.base_pos, state.q)
         self.swing.update(state, feet, phase, commands.vx, commands.wz, commands.yaw)
         forces = self.stance.update(state, feet, self.swing.footholds, phase.phi, commands)
         tau = stance_torques(jac, np.where(phase.stance[:, None], forces, 0.0))

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.gait import GaitSpec, PhaseClock, contact_schedule, leg_phases
-from sim.kinematics import Kinematics, cross3, solve3, stance_torques
+from sim.gait import GaitSpec, PhaseClock, contact_schedule
+from sim.jit import cross3_kernel, kernel, matvec3
+from sim.kinematics import Kinematics, leg_inverse, solve3_into, stance_torques
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
@@ -94,14 +95,24 @@ class GaitClock:
 
     def update(self, dt: float, vx: float) -> GaitPhase:
         phi = self._clock.advance(dt, vx)
-        phases = leg_phases(phi, self.gait)
-        duty = self.gait.duty_at(vx)
-        stance = phases < duty
-        lifting = self._was_stance & ~stance
+        timing = self.gait.timing_at(vx)
+        stance, lifting, progress = _legs_in_gait(phi, self.gait.offsets, timing.duty, self._was_stance)
         self._was_stance = stance
-        swing_s = self.gait.swing_at(vx)
-        progress = np.clip((phases - duty) / (1.0 - duty), 0.0, 1.0)
-        return GaitPhase(phi, stance, lifting, progress, swing_s, self.gait.stance_at(vx))
+        return GaitPhase(phi, stance, lifting, progress, timing.swing_s, timing.stance_s)
+
+
+@kernel
+def _legs_in_gait(
+    phi: float, offsets: tuple[float, float, float, float], duty: float, was_stance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """GaitClock.update per leg: in stance, just lifted, and the share of the swing done (gait.leg_phases)."""
+    stance, lifting, progress = np.empty(4, np.bool_), np.empty(4, np.bool_), np.empty(4)
+    for leg in range(4):
+        phase = (phi + offsets[leg]) % 1.0
+        stance[leg] = phase < duty
+        lifting[leg] = was_stance[leg] and not stance[leg]
+        progress[leg] = min(max((phase - duty) / (1.0 - duty), 0.0), 1.0)
+    return stance, lifting, progress
 
 
 class SwingLegs:
@@ -151,16 +162,10 @@ class SwingLegs:
             if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
                 rise = target[2] - self._liftoff[leg][2]
                 target, d_target = self._liftoff[leg] + (0.0, 0.0, rise), d_target * (0.0, 0.0, 1.0)
-        foot_hip = hip[:3, :3].T @ (target - hip[:3, 3])
-        q_des, _ = self.kin.inverse(leg, foot_hip)
-        cols = self.kin.leg_columns(leg)
-        # joint velocity that moves the foot along the arc relative to the base and the spine, both moving
-        carried = state.base_vel + cross3(state.base_omega, target - state.base_pos) + jac[:, SPINE] @ state.dq[SPINE]
-        dq_des = solve3(jac[:, cols], d_target / swing_s - carried)
-        if dq_des is None:  # a straight leg: no feed-forward velocity
-            dq_des = np.zeros(3)
-        tau: np.ndarray = self._kp[leg] @ (q_des - state.q[cols]) + self._kd[leg] @ (dq_des - state.dq[cols])
-        return tau
+        return _track(
+            target, d_target, swing_s, hip, jac, state.base_pos, state.base_vel, state.base_omega, state.q, state.dq,
+            self.kin.leg_columns(leg), SPINE, self.kin.ik_geometry[leg], self._kp[leg], self._kd[leg],
+        )  # fmt: skip
 
     def _gains(
         self, model: RobotModel, hips: np.ndarray, wn: float, zeta: float
@@ -177,6 +182,38 @@ class SwingLegs:
             kp.append(wn * wn * inertia)
             kd.append(2.0 * zeta * wn * inertia)
         return kp, kd
+
+
+@kernel
+def _track(
+    target: np.ndarray, d_target: np.ndarray, swing_s: float, hip: np.ndarray, jac: np.ndarray, base_pos: np.ndarray,
+    base_vel: np.ndarray, base_omega: np.ndarray, q: np.ndarray, dq: np.ndarray, cols: np.ndarray, spine: np.ndarray,
+    geometry: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """SwingLegs.torques from the target on: the leg's PD toward the IK of `target` (world), with the joint
+    velocity that moves the foot at `d_target` / `swing_s` relative to the base and the spine, both moving."""
+    rel = target - hip[:3, 3]
+    foot_hip = np.empty(3)  # hip[:3, :3].T @ rel
+    for i in range(3):
+        foot_hip[i] = hip[0, i] * rel[0] + hip[1, i] * rel[1] + hip[2, i] * rel[2]
+    q_des = np.empty(3)
+    leg_inverse(foot_hip, geometry, q_des)
+    carried = base_vel + cross3_kernel(base_omega, target - base_pos)
+    for i in range(3):  # + jac[:, spine] @ dq[spine]
+        moved = 0.0
+        for j in spine:
+            moved += jac[i, j] * dq[j]
+        carried[i] += moved
+    leg_jac = np.empty((3, 3))
+    for i in range(3):
+        for k in range(3):
+            leg_jac[i, k] = jac[i, cols[k]]
+    dq_des = np.zeros(3)  # a straight leg (singular Jacobian): no feed-forward velocity
+    solve3_into(leg_jac, d_target / swing_s - carried, dq_des)
+    q_err, dq_err = np.empty(3), np.empty(3)
+    for k in range(3):
+        q_err[k], dq_err[k] = q_des[k] - q[cols[k]], dq_des[k] - dq[cols[k]]
+    return kp @ q_err + kd @ dq_err  # BLAS, as numpy's @ (matvec3 rounds differently)
 
 
 class StanceForces:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import dartpy as dart
 import numpy as np
 
+from sim.jit import kernel
 from sim.model import ACTUATED, LEGS, RobotModel
 from sim.rotation import rpy_to_matrix
 from sim.state import RobotState
@@ -40,6 +41,7 @@ GROUND_SIZE = (100.0, 100.0, 0.1)  # m; the top face is the plane z = 0
 _WORLD = dart.dynamics.Frame.World()
 _GROUND = -2  # what a shape node belongs to (see World._shape_owner): the ground,
 _BODY = -1  # a robot body that is not a foot, or else the foot's index in LEGS
+_ALL = np.ones(len(ACTUATED), dtype=bool)  # every joint free, for World.saturate
 
 
 @dataclass(frozen=True)
@@ -156,9 +158,9 @@ class World:
 
     def saturate(self, tau: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Clip to the effort limits; drop torque that would drive a joint past its velocity limit."""
-        tau = np.minimum(np.maximum(np.asarray(tau, dtype=float), -self._effort), self._effort)
-        tau[(np.abs(dq) >= self._velocity) & (tau * dq > 0)] = 0.0  # overspeed
-        return tau
+        out = np.empty(len(ACTUATED))
+        _saturate(np.asarray(tau, dtype=float), np.asarray(dq, dtype=float), self._effort, self._velocity, _ALL, out)
+        return out
 
     def apply(self, tau: np.ndarray) -> np.ndarray:
         """Command joint torques (16,), held until the next call; returns them saturated.
@@ -166,12 +168,13 @@ class World:
         A locked joint takes no torque (its motor does no work), so it is reported as 0.
         """
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (len(ACTUATED),) or not np.all(np.isfinite(tau)):
+        held = np.empty(len(ACTUATED))
+        dq = self._robot.getVelocities()[self._dofs]
+        if tau.shape != held.shape or not _saturate(tau, dq, self._effort, self._velocity, self._free, held):
             raise SpineStudyError(f"controller returned torques of shape {tau.shape} or non-finite values")
-        self._tau = self.saturate(tau, self._robot.getVelocities()[self._dofs])
-        self._tau[~self._free] = 0.0
-        self._forces[self._dofs] = self._tau
-        return self._tau.copy()
+        self._tau = held
+        self._forces[self._dofs] = held
+        return held.copy()
 
     def step(self, n: int = 1) -> None:
         """Advance n physics steps; DART clears joint forces every step, so re-apply the held torques."""
@@ -252,6 +255,20 @@ class World:
     def body_on_ground(self) -> bool:
         """True when anything but a foot touches the ground: a fall."""
         return self._contact_pass().body_down
+
+
+@kernel
+def _saturate(
+    tau: np.ndarray, dq: np.ndarray, effort: np.ndarray, velocity: np.ndarray, free: np.ndarray, out: np.ndarray
+) -> bool:
+    """World.saturate into `out`, and 0 for a joint not `free`; False (out unfinished) if tau is not finite."""
+    for i in range(len(tau)):
+        if not np.isfinite(tau[i]):
+            return False
+        held = min(max(tau[i], -effort[i]), effort[i])
+        overspeed = abs(dq[i]) >= velocity[i] and held * dq[i] > 0
+        out[i] = held if free[i] and not overspeed else 0.0
+    return True
 
 
 def _ground_skeleton() -> dart.dynamics.Skeleton:
