@@ -29,6 +29,7 @@ from spinestudy.errors import SpineStudyError
 
 META_FILE = "meta.json"
 TIMESERIES_FILE = "timeseries.csv"
+CSV_FLOAT_FORMAT = "%.9g"  # every value of the time series to nine significant digits
 
 BASE_COLUMNS = (
     "t",
@@ -245,5 +246,23 @@ def write_run(staging: Path, meta: RunMeta, timeseries: pd.DataFrame) -> None:
     validate_timeseries(timeseries, TIMESERIES_FILE)
     if meta.rows != len(timeseries):
         raise SpineStudyError(f"meta says {meta.rows} rows but the time series has {len(timeseries)}")
-    timeseries.to_csv(staging / TIMESERIES_FILE, index=False, float_format="%.9g")
+    write_csv(timeseries, staging / TIMESERIES_FILE)
     (staging / META_FILE).write_text(json.dumps(raw, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+
+
+def write_csv(table: pd.DataFrame, path: Path) -> None:
+    """`table.to_csv(path, index=False, float_format=CSV_FLOAT_FORMAT)`, byte for byte, faster.
+
+    pandas formats each value in a Python call of its own (a fifth of a 10 s run's cost); a table of
+    finite floats with plain column names, which is what a run writes, is formatted one row per %.
+    """
+    values = table.to_numpy()
+    plain = all(dtype == np.float64 for dtype in table.dtypes) and not any(
+        set(str(name)) & set(',"\r\n') for name in table.columns
+    )
+    if not plain or not np.isfinite(values).all():  # pandas writes NaN as "" and quotes odd names
+        table.to_csv(path, index=False, float_format=CSV_FLOAT_FORMAT)
+        return
+    row = ",".join([CSV_FLOAT_FORMAT] * table.shape[1])
+    lines = [",".join(map(str, table.columns)), *(row % tuple(values_row) for values_row in values.tolist())]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
