@@ -73,7 +73,7 @@ class GaitPhase:
     stance_s: float  # stance duration at the commanded speed
 
     def swinging(self) -> tuple[Leg, ...]:
-        return tuple(leg for leg in Leg if not self.stance[leg])
+        return tuple(leg for leg, on in zip(Leg, self.stance.tolist(), strict=True) if not on)
 
 
 class GaitClock:
@@ -138,9 +138,10 @@ class SwingLegs:
     def update(self, state: RobotState, feet: np.ndarray, phase: GaitPhase, vx: float, wz: float, yaw: float) -> None:
         """Record the lift-off points of the legs that just left the ground and plan every swing leg's
         foothold: the hip's neutral foothold where the hip will be at touchdown, plus the Raibert offset."""
-        self._liftoff[phase.lifting] = feet[phase.lifting]
-        for leg in np.flatnonzero(phase.lifting):
-            self._landed[leg] = None
+        for leg, lifted in enumerate(phase.lifting.tolist()):
+            if lifted:
+                self._liftoff[leg] = feet[leg]
+                self._landed[leg] = None
         plan_footholds(
             self.footholds, ~phase.stance, (1.0 - phase.progress) * phase.swing_s, self._liftoff, self.neutral_feet,
             state.base_pos, state.base_vel, float(state.base_omega[2]), yaw, vx, wz, phase.stance_s, self._swing,

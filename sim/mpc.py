@@ -236,7 +236,9 @@ class StanceMpc:
 
     def condense(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hessian, gradient and the stance columns of U = (u_0, .., u_{H-1}) for the stance forces."""
-        pattern = self.pattern(problem.schedule)
+        return self._condense(problem, self.pattern(problem.schedule))
+
+    def _condense(self, problem: MpcProblem, pattern: _Pattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         body = self.body
         hessian, gradient = _condensed_qp(
             body.inertia, body.inertia_inv, body.mass, problem.rot, problem.feet_rel, problem.forces_op,
@@ -293,11 +295,10 @@ class StanceMpc:
     def solve(self, problem: MpcProblem) -> np.ndarray:
         """Step-0 forces (4, 3), zero for the legs not in stance now."""
         start = time.thread_time()
-        hessian, gradient, cols = self.condense(problem)
         pattern = self.pattern(problem.schedule)
-        rows, hi, lo = pattern.rows, pattern.upper, pattern.lower
+        hessian, gradient, cols = self._condense(problem, pattern)
         built = time.thread_time()
-        solution, _, exitflag, _ = daqp.solve(hessian, gradient, rows, hi, lo)
+        solution, _, exitflag, _ = daqp.solve(hessian, gradient, pattern.rows, pattern.upper, pattern.lower)
         self.build_s, self.solve_s = built - start, time.thread_time() - built
         self.last_exitflag = int(exitflag)
         forces = np.zeros(self.params.horizon * _NU)

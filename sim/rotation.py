@@ -89,12 +89,13 @@ def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
     """(roll, pitch, yaw) with pitch in [-pi/2, pi/2]; inverse of `rpy_to_matrix`."""
-    R = np.asarray(R, dtype=float)
-    pitch = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
-    if abs(R[2, 0]) > 1.0 - 1e-12:
+    (r00, r01, _), (r10, r11, _), (r20, r21, r22) = np.asarray(R, dtype=float).tolist()  # plain floats: the
+    # run loop logs this every control step, and numpy's scalar calls cost several times the arithmetic
+    pitch = math.asin(min(max(-r20, -1.0), 1.0))
+    if abs(r20) > 1.0 - 1e-12:
         # gimbal lock: only roll - yaw (or roll + yaw) is defined; put it all in yaw
-        return np.array([0.0, pitch, float(np.arctan2(-R[0, 1], R[1, 1]))])
-    return np.array([float(np.arctan2(R[2, 1], R[2, 2])), pitch, float(np.arctan2(R[1, 0], R[0, 0]))])
+        return np.array([0.0, pitch, math.atan2(-r01, r11)])
+    return np.array([math.atan2(r21, r22), pitch, math.atan2(r10, r00)])
 
 
 def transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
