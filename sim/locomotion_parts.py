@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule
-from sim.jit import cross3_kernel, kernel, matvec3
+from sim.jit import cross3_kernel, kernel
 from sim.kinematics import Kinematics, leg_inverse, solve3_into, stance_torques
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion

@@ -233,11 +233,11 @@ class World:
         for contact in self._world.getLastCollisionResult().getContacts():
             first = owner[contact.collisionObject1.getShapeFrame()]
             second = owner[contact.collisionObject2.getShapeFrame()]
+            fx, fy, fz = contact.force.tolist()  # DART's force acts on the first object
             if second == _GROUND:
-                body, fx, fy, fz = first, *contact.force.tolist()  # DART's force acts on the first object
+                body = first
             elif first == _GROUND:
-                body = second
-                fx, fy, fz = (-f for f in contact.force.tolist())
+                body, fx, fy, fz = second, -fx, -fy, -fz
             else:
                 continue
             if body == _BODY:
