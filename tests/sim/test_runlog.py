@@ -11,7 +11,7 @@ import pytest
 from sim.energy import joint_power
 from sim.model import ACTUATED, LEGS
 from sim.run import RunSummary
-from sim.runlog import META_FIELDS, REQUIRED_COLUMNS, RunMeta, read_run, staged_run_dir
+from sim.runlog import CSV_FLOAT_FORMAT, META_FIELDS, REQUIRED_COLUMNS, RunMeta, read_run, staged_run_dir, write_csv
 from spinestudy.errors import SpineStudyError
 
 ISSUE_COLUMNS = (
@@ -162,3 +162,19 @@ def test_a_run_replaces_a_previous_run_but_never_other_data(tmp_path: Path) -> N
     with pytest.raises(SpineStudyError, match="exists and is not a run directory"), staged_run_dir(precious):
         pass
     assert (precious / "thesis.tex").exists()
+
+
+@pytest.mark.parametrize("odd", [None, "nan", "int"])
+def test_the_time_series_file_is_byte_for_byte_what_pandas_writes(tmp_path: Path, odd: str | None) -> None:
+    """Stimuli are keyed by the file's sha256, so the fast writer must not change a byte."""
+    rng = np.random.default_rng(5)
+    table = pd.DataFrame(rng.normal(scale=1e3, size=(50, 6)), columns=[f"c{i}" for i in range(6)])
+    table.iloc[0] = [0.0, -0.0, 1e-300, 1.5e20, np.pi, -1.0]
+    if odd == "nan":
+        table.iloc[3, 2] = np.nan
+        table.iloc[4, 1] = np.inf
+    elif odd == "int":
+        table["c5"] = np.arange(50)
+    table.to_csv(tmp_path / "pandas.csv", index=False, float_format=CSV_FLOAT_FORMAT)
+    write_csv(table, tmp_path / "fast.csv")
+    assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
