@@ -3,7 +3,7 @@
 import numpy as np
 from numba.core.caching import NullCache
 
-from sim import gait, kinematics, mpc, reference, swing
+from sim import gait, kinematics, locomotion_parts, mpc, reference, swing, world
 from sim.jit import hat_kernel, matmul3, matmul3_into, matvec3
 from sim.rotation import hat
 
@@ -23,7 +23,8 @@ def test_small_products_match_numpy() -> None:
 def test_controller_kernels_are_cached_on_disk() -> None:
     kernels = (
         kinematics._leg_kinematics, mpc._condensed_qp, mpc.com_motion, reference._horizon_reference,
-        gait._contact_schedule, swing._bezier, swing._plan_footholds,
+        gait._contact_schedule, swing._bezier, swing._plan_footholds, kinematics.leg_inverse, kinematics.solve3_into,
+        locomotion_parts._track, locomotion_parts._legs_in_gait, world._saturate,
     )  # fmt: skip
     for dispatcher in kernels:
         assert not isinstance(dispatcher._cache, NullCache), dispatcher.py_func.__name__
