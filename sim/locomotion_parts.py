@@ -10,17 +10,18 @@ outputs of the parts before it, so one part can be tested or replaced alone.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule
 from sim.jit import cross3_kernel, kernel
-from sim.kinematics import Kinematics, leg_inverse, solve3_into, stance_torques
+from sim.kinematics import Kinematics, leg_inverse, solve3_into
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
-from sim.rotation import exp_so3
+from sim.rotation import SMALL_ANGLE_RAD
 from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, plan_footholds
@@ -249,8 +250,7 @@ class StanceForces:
         if self._spine_free:
             # the MPC's body is the whole trunk, not the light centre link between the spine joints:
             # turn the base's attitude and rate by the inertia-weighted spine angles and rates
-            R = R @ exp_so3(self._spine_shares.T @ state.q[SPINE])
-            omega_body = omega_body + self._spine_shares.T @ state.dq[SPINE]
+            R, omega_body = _trunk_motion(R, omega_body, self._spine_shares, state.q, state.dq, SPINE)
         schedule = contact_schedule(phi, self.gait, commands.vx, mp.horizon, mp.dt_s)
         planned_feet = np.where(schedule[0][:, None], feet, footholds)
         reference = horizon_reference(
@@ -259,6 +259,26 @@ class StanceForces:
         problem = MpcProblem(R, com, com_vel, omega_body, planned_feet - com, schedule, reference, self.forces)
         self.forces = self.mpc.solve(problem)
         return self.forces
+
+
+@kernel
+def _trunk_motion(
+    rot: np.ndarray, omega_body: np.ndarray, shares: np.ndarray, q: np.ndarray, dq: np.ndarray, spine: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The trunk's attitude rot · exp_so3(sharesᵀ θ) and body rate omega_body + sharesᵀ θ̇ (θ the spine angles):
+    sim.rotation.exp_so3's arithmetic, with numpy's (BLAS) products, in one call."""
+    w = shares.T @ q[spine]
+    x, y, z = w[0], w[1], w[2]
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < SMALL_ANGLE_RAD:
+        a, b = 1.0, 0.5
+    else:
+        a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle**2
+    turn = np.empty((3, 3))
+    turn[0, 0], turn[0, 1], turn[0, 2] = 1.0 + b * (-z * z - y * y), -a * z + b * (x * y), a * y + b * (x * z)
+    turn[1, 0], turn[1, 1], turn[1, 2] = a * z + b * (x * y), 1.0 + b * (-z * z - x * x), -a * x + b * (y * z)
+    turn[2, 0], turn[2, 1], turn[2, 2] = -a * y + b * (x * z), a * x + b * (y * z), 1.0 + b * (-y * y - x * x)
+    return rot @ turn, omega_body + shares.T @ dq[spine]
 
 
 class SpineControl:
@@ -275,8 +295,25 @@ class SpineControl:
     def torques(self, state: RobotState, phi: float, jac: np.ndarray, forces: np.ndarray) -> np.ndarray:
         """(4,) SPINE_JOINTS order."""
         command = self.strategy.command(phi, state, state.feet_in_base(), self.neutral_feet)
-        in_contact = np.where(state.contacts[:, None], forces, 0.0)
-        feed_forward = stance_torques(jac, in_contact)[SPINE]
-        theta, dtheta = state.q[SPINE], state.dq[SPINE]
-        tau: np.ndarray = command.kp * (command.target - theta) - command.kd * dtheta + feed_forward
-        return tau
+        return _spine_torques(
+            command.target, command.kp, command.kd, state.q, state.dq, SPINE, state.contacts, forces, jac
+        )
+
+
+@kernel
+def _spine_torques(
+    target: np.ndarray, kp: np.ndarray, kd: np.ndarray, q: np.ndarray, dq: np.ndarray, spine: np.ndarray,
+    contacts: np.ndarray, forces: np.ndarray, jac: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """SpineControl.torques: kp (target - θ) - kd θ̇ plus the spine columns of stance_torques over the feet in
+    contact (the same BLAS product)."""
+    in_contact = np.zeros((4, 3))
+    for leg in range(4):
+        if contacts[leg]:
+            in_contact[leg] = forces[leg]
+    carried = -(in_contact.reshape(-1) @ jac.reshape(-1, jac.shape[2]))
+    tau = np.empty(len(spine))
+    for i in range(len(spine)):
+        j = spine[i]
+        tau[i] = kp[i] * (target[i] - q[j]) - kd[i] * dq[j] + carried[j]
+    return tau

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-_SMALL_ANGLE = 1e-9
+SMALL_ANGLE_RAD = 1e-9  # below it exp_so3 takes its limits sin(a)/a = 1, (1 - cos a)/a² = 1/2
 
 
 def hat(w: np.ndarray) -> np.ndarray:
@@ -32,7 +32,7 @@ def exp_so3(w: np.ndarray) -> np.ndarray:
     """
     x, y, z = np.asarray(w, dtype=float).tolist()
     angle = math.sqrt(x * x + y * y + z * z)
-    if angle < _SMALL_ANGLE:
+    if angle < SMALL_ANGLE_RAD:
         a, b = 1.0, 0.5
     else:
         a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle**2
@@ -51,7 +51,7 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     cos_angle = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
     angle = float(np.arccos(cos_angle))
-    if angle < _SMALL_ANGLE:
+    if angle < SMALL_ANGLE_RAD:
         return vee(R - np.eye(3))
     if np.pi - angle < 1e-6:
         # near pi the antisymmetric part vanishes: read the axis from R + I = 2 a aᵀ

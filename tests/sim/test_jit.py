@@ -5,7 +5,7 @@ from numba.core.caching import NullCache
 
 from sim import gait, kinematics, locomotion_parts, mpc, reference, swing, world
 from sim.jit import hat_kernel, matmul3, matmul3_into, matvec3
-from sim.rotation import hat
+from sim.rotation import exp_so3, hat
 
 RNG = np.random.default_rng(3)
 
@@ -24,7 +24,19 @@ def test_controller_kernels_are_cached_on_disk() -> None:
     kernels = (
         kinematics._leg_kinematics, mpc._condensed_qp, mpc.com_motion, reference._horizon_reference,
         gait._contact_schedule, swing._bezier, swing._plan_footholds, kinematics.leg_inverse, kinematics.solve3_into,
-        locomotion_parts._track, locomotion_parts._legs_in_gait, world._saturate,
+        locomotion_parts._track, locomotion_parts._legs_in_gait, locomotion_parts._trunk_motion,
+        locomotion_parts._spine_torques, world._saturate,
     )  # fmt: skip
     for dispatcher in kernels:
         assert not isinstance(dispatcher._cache, NullCache), dispatcher.py_func.__name__
+
+
+def test_the_trunk_attitude_is_exp_so3_of_the_spine_share() -> None:
+    """The kernel writes exp_so3 out again: it must stay the same arithmetic, to the last bit."""
+    spine = np.arange(4)
+    for scale in (0.0, 1e-12, 0.3):
+        shares, q, dq = RNG.normal(size=(4, 3)), scale * RNG.normal(size=16), RNG.normal(size=16)
+        rot, omega = np.linalg.qr(RNG.normal(size=(3, 3)))[0], RNG.normal(size=3)
+        turned, rate = locomotion_parts._trunk_motion(rot, omega, shares, q, dq, spine)
+        np.testing.assert_array_equal(turned, rot @ exp_so3(shares.T @ q[spine]))
+        np.testing.assert_array_equal(rate, omega + shares.T @ dq[spine])
