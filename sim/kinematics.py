@@ -25,6 +25,7 @@ from spinestudy.errors import SpineStudyError
 _TOL = 1e-9
 _AXIS_SKEW = np.array([hat(e) for e in np.eye(3)])  # hat() of the unit x, y and z axes
 _AXIS_SKEW_SQ = _AXIS_SKEW @ _AXIS_SKEW
+_ALL_FEET = np.ones(len(LEGS), dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -274,14 +275,27 @@ def solve3_into(J: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
     return True
 
 
-def stance_torques(jacobians: np.ndarray, forces: np.ndarray) -> np.ndarray:
-    """Joint torques (16,) that make the ground exert `forces` (4, 3) on the feet: tau = -sum J_i^T f_i.
+def stance_torques(jacobians: np.ndarray, forces: np.ndarray, pushing: np.ndarray | None = None) -> np.ndarray:
+    """Joint torques (16,) that make the ground exert `forces` (4, 3) on the feet: tau = -sum J_i^T f_i,
+    over the feet `pushing` (4,) bool only (default all).
 
     The spine columns of J give the spine feed-forward: the torque the spine joints
     need to carry the feet's forces with the trunk rigid.
     """
-    tau: np.ndarray = -(forces.reshape(-1) @ jacobians.reshape(-1, len(ACTUATED)))  # a third of np.einsum's cost
-    return tau
+    return stance_torques_kernel(
+        np.ascontiguousarray(jacobians, dtype=float), np.ascontiguousarray(forces, dtype=float),
+        _ALL_FEET if pushing is None else pushing,
+    )  # fmt: skip
+
+
+@kernel
+def stance_torques_kernel(jacobians: np.ndarray, forces: np.ndarray, pushing: np.ndarray) -> np.ndarray:
+    """stance_torques inside a kernel (jacobians and forces C-contiguous); one BLAS product, as numpy's."""
+    pushed = np.zeros((4, 3))
+    for leg in range(4):
+        if pushing[leg]:
+            pushed[leg] = forces[leg]
+    return -(pushed.reshape(-1) @ jacobians.reshape(-1, jacobians.shape[2]))
 
 
 def composite_body(model: RobotModel, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

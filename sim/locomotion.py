@@ -151,7 +151,7 @@ class LocomotionController:
         feet, hips, jac = self.kin.evaluate_at(state.base_rot, state.base_pos, state.q)
         self.swing.update(state, feet, phase, commands.vx, commands.wz, commands.yaw)
         forces = self.stance.update(state, feet, self.swing.footholds, phase.phi, commands)
-        tau = stance_torques(jac, np.where(phase.stance[:, None], forces, 0.0))
+        tau = stance_torques(jac, forces, phase.stance)
         tau[SPINE] = 0.0
         for leg in phase.swinging():
             tau[self.kin.leg_columns(leg)] = self.swing.torques(

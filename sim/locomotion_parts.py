@@ -17,7 +17,7 @@ import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule
 from sim.jit import cross3_kernel, kernel
-from sim.kinematics import Kinematics, leg_inverse, solve3_into
+from sim.kinematics import Kinematics, leg_inverse, solve3_into, stance_torques_kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
 from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion
 from sim.reference import CommandedPose, heading, horizon_reference, ramp
@@ -306,12 +306,8 @@ def _spine_torques(
     contacts: np.ndarray, forces: np.ndarray, jac: np.ndarray,
 ) -> np.ndarray:  # fmt: skip
     """SpineControl.torques: kp (target - θ) - kd θ̇ plus the spine columns of stance_torques over the feet in
-    contact (the same BLAS product)."""
-    in_contact = np.zeros((4, 3))
-    for leg in range(4):
-        if contacts[leg]:
-            in_contact[leg] = forces[leg]
-    carried = -(in_contact.reshape(-1) @ jac.reshape(-1, jac.shape[2]))
+    contact."""
+    carried = stance_torques_kernel(jac, forces, contacts)
     tau = np.empty(len(spine))
     for i in range(len(spine)):
         j = spine[i]
