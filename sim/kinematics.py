@@ -295,7 +295,8 @@ def stance_torques_kernel(jacobians: np.ndarray, forces: np.ndarray, pushing: np
     for leg in range(4):
         if pushing[leg]:
             pushed[leg] = forces[leg]
-    return -(pushed.reshape(-1) @ jacobians.reshape(-1, jacobians.shape[2]))
+    tau: np.ndarray = -(pushed.reshape(-1) @ jacobians.reshape(-1, jacobians.shape[2]))
+    return tau
 
 
 def composite_body(model: RobotModel, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
