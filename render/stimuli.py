@@ -72,6 +72,11 @@ RunKey = tuple[str, str]  # (gait, strategy)
 
 def run_configs(study: Study) -> dict[RunKey, RunConfig]:
     """One run per gait and strategy (the baseline included), at the gait's command."""
+    if LIMP_GAIT in study.gaits:
+        raise SpineStudyError(
+            f"the study's [gaits] name {LIMP_GAIT!r}, the attention checks' robot with its controller switched off; "
+            "it is not a gait to film (remove [gaits.limp]; traps are set in [survey.attention])"
+        )
     return {
         (gait, strategy): RunConfig.create(
             gait=gait,

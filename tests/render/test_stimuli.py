@@ -294,6 +294,7 @@ def test_bad_stimuli_input_is_one_clear_error(tmp_path) -> None:
     [
         ('strategies = ["foot", "stiffness"]', 'strategies = ["foot", "bogus"]', "unknown strategy 'bogus'"),
         ("[gaits.stand]", "[gaits.gallop]", "gallop"),
+        ("[gaits.stand]", "[gaits.limp]", "name 'limp', the attention checks' robot with its controller switched off"),
     ],
 )
 def test_a_study_naming_what_sim_cannot_run_fails_before_anything_is_written(tmp_path, old, new, message) -> None:
