@@ -98,6 +98,15 @@ class Kinematics:
             layers.rotates, layers.origin_p, layers.joint_q, layers.axis, layers.hip_depth, len(ACTUATED),
         )  # fmt: skip
 
+    def rotation_axes(self, base: np.ndarray, q: np.ndarray, leg: Leg) -> np.ndarray:
+        """World axes (3, 16) of the joints between the base and the leg's foot (zero columns for the others):
+        the foot's angular velocity is the base's plus this times dq (a landed foot rolls with it)."""
+        layers = self._layers
+        return _leg_axes(
+            np.ascontiguousarray(base[:3, :3], dtype=float), np.ascontiguousarray(q, dtype=float), layers.origin_R,
+            layers.rotates, layers.joint_q, layers.axis, int(leg), len(ACTUATED),
+        )  # fmt: skip
+
     def inverse(self, leg: Leg, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:
         """Roll, pitch, knee (3,) putting the foot at `foot_hip` (hip frame); False if out of reach.
 
@@ -201,6 +210,31 @@ def _leg_kinematics(
                 jac[leg, 1, qi] = a[2] * r[0] - a[0] * r[2]
                 jac[leg, 2, qi] = a[0] * r[1] - a[1] * r[0]
     return feet, hips, jac
+
+
+@kernel
+def _leg_axes(
+    base_R: np.ndarray, q: np.ndarray, origin_R: np.ndarray, rotates: np.ndarray, joint_q: np.ndarray,
+    axis: np.ndarray, leg: int, n_joints: int,
+) -> np.ndarray:  # fmt: skip
+    """Kinematics.rotation_axes: the rotations of _leg_kinematics' chain walk for one leg."""
+    axes = np.zeros((3, n_joints))
+    R, product, rotation = base_R.copy(), np.empty((3, 3)), np.empty((3, 3))
+    for depth in range(origin_R.shape[0]):
+        if rotates[depth]:
+            matmul3_into(R, origin_R[depth, leg], product)
+            R[:] = product
+        qi = joint_q[depth, leg]
+        if qi >= 0:
+            sin, one_minus_cos = np.sin(q[qi]), 1.0 - np.cos(q[qi])
+            skew, skew_sq = _AXIS_SKEW[axis[depth]], _AXIS_SKEW_SQ[axis[depth]]
+            for i in range(3):
+                for j in range(3):
+                    rotation[i, j] = (1.0 if i == j else 0.0) + sin * skew[i, j] + one_minus_cos * skew_sq[i, j]
+            matmul3_into(R, rotation, product)
+            R[:] = product
+            axes[:, qi] = R[:, axis[depth]]
+    return axes
 
 
 def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry:

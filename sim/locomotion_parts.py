@@ -106,7 +106,8 @@ class GaitClock:
 
 class SwingLegs:
     """The legs in the air: a Bezier arc from lift-off to a Raibert foothold, tracked by an inertia-shaped
-    joint PD through inverse kinematics; a foot that lands early is held where it landed."""
+    joint PD through inverse kinematics, plus the torque that carries the leg's inertia along with the
+    accelerating trunk; a foot that lands early is held where it landed, rolling, not spinning, on the ground."""
 
     def __init__(
         self, model: RobotModel, kin: Kinematics, neutral_feet: np.ndarray, hips: np.ndarray, swing: SwingParams,
@@ -116,12 +117,17 @@ class SwingLegs:
         self.neutral_feet = neutral_feet
         self._swing = swing
         self._touchdown_progress = touchdown_progress
-        self._kp, self._kd = self._gains(model, hips, natural_frequency_radps, damping_ratio)
+        self._radius = model.foot_radius
+        self._kp, self._kd, self._inertia, self._mass_jac = self._gains(
+            model, hips, natural_frequency_radps, damping_ratio
+        )
         self.reset()
 
     def reset(self) -> None:
         self._liftoff = np.zeros((4, 3))
-        self._landed: list[np.ndarray | None] = [None] * 4  # where an early-touching swing foot is held
+        self._landed: list[np.ndarray | None] = [None] * 4  # the centre of an early-touching swing foot, held
+        self._landed_t = np.zeros(4)  # when that centre was last rolled on
+        self._carried: list[tuple[float, np.ndarray] | None] = [None] * 4  # last step's trunk velocity at the foot
         self.footholds = np.zeros((4, 3))  # world touchdown points of the swing legs
 
     def update(self, state: RobotState, feet: np.ndarray, phase: GaitPhase, vx: float, wz: float, yaw: float) -> None:
@@ -130,6 +136,7 @@ class SwingLegs:
         self._liftoff[phase.lifting] = feet[phase.lifting]
         for leg in np.flatnonzero(phase.lifting):
             self._landed[leg] = None
+            self._carried[leg] = None
         plan_footholds(
             self.footholds, ~phase.stance, (1.0 - phase.progress) * phase.swing_s, self._liftoff, self.neutral_feet,
             state.base_pos, state.base_vel, float(state.base_omega[2]), yaw, vx, wz, phase.stance_s, self._swing,
@@ -140,43 +147,95 @@ class SwingLegs:
         swing_s: float,
     ) -> np.ndarray:  # fmt: skip
         """The leg's (3,) roll, pitch, knee torques; `foot`, `hip` (4x4) and `jac` (3, 16) are the leg's, world."""
+        cols = self.kin.leg_columns(leg)
+        inertial = self._inertial_torques(state, leg, foot, hip, jac)
         late = progress >= self._touchdown_progress
         landed = self._landed[leg]
         if late and state.contacts[leg] and landed is None:
             landed = self._landed[leg] = foot.copy()  # landed early: hold it there, do not drag it along the arc
+            self._landed_t[leg] = state.t
         if landed is not None:
-            target, d_target = landed, np.zeros(3)
+            q_des, dq_des = self._rolling_hold(state, leg, landed, foot, hip, jac)
         else:
             target, d_target = bezier(self._liftoff[leg], self.footholds[leg], progress, self._swing)
             if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
                 rise = target[2] - self._liftoff[leg][2]
                 target, d_target = self._liftoff[leg] + (0.0, 0.0, rise), d_target * (0.0, 0.0, 1.0)
-        foot_hip = hip[:3, :3].T @ (target - hip[:3, 3])
-        q_des, _ = self.kin.inverse(leg, foot_hip)
-        cols = self.kin.leg_columns(leg)
-        # joint velocity that moves the foot along the arc relative to the base and the spine, both moving
-        carried = state.base_vel + cross3(state.base_omega, target - state.base_pos) + jac[:, SPINE] @ state.dq[SPINE]
-        dq_des = solve3(jac[:, cols], d_target / swing_s - carried)
-        if dq_des is None:  # a straight leg: no feed-forward velocity
-            dq_des = np.zeros(3)
-        tau: np.ndarray = self._kp[leg] @ (q_des - state.q[cols]) + self._kd[leg] @ (dq_des - state.dq[cols])
+            q_des, _ = self.kin.inverse(leg, hip[:3, :3].T @ (target - hip[:3, 3]))
+            # joint velocity that moves the foot along the arc relative to the base and the spine, both moving
+            carried = (
+                state.base_vel + cross3(state.base_omega, target - state.base_pos) + jac[:, SPINE] @ state.dq[SPINE]
+            )
+            dq_des = _solve_or_zero(jac[:, cols], d_target / swing_s - carried)
+        tau: np.ndarray = self._kp[leg] @ (q_des - state.q[cols]) + self._kd[leg] @ (dq_des - state.dq[cols]) + inertial
         return tau
+
+    def _inertial_torques(
+        self, state: RobotState, leg: Leg, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray
+    ) -> np.ndarray:
+        """The torque that keeps the foot on its path while the trunk under the hip accelerates by `a` at the foot
+        (the velocity the trunk gives the foot, differenced over the last control step): M0 q̈ for the joint
+        acceleration J⁻¹(-a) that cancels it, plus Gᵀ a for carrying the leg's links along, G = Σ m Jv.
+        For a point mass at the foot the two cancel; the leg's mass sits near the hip, so they do not."""
+        carried = state.base_vel + cross3(state.base_omega, foot - state.base_pos) + jac[:, SPINE] @ state.dq[SPINE]
+        last, self._carried[leg] = self._carried[leg], (state.t, carried)
+        if last is None or state.t <= last[0]:
+            return np.zeros(3)
+        accel = (carried - last[1]) / (state.t - last[0])
+        hip_accel = hip[:3, :3].T @ accel  # the mass Jacobian is in hip axes
+        tau: np.ndarray = self._mass_jac[leg].T @ hip_accel - self._inertia[leg] @ _solve_or_zero(
+            jac[:, self.kin.leg_columns(leg)], accel
+        )
+        return tau
+
+    def _rolling_hold(
+        self, state: RobotState, leg: Leg, landed: np.ndarray, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Joint targets (q, q̇) for a landed foot: its contact point stays put while the leg pivots over it,
+        so the sphere's centre rolls, v = ω × r ẑ (held still, the centre made the sphere spin on the ground)."""
+        axes = self.kin.rotation_axes(state.base_pose, state.q, leg)
+        omega = state.base_omega + axes @ state.dq
+        centre = self._landed[leg] = landed + self._radius * cross3(omega, _UP) * (state.t - self._landed_t[leg])
+        self._landed_t[leg] = state.t
+        q_des, _ = self.kin.inverse(leg, hip[:3, :3].T @ (centre - hip[:3, 3]))
+        # the contact point's Jacobian and trunk-carried velocity: v_contact = v_centre + r ẑ × ω
+        contact_jac = jac + self._radius * _UP_HAT @ axes
+        contact = foot - self._radius * _UP
+        carried = (
+            state.base_vel + cross3(state.base_omega, contact - state.base_pos)
+            + self._radius * cross3(_UP, state.base_omega) + contact_jac[:, SPINE] @ state.dq[SPINE]
+        )  # fmt: skip
+        return q_des, _solve_or_zero(contact_jac[:, self.kin.leg_columns(leg)], -carried)
 
     def _gains(
         self, model: RobotModel, hips: np.ndarray, wn: float, zeta: float
-    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
         """Per leg, the 3x3 stiffness and damping wn² M0 and 2 zeta wn M0, M0 the leg's inertia at mid-swing
-        (the neutral foothold raised by the arc's peak lift; the inertia hardly changes over a swing)."""
+        (the neutral foothold raised by the arc's peak lift; the inertia hardly changes over a swing), M0 itself
+        and the leg's mass Jacobian G = Σ m Jv there, in hip axes."""
         peak = bezier(np.zeros(3), np.zeros(3), 0.41, self._swing)[0][2]
-        kp, kd = [], []
+        kp, kd, inertias, mass_jacs = [], [], [], []
         for leg in Leg:
             foot = self.neutral_feet[leg] + np.array([0.0, 0.0, peak])
             q = model.standing_pose()
             q[self.kin.leg_columns(leg)] = self.kin.inverse(leg, hips[leg][:3, :3].T @ (foot - hips[leg][:3, 3]))[0]
-            inertia = model.joint_inertia(q, tuple(f"{LEGS[leg]}_{j}" for j in ("roll", "pitch", "knee")))
+            joints = tuple(f"{LEGS[leg]}_{j}" for j in ("roll", "pitch", "knee"))
+            inertia = model.joint_inertia(q, joints)
             kp.append(wn * wn * inertia)
             kd.append(2.0 * zeta * wn * inertia)
-        return kp, kd
+            inertias.append(inertia)
+            mass_jacs.append(hips[leg][:3, :3].T @ model.mass_jacobian(q, joints))
+        return kp, kd, inertias, mass_jacs
+
+
+_UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
+_UP_HAT = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # ẑ ×
+
+
+def _solve_or_zero(J: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """J⁻¹ b for a leg's 3x3 Jacobian; zero for a straight (singular) leg, which then gets no feed-forward."""
+    x = solve3(J, b)
+    return np.zeros(3) if x is None else x
 
 
 class StanceForces:

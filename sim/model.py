@@ -207,6 +207,17 @@ class RobotModel:
             M += link.mass * Jv.T @ Jv + Jw.T @ (R @ link.inertia @ R.T) @ Jw
         return M
 
+    def mass_jacobian(self, q: np.ndarray, joints: tuple[str, ...]) -> np.ndarray:
+        """Sum of m Jv (3, n) over the links the chain `joints` (parent first) moves, base frame at q: the chain's
+        mass times its COM's Jacobian, so Gᵀ a is the torque that carries the chain's links along at acceleration a."""
+        poses = self.link_poses(np.eye(4), q)
+        columns = [self._q_index[name] for name in joints]
+        G = np.zeros((3, len(joints)))
+        for name, link in self.links.items():
+            if joints[0] in {j.name for j in self._paths[name]}:
+                G += link.mass * self.point_jacobian(np.eye(4), q, name, link.com, poses)[:, columns]
+        return G
+
     def com(self, base: np.ndarray, q: np.ndarray, poses: dict[str, np.ndarray] | None = None) -> np.ndarray:
         """Whole-robot centre of mass (3,) in the frame `base` is given in."""
         poses = self.link_poses(base, q) if poses is None else poses

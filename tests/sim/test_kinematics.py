@@ -58,6 +58,37 @@ def test_jacobian_matches_a_finite_difference() -> None:
         np.testing.assert_allclose(jac[:, :, j], diff, atol=1e-7)
 
 
+def test_rotation_axes_match_a_finite_difference() -> None:
+    """The foot's angular velocity per joint rate: d R_foot / dq_j R_footᵀ is the skew matrix of axis j."""
+    q, h = _bent(4), 1e-6
+    for leg in Leg:
+        axes = KIN.rotation_axes(BASE, q, leg)
+        foot = MODEL.feet[leg.key]
+        for j in range(len(ACTUATED)):
+            dq = np.zeros(len(ACTUATED))
+            dq[j] = h
+            plus, minus = (MODEL.link_poses(BASE, q + s * dq)[foot][:3, :3] for s in (1.0, -1.0))
+            W = (plus - minus) / (2 * h) @ MODEL.link_poses(BASE, q)[foot][:3, :3].T
+            np.testing.assert_allclose(axes[:, j], [W[2, 1], W[0, 2], W[1, 0]], atol=1e-7)
+
+
+def test_mass_jacobian_is_the_chain_momentum() -> None:
+    """Σ m Jv over the leg's links: the leg's mass times its COM's Jacobian, by finite difference."""
+    q, h = _bent(5), 1e-6
+    joints = ("fl_roll", "fl_pitch", "fl_knee")
+    links = [name for name in MODEL.links if name.startswith("fl_") and name != "fl_hip_mount"]
+
+    def momentum_point(angles: np.ndarray) -> np.ndarray:
+        poses = MODEL.link_poses(np.eye(4), angles)
+        return sum(MODEL.links[n].mass * (poses[n][:3, :3] @ MODEL.links[n].com + poses[n][:3, 3]) for n in links)
+
+    G = MODEL.mass_jacobian(q, joints)
+    for k, name in enumerate(joints):
+        dq = np.zeros(len(ACTUATED))
+        dq[ACTUATED.index(name)] = h
+        np.testing.assert_allclose(G[:, k], (momentum_point(q + dq) - momentum_point(q - dq)) / (2 * h), atol=1e-8)
+
+
 def test_stance_torque_sign_by_hand() -> None:
     # one joint about y at the origin, foot 0.2 m below: J = y x (0, 0, -0.2) = (-0.2, 0, 0) per rad.
     # The ground pushing the foot backwards (-x) by 10 N needs the leg to push forward on the ground,
