@@ -107,7 +107,7 @@ class GaitClock:
 class SwingLegs:
     """The legs in the air: a Bezier arc from lift-off to a Raibert foothold, tracked by an inertia-shaped
     joint PD through inverse kinematics, plus the torque that carries the leg's inertia along with the
-    accelerating trunk; a foot that lands early is held where it landed, rolling, not spinning, on the ground."""
+    accelerating trunk; a foot that lands early is held where it landed, rolling on, not spinning in place."""
 
     def __init__(
         self, model: RobotModel, kin: Kinematics, neutral_feet: np.ndarray, hips: np.ndarray, swing: SwingParams,
@@ -155,18 +155,16 @@ class SwingLegs:
             landed = self._landed[leg] = foot.copy()  # landed early: hold it there, do not drag it along the arc
             self._landed_t[leg] = state.t
         if landed is not None:
-            q_des, dq_des = self._rolling_hold(state, leg, landed, foot, hip, jac)
+            target, d_target = self._rolled(state, leg, landed), np.zeros(3)
         else:
             target, d_target = bezier(self._liftoff[leg], self.footholds[leg], progress, self._swing)
             if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
                 rise = target[2] - self._liftoff[leg][2]
                 target, d_target = self._liftoff[leg] + (0.0, 0.0, rise), d_target * (0.0, 0.0, 1.0)
-            q_des, _ = self.kin.inverse(leg, hip[:3, :3].T @ (target - hip[:3, 3]))
-            # joint velocity that moves the foot along the arc relative to the base and the spine, both moving
-            carried = (
-                state.base_vel + cross3(state.base_omega, target - state.base_pos) + jac[:, SPINE] @ state.dq[SPINE]
-            )
-            dq_des = _solve_or_zero(jac[:, cols], d_target / swing_s - carried)
+        q_des, _ = self.kin.inverse(leg, hip[:3, :3].T @ (target - hip[:3, 3]))
+        # joint velocity that moves the foot along the arc (or keeps it still) relative to the moving base and spine
+        carried = state.base_vel + cross3(state.base_omega, target - state.base_pos) + jac[:, SPINE] @ state.dq[SPINE]
+        dq_des = _solve_or_zero(jac[:, cols], d_target / swing_s - carried)
         tau: np.ndarray = self._kp[leg] @ (q_des - state.q[cols]) + self._kd[leg] @ (dq_des - state.dq[cols]) + inertial
         return tau
 
@@ -188,24 +186,17 @@ class SwingLegs:
         )
         return tau
 
-    def _rolling_hold(
-        self, state: RobotState, leg: Leg, landed: np.ndarray, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Joint targets (q, q̇) for a landed foot: its contact point stays put while the leg pivots over it,
-        so the sphere's centre rolls, v = ω × r ẑ (held still, the centre made the sphere spin on the ground)."""
+    def _rolled(self, state: RobotState, leg: Leg, landed: np.ndarray) -> np.ndarray:
+        """Where a landed foot's centre is held: where it landed, moved on as a sphere rolling on the ground would
+        be, by ω × r ẑ per second. Held at the landing point, the centre stays while the leg pivots over it, the
+        sphere spins in place and its contact point slides at ω r (75 mm/s at the 5 rad/s of a rear shank).
+        Only the position rolls: the velocity target stays the still centre, whose damping brakes the landing
+        foot (ω then still holds the swing's own rotation, which taken as rolling would keep the foot moving)."""
         axes = self.kin.rotation_axes(state.base_pose, state.q, leg)
         omega = state.base_omega + axes @ state.dq
         centre = self._landed[leg] = landed + self._radius * cross3(omega, _UP) * (state.t - self._landed_t[leg])
         self._landed_t[leg] = state.t
-        q_des, _ = self.kin.inverse(leg, hip[:3, :3].T @ (centre - hip[:3, 3]))
-        # the contact point's Jacobian and trunk-carried velocity: v_contact = v_centre + r ẑ × ω
-        contact_jac = jac + self._radius * _UP_HAT @ axes
-        contact = foot - self._radius * _UP
-        carried = (
-            state.base_vel + cross3(state.base_omega, contact - state.base_pos)
-            + self._radius * cross3(_UP, state.base_omega) + contact_jac[:, SPINE] @ state.dq[SPINE]
-        )  # fmt: skip
-        return q_des, _solve_or_zero(contact_jac[:, self.kin.leg_columns(leg)], -carried)
+        return centre
 
     def _gains(
         self, model: RobotModel, hips: np.ndarray, wn: float, zeta: float
@@ -229,7 +220,6 @@ class SwingLegs:
 
 
 _UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
-_UP_HAT = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # ẑ ×
 
 
 def _solve_or_zero(J: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -21,10 +21,6 @@ DURATION_S = 4.0
 KNEES = [j for j in ACTUATED if j.endswith("_knee")]
 PAPER_SPEEDS = {"walk": 0.3, "trot": 0.6}
 SPINE_STRATEGIES = [s for s in STRATEGY_NAMES if s != "fixed"]
-# The real-dog trot's front feet slip in 6-9 % of their contact steps: its pitch wave (4 deg at twice the
-# gait frequency) swings the front hips faster than the swing PD can hold a landing foot still, so the
-# first ~5 steps after a front touchdown slide at 60-130 mm/s (docs/control.md, "Touchdown slip").
-KNOWN_SLIP = {("trot", "time-real"): "the real-dog pitch wave drags the front feet at touchdown (docs/control.md)"}
 
 
 @pytest.fixture(scope="session")
@@ -73,17 +69,11 @@ def test_power_and_cot_come_from_the_physics_steps(runs: dict[str, dict]) -> Non
     )
 
 
-@pytest.mark.parametrize(
-    "gait, strategy",
-    [
-        pytest.param(gait, strategy, marks=[pytest.mark.xfail(reason=KNOWN_SLIP[gait, strategy], strict=True)]
-                     if (gait, strategy) in KNOWN_SLIP else [])
-        for gait in PAPER_SPEEDS for strategy in STRATEGY_NAMES
-    ],
-)  # fmt: skip
+@pytest.mark.parametrize("gait, strategy", [(gait, strategy) for gait in PAPER_SPEEDS for strategy in STRATEGY_NAMES])
 def test_stance_feet_hold_their_ground(runs: dict[str, dict], gait: str, strategy: str) -> None:
     """At the paper's speeds no foot slides faster than 50 mm/s in more than 5 % of its contact steps, with
-    every strategy (on main before the energetics issue: 25-27 % for the front feet in the fixed walk)."""
+    every strategy (on main before the energetics issue: 25-27 % for the front feet in the fixed walk; the
+    real-dog trot's front feet 6-9 % until the swing legs carried the trunk's acceleration, docs/control.md)."""
     name = f"{gait}-{PAPER_SPEEDS[gait]}" + ("" if strategy == "fixed" else f"-{strategy}")
     slip = runs[name]["foot_slip"]
     assert set(slip) == set(LEGS)
