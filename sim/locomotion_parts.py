@@ -194,8 +194,8 @@ class SwingLegs:
         foot (ω then still holds the swing's own rotation, which taken as rolling would keep the foot moving)."""
         axes = self.kin.rotation_axes(state.base_pose, state.q, leg)
         omega = state.base_omega + axes @ state.dq
-        centre = self._landed[leg] = landed + self._radius * cross3(omega, _UP) * (state.t - self._landed_t[leg])
-        self._landed_t[leg] = state.t
+        centre: np.ndarray = landed + self._radius * cross3(omega, _UP) * (state.t - self._landed_t[leg])
+        self._landed[leg], self._landed_t[leg] = centre, state.t
         return centre
 
     def _gains(
