@@ -1,12 +1,14 @@
 """The locomotion controller on hand-made states (no simulator): forces, torques, spine, commands."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from sim.gait import gait_table, load_gait, parse_gait
 from sim.kinematics import stance_torques
 from sim.locomotion import LocomotionController, load_locomotion_params
-from sim.model import ACTUATED, SPINE_JOINTS, load_robot
+from sim.model import ACTUATED, SPINE_JOINTS, Leg, load_robot
 from sim.stand import standing_posture
 from sim.state import RobotState
 from sim.strategies import load_strategy
@@ -73,3 +75,34 @@ def test_commands_ramp_and_are_reported() -> None:
     assert telemetry["cmd_vx"] == pytest.approx(0.1)  # 0.5 m/s^2 x 0.2 s
     assert telemetry["cmd_wz"] == pytest.approx(-0.2)  # 1 rad/s^2 x 0.2 s, ramped down
     assert telemetry["phase"] == pytest.approx(0.2 / 0.4)  # walk cycle 0.4 s
+
+
+def _swing_torques(controller: LocomotionController, state: RobotState, leg: Leg, progress: float) -> np.ndarray:
+    feet, hips, jac = controller.kin.evaluate(state.base_pose, state.q)
+    return controller.swing.torques(state, leg, feet[leg], hips[leg], jac[leg], progress, 0.2)
+
+
+def test_a_swing_leg_carries_its_inertia_with_the_accelerating_trunk() -> None:
+    """The inertial feed-forward is linear in the trunk's acceleration at the foot and absent without one."""
+    state = replace(_standing(t=0.005), contacts=np.zeros(4, bool))
+    extra = []
+    for accel in (0.0, 2.0, 4.0):
+        controller = _controller("trot", "fixed")
+        _swing_torques(controller, replace(state, t=0.0, base_vel=np.array([-accel * 0.005, 0.0, 0.0])), Leg.FL, 0.3)
+        extra.append(_swing_torques(controller, state, Leg.FL, 0.3))  # the same second state, so the same PD
+    fresh = _swing_torques(_controller("trot", "fixed"), state, Leg.FL, 0.3)  # first swing step: nothing to difference
+    np.testing.assert_allclose(extra[0], fresh, atol=1e-12)
+    np.testing.assert_allclose(extra[2] - extra[0], 2.0 * (extra[1] - extra[0]), rtol=1e-9)
+    assert np.abs(extra[1] - extra[0]).max() > 1e-3  # 2 m/s² on a 0.33 kg leg: a few mNm
+
+
+def test_a_landed_foot_rolls_instead_of_spinning() -> None:
+    """Held after an early touchdown, the foot's centre moves on by ω × r ẑ, as a rolling sphere's would."""
+    controller = _controller("trot", "fixed")
+    state = _standing()
+    _swing_torques(controller, state, Leg.RL, 0.9)  # late in the swing and touching: held where it landed
+    landed = controller.swing._landed[Leg.RL].copy()
+    dq = np.zeros(16)
+    dq[ACTUATED.index("rl_pitch")] = 5.0  # the shank turns about the world +y axis: ω = (0, 5, 0) rad/s
+    _swing_torques(controller, replace(state, t=0.01, dq=dq), Leg.RL, 0.92)
+    np.testing.assert_allclose(controller.swing._landed[Leg.RL] - landed, [MODEL.foot_radius * 5.0 * 0.01, 0, 0])
