@@ -172,19 +172,22 @@ def vertex_array(
     return vao
 
 
-def colour_depth_framebuffer(GL: ModuleType, width: int, height: int) -> int:
-    """A framebuffer of an RGBA8 colour and a 24-bit depth renderbuffer."""
+def colour_depth_framebuffer(GL: ModuleType, width: int, height: int) -> tuple[int, int]:
+    """A framebuffer of an RGBA8 colour texture (for a shader to read) and a 24-bit depth renderbuffer:
+    (framebuffer, texture)."""
     fbo = GL.glGenFramebuffers(1)
     GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo)
-    for attachment, storage in (
-        (GL.GL_COLOR_ATTACHMENT0, GL.GL_RGBA8),
-        (GL.GL_DEPTH_ATTACHMENT, GL.GL_DEPTH_COMPONENT24),
-    ):
-        buffer = GL.glGenRenderbuffers(1)
-        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, buffer)
-        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, storage, width, height)
-        GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, attachment, GL.GL_RENDERBUFFER, buffer)
+    texture = GL.glGenTextures(1)
+    GL.glBindTexture(GL.GL_TEXTURE_2D, texture)
+    GL.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_RGBA8, width, height, 0, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, None)
+    for key in (GL.GL_TEXTURE_MIN_FILTER, GL.GL_TEXTURE_MAG_FILTER):
+        GL.glTexParameteri(GL.GL_TEXTURE_2D, key, GL.GL_NEAREST)
+    GL.glFramebufferTexture2D(GL.GL_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_TEXTURE_2D, texture, 0)
+    depth = GL.glGenRenderbuffers(1)
+    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, depth)
+    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, width, height)
+    GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, depth)
     if GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER) != GL.GL_FRAMEBUFFER_COMPLETE:
         raise SpineStudyError(f"OSMesa cannot create a {width}x{height} framebuffer")
     GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
-    return fbo
+    return fbo, texture

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from render.camera import look_at
-from render.framing import link_corners, robot_window
+from render.framing import LinkBoxes, link_corners, robot_window
 from render.gl import OffscreenContext, colour_depth_framebuffer, compile_program, shader_source, vertex_array
 from render.meshes import RobotLook, robot_geometry
 from sim.model import RobotModel
@@ -22,6 +22,9 @@ from sim.model import RobotModel
 SUN_DIRECTION = np.array([0.35, 0.55, 1.0]) / np.linalg.norm([0.35, 0.55, 1.0])  # towards the sun
 SHADOW_HALF_SIZE_M = 0.4  # the sun's orthographic view around the robot: its body, legs and a fall
 SHADOW_MAP_SIZE = 256  # 3.1 mm texels: the 4x4-texel tent makes a soft sun shadow of it; 512 cost 2.4 % more
+# the shadowed patch of ground reaches this far (texels) beyond the casters' outline in the map: the tent
+# filter reads 1.5 texels round a point, and a texel is covered when its centre is
+SHADOW_PAD_TEXELS = 3
 GROUND_HALF_SIZE_M = 40.0
 CHECKER_M = 0.25
 HORIZON = np.array([0.72, 0.80, 0.88])
@@ -29,7 +32,7 @@ LAYOUT = ((0, 3), (1, 3), (2, 3), (3, 2), (4, 1))  # position, normal, colour, (
 SUPERSAMPLE = 2  # per side: 4 samples per pixel in the robot's window
 UNIFORMS = (
     "u_links", "u_model", "u_view_projection", "u_light_view_projection", "u_shadow", "u_sun", "u_eye",
-    "u_horizon", "u_inverse_view_projection",
+    "u_horizon", "u_inverse_view_projection", "u_samples",
 )  # fmt: skip
 
 
@@ -50,22 +53,52 @@ def _square(half_size: float) -> np.ndarray:
     return np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, -h, 0], [h, h, 0], [-h, h, 0]], dtype=float)
 
 
-def shadow_footprint(light_view: np.ndarray, half_size: float) -> np.ndarray:
-    """4x4 that maps the unit square on z = 0 onto the ground the shadow map covers.
+def shadow_footprint(light_view: np.ndarray, rectangle: np.ndarray) -> np.ndarray:
+    """4x4 that maps the unit square on z = 0 onto the ground that a rectangle of the shadow map covers.
 
-    The map's square (light x, y within half_size) swept along the sun direction
-    meets the ground in a parallelogram; outside it nothing can be in shadow.
+    `rectangle` is (x0, y0, x1, y1) in the light's view. That rectangle swept
+    along the sun direction meets the ground in a parallelogram; outside it
+    nothing can be in shadow.
     """
 
     def onto_ground(vector: np.ndarray) -> np.ndarray:
         return vector - vector[2] / SUN_DIRECTION[2] * SUN_DIRECTION
 
     light_eye = -light_view[:3, :3].T @ light_view[:3, 3]
+    (x0, y0), (x1, y1) = rectangle[:2], rectangle[2:]
+    right, up = onto_ground(light_view[0, :3]), onto_ground(light_view[1, :3])
     footprint = np.eye(4)
-    footprint[:3, 0] = half_size * onto_ground(light_view[0, :3])
-    footprint[:3, 1] = half_size * onto_ground(light_view[1, :3])
-    footprint[:3, 3] = onto_ground(light_eye)
+    footprint[:3, 0] = (x1 - x0) / 2.0 * right
+    footprint[:3, 1] = (y1 - y0) / 2.0 * up
+    footprint[:3, 3] = onto_ground(light_eye) + (x0 + x1) / 2.0 * right + (y0 + y1) / 2.0 * up
     return footprint
+
+
+def caster_rectangle(light_view: np.ndarray, link_poses: np.ndarray, casters: LinkBoxes) -> np.ndarray:
+    """(x0, y0, x1, y1): where the shadow casters' link boxes lie in the light's view, padded for the
+    shadow filter and clamped to the shadow map; the ground outside it is in full sun."""
+    poses = link_poses[casters.links]
+    world = np.einsum("kij,kcj->kci", poses[:, :3, :3], casters.corners) + poses[:, None, :3, 3]
+    light = world.reshape(-1, 3) @ light_view[:2, :3].T + light_view[:2, 3]
+    pad = SHADOW_PAD_TEXELS * 2.0 * SHADOW_HALF_SIZE_M / SHADOW_MAP_SIZE
+    low = np.maximum(light.min(axis=0) - pad, -SHADOW_HALF_SIZE_M)
+    high = np.minimum(light.max(axis=0) + pad, SHADOW_HALF_SIZE_M)
+    return np.concatenate([low, np.maximum(high, low + pad)])
+
+
+def sky_hidden(inverse_view_projection: np.ndarray, eye: np.ndarray) -> bool:
+    """Whether the ground fills the whole view, so that the sky need not be drawn.
+
+    True when the eye is above the ground and the ray through every corner of
+    the view meets the ground square before the far plane: the corners' ground
+    points bound a convex patch of the square, and every other ray meets it.
+    """
+    corners = np.array([[x, y, 1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)]) @ inverse_view_projection.T
+    far = corners[:, :3] / corners[:, 3:]
+    if eye[2] <= 0.0 or np.any(far[:, 2] >= 0.0):
+        return False
+    ground = eye + (far - eye) * (eye[2] / (eye[2] - far[:, 2]))[:, None]
+    return bool(np.all(np.abs(ground[:, :2]) < GROUND_HALF_SIZE_M))
 
 
 class SceneRenderer:
@@ -83,6 +116,8 @@ class SceneRenderer:
         geometry = robot_geometry(model, look)
         self.link_names, self.triangles = geometry.link_names, geometry.triangles
         self.boxes = link_corners(geometry)
+        caster = geometry.shadow_caster or geometry
+        self.caster_boxes = link_corners(caster)
         self.root_index = self.link_names.index(model.root)
         defines = {"MAX_LINKS": len(self.link_names), "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE, "CHECKER_M": CHECKER_M}
         self.robot = compile_program(
@@ -97,10 +132,13 @@ class SceneRenderer:
             for shadowed in (1, 0)
         )
         self.depth = compile_program(GL, shader_source(defines, "depth.vert"), shader_source({}, "depth.frag"))
+        self.ground_depth = compile_program(GL, shader_source({}, "ground.vert"), shader_source({}, "depth.frag"))
         self.sky = compile_program(GL, shader_source({}, "sky.vert"), shader_source({}, "sky.frag"))
+        self.resolve = compile_program(
+            GL, shader_source({}, "resolve.vert"), shader_source({"SUPERSAMPLE": supersample}, "resolve.frag")
+        )
         self.robot_vao = vertex_array(GL, geometry.vertices, LAYOUT, geometry.indices)
         self.robot_count = len(geometry.indices)
-        caster = geometry.shadow_caster or geometry
         self.caster_vao = vertex_array(GL, caster.vertices, LAYOUT, caster.indices)
         self.caster_count = len(caster.indices)
         self.ground_vao = vertex_array(GL, _square(GROUND_HALF_SIZE_M), ((0, 3),))
@@ -108,14 +146,38 @@ class SceneRenderer:
         self.empty_vao = GL.glGenVertexArrays(1)
         self._uniforms = {
             (program, name): GL.glGetUniformLocation(program, name)
-            for program in (self.robot, self.patch, self.ground, self.depth, self.sky)
+            for program in (self.robot, self.patch, self.ground, self.ground_depth, self.depth, self.sky, self.resolve)
             for name in UNIFORMS
         }
         self._make_shadow_map()
-        self.target = colour_depth_framebuffer(GL, width * supersample, height * supersample) if supersample > 1 else 0
+        self.target, samples = (
+            colour_depth_framebuffer(GL, width * supersample, height * supersample) if supersample > 1 else (0, 0)
+        )
+        GL.glActiveTexture(GL.GL_TEXTURE1)  # unit 1: the window's samples; unit 0: the shadow map
+        GL.glBindTexture(GL.GL_TEXTURE_2D, samples)
+        GL.glActiveTexture(GL.GL_TEXTURE0)
+        GL.glBindTexture(GL.GL_TEXTURE_2D, self.shadow_texture)
+        self._set_constants()
         GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glDepthFunc(GL.GL_LEQUAL)
         GL.glEnable(GL.GL_CULL_FACE)  # the robot's triangles all face out; the ground and sky face the eye
+        GL.glClearColor(0.0, 0.0, 0.0, 0.0)  # the window's samples start transparent (see `draw`)
+        GL.glBlendFunc(GL.GL_ONE, GL.GL_ONE_MINUS_SRC_ALPHA)
+
+    def _set_constants(self) -> None:
+        """The uniforms that no frame changes, set once: a PyOpenGL call costs microseconds."""
+        GL = self.GL
+        for program in (self.robot, self.patch, self.ground, self.sky):
+            GL.glUseProgram(program)
+            self._vector(program, "u_horizon", HORIZON)
+            if program != self.sky:
+                self._vector(program, "u_sun", SUN_DIRECTION)
+                GL.glUniform1i(self._uniforms[program, "u_shadow"], 0)
+        for program in (self.ground, self.ground_depth):
+            GL.glUseProgram(program)
+            self._matrix(program, "u_model", np.eye(4))
+        GL.glUseProgram(self.resolve)
+        GL.glUniform1i(self._uniforms[self.resolve, "u_samples"], 1)
 
     def _make_shadow_map(self) -> None:
         GL = self.GL
@@ -156,11 +218,11 @@ class SceneRenderer:
 
         The ground and sky need only one sample per pixel: the checkers are
         filtered in the shader and the horizon is fogged. In the robot's window
-        the background is copied up to `supersample` times the resolution per
-        side (with the ground's depth, so that it still hides what is below it),
-        the robot is drawn over it, and the window is filtered back down (a
-        linear blit to exactly half size is the mean of each 2x2 block), so the
-        background round the robot is exactly that of the rest of the frame.
+        the robot is drawn again at `supersample` times the resolution per side
+        over transparent samples (with the ground's depth, so that it still
+        hides what is below it), and each block of samples is averaged and
+        blended over the frame: coverage-weighted robot over the very background
+        of the rest of the frame, so the window has no seam.
         """
         GL = self.GL
         self.context.make_current()  # another renderer in this process may have taken over
@@ -174,39 +236,29 @@ class SceneRenderer:
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         GL.glViewport(0, 0, self.width, self.height)
         GL.glClear(GL.GL_DEPTH_BUFFER_BIT)
-        self._draw_scene(robot=not self.target)
+        self._draw_scene(robot=not self.target, sky=not sky_hidden(np.linalg.inv(view_projection), eye))
         window = robot_window(view_projection, link_poses, self.boxes, self.width, self.height) if self.target else None
         if window is not None:
             k = self.supersample
             left, bottom, right, top = window
-            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
-            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self.target)
-            GL.glBlitFramebuffer(
-                left,
-                bottom,
-                right,
-                top,
-                k * left,
-                k * bottom,
-                k * right,
-                k * top,
-                GL.GL_COLOR_BUFFER_BIT,
-                GL.GL_NEAREST,
-            )
             GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.target)
             GL.glViewport(0, 0, self.width * k, self.height * k)
             GL.glEnable(GL.GL_SCISSOR_TEST)
             GL.glScissor(k * left, k * bottom, k * (right - left), k * (top - bottom))
-            GL.glClear(GL.GL_DEPTH_BUFFER_BIT)
+            GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
             self._draw_ground_depth()
             self._draw_robot()
-            GL.glDisable(GL.GL_SCISSOR_TEST)
-            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self.target)
-            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, 0)
-            GL.glBlitFramebuffer(
-                k * left, k * bottom, k * right, k * top, left, bottom, right, top, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR
-            )
             GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
+            GL.glViewport(0, 0, self.width, self.height)
+            GL.glScissor(left, bottom, right - left, top - bottom)
+            GL.glDisable(GL.GL_DEPTH_TEST)
+            GL.glEnable(GL.GL_BLEND)
+            GL.glUseProgram(self.resolve)
+            GL.glBindVertexArray(self.empty_vao)
+            GL.glDrawArrays(GL.GL_TRIANGLES, 0, 3)
+            GL.glDisable(GL.GL_BLEND)
+            GL.glEnable(GL.GL_DEPTH_TEST)
+            GL.glDisable(GL.GL_SCISSOR_TEST)
         return self.context.read_rgb()
 
     def _shadow_pass(self, link_poses: np.ndarray, light_view_projection: np.ndarray) -> None:
@@ -235,28 +287,24 @@ class SceneRenderer:
         GL.glUseProgram(self.robot)
         self._matrix(self.robot, "u_links", link_poses)
         GL.glUseProgram(self.patch)
-        self._matrix(self.patch, "u_model", shadow_footprint(light_view, SHADOW_HALF_SIZE_M))
-        GL.glUseProgram(self.ground)
-        self._matrix(self.ground, "u_model", np.eye(4))
+        rectangle = caster_rectangle(light_view, link_poses, self.caster_boxes)
+        self._matrix(self.patch, "u_model", shadow_footprint(light_view, rectangle))
         for program in (self.robot, self.patch, self.ground):
-            self.GL.glUseProgram(program)
+            GL.glUseProgram(program)
             self._matrix(program, "u_view_projection", view_projection)
             self._matrix(program, "u_light_view_projection", light_view_projection)
-            self._vector(program, "u_sun", SUN_DIRECTION)
             self._vector(program, "u_eye", eye)
-            self._vector(program, "u_horizon", HORIZON)
-            self.GL.glUniform1i(self._uniforms[program, "u_shadow"], 0)
-        self.GL.glUseProgram(self.sky)
+        GL.glUseProgram(self.ground_depth)
+        self._matrix(self.ground_depth, "u_view_projection", view_projection)
+        GL.glUseProgram(self.sky)
         self._matrix(self.sky, "u_inverse_view_projection", np.linalg.inv(view_projection))
         self._vector(self.sky, "u_eye", eye)
-        self._vector(self.sky, "u_horizon", HORIZON)
 
-    def _draw_scene(self, robot: bool) -> None:
+    def _draw_scene(self, robot: bool, sky: bool) -> None:
         """Front to back so that early depth tests skip covered pixels: the robot (if asked), the
-        shadowed patch of ground, the rest of the ground pushed just behind it, the sky at the far plane."""
+        shadowed patch of ground, the rest of the ground pushed just behind it, the sky at the far plane
+        (if any of it shows)."""
         GL = self.GL
-        GL.glActiveTexture(GL.GL_TEXTURE0)
-        GL.glBindTexture(GL.GL_TEXTURE_2D, self.shadow_texture)
         if robot:
             self._draw_robot()
         for program, vao in ((self.patch, self.patch_vao), (self.ground, self.ground_vao)):
@@ -267,22 +315,22 @@ class SceneRenderer:
             GL.glBindVertexArray(vao)
             GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
         GL.glDisable(GL.GL_POLYGON_OFFSET_FILL)
-        GL.glUseProgram(self.sky)
-        GL.glBindVertexArray(self.empty_vao)
-        GL.glDrawArrays(GL.GL_TRIANGLES, 0, 3)
+        if sky:
+            GL.glUseProgram(self.sky)
+            GL.glBindVertexArray(self.empty_vao)
+            GL.glDrawArrays(GL.GL_TRIANGLES, 0, 3)
 
     def _draw_robot(self) -> None:
         GL = self.GL
-        GL.glActiveTexture(GL.GL_TEXTURE0)
-        GL.glBindTexture(GL.GL_TEXTURE_2D, self.shadow_texture)
         GL.glUseProgram(self.robot)
         GL.glBindVertexArray(self.robot_vao)
         GL.glDrawElements(GL.GL_TRIANGLES, self.robot_count, GL.GL_UNSIGNED_INT, None)
 
     def _draw_ground_depth(self) -> None:
+        """The ground's depth only: a shader that writes no colour leaves the colour undefined, so it is masked."""
         GL = self.GL
         GL.glColorMask(False, False, False, False)
-        GL.glUseProgram(self.ground)
+        GL.glUseProgram(self.ground_depth)
         GL.glBindVertexArray(self.ground_vao)
         GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
         GL.glColorMask(True, True, True, True)
