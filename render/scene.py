@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from render.camera import look_at
+from render.facing import facing_direction, facing_point, triangle_planes
 from render.framing import LinkBoxes, link_corners, robot_window
 from render.gl import OffscreenContext, colour_depth_framebuffer, compile_program, shader_source, vertex_array
 from render.meshes import RobotLook, robot_geometry
@@ -118,6 +119,7 @@ class SceneRenderer:
         self.boxes = link_corners(geometry)
         caster = geometry.shadow_caster or geometry
         self.caster_boxes = link_corners(caster)
+        self.robot_planes, self.caster_planes = triangle_planes(geometry), triangle_planes(caster)
         self.root_index = self.link_names.index(model.root)
         defines = {"MAX_LINKS": len(self.link_names), "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE, "CHECKER_M": CHECKER_M}
         self.robot = compile_program(
@@ -138,9 +140,8 @@ class SceneRenderer:
             GL, shader_source({}, "resolve.vert"), shader_source({"SUPERSAMPLE": supersample}, "resolve.frag")
         )
         self.robot_vao = vertex_array(GL, geometry.vertices, LAYOUT, geometry.indices)
-        self.robot_count = len(geometry.indices)
+        self.robot_count = len(geometry.indices)  # of the triangles that may face the eye (`_upload_facing`)
         self.caster_vao = vertex_array(GL, caster.vertices, LAYOUT, caster.indices)
-        self.caster_count = len(caster.indices)
         self.ground_vao = vertex_array(GL, _square(GROUND_HALF_SIZE_M), ((0, 3),))
         self.patch_vao = vertex_array(GL, _square(1.0), ((0, 3),))
         self.empty_vao = GL.glGenVertexArrays(1)
@@ -231,6 +232,7 @@ class SceneRenderer:
         light_view_projection = _orthographic(SHADOW_HALF_SIZE_M, 0.5, 3.5) @ light_view
         view_projection = projection @ view
         self._shadow_pass(link_poses, light_view_projection)
+        self.robot_count = self._upload_facing(self.robot_vao, facing_point(self.robot_planes, link_poses, eye))
         self._set_uniforms(link_poses, view_projection, light_view, light_view_projection, eye)
 
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
@@ -271,9 +273,17 @@ class SceneRenderer:
         self._matrix(self.depth, "u_light_view_projection", light_view_projection)
         GL.glEnable(GL.GL_POLYGON_OFFSET_FILL)
         GL.glPolygonOffset(1.5, 2.0)
-        GL.glBindVertexArray(self.caster_vao)
-        GL.glDrawElements(GL.GL_TRIANGLES, self.caster_count, GL.GL_UNSIGNED_INT, None)
+        count = self._upload_facing(self.caster_vao, facing_direction(self.caster_planes, link_poses, SUN_DIRECTION))
+        GL.glDrawElements(GL.GL_TRIANGLES, count, GL.GL_UNSIGNED_INT, None)
         GL.glDisable(GL.GL_POLYGON_OFFSET_FILL)
+
+    def _upload_facing(self, vao: int, corners: np.ndarray) -> int:
+        """Bind the VAO and put the corners of the triangles that may face this pass's eye at the start of its
+        index buffer (render/facing.py): llvmpipe then neither shades nor sets up the others. The count."""
+        GL = self.GL
+        GL.glBindVertexArray(vao)
+        GL.glBufferSubData(GL.GL_ELEMENT_ARRAY_BUFFER, 0, corners.nbytes, corners)
+        return len(corners)
 
     def _set_uniforms(
         self,
