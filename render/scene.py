@@ -237,8 +237,12 @@ class SceneRenderer:
 
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         GL.glViewport(0, 0, self.width, self.height)
-        GL.glClear(GL.GL_DEPTH_BUFFER_BIT)
-        self._draw_scene(robot=not self.target, sky=not sky_hidden(np.linalg.inv(view_projection), eye))
+        sky = not sky_hidden(np.linalg.inv(view_projection), eye)
+        if self.target and not sky:
+            self._draw_ground_flat()
+        else:
+            GL.glClear(GL.GL_DEPTH_BUFFER_BIT)
+            self._draw_scene(robot=not self.target, sky=sky)
         window = robot_window(view_projection, link_poses, self.boxes, self.width, self.height) if self.target else None
         if window is not None:
             k = self.supersample
@@ -329,6 +333,17 @@ class SceneRenderer:
             GL.glUseProgram(self.sky)
             GL.glBindVertexArray(self.empty_vao)
             GL.glDrawArrays(GL.GL_TRIANGLES, 0, 3)
+
+    def _draw_ground_flat(self) -> None:
+        """The ground alone without a depth buffer, when nothing else is in this pass: the whole ground,
+        then its shadowed patch over it."""
+        GL = self.GL
+        GL.glDisable(GL.GL_DEPTH_TEST)
+        for program, vao in ((self.ground, self.ground_vao), (self.patch, self.patch_vao)):
+            GL.glUseProgram(program)
+            GL.glBindVertexArray(vao)
+            GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
+        GL.glEnable(GL.GL_DEPTH_TEST)
 
     def _draw_robot(self) -> None:
         GL = self.GL
