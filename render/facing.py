@@ -18,6 +18,7 @@ import numpy as np
 from render.meshes import RobotGeometry
 
 MARGIN_M = 1e-5  # a triangle whose plane passes within 10 µm of the eye is kept: float32 rounding stays well below
+FLAT_M2 = 1e-12  # twice the area below which a triangle has no reliable normal (a sphere's pole): always kept
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,7 @@ def triangle_planes(geometry: RobotGeometry) -> TrianglePlanes:
     points = geometry.vertices[corners, :3].astype(np.float64)
     cross = np.cross(points[:, 1] - points[:, 0], points[:, 2] - points[:, 0])
     length = np.linalg.norm(cross, axis=1)
-    flat = length == 0.0
+    flat = length < FLAT_M2
     normals = np.where(flat[:, None], 0.0, cross / np.where(flat, 1.0, length)[:, None])
     offsets = np.where(flat, 1.0, -(normals * points[:, 0]).sum(axis=1))
     ends = np.cumsum(np.bincount(links, minlength=len(geometry.link_names)))

@@ -125,15 +125,17 @@ def _rows(positions: np.ndarray, normals: np.ndarray, material: Material, link: 
 def robot_geometry(model: RobotModel, look: RobotLook = "meshes") -> RobotGeometry:
     """The robot as one indexed vertex buffer in link frames, for either look.
 
-    `meshes`: ESTER's visual meshes where a link has one, and the model's primitive
-    shapes elsewhere (the foot spheres); its shadow caster is the same meshes
-    decimated (visuals.toml `shadow_share`). `boxes`: the model's primitive shapes
-    only, which are also its collision geometry, and their own shadow caster.
+    `meshes`: ESTER's visual meshes where a link has one, the closed ones (the
+    shanks) decimated (visuals.toml `closed_share`), and the model's primitive
+    shapes elsewhere (the foot spheres); its shadow caster is the shipped meshes
+    decimated (`shadow_share`). `boxes`: the model's primitive shapes only, which
+    are also its collision geometry, and their own shadow caster.
     """
     if look == "boxes":
         return _geometry(model, {}, None)
-    caster = _geometry(model, {m.link: m for m in robot_meshes(keep=load_visuals().shadow_share)}, None)
-    return _geometry(model, {m.link: m for m in robot_meshes()}, caster)
+    visuals = load_visuals()
+    caster = _geometry(model, {m.link: m for m in robot_meshes(keep=visuals.shadow_share)}, None)
+    return _geometry(model, {m.link: m for m in robot_meshes(closed_keep=visuals.closed_share)}, caster)
 
 
 def _geometry(model: RobotModel, meshes: dict[str, LinkMesh], caster: RobotGeometry | None) -> RobotGeometry:

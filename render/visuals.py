@@ -49,6 +49,7 @@ class Visual(ConfigModel):
 class VisualsFile(ConfigModel):
     crease_deg: Float = Field(gt=0, lt=180)
     shadow_share: Float = Field(gt=0, le=1)  # share of the triangles the decimated shadow caster keeps
+    closed_share: Float = Field(gt=0, le=1)  # share of its triangles a closed mesh is drawn with (see link_mesh)
     materials: dict[Str, Material]
     visuals: tuple[Visual, ...]
 
@@ -137,17 +138,37 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
+def closed_decimated(mesh: trimesh.Trimesh, keep: float) -> trimesh.Trimesh:
+    """A closed mesh (every edge shared by two triangles) decimated to `keep` of its triangles, if it stays
+    closed; otherwise, and for an open mesh, the mesh itself.
+
+    Most of ESTER's CAD meshes are open along most of their edges, and quadric
+    decimation widens those seams into holes; a closed mesh (the shanks) has no
+    seam to widen, and its surface moves by a fraction of a millimetre.
+    """
+    if keep >= 1.0 or not mesh.is_watertight:
+        return mesh
+    decimated = mesh.simplify_quadric_decimation(percent=1.0 - keep)
+    return decimated if decimated.is_watertight else mesh
+
+
 def link_mesh(
-    visual: Visual, material: Material, crease_deg: float, folder: Path = MESH_DIR, keep: float = 1.0
+    visual: Visual,
+    material: Material,
+    crease_deg: float,
+    folder: Path = MESH_DIR,
+    keep: float = 1.0,
+    closed_keep: float = 1.0,
 ) -> LinkMesh:
     """One visual in its link frame: its visible triangles wound outwards (render/visibility.py);
     a mirroring scale reverses them so they still face out.
 
-    keep < 1 decimates the mesh (quadric error, fast-simplification through trimesh)
-    to that share of its triangles: the shadow caster, whose small holes the shadow
-    filter blurs away.
+    closed_keep < 1 first decimates a closed mesh to that share (`closed_decimated`):
+    the level of detail the renderer draws. keep < 1 decimates any mesh (quadric
+    error, fast-simplification through trimesh) to that share of its visible
+    triangles: the shadow caster, whose small holes the shadow filter blurs away.
     """
-    mesh = read_stl(folder / visual.mesh)
+    mesh = closed_decimated(read_stl(folder / visual.mesh), closed_keep)
     outward = trimesh.Trimesh(mesh.vertices, surveyed_triangles(mesh.vertices, mesh.faces), process=False)
     if keep < 1.0:
         outward = outward.simplify_quadric_decimation(percent=1.0 - keep)
@@ -161,10 +182,11 @@ def link_mesh(
 
 
 @cache
-def robot_meshes(path: Path = VISUALS_FILE, keep: float = 1.0) -> tuple[LinkMesh, ...]:
+def robot_meshes(path: Path = VISUALS_FILE, keep: float = 1.0, closed_keep: float = 1.0) -> tuple[LinkMesh, ...]:
     """Every visual mesh of the robot, in the file's order (cached: a renderer builds them once per process);
-    keep < 1 decimates them (see `link_mesh`)."""
+    keep < 1 and closed_keep < 1 decimate them (see `link_mesh`); the defaults are the shipped meshes."""
     visuals = load_visuals(path)
     return tuple(
-        link_mesh(v, visuals.materials[v.material], visuals.crease_deg, path.parent, keep) for v in visuals.visuals
+        link_mesh(v, visuals.materials[v.material], visuals.crease_deg, path.parent, keep, closed_keep)
+        for v in visuals.visuals
     )

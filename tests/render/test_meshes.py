@@ -3,10 +3,11 @@ geometry and the original URDF's numbers (fact sheet: ester-robot.json)."""
 
 import numpy as np
 import pytest
+import trimesh
 
 from render.meshes import SHAPE_MATERIALS, robot_geometry, shape_triangles, unit_box, unit_cylinder, unit_sphere
 from render.visibility import CACHE_ENV, surveyed_triangles
-from render.visuals import MESH_DIR, crease_normals, load_visuals, read_stl, robot_meshes
+from render.visuals import MESH_DIR, closed_decimated, crease_normals, load_visuals, read_stl, robot_meshes
 from sim.model import Shape, load_robot
 
 # triangles per STL file, as counted in the fact sheet's ester-robot.json (meshes_unit_scale_aabb_m)
@@ -146,7 +147,8 @@ def test_robot_geometry_tags_every_link_and_takes_materials_from_the_visuals_fil
         np.testing.assert_allclose(np.linalg.norm(foot[:, :3], axis=1), model.foot_radius, rtol=1e-6)  # the sphere
     boxes, meshes = robot_geometry(model, "boxes"), robot_geometry(model, "meshes")
     sphere = len(unit_sphere()[0]) // 3
-    assert boxes.triangles == 2568 and meshes.triangles == sum(len(m.triangles) for m in robot_meshes()) + 4 * sphere
+    drawn = robot_meshes(closed_keep=load_visuals().closed_share)
+    assert boxes.triangles == 2568 and meshes.triangles == sum(len(m.triangles) for m in drawn) + 4 * sphere
     assert meshes.shadow_caster is not None and meshes.shadow_caster.triangles < 0.35 * meshes.triangles
     assert set(SHAPE_MATERIALS.values()) <= set(materials)
 
@@ -169,3 +171,44 @@ def test_the_visibility_survey_drops_hidden_triangles_turns_inward_ones_and_doub
     assert tuple(np.roll(inner[0], -int(np.argmin(inner[0])))) not in faces
     assert list(tmp_path.glob("visibility/*.npz"))  # cached by the mesh's contents
     np.testing.assert_array_equal(surveyed_triangles(points, triangles), kept)
+
+
+def _distances_to_surface(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Each point's distance to the nearest triangle of the mesh (brute force: small meshes)."""
+    triangles = np.repeat(mesh.triangles[None], len(points), axis=0).reshape(-1, 3, 3)
+    repeated = np.repeat(points, len(mesh.triangles), axis=0)
+    nearest = trimesh.triangles.closest_point(triangles, repeated)
+    return np.linalg.norm(nearest - repeated, axis=1).reshape(len(points), -1).min(axis=1)
+
+
+@pytest.mark.parametrize("name", ["leg/front_lower_leg.stl", "leg/rear_lower_leg.stl"])
+def test_a_closed_mesh_is_drawn_decimated_still_closed_and_in_place(name) -> None:
+    share = load_visuals().closed_share
+    shipped = read_stl(MESH_DIR / name)
+    assert shipped.is_watertight  # the shanks are the meshes without seams
+    lod = closed_decimated(shipped, share)
+    assert lod.is_watertight and len(lod.faces) <= share * len(shipped.faces) + 2  # no edge left open
+    np.testing.assert_allclose(lod.bounds, shipped.bounds, atol=0.5)  # millimetres
+    samples, _ = trimesh.sample.sample_surface(lod, 200, seed=1)
+    assert _distances_to_surface(shipped, np.vstack([lod.vertices, samples])).max() < 0.5  # 0.5 mm: a tenth of a px
+    back, _ = trimesh.sample.sample_surface(shipped, 200, seed=2)
+    assert _distances_to_surface(lod, back).max() < 0.5
+    assert abs(lod.area - shipped.area) < 0.01 * shipped.area
+
+
+def test_an_open_mesh_is_drawn_as_shipped() -> None:
+    shipped = read_stl(MESH_DIR / "head/skull.stl")
+    assert not shipped.is_watertight and closed_decimated(shipped, 0.35) is shipped  # decimation would tear it
+
+
+def test_the_drawn_meshes_are_the_shipped_ones_but_for_the_closed_shanks() -> None:
+    shipped = {mesh.link: mesh for mesh in robot_meshes()}
+    drawn = {mesh.link: mesh for mesh in robot_meshes(closed_keep=load_visuals().closed_share)}
+    assert drawn.keys() == shipped.keys()
+    for link, mesh in drawn.items():
+        if link.endswith("_shank"):
+            assert len(mesh.triangles) < 0.5 * len(shipped[link].triangles)
+            np.testing.assert_allclose(mesh.bounds, shipped[link].bounds, atol=5e-4, err_msg=link)  # m
+        else:
+            np.testing.assert_array_equal(mesh.triangles, shipped[link].triangles)
+            np.testing.assert_array_equal(mesh.positions, shipped[link].positions)
