@@ -187,15 +187,13 @@ class SwingLegs:
         (the velocity the trunk gives the foot, differenced over the last control step): M0 q̈ for the joint
         acceleration J⁻¹(-a) that cancels it, plus Gᵀ a for carrying the leg's links along, G = Σ m Jv.
         For a point mass at the foot the two cancel; the leg's mass sits near the hip, so they do not."""
-        carried = state.base_vel + cross3(state.base_omega, foot - state.base_pos) + jac[:, SPINE] @ state.dq[SPINE]
-        last, self._carried[leg] = self._carried[leg], (state.t, carried)
-        if last is None or state.t <= last[0]:
-            return np.zeros(3)
-        accel = (carried - last[1]) / (state.t - last[0])
-        hip_accel = hip[:3, :3].T @ accel  # the mass Jacobian is in hip axes
-        tau: np.ndarray = self._mass_jac[leg].T @ hip_accel - self._inertia[leg] @ _solve_or_zero(
-            jac[:, self.kin.leg_columns(leg)], accel
-        )
+        last = self._carried[leg]
+        carried, tau = _inertial(
+            foot, hip, jac, state.base_pos, state.base_vel, state.base_omega, state.dq, SPINE,
+            self.kin.leg_columns(leg), np.zeros(3) if last is None else last[1],
+            -1.0 if last is None else state.t - last[0], self._mass_jac[leg], self._inertia[leg],
+        )  # fmt: skip
+        self._carried[leg] = (state.t, carried)
         return tau
 
     def _rolled(self, state: RobotState, leg: Leg, landed: np.ndarray) -> np.ndarray:
@@ -232,6 +230,35 @@ class SwingLegs:
 
 
 _UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
+
+
+@kernel
+def _inertial(
+    foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray,
+    base_omega: np.ndarray, dq: np.ndarray, spine: np.ndarray, cols: np.ndarray, last_carried: np.ndarray,
+    since_s: float, mass_jac: np.ndarray, inertia: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """SwingLegs._inertial_torques' arithmetic: the trunk's velocity at the foot now, and the torque for its
+    change since `last_carried`, `since_s` ago (zero torque if since_s <= 0), with numpy's rounding."""
+    carried = base_vel + cross3_kernel(base_omega, foot - base_pos)
+    for i in range(3):  # + jac[:, spine] @ dq[spine]
+        moved = 0.0
+        for j in spine:
+            moved += jac[i, j] * dq[j]
+        carried[i] += moved
+    if since_s <= 0.0:
+        return carried, np.zeros(3)
+    accel = (carried - last_carried) / since_s
+    hip_accel = np.empty(3)  # hip[:3, :3].T @ accel: the mass Jacobian is in hip axes
+    for i in range(3):
+        hip_accel[i] = hip[0, i] * accel[0] + hip[1, i] * accel[1] + hip[2, i] * accel[2]
+    leg_jac = np.empty((3, 3))
+    for i in range(3):
+        for k in range(3):
+            leg_jac[i, k] = jac[i, cols[k]]
+    joint_accel = np.zeros(3)  # a straight (singular) leg gets no feed-forward
+    solve3_into(leg_jac, accel, joint_accel)
+    return carried, mass_jac.T @ hip_accel - inertia @ joint_accel
 
 
 def _solve_or_zero(J: np.ndarray, b: np.ndarray) -> np.ndarray:
