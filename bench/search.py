@@ -118,6 +118,10 @@ def main() -> None:
         f"  ratio grid / TPE (median): {grid_mid / tpe_median:.1f}x ({grid_best / tpe_median:.1f}-"
         f"{grid_worst / tpe_median:.1f}x over the CI of K/N; target >= 10x)"
     )
+    print(
+        f"  the paper's grid search as a method runs all {size} points before it returns its best: "
+        f"{size / tpe_median:.0f}x the median TPE trials to the target (the first-hit ratio above is the strict one)"
+    )
 
 
 if __name__ == "__main__":
