@@ -29,6 +29,7 @@ SHADOW_PAD_TEXELS = 3
 GROUND_HALF_SIZE_M = 40.0
 CHECKER_M = 0.25
 HORIZON = np.array([0.72, 0.80, 0.88])
+FOG_START_M, FOG_END_M = 6.0, 30.0  # the ground fades into the horizon colour between these distances from the eye
 LAYOUT = ((0, 3), (1, 3), (2, 3), (3, 2), (4, 1))  # position, normal, colour, (specular, shininess), link
 SUPERSAMPLE = 2  # per side: 4 samples per pixel in the robot's window
 UNIFORMS = (
@@ -87,19 +88,29 @@ def caster_rectangle(light_view: np.ndarray, link_poses: np.ndarray, casters: Li
     return np.concatenate([low, np.maximum(high, low + pad)])
 
 
-def sky_hidden(inverse_view_projection: np.ndarray, eye: np.ndarray) -> bool:
-    """Whether the ground fills the whole view, so that the sky need not be drawn.
+def farthest_ground_m(inverse_view_projection: np.ndarray, eye: np.ndarray) -> float:
+    """How far from the eye the farthest ground in view is; infinite unless the ground fills the view.
 
-    True when the eye is above the ground and the ray through every corner of
-    the view meets the ground square before the far plane: the corners' ground
-    points bound a convex patch of the square, and every other ray meets it.
+    The ground fills it (and the sky need not be drawn) when the eye is above
+    the ground and the ray through every corner of the view meets the ground
+    square before the far plane: the corners' ground points bound a convex patch
+    of the square, and every other ray meets it. Distance is convex, so the
+    farthest point of that patch is one of its corners.
     """
     corners = np.array([[x, y, 1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)]) @ inverse_view_projection.T
     far = corners[:, :3] / corners[:, 3:]
     if eye[2] <= 0.0 or np.any(far[:, 2] >= 0.0):
-        return False
+        return np.inf
     ground = eye + (far - eye) * (eye[2] / (eye[2] - far[:, 2]))[:, None]
-    return bool(np.all(np.abs(ground[:, :2]) < GROUND_HALF_SIZE_M))
+    if not np.all(np.abs(ground[:, :2]) < GROUND_HALF_SIZE_M):
+        return np.inf
+    return float(np.linalg.norm(ground - eye, axis=1).max())
+
+
+def patch_reach_m(footprint: np.ndarray, eye: np.ndarray) -> float:
+    """How far from the eye the farthest corner of the shadowed patch (`shadow_footprint`) is."""
+    corners = np.array([[x, y, 0.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)]) @ footprint.T
+    return float(np.linalg.norm(corners[:, :3] - eye, axis=1).max())
 
 
 class SceneRenderer:
@@ -121,18 +132,25 @@ class SceneRenderer:
         self.caster_boxes = link_corners(caster)
         self.robot_planes, self.caster_planes = triangle_planes(geometry), triangle_planes(caster)
         self.root_index = self.link_names.index(model.root)
-        defines = {"MAX_LINKS": len(self.link_names), "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE, "CHECKER_M": CHECKER_M}
+        defines = {
+            "MAX_LINKS": len(self.link_names), "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE, "CHECKER_M": CHECKER_M,
+            "FOG_START_M": FOG_START_M, "FOG_END_M": FOG_END_M,
+        }  # fmt: skip
         self.robot = compile_program(
             GL, shader_source(defines, "lighting.glsl", "robot.vert"), shader_source({}, "robot.frag")
         )
-        self.patch, self.ground = (
-            compile_program(
+        # the ground's programs by (shadowed, fogged): a draw whose ground is all nearer than the fog skips it
+        self.grounds = {
+            (shadowed, fogged): compile_program(
                 GL,
                 shader_source({}, "ground.vert"),
-                shader_source({**defines, "SHADOWED": shadowed}, "lighting.glsl", "ground.frag"),
+                shader_source({**defines, "SHADOWED": shadowed, "FOGGED": fogged}, "lighting.glsl", "ground.frag"),
             )
             for shadowed in (1, 0)
-        )
+            for fogged in (1, 0)
+        }
+        self.patch, self.ground = self.grounds[1, 1], self.grounds[0, 1]  # this frame's (`_set_uniforms`)
+        self.ground_reach_m = np.inf  # this frame's farthest ground in view (`farthest_ground_m`)
         self.depth = compile_program(GL, shader_source(defines, "depth.vert"), shader_source({}, "depth.frag"))
         self.ground_depth = compile_program(GL, shader_source({}, "ground.vert"), shader_source({}, "depth.frag"))
         self.sky = compile_program(GL, shader_source({}, "sky.vert"), shader_source({}, "sky.frag"))
@@ -147,7 +165,7 @@ class SceneRenderer:
         self.empty_vao = GL.glGenVertexArrays(1)
         self._uniforms = {
             (program, name): GL.glGetUniformLocation(program, name)
-            for program in (self.robot, self.patch, self.ground, self.ground_depth, self.depth, self.sky, self.resolve)
+            for program in (self.robot, *self.grounds.values(), self.ground_depth, self.depth, self.sky, self.resolve)
             for name in UNIFORMS
         }
         self._make_shadow_map()
@@ -168,13 +186,13 @@ class SceneRenderer:
     def _set_constants(self) -> None:
         """The uniforms that no frame changes, set once: a PyOpenGL call costs microseconds."""
         GL = self.GL
-        for program in (self.robot, self.patch, self.ground, self.sky):
+        for program in (self.robot, *self.grounds.values(), self.sky):
             GL.glUseProgram(program)
             self._vector(program, "u_horizon", HORIZON)
             if program != self.sky:
                 self._vector(program, "u_sun", SUN_DIRECTION)
                 GL.glUniform1i(self._uniforms[program, "u_shadow"], 0)
-        for program in (self.ground, self.ground_depth):
+        for program in (self.grounds[0, 1], self.grounds[0, 0], self.ground_depth):
             GL.glUseProgram(program)
             self._matrix(program, "u_model", np.eye(4))
         GL.glUseProgram(self.resolve)
@@ -237,7 +255,7 @@ class SceneRenderer:
 
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         GL.glViewport(0, 0, self.width, self.height)
-        sky = not sky_hidden(np.linalg.inv(view_projection), eye)
+        sky = not np.isfinite(self.ground_reach_m)
         if self.target and not sky:
             self._draw_ground_flat()
         else:
@@ -297,12 +315,17 @@ class SceneRenderer:
         light_view_projection: np.ndarray,
         eye: np.ndarray,
     ) -> None:
+        """This frame's uniforms, and its choice of ground programs: fogged only if some of that ground is
+        as far as the fog starts."""
         GL = self.GL
         GL.glUseProgram(self.robot)
         self._matrix(self.robot, "u_links", link_poses)
+        footprint = shadow_footprint(light_view, caster_rectangle(light_view, link_poses, self.caster_boxes))
+        self.ground_reach_m = farthest_ground_m(np.linalg.inv(view_projection), eye)
+        self.patch = self.grounds[1, int(patch_reach_m(footprint, eye) > FOG_START_M)]
+        self.ground = self.grounds[0, int(self.ground_reach_m > FOG_START_M)]
         GL.glUseProgram(self.patch)
-        rectangle = caster_rectangle(light_view, link_poses, self.caster_boxes)
-        self._matrix(self.patch, "u_model", shadow_footprint(light_view, rectangle))
+        self._matrix(self.patch, "u_model", footprint)
         for program in (self.robot, self.patch, self.ground):
             GL.glUseProgram(program)
             self._matrix(program, "u_view_projection", view_projection)

@@ -1,5 +1,6 @@
 // The ground is flat: its normal is +z, so the lighting is a constant but for the shadow.
 // SHADOWED is 1 for the patch the shadow map covers and 0 elsewhere, where nothing can be in shadow.
+// FOGGED is 0 when the CPU found all of this draw's ground nearer than FOG_START_M (no fog at all there).
 in vec3 v_world;
 out vec4 frag;
 const float CHECKER = float(CHECKER_M);
@@ -19,6 +20,8 @@ void main() {
     float light = 1.0;
 #endif
     vec3 colour = albedo * (SKY_AMBIENT + SUN * u_sun.z * light);
-    float fog = smoothstep(6.0, 30.0, distance(u_eye, v_world));
-    frag = vec4(display(mix(colour, u_horizon, fog)), 1.0);
+#if FOGGED
+    colour = mix(colour, u_horizon, smoothstep(FOG_START_M, FOG_END_M, distance(u_eye, v_world)));
+#endif
+    frag = vec4(display(colour), 1.0);
 }
