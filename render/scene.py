@@ -30,6 +30,7 @@ GROUND_HALF_SIZE_M = 40.0
 CHECKER_M = 0.25
 HORIZON = np.array([0.72, 0.80, 0.88])
 FOG_START_M, FOG_END_M = 6.0, 30.0  # the ground fades into the horizon colour between these distances from the eye
+SPLIT_VERTICES = 12  # a square cut in two convex pieces: 4 + 2 corners, 4 triangles
 LAYOUT = ((0, 3), (1, 3), (2, 3), (3, 2), (4, 1))  # position, normal, colour, (specular, shininess), link
 SUPERSAMPLE = 2  # per side: 4 samples per pixel in the robot's window
 UNIFORMS = (
@@ -88,23 +89,72 @@ def caster_rectangle(light_view: np.ndarray, link_poses: np.ndarray, casters: Li
     return np.concatenate([low, np.maximum(high, low + pad)])
 
 
-def farthest_ground_m(inverse_view_projection: np.ndarray, eye: np.ndarray) -> float:
-    """How far from the eye the farthest ground in view is; infinite unless the ground fills the view.
+def ground_corners(inverse_view_projection: np.ndarray, eye: np.ndarray) -> np.ndarray | None:
+    """(4, 3): where the rays through the view's corners (bottom left, top left, bottom right, top right)
+    meet the ground; None unless the ground fills the view, and then the sky must be drawn.
 
-    The ground fills it (and the sky need not be drawn) when the eye is above
-    the ground and the ray through every corner of the view meets the ground
-    square before the far plane: the corners' ground points bound a convex patch
-    of the square, and every other ray meets it. Distance is convex, so the
-    farthest point of that patch is one of its corners.
+    The ground fills it when the eye is above the ground and the ray through
+    every corner of the view meets the ground square before the far plane: the
+    corners' ground points bound a convex patch of the square, and every other
+    ray meets it.
     """
     corners = np.array([[x, y, 1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)]) @ inverse_view_projection.T
     far = corners[:, :3] / corners[:, 3:]
     if eye[2] <= 0.0 or np.any(far[:, 2] >= 0.0):
-        return np.inf
+        return None
     ground = eye + (far - eye) * (eye[2] / (eye[2] - far[:, 2]))[:, None]
-    if not np.all(np.abs(ground[:, :2]) < GROUND_HALF_SIZE_M):
-        return np.inf
-    return float(np.linalg.norm(ground - eye, axis=1).max())
+    return ground if np.all(np.abs(ground[:, :2]) < GROUND_HALF_SIZE_M) else None
+
+
+def _fan(polygon: list[np.ndarray]) -> np.ndarray:
+    """(3 (n - 2), 3) triangles of a convex polygon, its winding kept."""
+    return np.array([corner for i in range(1, len(polygon) - 1) for corner in (polygon[0], polygon[i], polygon[i + 1])])
+
+
+def ground_split(ground: np.ndarray | None, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ground square as (near, far) triangles (k, 3): no ground in view beyond `near` is farther from
+    the eye than the fog's start, so it is drawn without fog; either may be empty.
+
+    The visible ground is the convex quadrilateral of the view's corners on the
+    ground (`ground_corners`, None if the ground does not fill the view). Along each of its sides the point at the fog's start is found, and the
+    square is cut along the line through the two: the visible part of the near
+    piece is the quadrilateral of those points and the bottom corners, all within
+    the fog's start, and distance is convex. The two pieces share the cut's
+    vertices exactly, so together they cover each pixel once.
+    """
+    h = GROUND_HALF_SIZE_M
+    square = [np.array([x, y, 0.0]) for x, y in ((-h, -h), (h, -h), (h, h), (-h, h))]
+    none = np.zeros((0, 3))
+    if ground is None:
+        return none, _fan(square)
+    reach = np.linalg.norm(ground - eye, axis=1)
+    if reach.max() <= FOG_START_M:
+        return _fan(square), none
+    if max(reach[0], reach[2]) > FOG_START_M:
+        return none, _fan(square)
+    cut = []
+    for bottom, top in ((ground[0], ground[1]), (ground[2], ground[3])):
+        d, v = bottom - eye, top - bottom
+        a, b, c = v @ v, 2.0 * d @ v, d @ d - FOG_START_M**2  # |d + s v|^2 = start^2, c <= 0
+        cut.append(bottom + min(1.0, (-b + np.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)) * v)
+    (x0, y0), (dx, dy) = cut[0][:2], cut[1][:2] - cut[0][:2]
+
+    def side(point: np.ndarray) -> float:  # > 0 on the bottom corners' side of the cut
+        return float(dx * (point[1] - y0) - dy * (point[0] - x0))
+
+    if side(0.5 * (ground[0] + ground[2])) < 0.0:
+        (x0, y0), dx, dy = cut[1][:2], -dx, -dy
+    near: list[np.ndarray] = []
+    far: list[np.ndarray] = []
+    for i, corner in enumerate(square):
+        following = square[(i + 1) % 4]
+        s0, s1 = side(corner), side(following)
+        (near if s0 > 0 else far).append(corner)
+        if (s0 > 0) != (s1 > 0):
+            crossing = corner + s0 / (s0 - s1) * (following - corner)
+            near.append(crossing)
+            far.append(crossing)
+    return _fan(near) if len(near) >= 3 else none, _fan(far) if len(far) >= 3 else none
 
 
 def patch_reach_m(footprint: np.ndarray, eye: np.ndarray) -> float:
@@ -149,8 +199,7 @@ class SceneRenderer:
             for shadowed in (1, 0)
             for fogged in (1, 0)
         }
-        self.patch, self.ground = self.grounds[1, 1], self.grounds[0, 1]  # this frame's (`_set_uniforms`)
-        self.ground_reach_m = np.inf  # this frame's farthest ground in view (`farthest_ground_m`)
+        self.patch = self.grounds[1, 1]  # this frame's (`_set_uniforms`)
         self.depth = compile_program(GL, shader_source(defines, "depth.vert"), shader_source({}, "depth.frag"))
         self.ground_depth = compile_program(GL, shader_source({}, "ground.vert"), shader_source({}, "depth.frag"))
         self.sky = compile_program(GL, shader_source({}, "sky.vert"), shader_source({}, "sky.frag"))
@@ -161,6 +210,11 @@ class SceneRenderer:
         self.robot_count = len(geometry.indices)  # of the triangles that may face the eye (`_upload_facing`)
         self.caster_vao = vertex_array(GL, caster.vertices, LAYOUT, caster.indices)
         self.ground_vao = vertex_array(GL, _square(GROUND_HALF_SIZE_M), ((0, 3),))
+        # the ground cut into its near and far pieces (`ground_split`), rewritten per frame
+        self.split_vao = vertex_array(GL, np.zeros((SPLIT_VERTICES, 3)), ((0, 3),))
+        self.split_vbo = int(GL.glGetIntegerv(GL.GL_ARRAY_BUFFER_BINDING))
+        self.near_count = 0  # of this frame's vertices in the split VAO, near piece first
+        self.far_count = 0
         self.patch_vao = vertex_array(GL, _square(1.0), ((0, 3),))
         self.empty_vao = GL.glGenVertexArrays(1)
         self._uniforms = {
@@ -255,7 +309,9 @@ class SceneRenderer:
 
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         GL.glViewport(0, 0, self.width, self.height)
-        sky = not np.isfinite(self.ground_reach_m)
+        ground = ground_corners(np.linalg.inv(view_projection), eye)
+        self._upload_split(*ground_split(ground, eye))
+        sky = ground is None
         if self.target and not sky:
             self._draw_ground_flat()
         else:
@@ -321,12 +377,10 @@ class SceneRenderer:
         GL.glUseProgram(self.robot)
         self._matrix(self.robot, "u_links", link_poses)
         footprint = shadow_footprint(light_view, caster_rectangle(light_view, link_poses, self.caster_boxes))
-        self.ground_reach_m = farthest_ground_m(np.linalg.inv(view_projection), eye)
         self.patch = self.grounds[1, int(patch_reach_m(footprint, eye) > FOG_START_M)]
-        self.ground = self.grounds[0, int(self.ground_reach_m > FOG_START_M)]
         GL.glUseProgram(self.patch)
         self._matrix(self.patch, "u_model", footprint)
-        for program in (self.robot, self.patch, self.ground):
+        for program in (self.robot, self.patch, self.grounds[0, 0], self.grounds[0, 1]):
             GL.glUseProgram(program)
             self._matrix(program, "u_view_projection", view_projection)
             self._matrix(program, "u_light_view_projection", light_view_projection)
@@ -344,13 +398,12 @@ class SceneRenderer:
         GL = self.GL
         if robot:
             self._draw_robot()
-        for program, vao in ((self.patch, self.patch_vao), (self.ground, self.ground_vao)):
-            if program == self.ground:
-                GL.glEnable(GL.GL_POLYGON_OFFSET_FILL)
-                GL.glPolygonOffset(1.0, 4.0)
-            GL.glUseProgram(program)
-            GL.glBindVertexArray(vao)
-            GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
+        GL.glUseProgram(self.patch)
+        GL.glBindVertexArray(self.patch_vao)
+        GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
+        GL.glEnable(GL.GL_POLYGON_OFFSET_FILL)
+        GL.glPolygonOffset(1.0, 4.0)
+        self._draw_ground()
         GL.glDisable(GL.GL_POLYGON_OFFSET_FILL)
         if sky:
             GL.glUseProgram(self.sky)
@@ -362,11 +415,31 @@ class SceneRenderer:
         then its shadowed patch over it."""
         GL = self.GL
         GL.glDisable(GL.GL_DEPTH_TEST)
-        for program, vao in ((self.ground, self.ground_vao), (self.patch, self.patch_vao)):
-            GL.glUseProgram(program)
-            GL.glBindVertexArray(vao)
-            GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
+        self._draw_ground()
+        GL.glUseProgram(self.patch)
+        GL.glBindVertexArray(self.patch_vao)
+        GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
         GL.glEnable(GL.GL_DEPTH_TEST)
+
+    def _upload_split(self, near: np.ndarray, far: np.ndarray) -> None:
+        """This frame's near and far pieces of the ground into the split VAO's buffer."""
+        GL = self.GL
+        data = np.ascontiguousarray(np.vstack([near, far]), dtype=np.float32)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.split_vbo)
+        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
+        self.near_count, self.far_count = len(near), len(far)
+
+    def _draw_ground(self) -> None:
+        """The ground but for its shadowed patch: the near piece without fog, the far piece with it."""
+        GL = self.GL
+        GL.glBindVertexArray(self.split_vao)
+        for program, first, count in (
+            (self.grounds[0, 0], 0, self.near_count),
+            (self.grounds[0, 1], self.near_count, self.far_count),
+        ):
+            if count:
+                GL.glUseProgram(program)
+                GL.glDrawArrays(GL.GL_TRIANGLES, first, count)
 
     def _draw_robot(self) -> None:
         GL = self.GL
