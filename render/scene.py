@@ -89,6 +89,10 @@ def caster_rectangle(light_view: np.ndarray, link_poses: np.ndarray, casters: Li
     return np.concatenate([low, np.maximum(high, low + pad)])
 
 
+_VIEW_CORNERS = np.array([[x, y, 1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])  # far plane, NDC
+_SIGNS = _VIEW_CORNERS[:, :2]
+
+
 def ground_corners(inverse_view_projection: np.ndarray, eye: np.ndarray) -> np.ndarray | None:
     """(4, 3): where the rays through the view's corners (bottom left, top left, bottom right, top right)
     meet the ground; None unless the ground fills the view, and then the sky must be drawn.
@@ -98,7 +102,7 @@ def ground_corners(inverse_view_projection: np.ndarray, eye: np.ndarray) -> np.n
     corners' ground points bound a convex patch of the square, and every other
     ray meets it.
     """
-    corners = np.array([[x, y, 1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)]) @ inverse_view_projection.T
+    corners = _VIEW_CORNERS @ inverse_view_projection.T
     far = corners[:, :3] / corners[:, 3:]
     if eye[2] <= 0.0 or np.any(far[:, 2] >= 0.0):
         return None
@@ -112,15 +116,16 @@ def _fan(polygon: list[np.ndarray]) -> np.ndarray:
 
 
 def ground_split(ground: np.ndarray | None, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The ground square as (near, far) triangles (k, 3): no ground in view beyond `near` is farther from
-    the eye than the fog's start, so it is drawn without fog; either may be empty.
+    """The ground square as (near, far) triangles (k, 3), either possibly empty: all of the near piece
+    that is in view is nearer than the fog's start, so it is drawn without the fog.
 
     The visible ground is the convex quadrilateral of the view's corners on the
-    ground (`ground_corners`, None if the ground does not fill the view). Along each of its sides the point at the fog's start is found, and the
-    square is cut along the line through the two: the visible part of the near
-    piece is the quadrilateral of those points and the bottom corners, all within
-    the fog's start, and distance is convex. The two pieces share the cut's
-    vertices exactly, so together they cover each pixel once.
+    ground (`ground_corners`; None if the ground does not fill the view). Along
+    each of its two sides the point at the fog's start is found, and the square
+    is cut along the line through the two: the visible part of the near piece is
+    the quadrilateral of those points and the bottom corners, all within the
+    fog's start, and distance is convex. The two pieces share the cut's vertices
+    exactly, so together they cover each pixel once.
     """
     h = GROUND_HALF_SIZE_M
     square = [np.array([x, y, 0.0]) for x, y in ((-h, -h), (h, -h), (h, h), (-h, h))]
@@ -159,8 +164,8 @@ def ground_split(ground: np.ndarray | None, eye: np.ndarray) -> tuple[np.ndarray
 
 def patch_reach_m(footprint: np.ndarray, eye: np.ndarray) -> float:
     """How far from the eye the farthest corner of the shadowed patch (`shadow_footprint`) is."""
-    corners = np.array([[x, y, 0.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)]) @ footprint.T
-    return float(np.linalg.norm(corners[:, :3] - eye, axis=1).max())
+    corners = footprint[:3, 3] - eye + _SIGNS @ footprint[:3, :2].T
+    return float(np.sqrt(np.max(np.einsum("ij,ij->i", corners, corners))))
 
 
 class SceneRenderer:

@@ -6,7 +6,7 @@ import pytest
 from render.camera import CameraSettings, eye_position, look_at, perspective, project
 from render.clip import Shot, draw_shot, load_motion, plan_shot
 from render.playback import Motion, link_pose_stack
-from render.scene import SUN_DIRECTION, SceneRenderer
+from render.scene import FOG_START_M, GROUND_HALF_SIZE_M, SUN_DIRECTION, SceneRenderer, ground_corners, ground_split
 from sim.model import ACTUATED, load_robot
 from spinestudy.study import RenderSettings
 from tests.render.runlogs import STAND_Z, walking_log, write_run_log
@@ -164,3 +164,43 @@ def test_a_panel_is_drawn_as_the_central_crop_of_the_whole_frame(model, tmp_path
     for full, cropped in zip(whole, panel, strict=True):
         difference = np.abs(full[:, 96:224].astype(int) - cropped.astype(int))
         assert difference.mean() < 0.5 and (difference > 40).mean() < 0.002  # the robot's window may snap by a pixel
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def _area(triangles: np.ndarray) -> np.ndarray:
+    """Signed areas (counter-clockwise seen from above is positive) of (3 k, 3) triangle corners."""
+    a, b, c = (triangles[i::3, :2] for i in range(3))
+    return 0.5 * _cross(b - a, c - a)
+
+
+def _inside(triangles: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """For each (x, y) point, whether a counter-clockwise triangle of the list holds it."""
+    a, b, c = (triangles[i::3, None, :2] for i in range(3))
+    edges = [_cross(q - p, points[None] - p) for p, q in ((a, b), (b, c), (c, a))]
+    return np.any(np.all(np.array(edges) >= 0.0, axis=0), axis=0)
+
+
+@pytest.mark.parametrize("height", [0.0, 0.15, 0.3])
+def test_the_ground_drawn_without_fog_is_all_nearer_than_the_fog_and_the_pieces_tile_the_ground(height) -> None:
+    camera = CameraSettings()
+    eye = eye_position(camera, np.zeros(3))
+    view_projection = perspective(camera.fov_deg, 4 / 3, camera.near_m, camera.far_m) @ look_at(
+        eye, np.array([0.0, 0.0, height])
+    )
+    ground = ground_corners(np.linalg.inv(view_projection), eye)
+    near, far = ground_split(ground, eye)
+    assert ground is not None and len(near) and len(far)  # these views reach beyond the fog's start
+    assert np.all(_area(near) > 0.0) and np.all(_area(far) > 0.0)  # front faces, seen from above
+    assert _area(near).sum() + _area(far).sum() == pytest.approx((2.0 * GROUND_HALF_SIZE_M) ** 2)
+    rng = np.random.default_rng(3)
+    ndc = np.column_stack([rng.uniform(-1.0, 1.0, (2000, 2)), np.ones(2000), np.ones(2000)])
+    far_points = ndc @ np.linalg.inv(view_projection).T
+    far_points = far_points[:, :3] / far_points[:, 3:]
+    seen = eye + (far_points - eye) * (eye[2] / (eye[2] - far_points[:, 2]))[:, None]  # where each pixel's ray lands
+    in_near, in_far = _inside(near, seen[:, :2]), _inside(far, seen[:, :2])
+    assert np.all(in_near | in_far) and np.mean(in_near & in_far) < 0.01  # only points on the cut are in both
+    assert 0.1 < in_near.mean() < 1.0
+    assert np.linalg.norm(seen[in_near] - eye, axis=1).max() <= FOG_START_M + 1e-9
