@@ -11,6 +11,8 @@ indexed vertex buffer in link frames; a frame uploads only the link matrices.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from render.camera import look_at
@@ -110,9 +112,14 @@ def ground_corners(inverse_view_projection: np.ndarray, eye: np.ndarray) -> np.n
     return ground if np.all(np.abs(ground[:, :2]) < GROUND_HALF_SIZE_M) else None
 
 
-def _fan(polygon: list[np.ndarray]) -> np.ndarray:
-    """(3 (n - 2), 3) triangles of a convex polygon, its winding kept."""
-    return np.array([corner for i in range(1, len(polygon) - 1) for corner in (polygon[0], polygon[i], polygon[i + 1])])
+def _fan(polygon: list[tuple[float, float]]) -> np.ndarray:
+    """(3 (n - 2), 3) triangles on the ground of a convex polygon's (x, y) corners, its winding kept."""
+    if len(polygon) < 3:
+        return np.zeros((0, 3))
+    return np.array([(*polygon[j], 0.0) for i in range(1, len(polygon) - 1) for j in (0, i, i + 1)])
+
+
+_SQUARE = [(x * GROUND_HALF_SIZE_M, y * GROUND_HALF_SIZE_M) for x, y in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
 
 
 def ground_split(ground: np.ndarray | None, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -127,39 +134,33 @@ def ground_split(ground: np.ndarray | None, eye: np.ndarray) -> tuple[np.ndarray
     fog's start, and distance is convex. The two pieces share the cut's vertices
     exactly, so together they cover each pixel once.
     """
-    h = GROUND_HALF_SIZE_M
-    square = [np.array([x, y, 0.0]) for x, y in ((-h, -h), (h, -h), (h, h), (-h, h))]
-    none = np.zeros((0, 3))
-    if ground is None:
-        return none, _fan(square)
-    reach = np.linalg.norm(ground - eye, axis=1)
+    reach = np.linalg.norm(ground - eye, axis=1) if ground is not None else np.full(4, np.inf)
     if reach.max() <= FOG_START_M:
-        return _fan(square), none
-    if max(reach[0], reach[2]) > FOG_START_M:
-        return none, _fan(square)
+        return _fan(_SQUARE), _fan([])
+    if ground is None or max(reach[0], reach[2]) > FOG_START_M:
+        return _fan([]), _fan(_SQUARE)
     cut = []
     for bottom, top in ((ground[0], ground[1]), (ground[2], ground[3])):
         d, v = bottom - eye, top - bottom
-        a, b, c = v @ v, 2.0 * d @ v, d @ d - FOG_START_M**2  # |d + s v|^2 = start^2, c <= 0
-        cut.append(bottom + min(1.0, (-b + np.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)) * v)
-    (x0, y0), (dx, dy) = cut[0][:2], cut[1][:2] - cut[0][:2]
-
-    def side(point: np.ndarray) -> float:  # > 0 on the bottom corners' side of the cut
-        return float(dx * (point[1] - y0) - dy * (point[0] - x0))
-
-    if side(0.5 * (ground[0] + ground[2])) < 0.0:
-        (x0, y0), dx, dy = cut[1][:2], -dx, -dy
-    near: list[np.ndarray] = []
-    far: list[np.ndarray] = []
-    for i, corner in enumerate(square):
-        following = square[(i + 1) % 4]
-        s0, s1 = side(corner), side(following)
-        (near if s0 > 0 else far).append(corner)
-        if (s0 > 0) != (s1 > 0):
-            crossing = corner + s0 / (s0 - s1) * (following - corner)
-            near.append(crossing)
-            far.append(crossing)
-    return _fan(near) if len(near) >= 3 else none, _fan(far) if len(far) >= 3 else none
+        a, b, c = float(v @ v), float(2.0 * d @ v), float(d @ d) - FOG_START_M**2  # |d + s v| = start, c <= 0
+        s = min(1.0, (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a))
+        cut.append((float(bottom[0] + s * v[0]), float(bottom[1] + s * v[1])))
+    (x0, y0), (x1, y1) = cut
+    dx, dy = x1 - x0, y1 - y0
+    middle = 0.5 * (ground[0] + ground[2])  # of the bottom edge: on the near side
+    if dx * (middle[1] - y0) - dy * (middle[0] - x0) < 0.0:
+        x0, y0, dx, dy = x1, y1, -dx, -dy
+    near: list[tuple[float, float]] = []
+    far: list[tuple[float, float]] = []
+    for i, (px, py) in enumerate(_SQUARE):
+        qx, qy = _SQUARE[(i + 1) % 4]
+        s0, s1 = dx * (py - y0) - dy * (px - x0), dx * (qy - y0) - dy * (qx - x0)  # > 0 on the near side
+        (near if s0 > 0.0 else far).append((px, py))
+        if (s0 > 0.0) != (s1 > 0.0):
+            t = s0 / (s0 - s1)
+            near.append((px + t * (qx - px), py + t * (qy - py)))
+            far.append(near[-1])
+    return _fan(near), _fan(far)
 
 
 def patch_reach_m(footprint: np.ndarray, eye: np.ndarray) -> float:
