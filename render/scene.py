@@ -11,6 +11,8 @@ indexed vertex buffer in link frames; a frame uploads only the link matrices.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from render.camera import look_at
@@ -29,6 +31,8 @@ SHADOW_PAD_TEXELS = 3
 GROUND_HALF_SIZE_M = 40.0
 CHECKER_M = 0.25
 HORIZON = np.array([0.72, 0.80, 0.88])
+FOG_START_M, FOG_END_M = 6.0, 30.0  # the ground fades into the horizon colour between these distances from the eye
+SPLIT_VERTICES = 12  # a square cut in two convex pieces: 4 + 2 corners, 4 triangles
 LAYOUT = ((0, 3), (1, 3), (2, 3), (3, 2), (4, 1))  # position, normal, colour, (specular, shininess), link
 SUPERSAMPLE = 2  # per side: 4 samples per pixel in the robot's window
 UNIFORMS = (
@@ -87,19 +91,82 @@ def caster_rectangle(light_view: np.ndarray, link_poses: np.ndarray, casters: Li
     return np.concatenate([low, np.maximum(high, low + pad)])
 
 
-def sky_hidden(inverse_view_projection: np.ndarray, eye: np.ndarray) -> bool:
-    """Whether the ground fills the whole view, so that the sky need not be drawn.
+_VIEW_CORNERS = np.array([[x, y, 1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])  # far plane, NDC
+_SIGNS = _VIEW_CORNERS[:, :2]
 
-    True when the eye is above the ground and the ray through every corner of
-    the view meets the ground square before the far plane: the corners' ground
-    points bound a convex patch of the square, and every other ray meets it.
+
+def ground_corners(inverse_view_projection: np.ndarray, eye: np.ndarray) -> np.ndarray | None:
+    """(4, 3): where the rays through the view's corners (bottom left, top left, bottom right, top right)
+    meet the ground; None unless the ground fills the view, and then the sky must be drawn.
+
+    The ground fills it when the eye is above the ground and the ray through
+    every corner of the view meets the ground square before the far plane: the
+    corners' ground points bound a convex patch of the square, and every other
+    ray meets it.
     """
-    corners = np.array([[x, y, 1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)]) @ inverse_view_projection.T
+    corners = _VIEW_CORNERS @ inverse_view_projection.T
     far = corners[:, :3] / corners[:, 3:]
     if eye[2] <= 0.0 or np.any(far[:, 2] >= 0.0):
-        return False
+        return None
     ground = eye + (far - eye) * (eye[2] / (eye[2] - far[:, 2]))[:, None]
-    return bool(np.all(np.abs(ground[:, :2]) < GROUND_HALF_SIZE_M))
+    return ground if np.all(np.abs(ground[:, :2]) < GROUND_HALF_SIZE_M) else None
+
+
+def _fan(polygon: list[tuple[float, float]]) -> np.ndarray:
+    """(3 (n - 2), 3) triangles on the ground of a convex polygon's (x, y) corners, its winding kept."""
+    if len(polygon) < 3:
+        return np.zeros((0, 3))
+    return np.array([(*polygon[j], 0.0) for i in range(1, len(polygon) - 1) for j in (0, i, i + 1)])
+
+
+_SQUARE = [(x * GROUND_HALF_SIZE_M, y * GROUND_HALF_SIZE_M) for x, y in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+
+def ground_split(ground: np.ndarray | None, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ground square as (near, far) triangles (k, 3), either possibly empty: all of the near piece
+    that is in view is nearer than the fog's start, so it is drawn without the fog.
+
+    The visible ground is the convex quadrilateral of the view's corners on the
+    ground (`ground_corners`; None if the ground does not fill the view). Along
+    each of its two sides the point at the fog's start is found, and the square
+    is cut along the line through the two: the visible part of the near piece is
+    the quadrilateral of those points and the bottom corners, all within the
+    fog's start, and distance is convex. The two pieces share the cut's vertices
+    exactly, so together they cover each pixel once.
+    """
+    reach = np.linalg.norm(ground - eye, axis=1) if ground is not None else np.full(4, np.inf)
+    if reach.max() <= FOG_START_M:
+        return _fan(_SQUARE), _fan([])
+    if ground is None or max(reach[0], reach[2]) > FOG_START_M:
+        return _fan([]), _fan(_SQUARE)
+    cut = []
+    for bottom, top in ((ground[0], ground[1]), (ground[2], ground[3])):
+        d, v = bottom - eye, top - bottom
+        a, b, c = float(v @ v), float(2.0 * d @ v), float(d @ d) - FOG_START_M**2  # |d + s v| = start, c <= 0
+        s = min(1.0, (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a))
+        cut.append((float(bottom[0] + s * v[0]), float(bottom[1] + s * v[1])))
+    (x0, y0), (x1, y1) = cut
+    dx, dy = x1 - x0, y1 - y0
+    middle = 0.5 * (ground[0] + ground[2])  # of the bottom edge: on the near side
+    if dx * (middle[1] - y0) - dy * (middle[0] - x0) < 0.0:
+        x0, y0, dx, dy = x1, y1, -dx, -dy
+    near: list[tuple[float, float]] = []
+    far: list[tuple[float, float]] = []
+    for i, (px, py) in enumerate(_SQUARE):
+        qx, qy = _SQUARE[(i + 1) % 4]
+        s0, s1 = dx * (py - y0) - dy * (px - x0), dx * (qy - y0) - dy * (qx - x0)  # > 0 on the near side
+        (near if s0 > 0.0 else far).append((px, py))
+        if (s0 > 0.0) != (s1 > 0.0):
+            t = s0 / (s0 - s1)
+            near.append((px + t * (qx - px), py + t * (qy - py)))
+            far.append(near[-1])
+    return _fan(near), _fan(far)
+
+
+def patch_reach_m(footprint: np.ndarray, eye: np.ndarray) -> float:
+    """How far from the eye the farthest corner of the shadowed patch (`shadow_footprint`) is."""
+    corners = footprint[:3, 3] - eye + _SIGNS @ footprint[:3, :2].T
+    return float(np.sqrt(np.max(np.einsum("ij,ij->i", corners, corners))))
 
 
 class SceneRenderer:
@@ -121,18 +188,24 @@ class SceneRenderer:
         self.caster_boxes = link_corners(caster)
         self.robot_planes, self.caster_planes = triangle_planes(geometry), triangle_planes(caster)
         self.root_index = self.link_names.index(model.root)
-        defines = {"MAX_LINKS": len(self.link_names), "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE, "CHECKER_M": CHECKER_M}
+        defines = {
+            "MAX_LINKS": len(self.link_names), "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE, "CHECKER_M": CHECKER_M,
+            "FOG_START_M": FOG_START_M, "FOG_END_M": FOG_END_M,
+        }  # fmt: skip
         self.robot = compile_program(
             GL, shader_source(defines, "lighting.glsl", "robot.vert"), shader_source({}, "robot.frag")
         )
-        self.patch, self.ground = (
-            compile_program(
+        # the ground's programs by (shadowed, fogged): a draw whose ground is all nearer than the fog skips it
+        self.grounds = {
+            (shadowed, fogged): compile_program(
                 GL,
                 shader_source({}, "ground.vert"),
-                shader_source({**defines, "SHADOWED": shadowed}, "lighting.glsl", "ground.frag"),
+                shader_source({**defines, "SHADOWED": shadowed, "FOGGED": fogged}, "lighting.glsl", "ground.frag"),
             )
             for shadowed in (1, 0)
-        )
+            for fogged in (1, 0)
+        }
+        self.patch = self.grounds[1, 1]  # this frame's (`_set_uniforms`)
         self.depth = compile_program(GL, shader_source(defines, "depth.vert"), shader_source({}, "depth.frag"))
         self.ground_depth = compile_program(GL, shader_source({}, "ground.vert"), shader_source({}, "depth.frag"))
         self.sky = compile_program(GL, shader_source({}, "sky.vert"), shader_source({}, "sky.frag"))
@@ -143,11 +216,16 @@ class SceneRenderer:
         self.robot_count = len(geometry.indices)  # of the triangles that may face the eye (`_upload_facing`)
         self.caster_vao = vertex_array(GL, caster.vertices, LAYOUT, caster.indices)
         self.ground_vao = vertex_array(GL, _square(GROUND_HALF_SIZE_M), ((0, 3),))
+        # the ground cut into its near and far pieces (`ground_split`), rewritten per frame
+        self.split_vao = vertex_array(GL, np.zeros((SPLIT_VERTICES, 3)), ((0, 3),))
+        self.split_vbo = int(GL.glGetIntegerv(GL.GL_ARRAY_BUFFER_BINDING))
+        self.near_count = 0  # of this frame's vertices in the split VAO, near piece first
+        self.far_count = 0
         self.patch_vao = vertex_array(GL, _square(1.0), ((0, 3),))
         self.empty_vao = GL.glGenVertexArrays(1)
         self._uniforms = {
             (program, name): GL.glGetUniformLocation(program, name)
-            for program in (self.robot, self.patch, self.ground, self.ground_depth, self.depth, self.sky, self.resolve)
+            for program in (self.robot, *self.grounds.values(), self.ground_depth, self.depth, self.sky, self.resolve)
             for name in UNIFORMS
         }
         self._make_shadow_map()
@@ -168,13 +246,13 @@ class SceneRenderer:
     def _set_constants(self) -> None:
         """The uniforms that no frame changes, set once: a PyOpenGL call costs microseconds."""
         GL = self.GL
-        for program in (self.robot, self.patch, self.ground, self.sky):
+        for program in (self.robot, *self.grounds.values(), self.sky):
             GL.glUseProgram(program)
             self._vector(program, "u_horizon", HORIZON)
             if program != self.sky:
                 self._vector(program, "u_sun", SUN_DIRECTION)
                 GL.glUniform1i(self._uniforms[program, "u_shadow"], 0)
-        for program in (self.ground, self.ground_depth):
+        for program in (self.grounds[0, 1], self.grounds[0, 0], self.ground_depth):
             GL.glUseProgram(program)
             self._matrix(program, "u_model", np.eye(4))
         GL.glUseProgram(self.resolve)
@@ -237,7 +315,9 @@ class SceneRenderer:
 
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         GL.glViewport(0, 0, self.width, self.height)
-        sky = not sky_hidden(np.linalg.inv(view_projection), eye)
+        ground = ground_corners(np.linalg.inv(view_projection), eye)
+        self._upload_split(*ground_split(ground, eye))
+        sky = ground is None
         if self.target and not sky:
             self._draw_ground_flat()
         else:
@@ -297,13 +377,16 @@ class SceneRenderer:
         light_view_projection: np.ndarray,
         eye: np.ndarray,
     ) -> None:
+        """This frame's uniforms, and its choice of ground programs: fogged only if some of that ground is
+        as far as the fog starts."""
         GL = self.GL
         GL.glUseProgram(self.robot)
         self._matrix(self.robot, "u_links", link_poses)
+        footprint = shadow_footprint(light_view, caster_rectangle(light_view, link_poses, self.caster_boxes))
+        self.patch = self.grounds[1, int(patch_reach_m(footprint, eye) > FOG_START_M)]
         GL.glUseProgram(self.patch)
-        rectangle = caster_rectangle(light_view, link_poses, self.caster_boxes)
-        self._matrix(self.patch, "u_model", shadow_footprint(light_view, rectangle))
-        for program in (self.robot, self.patch, self.ground):
+        self._matrix(self.patch, "u_model", footprint)
+        for program in (self.robot, self.patch, self.grounds[0, 0], self.grounds[0, 1]):
             GL.glUseProgram(program)
             self._matrix(program, "u_view_projection", view_projection)
             self._matrix(program, "u_light_view_projection", light_view_projection)
@@ -321,13 +404,12 @@ class SceneRenderer:
         GL = self.GL
         if robot:
             self._draw_robot()
-        for program, vao in ((self.patch, self.patch_vao), (self.ground, self.ground_vao)):
-            if program == self.ground:
-                GL.glEnable(GL.GL_POLYGON_OFFSET_FILL)
-                GL.glPolygonOffset(1.0, 4.0)
-            GL.glUseProgram(program)
-            GL.glBindVertexArray(vao)
-            GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
+        GL.glUseProgram(self.patch)
+        GL.glBindVertexArray(self.patch_vao)
+        GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
+        GL.glEnable(GL.GL_POLYGON_OFFSET_FILL)
+        GL.glPolygonOffset(1.0, 4.0)
+        self._draw_ground()
         GL.glDisable(GL.GL_POLYGON_OFFSET_FILL)
         if sky:
             GL.glUseProgram(self.sky)
@@ -339,11 +421,31 @@ class SceneRenderer:
         then its shadowed patch over it."""
         GL = self.GL
         GL.glDisable(GL.GL_DEPTH_TEST)
-        for program, vao in ((self.ground, self.ground_vao), (self.patch, self.patch_vao)):
-            GL.glUseProgram(program)
-            GL.glBindVertexArray(vao)
-            GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
+        self._draw_ground()
+        GL.glUseProgram(self.patch)
+        GL.glBindVertexArray(self.patch_vao)
+        GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
         GL.glEnable(GL.GL_DEPTH_TEST)
+
+    def _upload_split(self, near: np.ndarray, far: np.ndarray) -> None:
+        """This frame's near and far pieces of the ground into the split VAO's buffer."""
+        GL = self.GL
+        data = np.ascontiguousarray(np.vstack([near, far]), dtype=np.float32)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.split_vbo)
+        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
+        self.near_count, self.far_count = len(near), len(far)
+
+    def _draw_ground(self) -> None:
+        """The ground but for its shadowed patch: the near piece without fog, the far piece with it."""
+        GL = self.GL
+        GL.glBindVertexArray(self.split_vao)
+        for program, first, count in (
+            (self.grounds[0, 0], 0, self.near_count),
+            (self.grounds[0, 1], self.near_count, self.far_count),
+        ):
+            if count:
+                GL.glUseProgram(program)
+                GL.glDrawArrays(GL.GL_TRIANGLES, first, count)
 
     def _draw_robot(self) -> None:
         GL = self.GL
