@@ -184,13 +184,7 @@ def _leg_kinematics(
                 hips[leg, 3, 3] = 1.0
             qi = joint_q[depth, leg]
             if qi >= 0:
-                sin, one_minus_cos = np.sin(q[qi]), 1.0 - np.cos(q[qi])
-                skew, skew_sq = _AXIS_SKEW[axis[depth]], _AXIS_SKEW_SQ[axis[depth]]
-                for i in range(3):
-                    for j in range(3):
-                        rotation[i, j] = (1.0 if i == j else 0.0) + sin * skew[i, j] + one_minus_cos * skew_sq[i, j]
-                matmul3_into(R, rotation, product)
-                R[:] = product
+                _turn_about(R, axis[depth], q[qi], rotation, product)
                 axes[depth] = R[:, axis[depth]]
                 points[depth] = p
         feet[leg] = p
@@ -202,6 +196,18 @@ def _leg_kinematics(
                 jac[leg, 1, qi] = a[2] * r[0] - a[0] * r[2]
                 jac[leg, 2, qi] = a[0] * r[1] - a[1] * r[0]
     return feet, hips, jac
+
+
+@kernel
+def _turn_about(R: np.ndarray, axis: int, angle: float, rotation: np.ndarray, product: np.ndarray) -> None:
+    """R = R @ Rot(axis, angle) in place (Rodrigues on a unit axis); `rotation` and `product` are scratch."""
+    sin, one_minus_cos = np.sin(angle), 1.0 - np.cos(angle)
+    skew, skew_sq = _AXIS_SKEW[axis], _AXIS_SKEW_SQ[axis]
+    for i in range(3):
+        for j in range(3):
+            rotation[i, j] = (1.0 if i == j else 0.0) + sin * skew[i, j] + one_minus_cos * skew_sq[i, j]
+    matmul3_into(R, rotation, product)
+    R[:] = product
 
 
 @kernel
@@ -241,13 +247,7 @@ def _leg_axes(
             R[:] = product
         qi = joint_q[depth, leg]
         if qi >= 0:
-            sin, one_minus_cos = np.sin(q[qi]), 1.0 - np.cos(q[qi])
-            skew, skew_sq = _AXIS_SKEW[axis[depth]], _AXIS_SKEW_SQ[axis[depth]]
-            for i in range(3):
-                for j in range(3):
-                    rotation[i, j] = (1.0 if i == j else 0.0) + sin * skew[i, j] + one_minus_cos * skew_sq[i, j]
-            matmul3_into(R, rotation, product)
-            R[:] = product
+            _turn_about(R, axis[depth], q[qi], rotation, product)
             axes[:, qi] = R[:, axis[depth]]
     return axes
 

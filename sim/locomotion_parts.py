@@ -233,6 +233,21 @@ _UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
 
 
 @kernel
+def _carried_at(
+    point: np.ndarray, jac: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray,
+    dq: np.ndarray, spine: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """The velocity the moving base and spine give a leg's `point` (world): v + ω × r + J_spine dq_spine."""
+    carried = base_vel + cross3_kernel(base_omega, point - base_pos)
+    for i in range(3):
+        moved = 0.0
+        for j in spine:
+            moved += jac[i, j] * dq[j]
+        carried[i] += moved
+    return carried
+
+
+@kernel
 def _inertial(
     foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray,
     base_omega: np.ndarray, dq: np.ndarray, spine: np.ndarray, cols: np.ndarray, last_carried: np.ndarray,
@@ -240,12 +255,7 @@ def _inertial(
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """SwingLegs._inertial_torques' arithmetic: the trunk's velocity at the foot now, and the torque for its
     change since `last_carried`, `since_s` ago (zero torque if since_s <= 0), with numpy's rounding."""
-    carried = base_vel + cross3_kernel(base_omega, foot - base_pos)
-    for i in range(3):  # + jac[:, spine] @ dq[spine]
-        moved = 0.0
-        for j in spine:
-            moved += jac[i, j] * dq[j]
-        carried[i] += moved
+    carried = _carried_at(foot, jac, base_pos, base_vel, base_omega, dq, spine)
     if since_s <= 0.0:
         return carried, np.zeros(3)
     accel = (carried - last_carried) / since_s
@@ -281,12 +291,7 @@ def _track(
         foot_hip[i] = hip[0, i] * rel[0] + hip[1, i] * rel[1] + hip[2, i] * rel[2]
     q_des = np.empty(3)
     leg_inverse(foot_hip, geometry, q_des)
-    carried = base_vel + cross3_kernel(base_omega, target - base_pos)
-    for i in range(3):  # + jac[:, spine] @ dq[spine]
-        moved = 0.0
-        for j in spine:
-            moved += jac[i, j] * dq[j]
-        carried[i] += moved
+    carried = _carried_at(target, jac, base_pos, base_vel, base_omega, dq, spine)
     leg_jac = np.empty((3, 3))
     for i in range(3):
         for k in range(3):
