@@ -238,7 +238,7 @@ def _carried_at(
     dq: np.ndarray, spine: np.ndarray,
 ) -> np.ndarray:  # fmt: skip
     """The velocity the moving base and spine give a leg's `point` (world): v + ω × r + J_spine dq_spine."""
-    carried = base_vel + cross3_kernel(base_omega, point - base_pos)
+    carried: np.ndarray = base_vel + cross3_kernel(base_omega, point - base_pos)
     for i in range(3):
         moved = 0.0
         for j in spine:
