@@ -23,8 +23,8 @@ class CameraSettings(ConfigModel):
 
     eye_m: tuple[Float, Float, Float] = (1.68, 1.57, 1.22)  # relative to the start point on the ground
     look_at_offset_m: tuple[Float, Float, Float] = (0.0, 0.0, 0.0)  # added to the tracked target
-    fov_deg: Annotated[Float, Field(ge=1.0, le=150.0)] = 35.0  # vertical; 30 (OSG's default) lets the passing
-    # robot overflow a 256 px panel
+    fov_deg: Annotated[Float, Field(ge=1.0, le=150.0)] = 40.0  # vertical; 30 (OSG's default) and 35 let the
+    # passing robot overflow a 256 px panel (docs/render.md)
     smoothing_s: Annotated[Float, Field(ge=0.0)] = 0.5  # moving-average window of the tracked path; removes the bob
     near_m: Annotated[Float, Field(gt=0.0)] = 0.05
     far_m: Float = 60.0

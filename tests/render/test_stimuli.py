@@ -15,7 +15,17 @@ from sqlalchemy import select
 
 from render.camera import CameraSettings
 from render.clip import draw_shot
-from render.stimuli import build_stimuli, plan_panels, run_configs, trap_configs, trap_plans
+from render.design import make_design
+from render.stimuli import (
+    build_stimuli,
+    check_clips,
+    clip_plans,
+    plan_panels,
+    run_configs,
+    simulate_runs,
+    trap_configs,
+    trap_plans,
+)
 from render.video import codec_of, probe, read_frames
 from sim.model import load_robot
 from sim.runlog import read_run
@@ -382,3 +392,17 @@ def test_the_survey_serves_the_rendered_trap_as_an_attention_check(copied, tmp_p
         assert results[ids["attentive"]] == (1, 0) and results[ids["careless"]] == (1, 1)
     finally:
         app.extensions["spinestudy"]["engine"].dispose()
+
+
+@pytest.mark.slow
+def test_every_robot_of_the_shipped_study_stays_inside_its_panel_with_the_default_camera(tmp_path) -> None:
+    """The shipped study's real runs (10 s, every gait and strategy, the traps' too) against the default
+    camera: a controller change that pushes a robot out of its panel fails here, not in a researcher's
+    first `make run` (35 degrees let the real-dog trot out by 6.3 px once the swing legs changed)."""
+    study = load_study()  # data/study.toml
+    plans = clip_plans(study, make_design(study)) + trap_plans(study)
+    runs, _ = simulate_runs(study, plans, tmp_path, None, 2)
+    panels = plan_panels(study, runs, CameraSettings())
+    check_clips(plans, panels)
+    margins = {gait: min(p.fit.margin_px for key, p in panels.items() if key[0] == gait) for gait in study.gaits}
+    assert all(margin >= 5.0 for margin in margins.values()), margins
