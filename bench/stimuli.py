@@ -1,8 +1,9 @@
 """A cold `spinestudy stimuli` build against just encoding its final clips, in the same run.
 
-1. The full build of the study (default data/study.toml: 18 triads, 54 clips and the
-   practice clip) into an empty folder: simulate, check, render, encode, review, manifest.
-2. The unavoidable work: encoding the same 55 clips again in every format from their
+1. The full build of the study (default data/study.toml: 18 triads, 54 clips, the practice
+   clip and the 2 attention-check traps) into an empty folder: simulate, check, render,
+   encode, review, manifest.
+2. The unavoidable work: encoding the same 57 final clips again in every format from their
    panels already drawn (rendered untimed beforehand), with the same workers.
 Prints wall time and CPU time (this process and its reaped children, the simulation's
 Dask workers and the pool's processes included) of both, their ratios and the load.
@@ -52,6 +53,7 @@ def main() -> None:
         encode_clips,
         plan_panels,
         render_stores,
+        trap_plans,
     )
     from sim.runlog import read_run
     from spinestudy.study import load_study
@@ -62,10 +64,10 @@ def main() -> None:
         out = Path(folder) / "cold"
         manifest: dict[str, object] = {}
         cold = timed(lambda: manifest.update(build_stimuli(study, out, camera, args.workers)))
-        clips = 1 + len(manifest["clips"])  # type: ignore[arg-type]
+        clips = 1 + len(manifest["clips"]) + len(manifest["attention"])  # type: ignore[arg-type]
         print(f"cold build: {clips} clips in {cold[0]:.1f} s wall, {cold[1]:.1f} s CPU; load {os.getloadavg()[0]:.2f}")
 
-        plans = clip_plans(study, make_design(study))
+        plans = clip_plans(study, make_design(study)) + trap_plans(study)  # the build's final clips, traps too
         runs = {
             (m.meta.gait, m.meta.strategy): m.run_dir
             for m in (read_run(d) for d in (out / "runs").iterdir() if d.is_dir())
