@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.gait import GaitSpec, PhaseClock, contact_schedule
+from sim.gait import GaitSpec, PhaseClock, _contact_schedule
 from sim.jit import cross3_kernel, kernel
 from sim.kinematics import Kinematics, cross3, leg_inverse, solve3, solve3_into, stance_torques_kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
@@ -24,7 +24,7 @@ from sim.reference import CommandedPose, heading, horizon_reference, ramp
 from sim.rotation import SMALL_ANGLE_RAD
 from sim.state import RobotState
 from sim.strategies import Strategy
-from sim.swing import SwingParams, bezier, plan_footholds
+from sim.swing import SwingParams, _bezier, bezier, plan_footholds
 
 SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])  # the spine's columns of a (16,) torque
 
@@ -74,7 +74,10 @@ class GaitPhase:
     stance_s: float  # stance duration at the commanded speed
 
     def swinging(self) -> tuple[Leg, ...]:
-        return tuple(leg for leg, on in zip(Leg, self.stance.tolist(), strict=True) if not on)
+        return tuple(leg for leg, on in zip(_LEGS, self.stance.tolist(), strict=True) if not on)
+
+
+_LEGS = tuple(Leg)  # iterating the enum itself costs a generator per call
 
 
 class GaitClock:
@@ -159,38 +162,25 @@ class SwingLegs:
         self, state: RobotState, leg: Leg, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, progress: float,
         swing_s: float,
     ) -> np.ndarray:  # fmt: skip
-        """The leg's (3,) roll, pitch, knee torques; `foot`, `hip` (4x4) and `jac` (3, 16) are the leg's, world."""
-        inertial = self._inertial_torques(state, leg, foot, hip, jac)
+        """The leg's (3,) roll, pitch, knee torques; `foot`, `hip` (4x4) and `jac` (3, 16) are the leg's, world.
+
+        One kernel call (`_swing_leg`) follows the arc or holds the landed foot, tracks it and adds the inertial
+        feed-forward (`_inertial`, see its docstring): the trunk's velocity at the foot is differenced over the
+        last control step, so it is kept per leg."""
         late = progress >= self._touchdown_progress
+        touching = bool(state.contacts[leg])
         landed = self._landed[leg]
-        if late and state.contacts[leg] and landed is None:
+        if late and touching and landed is None:
             landed = self._landed[leg] = foot.copy()  # landed early: hold it there, do not drag it along the arc
             self._landed_t[leg] = state.t
-        if landed is not None:
-            target, d_target = self._rolled(state, leg, landed), np.zeros(3)
-        else:
-            target, d_target = bezier(self._liftoff[leg], self.footholds[leg], progress, self._swing)
-            if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
-                rise = target[2] - self._liftoff[leg][2]
-                target, d_target = self._liftoff[leg] + (0.0, 0.0, rise), d_target * (0.0, 0.0, 1.0)
-        tracking = _track(
-            target, d_target, swing_s, hip, jac, state.base_pos, state.base_vel, state.base_omega, state.q, state.dq,
-            self.kin.leg_columns(leg), SPINE, self.kin.ik_geometry[leg], self._kp[leg], self._kd[leg],
-        )  # fmt: skip
-        tau: np.ndarray = tracking + inertial
-        return tau
-
-    def _inertial_torques(
-        self, state: RobotState, leg: Leg, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray
-    ) -> np.ndarray:
-        """The torque that keeps the foot on its path while the trunk under the hip accelerates by `a` at the foot
-        (the velocity the trunk gives the foot, differenced over the last control step): M0 q̈ for the joint
-        acceleration J⁻¹(-a) that cancels it, plus Gᵀ a for carrying the leg's links along, G = Σ m Jv.
-        For a point mass at the foot the two cancel; the leg's mass sits near the hip, so they do not."""
+        held = landed is not None
         last = self._carried[leg]
-        carried, tau = _inertial(
-            foot, hip, jac, state.base_pos, state.base_vel, state.base_omega, state.dq, SPINE,
-            self.kin.leg_columns(leg), np.zeros(3) if last is None else last[1],
+        h1, h2 = self._swing.lift_m
+        tau, carried = _swing_leg(
+            held, self._rolled(state, leg, landed) if landed is not None else _NO_TARGET, self._liftoff[leg],
+            self.footholds[leg], min(max(float(progress), 0.0), 1.0), h1, h2, touching and not late, swing_s, foot,
+            hip, jac, state.base_pos, state.base_vel, state.base_omega, state.q, state.dq, self.kin.leg_columns(leg),
+            SPINE, self.kin.ik_geometry[leg], self._kp[leg], self._kd[leg], _NO_CARRIED if last is None else last[1],
             -1.0 if last is None else state.t - last[0], self._mass_jac[leg], self._inertia[leg],
         )  # fmt: skip
         self._carried[leg] = (state.t, carried)
@@ -253,8 +243,12 @@ def _inertial(
     base_omega: np.ndarray, dq: np.ndarray, spine: np.ndarray, cols: np.ndarray, last_carried: np.ndarray,
     since_s: float, mass_jac: np.ndarray, inertia: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """SwingLegs._inertial_torques' arithmetic: the trunk's velocity at the foot now, and the torque for its
-    change since `last_carried`, `since_s` ago (zero torque if since_s <= 0), with numpy's rounding."""
+    """The torque that keeps a swing foot on its path while the trunk under the hip accelerates by `a` at the foot
+    (the velocity the trunk gives the foot, differenced over the last control step): M0 q̈ for the joint
+    acceleration J⁻¹(-a) that cancels it, plus Gᵀ a for carrying the leg's links along, G = Σ m Jv.
+    For a point mass at the foot the two cancel; the leg's mass sits near the hip, so they do not.
+    Returns the trunk's velocity at the foot now and the torque for its change since `last_carried`, `since_s`
+    ago (zero torque if since_s <= 0), with numpy's rounding."""
     carried = _carried_at(foot, jac, base_pos, base_vel, base_omega, dq, spine)
     if since_s <= 0.0:
         return carried, np.zeros(3)
@@ -304,6 +298,37 @@ def _track(
     return kp @ q_err + kd @ dq_err  # BLAS, as numpy's @ (matvec3 rounds differently)
 
 
+_NO_TARGET = np.zeros(3)  # a kernel argument that is not read (the arc gives the target)
+_NO_CARRIED = np.zeros(3)  # the trunk's velocity at the foot before the first step of a swing (not read either)
+
+
+@kernel
+def _swing_leg(
+    held: bool, held_target: np.ndarray, liftoff: np.ndarray, foothold: np.ndarray, s: float, h1: float, h2: float,
+    rising: bool, swing_s: float, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, base_pos: np.ndarray,
+    base_vel: np.ndarray, base_omega: np.ndarray, q: np.ndarray, dq: np.ndarray, cols: np.ndarray, spine: np.ndarray,
+    geometry: np.ndarray, kp: np.ndarray, kd: np.ndarray, last_carried: np.ndarray, since_s: float,
+    mass_jac: np.ndarray, inertia: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """SwingLegs.torques' arithmetic, with numpy's rounding: the target is `held_target` (standing still) if `held`,
+    else the Bezier arc at progress `s` (in [0, 1]), straight up from the lift-off point while `rising`; the
+    tracking torque (`_track`) plus the inertial feed-forward (`_inertial`), and the trunk's velocity at the foot."""
+    carried, inertial = _inertial(
+        foot, hip, jac, base_pos, base_vel, base_omega, dq, spine, cols, last_carried, since_s, mass_jac, inertia
+    )
+    if held:
+        target, d_target = held_target, np.zeros(3)
+    else:
+        target, d_target = _bezier(liftoff, foothold, s, h1, h2)
+        if rising:
+            rise = target[2] - liftoff[2]
+            target, d_target = liftoff + np.array([0.0, 0.0, rise]), d_target * np.array([0.0, 0.0, 1.0])
+    tracking = _track(
+        target, d_target, swing_s, hip, jac, base_pos, base_vel, base_omega, q, dq, cols, spine, geometry, kp, kd
+    )
+    return tracking + inertial, carried
+
+
 class StanceForces:
     """The legs on the ground: the RF-MPC's ground forces on the stance feet over the horizon."""
 
@@ -332,19 +357,39 @@ class StanceForces:
         """(4, 3) world forces of the ground on each foot at this step (a swing leg's is not applied)."""
         mp = self.params
         R = state.base_rot
-        com, com_vel, omega_body = com_motion(R, state.base_pos, state.base_vel, state.base_omega, self._com_base)
+        timing = self.gait.timing_at(commands.vx)
+        com, com_vel, omega_body, schedule, feet_rel = _stance_inputs(
+            R, state.base_pos, state.base_vel, state.base_omega, self._com_base, phi, self.gait.offsets,
+            timing.cycle_s, timing.duty, mp.horizon, mp.dt_s, feet, footholds,
+        )  # fmt: skip
         if self._spine_free:
             # the MPC's body is the whole trunk, not the light centre link between the spine joints:
             # turn the base's attitude and rate by the inertia-weighted spine angles and rates
             R, omega_body = _trunk_motion(R, omega_body, self._spine_shares, state.q, state.dq, SPINE)
-        schedule = contact_schedule(phi, self.gait, commands.vx, mp.horizon, mp.dt_s)
-        planned_feet = np.where(schedule[0][:, None], feet, footholds)
         reference = horizon_reference(
             commands.pose, commands.vx, commands.wz, self._height_m, self._com_base, R, mp.horizon, mp.dt_s
         )
-        problem = MpcProblem(R, com, com_vel, omega_body, planned_feet - com, schedule, reference, self.forces)
+        problem = MpcProblem(R, com, com_vel, omega_body, feet_rel, schedule, reference, self.forces)
         self.forces = self.mpc.solve(problem)
         return self.forces
+
+
+@kernel
+def _stance_inputs(
+    rot: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray, com_base: np.ndarray,
+    phi: float, offsets: tuple[float, float, float, float], cycle: float, duty: float, steps: int, dt: float,
+    feet: np.ndarray, footholds: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """StanceForces.update's inputs in one call: the body's COM motion (com_motion), the contact schedule
+    (sim.gait.contact_schedule) and each foot minus the COM, a foot in stance now where it is, else its foothold."""
+    com, com_vel, omega_body = com_motion(rot, base_pos, base_vel, base_omega, com_base)
+    schedule = _contact_schedule(phi, offsets, cycle, duty, steps, dt)
+    feet_rel = np.empty((4, 3))
+    for leg in range(4):
+        planned = feet[leg] if schedule[0, leg] else footholds[leg]
+        for i in range(3):
+            feet_rel[leg, i] = planned[i] - com[i]
+    return com, com_vel, omega_body, schedule, feet_rel
 
 
 @kernel

@@ -204,6 +204,7 @@ class _Pattern:
     """Index arrays, weights and constraints for one contact schedule."""
 
     cols: np.ndarray  # stance variables among U's 12 H entries
+    now: np.ndarray  # the first of them, u_0's: the forces applied now
     gather: np.ndarray  # (12 H, n) flat index into the stacked A^n B (n = H: zero) of each condensed entry
     qu: np.ndarray  # (n,) force weights
     qu_uref: np.ndarray  # (n,) force weights times the reference forces
@@ -284,6 +285,7 @@ class StanceMpc:
         upper[2::3] = fz_max
         return _Pattern(
             cols=cols,
+            now=cols[cols < _NU],
             gather=(power * _NX + row) * _NU + col,
             qu=qu,
             qu_uref=qu * self._force_reference(schedule)[cols],
@@ -296,14 +298,13 @@ class StanceMpc:
         """Step-0 forces (4, 3), zero for the legs not in stance now."""
         start = time.thread_time()
         pattern = self.pattern(problem.schedule)
-        hessian, gradient, cols = self._condense(problem, pattern)
+        hessian, gradient, _ = self._condense(problem, pattern)
         built = time.thread_time()
         solution, _, exitflag, _ = daqp.solve(hessian, gradient, pattern.rows, pattern.upper, pattern.lower)
         self.build_s, self.solve_s = built - start, time.thread_time() - built
         self.last_exitflag = int(exitflag)
-        forces = np.zeros(self.params.horizon * _NU)
-        if exitflag >= 1:
-            forces[cols] = solution
-        else:  # infeasible or failed: fall back to the weight shared over the stance feet
-            forces = self._force_reference(problem.schedule)
-        return forces[:_NU].reshape(4, 3)
+        if exitflag < 1:  # infeasible or failed: fall back to the weight shared over the stance feet
+            return self._force_reference(problem.schedule)[:_NU].reshape(4, 3)
+        forces = np.zeros(_NU)  # u_0 only: the columns come in step order, so its variables are the first
+        forces[pattern.now] = solution[: len(pattern.now)]
+        return forces.reshape(4, 3)
