@@ -18,7 +18,7 @@ import numpy as np
 from pydantic import Field
 
 from sim.gait import GaitSpec, gait_table, parse_gait
-from sim.kinematics import Kinematics, composite_body, spine_inertia_shares, stance_torques
+from sim.kinematics import Kinematics, composite_body, spine_inertia_shares, stance_torques_kernel
 from sim.locomotion_parts import SPINE, CommandRamp, GaitClock, SpineControl, StanceForces, SwingLegs
 from sim.model import SPINE_JOINTS, RobotModel
 from sim.mpc import MpcParams, RigidBody
@@ -151,7 +151,7 @@ class LocomotionController:
         feet, hips, jac = self.kin.evaluate_at(state.base_rot, state.base_pos, state.q)
         self.swing.update(state, feet, phase, commands.vx, commands.wz, commands.yaw)
         forces = self.stance.update(state, feet, self.swing.footholds, phase.phi, commands)
-        tau = stance_torques(jac, forces, phase.stance)
+        tau = stance_torques_kernel(jac, forces, phase.stance)  # jac (a kernel's) and the MPC's forces: C-contiguous
         tau[SPINE] = 0.0
         for leg in phase.swinging():
             tau[self.kin.leg_columns(leg)] = self.swing.torques(

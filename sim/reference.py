@@ -47,15 +47,17 @@ class CommandedPose:
         self.leash_rad = leash_rad
 
     def advance(self, vx: float, wz: float, dt: float, base_xy: np.ndarray, base_yaw: float) -> None:
+        # in plain floats: numpy's scalars round the same and cost several times more per operation
+        (x0, y0), (bx, by) = self.xy.tolist(), np.asarray(base_xy, dtype=float).tolist()
         mid = self.yaw + 0.5 * wz * dt  # the chord of a short arc points along the mid heading
-        x = self.xy[0] + vx * dt * math.cos(mid)
-        y = self.xy[1] + vx * dt * math.sin(mid)
+        x = x0 + vx * dt * math.cos(mid)
+        y = y0 + vx * dt * math.sin(mid)
         self.yaw += wz * dt
         # a pushed or slipping robot is not asked to make up more than the leash
-        ex, ey = x - base_xy[0], y - base_xy[1]
+        ex, ey = x - bx, y - by
         distance = math.hypot(ex, ey)
         if distance > self.leash_m:
-            x, y = base_xy[0] + ex * self.leash_m / distance, base_xy[1] + ey * self.leash_m / distance
+            x, y = bx + ex * self.leash_m / distance, by + ey * self.leash_m / distance
         self.xy = np.array([x, y])
         yaw_error = (self.yaw - base_yaw + math.pi) % (2 * math.pi) - math.pi
         self.yaw = base_yaw + min(max(yaw_error, -self.leash_rad), self.leash_rad)

@@ -122,6 +122,7 @@ class World:
         self._forces = np.zeros(self._robot.getNumDofs())  # the held torques as DART's generalised forces
         self._steps_taken = 0
         self._contacts: tuple[int, _ContactPass] | None = None  # (steps taken, that step's contact pass)
+        self._velocities: tuple[int, np.ndarray] | None = None  # (steps taken, DART's velocities after that step)
         self.reset(base_pos, q, base_rpy)
 
     @property
@@ -155,6 +156,7 @@ class World:
         self._tau = np.zeros(len(ACTUATED))
         self._forces = np.zeros(self._robot.getNumDofs())
         self._contacts = None
+        self._velocities = None
 
     def saturate(self, tau: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Clip to the effort limits; drop torque that would drive a joint past its velocity limit."""
@@ -169,7 +171,7 @@ class World:
         """
         tau = np.asarray(tau, dtype=float)
         held = np.empty(len(ACTUATED))
-        dq = self._robot.getVelocities()[self._dofs]
+        dq = self._dart_velocities()[self._dofs]
         if tau.shape != held.shape or not _saturate(tau, dq, self._effort, self._velocity, self._free, held):
             raise SpineStudyError(f"controller returned torques of shape {tau.shape} or non-finite values")
         self._tau = held
@@ -198,14 +200,14 @@ class World:
             slip.append(math.hypot(vx - wy * r, vy + wx * r))
         return StepSample(
             t=self.time,
-            dq=self._robot.getVelocities()[self._dofs],
+            dq=self._dart_velocities()[self._dofs],
             contacts=np.array(self._contact_pass().loaded),
             slip_speed=np.array(slip),
         )
 
     def state(self) -> RobotState:
         """Snapshot after the last step, contacts and forces from its collision result."""
-        positions, velocities = self._robot.getPositions(), self._robot.getVelocities()
+        positions, velocities = self._robot.getPositions(), self._dart_velocities()
         T = self._base.getTransform().matrix()  # the world transform; getWorldTransform() costs twice as much
         spatial = self._base.getSpatialVelocity(_WORLD, _WORLD)  # (angular, linear): one call for both
         contacts = self._contact_pass()
@@ -221,6 +223,13 @@ class World:
             grf=np.array(contacts.grf),
             foot_pos=np.array([foot.getCOM() for foot in self._feet]),  # the sphere centres (checked in __init__)
         )
+
+    def _dart_velocities(self) -> np.ndarray:
+        """DART's generalised velocities (all dofs) after the last step, read once per step: `sample`, `state` and
+        `apply` all need them between two steps. Callers index it, so nobody holds on to this array."""
+        if self._velocities is None or self._velocities[0] != self._steps_taken:
+            self._velocities = (self._steps_taken, self._robot.getVelocities())
+        return self._velocities[1]
 
     def _contact_pass(self) -> _ContactPass:
         """The robot-ground contacts of the last step's collision result, read once per step."""
