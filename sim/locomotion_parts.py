@@ -11,6 +11,7 @@ outputs of the parts before it, so one part can be tested or replaced alone.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,8 +20,8 @@ from sim.gait import GaitSpec, PhaseClock, _contact_schedule
 from sim.jit import cross3_kernel, kernel
 from sim.kinematics import Kinematics, cross3, leg_inverse, solve3, solve3_into, stance_torques_kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
-from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion
-from sim.reference import CommandedPose, heading, horizon_reference, ramp
+from sim.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, _condensed_qp, com_motion
+from sim.reference import CommandedPose, _horizon_reference, heading, ramp
 from sim.rotation import SMALL_ANGLE_RAD
 from sim.state import RobotState
 from sim.strategies import Strategy
@@ -355,41 +356,49 @@ class StanceForces:
         self, state: RobotState, feet: np.ndarray, footholds: np.ndarray, phi: float, commands: CommandRamp
     ) -> np.ndarray:
         """(4, 3) world forces of the ground on each foot at this step (a swing leg's is not applied)."""
-        mp = self.params
-        R = state.base_rot
+        mp, mpc, body = self.params, self.mpc, self.body
+        start = time.thread_time()  # the MPC's build time starts here: the QP's inputs are built in the same call
         timing = self.gait.timing_at(commands.vx)
-        com, com_vel, omega_body, schedule, feet_rel = _stance_inputs(
-            R, state.base_pos, state.base_vel, state.base_omega, self._com_base, phi, self.gait.offsets,
-            timing.cycle_s, timing.duty, mp.horizon, mp.dt_s, feet, footholds,
+        schedule = _contact_schedule(phi, self.gait.offsets, timing.cycle_s, timing.duty, mp.horizon, mp.dt_s)
+        pattern = mpc.pattern(schedule)
+        pose = commands.pose
+        hessian, gradient = _stance_qp(
+            state.base_rot, state.base_pos, state.base_vel, state.base_omega, self._com_base, schedule, feet,
+            footholds, self._spine_free, self._spine_shares, state.q, state.dq, SPINE, pose.xy, pose.yaw, commands.vx,
+            commands.wz, self._height_m, mp.horizon, mp.dt_s, body.inertia, body.inertia_inv, body.mass, self.forces,
+            pattern.gather, mpc.qx, pattern.qu, pattern.qu_uref,
         )  # fmt: skip
-        if self._spine_free:
-            # the MPC's body is the whole trunk, not the light centre link between the spine joints:
-            # turn the base's attitude and rate by the inertia-weighted spine angles and rates
-            R, omega_body = _trunk_motion(R, omega_body, self._spine_shares, state.q, state.dq, SPINE)
-        reference = horizon_reference(
-            commands.pose, commands.vx, commands.wz, self._height_m, self._com_base, R, mp.horizon, mp.dt_s
-        )
-        problem = MpcProblem(R, com, com_vel, omega_body, feet_rel, schedule, reference, self.forces)
-        self.forces = self.mpc.solve(problem)
+        self.forces = mpc.solve_condensed(hessian, gradient, schedule, pattern, start)
         return self.forces
 
 
 @kernel
-def _stance_inputs(
+def _stance_qp(
     rot: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray, com_base: np.ndarray,
-    phi: float, offsets: tuple[float, float, float, float], cycle: float, duty: float, steps: int, dt: float,
-    feet: np.ndarray, footholds: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """StanceForces.update's inputs in one call: the body's COM motion (com_motion), the contact schedule
-    (sim.gait.contact_schedule) and each foot minus the COM, a foot in stance now where it is, else its foothold."""
+    schedule: np.ndarray, feet: np.ndarray, footholds: np.ndarray, spine_free: bool, shares: np.ndarray,
+    q: np.ndarray, dq: np.ndarray, spine: np.ndarray, xy: np.ndarray, yaw: float, vx: float, wz: float,
+    height_m: float, steps: int, dt: float, inertia: np.ndarray, inertia_inv: np.ndarray, mass: float,
+    forces_op: np.ndarray, gather: np.ndarray, qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The stance MPC's condensed QP (sim.mpc.StanceMpc.condense) from the state, in one call: the MpcProblem
+    StanceForces would build (the body's COM motion, each foot minus the COM, a foot in stance now where it is,
+    else its foothold, the trunk's attitude and rate with a free spine, the horizon reference) and its Hessian
+    and gradient, with the same arithmetic."""
     com, com_vel, omega_body = com_motion(rot, base_pos, base_vel, base_omega, com_base)
-    schedule = _contact_schedule(phi, offsets, cycle, duty, steps, dt)
     feet_rel = np.empty((4, 3))
     for leg in range(4):
         planned = feet[leg] if schedule[0, leg] else footholds[leg]
         for i in range(3):
             feet_rel[leg, i] = planned[i] - com[i]
-    return com, com_vel, omega_body, schedule, feet_rel
+    if spine_free:
+        # the MPC's body is the whole trunk, not the light centre link between the spine joints:
+        # turn the base's attitude and rate by the inertia-weighted spine angles and rates
+        rot, omega_body = _trunk_motion(rot, omega_body, shares, q, dq, spine)
+    reference = _horizon_reference(xy, yaw, vx, wz, height_m, com_base, rot, steps, dt)
+    return _condensed_qp(
+        inertia, inertia_inv, mass, rot, feet_rel, forces_op, omega_body, com, com_vel, reference, dt, gather, qx, qu,
+        qu_uref,
+    )  # fmt: skip
 
 
 @kernel

@@ -200,7 +200,7 @@ def _condensed_qp(
 
 
 @dataclass(frozen=True)
-class _Pattern:
+class Pattern:
     """Index arrays, weights and constraints for one contact schedule."""
 
     cols: np.ndarray  # stance variables among U's 12 H entries
@@ -224,13 +224,13 @@ class StanceMpc:
         self.body = body
         H = params.horizon
         weights = params.decay ** np.arange(H)
-        self._qx = (weights[:, None] * np.asarray(params.state_weights.q_x())[None, :]).ravel()  # x_1..x_H
+        self.qx = (weights[:, None] * np.asarray(params.state_weights.q_x())[None, :]).ravel()  # Q over x_1..x_H
         self._qu = (weights[:, None] * np.tile(params.force_weights.as_tuple(), 4)[None, :]).ravel()  # u_0..u_{H-1}
         mu = params.mu
         self._friction = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu]])
         self._friction_lo = np.array([-_INF, 0.0, -_INF, 0.0])
         self._friction_hi = np.array([0.0, _INF, 0.0, _INF])
-        self._patterns: dict[bytes, _Pattern] = {}
+        self._patterns: dict[bytes, Pattern] = {}
         self.build_s = 0.0
         self.solve_s = 0.0
         self.last_exitflag = 1
@@ -239,12 +239,12 @@ class StanceMpc:
         """Hessian, gradient and the stance columns of U = (u_0, .., u_{H-1}) for the stance forces."""
         return self._condense(problem, self.pattern(problem.schedule))
 
-    def _condense(self, problem: MpcProblem, pattern: _Pattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _condense(self, problem: MpcProblem, pattern: Pattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         body = self.body
         hessian, gradient = _condensed_qp(
             body.inertia, body.inertia_inv, body.mass, problem.rot, problem.feet_rel, problem.forces_op,
             problem.omega_body, problem.com, problem.com_vel, problem.reference, self.params.dt_s, pattern.gather,
-            self._qx, pattern.qu, pattern.qu_uref,
+            self.qx, pattern.qu, pattern.qu_uref,
         )  # fmt: skip
         return hessian, gradient, pattern.cols
 
@@ -256,7 +256,7 @@ class StanceMpc:
         u[:, :, 2] = fz
         return u.ravel()
 
-    def pattern(self, schedule: np.ndarray) -> _Pattern:
+    def pattern(self, schedule: np.ndarray) -> Pattern:
         """What depends on the contact pattern only; a gait repeats a few, so each is built once."""
         key = schedule.tobytes()
         if key not in self._patterns:
@@ -268,7 +268,7 @@ class StanceMpc:
         pattern = self.pattern(schedule)
         return pattern.rows, pattern.upper, pattern.lower
 
-    def _build_pattern(self, schedule: np.ndarray) -> _Pattern:
+    def _build_pattern(self, schedule: np.ndarray) -> Pattern:
         H = self.params.horizon
         cols = np.flatnonzero(np.repeat(schedule.reshape(-1), 3))
         step = cols // _NU  # the step each variable acts at
@@ -283,7 +283,7 @@ class StanceMpc:
         lower = np.tile([-_INF, -_INF, self.params.fz_min_n], n_feet)
         upper = np.tile([_INF, _INF, 0.0], n_feet)
         upper[2::3] = fz_max
-        return _Pattern(
+        return Pattern(
             cols=cols,
             now=cols[cols < _NU],
             gather=(power * _NX + row) * _NU + col,
@@ -299,12 +299,19 @@ class StanceMpc:
         start = time.thread_time()
         pattern = self.pattern(problem.schedule)
         hessian, gradient, _ = self._condense(problem, pattern)
+        return self.solve_condensed(hessian, gradient, problem.schedule, pattern, start)
+
+    def solve_condensed(
+        self, hessian: np.ndarray, gradient: np.ndarray, schedule: np.ndarray, pattern: Pattern, start: float
+    ) -> np.ndarray:
+        """`solve` from the condensed QP of `schedule` (its `pattern`), built since `start` (thread time):
+        the locomotion controller builds it from the state in one kernel call."""
         built = time.thread_time()
         solution, _, exitflag, _ = daqp.solve(hessian, gradient, pattern.rows, pattern.upper, pattern.lower)
         self.build_s, self.solve_s = built - start, time.thread_time() - built
         self.last_exitflag = int(exitflag)
         if exitflag < 1:  # infeasible or failed: fall back to the weight shared over the stance feet
-            return self._force_reference(problem.schedule)[:_NU].reshape(4, 3)
+            return self._force_reference(schedule)[:_NU].reshape(4, 3)
         forces = np.zeros(_NU)  # u_0 only: the columns come in step order, so its variables are the first
         forces[pattern.now] = solution[: len(pattern.now)]
         return forces.reshape(4, 3)
