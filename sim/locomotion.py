@@ -153,10 +153,7 @@ class LocomotionController:
         forces = self.stance.update(state, feet, self.swing.footholds, phase.phi, commands)
         tau = stance_torques_kernel(jac, forces, phase.stance)  # jac (a kernel's) and the MPC's forces: C-contiguous
         tau[SPINE] = 0.0
-        for leg in phase.swinging():
-            tau[self.kin.leg_columns(leg)] = self.swing.torques(
-                state, leg, feet[leg], hips[leg], jac[leg], phase.progress[leg], phase.swing_s
-            )
+        self.swing.torques_into(state, phase, feet, hips, jac, tau)
         if not self.strategy.locks_spine:
             tau[SPINE] = self.spine.torques(state, phase.phi, jac, forces)
         return tau

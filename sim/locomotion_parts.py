@@ -134,16 +134,24 @@ class SwingLegs:
         self._swing = swing
         self._touchdown_progress = touchdown_progress
         self._radius = model.foot_radius
-        self._kp, self._kd, self._inertia, self._mass_jac = self._gains(
-            model, hips, natural_frequency_radps, damping_ratio
+        # per leg (4, 3, 3), stacked for the kernel that runs every swing leg at once
+        self._kp, self._kd, self._inertia, self._mass_jac = (
+            np.array(per_leg) for per_leg in self._gains(model, hips, natural_frequency_radps, damping_ratio)
         )
+        self._columns = np.array([kin.leg_columns(leg) for leg in Leg])  # (4, 3)
+        # what each swing leg tracks this step (written for the legs in the air, then read by the kernel)
+        self._held = np.zeros(4, dtype=bool)  # its landed foot is held (at _held_target), not on the arc
+        self._held_target = np.zeros((4, 3))
+        self._progress = np.zeros(4)  # along the arc, in [0, 1]
+        self._rising = np.zeros(4, dtype=bool)  # still touching at lift-off: straight up first
         self.reset()
 
     def reset(self) -> None:
         self._liftoff = np.zeros((4, 3))
         self._landed: list[np.ndarray | None] = [None] * 4  # the centre of an early-touching swing foot, held
         self._landed_t = np.zeros(4)  # when that centre was last rolled on
-        self._carried: list[tuple[float, np.ndarray] | None] = [None] * 4  # last step's trunk velocity at the foot
+        # the trunk's velocity at each swing foot at the last step (_carried_t), if the swing has had one
+        self._carried, self._carried_t, self._has_carried = np.zeros((4, 3)), np.zeros(4), np.zeros(4, dtype=bool)
         self.footholds = np.zeros((4, 3))  # world touchdown points of the swing legs
 
     def update(self, state: RobotState, feet: np.ndarray, phase: GaitPhase, vx: float, wz: float, yaw: float) -> None:
@@ -153,7 +161,7 @@ class SwingLegs:
             if lifted:
                 self._liftoff[leg] = feet[leg]
                 self._landed[leg] = None
-                self._carried[leg] = None
+                self._has_carried[leg] = False
         plan_footholds(
             self.footholds, ~phase.stance, (1.0 - phase.progress) * phase.swing_s, self._liftoff, self.neutral_feet,
             state.base_pos, state.base_vel, float(state.base_omega[2]), yaw, vx, wz, phase.stance_s, self._swing,
@@ -163,29 +171,51 @@ class SwingLegs:
         self, state: RobotState, leg: Leg, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, progress: float,
         swing_s: float,
     ) -> np.ndarray:  # fmt: skip
-        """The leg's (3,) roll, pitch, knee torques; `foot`, `hip` (4x4) and `jac` (3, 16) are the leg's, world.
+        """The leg's (3,) roll, pitch, knee torques; `foot`, `hip` (4x4) and `jac` (3, 16) are the leg's, world."""
+        feet, hips, jacs = np.zeros((4, 3)), np.zeros((4, 4, 4)), np.zeros((4, 3, jac.shape[1]))
+        feet[leg], hips[leg], jacs[leg] = foot, hip, jac
+        tau = np.zeros(jac.shape[1])
+        self._prepare(state, leg, foot, progress)
+        self._run(state, np.array([leg]), feet, hips, jacs, swing_s, tau)
+        leg_tau: np.ndarray = tau[self._columns[leg]]
+        return leg_tau
 
-        One kernel call (`_swing_leg`) follows the arc or holds the landed foot, tracks it and adds the inertial
-        feed-forward (`_inertial`, see its docstring): the trunk's velocity at the foot is differenced over the
-        last control step, so it is kept per leg."""
+    def torques_into(
+        self, state: RobotState, phase: GaitPhase, feet: np.ndarray, hips: np.ndarray, jac: np.ndarray, tau: np.ndarray
+    ) -> None:
+        """`torques` of every swinging leg, written into their columns of `tau` (16,), in one kernel call;
+        `feet` (4, 3), `hips` (4, 4, 4) and `jac` (4, 3, 16) as Kinematics.evaluate gives them."""
+        legs = phase.swinging()
+        progress = phase.progress.tolist()
+        for leg in legs:
+            self._prepare(state, leg, feet[leg], progress[leg])
+        self._run(state, np.array(legs, dtype=np.int64), feet, hips, jac, phase.swing_s, tau)
+
+    def _prepare(self, state: RobotState, leg: Leg, foot: np.ndarray, progress: float) -> None:
+        """What the leg tracks this step: its landed foot, held, or the arc (straight up while it still touches)."""
         late = progress >= self._touchdown_progress
         touching = bool(state.contacts[leg])
         landed = self._landed[leg]
         if late and touching and landed is None:
             landed = self._landed[leg] = foot.copy()  # landed early: hold it there, do not drag it along the arc
             self._landed_t[leg] = state.t
-        held = landed is not None
-        last = self._carried[leg]
+        self._held[leg] = landed is not None
+        if landed is not None:
+            self._held_target[leg] = self._rolled(state, leg, landed)
+        self._progress[leg] = min(max(float(progress), 0.0), 1.0)
+        self._rising[leg] = touching and not late
+
+    def _run(
+        self, state: RobotState, legs: np.ndarray, feet: np.ndarray, hips: np.ndarray, jac: np.ndarray, swing_s: float,
+        tau: np.ndarray,
+    ) -> None:  # fmt: skip
         h1, h2 = self._swing.lift_m
-        tau, carried = _swing_leg(
-            held, self._rolled(state, leg, landed) if landed is not None else _NO_TARGET, self._liftoff[leg],
-            self.footholds[leg], min(max(float(progress), 0.0), 1.0), h1, h2, touching and not late, swing_s, foot,
-            hip, jac, state.base_pos, state.base_vel, state.base_omega, state.q, state.dq, self.kin.leg_columns(leg),
-            SPINE, self.kin.ik_geometry[leg], self._kp[leg], self._kd[leg], _NO_CARRIED if last is None else last[1],
-            -1.0 if last is None else state.t - last[0], self._mass_jac[leg], self._inertia[leg],
+        _swing_legs(
+            legs, self._held, self._held_target, self._liftoff, self.footholds, self._progress, h1, h2, self._rising,
+            swing_s, feet, hips, jac, state.base_pos, state.base_vel, state.base_omega, state.q, state.dq,
+            self._columns, SPINE, self.kin.ik_geometry, self._kp, self._kd, state.t, self._carried, self._carried_t,
+            self._has_carried, self._mass_jac, self._inertia, tau,
         )  # fmt: skip
-        self._carried[leg] = (state.t, carried)
-        return tau
 
     def _rolled(self, state: RobotState, leg: Leg, landed: np.ndarray) -> np.ndarray:
         """Where a landed foot's centre is held: where it landed, moved on as a sphere rolling on the ground would
@@ -299,10 +329,6 @@ def _track(
     return kp @ q_err + kd @ dq_err  # BLAS, as numpy's @ (matvec3 rounds differently)
 
 
-_NO_TARGET = np.zeros(3)  # a kernel argument that is not read (the arc gives the target)
-_NO_CARRIED = np.zeros(3)  # the trunk's velocity at the foot before the first step of a swing (not read either)
-
-
 @kernel
 def _swing_leg(
     held: bool, held_target: np.ndarray, liftoff: np.ndarray, foothold: np.ndarray, s: float, h1: float, h2: float,
@@ -328,6 +354,29 @@ def _swing_leg(
         target, d_target, swing_s, hip, jac, base_pos, base_vel, base_omega, q, dq, cols, spine, geometry, kp, kd
     )
     return tracking + inertial, carried
+
+
+@kernel
+def _swing_legs(
+    legs: np.ndarray, held: np.ndarray, held_target: np.ndarray, liftoff: np.ndarray, footholds: np.ndarray,
+    progress: np.ndarray, h1: float, h2: float, rising: np.ndarray, swing_s: float, feet: np.ndarray,
+    hips: np.ndarray, jac: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray,
+    q: np.ndarray, dq: np.ndarray, columns: np.ndarray, spine: np.ndarray, geometry: np.ndarray, kp: np.ndarray,
+    kd: np.ndarray, t: float, carried: np.ndarray, carried_t: np.ndarray, has_carried: np.ndarray,
+    mass_jac: np.ndarray, inertia: np.ndarray, tau: np.ndarray,
+) -> None:  # fmt: skip
+    """`_swing_leg` for each of `legs` (per-leg arrays are (4, ...)), its torques written into its columns of
+    `tau`; the trunk's velocity at each foot is kept in `carried` (at time `carried_t`) for the next step."""
+    for leg in legs:
+        since_s = t - carried_t[leg] if has_carried[leg] else -1.0
+        leg_tau, now = _swing_leg(
+            held[leg], held_target[leg], liftoff[leg], footholds[leg], progress[leg], h1, h2, rising[leg], swing_s,
+            feet[leg], hips[leg], jac[leg], base_pos, base_vel, base_omega, q, dq, columns[leg], spine, geometry[leg],
+            kp[leg], kd[leg], carried[leg], since_s, mass_jac[leg], inertia[leg],
+        )  # fmt: skip
+        carried[leg], carried_t[leg], has_carried[leg] = now, t, True
+        for k in range(3):
+            tau[columns[leg, k]] = leg_tau[k]
 
 
 class StanceForces:
