@@ -25,7 +25,7 @@ from sim.reference import CommandedPose, _horizon_reference, heading, ramp
 from sim.rotation import SMALL_ANGLE_RAD
 from sim.state import RobotState
 from sim.strategies import Strategy
-from sim.swing import SwingParams, _bezier, bezier, plan_footholds
+from sim.swing import SwingParams, _bezier, _plan_footholds, bezier
 
 SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])  # the spine's columns of a (16,) torque
 
@@ -162,9 +162,11 @@ class SwingLegs:
                 self._liftoff[leg] = feet[leg]
                 self._landed[leg] = None
                 self._has_carried[leg] = False
-        plan_footholds(
-            self.footholds, ~phase.stance, (1.0 - phase.progress) * phase.swing_s, self._liftoff, self.neutral_feet,
-            state.base_pos, state.base_vel, float(state.base_omega[2]), yaw, vx, wz, phase.stance_s, self._swing,
+        swing = self._swing
+        _plan_swing(
+            self.footholds, phase.stance, phase.progress, phase.swing_s, self._liftoff, self.neutral_feet,
+            state.base_pos, state.base_vel, float(state.base_omega[2]), yaw, vx, wz, phase.stance_s,
+            swing.raibert_gain_s, swing.clip_m[0], swing.clip_m[1], swing.touchdown_depth_m,
         )  # fmt: skip
 
     def torques(
@@ -251,6 +253,23 @@ class SwingLegs:
 
 
 _UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
+
+
+@kernel
+def _plan_swing(
+    footholds: np.ndarray, stance: np.ndarray, progress: np.ndarray, swing_s: float, liftoff: np.ndarray,
+    neutral: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, wz: float, yaw: float, cmd_vx: float,
+    cmd_wz: float, stance_s: float, gain_s: float, clip_x: float, clip_y: float, touchdown_depth_m: float,
+) -> None:  # fmt: skip
+    """sim.swing.plan_footholds for the legs out of `stance`, each `(1 - progress) swing_s` from touchdown."""
+    swinging, remaining_s = np.empty(4, dtype=np.bool_), np.empty(4)
+    for leg in range(4):
+        swinging[leg] = not stance[leg]
+        remaining_s[leg] = (1.0 - progress[leg]) * swing_s
+    _plan_footholds(
+        footholds, swinging, remaining_s, liftoff, neutral, base_pos, base_vel, wz, yaw, cmd_vx, cmd_wz, stance_s,
+        gain_s, clip_x, clip_y, touchdown_depth_m,
+    )  # fmt: skip
 
 
 @kernel
