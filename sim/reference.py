@@ -48,7 +48,7 @@ class CommandedPose:
 
     def advance(self, vx: float, wz: float, dt: float, base_xy: np.ndarray, base_yaw: float) -> None:
         # in plain floats: numpy's scalars round the same and cost several times more per operation
-        (x0, y0), (bx, by) = self.xy.tolist(), np.asarray(base_xy, dtype=float).tolist()
+        (x0, y0), (bx, by) = self.xy.tolist(), base_xy.tolist()
         mid = self.yaw + 0.5 * wz * dt  # the chord of a short arc points along the mid heading
         x = x0 + vx * dt * math.cos(mid)
         y = y0 + vx * dt * math.sin(mid)
