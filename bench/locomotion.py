@@ -6,6 +6,8 @@ The real-time factors are wall-clock (and per CPU second of this process); the p
 and the MPC timings are thread CPU time, so a busy machine inflates the first but not the second.
 The controller's compiled kernels (sim/jit.py) are loaded by a throwaway controller first and
 that one-off cost is printed on its own: a process pays it once, not per run.
+The MPC's build is the QP from the state (the contact schedule, the inputs, the horizon reference,
+the condensing: one kernel call), its solve daqp's.
 Targets on the 2-core study machine: closed-loop RTF >= 9, controller <= 2.5x the physics
 step, MPC build + solve median <= 0.5 ms and p99 <= 2 ms. Use an otherwise idle machine:
     .venv/bin/python bench/locomotion.py [--gait trot] [--vx 0.6] [--wz 0] [--duration 10]
