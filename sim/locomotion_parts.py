@@ -18,7 +18,7 @@ import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, _contact_schedule
 from sim.jit import cross3_kernel, kernel
-from sim.kinematics import Kinematics, cross3, leg_inverse, solve3, solve3_into, stance_torques_kernel
+from sim.kinematics import Kinematics, cross3, leg_inverse, solve3_into, stance_torques_kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
 from sim.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, _condensed_qp, com_motion
 from sim.reference import CommandedPose, _horizon_reference, heading, ramp
@@ -313,12 +313,6 @@ def _inertial(
     joint_accel = np.zeros(3)  # a straight (singular) leg gets no feed-forward
     solve3_into(leg_jac, accel, joint_accel)
     return carried, mass_jac.T @ hip_accel - inertia @ joint_accel
-
-
-def _solve_or_zero(J: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """J⁻¹ b for a leg's 3x3 Jacobian; zero for a straight (singular) leg, which then gets no feed-forward."""
-    x = solve3(J, b)
-    return np.zeros(3) if x is None else x
 
 
 @kernel
