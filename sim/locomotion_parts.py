@@ -11,20 +11,21 @@ outputs of the parts before it, so one part can be tested or replaced alone.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from sim.gait import GaitSpec, PhaseClock, contact_schedule
+from sim.gait import GaitSpec, PhaseClock, _contact_schedule
 from sim.jit import cross3_kernel, kernel
-from sim.kinematics import Kinematics, cross3, leg_inverse, solve3, solve3_into, stance_torques_kernel
+from sim.kinematics import Kinematics, cross3, leg_inverse, solve3_into, stance_torques_kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
-from sim.mpc import GRAVITY, MpcParams, MpcProblem, RigidBody, StanceMpc, com_motion
-from sim.reference import CommandedPose, heading, horizon_reference, ramp
+from sim.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, _condensed_qp, com_motion
+from sim.reference import CommandedPose, _horizon_reference, heading, ramp
 from sim.rotation import SMALL_ANGLE_RAD
 from sim.state import RobotState
 from sim.strategies import Strategy
-from sim.swing import SwingParams, bezier, plan_footholds
+from sim.swing import SwingParams, _bezier, _plan_footholds, bezier
 
 SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])  # the spine's columns of a (16,) torque
 
@@ -74,7 +75,10 @@ class GaitPhase:
     stance_s: float  # stance duration at the commanded speed
 
     def swinging(self) -> tuple[Leg, ...]:
-        return tuple(leg for leg, on in zip(Leg, self.stance.tolist(), strict=True) if not on)
+        return tuple(leg for leg, on in zip(_LEGS, self.stance.tolist(), strict=True) if not on)
+
+
+_LEGS = tuple(Leg)  # iterating the enum itself costs a generator per call
 
 
 class GaitClock:
@@ -130,16 +134,24 @@ class SwingLegs:
         self._swing = swing
         self._touchdown_progress = touchdown_progress
         self._radius = model.foot_radius
-        self._kp, self._kd, self._inertia, self._mass_jac = self._gains(
-            model, hips, natural_frequency_radps, damping_ratio
+        # per leg (4, 3, 3), stacked for the kernel that runs every swing leg at once
+        self._kp, self._kd, self._inertia, self._mass_jac = (
+            np.array(per_leg) for per_leg in self._gains(model, hips, natural_frequency_radps, damping_ratio)
         )
+        self._columns = np.array([kin.leg_columns(leg) for leg in Leg])  # (4, 3)
+        # what each swing leg tracks this step (written for the legs in the air, then read by the kernel)
+        self._held = np.zeros(4, dtype=bool)  # its landed foot is held (at _held_target), not on the arc
+        self._held_target = np.zeros((4, 3))
+        self._progress = np.zeros(4)  # along the arc, in [0, 1]
+        self._rising = np.zeros(4, dtype=bool)  # still touching at lift-off: straight up first
         self.reset()
 
     def reset(self) -> None:
         self._liftoff = np.zeros((4, 3))
         self._landed: list[np.ndarray | None] = [None] * 4  # the centre of an early-touching swing foot, held
         self._landed_t = np.zeros(4)  # when that centre was last rolled on
-        self._carried: list[tuple[float, np.ndarray] | None] = [None] * 4  # last step's trunk velocity at the foot
+        # the trunk's velocity at each swing foot at the last step (_carried_t), if the swing has had one
+        self._carried, self._carried_t, self._has_carried = np.zeros((4, 3)), np.zeros(4), np.zeros(4, dtype=bool)
         self.footholds = np.zeros((4, 3))  # world touchdown points of the swing legs
 
     def update(self, state: RobotState, feet: np.ndarray, phase: GaitPhase, vx: float, wz: float, yaw: float) -> None:
@@ -149,10 +161,12 @@ class SwingLegs:
             if lifted:
                 self._liftoff[leg] = feet[leg]
                 self._landed[leg] = None
-                self._carried[leg] = None
-        plan_footholds(
-            self.footholds, ~phase.stance, (1.0 - phase.progress) * phase.swing_s, self._liftoff, self.neutral_feet,
-            state.base_pos, state.base_vel, float(state.base_omega[2]), yaw, vx, wz, phase.stance_s, self._swing,
+                self._has_carried[leg] = False
+        swing = self._swing
+        _plan_swing(
+            self.footholds, phase.stance, phase.progress, phase.swing_s, self._liftoff, self.neutral_feet,
+            state.base_pos, state.base_vel, float(state.base_omega[2]), yaw, vx, wz, phase.stance_s,
+            swing.raibert_gain_s, swing.clip_m[0], swing.clip_m[1], swing.touchdown_depth_m,
         )  # fmt: skip
 
     def torques(
@@ -160,41 +174,50 @@ class SwingLegs:
         swing_s: float,
     ) -> np.ndarray:  # fmt: skip
         """The leg's (3,) roll, pitch, knee torques; `foot`, `hip` (4x4) and `jac` (3, 16) are the leg's, world."""
-        inertial = self._inertial_torques(state, leg, foot, hip, jac)
+        feet, hips, jacs = np.zeros((4, 3)), np.zeros((4, 4, 4)), np.zeros((4, 3, jac.shape[1]))
+        feet[leg], hips[leg], jacs[leg] = foot, hip, jac
+        tau = np.zeros(jac.shape[1])
+        self._prepare(state, leg, foot, progress)
+        self._run(state, np.array([leg]), feet, hips, jacs, swing_s, tau)
+        leg_tau: np.ndarray = tau[self._columns[leg]]
+        return leg_tau
+
+    def torques_into(
+        self, state: RobotState, phase: GaitPhase, feet: np.ndarray, hips: np.ndarray, jac: np.ndarray, tau: np.ndarray
+    ) -> None:
+        """`torques` of every swinging leg, written into their columns of `tau` (16,), in one kernel call;
+        `feet` (4, 3), `hips` (4, 4, 4) and `jac` (4, 3, 16) as Kinematics.evaluate gives them."""
+        legs = phase.swinging()
+        progress = phase.progress.tolist()
+        for leg in legs:
+            self._prepare(state, leg, feet[leg], progress[leg])
+        self._run(state, np.array(legs, dtype=np.int64), feet, hips, jac, phase.swing_s, tau)
+
+    def _prepare(self, state: RobotState, leg: Leg, foot: np.ndarray, progress: float) -> None:
+        """What the leg tracks this step: its landed foot, held, or the arc (straight up while it still touches)."""
         late = progress >= self._touchdown_progress
+        touching = bool(state.contacts[leg])
         landed = self._landed[leg]
-        if late and state.contacts[leg] and landed is None:
+        if late and touching and landed is None:
             landed = self._landed[leg] = foot.copy()  # landed early: hold it there, do not drag it along the arc
             self._landed_t[leg] = state.t
+        self._held[leg] = landed is not None
         if landed is not None:
-            target, d_target = self._rolled(state, leg, landed), np.zeros(3)
-        else:
-            target, d_target = bezier(self._liftoff[leg], self.footholds[leg], progress, self._swing)
-            if state.contacts[leg] and not late:  # still touching at lift-off: rise clear before moving on
-                rise = target[2] - self._liftoff[leg][2]
-                target, d_target = self._liftoff[leg] + (0.0, 0.0, rise), d_target * (0.0, 0.0, 1.0)
-        tracking = _track(
-            target, d_target, swing_s, hip, jac, state.base_pos, state.base_vel, state.base_omega, state.q, state.dq,
-            self.kin.leg_columns(leg), SPINE, self.kin.ik_geometry[leg], self._kp[leg], self._kd[leg],
-        )  # fmt: skip
-        tau: np.ndarray = tracking + inertial
-        return tau
+            self._held_target[leg] = self._rolled(state, leg, landed)
+        self._progress[leg] = min(max(float(progress), 0.0), 1.0)
+        self._rising[leg] = touching and not late
 
-    def _inertial_torques(
-        self, state: RobotState, leg: Leg, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray
-    ) -> np.ndarray:
-        """The torque that keeps the foot on its path while the trunk under the hip accelerates by `a` at the foot
-        (the velocity the trunk gives the foot, differenced over the last control step): M0 q̈ for the joint
-        acceleration J⁻¹(-a) that cancels it, plus Gᵀ a for carrying the leg's links along, G = Σ m Jv.
-        For a point mass at the foot the two cancel; the leg's mass sits near the hip, so they do not."""
-        last = self._carried[leg]
-        carried, tau = _inertial(
-            foot, hip, jac, state.base_pos, state.base_vel, state.base_omega, state.dq, SPINE,
-            self.kin.leg_columns(leg), np.zeros(3) if last is None else last[1],
-            -1.0 if last is None else state.t - last[0], self._mass_jac[leg], self._inertia[leg],
+    def _run(
+        self, state: RobotState, legs: np.ndarray, feet: np.ndarray, hips: np.ndarray, jac: np.ndarray, swing_s: float,
+        tau: np.ndarray,
+    ) -> None:  # fmt: skip
+        h1, h2 = self._swing.lift_m
+        _swing_legs(
+            legs, self._held, self._held_target, self._liftoff, self.footholds, self._progress, h1, h2, self._rising,
+            swing_s, feet, hips, jac, state.base_pos, state.base_vel, state.base_omega, state.q, state.dq,
+            self._columns, SPINE, self.kin.ik_geometry, self._kp, self._kd, state.t, self._carried, self._carried_t,
+            self._has_carried, self._mass_jac, self._inertia, tau,
         )  # fmt: skip
-        self._carried[leg] = (state.t, carried)
-        return tau
 
     def _rolled(self, state: RobotState, leg: Leg, landed: np.ndarray) -> np.ndarray:
         """Where a landed foot's centre is held: where it landed, moved on as a sphere rolling on the ground would
@@ -233,6 +256,23 @@ _UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
 
 
 @kernel
+def _plan_swing(
+    footholds: np.ndarray, stance: np.ndarray, progress: np.ndarray, swing_s: float, liftoff: np.ndarray,
+    neutral: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, wz: float, yaw: float, cmd_vx: float,
+    cmd_wz: float, stance_s: float, gain_s: float, clip_x: float, clip_y: float, touchdown_depth_m: float,
+) -> None:  # fmt: skip
+    """sim.swing.plan_footholds for the legs out of `stance`, each `(1 - progress) swing_s` from touchdown."""
+    swinging, remaining_s = np.empty(4, dtype=np.bool_), np.empty(4)
+    for leg in range(4):
+        swinging[leg] = not stance[leg]
+        remaining_s[leg] = (1.0 - progress[leg]) * swing_s
+    _plan_footholds(
+        footholds, swinging, remaining_s, liftoff, neutral, base_pos, base_vel, wz, yaw, cmd_vx, cmd_wz, stance_s,
+        gain_s, clip_x, clip_y, touchdown_depth_m,
+    )  # fmt: skip
+
+
+@kernel
 def _carried_at(
     point: np.ndarray, jac: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray,
     dq: np.ndarray, spine: np.ndarray,
@@ -253,8 +293,12 @@ def _inertial(
     base_omega: np.ndarray, dq: np.ndarray, spine: np.ndarray, cols: np.ndarray, last_carried: np.ndarray,
     since_s: float, mass_jac: np.ndarray, inertia: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """SwingLegs._inertial_torques' arithmetic: the trunk's velocity at the foot now, and the torque for its
-    change since `last_carried`, `since_s` ago (zero torque if since_s <= 0), with numpy's rounding."""
+    """The torque that keeps a swing foot on its path while the trunk under the hip accelerates by `a` at the foot
+    (the velocity the trunk gives the foot, differenced over the last control step): M0 q̈ for the joint
+    acceleration J⁻¹(-a) that cancels it, plus Gᵀ a for carrying the leg's links along, G = Σ m Jv.
+    For a point mass at the foot the two cancel; the leg's mass sits near the hip, so they do not.
+    Returns the trunk's velocity at the foot now and the torque for its change since `last_carried`, `since_s`
+    ago (zero torque if since_s <= 0), with numpy's rounding."""
     carried = _carried_at(foot, jac, base_pos, base_vel, base_omega, dq, spine)
     if since_s <= 0.0:
         return carried, np.zeros(3)
@@ -269,12 +313,6 @@ def _inertial(
     joint_accel = np.zeros(3)  # a straight (singular) leg gets no feed-forward
     solve3_into(leg_jac, accel, joint_accel)
     return carried, mass_jac.T @ hip_accel - inertia @ joint_accel
-
-
-def _solve_or_zero(J: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """J⁻¹ b for a leg's 3x3 Jacobian; zero for a straight (singular) leg, which then gets no feed-forward."""
-    x = solve3(J, b)
-    return np.zeros(3) if x is None else x
 
 
 @kernel
@@ -304,6 +342,56 @@ def _track(
     return kp @ q_err + kd @ dq_err  # BLAS, as numpy's @ (matvec3 rounds differently)
 
 
+@kernel
+def _swing_leg(
+    held: bool, held_target: np.ndarray, liftoff: np.ndarray, foothold: np.ndarray, s: float, h1: float, h2: float,
+    rising: bool, swing_s: float, foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, base_pos: np.ndarray,
+    base_vel: np.ndarray, base_omega: np.ndarray, q: np.ndarray, dq: np.ndarray, cols: np.ndarray, spine: np.ndarray,
+    geometry: np.ndarray, kp: np.ndarray, kd: np.ndarray, last_carried: np.ndarray, since_s: float,
+    mass_jac: np.ndarray, inertia: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """SwingLegs.torques' arithmetic, with numpy's rounding: the target is `held_target` (standing still) if `held`,
+    else the Bezier arc at progress `s` (in [0, 1]), straight up from the lift-off point while `rising`; the
+    tracking torque (`_track`) plus the inertial feed-forward (`_inertial`), and the trunk's velocity at the foot."""
+    carried, inertial = _inertial(
+        foot, hip, jac, base_pos, base_vel, base_omega, dq, spine, cols, last_carried, since_s, mass_jac, inertia
+    )
+    if held:
+        target, d_target = held_target, np.zeros(3)
+    else:
+        target, d_target = _bezier(liftoff, foothold, s, h1, h2)
+        if rising:
+            rise = target[2] - liftoff[2]
+            target, d_target = liftoff + np.array([0.0, 0.0, rise]), d_target * np.array([0.0, 0.0, 1.0])
+    tracking = _track(
+        target, d_target, swing_s, hip, jac, base_pos, base_vel, base_omega, q, dq, cols, spine, geometry, kp, kd
+    )
+    return tracking + inertial, carried
+
+
+@kernel
+def _swing_legs(
+    legs: np.ndarray, held: np.ndarray, held_target: np.ndarray, liftoff: np.ndarray, footholds: np.ndarray,
+    progress: np.ndarray, h1: float, h2: float, rising: np.ndarray, swing_s: float, feet: np.ndarray,
+    hips: np.ndarray, jac: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray,
+    q: np.ndarray, dq: np.ndarray, columns: np.ndarray, spine: np.ndarray, geometry: np.ndarray, kp: np.ndarray,
+    kd: np.ndarray, t: float, carried: np.ndarray, carried_t: np.ndarray, has_carried: np.ndarray,
+    mass_jac: np.ndarray, inertia: np.ndarray, tau: np.ndarray,
+) -> None:  # fmt: skip
+    """`_swing_leg` for each of `legs` (per-leg arrays are (4, ...)), its torques written into its columns of
+    `tau`; the trunk's velocity at each foot is kept in `carried` (at time `carried_t`) for the next step."""
+    for leg in legs:
+        since_s = t - carried_t[leg] if has_carried[leg] else -1.0
+        leg_tau, now = _swing_leg(
+            held[leg], held_target[leg], liftoff[leg], footholds[leg], progress[leg], h1, h2, rising[leg], swing_s,
+            feet[leg], hips[leg], jac[leg], base_pos, base_vel, base_omega, q, dq, columns[leg], spine, geometry[leg],
+            kp[leg], kd[leg], carried[leg], since_s, mass_jac[leg], inertia[leg],
+        )  # fmt: skip
+        carried[leg], carried_t[leg], has_carried[leg] = now, t, True
+        for k in range(3):
+            tau[columns[leg, k]] = leg_tau[k]
+
+
 class StanceForces:
     """The legs on the ground: the RF-MPC's ground forces on the stance feet over the horizon."""
 
@@ -330,21 +418,49 @@ class StanceForces:
         self, state: RobotState, feet: np.ndarray, footholds: np.ndarray, phi: float, commands: CommandRamp
     ) -> np.ndarray:
         """(4, 3) world forces of the ground on each foot at this step (a swing leg's is not applied)."""
-        mp = self.params
-        R = state.base_rot
-        com, com_vel, omega_body = com_motion(R, state.base_pos, state.base_vel, state.base_omega, self._com_base)
-        if self._spine_free:
-            # the MPC's body is the whole trunk, not the light centre link between the spine joints:
-            # turn the base's attitude and rate by the inertia-weighted spine angles and rates
-            R, omega_body = _trunk_motion(R, omega_body, self._spine_shares, state.q, state.dq, SPINE)
-        schedule = contact_schedule(phi, self.gait, commands.vx, mp.horizon, mp.dt_s)
-        planned_feet = np.where(schedule[0][:, None], feet, footholds)
-        reference = horizon_reference(
-            commands.pose, commands.vx, commands.wz, self._height_m, self._com_base, R, mp.horizon, mp.dt_s
-        )
-        problem = MpcProblem(R, com, com_vel, omega_body, planned_feet - com, schedule, reference, self.forces)
-        self.forces = self.mpc.solve(problem)
+        mp, mpc, body = self.params, self.mpc, self.body
+        start = time.thread_time()  # the MPC's build time starts here: the QP's inputs are built in the same call
+        timing = self.gait.timing_at(commands.vx)
+        schedule = _contact_schedule(phi, self.gait.offsets, timing.cycle_s, timing.duty, mp.horizon, mp.dt_s)
+        pattern = mpc.pattern(schedule)
+        pose = commands.pose
+        hessian, gradient = _stance_qp(
+            state.base_rot, state.base_pos, state.base_vel, state.base_omega, self._com_base, schedule, feet,
+            footholds, self._spine_free, self._spine_shares, state.q, state.dq, SPINE, pose.xy, pose.yaw, commands.vx,
+            commands.wz, self._height_m, mp.horizon, mp.dt_s, body.inertia, body.inertia_inv, body.mass, self.forces,
+            pattern.gather, mpc.qx, pattern.qu, pattern.qu_uref,
+        )  # fmt: skip
+        self.forces = mpc.solve_condensed(hessian, gradient, schedule, pattern, start)
         return self.forces
+
+
+@kernel
+def _stance_qp(
+    rot: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray, com_base: np.ndarray,
+    schedule: np.ndarray, feet: np.ndarray, footholds: np.ndarray, spine_free: bool, shares: np.ndarray,
+    q: np.ndarray, dq: np.ndarray, spine: np.ndarray, xy: np.ndarray, yaw: float, vx: float, wz: float,
+    height_m: float, steps: int, dt: float, inertia: np.ndarray, inertia_inv: np.ndarray, mass: float,
+    forces_op: np.ndarray, gather: np.ndarray, qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The stance MPC's condensed QP (sim.mpc.StanceMpc.condense) from the state, in one call: the MpcProblem
+    StanceForces would build (the body's COM motion, each foot minus the COM, a foot in stance now where it is,
+    else its foothold, the trunk's attitude and rate with a free spine, the horizon reference) and its Hessian
+    and gradient, with the same arithmetic."""
+    com, com_vel, omega_body = com_motion(rot, base_pos, base_vel, base_omega, com_base)
+    feet_rel = np.empty((4, 3))
+    for leg in range(4):
+        planned = feet[leg] if schedule[0, leg] else footholds[leg]
+        for i in range(3):
+            feet_rel[leg, i] = planned[i] - com[i]
+    if spine_free:
+        # the MPC's body is the whole trunk, not the light centre link between the spine joints:
+        # turn the base's attitude and rate by the inertia-weighted spine angles and rates
+        rot, omega_body = _trunk_motion(rot, omega_body, shares, q, dq, spine)
+    reference = _horizon_reference(xy, yaw, vx, wz, height_m, com_base, rot, steps, dt)
+    return _condensed_qp(
+        inertia, inertia_inv, mass, rot, feet_rel, forces_op, omega_body, com, com_vel, reference, dt, gather, qx, qu,
+        qu_uref,
+    )  # fmt: skip
 
 
 @kernel
