@@ -7,7 +7,7 @@ and shine come from the part alone, so no strategy looks different from another.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from typing import Literal
 
@@ -134,8 +134,26 @@ def robot_geometry(model: RobotModel, look: RobotLook = "meshes") -> RobotGeomet
     if look == "boxes":
         return _geometry(model, {}, None)
     visuals = load_visuals()
-    caster = _geometry(model, {m.link: m for m in robot_meshes(keep=visuals.shadow_share)}, None)
+    caster = welded(_geometry(model, {m.link: m for m in robot_meshes(keep=visuals.shadow_share)}, None))
     return _geometry(model, {m.link: m for m in robot_meshes(closed_keep=visuals.closed_share)}, caster)
+
+
+def welded(geometry: RobotGeometry) -> RobotGeometry:
+    """The geometry with one vertex per distinct (position, link): for a pass that draws depth only.
+
+    The crease split gives a corner one vertex per side of an edge, and the
+    shadow caster needs no normals, so about a third of its vertices remain for
+    llvmpipe to shade; the triangles, and so the pixels, are the same. A welded
+    vertex keeps the first of its rows, and the vertices keep the order in which
+    the triangles first use them, so the vertex cache sees the same locality.
+    """
+    key = np.ascontiguousarray(geometry.vertices[:, [0, 1, 2, 11]])
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")  # welded vertices in the order of their first rows
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    indices = rank[inverse.ravel()[geometry.indices]].astype(np.uint32)
+    return replace(geometry, vertices=geometry.vertices[first[order]], indices=indices)
 
 
 def _geometry(model: RobotModel, meshes: dict[str, LinkMesh], caster: RobotGeometry | None) -> RobotGeometry:
