@@ -207,7 +207,7 @@ class SceneRenderer:
         }
         self.patch = self.grounds[1, 1]  # this frame's (`_set_uniforms`)
         self.depth = compile_program(GL, shader_source(defines, "depth.vert"), shader_source({}, "depth.frag"))
-        self.ground_depth = compile_program(GL, shader_source({}, "ground.vert"), shader_source({}, "depth.frag"))
+        self.ground_depth = compile_program(GL, shader_source({}, "ground.vert"), shader_source({}, "clear.frag"))
         self.sky = compile_program(GL, shader_source({}, "sky.vert"), shader_source({}, "sky.frag"))
         self.resolve = compile_program(
             GL, shader_source({}, "resolve.vert"), shader_source({"SUPERSAMPLE": supersample}, "resolve.frag")
@@ -331,7 +331,8 @@ class SceneRenderer:
             GL.glViewport(0, 0, self.width * k, self.height * k)
             GL.glEnable(GL.GL_SCISSOR_TEST)
             GL.glScissor(k * left, k * bottom, k * (right - left), k * (top - bottom))
-            GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+            if sky:  # else the ground covers every sample and `_draw_ground_depth` sets them all
+                GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
             self._draw_ground_depth()
             self._draw_robot()
             GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
@@ -454,13 +455,14 @@ class SceneRenderer:
         GL.glDrawElements(GL.GL_TRIANGLES, self.robot_count, GL.GL_UNSIGNED_INT, None)
 
     def _draw_ground_depth(self) -> None:
-        """The ground's depth only: a shader that writes no colour leaves the colour undefined, so it is masked."""
+        """The ground's depth, and transparent black, into every sample it covers whatever was there: the
+        window's clear where the ground fills the view (a scissored clear is a drawn quad in Mesa anyway)."""
         GL = self.GL
-        GL.glColorMask(False, False, False, False)
+        GL.glDepthFunc(GL.GL_ALWAYS)
         GL.glUseProgram(self.ground_depth)
         GL.glBindVertexArray(self.ground_vao)
         GL.glDrawArrays(GL.GL_TRIANGLES, 0, 6)
-        GL.glColorMask(True, True, True, True)
+        GL.glDepthFunc(GL.GL_LEQUAL)
 
     def free(self) -> None:
         self.context.free()
