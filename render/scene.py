@@ -35,10 +35,8 @@ FOG_START_M, FOG_END_M = 6.0, 30.0  # the ground fades into the horizon colour b
 SPLIT_VERTICES = 12  # a square cut in two convex pieces: 4 + 2 corners, 4 triangles
 LAYOUT = ((0, 3), (1, 3), (2, 3), (3, 2), (4, 1))  # position, normal, colour, (specular, shininess), link
 SUPERSAMPLE = 2  # per side: 4 samples per pixel in the robot's window
-UNIFORMS = (
-    "u_links", "u_model", "u_view_projection", "u_light_view_projection", "u_shadow", "u_sun", "u_eye",
-    "u_horizon", "u_inverse_view_projection", "u_samples",
-)  # fmt: skip
+UNIFORMS = ("u_model", "u_shadow", "u_sun", "u_horizon", "u_samples")  # the rest are in frame.glsl's block
+FRAME_BINDING = 0  # the uniform buffer binding point of frame.glsl's block
 
 
 def _orthographic(half: float, near: float, far: float) -> np.ndarray:
@@ -193,22 +191,28 @@ class SceneRenderer:
             "FOG_START_M": FOG_START_M, "FOG_END_M": FOG_END_M,
         }  # fmt: skip
         self.robot = compile_program(
-            GL, shader_source(defines, "lighting.glsl", "robot.vert"), shader_source({}, "robot.frag")
+            GL, shader_source(defines, "frame.glsl", "lighting.glsl", "robot.vert"), shader_source({}, "robot.frag")
         )
         # the ground's programs by (shadowed, fogged): a draw whose ground is all nearer than the fog skips it
         self.grounds = {
             (shadowed, fogged): compile_program(
                 GL,
-                shader_source({}, "ground.vert"),
-                shader_source({**defines, "SHADOWED": shadowed, "FOGGED": fogged}, "lighting.glsl", "ground.frag"),
+                shader_source(defines, "frame.glsl", "ground.vert"),
+                shader_source(
+                    {**defines, "SHADOWED": shadowed, "FOGGED": fogged}, "frame.glsl", "lighting.glsl", "ground.frag"
+                ),
             )
             for shadowed in (1, 0)
             for fogged in (1, 0)
         }
         self.patch = self.grounds[1, 1]  # this frame's (`_set_uniforms`)
-        self.depth = compile_program(GL, shader_source(defines, "depth.vert"), shader_source({}, "depth.frag"))
-        self.ground_depth = compile_program(GL, shader_source({}, "ground.vert"), shader_source({}, "clear.frag"))
-        self.sky = compile_program(GL, shader_source({}, "sky.vert"), shader_source({}, "sky.frag"))
+        self.depth = compile_program(
+            GL, shader_source(defines, "frame.glsl", "depth.vert"), shader_source({}, "depth.frag")
+        )
+        self.ground_depth = compile_program(
+            GL, shader_source(defines, "frame.glsl", "ground.vert"), shader_source({}, "clear.frag")
+        )
+        self.sky = compile_program(GL, shader_source(defines, "frame.glsl", "sky.vert"), shader_source({}, "sky.frag"))
         self.resolve = compile_program(
             GL, shader_source({}, "resolve.vert"), shader_source({"SUPERSAMPLE": supersample}, "resolve.frag")
         )
@@ -228,6 +232,7 @@ class SceneRenderer:
             for program in (self.robot, *self.grounds.values(), self.ground_depth, self.depth, self.sky, self.resolve)
             for name in UNIFORMS
         }
+        self._make_frame_block()
         self._make_shadow_map()
         self.target, samples = (
             colour_depth_framebuffer(GL, width * supersample, height * supersample) if supersample > 1 else (0, 0)
@@ -257,6 +262,39 @@ class SceneRenderer:
             self._matrix(program, "u_model", np.eye(4))
         GL.glUseProgram(self.resolve)
         GL.glUniform1i(self._uniforms[self.resolve, "u_samples"], 1)
+
+    def _make_frame_block(self) -> None:
+        """The uniform buffer of frame.glsl's block, bound to every program that has the block: a frame then
+        sets its shared uniforms with one upload instead of a PyOpenGL call per program and uniform."""
+        GL = self.GL
+        links = len(self.link_names)
+        self._frame = np.zeros(16 * links + 3 * 16 + 4, dtype=np.float32)  # std140: mat4 rows, vec3 in 16 bytes
+        self._frame_links = self._frame[: 16 * links].reshape(links, 4, 4)
+        self._frame_matrices = self._frame[16 * links : 16 * links + 48].reshape(3, 4, 4)
+        self._frame_eye = self._frame[16 * links + 48 : 16 * links + 51]
+        self.frame_ubo = GL.glGenBuffers(1)
+        GL.glBindBuffer(GL.GL_UNIFORM_BUFFER, self.frame_ubo)
+        GL.glBufferData(GL.GL_UNIFORM_BUFFER, self._frame.nbytes, None, GL.GL_DYNAMIC_DRAW)
+        GL.glBindBufferBase(GL.GL_UNIFORM_BUFFER, FRAME_BINDING, self.frame_ubo)
+        for program in (self.robot, *self.grounds.values(), self.ground_depth, self.depth, self.sky):
+            GL.glUniformBlockBinding(program, GL.glGetUniformBlockIndex(program, "Frame"), FRAME_BINDING)
+
+    def _upload_frame(
+        self,
+        link_poses: np.ndarray,
+        view_projection: np.ndarray,
+        light_view_projection: np.ndarray,
+        inverse_view_projection: np.ndarray,
+        eye: np.ndarray,
+    ) -> None:
+        """This frame's block (frame.glsl), once for every program."""
+        self._frame_links[:] = link_poses
+        self._frame_matrices[0] = view_projection
+        self._frame_matrices[1] = light_view_projection
+        self._frame_matrices[2] = inverse_view_projection
+        self._frame_eye[:] = eye
+        self.GL.glBindBuffer(self.GL.GL_UNIFORM_BUFFER, self.frame_ubo)
+        self.GL.glBufferSubData(self.GL.GL_UNIFORM_BUFFER, 0, self._frame.nbytes, self._frame)
 
     def _make_shadow_map(self) -> None:
         GL = self.GL
@@ -309,13 +347,15 @@ class SceneRenderer:
         light_view = look_at(centre + 2.0 * SUN_DIRECTION, centre)
         light_view_projection = _orthographic(SHADOW_HALF_SIZE_M, 0.5, 3.5) @ light_view
         view_projection = projection @ view
-        self._shadow_pass(link_poses, light_view_projection)
+        inverse_view_projection = np.linalg.inv(view_projection)
+        self._upload_frame(link_poses, view_projection, light_view_projection, inverse_view_projection, eye)
+        self._shadow_pass(link_poses)
         self.robot_count = self._upload_facing(self.robot_vao, facing_point(self.robot_planes, link_poses, eye))
-        self._set_uniforms(link_poses, view_projection, light_view, light_view_projection, eye)
+        self._set_uniforms(link_poses, light_view, eye)
 
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         GL.glViewport(0, 0, self.width, self.height)
-        ground = ground_corners(np.linalg.inv(view_projection), eye)
+        ground = ground_corners(inverse_view_projection, eye)
         self._upload_split(*ground_split(ground, eye))
         sky = ground is None
         if self.target and not sky:
@@ -348,14 +388,12 @@ class SceneRenderer:
             GL.glDisable(GL.GL_SCISSOR_TEST)
         return self.context.read_rgb()
 
-    def _shadow_pass(self, link_poses: np.ndarray, light_view_projection: np.ndarray) -> None:
+    def _shadow_pass(self, link_poses: np.ndarray) -> None:
         GL = self.GL
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.shadow_fbo)
         GL.glViewport(0, 0, SHADOW_MAP_SIZE, SHADOW_MAP_SIZE)
         GL.glClear(GL.GL_DEPTH_BUFFER_BIT)
         GL.glUseProgram(self.depth)
-        self._matrix(self.depth, "u_links", link_poses)
-        self._matrix(self.depth, "u_light_view_projection", light_view_projection)
         GL.glEnable(GL.GL_POLYGON_OFFSET_FILL)
         GL.glPolygonOffset(1.5, 2.0)
         count = self._upload_facing(self.caster_vao, facing_direction(self.caster_planes, link_poses, SUN_DIRECTION))
@@ -370,33 +408,13 @@ class SceneRenderer:
         GL.glBufferSubData(GL.GL_ELEMENT_ARRAY_BUFFER, 0, corners.nbytes, corners)
         return len(corners)
 
-    def _set_uniforms(
-        self,
-        link_poses: np.ndarray,
-        view_projection: np.ndarray,
-        light_view: np.ndarray,
-        light_view_projection: np.ndarray,
-        eye: np.ndarray,
-    ) -> None:
-        """This frame's uniforms, and its choice of ground programs: fogged only if some of that ground is
-        as far as the fog starts."""
-        GL = self.GL
-        GL.glUseProgram(self.robot)
-        self._matrix(self.robot, "u_links", link_poses)
+    def _set_uniforms(self, link_poses: np.ndarray, light_view: np.ndarray, eye: np.ndarray) -> None:
+        """This frame's uniforms outside the frame block: the shadowed patch, and its choice of program
+        (fogged only if some of the patch is as far as the fog starts)."""
         footprint = shadow_footprint(light_view, caster_rectangle(light_view, link_poses, self.caster_boxes))
         self.patch = self.grounds[1, int(patch_reach_m(footprint, eye) > FOG_START_M)]
-        GL.glUseProgram(self.patch)
+        self.GL.glUseProgram(self.patch)
         self._matrix(self.patch, "u_model", footprint)
-        for program in (self.robot, self.patch, self.grounds[0, 0], self.grounds[0, 1]):
-            GL.glUseProgram(program)
-            self._matrix(program, "u_view_projection", view_projection)
-            self._matrix(program, "u_light_view_projection", light_view_projection)
-            self._vector(program, "u_eye", eye)
-        GL.glUseProgram(self.ground_depth)
-        self._matrix(self.ground_depth, "u_view_projection", view_projection)
-        GL.glUseProgram(self.sky)
-        self._matrix(self.sky, "u_inverse_view_projection", np.linalg.inv(view_projection))
-        self._vector(self.sky, "u_eye", eye)
 
     def _draw_scene(self, robot: bool, sky: bool) -> None:
         """Front to back so that early depth tests skip covered pixels: the robot (if asked), the

@@ -1,7 +1,6 @@
 // A square on the ground placed by its matrix (the whole ground, or the patch the shadow map covers).
 layout(location = 0) in vec3 a_position;
 uniform mat4 u_model;
-uniform mat4 u_view_projection;
 out vec3 v_world;
 void main() {
     vec4 world = u_model * vec4(a_position, 1.0);

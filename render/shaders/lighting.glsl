@@ -1,8 +1,7 @@
-// Shared by the robot and the ground: the sun, the sun's filtered shadow and the display transfer.
-uniform mat4 u_light_view_projection;
+// Shared by the robot and the ground: the sun, the sun's filtered shadow and the display transfer
+// (after frame.glsl).
 uniform sampler2DShadow u_shadow;
 uniform vec3 u_sun;
-uniform vec3 u_eye;
 uniform vec3 u_horizon;
 const float SHADOW_TEXEL = 1.0 / float(SHADOW_MAP_SIZE);
 const vec3 SKY_AMBIENT = vec3(0.38, 0.42, 0.50);

@@ -8,8 +8,6 @@ layout(location = 1) in vec3 a_normal;
 layout(location = 2) in vec3 a_colour;
 layout(location = 3) in vec2 a_shine;
 layout(location = 4) in float a_link;
-uniform mat4 u_links[MAX_LINKS];
-uniform mat4 u_view_projection;
 out vec3 v_colour;
 
 void main() {
