@@ -5,7 +5,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from render.meshes import SHAPE_MATERIALS, robot_geometry, shape_triangles, unit_box, unit_cylinder, unit_sphere
+from render.meshes import (
+    SHAPE_MATERIALS,
+    robot_geometry,
+    shape_triangles,
+    unit_box,
+    unit_cylinder,
+    unit_sphere,
+    welded,
+)
 from render.visibility import CACHE_ENV, surveyed_triangles
 from render.visuals import MESH_DIR, closed_decimated, crease_normals, load_visuals, read_stl, robot_meshes
 from sim.model import Shape, load_robot
@@ -212,3 +220,14 @@ def test_the_drawn_meshes_are_the_shipped_ones_but_for_the_closed_shanks() -> No
         else:
             np.testing.assert_array_equal(mesh.triangles, shipped[link].triangles)
             np.testing.assert_array_equal(mesh.positions, shipped[link].positions)
+
+
+def test_welding_keeps_every_corner_and_the_shadow_caster_is_welded() -> None:
+    meshes = robot_geometry(load_robot(), "meshes")
+    weld = welded(meshes)
+    corners = [g.vertices[g.indices][:, [0, 1, 2, 11]] for g in (weld, meshes)]
+    np.testing.assert_array_equal(corners[0], corners[1])  # every corner's position and link, in order
+    assert len(weld.vertices) < 0.5 * len(meshes.vertices)
+    assert np.all(np.diff(np.unique(weld.indices, return_index=True)[1]) > 0)  # in the order of first use
+    caster = meshes.shadow_caster
+    assert caster is not None and len(np.unique(caster.vertices[:, [0, 1, 2, 11]], axis=0)) == len(caster.vertices)
