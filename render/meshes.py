@@ -149,11 +149,12 @@ def welded(geometry: RobotGeometry) -> RobotGeometry:
     """
     key = np.ascontiguousarray(geometry.vertices[:, [0, 1, 2, 11]])
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")  # welded vertices in the order of their first rows
-    rank = np.empty_like(order)
+    corners = inverse.ravel()[geometry.indices]  # each corner's welded vertex
+    used, first_use = np.unique(corners, return_index=True)
+    order = used[np.argsort(first_use)]  # the welded vertices in the order of their first use
+    rank = np.empty(len(first), dtype=np.int64)
     rank[order] = np.arange(len(order))
-    indices = rank[inverse.ravel()[geometry.indices]].astype(np.uint32)
-    return replace(geometry, vertices=geometry.vertices[first[order]], indices=indices)
+    return replace(geometry, vertices=geometry.vertices[first[order]], indices=rank[corners].astype(np.uint32))
 
 
 def _geometry(model: RobotModel, meshes: dict[str, LinkMesh], caster: RobotGeometry | None) -> RobotGeometry:
