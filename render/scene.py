@@ -186,6 +186,8 @@ class SceneRenderer:
         self.caster_boxes = link_corners(caster)
         self.robot_planes, self.caster_planes = triangle_planes(geometry), triangle_planes(caster)
         self.root_index = self.link_names.index(model.root)
+        self._light_view = look_at(2.0 * SUN_DIRECTION, np.zeros(3))  # the sun's view of the origin
+        self._light_projection = _orthographic(SHADOW_HALF_SIZE_M, 0.5, 3.5)
         defines = {
             "MAX_LINKS": len(self.link_names), "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE, "CHECKER_M": CHECKER_M,
             "FOG_START_M": FOG_START_M, "FOG_END_M": FOG_END_M,
@@ -343,9 +345,9 @@ class SceneRenderer:
         """
         GL = self.GL
         self.context.make_current()  # another renderer in this process may have taken over
-        centre = link_poses[self.root_index, :3, 3]
-        light_view = look_at(centre + 2.0 * SUN_DIRECTION, centre)
-        light_view_projection = _orthographic(SHADOW_HALF_SIZE_M, 0.5, 3.5) @ light_view
+        light_view = self._light_view.copy()  # the sun's view 2 m from the robot's root: only its origin moves
+        light_view[:3, 3] -= self._light_view[:3, :3] @ link_poses[self.root_index, :3, 3]
+        light_view_projection = self._light_projection @ light_view
         view_projection = projection @ view
         inverse_view_projection = np.linalg.inv(view_projection)
         self._upload_frame(link_poses, view_projection, light_view_projection, inverse_view_projection, eye)
