@@ -6,7 +6,9 @@ bounding boxes) again, robot and background, supersampled 2x2 and filtered
 down into the image, so the robot's silhouette is anti-aliased at a fraction
 of the cost of supersampling the whole frame. Blinn-Phong lighting with
 filtered shadows; the GLSL lives in `render/shaders/`. The robot is one static
-indexed vertex buffer in link frames; a frame uploads only the link matrices.
+indexed vertex buffer in link frames; a frame uploads the link matrices, its view
+and the sun's projections and the eye once for every program (a uniform block,
+`shaders/frame.glsl`), and the indices of the triangles that may face each pass.
 """
 
 from __future__ import annotations
