@@ -229,11 +229,11 @@ def contact_schedule(phi: float, gait: GaitSpec, vx: float, steps: int, dt: floa
     stance at the middle of its interval, [k dt, (k + 1) dt] from now.
     """
     timing = gait.timing_at(vx)
-    return _contact_schedule(phi, gait.offsets, timing.cycle_s, timing.duty, steps, dt)
+    return contact_schedule_kernel(phi, gait.offsets, timing.cycle_s, timing.duty, steps, dt)
 
 
 @kernel
-def _contact_schedule(
+def contact_schedule_kernel(
     phi: float, offsets: tuple[float, float, float, float], cycle: float, duty: float, steps: int, dt: float
 ) -> np.ndarray:
     schedule = np.empty((steps, 4), dtype=np.bool_)

@@ -16,16 +16,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.gait import GaitSpec, PhaseClock, _contact_schedule
+from sim.gait import GaitSpec, PhaseClock, contact_schedule_kernel
 from sim.jit import cross3_kernel, kernel
 from sim.kinematics import Kinematics, cross3, leg_inverse, solve3_into, stance_torques_kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
-from sim.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, _condensed_qp, com_motion
-from sim.reference import CommandedPose, _horizon_reference, heading, ramp
+from sim.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, com_motion, condensed_qp_kernel
+from sim.reference import CommandedPose, heading, horizon_reference_kernel, ramp
 from sim.rotation import SMALL_ANGLE_RAD
 from sim.state import RobotState
 from sim.strategies import Strategy
-from sim.swing import SwingParams, _bezier, _plan_footholds, bezier
+from sim.swing import SwingParams, bezier, bezier_kernel, plan_footholds_kernel
 
 SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])  # the spine's columns of a (16,) torque
 
@@ -266,7 +266,7 @@ def _plan_swing(
     for leg in range(4):
         swinging[leg] = not stance[leg]
         remaining_s[leg] = (1.0 - progress[leg]) * swing_s
-    _plan_footholds(
+    plan_footholds_kernel(
         footholds, swinging, remaining_s, liftoff, neutral, base_pos, base_vel, wz, yaw, cmd_vx, cmd_wz, stance_s,
         gain_s, clip_x, clip_y, touchdown_depth_m,
     )  # fmt: skip
@@ -359,7 +359,7 @@ def _swing_leg(
     if held:
         target, d_target = held_target, np.zeros(3)
     else:
-        target, d_target = _bezier(liftoff, foothold, s, h1, h2)
+        target, d_target = bezier_kernel(liftoff, foothold, s, h1, h2)
         if rising:
             rise = target[2] - liftoff[2]
             target, d_target = liftoff + np.array([0.0, 0.0, rise]), d_target * np.array([0.0, 0.0, 1.0])
@@ -421,7 +421,7 @@ class StanceForces:
         mp, mpc, body = self.params, self.mpc, self.body
         start = time.thread_time()  # the MPC's build time starts here: the QP's inputs are built in the same call
         timing = self.gait.timing_at(commands.vx)
-        schedule = _contact_schedule(phi, self.gait.offsets, timing.cycle_s, timing.duty, mp.horizon, mp.dt_s)
+        schedule = contact_schedule_kernel(phi, self.gait.offsets, timing.cycle_s, timing.duty, mp.horizon, mp.dt_s)
         pattern = mpc.pattern(schedule)
         pose = commands.pose
         hessian, gradient = _stance_qp(
@@ -456,8 +456,8 @@ def _stance_qp(
         # the MPC's body is the whole trunk, not the light centre link between the spine joints:
         # turn the base's attitude and rate by the inertia-weighted spine angles and rates
         rot, omega_body = _trunk_motion(rot, omega_body, shares, q, dq, spine)
-    reference = _horizon_reference(xy, yaw, vx, wz, height_m, com_base, rot, steps, dt)
-    return _condensed_qp(
+    reference = horizon_reference_kernel(xy, yaw, vx, wz, height_m, com_base, rot, steps, dt)
+    return condensed_qp_kernel(
         inertia, inertia_inv, mass, rot, feet_rel, forces_op, omega_body, com, com_vel, reference, dt, gather, qx, qu,
         qu_uref,
     )  # fmt: skip

@@ -164,7 +164,7 @@ def discretise(
 
 
 @kernel
-def _condensed_qp(
+def condensed_qp_kernel(
     I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,  # noqa: E741 - I: the inertia tensor
     omega_body: np.ndarray, com: np.ndarray, com_vel: np.ndarray, reference: np.ndarray, dt: float,
     gather: np.ndarray, qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
@@ -241,7 +241,7 @@ class StanceMpc:
 
     def _condense(self, problem: MpcProblem, pattern: Pattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         body = self.body
-        hessian, gradient = _condensed_qp(
+        hessian, gradient = condensed_qp_kernel(
             body.inertia, body.inertia_inv, body.mass, problem.rot, problem.feet_rel, problem.forces_op,
             problem.omega_body, problem.com, problem.com_vel, problem.reference, self.params.dt_s, pattern.gather,
             self.qx, pattern.qu, pattern.qu_uref,

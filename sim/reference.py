@@ -78,11 +78,11 @@ def horizon_reference(
     The body is wanted level at `height_m`, on the commanded arc; eta is the rotation
     from the current attitude to the desired one, log(R_now^T R_d).
     """
-    return _horizon_reference(pose.xy, pose.yaw, vx, wz, height_m, com_base, rot_now, steps, dt)
+    return horizon_reference_kernel(pose.xy, pose.yaw, vx, wz, height_m, com_base, rot_now, steps, dt)
 
 
 @kernel
-def _horizon_reference(
+def horizon_reference_kernel(
     xy: np.ndarray, yaw: float, vx: float, wz: float, height_m: float, com_base: np.ndarray, rot_now: np.ndarray,
     steps: int, dt: float,
 ) -> np.ndarray:  # fmt: skip

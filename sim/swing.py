@@ -31,11 +31,11 @@ def bezier(start: np.ndarray, end: np.ndarray, s: float, params: SwingParams) ->
     lift_m; the Bernstein weights are written out because this runs every step.
     """
     h1, h2 = params.lift_m
-    return _bezier(start, end, min(max(float(s), 0.0), 1.0), h1, h2)
+    return bezier_kernel(start, end, min(max(float(s), 0.0), 1.0), h1, h2)
 
 
 @kernel
-def _bezier(start: np.ndarray, end: np.ndarray, s: float, h1: float, h2: float) -> tuple[np.ndarray, np.ndarray]:
+def bezier_kernel(start: np.ndarray, end: np.ndarray, s: float, h1: float, h2: float) -> tuple[np.ndarray, np.ndarray]:
     r = 1.0 - s
     b0, b1, b2, b3, b4 = r**4, 4.0 * s * r**3, 6.0 * s * s * r * r, 4.0 * s**3 * r, s**4
     position = (b0 + b1) * start + (b2 + b3 + b4) * end
@@ -88,14 +88,14 @@ def plan_footholds(
     from the hip's velocity (base velocity plus the yaw rate `wz` about the base);
     its height is the lift-off height (`liftoff`, world) less the touchdown depth.
     """
-    _plan_footholds(
+    plan_footholds_kernel(
         footholds, swinging, remaining_s, liftoff, neutral, base_pos, base_vel, wz, yaw, cmd_vx, cmd_wz, stance_s,
         params.raibert_gain_s, params.clip_m[0], params.clip_m[1], params.touchdown_depth_m,
     )  # fmt: skip
 
 
 @kernel
-def _plan_footholds(
+def plan_footholds_kernel(
     footholds: np.ndarray, swinging: np.ndarray, remaining_s: np.ndarray, liftoff: np.ndarray, neutral: np.ndarray,
     base_pos: np.ndarray, base_vel: np.ndarray, wz: float, yaw: float, cmd_vx: float, cmd_wz: float, stance_s: float,
     gain_s: float, clip_x: float, clip_y: float, touchdown_depth_m: float,

@@ -22,10 +22,12 @@ def test_small_products_match_numpy() -> None:
 
 def test_controller_kernels_are_cached_on_disk() -> None:
     kernels = (
-        kinematics._leg_kinematics, mpc._condensed_qp, mpc.com_motion, reference._horizon_reference,
-        gait._contact_schedule, swing._bezier, swing._plan_footholds, kinematics.leg_inverse, kinematics.solve3_into,
+        kinematics._leg_kinematics, mpc.condensed_qp_kernel, mpc.com_motion, reference.horizon_reference_kernel,
+        gait.contact_schedule_kernel, swing.bezier_kernel, swing.plan_footholds_kernel, kinematics.leg_inverse,
+        kinematics.solve3_into,
         locomotion_parts._track, locomotion_parts._legs_in_gait, locomotion_parts._trunk_motion,
         locomotion_parts._spine_torques, locomotion_parts._inertial, kinematics.stance_torques_kernel, world._saturate,
+        locomotion_parts._plan_swing, locomotion_parts._swing_legs, locomotion_parts._stance_qp,
     )  # fmt: skip
     for dispatcher in kernels:
         assert not isinstance(dispatcher._cache, NullCache), dispatcher.py_func.__name__
