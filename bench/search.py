@@ -10,11 +10,15 @@ which only flatters the grid. The whole grid is too big to run for the time fami
 the grid is measured by a random sample of its points (Optuna's grid sampler, random order,
 --grid-trials of them): with K of its N points at or below the target, a random order needs
 (N + 1) / (K + 1) trials on average to the first hit; K / N is estimated from the sample, with its 95 %
-Clopper-Pearson interval (K >= 1 when the original's point lies on the grid). Runs are cached in
-OUT/FAMILY-GAIT/runs, so a rerun costs only what is new. A few hundred 10 s runs: run it under nice.
+Clopper-Pearson interval (K >= 1 when the original's point lies on the grid). With --target grid-best
+the target is instead the best cost of that grid sample (about 1 in --grid-trials points reach it), so
+the ratio measures how fast a sampler finds the best rather than how rare the original's cost is. Runs
+are cached in OUT/FAMILY-GAIT/runs, so a rerun costs only what is new. A few hundred 10 s runs: run it
+under nice.
 
     .venv/bin/python bench/search.py [--family time] [--gait trot] [--seeds 3] [--max-trials 80]
                                      [--grid-trials 80] [--workers 2] [--out /tmp/bench-search]
+                                     [--target original|grid-best]
 """
 
 from __future__ import annotations
@@ -53,6 +57,12 @@ def main() -> None:
     parser.add_argument("--grid-trials", type=int, default=80)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("/tmp/bench-search"))
+    parser.add_argument(
+        "--target",
+        choices=("original", "grid-best"),
+        default="original",
+        help="the cost to reach: the original's published parameters', or the best of the grid sample's",
+    )
     args = parser.parse_args()
     load_before, started = os.getloadavg()[0], time.perf_counter()
 
@@ -61,11 +71,11 @@ def main() -> None:
     shipped = strategy_params(grid.strategy, args.gait)
     out = args.out / f"{args.family}-{args.gait}"
     out.mkdir(parents=True, exist_ok=True)
-    target = evaluate(search_config(grid, args.gait, original), out / "original-run", grid.weights)["cost"]
-    if target is None:
+    original_cost = evaluate(search_config(grid, args.gait, original), out / "original-run", grid.weights)["cost"]
+    if original_cost is None:
         raise SystemExit("the original's published parameters are unstable in this simulator: no target")
     shipped_cost = evaluate(search_config(grid, args.gait, shipped), out / "shipped-run", grid.weights)["cost"]
-    on_grid = original in grid.candidates()
+    target, on_grid = original_cost, original in grid.candidates()
 
     def search(method: str, seed: int, trials: int) -> pd.DataFrame:
         """TPE stops at its first hit; the grid runs its whole budget, so its hit share is unbiased."""
@@ -78,24 +88,30 @@ def main() -> None:
         run_search(settings, workers=args.workers)
         return pd.read_csv(where / "candidates.csv")
 
-    tpe = [first_hit(search("optuna", seed, args.max_trials), target) for seed in range(args.seeds)]
     sample = search("grid", 0, args.grid_trials)
+    if args.target == "grid-best":  # a cost about 1 in grid-trials points reach: how well a sampler finds the best
+        target, on_grid = float(sample[sample.stable].cost.min()), True
+    tpe = [first_hit(search("optuna", seed, args.max_trials), target) for seed in range(args.seeds)]
     n, size = len(sample), grid.size()
     hits = int((sample.stable & (sample.cost <= target + 1e-9)).sum())
     low, high = (
         (beta.ppf(0.025, hits, n - hits + 1) if hits else 0.0),
         (beta.ppf(0.975, hits + 1, n - hits) if hits < n else 1.0),
     )
-    floor = 1.0 if on_grid else 0.0  # the original's own grid point reaches its cost
+    floor = 1.0 if on_grid else 0.0  # the target's own grid point reaches it
     k_mid, k_low, k_high = (max(share * size, floor) for share in (hits / n, low, high))
     grid_mid, grid_worst, grid_best = (expected_trials(size, k) for k in (k_mid, k_low, k_high))
     counted = [args.max_trials if t is None else t for t in tpe]
     tpe_median = statistics.median(counted)
 
+    named = (
+        f"the original's published parameters' cost {target:.4f} ({'on' if on_grid else 'off'} the paper's grid)"
+        if args.target == "original"
+        else f"the best cost of the {n} grid points drawn, {target:.4f} (the original's costs {original_cost:.4f})"
+    )
     print(
-        f"search efficiency, {args.family} {args.gait}: "
-        f"target = the original's published parameters' cost {target:.4f} "
-        f"({'on' if on_grid else 'off'} the paper's grid); the shipped parameters cost {shipped_cost:.4f}"
+        f"search efficiency, {args.family} {args.gait}: target = {named}; "
+        f"the shipped parameters cost {shipped_cost:.4f}"
     )
     print(
         f"  load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after on {os.cpu_count()} cores; "
@@ -105,10 +121,11 @@ def main() -> None:
         f"  TPE without seeds, trials to reach the target per sampler seed: {tpe} (None = not within "
         f"{args.max_trials}, counted as {args.max_trials}); median {tpe_median:g}"
     )
-    print(
-        f"  TPE seeded: 1 trial (the original's own point); with only the shipped seed: "
-        f"{1 if shipped_cost is not None and shipped_cost <= target + 1e-9 else 'more than 1'}"
-    )
+    if args.target == "original":
+        print(
+            f"  TPE seeded: 1 trial (the original's own point); with only the shipped seed: "
+            f"{1 if shipped_cost is not None and shipped_cost <= target + 1e-9 else 'more than 1'}"
+        )
     print(
         f"  grid ({size} points): {hits} of {n} randomly drawn points reach the target (first at trial "
         f"{first_hit(sample, target)}), K/N = {hits / n:.3f} (95 % CI {low:.3f}-{high:.3f}); a random order "
