@@ -10,19 +10,18 @@ outputs of the parts before it, so one part can be tested or replaced alone.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule_kernel
-from sim.jit import cross3_kernel, kernel
+from sim.jit import cross3_kernel, kernel, matvec3
 from sim.kinematics import Kinematics, cross3, leg_inverse, solve3_into, stance_torques_kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
 from sim.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, com_motion, condensed_qp_kernel
 from sim.reference import CommandedPose, heading, horizon_reference_kernel, ramp
-from sim.rotation import SMALL_ANGLE_RAD
+from sim.rotation import exp_so3_kernel
 from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams, bezier, bezier_kernel, plan_footholds_kernel
@@ -289,8 +288,8 @@ def _carried_at(
 
 @kernel
 def _inertial(
-    foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray,
-    base_omega: np.ndarray, dq: np.ndarray, spine: np.ndarray, cols: np.ndarray, last_carried: np.ndarray,
+    foot: np.ndarray, hip: np.ndarray, jac: np.ndarray, leg_jac: np.ndarray, base_pos: np.ndarray,
+    base_vel: np.ndarray, base_omega: np.ndarray, dq: np.ndarray, spine: np.ndarray, last_carried: np.ndarray,
     since_s: float, mass_jac: np.ndarray, inertia: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The torque that keeps a swing foot on its path while the trunk under the hip accelerates by `a` at the foot
@@ -303,13 +302,7 @@ def _inertial(
     if since_s <= 0.0:
         return carried, np.zeros(3)
     accel = (carried - last_carried) / since_s
-    hip_accel = np.empty(3)  # hip[:3, :3].T @ accel: the mass Jacobian is in hip axes
-    for i in range(3):
-        hip_accel[i] = hip[0, i] * accel[0] + hip[1, i] * accel[1] + hip[2, i] * accel[2]
-    leg_jac = np.empty((3, 3))
-    for i in range(3):
-        for k in range(3):
-            leg_jac[i, k] = jac[i, cols[k]]
+    hip_accel = matvec3(hip[:3, :3].T, accel)  # the mass Jacobian is in hip axes
     joint_accel = np.zeros(3)  # a straight (singular) leg gets no feed-forward
     solve3_into(leg_jac, accel, joint_accel)
     return carried, mass_jac.T @ hip_accel - inertia @ joint_accel
@@ -317,23 +310,15 @@ def _inertial(
 
 @kernel
 def _track(
-    target: np.ndarray, d_target: np.ndarray, swing_s: float, hip: np.ndarray, jac: np.ndarray, base_pos: np.ndarray,
-    base_vel: np.ndarray, base_omega: np.ndarray, q: np.ndarray, dq: np.ndarray, cols: np.ndarray, spine: np.ndarray,
-    geometry: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+    target: np.ndarray, d_target: np.ndarray, swing_s: float, hip: np.ndarray, jac: np.ndarray, leg_jac: np.ndarray,
+    base_pos: np.ndarray, base_vel: np.ndarray, base_omega: np.ndarray, q: np.ndarray, dq: np.ndarray,
+    cols: np.ndarray, spine: np.ndarray, geometry: np.ndarray, kp: np.ndarray, kd: np.ndarray,
 ) -> np.ndarray:  # fmt: skip
     """SwingLegs.torques from the target on: the leg's PD toward the IK of `target` (world), with the joint
     velocity that moves the foot at `d_target` / `swing_s` relative to the base and the spine, both moving."""
-    rel = target - hip[:3, 3]
-    foot_hip = np.empty(3)  # hip[:3, :3].T @ rel
-    for i in range(3):
-        foot_hip[i] = hip[0, i] * rel[0] + hip[1, i] * rel[1] + hip[2, i] * rel[2]
     q_des = np.empty(3)
-    leg_inverse(foot_hip, geometry, q_des)
+    leg_inverse(matvec3(hip[:3, :3].T, target - hip[:3, 3]), geometry, q_des)
     carried = _carried_at(target, jac, base_pos, base_vel, base_omega, dq, spine)
-    leg_jac = np.empty((3, 3))
-    for i in range(3):
-        for k in range(3):
-            leg_jac[i, k] = jac[i, cols[k]]
     dq_des = np.zeros(3)  # a straight leg (singular Jacobian): no feed-forward velocity
     solve3_into(leg_jac, d_target / swing_s - carried, dq_des)
     q_err, dq_err = np.empty(3), np.empty(3)
@@ -353,8 +338,12 @@ def _swing_leg(
     """SwingLegs.torques' arithmetic, with numpy's rounding: the target is `held_target` (standing still) if `held`,
     else the Bezier arc at progress `s` (in [0, 1]), straight up from the lift-off point while `rising`; the
     tracking torque (`_track`) plus the inertial feed-forward (`_inertial`), and the trunk's velocity at the foot."""
+    leg_jac = np.empty((3, 3))  # the leg's own columns of its foot Jacobian
+    for i in range(3):
+        for k in range(3):
+            leg_jac[i, k] = jac[i, cols[k]]
     carried, inertial = _inertial(
-        foot, hip, jac, base_pos, base_vel, base_omega, dq, spine, cols, last_carried, since_s, mass_jac, inertia
+        foot, hip, jac, leg_jac, base_pos, base_vel, base_omega, dq, spine, last_carried, since_s, mass_jac, inertia
     )
     if held:
         target, d_target = held_target, np.zeros(3)
@@ -364,8 +353,9 @@ def _swing_leg(
             rise = target[2] - liftoff[2]
             target, d_target = liftoff + np.array([0.0, 0.0, rise]), d_target * np.array([0.0, 0.0, 1.0])
     tracking = _track(
-        target, d_target, swing_s, hip, jac, base_pos, base_vel, base_omega, q, dq, cols, spine, geometry, kp, kd
-    )
+        target, d_target, swing_s, hip, jac, leg_jac, base_pos, base_vel, base_omega, q, dq, cols, spine, geometry,
+        kp, kd,
+    )  # fmt: skip
     return tracking + inertial, carried
 
 
@@ -467,20 +457,9 @@ def _stance_qp(
 def _trunk_motion(
     rot: np.ndarray, omega_body: np.ndarray, shares: np.ndarray, q: np.ndarray, dq: np.ndarray, spine: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The trunk's attitude rot · exp_so3(sharesᵀ θ) and body rate omega_body + sharesᵀ θ̇ (θ the spine angles):
-    sim.rotation.exp_so3's arithmetic, with numpy's (BLAS) products, in one call."""
-    w = shares.T @ q[spine]
-    x, y, z = w[0], w[1], w[2]
-    angle = math.sqrt(x * x + y * y + z * z)
-    if angle < SMALL_ANGLE_RAD:
-        a, b = 1.0, 0.5
-    else:
-        a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle**2
-    turn = np.empty((3, 3))
-    turn[0, 0], turn[0, 1], turn[0, 2] = 1.0 + b * (-z * z - y * y), -a * z + b * (x * y), a * y + b * (x * z)
-    turn[1, 0], turn[1, 1], turn[1, 2] = a * z + b * (x * y), 1.0 + b * (-z * z - x * x), -a * x + b * (y * z)
-    turn[2, 0], turn[2, 1], turn[2, 2] = -a * y + b * (x * z), a * x + b * (y * z), 1.0 + b * (-y * y - x * x)
-    return rot @ turn, omega_body + shares.T @ dq[spine]
+    """The trunk's attitude rot · exp_so3(sharesᵀ θ) and body rate omega_body + sharesᵀ θ̇ (θ the spine angles),
+    with numpy's (BLAS) products, in one call."""
+    return rot @ exp_so3_kernel(shares.T @ q[spine]), omega_body + shares.T @ dq[spine]
 
 
 class SpineControl:

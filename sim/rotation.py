@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from sim.jit import kernel
+
 SMALL_ANGLE_RAD = 1e-9  # below it exp_so3 takes its limits sin(a)/a = 1, (1 - cos a)/a² = 1/2
 
 
@@ -26,24 +28,24 @@ def vee(S: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(w: np.ndarray) -> np.ndarray:
-    """Rotation by angle |w| about w/|w| (Rodrigues): I + sin(a)/a K + (1 - cos a)/a^2 K^2, K = hat(w).
+    """Rotation by angle |w| about w/|w| (Rodrigues): I + sin(a)/a K + (1 - cos a)/a^2 K^2, K = hat(w)."""
+    return exp_so3_kernel(np.asarray(w, dtype=float))
 
-    Written out in plain floats: the controller calls this every step on one 3-vector.
-    """
-    x, y, z = np.asarray(w, dtype=float).tolist()
+
+@kernel
+def exp_so3_kernel(w: np.ndarray) -> np.ndarray:
+    """exp_so3 of a float (3,) array, inside a kernel: the controller turns the trunk by it every step."""
+    x, y, z = w[0], w[1], w[2]
     angle = math.sqrt(x * x + y * y + z * z)
     if angle < SMALL_ANGLE_RAD:
         a, b = 1.0, 0.5
     else:
         a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle**2
-    # K^2 = w w^T - |w|^2 I
-    return np.array(
-        [
-            [1.0 + b * (-z * z - y * y), -a * z + b * (x * y), a * y + b * (x * z)],
-            [a * z + b * (x * y), 1.0 + b * (-z * z - x * x), -a * x + b * (y * z)],
-            [-a * y + b * (x * z), a * x + b * (y * z), 1.0 + b * (-y * y - x * x)],
-        ]
-    )
+    turn = np.empty((3, 3))  # K^2 = w w^T - |w|^2 I
+    turn[0, 0], turn[0, 1], turn[0, 2] = 1.0 + b * (-z * z - y * y), -a * z + b * (x * y), a * y + b * (x * z)
+    turn[1, 0], turn[1, 1], turn[1, 2] = a * z + b * (x * y), 1.0 + b * (-z * z - x * x), -a * x + b * (y * z)
+    turn[2, 0], turn[2, 1], turn[2, 2] = -a * y + b * (x * z), a * x + b * (y * z), 1.0 + b * (-y * y - x * x)
+    return turn
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:

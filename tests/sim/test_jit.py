@@ -34,7 +34,7 @@ def test_controller_kernels_are_cached_on_disk() -> None:
 
 
 def test_the_trunk_attitude_is_exp_so3_of_the_spine_share() -> None:
-    """The kernel writes exp_so3 out again: it must stay the same arithmetic, to the last bit."""
+    """The MPC's trunk is the base turned by exp_so3 of the spine share, to the last bit."""
     spine = np.arange(4)
     for scale in (0.0, 1e-12, 0.3):
         shares, q, dq = RNG.normal(size=(4, 3)), scale * RNG.normal(size=16), RNG.normal(size=16)
