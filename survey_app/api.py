@@ -1,4 +1,4 @@
-"""The JSON endpoints the trial page posts to: playback events and answers.
+"""The JSON endpoints the trial page posts to: playback events, problems, retries and answers.
 
 An answer is acknowledged (HTTP 200) only after its transaction committed;
 every refusal is a 4xx with a message and leaves the database unchanged
@@ -12,8 +12,8 @@ from typing import Any
 from flask import Blueprint, g, jsonify, url_for
 
 from survey_app import store
-from survey_app.context import current_participant, db, study
-from survey_app.inputs import Answer, EventBody, ProblemBody, Rejected, accepts, limit_reason
+from survey_app.context import current_participant, db, now, study
+from survey_app.inputs import Answer, EventBody, ProblemBody, Rejected, RetryBody, accepts, limit_reason
 from survey_app.models import Participant
 
 bp = Blueprint("api", __name__, url_prefix="/api")
@@ -33,7 +33,7 @@ def event() -> Any:
     body: EventBody = g.body
     settings = study().survey
     rules = store.WatchRules(settings.max_events_per_trial, settings.min_watch_fraction)
-    store.record_event(db(), participant, body.clip_id, body.kind, body.media_time_s, rules)
+    store.record_event(db(), participant, body.clip_id, body.kind, body.media_time_s, rules, now())
     db().commit()
     return jsonify({"ok": True})
 
@@ -41,12 +41,29 @@ def event() -> Any:
 @bp.post("/problem")
 @accepts(body=ProblemBody)
 def problem() -> Any:
-    """The page could not play the clip (errors, or stuck buffering): the technical-problem ending."""
+    """The page could not play the clip (errors, or stuck buffering): the technical-problem ending, if earned.
+
+    The page's reason is only what it saw; the server decides from what it
+    delivered and the failures and stalls it was told of (`store.report_problem`).
+    """
     participant = _participant()
     body: ProblemBody = g.body
-    store.report_problem(db(), participant, body.clip_id, body.reason)
+    settings = study().survey
+    rules = store.ProblemRules(settings.max_playback_failures, settings.max_stall_s)
+    store.report_problem(db(), participant, body.clip_id, rules, now())
     db().commit()
     return jsonify({"ok": True, "next": url_for("participant.ending_technical_problem")})
+
+
+@bp.post("/retry")
+@accepts(body=RetryBody)
+def retry() -> Any:
+    """The way on from any limit: watch the current trial again, its limits counted afresh."""
+    participant = _participant()
+    body: RetryBody = g.body
+    store.retry_trial(db(), participant, body.clip_id, now())
+    db().commit()
+    return jsonify({"ok": True, "next": url_for("participant.trial")})
 
 
 @bp.post("/answer")
@@ -56,7 +73,7 @@ def answer() -> Any:
     settings = study().survey
     parsed = limit_reason(g.body, settings.reason_max_chars)
     rules = store.AnswerRules(settings.most_least_policy, settings.attention.fail_limit)
-    ack = store.submit_answer(db(), participant, parsed, rules)
+    ack = store.submit_answer(db(), participant, parsed, rules, now())
     if ack.ended:
         target = url_for("participant.ending_failed_attention")
     else:

@@ -10,6 +10,8 @@ import logging
 from datetime import timedelta
 
 from flask import Flask, g, request
+from flask import Response as FlaskResponse
+from flask.sessions import SecureCookieSessionInterface, SessionMixin
 from flask_wtf.csrf import CSRFProtect
 from sqlalchemy.orm import Session
 from werkzeug.middleware.proxy_fix import ProxyFix
@@ -20,7 +22,9 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
 from survey_app import attention, credentials
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
+from survey_app.context import DatabaseClock
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
+from survey_app.models import skew_app_clock
 from survey_app.stimuli import sync_stimuli
 
 log = logging.getLogger(__name__)
@@ -50,8 +54,23 @@ SECURITY_HEADERS = {
 }
 
 
+class ClipCacheableSessions(SecureCookieSessionInterface):
+    """Cookie sessions that leave clip responses alone: no refreshed cookie, no `Vary: Cookie`.
+
+    The session cookie is re-signed on every request, so `Vary: Cookie` would
+    make the browser's cache miss every clip it preloaded for the next trial.
+    A clip's URL is a per-assignment secret and its response is `private`.
+    """
+
+    def save_session(self, app: Flask, session: SessionMixin, response: FlaskResponse) -> None:
+        if request.endpoint == "participant.media":
+            return
+        super().save_session(app, session, response)
+
+
 def create_app(config: SurveyConfig | None = None) -> Flask:
     config = config or SurveyConfig.from_env()
+    skew_app_clock(config.clock_skew_s)
     study = load_study(config.study_file)
     if config.media_sender not in MEDIA_SENDERS:
         raise SpineStudyError(f"media_sender must be one of {', '.join(MEDIA_SENDERS)}, not {config.media_sender!r}")
@@ -83,6 +102,7 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         raise
 
     app = Flask(__name__)
+    app.session_interface = ClipCacheableSessions()
     if config.proxies:
         # X-Forwarded-For and -Proto only: nginx sets Host itself, so a client's X-Forwarded-Host is never trusted
         app.wsgi_app = ProxyFix(app.wsgi_app, x_for=config.proxies, x_proto=config.proxies)  # type: ignore[method-assign]
@@ -107,6 +127,7 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         "sessions": make_session,
         "fast_sessions": session_factory(engine, "fast"),
         "read_sessions": session_factory(engine, "read"),
+        "clock": DatabaseClock(),
     }
     CSRFProtect(app)
 

@@ -6,6 +6,7 @@ study TOML; this is only what differs between a laptop and a server.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,11 +31,13 @@ class SurveyConfig:
     demo: bool = False  # `spinestudy run --demo`: anonymous visitors, no per-address entry limit (all on 127.0.0.1)
     media_sender: str = "app"  # who sends clip bytes once the app authorised them: app, x-accel-redirect, x-sendfile
     media_prefix: str = "/protected-stimuli/"  # X-Accel-Redirect: nginx's internal location for the stimuli folder
+    clock_skew_s: float = 0.0  # this host's clock is off by this much (a test of hosts whose clocks disagree)
 
     @classmethod
     def from_env(cls) -> SurveyConfig:
         """The settings gunicorn workers get: DATABASE_URL, SPINESTUDY_STIMULI, SPINESTUDY_STUDY,
-        SPINESTUDY_SECURE_COOKIES, SPINESTUDY_PROXIES, SPINESTUDY_MEDIA_SENDER, SPINESTUDY_MEDIA_PREFIX."""
+        SPINESTUDY_SECURE_COOKIES, SPINESTUDY_PROXIES, SPINESTUDY_MEDIA_SENDER, SPINESTUDY_MEDIA_PREFIX,
+        SPINESTUDY_CLOCK_SKEW_S."""
         proxies = os.environ.get("SPINESTUDY_PROXIES", "0")
         if not proxies.isdigit() or int(proxies) > 10:
             raise SpineStudyError(f"SPINESTUDY_PROXIES must be the number of reverse proxies (0-10), not {proxies!r}")
@@ -44,6 +47,13 @@ class SurveyConfig:
         prefix = os.environ.get("SPINESTUDY_MEDIA_PREFIX", "/protected-stimuli/")
         if not (prefix.startswith("/") and prefix.endswith("/")):
             raise SpineStudyError(f"SPINESTUDY_MEDIA_PREFIX must start and end with '/', not {prefix!r}")
+        skew = os.environ.get("SPINESTUDY_CLOCK_SKEW_S", "0")
+        try:
+            clock_skew_s = float(skew)
+        except ValueError:
+            clock_skew_s = math.nan
+        if not math.isfinite(clock_skew_s) or abs(clock_skew_s) > 86_400:
+            raise SpineStudyError(f"SPINESTUDY_CLOCK_SKEW_S must be seconds (within a day), not {skew!r}")
         return cls(
             database_url=os.environ.get("DATABASE_URL", DEFAULT_DATABASE_URL),
             stimuli_dir=Path(os.environ.get("SPINESTUDY_STIMULI", DEFAULT_STIMULI_DIR)),
@@ -52,4 +62,5 @@ class SurveyConfig:
             proxies=int(proxies),
             media_sender=sender,
             media_prefix=prefix,
+            clock_skew_s=clock_skew_s,
         )

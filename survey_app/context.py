@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from datetime import datetime, timedelta
 from typing import Any
 
 from flask import current_app, g, request, session
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from contracts.manifest import Manifest
 from spinestudy.study import Study
 from survey_app import db as database
+from survey_app import store
 from survey_app.config import SurveyConfig
 from survey_app.models import Participant
 
@@ -33,9 +36,41 @@ def db() -> Session:
     return g.db
 
 
+def fast_sessions() -> sessionmaker[Session]:
+    """Sessions for work after a request's own session closed (crediting a clip's bytes once they were sent)."""
+    return _ext()["fast_sessions"]
+
+
 def begin_write() -> None:
     """Let a GET page stamp something: its session's next transaction writes (fast)."""
     database.begin_write(db(), "fast")
+
+
+@dataclass
+class DatabaseClock:
+    """Reads the database's clock for the app. Tests move it (`advance`) or hold it (`stop`) instead of
+    sleeping; in production it is never moved, and reads `store.database_now`."""
+
+    offset: timedelta = timedelta(0)
+    stopped_at: datetime | None = None
+
+    def read(self, session: Session) -> datetime:
+        return (self.stopped_at or store.database_now(session)) + self.offset
+
+    def advance(self, seconds: float) -> None:
+        self.offset += timedelta(seconds=seconds)
+
+    def stop(self, session: Session) -> None:
+        self.stopped_at = store.database_now(session)
+
+
+def clock() -> DatabaseClock:
+    return _ext()["clock"]
+
+
+def now() -> datetime:
+    """The database's clock (every app host reads the same one), for what decides watching, latency or exclusion."""
+    return clock().read(db())
 
 
 def study() -> Study:

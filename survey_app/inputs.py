@@ -48,6 +48,8 @@ STATUS = {
     "conflict": 409,
     "answered": 409,
     "unwatched": 409,
+    "unearned": 409,
+    "loading": 409,
     "gone": 410,
     "confirm": 422,
     "too-many": 429,
@@ -195,6 +197,10 @@ class EventBody(Input):
 class ProblemBody(Input):
     clip_id: ClipId
     reason: Literal["error", "stalled"]
+
+
+class RetryBody(Input):
+    clip_id: ClipId
 
 
 class Answer(Input):

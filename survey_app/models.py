@@ -8,9 +8,10 @@ database whichever process or worker writes.
 from __future__ import annotations
 
 import json
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 
 from sqlalchemy import (
+    BigInteger,
     Boolean,
     CheckConstraint,
     DateTime,
@@ -29,8 +30,19 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 PANEL_CHECK = "IN ('L', 'M', 'R')"
 
 
+_app_clock_skew = timedelta(0)
+
+
 def utcnow() -> datetime:
-    return datetime.now(UTC)
+    """This host's clock. What decides watching, answer latency or exclusion reads the database's clock instead
+    (`store.database_now`), so hosts whose clocks disagree agree on those."""
+    return datetime.now(UTC) + _app_clock_skew
+
+
+def skew_app_clock(seconds: float) -> None:
+    """Run this process as a host whose clock is `seconds` off (SPINESTUDY_CLOCK_SKEW_S), to show what it changes."""
+    global _app_clock_skew
+    _app_clock_skew = timedelta(seconds=seconds)
 
 
 class UTCDateTime(TypeDecorator[datetime]):
@@ -141,10 +153,7 @@ class Assignment(Base):
     events: Mapped[int] = mapped_column(Integer, default=0, server_default="0")  # capped per trial
     expected_answer: Mapped[str | None] = mapped_column(String(3))  # an attention check's (survey_app.attention)
     media_token: Mapped[str | None] = mapped_column(String(64), unique=True)  # names this assignment's media URLs
-    media_bytes: Mapped[int] = mapped_column(Integer, default=0, server_default="0")  # clip bytes sent, server count
-    media_size: Mapped[int | None] = mapped_column(Integer)  # size of the file being sent
-    media_first_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # first byte request, server clock
-    play_started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # first accepted play, server clock
+    play_started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)  # first play of this attempt, DB clock
 
     participant: Mapped[Participant] = relationship(back_populates="assignments")
     stimulus: Mapped[Stimulus] = relationship()
@@ -184,6 +193,27 @@ class Event(Base):
     kind: Mapped[str] = mapped_column(String(20))
     media_time_s: Mapped[float | None] = mapped_column(Float)
     server_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class MediaDelivery(Base):
+    """One response carrying bytes of an assignment's clip file: what was sent, on the database's clock.
+
+    A row is opened (`end_byte` NULL) before the body is sent and closed with
+    the end of what was written to the socket (the app sends) or of the range
+    the proxy was told to send (X-Accel-Redirect, X-Sendfile). The union of the
+    closed rows' ranges per file is what the participant received.
+    """
+
+    __tablename__ = "media_delivery"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    assignment_id: Mapped[int] = mapped_column(ForeignKey("assignment.id"), index=True)
+    fmt: Mapped[str] = mapped_column(String(10))  # webm, mp4
+    size: Mapped[int] = mapped_column(BigInteger)  # of the whole file
+    first_byte: Mapped[int] = mapped_column(BigInteger)
+    end_byte: Mapped[int | None] = mapped_column(BigInteger)  # exclusive; NULL while the response is being sent
+    sender: Mapped[str] = mapped_column(String(20))  # app, x-accel-redirect, x-sendfile
+    opened_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    closed_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
 
 
 class Setting(Base):

@@ -12,15 +12,16 @@ import secrets
 from datetime import timedelta
 from typing import Any
 
-from flask import Blueprint, current_app, g, redirect, render_template, request, send_file, session, url_for
+from flask import Blueprint, current_app, g, redirect, render_template, request, session, url_for
 from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
 from contracts.manifest import MIME_TYPES
 from survey_app import attention, store, throttle
-from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
+from survey_app.context import begin_write, config, current_participant, db, manifest, now, study, study_id
 from survey_app.device import device_class, parse_user_agent
 from survey_app.inputs import ConsentForm, EntryQuery, FormInput, MediaPath, Rejected, ScreenForm, accepts
+from survey_app.media import send_clip
 from survey_app.models import Assignment, Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 
@@ -272,7 +273,7 @@ def start_practice() -> Any:
     assert practice is not None
     if request.method == "GET":  # not HEAD: a link checker or prefetch must not start the practice
         begin_write()
-        store.stamp_started(db(), practice.id)
+        store.stamp_started(db(), practice.id, now())
         db().commit()
     return redirect(url_for(".trial"))
 
@@ -296,7 +297,7 @@ def trial() -> Any:
     assert assignment is not None
     if assignment.started_at is None and request.method == "GET":  # HEAD shows nothing, so starts nothing
         begin_write()
-        store.stamp_started(db(), assignment.id)
+        store.stamp_started(db(), assignment.id, now())
         db().commit()
     upcoming = store.open_assignments(db(), participant.id)
     total = store.trial_count(db(), participant.id)
@@ -322,21 +323,15 @@ def trial() -> Any:
     )
 
 
-def requested_bytes(size: int) -> int:
-    """How many bytes this request asks for (the whole file without a usable Range header)."""
-    wanted = request.range.range_for_length(size) if request.range is not None else None
-    return size if wanted is None else wanted[1] - wanted[0]
-
-
 @bp.get("/media/<token>.<fmt>")
 @accepts(path=MediaPath)
 def media(token: str, fmt: str) -> Any:
     """A clip file of one of the participant's own assignments, by its per-assignment URL.
 
-    The bytes asked for are counted on the server, which believes an `ended`
-    only after the whole clip was sent. The app sends the file itself (with
-    range support) or, in production, hands it to nginx (X-Accel-Redirect) or
-    another server (X-Sendfile) after authorising and counting.
+    The server believes an `ended` only after the whole clip was delivered, so
+    it credits the bytes sent (survey_app.media): the app sends the file itself
+    (with range support) or, in production, hands it to nginx (X-Accel-Redirect)
+    or another server (X-Sendfile) after authorising it.
     """
     participant = current_participant()
     if participant is None:
@@ -350,17 +345,7 @@ def media(token: str, fmt: str) -> Any:
     if not path.is_file():
         current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
         raise Rejected("gone", "this video is missing on the server; please tell the researchers")
-    size = path.stat().st_size
-    if request.method == "GET" and assignment.media_bytes < size:
-        begin_write()
-        store.record_media(db(), assignment.id, requested_bytes(size), size)
-        db().commit()
-    sender = config().media_sender
-    if sender == "x-accel-redirect":
-        response = Response(status=200, mimetype=MIME_TYPES[fmt])
-        response.headers["X-Accel-Redirect"] = config().media_prefix + relative
-    else:
-        response = send_file(path, mimetype=MIME_TYPES[fmt], conditional=True, max_age=3600)
+    response = send_clip(assignment, fmt, path, relative)
     response.cache_control.public = False
     response.cache_control.private = True
     return response

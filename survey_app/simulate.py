@@ -296,7 +296,8 @@ def simulate_db(
             watching = pace(clip_id)
             store.stamp_started(session, assignment.id, at=clock)
             size = files.get(clip_id, manifest.practice.path).stat().st_size
-            store.record_media(session, assignment.id, size, size, at=clock)  # the browser downloads the clip
+            delivery = store.open_delivery(session, assignment.id, "webm", size, 0, "app", at=clock)
+            store.close_delivery(session, delivery, size, at=clock)  # the browser downloads the whole clip
             clock += timedelta(seconds=PAGE_LOAD_S)
             for _ in range(1 + watching.replays):
                 store.record_event(session, participant, clip_id, "play", 0.0, watch, at=clock)

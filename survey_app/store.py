@@ -11,7 +11,7 @@ import random
 import secrets
 from collections import Counter
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import UTC, datetime, timedelta
 
 from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
@@ -19,12 +19,42 @@ from sqlalchemy.orm import Session, joinedload
 
 from spinestudy.study import AttentionChecks
 from survey_app import attention
+from survey_app.byteranges import covered
 from survey_app.inputs import Answer, Rejected
-from survey_app.models import Assignment, Event, Participant, Setting, Stimulus, Study, TrialResponse, utcnow
+from survey_app.models import (
+    Assignment,
+    Event,
+    MediaDelivery,
+    Participant,
+    Setting,
+    Stimulus,
+    Study,
+    TrialResponse,
+    utcnow,
+)
 from survey_app.stimuli import INSTRUCTED
 
 PRACTICE_INDEX = -1
 REFUSED_ENDED = "ended-refused"  # logged when the server does not believe an `ended`
+REFUSED_PROBLEM = "problem-refused"  # logged when a technical problem is reported without a real attempt
+RETRY = "retry"  # the participant starts the trial's watching again (a limit reached, a problem not earned)
+ERRORS = ("error",)
+STALLS = ("stalled", "waiting")
+IN_FLIGHT = timedelta(seconds=30)  # a response still sending bytes this recently may yet complete the clip
+IN_FLIGHT_WAIT_S = 0.25  # how long a page waits for such a response before asking again
+
+
+def database_now(session: Session) -> datetime:
+    """The database's clock: the one clock every app host shares (PostgreSQL's `clock_timestamp()`, SQLite's host).
+
+    Everything that decides watching, answer latency or exclusion is stamped
+    with it, so a host whose own clock is off neither shortens nor blocks a watch.
+    """
+    if session.get_bind().dialect.name == "postgresql":
+        stamped: datetime = session.scalars(select(func.clock_timestamp())).one()
+        return stamped.astimezone(UTC)
+    text: str = session.scalars(select(func.strftime("%Y-%m-%d %H:%M:%f", "now"))).one()
+    return datetime.fromisoformat(text).replace(tzinfo=UTC)
 
 
 @dataclass(frozen=True)
@@ -33,6 +63,14 @@ class WatchRules:
 
     max_events: int
     min_watch_fraction: float  # of the clip's duration, first play to `ended`, on the server's clock
+
+
+@dataclass(frozen=True)
+class ProblemRules:
+    """When a reported playback problem earns the technical-problem code (study.toml [survey])."""
+
+    max_failures: int  # player errors reported on this attempt
+    max_stall_s: float  # from the first stall report of this attempt, on the database's clock
 
 
 @dataclass(frozen=True)
@@ -262,7 +300,7 @@ def stamp_started(session: Session, assignment_id: int, at: datetime | None = No
     session.execute(
         update(Assignment)
         .where(Assignment.id == assignment_id, Assignment.started_at.is_(None))
-        .values(started_at=at or utcnow())
+        .values(started_at=at or database_now(session))
     )
 
 
@@ -299,9 +337,10 @@ def record_event(
     """Log a playback event of the current, shown trial; at most `rules.max_events` per trial.
 
     The first `play` starts the server's watch clock. The first `ended` counts
-    only if this participant's browser fetched the whole clip and at least
+    only if the whole clip was delivered to this participant and at least
     `min_watch_fraction` of its duration passed since that play: otherwise the
-    refusal is logged (`ended-refused`, committed) and answered 409.
+    refusal is logged (`ended-refused`, committed) and answered 409. At the
+    limit the answer is 429 with the way on: `retry_trial`.
     """
     assignment = current_shown(session, participant, clip_id)
     counted = session.execute(
@@ -311,42 +350,125 @@ def record_event(
         .execution_options(synchronize_session=False)
     )
     if counted.rowcount != 1:  # type: ignore[attr-defined]
-        raise Rejected("too-many", f"this trial has reached its limit of {rules.max_events} playback events")
-    now = at or utcnow()
+        raise Rejected(
+            "too-many",
+            f"This video has reached its limit of {rules.max_events} playback events. "
+            "Please press Try again to watch it once more from the start.",
+            retry=True,
+        )
+    now = at or database_now(session)
     if kind == "play":
         assignment.plays += 1
         if assignment.play_started_at is None:
             assignment.play_started_at = now
     if kind == "ended" and assignment.first_ended_at is None:
-        problem = _not_watched(assignment, rules, now)
+        problem = _not_watched(session, assignment, rules, now)
         if problem is not None:
             session.add(
                 Event(assignment_id=assignment.id, kind=REFUSED_ENDED, media_time_s=media_time_s, server_at=now)
             )
             session.commit()
-            raise Rejected("unwatched", problem[0], wait_s=problem[1])
+            raise Rejected(
+                problem[0], problem[1], wait_s=problem[2], retry=problem[0] == "unwatched" and not problem[2]
+            )
         assignment.first_ended_at = now
     session.add(Event(assignment_id=assignment.id, kind=kind, media_time_s=media_time_s, server_at=now))
 
 
-def _not_watched(assignment: Assignment, rules: WatchRules, now: datetime) -> tuple[str, float] | None:
-    """Why an `ended` is not believed (and how many seconds of watching are missing), or None."""
-    if (
-        assignment.media_first_at is None
-        or assignment.media_size is None
-        or assignment.media_bytes < assignment.media_size
-    ):
-        return "The video did not load from the server; please reload the page and watch it again.", 0.0
+def _not_watched(
+    session: Session, assignment: Assignment, rules: WatchRules, now: datetime
+) -> tuple[str, str, float] | None:
+    """Why an `ended` is not believed: the refusal's kind, message and seconds of waiting that may help; or None.
+
+    `loading`: a response is still sending the clip, ask again shortly;
+    `unwatched` with a wait: the watch time is short; without: waiting will
+    not help (the clip was not delivered, or not played).
+    """
+    delivery = delivered(session, assignment.id, now)
+    if not delivery.whole:
+        if delivery.in_flight:
+            return "loading", "The video is still loading; please wait a moment.", IN_FLIGHT_WAIT_S
+        return "unwatched", "The video did not load from the server; please press Try again to load it.", 0.0
     if assignment.play_started_at is None:
-        return "Please press Play and watch the video.", 0.0
+        return "unwatched", "Please press Play and watch the video.", 0.0
     needed_s = rules.min_watch_fraction * assignment.stimulus.duration_s
     watched_s = (now - assignment.play_started_at).total_seconds()
     if watched_s < needed_s:
         return (
+            "unwatched",
             "The video ended sooner than it can at normal speed; please watch it again, at normal speed, to its end.",
-            math.ceil((needed_s - watched_s) * 1000.0) / 1000.0,  # never 0 while refusing: a client waits this long
+            math.ceil(round((needed_s - watched_s) * 1000.0, 6)) / 1000.0,  # never 0 while refusing; no float noise
         )
     return None
+
+
+@dataclass(frozen=True)
+class Delivered:
+    """What the server has sent of an assignment's clip, as the union of its deliveries' ranges."""
+
+    bytes: int  # of the best-covered file
+    size: int | None  # that file's size; None: nothing delivered
+    in_flight: bool  # a response opened within IN_FLIGHT is still sending
+
+    @property
+    def whole(self) -> bool:
+        return self.size is not None and self.bytes >= self.size
+
+
+def delivered(session: Session, assignment_id: int, now: datetime) -> Delivered:
+    """Per file, the union of the byte ranges delivered (never their sum); the best-covered file counts."""
+    rows = session.execute(
+        select(
+            MediaDelivery.fmt,
+            MediaDelivery.size,
+            MediaDelivery.first_byte,
+            MediaDelivery.end_byte,
+            MediaDelivery.opened_at,
+        ).where(MediaDelivery.assignment_id == assignment_id)
+    ).all()
+    ranges: dict[tuple[str, int], list[tuple[int, int]]] = {}
+    in_flight = False
+    for fmt, size, first, end, opened in rows:
+        if end is None:
+            in_flight = in_flight or opened >= now - IN_FLIGHT
+            continue
+        ranges.setdefault((fmt, size), []).append((first, end))
+    best = max(((covered(spans), size) for (_, size), spans in ranges.items()), default=(0, None))
+    return Delivered(best[0], best[1], in_flight)
+
+
+def open_delivery(
+    session: Session, assignment_id: int, fmt: str, size: int, first_byte: int, sender: str, at: datetime
+) -> int:
+    """Record a response about to send bytes [first_byte, ...) of a clip file; returns its id for `close_delivery`."""
+    row = MediaDelivery(
+        assignment_id=assignment_id, fmt=fmt, size=size, first_byte=first_byte, sender=sender, opened_at=at
+    )
+    session.add(row)
+    session.flush()
+    return row.id
+
+
+def close_delivery(session: Session, delivery_id: int, sent: int, at: datetime) -> None:
+    """The response ended having delivered `sent` bytes from its first byte (0: nothing, e.g. closed early)."""
+    session.execute(
+        update(MediaDelivery)
+        .where(MediaDelivery.id == delivery_id, MediaDelivery.end_byte.is_(None))
+        .values(end_byte=MediaDelivery.first_byte + sent, closed_at=at)
+    )
+
+
+def whole_file_delivered(session: Session, assignment_id: int, fmt: str, size: int) -> bool:
+    """Whether this file is already wholly credited (then a request for it need not be recorded)."""
+    spans = session.execute(
+        select(MediaDelivery.first_byte, MediaDelivery.end_byte).where(
+            MediaDelivery.assignment_id == assignment_id,
+            MediaDelivery.fmt == fmt,
+            MediaDelivery.size == size,
+            MediaDelivery.end_byte.is_not(None),
+        )
+    ).all()
+    return covered((first, end) for first, end in spans if end is not None) >= size
 
 
 def media_assignment(session: Session, participant: Participant, token: str) -> Assignment:
@@ -359,33 +481,64 @@ def media_assignment(session: Session, participant: Participant, token: str) -> 
     return assignment
 
 
-def record_media(session: Session, assignment_id: int, sent: int, size: int, at: datetime | None = None) -> None:
-    """Count clip bytes sent (or handed to the proxy to send) for an assignment, on the server's clock."""
-    now = at or utcnow()
-    session.execute(
-        update(Assignment)
-        .where(Assignment.id == assignment_id)
-        .values(
-            media_bytes=Assignment.media_bytes + sent,
-            media_size=size,
-            media_first_at=func.coalesce(Assignment.media_first_at, now),
-        )
-        .execution_options(synchronize_session="fetch")  # a loaded assignment sees the new count
-    )
+def report_problem(
+    session: Session, participant: Participant, clip_id: str, rules: ProblemRules, at: datetime | None = None
+) -> str:
+    """The page gave up on a clip: the participant leaves with the technical-problem code, if the attempt was real.
 
-
-def report_problem(session: Session, participant: Participant, clip_id: str, reason: str) -> None:
-    """The page gave up on a clip that would not play: the participant leaves with the technical-problem code."""
+    Real means the server delivered bytes of the clip to this participant and,
+    since the trial's last retry, either `max_failures` player errors were
+    reported or a stall was reported at least `max_stall_s` ago on the
+    database's clock. Otherwise the refusal is logged (`problem-refused`,
+    committed, for the admin) and answered 409 with the way on: retry, after
+    `wait_s` when only the stall's time is missing. Returns the reason stored.
+    """
     assignment = current_shown(session, participant, clip_id)
-    troubles = session.scalar(
-        select(func.count(Event.id)).where(
-            Event.assignment_id == assignment.id, Event.kind.in_(("error", "stalled", "waiting"))
-        )
+    now = at or database_now(session)
+    since = select(func.coalesce(func.max(Event.id), 0)).where(
+        Event.assignment_id == assignment.id, Event.kind == RETRY
     )
-    if not troubles:
-        raise Rejected("conflict", "no playback problem was reported for this video")
-    session.add(Event(assignment_id=assignment.id, kind="technical-problem", media_time_s=None, server_at=utcnow()))
-    end(participant, f"technical-problem:{reason}")
+    attempt = select(Event.kind, Event.server_at).where(
+        Event.assignment_id == assignment.id, Event.id > since.scalar_subquery()
+    )
+    events = session.execute(attempt).all()
+    errors = sum(kind in ERRORS for kind, _ in events)
+    stalls = [moment for kind, moment in events if kind in STALLS]
+    stalled_s = (now - min(stalls)).total_seconds() if stalls else 0.0
+    reason = None
+    if errors >= rules.max_failures:
+        reason = "error"
+    elif stalls and stalled_s >= rules.max_stall_s:
+        reason = "stalled"
+    got_bytes = delivered(session, assignment.id, now).bytes > 0
+    if reason is not None and got_bytes:
+        session.add(Event(assignment_id=assignment.id, kind="technical-problem", media_time_s=None, server_at=now))
+        end(participant, f"technical-problem:{reason}", now)
+        return reason
+    session.add(Event(assignment_id=assignment.id, kind=REFUSED_PROBLEM, media_time_s=None, server_at=now))
+    session.commit()
+    if not got_bytes:
+        message = "The video did not reach your browser. Please check your connection and press Try again."
+        raise Rejected("unearned", message, retry=True, wait_s=0.0)
+    if stalls and errors < rules.max_failures:
+        wait_s = math.ceil(round((rules.max_stall_s - stalled_s) * 1000.0, 6)) / 1000.0
+        raise Rejected("unearned", "The video is still stuck; please wait a little longer.", retry=True, wait_s=wait_s)
+    message = "The video has not failed often enough to end the study; please press Try again."
+    raise Rejected("unearned", message, retry=True, wait_s=0.0)
+
+
+def retry_trial(session: Session, participant: Participant, clip_id: str, at: datetime | None = None) -> None:
+    """Watch the current trial again from the start: its event limit, failures and stalls are counted afresh.
+
+    The bytes already delivered stay credited; the watch clock restarts with
+    the next play, unless the clip's `ended` was already believed.
+    """
+    assignment = current_shown(session, participant, clip_id)
+    assignment.events = 0
+    if assignment.first_ended_at is None:
+        assignment.play_started_at = None
+    now = at or database_now(session)
+    session.add(Event(assignment_id=assignment.id, kind=RETRY, media_time_s=None, server_at=now))
 
 
 def submit_answer(
@@ -405,7 +558,7 @@ def submit_answer(
         raise Rejected("conflict", "the clip must be watched to its end before answering")
     check = assignment.expected_answer is not None
     confirmed = False if check else check_most_least(answer, rules.most_least_policy)
-    now = at or utcnow()
+    now = at or database_now(session)
     completed, ended = False, None
     try:  # a concurrent duplicate may fail at the flush (PostgreSQL) or at the commit (SQLite)
         session.add(

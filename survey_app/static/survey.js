@@ -5,7 +5,9 @@
 // The server decides whether the clip was watched (it counts the bytes it sent and times play to
 // ended on its own clock); the page only reports. A playback rate other than 1 is undone and
 // reported. A clip that fails to play or stays stuck buffering leads, after the study's limits,
-// to the technical-problem page.
+// to the technical-problem page if the server agrees it delivered the clip and saw the attempt;
+// otherwise, and at any other limit, the page offers "Try again", which watches the trial afresh.
+// Once this clip's end is accepted the next trial's clip is fetched into the browser's cache.
 "use strict";
 (function () {
   const root = document.getElementById("trial");
@@ -19,12 +21,14 @@
   const clipId = root.dataset.clipId;
   const buffering = document.getElementById("buffering");
   const nextClip = document.getElementById("next-clip");
+  const retryButton = document.getElementById("retry");
   const maxFailures = Number(root.dataset.maxFailures);
   const maxStallMs = Number(root.dataset.maxStallS) * 1000;
   let furthest = 0;  // seconds watched so far; seeking beyond it is undone
   let failures = 0;  // playback errors so far
   let stuckSince = null;  // when playback last stopped making progress while it should play
   let stallSent = false;  // this stall was reported as an event
+  let stallAckedAt = null;  // when the server acknowledged this stall: its clock starts no later
   let reported = false;
   let unlocked = false;
   let confirmSame = false;
@@ -36,6 +40,7 @@
     "or reload the page in a minute; your earlier answers are saved.";
 
   const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+  const STALL_REPORT_MS = 1000;  // stuck this long without a waiting event: reported as a stall
 
   async function post(url, body) {
     const started = Date.now();
@@ -80,9 +85,42 @@
     }
   }
 
+  function playable(player) {
+    const sources = [...player.querySelectorAll("source")];
+    return sources.find((source) => player.canPlayType(source.type)) || sources[0];
+  }
+
+  function offerRetry(message) {
+    status.textContent = "";
+    warning.textContent = message;
+    warning.hidden = false;
+    retryButton.hidden = false;
+    retryButton.disabled = false;
+  }
+
+  retryButton.addEventListener("click", async () => {
+    retryButton.disabled = true;
+    const result = await post(root.dataset.retryUrl, {clip_id: clipId});
+    if (result.status !== 200) {
+      showProblem(result);
+      retryButton.disabled = false;
+      return;
+    }
+    try {  // fetch the clip anew, past the browser's cache, so the server sends (and counts) it again
+      const response = await fetch(playable(video).src, {credentials: "same-origin", cache: "reload"});
+      await response.arrayBuffer();
+    } catch (err) {
+      // the reloaded page's player tries again
+    }
+    window.location.reload();
+  });
+
   function sendEvent(kind) {
     const body = {clip_id: clipId, kind: kind, media_time_s: video.currentTime};
-    events = events.then(() => post(root.dataset.eventUrl, body));
+    events = events.then(() => post(root.dataset.eventUrl, body)).then((result) => {
+      if (result.status === 429) offerRetry(result.data.error);  // the trial's event limit: watch it afresh
+      return result;
+    });
     return events;
   }
 
@@ -96,10 +134,20 @@
     const result = await post(root.dataset.problemUrl, {clip_id: clipId, reason: reason});
     if (result.status === 200) {
       window.location.assign(result.data.next);
-    } else {
-      reported = false;
-      showProblem(result);
+      return;
     }
+    if (result.status === 409 && result.data.kind === "unearned" && result.data.wait_s > 0) {
+      await sleep(result.data.wait_s * 1000);  // the server's clock has not yet seen the whole stall
+      reported = false;
+      reportProblem(reason);
+      return;
+    }
+    if (result.status === 409 && result.data.retry) {
+      offerRetry(result.data.error);
+      return;
+    }
+    reported = false;
+    showProblem(result);
   }
 
   function stuck(kind) {
@@ -107,7 +155,9 @@
     if (stuckSince === null) stuckSince = Date.now();
     if (!stallSent) {
       stallSent = true;
-      sendEvent(kind);
+      sendEvent(kind).then((result) => {
+        if (result.status === 200 && stuckSince !== null && stallAckedAt === null) stallAckedAt = Date.now();
+      });
     }
   }
 
@@ -115,6 +165,7 @@
     buffering.hidden = true;
     stuckSince = null;
     stallSent = false;
+    stallAckedAt = null;
   }
 
   function failed() {
@@ -145,10 +196,10 @@
   const sources = video.querySelectorAll("source");
   if (sources.length) sources[sources.length - 1].addEventListener("error", failed);  // every source failed
   setInterval(() => {
-    if (stuckSince === null || reported || Date.now() - stuckSince <= maxStallMs) return;
-    if (!stallSent) stuck("stalled");  // e.g. no data at all: no waiting event came
-    events.then(() => reportProblem("stalled"));  // after the server has the stall
-  }, 1000);
+    if (stuckSince === null || reported) return;
+    if (!stallSent && Date.now() - stuckSince > STALL_REPORT_MS) stuck("stalled");  // no data, no waiting event
+    if (stallAckedAt !== null && Date.now() - stallAckedAt >= maxStallMs) reportProblem("stalled");
+  }, 250);
   let rateReported = false;  // once per page: an extension may fight the reset many times a second
   video.addEventListener("ratechange", () => {
     if (video.playbackRate !== 1) {
@@ -175,29 +226,38 @@
       sendEvent("seek-blocked");
     }
   });
-  video.addEventListener("ended", async () => {
-    playButton.textContent = "Replay";
-    playButton.disabled = false;
-    furthest = video.duration;
-    if (unlocked) return;
-    stuckSince = null;
+  async function reportEnded() {
     const result = await sendEvent("ended");
     if (result.status === 200) {
       unlocked = true;
       setEnabled(true);
       document.getElementById("watch-hint").hidden = true;
       warning.hidden = true;
-      if (nextClip) {  // load the next video while this one is answered
-        nextClip.preload = "auto";
-        nextClip.load();
+      if (nextClip) {  // into the browser's cache while this one is answered: the next page plays it from there
+        fetch(playable(nextClip).src, {credentials: "same-origin"})
+          .then((response) => response.arrayBuffer())
+          .catch(() => {});  // the next page loads it itself
       }
-    } else {
+    } else if (result.status === 409 && result.data.kind === "loading") {
+      await sleep(result.data.wait_s * 1000);  // the server is still sending the clip
+      reportEnded();
+    } else if (result.status !== 429) {  // at the event limit the retry is already offered
       showProblem(result);
       if (result.status === 409 && result.data.kind === "unwatched") {
         furthest = 0;  // watch it again, from the start
         continueLink.hidden = true;
+        if (result.data.retry) offerRetry(result.data.error);
       }
     }
+  }
+
+  video.addEventListener("ended", () => {
+    playButton.textContent = "Replay";
+    playButton.disabled = false;
+    furthest = video.duration;
+    if (unlocked) return;
+    stuckSince = null;
+    reportEnded();
   });
 
   form.addEventListener("change", () => {

@@ -307,7 +307,15 @@ def participant_page_data(html: str) -> dict[str, str]:
 
 
 class Visitor(SurveyParticipant):
-    """A browser without JavaScript on the in-process app: follows the pages, keeps the cookies."""
+    """A browser without JavaScript on the in-process app: follows the pages, keeps the cookies.
+
+    Where the server says to wait before it believes an `ended`, an in-process
+    app's database clock is advanced (`app` given) instead of sleeping.
+    """
+
+    def __init__(self, http: httpx.Client, retry_for_s: float = 60.0, app: Flask | None = None) -> None:
+        super().__init__(http, retry_for_s)
+        self.wait = app.extensions["spinestudy"]["clock"].advance if app is not None else time.sleep
 
     def enter(self, **params: str) -> httpx.Response:
         return self.request("GET", "/", params=params)
@@ -327,7 +335,7 @@ class Visitor(SurveyParticipant):
         )
         ended = self.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
         while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:
-            time.sleep(ended.json()["wait_s"])
+            self.wait(ended.json()["wait_s"])
             ended = self.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
         assert ended.status_code == 200, ended.text
 
@@ -364,7 +372,7 @@ def visitor(app: Flask) -> Iterator[Callable[..., Visitor]]:
             headers={"User-Agent": user_agent},
         )
         clients.append(http)
-        return Visitor(http, retry_for_s=0)
+        return Visitor(http, retry_for_s=0, app=app)
 
     yield make
     for http in clients:

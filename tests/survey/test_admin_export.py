@@ -46,7 +46,7 @@ def visitor_factory(app: Flask):
         http = httpx.Client(
             transport=httpx.WSGITransport(app=app, remote_addr=remote_addr), base_url="http://testserver"
         )
-        return Visitor(http, retry_for_s=0)
+        return Visitor(http, retry_for_s=0, app=app)
 
     return make
 

@@ -255,7 +255,7 @@ def test_page_loads_do_not_wait_for_sqlite_writers(stimuli, tmp_path) -> None:
     path = tmp_path / "locked.db"
     app = create_app(SurveyConfig(f"sqlite:///{path}", stimuli, stimuli / "study.toml"))
     with httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://t") as http:
-        me = Visitor(http, retry_for_s=0)
+        me = Visitor(http, retry_for_s=0, app=app)
         me.start("lock1")
         clip = SOURCE.search(me.request("GET", "/trial").text).group(1)
         me.request("GET", clip)  # the first download is counted (a short write); later ones only read

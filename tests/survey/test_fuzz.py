@@ -105,7 +105,7 @@ def people(fuzz_app: Flask) -> Iterator[dict[str, Visitor]]:
 
     def client() -> Visitor:
         http = httpx.Client(transport=httpx.WSGITransport(app=fuzz_app), base_url="http://testserver")
-        return Visitor(http, retry_for_s=0)
+        return Visitor(http, retry_for_s=0, app=fuzz_app)
 
     made = {name: client() for name in ("participant", "pending", "admin", "stranger")}
     made["participant"].start("fuzz-participant")

@@ -102,7 +102,7 @@ def client(app: Flask, remote_addr: str = "127.0.0.1", headers: dict[str, str] |
         base_url="http://testserver",
         headers=headers or {},
     )
-    return Visitor(http, retry_for_s=0)
+    return Visitor(http, retry_for_s=0, app=app)
 
 
 # --- input that used to give 500 --------------------------------------------------------------

@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import json
 import shutil
-import time
 from datetime import timedelta
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from sqlalchemy import select, update
 from survey_app import credentials
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
+from survey_app.context import DatabaseClock
 from survey_app.models import Assignment, Event, Participant, utcnow
 from survey_app.review import CODEBOOK
 from survey_app.simulate import SOURCE, checked_answer
@@ -67,7 +67,14 @@ def make_app(stimuli: Path, tmp_path: Path):
 
 
 def client(app: Flask) -> Visitor:
-    return Visitor(httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver"), retry_for_s=0)
+    return Visitor(
+        httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver"), retry_for_s=0, app=app
+    )
+
+
+def clock(app: Flask) -> DatabaseClock:
+    """The app's reading of the database's clock: advanced instead of sleeping."""
+    return app.extensions["spinestudy"]["clock"]
 
 
 def rows(app: Flask, model: type, **where: object) -> list:
@@ -103,7 +110,7 @@ def test_a_client_that_never_fetches_the_clips_cannot_get_the_completion_code(ma
     bot = client(app)
     page = start(bot, "bot1")
     assert event(bot, page["clip-id"], "play").status_code == 200
-    time.sleep(2.1)  # longer than the clip: only the missing download gives it away
+    clock(app).advance(2.1)  # longer than the clip: only the missing download gives it away
     refused = event(bot, page["clip-id"], "ended")
     assert (
         refused.status_code == 409
@@ -127,13 +134,17 @@ def test_ended_counts_only_after_the_clip_could_have_played_at_normal_speed(make
     page = start(me, "fast1")
     html = me.request("GET", "/trial").text
     me.request("GET", SOURCE.search(html).group(1))  # the whole clip
+    with app.extensions["spinestudy"]["sessions"]() as session:
+        clock(app).stop(session)  # from here on the clock moves only when the test says
     assert event(me, page["clip-id"], "play").status_code == 200
-    time.sleep(0.2)  # a 16x playback rate: the 2 s clip "ends" after 0.13 s
+    clock(app).advance(0.2)  # a 16x playback rate: the 2 s clip "ends" after 0.13 s
     early = event(me, page["clip-id"], "ended")
     assert early.status_code == 409 and "normal speed" in early.json()["error"]
-    assert 1.4 < early.json()["wait_s"] < 1.7
+    assert early.json()["wait_s"] == pytest.approx(1.6, abs=0.001)  # 0.9 x 2 s needed, 0.2 s watched
     assert me.post_json("/api/answer", answer_body(page)).status_code == 409
-    time.sleep(early.json()["wait_s"])
+    clock(app).advance(1.5)
+    assert event(me, page["clip-id"], "ended").json()["wait_s"] == pytest.approx(0.1, abs=0.001)
+    clock(app).advance(0.1)
     assert event(me, page["clip-id"], "ended").status_code == 200
     assert me.post_json("/api/answer", answer_body(page)).status_code == 200
 
@@ -178,7 +189,7 @@ def test_part_of_the_clip_is_not_enough(make_app) -> None:
     page = start(me, "partial1")
     me.request("GET", SOURCE.search(me.request("GET", "/trial").text).group(1), headers={"Range": "bytes=0-99"})
     event(me, page["clip-id"], "play")
-    time.sleep(1.9)
+    clock(app).advance(1.9)
     assert event(me, page["clip-id"], "ended").status_code == 409
 
 
@@ -195,7 +206,7 @@ def test_production_media_is_authorised_by_the_app_and_sent_by_the_proxy(make_ap
     else:
         assert handed.headers[header].endswith(f"/clips/{page['clip-id']}.webm")
     event(me, page["clip-id"], "play")
-    time.sleep(1.85)
+    clock(app).advance(1.85)
     assert event(me, page["clip-id"], "ended").status_code == 200  # the bytes handed over were counted
     other = client(app)
     start(other, f"proxy-other-{sender}")
@@ -212,9 +223,14 @@ def test_a_clip_that_fails_leads_to_the_technical_problem_code_and_leaves_balanc
     me = client(app)
     page = start(me, "broken1")
     unfounded = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "error"})
-    assert unfounded.status_code == 409  # no playback problem was reported
-    for _ in range(3):
+    assert unfounded.status_code == 409 and unfounded.json()["retry"]  # no playback problem was reported
+    for _ in range(3):  # max_playback_failures = 3
         assert event(me, page["clip-id"], "error").status_code == 200
+    no_bytes = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "error"})
+    assert no_bytes.status_code == 409 and no_bytes.json()["kind"] == "unearned" and no_bytes.json()["retry"]
+    assert "did not reach your browser" in no_bytes.json()["error"]
+    url = SOURCE.search(me.request("GET", "/trial").text).group(1)
+    assert me.request("GET", url, headers={"Range": "bytes=0-99"}).status_code == 206  # some of the clip arrived
     reported = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "error"})
     assert reported.status_code == 200 and reported.json()["next"] == "/technical-problem"
     ending = me.request("GET", "/trial")
@@ -410,7 +426,7 @@ def test_without_the_download_ended_is_refused_on_both_databases(app, visitor) -
     bot = visitor()
     page = bot.start("bot-both")
     event(bot, page["clip-id"], "play")
-    time.sleep(0.2)  # well past this study's 0.05 x 2 s
+    clock(app).advance(0.2)  # well past this study's 0.05 x 2 s
     assert event(bot, page["clip-id"], "ended").json()["kind"] == "unwatched"
     assert bot.post_json("/api/answer", answer_body(page)).status_code == 409
 
