@@ -474,3 +474,69 @@ def test_trap_triads_from_the_manifest_are_checked_by_their_broken_robot(stimuli
             assert attention_results(session)[person.id] == (2, 1)
     finally:
         app.extensions["spinestudy"]["engine"].dispose()
+
+
+# --- every limit has a way on -----------------------------------------------------------------
+
+
+def test_the_event_limit_offers_the_trial_again_and_the_participant_finishes(make_app) -> None:
+    app = make_app({"max_events_per_trial": 10})
+    me = client(app)
+    page = start(me, "limited1")
+    for _ in range(10):
+        assert event(me, page["clip-id"], "pause").status_code == 200
+    limited = event(me, page["clip-id"], "play")
+    assert limited.status_code == 429 and limited.json()["retry"] and "Try again" in limited.json()["error"]
+    assert me.post_json("/api/answer", answer_body(page)).status_code == 409  # not watched: the answer waits
+    again = me.post_json("/api/retry", {"clip_id": page["clip-id"]})
+    assert again.status_code == 200 and again.json()["next"] == "/trial"
+    me.watch(page["clip-id"])  # the limit counts afresh
+    assert me.post_json("/api/answer", answer_body(page)).status_code == 200
+    person = rows(app, Participant, participant_key="limited1")[0]
+    kinds = [
+        e.kind for a in rows(app, Assignment, participant_id=person.id) for e in rows(app, Event, assignment_id=a.id)
+    ]
+    assert kinds.count("retry") == 1  # the admin sees the attempt
+
+
+def test_a_stall_earns_the_technical_problem_code_only_after_max_stall_s_on_the_server_clock(make_app) -> None:
+    app = make_app({"max_stall_s": 20.0})
+    me = client(app)
+    page = start(me, "stalled1")
+    url = SOURCE.search(me.request("GET", "/trial").text).group(1)
+    me.request("GET", url, headers={"Range": "bytes=0-999"})  # the clip began to arrive, then stopped
+    assert event(me, page["clip-id"], "play").status_code == 200
+    assert event(me, page["clip-id"], "waiting").status_code == 200
+    clock(app).advance(12.0)
+    early = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "stalled"})
+    assert early.status_code == 409 and early.json()["kind"] == "unearned"
+    assert early.json()["wait_s"] == pytest.approx(8.0, abs=0.01)  # the page asks again after this
+    clock(app).advance(early.json()["wait_s"])
+    reported = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "stalled"})
+    assert reported.status_code == 200
+    assert rows(app, Participant, participant_key="stalled1")[0].ended_reason == "technical-problem:stalled"
+
+
+def test_a_retry_counts_failures_afresh_and_a_problem_without_bytes_is_shown_to_the_admin(make_app) -> None:
+    app = make_app({"max_playback_failures": 2})
+    with app.extensions["spinestudy"]["sessions"]() as session:
+        credentials.set_admin_password(session, PASSWORD)
+    me = client(app)
+    page = start(me, "retried1")
+    for _ in range(2):
+        event(me, page["clip-id"], "error")
+    refused = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "error"})
+    assert refused.status_code == 409 and refused.json()["retry"]  # nothing of the clip was delivered
+    assert me.post_json("/api/retry", {"clip_id": page["clip-id"]}).status_code == 200
+    me.request("GET", SOURCE.search(me.request("GET", "/trial").text).group(1))
+    event(me, page["clip-id"], "error")
+    one = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "error"})
+    assert one.status_code == 409  # one failure since the retry, two needed
+    event(me, page["clip-id"], "error")
+    assert me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "error"}).status_code == 200
+    admin = client(app)
+    admin.request("GET", "/admin/login")
+    admin.post_form("/admin/login", {"password": PASSWORD})
+    logged = pd.DataFrame(admin.request("GET", "/admin/export/events.json").json())
+    mine = logged[logged.participant_id == "retried1"]
+    assert list(mine.kind).count("problem-refused") == 2 and "technical-problem" in set(mine.kind)
