@@ -258,8 +258,14 @@ def instructions() -> Any:
     if (elsewhere := _elsewhere(participant)) is not None:
         return elsewhere
     assert participant is not None
-    checks = sum(a.expected_answer is not None for a in store.open_assignments(db(), participant.id))
-    return render_template("instructions.html", trials=store.trial_count(db(), participant.id), checks=checks)
+    upcoming = store.open_assignments(db(), participant.id)
+    checks = sum(a.expected_answer is not None for a in upcoming)
+    return render_template(
+        "instructions.html",
+        trials=store.trial_count(db(), participant.id),
+        checks=checks,
+        practice_sources=media_sources(upcoming[0]),  # fetched while the instructions are read
+    )
 
 
 @bp.get("/start-practice")

@@ -85,11 +85,6 @@
     }
   }
 
-  function playable(player) {
-    const sources = [...player.querySelectorAll("source")];
-    return sources.find((source) => player.canPlayType(source.type)) || sources[0];
-  }
-
   function offerRetry(message) {
     status.textContent = "";
     warning.textContent = message;
@@ -107,7 +102,7 @@
       return;
     }
     try {  // fetch the clip anew, past the browser's cache, so the server sends (and counts) it again
-      const response = await fetch(playable(video).src, {credentials: "same-origin", cache: "reload"});
+      const response = await fetch(window.playableSource(video).src, {credentials: "same-origin", cache: "reload"});
       await response.arrayBuffer();
     } catch (err) {
       // the reloaded page's player tries again
@@ -233,11 +228,7 @@
       setEnabled(true);
       document.getElementById("watch-hint").hidden = true;
       warning.hidden = true;
-      if (nextClip) {  // into the browser's cache while this one is answered: the next page plays it from there
-        fetch(playable(nextClip).src, {credentials: "same-origin"})
-          .then((response) => response.arrayBuffer())
-          .catch(() => {});  // the next page loads it itself
-      }
+      if (nextClip) window.preloadClip(nextClip);  // while this one is answered: the next page plays it from the cache
     } else if (result.status === 409 && result.data.kind === "loading") {
       await sleep(result.data.wait_s * 1000);  // the server is still sending the clip
       reportEnded();

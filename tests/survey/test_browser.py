@@ -17,8 +17,11 @@ from pathlib import Path
 
 import pytest
 from playwright.sync_api import Browser, Page, expect, sync_playwright
+from sqlalchemy import select
 
 from survey_app.config import SurveyConfig
+from survey_app.db import make_engine, session_factory
+from survey_app.models import Assignment, MediaDelivery, Participant
 from survey_app.simulate import checked_answer
 from tests.survey.conftest import REPO, SCREENSHOT_CLIP_ENV, STUDY_TOML, Server
 
@@ -250,22 +253,151 @@ def returned_to_prolific(context: object) -> list[str]:
     return seen
 
 
+def entered(server: Server, browser: Browser, pid: str, media=None) -> tuple[object, Page]:  # type: ignore[no-untyped-def]
+    """Consented and on the instructions page (which fetches the practice clip), `media` routing every clip request."""
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    if media is not None:
+        context.route("**/media/**", media)
+    page = context.new_page()
+    page.goto(f"{server.url}/?PROLIFIC_PID={pid}&STUDY_ID=S&SESSION_ID=X")
+    page.click("#accept")
+    page.wait_for_url("**/instructions")
+    return context, page
+
+
+def trouble_route(trouble: str, delivered: bool):  # type: ignore[no-untyped-def]
+    """A clip request that fails (`broken`) or never answers (`stalled`), after the server sent the clip or not."""
+
+    def handle(route) -> None:  # type: ignore[no-untyped-def]
+        if delivered:
+            route.fetch()  # the server sends the whole clip (and credits it); the browser never gets it intact
+        if trouble == "broken":
+            if delivered:
+                route.fulfill(status=200, content_type="video/webm", body=b"\x1a\x45\xdf\xa3" + b"\x00" * 4096)
+            else:
+                route.abort()
+        # stalled: no answer at all
+
+    return handle
+
+
 @pytest.mark.parametrize("trouble", ["broken", "stalled"])
-def test_a_clip_that_will_not_play_reaches_the_technical_problem_code(
+def test_a_clip_the_server_sent_that_will_not_play_reaches_the_technical_problem_code(
     server: Server, browser: Browser, trouble: str
 ) -> None:
-    context, page = start_trials(server, browser, f"browser-{trouble}")
+    context, page = entered(server, browser, f"browser-{trouble}", trouble_route(trouble, delivered=True))
     seen = returned_to_prolific(context)
-    # the next video's files: refused outright, or never answered (stuck buffering)
-    context.route("**/media/**", (lambda route: route.abort()) if trouble == "broken" else (lambda route: None))  # type: ignore[attr-defined]
-    page.reload()
+    page.click("#start-practice")
     page.click("#play")
     expect(page.locator("#buffering")).to_be_visible(timeout=10_000)
-    page.wait_for_url("**/technical-problem", timeout=20_000)
+    page.wait_for_url("**/technical-problem", timeout=30_000)
     expect(page.locator("#code")).to_have_text("TECH-88")
     page.wait_for_url(f"{PROLIFIC}/**", timeout=10_000)
     assert seen == [f"{PROLIFIC}/submissions/complete?cc=TECH-88"]
     context.close()
+
+
+@pytest.mark.parametrize("trouble", ["broken", "stalled"])
+def test_a_clip_that_never_arrived_offers_a_retry_not_the_code_and_the_retry_goes_on(
+    server: Server, browser: Browser, trouble: str
+) -> None:
+    """Failures or a stall with no bytes of the clip delivered: the page offers Try again, which works."""
+    context, page = entered(server, browser, f"browser-unearned-{trouble}", trouble_route(trouble, delivered=False))
+    page.click("#start-practice")
+    page.click("#play")
+    expect(page.locator("#retry")).to_be_visible(timeout=30_000)
+    expect(page.locator("#warning")).to_contain_text("did not reach your browser")
+    assert page.url.endswith("/trial")
+    context.unroute("**/media/**")  # type: ignore[attr-defined]
+    page.click("#retry")
+    page.wait_for_load_state("load")
+    expect(page.locator("#retry")).to_be_hidden()
+    watch_to_end(page)
+    answer(page, "L", "R", "L")
+    submit_and_wait(page)
+    expect(page.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
+    context.close()
+
+
+def test_the_event_limit_offers_the_trial_again_in_chromium(server: Server, browser: Browser) -> None:
+    """A trial's 30 events used up (here by a script): Play is refused, Try again starts the trial afresh."""
+    context, page = start_practice(server, browser, "browser-limit")
+    page.evaluate("""async () => {
+        const csrf = document.querySelector('meta[name="csrf-token"]').content;
+        const clip = document.getElementById('trial').dataset.clipId;
+        for (let i = 0; i < 30; i++) {
+            await fetch('/api/event', {method: 'POST', credentials: 'same-origin',
+                headers: {'Content-Type': 'application/json', 'X-CSRFToken': csrf},
+                body: JSON.stringify({clip_id: clip, kind: 'pause', media_time_s: 0})});
+        }
+    }""")
+    page.click("#play")
+    expect(page.locator("#retry")).to_be_visible(timeout=10_000)
+    expect(page.locator("#warning")).to_contain_text("limit of 30 playback events")
+    page.evaluate("document.getElementById('clip').pause()")
+    page.click("#retry")
+    page.wait_for_load_state("load")
+    expect(page.locator("#retry")).to_be_hidden()
+    watch_to_end(page)
+    answer(page, "L", "R", "L")
+    submit_and_wait(page)
+    expect(page.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
+    context.close()
+
+
+LOADING_WATCH = """() => {
+    window.__loadingShown = false;
+    document.addEventListener('DOMContentLoaded', () => {
+        const notice = document.getElementById('buffering');
+        if (!notice) return;
+        new MutationObserver(() => { if (!notice.hidden) window.__loadingShown = true; })
+            .observe(notice, {attributes: true, attributeFilter: ['hidden']});
+    });
+}"""
+
+
+# a link with some latency and a bounded rate (loopback answers faster than any participant's network)
+NETWORK = {"offline": False, "latency": 100, "downloadThroughput": 1_000_000, "uploadThroughput": 1_000_000}
+
+
+def test_the_next_clip_is_preloaded_so_the_loading_notice_shows_on_at_most_1_of_20_clips(
+    server: Server, browser: Browser
+) -> None:
+    """Each clip is fetched before its trial (the practice's while the instructions are read, each next one while
+    the current one is answered), so its page plays it from the browser's cache without waiting for the network."""
+    clips, shown = 0, 0
+    participant = 0
+    while clips < 20:
+        context, page = entered(server, browser, f"browser-preload-{participant}")
+        cdp = page.context.new_cdp_session(page)
+        cdp.send("Network.enable")
+        cdp.send("Network.emulateNetworkConditions", NETWORK)
+        page.add_init_script(f"({LOADING_WATCH})()")
+        page.wait_for_function("document.getElementById('next-clip').dataset.preloaded === 'done'")  # reading
+        page.click("#start-practice")
+        while clips < 20 and page.locator("#trial").count():
+            watch_to_end(page)
+            clips += 1
+            shown += page.evaluate("window.__loadingShown")
+            if page.locator("#instruction").count():
+                answer_check(page)
+            else:
+                answer(page, "L", "R", "M")
+            submit_and_wait(page)
+        context.close()
+        participant += 1
+    assert shown <= 1, f"the loading notice showed on {shown} of {clips} clips"
+    engine = make_engine(server.config.database_url)
+    with session_factory(engine, "read")() as session:  # every clip reached the server before its trial began
+        rows = session.execute(
+            select(Assignment.started_at, MediaDelivery.opened_at, MediaDelivery.end_byte, MediaDelivery.size)
+            .join(MediaDelivery, MediaDelivery.assignment_id == Assignment.id)
+            .join(Participant, Assignment.participant_id == Participant.id)
+            .where(Participant.participant_key.startswith("browser-preload-"), Assignment.started_at.is_not(None))
+        ).all()
+    engine.dispose()
+    assert len(rows) >= clips
+    assert all(opened < began and end == size for began, opened, end, size in rows)  # played from the cache
 
 
 def test_a_playback_rate_of_16_is_undone_and_refused(server: Server, browser: Browser) -> None:
