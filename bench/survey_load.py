@@ -6,8 +6,12 @@ once (consent, screen check, practice, trials), so the load is bounded. By
 default participants behave like people: they start within the first
 `--ramp-s` seconds, watch each clip for `--watch-s` seconds (the study's
 clip length) and take a moment to answer; `--no-pace` makes them fire requests back to back (a throughput test).
-Prints answers per second, answer latency p50/p99, errors and lost answers
-(acknowledged by the server but not in the database).
+Every participant downloads every clip in full from its per-assignment URL
+(the server believes an `ended` only for a clip it delivered whole), through the
+gunicorn workers (`SPINESTUDY_MEDIA_SENDER=app`). Prints answers per second,
+answer latency p50/p99 as the clients saw it and as gunicorn measured it, the
+megabytes of clips downloaded, errors and lost answers (acknowledged by the
+server but not in the database).
 
     .venv/bin/python bench/survey_load.py --participants 200
 """
@@ -140,12 +144,14 @@ def bench(backend: str, database_url: str, stimuli: Path, args: argparse.Namespa
     served_ms = server_answer_ms(access_log)
     answers = sum(len(o.acknowledged) for o in outcomes)
     errors = sum(o.errors for o in outcomes)
+    downloaded_mb = sum(o.downloaded_bytes for o in outcomes) / 1e6
     print(
         f"{backend:10s} participants={args.participants} workers={args.workers}x{args.threads} "
         f"answers={answers} answers/s={answers / wall_s:.0f} "
         f"p50={np.percentile(latencies_ms, 50):.1f}ms p99={np.percentile(latencies_ms, 99):.1f}ms "
         f"(in server p50={np.percentile(served_ms, 50):.1f}ms p99={np.percentile(served_ms, 99):.1f}ms) "
         f"errors={errors} lost={lost_answers(database_url, outcomes)} completed={sum(o.completed for o in outcomes)} "
+        f"clips-downloaded={downloaded_mb:.1f}MB "
         f"wall={wall_s:.1f}s paced={args.pace} load-average={os.getloadavg()[0]:.1f}",
         flush=True,
     )

@@ -64,6 +64,7 @@ class Outcome:
     participant_id: str
     acknowledged: dict[str, tuple[str, str, str]] = field(default_factory=dict)  # clip_id -> choices
     latencies_s: list[float] = field(default_factory=list)  # of answer POSTs
+    downloaded_bytes: int = 0  # of clips, every byte read from the server
     errors: int = 0  # unexpected 4xx/5xx answers (a retried network failure is not one)
     problems: list[str] = field(default_factory=list)  # what each error was
     completed: bool = False
@@ -149,6 +150,7 @@ def take_part(
         source = SOURCE.search(page.text)
         if source:  # the video element's preload
             video = me.request("GET", source.group(1))
+            outcome.downloaded_bytes += len(video.content)
             if video.status_code != 200:
                 outcome.unexpected(f"video {clip_id}", video)
         time.sleep(PAGE_LOAD_S if pace else 0.0)

@@ -224,3 +224,29 @@ def test_a_connection_closed_after_the_headers_is_credited_only_what_its_socket_
             time.sleep(accepted.json()["wait_s"])
             accepted = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
         assert accepted.status_code == 200, accepted.text
+
+
+# --- bad input to what this adds ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("skew", ["soon", "nan", "inf", "90000", ""])
+def test_a_clock_skew_that_is_not_seconds_within_a_day_is_refused_in_one_line(
+    monkeypatch: pytest.MonkeyPatch, skew: str
+) -> None:
+    from spinestudy.errors import SpineStudyError
+
+    monkeypatch.setenv("SPINESTUDY_CLOCK_SKEW_S", skew)
+    with pytest.raises(SpineStudyError, match=r"^SPINESTUDY_CLOCK_SKEW_S must be seconds \(within a day\), not "):
+        SurveyConfig.from_env()
+
+
+def test_a_retry_is_refused_for_anything_but_the_current_shown_trial(app: Flask) -> None:
+    me, clip_id, _url = started(app, f"retry-bad-{os.urandom(3).hex()}")
+    assert me.post_json("/api/retry", {"clip_id": clip_id, "extra": 1}).status_code == 400
+    assert me.post_json("/api/retry", {"clip_id": "no-such-clip"}).status_code == 404
+    assert me.post_json("/api/retry", {}).status_code == 400
+    later = next(c for c in ("walk-foot-stiffness-v0", "walk-foot-stiffness-v1") if c != clip_id)
+    assert me.post_json("/api/retry", {"clip_id": later}).status_code in (403, 409)  # not assigned, or not current
+    stranger = Visitor(httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver"), 0, app=app)
+    assert stranger.post_json("/api/retry", {"clip_id": clip_id}).status_code in (400, 403)  # no session, no CSRF
+    assert me.post_json("/api/retry", {"clip_id": clip_id}).status_code == 200

@@ -89,8 +89,9 @@ KILLS_AT = (150, 350, 550)  # stored answers at which the whole server is SIGKIL
 def test_two_hundred_participants_through_three_sigkills_lose_and_double_nothing(
     server: Server, survey_config: SurveyConfig
 ) -> None:
-    """200 concurrent participants, a third of answers re-posted (retries and stale pages), three SIGKILLs of
-    gunicorn's master and workers mid-load: every acknowledged answer is stored exactly once."""
+    """200 concurrent participants who download every clip in full, a third of answers re-posted (retries and
+    stale pages), three SIGKILLs of gunicorn's master and workers mid-load: every acknowledged answer is stored
+    exactly once (and the server believed each `ended` only for a clip it delivered whole)."""
     engine = make_engine(survey_config.database_url)
     results: list[Outcome] = []
     load = threading.Thread(target=lambda: results.extend(run_participants(server.url, "kill", PARTICIPANTS, 0.3)))
@@ -114,6 +115,8 @@ def test_two_hundred_participants_through_three_sigkills_lose_and_double_nothing
     assert not load.is_alive()
     assert all(o.completed for o in results)
     assert sum(o.errors for o in results) == 0, [problem for o in results for problem in o.problems]
+    smallest = min(path.stat().st_size for path in (survey_config.stimuli_dir / "clips").glob("*.webm"))
+    assert all(o.downloaded_bytes >= 4 * smallest for o in results)  # every clip read in full from the server
     acknowledged = sum(len(o.acknowledged) for o in results)
     assert stored_at_kills[-1] < acknowledged == PARTICIPANTS * 4  # practice + 3 trials each; killed mid-load
     assert_each_acknowledged_answer_stored_once(results, stored_answers(survey_config.database_url, "kill"))
