@@ -45,6 +45,7 @@ USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Ge
 
 ChoiceFn = Callable[[str], tuple[str, str, str, str]]  # clip_id -> most, least, interact, reason
 PaceFn = Callable[[str], "Pace"]
+RETRIES = 2  # times a participant presses Try again on a clip the server says it did not deliver
 OFFLINE_EVENT_LIMIT = 2**31 - 1  # simulate_db writes its own events; the per-trial cap guards the web API
 
 
@@ -148,21 +149,23 @@ def take_part(
         clip_id, key = TRIAL.search(page.text).groups()  # type: ignore[union-attr]
         watching = pace(clip_id) if pace else Pace(0, 0.0, 0.0)
         source = SOURCE.search(page.text)
-        if source:  # the video element's preload
-            video = me.request("GET", source.group(1))
-            outcome.downloaded_bytes += len(video.content)
-            if video.status_code != 200:
-                outcome.unexpected(f"video {clip_id}", video)
+        download(me, outcome, clip_id, source.group(1) if source else None)  # the video element's preload
         time.sleep(PAGE_LOAD_S if pace else 0.0)
         for _ in range(1 + watching.replays):
-            played = me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0})
-            if played.status_code != 200:
-                outcome.unexpected(f"play {clip_id}", played)
-            time.sleep(watching.watch_s / (1 + watching.replays))
-            ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
-            while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:  # the server's clock says: not yet
-                time.sleep(ended.json()["wait_s"])
+            for attempt in range(1 + RETRIES):
+                played = me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0})
+                if played.status_code != 200:
+                    outcome.unexpected(f"play {clip_id}", played)
+                time.sleep(watching.watch_s / (1 + watching.replays))
                 ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
+                while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:  # the server says: not yet
+                    time.sleep(ended.json()["wait_s"])
+                    ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
+                if ended.status_code == 200 or attempt == RETRIES or not ended.json().get("retry"):
+                    break
+                # the server never finished sending the clip (e.g. killed mid-response): Try again, as the page does
+                me.post_json("/api/retry", {"clip_id": clip_id})
+                download(me, outcome, clip_id, source.group(1) if source else None)
             if ended.status_code != 200:
                 outcome.unexpected(f"ended {clip_id}", ended)
         time.sleep(watching.latency_s)
@@ -195,6 +198,16 @@ def take_part(
         page = me.request("GET", next_page)
     outcome.completed = page.url.path == "/complete"
     return outcome
+
+
+def download(me: Participant, outcome: Outcome, clip_id: str, url: str | None) -> None:
+    """Read a clip in full from its per-assignment URL, as the browser's player does."""
+    if url is None:
+        return
+    video = me.request("GET", url)
+    outcome.downloaded_bytes += len(video.content)
+    if video.status_code != 200:
+        outcome.unexpected(f"video {clip_id}", video)
 
 
 def checked_answer(page: str, trap_panel: str | None) -> tuple[str, str, str, str] | None:

@@ -40,7 +40,7 @@ REFUSED_PROBLEM = "problem-refused"  # logged when a technical problem is report
 RETRY = "retry"  # the participant starts the trial's watching again (a limit reached, a problem not earned)
 ERRORS = ("error",)
 STALLS = ("stalled", "waiting")
-IN_FLIGHT = timedelta(seconds=30)  # a response still sending bytes this recently may yet complete the clip
+IN_FLIGHT = timedelta(seconds=10)  # a response opened this recently and still sending may yet complete the clip
 IN_FLIGHT_WAIT_S = 0.25  # how long a page waits for such a response before asking again
 
 
