@@ -297,6 +297,17 @@ def test_a_clip_the_server_sent_that_will_not_play_reaches_the_technical_problem
     context.close()
 
 
+def retry_and_finish_the_practice(page: Page) -> None:
+    """Press Try again; the practice trial starts afresh, plays, and its answer moves on to the first video."""
+    page.click("#retry")
+    page.wait_for_load_state("load")
+    expect(page.locator("#retry")).to_be_hidden()
+    watch_to_end(page)
+    answer(page, "L", "R", "L")
+    submit_and_wait(page)
+    expect(page.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
+
+
 @pytest.mark.parametrize("trouble", ["broken", "stalled"])
 def test_a_clip_that_never_arrived_offers_a_retry_not_the_code_and_the_retry_goes_on(
     server: Server, browser: Browser, trouble: str
@@ -309,13 +320,7 @@ def test_a_clip_that_never_arrived_offers_a_retry_not_the_code_and_the_retry_goe
     expect(page.locator("#warning")).to_contain_text("did not reach your browser")
     assert page.url.endswith("/trial")
     context.unroute("**/media/**")  # type: ignore[attr-defined]
-    page.click("#retry")
-    page.wait_for_load_state("load")
-    expect(page.locator("#retry")).to_be_hidden()
-    watch_to_end(page)
-    answer(page, "L", "R", "L")
-    submit_and_wait(page)
-    expect(page.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
+    retry_and_finish_the_practice(page)
     context.close()
 
 
@@ -335,13 +340,7 @@ def test_the_event_limit_offers_the_trial_again_in_chromium(server: Server, brow
     expect(page.locator("#retry")).to_be_visible(timeout=10_000)
     expect(page.locator("#warning")).to_contain_text("limit of 30 playback events")
     page.evaluate("document.getElementById('clip').pause()")
-    page.click("#retry")
-    page.wait_for_load_state("load")
-    expect(page.locator("#retry")).to_be_hidden()
-    watch_to_end(page)
-    answer(page, "L", "R", "L")
-    submit_and_wait(page)
-    expect(page.locator("#progress")).to_have_text(f"Video 1 of {TOTAL}")
+    retry_and_finish_the_practice(page)
     context.close()
 
 
