@@ -134,6 +134,7 @@ def bench(backend: str, database_url: str, stimuli: Path, args: argparse.Namespa
         workers=args.workers,
         threads=args.threads,
         access_log=access_log,
+        env={"SPINESTUDY_MEDIA_SENDER": args.media_sender},
     )
     server.start()
     try:
@@ -152,7 +153,7 @@ def bench(backend: str, database_url: str, stimuli: Path, args: argparse.Namespa
         f"(in server p50={np.percentile(served_ms, 50):.1f}ms p99={np.percentile(served_ms, 99):.1f}ms) "
         f"errors={errors} lost={lost_answers(database_url, outcomes)} completed={sum(o.completed for o in outcomes)} "
         f"clips-downloaded={downloaded_mb:.1f}MB "
-        f"wall={wall_s:.1f}s paced={args.pace} load-average={os.getloadavg()[0]:.1f}",
+        f"wall={wall_s:.1f}s paced={args.pace} media={args.media_sender} load-average={os.getloadavg()[0]:.1f}",
         flush=True,
     )
 
@@ -168,6 +169,13 @@ def main() -> None:
     parser.add_argument("--ramp-s", type=float, default=10.0, help="participants arrive within this many seconds")
     parser.add_argument(
         "--watch-s", type=float, default=10.0, help="time spent watching each clip (the study's clips are 10 s)"
+    )
+    parser.add_argument(
+        "--media-sender",
+        choices=("app", "x-accel-redirect"),
+        default="app",
+        help="who sends the clips: app (every byte through the workers) or x-accel-redirect (no nginx here: the "
+        "app credits the range and sends nothing, to see what streaming costs the answers)",
     )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
