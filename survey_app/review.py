@@ -96,10 +96,12 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "trial_index": ("int", "-1: practice"),
         "kind": (
             "str",
-            "play, ended, ended-refused, pause, seek-blocked, ratechange, error, stalled, waiting, technical-problem",
+            "play, ended, ended-refused, pause, seek-blocked, ratechange, error, stalled, waiting, technical-problem, "
+            "problem-refused (a technical problem reported without bytes delivered or enough failures or stall: "
+            "the page offered Try again), retry (the participant pressed Try again)",
         ),
         "media_time_s": ("float", "the player's position as the page reported it"),
-        "server_at": ("str", "ISO 8601 UTC, server clock"),
+        "server_at": ("str", "ISO 8601 UTC, the database's clock"),
     },
     "approve": {
         "participant_id": ("str", "a Prolific id to approve"),
