@@ -26,6 +26,7 @@ class Summary:
     median_completion_s: float | None
     ended_early: dict[str, int]  # screened-out, technical-problem, failed-attention
     attention_checks: tuple[int, int]  # answered, failed
+    problems_refused: int  # technical problems reported without a real attempt (events export: problem-refused)
 
 
 def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRules) -> Summary:
@@ -50,4 +51,5 @@ def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRu
         median_completion_s=statistics.median(durations) if durations else None,
         ended_early=dict(Counter((p.ended_reason or "").split(":")[0] for p in consented if p.ended_reason)),
         attention_checks=(sum(a for a, _ in checks), sum(f for _, f in checks)),
+        problems_refused=store.event_count(session, study_id, store.REFUSED_PROBLEM),
     )

@@ -747,6 +747,19 @@ def event_rows(session: Session, study_id: int) -> list[tuple[str, str, int, str
     return [tuple(row) for row in rows]  # type: ignore[misc]
 
 
+def event_count(session: Session, study_id: int, kind: str) -> int:
+    """Playback events of one kind in a study, e.g. technical problems refused."""
+    return (
+        session.scalar(
+            select(func.count(Event.id))
+            .join(Assignment, Event.assignment_id == Assignment.id)
+            .join(Participant, Assignment.participant_id == Participant.id)
+            .where(Participant.study_id == study_id, Event.kind == kind)
+        )
+        or 0
+    )
+
+
 def responses_per_clip(session: Session, study_id: int) -> list[tuple[str, int]]:
     rows = session.execute(
         select(Stimulus.clip_id, func.count(TrialResponse.id))

@@ -540,3 +540,4 @@ def test_a_retry_counts_failures_afresh_and_a_problem_without_bytes_is_shown_to_
     logged = pd.DataFrame(admin.request("GET", "/admin/export/events.json").json())
     mine = logged[logged.participant_id == "retried1"]
     assert list(mine.kind).count("problem-refused") == 2 and "technical-problem" in set(mine.kind)
+    assert "technical problems refused (Try again offered)</th><td>2<" in admin.request("GET", "/admin").text
