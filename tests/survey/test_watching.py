@@ -505,12 +505,14 @@ def test_a_stall_earns_the_technical_problem_code_only_after_max_stall_s_on_the_
     page = start(me, "stalled1")
     url = SOURCE.search(me.request("GET", "/trial").text).group(1)
     me.request("GET", url, headers={"Range": "bytes=0-999"})  # the clip began to arrive, then stopped
+    with app.extensions["spinestudy"]["sessions"]() as session:
+        clock(app).stop(session)  # from here on the clock moves only when the test says
     assert event(me, page["clip-id"], "play").status_code == 200
     assert event(me, page["clip-id"], "waiting").status_code == 200
     clock(app).advance(12.0)
     early = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "stalled"})
     assert early.status_code == 409 and early.json()["kind"] == "unearned"
-    assert early.json()["wait_s"] == pytest.approx(8.0, abs=0.01)  # the page asks again after this
+    assert early.json()["wait_s"] == pytest.approx(8.0, abs=0.001)  # the page asks again after this
     clock(app).advance(early.json()["wait_s"])
     reported = me.post_json("/api/problem", {"clip_id": page["clip-id"], "reason": "stalled"})
     assert reported.status_code == 200
