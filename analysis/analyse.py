@@ -57,7 +57,9 @@ def analyse(
     excluded = exclusions(frame, manifest, study.exclusion)
     included = frame[frame["participant_id"].isin(excluded.loc[~excluded["excluded"], "participant_id"])]
     if included.empty:
-        raise SpineStudyError(f"all {len(excluded)} participants are excluded; nothing left to analyse")
+        removed = sorted(((n, rule) for rule, n in rule_counts(excluded).items() if n), key=lambda x: -x[0])
+        by_rule = ", ".join(f"{rule}: {n}" for n, rule in removed)
+        raise SpineStudyError(f"all {len(excluded)} participants are excluded ({by_rule}); nothing left to analyse")
     r = encode(included, study.baseline, study.strategies, tuple(study.gaits))
     rng = np.random.default_rng(study.seed if seed is None else seed)
     weights = bootstrap.resample_weights(len(r.participants), n_resamples, rng)

@@ -7,11 +7,15 @@ saying what is wrong, before any score is computed.
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
+from analysis.export_schema import cell_error, plain, validate_columns
 from contracts.manifest import Clip, Manifest
 from contracts.responses import FAILED_ATTENTION_CHECKS, RESPONSE_COLUMNS
 from spinestudy.constants import PANELS
@@ -19,39 +23,45 @@ from spinestudy.errors import SpineStudyError
 
 _PANEL_COLUMNS = ["most_natural_panel", "least_natural_panel", "interact_panel"]
 _STRATEGY_COLUMNS = ["most_natural_strategy", "least_natural_strategy", "interact_strategy"]
-_TEXT_COLUMNS = [
-    "participant_id",
-    "platform",
-    "clip_id",
-    "gait",
-    "triad",
-    "panels",
-    "reason",
-    "exclusion_reason",
-    *_PANEL_COLUMNS,
-    *_STRATEGY_COLUMNS,
-]
-_MISSING_IDS = {"nan", "none", "null", "<na>", "nat"}  # what a missing value turns into as text
-_BOOL_COLUMNS = ["watched_to_end", "completed", "excluded"]
+_MISSING_IDS = ("nan", "none", "null", "<na>", "nat")
+_PER_PARTICIPANT = ("platform", "variant", "completed", FAILED_ATTENTION_CHECKS)  # one value per participant
 
 
 def read_responses(path: Path) -> pd.DataFrame:
-    """An export file, CSV or Parquet by its suffix."""
+    """An export file, CSV or Parquet by its suffix; CSV cells stay text, for the schema to read alike.
+
+    The frame's `attrs["source"]` is the file, so every later error names it.
+    """
     path = Path(path)
     if not path.is_file():
         raise SpineStudyError(f"responses file not found: {path}")
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise SpineStudyError(f"{path}: responses must be a .csv or .parquet export, not {path.suffix or 'no suffix'}")
     try:
-        if path.suffix.lower() == ".parquet":
-            frame = pd.read_parquet(path)
-        elif path.suffix.lower() == ".csv":
-            frame = pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False)
-        else:
-            raise SpineStudyError(
-                f"{path}: responses must be a .csv or .parquet export, not {path.suffix or 'no suffix'}"
-            )
-    except (ValueError, OSError, pd.errors.ParserError) as err:
-        raise SpineStudyError(f"{path}: cannot read responses: {err}") from None
+        frame = pq.ParquetFile(path).read().to_pandas() if suffix == ".parquet" else _read_csv(path)
+    except (ValueError, OSError, csv.Error, UnicodeDecodeError, pa.ArrowException) as err:
+        raise SpineStudyError(f"{path}: cannot read responses: {str(err).splitlines()[0]}") from None
+    duplicated = frame.columns[frame.columns.duplicated()]
+    if len(duplicated):
+        raise SpineStudyError(f"{path}: the header names column {duplicated[0]} more than once")
+    frame.attrs["source"] = str(path)
     return frame
+
+
+def _read_csv(path: Path) -> pd.DataFrame:
+    """Every cell as text; a row with more or fewer cells than the header is an error, not a shifted row."""
+    with path.open(newline="", encoding="utf-8-sig") as handle:
+        rows = list(csv.reader(handle))
+    if not rows:
+        raise SpineStudyError(f"{path}: the file is empty; an export starts with a header row")
+    header, body = rows[0], rows[1:]
+    for i, row in enumerate(body):
+        if len(row) != len(header):
+            raise SpineStudyError(
+                f"{path}: row {i + 1} has {len(row)} cell(s) where the header names {len(header)} columns"
+            )
+    return pd.DataFrame(body, columns=header, dtype=object) if body else pd.DataFrame(columns=header, dtype=object)
 
 
 def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
@@ -63,106 +73,73 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     export that contradicts itself would be analysed under one reading or the
     other without anyone noticing, so it is refused instead.
     """
+    source = str(frame.attrs.get("source", "responses"))
     missing = [c for c in RESPONSE_COLUMNS if c not in frame.columns]
     if missing:
-        raise SpineStudyError(f"responses lack column(s) {', '.join(missing)} (see docs/responses.md)")
+        raise SpineStudyError(f"{source}: lacks column(s) {', '.join(missing)} (see docs/responses.md)")
     if frame.empty:
-        raise SpineStudyError("responses are empty: no answered trials to analyse")
-    optional = [FAILED_ATTENTION_CHECKS] if FAILED_ATTENTION_CHECKS in frame.columns else []  # older exports count 0
-    frame = frame[[*RESPONSE_COLUMNS, *optional]].reset_index(drop=True)
-    _check_participant_ids(frame["participant_id"])
-    if FAILED_ATTENTION_CHECKS not in frame.columns:
-        frame[FAILED_ATTENTION_CHECKS] = 0
-    frame[FAILED_ATTENTION_CHECKS] = (
-        pd.to_numeric(frame[FAILED_ATTENTION_CHECKS], errors="coerce").fillna(0).astype(int)
-    )
-    for column in _TEXT_COLUMNS:
-        frame[column] = frame[column].fillna("").astype(str)
-    for column in _BOOL_COLUMNS:
-        frame[column] = _as_bool(frame[column], column)
-    for column in ("started_at", "answered_at"):
-        frame[column] = _as_time(frame[column], column)
-    frame["variant"] = _as_int(frame["variant"], "variant")
+        raise SpineStudyError(f"{source}: no answered trials to analyse")
+    frame = frame.reset_index(drop=True)
+    if FAILED_ATTENTION_CHECKS not in frame.columns:  # an older export: no check failed
+        frame = frame.assign(**{FAILED_ATTENTION_CHECKS: 0})
+    frame = validate_columns(frame, source)
+    check = _Checker(frame, source)
+    marker = frame["participant_id"].str.lower().isin(_MISSING_IDS)
+    check.rows("participant_id", marker, "is what a missing value turns into as text, not an id")
     clips = {clip.clip_id: clip for clip in manifest.clips}
-    unknown = sorted(set(frame["clip_id"]) - set(clips))
-    if unknown:
-        shown = ", ".join(unknown[:5]) + (" …" if len(unknown) > 5 else "")
-        raise SpineStudyError(f"responses name {len(unknown)} clip id(s) not in the manifest: {shown}")
-    for column in _PANEL_COLUMNS:
-        bad = sorted(set(frame[column]) - set(PANELS))
-        if bad:
-            raise SpineStudyError(f"responses column {column} holds {bad[:5]}; only L, M, R are valid")
-    for column, field in (("gait", "gait"), ("triad", "triad"), ("variant", "variant"), ("panels", "panels")):
-        expected = frame["clip_id"].map({c: _field(clip, field) for c, clip in clips.items()})
-        _agree(frame, column, expected, "the manifest says")
+    check.rows("clip_id", ~frame["clip_id"].isin(list(clips)), "is not a clip in the manifest")
+    for column in ("gait", "triad", "variant", "panels"):
+        expected = frame["clip_id"].map({c: _field(clip, column) for c, clip in clips.items()})
+        check.agrees(column, expected, "the manifest says")
     shows = {f"{c}\t{p}": s for c, clip in clips.items() for p, s in zip(PANELS, clip.panels, strict=True)}
     for panel_column, strategy_column in zip(_PANEL_COLUMNS, _STRATEGY_COLUMNS, strict=True):
         expected = (frame["clip_id"] + "\t" + frame[panel_column]).map(shows)
-        _agree(frame, strategy_column, expected, f"its {panel_column} shows")
-    for column in ("platform", "variant", "completed"):
-        varies = frame.groupby("participant_id")[column].nunique()
-        if (varies > 1).any():
-            raise SpineStudyError(
-                f"participant {varies.index[varies > 1][0]} has more than one {column} "
-                "in the responses; it is one value per participant"
-            )
-    duplicated = frame.duplicated(["participant_id", "clip_id"])
-    if duplicated.any():
-        row = frame[duplicated].iloc[0]
-        raise SpineStudyError(f"participant {row['participant_id']} answered clip {row['clip_id']} more than once")
+        check.agrees(strategy_column, expected, f"its {panel_column} shows")
+    both = frame["started_at"].notna() & frame["answered_at"].notna()
+    before = both & (frame["answered_at"] < frame["started_at"])
+    check.rows("answered_at", before, "is before the trial's started_at; an answer follows its page")
+    for column in _PER_PARTICIPANT:
+        first = frame.groupby("participant_id")[column].transform("first")
+        check.rows(
+            column,
+            frame[column] != first,
+            "differs from the participant's earlier rows; it is one value per participant",
+        )
+    for key in ("clip_id", "trial_index"):
+        check.rows(
+            key, frame.duplicated(["participant_id", key]), "repeats within the participant; each is answered once"
+        )
     return frame
 
 
-def _check_participant_ids(ids: pd.Series) -> None:
-    """A blank id would merge strangers into one participant (or, as NaN, make a new one): refuse it."""
-    text = ids.astype(str).str.strip()
-    blank = ids.isna() | (text == "") | text.str.lower().isin(_MISSING_IDS)
-    if blank.any():
-        rows = np.flatnonzero(blank.to_numpy())
-        raise SpineStudyError(
-            f"responses have {rows.size} row(s) without a participant_id (blank, NaN or whitespace), "
-            f"the first at data row {rows[0] + 1}; every answered trial must name its participant"
-        )
+class _Checker:
+    """Refuses the first offending row of a check, in the schema's one-line form."""
+
+    def __init__(self, frame: pd.DataFrame, source: str) -> None:
+        self.frame, self.source = frame, source
+
+    def rows(self, column: str, bad: pd.Series, problem: str) -> None:
+        if bad.any():
+            index = int(np.flatnonzero(bad.to_numpy())[0])
+            value = self.frame.at[index, column]
+            whose = "" if column == "participant_id" else " of participant " + str(self.frame.at[index, "participant_id"])
+            raise SpineStudyError(cell_error(self.source, column, index, f"{plain(value)!r}{whose} {problem}"))
+
+    def agrees(self, column: str, expected: pd.Series, says: str) -> None:
+        wrong = self.frame[column] != expected
+        if wrong.any():
+            index = int(np.flatnonzero(wrong.to_numpy())[0])
+            row = self.frame.loc[index]
+            raise SpineStudyError(
+                cell_error(
+                    self.source,
+                    column,
+                    index,
+                    f"{plain(row[column])!r} for clip {row['clip_id']}, but {says} {plain(expected[index])!r} "
+                    f"({int(wrong.sum())} row(s) disagree)",
+                )
+            )
 
 
 def _field(clip: Clip, field: str) -> str | int:
     return "|".join(clip.panels) if field == "panels" else getattr(clip, field)
-
-
-def _agree(frame: pd.DataFrame, column: str, expected: pd.Series, source: str) -> None:
-    wrong = frame.index[frame[column] != expected]
-    if len(wrong):
-        row = frame.loc[wrong[0]]
-        raise SpineStudyError(
-            f"responses row for {row['participant_id']}/{row['clip_id']} has {column} {row[column]!r}, "
-            f"{source} {expected[wrong[0]]!r} ({len(wrong)} row(s) disagree)"
-        )
-
-
-def _as_int(column: pd.Series, name: str) -> pd.Series:
-    numbers = pd.to_numeric(column, errors="coerce")
-    if numbers.isna().any() or (numbers != numbers.round()).any():
-        bad = column[numbers.isna() | (numbers != numbers.round())].iloc[0]
-        raise SpineStudyError(f"responses column {name} must hold whole numbers, found {bad!r}")
-    return numbers.astype(int)
-
-
-def _as_time(column: pd.Series, name: str) -> pd.Series:
-    """ISO 8601 text to UTC times; empty stays missing (NaT), anything else is an error."""
-    text = column.fillna("").astype(str)
-    times = pd.to_datetime(text, utc=True, format="ISO8601", errors="coerce")
-    bad = text[times.isna() & (text.str.strip() != "")]
-    if len(bad):
-        raise SpineStudyError(f"responses column {name} holds {bad.iloc[0]!r}, not an ISO 8601 time")
-    return times
-
-
-def _as_bool(column: pd.Series, name: str) -> pd.Series:
-    if column.dtype == bool:
-        return column
-    text = column.astype(str).str.strip().str.lower()
-    mapping = {"true": True, "1": True, "false": False, "0": False}
-    bad = sorted(set(text) - set(mapping))
-    if bad:
-        raise SpineStudyError(f"responses column {name} must be true/false, found {bad[:5]}")
-    return text.map(mapping).astype(bool)

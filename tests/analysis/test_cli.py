@@ -262,44 +262,53 @@ def _bad(tmp_path: Path, frame: pd.DataFrame) -> Path:
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (lambda f: f.drop(columns=["interact_panel", "panels"]), "responses lack column(s) panels, interact_panel"),
-        (lambda f: f.iloc[:0], "responses are empty"),
+        (lambda f: f.drop(columns=["interact_panel", "panels"]), "bad.csv: lacks column(s) panels, interact_panel"),
+        (lambda f: f.iloc[:0], "bad.csv: no answered trials to analyse"),
         (
             lambda f: f.assign(clip_id=f["clip_id"].where(f.index != 3, "walk-nope-v9")),
-            "responses name 1 clip id(s) not in the manifest: walk-nope-v9",
+            "bad.csv: column clip_id, row 4: 'walk-nope-v9' of participant sim-000000 is not a clip in the manifest",
         ),
         (
             lambda f: f.assign(most_natural_panel=f["most_natural_panel"].where(f.index != 0, "X")),
-            "most_natural_panel holds ['X']; only L, M, R are valid",
+            "bad.csv: column most_natural_panel, row 1: 'X' is not one of 'L', 'M' or 'R'",
         ),
-        (lambda f: pd.concat([f, f.iloc[[0]]]), "more than once"),
-        (lambda f: f.assign(watched_to_end="maybe"), "watched_to_end must be true/false"),
+        (lambda f: pd.concat([f, f.iloc[[0]]]), "repeats within the participant; each is answered once"),
+        (
+            lambda f: f.assign(watched_to_end="maybe"),
+            "bad.csv: column watched_to_end, row 1: 'maybe' is not true or false",
+        ),
         (
             lambda f: f.assign(answered_at=f["answered_at"].where(f.index != 2, "yesterday")),
-            "answered_at holds 'yesterday', not an ISO 8601 time",
+            "bad.csv: column answered_at, row 3: 'yesterday' is not an ISO 8601 time",
         ),
         (
             lambda f: f.assign(participant_id=f["participant_id"].where(f.index != 5, "")),
-            "1 row(s) without a participant_id (blank, NaN or whitespace), the first at data row 6",
+            "bad.csv: column participant_id, row 6: blank; every row must name it",
         ),
         (
             lambda f: f.assign(participant_id=f["participant_id"].where(f.index % 7 != 3, "   ")),
-            "row(s) without a participant_id (blank, NaN or whitespace), the first at data row 4",
+            "bad.csv: column participant_id, row 4: blank; every row must name it",
         ),
         (
             lambda f: f.assign(participant_id=f["participant_id"].where(f.index != 0, "NaN")),
-            "1 row(s) without a participant_id",
+            "bad.csv: column participant_id, row 1: 'NaN' is what a missing value turns into as text, not an id",
         ),
-        (lambda f: f.assign(gait=f["gait"].where(f.index != 1, "gallop")), "has gait 'gallop', the manifest says"),
+        (
+            lambda f: f.assign(gait=f["gait"].where(f.index != 1, "gallop")),
+            "bad.csv: column gait, row 2: 'gallop' for clip turn-foot-stiffness-v0, but the manifest says 'turn'",
+        ),
         (
             lambda f: f.assign(triad=f["triad"].where(f.index != 1, "walk:foot+foot")),
-            "has triad 'walk:foot+foot', the manifest says",
+            "column triad, row 2: 'walk:foot+foot' for clip turn-foot-stiffness-v0, but the manifest says",
         ),
-        (lambda f: f.assign(variant=f["variant"].where(f.index != 4, f["variant"] + 1)), "has variant"),
+        (
+            lambda f: f.assign(variant=f["variant"].where(f.index != 4, f["variant"] + 1)),
+            "column variant, row 5: 1 for clip",
+        ),
         (lambda f: f.assign(most_natural_strategy=f["least_natural_strategy"]), "its most_natural_panel shows"),
         (
             lambda f: f.assign(platform=f["platform"].where(f.index != 2, "prolific")),
-            "has more than one platform in the responses",
+            "column platform, row 3: 'prolific' of participant sim-000000 differs from the participant's earlier rows",
         ),
     ],
 )

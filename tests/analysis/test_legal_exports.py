@@ -101,7 +101,7 @@ def test_random_legal_exports_never_crash_and_scores_stay_in_range(manifest: Man
         try:
             results = analyse(frame, manifest, study.model_copy(update={"exclusion": exclusion}), n_resamples=20)
         except SpineStudyError as err:
-            assert "participants are excluded; nothing left to analyse" in str(err)
+            assert "participants are excluded (" in str(err) and "); nothing left to analyse" in str(err)
             return
         scores = results.scores
         bounded = scores[scores["metric"].isin(BOUNDED)][["value", "ci_low", "ci_high"]].to_numpy()

@@ -72,7 +72,7 @@ def test_a_fast_participant_is_a_speeder_with_times_and_missing_timing_without(
 def test_a_missing_participant_id_is_refused(frame: pd.DataFrame, manifest: Manifest, missing: object) -> None:
     broken = frame.astype({"participant_id": object})
     broken.loc[7, "participant_id"] = missing
-    with pytest.raises(SpineStudyError, match=r"1 row\(s\) without a participant_id .*first at data row 8"):
+    with pytest.raises(SpineStudyError, match=r"^responses: column participant_id, row 8: "):
         check_responses(broken, manifest)
 
 
@@ -84,10 +84,14 @@ def test_extra_columns_from_a_newer_survey_are_ignored(frame: pd.DataFrame, mani
 @pytest.mark.parametrize(
     ("column", "value", "message"),
     [
-        ("gait", "trot", "has gait 'trot', the manifest says 'walk'"),
+        ("gait", "trot", "column gait, row \\d+: 'trot' for clip walk-.*, but the manifest says 'walk'"),
         ("panels", "foot|fixed|stiffness", "the manifest says"),
-        ("interact_strategy", "wolf", "has interact_strategy 'wolf', its interact_panel shows"),
-        ("variant", "x", "variant must hold whole numbers, found 'x'"),
+        (
+            "interact_strategy",
+            "wolf",
+            "column interact_strategy, row \\d+: 'wolf' for clip .*, but its interact_panel shows",
+        ),
+        ("variant", "x", "column variant, row \\d+: 'x' is not a whole number"),
     ],
 )
 def test_denormalised_columns_must_agree_with_the_manifest(
