@@ -124,7 +124,8 @@ def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]
         "not-watched": (rules.require_watched_to_end, "a clip answered without being watched to the end"),
         "speeder": (
             rules.speeder_fraction > 0,
-            f"total time below {rules.speeder_fraction:g} x the summed clip durations",
+            f"the trials' summed page-load-to-answer time below {rules.speeder_fraction:g} x their clips' "
+            "summed durations (attention checks in neither)",
         ),
         "missing-timing": (
             rules.speeder_fraction > 0,

@@ -6,17 +6,20 @@ given, whatever the survey showed live. The one rule the export cannot
 recompute is a duplicate platform id (the survey sees the sessions, the export
 one id): a `duplicate-platform-id` the survey recorded is kept while that rule is on.
 
-With the speeder rule on, a participant with a blank `started_at` or
-`answered_at` has no measurable total time (None), so the shared rules flag them
-`missing-timing` instead of passing the speeder check unseen.
+The speeder rule sums each trial's `answered_at` − `started_at`, the same trials
+whose clip durations it thresholds. With the rule on, a participant with a blank
+`started_at` or `answered_at` has a trial without a time (None), so the shared
+rules flag them `missing-timing` instead of passing the speeder check unseen.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from contracts.exclusion import DUPLICATE_PLATFORM_ID, RULES, ParticipantRow, TrialRow, exclusion_reasons
 from contracts.manifest import Manifest
+from contracts.responses import FAILED_ATTENTION_CHECKS
 from spinestudy.study import ExclusionRules
 
 EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason"]
@@ -25,38 +28,25 @@ EXCLUSION_COLUMNS = ["participant_id", "platform", "trials", "excluded", "reason
 def exclusions(frame: pd.DataFrame, manifest: Manifest, rules: ExclusionRules) -> pd.DataFrame:
     """One row per participant of a checked export (analysis.responses.check_responses): excluded, and why."""
     durations = {clip.clip_id: clip.duration_s for clip in manifest.clips}
-    spans = pd.DataFrame(
-        {"participant_id": frame["participant_id"], "start": frame["started_at"], "end": frame["answered_at"]}
-    )
-    span = spans.groupby("participant_id").agg(start=("start", "min"), end=("end", "max"))
-    untimed = spans[["start", "end"]].isna().any(axis=1).groupby(spans["participant_id"]).any()
-    total_s = (span["end"] - span["start"]).dt.total_seconds().where(~untimed)
-    failed = frame["failed_attention_checks"] if "failed_attention_checks" in frame.columns else 0
-    people = (
-        frame.assign(failed=failed)
-        .groupby("participant_id")
-        .agg(platform=("platform", "first"), trials=("clip_id", "size"), failed=("failed", "max"))
+    people = frame.groupby("participant_id").agg(
+        platform=("platform", "first"), trials=("clip_id", "size"), failed=(FAILED_ATTENTION_CHECKS, "first")
     )
     participant_rows = [
-        ParticipantRow(
-            pid, platform, "" if platform == "anonymous" else pid, None if pd.isna(total) else float(total), int(fails)
-        )
-        for pid, platform, total, fails in zip(
-            people.index.tolist(),
-            people["platform"].tolist(),
-            total_s.reindex(people.index).tolist(),
-            people["failed"].tolist(),
-            strict=True,
+        ParticipantRow(pid, platform, "" if platform == "anonymous" else pid, int(fails))
+        for pid, platform, fails in zip(
+            people.index.tolist(), people["platform"].tolist(), people["failed"].tolist(), strict=True
         )
     ]
+    took_s = (frame["answered_at"] - frame["started_at"]).dt.total_seconds()
     trial_rows = [
-        TrialRow(*row)
-        for row in zip(
+        TrialRow(pid, most, least, watched, duration, None if np.isnan(took) else took)
+        for pid, most, least, watched, duration, took in zip(
             frame["participant_id"].tolist(),
             frame["most_natural_panel"].tolist(),
             frame["least_natural_panel"].tolist(),
             frame["watched_to_end"].astype(bool).tolist(),
             frame["clip_id"].map(durations).astype(float).tolist(),
+            took_s.tolist(),
             strict=True,
         )
     ]

@@ -122,7 +122,9 @@ class _Checker:
         if bad.any():
             index = int(np.flatnonzero(bad.to_numpy())[0])
             value = self.frame.at[index, column]
-            whose = "" if column == "participant_id" else " of participant " + str(self.frame.at[index, "participant_id"])
+            whose = (
+                "" if column == "participant_id" else " of participant " + str(self.frame.at[index, "participant_id"])
+            )
             raise SpineStudyError(cell_error(self.source, column, index, f"{plain(value)!r}{whose} {problem}"))
 
     def agrees(self, column: str, expected: pd.Series, says: str) -> None:

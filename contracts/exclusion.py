@@ -2,10 +2,14 @@
 
 Excluded participants stay in the data with their reasons; the rules only
 decide who is *used in analysis*. Rules and thresholds come from the study's
-`[exclusion]` table (spinestudy.study.ExclusionRules). With the speeder rule on,
-a participant with answers but no measurable total time (a blank start or answer
-time) is flagged `missing-timing`, as the analysis does; one with no answers
-is judged by nothing but the attention and duplicate rules.
+`[exclusion]` table (spinestudy.study.ExclusionRules). The speeder rule measures
+and thresholds the same trials: each counted trial's time from its page load to
+its answer, summed, against the summed durations of those trials' clips. The
+attention checks and the practice are in neither (the export holds neither, so
+the analysis could not recompute a rule that counted them). With the speeder
+rule on, a participant with an answer whose time cannot be measured (a blank
+start or answer time) is flagged `missing-timing`, as the analysis does; one
+with no answers is judged by nothing but the attention and duplicate rules.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ class TrialRow:
     least_natural_panel: str
     watched_to_end: bool
     duration_s: float  # of the clip shown
+    time_s: float | None  # page load to answer of this trial; None when its start or answer time is blank
 
 
 @dataclass(frozen=True)
@@ -51,7 +56,6 @@ class ParticipantRow:
     participant_id: str
     platform: str
     platform_id: str  # the recruiting platform's person id; "" for anonymous
-    total_time_s: float | None  # first trial page load to last answer; None when a start or an answer time is blank
     failed_attention_checks: int = 0
 
 
@@ -67,7 +71,7 @@ def exclusion_reasons(
     reasons: dict[str, list[str]] = {}
     for person in people:
         rows = by_participant.get(person.participant_id, [])
-        found = [rule for rule, broken in _trial_rules(person, rows, rules).items() if broken]
+        found = [rule for rule, broken in _trial_rules(rows, rules).items() if broken]
         if (person.platform, person.platform_id) in duplicates:
             found.append(DUPLICATE_PLATFORM_ID)
         if (
@@ -79,18 +83,18 @@ def exclusion_reasons(
     return reasons
 
 
-def _trial_rules(person: ParticipantRow, rows: list[TrialRow], rules: ExclusionRules) -> Mapping[str, bool]:
+def _trial_rules(rows: list[TrialRow], rules: ExclusionRules) -> Mapping[str, bool]:
     same = sum(row.most_natural_panel == row.least_natural_panel for row in rows)
     most = Counter(row.most_natural_panel for row in rows)
-    watched_s = sum(row.duration_s for row in rows)
+    clips_s = sum(row.duration_s for row in rows)
+    timed = all(row.time_s is not None for row in rows)
+    spent_s = sum(row.time_s or 0.0 for row in rows)
     return {
         SAME_MOST_LEAST: rules.same_most_least_min_trials > 0 and same >= rules.same_most_least_min_trials,
         NOT_WATCHED: rules.require_watched_to_end and not all(row.watched_to_end for row in rows),
-        SPEEDER: rules.speeder_fraction > 0
-        and person.total_time_s is not None
-        and person.total_time_s < rules.speeder_fraction * watched_s,
+        SPEEDER: rules.speeder_fraction > 0 and bool(rows) and timed and spent_s < rules.speeder_fraction * clips_s,
         # a participant who answered but whose time cannot be measured must not pass the speeder rule unseen
-        MISSING_TIMING: rules.speeder_fraction > 0 and bool(rows) and person.total_time_s is None,
+        MISSING_TIMING: rules.speeder_fraction > 0 and bool(rows) and not timed,
         POSITION_LINING: rules.position_lining_share > 0
         and len(rows) >= MIN_TRIALS_FOR_SHARE_RULES
         and max(most.values()) >= rules.position_lining_share * len(rows),

@@ -109,7 +109,7 @@ class SurveySettings(ConfigModel):
 class ExclusionRules(ConfigModel):
     same_most_least_min_trials: Int = Field(3, ge=0)  # the paper's rule; 0 disables it
     require_watched_to_end: Bool = True
-    speeder_fraction: Float = Field(0.5, ge=0)  # total time < fraction x summed clip durations; 0 disables it
+    speeder_fraction: Float = Field(0.5, ge=0)  # trials' summed time < fraction x their clips' durations; 0: off
     position_lining_share: Float = Field(0.9, ge=0, le=1)  # 0 disables it
     exclude_duplicate_platform_ids: Bool = True
     failed_attention_checks_min: Int = Field(1, ge=0)  # exclude with at least this many failed checks; 0 disables it

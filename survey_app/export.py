@@ -5,6 +5,7 @@ Used by `spinestudy survey export`, the admin page and analysis' `--db`.
 
 from __future__ import annotations
 
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -24,17 +25,14 @@ FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadshe
 
 def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int, list[str]]:
     """Exclusion reasons per participant database id, over every study in the database."""
-    spans = store.trial_spans(session)
     checks = store.attention_results(session)
     people = []
     for person in store.participants(session):
         if person.consent != "given":
             continue
-        first, last = spans.get(person.id, (None, None))
-        total = (last - first).total_seconds() if first is not None and last is not None else None
         platform_id = "" if person.platform == "anonymous" else person.participant_key
         failed = checks.get(person.id, (0, 0))[1]
-        people.append(ParticipantRow(str(person.id), person.platform, platform_id, total, failed))
+        people.append(ParticipantRow(str(person.id), person.platform, platform_id, failed))
     trials = [
         TrialRow(
             str(participant.id),
@@ -42,10 +40,16 @@ def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int,
             response.least_natural,
             response.watched_to_end,
             stimulus.duration_s,
+            _trial_time_s(assignment.started_at, response.answered_at),
         )
-        for response, _a, stimulus, participant in store.trial_records(session, None)
+        for response, assignment, stimulus, participant in store.trial_records(session, None)
     ]
     return {int(pid): reasons for pid, reasons in exclusion_reasons(people, trials, rules).items()}
+
+
+def _trial_time_s(started: datetime | None, answered: datetime | None) -> float | None:
+    """A trial's page load to its answer, what the speeder rule sums; None when either was never stamped."""
+    return (answered - started).total_seconds() if started is not None and answered is not None else None
 
 
 def responses_frame(session: Session, study_name: str, rules: ExclusionRules) -> pd.DataFrame:

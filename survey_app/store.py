@@ -541,17 +541,6 @@ def participants(session: Session) -> list[Participant]:
     return list(session.scalars(select(Participant).order_by(Participant.id)))
 
 
-def trial_spans(session: Session) -> dict[int, tuple[datetime | None, datetime | None]]:
-    """Per participant: the first counted trial page load and the last counted answer."""
-    rows = session.execute(
-        select(Assignment.participant_id, func.min(Assignment.started_at), func.max(TrialResponse.answered_at))
-        .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
-        .where(Assignment.trial_index >= 0)
-        .group_by(Assignment.participant_id)
-    )
-    return {pid: (first, last) for pid, first, last in rows}
-
-
 def counted_trials(session: Session) -> dict[int, tuple[int, int]]:
     """(counted trials assigned, answered) per participant id: not the practice, not attention checks."""
     counted = select(Stimulus.id).where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))

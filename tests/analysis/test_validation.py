@@ -68,6 +68,25 @@ def test_a_fast_participant_is_a_speeder_with_times_and_missing_timing_without(
     assert table.at[person, "reason"] == "not-watched;missing-timing"
 
 
+def test_the_30_percent_watcher_is_a_speeder_as_the_survey_judges_them(
+    frame: pd.DataFrame, manifest: Manifest, study: Study
+) -> None:
+    """Each 10 s clip watched for 3 s after a 1 s page load, answered 0.2 s later (4.2 s a trial, 75.6 s of the
+    90 s threshold), with two 10 s attention checks between the trials: the first page load to the last answer
+    spans 95.6 s, more than the threshold, but the trials measured are the trials thresholded."""
+    watcher = frame.copy()
+    person = watcher["participant_id"].iloc[0]
+    rows = watcher.index[watcher["participant_id"] == person]
+    start, trial_s, check_s = pd.Timestamp("2026-01-05T09:00:00Z"), 4.2, 10.0
+    starts = [start + pd.Timedelta(seconds=i * trial_s + check_s * (i // 6)) for i in range(len(rows))]
+    watcher.loc[rows, "started_at"] = [t.isoformat() for t in starts]
+    watcher.loc[rows, "answered_at"] = [(t + pd.Timedelta(seconds=trial_s)).isoformat() for t in starts]
+    assert (starts[-1] + pd.Timedelta(seconds=trial_s) - starts[0]).total_seconds() > 90.0
+    table = exclusions(check_responses(watcher, manifest), manifest, study.exclusion).set_index("participant_id")
+    assert table.at[person, "reason"] == "speeder"
+    assert not table.drop(index=person)["excluded"].any()
+
+
 @pytest.mark.parametrize("missing", [None, np.nan, "", " \t", "nan", "None"])
 def test_a_missing_participant_id_is_refused(frame: pd.DataFrame, manifest: Manifest, missing: object) -> None:
     broken = frame.astype({"participant_id": object})
