@@ -127,14 +127,17 @@ def studentised_ci(
 
     value, se (..., K); resampled, resampled_se (..., B, K). A resample whose
     standard error is 0 (every drawn participant scored alike) has an infinite
-    pivot unless it reproduces θ; failed resamples (NaN) are ignored. A point
-    estimate with se = 0 gets the degenerate interval [θ, θ]; a scale's `bounds`
-    clip the interval to its range.
+    pivot unless it reproduces θ (then 0); failed resamples (NaN) are ignored. A
+    point estimate with se = 0 (every participant scored alike) gets the degenerate
+    interval [θ, θ], which is also every resample's value. Where the pivot is
+    undefined but the resamples are not (a single participant: no standard error),
+    the interval is their 2.5-97.5 % percentiles, still one from the bootstrap. A
+    scale's `bounds` clip the interval to its range.
     """
     tail = (1 - CI_LEVEL) / 2
     diff = resampled - value[..., None, :]
     with np.errstate(invalid="ignore", divide="ignore"):
-        pivot = np.where(resampled_se > 0, diff / resampled_se, np.sign(diff) * np.inf)
+        pivot = np.where(resampled_se > 0, diff / resampled_se, np.where(diff == 0, 0.0, np.sign(diff) * np.inf))
     pivot[np.isnan(resampled) | np.isnan(resampled_se)] = np.nan
     ok = np.isfinite(value) & np.isfinite(se) & (np.isfinite(pivot).sum(axis=-2) > 1)
     pivot = np.where(ok[..., None, :], pivot, 0.0)  # cells without an interval: no all-NaN quantile
@@ -142,6 +145,11 @@ def studentised_ci(
     with np.errstate(invalid="ignore"):
         low = np.where(ok, np.where(se > 0, value - q_high * se, value), np.nan)
         high = np.where(ok, np.where(se > 0, value - q_low * se, value), np.nan)
+    percentile = np.isfinite(value) & ~ok & (np.isfinite(resampled).sum(axis=-2) > 1)
+    if percentile.any():
+        drawn = np.where(percentile[..., None, :], resampled, 0.0)
+        p_low, p_high = np.nanquantile(drawn, [tail, 1 - tail], axis=-2, method="inverted_cdf")
+        low, high = np.where(percentile, p_low, low), np.where(percentile, p_high, high)
     if bounds is not None:
         low, high = np.clip(low, *bounds), np.clip(high, *bounds)
     return low, high

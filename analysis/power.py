@@ -37,6 +37,7 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
 
 TARGET_POWER = 0.8
+UNBEATEN_MARGIN = 5.0  # utility above the best of a gait for a strategy that was never beaten (wins ~99 % of triads)
 _CHUNK = 8_000_000  # weight-matrix elements per block of simulated studies (64 MB)
 
 
@@ -195,13 +196,25 @@ def preferences_from_results(
     scores: pd.DataFrame, position_bias: pd.DataFrame, h1_share: float, excluded_share: float, study: Study
 ) -> Preferences:
     """Preferences that reproduce a study: its Plackett–Luce utilities per gait (noise 1), position effects,
-    would-interact agreement and careless share; the simulated participants of a pilot."""
+    would-interact agreement and careless share; the simulated participants of a pilot.
+
+    A strategy ranked first (last) in every trial of a gait has no finite utility; it is simulated
+    `UNBEATEN_MARGIN` above the gait's best (below its worst), so it wins (loses) almost every trial
+    as it did, and the study's power is still computed.
+    """
     pl = scores[(scores["metric"] == "pl_utility") & (scores["gait"] != ALL_GAITS)]
     utilities = {
         str(g): dict(zip(part["strategy"], part["value"].astype(float), strict=True)) for g, part in pl.groupby("gait")
     }
+    notes = dict(zip(zip(pl["gait"], pl["strategy"], strict=True), pl["note"], strict=True)) if "note" in pl else {}
     for gait in study.gaits:
+        fitted = [u for u in utilities.get(gait, {}).values() if np.isfinite(u)]
         for strategy in (study.baseline, *study.strategies):
+            note = str(notes.get((gait, strategy), ""))
+            if fitted and note.endswith("ranked it first"):
+                utilities[gait][strategy] = max(fitted) + UNBEATEN_MARGIN
+            elif fitted and note.endswith("ranked it last"):
+                utilities[gait][strategy] = min(fitted) - UNBEATEN_MARGIN
             if not np.isfinite(utilities.get(gait, {}).get(strategy, np.nan)):
                 raise SpineStudyError(
                     f"the study cannot price {strategy} in {gait}: its Plackett–Luce utility is not estimable "

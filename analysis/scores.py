@@ -18,7 +18,7 @@ from analysis import bootstrap, model
 from analysis.rankings import Rankings
 
 ALL_GAITS = "all"
-SCORE_COLUMNS = ["gait", "strategy", "metric", "value", "ci_low", "ci_high", "n"]
+SCORE_COLUMNS = ["gait", "strategy", "metric", "value", "ci_low", "ci_high", "n", "note"]
 
 
 @dataclass(frozen=True)
@@ -150,6 +150,10 @@ def ratio_scores(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
 
 def _rows(grid: Grid, metric: str, ci: bootstrap.Intervals, n: np.ndarray, keep: np.ndarray) -> pd.DataFrame:
     labels = grid.labels()
+    why = "a p-value, without an interval" if metric == "sign_test_p" else "no interval: no resample could be scored"
+    notes = np.where(
+        n == 0, "not estimable: no participant saw it beside the baseline", np.where(np.isnan(ci.low), why, "")
+    )
     return pd.DataFrame(
         {
             "gait": [labels[i][0] for i in np.flatnonzero(keep)],
@@ -159,6 +163,7 @@ def _rows(grid: Grid, metric: str, ci: bootstrap.Intervals, n: np.ndarray, keep:
             "ci_low": ci.low[keep],
             "ci_high": ci.high[keep],
             "n": n[keep].astype(int),
+            "note": notes[keep],
         }
     )
 
@@ -185,13 +190,20 @@ def _sign_tests(t: Tallies) -> pd.DataFrame:
 
 
 def plackett_luce_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
-    """Plackett-Luce utilities per gait and pooled over every gait, baseline 0, from the ranked trials."""
+    """Plackett-Luce utilities per gait and pooled over every gait, baseline 0, from the ranked trials.
+
+    A strategy ranked first (or last) in every trial of a gait that shows it has
+    no finite maximum-likelihood utility, and makes the whole gait's fit diverge.
+    It is reported as not estimable, with why, and the others are fitted to the
+    trials that do not show it: under Plackett–Luce a subset of the rankings
+    identifies the same utilities. The baseline is 0 whatever the data.
+    """
     ranked = ~r.conflict
     rows = []
     for g, gait in [*enumerate(r.gaits), (None, ALL_GAITS)]:
         keep = ranked if g is None else ranked & (r.gait == g)
-        ci = plackett_luce(
-            len(r.strategies), r.participant[keep], r.ordered_strategies(keep), len(r.participants), weights, fixed=0
+        value, low, high, notes = _plackett_luce_cells(
+            r, keep, weights, "every trial" if g is None else f"every {gait} trial"
         )
         rows.append(
             pd.DataFrame(
@@ -199,14 +211,70 @@ def plackett_luce_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
                     "gait": gait,
                     "strategy": list(r.strategies),
                     "metric": "pl_utility",
-                    "value": ci.value,
-                    "ci_low": ci.low,
-                    "ci_high": ci.high,
+                    "value": value,
+                    "ci_low": low,
+                    "ci_high": high,
                     "n": int(keep.sum()),
+                    "note": notes,
                 }
             )
         )
     return pd.concat(rows, ignore_index=True)
+
+
+def _plackett_luce_cells(
+    r: Rankings, keep: np.ndarray, weights: np.ndarray, trials: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """One gait's utilities, intervals and notes, setting aside strategies that always won or always lost."""
+    n_items = len(r.strategies)
+    value, low, high = (np.full(n_items, np.nan) for _ in range(3))
+    notes = [""] * n_items
+    items = np.arange(n_items)  # the strategies still fitted; the baseline, 0, stays first
+    every = r.ordered_strategies(keep)
+    while True:
+        ordered = r.ordered_strategies(keep)
+        items = np.intersect1d(items, np.union1d([0], ordered))  # a strategy no kept trial shows has no utility
+        if items.size < 2:  # nothing beside the baseline to fit
+            break
+        local = np.searchsorted(items, ordered)  # the kept trials show only kept strategies
+        ci = plackett_luce(items.size, r.participant[keep], local, len(r.participants), weights, fixed=0)
+        fitted = items[np.isfinite(ci.value)]
+        value[fitted], low[fitted], high[fitted] = (x[np.isfinite(ci.value)] for x in (ci.value, ci.low, ci.high))
+        if fitted.size == items.size:
+            break
+        extreme = _always_first_or_last(ordered, n_items)
+        if not extreme or 0 in extreme:
+            break
+        for item, place in extreme.items():
+            notes[item] = f"not estimable: {trials} showing {r.strategies[item]} ranked it {place}"
+        keep = keep & ~np.isin(r.panel_strategy, list(extreme)).any(axis=1)
+        items = items[~np.isin(items, list(extreme))]
+    for item in np.flatnonzero(np.isnan(value)).tolist():
+        notes[item] = notes[item] or _unestimable(r, every, item, trials)
+    value[0] = low[0] = high[0] = 0.0
+    notes[0] = "the baseline, 0 by definition"
+    return value, low, high, notes
+
+
+def _always_first_or_last(ordered: np.ndarray, n_items: int) -> dict[int, str]:
+    """Strategies shown in these rankings that every one of them put first, or every one put last."""
+    out = {}
+    for item in np.unique(ordered):
+        shows = (ordered == item).any(axis=1)
+        if (ordered[shows, 0] == item).all():
+            out[int(item)] = "first"
+        elif (ordered[shows, 2] == item).all():
+            out[int(item)] = "last"
+    return out
+
+
+def _unestimable(r: Rankings, ordered: np.ndarray, item: int, trials: str) -> str:
+    if not (ordered == item).any():
+        return f"not estimable: no ranked trial showing {r.strategies[item]}"
+    first = _always_first_or_last(ordered, len(r.strategies)).get(0)
+    if first:
+        return f"not estimable: {trials} showing the baseline ranked it {first}, so nothing is measured against it"
+    return "not estimable: the ranked trials do not connect every strategy to the baseline"
 
 
 def plackett_luce(
