@@ -24,6 +24,12 @@ from dataclasses import dataclass
 import numpy as np
 
 CI_LEVEL = 0.95
+METHOD = (
+    "Intervals from a studentised cluster bootstrap (bootstrap-t): each resample draws participants with "
+    "replacement, never single votes, and its statistic is divided by its own cluster-robust standard error; "
+    "the quantiles of that ratio scale the estimate's standard error. A score every participant shares gets "
+    "the resamples' degenerate interval, a single participant's the resamples' percentiles."
+)  # the report's words for these intervals (analysis/method.py)
 _DRAW_BLOCK = 256  # resamples drawn at once
 
 

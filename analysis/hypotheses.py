@@ -179,9 +179,15 @@ def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, so
         if n_max
         else ""
     )
+    used = [
+        {"gait": gait, "strategy": s, "cot": float(costs[g, k]), "naturalness": float(point[g, k])}
+        for g, gait in enumerate(r.gaits)
+        for k, s in enumerate(r.strategies)
+    ]
     return {
         **base,
         "cot_source": source,
+        "cot_used": used,  # every (gait, strategy) point H2 had, NaN where no CoT or no score
         "pooled": pooled,
         "per_gait": per_gait,
         "verdict": pooled.get("verdict", "not tested"),

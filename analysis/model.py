@@ -20,6 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
+METHOD = (
+    "Fitted per gait and pooled over all gaits to the ranked trials (most ≠ least), the baseline fixed at 0, "
+    "by maximum likelihood: batched Newton steps on the counts of each distinct ranking, the same solver for "
+    "the point estimate and every bootstrap resample. A strategy ranked first (or last) in every trial of a "
+    "gait has no finite utility and is reported as not estimable; the gait's others are fitted to the trials "
+    "without it. Panel-position effects are fitted apart by the same model."
+)  # the report's words for this fit (analysis/method.py)
 _MAX_NEWTON_STEPS = 60
 _MAX_STEP = 2.0  # per Newton step, in utility units: keeps early steps from overshooting
 _DIVERGED = 15.0  # |θ| beyond this means the MLE does not exist (an item always wins or loses)

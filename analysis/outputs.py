@@ -13,6 +13,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import pandas as pd
 from matplotlib.figure import Figure
 
 from analysis import plots, report
@@ -23,10 +24,12 @@ from spinestudy.study import Study
 
 def figures(results: Results, study: Study) -> dict[str, bytes]:
     drawn: dict[str, Figure] = {
-        "naturalness.png": plots.score_bars(results.scores, "naturalness", "naturalness vs baseline"),
+        "naturalness.png": plots.score_bars(results.scores, "naturalness", "naturalness vs baseline", (-1.05, 1.05)),
         "pl_utility.png": plots.score_bars(results.scores, "pl_utility", "Plackett-Luce utility"),
         "votes.png": plots.vote_counts(results.scores),
     }
+    if "cot_used" in results.hypotheses["H2"]:
+        drawn["h2_cot.png"] = plots.naturalness_against_cot(pd.DataFrame(results.hypotheses["H2"]["cot_used"]))
     if results.cot is not None:
         drawn["cot.png"] = plots.cot_against_speed(results.cot, study)
     return {name: png(fig) for name, fig in drawn.items()}

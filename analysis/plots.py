@@ -14,12 +14,15 @@ from analysis.scores import ALL_GAITS
 from spinestudy.study import Study
 
 
-def score_bars(scores: pd.DataFrame, metric: str, label: str) -> Figure:
-    """One panel per gait (and all gaits): a metric per strategy with its 95% CI."""
+def score_bars(scores: pd.DataFrame, metric: str, label: str, bounds: tuple[float, float] | None = None) -> Figure:
+    """One panel per gait (and all gaits): a metric per strategy with its 95% CI, every panel on one x range
+    (`bounds`, the scale's range, if given; else the span of every value and interval) so bars compare across
+    panels."""
     rows = scores[scores["metric"] == metric]
     gaits = list(dict.fromkeys(rows["gait"]))
     fig = Figure(figsize=(3.2 * len(gaits), 3.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(gaits), sharey=True))
+    axes = np.atleast_1d(fig.subplots(1, len(gaits), sharey=True, sharex=True))
+    axes[0].set_xlim(*(bounds or _span(rows[["value", "ci_low", "ci_high"]].to_numpy())))
     for ax, gait in zip(axes, gaits, strict=True):
         part = rows[rows["gait"] == gait]
         y = np.arange(len(part))
@@ -31,6 +34,33 @@ def score_bars(scores: pd.DataFrame, metric: str, label: str) -> Figure:
         ax.set_title(gait)
         ax.set_xlabel(label)
     axes[0].invert_yaxis()
+    return fig
+
+
+def _span(values: np.ndarray) -> tuple[float, float]:
+    """The range of the finite values, 0 included, with a 5 % margin."""
+    finite = np.append(values[np.isfinite(values)], 0.0)
+    low, high = float(finite.min()), float(finite.max())
+    margin = 0.05 * (high - low or 1.0)
+    return low - margin, high + margin
+
+
+def naturalness_against_cot(points: pd.DataFrame) -> Figure:
+    """H2's data: each strategy's naturalness against its CoT at the filmed command, one panel per gait,
+    all on one naturalness range (−1 to 1)."""
+    gaits = list(dict.fromkeys(points["gait"]))
+    fig = Figure(figsize=(3.4 * len(gaits), 3.4), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(gaits), sharey=True))
+    for ax, gait in zip(axes, gaits, strict=True):
+        part = points[(points["gait"] == gait) & np.isfinite(points["cot"]) & np.isfinite(points["naturalness"])]
+        ax.scatter(part["cot"], part["naturalness"], color="tab:blue")
+        for strategy, x, y in zip(part["strategy"], part["cot"], part["naturalness"], strict=True):
+            ax.annotate(strategy, (x, y), textcoords="offset points", xytext=(4, 4), fontsize="small")
+        ax.axhline(0, color="black", lw=0.8)
+        ax.set_title(gait)
+        ax.set_xlabel("cost of transport")
+    axes[0].set_ylim(-1.05, 1.05)
+    axes[0].set_ylabel("naturalness vs baseline")
     return fig
 
 

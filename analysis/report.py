@@ -19,6 +19,7 @@ import jinja2
 import numpy as np
 import pandas as pd
 
+from analysis import method
 from analysis.analyse import Results
 from analysis.scores import ALL_GAITS
 
@@ -29,7 +30,10 @@ _TEMPLATES = jinja2.Environment(
     undefined=jinja2.StrictUndefined,
     keep_trailing_newline=True,
 )
-_METRIC_NAMES = {"pl_utility": "Plackett–Luce utility", "naturalness": "naturalness (Plackett–Luce not estimable)"}
+_METRIC_NAMES = {
+    "pl_utility": "Plackett–Luce utility",
+    "naturalness": "naturalness (Plackett–Luce does not rank every strategy)",
+}
 
 
 def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str:
@@ -67,6 +71,15 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         ),
         _section("Achieved power", [], [("", _power_table(h["power"]))], _power_text(h["power"])),
     ]
+    if "cot_used" in h["H2"]:
+        sections.append(
+            _section(
+                "Cost of transport used by H2",
+                [_figure(figures, "h2_cot.png", results)],
+                [("", _cot_used(h["H2"]))],
+                f"The CoT of each strategy at the filmed command, as H2 used it; source: {h['H2']['cot_source']}.",
+            )
+        )
     if "cot.png" in figures:
         sections.append(_section("Cost of transport", [_figure(figures, "cot.png", results)], []))
     sections += [
@@ -80,62 +93,80 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         participants=h["participants"],
         trials=h["trials_analysed"],
         rules=_html(_rules(h)),
-        headline=_html(_headline_cells(headline_table(results), h["baseline"])),
+        headline_columns=HEADLINE_COLUMNS,
+        headline=_headline_rows(headline_table(results), h["baseline"]),
         ranking=_ranking_lines(scores),
         hypotheses=_html(_hypotheses(h)),
         h2_weakness=h["H2"].get("weakness", ""),
         sections=sections,
         notes=notes,
-        resamples=h["bootstrap"]["resamples"],
+        method=method.paragraphs(h),
     )
 
 
 def headline_table(results: Results) -> pd.DataFrame:
-    """The headline table (headline.csv): per gait and strategy, both naturalness scales, the Plackett–Luce
-    utility with its rank, and the achieved power; the baseline's naturalness is 0 by definition."""
+    """The headline table (headline.csv): per gait and strategy, both naturalness scales and the Plackett–Luce
+    utility, each rank beside the score it ranks, and the achieved power; the baseline's naturalness is 0 by
+    definition. A blank value or interval has its reason in the score's `_note` column."""
     scores = results.scores
-    order = ranking(scores)
     power = results.hypotheses["power"].get("per_gait", {})
     rows = []
     for gait, group in scores.groupby("gait", sort=False):
-        pl = group[group["metric"] == "pl_utility"].set_index("strategy")
-        for strategy in pl.index:
+        ranks = {metric: _ranks(group, metric) for metric in ("naturalness", "pl_utility")}
+        for strategy in group.loc[group["metric"] == "pl_utility", "strategy"]:
             row: dict[str, Any] = {"gait": gait, "strategy": strategy}
             for metric in ("naturalness", "naturalness_paper", "pl_utility"):
                 cell = group[(group["metric"] == metric) & (group["strategy"] == strategy)]
-                value, low, high = (
-                    cell.iloc[0][["value", "ci_low", "ci_high"]].tolist() if len(cell) else [0.0, np.nan, np.nan]
-                )  # the baseline against itself
-                row |= {metric: value, f"{metric}_ci_low": low, f"{metric}_ci_high": high}
-            row["rank"] = order[str(gait)][1].index(strategy) + 1
+                if len(cell):
+                    value, low, high, note = cell.iloc[0][["value", "ci_low", "ci_high", "note"]].tolist()
+                else:  # the baseline against itself
+                    value, low, high, note = 0.0, 0.0, 0.0, "the baseline, 0 by definition"
+                row |= {metric: value, f"{metric}_ci_low": low, f"{metric}_ci_high": high, f"{metric}_note": note}
+                if metric in ranks:
+                    row[f"{metric}_rank"] = ranks[metric].get(strategy)
             row["achieved_power"] = power.get(gait, {}).get(strategy, np.nan)
             row["participants"] = int(group[(group["metric"] == "naturalness")]["n"].max())
             rows.append(row)
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    return table.astype({f"{m}_rank": "Int64" for m in ("naturalness", "pl_utility")})
 
 
 def ranking(scores: pd.DataFrame) -> dict[str, tuple[str, list[str]]]:
     """Per gait and `all` (in table order): the metric ranked by and the strategies from most to least natural.
 
-    Plackett–Luce utility where it is estimable for every strategy of the gait, the pooled fit for `all`;
-    else (e.g. one strategy always chosen first, so its maximum-likelihood utility is infinite) the headline
+    Plackett–Luce utility where it ranks every strategy of the gait (one ranked first in every trial, whose
+    maximum-likelihood utility is infinite, is the top), the pooled fit for `all`; else the headline
     naturalness, the baseline at its defined 0.
     """
     ranked = {}
     for gait, group in scores.groupby("gait", sort=False):
-        pl = group[group["metric"] == "pl_utility"]
+        pl = _rank_values(group, "pl_utility")
         if len(pl) and pl["value"].notna().all():
             ranked[str(gait)] = ("pl_utility", _order(pl))
         else:
-            ranked[str(gait)] = ("naturalness", _order(_naturalness_with_baseline(group)))
+            ranked[str(gait)] = ("naturalness", _order(_rank_values(group, "naturalness")))
     return ranked
 
 
-def _naturalness_with_baseline(group: pd.DataFrame) -> pd.DataFrame:
-    natural = group[group["metric"] == "naturalness"][["strategy", "value"]]
-    shown = set(natural["strategy"])
-    baseline = [s for s in dict.fromkeys(group["strategy"]) if s not in shown]
-    return pd.concat([pd.DataFrame({"strategy": baseline, "value": 0.0}), natural], ignore_index=True)
+def _rank_values(group: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """(strategy, value) the metric ranks by: naturalness with the baseline's 0; a utility not estimable
+    because its strategy always won (lost) as +inf (−inf), any other as NaN (not ranked)."""
+    rows = group[group["metric"] == metric]
+    notes = rows["note"] if "note" in rows else pd.Series("", index=rows.index)
+    value = rows["value"].where(~notes.str.endswith("ranked it first", na=False), np.inf)
+    value = value.where(~notes.str.endswith("ranked it last", na=False), -np.inf)
+    ranked = pd.DataFrame({"strategy": rows["strategy"], "value": value})
+    if metric == "naturalness":
+        shown = set(rows["strategy"])
+        baseline = [s for s in dict.fromkeys(group["strategy"]) if s not in shown]
+        ranked = pd.concat([pd.DataFrame({"strategy": baseline, "value": 0.0}), ranked], ignore_index=True)
+    return ranked
+
+
+def _ranks(group: pd.DataFrame, metric: str) -> dict[str, int]:
+    """1 for the most natural by `metric`; strategies it cannot rank are left out."""
+    ranked = _rank_values(group, metric).dropna(subset=["value"])
+    return {s: i + 1 for i, s in enumerate(_order(ranked))}
 
 
 def _order(rows: pd.DataFrame) -> list[str]:
@@ -145,35 +176,62 @@ def _order(rows: pd.DataFrame) -> list[str]:
 def _ranking_lines(scores: pd.DataFrame) -> list[tuple[str, dict[str, Any]]]:
     lines = []
     for gait, (metric, order) in ranking(scores).items():
-        natural = _order(_naturalness_with_baseline(scores[scores["gait"] == gait]))
+        natural = _order(_rank_values(scores[scores["gait"] == gait], "naturalness"))
         lines.append(
             (gait, {"metric": _METRIC_NAMES[metric], "order": order, "differs": natural if natural != order else []})
         )
     return lines
 
 
-def _headline_cells(table: pd.DataFrame, baseline: str) -> pd.DataFrame:
-    def ci(metric: str) -> pd.Series:
-        cells = table.apply(lambda r: _interval(r[metric], r[f"{metric}_ci_low"], r[f"{metric}_ci_high"]), axis=1)
-        return cells.where(table["strategy"] != baseline, "0 (the baseline)")
-
-    return pd.DataFrame(
-        {
-            "gait": table["gait"],
-            "strategy": table["strategy"],
-            "rank": table["rank"],
-            "naturalness (headline)": ci("naturalness"),
-            "paper's score": ci("naturalness_paper"),
-            "Plackett–Luce utility": ci("pl_utility"),
-            "achieved power": table["achieved_power"].map(lambda p: "" if not np.isfinite(p) else f"{p:.0%}"),
-        }
-    )
+HEADLINE_COLUMNS = (
+    "gait",
+    "strategy",
+    "naturalness (headline)",
+    "rank by naturalness",
+    "paper's score",
+    "Plackett–Luce utility",
+    "rank by Plackett–Luce utility",
+    "achieved power",
+)
 
 
-def _interval(value: float, low: float, high: float) -> str:
+def _headline_rows(table: pd.DataFrame, baseline: str) -> list[list[str]]:
+    """The headline table's cells as text, in HEADLINE_COLUMNS order (the template labels each cell)."""
+
+    def ci(row: pd.Series, metric: str) -> str:
+        if row["strategy"] == baseline:
+            return "0 (the baseline)"
+        return _interval(row[metric], row[f"{metric}_ci_low"], row[f"{metric}_ci_high"], row[f"{metric}_note"])
+
+    def rank(value: Any) -> str:
+        return "not ranked" if pd.isna(value) else str(int(value))
+
+    return [
+        [
+            str(row["gait"]),
+            str(row["strategy"]),
+            ci(row, "naturalness"),
+            rank(row["naturalness_rank"]),
+            ci(row, "naturalness_paper"),
+            ci(row, "pl_utility"),
+            rank(row["pl_utility_rank"]),
+            "—" if row["strategy"] == baseline else _percent(row["achieved_power"], "not computed"),
+        ]
+        for _, row in table.iterrows()
+    ]
+
+
+def _interval(value: float, low: float, high: float, note: str = "") -> str:
+    """A value and its interval as text; where either is undefined, the reason instead of a NaN."""
     if not np.isfinite(value):
-        return "not estimable"
-    return f"{value:+.3f}" if not np.isfinite(low) else f"{value:+.3f} [{low:+.3f}, {high:+.3f}]"
+        return note or "not estimable"
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return f"{value:+.3f} ({note or 'no interval'})"
+    return f"{value:+.3f} [{low:+.3f}, {high:+.3f}]"
+
+
+def _percent(value: float, missing: str) -> str:
+    return f"{value:.0%}" if np.isfinite(value) else missing
 
 
 def _rules(h: dict[str, Any]) -> pd.DataFrame:
@@ -196,9 +254,8 @@ def _hypotheses(h: dict[str, Any]) -> pd.DataFrame:
         [
             {
                 "hypothesis": h1["hypothesis"],
-                "result": f"{h1['share']:.1%} [{h1['ci_low']:.1%}, {h1['ci_high']:.1%}] "
-                f"of {h1['trials']} trials (original {h1['original']['agree']}/{h1['original']['trials']} = "
-                f"{h1['original']['share']:.1%})",
+                "result": f"{_share(h1)} of {h1['trials']} trials (original {h1['original']['agree']}/"
+                f"{h1['original']['trials']} = {h1['original']['share']:.1%})",
                 "verdict": h1["verdict"],
             },
             {"hypothesis": h["H2"]["hypothesis"], "result": _h2_result(h["H2"]), "verdict": h["H2"]["verdict"]},
@@ -221,21 +278,46 @@ def _hypotheses(h: dict[str, Any]) -> pd.DataFrame:
     )
 
 
+def _num(value: float, spec: str) -> str:
+    return format(value, spec) if np.isfinite(value) else "undefined"
+
+
+def _share(h1: dict[str, Any]) -> str:
+    if not np.isfinite(h1["share"]):
+        return "not estimable (no trial to agree)"
+    if not (np.isfinite(h1["ci_low"]) and np.isfinite(h1["ci_high"])):
+        return f"{h1['share']:.1%} (no interval: too few participants)"
+    return f"{h1['share']:.1%} [{h1['ci_low']:.1%}, {h1['ci_high']:.1%}]"
+
+
+def _cot_used(h2: dict[str, Any]) -> pd.DataFrame:
+    """Strategies down, gaits across: the CoT H2 used and, beside it, the naturalness it was paired with."""
+    rows = pd.DataFrame(h2["cot_used"])
+    cell = [
+        f"{c:.3f} (naturalness {n:+.3f})"
+        if np.isfinite(c) and np.isfinite(n)
+        else ("no CoT" if not np.isfinite(c) else f"{c:.3f} (no score)")
+        for c, n in zip(rows["cot"], rows["naturalness"], strict=True)
+    ]
+    return _grid(rows.assign(cell=cell), "strategy", "gait")
+
+
 def _h2_result(h2: dict[str, Any]) -> str:
     if "per_gait" not in h2:
         return str(h2.get("note", ""))
     pooled = h2["pooled"]
     head = (
         f"pooled over {pooled['points']} strategy × gait points (CoT: {h2['cot_source']}): "
-        f"r {pooled['pearson_r']:+.2f} "
-        f"[{pooled['ci_low']:+.2f}, {pooled['ci_high']:+.2f}], one-sided p {pooled['p_one_sided']:.4f} "
+        f"r {_num(pooled['pearson_r'], '+.2f')} "
+        f"[{_num(pooled['ci_low'], '+.2f')}, {_num(pooled['ci_high'], '+.2f')}], "
+        f"one-sided p {_num(pooled['p_one_sided'], '.4f')} "
         f"({'exact' if pooled['exact'] else 'sampled'}, {pooled['permutations']} within-gait orders)"
         if "pearson_r" in pooled
         else f"pooled: {pooled.get('note', '')}"
     )
     per_gait = "; ".join(
-        f"{g}: rho {v['spearman_rho']:.2f} (p {v['spearman_p_one_sided']:.3f}), tau {v['kendall_tau']:.2f} "
-        f"(p {v['kendall_p_one_sided']:.3f})"
+        f"{g}: rho {_num(v['spearman_rho'], '.2f')} (p {_num(v['spearman_p_one_sided'], '.3f')}), "
+        f"tau {_num(v['kendall_tau'], '.2f')} (p {_num(v['kendall_p_one_sided'], '.3f')})"
         if "spearman_rho" in v
         else f"{g}: {v['note']}"
         for g, v in h2["per_gait"].items()
@@ -257,16 +339,18 @@ def _power_text(power: dict[str, Any]) -> str:
 def _power_table(power: dict[str, Any]) -> pd.DataFrame:
     if "per_gait" not in power:
         return pd.DataFrame()
-    table = pd.DataFrame(power["per_gait"]).map(lambda p: f"{p:.0%}")
+    table = pd.DataFrame(power["per_gait"]).map(lambda p: _percent(p, "not computed"))
     return table.rename_axis(None).reset_index(names="strategy")
 
 
 def _p_value(row: pd.Series) -> str:
+    if not np.isfinite(row["value"]):
+        return "no participant scored it above or below the baseline"
     return f"{row['value']:.3g} (n = {row['n']})"
 
 
 def _with_ci(row: pd.Series) -> str:
-    return _interval(row["value"], row["ci_low"], row["ci_high"])
+    return _interval(row["value"], row["ci_low"], row["ci_high"], str(row.get("note", "")))
 
 
 def _pivot(scores: pd.DataFrame, metric: str, cell: Callable[[pd.Series], str] = _with_ci) -> pd.DataFrame:
@@ -277,7 +361,7 @@ def _pivot(scores: pd.DataFrame, metric: str, cell: Callable[[pd.Series], str] =
 
 def _position(position: pd.DataFrame) -> pd.DataFrame:
     rows = position[position["gait"] == ALL_GAITS]
-    cell = rows.apply(lambda r: f"{r['value']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]", axis=1)
+    cell = rows.apply(lambda r: _interval(r["value"], r["ci_low"], r["ci_high"], "not estimable"), axis=1)
     return _grid(rows.assign(cell=cell), "metric", "panel")
 
 
@@ -289,11 +373,15 @@ def _grid(rows: pd.DataFrame, down: str, across: str) -> pd.DataFrame:
 
 def _reliability(reliability: dict[str, float]) -> pd.DataFrame:
     names = [k for k in reliability if not k.endswith("_spearman_brown")]
+
+    def shown(value: float) -> str:
+        return f"{value:.3f}" if np.isfinite(value) else "undefined: no half ranks its strategies apart"
+
     return pd.DataFrame(
         {
             "ranking": names,
-            "split-half Spearman": [reliability[k] for k in names],
-            "Spearman-Brown (full length)": [reliability[f"{k}_spearman_brown"] for k in names],
+            "split-half Spearman": [shown(reliability[k]) for k in names],
+            "Spearman-Brown (full length)": [shown(reliability[f"{k}_spearman_brown"]) for k in names],
         }
     )
 
@@ -338,6 +426,12 @@ def figure_text(name: str, results: Results) -> tuple[str, str]:
             "per gait; the baseline's counts are halved because it is shown twice as often.",
             "Most- and least-natural votes, the baseline's halved (as in the paper's figure).",
         )
+    if name == "h2_cot.png":
+        return (
+            "Scatter plots of each strategy's naturalness against its cost of transport at the filmed command, "
+            f"one panel per gait, as H2 tested them (CoT: {results.hypotheses['H2'].get('cot_source', '')}).",
+            "Naturalness against the CoT H2 used, per gait.",
+        )
     if name == "cot.png":
         return (
             "Line charts of the cost of transport of the stable sweep runs against the commanded speed (or yaw "
@@ -371,8 +465,9 @@ def _html(frame: pd.DataFrame) -> str:
 
 
 def hypotheses_json(results: Results) -> str:
-    """Strict JSON: numpy scalars as numbers, NaN (not estimable) as null."""
-    return json.dumps(_plain(results.hypotheses), indent=2, allow_nan=False) + "\n"
+    """Strict JSON: numpy scalars as numbers, NaN (not estimable) as null; with the report's Method words."""
+    summary = {**results.hypotheses, "method": dict(method.paragraphs(results.hypotheses))}
+    return json.dumps(_plain(summary), indent=2, allow_nan=False) + "\n"
 
 
 def _plain(value: Any) -> Any:

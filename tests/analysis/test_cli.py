@@ -98,9 +98,9 @@ def run(export: Path, stimuli: Path, cot_csv: Path, tmp_path_factory: pytest.Tem
 
 
 def test_every_output_is_written(run: Path) -> None:
-    assert {p.name for p in run.iterdir()} == OUTPUTS | {"cot.png"}
+    assert {p.name for p in run.iterdir()} == OUTPUTS | {"cot.png", "h2_cot.png"}
     scores = pd.read_csv(run / "scores.csv")
-    assert list(scores.columns) == ["gait", "strategy", "metric", "value", "ci_low", "ci_high", "n"]
+    assert list(scores.columns) == ["gait", "strategy", "metric", "value", "ci_low", "ci_high", "n", "note"]
     assert set(scores["metric"]) == {
         "naturalness",
         "naturalness_paper",
@@ -141,7 +141,7 @@ def test_report_is_one_offline_page(run: Path) -> None:
     page = (run / "report.html").read_text()
     assert not re.search(r"""(src|href)\s*=\s*['"]?(https?:)?//""", page)  # nothing fetched from the network
     images = re.findall(r"<img [^>]*>", page)
-    assert len(images) == 4 and all('src="data:image/png;base64,' in img for img in images)  # 3 scores + CoT
+    assert len(images) == 5 and all('src="data:image/png;base64,' in img for img in images)  # 3 scores, 2 CoT
     for rule in (
         "same-most-least",
         "not-watched",
@@ -161,7 +161,7 @@ def test_report_reads_on_a_phone_and_describes_every_figure(run: Path) -> None:
     assert "max-width: 100%" in page and "overflow-x: auto" in page  # figures shrink, wide tables scroll
     assert page.count('<div class="scroll">') >= page.count("<table")  # every table in a scroller
     alts = re.findall(r'<img [^>]*alt="([^"]*)"', page)
-    assert len(alts) == page.count("<img") == 4
+    assert len(alts) == page.count("<img") == 5
     assert all(len(alt) > 60 for alt in alts)
     scores = pd.read_csv(run / "scores.csv")
     best = scores.query("metric == 'naturalness' and gait == 'walk'").sort_values("value").iloc[-1]
@@ -177,13 +177,17 @@ def test_headline_table_is_also_a_csv(run: Path) -> None:
         "naturalness",
         "naturalness_ci_low",
         "naturalness_ci_high",
+        "naturalness_note",
+        "naturalness_rank",
         "naturalness_paper",
         "naturalness_paper_ci_low",
         "naturalness_paper_ci_high",
+        "naturalness_paper_note",
         "pl_utility",
         "pl_utility_ci_low",
         "pl_utility_ci_high",
-        "rank",
+        "pl_utility_note",
+        "pl_utility_rank",
         "achieved_power",
         "participants",
     ]
@@ -195,8 +199,9 @@ def test_headline_table_is_also_a_csv(run: Path) -> None:
         assert cell.at[key, "naturalness_ci_low"] == pytest.approx(row["ci_low"])
     assert (cell.xs("fixed", level="strategy")["naturalness"] == 0).all()
     for _gait, part in headline.groupby("gait"):
-        assert sorted(part["rank"]) == [1, 2, 3, 4, 5]
-        assert part.sort_values("rank")["pl_utility"].is_monotonic_decreasing
+        for metric in ("naturalness", "pl_utility"):  # each rank orders the score beside it
+            assert sorted(part[f"{metric}_rank"]) == [1, 2, 3, 4, 5]
+            assert part.sort_values(f"{metric}_rank")[metric].is_monotonic_decreasing
     assert headline["achieved_power"].dropna().between(0, 1).all()
     page = (run / "report.html").read_text()
     assert "naturalness (headline)" in page and "headline.csv" in page
