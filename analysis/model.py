@@ -8,9 +8,10 @@ gait for 5 strategies), so the maximum-likelihood fit is batched Newton steps
 on those counts: the point estimate and every bootstrap resample (a row of
 counts each) cost a few (B, 72, 5) array operations, whatever the number of
 participants. choix's I-LSR (Maystre & Grossglauser 2015) fits the same
-likelihood but takes one Python tuple per trial and no weights, about a
-second per fit at 10,000 participants and no way to batch the resamples; it
-stays the reference the tests compare against (equal to 1e-6).
+likelihood but takes one Python tuple per trial and no weights: about 2 s per
+fit at 10,000 participants, ×100 this solver, and no way to batch the
+resamples (bench/plackett_luce.py, docs/analysis.md); it stays a dev
+dependency, the reference the tests compare against (equal to 1e-6).
 """
 
 from __future__ import annotations
