@@ -21,11 +21,12 @@ participants, and recruits N / (1 − the share its exclusion rules remove).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 from tqdm import tqdm
 
 from analysis import bootstrap
@@ -53,11 +54,12 @@ class Effect:
 @dataclass(frozen=True)
 class PowerCurve:
     effect: Effect
-    participants: list[int]  # analysed participants per simulated study
+    participants: list[int]  # analysed participants per simulated study, ascending
     power: list[float]  # share of studies whose 95 % interval excludes 0
-    studies: int
-    needed: int | None  # smallest analysed N reaching TARGET_POWER (interpolated), None if beyond the grid
+    studies: int  # simulated studies per grid point
+    needed: int | None  # smallest analysed N reaching TARGET_POWER (the refined curve's), None if beyond the grid
     recruit: int | None  # needed / (1 − excluded share), rounded up
+    point_studies: list[int] = field(default_factory=list)  # studies behind each point (refined ones have more)
 
     def rows(self) -> pd.DataFrame:
         return pd.DataFrame(
@@ -67,7 +69,7 @@ class PowerCurve:
                 "delta": self.effect.delta,
                 "participants": self.participants,
                 "power": self.power,
-                "studies": self.studies,
+                "studies": self.point_studies or self.studies,
             }
         )
 
@@ -80,15 +82,21 @@ def detection_power(
     n_studies: int,
     n_resamples: int,
     rng: np.random.Generator,
+    cell: tuple[int, int] | None = None,
 ) -> np.ndarray:
     """(gaits + all, baseline + strategies) share of simulated studies whose naturalness CI excludes 0.
 
     `n_studies` studies of `n_participants` attentive participants each, all
-    simulated in one batch and bootstrapped in blocks of studies.
+    simulated in one batch and bootstrapped in blocks of studies. With `cell`
+    (row, column) only that cell is bootstrapped; the others are NaN.
     """
     gaits = tuple(study.gaits)
     everyone = simulate_rankings(manifest, prefs, n_studies * n_participants, rng, study.strategies, gaits)
     natural, shown = participant_means(everyone, baseline_relative(everyone))
+    shape = (len(gaits) + 1, len(study.strategies) + 1)
+    if cell is not None:
+        index = [int(np.ravel_multi_index(cell, shape))]
+        natural, shown = natural[:, index], shown[:, index]
     cells = natural.shape[1]
     natural = natural.reshape(n_studies, n_participants, cells)
     shown = shown.reshape(n_studies, n_participants, cells)
@@ -102,7 +110,11 @@ def detection_power(
             [(natural[block], shown[block])], weights.reshape(size, n_resamples, -1), bounds=[(-1.0, 1.0)]
         )[0]
         detected += ((ci.low > 0) | (ci.high < 0)).sum(axis=0)
-    return (detected / n_studies).reshape(len(gaits) + 1, len(study.strategies) + 1)
+    if cell is None:
+        return (detected / n_studies).reshape(shape)
+    out = np.full(shape, np.nan)
+    out[cell] = detected[0] / n_studies
+    return out
 
 
 def with_effect(manifest: Manifest, study: Study, prefs: Preferences, effect: Effect) -> Preferences:
@@ -151,26 +163,106 @@ def power_curve(
     excluded_share: float,
     rng: np.random.Generator,
 ) -> PowerCurve:
-    """Power against analysed participants, on a grid growing by half until it passes 90 % or the maximum."""
+    """Power against analysed participants: a grid growing by half until it passes 90 % or the maximum, then
+    refined around the 80 % crossing (`refine_crossing`)."""
     simulated = with_effect(manifest, study, prefs, effect)
     row = (*study.gaits, ALL_GAITS).index(effect.gait)
     column = (study.baseline, *study.strategies).index(effect.strategy)
     grid = _grid(manifest.variants, max_participants)
-    sizes, power = [], []
-    with tqdm(
-        grid, desc=f"power for {effect.gait}/{effect.strategy} Δ={effect.delta:g}", unit="size", leave=False
-    ) as bar:
+    points: dict[int, tuple[int, int]] = {}  # participants -> (studies, detections)
+
+    def simulate(n: int, studies: int) -> None:
+        power = detection_power(manifest, study, simulated, n, studies, n_resamples, rng, cell=(row, column))
+        found = power[row, column] * studies
+        done, hits = points.get(n, (0, 0))
+        points[n] = (done + studies, hits + round(float(found)))
+
+    label = f"power for {effect.gait}/{effect.strategy} Δ={effect.delta:g}"
+    with tqdm(grid, desc=label, unit="size", leave=False) as bar:
         for n in bar:
-            sizes.append(n)
-            power.append(
-                float(detection_power(manifest, study, simulated, n, n_studies, n_resamples, rng)[row, column])
-            )
-            bar.set_postfix(n=n, power=f"{power[-1]:.2f}")
-            if power[-1] >= 0.9:
+            simulate(n, n_studies)
+            bar.set_postfix(n=n, power=f"{points[n][1] / points[n][0]:.2f}")
+            if points[n][1] >= 0.9 * points[n][0]:
                 break
-    needed = _crossing(sizes, power)
+    sizes = sorted(points)
+    needed = _crossing(sizes, [points[n][1] / points[n][0] for n in sizes])
+    if needed is not None and needed > sizes[0]:
+        needed = refine_crossing(points, simulate, needed, n_studies, manifest.variants, max_participants)
+    sizes = sorted(points)
     recruit = None if needed is None else math.ceil(needed / (1 - excluded_share))
-    return PowerCurve(effect, sizes, power, n_studies, needed, recruit)
+    power = [points[n][1] / points[n][0] for n in sizes]
+    return PowerCurve(effect, sizes, power, n_studies, needed, recruit, [points[n][0] for n in sizes])
+
+
+REFINE_SE = 0.01  # the refined answer's relative standard error to reach
+_REFINE_ROUNDS = 12  # at most this many rounds of extra studies around the crossing
+_NEAR = (0.6, 1.6)  # the points the curve is fitted to: sizes within these factors of the crossing
+
+
+def refine_crossing(
+    points: dict[int, tuple[int, int]],
+    simulate: Callable[[int, int], None],
+    guess: int,
+    n_studies: int,
+    variants: int,
+    maximum: int,
+) -> int:
+    """The participants at which power reaches TARGET_POWER, from a curve fitted around the crossing.
+
+    Near its crossing the power of a two-sided test of an effect δ with n participants is
+    Φ(δ √n / σ − z) (the other tail is negligible at 80 %), so probit(power) is linear in √n.
+    That curve is fitted by maximum likelihood (binomial, probit link) to the simulated sizes near
+    the crossing, more studies are simulated at 0.9, 1 and 1.1 times its answer, and the fit is
+    repeated until the answer's standard error (delta method) is below REFINE_SE of it. A linear
+    interpolation between two grid points misses where the curve bends, by about 6 % at the grid's
+    ×1.5 steps; the fitted curve uses every nearby point.
+    """
+    needed = guess
+    for _ in range(_REFINE_ROUNDS):
+        for factor in (0.9, 1.0, 1.1):
+            size = min(maximum, max(variants, variants * round(needed * factor / variants)))
+            simulate(size, n_studies)
+        fit = _probit_crossing({n: c for n, c in points.items() if _NEAR[0] * needed <= n <= _NEAR[1] * needed})
+        if fit is None:
+            return needed
+        estimate, se = fit
+        needed = min(maximum, max(1, math.ceil(estimate - 1e-9)))
+        if se <= REFINE_SE * estimate:
+            break
+    return needed
+
+
+def _probit_crossing(points: dict[int, tuple[int, int]]) -> tuple[float, float] | None:
+    """(n, its standard error) where the probit-√n curve fitted to `points` (n -> studies, detections)
+    reaches TARGET_POWER; None when the points do not make a rising curve."""
+    if len(points) < 2:
+        return None
+    n = np.array(sorted(points), dtype=float)
+    trials = np.array([points[k][0] for k in sorted(points)], dtype=float)
+    hits = np.array([points[k][1] for k in sorted(points)], dtype=float)
+    x = np.column_stack([np.ones_like(n), np.sqrt(n)])
+    beta = np.array([stats.norm.ppf(np.clip(hits.sum() / trials.sum(), 0.05, 0.95)), 0.0])
+    for _ in range(50):  # iteratively reweighted least squares for the probit GLM
+        eta = x @ beta
+        p = np.clip(stats.norm.cdf(eta), 1e-9, 1 - 1e-9)
+        density = stats.norm.pdf(eta)
+        weight = trials * density**2 / (p * (1 - p))
+        z = eta + (hits / trials - p) / np.maximum(density, 1e-12)
+        information = x.T @ (weight[:, None] * x)
+        updated = np.linalg.solve(information + 1e-12 * np.eye(2), x.T @ (weight * z))
+        if np.abs(updated - beta).max() < 1e-10:
+            beta = updated
+            break
+        beta = updated
+    a, b = beta
+    if not np.isfinite(beta).all() or b <= 0:
+        return None
+    root = (stats.norm.ppf(TARGET_POWER) - a) / b
+    if root <= 0:
+        return None
+    gradient = np.array([-2 * root / b, -2 * root * root / b])  # d(root²)/d(a, b)
+    covariance = np.linalg.inv(information)
+    return float(root * root), float(np.sqrt(max(gradient @ covariance @ gradient, 0.0)))
 
 
 def _grid(variants: int, maximum: int) -> list[int]:

@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from analysis.participants import expected_scores, simulate_responses
-from analysis.power import Effect, _crossing, _grid, detection_power, with_effect
+from analysis.power import Effect, _crossing, _grid, detection_power, power_curve, with_effect
 from contracts.manifest import Manifest
 from contracts.preferences import Preferences, load_preferences
 from spinestudy.cli import cli
@@ -173,3 +173,24 @@ def test_bad_power_requests_are_one_line_errors(
     assert result.exit_code != 0
     assert message in result.output, result.output
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_the_answer_is_within_3_percent_of_a_design_point_simulated_here(
+    manifest: Manifest, study: Study, prefs: Preferences
+) -> None:
+    """The design point by brute force: 2500 studies at every sixth size from 48 to 84, power against size fitted
+    by a straight line (over ±30 % the curve is close to straight), solved for 80 %. The refined answer of
+    `power_curve` (200 studies per grid point, as the command's default) lies within 3 % of it."""
+    effect = Effect("walk", "stiffness", 0.2)
+    curve = power_curve(manifest, study, prefs, effect, 200, 200, 1000, 0.0, np.random.default_rng(11))
+    simulated = with_effect(manifest, study, prefs, effect)
+    cell = ((*study.gaits, "all").index("walk"), (study.baseline, *study.strategies).index("stiffness"))
+    rng = np.random.default_rng(12)
+    sizes = np.arange(48, 85, 6)
+    power = np.array(
+        [detection_power(manifest, study, simulated, int(n), 2500, 200, rng, cell=cell)[cell] for n in sizes]
+    )
+    slope, intercept = np.polyfit(sizes, power, 1)
+    design = (0.8 - intercept) / slope
+    assert curve.needed is not None and abs(curve.needed - design) <= 0.03 * design, (curve.needed, design)
