@@ -25,6 +25,7 @@ from pydantic import (
     Field,
     NonNegativeInt,
     StringConstraints,
+    TypeAdapter,
     ValidationError,
 )
 from pydantic_core import ErrorDetails
@@ -52,7 +53,10 @@ Time = Annotated[AwareDatetime | None, BeforeValidator(_blank_is_missing)]
 
 
 class ExportColumns(BaseModel):
-    """Every column of the export the analysis reads, each a whole column (one list per field)."""
+    """Every column of the export the analysis reads, each a whole column (one list per field).
+
+    Validated field by field (`validate_columns`), so only one column's Python values exist at a time.
+    """
 
     model_config = ConfigDict(extra="ignore", frozen=True)
 
@@ -83,6 +87,10 @@ class ExportColumns(BaseModel):
 
 
 SCHEMA_COLUMNS = tuple(ExportColumns.model_fields)
+_COLUMN_ADAPTERS: dict[str, TypeAdapter[list[Any]]] = {
+    name: TypeAdapter(field.annotation or list[Any]) for name, field in ExportColumns.model_fields.items()
+}
+_TEXT = {name for name, field in ExportColumns.model_fields.items() if field.annotation in (list[str], list[Id])}
 assert set(SCHEMA_COLUMNS) == {*RESPONSE_COLUMNS, FAILED_ATTENTION_CHECKS}, "the schema covers the export's columns"
 
 
@@ -92,15 +100,19 @@ def validate_columns(frame: pd.DataFrame, source: str) -> pd.DataFrame:
     `frame` holds every schema column (an older export's missing
     `failed_attention_checks` is filled with 0 by the caller).
     """
-    try:
-        columns = ExportColumns.model_validate({c: _cells(frame[c]) for c in SCHEMA_COLUMNS})
-    except ValidationError as err:
-        raise SpineStudyError(first_violation(err.errors(), source)) from None
-    out = pd.DataFrame({c: getattr(columns, c) for c in SCHEMA_COLUMNS if c not in ("started_at", "answered_at")})
-    for column in ("started_at", "answered_at"):
-        out[column] = pd.to_datetime(pd.Series(getattr(columns, column), dtype=object), utc=True)
-    out["answer_latency_s"] = out["answer_latency_s"].astype(float)
-    return out[list(SCHEMA_COLUMNS)]
+    out = {}
+    for column in SCHEMA_COLUMNS:  # one column's Python values alive at a time: 10,000 participants fit in memory
+        try:
+            values = _COLUMN_ADAPTERS[column].validate_python(_cells(frame[column]))
+        except ValidationError as err:
+            raise SpineStudyError(first_violation(err.errors(), source, column)) from None
+        if column in ("started_at", "answered_at"):
+            out[column] = pd.to_datetime(pd.Series(values, dtype=object), utc=True)
+        elif column == "answer_latency_s":
+            out[column] = pd.Series(values, dtype=float)
+        else:
+            out[column] = pd.Series(values, dtype=frame[column].dtype if column in _TEXT else None)
+    return pd.DataFrame(out)
 
 
 def _cells(column: pd.Series) -> list[Any]:
@@ -110,14 +122,10 @@ def _cells(column: pd.Series) -> list[Any]:
     return column.tolist()
 
 
-def first_violation(errors: list[ErrorDetails], source: str) -> str:
-    """One line: the first column (in the export's order) with a bad cell, its first such row and the value."""
-    column, index = min(
-        ((str(e["loc"][0]), int(e["loc"][1])) for e in errors if len(e["loc"]) > 1),
-        key=lambda loc: (SCHEMA_COLUMNS.index(loc[0]), loc[1]),
-    )
-    error = next(e for e in errors if e["loc"][:2] == (column, index))
-    return cell_error(source, column, index, describe(error))
+def first_violation(errors: list[ErrorDetails], source: str, column: str) -> str:
+    """One line: the column's first row with a bad cell, and the value."""
+    error = min(errors, key=lambda e: int(e["loc"][0]))
+    return cell_error(source, column, int(error["loc"][0]), describe(error))
 
 
 def cell_error(source: str, column: str, index: int, problem: str) -> str:

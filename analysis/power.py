@@ -40,6 +40,7 @@ from spinestudy.study import Study
 TARGET_POWER = 0.8
 UNBEATEN_MARGIN = 5.0  # utility above the best of a gait for a strategy that was never beaten (wins ~99 % of triads)
 _CHUNK = 8_000_000  # weight-matrix elements per block of simulated studies (64 MB)
+_SIMULATED = 25_000  # simulated participants held at once (their rankings and scores)
 
 
 @dataclass(frozen=True)
@@ -86,30 +87,32 @@ def detection_power(
 ) -> np.ndarray:
     """(gaits + all, baseline + strategies) share of simulated studies whose naturalness CI excludes 0.
 
-    `n_studies` studies of `n_participants` attentive participants each, all
-    simulated in one batch and bootstrapped in blocks of studies. With `cell`
+    `n_studies` studies of `n_participants` attentive participants each,
+    simulated in batches of at most `_SIMULATED` participants (10 studies of
+    10,000 would hold 1.8 million trials at once) and bootstrapped in blocks of
+    studies. With `cell`
     (row, column) only that cell is bootstrapped; the others are NaN.
     """
     gaits = tuple(study.gaits)
-    everyone = simulate_rankings(manifest, prefs, n_studies * n_participants, rng, study.strategies, gaits)
-    natural, shown = participant_means(everyone, baseline_relative(everyone))
     shape = (len(gaits) + 1, len(study.strategies) + 1)
-    if cell is not None:
-        index = [int(np.ravel_multi_index(cell, shape))]
-        natural, shown = natural[:, index], shown[:, index]
-    cells = natural.shape[1]
-    natural = natural.reshape(n_studies, n_participants, cells)
-    shown = shown.reshape(n_studies, n_participants, cells)
-    detected = np.zeros(cells)
+    index = slice(None) if cell is None else [int(np.ravel_multi_index(cell, shape))]
+    detected = np.zeros(shape[0] * shape[1] if cell is None else 1)
+    simulated_together = max(1, _SIMULATED // n_participants)  # studies simulated at once: bounded memory
     per_block = max(1, _CHUNK // (n_resamples * n_participants))
-    for start in range(0, n_studies, per_block):
-        block = slice(start, min(start + per_block, n_studies))
-        size = block.stop - block.start
-        weights = bootstrap.resample_weights(n_participants, size * n_resamples, rng)
-        ci = bootstrap.ratio_intervals(
-            [(natural[block], shown[block])], weights.reshape(size, n_resamples, -1), bounds=[(-1.0, 1.0)]
-        )[0]
-        detected += ((ci.low > 0) | (ci.high < 0)).sum(axis=0)
+    for first in range(0, n_studies, simulated_together):
+        studies = min(simulated_together, n_studies - first)
+        everyone = simulate_rankings(manifest, prefs, studies * n_participants, rng, study.strategies, gaits)
+        natural, shown = participant_means(everyone, baseline_relative(everyone))
+        natural = natural[:, index].reshape(studies, n_participants, -1)
+        shown = shown[:, index].reshape(studies, n_participants, -1)
+        for start in range(0, studies, per_block):
+            block = slice(start, min(start + per_block, studies))
+            size = block.stop - block.start
+            weights = bootstrap.resample_weights(n_participants, size * n_resamples, rng)
+            ci = bootstrap.ratio_intervals(
+                [(natural[block], shown[block])], weights.reshape(size, n_resamples, -1), bounds=[(-1.0, 1.0)]
+            )[0]
+            detected += ((ci.low > 0) | (ci.high < 0)).sum(axis=0)
     if cell is None:
         return (detected / n_studies).reshape(shape)
     out = np.full(shape, np.nan)

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
 from analysis.export_schema import cell_error, plain, validate_columns
@@ -50,18 +52,35 @@ def read_responses(path: Path) -> pd.DataFrame:
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
-    """Every cell as text; a row with more or fewer cells than the header is an error, not a shifted row."""
+    """Every cell as text (Arrow's parser: compact strings, no per-cell Python objects); a row with more or
+    fewer cells than the header is an error, not a shifted row."""
     with path.open(newline="", encoding="utf-8-sig") as handle:
-        rows = list(csv.reader(handle))
-    if not rows:
+        header = next(csv.reader(handle), None)
+    if header is None:
         raise SpineStudyError(f"{path}: the file is empty; an export starts with a header row")
-    header, body = rows[0], rows[1:]
-    for i, row in enumerate(body):
-        if len(row) != len(header):
-            raise SpineStudyError(
-                f"{path}: row {i + 1} has {len(row)} cell(s) where the header names {len(header)} columns"
-            )
-    return pd.DataFrame(body, columns=header, dtype=object) if body else pd.DataFrame(columns=header, dtype=object)
+    misshapen: list[Any] = []
+
+    def refuse(row: Any) -> str:
+        misshapen.append(row)
+        return "skip"
+
+    table = pa_csv.read_csv(
+        path,
+        parse_options=pa_csv.ParseOptions(newlines_in_values=True, invalid_row_handler=refuse),
+        convert_options=pa_csv.ConvertOptions(
+            column_types=dict.fromkeys(header, pa.string()), strings_can_be_null=False, quoted_strings_can_be_null=False
+        ),
+    )
+    if misshapen:
+        row = misshapen[0]
+        content = path.read_text(encoding="utf-8-sig")
+        line = content.count("\n", 0, max(content.find(row.text), 0)) + 1  # Arrow does not count lines here
+        raise SpineStudyError(
+            f"{path}: line {line} has {row.actual_columns} cell(s) where the header names "
+            f"{row.expected_columns} columns"
+        )
+    frame: pd.DataFrame = table.to_pandas()
+    return frame
 
 
 def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:

@@ -147,7 +147,7 @@ def test_a_csv_row_with_a_cell_missing_is_refused(frame: pd.DataFrame, tmp_path:
     lines = path.read_text(encoding="utf-8").splitlines()
     lines[3] = lines[3].rsplit(",", 1)[0]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    with pytest.raises(SpineStudyError, match=r"responses.csv: row 3 has 23 cell\(s\) where the header names 24"):
+    with pytest.raises(SpineStudyError, match=r"responses.csv: line 4 has 23 cell\(s\) where the header names 24"):
         read_responses(path)
 
 
