@@ -90,7 +90,6 @@ SCHEMA_COLUMNS = tuple(ExportColumns.model_fields)
 _COLUMN_ADAPTERS: dict[str, TypeAdapter[list[Any]]] = {
     name: TypeAdapter(field.annotation or list[Any]) for name, field in ExportColumns.model_fields.items()
 }
-_TEXT = {name for name, field in ExportColumns.model_fields.items() if field.annotation in (list[str], list[Id])}
 assert set(SCHEMA_COLUMNS) == {*RESPONSE_COLUMNS, FAILED_ATTENTION_CHECKS}, "the schema covers the export's columns"
 
 
@@ -111,7 +110,7 @@ def validate_columns(frame: pd.DataFrame, source: str) -> pd.DataFrame:
         elif column == "answer_latency_s":
             out[column] = pd.Series(values, dtype=float)
         else:
-            out[column] = pd.Series(values, dtype=frame[column].dtype if column in _TEXT else None)
+            out[column] = pd.Series(values)
     return pd.DataFrame(out)
 
 
