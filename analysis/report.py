@@ -152,9 +152,9 @@ def _rank_values(group: pd.DataFrame, metric: str) -> pd.DataFrame:
     """(strategy, value) the metric ranks by: naturalness with the baseline's 0; a utility not estimable
     because its strategy always won (lost) as +inf (−inf), any other as NaN (not ranked)."""
     rows = group[group["metric"] == metric]
-    notes = rows["note"] if "note" in rows else pd.Series("", index=rows.index)
-    value = rows["value"].where(~notes.str.endswith("ranked it first", na=False), np.inf)
-    value = value.where(~notes.str.endswith("ranked it last", na=False), -np.inf)
+    notes = rows["note"].fillna("").astype(str) if "note" in rows else pd.Series("", index=rows.index)
+    value = rows["value"].where(~notes.str.endswith("ranked it first"), np.inf)
+    value = value.where(~notes.str.endswith("ranked it last"), -np.inf)
     ranked = pd.DataFrame({"strategy": rows["strategy"], "value": value})
     if metric == "naturalness":
         shown = set(rows["strategy"])

@@ -38,7 +38,8 @@ def _cot(study: Study) -> pd.DataFrame:
 
 @pytest.fixture(scope="module")
 def small(manifest: Manifest, study: Study) -> Results:
-    """Four participants, foot ranked first in every walk trial that shows it: degenerate cells everywhere."""
+    """Four participants, foot ranked first in every walk trial that shows it, and every would-interact answer
+    the most natural panel (H1 100 %): degenerate cells everywhere."""
     frame, _ = simulate_responses(manifest, Preferences(utilities=TRUE_UTILITIES), 4, np.random.default_rng(8))
     for i in frame.index[(frame["gait"] == "walk") & frame["panels"].str.contains("foot")]:
         panel = PANELS[frame.at[i, "panels"].split("|").index("foot")]
@@ -47,6 +48,7 @@ def small(manifest: Manifest, study: Study) -> Results:
                 i, ["most_natural_panel", "most_natural_strategy"]
             ].to_numpy()
         frame.loc[i, ["most_natural_panel", "most_natural_strategy"]] = [panel, "foot"]
+    frame["interact_panel"], frame["interact_strategy"] = frame["most_natural_panel"], frame["most_natural_strategy"]
     return analyse(frame, manifest, study, n_resamples=100, filmed_cot=_cot(study))
 
 
@@ -65,6 +67,7 @@ def test_no_nan_anywhere_and_undefined_cells_say_why(report: Path) -> None:
     text = _text(report)
     assert not re.search(r"(?i)\bnan\b", text)
     assert "not estimable: every walk trial showing foot ranked it first" in text
+    assert "100.0% [100.0%, 100.0%] of 72 trials" in text  # H1: every participant agreed, the bootstrap's interval
     assert not re.search(r"(?i)\bnan\b", (report / "hypotheses.json").read_text(encoding="utf-8"))
 
 
