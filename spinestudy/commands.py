@@ -153,6 +153,7 @@ def analyse(
     else:
         assert database_url is not None  # exactly one of the two, checked above
         responses = responses_from_database(database_url, study.name, study.exclusion)
+        responses.attrs["source"] = f"the database's export of study {study.name}"  # what an error names
     done = analyse_to_folder(responses, stimuli_dir, study, out, cot_file, resamples, seed, real_dog)
     click.echo(
         f"analysed {done.included} of {done.participants} participants ({done.excluded} excluded); "
