@@ -8,9 +8,10 @@ gait for 5 strategies), so the maximum-likelihood fit is batched Newton steps
 on those counts: the point estimate and every bootstrap resample (a row of
 counts each) cost a few (B, 72, 5) array operations, whatever the number of
 participants. choix's I-LSR (Maystre & Grossglauser 2015) fits the same
-likelihood but takes one Python tuple per trial and no weights, about a
-second per fit at 10,000 participants and no way to batch the resamples; it
-stays the reference the tests compare against (equal to 1e-6).
+likelihood but takes one Python tuple per trial and no weights: about 2 s per
+fit at 10,000 participants, ×100 this solver, and no way to batch the
+resamples (bench/plackett_luce.py, docs/analysis.md); it stays a dev
+dependency, the reference the tests compare against (equal to 1e-6).
 """
 
 from __future__ import annotations
@@ -20,6 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
+METHOD = (
+    "Fitted per gait and pooled over all gaits to the ranked trials (most ≠ least), the baseline fixed at 0, "
+    "by maximum likelihood: batched Newton steps on the counts of each distinct ranking, the same solver for "
+    "the point estimate and every bootstrap resample. A strategy ranked first (or last) in every trial of a "
+    "gait has no finite utility and is reported as not estimable; the gait's others are fitted to the trials "
+    "without it. Panel-position effects are fitted apart by the same model."
+)  # the report's words for this fit (analysis/method.py)
 _MAX_NEWTON_STEPS = 60
 _MAX_STEP = 2.0  # per Newton step, in utility units: keeps early steps from overshooting
 _DIVERGED = 15.0  # |θ| beyond this means the MLE does not exist (an item always wins or loses)
