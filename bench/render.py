@@ -67,7 +67,7 @@ def main() -> None:
 
             return work
 
-        default = RenderSettings(fps=args.fps)
+        default = RenderSettings(fps=args.fps, width=640, height=480, panel_width=256)
         rows = [
             ("640x480, meshes, 2x2 supersampled", default, False),
             ("640x480, meshes, no anti-aliasing", default.model_copy(update={"supersample": 1}), False),

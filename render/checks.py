@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from render.camera import CameraSettings, look_at, panel_projection
-from render.clip import Shot
-from render.framing import LinkBoxes, screen_extent
-from render.playback import link_pose_stack
+from render.camera import CameraSettings
+from render.clip import Shot, drawn_width, view_projections
+from render.framing import LinkBoxes, outline_extents
+from render.playback import link_pose_frames
 from sim.model import RobotModel
 from sim.runlog import RunMeta
 from spinestudy.study import RenderSettings
@@ -56,23 +56,22 @@ def panel_fit(
     shot: Shot,
     settings: RenderSettings,
     camera: CameraSettings,
+    poses: np.ndarray | None = None,
 ) -> PanelFit:
-    """The robot's closest approach to its panel's edges over every frame of the shot."""
-    width = settings.panel_width or settings.width
-    projection = panel_projection(camera, settings.width, settings.height, width)
-    m = shot.motion
-    worst = PanelFit(np.inf, 0, float(m.t[0]), "")
-    for i in range(shot.frames):
-        poses = link_pose_stack(model, link_names, m.base_pos[i], m.base_rpy[i], m.q[i])
-        extent = screen_extent(projection @ look_at(shot.eye, shot.targets[i]), poses, boxes, width, settings.height)
-        if extent is None:
-            return PanelFit(-np.inf, i, float(m.t[i]), "")
-        left, top, right, bottom = extent
-        margins = np.array([left, top, width - right, settings.height - bottom])
-        edge = int(np.argmin(margins))
-        if margins[edge] < worst.margin_px:
-            worst = PanelFit(float(margins[edge]), i, float(m.t[i]), EDGES[edge])
-    return worst
+    """The robot's closest approach to its panel's edges over every frame of the shot
+    (`poses`: the shot's `link_pose_frames`, if the caller has them)."""
+    width = drawn_width(settings, True)
+    poses = link_pose_frames(model, link_names, shot.motion) if poses is None else poses
+    extents = outline_extents(view_projections(shot, settings, camera, width), poses, boxes, width, settings.height)
+    times = shot.motion.t
+    behind = np.isnan(extents[:, 0])
+    if behind.any():
+        first = int(np.argmax(behind))
+        return PanelFit(-np.inf, first, float(times[first]), "")
+    left, top, right, bottom = extents.T
+    margins = np.stack([left, top, width - right, settings.height - bottom], axis=1)
+    frame, edge = divmod(int(np.argmin(margins)), len(EDGES))
+    return PanelFit(float(margins[frame, edge]), frame, float(times[frame]), EDGES[edge])
 
 
 def broken_problem(meta: RunMeta) -> str | None:

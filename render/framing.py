@@ -56,6 +56,25 @@ def screen_extent(
     return np.array([columns.min(), rows.min(), columns.max(), rows.max()])
 
 
+def outline_extents(
+    view_projections: np.ndarray, link_poses: np.ndarray, boxes: LinkBoxes, width: int, height: int
+) -> np.ndarray:
+    """(frames, 4) `screen_extent` of every frame, given (frames, 4, 4) view-projections and
+    (frames, links, 4, 4) world link poses; a row is NaN where a corner is behind the eye."""
+    poses = link_poses[:, boxes.links]  # (n, k, 4, 4)
+    world = np.einsum("nkij,kcj->nkci", poses[:, :, :3, :3], boxes.corners) + poses[:, :, None, :3, 3]
+    points = world.reshape(len(poses), -1, 3)
+    clip = np.einsum("nij,nmj->nmi", view_projections[:, :, :3], points) + view_projections[:, None, :, 3]
+    behind = np.any(clip[:, :, 3] <= 1e-9, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ndc = clip[:, :, :2] / clip[:, :, 3:]
+    columns = (ndc[:, :, 0] + 1.0) / 2.0 * width
+    rows = (1.0 - ndc[:, :, 1]) / 2.0 * height
+    extents = np.stack([columns.min(axis=1), rows.min(axis=1), columns.max(axis=1), rows.max(axis=1)], axis=1)
+    extents[behind] = np.nan
+    return extents
+
+
 def robot_window(
     view_projection: np.ndarray, link_poses: np.ndarray, boxes: LinkBoxes, width: int, height: int
 ) -> tuple[int, int, int, int] | None:

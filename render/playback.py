@@ -12,8 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from render.camera import CameraSettings, smooth_path
-from sim.model import RobotModel
+from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
 from sim.rotation import rpy_to_matrix, transform
+
+_SPINE_COLUMNS = [ACTUATED.index(name) for name in SPINE_JOINTS]
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,15 @@ def link_pose_stack(
     """(links, 4, 4) world poses in the order of `names` for one sample."""
     poses = model.link_poses(base_transform(pos, rpy), q)
     return np.stack([poses[name] for name in names])
+
+
+def link_pose_frames(model: RobotModel, names: tuple[str, ...], motion: Motion, spine: bool = True) -> np.ndarray:
+    """(samples, links, 4, 4) world poses of every sample; `spine=False` zeroes the spine joints
+    (the same base pose and legs, the chassis straight), which shows what the spine alone moves."""
+    q = motion.q if spine else np.where(np.isin(np.arange(len(ACTUATED)), _SPINE_COLUMNS), 0.0, motion.q)
+    return np.stack(
+        [link_pose_stack(model, names, motion.base_pos[i], motion.base_rpy[i], q[i]) for i in range(len(motion.t))]
+    )
 
 
 def tracking_path(motion: Motion, camera: CameraSettings) -> np.ndarray:

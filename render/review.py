@@ -33,6 +33,7 @@ class PanelReview:
     spine_amplitude_deg: dict[str, float]  # joint -> half the peak-to-peak angle over the steady window
     stability: str
     fit: str
+    legibility: str  # the robot's projected length and the spine's visible motion, in px
 
 
 @dataclass

@@ -31,29 +31,32 @@ import os
 import shutil
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
+import sim
 from contracts.manifest import MANIFEST_FILE as MANIFEST
 from contracts.manifest import SCHEMA
-from render.camera import CameraSettings, load_camera
+from render.camera import CameraSettings, filming_camera, load_camera
 from render.checks import PanelFit, broken_problem, fit_problem, panel_fit, run_problem, timing_problem
-from render.clip import Shot, load_motion, plan_shot, shared_camera
+from render.clip import Shot, drawn_width, frame_shots, load_motion, plan_shot, view_projections
 from render.design import Clip, describe_balance, make_design
-from render.framing import link_corners
-from render.meshes import robot_geometry
+from render.framing import LinkBoxes, link_corners
+from render.legibility import PanelLegibility, legibility_problem, panel_legibility
+from render.meshes import RobotGeometry, robot_geometry
 from render.panels import PanelStore, encode_clip_files, render_panel
+from render.playback import link_pose_frames
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
 from render.video import CODEC_NAMES, ENCODINGS, VideoInfo
 from render.visuals import MESH_DIR
-from sim.batch import check_output_dir, run_batch
-from sim.model import load_robot
+from sim.batch import check_output_dir, dask_client, run_batch, run_dir_for
+from sim.model import RobotModel, load_robot
 from sim.run import LIMP_GAIT, RunConfig
-from sim.runlog import META_FILE, TIMESERIES_FILE, RunMeta
+from sim.runlog import META_FILE, TIMESERIES_FILE, RunMeta, read_meta
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.sourcehash import source_digest
@@ -64,10 +67,12 @@ PRACTICE = "practice"
 ATTENTION = "attention"  # the triad of every trap clip
 PANEL_LETTERS = "LMR"  # a trap's `broken_panel`, as the survey's answers name panels
 CLIP_RECORD = ".record.json"  # beside each clip: its key, its files' SHA-256 and its decoded size
+COMPILING = "compiling the controller (first run only)…"
 
 log = logging.getLogger(__name__)
 
 RunKey = tuple[str, str]  # (gait, strategy)
+PanelKey = tuple[str, RunKey]  # (the gait whose camera path films it, its run): a trap's limp run is filmed per gait
 
 
 def run_configs(study: Study) -> dict[RunKey, RunConfig]:
@@ -100,6 +105,11 @@ class ClipPlan:
     triad: str
     panels: tuple[RunKey, ...]
     broken: int | None = None  # an attention-check trap: the position of its broken (limp) robot
+
+    @property
+    def panel_keys(self) -> list[PanelKey]:
+        """Its panels, each filmed from the camera path of the clip's gait."""
+        return [(self.clip.gait, key) for key in self.panels]
 
 
 def clip_plans(study: Study, design: Sequence[Clip]) -> list[ClipPlan]:
@@ -147,12 +157,28 @@ def _first_clip(plans: Sequence[ClipPlan], key: RunKey) -> str:
     return next(plan.clip_id for plan in plans if key in plan.panels)
 
 
+def controller_compiled() -> bool:
+    """Whether numba holds the simulator's compiled kernels on disk (sim/jit.py caches them beside the
+    source, or under NUMBA_CACHE_DIR); without them the first run compiles for minutes."""
+    roots = [Path(sim.__file__).parent / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        roots.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    return any(next(root.rglob("*.nbi"), None) is not None for root in roots if root.is_dir())
+
+
 def simulate_runs(
-    study: Study, plans: Sequence[ClipPlan], out: Path, scheduler: str | None, workers: int | None
+    study: Study,
+    plans: Sequence[ClipPlan],
+    out: Path,
+    scheduler: str | None,
+    workers: int | None,
+    say: Callable[[str], object] = log.info,
 ) -> tuple[dict[RunKey, Path], dict[RunKey, RunMeta]]:
     """Run directories and metadata of every (gait, strategy); stops on the first failed or unstable run
-    (or, for a trap's broken robot, the first that did not fall)."""
+    (or, for a trap's broken robot, the first that did not fall). Says once if the controller compiles first."""
     configs = {**run_configs(study), **trap_configs(study, plans)}
+    if not controller_compiled() and any(read_meta(run_dir_for(c, out / RUNS)) is None for c in configs.values()):
+        say(COMPILING)
     report = run_batch(list(configs.values()), out / RUNS, scheduler, workers, desc="simulate")
     metas: dict[RunKey, RunMeta] = {}
     for key, outcome in zip(configs, report.outcomes, strict=True):
@@ -198,15 +224,53 @@ def _render_dict(settings: RenderSettings) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class PanelPlan:
-    """A run's panel: its shot, its cache key and how it fits the panel."""
+    """A run's panel: its shot, its cache key, how it fits the panel and how large the robot and its spine look."""
 
     key: str
     shot: Shot
     fit: PanelFit
+    legibility: PanelLegibility
 
 
-def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) -> dict[RunKey, PanelPlan]:
-    """Every run's shot (a gait's shots share one camera path; the limp run has its own) and its fit in the panel.
+def _filmed_like(shot: Shot, camera_shot: Shot) -> Shot:
+    """`shot`'s robot filmed from `camera_shot`'s camera path (held at its last frame if `shot` is longer)."""
+    count = min(shot.frames, camera_shot.frames)
+    pad = shot.frames - count
+    return replace(
+        shot,
+        eye=camera_shot.eye,
+        targets=np.vstack([camera_shot.targets[:count], np.repeat(camera_shot.targets[-1:], pad, axis=0)]),
+        fov_deg=np.concatenate([camera_shot.fov_deg[:count], np.repeat(camera_shot.fov_deg[-1:], pad)]),
+    )
+
+
+@dataclass(frozen=True)
+class _Filming:
+    """What planning a panel needs besides its shot: the robot, its drawn geometry and the settings."""
+
+    model: RobotModel
+    geometry: RobotGeometry
+    boxes: LinkBoxes
+    settings: RenderSettings
+    camera: CameraSettings
+
+    def plan(self, shot: Shot, key: str) -> PanelPlan:
+        names, width, height = self.geometry.link_names, drawn_width(self.settings, True), self.settings.height
+        poses = link_pose_frames(self.model, names, shot.motion)
+        straight = link_pose_frames(self.model, names, shot.motion, spine=False)
+        fit = panel_fit(self.model, names, self.boxes, shot, self.settings, self.camera, poses)
+        figures = panel_legibility(
+            view_projections(shot, self.settings, self.camera, width), poses, straight, shot.motion.t,
+            self.geometry, self.boxes, width, height,
+        )  # fmt: skip
+        return PanelPlan(key, shot, fit, figures)
+
+
+def plan_panels(
+    study: Study, runs: dict[RunKey, Path], camera: CameraSettings, plans: Sequence[ClipPlan] = ()
+) -> dict[PanelKey, PanelPlan]:
+    """Every panel's shot, its fit in the panel and its legibility. A gait's runs share one camera path
+    (`frame_shots`); a trap's limp run, among `plans`, is filmed from the camera path of the trap's gait.
 
     A panel's key covers everything its pixels depend on: its run's contents, the
     gait's runs (they set the camera path), the render settings, the camera and the
@@ -214,13 +278,20 @@ def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) 
     """
     model = load_robot()
     geometry = robot_geometry(model, study.render.robot_look)
-    boxes = link_corners(geometry)
+    filming = _Filming(model, geometry, link_corners(geometry), study.render, camera)
     contents = {key: _run_contents(path) for key, path in runs.items()}
-    plans: dict[RunKey, PanelPlan] = {}
-    for gait in dict.fromkeys(key[0] for key in runs):
+    extra = [key for plan in plans for key in plan.panel_keys if key[1][0] != key[0]]
+    panels: dict[PanelKey, PanelPlan] = {}
+    for gait in dict.fromkeys(key[0] for key in runs if key[0] != LIMP_GAIT):
         keys = [key for key in runs if key[0] == gait]
-        shots = shared_camera([plan_shot(load_motion(runs[key]), study.render.fps, camera) for key in keys])
-        for key, shot in zip(keys, shots, strict=True):
+        shots = frame_shots(
+            [plan_shot(load_motion(runs[key]), study.render.fps, camera) for key in keys],
+            model, geometry.link_names, filming.boxes, study.render, camera,
+        )  # fmt: skip
+        filmed = dict(zip(keys, shots, strict=True))
+        for other in dict.fromkeys(run for filming_gait, run in extra if filming_gait == gait):
+            filmed[other] = _filmed_like(plan_shot(load_motion(runs[other]), study.render.fps, camera), shots[0])
+        for key, shot in filmed.items():
             payload = {
                 "run": contents[key],
                 "gait_runs": sorted(contents[k] for k in keys),
@@ -228,17 +299,21 @@ def plan_panels(study: Study, runs: dict[RunKey, Path], camera: CameraSettings) 
                 "camera": camera.to_dict(),
                 "code": render_source_digest(),
             }
-            fit = panel_fit(model, geometry.link_names, boxes, shot, study.render, camera)
-            plans[key] = PanelPlan(_digest(payload), shot, fit)
-    return plans
+            panels[gait, key] = filming.plan(shot, _digest(payload))
+    return panels
 
 
-def check_clips(plans: Sequence[ClipPlan], panels: dict[RunKey, PanelPlan]) -> None:
-    """The first clip whose panels would not play in step or lose the robot stops the build, in one line."""
+def check_clips(plans: Sequence[ClipPlan], panels: dict[PanelKey, PanelPlan], study: Study) -> None:
+    """The first clip whose panels would not play in step, lose the robot or show it or its spine too small
+    for the `[render]` thresholds stops the build, in one line."""
     for plan in plans:
         names = plan.clip.panels
-        problem = timing_problem(names, [panels[key].shot for key in plan.panels]) or fit_problem(
-            names, [panels[key].fit for key in plan.panels], plan.broken
+        shown = [panels[key] for key in plan.panel_keys]
+        baseline = [position for position, name in enumerate(names) if name == study.baseline]
+        problem = (
+            timing_problem(names, [panel.shot for panel in shown])
+            or fit_problem(names, [panel.fit for panel in shown], plan.broken)
+            or legibility_problem(names, [panel.legibility for panel in shown], study.render, baseline, plan.broken)
         )
         if problem:
             raise SpineStudyError(f"clip {plan.clip_id}: {problem}; no clips were made")
@@ -249,12 +324,25 @@ def _single_threaded_gl() -> None:
     os.environ["LP_NUM_THREADS"] = "1"
 
 
+def _on_worker(function: Callable[..., Any], *arguments: Any) -> Any:
+    """A Dask task: the job, with one llvmpipe thread as in the local pool (a worker runs a job per core)."""
+    _single_threaded_gl()
+    return function(*arguments)
+
+
 def _parallel(
-    jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], workers: int, desc: str, unit: str
+    jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
+    workers: int,
+    desc: str,
+    unit: str,
+    scheduler: str | None = None,
 ) -> list[Any]:
-    """Results of independent jobs run in worker processes, in job order; the first error stops the stage."""
+    """Results of independent jobs, in job order, run in a local process pool or, given a scheduler's
+    address, on that Dask cluster (its workers must see `out` at the same path); the first error stops the stage."""
     if not jobs:
         return []
+    if scheduler:
+        return _on_cluster(jobs, scheduler, desc, unit)
     context = multiprocessing.get_context("spawn")  # no GL or Dask state inherited by a fork
     with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context, initializer=_single_threaded_gl) as pool:
         futures = [pool.submit(function, *arguments) for function, arguments in jobs]
@@ -268,6 +356,23 @@ def _parallel(
                     raise
                 bar.update()
     return [future.result() for future in futures]
+
+
+def _on_cluster(
+    jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]], scheduler: str, desc: str, unit: str
+) -> list[Any]:
+    from distributed import as_completed as completed
+
+    with dask_client(scheduler, None) as client:
+        futures = [client.submit(_on_worker, function, *arguments, pure=False) for function, arguments in jobs]
+        try:
+            with tqdm(total=len(futures), desc=desc, unit=unit) as bar:
+                for future in completed(futures):
+                    future.result()
+                    bar.update()
+            return [future.result() for future in futures]
+        finally:
+            client.cancel(futures)
 
 
 @dataclass(frozen=True)
@@ -320,18 +425,19 @@ def _reusable(out: Path, clip_id: str, key: str, formats: Sequence[str]) -> Clip
         return None
 
 
-def clip_keys(study: Study, plans: Sequence[ClipPlan], panels: dict[RunKey, PanelPlan]) -> list[str]:
-    return [_clip_key([panels[k].key for k in plan.panels], study.render) for plan in plans]
+def clip_keys(study: Study, plans: Sequence[ClipPlan], panels: dict[PanelKey, PanelPlan]) -> list[str]:
+    return [_clip_key([panels[k].key for k in plan.panel_keys], study.render) for plan in plans]
 
 
 def render_stores(
     study: Study,
-    needed: Sequence[RunKey],
-    panels: dict[RunKey, PanelPlan],
+    needed: Sequence[PanelKey],
+    panels: dict[PanelKey, PanelPlan],
     out: Path,
     camera: CameraSettings,
     workers: int,
-) -> dict[RunKey, PanelStore]:
+    scheduler: str | None = None,
+) -> dict[PanelKey, PanelStore]:
     """Draw the needed runs' panels into raw stores under out/.panels (the caller removes them)."""
     width = study.render.panel_width or study.render.width
     stores = {
@@ -339,32 +445,39 @@ def render_stores(
         for k in needed
     }
     _parallel(
-        [(render_panel, (panels[k].shot, study.render, camera, stores[k])) for k in needed], workers, "render", "panel"
-    )
+        [(render_panel, (panels[k].shot, study.render, camera, stores[k])) for k in needed],
+        workers, "render", "panel", scheduler,
+    )  # fmt: skip
     return stores
 
 
 def encode_clips(
-    study: Study, chosen: Sequence[tuple[ClipPlan, str]], stores: dict[RunKey, PanelStore], out: Path, workers: int
+    study: Study,
+    chosen: Sequence[tuple[ClipPlan, str]],
+    stores: dict[PanelKey, PanelStore],
+    out: Path,
+    workers: int,
+    scheduler: str | None = None,
 ) -> None:
     """Compose and encode the chosen (clip, key) pairs in every format, each recorded beside its files."""
     jobs = []
     for plan, key in chosen:
         paths, sheet = _clip_paths(out, plan.clip_id, study.render.formats)
-        clip_stores = [stores[k] for k in plan.panels]
+        clip_stores = [stores[k] for k in plan.panel_keys]
         jobs.append(
             (_encode_and_record, (clip_stores, paths, sheet, study.render.fps, _record_path(out, plan.clip_id), key))
         )
-    _parallel(jobs, workers, "encode", "clip")
+    _parallel(jobs, workers, "encode", "clip", scheduler)
 
 
 def make_clips(
     study: Study,
     plans: Sequence[ClipPlan],
-    panels: dict[RunKey, PanelPlan],
+    panels: dict[PanelKey, PanelPlan],
     out: Path,
     camera: CameraSettings,
     workers: int,
+    scheduler: str | None = None,
 ) -> list[ClipFiles]:
     """Every clip's files, rendering only the panels and encoding only the clips whose record is missing or stale."""
     formats = study.render.formats
@@ -375,8 +488,9 @@ def make_clips(
     log.info("clips: %d to make, %d unchanged and reused", len(stale), len(plans) - len(stale))
     if stale:
         try:
-            needed = sorted({k for plan, _ in stale for k in plan.panels})
-            encode_clips(study, stale, render_stores(study, needed, panels, out, camera, workers), out, workers)
+            needed = sorted({k for plan, _ in stale for k in plan.panel_keys})
+            stores = render_stores(study, needed, panels, out, camera, workers, scheduler)
+            encode_clips(study, stale, stores, out, workers, scheduler)
         finally:
             shutil.rmtree(out / PANEL_STORES, ignore_errors=True)  # about 55 MB per run: not worth keeping
     made = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys, strict=True)]
@@ -386,14 +500,19 @@ def make_clips(
 
 
 def clip_entry(
-    plan: ClipPlan, files: ClipFiles, runs: dict[RunKey, Path], panels: dict[RunKey, PanelPlan], out: Path, study: Study
+    plan: ClipPlan,
+    files: ClipFiles,
+    runs: dict[RunKey, Path],
+    panels: dict[PanelKey, PanelPlan],
+    out: Path,
+    study: Study,
 ) -> dict[str, Any]:
     formats = study.render.formats
     listed = {
         name: {"file": path.relative_to(out).as_posix(), "sha256": sha256, "codec": CODEC_NAMES[name]}
         for name, (path, sha256) in files.files.items()
     }
-    shots = [panels[k] for k in plan.panels]
+    shots = [panels[k] for k in plan.panel_keys]
     checked = [shot for position, shot in enumerate(shots) if position != plan.broken]
     trap = {} if plan.broken is None else {"broken_panel": PANEL_LETTERS[plan.broken]}
     return {
@@ -418,6 +537,9 @@ def clip_entry(
             "panels_in_step": True,
             "in_panel_margin_px": round(min(p.fit.margin_px for p in checked), 1),
         },
+        "visibility": [  # the broken robot lies where it fell while the camera moves on: not measured
+            None if position == plan.broken else panel.legibility.to_dict() for position, panel in enumerate(shots)
+        ],
         "sheet": files.sheet.relative_to(out).as_posix(),
         **trap,
     }
@@ -427,7 +549,7 @@ def _reviews(
     plans: Sequence[ClipPlan],
     entries: Sequence[dict[str, Any]],
     metas: dict[RunKey, RunMeta],
-    panels: dict[RunKey, PanelPlan],
+    panels: dict[PanelKey, PanelPlan],
 ) -> list[TriadReview]:
     """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
     rows: dict[str, TriadReview] = {}
@@ -440,11 +562,12 @@ def _reviews(
             PanelReview(
                 strategy=LIMP_GAIT if key[0] == LIMP_GAIT else key[1],
                 cot=metas[key].cot,
-                spine_amplitude_deg=spine_amplitude_deg(panels[key].shot.motion, metas[key].steady_start),
+                spine_amplitude_deg=spine_amplitude_deg(panels[gait, key].shot.motion, metas[key].steady_start),
                 stability=run_problem(metas[key]) or "stable",
-                fit=panels[key].fit.describe(),
+                fit=panels[gait, key].fit.describe(),
+                legibility=panels[gait, key].legibility.describe(),
             )
-            for key in dict.fromkeys(plan.panels)
+            for gait, key in dict.fromkeys(plan.panel_keys)
         ]
         rows[row] = TriadReview(row, plan.clip.gait, reviews, [entry], entry.get("broken_panel"))
     return list(rows.values())
@@ -457,17 +580,23 @@ def write_manifest(out: Path, manifest: dict[str, Any]) -> Path:
 
 
 def build_stimuli(
-    study: Study, out: Path, camera: CameraSettings, workers: int | None = None, scheduler: str | None = None
+    study: Study,
+    out: Path,
+    camera: CameraSettings,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    say: Callable[[str], object] = log.info,
 ) -> dict[str, Any]:
-    """The whole stage; returns the manifest it wrote."""
+    """The whole stage; returns the manifest it wrote. The simulations, the panels and the clips run on the
+    Dask cluster at `scheduler`; without one, on a LocalCluster and a local process pool of `workers`."""
     out = Path(out).absolute()
     check_output_dir(out)
     workers = workers or os.cpu_count() or 1
     plans = clip_plans(study, make_design(study)) + trap_plans(study)
-    runs, metas = simulate_runs(study, plans, out, scheduler, workers)
-    panels = plan_panels(study, runs, camera)
-    check_clips(plans, panels)
-    made = make_clips(study, plans, panels, out, camera, workers)
+    runs, metas = simulate_runs(study, plans, out, scheduler, workers, say)
+    panels = plan_panels(study, runs, camera, plans)
+    check_clips(plans, panels, study)
+    made = make_clips(study, plans, panels, out, camera, workers, scheduler)
     entries = [clip_entry(plan, files, runs, panels, out, study) for plan, files in zip(plans, made, strict=True)]
     write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, metas, panels), out)
     manifest = {
@@ -520,10 +649,10 @@ def make_stimuli(
     `say` gets the design's position balance, one line each, before the long build starts.
     """
     study = load_study(study_file)
-    camera = load_camera(camera_file) if camera_file else CameraSettings()
+    camera = filming_camera(load_camera(camera_file) if camera_file else CameraSettings(), study.study.compat)
     for line in describe_balance(make_design(study)):
         say(line)
-    manifest = build_stimuli(study, out, camera, workers, scheduler)
+    manifest = build_stimuli(study, out, camera, workers, scheduler, say)
     return StimuliResult(
         out / MANIFEST, out / manifest["review"], len(manifest["clips"]), len(manifest["attention"]),
         tuple(manifest["formats"]),

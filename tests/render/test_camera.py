@@ -1,9 +1,23 @@
 """Camera maths: look-at, projection, tracking-path smoothing, and the camera file."""
 
+import math
+
 import numpy as np
 import pytest
 
-from render.camera import CameraSettings, eye_position, load_camera, look_at, perspective, project, smooth_path
+from render.camera import (
+    MAX_ZOOM_FOV_DEG,
+    CameraSettings,
+    eye_position,
+    filming_camera,
+    load_camera,
+    look_at,
+    panel_projection,
+    perspective,
+    project,
+    smooth_path,
+    zoom_fov,
+)
 from spinestudy.errors import SpineStudyError
 
 
@@ -72,3 +86,33 @@ def test_bad_camera_files_name_the_problem(tmp_path, text, message) -> None:
 def test_a_missing_camera_file_is_named(tmp_path) -> None:
     with pytest.raises(SpineStudyError, match=r"cannot read camera file .*nope\.toml: No such file"):
         load_camera(tmp_path / "nope.toml")
+
+
+def test_the_zoom_makes_a_length_seen_at_one_field_of_view_the_target_length() -> None:
+    """Offsets from the axis scale with 1 / tan(fov / 2): 100 px at 40 degrees is 200 px where tan halves."""
+    times = np.arange(5) / 10.0
+    fov = zoom_fov(times, np.array([100.0, 50.0, 200.0, 100.0, 100.0]), 40.0, 200.0, 0.0)
+    half = math.tan(math.radians(20.0))
+    np.testing.assert_allclose(np.tan(np.radians(fov) / 2), [half / 2, half / 4, half, half / 2, half / 2])
+    view = look_at(np.array([0.0, -3.0, 0.5]), np.zeros(3))
+    corners = [np.array([-0.2, 0.0, 0.0]), np.array([0.3, 0.1, 0.05])]
+    for at, wanted in ((40.0, None), (float(fov[0]), 200.0)):
+        camera = CameraSettings(fov_deg=at)
+        columns = [project(panel_projection(camera, 640, 480, 0) @ view, c, 640, 480)[0] for c in corners]
+        if wanted is None:
+            scale = 100.0 / (columns[1] - columns[0])  # the two corners 100 px apart at 40 degrees ...
+        else:
+            assert (columns[1] - columns[0]) * scale == pytest.approx(wanted)  # ... are 200 px apart zoomed in
+
+
+def test_the_zoom_follows_the_smoothed_length_and_stops_at_its_widest() -> None:
+    times = np.arange(5) / 10.0
+    smoothed = zoom_fov(times, np.array([90.0, 110.0, 90.0, 110.0, 100.0]), 40.0, 100.0, 10.0)
+    np.testing.assert_allclose(smoothed, 40.0)  # a window wider than the clip: one field of view, the mean's
+    assert zoom_fov(times[:1], np.array([1e4]), 40.0, 100.0, 0.0)[0] == MAX_ZOOM_FOV_DEG
+
+
+def test_the_original_arm_films_with_the_original_fixed_field_of_view_unless_the_file_says() -> None:
+    assert CameraSettings().mode == "zoom" and filming_camera(CameraSettings(), "none").mode == "zoom"
+    assert filming_camera(CameraSettings(), "original").mode == "original"
+    assert filming_camera(CameraSettings(mode="zoom"), "original").mode == "zoom"

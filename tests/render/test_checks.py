@@ -13,7 +13,7 @@ from sim.runlog import RunMeta, read_run
 from spinestudy.study import RenderSettings
 from tests.render.runlogs import walking_log
 
-SETTINGS = RenderSettings(width=640, height=480, fps=10)
+SETTINGS = RenderSettings(width=640, height=480, fps=10, panel_width=256)
 
 
 @pytest.fixture(scope="module")

@@ -116,13 +116,13 @@ def test_the_tracking_camera_keeps_a_walking_robot_centred_and_it_moves_right_to
     shot = plan_shot(load_motion(walking_log(tmp_path / "walk", seconds=3.0)), 10, camera)
     assert shot.frames == 30
     frames = list(draw_shot(model, shot, SETTINGS, camera))
-    still = Shot(shot.motion, shot.eye, np.tile(shot.targets[0], (shot.frames, 1)))
+    still = Shot(shot.motion, shot.eye, np.tile(shot.targets[0], (shot.frames, 1)), shot.fov_deg)
     untracked = list(draw_shot(model, still, SETTINGS, camera))
 
     def without_robot(planned: Shot) -> list[np.ndarray]:
         m = planned.motion
         hidden = Motion(m.t, m.base_pos + [50.0, -50.0, -5.0], m.base_rpy, m.q)
-        return list(draw_shot(model, Shot(hidden, planned.eye, planned.targets), SETTINGS, camera))
+        return list(draw_shot(model, Shot(hidden, planned.eye, planned.targets, planned.fov_deg), SETTINGS, camera))
 
     empty, empty_still = without_robot(shot), without_robot(still)
     for index in (0, 15, 29):

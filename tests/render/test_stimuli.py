@@ -69,7 +69,7 @@ entry_limit_per_address = 0
 """
 CLIP_FIELDS = {
     "clip_id", "gait", "triad", "variant", "panels", "file", "sha256", "files", "duration_s", "frames", "start_s",
-    "width", "height", "fps", "runs", "render", "checks", "sheet",
+    "width", "height", "fps", "runs", "render", "checks", "visibility", "sheet",
 }  # fmt: skip
 TOP_FIELDS = {
     "schema", "study", "seed", "baseline", "strategies", "variants", "formats", "render", "review", "practice", "clips",
@@ -118,6 +118,12 @@ def test_the_manifest_has_the_documented_fields_and_every_clip(built) -> None:
         assert (
             clip["checks"]["stable"] and clip["checks"]["panels_in_step"] and clip["checks"]["in_panel_margin_px"] > 0
         )
+        for panel, seen in zip(clip["panels"], clip["visibility"], strict=True):
+            low, median, high = (seen["robot_px"][k] for k in ("min", "median", "max"))
+            assert 0.85 * median <= low <= median <= high <= 1.15 * median and 0.5 * 64 < median < 0.7 * 64
+            assert set(seen["spine_px"]) == {"head", "hips"}
+            if panel == "fixed":  # the baseline's spine is held straight
+                assert seen["spine_px"] == {"head": 0.0, "hips": 0.0}
     assert manifest["practice"]["panels"] == ["fixed"] * 3 and manifest["practice"]["triad"] == "practice"
     v0, v1 = (c["panels"] for c in manifest["clips"])
     assert sorted(v0) == sorted(v1) == ["fixed", "foot", "stiffness"] and v0 != v1
@@ -158,7 +164,9 @@ def test_each_panel_shows_the_run_it_names_as_the_renderer_draws_it(study, built
         meta = read_run(out / run).meta
         assert (meta["gait"], meta["strategy"], meta["stable"]) == ("stand", strategy, True)
         drawn = list(
-            draw_shot(load_robot(), panels["stand", strategy].shot, study.render, CameraSettings(), panel=True)
+            draw_shot(
+                load_robot(), panels["stand", ("stand", strategy)].shot, study.render, CameraSettings(), panel=True
+            )
         )
         for index in (0, 9):
             panel = frames[index][:, 64 * position : 64 * (position + 1)].astype(int)
@@ -279,12 +287,76 @@ def test_a_camera_that_loses_the_robot_stops_the_build_before_anything_is_drawn(
     assert not (out / "clips").exists() and not (out / "manifest.json").exists()
 
 
+@pytest.mark.slow
+def test_a_robot_too_small_on_screen_stops_the_build_naming_clip_panel_and_time(study, copied) -> None:
+    out, _ = copied
+    shutil.rmtree(out / "clips")
+    (out / "manifest.json").unlink()
+    strict = study.model_copy(update={"render": study.render.model_copy(update={"min_robot_px": 60})})
+    with pytest.raises(SpineStudyError) as caught:
+        build_stimuli(strict, out, CameraSettings(), workers=1)
+    assert re.fullmatch(
+        r"clip practice: the robot in the left panel \(fixed\) is [0-9.]+ px long at t = [0-9.]+ s, "
+        r"under \[render\] min_robot_px = 60; no clips were made",
+        str(caught.value),
+    )
+    assert not (out / "clips").exists() and not (out / "manifest.json").exists()
+    still = study.model_copy(update={"render": study.render.model_copy(update={"min_spine_px": 1000.0})})
+    with pytest.raises(SpineStudyError, match=r"^clip stand-foot-stiffness-v0: the robot in the \w+ panel \(\w+\) "):
+        build_stimuli(still, out, CameraSettings(), workers=1)  # the practice clip shows the baseline: exempt
+
+
+@pytest.mark.slow
+def test_the_trap_is_filmed_from_the_camera_path_of_its_neighbours(study, built) -> None:
+    out, manifest = built
+    (trap,) = manifest["attention"]
+    runs = {(read_run(out / run).meta["gait"], read_run(out / run).meta["strategy"]): out / run for run in trap["runs"]}
+    (plan,) = trap_plans(study)
+    panels = plan_panels(study, runs, CameraSettings(), [plan])
+    shots = [panels[key].shot for key in plan.panel_keys]
+    broken = "LMR".index(trap["broken_panel"])
+    for position, shot in enumerate(shots):
+        if position != broken:
+            np.testing.assert_array_equal(shot.eye, shots[broken].eye)
+            np.testing.assert_array_equal(shot.targets, shots[broken].targets)
+            np.testing.assert_array_equal(shot.fov_deg, shots[broken].fov_deg)
+    first = next(iter(read_frames(out / trap["file"]))).astype(int)  # before the fall: the same robot, the same view
+    panels_at_start = [first[:, 64 * i : 64 * (i + 1)] for i in range(3)]
+    normal = [i for i in range(3) if i != broken]
+    assert np.abs(panels_at_start[broken] - panels_at_start[normal[0]]).mean() < 2.0
+
+
+@pytest.mark.slow
+def test_stimuli_on_a_dask_cluster_write_the_same_manifest_byte_for_byte(study, built, tmp_path) -> None:
+    from distributed import LocalCluster
+
+    out, _ = built
+    shutil.copytree(out / "runs", tmp_path / "runs")  # the same runs: this is about rendering and encoding
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
+        build_stimuli(study, tmp_path, CameraSettings(), scheduler=cluster.scheduler_address)
+    assert (tmp_path / "manifest.json").read_bytes() == (out / "manifest.json").read_bytes()
+    assert len(list((tmp_path / "clips").glob("*.mp4"))) == 4
+
+
+@pytest.mark.slow
+def test_the_first_run_says_once_that_the_controller_compiles(study, copied, monkeypatch) -> None:
+    out, _ = copied
+    plans = clip_plans(study, make_design(study)) + trap_plans(study)
+    said: list[str] = []
+    monkeypatch.setattr("render.stimuli.controller_compiled", lambda: False)
+    simulate_runs(study, plans, out, None, 1, said.append)
+    assert said == []  # every run cached: nothing compiles
+    shutil.rmtree(out / "runs" / run_configs(study)["stand", "fixed"].digest())
+    simulate_runs(study, plans, out, None, 1, said.append)
+    assert said == ["compiling the controller (first run only)…"]
+
+
 def test_a_panel_key_changes_with_the_render_code(study, tmp_path, monkeypatch) -> None:
     runs = {("stand", "fixed"): walking_log(tmp_path / "run", seconds=0.5, vx=0.0)}
-    before = plan_panels(study, runs, CameraSettings())["stand", "fixed"].key
-    assert plan_panels(study, runs, CameraSettings())["stand", "fixed"].key == before
+    before = plan_panels(study, runs, CameraSettings())["stand", ("stand", "fixed")].key
+    assert plan_panels(study, runs, CameraSettings())["stand", ("stand", "fixed")].key == before
     monkeypatch.setattr("render.stimuli.render_source_digest", lambda: "another render code")
-    assert plan_panels(study, runs, CameraSettings())["stand", "fixed"].key != before
+    assert plan_panels(study, runs, CameraSettings())["stand", ("stand", "fixed")].key != before
 
 
 def test_bad_stimuli_input_is_one_clear_error(tmp_path) -> None:
@@ -397,12 +469,20 @@ def test_the_survey_serves_the_rendered_trap_as_an_attention_check(copied, tmp_p
 @pytest.mark.slow
 def test_every_robot_of_the_shipped_study_stays_inside_its_panel_with_the_default_camera(tmp_path) -> None:
     """The shipped study's real runs (10 s, every gait and strategy, the traps' too) against the default
-    camera: a controller change that pushes a robot out of its panel fails here, not in a researcher's
-    first `make run` (35 degrees let the real-dog trot out by 6.3 px once the swing legs changed)."""
+    camera: a controller change that pushes a robot out of its panel, or the zoom that lets its projected
+    length stray beyond +-15 % of its median or under 40 % of the panel's width, fails here, not in a
+    researcher's first `make run`."""
     study = load_study()  # data/study.toml
     plans = clip_plans(study, make_design(study)) + trap_plans(study)
     runs, _ = simulate_runs(study, plans, tmp_path, None, 2)
-    panels = plan_panels(study, runs, CameraSettings())
-    check_clips(plans, panels)
+    panels = plan_panels(study, runs, CameraSettings(), plans)
+    check_clips(plans, panels, study)
     margins = {gait: min(p.fit.margin_px for key, p in panels.items() if key[0] == gait) for gait in study.gaits}
     assert all(margin >= 5.0 for margin in margins.values()), margins
+    width = study.render.panel_width
+    assert width >= 426 and 3 * width >= 1280 and study.render.height >= 720
+    for (_, run), panel in panels.items():
+        if run[0] != "limp":  # the traps' broken robot lies where it fell while the camera moves on
+            low, median, high = panel.legibility.length_px
+            assert 0.85 * median <= low and high <= 1.15 * median, (run, panel.legibility.length_px)
+            assert low >= 0.4 * width and low >= study.render.min_robot_px, (run, low)
