@@ -1,14 +1,20 @@
-"""A cold `spinestudy stimuli` build against just encoding its final clips, in the same run.
+"""Today's stimuli against the new: a cold `spinestudy stimuli` build and encoding alone, alternately, in one run.
 
-1. The full build of the study (default data/study.toml: 18 triads, 54 clips, the practice
-   clip and the 2 attention-check traps) into an empty folder: simulate, check, render,
-   encode, review, manifest.
-2. The unavoidable work: encoding the same 57 final clips again in every format from their
-   panels already drawn (rendered untimed beforehand), with the same workers.
-Prints wall time and CPU time (this process and its reaped children, the simulation's
-Dask workers and the pool's processes included) of both, their ratios and the load.
+Two arms of the same study (default data/study.toml: 18 triads, 54 clips, the practice clip and
+the 2 attention-check traps):
+- "768x480": the size, camera and encoders main shipped before the zoom framing
+  (640x480 frames, 256 px panels, the original fixed field of view, VP9 at realtime cpu-used 6
+  and H.264 at veryfast, both formats);
+- "new": the study file's `[render]` and the default camera and encoders (render/video.py).
+Per round and arm:
+1. the cold build into an empty folder: simulate, check, render, encode, review, manifest;
+2. the unavoidable work: encoding the same 57 final clips again from their panels already drawn
+   (rendered untimed beforehand), with the same workers.
+The arms take turns within each step, so a change in the machine's load touches both alike.
+Prints wall time and CPU time (this process and its reaped children, the simulation's Dask
+workers and the pool's processes included) of each, the new arm's ratios to today's, and the load.
 
-    nice -n 5 .venv/bin/python bench/stimuli.py [--study data/study.toml] [--workers 2]
+    nice -n 5 .venv/bin/python bench/stimuli.py [--study data/study.toml] [--workers 2] [--rounds 1]
 """
 
 from __future__ import annotations
@@ -41,12 +47,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--study", type=Path, default=Path("data/study.toml"))
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--rounds", type=int, default=1)
     args = parser.parse_args()
 
     from render.camera import CameraSettings
     from render.design import make_design
     from render.stimuli import (
-        PANEL_STORES,
         build_stimuli,
         clip_keys,
         clip_plans,
@@ -55,35 +61,78 @@ def main() -> None:
         render_stores,
         trap_plans,
     )
+    from render.video import ENCODINGS, Encoding
     from sim.runlog import read_run
     from spinestudy.study import load_study
 
-    study, camera = load_study(args.study), CameraSettings()
+    shipped = load_study(args.study)
+    before = {
+        "webm": Encoding(
+            "webm",
+            "libvpx-vp9",
+            {"deadline": "realtime", "cpu-used": "6", "row-mt": "1", "b": "0", "crf": "30"},
+            {"fflags": "+bitexact"},
+        ),
+        "mp4": Encoding(
+            "mp4",
+            "libx264",
+            {"preset": "veryfast", "crf": "21", "profile": "high", "threads": "1"},
+            {"movflags": "+faststart"},
+        ),
+    }
+    old_render = {"width": 640, "height": 480, "panel_width": 256, "formats": ("webm", "mp4"), "min_robot_px": 0}
+    arms = {
+        "768x480": (
+            shipped.model_copy(update={"render": shipped.render.model_copy(update=old_render)}),
+            CameraSettings(mode="original"),
+            before,
+        ),
+        "new": (shipped, CameraSettings(), ENCODINGS),
+    }
     print(f"load before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    cold: dict[str, list[tuple[float, float]]] = {name: [] for name in arms}
+    encode: dict[str, list[tuple[float, float]]] = {name: [] for name in arms}
     with tempfile.TemporaryDirectory() as folder:
-        out = Path(folder) / "cold"
-        manifest: dict[str, object] = {}
-        cold = timed(lambda: manifest.update(build_stimuli(study, out, camera, args.workers)))
-        clips = 1 + len(manifest["clips"]) + len(manifest["attention"])  # type: ignore[arg-type]
-        print(f"cold build: {clips} clips in {cold[0]:.1f} s wall, {cold[1]:.1f} s CPU; load {os.getloadavg()[0]:.2f}")
-
-        plans = clip_plans(study, make_design(study)) + trap_plans(study)  # the build's final clips, traps too
-        runs = {
-            (m.meta.gait, m.meta.strategy): m.run_dir
-            for m in (read_run(d) for d in (out / "runs").iterdir() if d.is_dir())
-        }
-        panels = plan_panels(study, runs, camera)
-        scratch = Path(folder) / "encode-only"
-        needed = sorted({k for plan in plans for k in plan.panels})
-        stores = render_stores(study, needed, panels, scratch, camera, args.workers)  # untimed: what the encodes read
-        chosen = list(zip(plans, clip_keys(study, plans, panels), strict=True))
-        encode = timed(lambda: encode_clips(study, chosen, stores, scratch, args.workers))
-        shutil.rmtree(scratch / PANEL_STORES, ignore_errors=True)
-        print(
-            f"encode only: {len(chosen)} clips in {encode[0]:.1f} s wall, {encode[1]:.1f} s CPU; "
-            f"load {os.getloadavg()[0]:.2f}"
-        )
-    print(f"cold build / encode only: {cold[0] / encode[0]:.2f} wall, {cold[1] / encode[1]:.2f} CPU")
+        for round_ in range(args.rounds):
+            for name, (study, camera, encodings) in arms.items():
+                out = Path(folder) / f"{name}-{round_}"
+                manifest: dict[str, object] = {}
+                cold[name].append(
+                    timed(lambda: manifest.update(build_stimuli(study, out, camera, args.workers, encodings=encodings)))  # noqa: B023
+                )
+                clips = 1 + len(manifest["clips"]) + len(manifest["attention"])  # type: ignore[arg-type]
+                wall, cpu = cold[name][-1]
+                width = manifest["practice"]["width"]  # type: ignore[index]
+                print(
+                    f"round {round_ + 1} {name:>8} cold build: {clips} clips {width} px wide in {wall:.1f} s wall, "
+                    f"{cpu:.1f} s CPU; load {os.getloadavg()[0]:.2f}"
+                )
+            for name, (study, camera, encodings) in arms.items():
+                out = Path(folder) / f"{name}-{round_}"
+                plans = clip_plans(study, make_design(study)) + trap_plans(study)  # the build's final clips, traps too
+                runs = {
+                    (m.meta.gait, m.meta.strategy): m.run_dir
+                    for m in (read_run(d) for d in (out / "runs").iterdir() if d.is_dir())
+                }
+                panels = plan_panels(study, runs, camera, plans)
+                scratch = Path(folder) / f"encode-only-{name}"
+                needed = sorted({k for plan in plans for k in plan.panel_keys})
+                stores = render_stores(study, needed, panels, scratch, camera, args.workers)  # untimed
+                chosen = list(zip(plans, clip_keys(study, plans, panels, encodings), strict=True))
+                encode[name].append(
+                    timed(lambda: encode_clips(study, chosen, stores, scratch, args.workers, encodings=encodings))  # noqa: B023
+                )
+                shutil.rmtree(scratch, ignore_errors=True)
+                wall, cpu = encode[name][-1]
+                print(
+                    f"round {round_ + 1} {name:>8} encode only: {len(chosen)} clips in {wall:.1f} s wall, "
+                    f"{cpu:.1f} s CPU; load {os.getloadavg()[0]:.2f}"
+                )
+    for what, figures in (("cold build", cold), ("encode only", encode)):
+        ratios = [
+            (new[0] / old[0], new[1] / old[1]) for old, new in zip(figures["768x480"], figures["new"], strict=True)
+        ]
+        print(f"{what}, new / 768x480 per round: " + ", ".join(f"{w:.2f} wall, {c:.2f} CPU" for w, c in ratios))
     print(f"load after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -64,7 +64,11 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
     type=click.IntRange(1, 64),
     help="Processes for simulating, rendering and encoding (default: all cores).",
 )
-@click.option("--scheduler", help="Dask scheduler address for the simulations (default: a local cluster).")
+@click.option(
+    "--scheduler",
+    help="Dask scheduler address to simulate, render and encode on; its workers must see --out at the same path "
+    "(default: a local cluster for the simulations, a local process pool for the rest).",
+)
 def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int | None, scheduler: str | None) -> None:
     """Simulate, check, render and encode every clip of the study; write its review page and manifest."""
     built = make_stimuli(study_file, out, camera_file, workers, scheduler, say=click.echo)

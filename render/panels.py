@@ -10,7 +10,7 @@ heights are even, so the chroma planes of the panels tile exactly.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +20,7 @@ import numpy as np
 
 from render.camera import CameraSettings
 from render.clip import Shot, draw_shot
-from render.video import VideoInfo, encode_formats, i420_frame, i420_planes
+from render.video import ENCODINGS, Encoding, VideoInfo, encode_formats, i420_frame, i420_planes
 from sim.model import load_robot
 from spinestudy.files import write_atomic
 from spinestudy.study import RenderSettings
@@ -84,7 +84,13 @@ def sheet_indices(frames: int, fps: int) -> list[int]:
     return [min(frames - 1, round(t * fps)) for t in SHEET_TIMES_S]
 
 
-def encode_clip_files(stores: Sequence[PanelStore], paths: dict[str, Path], fps: int, sheet: Path) -> VideoInfo:
+def encode_clip_files(
+    stores: Sequence[PanelStore],
+    paths: dict[str, Path],
+    fps: int,
+    sheet: Path,
+    encodings: Mapping[str, Encoding] = ENCODINGS,
+) -> VideoInfo:
     """A worker's job: compose and encode one clip in every format, and its contact sheet beside."""
     wanted = set(sheet_indices(stores[0].frames, fps))
     kept: dict[int, np.ndarray] = {}
@@ -95,7 +101,7 @@ def encode_clip_files(stores: Sequence[PanelStore], paths: dict[str, Path], fps:
                 kept[index] = frame.to_ndarray(format="rgb24")
             yield frame
 
-    info = encode_formats(frames(), paths, fps)
+    info = encode_formats(frames(), paths, fps, encodings)
     row = [kept[i] for i in sheet_indices(stores[0].frames, fps)]
     scale = SHEET_HEIGHT / row[0].shape[0]
     image = np.hstack([cv2.resize(frame, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) for frame in row])

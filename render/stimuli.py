@@ -29,7 +29,7 @@ import logging
 import multiprocessing
 import os
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -51,7 +51,7 @@ from render.meshes import RobotGeometry, robot_geometry
 from render.panels import PanelStore, encode_clip_files, render_panel
 from render.playback import link_pose_frames
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
-from render.video import CODEC_NAMES, ENCODINGS, VideoInfo
+from render.video import CODEC_NAMES, ENCODINGS, Encoding, VideoInfo
 from render.visuals import MESH_DIR
 from sim.batch import check_output_dir, dask_client, run_batch, run_dir_for
 from sim.model import RobotModel, load_robot
@@ -392,18 +392,24 @@ def _record_path(out: Path, clip_id: str) -> Path:
     return out / CLIPS / f"{clip_id}{CLIP_RECORD}"
 
 
-def _clip_key(panel_keys: Sequence[str], settings: RenderSettings) -> str:
+def _clip_key(panel_keys: Sequence[str], settings: RenderSettings, encodings: Mapping[str, Encoding]) -> str:
     """Digest of everything a clip's files depend on: its panels in order (their keys cover the render
     code, composing and encoding included), the formats and their encoders."""
-    encoders = {name: {**asdict(ENCODINGS[name])} for name in settings.formats}
+    encoders = {name: {**asdict(encodings[name])} for name in settings.formats}
     return _digest({"panels": list(panel_keys), "formats": encoders, "fps": settings.fps})
 
 
 def _encode_and_record(
-    stores: list[PanelStore], paths: dict[str, Path], sheet: Path, fps: int, record: Path, key: str
+    stores: list[PanelStore],
+    paths: dict[str, Path],
+    sheet: Path,
+    fps: int,
+    record: Path,
+    key: str,
+    encodings: Mapping[str, Encoding],
 ) -> None:
     """A worker's job: compose and encode the clip, then record its key and hashes beside it."""
-    info = encode_clip_files(stores, paths, fps, sheet)
+    info = encode_clip_files(stores, paths, fps, sheet, encodings)
     body = {"key": key, "sha256": {name: _sha256(path) for name, path in paths.items()}, "video": asdict(info)}
     write_atomic(record, lambda partial: partial.write_text(json.dumps(body) + "\n", encoding="utf-8"))
 
@@ -425,8 +431,13 @@ def _reusable(out: Path, clip_id: str, key: str, formats: Sequence[str]) -> Clip
         return None
 
 
-def clip_keys(study: Study, plans: Sequence[ClipPlan], panels: dict[PanelKey, PanelPlan]) -> list[str]:
-    return [_clip_key([panels[k].key for k in plan.panel_keys], study.render) for plan in plans]
+def clip_keys(
+    study: Study,
+    plans: Sequence[ClipPlan],
+    panels: dict[PanelKey, PanelPlan],
+    encodings: Mapping[str, Encoding] = ENCODINGS,
+) -> list[str]:
+    return [_clip_key([panels[k].key for k in plan.panel_keys], study.render, encodings) for plan in plans]
 
 
 def render_stores(
@@ -458,15 +469,15 @@ def encode_clips(
     out: Path,
     workers: int,
     scheduler: str | None = None,
+    encodings: Mapping[str, Encoding] = ENCODINGS,
 ) -> None:
     """Compose and encode the chosen (clip, key) pairs in every format, each recorded beside its files."""
     jobs = []
     for plan, key in chosen:
         paths, sheet = _clip_paths(out, plan.clip_id, study.render.formats)
         clip_stores = [stores[k] for k in plan.panel_keys]
-        jobs.append(
-            (_encode_and_record, (clip_stores, paths, sheet, study.render.fps, _record_path(out, plan.clip_id), key))
-        )
+        record = _record_path(out, plan.clip_id)
+        jobs.append((_encode_and_record, (clip_stores, paths, sheet, study.render.fps, record, key, encodings)))
     _parallel(jobs, workers, "encode", "clip", scheduler)
 
 
@@ -478,10 +489,11 @@ def make_clips(
     camera: CameraSettings,
     workers: int,
     scheduler: str | None = None,
+    encodings: Mapping[str, Encoding] = ENCODINGS,
 ) -> list[ClipFiles]:
     """Every clip's files, rendering only the panels and encoding only the clips whose record is missing or stale."""
     formats = study.render.formats
-    keys = clip_keys(study, plans, panels)
+    keys = clip_keys(study, plans, panels, encodings)
     stale = [
         (plan, key) for plan, key in zip(plans, keys, strict=True) if _reusable(out, plan.clip_id, key, formats) is None
     ]
@@ -490,7 +502,7 @@ def make_clips(
         try:
             needed = sorted({k for plan, _ in stale for k in plan.panel_keys})
             stores = render_stores(study, needed, panels, out, camera, workers, scheduler)
-            encode_clips(study, stale, stores, out, workers, scheduler)
+            encode_clips(study, stale, stores, out, workers, scheduler, encodings)
         finally:
             shutil.rmtree(out / PANEL_STORES, ignore_errors=True)  # about 55 MB per run: not worth keeping
     made = [_reusable(out, plan.clip_id, key, formats) for plan, key in zip(plans, keys, strict=True)]
@@ -586,6 +598,7 @@ def build_stimuli(
     workers: int | None = None,
     scheduler: str | None = None,
     say: Callable[[str], object] = log.info,
+    encodings: Mapping[str, Encoding] = ENCODINGS,
 ) -> dict[str, Any]:
     """The whole stage; returns the manifest it wrote. The simulations, the panels and the clips run on the
     Dask cluster at `scheduler`; without one, on a LocalCluster and a local process pool of `workers`."""
@@ -596,7 +609,7 @@ def build_stimuli(
     runs, metas = simulate_runs(study, plans, out, scheduler, workers, say)
     panels = plan_panels(study, runs, camera, plans)
     check_clips(plans, panels, study)
-    made = make_clips(study, plans, panels, out, camera, workers, scheduler)
+    made = make_clips(study, plans, panels, out, camera, workers, scheduler, encodings)
     entries = [clip_entry(plan, files, runs, panels, out, study) for plan, files in zip(plans, made, strict=True)]
     write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, metas, panels), out)
     manifest = {

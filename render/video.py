@@ -118,13 +118,15 @@ def i420_planes(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-def encode_formats(frames: Iterable[av.VideoFrame], paths: Mapping[str, Path], fps: int) -> VideoInfo:
-    """Encode the same yuv420p frames into one file per format at once;
-    every file appears only once all are complete."""
+def encode_formats(
+    frames: Iterable[av.VideoFrame], paths: Mapping[str, Path], fps: int, encodings: Mapping[str, Encoding] = ENCODINGS
+) -> VideoInfo:
+    """Encode the same yuv420p frames into one file per format at once (`encodings`: how each format is
+    written, the shipped ENCODINGS unless a benchmark compares others); every file appears once all are complete."""
     for path in paths.values():
         Path(path).parent.mkdir(parents=True, exist_ok=True)
     written: list[VideoInfo] = []
-    _write_all(list(paths.items()), {}, lambda partials: written.append(_encode_all(frames, partials, fps)))
+    _write_all(list(paths.items()), {}, lambda partials: written.append(_encode_all(frames, partials, fps, encodings)))
     return written[0]
 
 
@@ -138,13 +140,15 @@ def _write_all(
     write_atomic(path, lambda partial: _write_all(rest, {**partials, name: partial}, write))
 
 
-def _encode_all(frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], fps: int) -> VideoInfo:
+def _encode_all(
+    frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], fps: int, encodings: Mapping[str, Encoding]
+) -> VideoInfo:
     containers = {
         name: av.open(
             str(path),
             mode="w",
-            format=ENCODINGS[name].container,
-            container_options=dict(ENCODINGS[name].container_options),
+            format=encodings[name].container,
+            container_options=dict(encodings[name].container_options),
         )
         for name, path in partials.items()
     }
@@ -156,7 +160,7 @@ def _encode_all(frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], f
                 width, height = frame.width, frame.height
                 check_size(width, height)
                 for name, container in containers.items():
-                    encoding = ENCODINGS[name]
+                    encoding = encodings[name]
                     stream = container.add_stream(encoding.codec, rate=Fraction(fps), options=dict(encoding.options))
                     if not isinstance(stream, av.video.stream.VideoStream):
                         raise SpineStudyError(f"{encoding.codec} is not a video codec")

@@ -95,17 +95,25 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         return
     check_workers(workers)
     n = (os.cpu_count() or 1) if workers is None else workers
-    with (
-        LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,  # DART and numpy are CPU-bound: one process per core
-            processes=True,
-            dashboard_address=":0",  # a free port: a fixed one may be taken by another cluster
-            silence_logs=logging.ERROR,
-        ) as cluster,
-        Client(cluster) as client,
-    ):
-        yield client
+    nanny = logging.getLogger("distributed.nanny")
+    level = nanny.level
+    try:
+        with (
+            LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,  # DART and numpy are CPU-bound: one process per core
+                processes=True,
+                dashboard_address=":0",  # a free port: a fixed one may be taken by another cluster
+                silence_logs=logging.ERROR,
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            try:
+                yield client
+            finally:  # a worker slow to exit is killed at shutdown: expected, and no news to the user
+                nanny.setLevel(logging.ERROR)
+    finally:
+        nanny.setLevel(level)
 
 
 def run_batch(
