@@ -49,6 +49,7 @@ CANDIDATES = {  # "today": the settings main shipped
     "x264 superfast, crf 23": x264("superfast", "23"),
     "x264 ultrafast, crf 18": x264("ultrafast", "18"),
     "x264 ultrafast, crf 23": x264("ultrafast", "23"),
+    "x264 ultrafast, crf 26": x264("ultrafast", "26"),
 }
 
 

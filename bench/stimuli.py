@@ -48,6 +48,7 @@ def main() -> None:
     parser.add_argument("--study", type=Path, default=Path("data/study.toml"))
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--keep", type=Path, help="keep the new arm's last cold build here (a stimuli folder)")
     args = parser.parse_args()
 
     from render.camera import CameraSettings
@@ -128,6 +129,8 @@ def main() -> None:
                     f"round {round_ + 1} {name:>8} encode only: {len(chosen)} clips in {wall:.1f} s wall, "
                     f"{cpu:.1f} s CPU; load {os.getloadavg()[0]:.2f}"
                 )
+        if args.keep:
+            shutil.copytree(Path(folder) / f"new-{args.rounds - 1}", args.keep, dirs_exist_ok=True)
     for what, figures in (("cold build", cold), ("encode only", encode)):
         ratios = [
             (new[0] / old[0], new[1] / old[1]) for old, new in zip(figures["768x480"], figures["new"], strict=True)

@@ -5,8 +5,10 @@ OpenCV's VP90 writer runs at about 16 fps here and exposes no speed setting.
 libvpx's realtime mode at cpu-used 6 encodes 100-180 frames/s of 640x480 on one
 core (less when the ground moves) with the same PSNR (about 40 dB on our scenes
 at crf 16) as its "good" mode at 25 frames/s, for files about 1.5 times larger.
-The MP4 is what Safari and older browsers play: yuv420p, High profile, its index
-(`moov`) before the media data (faststart) so playback starts before the download ends.
+The MP4, the stimuli's one format by default since every current browser plays H.264, is
+yuv420p, High profile, its index (`moov`) before the media data (faststart) so playback
+starts before the download ends; x264's superfast preset at crf 21 encodes a 1284x720 triad
+1.7 times faster than veryfast did, at a higher PSNR and SSIM (bench/encoding.py, docs/render.md).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ ENCODINGS = {
     "mp4": Encoding(
         "mp4",
         "libx264",
-        {"preset": "veryfast", "crf": "21", "profile": "high", "threads": "1"},
+        {"preset": "superfast", "crf": "21", "profile": "high", "threads": "1"},  # bench/encoding.py, docs/render.md
         {"movflags": "+faststart"},
     ),
 }

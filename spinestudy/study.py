@@ -36,7 +36,7 @@ class RenderSettings(ConfigModel):
     panel_width: Int = Field(428, ge=0)  # central crop per panel; 0 keeps the full width
     robot_look: Literal["meshes", "boxes"] = "meshes"  # ESTER's visual meshes, or the collision boxes
     supersample: Int = Field(2, ge=1, le=4)  # anti-aliasing of the robot: samples per pixel side; 1 turns it off
-    formats: tuple[Literal["webm", "mp4"], ...] = ("webm", "mp4")  # files written per clip; the first is `file`
+    formats: tuple[Literal["webm", "mp4"], ...] = ("mp4",)  # files written per clip; the first is `file`
     min_robot_px: Int = Field(0, ge=0)  # a panel whose robot is ever shorter on screen stops the build
     min_spine_px: Float = Field(0.0, ge=0.0)  # ... or whose spine moves its head and hips less (the baseline exempt)
 

@@ -57,6 +57,7 @@ width = 160
 height = 120
 fps = 10
 panel_width = 64
+formats = ["webm", "mp4"]
 
 [survey.attention]
 count = 1
