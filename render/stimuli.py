@@ -577,7 +577,9 @@ def _reviews(
                 spine_amplitude_deg=spine_amplitude_deg(panels[gait, key].shot.motion, metas[key].steady_start),
                 stability=run_problem(metas[key]) or "stable",
                 fit=panels[gait, key].fit.describe(),
-                legibility=panels[gait, key].legibility.describe(),
+                legibility="not measured: it lies where it fell"
+                if key[0] == LIMP_GAIT
+                else panels[gait, key].legibility.describe(),
             )
             for gait, key in dict.fromkeys(plan.panel_keys)
         ]

@@ -288,18 +288,23 @@ def test_a_camera_that_loses_the_robot_stops_the_build_before_anything_is_drawn(
     assert not (out / "clips").exists() and not (out / "manifest.json").exists()
 
 
+def build_error(study, out: Path, camera: CameraSettings | None = None) -> str:
+    """The one line a build that must stop says."""
+    with pytest.raises(SpineStudyError) as caught:
+        build_stimuli(study, out, camera or CameraSettings(), workers=1)
+    return str(caught.value)
+
+
 @pytest.mark.slow
 def test_a_robot_too_small_on_screen_stops_the_build_naming_clip_panel_and_time(study, copied) -> None:
     out, _ = copied
     shutil.rmtree(out / "clips")
     (out / "manifest.json").unlink()
     strict = study.model_copy(update={"render": study.render.model_copy(update={"min_robot_px": 60})})
-    with pytest.raises(SpineStudyError) as caught:
-        build_stimuli(strict, out, CameraSettings(), workers=1)
     assert re.fullmatch(
         r"clip practice: the robot in the left panel \(fixed\) is [0-9.]+ px long at t = [0-9.]+ s, "
         r"under \[render\] min_robot_px = 60; no clips were made",
-        str(caught.value),
+        build_error(strict, out),
     )
     assert not (out / "clips").exists() and not (out / "manifest.json").exists()
     still = study.model_copy(update={"render": study.render.model_copy(update={"min_spine_px": 1000.0})})
@@ -419,12 +424,10 @@ def test_a_trap_whose_robot_does_not_fall_stops_the_build(study, tmp_path) -> No
         tmp_path / "runs" / limp.digest(), seconds=1.0, gait="limp", strategy="fixed", stable=True, fall_time=None,
         digest=limp.digest(),
     )  # fmt: skip
-    with pytest.raises(SpineStudyError) as caught:
-        build_stimuli(study, tmp_path, CameraSettings(), workers=1)
     assert re.fullmatch(
         r"clip trap-1-stand: run limp/fixed \(.*\) did not fall: an attention check's broken robot must collapse "
         r"and lie still; no clips were made",
-        str(caught.value),
+        build_error(study, tmp_path),
     )
 
 
