@@ -241,7 +241,9 @@ def test_a_damaged_clip_is_made_again_alone(study, copied) -> None:
 def test_a_new_panel_width_or_formats_remake_every_clip(copied, tmp_path) -> None:
     out, _ = copied
     path = tmp_path / "narrow.toml"
-    path.write_text(STUDY.replace("panel_width = 64", 'panel_width = 48\nformats = ["mp4"]'))
+    path.write_text(
+        STUDY.replace("panel_width = 64", "panel_width = 48").replace('formats = ["webm", "mp4"]', 'formats = ["mp4"]')
+    )
     before = mtimes(out / "clips", "*.mp4")
     again = build_stimuli(load_study(path), out, CameraSettings(), workers=2)
     after = mtimes(out / "clips", "*.mp4")
