@@ -5,8 +5,10 @@ OpenCV's VP90 writer runs at about 16 fps here and exposes no speed setting.
 libvpx's realtime mode at cpu-used 6 encodes 100-180 frames/s of 640x480 on one
 core (less when the ground moves) with the same PSNR (about 40 dB on our scenes
 at crf 16) as its "good" mode at 25 frames/s, for files about 1.5 times larger.
-The MP4 is what Safari and older browsers play: yuv420p, High profile, its index
-(`moov`) before the media data (faststart) so playback starts before the download ends.
+The MP4, the stimuli's one format by default since every current browser plays H.264, is
+yuv420p, High profile, its index (`moov`) before the media data (faststart) so playback
+starts before the download ends; x264's superfast preset at crf 21 encodes a 1284x720 triad
+1.7 times faster than veryfast did, at a higher PSNR and SSIM (bench/encoding.py, docs/render.md).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ ENCODINGS = {
     "mp4": Encoding(
         "mp4",
         "libx264",
-        {"preset": "veryfast", "crf": "21", "profile": "high", "threads": "1"},
+        {"preset": "superfast", "crf": "21", "profile": "high", "threads": "1"},  # bench/encoding.py, docs/render.md
         {"movflags": "+faststart"},
     ),
 }
@@ -118,13 +120,15 @@ def i420_planes(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-def encode_formats(frames: Iterable[av.VideoFrame], paths: Mapping[str, Path], fps: int) -> VideoInfo:
-    """Encode the same yuv420p frames into one file per format at once;
-    every file appears only once all are complete."""
+def encode_formats(
+    frames: Iterable[av.VideoFrame], paths: Mapping[str, Path], fps: int, encodings: Mapping[str, Encoding] = ENCODINGS
+) -> VideoInfo:
+    """Encode the same yuv420p frames into one file per format at once (`encodings`: how each format is
+    written, the shipped ENCODINGS unless a benchmark compares others); every file appears once all are complete."""
     for path in paths.values():
         Path(path).parent.mkdir(parents=True, exist_ok=True)
     written: list[VideoInfo] = []
-    _write_all(list(paths.items()), {}, lambda partials: written.append(_encode_all(frames, partials, fps)))
+    _write_all(list(paths.items()), {}, lambda partials: written.append(_encode_all(frames, partials, fps, encodings)))
     return written[0]
 
 
@@ -138,13 +142,15 @@ def _write_all(
     write_atomic(path, lambda partial: _write_all(rest, {**partials, name: partial}, write))
 
 
-def _encode_all(frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], fps: int) -> VideoInfo:
+def _encode_all(
+    frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], fps: int, encodings: Mapping[str, Encoding]
+) -> VideoInfo:
     containers = {
         name: av.open(
             str(path),
             mode="w",
-            format=ENCODINGS[name].container,
-            container_options=dict(ENCODINGS[name].container_options),
+            format=encodings[name].container,
+            container_options=dict(encodings[name].container_options),
         )
         for name, path in partials.items()
     }
@@ -156,7 +162,7 @@ def _encode_all(frames: Iterable[av.VideoFrame], partials: Mapping[str, Path], f
                 width, height = frame.width, frame.height
                 check_size(width, height)
                 for name, container in containers.items():
-                    encoding = ENCODINGS[name]
+                    encoding = encodings[name]
                     stream = container.add_stream(encoding.codec, rate=Fraction(fps), options=dict(encoding.options))
                     if not isinstance(stream, av.video.stream.VideoStream):
                         raise SpineStudyError(f"{encoding.codec} is not a video codec")
