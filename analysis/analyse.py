@@ -14,6 +14,7 @@ import pandas as pd
 
 from analysis import bootstrap, hypotheses, positions, power, reliability, scores
 from analysis.cot import cot_at_commands
+from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.exclusions import exclusions, rule_counts
 from analysis.rankings import encode
 from analysis.responses import check_responses
@@ -22,9 +23,7 @@ from contracts.preferences import Preferences
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
 
-DEFAULT_RESAMPLES = 1000
 DEFAULT_SPLITS = 200
-REAL_DOG = "time-real"  # the hand-tuned strategy copied from real dogs (H3)
 
 
 @dataclass(frozen=True)

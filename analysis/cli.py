@@ -7,16 +7,7 @@ import json
 from pathlib import Path
 
 import click
-import numpy as np
-import pandas as pd
 
-from analysis.analyse import analyse as run_analysis
-from analysis.outputs import png, write_folder
-from analysis.plots import power_curves
-from analysis.power import TARGET_POWER, Effect, power_curve, preferences_from_results
-from analysis.responses import read_responses
-from contracts.manifest import load_manifest
-from contracts.preferences import load_preferences
 from spinestudy.errors import SpineStudyError
 from spinestudy.options import study_option
 from spinestudy.study import load_study
@@ -87,6 +78,17 @@ def power(
     out: Path,
 ) -> None:
     """Participants needed to detect a naturalness difference at 80 % power, by simulated studies (docs/analysis.md)."""
+    import numpy as np  # the analysis loads SciPy and pandas: only once the command runs, not for --help
+    import pandas as pd
+
+    from analysis.analyse import analyse as run_analysis
+    from analysis.outputs import png, write_folder
+    from analysis.plots import power_curves
+    from analysis.power import TARGET_POWER, Effect, power_curve, preferences_from_results
+    from analysis.responses import read_responses
+    from contracts.manifest import load_manifest
+    from contracts.preferences import load_preferences
+
     if (preferences_file is None) == (responses_file is None):
         raise SpineStudyError("give exactly one of --preferences FILE or --responses FILE (a pilot export)")
     study = load_study(study_file)

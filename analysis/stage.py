@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG, analyse
+from analysis.analyse import analyse
 from analysis.cot import cot_of_filmed_runs, read_cot
+from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.footfalls import hildebrand_pngs
 from analysis.outputs import write_outputs
 from contracts.manifest import load_manifest

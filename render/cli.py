@@ -1,4 +1,7 @@
-"""The render stage's commands: `spinestudy render`, `splice` and `stimuli` (the library stays free of click)."""
+"""The render stage's commands: `spinestudy render`, `splice` and `stimuli` (the library stays free of click).
+
+The renderer is imported inside each command, so that `--help` answers without loading OpenGL or the simulator.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +9,6 @@ from pathlib import Path
 
 import click
 
-from render.camera import CameraSettings, load_camera
-from render.clip import render_run
-from render.splice import DEFAULT_PANEL_WIDTH, splice_clips
-from render.stimuli import make_stimuli
 from spinestudy.options import study_option
 from spinestudy.study import RenderSettings
 
@@ -34,6 +33,9 @@ DEFAULT_OUT = Path("data/stimuli")
 )
 def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: str, camera_file: Path | None) -> None:
     """Film one run log as a VP9 WebM clip, the camera tracking the robot."""
+    from render.camera import CameraSettings, load_camera
+    from render.clip import render_run
+
     camera = load_camera(camera_file) if camera_file else CameraSettings()
     settings = RenderSettings(width=width, height=height, fps=fps, robot_look=look)
     info = render_run(run_dir, out, settings, camera)
@@ -45,10 +47,14 @@ def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: st
 @click.option(
     "--out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Spliced WebM clip to write."
 )
-@click.option("--panel-width", default=DEFAULT_PANEL_WIDTH, show_default=True, help="Central columns kept per panel.")
+@click.option(
+    "--panel-width", default=RenderSettings().panel_width, show_default=True, help="Central columns kept per panel."
+)
 @click.option("--full-width", is_flag=True, help="Keep every panel's full width (same as --panel-width 0).")
 def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: bool) -> None:
     """Put three clips side by side, left to right in the given order, with no labels."""
+    from render.splice import splice_clips
+
     info = splice_clips(clips, out, 0 if full_width else panel_width)
     click.echo(f"wrote {out}: {info.width}x{info.height}, {info.frames} frames at {info.fps} fps")
 
@@ -67,6 +73,8 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
 @click.option("--scheduler", help="Dask scheduler address for the simulations (default: a local cluster).")
 def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int | None, scheduler: str | None) -> None:
     """Simulate, check, render and encode every clip of the study; write its review page and manifest."""
+    from render.stimuli import make_stimuli
+
     built = make_stimuli(study_file, out, camera_file, workers, scheduler, say=click.echo)
     for line in built.lines():
         click.echo(line)

@@ -1,4 +1,7 @@
-"""The sim stage's commands: `spinestudy simulate` (one run), `sweep` (CoT over speeds) and `search` (parameters)."""
+"""The sim stage's commands: `spinestudy simulate` (one run), `sweep` (CoT over speeds) and `search` (parameters).
+
+The simulator is imported inside each command, so that `--help` answers without loading numba or DART.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +9,7 @@ from pathlib import Path
 
 import click
 
-from sim.footfall import save_footfall_plots
-from sim.run import PASSIVE_GAITS, RunConfig, default_command, simulate
-from sim.search import SEARCH_DURATION_S
-from sim.strategies import STRATEGY_NAMES, strategy_params
-from sim.sweep import DEFAULT_ARM, run_sweep
+from sim.defaults import DEFAULT_ARM, SEARCH_DURATION_S, STRATEGY_NAMES
 from spinestudy.errors import SpineStudyError
 
 
@@ -48,6 +47,10 @@ def simulate_command(
     params_file: Path | None,
 ) -> None:
     """Simulate one run in DART and write OUT/meta.json and OUT/timeseries.csv (docs/run-log.md)."""
+    from sim.footfall import save_footfall_plots
+    from sim.run import PASSIVE_GAITS, RunConfig, default_command, simulate
+    from sim.strategies import strategy_params
+
     default_vx, default_wz = default_command(gait)
     config = RunConfig.create(
         gait=gait,
@@ -103,6 +106,8 @@ def sweep_command(
     workers: int | None, compat: str, timing: str | None,
 ) -> None:  # fmt: skip
     """Sweep speed commands for the spine strategies and plot cost of transport."""
+    from sim.sweep import run_sweep
+
     report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers, compat, timing)
     click.echo(report.line(f"sweep {gait}"))
     unstable = [(o.config, o.meta) for o in report.outcomes if o.meta is not None and not o.meta.stable]

@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from sim.compat import biases, check_arm, physics_model
 from sim.control import Controller, LimpController
+from sim.defaults import STRATEGY_NAMES
 from sim.energy import cost_of_transport, joint_power, limit_shares, split_power
 from sim.footfall import slip_shares
 from sim.gait import gait_presets, load_gaits
@@ -41,7 +42,7 @@ from sim.runlog import BASE_COLUMNS, POWER_COLUMNS, REQUIRED_COLUMNS, RunMeta, s
 from sim.stability import judge, path_error
 from sim.stand import StandController, parse_stand_gains, read_stand_file
 from sim.state import RobotState
-from sim.strategies import STRATEGY_NAMES, build_strategy
+from sim.strategies import build_strategy
 from sim.strategies import strategy_params as packaged_strategy_params
 from sim.world import DT_SIM, FRICTION, World
 from spinestudy import __version__

@@ -21,6 +21,7 @@ import pandas as pd
 from pydantic import Field, model_validator
 
 from sim.cost import CostTerms, CostWeights, cost_terms
+from sim.defaults import SEARCH_DURATION_S
 from sim.locomotion import build_locomotion
 from sim.model import LEGS, load_robot
 from sim.rotation import rpy_to_matrix
@@ -39,7 +40,6 @@ UNSTABLE_COST = 1000.0  # what an unstable trial reports to the sampler: worse t
 SEARCH_GAITS = ("walk", "trot", "turn")
 # the study's filmed commands (fact sheet §8): the search tunes each gait where it is shown
 SEARCH_COMMANDS = {"walk": (0.3, 0.0), "trot": (0.6, 0.0), "turn": (0.3, -0.5)}
-SEARCH_DURATION_S = 10.0
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from typing import Any, ClassVar, Generic, Protocol, TypeVar
 import numpy as np
 
 from sim.compat import biases
+from sim.defaults import STRATEGY_NAMES
 from sim.model import Leg
 from sim.state import RobotState
 from spinestudy.config import ConfigModel, Float, NonNegative, parse_config
@@ -213,14 +214,11 @@ class TimeVaryingSpine:
 
 
 # strategy name (the TOML section) -> class; time-real and time-opt differ only in their numbers
-STRATEGIES: dict[str, StrategyClass] = {
-    "fixed": FixedSpine,
-    "stiffness": StiffnessSpine,
-    "foot": FootTrackingSpine,
-    "time-real": TimeVaryingSpine,
-    "time-opt": TimeVaryingSpine,
-}
-STRATEGY_NAMES: tuple[str, ...] = tuple(STRATEGIES)
+STRATEGIES: dict[str, StrategyClass] = dict(
+    zip(
+        STRATEGY_NAMES, (FixedSpine, StiffnessSpine, FootTrackingSpine, TimeVaryingSpine, TimeVaryingSpine), strict=True
+    )
+)
 
 
 def _check_name(name: str) -> StrategyClass:

@@ -25,8 +25,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from sim.batch import BatchReport, check_output_dir, check_workers, run_batch
+from sim.defaults import DEFAULT_ARM, STRATEGY_NAMES
 from sim.run import RunConfig
-from sim.strategies import STRATEGY_NAMES
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 
@@ -41,7 +41,6 @@ COT_COLUMNS = (
     "arm", "gait", "timing", "strategy", "cmd_vx", "cmd_wz", "stable", "unstable_reason",
     "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir", "error",
 )  # fmt: skip
-DEFAULT_ARM = "none"
 MAX_GRID_POINTS = 1000
 
 

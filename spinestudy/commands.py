@@ -4,7 +4,8 @@ They sit on top of every stage (docs/architecture.md): `run` sequences all of
 them, and `analyse --db` reads the survey's database through the survey's own
 export before handing the responses to the analysis, so neither stage imports
 the other. Each command parses options, calls plain functions and prints their
-typed results; the work lives in spinestudy/run.py and the stages.
+typed results; the work lives in spinestudy/run.py and the stages, imported
+inside the commands so that `--help` answers without loading them.
 """
 
 from __future__ import annotations
@@ -13,17 +14,13 @@ from pathlib import Path
 
 import click
 
-from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG
-from analysis.responses import read_responses
-from analysis.stage import analyse_to_folder
+from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
 from spinestudy.errors import SpineStudyError
 from spinestudy.options import study_option
 from spinestudy.run import DEFAULT_DEMO_DIR, DemoSettings, run_study
 from spinestudy.scaffold import PREFERENCES_FILE, STUDY_DEFAULT_HELP, find_study_file, init_study
 from spinestudy.study import load_study
-from survey_app.cli import quiet
 from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
-from survey_app.export import responses_from_database
 
 
 @click.command("init")
@@ -98,6 +95,8 @@ def run(
     demo_dir: Path,
 ) -> None:
     """Build the stimuli, serve the survey until Ctrl-C; with --demo, also simulate, analyse and report."""
+    from survey_app.cli import quiet
+
     quiet("alembic", "httpx", *(["werkzeug"] if demo else []))  # serving: the request log shows participants arrive
     study_file = study_file or find_study_file()
     settings = (
@@ -145,6 +144,10 @@ def analyse(
     real_dog: str,
 ) -> None:
     """Score naturalness, test H1-H4 and write tables, plots and report.html (docs/analysis.md)."""
+    from analysis.responses import read_responses
+    from analysis.stage import analyse_to_folder
+    from survey_app.export import responses_from_database
+
     if (database_url is None) == (responses_file is None):
         raise SpineStudyError("give exactly one of --db URL or --responses FILE")
     study = load_study(study_file)

@@ -28,9 +28,6 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
-import pandas as pd
-
-from contracts.preferences import PAGE_LOAD_S
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study, load_study
 from survey_app.config import DEFAULT_DATABASE_URL
@@ -90,6 +87,8 @@ def announce(base_url: str, study: Study, database_url: str, password_set: bool)
 
 def demo_seconds(clip_seconds: list[float], n: int, replay_mean: float, latency_mean_s: float) -> float:
     """Rough wall time of simulated participants who watch every clip in real time."""
+    from contracts.preferences import PAGE_LOAD_S
+
     one = sum(PAGE_LOAD_S + d * (1 + replay_mean) + latency_mean_s for d in clip_seconds)
     return one * math.ceil(n / DEMO_CONCURRENCY)
 
@@ -210,7 +209,7 @@ def run_study(
     Every check that needs no work (the study, the preferences, the port, the
     demo's database) runs before the stimuli are built.
     """
-    from analysis.analyse import REAL_DOG
+    from analysis.defaults import REAL_DOG
     from contracts.preferences import load_preferences
     from render.stimuli import make_stimuli
     from survey_app import credentials
@@ -259,6 +258,8 @@ def run_demo(
     study: Study, stimuli_dir: Path, database_url: str, url: str, demo: DemoSettings, say: Say = print
 ) -> DemoResult:
     """Simulated participants take the running survey in real time; then the analysis of their votes."""
+    import pandas as pd
+
     from analysis.report import ranking
     from analysis.stage import analyse_to_folder
     from contracts.manifest import load_manifest

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
+from sim.defaults import STRATEGY_NAMES
 from sim.model import ACTUATED, LEGS, load_robot
 from sim.run import RunConfig, simulate
 from sim.runlog import read_run
-from sim.strategies import STRATEGY_NAMES
 from spinestudy.constants import GRAVITY_MPS2
 
 pytestmark = pytest.mark.slow

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from sim.batch import RunOutcome, run_batch
+from sim.defaults import STRATEGY_NAMES
 from sim.footfall import analyse_footfall, save_footfall_plots
 from sim.gait import load_gait
 from sim.model import LEGS, SPINE_JOINTS
 from sim.run import RunConfig
 from sim.runlog import read_run
-from sim.strategies import STRATEGY_NAMES
 
 COMMANDS = {"walk": (0.3, 0.0), "trot": (0.6, 0.0), "turn": (0.3, -0.5)}
 CASES = [(s, g) for g in COMMANDS for s in STRATEGY_NAMES]
