@@ -47,7 +47,7 @@ def simulate_command(
     params_file: Path | None,
 ) -> None:
     """Simulate one run in DART and write OUT/meta.json and OUT/timeseries.csv (docs/run-log.md)."""
-    from sim.footfall import save_footfall_plots
+    from sim.footfall_plots import save_footfall_plots
     from sim.run import PASSIVE_GAITS, RunConfig, default_command, simulate
     from sim.strategies import strategy_params
 

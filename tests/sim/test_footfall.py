@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 from click.testing import CliRunner
 
-from sim.footfall import analyse_footfall, commanded_pattern, consistency_figure, debounce, hildebrand_figure
+from sim.footfall import analyse_footfall, commanded_pattern, debounce
+from sim.footfall_plots import consistency_figure, hildebrand_figure
 from sim.gait import load_gait
 from spinestudy.cli import cli
 

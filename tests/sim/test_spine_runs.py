@@ -13,7 +13,8 @@ import pytest
 
 from sim.batch import RunOutcome, run_batch
 from sim.defaults import STRATEGY_NAMES
-from sim.footfall import analyse_footfall, save_footfall_plots
+from sim.footfall import analyse_footfall
+from sim.footfall_plots import save_footfall_plots
 from sim.gait import load_gait
 from sim.model import LEGS, SPINE_JOINTS
 from sim.run import RunConfig
