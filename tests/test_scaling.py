@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from distributed import Client
 
 DASK = str(Path(sys.executable).with_name("dask"))
 SPINESTUDY = [sys.executable, "-m", "spinestudy"]
@@ -49,6 +48,8 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         ]
         for i in range(2)
     ]
+    from distributed import Client  # Dask loads when the cluster starts, not at collection
+
     procs = []
     try:
         for i, command in enumerate(commands):
@@ -74,6 +75,8 @@ def _runs_per_worker(address: str) -> dict[str, int]:
     def finished(dask_worker: object) -> int:
         log = dask_worker.state.log  # type: ignore[attr-defined]
         return len({entry[0] for entry in log if str(entry[0]).startswith("run-") and entry[2] == "memory"})
+
+    from distributed import Client
 
     with Client(address, timeout="30s") as client:
         return {

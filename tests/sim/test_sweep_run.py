@@ -7,7 +7,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-from distributed import LocalCluster
 
 from sim.batch import run_dir_for
 from sim.sweep import COT_COLUMNS, run_sweep, strategies_for, sweep_configs
@@ -35,6 +34,8 @@ def test_sweep_writes_everything_and_caches(tmp_path: Path) -> None:
     run_dir_for(blocked, out / "runs").unlink()
     assert run_sweep("walk", "fixed", out, vx=SPEEDS, duration=DURATION_S, workers=2).simulated == 1
     # the trot half goes to an already running cluster, as `--scheduler tcp://host:port` does
+    from distributed import LocalCluster
+
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster:
         trot = run_sweep("trot", "fixed", out, vx=SPEEDS, duration=DURATION_S, scheduler=cluster.scheduler_address)
     assert (trot.simulated, trot.failed) == (2, 0)

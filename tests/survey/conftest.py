@@ -18,20 +18,20 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import av
-import cv2
 import httpx
 import numpy as np
 import pytest
-from flask import Flask
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
 
-from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.simulate import SOURCE, USER_AGENT
 from survey_app.simulate import Participant as SurveyParticipant
+
+if TYPE_CHECKING:
+    from flask import Flask
 
 POSTGRES_ENV = "SPINESTUDY_TEST_POSTGRES_URL"
 STRATEGIES = ("stiffness", "foot", "time-real")
@@ -81,6 +81,8 @@ speeder_fraction = 0.0  # simulated visitors answer instantly; test_admin_export
 
 def clip_frames(panels: tuple[str, ...]) -> list[np.ndarray]:
     """A few coloured discs moving left to right, one per panel (BGR)."""
+    import cv2  # the video libraries load when a session first writes its clips, not at collection
+
     width, height = PANEL[0] * len(panels), PANEL[1]
     frames = int(CLIP_S * FPS)
     images = []
@@ -95,6 +97,9 @@ def clip_frames(panels: tuple[str, ...]) -> list[np.ndarray]:
 
 def write_clip(path: Path, panels: tuple[str, ...]) -> None:
     """The clip as VP9 WebM (OpenCV) and H.264 MP4 (PyAV's libx264, yuv420p, faststart), as render writes both."""
+    import av
+    import cv2
+
     images = clip_frames(panels)
     height, width = images[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP90"), FPS, (width, height))
@@ -210,6 +215,8 @@ def survey_config(db_url: str, stimuli: Path) -> SurveyConfig:
 
 @pytest.fixture(scope="module")
 def app(survey_config: SurveyConfig) -> Iterator[Flask]:
+    from survey_app.app import create_app
+
     app = create_app(survey_config)
     yield app
     app.extensions["spinestudy"]["engine"].dispose()
