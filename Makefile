@@ -1,6 +1,7 @@
 # Two entry points, each doing all of its own setup on a fresh Debian machine (as root):
 #   make run   - build the stimuli and serve the survey (spinestudy run; Ctrl-C stops it)
-#   make test  - run the whole test suite
+#   make test  - run the whole test suite (what CI runs), on TEST_WORKERS pytest-xdist workers
+#   make test-fast - the quick loop while coding: no slow, PostgreSQL or browser tests
 #   make lint  - the static checks CI runs before the tests (LINTERS below; config in pyproject.toml)
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -9,16 +10,24 @@ BIN := $(VENV)/bin
 SYSTEM_PACKAGES := libosmesa6 chromium postgresql
 INSTALLED := $(VENV)/.installed
 PYTEST_ARGS ?=
+# pytest-xdist workers; a test module stays on one worker (--dist loadfile), so its module fixtures are built once
+TEST_WORKERS ?= 2
+PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
+FAST_TESTS := not slow and not postgres and not browser
 # one target per static check; `make lint` runs them all (add a checker: a lint-NAME target and its name here)
 LINTERS := lint-imports lint-ruff lint-types
 
-.PHONY: run test lint $(LINTERS) setup system clean
+.PHONY: run test test-fast lint $(LINTERS) setup system clean
 
 run: setup
 	$(BIN)/spinestudy run
 
 test: setup
-	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(BIN)/python -m pytest $(PYTEST_ARGS)
+	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(PYTEST) $(PYTEST_ARGS)
+
+# needs neither PostgreSQL nor Chromium, so it runs on a machine with only the virtualenv
+test-fast: setup
+	$(PYTEST) -m "$(FAST_TESTS)" $(PYTEST_ARGS)
 
 lint: $(LINTERS)
 

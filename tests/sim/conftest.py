@@ -1,21 +1,31 @@
-"""Shared simulation fixtures: real DART runs, made once per session."""
+"""Shared simulation fixtures: real DART runs, made once per session (once for all xdist workers)."""
+
+from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
-from sim.run import RunConfig, RunSummary, simulate
+from tests.shared import build_once
+
+if TYPE_CHECKING:
+    from sim.run import RunSummary
+
+
+def stand(out: Path, duration: float) -> RunSummary:
+    from sim.run import RunConfig, simulate  # DART and numba load when a test first needs a run
+
+    return simulate(RunConfig.create(gait="stand", duration=duration), out)
 
 
 @pytest.fixture(scope="session")
 def stand_run(tmp_path_factory: pytest.TempPathFactory) -> RunSummary:
     """The 10 s stand of `spinestudy simulate --gait stand --duration 10`."""
-    out: Path = tmp_path_factory.mktemp("runs") / "stand"
-    return simulate(RunConfig.create(gait="stand", duration=10.0), out)
+    return build_once(tmp_path_factory, "stand", lambda out: stand(out, 10.0))
 
 
 @pytest.fixture(scope="session")
 def short_run(tmp_path_factory: pytest.TempPathFactory) -> RunSummary:
     """A 1 s stand: a real, small run directory for the reader's error tests."""
-    out: Path = tmp_path_factory.mktemp("runs") / "short"
-    return simulate(RunConfig.create(gait="stand", duration=1.0), out)
+    return build_once(tmp_path_factory, "short", lambda out: stand(out, 1.0))

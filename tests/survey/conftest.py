@@ -29,6 +29,7 @@ from sqlalchemy.engine import make_url
 from survey_app.config import SurveyConfig
 from survey_app.simulate import SOURCE, USER_AGENT
 from survey_app.simulate import Participant as SurveyParticipant
+from tests.shared import build_once
 
 if TYPE_CHECKING:
     from flask import Flask
@@ -179,7 +180,7 @@ def build_stimuli(root: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def stimuli(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_stimuli(tmp_path_factory.mktemp("stimuli"))
+    return build_once(tmp_path_factory, "survey-stimuli", build_stimuli)
 
 
 def postgres_server_url() -> str:
