@@ -17,16 +17,19 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import httpx
 import numpy as np
 import pytest
-from sqlalchemy import create_engine, text
+from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import make_url
 
+from survey_app import store
 from survey_app.config import SurveyConfig
+from survey_app.models import utcnow
 from survey_app.simulate import SOURCE, USER_AGENT
 from survey_app.simulate import Participant as SurveyParticipant
 from tests.shared import build_once
@@ -176,6 +179,61 @@ def build_stimuli(root: Path) -> Path:
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
     (root / "study.toml").write_text(STUDY_TOML)
     return root
+
+
+class SurveyClock:
+    """The survey store's clock in a test: real time plus the time the test let pass, so that waiting until
+    a clip counts as watched is a jump of the clock, not a sleep."""
+
+    def __init__(self) -> None:
+        self.passed = timedelta(0)
+
+    def now(self) -> datetime:
+        return utcnow() + self.passed
+
+    def advance(self, seconds: float) -> None:
+        self.passed += timedelta(seconds=seconds)
+
+
+CLOCK = SurveyClock()
+
+
+@pytest.fixture(autouse=True)
+def survey_clock(monkeypatch: pytest.MonkeyPatch) -> SurveyClock:
+    """Every survey test's in-process app stamps its events by CLOCK."""
+    monkeypatch.setattr(store, "utcnow", CLOCK.now)
+    return CLOCK
+
+
+def let_pass(seconds: float) -> None:
+    """`seconds` pass for the survey: a jump of CLOCK when the store runs on it, else (a server in another
+    process, or a test outside tests/survey) a real wait."""
+    if store.utcnow == CLOCK.now:
+        CLOCK.advance(seconds)
+    else:
+        time.sleep(seconds)
+
+
+def waiting_for_a_lock(engine: Engine) -> bool:
+    """Whether a connection to the database is blocked on a lock: on PostgreSQL a backend of this database
+    waiting for one, on SQLite a writer queued on the database's writers file (Linux lists it in /proc/locks)."""
+    if engine.dialect.name == "postgresql":
+        waiting = (
+            "SELECT count(*) FROM pg_stat_activity WHERE datname = current_database() AND wait_event_type = 'Lock'"
+        )
+        with engine.connect() as conn:
+            return bool(conn.execute(text(waiting)).scalar())
+    inode = str(Path(f"{engine.url.database}.writers").stat().st_ino)
+    waiters = (line.split() for line in Path("/proc/locks").read_text().splitlines() if " -> " in line)
+    return any(fields[6].rsplit(":", 1)[-1] == inode for fields in waiters)
+
+
+def until_a_lock_is_awaited(engine: Engine, timeout_s: float = 60.0) -> None:
+    """Return once another thread's transaction queues behind this test's: the order is then certain."""
+    deadline = time.monotonic() + timeout_s
+    while not waiting_for_a_lock(engine):
+        assert time.monotonic() < deadline, "no transaction queued behind the lock"
+        time.sleep(0.005)
 
 
 @pytest.fixture(scope="session")
@@ -335,7 +393,7 @@ class Visitor(SurveyParticipant):
         )
         ended = self.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
         while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:
-            time.sleep(ended.json()["wait_s"])
+            let_pass(ended.json()["wait_s"])
             ended = self.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
         assert ended.status_code == 200, ended.text
 

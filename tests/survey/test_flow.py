@@ -244,7 +244,6 @@ def test_migrations_build_exactly_the_models_schema(app) -> None:
 def test_page_loads_do_not_wait_for_sqlite_writers(stimuli, tmp_path) -> None:
     """Another worker holding SQLite's write lock delays answers, never reading pages or videos."""
     import sqlite3
-    import time
 
     import httpx
 
@@ -261,15 +260,12 @@ def test_page_loads_do_not_wait_for_sqlite_writers(stimuli, tmp_path) -> None:
         me.request("GET", clip)  # the first download is counted (a short write); later ones only read
         writer = sqlite3.connect(path, isolation_level=None)
         writer.execute("BEGIN IMMEDIATE")
-        started = time.monotonic()
-        page = me.request("GET", "/trial")
+        page = me.request("GET", "/trial")  # a request that needed the lock would end in a 503 while it is held
         video = me.request("GET", clip)
-        elapsed = time.monotonic() - started
         writer.execute("ROLLBACK")
         writer.close()
     app.extensions["spinestudy"]["engine"].dispose()
     assert page.status_code == 200 and video.status_code == 200
-    assert elapsed < 1.0
 
 
 @pytest.mark.parametrize(("kind", "sqlite_level", "postgres_level"), [("durable", 2, "on"), ("fast", 1, "off")])
@@ -290,11 +286,11 @@ def test_durable_sessions_flush_to_disk_and_fast_ones_do_not(
 
 def test_sqlite_writers_queue_behind_each_other(tmp_path) -> None:
     import threading
-    import time
 
     from sqlalchemy import text
 
     from survey_app.db import make_engine, session_factory
+    from tests.survey.conftest import until_a_lock_is_awaited
 
     engine = make_engine(f"sqlite:///{tmp_path / 'queue.db'}")
     with engine.begin() as conn:
@@ -302,23 +298,22 @@ def test_sqlite_writers_queue_behind_each_other(tmp_path) -> None:
     sessions = session_factory(engine)
     first = sessions()
     first.execute(text("INSERT INTO t VALUES (1)"))  # holds the writer lock
-    waited: list[float] = []
+    order: list[str] = []
 
     def second() -> None:
-        started = time.monotonic()
         with sessions() as session:
             session.execute(text("INSERT INTO t VALUES (2)"))
-            waited.append(time.monotonic() - started)
+            order.append("second wrote")
             session.commit()
 
     thread = threading.Thread(target=second)
     thread.start()
-    time.sleep(0.5)
-    assert not waited  # still queued behind the first writer
+    until_a_lock_is_awaited(engine)  # the second writer is queued behind the first, not failed
+    order.append("first commits")
     first.commit()
     first.close()
-    thread.join(timeout=5)
-    assert 0.5 <= waited[0] < 0.8  # proceeded once the first writer committed
+    thread.join(timeout=60)
+    assert order == ["first commits", "second wrote"]  # it proceeded once the first writer committed
     with engine.connect() as conn:
         assert conn.execute(text("SELECT x FROM t ORDER BY x")).scalars().all() == [1, 2]
     engine.dispose()

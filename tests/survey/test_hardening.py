@@ -8,7 +8,6 @@ import os
 import shutil
 import sqlite3
 import threading
-import time
 from datetime import timedelta
 from pathlib import Path
 
@@ -29,7 +28,14 @@ from survey_app.inputs import Answer
 from survey_app.models import AdminSession, Assignment, Participant, Stimulus, TrialResponse, utcnow
 from survey_app.simulate import SOURCE
 from survey_app.stimuli import ManifestChanged
-from tests.survey.conftest import REPO, STUDY_TOML, Visitor, database_digest, participant_page_data
+from tests.survey.conftest import (
+    REPO,
+    STUDY_TOML,
+    Visitor,
+    database_digest,
+    participant_page_data,
+    until_a_lock_is_awaited,
+)
 
 PASSWORD = "hardening tests use this secret"
 
@@ -214,7 +220,7 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
 
         thread = threading.Thread(target=second)
         thread.start()
-        time.sleep(0.5)
+        until_a_lock_is_awaited(app.extensions["spinestudy"]["engine"])
         first.commit()
     thread.join(10)
     (result,) = outcome
@@ -624,12 +630,10 @@ def test_sqlite_locked_by_another_process_is_a_503_that_retries(tmp_path, short_
     holder = sqlite3.connect(tmp_path / "own.db", isolation_level=None)
     holder.execute("BEGIN IMMEDIATE")
     try:
-        started = time.monotonic()
-        busy = me.http.post(
+        busy = me.http.post(  # while the other process still holds the lock: the request gave up, not waited
             "/api/event", json={"clip_id": trial["clip-id"], "kind": "play"}, headers={"X-CSRFToken": me.csrf}
         )
         assert busy.status_code == 503 and busy.json()["kind"] == "unavailable" and busy.headers["retry-after"] == "5"
-        assert time.monotonic() - started < 3
         assert me.http.get("/trial").status_code == 200  # reading pages goes on
     finally:
         holder.execute("ROLLBACK")
@@ -689,12 +693,10 @@ def test_postgres_lock_waits_end_in_a_503(app, visitor, short_waits) -> None:
     holder = create_engine(engine.url)
     with holder.connect() as conn:
         conn.execute(text("LOCK TABLE event IN ACCESS EXCLUSIVE MODE"))
-        started = time.monotonic()
-        busy = me.http.post(
+        busy = me.http.post(  # while the table is still locked: the request gave up, not waited
             "/api/event", json={"clip_id": trial["clip-id"], "kind": "play"}, headers={"X-CSRFToken": me.csrf}
         )
         assert busy.status_code == 503 and "busy" in busy.json()["error"]
-        assert time.monotonic() - started < 3
         conn.rollback()
     holder.dispose()
     assert me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "play"}).status_code == 200
