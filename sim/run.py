@@ -47,7 +47,7 @@ from sim.strategies import strategy_params as packaged_strategy_params
 from sim.world import DT_SIM, FRICTION, World
 from spinestudy import __version__
 from spinestudy.errors import SpineStudyError
-from spinestudy.sourcehash import source_digest
+from spinestudy.sourcehash import imported_sources, source_digest
 
 STAND_GAIT = "stand"
 LIMP_GAIT = "limp"  # zero torque: the robot collapses (attention-check traps, render/stimuli.py)
@@ -451,11 +451,21 @@ def _robot_digest() -> str:
     return hashlib.sha256(ROBOT_FILE.read_bytes()).hexdigest()
 
 
+# the packages whose code a run executes; numpy, DART and the rest are pinned by the environment, not hashed
+RUN_CODE_PACKAGES = ("sim", "spinestudy")
+
+
+def run_source_digest(base: Path) -> str:
+    """The run code's version for the packages under `base`: a hash of the source of every module a run
+    imports (this module and what it imports, in sim and spinestudy; not the commands, plots, sweeps or
+    searches), and of the one configuration file a run reads without recording it (the search weights
+    behind `search_cost`). The other configuration files are recorded as raw tables in `params`, the
+    robot as `robot_sha256`."""
+    sources = imported_sources(base, __name__, RUN_CODE_PACKAGES)
+    return source_digest(base, (), extra=(*sources, base / "sim" / "config" / "search.toml"))
+
+
 @functools.cache
 def sim_source_digest() -> str:
-    """The sim code's version: a hash of the sim package's Python source, and of the one configuration
-    file a run reads without recording it (the search weights behind `search_cost`). The other
-    configuration files are recorded as raw tables in `params`, the robot as `robot_sha256`.
-    Cached: the source does not change while a process runs."""
-    package = Path(__file__).parent
-    return source_digest(package, ("*.py",), extra=(package / "config" / "search.toml",))
+    """`run_source_digest` of the installed code; cached, since the source does not change while a process runs."""
+    return run_source_digest(Path(__file__).parents[1])

@@ -47,3 +47,66 @@ def test_an_extra_file_is_hashed_too(tmp_path: Path) -> None:
     assert before != source_digest(package, ("*.py",))
     weights.write_text(weights.read_text().replace("pos_err = 50.0", "pos_err = 51.0", 1))
     assert source_digest(package, ("*.py",), extra=(weights,)) != before
+
+
+REPO = SIM.parent
+
+
+def _append(path: Path, text: str = "\n# an edit\n") -> None:
+    path.write_text(path.read_text() + text)
+
+
+def test_editing_a_command_or_a_plot_keeps_every_cached_run_and_editing_run_code_does_not(tmp_path: Path) -> None:
+    from sim.run import run_source_digest, sim_source_digest  # DART loads only for this test
+
+    ignore = shutil.ignore_patterns("__pycache__", "meshes")
+    for package in ("sim", "spinestudy"):
+        shutil.copytree(REPO / package, tmp_path / package, ignore=ignore)
+    digest = run_source_digest(tmp_path)
+    assert digest == sim_source_digest()  # the copy's is the installed code's
+    for not_run in (
+        "sim/cli.py",
+        "sim/footfall_plots.py",
+        "sim/sweep.py",
+        "sim/optimiser.py",
+        "sim/batch.py",
+        "spinestudy/cli.py",
+        "spinestudy/commands.py",
+        "spinestudy/run.py",
+    ):
+        _append(tmp_path / not_run)
+        assert run_source_digest(tmp_path) == digest, not_run
+    for run_code in (
+        "sim/world.py",
+        "sim/locomotion_parts.py",
+        "sim/footfall.py",
+        "spinestudy/config.py",
+        "sim/config/search.toml",
+    ):
+        _append(tmp_path / run_code)
+        assert run_source_digest(tmp_path) != digest, run_code
+        digest = run_source_digest(tmp_path)
+
+
+def test_the_run_code_is_what_importing_the_run_loop_loads() -> None:
+    """The static walk finds at least every sim and spinestudy module that a run's import really loads."""
+    import subprocess
+    import sys
+
+    from spinestudy.sourcehash import imported_sources
+
+    listed = {path.relative_to(REPO).as_posix() for path in imported_sources(REPO, "sim.run", ("sim", "spinestudy"))}
+    loaded = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys, sim.run; print(*(m.__file__ for m in list(sys.modules.values())"
+            " if m.__name__.split('.')[0] in ('sim', 'spinestudy') and getattr(m, '__file__', None)))",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=REPO,
+    ).stdout.split()
+    assert {Path(path).resolve().relative_to(REPO).as_posix() for path in loaded} <= listed
+    assert "sim/world.py" in listed and "sim/cli.py" not in listed and "sim/footfall_plots.py" not in listed
