@@ -22,7 +22,6 @@ import pandas as pd
 from analysis.analyse import Results
 from analysis.scores import ALL_GAITS
 
-HEADLINE = "naturalness"  # the score the report leads with (docs/analysis.md, "Which score the report headlines")
 _TEMPLATES = jinja2.Environment(
     loader=jinja2.FileSystemLoader(Path(__file__).parent / "templates"),
     autoescape=True,

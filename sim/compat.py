@@ -22,7 +22,7 @@ from sim.model import RobotModel
 from spinestudy.errors import SpineStudyError
 
 COMPAT_ARMS = ("none", "original")
-ORIGINAL_HEAD_COM_M = (0.023956, -0.002, 32.368)  # the original URDF's head inertial origin (fact sheet §1)
+ORIGINAL_HEAD_COM_M = (0.023956, -0.002, 32.368)  # the original URDF's head inertial origin
 ORIGINAL_TIMING = "original-code"
 
 

@@ -1,4 +1,4 @@
-"""Electrical power and cost of transport, the paper's motor model (issue 5).
+"""Electrical power and cost of transport, the paper's motor model.
 
 Each actuated joint is a 270 Kv BLDC motor behind a gearbox of ratio N (16:1 for
 pitch and knee, 9:1 for yaw and roll). A joint torque τ needs the motor current

@@ -38,7 +38,7 @@ ORIGINAL_STRATEGY_FILE = Path(__file__).parent / "config" / "original-strategies
 FAMILY_OF = {"stiffness": "stiffness", "foot": "foot", "time-opt": "time", "time-real": "time"}
 UNSTABLE_COST = 1000.0  # what an unstable trial reports to the sampler: worse than any run that counts
 SEARCH_GAITS = ("walk", "trot", "turn")
-# the study's filmed commands (fact sheet §8): the search tunes each gait where it is shown
+# the study's filmed commands (the original study's): the search tunes each gait where it is shown
 SEARCH_COMMANDS = {"walk": (0.3, 0.0), "trot": (0.6, 0.0), "turn": (0.3, -0.5)}
 
 

@@ -30,7 +30,6 @@ STRATEGY_FILE = Path(__file__).parent / "config" / "strategies.toml"
 
 # TOML table names of the spine joints, in sim.model.SPINE_JOINTS order (FP, FY, RP, RY)
 JOINT_KEYS = ("front_pitch", "front_yaw", "rear_pitch", "rear_yaw")
-_PITCH = (0, 2)  # indices of the pitch joints in JOINT_KEYS
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,6 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
 DEFAULT_STUDY_FILE = Path("data/study.toml")
-MOST_LEAST_POLICIES = ("block", "warn", "allow")
 
 
 class GaitCommand(ConfigModel):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +29,3 @@ def read_validated(path: Path, what: str, parse: Callable[[dict[str, Any], str],
     raw = read_toml(path, what)
     parse(raw, str(path))
     return raw
-
-
-def reject_unknown_keys(table: Mapping[str, Any], known: Collection[str], where: str) -> None:
-    """A misspelt key would silently fall back to a default, so every loader refuses it by name."""
-    unknown = sorted(set(table) - set(known))
-    if unknown:
-        raise SpineStudyError(f"{where} has unknown key(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")

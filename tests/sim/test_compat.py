@@ -26,7 +26,7 @@ def test_head_slip_inflates_roll_and_pitch_inertia_as_in_the_fact_sheet() -> Non
     assert physics_model(MODEL, "none") is MODEL
     assert tuple(slipped.links["head"].com) == ORIGINAL_HEAD_COM_M
     inertia = composite_body(slipped, np.zeros(16))[2]
-    # fact sheet §1: with the head, DART's Ixx/Iyy/Izz become 0.197/0.260/0.129
+    # the original URDF with the head: DART's Ixx/Iyy/Izz become 0.197/0.260/0.129
     np.testing.assert_allclose(np.diag(inertia), [0.1971, 0.2605, 0.1290], atol=5e-4)
     assert slipped.total_mass == MODEL.total_mass
 

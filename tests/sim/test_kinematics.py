@@ -105,7 +105,7 @@ def test_stance_torque_sign_by_hand() -> None:
 def test_composite_body_of_the_standing_robot() -> None:
     mass, com, inertia = composite_body(MODEL, np.zeros(16))
     assert mass == pytest.approx(MODEL.total_mass)
-    # fact sheet (no feet, no head, zero pose): COM (-0.0557, -0.0045, -0.0532), Ixx 0.0744, Iyy 0.1336
+    # the original URDF (no feet, no head, zero pose): COM (-0.0557, -0.0045, -0.0532), Ixx 0.0744, Iyy 0.1336
     np.testing.assert_allclose(com, [-0.0557, -0.0045, -0.0532], atol=3e-3)
     np.testing.assert_allclose(np.diag(inertia), [0.0744, 0.1336, 0.1239], rtol=0.08)
 

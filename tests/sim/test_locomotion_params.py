@@ -14,7 +14,7 @@ def test_shipped_parameters_are_the_fact_sheet_values() -> None:
     assert (params.mpc.horizon, params.mpc.dt_s, params.mpc.decay, params.mpc.mu) == (6, 0.08, 0.95, 0.5)
     weights = params.mpc.state_weights
     assert weights.position.as_tuple() == (1e5, 2e5, 3e5) and params.mpc.force_weights.as_tuple() == (0.1, 0.2, 0.1)
-    assert weights.orientation.z == 1e4  # yaw: stronger than the fact sheet (docs/control.md)
+    assert weights.orientation.z == 1e4  # yaw: stronger than the original code's (docs/control.md)
     assert weights.q_x() == (
         1e5,
         2e5,
@@ -33,7 +33,7 @@ def test_shipped_parameters_are_the_fact_sheet_values() -> None:
     # inertia-shaped swing PD: every mode of the leg gets wn, zeta; wn dt and 2 zeta wn dt stay well below the
     # discrete limits (a 5 ms hold destabilises a mode once 2 zeta wn dt nears 2)
     assert 2 * params.swing_pd.damping_ratio * params.swing_pd.natural_frequency_radps * 0.005 < 1.0
-    assert params.neutral_front_m == (0.114, 0.134) and params.neutral_rear_m == (0.174, 0.134)  # fact sheet §2
+    assert params.neutral_front_m == (0.114, 0.134) and params.neutral_rear_m == (0.174, 0.134)  # the original's
     assert params.mpc.fz_min_n > 0
 
 

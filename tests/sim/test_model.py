@@ -1,4 +1,4 @@
-"""The robot description against the fact sheet (ESTER URDF numbers and derived values)."""
+"""The robot description against the original ESTER URDF's numbers (@9dc1f30) and values derived from them."""
 
 import math
 import xml.etree.ElementTree as ET
@@ -145,7 +145,7 @@ def test_feet_are_spheres_and_legs_do_not_collide() -> None:
 
 
 def test_trunk_geometry_spans_the_reference_bounding_box() -> None:
-    """Standing, the trunk boxes span the fact sheet's trunk AABB x -0.258..0.152, y ±0.0785."""
+    """Standing, the trunk boxes span the original URDF's trunk AABB x -0.258..0.152, y ±0.0785."""
     poses = ROBOT.link_poses(np.eye(4), ROBOT.standing_pose())
     corners = []
     for name, link in ROBOT.links.items():

@@ -15,7 +15,7 @@ FEET = np.array([[0.12, 0.1, -0.2], [0.12, -0.1, -0.2], [-0.12, 0.1, -0.2], [-0.
 PARAMS = MpcParams.model_validate(
     {
         "horizon": 6, "dt_s": 0.08, "decay": 0.95, "mu": 0.5, "fz_max_factor": 3.0, "fz_min_n": 0.0,
-        "state_weights": {  # the ESTER fact sheet's
+        "state_weights": {  # the original ESTER code's
             "position": {"x": 1e5, "y": 2e5, "z": 3e5}, "velocity": {"x": 5e2, "y": 1e3, "z": 1e3},
             "orientation": {"x": 1e4, "y": 2e4, "z": 8e2}, "angular_velocity": {"x": 40.0, "y": 40.0, "z": 10.0},
         },

@@ -62,7 +62,7 @@ def test_the_seeds_are_the_originals_published_parameters_then_the_shipped_ones(
     seeds = seed_tables(load_grid("time"), "walk")
     assert next(label for label, _ in seeds) == "original"
     original = dict(seeds)["original"]
-    # fact sheet §5, opt walk: FP (2°, π/2, 32, .6), FY (0.575°, 1.84π, 2, .8), RY 3.84π
+    # the original's published opt walk: FP (2°, π/2, 32, .6), FY (0.575°, 1.84π, 2, .8), RY 3.84π
     assert original["front_pitch"] == {"amplitude_deg": 2.0, "phase_deg": 90.0, "kp": 32.0, "kd": 0.6}
     assert original["front_yaw"]["phase_deg"] == pytest.approx(331.2) and original["rear_yaw"][
         "phase_deg"

@@ -1,4 +1,4 @@
-"""Issue 16's findings, one test each: what used to give 500, lock out the admin, leak a session or
+"""The survey's hardening, one test each: what used to give 500, lock out the admin, leak a session or
 silently relabel answers is now refused, counted or served with a clear message (SQLite and PostgreSQL)."""
 
 from __future__ import annotations
