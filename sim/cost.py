@@ -16,6 +16,7 @@ import pandas as pd
 
 from sim.footfall import debounce
 from sim.model import LEGS, SPINE_JOINTS
+from sim.rotation import log_so3_rows_kernel
 from sim.stability import commanded_path as stability_commanded_path
 
 PEAK_FORCE_SKIP_S = 1.0  # the first second (settling onto the feet) does not count for the peak force
@@ -85,15 +86,6 @@ def _rotations(rpy: np.ndarray) -> np.ndarray:
     )
 
 
-def _logs(R: np.ndarray) -> np.ndarray:
-    """Rotation vectors (n, 3) of rotations (n, 3, 3) well away from pi (tracking errors are small)."""
-    angle = np.arccos(np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0))
-    scale = np.where(angle < 1e-9, 0.5, 0.5 * angle / np.sin(np.maximum(angle, 1e-9)))
-    vee = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    logs: np.ndarray = scale[:, None] * vee
-    return logs
-
-
 def _feet_in_base(log: pd.DataFrame, leg: str, rows: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     """Foot positions (k, 3) in the base frame at the given rows."""
     feet = log[[f"foot_{leg}_{a}" for a in "xyz"]].to_numpy(float)[rows]
@@ -119,7 +111,7 @@ def cost_terms(log: pd.DataFrame, spine_targets: np.ndarray) -> CostTerms:
     pos_error = np.column_stack((pos[:, :2] - xy_cmd, pos[:, 2] - pos[0, 2]))
     rotations = _rotations(log[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float))
     commanded = _rotations(np.column_stack((np.zeros((len(log), 2)), yaw_cmd)))
-    rot_error = _logs(np.einsum("nji,njk->nik", commanded, rotations))  # log(R_cmdᵀ R)
+    rot_error = log_so3_rows_kernel(np.einsum("nji,njk->nik", commanded, rotations))  # log(R_cmdᵀ R), small
     vel = log[["base_vx", "base_vy", "base_vz"]].to_numpy(float)
     vel_error = vel - commanded[:, :, 0] * log["cmd_vx"].to_numpy(float)[:, None]  # v − R_cmd (v_cmd, 0, 0)
     omega_error = log[["base_wx", "base_wy", "base_wz"]].to_numpy(float, copy=True)

@@ -280,13 +280,6 @@ def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry
     )
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b of two 3-vectors in plain floats (np.cross costs ten times more at this size)."""
-    ax, ay, az = a.tolist()
-    bx, by, bz = b.tolist()
-    return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
-
-
 def solve3(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     """x with J x = b for a 3x3 J by Cramer's rule (np.linalg.solve costs more at this size); None if J is
     singular."""

@@ -17,7 +17,7 @@ import numpy as np
 
 from sim.gait import GaitSpec, PhaseClock, contact_schedule_kernel
 from sim.jit import cross3_kernel, kernel, matvec3
-from sim.kinematics import Kinematics, cross3, leg_inverse, solve3_into, stance_torques_kernel
+from sim.kinematics import Kinematics, leg_inverse, solve3_into, stance_torques_kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
 from sim.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, com_motion, condensed_qp_kernel
 from sim.reference import CommandedPose, heading, horizon_reference_kernel, ramp
@@ -226,7 +226,7 @@ class SwingLegs:
         foot (ω then still holds the swing's own rotation, which taken as rolling would keep the foot moving)."""
         axes = self.kin.rotation_axes(state.base_pose, state.q, leg)
         omega = state.base_omega + axes @ state.dq
-        centre: np.ndarray = landed + self._radius * cross3(omega, _UP) * (state.t - self._landed_t[leg])
+        centre: np.ndarray = landed + self._radius * cross3_kernel(omega, _UP) * (state.t - self._landed_t[leg])
         self._landed[leg], self._landed_t[leg] = centre, state.t
         return centre
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from sim.jit import kernel
+from sim.rotation import log_so3_kernel
 
 
 def ramp(current: float, target: float, rate: float, dt: float) -> float:
@@ -104,11 +105,7 @@ def horizon_reference_kernel(
             error[i, 0] = rot_now[0, i] * c + rot_now[1, i] * s
             error[i, 1] = -rot_now[0, i] * s + rot_now[1, i] * c
             error[i, 2] = rot_now[2, i]
-        angle = np.arccos(min(max(0.5 * (error[0, 0] + error[1, 1] + error[2, 2] - 1.0), -1.0), 1.0))
-        scale = 0.5 if angle < 1e-6 else 0.5 * angle / np.sin(angle)
-        reference[k, 6] = scale * (error[2, 1] - error[1, 2])
-        reference[k, 7] = scale * (error[0, 2] - error[2, 0])
-        reference[k, 8] = scale * (error[1, 0] - error[0, 1])
+        reference[k, 6:9] = log_so3_kernel(error)
         reference[k, 11] = wz
     return reference
 

@@ -48,24 +48,45 @@ def exp_so3_kernel(w: np.ndarray) -> np.ndarray:
     return turn
 
 
+NEAR_PI_RAD = 1e-6  # closer than this to pi, the antisymmetric part of R is too small to read the axis from
+
+
 def log_so3(R: np.ndarray) -> np.ndarray:
     """Rotation vector w with exp_so3(w) == R, |w| in [0, pi]."""
     R = np.asarray(R, dtype=float)
-    cos_angle = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    angle = float(np.arccos(cos_angle))
-    if angle < SMALL_ANGLE_RAD:
-        return vee(R - np.eye(3))
-    if np.pi - angle < 1e-6:
+    angle = rotation_angle_kernel(R)
+    if np.pi - angle < NEAR_PI_RAD:
         # near pi the antisymmetric part vanishes: read the axis from R + I = 2 a aᵀ
         B = 0.5 * (R + np.eye(3))
         axis = B[:, int(np.argmax(np.diag(B)))]
         axis = axis / np.linalg.norm(axis)
         near_pi: np.ndarray = angle * axis
         return near_pi
-    vector: np.ndarray = (
-        angle / (2.0 * np.sin(angle)) * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    )
-    return vector
+    return log_so3_kernel(R)
+
+
+@kernel
+def rotation_angle_kernel(R: np.ndarray) -> float:
+    """The angle in [0, pi] of the rotation R, from its trace (clipped against round-off)."""
+    return math.acos(min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0))
+
+
+@kernel
+def log_so3_kernel(R: np.ndarray) -> np.ndarray:
+    """log_so3 inside a kernel, for a rotation away from pi (NEAR_PI_RAD): a / (2 sin a) times the
+    antisymmetric part, whose limit 1/2 it takes below SMALL_ANGLE_RAD."""
+    angle = rotation_angle_kernel(R)
+    scale = 0.5 if angle < SMALL_ANGLE_RAD else 0.5 * angle / math.sin(angle)
+    return np.array([scale * (R[2, 1] - R[1, 2]), scale * (R[0, 2] - R[2, 0]), scale * (R[1, 0] - R[0, 1])])
+
+
+@kernel
+def log_so3_rows_kernel(R: np.ndarray) -> np.ndarray:
+    """log_so3_kernel of each of n rotations (n, 3, 3), as (n, 3)."""
+    logs = np.empty((R.shape[0], 3))
+    for i in range(R.shape[0]):
+        logs[i] = log_so3_kernel(R[i])
+    return logs
 
 
 def rot_x(angle: float) -> np.ndarray:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sim.jit import cross3_kernel
-from sim.kinematics import Kinematics, composite_body, cross3, stance_torques
+from sim.kinematics import Kinematics, composite_body, stance_torques
 from sim.model import ACTUATED, Leg, load_robot
 from sim.rotation import rpy_to_matrix, transform
 
@@ -136,5 +136,4 @@ def test_cross_helpers_match_numpy() -> None:
     a, b = np.array([0.3, -1.2, 2.0]), np.array([-0.7, 0.4, 1.5])
     # hand: (ay bz - az by, az bx - ax bz, ax by - ay bx)
     expected = np.array([-1.2 * 1.5 - 2.0 * 0.4, 2.0 * -0.7 - 0.3 * 1.5, 0.3 * 0.4 - -1.2 * -0.7])
-    np.testing.assert_allclose(cross3(a, b), expected)
     np.testing.assert_allclose(cross3_kernel(a, b), expected)
