@@ -9,7 +9,6 @@ import numpy as np
 from click.testing import CliRunner
 
 from sim.footfall import analyse_footfall, commanded_pattern, debounce
-from sim.footfall_plots import consistency_figure, hildebrand_figure
 from sim.gait import load_gait
 from spinestudy.cli import cli
 
@@ -75,6 +74,8 @@ def test_flicker_is_not_a_step() -> None:
 
 
 def test_figures_have_both_panels() -> None:
+    from sim.footfall_plots import consistency_figure, hildebrand_figure  # matplotlib only for this test
+
     phase, contacts = walk_log(6)
     ff = analyse_footfall(phase, contacts)
     fig = hildebrand_figure(ff, commanded_pattern(load_gait("walk"), 0.3), "walk 0.3")
