@@ -19,6 +19,7 @@ from typing import Any, ClassVar, Generic, Protocol, TypeVar
 import numpy as np
 
 from sim.compat import biases
+from sim.defaults import STRATEGY_NAMES
 from sim.model import Leg
 from sim.state import RobotState
 from spinestudy.config import ConfigModel, Float, NonNegative, parse_config
@@ -29,7 +30,6 @@ STRATEGY_FILE = Path(__file__).parent / "config" / "strategies.toml"
 
 # TOML table names of the spine joints, in sim.model.SPINE_JOINTS order (FP, FY, RP, RY)
 JOINT_KEYS = ("front_pitch", "front_yaw", "rear_pitch", "rear_yaw")
-_PITCH = (0, 2)  # indices of the pitch joints in JOINT_KEYS
 
 
 @dataclass(frozen=True)
@@ -213,14 +213,11 @@ class TimeVaryingSpine:
 
 
 # strategy name (the TOML section) -> class; time-real and time-opt differ only in their numbers
-STRATEGIES: dict[str, StrategyClass] = {
-    "fixed": FixedSpine,
-    "stiffness": StiffnessSpine,
-    "foot": FootTrackingSpine,
-    "time-real": TimeVaryingSpine,
-    "time-opt": TimeVaryingSpine,
-}
-STRATEGY_NAMES: tuple[str, ...] = tuple(STRATEGIES)
+STRATEGIES: dict[str, StrategyClass] = dict(
+    zip(
+        STRATEGY_NAMES, (FixedSpine, StiffnessSpine, FootTrackingSpine, TimeVaryingSpine, TimeVaryingSpine), strict=True
+    )
+)
 
 
 def _check_name(name: str) -> StrategyClass:

@@ -17,21 +17,25 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from datetime import datetime, timedelta
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import av
-import cv2
 import httpx
 import numpy as np
 import pytest
-from flask import Flask
-from sqlalchemy import create_engine, text
+from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import make_url
 
-from survey_app.app import create_app
+from survey_app import store
 from survey_app.config import SurveyConfig
+from survey_app.models import utcnow
 from survey_app.simulate import SOURCE, USER_AGENT
 from survey_app.simulate import Participant as SurveyParticipant
+from tests.shared import build_once
+
+if TYPE_CHECKING:
+    from flask import Flask
 
 POSTGRES_ENV = "SPINESTUDY_TEST_POSTGRES_URL"
 STRATEGIES = ("stiffness", "foot", "time-real")
@@ -81,6 +85,8 @@ speeder_fraction = 0.0  # simulated visitors answer instantly; test_admin_export
 
 def clip_frames(panels: tuple[str, ...]) -> list[np.ndarray]:
     """A few coloured discs moving left to right, one per panel (BGR)."""
+    import cv2  # the video libraries load when a session first writes its clips, not at collection
+
     width, height = PANEL[0] * len(panels), PANEL[1]
     frames = int(CLIP_S * FPS)
     images = []
@@ -95,6 +101,9 @@ def clip_frames(panels: tuple[str, ...]) -> list[np.ndarray]:
 
 def write_clip(path: Path, panels: tuple[str, ...]) -> None:
     """The clip as VP9 WebM (OpenCV) and H.264 MP4 (PyAV's libx264, yuv420p, faststart), as render writes both."""
+    import av
+    import cv2
+
     images = clip_frames(panels)
     height, width = images[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP90"), FPS, (width, height))
@@ -172,9 +181,64 @@ def build_stimuli(root: Path) -> Path:
     return root
 
 
+class SurveyClock:
+    """The survey store's clock in a test: real time plus the time the test let pass, so that waiting until
+    a clip counts as watched is a jump of the clock, not a sleep."""
+
+    def __init__(self) -> None:
+        self.passed = timedelta(0)
+
+    def now(self) -> datetime:
+        return utcnow() + self.passed
+
+    def advance(self, seconds: float) -> None:
+        self.passed += timedelta(seconds=seconds)
+
+
+CLOCK = SurveyClock()
+
+
+@pytest.fixture(autouse=True)
+def survey_clock(monkeypatch: pytest.MonkeyPatch) -> SurveyClock:
+    """Every survey test's in-process app stamps its events by CLOCK."""
+    monkeypatch.setattr(store, "utcnow", CLOCK.now)
+    return CLOCK
+
+
+def let_pass(seconds: float) -> None:
+    """`seconds` pass for the survey: a jump of CLOCK when the store runs on it, else (a server in another
+    process, or a test outside tests/survey) a real wait."""
+    if store.utcnow == CLOCK.now:
+        CLOCK.advance(seconds)
+    else:
+        time.sleep(seconds)
+
+
+def waiting_for_a_lock(engine: Engine) -> bool:
+    """Whether a connection to the database is blocked on a lock: on PostgreSQL a backend of this database
+    waiting for one, on SQLite a writer queued on the database's writers file (Linux lists it in /proc/locks)."""
+    if engine.dialect.name == "postgresql":
+        waiting = (
+            "SELECT count(*) FROM pg_stat_activity WHERE datname = current_database() AND wait_event_type = 'Lock'"
+        )
+        with engine.connect() as conn:
+            return bool(conn.execute(text(waiting)).scalar())
+    inode = str(Path(f"{engine.url.database}.writers").stat().st_ino)
+    waiters = (line.split() for line in Path("/proc/locks").read_text().splitlines() if " -> " in line)
+    return any(fields[6].rsplit(":", 1)[-1] == inode for fields in waiters)
+
+
+def until_a_lock_is_awaited(engine: Engine, timeout_s: float = 60.0) -> None:
+    """Return once another thread's transaction queues behind this test's: the order is then certain."""
+    deadline = time.monotonic() + timeout_s
+    while not waiting_for_a_lock(engine):
+        assert time.monotonic() < deadline, "no transaction queued behind the lock"
+        time.sleep(0.005)
+
+
 @pytest.fixture(scope="session")
 def stimuli(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_stimuli(tmp_path_factory.mktemp("stimuli"))
+    return build_once(tmp_path_factory, "survey-stimuli", build_stimuli)
 
 
 def postgres_server_url() -> str:
@@ -210,6 +274,8 @@ def survey_config(db_url: str, stimuli: Path) -> SurveyConfig:
 
 @pytest.fixture(scope="module")
 def app(survey_config: SurveyConfig) -> Iterator[Flask]:
+    from survey_app.app import create_app
+
     app = create_app(survey_config)
     yield app
     app.extensions["spinestudy"]["engine"].dispose()
