@@ -17,7 +17,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
-from datetime import datetime, timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -27,9 +26,7 @@ import pytest
 from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import make_url
 
-from survey_app import store
 from survey_app.config import SurveyConfig
-from survey_app.models import utcnow
 from survey_app.simulate import SOURCE, USER_AGENT
 from survey_app.simulate import Participant as SurveyParticipant
 from tests.shared import build_once
@@ -179,39 +176,6 @@ def build_stimuli(root: Path) -> Path:
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
     (root / "study.toml").write_text(STUDY_TOML)
     return root
-
-
-class SurveyClock:
-    """The survey store's clock in a test: real time plus the time the test let pass, so that waiting until
-    a clip counts as watched is a jump of the clock, not a sleep."""
-
-    def __init__(self) -> None:
-        self.passed = timedelta(0)
-
-    def now(self) -> datetime:
-        return utcnow() + self.passed
-
-    def advance(self, seconds: float) -> None:
-        self.passed += timedelta(seconds=seconds)
-
-
-CLOCK = SurveyClock()
-
-
-@pytest.fixture(autouse=True)
-def survey_clock(monkeypatch: pytest.MonkeyPatch) -> SurveyClock:
-    """Every survey test's in-process app stamps its events by CLOCK."""
-    monkeypatch.setattr(store, "utcnow", CLOCK.now)
-    return CLOCK
-
-
-def let_pass(seconds: float) -> None:
-    """`seconds` pass for the survey: a jump of CLOCK when the store runs on it, else (a server in another
-    process, or a test outside tests/survey) a real wait."""
-    if store.utcnow == CLOCK.now:
-        CLOCK.advance(seconds)
-    else:
-        time.sleep(seconds)
 
 
 def waiting_for_a_lock(engine: Engine) -> bool:
