@@ -37,10 +37,11 @@ ID_PATTERN = r"^\S(?:.*\S)?$"  # not blank, no whitespace around it: " p1" is no
 
 
 def _blank_is_missing(value: Any) -> Any:
-    """A blank CSV cell, a Parquet null, NaN or NaT are the same missing value."""
-    if value is None or (isinstance(value, str) and value == ""):
+    """A blank CSV cell, a Parquet null (None, or pandas' NA in a nullable column), NaN or NaT are the same
+    missing value."""
+    if value is None or value is pd.NA or value is pd.NaT or (isinstance(value, str) and value == ""):
         return None
-    if value is pd.NaT or (isinstance(value, float) and math.isnan(value)):
+    if isinstance(value, float) and math.isnan(value):
         return None
     return value
 

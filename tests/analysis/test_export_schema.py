@@ -234,3 +234,13 @@ def test_random_exports_with_one_violation_name_it(manifest: Manifest, tmp_path:
         assert "\n" not in message and "np." not in message
 
     check()
+
+
+def test_a_null_in_a_nullable_parquet_column_is_a_blank(
+    frame: pd.DataFrame, manifest: Manifest, tmp_path: Path
+) -> None:
+    """pandas writes Float64 columns with their nulls as NA: a latency without an `ended` is legal, as in a CSV."""
+    nullable = frame.astype({"answer_latency_s": "Float64"})
+    nullable.loc[2, "answer_latency_s"] = pd.NA
+    checked = check_responses(read_responses(_write(nullable, tmp_path / "responses.parquet")), manifest)
+    assert np.isnan(checked.at[2, "answer_latency_s"]) and checked["answer_latency_s"].notna().sum() == len(frame) - 1
