@@ -27,19 +27,26 @@ log = logging.getLogger(__name__)
 
 # A participant may come back after closing the browser; after a lost cookie the platform link recovers them.
 SESSION_LIFETIME = timedelta(days=7)
-CONTENT_SECURITY_POLICY = "; ".join(
-    (
-        "default-src 'self'",
-        "script-src 'self'",
-        "style-src 'self'",
-        "img-src 'self' data:",
-        "media-src 'self'",
-        "object-src 'none'",
-        "base-uri 'none'",
-        "form-action 'self'",
-        "frame-ancestors 'none'",
+
+
+def content_security_policy(form_action: tuple[str, ...] = (), frame_ancestors: tuple[str, ...] = ()) -> str:
+    """The pages' CSP: this origin only, plus where a page may post (MTurk's submit) or be framed (MTurk's site)."""
+    return "; ".join(
+        (
+            "default-src 'self'",
+            "script-src 'self'",
+            "style-src 'self'",
+            "img-src 'self' data:",
+            "media-src 'self'",
+            "object-src 'none'",
+            "base-uri 'none'",
+            " ".join(("form-action 'self'", *form_action)),
+            " ".join(("frame-ancestors", *(frame_ancestors or ("'none'",)))),
+        )
     )
-)
+
+
+CONTENT_SECURITY_POLICY = content_security_policy()
 SECURITY_HEADERS = {
     "Content-Security-Policy": CONTENT_SECURITY_POLICY,
     "X-Frame-Options": "DENY",
@@ -119,6 +126,12 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
     @app.after_request
     def security_headers(response: Response) -> Response:
         response.headers.update(SECURITY_HEADERS)
+        form_action = (g.form_action,) if "form_action" in g else ()
+        frame_ancestors: tuple[str, ...] = g.get("frame_ancestors", ())
+        if form_action or frame_ancestors:
+            response.headers["Content-Security-Policy"] = content_security_policy(form_action, frame_ancestors)
+        if frame_ancestors:
+            del response.headers["X-Frame-Options"]  # it cannot name a site; the CSP's frame-ancestors does
         if config.secure_cookies:
             response.headers["Strict-Transport-Security"] = "max-age=31536000"
         if request.endpoint not in ("static", "participant.media"):

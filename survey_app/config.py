@@ -17,6 +17,8 @@ DEFAULT_DATABASE_URL = "sqlite:///data/survey.db"
 DEFAULT_STIMULI_DIR = Path("data/stimuli")
 MEDIA_SENDERS = ("app", "x-accel-redirect", "x-sendfile")
 MAX_REQUEST_BYTES = 64 * 1024  # an answer is < 2 KiB; anything near this is not a participant
+# The `turkSubmitTo` values MTurk sends: production and the requester sandbox. Nothing else is posted to.
+MTURK_SUBMIT_HOSTS = ("https://www.mturk.com", "https://workersandbox.mturk.com")
 
 
 @dataclass(frozen=True)
@@ -30,6 +32,8 @@ class SurveyConfig:
     demo: bool = False  # `spinestudy run --demo`: anonymous visitors, no per-address entry limit (all on 127.0.0.1)
     media_sender: str = "app"  # who sends clip bytes once the app authorised them: app, x-accel-redirect, x-sendfile
     media_prefix: str = "/protected-stimuli/"  # X-Accel-Redirect: nginx's internal location for the stimuli folder
+    # where an MTurk HIT may be submitted; set in code only (a test's stand-in for MTurk), never from the environment
+    mturk_submit_hosts: tuple[str, ...] = MTURK_SUBMIT_HOSTS
 
     @classmethod
     def from_env(cls) -> SurveyConfig:

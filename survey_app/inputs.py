@@ -142,7 +142,7 @@ class EntryQuery(Input):
     workerId: PlatformId | None = None
     assignmentId: PlatformId | None = None
     hitId: PlatformId | None = None
-    turkSubmitTo: Annotated[Text, Field(max_length=500)] | None = None  # MTurk appends it; unused
+    turkSubmitTo: Annotated[Text, Field(max_length=500)] | None = None  # where the HIT is submitted; checked
 
 
 class ConsentForm(FormInput):
@@ -160,6 +160,10 @@ MediaToken = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}",
 
 class MediaPath(Input):
     token: MediaToken
+    fmt: Literal["webm", "mp4"]
+
+
+class SamplePath(Input):
     fmt: Literal["webm", "mp4"]
 
 

@@ -117,6 +117,10 @@ class Participant(Base):
     ended_reason: Mapped[str | None] = mapped_column(
         String(100)
     )  # e.g. "screened-out:mobile", "technical-problem:error"
+    submit_to: Mapped[str | None] = mapped_column(String(200))  # MTurk's turkSubmitTo: where the HIT is submitted
+    consent_version: Mapped[int | None] = mapped_column(Integer)  # [survey] consent_version shown
+    consent_sha256: Mapped[str | None] = mapped_column(String(64))  # of the exact consent text shown
+    is_pilot: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())  # the researcher's preview
 
     assignments: Mapped[list[Assignment]] = relationship(
         back_populates="participant", order_by="Assignment.trial_index"
@@ -184,6 +188,30 @@ class Event(Base):
     kind: Mapped[str] = mapped_column(String(20))
     media_time_s: Mapped[float | None] = mapped_column(Float)
     server_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class ConsentText(Base):
+    """Each consent text a study has shown, by version: a participant's hash names the text they agreed to."""
+
+    __tablename__ = "consent_text"
+    __table_args__ = (UniqueConstraint("study_id", "version"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id"))
+    version: Mapped[int] = mapped_column(Integer)
+    sha256: Mapped[str] = mapped_column(String(64))
+    text: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class Withdrawal(Base):
+    """The audit line of a participant's withdrawal: when and how, nothing about who."""
+
+    __tablename__ = "withdrawal"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id"))
+    withdrawn_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    via: Mapped[str] = mapped_column(String(10))  # cli, admin
+    answers_deleted: Mapped[int] = mapped_column(Integer)
 
 
 class Setting(Base):

@@ -10,6 +10,7 @@ import hashlib
 import hmac
 import secrets
 from datetime import timedelta
+from pathlib import Path
 from typing import Any
 
 from flask import Blueprint, current_app, g, redirect, render_template, request, send_file, session, url_for
@@ -17,16 +18,24 @@ from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
 from contracts.manifest import MIME_TYPES
-from survey_app import attention, store, throttle
+from survey_app import attention, mturk, store, throttle
 from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
 from survey_app.device import device_class, parse_user_agent
-from survey_app.inputs import ConsentForm, EntryQuery, FormInput, MediaPath, Rejected, ScreenForm, accepts
+from survey_app.inputs import (
+    ConsentForm,
+    EntryQuery,
+    FormInput,
+    MediaPath,
+    Rejected,
+    SamplePath,
+    ScreenForm,
+    accepts,
+)
 from survey_app.models import Assignment, Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 
 bp = Blueprint("participant", __name__)
 
-MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
 LINK_NEEDED = (
     "Please open the study from your recruiting platform's link; if you had started, you continue where you left off."
 )
@@ -39,7 +48,9 @@ def identity_from_args(args: EntryQuery) -> Identity | None:
             raise Rejected("invalid", "the link's STUDY_ID is missing; please use the link from the study page")
         return Identity("prolific", args.PROLIFIC_PID, args.STUDY_ID, args.SESSION_ID or "")
     if args.workerId is not None:
-        return Identity("mturk", args.workerId, args.hitId or "", args.assignmentId or "")
+        given = args.turkSubmitTo
+        submit_to = "" if given is None else mturk.submit_origin(given, config().mturk_submit_hosts)
+        return Identity("mturk", args.workerId, args.hitId or "", args.assignmentId or "", submit_to)
     if args.STUDY_ID or args.SESSION_ID or args.hitId or args.assignmentId:
         raise Rejected(
             "invalid",
@@ -112,12 +123,17 @@ def _elsewhere(participant: Participant | None) -> Response | None:
 @accepts(query=EntryQuery)
 def entry() -> Any:
     args: EntryQuery = g.inputs
-    if args.assignmentId == MTURK_PREVIEW:
-        return _page(200, "Preview", "Please accept the HIT to take part in the study.")
+    if args.workerId is not None or args.assignmentId == mturk.PREVIEW_ASSIGNMENT:
+        g.frame_ancestors = mturk.FRAME_ANCESTORS  # MTurk shows the HIT in an iframe on its worker site
+    if args.assignmentId == mturk.PREVIEW_ASSIGNMENT:
+        return preview()
     try:
         identity = identity_from_args(args)
     except Rejected as err:
         return _page(400, "Invalid study link", err.message)
+    if identity is not None and identity.platform == "mturk" and request.headers.get("Sec-Fetch-Dest") == "iframe":
+        # a cookie in MTurk's iframe is a third-party cookie, which browsers drop: the study runs in its own tab
+        return render_template("mturk_frame.html", link=request.full_path, description=study().survey.consent_text)
     if identity is None:
         if current_participant() is not None or "pending" in session:
             return redirect(next_step(current_participant()))
@@ -138,8 +154,25 @@ def entry() -> Any:
         )
     if existing.completed_at is not None:
         return _page(403, "Already completed", "You have already completed this study. Thank you for taking part!")
+    if identity.submit_to and existing.submit_to != identity.submit_to:
+        begin_write()
+        existing.submit_to = identity.submit_to
+        db().commit()
     session["participant"] = existing.id  # recovered by platform id + study id, whatever happened to the old cookie
     return redirect(next_step(existing))
+
+
+def preview() -> str:
+    """MTurk's preview of the HIT before a worker accepts it: what the task is and a sample clip; nothing stored."""
+    sample = manifest().practice
+    formats = [source.format for source in sample.sources] or ["webm"]
+    return render_template(
+        "preview.html",
+        description=study().survey.consent_text,
+        sources=[(url_for(".sample", fmt=fmt), MIME_TYPES[fmt]) for fmt in formats],
+        width=sample.width,
+        height=sample.height,
+    )
 
 
 def address_scope() -> str:
@@ -192,8 +225,19 @@ def ending() -> Any:
     if name == "screened_out":
         message = SCREENED_OUT.get((participant.ended_reason or "").partition(":")[2], message)
     settings = getattr(study().survey.endings, name)
+    submit = ""
+    if participant.platform == "mturk" and participant.submit_to and participant.platform_session_id:
+        submit = mturk.submit_url(participant.submit_to)
+        g.form_action = participant.submit_to
     return render_template(
-        "ending.html", title=title, message=message, code=settings.code, url=settings.target(), ending=name
+        "ending.html",
+        title=title,
+        message=message,
+        code=settings.code,
+        url="" if submit else settings.target(),
+        ending=name,
+        submit=submit,
+        assignment_id=participant.platform_session_id,
     )
 
 
@@ -346,15 +390,26 @@ def media(token: str, fmt: str) -> Any:
     if fmt not in files:
         raise Rejected("unknown", f"this video has no {fmt} file")
     relative = files[fmt]["file"]
-    path = (config().stimuli_dir / relative).absolute()  # send_file would resolve a relative path against the package
-    if not path.is_file():
-        current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
-        raise Rejected("gone", "this video is missing on the server; please tell the researchers")
+    path = clip_path(relative)
     size = path.stat().st_size
     if request.method == "GET" and assignment.media_bytes < size:
         begin_write()
         store.record_media(db(), assignment.id, requested_bytes(size), size)
         db().commit()
+    return clip_response(path, relative, fmt)
+
+
+def clip_path(relative: str) -> Path:
+    """A clip file of the stimuli folder, absolute; a missing one is logged and answered 410."""
+    path = (config().stimuli_dir / relative).absolute()  # send_file would resolve a relative path against the package
+    if not path.is_file():
+        current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
+        raise Rejected("gone", "this video is missing on the server; please tell the researchers")
+    return path
+
+
+def clip_response(path: Path, relative: str, fmt: str) -> Response:
+    """The clip's bytes, sent by the app or handed to the proxy (X-Accel-Redirect, X-Sendfile)."""
     sender = config().media_sender
     if sender == "x-accel-redirect":
         response = Response(status=200, mimetype=MIME_TYPES[fmt])
@@ -364,3 +419,15 @@ def media(token: str, fmt: str) -> Any:
     response.cache_control.public = False
     response.cache_control.private = True
     return response
+
+
+@bp.get("/sample.<fmt>")
+@accepts(path=SamplePath)
+def sample(fmt: str) -> Any:
+    """The practice clip for MTurk's preview: public, counted nowhere."""
+    practice = manifest().practice
+    sources = {source.format: source.path for source in practice.sources} or {"webm": practice.path}
+    if fmt not in sources:
+        raise Rejected("unknown", f"the sample video has no {fmt} file")
+    relative = sources[fmt].resolve().relative_to(config().stimuli_dir.resolve()).as_posix()
+    return clip_response(clip_path(relative), relative, fmt)

@@ -49,6 +49,7 @@ class Identity:
     key: str
     platform_study_id: str = ""
     platform_session_id: str = ""
+    submit_to: str = ""  # MTurk's turkSubmitTo, already checked against the allowed hosts
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,7 @@ def add_participant(
         platform=identity.platform,
         platform_study_id=identity.platform_study_id,
         platform_session_id=identity.platform_session_id,
+        submit_to=identity.submit_to or None,
         consent=consent,
     )
     session.add(participant)

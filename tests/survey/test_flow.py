@@ -162,7 +162,6 @@ def test_mturk_ids_are_recorded(app, visitor) -> None:
     visitor().consent_and_check_screen(workerId="W123", assignmentId="A9", hitId="H5")
     person = participant(app, "W123")
     assert (person.platform, person.platform_study_id, person.platform_session_id) == ("mturk", "H5", "A9")
-    assert "accept the HIT" in visitor().enter(workerId="W1", assignmentId="ASSIGNMENT_ID_NOT_AVAILABLE").text
 
 
 def test_video_is_served_as_webm_and_mp4_with_range_support(visitor, stimuli) -> None:
