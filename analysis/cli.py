@@ -18,7 +18,7 @@ from analysis.responses import read_responses
 from contracts.manifest import load_manifest
 from contracts.preferences import load_preferences
 from spinestudy.errors import SpineStudyError
-from spinestudy.options import study_option
+from spinestudy.options import stimuli_option, study_option
 from spinestudy.study import load_study
 
 
@@ -35,13 +35,7 @@ from spinestudy.study import load_study
     type=click.Path(path_type=Path),
     help="A pilot's export (.csv or .parquet): the participants are fitted to it.",
 )
-@click.option(
-    "--stimuli",
-    "stimuli_dir",
-    type=click.Path(path_type=Path),
-    required=True,
-    help="The stimuli folder holding manifest.json: the design every simulated participant sees.",
-)
+@stimuli_option("The stimuli folder holding manifest.json: the design every simulated participant sees.", required=True)
 @study_option
 @click.option(
     "--delta",

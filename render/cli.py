@@ -10,6 +10,7 @@ from render.camera import CameraSettings, load_camera
 from render.clip import render_run
 from render.splice import DEFAULT_PANEL_WIDTH, splice_clips
 from render.stimuli import make_stimuli
+from spinestudy.constants import STIMULI_ENV
 from spinestudy.options import study_option
 from spinestudy.study import RenderSettings
 
@@ -55,7 +56,15 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
 
 @click.command("stimuli")
 @study_option
-@click.option("--out", default=DEFAULT_OUT, show_default=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    default=DEFAULT_OUT,
+    show_default=True,
+    envvar=STIMULI_ENV,
+    show_envvar=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="The stimuli folder to write (manifest.json, clips/, review/); the survey's SPINESTUDY_STIMULI.",
+)
 @click.option(
     "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."
 )

@@ -16,13 +16,13 @@ import click
 from analysis.analyse import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.responses import read_responses
 from analysis.stage import analyse_to_folder
+from spinestudy.constants import DEFAULT_DATABASE_URL, STUDY_ENV
 from spinestudy.errors import SpineStudyError
-from spinestudy.options import study_option
+from spinestudy.options import database_from_env, stimuli_option, study_option
 from spinestudy.run import DEFAULT_DEMO_DIR, DemoSettings, run_study
 from spinestudy.scaffold import PREFERENCES_FILE, STUDY_DEFAULT_HELP, find_study_file, init_study
 from spinestudy.study import load_study
 from survey_app.cli import quiet
-from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
 from survey_app.export import responses_from_database
 
 
@@ -41,16 +41,11 @@ def init(directory: Path) -> None:
     "study_file",
     default=None,
     type=click.Path(dir_okay=False, path_type=Path),
+    envvar=STUDY_ENV,
+    show_envvar=True,
     help=f"The study TOML (docs/study-config.md)  [default: {STUDY_DEFAULT_HELP}]",
 )
-@click.option(
-    "--stimuli",
-    "stimuli_dir",
-    default=DEFAULT_STIMULI_DIR,
-    show_default=True,
-    type=click.Path(file_okay=False, path_type=Path),
-    help="Stimuli folder; cached runs and clips are reused.",
-)
+@stimuli_option("Stimuli folder; cached runs and clips are reused.")
 @click.option(
     "--db",
     "database_url",
@@ -107,20 +102,18 @@ def run(
 
 
 @click.command("analyse")
-@click.option("--db", "database_url", help="Survey database URL (sqlite:///… or postgresql://…).")
+@click.option(
+    "--db",
+    "database_url",
+    help="Survey database URL (sqlite:///… or postgresql://…); without --responses, env DATABASE_URL.",
+)
 @click.option(
     "--responses",
     "responses_file",
     type=click.Path(path_type=Path),
     help="An export from `spinestudy survey export` (.csv or .parquet).",
 )
-@click.option(
-    "--stimuli",
-    "stimuli_dir",
-    type=click.Path(path_type=Path),
-    required=True,
-    help="The stimuli folder holding manifest.json.",
-)
+@stimuli_option("The stimuli folder holding manifest.json.", required=True)
 @click.option("--cot", "cot_file", type=click.Path(path_type=Path), help="A sweep's cot.csv, for H2 and the CoT plot.")
 @study_option
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output folder.")
@@ -145,6 +138,8 @@ def analyse(
     real_dog: str,
 ) -> None:
     """Score naturalness, test H1-H4 and write tables, plots and report.html (docs/analysis.md)."""
+    if responses_file is None:
+        database_url = database_from_env(database_url)
     if (database_url is None) == (responses_file is None):
         raise SpineStudyError("give exactly one of --db URL or --responses FILE")
     study = load_study(study_file)

@@ -31,9 +31,9 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 from contracts.preferences import PAGE_LOAD_S
+from spinestudy.constants import DEFAULT_DATABASE_URL
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study, load_study
-from survey_app.config import DEFAULT_DATABASE_URL
 
 if TYPE_CHECKING:  # the stages load only when the run starts, so `spinestudy --help` stays fast
     from analysis.stage import AnalysisRun

@@ -13,18 +13,11 @@ import click
 from sqlalchemy import Engine
 
 from contracts.manifest import Manifest
-from spinestudy.options import study_option
+from spinestudy.options import database_from_env, db_option, stimuli_option, study_option
 from spinestudy.study import Study, load_study
-from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
+from survey_app.config import SurveyConfig
 
-db_option = click.option(
-    "--db",
-    "database_url",
-    envvar="DATABASE_URL",
-    default=DEFAULT_DATABASE_URL,
-    show_default=True,
-    help="SQLAlchemy URL: sqlite:///file.db or postgresql://user:pass@host/db (env DATABASE_URL).",
-)
+STIMULI_HELP = "The stimuli folder: manifest.json and the clips, as `spinestudy stimuli` wrote them."
 
 
 def quiet(*loggers: str) -> None:
@@ -41,9 +34,7 @@ def survey() -> None:
 
 
 @survey.command()
-@click.option(
-    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
-)
+@stimuli_option(STIMULI_HELP)
 @db_option
 @study_option
 @click.option("--host", default="127.0.0.1", show_default=True)
@@ -134,9 +125,7 @@ def rotate_secret(database_url: str) -> None:
 
 @survey.command("migrate-manifest")
 @db_option
-@click.option(
-    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
-)
+@stimuli_option(STIMULI_HELP)
 @study_option
 def migrate_manifest(database_url: str, stimuli_dir: Path, study_file: Path) -> None:
     """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
@@ -183,11 +172,12 @@ def _existing_engine(database_url: str) -> Iterator[Engine]:
 )
 @click.option("--url", default=None, help="A running survey to drive over HTTP, e.g. http://127.0.0.1:5000.")
 @click.option(
-    "--db", "database_url", default=None, help="Write straight into this database instead (large offline studies)."
+    "--db",
+    "database_url",
+    default=None,
+    help="Write straight into this database instead (large offline studies); without --url, env DATABASE_URL.",
 )
-@click.option(
-    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
-)
+@stimuli_option(STIMULI_HELP)
 @click.option("--seed", default=0, show_default=True, help="Seeds choices and participant ids.")
 @click.option(
     "--concurrency", default=8, show_default=True, type=click.IntRange(1, 500), help="Participants at once (HTTP)."
@@ -215,6 +205,8 @@ def simulate(
     from survey_app import simulate as sim
     from survey_app.db import session_factory
 
+    if url is None:
+        database_url = database_from_env(database_url)
     if (url is None) == (database_url is None):
         raise click.UsageError("give exactly one of --url (drive a running survey) or --db (write directly)")
     prefs = load_preferences(preferences)

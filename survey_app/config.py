@@ -10,11 +10,14 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from spinestudy.constants import DATABASE_URL_ENV, DEFAULT_DATABASE_URL, STIMULI_ENV, STUDY_ENV
+from spinestudy.constants import DEFAULT_STIMULI_DIR as DEFAULT_STIMULI
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import DEFAULT_STUDY_FILE
 
-DEFAULT_DATABASE_URL = "sqlite:///data/survey.db"
-DEFAULT_STIMULI_DIR = Path("data/stimuli")
+__all__ = ["DEFAULT_DATABASE_URL", "DEFAULT_STIMULI_DIR", "MEDIA_SENDERS", "MTURK_SUBMIT_HOSTS", "SurveyConfig"]
+
+DEFAULT_STIMULI_DIR = Path(DEFAULT_STIMULI)
 MEDIA_SENDERS = ("app", "x-accel-redirect", "x-sendfile")
 MAX_REQUEST_BYTES = 64 * 1024  # an answer is < 2 KiB; anything near this is not a participant
 # The `turkSubmitTo` values MTurk sends: production and the requester sandbox. Nothing else is posted to.
@@ -49,9 +52,9 @@ class SurveyConfig:
         if not (prefix.startswith("/") and prefix.endswith("/")):
             raise SpineStudyError(f"SPINESTUDY_MEDIA_PREFIX must start and end with '/', not {prefix!r}")
         return cls(
-            database_url=os.environ.get("DATABASE_URL", DEFAULT_DATABASE_URL),
-            stimuli_dir=Path(os.environ.get("SPINESTUDY_STIMULI", DEFAULT_STIMULI_DIR)),
-            study_file=Path(os.environ.get("SPINESTUDY_STUDY", DEFAULT_STUDY_FILE)),
+            database_url=os.environ.get(DATABASE_URL_ENV, DEFAULT_DATABASE_URL),
+            stimuli_dir=Path(os.environ.get(STIMULI_ENV, DEFAULT_STIMULI_DIR)),
+            study_file=Path(os.environ.get(STUDY_ENV, DEFAULT_STUDY_FILE)),
             secure_cookies=os.environ.get("SPINESTUDY_SECURE_COOKIES", "") in ("1", "true", "yes"),
             proxies=int(proxies),
             media_sender=sender,

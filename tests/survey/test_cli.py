@@ -232,3 +232,29 @@ def test_migrations_are_logged_only_with_verbose(tmp_path: Path, flags: list[str
     ]
     proc = subprocess.run(command, capture_output=True, text=True, check=True)
     assert ("INFO alembic.runtime.migration: Running upgrade" in proc.stderr) == logged
+
+
+def test_every_command_reads_the_servers_environment_when_its_options_are_not_given(
+    db_url: str, stimuli: Path, preferences: Path, tmp_path: Path
+) -> None:
+    """With the deployment's environment file sourced, the commands need no --db, --study or --stimuli."""
+    env = {"DATABASE_URL": db_url, "SPINESTUDY_STUDY": str(stimuli / "study.toml"), "SPINESTUDY_STIMULI": str(stimuli)}
+    done = run("survey", "simulate", "--n", "2", "--preferences", str(preferences), "--seed", "41", **env)
+    assert done.exit_code == 0, done.output
+    out = tmp_path / "env.csv"
+    exported = run("survey", "export", "--out", str(out), **env)
+    assert exported.exit_code == 0, exported.output
+    assert set(pd.read_csv(out)["participant_id"]) >= {"sim41x000000", "sim41x000001"}
+    migrated = run("survey", "migrate-manifest", **env)
+    assert migrated.exit_code == 0 and "0 change(s) adopted" in migrated.output, migrated.output
+    elsewhere = run("survey", "export", "--out", str(out), **{**env, "SPINESTUDY_STUDY": str(tmp_path / "no.toml")})
+    assert elsewhere.exit_code == 1 and f"{tmp_path / 'no.toml'}" in elsewhere.output  # the variable was read
+
+
+def test_the_options_say_which_variable_they_fall_back_to() -> None:
+    for command in (["survey", "serve"], ["survey", "export"], ["survey", "migrate-manifest"], ["analyse"], ["power"]):
+        shown = " ".join(run(*command, "--help").output.split())
+        assert "env var: SPINESTUDY_STUDY" in shown, command
+    for command in (["survey", "serve"], ["survey", "migrate-manifest"], ["analyse"], ["power"], ["run"]):
+        shown = " ".join(run(*command, "--help").output.split())
+        assert "env var: SPINESTUDY_STIMULI" in shown and "--stimuli DIRECTORY" in shown, command
