@@ -33,7 +33,7 @@ RESPONSE_COLUMNS: tuple[str, ...] = (
     "exclusion_reason",
 )
 FAILED_ATTENTION_CHECKS = "failed_attention_checks"  # the attention-check rule needs it; analysis keeps it when present
-FIELDING_COLUMNS: tuple[str, ...] = (FAILED_ATTENTION_CHECKS, "session_id", "device_class")
+FIELDING_COLUMNS: tuple[str, ...] = (FAILED_ATTENTION_CHECKS, "session_id", "device_class", "consent_sha256")
 EXPORT_COLUMNS: tuple[str, ...] = (*RESPONSE_COLUMNS, *FIELDING_COLUMNS)  # what `spinestudy survey export` writes
 EXPORT_DTYPES = {
     "trial_index": "int64",

@@ -10,9 +10,10 @@ non-finite numbers are refused with one line naming the file and the key.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from string import Formatter
+from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import AfterValidator, Field, model_validator
 
 from spinestudy.config import Bool, ConfigModel, Float, Int, Str, parse_config
 from spinestudy.errors import SpineStudyError
@@ -85,8 +86,31 @@ class AttentionChecks(ConfigModel):
         return self
 
 
+DESIGN_PLACEHOLDERS = ("videos", "checks", "minutes")  # filled from the study and the measured clips
+
+
+def _placeholders(text: str) -> str:
+    """A participant-facing text may name the design's numbers, and nothing else, in braces."""
+    try:
+        names = [name for _, name, _, _ in Formatter().parse(text) if name is not None]
+    except ValueError as err:
+        raise ValueError(f"has a stray brace ({err}); write {{{{ and }}}} for literal braces") from None
+    unknown = sorted(set(names) - set(DESIGN_PLACEHOLDERS))
+    if unknown:
+        known = ", ".join(f"{{{name}}}" for name in DESIGN_PLACEHOLDERS)
+        raise ValueError(f"names {', '.join(f'{{{name}}}' for name in unknown)}; the placeholders are {known}")
+    return text
+
+
+DesignText = Annotated[Str, AfterValidator(_placeholders)]
+
+
 class SurveySettings(ConfigModel):
-    consent_text: Str = "You will watch short videos of simulated robots and answer three questions about each."
+    consent_text: DesignText = (
+        "You will watch {videos} short videos of simulated robots and answer three questions about each. "
+        "It takes about {minutes} minutes."
+    )
+    consent_version: Int = Field(1, ge=1)  # raise it to change consent_text once participants have seen it
     allow_anonymous: Bool = False
     most_least_policy: Literal["block", "warn", "allow"] = "warn"
     endings: Endings = Endings()

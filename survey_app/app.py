@@ -18,7 +18,7 @@ from werkzeug.wrappers import Response
 from contracts.manifest import load_manifest
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
-from survey_app import attention, credentials
+from survey_app import attention, credentials, store, texts
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
 from survey_app.stimuli import sync_stimuli
@@ -83,6 +83,10 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
                 where = engine.url.render_as_string(hide_password=True)
                 instructed = study.survey.attention.count if checks == "instructed" else 0
                 study_id = sync_stimuli(session, manifest, config.stimuli_dir.resolve(), where, instructed).id
+                numbers = texts.design_numbers(study, manifest)
+                consent = texts.consent_text(study, numbers)
+                shown = store.ConsentShown(study.survey.consent_version, texts.text_sha256(consent))
+                store.record_consent_text(session, study_id, shown.version, consent, shown.sha256)
                 session.commit()
                 key = credentials.secret_key(session)
     except BaseException:  # e.g. a changed manifest: refuse to start, leaving no connection open
@@ -110,6 +114,8 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         "study": study,
         "manifest": manifest,
         "study_id": study_id,
+        "design": numbers,
+        "consent": (consent, shown),
         "engine": engine,
         "sessions": make_session,
         "fast_sessions": session_factory(engine, "fast"),

@@ -12,6 +12,8 @@ from spinestudy.study import Study
 from survey_app import db as database
 from survey_app.config import SurveyConfig
 from survey_app.models import Participant
+from survey_app.store import ConsentShown
+from survey_app.texts import DesignNumbers
 
 
 def _ext() -> dict[str, Any]:
@@ -44,6 +46,16 @@ def study() -> Study:
 
 def study_id() -> int:
     return _ext()["study_id"]
+
+
+def design() -> DesignNumbers:
+    """The numbers the participant-facing texts say: videos, checks, minutes."""
+    return _ext()["design"]
+
+
+def consent_text() -> tuple[str, ConsentShown]:
+    """The exact consent text shown, and its version and SHA-256."""
+    return _ext()["consent"]
 
 
 def manifest() -> Manifest:

@@ -125,6 +125,7 @@ def _row(
         "failed_attention_checks": failed_checks,
         "session_id": participant.platform_session_id,
         "device_class": participant.device_class or "",
+        "consent_sha256": participant.consent_sha256 or "",
     }
 
 

@@ -178,7 +178,7 @@ class ParticipantsQuery(Input):
 
 
 class TablePath(Input):
-    table: Literal["responses", "participants", "events", "approve", "reject", "bonus", "codebook"]
+    table: Literal["responses", "participants", "events", "consents", "approve", "reject", "bonus", "codebook"]
     fmt: Literal["csv", "json"]
 
 

@@ -18,8 +18,18 @@ from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
 from contracts.manifest import MIME_TYPES
-from survey_app import attention, mturk, store, throttle
-from survey_app.context import begin_write, config, current_participant, db, manifest, study, study_id
+from survey_app import attention, mturk, store, texts, throttle
+from survey_app.context import (
+    begin_write,
+    config,
+    consent_text,
+    current_participant,
+    db,
+    design,
+    manifest,
+    study,
+    study_id,
+)
 from survey_app.device import device_class, parse_user_agent
 from survey_app.inputs import (
     ConsentForm,
@@ -82,7 +92,6 @@ SCREENED_OUT = {
     "tablet": "This study needs a computer with a mouse or trackpad; it cannot be done on a tablet.",
     "small-screen": "Your screen or window is too small to show the three robots side by side at full size.",
 }
-ANSWER_OVERHEAD_S = 15.0  # time per video besides watching it, for the participant's "time left"
 
 
 def ending_of(participant: Participant) -> str | None:
@@ -133,7 +142,7 @@ def entry() -> Any:
         return _page(400, "Invalid study link", err.message)
     if identity is not None and identity.platform == "mturk" and request.headers.get("Sec-Fetch-Dest") == "iframe":
         # a cookie in MTurk's iframe is a third-party cookie, which browsers drop: the study runs in its own tab
-        return render_template("mturk_frame.html", link=request.full_path, description=study().survey.consent_text)
+        return render_template("mturk_frame.html", link=request.full_path, description=consent_text()[0])
     if identity is None:
         if current_participant() is not None or "pending" in session:
             return redirect(next_step(current_participant()))
@@ -168,7 +177,7 @@ def preview() -> str:
     formats = [source.format for source in sample.sources] or ["webm"]
     return render_template(
         "preview.html",
-        description=study().survey.consent_text,
+        description=consent_text()[0],
         sources=[(url_for(".sample", fmt=fmt), MIME_TYPES[fmt]) for fmt in formats],
         width=sample.width,
         height=sample.height,
@@ -189,7 +198,7 @@ def consent() -> Any:
     if pending is None:
         return redirect(next_step(current_participant()))
     if request.method != "POST":
-        return render_template("consent.html", consent_text=study().survey.consent_text)
+        return render_template("consent.html", consent_text=consent_text()[0])
     form: ConsentForm = g.form
     identity = Identity(**pending)
     settings = study().survey
@@ -198,7 +207,7 @@ def consent() -> Any:
             window = timedelta(minutes=settings.entry_limit_window_min)
             throttle.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
         participant = store.add_participant(
-            db(), study_id(), identity, "given" if form.consent == "accept" else "declined"
+            db(), study_id(), identity, "given" if form.consent == "accept" else "declined", shown=consent_text()[1]
         )
         db().commit()
     except IntegrityError:  # the same person consented in another tab a moment ago
@@ -302,7 +311,9 @@ def instructions() -> Any:
         return elsewhere
     assert participant is not None
     checks = sum(a.expected_answer is not None for a in store.open_assignments(db(), participant.id))
-    return render_template("instructions.html", trials=store.trial_count(db(), participant.id), checks=checks)
+    return render_template(
+        "instructions.html", trials=store.trial_count(db(), participant.id), checks=checks, minutes=design().minutes
+    )
 
 
 @bp.get("/start-practice")
@@ -347,7 +358,7 @@ def trial() -> Any:
     settings = study().survey
     check = assignment.expected_answer
     trap = assignment.stimulus.attention_panel is not None
-    left_s = sum(a.stimulus.duration_s + ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
+    left_s = sum(a.stimulus.duration_s + texts.ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
     return render_template(
         "trial.html",
         assignment=assignment,

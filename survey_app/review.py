@@ -62,6 +62,7 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "failed_attention_checks": ("int", "attention checks the participant failed"),
         "session_id": ("str", "the platform's session id (Prolific SESSION_ID, MTurk assignmentId)"),
         "device_class": ("str", "desktop, tablet or mobile"),
+        "consent_sha256": ("str", "SHA-256 of the exact consent text the participant was shown (the consents table)"),
     },
     "participants": {
         "participant_id": ("str", "the platform's participant id"),
@@ -89,6 +90,14 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "screen_width": ("int", "window width at the screen check, px"),
         "screen_height": ("int", "window height at the screen check, px"),
         "variant": ("int", "the panel-order variant; empty before assignment"),
+        "consent_version": ("int", "[survey] consent_version of the consent text shown"),
+        "consent_sha256": ("str", "SHA-256 of the exact consent text shown (UTF-8)"),
+    },
+    "consents": {
+        "version": ("int", "[survey] consent_version"),
+        "sha256": ("str", "SHA-256 of the text (UTF-8), as in the participants' consent_sha256"),
+        "text": ("str", "the exact consent text shown, placeholders filled"),
+        "recorded_at": ("str", "ISO 8601 UTC: the server first showed this version"),
     },
     "events": {
         "participant_id": ("str", "the platform's participant id"),
@@ -175,11 +184,18 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
                 "screen_width": person.screen_width,
                 "screen_height": person.screen_height,
                 "variant": person.variant,
+                "consent_version": person.consent_version,
+                "consent_sha256": person.consent_sha256 or "",
             }
         )
     return pd.DataFrame(rows, columns=list(CODEBOOK["participants"])).astype(
-        {"screen_width": "Int64", "screen_height": "Int64", "variant": "Int64"}
+        {"screen_width": "Int64", "screen_height": "Int64", "variant": "Int64", "consent_version": "Int64"}
     )
+
+
+def consents_frame(session: Session, study_id: int) -> pd.DataFrame:
+    rows = [(row.version, row.sha256, row.text, _iso(row.created_at)) for row in store.consent_texts(session, study_id)]
+    return pd.DataFrame(rows, columns=list(CODEBOOK["consents"]))
 
 
 def events_frame(session: Session, study_id: int) -> pd.DataFrame:
@@ -229,6 +245,8 @@ def table(
         return codebook_frame()
     if name == "events":
         return events_frame(session, study_id)
+    if name == "consents":
+        return consents_frame(session, study_id)
     if name == "responses":
         assert responses is not None
         return responses

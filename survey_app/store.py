@@ -17,10 +17,21 @@ from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
+from spinestudy.errors import SpineStudyError
 from spinestudy.study import AttentionChecks
 from survey_app import attention
 from survey_app.inputs import Answer, Rejected
-from survey_app.models import Assignment, Event, Participant, Setting, Stimulus, Study, TrialResponse, utcnow
+from survey_app.models import (
+    Assignment,
+    ConsentText,
+    Event,
+    Participant,
+    Setting,
+    Stimulus,
+    Study,
+    TrialResponse,
+    utcnow,
+)
 from survey_app.stimuli import INSTRUCTED
 
 PRACTICE_INDEX = -1
@@ -78,10 +89,49 @@ def find_participant(session: Session, study_id: int, identity: Identity) -> Par
     )
 
 
+def record_consent_text(session: Session, study_id: int, version: int, text: str, sha256: str) -> None:
+    """Keep the consent text shown under `version`; changing the text of a version someone was shown is refused."""
+    row = session.scalar(select(ConsentText).where(ConsentText.study_id == study_id, ConsentText.version == version))
+    if row is None:
+        session.add(ConsentText(study_id=study_id, version=version, sha256=sha256, text=text))
+        return
+    if row.sha256 == sha256:
+        return
+    shown = session.scalar(
+        select(func.count()).where(Participant.study_id == study_id, Participant.consent_version == version)
+    )
+    if shown:
+        raise SpineStudyError(
+            f"the consent text differs from version {version}, which {shown} participant(s) were shown: "
+            f"to show the new text, set [survey] consent_version = {version + 1} in the study file "
+            "(the old text stays recorded with its version)"
+        )
+    row.sha256, row.text = sha256, text
+
+
+def consent_texts(session: Session, study_id: int) -> list[ConsentText]:
+    return list(
+        session.scalars(select(ConsentText).where(ConsentText.study_id == study_id).order_by(ConsentText.version))
+    )
+
+
+@dataclass(frozen=True)
+class ConsentShown:
+    """Which consent text a participant was shown: its version and the SHA-256 of its exact text."""
+
+    version: int
+    sha256: str
+
+
 def add_participant(
-    session: Session, study_id: int, identity: Identity, consent: str, at: datetime | None = None
+    session: Session,
+    study_id: int,
+    identity: Identity,
+    consent: str,
+    at: datetime | None = None,
+    shown: ConsentShown | None = None,
 ) -> Participant:
-    """Record consent given or declined; a declined participant gets nothing else stored."""
+    """Record consent given or declined, and which text; a declined participant gets nothing else stored."""
     participant = Participant(
         created_at=at or utcnow(),
         study_id=study_id,
@@ -91,6 +141,8 @@ def add_participant(
         platform_session_id=identity.platform_session_id,
         submit_to=identity.submit_to or None,
         consent=consent,
+        consent_version=None if shown is None else shown.version,
+        consent_sha256=None if shown is None else shown.sha256,
     )
     session.add(participant)
     session.flush()

@@ -1,0 +1,102 @@
+"""The consent text from the design, versioned: placeholders filled from the manifest, each participant's hash
+of the exact text shown, and a changed text refused under a version participants were shown."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import httpx
+import pytest
+
+from spinestudy.errors import SpineStudyError
+from spinestudy.study import load_study
+from survey_app import review
+from survey_app.app import create_app
+from survey_app.config import SurveyConfig
+from survey_app.models import Participant
+from tests.survey.conftest import STUDY_TOML, Visitor
+
+DESIGNED = "Watch {videos} videos ({checks} of them checks), about {minutes} minutes."
+# The test manifest: 3 clips of 2.0 s per variant, a 2.0 s practice; two instructed checks show the practice clip.
+# 2 + 3 x 2 + 2 x 2 = 12 s of video and 6 videos x 15 s to answer: 102 s, about 2 minutes.
+FILLED = "Watch 5 videos (2 of them checks), about 2 minutes."
+
+
+def study_file(folder: Path, consent: str, version: int = 1) -> Path:
+    text = STUDY_TOML.replace(
+        'consent_text = "Test consent: you will watch short robot videos.\\n\\nSecond paragraph."',
+        f'consent_text = "{consent}"\nconsent_version = {version}',
+    ).replace("count = 0  # test_watching", 'count = 2\nkind = "instructed"  # test_watching')
+    path = folder / f"study-{version}-{hashlib.sha256(consent.encode()).hexdigest()[:8]}.toml"
+    path.write_text(text)
+    return path
+
+
+def consent_as(config: SurveyConfig, pid: str) -> tuple[str, Participant]:
+    app = create_app(config)
+    try:
+        transport = httpx.WSGITransport(app=app)
+        with httpx.Client(transport=transport, base_url="http://testserver") as http:
+            me = Visitor(http, retry_for_s=0)
+            page = me.enter(PROLIFIC_PID=pid, STUDY_ID="S", SESSION_ID="X").text
+            me.post_form("/consent", {"consent": "accept"})
+        with app.extensions["spinestudy"]["read_sessions"]() as session:
+            person = session.query(Participant).filter_by(participant_key=pid).one()
+            session.expunge(person)
+        return page, person
+    finally:
+        app.extensions["spinestudy"]["engine"].dispose()
+
+
+def test_the_consent_text_says_the_designs_numbers_and_each_participant_keeps_its_hash(
+    stimuli: Path, tmp_path: Path
+) -> None:
+    config = SurveyConfig(f"sqlite:///{tmp_path / 'c.db'}", stimuli, study_file(tmp_path, DESIGNED))
+    page, person = consent_as(config, "consent-hash")
+    assert f"<p>{FILLED}</p>" in page
+    assert (person.consent_version, person.consent_sha256) == (1, hashlib.sha256(FILLED.encode()).hexdigest())
+
+
+def test_a_changed_text_needs_a_new_version_once_participants_saw_the_old_one(stimuli: Path, tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'v.db'}"
+    first = SurveyConfig(url, stimuli, study_file(tmp_path, "Draft {videos}."))
+    changed = SurveyConfig(url, stimuli, study_file(tmp_path, DESIGNED))
+    create_app(first).extensions["spinestudy"]["engine"].dispose()
+    create_app(changed).extensions["spinestudy"]["engine"].dispose()  # nobody saw the draft: replaced
+    consent_as(changed, "saw-version-1")
+    with pytest.raises(SpineStudyError) as refused:
+        create_app(SurveyConfig(url, stimuli, study_file(tmp_path, "A new text.")))
+    assert str(refused.value) == (
+        "the consent text differs from version 1, which 1 participant(s) were shown: to show the new text, "
+        "set [survey] consent_version = 2 in the study file (the old text stays recorded with its version)"
+    )
+    second = SurveyConfig(url, stimuli, study_file(tmp_path, "A new text.", version=2))
+    _, person = consent_as(second, "saw-version-2")
+    assert (person.consent_version, person.consent_sha256) == (2, hashlib.sha256(b"A new text.").hexdigest())
+    app = create_app(second)
+    with app.extensions["spinestudy"]["read_sessions"]() as session:
+        consents = review.consents_frame(session, app.extensions["spinestudy"]["study_id"])
+        people = review.participants_frame(
+            session, load_study(second.study_file), app.extensions["spinestudy"]["study_id"]
+        )
+    app.extensions["spinestudy"]["engine"].dispose()
+    assert consents[["version", "text"]].values.tolist() == [[1, FILLED], [2, "A new text."]]
+    assert dict(zip(people["participant_id"], people["consent_sha256"], strict=True)) == {
+        "saw-version-1": hashlib.sha256(FILLED.encode()).hexdigest(),
+        "saw-version-2": hashlib.sha256(b"A new text.").hexdigest(),
+    }
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("Watch {video} videos.", "names {video}; the placeholders are {videos}, {checks}, {minutes}"),
+        ("Watch {videos videos.", "has a stray brace"),
+    ],
+)
+def test_an_unknown_placeholder_is_refused_naming_the_key(tmp_path: Path, text: str, problem: str) -> None:
+    with pytest.raises(SpineStudyError) as refused:
+        load_study(study_file(tmp_path, text))
+    assert "survey.consent_text" in str(refused.value) and problem in str(refused.value)
+    assert "\n" not in str(refused.value)
