@@ -105,8 +105,12 @@ def ending_of(participant: Participant) -> str | None:
 
 
 def next_step(participant: Participant | None) -> str:
+    """The page this browser belongs on: entry, then the screen check, consent, instructions, trials, an ending."""
     if participant is None:
-        return url_for(".consent") if "pending" in session else url_for(".entry")
+        pending = session.get("pending")
+        if pending is None:
+            return url_for(".entry")
+        return url_for(".consent") if "screen" in pending else url_for(".screen")
     ending = ending_of(participant)
     if ending is not None:
         return url_for(f".ending_{ending}")
@@ -155,7 +159,7 @@ def entry() -> Any:
     if existing is None:
         session.pop("participant", None)
         session["pending"] = identity.__dict__
-        return redirect(url_for(".consent"))
+        return redirect(url_for(".screen"))
     if existing.platform_study_id != identity.platform_study_id:
         session.pop("participant", None)
         return _page(
@@ -191,31 +195,43 @@ def address_scope() -> str:
     return f"entry:{digest[:32]}"
 
 
-@bp.route("/consent", methods=["GET", "POST"])
-@accepts(form=ConsentForm)
-def consent() -> Any:
-    pending = session.get("pending")
-    if pending is None:
-        return redirect(next_step(current_participant()))
-    if request.method != "POST":
-        return render_template("consent.html", consent_text=consent_text()[0])
-    form: ConsentForm = g.form
-    identity = Identity(**pending)
+def add_participant(identity: Identity, consent: str) -> Participant:
+    """A new participant row, within the per-address entry limit; one made in another tab a moment ago is reused."""
     settings = study().survey
     try:
         if settings.entry_limit_per_address and not config().demo:
             window = timedelta(minutes=settings.entry_limit_window_min)
             throttle.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
-        participant = store.add_participant(
-            db(), study_id(), identity, "given" if form.consent == "accept" else "declined", shown=consent_text()[1]
-        )
-        db().commit()
-    except IntegrityError:  # the same person consented in another tab a moment ago
+        participant = store.add_participant(db(), study_id(), identity, consent, shown=consent_text()[1])
+        db().flush()
+    except IntegrityError:  # the same person went on in another tab a moment ago
         db().rollback()
         found = store.find_participant(db(), study_id(), identity)
         if found is None:
             raise
         participant = found
+    return participant
+
+
+@bp.route("/consent", methods=["GET", "POST"])
+@accepts(form=ConsentForm)
+def consent() -> Any:
+    """After the screen check: nobody is asked to consent who would be screened out."""
+    pending = session.get("pending")
+    if pending is None or "screen" not in pending:
+        return redirect(next_step(current_participant()))
+    if request.method != "POST":
+        return render_template("consent.html", consent_text=consent_text()[0])
+    form: ConsentForm = g.form
+    screened = store.Screen(**pending["screen"])
+    identity = Identity(**{key: value for key, value in pending.items() if key != "screen"})
+    given = form.consent == "accept"
+    participant = add_participant(identity, "given" if given else "declined")
+    if given and participant.assigned_at is None and participant.ended_at is None:
+        store.record_screen(participant, screened)
+        settings = study().survey
+        store.assign(db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min))
+    db().commit()
     session.pop("pending")
     session["participant"] = participant.id
     return redirect(next_step(participant))
@@ -265,10 +281,11 @@ def required_screen() -> tuple[int, int]:
 @bp.route("/screen", methods=["GET", "POST"])
 @accepts(form=ScreenForm)
 def screen() -> Any:
+    """Device, pointer and window size, before consent; a participant from before consent-last is checked here too."""
     participant = current_participant()
+    pending = session.get("pending")
     if (elsewhere := _elsewhere(participant)) is not None:
         return elsewhere
-    assert participant is not None
     need_w, need_h = required_screen()
     if request.method != "POST":
         return render_template("screen.html", need_w=need_w, need_h=need_h)
@@ -277,17 +294,40 @@ def screen() -> Any:
     coarse = form.pointer == "coarse"
     found = parse_user_agent(agent)
     kind = device_class(agent, coarse)
-    pointer = None if form.pointer is None else coarse
-    store.record_screen(db(), participant, form.width, form.height, found.browser, kind, found.os, pointer)
+    screened = store.Screen(
+        form.width, form.height, found.browser, kind, found.os, None if form.pointer is None else coarse
+    )
     settings = study().survey
     if (kind == "mobile" and not settings.allow_mobile) or (kind == "tablet" and not settings.allow_tablet):
-        store.end(participant, f"screened-out:{kind}")
-        db().commit()
-        return redirect(next_step(participant))
+        return screened_out(participant, pending, screened, kind)
     if form.width < need_w or form.height < need_h:
-        db().commit()
+        if pending is not None:
+            session["pending"] = {**pending, "tried": screened.__dict__}  # kept for "Leave the study" only
         return render_template("too_small.html", width=form.width, height=form.height, need_w=need_w, need_h=need_h)
+    if participant is None:
+        assert pending is not None  # _elsewhere sends a browser without either to the entry
+        session["pending"] = {key: value for key, value in pending.items() if key != "tried"} | {
+            "screen": screened.__dict__
+        }
+        return redirect(next_step(None))
+    store.record_screen(participant, screened)
     store.assign(db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min))
+    db().commit()
+    return redirect(next_step(participant))
+
+
+def screened_out(
+    participant: Participant | None, pending: dict[str, Any] | None, screened: store.Screen, kind: str
+) -> Response:
+    """End with the screened-out code; someone screened out before consent is stored with consent not asked."""
+    if participant is None:
+        assert pending is not None
+        identity = Identity(**{key: value for key, value in pending.items() if key not in ("screen", "tried")})
+        participant = add_participant(identity, store.CONSENT_NOT_ASKED)
+        session.pop("pending")
+        session["participant"] = participant.id
+    store.record_screen(participant, screened)
+    store.end(participant, f"screened-out:{kind}")
     db().commit()
     return redirect(next_step(participant))
 
@@ -297,7 +337,10 @@ def screen() -> Any:
 def leave_small_screen() -> Any:
     """A participant who cannot make the window large enough leaves with the screened-out code."""
     participant = current_participant()
-    if participant is not None and participant.assigned_at is None and participant.screen_width is not None:
+    pending = session.get("pending")
+    if participant is None and pending is not None and "tried" in pending:
+        return screened_out(None, pending, store.Screen(**pending["tried"]), "small-screen")
+    if participant is not None and participant.assigned_at is None and participant.ended_at is None:
         store.end(participant, "screened-out:small-screen")
         db().commit()
     return redirect(next_step(participant))
@@ -374,6 +417,8 @@ def trial() -> Any:
         reason_max=settings.reason_max_chars,
         max_failures=settings.max_playback_failures,
         max_stall_s=settings.max_stall_s,
+        need_w=required_screen()[0],
+        need_h=required_screen()[1],
     )
 
 

@@ -137,10 +137,10 @@ def take_part(
     page = me.request(
         "GET", "/", params={"PROLIFIC_PID": participant_id, "STUDY_ID": "sim", "SESSION_ID": secrets.token_hex(6)}
     )
-    if page.url.path == "/consent":
-        page = me.post_form("/consent", {"consent": "accept"})
     if page.url.path == "/screen":
         page = me.post_form("/screen", SCREEN)
+    if page.url.path == "/consent":
+        page = me.post_form("/consent", {"consent": "accept"})
     if page.url.path == "/instructions":
         page = me.request("GET", "/start-practice")
     while page.url.path == "/trial":
@@ -289,7 +289,7 @@ def simulate_db(
         if store.find_participant(session, study_id, identity) is not None:
             raise SpineStudyError(f"participant {identity.key} already exists; use another --seed")
         participant = store.add_participant(session, study_id, identity, "given", at=clock)
-        store.record_screen(session, participant, 1280, 800, "simulated", "desktop")
+        store.record_screen(participant, store.Screen(1280, 800, "simulated", "desktop"))
         store.assign(session, participant, settings.attention, timedelta(minutes=settings.abandon_after_min), at=clock)
         while (assignment := store.current_assignment(session, participant.id)) is not None:
             clip_id = assignment.stimulus.clip_id

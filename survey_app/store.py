@@ -35,6 +35,7 @@ from survey_app.models import (
 from survey_app.stimuli import INSTRUCTED
 
 PRACTICE_INDEX = -1
+CONSENT_NOT_ASKED = "not-asked"  # screened out before the consent page: only the screen check's result is kept
 REFUSED_ENDED = "ended-refused"  # logged when the server does not believe an `ended`
 
 
@@ -149,22 +150,25 @@ def add_participant(
     return participant
 
 
-def record_screen(
-    session: Session,
-    participant: Participant,
-    width: int,
-    height: int,
-    browser: str,
-    device: str,
-    os: str | None = None,
-    pointer_coarse: bool | None = None,
-) -> None:
-    participant.screen_width = width
-    participant.screen_height = height
-    participant.browser = browser
-    participant.device_class = device
-    participant.os = os
-    participant.pointer_coarse = pointer_coarse
+@dataclass(frozen=True)
+class Screen:
+    """What the screen check found: the window, the browser and device class, the page's pointer."""
+
+    width: int
+    height: int
+    browser: str
+    device: str
+    os: str | None = None
+    pointer_coarse: bool | None = None
+
+
+def record_screen(participant: Participant, screen: Screen) -> None:
+    participant.screen_width = screen.width
+    participant.screen_height = screen.height
+    participant.browser = screen.browser
+    participant.device_class = screen.device
+    participant.os = screen.os
+    participant.pointer_coarse = screen.pointer_coarse
 
 
 def end(participant: Participant, reason: str, at: datetime | None = None) -> None:

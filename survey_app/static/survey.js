@@ -5,7 +5,8 @@
 // The server decides whether the clip was watched (it counts the bytes it sent and times play to
 // ended on its own clock); the page only reports. A playback rate other than 1 is undone and
 // reported. A clip that fails to play or stays stuck buffering leads, after the study's limits,
-// to the technical-problem page.
+// to the technical-problem page. The screen check keeps running: a window that becomes smaller than
+// the study needs pauses the video and locks the answers until it is large enough again.
 "use strict";
 (function () {
   const root = document.getElementById("trial");
@@ -29,6 +30,10 @@
   let unlocked = false;
   let confirmSame = false;
   let events = Promise.resolve();
+  const smallNotice = document.getElementById("too-small");
+  const needWidth = Number(root.dataset.needW);
+  const needHeight = Number(root.dataset.needH);
+  let tooSmall = false;
 
   const MAX_SERVER_ERRORS = 4;  // 5xx other than 503 in a row before giving up
   const MAX_RETRY_MS = 120000;  // network failures and 503 are retried this long
@@ -130,7 +135,23 @@
     });
   }
 
+  function checkWindow() {
+    const small = window.innerWidth < needWidth || window.innerHeight < needHeight;
+    if (small === tooSmall) return;
+    tooSmall = small;
+    smallNotice.hidden = !small;
+    if (small) {
+      video.pause();
+      setEnabled(false);
+    } else if (unlocked) {
+      setEnabled(true);
+    }
+    playButton.disabled = small || !video.paused;
+  }
+  window.addEventListener("resize", checkWindow);
+
   playButton.addEventListener("click", () => {
+    if (tooSmall) return;
     if (stuckSince === null) stuckSince = Date.now();  // until it plays, it is stuck
     video.play().catch(() => {});  // a failure arrives as an error event
   });
@@ -160,7 +181,7 @@
   });
   video.addEventListener("pause", () => {
     if (video.ended) return;
-    playButton.disabled = false;  // paused by the browser or a background tab: let the participant resume
+    playButton.disabled = tooSmall;  // paused by the browser or a background tab: let the participant resume
     sendEvent("pause");
   });
   video.addEventListener("timeupdate", () => {
@@ -177,14 +198,14 @@
   });
   video.addEventListener("ended", async () => {
     playButton.textContent = "Replay";
-    playButton.disabled = false;
+    playButton.disabled = tooSmall;
     furthest = video.duration;
     if (unlocked) return;
     stuckSince = null;
     const result = await sendEvent("ended");
     if (result.status === 200) {
       unlocked = true;
-      setEnabled(true);
+      setEnabled(!tooSmall);
       document.getElementById("watch-hint").hidden = true;
       warning.hidden = true;
       if (nextClip) {  // load the next video while this one is answered
@@ -208,6 +229,7 @@
 
   form.addEventListener("submit", async (submitEvent) => {
     submitEvent.preventDefault();
+    if (tooSmall) return;
     const data = new FormData(form);
     const body = {
       clip_id: clipId,
@@ -242,4 +264,5 @@
       document.getElementById("submit").textContent = "Yes, submit anyway";
     }
   });
+  checkWindow();
 })();

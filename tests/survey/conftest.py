@@ -312,10 +312,14 @@ class Visitor(SurveyParticipant):
     def enter(self, **params: str) -> httpx.Response:
         return self.request("GET", "/", params=params)
 
+    def screen(self, width: int = 1280, height: int = 800, pointer: str = "fine") -> httpx.Response:
+        """The screen check's post, as screen.js sends it (before consent)."""
+        return self.post_form("/screen", {"width": str(width), "height": str(height), "pointer": pointer})
+
     def consent_and_check_screen(self, **params: str) -> httpx.Response:
         self.enter(**params)
-        self.post_form("/consent", {"consent": "accept"})
-        return self.post_form("/screen", {"width": "1280", "height": "800"})
+        self.screen()
+        return self.post_form("/consent", {"consent": "accept"})
 
     def watch(self, clip_id: str) -> None:
         """Download the current trial's clip as the player does, play it, and end it once the server agrees."""

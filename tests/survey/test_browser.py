@@ -290,13 +290,37 @@ def test_a_small_window_reaches_its_screen_out_code_and_redirect(server: Server,
     seen = returned_to_prolific(context)
     page = context.new_page()
     page.goto(f"{server.url}/?PROLIFIC_PID=browser-small&STUDY_ID=S&SESSION_ID=X")
-    page.click("#accept")
-    expect(page.locator("#too-small")).to_contain_text("yours is 700 × 900")
+    expect(page.locator("#too-small")).to_contain_text("yours is 700 × 900")  # before any consent page
     page.screenshot(path=str(ARTIFACTS / "survey-too-small.png"))
     page.click("#leave")
     expect(page.locator("#code")).to_have_text("SMALL-77")
     page.wait_for_url(f"{PROLIFIC}/**", timeout=10_000)
     assert seen == [f"{PROLIFIC}/submissions/complete?cc=SMALL-77"]
+    context.close()
+
+
+def test_a_window_made_too_small_pauses_the_trial_until_it_is_large_again(server: Server, browser: Browser) -> None:
+    context, page = start_trials(server, browser, "browser-shrinks")
+    page.click("#play")
+    page.wait_for_function("() => document.getElementById('clip').currentTime > 0.2")
+    page.set_viewport_size({"width": 390, "height": 800})
+    expect(page.locator("#too-small")).to_be_visible()
+    expect(page.locator("#too-small")).to_contain_text("make the window larger")
+    page.wait_for_function("() => document.getElementById('clip').paused")
+    assert all(controls_disabled(page)) and page.locator("#play").is_disabled()
+    page.set_viewport_size({"width": 1280, "height": 800})
+    expect(page.locator("#too-small")).to_be_hidden()
+    expect(page.locator("#play")).to_be_enabled()
+    page.evaluate("() => { const v = document.getElementById('clip'); v.currentTime = 0; }")
+    watch_to_end(page)
+    page.set_viewport_size({"width": 390, "height": 800})  # the answers unlocked, then the window shrinks again
+    expect(page.locator("#too-small")).to_be_visible()
+    assert all(controls_disabled(page))
+    page.set_viewport_size({"width": 1280, "height": 800})
+    expect(page.locator("#submit")).to_be_enabled()
+    answer(page, "L", "R", "L")
+    submit_and_wait(page)
+    expect(page.locator("#progress")).to_have_text(f"Video 2 of {TOTAL}")
     context.close()
 
 

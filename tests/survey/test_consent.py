@@ -39,7 +39,8 @@ def consent_as(config: SurveyConfig, pid: str) -> tuple[str, Participant]:
         transport = httpx.WSGITransport(app=app)
         with httpx.Client(transport=transport, base_url="http://testserver") as http:
             me = Visitor(http, retry_for_s=0)
-            page = me.enter(PROLIFIC_PID=pid, STUDY_ID="S", SESSION_ID="X").text
+            me.enter(PROLIFIC_PID=pid, STUDY_ID="S", SESSION_ID="X")
+            page = me.screen().text
             me.post_form("/consent", {"consent": "accept"})
         with app.extensions["spinestudy"]["read_sessions"]() as session:
             person = session.query(Participant).filter_by(participant_key=pid).one()

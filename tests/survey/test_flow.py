@@ -35,7 +35,10 @@ def participant(app: Flask, key: str) -> Participant:
 
 
 def test_consent_page_shows_the_configured_text(visitor) -> None:
-    page = visitor().enter(PROLIFIC_PID="consent1", STUDY_ID="S", SESSION_ID="X")
+    me = visitor()
+    assert me.enter(PROLIFIC_PID="consent1", STUDY_ID="S", SESSION_ID="X").url.path == "/screen"
+    assert me.request("GET", "/consent").url.path == "/screen"  # no consent before the screen check
+    page = me.screen()
     assert page.url.path == "/consent"
     assert "Test consent: you will watch short robot videos." in page.text
     assert "<p>Second paragraph.</p>" in page.text
@@ -44,6 +47,7 @@ def test_consent_page_shows_the_configured_text(visitor) -> None:
 def test_declining_records_only_the_refusal_and_shows_the_screenout_code(app, visitor) -> None:
     me = visitor()
     me.enter(PROLIFIC_PID="decliner", STUDY_ID="S", SESSION_ID="X")
+    me.screen()
     page = me.post_form("/consent", {"consent": "decline"})
     assert page.url.path == "/screenout" and "TEST-OUT-7" in page.text
     person = participant(app, "decliner")
@@ -56,20 +60,22 @@ def test_declining_records_only_the_refusal_and_shows_the_screenout_code(app, vi
 def test_too_small_screens_are_refused_with_an_explanation(app, visitor) -> None:
     me = visitor()
     me.enter(PROLIFIC_PID="small1", STUDY_ID="S", SESSION_ID="X")
-    me.post_form("/consent", {"consent": "accept"})
-    page = me.post_form("/screen", {"width": "700", "height": "500", "pointer": "fine"})
+    page = me.screen(700, 500)
     assert "at least 800 × 600 pixels" in page.text and "yours is 700 × 500" in page.text
+    assert rows(app, Participant, participant_key="small1") == []  # nothing stored while they may still resize
+    assert me.request("GET", "/trial").url.path == "/screen"  # no way round the check
+    assert me.request("GET", "/consent").url.path == "/screen"
+    left = me.post_form("/screen/leave", {})
+    assert left.url.path == "/screened-out" and "SPINE-SCREENOUT" in left.text and "too small" in left.text
+    assert "enter it on your recruiting platform" in left.text  # no URL: the page says what to do with the code
     person = participant(app, "small1")
-    assert (person.screen_width, person.device_class, person.browser, person.assigned_at) == (
+    assert (person.ended_reason, person.consent, person.screen_width, person.device_class, person.browser) == (
+        "screened-out:small-screen",
+        "not-asked",
         700,
         "desktop",
         "chrome",
-        None,
     )
-    assert me.request("GET", "/trial").url.path == "/screen"  # no way round the check
-    left = me.post_form("/screen/leave", {})
-    assert left.url.path == "/screened-out" and "SPINE-SCREENOUT" in left.text and "too small" in left.text
-    assert participant(app, "small1").ended_reason == "screened-out:small-screen"
 
 
 @pytest.mark.parametrize(
@@ -85,11 +91,15 @@ def test_phones_and_tablets_are_screened_out_with_the_code(
 ) -> None:
     me = visitor(user_agent=agent)
     me.enter(PROLIFIC_PID=pid, STUDY_ID="S", SESSION_ID="X")
-    me.post_form("/consent", {"consent": "accept"})
-    page = me.post_form("/screen", {"width": "1024", "height": "1366", "pointer": pointer})  # an iPad's size passes
-    assert page.url.path == "/screened-out" and "SPINE-SCREENOUT" in page.text
+    page = me.screen(1024, 1366, pointer)  # an iPad's size passes
+    assert page.url.path == "/screened-out" and "SPINE-SCREENOUT" in page.text  # never asked to consent
     person = participant(app, pid)
-    assert (person.device_class, person.ended_reason, person.assigned_at) == (kind, f"screened-out:{kind}", None)
+    assert (person.device_class, person.ended_reason, person.assigned_at, person.consent) == (
+        kind,
+        f"screened-out:{kind}",
+        None,
+        "not-asked",
+    )
     assert me.request("GET", "/trial").url.path == "/screened-out"
 
 
@@ -152,7 +162,8 @@ def test_variants_stay_balanced_across_participants(app, visitor) -> None:
 
 def test_anonymous_entry_gets_a_generated_id(app, visitor) -> None:
     me = visitor()
-    assert me.enter().url.path == "/consent"
+    assert me.enter().url.path == "/screen"
+    me.screen()
     me.post_form("/consent", {"consent": "accept"})
     anonymous = [p for p in rows(app, Participant) if p.platform == "anonymous"]
     assert len(anonymous) == 1 and anonymous[0].participant_key.startswith("anon-")
@@ -214,7 +225,7 @@ def test_secret_key_is_generated_once_and_kept(app, survey_config) -> None:
 
 @pytest.mark.parametrize("path", ["/trial", "/instructions", "/complete", "/screen"])
 def test_pages_without_a_session_go_back_to_the_entry(visitor, path: str) -> None:
-    assert visitor().request("GET", path).url.path in ("/consent", "/")
+    assert visitor().request("GET", path).url.path in ("/screen", "/")  # anonymous here: entry, then the check
 
 
 def test_secure_cookies_when_configured(survey_config) -> None:

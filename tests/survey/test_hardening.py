@@ -133,10 +133,9 @@ def test_inputs_that_gave_500_get_a_4xx_and_change_nothing(app, visitor) -> None
 def test_huge_screen_sizes_are_refused(app, visitor) -> None:
     me = visitor()
     me.enter(PROLIFIC_PID="h-screen", STUDY_ID="S")
-    me.post_form("/consent", {"consent": "accept"})
     for width in (str(2**31 + 1), str(2**63 + 1), "1e9", "-5"):
         refused(app, lambda width=width: me.post_form("/screen", {"width": width, "height": "800"}), 400, "width")
-    assert me.post_form("/screen", {"width": "1280", "height": "800"}).url.path == "/instructions"
+    assert me.post_form("/screen", {"width": "1280", "height": "800"}).url.path == "/consent"
 
 
 def test_a_trailing_newline_in_an_id_is_refused_not_a_second_participant(app, visitor) -> None:
@@ -313,7 +312,7 @@ def test_without_a_link_and_anonymous_off_the_page_asks_for_the_link(tmp_path, o
     assert page.status_code == 403 and "open the study from your recruiting platform" in page.text
     assert rows(strict, Participant) == []
     demo = create_app(replace(strict.extensions["spinestudy"]["config"], demo=True))  # `spinestudy run --demo`
-    assert client(demo).enter().url.path == "/consent"
+    assert client(demo).enter().url.path == "/screen"
     for made in (strict, demo):
         made.extensions["spinestudy"]["engine"].dispose()
 
@@ -496,18 +495,21 @@ def test_entry_is_limited_per_address_behind_a_proxy(tmp_path, own_app) -> None:
             client(app, headers={"X-Forwarded-For": "203.0.113.7"})
             .enter(PROLIFIC_PID=f"h-rate{i}", STUDY_ID="S")
             .url.path
-            == "/consent"
+            == "/screen"
         )
         bot = client(app, headers={"X-Forwarded-For": "203.0.113.7"})
     bot.enter(PROLIFIC_PID="h-rate-bot", STUDY_ID="S")
+    bot.screen()
     for i in range(3):
         me = client(app, headers={"X-Forwarded-For": "203.0.113.7"})
         me.enter(PROLIFIC_PID=f"h-rate{i}", STUDY_ID="S")
-        assert me.post_form("/consent", {"consent": "accept"}).url.path == "/screen"
+        me.screen()
+        assert me.post_form("/consent", {"consent": "accept"}).url.path == "/instructions"
     refused(app, lambda: bot.post_form("/consent", {"consent": "accept"}), 429, "Too many people have started")
     other = client(app, headers={"X-Forwarded-For": "198.51.100.9"})
     other.enter(PROLIFIC_PID="h-rate-other", STUDY_ID="S")
-    assert other.post_form("/consent", {"consent": "accept"}).url.path == "/screen"
+    other.screen()
+    assert other.post_form("/consent", {"consent": "accept"}).url.path == "/instructions"
     app.extensions["spinestudy"]["engine"].dispose()
 
 
@@ -515,9 +517,11 @@ def test_without_proxies_a_forged_forwarded_for_does_not_dodge_the_limit(tmp_pat
     app, _ = own_app(tmp_path, {"entry_limit_per_address": 1})
     first = client(app, headers={"X-Forwarded-For": "1.1.1.1"})
     first.enter(PROLIFIC_PID="h-forged1", STUDY_ID="S")
-    assert first.post_form("/consent", {"consent": "accept"}).url.path == "/screen"
+    first.screen()
+    assert first.post_form("/consent", {"consent": "accept"}).url.path == "/instructions"
     second = client(app, headers={"X-Forwarded-For": "2.2.2.2"})
     second.enter(PROLIFIC_PID="h-forged2", STUDY_ID="S")
+    second.screen()
     refused(app, lambda: second.post_form("/consent", {"consent": "accept"}), 429, "Too many people")
     app.extensions["spinestudy"]["engine"].dispose()
 
@@ -671,6 +675,7 @@ def test_a_full_disk_is_a_friendly_503_page(tmp_path, short_waits, own_app) -> N
         assert "busy" in response.json()["error"]
         newcomer = client(app)
         newcomer.enter(PROLIFIC_PID="h-full-2", STUDY_ID="S")
+        newcomer.screen()  # kept in the session: nothing written yet
         page = newcomer.http.post("/consent", data={"consent": "accept", "csrf_token": newcomer.csrf})
         assert page.status_code == 503 and "Please wait" in page.text and 'http-equiv="refresh"' in page.text
         filler.unlink()

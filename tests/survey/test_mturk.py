@@ -77,6 +77,7 @@ def test_every_ending_posts_the_assignment_to_the_host_mturk_sent(app, visitor, 
     worker = f"W{len(submit_to)}"
     me = visitor()
     me.enter(workerId=worker, assignmentId=f"A-{worker}", hitId="HIT1", turkSubmitTo=submit_to)
+    me.screen()
     ending = me.post_form("/consent", {"consent": "decline"})
     origin = submit_to.rstrip("/")
     assert f'action="{origin}/mturk/externalSubmit"' in ending.text

@@ -236,12 +236,12 @@ def test_every_ending_has_its_code_and_redirect(make_app) -> None:
     app = make_app({}, tables)
     decliner = client(app)
     decliner.enter(PROLIFIC_PID="decline2", STUDY_ID="S")
+    decliner.screen()
     page = decliner.post_form("/consent", {"consent": "decline"})
     assert "NOPE-2" in page.text and "url=https://app.prolific.test/no_consent?cc=NOPE-2" in page.text
     small = client(app)
     small.enter(PROLIFIC_PID="small2", STUDY_ID="S")
-    small.post_form("/consent", {"consent": "accept"})
-    small.post_form("/screen", {"width": "600", "height": "400", "pointer": "fine"})
+    small.screen(600, 400)
     page = small.post_form("/screen/leave", {})
     assert "SMALL-3" in page.text and "url=https://app.prolific.test/screened_out?cc=SMALL-3" in page.text
     done = client(app)
