@@ -419,7 +419,16 @@ def trial() -> Any:
         max_stall_s=settings.max_stall_s,
         need_w=required_screen()[0],
         need_h=required_screen()[1],
+        width=clip_size(assignment.stimulus.clip_id)[0],
+        height=clip_size(assignment.stimulus.clip_id)[1],
     )
+
+
+def clip_size(clip_id: str) -> tuple[int, int]:
+    """A clip's native width and height (an instructed attention item shows the practice clip)."""
+    shown = manifest()
+    found = next((clip for clip in (*shown.clips, *shown.attention) if clip.clip_id == clip_id), shown.practice)
+    return found.width, found.height
 
 
 def requested_bytes(size: int) -> int:

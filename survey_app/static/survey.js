@@ -31,6 +31,7 @@
   let confirmSame = false;
   let events = Promise.resolve();
   const smallNotice = document.getElementById("too-small");
+  const firstQuestion = form.querySelector("fieldset");
   const needWidth = Number(root.dataset.needW);
   const needHeight = Number(root.dataset.needH);
   let tooSmall = false;
@@ -156,6 +157,7 @@
     video.play().catch(() => {});  // a failure arrives as an error event
   });
   video.addEventListener("play", () => {
+    if (document.activeElement === playButton) firstQuestion.focus();  // a disabled button would drop the focus
     playButton.disabled = true;
     sendEvent("play");
   });
@@ -206,6 +208,9 @@
     if (result.status === 200) {
       unlocked = true;
       setEnabled(!tooSmall);
+      if (!tooSmall && (firstQuestion.contains(document.activeElement) || document.activeElement === document.body)) {
+        firstQuestion.querySelector("input").focus();  // keyboard users answer from here
+      }
       document.getElementById("watch-hint").hidden = true;
       warning.hidden = true;
       if (nextClip) {  // load the next video while this one is answered

@@ -15,8 +15,10 @@ import shutil
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import av
@@ -27,6 +29,7 @@ import pytest
 from flask import Flask
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
+from werkzeug.serving import make_server
 
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
@@ -79,23 +82,23 @@ speeder_fraction = 0.0  # simulated visitors answer instantly; test_admin_export
 """
 
 
-def clip_frames(panels: tuple[str, ...]) -> list[np.ndarray]:
+def clip_frames(panels: tuple[str, ...], panel: tuple[int, int] = PANEL) -> list[np.ndarray]:
     """A few coloured discs moving left to right, one per panel (BGR)."""
-    width, height = PANEL[0] * len(panels), PANEL[1]
+    width, height = panel[0] * len(panels), panel[1]
     frames = int(CLIP_S * FPS)
     images = []
     for i in range(frames):
         frame = np.full((height, width, 3), 30, np.uint8)
         for k, strategy in enumerate(panels):
-            x = k * PANEL[0] + 16 + int((PANEL[0] - 32) * i / frames)
+            x = k * panel[0] + 16 + int((panel[0] - 32) * i / frames)
             cv2.circle(frame, (x, height // 2), 12, COLOURS[strategy], -1)
         images.append(frame)
     return images
 
 
-def write_clip(path: Path, panels: tuple[str, ...]) -> None:
+def write_clip(path: Path, panels: tuple[str, ...], panel: tuple[int, int] = PANEL) -> None:
     """The clip as VP9 WebM (OpenCV) and H.264 MP4 (PyAV's libx264, yuv420p, faststart), as render writes both."""
-    images = clip_frames(panels)
+    images = clip_frames(panels, panel)
     height, width = images[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP90"), FPS, (width, height))
     for frame in images:
@@ -109,9 +112,11 @@ def write_clip(path: Path, panels: tuple[str, ...]) -> None:
         container.mux(stream.encode(None))
 
 
-def clip_entry(root: Path, clip_id: str, triad: str, variant: int, panels: tuple[str, ...]) -> dict[str, object]:
+def clip_entry(
+    root: Path, clip_id: str, triad: str, variant: int, panels: tuple[str, ...], panel: tuple[int, int] = PANEL
+) -> dict[str, object]:
     path = root / "clips" / f"{clip_id}.webm"
-    duration, width, height = CLIP_S, PANEL[0] * 3, PANEL[1]
+    duration, width, height = CLIP_S, panel[0] * 3, panel[1]
     formats = (("webm", "vp9"), ("mp4", "h264"))
     if os.environ.get(SCREENSHOT_CLIP_ENV):
         from render.video import probe
@@ -125,7 +130,7 @@ def clip_entry(root: Path, clip_id: str, triad: str, variant: int, panels: tuple
         else:
             formats = formats[:1]  # the real clip, as WebM
     else:
-        write_clip(path, panels)
+        write_clip(path, panels, panel)
     files = {fmt: {"file": f"clips/{clip_id}.{fmt}", "sha256": "0" * 64, "codec": codec} for fmt, codec in formats}
     return {
         "clip_id": clip_id,
@@ -144,7 +149,8 @@ def clip_entry(root: Path, clip_id: str, triad: str, variant: int, panels: tuple
     }
 
 
-def build_stimuli(root: Path) -> Path:
+def build_stimuli(root: Path, panel: tuple[int, int] = PANEL) -> Path:
+    """The test study's stimuli; `panel` is one robot's size (the real study's: 256 x 480)."""
     (root / "clips").mkdir(parents=True)
     clips = []
     pairs = [(a, b) for i, a in enumerate(STRATEGIES) for b in STRATEGIES[i + 1 :]]
@@ -153,7 +159,7 @@ def build_stimuli(root: Path) -> Path:
         for variant in range(VARIANTS):
             panels = (first, BASELINE, second) if variant == 0 else (BASELINE, second, first)
             clips.append(
-                clip_entry(root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels)
+                clip_entry(root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels, panel)
             )
     manifest = {
         "schema": 2,
@@ -164,7 +170,7 @@ def build_stimuli(root: Path) -> Path:
         "strategies": list(STRATEGIES),
         "variants": VARIANTS,
         "render": {},
-        "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness")),
+        "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness"), panel),
         "clips": clips,
     }
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
@@ -213,6 +219,19 @@ def app(survey_config: SurveyConfig) -> Iterator[Flask]:
     app = create_app(survey_config)
     yield app
     app.extensions["spinestudy"]["engine"].dispose()
+
+
+@contextmanager
+def serving(app: Flask) -> Iterator[str]:
+    """The app on a free loopback port in this process (werkzeug, threaded), for a browser; yields its URL."""
+    server = make_server("127.0.0.1", 0, app, threaded=True)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_port}"
+    finally:
+        server.shutdown()
+        server.server_close()
 
 
 def free_port() -> int:

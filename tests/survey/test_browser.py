@@ -10,8 +10,6 @@ and sends screened-out and technical-problem participants back to a
 
 from __future__ import annotations
 
-import os
-import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -20,7 +18,7 @@ from playwright.sync_api import Browser, Page, expect, sync_playwright
 
 from survey_app.config import SurveyConfig
 from survey_app.simulate import checked_answer
-from tests.survey.conftest import REPO, SCREENSHOT_CLIP_ENV, STUDY_TOML, Server
+from tests.survey.conftest import REPO, STUDY_TOML, Server
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -199,9 +197,6 @@ def test_a_participant_completes_the_study_with_attention_checks_in_chromium(ser
     expect(page.locator("#progress")).to_have_text(f"Video 4 of {TOTAL}")
     watch_to_end(page)
     answer(page, "R", "L", "R", reason="The right one's back <moves> like a dog's.")
-    page.screenshot(path=str(ARTIFACTS / "survey-trial.png"), full_page=True)  # from the progress bar to Next
-    if os.environ.get(SCREENSHOT_CLIP_ENV):  # a real triad in every clip: the picture for docs/survey.md
-        shutil.copy(ARTIFACTS / "survey-trial.png", DOC_SCREENSHOT)
     submit_and_wait(page)
 
     expect(page.locator("#progress")).to_have_text(f"Video 5 of {TOTAL}")

@@ -19,11 +19,11 @@ import pytest
 from flask import Flask
 from playwright.sync_api import Browser, expect
 from sqlalchemy import func, select
-from werkzeug.serving import make_server
 
 from survey_app.app import create_app
 from survey_app.config import MTURK_SUBMIT_HOSTS, SurveyConfig
 from survey_app.models import Participant
+from tests.survey.conftest import serving
 from tests.survey.test_browser import answer, browser, submit_and_wait, watch_to_end
 
 __all__ = ["browser"]  # the module's Chromium, shared with test_browser
@@ -128,16 +128,15 @@ def survey_with_stand_in(mturk: str, stimuli: Path, tmp_path: Path) -> Iterator[
         f"sqlite:///{tmp_path / 'survey.db'}", stimuli, stimuli / "study.toml", mturk_submit_hosts=(mturk,)
     )
     app = create_app(config)
-    server = make_server("127.0.0.1", 0, app, threaded=True)
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
-    thread.start()
-    yield f"http://127.0.0.1:{server.server_port}"
-    server.shutdown()
+    with serving(app) as url:
+        yield url
     app.extensions["spinestudy"]["engine"].dispose()
 
 
 @pytest.mark.browser
 @pytest.mark.slow
+# werkzeug's development server leaves a clip file open when the browser drops a preload mid-send
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_worker_completes_the_hit_and_submits_it_to_mturk(
     survey_with_stand_in: str, mturk: str, browser: Browser
 ) -> None:
