@@ -17,6 +17,7 @@ from analysis.cot import cot_of_filmed_runs, read_cot
 from analysis.footfalls import hildebrand_pngs
 from analysis.outputs import write_outputs
 from contracts.manifest import load_manifest
+from contracts.responses import WITHDRAWN
 from spinestudy.study import Study
 
 
@@ -49,6 +50,11 @@ def analyse_to_folder(
         responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog, filmed_cot=filmed_cot
     )
     footfalls, notes = hildebrand_pngs(stimuli_dir)
+    if WITHDRAWN in responses.attrs:
+        notes = [
+            f"{responses.attrs[WITHDRAWN]} participant(s) withdrew; their data were deleted and are not here.",
+            *notes,
+        ]
     names = write_outputs(results, study, out, notes=[*notes, *cot_notes], extra_images=footfalls)
     counts = results.hypotheses["participants"]
     return AnalysisRun(out, tuple(names), counts["total"], counts["included"], counts["excluded"])

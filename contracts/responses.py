@@ -35,6 +35,8 @@ RESPONSE_COLUMNS: tuple[str, ...] = (
 FAILED_ATTENTION_CHECKS = "failed_attention_checks"  # the attention-check rule needs it; analysis keeps it when present
 FIELDING_COLUMNS: tuple[str, ...] = (FAILED_ATTENTION_CHECKS, "session_id", "device_class", "consent_sha256")
 EXPORT_COLUMNS: tuple[str, ...] = (*RESPONSE_COLUMNS, *FIELDING_COLUMNS)  # what `spinestudy survey export` writes
+# `DataFrame.attrs` key: participants of the study who withdrew (their rows are deleted), when the export knows it
+WITHDRAWN = "withdrawn"
 EXPORT_DTYPES = {
     "trial_index": "int64",
     "variant": "int64",

@@ -20,14 +20,37 @@ from datetime import timedelta
 from functools import wraps
 from typing import Any
 
-from flask import Blueprint, g, jsonify, make_response, redirect, render_template, request, send_file, session, url_for
+from flask import (
+    Blueprint,
+    flash,
+    g,
+    get_flashed_messages,
+    jsonify,
+    make_response,
+    redirect,
+    render_template,
+    request,
+    send_file,
+    session,
+    url_for,
+)
 from sqlalchemy import delete
 
-from survey_app import credentials, review, throttle
+from spinestudy.errors import SpineStudyError
+from survey_app import credentials, review, store, throttle
 from survey_app.context import db, study, study_id
 from survey_app.dashboard import summarise
 from survey_app.export import csv_safe, responses_frame
-from survey_app.inputs import ExportPath, FormInput, LoginForm, ParticipantsQuery, TablePath, accepts
+from survey_app.inputs import (
+    ExportPath,
+    FormInput,
+    LoginForm,
+    ParticipantsQuery,
+    Rejected,
+    TablePath,
+    WithdrawForm,
+    accepts,
+)
 from survey_app.models import AdminDevice, AdminSession, utcnow
 
 bp = Blueprint("admin", __name__, url_prefix="/admin")
@@ -162,7 +185,26 @@ def participants() -> Any:
         wanted=wanted,
         tables=list(review.CODEBOOK),
         study=study(),
+        withdrawn=store.withdrawals(db(), study_id()),
+        done=get_flashed_messages(),
     )
+
+
+@bp.post("/participants/withdraw")
+@accepts(form=WithdrawForm)
+@admin_required
+def withdraw() -> Any:
+    """Delete a participant who withdrew, as `spinestudy survey withdraw` does; the id is typed twice to confirm."""
+    form: WithdrawForm = g.form
+    if form.confirm != form.participant_id:
+        raise Rejected("invalid", "type the participant id again to confirm; nothing was deleted")
+    try:
+        answers = store.withdraw(db(), study_id(), form.participant_id, "admin")
+    except SpineStudyError as err:
+        raise Rejected("unknown", str(err)) from None
+    db().commit()
+    flash(f"withdrew {form.participant_id}: {answers} answer(s) and their events deleted")
+    return redirect(url_for(".participants"))
 
 
 @bp.get("/export/<table>.<fmt>")

@@ -13,6 +13,7 @@ import click
 from sqlalchemy import Engine
 
 from contracts.manifest import Manifest
+from spinestudy.errors import SpineStudyError
 from spinestudy.options import database_from_env, db_option, stimuli_option, study_option
 from spinestudy.study import Study, load_study
 from survey_app.config import SurveyConfig
@@ -71,7 +72,10 @@ def export(database_url: str, study_file: Path, out: Path) -> None:
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
         frame = responses_frame(session, study.name, study.exclusion)
     write_responses(frame, out)
-    click.echo(f"wrote {len(frame)} responses of {frame['participant_id'].nunique()} participants to {out}")
+    click.echo(
+        f"wrote {len(frame)} responses of {frame['participant_id'].nunique()} participants to {out} "
+        f"({frame.attrs['withdrawn']} withdrawn, not included)"
+    )
 
 
 @survey.command("set-password")
@@ -121,6 +125,27 @@ def rotate_secret(database_url: str) -> None:
     )
     if os.environ.get(credentials.SECRET_KEY_ENV):
         click.echo(f"note: {credentials.SECRET_KEY_ENV} is set and overrides the stored key; change it too", err=True)
+
+
+@survey.command()
+@click.argument("participant_id")
+@db_option
+@study_option
+def withdraw(participant_id: str, database_url: str, study_file: Path) -> None:
+    """Delete a participant who withdrew (answers, reasons, events); an audit line without personal data stays."""
+    from survey_app import store
+    from survey_app.db import session_factory
+
+    name = load_study(study_file).name
+    with _existing_engine(database_url) as engine, session_factory(engine)() as session:
+        try:
+            study = store.study_by_name(session, name)
+        except LookupError as err:
+            raise SpineStudyError(str(err)) from None
+        answers = store.withdraw(session, study.id, participant_id, "cli")
+        session.commit()
+        total = store.withdrawals(session, study.id)
+    click.echo(f"withdrew {participant_id}: {answers} answer(s) and their events deleted ({total} withdrawn so far)")
 
 
 @survey.command("migrate-manifest")

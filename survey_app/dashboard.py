@@ -26,6 +26,7 @@ class Summary:
     median_completion_s: float | None
     ended_early: dict[str, int]  # screened-out, technical-problem, failed-attention
     attention_checks: tuple[int, int]  # answered, failed
+    withdrawn: int  # deleted on request; only the count remains
 
 
 def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRules) -> Summary:
@@ -40,7 +41,7 @@ def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRu
     checks = [results[p.id] for p in consented if p.id in results]
     return Summary(
         started=len(consented),
-        declined=len(people) - len(consented),
+        declined=sum(p.consent == "declined" for p in people),
         completed=len(completed),
         used_in_analysis=sum(1 for p in completed if not reasons.get(p.id)),
         excluded=len(excluded),
@@ -48,6 +49,7 @@ def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRu
         responses_per_clip=store.responses_per_clip(session, study_id),
         variant_use={v: used[v] for v in range(variants)},
         median_completion_s=statistics.median(durations) if durations else None,
-        ended_early=dict(Counter((p.ended_reason or "").split(":")[0] for p in consented if p.ended_reason)),
+        ended_early=dict(Counter((p.ended_reason or "").split(":")[0] for p in people if p.ended_reason)),
         attention_checks=(sum(a for a, _ in checks), sum(f for _, f in checks)),
+        withdrawn=store.withdrawals(session, study_id),
     )

@@ -12,7 +12,7 @@ import pandas as pd
 from sqlalchemy.orm import Session
 
 from contracts.exclusion import ParticipantRow, TrialRow, exclusion_reasons
-from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES
+from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES, WITHDRAWN
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.study import ExclusionRules
@@ -66,7 +66,9 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules) ->
         )
         for response, assignment, stimulus, participant in store.trial_records(session, study.id)
     ]
-    return pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
+    frame = pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
+    frame.attrs[WITHDRAWN] = store.withdrawals(session, study.id)  # Parquet keeps it; CSV has no place for it
+    return frame
 
 
 def responses_from_database(url: str, study_name: str, rules: ExclusionRules) -> pd.DataFrame:

@@ -182,6 +182,11 @@ class TablePath(Input):
     fmt: Literal["csv", "json"]
 
 
+class WithdrawForm(FormInput):
+    participant_id: Annotated[Text, Field(min_length=1, max_length=200)]
+    confirm: Annotated[Text, Field(max_length=200)]
+
+
 class ExportPath(Input):
     fmt: Literal["csv", "parquet"]
 

@@ -13,7 +13,7 @@ from collections import Counter
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import func, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
@@ -30,6 +30,7 @@ from survey_app.models import (
     Stimulus,
     Study,
     TrialResponse,
+    Withdrawal,
     utcnow,
 )
 from survey_app.stimuli import INSTRUCTED
@@ -566,6 +567,33 @@ def _replay(session: Session, participant: Participant, key: str) -> Ack | None:
 def get_setting(session: Session, key: str) -> str | None:
     row = session.get(Setting, key)
     return None if row is None else row.value
+
+
+def withdraw(session: Session, study_id: int, participant_key: str, via: str, at: datetime | None = None) -> int:
+    """Delete a participant who withdrew, with their answers, reasons, events and assignments; keep an audit line.
+
+    The audit line says when, through what and how many answers went, nothing about who. Returns that count.
+    """
+    people = list(
+        session.scalars(
+            select(Participant).where(Participant.study_id == study_id, Participant.participant_key == participant_key)
+        )
+    )
+    if not people:
+        raise SpineStudyError(f"no participant {participant_key!r} in this study (nothing deleted)")
+    ids = [person.id for person in people]
+    assignments = select(Assignment.id).where(Assignment.participant_id.in_(ids))
+    answers = session.scalar(select(func.count()).where(TrialResponse.participant_id.in_(ids))) or 0
+    session.execute(delete(Event).where(Event.assignment_id.in_(assignments)))
+    session.execute(delete(TrialResponse).where(TrialResponse.participant_id.in_(ids)))
+    session.execute(delete(Assignment).where(Assignment.participant_id.in_(ids)))
+    session.execute(delete(Participant).where(Participant.id.in_(ids)))
+    session.add(Withdrawal(study_id=study_id, via=via, answers_deleted=answers, withdrawn_at=at or utcnow()))
+    return answers
+
+
+def withdrawals(session: Session, study_id: int) -> int:
+    return session.scalar(select(func.count()).where(Withdrawal.study_id == study_id)) or 0
 
 
 def put_setting(session: Session, key: str, value: str) -> None:
