@@ -38,7 +38,7 @@ from sqlalchemy import delete
 
 from spinestudy.errors import SpineStudyError
 from survey_app import credentials, review, store, throttle
-from survey_app.context import db, study, study_id
+from survey_app.context import db, preview_token, study, study_id
 from survey_app.dashboard import summarise
 from survey_app.export import csv_safe, responses_frame
 from survey_app.inputs import (
@@ -161,7 +161,8 @@ def logout() -> Any:
 @admin_required
 def dashboard() -> Any:
     summary = summarise(db(), study_id(), study().variants, study().exclusion)
-    return render_template("admin/dashboard.html", summary=summary, study=study())
+    link = url_for("participant.entry", preview=preview_token(), _external=True)
+    return render_template("admin/dashboard.html", summary=summary, study=study(), preview_link=link)
 
 
 @bp.get("/participants")

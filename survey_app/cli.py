@@ -62,7 +62,8 @@ def init_db(database_url: str) -> None:
 @db_option
 @study_option
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="responses.csv or responses.parquet")
-def export(database_url: str, study_file: Path, out: Path) -> None:
+@click.option("--pilots", is_flag=True, help="Include the researcher's preview runs (platform pilot).")
+def export(database_url: str, study_file: Path, out: Path, pilots: bool) -> None:
     """Write all responses, one row per trial, with exclusions (docs/responses.md)."""
     from survey_app.db import session_factory
     from survey_app.export import check_destination, responses_frame, write_responses
@@ -70,7 +71,7 @@ def export(database_url: str, study_file: Path, out: Path) -> None:
     check_destination(out)
     study = load_study(study_file)
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
-        frame = responses_frame(session, study.name, study.exclusion)
+        frame = responses_frame(session, study.name, study.exclusion, pilots)
     write_responses(frame, out)
     click.echo(
         f"wrote {len(frame)} responses of {frame['participant_id'].nunique()} participants to {out} "

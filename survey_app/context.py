@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 from typing import Any
 
 from flask import current_app, g, request, session
@@ -64,6 +66,12 @@ def manifest() -> Manifest:
 
 def config() -> SurveyConfig:
     return _ext()["config"]
+
+
+def preview_token() -> str:
+    """The researcher's preview link's secret: derived from the session key, so it changes when the key rotates."""
+    key = current_app.config["SECRET_KEY"].encode()
+    return hmac.new(key, b"spinestudy-preview", hashlib.sha256).hexdigest()[:32]
 
 
 def current_participant() -> Participant | None:

@@ -27,6 +27,7 @@ class Summary:
     ended_early: dict[str, int]  # screened-out, technical-problem, failed-attention
     attention_checks: tuple[int, int]  # answered, failed
     withdrawn: int  # deleted on request; only the count remains
+    pilot_runs: int  # the researcher's preview runs, in no figure above
 
 
 def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRules) -> Summary:
@@ -52,4 +53,5 @@ def summarise(session: Session, study_id: int, variants: int, rules: ExclusionRu
         ended_early=dict(Counter((p.ended_reason or "").split(":")[0] for p in people if p.ended_reason)),
         attention_checks=(sum(a for a, _ in checks), sum(f for _, f in checks)),
         withdrawn=store.withdrawals(session, study_id),
+        pilot_runs=store.pilot_runs(session, study_id),
     )

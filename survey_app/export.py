@@ -22,12 +22,12 @@ from survey_app.models import Participant
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula
 
 
-def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int, list[str]]:
-    """Exclusion reasons per participant database id, over every study in the database."""
+def participant_exclusions(session: Session, rules: ExclusionRules, pilots: bool = False) -> dict[int, list[str]]:
+    """Exclusion reasons per participant database id, over every study in the database (pilot runs: `pilots`)."""
     spans = store.trial_spans(session)
     checks = store.attention_results(session)
     people = []
-    for person in store.participants(session):
+    for person in store.participants(session, pilots):
         if person.consent != "given":
             continue
         first, last = spans.get(person.id, (None, None))
@@ -43,17 +43,18 @@ def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int,
             response.watched_to_end,
             stimulus.duration_s,
         )
-        for response, _a, stimulus, participant in store.trial_records(session, None)
+        for response, _a, stimulus, participant in store.trial_records(session, None, pilots)
     ]
     return {int(pid): reasons for pid, reasons in exclusion_reasons(people, trials, rules).items()}
 
 
-def responses_frame(session: Session, study_name: str, rules: ExclusionRules) -> pd.DataFrame:
+def responses_frame(session: Session, study_name: str, rules: ExclusionRules, pilots: bool = False) -> pd.DataFrame:
+    """The export; the researcher's preview runs (platform `pilot`) only with `pilots`."""
     try:
         study = store.study_by_name(session, study_name)
     except LookupError as err:
         raise SpineStudyError(str(err)) from None
-    reasons = participant_exclusions(session, rules)
+    reasons = participant_exclusions(session, rules, pilots)
     checks = store.attention_results(session)
     rows = [
         _row(
@@ -64,7 +65,7 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules) ->
             reasons.get(participant.id, []),
             checks.get(participant.id, (0, 0))[1],
         )
-        for response, assignment, stimulus, participant in store.trial_records(session, study.id)
+        for response, assignment, stimulus, participant in store.trial_records(session, study.id, pilots)
     ]
     frame = pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
     frame.attrs[WITHDRAWN] = store.withdrawals(session, study.id)  # Parquet keeps it; CSV has no place for it

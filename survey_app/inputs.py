@@ -133,6 +133,9 @@ class FormInput(Input):
     csrf_token: Text | None = None  # checked by Flask-WTF before the view
 
 
+MediaToken = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}", "a media token"))]
+
+
 class EntryQuery(Input):
     """The recruiting platform's ids on the entry link."""
 
@@ -143,6 +146,7 @@ class EntryQuery(Input):
     assignmentId: PlatformId | None = None
     hitId: PlatformId | None = None
     turkSubmitTo: Annotated[Text, Field(max_length=500)] | None = None  # where the HIT is submitted; checked
+    preview: MediaToken | None = None  # the researcher's preview link (a pilot run); checked against the key
 
 
 class ConsentForm(FormInput):
@@ -153,9 +157,6 @@ class ScreenForm(FormInput):
     width: Pixels
     height: Pixels
     pointer: Literal["coarse", "fine", "none"] | None = None  # the page's (pointer: coarse) / (pointer: fine)
-
-
-MediaToken = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}", "a media token"))]
 
 
 class MediaPath(Input):

@@ -27,6 +27,7 @@ from survey_app.context import (
     db,
     design,
     manifest,
+    preview_token,
     study,
     study_id,
 )
@@ -140,6 +141,8 @@ def entry() -> Any:
         g.frame_ancestors = mturk.FRAME_ANCESTORS  # MTurk shows the HIT in an iframe on its worker site
     if args.assignmentId == mturk.PREVIEW_ASSIGNMENT:
         return preview()
+    if args.preview is not None:
+        return pilot_entry(args.preview)
     try:
         identity = identity_from_args(args)
     except Rejected as err:
@@ -173,6 +176,18 @@ def entry() -> Any:
         db().commit()
     session["participant"] = existing.id  # recovered by platform id + study id, whatever happened to the old cookie
     return redirect(next_step(existing))
+
+
+def pilot_entry(token: str) -> Any:
+    """The researcher's preview link: each use starts a fresh pilot run of the whole study."""
+    if not hmac.compare_digest(token, preview_token()):
+        return _page(
+            403, "Preview link not valid", "This link is not valid; the admin dashboard shows the current one."
+        )
+    session.pop("participant", None)  # an admin login in this browser stays
+    session.permanent = True
+    session["pending"] = Identity(store.PILOT, f"pilot-{secrets.token_hex(8)}").__dict__
+    return redirect(url_for(".screen"))
 
 
 def preview() -> str:

@@ -37,7 +37,7 @@ STATUSES = (
 CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
     "responses": {
         "participant_id": ("str", "the platform's participant id (generated `anon-…` for anonymous visitors)"),
-        "platform": ("str", "prolific, mturk or anonymous"),
+        "platform": ("str", "prolific, mturk, anonymous or pilot (the researcher's preview runs, only with --pilots)"),
         "clip_id": ("str", "the manifest's clip id"),
         "gait": ("str", "the clip's gait"),
         "triad": ("str", "gait:a+b, the pair of non-baseline strategies shown with the baseline"),
@@ -66,7 +66,7 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
     },
     "participants": {
         "participant_id": ("str", "the platform's participant id"),
-        "platform": ("str", "prolific, mturk or anonymous"),
+        "platform": ("str", "prolific, mturk, anonymous or pilot (the researcher's preview runs, only with --pilots)"),
         "platform_study_id": ("str", "Prolific STUDY_ID or MTurk hitId"),
         "session_id": ("str", "Prolific SESSION_ID or MTurk assignmentId"),
         "status": (

@@ -36,6 +36,7 @@ from survey_app.models import (
 from survey_app.stimuli import INSTRUCTED
 
 PRACTICE_INDEX = -1
+PILOT = "pilot"  # the platform of the researcher's preview runs: left out of exports and analysis by default
 CONSENT_NOT_ASKED = "not-asked"  # screened out before the consent page: only the screen check's result is kept
 REFUSED_ENDED = "ended-refused"  # logged when the server does not believe an `ended`
 
@@ -63,6 +64,10 @@ class Identity:
     platform_study_id: str = ""
     platform_session_id: str = ""
     submit_to: str = ""  # MTurk's turkSubmitTo, already checked against the allowed hosts
+
+    @property
+    def is_pilot(self) -> bool:
+        return self.platform == PILOT
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,7 @@ def add_participant(
         platform_study_id=identity.platform_study_id,
         platform_session_id=identity.platform_session_id,
         submit_to=identity.submit_to or None,
+        is_pilot=identity.is_pilot,
         consent=consent,
         consent_version=None if shown is None else shown.version,
         consent_sha256=None if shown is None else shown.sha256,
@@ -605,9 +611,10 @@ def put_setting(session: Session, key: str, value: str) -> None:
 
 
 def trial_records(
-    session: Session, study_id: int | None
+    session: Session, study_id: int | None, pilots: bool = False
 ) -> list[tuple[TrialResponse, Assignment, Stimulus, Participant]]:
-    """Every counted answer of a study (None: of all studies) with what it answered, in a stable order."""
+    """Every counted answer of a study (None: of all studies) with what it answered, in a stable order;
+    the researcher's pilot runs only with `pilots`."""
     query = (
         select(TrialResponse, Assignment, Stimulus, Participant)
         .join(Assignment, TrialResponse.assignment_id == Assignment.id)
@@ -618,13 +625,24 @@ def trial_records(
     )
     if study_id is not None:
         query = query.where(Participant.study_id == study_id)
+    if not pilots:
+        query = query.where(Participant.is_pilot.is_(False))
     rows = session.execute(query)
     return [tuple(row) for row in rows]  # type: ignore[misc]
 
 
-def participants(session: Session) -> list[Participant]:
-    """Participants of every study: a platform id seen in another study (a pilot) is a duplicate."""
-    return list(session.scalars(select(Participant).order_by(Participant.id)))
+def participants(session: Session, pilots: bool = False) -> list[Participant]:
+    """Participants of every study: a platform id seen in another study (a pilot) is a duplicate.
+    The researcher's own preview runs only with `pilots`."""
+    query = select(Participant).order_by(Participant.id)
+    return list(session.scalars(query if pilots else query.where(Participant.is_pilot.is_(False))))
+
+
+def pilot_runs(session: Session, study_id: int) -> int:
+    return (
+        session.scalar(select(func.count()).where(Participant.study_id == study_id, Participant.is_pilot.is_(True)))
+        or 0
+    )
 
 
 def trial_spans(session: Session) -> dict[int, tuple[datetime | None, datetime | None]]:
