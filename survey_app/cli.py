@@ -54,8 +54,21 @@ def serve(stimuli_dir: Path, database_url: str, study_file: Path, host: str, por
 @db_option
 def init_db(database_url: str) -> None:
     """Create or upgrade the survey's tables (the server also does this at start)."""
-    with _existing_engine(database_url) as engine:
-        click.echo(f"database at {engine.url.render_as_string(hide_password=True)} is up to date")
+    from survey_app.db import make_engine, schema_lock, upgrade
+
+    engine = make_engine(database_url)
+    try:
+        with schema_lock(engine):
+            before, after = upgrade(engine)
+        where = engine.url.render_as_string(hide_password=True)
+    finally:
+        engine.dispose()
+    if before is None:
+        click.echo(f"created the survey's tables in {where} (schema {after})")
+    elif before != after:
+        click.echo(f"upgraded the survey's tables in {where} from schema {before} to {after}")
+    else:
+        click.echo(f"the survey's tables in {where} are up to date (schema {after})")
 
 
 @survey.command()

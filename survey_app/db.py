@@ -39,6 +39,7 @@ from typing import Any, Literal
 
 from alembic import command
 from alembic.config import Config
+from alembic.runtime.migration import MigrationContext
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError, DBAPIError
@@ -202,13 +203,16 @@ def schema_lock(engine: Engine) -> Iterator[None]:
             conn.commit()
 
 
-def upgrade(engine: Engine) -> None:
-    """Bring the schema to the newest migration; the caller holds `schema_lock`."""
+def upgrade(engine: Engine) -> tuple[str | None, str | None]:
+    """Bring the schema to the newest migration; the caller holds `schema_lock`. Returns the revisions
+    before and after (None before: a new database)."""
     config = Config()
     config.set_main_option("script_location", str(MIGRATIONS_DIR))
     with engine.begin() as conn:
+        before = MigrationContext.configure(conn).get_current_revision()
         config.attributes["connection"] = conn
         command.upgrade(config, "head")
+        return before, MigrationContext.configure(conn).get_current_revision()
 
 
 def session_factory(engine: Engine, kind: SessionKind = "durable") -> sessionmaker[Session]:

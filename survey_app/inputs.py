@@ -137,7 +137,9 @@ MediaToken = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}",
 
 
 class EntryQuery(Input):
-    """The recruiting platform's ids on the entry link."""
+    """The recruiting platform's ids on the entry link; other parameters (a campaign's `utm_source`) are ignored."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True, strict=True)
 
     PROLIFIC_PID: PlatformId | None = None
     STUDY_ID: PlatformId | None = None
@@ -299,7 +301,10 @@ def accepts(
         @wraps(view)
         def wrapped(*args: Any, **kwargs: Any) -> Any:
             kwargs = dict(parse(path, kwargs))
-            g.inputs = parse(query, _single_values(request.args, "link"))
+            given = request.args
+            if query.model_config.get("extra") == "ignore":  # only the known parameters are read, and checked
+                given = MultiDict([(key, value) for key, value in given.items(multi=True) if key in query.model_fields])
+            g.inputs = parse(query, _single_values(given, "link"))
             if request.method == "POST" and form is not None:
                 g.form = parse(form, _single_values(request.form, "form"))
             if request.method == "POST" and body is not None:

@@ -137,6 +137,9 @@ def _elsewhere(participant: Participant | None) -> Response | None:
 @accepts(query=EntryQuery)
 def entry() -> Any:
     args: EntryQuery = g.inputs
+    ignored = sorted(set(request.args) - set(EntryQuery.model_fields))
+    if ignored:  # names only: a value may be anything
+        current_app.logger.info("entry link parameters ignored: %s", ", ".join(name[:40] for name in ignored[:10]))
     if args.workerId is not None or args.assignmentId == mturk.PREVIEW_ASSIGNMENT:
         g.frame_ancestors = mturk.FRAME_ANCESTORS  # MTurk shows the HIT in an iframe on its worker site
     if args.assignmentId == mturk.PREVIEW_ASSIGNMENT:

@@ -79,6 +79,8 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "time_taken_s": ("float", "seconds from consent to finishing; empty while in progress"),
         "answered": ("int", "counted trials answered (not practice, not attention checks)"),
         "trials": ("int", "counted trials assigned"),
+        "videos_answered": ("int", "videos answered, attention checks included (the page then shows video N+1)"),
+        "videos": ("int", "videos in the sequence, attention checks included: the page's M"),
         "attention_checks": ("int", "attention checks answered"),
         "failed_attention_checks": ("int", "attention checks failed"),
         "excluded": ("bool", "an [exclusion] rule applies"),
@@ -151,6 +153,7 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
     reasons = participant_exclusions(session, study.exclusion)
     checks = store.attention_results(session)
     trials = store.counted_trials(session)
+    videos = store.video_progress(session)
     last_answers = store.last_answers(session)
     rows = []
     for person in store.participants(session):
@@ -173,6 +176,8 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
                 "time_taken_s": (finished - person.created_at).total_seconds() if finished else float("nan"),
                 "answered": trials.get(person.id, (0, 0))[1],
                 "trials": trials.get(person.id, (0, 0))[0],
+                "videos_answered": videos.get(person.id, (0, 0))[1],
+                "videos": videos.get(person.id, (0, 0))[0],
                 "attention_checks": answered,
                 "failed_attention_checks": failed,
                 "excluded": bool(found),

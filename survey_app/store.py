@@ -668,6 +668,17 @@ def counted_trials(session: Session) -> dict[int, tuple[int, int]]:
     return {pid: (assigned, answered) for pid, assigned, answered in rows}
 
 
+def video_progress(session: Session) -> dict[int, tuple[int, int]]:
+    """(videos, answered) per participant id as the trial page counts them: every trial and check, not the practice."""
+    rows = session.execute(
+        select(Assignment.participant_id, func.count(Assignment.id), func.count(TrialResponse.id))
+        .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
+        .where(Assignment.trial_index >= 0)
+        .group_by(Assignment.participant_id)
+    )
+    return {pid: (videos, answered) for pid, videos, answered in rows}
+
+
 def last_answers(session: Session) -> dict[int, datetime]:
     return dict(
         session.execute(

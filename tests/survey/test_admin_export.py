@@ -133,3 +133,11 @@ def test_instant_answers_are_speeders_under_the_default_rules(populated) -> None
         keys = {p.id: p.participant_key for p in store.participants(session)}
     by_key = {keys[pid]: r for pid, r in reasons.items()}
     assert "speeder" in by_key["exp-good"] and "speeder" in by_key["exp-partial"]
+
+
+def test_the_admin_progress_counts_videos_as_the_participant_sees_them(populated, visitor_factory) -> None:
+    me, _ = admin(visitor_factory)
+    page = me.request("GET", "/admin/participants").text
+    row = page[page.index('data-participant="exp-partial"') :]
+    # one counted trial answered: the participant's page says "Video 2 of 3", the admin 1 of 3 answered
+    assert '<td class="progress">1/3</td>' in row[: row.index("</tr>")]

@@ -258,3 +258,28 @@ def test_the_options_say_which_variable_they_fall_back_to() -> None:
     for command in (["survey", "serve"], ["survey", "migrate-manifest"], ["analyse"], ["power"], ["run"]):
         shown = " ".join(run(*command, "--help").output.split())
         assert "env var: SPINESTUDY_STIMULI" in shown and "--stimuli DIRECTORY" in shown, command
+
+
+def test_init_db_says_whether_it_created_upgraded_or_found_the_schema_current(tmp_path: Path) -> None:
+    from alembic import command
+    from alembic.config import Config
+
+    from survey_app.db import MIGRATIONS_DIR
+
+    url = f"sqlite:///{tmp_path / 'new.db'}"
+    created = run("survey", "init-db", "--db", url)
+    assert created.output == f"created the survey's tables in {url} (schema 0004)\n"
+    assert (
+        run("survey", "init-db", "--db", url).output == f"the survey's tables in {url} are up to date (schema 0004)\n"
+    )
+    old = f"sqlite:///{tmp_path / 'old.db'}"
+    engine = make_engine(old)
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    with engine.begin() as conn:
+        config.attributes["connection"] = conn
+        command.upgrade(config, "0002")
+    engine.dispose()
+    assert run("survey", "init-db", "--db", old).output == (
+        f"upgraded the survey's tables in {old} from schema 0002 to 0004\n"
+    )

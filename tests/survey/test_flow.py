@@ -332,3 +332,21 @@ def test_sqlite_writers_queue_behind_each_other(tmp_path) -> None:
     with engine.connect() as conn:
         assert conn.execute(text("SELECT x FROM t ORDER BY x")).scalars().all() == [1, 2]
     engine.dispose()
+
+
+def test_unknown_link_parameters_are_ignored_and_logged_and_the_ids_still_checked(app, visitor, caplog) -> None:
+    me = visitor()
+    with caplog.at_level("INFO"):
+        page = me.request("GET", "/?PROLIFIC_PID=utm1&STUDY_ID=S&utm_source=mail&utm_source=again&ref=x")
+    assert page.url.path == "/screen"
+    logged = [r.getMessage() for r in caplog.records if r.name == "survey_app.app"]
+    assert logged == ["entry link parameters ignored: ref, utm_source"]  # the names, never the values
+    bad = visitor().enter(PROLIFIC_PID="bad id", STUDY_ID="S", utm_source="mail")
+    assert bad.status_code == 400 and "PROLIFIC_PID must be" in bad.text
+    twice = visitor().request("GET", "/?PROLIFIC_PID=a&PROLIFIC_PID=b&STUDY_ID=S")
+    assert twice.status_code == 400 and "given 2 times" in twice.text
+
+
+def test_pages_name_an_icon_so_no_browser_asks_for_favicon_ico(visitor) -> None:
+    page = visitor().enter(PROLIFIC_PID="icon1", STUDY_ID="S")
+    assert '<link rel="icon" href="data:,">' in page.text

@@ -83,8 +83,7 @@ def test_platform_ids_are_anchored_and_start_with_a_letter_or_digit() -> None:
     for bad in ("X\n", "-abc", "a b", "", "<script>", "x" * 101):
         with pytest.raises(Rejected, match="PROLIFIC_PID must be"):
             parse(EntryQuery, {"PROLIFIC_PID": bad})
-    with pytest.raises(Rejected, match="unknown field 'utm_source'"):
-        parse(EntryQuery, {"PROLIFIC_PID": "abc", "utm_source": "x"})
+    assert parse(EntryQuery, {"PROLIFIC_PID": "abc", "utm_source": "x"}).PROLIFIC_PID == "abc"  # ignored
 
 
 def test_most_least_policies() -> None:

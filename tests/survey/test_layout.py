@@ -15,7 +15,9 @@ from collections.abc import Iterator
 import pytest
 from playwright.sync_api import Browser, Page, expect
 
+from survey_app import credentials
 from survey_app.config import SurveyConfig
+from survey_app.db import make_engine, session_factory
 from tests.survey.conftest import SCREENSHOT_CLIP_ENV, STUDY_TOML, Server, build_stimuli
 from tests.survey.test_browser import (
     ARTIFACTS,
@@ -31,6 +33,7 @@ __all__ = ["browser"]  # the module's Chromium, shared with test_browser
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
+ADMIN_PASSWORD = "correct horse battery"
 REAL_PANEL = (256, 480)  # data/study.toml: panel_width 256 of a 640 x 480 render
 ON_SCREEN = ["#clip", "#q-most_natural", "#q-least_natural", "#q-interact", "#reason", "#submit", "#play"]
 # an instructed attention check first: its instruction is the most a trial page shows
@@ -43,6 +46,10 @@ def survey(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     (root / "study.toml").write_text(LAYOUT_STUDY)
     running = Server(SurveyConfig(f"sqlite:///{root / 'survey.db'}", root, root / "study.toml"), workers=2)
     running.start()
+    engine = make_engine(running.config.database_url)
+    with session_factory(engine)() as session:
+        credentials.set_admin_password(session, ADMIN_PASSWORD)
+    engine.dispose()
     yield running.url
     running.stop()
 
@@ -113,4 +120,23 @@ def test_the_trial_fits_the_window_without_scrolling(survey: str, browser: Brows
 def test_on_the_smallest_screen_the_check_passes_the_video_keeps_its_size(survey: str, browser: Browser) -> None:
     page = open_trial(browser, survey, 800, 600, "layout-smallest")
     assert_native(page)
+    page.context.close()
+
+
+def test_the_admin_buttons_do_not_overlap_on_a_phone(survey: str, browser: Browser) -> None:
+    page = browser.new_context(viewport={"width": 390, "height": 844}).new_page()
+    page.goto(f"{survey}/admin/login")
+    page.fill("input[name=password]", ADMIN_PASSWORD)
+    page.press("input[name=password]", "Enter")
+    page.wait_for_url("**/admin")
+    boxes = page.eval_on_selector_all(
+        "form.actions > *:not([type=hidden])",
+        "els => els.map(e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; })",
+    )
+    assert len(boxes) == 4  # log out and three links
+    for i, (left, top, right, bottom) in enumerate(boxes):
+        assert right <= 390, boxes
+        for other in boxes[i + 1 :]:
+            apart = right <= other[0] or other[2] <= left or bottom <= other[1] or other[3] <= top
+            assert apart, (boxes[i], other)
     page.context.close()
