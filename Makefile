@@ -6,7 +6,7 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-SYSTEM_PACKAGES := libosmesa6 chromium postgresql
+SYSTEM_PACKAGES := libosmesa6 chromium postgresql nginx
 INSTALLED := $(VENV)/.installed
 PYTEST_ARGS ?=
 # one target per static check; `make lint` runs them all (add a checker: a lint-NAME target and its name here)

@@ -38,3 +38,11 @@ def test_every_study_field_is_documented(section: type[ConfigModel]) -> None:
     nested = {"study", "gaits", "render", "survey", "exclusion", "endings", "attention"}
     missing = [name for name in section.model_fields if name not in nested and f"`{name}`" not in DOC]
     assert not missing, f"undocumented in docs/study-config.md: {missing}"
+
+
+def test_the_deploy_doc_shows_the_nginx_file_as_shipped() -> None:
+    """docs/deploy.md includes deploy/nginx.conf verbatim, the file test_nginx runs nginx with."""
+    root = Path(__file__).resolve().parents[1]
+    doc = (root / "docs" / "deploy.md").read_text()
+    block = doc[doc.index("```nginx\n") + len("```nginx\n") :]
+    assert block[: block.index("```\n")] == (root / "deploy" / "nginx.conf").read_text()

@@ -247,9 +247,15 @@ class Server:
     """The survey under gunicorn as a real subprocess on 127.0.0.1, restartable after a kill."""
 
     def __init__(
-        self, config: SurveyConfig, workers: int = 2, threads: int = 1, access_log: Path | None = None
+        self,
+        config: SurveyConfig,
+        workers: int = 2,
+        threads: int = 1,
+        access_log: Path | None = None,
+        env: dict[str, str] | None = None,
     ) -> None:
         self.config = config
+        self.env = env or {}  # more of the deployment's environment (docs/deploy.md)
         self.workers = workers
         self.threads = threads
         self.access_log = access_log  # "<method> <path> <status> <seconds>" per request
@@ -265,6 +271,7 @@ class Server:
             "SPINESTUDY_STIMULI": str(self.config.stimuli_dir),
             "SPINESTUDY_STUDY": str(self.config.study_file),
             "SPINESTUDY_PROXIES": str(self.config.proxies),
+            **self.env,
         }
         command = [
             sys.executable,
