@@ -27,7 +27,7 @@ from spinestudy.study import load_study
     "--preferences",
     "preferences_file",
     type=click.Path(path_type=Path),
-    help="A preferences TOML (docs/analysis.md) describing the participants to expect.",
+    help="A preferences TOML (spinestudy docs analysis) describing the participants to expect.",
 )
 @click.option(
     "--responses",

@@ -65,7 +65,7 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     """
     missing = [c for c in RESPONSE_COLUMNS if c not in frame.columns]
     if missing:
-        raise SpineStudyError(f"responses lack column(s) {', '.join(missing)} (see docs/responses.md)")
+        raise SpineStudyError(f"responses lack column(s) {', '.join(missing)} (see `spinestudy docs responses`)")
     if frame.empty:
         raise SpineStudyError("responses are empty: no answered trials to analyse")
     optional = [FAILED_ATTENTION_CHECKS] if FAILED_ATTENTION_CHECKS in frame.columns else []  # older exports count 0

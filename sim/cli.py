@@ -95,7 +95,10 @@ def simulate_command(
 @click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
 @click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
 @click.option(
-    "--compat", default=DEFAULT_ARM, show_default=True, help="Comparison arm: none, or original (docs/control.md)."
+    "--compat",
+    default=DEFAULT_ARM,
+    show_default=True,
+    help="Comparison arm: none, or original (spinestudy docs control).",
 )
 @click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
 def sweep_command(

@@ -29,6 +29,7 @@ STAGES: dict[str, str] = {
     "sweep": "sim.cli:sweep_command",
     "search": "sim.cli:search_command",
     "init": "spinestudy.commands:init",
+    "docs": "spinestudy.commands:docs",
     "run": "spinestudy.commands:run",
 }
 

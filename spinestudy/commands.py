@@ -20,7 +20,14 @@ from spinestudy.constants import DEFAULT_DATABASE_URL, STUDY_ENV
 from spinestudy.errors import SpineStudyError
 from spinestudy.options import database_from_env, stimuli_option, study_option
 from spinestudy.run import DEFAULT_DEMO_DIR, DemoSettings, run_study
-from spinestudy.scaffold import PREFERENCES_FILE, STUDY_DEFAULT_HELP, find_study_file, init_study
+from spinestudy.scaffold import (
+    PREFERENCES_FILE,
+    STUDY_DEFAULT_HELP,
+    doc_text,
+    find_study_file,
+    init_study,
+    shipped_docs,
+)
 from spinestudy.study import load_study
 from survey_app.cli import quiet
 from survey_app.export import responses_from_database
@@ -32,7 +39,9 @@ def init(directory: Path) -> None:
     """Write a study folder (study.toml, preferences.toml) to run the study from, anywhere."""
     for path in init_study(directory):
         click.echo(f"wrote {path}")
-    click.echo(f"edit {directory / 'study.toml'} (docs/study-config.md), then: cd {directory} && spinestudy run --demo")
+    click.echo(
+        f"edit {directory / 'study.toml'} (spinestudy docs study-config), then: cd {directory} && spinestudy run --demo"
+    )
 
 
 @click.command("run")
@@ -43,7 +52,7 @@ def init(directory: Path) -> None:
     type=click.Path(dir_okay=False, path_type=Path),
     envvar=STUDY_ENV,
     show_envvar=True,
-    help=f"The study TOML (docs/study-config.md)  [default: {STUDY_DEFAULT_HELP}]",
+    help=f"The study TOML (spinestudy docs study-config)  [default: {STUDY_DEFAULT_HELP}]",
 )
 @stimuli_option("Stimuli folder; cached runs and clips are reused.")
 @click.option(
@@ -71,7 +80,7 @@ def init(directory: Path) -> None:
     "--preferences",
     default=None,
     type=click.Path(dir_okay=False, path_type=Path),
-    help=f"Their known preferences (--demo; docs/analysis.md)  [default: {PREFERENCES_FILE} beside the study]",
+    help=f"Their known preferences (--demo; spinestudy docs analysis)  [default: {PREFERENCES_FILE} beside the study]",
 )
 @click.option(
     "--demo-dir",
@@ -99,6 +108,21 @@ def run(
         DemoSettings(n_participants, preferences or study_file.parent / PREFERENCES_FILE, demo_dir) if demo else None
     )
     run_study(study_file, stimuli_dir, database_url, host, port, workers, settings, say=click.echo)
+
+
+@click.command("docs")
+@click.argument("name", required=False)
+def docs(name: str | None) -> None:
+    """Print one of the documentation pages shipped with the package (without NAME: list them)."""
+    pages = shipped_docs()
+    if name is None:
+        click.echo("documentation pages (spinestudy docs NAME):")
+        for page in pages:
+            click.echo(f"  {page}")
+        return
+    if name.removesuffix(".md") not in pages:
+        raise SpineStudyError(f"no documentation page {name!r}; the pages are: {', '.join(pages)}")
+    click.echo(doc_text(name.removesuffix(".md")), nl=False)
 
 
 @click.command("analyse")

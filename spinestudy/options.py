@@ -24,7 +24,7 @@ study_option = click.option(
     show_envvar=True,
     default=default_study_file,
     show_default=STUDY_DEFAULT_HELP,
-    help="The study TOML (docs/study-config.md).",
+    help="The study TOML (spinestudy docs study-config).",
 )
 
 

@@ -84,7 +84,7 @@ def announce(base_url: str, study: Study, database_url: str, password_set: bool)
             f"admin password: not set yet; run `spinestudy survey set-password --db {database_url}`",
             "                or export SPINESTUDY_ADMIN_PASSWORD_HASH=$(spinestudy survey set-password --print-hash)",
         ]
-    lines.append("production (gunicorn, PostgreSQL, TLS): docs/deploy.md")
+    lines.append("production (gunicorn, PostgreSQL, TLS): spinestudy docs deploy")
     return lines
 
 

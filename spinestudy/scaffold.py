@@ -51,6 +51,16 @@ def find_study_file(cwd: Path | None = None) -> Path:
     )
 
 
+def shipped_docs() -> list[str]:
+    """The documentation pages shipped inside the package (docs/*.md), by name without `.md`."""
+    folder = files("spinestudy") / "docs"
+    return sorted(entry.name.removesuffix(".md") for entry in folder.iterdir() if entry.name.endswith(".md"))
+
+
+def doc_text(name: str) -> str:
+    return (files("spinestudy") / "docs" / f"{name}.md").read_text(encoding="utf-8")
+
+
 def default_study_file() -> Path:
     """The commands' default --study: the study found here, else data/study.toml, whose absence its loader reports."""
     try:

@@ -153,7 +153,7 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
                 warned.append(True)
                 log.warning(
                     "requests carry X-Forwarded-For but SPINESTUDY_PROXIES is 0: every participant seems to come "
-                    "from the proxy's address, so the per-address limits count them together (docs/deploy.md)"
+                    "from the proxy's address, so the per-address limits count them together (spinestudy docs deploy)"
                 )
 
     from survey_app import admin, api, errors, participant

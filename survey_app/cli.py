@@ -42,7 +42,7 @@ def survey() -> None:
 @click.option("--port", default=5000, show_default=True, type=click.IntRange(1, 65535))
 @click.option("--secure-cookies", is_flag=True, help="Mark cookies Secure (behind HTTPS).")
 def serve(stimuli_dir: Path, database_url: str, study_file: Path, host: str, port: int, secure_cookies: bool) -> None:
-    """Run the development server (production: gunicorn, see docs/deploy.md)."""
+    """Run the development server (production: gunicorn, see `spinestudy docs deploy`)."""
     from survey_app.app import create_app
 
     app = create_app(SurveyConfig(database_url, stimuli_dir, study_file, secure_cookies))
@@ -77,7 +77,7 @@ def init_db(database_url: str) -> None:
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="responses.csv or responses.parquet")
 @click.option("--pilots", is_flag=True, help="Include the researcher's preview runs (platform pilot).")
 def export(database_url: str, study_file: Path, out: Path, pilots: bool) -> None:
-    """Write all responses, one row per trial, with exclusions (docs/responses.md)."""
+    """Write all responses, one row per trial, with exclusions (spinestudy docs responses)."""
     from survey_app.db import session_factory
     from survey_app.export import check_destination, responses_frame, write_responses
 
@@ -207,7 +207,7 @@ def _existing_engine(database_url: str) -> Iterator[Engine]:
 @survey.command()
 @click.option("--n", "n", type=click.IntRange(1), required=True, help="Number of simulated participants.")
 @click.option(
-    "--preferences", type=click.Path(path_type=Path), required=True, help="Preferences TOML (docs/survey.md)."
+    "--preferences", type=click.Path(path_type=Path), required=True, help="Preferences TOML (spinestudy docs survey)."
 )
 @click.option("--url", default=None, help="A running survey to drive over HTTP, e.g. http://127.0.0.1:5000.")
 @click.option(

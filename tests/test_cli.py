@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 from click.testing import CliRunner
 
@@ -30,3 +31,13 @@ def test_unknown_option_is_one_clear_error_without_traceback() -> None:
     assert proc.returncode == 2
     assert "No such option '--no-such-option'" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_docs_lists_and_prints_the_shipped_pages() -> None:
+    listing = CliRunner().invoke(cli, ["docs"])
+    assert listing.exit_code == 0 and "  deploy\n" in listing.output and "  survey\n" in listing.output
+    page = CliRunner().invoke(cli, ["docs", "deploy"])
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    assert page.exit_code == 0 and page.output == (docs / "deploy.md").read_text(encoding="utf-8")
+    unknown = CliRunner().invoke(cli, ["docs", "nope"])
+    assert unknown.exit_code == 1 and unknown.output.startswith("Error: no documentation page 'nope'; the pages are: ")

@@ -199,6 +199,9 @@ def test_an_installed_wheel_inits_and_runs_the_demo_outside_the_checkout(demo: D
         [spinestudy, "init", "my-study"], cwd=where, env=env, capture_output=True, text=True, timeout=120
     )
     assert init.returncode == 0, init.stderr
+    assert "spinestudy docs study-config" in init.stdout  # a pointer to documentation the wheel holds
+    manual = subprocess.run([spinestudy, "docs", "deploy"], cwd=where, env=env, capture_output=True, text=True)
+    assert manual.returncode == 0 and manual.stdout == (REPO / "docs" / "deploy.md").read_text(encoding="utf-8")
     folder = where / "my-study"
     assert (folder / "study.toml").read_text(encoding="utf-8") == (REPO / "data" / "study.toml").read_text(
         encoding="utf-8"
