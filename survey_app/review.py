@@ -153,7 +153,7 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
     reasons = participant_exclusions(session, study.exclusion)
     checks = store.attention_results(session)
     trials = store.counted_trials(session)
-    videos = store.video_progress(session)
+    videos = store.counted_trials(session, with_checks=True)
     last_answers = store.last_answers(session)
     rows = []
     for person in store.participants(session):

@@ -656,27 +656,17 @@ def trial_spans(session: Session) -> dict[int, tuple[datetime | None, datetime |
     return {pid: (first, last) for pid, first, last in rows}
 
 
-def counted_trials(session: Session) -> dict[int, tuple[int, int]]:
-    """(counted trials assigned, answered) per participant id: not the practice, not attention checks."""
+def counted_trials(session: Session, with_checks: bool = False) -> dict[int, tuple[int, int]]:
+    """(counted trials assigned, answered) per participant id: not the practice, not attention checks;
+    `with_checks`: every video of the sequence, as the trial page's "Video N of M" counts them."""
     counted = select(Stimulus.id).where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
     rows = session.execute(
         select(Assignment.participant_id, func.count(Assignment.id), func.count(TrialResponse.id))
         .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
-        .where(Assignment.stimulus_id.in_(counted))
+        .where(Assignment.trial_index >= 0 if with_checks else Assignment.stimulus_id.in_(counted))
         .group_by(Assignment.participant_id)
     )
     return {pid: (assigned, answered) for pid, assigned, answered in rows}
-
-
-def video_progress(session: Session) -> dict[int, tuple[int, int]]:
-    """(videos, answered) per participant id as the trial page counts them: every trial and check, not the practice."""
-    rows = session.execute(
-        select(Assignment.participant_id, func.count(Assignment.id), func.count(TrialResponse.id))
-        .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
-        .where(Assignment.trial_index >= 0)
-        .group_by(Assignment.participant_id)
-    )
-    return {pid: (videos, answered) for pid, videos, answered in rows}
 
 
 def last_answers(session: Session) -> dict[int, datetime]:

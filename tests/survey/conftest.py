@@ -383,6 +383,21 @@ class Visitor(SurveyParticipant):
         return participant_page_data(self.request("GET", "/trial").text)
 
 
+ADMIN_PASSWORD = "correct horse battery"
+
+
+def logged_in_admin(app: Flask, make: Callable[..., Visitor]) -> Visitor:
+    """A visitor logged in to /admin, the password set first."""
+    from survey_app import credentials
+
+    with app.extensions["spinestudy"]["sessions"]() as session:
+        credentials.set_admin_password(session, ADMIN_PASSWORD)
+    admin = make()
+    admin.request("GET", "/admin/login")
+    admin.post_form("/admin/login", {"password": ADMIN_PASSWORD})
+    return admin
+
+
 @pytest.fixture
 def visitor(app: Flask) -> Iterator[Callable[..., Visitor]]:
     clients: list[httpx.Client] = []

@@ -143,6 +143,14 @@ def submit_and_wait(page: Page) -> None:
     )
 
 
+def finish(page: Page, videos: int) -> None:
+    """Watch and answer each of the next `videos` (no attention checks among them)."""
+    for _ in range(videos):
+        watch_to_end(page)
+        answer(page, "L", "R", "M")
+        submit_and_wait(page)
+
+
 def answer_check(page: Page, fail: bool = False) -> None:
     """Follow (or, failing, ignore) an attention check's instruction."""
     assert page.locator("#instruction").is_visible()

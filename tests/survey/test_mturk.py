@@ -24,7 +24,7 @@ from survey_app.app import create_app
 from survey_app.config import MTURK_SUBMIT_HOSTS, SurveyConfig
 from survey_app.models import Participant
 from tests.survey.conftest import serving
-from tests.survey.test_browser import answer, browser, submit_and_wait, watch_to_end
+from tests.survey.test_browser import browser, finish
 
 __all__ = ["browser"]  # the module's Chromium, shared with test_browser
 
@@ -146,10 +146,7 @@ def test_a_worker_completes_the_hit_and_submits_it_to_mturk(
     page.click("#accept")
     page.wait_for_url("**/instructions")
     page.click("#start-practice")
-    for _ in range(4):  # the practice and three trials
-        watch_to_end(page)
-        answer(page, "L", "R", "M")
-        submit_and_wait(page)
+    finish(page, 4)  # the practice and three trials
     expect(page.locator("#code")).to_have_text("TEST-DONE-42")
     page.click("#submit-hit")
     expect(page.locator("h1")).to_have_text("HIT submitted")

@@ -20,7 +20,7 @@ from playwright.sync_api import Browser, expect
 
 from survey_app.config import SurveyConfig
 from tests.survey.conftest import REPO, Server, free_port, postgres_server_url
-from tests.survey.test_browser import answer, browser, submit_and_wait, watch_to_end
+from tests.survey.test_browser import browser, finish
 
 __all__ = ["browser"]  # the module's Chromium, shared with test_browser
 
@@ -122,10 +122,7 @@ def test_a_participant_completes_the_study_through_nginx_with_clips_sent_by_ngin
     page.goto(f"{deployment}/?PROLIFIC_PID=nginx1&STUDY_ID=S&SESSION_ID=X")
     page.click("#accept")  # a form post over HTTPS on a port other than 443: the Host keeps its port
     page.click("#start-practice")
-    for _ in range(4):  # the practice and three trials
-        watch_to_end(page)
-        answer(page, "L", "R", "M")
-        submit_and_wait(page)
+    finish(page, 4)  # the practice and three trials
     expect(page.locator("#code")).to_have_text("TEST-DONE-42")
     assert clips and all(status in (200, 206) for status, _ in clips)
     context.close()

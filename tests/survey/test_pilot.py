@@ -10,20 +10,13 @@ from click.testing import CliRunner
 from flask import Flask
 
 from spinestudy.cli import cli
-from survey_app import credentials
 from survey_app.export import responses_frame
 from survey_app.models import Participant
-from tests.survey.conftest import Visitor
-
-PASSWORD = "correct horse battery"
+from tests.survey.conftest import Visitor, logged_in_admin
 
 
 def preview_link(app: Flask, visitor) -> str:
-    with app.extensions["spinestudy"]["sessions"]() as session:
-        credentials.set_admin_password(session, PASSWORD)
-    admin: Visitor = visitor()
-    admin.request("GET", "/admin/login")
-    admin.post_form("/admin/login", {"password": PASSWORD})
+    admin = logged_in_admin(app, visitor)
     found = re.search(
         r'id="preview-link" href="http://testserver(/\?preview=[0-9a-f]{32})"', admin.request("GET", "/admin").text
     )

@@ -11,12 +11,10 @@ from flask import Flask
 from sqlalchemy import select
 
 from spinestudy.cli import cli
-from survey_app import credentials, store
+from survey_app import store
 from survey_app.export import responses_frame
 from survey_app.models import Assignment, Event, Participant, TrialResponse, Withdrawal
-from tests.survey.conftest import Visitor
-
-PASSWORD = "correct horse battery"
+from tests.survey.conftest import Visitor, logged_in_admin
 
 
 def answered(visitor, pid: str, reason: str) -> None:
@@ -79,12 +77,7 @@ def test_withdrawing_an_unknown_id_says_so_and_deletes_nothing(app: Flask, db_ur
 
 @pytest.fixture
 def admin(app: Flask, visitor) -> Visitor:
-    with app.extensions["spinestudy"]["sessions"]() as session:
-        credentials.set_admin_password(session, PASSWORD)
-    me: Visitor = visitor()
-    me.request("GET", "/admin/login")
-    me.post_form("/admin/login", {"password": PASSWORD})
-    return me
+    return logged_in_admin(app, visitor)
 
 
 def test_the_admin_withdraws_a_participant_after_typing_the_id_twice(app: Flask, visitor, admin: Visitor) -> None:
