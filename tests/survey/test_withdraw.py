@@ -104,3 +104,21 @@ def test_a_withdrawal_needs_an_admin_session(visitor) -> None:
     stranger.request("GET", "/admin/login")
     page = stranger.post_form("/admin/participants/withdraw", {"participant_id": "stays", "confirm": "stays"})
     assert page.url.path == "/admin/login"
+
+
+def test_a_parquet_export_tells_the_analysis_how_many_withdrew(
+    app: Flask, visitor, db_url: str, stimuli: Path, tmp_path: Path
+) -> None:
+    from analysis.responses import read_responses
+    from contracts.responses import WITHDRAWN
+
+    answered(visitor, "withdraws-before-export", "gone")
+    study = ["--db", db_url, "--study", str(stimuli / "study.toml")]
+    assert CliRunner().invoke(cli, ["survey", "withdraw", "withdraws-before-export", *study]).exit_code == 0
+    with app.extensions["spinestudy"]["read_sessions"]() as session:
+        withdrawn = store.withdrawals(session, app.extensions["spinestudy"]["study_id"])
+    out = tmp_path / "responses.parquet"
+    done = CliRunner().invoke(cli, ["survey", "export", *study, "--out", str(out)])
+    assert done.exit_code == 0 and f"({withdrawn} withdrawn, not included)" in done.output
+    frame = read_responses(out)  # what `spinestudy analyse --responses` reads; its report states the count
+    assert frame.attrs[WITHDRAWN] == withdrawn and "withdraws-before-export" not in set(frame["participant_id"])
