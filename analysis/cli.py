@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from spinestudy.errors import SpineStudyError
-from spinestudy.options import study_option
+from spinestudy.options import stimuli_option, study_option
 from spinestudy.study import load_study
 
 
@@ -18,7 +18,7 @@ from spinestudy.study import load_study
     "--preferences",
     "preferences_file",
     type=click.Path(path_type=Path),
-    help="A preferences TOML (docs/analysis.md) describing the participants to expect.",
+    help="A preferences TOML (spinestudy docs analysis) describing the participants to expect.",
 )
 @click.option(
     "--responses",
@@ -26,13 +26,7 @@ from spinestudy.study import load_study
     type=click.Path(path_type=Path),
     help="A pilot's export (.csv or .parquet): the participants are fitted to it.",
 )
-@click.option(
-    "--stimuli",
-    "stimuli_dir",
-    type=click.Path(path_type=Path),
-    required=True,
-    help="The stimuli folder holding manifest.json: the design every simulated participant sees.",
-)
+@stimuli_option("The stimuli folder holding manifest.json: the design every simulated participant sees.", required=True)
 @study_option
 @click.option(
     "--delta",

@@ -95,7 +95,7 @@ def check_responses(frame: pd.DataFrame, manifest: Manifest) -> pd.DataFrame:
     source = str(frame.attrs.get("source", "responses"))
     missing = [c for c in RESPONSE_COLUMNS if c not in frame.columns]
     if missing:
-        raise SpineStudyError(f"{source}: lacks column(s) {', '.join(missing)} (see docs/responses.md)")
+        raise SpineStudyError(f"{source}: lacks column(s) {', '.join(missing)} (see `spinestudy docs responses`)")
     if frame.empty:
         raise SpineStudyError(f"{source}: no answered trials to analyse")
     frame = frame.reset_index(drop=True)

@@ -65,6 +65,10 @@ STAGES: dict[str, Stage] = {
         "spinestudy.commands:init",
         "Write a study folder (study.toml, preferences.toml) to run the study from, anywhere.",
     ),
+    "docs": Stage(
+        "spinestudy.commands:docs",
+        "Print one of the documentation pages shipped with the package (without NAME: list them).",
+    ),
     "run": Stage(
         "spinestudy.commands:run",
         "Build the stimuli, serve the survey until Ctrl-C; with --demo, also simulate, analyse and report.",

@@ -15,12 +15,19 @@ from pathlib import Path
 import click
 
 from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
+from spinestudy.constants import DEFAULT_DATABASE_URL, STUDY_ENV
 from spinestudy.errors import SpineStudyError
-from spinestudy.options import study_option
+from spinestudy.options import database_from_env, stimuli_option, study_option
 from spinestudy.run import DEFAULT_DEMO_DIR, DemoSettings, run_study
-from spinestudy.scaffold import PREFERENCES_FILE, STUDY_DEFAULT_HELP, find_study_file, init_study
+from spinestudy.scaffold import (
+    PREFERENCES_FILE,
+    STUDY_DEFAULT_HELP,
+    doc_text,
+    find_study_file,
+    init_study,
+    shipped_docs,
+)
 from spinestudy.study import load_study
-from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR
 
 
 @click.command("init")
@@ -29,7 +36,9 @@ def init(directory: Path) -> None:
     """Write a study folder (study.toml, preferences.toml) to run the study from, anywhere."""
     for path in init_study(directory):
         click.echo(f"wrote {path}")
-    click.echo(f"edit {directory / 'study.toml'} (docs/study-config.md), then: cd {directory} && spinestudy run --demo")
+    click.echo(
+        f"edit {directory / 'study.toml'} (spinestudy docs study-config), then: cd {directory} && spinestudy run --demo"
+    )
 
 
 @click.command("run")
@@ -38,16 +47,11 @@ def init(directory: Path) -> None:
     "study_file",
     default=None,
     type=click.Path(dir_okay=False, path_type=Path),
-    help=f"The study TOML (docs/study-config.md)  [default: {STUDY_DEFAULT_HELP}]",
+    envvar=STUDY_ENV,
+    show_envvar=True,
+    help=f"The study TOML (spinestudy docs study-config)  [default: {STUDY_DEFAULT_HELP}]",
 )
-@click.option(
-    "--stimuli",
-    "stimuli_dir",
-    default=DEFAULT_STIMULI_DIR,
-    show_default=True,
-    type=click.Path(file_okay=False, path_type=Path),
-    help="Stimuli folder; cached runs and clips are reused.",
-)
+@stimuli_option("Stimuli folder; cached runs and clips are reused.")
 @click.option(
     "--db",
     "database_url",
@@ -73,7 +77,7 @@ def init(directory: Path) -> None:
     "--preferences",
     default=None,
     type=click.Path(dir_okay=False, path_type=Path),
-    help=f"Their known preferences (--demo; docs/analysis.md)  [default: {PREFERENCES_FILE} beside the study]",
+    help=f"Their known preferences (--demo; spinestudy docs analysis)  [default: {PREFERENCES_FILE} beside the study]",
 )
 @click.option(
     "--demo-dir",
@@ -105,21 +109,34 @@ def run(
     run_study(study_file, stimuli_dir, database_url, host, port, workers, settings, say=click.echo)
 
 
+@click.command("docs")
+@click.argument("name", required=False)
+def docs(name: str | None) -> None:
+    """Print one of the documentation pages shipped with the package (without NAME: list them)."""
+    pages = shipped_docs()
+    if name is None:
+        click.echo("documentation pages (spinestudy docs NAME):")
+        for page in pages:
+            click.echo(f"  {page}")
+        return
+    if name.removesuffix(".md") not in pages:
+        raise SpineStudyError(f"no documentation page {name!r}; the pages are: {', '.join(pages)}")
+    click.echo(doc_text(name.removesuffix(".md")), nl=False)
+
+
 @click.command("analyse")
-@click.option("--db", "database_url", help="Survey database URL (sqlite:///… or postgresql://…).")
+@click.option(
+    "--db",
+    "database_url",
+    help="Survey database URL (sqlite:///… or postgresql://…); without --responses, env DATABASE_URL.",
+)
 @click.option(
     "--responses",
     "responses_file",
     type=click.Path(path_type=Path),
     help="An export from `spinestudy survey export` (.csv or .parquet).",
 )
-@click.option(
-    "--stimuli",
-    "stimuli_dir",
-    type=click.Path(path_type=Path),
-    required=True,
-    help="The stimuli folder holding manifest.json.",
-)
+@stimuli_option("The stimuli folder holding manifest.json.", required=True)
 @click.option("--cot", "cot_file", type=click.Path(path_type=Path), help="A sweep's cot.csv, for H2 and the CoT plot.")
 @study_option
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output folder.")
@@ -148,6 +165,8 @@ def analyse(
     from analysis.stage import analyse_to_folder
     from survey_app.export import responses_from_database
 
+    if responses_file is None:
+        database_url = database_from_env(database_url)
     if (database_url is None) == (responses_file is None):
         raise SpineStudyError("give exactly one of --db URL or --responses FILE")
     study = load_study(study_file)

@@ -28,9 +28,9 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
+from spinestudy.constants import DEFAULT_DATABASE_URL
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study, load_study
-from survey_app.config import DEFAULT_DATABASE_URL
 
 if TYPE_CHECKING:  # the stages load only when the run starts, so `spinestudy --help` stays fast
     from analysis.stage import AnalysisRun
@@ -81,7 +81,7 @@ def announce(base_url: str, study: Study, database_url: str, password_set: bool)
             f"admin password: not set yet; run `spinestudy survey set-password --db {database_url}`",
             "                or export SPINESTUDY_ADMIN_PASSWORD_HASH=$(spinestudy survey set-password --print-hash)",
         ]
-    lines.append("production (gunicorn, PostgreSQL, TLS): docs/deploy.md")
+    lines.append("production (gunicorn, PostgreSQL, TLS): spinestudy docs deploy")
     return lines
 
 

@@ -20,7 +20,7 @@ from werkzeug.wrappers import Response
 from contracts.manifest import load_manifest
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
-from survey_app import attention, credentials
+from survey_app import attention, credentials, store, texts
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.context import DatabaseClock
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
@@ -31,19 +31,26 @@ log = logging.getLogger(__name__)
 
 # A participant may come back after closing the browser; after a lost cookie the platform link recovers them.
 SESSION_LIFETIME = timedelta(days=7)
-CONTENT_SECURITY_POLICY = "; ".join(
-    (
-        "default-src 'self'",
-        "script-src 'self'",
-        "style-src 'self'",
-        "img-src 'self' data:",
-        "media-src 'self'",
-        "object-src 'none'",
-        "base-uri 'none'",
-        "form-action 'self'",
-        "frame-ancestors 'none'",
+
+
+def content_security_policy(form_action: tuple[str, ...] = (), frame_ancestors: tuple[str, ...] = ()) -> str:
+    """The pages' CSP: this origin only, plus where a page may post (MTurk's submit) or be framed (MTurk's site)."""
+    return "; ".join(
+        (
+            "default-src 'self'",
+            "script-src 'self'",
+            "style-src 'self'",
+            "img-src 'self' data:",
+            "media-src 'self'",
+            "object-src 'none'",
+            "base-uri 'none'",
+            " ".join(("form-action 'self'", *form_action)),
+            " ".join(("frame-ancestors", *(frame_ancestors or ("'none'",)))),
+        )
     )
-)
+
+
+CONTENT_SECURITY_POLICY = content_security_policy()
 SECURITY_HEADERS = {
     "Content-Security-Policy": CONTENT_SECURITY_POLICY,
     "X-Frame-Options": "DENY",
@@ -95,6 +102,10 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
                 where = engine.url.render_as_string(hide_password=True)
                 instructed = study.survey.attention.count if checks == "instructed" else 0
                 study_id = sync_stimuli(session, manifest, config.stimuli_dir.resolve(), where, instructed).id
+                numbers = texts.design_numbers(study, manifest)
+                consent = texts.consent_text(study, numbers)
+                shown = store.ConsentShown(study.survey.consent_version, texts.text_sha256(consent))
+                store.record_consent_text(session, study_id, shown.version, consent, shown.sha256)
                 session.commit()
                 key = credentials.secret_key(session)
     except BaseException:  # e.g. a changed manifest: refuse to start, leaving no connection open
@@ -123,6 +134,8 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         "study": study,
         "manifest": manifest,
         "study_id": study_id,
+        "design": numbers,
+        "consent": (consent, shown),
         "engine": engine,
         "sessions": make_session,
         "fast_sessions": session_factory(engine, "fast"),
@@ -140,6 +153,12 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
     @app.after_request
     def security_headers(response: Response) -> Response:
         response.headers.update(SECURITY_HEADERS)
+        form_action = (g.form_action,) if "form_action" in g else ()
+        frame_ancestors: tuple[str, ...] = g.get("frame_ancestors", ())
+        if form_action or frame_ancestors:
+            response.headers["Content-Security-Policy"] = content_security_policy(form_action, frame_ancestors)
+        if frame_ancestors:
+            del response.headers["X-Frame-Options"]  # it cannot name a site; the CSP's frame-ancestors does
         if config.secure_cookies:
             response.headers["Strict-Transport-Security"] = "max-age=31536000"
         if request.endpoint not in ("static", "participant.media"):
@@ -155,7 +174,7 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
                 warned.append(True)
                 log.warning(
                     "requests carry X-Forwarded-For but SPINESTUDY_PROXIES is 0: every participant seems to come "
-                    "from the proxy's address, so the per-address limits count them together (docs/deploy.md)"
+                    "from the proxy's address, so the per-address limits count them together (spinestudy docs deploy)"
                 )
 
     from survey_app import admin, api, errors, participant

@@ -12,23 +12,17 @@ from typing import TYPE_CHECKING
 
 import click
 
-from spinestudy.options import study_option
+from spinestudy.errors import SpineStudyError
+from spinestudy.options import database_from_env, db_option, stimuli_option, study_option
 from spinestudy.study import Study, load_study
-from survey_app.config import DEFAULT_DATABASE_URL, DEFAULT_STIMULI_DIR, SurveyConfig
+from survey_app.config import SurveyConfig
 
 if TYPE_CHECKING:  # SQLAlchemy loads when a command runs, not for --help
     from sqlalchemy import Engine
 
     from contracts.manifest import Manifest
 
-db_option = click.option(
-    "--db",
-    "database_url",
-    envvar="DATABASE_URL",
-    default=DEFAULT_DATABASE_URL,
-    show_default=True,
-    help="SQLAlchemy URL: sqlite:///file.db or postgresql://user:pass@host/db (env DATABASE_URL).",
-)
+STIMULI_HELP = "The stimuli folder: manifest.json and the clips, as `spinestudy stimuli` wrote them."
 
 
 def quiet(*loggers: str) -> None:
@@ -45,16 +39,14 @@ def survey() -> None:
 
 
 @survey.command()
-@click.option(
-    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
-)
+@stimuli_option(STIMULI_HELP)
 @db_option
 @study_option
 @click.option("--host", default="127.0.0.1", show_default=True)
 @click.option("--port", default=5000, show_default=True, type=click.IntRange(1, 65535))
 @click.option("--secure-cookies", is_flag=True, help="Mark cookies Secure (behind HTTPS).")
 def serve(stimuli_dir: Path, database_url: str, study_file: Path, host: str, port: int, secure_cookies: bool) -> None:
-    """Run the development server (production: gunicorn, see docs/deploy.md)."""
+    """Run the development server (production: gunicorn, see `spinestudy docs deploy`)."""
     from survey_app.app import create_app
 
     app = create_app(SurveyConfig(database_url, stimuli_dir, study_file, secure_cookies))
@@ -66,25 +58,42 @@ def serve(stimuli_dir: Path, database_url: str, study_file: Path, host: str, por
 @db_option
 def init_db(database_url: str) -> None:
     """Create or upgrade the survey's tables (the server also does this at start)."""
-    with _existing_engine(database_url) as engine:
-        click.echo(f"database at {engine.url.render_as_string(hide_password=True)} is up to date")
+    from survey_app.db import make_engine, schema_lock, upgrade
+
+    engine = make_engine(database_url)
+    try:
+        with schema_lock(engine):
+            before, after = upgrade(engine)
+        where = engine.url.render_as_string(hide_password=True)
+    finally:
+        engine.dispose()
+    if before is None:
+        click.echo(f"created the survey's tables in {where} (schema {after})")
+    elif before != after:
+        click.echo(f"upgraded the survey's tables in {where} from schema {before} to {after}")
+    else:
+        click.echo(f"the survey's tables in {where} are up to date (schema {after})")
 
 
 @survey.command()
 @db_option
 @study_option
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="responses.csv or responses.parquet")
-def export(database_url: str, study_file: Path, out: Path) -> None:
-    """Write all responses, one row per trial, with exclusions (docs/responses.md)."""
+@click.option("--pilots", is_flag=True, help="Include the researcher's preview runs (platform pilot).")
+def export(database_url: str, study_file: Path, out: Path, pilots: bool) -> None:
+    """Write all responses, one row per trial, with exclusions (spinestudy docs responses)."""
     from survey_app.db import session_factory
     from survey_app.export import check_destination, responses_frame, write_responses
 
     check_destination(out)
     study = load_study(study_file)
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
-        frame = responses_frame(session, study.name, study.exclusion)
+        frame = responses_frame(session, study.name, study.exclusion, pilots)
     write_responses(frame, out)
-    click.echo(f"wrote {len(frame)} responses of {frame['participant_id'].nunique()} participants to {out}")
+    click.echo(
+        f"wrote {len(frame)} responses of {frame['participant_id'].nunique()} participants to {out} "
+        f"({frame.attrs['withdrawn']} withdrawn, not included)"
+    )
 
 
 @survey.command("set-password")
@@ -136,11 +145,30 @@ def rotate_secret(database_url: str) -> None:
         click.echo(f"note: {credentials.SECRET_KEY_ENV} is set and overrides the stored key; change it too", err=True)
 
 
+@survey.command()
+@click.argument("participant_id")
+@db_option
+@study_option
+def withdraw(participant_id: str, database_url: str, study_file: Path) -> None:
+    """Delete a participant who withdrew (answers, reasons, events); an audit line without personal data stays."""
+    from survey_app import store
+    from survey_app.db import session_factory
+
+    name = load_study(study_file).name
+    with _existing_engine(database_url) as engine, session_factory(engine)() as session:
+        try:
+            study = store.study_by_name(session, name)
+        except LookupError as err:
+            raise SpineStudyError(str(err)) from None
+        answers = store.withdraw(session, study.id, participant_id, "cli")
+        session.commit()
+        total = store.withdrawals(session, study.id)
+    click.echo(f"withdrew {participant_id}: {answers} answer(s) and their events deleted ({total} withdrawn so far)")
+
+
 @survey.command("migrate-manifest")
 @db_option
-@click.option(
-    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
-)
+@stimuli_option(STIMULI_HELP)
 @study_option
 def migrate_manifest(database_url: str, stimuli_dir: Path, study_file: Path) -> None:
     """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
@@ -183,15 +211,16 @@ def _existing_engine(database_url: str) -> Iterator[Engine]:
 @survey.command()
 @click.option("--n", "n", type=click.IntRange(1), required=True, help="Number of simulated participants.")
 @click.option(
-    "--preferences", type=click.Path(path_type=Path), required=True, help="Preferences TOML (docs/survey.md)."
+    "--preferences", type=click.Path(path_type=Path), required=True, help="Preferences TOML (spinestudy docs survey)."
 )
 @click.option("--url", default=None, help="A running survey to drive over HTTP, e.g. http://127.0.0.1:5000.")
 @click.option(
-    "--db", "database_url", default=None, help="Write straight into this database instead (large offline studies)."
+    "--db",
+    "database_url",
+    default=None,
+    help="Write straight into this database instead (large offline studies); without --url, env DATABASE_URL.",
 )
-@click.option(
-    "--stimuli", "stimuli_dir", type=click.Path(path_type=Path), default=DEFAULT_STIMULI_DIR, show_default=True
-)
+@stimuli_option(STIMULI_HELP)
 @click.option("--seed", default=0, show_default=True, help="Seeds choices and participant ids.")
 @click.option(
     "--concurrency", default=8, show_default=True, type=click.IntRange(1, 500), help="Participants at once (HTTP)."
@@ -219,6 +248,8 @@ def simulate(
     from survey_app import simulate as sim
     from survey_app.db import session_factory
 
+    if url is None:
+        database_url = database_from_env(database_url)
     if (url is None) == (database_url is None):
         raise click.UsageError("give exactly one of --url (drive a running survey) or --db (write directly)")
     prefs = load_preferences(preferences)

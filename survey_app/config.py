@@ -11,13 +11,18 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from spinestudy.constants import DATABASE_URL_ENV, DEFAULT_DATABASE_URL, STIMULI_ENV, STUDY_ENV
+from spinestudy.constants import DEFAULT_STIMULI_DIR as DEFAULT_STIMULI
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import DEFAULT_STUDY_FILE
 
-DEFAULT_DATABASE_URL = "sqlite:///data/survey.db"
-DEFAULT_STIMULI_DIR = Path("data/stimuli")
+__all__ = ["DEFAULT_DATABASE_URL", "DEFAULT_STIMULI_DIR", "MEDIA_SENDERS", "MTURK_SUBMIT_HOSTS", "SurveyConfig"]
+
+DEFAULT_STIMULI_DIR = Path(DEFAULT_STIMULI)
 MEDIA_SENDERS = ("app", "x-accel-redirect", "x-sendfile")
 MAX_REQUEST_BYTES = 64 * 1024  # an answer is < 2 KiB; anything near this is not a participant
+# The `turkSubmitTo` values MTurk sends: production and the requester sandbox. Nothing else is posted to.
+MTURK_SUBMIT_HOSTS = ("https://www.mturk.com", "https://workersandbox.mturk.com")
 
 
 @dataclass(frozen=True)
@@ -32,6 +37,8 @@ class SurveyConfig:
     media_sender: str = "app"  # who sends clip bytes once the app authorised them: app, x-accel-redirect, x-sendfile
     media_prefix: str = "/protected-stimuli/"  # X-Accel-Redirect: nginx's internal location for the stimuli folder
     clock_skew_s: float = 0.0  # this host's clock is off by this much (a test of hosts whose clocks disagree)
+    # where an MTurk HIT may be submitted; set in code only (a test's stand-in for MTurk), never from the environment
+    mturk_submit_hosts: tuple[str, ...] = MTURK_SUBMIT_HOSTS
 
     @classmethod
     def from_env(cls) -> SurveyConfig:
@@ -55,9 +62,9 @@ class SurveyConfig:
         if not math.isfinite(clock_skew_s) or abs(clock_skew_s) > 86_400:
             raise SpineStudyError(f"SPINESTUDY_CLOCK_SKEW_S must be seconds (within a day), not {skew!r}")
         return cls(
-            database_url=os.environ.get("DATABASE_URL", DEFAULT_DATABASE_URL),
-            stimuli_dir=Path(os.environ.get("SPINESTUDY_STIMULI", DEFAULT_STIMULI_DIR)),
-            study_file=Path(os.environ.get("SPINESTUDY_STUDY", DEFAULT_STUDY_FILE)),
+            database_url=os.environ.get(DATABASE_URL_ENV, DEFAULT_DATABASE_URL),
+            stimuli_dir=Path(os.environ.get(STIMULI_ENV, DEFAULT_STIMULI_DIR)),
+            study_file=Path(os.environ.get(STUDY_ENV, DEFAULT_STUDY_FILE)),
             secure_cookies=os.environ.get("SPINESTUDY_SECURE_COOKIES", "") in ("1", "true", "yes"),
             proxies=int(proxies),
             media_sender=sender,

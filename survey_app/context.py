@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime, timedelta
+import hashlib
+import hmac
 from typing import Any
 
 from flask import current_app, g, request, session
@@ -15,6 +17,8 @@ from survey_app import db as database
 from survey_app import store
 from survey_app.config import SurveyConfig
 from survey_app.models import Participant
+from survey_app.store import ConsentShown
+from survey_app.texts import DesignNumbers
 
 
 def _ext() -> dict[str, Any]:
@@ -81,12 +85,28 @@ def study_id() -> int:
     return _ext()["study_id"]
 
 
+def design() -> DesignNumbers:
+    """The numbers the participant-facing texts say: videos, checks, minutes."""
+    return _ext()["design"]
+
+
+def consent_text() -> tuple[str, ConsentShown]:
+    """The exact consent text shown, and its version and SHA-256."""
+    return _ext()["consent"]
+
+
 def manifest() -> Manifest:
     return _ext()["manifest"]
 
 
 def config() -> SurveyConfig:
     return _ext()["config"]
+
+
+def preview_token() -> str:
+    """The researcher's preview link's secret: derived from the session key, so it changes when the key rotates."""
+    key = current_app.config["SECRET_KEY"].encode()
+    return hmac.new(key, b"spinestudy-preview", hashlib.sha256).hexdigest()[:32]
 
 
 def current_participant() -> Participant | None:

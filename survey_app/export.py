@@ -13,7 +13,7 @@ import pandas as pd
 from sqlalchemy.orm import Session
 
 from contracts.exclusion import ParticipantRow, TrialRow, exclusion_reasons
-from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES
+from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES, WITHDRAWN
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.study import ExclusionRules
@@ -23,11 +23,11 @@ from survey_app.models import Participant
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula
 
 
-def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int, list[str]]:
-    """Exclusion reasons per participant database id, over every study in the database."""
+def participant_exclusions(session: Session, rules: ExclusionRules, pilots: bool = False) -> dict[int, list[str]]:
+    """Exclusion reasons per participant database id, over every study in the database (pilot runs: `pilots`)."""
     checks = store.attention_results(session)
     people = []
-    for person in store.participants(session):
+    for person in store.participants(session, pilots):
         if person.consent != "given":
             continue
         platform_id = "" if person.platform == "anonymous" else person.participant_key
@@ -42,7 +42,7 @@ def participant_exclusions(session: Session, rules: ExclusionRules) -> dict[int,
             stimulus.duration_s,
             _trial_time_s(assignment.started_at, response.answered_at),
         )
-        for response, assignment, stimulus, participant in store.trial_records(session, None)
+        for response, assignment, stimulus, participant in store.trial_records(session, None, pilots)
     ]
     return {int(pid): reasons for pid, reasons in exclusion_reasons(people, trials, rules).items()}
 
@@ -52,12 +52,13 @@ def _trial_time_s(started: datetime | None, answered: datetime | None) -> float 
     return (answered - started).total_seconds() if started is not None and answered is not None else None
 
 
-def responses_frame(session: Session, study_name: str, rules: ExclusionRules) -> pd.DataFrame:
+def responses_frame(session: Session, study_name: str, rules: ExclusionRules, pilots: bool = False) -> pd.DataFrame:
+    """The export; the researcher's preview runs (platform `pilot`) only with `pilots`."""
     try:
         study = store.study_by_name(session, study_name)
     except LookupError as err:
         raise SpineStudyError(str(err)) from None
-    reasons = participant_exclusions(session, rules)
+    reasons = participant_exclusions(session, rules, pilots)
     checks = store.attention_results(session)
     rows = [
         _row(
@@ -68,9 +69,11 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules) ->
             reasons.get(participant.id, []),
             checks.get(participant.id, (0, 0))[1],
         )
-        for response, assignment, stimulus, participant in store.trial_records(session, study.id)
+        for response, assignment, stimulus, participant in store.trial_records(session, study.id, pilots)
     ]
-    return pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
+    frame = pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
+    frame.attrs[WITHDRAWN] = store.withdrawals(session, study.id)  # Parquet keeps it; CSV has no place for it
+    return frame
 
 
 def responses_from_database(url: str, study_name: str, rules: ExclusionRules) -> pd.DataFrame:
@@ -129,6 +132,7 @@ def _row(
         "failed_attention_checks": failed_checks,
         "session_id": participant.platform_session_id,
         "device_class": participant.device_class or "",
+        "consent_sha256": participant.consent_sha256 or "",
     }
 
 

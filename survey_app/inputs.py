@@ -135,8 +135,13 @@ class FormInput(Input):
     csrf_token: Text | None = None  # checked by Flask-WTF before the view
 
 
+MediaToken = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}", "a media token"))]
+
+
 class EntryQuery(Input):
-    """The recruiting platform's ids on the entry link."""
+    """The recruiting platform's ids on the entry link; other parameters (a campaign's `utm_source`) are ignored."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True, strict=True)
 
     PROLIFIC_PID: PlatformId | None = None
     STUDY_ID: PlatformId | None = None
@@ -144,7 +149,8 @@ class EntryQuery(Input):
     workerId: PlatformId | None = None
     assignmentId: PlatformId | None = None
     hitId: PlatformId | None = None
-    turkSubmitTo: Annotated[Text, Field(max_length=500)] | None = None  # MTurk appends it; unused
+    turkSubmitTo: Annotated[Text, Field(max_length=500)] | None = None  # where the HIT is submitted; checked
+    preview: MediaToken | None = None  # the researcher's preview link (a pilot run); checked against the key
 
 
 class ConsentForm(FormInput):
@@ -157,11 +163,12 @@ class ScreenForm(FormInput):
     pointer: Literal["coarse", "fine", "none"] | None = None  # the page's (pointer: coarse) / (pointer: fine)
 
 
-MediaToken = Annotated[_Token, AfterValidator(_matching(r"[A-Za-z0-9_-]{16,64}", "a media token"))]
-
-
 class MediaPath(Input):
     token: MediaToken
+    fmt: Literal["webm", "mp4"]
+
+
+class SamplePath(Input):
     fmt: Literal["webm", "mp4"]
 
 
@@ -176,8 +183,13 @@ class ParticipantsQuery(Input):
 
 
 class TablePath(Input):
-    table: Literal["responses", "participants", "events", "approve", "reject", "bonus", "codebook"]
+    table: Literal["responses", "participants", "events", "consents", "approve", "reject", "bonus", "codebook"]
     fmt: Literal["csv", "json"]
+
+
+class WithdrawForm(FormInput):
+    participant_id: Annotated[Text, Field(min_length=1, max_length=200)]
+    confirm: Annotated[Text, Field(max_length=200)]
 
 
 class ExportPath(Input):
@@ -295,7 +307,10 @@ def accepts(
         @wraps(view)
         def wrapped(*args: Any, **kwargs: Any) -> Any:
             kwargs = dict(parse(path, kwargs))
-            g.inputs = parse(query, _single_values(request.args, "link"))
+            given = request.args
+            if query.model_config.get("extra") == "ignore":  # only the known parameters are read, and checked
+                given = MultiDict([(key, value) for key, value in given.items(multi=True) if key in query.model_fields])
+            g.inputs = parse(query, _single_values(given, "link"))
             if request.method == "POST" and form is not None:
                 g.form = parse(form, _single_values(request.form, "form"))
             if request.method == "POST" and body is not None:

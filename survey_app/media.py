@@ -104,7 +104,12 @@ def send_clip(assignment: Assignment, fmt: str, path: Path, relative: str) -> Re
         if delivery_id is not None:
             store.close_delivery(db(), delivery_id, wanted[1] - wanted[0], now())
             db().commit()
-    if sender == "x-accel-redirect":
+    return send_uncounted(fmt, path, relative)
+
+
+def send_uncounted(fmt: str, path: Path, relative: str) -> Response:
+    """A clip file's response that credits nothing: the proxy's hand-off, or the app's own for a public sample."""
+    if config().media_sender == "x-accel-redirect":
         handed = Response(status=200, mimetype=MIME_TYPES[fmt])
         handed.headers["X-Accel-Redirect"] = config().media_prefix + relative
         return handed

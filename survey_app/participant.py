@@ -10,6 +10,7 @@ import hashlib
 import hmac
 import secrets
 from datetime import timedelta
+from pathlib import Path
 from typing import Any
 
 from flask import Blueprint, current_app, g, redirect, render_template, request, session, url_for
@@ -17,17 +18,37 @@ from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
 from contracts.manifest import MIME_TYPES
-from survey_app import attention, store, throttle
-from survey_app.context import begin_write, config, current_participant, db, manifest, now, study, study_id
+from survey_app import attention, mturk, store, texts, throttle
+from survey_app.context import (
+    begin_write,
+    config,
+    consent_text,
+    current_participant,
+    db,
+    design,
+    manifest,
+    now,
+    preview_token,
+    study,
+    study_id,
+)
 from survey_app.device import device_class, parse_user_agent
-from survey_app.inputs import ConsentForm, EntryQuery, FormInput, MediaPath, Rejected, ScreenForm, accepts
-from survey_app.media import send_clip
+from survey_app.inputs import (
+    ConsentForm,
+    EntryQuery,
+    FormInput,
+    MediaPath,
+    Rejected,
+    SamplePath,
+    ScreenForm,
+    accepts,
+)
+from survey_app.media import send_clip, send_uncounted
 from survey_app.models import Assignment, Participant
 from survey_app.store import PRACTICE_INDEX, Identity
 
 bp = Blueprint("participant", __name__)
 
-MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
 LINK_NEEDED = (
     "Please open the study from your recruiting platform's link; if you had started, you continue where you left off."
 )
@@ -40,7 +61,9 @@ def identity_from_args(args: EntryQuery) -> Identity | None:
             raise Rejected("invalid", "the link's STUDY_ID is missing; please use the link from the study page")
         return Identity("prolific", args.PROLIFIC_PID, args.STUDY_ID, args.SESSION_ID or "")
     if args.workerId is not None:
-        return Identity("mturk", args.workerId, args.hitId or "", args.assignmentId or "")
+        given = args.turkSubmitTo
+        submit_to = "" if given is None else mturk.submit_origin(given, config().mturk_submit_hosts)
+        return Identity("mturk", args.workerId, args.hitId or "", args.assignmentId or "", submit_to)
     if args.STUDY_ID or args.SESSION_ID or args.hitId or args.assignmentId:
         raise Rejected(
             "invalid",
@@ -72,7 +95,6 @@ SCREENED_OUT = {
     "tablet": "This study needs a computer with a mouse or trackpad; it cannot be done on a tablet.",
     "small-screen": "Your screen or window is too small to show the three robots side by side at full size.",
 }
-ANSWER_OVERHEAD_S = 15.0  # time per video besides watching it, for the participant's "time left"
 
 
 def ending_of(participant: Participant) -> str | None:
@@ -86,8 +108,12 @@ def ending_of(participant: Participant) -> str | None:
 
 
 def next_step(participant: Participant | None) -> str:
+    """The page this browser belongs on: entry, then the screen check, consent, instructions, trials, an ending."""
     if participant is None:
-        return url_for(".consent") if "pending" in session else url_for(".entry")
+        pending = session.get("pending")
+        if pending is None:
+            return url_for(".entry")
+        return url_for(".consent") if "screen" in pending else url_for(".screen")
     ending = ending_of(participant)
     if ending is not None:
         return url_for(f".ending_{ending}")
@@ -113,12 +139,22 @@ def _elsewhere(participant: Participant | None) -> Response | None:
 @accepts(query=EntryQuery)
 def entry() -> Any:
     args: EntryQuery = g.inputs
-    if args.assignmentId == MTURK_PREVIEW:
-        return _page(200, "Preview", "Please accept the HIT to take part in the study.")
+    ignored = sorted(set(request.args) - set(EntryQuery.model_fields))
+    if ignored:  # names only: a value may be anything
+        current_app.logger.info("entry link parameters ignored: %s", ", ".join(name[:40] for name in ignored[:10]))
+    if args.workerId is not None or args.assignmentId == mturk.PREVIEW_ASSIGNMENT:
+        g.frame_ancestors = mturk.FRAME_ANCESTORS  # MTurk shows the HIT in an iframe on its worker site
+    if args.assignmentId == mturk.PREVIEW_ASSIGNMENT:
+        return preview()
+    if args.preview is not None:
+        return pilot_entry(args.preview)
     try:
         identity = identity_from_args(args)
     except Rejected as err:
         return _page(400, "Invalid study link", err.message)
+    if identity is not None and identity.platform == "mturk" and request.headers.get("Sec-Fetch-Dest") == "iframe":
+        # a cookie in MTurk's iframe is a third-party cookie, which browsers drop: the study runs in its own tab
+        return render_template("mturk_frame.html", link=request.full_path, description=consent_text()[0])
     if identity is None:
         if current_participant() is not None or "pending" in session:
             return redirect(next_step(current_participant()))
@@ -131,7 +167,7 @@ def entry() -> Any:
     if existing is None:
         session.pop("participant", None)
         session["pending"] = identity.__dict__
-        return redirect(url_for(".consent"))
+        return redirect(url_for(".screen"))
     if existing.platform_study_id != identity.platform_study_id:
         session.pop("participant", None)
         return _page(
@@ -139,8 +175,37 @@ def entry() -> Any:
         )
     if existing.completed_at is not None:
         return _page(403, "Already completed", "You have already completed this study. Thank you for taking part!")
+    if identity.submit_to and existing.submit_to != identity.submit_to:
+        begin_write()
+        existing.submit_to = identity.submit_to
+        db().commit()
     session["participant"] = existing.id  # recovered by platform id + study id, whatever happened to the old cookie
     return redirect(next_step(existing))
+
+
+def pilot_entry(token: str) -> Any:
+    """The researcher's preview link: each use starts a fresh pilot run of the whole study."""
+    if not hmac.compare_digest(token, preview_token()):
+        return _page(
+            403, "Preview link not valid", "This link is not valid; the admin dashboard shows the current one."
+        )
+    session.pop("participant", None)  # an admin login in this browser stays
+    session.permanent = True
+    session["pending"] = Identity(store.PILOT, f"pilot-{secrets.token_hex(8)}").__dict__
+    return redirect(url_for(".screen"))
+
+
+def preview() -> str:
+    """MTurk's preview of the HIT before a worker accepts it: what the task is and a sample clip; nothing stored."""
+    sample = manifest().practice
+    formats = [source.format for source in sample.sources] or ["webm"]
+    return render_template(
+        "preview.html",
+        description=consent_text()[0],
+        sources=[(url_for(".sample", fmt=fmt), MIME_TYPES[fmt]) for fmt in formats],
+        width=sample.width,
+        height=sample.height,
+    )
 
 
 def address_scope() -> str:
@@ -150,31 +215,43 @@ def address_scope() -> str:
     return f"entry:{digest[:32]}"
 
 
-@bp.route("/consent", methods=["GET", "POST"])
-@accepts(form=ConsentForm)
-def consent() -> Any:
-    pending = session.get("pending")
-    if pending is None:
-        return redirect(next_step(current_participant()))
-    if request.method != "POST":
-        return render_template("consent.html", consent_text=study().survey.consent_text)
-    form: ConsentForm = g.form
-    identity = Identity(**pending)
+def add_participant(identity: Identity, consent: str) -> Participant:
+    """A new participant row, within the per-address entry limit; one made in another tab a moment ago is reused."""
     settings = study().survey
     try:
         if settings.entry_limit_per_address and not config().demo:
             window = timedelta(minutes=settings.entry_limit_window_min)
             throttle.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
-        participant = store.add_participant(
-            db(), study_id(), identity, "given" if form.consent == "accept" else "declined"
-        )
-        db().commit()
-    except IntegrityError:  # the same person consented in another tab a moment ago
+        participant = store.add_participant(db(), study_id(), identity, consent, shown=consent_text()[1])
+        db().flush()
+    except IntegrityError:  # the same person went on in another tab a moment ago
         db().rollback()
         found = store.find_participant(db(), study_id(), identity)
         if found is None:
             raise
         participant = found
+    return participant
+
+
+@bp.route("/consent", methods=["GET", "POST"])
+@accepts(form=ConsentForm)
+def consent() -> Any:
+    """After the screen check: nobody is asked to consent who would be screened out."""
+    pending = session.get("pending")
+    if pending is None or "screen" not in pending:
+        return redirect(next_step(current_participant()))
+    if request.method != "POST":
+        return render_template("consent.html", consent_text=consent_text()[0])
+    form: ConsentForm = g.form
+    screened = store.Screen(**pending["screen"])
+    identity = Identity(**{key: value for key, value in pending.items() if key != "screen"})
+    given = form.consent == "accept"
+    participant = add_participant(identity, "given" if given else "declined")
+    if given and participant.assigned_at is None and participant.ended_at is None:
+        store.record_screen(participant, screened)
+        settings = study().survey
+        store.assign(db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min))
+    db().commit()
     session.pop("pending")
     session["participant"] = participant.id
     return redirect(next_step(participant))
@@ -193,8 +270,19 @@ def ending() -> Any:
     if name == "screened_out":
         message = SCREENED_OUT.get((participant.ended_reason or "").partition(":")[2], message)
     settings = getattr(study().survey.endings, name)
+    submit = ""
+    if participant.platform == "mturk" and participant.submit_to and participant.platform_session_id:
+        submit = mturk.submit_url(participant.submit_to)
+        g.form_action = participant.submit_to
     return render_template(
-        "ending.html", title=title, message=message, code=settings.code, url=settings.target(), ending=name
+        "ending.html",
+        title=title,
+        message=message,
+        code=settings.code,
+        url="" if submit else settings.target(),
+        ending=name,
+        submit=submit,
+        assignment_id=participant.platform_session_id,
     )
 
 
@@ -213,10 +301,11 @@ def required_screen() -> tuple[int, int]:
 @bp.route("/screen", methods=["GET", "POST"])
 @accepts(form=ScreenForm)
 def screen() -> Any:
+    """Device, pointer and window size, before consent; a participant from before consent-last is checked here too."""
     participant = current_participant()
+    pending = session.get("pending")
     if (elsewhere := _elsewhere(participant)) is not None:
         return elsewhere
-    assert participant is not None
     need_w, need_h = required_screen()
     if request.method != "POST":
         return render_template("screen.html", need_w=need_w, need_h=need_h)
@@ -225,17 +314,40 @@ def screen() -> Any:
     coarse = form.pointer == "coarse"
     found = parse_user_agent(agent)
     kind = device_class(agent, coarse)
-    pointer = None if form.pointer is None else coarse
-    store.record_screen(db(), participant, form.width, form.height, found.browser, kind, found.os, pointer)
+    screened = store.Screen(
+        form.width, form.height, found.browser, kind, found.os, None if form.pointer is None else coarse
+    )
     settings = study().survey
     if (kind == "mobile" and not settings.allow_mobile) or (kind == "tablet" and not settings.allow_tablet):
-        store.end(participant, f"screened-out:{kind}")
-        db().commit()
-        return redirect(next_step(participant))
+        return screened_out(participant, pending, screened, kind)
     if form.width < need_w or form.height < need_h:
-        db().commit()
+        if pending is not None:
+            session["pending"] = {**pending, "tried": screened.__dict__}  # kept for "Leave the study" only
         return render_template("too_small.html", width=form.width, height=form.height, need_w=need_w, need_h=need_h)
+    if participant is None:
+        assert pending is not None  # _elsewhere sends a browser without either to the entry
+        session["pending"] = {key: value for key, value in pending.items() if key != "tried"} | {
+            "screen": screened.__dict__
+        }
+        return redirect(next_step(None))
+    store.record_screen(participant, screened)
     store.assign(db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min))
+    db().commit()
+    return redirect(next_step(participant))
+
+
+def screened_out(
+    participant: Participant | None, pending: dict[str, Any] | None, screened: store.Screen, kind: str
+) -> Response:
+    """End with the screened-out code; someone screened out before consent is stored with consent not asked."""
+    if participant is None:
+        assert pending is not None
+        identity = Identity(**{key: value for key, value in pending.items() if key not in ("screen", "tried")})
+        participant = add_participant(identity, store.CONSENT_NOT_ASKED)
+        session.pop("pending")
+        session["participant"] = participant.id
+    store.record_screen(participant, screened)
+    store.end(participant, f"screened-out:{kind}")
     db().commit()
     return redirect(next_step(participant))
 
@@ -245,7 +357,10 @@ def screen() -> Any:
 def leave_small_screen() -> Any:
     """A participant who cannot make the window large enough leaves with the screened-out code."""
     participant = current_participant()
-    if participant is not None and participant.assigned_at is None and participant.screen_width is not None:
+    pending = session.get("pending")
+    if participant is None and pending is not None and "tried" in pending:
+        return screened_out(None, pending, store.Screen(**pending["tried"]), "small-screen")
+    if participant is not None and participant.assigned_at is None and participant.ended_at is None:
         store.end(participant, "screened-out:small-screen")
         db().commit()
     return redirect(next_step(participant))
@@ -264,6 +379,7 @@ def instructions() -> Any:
         "instructions.html",
         trials=store.trial_count(db(), participant.id),
         checks=checks,
+        minutes=design().minutes,
         practice_sources=media_sources(upcoming[0]),  # fetched while the instructions are read
     )
 
@@ -310,7 +426,7 @@ def trial() -> Any:
     settings = study().survey
     check = assignment.expected_answer
     trap = assignment.stimulus.attention_panel is not None
-    left_s = sum(a.stimulus.duration_s + ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
+    left_s = sum(a.stimulus.duration_s + texts.ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
     return render_template(
         "trial.html",
         assignment=assignment,
@@ -326,7 +442,18 @@ def trial() -> Any:
         reason_max=settings.reason_max_chars,
         max_failures=settings.max_playback_failures,
         max_stall_s=settings.max_stall_s,
+        need_w=required_screen()[0],
+        need_h=required_screen()[1],
+        width=clip_size(assignment.stimulus.clip_id)[0],
+        height=clip_size(assignment.stimulus.clip_id)[1],
     )
+
+
+def clip_size(clip_id: str) -> tuple[int, int]:
+    """A clip's native width and height (an instructed attention item shows the practice clip)."""
+    shown = manifest()
+    found = next((clip for clip in (*shown.clips, *shown.attention) if clip.clip_id == clip_id), shown.practice)
+    return found.width, found.height
 
 
 @bp.get("/media/<token>.<fmt>")
@@ -347,11 +474,32 @@ def media(token: str, fmt: str) -> Any:
     if fmt not in files:
         raise Rejected("unknown", f"this video has no {fmt} file")
     relative = files[fmt]["file"]
+    return private(send_clip(assignment, fmt, clip_path(relative), relative))
+
+
+def clip_path(relative: str) -> Path:
+    """A clip file of the stimuli folder, absolute; a missing one is logged and answered 410."""
     path = (config().stimuli_dir / relative).absolute()  # send_file would resolve a relative path against the package
     if not path.is_file():
         current_app.logger.error("clip file missing: %s (the manifest's stimuli folder changed under the server)", path)
         raise Rejected("gone", "this video is missing on the server; please tell the researchers")
-    response = send_clip(assignment, fmt, path, relative)
+    return path
+
+
+def private(response: Response) -> Response:
+    """A clip's response may be cached by the participant's browser only, never by a shared cache."""
     response.cache_control.public = False
     response.cache_control.private = True
     return response
+
+
+@bp.get("/sample.<fmt>")
+@accepts(path=SamplePath)
+def sample(fmt: str) -> Any:
+    """The practice clip for MTurk's preview: public, counted nowhere."""
+    practice = manifest().practice
+    sources = {source.format: source.path for source in practice.sources} or {"webm": practice.path}
+    if fmt not in sources:
+        raise Rejected("unknown", f"the sample video has no {fmt} file")
+    relative = sources[fmt].resolve().relative_to(config().stimuli_dir.resolve()).as_posix()
+    return private(send_uncounted(fmt, clip_path(relative), relative))

@@ -37,7 +37,7 @@ STATUSES = (
 CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
     "responses": {
         "participant_id": ("str", "the platform's participant id (generated `anon-…` for anonymous visitors)"),
-        "platform": ("str", "prolific, mturk or anonymous"),
+        "platform": ("str", "prolific, mturk, anonymous or pilot (the researcher's preview runs, only with --pilots)"),
         "clip_id": ("str", "the manifest's clip id"),
         "gait": ("str", "the clip's gait"),
         "triad": ("str", "gait:a+b, the pair of non-baseline strategies shown with the baseline"),
@@ -62,10 +62,11 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "failed_attention_checks": ("int", "attention checks the participant failed"),
         "session_id": ("str", "the platform's session id (Prolific SESSION_ID, MTurk assignmentId)"),
         "device_class": ("str", "desktop, tablet or mobile"),
+        "consent_sha256": ("str", "SHA-256 of the exact consent text the participant was shown (the consents table)"),
     },
     "participants": {
         "participant_id": ("str", "the platform's participant id"),
-        "platform": ("str", "prolific, mturk or anonymous"),
+        "platform": ("str", "prolific, mturk, anonymous or pilot (the researcher's preview runs, only with --pilots)"),
         "platform_study_id": ("str", "Prolific STUDY_ID or MTurk hitId"),
         "session_id": ("str", "Prolific SESSION_ID or MTurk assignmentId"),
         "status": (
@@ -78,6 +79,8 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "time_taken_s": ("float", "seconds from consent to finishing; empty while in progress"),
         "answered": ("int", "counted trials answered (not practice, not attention checks)"),
         "trials": ("int", "counted trials assigned"),
+        "videos_answered": ("int", "videos answered, attention checks included (the page then shows video N+1)"),
+        "videos": ("int", "videos in the sequence, attention checks included: the page's M"),
         "attention_checks": ("int", "attention checks answered"),
         "failed_attention_checks": ("int", "attention checks failed"),
         "excluded": ("bool", "an [exclusion] rule applies"),
@@ -89,6 +92,14 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
         "screen_width": ("int", "window width at the screen check, px"),
         "screen_height": ("int", "window height at the screen check, px"),
         "variant": ("int", "the panel-order variant; empty before assignment"),
+        "consent_version": ("int", "[survey] consent_version of the consent text shown"),
+        "consent_sha256": ("str", "SHA-256 of the exact consent text shown (UTF-8)"),
+    },
+    "consents": {
+        "version": ("int", "[survey] consent_version"),
+        "sha256": ("str", "SHA-256 of the text (UTF-8), as in the participants' consent_sha256"),
+        "text": ("str", "the exact consent text shown, placeholders filled"),
+        "recorded_at": ("str", "ISO 8601 UTC: the server first showed this version"),
     },
     "events": {
         "participant_id": ("str", "the platform's participant id"),
@@ -144,6 +155,7 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
     reasons = participant_exclusions(session, study.exclusion)
     checks = store.attention_results(session)
     trials = store.counted_trials(session)
+    videos = store.counted_trials(session, with_checks=True)
     last_answers = store.last_answers(session)
     rows = []
     for person in store.participants(session):
@@ -166,6 +178,8 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
                 "time_taken_s": (finished - person.created_at).total_seconds() if finished else float("nan"),
                 "answered": trials.get(person.id, (0, 0))[1],
                 "trials": trials.get(person.id, (0, 0))[0],
+                "videos_answered": videos.get(person.id, (0, 0))[1],
+                "videos": videos.get(person.id, (0, 0))[0],
                 "attention_checks": answered,
                 "failed_attention_checks": failed,
                 "excluded": bool(found),
@@ -177,11 +191,18 @@ def participants_frame(session: Session, study: Study, study_id: int) -> pd.Data
                 "screen_width": person.screen_width,
                 "screen_height": person.screen_height,
                 "variant": person.variant,
+                "consent_version": person.consent_version,
+                "consent_sha256": person.consent_sha256 or "",
             }
         )
     return pd.DataFrame(rows, columns=list(CODEBOOK["participants"])).astype(
-        {"screen_width": "Int64", "screen_height": "Int64", "variant": "Int64"}
+        {"screen_width": "Int64", "screen_height": "Int64", "variant": "Int64", "consent_version": "Int64"}
     )
+
+
+def consents_frame(session: Session, study_id: int) -> pd.DataFrame:
+    rows = [(row.version, row.sha256, row.text, _iso(row.created_at)) for row in store.consent_texts(session, study_id)]
+    return pd.DataFrame(rows, columns=list(CODEBOOK["consents"]))
 
 
 def events_frame(session: Session, study_id: int) -> pd.DataFrame:
@@ -231,6 +252,8 @@ def table(
         return codebook_frame()
     if name == "events":
         return events_frame(session, study_id)
+    if name == "consents":
+        return consents_frame(session, study_id)
     if name == "responses":
         assert responses is not None
         return responses

@@ -13,16 +13,18 @@ from collections import Counter
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import func, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
+from spinestudy.errors import SpineStudyError
 from spinestudy.study import AttentionChecks
 from survey_app import attention
 from survey_app.byteranges import covered
 from survey_app.inputs import Answer, Rejected
 from survey_app.models import (
     Assignment,
+    ConsentText,
     Event,
     MediaDelivery,
     Participant,
@@ -30,11 +32,14 @@ from survey_app.models import (
     Stimulus,
     Study,
     TrialResponse,
+    Withdrawal,
     utcnow,
 )
 from survey_app.stimuli import INSTRUCTED
 
 PRACTICE_INDEX = -1
+PILOT = "pilot"  # the platform of the researcher's preview runs: left out of exports and analysis by default
+CONSENT_NOT_ASKED = "not-asked"  # screened out before the consent page: only the screen check's result is kept
 REFUSED_ENDED = "ended-refused"  # logged when the server does not believe an `ended`
 REFUSED_PROBLEM = "problem-refused"  # logged when a technical problem is reported without a real attempt
 RETRY = "retry"  # the participant starts the trial's watching again (a limit reached, a problem not earned)
@@ -87,6 +92,11 @@ class Identity:
     key: str
     platform_study_id: str = ""
     platform_session_id: str = ""
+    submit_to: str = ""  # MTurk's turkSubmitTo, already checked against the allowed hosts
+
+    @property
+    def is_pilot(self) -> bool:
+        return self.platform == PILOT
 
 
 @dataclass(frozen=True)
@@ -115,10 +125,49 @@ def find_participant(session: Session, study_id: int, identity: Identity) -> Par
     )
 
 
+def record_consent_text(session: Session, study_id: int, version: int, text: str, sha256: str) -> None:
+    """Keep the consent text shown under `version`; changing the text of a version someone was shown is refused."""
+    row = session.scalar(select(ConsentText).where(ConsentText.study_id == study_id, ConsentText.version == version))
+    if row is None:
+        session.add(ConsentText(study_id=study_id, version=version, sha256=sha256, text=text))
+        return
+    if row.sha256 == sha256:
+        return
+    shown = session.scalar(
+        select(func.count()).where(Participant.study_id == study_id, Participant.consent_version == version)
+    )
+    if shown:
+        raise SpineStudyError(
+            f"the consent text differs from version {version}, which {shown} participant(s) were shown: "
+            f"to show the new text, set [survey] consent_version = {version + 1} in the study file "
+            "(the old text stays recorded with its version)"
+        )
+    row.sha256, row.text = sha256, text
+
+
+def consent_texts(session: Session, study_id: int) -> list[ConsentText]:
+    return list(
+        session.scalars(select(ConsentText).where(ConsentText.study_id == study_id).order_by(ConsentText.version))
+    )
+
+
+@dataclass(frozen=True)
+class ConsentShown:
+    """Which consent text a participant was shown: its version and the SHA-256 of its exact text."""
+
+    version: int
+    sha256: str
+
+
 def add_participant(
-    session: Session, study_id: int, identity: Identity, consent: str, at: datetime | None = None
+    session: Session,
+    study_id: int,
+    identity: Identity,
+    consent: str,
+    at: datetime | None = None,
+    shown: ConsentShown | None = None,
 ) -> Participant:
-    """Record consent given or declined; a declined participant gets nothing else stored."""
+    """Record consent given or declined, and which text; a declined participant gets nothing else stored."""
     participant = Participant(
         created_at=at or utcnow(),
         study_id=study_id,
@@ -126,29 +175,36 @@ def add_participant(
         platform=identity.platform,
         platform_study_id=identity.platform_study_id,
         platform_session_id=identity.platform_session_id,
+        submit_to=identity.submit_to or None,
+        is_pilot=identity.is_pilot,
         consent=consent,
+        consent_version=None if shown is None else shown.version,
+        consent_sha256=None if shown is None else shown.sha256,
     )
     session.add(participant)
     session.flush()
     return participant
 
 
-def record_screen(
-    session: Session,
-    participant: Participant,
-    width: int,
-    height: int,
-    browser: str,
-    device: str,
-    os: str | None = None,
-    pointer_coarse: bool | None = None,
-) -> None:
-    participant.screen_width = width
-    participant.screen_height = height
-    participant.browser = browser
-    participant.device_class = device
-    participant.os = os
-    participant.pointer_coarse = pointer_coarse
+@dataclass(frozen=True)
+class Screen:
+    """What the screen check found: the window, the browser and device class, the page's pointer."""
+
+    width: int
+    height: int
+    browser: str
+    device: str
+    os: str | None = None
+    pointer_coarse: bool | None = None
+
+
+def record_screen(participant: Participant, screen: Screen) -> None:
+    participant.screen_width = screen.width
+    participant.screen_height = screen.height
+    participant.browser = screen.browser
+    participant.device_class = screen.device
+    participant.os = screen.os
+    participant.pointer_coarse = screen.pointer_coarse
 
 
 def end(participant: Participant, reason: str, at: datetime | None = None) -> None:
@@ -663,6 +719,34 @@ def get_setting(session: Session, key: str) -> str | None:
     return None if row is None else row.value
 
 
+def withdraw(session: Session, study_id: int, participant_key: str, via: str, at: datetime | None = None) -> int:
+    """Delete a participant who withdrew, with their answers, reasons, events, deliveries and assignments; keep an audit line.
+
+    The audit line says when, through what and how many answers went, nothing about who. Returns that count.
+    """
+    people = list(
+        session.scalars(
+            select(Participant).where(Participant.study_id == study_id, Participant.participant_key == participant_key)
+        )
+    )
+    if not people:
+        raise SpineStudyError(f"no participant {participant_key!r} in this study (nothing deleted)")
+    ids = [person.id for person in people]
+    assignments = select(Assignment.id).where(Assignment.participant_id.in_(ids))
+    answers = session.scalar(select(func.count()).where(TrialResponse.participant_id.in_(ids))) or 0
+    session.execute(delete(Event).where(Event.assignment_id.in_(assignments)))
+    session.execute(delete(MediaDelivery).where(MediaDelivery.assignment_id.in_(assignments)))
+    session.execute(delete(TrialResponse).where(TrialResponse.participant_id.in_(ids)))
+    session.execute(delete(Assignment).where(Assignment.participant_id.in_(ids)))
+    session.execute(delete(Participant).where(Participant.id.in_(ids)))
+    session.add(Withdrawal(study_id=study_id, via=via, answers_deleted=answers, withdrawn_at=at or utcnow()))
+    return answers
+
+
+def withdrawals(session: Session, study_id: int) -> int:
+    return session.scalar(select(func.count()).where(Withdrawal.study_id == study_id)) or 0
+
+
 def put_setting(session: Session, key: str, value: str) -> None:
     row = session.get(Setting, key)
     if row is None:
@@ -672,9 +756,10 @@ def put_setting(session: Session, key: str, value: str) -> None:
 
 
 def trial_records(
-    session: Session, study_id: int | None
+    session: Session, study_id: int | None, pilots: bool = False
 ) -> list[tuple[TrialResponse, Assignment, Stimulus, Participant]]:
-    """Every counted answer of a study (None: of all studies) with what it answered, in a stable order."""
+    """Every counted answer of a study (None: of all studies) with what it answered, in a stable order;
+    the researcher's pilot runs only with `pilots`."""
     query = (
         select(TrialResponse, Assignment, Stimulus, Participant)
         .join(Assignment, TrialResponse.assignment_id == Assignment.id)
@@ -685,22 +770,34 @@ def trial_records(
     )
     if study_id is not None:
         query = query.where(Participant.study_id == study_id)
+    if not pilots:
+        query = query.where(Participant.is_pilot.is_(False))
     rows = session.execute(query)
     return [tuple(row) for row in rows]  # type: ignore[misc]
 
 
-def participants(session: Session) -> list[Participant]:
-    """Participants of every study: a platform id seen in another study (a pilot) is a duplicate."""
-    return list(session.scalars(select(Participant).order_by(Participant.id)))
+def participants(session: Session, pilots: bool = False) -> list[Participant]:
+    """Participants of every study: a platform id seen in another study (a pilot) is a duplicate.
+    The researcher's own preview runs only with `pilots`."""
+    query = select(Participant).order_by(Participant.id)
+    return list(session.scalars(query if pilots else query.where(Participant.is_pilot.is_(False))))
 
 
-def counted_trials(session: Session) -> dict[int, tuple[int, int]]:
-    """(counted trials assigned, answered) per participant id: not the practice, not attention checks."""
+def pilot_runs(session: Session, study_id: int) -> int:
+    return (
+        session.scalar(select(func.count()).where(Participant.study_id == study_id, Participant.is_pilot.is_(True)))
+        or 0
+    )
+
+
+def counted_trials(session: Session, with_checks: bool = False) -> dict[int, tuple[int, int]]:
+    """(counted trials assigned, answered) per participant id: not the practice, not attention checks;
+    `with_checks`: every video of the sequence, as the trial page's "Video N of M" counts them."""
     counted = select(Stimulus.id).where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
     rows = session.execute(
         select(Assignment.participant_id, func.count(Assignment.id), func.count(TrialResponse.id))
         .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
-        .where(Assignment.stimulus_id.in_(counted))
+        .where(Assignment.trial_index >= 0 if with_checks else Assignment.stimulus_id.in_(counted))
         .group_by(Assignment.participant_id)
     )
     return {pid: (assigned, answered) for pid, assigned, answered in rows}

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import click
 import pytest
@@ -95,3 +96,11 @@ cli(sys.argv[1:], prog_name="spinestudy")
     assert proc.returncode == 0, proc.stderr
     lines = {line.split(": ", 1)[1] for line in proc.stderr.splitlines()}
     assert lines == shown | {"sim.run WARNING"}
+def test_docs_lists_and_prints_the_shipped_pages() -> None:
+    listing = CliRunner().invoke(cli, ["docs"])
+    assert listing.exit_code == 0 and "  deploy\n" in listing.output and "  survey\n" in listing.output
+    page = CliRunner().invoke(cli, ["docs", "deploy"])
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    assert page.exit_code == 0 and page.output == (docs / "deploy.md").read_text(encoding="utf-8")
+    unknown = CliRunner().invoke(cli, ["docs", "nope"])
+    assert unknown.exit_code == 1 and unknown.output.startswith("Error: no documentation page 'nope'; the pages are: ")

@@ -8,6 +8,8 @@
 // to the technical-problem page if the server agrees it delivered the clip and saw the attempt;
 // otherwise, and at any other limit, the page offers "Try again", which watches the trial afresh.
 // Once this clip's end is accepted the next trial's clip is fetched into the browser's cache.
+// The screen check keeps running: a window that becomes smaller than the study needs pauses the
+// video and locks the answers until it is large enough again.
 "use strict";
 (function () {
   const root = document.getElementById("trial");
@@ -33,6 +35,11 @@
   let unlocked = false;
   let confirmSame = false;
   let events = Promise.resolve();
+  const smallNotice = document.getElementById("too-small");
+  const firstQuestion = form.querySelector("fieldset");
+  const needWidth = Number(root.dataset.needW);
+  const needHeight = Number(root.dataset.needH);
+  let tooSmall = false;
 
   const MAX_SERVER_ERRORS = 4;  // 5xx other than 503 in a row before giving up
   const MAX_RETRY_MS = 120000;  // network failures and 503 are retried this long
@@ -176,11 +183,28 @@
     });
   }
 
+  function checkWindow() {
+    const small = window.innerWidth < needWidth || window.innerHeight < needHeight;
+    if (small === tooSmall) return;
+    tooSmall = small;
+    smallNotice.hidden = !small;
+    if (small) {
+      video.pause();
+      setEnabled(false);
+    } else if (unlocked) {
+      setEnabled(true);
+    }
+    playButton.disabled = small || !video.paused;
+  }
+  window.addEventListener("resize", checkWindow);
+
   playButton.addEventListener("click", () => {
+    if (tooSmall) return;
     if (stuckSince === null) stuckSince = Date.now();  // until it plays, it is stuck
     video.play().catch(() => {});  // a failure arrives as an error event
   });
   video.addEventListener("play", () => {
+    if (document.activeElement === playButton) firstQuestion.focus();  // a disabled button would drop the focus
     playButton.disabled = true;
     sendEvent("play");
   });
@@ -206,7 +230,7 @@
   });
   video.addEventListener("pause", () => {
     if (video.ended) return;
-    playButton.disabled = false;  // paused by the browser or a background tab: let the participant resume
+    playButton.disabled = tooSmall;  // paused by the browser or a background tab: let the participant resume
     sendEvent("pause");
   });
   video.addEventListener("timeupdate", () => {
@@ -225,7 +249,10 @@
     const result = await sendEvent("ended");
     if (result.status === 200) {
       unlocked = true;
-      setEnabled(true);
+      setEnabled(!tooSmall);
+      if (!tooSmall && (firstQuestion.contains(document.activeElement) || document.activeElement === document.body)) {
+        firstQuestion.querySelector("input").focus();  // keyboard users answer from here
+      }
       document.getElementById("watch-hint").hidden = true;
       warning.hidden = true;
       if (nextClip) window.preloadClip(nextClip);  // while this one is answered: the next page plays it from the cache
@@ -244,7 +271,7 @@
 
   video.addEventListener("ended", () => {
     playButton.textContent = "Replay";
-    playButton.disabled = false;
+    playButton.disabled = tooSmall;
     furthest = video.duration;
     if (unlocked) return;
     stuckSince = null;
@@ -259,6 +286,7 @@
 
   form.addEventListener("submit", async (submitEvent) => {
     submitEvent.preventDefault();
+    if (tooSmall) return;
     const data = new FormData(form);
     const body = {
       clip_id: clipId,
@@ -293,4 +321,5 @@
       document.getElementById("submit").textContent = "Yes, submit anyway";
     }
   });
+  checkWindow();
 })();

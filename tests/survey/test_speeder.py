@@ -38,7 +38,9 @@ def _take_part(app: Flask, key: str, watched: float, start: datetime) -> None:
             clip = assignment.stimulus
             store.stamp_started(session, assignment.id, at=clock)
             size = files.get(clip.clip_id, manifest.practice.path).stat().st_size
-            store.record_media(session, assignment.id, size, size, at=clock)  # the browser downloads the clip
+            fmt = next(iter(clip.media()))  # the browser downloads the whole clip file
+            delivery = store.open_delivery(session, assignment.id, fmt, size, 0, "app", at=clock)
+            store.close_delivery(session, delivery, size, at=clock)
             clock += timedelta(seconds=PAGE_LOAD_S)
             store.record_event(session, person, clip.clip_id, "play", 0.0, watch, at=clock)
             clock += timedelta(seconds=watched * clip.duration_s)
