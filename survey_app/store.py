@@ -720,7 +720,7 @@ def get_setting(session: Session, key: str) -> str | None:
 
 
 def withdraw(session: Session, study_id: int, participant_key: str, via: str, at: datetime | None = None) -> int:
-    """Delete a participant who withdrew, with their answers, reasons, events, deliveries and assignments; keep an audit line.
+    """Delete a withdrawn participant: answers, reasons, events, deliveries, assignments; keep an audit line.
 
     The audit line says when, through what and how many answers went, nothing about who. Returns that count.
     """

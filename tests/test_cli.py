@@ -96,6 +96,8 @@ cli(sys.argv[1:], prog_name="spinestudy")
     assert proc.returncode == 0, proc.stderr
     lines = {line.split(": ", 1)[1] for line in proc.stderr.splitlines()}
     assert lines == shown | {"sim.run WARNING"}
+
+
 def test_docs_lists_and_prints_the_shipped_pages() -> None:
     listing = CliRunner().invoke(cli, ["docs"])
     assert listing.exit_code == 0 and "  deploy\n" in listing.output and "  survey\n" in listing.output

@@ -285,7 +285,7 @@ class Server:
         env: dict[str, str] | None = None,
     ) -> None:
         self.config = config
-        self.env = env or {}  # more environment for the workers: the deployment's (docs/deploy.md), SPINESTUDY_CLOCK_SKEW_S
+        self.env = env or {}  # more environment for the workers (docs/deploy.md's, SPINESTUDY_CLOCK_SKEW_S)
         self.workers = workers
         self.threads = threads
         self.access_log = access_log  # "<method> <path> <status> <seconds>" per request
