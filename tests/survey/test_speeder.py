@@ -32,7 +32,7 @@ def _take_part(app: Flask, key: str, watched: float, start: datetime) -> None:
     clock, trial = start, 0
     with ext["sessions"]() as session:
         person = store.add_participant(session, ext["study_id"], Identity("prolific", key, "s", "x"), "given", clock)
-        store.record_screen(session, person, 1280, 800, "test", "desktop")
+        store.record_screen(person, store.Screen(1280, 800, "test", "desktop"))
         store.assign(session, person, settings.attention, timedelta(minutes=settings.abandon_after_min), at=clock)
         while (assignment := store.current_assignment(session, person.id)) is not None:
             clip = assignment.stimulus
