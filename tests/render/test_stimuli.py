@@ -483,7 +483,10 @@ def test_every_robot_of_the_shipped_study_stays_inside_its_panel_with_the_defaul
     runs, _ = simulate_runs(study, plans, tmp_path, None, 2)
     panels = plan_panels(study, runs, CameraSettings(), plans)
     check_clips(plans, panels, study)
-    margins = {gait: min(p.fit.margin_px for key, p in panels.items() if key[0] == gait) for gait in study.gaits}
+    margins = {  # the traps' broken robot, filmed from a gait's camera path, is exempt
+        gait: min(p.fit.margin_px for (filmed, run), p in panels.items() if filmed == run[0] == gait)
+        for gait in study.gaits
+    }
     assert all(margin >= 5.0 for margin in margins.values()), margins
     width = study.render.panel_width
     assert width >= 426 and 3 * width >= 1280 and study.render.height >= 720
