@@ -40,8 +40,8 @@ REFUSED_PROBLEM = "problem-refused"  # logged when a technical problem is report
 RETRY = "retry"  # the participant starts the trial's watching again (a limit reached, a problem not earned)
 ERRORS = ("error",)
 STALLS = ("stalled", "waiting")
-IN_FLIGHT = timedelta(seconds=10)  # a response opened this recently and still sending may yet complete the clip
-IN_FLIGHT_WAIT_S = 0.25  # how long a page waits for such a response before asking again
+IN_FLIGHT = timedelta(seconds=5)  # a response opened this recently and still sending may yet complete the clip
+IN_FLIGHT_WAIT_S = 1.0  # how long a page waits for such a response before asking again (a few asks at most)
 
 
 def database_now(session: Session) -> datetime:
