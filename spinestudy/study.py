@@ -30,10 +30,10 @@ class GaitCommand(ConfigModel):
 
 
 class RenderSettings(ConfigModel):
-    width: Int = Field(1280, gt=0)
-    height: Int = Field(720, gt=0)
+    width: Int = Field(960, gt=0)
+    height: Int = Field(540, gt=0)
     fps: Int = Field(30, gt=0)
-    panel_width: Int = Field(428, ge=0)  # central crop per panel; 0 keeps the full width
+    panel_width: Int = Field(300, ge=0)  # central crop per panel; 0 keeps the full width
     robot_look: Literal["meshes", "boxes"] = "meshes"  # ESTER's visual meshes, or the collision boxes
     supersample: Int = Field(2, ge=1, le=4)  # anti-aliasing of the robot: samples per pixel side; 1 turns it off
     formats: tuple[Literal["webm", "mp4"], ...] = ("mp4",)  # files written per clip; the first is `file`

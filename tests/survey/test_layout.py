@@ -11,10 +11,12 @@ from __future__ import annotations
 import os
 import shutil
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from playwright.sync_api import Browser, Page, expect
 
+from spinestudy.study import load_study
 from survey_app import credentials
 from survey_app.config import SurveyConfig
 from survey_app.db import make_engine, session_factory
@@ -34,7 +36,13 @@ __all__ = ["browser"]  # the module's Chromium, shared with test_browser
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 ADMIN_PASSWORD = "correct horse battery"
-REAL_PANEL = (256, 480)  # data/study.toml: panel_width 256 of a 640 x 480 render
+SHIPPED = load_study(Path(__file__).resolve().parents[2] / "data" / "study.toml")
+REAL_PANEL = (SHIPPED.render.panel_width, SHIPPED.render.height)  # one robot of the shipped study's triads
+# the smallest window the screen check lets through: the study's floor, or the whole triad if larger
+SMALLEST = (
+    max(SHIPPED.survey.min_screen_width_px, 3 * REAL_PANEL[0]),
+    max(SHIPPED.survey.min_screen_height_px, REAL_PANEL[1]),
+)
 ON_SCREEN = ["#clip", "#q-most_natural", "#q-least_natural", "#q-interact", "#reason", "#submit", "#play"]
 # an instructed attention check first: its instruction is the most a trial page shows
 LAYOUT_STUDY = STUDY_TOML.replace("count = 0  # test_watching", 'count = 1\npositions = [0]\nkind = "instructed"  #')
@@ -118,7 +126,7 @@ def test_the_trial_fits_the_window_without_scrolling(survey: str, browser: Brows
 
 
 def test_on_the_smallest_screen_the_check_passes_the_video_keeps_its_size(survey: str, browser: Browser) -> None:
-    page = open_trial(browser, survey, 800, 600, "layout-smallest")
+    page = open_trial(browser, survey, *SMALLEST, "layout-smallest")
     assert_native(page)
     page.context.close()
 
