@@ -309,7 +309,7 @@ def test_a_signal_stops_the_serving_survey_cleanly(demo: Demo, tmp_path: Path, s
         entry = httpx.get(
             f"{base}/", params={"PROLIFIC_PID": "p1", "STUDY_ID": "s", "SESSION_ID": "x"}, follow_redirects=True
         )
-        assert entry.status_code == 200 and "consent" in entry.url.path
+        assert entry.status_code == 200 and "screen" in entry.url.path  # the screen check comes before consent
     finally:
         code, out, err = server.stop(sig)
     assert code == 0, err[-3000:]

@@ -50,7 +50,7 @@ def test_a_camera_file_moves_the_view(run_dir, tmp_path) -> None:
     ("arguments", "message"),
     [
         (["{empty}"], "is not a run directory: meta.json is missing"),
-        (["{run}", "--width", "321"], "video size 321x720 must be even"),
+        (["{run}", "--width", "321"], "video size 321x540 must be even"),
         (["{run}", "--camera", "{missing}"], "cannot read camera file"),
         (["{run}", "--fps", "0"], "Invalid value for '--fps'"),
     ],

@@ -489,7 +489,8 @@ def test_every_robot_of_the_shipped_study_stays_inside_its_panel_with_the_defaul
     }
     assert all(margin >= 5.0 for margin in margins.values()), margins
     width = study.render.panel_width
-    assert width >= 426 and 3 * width >= 1280 and study.render.height >= 720
+    # the largest triad the trial page shows at its native size on a 1280x720 window (docs/render.md)
+    assert 3 * width >= 900 and study.render.height >= 540
     for (_, run), panel in panels.items():
         if run[0] != "limp":  # the traps' broken robot lies where it fell while the camera moves on
             low, median, high = panel.legibility.length_px
