@@ -427,6 +427,8 @@ def trial() -> Any:
     check = assignment.expected_answer
     trap = assignment.stimulus.attention_panel is not None
     left_s = sum(a.stimulus.duration_s + texts.ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
+    need_w, need_h = required_screen()
+    width, height = clip_size(assignment.stimulus.clip_id)
     return render_template(
         "trial.html",
         assignment=assignment,
@@ -442,10 +444,10 @@ def trial() -> Any:
         reason_max=settings.reason_max_chars,
         max_failures=settings.max_playback_failures,
         max_stall_s=settings.max_stall_s,
-        need_w=required_screen()[0],
-        need_h=required_screen()[1],
-        width=clip_size(assignment.stimulus.clip_id)[0],
-        height=clip_size(assignment.stimulus.clip_id)[1],
+        need_w=need_w,
+        need_h=need_h,
+        width=width,
+        height=height,
     )
 
 
