@@ -17,7 +17,10 @@ from spinestudy.study import Study
 def score_bars(scores: pd.DataFrame, metric: str, label: str, bounds: tuple[float, float] | None = None) -> Figure:
     """One panel per gait (and all gaits): a metric per strategy with its 95% CI, every panel on one x range
     (`bounds`, the scale's range, if given; else the span of every value and interval) so bars compare across
-    panels."""
+    panels.
+
+    Each interval is drawn from its own bounds, not as an error about the bar: a percentile bootstrap interval
+    of a few participants need not contain the point estimate. A missing bound draws nothing."""
     rows = scores[scores["metric"] == metric]
     gaits = list(dict.fromkeys(rows["gait"]))
     fig = Figure(figsize=(3.2 * len(gaits), 3.6), layout="constrained")
@@ -26,9 +29,10 @@ def score_bars(scores: pd.DataFrame, metric: str, label: str, bounds: tuple[floa
     for ax, gait in zip(axes, gaits, strict=True):
         part = rows[rows["gait"] == gait]
         y = np.arange(len(part))
-        err = np.vstack([part["value"] - part["ci_low"], part["ci_high"] - part["value"]])
         colours = ["tab:green" if v > 0 else "tab:red" for v in part["value"]]
-        ax.barh(y, part["value"], xerr=np.nan_to_num(err), color=colours, alpha=0.8, capsize=3)
+        ax.barh(y, part["value"], color=colours, alpha=0.8)
+        ax.hlines(y, part["ci_low"], part["ci_high"], color="black", lw=1.2)
+        ax.vlines(np.r_[part["ci_low"], part["ci_high"]], np.r_[y, y] - 0.15, np.r_[y, y] + 0.15, color="black", lw=1.2)
         ax.set_yticks(y, part["strategy"])
         ax.axvline(0, color="black", lw=0.8)
         ax.set_title(gait)

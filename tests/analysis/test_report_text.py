@@ -105,6 +105,24 @@ def test_score_plots_share_one_x_range(small: Results) -> None:
             assert ranges == {bounds}
 
 
+def test_an_interval_that_excludes_its_estimate_is_drawn_at_its_own_bounds() -> None:
+    scores = pd.DataFrame(
+        {
+            "gait": "walk",
+            "strategy": ["foot", "stiff", "time"],
+            "metric": "pl_utility",
+            "value": [0.9, -0.2, 0.1],
+            "ci_low": [0.1, -0.6, np.nan],
+            "ci_high": [0.7, 0.3, np.nan],  # foot's point estimate lies above its percentile interval
+        }
+    )
+    fig = plots.score_bars(scores, "pl_utility", "utility")
+    (ax,) = fig.axes
+    segments = [s for c in ax.collections for s in c.get_segments() if len(s) and np.ptp(s[:, 1]) == 0]
+    spans = sorted((round(s[0, 0], 6), round(s[1, 0], 6)) for s in segments if np.isfinite(s).all())
+    assert spans == [(-0.6, 0.3), (0.1, 0.7)]
+
+
 @pytest.mark.browser
 def test_the_headline_table_reads_whole_on_a_390_px_phone(report: Path) -> None:
     with sync_playwright() as playwright:
