@@ -8,6 +8,7 @@ saying what is wrong, before any score is computed.
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ import pyarrow.parquet as pq
 
 from analysis.export_schema import cell_error, plain, validate_columns
 from contracts.manifest import Clip, Manifest
-from contracts.responses import FAILED_ATTENTION_CHECKS, RESPONSE_COLUMNS
+from contracts.responses import FAILED_ATTENTION_CHECKS, RESPONSE_COLUMNS, WITHDRAWN, csv_sidecar
 from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
 
@@ -48,7 +49,23 @@ def read_responses(path: Path) -> pd.DataFrame:
     if len(duplicated):
         raise SpineStudyError(f"{path}: the header names column {duplicated[0]} more than once")
     frame.attrs["source"] = str(path)
+    if suffix == ".csv" and csv_sidecar(path).is_file():
+        frame.attrs.update(_sidecar(csv_sidecar(path)))
     return frame
+
+
+def _sidecar(path: Path) -> dict[str, int]:
+    """The CSV export's sidecar: the number of participants who withdrew, a whole number ≥ 0 if given."""
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise SpineStudyError(f"{path}: cannot read the export's sidecar: {str(err).splitlines()[0]}") from None
+    if not isinstance(meta, dict):
+        raise SpineStudyError(f'{path}: the export\'s sidecar must be a JSON object such as {{"withdrawn": 0}}')
+    count = meta.get(WITHDRAWN, 0)
+    if type(count) is not int or count < 0:
+        raise SpineStudyError(f"{path}: {WITHDRAWN} must be a whole number of participants ≥ 0, not {count!r}")
+    return {WITHDRAWN: count} if WITHDRAWN in meta else {}
 
 
 def _read_csv(path: Path) -> pd.DataFrame:

@@ -7,6 +7,8 @@ older exports without them still load (a missing `failed_attention_checks` count
 
 from __future__ import annotations
 
+from pathlib import Path
+
 RESPONSE_COLUMNS: tuple[str, ...] = (
     "participant_id",
     "platform",
@@ -37,6 +39,14 @@ FIELDING_COLUMNS: tuple[str, ...] = (FAILED_ATTENTION_CHECKS, "session_id", "dev
 EXPORT_COLUMNS: tuple[str, ...] = (*RESPONSE_COLUMNS, *FIELDING_COLUMNS)  # what `spinestudy survey export` writes
 # `DataFrame.attrs` key: participants of the study who withdrew (their rows are deleted), when the export knows it
 WITHDRAWN = "withdrawn"
+
+
+def csv_sidecar(path: Path) -> Path:
+    """The JSON file beside a CSV export that carries what a CSV has no place for (`{"withdrawn": N}`);
+    a Parquet export keeps it in the file's own metadata."""
+    return path.with_name(f"{path.name}.meta.json")
+
+
 EXPORT_DTYPES = {
     "trial_index": "int64",
     "variant": "int64",

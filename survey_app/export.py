@@ -5,6 +5,7 @@ Used by `spinestudy survey export`, the admin page and analysis' `--db`.
 
 from __future__ import annotations
 
+import json
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -13,7 +14,7 @@ import pandas as pd
 from sqlalchemy.orm import Session
 
 from contracts.exclusion import ParticipantRow, TrialRow, exclusion_reasons
-from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES, WITHDRAWN
+from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES, WITHDRAWN, csv_sidecar
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.study import ExclusionRules
@@ -72,7 +73,7 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules, pi
         for response, assignment, stimulus, participant in store.trial_records(session, study.id, pilots)
     ]
     frame = pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
-    frame.attrs[WITHDRAWN] = store.withdrawals(session, study.id)  # Parquet keeps it; CSV has no place for it
+    frame.attrs[WITHDRAWN] = store.withdrawals(session, study.id)  # Parquet keeps it; a CSV gets a sidecar
     return frame
 
 
@@ -161,10 +162,13 @@ def check_destination(out: Path) -> None:
 
 
 def write_responses(frame: pd.DataFrame, out: Path) -> None:
-    """CSV or Parquet by the file's suffix, written to a temp file and renamed into place."""
+    """CSV or Parquet by the file's suffix, written to a temp file and renamed into place; a CSV with its
+    sidecar (`csv_sidecar`) holding the withdrawal count, written first so no CSV is ever without it."""
     out = Path(out)
     check_destination(out)
     if out.suffix == ".csv":
+        meta = {WITHDRAWN: int(frame.attrs[WITHDRAWN])} if WITHDRAWN in frame.attrs else {}
+        write_atomic(csv_sidecar(out), lambda temp: temp.write_text(json.dumps(meta) + "\n", encoding="utf-8"))
         write_atomic(out, lambda temp: csv_safe(frame).to_csv(temp, index=False))
     else:
         write_atomic(out, lambda temp: frame.to_parquet(temp, index=False))

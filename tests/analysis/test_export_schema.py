@@ -142,6 +142,28 @@ def test_a_header_naming_a_column_twice_is_refused(frame: pd.DataFrame, tmp_path
         read_responses(path)
 
 
+@pytest.mark.parametrize(
+    ("sidecar", "error"),
+    [
+        ('{"withdrawn": 2}', None),
+        ('{"withdrawn": -1}', r"withdrawn must be a whole number of participants ≥ 0, not -1$"),
+        ('{"withdrawn": 1.5}', r"withdrawn must be a whole number of participants ≥ 0, not 1\.5$"),
+        ("[2]", r"the export's sidecar must be a JSON object"),
+        ("{withdrawn", r"cannot read the export's sidecar: Expecting property name"),
+    ],
+)
+def test_a_csv_export_reads_its_withdrawal_count_from_its_sidecar(
+    frame: pd.DataFrame, tmp_path: Path, sidecar: str, error: str | None
+) -> None:
+    path = _write(frame, tmp_path / "responses.csv")
+    (tmp_path / "responses.csv.meta.json").write_text(sidecar, encoding="utf-8")
+    if error is None:
+        assert read_responses(path).attrs["withdrawn"] == 2
+    else:
+        with pytest.raises(SpineStudyError, match=rf"^{tmp_path}/responses.csv.meta.json: {error}"):
+            read_responses(path)
+
+
 def test_a_csv_row_with_a_cell_missing_is_refused(frame: pd.DataFrame, tmp_path: Path) -> None:
     path = _write(frame, tmp_path / "responses.csv")
     lines = path.read_text(encoding="utf-8").splitlines()

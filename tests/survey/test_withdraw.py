@@ -106,19 +106,21 @@ def test_a_withdrawal_needs_an_admin_session(visitor) -> None:
     assert page.url.path == "/admin/login"
 
 
-def test_a_parquet_export_tells_the_analysis_how_many_withdrew(
-    app: Flask, visitor, db_url: str, stimuli: Path, tmp_path: Path
+@pytest.mark.parametrize("suffix", [".parquet", ".csv"])
+def test_an_export_tells_the_analysis_how_many_withdrew(
+    app: Flask, visitor, db_url: str, stimuli: Path, tmp_path: Path, suffix: str
 ) -> None:
     from analysis.responses import read_responses
     from contracts.responses import WITHDRAWN
 
-    answered(visitor, "withdraws-before-export", "gone")
+    pid = f"withdraws-before-export-{suffix[1:]}"
+    answered(visitor, pid, "gone")
     study = ["--db", db_url, "--study", str(stimuli / "study.toml")]
-    assert CliRunner().invoke(cli, ["survey", "withdraw", "withdraws-before-export", *study]).exit_code == 0
+    assert CliRunner().invoke(cli, ["survey", "withdraw", pid, *study]).exit_code == 0
     with app.extensions["spinestudy"]["read_sessions"]() as session:
         withdrawn = store.withdrawals(session, app.extensions["spinestudy"]["study_id"])
-    out = tmp_path / "responses.parquet"
+    out = tmp_path / f"responses{suffix}"
     done = CliRunner().invoke(cli, ["survey", "export", *study, "--out", str(out)])
     assert done.exit_code == 0 and f"({withdrawn} withdrawn, not included)" in done.output
     frame = read_responses(out)  # what `spinestudy analyse --responses` reads; its report states the count
-    assert frame.attrs[WITHDRAWN] == withdrawn and "withdraws-before-export" not in set(frame["participant_id"])
+    assert frame.attrs[WITHDRAWN] == withdrawn and pid not in set(frame["participant_id"])
