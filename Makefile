@@ -7,7 +7,7 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-SYSTEM_PACKAGES := libosmesa6 chromium postgresql nginx
+SYSTEM_PACKAGES := libosmesa6 chromium postgresql nginx python3-venv
 INSTALLED := $(VENV)/.installed
 PYTEST_ARGS ?=
 # pytest-xdist workers; a test module stays on one worker (--dist loadfile), so its module fixtures are built once

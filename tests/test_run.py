@@ -16,7 +16,6 @@ import signal
 import socket
 import subprocess
 import sys
-import sysconfig
 import threading
 import time
 from collections.abc import Callable
@@ -31,6 +30,7 @@ from click.testing import CliRunner
 from spinestudy.cli import cli
 from spinestudy.run import announce, entry_links
 from spinestudy.study import load_study
+from tests.shared import install_wheel, spinestudy_wheel
 
 REPO = Path(__file__).resolve().parents[1]
 SPINESTUDY = [sys.executable, "-m", "spinestudy"]
@@ -139,57 +139,19 @@ def test_demo_serves_votes_analyses_and_reports_the_recovered_ranking(demo: Demo
 
 
 @pytest.mark.slow
-def test_an_installed_wheel_inits_and_runs_the_demo_outside_the_checkout(demo: Demo, tmp_path: Path) -> None:
+def test_an_installed_wheel_inits_and_runs_the_demo_outside_the_checkout(
+    demo: Demo, tmp_path: Path, tmp_path_factory: pytest.TempPathFactory
+) -> None:
     """The wheel holds everything a study needs: `spinestudy init`, then `spinestudy run --demo` in that folder.
 
     The wheel goes into a fresh virtualenv that reaches the heavy dependencies
-    through a .pth line to this one's site-packages (a .pth line adds a folder,
-    but does not run its .pth files, so the checkout's editable install stays out).
+    through a .pth line to this one's site-packages (tests/shared.py, install_wheel).
     The demo's cached stimuli are copied in (the installed code finds every
     run and clip cached), and a handful of quick participants keeps it short.
     """
-    source = tmp_path / "source"  # a clean copy: setuptools would add a stale build/lib of the checkout to the wheel
-    shutil.copytree(
-        REPO,
-        source,
-        ignore=shutil.ignore_patterns(
-            ".*", "build", "*.egg-info", "__pycache__", "test-artifacts", "stimuli", "demo", "survey.db*"
-        ),
-    )
-    wheels = tmp_path / "wheels"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            "-q",
-            "--no-deps",
-            "--no-build-isolation",
-            "-w",
-            str(wheels),
-            str(source),
-        ],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
+    purelib = str(install_wheel(spinestudy_wheel(tmp_path_factory), venv))
     python = venv / "bin" / "python"
-    purelib = subprocess.run(
-        [python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
-    Path(purelib, "heavy-dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n", encoding="utf-8")
-    subprocess.run(
-        [python, "-m", "pip", "install", "-q", "--no-deps", "--no-index", *wheels.glob("*.whl")],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     spinestudy = str(venv / "bin" / "spinestudy")
     where = tmp_path / "elsewhere"
