@@ -128,13 +128,11 @@ def clip_entry(
         from render.video import probe
 
         real = Path(os.environ[SCREENSHOT_CLIP_ENV])
-        shutil.copy(real, path)
-        info = probe(path)
+        formats = tuple(f for f in formats if real.with_suffix(f".{f[0]}").is_file())  # those the stage wrote
+        for fmt, _ in formats:
+            shutil.copy(real.with_suffix(f".{fmt}"), path.with_suffix(f".{fmt}"))
+        info = probe(path.with_suffix(f".{formats[0][0]}"))
         duration, width, height = info.duration_s, info.width, info.height
-        if real.with_suffix(".mp4").is_file():  # the stimuli stage writes both formats beside each other
-            shutil.copy(real.with_suffix(".mp4"), path.with_suffix(".mp4"))
-        else:
-            formats = formats[:1]  # the real clip, as WebM
     else:
         write_clip(path, panels, panel)
     files = {fmt: {"file": f"clips/{clip_id}.{fmt}", "sha256": "0" * 64, "codec": codec} for fmt, codec in formats}
@@ -144,7 +142,7 @@ def clip_entry(
         "triad": triad,
         "variant": variant,
         "panels": list(panels),
-        "file": f"clips/{clip_id}.webm",
+        "file": f"clips/{clip_id}.{formats[0][0]}",
         "sha256": "0" * 64,
         "files": files,
         "duration_s": duration,
