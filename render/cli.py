@@ -84,10 +84,24 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
     help="Dask scheduler address to simulate, render and encode on; its workers must see --out at the same path "
     "(default: a local cluster for the simulations, a local process pool for the rest).",
 )
-def stimuli(study_file: Path, out: Path, camera_file: Path | None, workers: int | None, scheduler: str | None) -> None:
+@click.option(
+    "--from-clips",
+    "clips_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Build from the researcher's own clips in DIR (DIR/clips.csv: condition,gait,file[,cot]) instead of "
+    'simulating; the same as [stimuli] source = "clips" (docs/study-config.md).',
+)
+def stimuli(
+    study_file: Path,
+    out: Path,
+    camera_file: Path | None,
+    workers: int | None,
+    scheduler: str | None,
+    clips_dir: Path | None,
+) -> None:
     """Simulate, check, render and encode every clip of the study; write its review page and manifest."""
     from render.stimuli import make_stimuli
 
-    built = make_stimuli(study_file, out, camera_file, workers, scheduler, say=click.echo)
+    built = make_stimuli(study_file, out, camera_file, workers, scheduler, say=click.echo, clips_dir=clips_dir)
     for line in built.lines():
         click.echo(line)

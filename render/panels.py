@@ -10,9 +10,10 @@ heights are even, so the chroma planes of the panels tile exactly.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Protocol
 
 import av
 import cv2
@@ -55,6 +56,21 @@ class PanelStore:
 
     def open(self) -> np.ndarray:
         return np.memmap(self.path, dtype=np.uint8, mode="r", shape=(self.frames, self.frame_bytes))
+
+
+class Panel(Protocol):
+    """A panel drawn once into its store: a simulated run's shot (render/stimuli.py) or an outside clip
+    (render/source_clips.py); everything after the store is the same code for both."""
+
+    @property
+    def key(self) -> str: ...  # covers everything its pixels depend on
+
+    @property
+    def frames(self) -> int: ...
+
+    def job(
+        self, settings: RenderSettings, camera: CameraSettings, store: PanelStore
+    ) -> tuple[Callable[..., Any], tuple[Any, ...]]: ...  # a worker's function and its arguments
 
 
 def render_panel(shot: Shot, settings: RenderSettings, camera: CameraSettings, store: PanelStore) -> PanelStore:

@@ -34,6 +34,7 @@ class PanelReview:
     stability: str
     fit: str
     legibility: str  # the robot's projected length and the spine's visible motion, in px
+    source: str = ""  # an outside clip's file and SHA-256; empty for a simulated run
 
 
 @dataclass

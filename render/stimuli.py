@@ -48,9 +48,10 @@ from render.design import Clip, describe_balance, make_design
 from render.framing import LinkBoxes, link_corners
 from render.legibility import PanelLegibility, legibility_problem, panel_legibility
 from render.meshes import RobotGeometry, robot_geometry
-from render.panels import PanelStore, encode_clip_files, render_panel
+from render.panels import Panel, PanelStore, encode_clip_files, render_panel
 from render.playback import link_pose_frames
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
+from render.source_clips import ClipPanel, SourceClip, SourceKey, check_source_clips
 from render.video import CODEC_NAMES, ENCODINGS, Encoding, VideoInfo
 from render.visuals import MESH_DIR
 from sim.batch import check_output_dir, dask_client, run_batch, run_dir_for
@@ -60,7 +61,7 @@ from sim.runlog import META_FILE, TIMESERIES_FILE, RunMeta, read_meta
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.sourcehash import source_digest
-from spinestudy.study import RenderSettings, Study, load_study
+from spinestudy.study import RenderSettings, StimuliSettings, Study, load_study
 
 RUNS, CLIPS, PANEL_STORES, REVIEW = "runs", "clips", ".panels", "review"
 PRACTICE = "practice"
@@ -230,6 +231,15 @@ class PanelPlan:
     shot: Shot
     fit: PanelFit
     legibility: PanelLegibility
+
+    @property
+    def frames(self) -> int:
+        return self.shot.frames
+
+    def job(
+        self, settings: RenderSettings, camera: CameraSettings, store: PanelStore
+    ) -> tuple[Callable[..., Any], tuple[Any, ...]]:
+        return render_panel, (self.shot, settings, camera, store)
 
 
 def _filmed_like(shot: Shot, camera_shot: Shot) -> Shot:
@@ -434,7 +444,7 @@ def _reusable(out: Path, clip_id: str, key: str, formats: Sequence[str]) -> Clip
 def clip_keys(
     study: Study,
     plans: Sequence[ClipPlan],
-    panels: dict[PanelKey, PanelPlan],
+    panels: Mapping[PanelKey, Panel],
     encodings: Mapping[str, Encoding] = ENCODINGS,
 ) -> list[str]:
     return [_clip_key([panels[k].key for k in plan.panel_keys], study.render, encodings) for plan in plans]
@@ -443,7 +453,7 @@ def clip_keys(
 def render_stores(
     study: Study,
     needed: Sequence[PanelKey],
-    panels: dict[PanelKey, PanelPlan],
+    panels: Mapping[PanelKey, Panel],
     out: Path,
     camera: CameraSettings,
     workers: int,
@@ -452,13 +462,10 @@ def render_stores(
     """Draw the needed runs' panels into raw stores under out/.panels (the caller removes them)."""
     width = study.render.panel_width or study.render.width
     stores = {
-        k: PanelStore(out / PANEL_STORES / f"{panels[k].key}.yuv", panels[k].shot.frames, width, study.render.height)
+        k: PanelStore(out / PANEL_STORES / f"{panels[k].key}.yuv", panels[k].frames, width, study.render.height)
         for k in needed
     }
-    _parallel(
-        [(render_panel, (panels[k].shot, study.render, camera, stores[k])) for k in needed],
-        workers, "render", "panel", scheduler,
-    )  # fmt: skip
+    _parallel([panels[k].job(study.render, camera, stores[k]) for k in needed], workers, "render", "panel", scheduler)
     return stores
 
 
@@ -484,7 +491,7 @@ def encode_clips(
 def make_clips(
     study: Study,
     plans: Sequence[ClipPlan],
-    panels: dict[PanelKey, PanelPlan],
+    panels: Mapping[PanelKey, Panel],
     out: Path,
     camera: CameraSettings,
     workers: int,
@@ -511,21 +518,13 @@ def make_clips(
     return [files for files in made if files is not None]
 
 
-def clip_entry(
-    plan: ClipPlan,
-    files: ClipFiles,
-    runs: dict[RunKey, Path],
-    panels: dict[PanelKey, PanelPlan],
-    out: Path,
-    study: Study,
-) -> dict[str, Any]:
+def encoded_entry(plan: ClipPlan, files: ClipFiles, out: Path, study: Study, start_s: float) -> dict[str, Any]:
+    """A clip's manifest entry as encoded, whichever path drew its panels: what it shows, its files and size."""
     formats = study.render.formats
     listed = {
         name: {"file": path.relative_to(out).as_posix(), "sha256": sha256, "codec": CODEC_NAMES[name]}
         for name, (path, sha256) in files.files.items()
     }
-    shots = [panels[k] for k in plan.panel_keys]
-    checked = [shot for position, shot in enumerate(shots) if position != plan.broken]
     trap = {} if plan.broken is None else {"broken_panel": PANEL_LETTERS[plan.broken]}
     return {
         "clip_id": plan.clip_id,
@@ -538,12 +537,30 @@ def clip_entry(
         "files": listed,
         "duration_s": files.video.duration_s,
         "frames": files.video.frames,
-        "start_s": shots[0].shot.start_s,
+        "start_s": start_s,
         "width": files.video.width,
         "height": files.video.height,
         "fps": files.video.fps,
-        "runs": [runs[k].relative_to(out).as_posix() for k in plan.panels],
         "render": _render_dict(study.render),
+        "sheet": files.sheet.relative_to(out).as_posix(),
+        **trap,
+    }
+
+
+def clip_entry(
+    plan: ClipPlan,
+    files: ClipFiles,
+    runs: dict[RunKey, Path],
+    panels: dict[PanelKey, PanelPlan],
+    out: Path,
+    study: Study,
+) -> dict[str, Any]:
+    """A simulated clip's manifest entry: its runs, the checks it passed and what a participant can see."""
+    shots = [panels[k] for k in plan.panel_keys]
+    checked = [shot for position, shot in enumerate(shots) if position != plan.broken]
+    return {
+        **encoded_entry(plan, files, out, study, shots[0].shot.start_s),
+        "runs": [runs[k].relative_to(out).as_posix() for k in plan.panels],
         "checks": {
             "stable": True,
             "panels_in_step": True,
@@ -552,16 +569,30 @@ def clip_entry(
         "visibility": [  # the broken robot lies where it fell while the camera moves on: not measured
             None if position == plan.broken else panel.legibility.to_dict() for position, panel in enumerate(shots)
         ],
-        "sheet": files.sheet.relative_to(out).as_posix(),
-        **trap,
     }
 
 
+def _run_review(metas: dict[RunKey, RunMeta], panels: dict[PanelKey, PanelPlan]) -> Callable[[PanelKey], PanelReview]:
+    """A simulated panel's figures for the review page: its run's CoT, spine and stability, its fit on screen."""
+
+    def review(panel_key: PanelKey) -> PanelReview:
+        gait, key = panel_key
+        return PanelReview(
+            strategy=LIMP_GAIT if key[0] == LIMP_GAIT else key[1],
+            cot=metas[key].cot,
+            spine_amplitude_deg=spine_amplitude_deg(panels[gait, key].shot.motion, metas[key].steady_start),
+            stability=run_problem(metas[key]) or "stable",
+            fit=panels[gait, key].fit.describe(),
+            legibility="not measured: it lies where it fell"
+            if key[0] == LIMP_GAIT
+            else panels[gait, key].legibility.describe(),
+        )
+
+    return review
+
+
 def _reviews(
-    plans: Sequence[ClipPlan],
-    entries: Sequence[dict[str, Any]],
-    metas: dict[RunKey, RunMeta],
-    panels: dict[PanelKey, PanelPlan],
+    plans: Sequence[ClipPlan], entries: Sequence[dict[str, Any]], review: Callable[[PanelKey], PanelReview]
 ) -> list[TriadReview]:
     """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
     rows: dict[str, TriadReview] = {}
@@ -570,19 +601,7 @@ def _reviews(
         if row in rows:
             rows[row].variants.append(entry)
             continue
-        reviews = [
-            PanelReview(
-                strategy=LIMP_GAIT if key[0] == LIMP_GAIT else key[1],
-                cot=metas[key].cot,
-                spine_amplitude_deg=spine_amplitude_deg(panels[gait, key].shot.motion, metas[key].steady_start),
-                stability=run_problem(metas[key]) or "stable",
-                fit=panels[gait, key].fit.describe(),
-                legibility="not measured: it lies where it fell"
-                if key[0] == LIMP_GAIT
-                else panels[gait, key].legibility.describe(),
-            )
-            for gait, key in dict.fromkeys(plan.panel_keys)
-        ]
+        reviews = [review(key) for key in dict.fromkeys(plan.panel_keys)]
         rows[row] = TriadReview(row, plan.clip.gait, reviews, [entry], entry.get("broken_panel"))
     return list(rows.values())
 
@@ -613,16 +632,71 @@ def build_stimuli(
     check_clips(plans, panels, study)
     made = make_clips(study, plans, panels, out, camera, workers, scheduler, encodings)
     entries = [clip_entry(plan, files, runs, panels, out, study) for plan, files in zip(plans, made, strict=True)]
-    write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, metas, panels), out)
+    write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, _run_review(metas, panels)), out)
+    return _write_manifest(out, study, plans, entries, {**_render_dict(study.render), "camera": camera.to_dict()})
+
+
+def clip_panels(study: Study, clips: Mapping[SourceKey, SourceClip]) -> dict[PanelKey, ClipPanel]:
+    """Every outside clip as its gait's panel; its key covers the clip's contents, the panel's size and rate,
+    the study's duration and the render code, as a simulated panel's does."""
+    frames = round(study.duration_s * study.render.fps)
+    size = {"width": study.render.panel_width or study.render.width, "height": study.render.height}
+    return {
+        (gait, (gait, condition)): ClipPanel(
+            _digest(
+                {"clip": clip.sha256, **size, "fps": study.render.fps, "frames": frames, "code": render_source_digest()}
+            ),
+            clip,
+            frames,
+        )
+        for (gait, condition), clip in clips.items()
+    }
+
+
+def build_from_clips(
+    study: Study,
+    clips_dir: Path,
+    out: Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    say: Callable[[str], object] = log.info,
+    encodings: Mapping[str, Encoding] = ENCODINGS,
+) -> dict[str, Any]:
+    """The stage from the researcher's own clips instead of simulated runs (render/source_clips.py): every
+    clip checked first, then the same design, panels, encoding, review page and manifest."""
+    out = Path(out).absolute()
+    study = study.model_copy(update={"stimuli": StimuliSettings(source="clips", clips=str(clips_dir))})
+    clips = check_source_clips(study, Path(clips_dir), say)
+    check_output_dir(out)
+    plans = clip_plans(study, make_design(study))
+    panels = clip_panels(study, clips)
+    made = make_clips(study, plans, panels, out, CameraSettings(), workers or os.cpu_count() or 1, scheduler, encodings)
+    entries = [
+        {
+            **encoded_entry(plan, files, out, study, 0.0),
+            "sources": [panels[key].clip.provenance() for key in plan.panel_keys],
+            "checks": {"sources_checked": True, "panels_in_step": True},
+        }
+        for plan, files in zip(plans, made, strict=True)
+    ]
+    write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, lambda key: panels[key].review()), out)
+    return _write_manifest(out, study, plans, entries, _render_dict(study.render))
+
+
+def _write_manifest(
+    out: Path, study: Study, plans: Sequence[ClipPlan], entries: Sequence[dict[str, Any]], render: dict[str, Any]
+) -> dict[str, Any]:
+    """manifest.json, written last: the practice clip first among `entries`, the traps among them by `plans`."""
     manifest = {
         "schema": SCHEMA,
+        "source": study.stimuli.source,
         "study": study.name,
         "seed": study.seed,
         "baseline": study.baseline,
         "strategies": list(study.strategies),
         "variants": study.variants,
         "formats": list(study.render.formats),
-        "render": {**_render_dict(study.render), "camera": camera.to_dict()},
+        "render": render,
         "review": f"{REVIEW}/index.html",
         "practice": entries[0],
         "clips": [entry for plan, entry in zip(plans[1:], entries[1:], strict=True) if plan.broken is None],
@@ -658,16 +732,23 @@ def make_stimuli(
     workers: int | None = None,
     scheduler: str | None = None,
     say: Callable[[str], object] = log.info,
+    clips_dir: Path | None = None,
 ) -> StimuliResult:
     """The stage from files: the study (and camera) TOML in, every clip, the review page and the manifest out.
 
-    `say` gets the design's position balance, one line each, before the long build starts.
+    The panels are the study's simulated runs, or the outside clips of `clips_dir` (else of the study's
+    `[stimuli] clips` when its source is "clips"). `say` gets the design's position balance, one line each,
+    before the long build starts.
     """
     study = load_study(study_file)
+    clips_dir = clips_dir or study.clips_dir(study_file)
     camera = filming_camera(load_camera(camera_file) if camera_file else CameraSettings(), study.study.compat)
     for line in describe_balance(make_design(study)):
         say(line)
-    manifest = build_stimuli(study, out, camera, workers, scheduler, say)
+    if clips_dir is not None:
+        manifest = build_from_clips(study, clips_dir, out, workers, scheduler, say)
+    else:
+        manifest = build_stimuli(study, out, camera, workers, scheduler, say)
     return StimuliResult(
         out / MANIFEST, out / manifest["review"], len(manifest["clips"]), len(manifest["attention"]),
         tuple(manifest["formats"]),

@@ -50,6 +50,13 @@ class RenderSettings(ConfigModel):
         return self
 
 
+class StimuliSettings(ConfigModel):
+    """Where the panels come from: this project's simulator, or the researcher's own filmed clips."""
+
+    source: Literal["simulation", "clips"] = "simulation"
+    clips: Str = Field("clips", min_length=1)  # source = "clips": the folder of clips, relative to the study file
+
+
 class Ending(ConfigModel):
     """Where one path out of the study leads: a code to show and, if set, a URL to send the participant to."""
 
@@ -156,6 +163,7 @@ class Study(ConfigModel):
     study: StudySection
     gaits: dict[Str, GaitCommand] = Field(min_length=1)
     render: RenderSettings = RenderSettings()
+    stimuli: StimuliSettings = StimuliSettings()
     survey: SurveySettings = SurveySettings()
     exclusion: ExclusionRules = ExclusionRules()
 
@@ -191,6 +199,10 @@ class Study(ConfigModel):
     @property
     def variants(self) -> int:
         return self.study.variants
+
+    def clips_dir(self, study_file: Path) -> Path | None:
+        """The folder of the outside clips, relative to the study file's folder; None when the runs are simulated."""
+        return Path(study_file).parent / self.stimuli.clips if self.stimuli.source == "clips" else None
 
     def with_study(self, **changes: object) -> Study:
         """A copy with fields of [study] changed, validated again (for designs and tests)."""

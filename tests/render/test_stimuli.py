@@ -73,8 +73,8 @@ CLIP_FIELDS = {
     "width", "height", "fps", "runs", "render", "checks", "visibility", "sheet",
 }  # fmt: skip
 TOP_FIELDS = {
-    "schema", "study", "seed", "baseline", "strategies", "variants", "formats", "render", "review", "practice", "clips",
-    "attention",
+    "schema", "source", "study", "seed", "baseline", "strategies", "variants", "formats", "render", "review",
+    "practice", "clips", "attention",
 }  # fmt: skip
 RENDER = {"width": 160, "height": 120, "fps": 10, "panel_width": 64, "robot_look": "meshes", "supersample": 2}
 
