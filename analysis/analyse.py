@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import bootstrap, hypotheses, positions, power, reliability, scores
-from analysis.cot import cot_at_commands
+from analysis.cot import FILMED_RUNS, cot_at_commands
 from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.exclusions import exclusions, rule_counts
 from analysis.rankings import encode
@@ -44,8 +44,10 @@ def analyse(
     seed: int | None = None,
     real_dog: str = REAL_DOG,
     filmed_cot: pd.DataFrame | None = None,
+    filmed_source: str = FILMED_RUNS,
 ) -> Results:
-    """`cot` is a sweep's table (read_cot); without one, `filmed_cot` (gait, strategy, cot) of the filmed runs."""
+    """`cot` is a sweep's table (read_cot); without one, `filmed_cot` (gait, strategy, cot) of the filmed runs
+    (or of the outside clips, as `filmed_source` says)."""
     if real_dog not in study.strategies:
         raise SpineStudyError(
             f"the real-dog strategy {real_dog!r} is not one of the study's: {', '.join(study.strategies)}"
@@ -66,7 +68,7 @@ def analyse(
     if cot is not None:
         at_commands, cot_source = cot_at_commands(cot, study), "the sweep's stable runs at the filmed commands (--cot)"
     else:
-        at_commands, cot_source = filmed_cot, "the stimuli's filmed runs (their meta.json)"
+        at_commands, cot_source = filmed_cot, filmed_source
     h3, h4 = hypotheses.h3_h4_extremes(r, weights, real_dog)
     score_rows = scores.score_table(r, weights)
     position_rows = positions.position_table(r, weights)

@@ -3,7 +3,8 @@
 Each gait is filmed at one velocity command (study.toml `[gaits]`); H2
 compares naturalness with the CoT measured at that command: a sweep's row at
 that command when a sweep is given, else the `cot` the filmed run's meta.json
-recorded (docs/run-log.md).
+recorded (docs/run-log.md), or, for a study of outside clips, the `cot` its clip
+table gave each clip (docs/study-config.md), which the manifest carries.
 
 A sweep's table holds one row set per simulation arm (`arm`: "none" or
 "original", sim/compat.py); the analysis takes the arm the study names
@@ -24,6 +25,8 @@ from spinestudy.study import Study
 
 COT_COLUMNS = ["gait", "strategy", "cmd_vx", "cmd_wz", "stable", "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir"]
 _COMMAND_TOLERANCE = 1e-6
+FILMED_RUNS = "the stimuli's filmed runs (their meta.json)"
+OUTSIDE_CLIPS = "the cot column of the outside clips' table (clips.csv)"
 _DEFAULT_ARM = "none"  # a table without an `arm` column predates the original arm: it is the plain simulator
 
 
@@ -121,4 +124,26 @@ def cot_of_filmed_runs(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str
             else:
                 cot = float(meta.cot)
         rows.append({"gait": gait, "strategy": strategy, "cot": cot})
+    return pd.DataFrame(rows), notes
+
+
+def cot_of_outside_clips(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str]]:
+    """Per (gait, condition): the cot the clip table gave its outside clip; None when the manifest's clips are
+    not outside clips, or none was given a cot (then H2 is not tested, and the note says why)."""
+    raw = json.loads((Path(stimuli_dir) / "manifest.json").read_text(encoding="utf-8"))
+    given: dict[tuple[str, str], float | None] = {}
+    for clip in raw.get("clips", []):
+        # strict=False: a simulated clip has no `sources`, and adds none
+        for condition, source in zip(clip.get("panels", []), clip.get("sources", []), strict=False):
+            given.setdefault((str(clip["gait"]), str(condition)), source.get("cot"))
+    if not given:
+        return None, []
+    missing = [f"{gait}/{condition}" for (gait, condition), cot in sorted(given.items()) if cot is None]
+    if len(missing) == len(given):
+        return None, ["H2 not tested: the outside clips' table (clips.csv) gives no cot for any clip."]
+    rows = [
+        {"gait": gait, "strategy": condition, "cot": float("nan") if cot is None else float(cot)}
+        for (gait, condition), cot in sorted(given.items())
+    ]
+    notes = [f"CoT of {name} unknown: the outside clips' table (clips.csv) gives it no cot" for name in missing]
     return pd.DataFrame(rows), notes

@@ -150,7 +150,12 @@ def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, so
         "Kendall over the strategies and the baseline, exact permutation p",
     }
     if cot is None:
-        return {**base, "verdict": "not tested", "note": "no CoT: neither a sweep (--cot) nor run logs of the stimuli"}
+        return {
+            **base,
+            "verdict": "not tested",
+            "note": "no CoT: neither a sweep (--cot), nor run logs of the stimuli, nor a cot in the table of its "
+            "outside clips (clips.csv)",
+        }
     point, resampled = _naturalness_by_gait(r, weights)
     costs = np.array([[_cot_of(cot, gait, s) for s in r.strategies] for gait in r.gaits])  # (gaits, strategies)
     per_gait: dict[str, Any] = {}

@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis.analyse import analyse
-from analysis.cot import cot_of_filmed_runs, read_cot
+from analysis.cot import FILMED_RUNS, OUTSIDE_CLIPS, cot_of_filmed_runs, cot_of_outside_clips, read_cot
 from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.footfalls import hildebrand_pngs
 from analysis.outputs import write_outputs
@@ -47,8 +47,11 @@ def analyse_to_folder(
     manifest = load_manifest(stimuli_dir)
     cot = read_cot(cot_file) if cot_file else None
     filmed_cot, cot_notes = (None, []) if cot is not None else cot_of_filmed_runs(stimuli_dir)
+    source = FILMED_RUNS
+    if cot is None and filmed_cot is None:
+        (filmed_cot, cot_notes), source = cot_of_outside_clips(stimuli_dir), OUTSIDE_CLIPS
     results = analyse(
-        responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog, filmed_cot=filmed_cot
+        responses, manifest, study, cot, resamples, seed, real_dog, filmed_cot=filmed_cot, filmed_source=source
     )
     footfalls, notes = hildebrand_pngs(stimuli_dir)
     if WITHDRAWN in responses.attrs:
