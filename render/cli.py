@@ -105,3 +105,29 @@ def stimuli(
     built = make_stimuli(study_file, out, camera_file, workers, scheduler, say=click.echo, clips_dir=clips_dir)
     for line in built.lines():
         click.echo(line)
+
+
+@click.command("film-runs")
+@study_option
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="The folder to write: GAIT-STRATEGY.mp4 per run, clips.csv, and the runs' cache (runs/).",
+)
+@click.option(
+    "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."
+)
+@click.option(
+    "--workers", type=click.IntRange(1, 64), help="Processes for simulating and filming (default: all cores)."
+)
+def film_runs(study_file: Path, out: Path, camera_file: Path | None, workers: int | None) -> None:
+    """Film each run of the study into a plain MP4 and list them in clips.csv, for `stimuli --from-clips`."""
+    from render.camera import CameraSettings, filming_camera, load_camera
+    from render.run_films import film_runs as film
+    from spinestudy.study import load_study
+
+    study = load_study(study_file)
+    camera = filming_camera(load_camera(camera_file) if camera_file else CameraSettings(), study.study.compat)
+    table = film(study, out, camera, workers, say=click.echo)
+    click.echo(f"wrote {table} and its clips; build the study from them: spinestudy stimuli --from-clips {out}")

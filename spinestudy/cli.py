@@ -37,6 +37,10 @@ STAGES: dict[str, Stage] = {
         "render.cli:splice", "Put three clips side by side, left to right in the given order, with no labels."
     ),
     "render": Stage("render.cli:render", "Film one run log as a VP9 WebM clip, the camera tracking the robot."),
+    "film-runs": Stage(
+        "render.cli:film_runs",
+        "Film each run of the study into a plain MP4 and list them in clips.csv, for `stimuli --from-clips`.",
+    ),
     "stimuli": Stage(
         "render.cli:stimuli",
         "Simulate, check, render and encode every clip of the study; write its review page and manifest.",
