@@ -32,10 +32,22 @@ from spinestudy.study import load_study
 
 @click.command("init")
 @click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
-def init(directory: Path) -> None:
+@click.option(
+    "--from-clips",
+    is_flag=True,
+    help="A study built from filmed clips (DIR/clips and its clips.csv) instead of simulated runs.",
+)
+def init(directory: Path, from_clips: bool) -> None:
     """Write a study folder (study.toml, preferences.toml) to run the study from, anywhere."""
-    for path in init_study(directory):
+    for path in init_study(directory, from_clips):
         click.echo(f"wrote {path}")
+    if from_clips:
+        click.echo(
+            f"put one clip per condition and gait in {directory / 'clips'} with a clips.csv (spinestudy docs "
+            f"study-config), or film this project's runs there: cd {directory} && spinestudy film-runs --out clips; "
+            "then: spinestudy run --demo"
+        )
+        return
     click.echo(
         f"edit {directory / 'study.toml'} (spinestudy docs study-config), then: cd {directory} && spinestudy run --demo"
     )

@@ -16,12 +16,15 @@ from spinestudy.study import DEFAULT_STUDY_FILE
 STUDY_FILE = "study.toml"
 PREFERENCES_FILE = "preferences.toml"
 TEMPLATES = (STUDY_FILE, PREFERENCES_FILE)
+FROM_CLIPS_TEMPLATE = "study-from-clips.toml"  # `init --from-clips`: written as the folder's study.toml
 CHECKOUT_DIR = DEFAULT_STUDY_FILE.parent  # where a checkout keeps its study
 STUDY_DEFAULT_HELP = f"./{STUDY_FILE}, else ./{DEFAULT_STUDY_FILE}"  # what --study defaults to, for --help
 
 
-def init_study(directory: Path) -> list[Path]:
-    """Write the shipped study.toml and preferences.toml into `directory`; never overwrite a file."""
+def init_study(directory: Path, from_clips: bool = False) -> list[Path]:
+    """Write the shipped study.toml and preferences.toml into `directory`; never overwrite a file.
+
+    With `from_clips` the study is built from filmed clips in `directory`/clips (docs/study-config.md)."""
     directory = Path(directory)
     targets = [directory / name for name in TEMPLATES]
     existing = [str(path) for path in targets if path.exists()]
@@ -29,7 +32,8 @@ def init_study(directory: Path) -> list[Path]:
         raise SpineStudyError(f"{', '.join(existing)} already exist(s); init writes only into a folder without them")
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        for name, target in zip(TEMPLATES, targets, strict=True):
+        sources = (FROM_CLIPS_TEMPLATE if from_clips else STUDY_FILE, PREFERENCES_FILE)
+        for name, target in zip(sources, targets, strict=True):
             target.write_text((files("spinestudy") / "templates" / name).read_text(encoding="utf-8"), encoding="utf-8")
     except OSError as err:
         raise SpineStudyError(f"cannot write the study folder {directory}: {err.strerror}") from None

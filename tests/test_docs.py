@@ -12,6 +12,7 @@ from spinestudy.study import (
     ExclusionRules,
     GaitCommand,
     RenderSettings,
+    StimuliSettings,
     Study,
     StudySection,
     SurveySettings,
@@ -27,6 +28,7 @@ DOC = (Path(__file__).resolve().parents[1] / "docs" / "study-config.md").read_te
         StudySection,
         GaitCommand,
         RenderSettings,
+        StimuliSettings,
         SurveySettings,
         Endings,
         Ending,
@@ -35,7 +37,7 @@ DOC = (Path(__file__).resolve().parents[1] / "docs" / "study-config.md").read_te
     ],
 )
 def test_every_study_field_is_documented(section: type[ConfigModel]) -> None:
-    nested = {"study", "gaits", "render", "survey", "exclusion", "endings", "attention"}
+    nested = {"study", "gaits", "render", "stimuli", "survey", "exclusion", "endings", "attention"}
     missing = [name for name in section.model_fields if name not in nested and f"`{name}`" not in DOC]
     assert not missing, f"undocumented in docs/study-config.md: {missing}"
 

@@ -56,3 +56,24 @@ def test_run_without_a_study_says_to_run_init(tmp_path: Path, monkeypatch: pytes
     assert result.exit_code == 1
     assert "run `spinestudy init DIR` to write one" in result.output
     assert list(tmp_path.iterdir()) == []
+
+
+def test_init_from_clips_writes_a_study_of_the_folders_clips(tmp_path: Path) -> None:
+    folder = tmp_path / "filmed"
+    result = CliRunner().invoke(cli, ["init", str(folder), "--from-clips"])
+    assert result.exit_code == 0, result.output
+    text = (folder / "study.toml").read_text(encoding="utf-8")
+    assert text == (REPO / "data" / "study-from-clips.toml").read_text(encoding="utf-8")
+    study = load_study(folder / "study.toml")
+    assert study.stimuli.source == "clips" and study.clips_dir(folder / "study.toml") == folder / "clips"
+    assert study.survey.attention.kind == "instructed"
+    load_preferences(folder / "preferences.toml").check_covers(tuple(study.gaits), (study.baseline, *study.strategies))
+    assert f"cd {folder} && spinestudy film-runs --out clips" in result.output
+
+
+def test_stimuli_of_a_from_clips_study_without_its_clips_is_one_line(tmp_path: Path) -> None:
+    CliRunner().invoke(cli, ["init", str(tmp_path), "--from-clips"])
+    result = CliRunner().invoke(cli, ["stimuli", "--study", str(tmp_path / "study.toml"), "--out", str(tmp_path / "s")])
+    assert result.exit_code == 1
+    assert result.output.strip().splitlines()[-1] == f"Error: clips folder not found: {tmp_path / 'clips'}"
+    assert not (tmp_path / "s").exists()
