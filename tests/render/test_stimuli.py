@@ -16,7 +16,9 @@ from sqlalchemy import select
 from render.camera import CameraSettings
 from render.clip import draw_shot
 from render.design import make_design
+from render.run_films import film_runs
 from render.stimuli import (
+    build_from_clips,
     build_stimuli,
     check_clips,
     clip_plans,
@@ -496,3 +498,31 @@ def test_every_robot_of_the_shipped_study_stays_inside_its_panel_with_the_defaul
             low, median, high = panel.legibility.length_px
             assert 0.85 * median <= low and high <= 1.15 * median, (run, panel.legibility.length_px)
             assert low >= 0.4 * width and low >= study.render.min_robot_px, (run, low)
+
+
+@pytest.mark.slow
+def test_a_from_clips_study_of_films_of_the_same_runs_gives_the_same_design(study, built, tmp_path) -> None:
+    """film-runs films the cached runs whole into MP4s; built from those, the study has the simulated one's clips,
+    panels, variants and sizes, and each panel shows what the simulated panel shows (its central crop)."""
+    out, simulated = built
+    clips = tmp_path / "clips"
+    shutil.copytree(out / "runs", clips / "runs")  # the same runs: film-runs finds them by their digests
+    table = film_runs(study, clips, CameraSettings(), workers=2)
+    assert table.read_text().splitlines() == [
+        "condition,gait,file,cot", "fixed,stand,stand-fixed.mp4,", "foot,stand,stand-foot.mp4,",
+        "stiffness,stand,stand-stiffness.mp4,",
+    ]  # fmt: skip
+    outside = build_from_clips(study, clips, tmp_path / "stimuli", workers=2)
+    shown = ("clip_id", "gait", "triad", "variant", "panels", "frames", "width", "height", "fps", "duration_s")
+    entries = [{k: e[k] for k in shown} for e in (simulated["practice"], *simulated["clips"])]
+    assert [{k: e[k] for k in shown} for e in (outside["practice"], *outside["clips"])] == entries
+    assert (outside["seed"], outside["variants"], outside["baseline"]) == (study.seed, study.variants, study.baseline)
+    for mine, theirs in zip(outside["clips"], simulated["clips"], strict=True):
+        pairs = zip(
+            read_frames(tmp_path / "stimuli" / mine["files"]["mp4"]["file"]),
+            read_frames(out / theirs["files"]["mp4"]["file"]),
+            strict=True,
+        )
+        for a, b in pairs:
+            error = np.mean((a.astype(float) - b.astype(float)) ** 2)
+            assert 10 * np.log10(255**2 / error) > 28
