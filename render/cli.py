@@ -14,6 +14,9 @@ from spinestudy.options import study_option
 from spinestudy.study import RenderSettings
 
 DEFAULT_OUT = Path("data/stimuli")
+camera_option = click.option(
+    "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."
+)
 
 
 @click.command("render")
@@ -29,9 +32,7 @@ DEFAULT_OUT = Path("data/stimuli")
     show_default=True,
     help="ESTER's meshes or the collision boxes.",
 )
-@click.option(
-    "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."
-)
+@camera_option
 def render(run_dir: Path, out: Path, fps: int, width: int, height: int, look: str, camera_file: Path | None) -> None:
     """Film one run log as a VP9 WebM clip, the camera tracking the robot."""
     from render.camera import CameraSettings, load_camera
@@ -71,9 +72,7 @@ def splice(clips: tuple[Path, ...], out: Path, panel_width: int, full_width: boo
     type=click.Path(file_okay=False, path_type=Path),
     help="The stimuli folder to write (manifest.json, clips/, review/); the survey's SPINESTUDY_STIMULI.",
 )
-@click.option(
-    "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."
-)
+@camera_option
 @click.option(
     "--workers",
     type=click.IntRange(1, 64),
@@ -115,9 +114,7 @@ def stimuli(
     type=click.Path(file_okay=False, path_type=Path),
     help="The folder to write: GAIT-STRATEGY.mp4 per run, clips.csv, and the runs' cache (runs/).",
 )
-@click.option(
-    "--camera", "camera_file", type=click.Path(dir_okay=False, path_type=Path), help="TOML file with a [camera] table."
-)
+@camera_option
 @click.option(
     "--workers", type=click.IntRange(1, 64), help="Processes for simulating and filming (default: all cores)."
 )

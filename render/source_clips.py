@@ -18,7 +18,6 @@ the difference instead of the gait. Across gaits they may differ; each is sample
 from __future__ import annotations
 
 import csv
-import hashlib
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -35,7 +34,7 @@ from render.panels import PanelStore
 from render.review import PanelReview
 from render.video import i420_planes
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import write_atomic
+from spinestudy.files import file_sha256, write_atomic
 from spinestudy.study import RenderSettings, Study
 
 CLIP_TABLE = "clips.csv"
@@ -195,15 +194,7 @@ def probe_clip(row: ClipRow, duration_s: float) -> SourceClip:
         raise SpineStudyError(
             f"{path}: {length:.2f} s long, shorter than the study's [study] duration_s = {duration_s:g} ({row.where})"
         )
-    return SourceClip(row.condition, row.gait, path, _sha256(path), row.cot, width, height, fps, length, audio)
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+    return SourceClip(row.condition, row.gait, path, file_sha256(path), row.cot, width, height, fps, length, audio)
 
 
 def check_source_clips(study: Study, folder: Path, say: Callable[[str], object] = print) -> dict[SourceKey, SourceClip]:

@@ -59,7 +59,7 @@ from sim.model import RobotModel, load_robot
 from sim.run import LIMP_GAIT, RunConfig
 from sim.runlog import META_FILE, TIMESERIES_FILE, RunMeta, read_meta
 from spinestudy.errors import SpineStudyError
-from spinestudy.files import write_atomic
+from spinestudy.files import file_sha256, write_atomic
 from spinestudy.sourcehash import source_digest
 from spinestudy.study import RenderSettings, StimuliSettings, Study, load_study
 
@@ -198,16 +198,8 @@ def _digest(payload: object) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _run_contents(run_dir: Path) -> str:
-    return _digest([_sha256(run_dir / META_FILE), _sha256(run_dir / TIMESERIES_FILE)])
+    return _digest([file_sha256(run_dir / META_FILE), file_sha256(run_dir / TIMESERIES_FILE)])
 
 
 @functools.cache
@@ -420,7 +412,7 @@ def _encode_and_record(
 ) -> None:
     """A worker's job: compose and encode the clip, then record its key and hashes beside it."""
     info = encode_clip_files(stores, paths, fps, sheet, encodings)
-    body = {"key": key, "sha256": {name: _sha256(path) for name, path in paths.items()}, "video": asdict(info)}
+    body = {"key": key, "sha256": {name: file_sha256(path) for name, path in paths.items()}, "video": asdict(info)}
     write_atomic(record, lambda partial: partial.write_text(json.dumps(body) + "\n", encoding="utf-8"))
 
 
@@ -433,7 +425,7 @@ def _reusable(out: Path, clip_id: str, key: str, formats: Sequence[str]) -> Clip
             return None
         files = {}
         for name, path in paths.items():
-            if not path.is_file() or _sha256(path) != record["sha256"][name]:
+            if not path.is_file() or file_sha256(path) != record["sha256"][name]:
                 return None
             files[name] = (path, record["sha256"][name])
         return ClipFiles(files, sheet, VideoInfo(**record["video"]))

@@ -17,7 +17,7 @@ import av
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from playwright.sync_api import Browser, expect, sync_playwright
+from playwright.sync_api import Browser, expect
 
 from analysis.cot import OUTSIDE_CLIPS
 from render.design import make_design
@@ -29,8 +29,9 @@ from spinestudy.study import load_study
 from survey_app.config import SurveyConfig
 from tests.render.lavfi import lavfi_clip
 from tests.shared import build_once
+from tests.survey import test_browser
 from tests.survey.conftest import REPO, Server
-from tests.survey.test_browser import CHROMIUM, CHROMIUM_ARGS, answer, answer_check, submit_and_wait, watch_to_end
+from tests.survey.test_browser import answer, answer_check, submit_and_wait, watch_to_end
 
 STUDY = """
 [study]
@@ -162,6 +163,9 @@ def test_the_review_page_shows_every_triad_with_its_source_files(built) -> None:
     assert "runs stable" not in html
 
 
+browser = test_browser.browser  # the fixture: Debian's Chromium, launched as the survey's browser tests launch it
+
+
 @pytest.fixture(scope="module")
 def server(built, tmp_path_factory) -> Iterator[Server]:
     folder = tmp_path_factory.mktemp("from-clips-survey")
@@ -172,17 +176,9 @@ def server(built, tmp_path_factory) -> Iterator[Server]:
     running.stop()
 
 
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    with sync_playwright() as playwright:
-        launched = playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        yield launched
-        launched.close()
-
-
 @pytest.mark.browser
 @pytest.mark.slow
-def test_a_participant_takes_the_from_clips_study_in_chromium(built, server, browser) -> None:
+def test_a_participant_takes_the_from_clips_study_in_chromium(built, server: Server, browser: Browser) -> None:
     """Consent, the practice clip, both triads (one per gait) and an instructed check, each watched to its end."""
     page = browser.new_page(viewport={"width": 1280, "height": 800})
     page.goto(f"{server.url}/?PROLIFIC_PID=clips1&STUDY_ID=S&SESSION_ID=X")
