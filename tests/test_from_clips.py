@@ -33,6 +33,8 @@ from tests.survey import test_browser
 from tests.survey.conftest import REPO, Server
 from tests.survey.test_browser import answer, answer_check, submit_and_wait, watch_to_end
 
+pytestmark = pytest.mark.slow  # a real build of the stimuli, survey and analysis, shared by the module
+
 STUDY = """
 [study]
 name = "outside-e2e"
@@ -177,7 +179,6 @@ def server(built, tmp_path_factory) -> Iterator[Server]:
 
 
 @pytest.mark.browser
-@pytest.mark.slow
 def test_a_participant_takes_the_from_clips_study_in_chromium(built, server: Server, browser: Browser) -> None:
     """Consent, the practice clip, both triads (one per gait) and an instructed check, each watched to its end."""
     page = browser.new_page(viewport={"width": 1280, "height": 800})
@@ -248,3 +249,32 @@ def test_without_a_cot_h2_is_not_tested_and_the_report_says_why(built, tmp_path)
     assert "H2 not tested: the outside clips&#39; table (clips.csv) gives no cot for any clip." in report or (
         "H2 not tested: the outside clips' table (clips.csv) gives no cot for any clip." in report
     )
+
+
+def test_a_changed_clip_remakes_only_the_triads_that_show_it(built, tmp_path) -> None:
+    folder = tmp_path / "study"
+    shutil.copytree(built, folder, symlinks=True)
+    before = manifest_of(folder)
+    stamps = {p.name: p.stat().st_mtime_ns for p in (folder / "stimuli" / "clips").glob("*.mp4")}
+    lavfi_clip(folder / "clips" / "trot" / "foot.mp4", 1.2, SIZES["trot"], 10, False, "smptebars")
+    result = CliRunner().invoke(
+        cli, ["stimuli", "--study", str(folder / "study.toml"), "--out", str(folder / "stimuli"), "--workers", "2"]
+    )
+    assert result.exit_code == 0, result.output
+    after = manifest_of(folder)
+    remade = {p.name for p in (folder / "stimuli" / "clips").glob("*.mp4") if p.stat().st_mtime_ns != stamps[p.name]}
+    assert remade == {f"{e['clip_id']}.mp4" for e in after["clips"] if e["gait"] == "trot"}
+    changed = [e for e in after["clips"] if e["gait"] == "trot"]
+    assert all(
+        e["sources"][e["panels"].index("foot")]["sha256"] == sha256(folder / "clips/trot/foot.mp4") for e in changed
+    )
+    assert [e["sha256"] for e in after["clips"] if e["gait"] == "walk"] == [
+        e["sha256"] for e in before["clips"] if e["gait"] == "walk"
+    ]
+
+
+def test_a_simulated_manifest_has_no_outside_clips_cot(tmp_path) -> None:
+    from analysis.cot import cot_of_outside_clips
+    from tests.analysis.study_data import make_clips, write_stimuli
+
+    assert cot_of_outside_clips(write_stimuli(tmp_path, make_clips())) == (None, [])
