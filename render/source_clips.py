@@ -18,6 +18,7 @@ the difference instead of the gait. Across gaits they may differ; each is sample
 from __future__ import annotations
 
 import csv
+import logging
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -43,6 +44,8 @@ OPTIONAL_COLUMNS = ("cot",)
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv", ".webm", ".avi")  # what DIR/GAIT/CONDITION.EXT may end with
 
 SourceKey = tuple[str, str]  # (gait, condition), as a simulated run is (gait, strategy)
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -146,7 +149,7 @@ def _cot(cells: Mapping[str, str], where: str) -> float | None:
     return value
 
 
-def matched_rows(study: Study, rows: Sequence[ClipRow]) -> dict[SourceKey, ClipRow]:
+def matched_rows(study: Study, rows: Sequence[ClipRow], listing: Path) -> dict[SourceKey, ClipRow]:
     """The row of every (gait, condition) the study names; a condition or gait without a clip, or a clip that
     nothing in the study shows, is an error."""
     conditions = (study.baseline, *study.strategies)
@@ -163,7 +166,7 @@ def matched_rows(study: Study, rows: Sequence[ClipRow]) -> dict[SourceKey, ClipR
         for condition in conditions:
             if (gait, condition) not in found:
                 raise SpineStudyError(
-                    f"{rows[0].path.parent}: no clip of {condition} in {gait}; the study shows every condition "
+                    f"{listing}: no clip of {condition} in {gait}; the study shows every condition "
                     "([study] baseline and strategies) in every gait of [gaits]"
                 )
     return {key: found[key] for key in ((gait, c) for gait in study.gaits for c in conditions)}
@@ -197,16 +200,18 @@ def probe_clip(row: ClipRow, duration_s: float) -> SourceClip:
     return SourceClip(row.condition, row.gait, path, file_sha256(path), row.cot, width, height, fps, length, audio)
 
 
-def check_source_clips(study: Study, folder: Path, say: Callable[[str], object] = print) -> dict[SourceKey, SourceClip]:
+def check_source_clips(
+    study: Study, folder: Path, say: Callable[[str], object] = log.info
+) -> dict[SourceKey, SourceClip]:
     """Every clip of the study, checked before anything is built; `say` is told of each audio track stripped."""
     if study.survey.attention.count and study.survey.attention.kind == "trap":
         raise SpineStudyError(
             f'{folder}: [survey.attention] kind = "trap" needs trap clips of a fallen robot, which outside clips '
             'do not have; set kind = "instructed" or "auto" (instructed checks on the practice clip)'
         )
-    clips = {
-        key: probe_clip(row, study.duration_s) for key, row in matched_rows(study, read_clip_table(folder)).items()
-    }
+    listing = folder / CLIP_TABLE if (folder / CLIP_TABLE).is_file() else folder
+    rows = matched_rows(study, read_clip_table(folder), listing)
+    clips = {key: probe_clip(row, study.duration_s) for key, row in rows.items()}
     for gait in study.gaits:
         first, *others = [clip for (clip_gait, _), clip in clips.items() if clip_gait == gait]
         for clip in others:

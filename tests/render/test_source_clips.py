@@ -121,7 +121,7 @@ def test_without_a_table_the_clips_are_named_gait_slash_condition(good, tmp_path
             "clips.csv line 5: foot.mp4 is of condition 'time-real', which the study does not show",
         ),
         (rows("fixed,trot,fixed.mp4"), "clips.csv line 5: fixed.mp4 is of gait 'trot', which the study does not show"),
-        (rows()[:-1], "no clip of stiffness in walk; the study shows every condition"),
+        (rows()[:-1], "clips.csv: no clip of stiffness in walk; the study shows every condition"),
         (rows()[:-1] + ["stiffness,walk,missing.mp4"], "missing.mp4: no such clip ("),
     ],
 )
