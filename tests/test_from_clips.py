@@ -206,24 +206,30 @@ def test_a_participant_takes_the_from_clips_study_in_chromium(built, server: Ser
     page.close()
 
 
-def analyse(built: Path, stimuli: Path, out: Path) -> dict:
-    database = f"sqlite:///{out.parent / 'simulated.db'}"
-    runner = CliRunner()
-    preferences = REPO / "data" / "preferences.toml"
+@pytest.fixture(scope="module")
+def simulated(built, tmp_path_factory) -> str:
+    """A database of 24 simulated participants of the from-clips study (the shipped preferences)."""
+    database = f"sqlite:///{tmp_path_factory.mktemp('simulated') / 'survey.db'}"
+    study = ["--study", str(built / "study.toml")]
     for command in (
         ["survey", "init-db", "--db", database],
-        ["survey", "simulate", "--db", database, "--n", "24", "--preferences", str(preferences)]
-        + ["--stimuli", str(stimuli), "--study", str(built / "study.toml")],
-        ["analyse", "--db", database, "--stimuli", str(stimuli), "--study", str(built / "study.toml")]
-        + ["--out", str(out), "--resamples", "50"],
+        ["survey", "simulate", "--db", database, "--n", "24", "--preferences", str(REPO / "data" / "preferences.toml")]
+        + ["--stimuli", str(built / "stimuli"), *study],
     ):
-        result = runner.invoke(cli, command)
+        result = CliRunner().invoke(cli, command)
         assert result.exit_code == 0, result.output
+    return database
+
+
+def analyse(built: Path, database: str, stimuli: Path, out: Path) -> dict:
+    command = ["analyse", "--db", database, "--stimuli", str(stimuli), "--study", str(built / "study.toml")]
+    result = CliRunner().invoke(cli, [*command, "--out", str(out), "--resamples", "50"])
+    assert result.exit_code == 0, result.output
     return json.loads((out / "hypotheses.json").read_text())
 
 
-def test_the_analysis_scores_the_named_conditions_and_tests_h2_on_the_tables_cot(built, tmp_path) -> None:
-    hypotheses = analyse(built, built / "stimuli", tmp_path / "report")
+def test_the_analysis_scores_the_named_conditions_and_tests_h2_on_the_tables_cot(built, simulated, tmp_path) -> None:
+    hypotheses = analyse(built, simulated, built / "stimuli", tmp_path / "report")
     assert hypotheses["H2"]["cot_source"] == OUTSIDE_CLIPS
     used = {(p["gait"], p["strategy"]): p["cot"] for p in hypotheses["H2"]["cot_used"]}
     assert used == COT
@@ -234,7 +240,7 @@ def test_the_analysis_scores_the_named_conditions_and_tests_h2_on_the_tables_cot
     assert (tmp_path / "report" / "report.html").is_file()
 
 
-def test_without_a_cot_h2_is_not_tested_and_the_report_says_why(built, tmp_path) -> None:
+def test_without_a_cot_h2_is_not_tested_and_the_report_says_why(built, simulated, tmp_path) -> None:
     stimuli = tmp_path / "stimuli"
     shutil.copytree(built / "stimuli", stimuli)
     manifest = json.loads((stimuli / "manifest.json").read_text())
@@ -242,7 +248,7 @@ def test_without_a_cot_h2_is_not_tested_and_the_report_says_why(built, tmp_path)
         for source in entry["sources"]:
             source["cot"] = None
     (stimuli / "manifest.json").write_text(json.dumps(manifest))
-    hypotheses = analyse(built, stimuli, tmp_path / "report")
+    hypotheses = analyse(built, simulated, stimuli, tmp_path / "report")
     assert hypotheses["H2"]["verdict"] == "not tested"
     assert "nor a cot in the table of its outside clips (clips.csv)" in hypotheses["H2"]["note"]
     report = (tmp_path / "report" / "report.html").read_text()
