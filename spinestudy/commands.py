@@ -160,7 +160,11 @@ def docs(name: str | None) -> None:
     help="Bootstrap resamples (participants).",
 )
 @click.option("--seed", type=int, default=None, help="Bootstrap seed; default: the study's seed.")
-@click.option("--real-dog", default=REAL_DOG, show_default=True, help="The strategy H3 calls real-dog.")
+@click.option(
+    "--real-dog",
+    default=None,
+    help=f"The strategy H3 calls real-dog  [default: [study] real_dog, {REAL_DOG} unless set]",
+)
 def analyse(
     database_url: str | None,
     responses_file: Path | None,
@@ -170,7 +174,7 @@ def analyse(
     out: Path,
     resamples: int,
     seed: int | None,
-    real_dog: str,
+    real_dog: str | None,
 ) -> None:
     """Score naturalness, test H1-H4 and write tables, plots and report.html (docs/analysis.md)."""
     from analysis.responses import read_responses
@@ -188,7 +192,9 @@ def analyse(
         assert database_url is not None  # exactly one of the two, checked above
         responses = responses_from_database(database_url, study.name, study.exclusion)
         responses.attrs["source"] = f"the database's export of study {study.name}"  # what an error names
-    done = analyse_to_folder(responses, stimuli_dir, study, out, cot_file, resamples, seed, real_dog)
+    done = analyse_to_folder(
+        responses, stimuli_dir, study, out, cot_file, resamples, seed, real_dog or study.study.real_dog
+    )
     click.echo(
         f"analysed {done.included} of {done.participants} participants ({done.excluded} excluded); "
         f"wrote {', '.join(done.files)} to {out}"

@@ -209,7 +209,6 @@ def run_study(
     Every check that needs no work (the study, the preferences, the port, the
     demo's database) runs before the stimuli are built.
     """
-    from analysis.defaults import REAL_DOG
     from contracts.preferences import load_preferences
     from render.stimuli import make_stimuli
     from survey_app import credentials
@@ -219,9 +218,11 @@ def run_study(
     study = load_study(study_file)
     if demo:
         load_preferences(demo.preferences)  # a bad file fails now, not after the stimuli are built
-        if REAL_DOG not in study.strategies:
+        real_dog = study.study.real_dog
+        if real_dog not in study.strategies:
             raise SpineStudyError(
-                f"the demo's analysis tests H3 on {REAL_DOG!r}; add it to study.strategies in {study_file}"
+                f"the demo's analysis tests H3 on {real_dog!r}; add it to study.strategies in {study_file}, "
+                "or name another in [study] real_dog"
             )
         demo.directory.mkdir(parents=True, exist_ok=True)
         database_url = database_url or fresh_sqlite(demo.directory)
@@ -283,7 +284,11 @@ def run_demo(
         raise SpineStudyError(f"{errors} answers were refused; see the server log")
     report_dir = demo.directory / "report"
     analysed = analyse_to_folder(
-        responses_from_database(database_url, study.name, study.exclusion), stimuli_dir, study, report_dir
+        responses_from_database(database_url, study.name, study.exclusion),
+        stimuli_dir,
+        study,
+        report_dir,
+        real_dog=study.study.real_dog,
     )
     say(
         f"analysed {analysed.included} of {analysed.participants} participants ({analysed.excluded} excluded); "

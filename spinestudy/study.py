@@ -20,6 +20,7 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
 DEFAULT_STUDY_FILE = Path("data/study.toml")
+REAL_DOG = "time-real"  # the hand-tuned strategy copied from real dogs, H3's by default
 
 
 class GaitCommand(ConfigModel):
@@ -155,6 +156,7 @@ class StudySection(ConfigModel):
     duration_s: Float = Field(10.0, gt=0)
     variants: Int = Field(3, ge=1)
     compat: Literal["none", "original"] = "none"  # simulation arm (sim/compat.py): "original" puts back its biases
+    real_dog: Str = Field(REAL_DOG, min_length=1)  # the strategy H3 calls real-dog (`analyse --real-dog` overrides)
 
 
 class Study(ConfigModel):

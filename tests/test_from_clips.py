@@ -41,6 +41,7 @@ name = "outside-e2e"
 seed = 11
 baseline = "fixed"
 strategies = ["foot", "time-real"]
+real_dog = "foot"
 duration_s = 1.0
 variants = 2
 
@@ -234,7 +235,7 @@ def test_the_analysis_scores_the_named_conditions_and_tests_h2_on_the_tables_cot
     used = {(p["gait"], p["strategy"]): p["cot"] for p in hypotheses["H2"]["cot_used"]}
     assert used == COT
     assert hypotheses["H2"]["verdict"] != "not tested"
-    assert "time-real" in hypotheses["H3"]["hypothesis"] and "fixed" in hypotheses["H4"]["hypothesis"]
+    assert "(foot)" in hypotheses["H3"]["hypothesis"] and "(fixed)" in hypotheses["H4"]["hypothesis"]
     assert set(hypotheses["H3"]["per_gait"]) >= {"walk", "trot"}
     assert hypotheses["H1"]["verdict"]
     assert (tmp_path / "report" / "report.html").is_file()
