@@ -20,6 +20,7 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
 DEFAULT_STUDY_FILE = Path("data/study.toml")
+REAL_DOG = "time-real"  # the hand-tuned strategy copied from real dogs, H3's by default
 
 
 class GaitCommand(ConfigModel):
@@ -48,6 +49,13 @@ class RenderSettings(ConfigModel):
                 f"not {list(self.formats)}"
             )
         return self
+
+
+class StimuliSettings(ConfigModel):
+    """Where the panels come from: this project's simulator, or the researcher's own filmed clips."""
+
+    source: Literal["simulation", "clips"] = "simulation"
+    clips: Str = Field("clips", min_length=1)  # source = "clips": the folder of clips, relative to the study file
 
 
 class Ending(ConfigModel):
@@ -148,6 +156,7 @@ class StudySection(ConfigModel):
     duration_s: Float = Field(10.0, gt=0)
     variants: Int = Field(3, ge=1)
     compat: Literal["none", "original"] = "none"  # simulation arm (sim/compat.py): "original" puts back its biases
+    real_dog: Str = Field(REAL_DOG, min_length=1)  # the strategy H3 calls real-dog (`analyse --real-dog` overrides)
 
 
 class Study(ConfigModel):
@@ -156,6 +165,7 @@ class Study(ConfigModel):
     study: StudySection
     gaits: dict[Str, GaitCommand] = Field(min_length=1)
     render: RenderSettings = RenderSettings()
+    stimuli: StimuliSettings = StimuliSettings()
     survey: SurveySettings = SurveySettings()
     exclusion: ExclusionRules = ExclusionRules()
 
@@ -191,6 +201,10 @@ class Study(ConfigModel):
     @property
     def variants(self) -> int:
         return self.study.variants
+
+    def clips_dir(self, study_file: Path) -> Path | None:
+        """The folder of the outside clips, relative to the study file's folder; None when the runs are simulated."""
+        return Path(study_file).parent / self.stimuli.clips if self.stimuli.source == "clips" else None
 
     def with_study(self, **changes: object) -> Study:
         """A copy with fields of [study] changed, validated again (for designs and tests)."""
