@@ -17,6 +17,7 @@ from pydantic import AfterValidator, Field, model_validator
 
 from spinestudy.config import Bool, ConfigModel, Float, Int, Str, parse_config
 from spinestudy.errors import SpineStudyError
+from spinestudy.questionnaires import Blocks
 from spinestudy.tomlfile import read_toml
 
 DEFAULT_STUDY_FILE = Path("data/study.toml")
@@ -129,6 +130,7 @@ class SurveySettings(ConfigModel):
     entry_limit_per_address: Int = Field(20, ge=0)  # new participants per address and window; 0: no limit
     entry_limit_window_min: Float = Field(60.0, gt=0)
     max_events_per_trial: Int = Field(200, ge=10)  # playback events accepted per trial (plays, pauses, ...)
+    questionnaires: Blocks = Field(default_factory=dict)  # [survey.questionnaires.NAME]: pages before/after trials
 
 
 class ExclusionRules(ConfigModel):

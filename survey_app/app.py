@@ -177,11 +177,12 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
                     "from the proxy's address, so the per-address limits count them together (spinestudy docs deploy)"
                 )
 
-    from survey_app import admin, api, errors, participant
+    from survey_app import admin, api, errors, participant, questionnaire
 
     app.register_blueprint(participant.bp)
     app.register_blueprint(api.bp)
     app.register_blueprint(admin.bp)
+    app.register_blueprint(questionnaire.bp)
     errors.register(app)
     undeclared = [
         name for name, view in app.view_functions.items() if name != "static" and not hasattr(view, "accepts")

@@ -183,7 +183,9 @@ class ParticipantsQuery(Input):
 
 
 class TablePath(Input):
-    table: Literal["responses", "participants", "events", "consents", "approve", "reject", "bonus", "codebook"]
+    table: Literal[
+        "responses", "participants", "questionnaires", "events", "consents", "approve", "reject", "bonus", "codebook"
+    ]
     fmt: Literal["csv", "json"]
 
 
@@ -213,6 +215,19 @@ class ProblemBody(Input):
 
 class RetryBody(Input):
     clip_id: ClipId
+
+
+class QuestionnairePath(Input):
+    occasion: Literal["before", "after"]
+    block: Annotated[_Token, AfterValidator(_matching(r"[a-z][a-z0-9_]{0,39}", "a questionnaire's name"))]
+
+
+class QuestionnaireForm(FormInput):
+    """A questionnaire page: its key, and one field per item (checked against the block, contracts.questionnaire)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True, strict=True)
+
+    idempotency_key: IdempotencyKey
 
 
 class Answer(Input):

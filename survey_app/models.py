@@ -1,4 +1,4 @@
-"""The survey's tables: study, stimulus, participant, assignment, trial response, event.
+"""The survey's tables: study, stimulus, participant, assignment, trial response, questionnaire answers, event.
 
 The constraints carry the "never lost, never double-counted" promise: one
 response per (participant, clip) and per idempotency key, enforced by the
@@ -186,6 +186,37 @@ class TrialResponse(Base):
     answered_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
     assignment: Mapped[Assignment] = relationship(back_populates="response")
+
+
+class QuestionnaireResponse(Base):
+    """One questionnaire page a participant submitted: a block, when it was asked and, per strategy, for which.
+
+    The unique constraints make a page stored once, whatever retries or workers do.
+    """
+
+    __tablename__ = "questionnaire_response"
+    __table_args__ = (UniqueConstraint("participant_id", "block", "occasion", "strategy"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participant.id"), index=True)
+    block: Mapped[str] = mapped_column(String(40))
+    occasion: Mapped[str] = mapped_column(String(10))  # before, after (the trials)
+    strategy: Mapped[str] = mapped_column(String(100), default="")  # the strategy rated; "" for other blocks
+    idempotency_key: Mapped[str] = mapped_column(String(64), unique=True)
+    answered_at: Mapped[datetime] = mapped_column(UTCDateTime)
+
+    answers: Mapped[list[QuestionnaireAnswer]] = relationship(order_by="QuestionnaireAnswer.id")
+
+
+class QuestionnaireAnswer(Base):
+    """One item's answer on a submitted page (contracts.questionnaire: the stored values)."""
+
+    __tablename__ = "questionnaire_answer"
+    __table_args__ = (UniqueConstraint("response_id", "item"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    response_id: Mapped[int] = mapped_column(ForeignKey("questionnaire_response.id"))
+    item: Mapped[str] = mapped_column(String(40))
+    value: Mapped[str] = mapped_column(Text)
+    detail: Mapped[str] = mapped_column(Text, default="")  # a self-description's words
 
 
 class Event(Base):

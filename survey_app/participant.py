@@ -18,6 +18,7 @@ from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
 from contracts.manifest import MIME_TYPES
+from spinestudy.questionnaires import steps
 from survey_app import attention, mturk, store, texts, throttle
 from survey_app.context import (
     begin_write,
@@ -108,21 +109,38 @@ def ending_of(participant: Participant) -> str | None:
 
 
 def next_step(participant: Participant | None) -> str:
-    """The page this browser belongs on: entry, then the screen check, consent, instructions, trials, an ending."""
+    """The page this browser belongs on: entry, the screen check, consent, questionnaires asked before the trials,
+    instructions, trials, questionnaires asked after them, an ending."""
     if participant is None:
         pending = session.get("pending")
         if pending is None:
-            return url_for(".entry")
-        return url_for(".consent") if "screen" in pending else url_for(".screen")
+            return url_for("participant.entry")
+        return url_for("participant.consent") if "screen" in pending else url_for("participant.screen")
     ending = ending_of(participant)
     if ending is not None:
-        return url_for(f".ending_{ending}")
+        return url_for(f"participant.ending_{ending}")
     if participant.assigned_at is None:
-        return url_for(".screen")
+        return url_for("participant.screen")
+    questionnaire = pending_questionnaire(participant, "before")
     current = store.current_assignment(db(), participant.id)
+    if questionnaire is None and current is None:
+        questionnaire = pending_questionnaire(participant, "after")
+    if questionnaire is not None:
+        return url_for("questionnaire.page", occasion=questionnaire.occasion, block=questionnaire.block)
     if current is not None and current.trial_index == PRACTICE_INDEX and current.started_at is None:
-        return url_for(".instructions")
-    return url_for(".trial")
+        return url_for("participant.instructions")
+    return url_for("participant.trial")
+
+
+def pending_questionnaire(participant: Participant, occasion: str, besides: str = "") -> store.QuestionnairePage | None:
+    """The first questionnaire page of `occasion` (before or after the trials) this participant has not answered,
+    other than block `besides`."""
+    names = [name for name in steps(study().survey.questionnaires, occasion) if name != besides]
+    if not names:
+        return None
+    done = store.questionnaire_pages_done(db(), participant.id)
+    pages = (store.QuestionnairePage(name, occasion) for name in names)
+    return next((page for page in pages if page not in done), None)
 
 
 def _page(status: int, title: str, message: str, code: str = "") -> tuple[str, int]:

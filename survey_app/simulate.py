@@ -25,6 +25,7 @@ from tqdm import tqdm
 from contracts.manifest import Manifest
 from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, choose, draw_responder
 from spinestudy.errors import SpineStudyError
+from spinestudy.questionnaires import steps
 from spinestudy.study import SurveySettings
 from survey_app import store
 from survey_app.inputs import Answer as PostedAnswer
@@ -293,7 +294,7 @@ def simulate_db(
     first_start = utcnow() - timedelta(minutes=n + 60)
     files = {clip.clip_id: clip.path for clip in (manifest.practice, *manifest.clips, *manifest.attention)}
     watch = store.WatchRules(OFFLINE_EVENT_LIMIT, settings.min_watch_fraction)
-    rules = store.AnswerRules("allow", settings.attention.fail_limit)
+    rules = store.AnswerRules("allow", settings.attention.fail_limit, bool(steps(settings.questionnaires, "after")))
     for i in tqdm(range(n), desc="participants", unit="p"):
         rng = np.random.default_rng([seed, i])
         responder = draw_responder(prefs, rng)

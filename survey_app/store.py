@@ -17,6 +17,7 @@ from sqlalchemy import delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
+from contracts.questionnaire import ItemAnswer
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import AttentionChecks
 from survey_app import attention
@@ -28,6 +29,8 @@ from survey_app.models import (
     Event,
     MediaDelivery,
     Participant,
+    QuestionnaireAnswer,
+    QuestionnaireResponse,
     Setting,
     Stimulus,
     Study,
@@ -82,6 +85,7 @@ class ProblemRules:
 class AnswerRules:
     most_least_policy: str
     attention_fail_limit: int  # failed checks that end the study
+    questionnaires_after: bool = False  # the study ends with questionnaires, not with the last trial's answer
 
 
 @dataclass(frozen=True)
@@ -637,7 +641,8 @@ def submit_answer(
             ended = "failed-attention"
             end(participant, ended, now)
         else:
-            completed = not _has_later_trial(session, participant.id, assignment.trial_index)
+            last = not _has_later_trial(session, participant.id, assignment.trial_index)
+            completed = last and not rules.questionnaires_after
             if completed:
                 participant.completed_at = now
         session.commit()
@@ -648,6 +653,84 @@ def submit_answer(
             return replay
         raise already_answered(assignment) from None
     return Ack(answer.clip_id, assignment.trial_index, replay=False, completed=completed, ended=ended)
+
+
+@dataclass(frozen=True)
+class QuestionnairePage:
+    """One questionnaire page of a participant's study: a block, when it is asked, the strategy it rates."""
+
+    block: str
+    occasion: str  # before, after
+    strategy: str = ""
+
+
+def questionnaire_pages_done(session: Session, participant_id: int) -> set[QuestionnairePage]:
+    rows = session.execute(
+        select(QuestionnaireResponse.block, QuestionnaireResponse.occasion, QuestionnaireResponse.strategy).where(
+            QuestionnaireResponse.participant_id == participant_id
+        )
+    )
+    return {QuestionnairePage(block, occasion, strategy) for block, occasion, strategy in rows}
+
+
+def submit_questionnaire(
+    session: Session,
+    participant: Participant,
+    page: QuestionnairePage,
+    key: str,
+    answers: list[ItemAnswer],
+    finishes: bool,
+    at: datetime | None = None,
+) -> bool:
+    """Store one page's answers in one transaction, committed before returning; `finishes`: the study ends here.
+
+    Returns False when the page was stored already (a retried post, or another
+    tab's answer, which is kept): the unique constraints decide races between workers.
+    """
+    stored = session.scalar(select(QuestionnaireResponse).where(QuestionnaireResponse.idempotency_key == key))
+    if stored is not None:
+        if stored.participant_id != participant.id:
+            raise Rejected("forbidden", "this idempotency key belongs to another participant")
+        return False
+    now = at or database_now(session)
+    try:
+        response = QuestionnaireResponse(
+            participant_id=participant.id,
+            block=page.block,
+            occasion=page.occasion,
+            strategy=page.strategy,
+            idempotency_key=key,
+            answered_at=now,
+        )
+        session.add(response)
+        session.flush()
+        session.add_all(
+            QuestionnaireAnswer(response_id=response.id, item=answer.item, value=answer.value, detail=answer.detail)
+            for answer in answers
+        )
+        if finishes and participant.completed_at is None:
+            participant.completed_at = now
+        session.commit()
+    except IntegrityError:
+        session.rollback()
+        return False
+    return True
+
+
+def questionnaire_records(
+    session: Session, study_id: int, pilots: bool = False
+) -> list[tuple[QuestionnaireResponse, QuestionnaireAnswer, Participant]]:
+    """Every stored questionnaire answer of a study with its page and participant, in a stable order."""
+    query = (
+        select(QuestionnaireResponse, QuestionnaireAnswer, Participant)
+        .join(QuestionnaireAnswer, QuestionnaireAnswer.response_id == QuestionnaireResponse.id)
+        .join(Participant, QuestionnaireResponse.participant_id == Participant.id)
+        .where(Participant.study_id == study_id)
+        .order_by(Participant.id, QuestionnaireResponse.id, QuestionnaireAnswer.id)
+    )
+    if not pilots:
+        query = query.where(Participant.is_pilot.is_(False))
+    return [tuple(row) for row in session.execute(query)]  # type: ignore[misc]
 
 
 def attention_results(session: Session, participant_id: int | None = None) -> dict[int, tuple[int, int]]:
@@ -737,6 +820,9 @@ def withdraw(session: Session, study_id: int, participant_key: str, via: str, at
     session.execute(delete(Event).where(Event.assignment_id.in_(assignments)))
     session.execute(delete(MediaDelivery).where(MediaDelivery.assignment_id.in_(assignments)))
     session.execute(delete(TrialResponse).where(TrialResponse.participant_id.in_(ids)))
+    pages = select(QuestionnaireResponse.id).where(QuestionnaireResponse.participant_id.in_(ids))
+    session.execute(delete(QuestionnaireAnswer).where(QuestionnaireAnswer.response_id.in_(pages)))
+    session.execute(delete(QuestionnaireResponse).where(QuestionnaireResponse.participant_id.in_(ids)))
     session.execute(delete(Assignment).where(Assignment.participant_id.in_(ids)))
     session.execute(delete(Participant).where(Participant.id.in_(ids)))
     session.add(Withdrawal(study_id=study_id, via=via, answers_deleted=answers, withdrawn_at=at or utcnow()))

@@ -268,9 +268,9 @@ def test_init_db_says_whether_it_created_upgraded_or_found_the_schema_current(tm
 
     url = f"sqlite:///{tmp_path / 'new.db'}"
     created = run("survey", "init-db", "--db", url)
-    assert created.output == f"created the survey's tables in {url} (schema 0005)\n"
+    assert created.output == f"created the survey's tables in {url} (schema 0006)\n"
     assert (
-        run("survey", "init-db", "--db", url).output == f"the survey's tables in {url} are up to date (schema 0005)\n"
+        run("survey", "init-db", "--db", url).output == f"the survey's tables in {url} are up to date (schema 0006)\n"
     )
     old = f"sqlite:///{tmp_path / 'old.db'}"
     engine = make_engine(old)
@@ -281,5 +281,5 @@ def test_init_db_says_whether_it_created_upgraded_or_found_the_schema_current(tm
         command.upgrade(config, "0002")
     engine.dispose()
     assert run("survey", "init-db", "--db", old).output == (
-        f"upgraded the survey's tables in {old} from schema 0002 to 0005\n"
+        f"upgraded the survey's tables in {old} from schema 0002 to 0006\n"
     )

@@ -1,0 +1,69 @@
+"""The survey test study with questionnaire blocks of every item type, before and after the trials."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tests.survey.conftest import STUDY_TOML
+
+BLOCKS_TOML = """
+[survey.questionnaires.about_you]
+title = "About you"
+placement = "before"
+
+[[survey.questionnaires.about_you.items]]
+id = "age"
+type = "number"
+text = "How old are you?"
+min = 18
+max = 99
+prefer_not_to_say = true
+
+[[survey.questionnaires.about_you.items]]
+id = "gender"
+type = "single"
+text = "Your gender"
+options = ["Woman", "Man", "Non-binary"]
+self_describe = "Prefer to self-describe"
+prefer_not_to_say = true
+required = false
+
+[[survey.questionnaires.about_you.items]]
+id = "pets"
+type = "multiple"
+text = "Which animals have you lived with?"
+options = ["Dogs", "Cats", "None of these"]
+
+[[survey.questionnaires.about_you.items]]
+id = "robots"
+type = "likert"
+text = "I have a lot of experience with robots."
+points = 5
+anchors = ["Strongly disagree", "Strongly agree"]
+
+[survey.questionnaires.after_trials]
+title = "The robots"
+placement = "after"
+
+[[survey.questionnaires.after_trials.items]]
+id = "lively"
+type = "differential"
+text = "The robots seemed"
+left = "Dead"
+right = "Alive"
+
+[[survey.questionnaires.after_trials.items]]
+id = "comment"
+type = "text"
+text = "Anything else?"
+required = false
+max_chars = 50
+"""
+
+
+def write_study(folder: Path) -> Path:
+    """The test study file with the blocks, beside (not in) the shared stimuli folder."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "study.toml"
+    path.write_text(STUDY_TOML + BLOCKS_TOML)
+    return path
