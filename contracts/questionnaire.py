@@ -201,5 +201,5 @@ def form_fields(block: Block, rng: np.random.Generator, lean: Mapping[str, float
             value = float(rng.uniform(low, high))
             fields[item.id] = _shown(float(round(value)) if item.integer else round(value, 2))
         elif item.required:
-            fields[item.id] = "no comment"
+            fields[item.id] = "none"[: item.max_chars]
     return fields

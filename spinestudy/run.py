@@ -274,7 +274,16 @@ def run_demo(
     wall_s = demo_seconds(seconds, n, prefs.replay_mean, prefs.latency_mean_s)
     about = f"{wall_s:.0f} s" if wall_s < 120 else f"{wall_s / 60:.0f} min"
     say(f"demo: {n} simulated participants watch every clip in real time (about {about})")
-    outcomes = simulate_http(url, manifest, prefs, n, seed=0, concurrency=min(n, DEMO_CONCURRENCY), realtime=True)
+    outcomes = simulate_http(
+        url,
+        manifest,
+        prefs,
+        n,
+        seed=0,
+        concurrency=min(n, DEMO_CONCURRENCY),
+        realtime=True,
+        questionnaires=study.survey.questionnaires,
+    )
     completed = sum(o.completed for o in outcomes)
     answers = sum(len(o.acknowledged) for o in outcomes)
     errors = sum(o.errors for o in outcomes)

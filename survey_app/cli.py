@@ -80,16 +80,29 @@ def init_db(database_url: str) -> None:
 @study_option
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="responses.csv or responses.parquet")
 @click.option("--pilots", is_flag=True, help="Include the researcher's preview runs (platform pilot).")
-def export(database_url: str, study_file: Path, out: Path, pilots: bool) -> None:
+@click.option(
+    "--questionnaires",
+    type=click.Path(path_type=Path),
+    help="Also write the questionnaires' answers, one row per participant and item (.csv or .parquet).",
+)
+def export(database_url: str, study_file: Path, out: Path, pilots: bool, questionnaires: Path | None) -> None:
     """Write all responses, one row per trial, with exclusions (spinestudy docs responses)."""
     from survey_app.db import session_factory
-    from survey_app.export import check_destination, responses_frame, write_responses
+    from survey_app.export import check_destination, questionnaire_frame, responses_frame, write_responses
 
     check_destination(out)
+    if questionnaires is not None:
+        check_destination(questionnaires)
     study = load_study(study_file)
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
         frame = responses_frame(session, study.name, study.exclusion, pilots)
+        answers = None
+        if questionnaires is not None:
+            answers = questionnaire_frame(session, study.name, study.survey.questionnaires, pilots)
     write_responses(frame, out)
+    if questionnaires is not None and answers is not None:
+        write_responses(answers, questionnaires)
+        click.echo(f"wrote {len(answers)} questionnaire answers to {questionnaires}")
     click.echo(
         f"wrote {len(frame)} responses of {frame['participant_id'].nunique()} participants to {out} "
         f"({frame.attrs['withdrawn']} withdrawn, not included)"
@@ -255,7 +268,8 @@ def simulate(
     prefs = load_preferences(preferences)
     manifest = load_manifest(stimuli_dir)
     if url is not None:
-        outcomes = sim.simulate_http(url, manifest, prefs, n, seed, concurrency, realtime)
+        blocks = load_study(study_file).survey.questionnaires if study_file.is_file() else {}
+        outcomes = sim.simulate_http(url, manifest, prefs, n, seed, concurrency, realtime, blocks)
         answers = sum(len(o.acknowledged) for o in outcomes)
         errors = sum(o.errors for o in outcomes)
         click.echo(

@@ -13,9 +13,11 @@ import pandas as pd
 from sqlalchemy.orm import Session
 
 from contracts.exclusion import ParticipantRow, TrialRow, exclusion_reasons
+from contracts.questionnaire import QUESTIONNAIRE_COLUMNS, number_of
 from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES, WITHDRAWN
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
+from spinestudy.questionnaires import Block
 from spinestudy.study import ExclusionRules
 from survey_app import store
 from survey_app.models import Participant
@@ -74,6 +76,40 @@ def responses_frame(session: Session, study_name: str, rules: ExclusionRules, pi
     frame = pd.DataFrame(rows, columns=list(EXPORT_COLUMNS)).astype(EXPORT_DTYPES)
     frame.attrs[WITHDRAWN] = store.withdrawals(session, study.id)  # Parquet keeps it; CSV has no place for it
     return frame
+
+
+def questionnaire_frame(
+    session: Session, study_name: str, blocks: dict[str, Block], pilots: bool = False
+) -> pd.DataFrame:
+    """The questionnaires' tidy table: one row per participant and item answered (docs/responses.md).
+
+    `item_type` and `value_number` come from the study file's blocks; an item
+    no longer in the file keeps its stored value with a blank type.
+    """
+    try:
+        study = store.study_by_name(session, study_name)
+    except LookupError as err:
+        raise SpineStudyError(str(err)) from None
+    rows = []
+    for page, answer, participant in store.questionnaire_records(session, study.id, pilots):
+        block = blocks.get(page.block)
+        item = None if block is None else block.item(answer.item)
+        rows.append(
+            (
+                participant.participant_key,
+                participant.platform,
+                page.block,
+                page.occasion,
+                page.strategy,
+                answer.item,
+                "" if item is None else item.type,
+                answer.value,
+                number_of(item, answer.value),
+                answer.detail,
+                _iso(page.answered_at),
+            )
+        )
+    return pd.DataFrame(rows, columns=list(QUESTIONNAIRE_COLUMNS)).astype({"value_number": "float64"})
 
 
 def responses_from_database(url: str, study_name: str, rules: ExclusionRules) -> pd.DataFrame:

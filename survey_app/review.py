@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session
 
 from spinestudy.study import Study
 from survey_app import store
-from survey_app.export import participant_exclusions
+from survey_app.export import participant_exclusions, questionnaire_frame
 from survey_app.models import Participant, utcnow
 
 STATUSES = (
@@ -117,6 +117,23 @@ CODEBOOK: dict[str, dict[str, tuple[str, str]]] = {
     "approve": {
         "participant_id": ("str", "a Prolific id to approve"),
         "reason": ("str", "why: completed"),
+    },
+    "questionnaires": {
+        "participant_id": ("str", "the platform's participant id, as in responses"),
+        "platform": ("str", "prolific, mturk, anonymous or pilot"),
+        "block": ("str", "the questionnaire block ([survey.questionnaires.NAME])"),
+        "occasion": ("str", "before or after the trials"),
+        "strategy": ("str", "the strategy rated, for a block asked per strategy; empty otherwise"),
+        "item": ("str", "the item's id"),
+        "item_type": ("str", "likert, differential, single, multiple, number or text"),
+        "value": (
+            "str",
+            "the answer: a scale point, an option, |-joined options, a number, text; "
+            "prefer-not-to-say; empty when an optional item was skipped",
+        ),
+        "value_number": ("float", "a scale point or a number item's value as a number; empty otherwise"),
+        "detail": ("str", "a self-description's own words"),
+        "answered_at": ("str", "ISO 8601 UTC: the committed page"),
     },
     "reject": {
         "participant_id": ("str", "a Prolific id that may be rejected"),
@@ -257,6 +274,8 @@ def table(
     if name == "responses":
         assert responses is not None
         return responses
+    if name == "questionnaires":
+        return questionnaire_frame(session, study.name, study.survey.questionnaires)
     people = participants_frame(session, study, study_id)
     return people if name == "participants" else pay_lists(people, study)[name]
 

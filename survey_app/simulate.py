@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from datetime import timedelta
+from datetime import datetime, timedelta
 
 import httpx
 import numpy as np
@@ -24,10 +24,11 @@ from tqdm import tqdm
 
 from contracts.manifest import Manifest
 from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, choose, draw_responder
+from contracts.questionnaire import form_fields, parse_answers
 from spinestudy.errors import SpineStudyError
-from spinestudy.questionnaires import steps
+from spinestudy.questionnaires import Block, steps
 from spinestudy.study import SurveySettings
-from survey_app import store
+from survey_app import models, store
 from survey_app.inputs import Answer as PostedAnswer
 from survey_app.inputs import as_panel
 from survey_app.models import utcnow
@@ -41,6 +42,8 @@ INSTRUCTED = re.compile(
     r"answer (Left|Middle|Right) for the most natural, (Left|Middle|Right) for the least natural "
     r"and (Left|Middle|Right) for"
 )
+QUESTIONNAIRE = re.compile(r"/questionnaire/(before|after)/([a-z][a-z0-9_]*)")
+QUESTIONNAIRE_KEY = re.compile(r'name="idempotency_key" value="([^"]+)"')
 SCREEN = {"width": "1280", "height": "800"}
 USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0 Safari/537.36"
 
@@ -65,6 +68,7 @@ class Outcome:
 
     participant_id: str
     acknowledged: dict[str, tuple[str, str, str]] = field(default_factory=dict)  # clip_id -> choices
+    questionnaires: dict[str, dict[str, str]] = field(default_factory=dict)  # "occasion/block" -> fields, stored
     latencies_s: list[float] = field(default_factory=list)  # of answer POSTs
     downloaded_bytes: int = 0  # of clips, every byte read from the server
     errors: int = 0  # unexpected 4xx/5xx answers (a retried network failure is not one)
@@ -123,6 +127,7 @@ def take_part(
     retry_for_s: float = 60.0,
     pace: PaceFn | None = None,
     trap_panels: dict[str, str] | None = None,
+    questionnaires: dict[str, Block] | None = None,
 ) -> Outcome:
     """Complete the whole study as one Prolific participant; returns what was acknowledged.
 
@@ -133,7 +138,9 @@ def take_part(
     participant takes real time to watch and answer; without, they wait only as
     long as the server requires before it believes a clip ended (and the speeder
     rule will flag them). Attention checks are answered as instructed; trap
-    clips by `trap_panels` (clip id -> the broken robot's panel).
+    clips by `trap_panels` (clip id -> the broken robot's panel); the
+    questionnaire pages of the `questionnaires` blocks at random
+    (contracts.questionnaire.form_fields).
     """
     me = Participant(http, retry_for_s)
     outcome = Outcome(participant_id)
@@ -144,6 +151,7 @@ def take_part(
         page = me.post_form("/screen", SCREEN)
     if page.url.path == "/consent":
         page = me.post_form("/consent", {"consent": "accept"})
+    page = answer_questionnaires(me, outcome, page, questionnaires or {}, rng, duplicate_share)
     if page.url.path == "/instructions":
         page = me.request("GET", "/start-practice")
     while page.url.path == "/trial":
@@ -197,8 +205,45 @@ def take_part(
             if stale.status_code != 409:
                 outcome.unexpected(f"stale answer {clip_id}", stale)
         page = me.request("GET", next_page)
+    page = answer_questionnaires(me, outcome, page, questionnaires or {}, rng, duplicate_share)
     outcome.completed = page.url.path == "/complete"
     return outcome
+
+
+def answer_questionnaires(
+    me: Participant,
+    outcome: Outcome,
+    page: httpx.Response,
+    blocks: dict[str, Block],
+    rng: np.random.Generator,
+    duplicate_share: float,
+) -> httpx.Response:
+    """Answer questionnaire pages while the survey shows them; returns the page after them.
+
+    A page is acknowledged when its post lands on another page (the server
+    stored it and redirected); with `duplicate_share` that share is posted
+    again with its key (a retry) and with a fresh one (a stale tab), neither
+    of which may store anything.
+    """
+    while (found := QUESTIONNAIRE.fullmatch(page.url.path)) is not None:
+        occasion, name = found.groups()
+        if name not in blocks:
+            outcome.unexpected(f"questionnaire {name} (not in the blocks given)", page)
+            return page
+        fields = form_fields(blocks[name], rng)
+        key = QUESTIONNAIRE_KEY.search(page.text).group(1)  # type: ignore[union-attr]
+        answered = me.post_form(page.url.path, {**fields, "idempotency_key": key})
+        if answered.url.path == page.url.path:
+            outcome.unexpected(f"questionnaire {name}", answered)
+            return answered
+        outcome.questionnaires[f"{occasion}/{name}"] = fields
+        if rng.random() < duplicate_share:
+            for again in (key, secrets.token_urlsafe(24)):
+                repeated = me.post_form(page.url.path, {**fields, "idempotency_key": again})
+                if repeated.url.path != answered.url.path:
+                    outcome.unexpected(f"repeated questionnaire {name}", repeated)
+        page = answered
+    return page
 
 
 def download(me: Participant, outcome: Outcome, clip_id: str, url: str | None) -> None:
@@ -257,7 +302,14 @@ def preference_pace(manifest: Manifest, prefs: Preferences, responder: Responder
 
 
 def simulate_http(
-    url: str, manifest: Manifest, prefs: Preferences, n: int, seed: int, concurrency: int = 8, realtime: bool = False
+    url: str,
+    manifest: Manifest,
+    prefs: Preferences,
+    n: int,
+    seed: int,
+    concurrency: int = 8,
+    realtime: bool = False,
+    questionnaires: dict[str, Block] | None = None,
 ) -> list[Outcome]:
     """`n` participants with known preferences complete the survey at `url`, `concurrency` at a time.
 
@@ -274,7 +326,9 @@ def simulate_http(
             chooser = preference_chooser(manifest, prefs, responder, rng)
             pace = preference_pace(manifest, prefs, responder, rng) if realtime else None
             traps = {clip.clip_id: clip.broken_panel or "" for clip in manifest.attention}
-            return take_part(http, f"sim{seed}x{i:06d}", chooser, rng, pace=pace, trap_panels=traps)
+            return take_part(
+                http, f"sim{seed}x{i:06d}", chooser, rng, pace=pace, trap_panels=traps, questionnaires=questionnaires
+            )
 
     with ThreadPoolExecutor(max_workers=concurrency) as pool:
         return list(tqdm(pool.map(one, range(n)), total=n, desc="participants", unit="p"))
@@ -307,6 +361,7 @@ def simulate_db(
         participant = store.add_participant(session, study_id, identity, "given", at=clock)
         store.record_screen(participant, store.Screen(1280, 800, "simulated", "desktop"))
         store.assign(session, participant, settings.attention, timedelta(minutes=settings.abandon_after_min), at=clock)
+        clock = submit_questionnaires(session, participant, settings, "before", rng, clock)
         while (assignment := store.current_assignment(session, participant.id)) is not None:
             clip_id = assignment.stimulus.clip_id
             watching = pace(clip_id)
@@ -341,4 +396,29 @@ def simulate_db(
             )
             store.submit_answer(session, participant, answer, rules, at=clock)
             stored += assignment.trial_index >= 0 and expected is None
+        submit_questionnaires(session, participant, settings, "after", rng, clock)
     return stored
+
+
+QUESTIONNAIRE_PAGE_S = 20.0  # a simulated participant's time on one questionnaire page
+
+
+def submit_questionnaires(
+    session: Session,
+    participant: models.Participant,
+    settings: SurveySettings,
+    occasion: str,
+    rng: np.random.Generator,
+    clock: datetime,
+) -> datetime:
+    """Answer the blocks asked at `occasion` as the pages would post them; the last one after the trials
+    completes the study. Returns the clock after them."""
+    names = steps(settings.questionnaires, occasion)
+    for place, name in enumerate(names):
+        block = settings.questionnaires[name]
+        clock += timedelta(seconds=QUESTIONNAIRE_PAGE_S)
+        answers = parse_answers(block, form_fields(block, rng))
+        page = store.QuestionnairePage(name, occasion)
+        finishes = occasion == "after" and place == len(names) - 1
+        store.submit_questionnaire(session, participant, page, secrets.token_urlsafe(24), answers, finishes, clock)
+    return clock
