@@ -6,7 +6,7 @@ reliability and hypotheses, all sharing one set of bootstrap resamples.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -16,7 +16,10 @@ from analysis import bootstrap, hypotheses, positions, power, reliability, score
 from analysis.cot import cot_at_commands
 from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.exclusions import exclusions, rule_counts
+from analysis.familiarity import familiarity_table
+from analysis.questionnaires import check_questionnaires, demographics_table
 from analysis.rankings import encode
+from analysis.reasons import reason_tables
 from analysis.responses import check_responses
 from contracts.manifest import Manifest
 from contracts.preferences import Preferences
@@ -33,6 +36,10 @@ class Results:
     exclusions: pd.DataFrame  # exclusions.csv
     hypotheses: dict[str, Any]  # hypotheses.json
     cot: pd.DataFrame | None  # the sweep's table, when given
+    reasons: pd.DataFrame = field(default_factory=pd.DataFrame)  # reasons.csv
+    reason_examples: pd.DataFrame = field(default_factory=pd.DataFrame)  # reason_examples.csv
+    demographics: pd.DataFrame | None = None  # demographics.csv, when questionnaire answers were given
+    familiarity: pd.DataFrame | None = None  # familiarity.csv, likewise
 
 
 def analyse(
@@ -44,8 +51,10 @@ def analyse(
     seed: int | None = None,
     real_dog: str = REAL_DOG,
     filmed_cot: pd.DataFrame | None = None,
+    questionnaires: pd.DataFrame | None = None,
 ) -> Results:
-    """`cot` is a sweep's table (read_cot); without one, `filmed_cot` (gait, strategy, cot) of the filmed runs."""
+    """`cot` is a sweep's table (read_cot); without one, `filmed_cot` (gait, strategy, cot) of the filmed runs;
+    `questionnaires` the questionnaires' tidy table (analysis.questionnaires), when there is one."""
     if real_dog not in study.strategies:
         raise SpineStudyError(
             f"the real-dog strategy {real_dog!r} is not one of the study's: {', '.join(study.strategies)}"
@@ -96,12 +105,19 @@ def analyse(
         "H4": h4,
         "power": _achieved_power(manifest, study, fitted, len(r.participants), rng),
     }
+    reasons, examples = reason_tables(included, r.strategies, study.seed if seed is None else seed)
+    blocks = study.survey.questionnaires
+    answers = None if questionnaires is None else check_questionnaires(questionnaires, "the questionnaires' table")
     return Results(
         scores=score_rows,
         position_bias=position_rows,
         exclusions=excluded,
         hypotheses=summary,
         cot=cot,
+        reasons=reasons,
+        reason_examples=examples,
+        demographics=None if answers is None else demographics_table(answers, set(r.participants), blocks),
+        familiarity=None if answers is None else familiarity_table(r, answers, blocks),
     )
 
 

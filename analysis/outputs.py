@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 from analysis import plots, report
 from analysis.analyse import Results
+from contracts.responses import csv_safe
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
 
@@ -52,10 +53,19 @@ def write_outputs(
         "position_bias.csv": results.position_bias.to_csv(index=False),
         "exclusions.csv": results.exclusions.to_csv(index=False),
         "hypotheses.json": report.hypotheses_json(results),
+        "reasons.csv": csv_safe(results.reasons).to_csv(index=False),
+        "reason_examples.csv": csv_safe(results.reason_examples).to_csv(index=False),
+        **questionnaire_tables(results),
         **images,
         "report.html": report.render(results, images, notes),
     }
     return write_folder(out, files)
+
+
+def questionnaire_tables(results: Results) -> dict[str, bytes | str]:
+    """demographics.csv and familiarity.csv, when the analysis had questionnaire answers."""
+    tables = {"demographics.csv": results.demographics, "familiarity.csv": results.familiarity}
+    return {name: csv_safe(frame).to_csv(index=False) for name, frame in tables.items() if frame is not None}
 
 
 def write_folder(out: Path, files: dict[str, bytes | str]) -> list[str]:

@@ -24,9 +24,11 @@ from contracts.preferences import (
     panel_index,
     written_reasons,
 )
+from contracts.questionnaire import QUESTIONNAIRE_COLUMNS, form_fields, number_of, parse_answers
 from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
+from spinestudy.questionnaires import Block, steps
 
 _SIMULATION_EPOCH = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 
@@ -61,6 +63,26 @@ def simulate_responses(
         }
     )
     return trials, truth
+
+
+def simulate_questionnaires(
+    participants: Sequence[str], blocks: dict[str, Block], rng: np.random.Generator
+) -> pd.DataFrame:
+    """The questionnaires' tidy table (docs/responses.md) for `participants`, every enabled block answered as the
+    survey's simulated participants answer it (contracts.questionnaire.form_fields), checked by the same rule."""
+    rows = []
+    for number, pid in enumerate(participants):
+        at = _iso(np.array([3600.0 * number]))[0]
+        for occasion in ("before", "after"):
+            for name in steps(blocks, occasion):
+                for answer in parse_answers(blocks[name], form_fields(blocks[name], rng)):
+                    item = blocks[name].item(answer.item)
+                    kind = "" if item is None else item.type
+                    value = number_of(item, answer.value)
+                    rows.append(
+                        (pid, "prolific", name, occasion, "", answer.item, kind, answer.value, value, answer.detail, at)
+                    )
+    return pd.DataFrame(rows, columns=list(QUESTIONNAIRE_COLUMNS)).astype({"value_number": "float64"})
 
 
 def _answers(

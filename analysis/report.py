@@ -21,6 +21,7 @@ import pandas as pd
 
 from analysis import method
 from analysis.analyse import Results
+from analysis.report_answers import answer_sections
 from analysis.scores import ALL_GAITS
 
 _TEMPLATES = jinja2.Environment(
@@ -81,6 +82,7 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         )
     if "cot.png" in figures:
         sections.append(_section("Cost of transport", [_figure(figures, "cot.png", results)], []))
+    sections += [_section(title, [], tables, text) for title, text, tables in answer_sections(results)]
     sections += [
         _section(f"Hildebrand: {name[11:-4]}", [_figure(figures, name, results)], [])
         for name in sorted(figures)

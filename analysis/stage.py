@@ -42,13 +42,23 @@ def analyse_to_folder(
     resamples: int = DEFAULT_RESAMPLES,
     seed: int | None = None,
     real_dog: str = REAL_DOG,
+    questionnaires: pd.DataFrame | None = None,
 ) -> AnalysisRun:
-    """Score the responses against the stimuli's manifest, test H1-H4 and write every output into `out`."""
+    """Score the responses against the stimuli's manifest, test H1-H4 and write every output into `out`;
+    with the questionnaires' answers, also the demographics and the familiarity groups."""
     manifest = load_manifest(stimuli_dir)
     cot = read_cot(cot_file) if cot_file else None
     filmed_cot, cot_notes = (None, []) if cot is not None else cot_of_filmed_runs(stimuli_dir)
     results = analyse(
-        responses, manifest, study, cot=cot, n_resamples=resamples, seed=seed, real_dog=real_dog, filmed_cot=filmed_cot
+        responses,
+        manifest,
+        study,
+        cot=cot,
+        n_resamples=resamples,
+        seed=seed,
+        real_dog=real_dog,
+        filmed_cot=filmed_cot,
+        questionnaires=questionnaires,
     )
     footfalls, notes = hildebrand_pngs(stimuli_dir)
     if WITHDRAWN in responses.attrs:

@@ -7,6 +7,8 @@ older exports without them still load (a missing `failed_attention_checks` count
 
 from __future__ import annotations
 
+import pandas as pd
+
 RESPONSE_COLUMNS: tuple[str, ...] = (
     "participant_id",
     "platform",
@@ -44,3 +46,18 @@ EXPORT_DTYPES = {
     "answer_latency_s": "float64",
     FAILED_ATTENTION_CHECKS: "int64",
 }
+
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula
+
+
+def csv_safe(frame: pd.DataFrame) -> pd.DataFrame:
+    """A copy whose text cells cannot run as spreadsheet formulas: those starting with = + - @ or a
+    control character get a leading apostrophe (OWASP's advice). Parquet keeps the text as typed.
+    Every CSV holding participants' free text (the export, the analysis' reasons) is written through it."""
+    safe = frame.copy()
+    for column in safe.columns:
+        if pd.api.types.is_string_dtype(safe[column]) or pd.api.types.is_object_dtype(safe[column]):
+            safe[column] = safe[column].map(
+                lambda v: f"'{v}" if isinstance(v, str) and v.startswith(FORMULA_START) else v
+            )
+    return safe

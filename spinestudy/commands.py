@@ -136,6 +136,12 @@ def docs(name: str | None) -> None:
     type=click.Path(path_type=Path),
     help="An export from `spinestudy survey export` (.csv or .parquet).",
 )
+@click.option(
+    "--questionnaires",
+    "questionnaires_file",
+    type=click.Path(path_type=Path),
+    help="With --responses: the questionnaires' export (`survey export --questionnaires`); --db reads them itself.",
+)
 @stimuli_option("The stimuli folder holding manifest.json.", required=True)
 @click.option("--cot", "cot_file", type=click.Path(path_type=Path), help="A sweep's cot.csv, for H2 and the CoT plot.")
 @study_option
@@ -152,6 +158,7 @@ def docs(name: str | None) -> None:
 def analyse(
     database_url: str | None,
     responses_file: Path | None,
+    questionnaires_file: Path | None,
     stimuli_dir: Path,
     cot_file: Path | None,
     study_file: Path,
@@ -161,22 +168,27 @@ def analyse(
     real_dog: str,
 ) -> None:
     """Score naturalness, test H1-H4 and write tables, plots and report.html (docs/analysis.md)."""
+    from analysis.questionnaires import read_questionnaires
     from analysis.responses import read_responses
     from analysis.stage import analyse_to_folder
-    from survey_app.export import responses_from_database
+    from survey_app.export import questionnaires_from_database, responses_from_database
 
     if responses_file is None:
         database_url = database_from_env(database_url)
     if (database_url is None) == (responses_file is None):
         raise SpineStudyError("give exactly one of --db URL or --responses FILE")
+    if questionnaires_file is not None and responses_file is None:
+        raise SpineStudyError("--questionnaires goes with --responses; --db reads the questionnaires itself")
     study = load_study(study_file)
     if responses_file is not None:
         responses = read_responses(responses_file)
+        answers = None if questionnaires_file is None else read_questionnaires(questionnaires_file)
     else:
         assert database_url is not None  # exactly one of the two, checked above
         responses = responses_from_database(database_url, study.name, study.exclusion)
         responses.attrs["source"] = f"the database's export of study {study.name}"  # what an error names
-    done = analyse_to_folder(responses, stimuli_dir, study, out, cot_file, resamples, seed, real_dog)
+        answers = questionnaires_from_database(database_url, study.name, study.survey.questionnaires)
+    done = analyse_to_folder(responses, stimuli_dir, study, out, cot_file, resamples, seed, real_dog, answers)
     click.echo(
         f"analysed {done.included} of {done.participants} participants ({done.excluded} excluded); "
         f"wrote {', '.join(done.files)} to {out}"

@@ -264,7 +264,7 @@ def run_demo(
     from analysis.stage import analyse_to_folder
     from contracts.manifest import load_manifest
     from contracts.preferences import load_preferences
-    from survey_app.export import responses_from_database
+    from survey_app.export import questionnaires_from_database, responses_from_database
     from survey_app.simulate import simulate_http
 
     prefs = load_preferences(demo.preferences)
@@ -292,7 +292,11 @@ def run_demo(
         raise SpineStudyError(f"{errors} answers were refused; see the server log")
     report_dir = demo.directory / "report"
     analysed = analyse_to_folder(
-        responses_from_database(database_url, study.name, study.exclusion), stimuli_dir, study, report_dir
+        responses_from_database(database_url, study.name, study.exclusion),
+        stimuli_dir,
+        study,
+        report_dir,
+        questionnaires=questionnaires_from_database(database_url, study.name, study.survey.questionnaires),
     )
     say(
         f"analysed {analysed.included} of {analysed.participants} participants ({analysed.excluded} excluded); "

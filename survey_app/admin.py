@@ -36,11 +36,12 @@ from flask import (
 )
 from sqlalchemy import delete
 
+from contracts.responses import csv_safe
 from spinestudy.errors import SpineStudyError
 from survey_app import credentials, review, store, throttle
 from survey_app.context import db, preview_token, study, study_id
 from survey_app.dashboard import summarise
-from survey_app.export import csv_safe, responses_frame
+from survey_app.export import responses_frame
 from survey_app.inputs import (
     ExportPath,
     FormInput,

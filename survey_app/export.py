@@ -5,6 +5,7 @@ Used by `spinestudy survey export`, the admin page and analysis' `--db`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -14,15 +15,13 @@ from sqlalchemy.orm import Session
 
 from contracts.exclusion import ParticipantRow, TrialRow, exclusion_reasons
 from contracts.questionnaire import QUESTIONNAIRE_COLUMNS, number_of
-from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES, WITHDRAWN
+from contracts.responses import EXPORT_COLUMNS, EXPORT_DTYPES, WITHDRAWN, csv_safe
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 from spinestudy.questionnaires import Block
 from spinestudy.study import ExclusionRules
 from survey_app import store
 from survey_app.models import Participant
-
-FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")  # what makes a spreadsheet run a cell as a formula
 
 
 def participant_exclusions(session: Session, rules: ExclusionRules, pilots: bool = False) -> dict[int, list[str]]:
@@ -114,6 +113,16 @@ def questionnaire_frame(
 
 def responses_from_database(url: str, study_name: str, rules: ExclusionRules) -> pd.DataFrame:
     """The export of study `study_name` straight from a survey database (what `analyse --db` reads)."""
+    return from_database(url, lambda session: responses_frame(session, study_name, rules))
+
+
+def questionnaires_from_database(url: str, study_name: str, blocks: dict[str, Block]) -> pd.DataFrame:
+    """The questionnaires' tidy table of study `study_name` straight from a survey database."""
+    return from_database(url, lambda session: questionnaire_frame(session, study_name, blocks))
+
+
+def from_database(url: str, read: Callable[[Session], pd.DataFrame]) -> pd.DataFrame:
+    """One export read from the survey database at `url`; a missing or foreign database is one line."""
     from sqlalchemy import inspect
     from sqlalchemy.engine import make_url
     from sqlalchemy.exc import SQLAlchemyError
@@ -128,7 +137,7 @@ def responses_from_database(url: str, study_name: str, rules: ExclusionRules) ->
         if not inspect(engine).has_table("trial_response"):
             raise SpineStudyError(f"{parsed.render_as_string(hide_password=True)} holds no survey tables")
         with session_factory(engine)() as session:
-            return responses_frame(session, study_name, rules)
+            return read(session)
     except SQLAlchemyError as err:
         raise SpineStudyError(
             f"cannot read responses from {parsed.render_as_string(hide_password=True)}: {str(err).splitlines()[0]}"
@@ -174,18 +183,6 @@ def _row(
 
 def _iso(moment: Any) -> str:
     return "" if moment is None else moment.isoformat().replace("+00:00", "Z")
-
-
-def csv_safe(frame: pd.DataFrame) -> pd.DataFrame:
-    """A copy whose text cells cannot run as spreadsheet formulas: those starting with = + - @ or a
-    control character get a leading apostrophe (OWASP's advice). Parquet keeps the text as typed."""
-    safe = frame.copy()
-    for column in safe.columns:
-        if pd.api.types.is_string_dtype(safe[column]) or pd.api.types.is_object_dtype(safe[column]):
-            safe[column] = safe[column].map(
-                lambda v: f"'{v}" if isinstance(v, str) and v.startswith(FORMULA_START) else v
-            )
-    return safe
 
 
 def check_destination(out: Path) -> None:

@@ -162,3 +162,21 @@ def test_blocks_are_asked_in_the_files_order_when_enabled_and_placed() -> None:
     }
     assert steps(blocks, "before") == ["one"]
     assert steps(blocks, "after") == ["one", "two"]
+
+
+def test_the_shipped_study_asks_familiarity_and_demographics_after_the_trials_each_switchable() -> None:
+    from pathlib import Path
+
+    from spinestudy.study import load_study
+    from spinestudy.tomlfile import read_toml
+
+    shipped = Path(__file__).resolve().parents[1] / "data" / "study.toml"
+    blocks = load_study(shipped).survey.questionnaires
+    assert steps(blocks, "after") == ["familiarity", "demographics"] and steps(blocks, "before") == []
+    assert [item.id for item in blocks["familiarity"].items] == ["dog_owner", "dog_contact", "robot_experience"]
+    assert [item.id for item in blocks["demographics"].items] == ["age_band", "gender", "country"]
+    gender = blocks["demographics"].items[1]
+    assert not gender.required and gender.prefer_not_to_say and gender.self_describe == "Prefer to self-describe"
+    raw = read_toml(shipped, "study file")
+    raw["survey"]["questionnaires"]["familiarity"]["enabled"] = False
+    assert steps(parse_study(raw).survey.questionnaires, "after") == ["demographics"]

@@ -4,13 +4,18 @@ item with nothing stored, stored once per page whatever is re-posted, exported a
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from pathlib import Path
+
+import httpx
 
 import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 from flask import Flask
+from hypothesis import given
+from hypothesis import strategies as st
 
 from contracts.manifest import load_manifest
 from contracts.preferences import parse_preferences
@@ -23,6 +28,7 @@ from survey_app.export import questionnaire_frame
 from survey_app.review import CODEBOOK
 from tests.survey.conftest import Visitor, database_digest
 from tests.survey.questionnaire_study import write_study
+from tests.survey.test_fuzz import FUZZ, check, nasty_text, post_raw, raw_query
 
 KEY = re.compile(r'name="idempotency_key" value="([^"]+)"')
 ERROR = re.compile(r'<p class="error" id="error-([a-z_]+)">([^<]+)</p>')
@@ -136,3 +142,41 @@ def test_simulated_participants_answer_every_block_offline(app: Flask, survey_co
     assert simulated.groupby("participant_id").size().tolist() == [6, 6, 6]
     assert all(p.completed_at is not None for p in people)
     assert np.isin(simulated[simulated.item == "lively"].value_number, [1, 2, 3, 4, 5]).all()
+
+
+ITEM_FIELDS = ["age", "age:prefer-not", "gender", "gender:detail", "pets:1", "pets:2", "pets:3", "idempotency_key"]
+VALUES = ["34", "on", "Woman", "Prefer to self-describe", "prefer-not-to-say", "b" * 70_000, "fresh-key-0123456789"]
+
+
+@pytest.fixture(scope="module")
+def on_a_page(app: Flask) -> Iterator[Visitor]:
+    """A participant kept on the first questionnaire page: the fuzzed posts never answer `robots`, a required
+    item, so every one of them must be refused."""
+    http = httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver")
+    me = Visitor(http, retry_for_s=0, app=app)
+    assert me.consent_and_check_screen(PROLIFIC_PID="q-fuzz", STUDY_ID="S").url.path == ABOUT_YOU
+    yield me
+    http.close()
+
+
+@FUZZ
+@given(
+    fields=st.lists(st.tuples(st.sampled_from(ITEM_FIELDS) | nasty_text, st.sampled_from(VALUES) | nasty_text),
+                    max_size=6),
+    page=st.sampled_from([ABOUT_YOU, AFTER, "/questionnaire/before/nosuch", "/questionnaire/during/about_you"]),
+)  # fmt: skip
+def test_any_questionnaire_post_is_refused_without_a_change(
+    app: Flask, on_a_page: Visitor, fields: list[tuple[str, str]], page: str
+) -> None:
+    content = raw_query([*fields, ("csrf_token", on_a_page.csrf)]).encode()
+    response = check(app, lambda: post_raw(on_a_page, page, content, "application/x-www-form-urlencoded"))
+    assert response.status_code in (303, 400, 404, 413)
+    assert on_a_page.request("GET", "/").url.path == ABOUT_YOU
+
+
+@FUZZ
+@given(content=st.binary(max_size=300))
+def test_a_binary_questionnaire_post_is_refused_without_a_change(app: Flask, on_a_page: Visitor, content: bytes) -> None:
+    signed = f"csrf_token={on_a_page.csrf}&idempotency_key=fresh-key-0123456789&".encode() + content
+    response = check(app, lambda: post_raw(on_a_page, ABOUT_YOU, signed, "application/x-www-form-urlencoded"))
+    assert response.status_code == 400
