@@ -8,7 +8,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -176,7 +175,9 @@ def test_any_questionnaire_post_is_refused_without_a_change(
 
 @FUZZ
 @given(content=st.binary(max_size=300))
-def test_a_binary_questionnaire_post_is_refused_without_a_change(app: Flask, on_a_page: Visitor, content: bytes) -> None:
+def test_a_binary_questionnaire_post_is_refused_without_a_change(
+    app: Flask, on_a_page: Visitor, content: bytes
+) -> None:
     signed = f"csrf_token={on_a_page.csrf}&idempotency_key=fresh-key-0123456789&".encode() + content
     response = check(app, lambda: post_raw(on_a_page, ABOUT_YOU, signed, "application/x-www-form-urlencoded"))
     assert response.status_code == 400
