@@ -5,6 +5,7 @@ from pathlib import Path
 import pytest
 
 from spinestudy.config import ConfigModel
+from spinestudy.questionnaires import Block, Item
 from spinestudy.study import (
     AttentionChecks,
     Ending,
@@ -32,10 +33,12 @@ DOC = (Path(__file__).resolve().parents[1] / "docs" / "study-config.md").read_te
         Ending,
         AttentionChecks,
         ExclusionRules,
+        Block,
+        Item,
     ],
 )
 def test_every_study_field_is_documented(section: type[ConfigModel]) -> None:
-    nested = {"study", "gaits", "render", "survey", "exclusion", "endings", "attention"}
+    nested = {"study", "gaits", "render", "survey", "exclusion", "endings", "attention", "questionnaires"}
     missing = [name for name in section.model_fields if name not in nested and f"`{name}`" not in DOC]
     assert not missing, f"undocumented in docs/study-config.md: {missing}"
 
