@@ -16,13 +16,24 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select
 
+from contracts.questionnaire import parse_answers
+from spinestudy.questionnaires import Block
+from spinestudy.study import load_study
 from survey_app.config import SurveyConfig
 from survey_app.db import make_engine, session_factory
-from survey_app.models import Participant, Stimulus, TrialResponse
+from survey_app.models import Participant, QuestionnaireAnswer, QuestionnaireResponse, Stimulus, TrialResponse
 from survey_app.simulate import Outcome, take_part
 from tests.survey.conftest import Server
+from tests.survey.questionnaire_study import write_study
 
 pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def survey_config(db_url: str, stimuli, tmp_path_factory: pytest.TempPathFactory) -> SurveyConfig:
+    """The test study with a questionnaire page before the trials and one after them."""
+    study = write_study(tmp_path_factory.mktemp("durability-study"))
+    return SurveyConfig(database_url=db_url, stimuli_dir=stimuli, study_file=study)
 
 
 @pytest.fixture(scope="module")
@@ -41,11 +52,15 @@ def random_choices(rng: np.random.Generator):
     return choose
 
 
-def run_participants(url: str, prefix: str, n: int, duplicate_share: float) -> list[Outcome]:
+def run_participants(
+    url: str, prefix: str, n: int, duplicate_share: float, blocks: dict[str, Block] | None = None
+) -> list[Outcome]:
     def one(i: int) -> Outcome:
         rng = np.random.default_rng(i)
         with httpx.Client(base_url=url, timeout=10.0) as http:
-            return take_part(http, f"{prefix}{i}", random_choices(rng), rng, duplicate_share, retry_for_s=90)
+            return take_part(
+                http, f"{prefix}{i}", random_choices(rng), rng, duplicate_share, retry_for_s=90, questionnaires=blocks
+            )
 
     with ThreadPoolExecutor(max_workers=n) as pool:
         return list(pool.map(one, range(n)))
@@ -82,6 +97,37 @@ def assert_each_acknowledged_answer_stored_once(outcomes: list[Outcome], stored:
     assert set(by_key) == set(acknowledged)  # nothing stored that was never acknowledged either
 
 
+def assert_each_acknowledged_page_stored_once(
+    outcomes: list[Outcome], database_url: str, prefix: str, blocks: dict[str, Block]
+) -> None:
+    """Every questionnaire page acknowledged (its post redirected on) is stored once, with the answers sent."""
+    engine = make_engine(database_url)
+    with session_factory(engine, "read")() as session:
+        found = session.execute(
+            select(
+                Participant.participant_key,
+                QuestionnaireResponse.occasion,
+                QuestionnaireResponse.block,
+                QuestionnaireAnswer.item,
+                QuestionnaireAnswer.value,
+            )
+            .join(QuestionnaireResponse, QuestionnaireResponse.participant_id == Participant.id)
+            .join(QuestionnaireAnswer, QuestionnaireAnswer.response_id == QuestionnaireResponse.id)
+            .where(Participant.participant_key.startswith(prefix))
+        ).all()
+    engine.dispose()
+    stored: dict[tuple[str, str], dict[str, str]] = {}
+    for pid, occasion, block, item, value in found:
+        stored.setdefault((pid, f"{occasion}/{block}"), {})[item] = value
+    assert len(found) == sum(len(answers) for answers in stored.values())  # no item stored twice
+    sent = {
+        (o.participant_id, page): {a.item: a.value for a in parse_answers(blocks[page.split("/")[1]], fields)}
+        for o in outcomes
+        for page, fields in o.questionnaires.items()
+    }
+    assert stored == sent
+
+
 PARTICIPANTS = 200
 KILLS_AT = (150, 350, 550)  # stored answers at which the whole server is SIGKILLed; 200 x 4 = 800 in all
 
@@ -89,12 +135,16 @@ KILLS_AT = (150, 350, 550)  # stored answers at which the whole server is SIGKIL
 def test_two_hundred_participants_through_three_sigkills_lose_and_double_nothing(
     server: Server, survey_config: SurveyConfig
 ) -> None:
-    """200 concurrent participants who download every clip in full, a third of answers re-posted (retries and
-    stale pages), three SIGKILLs of gunicorn's master and workers mid-load: every acknowledged answer is stored
-    exactly once (and the server believed each `ended` only for a clip it delivered whole)."""
+    """200 concurrent participants who download every clip in full and answer a questionnaire page before and one
+    after the trials, a third of answers and pages re-posted (retries and stale pages), three SIGKILLs of gunicorn's
+    master and workers mid-load: every acknowledged answer and page is stored exactly once (and the server believed
+    each `ended` only for a clip it delivered whole)."""
     engine = make_engine(survey_config.database_url)
     results: list[Outcome] = []
-    load = threading.Thread(target=lambda: results.extend(run_participants(server.url, "kill", PARTICIPANTS, 0.3)))
+    blocks = load_study(survey_config.study_file).survey.questionnaires
+    load = threading.Thread(
+        target=lambda: results.extend(run_participants(server.url, "kill", PARTICIPANTS, 0.3, blocks))
+    )
     load.start()
     count = select(func.count(TrialResponse.id)).join(Participant).where(Participant.participant_key.startswith("kill"))
     stored_at_kills = []
@@ -120,3 +170,5 @@ def test_two_hundred_participants_through_three_sigkills_lose_and_double_nothing
     acknowledged = sum(len(o.acknowledged) for o in results)
     assert stored_at_kills[-1] < acknowledged == PARTICIPANTS * 4  # practice + 3 trials each; killed mid-load
     assert_each_acknowledged_answer_stored_once(results, stored_answers(survey_config.database_url, "kill"))
+    assert all(len(o.questionnaires) == 2 for o in results)  # a page before the trials, one after
+    assert_each_acknowledged_page_stored_once(results, survey_config.database_url, "kill", blocks)
