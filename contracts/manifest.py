@@ -39,7 +39,7 @@ class Clip:
     gait: str
     triad: str
     variant: int
-    panels: tuple[str, str, str]
+    panels: tuple[str, ...]  # three, left to right; a single-robot clip's one
     path: Path
     duration_s: float
     width: int
@@ -57,6 +57,10 @@ class Manifest:
     practice: Clip
     clips: tuple[Clip, ...]
     attention: tuple[Clip, ...] = ()  # trap triads for attention checks (optional)
+    solo: tuple[Clip, ...] = ()  # single-robot clips of the per-strategy questionnaires (optional)
+
+    def solo_clip(self, gait: str, strategy: str) -> Clip | None:
+        return next((clip for clip in self.solo if clip.gait == gait and clip.panels == (strategy,)), None)
 
     def clips_for_variant(self, variant: int) -> list[Clip]:
         return [clip for clip in self.clips if clip.variant == variant]
@@ -101,6 +105,9 @@ def _parse(raw: dict[str, Any], root: Path) -> Manifest:
         raise SpineStudyError(f"{root / 'manifest.json'}: every attention clip needs broken_panel L, M or R")
     if {trap.clip_id for trap in traps} & {*ids, str(raw["practice"]["clip_id"])}:
         raise SpineStudyError(f"{root / 'manifest.json'}: attention clip ids must differ from the other clip ids")
+    solo = tuple(_clip(body, root, panels=1) for body in raw.get("solo", ()))
+    if {clip.clip_id for clip in solo} & {*ids, *(trap.clip_id for trap in traps), str(raw["practice"]["clip_id"])}:
+        raise SpineStudyError(f"{root / 'manifest.json'}: single-robot clip ids must differ from the other clip ids")
     return Manifest(
         study=str(raw["study"]),
         baseline=str(raw["baseline"]),
@@ -108,15 +115,16 @@ def _parse(raw: dict[str, Any], root: Path) -> Manifest:
         practice=_clip(raw["practice"], root),
         clips=clips,
         attention=traps,
+        solo=solo,
     )
 
 
-def _clip(body: dict[str, Any], root: Path) -> Clip:
+def _clip(body: dict[str, Any], root: Path, panels: int = 3) -> Clip:
     if not CLIP_ID.fullmatch(str(body["clip_id"])):
         raise ValueError(f"clip_id {body['clip_id']!r} must be letters, digits and _ . + : - (it appears in URLs)")
-    panels = tuple(str(p) for p in body["panels"])
-    if len(panels) != 3:
-        raise ValueError(f"clip {body.get('clip_id')!r} must have 3 panels, has {len(panels)}")
+    shown = tuple(str(p) for p in body["panels"])
+    if len(shown) != panels:
+        raise ValueError(f"clip {body.get('clip_id')!r} must have {panels} panel(s), has {len(shown)}")
     path = root / str(body["file"])
     files = body.get("files") or {
         Path(str(body["file"])).suffix.lstrip("."): {"file": body["file"], "sha256": body.get("sha256")}
@@ -136,7 +144,7 @@ def _clip(body: dict[str, Any], root: Path) -> Clip:
         gait=str(body["gait"]),
         triad=str(body["triad"]),
         variant=int(body["variant"]),
-        panels=panels,
+        panels=shown,
         path=path,
         duration_s=float(body["duration_s"]),
         width=int(body["width"]),

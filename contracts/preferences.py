@@ -35,6 +35,7 @@ from pydantic import Field, field_validator
 from spinestudy.config import ConfigModel, Float, Str, parse_config
 from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
+from spinestudy.questionnaires import Block
 from spinestudy.tomlfile import read_toml
 
 ALL_GAITS = "*"  # key of the utilities that apply to every gait unless overridden
@@ -60,6 +61,7 @@ class ParticipantTraits(ConfigModel):
     reason_share: Share = 0.2  # P(an attentive participant writes a reason)
     latency_mean_s: NonNegative = 3.0  # attentive answer latency after the clip ends (exponential)
     replay_mean: NonNegative = 0.3  # attentive replays per trial (Poisson)
+    rating_slope: NonNegative = 1.0  # scale points a sub-scale item (Godspeed's) leans per unit of utility
 
 
 class Preferences(ParticipantTraits):
@@ -198,3 +200,12 @@ def written_reasons(
     writes = ~careless & (rng.random(most_strategy.size) < prefs.reason_share)
     template = rng.integers(len(REASONS), size=most_strategy.size)
     return [REASONS[t].format(s=s) if w else "" for s, w, t in zip(most_strategy, writes, template, strict=True)]
+
+
+def rating_lean(prefs: Preferences, block: Block, gait: str, strategy: str, baseline: str) -> dict[str, float]:
+    """How far a simulated participant's ratings of `strategy`'s robot lean from each scale's centre, in points:
+    its latent naturalness (the utility above the baseline's, in `gait`) times `rating_slope`, on every item
+    of a sub-scale (an item with a `scale`, e.g. Godspeed's animacy and likeability); other items not at all.
+    `contracts.questionnaire.form_fields` adds unit normal noise and rounds."""
+    shift = prefs.rating_slope * (prefs.utility(gait, strategy) - prefs.utility(gait, baseline))
+    return {item.id: shift for item in block.items if item.scale is not None}

@@ -51,6 +51,7 @@ from render.meshes import RobotGeometry, robot_geometry
 from render.panels import PanelStore, encode_clip_files, render_panel
 from render.playback import link_pose_frames
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
+from render.solo import SOLO, solo_clips
 from render.video import CODEC_NAMES, ENCODINGS, Encoding, VideoInfo
 from render.visuals import MESH_DIR
 from sim.batch import check_output_dir, dask_client, run_batch, run_dir_for
@@ -142,6 +143,19 @@ def trap_plans(study: Study) -> list[ClipPlan]:
         clip = Clip(gait, (study.baseline, strategy), 0, names)  # type: ignore[arg-type]
         plans.append(ClipPlan(clip, f"trap-{n + 1}-{gait}", ATTENTION, tuple(keys), broken))
     return plans
+
+
+def solo_plans(study: Study) -> list[ClipPlan]:
+    """The single-panel clips of the per-strategy questionnaires (render/solo.py), each a triad's panel alone."""
+    return [
+        ClipPlan(
+            Clip(solo.gait, (solo.strategy, solo.strategy), 0, (solo.strategy,)),  # type: ignore[arg-type]
+            solo.clip_id,
+            SOLO,
+            ((solo.gait, solo.strategy),),
+        )
+        for solo in solo_clips(study)
+    ]
 
 
 def trap_configs(study: Study, plans: Sequence[ClipPlan]) -> dict[RunKey, RunConfig]:
@@ -566,7 +580,7 @@ def _reviews(
     """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
     rows: dict[str, TriadReview] = {}
     for plan, entry in zip(plans, entries, strict=True):
-        row = plan.triad if plan.broken is None else plan.clip_id
+        row = plan.triad if plan.broken is None and plan.triad != SOLO else plan.clip_id
         if row in rows:
             rows[row].variants.append(entry)
             continue
@@ -607,7 +621,7 @@ def build_stimuli(
     out = Path(out).absolute()
     check_output_dir(out)
     workers = workers or os.cpu_count() or 1
-    plans = clip_plans(study, make_design(study)) + trap_plans(study)
+    plans = clip_plans(study, make_design(study)) + trap_plans(study) + solo_plans(study)
     runs, metas = simulate_runs(study, plans, out, scheduler, workers, say)
     panels = plan_panels(study, runs, camera, plans)
     check_clips(plans, panels, study)
@@ -625,8 +639,13 @@ def build_stimuli(
         "render": {**_render_dict(study.render), "camera": camera.to_dict()},
         "review": f"{REVIEW}/index.html",
         "practice": entries[0],
-        "clips": [entry for plan, entry in zip(plans[1:], entries[1:], strict=True) if plan.broken is None],
+        "clips": [
+            entry
+            for plan, entry in zip(plans[1:], entries[1:], strict=True)
+            if plan.broken is None and plan.triad != SOLO
+        ],
         "attention": [entry for plan, entry in zip(plans, entries, strict=True) if plan.broken is not None],
+        "solo": [entry for plan, entry in zip(plans, entries, strict=True) if plan.triad == SOLO],
     }
     write_manifest(out, manifest)
     return manifest
@@ -641,12 +660,14 @@ class StimuliResult:
     clips: int  # besides the practice clip and the traps
     traps: int  # attention-check trap clips
     formats: tuple[str, ...]
+    solo: int = 0  # single-robot clips of the per-strategy questionnaires
 
     def lines(self) -> list[str]:
         """What a command prints of the build."""
         traps = f", {self.traps} attention-check traps" if self.traps else ""
+        solo = f", {self.solo} single-robot clips" if self.solo else ""
         return [
-            f"wrote {self.manifest}: {self.clips} clips{traps} and a practice clip, in {', '.join(self.formats)}",
+            f"wrote {self.manifest}: {self.clips} clips{traps}{solo} and a practice clip, in {', '.join(self.formats)}",
             f"review them before fielding: {self.review}",
         ]
 
@@ -670,5 +691,5 @@ def make_stimuli(
     manifest = build_stimuli(study, out, camera, workers, scheduler, say)
     return StimuliResult(
         out / MANIFEST, out / manifest["review"], len(manifest["clips"]), len(manifest["attention"]),
-        tuple(manifest["formats"]),
+        tuple(manifest["formats"]), len(manifest["solo"]),
     )  # fmt: skip

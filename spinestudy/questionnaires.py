@@ -52,6 +52,7 @@ class Item(ConfigModel):
     max: Float | None = None
     integer: Bool = True  # number: whole numbers only
     max_chars: Int = Field(200, ge=1, le=2000)  # text, and the self-description
+    scale: ItemId | None = None  # the sub-scale the item belongs to (e.g. Godspeed's "animacy"), for the analysis
 
     @model_validator(mode="after")
     def _fits_its_type(self) -> Item:
@@ -113,10 +114,16 @@ class Block(ConfigModel):
     intro: Str = ""  # shown above the items
     enabled: Bool = True
     placement: Placement = "after"  # before the trials (after consent), after them, or both
+    per_strategy: Bool = False  # asked once per strategy after the trials, beside its robot filmed alone
+    gait: Str | None = None  # per_strategy: the gait the robots are filmed in alone; default the study's first
     items: tuple[Item, ...] = Field(min_length=1)
 
     @model_validator(mode="after")
     def _distinct_ids(self) -> Block:
+        if self.per_strategy and self.placement != "after":
+            raise ValueError("a block asked per strategy shows each robot after the trials: placement must be after")
+        if self.gait is not None and not self.per_strategy:
+            raise ValueError("gait applies to a block asked per strategy (per_strategy = true)")
         ids = [item.id for item in self.items]
         repeated = sorted({name for name in ids if ids.count(name) > 1})
         if repeated:
@@ -144,5 +151,20 @@ Blocks = Annotated[dict[Str, Block], AfterValidator(_block_names)]
 
 
 def steps(blocks: dict[str, Block], occasion: str) -> list[str]:
-    """The enabled blocks asked at `occasion` (`before` or `after` the trials), in the file's order."""
-    return [name for name, block in blocks.items() if block.enabled and occasion in block.occasions()]
+    """The enabled blocks asked once at `occasion` (`before` or `after` the trials), in the file's order; the
+    blocks asked per strategy come after the trials, before these (`strategy_blocks`)."""
+    return [
+        name
+        for name, block in blocks.items()
+        if block.enabled and not block.per_strategy and occasion in block.occasions()
+    ]
+
+
+def strategy_blocks(blocks: dict[str, Block]) -> list[str]:
+    """The enabled blocks asked once per strategy, in the file's order."""
+    return [name for name, block in blocks.items() if block.enabled and block.per_strategy]
+
+
+def asked_after(blocks: dict[str, Block]) -> bool:
+    """Whether questionnaire pages follow the trials: then the last of them, not the last trial, ends the study."""
+    return bool(steps(blocks, "after") or strategy_blocks(blocks))

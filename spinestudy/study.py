@@ -17,7 +17,7 @@ from pydantic import AfterValidator, Field, model_validator
 
 from spinestudy.config import Bool, ConfigModel, Float, Int, Str, parse_config
 from spinestudy.errors import SpineStudyError
-from spinestudy.questionnaires import Blocks
+from spinestudy.questionnaires import Blocks, strategy_blocks
 from spinestudy.tomlfile import read_toml
 
 DEFAULT_STUDY_FILE = Path("data/study.toml")
@@ -168,7 +168,21 @@ class Study(ConfigModel):
             raise ValueError(f"study.baseline {top.baseline!r} must not also be listed in study.strategies")
         if len(set(top.strategies)) != len(top.strategies) or len(top.strategies) < 2:
             raise ValueError("study.strategies must list at least two distinct strategies")
+        if len(strategy_blocks(self.survey.questionnaires)) > 1:
+            raise ValueError("at most one questionnaire block may be asked per strategy (per_strategy = true)")
+        for name, block in self.survey.questionnaires.items():
+            if block.gait is not None and block.gait not in self.gaits:
+                raise ValueError(f"survey.questionnaires.{name}.gait {block.gait!r} is not one of the study's gaits")
         return self
+
+    def rated_gait(self) -> str | None:
+        """The gait of the single-robot clips the per-strategy questionnaire shows; None when none is asked."""
+        names = strategy_blocks(self.survey.questionnaires)
+        return self.solo_gait(names[0]) if names else None
+
+    def solo_gait(self, block: str) -> str:
+        """The gait a block asked per strategy films each robot alone in: its `gait`, else the first."""
+        return self.survey.questionnaires[block].gait or next(iter(self.gaits))
 
     @property
     def name(self) -> str:

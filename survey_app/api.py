@@ -11,7 +11,7 @@ from typing import Any
 
 from flask import Blueprint, g, jsonify, url_for
 
-from spinestudy.questionnaires import steps
+from spinestudy.questionnaires import asked_after
 from survey_app import store
 from survey_app.context import current_participant, db, now, study
 from survey_app.inputs import Answer, EventBody, ProblemBody, Rejected, RetryBody, accepts, limit_reason
@@ -74,7 +74,7 @@ def answer() -> Any:
     settings = study().survey
     parsed = limit_reason(g.body, settings.reason_max_chars)
     rules = store.AnswerRules(
-        settings.most_least_policy, settings.attention.fail_limit, bool(steps(settings.questionnaires, "after"))
+        settings.most_least_policy, settings.attention.fail_limit, asked_after(settings.questionnaires)
     )
     ack = store.submit_answer(db(), participant, parsed, rules, now())
     if ack.ended:

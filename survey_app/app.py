@@ -89,6 +89,13 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
             f"the stimuli in {config.stimuli_dir} are for study {manifest.study!r}, "
             f"but {config.study_file} describes {study.name!r}"
         )
+    gait = study.rated_gait()
+    unfilmed = [s for s in (study.baseline, *study.strategies) if gait and manifest.solo_clip(gait, s) is None]
+    if unfilmed:
+        raise SpineStudyError(
+            f"the study asks a questionnaire per strategy, but {config.stimuli_dir} has no single-robot {gait} clip "
+            f"of {', '.join(unfilmed)}; run `spinestudy stimuli` again to film them"
+        )
     checks = attention.resolve_kind(study.survey.attention, len(manifest.attention))
     if checks is not None:  # the configured places must fit every variant's sequence
         for variant in range(manifest.variants):

@@ -290,5 +290,5 @@ def simulate(
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
         study = sync_stimuli(session, manifest, stimuli_dir.resolve(), instructed=instructed_items(settings, manifest))
         session.commit()
-        stored = sim.simulate_db(session, study.id, manifest, prefs, n, seed, settings.survey)
+        stored = sim.simulate_db(session, study.id, manifest, prefs, n, seed, settings)
     click.echo(f"{n} participants written, {stored} answers")

@@ -92,6 +92,7 @@ class Stimulus(Base):
     is_practice: Mapped[bool] = mapped_column(Boolean, default=False)
     is_attention: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
     attention_panel: Mapped[str | None] = mapped_column(String(1))  # a trap clip's broken robot
+    is_solo: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())  # one robot, rated alone
 
     def panel_strategy(self, panel: str) -> str:
         return self.panels.split("|")["LMR".index(panel)]
@@ -201,6 +202,7 @@ class QuestionnaireResponse(Base):
     block: Mapped[str] = mapped_column(String(40))
     occasion: Mapped[str] = mapped_column(String(10))  # before, after (the trials)
     strategy: Mapped[str] = mapped_column(String(100), default="")  # the strategy rated; "" for other blocks
+    assignment_id: Mapped[int | None] = mapped_column(ForeignKey("assignment.id"))  # the clip it rated, if any
     idempotency_key: Mapped[str] = mapped_column(String(64), unique=True)
     answered_at: Mapped[datetime] = mapped_column(UTCDateTime)
 

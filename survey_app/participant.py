@@ -18,7 +18,7 @@ from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
 from contracts.manifest import MIME_TYPES
-from spinestudy.questionnaires import steps
+from spinestudy.questionnaires import steps, strategy_blocks
 from survey_app import attention, mturk, store, texts, throttle
 from survey_app.context import (
     begin_write,
@@ -123,6 +123,8 @@ def next_step(participant: Participant | None) -> str:
         return url_for("participant.screen")
     questionnaire = pending_questionnaire(participant, "before")
     current = store.current_assignment(db(), participant.id)
+    if questionnaire is None and current is not None and current.trial_index >= store.SOLO_INDEX:
+        questionnaire = store.QuestionnairePage(strategy_blocks(study().survey.questionnaires)[0], "after")
     if questionnaire is None and current is None:
         questionnaire = pending_questionnaire(participant, "after")
     if questionnaire is not None:
@@ -268,7 +270,14 @@ def consent() -> Any:
     if given and participant.assigned_at is None and participant.ended_at is None:
         store.record_screen(participant, screened)
         settings = study().survey
-        store.assign(db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min))
+        store.assign(
+            db(),
+            participant,
+            settings.attention,
+            timedelta(minutes=settings.abandon_after_min),
+            None,
+            study().rated_gait(),
+        )
     db().commit()
     session.pop("pending")
     session["participant"] = participant.id
@@ -349,7 +358,9 @@ def screen() -> Any:
         }
         return redirect(next_step(None))
     store.record_screen(participant, screened)
-    store.assign(db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min))
+    store.assign(
+        db(), participant, settings.attention, timedelta(minutes=settings.abandon_after_min), None, study().rated_gait()
+    )
     db().commit()
     return redirect(next_step(participant))
 
@@ -421,7 +432,7 @@ def start_practice() -> Any:
 def media_sources(assignment: Assignment) -> list[tuple[str, str]]:
     """(URL, MIME type) of each file of the assignment's clip, WebM first: the `<source>` elements."""
     return [
-        (url_for(".media", token=assignment.media_token, fmt=fmt), MIME_TYPES[fmt])
+        (url_for("participant.media", token=assignment.media_token, fmt=fmt), MIME_TYPES[fmt])
         for fmt in assignment.stimulus.media()
     ]
 

@@ -23,11 +23,11 @@ from sqlalchemy.orm import Session
 from tqdm import tqdm
 
 from contracts.manifest import Manifest
-from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, choose, draw_responder
+from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, choose, draw_responder, rating_lean
 from contracts.questionnaire import form_fields, parse_answers
 from spinestudy.errors import SpineStudyError
-from spinestudy.questionnaires import Block, steps
-from spinestudy.study import SurveySettings
+from spinestudy.questionnaires import Block, asked_after, steps, strategy_blocks
+from spinestudy.study import Study, SurveySettings
 from survey_app import models, store
 from survey_app.inputs import Answer as PostedAnswer
 from survey_app.inputs import as_panel
@@ -44,11 +44,13 @@ INSTRUCTED = re.compile(
 )
 QUESTIONNAIRE = re.compile(r"/questionnaire/(before|after)/([a-z][a-z0-9_]*)")
 QUESTIONNAIRE_KEY = re.compile(r'name="idempotency_key" value="([^"]+)"')
+RATED = re.compile(r'<section id="rated" data-clip-id="([^"]+)"')
 SCREEN = {"width": "1280", "height": "800"}
 USER_AGENT = "Mozilla/5.0 (X11; Linux x86_64) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/130.0 Safari/537.36"
 
 ChoiceFn = Callable[[str], tuple[str, str, str, str]]  # clip_id -> most, least, interact, reason
 PaceFn = Callable[[str], "Pace"]
+RateFn = Callable[[str, str], dict[str, float]]  # (block, single-robot clip id) -> each item's lean in points
 RETRIES = 2  # times a participant presses Try again on a clip the server says it did not deliver
 OFFLINE_EVENT_LIMIT = 2**31 - 1  # simulate_db writes its own events; the per-trial cap guards the web API
 
@@ -128,6 +130,7 @@ def take_part(
     pace: PaceFn | None = None,
     trap_panels: dict[str, str] | None = None,
     questionnaires: dict[str, Block] | None = None,
+    rate: RateFn | None = None,
 ) -> Outcome:
     """Complete the whole study as one Prolific participant; returns what was acknowledged.
 
@@ -157,27 +160,7 @@ def take_part(
     while page.url.path == "/trial":
         clip_id, key = TRIAL.search(page.text).groups()  # type: ignore[union-attr]
         watching = pace(clip_id) if pace else Pace(0, 0.0, 0.0)
-        source = SOURCE.search(page.text)
-        download(me, outcome, clip_id, source.group(1) if source else None)  # the video element's preload
-        time.sleep(PAGE_LOAD_S if pace else 0.0)
-        for _ in range(1 + watching.replays):
-            for attempt in range(1 + RETRIES):
-                played = me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0})
-                if played.status_code != 200:
-                    outcome.unexpected(f"play {clip_id}", played)
-                time.sleep(watching.watch_s / (1 + watching.replays))
-                ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
-                while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:  # the server says: not yet
-                    time.sleep(ended.json()["wait_s"])
-                    ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
-                if ended.status_code == 200 or attempt == RETRIES or not ended.json().get("retry"):
-                    break
-                # the server never finished sending the clip (e.g. killed mid-response): Try again, as the page does
-                me.post_json("/api/retry", {"clip_id": clip_id})
-                download(me, outcome, clip_id, source.group(1) if source else None)
-            if ended.status_code != 200:
-                outcome.unexpected(f"ended {clip_id}", ended)
-        time.sleep(watching.latency_s)
+        watch_clip(me, outcome, page, clip_id, watching, PAGE_LOAD_S if pace else 0.0)
         most, least, interact, reason = checked_answer(page.text, (trap_panels or {}).get(clip_id)) or choice(clip_id)
         body = {
             "clip_id": clip_id,
@@ -205,7 +188,7 @@ def take_part(
             if stale.status_code != 409:
                 outcome.unexpected(f"stale answer {clip_id}", stale)
         page = me.request("GET", next_page)
-    page = answer_questionnaires(me, outcome, page, questionnaires or {}, rng, duplicate_share)
+    page = answer_questionnaires(me, outcome, page, questionnaires or {}, rng, duplicate_share, pace, rate)
     outcome.completed = page.url.path == "/complete"
     return outcome
 
@@ -217,6 +200,8 @@ def answer_questionnaires(
     blocks: dict[str, Block],
     rng: np.random.Generator,
     duplicate_share: float,
+    pace: PaceFn | None = None,
+    rate: RateFn | None = None,
 ) -> httpx.Response:
     """Answer questionnaire pages while the survey shows them; returns the page after them.
 
@@ -225,25 +210,66 @@ def answer_questionnaires(
     again with its key (a retry) and with a fresh one (a stale tab), neither
     of which may store anything.
     """
-    while (found := QUESTIONNAIRE.fullmatch(page.url.path)) is not None:
+    while (found := QUESTIONNAIRE.fullmatch(page.url.path)) is not None and page.status_code == 200:
         occasion, name = found.groups()
         if name not in blocks:
             outcome.unexpected(f"questionnaire {name} (not in the blocks given)", page)
             return page
-        fields = form_fields(blocks[name], rng)
+        rated = rated_clip(page)
+        extra: dict[str, str] = {}
+        lean: dict[str, float] = {}
+        if rated is not None:  # a per-strategy page: watch its robot first, as the page requires
+            clip_id = rated
+            watch_clip(me, outcome, page, clip_id, pace(clip_id) if pace else Pace(0, 0.0, 0.0), 0.0)
+            extra, lean = {"clip_id": clip_id}, (rate(name, clip_id) if rate else {})
+        fields = form_fields(blocks[name], rng, lean)
         key = QUESTIONNAIRE_KEY.search(page.text).group(1)  # type: ignore[union-attr]
-        answered = me.post_form(page.url.path, {**fields, "idempotency_key": key})
-        if answered.url.path == page.url.path:
+        answered = me.post_form(page.url.path, {**fields, **extra, "idempotency_key": key})
+        if answered.status_code != 200 or (rated_clip(answered) == rated and answered.url.path == page.url.path):
             outcome.unexpected(f"questionnaire {name}", answered)
             return answered
-        outcome.questionnaires[f"{occasion}/{name}"] = fields
+        outcome.questionnaires[f"{occasion}/{name}" + (f"/{extra['clip_id']}" if extra else "")] = fields
         if rng.random() < duplicate_share:
             for again in (key, secrets.token_urlsafe(24)):
-                repeated = me.post_form(page.url.path, {**fields, "idempotency_key": again})
-                if repeated.url.path != answered.url.path:
+                repeated = me.post_form(page.url.path, {**fields, **extra, "idempotency_key": again})
+                if repeated.url.path != answered.url.path or rated_clip(repeated) != rated_clip(answered):
                     outcome.unexpected(f"repeated questionnaire {name}", repeated)
         page = answered
     return page
+
+
+def rated_clip(page: httpx.Response) -> str | None:
+    """The single-robot clip a per-strategy questionnaire page rates; None on any other page."""
+    found = RATED.search(page.text)
+    return None if found is None else found.group(1)
+
+
+def watch_clip(
+    me: Participant, outcome: Outcome, page: httpx.Response, clip_id: str, watching: Pace, page_load_s: float
+) -> None:
+    """Download the page's clip as the player does, play it (and its replays) and report `ended` until the
+    server believes it, pressing Try again when it says the clip never arrived; then take the answer's time."""
+    source = SOURCE.search(page.text)
+    download(me, outcome, clip_id, source.group(1) if source else None)  # the video element's preload
+    time.sleep(page_load_s)
+    for _ in range(1 + watching.replays):
+        for attempt in range(1 + RETRIES):
+            played = me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0})
+            if played.status_code != 200:
+                outcome.unexpected(f"play {clip_id}", played)
+            time.sleep(watching.watch_s / (1 + watching.replays))
+            ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
+            while ended.status_code == 409 and ended.json().get("wait_s", 0) > 0:  # the server says: not yet
+                time.sleep(ended.json()["wait_s"])
+                ended = me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": None})
+            if ended.status_code == 200 or attempt == RETRIES or not ended.json().get("retry"):
+                break
+            # the server never finished sending the clip (e.g. killed mid-response): Try again, as the page does
+            me.post_json("/api/retry", {"clip_id": clip_id})
+            download(me, outcome, clip_id, source.group(1) if source else None)
+        if ended.status_code != 200:
+            outcome.unexpected(f"ended {clip_id}", ended)
+    time.sleep(watching.latency_s)
 
 
 def download(me: Participant, outcome: Outcome, clip_id: str, url: str | None) -> None:
@@ -287,6 +313,17 @@ def preference_chooser(
     return chooser
 
 
+def preference_rating(manifest: Manifest, prefs: Preferences, blocks: dict[str, Block]) -> RateFn:
+    """A per-strategy page's lean from the preferences: the robot's utility raises its sub-scales' ratings."""
+    solo = {clip.clip_id: clip for clip in manifest.solo}
+
+    def rate(block: str, clip_id: str) -> dict[str, float]:
+        clip = solo[clip_id]
+        return rating_lean(prefs, blocks[block], clip.gait, clip.panels[0], manifest.baseline)
+
+    return rate
+
+
 def preference_pace(manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator) -> PaceFn:
     """Replays and answer latency as contracts.preferences models them; the careless never replay and answer fast."""
     durations = {clip.clip_id: clip.duration_s for clip in (manifest.practice, *manifest.clips, *manifest.attention)}
@@ -327,7 +364,14 @@ def simulate_http(
             pace = preference_pace(manifest, prefs, responder, rng) if realtime else None
             traps = {clip.clip_id: clip.broken_panel or "" for clip in manifest.attention}
             return take_part(
-                http, f"sim{seed}x{i:06d}", chooser, rng, pace=pace, trap_panels=traps, questionnaires=questionnaires
+                http,
+                f"sim{seed}x{i:06d}",
+                chooser,
+                rng,
+                pace=pace,
+                trap_panels=traps,
+                questionnaires=questionnaires,
+                rate=preference_rating(manifest, prefs, questionnaires or {}),
             )
 
     with ThreadPoolExecutor(max_workers=concurrency) as pool:
@@ -335,7 +379,7 @@ def simulate_http(
 
 
 def simulate_db(
-    session: Session, study_id: int, manifest: Manifest, prefs: Preferences, n: int, seed: int, settings: SurveySettings
+    session: Session, study_id: int, manifest: Manifest, prefs: Preferences, n: int, seed: int, study: Study
 ) -> int:
     """Write `n` participants straight into the database through the survey's own rules; returns answers stored.
 
@@ -344,11 +388,12 @@ def simulate_db(
     plausible participants.
     """
     prefs.check_covers(sorted({c.gait for c in manifest.clips}), sorted({s for c in manifest.clips for s in c.panels}))
+    settings = study.survey
     stored = 0
     first_start = utcnow() - timedelta(minutes=n + 60)
     files = {clip.clip_id: clip.path for clip in (manifest.practice, *manifest.clips, *manifest.attention)}
     watch = store.WatchRules(OFFLINE_EVENT_LIMIT, settings.min_watch_fraction)
-    rules = store.AnswerRules("allow", settings.attention.fail_limit, bool(steps(settings.questionnaires, "after")))
+    rules = store.AnswerRules("allow", settings.attention.fail_limit, asked_after(settings.questionnaires))
     for i in tqdm(range(n), desc="participants", unit="p"):
         rng = np.random.default_rng([seed, i])
         responder = draw_responder(prefs, rng)
@@ -360,7 +405,8 @@ def simulate_db(
             raise SpineStudyError(f"participant {identity.key} already exists; use another --seed")
         participant = store.add_participant(session, study_id, identity, "given", at=clock)
         store.record_screen(participant, store.Screen(1280, 800, "simulated", "desktop"))
-        store.assign(session, participant, settings.attention, timedelta(minutes=settings.abandon_after_min), at=clock)
+        abandon = timedelta(minutes=settings.abandon_after_min)
+        store.assign(session, participant, settings.attention, abandon, clock, study.rated_gait())
         clock = submit_questionnaires(session, participant, settings, "before", rng, clock)
         while (assignment := store.current_assignment(session, participant.id)) is not None:
             clip_id = assignment.stimulus.clip_id
@@ -377,6 +423,9 @@ def simulate_db(
                     session, participant, clip_id, "ended", assignment.stimulus.duration_s, watch, at=clock
                 )
             clock += timedelta(seconds=watching.latency_s)
+            if assignment.trial_index >= store.SOLO_INDEX:
+                rate_solo(session, participant, assignment, study, prefs, rng, clock)
+                continue
             expected = assignment.expected_answer
             if expected is None:
                 most, least, interact, reason = chooser(clip_id)
@@ -401,6 +450,26 @@ def simulate_db(
 
 
 QUESTIONNAIRE_PAGE_S = 20.0  # a simulated participant's time on one questionnaire page
+
+
+def rate_solo(
+    session: Session,
+    participant: models.Participant,
+    assignment: models.Assignment,
+    study: Study,
+    prefs: Preferences,
+    rng: np.random.Generator,
+    clock: datetime,
+) -> None:
+    """Rate the single-robot clip just watched on the per-strategy block, leaning by the preferences."""
+    name = strategy_blocks(study.survey.questionnaires)[0]
+    block = study.survey.questionnaires[name]
+    strategy = assignment.stimulus.panels
+    lean = rating_lean(prefs, block, assignment.stimulus.gait, strategy, study.baseline)
+    answers = parse_answers(block, form_fields(block, rng, lean))
+    page = store.QuestionnairePage(name, "after", strategy, assignment.id)
+    last = len(store.open_assignments(session, participant.id)) == 1 and not steps(study.survey.questionnaires, "after")
+    store.submit_questionnaire(session, participant, page, secrets.token_urlsafe(24), answers, last, clock)
 
 
 def submit_questionnaires(

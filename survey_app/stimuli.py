@@ -31,6 +31,7 @@ MEANING = (
     "is_practice",
     "is_attention",
     "attention_panel",
+    "is_solo",
 )  # what an answer is about
 MEDIA = ("file", "sha256", "sources", "duration_s")  # how it is shown; migrate-manifest may change these
 INSTRUCTED = "attention-instructed"  # triad of the instructed-response items
@@ -46,7 +47,7 @@ class Listed:
 
     clip: Clip
     clip_id: str
-    role: str  # practice, trial, attention
+    role: str  # practice, trial, attention, solo
 
 
 def listed(manifest: Manifest, instructed: int) -> dict[str, Listed]:
@@ -54,6 +55,7 @@ def listed(manifest: Manifest, instructed: int) -> dict[str, Listed]:
     rows += [Listed(clip, clip.clip_id, "trial") for clip in manifest.clips]
     rows += [Listed(clip, clip.clip_id, "attention") for clip in manifest.attention]
     rows += [Listed(manifest.practice, f"{INSTRUCTED}-{n}", "attention") for n in range(1, instructed + 1)]
+    rows += [Listed(clip, clip.clip_id, "solo") for clip in manifest.solo]
     return {row.clip_id: row for row in rows}
 
 
@@ -161,4 +163,5 @@ def _stimulus(study: Study, row: Listed, stimuli_dir: Path) -> Stimulus:
         is_practice=row.role == "practice",
         is_attention=row.role == "attention",
         attention_panel=None if instructed else clip.broken_panel,
+        is_solo=row.role == "solo",
     )

@@ -13,7 +13,7 @@ from collections import Counter
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import Select, delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
@@ -41,6 +41,7 @@ from survey_app.models import (
 from survey_app.stimuli import INSTRUCTED
 
 PRACTICE_INDEX = -1
+SOLO_INDEX = 100_000  # the first single-robot clip's place: after every trial, rated in a questionnaire
 PILOT = "pilot"  # the platform of the researcher's preview runs: left out of exports and analysis by default
 CONSENT_NOT_ASKED = "not-asked"  # screened out before the consent page: only the screen check's result is kept
 REFUSED_ENDED = "ended-refused"  # logged when the server does not believe an `ended`
@@ -247,8 +248,10 @@ def assign(
     checks: AttentionChecks,
     abandon_after: timedelta,
     at: datetime | None = None,
+    solo_gait: str | None = None,
 ) -> None:
-    """Give the participant the least-used variant, a seeded random order of its clips and the attention checks."""
+    """Give the participant the least-used variant, a seeded random order of its clips and the attention checks;
+    with `solo_gait`, after them each strategy's single-robot clip of that gait, in a seeded random order."""
     if participant.assigned_at is not None:
         return
     now = at or utcnow()
@@ -261,7 +264,10 @@ def assign(
     trials = list(
         session.scalars(
             of_study.where(
-                Stimulus.variant == variant, Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False)
+                Stimulus.variant == variant,
+                Stimulus.is_practice.is_(False),
+                Stimulus.is_attention.is_(False),
+                Stimulus.is_solo.is_(False),
             ).order_by(Stimulus.clip_id)
         )
     )
@@ -280,7 +286,16 @@ def assign(
             expected = item.attention_panel if kind == "trap" else "".join(rng.sample("LMR", 3))
             order.insert(place, (item, expected))
     practice = session.scalars(of_study.where(Stimulus.is_practice.is_(True))).one()
-    for index, (stimulus, expected) in enumerate([(practice, None), *order], start=PRACTICE_INDEX):
+    placed = list(enumerate([(practice, None), *order], start=PRACTICE_INDEX))
+    if solo_gait is not None:
+        solo = list(
+            session.scalars(
+                of_study.where(Stimulus.is_solo.is_(True), Stimulus.gait == solo_gait).order_by(Stimulus.clip_id)
+            )
+        )
+        rng.shuffle(solo)
+        placed += [(SOLO_INDEX + k, (stimulus, None)) for k, stimulus in enumerate(solo)]
+    for index, (stimulus, expected) in placed:
         session.add(
             Assignment(
                 participant_id=participant.id,
@@ -295,29 +310,30 @@ def assign(
     participant.assigned_at = now
 
 
-def current_assignment(session: Session, participant_id: int) -> Assignment | None:
-    """The first assignment in order (practice first) that has no answer yet."""
-    return session.scalar(
+def _unanswered(participant_id: int) -> Select[Assignment]:
+    """The participant's assignments without an answer (a trial's, or a single-robot clip's questionnaire page)."""
+    return (
         select(Assignment)
         .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
-        .where(Assignment.participant_id == participant_id, TrialResponse.id.is_(None))
+        .outerjoin(QuestionnaireResponse, QuestionnaireResponse.assignment_id == Assignment.id)
+        .where(
+            Assignment.participant_id == participant_id,
+            TrialResponse.id.is_(None),
+            QuestionnaireResponse.id.is_(None),
+        )
         .order_by(Assignment.trial_index)
         .options(joinedload(Assignment.stimulus))
-        .limit(1)
     )
+
+
+def current_assignment(session: Session, participant_id: int) -> Assignment | None:
+    """The first assignment in order (practice first, single-robot clips last) that has no answer yet."""
+    return session.scalar(_unanswered(participant_id).limit(1))
 
 
 def open_assignments(session: Session, participant_id: int) -> list[Assignment]:
     """The participant's unanswered assignments in order, the current one first."""
-    return list(
-        session.scalars(
-            select(Assignment)
-            .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
-            .where(Assignment.participant_id == participant_id, TrialResponse.id.is_(None))
-            .order_by(Assignment.trial_index)
-            .options(joinedload(Assignment.stimulus))
-        )
-    )
+    return list(session.scalars(_unanswered(participant_id)))
 
 
 def _has_later_trial(session: Session, participant_id: int, trial_index: int) -> bool:
@@ -329,9 +345,14 @@ def _has_later_trial(session: Session, participant_id: int, trial_index: int) ->
 
 
 def trial_count(session: Session, participant_id: int) -> int:
+    """The videos of the trial sequence: trials and attention checks, not the practice or the single-robot clips."""
     return (
         session.scalar(
-            select(func.count()).where(Assignment.participant_id == participant_id, Assignment.trial_index >= 0)
+            select(func.count()).where(
+                Assignment.participant_id == participant_id,
+                Assignment.trial_index >= 0,
+                Assignment.trial_index < SOLO_INDEX,
+            )
         )
         or 0
     )
@@ -662,6 +683,7 @@ class QuestionnairePage:
     block: str
     occasion: str  # before, after
     strategy: str = ""
+    assignment_id: int | None = None  # the single-robot clip a per-strategy page rated
 
 
 def questionnaire_pages_done(session: Session, participant_id: int) -> set[QuestionnairePage]:
@@ -671,6 +693,12 @@ def questionnaire_pages_done(session: Session, participant_id: int) -> set[Quest
         )
     )
     return {QuestionnairePage(block, occasion, strategy) for block, occasion, strategy in rows}
+
+
+def current_solo(session: Session, participant_id: int) -> Assignment | None:
+    """The single-robot clip the participant rates now: their current assignment, once the trials are done."""
+    current = current_assignment(session, participant_id)
+    return current if current is not None and current.trial_index >= SOLO_INDEX else None
 
 
 def submit_questionnaire(
@@ -699,6 +727,7 @@ def submit_questionnaire(
             block=page.block,
             occasion=page.occasion,
             strategy=page.strategy,
+            assignment_id=page.assignment_id,
             idempotency_key=key,
             answered_at=now,
         )
@@ -879,11 +908,14 @@ def pilot_runs(session: Session, study_id: int) -> int:
 def counted_trials(session: Session, with_checks: bool = False) -> dict[int, tuple[int, int]]:
     """(counted trials assigned, answered) per participant id: not the practice, not attention checks;
     `with_checks`: every video of the sequence, as the trial page's "Video N of M" counts them."""
-    counted = select(Stimulus.id).where(Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
+    counted = select(Stimulus.id).where(
+        Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False), Stimulus.is_solo.is_(False)
+    )
+    sequence = (Assignment.trial_index >= 0) & (Assignment.trial_index < SOLO_INDEX)
     rows = session.execute(
         select(Assignment.participant_id, func.count(Assignment.id), func.count(TrialResponse.id))
         .outerjoin(TrialResponse, TrialResponse.assignment_id == Assignment.id)
-        .where(Assignment.trial_index >= 0 if with_checks else Assignment.stimulus_id.in_(counted))
+        .where(sequence if with_checks else Assignment.stimulus_id.in_(counted))
         .group_by(Assignment.participant_id)
     )
     return {pid: (assigned, answered) for pid, assigned, answered in rows}
@@ -936,7 +968,12 @@ def responses_per_clip(session: Session, study_id: int) -> list[tuple[str, int]]
     rows = session.execute(
         select(Stimulus.clip_id, func.count(TrialResponse.id))
         .outerjoin(TrialResponse, TrialResponse.stimulus_id == Stimulus.id)
-        .where(Stimulus.study_id == study_id, Stimulus.is_practice.is_(False), Stimulus.is_attention.is_(False))
+        .where(
+            Stimulus.study_id == study_id,
+            Stimulus.is_practice.is_(False),
+            Stimulus.is_attention.is_(False),
+            Stimulus.is_solo.is_(False),
+        )
         .group_by(Stimulus.clip_id)
         .order_by(Stimulus.clip_id)
     )

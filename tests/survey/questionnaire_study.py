@@ -67,3 +67,60 @@ def write_study(folder: Path) -> Path:
     path = folder / "study.toml"
     path.write_text(STUDY_TOML + BLOCKS_TOML)
     return path
+
+
+GODSPEED_TOML = """
+[survey.questionnaires.godspeed]
+title = "Your impression of this robot"
+per_strategy = true
+
+[[survey.questionnaires.godspeed.items]]
+id = "animacy_dead_alive"
+type = "differential"
+text = "Please rate your impression of the robot on this scale"
+left = "Dead"
+right = "Alive"
+scale = "animacy"
+
+[[survey.questionnaires.godspeed.items]]
+id = "likeability_dislike_like"
+type = "differential"
+text = "Please rate your impression of the robot on this scale"
+left = "Dislike"
+right = "Like"
+scale = "likeability"
+
+[survey.questionnaires.closing]
+title = "Last question"
+
+[[survey.questionnaires.closing.items]]
+id = "comment"
+type = "text"
+text = "Anything else?"
+required = false
+"""
+
+
+def write_godspeed_study(folder: Path) -> Path:
+    """The test study asking a block per strategy after the trials, then one more page."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "study.toml"
+    path.write_text(STUDY_TOML + GODSPEED_TOML)
+    return path
+
+
+def build_solo_stimuli(root: Path) -> Path:
+    """The survey test's stimuli plus a single-robot clip of each strategy in walk, as `spinestudy stimuli`
+    lists them for a per-strategy block (the manifest's `solo`)."""
+    import json
+
+    from tests.survey.conftest import BASELINE, PANEL, STRATEGIES, build_stimuli, clip_entry
+
+    build_stimuli(root)
+    manifest = json.loads((root / "manifest.json").read_text())
+    manifest["solo"] = [
+        {**clip_entry(root, f"solo-walk-{name}", "solo", 0, (name,), PANEL), "width": PANEL[0]}
+        for name in (BASELINE, *STRATEGIES)
+    ]
+    (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    return root

@@ -134,7 +134,7 @@ def test_simulated_participants_answer_every_block_offline(app: Flask, survey_co
     manifest = load_manifest(survey_config.stimuli_dir)
     with app.extensions["spinestudy"]["sessions"]() as session:
         sid = app.extensions["spinestudy"]["study_id"]
-        simulate.simulate_db(session, sid, manifest, prefs, 3, seed=7, settings=study.survey)
+        simulate.simulate_db(session, sid, manifest, prefs, 3, seed=7, study=study)
         frame = questionnaire_frame(session, study.name, study.survey.questionnaires)
         people = [p for p in store.participants(session) if p.participant_key.startswith("sim7x")]
     simulated = frame[frame.participant_id.str.startswith("sim7x")]
