@@ -82,10 +82,8 @@ def test_each_robot_is_watched_then_rated_once_in_a_seeded_order(app: Flask, vis
             assert RATED.search(stale.text).group(1) != clip_id  # type: ignore[union-attr]
         shown.append(clip_id)
     assert sorted(shown) == sorted(f"solo-walk-{name}" for name in ROBOTS)
-    assert (
-        me.post_form(CLOSING, {"idempotency_key": KEY.search(me.request("GET", CLOSING).text).group(1)}).url.path
-        == "/complete"
-    )  # type: ignore[union-attr]  # noqa: E501
+    closing = me.request("GET", CLOSING).text
+    assert me.post_form(CLOSING, {"idempotency_key": KEY.search(closing).group(1)}).url.path == "/complete"  # type: ignore[union-attr]
     study = app.extensions["spinestudy"]["study"]
     with app.extensions["spinestudy"]["read_sessions"]() as session:
         frame = questionnaire_frame(session, study.name, study.survey.questionnaires)
