@@ -17,6 +17,7 @@ from analysis.cot import cot_at_commands
 from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.exclusions import exclusions, rule_counts
 from analysis.familiarity import familiarity_table
+from analysis.godspeed import godspeed_tables
 from analysis.questionnaires import check_questionnaires, demographics_table
 from analysis.rankings import encode
 from analysis.reasons import reason_tables
@@ -24,6 +25,7 @@ from analysis.responses import check_responses
 from contracts.manifest import Manifest
 from contracts.preferences import Preferences
 from spinestudy.errors import SpineStudyError
+from spinestudy.questionnaires import strategy_blocks
 from spinestudy.study import Study
 
 DEFAULT_SPLITS = 200
@@ -40,6 +42,7 @@ class Results:
     reason_examples: pd.DataFrame = field(default_factory=pd.DataFrame)  # reason_examples.csv
     demographics: pd.DataFrame | None = None  # demographics.csv, when questionnaire answers were given
     familiarity: pd.DataFrame | None = None  # familiarity.csv, likewise
+    godspeed: tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame] | None = None  # reliability, means, correlations
 
 
 def analyse(
@@ -118,6 +121,9 @@ def analyse(
         reason_examples=examples,
         demographics=None if answers is None else demographics_table(answers, set(r.participants), blocks),
         familiarity=None if answers is None else familiarity_table(r, answers, blocks),
+        godspeed=None
+        if answers is None or not strategy_blocks(blocks)
+        else godspeed_tables(answers, blocks, r.participants, weights, score_rows, r.strategies),
     )
 
 

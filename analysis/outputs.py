@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 from analysis import plots, report
 from analysis.analyse import Results
+from analysis.godspeed_plot import rating_means
 from contracts.responses import csv_safe
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
@@ -33,6 +34,8 @@ def figures(results: Results, study: Study) -> dict[str, bytes]:
         drawn["h2_cot.png"] = plots.naturalness_against_cot(pd.DataFrame(results.hypotheses["H2"]["cot_used"]))
     if results.cot is not None:
         drawn["cot.png"] = plots.cot_against_speed(results.cot, study)
+    if results.godspeed is not None and not results.godspeed[1].empty:
+        drawn["godspeed.png"] = rating_means(results.godspeed[1])
     return {name: png(fig) for name, fig in drawn.items()}
 
 
@@ -65,6 +68,9 @@ def write_outputs(
 def questionnaire_tables(results: Results) -> dict[str, bytes | str]:
     """demographics.csv and familiarity.csv, when the analysis had questionnaire answers."""
     tables = {"demographics.csv": results.demographics, "familiarity.csv": results.familiarity}
+    if results.godspeed is not None:
+        names = ("godspeed_reliability.csv", "godspeed.csv", "godspeed_correlation.csv")
+        tables.update(zip(names, results.godspeed, strict=True))
     return {name: csv_safe(frame).to_csv(index=False) for name, frame in tables.items() if frame is not None}
 
 

@@ -22,13 +22,15 @@ from contracts.preferences import (
     choose_many,
     draw_responder,
     panel_index,
+    rating_lean,
     written_reasons,
 )
 from contracts.questionnaire import QUESTIONNAIRE_COLUMNS, form_fields, number_of, parse_answers
 from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
-from spinestudy.questionnaires import Block, steps
+from spinestudy.questionnaires import steps, strategy_blocks
+from spinestudy.study import Study
 
 _SIMULATION_EPOCH = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 
@@ -66,22 +68,32 @@ def simulate_responses(
 
 
 def simulate_questionnaires(
-    participants: Sequence[str], blocks: dict[str, Block], rng: np.random.Generator
+    participants: Sequence[str], study: Study, prefs: Preferences, rng: np.random.Generator
 ) -> pd.DataFrame:
     """The questionnaires' tidy table (docs/responses.md) for `participants`, every enabled block answered as the
-    survey's simulated participants answer it (contracts.questionnaire.form_fields), checked by the same rule."""
+    survey's simulated participants answer it (contracts.questionnaire.form_fields), checked by the same rule;
+    a block asked per strategy rates every strategy's robot, in a random order, leaning with its utility
+    (contracts.preferences.rating_lean)."""
+    blocks = study.survey.questionnaires
     rows = []
     for number, pid in enumerate(participants):
         at = _iso(np.array([3600.0 * number]))[0]
-        for occasion in ("before", "after"):
-            for name in steps(blocks, occasion):
-                for answer in parse_answers(blocks[name], form_fields(blocks[name], rng)):
-                    item = blocks[name].item(answer.item)
-                    kind = "" if item is None else item.type
-                    value = number_of(item, answer.value)
-                    rows.append(
-                        (pid, "prolific", name, occasion, "", answer.item, kind, answer.value, value, answer.detail, at)
-                    )
+        pages: list[tuple[str, str, str, dict[str, float]]] = []
+        for name in strategy_blocks(blocks):
+            gait = study.solo_gait(name)
+            for strategy in rng.permutation([study.baseline, *study.strategies]):
+                lean = rating_lean(prefs, blocks[name], gait, str(strategy), study.baseline)
+                pages.append((name, "after", str(strategy), lean))
+        pages = [(name, "before", "", {}) for name in steps(blocks, "before")] + pages
+        pages += [(name, "after", "", {}) for name in steps(blocks, "after")]
+        for name, occasion, strategy, lean in pages:
+            block = blocks[name]
+            for answer in parse_answers(block, form_fields(block, rng, lean)):
+                item = block.item(answer.item)
+                kind = "" if item is None else item.type
+                value = number_of(item, answer.value)
+                rows.append((pid, "prolific", name, occasion, strategy, answer.item, kind, answer.value, value,
+                             answer.detail, at))  # fmt: skip
     return pd.DataFrame(rows, columns=list(QUESTIONNAIRE_COLUMNS)).astype({"value_number": "float64"})
 
 

@@ -82,7 +82,10 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         )
     if "cot.png" in figures:
         sections.append(_section("Cost of transport", [_figure(figures, "cot.png", results)], []))
-    sections += [_section(title, [], tables, text) for title, text, tables in answer_sections(results)]
+    sections += [
+        _section(title, [_figure(figures, name, results) for name in shown], tables, text)
+        for title, text, tables, shown in answer_sections(results)
+    ]
     sections += [
         _section(f"Hildebrand: {name[11:-4]}", [_figure(figures, name, results)], [])
         for name in sorted(figures)
@@ -439,6 +442,12 @@ def figure_text(name: str, results: Results) -> tuple[str, str]:
             "rate for turning), one line per strategy and one panel per gait; a dashed line marks the filmed "
             "command.",
             "Cost of transport of the sweep, the filmed command dashed.",
+        )
+    if name == "godspeed.png":
+        return (
+            "Dot plots of each strategy's mean rating of its robot alone on each sub-scale (1 to 5), with 95% "
+            "cluster-bootstrap intervals, one panel per sub-scale; the dashed line is the scale's middle.",
+            "Mean ratings of each strategy's robot, per sub-scale, with 95% intervals.",
         )
     gait, strategy = name[11:-4].split("-", 1)
     return (

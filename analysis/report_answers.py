@@ -11,7 +11,7 @@ import pandas as pd
 
 from analysis.analyse import Results
 
-Section = tuple[str, str, list[tuple[str, pd.DataFrame]]]
+Section = tuple[str, str, list[tuple[str, pd.DataFrame]], list[str]]  # title, text, tables, figures
 
 
 def answer_sections(results: Results) -> list[Section]:
@@ -25,6 +25,7 @@ def answer_sections(results: Results) -> list[Section]:
                 ("Why answers per strategy and vote", results.reasons),
                 ("Examples, verbatim", results.reason_examples),
             ],
+            [],
         )
     ]
     if results.demographics is not None:
@@ -34,6 +35,7 @@ def answer_sections(results: Results) -> list[Section]:
                 "The questionnaire answers of the analysed participants (excluded participants are left out); "
                 "a share is of those who answered the page.",
                 [("", results.demographics)],
+                [],
             )
         )
     if results.familiarity is not None:
@@ -48,6 +50,26 @@ def answer_sections(results: Results) -> list[Section]:
                 if not results.familiarity.empty
                 else "No item split the analysed participants into two groups of at least two.",
                 [("", results.familiarity)],
+                [],
+            )
+        )
+    if results.godspeed is not None:
+        reliability, means, correlations = results.godspeed
+        sections.append(
+            (
+                "Ratings of each strategy's robot (Godspeed)",
+                "Each strategy's robot was shown alone after the trials and rated on each sub-scale's items "
+                "(1 to 5). Reliability is Cronbach's alpha over the ratings with every item answered, with "
+                "Feldt's 95% interval; a rating's score is the mean of its items; the means carry 95% "
+                "cluster-bootstrap intervals (participants resampled). The correlation is Pearson's r across "
+                "strategies between a sub-scale's means and a naturalness score (the baseline at 0), per gait "
+                "and over all gaits.",
+                [
+                    ("Reliability (Cronbach's alpha)", reliability),
+                    ("Mean rating per strategy", means),
+                    ("Correlation with the naturalness scores", correlations),
+                ],
+                ["godspeed.png"],
             )
         )
     return sections

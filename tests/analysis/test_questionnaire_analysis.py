@@ -97,7 +97,7 @@ def results(manifest: Manifest, study: Study) -> Results:
     prefs = Preferences(utilities=TRUE_UTILITIES, reason_share=0.5)
     frame, truth = simulate_responses(manifest, prefs, 24, np.random.default_rng(4))
     frame.loc[frame.index[0], "reason"] = "<script>alert(1)</script> = the foot one is best"
-    answers = simulate_questionnaires(list(truth.participant_id), study.survey.questionnaires, np.random.default_rng(5))
+    answers = simulate_questionnaires(list(truth.participant_id), study, prefs, np.random.default_rng(5))
     return analyse(frame, manifest, study, n_resamples=50, questionnaires=answers)
 
 
