@@ -101,11 +101,12 @@ required = false
 """
 
 
-def write_godspeed_study(folder: Path) -> Path:
-    """The test study asking a block per strategy after the trials, then one more page."""
+def write_godspeed_study(folder: Path, every_block: bool = False) -> Path:
+    """The test study asking a block per strategy after the trials, then one more page; with `every_block`
+    the blocks of every item type before and after the trials too."""
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "study.toml"
-    path.write_text(STUDY_TOML + GODSPEED_TOML)
+    path.write_text(STUDY_TOML + (BLOCKS_TOML if every_block else "") + GODSPEED_TOML)
     return path
 
 

@@ -1,35 +1,39 @@
-"""One participant in Debian's headless Chromium answers every questionnaire block, before and after the trials,
-on a desktop window: the pages show their items, refuse a missing answer beside its item, and the study completes.
+"""One participant in Debian's headless Chromium answers every questionnaire block, before and after the trials
+and per strategy, on a desktop window: the pages show their items, refuse a missing answer beside its item, lock
+a robot's ratings until the server believed its clip ended, and the study completes.
 
-With SPINESTUDY_SCREENSHOT_DOCS set, the 1366 x 768 view of the questionnaire page after the trials is
-docs/survey-questionnaire.png; without it the screenshots go to test-artifacts/ only.
+With SPINESTUDY_SCREENSHOT_DOCS set, the 1366 x 768 views of a Godspeed page and of the questionnaire page
+after the trials are docs/survey-godspeed.png and docs/survey-questionnaire.png; without it the screenshots go
+to test-artifacts/ only.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from flask import Flask
 from playwright.sync_api import Browser, Page, expect, sync_playwright
 
 from survey_app.config import SurveyConfig
+from tests.shared import build_once
 from tests.survey.conftest import REPO, serving
-from tests.survey.questionnaire_study import write_study
+from tests.survey.questionnaire_study import build_solo_stimuli, write_godspeed_study
 from tests.survey.test_browser import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, finish
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 DOC_SCREENSHOT = REPO / "docs" / "survey-questionnaire.png"
+GODSPEED_SCREENSHOT = REPO / "docs" / "survey-godspeed.png"
 SCREENSHOT_DOCS_ENV = "SPINESTUDY_SCREENSHOT_DOCS"
 
 
 @pytest.fixture(scope="module")
-def survey_config(stimuli: Path, tmp_path_factory: pytest.TempPathFactory) -> SurveyConfig:
+def survey_config(tmp_path_factory: pytest.TempPathFactory) -> SurveyConfig:
+    stimuli = build_once(tmp_path_factory, "survey-stimuli-solo", build_solo_stimuli)
     folder = tmp_path_factory.mktemp("questionnaire-browser")
-    return SurveyConfig(f"sqlite:///{folder / 'survey.db'}", stimuli, write_study(folder))
+    return SurveyConfig(f"sqlite:///{folder / 'survey.db'}", stimuli, write_godspeed_study(folder, every_block=True))
 
 
 @pytest.fixture(scope="module")
@@ -72,6 +76,24 @@ def test_a_participant_answers_every_block_in_chromium(url: str, browser: Browse
     page.wait_for_url("**/instructions")
     page.click("#start-practice")
     finish(page, 4)  # the practice and the three trials
+    for left in range(4, 0, -1):  # each strategy's robot alone, then its Godspeed items
+        page.wait_for_url("**/questionnaire/after/godspeed")
+        expect(page.locator("#rated-left")).to_contain_text(f"{left} robot")
+        first = page.locator("#item-animacy_dead_alive input[value='4']")
+        assert first.is_disabled()  # inside the items' fieldset, locked until the server believed `ended`
+        page.click("#play")
+        expect(first).to_be_enabled(timeout=15_000)
+        page.check("#item-animacy_dead_alive input[value='4']")
+        page.check("#item-likeability_dislike_like input[value='5']")
+        if left == 4:
+            page.screenshot(path=str(ARTIFACTS / "survey-godspeed.png"))
+            if os.environ.get(SCREENSHOT_DOCS_ENV):
+                page.screenshot(path=str(GODSPEED_SCREENSHOT))
+        old = page.get_attribute("#rated", "data-clip-id")
+        page.click("#questionnaire-next")
+        page.wait_for_function(
+            f"() => !document.getElementById('rated') || document.getElementById('rated').dataset.clipId !== {old!r}"
+        )
     page.wait_for_url("**/questionnaire/after/after_trials")
     expect(page.locator("#item-lively .pole")).to_have_text(["Dead", "Alive"])
     page.check("#item-lively input[value='5']")
@@ -81,6 +103,8 @@ def test_a_participant_answers_every_block_in_chromium(url: str, browser: Browse
         page.screenshot(path=str(DOC_SCREENSHOT))
     box = page.locator("#questionnaire-next").bounding_box()
     assert box is not None and box["y"] + box["height"] <= 768  # the whole page without scrolling
+    next_page(page)
+    page.wait_for_url("**/questionnaire/after/closing")
     next_page(page)
     expect(page.locator("#code")).to_have_text("TEST-DONE-42")
     page.close()
