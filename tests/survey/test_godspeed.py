@@ -126,3 +126,32 @@ def test_a_study_asking_per_strategy_without_the_clips_does_not_start(stimuli: P
     study = write_godspeed_study(tmp_path)
     with pytest.raises(SpineStudyError, match="no single-robot walk clip of fixed, stiffness, foot, time-real"):
         create_app(SurveyConfig(f"sqlite:///{tmp_path / 's.db'}", stimuli, study))
+
+
+def test_a_simulated_participant_over_http_watches_and_rates_every_robot(app: Flask, survey_config) -> None:
+    import httpx
+    import numpy as np
+
+    study = load_study(survey_config.study_file)
+    manifest = load_manifest(survey_config.stimuli_dir)
+    prefs = parse_preferences({"utilities": {"fixed": 0.0, "stiffness": 1.0, "foot": 0.5, "time-real": 2.0}})
+    blocks = study.survey.questionnaires
+    with httpx.Client(transport=httpx.WSGITransport(app=app), base_url="http://testserver") as http:
+        outcome = simulate.take_part(
+            http,
+            "g-http",
+            simulate.preference_chooser(manifest, prefs, simulate.draw_responder(prefs, np.random.default_rng(1)),
+                                        np.random.default_rng(2)),
+            np.random.default_rng(3),
+            duplicate_share=1.0,  # every page posted again, with its key and with a fresh one
+            retry_for_s=0,
+            questionnaires=blocks,
+            rate=simulate.preference_rating(manifest, prefs, blocks),
+        )  # fmt: skip
+    assert outcome.completed and outcome.errors == 0, outcome.problems
+    assert sorted(outcome.questionnaires) == sorted(
+        [*(f"after/godspeed/solo-walk-{name}" for name in ROBOTS), "after/closing"]
+    )
+    with app.extensions["spinestudy"]["read_sessions"]() as session:
+        frame = questionnaire_frame(session, study.name, blocks)
+    assert len(frame[(frame.participant_id == "g-http") & (frame.block == "godspeed")]) == 8  # stored once each
