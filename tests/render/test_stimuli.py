@@ -74,7 +74,7 @@ CLIP_FIELDS = {
 }  # fmt: skip
 TOP_FIELDS = {
     "schema", "study", "seed", "baseline", "strategies", "variants", "formats", "render", "review", "practice", "clips",
-    "attention",
+    "attention", "solo",
 }  # fmt: skip
 RENDER = {"width": 160, "height": 120, "fps": 10, "panel_width": 64, "robot_look": "meshes", "supersample": 2}
 
@@ -197,6 +197,47 @@ def test_the_review_page_lists_every_triad_with_its_sheet_and_clip(built) -> Non
 
 def mtimes(folder: Path, pattern: str) -> dict[str, int]:
     return {p.name: p.stat().st_mtime_ns for p in folder.glob(pattern)}
+
+
+GODSPEED = """
+[survey.questionnaires.godspeed]
+title = "Your impression of this robot"
+per_strategy = true
+
+[[survey.questionnaires.godspeed.items]]
+id = "animacy_dead"
+type = "differential"
+text = "Dead or alive?"
+left = "Dead"
+right = "Alive"
+scale = "animacy"
+"""
+
+
+@pytest.mark.slow
+def test_a_per_strategy_block_films_each_robot_alone_as_its_triads_show_it(built, tmp_path) -> None:
+    out, plain = built
+    assert plain["solo"] == []  # no block asked per strategy: no single-robot clips
+    shutil.copytree(out / "runs", tmp_path / "runs")  # the same runs: this is about the panels
+    path = tmp_path / "study.toml"
+    path.write_text(STUDY + GODSPEED)
+    manifest = build_stimuli(load_study(path), tmp_path, CameraSettings(), workers=1)
+    solo = manifest["solo"]
+    assert [c["clip_id"] for c in solo] == ["solo-stand-fixed", "solo-stand-foot", "solo-stand-stiffness"]
+    assert [c["clip_id"] for c in manifest["clips"]] == [c["clip_id"] for c in plain["clips"]]
+    triad = manifest["clips"][0]
+    frames = list(read_frames(tmp_path / triad["file"]))
+    for clip in solo:
+        (strategy,) = clip["panels"]
+        assert (clip["width"], clip["height"], clip["frames"], clip["triad"]) == (64, 120, 10, "solo")
+        assert set(clip) == CLIP_FIELDS and clip["runs"] == [triad["runs"][triad["panels"].index(strategy)]]
+        alone = list(read_frames(tmp_path / clip["file"]))
+        position = triad["panels"].index(strategy)
+        for index in (0, 9):  # the triad's panel, pixel for pixel up to the codec
+            panel = frames[index][:, 64 * position : 64 * (position + 1)].astype(int)
+            assert np.abs(alone[index].astype(int) - panel).mean() < 4.0
+    html = (tmp_path / manifest["review"]).read_text()
+    assert all(f'<tr class="triad" id="{clip["clip_id"]}">' in html for clip in solo)
 
 
 @pytest.mark.slow

@@ -107,7 +107,8 @@ def export_frame(me: Visitor, fmt: str) -> pd.DataFrame:
 def test_export_has_exactly_the_documented_columns(populated, visitor_factory, fmt: str) -> None:
     me, _ = admin(visitor_factory)
     frame = export_frame(me, fmt)
-    table_rows = [line.split("|")[1] for line in RESPONSES_DOC.read_text().splitlines() if line.startswith("| `")]
+    responses_doc = RESPONSES_DOC.read_text().split("## Questionnaires")[0]  # the questionnaires' table follows
+    table_rows = [line.split("|")[1] for line in responses_doc.splitlines() if line.startswith("| `")]
     documented = [name.strip("` ") for row in table_rows for name in row.split(",")]
     assert list(frame.columns) == list(EXPORT_COLUMNS) == documented
     good = frame[frame.participant_id == "exp-good"].sort_values("trial_index")

@@ -181,3 +181,10 @@ def test_a_binary_questionnaire_post_is_refused_without_a_change(
     signed = f"csrf_token={on_a_page.csrf}&idempotency_key=fresh-key-0123456789&".encode() + content
     response = check(app, lambda: post_raw(on_a_page, ABOUT_YOU, signed, "application/x-www-form-urlencoded"))
     assert response.status_code == 400
+
+
+def test_responses_md_documents_exactly_the_questionnaire_columns() -> None:
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "responses.md").read_text()
+    section = doc.split("## Questionnaires")[1].split("\n## ")[0]
+    rows = [line.split("|")[1] for line in section.splitlines() if line.startswith("| `")]
+    assert [name.strip("` ") for row in rows for name in row.split(",")] == list(QUESTIONNAIRE_COLUMNS)
