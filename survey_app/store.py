@@ -635,6 +635,8 @@ def submit_answer(
     if replay is not None:
         return replay
     assignment = current_shown(session, participant, answer.clip_id)
+    if assignment.trial_index >= SOLO_INDEX:
+        raise Rejected("conflict", "this robot is rated on its questionnaire page, not as a trial", next="/trial")
     if assignment.first_ended_at is None:
         raise Rejected("conflict", "the clip must be watched to its end before answering")
     check = assignment.expected_answer is not None

@@ -75,6 +75,14 @@ def test_each_robot_is_watched_then_rated_once_in_a_seeded_order(app: Flask, vis
         assert early.status_code == 400 and "watch the video to its end" in early.text
         assert database_digest(app, skip=("event", "media_delivery", "assignment")) == before
         assert watch_solo(me, page.text) == clip_id
+        as_trial = {
+            "clip_id": clip_id,
+            "idempotency_key": key,
+            "most_natural": "L",
+            "least_natural": "R",
+            "interact": "L",
+        }
+        assert me.post_json("/api/answer", as_trial).status_code == 409  # not a trial: rated on its page only
         moved = me.post_form(RATE, answer)
         assert moved.url.path == (RATE if left > 1 else CLOSING)
         if left > 1:
