@@ -32,6 +32,8 @@ OUTPUTS = {
     "naturalness.png",
     "pl_utility.png",
     "votes.png",
+    "reasons.csv",
+    "reason_examples.csv",
 }
 
 
