@@ -18,6 +18,8 @@ from matplotlib.figure import Figure
 
 from analysis import plots, report
 from analysis.analyse import Results
+from analysis.godspeed_plot import rating_means
+from contracts.responses import csv_safe
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
 
@@ -32,6 +34,8 @@ def figures(results: Results, study: Study) -> dict[str, bytes]:
         drawn["h2_cot.png"] = plots.naturalness_against_cot(pd.DataFrame(results.hypotheses["H2"]["cot_used"]))
     if results.cot is not None:
         drawn["cot.png"] = plots.cot_against_speed(results.cot, study)
+    if results.godspeed is not None and not results.godspeed[1].empty:
+        drawn["godspeed.png"] = rating_means(results.godspeed[1])
     return {name: png(fig) for name, fig in drawn.items()}
 
 
@@ -52,10 +56,22 @@ def write_outputs(
         "position_bias.csv": results.position_bias.to_csv(index=False),
         "exclusions.csv": results.exclusions.to_csv(index=False),
         "hypotheses.json": report.hypotheses_json(results),
+        "reasons.csv": csv_safe(results.reasons).to_csv(index=False),
+        "reason_examples.csv": csv_safe(results.reason_examples).to_csv(index=False),
+        **questionnaire_tables(results),
         **images,
         "report.html": report.render(results, images, notes),
     }
     return write_folder(out, files)
+
+
+def questionnaire_tables(results: Results) -> dict[str, bytes | str]:
+    """demographics.csv and familiarity.csv, when the analysis had questionnaire answers."""
+    tables = {"demographics.csv": results.demographics, "familiarity.csv": results.familiarity}
+    if results.godspeed is not None:
+        names = ("godspeed_reliability.csv", "godspeed.csv", "godspeed_correlation.csv")
+        tables.update(zip(names, results.godspeed, strict=True))
+    return {name: csv_safe(frame).to_csv(index=False) for name, frame in tables.items() if frame is not None}
 
 
 def write_folder(out: Path, files: dict[str, bytes | str]) -> list[str]:

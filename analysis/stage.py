@@ -42,8 +42,10 @@ def analyse_to_folder(
     resamples: int = DEFAULT_RESAMPLES,
     seed: int | None = None,
     real_dog: str = REAL_DOG,
+    questionnaires: pd.DataFrame | None = None,
 ) -> AnalysisRun:
-    """Score the responses against the stimuli's manifest, test H1-H4 and write every output into `out`."""
+    """Score the responses against the stimuli's manifest, test H1-H4 and write every output into `out`;
+    with the questionnaires' answers, also the demographics and the familiarity groups."""
     manifest = load_manifest(stimuli_dir)
     cot = read_cot(cot_file) if cot_file else None
     filmed_cot, cot_notes = (None, []) if cot is not None else cot_of_filmed_runs(stimuli_dir)
@@ -51,7 +53,16 @@ def analyse_to_folder(
     if cot is None and filmed_cot is None:
         (filmed_cot, cot_notes), source = cot_of_outside_clips(stimuli_dir), OUTSIDE_CLIPS
     results = analyse(
-        responses, manifest, study, cot, resamples, seed, real_dog, filmed_cot=filmed_cot, filmed_source=source
+        responses,
+        manifest,
+        study,
+        cot=cot,
+        n_resamples=resamples,
+        seed=seed,
+        real_dog=real_dog,
+        filmed_cot=filmed_cot,
+        filmed_source=source,
+        questionnaires=questionnaires,
     )
     footfalls, notes = hildebrand_pngs(stimuli_dir)
     if WITHDRAWN in responses.attrs:

@@ -265,7 +265,7 @@ def run_demo(
     from analysis.stage import analyse_to_folder
     from contracts.manifest import load_manifest
     from contracts.preferences import load_preferences
-    from survey_app.export import responses_from_database
+    from survey_app.export import questionnaires_from_database, responses_from_database
     from survey_app.simulate import simulate_http
 
     prefs = load_preferences(demo.preferences)
@@ -275,7 +275,16 @@ def run_demo(
     wall_s = demo_seconds(seconds, n, prefs.replay_mean, prefs.latency_mean_s)
     about = f"{wall_s:.0f} s" if wall_s < 120 else f"{wall_s / 60:.0f} min"
     say(f"demo: {n} simulated participants watch every clip in real time (about {about})")
-    outcomes = simulate_http(url, manifest, prefs, n, seed=0, concurrency=min(n, DEMO_CONCURRENCY), realtime=True)
+    outcomes = simulate_http(
+        url,
+        manifest,
+        prefs,
+        n,
+        seed=0,
+        concurrency=min(n, DEMO_CONCURRENCY),
+        realtime=True,
+        questionnaires=study.survey.questionnaires,
+    )
     completed = sum(o.completed for o in outcomes)
     answers = sum(len(o.acknowledged) for o in outcomes)
     errors = sum(o.errors for o in outcomes)
@@ -289,6 +298,7 @@ def run_demo(
         study,
         report_dir,
         real_dog=study.study.real_dog,
+        questionnaires=questionnaires_from_database(database_url, study.name, study.survey.questionnaires),
     )
     say(
         f"analysed {analysed.included} of {analysed.participants} participants ({analysed.excluded} excluded); "
