@@ -8,6 +8,7 @@ older exports without them still load (a missing `failed_attention_checks` count
 from __future__ import annotations
 
 from pathlib import Path
+
 import pandas as pd
 
 RESPONSE_COLUMNS: tuple[str, ...] = (

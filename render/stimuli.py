@@ -51,8 +51,8 @@ from render.meshes import RobotGeometry, robot_geometry
 from render.panels import Panel, PanelStore, encode_clip_files, render_panel
 from render.playback import link_pose_frames
 from render.review import PanelReview, TriadReview, spine_amplitude_deg, write_review
-from render.source_clips import ClipPanel, SourceClip, SourceKey, check_source_clips
 from render.solo import SOLO, solo_clips
+from render.source_clips import ClipPanel, SourceClip, SourceKey, check_source_clips
 from render.video import CODEC_NAMES, ENCODINGS, Encoding, VideoInfo
 from render.visuals import MESH_DIR
 from sim.batch import check_output_dir, dask_client, run_batch, run_dir_for
