@@ -74,7 +74,11 @@ def test_simulate_db_then_export_csv_and_parquet(db_url: str, stimuli: Path, pre
         # strong preferences, little noise: time-real (utility 2) wins most of its trials
         shown = sims[sims.panels.str.contains("time-real")]
         assert (shown.most_natural_strategy == "time-real").mean() > 0.6
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["responses.csv", "responses.parquet"]  # no temp files left
+    assert sorted(p.name for p in tmp_path.iterdir()) == [  # no temp files left
+        "responses.csv",
+        "responses.csv.meta.json",  # the CSV's withdrawal count
+        "responses.parquet",
+    ]
     # the simulated clock: page load 1.5 s + a 2 s clip at least, before each answer
     spent = pd.to_datetime(sims.answered_at) - pd.to_datetime(sims.started_at)
     assert (spent.dt.total_seconds() >= 3.5).all() and (sims.answer_latency_s >= 0).all()
