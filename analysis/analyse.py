@@ -73,7 +73,7 @@ def analyse(
     h1 = hypotheses.h1_interaction(r, weights)
     try:
         fitted = power.preferences_from_results(
-            score_rows, position_rows, h1["share"], float(excluded["excluded"].mean()), study
+            score_rows, position_rows, h1.share, float(excluded["excluded"].mean()), study
         )
     except SpineStudyError:
         fitted = None  # the report says why there is no achieved power

@@ -2,15 +2,17 @@
 
 H1 naturalness goes with the wish to interact; H2 naturalness goes with
 energy efficiency; H3 the real-dog strategy is the most natural; H4 the fixed
-baseline is the least natural. Each returns a plain dict for hypotheses.json
-with a verdict of "supported", "not supported" or "unclear".
+baseline is the least natural. Each returns a frozen result whose fields are
+hypotheses.json's keys (docs/analysis.md), with a verdict of "supported",
+"not supported" or "unclear" ("not tested" for H2 without a CoT).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from itertools import permutations
-from typing import Any
+from typing import Generic, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -20,12 +22,157 @@ from analysis import bootstrap
 from analysis.rankings import Rankings
 from analysis.scores import ALL_GAITS, tally
 
-ORIGINAL_H1 = {"agree": 862, "trials": 882, "share": 862 / 882, "participants": 49}
+
+@dataclass(frozen=True)
+class OriginalH1:
+    """The original study's would-interact agreement, beside which H1's share is reported."""
+
+    agree: int
+    trials: int
+    share: float
+    participants: int
+
+
+ORIGINAL_H1 = OriginalH1(agree=862, trials=882, share=862 / 882, participants=49)
 CHANCE_AGREEMENT = 1 / 3  # would-interact picked at random among three panels
 DECISIVE = 0.95  # bootstrap probability for H3/H4 verdicts
 
 
-def h1_interaction(r: Rankings, weights: np.ndarray) -> dict[str, Any]:
+@dataclass(frozen=True)
+class H1Result:
+    hypothesis: str
+    agree: int
+    trials: int
+    share: float
+    ci_low: float
+    ci_high: float
+    chance: float
+    original: OriginalH1
+    verdict: str
+    test: str
+
+
+@dataclass(frozen=True)
+class MostNatural:
+    """H3 in one gait (or all): the real-dog strategy's rank and its bootstrap probability of ranking first."""
+
+    rank: int
+    naturalness: float
+    p_most_natural: float
+
+
+@dataclass(frozen=True)
+class LeastNatural:
+    """H4 in one gait (or all): the baseline's rank of `of` and the probability that it ranks last."""
+
+    rank: int
+    of: int
+    p_least_natural: float
+
+
+Extreme = TypeVar("Extreme", MostNatural, LeastNatural)
+
+
+@dataclass(frozen=True)
+class ExtremeResult(Generic[Extreme]):
+    """H3 or H4: per gait (and `all`), with the verdict taken over all gaits."""
+
+    hypothesis: str
+    per_gait: dict[str, Extreme]
+    verdict: str
+    test: str
+    original: str
+
+
+@dataclass(frozen=True)
+class RankTests:
+    """Spearman and Kendall of two short series, with exact permutation p-values."""
+
+    n: int
+    spearman_rho: float
+    kendall_tau: float
+    spearman_p_two_sided: float
+    spearman_p_one_sided: float
+    kendall_p_two_sided: float
+    kendall_p_one_sided: float
+    smallest_possible_p_two_sided: float
+
+
+@dataclass(frozen=True)
+class GaitEfficiency(RankTests):
+    """H2 in one gait: the rank tests over the strategies whose CoT and naturalness are known."""
+
+    strategies: list[str]
+    naturalness: list[float]
+    cot: list[float]
+
+
+@dataclass(frozen=True)
+class NotTested:
+    """Why a test did not run (a gait, or the pooled H2, without enough points)."""
+
+    note: str
+
+
+@dataclass(frozen=True)
+class PooledUntested:
+    verdict: str
+    points: int
+    note: str
+
+
+@dataclass(frozen=True)
+class PooledEfficiency:
+    """The pooled H2 test over the strategy × gait points, centred within each gait."""
+
+    points: int
+    gaits: list[str]
+    strategies: dict[str, list[str]]
+    pearson_r: float
+    ci_low: float
+    ci_high: float
+    p_one_sided: float
+    p_two_sided: float
+    permutations: int
+    exact: bool
+    smallest_possible_p_one_sided: float
+    verdict: str
+
+
+@dataclass(frozen=True)
+class CotPoint:
+    """One (gait, strategy) point H2 had: NaN where no CoT or no score."""
+
+    gait: str
+    strategy: str
+    cot: float
+    naturalness: float
+
+
+@dataclass(frozen=True)
+class H2Result:
+    hypothesis: str
+    test: str
+    cot_source: str
+    cot_used: list[CotPoint]
+    pooled: PooledEfficiency | PooledUntested
+    per_gait: dict[str, GaitEfficiency | NotTested]
+    verdict: str
+    weakness: str
+    original: str
+
+
+@dataclass(frozen=True)
+class H2Untested:
+    """H2 without any CoT: neither a sweep nor the filmed runs gave one."""
+
+    hypothesis: str
+    test: str
+    verdict: str
+    note: str
+
+
+def h1_interaction(r: Rankings, weights: np.ndarray) -> H1Result:
     """Share of trials where most natural == would interact, with a participant-bootstrap CI."""
     n_people = len(r.participants)
     agree = np.bincount(r.participant, weights=(r.most == r.interact).astype(float), minlength=n_people)[:, None]
@@ -33,18 +180,18 @@ def h1_interaction(r: Rankings, weights: np.ndarray) -> dict[str, Any]:
     ci = bootstrap.ratio_intervals([(agree, trials)], weights, bounds=[(0.0, 1.0)])[0]
     share, low, high = float(ci.value[0]), ci.low, ci.high
     verdict = "supported" if low[0] > CHANCE_AGREEMENT else "not supported" if high[0] < CHANCE_AGREEMENT else "unclear"
-    return {
-        "hypothesis": "H1: the most natural robot is the one people would most like to interact with",
-        "agree": int(agree.sum()),
-        "trials": int(trials.sum()),
-        "share": share,
-        "ci_low": float(low[0]),
-        "ci_high": float(high[0]),
-        "chance": CHANCE_AGREEMENT,
-        "original": ORIGINAL_H1,
-        "verdict": verdict,
-        "test": "supported when the 95% CI lies above chance (1/3)",
-    }
+    return H1Result(
+        hypothesis="H1: the most natural robot is the one people would most like to interact with",
+        agree=int(agree.sum()),
+        trials=int(trials.sum()),
+        share=share,
+        ci_low=float(low[0]),
+        ci_high=float(high[0]),
+        chance=CHANCE_AGREEMENT,
+        original=ORIGINAL_H1,
+        verdict=verdict,
+        test="supported when the 95% CI lies above chance (1/3)",
+    )
 
 
 def _naturalness_by_gait(r: Rankings, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -58,7 +205,9 @@ def _naturalness_by_gait(r: Rankings, weights: np.ndarray) -> tuple[np.ndarray, 
     return point, resampled
 
 
-def h3_h4_extremes(r: Rankings, weights: np.ndarray, real_dog: str) -> tuple[dict[str, Any], dict[str, Any]]:
+def h3_h4_extremes(
+    r: Rankings, weights: np.ndarray, real_dog: str
+) -> tuple[ExtremeResult[MostNatural], ExtremeResult[LeastNatural]]:
     """H3 (real-dog most natural) and H4 (baseline least natural), per gait and overall.
 
     The verdict uses the bootstrap probability that the strategy is ranked
@@ -77,29 +226,25 @@ def h3_h4_extremes(r: Rankings, weights: np.ndarray, real_dog: str) -> tuple[dic
     def rank_of(row: np.ndarray, index: int) -> int:
         return int(1 + np.sum(row > row[index]))
 
-    per_gait_h3 = {
-        g: {"rank": rank_of(point[i], dog), "naturalness": float(point[i, dog]), "p_most_natural": float(p_top[i])}
-        for i, g in enumerate(names)
-    }
-    per_gait_h4 = {
-        g: {"rank": rank_of(point[i], 0), "of": len(r.strategies), "p_least_natural": float(p_bottom[i])}
-        for i, g in enumerate(names)
-    }
-    h3 = {
-        "hypothesis": f"H3: the real-dog strategy ({real_dog}) is the most natural",
-        "per_gait": per_gait_h3,
-        "verdict": _verdict(p_top[-1]),
-        "test": "bootstrap probability of ranking first overall: supported >= 0.95, not supported <= 0.05",
-        "original": "not supported (real-dog scored below the fixed baseline)",
-    }
-    h4 = {
-        "hypothesis": f"H4: the fixed baseline ({r.strategies[0]}) is the least natural",
-        "per_gait": per_gait_h4,
-        "verdict": _verdict(p_bottom[-1]),
-        "test": "bootstrap probability that every strategy scores above the baseline overall: "
+    h3 = ExtremeResult(
+        hypothesis=f"H3: the real-dog strategy ({real_dog}) is the most natural",
+        per_gait={
+            g: MostNatural(rank_of(point[i], dog), float(point[i, dog]), float(p_top[i])) for i, g in enumerate(names)
+        },
+        verdict=_verdict(p_top[-1]),
+        test="bootstrap probability of ranking first overall: supported >= 0.95, not supported <= 0.05",
+        original="not supported (real-dog scored below the fixed baseline)",
+    )
+    h4 = ExtremeResult(
+        hypothesis=f"H4: the fixed baseline ({r.strategies[0]}) is the least natural",
+        per_gait={
+            g: LeastNatural(rank_of(point[i], 0), len(r.strategies), float(p_bottom[i])) for i, g in enumerate(names)
+        },
+        verdict=_verdict(p_bottom[-1]),
+        test="bootstrap probability that every strategy scores above the baseline overall: "
         "supported >= 0.95, not supported <= 0.05",
-        "original": "not supported (stiffness and real-dog scored below fixed)",
-    }
+        original="not supported (stiffness and real-dog scored below fixed)",
+    )
     return h3, h4
 
 
@@ -107,7 +252,7 @@ def _verdict(probability: float) -> str:
     return "supported" if probability >= DECISIVE else "not supported" if probability <= 1 - DECISIVE else "unclear"
 
 
-def exact_rank_tests(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+def exact_rank_tests(x: np.ndarray, y: np.ndarray) -> RankTests:
     """Spearman's rho and Kendall's tau of x vs y, with exact permutation p-values over all n! orders of y."""
     n = x.size
     rho = float(stats.spearmanr(x, y).statistic)
@@ -125,52 +270,53 @@ def exact_rank_tests(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
     ties_y = np.sum(np.sign(shuffled[:, j] - shuffled[:, i]) != 0, axis=1)
     taus = concordance.sum(axis=1) / np.sqrt(ties_x * ties_y)
     eps = 1e-12
-    return {
-        "n": n,
-        "spearman_rho": rho,
-        "kendall_tau": tau,
-        "spearman_p_two_sided": float(np.mean(np.abs(rhos) >= abs(rho) - eps)),
-        "spearman_p_one_sided": float(np.mean(rhos >= rho - eps)),
-        "kendall_p_two_sided": float(np.mean(np.abs(taus) >= abs(tau) - eps)),
-        "kendall_p_one_sided": float(np.mean(taus >= tau - eps)),
-        "smallest_possible_p_two_sided": 2 / math.factorial(n),
-    }
+    return RankTests(
+        n=n,
+        spearman_rho=rho,
+        kendall_tau=tau,
+        spearman_p_two_sided=float(np.mean(np.abs(rhos) >= abs(rho) - eps)),
+        spearman_p_one_sided=float(np.mean(rhos >= rho - eps)),
+        kendall_p_two_sided=float(np.mean(np.abs(taus) >= abs(tau) - eps)),
+        kendall_p_one_sided=float(np.mean(taus >= tau - eps)),
+        smallest_possible_p_two_sided=2 / math.factorial(n),
+    )
 
 
-def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, source: str = "") -> dict[str, Any]:
+def h2_efficiency(
+    r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, source: str = ""
+) -> H2Result | H2Untested:
     """H2 pooled over the gaits (the verdict) and per gait (descriptive), naturalness against efficiency (−CoT).
 
     `cot` holds (gait, strategy, cot) at the filmed commands; `source` says where it came from.
     """
-    base = {
-        "hypothesis": "H2: more natural strategies are more energy-efficient (lower cost of transport)",
-        "test": "pooled over the gaits: Pearson correlation of naturalness and −CoT over the strategy × gait "
+    hypothesis = "H2: more natural strategies are more energy-efficient (lower cost of transport)"
+    test = (
+        "pooled over the gaits: Pearson correlation of naturalness and −CoT over the strategy × gait "
         "points, both centred within each gait, exact permutation p over every within-gait reordering "
         "(one-sided: positive association), bootstrap CI over participants; per gait: Spearman and "
-        "Kendall over the strategies and the baseline, exact permutation p",
-    }
+        "Kendall over the strategies and the baseline, exact permutation p"
+    )
     if cot is None:
-        return {**base, "verdict": "not tested", "note": "no CoT: neither a sweep (--cot) nor run logs of the stimuli"}
+        return H2Untested(hypothesis, test, "not tested", "no CoT: neither a sweep (--cot) nor run logs of the stimuli")
     point, resampled = _naturalness_by_gait(r, weights)
     costs = np.array([[_cot_of(cot, gait, s) for s in r.strategies] for gait in r.gaits])  # (gaits, strategies)
-    per_gait: dict[str, Any] = {}
+    per_gait: dict[str, GaitEfficiency | NotTested] = {}
     for g, gait in enumerate(r.gaits):
         known = np.isfinite(costs[g]) & np.isfinite(point[g])
         if known.sum() < 3:
-            per_gait[gait] = {"note": f"CoT known for {int(known.sum())} strategies at the filmed command; need 3"}
+            per_gait[gait] = NotTested(f"CoT known for {int(known.sum())} strategies at the filmed command; need 3")
             continue
         if np.ptp(costs[g][known]) == 0 or np.ptp(point[g][known]) == 0:
-            per_gait[gait] = {"note": "naturalness or CoT is the same for every strategy: no rank correlation"}
+            per_gait[gait] = NotTested("naturalness or CoT is the same for every strategy: no rank correlation")
             continue
-        per_gait[gait] = {
-            **exact_rank_tests(point[g][known], -costs[g][known]),
-            "strategies": [s for s, k in zip(r.strategies, known, strict=True) if k],
-            "naturalness": point[g][known].tolist(),
-            "cot": costs[g][known].tolist(),
-        }
+        per_gait[gait] = GaitEfficiency(
+            **vars(exact_rank_tests(point[g][known], -costs[g][known])),
+            strategies=[s for s, k in zip(r.strategies, known, strict=True) if k],
+            naturalness=point[g][known].tolist(),
+            cot=costs[g][known].tolist(),
+        )
     pooled = pooled_efficiency(point[:-1, 1:], resampled[:, :-1, 1:], costs[:, 1:], r.gaits, r.strategies[1:])
-    tested = [v for v in per_gait.values() if "spearman_p_one_sided" in v]
-    n_max = max((v["n"] for v in tested), default=0)
+    n_max = max((v.n for v in per_gait.values() if isinstance(v, GaitEfficiency)), default=0)
     weakness = (
         f"Per gait, with only {n_max} strategies there are {math.factorial(n_max)} possible orders: the smallest "
         f"attainable two-sided p is {2 / math.factorial(n_max):.3f}, and one swapped pair changes Spearman's rho "
@@ -179,21 +325,21 @@ def h2_efficiency(r: Rankings, weights: np.ndarray, cot: pd.DataFrame | None, so
         if n_max
         else ""
     )
-    used = [
-        {"gait": gait, "strategy": s, "cot": float(costs[g, k]), "naturalness": float(point[g, k])}
-        for g, gait in enumerate(r.gaits)
-        for k, s in enumerate(r.strategies)
-    ]
-    return {
-        **base,
-        "cot_source": source,
-        "cot_used": used,  # every (gait, strategy) point H2 had, NaN where no CoT or no score
-        "pooled": pooled,
-        "per_gait": per_gait,
-        "verdict": pooled.get("verdict", "not tested"),
-        "weakness": weakness,
-        "original": "unclear",
-    }
+    return H2Result(
+        hypothesis=hypothesis,
+        test=test,
+        cot_source=source,
+        cot_used=[
+            CotPoint(gait, s, float(costs[g, k]), float(point[g, k]))
+            for g, gait in enumerate(r.gaits)
+            for k, s in enumerate(r.strategies)
+        ],
+        pooled=pooled,
+        per_gait=per_gait,
+        verdict=pooled.verdict,
+        weakness=weakness,
+        original="unclear",
+    )
 
 
 def _cot_of(cot: pd.DataFrame, gait: str, strategy: str) -> float:
@@ -212,7 +358,7 @@ def pooled_efficiency(
     gaits: tuple[str, ...],
     strategies: tuple[str, ...],
     rng: np.random.Generator | None = None,
-) -> dict[str, Any]:
+) -> PooledEfficiency | PooledUntested:
     """Pooled H2 over (gaits, strategies) points: naturalness (G, S), its resamples (B, G, S), CoT (G, S).
 
     Both are centred within each gait, so a gait that is cheaper or better liked
@@ -228,19 +374,17 @@ def pooled_efficiency(
     used = [g for g, members in enumerate(groups) if members.size >= 2]
     points = sum(groups[g].size for g in used)
     if len(used) == 0 or points < 3:
-        return {
-            "verdict": "not tested",
-            "points": points,
-            "note": "CoT and naturalness known for fewer than 3 strategy × gait points in gaits with 2 or more",
-        }
+        return PooledUntested(
+            "not tested",
+            points,
+            "CoT and naturalness known for fewer than 3 strategy × gait points in gaits with 2 or more",
+        )
     x = np.concatenate([natural[g, groups[g]] - natural[g, groups[g]].mean() for g in used])
     y = np.concatenate([costs[g, groups[g]].mean() - costs[g, groups[g]] for g in used])  # −CoT, centred
     if (x @ x) * (y @ y) == 0:
-        return {
-            "verdict": "not tested",
-            "points": points,
-            "note": "naturalness or CoT does not vary within any gait: no correlation to test",
-        }
+        return PooledUntested(
+            "not tested", points, "naturalness or CoT does not vary within any gait: no correlation to test"
+        )
     offsets = np.cumsum([0] + [groups[g].size for g in used])
     orders = _within_group_orders([groups[g].size for g in used], rng or np.random.default_rng(0))
     shuffled = np.concatenate([y[offsets[i] : offsets[i + 1]][o] for i, o in enumerate(orders)], axis=1)
@@ -261,20 +405,20 @@ def pooled_efficiency(
         else float((1 + np.sum(np.abs(null) >= abs(r) - eps)) / (1 + null.size))
     )
     verdict = "supported" if p_one < 0.05 and r > 0 else "not supported" if r < 0 and p_two < 0.05 else "unclear"
-    return {
-        "points": points,
-        "gaits": [gaits[g] for g in used],
-        "strategies": {gaits[g]: [strategies[i] for i in groups[g]] for g in used},
-        "pearson_r": r,
-        "ci_low": float(low),
-        "ci_high": float(high),
-        "p_one_sided": p_one,
-        "p_two_sided": p_two,
-        "permutations": int(null.size),
-        "exact": exact,
-        "smallest_possible_p_one_sided": 1 / null.size if exact else 1 / (1 + null.size),
-        "verdict": verdict,
-    }
+    return PooledEfficiency(
+        points=points,
+        gaits=[gaits[g] for g in used],
+        strategies={gaits[g]: [strategies[i] for i in groups[g]] for g in used},
+        pearson_r=r,
+        ci_low=float(low),
+        ci_high=float(high),
+        p_one_sided=p_one,
+        p_two_sided=p_two,
+        permutations=int(null.size),
+        exact=exact,
+        smallest_possible_p_one_sided=1 / null.size if exact else 1 / (1 + null.size),
+        verdict=verdict,
+    )
 
 
 def _within_group_orders(sizes: list[int], rng: np.random.Generator) -> list[np.ndarray]:

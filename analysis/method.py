@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from analysis import bootstrap, model
+from analysis.hypotheses import H2Result
 
 
 def paragraphs(summary: dict[str, Any]) -> list[tuple[str, str]]:
@@ -59,7 +60,7 @@ def paragraphs(summary: dict[str, Any]) -> list[tuple[str, str]]:
         ),
         (
             "Efficiency (H2)",
-            f"CoT: {h2['cot_source']}." if h2.get("cot_source") else f"Not tested: {h2.get('note', '')}.",
+            f"CoT: {h2.cot_source}." if isinstance(h2, H2Result) else f"Not tested: {h2.note}.",
         ),
         (
             "Achieved power",

@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 from analysis import plots, report
 from analysis.analyse import Results
+from analysis.hypotheses import H2Result
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
 
@@ -28,8 +29,8 @@ def figures(results: Results, study: Study) -> dict[str, bytes]:
         "pl_utility.png": plots.score_bars(results.scores, "pl_utility", "Plackett-Luce utility"),
         "votes.png": plots.vote_counts(results.scores),
     }
-    if "cot_used" in results.hypotheses["H2"]:
-        drawn["h2_cot.png"] = plots.naturalness_against_cot(pd.DataFrame(results.hypotheses["H2"]["cot_used"]))
+    if isinstance(h2 := results.hypotheses["H2"], H2Result):
+        drawn["h2_cot.png"] = plots.naturalness_against_cot(pd.DataFrame(h2.cot_used))
     if results.cot is not None:
         drawn["cot.png"] = plots.cot_against_speed(results.cot, study)
     return {name: png(fig) for name, fig in drawn.items()}

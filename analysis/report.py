@@ -9,6 +9,7 @@ base64 so the page works without its folder.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import math
 from collections.abc import Callable
@@ -21,6 +22,7 @@ import pandas as pd
 
 from analysis import method
 from analysis.analyse import Results
+from analysis.hypotheses import GaitEfficiency, H1Result, H2Result, H2Untested, PooledEfficiency
 from analysis.scores import ALL_GAITS
 
 _TEMPLATES = jinja2.Environment(
@@ -70,13 +72,13 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         ),
         _section("Achieved power", [], [("", _power_table(h["power"]))], _power_text(h["power"])),
     ]
-    if "cot_used" in h["H2"]:
+    if isinstance(h["H2"], H2Result):
         sections.append(
             _section(
                 "Cost of transport used by H2",
                 [_figure(figures, "h2_cot.png", results)],
                 [("", _cot_used(h["H2"]))],
-                f"The CoT of each strategy at the filmed command, as H2 used it; source: {h['H2']['cot_source']}.",
+                f"The CoT of each strategy at the filmed command, as H2 used it; source: {h['H2'].cot_source}.",
             )
         )
     if "cot.png" in figures:
@@ -96,7 +98,7 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         headline=_headline_rows(headline_table(results), h["baseline"]),
         ranking=_ranking_lines(scores),
         hypotheses=_html(_hypotheses(h)),
-        h2_weakness=h["H2"].get("weakness", ""),
+        h2_weakness=h["H2"].weakness if isinstance(h["H2"], H2Result) else "",
         sections=sections,
         notes=notes,
         method=method.paragraphs(h),
@@ -248,30 +250,29 @@ def _rules(h: dict[str, Any]) -> pd.DataFrame:
 
 
 def _hypotheses(h: dict[str, Any]) -> pd.DataFrame:
-    h1 = h["H1"]
+    h1, h2, h3, h4 = h["H1"], h["H2"], h["H3"], h["H4"]
     return pd.DataFrame(
         [
             {
-                "hypothesis": h1["hypothesis"],
-                "result": f"{_share(h1)} of {h1['trials']} trials (original {h1['original']['agree']}/"
-                f"{h1['original']['trials']} = {h1['original']['share']:.1%})",
-                "verdict": h1["verdict"],
+                "hypothesis": h1.hypothesis,
+                "result": f"{_share(h1)} of {h1.trials} trials (original {h1.original.agree}/"
+                f"{h1.original.trials} = {h1.original.share:.1%})",
+                "verdict": h1.verdict,
             },
-            {"hypothesis": h["H2"]["hypothesis"], "result": _h2_result(h["H2"]), "verdict": h["H2"]["verdict"]},
+            {"hypothesis": h2.hypothesis, "result": _h2_result(h2), "verdict": h2.verdict},
             {
-                "hypothesis": h["H3"]["hypothesis"],
+                "hypothesis": h3.hypothesis,
                 "result": "; ".join(
-                    f"{g}: rank {v['rank']}, P(first) {v['p_most_natural']:.2f}" for g, v in h["H3"]["per_gait"].items()
+                    f"{g}: rank {v.rank}, P(first) {v.p_most_natural:.2f}" for g, v in h3.per_gait.items()
                 ),
-                "verdict": h["H3"]["verdict"],
+                "verdict": h3.verdict,
             },
             {
-                "hypothesis": h["H4"]["hypothesis"],
+                "hypothesis": h4.hypothesis,
                 "result": "; ".join(
-                    f"{g}: rank {v['rank']} of {v['of']}, P(last) {v['p_least_natural']:.2f}"
-                    for g, v in h["H4"]["per_gait"].items()
+                    f"{g}: rank {v.rank} of {v.of}, P(last) {v.p_least_natural:.2f}" for g, v in h4.per_gait.items()
                 ),
-                "verdict": h["H4"]["verdict"],
+                "verdict": h4.verdict,
             },
         ]
     )
@@ -281,17 +282,17 @@ def _num(value: float, spec: str) -> str:
     return format(value, spec) if np.isfinite(value) else "undefined"
 
 
-def _share(h1: dict[str, Any]) -> str:
-    if not np.isfinite(h1["share"]):
+def _share(h1: H1Result) -> str:
+    if not np.isfinite(h1.share):
         return "not estimable (no trial to agree)"
-    if not (np.isfinite(h1["ci_low"]) and np.isfinite(h1["ci_high"])):
-        return f"{h1['share']:.1%} (no interval: too few participants)"
-    return f"{h1['share']:.1%} [{h1['ci_low']:.1%}, {h1['ci_high']:.1%}]"
+    if not (np.isfinite(h1.ci_low) and np.isfinite(h1.ci_high)):
+        return f"{h1.share:.1%} (no interval: too few participants)"
+    return f"{h1.share:.1%} [{h1.ci_low:.1%}, {h1.ci_high:.1%}]"
 
 
-def _cot_used(h2: dict[str, Any]) -> pd.DataFrame:
+def _cot_used(h2: H2Result) -> pd.DataFrame:
     """Strategies down, gaits across: the CoT H2 used and, beside it, the naturalness it was paired with."""
-    rows = pd.DataFrame(h2["cot_used"])
+    rows = pd.DataFrame(h2.cot_used)
     cell = [
         f"{c:.3f} (naturalness {n:+.3f})"
         if np.isfinite(c) and np.isfinite(n)
@@ -301,25 +302,25 @@ def _cot_used(h2: dict[str, Any]) -> pd.DataFrame:
     return _grid(rows.assign(cell=cell), "strategy", "gait")
 
 
-def _h2_result(h2: dict[str, Any]) -> str:
-    if "per_gait" not in h2:
-        return str(h2.get("note", ""))
-    pooled = h2["pooled"]
+def _h2_result(h2: H2Result | H2Untested) -> str:
+    if isinstance(h2, H2Untested):
+        return h2.note
+    pooled = h2.pooled
     head = (
-        f"pooled over {pooled['points']} strategy × gait points (CoT: {h2['cot_source']}): "
-        f"r {_num(pooled['pearson_r'], '+.2f')} "
-        f"[{_num(pooled['ci_low'], '+.2f')}, {_num(pooled['ci_high'], '+.2f')}], "
-        f"one-sided p {_num(pooled['p_one_sided'], '.4f')} "
-        f"({'exact' if pooled['exact'] else 'sampled'}, {pooled['permutations']} within-gait orders)"
-        if "pearson_r" in pooled
-        else f"pooled: {pooled.get('note', '')}"
+        f"pooled over {pooled.points} strategy × gait points (CoT: {h2.cot_source}): "
+        f"r {_num(pooled.pearson_r, '+.2f')} "
+        f"[{_num(pooled.ci_low, '+.2f')}, {_num(pooled.ci_high, '+.2f')}], "
+        f"one-sided p {_num(pooled.p_one_sided, '.4f')} "
+        f"({'exact' if pooled.exact else 'sampled'}, {pooled.permutations} within-gait orders)"
+        if isinstance(pooled, PooledEfficiency)
+        else f"pooled: {pooled.note}"
     )
     per_gait = "; ".join(
-        f"{g}: rho {_num(v['spearman_rho'], '.2f')} (p {_num(v['spearman_p_one_sided'], '.3f')}), "
-        f"tau {_num(v['kendall_tau'], '.2f')} (p {_num(v['kendall_p_one_sided'], '.3f')})"
-        if "spearman_rho" in v
-        else f"{g}: {v['note']}"
-        for g, v in h2["per_gait"].items()
+        f"{g}: rho {_num(v.spearman_rho, '.2f')} (p {_num(v.spearman_p_one_sided, '.3f')}), "
+        f"tau {_num(v.kendall_tau, '.2f')} (p {_num(v.kendall_p_one_sided, '.3f')})"
+        if isinstance(v, GaitEfficiency)
+        else f"{g}: {v.note}"
+        for g, v in h2.per_gait.items()
     )
     return f"{head}. Per gait: {per_gait}"
 
@@ -428,7 +429,7 @@ def figure_text(name: str, results: Results) -> tuple[str, str]:
     if name == "h2_cot.png":
         return (
             "Scatter plots of each strategy's naturalness against its cost of transport at the filmed command, "
-            f"one panel per gait, as H2 tested them (CoT: {results.hypotheses['H2'].get('cot_source', '')}).",
+            f"one panel per gait, as H2 tested them (CoT: {results.hypotheses['H2'].cot_source}).",
             "Naturalness against the CoT H2 used, per gait.",
         )
     if name == "cot.png":
@@ -470,6 +471,8 @@ def hypotheses_json(results: Results) -> str:
 
 
 def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = dataclasses.asdict(value)
     if isinstance(value, dict):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, list | tuple):

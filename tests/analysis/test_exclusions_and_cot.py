@@ -11,6 +11,7 @@ import pytest
 from analysis.analyse import analyse
 from analysis.cot import cot_at_commands, read_cot
 from analysis.exclusions import exclusions
+from analysis.hypotheses import NotTested
 from analysis.participants import simulate_responses
 from analysis.responses import check_responses
 from contracts.manifest import Manifest
@@ -156,11 +157,11 @@ def test_h2_tests_only_gaits_with_enough_cot(
     rows += [("trot", "fixed", 0.6, 0.0, True, 2.0), ("trot", "foot", 0.6, 0.0, True, 2.1)]
     cot = read_cot(_cot_table(tmp_path / "cot.csv", rows))
     h2 = analyse(frame[0], manifest, study, cot=cot, n_resamples=50).hypotheses["H2"]
-    walk = h2["per_gait"]["walk"]
-    assert walk["spearman_rho"] == pytest.approx(1.0) and walk["kendall_tau"] == pytest.approx(1.0)
-    assert walk["spearman_p_one_sided"] == pytest.approx(1 / 120)
-    assert h2["per_gait"]["trot"] == {"note": "CoT known for 2 strategies at the filmed command; need 3"}
-    assert h2["verdict"] == "supported"
+    walk = h2.per_gait["walk"]
+    assert walk.spearman_rho == pytest.approx(1.0) and walk.kendall_tau == pytest.approx(1.0)
+    assert walk.spearman_p_one_sided == pytest.approx(1 / 120)
+    assert h2.per_gait["trot"] == NotTested("CoT known for 2 strategies at the filmed command; need 3")
+    assert h2.verdict == "supported"
 
 
 def test_cot_values_must_be_numbers(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ import pytest
 
 from analysis.analyse import analyse
 from analysis.cot import cot_of_filmed_runs
-from analysis.hypotheses import pooled_efficiency
+from analysis.hypotheses import PooledEfficiency, PooledUntested, pooled_efficiency
 from analysis.participants import simulate_responses
 from contracts.manifest import Manifest, load_manifest
 from contracts.preferences import Preferences
@@ -23,7 +23,7 @@ from tests.analysis.study_data import STRATEGIES, TRUE_UTILITIES, make_clips, wr
 GAITS = ("walk", "trot", "turn")
 
 
-def _pooled(natural: np.ndarray, costs: np.ndarray) -> dict:
+def _pooled(natural: np.ndarray, costs: np.ndarray) -> PooledEfficiency | PooledUntested:
     """No participant resamples needed for the point and the p-value: one copy of the point."""
     return pooled_efficiency(natural, natural[None], costs, GAITS[: natural.shape[0]], STRATEGIES[: natural.shape[1]])
 
@@ -33,13 +33,13 @@ def test_centring_removes_what_a_gait_shares() -> None:
     costs = np.array([[2.0, 2.2, 2.3, 2.9], [3.0, 3.5, 3.1, 3.6], [2.5, 2.6, 2.8, 2.7]])
     base = _pooled(natural, costs)
     shifted = _pooled(natural + np.array([[0.3], [-0.2], [0.0]]), costs + np.array([[5.0], [0.0], [-1.0]]))
-    assert shifted["pearson_r"] == pytest.approx(base["pearson_r"])
-    assert shifted["p_one_sided"] == pytest.approx(base["p_one_sided"])
+    assert shifted.pearson_r == pytest.approx(base.pearson_r)
+    assert shifted.p_one_sided == pytest.approx(base.p_one_sided)
     # by hand: centred walk naturalness (.45, .15, -.15, -.45) and -CoT (.35, .15, .05, -.55), etc.
     x = (natural - natural.mean(axis=1, keepdims=True)).ravel()
     y = (costs.mean(axis=1, keepdims=True) - costs).ravel()
-    assert base["pearson_r"] == pytest.approx(x @ y / np.sqrt((x @ x) * (y @ y)))
-    assert base["points"] == 12 and base["permutations"] == 24**3 and base["exact"]
+    assert base.pearson_r == pytest.approx(x @ y / np.sqrt((x @ x) * (y @ y)))
+    assert base.points == 12 and base.permutations == 24**3 and base.exact
 
 
 def test_twelve_points_can_reach_significance_where_four_cannot() -> None:
@@ -47,10 +47,10 @@ def test_twelve_points_can_reach_significance_where_four_cannot() -> None:
     natural = np.array([[0.4, 0.1, -0.2, -0.5], [0.5, 0.3, 0.0, -0.2], [0.2, 0.1, -0.1, -0.6]])
     costs = np.array([[2.0, 2.2, 2.3, 2.9], [3.0, 3.1, 3.5, 3.6], [2.5, 2.6, 2.7, 2.8]])
     result = _pooled(natural, costs)
-    assert result["p_one_sided"] == pytest.approx(1 / 13824)
-    assert result["smallest_possible_p_one_sided"] == pytest.approx(1 / 13824)
-    assert result["verdict"] == "supported"
-    assert _pooled(natural, -costs)["verdict"] == "not supported"
+    assert result.p_one_sided == pytest.approx(1 / 13824)
+    assert result.smallest_possible_p_one_sided == pytest.approx(1 / 13824)
+    assert result.verdict == "supported"
+    assert _pooled(natural, -costs).verdict == "not supported"
 
 
 def test_permutation_p_matches_a_brute_force_count() -> None:
@@ -66,27 +66,27 @@ def test_permutation_p_matches_a_brute_force_count() -> None:
     observed = r(costs)
     null = [r(np.array([costs[0][list(a)], costs[1][list(b)]])) for a, b in product(permutations(range(3)), repeat=2)]
     assert len(null) == math.factorial(3) ** 2
-    assert result["pearson_r"] == pytest.approx(observed)
-    assert result["p_one_sided"] == pytest.approx(np.mean(np.array(null) >= observed - 1e-12))
-    assert result["p_two_sided"] == pytest.approx(np.mean(np.abs(null) >= abs(observed) - 1e-12))
+    assert result.pearson_r == pytest.approx(observed)
+    assert result.p_one_sided == pytest.approx(np.mean(np.array(null) >= observed - 1e-12))
+    assert result.p_two_sided == pytest.approx(np.mean(np.abs(null) >= abs(observed) - 1e-12))
 
 
 def test_a_gait_without_enough_cot_is_left_out() -> None:
     natural = np.array([[0.4, 0.1, -0.2, -0.5], [0.3, 0.2, 0.0, -0.1]])
     costs = np.array([[2.0, 2.2, 2.3, 2.9], [np.nan, 3.5, np.nan, np.nan]])
     result = pooled_efficiency(natural, natural[None], costs, GAITS[:2], STRATEGIES)
-    assert result["gaits"] == ["walk"] and result["points"] == 4 and result["permutations"] == 24
+    assert result.gaits == ["walk"] and result.points == 4 and result.permutations == 24
 
 
 def test_no_spread_is_not_tested(manifest: Manifest) -> None:
     natural = np.array([[0.4, 0.1, -0.2, -0.5], [0.3, 0.2, 0.0, -0.1]])
     result = _pooled(natural, np.full((2, 4), 2.0))
-    assert result["verdict"] == "not tested" and "does not vary" in result["note"]
+    assert result.verdict == "not tested" and "does not vary" in result.note
     # every walk panel filmed from one run: one CoT for all, no correlation per gait either
     frame, _ = simulate_responses(manifest, Preferences(utilities=TRUE_UTILITIES), 12, np.random.default_rng(1))
     same = pd.DataFrame({"gait": "walk", "strategy": ["fixed", *STRATEGIES], "cot": 2.0})
     h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=20, filmed_cot=same).hypotheses["H2"]
-    assert "no rank correlation" in h2["per_gait"]["walk"]["note"] and h2["verdict"] == "not tested"
+    assert "no rank correlation" in h2.per_gait["walk"].note and h2.verdict == "not tested"
 
 
 def _meta(gait: str, strategy: str, cot: float | None, stable: bool = True) -> dict:
@@ -146,12 +146,12 @@ def test_h2_reads_the_cot_of_the_filmed_runs_without_a_sweep(tmp_path: Path) -> 
     h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=100, filmed_cot=table).hypotheses[
         "H2"
     ]
-    assert h2["cot_source"] == "the stimuli's filmed runs (their meta.json)"
-    pooled = h2["pooled"]
-    assert pooled["points"] == 4 + 3 + 3 and pooled["strategies"]["trot"] == ["stiffness", "time-real", "time-opt"]
-    assert pooled["permutations"] == 24 * 6 * 6 and pooled["ci_low"] <= pooled["pearson_r"] <= pooled["ci_high"]
-    assert set(h2["per_gait"]) == set(GAITS) and h2["per_gait"]["walk"]["cot"][0] == 2.0
-    assert h2["verdict"] == pooled["verdict"]
+    assert h2.cot_source == "the stimuli's filmed runs (their meta.json)"
+    pooled = h2.pooled
+    assert pooled.points == 4 + 3 + 3 and pooled.strategies["trot"] == ["stiffness", "time-real", "time-opt"]
+    assert pooled.permutations == 24 * 6 * 6 and pooled.ci_low <= pooled.pearson_r <= pooled.ci_high
+    assert set(h2.per_gait) == set(GAITS) and h2.per_gait["walk"].cot[0] == 2.0
+    assert h2.verdict == pooled.verdict
     assert cot_of_filmed_runs(write_stimuli(tmp_path / "bare", make_clips())) == (None, [])
 
 
@@ -159,4 +159,4 @@ def test_without_any_cot_h2_is_not_tested(tmp_path: Path) -> None:
     manifest = load_manifest(write_stimuli(tmp_path, make_clips()))
     frame, _ = simulate_responses(manifest, Preferences(utilities=TRUE_UTILITIES), 12, np.random.default_rng(1))
     h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=20).hypotheses["H2"]
-    assert h2["verdict"] == "not tested" and "no CoT" in h2["note"]
+    assert h2.verdict == "not tested" and "no CoT" in h2.note

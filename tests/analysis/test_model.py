@@ -77,10 +77,10 @@ def test_exact_spearman_p_by_hand() -> None:
     # one adjacent swap: Σd² = 2, rho = 1 - 6·2/(5·24) = 0.9. Orders with rho >= 0.9: the identity and
     # the 4 adjacent swaps, so one-sided p = 5/120; two-sided adds their 5 reverses: 10/120.
     result = exact_rank_tests(np.arange(5.0), np.array([0.0, 1, 2, 4, 3]))
-    assert result["spearman_rho"] == pytest.approx(0.9)
-    assert result["spearman_p_one_sided"] == pytest.approx(5 / 120)
-    assert result["spearman_p_two_sided"] == pytest.approx(10 / 120)
-    assert result["smallest_possible_p_two_sided"] == pytest.approx(2 / 120)
+    assert result.spearman_rho == pytest.approx(0.9)
+    assert result.spearman_p_one_sided == pytest.approx(5 / 120)
+    assert result.spearman_p_two_sided == pytest.approx(10 / 120)
+    assert result.smallest_possible_p_two_sided == pytest.approx(2 / 120)
 
 
 def test_exact_kendall_p_matches_scipys_exact_distribution() -> None:
@@ -88,13 +88,13 @@ def test_exact_kendall_p_matches_scipys_exact_distribution() -> None:
     y = np.array([1.0, 0.2, 0.4, 0.9, -2.0])
     result = exact_rank_tests(x, y)
     reference = stats.kendalltau(x, y, method="exact")
-    assert result["kendall_tau"] == pytest.approx(reference.statistic)
-    assert result["kendall_p_two_sided"] == pytest.approx(reference.pvalue)
+    assert result.kendall_tau == pytest.approx(reference.statistic)
+    assert result.kendall_p_two_sided == pytest.approx(reference.pvalue)
 
 
 def test_four_items_can_never_reach_five_percent() -> None:
     # the paper's 4 strategies: even a perfect agreement has two-sided p = 2/24
     result = exact_rank_tests(np.arange(4.0), np.arange(4.0))
-    assert result["spearman_rho"] == 1.0 and result["kendall_tau"] == 1.0
-    assert result["spearman_p_two_sided"] == pytest.approx(2 / 24)
-    assert result["kendall_p_one_sided"] == pytest.approx(1 / 24)
+    assert result.spearman_rho == 1.0 and result.kendall_tau == 1.0
+    assert result.spearman_p_two_sided == pytest.approx(2 / 24)
+    assert result.kendall_p_one_sided == pytest.approx(1 / 24)

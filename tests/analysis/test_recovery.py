@@ -86,8 +86,8 @@ def test_position_bias_is_recovered(recovered: tuple[Results, pd.DataFrame]) -> 
 
 def test_h1_recovers_the_simulated_agreement(recovered: tuple[Results, pd.DataFrame]) -> None:
     h1 = recovered[0].hypotheses["H1"]
-    assert h1["ci_low"] <= PREFS.interact_agreement <= h1["ci_high"]
-    assert h1["verdict"] == "supported"
+    assert h1.ci_low <= PREFS.interact_agreement <= h1.ci_high
+    assert h1.verdict == "supported"
 
 
 def test_split_half_reliability_separates_real_from_absent_preferences(
