@@ -17,13 +17,12 @@ from typing import Any
 import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
+from contracts.manifest import MIME_TYPES
 from render.panels import SHEET_TIMES_S
 from render.playback import Motion
 from sim.model import ACTUATED, SPINE_JOINTS
 from spinestudy.files import write_atomic
 from spinestudy.study import Study
-
-MIME = {"webm": "video/webm", "mp4": "video/mp4"}
 
 
 @dataclass(frozen=True)
@@ -59,7 +58,7 @@ def write_review(path: Path, study: Study, rows: list[TriadReview], out: Path) -
     environment = Environment(loader=PackageLoader("render"), autoescape=select_autoescape(["html"]))
     relative = os.path.relpath(out, path.parent)
     html = environment.get_template("review.html").render(
-        study=study, rows=rows, root=Path(relative).as_posix(), times=SHEET_TIMES_S, mime=MIME, spine=SPINE_JOINTS
+        study=study, rows=rows, root=Path(relative).as_posix(), times=SHEET_TIMES_S, mime=MIME_TYPES, spine=SPINE_JOINTS
     )
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(path, lambda partial: partial.write_text(html, encoding="utf-8"))
