@@ -10,6 +10,7 @@ inside the commands so that `--help` answers without loading them.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import click
@@ -99,9 +100,10 @@ def run(
     demo_dir: Path,
 ) -> None:
     """Build the stimuli, serve the survey until Ctrl-C; with --demo, also simulate, analyse and report."""
-    from survey_app.cli import quiet
-
-    quiet("alembic", "httpx", *(["werkzeug"] if demo else []))  # serving: the request log shows participants arrive
+    if demo and logging.getLogger().getEffectiveLevel() > logging.DEBUG:
+        # the demo's participants are simulated: their requests are no news unless --verbose (serving, the
+        # request log shows real participants arrive; other libraries' INFO lines spinestudy.cli filters out)
+        logging.getLogger("werkzeug").setLevel(logging.WARNING)
     study_file = study_file or find_study_file()
     settings = (
         DemoSettings(n_participants, preferences or study_file.parent / PREFERENCES_FILE, demo_dir) if demo else None

@@ -3,7 +3,6 @@ migrate-manifest, simulate."""
 
 from __future__ import annotations
 
-import logging
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -25,17 +24,9 @@ if TYPE_CHECKING:  # SQLAlchemy loads when a command runs, not for --help
 STIMULI_HELP = "The stimuli folder: manifest.json and the clips, as `spinestudy stimuli` wrote them."
 
 
-def quiet(*loggers: str) -> None:
-    """Keep libraries' INFO lines (migrations, each HTTP request) out of the output, unless --verbose."""
-    if logging.getLogger().getEffectiveLevel() > logging.DEBUG:
-        for name in loggers:
-            logging.getLogger(name).setLevel(logging.WARNING)
-
-
 @click.group()
 def survey() -> None:
     """Run the web survey, export its responses, simulate participants."""
-    quiet("alembic", "httpx")
 
 
 @survey.command()
