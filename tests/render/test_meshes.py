@@ -1,5 +1,5 @@
 """Primitive meshes, ESTER's visual meshes and the robot's vertex buffer, against closed-form
-geometry and the original URDF's numbers (fact sheet: ester-robot.json)."""
+geometry and the original URDF's numbers (Nickick-ICRS/ESTER @9dc1f30)."""
 
 import numpy as np
 import pytest
@@ -18,7 +18,7 @@ from render.visibility import CACHE_ENV, surveyed_triangles
 from render.visuals import MESH_DIR, closed_decimated, crease_normals, load_visuals, read_stl, robot_meshes
 from sim.model import Shape, load_robot
 
-# triangles per STL file, as counted in the fact sheet's ester-robot.json (meshes_unit_scale_aabb_m)
+# triangles per STL file, as counted in the original repository's meshes (ester_description/meshes/)
 FILE_TRIANGLES = {
     "spine/spine_center.stl": 1006, "spine/front_spine_pitch.stl": 2066, "spine/rear_spine_pitch.stl": 2063,
     "spine/front_spine_yaw.stl": 2017, "spine/rear_spine_yaw.stl": 1992, "leg/front_hip_aa.stl": 1009,
@@ -82,7 +82,7 @@ def test_a_cylinder_lies_along_local_z() -> None:
     np.testing.assert_allclose(np.hypot(positions[:, 0], positions[:, 1]).max(), 0.02)
 
 
-def test_every_shipped_mesh_loads_with_the_fact_sheets_triangle_count() -> None:
+def test_every_shipped_mesh_loads_with_the_original_meshes_triangle_count() -> None:
     assert {p.relative_to(MESH_DIR).as_posix() for p in MESH_DIR.glob("*/*.stl")} == set(FILE_TRIANGLES)
     for name, count in FILE_TRIANGLES.items():
         assert len(read_stl(MESH_DIR / name).faces) == count, name

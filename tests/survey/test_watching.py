@@ -1,4 +1,4 @@
-"""Issue 15 over HTTP: the server decides that a clip was watched; endings, attention checks, review and pay."""
+"""Watching over HTTP: the server decides that a clip was watched; endings, attention checks, review and pay."""
 
 from __future__ import annotations
 
