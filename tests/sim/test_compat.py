@@ -21,7 +21,7 @@ from spinestudy.errors import SpineStudyError
 MODEL = load_robot()
 
 
-def test_head_slip_inflates_roll_and_pitch_inertia_as_in_the_fact_sheet() -> None:
+def test_head_slip_inflates_roll_and_pitch_inertia_as_in_the_original_urdf() -> None:
     slipped = physics_model(MODEL, "original")
     assert physics_model(MODEL, "none") is MODEL
     assert tuple(slipped.links["head"].com) == ORIGINAL_HEAD_COM_M

@@ -19,7 +19,7 @@ def _bent(seed: int) -> np.ndarray:
     return q
 
 
-def test_feet_match_the_model_and_the_fact_sheet() -> None:
+def test_feet_match_the_model_and_the_original_urdf() -> None:
     q = _bent(1)
     feet, _hips, _ = KIN.evaluate(BASE, q)
     np.testing.assert_allclose(feet, MODEL.foot_positions(BASE, q), atol=1e-12)

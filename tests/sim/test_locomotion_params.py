@@ -8,7 +8,7 @@ from sim.locomotion import LOCOMOTION_FILE, load_locomotion_params
 from spinestudy.errors import SpineStudyError
 
 
-def test_shipped_parameters_are_the_fact_sheet_values() -> None:
+def test_shipped_parameters_are_the_original_codes_values() -> None:
     params = load_locomotion_params()
     assert params.height_m == 0.22 and params.accel_mps2 == 0.5 and params.yaw_accel_radps2 == 1.0
     assert (params.mpc.horizon, params.mpc.dt_s, params.mpc.decay, params.mpc.mu) == (6, 0.08, 0.95, 0.5)

@@ -45,7 +45,7 @@ def test_joints_come_after_their_parents() -> None:
     assert placed == set(ROBOT.links)
 
 
-def test_masses_match_the_fact_sheet() -> None:
+def test_masses_match_the_original_urdf() -> None:
     assert ROBOT.total_mass == pytest.approx(4.182187, abs=1e-5)
     assert ROBOT.links["rear_spine_yaw"].mass == pytest.approx(1.384897)
     assert ROBOT.links["fr_hip"].mass == pytest.approx(0.153185)  # the source's left/right asymmetry
@@ -101,13 +101,13 @@ def test_front_roll_axis_is_tilted_45_degrees_in_the_base_frame() -> None:
         np.testing.assert_allclose(axis, expected, atol=1e-7)
 
 
-def test_joint_positions_at_zero_match_the_fact_sheet() -> None:
+def test_joint_positions_at_zero_match_the_original_urdf() -> None:
     poses = ROBOT.link_poses(np.eye(4), ZERO)
     np.testing.assert_allclose(poses["fl_hip"][:3, 3], [0.11438, 0.0638, -0.04097], atol=1e-5)
     np.testing.assert_allclose(poses["rr_thigh"][:3, 3], [-0.12457, -0.07695, -0.01385], atol=1e-5)
 
 
-def test_feet_at_zero_and_standing_match_the_fact_sheet() -> None:
+def test_feet_at_zero_and_standing_match_the_original_urdf() -> None:
     zero = ROBOT.foot_positions(np.eye(4), ZERO)
     np.testing.assert_allclose(zero[0], [0.11438, 0.10945, -0.26917], atol=1e-5)
     np.testing.assert_allclose(zero[3], [-0.12457, -0.10845, -0.28285], atol=1e-5)

@@ -14,14 +14,15 @@ from sim.run import RunSummary
 from sim.runlog import CSV_FLOAT_FORMAT, META_FIELDS, REQUIRED_COLUMNS, RunMeta, read_run, staged_run_dir, write_csv
 from spinestudy.errors import SpineStudyError
 
-ISSUE_COLUMNS = (
+# the columns and meta.json fields docs/run-log.md promises every run has
+PROMISED_COLUMNS = (
     ["t", "base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw"]
     + ["base_vx", "base_vy", "base_vz", "base_wx", "base_wy", "base_wz", "cmd_vx", "cmd_wz", "phase"]
     + [f"{k}_{j}" for j in ACTUATED for k in ("q", "dq", "tau")]
     + [c for leg in LEGS for c in (f"contact_{leg}", f"grf_{leg}_z", f"foot_{leg}_x", f"foot_{leg}_y", f"foot_{leg}_z")]
     + ["power_total", "power_spine", "power_legs"]
 )
-ISSUE_META = ["gait", "strategy", "cmd_vx", "cmd_wz", "duration", "dt_sim", "dt_control", "stable", "fall_time",
+PROMISED_META = ["gait", "strategy", "cmd_vx", "cmd_wz", "duration", "dt_sim", "dt_control", "stable", "fall_time",
               "mean_vx", "mean_wz", "cot", "cot_legs", "params", "seed", "version", "git_revision",
               "wall_time_s", "real_time_factor"]  # fmt: skip
 
@@ -33,9 +34,9 @@ def run_copy(short_run: RunSummary, tmp_path: Path) -> Path:
     return target
 
 
-def test_schema_covers_every_column_and_field_the_issue_requires() -> None:
-    assert set(ISSUE_COLUMNS) <= set(REQUIRED_COLUMNS)
-    assert set(ISSUE_META) <= set(META_FIELDS)
+def test_schema_covers_every_promised_column_and_field() -> None:
+    assert set(PROMISED_COLUMNS) <= set(REQUIRED_COLUMNS)
+    assert set(PROMISED_META) <= set(META_FIELDS)
     assert len(ACTUATED) * 3 == sum(c.startswith(("q_", "dq_", "tau_")) for c in REQUIRED_COLUMNS)
 
 
