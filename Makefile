@@ -10,9 +10,10 @@ BIN := $(VENV)/bin
 SYSTEM_PACKAGES := libosmesa6 chromium postgresql nginx
 INSTALLED := $(VENV)/.installed
 PYTEST_ARGS ?=
-# pytest-xdist workers; a test module stays on one worker (--dist loadfile), so its module fixtures are built once
+# pytest-xdist workers; a test module stays on one worker (--dist loadfile), so its module fixtures are built once;
+# the modules start in tests/conftest.py's order (longest first), which --no-loadscope-reorder keeps
 TEST_WORKERS ?= 2
-PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
+PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 FAST_TESTS := not slow and not postgres and not browser
 # one target per static check; `make lint` runs them all (add a checker: a lint-NAME target and its name here)
 LINTERS := lint-imports lint-ruff lint-types
@@ -22,8 +23,9 @@ LINTERS := lint-imports lint-ruff lint-types
 run: setup
 	$(BIN)/spinestudy run
 
+# --durations=30: CI's output names the slowest tests, where the suite's time goes
 test: setup
-	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(PYTEST) $(PYTEST_ARGS)
+	SPINESTUDY_TEST_POSTGRES_URL=$$(bash scripts/postgres.sh) $(PYTEST) --durations=30 $(PYTEST_ARGS)
 
 # needs neither PostgreSQL nor Chromium, so it runs on a machine with only the virtualenv
 test-fast: setup

@@ -473,14 +473,14 @@ def test_the_survey_serves_the_rendered_trap_as_an_attention_check(copied, tmp_p
 
 
 @pytest.mark.slow
-def test_every_robot_of_the_shipped_study_stays_inside_its_panel_with_the_default_camera(tmp_path) -> None:
+def test_every_robot_of_the_shipped_study_stays_inside_its_panel_with_the_default_camera(shipped_runs) -> None:
     """The shipped study's real runs (10 s, every gait and strategy, the traps' too) against the default
     camera: a controller change that pushes a robot out of its panel, or the zoom that lets its projected
     length stray beyond +-15 % of its median or under 40 % of the panel's width, fails here, not in a
-    researcher's first `make run`."""
+    researcher's first `make run`. The runs are the session's `shipped_runs`, by digest: the same configs."""
     study = load_study()  # data/study.toml
     plans = clip_plans(study, make_design(study)) + trap_plans(study)
-    runs, _ = simulate_runs(study, plans, tmp_path, None, 2)
+    runs, _ = simulate_runs(study, plans, shipped_runs, None, 2)
     panels = plan_panels(study, runs, CameraSettings(), plans)
     check_clips(plans, panels, study)
     margins = {  # the traps' broken robot, filmed from a gait's camera path, is exempt

@@ -1,4 +1,5 @@
-"""Walk, trot and turn in DART with the fixed spine: 10 s from standing, one run per gait.
+"""Walk, trot and turn in DART with the fixed spine: 10 s from standing, one run per gait (the shipped
+study's baseline runs, `shipped_runs`, made once per session).
 
 Each run starts standing, ramps the command up (0.5 m/s^2, 1 rad/s^2) and is judged in the
 steady window, from the end of the ramp plus one gait cycle to the end.
@@ -11,10 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sim.batch import run_batch
 from sim.footfall import analyse_footfall
 from sim.gait import GaitSpec, load_gait
 from sim.model import ACTUATED, LEGS, load_robot
-from sim.run import RunConfig, RunSummary, simulate
+from sim.run import RunConfig
+from sim.runlog import RunMeta
 
 pytestmark = pytest.mark.slow
 
@@ -24,33 +27,34 @@ class GaitRun:
     gait: GaitSpec
     vx: float
     wz: float
-    summary: RunSummary
+    meta: RunMeta
     table: pd.DataFrame  # whole run
     steady: pd.DataFrame  # steady window
 
 
-def _run(tmp_path_factory: pytest.TempPathFactory, gait: str, vx: float, wz: float) -> GaitRun:
-    out: Path = tmp_path_factory.mktemp("locomotion") / gait
-    summary = simulate(RunConfig.create(gait=gait, strategy="fixed", cmd_vx=vx, cmd_wz=wz, duration=10.0), out)
-    table = pd.read_csv(out / "timeseries.csv")
+def _run(shipped_runs: Path, gait: str, vx: float, wz: float) -> GaitRun:
+    config = RunConfig.create(gait=gait, strategy="fixed", cmd_vx=vx, cmd_wz=wz, duration=10.0)
+    (outcome,) = run_batch([config], shipped_runs / "runs", workers=1).outcomes
+    assert outcome.meta is not None, outcome.error
+    table = pd.read_csv(outcome.run_dir / "timeseries.csv")
     spec = load_gait(gait)
     start = max(abs(vx) / 0.5, abs(wz) / 1.0) + spec.cycle_at(vx)
-    return GaitRun(spec, vx, wz, summary, table, table[table["t"] >= start])
+    return GaitRun(spec, vx, wz, outcome.meta, table, table[table["t"] >= start])
 
 
 @pytest.fixture(scope="module")
-def walk(tmp_path_factory: pytest.TempPathFactory) -> GaitRun:
-    return _run(tmp_path_factory, "walk", 0.3, 0.0)
+def walk(shipped_runs: Path) -> GaitRun:
+    return _run(shipped_runs, "walk", 0.3, 0.0)
 
 
 @pytest.fixture(scope="module")
-def trot(tmp_path_factory: pytest.TempPathFactory) -> GaitRun:
-    return _run(tmp_path_factory, "trot", 0.6, 0.0)
+def trot(shipped_runs: Path) -> GaitRun:
+    return _run(shipped_runs, "trot", 0.6, 0.0)
 
 
 @pytest.fixture(scope="module")
-def turn(tmp_path_factory: pytest.TempPathFactory) -> GaitRun:
-    return _run(tmp_path_factory, "turn", 0.3, -0.5)
+def turn(shipped_runs: Path) -> GaitRun:
+    return _run(shipped_runs, "turn", 0.3, -0.5)
 
 
 def _forward_speed(window: pd.DataFrame) -> float:
@@ -89,7 +93,7 @@ def _check_physical(run: GaitRun) -> None:
 
 
 def test_walk_at_0_3_keeps_its_speed_and_footfalls(walk: GaitRun) -> None:
-    assert walk.summary.stable
+    assert walk.meta["stable"]
     assert _forward_speed(walk.steady) == pytest.approx(0.3, rel=0.15)
     assert walk.gait.touchdown_order() == ("fl", "rl", "fr", "rr")
     _check_footfall(walk)
@@ -97,14 +101,14 @@ def test_walk_at_0_3_keeps_its_speed_and_footfalls(walk: GaitRun) -> None:
 
 
 def test_trot_at_0_6_keeps_its_speed_and_footfalls(trot: GaitRun) -> None:
-    assert trot.summary.stable
+    assert trot.meta["stable"]
     assert _forward_speed(trot.steady) == pytest.approx(0.6, rel=0.15)
     _check_footfall(trot)
     _check_physical(trot)
 
 
 def test_turn_at_0_3_and_minus_0_5_follows_the_arc(turn: GaitRun) -> None:
-    assert turn.summary.stable
+    assert turn.meta["stable"]
     assert float(turn.steady["base_wz"].mean()) == pytest.approx(-0.5, rel=0.2)
     assert _forward_speed(turn.steady) == pytest.approx(0.3, rel=0.2)
     # the heading turned clockwise by about 0.5 rad/s over the run, ramp included

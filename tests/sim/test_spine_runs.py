@@ -1,11 +1,13 @@
 """Every strategy walks, trots and turns (both ways) for 10 s in DART, stable, its spine moving.
 
-The 20 runs share one session fixture and run in parallel on a two-worker LocalCluster.
+The 20 runs share one session fixture and run in parallel on a two-worker LocalCluster; the 15 at the
+shipped study's commands are its own runs (`shipped_runs`), made once per session.
 """
 
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +28,7 @@ LEFT_TURNS = [(s, "turn+") for s in STRATEGY_NAMES]  # the same turn the other w
 
 
 @pytest.fixture(scope="session")
-def spine_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], RunOutcome]:
+def spine_runs(shipped_runs: Path) -> dict[tuple[str, str], RunOutcome]:
     def command(gait: str) -> tuple[float, float]:
         return (0.3, 0.5) if gait == "turn+" else COMMANDS[gait]
 
@@ -35,7 +37,7 @@ def spine_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str]
         RunConfig.create(gait=g.rstrip("+"), strategy=s, cmd_vx=command(g)[0], cmd_wz=command(g)[1], duration=10.0)
         for s, g in cases
     ]
-    report = run_batch(configs, tmp_path_factory.mktemp("spine") / "runs", workers=2, desc="spine runs")
+    report = run_batch(configs, shipped_runs / "runs", workers=2, desc="spine runs")
     return {case: outcome for case, outcome in zip(cases, report.outcomes, strict=True)}
 
 
@@ -65,8 +67,8 @@ def test_strategy_runs_ten_seconds_with_its_spine_moving(
 
 @pytest.mark.slow
 @pytest.mark.parametrize("gait", ["walk", "trot"])
-def test_footfall_plots_of_a_real_run(spine_runs: dict[tuple[str, str], RunOutcome], gait: str) -> None:
-    run_dir = Path(spine_runs[("foot", gait)].run_dir)
+def test_footfall_plots_of_a_real_run(spine_runs: dict[tuple[str, str], RunOutcome], gait: str, tmp_path: Path) -> None:
+    run_dir = Path(shutil.copytree(spine_runs[("foot", gait)].run_dir, tmp_path / gait))  # the plots go beside it
     paths = save_footfall_plots(run_dir)
     assert [p.name for p in paths] == ["hildebrand.png", "footfall.png"]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
