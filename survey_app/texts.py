@@ -3,8 +3,10 @@
 The consent text may say `{videos}` (every video of the sequence, attention
 checks included, as "Video N of M" counts them), `{checks}` (the attention
 checks among them) and `{minutes}` (the longest variant's clips as measured
-in the manifest, the practice included, plus the time to answer each). The
-instructions and the trial page's "about N min left" use the same numbers.
+in the manifest, the practice included, plus the time to answer each, plus
+the questionnaires: each page's items, and for a block asked per strategy
+each robot's single clip too). The instructions and the trial page's "about
+N min left" use the same numbers.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from spinestudy.study import Study
 from survey_app.attention import resolve_kind
 
 ANSWER_OVERHEAD_S = 15.0  # time per video besides watching it: answering, loading the next
+ITEM_S = 6.0  # time to answer one questionnaire item (a Godspeed pair of poles, a choice, a number)
 
 
 @dataclass(frozen=True)
@@ -39,7 +42,24 @@ def design_numbers(study: Study, manifest: Manifest) -> DesignNumbers:
         seconds = manifest.practice.duration_s + sum(c.duration_s for c in clips) + checks * check_s
         seconds += (len(clips) + checks + 1) * ANSWER_OVERHEAD_S
         longest_s, videos = max(longest_s, seconds), max(videos, len(clips) + checks)
+    longest_s += questionnaire_s(study, manifest)
     return DesignNumbers(videos, checks, max(1, math.ceil(longest_s / 60)))
+
+
+def questionnaire_s(study: Study, manifest: Manifest) -> float:
+    """The questionnaires' time: a page of items once (twice if asked before and after the trials); a block
+    asked per strategy, once per robot filmed alone, with that clip watched and loaded too."""
+    total = 0.0
+    for name, block in study.survey.questionnaires.items():
+        if not block.enabled:
+            continue
+        items_s = len(block.items) * ITEM_S
+        if block.per_strategy:
+            gait = study.solo_gait(name)
+            total += sum(clip.duration_s + ANSWER_OVERHEAD_S + items_s for clip in manifest.solo if clip.gait == gait)
+        else:
+            total += items_s * (2 if block.placement == "both" else 1)
+    return total
 
 
 def consent_text(study: Study, numbers: DesignNumbers) -> str:

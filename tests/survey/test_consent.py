@@ -59,6 +59,47 @@ def test_the_consent_text_says_the_designs_numbers_and_each_participant_keeps_it
     assert (person.consent_version, person.consent_sha256) == (1, hashlib.sha256(FILLED.encode()).hexdigest())
 
 
+def test_the_minutes_count_each_questionnaire_page_item_by_item(stimuli: Path, tmp_path: Path) -> None:
+    """102 s of trials (FILLED) plus a block of 9 items asked before and after the trials: 2 x 9 x 6 s = 108 s,
+    210 s in all, about 4 minutes; the same block disabled adds nothing."""
+    from contracts.manifest import load_manifest
+    from survey_app.texts import design_numbers
+
+    block = "\n".join(
+        ["[survey.questionnaires.about]", 'title = "About you"', 'placement = "both"']
+        + [f'[[survey.questionnaires.about.items]]\nid = "q{n}"\ntype = "text"\ntext = "Item {n}"' for n in range(9)]
+    )
+    path = tmp_path / "questionnaire.toml"
+    path.write_text(study_file(tmp_path, DESIGNED).read_text() + "\n" + block + "\n")
+    asked = load_study(path)
+    manifest = load_manifest(stimuli)
+    assert design_numbers(asked, manifest).minutes == 4
+    path.write_text(path.read_text().replace('placement = "both"', 'placement = "both"\nenabled = false'))
+    assert design_numbers(load_study(path), manifest).minutes == 2
+
+
+def test_a_block_asked_per_strategy_counts_each_robots_clip_and_its_items(stimuli: Path, tmp_path: Path) -> None:
+    """102 s of trials plus, per robot filmed alone in the walk (3 clips of 2.0 s), its clip, 15 s to load and
+    3 items x 6 s: 3 x 35 s = 105 s, 207 s in all, about 4 minutes; a robot filmed in another gait adds nothing."""
+    from dataclasses import replace
+
+    from contracts.manifest import load_manifest
+    from survey_app.texts import design_numbers
+
+    block = "\n".join(
+        ["[survey.questionnaires.rated]", 'title = "This robot"', 'placement = "after"', "per_strategy = true"]
+        + [f'[[survey.questionnaires.rated.items]]\nid = "q{n}"\ntype = "text"\ntext = "Item {n}"' for n in range(3)]
+    )
+    path = tmp_path / "rated.toml"
+    path.write_text(study_file(tmp_path, DESIGNED).read_text() + "\n" + block + "\n")
+    study = load_study(path)
+    manifest = load_manifest(stimuli)
+    alone = [replace(manifest.practice, clip_id=f"solo-{s}", gait="walk", panels=(s,)) for s in study.strategies]
+    elsewhere = replace(alone[0], clip_id="solo-trot", gait="trot")
+    assert len(alone) == 3 and manifest.practice.duration_s == 2.0
+    assert design_numbers(study, replace(manifest, solo=(*alone, elsewhere))).minutes == 4
+
+
 def test_a_changed_text_needs_a_new_version_once_participants_saw_the_old_one(stimuli: Path, tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'v.db'}"
     first = SurveyConfig(url, stimuli, study_file(tmp_path, "Draft {videos}."))
