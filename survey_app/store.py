@@ -634,11 +634,16 @@ def submit_answer(
     replay = _replay(session, participant, answer.idempotency_key)
     if replay is not None:
         return replay
-    assignment = current_shown(session, participant, answer.clip_id)
-    if assignment.trial_index >= SOLO_INDEX:
-        raise Rejected("conflict", "this robot is rated on its questionnaire page, not as a trial", next="/trial")
-    if assignment.first_ended_at is None:
-        raise Rejected("conflict", "the clip must be watched to its end before answering")
+    try:
+        assignment = _answerable(session, participant, answer.clip_id)
+    except Rejected:
+        # An earlier attempt of this very post may have been committed since the first look: a worker killed
+        # after sending its COMMIT leaves the database to finish it. That is this post's acknowledgement.
+        session.rollback()
+        replay = _replay(session, participant, answer.idempotency_key)
+        if replay is not None:
+            return replay
+        raise
     check = assignment.expected_answer is not None
     confirmed = False if check else check_most_least(answer, rules.most_least_policy)
     now = at or database_now(session)
@@ -809,6 +814,16 @@ def check_most_least(answer: Answer, policy: str) -> bool:
             "or confirm that you mean it.",
         )
     return policy == "warn"
+
+
+def _answerable(session: Session, participant: Participant, clip_id: str) -> Assignment:
+    """The assignment an answer to `clip_id` may be stored for now; else refused with why."""
+    assignment = current_shown(session, participant, clip_id)
+    if assignment.trial_index >= SOLO_INDEX:
+        raise Rejected("conflict", "this robot is rated on its questionnaire page, not as a trial", next="/trial")
+    if assignment.first_ended_at is None:
+        raise Rejected("conflict", "the clip must be watched to its end before answering")
+    return assignment
 
 
 def _replay(session: Session, participant: Participant, key: str) -> Ack | None:

@@ -230,6 +230,51 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
     assert stored.idempotency_key == "f" * 32
 
 
+def test_an_earlier_attempt_committed_while_a_retry_is_checked_acknowledges_the_retry(
+    app, visitor, db_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A worker killed after sending COMMIT leaves PostgreSQL to finish the answer: when that commit lands
+    between the retry's first look for its key and its checks, the retry gets the stored answer's
+    acknowledgement, not "answered" or "not your current trial"."""
+    if db_url.startswith("sqlite"):
+        pytest.skip("SQLite serialises writers: no commit lands inside another answer's transaction")
+    me = visitor()
+    trial = me.start("h-orphan")
+    me.watch(trial["clip-id"])
+    sessions = app.extensions["spinestudy"]["sessions"]
+    checked = store.current_shown
+
+    def orphan_commits_first(session, participant, clip_id):
+        with sessions() as orphan:
+            assignment = store.assignment_for_clip(orphan, orphan.get(Participant, participant.id), clip_id)
+            orphan.add(
+                TrialResponse(
+                    assignment_id=assignment.id,
+                    participant_id=participant.id,
+                    stimulus_id=assignment.stimulus_id,
+                    idempotency_key="o" * 32,
+                    most_natural="L",
+                    least_natural="R",
+                    interact="L",
+                    watched_to_end=True,
+                )
+            )
+            orphan.commit()
+        monkeypatch.setattr(store, "current_shown", checked)
+        return checked(session, participant, clip_id)
+
+    monkeypatch.setattr(store, "current_shown", orphan_commits_first)
+    with sessions() as session:
+        person = session.scalars(select(Participant).filter_by(participant_key="h-orphan")).one()
+        answer = Answer(
+            clip_id=trial["clip-id"], idempotency_key="o" * 32, most_natural="L", least_natural="R", interact="L"
+        )
+        ack = store.submit_answer(session, person, answer, store.AnswerRules("warn", 2))
+    assert ack.replay and ack.clip_id == trial["clip-id"]
+    stored = [r for r in rows(app, TrialResponse, participant_id=person.id) if r.idempotency_key == "o" * 32]
+    assert len(stored) == 1
+
+
 # --- playback events -------------------------------------------------------------------------
 
 
