@@ -22,7 +22,7 @@ from render.camera import CameraSettings
 from render.clip import Shot, draw_shot
 from render.design import make_design
 from render.source_clips import CLIP_TABLE, COLUMNS, OPTIONAL_COLUMNS
-from render.stimuli import _parallel, clip_plans, plan_panels, simulate_runs
+from render.stimuli import clip_plans, plan_panels, run_parallel, simulate_runs
 from render.video import VideoInfo, encode_formats
 from sim.model import load_robot
 from spinestudy.files import write_atomic
@@ -56,7 +56,7 @@ def film_runs(
     panels = plan_panels(study, runs, camera)
     files = {key: out / f"{key[0]}-{key[1]}.mp4" for key in runs}
     jobs = [(film_run, (panels[key[0], key].shot, study.render, camera, files[key])) for key in runs]
-    _parallel(jobs, workers or os.cpu_count() or 1, "film", "run", scheduler)
+    run_parallel(jobs, workers or os.cpu_count() or 1, "film", "run", scheduler)
 
     def write(partial: Path) -> None:
         with partial.open("w", newline="", encoding="utf-8") as handle:

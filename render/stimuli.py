@@ -346,7 +346,7 @@ def _on_worker(function: Callable[..., Any], *arguments: Any) -> Any:
     return function(*arguments)
 
 
-def _parallel(
+def run_parallel(
     jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
     workers: int,
     desc: str,
@@ -471,7 +471,8 @@ def render_stores(
         k: PanelStore(out / PANEL_STORES / f"{panels[k].key}.yuv", panels[k].frames, width, study.render.height)
         for k in needed
     }
-    _parallel([panels[k].job(study.render, camera, stores[k]) for k in needed], workers, "render", "panel", scheduler)
+    jobs = [panels[k].job(study.render, camera, stores[k]) for k in needed]
+    run_parallel(jobs, workers, "render", "panel", scheduler)
     return stores
 
 
@@ -491,7 +492,7 @@ def encode_clips(
         clip_stores = [stores[k] for k in plan.panel_keys]
         record = _record_path(out, plan.clip_id)
         jobs.append((_encode_and_record, (clip_stores, paths, sheet, study.render.fps, record, key, encodings)))
-    _parallel(jobs, workers, "encode", "clip", scheduler)
+    run_parallel(jobs, workers, "encode", "clip", scheduler)
 
 
 def make_clips(

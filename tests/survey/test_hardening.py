@@ -178,6 +178,20 @@ def test_a_relative_stimuli_folder_serves_its_clips(tmp_path, stimuli, monkeypat
         app.extensions["spinestudy"]["engine"].dispose()
 
 
+def answered_l_r_l(assignment: Assignment, participant_id: int, key: str) -> TrialResponse:
+    """A stored answer (L most, R least, L to interact with) to the assignment, as another worker writes it."""
+    return TrialResponse(
+        assignment_id=assignment.id,
+        participant_id=participant_id,
+        stimulus_id=assignment.stimulus_id,
+        idempotency_key=key,
+        most_natural="L",
+        least_natural="R",
+        interact="L",
+        watched_to_end=True,
+    )
+
+
 def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> None:
     """The second of two answers racing for one trial: PostgreSQL raises at the flush, SQLite waits for the lock."""
     me = visitor()
@@ -187,18 +201,7 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
     with sessions() as first:
         person = first.scalars(select(Participant).filter_by(participant_key="h-race")).one()
         assignment = store.assignment_for_clip(first, person, trial["clip-id"])
-        first.add(
-            TrialResponse(
-                assignment_id=assignment.id,
-                participant_id=person.id,
-                stimulus_id=assignment.stimulus_id,
-                idempotency_key="f" * 32,
-                most_natural="L",
-                least_natural="R",
-                interact="L",
-                watched_to_end=True,
-            )
-        )
+        first.add(answered_l_r_l(assignment, person.id, "f" * 32))
         first.flush()  # holds the unique keys (PostgreSQL) or the write lock (SQLite) until the commit
         outcome: list[object] = []
 
@@ -247,18 +250,7 @@ def test_an_earlier_attempt_committed_while_a_retry_is_checked_acknowledges_the_
     def orphan_commits_first(session, participant, clip_id):
         with sessions() as orphan:
             assignment = store.assignment_for_clip(orphan, orphan.get(Participant, participant.id), clip_id)
-            orphan.add(
-                TrialResponse(
-                    assignment_id=assignment.id,
-                    participant_id=participant.id,
-                    stimulus_id=assignment.stimulus_id,
-                    idempotency_key="o" * 32,
-                    most_natural="L",
-                    least_natural="R",
-                    interact="L",
-                    watched_to_end=True,
-                )
-            )
+            orphan.add(answered_l_r_l(assignment, participant.id, "o" * 32))
             orphan.commit()
         monkeypatch.setattr(store, "current_shown", checked)
         return checked(session, participant, clip_id)
