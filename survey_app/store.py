@@ -660,7 +660,7 @@ def submit_answer(
                 interact=answer.interact,
                 reason=answer.reason,
                 same_confirmed=confirmed,
-                watched_to_end=assignment.first_ended_at <= now,
+                watched_to_end=assignment.first_ended_at is not None and assignment.first_ended_at <= now,
                 answered_at=now,
             )
         )
