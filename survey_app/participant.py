@@ -456,6 +456,7 @@ def trial() -> Any:
     check = assignment.expected_answer
     trap = assignment.stimulus.attention_panel is not None
     left_s = sum(a.stimulus.duration_s + texts.ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
+    left_s += texts.pages_s(study(), "after", sum(a.trial_index >= store.SOLO_INDEX for a in upcoming))
     need_w, need_h = required_screen()
     width, height = clip_size(assignment.stimulus.clip_id)
     return render_template(

@@ -47,18 +47,26 @@ def design_numbers(study: Study, manifest: Manifest) -> DesignNumbers:
 
 
 def questionnaire_s(study: Study, manifest: Manifest) -> float:
-    """The questionnaires' time: a page of items once (twice if asked before and after the trials); a block
-    asked per strategy, once per robot filmed alone, with that clip watched and loaded too."""
+    """The questionnaires' time: each page of items before and after the trials, and each robot filmed alone
+    for a block asked per strategy, its clip watched and loaded too."""
+    gait = study.rated_gait()
+    alone = [clip.duration_s for clip in manifest.solo if clip.gait == gait] if gait is not None else []
+    watching = sum(duration + ANSWER_OVERHEAD_S for duration in alone)
+    return pages_s(study, "before", 0) + pages_s(study, "after", len(alone)) + watching
+
+
+def pages_s(study: Study, when: str, robots: int) -> float:
+    """The items' time of the questionnaire pages asked `when` ("before" or "after" the trials), a block
+    asked per strategy (after the trials) once for each of `robots` still to rate."""
     total = 0.0
-    for name, block in study.survey.questionnaires.items():
+    for block in study.survey.questionnaires.values():
         if not block.enabled:
             continue
         items_s = len(block.items) * ITEM_S
         if block.per_strategy:
-            gait = study.solo_gait(name)
-            total += sum(clip.duration_s + ANSWER_OVERHEAD_S + items_s for clip in manifest.solo if clip.gait == gait)
-        else:
-            total += items_s * (2 if block.placement == "both" else 1)
+            total += items_s * robots if when == "after" else 0.0
+        elif block.placement in (when, "both"):
+            total += items_s
     return total
 
 

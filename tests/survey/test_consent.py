@@ -142,3 +142,14 @@ def test_an_unknown_placeholder_is_refused_naming_the_key(tmp_path: Path, text: 
         load_study(study_file(tmp_path, text))
     assert "survey.consent_text" in str(refused.value) and problem in str(refused.value)
     assert "\n" not in str(refused.value)
+
+
+def test_the_time_left_after_the_trials_counts_the_pages_still_to_answer() -> None:
+    """The shipped study asks, after the trials, familiarity (3 items) and demographics (3 items), and Godspeed
+    (11 items) per robot: with 2 robots still to rate, 6 x 6 s + 2 x 11 x 6 s = 168 s; nothing before."""
+    from survey_app.texts import pages_s
+
+    shipped = load_study(Path("data/study.toml"))
+    assert pages_s(shipped, "after", 2) == 168.0
+    assert pages_s(shipped, "after", 0) == 36.0
+    assert pages_s(shipped, "before", 2) == 0.0
