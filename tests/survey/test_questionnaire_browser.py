@@ -14,13 +14,15 @@ from collections.abc import Iterator
 
 import pytest
 from flask import Flask
-from playwright.sync_api import Browser, Page, expect, sync_playwright
+from playwright.sync_api import Browser, Page, expect
 
 from survey_app.config import SurveyConfig
 from tests.shared import build_once
 from tests.survey.conftest import REPO, serving
 from tests.survey.questionnaire_study import build_solo_stimuli, write_godspeed_study
-from tests.survey.test_browser import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, finish
+from tests.survey.test_browser import ARTIFACTS, browser, finish
+
+__all__ = ["browser"]  # the module's Chromium, as test_browser launches it
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -40,14 +42,6 @@ def survey_config(tmp_path_factory: pytest.TempPathFactory) -> SurveyConfig:
 def url(app: Flask) -> Iterator[str]:
     with serving(app) as running:
         yield running
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    with sync_playwright() as playwright:
-        launched = playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        yield launched
-        launched.close()
 
 
 def next_page(page: Page) -> None:
