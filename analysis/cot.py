@@ -7,8 +7,8 @@ recorded (docs/run-log.md), or, for a study of outside clips, the `cot` its clip
 table gave each clip (docs/study-config.md), which the manifest carries.
 
 A sweep's table holds one row set per simulation arm (`arm`: "none" or
-"original", sim/compat.py); the analysis takes the arm the study names
-(study.toml `[study] compat`), since the other arm carries the original's
+"original", sim/runs/arms.py); the analysis takes the arm the study names
+(study.toml `[study] arm`), since the other arm carries the original's
 known biases and mixing them would average two different simulators.
 """
 
@@ -63,7 +63,7 @@ def rows_of_arm(cot: pd.DataFrame, arm: str) -> pd.DataFrame:
     if chosen.empty:
         present = ", ".join(sorted(set(arms))) or "none at all"
         raise SpineStudyError(
-            f"the CoT table has no rows for arm {arm!r} (the study's [study] compat); its arms: {present}"
+            f"the CoT table has no rows for arm {arm!r} (the study's [study] arm); its arms: {present}"
         )
     return chosen
 
@@ -73,7 +73,7 @@ def cot_at_commands(cot: pd.DataFrame, study: Study) -> pd.DataFrame:
 
     The CoT is NaN where there is none.
     """
-    cot = rows_of_arm(cot, study.study.compat)
+    cot = rows_of_arm(cot, study.study.arm)
     rows = []
     for gait, command in study.gaits.items():
         at_command = cot[
@@ -102,7 +102,7 @@ def cot_of_filmed_runs(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str
     strategy out (NaN), with a note saying which and why.
     """
     from analysis.footfalls import filmed_runs
-    from sim.runlog import META_FILE, RunMeta
+    from sim.runs.runlog import META_FILE, RunMeta
 
     runs = filmed_runs(stimuli_dir)
     if not runs:

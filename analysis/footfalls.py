@@ -1,4 +1,4 @@
-"""Hildebrand plots of the filmed runs, for the report, drawn by sim/footfall_plots.py.
+"""Hildebrand plots of the filmed runs, for the report, drawn by sim/plots/hildebrand.py.
 
 The manifest lists the run directories each clip's panels were filmed from;
 each (gait, strategy)'s run gets sim's own footfall plots, saved beside its
@@ -30,7 +30,7 @@ def hildebrand_pngs(stimuli_dir: Path) -> tuple[dict[str, bytes], list[str]]:
     runs = filmed_runs(stimuli_dir)
     if not runs:
         return {}, ["Hildebrand plots skipped: the manifest lists no run logs for its clips."]
-    from sim.footfall_plots import save_footfall_plots
+    from sim.plots.hildebrand import save_footfall_plots
 
     images: dict[str, bytes] = {}
     notes: list[str] = []

@@ -88,7 +88,7 @@ def vote_counts(scores: pd.DataFrame) -> Figure:
 
 def cot_against_speed(cot: pd.DataFrame, study: Study) -> Figure:
     """Stable runs' CoT against the command in the study's arm, one panel per gait, the filmed command marked."""
-    cot = rows_of_arm(cot, study.study.compat)
+    cot = rows_of_arm(cot, study.study.arm)
     gaits = [g for g in study.gaits if (cot["gait"] == g).any()]
     fig = Figure(figsize=(4 * max(len(gaits), 1), 3.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, max(len(gaits), 1)))

@@ -103,7 +103,7 @@ def main() -> None:
     from render.camera import CameraSettings
     from render.panels import composed_frames, render_panel
     from render.stimuli import PanelStore, plan_panels
-    from sim.runlog import read_run
+    from sim.runs.runlog import read_run
     from spinestudy.study import load_study
 
     frame, panel = args.size.split(":")

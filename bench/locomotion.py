@@ -1,10 +1,10 @@
 """Locomotion cost: closed-loop vs physics-only real-time factor, MPC build and solve times.
 
-Runs a 10 s fixed-spine trot at 0.6 m/s from standing (the run loop of sim/run.py:
+Runs a 10 s fixed-spine trot at 0.6 m/s from standing (the run loop of sim/runs/run.py:
 controller every second 2.5 ms step, torques held) and times each part in the same run.
 The real-time factors are wall-clock (and per CPU second of this process); the per-part costs
 and the MPC timings are thread CPU time, so a busy machine inflates the first but not the second.
-The controller's compiled kernels (sim/jit.py) are loaded by a throwaway controller first and
+The controller's compiled kernels (sim/control/jit.py) are loaded by a throwaway controller first and
 that one-off cost is printed on its own: a process pays it once, not per run.
 The MPC's build is the QP from the state (the contact schedule, the inputs, the horizon reference,
 the condensing: one kernel call), its solve daqp's.
@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from sim.locomotion import LocomotionController, build_locomotion, run_params
-from sim.model import RobotModel, load_robot
-from sim.run import STEPS_PER_CONTROL, RunConfig, simulate, start_height
-from sim.strategies import load_strategy
-from sim.world import DT_SIM, World
+from sim.control.locomotion import LocomotionController, build_locomotion, run_params
+from sim.control.model import RobotModel, load_robot
+from sim.control.strategies import load_strategy
+from sim.physics.world import DT_SIM, World
+from sim.runs.run import STEPS_PER_CONTROL, RunConfig, simulate, start_height
 
 
 def main() -> None:
@@ -91,13 +91,13 @@ def main() -> None:
     print("  (targets: build + solve median <= 0.5 ms, p99 <= 2 ms)")
     run_cpu, run_wall = simulate_cost(args)
     print(
-        f"  sim.run.simulate, same run with its fall checks and log rows: real-time factor {simulated / run_wall:.2f}, "
+        f"  sim.runs.run.simulate, same run, fall checks and log rows: real-time factor {simulated / run_wall:.2f}, "
         f"{simulated / run_cpu:.2f} per CPU second"
     )
 
 
 def simulate_cost(args: argparse.Namespace) -> tuple[float, float]:
-    """CPU and wall seconds of the same run through sim.run.simulate, which the sweeps and searches use."""
+    """CPU and wall seconds of the same run through sim.runs.run.simulate, which the sweeps and searches use."""
     config = RunConfig.create(gait=args.gait, cmd_vx=args.vx, cmd_wz=args.wz, duration=args.duration)
     with tempfile.TemporaryDirectory() as tmp:
         cpu_start, start = time.process_time(), time.perf_counter()

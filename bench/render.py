@@ -25,7 +25,7 @@ os.environ.setdefault("LP_NUM_THREADS", "0")  # llvmpipe rasterises in the calli
 
 
 def _simulated_run(folder: Path, seconds: float) -> Path:
-    from sim.run import RunConfig, simulate
+    from sim.runs.run import RunConfig, simulate
 
     config = RunConfig.create(gait="walk", strategy="fixed", cmd_vx=0.3, cmd_wz=0.0, duration=seconds)
     return simulate(config, folder / "walk").run_dir
@@ -42,7 +42,7 @@ def main() -> None:
     from render.clip import draw_shot, load_motion, plan_shot
     from render.meshes import robot_geometry
     from render.video import encode_formats, i420_frame, i420_planes
-    from sim.model import load_robot
+    from sim.control.model import load_robot
     from spinestudy.study import RenderSettings
 
     os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})

@@ -32,9 +32,9 @@ from pathlib import Path
 import pandas as pd
 from scipy.stats import beta
 
-from sim.optimiser import SearchSettings, run_search
-from sim.search import ORIGINAL_STRATEGY_FILE, evaluate, load_grid, search_config
-from sim.strategies import strategy_params
+from sim.control.strategies import strategy_params
+from sim.experiments.optimiser import SearchSettings, run_search
+from sim.experiments.search import ORIGINAL_STRATEGY_FILE, evaluate, load_grid, search_config
 
 
 def first_hit(candidates: pd.DataFrame, target: float) -> int | None:

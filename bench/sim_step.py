@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.model import load_robot
-from sim.run import RunConfig, simulate, start_height
-from sim.world import DT_SIM, World
+from sim.control.model import load_robot
+from sim.physics.world import DT_SIM, World
+from sim.runs.run import RunConfig, simulate, start_height
 
 PHYSICS_STEPS = 4000
 

@@ -63,7 +63,7 @@ def main() -> None:
         trap_plans,
     )
     from render.video import ENCODINGS, Encoding
-    from sim.runlog import read_run
+    from sim.runs.runlog import read_run
     from spinestudy.study import load_study
 
     shipped = load_study(args.study)

@@ -13,8 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sim.batch import run_batch
-from sim.sweep import sweep_configs
+from sim.experiments.batch import run_batch
+from sim.experiments.sweep import sweep_configs
 
 
 def throughput(workers: int, runs: int, duration: float) -> float:

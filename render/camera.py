@@ -24,7 +24,7 @@ from spinestudy.config import ConfigModel, Float, load_config
 class CameraSettings(ConfigModel):
     """The `[camera]` table of a camera file; but for `mode` and the zoom's keys, the original videos' values."""
 
-    mode: Literal["zoom", "original"] = "zoom"  # "original": the fixed field of view (what `compat = "original"` films)
+    mode: Literal["zoom", "original"] = "zoom"  # "original": the fixed field of view (what `arm = "original"` films)
     eye_m: tuple[Float, Float, Float] = (1.68, 1.57, 1.22)  # relative to the start point on the ground
     look_at_offset_m: tuple[Float, Float, Float] = (0.0, 0.0, 0.0)  # added to the tracked target
     fov_deg: Annotated[Float, Field(ge=1.0, le=150.0)] = 40.0  # vertical; 30 (OSG's default) and 35 let the
@@ -54,10 +54,10 @@ def load_camera(path: Path) -> CameraSettings:
     return load_config(path, CameraFile, "camera file").camera
 
 
-def filming_camera(camera: CameraSettings, compat: str) -> CameraSettings:
+def filming_camera(camera: CameraSettings, arm: str) -> CameraSettings:
     """The camera a study films with: the original's fixed field of view for the original arm
-    (`[study] compat = "original"`) unless the camera file names its `mode`."""
-    if compat == "original" and "mode" not in camera.model_fields_set:
+    (`[study] arm = "original"`) unless the camera file names its `mode`."""
+    if arm == "original" and "mode" not in camera.model_fields_set:
         return camera.model_copy(update={"mode": "original"})
     return camera
 

@@ -20,8 +20,8 @@ from render.camera import CameraSettings
 from render.clip import Shot, drawn_width, view_projections
 from render.framing import LinkBoxes, outline_extents
 from render.playback import link_pose_frames
-from sim.model import RobotModel
-from sim.runlog import RunMeta
+from sim.control.model import RobotModel
+from sim.runs.runlog import RunMeta
 from spinestudy.study import RenderSettings
 
 EDGES = ("left", "top", "right", "bottom")

@@ -125,6 +125,6 @@ def film_runs(study_file: Path, out: Path, camera_file: Path | None, workers: in
     from spinestudy.study import load_study
 
     study = load_study(study_file)
-    camera = filming_camera(load_camera(camera_file) if camera_file else CameraSettings(), study.study.compat)
+    camera = filming_camera(load_camera(camera_file) if camera_file else CameraSettings(), study.study.arm)
     table = film(study, out, camera, workers, say=click.echo)
     click.echo(f"wrote {table} and its clips; build the study from them: spinestudy stimuli --from-clips {out}")

@@ -23,13 +23,13 @@ from render.meshes import robot_geometry
 from render.playback import Motion, frame_times, link_pose_frames, link_pose_stack, resample, tracking_path
 from render.scene import SceneRenderer
 from render.video import CLIP_CRF, VideoInfo, check_size, encode_clip
-from sim.model import ACTUATED, RobotModel, load_robot
-from sim.runlog import read_run
+from sim.control.model import ACTUATED, RobotModel, load_robot
+from sim.runs.runlog import read_run
 from spinestudy.study import RenderSettings
 
 
 def load_motion(run_dir: Path) -> Motion:
-    """The base pose and joint angles of a run log (validated by sim.runlog)."""
+    """The base pose and joint angles of a run log (validated by sim.runs.runlog)."""
     table = read_run(run_dir).timeseries
     return Motion(
         t=table["t"].to_numpy(float),

@@ -14,7 +14,7 @@ from typing import Literal
 import numpy as np
 
 from render.visuals import LinkMesh, Material, load_visuals, robot_meshes
-from sim.model import RobotModel, Shape
+from sim.control.model import RobotModel, Shape
 
 RobotLook = Literal["meshes", "boxes"]
 # the material (render/visuals.py's file) of each of the model's shape parts: one scheme for every strategy

@@ -22,7 +22,7 @@ import numpy as np
 from render.camera import CameraSettings
 from render.clip import Shot, draw_shot
 from render.video import ENCODINGS, Encoding, VideoInfo, encode_formats, i420_frame, i420_planes
-from sim.model import load_robot
+from sim.control.model import load_robot
 from spinestudy.files import write_atomic
 from spinestudy.study import RenderSettings
 

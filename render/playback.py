@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from render.camera import CameraSettings, smooth_path
-from sim.model import ACTUATED, SPINE_JOINTS, RobotModel
-from sim.rotation import rpy_to_matrix, transform
+from sim.control.model import ACTUATED, SPINE_JOINTS, RobotModel
+from sim.control.rotation import rpy_to_matrix, transform
 
 _SPINE_COLUMNS = [ACTUATED.index(name) for name in SPINE_JOINTS]
 

@@ -20,7 +20,7 @@ from jinja2 import Environment, PackageLoader, select_autoescape
 from contracts.manifest import MIME_TYPES
 from render.panels import SHEET_TIMES_S
 from render.playback import Motion
-from sim.model import ACTUATED, SPINE_JOINTS
+from sim.control.model import ACTUATED, SPINE_JOINTS
 from spinestudy.files import write_atomic
 from spinestudy.study import Study
 

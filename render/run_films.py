@@ -24,7 +24,7 @@ from render.design import make_design
 from render.source_clips import CLIP_TABLE, COLUMNS, OPTIONAL_COLUMNS
 from render.stimuli import clip_plans, plan_panels, run_parallel, simulate_runs
 from render.video import VideoInfo, encode_formats
-from sim.model import load_robot
+from sim.control.model import load_robot
 from spinestudy.files import write_atomic
 from spinestudy.study import RenderSettings, Study
 

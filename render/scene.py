@@ -22,7 +22,7 @@ from render.facing import facing_direction, facing_point, triangle_planes
 from render.framing import LinkBoxes, link_corners, robot_window
 from render.gl import OffscreenContext, colour_depth_framebuffer, compile_program, shader_source, vertex_array
 from render.meshes import RobotLook, robot_geometry
-from sim.model import RobotModel
+from sim.control.model import RobotModel
 
 SUN_DIRECTION = np.array([0.35, 0.55, 1.0]) / np.linalg.norm([0.35, 0.55, 1.0])  # towards the sun
 SHADOW_HALF_SIZE_M = 0.4  # the sun's orthographic view around the robot: its body, legs and a fall

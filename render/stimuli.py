@@ -1,7 +1,7 @@
 """`spinestudy stimuli`: the study file in, every clip, its review page and its manifest out.
 
 Stages, each skipping work already on disk:
-1. simulate each (gait, strategy) once through sim.batch (Dask, cached by the run's digest);
+1. simulate each (gait, strategy) once through sim.experiments.batch (Dask, cached by the run's digest);
    an unstable or failed run stops the build, naming the first clip that would show it;
 2. plan every panel's shot (all strategies of a gait from one shared camera path) and check
    every clip (render/checks.py): equal panel lengths and start times, the robot inside
@@ -55,10 +55,10 @@ from render.solo import SOLO, solo_clips
 from render.source_clips import ClipPanel, SourceClip, SourceKey, check_source_clips
 from render.video import CODEC_NAMES, ENCODINGS, Encoding, VideoInfo
 from render.visuals import MESH_DIR
-from sim.batch import check_output_dir, dask_client, run_batch, run_dir_for
-from sim.model import RobotModel, load_robot
-from sim.run import LIMP_GAIT, RunConfig
-from sim.runlog import META_FILE, TIMESERIES_FILE, RunMeta, read_meta
+from sim.control.model import RobotModel, load_robot
+from sim.experiments.batch import check_output_dir, dask_client, run_batch, run_dir_for
+from sim.runs.run import LIMP_GAIT, RunConfig
+from sim.runs.runlog import META_FILE, TIMESERIES_FILE, RunMeta, read_meta
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import file_sha256, write_atomic
 from spinestudy.sourcehash import source_digest
@@ -91,7 +91,7 @@ def run_configs(study: Study) -> dict[RunKey, RunConfig]:
             cmd_vx=command.vx,
             cmd_wz=command.wz,
             duration=study.duration_s,
-            compat=study.study.compat,
+            arm=study.study.arm,
         )
         for gait, command in study.gaits.items()
         for strategy in (study.baseline, *study.strategies)
@@ -163,7 +163,7 @@ def trap_configs(study: Study, plans: Sequence[ClipPlan]) -> dict[RunKey, RunCon
     """The traps' limp run: the controller switched off for the study's duration."""
     keys = {plan.panels[plan.broken] for plan in plans if plan.broken is not None}
     return {
-        key: RunConfig.create(gait=LIMP_GAIT, strategy=key[1], duration=study.duration_s, compat=study.study.compat)
+        key: RunConfig.create(gait=LIMP_GAIT, strategy=key[1], duration=study.duration_s, arm=study.study.arm)
         for key in keys
     }
 
@@ -173,7 +173,7 @@ def _first_clip(plans: Sequence[ClipPlan], key: RunKey) -> str:
 
 
 def controller_compiled() -> bool:
-    """Whether numba holds the simulator's compiled kernels on disk (sim/jit.py caches them beside the
+    """Whether numba holds the simulator's compiled kernels on disk (sim/control/jit.py caches them beside the
     source, or under NUMBA_CACHE_DIR); without them the first run compiles for minutes."""
     roots = [Path(sim.__file__).parent / "__pycache__"]
     if os.environ.get("NUMBA_CACHE_DIR"):
@@ -756,7 +756,7 @@ def make_stimuli(
     """
     study = load_study(study_file)
     clips_dir = clips_dir or study.clips_dir(study_file)
-    camera = filming_camera(load_camera(camera_file) if camera_file else CameraSettings(), study.study.compat)
+    camera = filming_camera(load_camera(camera_file) if camera_file else CameraSettings(), study.study.arm)
     for line in describe_balance(make_design(study)):
         say(line)
     if clips_dir is not None:

@@ -21,8 +21,8 @@ import trimesh
 from pydantic import Field
 
 from render.visibility import surveyed_triangles
-from sim.model import ROBOT_FILE
-from sim.rotation import rpy_to_matrix, transform
+from sim.control.model import ROBOT_FILE
+from sim.control.rotation import rpy_to_matrix, transform
 from spinestudy.config import ConfigModel, Float, Str, load_config
 from spinestudy.errors import SpineStudyError
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from sim.defaults import DEFAULT_ARM, SEARCH_DURATION_S, STRATEGY_NAMES
+from sim.defaults import ARM_HELP, ARM_OPTION, DEFAULT_ARM, SEARCH_DURATION_S, STRATEGY_NAMES
 from spinestudy.errors import SpineStudyError
 
 
@@ -23,12 +23,7 @@ from spinestudy.errors import SpineStudyError
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), required=True, help="Run directory to write.")
 @click.option("--plots", is_flag=True, help="Also save the Hildebrand and footfall-consistency plots in OUT.")
 @click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
-@click.option(
-    "--compat",
-    default="none",
-    show_default=True,
-    help="Comparison arm: none, or original (the original study's biases).",
-)
+@click.option("--arm", *ARM_OPTION, default=DEFAULT_ARM, show_default=True, help=ARM_HELP)
 @click.option(
     "--strategy-params", "params_file", type=click.Path(path_type=Path), default=None,
     help="A strategies.toml-format file; its table for this strategy and gait replaces the shipped one.",
@@ -43,13 +38,13 @@ def simulate_command(
     out_dir: Path,
     plots: bool,
     timing: str | None,
-    compat: str,
+    arm: str,
     params_file: Path | None,
 ) -> None:
     """Simulate one run in DART and write OUT/meta.json and OUT/timeseries.csv (docs/run-log.md)."""
-    from sim.footfall_plots import save_footfall_plots
-    from sim.run import PASSIVE_GAITS, RunConfig, default_command, simulate
-    from sim.strategies import strategy_params
+    from sim.control.strategies import strategy_params
+    from sim.plots.hildebrand import save_footfall_plots
+    from sim.runs.run import PASSIVE_GAITS, RunConfig, default_command, simulate
 
     default_vx, default_wz = default_command(gait)
     config = RunConfig.create(
@@ -59,7 +54,7 @@ def simulate_command(
         cmd_wz=default_wz if cmd_wz is None else cmd_wz,
         duration=duration,
         seed=seed,
-        compat=compat,
+        arm=arm,
         timing=timing,
         strategy_params=None
         if params_file is None or gait in PASSIVE_GAITS
@@ -97,21 +92,16 @@ def simulate_command(
 )
 @click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
 @click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
-@click.option(
-    "--compat",
-    default=DEFAULT_ARM,
-    show_default=True,
-    help="Comparison arm: none, or original (spinestudy docs control).",
-)
+@click.option("--arm", *ARM_OPTION, default=DEFAULT_ARM, show_default=True, help=ARM_HELP)
 @click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
 def sweep_command(
     gait: str, strategy: str, vx: str | None, wz: str | None, duration: float, out: Path, scheduler: str | None,
-    workers: int | None, compat: str, timing: str | None,
+    workers: int | None, arm: str, timing: str | None,
 ) -> None:  # fmt: skip
     """Sweep speed commands for the spine strategies and plot cost of transport."""
-    from sim.sweep import run_sweep
+    from sim.experiments.sweep import run_sweep
 
-    report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers, compat, timing)
+    report = run_sweep(gait, strategy, out, vx, wz, duration, scheduler, workers, arm, timing)
     click.echo(report.line(f"sweep {gait}"))
     unstable = [(o.config, o.meta) for o in report.outcomes if o.meta is not None and not o.meta.stable]
     for config, meta in unstable:
@@ -139,7 +129,7 @@ def sweep_command(
 @click.option(
     "--grid", "grid_file", type=click.Path(path_type=Path), default=None, help="Grid file (default: the paper's)."
 )
-@click.option("--compat", default="none", show_default=True, help="Comparison arm of the runs: none or original.")
+@click.option("--arm", *ARM_OPTION, default=DEFAULT_ARM, show_default=True, help=ARM_HELP)
 @click.option("--duration", type=float, default=SEARCH_DURATION_S, show_default=True, help="Seconds per run.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Sampler seed.")
 @click.option("--scheduler", default=None, help="Address of a running Dask scheduler, e.g. tcp://host:8786.")
@@ -147,21 +137,21 @@ def sweep_command(
 @click.option("--top", type=int, default=5, show_default=True, help="How many best candidates to write as TOML.")
 def search_command(
     family: str, gait: str, method: str, trials: int | None, timeout: float | None, out: Path, storage: str | None,
-    study_name: str | None, grid_file: Path | None, compat: str, duration: float, seed: int, scheduler: str | None,
+    study_name: str | None, grid_file: Path | None, arm: str, duration: float, seed: int, scheduler: str | None,
     workers: int | None, top: int,
 ) -> None:  # fmt: skip
     """Search a strategy's parameters with the paper's cost function (resumable: rerun the same command)."""
-    from sim.optimiser import SearchSettings, run_search
+    from sim.experiments.optimiser import SearchSettings, run_search
 
     parts = ["spinestudy search", f"--strategy {family}", f"--gait {gait}", f"--method {method}"]
     parts += [f"--trials {trials}"] if trials is not None else []
     parts += [f"--grid {grid_file}"] if grid_file else []
-    parts += [f"--compat {compat}"] if compat != "none" else []
+    parts += [f"--arm {arm}"] if arm != "none" else []
     parts += [f"--duration {duration:g}"] if duration != SEARCH_DURATION_S else []
     parts += [f"--seed {seed}", f"--out {out}"]
     settings = SearchSettings(
         family=family, gait=gait, method=method, trials=trials, timeout_s=timeout, out=Path(out), storage=storage,
-        study_name=study_name, grid_file=grid_file, compat=compat, duration_s=duration, seed=seed, top=top,
+        study_name=study_name, grid_file=grid_file, arm=arm, duration_s=duration, seed=seed, top=top,
         command=" ".join(parts),
     )  # fmt: skip
     result = run_search(settings, scheduler=scheduler, workers=workers)

@@ -13,7 +13,7 @@ from pathlib import Path
 from string import Formatter
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, Field, model_validator
+from pydantic import AfterValidator, AliasChoices, Field, model_validator
 
 from spinestudy.config import Bool, ConfigModel, Float, Int, Str, parse_config
 from spinestudy.errors import SpineStudyError
@@ -157,7 +157,8 @@ class StudySection(ConfigModel):
     strategies: tuple[Str, ...]
     duration_s: Float = Field(10.0, gt=0)
     variants: Int = Field(3, ge=1)
-    compat: Literal["none", "original"] = "none"  # simulation arm (sim/compat.py): "original" puts back its biases
+    # simulation arm (sim/runs/arms.py): "original" puts back its biases; `compat` is the key's older name
+    arm: Literal["none", "original"] = Field("none", validation_alias=AliasChoices("arm", "compat"))
     real_dog: Str = Field(REAL_DOG, min_length=1)  # the strategy H3 calls real-dog (`analyse --real-dog` overrides)
 
 

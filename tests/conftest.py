@@ -42,7 +42,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 def simulate_shipped_runs(folder: Path) -> Path:
     """`spinestudy stimuli`'s runs of data/study.toml (every gait and strategy, the traps' limp robot) in
     `folder`/runs; a run is a folder named by its config's digest, so any test asking for the same
-    config (`sim.batch.run_batch` on `folder`/runs) reads it instead of simulating it again."""
+    config (`sim.experiments.batch.run_batch` on `folder`/runs) reads it instead of simulating it again."""
     from render.design import make_design  # DART, numba and Dask load when a test first needs the runs
     from render.stimuli import clip_plans, simulate_runs, trap_plans
     from spinestudy.study import load_study

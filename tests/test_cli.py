@@ -72,8 +72,8 @@ def test_the_listed_summaries_are_the_commands_own() -> None:
 
 @pytest.mark.parametrize(
     ("verbose", "shown"),
-    [(False, {"sim.run INFO", "alembic.runtime.plugins WARNING"}),
-     (True, {"sim.run INFO", "alembic.runtime.plugins WARNING", "alembic.runtime.plugins INFO"})],
+    [(False, {"sim.runs.run INFO", "alembic.runtime.plugins WARNING"}),
+     (True, {"sim.runs.run INFO", "alembic.runtime.plugins WARNING", "alembic.runtime.plugins INFO"})],
 )  # fmt: skip
 def test_libraries_info_lines_only_with_verbose(verbose: bool, shown: set[str]) -> None:
     logs = """
@@ -83,7 +83,7 @@ from spinestudy.cli import STAGES, Stage, cli
 
 @click.command("speak")
 def speak() -> None:
-    for name in ("sim.run", "alembic.runtime.plugins"):
+    for name in ("sim.runs.run", "alembic.runtime.plugins"):
         for level in (logging.INFO, logging.WARNING):
             logging.getLogger(name).log(level, "%s %s", name, logging.getLevelName(level))
 
@@ -95,7 +95,7 @@ cli(sys.argv[1:], prog_name="spinestudy")
     )
     assert proc.returncode == 0, proc.stderr
     lines = {line.split(": ", 1)[1] for line in proc.stderr.splitlines()}
-    assert lines == shown | {"sim.run WARNING"}
+    assert lines == shown | {"sim.runs.run WARNING"}
 
 
 def test_docs_lists_and_prints_the_shipped_pages() -> None:

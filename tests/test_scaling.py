@@ -70,7 +70,7 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
 
 
 def _runs_per_worker(address: str) -> dict[str, int]:
-    """How many simulation tasks (keys `run-<digest>`, see sim.batch) each worker finished."""
+    """How many simulation tasks (keys `run-<digest>`, see sim.experiments.batch) each worker finished."""
 
     def finished(dask_worker: object) -> int:
         log = dask_worker.state.log  # type: ignore[attr-defined]

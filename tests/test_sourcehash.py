@@ -57,7 +57,7 @@ def _append(path: Path, text: str = "\n# an edit\n") -> None:
 
 
 def test_editing_a_command_or_a_plot_keeps_every_cached_run_and_editing_run_code_does_not(tmp_path: Path) -> None:
-    from sim.run import run_source_digest, sim_source_digest  # DART loads only for this test
+    from sim.runs.run import run_source_digest, sim_source_digest  # DART loads only for this test
 
     ignore = shutil.ignore_patterns("__pycache__", "meshes")
     for package in ("sim", "spinestudy"):
@@ -66,10 +66,10 @@ def test_editing_a_command_or_a_plot_keeps_every_cached_run_and_editing_run_code
     assert digest == sim_source_digest()  # the copy's is the installed code's
     for not_run in (
         "sim/cli.py",
-        "sim/footfall_plots.py",
-        "sim/sweep.py",
-        "sim/optimiser.py",
-        "sim/batch.py",
+        "sim/plots/hildebrand.py",
+        "sim/experiments/sweep.py",
+        "sim/experiments/optimiser.py",
+        "sim/experiments/batch.py",
         "spinestudy/cli.py",
         "spinestudy/commands.py",
         "spinestudy/run.py",
@@ -77,9 +77,9 @@ def test_editing_a_command_or_a_plot_keeps_every_cached_run_and_editing_run_code
         _append(tmp_path / not_run)
         assert run_source_digest(tmp_path) == digest, not_run
     for run_code in (
-        "sim/world.py",
-        "sim/locomotion_parts.py",
-        "sim/footfall.py",
+        "sim/physics/world.py",
+        "sim/control/locomotion_parts.py",
+        "sim/runs/footfall.py",
         "spinestudy/config.py",
         "sim/config/search.toml",
     ):
@@ -95,12 +95,14 @@ def test_the_run_code_is_what_importing_the_run_loop_loads() -> None:
 
     from spinestudy.sourcehash import imported_sources
 
-    listed = {path.relative_to(REPO).as_posix() for path in imported_sources(REPO, "sim.run", ("sim", "spinestudy"))}
+    listed = {
+        path.relative_to(REPO).as_posix() for path in imported_sources(REPO, "sim.runs.run", ("sim", "spinestudy"))
+    }
     loaded = subprocess.run(
         [
             sys.executable,
             "-c",
-            "import sys, sim.run; print(*(m.__file__ for m in list(sys.modules.values())"
+            "import sys, sim.runs.run; print(*(m.__file__ for m in list(sys.modules.values())"
             " if m.__name__.split('.')[0] in ('sim', 'spinestudy') and getattr(m, '__file__', None)))",
         ],
         capture_output=True,
@@ -109,4 +111,4 @@ def test_the_run_code_is_what_importing_the_run_loop_loads() -> None:
         cwd=REPO,
     ).stdout.split()
     assert {Path(path).resolve().relative_to(REPO).as_posix() for path in loaded} <= listed
-    assert "sim/world.py" in listed and "sim/cli.py" not in listed and "sim/footfall_plots.py" not in listed
+    assert "sim/physics/world.py" in listed and "sim/cli.py" not in listed and "sim/plots/hildebrand.py" not in listed

@@ -194,10 +194,10 @@ def test_cot_is_taken_from_the_studys_arm(tmp_path: Path, study: Study) -> None:
     original = table.assign(arm="original", cot=table["cot"] + 10.0, cot_legs=table["cot_legs"] + 10.0)
     pd.concat([table.assign(arm="none"), original]).to_csv(path, index=False)
     both = read_cot(path)
-    assert study.study.compat == "none"
+    assert study.study.arm == "none"
     plain = cot_at_commands(both, study).set_index(["gait", "strategy"])
     assert plain.loc["walk", "cot"].to_dict() == walk
-    as_original = study.model_copy(update={"study": study.study.model_copy(update={"compat": "original"})})
+    as_original = study.model_copy(update={"study": study.study.model_copy(update={"arm": "original"})})
     biased = cot_at_commands(both, as_original).set_index(["gait", "strategy"])
     assert biased.loc["walk", "cot"].to_dict() == {s: c + 10.0 for s, c in walk.items()}
     # an arm the sweep did not run is an error naming the arms it has, not a silent NaN table

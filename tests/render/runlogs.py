@@ -1,12 +1,12 @@
-"""Small run logs in the documented schema, written by sim.runlog's own writer."""
+"""Small run logs in the documented schema, written by sim.runs.runlog's own writer."""
 
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from sim.model import ACTUATED, load_robot
-from sim.runlog import REQUIRED_COLUMNS, RunMeta, staged_run_dir, write_run
+from sim.control.model import ACTUATED, load_robot
+from sim.runs.runlog import REQUIRED_COLUMNS, RunMeta, staged_run_dir, write_run
 
 STAND_Z = 0.22
 

@@ -8,8 +8,8 @@ from render.checks import fit_problem, panel_fit, run_problem, timing_problem
 from render.clip import load_motion, plan_shot
 from render.framing import link_corners
 from render.meshes import robot_geometry
-from sim.model import load_robot
-from sim.runlog import RunMeta, read_run
+from sim.control.model import load_robot
+from sim.runs.runlog import RunMeta, read_run
 from spinestudy.study import RenderSettings
 from tests.render.runlogs import walking_log
 

@@ -10,7 +10,7 @@ from render.facing import FLAT_M2, MARGIN_M, facing_direction, facing_point, tri
 from render.meshes import robot_geometry
 from render.playback import link_pose_stack
 from render.scene import SceneRenderer
-from sim.model import load_robot
+from sim.control.model import load_robot
 from tests.render.runlogs import STAND_Z
 
 

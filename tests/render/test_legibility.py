@@ -10,7 +10,7 @@ from render.framing import link_corners
 from render.legibility import PanelLegibility, chassis_ends, legibility_problem, panel_legibility, peak_to_peak
 from render.meshes import robot_geometry
 from render.playback import Motion, link_pose_frames
-from sim.model import ACTUATED, load_robot
+from sim.control.model import ACTUATED, load_robot
 from spinestudy.study import RenderSettings
 
 WIDTH, HEIGHT, FOV_DEG, DISTANCE_M = 428, 720, 30.0, 2.0

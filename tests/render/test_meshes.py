@@ -16,7 +16,7 @@ from render.meshes import (
 )
 from render.visibility import CACHE_ENV, surveyed_triangles
 from render.visuals import MESH_DIR, closed_decimated, crease_normals, load_visuals, read_stl, robot_meshes
-from sim.model import Shape, load_robot
+from sim.control.model import Shape, load_robot
 
 # triangles per STL file, as counted in the original repository's meshes (ester_description/meshes/)
 FILE_TRIANGLES = {

@@ -7,7 +7,7 @@ from render.camera import CameraSettings, eye_position, look_at, perspective, pr
 from render.clip import Shot, draw_shot, load_motion, plan_shot
 from render.playback import Motion, link_pose_stack
 from render.scene import FOG_START_M, GROUND_HALF_SIZE_M, SUN_DIRECTION, SceneRenderer, ground_corners, ground_split
-from sim.model import ACTUATED, load_robot
+from sim.control.model import ACTUATED, load_robot
 from spinestudy.study import RenderSettings
 from tests.render.runlogs import STAND_Z, walking_log, write_run_log
 

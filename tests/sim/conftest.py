@@ -10,11 +10,11 @@ import pytest
 from tests.shared import build_once
 
 if TYPE_CHECKING:
-    from sim.run import RunSummary
+    from sim.runs.run import RunSummary
 
 
 def stand(out: Path, duration: float) -> RunSummary:
-    from sim.run import RunConfig, simulate  # DART and numba load when a test first needs a run
+    from sim.runs.run import RunConfig, simulate  # DART and numba load when a test first needs a run
 
     return simulate(RunConfig.create(gait="stand", duration=duration), out)
 

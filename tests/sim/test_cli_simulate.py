@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from sim.runlog import read_run
+from sim.runs.runlog import read_run
 from spinestudy.cli import cli
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sim.cost import CostTerms, CostWeights, commanded_path, cost_terms
-from sim.model import LEGS, SPINE_JOINTS
+from sim.control.model import LEGS, SPINE_JOINTS
+from sim.runs.search_cost import CostTerms, CostWeights, commanded_path, cost_terms
 
 DT = 0.005
 

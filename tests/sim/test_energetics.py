@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
+from sim.control.model import ACTUATED, LEGS, load_robot
 from sim.defaults import STRATEGY_NAMES
-from sim.model import ACTUATED, LEGS, load_robot
-from sim.run import RunConfig, simulate
-from sim.runlog import read_run
+from sim.runs.run import RunConfig, simulate
+from sim.runs.runlog import read_run
 from spinestudy.constants import GRAVITY_MPS2
 
 pytestmark = pytest.mark.slow
@@ -31,7 +31,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
         "walk-0.1": RunConfig.create(gait="walk", cmd_vx=0.1, duration=DURATION_S),
         "walk-0.3": RunConfig.create(gait="walk", cmd_vx=0.3, duration=DURATION_S),
         "trot-0.6": RunConfig.create(gait="trot", cmd_vx=0.6, duration=DURATION_S),
-        "walk-0.3-original": RunConfig.create(gait="walk", cmd_vx=0.3, duration=DURATION_S, compat="original"),
+        "walk-0.3-original": RunConfig.create(gait="walk", cmd_vx=0.3, duration=DURATION_S, arm="original"),
         **{
             f"{gait}-{vx}-{strategy}": RunConfig.create(gait=gait, strategy=strategy, cmd_vx=vx, duration=DURATION_S)
             for gait, vx in PAPER_SPEEDS.items()
@@ -82,8 +82,8 @@ def test_stance_feet_hold_their_ground(runs: dict[str, dict], gait: str, strateg
 
 def test_the_original_arm_averages_from_the_start(runs: dict[str, dict]) -> None:
     meta, corrected = runs["walk-0.3-original"], runs["walk-0.3"]
-    assert meta["compat"] == "original" and meta["cot_window_start"] == 0.0
-    assert corrected["compat"] == "none" and corrected["cot_window_start"] == corrected["steady_start"] > 1.0
+    assert meta["arm"] == "original" and meta["cot_window_start"] == 0.0
+    assert corrected["arm"] == "none" and corrected["cot_window_start"] == corrected["steady_start"] > 1.0
     log = read_run(meta["dir"]).timeseries
     assert meta["cot"] == pytest.approx(log.power_total.mean() / (meta["mass"] * GRAVITY_MPS2 * 0.3), rel=1e-9)
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from sim.energy import MOTOR_KV_RAD_S_PER_V, cost_of_transport, joint_power, split_power
-from sim.model import ACTUATED
+from sim.control.model import ACTUATED
+from sim.runs.energy import MOTOR_KV_RAD_S_PER_V, cost_of_transport, joint_power, split_power
 
 
 def test_kv_in_si_units() -> None:

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from click.testing import CliRunner
 
-from sim.footfall import analyse_footfall, commanded_pattern, debounce
-from sim.gait import load_gait
+from sim.control.gait import load_gait
+from sim.runs.footfall import analyse_footfall, commanded_pattern, debounce
 from spinestudy.cli import cli
 
 SAMPLES_PER_CYCLE = 80  # 0.4 s walk cycle at 200 Hz
@@ -74,7 +74,7 @@ def test_flicker_is_not_a_step() -> None:
 
 
 def test_figures_have_both_panels() -> None:
-    from sim.footfall_plots import consistency_figure, hildebrand_figure  # matplotlib only for this test
+    from sim.plots.hildebrand import consistency_figure, hildebrand_figure  # matplotlib only for this test
 
     phase, contacts = walk_log(6)
     ff = analyse_footfall(phase, contacts)
@@ -92,7 +92,7 @@ def test_plots_of_a_stand_run_are_refused_before_simulating(tmp_path: Path) -> N
 
 
 def test_a_partner_landing_just_before_fl_shares_its_beat() -> None:
-    from sim.footfall import Footfall
+    from sim.runs.footfall import Footfall
 
     # RR lands 0.027 cycle before FL, RL 0.012 before FR: within the 0.05 tolerance of each other
     footfall = Footfall(np.zeros(4), np.zeros((4, 100)), (), np.array([0.03, 0.518, 0.506, 0.003]), np.zeros(4), 8)

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.gait import (
+from sim.control.gait import (
     GAITS_FILE,
     GaitSpec,
     PhaseClock,
@@ -108,7 +108,7 @@ def test_contact_schedule_samples_interval_middles() -> None:
     ],
 )
 def test_bad_gait_file_is_rejected(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
-    from sim.gait import GAITS_FILE
+    from sim.control.gait import GAITS_FILE
 
     text = GAITS_FILE.read_text()
     bad = tmp_path / "gaits.toml"
@@ -140,8 +140,8 @@ def test_missing_or_broken_gait_file_is_one_clear_error(tmp_path: Path) -> None:
 
 
 def test_each_gait_has_the_papers_default_command_which_runs_do_not_hash() -> None:
-    from sim.gait import gait_table
-    from sim.run import default_command
+    from sim.control.gait import gait_table
+    from sim.runs.run import default_command
 
     assert {name: spec.command for name, spec in load_gaits().items()} == {
         "walk": (0.3, 0.0),

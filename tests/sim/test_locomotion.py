@@ -5,13 +5,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim.gait import gait_table, load_gait, parse_gait
-from sim.kinematics import stance_torques
-from sim.locomotion import LocomotionController, load_locomotion_params
-from sim.model import ACTUATED, SPINE_JOINTS, Leg, load_robot
-from sim.stand import standing_posture
-from sim.state import RobotState
-from sim.strategies import load_strategy
+from sim.control.gait import gait_table, load_gait, parse_gait
+from sim.control.kinematics import stance_torques
+from sim.control.locomotion import LocomotionController, load_locomotion_params
+from sim.control.model import ACTUATED, SPINE_JOINTS, Leg, load_robot
+from sim.control.stand import standing_posture
+from sim.control.state import RobotState
+from sim.control.strategies import load_strategy
 
 MODEL = load_robot()
 SPINE = [ACTUATED.index(j) for j in SPINE_JOINTS]

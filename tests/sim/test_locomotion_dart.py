@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sim.batch import run_batch
-from sim.footfall import analyse_footfall
-from sim.gait import GaitSpec, load_gait
-from sim.model import ACTUATED, LEGS, load_robot
-from sim.run import RunConfig
-from sim.runlog import RunMeta
+from sim.control.gait import GaitSpec, load_gait
+from sim.control.model import ACTUATED, LEGS, load_robot
+from sim.experiments.batch import run_batch
+from sim.runs.footfall import analyse_footfall
+from sim.runs.run import RunConfig
+from sim.runs.runlog import RunMeta
 
 pytestmark = pytest.mark.slow
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from sim.locomotion import LOCOMOTION_FILE, load_locomotion_params
+from sim.control.locomotion import LOCOMOTION_FILE, load_locomotion_params
 from spinestudy.errors import SpineStudyError
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.model import ACTUATED, LEGS, SPINE_JOINTS, load_robot, read_robot
+from sim.control.model import ACTUATED, LEGS, SPINE_JOINTS, load_robot, read_robot
 from spinestudy.errors import SpineStudyError
 
 ROBOT = load_robot()

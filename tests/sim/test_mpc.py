@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import quadprog
 
-from sim.mpc import AxisWeights, MpcParams, MpcProblem, RigidBody, StanceMpc, continuous_model, discretise
-from sim.rotation import rot_x
+from sim.control.mpc import AxisWeights, MpcParams, MpcProblem, RigidBody, StanceMpc, continuous_model, discretise
+from sim.control.rotation import rot_x
 
 MASS = 4.0
 BODY = RigidBody(MASS, np.diag([0.02, 0.04, 0.05]))

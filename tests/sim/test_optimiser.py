@@ -25,9 +25,9 @@ from optuna.trial import TrialState
 from sqlalchemy import create_engine, make_url, text
 from sqlalchemy.exc import OperationalError
 
-from sim.optimiser import _rdb_storage
-from sim.search import load_grid, params_of_table, search_space, seed_tables, table_from_params
-from sim.strategies import strategy_params
+from sim.control.strategies import strategy_params
+from sim.experiments.optimiser import _rdb_storage
+from sim.experiments.search import load_grid, params_of_table, search_space, seed_tables, table_from_params
 from spinestudy.cli import cli
 
 SPINESTUDY = [sys.executable, "-m", "spinestudy"]
@@ -184,7 +184,7 @@ def test_a_search_keeps_its_study_in_postgresql(tmp_path: Path) -> None:
     [
         (["--trials", "0"], "--trials must be at least 1"),
         (["--timeout", "-1"], "--timeout must be positive"),
-        (["--compat", "paper"], "unknown compat arm 'paper'"),
+        (["--arm", "paper"], "unknown arm 'paper'"),
         (["--storage", "nosuchdb://x"], "cannot open the Optuna storage nosuchdb://x"),
     ],
 )
@@ -238,7 +238,7 @@ def test_strategy_params_replaces_only_the_named_table(tmp_path: Path) -> None:
 def test_a_search_stops_at_the_stop_cost_and_a_resumed_one_starts_nothing(tmp_path: Path) -> None:
     """bench/search.py counts trials to a target cost: the search stops at its first trial at or below it,
     and rerunning the finished study (its cached runs, its storage) must not add trials past the hit."""
-    from sim.optimiser import SearchSettings, run_search
+    from sim.experiments.optimiser import SearchSettings, run_search
 
     settings = SearchSettings(
         family="time", gait="walk", method="optuna", trials=5, timeout_s=None, out=tmp_path / "out", storage=None,

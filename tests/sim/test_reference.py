@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from sim.reference import CommandedPose, arc, horizon_reference, ramp
-from sim.rotation import rot_z
+from sim.control.reference import CommandedPose, arc, horizon_reference, ramp
+from sim.control.rotation import rot_z
 
 
 def test_ramps_are_rate_limited_in_both_directions() -> None:
@@ -46,7 +46,7 @@ def test_horizon_reference_is_level_on_the_arc() -> None:
 
 
 def test_rotation_error_matches_log_so3_for_a_tilted_body() -> None:
-    from sim.rotation import log_so3, rpy_to_matrix
+    from sim.control.rotation import log_so3, rpy_to_matrix
 
     pose = CommandedPose(np.zeros(2), 0.2, 0.1, 0.2)
     now = rpy_to_matrix(0.1, -0.05, 0.3)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.rotation import exp_so3, hat, log_so3, matrix_to_rpy, rpy_to_matrix, transform, vee
+from sim.control.rotation import exp_so3, hat, log_so3, matrix_to_rpy, rpy_to_matrix, transform, vee
 
 
 def test_hat_is_the_cross_product_and_vee_inverts_it() -> None:

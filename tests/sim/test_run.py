@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.model import load_robot
-from sim.rotation import rpy_to_matrix
-from sim.run import RunConfig, controller_params, fall_reason, sim_source_digest, simulate, start_height
-from sim.runlog import read_run
-from sim.state import RobotState
-from sim.strategies import strategy_params
+from sim.control.model import load_robot
+from sim.control.rotation import rpy_to_matrix
+from sim.control.state import RobotState
+from sim.control.strategies import strategy_params
+from sim.runs.run import RunConfig, controller_params, fall_reason, sim_source_digest, simulate, start_height
+from sim.runs.runlog import read_run
 from spinestudy.errors import SpineStudyError
 
 
@@ -68,7 +68,7 @@ def test_digest_changes_with_the_sim_code(monkeypatch: pytest.MonkeyPatch) -> No
     assert config.to_dict()["sim_source_sha256"] == sim_source_digest()
     before = config.digest()
     real = sim_source_digest()
-    monkeypatch.setattr("sim.run.sim_source_digest", lambda: real[:-1] + ("0" if real[-1] != "0" else "1"))
+    monkeypatch.setattr("sim.runs.run.sim_source_digest", lambda: real[:-1] + ("0" if real[-1] != "0" else "1"))
     assert config.digest() != before
 
 

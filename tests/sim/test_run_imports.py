@@ -6,7 +6,7 @@ import sys
 
 RUN_PATH = """
 import json, sys
-import sim.batch, sim.run
+import sim.experiments.batch, sim.runs.run
 print(json.dumps(sorted({name.split(".")[0] for name in sys.modules})))
 """
 

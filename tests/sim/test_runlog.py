@@ -8,10 +8,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sim.energy import joint_power
-from sim.model import ACTUATED, LEGS
-from sim.run import RunSummary
-from sim.runlog import CSV_FLOAT_FORMAT, META_FIELDS, REQUIRED_COLUMNS, RunMeta, read_run, staged_run_dir, write_csv
+from sim.control.model import ACTUATED, LEGS
+from sim.runs.energy import joint_power
+from sim.runs.run import RunSummary
+from sim.runs.runlog import (
+    CSV_FLOAT_FORMAT,
+    META_FIELDS,
+    REQUIRED_COLUMNS,
+    RunMeta,
+    read_run,
+    staged_run_dir,
+    write_csv,
+)
 from spinestudy.errors import SpineStudyError
 
 # the columns and meta.json fields docs/run-log.md promises every run has
@@ -82,8 +90,8 @@ def test_run_meta_is_typed_and_writes_the_file_it_read(run_copy: Path) -> None:
     meta = read_run(run_copy).meta
     assert isinstance(meta, RunMeta) and meta.gait == raw["gait"] and meta.rows == raw["rows"]
     assert meta.to_json() == raw  # the same keys and values: the file format is unchanged
-    old = {k: v for k, v in raw.items() if k not in ("compat", "foot_slip", "search_cost")}  # a log from before them
-    assert RunMeta.from_json(old, "old").compat == "none" and RunMeta.from_json(old, "old").foot_slip is None
+    old = {k: v for k, v in raw.items() if k not in ("arm", "foot_slip", "search_cost")}  # a log from before them
+    assert RunMeta.from_json(old, "old").arm == "none" and RunMeta.from_json(old, "old").foot_slip is None
     with pytest.raises(SpineStudyError, match="field 'rows' has the wrong type"):
         RunMeta.from_json({**raw, "rows": True}, "meta.json")  # JSON true is not a row count
     with pytest.raises(SpineStudyError, match="field 'cot' has the wrong type"):

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from sim.search import SEARCH_FILE, candidate_configs, candidate_toml, load_grid
-from sim.strategies import load_strategy
+from sim.control.strategies import load_strategy
+from sim.experiments.search import SEARCH_FILE, candidate_configs, candidate_toml, load_grid
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 

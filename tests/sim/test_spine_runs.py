@@ -13,14 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.batch import RunOutcome, run_batch
+from sim.control.gait import load_gait
+from sim.control.model import LEGS, SPINE_JOINTS
 from sim.defaults import STRATEGY_NAMES
-from sim.footfall import analyse_footfall
-from sim.footfall_plots import save_footfall_plots
-from sim.gait import load_gait
-from sim.model import LEGS, SPINE_JOINTS
-from sim.run import RunConfig
-from sim.runlog import read_run
+from sim.experiments.batch import RunOutcome, run_batch
+from sim.plots.hildebrand import save_footfall_plots
+from sim.runs.footfall import analyse_footfall
+from sim.runs.run import RunConfig
+from sim.runs.runlog import read_run
 
 COMMANDS = {"walk": (0.3, 0.0), "trot": (0.6, 0.0), "turn": (0.3, -0.5)}
 CASES = [(s, g) for g in COMMANDS for s in STRATEGY_NAMES]

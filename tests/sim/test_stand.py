@@ -6,10 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.model import LEGS, SPINE_JOINTS, load_robot
-from sim.run import RunConfig, RunSummary, controller_params, simulate
-from sim.runlog import read_run
-from sim.stand import parse_stand_gains, stance_forces, standing_posture
+from sim.control.model import LEGS, SPINE_JOINTS, load_robot
+from sim.control.stand import parse_stand_gains, stance_forces, standing_posture
+from sim.runs.run import RunConfig, RunSummary, controller_params, simulate
+from sim.runs.runlog import read_run
 from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.errors import SpineStudyError
 

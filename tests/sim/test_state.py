@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from sim.rotation import rpy_to_matrix
-from sim.state import RobotState
+from sim.control.rotation import rpy_to_matrix
+from sim.control.state import RobotState
 
 
 def test_feet_in_base_undoes_the_base_pose() -> None:

@@ -8,9 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.search import ORIGINAL_STRATEGY_FILE
-from sim.state import RobotState
-from sim.strategies import (
+from sim.control.state import RobotState
+from sim.control.strategies import (
     STRATEGY_FILE,
     STRATEGY_NAMES,
     foot_line_angle,
@@ -18,6 +17,7 @@ from sim.strategies import (
     read_strategy_file,
     strategy_params,
 )
+from sim.experiments.search import ORIGINAL_STRATEGY_FILE
 from spinestudy.errors import SpineStudyError
 
 STATE = RobotState(

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from sim.sweep import cot_figure, crossover_speed, merge_tables, parse_range, transitions_table
+from sim.experiments.sweep import cot_figure, crossover_speed, merge_tables, parse_range, transitions_table
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 
@@ -150,6 +150,6 @@ def test_each_arm_gets_its_own_curves_and_crossovers() -> None:
 
 
 def test_sweep_cli_rejects_an_unknown_arm(tmp_path: Path) -> None:
-    result = CliRunner().invoke(cli, ["sweep", "--gait", "walk", "--compat", "paper", "--out", str(tmp_path / "out")])
-    assert result.exit_code != 0 and "unknown compat arm 'paper'; valid arms: none, original" in result.output
+    result = CliRunner().invoke(cli, ["sweep", "--gait", "walk", "--arm", "paper", "--out", str(tmp_path / "out")])
+    assert result.exit_code != 0 and "unknown arm 'paper'; valid arms: none, original" in result.output
     assert not (tmp_path / "out").exists()

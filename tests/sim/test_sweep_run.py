@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from sim.batch import run_dir_for
-from sim.sweep import COT_COLUMNS, run_sweep, strategies_for, sweep_configs
+from sim.experiments.batch import run_dir_for
+from sim.experiments.sweep import COT_COLUMNS, run_sweep, strategies_for, sweep_configs
 from spinestudy.cli import cli
 
 SPEEDS = "0.3:0.5:0.2"

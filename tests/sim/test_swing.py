@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.swing import SwingParams, bezier, foothold_offset, plan_footholds
+from sim.control.swing import SwingParams, bezier, foothold_offset, plan_footholds
 
 PARAMS = SwingParams(lift_m=(0.03, 0.05), raibert_gain_s=0.101, clip_m=(0.055, 0.015), touchdown_depth_m=0.0)
 START = np.array([0.1, 0.2, 0.0])

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from sim.model import ACTUATED, SPINE_JOINTS, load_robot
-from sim.stand import StandController, load_stand_gains
-from sim.world import DT_SIM, World
+from sim.control.model import ACTUATED, SPINE_JOINTS, load_robot
+from sim.control.stand import StandController, load_stand_gains
+from sim.physics.world import DT_SIM, World
 from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.errors import SpineStudyError
 

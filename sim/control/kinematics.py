@@ -1,6 +1,6 @@
 """Leg kinematics from the robot model: FK through the spine, foot Jacobians, analytic IK.
 
-Every offset is read from `sim.model` (nothing is typed in twice). Each leg's
+Every offset is read from `sim.control.model` (nothing is typed in twice). Each leg's
 chain runs base -> spine pitch -> spine yaw -> hip mount -> roll -> pitch -> knee
 -> foot, so the hip frames move with the spine. A leg's "hip frame" is the roll
 joint's frame at zero roll; IK works in it.
@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.jit import kernel, matmul3_into
-from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, Leg, Link, RobotModel
-from sim.rotation import hat
+from sim.control.jit import kernel, matmul3_into
+from sim.control.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, Leg, Link, RobotModel
+from sim.control.rotation import hat
 from spinestudy.errors import SpineStudyError
 
 _TOL = 1e-9

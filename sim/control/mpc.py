@@ -19,7 +19,7 @@ import daqp
 import numpy as np
 from pydantic import Field
 
-from sim.jit import cross3_kernel, hat_kernel, kernel, matmul3, matvec3
+from sim.control.jit import cross3_kernel, hat_kernel, kernel, matmul3, matvec3
 from spinestudy.config import ConfigModel, Float, Int, NonNegative, Positive
 from spinestudy.constants import GRAVITY_MPS2
 

@@ -8,14 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.compat import ORIGINAL_HEAD_COM_M, biases, physics_model
-from sim.kinematics import composite_body
-from sim.model import load_robot
-from sim.run import RunConfig
-from sim.stability import judge, path_error
-from sim.state import RobotState
-from sim.strategies import load_strategy
-from sim.world import World
+from sim.control.kinematics import composite_body
+from sim.control.model import load_robot
+from sim.control.state import RobotState
+from sim.control.strategies import load_strategy
+from sim.physics.world import World
+from sim.runs.arms import ORIGINAL_HEAD_COM_M, get_arm, physics_model
+from sim.runs.run import RunConfig
+from sim.runs.stability import judge, path_error
 from spinestudy.errors import SpineStudyError
 
 MODEL = load_robot()
@@ -52,7 +52,11 @@ def test_foot_pitch_target_mean_offset_or_the_originals_largest_x() -> None:
     neutral = np.array([[0.114, 0.134, -0.2], [0.114, -0.134, -0.2], [-0.174, 0.134, -0.2], [-0.174, -0.134, -0.2]])
     feet = neutral + np.array([[0.03, 0, 0], [-0.01, 0, 0], [0.02, 0, 0], [-0.04, 0, 0]])
     ours = load_strategy("foot", "walk").command(0.0, _state(feet), feet, neutral).target
-    original = load_strategy("foot", "walk", compat="original").command(0.0, _state(feet), feet, neutral).target
+    original = (
+        load_strategy("foot", "walk", options=get_arm("original").strategy)
+        .command(0.0, _state(feet), feet, neutral)
+        .target
+    )
     # walk gains 1 rad/m: ours the mean offset from neutral, the original max(x_L, x_R) in the chassis frame
     assert (ours[0], ours[2]) == (pytest.approx(0.01), pytest.approx(-0.01))
     assert (original[0], original[2]) == (pytest.approx(0.144), pytest.approx(-0.154))
@@ -62,12 +66,12 @@ def test_foot_pitch_target_mean_offset_or_the_originals_largest_x() -> None:
 def test_the_original_arm_runs_the_codes_trot_timing() -> None:
     assert RunConfig.create(gait="trot", cmd_vx=0.6).timing == "original-code"
     assert RunConfig.create(gait="trot", cmd_vx=0.6, timing="paper-table").params["gait"]["swing_s"] == 0.1
-    forced = RunConfig.create(gait="trot", cmd_vx=0.6, timing="paper-table", compat="original")
+    forced = RunConfig.create(gait="trot", cmd_vx=0.6, timing="paper-table", arm="original")
     assert forced.timing == "original-code" and forced.params["gait"]["swing_ratio"] == 0.52
-    assert RunConfig.create(gait="walk", cmd_vx=0.3, compat="original").timing is None
-    assert biases("original").cot_from_start and not biases("none").cot_from_start
-    with pytest.raises(SpineStudyError, match="unknown compat arm 'paper'; valid arms: none, original"):
-        RunConfig.create(gait="walk", compat="paper")
+    assert RunConfig.create(gait="walk", cmd_vx=0.3, arm="original").timing is None
+    assert get_arm("original").cot_from_start and not get_arm("none").cot_from_start
+    with pytest.raises(SpineStudyError, match="unknown arm 'paper'; valid arms: none, original"):
+        RunConfig.create(gait="walk", arm="paper")
     with pytest.raises(SpineStudyError, match="gait 'walk' has a single timing"):
         RunConfig.create(gait="walk", timing="paper-table")
 
@@ -115,7 +119,7 @@ def test_the_study_file_can_film_the_original_arm() -> None:
     from spinestudy.study import load_study
 
     study = load_study(Path("data/study.toml"))
-    assert study.study.compat == "none" and {c.compat for c in run_configs(study).values()} == {"none"}
-    original = run_configs(study.with_study(compat="original"))
-    assert {c.compat for c in original.values()} == {"original"}
+    assert study.study.arm == "none" and {c.arm for c in run_configs(study).values()} == {"none"}
+    original = run_configs(study.with_study(arm="original"))
+    assert {c.arm for c in original.values()} == {"original"}
     assert original[("trot", "fixed")].timing == "original-code"

@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from sim.jit import kernel
-from sim.rotation import log_so3_kernel
+from sim.control.jit import kernel
+from sim.control.rotation import log_so3_kernel
 
 
 def ramp(current: float, target: float, rate: float, dt: float) -> float:

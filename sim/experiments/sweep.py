@@ -1,14 +1,14 @@
 """Cost-of-transport sweeps: every strategy over a grid of speed commands, and the walk-trot crossover.
 
-`spinestudy sweep --gait walk|trot|turn ...` simulates the grid through `sim.batch`
+`spinestudy sweep --gait walk|trot|turn ...` simulates the grid through `sim.experiments.batch`
 (Dask, cached by run digest) and writes into `--out`:
   cot.csv          one row per run (rows of earlier sweeps into the same directory are kept,
-                   so a walk sweep and a trot sweep, or the two compat arms, end up in one table)
+                   so a walk sweep and a trot sweep, or the two arm arms, end up in one table)
   cot.png          CoT against speed per strategy, walk solid, trot dashed, crossovers marked;
-                   CoT against yaw rate for turning; one row of panels per compat arm
+                   CoT against yaw rate for turning; one row of panels per arm arm
   cot_legs.png     the same for the legs-only CoT
   transitions.csv  per arm and strategy: the walk-trot crossover speed and the stable ranges
-A run that is unstable (sim/stability.py) counts as a failure: it stays in cot.csv with its
+A run that is unstable (sim/runs/stability.py) counts as a failure: it stays in cot.csv with its
 `unstable_reason` and is left out of the curves, crossovers and stable ranges.
 Schemas: docs/sweeps.md.
 """
@@ -24,9 +24,9 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from sim.batch import BatchReport, check_output_dir, check_workers, run_batch
 from sim.defaults import DEFAULT_ARM, STRATEGY_NAMES
-from sim.run import RunConfig
+from sim.experiments.batch import BatchReport, check_output_dir, check_workers, run_batch
+from sim.runs.run import RunConfig
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 
@@ -82,7 +82,7 @@ def sweep_configs(
     vx: Collection[float],
     wz: Collection[float],
     duration: float,
-    compat: str = DEFAULT_ARM,
+    arm: str = DEFAULT_ARM,
     timing: str | None = None,
 ) -> list[RunConfig]:
     """One RunConfig per strategy and command, with each strategy's packaged parameters."""
@@ -90,7 +90,7 @@ def sweep_configs(
         raise SpineStudyError(f"unknown sweep gait {gait!r}; valid gaits: {', '.join(SWEEP_GAITS)}")
     return [
         RunConfig.create(
-            gait=gait, strategy=s, cmd_vx=float(v), cmd_wz=float(w), duration=duration, compat=compat, timing=timing
+            gait=gait, strategy=s, cmd_vx=float(v), cmd_wz=float(w), duration=duration, arm=arm, timing=timing
         )
         for s in strategies
         for v in vx
@@ -105,7 +105,7 @@ def cot_table(report: BatchReport) -> pd.DataFrame:
         meta = o.meta
         rows.append(
             {
-                "arm": o.config.compat,
+                "arm": o.config.arm,
                 "gait": o.config.gait,
                 "timing": o.config.timing or "",
                 "strategy": o.config.strategy,
@@ -288,7 +288,7 @@ def run_sweep(
     duration: float = 10.0,
     scheduler: str | None = None,
     workers: int | None = None,
-    compat: str = DEFAULT_ARM,
+    arm: str = DEFAULT_ARM,
     timing: str | None = None,
 ) -> BatchReport:
     """Validate everything, simulate what is not cached, then write the outputs."""
@@ -297,7 +297,7 @@ def run_sweep(
     default_vx, default_wz = DEFAULT_GRIDS[gait]
     configs = sweep_configs(
         gait, strategies_for(strategy), parse_range(vx or default_vx, "--vx"), parse_range(wz or default_wz, "--wz"),
-        duration, compat, timing,
+        duration, arm, timing,
     )  # fmt: skip
     out = Path(out)
     check_workers(workers)

@@ -4,7 +4,7 @@
 searches the family's parameters (the front pitch and yaw joints; the rear ones follow by the
 family's mirror rules) at the gait's filmed command. `--method optuna` samples the paper's ranges
 continuously with Optuna's TPE; `--method grid` walks the paper's grid. Both go through
-`sim.optimiser`: trials on Dask, the study in an Optuna storage (resumable), runs cached by digest.
+`sim.experiments.optimiser`: trials on Dask, the study in an Optuna storage (resumable), runs cached by digest.
 This module holds the grids, the search space, the seeds and the scoring. Docs: docs/search.md.
 """
 
@@ -17,25 +17,18 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-import pandas as pd
 from pydantic import Field, model_validator
 
-from sim.cost import CostTerms, CostWeights, cost_terms
+from sim.control.strategies import JOINT_KEYS, STRATEGIES, parse_gait_params, strategy_params
 from sim.defaults import SEARCH_DURATION_S
-from sim.locomotion import build_locomotion
-from sim.model import LEGS, load_robot
-from sim.rotation import rpy_to_matrix
-from sim.run import RunConfig, simulate
-from sim.runlog import read_run
-from sim.state import RobotState
-from sim.strategies import JOINT_KEYS, STRATEGIES, build_strategy, parse_gait_params, strategy_params
+from sim.runs.run import RunConfig, simulate, spine_replay
+from sim.runs.runlog import read_run
+from sim.runs.search_cost import SEARCH_FILE, CostTerms, CostWeights, WeightsTable, cost_terms, replay_spine_targets
 from spinestudy.config import ConfigModel, Float, Str, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
-SEARCH_FILE = Path(__file__).parent / "config" / "search.toml"
-ORIGINAL_STRATEGY_FILE = Path(__file__).parent / "config" / "original-strategies.toml"
-FAMILY_OF = {"stiffness": "stiffness", "foot": "foot", "time-opt": "time", "time-real": "time"}
+ORIGINAL_STRATEGY_FILE = Path(__file__).parents[1] / "config" / "original-strategies.toml"
 UNSTABLE_COST = 1000.0  # what an unstable trial reports to the sampler: worse than any run that counts
 SEARCH_GAITS = ("walk", "trot", "turn")
 # the study's filmed commands (the original study's): the search tunes each gait where it is shown
@@ -101,7 +94,7 @@ class GridSection(ConfigModel):
     pitch: dict[Str, Values]  # field -> values tried for the front pitch joint
     yaw: dict[Str, Values]
     rear: RearRules = RearRules()
-    weights: dict[Str, Float]  # W1..W11 by CostTerms name
+    weights: WeightsTable
 
     @model_validator(mode="after")
     def _fields_of_the_strategy(self) -> GridSection:
@@ -115,9 +108,6 @@ class GridSection(ConfigModel):
             unknown = sorted(set(getattr(self.rear, joint)) - set(names))
             if unknown:
                 raise ValueError(f"rear.{joint} names {', '.join(unknown)}, not one of {', '.join(names)}")
-        weight_names = [f.name for f in fields(CostWeights)]
-        if sorted(self.weights) != sorted(weight_names):
-            raise ValueError(f"weights must give exactly {', '.join(weight_names)}")
         return self
 
 
@@ -137,23 +127,23 @@ def load_grid(family: str, path: Path | None = None) -> SearchGrid:
         family, section.strategy,
         {name: list(values) for name, values in section.pitch.items()},
         {name: list(values) for name, values in section.yaw.items()},
-        rules, CostWeights(**section.weights),
+        rules, section.weights.weights(),
     )  # fmt: skip
     parse_gait_params(section.strategy, grid.candidates()[0], where)  # the mirrored values must be valid too
     return grid
 
 
 def candidate_configs(
-    grid: SearchGrid, gait: str, compat: str = "none", duration: float = SEARCH_DURATION_S
+    grid: SearchGrid, gait: str, arm: str = "none", duration: float = SEARCH_DURATION_S
 ) -> list[RunConfig]:
-    return [search_config(grid, gait, table, compat, duration) for table in grid.candidates()]
+    return [search_config(grid, gait, table, arm, duration) for table in grid.candidates()]
 
 
 def search_config(
     grid: SearchGrid,
     gait: str,
     table: dict[str, dict[str, float]],
-    compat: str = "none",
+    arm: str = "none",
     duration: float = SEARCH_DURATION_S,
 ) -> RunConfig:
     """The run that scores one parameter table: the gait's filmed command, `duration` seconds from standing."""
@@ -161,7 +151,7 @@ def search_config(
         raise SpineStudyError(f"unknown search gait {gait!r}; valid gaits: {', '.join(SEARCH_GAITS)}")
     vx, wz = SEARCH_COMMANDS[gait]
     return RunConfig.create(
-        gait=gait, strategy=grid.strategy, cmd_vx=vx, cmd_wz=wz, duration=duration, strategy_params=table, compat=compat
+        gait=gait, strategy=grid.strategy, cmd_vx=vx, cmd_wz=wz, duration=duration, strategy_params=table, arm=arm
     )
 
 
@@ -241,54 +231,17 @@ def seed_tables(grid: SearchGrid, gait: str) -> list[tuple[str, dict[str, dict[s
     return seeds
 
 
-def replay_spine_targets(log: pd.DataFrame, config: RunConfig) -> np.ndarray:
-    """θ_d (n, 4) the strategy commanded at each logged step, recomputed from the logged state.
-
-    The run log does not record spine targets, but every strategy is a pure function of
-    the phase and the feet, so replaying it on the logged rows gives them exactly.
-    """
-    strategy = build_strategy(config.strategy, config.strategy_params, config.compat)
-    model = load_robot()
-    neutral = build_locomotion(model, config.gait, config.cmd_vx, config.cmd_wz, strategy, config.params).neutral_feet
-    targets = np.zeros((len(log), 4))
-    foot_cols = [f"foot_{leg}_{a}" for leg in LEGS for a in "xyz"]
-    base = log[["base_x", "base_y", "base_z"]].to_numpy(float)
-    feet_world = log[foot_cols].to_numpy(float).reshape(len(log), 4, 3)
-    rpy = log[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float)
-    for i in range(len(log)):
-        R = rpy_to_matrix(*rpy[i])
-        state = RobotState(
-            t=float(log["t"].iat[i]),
-            base_pos=base[i],
-            base_rot=R,
-            base_vel=np.zeros(3),
-            base_omega=np.zeros(3),
-            q=np.zeros(16),
-            dq=np.zeros(16),
-            contacts=np.zeros(4, bool),
-            grf=np.zeros((4, 3)),
-            foot_pos=feet_world[i],
-        )
-        targets[i] = strategy.command(float(log["phase"].iat[i]), state, state.feet_in_base(), neutral).target
-    return targets
-
-
 def score_run(run_dir: Path, config: RunConfig, weights: CostWeights) -> dict[str, Any]:
     """The paper's cost of a finished run and its terms; an unstable run has no cost, only its reason."""
     run = read_run(run_dir)
     if not run.meta.stable:
         return {"cost": None, "unstable_reason": run.meta.unstable_reason, "unstable_detail": run.meta.unstable_detail}
-    terms = cost_terms(run.timeseries, replay_spine_targets(run.timeseries, config))
+    terms = cost_terms(run.timeseries, replay_spine_targets(run.timeseries, *spine_replay(config)))
     return {
         "cost": terms.weighted(weights),
         "unstable_reason": None,
         **{f.name: getattr(terms, f.name) for f in fields(CostTerms)},
     }
-
-
-def run_cost(log: pd.DataFrame, config: RunConfig, weights: CostWeights) -> float:
-    """The paper's cost of one run's log."""
-    return cost_terms(log, replay_spine_targets(log, config)).weighted(weights)
 
 
 def evaluate(config: RunConfig, run_dir: Path, weights: CostWeights) -> dict[str, Any]:
@@ -299,12 +252,6 @@ def evaluate(config: RunConfig, run_dir: Path, weights: CostWeights) -> dict[str
         return score_run(run_dir, config, weights)
     except Exception as err:  # a trial must not take the search down
         return {"cost": None, "unstable_reason": "failed", "unstable_detail": f"{type(err).__name__}: {err}"}
-
-
-def family_weights(strategy: str) -> CostWeights | None:
-    """The cost weights of a strategy's search family; None for a strategy no search tunes (fixed)."""
-    family = FAMILY_OF.get(strategy)
-    return None if family is None else load_grid(family).weights
 
 
 def candidate_toml(strategy: str, gait: str, params: dict[str, dict[str, float]], note: str) -> str:

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sim.jit import kernel
+from sim.control.jit import kernel
 from spinestudy.config import ConfigModel, NonNegative
 
 

@@ -1,6 +1,6 @@
 """The walking, trotting and turning controller: phase clock, swing legs, MPC stance forces.
 
-The controller is made of parts (sim/locomotion_parts.py), each with reset and update, run in
+The controller is made of parts (sim/control/locomotion_parts.py), each with reset and update, run in
 this order each control step (200 Hz): ramp the commands, advance the phase clock, plan
 each swing foot's Bezier arc to its Raibert foothold and track it with joint PD
 on the inverse kinematics, solve the RF-MPC for the stance forces and map them
@@ -17,19 +17,19 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from sim.gait import GaitSpec, gait_table, parse_gait
-from sim.kinematics import Kinematics, composite_body, spine_inertia_shares, stance_torques_kernel
-from sim.locomotion_parts import SPINE, CommandRamp, GaitClock, SpineControl, StanceForces, SwingLegs
-from sim.model import SPINE_JOINTS, RobotModel
-from sim.mpc import MpcParams, RigidBody
-from sim.state import RobotState
-from sim.strategies import Strategy
-from sim.swing import SwingParams
+from sim.control.gait import GaitSpec, gait_table, parse_gait
+from sim.control.kinematics import Kinematics, composite_body, spine_inertia_shares, stance_torques_kernel
+from sim.control.locomotion_parts import SPINE, CommandRamp, GaitClock, SpineControl, StanceForces, SwingLegs
+from sim.control.model import SPINE_JOINTS, RobotModel
+from sim.control.mpc import MpcParams, RigidBody
+from sim.control.state import RobotState
+from sim.control.strategies import Strategy
+from sim.control.swing import SwingParams
 from spinestudy.config import ConfigModel, Float, NonNegative, Positive, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_validated
 
-LOCOMOTION_FILE = Path(__file__).parent / "config" / "locomotion.toml"
+LOCOMOTION_FILE = Path(__file__).parents[1] / "config" / "locomotion.toml"
 
 
 class SwingGains(ConfigModel):
@@ -93,8 +93,8 @@ def build_locomotion(
 
 
 class LocomotionController:
-    """Implements sim.control.Controller for walk, trot and turn, as a composition of parts
-    (sim.locomotion_parts): commands, gait clock, swing legs, stance MPC and spine, each with reset/update."""
+    """Implements sim.control.controller.Controller for walk, trot and turn, as a composition of parts
+    (sim.control.locomotion_parts): commands, gait clock, swing legs, stance MPC and spine, each with reset/update."""
 
     def __init__(
         self,

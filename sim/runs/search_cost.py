@@ -10,14 +10,24 @@ original code differ, docs/search.md says which one we follow and why.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from sim.footfall import debounce
-from sim.model import LEGS, SPINE_JOINTS
-from sim.rotation import log_so3_rows_kernel
-from sim.stability import commanded_path as stability_commanded_path
+from sim.control.model import LEGS, SPINE_JOINTS
+from sim.control.rotation import log_so3_rows_kernel, rpy_to_matrix
+from sim.control.state import RobotState
+from sim.control.strategies import Strategy
+from sim.runs.footfall import debounce
+from sim.runs.stability import commanded_path as stability_commanded_path
+from spinestudy.config import ConfigModel, Float, parse_config
+from spinestudy.errors import SpineStudyError
+from spinestudy.tomlfile import read_toml
+
+SEARCH_FILE = Path(__file__).parents[1] / "config" / "search.toml"
+# the search family that tunes each strategy; the fixed spine has none
+FAMILY_OF = {"stiffness": "stiffness", "foot": "foot", "time-opt": "time", "time-real": "time"}
 
 PEAK_FORCE_SKIP_S = 1.0  # the first second (settling onto the feet) does not count for the peak force
 
@@ -57,6 +67,64 @@ class CostWeights:
     spine_err: float
     spine_range: float
     spine_power: float
+
+
+class WeightsTable(ConfigModel):
+    """A family's [family.weights] table of search.toml: W1..W11 by CostTerms name, every one given."""
+
+    pos_err: Float
+    rot_err: Float
+    vel_err: Float
+    omega_err: Float
+    touchdown_std: Float
+    liftoff_std: Float
+    mean_force: Float
+    peak_force: Float
+    spine_err: Float
+    spine_range: Float
+    spine_power: Float
+
+    def weights(self) -> CostWeights:
+        return CostWeights(**self.model_dump())
+
+
+def family_weights(strategy: str, path: Path = SEARCH_FILE) -> CostWeights | None:
+    """The cost weights of a strategy's search family; None for a strategy no search tunes (fixed)."""
+    family = FAMILY_OF.get(strategy)
+    if family is None:
+        return None
+    raw = read_toml(path, "grid file")
+    if family not in raw or "weights" not in raw[family]:
+        raise SpineStudyError(f"grid file {path} has no [{family}.weights] table")
+    return parse_config(raw[family]["weights"], WeightsTable, f"{path}: [{family}.weights]").weights()
+
+
+def replay_spine_targets(log: pd.DataFrame, strategy: Strategy, neutral_feet: np.ndarray) -> np.ndarray:
+    """θ_d (n, 4) the strategy commanded at each logged step, recomputed from the logged state.
+
+    The run log does not record spine targets, but every strategy is a pure function of
+    the phase and the feet, so replaying it on the logged rows gives them exactly.
+    """
+    targets = np.zeros((len(log), 4))
+    foot_cols = [f"foot_{leg}_{a}" for leg in LEGS for a in "xyz"]
+    base = log[["base_x", "base_y", "base_z"]].to_numpy(float)
+    feet_world = log[foot_cols].to_numpy(float).reshape(len(log), 4, 3)
+    rpy = log[["base_roll", "base_pitch", "base_yaw"]].to_numpy(float)
+    for i in range(len(log)):
+        state = RobotState(
+            t=float(log["t"].iat[i]),
+            base_pos=base[i],
+            base_rot=rpy_to_matrix(*rpy[i]),
+            base_vel=np.zeros(3),
+            base_omega=np.zeros(3),
+            q=np.zeros(16),
+            dq=np.zeros(16),
+            contacts=np.zeros(4, bool),
+            grf=np.zeros((4, 3)),
+            foot_pos=feet_world[i],
+        )
+        targets[i] = strategy.command(float(log["phase"].iat[i]), state, state.feet_in_base(), neutral_feet).target
+    return targets
 
 
 def _mean_abs(vectors: np.ndarray) -> float:

@@ -1,6 +1,6 @@
 """Comparison arms: the simulation as corrected (`none`), or with the original study's known biases put back.
 
-`--compat original` (simulate, sweep, search, and the study file's `compat`) reproduces four
+`--arm original` (simulate, sweep, search, and the study file's `arm`) reproduces four
 things the original code did that this project fixes, so that each fix's effect on the cost of
 transport can be told apart from plain reproduction error (docs/control.md, "The original arm"):
 
@@ -18,41 +18,46 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sim.model import RobotModel
+from sim.control.model import RobotModel
+from sim.control.strategies import StrategyOptions
 from spinestudy.errors import SpineStudyError
 
-COMPAT_ARMS = ("none", "original")
+ARMS = ("none", "original")
 ORIGINAL_HEAD_COM_M = (0.023956, -0.002, 32.368)  # the original URDF's head inertial origin
 ORIGINAL_TIMING = "original-code"
 
 
 @dataclass(frozen=True)
-class Biases:
+class Arm:
+    """What one arm changes: each field is one of the original's biases, off in `none`."""
+
     head_com_slip: bool
     cot_from_start: bool
-    foot_pitch_from_max_x: bool
+    strategy: StrategyOptions
     timing: str | None  # the gait timing preset the arm imposes where a gait offers it
 
 
 _ARMS = {
-    "none": Biases(head_com_slip=False, cot_from_start=False, foot_pitch_from_max_x=False, timing=None),
-    "original": Biases(head_com_slip=True, cot_from_start=True, foot_pitch_from_max_x=True, timing=ORIGINAL_TIMING),
+    "none": Arm(head_com_slip=False, cot_from_start=False, strategy=StrategyOptions(), timing=None),
+    "original": Arm(
+        head_com_slip=True,
+        cot_from_start=True,
+        strategy=StrategyOptions(foot_pitch_from_max_x=True),
+        timing=ORIGINAL_TIMING,
+    ),
 }
 
 
-def check_arm(arm: str) -> None:
-    if arm not in _ARMS:
-        raise SpineStudyError(f"unknown compat arm {arm!r}; valid arms: {', '.join(COMPAT_ARMS)}")
+def get_arm(name: str) -> Arm:
+    """The named arm; an unknown name is refused with the valid ones."""
+    if name not in _ARMS:
+        raise SpineStudyError(f"unknown arm {name!r}; valid arms: {', '.join(ARMS)}")
+    return _ARMS[name]
 
 
-def biases(arm: str) -> Biases:
-    check_arm(arm)
-    return _ARMS[arm]
-
-
-def physics_model(model: RobotModel, arm: str) -> RobotModel:
+def physics_model(model: RobotModel, name: str) -> RobotModel:
     """The robot DART simulates in this arm; the controller always plans with `model` itself."""
-    if not biases(arm).head_com_slip:
+    if not get_arm(name).head_com_slip:
         return model
     head = model.links["head"]
     return model.with_link(replace(head, com=np.array(ORIGINAL_HEAD_COM_M)))

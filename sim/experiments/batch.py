@@ -20,8 +20,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from sim.run import RunConfig, simulate
-from sim.runlog import RunMeta, read_meta
+from sim.runs.run import RunConfig, simulate
+from sim.runs.runlog import RunMeta, read_meta
 from spinestudy.errors import SpineStudyError
 
 log = logging.getLogger(__name__)

@@ -15,13 +15,13 @@ from typing import Annotated, Any, NamedTuple, TypeVar
 import numpy as np
 from pydantic import Field, model_validator
 
-from sim.jit import kernel
+from sim.control.jit import kernel
 from spinestudy.config import ConfigModel, Float, Positive, Str, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml, read_validated
 
 LEGS = ("fl", "fr", "rl", "rr")
-GAITS_FILE = Path(__file__).with_name("config") / "gaits.toml"
+GAITS_FILE = Path(__file__).parents[1] / "config" / "gaits.toml"
 _PRESET_KEYS = {"preset", "presets"}
 _T = TypeVar("_T")
 _NOT_RUN_PARAMS = ("command",)  # a run records its own command as cmd_vx, cmd_wz

@@ -57,5 +57,5 @@ def cross3_kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @kernel
 def hat_kernel(w: np.ndarray) -> np.ndarray:
-    """sim.rotation.hat inside a kernel: hat(w) @ v == cross(w, v)."""
+    """sim.control.rotation.hat inside a kernel: hat(w) @ v == cross(w, v)."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])

@@ -1,7 +1,7 @@
 """The snapshot of the simulated robot that a controller sees each control step.
 
-World frame unless a name says otherwise; arrays of 16 follow `sim.model.ACTUATED`,
-arrays of 4 follow `sim.model.LEGS`. Built by `sim.world`, so controllers never
+World frame unless a name says otherwise; arrays of 16 follow `sim.control.model.ACTUATED`,
+arrays of 4 follow `sim.control.model.LEGS`. Built by `sim.physics.world`, so controllers never
 touch the simulator.
 """
 

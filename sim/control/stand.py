@@ -19,15 +19,15 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from sim.model import ACTUATED, LEGS, RobotModel
-from sim.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
-from sim.state import RobotState
+from sim.control.model import ACTUATED, LEGS, RobotModel
+from sim.control.rotation import hat, log_so3, matrix_to_rpy, rpy_to_matrix
+from sim.control.state import RobotState
 from spinestudy.config import ConfigModel, Float, NonNegative, parse_config
 from spinestudy.constants import GRAVITY_MPS2
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_validated
 
-STAND_FILE = Path(__file__).parent / "config" / "stand.toml"
+STAND_FILE = Path(__file__).parents[1] / "config" / "stand.toml"
 GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY_MPS2])
 HEIGHT_RATE_M_S = 0.1  # how fast the base height target moves from landing to height_m
 _IK_TOLERANCE_M = 1e-9

@@ -7,7 +7,7 @@ are integrated per physics step (torque held over the step times the velocity af
 it), not from the 5 ms log. A fall (base below 0.10 m, roll or pitch beyond 60°, or
 anything but a foot touching the ground) stops the run cleanly; the log up to the
 fall is kept (the `limp` gait, the controller switched off, goes on after its fall so that the
-robot is filmed lying still). `sim.stability` decides whether the run counts (`stable`,
+robot is filmed lying still). `sim.runs.stability` decides whether the run counts (`stable`,
 `unstable_reason`). Output is staged and renamed into place, so a failed or
 interrupted run leaves no half-written directory.
 """
@@ -28,23 +28,24 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from sim.compat import biases, check_arm, physics_model
-from sim.control import Controller, LimpController
+from sim.control.controller import Controller, LimpController
+from sim.control.gait import gait_presets, load_gaits
+from sim.control.locomotion import build_locomotion
+from sim.control.locomotion import run_params as locomotion_run_params
+from sim.control.model import ACTUATED, LEGS, ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
+from sim.control.rotation import matrix_to_rpy
+from sim.control.stand import StandController, parse_stand_gains, read_stand_file
+from sim.control.state import RobotState
+from sim.control.strategies import Strategy, build_strategy
+from sim.control.strategies import strategy_params as packaged_strategy_params
 from sim.defaults import STRATEGY_NAMES
-from sim.energy import cost_of_transport, joint_power, limit_shares, split_power
-from sim.footfall import slip_shares
-from sim.gait import gait_presets, load_gaits
-from sim.locomotion import build_locomotion
-from sim.locomotion import run_params as locomotion_run_params
-from sim.model import ACTUATED, LEGS, ROBOT_FILE, SPINE_JOINTS, RobotModel, load_robot
-from sim.rotation import matrix_to_rpy
-from sim.runlog import BASE_COLUMNS, POWER_COLUMNS, REQUIRED_COLUMNS, RunMeta, staged_run_dir, write_run
-from sim.stability import judge, path_error
-from sim.stand import StandController, parse_stand_gains, read_stand_file
-from sim.state import RobotState
-from sim.strategies import build_strategy
-from sim.strategies import strategy_params as packaged_strategy_params
-from sim.world import DT_SIM, FRICTION, World
+from sim.physics.world import DT_SIM, FRICTION, World
+from sim.runs.arms import get_arm, physics_model
+from sim.runs.energy import cost_of_transport, joint_power, limit_shares, split_power
+from sim.runs.footfall import slip_shares
+from sim.runs.runlog import BASE_COLUMNS, POWER_COLUMNS, REQUIRED_COLUMNS, RunMeta, staged_run_dir, write_run
+from sim.runs.search_cost import cost_terms, family_weights, replay_spine_targets
+from sim.runs.stability import judge, path_error
 from spinestudy import __version__
 from spinestudy.errors import SpineStudyError
 from spinestudy.sourcehash import imported_sources, source_digest
@@ -89,12 +90,12 @@ def controller_params(gait: str, timing: str | None = None) -> dict[str, Any]:
     return locomotion_run_params(gait, timing)
 
 
-def resolve_timing(gait: str, timing: str | None, compat: str) -> str | None:
+def resolve_timing(gait: str, timing: str | None, arm: str) -> str | None:
     """The timing preset a run uses: the one asked for, else the arm's, else the gait's default; None for a
     gait with a single timing. An arm's preset wins: the original arm is the original code's timing."""
     check_gait(gait)
     presets = () if gait in PASSIVE_GAITS else gait_presets(gait)
-    arm_timing = biases(compat).timing
+    arm_timing = get_arm(arm).timing
     if not presets:
         if timing is not None:
             raise SpineStudyError(
@@ -119,7 +120,7 @@ class RunConfig:
     seed: int = 0  # recorded for repeat runs; the simulation itself is deterministic
     strategy_params: dict[str, Any] = field(default_factory=dict)  # raw strategy tables (empty for stand)
     params: dict[str, Any] = field(default_factory=dict)  # raw controller tables (see controller_params)
-    compat: str = "none"  # comparison arm, sim.compat: "none" or "original"
+    arm: str = "none"  # comparison arm, sim.runs.arms: "none" or "original"
     timing: str | None = None  # the gait's timing preset (gaits.toml), None for a gait with one timing
 
     @classmethod
@@ -133,23 +134,23 @@ class RunConfig:
         seed: int = 0,
         strategy_params: dict[str, Any] | None = None,
         params: dict[str, Any] | None = None,
-        compat: str = "none",
+        arm: str = "none",
         timing: str | None = None,
     ) -> RunConfig:
         """A validated config; parameters not given are read from the packaged TOML files."""
-        config = cls(gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed), compat=compat)
+        config = cls(gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed), arm=arm)
         config.validate()
-        timing = resolve_timing(gait, timing, compat)
+        timing = resolve_timing(gait, timing, arm)
         if strategy_params is None:
             strategy_params = {} if gait in PASSIVE_GAITS else packaged_strategy_params(strategy, gait)
         return cls(
             gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed),
-            dict(strategy_params), dict(controller_params(gait, timing) if params is None else params), compat, timing,
+            dict(strategy_params), dict(controller_params(gait, timing) if params is None else params), arm, timing,
         )  # fmt: skip
 
     def validate(self) -> None:
         check_gait(self.gait)
-        check_arm(self.compat)
+        get_arm(self.arm)
         if self.strategy not in STRATEGY_NAMES:
             raise SpineStudyError(f"unknown strategy {self.strategy!r}; valid strategies: {', '.join(STRATEGY_NAMES)}")
         for name in ("cmd_vx", "cmd_wz", "duration"):
@@ -190,7 +191,7 @@ def build_controller(config: RunConfig, model: RobotModel) -> Controller:
     if config.gait == STAND_GAIT:
         locked = SPINE_JOINTS if config.strategy == "fixed" else ()
         return StandController(model, parse_stand_gains(config.params, "stand parameters"), locked)
-    strategy = build_strategy(config.strategy, config.strategy_params, config.compat)
+    strategy = run_strategy(config)
     return build_locomotion(model, config.gait, config.cmd_vx, config.cmd_wz, strategy, config.params)
 
 
@@ -233,7 +234,7 @@ class _Steps:
 def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_cost: bool = False) -> RunSummary:
     """Run one simulation and write its run directory atomically.
 
-    With `search_cost`, meta.json also records the paper's search cost of the run (sim.search; it takes
+    With `search_cost`, meta.json also records the paper's search cost of the run (sim.experiments.search; it takes
     a fraction of a second, so sweeps leave it out).
     """
     config.validate()
@@ -241,7 +242,7 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
         model = load_robot()
         controller = build_controller(config, model)
         world = World(
-            physics_model(model, config.compat), [0.0, 0.0, start_height(model)], model.standing_pose(),
+            physics_model(model, config.arm), [0.0, 0.0, start_height(model)], model.standing_pose(),
             locked_joints=controller.locked_joints,
         )  # fmt: skip
         calls = round(config.duration / DT_CONTROL)
@@ -286,7 +287,7 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
         meta = RunMeta(
             gait=config.gait,
             strategy=config.strategy,
-            compat=config.compat,
+            arm=config.arm,
             timing=config.timing,
             cmd_vx=config.cmd_vx,
             cmd_wz=config.cmd_wz,
@@ -322,12 +323,25 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
     )
 
 
+def run_strategy(config: RunConfig) -> Strategy:
+    """A run's spine strategy, built from its stored tables in its arm."""
+    return build_strategy(config.strategy, config.strategy_params, get_arm(config.arm).strategy)
+
+
+def spine_replay(config: RunConfig) -> tuple[Strategy, np.ndarray]:
+    """A fresh strategy of a locomotion run and its controller's neutral footholds: what replaying the run's
+    spine targets from its log needs (`replay_spine_targets`)."""
+    strategy = run_strategy(config)
+    controller = build_locomotion(load_robot(), config.gait, config.cmd_vx, config.cmd_wz, strategy, config.params)
+    return strategy, controller.neutral_feet
+
+
 def _search_cost(config: RunConfig, table: pd.DataFrame) -> float | None:
     """The paper's search cost of a run with its strategy family's weights; None for the fixed spine or stand."""
-    from sim.search import family_weights, run_cost  # sim.search builds on this module
-
     weights = None if config.gait in PASSIVE_GAITS else family_weights(config.strategy)
-    return None if weights is None else run_cost(table, config, weights)
+    if weights is None:
+        return None
+    return cost_terms(table, replay_spine_targets(table, *spine_replay(config))).weighted(weights)
 
 
 def _fill_row(
@@ -376,7 +390,7 @@ def _summarise(
 ) -> dict[str, Any]:
     """Stability, means over the steady window (from STEADY_SETTLE_S after the logged command first equals the
     config's), and the energy, limit and slip accounting over the CoT window (the steady window, or with
-    compat "original" the whole run from t = 0)."""
+    arm "original" the whole run from t = 0)."""
     t = table["t"].to_numpy()
     yaw = table["base_yaw"].to_numpy()
     deviation = path_error(
@@ -396,7 +410,7 @@ def _summarise(
         forward = table["base_vx"].to_numpy() * np.cos(yaw) + table["base_vy"].to_numpy() * np.sin(yaw)
         out["mean_vx"] = float(forward[window].mean())
         out["mean_wz"] = float(table["base_wz"].to_numpy()[window].mean())
-        out["cot_window_start"] = 0.0 if biases(config.compat).cot_from_start else steady_start
+        out["cot_window_start"] = 0.0 if get_arm(config.arm).cot_from_start else steady_start
     verdict = judge(None if fall is None else fall[1], out["max_path_error_m"], config.cmd_vx, config.cmd_wz,
                     out["mean_vx"], out["mean_wz"])  # fmt: skip
     out["stable"] = verdict is None
@@ -468,4 +482,4 @@ def run_source_digest(base: Path) -> str:
 @functools.cache
 def sim_source_digest() -> str:
     """`run_source_digest` of the installed code; cached, since the source does not change while a process runs."""
-    return run_source_digest(Path(__file__).parents[1])
+    return run_source_digest(Path(__file__).parents[2])

@@ -18,17 +18,16 @@ from typing import Any, ClassVar, Generic, Protocol, TypeVar
 
 import numpy as np
 
-from sim.compat import biases
+from sim.control.model import Leg
+from sim.control.state import RobotState
 from sim.defaults import STRATEGY_NAMES
-from sim.model import Leg
-from sim.state import RobotState
 from spinestudy.config import ConfigModel, Float, NonNegative, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
-STRATEGY_FILE = Path(__file__).parent / "config" / "strategies.toml"
+STRATEGY_FILE = Path(__file__).parents[1] / "config" / "strategies.toml"
 
-# TOML table names of the spine joints, in sim.model.SPINE_JOINTS order (FP, FY, RP, RY)
+# TOML table names of the spine joints, in sim.control.model.SPINE_JOINTS order (FP, FY, RP, RY)
 JOINT_KEYS = ("front_pitch", "front_yaw", "rear_pitch", "rear_yaw")
 
 
@@ -99,12 +98,22 @@ _TABLES: dict[JointParams, type[SpineJoints[Any]]] = {
 }  # fmt: skip
 
 
+@dataclass(frozen=True)
+class StrategyOptions:
+    """How a strategy reads its signals where the original code differs from the paper (sim.runs.arms)."""
+
+    foot_pitch_from_max_x: bool = False  # foot tracking: the largest fore-aft foot position, not the mean offset
+
+
+DEFAULT_OPTIONS = StrategyOptions()
+
+
 class StrategyClass(Protocol):
     """A strategy class: its joint parameter model (None: no parameters) and its constructor."""
 
     Joint: JointParams | None
 
-    def __call__(self, name: str, joints: tuple[Any, ...], compat: str = "none") -> Strategy: ...
+    def __call__(self, name: str, joints: tuple[Any, ...], options: StrategyOptions = DEFAULT_OPTIONS) -> Strategy: ...
 
 
 class FixedSpine:
@@ -113,7 +122,7 @@ class FixedSpine:
     Joint: ClassVar[JointParams | None] = None
     locks_spine = True
 
-    def __init__(self, name: str, joints: tuple[Any, ...], compat: str = "none") -> None:
+    def __init__(self, name: str, joints: tuple[Any, ...], options: StrategyOptions = DEFAULT_OPTIONS) -> None:
         self.name = name
 
     def command(
@@ -128,7 +137,9 @@ class StiffnessSpine:
     Joint: ClassVar[JointParams | None] = StiffnessJoint
     locks_spine = False
 
-    def __init__(self, name: str, joints: tuple[StiffnessJoint, ...], compat: str = "none") -> None:
+    def __init__(
+        self, name: str, joints: tuple[StiffnessJoint, ...], options: StrategyOptions = DEFAULT_OPTIONS
+    ) -> None:
         self.name = name
         self._amplitude = np.array([j.kp_amplitude for j in joints])
         self._phase = np.radians([j.kp_phase_deg for j in joints])
@@ -156,16 +167,16 @@ def foot_line_angle(left: np.ndarray, right: np.ndarray) -> float:
 class FootTrackingSpine:
     """The spine follows the feet: pitch with their fore-aft reach, yaw with the line between them.
 
-    With compat "original" the pitch signal is the original code's: the larger absolute fore-aft
-    position of that end's feet, not their mean offset from neutral (docs/strategies.md).
+    With `foot_pitch_from_max_x` (the original arm) the pitch signal is the original code's: the larger
+    absolute fore-aft position of that end's feet, not their mean offset from neutral (docs/strategies.md).
     """
 
     Joint: ClassVar[JointParams | None] = FootJoint
     locks_spine = False
 
-    def __init__(self, name: str, joints: tuple[FootJoint, ...], compat: str = "none") -> None:
+    def __init__(self, name: str, joints: tuple[FootJoint, ...], options: StrategyOptions = DEFAULT_OPTIONS) -> None:
         self.name = name
-        self._pitch_from_max_x = biases(compat).foot_pitch_from_max_x
+        self._pitch_from_max_x = options.foot_pitch_from_max_x
         self._gain = np.array([j.gain for j in joints])
         self._kp = np.array([j.kp for j in joints])
         self._kd = np.array([j.kd for j in joints])
@@ -198,7 +209,7 @@ class TimeVaryingSpine:
     locks_spine = False
     CYCLES_PER_GAIT_CYCLE = np.array([2.0, 1.0, 2.0, 1.0])  # FP, FY, RP, RY
 
-    def __init__(self, name: str, joints: tuple[TimeJoint, ...], compat: str = "none") -> None:
+    def __init__(self, name: str, joints: tuple[TimeJoint, ...], options: StrategyOptions = DEFAULT_OPTIONS) -> None:
         self.name = name
         self._amplitude = np.radians([j.amplitude_deg for j in joints])
         self._phase = np.radians([j.phase_deg for j in joints])
@@ -261,12 +272,14 @@ def strategy_params(name: str, gait: str, params_file: Path | None = None) -> di
     return gaits[gait]
 
 
-def build_strategy(name: str, gait_table: Mapping[str, Any], compat: str = "none") -> Strategy:
-    """A strategy from its raw parameter tables (e.g. the ones stored in a RunConfig), in a compat arm."""
+def build_strategy(name: str, gait_table: Mapping[str, Any], options: StrategyOptions = DEFAULT_OPTIONS) -> Strategy:
+    """A strategy from its raw parameter tables (e.g. the ones stored in a RunConfig), with its options."""
     joints = parse_gait_params(name, dict(gait_table))
-    return STRATEGIES[name](name, joints, compat)
+    return STRATEGIES[name](name, joints, options)
 
 
-def load_strategy(name: str, gait: str, params_file: Path | None = None, compat: str = "none") -> Strategy:
-    """The named strategy with its parameters for `gait` from the strategy file, in a compat arm."""
-    return build_strategy(name, strategy_params(name, gait, params_file), compat)
+def load_strategy(
+    name: str, gait: str, params_file: Path | None = None, options: StrategyOptions = DEFAULT_OPTIONS
+) -> Strategy:
+    """The named strategy with its parameters for `gait` from the strategy file, with its options."""
+    return build_strategy(name, strategy_params(name, gait, params_file), options)

@@ -13,10 +13,10 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from sim.footfall import LEG_LABELS, Footfall, analyse_footfall, commanded_pattern
-from sim.gait import load_gait, parse_gait
-from sim.model import LEGS
-from sim.runlog import read_run
+from sim.control.gait import load_gait, parse_gait
+from sim.control.model import LEGS
+from sim.runs.footfall import LEG_LABELS, Footfall, analyse_footfall, commanded_pattern
+from sim.runs.runlog import read_run
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 

@@ -24,7 +24,7 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 import numpy as np
 import pandas as pd
 
-from sim.model import ACTUATED, LEGS
+from sim.control.model import ACTUATED, LEGS
 from spinestudy.errors import SpineStudyError
 
 META_FILE = "meta.json"
@@ -62,7 +62,7 @@ class RunMeta:
 
     gait: str
     strategy: str
-    compat: str = "none"
+    arm: str = "none"
     timing: str | None = None
     cmd_vx: float
     cmd_wz: float
@@ -104,6 +104,8 @@ class RunMeta:
         """A validated RunMeta from a parsed meta.json; a missing field or a wrong type names the field."""
         if not isinstance(raw, dict):
             raise SpineStudyError(f"{source}: expected a JSON object")
+        if "compat" in raw and "arm" not in raw:  # a log written when the arm's field was called compat
+            raw = {**{k: v for k, v in raw.items() if k != "compat"}, "arm": raw["compat"]}
         missing = [f.name for f in fields(cls) if f.name not in raw and f.default is MISSING]
         if missing:
             raise SpineStudyError(f"{source}: missing fields {missing}")

@@ -29,10 +29,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from sim.batch import check_output_dir, check_workers, dask_client, run_dir_for
-from sim.compat import check_arm
-from sim.cost import CostTerms
-from sim.search import (
+from sim.experiments.batch import check_output_dir, check_workers, dask_client, run_dir_for
+from sim.experiments.search import (
     SEARCH_GAITS,
     UNSTABLE_COST,
     Dimension,
@@ -46,6 +44,8 @@ from sim.search import (
     seed_tables,
     table_from_params,
 )
+from sim.runs.arms import get_arm
+from sim.runs.search_cost import CostTerms
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 
@@ -65,7 +65,7 @@ class SearchSettings:
     storage: str | None  # Optuna storage URL; None: sqlite:///OUT/study.db
     study_name: str | None
     grid_file: Path | None = None
-    compat: str = "none"
+    arm: str = "none"
     duration_s: float = 10.0
     seed: int = 0
     top: int = 5
@@ -77,7 +77,7 @@ class SearchSettings:
         return self.storage or f"sqlite:///{(Path(self.out).absolute() / 'study.db').as_posix()}"
 
     def name(self) -> str:
-        return self.study_name or f"{self.family}-{self.gait}-{self.method}-{self.compat}"
+        return self.study_name or f"{self.family}-{self.gait}-{self.method}-{self.arm}"
 
 
 @dataclass(frozen=True)
@@ -107,7 +107,7 @@ def run_search(settings: SearchSettings, scheduler: str | None = None, workers: 
     if settings.gait not in SEARCH_GAITS:
         raise SpineStudyError(f"unknown search gait {settings.gait!r}; valid gaits: {', '.join(SEARCH_GAITS)}")
     grid = load_grid(settings.family, settings.grid_file)
-    check_arm(settings.compat)
+    get_arm(settings.arm)
     if settings.method not in ("optuna", "grid"):
         raise SpineStudyError(f"unknown search method {settings.method!r}; use optuna or grid")
     if settings.trials is not None and settings.trials < 1:
@@ -118,7 +118,7 @@ def run_search(settings: SearchSettings, scheduler: str | None = None, workers: 
         raise SpineStudyError(f"--top must be at least 1, got {settings.top}")
     dims, fixed = search_space(grid)
     seeds = seed_tables(grid, settings.gait)
-    search_config(grid, settings.gait, seeds[0][1], settings.compat, settings.duration_s)  # gait, duration, arm
+    search_config(grid, settings.gait, seeds[0][1], settings.arm, settings.duration_s)  # gait, duration, arm
     check_workers(workers)
     out = Path(settings.out)
     check_output_dir(out)
@@ -158,7 +158,7 @@ def _open_study(settings: SearchSettings, grid: SearchGrid, dims: list[Dimension
     else:
         study.sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=STARTUP_TRIALS)
     identity = {"family": settings.family, "gait": settings.gait, "method": settings.method,
-                "compat": settings.compat, "duration_s": settings.duration_s}  # fmt: skip
+                "arm": settings.arm, "duration_s": settings.duration_s}  # fmt: skip
     recorded = {key: study.user_attrs.get(key) for key in identity}
     if any(value is not None for value in recorded.values()) and recorded != identity:
         raise SpineStudyError(
@@ -246,7 +246,7 @@ def _optimise(
                     trial = study.ask(distributions)
                     table = trial.user_attrs.get("table") or table_from_params(grid, trial.params, fixed)
                     trial.set_user_attr("table", table)
-                    config = search_config(grid, settings.gait, table, settings.compat, settings.duration_s)
+                    config = search_config(grid, settings.gait, table, settings.arm, settings.duration_s)
                     run_dir = run_dir_for(config, runs)
                     trial.set_user_attr("run_dir", str(run_dir))
                     pending[client.submit(evaluate, config, run_dir, grid.weights, pure=False)] = trial
@@ -362,7 +362,7 @@ def _write_outputs(study: Any, settings: SearchSettings, grid: SearchGrid, evalu
     out = Path(settings.out)
     table = trials_table(study)
     write_atomic(out / "candidates.csv", lambda p: table.to_csv(p, index=False))
-    title = f"{settings.family} {settings.gait} ({settings.method}, arm {settings.compat})"
+    title = f"{settings.family} {settings.gait} ({settings.method}, arm {settings.arm})"
     for name, figure in (
         ("convergence.png", convergence_figure(table, title)),
         ("importance.png", importance_figure(study, title)),

@@ -11,7 +11,7 @@ from typing import Protocol
 
 import numpy as np
 
-from sim.state import RobotState
+from sim.control.state import RobotState
 
 
 class Controller(Protocol):

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from sim.model import ACTUATED, SPINE_JOINTS, load_robot
+from sim.control.model import ACTUATED, SPINE_JOINTS, load_robot
 from spinestudy.constants import GRAVITY_MPS2
 
 MOTOR_KV_RPM_PER_V = 270.0

@@ -5,7 +5,7 @@ commanded touchdown), so the measured pattern lines up with the commanded one.
 Contacts flicker for a step or two at touchdown and lift-off; runs shorter than
 `min_samples` are treated as noise before any event is counted. Every run
 records its slip shares from here; the plots of a run's footfalls are
-sim/footfall_plots.py, so that runs (and Dask workers) never load matplotlib.
+sim/plots/hildebrand.py, so that runs (and Dask workers) never load matplotlib.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.gait import GaitSpec, planned_stance
-from sim.model import LEGS
+from sim.control.gait import GaitSpec, planned_stance
+from sim.control.model import LEGS
 
 PHASE_BINS = 100
 LEG_LABELS = ("FL", "FR", "RL", "RR")

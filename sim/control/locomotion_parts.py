@@ -3,7 +3,7 @@
 As in motion_imitation's `mpc_controller`, the controller is a composition: a
 command ramp, a gait clock that says which legs are in stance, a swing part for
 the legs in the air, a stance part that solves the MPC for the legs on the ground
-and a spine part that follows the strategy. `sim.locomotion.LocomotionController`
+and a spine part that follows the strategy. `sim.control.locomotion.LocomotionController`
 calls them in that order every control step; each part reads the state and the
 outputs of the parts before it, so one part can be tested or replaced alone.
 """
@@ -15,16 +15,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.gait import GaitSpec, PhaseClock, contact_schedule_kernel
-from sim.jit import cross3_kernel, kernel, matvec3
-from sim.kinematics import Kinematics, leg_inverse, solve3_into, stance_torques_kernel
-from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
-from sim.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, com_motion, condensed_qp_kernel
-from sim.reference import CommandedPose, heading, horizon_reference_kernel, ramp
-from sim.rotation import exp_so3_kernel
-from sim.state import RobotState
-from sim.strategies import Strategy
-from sim.swing import SwingParams, bezier, bezier_kernel, plan_footholds_kernel
+from sim.control.gait import GaitSpec, PhaseClock, contact_schedule_kernel
+from sim.control.jit import cross3_kernel, kernel, matvec3
+from sim.control.kinematics import Kinematics, leg_inverse, solve3_into, stance_torques_kernel
+from sim.control.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
+from sim.control.mpc import GRAVITY, MpcParams, RigidBody, StanceMpc, com_motion, condensed_qp_kernel
+from sim.control.reference import CommandedPose, heading, horizon_reference_kernel, ramp
+from sim.control.rotation import exp_so3_kernel
+from sim.control.state import RobotState
+from sim.control.strategies import Strategy
+from sim.control.swing import SwingParams, bezier, bezier_kernel, plan_footholds_kernel
 
 SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])  # the spine's columns of a (16,) torque
 
@@ -260,7 +260,7 @@ def _plan_swing(
     neutral: np.ndarray, base_pos: np.ndarray, base_vel: np.ndarray, wz: float, yaw: float, cmd_vx: float,
     cmd_wz: float, stance_s: float, gain_s: float, clip_x: float, clip_y: float, touchdown_depth_m: float,
 ) -> None:  # fmt: skip
-    """sim.swing.plan_footholds for the legs out of `stance`, each `(1 - progress) swing_s` from touchdown."""
+    """sim.control.swing.plan_footholds for the legs out of `stance`, each `(1 - progress) swing_s` from touchdown."""
     swinging, remaining_s = np.empty(4, dtype=np.bool_), np.empty(4)
     for leg in range(4):
         swinging[leg] = not stance[leg]
@@ -432,7 +432,7 @@ def _stance_qp(
     height_m: float, steps: int, dt: float, inertia: np.ndarray, inertia_inv: np.ndarray, mass: float,
     forces_op: np.ndarray, gather: np.ndarray, qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """The stance MPC's condensed QP (sim.mpc.StanceMpc.condense) from the state, in one call: the MpcProblem
+    """The stance MPC's condensed QP (sim.control.mpc.StanceMpc.condense) from the state, in one call: the MpcProblem
     StanceForces would build (the body's COM motion, each foot minus the COM, a foot in stance now where it is,
     else its foothold, the trunk's attitude and rate with a free spine, the horizon reference) and its Hessian
     and gradient, with the same arithmetic."""

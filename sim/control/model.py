@@ -18,12 +18,12 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from pydantic import Field, model_validator
 
-from sim.rotation import hat, matrix_to_rpy, rpy_to_matrix, transform
+from sim.control.rotation import hat, matrix_to_rpy, rpy_to_matrix, transform
 from spinestudy.config import Bool, ConfigModel, Float, Int, Positive, Str, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
 
-ROBOT_FILE = Path(__file__).parent / "robot" / "ester.toml"
+ROBOT_FILE = Path(__file__).parents[1] / "robot" / "ester.toml"
 
 
 class Leg(IntEnum):

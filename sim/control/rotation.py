@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from sim.jit import kernel
+from sim.control.jit import kernel
 
 SMALL_ANGLE_RAD = 1e-9  # below it exp_so3 takes its limits sin(a)/a = 1, (1 - cos a)/a² = 1/2
 
