@@ -18,7 +18,7 @@ def test_one_changed_source_byte_changes_the_hash(tmp_path: Path) -> None:
     package = _copy(tmp_path)
     before = source_digest(package, ("*.py",))
     assert before == source_digest(SIM, ("*.py",))  # the copy's is the original's: paths are relative
-    module = package / "locomotion.py"
+    module = package / "control" / "locomotion.py"
     text = module.read_bytes()
     module.write_bytes(text.replace(b"0.0", b"0.1", 1))
     assert source_digest(package, ("*.py",)) != before
@@ -33,9 +33,9 @@ def test_a_renamed_or_added_module_changes_the_hash_and_caches_do_not(tmp_path: 
     (package / "__pycache__" / "gait.py").write_text("x = 1\n")
     (package / "notes.txt").write_text("not source\n")
     assert source_digest(package, ("*.py",)) == before
-    (package / "swing.py").rename(package / "swing2.py")
+    (package / "control" / "swing.py").rename(package / "control" / "swing2.py")
     assert source_digest(package, ("*.py",)) != before
-    (package / "swing2.py").rename(package / "swing.py")
+    (package / "control" / "swing2.py").rename(package / "control" / "swing.py")
     (package / "extra.py").write_text("")
     assert source_digest(package, ("*.py",)) != before
 
@@ -70,6 +70,7 @@ def test_editing_a_command_or_a_plot_keeps_every_cached_run_and_editing_run_code
         "sim/experiments/sweep.py",
         "sim/experiments/optimiser.py",
         "sim/experiments/batch.py",
+        "sim/experiments/search.py",
         "spinestudy/cli.py",
         "spinestudy/commands.py",
         "spinestudy/run.py",
@@ -80,6 +81,8 @@ def test_editing_a_command_or_a_plot_keeps_every_cached_run_and_editing_run_code
         "sim/physics/world.py",
         "sim/control/locomotion_parts.py",
         "sim/runs/footfall.py",
+        "sim/runs/search_cost.py",
+        "sim/control/strategies.py",
         "spinestudy/config.py",
         "sim/config/search.toml",
     ):
@@ -111,4 +114,8 @@ def test_the_run_code_is_what_importing_the_run_loop_loads() -> None:
         cwd=REPO,
     ).stdout.split()
     assert {Path(path).resolve().relative_to(REPO).as_posix() for path in loaded} <= listed
-    assert "sim/physics/world.py" in listed and "sim/cli.py" not in listed and "sim/plots/hildebrand.py" not in listed
+    assert "sim/physics/world.py" in listed and "sim/runs/search_cost.py" in listed
+    assert (
+        not {path for path in listed if path.startswith(("sim/experiments/", "sim/plots/"))}
+        and "sim/cli.py" not in listed
+    )
