@@ -173,9 +173,9 @@ def _first_clip(plans: Sequence[ClipPlan], key: RunKey) -> str:
 
 
 def controller_compiled() -> bool:
-    """Whether numba holds the simulator's compiled kernels on disk (sim/control/jit.py caches them beside the
-    source, or under NUMBA_CACHE_DIR); without them the first run compiles for minutes."""
-    roots = [Path(sim.__file__).parent / "__pycache__"]
+    """Whether numba holds the simulator's compiled kernels on disk (sim/control/jit.py caches them in each
+    module's __pycache__, or under NUMBA_CACHE_DIR); without them the first run compiles for minutes."""
+    roots = [Path(sim.__file__).parent]
     if os.environ.get("NUMBA_CACHE_DIR"):
         roots.append(Path(os.environ["NUMBA_CACHE_DIR"]))
     return any(next(root.rglob("*.nbi"), None) is not None for root in roots if root.is_dir())

@@ -3,9 +3,10 @@
 import numpy as np
 from numba.core.caching import NullCache
 
-from sim import gait, kinematics, locomotion_parts, mpc, reference, swing, world
+from sim.control import gait, kinematics, locomotion_parts, mpc, reference, swing
 from sim.control.jit import hat_kernel, matmul3, matmul3_into, matvec3
 from sim.control.rotation import exp_so3, hat
+from sim.physics import world
 
 RNG = np.random.default_rng(3)
 

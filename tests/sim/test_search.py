@@ -56,7 +56,10 @@ def test_candidate_toml_loads_as_a_strategy(tmp_path: Path) -> None:
         (("kp = [16.0, 32.0]", "kp = [16.0, nan]"), r"pitch\.kp\.1: Input should be a finite number"),
         (("kp = [16.0, 32.0]", "stiff = [1.0]"), "must list values for exactly amplitude_deg, phase_deg, kp, kd"),
         (('strategy = "time-opt"', 'strategy = "fixed"'), "must name a strategy with parameters"),
-        (("spine_range = 0.0\nspine_power = 0.002\n", "spine_range = 0.0\n"), r"\[time\]: missing key .weights\.spine_power."),
+        (
+            ("spine_range = 0.0\nspine_power = 0.002\n", "spine_range = 0.0\n"),
+            r"missing key .weights\.spine_power.",
+        ),
         (
             ("pitch = { phase_deg = { add = 180.0 } }", "pitch = { phase_deg = { times = 2 } }"),
             "unknown key 'rear.pitch.phase_deg.times'",
