@@ -7,7 +7,7 @@ studentised cluster-bootstrap CIs, test H1-H4, simulate the achieved power,
 and write every table, plot and report.html.
 Target: < 30 s on the 2-core study machine.
 
-    .venv/bin/python bench/analysis.py [--participants 10000] [--resamples 1000]
+    .venv/bin/python bench/analyse.py [--participants 10000] [--resamples 1000]
 """
 
 from __future__ import annotations
@@ -22,20 +22,16 @@ import tempfile
 import time
 from pathlib import Path
 
-# This file is named like the package it times: drop its own folder from the import path,
-# or `import analysis` would import this script.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from analysis.analyse import analyse  # noqa: E402
-from analysis.outputs import write_outputs  # noqa: E402
-from analysis.participants import simulate_responses  # noqa: E402
-from analysis.responses import read_responses  # noqa: E402
-from contracts.manifest import load_manifest  # noqa: E402
-from contracts.preferences import load_preferences  # noqa: E402
-from render.design import make_design  # noqa: E402
-from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study  # noqa: E402
+from analysis.analyse import analyse
+from analysis.outputs import write_outputs
+from analysis.participants import simulate_responses
+from analysis.responses import read_responses
+from contracts.manifest import load_manifest
+from contracts.preferences import load_preferences
+from render.design import make_design
+from spinestudy.study import DEFAULT_STUDY_FILE, Study, load_study
 
 TARGET_S = 60.0
 TARGET_MB = 1024.0
