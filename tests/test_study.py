@@ -68,3 +68,16 @@ def test_unreadable_or_undecodable_study_file_is_one_clear_error(tmp_path: Path)
     binary.write_bytes(b"\xff\xfe[study]")
     with pytest.raises(SpineStudyError, match=r"binary\.toml is not valid TOML"):
         load_study(binary)
+
+
+def test_the_arm_key_has_its_older_name_compat_too(tmp_path: Path) -> None:
+    text = SHIPPED.read_text()
+    assert "arm =" not in text and "compat =" not in text  # the shipped study takes the default arm
+    for key in ("arm", "compat"):
+        path = tmp_path / f"{key}.toml"
+        path.write_text(text.replace("[study]\n", f'[study]\n{key} = "original"\n', 1))
+        assert load_study(path).study.arm == "original"
+    both = tmp_path / "both.toml"
+    both.write_text(text.replace("[study]\n", '[study]\narm = "none"\ncompat = "none"\n', 1))
+    with pytest.raises(SpineStudyError, match=r"unknown key 'study\.compat'"):  # one of the two names, not both
+        load_study(both)

@@ -149,7 +149,8 @@ def test_each_arm_gets_its_own_curves_and_crossovers() -> None:
     assert len(again) == len(none) and again.loc[again.cmd_vx == 0.2].query("gait == 'walk'").cot.item() == 9.0
 
 
-def test_sweep_cli_rejects_an_unknown_arm(tmp_path: Path) -> None:
-    result = CliRunner().invoke(cli, ["sweep", "--gait", "walk", "--arm", "paper", "--out", str(tmp_path / "out")])
+@pytest.mark.parametrize("option", ["--arm", "--compat"])  # --compat: the option's older name
+def test_sweep_cli_rejects_an_unknown_arm(tmp_path: Path, option: str) -> None:
+    result = CliRunner().invoke(cli, ["sweep", "--gait", "walk", option, "paper", "--out", str(tmp_path / "out")])
     assert result.exit_code != 0 and "unknown arm 'paper'; valid arms: none, original" in result.output
     assert not (tmp_path / "out").exists()
