@@ -3,9 +3,9 @@
 `spinestudy sweep --gait walk|trot|turn ...` simulates the grid through `sim.experiments.batch`
 (Dask, cached by run digest) and writes into `--out`:
   cot.csv          one row per run (rows of earlier sweeps into the same directory are kept,
-                   so a walk sweep and a trot sweep, or the two arm arms, end up in one table)
+                   so a walk sweep and a trot sweep, or the two arms, end up in one table)
   cot.png          CoT against speed per strategy, walk solid, trot dashed, crossovers marked;
-                   CoT against yaw rate for turning; one row of panels per arm arm
+                   CoT against yaw rate for turning; one row of panels per arm
   cot_legs.png     the same for the legs-only CoT
   transitions.csv  per arm and strategy: the walk-trot crossover speed and the stable ranges
 A run that is unstable (sim/runs/stability.py) counts as a failure: it stays in cot.csv with its
