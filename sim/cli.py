@@ -30,9 +30,12 @@ from spinestudy.errors import SpineStudyError
     help="Comparison arm: none, or original (the original study's biases).",
 )
 @click.option(
-    "--strategy-params", "params_file", type=click.Path(path_type=Path), default=None,
+    "--strategy-params",
+    "params_file",
+    type=click.Path(path_type=Path),
+    default=None,
     help="A strategies.toml-format file; its table for this strategy and gait replaces the shipped one.",
-)  # fmt: skip
+)
 def simulate_command(
     gait: str,
     strategy: str,
@@ -105,9 +108,17 @@ def simulate_command(
 )
 @click.option("--timing", default=None, help="Gait timing preset of gaits.toml (trot: original-code, paper-table).")
 def sweep_command(
-    gait: str, strategy: str, vx: str | None, wz: str | None, duration: float, out: Path, scheduler: str | None,
-    workers: int | None, compat: str, timing: str | None,
-) -> None:  # fmt: skip
+    gait: str,
+    strategy: str,
+    vx: str | None,
+    wz: str | None,
+    duration: float,
+    out: Path,
+    scheduler: str | None,
+    workers: int | None,
+    compat: str,
+    timing: str | None,
+) -> None:
     """Sweep speed commands for the spine strategies and plot cost of transport."""
     from sim.sweep import run_sweep
 
@@ -115,16 +126,23 @@ def sweep_command(
     click.echo(report.line(f"sweep {gait}"))
     unstable = [(o.config, o.meta) for o in report.outcomes if o.meta is not None and not o.meta.stable]
     for config, meta in unstable:
-        click.echo(f"  unstable: {config.strategy} {config.cmd_vx:g} m/s {config.cmd_wz:g} rad/s: "
-                   f"{meta.unstable_reason} ({meta.unstable_detail})")  # fmt: skip
+        click.echo(
+            f"  unstable: {config.strategy} {config.cmd_vx:g} m/s {config.cmd_wz:g} rad/s: "
+            f"{meta.unstable_reason} ({meta.unstable_detail})"
+        )
     click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png, transitions.csv")
 
 
 @click.command("search")
 @click.option("--strategy", "family", required=True, help="Strategy family: stiffness, foot or time.")
 @click.option("--gait", required=True, help="walk, trot or turn.")
-@click.option("--method", type=click.Choice(["optuna", "grid"]), default="optuna", show_default=True,
-              help="optuna: TPE over the paper's ranges; grid: the paper's grid.")  # fmt: skip
+@click.option(
+    "--method",
+    type=click.Choice(["optuna", "grid"]),
+    default="optuna",
+    show_default=True,
+    help="optuna: TPE over the paper's ranges; grid: the paper's grid.",
+)
 @click.option(
     "--trials", type=int, default=None, help="Trials the study should have when done (default: 100; grid: all)."
 )
@@ -146,10 +164,22 @@ def sweep_command(
 @click.option("--workers", type=int, default=None, help="Local workers (default: one per core).")
 @click.option("--top", type=int, default=5, show_default=True, help="How many best candidates to write as TOML.")
 def search_command(
-    family: str, gait: str, method: str, trials: int | None, timeout: float | None, out: Path, storage: str | None,
-    study_name: str | None, grid_file: Path | None, compat: str, duration: float, seed: int, scheduler: str | None,
-    workers: int | None, top: int,
-) -> None:  # fmt: skip
+    family: str,
+    gait: str,
+    method: str,
+    trials: int | None,
+    timeout: float | None,
+    out: Path,
+    storage: str | None,
+    study_name: str | None,
+    grid_file: Path | None,
+    compat: str,
+    duration: float,
+    seed: int,
+    scheduler: str | None,
+    workers: int | None,
+    top: int,
+) -> None:
     """Search a strategy's parameters with the paper's cost function (resumable: rerun the same command)."""
     from sim.optimiser import SearchSettings, run_search
 
@@ -160,9 +190,20 @@ def search_command(
     parts += [f"--duration {duration:g}"] if duration != SEARCH_DURATION_S else []
     parts += [f"--seed {seed}", f"--out {out}"]
     settings = SearchSettings(
-        family=family, gait=gait, method=method, trials=trials, timeout_s=timeout, out=Path(out), storage=storage,
-        study_name=study_name, grid_file=grid_file, compat=compat, duration_s=duration, seed=seed, top=top,
+        family=family,
+        gait=gait,
+        method=method,
+        trials=trials,
+        timeout_s=timeout,
+        out=Path(out),
+        storage=storage,
+        study_name=study_name,
+        grid_file=grid_file,
+        compat=compat,
+        duration_s=duration,
+        seed=seed,
+        top=top,
         command=" ".join(parts),
-    )  # fmt: skip
+    )
     result = run_search(settings, scheduler=scheduler, workers=workers)
     click.echo(result.summary())

@@ -68,9 +68,12 @@ def commanded_path(log: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """Commanded xy (n, 2) and heading (n,): the body-frame commands integrated from the first pose
     (the same path the stability check measures the base against)."""
     return stability_commanded_path(
-        log["t"].to_numpy(float), log[["base_x", "base_y"]].iloc[0].to_numpy(float), float(log["base_yaw"].iloc[0]),
-        log["cmd_vx"].to_numpy(float), log["cmd_wz"].to_numpy(float),
-    )  # fmt: skip
+        log["t"].to_numpy(float),
+        log[["base_x", "base_y"]].iloc[0].to_numpy(float),
+        float(log["base_yaw"].iloc[0]),
+        log["cmd_vx"].to_numpy(float),
+        log["cmd_wz"].to_numpy(float),
+    )
 
 
 def _rotations(rpy: np.ndarray) -> np.ndarray:

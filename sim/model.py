@@ -414,9 +414,19 @@ def _joint(table: JointTable) -> Joint:
     if not lower < upper:
         raise SpineStudyError(f"{where}: lower limit {lower} must be below upper limit {upper}")
     return Joint(
-        table.name, table.kind, table.parent, table.child, origin, axis,
-        lower, upper, effort, velocity, table.gear_ratio, table.damping_nms_per_rad,
-    )  # fmt: skip
+        table.name,
+        table.kind,
+        table.parent,
+        table.child,
+        origin,
+        axis,
+        lower,
+        upper,
+        effort,
+        velocity,
+        table.gear_ratio,
+        table.damping_nms_per_rad,
+    )
 
 
 def parse_robot(raw: dict[str, Any], source: str = "robot description") -> RobotModel:

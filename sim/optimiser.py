@@ -152,13 +152,22 @@ def _open_study(settings: SearchSettings, grid: SearchGrid, dims: list[Dimension
     # a resumed search must not redraw the points it drew before: seed the sampler past them
     seed = settings.seed + len(study.trials)
     if settings.method == "grid":
-        space = {f"{joint}.{field}": values for joint, table in (("pitch", grid.pitch), ("yaw", grid.yaw))
-                 for field, values in table.items() if len(values) > 1}  # fmt: skip
+        space = {
+            f"{joint}.{field}": values
+            for joint, table in (("pitch", grid.pitch), ("yaw", grid.yaw))
+            for field, values in table.items()
+            if len(values) > 1
+        }
         study.sampler = optuna.samplers.GridSampler(space, seed=seed)
     else:
         study.sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=STARTUP_TRIALS)
-    identity = {"family": settings.family, "gait": settings.gait, "method": settings.method,
-                "compat": settings.compat, "duration_s": settings.duration_s}  # fmt: skip
+    identity = {
+        "family": settings.family,
+        "gait": settings.gait,
+        "method": settings.method,
+        "compat": settings.compat,
+        "duration_s": settings.duration_s,
+    }
     recorded = {key: study.user_attrs.get(key) for key in identity}
     if any(value is not None for value in recorded.values()) and recorded != identity:
         raise SpineStudyError(
@@ -240,9 +249,12 @@ def _optimise(
         with tqdm(total=target, initial=finished(), desc=f"search {settings.name()}", unit="trial") as bar:
             while True:
                 while (
-                    len(pending) < slots and finished() + len(pending) < target and time.monotonic() < deadline
-                    and not reached and not _exhausted(study)
-                ):  # fmt: skip
+                    len(pending) < slots
+                    and finished() + len(pending) < target
+                    and time.monotonic() < deadline
+                    and not reached
+                    and not _exhausted(study)
+                ):
                     trial = study.ask(distributions)
                     table = trial.user_attrs.get("table") or table_from_params(grid, trial.params, fixed)
                     trial.set_user_attr("table", table)
@@ -285,12 +297,18 @@ def trials_table(study: Any) -> pd.DataFrame:
         attrs = trial.user_attrs
         stable = attrs.get("unstable_reason") is None
         table = attrs.get("table", {})
-        rows.append({
-            "trial": trial.number, "cost": trial.value if stable else math.nan, "stable": stable,
-            "unstable_reason": attrs.get("unstable_reason") or "", "seed": attrs.get("seed", ""),
-            **{f"{joint}.{field}": value for joint, values in table.items() for field, value in values.items()},
-            **{term: attrs.get(term, math.nan) for term in _TERMS}, "run_dir": attrs.get("run_dir", ""),
-        })  # fmt: skip
+        rows.append(
+            {
+                "trial": trial.number,
+                "cost": trial.value if stable else math.nan,
+                "stable": stable,
+                "unstable_reason": attrs.get("unstable_reason") or "",
+                "seed": attrs.get("seed", ""),
+                **{f"{joint}.{field}": value for joint, values in table.items() for field, value in values.items()},
+                **{term: attrs.get(term, math.nan) for term in _TERMS},
+                "run_dir": attrs.get("run_dir", ""),
+            }
+        )
     frame = pd.DataFrame(rows)
     if frame.empty:
         return frame
@@ -378,14 +396,28 @@ def _write_outputs(study: Any, settings: SearchSettings, grid: SearchGrid, evalu
             f"trial {int(row.trial)}, cost {row.cost:.4f}"
             + ("" if original_cost is None else f" (the original's parameters: {original_cost:.4f})")
             + f"\nstudy {settings.name()!r} in {settings.storage_url()}\nproduced by: {settings.command}"
-        )  # fmt: skip
+        )
         text = candidate_toml(grid.strategy, settings.gait, trial.user_attrs["table"], note)
         write_atomic(out / f"candidate-{rank + 1:02d}.toml", partial(Path.write_text, data=text, encoding="utf-8"))
-    write_atomic(out / "search.json", lambda p: p.write_text(json.dumps({
-        "study": settings.name(), "storage": settings.storage_url(), "command": settings.command,
-        "trials": len(table), "stable": len(stable), "best_cost": None if stable.empty else float(stable.cost.iloc[0]),
-        "original_cost": original_cost,
-    }, indent=2) + "\n", encoding="utf-8"))  # fmt: skip
+    write_atomic(
+        out / "search.json",
+        lambda p: p.write_text(
+            json.dumps(
+                {
+                    "study": settings.name(),
+                    "storage": settings.storage_url(),
+                    "command": settings.command,
+                    "trials": len(table),
+                    "stable": len(stable),
+                    "best_cost": None if stable.empty else float(stable.cost.iloc[0]),
+                    "original_cost": original_cost,
+                },
+                indent=2,
+            )
+            + "\n",
+            encoding="utf-8",
+        ),
+    )
     return SearchResult(
         study_name=settings.name(),
         storage=settings.storage_url(),

@@ -143,9 +143,17 @@ class RunConfig:
         if strategy_params is None:
             strategy_params = {} if gait in PASSIVE_GAITS else packaged_strategy_params(strategy, gait)
         return cls(
-            gait, strategy, float(cmd_vx), float(cmd_wz), float(duration), int(seed),
-            dict(strategy_params), dict(controller_params(gait, timing) if params is None else params), compat, timing,
-        )  # fmt: skip
+            gait,
+            strategy,
+            float(cmd_vx),
+            float(cmd_wz),
+            float(duration),
+            int(seed),
+            dict(strategy_params),
+            dict(controller_params(gait, timing) if params is None else params),
+            compat,
+            timing,
+        )
 
     def validate(self) -> None:
         check_gait(self.gait)
@@ -241,9 +249,11 @@ def simulate(config: RunConfig, out_dir: Path, progress: bool = False, search_co
         model = load_robot()
         controller = build_controller(config, model)
         world = World(
-            physics_model(model, config.compat), [0.0, 0.0, start_height(model)], model.standing_pose(),
+            physics_model(model, config.compat),
+            [0.0, 0.0, start_height(model)],
+            model.standing_pose(),
             locked_joints=controller.locked_joints,
-        )  # fmt: skip
+        )
         calls = round(config.duration / DT_CONTROL)
         log: np.ndarray | None = None  # one row per control call, allocated once the telemetry's keys are known
         steps, k = _Steps.empty(calls * STEPS_PER_CONTROL), 0
@@ -383,10 +393,20 @@ def _summarise(
         t, table[["base_x", "base_y"]].to_numpy(), float(yaw[0]), table["cmd_vx"].to_numpy(), table["cmd_wz"].to_numpy()
     )
     out: dict[str, Any] = {
-        "steady_start": None, "mean_vx": None, "mean_wz": None, "max_path_error_m": float(deviation.max()),
-        "cot_window_start": None, "cot": None, "cot_legs": None, "mean_power_w": None, "mean_power_spine_w": None,
-        "mean_power_legs_w": None, "energy_j": None, "joint_limits": None, "foot_slip": None,
-    }  # fmt: skip
+        "steady_start": None,
+        "mean_vx": None,
+        "mean_wz": None,
+        "max_path_error_m": float(deviation.max()),
+        "cot_window_start": None,
+        "cot": None,
+        "cot_legs": None,
+        "mean_power_w": None,
+        "mean_power_spine_w": None,
+        "mean_power_legs_w": None,
+        "energy_j": None,
+        "joint_limits": None,
+        "foot_slip": None,
+    }
     reached = np.isclose(table["cmd_vx"], config.cmd_vx, atol=1e-9) & np.isclose(
         table["cmd_wz"], config.cmd_wz, atol=1e-9
     )
@@ -397,8 +417,14 @@ def _summarise(
         out["mean_vx"] = float(forward[window].mean())
         out["mean_wz"] = float(table["base_wz"].to_numpy()[window].mean())
         out["cot_window_start"] = 0.0 if biases(config.compat).cot_from_start else steady_start
-    verdict = judge(None if fall is None else fall[1], out["max_path_error_m"], config.cmd_vx, config.cmd_wz,
-                    out["mean_vx"], out["mean_wz"])  # fmt: skip
+    verdict = judge(
+        None if fall is None else fall[1],
+        out["max_path_error_m"],
+        config.cmd_vx,
+        config.cmd_wz,
+        out["mean_vx"],
+        out["mean_wz"],
+    )
     out["stable"] = verdict is None
     out["unstable_reason"] = None if verdict is None else verdict.kind
     out["unstable_detail"] = None if verdict is None else verdict.detail
@@ -411,21 +437,25 @@ def _summarise(
         steps.tau[counted], steps.dq[counted], model.effort_limits, model.velocity_limits
     )
     slip = slip_shares(steps.contacts[counted], steps.slip[counted])
-    out.update({
-        "cot": cost_of_transport(total, mass, config.cmd_vx),
-        "cot_legs": cost_of_transport(legs, mass, config.cmd_vx),
-        "mean_power_w": float(total.mean()),
-        "mean_power_spine_w": float(spine.mean()),
-        "mean_power_legs_w": float(legs.mean()),
-        "energy_j": float(total.sum() * DT_SIM),
-        "joint_limits": {
-            joint: {"velocity": float(v), "torque": float(tq), "peak_velocity": float(peak)}
-            for joint, v, tq, peak in zip(
-                ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0), strict=True
-            )
-        },
-        "foot_slip": {leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip, strict=True)},
-    })  # fmt: skip
+    out.update(
+        {
+            "cot": cost_of_transport(total, mass, config.cmd_vx),
+            "cot_legs": cost_of_transport(legs, mass, config.cmd_vx),
+            "mean_power_w": float(total.mean()),
+            "mean_power_spine_w": float(spine.mean()),
+            "mean_power_legs_w": float(legs.mean()),
+            "energy_j": float(total.sum() * DT_SIM),
+            "joint_limits": {
+                joint: {"velocity": float(v), "torque": float(tq), "peak_velocity": float(peak)}
+                for joint, v, tq, peak in zip(
+                    ACTUATED, velocity_share, torque_share, np.abs(steps.dq[counted]).max(axis=0), strict=True
+                )
+            },
+            "foot_slip": {
+                leg: None if np.isnan(share) else float(share) for leg, share in zip(LEGS, slip, strict=True)
+            },
+        }
+    )
     return out
 
 

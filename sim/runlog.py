@@ -33,20 +33,36 @@ CSV_FLOAT_FORMAT = "%.9g"  # every value of the time series to nine significant 
 
 BASE_COLUMNS = (
     "t",
-    "base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw",
-    "base_vx", "base_vy", "base_vz", "base_wx", "base_wy", "base_wz",
-    "cmd_vx", "cmd_wz", "phase",
-)  # fmt: skip
+    "base_x",
+    "base_y",
+    "base_z",
+    "base_roll",
+    "base_pitch",
+    "base_yaw",
+    "base_vx",
+    "base_vy",
+    "base_vz",
+    "base_wx",
+    "base_wy",
+    "base_wz",
+    "cmd_vx",
+    "cmd_wz",
+    "phase",
+)
 JOINT_COLUMNS = tuple(f"{kind}_{joint}" for kind in ("q", "dq", "tau") for joint in ACTUATED)
 FOOT_COLUMNS = tuple(
     column
     for leg in LEGS
     for column in (
         f"contact_{leg}",
-        f"grf_{leg}_x", f"grf_{leg}_y", f"grf_{leg}_z",
-        f"foot_{leg}_x", f"foot_{leg}_y", f"foot_{leg}_z",
+        f"grf_{leg}_x",
+        f"grf_{leg}_y",
+        f"grf_{leg}_z",
+        f"foot_{leg}_x",
+        f"foot_{leg}_y",
+        f"foot_{leg}_z",
     )
-)  # fmt: skip
+)
 POWER_COLUMNS = ("power_total", "power_spine", "power_legs")
 REQUIRED_COLUMNS = BASE_COLUMNS + JOINT_COLUMNS + FOOT_COLUMNS + POWER_COLUMNS
 

@@ -38,9 +38,21 @@ DEFAULT_GRIDS = {
     "turn": ("0.3", "-1.2:1.2:0.1"),
 }
 COT_COLUMNS = (
-    "arm", "gait", "timing", "strategy", "cmd_vx", "cmd_wz", "stable", "unstable_reason",
-    "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir", "error",
-)  # fmt: skip
+    "arm",
+    "gait",
+    "timing",
+    "strategy",
+    "cmd_vx",
+    "cmd_wz",
+    "stable",
+    "unstable_reason",
+    "cot",
+    "cot_legs",
+    "mean_vx",
+    "mean_wz",
+    "run_dir",
+    "error",
+)
 MAX_GRID_POINTS = 1000
 
 
@@ -145,9 +157,16 @@ def merge_tables(old: pd.DataFrame | None, new: pd.DataFrame) -> pd.DataFrame:
 
     def key(t: pd.DataFrame) -> pd.Series:
         return (
-            t["arm"] + "|" + t["gait"] + "|" + t["strategy"] + "|"
-            + t["cmd_vx"].round(6).astype(str) + "|" + t["cmd_wz"].round(6).astype(str)
-        )  # fmt: skip
+            t["arm"]
+            + "|"
+            + t["gait"]
+            + "|"
+            + t["strategy"]
+            + "|"
+            + t["cmd_vx"].round(6).astype(str)
+            + "|"
+            + t["cmd_wz"].round(6).astype(str)
+        )
 
     kept = old[~key(old).isin(set(key(new)))]
     merged = pd.concat([kept, new], ignore_index=True)
@@ -222,8 +241,14 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
     label = "CoT" if column == "cot" else "legs-only CoT"
     crossover = "crossover_vx" if column == "cot" else "crossover_vx_legs"
     for axes, (arm, rows) in zip(grid, arms, strict=True):
-        _draw_arm(axes, rows, transitions[transitions.arm == arm] if "arm" in transitions else transitions, column,
-                  label, crossover)  # fmt: skip
+        _draw_arm(
+            axes,
+            rows,
+            transitions[transitions.arm == arm] if "arm" in transitions else transitions,
+            column,
+            label,
+            crossover,
+        )
         suffix = "" if len(arms) == 1 and arm == DEFAULT_ARM else f" [arm: {arm}]"
         axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover{suffix}")
         if len(axes) > 1:
@@ -296,9 +321,14 @@ def run_sweep(
         raise SpineStudyError(f"unknown sweep gait {gait!r}; valid gaits: {', '.join(SWEEP_GAITS)}")
     default_vx, default_wz = DEFAULT_GRIDS[gait]
     configs = sweep_configs(
-        gait, strategies_for(strategy), parse_range(vx or default_vx, "--vx"), parse_range(wz or default_wz, "--wz"),
-        duration, compat, timing,
-    )  # fmt: skip
+        gait,
+        strategies_for(strategy),
+        parse_range(vx or default_vx, "--vx"),
+        parse_range(wz or default_wz, "--wz"),
+        duration,
+        compat,
+        timing,
+    )
     out = Path(out)
     check_workers(workers)
     check_output_dir(out)
