@@ -20,6 +20,7 @@ import os
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -44,6 +45,7 @@ def main() -> None:
     build(model, args)[0].torques(World(model, [0.0, 0.0, start_height(model)], model.standing_pose()).state())
     kernels_s = time.perf_counter() - kernels_start
     controller, world = build(model, args)
+    mpc = MpcTimes(controller)
     calls = round(args.duration / (STEPS_PER_CONTROL * DT_SIM))
     t_state = t_control = t_physics = 0.0
     control_s, build_s, solve_s = np.zeros(calls), np.zeros(calls), np.zeros(calls)
@@ -60,7 +62,7 @@ def main() -> None:
         world.step(STEPS_PER_CONTROL)
         t3 = clock()
         t_state, t_control, t_physics = t_state + t1 - t0, t_control + t2 - t1, t_physics + t3 - t2
-        control_s[i], build_s[i], solve_s[i] = t2 - t1, controller.mpc.build_s, controller.mpc.solve_s
+        control_s[i], build_s[i], solve_s[i] = t2 - t1, mpc.build_s, mpc.solve_s
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     state = world.state()
     simulated = calls * STEPS_PER_CONTROL * DT_SIM
@@ -94,6 +96,32 @@ def main() -> None:
         f"  sim.run.simulate, same run with its fall checks and log rows: real-time factor {simulated / run_wall:.2f}, "
         f"{simulated / run_cpu:.2f} per CPU second"
     )
+
+
+class MpcTimes:
+    """The MPC's build and solve times (this thread's CPU) of a controller's last step, kept by wrapping its
+    stance part: the solve is StanceMpc.solve_condensed (daqp), the build the rest of the stance update
+    (the contact schedule, the QP's inputs, the condensing: one kernel call)."""
+
+    def __init__(self, controller: LocomotionController) -> None:
+        self.build_s = self.solve_s = 0.0
+        stance = controller.stance
+        update, solve = stance.update, stance.mpc.solve_condensed
+
+        def timed_solve(*args: Any) -> np.ndarray:
+            start = time.thread_time()
+            forces = solve(*args)
+            self.solve_s = time.thread_time() - start
+            return forces
+
+        def timed_update(*args: Any) -> np.ndarray:
+            start = time.thread_time()
+            forces = update(*args)
+            self.build_s = time.thread_time() - start - self.solve_s
+            return forces
+
+        stance.mpc.solve_condensed = timed_solve  # type: ignore[method-assign]
+        stance.update = timed_update  # type: ignore[method-assign]
 
 
 def simulate_cost(args: argparse.Namespace) -> tuple[float, float]:

@@ -207,9 +207,14 @@ def parse_gait(name: str, body: Any, source: str) -> GaitSpec:
     assert swing is not None  # GaitTable holds exactly one of swing_s and swing_ratio
     offsets = table.offsets
     return GaitSpec(
-        name, table.stance_s, swing, (offsets.fl, offsets.fr, offsets.rl, offsets.rr), table.max_stride_m,
-        (table.command.vx, table.command.wz), ratio,
-    )  # fmt: skip
+        name,
+        table.stance_s,
+        swing,
+        (offsets.fl, offsets.fr, offsets.rl, offsets.rr),
+        table.max_stride_m,
+        (table.command.vx, table.command.wz),
+        ratio,
+    )
 
 
 def leg_phases(phi: float, gait: GaitSpec) -> np.ndarray:
@@ -222,20 +227,15 @@ def planned_stance(phi: float, gait: GaitSpec, vx: float) -> np.ndarray:
     return leg_phases(phi, gait) < gait.duty_at(vx)
 
 
-def contact_schedule(phi: float, gait: GaitSpec, vx: float, steps: int, dt: float) -> np.ndarray:
-    """(steps, 4) bool planned stance over an MPC horizon.
-
-    Step 0 is the stance now (its force is applied now); step k >= 1 is the
-    stance at the middle of its interval, [k dt, (k + 1) dt] from now.
-    """
-    timing = gait.timing_at(vx)
-    return contact_schedule_kernel(phi, gait.offsets, timing.cycle_s, timing.duty, steps, dt)
-
-
 @kernel
 def contact_schedule_kernel(
     phi: float, offsets: tuple[float, float, float, float], cycle: float, duty: float, steps: int, dt: float
 ) -> np.ndarray:
+    """(steps, 4) bool planned stance over an MPC horizon, for the timing's cycle and duty.
+
+    Step 0 is the stance now (its force is applied now); step k >= 1 is the
+    stance at the middle of its interval, [k dt, (k + 1) dt] from now.
+    """
     schedule = np.empty((steps, 4), dtype=np.bool_)
     for k in range(steps):
         ahead = 0.0 if k == 0 else (k + 0.5) * dt

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from sim.jit import kernel, matmul3_into
+from sim.jit import kernel
 from sim.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, Leg, Link, RobotModel
-from sim.rotation import hat
+from sim.rotation import cross3_into, hat, matmul3_into
 from spinestudy.errors import SpineStudyError
 
 _TOL = 1e-9
@@ -44,6 +45,14 @@ def _axis_index(joint: Joint) -> int:
     if not np.isclose(joint.axis[index], 1.0):
         raise SpineStudyError(f"joint {joint.name}: kinematics expects a positive unit x, y or z axis")
     return index
+
+
+class LegFrames(NamedTuple):
+    """Kinematics.evaluate's result, per leg in LEGS order, world: what the controller's parts share each step."""
+
+    feet: np.ndarray  # (4, 3)
+    hips: np.ndarray  # (4, 4, 4) hip frames
+    jac: np.ndarray  # (4, 3, 16) foot Jacobians
 
 
 class Kinematics:
@@ -81,14 +90,14 @@ class Kinematics:
             geometry.append(_leg_geometry(model, leg, np.sign(standing[index[f"{leg}_knee"]])))
         # per leg (4, 5): what the compiled IK (`leg_inverse`) needs, in its order
         self.ik_geometry = np.array([(g.lateral_m, g.thigh_m, g.shank_m, g.pitch_zero, g.knee_sign) for g in geometry])
-        self._layers = _stack_chains(chains, hip_depths)
+        self._layers = _stack_chains(chains, hip_depths, len(ACTUATED))
         self._leg_columns = [np.array([index[f"{leg}_{j}"] for j in ("roll", "pitch", "knee")]) for leg in LEGS]
 
     def leg_columns(self, leg: Leg) -> np.ndarray:
         """Indices (3,) of a leg's roll, pitch and knee in ACTUATED order."""
         return self._leg_columns[leg]
 
-    def evaluate(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(self, base: np.ndarray, q: np.ndarray) -> LegFrames:
         """Feet (4, 3), hip frames (4, 4, 4) and foot Jacobians (4, 3, 16), all world.
 
         The Jacobian column of joint j is axis_j x (p_foot - p_j): how fast the foot
@@ -96,23 +105,24 @@ class Kinematics:
         """
         return self.evaluate_at(base[:3, :3], base[:3, 3], q)
 
-    def evaluate_at(self, rot: np.ndarray, pos: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate_at(self, rot: np.ndarray, pos: np.ndarray, q: np.ndarray) -> LegFrames:
         """`evaluate` for a base attitude (3, 3) and position (3,), without building the 4x4."""
-        layers = self._layers
         return _leg_kinematics(
-            np.ascontiguousarray(rot, dtype=float), np.ascontiguousarray(pos, dtype=float),
-            np.ascontiguousarray(q, dtype=float), layers.origin_R, layers.rotates, layers.origin_p, layers.joint_q,
-            layers.axis, layers.hip_depth, len(ACTUATED),
-        )  # fmt: skip
+            np.ascontiguousarray(rot, dtype=float),
+            np.ascontiguousarray(pos, dtype=float),
+            np.ascontiguousarray(q, dtype=float),
+            self._layers,
+        )
 
     def rotation_axes(self, base: np.ndarray, q: np.ndarray, leg: Leg) -> np.ndarray:
         """World axes (3, 16) of the joints between the base and the leg's foot (zero columns for the others):
         the foot's angular velocity is the base's plus this times dq (a landed foot rolls with it)."""
-        layers = self._layers
         return _leg_axes(
-            np.ascontiguousarray(base[:3, :3], dtype=float), np.ascontiguousarray(q, dtype=float), layers.origin_R,
-            layers.rotates, layers.joint_q, layers.axis, int(leg), len(ACTUATED),
-        )  # fmt: skip
+            np.ascontiguousarray(base[:3, :3], dtype=float),
+            np.ascontiguousarray(q, dtype=float),
+            self._layers,
+            int(leg),
+        )
 
     def inverse(self, leg: Leg, foot_hip: np.ndarray) -> tuple[np.ndarray, bool]:
         """Roll, pitch, knee (3,) putting the foot at `foot_hip` (hip frame); False if out of reach.
@@ -124,9 +134,8 @@ class Kinematics:
         return q, reachable
 
 
-@dataclass(frozen=True)
-class _Layers:
-    """The four leg chains stacked by depth (they have the same joint layout), for the kernel."""
+class _Layers(NamedTuple):
+    """The four leg chains stacked by depth (they have the same joint layout), for the kernels."""
 
     origin_R: np.ndarray  # (depth, 4, 3, 3) origin rotation of each leg's joint at that depth
     rotates: np.ndarray  # (depth,) bool: False where every origin rotation is the identity (skipped)
@@ -134,9 +143,12 @@ class _Layers:
     joint_q: np.ndarray  # (depth, 4) index into q of a revolute joint, -1 for a fixed one
     axis: np.ndarray  # (depth,) the joint's axis: 0, 1, 2 for x, y, z
     hip_depth: int  # the depth of the roll joint, whose frame is the hip frame
+    n_joints: int  # the columns of a foot Jacobian (ACTUATED)
 
 
-def _stack_chains(chains: list[list[tuple[np.ndarray, np.ndarray, int, int]]], hip_depths: list[int]) -> _Layers:
+def _stack_chains(
+    chains: list[list[tuple[np.ndarray, np.ndarray, int, int]]], hip_depths: list[int], n_joints: int
+) -> _Layers:
     shapes = {tuple((qi >= 0, axis) for _, _, qi, axis in chain) for chain in chains}
     if len(shapes) != 1 or len(set(hip_depths)) != 1:
         raise SpineStudyError("kinematics expects the four leg chains to have the same joint layout")
@@ -149,18 +161,24 @@ def _stack_chains(chains: list[list[tuple[np.ndarray, np.ndarray, int, int]]], h
         joint_q=np.array([[chain[depth][2] for chain in chains] for depth in depths], dtype=np.int64),
         axis=np.array([chains[0][depth][3] for depth in depths], dtype=np.int64),
         hip_depth=hip_depths[0],
+        n_joints=n_joints,
     )
 
 
 @kernel
-def _leg_kinematics(
-    rot: np.ndarray, pos: np.ndarray, q: np.ndarray, origin_R: np.ndarray, rotates: np.ndarray, origin_p: np.ndarray,
-    joint_q: np.ndarray, axis: np.ndarray, hip_depth: int, n_joints: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def _leg_kinematics(rot: np.ndarray, pos: np.ndarray, q: np.ndarray, layers: _Layers) -> LegFrames:
     """Kinematics.evaluate: walk each leg's chain from the base, joint rotation I + sin K + (1 - cos) K^2.
 
     In place on scratch arrays: at this size allocating the intermediate results costs more than the arithmetic.
     """
+    origin_R, rotates, origin_p, joint_q, axis = (
+        layers.origin_R,
+        layers.rotates,
+        layers.origin_p,
+        layers.joint_q,
+        layers.axis,
+    )
+    hip_depth, n_joints = layers.hip_depth, layers.n_joints
     depths = origin_p.shape[0]
     feet = np.empty((4, 3))
     hips = np.zeros((4, 4, 4))
@@ -191,11 +209,8 @@ def _leg_kinematics(
         for depth in range(depths):
             qi = joint_q[depth, leg]
             if qi >= 0:
-                a, r = axes[depth], p - points[depth]
-                jac[leg, 0, qi] = a[1] * r[2] - a[2] * r[1]
-                jac[leg, 1, qi] = a[2] * r[0] - a[0] * r[2]
-                jac[leg, 2, qi] = a[0] * r[1] - a[1] * r[0]
-    return feet, hips, jac
+                cross3_into(axes[depth], p - points[depth], jac[leg, :, qi])
+    return LegFrames(feet, hips, jac)
 
 
 @kernel
@@ -234,11 +249,10 @@ def leg_inverse(foot_hip: np.ndarray, geometry: np.ndarray, q: np.ndarray) -> bo
 
 
 @kernel
-def _leg_axes(
-    base_R: np.ndarray, q: np.ndarray, origin_R: np.ndarray, rotates: np.ndarray, joint_q: np.ndarray,
-    axis: np.ndarray, leg: int, n_joints: int,
-) -> np.ndarray:  # fmt: skip
+def _leg_axes(base_R: np.ndarray, q: np.ndarray, layers: _Layers, leg: int) -> np.ndarray:
     """Kinematics.rotation_axes: the rotations of _leg_kinematics' chain walk for one leg."""
+    origin_R, rotates, joint_q, axis = layers.origin_R, layers.rotates, layers.joint_q, layers.axis
+    n_joints = layers.n_joints
     axes = np.zeros((3, n_joints))
     R, product, rotation = base_R.copy(), np.empty((3, 3)), np.empty((3, 3))
     for depth in range(origin_R.shape[0]):
@@ -280,28 +294,6 @@ def _leg_geometry(model: RobotModel, leg: str, knee_sign: float) -> _LegGeometry
     )
 
 
-def solve3(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """x with J x = b for a 3x3 J by Cramer's rule (np.linalg.solve costs more at this size); None if J is
-    singular."""
-    x = np.empty(3)
-    return x if solve3_into(J, b, x) else None
-
-
-@kernel
-def solve3_into(J: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
-    """solve3 into `x`, inside a kernel; False (x untouched) if J is singular."""
-    a, b_, c, d, e, f, g, h, i = J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2], J[2, 0], J[2, 1], J[2, 2]
-    r0, r1, r2 = b[0], b[1], b[2]
-    m0, m1, m2 = e * i - f * h, d * i - f * g, d * h - e * g
-    det = a * m0 - b_ * m1 + c * m2
-    if abs(det) < 1e-12:
-        return False
-    x[0] = (r0 * m0 - b_ * (r1 * i - f * r2) + c * (r1 * h - e * r2)) / det
-    x[1] = (a * (r1 * i - f * r2) - r0 * m1 + c * (d * r2 - r1 * g)) / det
-    x[2] = (a * (e * r2 - r1 * h) - b_ * (d * r2 - r1 * g) + r0 * m2) / det
-    return True
-
-
 def stance_torques(jacobians: np.ndarray, forces: np.ndarray, pushing: np.ndarray | None = None) -> np.ndarray:
     """Joint torques (16,) that make the ground exert `forces` (4, 3) on the feet: tau = -sum J_i^T f_i,
     over the feet `pushing` (4,) bool only (default all).
@@ -310,9 +302,10 @@ def stance_torques(jacobians: np.ndarray, forces: np.ndarray, pushing: np.ndarra
     need to carry the feet's forces with the trunk rigid.
     """
     return stance_torques_kernel(
-        np.ascontiguousarray(jacobians, dtype=float), np.ascontiguousarray(forces, dtype=float),
+        np.ascontiguousarray(jacobians, dtype=float),
+        np.ascontiguousarray(forces, dtype=float),
         _ALL_FEET if pushing is None else pushing,
-    )  # fmt: skip
+    )
 
 
 @kernel

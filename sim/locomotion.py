@@ -21,7 +21,7 @@ from sim.gait import GaitSpec, gait_table, parse_gait
 from sim.kinematics import Kinematics, composite_body, spine_inertia_shares, stance_torques_kernel
 from sim.locomotion_parts import SPINE, CommandRamp, GaitClock, SpineControl, StanceForces, SwingLegs
 from sim.model import SPINE_JOINTS, RobotModel
-from sim.mpc import MpcParams, RigidBody
+from sim.mpc import MpcParams, rigid_body
 from sim.state import RobotState
 from sim.strategies import Strategy
 from sim.swing import SwingParams
@@ -120,15 +120,25 @@ class LocomotionController:
         self.clock = GaitClock(gait)
         gains = p.swing_pd
         self.swing = SwingLegs(
-            model, self.kin, neutral, hips, p.swing, gains.natural_frequency_radps, gains.damping_ratio,
+            model,
+            self.kin,
+            neutral,
+            hips,
+            p.swing,
+            gains.natural_frequency_radps,
+            gains.damping_ratio,
             gains.touchdown_progress,
-        )  # fmt: skip
+        )
         self.stance = StanceForces(
-            gait, p.mpc, RigidBody(mass, inertia), com_base, spine_inertia_shares(model, model.standing_pose()),
-            p.height_m, spine_free=not strategy.locks_spine,
-        )  # fmt: skip
+            gait,
+            p.mpc,
+            rigid_body(mass, inertia),
+            com_base,
+            spine_inertia_shares(model, model.standing_pose()),
+            p.height_m,
+            spine_free=not strategy.locks_spine,
+        )
         self.spine = SpineControl(strategy, neutral)
-        self.mpc = self.stance.mpc  # its timings of the last solve are the benchmark's
         self.reset()
 
     def reset(self) -> None:
@@ -137,25 +147,21 @@ class LocomotionController:
         for part in (self.commands, self.clock, self.swing, self.stance, self.spine):
             part.reset()
 
-    @property
-    def _forces(self) -> np.ndarray:
-        """The stance forces (4, 3) of the last step (tests compare the torques with them)."""
-        return self.stance.forces
-
     def torques(self, state: RobotState) -> np.ndarray:
         dt = 0.0 if self._t_prev is None else state.t - self._t_prev
         self._t_prev = state.t
         commands = self.commands
         commands.update(state, dt)
         phase = self.clock.update(dt, commands.vx)
-        feet, hips, jac = self.kin.evaluate_at(state.base_rot, state.base_pos, state.q)
-        self.swing.update(state, feet, phase, commands.vx, commands.wz, commands.yaw)
-        forces = self.stance.update(state, feet, self.swing.footholds, phase.phi, commands)
-        tau = stance_torques_kernel(jac, forces, phase.stance)  # jac (a kernel's) and the MPC's forces: C-contiguous
+        frames = self.kin.evaluate_at(state.base_rot, state.base_pos, state.q)
+        self.swing.update(state, frames.feet, phase, commands.vx, commands.wz, commands.yaw)
+        forces = self.stance.update(state, frames.feet, self.swing.footholds, phase.phi, commands)
+        # the Jacobians (a kernel's) and the MPC's forces are C-contiguous
+        tau = stance_torques_kernel(frames.jac, forces, phase.stance)
         tau[SPINE] = 0.0
-        self.swing.torques_into(state, phase, feet, hips, jac, tau)
+        self.swing.torques_into(state, phase, frames, tau)
         if not self.strategy.locks_spine:
-            tau[SPINE] = self.spine.torques(state, phase.phi, jac, forces)
+            tau[SPINE] = self.spine.torques(state, phase.phi, frames.jac, forces)
         return tau
 
     def telemetry(self) -> dict[str, float]:

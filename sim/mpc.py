@@ -11,15 +11,15 @@ Forces are what the ground exerts on each foot, world axes, N.
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, field
-from typing import Annotated
+from dataclasses import dataclass
+from typing import Annotated, NamedTuple
 
 import daqp
 import numpy as np
 from pydantic import Field
 
-from sim.jit import cross3_kernel, hat_kernel, kernel, matmul3, matvec3
+from sim.jit import kernel
+from sim.rotation import cross3_kernel, hat_kernel, matmul3, matvec3
 from spinestudy.config import ConfigModel, Float, Int, NonNegative, Positive
 from spinestudy.constants import GRAVITY_MPS2
 
@@ -71,16 +71,37 @@ class MpcParams(ConfigModel):
     force_weights: AxisWeights  # R, per foot: fx, fy, fz
 
 
-@dataclass(frozen=True)
-class RigidBody:
-    """The single rigid body the MPC plans for: mass and inertia about the COM in body axes."""
+class RigidBody(NamedTuple):
+    """The single rigid body the MPC plans for: mass and inertia about the COM in body axes (`rigid_body`)."""
 
     mass: float
     inertia: np.ndarray  # (3, 3)
-    inertia_inv: np.ndarray = field(init=False, repr=False)
+    inertia_inv: np.ndarray  # its inverse, once
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "inertia_inv", np.linalg.inv(self.inertia))
+
+def rigid_body(mass: float, inertia: np.ndarray) -> RigidBody:
+    return RigidBody(float(mass), inertia, np.linalg.inv(inertia))
+
+
+class Linearisation(NamedTuple):
+    """The state and forces one solve's dynamics are linearised about, world frame unless named."""
+
+    rot: np.ndarray  # (3, 3) current attitude R_op, body -> world
+    com: np.ndarray  # (3,)
+    com_vel: np.ndarray  # (3,)
+    omega_body: np.ndarray  # (3,)
+    feet_rel: np.ndarray  # (4, 3) foot minus COM, held fixed over the horizon
+    forces_op: np.ndarray  # (4, 3) the last solution
+
+
+class QpLayout(NamedTuple):
+    """What the condensed QP's shape and weights are for one contact schedule (see Pattern)."""
+
+    dt: float  # the horizon's step, s
+    gather: np.ndarray  # (12 H, n) flat index into the stacked A^n B (n = H: zero) of each condensed entry
+    qx: np.ndarray  # (12 H,) state weights over x_1..x_H
+    qu: np.ndarray  # (n,) force weights
+    qu_uref: np.ndarray  # (n,) force weights times the reference forces
 
 
 @dataclass(frozen=True)
@@ -96,6 +117,9 @@ class MpcProblem:
     reference: np.ndarray  # (horizon, 12) desired x_1 .. x_H (eta part = log(R_op^T R_d))
     forces_op: np.ndarray  # (4, 3) the forces the linearisation is taken about (last solution)
 
+    def linearisation(self) -> Linearisation:
+        return Linearisation(self.rot, self.com, self.com_vel, self.omega_body, self.feet_rel, self.forces_op)
+
 
 @kernel
 def com_motion(
@@ -110,18 +134,13 @@ def com_motion(
     return base_pos + arm, base_vel + cross3_kernel(base_omega, arm), omega_body
 
 
-def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A_c, B_c, d_c of xdot = A_c x + B_c u + d_c, linearised about the problem's state."""
-    return _continuous_model(
-        body.inertia, body.inertia_inv, body.mass, problem.rot, problem.feet_rel, problem.forces_op, problem.omega_body
-    )
-
-
 @kernel
-def _continuous_model(
-    I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,  # noqa: E741 - I: the inertia tensor
-    w: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def continuous_model_kernel(
+    body: RigidBody, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray, w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A_c, B_c, d_c of xdot = A_c x + B_c u + d_c, linearised about attitude `rot`, body rate `w` and the forces
+    `forces_op` on the feet at `feet_rel` from the COM."""
+    I, Iinv, mass = body.inertia, body.inertia_inv, body.mass  # noqa: E741 - I: the inertia tensor
     Rt = np.ascontiguousarray(rot.T)
     # world torque about the COM per foot force: arms = (hat(p_1) .. hat(p_4))
     arms = np.zeros((3, _NU))
@@ -165,14 +184,15 @@ def discretise(
 
 @kernel
 def condensed_qp_kernel(
-    I: np.ndarray, Iinv: np.ndarray, mass: float, rot: np.ndarray, feet_rel: np.ndarray, forces_op: np.ndarray,  # noqa: E741 - I: the inertia tensor
-    omega_body: np.ndarray, com: np.ndarray, com_vel: np.ndarray, reference: np.ndarray, dt: float,
-    gather: np.ndarray, qx: np.ndarray, qu: np.ndarray, qu_uref: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    body: RigidBody, point: Linearisation, reference: np.ndarray, layout: QpLayout
+) -> tuple[np.ndarray, np.ndarray]:
     """Hessian and gradient of the QP in the stance forces (see StanceMpc.condense)."""
-    A, B, d = discretise(*_continuous_model(I, Iinv, mass, rot, feet_rel, forces_op, omega_body), dt)
+    omega_body = point.omega_body
+    model = continuous_model_kernel(body, point.rot, point.feet_rel, point.forces_op, omega_body)
+    A, B, d = discretise(model[0], model[1], model[2], layout.dt)
+    gather, qx, qu, qu_uref = layout.gather, layout.qx, layout.qu, layout.qu_uref
     x0 = np.zeros(_NX)
-    x0[0:3], x0[3:6], x0[9:12] = com, com_vel, omega_body
+    x0[0:3], x0[3:6], x0[9:12] = point.com, point.com_vel, omega_body
     H = reference.shape[0]
     AB = np.zeros((H + 1, _NX, _NU))  # AB[n] = A^n B; AB[H] = 0 fills the blocks above the diagonal
     AB[0] = B
@@ -205,19 +225,14 @@ class Pattern:
 
     cols: np.ndarray  # stance variables among U's 12 H entries
     now: np.ndarray  # the first of them, u_0's: the forces applied now
-    gather: np.ndarray  # (12 H, n) flat index into the stacked A^n B (n = H: zero) of each condensed entry
-    qu: np.ndarray  # (n,) force weights
-    qu_uref: np.ndarray  # (n,) force weights times the reference forces
+    layout: QpLayout  # the condensing's index arrays and weights
     rows: np.ndarray  # friction pyramid rows
     upper: np.ndarray  # bounds, then row upper limits
     lower: np.ndarray
 
 
 class StanceMpc:
-    """Builds and solves the condensed QP; keeps the timings of the last call for the benchmark.
-
-    Timings are this thread's CPU time, so other processes on a busy machine do not inflate them.
-    """
+    """Builds and solves the condensed QP."""
 
     def __init__(self, params: MpcParams, body: RigidBody) -> None:
         self.params = params
@@ -231,21 +246,13 @@ class StanceMpc:
         self._friction_lo = np.array([-_INF, 0.0, -_INF, 0.0])
         self._friction_hi = np.array([0.0, _INF, 0.0, _INF])
         self._patterns: dict[bytes, Pattern] = {}
-        self.build_s = 0.0
-        self.solve_s = 0.0
-        self.last_exitflag = 1
 
     def condense(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hessian, gradient and the stance columns of U = (u_0, .., u_{H-1}) for the stance forces."""
         return self._condense(problem, self.pattern(problem.schedule))
 
     def _condense(self, problem: MpcProblem, pattern: Pattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        body = self.body
-        hessian, gradient = condensed_qp_kernel(
-            body.inertia, body.inertia_inv, body.mass, problem.rot, problem.feet_rel, problem.forces_op,
-            problem.omega_body, problem.com, problem.com_vel, problem.reference, self.params.dt_s, pattern.gather,
-            self.qx, pattern.qu, pattern.qu_uref,
-        )  # fmt: skip
+        hessian, gradient = condensed_qp_kernel(self.body, problem.linearisation(), problem.reference, pattern.layout)
         return hessian, gradient, pattern.cols
 
     def _force_reference(self, schedule: np.ndarray) -> np.ndarray:
@@ -286,9 +293,13 @@ class StanceMpc:
         return Pattern(
             cols=cols,
             now=cols[cols < _NU],
-            gather=(power * _NX + row) * _NU + col,
-            qu=qu,
-            qu_uref=qu * self._force_reference(schedule)[cols],
+            layout=QpLayout(
+                dt=float(self.params.dt_s),
+                gather=(power * _NX + row) * _NU + col,
+                qx=self.qx,
+                qu=qu,
+                qu_uref=qu * self._force_reference(schedule)[cols],
+            ),
             rows=np.kron(np.eye(n_feet), self._friction),
             upper=np.concatenate([upper, np.tile(self._friction_hi, n_feet)]),
             lower=np.concatenate([lower, np.tile(self._friction_lo, n_feet)]),
@@ -296,20 +307,16 @@ class StanceMpc:
 
     def solve(self, problem: MpcProblem) -> np.ndarray:
         """Step-0 forces (4, 3), zero for the legs not in stance now."""
-        start = time.thread_time()
         pattern = self.pattern(problem.schedule)
         hessian, gradient, _ = self._condense(problem, pattern)
-        return self.solve_condensed(hessian, gradient, problem.schedule, pattern, start)
+        return self.solve_condensed(hessian, gradient, problem.schedule, pattern)
 
     def solve_condensed(
-        self, hessian: np.ndarray, gradient: np.ndarray, schedule: np.ndarray, pattern: Pattern, start: float
+        self, hessian: np.ndarray, gradient: np.ndarray, schedule: np.ndarray, pattern: Pattern
     ) -> np.ndarray:
-        """`solve` from the condensed QP of `schedule` (its `pattern`), built since `start` (thread time):
-        the locomotion controller builds it from the state in one kernel call."""
-        built = time.thread_time()
+        """`solve` from the condensed QP of `schedule` (its `pattern`): the locomotion controller builds it
+        from the state in one kernel call."""
         solution, _, exitflag, _ = daqp.solve(hessian, gradient, pattern.rows, pattern.upper, pattern.lower)
-        self.build_s, self.solve_s = built - start, time.thread_time() - built
-        self.last_exitflag = int(exitflag)
         if exitflag < 1:  # infeasible or failed: fall back to the weight shared over the stance feet
             return self._force_reference(schedule)[:_NU].reshape(4, 3)
         forces = np.zeros(_NU)  # u_0 only: the columns come in step order, so its variables are the first

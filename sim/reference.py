@@ -10,6 +10,7 @@ horizon extends that pose along the commanded arc.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -64,29 +65,25 @@ class CommandedPose:
         self.yaw = base_yaw + min(max(yaw_error, -self.leash_rad), self.leash_rad)
 
 
-def horizon_reference(
-    pose: CommandedPose,
-    vx: float,
-    wz: float,
-    height_m: float,
-    com_base: np.ndarray,
-    rot_now: np.ndarray,
-    steps: int,
-    dt: float,
+class PoseCommand(NamedTuple):
+    """The commanded pose (world xy, yaw) and the commands (body vx, yaw rate wz) the horizon extends it by."""
+
+    xy: np.ndarray
+    yaw: float
+    vx: float
+    wz: float
+
+
+@kernel
+def horizon_reference_kernel(
+    command: PoseCommand, height_m: float, com_base: np.ndarray, rot_now: np.ndarray, steps: int, dt: float
 ) -> np.ndarray:
     """Desired MPC states (steps, 12) for x_1 .. x_H: COM, COM velocity, eta, body omega.
 
     The body is wanted level at `height_m`, on the commanded arc; eta is the rotation
     from the current attitude to the desired one, log(R_now^T R_d).
     """
-    return horizon_reference_kernel(pose.xy, pose.yaw, vx, wz, height_m, com_base, rot_now, steps, dt)
-
-
-@kernel
-def horizon_reference_kernel(
-    xy: np.ndarray, yaw: float, vx: float, wz: float, height_m: float, com_base: np.ndarray, rot_now: np.ndarray,
-    steps: int, dt: float,
-) -> np.ndarray:  # fmt: skip
+    xy, yaw, vx, wz = command.xy, command.yaw, command.vx, command.wz
     t = dt * np.arange(1, steps + 1)
     positions, headings = arc(xy, yaw, vx, wz, t)
     reference = np.zeros((steps, 12))

@@ -1,6 +1,10 @@
-"""SO(3) helpers shared by the kinematics, the controllers and the run log.
+"""SO(3) and the small linear algebra of the controller's kernels, shared by the kinematics, the MPC,
+the controllers and the run log.
 
-Euler angles everywhere in spinestudy are roll, pitch, yaw with
+Each compiled kernel (`*_kernel`, `*_into`, the 3x3 products) sits beside the numpy function it is
+equal to, so the one formula is written once. At 3-vectors and 3x3 matrices numpy spends more time
+dispatching a call than computing it, and numba's @ goes through BLAS: the kernels spell the
+arithmetic out. Euler angles everywhere in spinestudy are roll, pitch, yaw with
 R = Rz(yaw) · Ry(pitch) · Rx(roll), the convention of the run log.
 """
 
@@ -19,6 +23,74 @@ def hat(w: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix with hat(w) @ v == cross(w, v)."""
     x, y, z = np.asarray(w, dtype=float).tolist()  # plain floats build the array faster than numpy scalars
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+@kernel
+def hat_kernel(w: np.ndarray) -> np.ndarray:
+    """hat inside a kernel."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+@kernel
+def cross3_kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross of two 3-vectors, inside a kernel."""
+    out = np.empty(3)
+    cross3_into(a, b, out)
+    return out
+
+
+@kernel
+def cross3_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out = a x b without allocating (out may be a strided view, e.g. a Jacobian column)."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@kernel
+def matmul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b for 3x3 matrices."""
+    out = np.empty((3, 3))
+    matmul3_into(a, b, out)
+    return out
+
+
+@kernel
+def matmul3_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out = a @ b for 3x3 matrices, without allocating; out must not be a or b."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+
+
+@kernel
+def matvec3(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """a @ v for a 3x3 matrix and a 3-vector."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = a[i, 0] * v[0] + a[i, 1] * v[1] + a[i, 2] * v[2]
+    return out
+
+
+def solve3(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """np.linalg.solve for a 3x3 J by Cramer's rule (numpy's costs more at this size); None if J is singular."""
+    x = np.empty(3)
+    return x if solve3_into(J, b, x) else None
+
+
+@kernel
+def solve3_into(J: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
+    """solve3 into `x`, inside a kernel; False (x untouched) if J is singular."""
+    a, b_, c, d, e, f, g, h, i = J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2], J[2, 0], J[2, 1], J[2, 2]
+    r0, r1, r2 = b[0], b[1], b[2]
+    m0, m1, m2 = e * i - f * h, d * i - f * g, d * h - e * g
+    det = a * m0 - b_ * m1 + c * m2
+    if abs(det) < 1e-12:
+        return False
+    x[0] = (r0 * m0 - b_ * (r1 * i - f * r2) + c * (r1 * h - e * r2)) / det
+    x[1] = (a * (r1 * i - f * r2) - r0 * m1 + c * (d * r2 - r1 * g)) / det
+    x[2] = (a * (e * r2 - r1 * h) - b_ * (d * r2 - r1 * g) + r0 * m2) / det
+    return True
 
 
 def vee(S: np.ndarray) -> np.ndarray:

@@ -134,19 +134,15 @@ def load_grid(family: str, path: Path | None = None) -> SearchGrid:
         for joint in ("pitch", "yaw")
     }
     grid = SearchGrid(
-        family, section.strategy,
+        family,
+        section.strategy,
         {name: list(values) for name, values in section.pitch.items()},
         {name: list(values) for name, values in section.yaw.items()},
-        rules, CostWeights(**section.weights),
-    )  # fmt: skip
+        rules,
+        CostWeights(**section.weights),
+    )
     parse_gait_params(section.strategy, grid.candidates()[0], where)  # the mirrored values must be valid too
     return grid
-
-
-def candidate_configs(
-    grid: SearchGrid, gait: str, compat: str = "none", duration: float = SEARCH_DURATION_S
-) -> list[RunConfig]:
-    return [search_config(grid, gait, table, compat, duration) for table in grid.candidates()]
 
 
 def search_config(

@@ -8,8 +8,21 @@ touch the simulator.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+
+class StateArrays(NamedTuple):
+    """The base's motion and the joints' of a RobotState, as the controller's kernels take them."""
+
+    t: float
+    rot: np.ndarray  # (3, 3) base frame -> world
+    pos: np.ndarray  # (3,)
+    vel: np.ndarray  # (3,)
+    omega: np.ndarray  # (3,) world
+    q: np.ndarray  # (16,)
+    dq: np.ndarray  # (16,)
 
 
 @dataclass(frozen=True)
@@ -24,6 +37,9 @@ class RobotState:
     contacts: np.ndarray  # (4,) bool: the foot touches the ground in the collision result
     grf: np.ndarray  # (4, 3) force ON each foot FROM the ground, world, N
     foot_pos: np.ndarray  # (4, 3) foot sphere centres, world
+
+    def arrays(self) -> StateArrays:
+        return StateArrays(self.t, self.base_rot, self.base_pos, self.base_vel, self.base_omega, self.q, self.dq)
 
     @property
     def base_pose(self) -> np.ndarray:

@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, Generic, Protocol, TypeVar
+from typing import Any, ClassVar, Generic, NamedTuple, Protocol, TypeVar
 
 import numpy as np
 
@@ -32,8 +31,7 @@ STRATEGY_FILE = Path(__file__).parent / "config" / "strategies.toml"
 JOINT_KEYS = ("front_pitch", "front_yaw", "rear_pitch", "rear_yaw")
 
 
-@dataclass(frozen=True)
-class SpineCommand:
+class SpineCommand(NamedTuple):
     """Per spine joint, SPINE_JOINTS order: target angle (rad), Kp (Nm/rad), Kd (Nm·s/rad)."""
 
     target: np.ndarray
@@ -95,8 +93,10 @@ class NoParameters(ConfigModel):
 JointParams = type[StiffnessJoint] | type[FootJoint] | type[TimeJoint]
 # one model per joint parameter set: pydantic builds a generic's parametrisation once
 _TABLES: dict[JointParams, type[SpineJoints[Any]]] = {
-    StiffnessJoint: SpineJoints[StiffnessJoint], FootJoint: SpineJoints[FootJoint], TimeJoint: SpineJoints[TimeJoint],
-}  # fmt: skip
+    StiffnessJoint: SpineJoints[StiffnessJoint],
+    FootJoint: SpineJoints[FootJoint],
+    TimeJoint: SpineJoints[TimeJoint],
+}
 
 
 class StrategyClass(Protocol):

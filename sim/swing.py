@@ -7,7 +7,7 @@ foot clears the ground early and lands nearly vertically.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -22,6 +22,37 @@ class SwingParams(ConfigModel):
     raibert_gain_s: NonNegative  # K in K (v - v_cmd)
     clip_m: tuple[NonNegative, NonNegative]  # |x|, |y| limit of the foothold offset
     touchdown_depth_m: NonNegative  # the arc ends this far below the lift-off height, so a lagging foot lands on time
+
+    def raibert(self) -> RaibertGains:
+        """The foothold planner's numbers, as its kernel takes them."""
+        (clip_x, clip_y) = self.clip_m
+        return RaibertGains(self.raibert_gain_s, clip_x, clip_y, self.touchdown_depth_m)
+
+
+class RaibertGains(NamedTuple):
+    """SwingParams' foothold numbers: K in K (v - v_cmd), the |x|, |y| clip of the offset, the touchdown depth."""
+
+    gain_s: float
+    clip_x: float
+    clip_y: float
+    touchdown_depth_m: float
+
+
+class StepCommand(NamedTuple):
+    """What a foothold is planned for: the commanded heading and speeds, and the stance that follows."""
+
+    yaw: float
+    vx: float
+    wz: float
+    stance_s: float
+
+
+class BaseVelocity(NamedTuple):
+    """The base's position and velocity (world) and its yaw rate, the foothold planner's view of the state."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    wz: float
 
 
 def bezier(start: np.ndarray, end: np.ndarray, s: float, params: SwingParams) -> tuple[np.ndarray, np.ndarray]:
@@ -46,60 +77,35 @@ def bezier_kernel(start: np.ndarray, end: np.ndarray, s: float, h1: float, h2: f
     return position, velocity
 
 
-def foothold_offset(
-    v_xy: Sequence[float], v_cmd_xy: Sequence[float], stance_s: float, params: SwingParams
-) -> tuple[float, float]:
-    """Raibert offset (x, y) of the touchdown from the neutral foothold, heading frame.
-
-    Half a stance ahead along the commanded velocity centres the stance under the
-    hip; K (v - v_cmd) steps further out when the body is faster than commanded.
-    """
-    k = params.raibert_gain_s
-    return tuple(  # type: ignore[return-value]
-        _raibert(float(v), float(v_cmd), stance_s, k, clip)
-        for v, v_cmd, clip in zip(v_xy, v_cmd_xy, params.clip_m, strict=True)
-    )
-
-
 @kernel
-def _raibert(v: float, v_cmd: float, stance_s: float, gain_s: float, clip_m: float) -> float:
+def raibert_offset(v: float, v_cmd: float, stance_s: float, gain_s: float, clip_m: float) -> float:
+    """Raibert offset of the touchdown from the neutral foothold along one axis of the heading frame: half a
+    stance ahead along the commanded velocity centres the stance under the hip; K (v - v_cmd) steps further
+    out when the body is faster than commanded; clipped to +-clip_m."""
     return min(max(gain_s * (v - v_cmd) + 0.5 * stance_s * v_cmd, -clip_m), clip_m)
 
 
-def plan_footholds(
+@kernel
+def plan_footholds_kernel(
     footholds: np.ndarray,
     swinging: np.ndarray,
     remaining_s: np.ndarray,
     liftoff: np.ndarray,
     neutral: np.ndarray,
-    base_pos: np.ndarray,
-    base_vel: np.ndarray,
-    wz: float,
-    yaw: float,
-    cmd_vx: float,
-    cmd_wz: float,
-    stance_s: float,
-    params: SwingParams,
+    base: BaseVelocity,
+    command: StepCommand,
+    gains: RaibertGains,
 ) -> None:
     """Write the world touchdown points of the swinging legs into `footholds` (4, 3).
 
     Each is the hip's neutral foothold (`neutral`, base frame) where the hip will be at
     touchdown, `remaining_s` from now, on the commanded heading, plus the Raibert offset
-    from the hip's velocity (base velocity plus the yaw rate `wz` about the base);
+    from the hip's velocity (base velocity plus the yaw rate about the base);
     its height is the lift-off height (`liftoff`, world) less the touchdown depth.
     """
-    plan_footholds_kernel(
-        footholds, swinging, remaining_s, liftoff, neutral, base_pos, base_vel, wz, yaw, cmd_vx, cmd_wz, stance_s,
-        params.raibert_gain_s, params.clip_m[0], params.clip_m[1], params.touchdown_depth_m,
-    )  # fmt: skip
-
-
-@kernel
-def plan_footholds_kernel(
-    footholds: np.ndarray, swinging: np.ndarray, remaining_s: np.ndarray, liftoff: np.ndarray, neutral: np.ndarray,
-    base_pos: np.ndarray, base_vel: np.ndarray, wz: float, yaw: float, cmd_vx: float, cmd_wz: float, stance_s: float,
-    gain_s: float, clip_x: float, clip_y: float, touchdown_depth_m: float,
-) -> None:  # fmt: skip
+    base_pos, base_vel, wz = base.pos, base.vel, base.wz
+    yaw, cmd_vx, cmd_wz, stance_s = command.yaw, command.vx, command.wz, command.stance_s
+    gain_s, clip_x, clip_y = gains.gain_s, gains.clip_x, gains.clip_y
     c, s = np.cos(yaw), np.sin(yaw)
     vx_w, vy_w = base_vel[0], base_vel[1]
     vx_heading, vy_heading = c * vx_w + s * vy_w, -s * vx_w + c * vy_w
@@ -108,12 +114,12 @@ def plan_footholds_kernel(
             continue
         nx, ny = neutral[leg, 0], neutral[leg, 1]
         # the hip's velocity adds the yaw rate times d(R n)/d(yaw) = (-ny, nx), heading frame
-        ox = _raibert(vx_heading - wz * ny, cmd_vx - cmd_wz * ny, stance_s, gain_s, clip_x)
-        oy = _raibert(vy_heading + wz * nx, cmd_wz * nx, stance_s, gain_s, clip_y)
+        ox = raibert_offset(vx_heading - wz * ny, cmd_vx - cmd_wz * ny, stance_s, gain_s, clip_x)
+        oy = raibert_offset(vy_heading + wz * nx, cmd_wz * nx, stance_s, gain_s, clip_y)
         t = remaining_s[leg]
         landing = yaw + cmd_wz * t
         cl, sl = np.cos(landing), np.sin(landing)
         lx, ly = nx + ox, ny + oy
         footholds[leg, 0] = base_pos[0] + vx_w * t + cl * lx - sl * ly
         footholds[leg, 1] = base_pos[1] + vy_w * t + sl * lx + cl * ly
-        footholds[leg, 2] = max(liftoff[leg, 2], 0.0) - touchdown_depth_m
+        footholds[leg, 2] = max(liftoff[leg, 2], 0.0) - gains.touchdown_depth_m

@@ -9,7 +9,6 @@ from sim.gait import (
     GAITS_FILE,
     GaitSpec,
     PhaseClock,
-    contact_schedule,
     gait_presets,
     gait_table,
     leg_phases,
@@ -19,6 +18,7 @@ from sim.gait import (
     planned_stance,
 )
 from spinestudy.errors import SpineStudyError
+from tests.sim.reference_impl import contact_schedule
 
 
 def _trot(preset: str) -> GaitSpec:

@@ -3,9 +3,8 @@
 import numpy as np
 from numba.core.caching import NullCache
 
-from sim import gait, kinematics, locomotion_parts, mpc, reference, swing, world
-from sim.jit import hat_kernel, matmul3, matmul3_into, matvec3
-from sim.rotation import exp_so3, hat
+from sim import gait, kinematics, locomotion_parts, mpc, reference, rotation, swing, world
+from sim.rotation import exp_so3, hat, hat_kernel, matmul3, matmul3_into, matvec3
 
 RNG = np.random.default_rng(3)
 
@@ -24,10 +23,11 @@ def test_controller_kernels_are_cached_on_disk() -> None:
     kernels = (
         kinematics._leg_kinematics, mpc.condensed_qp_kernel, mpc.com_motion, reference.horizon_reference_kernel,
         gait.contact_schedule_kernel, swing.bezier_kernel, swing.plan_footholds_kernel, kinematics.leg_inverse,
-        kinematics.solve3_into,
+        rotation.solve3_into, rotation.cross3_into, mpc.continuous_model_kernel,
         locomotion_parts._track, locomotion_parts._legs_in_gait, locomotion_parts._trunk_motion,
         locomotion_parts._spine_torques, locomotion_parts._inertial, kinematics.stance_torques_kernel, world._saturate,
-        locomotion_parts._plan_swing, locomotion_parts._swing_legs, locomotion_parts._stance_qp,
+        locomotion_parts._plan_swing, locomotion_parts._swing_legs, locomotion_parts._swing_leg,
+        locomotion_parts._carried_at, locomotion_parts._stance_qp, kinematics._leg_axes,
     )  # fmt: skip
     for dispatcher in kernels:
         assert not isinstance(dispatcher._cache, NullCache), dispatcher.py_func.__name__

@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 
-from sim.jit import cross3_kernel
 from sim.kinematics import Kinematics, composite_body, stance_torques
 from sim.model import ACTUATED, Leg, load_robot
-from sim.rotation import rpy_to_matrix, transform
+from sim.rotation import cross3_kernel, rpy_to_matrix, transform
 
 MODEL = load_robot()
 KIN = Kinematics(MODEL)
@@ -111,7 +110,7 @@ def test_composite_body_of_the_standing_robot() -> None:
 
 
 def test_solve3_matches_numpy_and_flags_singular_legs() -> None:
-    from sim.kinematics import solve3
+    from sim.rotation import solve3
 
     J = np.array([[0.1, -0.02, 0.03], [0.0, 0.12, -0.01], [0.05, 0.0, 0.2]])
     b = np.array([0.3, -0.1, 0.2])

@@ -12,6 +12,7 @@ from sim.model import ACTUATED, SPINE_JOINTS, Leg, load_robot
 from sim.stand import standing_posture
 from sim.state import RobotState
 from sim.strategies import load_strategy
+from tests.sim.reference_impl import swing_torques
 
 MODEL = load_robot()
 SPINE = [ACTUATED.index(j) for j in SPINE_JOINTS]
@@ -45,7 +46,7 @@ def test_stance_torques_carry_the_weight_through_the_stance_legs() -> None:
     controller = _controller("trot", "fixed", vx=0.0, timing="paper-table")
     state = _standing()
     tau = controller.torques(state)
-    forces = controller._forces
+    forces = controller.stance.forces
     # paper-table trot at rest, phi = 0: all four legs in stance (duty 2/3, FR/RL at phase 0.5); weight carried
     assert forces[:, 2].sum() == pytest.approx(MODEL.total_mass * 9.81, rel=0.1)
     _, _, jac = controller.kin.evaluate(state.base_pose, state.q)
@@ -62,7 +63,7 @@ def test_a_free_spine_gets_pd_plus_the_feet_feed_forward() -> None:
     state = _standing()  # spine straight and still: the PD term is kp * (0 - 0) - kd * 0 = 0
     tau = controller.torques(state)
     _, _, jac = controller.kin.evaluate(state.base_pose, state.q)
-    feed_forward = stance_torques(jac, controller._forces)[SPINE]
+    feed_forward = stance_torques(jac, controller.stance.forces)[SPINE]
     np.testing.assert_allclose(tau[SPINE], feed_forward, atol=1e-9)
     assert np.abs(feed_forward[[0, 2]]).max() > 0.05  # the pitch joints carry the legs' load
 
@@ -78,8 +79,8 @@ def test_commands_ramp_and_are_reported() -> None:
 
 
 def _swing_torques(controller: LocomotionController, state: RobotState, leg: Leg, progress: float) -> np.ndarray:
-    feet, hips, jac = controller.kin.evaluate(state.base_pose, state.q)
-    return controller.swing.torques(state, leg, feet[leg], hips[leg], jac[leg], progress, 0.2)
+    frames = controller.kin.evaluate(state.base_pose, state.q)
+    return swing_torques(controller.swing, state, frames, leg, progress, 0.2)
 
 
 def test_a_swing_leg_carries_its_inertia_with_the_accelerating_trunk() -> None:

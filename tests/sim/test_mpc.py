@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 import quadprog
 
-from sim.mpc import AxisWeights, MpcParams, MpcProblem, RigidBody, StanceMpc, continuous_model, discretise
+from sim.mpc import AxisWeights, MpcParams, MpcProblem, StanceMpc, discretise, rigid_body
 from sim.rotation import rot_x
+from tests.sim.reference_impl import continuous_model
 
 MASS = 4.0
-BODY = RigidBody(MASS, np.diag([0.02, 0.04, 0.05]))
+BODY = rigid_body(MASS, np.diag([0.02, 0.04, 0.05]))
 WEIGHT = MASS * 9.81
 # feet symmetric about the COM, 0.2 m below it
 FEET = np.array([[0.12, 0.1, -0.2], [0.12, -0.1, -0.2], [-0.12, 0.1, -0.2], [-0.12, -0.1, -0.2]])

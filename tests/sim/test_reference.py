@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from sim.reference import CommandedPose, arc, horizon_reference, ramp
+from sim.reference import CommandedPose, arc, ramp
 from sim.rotation import rot_z
+from tests.sim.reference_impl import horizon_reference
 
 
 def test_ramps_are_rate_limited_in_both_directions() -> None:

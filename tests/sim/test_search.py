@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from sim.search import SEARCH_FILE, candidate_configs, candidate_toml, load_grid
+from sim.search import SEARCH_FILE, candidate_toml, load_grid, search_config
 from sim.strategies import load_strategy
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
@@ -33,7 +33,7 @@ def test_rear_joints_mirror_the_front() -> None:
 def test_candidates_run_at_the_filmed_commands() -> None:
     grid = load_grid("time")
     small = replace(grid, pitch={k: v[:2] for k, v in grid.pitch.items()}, yaw={k: v[:1] for k, v in grid.yaw.items()})
-    configs = candidate_configs(small, "turn")
+    configs = [search_config(small, "turn", table) for table in small.candidates()]
     assert len(configs) == 16
     assert {(c.strategy, c.cmd_vx, c.cmd_wz, c.duration) for c in configs} == {("time-opt", 0.3, -0.5, 10.0)}
     assert len({c.digest() for c in configs}) == 16
