@@ -107,11 +107,14 @@ class Kinematics:
 
     def evaluate_at(self, rot: np.ndarray, pos: np.ndarray, q: np.ndarray) -> LegFrames:
         """`evaluate` for a base attitude (3, 3) and position (3,), without building the 4x4."""
-        return _leg_kinematics(
-            np.ascontiguousarray(rot, dtype=float),
-            np.ascontiguousarray(pos, dtype=float),
-            np.ascontiguousarray(q, dtype=float),
-            self._layers,
+        # a kernel returns a plain tuple for less than a NamedTuple costs to box
+        return LegFrames(
+            *_leg_kinematics(
+                np.ascontiguousarray(rot, dtype=float),
+                np.ascontiguousarray(pos, dtype=float),
+                np.ascontiguousarray(q, dtype=float),
+                self._layers,
+            )
         )
 
     def rotation_axes(self, base: np.ndarray, q: np.ndarray, leg: Leg) -> np.ndarray:
@@ -166,7 +169,9 @@ def _stack_chains(
 
 
 @kernel
-def _leg_kinematics(rot: np.ndarray, pos: np.ndarray, q: np.ndarray, layers: _Layers) -> LegFrames:
+def _leg_kinematics(
+    rot: np.ndarray, pos: np.ndarray, q: np.ndarray, layers: _Layers
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Kinematics.evaluate: walk each leg's chain from the base, joint rotation I + sin K + (1 - cos) K^2.
 
     In place on scratch arrays: at this size allocating the intermediate results costs more than the arithmetic.
@@ -210,7 +215,7 @@ def _leg_kinematics(rot: np.ndarray, pos: np.ndarray, q: np.ndarray, layers: _La
             qi = joint_q[depth, leg]
             if qi >= 0:
                 cross3_into(axes[depth], p - points[depth], jac[leg, :, qi])
-    return LegFrames(feet, hips, jac)
+    return feet, hips, jac
 
 
 @kernel

@@ -24,7 +24,7 @@ from sim.reference import CommandedPose, PoseCommand, heading, horizon_reference
 from sim.rotation import cross3_kernel, exp_so3_kernel, matvec3, solve3_into
 from sim.state import RobotState, StateArrays
 from sim.strategies import SpineCommand, Strategy
-from sim.swing import BaseVelocity, RaibertGains, StepCommand, SwingParams, bezier, bezier_kernel, plan_footholds_kernel
+from sim.swing import BaseVelocity, FootholdPlan, SwingParams, bezier, bezier_kernel, plan_footholds_kernel
 
 SPINE = np.array([ACTUATED.index(name) for name in SPINE_JOINTS])  # the spine's columns of a (16,) torque
 
@@ -148,14 +148,8 @@ class LegGains(NamedTuple):
     kd: np.ndarray  # (4, 3, 3) joint damping
     inertia: np.ndarray  # (4, 3, 3) the leg's joint inertia at mid-swing
     mass_jac: np.ndarray  # (4, 3, 3) its mass Jacobian there, hip axes
-
-
-class SwingArc(NamedTuple):
-    """The Bezier arc's lifts of control points 1 and 2 (m) and the swing's duration at this step (s)."""
-
-    h1: float
-    h2: float
-    swing_s: float
+    lift_1: float  # the Bezier arc's raise of control points 1 and 2, m
+    lift_2: float
 
 
 class SwingLegs:
@@ -177,14 +171,14 @@ class SwingLegs:
         self.kin = kin
         self.neutral_feet = neutral_feet
         self._swing = swing
-        self._raibert = swing.raibert()
         self._touchdown_progress = touchdown_progress
         self._radius = model.foot_radius
         kp, kd, inertia, mass_jac = (
             np.array(per_leg) for per_leg in self._gains(model, hips, natural_frequency_radps, damping_ratio)
         )
         columns = np.array([kin.leg_columns(leg) for leg in Leg])
-        self._leg_gains = LegGains(columns, SPINE, kin.ik_geometry, kp, kd, inertia, mass_jac)
+        lift_1, lift_2 = swing.lift_m
+        self._leg_gains = LegGains(columns, SPINE, kin.ik_geometry, kp, kd, inertia, mass_jac, lift_1, lift_2)
         self.reset()
 
     def reset(self) -> None:
@@ -217,14 +211,14 @@ class SwingLegs:
                 self._landed[leg] = None
                 track.has_carried[leg] = False
         _plan_swing(
-            track,
+            track.footholds,
+            track.liftoff,
             phase.stance,
             phase.progress,
             phase.swing_s,
             self.neutral_feet,
             BaseVelocity(state.base_pos, state.base_vel, float(state.base_omega[2])),
-            StepCommand(yaw, vx, wz, phase.stance_s),
-            self._raibert,
+            self._swing.foothold_plan(yaw, vx, wz, phase.stance_s),
         )
 
     def torques_into(self, state: RobotState, phase: GaitPhase, frames: LegFrames, tau: np.ndarray) -> None:
@@ -234,15 +228,8 @@ class SwingLegs:
         progress = phase.progress.tolist()
         for leg in legs:
             self._prepare(state, leg, frames.feet[leg], progress[leg])
-        h1, h2 = self._swing.lift_m
         _swing_legs(
-            np.array(legs, dtype=np.int64),
-            self._track,
-            self._leg_gains,
-            frames,
-            state.arrays(),
-            SwingArc(h1, h2, phase.swing_s),
-            tau,
+            np.array(legs, dtype=np.int64), self._track, self._leg_gains, frames, state.arrays(), phase.swing_s, tau
         )
 
     def _prepare(self, state: RobotState, leg: Leg, foot: np.ndarray, progress: float) -> None:
@@ -298,22 +285,22 @@ _UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
 
 @kernel
 def _plan_swing(
-    track: SwingTrack,
+    footholds: np.ndarray,
+    liftoff: np.ndarray,
     stance: np.ndarray,
     progress: np.ndarray,
     swing_s: float,
     neutral: np.ndarray,
     base: BaseVelocity,
-    command: StepCommand,
-    gains: RaibertGains,
+    plan: FootholdPlan,
 ) -> None:
     """sim.swing.plan_footholds_kernel for the legs out of `stance`, each `(1 - progress) swing_s` from
-    touchdown, into the track's footholds."""
+    touchdown."""
     swinging, remaining_s = np.empty(4, dtype=np.bool_), np.empty(4)
     for leg in range(4):
         swinging[leg] = not stance[leg]
         remaining_s[leg] = (1.0 - progress[leg]) * swing_s
-    plan_footholds_kernel(track.footholds, swinging, remaining_s, track.liftoff, neutral, base, command, gains)
+    plan_footholds_kernel(footholds, swinging, remaining_s, liftoff, neutral, base, plan)
 
 
 @kernel
@@ -388,7 +375,7 @@ def _swing_leg(
     gains: LegGains,
     frames: LegFrames,
     state: StateArrays,
-    arc: SwingArc,
+    swing_s: float,
     since_s: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One swing leg's torques, with numpy's rounding: the target is its held target (standing still) if it is
@@ -404,11 +391,11 @@ def _swing_leg(
         target, d_target = track.held_target[leg], np.zeros(3)
     else:
         liftoff = track.liftoff[leg]
-        target, d_target = bezier_kernel(liftoff, track.footholds[leg], track.progress[leg], arc.h1, arc.h2)
+        target, d_target = bezier_kernel(liftoff, track.footholds[leg], track.progress[leg], gains.lift_1, gains.lift_2)
         if track.rising[leg]:
             rise = target[2] - liftoff[2]
             target, d_target = liftoff + np.array([0.0, 0.0, rise]), d_target * np.array([0.0, 0.0, 1.0])
-    tracking = _track(leg, target, d_target, arc.swing_s, frames, leg_jac, state, gains)
+    tracking = _track(leg, target, d_target, swing_s, frames, leg_jac, state, gains)
     return tracking + inertial, carried
 
 
@@ -419,7 +406,7 @@ def _swing_legs(
     gains: LegGains,
     frames: LegFrames,
     state: StateArrays,
-    arc: SwingArc,
+    swing_s: float,
     tau: np.ndarray,
 ) -> None:
     """`_swing_leg` for each of `legs`, its torques written into its columns of `tau`; the trunk's velocity at
@@ -427,7 +414,7 @@ def _swing_legs(
     t = state.t
     for leg in legs:
         since_s = t - track.carried_t[leg] if track.has_carried[leg] else -1.0
-        leg_tau, now = _swing_leg(leg, track, gains, frames, state, arc, since_s)
+        leg_tau, now = _swing_leg(leg, track, gains, frames, state, swing_s, since_s)
         track.carried[leg], track.carried_t[leg], track.has_carried[leg] = now, t, True
         for k in range(3):
             tau[gains.columns[leg, k]] = leg_tau[k]

@@ -23,28 +23,24 @@ class SwingParams(ConfigModel):
     clip_m: tuple[NonNegative, NonNegative]  # |x|, |y| limit of the foothold offset
     touchdown_depth_m: NonNegative  # the arc ends this far below the lift-off height, so a lagging foot lands on time
 
-    def raibert(self) -> RaibertGains:
-        """The foothold planner's numbers, as its kernel takes them."""
-        (clip_x, clip_y) = self.clip_m
-        return RaibertGains(self.raibert_gain_s, clip_x, clip_y, self.touchdown_depth_m)
+    def foothold_plan(self, yaw: float, vx: float, wz: float, stance_s: float) -> FootholdPlan:
+        """What the foothold planner's kernel aims for at a command, with this table's numbers."""
+        clip_x, clip_y = self.clip_m
+        return FootholdPlan(yaw, vx, wz, stance_s, self.raibert_gain_s, clip_x, clip_y, self.touchdown_depth_m)
 
 
-class RaibertGains(NamedTuple):
-    """SwingParams' foothold numbers: K in K (v - v_cmd), the |x|, |y| clip of the offset, the touchdown depth."""
-
-    gain_s: float
-    clip_x: float
-    clip_y: float
-    touchdown_depth_m: float
-
-
-class StepCommand(NamedTuple):
-    """What a foothold is planned for: the commanded heading and speeds, and the stance that follows."""
+class FootholdPlan(NamedTuple):
+    """What a foothold is planned for (the commanded heading and speeds, the stance that follows) and the
+    planner's numbers: K in K (v - v_cmd), the |x|, |y| clip of the offset, the touchdown depth."""
 
     yaw: float
     vx: float
     wz: float
     stance_s: float
+    gain_s: float
+    clip_x: float
+    clip_y: float
+    touchdown_depth_m: float
 
 
 class BaseVelocity(NamedTuple):
@@ -93,8 +89,7 @@ def plan_footholds_kernel(
     liftoff: np.ndarray,
     neutral: np.ndarray,
     base: BaseVelocity,
-    command: StepCommand,
-    gains: RaibertGains,
+    plan: FootholdPlan,
 ) -> None:
     """Write the world touchdown points of the swinging legs into `footholds` (4, 3).
 
@@ -104,8 +99,8 @@ def plan_footholds_kernel(
     its height is the lift-off height (`liftoff`, world) less the touchdown depth.
     """
     base_pos, base_vel, wz = base.pos, base.vel, base.wz
-    yaw, cmd_vx, cmd_wz, stance_s = command.yaw, command.vx, command.wz, command.stance_s
-    gain_s, clip_x, clip_y = gains.gain_s, gains.clip_x, gains.clip_y
+    yaw, cmd_vx, cmd_wz, stance_s = plan.yaw, plan.vx, plan.wz, plan.stance_s
+    gain_s, clip_x, clip_y = plan.gain_s, plan.clip_x, plan.clip_y
     c, s = np.cos(yaw), np.sin(yaw)
     vx_w, vy_w = base_vel[0], base_vel[1]
     vx_heading, vy_heading = c * vx_w + s * vy_w, -s * vx_w + c * vy_w
@@ -122,4 +117,4 @@ def plan_footholds_kernel(
         lx, ly = nx + ox, ny + oy
         footholds[leg, 0] = base_pos[0] + vx_w * t + cl * lx - sl * ly
         footholds[leg, 1] = base_pos[1] + vy_w * t + sl * lx + cl * ly
-        footholds[leg, 2] = max(liftoff[leg, 2], 0.0) - gains.touchdown_depth_m
+        footholds[leg, 2] = max(liftoff[leg, 2], 0.0) - plan.touchdown_depth_m

@@ -17,7 +17,7 @@ from sim.model import Leg
 from sim.mpc import MpcProblem, RigidBody, continuous_model_kernel
 from sim.reference import CommandedPose, PoseCommand, horizon_reference_kernel
 from sim.state import RobotState
-from sim.swing import BaseVelocity, StepCommand, SwingParams, plan_footholds_kernel
+from sim.swing import BaseVelocity, SwingParams, plan_footholds_kernel
 
 
 def horizon_reference(
@@ -62,11 +62,11 @@ def plan_footholds(
     liftoff: np.ndarray,
     neutral: np.ndarray,
     base: BaseVelocity,
-    command: StepCommand,
+    command: tuple[float, float, float, float],
     params: SwingParams,
 ) -> None:
-    """plan_footholds_kernel with the swing table's numbers."""
-    plan_footholds_kernel(footholds, swinging, remaining_s, liftoff, neutral, base, command, params.raibert())
+    """plan_footholds_kernel for a (yaw, vx, wz, stance_s) command with the swing table's numbers."""
+    plan_footholds_kernel(footholds, swinging, remaining_s, liftoff, neutral, base, params.foothold_plan(*command))
 
 
 def swing_torques(

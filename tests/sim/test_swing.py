@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.swing import BaseVelocity, StepCommand, SwingParams, bezier
+from sim.swing import BaseVelocity, SwingParams, bezier
 from tests.sim.reference_impl import foothold_offset, plan_footholds
 
 PARAMS = SwingParams(lift_m=(0.03, 0.05), raibert_gain_s=0.101, clip_m=(0.055, 0.015), touchdown_depth_m=0.0)
@@ -50,9 +50,7 @@ def test_footholds_of_the_swing_legs_by_hand() -> None:
     liftoff = np.array([[0.0, 0.0, 0.01]] * 4)
     # heading 90 deg, moving at the commanded 0.3 m/s along +y; 0.1 s to touchdown; stance 0.3 s
     base = BaseVelocity(np.array([1.0, 2.0, 0.2]), np.array([0.0, 0.3, 0.0]), 0.0)
-    plan_footholds(
-        footholds, swinging, np.full(4, 0.1), liftoff, neutral, base, StepCommand(np.pi / 2, 0.3, 0.0, 0.3), PARAMS
-    )
+    plan_footholds(footholds, swinging, np.full(4, 0.1), liftoff, neutral, base, (np.pi / 2, 0.3, 0.0, 0.3), PARAMS)
     # offset: 0.101 (0.3 - 0.3) + 0.5 * 0.3 * 0.3 = 0.045 forward; hip at (1, 2.03) + Rz(90) (n + offset)
     np.testing.assert_allclose(footholds[0], [1.0 - 0.1, 2.03 + 0.245, 0.01], atol=1e-12)
     np.testing.assert_allclose(footholds[3], [1.0 + 0.1, 2.03 - 0.155, 0.01], atol=1e-12)
