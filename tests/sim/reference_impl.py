@@ -1,23 +1,26 @@
 """What the sim tests call the controller's kernels through, and numpy references they are checked against.
 
 The product calls the kernels with their NamedTuple arguments from inside the controller; these take the
-plain objects a test builds (a CommandedPose, a GaitSpec, SwingParams, an MpcProblem).
+plain objects a test builds (a CommandedPose, a GaitSpec, an MpcProblem, one swing leg). Each imports its
+sim module when called, so a test module that imports one helper does not load the others' modules.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.gait import GaitSpec, contact_schedule_kernel
-from sim.kinematics import LegFrames
-from sim.locomotion_parts import GaitPhase, SwingLegs
-from sim.model import Leg
-from sim.mpc import MpcProblem, RigidBody, continuous_model_kernel
-from sim.reference import CommandedPose, PoseCommand, horizon_reference_kernel
-from sim.state import RobotState
-from sim.swing import BaseVelocity, SwingParams, plan_footholds_kernel
+if TYPE_CHECKING:
+    from sim.gait import GaitSpec
+    from sim.kinematics import LegFrames
+    from sim.locomotion_parts import SwingLegs
+    from sim.model import Leg
+    from sim.mpc import MpcProblem, RigidBody
+    from sim.reference import CommandedPose
+    from sim.state import RobotState
+    from sim.swing import SwingParams
 
 
 def horizon_reference(
@@ -31,17 +34,23 @@ def horizon_reference(
     dt: float,
 ) -> np.ndarray:
     """Desired MPC states (steps, 12) along the commanded arc from `pose` (horizon_reference_kernel)."""
+    from sim.reference import PoseCommand, horizon_reference_kernel
+
     return horizon_reference_kernel(PoseCommand(pose.xy, pose.yaw, vx, wz), height_m, com_base, rot_now, steps, dt)
 
 
 def contact_schedule(phi: float, gait: GaitSpec, vx: float, steps: int, dt: float) -> np.ndarray:
     """(steps, 4) bool planned stance over an MPC horizon at the gait's timing for `vx`."""
+    from sim.gait import contact_schedule_kernel
+
     timing = gait.timing_at(vx)
     return contact_schedule_kernel(phi, gait.offsets, timing.cycle_s, timing.duty, steps, dt)
 
 
 def continuous_model(body: RigidBody, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A_c, B_c, d_c of xdot = A_c x + B_c u + d_c, linearised about the problem's state."""
+    from sim.mpc import continuous_model_kernel
+
     return continuous_model_kernel(body, problem.rot, problem.feet_rel, problem.forces_op, problem.omega_body)
 
 
@@ -55,25 +64,13 @@ def foothold_offset(
     return offset
 
 
-def plan_footholds(
-    footholds: np.ndarray,
-    swinging: np.ndarray,
-    remaining_s: np.ndarray,
-    liftoff: np.ndarray,
-    neutral: np.ndarray,
-    base: BaseVelocity,
-    command: tuple[float, float, float, float],
-    params: SwingParams,
-) -> None:
-    """plan_footholds_kernel for a (yaw, vx, wz, stance_s) command with the swing table's numbers."""
-    plan_footholds_kernel(footholds, swinging, remaining_s, liftoff, neutral, base, params.foothold_plan(*command))
-
-
 def swing_torques(
     swing: SwingLegs, state: RobotState, frames: LegFrames, leg: Leg, progress: float, swing_s: float
 ) -> np.ndarray:
     """One swing leg's (3,) roll, pitch, knee torques at `progress` of a `swing_s` swing: the controller's
     call with that leg alone in the air."""
+    from sim.locomotion_parts import GaitPhase
+
     stance = np.ones(4, dtype=bool)
     stance[leg] = False
     at = np.zeros(4)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from sim.swing import BaseVelocity, SwingParams, bezier
-from tests.sim.reference_impl import foothold_offset, plan_footholds
+from sim.swing import BaseVelocity, SwingParams, bezier, plan_footholds_kernel, raibert_offset
+from tests.sim.reference_impl import foothold_offset
 
 PARAMS = SwingParams(lift_m=(0.03, 0.05), raibert_gain_s=0.101, clip_m=(0.055, 0.015), touchdown_depth_m=0.0)
 START = np.array([0.1, 0.2, 0.0])
@@ -43,6 +43,15 @@ def test_foothold_offset_raibert_and_clip() -> None:
     np.testing.assert_allclose(foothold_offset(np.array([2.0, -1.0]), np.zeros(2), 0.3, PARAMS), [0.055, -0.015])
 
 
+@pytest.mark.parametrize(
+    ("v", "v_cmd"), [((0.3, 0.0), (0.3, 0.0)), ((0.0, 0.1), (0.0, 0.0)), ((2.0, -1.0), (0.0, 0.0))]
+)
+def test_the_planner_kernel_offsets_as_the_numpy_reference(v: tuple[float, float], v_cmd: tuple[float, float]) -> None:
+    k, clips = PARAMS.raibert_gain_s, PARAMS.clip_m
+    kernel = [raibert_offset(v[i], v_cmd[i], 0.3, k, clips[i]) for i in range(2)]
+    np.testing.assert_array_equal(kernel, foothold_offset(v, v_cmd, 0.3, PARAMS))
+
+
 def test_footholds_of_the_swing_legs_by_hand() -> None:
     footholds = np.full((4, 3), 9.0)
     swinging = np.array([True, False, False, True])
@@ -50,7 +59,8 @@ def test_footholds_of_the_swing_legs_by_hand() -> None:
     liftoff = np.array([[0.0, 0.0, 0.01]] * 4)
     # heading 90 deg, moving at the commanded 0.3 m/s along +y; 0.1 s to touchdown; stance 0.3 s
     base = BaseVelocity(np.array([1.0, 2.0, 0.2]), np.array([0.0, 0.3, 0.0]), 0.0)
-    plan_footholds(footholds, swinging, np.full(4, 0.1), liftoff, neutral, base, (np.pi / 2, 0.3, 0.0, 0.3), PARAMS)
+    plan = PARAMS.foothold_plan(yaw=np.pi / 2, vx=0.3, wz=0.0, stance_s=0.3)
+    plan_footholds_kernel(footholds, swinging, np.full(4, 0.1), liftoff, neutral, base, plan)
     # offset: 0.101 (0.3 - 0.3) + 0.5 * 0.3 * 0.3 = 0.045 forward; hip at (1, 2.03) + Rz(90) (n + offset)
     np.testing.assert_allclose(footholds[0], [1.0 - 0.1, 2.03 + 0.245, 0.01], atol=1e-12)
     np.testing.assert_allclose(footholds[3], [1.0 + 0.1, 2.03 - 0.155, 0.01], atol=1e-12)
