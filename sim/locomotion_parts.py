@@ -229,7 +229,7 @@ class SwingLegs:
         for leg in legs:
             self._prepare(state, leg, frames.feet[leg], progress[leg])
         _swing_legs(
-            np.array(legs, dtype=np.int64), self._track, self._leg_gains, frames, state.arrays(), phase.swing_s, tau
+            np.array(legs, dtype=np.int64), self._track, self._leg_gains, frames, state.arrays, phase.swing_s, tau
         )
 
     def _prepare(self, state: RobotState, leg: Leg, foot: np.ndarray, progress: float) -> None:
@@ -468,7 +468,7 @@ class StanceForces:
         pattern = mpc.pattern(schedule)
         pose = commands.pose
         hessian, gradient = _stance_qp(
-            state.arrays(),
+            state.arrays,
             self._trunk,
             schedule,
             feet,

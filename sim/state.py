@@ -8,6 +8,7 @@ touch the simulator.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -38,7 +39,9 @@ class RobotState:
     grf: np.ndarray  # (4, 3) force ON each foot FROM the ground, world, N
     foot_pos: np.ndarray  # (4, 3) foot sphere centres, world
 
+    @cached_property
     def arrays(self) -> StateArrays:
+        """Built once per state: the swing legs and the stance MPC both hand it to their kernels."""
         return StateArrays(self.t, self.base_rot, self.base_pos, self.base_vel, self.base_omega, self.q, self.dq)
 
     @property
