@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from analysis.questionnaires import latest_answers
 from analysis.rankings import Rankings
@@ -67,6 +66,8 @@ def familiarity_table(r: Rankings, answers: pd.DataFrame, blocks: dict[str, Bloc
 
 def _compare(samples: list[pd.Series]) -> tuple[str, float, float]:
     """The two-sided rank test of the groups; none when there is one group, or every score is the same."""
+    from scipy import stats  # 0.4 s to import: loaded where it is used, so importing the analysis is quick
+
     if len(samples) < 2 or np.ptp(np.concatenate([sample.to_numpy() for sample in samples])) == 0:
         return "", np.nan, np.nan
     if len(samples) == 2:

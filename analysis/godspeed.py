@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from analysis.bootstrap import CI_LEVEL
 from spinestudy.questionnaires import Block, strategy_blocks
@@ -39,6 +38,8 @@ def cronbach_alpha(ratings: np.ndarray) -> float:
 
 def feldt_interval(alpha: float, n: int, k: int, level: float = CI_LEVEL) -> tuple[float, float]:
     """Feldt's interval for alpha from n ratings of k items."""
+    from scipy import stats  # 0.4 s to import: loaded where it is used, so importing the analysis is quick
+
     if not np.isfinite(alpha) or n < 2 or k < 2:
         return float("nan"), float("nan")
     df1, df2 = n - 1, (n - 1) * (k - 1)
@@ -115,6 +116,8 @@ def _bootstrap_mean(values: np.ndarray, weights: np.ndarray) -> tuple[float, flo
 def _correlations(
     name: str, scale: str, means: dict[str, float], scores: pd.DataFrame, strategies: tuple[str, ...]
 ) -> list[list[object]]:
+    from scipy import stats  # 0.4 s to import: loaded where it is used, so importing the analysis is quick
+
     rows: list[list[object]] = []
     for metric in METRICS:
         table = scores[scores["metric"] == metric]

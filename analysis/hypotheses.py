@@ -16,7 +16,6 @@ from typing import Generic, TypeVar
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from analysis import bootstrap
 from analysis.rankings import Rankings
@@ -254,6 +253,8 @@ def _verdict(probability: float) -> str:
 
 def exact_rank_tests(x: np.ndarray, y: np.ndarray) -> RankTests:
     """Spearman's rho and Kendall's tau of x vs y, with exact permutation p-values over all n! orders of y."""
+    from scipy import stats  # 0.4 s to import: loaded where it is used, so importing the analysis is quick
+
     n = x.size
     rho = float(stats.spearmanr(x, y).statistic)
     tau = float(stats.kendalltau(x, y).statistic)

@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 from tqdm import tqdm
 
 from analysis import bootstrap
@@ -238,6 +237,8 @@ def refine_crossing(
 def _probit_crossing(points: dict[int, tuple[int, int]]) -> tuple[float, float] | None:
     """(n, its standard error) where the probit-√n curve fitted to `points` (n -> studies, detections)
     reaches TARGET_POWER; None when the points do not make a rising curve."""
+    from scipy import stats  # 0.4 s to import: loaded where it is used, so importing the analysis is quick
+
     if len(points) < 2:
         return None
     n = np.array(sorted(points), dtype=float)

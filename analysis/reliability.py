@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from analysis import bootstrap
 from analysis.rankings import Rankings
@@ -36,6 +35,8 @@ def split_half_reliability(r: Rankings, n_splits: int, rng: np.random.Generator)
 
 
 def _rowwise_spearman(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    from scipy import stats  # 0.4 s to import: loaded where it is used, so importing the analysis is quick
+
     ra = stats.rankdata(a, axis=1)
     rb = stats.rankdata(b, axis=1)
     ra -= ra.mean(axis=1, keepdims=True)

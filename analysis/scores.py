@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from analysis import bootstrap, model
 from analysis.rankings import Rankings
@@ -170,6 +169,8 @@ def _rows(grid: Grid, metric: str, ci: bootstrap.Intervals, n: np.ndarray, keep:
 
 def _sign_tests(t: Tallies) -> pd.DataFrame:
     """Two-sided sign test per cell: do more participants prefer s to the baseline than the reverse?"""
+    from scipy import stats  # 0.4 s to import: loaded where it is used, so importing the analysis is quick
+
     shown = t.natural_shown > 0
     positive = ((t.natural_mean > 0) & shown).sum(axis=0)
     negative = ((t.natural_mean < 0) & shown).sum(axis=0)

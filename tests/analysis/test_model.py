@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import choix
 import numpy as np
 import pytest
-from scipy import stats
 
 from analysis import model
 from analysis.hypotheses import exact_rank_tests
@@ -19,6 +17,8 @@ def _rankings(utilities: np.ndarray, n: int, rng: np.random.Generator) -> np.nda
 
 
 def test_batched_newton_reproduces_choix_on_the_full_data() -> None:
+    import choix  # the reference implementation imports all of scipy
+
     utilities = np.array([0.0, 1.0, 0.5, -0.4, -0.9])
     ordered = _rankings(utilities, 3000, np.random.default_rng(0))
     participant = np.arange(3000) // 6
@@ -84,6 +84,8 @@ def test_exact_spearman_p_by_hand() -> None:
 
 
 def test_exact_kendall_p_matches_scipys_exact_distribution() -> None:
+    from scipy import stats
+
     x = np.array([0.3, -0.1, 0.5, 0.0, -0.4])
     y = np.array([1.0, 0.2, 0.4, 0.9, -2.0])
     result = exact_rank_tests(x, y)

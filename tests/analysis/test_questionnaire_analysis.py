@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import stats
 
 from analysis.analyse import Results, analyse
 from analysis.outputs import write_outputs
@@ -140,6 +139,8 @@ def test_a_questionnaires_file_without_its_columns_is_one_line(tmp_path: Path) -
 
 
 def test_mann_whitney_is_what_two_groups_get() -> None:
+    from scipy import stats
+
     from analysis.familiarity import _compare
 
     a, b = pd.Series([0.5, 1.0, 0.0]), pd.Series([-1.0, -0.5])

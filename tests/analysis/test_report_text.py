@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from playwright.sync_api import sync_playwright
 
 from analysis import plots
 from analysis.analyse import Results, analyse
@@ -125,6 +124,8 @@ def test_an_interval_that_excludes_its_estimate_is_drawn_at_its_own_bounds() -> 
 
 @pytest.mark.browser
 def test_the_headline_table_reads_whole_on_a_390_px_phone(report: Path) -> None:
+    from playwright.sync_api import sync_playwright  # only this test drives a browser
+
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
         try:
