@@ -331,10 +331,19 @@ class Server:
         raise RuntimeError(f"gunicorn did not start in {START_TIMEOUT_S:.0f} s")
 
     def kill(self) -> None:
-        """SIGKILL the whole process group: master and workers die without any cleanup."""
+        """SIGKILL the whole process group: master and workers die without any cleanup. Returns once the port
+        refuses connections, so the server is down for every client (no worker left half-alive)."""
         assert self.proc is not None
         os.killpg(self.proc.pid, 9)
         self.proc.wait()
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while self.accepts_connections():
+            assert time.monotonic() < deadline, "a killed worker still holds the port"
+            time.sleep(0.01)
+
+    def accepts_connections(self) -> bool:
+        with socket.socket() as sock:
+            return sock.connect_ex(("127.0.0.1", self.port)) == 0
 
     def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:

@@ -97,10 +97,8 @@ def try_to_skip_ahead(page: Page) -> None:
     page.click("#play")
     page.wait_for_function("() => document.getElementById('clip').currentTime > 0.2")
     page.evaluate("() => { const v = document.getElementById('clip'); v.currentTime = v.duration - 0.05; }")
-    page.wait_for_timeout(300)
-    position = page.evaluate("document.getElementById('clip').currentTime")
-    duration = page.evaluate("document.getElementById('clip').duration")
-    assert position < duration - 0.5, "seeking ahead was not undone"
+    undone = "() => { const v = document.getElementById('clip'); return v.currentTime < v.duration - 0.5; }"
+    page.wait_for_function(undone, timeout=5_000)  # the page's seeking handler puts it back, or this times out
     assert all(controls_disabled(page))
     page.evaluate("() => { const v = document.getElementById('clip'); v.pause(); v.currentTime = 0; }")
 
@@ -407,8 +405,7 @@ def test_a_playback_rate_of_16_is_undone_and_refused(server: Server, browser: Br
     page.click("#play")
     page.wait_for_function("() => document.getElementById('clip').currentTime > 0.1")
     page.evaluate("document.getElementById('clip').playbackRate = 16")
-    page.wait_for_timeout(200)
-    assert page.evaluate("document.getElementById('clip').playbackRate") == 1  # the page undid it
+    page.wait_for_function("document.getElementById('clip').playbackRate === 1", timeout=5_000)  # the page undid it
     page.evaluate("() => { const v = document.getElementById('clip'); v.pause(); v.currentTime = 0; }")
     # an extension that pins 16x, so the page cannot undo it: the clip "ends" in 0.13 s,
     # and the server does not believe it
@@ -496,10 +493,11 @@ def test_the_page_stops_on_4xx_gives_up_after_repeated_5xx_and_rides_out_503(ser
     page.unroute("**/api/answer")
 
     seen.clear()
+    page.clock.install()  # the page's timers on Playwright's clock: a retry would be a timer, run below
     page.route("**/api/answer", fail_with(400, times=1))
     page.click("#submit")
     expect(page.locator("#warning")).to_have_text("refused by the test")
-    page.wait_for_timeout(1500)
+    page.clock.run_for(60_000)  # more than every backoff (at most 5 s) put together
     assert seen == [400]  # a 4xx is final: no retry
     page.unroute("**/api/answer")
 

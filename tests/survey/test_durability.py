@@ -158,7 +158,6 @@ def test_two_hundred_participants_through_three_sigkills_lose_and_double_nothing
             session.rollback()
             server.kill()
             stored_at_kills.append(stored)
-            time.sleep(0.3)
             server.start()
     engine.dispose()
     load.join(timeout=300)
