@@ -83,12 +83,12 @@ speeder_fraction = 0.0  # simulated visitors answer instantly; test_admin_export
 """
 
 
-def clip_frames(panels: tuple[str, ...], panel: tuple[int, int] = PANEL) -> list[np.ndarray]:
+def clip_frames(panels: tuple[str, ...], panel: tuple[int, int] = PANEL, clip_s: float = CLIP_S) -> list[np.ndarray]:
     """A few coloured discs moving left to right, one per panel (BGR)."""
     import cv2  # the video libraries load when a session first writes its clips, not at collection
 
     width, height = panel[0] * len(panels), panel[1]
-    frames = int(CLIP_S * FPS)
+    frames = int(clip_s * FPS)
     images = []
     for i in range(frames):
         frame = np.full((height, width, 3), 30, np.uint8)
@@ -99,12 +99,12 @@ def clip_frames(panels: tuple[str, ...], panel: tuple[int, int] = PANEL) -> list
     return images
 
 
-def write_clip(path: Path, panels: tuple[str, ...], panel: tuple[int, int] = PANEL) -> None:
+def write_clip(path: Path, panels: tuple[str, ...], panel: tuple[int, int] = PANEL, clip_s: float = CLIP_S) -> None:
     """The clip as VP9 WebM (OpenCV) and H.264 MP4 (PyAV's libx264, yuv420p, faststart), as render writes both."""
     import av
     import cv2
 
-    images = clip_frames(panels, panel)
+    images = clip_frames(panels, panel, clip_s)
     height, width = images[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP90"), FPS, (width, height))
     for frame in images:
@@ -119,10 +119,16 @@ def write_clip(path: Path, panels: tuple[str, ...], panel: tuple[int, int] = PAN
 
 
 def clip_entry(
-    root: Path, clip_id: str, triad: str, variant: int, panels: tuple[str, ...], panel: tuple[int, int] = PANEL
+    root: Path,
+    clip_id: str,
+    triad: str,
+    variant: int,
+    panels: tuple[str, ...],
+    panel: tuple[int, int] = PANEL,
+    clip_s: float = CLIP_S,
 ) -> dict[str, object]:
     path = root / "clips" / f"{clip_id}.webm"
-    duration, width, height = CLIP_S, panel[0] * 3, panel[1]
+    duration, width, height = clip_s, panel[0] * 3, panel[1]
     formats = (("webm", "vp9"), ("mp4", "h264"))
     if os.environ.get(SCREENSHOT_CLIP_ENV):
         from render.video import probe
@@ -134,7 +140,7 @@ def clip_entry(
         info = probe(path.with_suffix(f".{formats[0][0]}"))
         duration, width, height = info.duration_s, info.width, info.height
     else:
-        write_clip(path, panels, panel)
+        write_clip(path, panels, panel, clip_s)
     files = {fmt: {"file": f"clips/{clip_id}.{fmt}", "sha256": "0" * 64, "codec": codec} for fmt, codec in formats}
     return {
         "clip_id": clip_id,
@@ -153,8 +159,9 @@ def clip_entry(
     }
 
 
-def build_stimuli(root: Path, panel: tuple[int, int] = PANEL) -> Path:
-    """The test study's stimuli; `panel` is one robot's size (the real study's: 256 x 480)."""
+def build_stimuli(root: Path, panel: tuple[int, int] = PANEL, clip_s: float = CLIP_S) -> Path:
+    """The test study's stimuli; `panel` is one robot's size (the real study's: 256 x 480), `clip_s` each clip's
+    length (a test that watches many clips in real time makes them shorter)."""
     (root / "clips").mkdir(parents=True)
     clips = []
     pairs = [(a, b) for i, a in enumerate(STRATEGIES) for b in STRATEGIES[i + 1 :]]
@@ -163,7 +170,9 @@ def build_stimuli(root: Path, panel: tuple[int, int] = PANEL) -> Path:
         for variant in range(VARIANTS):
             panels = (first, BASELINE, second) if variant == 0 else (BASELINE, second, first)
             clips.append(
-                clip_entry(root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels, panel)
+                clip_entry(
+                    root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels, panel, clip_s
+                )
             )
     manifest = {
         "schema": 2,
@@ -174,7 +183,7 @@ def build_stimuli(root: Path, panel: tuple[int, int] = PANEL) -> Path:
         "strategies": list(STRATEGIES),
         "variants": VARIANTS,
         "render": {},
-        "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness"), panel),
+        "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness"), panel, clip_s),
         "clips": clips,
     }
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))

@@ -11,6 +11,7 @@ and sends screened-out and technical-problem participants back to a
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -21,7 +22,7 @@ from survey_app.config import SurveyConfig
 from survey_app.db import make_engine, session_factory
 from survey_app.models import Assignment, MediaDelivery, Participant
 from survey_app.simulate import checked_answer
-from tests.survey.conftest import REPO, STUDY_TOML, Server
+from tests.survey.conftest import REPO, STUDY_TOML, Server, build_stimuli
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -69,15 +70,34 @@ code = "ATTN-99"
 TOTAL = 5  # 3 trials + 2 attention checks
 
 
-@pytest.fixture(scope="module")
-def server(stimuli: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    folder = tmp_path_factory.mktemp("browser")
+@contextmanager
+def browser_study_server(stimuli: Path, folder: Path) -> Iterator[Server]:
+    """The browser study on `stimuli`, under gunicorn, with its own SQLite database in `folder`."""
     (folder / "study.toml").write_text(BROWSER_STUDY)
     config = SurveyConfig(f"sqlite:///{folder / 'survey.db'}", stimuli, folder / "study.toml")
     running = Server(config, workers=2)
     running.start()
-    yield running
-    running.stop()
+    try:
+        yield running
+    finally:
+        running.stop()
+
+
+@pytest.fixture(scope="module")
+def server(stimuli: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    with browser_study_server(stimuli, tmp_path_factory.mktemp("browser")) as running:
+        yield running
+
+
+SHORT_CLIP_S = 1.0  # long enough for watch_to_end's two 0.3 s looks and the 80 % rule; half the shared clips
+
+
+@pytest.fixture(scope="module")
+def short_clip_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    """The browser study on 1 s clips, for a test that watches 20 of them in real time."""
+    stimuli = build_stimuli(tmp_path_factory.mktemp("short-clips"), clip_s=SHORT_CLIP_S)
+    with browser_study_server(stimuli, tmp_path_factory.mktemp("browser-short")) as running:
+        yield running
 
 
 @pytest.fixture(scope="module")
@@ -361,14 +381,14 @@ NETWORK = {"offline": False, "latency": 100, "downloadThroughput": 1_000_000, "u
 
 
 def test_the_next_clip_is_preloaded_so_the_loading_notice_shows_on_at_most_1_of_20_clips(
-    server: Server, browser: Browser
+    short_clip_server: Server, browser: Browser
 ) -> None:
     """Each clip is fetched before its trial (the practice's while the instructions are read, each next one while
     the current one is answered), so its page plays it from the browser's cache without waiting for the network."""
     clips, shown = 0, 0
     participant = 0
     while clips < 20:
-        context, page = entered(server, browser, f"browser-preload-{participant}")
+        context, page = entered(short_clip_server, browser, f"browser-preload-{participant}")
         cdp = page.context.new_cdp_session(page)
         cdp.send("Network.enable")
         cdp.send("Network.emulateNetworkConditions", NETWORK)
@@ -387,7 +407,7 @@ def test_the_next_clip_is_preloaded_so_the_loading_notice_shows_on_at_most_1_of_
         context.close()
         participant += 1
     assert shown <= 1, f"the loading notice showed on {shown} of {clips} clips"
-    engine = make_engine(server.config.database_url)
+    engine = make_engine(short_clip_server.config.database_url)
     with session_factory(engine, "read")() as session:  # every clip reached the server before its trial began
         rows = session.execute(
             select(Assignment.started_at, MediaDelivery.opened_at, MediaDelivery.end_byte, MediaDelivery.size)
