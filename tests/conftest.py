@@ -1,4 +1,4 @@
-"""Suite-wide: the shipped study's real runs, simulated once per session, and the order the modules start in.
+"""Suite-wide: the kernels compiled once, the shipped study's real runs simulated once, the modules' order.
 
 With `--dist loadfile` a module stays on one worker, so a long module that starts last keeps one worker
 busy while the other idles; the modules below (the longest, by `pytest --durations=0` summed per module)
@@ -8,6 +8,10 @@ keeps this order instead of sorting the modules by their number of tests).
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -31,6 +35,29 @@ LONGEST_FIRST = (
     "tests/survey/test_cli.py",
     "tests/survey/test_hardening.py",
 )
+
+
+def kernels_cached() -> bool:
+    """Whether numba holds the simulator's compiled kernels on disk: under NUMBA_CACHE_DIR if it is set,
+    else beside sim's source."""
+    root = Path(os.environ.get("NUMBA_CACHE_DIR") or REPO / "sim")
+    return root.is_dir() and next(root.rglob("*.nbi"), None) is not None
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist starts its workers
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """On a fresh checkout, compile the simulator's kernels once, before any worker starts: numba caches them
+    on disk, so every later process (the xdist workers, their Dask workers, the CLI's subprocesses) loads them.
+    Otherwise each of those compiles its own copy of the same kernels at once, about 40 CPU-seconds apiece.
+    Only a distributed session (`make test`, `make test-fast`) does it: a single-process one compiles once anyway."""
+    distributed = bool(session.config.getoption("numprocesses", None))
+    if os.environ.get("PYTEST_XDIST_WORKER") or not distributed or session.config.option.collectonly:
+        return
+    if kernels_cached():  # loading the cache is quick; numba recompiles only the kernels whose source changed
+        return
+    with tempfile.TemporaryDirectory() as folder:  # a short walk reaches every kernel of a run
+        command = ["simulate", "--gait", "walk", "--strategy", "foot", "--duration", "0.2", "--out", folder + "/run"]
+        subprocess.run([sys.executable, "-m", "spinestudy", *command], capture_output=True, check=False, cwd=REPO)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
