@@ -15,9 +15,9 @@ import math
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 from pydantic import Field
 
 from render.visibility import surveyed_triangles
@@ -25,6 +25,9 @@ from sim.model import ROBOT_FILE
 from sim.rotation import rpy_to_matrix, transform
 from spinestudy.config import ConfigModel, Float, Str, load_config
 from spinestudy.errors import SpineStudyError
+
+if TYPE_CHECKING:
+    import trimesh  # with scipy.spatial, 1 s to import: loaded by the functions that read meshes
 
 MESH_DIR = ROBOT_FILE.parent / "meshes"
 VISUALS_FILE = MESH_DIR / "visuals.toml"
@@ -87,6 +90,8 @@ def visual_transform(visual: Visual) -> np.ndarray:
 
 @cache
 def read_stl(path: Path) -> trimesh.Trimesh:
+    import trimesh
+
     try:
         mesh = trimesh.load_mesh(path, file_type="stl", process=True)  # process: merge duplicated corners
     except (OSError, ValueError) as err:
@@ -168,6 +173,8 @@ def link_mesh(
     error, fast-simplification through trimesh) to that share of its visible
     triangles: the shadow caster, whose small holes the shadow filter blurs away.
     """
+    import trimesh
+
     mesh = closed_decimated(read_stl(folder / visual.mesh), closed_keep)
     outward = trimesh.Trimesh(mesh.vertices, surveyed_triangles(mesh.vertices, mesh.faces), process=False)
     if keep < 1.0:

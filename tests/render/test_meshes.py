@@ -1,9 +1,12 @@
 """Primitive meshes, ESTER's visual meshes and the robot's vertex buffer, against closed-form
 geometry and the original URDF's numbers (Nickick-ICRS/ESTER @9dc1f30)."""
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pytest
-import trimesh
 
 from render.meshes import (
     SHAPE_MATERIALS,
@@ -17,6 +20,9 @@ from render.meshes import (
 from render.visibility import CACHE_ENV, surveyed_triangles
 from render.visuals import MESH_DIR, closed_decimated, crease_normals, load_visuals, read_stl, robot_meshes
 from sim.model import Shape, load_robot
+
+if TYPE_CHECKING:
+    import trimesh
 
 # triangles per STL file, as counted in the original repository's meshes (ester_description/meshes/)
 FILE_TRIANGLES = {
@@ -183,6 +189,8 @@ def test_the_visibility_survey_drops_hidden_triangles_turns_inward_ones_and_doub
 
 def _distances_to_surface(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     """Each point's distance to the nearest triangle of the mesh (brute force: small meshes)."""
+    import trimesh
+
     triangles = np.repeat(mesh.triangles[None], len(points), axis=0).reshape(-1, 3, 3)
     repeated = np.repeat(points, len(mesh.triangles), axis=0)
     nearest = trimesh.triangles.closest_point(triangles, repeated)
@@ -191,6 +199,8 @@ def _distances_to_surface(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarr
 
 @pytest.mark.parametrize("name", ["leg/front_lower_leg.stl", "leg/rear_lower_leg.stl"])
 def test_a_closed_mesh_is_drawn_decimated_still_closed_and_in_place(name) -> None:
+    import trimesh
+
     share = load_visuals().closed_share
     shipped = read_stl(MESH_DIR / name)
     assert shipped.is_watertight  # the shanks are the meshes without seams
