@@ -235,6 +235,7 @@ def test_strategy_params_replaces_only_the_named_table(tmp_path: Path) -> None:
     assert strategy_params("time-opt", "walk")["front_yaw"] != meta["params"]["strategy_params"]["front_yaw"]
 
 
+@pytest.mark.slow  # a real search: Dask, DART runs
 def test_a_search_stops_at_the_stop_cost_and_a_resumed_one_starts_nothing(tmp_path: Path) -> None:
     """bench/search.py counts trials to a target cost: the search stops at its first trial at or below it,
     and rerunning the finished study (its cached runs, its storage) must not add trials past the hit."""
