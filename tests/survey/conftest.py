@@ -333,7 +333,8 @@ class Server:
             if self.proc.poll() is not None:
                 raise RuntimeError(f"gunicorn exited: {self.log.read_text()[-2000:]}")
             try:
-                if httpx.get(f"{self.url}/admin/login", timeout=1).status_code in (200, 503):
+                # a generous timeout: after a kill the check queues behind every participant's retried request
+                if httpx.get(f"{self.url}/admin/login", timeout=10).status_code in (200, 503):
                     return
             except httpx.TransportError:
                 time.sleep(0.1)
