@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import ProgrammingError
 from werkzeug.serving import make_server
 
 from survey_app.config import SurveyConfig
@@ -239,9 +240,23 @@ def db_url(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFact
     with admin.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
     yield server.set(database=name).render_as_string(hide_password=False)
-    with admin.connect() as conn:
-        conn.execute(text(f'DROP DATABASE "{name}" WITH (FORCE)'))
+    drop_database(admin, name)
     admin.dispose()
+
+
+def drop_database(admin: Engine, name: str, timeout_s: float = 60.0) -> None:
+    """DROP DATABASE ... WITH (FORCE), tried again while it cannot end a backend of another role: FORCE ends
+    the test's own connections, but not an autovacuum worker (a superuser's) busy on the database."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with admin.connect() as conn:
+                conn.execute(text(f'DROP DATABASE "{name}" WITH (FORCE)'))
+            return
+        except ProgrammingError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)  # polling until the worker is done
 
 
 @pytest.fixture(scope="module")
