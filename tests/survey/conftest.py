@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import ProgrammingError
 from werkzeug.serving import make_server
 
 from survey_app.config import SurveyConfig
@@ -83,12 +84,12 @@ speeder_fraction = 0.0  # simulated visitors answer instantly; test_admin_export
 """
 
 
-def clip_frames(panels: tuple[str, ...], panel: tuple[int, int] = PANEL) -> list[np.ndarray]:
+def clip_frames(panels: tuple[str, ...], panel: tuple[int, int] = PANEL, clip_s: float = CLIP_S) -> list[np.ndarray]:
     """A few coloured discs moving left to right, one per panel (BGR)."""
     import cv2  # the video libraries load when a session first writes its clips, not at collection
 
     width, height = panel[0] * len(panels), panel[1]
-    frames = int(CLIP_S * FPS)
+    frames = int(clip_s * FPS)
     images = []
     for i in range(frames):
         frame = np.full((height, width, 3), 30, np.uint8)
@@ -99,12 +100,12 @@ def clip_frames(panels: tuple[str, ...], panel: tuple[int, int] = PANEL) -> list
     return images
 
 
-def write_clip(path: Path, panels: tuple[str, ...], panel: tuple[int, int] = PANEL) -> None:
+def write_clip(path: Path, panels: tuple[str, ...], panel: tuple[int, int] = PANEL, clip_s: float = CLIP_S) -> None:
     """The clip as VP9 WebM (OpenCV) and H.264 MP4 (PyAV's libx264, yuv420p, faststart), as render writes both."""
     import av
     import cv2
 
-    images = clip_frames(panels, panel)
+    images = clip_frames(panels, panel, clip_s)
     height, width = images[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP90"), FPS, (width, height))
     for frame in images:
@@ -119,10 +120,16 @@ def write_clip(path: Path, panels: tuple[str, ...], panel: tuple[int, int] = PAN
 
 
 def clip_entry(
-    root: Path, clip_id: str, triad: str, variant: int, panels: tuple[str, ...], panel: tuple[int, int] = PANEL
+    root: Path,
+    clip_id: str,
+    triad: str,
+    variant: int,
+    panels: tuple[str, ...],
+    panel: tuple[int, int] = PANEL,
+    clip_s: float = CLIP_S,
 ) -> dict[str, object]:
     path = root / "clips" / f"{clip_id}.webm"
-    duration, width, height = CLIP_S, panel[0] * 3, panel[1]
+    duration, width, height = clip_s, panel[0] * 3, panel[1]
     formats = (("webm", "vp9"), ("mp4", "h264"))
     if os.environ.get(SCREENSHOT_CLIP_ENV):
         from render.video import probe
@@ -134,7 +141,7 @@ def clip_entry(
         info = probe(path.with_suffix(f".{formats[0][0]}"))
         duration, width, height = info.duration_s, info.width, info.height
     else:
-        write_clip(path, panels, panel)
+        write_clip(path, panels, panel, clip_s)
     files = {fmt: {"file": f"clips/{clip_id}.{fmt}", "sha256": "0" * 64, "codec": codec} for fmt, codec in formats}
     return {
         "clip_id": clip_id,
@@ -153,8 +160,9 @@ def clip_entry(
     }
 
 
-def build_stimuli(root: Path, panel: tuple[int, int] = PANEL) -> Path:
-    """The test study's stimuli; `panel` is one robot's size (the real study's: 256 x 480)."""
+def build_stimuli(root: Path, panel: tuple[int, int] = PANEL, clip_s: float = CLIP_S) -> Path:
+    """The test study's stimuli; `panel` is one robot's size (the real study's: 256 x 480), `clip_s` each clip's
+    length (a test that watches many clips in real time makes them shorter)."""
     (root / "clips").mkdir(parents=True)
     clips = []
     pairs = [(a, b) for i, a in enumerate(STRATEGIES) for b in STRATEGIES[i + 1 :]]
@@ -163,7 +171,9 @@ def build_stimuli(root: Path, panel: tuple[int, int] = PANEL) -> Path:
         for variant in range(VARIANTS):
             panels = (first, BASELINE, second) if variant == 0 else (BASELINE, second, first)
             clips.append(
-                clip_entry(root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels, panel)
+                clip_entry(
+                    root, f"walk-{first}-{second}-v{variant}", f"walk:{first}+{second}", variant, panels, panel, clip_s
+                )
             )
     manifest = {
         "schema": 2,
@@ -174,7 +184,7 @@ def build_stimuli(root: Path, panel: tuple[int, int] = PANEL) -> Path:
         "strategies": list(STRATEGIES),
         "variants": VARIANTS,
         "render": {},
-        "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness"), panel),
+        "practice": clip_entry(root, "practice", "practice", 0, ("foot", BASELINE, "stiffness"), panel, clip_s),
         "clips": clips,
     }
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
@@ -230,9 +240,23 @@ def db_url(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFact
     with admin.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
     yield server.set(database=name).render_as_string(hide_password=False)
-    with admin.connect() as conn:
-        conn.execute(text(f'DROP DATABASE "{name}" WITH (FORCE)'))
+    drop_database(admin, name)
     admin.dispose()
+
+
+def drop_database(admin: Engine, name: str, timeout_s: float = 60.0) -> None:
+    """DROP DATABASE ... WITH (FORCE), tried again while it cannot end a backend of another role: FORCE ends
+    the test's own connections, but not an autovacuum worker (a superuser's) busy on the database."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with admin.connect() as conn:
+                conn.execute(text(f'DROP DATABASE "{name}" WITH (FORCE)'))
+            return
+        except ProgrammingError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)  # polling until the worker is done
 
 
 @pytest.fixture(scope="module")
@@ -324,17 +348,27 @@ class Server:
             if self.proc.poll() is not None:
                 raise RuntimeError(f"gunicorn exited: {self.log.read_text()[-2000:]}")
             try:
-                if httpx.get(f"{self.url}/admin/login", timeout=1).status_code in (200, 503):
+                # a generous timeout: after a kill the check queues behind every participant's retried request
+                if httpx.get(f"{self.url}/admin/login", timeout=10).status_code in (200, 503):
                     return
             except httpx.TransportError:
                 time.sleep(0.1)
         raise RuntimeError(f"gunicorn did not start in {START_TIMEOUT_S:.0f} s")
 
     def kill(self) -> None:
-        """SIGKILL the whole process group: master and workers die without any cleanup."""
+        """SIGKILL the whole process group: master and workers die without any cleanup. Returns once the port
+        refuses connections, so the server is down for every client (no worker left half-alive)."""
         assert self.proc is not None
         os.killpg(self.proc.pid, 9)
         self.proc.wait()
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while self.accepts_connections():
+            assert time.monotonic() < deadline, "a killed worker still holds the port"
+            time.sleep(0.01)
+
+    def accepts_connections(self) -> bool:
+        with socket.socket() as sock:
+            return sock.connect_ex(("127.0.0.1", self.port)) == 0
 
     def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
