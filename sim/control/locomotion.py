@@ -12,7 +12,7 @@ strategy has the world lock it instead.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -32,6 +32,18 @@ from spinestudy.tomlfile import read_validated
 LOCOMOTION_FILE = Path(__file__).parents[1] / "config" / "locomotion.toml"
 
 
+class OriginalSwingPd(ConfigModel):
+    """The original code's swing PD: tau = kp e + kd (e / lead_s - q'), the same on every leg joint."""
+
+    kp: NonNegative
+    kd: NonNegative
+    lead_s: Positive
+
+    def joint_gains(self) -> tuple[float, float]:
+        """Its stiffness and damping as a PD on (e, -q'): kp + kd / lead_s and kd."""
+        return self.kp + self.kd / self.lead_s, self.kd
+
+
 class SwingGains(ConfigModel):
     """Joint PD that tracks the swing arc, shaped by the leg's inertia: tau = M0 (wn² e + 2 zeta wn ė).
 
@@ -40,10 +52,12 @@ class SwingGains(ConfigModel):
     gains chattered under the 5 ms torque hold.
     """
 
+    law: Literal["inertia", "original"]  # "original": the original code's PD (`original`), no feed-forward
     natural_frequency_radps: Positive
     damping_ratio: Positive
     touchdown_progress: Annotated[Float, Field(ge=0.0, le=1.0)]  # from this share of the swing on, a foot
     # that touches the ground is held there
+    original: OriginalSwingPd
 
 
 class LocomotionParams(ConfigModel):
@@ -128,6 +142,7 @@ class LocomotionController:
             gains.natural_frequency_radps,
             gains.damping_ratio,
             gains.touchdown_progress,
+            gains.original.joint_gains() if gains.law == "original" else None,
         )
         self.stance = StanceForces(
             gait,

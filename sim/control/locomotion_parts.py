@@ -159,6 +159,7 @@ class LegGains(NamedTuple):
     mass_jac: np.ndarray  # (4, 3, 3) its mass Jacobian there, hip axes
     lift_1: float  # the Bezier arc's raise of control points 1 and 2, m
     lift_2: float
+    feed_forward: bool  # the arc's velocity and the leg's inertia fed forward (False: the original code's PD)
 
 
 class SwingLegs:
@@ -176,7 +177,10 @@ class SwingLegs:
         natural_frequency_radps: float,
         damping_ratio: float,
         touchdown_progress: float,
+        original_gains: tuple[float, float] | None = None,
     ) -> None:
+        """`original_gains` (stiffness, damping), the same on every joint, replace the inertia-shaped PD and
+        turn off both feed-forwards: the original code's swing PD."""
         self.kin = kin
         self.neutral_feet = neutral_feet
         self._swing = swing
@@ -185,9 +189,14 @@ class SwingLegs:
         kp, kd, inertia, mass_jac = (
             np.array(per_leg) for per_leg in self._gains(model, hips, natural_frequency_radps, damping_ratio)
         )
+        if original_gains is not None:
+            kp, kd = (np.broadcast_to(gain * np.eye(3), (4, 3, 3)).copy() for gain in original_gains)
         columns = np.array([kin.leg_columns(leg) for leg in Leg])
         lift_1, lift_2 = swing.lift_m
-        self._leg_gains = LegGains(columns, SPINE, kin.ik_geometry, kp, kd, inertia, mass_jac, lift_1, lift_2)
+        feed_forward = original_gains is None
+        self._leg_gains = LegGains(
+            columns, SPINE, kin.ik_geometry, kp, kd, inertia, mass_jac, lift_1, lift_2, feed_forward
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -367,9 +376,10 @@ def _track(
     hip, cols, q, dq = frames.hips[leg], gains.columns[leg], state.q, state.dq
     q_des = np.empty(3)
     leg_inverse(matvec3(hip[:3, :3].T, target - hip[:3, 3]), gains.geometry[leg], q_des)
-    carried = _carried_at(target, frames.jac[leg], state, gains.spine)
     dq_des = np.zeros(3)  # a straight leg (singular Jacobian): no feed-forward velocity
-    solve3_into(leg_jac, d_target / swing_s - carried, dq_des)
+    if gains.feed_forward:
+        carried = _carried_at(target, frames.jac[leg], state, gains.spine)
+        solve3_into(leg_jac, d_target / swing_s - carried, dq_des)
     q_err, dq_err = np.empty(3), np.empty(3)
     for k in range(3):
         q_err[k], dq_err[k] = q_des[k] - q[cols[k]], dq_des[k] - dq[cols[k]]
@@ -405,6 +415,8 @@ def _swing_leg(
             rise = target[2] - liftoff[2]
             target, d_target = liftoff + np.array([0.0, 0.0, rise]), d_target * np.array([0.0, 0.0, 1.0])
     tracking = _track(leg, target, d_target, swing_s, frames, leg_jac, state, gains)
+    if not gains.feed_forward:
+        return tracking, carried
     return tracking + inertial, carried
 
 

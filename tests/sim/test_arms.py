@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,7 @@ from sim.control.state import RobotState
 from sim.control.strategies import load_strategy
 from sim.physics.world import World
 from sim.runs.arms import ORIGINAL_HEAD_COM_M, get_arm, physics_model
-from sim.runs.run import RunConfig
+from sim.runs.run import RunConfig, simulate
 from sim.runs.stability import judge, path_error
 from spinestudy.errors import SpineStudyError
 
@@ -123,3 +125,16 @@ def test_the_study_file_can_film_the_original_arm() -> None:
     original = run_configs(study.with_study(arm="original"))
     assert {c.arm for c in original.values()} == {"original"}
     assert original[("trot", "fixed")].timing == "original-code"
+
+
+@pytest.mark.slow
+def test_the_original_swing_pd_costs_more_in_the_trot(tmp_path: Path) -> None:
+    """The original code's soft, undamped-looking swing PD (5.5 e − 0.02 q̇ on every joint, nothing fed forward)
+    against the inertia-shaped one: a 4 s trot at 0.6 m/s costs 2.7 % more (10 s, original arm: +4.4 %)."""
+    base = RunConfig.create(gait="trot", cmd_vx=0.6, duration=4.0)
+    original = copy.deepcopy(base.params)
+    original["locomotion"]["swing_pd"]["law"] = "original"
+    inertia_cot = simulate(base, tmp_path / "inertia").cot
+    original_cot = simulate(replace(base, params=original), tmp_path / "original").cot
+    assert inertia_cot is not None and original_cot is not None
+    assert 1.01 < original_cot / inertia_cot < 1.05

@@ -35,6 +35,9 @@ def test_shipped_parameters_are_the_original_codes_values() -> None:
     assert 2 * params.swing_pd.damping_ratio * params.swing_pd.natural_frequency_radps * 0.005 < 1.0
     assert params.neutral_front_m == (0.114, 0.134) and params.neutral_rear_m == (0.174, 0.134)  # the original's
     assert params.mpc.fz_min_n > 0
+    # the original code's swing PD, selectable: tau = 1.5 e + 0.02 (e / 5 ms - q') = 5.5 e - 0.02 q'
+    assert params.swing_pd.law == "inertia"
+    assert params.swing_pd.original.joint_gains() == pytest.approx((1.5 + 0.02 / 0.005, 0.02))
 
 
 @pytest.mark.parametrize(
@@ -53,6 +56,8 @@ def test_shipped_parameters_are_the_original_codes_values() -> None:
         (("velocity = { x = 5e2, ", "velocity = { "), "missing key 'mpc.state_weights.velocity.x'"),
         (("mu = 0.5", "mu = 0.5\nmue = 1.0"), "unknown key 'mpc.mue'"),
         (("leash_rad = 0.2", "# no leash"), "missing key 'leash_rad'"),
+        (('law = "inertia"', 'law = "stiff"'), "swing_pd.law: Input should be 'inertia' or 'original'"),
+        (("lead_s = 0.005", "lead_s = 0.0"), "swing_pd.original.lead_s: Input should be greater than 0"),
     ],
 )
 def test_bad_parameters_are_rejected(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
