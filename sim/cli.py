@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from sim.defaults import ARM_HELP, ARM_OPTION, DEFAULT_ARM, SEARCH_DURATION_S, STRATEGY_NAMES
+from sim.experiments.samplers import DEFAULT_SEARCH_METHOD, SEARCH_METHODS
 from spinestudy.errors import SpineStudyError
 
 
@@ -113,8 +114,8 @@ def sweep_command(
 @click.command("search")
 @click.option("--strategy", "family", required=True, help="Strategy family: stiffness, foot or time.")
 @click.option("--gait", required=True, help="walk, trot or turn.")
-@click.option("--method", type=click.Choice(["optuna", "grid"]), default="optuna", show_default=True,
-              help="optuna: TPE over the paper's ranges; grid: the paper's grid.")  # fmt: skip
+@click.option("--method", type=click.Choice(list(SEARCH_METHODS)), default=DEFAULT_SEARCH_METHOD, show_default=True,
+              help="; ".join(f"{name}: {what}" for name, what in SEARCH_METHODS.items()) + ".")  # fmt: skip
 @click.option(
     "--trials", type=int, default=None, help="Trials the study should have when done (default: 100; grid: all)."
 )

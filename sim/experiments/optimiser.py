@@ -30,6 +30,7 @@ from matplotlib.figure import Figure
 from tqdm import tqdm
 
 from sim.experiments.batch import check_output_dir, check_workers, dask_client, run_dir_for
+from sim.experiments.samplers import check_method, make_sampler
 from sim.experiments.search import (
     SEARCH_GAITS,
     UNSTABLE_COST,
@@ -50,7 +51,6 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
 
 DEFAULT_TRIALS = 100
-STARTUP_TRIALS = 10  # TPE samples at random until this many trials have finished
 _TERMS = [name for name in CostTerms.__dataclass_fields__]
 
 
@@ -58,7 +58,7 @@ _TERMS = [name for name in CostTerms.__dataclass_fields__]
 class SearchSettings:
     family: str
     gait: str
-    method: str  # "optuna" | "grid"
+    method: str  # a name of sim.experiments.samplers.SEARCH_METHODS
     trials: int | None  # finished trials the study should have; None: DEFAULT_TRIALS, or the whole grid
     timeout_s: float | None
     out: Path
@@ -108,8 +108,7 @@ def run_search(settings: SearchSettings, scheduler: str | None = None, workers: 
         raise SpineStudyError(f"unknown search gait {settings.gait!r}; valid gaits: {', '.join(SEARCH_GAITS)}")
     grid = load_grid(settings.family, settings.grid_file)
     get_arm(settings.arm)
-    if settings.method not in ("optuna", "grid"):
-        raise SpineStudyError(f"unknown search method {settings.method!r}; use optuna or grid")
+    check_method(settings.method)
     if settings.trials is not None and settings.trials < 1:
         raise SpineStudyError(f"--trials must be at least 1, got {settings.trials}")
     if settings.timeout_s is not None and not settings.timeout_s > 0:
@@ -151,12 +150,9 @@ def _open_study(settings: SearchSettings, grid: SearchGrid, dims: list[Dimension
         raise SpineStudyError(f"cannot open the Optuna storage {url}: {err}".splitlines()[0]) from None
     # a resumed search must not redraw the points it drew before: seed the sampler past them
     seed = settings.seed + len(study.trials)
-    if settings.method == "grid":
-        space = {f"{joint}.{field}": values for joint, table in (("pitch", grid.pitch), ("yaw", grid.yaw))
-                 for field, values in table.items() if len(values) > 1}  # fmt: skip
-        study.sampler = optuna.samplers.GridSampler(space, seed=seed)
-    else:
-        study.sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=STARTUP_TRIALS)
+    space = {f"{joint}.{field}": values for joint, table in (("pitch", grid.pitch), ("yaw", grid.yaw))
+             for field, values in table.items() if len(values) > 1}  # fmt: skip
+    study.sampler = make_sampler(settings.method, seed, space)
     identity = {"family": settings.family, "gait": settings.gait, "method": settings.method,
                 "arm": settings.arm, "duration_s": settings.duration_s}  # fmt: skip
     recorded = {key: study.user_attrs.get(key) for key in identity}
@@ -269,7 +265,7 @@ def _optimise(
 
 
 def _exhausted(study: Any) -> bool:
-    """True once a grid sampler has handed out every point (TPE never is)."""
+    """True once a grid sampler has handed out every point (the other samplers never are)."""
     import optuna
 
     return isinstance(study.sampler, optuna.samplers.GridSampler) and study.sampler.is_exhausted(study)

@@ -14,6 +14,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import closing
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -29,6 +30,7 @@ from sim.control.strategies import strategy_params
 from sim.experiments.optimiser import _rdb_storage
 from sim.experiments.search import load_grid, params_of_table, search_space, seed_tables, table_from_params
 from spinestudy.cli import cli
+from spinestudy.errors import SpineStudyError
 
 SPINESTUDY = [sys.executable, "-m", "spinestudy"]
 SMALL = ["search", "--strategy", "time", "--gait", "walk", "--duration", "1", "--workers", "1"]
@@ -247,3 +249,46 @@ def test_a_search_stops_at_the_stop_cost_and_a_resumed_one_starts_nothing(tmp_pa
     for _ in range(2):
         run_search(settings, workers=1)
         assert len(pd.read_csv(tmp_path / "out" / "candidates.csv")) == 1
+
+
+def test_an_unknown_method_is_refused_with_the_valid_ones(tmp_path: Path) -> None:
+    from sim.experiments.optimiser import SearchSettings, run_search
+
+    result = CliRunner().invoke(cli, [*SMALL, "--method", "cma", "--out", str(tmp_path / "cli")])
+    assert result.exit_code != 0 and "Traceback" not in result.output
+    assert "'cma' is not one of 'optuna', 'tpe-multivariate', 'cmaes', 'grid'" in result.output
+    settings = SearchSettings(
+        family="time", gait="walk", method="cma", trials=2, timeout_s=None, out=tmp_path / "lib", storage=None,
+        study_name=None,
+    )  # fmt: skip
+    with pytest.raises(SpineStudyError, match="unknown search method 'cma'; valid methods: optuna, tpe-multivariate"):
+        run_search(settings, workers=1)
+    assert not (tmp_path / "cli").exists() and not (tmp_path / "lib").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["tpe-multivariate", "cmaes"])
+def test_each_sampler_searches_and_resumes(tmp_path: Path, method: str) -> None:
+    """Three trials, then the same search asked for five: the first three are kept, two more are drawn by
+    the method's own sampler (CMA-ES records its generation on each trial it draws) inside the ranges."""
+    from sim.experiments.optimiser import SearchSettings, run_search
+
+    settings = SearchSettings(
+        family="time", gait="walk", method=method, trials=3, timeout_s=None, out=tmp_path / "out", storage=None,
+        study_name=None, duration_s=1.0, enqueue_seeds=False,
+    )  # fmt: skip
+    run_search(settings, workers=1)
+    url = settings.storage_url()
+    first = {t.number: t.params for t in _trials(url, f"time-walk-{method}-none")}
+    assert len(first) == 3
+    result = run_search(replace(settings, trials=5), workers=1)
+    assert (result.finished, result.evaluated) == (5, 2)
+    trials = sorted(_trials(url, f"time-walk-{method}-none"), key=lambda t: t.number)
+    assert all(t.state == TrialState.COMPLETE for t in trials)
+    assert {t.number: t.params for t in trials[:3]} == first
+    dims, _ = search_space(load_grid("time"))
+    for trial in trials:
+        assert all(d.low <= trial.params[d.name] <= d.high for d in dims)
+    assert len({tuple(sorted(t.params.items())) for t in trials}) == 5
+    if method == "cmaes":
+        assert all(any(key.startswith("cma:") for key in t.system_attrs) for t in trials[3:])
