@@ -108,7 +108,8 @@ def sweep_command(
     for config, meta in unstable:
         click.echo(f"  unstable: {config.strategy} {config.cmd_vx:g} m/s {config.cmd_wz:g} rad/s: "
                    f"{meta.unstable_reason} ({meta.unstable_detail})")  # fmt: skip
-    click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png, transitions.csv")
+    turn = ", turn_range.png" if (out / "turn_range.png").exists() else ""
+    click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png{turn}, transitions.csv")
 
 
 @click.command("search")

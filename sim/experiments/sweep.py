@@ -3,11 +3,13 @@
 `spinestudy sweep --gait walk|trot|turn ...` simulates the grid through `sim.experiments.batch`
 (Dask, cached by run digest) and writes into `--out`:
   cot.csv          one row per run (rows of earlier sweeps into the same directory are kept,
-                   so a walk sweep and a trot sweep, or the two arm arms, end up in one table)
+                   so a walk sweep and a trot sweep, or the two arms, end up in one table)
   cot.png          CoT against speed per strategy, walk solid, trot dashed, crossovers marked;
-                   CoT against yaw rate for turning; one row of panels per arm arm
+                   CoT against yaw rate for turning; one row of panels per arm
   cot_legs.png     the same for the legs-only CoT
-  transitions.csv  per arm and strategy: the walk-trot crossover speed and the stable ranges
+  turn_range.png   with turning runs: each strategy's stable turning range and its unstable commands
+  transitions.csv  per arm and strategy: the walk-trot crossover speed with its bootstrap interval, and
+                   the stable ranges (the turning range: contiguous around ω = 0)
 A run that is unstable (sim/runs/stability.py) counts as a failure: it stays in cot.csv with its
 `unstable_reason` and is left out of the curves, crossovers and stable ranges.
 Schemas: docs/sweeps.md.
@@ -42,6 +44,7 @@ COT_COLUMNS = (
     "cot", "cot_legs", "mean_vx", "mean_wz", "run_dir", "error",
 )  # fmt: skip
 MAX_GRID_POINTS = 1000
+BOOTSTRAP_DRAWS = 1000  # parametric bootstrap draws behind each crossover's interval (a fixed seed: reproducible)
 
 
 def parse_range(text: str, option: str) -> np.ndarray:
@@ -161,25 +164,105 @@ def _stable_curve(table: pd.DataFrame, gait: str, strategy: str, column: str) ->
     return rows.cmd_vx.to_numpy(float), rows[column].to_numpy(float)
 
 
+def _common_speeds(walk: tuple[np.ndarray, np.ndarray], trot: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """The speeds of either curve inside both curves' range; empty when they overlap at fewer than two."""
+    (vw, _), (vt, _) = walk, trot
+    if len(vw) < 2 or len(vt) < 2:
+        return np.empty(0)
+    low, high = max(vw[0], vt[0]), min(vw[-1], vt[-1])
+    speeds = np.unique(np.concatenate((vw, vt)))
+    speeds = speeds[(speeds >= low - 1e-9) & (speeds <= high + 1e-9)]
+    return speeds if len(speeds) >= 2 else np.empty(0)
+
+
+def _interpolation(speeds: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """The matrix M with M @ values = np.interp(speeds, grid, values): linear interpolation is linear in the values."""
+    return np.column_stack([np.interp(speeds, grid, unit) for unit in np.eye(len(grid))])
+
+
+def _first_crossings(speeds: np.ndarray, gap: np.ndarray) -> np.ndarray:
+    """Per row of `gap` (trot minus walk CoT at `speeds`): the first speed where it falls from > 0 to <= 0, by
+    linear interpolation; NaN where it never does."""
+    down = (gap[:, :-1] > 0) & (gap[:, 1:] <= 0)
+    cell = down.argmax(axis=1)
+    rows = np.arange(len(gap))
+    before, after = gap[rows, cell], gap[rows, cell + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crossing = speeds[cell] + (speeds[cell + 1] - speeds[cell]) * before / (before - after)
+    return np.where(down.any(axis=1), crossing, math.nan)
+
+
 def crossover_speed(walk: tuple[np.ndarray, np.ndarray], trot: tuple[np.ndarray, np.ndarray]) -> float:
     """The lowest speed at which trotting becomes cheaper than walking (linear interpolation).
 
     Both curves are interpolated onto the speeds of either within their common stable
     range; NaN if the curves do not overlap or trot is never (or always) cheaper there.
     """
+    speeds = _common_speeds(walk, trot)
+    if not len(speeds):
+        return math.nan
+    gap = np.interp(speeds, *trot) - np.interp(speeds, *walk)  # > 0: walking is cheaper
+    return float(_first_crossings(speeds, gap[None, :])[0])
+
+
+def curve_noise(speeds: np.ndarray, cot: np.ndarray) -> float:
+    """The relative scatter of one CoT curve about its smooth trend: the robust standard deviation (1.4826 x the
+    median absolute value) of Gasser, Sroka and Jennen-Steinmetz's pseudo-residuals of log CoT, each point against
+    the line through its two neighbours. Difference-based, so it needs no model of the curve; the median keeps the
+    few points where the curve bends sharply (the lowest speeds) from counting as noise. NaN below 3 points."""
+    if len(speeds) < 3:
+        return math.nan
+    x, y = np.asarray(speeds, float), np.log(np.asarray(cot, float))
+    span = x[2:] - x[:-2]
+    a, b = (x[2:] - x[1:-1]) / span, (x[1:-1] - x[:-2]) / span
+    pseudo = (a * y[:-2] + b * y[2:] - y[1:-1]) / np.sqrt(a**2 + b**2 + 1)
+    return float(1.4826 * np.median(np.abs(pseudo)))
+
+
+def crossover_interval(
+    walk: tuple[np.ndarray, np.ndarray],
+    trot: tuple[np.ndarray, np.ndarray],
+    walk_noise: float,
+    trot_noise: float,
+    draws: int = BOOTSTRAP_DRAWS,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """(low, high, share): the 95 % percentile interval of the crossover over a parametric bootstrap, and the share
+    of draws that cross at all. Each draw multiplies every run's CoT by exp(noise x z), z standard normal, each
+    curve with its own relative noise (`curve_noise`), and finds the crossover as `crossover_speed` does. The
+    interval is over the draws that cross; NaN if none does or a noise is unknown."""
+    speeds = _common_speeds(walk, trot)
+    if not len(speeds) or not (math.isfinite(walk_noise) and math.isfinite(trot_noise)):
+        return math.nan, math.nan, math.nan
+    rng = np.random.default_rng(seed)
     (vw, cw), (vt, ct) = walk, trot
-    if len(vw) < 2 or len(vt) < 2:
-        return math.nan
-    low, high = max(vw[0], vt[0]), min(vw[-1], vt[-1])
-    speeds = np.unique(np.concatenate((vw, vt)))
-    speeds = speeds[(speeds >= low - 1e-9) & (speeds <= high + 1e-9)]
-    if len(speeds) < 2:
-        return math.nan
-    gap = np.interp(speeds, vt, ct) - np.interp(speeds, vw, cw)  # > 0: walking is cheaper
-    for i in range(len(speeds) - 1):
-        if gap[i] > 0 >= gap[i + 1]:
-            return float(speeds[i] + (speeds[i + 1] - speeds[i]) * gap[i] / (gap[i] - gap[i + 1]))
-    return math.nan
+    walk_draws = cw * np.exp(walk_noise * rng.standard_normal((draws, len(cw))))
+    trot_draws = ct * np.exp(trot_noise * rng.standard_normal((draws, len(ct))))
+    gap = trot_draws @ _interpolation(speeds, vt).T - walk_draws @ _interpolation(speeds, vw).T
+    crossings = _first_crossings(speeds, gap)
+    crossings = crossings[np.isfinite(crossings)]
+    if not len(crossings):
+        return math.nan, math.nan, 0.0
+    low, high = np.percentile(crossings, [2.5, 97.5])
+    return float(low), float(high), len(crossings) / draws
+
+
+def stable_turn_range(wz: np.ndarray, stable: np.ndarray) -> tuple[float, float]:
+    """The contiguous interval of swept yaw rates around 0 where every run is stable: from ω = 0 outwards, each
+    side up to the last stable command before its first unstable one (or the grid's end). `wz` and `stable` are
+    per run; a yaw rate counts as stable only if every run at it is. NaN, NaN if ω = 0 was not run or is unstable."""
+    frame = pd.DataFrame({"wz": np.round(np.asarray(wz, float), 6), "stable": np.asarray(stable, bool)})
+    per_rate = frame.groupby("wz").stable.all().sort_index()
+    rates, ok = per_rate.index.to_numpy(float), per_rate.to_numpy(bool)
+    zero = np.flatnonzero(np.isclose(rates, 0.0))
+    if not len(zero) or not ok[zero[0]]:
+        return math.nan, math.nan
+    low = high = zero[0]
+    while low > 0 and ok[low - 1]:
+        low -= 1
+    while high < len(rates) - 1 and ok[high + 1]:
+        high += 1
+    return float(rates[low]), float(rates[high])
 
 
 def _stable_span(table: pd.DataFrame, gait: str, strategy: str, column: str) -> tuple[float, float]:
@@ -202,13 +285,22 @@ def _transitions(arm: str, table: pd.DataFrame) -> pd.DataFrame:
     for strategy in [s for s in STRATEGY_NAMES if s in set(table.strategy)]:
         row: dict[str, object] = {"arm": arm, "strategy": strategy}
         for column, name in (("cot", "crossover_vx"), ("cot_legs", "crossover_vx_legs")):
-            row[name] = crossover_speed(
-                _stable_curve(table, "walk", strategy, column), _stable_curve(table, "trot", strategy, column)
+            walk, trot = _stable_curve(table, "walk", strategy, column), _stable_curve(table, "trot", strategy, column)
+            noise = {gait: curve_noise(*curve) for gait, curve in (("walk", walk), ("trot", trot))}
+            row[name] = crossover_speed(walk, trot)
+            row[f"{name}_low"], row[f"{name}_high"], row[f"{name}_share"] = crossover_interval(
+                walk, trot, noise["walk"], noise["trot"]
             )
+            if column == "cot":
+                row["walk_cot_noise"], row["trot_cot_noise"] = noise["walk"], noise["trot"]
         for gait, column in (("walk", "cmd_vx"), ("trot", "cmd_vx"), ("turn", "cmd_wz")):
             row[f"{gait}_stable_{column}_min"], row[f"{gait}_stable_{column}_max"] = _stable_span(
                 table, gait, strategy, column
             )
+        turning = table[(table.gait == "turn") & (table.strategy == strategy)]
+        row["turn_range_wz_min"], row["turn_range_wz_max"] = stable_turn_range(
+            turning.cmd_wz.to_numpy(float), turning.stable.to_numpy(bool)
+        )
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -225,7 +317,7 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
         _draw_arm(axes, rows, transitions[transitions.arm == arm] if "arm" in transitions else transitions, column,
                   label, crossover)  # fmt: skip
         suffix = "" if len(arms) == 1 and arm == DEFAULT_ARM else f" [arm: {arm}]"
-        axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover{suffix}")
+        axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover (bar: 95 % interval){suffix}")
         if len(axes) > 1:
             axes[1].set_title(axes[1].get_title() + suffix)
     return fig
@@ -241,10 +333,14 @@ def _draw_arm(
             v, c = _stable_curve(table, gait, strategy, column)
             if len(v):
                 axes[0].plot(v, c, style, color=colour, marker=".", label=f"{strategy} {gait}")
-        cross = transitions.loc[transitions.strategy == strategy, crossover]
-        if len(cross) and math.isfinite(cross.iloc[0]):
+        mine = transitions[transitions.strategy == strategy]
+        if len(mine) and math.isfinite(mine[crossover].iloc[0]):
             v, c = _stable_curve(table, "walk", strategy, column)
-            axes[0].plot(cross.iloc[0], np.interp(cross.iloc[0], v, c), "X", color=colour, ms=11, mec="k")
+            at = float(mine[crossover].iloc[0])
+            axes[0].plot(at, np.interp(at, v, c), "X", color=colour, ms=11, mec="k")
+            low, high = mine[f"{crossover}_low"].iloc[0], mine[f"{crossover}_high"].iloc[0]
+            if math.isfinite(low):  # the 95 % bootstrap interval, at the crossover's height
+                axes[0].hlines(np.interp(at, v, c), low, high, color=colour, lw=2.5)
         rows = turning[turning.strategy == strategy].sort_values("cmd_wz")
         if len(rows) and len(axes) > 1:
             axes[1].plot(rows.cmd_wz, rows[column], "-", color=colour, marker=".", label=strategy)
@@ -262,6 +358,31 @@ def _draw_arm(
             ax.legend(fontsize="small", ncols=2)
 
 
+def turn_range_figure(table: pd.DataFrame, transitions: pd.DataFrame) -> Figure:
+    """Per arm and strategy: every turning command swept (dot stable, red x not) and the stable range as a bar."""
+    table = with_arm(table)
+    pairs = [
+        (arm, s) for arm, rows in _arms(table) for s in STRATEGY_NAMES if s in set(rows[rows.gait == "turn"].strategy)
+    ]
+    fig = Figure(figsize=(8, 1.0 + 0.45 * len(pairs)), layout="constrained")
+    ax = fig.subplots()
+    for y, (arm, strategy) in enumerate(pairs):
+        runs = table[(table.arm == arm) & (table.strategy == strategy) & (table.gait == "turn")]
+        ax.plot(runs[runs.stable].cmd_wz, np.full(int(runs.stable.sum()), y), ".", color="C0")
+        ax.plot(runs[~runs.stable].cmd_wz, np.full(int((~runs.stable).sum()), y), "x", color="C3", ms=8)
+        mine = transitions[(transitions.arm == arm) & (transitions.strategy == strategy)]
+        low, high = mine.turn_range_wz_min.iloc[0], mine.turn_range_wz_max.iloc[0]
+        if math.isfinite(low):
+            ax.hlines(y, low, high, color="C0", lw=6, alpha=0.35)
+    ax.set_yticks(range(len(pairs)), [f"{s} [{arm}]" for arm, s in pairs])
+    ax.invert_yaxis()
+    speed = table[table.gait == "turn"].cmd_vx
+    at = f" at {speed.iloc[0]:g} m/s" if len(speed) and speed.nunique() == 1 else ""
+    ax.set_xlabel("commanded yaw rate (rad/s)")
+    ax.set_title(f"stable turning range{at}: bar = contiguous stable range around 0, x = unstable run")
+    return fig
+
+
 def write_sweep_outputs(out: Path, new_rows: pd.DataFrame) -> pd.DataFrame:
     """Merge into out/cot.csv and redraw the figures and transitions from the whole table."""
     cot_path = out / "cot.csv"
@@ -273,8 +394,13 @@ def write_sweep_outputs(out: Path, new_rows: pd.DataFrame) -> pd.DataFrame:
     transitions = transitions_table(table)
     write_atomic(cot_path, lambda p: table.to_csv(p, index=False))
     write_atomic(out / "transitions.csv", lambda p: transitions.to_csv(p, index=False))
-    for column, name in (("cot", "cot.png"), ("cot_legs", "cot_legs.png")):
-        figure = cot_figure(table, transitions, column)
+    figures = {
+        name: cot_figure(table, transitions, column)
+        for column, name in (("cot", "cot.png"), ("cot_legs", "cot_legs.png"))
+    }
+    if (table.gait == "turn").any():
+        figures["turn_range.png"] = turn_range_figure(table, transitions)
+    for name, figure in figures.items():
         write_atomic(out / name, partial(figure.savefig, dpi=120, format="png"))
     return table
 

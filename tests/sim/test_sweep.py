@@ -10,7 +10,17 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from sim.experiments.sweep import cot_figure, crossover_speed, merge_tables, parse_range, transitions_table
+from sim.experiments.sweep import (
+    cot_figure,
+    crossover_interval,
+    crossover_speed,
+    curve_noise,
+    merge_tables,
+    parse_range,
+    stable_turn_range,
+    transitions_table,
+    turn_range_figure,
+)
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 
@@ -153,3 +163,80 @@ def test_sweep_cli_rejects_an_unknown_arm(tmp_path: Path) -> None:
     result = CliRunner().invoke(cli, ["sweep", "--gait", "walk", "--arm", "paper", "--out", str(tmp_path / "out")])
     assert result.exit_code != 0 and "unknown arm 'paper'; valid arms: none, original" in result.output
     assert not (tmp_path / "out").exists()
+
+
+def test_curve_noise_by_hand() -> None:
+    # log CoT = 1 + 0.5 v exactly, then +e, -e, +e, ... : each interior point sits 2e off the line through its
+    # neighbours (on an even grid a = b = 1/2), so every pseudo-residual is 2e / sqrt(1.5), and that times 1.4826
+    v = np.round(np.arange(0.1, 0.65, 0.05), 10)
+    e = 0.01
+    cot = np.exp(1 + 0.5 * v + e * (-1) ** np.arange(len(v)))
+    assert curve_noise(v, cot) == pytest.approx(1.4826 * 2 * e / math.sqrt(1.5))
+    assert curve_noise(v, np.exp(1 + 0.5 * v)) == pytest.approx(0.0, abs=1e-12)  # no scatter about a trend
+    # uneven grid: 0.1, 0.2, 0.5 and the middle point 0.03 above the chord (a = 0.75, b = 0.25)
+    y = np.array([0.0, 0.25 * 0.3 + 0.03, 0.3])
+    assert curve_noise(np.array([0.1, 0.2, 0.5]), np.exp(y)) == pytest.approx(
+        1.4826 * 0.03 / math.sqrt(0.75**2 + 0.25**2 + 1)
+    )
+    assert math.isnan(curve_noise(v[:2], cot[:2]))
+
+
+def test_crossover_interval_by_hand() -> None:
+    # walk 1 + 2v, trot 2 - v cross at 1/3, between 0.30 (gap g0 = 1.7 - 1.6 = 0.1) and 0.35 (g1 = 1.65 - 1.7
+    # = -0.05). Crossing v = 0.30 + h g0 / (g0 - g1), h = 0.05: dv/dg0 = -h g1 / 0.15^2 = 1/9, dv/dg1 = h g0 / 0.15^2
+    # = 2/9. A relative noise s on every run gives var g0 = s^2 (1.7^2 + 1.6^2) = 5.45 s^2 and var g1 = s^2 (1.65^2
+    # + 1.7^2) = 5.6125 s^2, so sd(v) = s sqrt(5.45 / 81 + 4 x 5.6125 / 81) = 0.5869 s. With s = 0.002 (small
+    # enough for this linearisation: sd(g1) is 9 % of g1) the 95 % interval is 1/3 -+ 1.96 x 0.5869 x 0.002
+    v = np.round(np.arange(0.1, 0.65, 0.05), 10)
+    walk, trot = (v, 1 + 2 * v), (v, 2 - v)
+    low, high, share = crossover_interval(walk, trot, 0.002, 0.002)
+    assert share == 1.0
+    assert (low + high) / 2 == pytest.approx(1 / 3, abs=0.0005)
+    assert high - low == pytest.approx(2 * 1.96 * 0.5869 * 0.002, rel=0.1)
+    assert crossover_interval(walk, trot, 0.002, 0.002) == (low, high, share)  # a fixed seed: reproducible
+    assert crossover_interval(walk, trot, 0.0, 0.0) == pytest.approx((1 / 3, 1 / 3, 1.0))  # no noise: the point
+    assert math.isnan(crossover_interval(walk, trot, math.nan, 0.01)[0])
+    low, high, share = crossover_interval((v, 1 + v), (v, 3 + v), 0.01, 0.01)  # walking always far cheaper
+    assert math.isnan(low) and math.isnan(high) and share == 0.0
+
+
+@pytest.mark.parametrize(
+    ("wz", "stable", "expected"),
+    [
+        ([-0.2, -0.1, 0.0, 0.1, 0.2], [True] * 5, (-0.2, 0.2)),  # stable to both ends of the grid
+        ([-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3], [True, False, True, True, True, True, False], (-0.1, 0.2)),
+        ([-0.1, 0.0, 0.1, 0.2, 0.3], [True, True, False, True, True], (-0.1, 0.0)),  # 0.2 and 0.3 lie past a gap
+        ([-0.1, 0.0, 0.1], [True, False, True], (math.nan, math.nan)),  # ω = 0 itself unstable
+        ([0.1, 0.2], [True, True], (math.nan, math.nan)),  # ω = 0 not swept
+        ([0.0, 0.1, 0.1, 0.2], [True, True, False, True], (0.0, 0.0)),  # one of two runs at 0.1 unstable
+        ([0.2, -0.1, 0.1, 0.0, -0.2], [False, True, True, True, True], (-0.2, 0.1)),  # any order
+    ],
+)
+def test_stable_turn_range_by_hand(wz: list[float], stable: list[bool], expected: tuple[float, float]) -> None:
+    assert stable_turn_range(np.array(wz), np.array(stable)) == pytest.approx(expected, nan_ok=True)
+
+
+def test_transitions_and_figure_carry_the_turning_range_and_the_intervals() -> None:
+    v = np.round(np.arange(0.1, 0.65, 0.05), 10)
+    wiggle = 0.01 * (-1) ** np.arange(len(v))
+    # log CoT linear in speed (no curvature to count as noise): walk 0.2 + 1.2 v -+ 0.01, trot 1 - v
+    rows = [row("walk", "foot", x, math.exp(0.2 + 1.2 * x + w)) for x, w in zip(v, wiggle, strict=True)]
+    rows += [row("trot", "foot", x, math.exp(1 - x)) for x in v]
+    rates = np.round(np.arange(-1.0, 1.05, 0.1), 10)
+    rows += [dict(row("turn", "foot", 0.3, 3.0, stable=abs(w + 0.6) > 1e-9 and w < 0.75), cmd_wz=w) for w in rates]
+    table = pd.DataFrame(rows)
+    t = transitions_table(table).iloc[0]
+    assert (t.turn_range_wz_min, t.turn_range_wz_max) == pytest.approx((-0.5, 0.7))
+    assert (t.turn_stable_cmd_wz_min, t.turn_stable_cmd_wz_max) == pytest.approx((-1.0, 0.7))  # the span, gap and all
+    assert t.walk_cot_noise == pytest.approx(1.4826 * 0.02 / math.sqrt(1.5)) and t.trot_cot_noise == pytest.approx(0)
+    assert t.crossover_vx == pytest.approx(0.8 / 2.2, abs=0.01)
+    assert t.crossover_vx_low < t.crossover_vx < t.crossover_vx_high and t.crossover_vx_share == 1.0
+    assert t.crossover_vx_high - t.crossover_vx_low < 0.05
+    figure = cot_figure(table, transitions_table(table), "cot")
+    bars = figure.axes[0].collections[0].get_segments()[0]
+    assert bars[:, 0].tolist() == pytest.approx([t.crossover_vx_low, t.crossover_vx_high])
+    (ax,) = turn_range_figure(table, transitions_table(table)).axes
+    stable_dots, unstable = ax.get_lines()
+    assert len(stable_dots.get_xdata()) == 21 - 4 and sorted(unstable.get_xdata()) == pytest.approx([-0.6, 0.8, 0.9, 1.0])
+    assert ax.collections[0].get_segments()[0][:, 0].tolist() == pytest.approx([-0.5, 0.7])
+    assert [label.get_text() for label in ax.get_yticklabels()] == ["foot [none]"]
