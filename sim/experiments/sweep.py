@@ -317,7 +317,7 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
         _draw_arm(axes, rows, transitions[transitions.arm == arm] if "arm" in transitions else transitions, column,
                   label, crossover)  # fmt: skip
         suffix = "" if len(arms) == 1 and arm == DEFAULT_ARM else f" [arm: {arm}]"
-        axes[0].set_title(f"{label}: walk solid, trot dashed, X = walk-trot crossover (bar: 95 % interval){suffix}")
+        axes[0].set_title(f"{label}: walk solid, trot dashed, X = crossover, bar = its 95 % interval{suffix}")
         if len(axes) > 1:
             axes[1].set_title(axes[1].get_title() + suffix)
     return fig
