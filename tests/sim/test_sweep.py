@@ -237,6 +237,7 @@ def test_transitions_and_figure_carry_the_turning_range_and_the_intervals() -> N
     assert bars[:, 0].tolist() == pytest.approx([t.crossover_vx_low, t.crossover_vx_high])
     (ax,) = turn_range_figure(table, transitions_table(table)).axes
     stable_dots, unstable = ax.get_lines()
-    assert len(stable_dots.get_xdata()) == 21 - 4 and sorted(unstable.get_xdata()) == pytest.approx([-0.6, 0.8, 0.9, 1.0])
+    assert len(stable_dots.get_xdata()) == 21 - 4
+    assert sorted(unstable.get_xdata()) == pytest.approx([-0.6, 0.8, 0.9, 1.0])
     assert ax.collections[0].get_segments()[0][:, 0].tolist() == pytest.approx([-0.5, 0.7])
     assert [label.get_text() for label in ax.get_yticklabels()] == ["foot [none]"]
