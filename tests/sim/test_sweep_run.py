@@ -63,3 +63,17 @@ def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path: Path) ->
     result = CliRunner().invoke(cli, args)
     assert result.exit_code != 0 and "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in result.output
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_real_turning_sweep_gives_its_stable_range(tmp_path: Path) -> None:
+    # 0.3 m/s is reached by 0.6 s, 0.2 rad/s by 0.2 s: 3 s leaves a 1.4 s steady window for the verdict
+    out = tmp_path / "turn"
+    report = run_sweep("turn", "fixed", out, vx="0.3", wz="-0.2:0.2:0.2", duration=3.0, workers=1)
+    assert (report.simulated, report.failed) == (3, 0)
+    table = pd.read_csv(out / "cot.csv")
+    assert table.stable.all() and sorted(table.cmd_wz) == [-0.2, 0.0, 0.2]
+    assert table.mean_wz.tolist() == pytest.approx(table.cmd_wz.tolist(), abs=0.04)
+    transitions = pd.read_csv(out / "transitions.csv").iloc[0]
+    assert (transitions.turn_range_wz_min, transitions.turn_range_wz_max) == (-0.2, 0.2)
+    assert (out / "turn_range.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
