@@ -1,13 +1,14 @@
 """The search driver: an Optuna study whose trials run on Dask, kept in an Optuna storage and resumable.
 
-Why Optuna's TPE: the search space is 6–8 bounded continuous parameters of very different
-scales, with a periodic phase or two, each trial a 10 s simulation (seconds of CPU), so only a
-few hundred trials are affordable. TPE needs no gradient and no population (CMA-ES wants tens of
-trials per generation before it moves, and handles bounds and log scales less naturally), copes
-with trials that fail (an unstable run is reported as UNSTABLE_COST, so it shapes the "bad"
-density), and Optuna gives the persistent storage (SQLite, PostgreSQL), enqueued seed trials,
-ask-and-tell for running trials on Dask, a grid sampler for the paper's grid and
-parameter importances (PED-ANOVA), all in one maintained library.
+Why Optuna: the search space is 6–8 bounded continuous parameters of very different scales,
+with a periodic phase or two, each trial a 10 s simulation (seconds of CPU), so only a few
+hundred trials are affordable. Its samplers need no gradient and cope with trials that fail (an
+unstable run is reported as UNSTABLE_COST, worse than any that counts); TPE (each parameter on its
+own, or jointly) and CMA-ES (a population of about ten per generation, on the ranges scaled to
+[0, 1]) are offered side by side (sim/experiments/samplers.py) and compared by bench/search.py
+(docs/search.md). Optuna also gives the persistent storage (SQLite, PostgreSQL), enqueued seed
+trials, ask-and-tell for running trials on Dask, a grid sampler for the paper's grid and parameter
+importances (PED-ANOVA), all in one maintained library.
 
 A study is resumed by running the same command again: trials that were running when the
 search was killed are marked failed and their parameters enqueued again (their run, if it
