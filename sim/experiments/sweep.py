@@ -379,7 +379,7 @@ def turn_range_figure(table: pd.DataFrame, transitions: pd.DataFrame) -> Figure:
     speed = table[table.gait == "turn"].cmd_vx
     at = f" at {speed.iloc[0]:g} m/s" if len(speed) and speed.nunique() == 1 else ""
     ax.set_xlabel("commanded yaw rate (rad/s)")
-    ax.set_title(f"stable turning range{at}: bar = contiguous stable range around 0, x = unstable run")
+    ax.set_title(f"stable turning range{at} (bar: contiguous around 0; x: an unstable run)")
     return fig
 
 
