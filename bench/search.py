@@ -141,10 +141,13 @@ def main() -> None:
         flush=True,
     )
     found: dict[str, list[int | None]] = {method: [] for method in methods}
+    best: dict[str, list[float]] = {method: [] for method in methods}  # a seed's best stable cost within its budget
     for seed in range(args.seeds):
         for method in methods:
-            found[method].append(first_hit(search(method, seed, args.max_trials, target), target))
-            print(f"  seed {seed} {method}: {found[method][-1]} trials", flush=True)
+            trials = search(method, seed, args.max_trials, target)
+            found[method].append(first_hit(trials, target))
+            best[method].append(float(trials[trials.stable].cost.min()))
+            print(f"  seed {seed} {method}: {found[method][-1]} trials, best {best[method][-1]:.4f}", flush=True)
 
     print(
         f"  load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after on {os.cpu_count()} cores; "
@@ -158,7 +161,8 @@ def main() -> None:
             f"  {method}: trials to the target per sampler seed {trials} (None = not within {args.max_trials}, "
             f"counted as {args.max_trials}); median {medians[method]:g}, mean {statistics.mean(counted):.1f}; "
             f"ratio grid / median {grid_mid / medians[method]:.1f}x ({grid_best / medians[method]:.1f}-"
-            f"{grid_worst / medians[method]:.1f}x over the CI of K/N)"
+            f"{grid_worst / medians[method]:.1f}x over the CI of K/N); best cost per seed "
+            f"{[round(c, 4) for c in best[method]]}, median {statistics.median(best[method]):.4f}"
         )
     if args.target == "original":
         print(
@@ -166,8 +170,10 @@ def main() -> None:
             f"{1 if shipped_cost is not None and shipped_cost <= target + 1e-9 else 'more than 1'}"
         )
     fastest = min(medians, key=lambda m: medians[m])
+    tied = [m for m in medians if medians[m] == medians[fastest]]
+    leader = fastest if len(tied) == 1 else "a tie of " + ", ".join(tied)
     print(
-        f"  fewest trials (median): {fastest}; the paper's grid search as a method runs all {size} points before "
+        f"  fewest trials (median): {leader}; the paper's grid search as a method runs all {size} points before "
         f"it returns its best: {size / medians[fastest]:.0f}x that median (the first-hit ratios above are the "
         f"strict ones)"
     )
