@@ -144,9 +144,9 @@ def main() -> None:
     best: dict[str, list[float]] = {method: [] for method in methods}  # a seed's best stable cost within its budget
     for seed in range(args.seeds):
         for method in methods:
-            trials = search(method, seed, args.max_trials, target)
-            found[method].append(first_hit(trials, target))
-            best[method].append(float(trials[trials.stable].cost.min()))
+            candidates = search(method, seed, args.max_trials, target)
+            found[method].append(first_hit(candidates, target))
+            best[method].append(float(candidates[candidates.stable].cost.min()))
             print(f"  seed {seed} {method}: {found[method][-1]} trials, best {best[method][-1]:.4f}", flush=True)
 
     print(
