@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from sim.defaults import ARM_HELP, ARM_OPTION, DEFAULT_ARM, SEARCH_DURATION_S, STRATEGY_NAMES
+from sim.experiments.samplers import DEFAULT_SEARCH_METHOD, SEARCH_METHODS
 from spinestudy.errors import SpineStudyError
 
 
@@ -120,7 +121,8 @@ def sweep_command(
             f"  unstable: {config.strategy} {config.cmd_vx:g} m/s {config.cmd_wz:g} rad/s: "
             f"{meta.unstable_reason} ({meta.unstable_detail})"
         )
-    click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png, transitions.csv")
+    turn = ", turn_range.png" if (out / "turn_range.png").exists() else ""
+    click.echo(f"wrote {out / 'cot.csv'}, cot.png, cot_legs.png{turn}, transitions.csv")
 
 
 @click.command("search")
@@ -128,10 +130,10 @@ def sweep_command(
 @click.option("--gait", required=True, help="walk, trot or turn.")
 @click.option(
     "--method",
-    type=click.Choice(["optuna", "grid"]),
-    default="optuna",
+    type=click.Choice(list(SEARCH_METHODS)),
+    default=DEFAULT_SEARCH_METHOD,
     show_default=True,
-    help="optuna: TPE over the paper's ranges; grid: the paper's grid.",
+    help="; ".join(f"{name}: {what}" for name, what in SEARCH_METHODS.items()) + ".",
 )
 @click.option(
     "--trials", type=int, default=None, help="Trials the study should have when done (default: 100; grid: all)."
