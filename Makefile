@@ -15,6 +15,9 @@ PYTEST_ARGS ?=
 TEST_WORKERS ?= 2
 PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 FAST_TESTS := not slow and not postgres and not browser
+# pytest keeps its rewritten test modules in __pycache__ (every xdist worker and every later run reuses them);
+# an environment that forbids bytecode files would make each worker rewrite every module again
+unexport PYTHONDONTWRITEBYTECODE
 # one target per static check; `make lint` runs them all (add a checker: a lint-NAME target and its name here)
 LINTERS := lint-imports lint-ruff lint-types
 

@@ -23,11 +23,10 @@ import time
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 from tqdm import tqdm
 
 from sim.experiments.batch import check_output_dir, check_workers, dask_client, run_dir_for
@@ -50,6 +49,9 @@ from sim.runs.arms import get_arm
 from sim.runs.search_cost import CostTerms
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
+
+if TYPE_CHECKING:  # matplotlib loads in the functions that draw, not with the module
+    from matplotlib.figure import Figure
 
 DEFAULT_TRIALS = 100
 _TERMS = [name for name in CostTerms.__dataclass_fields__]
@@ -316,6 +318,8 @@ def trials_table(study: Any) -> pd.DataFrame:
 
 def convergence_figure(trials: pd.DataFrame, title: str) -> Figure:
     """Each stable trial's cost in trial order, the best so far, unstable trials marked, the original's cost."""
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.subplots()
     ordered = trials.sort_values("trial")
@@ -350,6 +354,8 @@ def importance_figure(study: Any, title: str) -> Figure:
         for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         if t.user_attrs.get("unstable_reason") is None
     ]
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
     importances: dict[str, float] = {}

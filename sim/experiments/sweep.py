@@ -21,16 +21,19 @@ import math
 from collections.abc import Collection, Sequence
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 
 from sim.defaults import DEFAULT_ARM, STRATEGY_NAMES
 from sim.experiments.batch import BatchReport, check_output_dir, check_workers, run_batch
 from sim.runs.run import RunConfig
 from spinestudy.errors import SpineStudyError
 from spinestudy.files import write_atomic
+
+if TYPE_CHECKING:  # matplotlib loads in the functions that draw, not with the module
+    from matplotlib.figure import Figure
 
 SWEEP_GAITS = ("walk", "trot", "turn")
 # gait -> (vx range, wz range) as a:b:step; the original study's grids
@@ -328,6 +331,8 @@ def cot_figure(table: pd.DataFrame, transitions: pd.DataFrame, column: str) -> F
     """CoT (or legs-only CoT) of the stable runs: vs speed for walk/trot, vs yaw rate for turn; a row per arm."""
     arms = _arms(table)
     turning_any = bool(((table.gait == "turn") & table.stable).any())
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(12 if turning_any else 7, 4.5 * len(arms)), layout="constrained")
     grid = fig.subplots(len(arms), 2 if turning_any else 1, squeeze=False)
     label = "CoT" if column == "cot" else "legs-only CoT"
@@ -389,6 +394,8 @@ def turn_range_figure(table: pd.DataFrame, transitions: pd.DataFrame) -> Figure:
     pairs = [
         (arm, s) for arm, rows in _arms(table) for s in STRATEGY_NAMES if s in set(rows[rows.gait == "turn"].strategy)
     ]
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 1.0 + 0.45 * len(pairs)), layout="constrained")
     ax = fig.subplots()
     for y, (arm, strategy) in enumerate(pairs):
