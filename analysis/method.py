@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from analysis import bootstrap, model
+from analysis import bootstrap, plackett_luce
 from analysis.hypotheses import H2Result
 
 
@@ -39,7 +39,7 @@ def paragraphs(summary: dict[str, Any]) -> list[tuple[str, str]]:
             "Most- and least-natural answers per strategy, the baseline's halved because it is in every triad, "
             "twice as often as any other strategy; best–worst is (most − least votes) / appearances.",
         ),
-        ("Plackett–Luce utilities", model.METHOD),
+        ("Plackett–Luce utilities", plackett_luce.METHOD),
         (
             "Ranking",
             "Each gait's line ranks by the Plackett–Luce utility where every strategy of the gait is ranked by "

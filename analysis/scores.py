@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from analysis import bootstrap, model
+from analysis import bootstrap, plackett_luce
 from analysis.rankings import Rankings
 
 ALL_GAITS = "all"
@@ -283,15 +283,15 @@ def plackett_luce(
     """Plackett-Luce utilities of rankings `ordered` (k, 3), item `fixed` at 0, with studentised intervals.
 
     The point estimate and every resample are maximum-likelihood fits of the
-    ranking counts (analysis.model), each with its cluster-robust standard error.
+    ranking counts (analysis.plackett_luce), each with its cluster-robust standard error.
     """
-    counts = model.tally(participant, ordered, n_participants, n_items)
-    theta = model.fit(n_items, counts, fixed=fixed)
-    resampled = model.fit_resamples(
-        n_items, counts.events, model.resampled_counts(counts.counts, weights), fixed=fixed, start=theta
+    counts = plackett_luce.tally(participant, ordered, n_participants, n_items)
+    theta = plackett_luce.fit(n_items, counts, fixed=fixed)
+    resampled = plackett_luce.fit_resamples(
+        n_items, counts.events, plackett_luce.resampled_counts(counts.counts, weights), fixed=fixed, start=theta
     )
-    se = model.robust_se(n_items, counts, np.ones((1, n_participants)), theta[None], theta, fixed)[0]
-    resampled_se = model.robust_se(n_items, counts, weights, resampled, theta, fixed)
+    se = plackett_luce.robust_se(n_items, counts, np.ones((1, n_participants)), theta[None], theta, fixed)[0]
+    resampled_se = plackett_luce.robust_se(n_items, counts, weights, resampled, theta, fixed)
     low, high = bootstrap.studentised_ci(theta, se, resampled, resampled_se)
     low[fixed] = high[fixed] = 0.0 if np.isfinite(theta[fixed]) else np.nan
     return bootstrap.Intervals(theta, se, low, high, resampled)

@@ -1,4 +1,4 @@
-"""Fit the Plackett–Luce utilities of a large study two ways: choix's I-LSR and analysis.model's batched Newton.
+"""Fit the Plackett–Luce utilities of a large study two ways: choix's I-LSR and analysis.plackett_luce's batched Newton.
 
 The study: 10,000 participants from data/preferences.toml on the study's own
 clip design (not timed), its walk trials ranked. Printed per method: the time
@@ -23,7 +23,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import choix  # noqa: E402
 import numpy as np  # noqa: E402
 
-from analysis import bootstrap, model  # noqa: E402
+from analysis import bootstrap, plackett_luce  # noqa: E402
 from analysis.participants import simulate_rankings  # noqa: E402
 from contracts.manifest import load_manifest  # noqa: E402
 from contracts.preferences import load_preferences  # noqa: E402
@@ -59,10 +59,10 @@ def main() -> None:
 
     for round_ in range(args.repeats):
         t0 = time.perf_counter()
-        counts = model.tally(person, ordered, args.participants, n_items)
-        newton = model.fit(n_items, counts, fixed=0)
+        counts = plackett_luce.tally(person, ordered, args.participants, n_items)
+        newton = plackett_luce.fit(n_items, counts, fixed=0)
         t1 = time.perf_counter()
-        model.fit_resamples(n_items, counts.events, model.resampled_counts(counts.counts, weights), 0, start=newton)
+        plackett_luce.fit_resamples(n_items, counts.events, plackett_luce.resampled_counts(counts.counts, weights), 0, start=newton)
         t2 = time.perf_counter()
         reference = choix.ilsr_rankings(n_items, [tuple(row) for row in ordered.tolist()], tol=1e-10)
         reference -= reference[0]

@@ -38,7 +38,7 @@ from sqlalchemy import delete
 
 from contracts.responses import csv_safe
 from spinestudy.errors import SpineStudyError
-from survey_app import credentials, review, store, throttle
+from survey_app import credentials, participant_review, store, throttle
 from survey_app.context import db, preview_token, study, study_id
 from survey_app.dashboard import summarise
 from survey_app.export import responses_frame
@@ -171,7 +171,7 @@ def dashboard() -> Any:
 @admin_required
 def participants() -> Any:
     """Every participant with status, progress, time, exclusions, attention results and device; filterable."""
-    people = review.participants_frame(db(), study(), study_id())
+    people = participant_review.participants_frame(db(), study(), study_id())
     wanted: ParticipantsQuery = g.inputs
     shown = people
     if wanted.status:
@@ -181,11 +181,11 @@ def participants() -> Any:
     counts = people["status"].value_counts().to_dict()
     return render_template(
         "admin/participants.html",
-        people=review.records(shown),
-        statuses=review.STATUSES,
+        people=participant_review.records(shown),
+        statuses=participant_review.STATUSES,
         counts=counts,
         wanted=wanted,
-        tables=list(review.CODEBOOK),
+        tables=list(participant_review.CODEBOOK),
         study=study(),
         withdrawn=store.withdrawals(db(), study_id()),
         done=get_flashed_messages(),
@@ -215,9 +215,9 @@ def withdraw() -> Any:
 def export_table(table: str, fmt: str) -> Any:
     """Any export as CSV (formula-safe) or JSON; the bonus CSV is Prolific's bulk format, `id,amount` without header."""
     responses = responses_frame(db(), study().name, study().exclusion) if table == "responses" else None
-    frame = review.table(db(), study(), study_id(), table, responses)
+    frame = participant_review.table(db(), study(), study_id(), table, responses)
     if fmt == "json":
-        response = jsonify(review.records(frame))
+        response = jsonify(participant_review.records(frame))
         response.headers["Content-Disposition"] = f"attachment; filename={table}.json"
         return response
     text = csv_safe(frame).to_csv(index=False, header=table != "bonus")

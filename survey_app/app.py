@@ -25,7 +25,7 @@ from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.context import DatabaseClock
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
 from survey_app.models import skew_app_clock
-from survey_app.stimuli import sync_stimuli
+from survey_app.stimulus_sync import sync_stimuli
 
 log = logging.getLogger(__name__)
 

@@ -177,13 +177,13 @@ def withdraw(participant_id: str, database_url: str, study_file: Path) -> None:
 def migrate_manifest(database_url: str, stimuli_dir: Path, study_file: Path) -> None:
     """Accept re-encoded or moved clip files for the same clips (never a change of what a clip shows)."""
     from contracts.manifest import load_manifest
-    from survey_app import stimuli
+    from survey_app import stimulus_sync
     from survey_app.db import session_factory
 
     manifest = load_manifest(stimuli_dir)
     instructed = instructed_items(load_study(study_file), manifest)
     with _existing_engine(database_url) as engine, session_factory(engine)() as session:
-        changes = stimuli.migrate_manifest(session, manifest, stimuli_dir.resolve(), instructed)
+        changes = stimulus_sync.migrate_manifest(session, manifest, stimuli_dir.resolve(), instructed)
         session.commit()
     for change in changes:
         click.echo(f"  {change}")
@@ -270,7 +270,7 @@ def simulate(
         if errors:
             raise click.ClickException(f"{errors} answers were refused; see the server log")
         return
-    from survey_app.stimuli import sync_stimuli
+    from survey_app.stimulus_sync import sync_stimuli
 
     assert database_url is not None  # exactly one of --url and --db, checked above
     settings = load_study(study_file)

@@ -38,7 +38,7 @@ from survey_app.models import (
     Withdrawal,
     utcnow,
 )
-from survey_app.stimuli import INSTRUCTED
+from survey_app.stimulus_sync import INSTRUCTED
 
 PRACTICE_INDEX = -1
 SOLO_INDEX = 100_000  # the first single-robot clip's place: after every trial, rated in a questionnaire

@@ -11,7 +11,7 @@ import pytest
 
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
-from survey_app import review
+from survey_app import participant_review
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.models import Participant
@@ -118,8 +118,8 @@ def test_a_changed_text_needs_a_new_version_once_participants_saw_the_old_one(st
     assert (person.consent_version, person.consent_sha256) == (2, hashlib.sha256(b"A new text.").hexdigest())
     app = create_app(second)
     with app.extensions["spinestudy"]["read_sessions"]() as session:
-        consents = review.consents_frame(session, app.extensions["spinestudy"]["study_id"])
-        people = review.participants_frame(
+        consents = participant_review.consents_frame(session, app.extensions["spinestudy"]["study_id"])
+        people = participant_review.participants_frame(
             session, load_study(second.study_file), app.extensions["spinestudy"]["study_id"]
         )
     app.extensions["spinestudy"]["engine"].dispose()

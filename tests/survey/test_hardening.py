@@ -27,7 +27,7 @@ from survey_app.config import SurveyConfig
 from survey_app.inputs import Answer
 from survey_app.models import AdminSession, Assignment, Participant, Stimulus, TrialResponse, utcnow
 from survey_app.simulate import SOURCE
-from survey_app.stimuli import ManifestChanged
+from survey_app.stimulus_sync import ManifestChanged
 from tests.survey.conftest import (
     REPO,
     STUDY_TOML,

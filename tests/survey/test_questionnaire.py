@@ -24,7 +24,7 @@ from spinestudy.study import load_study
 from survey_app import simulate, store
 from survey_app.config import SurveyConfig
 from survey_app.export import questionnaire_frame
-from survey_app.review import CODEBOOK
+from survey_app.participant_review import CODEBOOK
 from tests.survey.conftest import Visitor, database_digest
 from tests.survey.questionnaire_study import write_study
 from tests.survey.test_fuzz import FUZZ, check, nasty_text, post_raw, raw_query

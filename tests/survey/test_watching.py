@@ -19,7 +19,7 @@ from survey_app.app import create_app
 from survey_app.config import SurveyConfig
 from survey_app.context import DatabaseClock
 from survey_app.models import Assignment, Event, Participant, utcnow
-from survey_app.review import CODEBOOK
+from survey_app.participant_review import CODEBOOK
 from survey_app.simulate import SOURCE, checked_answer
 from tests.survey.conftest import STUDY_TOML, Visitor, participant_page_data
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from analysis import model
+from analysis import plackett_luce
 from analysis.hypotheses import exact_rank_tests
 
 
@@ -24,9 +24,9 @@ def test_batched_newton_reproduces_choix_on_the_full_data() -> None:
     participant = np.arange(3000) // 6
     reference = choix.ilsr_rankings(5, [tuple(r) for r in ordered.tolist()], tol=1e-12)
     reference -= reference[0]
-    counts = model.tally(participant, ordered, 500, 5)
-    np.testing.assert_allclose(model.fit(5, counts, fixed=0), reference, atol=1e-6)
-    newton = model.fit_resamples(5, counts.events, model.resampled_counts(counts.counts, np.ones((1, 500))), fixed=0)[0]
+    counts = plackett_luce.tally(participant, ordered, 500, 5)
+    np.testing.assert_allclose(plackett_luce.fit(5, counts, fixed=0), reference, atol=1e-6)
+    newton = plackett_luce.fit_resamples(5, counts.events, plackett_luce.resampled_counts(counts.counts, np.ones((1, 500))), fixed=0)[0]
     np.testing.assert_allclose(newton, reference, atol=1e-6)
     assert np.abs(reference - utilities).max() < 0.15
 
@@ -38,17 +38,17 @@ def test_robust_se_matches_the_spread_of_many_studies_when_trials_are_independen
     estimates, ses = [], []
     for _ in range(150):
         ordered = _rankings(utilities, 600, rng)
-        counts = model.tally(np.arange(600) // 6, ordered, 100, 5)
-        theta = model.fit(5, counts, fixed=0)
+        counts = plackett_luce.tally(np.arange(600) // 6, ordered, 100, 5)
+        theta = plackett_luce.fit(5, counts, fixed=0)
         estimates.append(theta)
-        ses.append(model.robust_se(5, counts, np.ones((1, 100)), theta[None], theta, fixed=0)[0])
+        ses.append(plackett_luce.robust_se(5, counts, np.ones((1, 100)), theta[None], theta, fixed=0)[0])
     spread, mean_se = np.std(estimates, axis=0)[1:], np.mean(ses, axis=0)[1:]
     np.testing.assert_allclose(mean_se, spread, rtol=0.15)
 
 
 def test_tally_counts_each_participants_rankings() -> None:
     ordered = np.array([[0, 1, 2], [0, 1, 2], [2, 1, 0], [0, 1, 2]])
-    counts = model.tally(np.array([0, 0, 1, 1]), ordered, 2, 3)
+    counts = plackett_luce.tally(np.array([0, 0, 1, 1]), ordered, 2, 3)
     assert counts.events.tolist() == [[0, 1, 2], [2, 1, 0]]
     assert counts.counts.toarray().tolist() == [[2, 0], [1, 1]]
 
@@ -59,18 +59,18 @@ def test_plackett_luce_by_hand_on_a_symmetric_design() -> None:
     # so dL/dt = 4 - 8x/(2x+1) - 2x/(x+1) = 0  <=>  2x² - x - 2 = 0  <=>  x = (1 + √17) / 4.
     ordered = np.array([[0, 1, 2], [1, 0, 2], [2, 0, 1], [2, 1, 0]])
     expected = np.log((1 + np.sqrt(17)) / 4)
-    counts = model.tally(np.zeros(4, int), ordered, 1, 3)
-    np.testing.assert_allclose(model.fit(3, counts, fixed=2), [expected, expected, 0.0], atol=1e-7)
+    counts = plackett_luce.tally(np.zeros(4, int), ordered, 1, 3)
+    np.testing.assert_allclose(plackett_luce.fit(3, counts, fixed=2), [expected, expected, 0.0], atol=1e-7)
     np.testing.assert_allclose(
-        model.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=2)[0], [expected, expected, 0.0], atol=1e-9
+        plackett_luce.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=2)[0], [expected, expected, 0.0], atol=1e-9
     )
 
 
 def test_no_mle_when_a_strategy_always_wins() -> None:
     ordered = np.array([[0, 1, 2], [0, 2, 1], [0, 1, 2]])
-    counts = model.tally(np.zeros(3, int), ordered, 1, 3)
-    assert np.isnan(model.fit(3, counts, fixed=1)).all()
-    assert np.isnan(model.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=1)).all()
+    counts = plackett_luce.tally(np.zeros(3, int), ordered, 1, 3)
+    assert np.isnan(plackett_luce.fit(3, counts, fixed=1)).all()
+    assert np.isnan(plackett_luce.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=1)).all()
 
 
 def test_exact_spearman_p_by_hand() -> None:
