@@ -201,13 +201,6 @@ def _open(path: Path) -> av.container.InputContainer:
     return container
 
 
-def codec_of(path: Path) -> tuple[str, str]:
-    """(codec name, pixel format) of a clip's video stream, from its header."""
-    with _open(path) as container:
-        context = container.streams.video[0].codec_context
-        return context.name, str(context.pix_fmt)
-
-
 def video_format(path: Path) -> tuple[int, int, int]:
     """(width, height, fps) from the clip's header."""
     with _open(path) as container:
@@ -216,9 +209,3 @@ def video_format(path: Path) -> tuple[int, int, int]:
         if fps is None:
             raise SpineStudyError(f"{path} does not say its frame rate")
         return stream.codec_context.width, stream.codec_context.height, round(float(fps))
-
-
-def probe(path: Path) -> VideoInfo:
-    """Size, frame rate and frame count of a clip as decoded (WebM headers carry no frame count)."""
-    width, height, fps = video_format(path)
-    return VideoInfo(width, height, fps, sum(1 for _ in read_frames(path)))

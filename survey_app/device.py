@@ -54,7 +54,3 @@ def parse_user_agent(user_agent: str) -> Device:
 def device_class(user_agent: str, pointer_coarse: bool = False) -> str:
     kind = parse_user_agent(user_agent).device_class
     return "tablet" if kind == "desktop" and pointer_coarse else kind
-
-
-def browser_family(user_agent: str) -> str:
-    return parse_user_agent(user_agent).browser

@@ -10,10 +10,10 @@ import pytest
 from click.testing import CliRunner
 
 from render.gl import LIBRARY_ENV
-from render.video import probe
 from spinestudy.cli import cli
 from tests.render.opencv import decode_with_opencv
 from tests.render.runlogs import walking_log
+from tests.videos import probe
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,11 @@ import pytest
 from click.testing import CliRunner
 
 from render.splice import central_crop, splice_clips
-from render.video import encode_clip, probe, read_frames
+from render.video import encode_clip, read_frames
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from tests.render.opencv import decode_with_opencv
+from tests.videos import probe
 
 WIDTH, HEIGHT, FPS = 640, 480, 30
 

@@ -28,7 +28,7 @@ from render.stimuli import (
     trap_configs,
     trap_plans,
 )
-from render.video import codec_of, probe, read_frames
+from render.video import read_frames
 from sim.model import load_robot
 from sim.runlog import read_run
 from spinestudy.cli import cli
@@ -41,6 +41,7 @@ from survey_app.store import attention_results
 from tests.render.opencv import decode_with_opencv
 from tests.render.runlogs import walking_log
 from tests.survey.conftest import Visitor, participant_page_data
+from tests.videos import codec_of, probe
 
 STUDY = """
 [study]

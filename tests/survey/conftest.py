@@ -125,7 +125,7 @@ def clip_entry(
     duration, width, height = CLIP_S, panel[0] * 3, panel[1]
     formats = (("webm", "vp9"), ("mp4", "h264"))
     if os.environ.get(SCREENSHOT_CLIP_ENV):
-        from render.video import probe
+        from tests.videos import probe
 
         real = Path(os.environ[SCREENSHOT_CLIP_ENV])
         formats = tuple(f for f in formats if real.with_suffix(f".{f[0]}").is_file())  # those the stage wrote

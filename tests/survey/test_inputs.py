@@ -2,7 +2,7 @@
 
 import pytest
 
-from survey_app.device import browser_family, device_class
+from survey_app.device import device_class, parse_user_agent
 from survey_app.inputs import Answer, EntryQuery, EventBody, Rejected, ScreenForm, limit_reason, parse
 from survey_app.store import check_most_least
 
@@ -130,4 +130,4 @@ def test_most_least_policies() -> None:
     ],
 )
 def test_browser_and_device_class(agent: str, browser: str, device: str) -> None:
-    assert (browser_family(agent), device_class(agent)) == (browser, device)
+    assert (parse_user_agent(agent).browser, device_class(agent)) == (browser, device)
