@@ -12,7 +12,7 @@ import pandas as pd
 
 from analysis import bootstrap
 from analysis.rankings import Rankings
-from analysis.scores import ALL_GAITS, plackett_luce
+from analysis.scores import ALL_GAITS, plackett_luce_intervals
 
 
 def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
@@ -40,7 +40,7 @@ def position_table(r: Rankings, weights: np.ndarray) -> pd.DataFrame:
         for metric, ci in zip(questions, intervals, strict=True):
             frames.append(_position_rows(gait, metric, ci, int(rows.sum())))
         ranked = rows & ~r.conflict
-        ci = plackett_luce(3, r.participant[ranked], r.ordered_panels(ranked), n_people, weights, fixed=1)
+        ci = plackett_luce_intervals(3, r.participant[ranked], r.ordered_panels(ranked), n_people, weights, fixed=1)
         frames.append(_position_rows(gait, "pl_utility", ci, int(ranked.sum())))
     return pd.concat(frames, ignore_index=True)
 

@@ -237,7 +237,7 @@ def _plackett_luce_cells(
         if items.size < 2:  # nothing beside the baseline to fit
             break
         local = np.searchsorted(items, ordered)  # the kept trials show only kept strategies
-        ci = plackett_luce(items.size, r.participant[keep], local, len(r.participants), weights, fixed=0)
+        ci = plackett_luce_intervals(items.size, r.participant[keep], local, len(r.participants), weights, fixed=0)
         fitted = items[np.isfinite(ci.value)]
         value[fitted], low[fitted], high[fitted] = (x[np.isfinite(ci.value)] for x in (ci.value, ci.low, ci.high))
         if fitted.size == items.size:
@@ -277,7 +277,7 @@ def _unestimable(r: Rankings, ordered: np.ndarray, item: int, trials: str) -> st
     return "not estimable: the ranked trials do not connect every strategy to the baseline"
 
 
-def plackett_luce(
+def plackett_luce_intervals(
     n_items: int, participant: np.ndarray, ordered: np.ndarray, n_participants: int, weights: np.ndarray, fixed: int
 ) -> bootstrap.Intervals:
     """Plackett-Luce utilities of rankings `ordered` (k, 3), item `fixed` at 0, with studentised intervals.

@@ -22,7 +22,7 @@ import pytest
 
 from analysis import bootstrap
 from analysis.participants import expected_scores, simulate_rankings
-from analysis.scores import ALL_GAITS, plackett_luce, ratio_scores
+from analysis.scores import ALL_GAITS, plackett_luce_intervals, ratio_scores
 from contracts.manifest import Manifest
 from contracts.preferences import Preferences
 from tests.analysis.study_data import BASELINE, GAITS, STRATEGIES, TRUE_UTILITIES
@@ -52,7 +52,7 @@ def test_intervals_cover_the_truth_95_percent_of_the_time(manifest: Manifest) ->
         natural_hits += list((natural["ci_low"] <= true) & (true <= natural["ci_high"]))
         for g in range(len(GAITS)):
             keep = ~r.conflict & (r.gait == g)
-            ci = plackett_luce(
+            ci = plackett_luce_intervals(
                 1 + len(STRATEGIES), r.participant[keep], r.ordered_strategies(keep), PARTICIPANTS, weights, fixed=0
             )
             pl_hits += list(((ci.low <= pl_truth[g]) & (pl_truth[g] <= ci.high))[1:])

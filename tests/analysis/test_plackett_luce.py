@@ -26,7 +26,9 @@ def test_batched_newton_reproduces_choix_on_the_full_data() -> None:
     reference -= reference[0]
     counts = plackett_luce.tally(participant, ordered, 500, 5)
     np.testing.assert_allclose(plackett_luce.fit(5, counts, fixed=0), reference, atol=1e-6)
-    newton = plackett_luce.fit_resamples(5, counts.events, plackett_luce.resampled_counts(counts.counts, np.ones((1, 500))), fixed=0)[0]
+    newton = plackett_luce.fit_resamples(
+        5, counts.events, plackett_luce.resampled_counts(counts.counts, np.ones((1, 500))), fixed=0
+    )[0]
     np.testing.assert_allclose(newton, reference, atol=1e-6)
     assert np.abs(reference - utilities).max() < 0.15
 
@@ -62,7 +64,9 @@ def test_plackett_luce_by_hand_on_a_symmetric_design() -> None:
     counts = plackett_luce.tally(np.zeros(4, int), ordered, 1, 3)
     np.testing.assert_allclose(plackett_luce.fit(3, counts, fixed=2), [expected, expected, 0.0], atol=1e-7)
     np.testing.assert_allclose(
-        plackett_luce.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=2)[0], [expected, expected, 0.0], atol=1e-9
+        plackett_luce.fit_resamples(3, counts.events, counts.counts.toarray(), fixed=2)[0],
+        [expected, expected, 0.0],
+        atol=1e-9,
     )
 
 
