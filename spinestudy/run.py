@@ -37,6 +37,8 @@ if TYPE_CHECKING:  # the stages load only when the run starts, so `spinestudy --
     from render.stimuli import StimuliResult
 
 DEFAULT_DEMO_DIR = Path("data/demo")
+# The demo's visitors come without a recruiting link, and all from 127.0.0.1: no link needed, no per-address limit.
+DEMO_SURVEY: dict[str, object] = {"allow_anonymous": True, "entry_limit_per_address": 0}
 DEMO_CONCURRENCY = 50  # simulated participants at once; the threaded server takes them all
 PROLIFIC_QUERY = "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
 MTURK_QUERY = "workerId=WORKER_ID&assignmentId=ASSIGNMENT_ID&hitId=HIT_ID"
@@ -232,7 +234,9 @@ def run_study(
         stimuli = make_stimuli(study_file, stimuli_dir, workers=workers, say=say)
         for line in stimuli.lines():
             say(line)
-        app = create_app(SurveyConfig(database_url, stimuli_dir, study_file, demo=demo is not None))
+        app = create_app(
+            SurveyConfig(database_url, stimuli_dir, study_file, survey_overrides=DEMO_SURVEY if demo else {})
+        )
         engine = app.extensions["spinestudy"]["engine"]
         try:
             if demo:

@@ -7,6 +7,7 @@ workers start it: `gunicorn -w 4 'survey_app.app:create_app()'`.
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from datetime import timedelta
 
 from flask import Flask, g, request
@@ -19,7 +20,7 @@ from werkzeug.wrappers import Response
 
 from contracts.manifest import load_manifest
 from spinestudy.errors import SpineStudyError
-from spinestudy.study import load_study
+from spinestudy.study import Study, load_study
 from survey_app import attention, credentials, store, texts
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
 from survey_app.context import DatabaseClock
@@ -75,14 +76,22 @@ class ClipCacheableSessions(SecureCookieSessionInterface):
         super().save_session(app, session, response)
 
 
+def with_survey_settings(study: Study, overrides: Mapping[str, object]) -> Study:
+    """The study with some [survey] settings replaced: a deployment's own values, set in code, never from a request."""
+    unknown = sorted(set(overrides) - set(type(study.survey).model_fields))
+    if unknown:
+        raise SpineStudyError(f"no such [survey] setting to override: {', '.join(unknown)}")
+    return study.model_copy(update={"survey": study.survey.model_copy(update=dict(overrides))})
+
+
 def create_app(config: SurveyConfig | None = None) -> Flask:
     config = config or SurveyConfig.from_env()
     skew_app_clock(config.clock_skew_s)
     study = load_study(config.study_file)
     if config.media_sender not in MEDIA_SENDERS:
         raise SpineStudyError(f"media_sender must be one of {', '.join(MEDIA_SENDERS)}, not {config.media_sender!r}")
-    if config.demo:
-        study = study.model_copy(update={"survey": study.survey.model_copy(update={"allow_anonymous": True})})
+    if config.survey_overrides:
+        study = with_survey_settings(study, config.survey_overrides)
     manifest = load_manifest(config.stimuli_dir)
     if manifest.study != study.name:
         raise SpineStudyError(

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from spinestudy.constants import DATABASE_URL_ENV, DEFAULT_DATABASE_URL, STIMULI_ENV, STUDY_ENV
@@ -33,7 +34,8 @@ class SurveyConfig:
     secure_cookies: bool = False  # set behind HTTPS
     max_request_bytes: int = MAX_REQUEST_BYTES
     proxies: int = 0  # reverse proxies in front that append X-Forwarded-For (nginx: 1); 0 trusts no header
-    demo: bool = False  # `spinestudy run --demo`: anonymous visitors, no per-address entry limit (all on 127.0.0.1)
+    # the study's [survey] settings this deployment replaces, e.g. the demo's (spinestudy.run.DEMO_SURVEY)
+    survey_overrides: Mapping[str, object] = field(default_factory=dict)
     media_sender: str = "app"  # who sends clip bytes once the app authorised them: app, x-accel-redirect, x-sendfile
     media_prefix: str = "/protected-stimuli/"  # X-Accel-Redirect: nginx's internal location for the stimuli folder
     clock_skew_s: float = 0.0  # this host's clock is off by this much (a test of hosts whose clocks disagree)

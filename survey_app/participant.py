@@ -239,7 +239,7 @@ def add_participant(identity: Identity, consent: str) -> Participant:
     """A new participant row, within the per-address entry limit; one made in another tab a moment ago is reused."""
     settings = study().survey
     try:
-        if settings.entry_limit_per_address and not config().demo:
+        if settings.entry_limit_per_address:
             window = timedelta(minutes=settings.entry_limit_window_min)
             throttle.count_entry(db(), address_scope(), settings.entry_limit_per_address, window)
         participant = store.add_participant(db(), study_id(), identity, consent, shown=consent_text()[1])

@@ -20,6 +20,7 @@ from sqlalchemy import create_engine, event, select, text, update
 
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
+from spinestudy.run import DEMO_SURVEY
 from spinestudy.study import load_study
 from survey_app import credentials, db, store, throttle
 from survey_app.app import create_app
@@ -350,14 +351,27 @@ def test_a_prolific_participant_is_recovered_by_pid_and_study_id(app, visitor) -
 def test_without_a_link_and_anonymous_off_the_page_asks_for_the_link(tmp_path, own_app) -> None:
     from dataclasses import replace
 
-    strict, _ = own_app(tmp_path, {"allow_anonymous": False})
+    strict, _ = own_app(tmp_path, {"allow_anonymous": False, "entry_limit_per_address": 1})
     page = client(strict).enter()
     assert page.status_code == 403 and "open the study from your recruiting platform" in page.text
     assert rows(strict, Participant) == []
-    demo = create_app(replace(strict.extensions["spinestudy"]["config"], demo=True))  # `spinestudy run --demo`
-    assert client(demo).enter().url.path == "/screen"
+    demo = create_app(replace(strict.extensions["spinestudy"]["config"], survey_overrides=DEMO_SURVEY))
+    for _ in range(2):  # the demo's visitors, all from one address, pass the per-address limit of 1
+        me = client(demo)
+        assert me.enter().url.path == "/screen"
+        me.screen()
+        assert me.post_form("/consent", {"consent": "accept"}).url.path == "/instructions"
     for made in (strict, demo):
         made.extensions["spinestudy"]["engine"].dispose()
+
+
+def test_an_override_of_no_survey_setting_is_refused(tmp_path, own_app) -> None:
+    from dataclasses import replace
+
+    made, _ = own_app(tmp_path, {})
+    config = replace(made.extensions["spinestudy"]["config"], survey_overrides={"allow_anonymus": True})
+    with pytest.raises(SpineStudyError, match=r"^no such \[survey\] setting to override: allow_anonymus$"):
+        create_app(config)
 
 
 def test_the_shipped_study_refuses_anonymous_visitors() -> None:
