@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from contracts.manifest import read_manifest
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study
 
@@ -130,12 +131,11 @@ def cot_of_filmed_runs(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str
 def cot_of_outside_clips(stimuli_dir: Path) -> tuple[pd.DataFrame | None, list[str]]:
     """Per (gait, condition): the cot the clip table gave its outside clip; None when the manifest's clips are
     not outside clips, or none was given a cot (then H2 is not tested, and the note says why)."""
-    raw = json.loads((Path(stimuli_dir) / "manifest.json").read_text(encoding="utf-8"))
     given: dict[tuple[str, str], float | None] = {}
-    for clip in raw.get("clips", []):
+    for clip in read_manifest(stimuli_dir).clips:
         # strict=False: a simulated clip has no `sources`, and adds none
-        for condition, source in zip(clip.get("panels", []), clip.get("sources", []), strict=False):
-            given.setdefault((str(clip["gait"]), str(condition)), source.get("cot"))
+        for condition, source in zip(clip.panels, clip.sources or (), strict=False):
+            given.setdefault((clip.gait, condition), source.cot)
     if not given:
         return None, []
     missing = [f"{gait}/{condition}" for (gait, condition), cot in sorted(given.items()) if cot is None]

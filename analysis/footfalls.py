@@ -8,20 +8,19 @@ Missing or unreadable run logs only skip their plot, with a note saying why.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from contracts.manifest import read_manifest
 from spinestudy.errors import SpineStudyError
 
 
 def filmed_runs(stimuli_dir: Path) -> dict[tuple[str, str], Path]:
     """(gait, strategy) -> the run directory its panels were filmed from, per the manifest's `runs`."""
-    raw = json.loads((Path(stimuli_dir) / "manifest.json").read_text(encoding="utf-8"))
     runs: dict[tuple[str, str], Path] = {}
-    for clip in raw.get("clips", []):
+    for clip in read_manifest(stimuli_dir).clips:
         # strict=False: a clip without `runs` (only the analysis reads them, the survey does not) adds none
-        for strategy, run in zip(clip.get("panels", []), clip.get("runs", []), strict=False):
-            runs.setdefault((str(clip["gait"]), str(strategy)), Path(stimuli_dir) / str(run))
+        for strategy, run in zip(clip.panels, clip.runs or (), strict=False):
+            runs.setdefault((clip.gait, strategy), Path(stimuli_dir) / run)
     return runs
 
 

@@ -51,6 +51,7 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, help="keep the new arm's last cold build here (a stimuli folder)")
     args = parser.parse_args()
 
+    from contracts.manifest import ManifestFile
     from render.camera import CameraSettings
     from render.design import make_design
     from render.stimuli import (
@@ -97,13 +98,13 @@ def main() -> None:
         for round_ in range(args.rounds):
             for name, (study, camera, encodings) in arms.items():
                 out = Path(folder) / f"{name}-{round_}"
-                manifest: dict[str, object] = {}
+                made: list[ManifestFile] = []
                 cold[name].append(
-                    timed(lambda: manifest.update(build_stimuli(study, out, camera, args.workers, encodings=encodings)))  # noqa: B023
+                    timed(lambda: made.append(build_stimuli(study, out, camera, args.workers, encodings=encodings)))  # noqa: B023
                 )
-                clips = 1 + len(manifest["clips"]) + len(manifest["attention"])  # type: ignore[arg-type]
+                clips = 1 + len(made[0].clips) + len(made[0].attention)
                 wall, cpu = cold[name][-1]
-                width = manifest["practice"]["width"]  # type: ignore[index]
+                width = made[0].practice.width
                 print(
                     f"round {round_ + 1} {name:>8} cold build: {clips} clips {width} px wide in {wall:.1f} s wall, "
                     f"{cpu:.1f} s CPU; load {os.getloadavg()[0]:.2f}"

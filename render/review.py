@@ -12,12 +12,11 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
-from contracts.manifest import MIME_TYPES
+from contracts.manifest import MIME_TYPES, ClipEntry
 from render.panels import SHEET_TIMES_S
 from render.playback import Motion
 from sim.model import ACTUATED, SPINE_JOINTS
@@ -41,7 +40,7 @@ class TriadReview:
     triad: str
     gait: str
     panels: list[PanelReview]
-    variants: list[dict[str, Any]] = field(default_factory=list)  # manifest entries, variant 0 first
+    variants: list[ClipEntry] = field(default_factory=list)  # manifest entries, variant 0 first
     broken: str | None = None  # an attention-check trap: its broken panel (L, M or R), exempt from the checks
 
 

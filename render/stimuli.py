@@ -40,7 +40,7 @@ from tqdm import tqdm
 
 import sim
 from contracts.manifest import MANIFEST_FILE as MANIFEST
-from contracts.manifest import SCHEMA
+from contracts.manifest import SCHEMA, ClipEntry, FileEntry, ManifestFile
 from render.camera import CameraSettings, filming_camera, load_camera
 from render.checks import PanelFit, broken_problem, fit_problem, panel_fit, run_problem, timing_problem
 from render.clip import Shot, drawn_width, frame_shots, load_motion, plan_shot, view_projections
@@ -525,33 +525,37 @@ def make_clips(
     return [files for files in made if files is not None]
 
 
-def encoded_entry(plan: ClipPlan, files: ClipFiles, out: Path, study: Study, start_s: float) -> dict[str, Any]:
-    """A clip's manifest entry as encoded, whichever path drew its panels: what it shows, its files and size."""
+def encoded_entry(
+    plan: ClipPlan, files: ClipFiles, out: Path, study: Study, start_s: float, **provenance: Any
+) -> ClipEntry:
+    """A clip's manifest entry as encoded, whichever path drew its panels: what it shows, its files and size,
+    and the `provenance` its path gives (runs, checks, visibility; or the outside clips)."""
     formats = study.render.formats
     listed = {
-        name: {"file": path.relative_to(out).as_posix(), "sha256": sha256, "codec": CODEC_NAMES[name]}
+        name: FileEntry(file=path.relative_to(out).as_posix(), sha256=sha256, codec=CODEC_NAMES[name])
         for name, (path, sha256) in files.files.items()
     }
     trap = {} if plan.broken is None else {"broken_panel": PANEL_LETTERS[plan.broken]}
-    return {
-        "clip_id": plan.clip_id,
-        "gait": plan.clip.gait,
-        "triad": plan.triad,
-        "variant": plan.clip.variant,
-        "panels": list(plan.clip.panels),
-        "file": listed[formats[0]]["file"],
-        "sha256": listed[formats[0]]["sha256"],
-        "files": listed,
-        "duration_s": files.video.duration_s,
-        "frames": files.video.frames,
-        "start_s": start_s,
-        "width": files.video.width,
-        "height": files.video.height,
-        "fps": files.video.fps,
-        "render": _render_dict(study.render),
-        "sheet": files.sheet.relative_to(out).as_posix(),
+    return ClipEntry(
+        clip_id=plan.clip_id,
+        gait=plan.clip.gait,
+        triad=plan.triad,
+        variant=plan.clip.variant,
+        panels=tuple(plan.clip.panels),
+        file=listed[formats[0]].file,
+        sha256=listed[formats[0]].sha256,
+        files=listed,
+        duration_s=files.video.duration_s,
+        frames=files.video.frames,
+        start_s=start_s,
+        width=files.video.width,
+        height=files.video.height,
+        fps=files.video.fps,
+        render=_render_dict(study.render),
+        sheet=files.sheet.relative_to(out).as_posix(),
         **trap,
-    }
+        **provenance,
+    )
 
 
 def clip_entry(
@@ -561,22 +565,26 @@ def clip_entry(
     panels: dict[PanelKey, PanelPlan],
     out: Path,
     study: Study,
-) -> dict[str, Any]:
+) -> ClipEntry:
     """A simulated clip's manifest entry: its runs, the checks it passed and what a participant can see."""
     shots = [panels[k] for k in plan.panel_keys]
     checked = [shot for position, shot in enumerate(shots) if position != plan.broken]
-    return {
-        **encoded_entry(plan, files, out, study, shots[0].shot.start_s),
-        "runs": [runs[k].relative_to(out).as_posix() for k in plan.panels],
-        "checks": {
+    return encoded_entry(
+        plan,
+        files,
+        out,
+        study,
+        shots[0].shot.start_s,
+        runs=[runs[k].relative_to(out).as_posix() for k in plan.panels],
+        checks={
             "stable": True,
             "panels_in_step": True,
             "in_panel_margin_px": round(min(p.fit.margin_px for p in checked), 1),
         },
-        "visibility": [  # the broken robot lies where it fell while the camera moves on: not measured
+        visibility=[  # the broken robot lies where it fell while the camera moves on: not measured
             None if position == plan.broken else panel.legibility.to_dict() for position, panel in enumerate(shots)
         ],
-    }
+    )
 
 
 def _run_review(metas: dict[RunKey, RunMeta], panels: dict[PanelKey, PanelPlan]) -> Callable[[PanelKey], PanelReview]:
@@ -599,7 +607,7 @@ def _run_review(metas: dict[RunKey, RunMeta], panels: dict[PanelKey, PanelPlan])
 
 
 def _reviews(
-    plans: Sequence[ClipPlan], entries: Sequence[dict[str, Any]], review: Callable[[PanelKey], PanelReview]
+    plans: Sequence[ClipPlan], entries: Sequence[ClipEntry], review: Callable[[PanelKey], PanelReview]
 ) -> list[TriadReview]:
     """One row per triad (and the practice clip): its first variant's sheet and clip, its strategies' figures."""
     rows: dict[str, TriadReview] = {}
@@ -609,13 +617,14 @@ def _reviews(
             rows[row].variants.append(entry)
             continue
         reviews = [review(key) for key in dict.fromkeys(plan.panel_keys)]
-        rows[row] = TriadReview(row, plan.clip.gait, reviews, [entry], entry.get("broken_panel"))
+        rows[row] = TriadReview(row, plan.clip.gait, reviews, [entry], entry.broken_panel)
     return list(rows.values())
 
 
-def write_manifest(out: Path, manifest: dict[str, Any]) -> Path:
+def write_manifest(out: Path, manifest: ManifestFile) -> Path:
     path = out / MANIFEST
-    write_atomic(path, lambda partial: partial.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8"))
+    text = json.dumps(manifest.to_json(), indent=2) + "\n"
+    write_atomic(path, lambda partial: partial.write_text(text, encoding="utf-8"))
     return path
 
 
@@ -627,7 +636,7 @@ def build_stimuli(
     scheduler: str | None = None,
     say: Callable[[str], object] = log.info,
     encodings: Mapping[str, Encoding] = ENCODINGS,
-) -> dict[str, Any]:
+) -> ManifestFile:
     """The whole stage; returns the manifest it wrote. The simulations, the panels and the clips run on the
     Dask cluster at `scheduler`; without one, on a LocalCluster and a local process pool of `workers`."""
     out = Path(out).absolute()
@@ -668,7 +677,7 @@ def build_from_clips(
     scheduler: str | None = None,
     say: Callable[[str], object] = log.info,
     encodings: Mapping[str, Encoding] = ENCODINGS,
-) -> dict[str, Any]:
+) -> ManifestFile:
     """The stage from the researcher's own clips instead of simulated runs (render/source_clips.py): every
     clip checked first, then the same design, panels, encoding, review page and manifest."""
     out = Path(out).absolute()
@@ -679,11 +688,15 @@ def build_from_clips(
     panels = clip_panels(study, clips)
     made = make_clips(study, plans, panels, out, CameraSettings(), workers or os.cpu_count() or 1, scheduler, encodings)
     entries = [
-        {
-            **encoded_entry(plan, files, out, study, 0.0),
-            "sources": [panels[key].clip.provenance() for key in plan.panel_keys],
-            "checks": {"sources_checked": True, "panels_in_step": True},
-        }
+        encoded_entry(
+            plan,
+            files,
+            out,
+            study,
+            0.0,
+            sources=[panels[key].clip.provenance() for key in plan.panel_keys],
+            checks={"sources_checked": True, "panels_in_step": True},
+        )
         for plan, files in zip(plans, made, strict=True)
     ]
     write_review(out / REVIEW / "index.html", study, _reviews(plans, entries, lambda key: panels[key].review()), out)
@@ -691,29 +704,29 @@ def build_from_clips(
 
 
 def _write_manifest(
-    out: Path, study: Study, plans: Sequence[ClipPlan], entries: Sequence[dict[str, Any]], render: dict[str, Any]
-) -> dict[str, Any]:
+    out: Path, study: Study, plans: Sequence[ClipPlan], entries: Sequence[ClipEntry], render: dict[str, Any]
+) -> ManifestFile:
     """manifest.json, written last: the practice clip first among `entries`, the traps among them by `plans`."""
-    manifest = {
-        "schema": SCHEMA,
-        "source": study.stimuli.source,
-        "study": study.name,
-        "seed": study.seed,
-        "baseline": study.baseline,
-        "strategies": list(study.strategies),
-        "variants": study.variants,
-        "formats": list(study.render.formats),
-        "render": render,
-        "review": f"{REVIEW}/index.html",
-        "practice": entries[0],
-        "clips": [
+    manifest = ManifestFile(
+        schema_=SCHEMA,
+        source=study.stimuli.source,
+        study=study.name,
+        seed=study.seed,
+        baseline=study.baseline,
+        strategies=tuple(study.strategies),
+        variants=study.variants,
+        formats=tuple(study.render.formats),
+        render=render,
+        review=f"{REVIEW}/index.html",
+        practice=entries[0],
+        clips=tuple(
             entry
             for plan, entry in zip(plans[1:], entries[1:], strict=True)
             if plan.broken is None and plan.triad != SOLO
-        ],
-        "attention": [entry for plan, entry in zip(plans, entries, strict=True) if plan.broken is not None],
-        "solo": [entry for plan, entry in zip(plans, entries, strict=True) if plan.triad == SOLO],
-    }
+        ),
+        attention=tuple(entry for plan, entry in zip(plans, entries, strict=True) if plan.broken is not None),
+        solo=tuple(entry for plan, entry in zip(plans, entries, strict=True) if plan.triad == SOLO),
+    )
     write_manifest(out, manifest)
     return manifest
 
@@ -764,6 +777,10 @@ def make_stimuli(
     else:
         manifest = build_stimuli(study, out, camera, workers, scheduler, say)
     return StimuliResult(
-        out / MANIFEST, out / manifest["review"], len(manifest["clips"]), len(manifest["attention"]),
-        tuple(manifest["formats"]), len(manifest["solo"]),
-    )  # fmt: skip
+        out / MANIFEST,
+        out / REVIEW / "index.html",
+        len(manifest.clips),
+        len(manifest.attention),
+        manifest.formats,
+        len(manifest.solo),
+    )

@@ -92,7 +92,7 @@ def study(tmp_path_factory):
 @pytest.fixture(scope="module")
 def built(study, tmp_path_factory):
     out = tmp_path_factory.mktemp("stimuli")
-    manifest = build_stimuli(study, out, CameraSettings(), workers=2)
+    manifest = build_stimuli(study, out, CameraSettings(), workers=2).to_json()
     return out, manifest
 
 
@@ -224,7 +224,7 @@ def test_a_per_strategy_block_films_each_robot_alone_as_its_triads_show_it(built
     shutil.copytree(out / "runs", tmp_path / "runs")  # the same runs: this is about the panels
     path = tmp_path / "study.toml"
     path.write_text(STUDY + GODSPEED)
-    manifest = build_stimuli(load_study(path), tmp_path, CameraSettings(), workers=1)
+    manifest = build_stimuli(load_study(path), tmp_path, CameraSettings(), workers=1).to_json()
     solo = manifest["solo"]
     assert [c["clip_id"] for c in solo] == ["solo-stand-fixed", "solo-stand-foot", "solo-stand-stiffness"]
     assert [c["clip_id"] for c in manifest["clips"]] == [c["clip_id"] for c in plain["clips"]]
@@ -250,7 +250,7 @@ def test_a_rerun_reuses_the_runs_and_clips(study, built) -> None:
     assert len(runs) == 4  # the baseline, two strategies and the trap's limp robot
     clips, sheets = mtimes(out / "clips", "*"), mtimes(out / "review" / "sheets", "*")
     assert len(clips) == 4 * 3  # practice, two variants and a trap: webm, mp4 and the record of each
-    again = build_stimuli(study, out, CameraSettings(), workers=1)
+    again = build_stimuli(study, out, CameraSettings(), workers=1).to_json()
     assert {p: p.stat().st_mtime_ns for p in runs} == runs
     assert (
         mtimes(out / "clips", "*") == clips and mtimes(out / "review" / "sheets", "*") == sheets
@@ -273,7 +273,7 @@ def test_a_damaged_clip_is_made_again_alone(study, copied) -> None:
     v1 = out / manifest["clips"][1]["files"]["mp4"]["file"]
     v1.write_bytes(b"not the clip the record names")
     before = mtimes(out / "clips", "*.*[a-z4]")
-    again = build_stimuli(study, out, CameraSettings(), workers=1)
+    again = build_stimuli(study, out, CameraSettings(), workers=1).to_json()
     after = mtimes(out / "clips", "*.*[a-z4]")
     changed = sorted(name for name in before if after[name] != before[name])
     assert changed == sorted([v1.name, v1.with_suffix(".webm").name, f"{manifest['clips'][1]['clip_id']}.record.json"])
@@ -289,7 +289,7 @@ def test_a_new_panel_width_or_formats_remake_every_clip(copied, tmp_path) -> Non
         STUDY.replace("panel_width = 64", "panel_width = 48").replace('formats = ["webm", "mp4"]', 'formats = ["mp4"]')
     )
     before = mtimes(out / "clips", "*.mp4")
-    again = build_stimuli(load_study(path), out, CameraSettings(), workers=2)
+    again = build_stimuli(load_study(path), out, CameraSettings(), workers=2).to_json()
     after = mtimes(out / "clips", "*.mp4")
     assert set(after) == set(before) and all(after[name] != before[name] for name in before)
     assert [(c["width"], c["render"]["panel_width"]) for c in [again["practice"], *again["clips"]]] == [(144, 48)] * 3
@@ -554,7 +554,7 @@ def test_a_from_clips_study_of_films_of_the_same_runs_gives_the_same_design(stud
         "condition,gait,file,cot", "fixed,stand,stand-fixed.mp4,", "foot,stand,stand-foot.mp4,",
         "stiffness,stand,stand-stiffness.mp4,",
     ]  # fmt: skip
-    outside = build_from_clips(study, clips, tmp_path / "stimuli", workers=2)
+    outside = build_from_clips(study, clips, tmp_path / "stimuli", workers=2).to_json()
     shown = ("clip_id", "gait", "triad", "variant", "panels", "frames", "width", "height", "fps", "duration_s")
     entries = [{k: e[k] for k in shown} for e in (simulated["practice"], *simulated["clips"])]
     assert [{k: e[k] for k in shown} for e in (outside["practice"], *outside["clips"])] == entries
