@@ -7,7 +7,6 @@ reliability and hypotheses, all sharing one set of bootstrap resamples.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -18,10 +17,12 @@ from analysis.defaults import DEFAULT_RESAMPLES, REAL_DOG
 from analysis.exclusions import exclusions, rule_counts
 from analysis.familiarity import familiarity_table
 from analysis.godspeed import godspeed_tables
+from analysis.power import AchievedPower, PowerNotComputed
 from analysis.questionnaires import check_questionnaires, demographics_table
 from analysis.rankings import encode
 from analysis.reasons import reason_tables
 from analysis.responses import check_responses
+from analysis.summary import BootstrapUsed, ParticipantCounts, RuleApplied, Summary
 from contracts.manifest import Manifest
 from contracts.preferences import Preferences
 from spinestudy.errors import SpineStudyError
@@ -36,7 +37,7 @@ class Results:
     scores: pd.DataFrame  # scores.csv
     position_bias: pd.DataFrame  # position_bias.csv
     exclusions: pd.DataFrame  # exclusions.csv
-    hypotheses: dict[str, Any]  # hypotheses.json
+    hypotheses: Summary  # hypotheses.json
     cot: pd.DataFrame | None  # the sweep's table, when given
     reasons: pd.DataFrame = field(default_factory=pd.DataFrame)  # reasons.csv
     reason_examples: pd.DataFrame = field(default_factory=pd.DataFrame)  # reason_examples.csv
@@ -91,25 +92,25 @@ def analyse(
         )
     except SpineStudyError:
         fitted = None  # the report says why there is no achieved power
-    summary = {
-        "study": study.name,
-        "baseline": study.baseline,
-        "participants": {
-            "total": len(excluded),
-            "included": len(r.participants),
-            "excluded": int(excluded["excluded"].sum()),
-            "incomplete": int((~frame.groupby("participant_id")["completed"].all()).sum()),
-        },
-        "trials_analysed": r.n_trials,
-        "exclusion_rules": _rules_applied(study, excluded),
-        "bootstrap": {"resamples": n_resamples, "unit": "participant", "ci": bootstrap.CI_LEVEL},
-        "reliability": reliability.split_half_reliability(r, DEFAULT_SPLITS, rng),
-        "H1": h1,
-        "H2": hypotheses.h2_efficiency(r, weights, at_commands, cot_source),
-        "H3": h3,
-        "H4": h4,
-        "power": _achieved_power(manifest, study, fitted, len(r.participants), rng),
-    }
+    summary = Summary(
+        study=study.name,
+        baseline=study.baseline,
+        participants=ParticipantCounts(
+            total=len(excluded),
+            included=len(r.participants),
+            excluded=int(excluded["excluded"].sum()),
+            incomplete=int((~frame.groupby("participant_id")["completed"].all()).sum()),
+        ),
+        trials_analysed=r.n_trials,
+        exclusion_rules=_rules_applied(study, excluded),
+        bootstrap=BootstrapUsed(resamples=n_resamples, unit="participant", ci=bootstrap.CI_LEVEL),
+        reliability=reliability.split_half_reliability(r, DEFAULT_SPLITS, rng),
+        H1=h1,
+        H2=hypotheses.h2_efficiency(r, weights, at_commands, cot_source),
+        H3=h3,
+        H4=h4,
+        power=_achieved_power(manifest, study, fitted, len(r.participants), rng),
+    )
     reasons, examples = reason_tables(included, r.strategies, study.seed if seed is None else seed)
     blocks = study.survey.questionnaires
     answers = None if questionnaires is None else check_questionnaires(questionnaires, "the questionnaires' table")
@@ -131,13 +132,15 @@ def analyse(
 
 def _achieved_power(
     manifest: Manifest, study: Study, fitted: Preferences | None, n: int, rng: np.random.Generator
-) -> dict[str, Any]:
+) -> AchievedPower | PowerNotComputed:
     if fitted is None:
-        return {"note": "not computed: a Plackett–Luce utility is not estimable, so no preferences reproduce the study"}
+        return PowerNotComputed(
+            "not computed: a Plackett–Luce utility is not estimable, so no preferences reproduce the study"
+        )
     return power.achieved_power(manifest, study, fitted, n, rng)
 
 
-def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]:
+def _rules_applied(study: Study, excluded: pd.DataFrame) -> tuple[RuleApplied, ...]:
     rules = study.exclusion
     settings = {
         "same-most-least": (
@@ -165,7 +168,7 @@ def _rules_applied(study: Study, excluded: pd.DataFrame) -> list[dict[str, Any]]
         ),
     }
     removed = rule_counts(excluded)
-    return [
-        {"rule": name, "applied": on, "description": text, "removed": removed.get(name, 0)}
+    return tuple(
+        RuleApplied(rule=name, applied=on, description=text, removed=removed.get(name, 0))
         for name, (on, text) in settings.items()
-    ]
+    )

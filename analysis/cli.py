@@ -90,9 +90,9 @@ def power(
     if responses_file is not None:
         pilot = run_analysis(read_responses(responses_file), manifest, study, n_resamples=200, seed=seed)
         h = pilot.hypotheses
-        excluded = h["participants"]["excluded"] / h["participants"]["total"]
-        prefs = preferences_from_results(pilot.scores, pilot.position_bias, h["H1"].share, excluded, study)
-        source = f"fitted to the pilot {responses_file} ({h['participants']['included']} analysed participants)"
+        excluded = h.participants.excluded / h.participants.total
+        prefs = preferences_from_results(pilot.scores, pilot.position_bias, h.H1.share, excluded, study)
+        source = f"fitted to the pilot {responses_file} ({h.participants.included} analysed participants)"
     else:
         assert preferences_file is not None  # exactly one of the two, checked above
         prefs = load_preferences(preferences_file)

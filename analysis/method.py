@@ -8,17 +8,16 @@ the code did not use. hypotheses.json carries the same paragraphs.
 
 from __future__ import annotations
 
-from typing import Any
-
 from analysis import bootstrap, plackett_luce
 from analysis.hypotheses import H2Result
+from analysis.summary import Summary
 
 
-def paragraphs(summary: dict[str, Any]) -> list[tuple[str, str]]:
+def paragraphs(summary: Summary) -> list[tuple[str, str]]:
     """(title, text) per paragraph, from an analysis' summary (hypotheses.json's contents)."""
-    boot = summary["bootstrap"]
-    applied = [r["rule"] for r in summary["exclusion_rules"] if r["applied"]]
-    h2 = summary["H2"]
+    boot = summary.bootstrap
+    applied = [r.rule for r in summary.exclusion_rules if r.applied]
+    h2 = summary.H2
     return [
         (
             "Baseline-relative naturalness (the headline)",
@@ -48,7 +47,7 @@ def paragraphs(summary: dict[str, Any]) -> list[tuple[str, str]]:
         ),
         (
             "Uncertainty",
-            f"{bootstrap.METHOD} {boot['resamples']} resamples of participants ({boot['ci']:.0%} intervals). "
+            f"{bootstrap.METHOD} {boot.resamples} resamples of participants ({boot.ci:.0%} intervals). "
             "The sign test asks whether more participants score a strategy above the baseline than below. "
             "Split-half reliability is the mean Spearman correlation of the naturalness ranking between random "
             "halves of the participants, with the Spearman–Brown step-up.",

@@ -31,7 +31,7 @@ def figures(results: Results, study: Study) -> dict[str, bytes]:
         "pl_utility.png": plots.score_bars(results.scores, "pl_utility", "Plackett-Luce utility"),
         "votes.png": plots.vote_counts(results.scores),
     }
-    if isinstance(h2 := results.hypotheses["H2"], H2Result):
+    if isinstance(h2 := results.hypotheses.H2, H2Result):
         drawn["h2_cot.png"] = plots.naturalness_against_cot(pd.DataFrame(h2.cot_used))
     if results.cot is not None:
         drawn["cot.png"] = plots.cot_against_speed(results.cot, study)

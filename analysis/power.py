@@ -326,6 +326,22 @@ def preferences_from_results(
     )
 
 
+@dataclass(frozen=True)
+class AchievedPower:
+    """The power of a study of the analysed size for each effect it observed (hypotheses.json's `power`)."""
+
+    participants: int
+    studies: int  # simulated
+    resamples: int  # per simulated study
+    method: str
+    per_gait: dict[str, dict[str, float]]  # gait (and `all`) -> strategy -> power
+
+
+@dataclass(frozen=True)
+class PowerNotComputed:
+    note: str  # why not
+
+
 def achieved_power(
     manifest: Manifest,
     study: Study,
@@ -334,7 +350,7 @@ def achieved_power(
     rng: np.random.Generator,
     budget: int = 100_000,
     n_resamples: int = 200,
-) -> dict[str, object]:
+) -> AchievedPower:
     """Power of a study of this size for the effects it observed (`prefs` fitted to it), per cell.
 
     The number of simulated studies keeps the simulated participants within
@@ -344,13 +360,13 @@ def achieved_power(
     n_studies = int(min(200, max(10, budget // max(n_participants, 1))))
     power = detection_power(manifest, study, prefs, n_participants, n_studies, n_resamples, rng)
     names = (study.baseline, *study.strategies)
-    return {
-        "participants": n_participants,
-        "studies": n_studies,
-        "resamples": n_resamples,
-        "method": "share of studies simulated from the fitted preferences whose naturalness 95% CI excludes 0",
-        "per_gait": {
+    return AchievedPower(
+        participants=n_participants,
+        studies=n_studies,
+        resamples=n_resamples,
+        method="share of studies simulated from the fitted preferences whose naturalness 95% CI excludes 0",
+        per_gait={
             g: {s: float(power[i, j]) for j, s in enumerate(names) if j}
             for i, g in enumerate((*study.gaits, ALL_GAITS))
         },
-    }
+    )

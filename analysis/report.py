@@ -23,8 +23,10 @@ import pandas as pd
 from analysis import method
 from analysis.analyse import Results
 from analysis.hypotheses import GaitEfficiency, H1Result, H2Result, H2Untested, PooledEfficiency
+from analysis.power import AchievedPower, PowerNotComputed
 from analysis.report_answers import answer_sections
 from analysis.scores import ALL_GAITS
+from analysis.summary import Summary
 
 _TEMPLATES = jinja2.Environment(
     loader=jinja2.FileSystemLoader(Path(__file__).parent / "templates"),
@@ -68,18 +70,18 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         _section(
             "Reliability",
             [],
-            [("", _reliability(h["reliability"]))],
-            "" if h["reliability"] else "Too few participants to split.",
+            [("", _reliability(h.reliability))],
+            "" if h.reliability else "Too few participants to split.",
         ),
-        _section("Achieved power", [], [("", _power_table(h["power"]))], _power_text(h["power"])),
+        _section("Achieved power", [], [("", _power_table(h.power))], _power_text(h.power)),
     ]
-    if isinstance(h["H2"], H2Result):
+    if isinstance(h.H2, H2Result):
         sections.append(
             _section(
                 "Cost of transport used by H2",
                 [_figure(figures, "h2_cot.png", results)],
-                [("", _cot_used(h["H2"]))],
-                f"The CoT of each strategy at the filmed command, as H2 used it; source: {h['H2'].cot_source}.",
+                [("", _cot_used(h.H2))],
+                f"The CoT of each strategy at the filmed command, as H2 used it; source: {h.H2.cot_source}.",
             )
         )
     if "cot.png" in figures:
@@ -94,16 +96,16 @@ def render(results: Results, figures: dict[str, bytes], notes: list[str]) -> str
         if name.startswith("hildebrand-")
     ]
     return _TEMPLATES.get_template("report.html.j2").render(
-        study=h["study"],
-        baseline=h["baseline"],
-        participants=h["participants"],
-        trials=h["trials_analysed"],
+        study=h.study,
+        baseline=h.baseline,
+        participants=h.participants,
+        trials=h.trials_analysed,
         rules=_html(_rules(h)),
         headline_columns=HEADLINE_COLUMNS,
-        headline=_headline_rows(headline_table(results), h["baseline"]),
+        headline=_headline_rows(headline_table(results), h.baseline),
         ranking=_ranking_lines(scores),
         hypotheses=_html(_hypotheses(h)),
-        h2_weakness=h["H2"].weakness if isinstance(h["H2"], H2Result) else "",
+        h2_weakness=h.H2.weakness if isinstance(h.H2, H2Result) else "",
         sections=sections,
         notes=notes,
         method=method.paragraphs(h),
@@ -115,7 +117,7 @@ def headline_table(results: Results) -> pd.DataFrame:
     utility, each rank beside the score it ranks, and the achieved power; the baseline's naturalness is 0 by
     definition. A blank value or interval has its reason in the score's `_note` column."""
     scores = results.scores
-    power = results.hypotheses["power"].get("per_gait", {})
+    power = results.hypotheses.power.per_gait if isinstance(results.hypotheses.power, AchievedPower) else {}
     rows = []
     for gait, group in scores.groupby("gait", sort=False):
         ranks = {metric: _ranks(group, metric) for metric in ("naturalness", "pl_utility")}
@@ -130,7 +132,7 @@ def headline_table(results: Results) -> pd.DataFrame:
                 row |= {metric: value, f"{metric}_ci_low": low, f"{metric}_ci_high": high, f"{metric}_note": note}
                 if metric in ranks:
                     row[f"{metric}_rank"] = ranks[metric].get(strategy)
-            row["achieved_power"] = power.get(gait, {}).get(strategy, np.nan)
+            row["achieved_power"] = power.get(str(gait), {}).get(strategy, np.nan)
             row["participants"] = int(group[(group["metric"] == "naturalness")]["n"].max())
             rows.append(row)
     table = pd.DataFrame(rows)
@@ -240,22 +242,22 @@ def _percent(value: float, missing: str) -> str:
     return f"{value:.0%}" if np.isfinite(value) else missing
 
 
-def _rules(h: dict[str, Any]) -> pd.DataFrame:
+def _rules(h: Summary) -> pd.DataFrame:
     return pd.DataFrame(
         [
             {
-                "rule": r["rule"],
-                "description": r["description"],
-                "applied": "yes" if r["applied"] else "no",
-                "participants removed": r["removed"],
+                "rule": r.rule,
+                "description": r.description,
+                "applied": "yes" if r.applied else "no",
+                "participants removed": r.removed,
             }
-            for r in h["exclusion_rules"]
+            for r in h.exclusion_rules
         ]
     )
 
 
-def _hypotheses(h: dict[str, Any]) -> pd.DataFrame:
-    h1, h2, h3, h4 = h["H1"], h["H2"], h["H3"], h["H4"]
+def _hypotheses(h: Summary) -> pd.DataFrame:
+    h1, h2, h3, h4 = h.H1, h.H2, h.H3, h.H4
     return pd.DataFrame(
         [
             {
@@ -330,21 +332,21 @@ def _h2_result(h2: H2Result | H2Untested) -> str:
     return f"{head}. Per gait: {per_gait}"
 
 
-def _power_text(power: dict[str, Any]) -> str:
-    if "per_gait" not in power:
-        return f"Achieved power {power.get('note', 'not computed')}."
+def _power_text(power: AchievedPower | PowerNotComputed) -> str:
+    if isinstance(power, PowerNotComputed):
+        return f"Achieved power {power.note}."
     return (
-        f"The power of a study of {power['participants']} analysed participants to find each observed effect "
-        f"(its naturalness interval excludes 0), from {power['studies']} studies simulated from preferences "
+        f"The power of a study of {power.participants} analysed participants to find each observed effect "
+        f"(its naturalness interval excludes 0), from {power.studies} studies simulated from preferences "
         "fitted to this one. It is a function of the observed effect and its interval, so it says how "
         "fragile a result is, not whether it is true; plan a study with spinestudy power."
     )
 
 
-def _power_table(power: dict[str, Any]) -> pd.DataFrame:
-    if "per_gait" not in power:
+def _power_table(power: AchievedPower | PowerNotComputed) -> pd.DataFrame:
+    if isinstance(power, PowerNotComputed):
         return pd.DataFrame()
-    table = pd.DataFrame(power["per_gait"]).map(lambda p: _percent(p, "not computed"))
+    table = pd.DataFrame(power.per_gait).map(lambda p: _percent(p, "not computed"))
     return table.rename_axis(None).reset_index(names="strategy")
 
 
@@ -431,10 +433,10 @@ def figure_text(name: str, results: Results) -> tuple[str, str]:
             "per gait; the baseline's counts are halved because it is shown twice as often.",
             "Most- and least-natural votes, the baseline's halved (as in the paper's figure).",
         )
-    if name == "h2_cot.png":
+    if name == "h2_cot.png" and isinstance(h2 := results.hypotheses.H2, H2Result):
         return (
             "Scatter plots of each strategy's naturalness against its cost of transport at the filmed command, "
-            f"one panel per gait, as H2 tested them (CoT: {results.hypotheses['H2'].cot_source}).",
+            f"one panel per gait, as H2 tested them (CoT: {h2.cot_source}).",
             "Naturalness against the CoT H2 used, per gait.",
         )
     if name == "cot.png":
@@ -477,7 +479,7 @@ def _html(frame: pd.DataFrame) -> str:
 
 def hypotheses_json(results: Results) -> str:
     """Strict JSON: numpy scalars as numbers, NaN (not estimable) as null; with the report's Method words."""
-    summary = {**results.hypotheses, "method": dict(method.paragraphs(results.hypotheses))}
+    summary = {**dataclasses.asdict(results.hypotheses), "method": dict(method.paragraphs(results.hypotheses))}
     return json.dumps(_plain(summary), indent=2, allow_nan=False) + "\n"
 
 

@@ -71,5 +71,5 @@ def analyse_to_folder(
             *notes,
         ]
     names = write_outputs(results, study, out, notes=[*notes, *cot_notes], extra_images=footfalls)
-    counts = results.hypotheses["participants"]
-    return AnalysisRun(out, tuple(names), counts["total"], counts["included"], counts["excluded"])
+    counts = results.hypotheses.participants
+    return AnalysisRun(out, tuple(names), counts.total, counts.included, counts.excluded)

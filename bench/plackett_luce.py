@@ -62,7 +62,9 @@ def main() -> None:
         counts = plackett_luce.tally(person, ordered, args.participants, n_items)
         newton = plackett_luce.fit(n_items, counts, fixed=0)
         t1 = time.perf_counter()
-        plackett_luce.fit_resamples(n_items, counts.events, plackett_luce.resampled_counts(counts.counts, weights), 0, start=newton)
+        plackett_luce.fit_resamples(
+            n_items, counts.events, plackett_luce.resampled_counts(counts.counts, weights), 0, start=newton
+        )
         t2 = time.perf_counter()
         reference = choix.ilsr_rankings(n_items, [tuple(row) for row in ordered.tolist()], tol=1e-10)
         reference -= reference[0]

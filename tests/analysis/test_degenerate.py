@@ -62,7 +62,7 @@ def test_an_unbeaten_strategy_is_not_estimable_and_says_why_while_the_rest_are_f
 
 
 def test_achieved_power_is_computed_for_every_cell(results: Results) -> None:
-    power = results.hypotheses["power"]["per_gait"]
+    power = results.hypotheses.power.per_gait
     assert set(power["walk"]) == {"stiffness", "foot", "time-real", "time-opt"}
     assert all(0.0 <= p <= 1.0 for gait in power.values() for p in gait.values())
     assert power["walk"]["foot"] > 0.5  # always first: a study this size sees it

@@ -156,7 +156,7 @@ def test_h2_tests_only_gaits_with_enough_cot(
     rows = [("walk", s, 0.3, 0.0, True, 1.0 + i) for i, s in enumerate(ranked)]
     rows += [("trot", "fixed", 0.6, 0.0, True, 2.0), ("trot", "foot", 0.6, 0.0, True, 2.1)]
     cot = read_cot(_cot_table(tmp_path / "cot.csv", rows))
-    h2 = analyse(frame[0], manifest, study, cot=cot, n_resamples=50).hypotheses["H2"]
+    h2 = analyse(frame[0], manifest, study, cot=cot, n_resamples=50).hypotheses.H2
     walk = h2.per_gait["walk"]
     assert walk.spearman_rho == pytest.approx(1.0) and walk.kendall_tau == pytest.approx(1.0)
     assert walk.spearman_p_one_sided == pytest.approx(1 / 120)

@@ -85,7 +85,7 @@ def test_no_spread_is_not_tested(manifest: Manifest) -> None:
     # every walk panel filmed from one run: one CoT for all, no correlation per gait either
     frame, _ = simulate_responses(manifest, Preferences(utilities=TRUE_UTILITIES), 12, np.random.default_rng(1))
     same = pd.DataFrame({"gait": "walk", "strategy": ["fixed", *STRATEGIES], "cot": 2.0})
-    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=20, filmed_cot=same).hypotheses["H2"]
+    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=20, filmed_cot=same).hypotheses.H2
     assert "no rank correlation" in h2.per_gait["walk"].note and h2.verdict == "not tested"
 
 
@@ -143,9 +143,7 @@ def test_h2_reads_the_cot_of_the_filmed_runs_without_a_sweep(tmp_path: Path) -> 
     manifest = load_manifest(root)
     prefs = Preferences(utilities=TRUE_UTILITIES, noise=1.0)
     frame, _ = simulate_responses(manifest, prefs, 60, np.random.default_rng(3))
-    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=100, filmed_cot=table).hypotheses[
-        "H2"
-    ]
+    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=100, filmed_cot=table).hypotheses.H2
     assert h2.cot_source == "the stimuli's filmed runs (their meta.json)"
     pooled = h2.pooled
     assert pooled.points == 4 + 3 + 3 and pooled.strategies["trot"] == ["stiffness", "time-real", "time-opt"]
@@ -158,5 +156,5 @@ def test_h2_reads_the_cot_of_the_filmed_runs_without_a_sweep(tmp_path: Path) -> 
 def test_without_any_cot_h2_is_not_tested(tmp_path: Path) -> None:
     manifest = load_manifest(write_stimuli(tmp_path, make_clips()))
     frame, _ = simulate_responses(manifest, Preferences(utilities=TRUE_UTILITIES), 12, np.random.default_rng(1))
-    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=20).hypotheses["H2"]
+    h2 = analyse(frame, manifest, load_study(Path("data/study.toml")), n_resamples=20).hypotheses.H2
     assert h2.verdict == "not tested" and "no CoT" in h2.note

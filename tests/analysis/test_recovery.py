@@ -85,7 +85,7 @@ def test_position_bias_is_recovered(recovered: tuple[Results, pd.DataFrame]) -> 
 
 
 def test_h1_recovers_the_simulated_agreement(recovered: tuple[Results, pd.DataFrame]) -> None:
-    h1 = recovered[0].hypotheses["H1"]
+    h1 = recovered[0].hypotheses.H1
     assert h1.ci_low <= PREFS.interact_agreement <= h1.ci_high
     assert h1.verdict == "supported"
 
@@ -93,8 +93,8 @@ def test_h1_recovers_the_simulated_agreement(recovered: tuple[Results, pd.DataFr
 def test_split_half_reliability_separates_real_from_absent_preferences(
     recovered: tuple[Results, pd.DataFrame], manifest: Manifest, study: Study
 ) -> None:
-    assert recovered[0].hypotheses["reliability"]["all"] > 0.9
+    assert recovered[0].hypotheses.reliability["all"] > 0.9
     indifferent = Preferences(utilities={"*": {s: 0.0 for s in (study.baseline, *study.strategies)}})
     frame, _ = simulate_responses(manifest, indifferent, 200, np.random.default_rng(5))
-    reliability = analyse(frame, manifest, study, n_resamples=50).hypotheses["reliability"]
+    reliability = analyse(frame, manifest, study, n_resamples=50).hypotheses.reliability
     assert abs(reliability["all"]) < 0.5  # halves agree only by chance (|r| up to ~0.45 over seeds)

@@ -207,7 +207,7 @@ def test_exclusion_names_every_rule_broken(hand: tuple[Results, pd.DataFrame]) -
     # P4: most == least in 6 >= 3 trials, 6 x 3 s + 3 s = 18 s < 0.5 x 60 s, left panel in 6/6 >= 90 %
     assert table.loc["P4", "reason"] == "same-most-least;speeder;position-lining"
     assert table["excluded"].to_dict() == {"P1": False, "P2": False, "P3": False, "P4": True}
-    removed = {r["rule"]: r["removed"] for r in hand[0].hypotheses["exclusion_rules"]}
+    removed = {r.rule: r.removed for r in hand[0].hypotheses.exclusion_rules}
     assert removed == {
         "same-most-least": 1,
         "not-watched": 0,
@@ -221,7 +221,7 @@ def test_exclusion_names_every_rule_broken(hand: tuple[Results, pd.DataFrame]) -
 
 def test_h1_share_of_interact_equal_to_most(hand: tuple[Results, pd.DataFrame]) -> None:
     # disagreements: P1 trot S+T and P3 walk S+T -> 16 of 18
-    h1 = hand[0].hypotheses["H1"]
+    h1 = hand[0].hypotheses.H1
     assert (h1.agree, h1.trials) == (16, 18)
     assert h1.share == pytest.approx(16 / 18)
     assert h1.ci_low <= 16 / 18 <= h1.ci_high
@@ -269,7 +269,7 @@ def test_h3_h4_ranks(hand: tuple[Results, pd.DataFrame]) -> None:
     # all gaits: F .25 > S .167 > T .083 > fixed 0, so the "real dog" (F here) ranks 1st and fixed last;
     # trot: S 1/3 > F = T = fixed = 0, ranks count only strictly better strategies: F and fixed rank 2nd
     h = hand[0].hypotheses
-    assert h["H3"].per_gait["all"].rank == 1
-    assert (h["H4"].per_gait["all"].rank, h["H4"].per_gait["all"].of) == (4, 4)
-    assert h["H3"].per_gait["trot"].rank == 2 and h["H4"].per_gait["trot"].rank == 2
-    assert h["reliability"] == {}  # three participants are too few to split
+    assert h.H3.per_gait["all"].rank == 1
+    assert (h.H4.per_gait["all"].rank, h.H4.per_gait["all"].of) == (4, 4)
+    assert h.H3.per_gait["trot"].rank == 2 and h.H4.per_gait["trot"].rank == 2
+    assert h.reliability == {}  # three participants are too few to split

@@ -43,9 +43,7 @@ def test_a_blank_timestamp_flags_missing_timing(
     assert not table.drop(index=person)["excluded"].any()
     off = study.exclusion.model_copy(update={"speeder_fraction": 0.0})
     assert not exclusions(check_responses(blanked, manifest), manifest, off)["excluded"].any()
-    removed = {
-        r["rule"]: r["removed"] for r in analyse(blanked, manifest, study, n_resamples=20).hypotheses["exclusion_rules"]
-    }
+    removed = {r.rule: r.removed for r in analyse(blanked, manifest, study, n_resamples=20).hypotheses.exclusion_rules}
     assert removed["missing-timing"] == 1 and removed["speeder"] == 0
 
 
