@@ -33,6 +33,8 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study, load_study
 
 if TYPE_CHECKING:  # the stages load only when the run starts, so `spinestudy --help` stays fast
+    from flask import Flask
+
     from analysis.stage import AnalysisRun
     from render.stimuli import StimuliResult
 
@@ -156,11 +158,12 @@ def fresh_sqlite(directory: Path) -> str:
     return f"sqlite:///{directory / 'survey.db'}"
 
 
-def refuse_used_database(app: object, database_url: str) -> None:
+def refuse_used_database(app: Flask, database_url: str) -> None:
     """The demo's simulated participants must not mix with anyone's real or earlier data."""
     from survey_app import store
+    from survey_app.context import services
 
-    with app.extensions["spinestudy"]["sessions"]() as session:  # type: ignore[attr-defined]
+    with services(app).sessions() as session:
         if store.participants(session):
             raise SpineStudyError(f"the demo needs an empty database, but {database_url} already has participants")
 
@@ -216,6 +219,7 @@ def run_study(
     from survey_app import credentials
     from survey_app.app import create_app
     from survey_app.config import SurveyConfig
+    from survey_app.context import services
 
     study = load_study(study_file)
     if demo:
@@ -237,15 +241,15 @@ def run_study(
         app = create_app(
             SurveyConfig(database_url, stimuli_dir, study_file, survey_overrides=DEMO_SURVEY if demo else {})
         )
-        engine = app.extensions["spinestudy"]["engine"]
+        engine = services(app).engine
         try:
             if demo:
                 refuse_used_database(app, database_url)
-            with app.extensions["spinestudy"]["sessions"]() as session:
+            with services(app).sessions() as session:
                 password_set = credentials.admin_password_hash(session) is not None
             with serving(app, host, sock) as bound_port:
                 base_url = public_base_url(host, bound_port)
-                for line in announce(base_url, app.extensions["spinestudy"]["study"], database_url, password_set):
+                for line in announce(base_url, services(app).study, database_url, password_set):
                     say(line)
                 if demo:
                     local_url = f"http://127.0.0.1:{bound_port}" if host in WILDCARDS else base_url

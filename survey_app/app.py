@@ -23,7 +23,7 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.study import Study, load_study
 from survey_app import attention, credentials, store, texts
 from survey_app.config import MEDIA_SENDERS, SurveyConfig
-from survey_app.context import DatabaseClock
+from survey_app.context import EXTENSION, AppServices, DatabaseClock
 from survey_app.db import make_engine, schema_lock, session_factory, upgrade
 from survey_app.models import skew_app_clock
 from survey_app.stimulus_sync import sync_stimuli
@@ -145,19 +145,19 @@ def create_app(config: SurveyConfig | None = None) -> Flask:
         PROPAGATE_EXCEPTIONS=False,
         USE_X_SENDFILE=config.media_sender == "x-sendfile",
     )
-    app.extensions["spinestudy"] = {
-        "config": config,
-        "study": study,
-        "manifest": manifest,
-        "study_id": study_id,
-        "design": numbers,
-        "consent": (consent, shown),
-        "engine": engine,
-        "sessions": make_session,
-        "fast_sessions": session_factory(engine, "fast"),
-        "read_sessions": session_factory(engine, "read"),
-        "clock": DatabaseClock(),
-    }
+    app.extensions[EXTENSION] = AppServices(
+        config=config,
+        study=study,
+        manifest=manifest,
+        study_id=study_id,
+        design=numbers,
+        consent=(consent, shown),
+        engine=engine,
+        sessions=make_session,
+        fast_sessions=session_factory(engine, "fast"),
+        read_sessions=session_factory(engine, "read"),
+        clock=DatabaseClock(),
+    )
     CSRFProtect(app)
 
     @app.teardown_appcontext

@@ -1,4 +1,5 @@
-"""Per-request access to what `create_app` prepared: the DB session, the study, the participant."""
+"""What `create_app` prepared (`AppServices`), and per-request access to it: the DB session, the study, the
+participant."""
 
 from __future__ import annotations
 
@@ -6,9 +7,9 @@ import hashlib
 import hmac
 from dataclasses import dataclass
 from datetime import datetime, timedelta
-from typing import Any
 
-from flask import current_app, g, request, session
+from flask import Flask, current_app, g, request, session
+from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from contracts.manifest import Manifest
@@ -20,11 +21,6 @@ from survey_app.models import Participant
 from survey_app.store import ConsentShown
 from survey_app.texts import DesignNumbers
 
-
-def _ext() -> dict[str, Any]:
-    return current_app.extensions["spinestudy"]
-
-
 FAST_ENDPOINTS = ("api.event",)  # playback events: many, small, re-sent by a retrying page
 
 
@@ -32,17 +28,17 @@ def db() -> Session:
     """This request's one session: reading for GET, so page loads and videos never wait for writers;
     durable for every POST but the playback events (survey_app.db explains the kinds)."""
     if "db" not in g:
+        made = current_services()
         if request.method in ("GET", "HEAD"):
-            kind = "read_sessions"
+            g.db = made.read_sessions()
         else:
-            kind = "fast_sessions" if request.endpoint in FAST_ENDPOINTS else "sessions"
-        g.db = _ext()[kind]()
+            g.db = (made.fast_sessions if request.endpoint in FAST_ENDPOINTS else made.sessions)()
     return g.db
 
 
 def fast_sessions() -> sessionmaker[Session]:
     """Sessions for work after a request's own session closed (crediting a clip's bytes once they were sent)."""
-    return _ext()["fast_sessions"]
+    return current_services().fast_sessions
 
 
 def begin_write() -> None:
@@ -68,8 +64,41 @@ class DatabaseClock:
         self.stopped_at = store.database_now(session)
 
 
+@dataclass(frozen=True)
+class AppServices:
+    """Everything the app's views share, made once by `create_app` (app.extensions holds it)."""
+
+    config: SurveyConfig
+    study: Study
+    manifest: Manifest
+    study_id: int
+    design: DesignNumbers  # the numbers the participant-facing texts say
+    consent: tuple[str, ConsentShown]  # the exact consent text shown, its version and SHA-256
+    engine: Engine
+    sessions: sessionmaker[Session]  # durable writes (survey_app.db explains the kinds)
+    fast_sessions: sessionmaker[Session]  # playback events and credits: many, small, re-sent
+    read_sessions: sessionmaker[Session]  # page loads and clips, which never wait for writers
+    clock: DatabaseClock
+
+
+EXTENSION = "spinestudy"  # the key of app.extensions
+
+
+def services(app: Flask) -> AppServices:
+    """The app's services, for code that holds the app (the CLI, the demo, tests)."""
+    found = app.extensions[EXTENSION]
+    if not isinstance(found, AppServices):
+        raise TypeError(f"app.extensions[{EXTENSION!r}] is not the survey's AppServices")
+    return found
+
+
+def current_services() -> AppServices:
+    """The services of the app handling this request."""
+    return services(current_app)
+
+
 def clock() -> DatabaseClock:
-    return _ext()["clock"]
+    return current_services().clock
 
 
 def now() -> datetime:
@@ -78,29 +107,29 @@ def now() -> datetime:
 
 
 def study() -> Study:
-    return _ext()["study"]
+    return current_services().study
 
 
 def study_id() -> int:
-    return _ext()["study_id"]
+    return current_services().study_id
 
 
 def design() -> DesignNumbers:
     """The numbers the participant-facing texts say: videos, checks, minutes."""
-    return _ext()["design"]
+    return current_services().design
 
 
 def consent_text() -> tuple[str, ConsentShown]:
     """The exact consent text shown, and its version and SHA-256."""
-    return _ext()["consent"]
+    return current_services().consent
 
 
 def manifest() -> Manifest:
-    return _ext()["manifest"]
+    return current_services().manifest
 
 
 def config() -> SurveyConfig:
-    return _ext()["config"]
+    return current_services().config
 
 
 def preview_token() -> str:

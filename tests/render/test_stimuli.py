@@ -36,6 +36,7 @@ from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.models import Participant
 from survey_app.store import attention_results
 from tests.render.opencv import decode_with_opencv
@@ -508,12 +509,12 @@ def test_the_survey_serves_the_rendered_trap_as_an_attention_check(copied, tmp_p
             else:
                 assert seen[-1] == (trap["clip_id"], "trap")  # fail_limit 1: the failed check ends the study
             assert page.url.path == ("/complete" if pid == "attentive" else "/failed-attention"), page.url
-        with app.extensions["spinestudy"]["sessions"]() as session:
+        with services(app).sessions() as session:
             ids = {p.participant_key: p.id for p in session.scalars(select(Participant))}
             results = attention_results(session)
         assert results[ids["attentive"]] == (1, 0) and results[ids["careless"]] == (1, 1)
     finally:
-        app.extensions["spinestudy"]["engine"].dispose()
+        services(app).engine.dispose()
 
 
 @pytest.mark.slow

@@ -30,6 +30,7 @@ from sqlalchemy.engine import make_url
 from werkzeug.serving import make_server
 
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.simulate import SOURCE, USER_AGENT
 from survey_app.simulate import Participant as SurveyParticipant
 from tests.shared import build_once
@@ -246,7 +247,7 @@ def app(survey_config: SurveyConfig) -> Iterator[Flask]:
 
     app = create_app(survey_config)
     yield app
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
 
 
 @contextmanager
@@ -347,7 +348,7 @@ def database_digest(app: Flask, skip: tuple[str, ...] = ()) -> dict[str, str]:
     from survey_app.models import Base
 
     digest = {}
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    with services(app).read_sessions() as session:
         for table in Base.metadata.sorted_tables:
             if table.name in skip:
                 continue
@@ -369,7 +370,7 @@ class Visitor(SurveyParticipant):
 
     def __init__(self, http: httpx.Client, retry_for_s: float = 60.0, app: Flask | None = None) -> None:
         super().__init__(http, retry_for_s)
-        self.wait = app.extensions["spinestudy"]["clock"].advance if app is not None else time.sleep
+        self.wait = services(app).clock.advance if app is not None else time.sleep
 
     def enter(self, **params: str) -> httpx.Response:
         return self.request("GET", "/", params=params)
@@ -426,7 +427,7 @@ def logged_in_admin(app: Flask, make: Callable[..., Visitor]) -> Visitor:
     """A visitor logged in to /admin, the password set first."""
     from survey_app import credentials
 
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.set_admin_password(session, ADMIN_PASSWORD)
     admin = make()
     admin.request("GET", "/admin/login")

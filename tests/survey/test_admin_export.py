@@ -13,6 +13,7 @@ from flask import Flask
 from contracts.responses import EXPORT_COLUMNS
 from spinestudy.study import ExclusionRules
 from survey_app import credentials, store
+from survey_app.context import services
 from survey_app.export import participant_exclusions
 from tests.survey.conftest import STRATEGIES, Visitor
 
@@ -22,7 +23,7 @@ RESPONSES_DOC = Path(__file__).resolve().parents[2] / "docs" / "responses.md"
 
 @pytest.fixture(scope="module")
 def populated(app: Flask, visitor_factory) -> Flask:
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.set_admin_password(session, PASSWORD)
     good = visitor_factory()
     good.start("exp-good")
@@ -129,7 +130,7 @@ def test_export_has_exactly_the_documented_columns(populated, visitor_factory, f
 
 
 def test_instant_answers_are_speeders_under_the_default_rules(populated) -> None:
-    with populated.extensions["spinestudy"]["sessions"]() as session:
+    with services(populated).sessions() as session:
         reasons = participant_exclusions(session, ExclusionRules())
         keys = {p.id: p.participant_key for p in store.participants(session)}
     by_key = {keys[pid]: r for pid, r in reasons.items()}

@@ -6,13 +6,14 @@ import httpx
 from flask import Flask
 from sqlalchemy import func, select
 
+from survey_app.context import services
 from survey_app.models import Event, TrialResponse
 from survey_app.simulate import SOURCE
 from tests.survey.conftest import participant_page_data
 
 
 def counts(app: Flask) -> tuple[int, int]:
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         return session.scalar(select(func.count(TrialResponse.id))), session.scalar(select(func.count(Event.id)))
 
 

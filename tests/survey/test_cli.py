@@ -17,6 +17,7 @@ from spinestudy.study import ExclusionRules
 from survey_app import credentials, store
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.db import make_engine, session_factory
 from survey_app.export import participant_exclusions
 from tests.survey.conftest import Server, Visitor
@@ -112,7 +113,7 @@ def admin_login_lands_on(db_url: str, stimuli: Path, password: str, remote_addr:
         me = Visitor(http, retry_for_s=0)
         me.request("GET", "/admin/login")
         path = me.post_form("/admin/login", {"password": password}).url.path
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
     return path
 
 

@@ -14,6 +14,7 @@ from spinestudy.study import load_study
 from survey_app import participant_review
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.models import Participant
 from tests.survey.conftest import STUDY_TOML, Visitor
 
@@ -42,12 +43,12 @@ def consent_as(config: SurveyConfig, pid: str) -> tuple[str, Participant]:
             me.enter(PROLIFIC_PID=pid, STUDY_ID="S", SESSION_ID="X")
             page = me.screen().text
             me.post_form("/consent", {"consent": "accept"})
-        with app.extensions["spinestudy"]["read_sessions"]() as session:
+        with services(app).read_sessions() as session:
             person = session.query(Participant).filter_by(participant_key=pid).one()
             session.expunge(person)
         return page, person
     finally:
-        app.extensions["spinestudy"]["engine"].dispose()
+        services(app).engine.dispose()
 
 
 def test_the_consent_text_says_the_designs_numbers_and_each_participant_keeps_its_hash(
@@ -104,8 +105,8 @@ def test_a_changed_text_needs_a_new_version_once_participants_saw_the_old_one(st
     url = f"sqlite:///{tmp_path / 'v.db'}"
     first = SurveyConfig(url, stimuli, study_file(tmp_path, "Draft {videos}."))
     changed = SurveyConfig(url, stimuli, study_file(tmp_path, DESIGNED))
-    create_app(first).extensions["spinestudy"]["engine"].dispose()
-    create_app(changed).extensions["spinestudy"]["engine"].dispose()  # nobody saw the draft: replaced
+    services(create_app(first)).engine.dispose()
+    services(create_app(changed)).engine.dispose()  # nobody saw the draft: replaced
     consent_as(changed, "saw-version-1")
     with pytest.raises(SpineStudyError) as refused:
         create_app(SurveyConfig(url, stimuli, study_file(tmp_path, "A new text.")))
@@ -117,12 +118,10 @@ def test_a_changed_text_needs_a_new_version_once_participants_saw_the_old_one(st
     _, person = consent_as(second, "saw-version-2")
     assert (person.consent_version, person.consent_sha256) == (2, hashlib.sha256(b"A new text.").hexdigest())
     app = create_app(second)
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
-        consents = participant_review.consents_frame(session, app.extensions["spinestudy"]["study_id"])
-        people = participant_review.participants_frame(
-            session, load_study(second.study_file), app.extensions["spinestudy"]["study_id"]
-        )
-    app.extensions["spinestudy"]["engine"].dispose()
+    with services(app).read_sessions() as session:
+        consents = participant_review.consents_frame(session, services(app).study_id)
+        people = participant_review.participants_frame(session, load_study(second.study_file), services(app).study_id)
+    services(app).engine.dispose()
     assert consents[["version", "text"]].values.tolist() == [[1, FILLED], [2, "A new text."]]
     assert dict(zip(people["participant_id"], people["consent_sha256"], strict=True)) == {
         "saw-version-1": hashlib.sha256(FILLED.encode()).hexdigest(),

@@ -27,6 +27,7 @@ from survey_app import store
 from survey_app.app import create_app
 from survey_app.byteranges import covered, proxy_range
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.models import Assignment, MediaDelivery, Participant, utcnow
 from survey_app.simulate import SOURCE
 from tests.survey.conftest import Server, Visitor, participant_page_data
@@ -78,7 +79,7 @@ def proxied_app(survey_config: SurveyConfig) -> Iterator[Flask]:
         )
     )
     yield app
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
 
 
 def started(app: Flask, pid: str) -> tuple[Visitor, str, str]:
@@ -91,7 +92,7 @@ def started(app: Flask, pid: str) -> tuple[Visitor, str, str]:
 
 
 def credit(app: Flask, pid: str) -> store.Delivered:
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    with services(app).read_sessions() as session:
         person = session.scalars(select(Participant).filter_by(participant_key=pid)).one()
         current = store.current_assignment(session, person.id)
         assert current is not None
@@ -100,7 +101,7 @@ def credit(app: Flask, pid: str) -> store.Delivered:
 
 def ended_after_watching(app: Flask, me: Visitor, clip_id: str) -> httpx.Response:
     assert me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0}).status_code == 200
-    app.extensions["spinestudy"]["clock"].advance(2.0)  # the whole 2 s clip's time
+    services(app).clock.advance(2.0)  # the whole 2 s clip's time
     return me.post_json("/api/event", {"clip_id": clip_id, "kind": "ended", "media_time_s": 2.0})
 
 
@@ -125,7 +126,7 @@ def test_each_request_kind_credits_only_what_was_sent(app: Flask, proxied_app: F
     serving = app if sender == "app" else proxied_app
     pid = f"kind-{kind}-{sender}-{os.urandom(3).hex()}"
     me, clip_id, url = started(serving, pid)
-    size = (serving.extensions["spinestudy"]["config"].stimuli_dir / "clips" / f"{clip_id}.webm").stat().st_size
+    size = (services(serving).config.stimuli_dir / "clips" / f"{clip_id}.webm").stat().st_size
     requests, statuses, share = KINDS[kind]
     half = size // 2
     for (method, headers), status in zip(requests, statuses, strict=True):
@@ -205,11 +206,11 @@ def test_a_connection_closed_after_the_headers_is_credited_only_what_its_socket_
         cookie = "; ".join(f"{name}={value}" for name, value in http.cookies.items())
         head = closed_after_headers(large_server, url, cookie)
         assert head.startswith(b"HTTP/1.1 200") and f"Content-Length: {LARGE_CLIP_BYTES}".encode() in head
-        row = closed_delivery(app.extensions["spinestudy"]["read_sessions"], pid)
+        row = closed_delivery(services(app).read_sessions, pid)
         sent = (row.end_byte or 0) - row.first_byte
         assert row.size == LARGE_CLIP_BYTES and sent < LARGE_CLIP_BYTES // 4, sent  # what the buffers took, at most
         assert me.post_json("/api/event", {"clip_id": clip_id, "kind": "play", "media_time_s": 0.0}).status_code == 200
-        with app.extensions["spinestudy"]["sessions"]() as session:  # the watch time passed: rewind the play
+        with services(app).sessions() as session:  # the watch time passed: rewind the play
             person = session.scalars(select(Participant).filter_by(participant_key=pid)).one()
             current = store.current_assignment(session, person.id)
             assert current is not None and current.play_started_at is not None

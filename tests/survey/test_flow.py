@@ -9,6 +9,7 @@ import pytest
 from flask import Flask
 from sqlalchemy import select
 
+from survey_app.context import services
 from survey_app.models import Assignment, Event, Participant, TrialResponse
 from survey_app.simulate import SOURCE
 from tests.survey.conftest import VARIANTS, participant_page_data
@@ -25,7 +26,7 @@ MAC_SAFARI_UA = (
 
 
 def rows(app: Flask, model: type, **where: object) -> list:
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         return list(session.scalars(select(model).filter_by(**where)))
 
 
@@ -220,7 +221,7 @@ def test_secret_key_is_generated_once_and_kept(app, survey_config) -> None:
     assert len(key) == 64 and key != "dev"
     again = create_app(survey_config)
     assert again.config["SECRET_KEY"] == key
-    again.extensions["spinestudy"]["engine"].dispose()
+    services(again).engine.dispose()
 
 
 @pytest.mark.parametrize("path", ["/trial", "/instructions", "/complete", "/screen"])
@@ -236,7 +237,7 @@ def test_secure_cookies_when_configured(survey_config) -> None:
     secure = create_app(replace(survey_config, secure_cookies=True))
     with httpx.Client(transport=httpx.WSGITransport(app=secure), base_url="https://testserver") as http:
         cookie = http.get("/", params={"PROLIFIC_PID": "secure1"}).headers["set-cookie"]
-    secure.extensions["spinestudy"]["engine"].dispose()
+    services(secure).engine.dispose()
     assert "Secure" in cookie and "HttpOnly" in cookie
 
 
@@ -246,7 +247,7 @@ def test_migrations_build_exactly_the_models_schema(app) -> None:
 
     from survey_app.models import Base
 
-    with app.extensions["spinestudy"]["engine"].connect() as conn:
+    with services(app).engine.connect() as conn:
         drift = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     assert drift == []
 
@@ -274,7 +275,7 @@ def test_page_loads_do_not_wait_for_sqlite_writers(stimuli, tmp_path) -> None:
         video = me.request("GET", clip)
         writer.execute("ROLLBACK")
         writer.close()
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
     assert page.status_code == 200 and video.status_code == 200
 
 
@@ -286,7 +287,7 @@ def test_durable_sessions_flush_to_disk_and_fast_ones_do_not(
 
     from survey_app.db import session_factory
 
-    engine = app.extensions["spinestudy"]["engine"]
+    engine = services(app).engine
     with session_factory(engine, kind)() as session:  # type: ignore[arg-type]
         if engine.dialect.name == "sqlite":
             assert session.execute(text("PRAGMA synchronous")).scalar() == sqlite_level  # 2 = FULL, 1 = NORMAL

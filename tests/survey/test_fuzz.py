@@ -19,6 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from survey_app import credentials
+from survey_app.context import services
 from tests.survey.conftest import Visitor, database_digest, participant_page_data
 
 PASSWORD = "fuzzing is a fine admin secret"
@@ -94,7 +95,7 @@ query_pairs = st.lists(
 
 @pytest.fixture(scope="module")
 def fuzz_app(app: Flask) -> Flask:
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.set_admin_password(session, PASSWORD)
     return app
 

@@ -15,6 +15,7 @@ from contracts.preferences import parse_preferences
 from spinestudy.study import load_study
 from survey_app import simulate, store
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.export import questionnaire_frame
 from survey_app.simulate import SOURCE
 from tests.shared import build_once
@@ -92,8 +93,8 @@ def test_each_robot_is_watched_then_rated_once_in_a_seeded_order(app: Flask, vis
     assert sorted(shown) == sorted(f"solo-walk-{name}" for name in ROBOTS)
     closing = me.request("GET", CLOSING).text
     assert me.post_form(CLOSING, {"idempotency_key": KEY.search(closing).group(1)}).url.path == "/complete"  # type: ignore[union-attr]
-    study = app.extensions["spinestudy"]["study"]
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    study = services(app).study
+    with services(app).read_sessions() as session:
         frame = questionnaire_frame(session, study.name, study.survey.questionnaires)
         participant = next(p for p in store.participants(session) if p.participant_key == "g-one")
         order = [a.stimulus.clip_id for a in participant.assignments if a.trial_index >= store.SOLO_INDEX]
@@ -109,7 +110,7 @@ def test_the_orders_differ_between_participants_and_the_trial_count_leaves_the_r
         me: Visitor = visitor()
         first = me.start(f"g-order-{n}")
         assert "Video 1 of 3" in me.request("GET", "/trial").text and first
-        with app.extensions["spinestudy"]["read_sessions"]() as session:
+        with services(app).read_sessions() as session:
             participant = next(p for p in store.participants(session) if p.participant_key == f"g-order-{n}")
             orders.add(tuple(a.stimulus.clip_id for a in participant.assignments if a.trial_index >= store.SOLO_INDEX))
     assert len(orders) > 1
@@ -118,8 +119,8 @@ def test_the_orders_differ_between_participants_and_the_trial_count_leaves_the_r
 def test_simulated_participants_rate_every_robot_offline(app: Flask, survey_config: SurveyConfig) -> None:
     study = load_study(survey_config.study_file)
     prefs = parse_preferences({"utilities": {"fixed": 0.0, "stiffness": 1.0, "foot": 0.5, "time-real": 2.0}})
-    with app.extensions["spinestudy"]["sessions"]() as session:
-        sid = app.extensions["spinestudy"]["study_id"]
+    with services(app).sessions() as session:
+        sid = services(app).study_id
         simulate.simulate_db(session, sid, load_manifest(survey_config.stimuli_dir), prefs, 2, seed=3, study=study)
         frame = questionnaire_frame(session, study.name, study.survey.questionnaires)
         done = [p.completed_at for p in store.participants(session) if p.participant_key.startswith("sim3x")]
@@ -160,6 +161,6 @@ def test_a_simulated_participant_over_http_watches_and_rates_every_robot(app: Fl
     assert sorted(outcome.questionnaires) == sorted(
         [*(f"after/godspeed/solo-walk-{name}" for name in ROBOTS), "after/closing"]
     )
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    with services(app).read_sessions() as session:
         frame = questionnaire_frame(session, study.name, blocks)
     assert len(frame[(frame.participant_id == "g-http") & (frame.block == "godspeed")]) == 8  # stored once each

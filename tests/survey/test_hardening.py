@@ -25,6 +25,7 @@ from spinestudy.study import load_study
 from survey_app import credentials, db, store, throttle
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.inputs import Answer
 from survey_app.models import AdminSession, Assignment, Participant, Stimulus, TrialResponse, utcnow
 from survey_app.simulate import SOURCE
@@ -42,7 +43,7 @@ PASSWORD = "hardening tests use this secret"
 
 
 def rows(app: Flask, model: type, **where: object) -> list:
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         return list(session.scalars(select(model).filter_by(**where)))
 
 
@@ -100,7 +101,7 @@ def own_app(stimuli: Path):
 
     yield make
     for app in made:
-        app.extensions["spinestudy"]["engine"].dispose()
+        services(app).engine.dispose()
 
 
 def client(app: Flask, remote_addr: str = "127.0.0.1", headers: dict[str, str] | None = None) -> Visitor:
@@ -159,7 +160,7 @@ def test_a_missing_clip_file_is_a_clear_410(tmp_path, own_app) -> None:
     video = SOURCE.search(me.request("GET", "/trial").text).group(1)
     (stimuli / "clips" / f"{trial['clip-id']}.webm").rename(stimuli / "clips" / "renamed.webm")
     refused(app, lambda: me.request("GET", video), 410, "missing on the server")
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
 
 
 def test_a_relative_stimuli_folder_serves_its_clips(tmp_path, stimuli, monkeypatch) -> None:
@@ -176,7 +177,7 @@ def test_a_relative_stimuli_folder_serves_its_clips(tmp_path, stimuli, monkeypat
         assert served.status_code == 200
         assert served.content == (stimuli / "clips" / f"{trial['clip-id']}.webm").read_bytes()
     finally:
-        app.extensions["spinestudy"]["engine"].dispose()
+        services(app).engine.dispose()
 
 
 def answered_l_r_l(assignment: Assignment, participant_id: int, key: str) -> TrialResponse:
@@ -198,7 +199,7 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
     me = visitor()
     trial = me.start("h-race")
     me.watch(trial["clip-id"])
-    sessions = app.extensions["spinestudy"]["sessions"]
+    sessions = services(app).sessions
     with sessions() as first:
         person = first.scalars(select(Participant).filter_by(participant_key="h-race")).one()
         assignment = store.assignment_for_clip(first, person, trial["clip-id"])
@@ -223,7 +224,7 @@ def test_a_concurrent_duplicate_answer_is_refused_not_a_500(app, visitor) -> Non
 
         thread = threading.Thread(target=second)
         thread.start()
-        until_a_lock_is_awaited(app.extensions["spinestudy"]["engine"])
+        until_a_lock_is_awaited(services(app).engine)
         first.commit()
     thread.join(10)
     (result,) = outcome
@@ -245,7 +246,7 @@ def test_an_earlier_attempt_committed_while_a_retry_is_checked_acknowledges_the_
     me = visitor()
     trial = me.start("h-orphan")
     me.watch(trial["clip-id"])
-    sessions = app.extensions["spinestudy"]["sessions"]
+    sessions = services(app).sessions
     checked = store.current_shown
 
     def orphan_commits_first(session, participant, clip_id):
@@ -355,21 +356,21 @@ def test_without_a_link_and_anonymous_off_the_page_asks_for_the_link(tmp_path, o
     page = client(strict).enter()
     assert page.status_code == 403 and "open the study from your recruiting platform" in page.text
     assert rows(strict, Participant) == []
-    demo = create_app(replace(strict.extensions["spinestudy"]["config"], survey_overrides=DEMO_SURVEY))
+    demo = create_app(replace(services(strict).config, survey_overrides=DEMO_SURVEY))
     for _ in range(2):  # the demo's visitors, all from one address, pass the per-address limit of 1
         me = client(demo)
         assert me.enter().url.path == "/screen"
         me.screen()
         assert me.post_form("/consent", {"consent": "accept"}).url.path == "/instructions"
     for made in (strict, demo):
-        made.extensions["spinestudy"]["engine"].dispose()
+        services(made).engine.dispose()
 
 
 def test_an_override_of_no_survey_setting_is_refused(tmp_path, own_app) -> None:
     from dataclasses import replace
 
     made, _ = own_app(tmp_path, {})
-    config = replace(made.extensions["spinestudy"]["config"], survey_overrides={"allow_anonymus": True})
+    config = replace(services(made).config, survey_overrides={"allow_anonymus": True})
     with pytest.raises(SpineStudyError, match=r"^no such \[survey\] setting to override: allow_anonymus$"):
         create_app(config)
 
@@ -383,7 +384,7 @@ def test_the_shipped_study_refuses_anonymous_visitors() -> None:
 
 @pytest.fixture(scope="module")
 def admin_app(app: Flask) -> Flask:
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.set_admin_password(session, PASSWORD)
     return app
 
@@ -412,11 +413,11 @@ def test_logout_revokes_a_copied_session_cookie(admin_app) -> None:
 
 def test_a_new_password_and_a_rotated_key_end_admin_sessions(admin_app) -> None:
     me = logged_in(admin_app, "10.20.0.2")
-    with admin_app.extensions["spinestudy"]["sessions"]() as session:
+    with services(admin_app).sessions() as session:
         credentials.set_admin_password(session, PASSWORD)
     assert me.request("GET", "/admin").url.path == "/admin/login"
     me = logged_in(admin_app, "10.20.0.3")
-    with admin_app.extensions["spinestudy"]["sessions"]() as session:
+    with services(admin_app).sessions() as session:
         key = store.get_setting(session, "secret_key")
         credentials.rotate_secret_key(session)
         assert store.get_setting(session, "secret_key") != key
@@ -427,7 +428,7 @@ def test_a_new_password_and_a_rotated_key_end_admin_sessions(admin_app) -> None:
 
 def test_admin_sessions_expire(admin_app) -> None:
     me = logged_in(admin_app, "10.20.0.4")
-    with admin_app.extensions["spinestudy"]["sessions"]() as session:
+    with services(admin_app).sessions() as session:
         session.execute(update(AdminSession).values(expires_at=utcnow() - timedelta(seconds=1)))
         session.commit()
     assert me.request("GET", "/admin").url.path == "/admin/login"
@@ -438,9 +439,9 @@ def test_a_rotated_key_drops_participant_cookies_and_the_link_recovers_them(tmp_
     me = client(app)
     me.start("h-rotate")
     where = participant_page_data(me.request("GET", "/trial").text)
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.rotate_secret_key(session)
-    restarted = create_app(app.extensions["spinestudy"]["config"])
+    restarted = create_app(services(app).config)
     browser = client(restarted)  # the same browser with its old cookie, on the restarted server
     browser.http.cookies = me.http.cookies
     lost = browser.request("GET", "/trial")
@@ -448,7 +449,7 @@ def test_a_rotated_key_drops_participant_cookies_and_the_link_recovers_them(tmp_
     again = browser.enter(PROLIFIC_PID="h-rotate", STUDY_ID="S")
     assert participant_page_data(again.text)["clip-id"] == where["clip-id"]
     for made in (app, restarted):
-        made.extensions["spinestudy"]["engine"].dispose()
+        services(made).engine.dispose()
 
 
 # --- the login throttle -----------------------------------------------------------------------
@@ -463,7 +464,7 @@ def test_reserved_attempts_lock_and_unlock_on_the_database_clock(admin_app) -> N
     policy = throttle.Backoff(free=3, base_s=10.0, cap_s=900.0, forget_after=timedelta(hours=1))
     scopes = {"login-address:test-clock": policy}
     start = utcnow()
-    with admin_app.extensions["spinestudy"]["sessions"]() as session:
+    with services(admin_app).sessions() as session:
         outcomes = []
         for offset_s in (0, 1, 2, 3, 13, 14, 34):
             locked, _attempt = throttle.reserve_login(session, scopes, "test", start + timedelta(seconds=offset_s))
@@ -483,7 +484,7 @@ def login_server(survey_config: SurveyConfig, admin_app: Flask):
 
     from tests.survey.conftest import Server
 
-    with admin_app.extensions["spinestudy"]["sessions"]() as session:  # a cheap hash: counting is tested, not scrypt
+    with services(admin_app).sessions() as session:  # a cheap hash: counting is tested, not scrypt
         store.put_setting(session, "admin_password_hash", generate_password_hash(PASSWORD, "pbkdf2:sha256:1000"))
         session.commit()
     running = Server(replace(survey_config, proxies=1), workers=2, threads=4)
@@ -567,7 +568,7 @@ def test_entry_is_limited_per_address_behind_a_proxy(tmp_path, own_app) -> None:
     other.enter(PROLIFIC_PID="h-rate-other", STUDY_ID="S")
     other.screen()
     assert other.post_form("/consent", {"consent": "accept"}).url.path == "/instructions"
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
 
 
 def test_without_proxies_a_forged_forwarded_for_does_not_dodge_the_limit(tmp_path, own_app) -> None:
@@ -580,7 +581,7 @@ def test_without_proxies_a_forged_forwarded_for_does_not_dodge_the_limit(tmp_pat
     second.enter(PROLIFIC_PID="h-forged2", STUDY_ID="S")
     second.screen()
     refused(app, lambda: second.post_form("/consent", {"consent": "accept"}), 429, "Too many people")
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
 
 
 # --- security headers and CSV export ----------------------------------------------------------
@@ -639,8 +640,8 @@ def test_csv_exports_cannot_run_formulas(admin_app, visitor, tmp_path, survey_co
 
 def test_a_changed_manifest_is_refused_with_what_to_do(tmp_path, own_app) -> None:
     app, stimuli = own_app(tmp_path)
-    config = app.extensions["spinestudy"]["config"]
-    app.extensions["spinestudy"]["engine"].dispose()
+    config = services(app).config
+    services(app).engine.dispose()
     manifest = json.loads((stimuli / "manifest.json").read_text())
     original = json.dumps(manifest)
     manifest["clips"][0]["panels"] = list(reversed(manifest["clips"][0]["panels"]))
@@ -667,7 +668,7 @@ def test_a_changed_manifest_is_refused_with_what_to_do(tmp_path, own_app) -> Non
     assert migrated.exit_code == 0 and "2 change(s) adopted" in migrated.output, migrated.output
     again = create_app(config)
     assert rows(again, Stimulus, clip_id=clip["clip_id"])[0].file == "clips/reencoded.webm"
-    again.extensions["spinestudy"]["engine"].dispose()
+    services(again).engine.dispose()
 
 
 # --- outages ----------------------------------------------------------------------------------
@@ -694,7 +695,7 @@ def test_sqlite_locked_by_another_process_is_a_503_that_retries(tmp_path, short_
         holder.execute("ROLLBACK")
         holder.close()
     assert me.post_json("/api/event", {"clip_id": trial["clip-id"], "kind": "play"}).status_code == 200
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
 
 
 def test_a_full_disk_is_a_friendly_503_page(tmp_path, short_waits, own_app) -> None:
@@ -735,13 +736,13 @@ def test_a_full_disk_is_a_friendly_503_page(tmp_path, short_waits, own_app) -> N
         assert page.status_code == 503 and "Please wait" in page.text and 'http-equiv="refresh"' in page.text
         filler.unlink()
         assert me.http.get("/trial").status_code == 200
-        app.extensions["spinestudy"]["engine"].dispose()
+        services(app).engine.dispose()
     finally:
         subprocess.run(["umount", "-l", str(mount)], check=False)
 
 
 def test_postgres_lock_waits_end_in_a_503(app, visitor, short_waits) -> None:
-    engine = app.extensions["spinestudy"]["engine"]
+    engine = services(app).engine
     if engine.dialect.name != "postgresql":
         pytest.skip("SQLite's locking is covered above")
     me = visitor()
@@ -774,7 +775,7 @@ def test_outage_errors_are_told_from_bugs() -> None:
 
 def test_each_request_holds_one_connection_at_a_time(tmp_path, own_app) -> None:
     app, _ = own_app(tmp_path)
-    engine = app.extensions["spinestudy"]["engine"]
+    engine = services(app).engine
     out = {"now": 0, "most": 0}
 
     def checkout(*_args: object) -> None:

@@ -22,6 +22,7 @@ from sqlalchemy import func, select
 
 from survey_app.app import create_app
 from survey_app.config import MTURK_SUBMIT_HOSTS, SurveyConfig
+from survey_app.context import services
 from survey_app.models import Participant
 from tests.survey.conftest import serving
 from tests.survey.test_browser import browser, finish
@@ -32,7 +33,7 @@ HIT = {"workerId": "WORKER1", "assignmentId": "ASSIGN1", "hitId": "HIT1"}
 
 
 def participants(app: Flask) -> int:
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    with services(app).read_sessions() as session:
         return session.scalar(select(func.count()).select_from(Participant)) or 0
 
 
@@ -130,7 +131,7 @@ def survey_with_stand_in(mturk: str, stimuli: Path, tmp_path: Path) -> Iterator[
     app = create_app(config)
     with serving(app) as url:
         yield url
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
 
 
 @pytest.mark.browser

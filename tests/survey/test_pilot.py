@@ -10,6 +10,7 @@ from click.testing import CliRunner
 from flask import Flask
 
 from spinestudy.cli import cli
+from survey_app.context import services
 from survey_app.export import responses_frame
 from survey_app.models import Participant
 from tests.survey.conftest import Visitor, logged_in_admin
@@ -36,10 +37,10 @@ def test_the_preview_link_runs_the_whole_study_as_a_pilot_left_out_by_default(
     while researcher.request("GET", "/trial").url.path == "/trial":
         assert researcher.answer().status_code == 200
     assert researcher.request("GET", "/complete").status_code == 200
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    with services(app).read_sessions() as session:
         (pilot,) = session.query(Participant).filter_by(platform="pilot").all()
         assert pilot.is_pilot and pilot.completed_at is not None and pilot.participant_key.startswith("pilot-")
-        rules = app.extensions["spinestudy"]["study"].exclusion
+        rules = services(app).study.exclusion
         assert pilot.participant_key not in set(responses_frame(session, "survey-test", rules)["participant_id"])
         included = responses_frame(session, "survey-test", rules, pilots=True)
     assert (included["platform"] == "pilot").sum() == 3  # the three counted trials

@@ -23,6 +23,7 @@ from spinestudy.cli import cli
 from spinestudy.study import load_study
 from survey_app import simulate, store
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.export import questionnaire_frame
 from survey_app.participant_review import CODEBOOK
 from tests.survey.conftest import Visitor, database_digest
@@ -48,8 +49,8 @@ def page_key(response) -> str:
 
 
 def rows(app: Flask, pid: str) -> pd.DataFrame:
-    study = app.extensions["spinestudy"]["study"]
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    study = services(app).study
+    with services(app).read_sessions() as session:
         frame = questionnaire_frame(session, study.name, study.survey.questionnaires)
     return frame[frame.participant_id == pid].reset_index(drop=True)
 
@@ -122,8 +123,8 @@ def test_withdrawal_deletes_the_questionnaire_answers(app: Flask, visitor) -> No
     page = me.consent_and_check_screen(PROLIFIC_PID="q-gone", STUDY_ID="S", SESSION_ID="X")
     me.post_form(ABOUT_YOU, {"idempotency_key": page_key(page), **GOOD})
     assert len(rows(app, "q-gone")) == 4
-    with app.extensions["spinestudy"]["sessions"]() as session:
-        store.withdraw(session, app.extensions["spinestudy"]["study_id"], "q-gone", "cli")
+    with services(app).sessions() as session:
+        store.withdraw(session, services(app).study_id, "q-gone", "cli")
         session.commit()
     assert rows(app, "q-gone").empty
 
@@ -132,8 +133,8 @@ def test_simulated_participants_answer_every_block_offline(app: Flask, survey_co
     study = load_study(survey_config.study_file)
     prefs = parse_preferences({"utilities": {"fixed": 0.0, "stiffness": 1.0, "foot": 0.5, "time-real": 2.0}})
     manifest = load_manifest(survey_config.stimuli_dir)
-    with app.extensions["spinestudy"]["sessions"]() as session:
-        sid = app.extensions["spinestudy"]["study_id"]
+    with services(app).sessions() as session:
+        sid = services(app).study_id
         simulate.simulate_db(session, sid, manifest, prefs, 3, seed=7, study=study)
         frame = questionnaire_frame(session, study.name, study.survey.questionnaires)
         people = [p for p in store.participants(session) if p.participant_key.startswith("sim7x")]

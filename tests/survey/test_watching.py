@@ -17,7 +17,7 @@ from sqlalchemy import select, update
 from survey_app import credentials
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
-from survey_app.context import DatabaseClock
+from survey_app.context import DatabaseClock, services
 from survey_app.models import Assignment, Event, Participant, utcnow
 from survey_app.participant_review import CODEBOOK
 from survey_app.simulate import SOURCE, checked_answer
@@ -63,7 +63,7 @@ def make_app(stimuli: Path, tmp_path: Path):
 
     yield make
     for app in made:
-        app.extensions["spinestudy"]["engine"].dispose()
+        services(app).engine.dispose()
 
 
 def client(app: Flask) -> Visitor:
@@ -74,11 +74,11 @@ def client(app: Flask) -> Visitor:
 
 def clock(app: Flask) -> DatabaseClock:
     """The app's reading of the database's clock: advanced instead of sleeping."""
-    return app.extensions["spinestudy"]["clock"]
+    return services(app).clock
 
 
 def rows(app: Flask, model: type, **where: object) -> list:
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         return list(session.scalars(select(model).filter_by(**where)))
 
 
@@ -134,7 +134,7 @@ def test_ended_counts_only_after_the_clip_could_have_played_at_normal_speed(make
     page = start(me, "fast1")
     html = me.request("GET", "/trial").text
     me.request("GET", SOURCE.search(html).group(1))  # the whole clip
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         clock(app).stop(session)  # from here on the clock moves only when the test says
     assert event(me, page["clip-id"], "play").status_code == 200
     clock(app).advance(0.2)  # a 16x playback rate: the 2 s clip "ends" after 0.13 s
@@ -160,7 +160,7 @@ def test_an_ended_a_fraction_of_a_millisecond_early_is_told_to_wait_not_given_up
     page = start(me, "early1")
     me.request("GET", SOURCE.search(me.request("GET", "/trial").text).group(1))
     assert event(me, page["clip-id"], "play").status_code == 200
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         person = session.scalars(select(Participant).filter_by(participant_key="early1")).one()
         played = (
             session.scalars(
@@ -331,7 +331,7 @@ def test_attention_checks_take_their_places_and_are_scored(make_app) -> None:
     page = twice.request("GET", "/")
     assert page.url.path == "/failed-attention" and "SPINE-ATTENTION" in page.text
 
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.set_admin_password(session, PASSWORD)
     admin = client(app)
     admin.request("GET", "/admin/login")
@@ -355,7 +355,7 @@ def test_attention_checks_take_their_places_and_are_scored(make_app) -> None:
 
 def test_review_lists_everyone_and_every_table_downloads_with_its_codebook(make_app) -> None:
     app = make_app({"bonus_amount": 0.5})
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.set_admin_password(session, PASSWORD)
     done = client(app)
     start(done, "rev-done")
@@ -412,7 +412,7 @@ def test_abandoned_participants_leave_the_balance(make_app) -> None:
     second = client(app)
     second.consent_and_check_screen(PROLIFIC_PID="fresh1", STUDY_ID="S")
     assert rows(app, Participant, participant_key="fresh1")[0].variant != gone.variant  # gone1 still counts
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         session.execute(
             update(Participant).where(Participant.id == gone.id).values(assigned_at=utcnow() - timedelta(minutes=31))
         )
@@ -468,12 +468,12 @@ def test_trap_triads_from_the_manifest_are_checked_by_their_broken_robot(stimuli
         assert checks == 2
         person = rows(app, Participant, participant_key="trapped")[0]
         assert person.completed_at is not None  # one trap passed, one failed: below fail_limit
-        with app.extensions["spinestudy"]["sessions"]() as session:
+        with services(app).sessions() as session:
             from survey_app.store import attention_results
 
             assert attention_results(session)[person.id] == (2, 1)
     finally:
-        app.extensions["spinestudy"]["engine"].dispose()
+        services(app).engine.dispose()
 
 
 # --- every limit has a way on -----------------------------------------------------------------
@@ -505,7 +505,7 @@ def test_a_stall_earns_the_technical_problem_code_only_after_max_stall_s_on_the_
     page = start(me, "stalled1")
     url = SOURCE.search(me.request("GET", "/trial").text).group(1)
     me.request("GET", url, headers={"Range": "bytes=0-999"})  # the clip began to arrive, then stopped
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         clock(app).stop(session)  # from here on the clock moves only when the test says
     assert event(me, page["clip-id"], "play").status_code == 200
     assert event(me, page["clip-id"], "waiting").status_code == 200
@@ -521,7 +521,7 @@ def test_a_stall_earns_the_technical_problem_code_only_after_max_stall_s_on_the_
 
 def test_a_retry_counts_failures_afresh_and_a_problem_without_bytes_is_shown_to_the_admin(make_app) -> None:
     app = make_app({"max_playback_failures": 2})
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.set_admin_password(session, PASSWORD)
     me = client(app)
     page = start(me, "retried1")

@@ -12,6 +12,7 @@ from sqlalchemy import select
 
 from spinestudy.cli import cli
 from survey_app import store
+from survey_app.context import services
 from survey_app.export import responses_frame
 from survey_app.models import Assignment, Event, Participant, TrialResponse, Withdrawal
 from tests.survey.conftest import Visitor, logged_in_admin
@@ -26,7 +27,7 @@ def answered(visitor, pid: str, reason: str) -> None:
 
 def left_of(app: Flask, pid: str) -> dict[str, int]:
     """What the database still holds of one participant, table by table."""
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    with services(app).read_sessions() as session:
         ids = list(session.scalars(select(Participant.id).where(Participant.participant_key == pid)))
         assignments = list(session.scalars(select(Assignment.id).where(Assignment.participant_id.in_(ids))))
         return {
@@ -40,7 +41,7 @@ def left_of(app: Flask, pid: str) -> dict[str, int]:
 
 
 def audit(app: Flask) -> list[tuple[str, int]]:
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    with services(app).read_sessions() as session:
         return [(row.via, row.answers_deleted) for row in session.scalars(select(Withdrawal).order_by(Withdrawal.id))]
 
 
@@ -59,8 +60,8 @@ def test_the_command_deletes_answers_reasons_and_events_and_keeps_an_anonymous_a
     assert left_of(app, "withdraws-cli") == {"participant": 0, "assignment": 0, "trial_response": 0, "event": 0}
     assert left_of(app, "stays")["trial_response"] == 3
     assert audit(app) == [("cli", 3)]  # when and how, nothing about who
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
-        frame = responses_frame(session, "survey-test", app.extensions["spinestudy"]["study"].exclusion)
+    with services(app).read_sessions() as session:
+        frame = responses_frame(session, "survey-test", services(app).study.exclusion)
     assert "withdraws-cli" not in set(frame["participant_id"]) and "stays" in set(frame["participant_id"])
     assert "my very own reason" not in set(frame["reason"]) and frame.attrs["withdrawn"] == 1
 
@@ -94,8 +95,8 @@ def test_the_admin_withdraws_a_participant_after_typing_the_id_twice(app: Flask,
     assert 'data-participant="withdraws-admin"' not in page.text
     assert left_of(app, "withdraws-admin") == {"participant": 0, "assignment": 0, "trial_response": 0, "event": 0}
     assert audit(app)[-1] == ("admin", 3)
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
-        count = store.withdrawals(session, app.extensions["spinestudy"]["study_id"])
+    with services(app).read_sessions() as session:
+        count = store.withdrawals(session, services(app).study_id)
     assert f'<td id="withdrawn">{count}</td>' in admin.request("GET", "/admin").text
 
 
@@ -117,8 +118,8 @@ def test_an_export_tells_the_analysis_how_many_withdrew(
     answered(visitor, pid, "gone")
     study = ["--db", db_url, "--study", str(stimuli / "study.toml")]
     assert CliRunner().invoke(cli, ["survey", "withdraw", pid, *study]).exit_code == 0
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
-        withdrawn = store.withdrawals(session, app.extensions["spinestudy"]["study_id"])
+    with services(app).read_sessions() as session:
+        withdrawn = store.withdrawals(session, services(app).study_id)
     out = tmp_path / f"responses{suffix}"
     done = CliRunner().invoke(cli, ["survey", "export", *study, "--out", str(out)])
     assert done.exit_code == 0 and f"({withdrawn} withdrawn, not included)" in done.output
