@@ -18,12 +18,10 @@ from contracts.manifest import Clip, Manifest
 from contracts.preferences import (
     PAGE_LOAD_S,
     Preferences,
-    Responder,
+    StudyChoices,
     choose_many,
-    draw_responder,
-    panel_index,
+    draw_choices,
     rating_lean,
-    written_reasons,
 )
 from contracts.questionnaire import QUESTIONNAIRE_COLUMNS, form_fields, number_of, parse_answers
 from contracts.responses import RESPONSE_COLUMNS
@@ -41,19 +39,22 @@ def simulate_responses(
     """A whole study's export (docs/responses.md) for a manifest, plus the truth behind it.
 
     Participants get variants round-robin (the survey's least-used rule) and a
-    random trial order. Returns (responses, participants), the latter with
-    each participant's `careless` flag and `lining_panel`, for tests to compare against.
+    random trial order; their answers are contracts.preferences.draw_choices', so the
+    survey's simulated participants of the same seed (survey_app.simulate) answer alike.
+    Returns (responses, participants), the latter with each participant's `careless`
+    flag and `lining_panel`, for tests to compare against.
     """
     if n_participants < 1:
         raise SpineStudyError(f"the number of participants must be at least 1, not {n_participants}")
     prefs.check_covers(sorted({c.gait for c in manifest.clips}), sorted({s for c in manifest.clips for s in c.panels}))
-    responders = [draw_responder(prefs, rng) for _ in range(n_participants)]
+    choices = draw_choices(manifest.clips, prefs, n_participants, rng)
+    responders = choices.responders
     pids = np.array([f"sim-{i:06d}" for i in range(n_participants)], dtype=object)
     groups = []
     for v in range(manifest.variants):
         members = np.arange(v, n_participants, manifest.variants)
         if members.size:
-            groups.append(_variant_trials(manifest.clips_for_variant(v), v, members, responders, prefs, rng))
+            groups.append(_variant_trials(manifest.clips_for_variant(v), v, members, choices, prefs, rng))
     trials = pd.concat(groups, ignore_index=True)
     trials.insert(0, "participant_id", pids[trials.pop("participant")])
     trials = trials[list(RESPONSE_COLUMNS)].sort_values(["participant_id", "trial_index"], ignore_index=True)
@@ -212,16 +213,17 @@ def _variant_trials(
     clips: list[Clip],
     variant: int,
     members: np.ndarray,
-    responders: list[Responder],
+    choices: StudyChoices,
     prefs: Preferences,
     rng: np.random.Generator,
 ) -> pd.DataFrame:
-    """All trials of the participants `members`, who all see the clips of one variant."""
+    """All trials of the participants `members`, who all see the clips of one variant, in a random order."""
     n_p, n_c = members.size, len(clips)
-    careless_people = np.array([responders[p].careless for p in members])
-    clip_pos, most, least, interact = _answers(
-        clips, careless_people, np.array([panel_index(responders[p]) for p in members]), prefs, rng
-    )
+    careless_people = np.array([choices.responders[p].careless for p in members])
+    clip_pos = np.argsort(rng.random((n_p, n_c)), axis=1).ravel()  # trial_index -> clip position
+    column = np.array([choices.clip_ids.index(c.clip_id) for c in clips])[clip_pos]
+    person = np.repeat(members, n_c)
+    most, least, interact = (a[person, column] for a in (choices.most, choices.least, choices.interact))
     panels = np.array([list(c.panels) for c in clips], dtype=object)[clip_pos]  # (n, 3)
     careless = np.repeat(careless_people, n_c)
 
@@ -249,7 +251,7 @@ def _variant_trials(
             "most_natural_strategy": panels[rows, most],
             "least_natural_strategy": panels[rows, least],
             "interact_strategy": panels[rows, interact],
-            "reason": written_reasons(panels[rows, most], careless, prefs, rng),
+            "reason": choices.reasons[person, column],
             "watched_to_end": True,
             "replays": replays,
             "answer_latency_s": latency.round(3),

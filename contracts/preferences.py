@@ -32,6 +32,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field, field_validator
 
+from contracts.manifest import Clip
 from spinestudy.config import ConfigModel, Float, Str, parse_config
 from spinestudy.constants import PANELS
 from spinestudy.errors import SpineStudyError
@@ -143,25 +144,55 @@ class Answer:
     reason: str
 
 
+@dataclass(frozen=True)
+class StudyChoices:
+    """A simulated study's participants: each one's disposition and answer to every clip, drawn together.
+
+    One draw per (participant, clip), whatever path shows the clip (the survey over HTTP, the database,
+    the offline export) and in whatever order, so one seed gives the same answers on every path.
+    """
+
+    responders: tuple[Responder, ...]
+    clip_ids: tuple[str, ...]  # the columns of the arrays below
+    panels: tuple[tuple[str, ...], ...]  # each clip's strategies, left to right
+    most: np.ndarray  # (participants, clips) panel indices into PANELS
+    least: np.ndarray
+    interact: np.ndarray
+    reasons: np.ndarray  # (participants, clips) free text, mostly empty
+
+    def answer(self, participant: int, clip_id: str) -> Answer:
+        column = self.clip_ids.index(clip_id)
+        picked = (self.most, self.least, self.interact)
+        most, least, interact = (PANELS[int(a[participant, column])] for a in picked)
+        return Answer(most, least, interact, str(self.reasons[participant, column]))
+
+
+def draw_choices(clips: Sequence[Clip], prefs: Preferences, n: int, rng: np.random.Generator) -> StudyChoices:
+    """`n` participants (`draw_responder`) and their answers to every one of `clips` (`choose_many`)."""
+    responders = tuple(draw_responder(prefs, rng) for _ in range(n))
+    utilities = np.array([[prefs.utility(c.gait, s) for s in c.panels] for c in clips]).reshape(len(clips), 3)
+    careless = np.repeat([r.careless for r in responders], len(clips)).astype(bool)
+    lining = np.repeat([panel_index(r) for r in responders], len(clips)).astype(int)
+    most, least, interact = choose_many(np.tile(utilities, (n, 1)), prefs, careless, rng, lining=lining)
+    shown = np.array([list(c.panels) for c in clips], dtype=object).reshape(len(clips), 3)
+    chosen = np.tile(shown, (n, 1))[np.arange(most.size), most]
+    reasons = np.array(written_reasons(chosen, careless, prefs, rng), dtype=object)
+    return StudyChoices(
+        responders=responders,
+        clip_ids=tuple(c.clip_id for c in clips),
+        panels=tuple(c.panels for c in clips),
+        most=most.reshape(n, len(clips)),
+        least=least.reshape(n, len(clips)),
+        interact=interact.reshape(n, len(clips)),
+        reasons=reasons.reshape(n, len(clips)),
+    )
+
+
 def draw_responder(prefs: Preferences, rng: np.random.Generator) -> Responder:
     if rng.random() >= prefs.careless_share:
         return Responder(careless=False)
     liner = rng.random() < prefs.careless_lining_share
     return Responder(careless=True, lining_panel=str(rng.choice(PANELS)) if liner else None)
-
-
-def choose(
-    panels: Sequence[str], gait: str, prefs: Preferences, responder: Responder, rng: np.random.Generator
-) -> Answer:
-    """One trial's answers: the panels' strategies, left to right, shown in `gait`."""
-    if len(panels) != 3:
-        raise SpineStudyError(f"a triad has 3 panels, not {len(panels)}: {list(panels)}")
-    utilities = np.array([[prefs.utility(gait, s) for s in panels]])
-    most, least, interact = choose_many(
-        utilities, prefs, np.array([responder.careless]), rng, lining=np.array([panel_index(responder)])
-    )
-    reason = written_reasons(np.array([panels[most[0]]]), np.array([responder.careless]), prefs, rng)[0]
-    return Answer(PANELS[most[0]], PANELS[least[0]], PANELS[interact[0]], reason)
 
 
 def choose_many(

@@ -9,11 +9,13 @@ from __future__ import annotations
 import hashlib
 import hmac
 import secrets
+from dataclasses import dataclass
 from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
-from flask import Blueprint, current_app, g, redirect, render_template, request, session, url_for
+from flask import Blueprint, current_app, g, jsonify, redirect, render_template, request, session, url_for
+from flask_wtf.csrf import generate_csrf
 from sqlalchemy.exc import IntegrityError
 from werkzeug.wrappers import Response
 
@@ -444,19 +446,9 @@ def trial() -> Any:
     if (elsewhere := _elsewhere(participant)) is not None:
         return elsewhere
     assert participant is not None
-    assignment = store.current_assignment(db(), participant.id)
-    assert assignment is not None
-    if assignment.started_at is None and request.method == "GET":  # HEAD shows nothing, so starts nothing
-        begin_write()
-        store.stamp_started(db(), assignment.id, now())
-        db().commit()
-    upcoming = store.open_assignments(db(), participant.id)
-    total = store.trial_count(db(), participant.id)
+    shown = _shown_trial(participant)
+    assignment = shown.assignment
     settings = study().survey
-    check = assignment.expected_answer
-    trap = assignment.stimulus.attention_panel is not None
-    left_s = sum(a.stimulus.duration_s + texts.ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
-    left_s += texts.pages_s(study(), "after", sum(a.trial_index >= store.SOLO_INDEX for a in upcoming))
     need_w, need_h = required_screen()
     width, height = clip_size(assignment.stimulus.clip_id)
     return render_template(
@@ -464,13 +456,13 @@ def trial() -> Any:
         assignment=assignment,
         clip=assignment.stimulus,
         sources=media_sources(assignment),
-        next_sources=media_sources(upcoming[1]) if len(upcoming) > 1 else [],
-        total=total,
+        next_sources=media_sources(shown.upcoming[1]) if len(shown.upcoming) > 1 else [],
+        total=shown.total,
         done=max(assignment.trial_index, 0),
-        minutes_left=max(1, round(left_s / 60)),
-        key=secrets.token_urlsafe(24),
-        policy="allow" if check else settings.most_least_policy,
-        instruction=attention.instruction(check, trap) if check else "",
+        minutes_left=shown.minutes_left,
+        key=shown.key,
+        policy=shown.policy,
+        instruction=shown.instruction,
         reason_max=settings.reason_max_chars,
         max_failures=settings.max_playback_failures,
         max_stall_s=settings.max_stall_s,
@@ -478,6 +470,87 @@ def trial() -> Any:
         need_h=need_h,
         width=width,
         height=height,
+    )
+
+
+@bp.get("/trial.json")
+@accepts()
+def trial_json() -> Any:
+    """The current trial as data, for a client without a browser (survey_app.simulate): the clip, its position
+    labels, its files and the answer form's fields and tokens. Anywhere else than a trial, the redirect the
+    trial page gives."""
+    participant = current_participant()
+    target = next_step(participant)
+    if target != url_for(".trial"):
+        return redirect(target)
+    assert participant is not None
+    shown = _shown_trial(participant)
+    assignment = shown.assignment
+    check = assignment.expected_answer
+    asked = dict(zip(ANSWER_FIELDS, check, strict=True)) if check and len(check) == 3 else None
+    return jsonify(
+        {
+            "clip_id": assignment.stimulus.clip_id,
+            "trial_index": assignment.trial_index,
+            "total": shown.total,
+            "minutes_left": shown.minutes_left,
+            "duration_s": assignment.stimulus.duration_s,
+            "panels": [{"panel": panel, "label": label} for panel, label in attention.PANEL_NAMES.items()],
+            "sources": [{"url": url, "type": mime} for url, mime in media_sources(assignment)],
+            "check": None if not check else "trap" if assignment.stimulus.attention_panel else "instructed",
+            "instruction": shown.instruction,
+            "instructed": asked,  # an instructed check's answers, which its instruction names; never a trap's
+            "form": {
+                "answer_url": url_for("api.answer"),
+                "event_url": url_for("api.event"),
+                "retry_url": url_for("api.retry"),
+                "fields": [*ANSWER_FIELDS, "reason", "idempotency_key", "confirm_same"],
+                "idempotency_key": shown.key,
+                "csrf_token": generate_csrf(),
+                "policy": shown.policy,
+                "reason_max_chars": study().survey.reason_max_chars,
+            },
+        }
+    )
+
+
+ANSWER_FIELDS = ("most_natural", "least_natural", "interact")  # the answer's three questions, in order
+
+
+@dataclass(frozen=True)
+class ShownTrial:
+    """What a trial shows, whether as its page or as data."""
+
+    assignment: Assignment
+    upcoming: list[Assignment]
+    total: int
+    minutes_left: int
+    key: str  # the answer's idempotency key, new per page load
+    policy: str  # most == least: allowed, asked to confirm, or refused
+    instruction: str  # an attention check's instruction; empty on a normal trial
+
+
+def _shown_trial(participant: Participant) -> ShownTrial:
+    """The participant's current trial, stamped as started on its first GET (HEAD shows nothing, so starts nothing)."""
+    assignment = store.current_assignment(db(), participant.id)
+    assert assignment is not None
+    if assignment.started_at is None and request.method == "GET":
+        begin_write()
+        store.stamp_started(db(), assignment.id, now())
+        db().commit()
+    upcoming = store.open_assignments(db(), participant.id)
+    check = assignment.expected_answer
+    trap = assignment.stimulus.attention_panel is not None
+    left_s = sum(a.stimulus.duration_s + texts.ANSWER_OVERHEAD_S for a in upcoming if a.trial_index >= 0)
+    left_s += texts.pages_s(study(), "after", sum(a.trial_index >= store.SOLO_INDEX for a in upcoming))
+    return ShownTrial(
+        assignment=assignment,
+        upcoming=upcoming,
+        total=store.trial_count(db(), participant.id),
+        minutes_left=max(1, round(left_s / 60)),
+        key=secrets.token_urlsafe(24),
+        policy="allow" if check else study().survey.most_least_policy,
+        instruction=attention.instruction(check, trap) if check else "",
     )
 
 

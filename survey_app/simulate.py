@@ -3,8 +3,10 @@
 Over HTTP each participant is one cookie jar going through the same pages a
 browser does (consent, screen check, practice, trials), with CSRF tokens and
 playback events, and retries every request until the server answers, as the
-trial page's JavaScript does. Choices come from contracts.preferences, the
-known-preference model the analysis must recover.
+trial page's JavaScript does, reading each trial from the survey's `/trial.json`.
+Choices come from contracts.preferences (`draw_choices`), the known-preference
+model the analysis must recover, drawn for the whole study from its seed: the
+offline export (analysis.participants) draws the same answers from the same seed.
 """
 
 from __future__ import annotations
@@ -16,14 +18,16 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
+from typing import Literal
 
 import httpx
 import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError
 from sqlalchemy.orm import Session
 from tqdm import tqdm
 
 from contracts.manifest import Manifest
-from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, choose, draw_responder, rating_lean
+from contracts.preferences import PAGE_LOAD_S, Preferences, Responder, StudyChoices, draw_choices, rating_lean
 from contracts.questionnaire import form_fields, parse_answers
 from spinestudy.errors import SpineStudyError
 from spinestudy.questionnaires import Block, asked_after, steps, strategy_blocks
@@ -35,13 +39,8 @@ from survey_app.models import utcnow
 from survey_app.store import Identity
 
 CSRF = re.compile(r'<meta name="csrf-token" content="([^"]+)"')
-TRIAL = re.compile(r'<section id="trial" data-clip-id="([^"]+)" data-key="([^"]+)"')
 SOURCE = re.compile(r'<source src="([^"]+)"')
-CHECK = re.compile(r'data-check="(trap|instructed)"')
-INSTRUCTED = re.compile(
-    r"answer (Left|Middle|Right) for the most natural, (Left|Middle|Right) for the least natural "
-    r"and (Left|Middle|Right) for"
-)
+TRIAL_PAGE, TRIAL_JSON = "/trial", "/trial.json"  # the trial page, and the same trial as data
 QUESTIONNAIRE = re.compile(r"/questionnaire/(before|after)/([a-z][a-z0-9_]*)")
 QUESTIONNAIRE_KEY = re.compile(r'name="idempotency_key" value="([^"]+)"')
 RATED = re.compile(r'<section id="rated" data-clip-id="([^"]+)"')
@@ -53,6 +52,37 @@ PaceFn = Callable[[str], "Pace"]
 RateFn = Callable[[str, str], dict[str, float]]  # (block, single-robot clip id) -> each item's lean in points
 RETRIES = 2  # times a participant presses Try again on a clip the server says it did not deliver
 OFFLINE_EVENT_LIMIT = 2**31 - 1  # simulate_db writes its own events; the per-trial cap guards the web API
+
+
+class TrialForm(BaseModel):
+    answer_url: str
+    idempotency_key: str
+    csrf_token: str
+
+
+class TrialSource(BaseModel):
+    url: str
+    type: str
+
+
+class TrialView(BaseModel):
+    """The survey's `/trial.json` (survey_app.participant.trial_json), as much of it as a participant needs."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+    clip_id: str
+    sources: tuple[TrialSource, ...]
+    check: Literal["trap", "instructed"] | None
+    instructed: dict[str, str] | None  # an instructed check's answers: most_natural, least_natural, interact
+    form: TrialForm
+
+
+def trial_view(response: httpx.Response) -> TrialView:
+    """The trial the survey says is current; a reply of another shape is a clear error, not a KeyError."""
+    try:
+        return TrialView.model_validate(response.json())
+    except (ValueError, ValidationError) as err:
+        raise SpineStudyError(f"the survey's {TRIAL_JSON} is not a trial: {str(err).splitlines()[0]}") from None
 
 
 @dataclass(frozen=True)
@@ -157,14 +187,20 @@ def take_part(
     page = answer_questionnaires(me, outcome, page, questionnaires or {}, rng, duplicate_share)
     if page.url.path == "/instructions":
         page = me.request("GET", "/start-practice")
-    while page.url.path == "/trial":
-        clip_id, key = TRIAL.search(page.text).groups()  # type: ignore[union-attr]
+    if page.url.path == TRIAL_PAGE:
+        page = me.request("GET", TRIAL_JSON)
+    while page.url.path == TRIAL_JSON:
+        shown = trial_view(page)
+        me.csrf = shown.form.csrf_token
+        clip_id = shown.clip_id
         watching = pace(clip_id) if pace else Pace(0, 0.0, 0.0)
-        watch_clip(me, outcome, page, clip_id, watching, PAGE_LOAD_S if pace else 0.0)
-        most, least, interact, reason = checked_answer(page.text, (trap_panels or {}).get(clip_id)) or choice(clip_id)
+        source = shown.sources[0].url if shown.sources else None
+        watch_clip(me, outcome, source, clip_id, watching, PAGE_LOAD_S if pace else 0.0)
+        checked = attention_answer(shown.check, shown.instructed, (trap_panels or {}).get(clip_id))
+        most, least, interact, reason = checked or choice(clip_id)
         body = {
             "clip_id": clip_id,
-            "idempotency_key": key,
+            "idempotency_key": shown.form.idempotency_key,
             "most_natural": most,
             "least_natural": least,
             "interact": interact,
@@ -172,7 +208,7 @@ def take_part(
             "confirm_same": True,
         }
         started = time.perf_counter()
-        response = me.post_json("/api/answer", body)
+        response = me.post_json(shown.form.answer_url, body)
         outcome.latencies_s.append(time.perf_counter() - started)
         next_page = "/"
         if response.status_code == 200:
@@ -181,13 +217,13 @@ def take_part(
         else:
             outcome.unexpected(f"answer {clip_id}", response)
         if rng.random() < duplicate_share:
-            retry = me.post_json("/api/answer", body)
+            retry = me.post_json(shown.form.answer_url, body)
             if retry.status_code != 200:
                 outcome.unexpected(f"retried answer {clip_id}", retry)
-            stale = me.post_json("/api/answer", {**body, "idempotency_key": secrets.token_urlsafe(24)})
+            stale = me.post_json(shown.form.answer_url, {**body, "idempotency_key": secrets.token_urlsafe(24)})
             if stale.status_code != 409:
                 outcome.unexpected(f"stale answer {clip_id}", stale)
-        page = me.request("GET", next_page)
+        page = me.request("GET", TRIAL_JSON if next_page == TRIAL_PAGE else next_page)
     page = answer_questionnaires(me, outcome, page, questionnaires or {}, rng, duplicate_share, pace, rate)
     outcome.completed = page.url.path == "/complete"
     return outcome
@@ -220,7 +256,9 @@ def answer_questionnaires(
         lean: dict[str, float] = {}
         if rated is not None:  # a per-strategy page: watch its robot first, as the page requires
             clip_id = rated
-            watch_clip(me, outcome, page, clip_id, pace(clip_id) if pace else Pace(0, 0.0, 0.0), 0.0)
+            source = SOURCE.search(page.text)
+            watching = pace(clip_id) if pace else Pace(0, 0.0, 0.0)
+            watch_clip(me, outcome, source.group(1) if source else None, clip_id, watching, 0.0)
             extra, lean = {"clip_id": clip_id}, (rate(name, clip_id) if rate else {})
         fields = form_fields(blocks[name], rng, lean)
         key = QUESTIONNAIRE_KEY.search(page.text).group(1)  # type: ignore[union-attr]
@@ -245,12 +283,11 @@ def rated_clip(page: httpx.Response) -> str | None:
 
 
 def watch_clip(
-    me: Participant, outcome: Outcome, page: httpx.Response, clip_id: str, watching: Pace, page_load_s: float
+    me: Participant, outcome: Outcome, source: str | None, clip_id: str, watching: Pace, page_load_s: float
 ) -> None:
-    """Download the page's clip as the player does, play it (and its replays) and report `ended` until the
+    """Download the clip at `source` as the player does, play it (and its replays) and report `ended` until the
     server believes it, pressing Try again when it says the clip never arrived; then take the answer's time."""
-    source = SOURCE.search(page.text)
-    download(me, outcome, clip_id, source.group(1) if source else None)  # the video element's preload
+    download(me, outcome, clip_id, source)  # the video element's preload
     time.sleep(page_load_s)
     for _ in range(1 + watching.replays):
         for attempt in range(1 + RETRIES):
@@ -266,7 +303,7 @@ def watch_clip(
                 break
             # the server never finished sending the clip (e.g. killed mid-response): Try again, as the page does
             me.post_json("/api/retry", {"clip_id": clip_id})
-            download(me, outcome, clip_id, source.group(1) if source else None)
+            download(me, outcome, clip_id, source)
         if ended.status_code != 200:
             outcome.unexpected(f"ended {clip_id}", ended)
     time.sleep(watching.latency_s)
@@ -282,32 +319,27 @@ def download(me: Participant, outcome: Outcome, clip_id: str, url: str | None) -
         outcome.unexpected(f"video {clip_id}", video)
 
 
-def checked_answer(page: str, trap_panel: str | None) -> tuple[str, str, str, str] | None:
-    """The answer an attentive participant gives to an attention check on this page; None for a normal trial."""
-    check = CHECK.search(page)
-    if check is None:
-        return None
-    if check.group(1) == "trap":
+def attention_answer(
+    check: str | None, instructed: dict[str, str] | None, trap_panel: str | None
+) -> tuple[str, str, str, str] | None:
+    """The answer an attentive participant gives to an attention check: a trap's broken robot (`trap_panel`, as
+    they see it) as the least natural, an instructed check's named answers; None for a normal trial."""
+    if check == "trap":
         least = trap_panel or "R"
         other = next(panel for panel in "LMR" if panel != least)
         return other, least, other, ""
-    named = INSTRUCTED.search(page)
-    if named is None:
-        return None
-    most, least, interact = (name[0] for name in named.groups())
-    return most, least, interact, ""
+    if check == "instructed" and instructed is not None:
+        return instructed["most_natural"], instructed["least_natural"], instructed["interact"], ""
+    return None
 
 
-def preference_chooser(
-    manifest: Manifest, prefs: Preferences, responder: Responder, rng: np.random.Generator
-) -> ChoiceFn:
-    clips = {clip.clip_id: clip for clip in (manifest.practice, *manifest.clips)}
+def preference_chooser(manifest: Manifest, choices: StudyChoices, participant: int) -> ChoiceFn:
+    """Participant number `participant`'s answers, as drawn for the whole study; the practice clip's are fixed."""
 
     def chooser(clip_id: str) -> tuple[str, str, str, str]:
-        clip = clips[clip_id]
         if clip_id == manifest.practice.clip_id:
             return "L", "R", "L", ""
-        answer = choose(clip.panels, clip.gait, prefs, responder, rng)
+        answer = choices.answer(participant, clip_id)
         return answer.most, answer.least, answer.interact, answer.reason
 
     return chooser
@@ -354,14 +386,14 @@ def simulate_http(
     clock sees plausible times; without, they are instant (speeders).
     """
     prefs.check_covers(sorted({c.gait for c in manifest.clips}), sorted({s for c in manifest.clips for s in c.panels}))
+    choices = draw_choices(manifest.clips, prefs, n, np.random.default_rng(seed))
     rngs = [np.random.default_rng([seed, i]) for i in range(n)]
 
     def one(i: int) -> Outcome:
         rng = rngs[i]
         with httpx.Client(base_url=url, headers={"User-Agent": USER_AGENT}, timeout=30.0) as http:
-            responder = draw_responder(prefs, rng)
-            chooser = preference_chooser(manifest, prefs, responder, rng)
-            pace = preference_pace(manifest, prefs, responder, rng) if realtime else None
+            chooser = preference_chooser(manifest, choices, i)
+            pace = preference_pace(manifest, prefs, choices.responders[i], rng) if realtime else None
             traps = {clip.clip_id: clip.broken_panel or "" for clip in manifest.attention}
             return take_part(
                 http,
@@ -394,11 +426,11 @@ def simulate_db(
     files = {clip.clip_id: clip.path for clip in (manifest.practice, *manifest.clips, *manifest.attention)}
     watch = store.WatchRules(OFFLINE_EVENT_LIMIT, settings.min_watch_fraction)
     rules = store.AnswerRules("allow", settings.attention.fail_limit, asked_after(settings.questionnaires))
+    choices = draw_choices(manifest.clips, prefs, n, np.random.default_rng(seed))
     for i in tqdm(range(n), desc="participants", unit="p"):
         rng = np.random.default_rng([seed, i])
-        responder = draw_responder(prefs, rng)
-        chooser = preference_chooser(manifest, prefs, responder, rng)
-        pace = preference_pace(manifest, prefs, responder, rng)
+        chooser = preference_chooser(manifest, choices, i)
+        pace = preference_pace(manifest, prefs, choices.responders[i], rng)
         clock = first_start + timedelta(minutes=i)
         identity = Identity("prolific", f"sim{seed}x{i:06d}", "sim", "db")
         if store.find_participant(session, study_id, identity) is not None:

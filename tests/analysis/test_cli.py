@@ -302,11 +302,11 @@ def _bad(tmp_path: Path, frame: pd.DataFrame) -> Path:
         ),
         (
             lambda f: f.assign(gait=f["gait"].where(f.index != 1, "gallop")),
-            "bad.csv: column gait, row 2: 'gallop' for clip turn-foot-stiffness-v0, but the manifest says 'turn'",
+            "bad.csv: column gait, row 2: 'gallop' for clip walk-foot-time-opt-v0, but the manifest says 'walk'",
         ),
         (
             lambda f: f.assign(triad=f["triad"].where(f.index != 1, "walk:foot+foot")),
-            "column triad, row 2: 'walk:foot+foot' for clip turn-foot-stiffness-v0, but the manifest says",
+            "column triad, row 2: 'walk:foot+foot' for clip walk-foot-time-opt-v0, but the manifest says",
         ),
         (
             lambda f: f.assign(variant=f["variant"].where(f.index != 4, f["variant"] + 1)),

@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 from analysis.participants import simulate_responses
-from contracts.manifest import Manifest
-from contracts.preferences import Preferences, Responder, choose, choose_many, load_preferences, parse_preferences
+from contracts.manifest import Clip, Manifest
+from contracts.preferences import Preferences, choose_many, draw_choices, load_preferences, parse_preferences
 from contracts.responses import RESPONSE_COLUMNS
 from spinestudy.errors import SpineStudyError
 
@@ -66,13 +66,18 @@ def test_careless_responders_click_one_panel_for_every_question() -> None:
     np.testing.assert_allclose(np.bincount(most[n // 2 :], minlength=3) / (n // 2), 1 / 3, atol=0.015)
 
 
-def test_choose_names_panels_and_uses_the_gaits_utilities() -> None:
-    prefs = Preferences(utilities={"*": {"a": 0.0, "b": 0.0, "c": 0.0}, "walk": {"a": 50.0}}, reason_share=1.0)
-    answer = choose(["b", "a", "c"], "walk", prefs, Responder(careless=False), np.random.default_rng(4))
+def test_draw_choices_names_panels_and_uses_the_gaits_utilities() -> None:
+    clip = Clip("walk-b-c", "walk", "walk:b+c", 0, ("b", "a", "c"), Path("clips/walk-b-c.webm"), 10.0, 30, 10)
+    prefs = Preferences(
+        utilities={"*": {"a": 0.0, "b": 0.0, "c": 0.0}, "walk": {"a": 50.0}}, reason_share=1.0, interact_agreement=1.0
+    )
+    answer = draw_choices([clip], prefs, 1, np.random.default_rng(4)).answer(0, "walk-b-c")
     assert answer.most == "M" and answer.interact == "M"
     assert "the a one" in answer.reason
-    liner = choose(["b", "a", "c"], "walk", prefs, Responder(careless=True, lining_panel="L"), np.random.default_rng(4))
-    assert (liner.most, liner.least, liner.interact, liner.reason) == ("L", "L", "L", "")
+    careless = prefs.model_copy(update={"careless_share": 1.0, "careless_lining_share": 1.0})
+    choices = draw_choices([clip], careless, 1, np.random.default_rng(4))
+    liner = choices.answer(0, "walk-b-c")
+    assert (liner.most, liner.least, liner.interact, liner.reason) == (choices.responders[0].lining_panel,) * 3 + ("",)
 
 
 def test_simulated_export_follows_the_responses_contract(manifest: Manifest, prefs: Preferences) -> None:

@@ -161,13 +161,9 @@ def test_power_from_a_pilot_export(manifest: Manifest, stimuli: Path, tmp_path: 
 def test_bad_power_requests_are_one_line_errors(
     manifest: Manifest, stimuli: Path, tmp_path: Path, args: list[str], message: str
 ) -> None:
-    frame, _ = simulate_responses(
-        manifest,
-        Preferences(utilities={"*": {s: 0.0 for s in ("fixed", "foot", "stiffness", "time-real", "time-opt")}}),
-        1,
-        np.random.default_rng(0),
-    )
-    frame.to_csv(tmp_path / "pilot.csv", index=False)  # one participant: too few to price every cell
+    certain = {"fixed": 0.0, "foot": 60.0, "stiffness": 45.0, "time-real": 30.0, "time-opt": 15.0}
+    frame, _ = simulate_responses(manifest, Preferences(utilities={"*": certain}), 1, np.random.default_rng(0))
+    frame.to_csv(tmp_path / "pilot.csv", index=False)  # one participant who always ranks alike: no finite utility
     filled = [a.format(tmp=tmp_path) for a in args]
     result = _power(*filled, "--stimuli", str(stimuli), "--study", STUDY, "--out", str(tmp_path / "out"))
     assert result.exit_code != 0

@@ -20,8 +20,8 @@ from sqlalchemy import select
 from survey_app.config import SurveyConfig
 from survey_app.db import make_engine, session_factory
 from survey_app.models import Assignment, MediaDelivery, Participant
-from survey_app.simulate import checked_answer
 from tests.survey.conftest import REPO, STUDY_TOML, Server
+from tests.survey.pages import checked_answer
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 

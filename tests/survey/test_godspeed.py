@@ -11,7 +11,7 @@ import pytest
 from flask import Flask
 
 from contracts.manifest import load_manifest
-from contracts.preferences import parse_preferences
+from contracts.preferences import draw_choices, parse_preferences
 from spinestudy.study import load_study
 from survey_app import simulate, store
 from survey_app.config import SurveyConfig
@@ -149,8 +149,7 @@ def test_a_simulated_participant_over_http_watches_and_rates_every_robot(app: Fl
         outcome = simulate.take_part(
             http,
             "g-http",
-            simulate.preference_chooser(manifest, prefs, simulate.draw_responder(prefs, np.random.default_rng(1)),
-                                        np.random.default_rng(2)),
+            simulate.preference_chooser(manifest, draw_choices(manifest.clips, prefs, 1, np.random.default_rng(1)), 0),
             np.random.default_rng(3),
             duplicate_share=1.0,  # every page posted again, with its key and with a fresh one
             retry_for_s=0,

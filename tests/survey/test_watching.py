@@ -20,8 +20,9 @@ from survey_app.config import SurveyConfig
 from survey_app.context import DatabaseClock, services
 from survey_app.models import Assignment, Event, Participant, utcnow
 from survey_app.participant_review import CODEBOOK
-from survey_app.simulate import SOURCE, checked_answer
+from survey_app.simulate import SOURCE
 from tests.survey.conftest import STUDY_TOML, Visitor, participant_page_data
+from tests.survey.pages import checked_answer
 
 PASSWORD = "review and pay with this secret"
 STRICT = {"min_watch_fraction": 0.9}  # a 2 s clip must take 1.8 s from play to ended
