@@ -28,19 +28,21 @@ from render.stimuli import (
     trap_configs,
     trap_plans,
 )
-from render.video import codec_of, probe, read_frames
-from sim.control.model import load_robot
-from sim.runs.runlog import read_run
+from render.video import read_frames
+from sim.model import load_robot
+from sim.runlog import read_run
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
 from survey_app.app import create_app
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.models import Participant
 from survey_app.store import attention_results
 from tests.render.opencv import decode_with_opencv
 from tests.render.runlogs import walking_log
 from tests.survey.conftest import Visitor, participant_page_data
+from tests.videos import codec_of, probe
 
 STUDY = """
 [study]
@@ -91,7 +93,7 @@ def study(tmp_path_factory):
 @pytest.fixture(scope="module")
 def built(study, tmp_path_factory):
     out = tmp_path_factory.mktemp("stimuli")
-    manifest = build_stimuli(study, out, CameraSettings(), workers=2)
+    manifest = build_stimuli(study, out, CameraSettings(), workers=2).to_json()
     return out, manifest
 
 
@@ -223,7 +225,7 @@ def test_a_per_strategy_block_films_each_robot_alone_as_its_triads_show_it(built
     shutil.copytree(out / "runs", tmp_path / "runs")  # the same runs: this is about the panels
     path = tmp_path / "study.toml"
     path.write_text(STUDY + GODSPEED)
-    manifest = build_stimuli(load_study(path), tmp_path, CameraSettings(), workers=1)
+    manifest = build_stimuli(load_study(path), tmp_path, CameraSettings(), workers=1).to_json()
     solo = manifest["solo"]
     assert [c["clip_id"] for c in solo] == ["solo-stand-fixed", "solo-stand-foot", "solo-stand-stiffness"]
     assert [c["clip_id"] for c in manifest["clips"]] == [c["clip_id"] for c in plain["clips"]]
@@ -249,7 +251,7 @@ def test_a_rerun_reuses_the_runs_and_clips(study, built) -> None:
     assert len(runs) == 4  # the baseline, two strategies and the trap's limp robot
     clips, sheets = mtimes(out / "clips", "*"), mtimes(out / "review" / "sheets", "*")
     assert len(clips) == 4 * 3  # practice, two variants and a trap: webm, mp4 and the record of each
-    again = build_stimuli(study, out, CameraSettings(), workers=1)
+    again = build_stimuli(study, out, CameraSettings(), workers=1).to_json()
     assert {p: p.stat().st_mtime_ns for p in runs} == runs
     assert (
         mtimes(out / "clips", "*") == clips and mtimes(out / "review" / "sheets", "*") == sheets
@@ -272,7 +274,7 @@ def test_a_damaged_clip_is_made_again_alone(study, copied) -> None:
     v1 = out / manifest["clips"][1]["files"]["mp4"]["file"]
     v1.write_bytes(b"not the clip the record names")
     before = mtimes(out / "clips", "*.*[a-z4]")
-    again = build_stimuli(study, out, CameraSettings(), workers=1)
+    again = build_stimuli(study, out, CameraSettings(), workers=1).to_json()
     after = mtimes(out / "clips", "*.*[a-z4]")
     changed = sorted(name for name in before if after[name] != before[name])
     assert changed == sorted([v1.name, v1.with_suffix(".webm").name, f"{manifest['clips'][1]['clip_id']}.record.json"])
@@ -288,7 +290,7 @@ def test_a_new_panel_width_or_formats_remake_every_clip(copied, tmp_path) -> Non
         STUDY.replace("panel_width = 64", "panel_width = 48").replace('formats = ["webm", "mp4"]', 'formats = ["mp4"]')
     )
     before = mtimes(out / "clips", "*.mp4")
-    again = build_stimuli(load_study(path), out, CameraSettings(), workers=2)
+    again = build_stimuli(load_study(path), out, CameraSettings(), workers=2).to_json()
     after = mtimes(out / "clips", "*.mp4")
     assert set(after) == set(before) and all(after[name] != before[name] for name in before)
     assert [(c["width"], c["render"]["panel_width"]) for c in [again["practice"], *again["clips"]]] == [(144, 48)] * 3
@@ -507,12 +509,12 @@ def test_the_survey_serves_the_rendered_trap_as_an_attention_check(copied, tmp_p
             else:
                 assert seen[-1] == (trap["clip_id"], "trap")  # fail_limit 1: the failed check ends the study
             assert page.url.path == ("/complete" if pid == "attentive" else "/failed-attention"), page.url
-        with app.extensions["spinestudy"]["sessions"]() as session:
+        with services(app).sessions() as session:
             ids = {p.participant_key: p.id for p in session.scalars(select(Participant))}
             results = attention_results(session)
         assert results[ids["attentive"]] == (1, 0) and results[ids["careless"]] == (1, 1)
     finally:
-        app.extensions["spinestudy"]["engine"].dispose()
+        services(app).engine.dispose()
 
 
 @pytest.mark.slow
@@ -553,7 +555,7 @@ def test_a_from_clips_study_of_films_of_the_same_runs_gives_the_same_design(stud
         "condition,gait,file,cot", "fixed,stand,stand-fixed.mp4,", "foot,stand,stand-foot.mp4,",
         "stiffness,stand,stand-stiffness.mp4,",
     ]  # fmt: skip
-    outside = build_from_clips(study, clips, tmp_path / "stimuli", workers=2)
+    outside = build_from_clips(study, clips, tmp_path / "stimuli", workers=2).to_json()
     shown = ("clip_id", "gait", "triad", "variant", "panels", "frames", "width", "height", "fps", "duration_s")
     entries = [{k: e[k] for k in shown} for e in (simulated["practice"], *simulated["clips"])]
     assert [{k: e[k] for k in shown} for e in (outside["practice"], *outside["clips"])] == entries

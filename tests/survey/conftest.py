@@ -31,6 +31,7 @@ from sqlalchemy.exc import ProgrammingError
 from werkzeug.serving import make_server
 
 from survey_app.config import SurveyConfig
+from survey_app.context import services
 from survey_app.simulate import SOURCE, USER_AGENT
 from survey_app.simulate import Participant as SurveyParticipant
 from tests.shared import build_once
@@ -132,7 +133,7 @@ def clip_entry(
     duration, width, height = clip_s, panel[0] * 3, panel[1]
     formats = (("webm", "vp9"), ("mp4", "h264"))
     if os.environ.get(SCREENSHOT_CLIP_ENV):
-        from render.video import probe
+        from tests.videos import probe
 
         real = Path(os.environ[SCREENSHOT_CLIP_ENV])
         formats = tuple(f for f in formats if real.with_suffix(f".{f[0]}").is_file())  # those the stage wrote
@@ -270,7 +271,7 @@ def app(survey_config: SurveyConfig) -> Iterator[Flask]:
 
     app = create_app(survey_config)
     yield app
-    app.extensions["spinestudy"]["engine"].dispose()
+    services(app).engine.dispose()
 
 
 @contextmanager
@@ -381,7 +382,7 @@ def database_digest(app: Flask, skip: tuple[str, ...] = ()) -> dict[str, str]:
     from survey_app.models import Base
 
     digest = {}
-    with app.extensions["spinestudy"]["read_sessions"]() as session:
+    with services(app).read_sessions() as session:
         for table in Base.metadata.sorted_tables:
             if table.name in skip:
                 continue
@@ -403,7 +404,7 @@ class Visitor(SurveyParticipant):
 
     def __init__(self, http: httpx.Client, retry_for_s: float = 60.0, app: Flask | None = None) -> None:
         super().__init__(http, retry_for_s)
-        self.wait = app.extensions["spinestudy"]["clock"].advance if app is not None else time.sleep
+        self.wait = services(app).clock.advance if app is not None else time.sleep
 
     def enter(self, **params: str) -> httpx.Response:
         return self.request("GET", "/", params=params)
@@ -460,7 +461,7 @@ def logged_in_admin(app: Flask, make: Callable[..., Visitor]) -> Visitor:
     """A visitor logged in to /admin, the password set first."""
     from survey_app import credentials
 
-    with app.extensions["spinestudy"]["sessions"]() as session:
+    with services(app).sessions() as session:
         credentials.set_admin_password(session, ADMIN_PASSWORD)
     admin = make()
     admin.request("GET", "/admin/login")
