@@ -29,8 +29,8 @@ from render.stimuli import (
     trap_plans,
 )
 from render.video import read_frames
-from sim.model import load_robot
-from sim.runlog import read_run
+from sim.control.model import load_robot
+from sim.runs.runlog import read_run
 from spinestudy.cli import cli
 from spinestudy.errors import SpineStudyError
 from spinestudy.study import load_study
