@@ -93,8 +93,21 @@ def simulate_questionnaires(
                 item = block.item(answer.item)
                 kind = "" if item is None else item.type
                 value = number_of(item, answer.value)
-                rows.append((pid, "prolific", name, occasion, strategy, answer.item, kind, answer.value, value,
-                             answer.detail, at))  # fmt: skip
+                rows.append(
+                    (
+                        pid,
+                        "prolific",
+                        name,
+                        occasion,
+                        strategy,
+                        answer.item,
+                        kind,
+                        answer.value,
+                        value,
+                        answer.detail,
+                        at,
+                    )
+                )
     return pd.DataFrame(rows, columns=list(QUESTIONNAIRE_COLUMNS)).astype({"value_number": "float64"})
 
 

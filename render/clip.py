@@ -150,6 +150,11 @@ def render_run(run_dir: Path, out: Path, settings: RenderSettings, camera: Camer
     geometry = robot_geometry(model, settings.robot_look)
     (shot,) = frame_shots(
         [plan_shot(load_motion(run_dir), settings.fps, camera)],
-        model, geometry.link_names, link_corners(geometry), settings, camera, panel=False,
-    )  # fmt: skip
+        model,
+        geometry.link_names,
+        link_corners(geometry),
+        settings,
+        camera,
+        panel=False,
+    )
     return encode_clip(draw_shot(model, shot, settings, camera), out, settings.fps, CLIP_CRF)

@@ -84,14 +84,19 @@ class OffscreenContext:
         self.width, self.height = width, height
         attributes = arrays.GLintArray.asArray(
             [
-                osmesa.OSMESA_FORMAT, osmesa.OSMESA_RGBA,
-                osmesa.OSMESA_DEPTH_BITS, 24,
-                osmesa.OSMESA_PROFILE, osmesa.OSMESA_CORE_PROFILE,
-                osmesa.OSMESA_CONTEXT_MAJOR_VERSION, GL_VERSION[0],
-                osmesa.OSMESA_CONTEXT_MINOR_VERSION, GL_VERSION[1],
+                osmesa.OSMESA_FORMAT,
+                osmesa.OSMESA_RGBA,
+                osmesa.OSMESA_DEPTH_BITS,
+                24,
+                osmesa.OSMESA_PROFILE,
+                osmesa.OSMESA_CORE_PROFILE,
+                osmesa.OSMESA_CONTEXT_MAJOR_VERSION,
+                GL_VERSION[0],
+                osmesa.OSMESA_CONTEXT_MINOR_VERSION,
+                GL_VERSION[1],
                 0,
             ]
-        )  # fmt: skip
+        )
         self._osmesa = osmesa
         self._context = osmesa.OSMesaCreateContextAttribs(attributes, None)
         if not self._context:

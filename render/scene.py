@@ -191,9 +191,12 @@ class SceneRenderer:
         self._light_view = look_at(2.0 * SUN_DIRECTION, np.zeros(3))  # the sun's view of the origin
         self._light_projection = _orthographic(SHADOW_HALF_SIZE_M, 0.5, 3.5)
         defines = {
-            "MAX_LINKS": len(self.link_names), "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE, "CHECKER_M": CHECKER_M,
-            "FOG_START_M": FOG_START_M, "FOG_END_M": FOG_END_M,
-        }  # fmt: skip
+            "MAX_LINKS": len(self.link_names),
+            "SHADOW_MAP_SIZE": SHADOW_MAP_SIZE,
+            "CHECKER_M": CHECKER_M,
+            "FOG_START_M": FOG_START_M,
+            "FOG_END_M": FOG_END_M,
+        }
         self.robot = compile_program(
             GL, shader_source(defines, "frame.glsl", "lighting.glsl", "robot.vert"), shader_source({}, "robot.frag")
         )
@@ -305,9 +308,16 @@ class SceneRenderer:
         self.shadow_texture = GL.glGenTextures(1)
         GL.glBindTexture(GL.GL_TEXTURE_2D, self.shadow_texture)
         GL.glTexImage2D(
-            GL.GL_TEXTURE_2D, 0, GL.GL_DEPTH_COMPONENT24, SHADOW_MAP_SIZE, SHADOW_MAP_SIZE, 0,
-            GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT, None,
-        )  # fmt: skip
+            GL.GL_TEXTURE_2D,
+            0,
+            GL.GL_DEPTH_COMPONENT24,
+            SHADOW_MAP_SIZE,
+            SHADOW_MAP_SIZE,
+            0,
+            GL.GL_DEPTH_COMPONENT,
+            GL.GL_FLOAT,
+            None,
+        )
         for key, value in (
             (GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR),
             (GL.GL_TEXTURE_MAG_FILTER, GL.GL_LINEAR),

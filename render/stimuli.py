@@ -276,9 +276,15 @@ class _Filming:
         straight = link_pose_frames(self.model, names, shot.motion, spine=False)
         fit = panel_fit(self.model, names, self.boxes, shot, self.settings, self.camera, poses)
         figures = panel_legibility(
-            view_projections(shot, self.settings, self.camera, width), poses, straight, shot.motion.t,
-            self.geometry, self.boxes, width, height,
-        )  # fmt: skip
+            view_projections(shot, self.settings, self.camera, width),
+            poses,
+            straight,
+            shot.motion.t,
+            self.geometry,
+            self.boxes,
+            width,
+            height,
+        )
         return PanelPlan(key, shot, fit, figures)
 
 
@@ -302,8 +308,12 @@ def plan_panels(
         keys = [key for key in runs if key[0] == gait]
         shots = frame_shots(
             [plan_shot(load_motion(runs[key]), study.render.fps, camera) for key in keys],
-            model, geometry.link_names, filming.boxes, study.render, camera,
-        )  # fmt: skip
+            model,
+            geometry.link_names,
+            filming.boxes,
+            study.render,
+            camera,
+        )
         filmed = dict(zip(keys, shots, strict=True))
         for other in dict.fromkeys(run for filming_gait, run in extra if filming_gait == gait):
             filmed[other] = _filmed_like(plan_shot(load_motion(runs[other]), study.render.fps, camera), shots[0])
