@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sim.control.jit import kernel
+from sim.control.jit import kernel, plain
 from sim.control.model import ACTUATED, LEGS, SPINE_JOINTS, Joint, Leg, Link, RobotModel
 from sim.control.rotation import cross3_into, hat, matmul3_into
 from spinestudy.errors import SpineStudyError
@@ -90,7 +90,7 @@ class Kinematics:
             geometry.append(_leg_geometry(model, leg, np.sign(standing[index[f"{leg}_knee"]])))
         # per leg (4, 5): what the compiled IK (`leg_inverse`) needs, in its order
         self.ik_geometry = np.array([(g.lateral_m, g.thigh_m, g.shank_m, g.pitch_zero, g.knee_sign) for g in geometry])
-        self._layers = _stack_chains(chains, hip_depths, len(ACTUATED))
+        self._layers = plain(_stack_chains(chains, hip_depths, len(ACTUATED)))
         self._leg_columns = [np.array([index[f"{leg}_{j}"] for j in ("roll", "pitch", "knee")]) for leg in LEGS]
 
     def leg_columns(self, leg: Leg) -> np.ndarray:
@@ -176,6 +176,7 @@ def _leg_kinematics(
 
     In place on scratch arrays: at this size allocating the intermediate results costs more than the arithmetic.
     """
+    layers = _Layers(*layers)
     origin_R, rotates, origin_p, joint_q, axis = (
         layers.origin_R,
         layers.rotates,
@@ -256,6 +257,7 @@ def leg_inverse(foot_hip: np.ndarray, geometry: np.ndarray, q: np.ndarray) -> bo
 @kernel
 def _leg_axes(base_R: np.ndarray, q: np.ndarray, layers: _Layers, leg: int) -> np.ndarray:
     """Kinematics.rotation_axes: the rotations of _leg_kinematics' chain walk for one leg."""
+    layers = _Layers(*layers)
     origin_R, rotates, joint_q, axis = layers.origin_R, layers.rotates, layers.joint_q, layers.axis
     n_joints = layers.n_joints
     axes = np.zeros((3, n_joints))

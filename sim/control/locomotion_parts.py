@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sim.control.gait import GaitSpec, PhaseClock, contact_schedule_kernel
-from sim.control.jit import kernel
+from sim.control.jit import kernel, plain
 from sim.control.kinematics import Kinematics, LegFrames, leg_inverse, stance_torques_kernel
 from sim.control.model import ACTUATED, LEGS, SPINE_JOINTS, Leg, RobotModel
 from sim.control.mpc import (
@@ -194,8 +194,8 @@ class SwingLegs:
         columns = np.array([kin.leg_columns(leg) for leg in Leg])
         lift_1, lift_2 = swing.lift_m
         feed_forward = original_gains is None
-        self._leg_gains = LegGains(
-            columns, SPINE, kin.ik_geometry, kp, kd, inertia, mass_jac, lift_1, lift_2, feed_forward
+        self._leg_gains = plain(
+            LegGains(columns, SPINE, kin.ik_geometry, kp, kd, inertia, mass_jac, lift_1, lift_2, feed_forward)
         )
         self.reset()
 
@@ -211,6 +211,7 @@ class SwingLegs:
             carried_t=np.zeros(4),
             has_carried=np.zeros(4, dtype=bool),
         )
+        self._track_args = plain(self._track)  # the same arrays, for the kernel
         self._landed: list[np.ndarray | None] = [None] * 4  # the centre of an early-touching swing foot, held
         self._landed_t = np.zeros(4)  # when that centre was last rolled on
 
@@ -235,8 +236,8 @@ class SwingLegs:
             phase.progress,
             phase.swing_s,
             self.neutral_feet,
-            BaseVelocity(state.base_pos, state.base_vel, float(state.base_omega[2])),
-            self._swing.foothold_plan(yaw, vx, wz, phase.stance_s),
+            plain(BaseVelocity(state.base_pos, state.base_vel, float(state.base_omega[2]))),
+            plain(self._swing.foothold_plan(yaw, vx, wz, phase.stance_s)),
         )
 
     def torques_into(self, state: RobotState, phase: GaitPhase, frames: LegFrames, tau: np.ndarray) -> None:
@@ -247,7 +248,13 @@ class SwingLegs:
         for leg in legs:
             self._prepare(state, leg, frames.feet[leg], progress[leg])
         _swing_legs(
-            np.array(legs, dtype=np.int64), self._track, self._leg_gains, frames, state.arrays, phase.swing_s, tau
+            np.array(legs, dtype=np.int64),
+            self._track_args,
+            self._leg_gains,
+            plain(frames),
+            state.arrays,
+            phase.swing_s,
+            tau,
         )
 
     def _prepare(self, state: RobotState, leg: Leg, foot: np.ndarray, progress: float) -> None:
@@ -314,6 +321,7 @@ def _plan_swing(
 ) -> None:
     """sim.control.swing.plan_footholds_kernel for the legs out of `stance`, each `(1 - progress) swing_s` from
     touchdown."""
+    base, plan = BaseVelocity(*base), FootholdPlan(*plan)
     swinging, remaining_s = np.empty(4, dtype=np.bool_), np.empty(4)
     for leg in range(4):
         swinging[leg] = not stance[leg]
@@ -432,6 +440,7 @@ def _swing_legs(
 ) -> None:
     """`_swing_leg` for each of `legs`, its torques written into its columns of `tau`; the trunk's velocity at
     each foot is kept in the track (at state.t) for the next step."""
+    track, gains, frames, state = SwingTrack(*track), LegGains(*gains), LegFrames(*frames), StateArrays(*state)
     t = state.t
     for leg in legs:
         since_s = t - track.carried_t[leg] if track.has_carried[leg] else -1.0
@@ -471,7 +480,7 @@ class StanceForces:
         self.params = params
         self.body = body
         self.mpc = StanceMpc(params, body)
-        self._trunk = Trunk(body, com_base, spine_shares, SPINE, spine_free, height_m, params.horizon)
+        self._trunk = plain(Trunk(plain(body), com_base, spine_shares, SPINE, spine_free, height_m, params.horizon))
         self.reset()
 
     def reset(self) -> None:
@@ -494,9 +503,9 @@ class StanceForces:
             schedule,
             feet,
             footholds,
-            PoseCommand(pose.xy, pose.yaw, commands.vx, commands.wz),
+            plain(PoseCommand(pose.xy, pose.yaw, commands.vx, commands.wz)),
             self.forces,
-            pattern.layout,
+            plain(pattern.layout),
         )
         self.forces = mpc.solve_condensed(hessian, gradient, schedule, pattern)
         return self.forces
@@ -517,6 +526,8 @@ def _stance_qp(
     StanceForces would build (the body's COM motion, each foot minus the COM, a foot in stance now where it is,
     else its foothold, the trunk's attitude and rate with a free spine, the horizon reference) and its Hessian
     and gradient, with the same arithmetic."""
+    state, trunk, command, layout = StateArrays(*state), Trunk(*trunk), PoseCommand(*command), QpLayout(*layout)
+    body = RigidBody(*trunk.body)
     rot = state.rot
     com, com_vel, omega_body = com_motion(rot, state.pos, state.vel, state.omega, trunk.com_base)
     feet_rel = np.empty((4, 3))
@@ -530,7 +541,7 @@ def _stance_qp(
         rot, omega_body = _trunk_motion(rot, omega_body, trunk.shares, state.q, state.dq, trunk.spine)
     reference = horizon_reference_kernel(command, trunk.height_m, trunk.com_base, rot, trunk.horizon, layout.dt)
     point = Linearisation(rot, com, com_vel, omega_body, feet_rel, forces_op)
-    return condensed_qp_kernel(trunk.body, point, reference, layout)
+    return condensed_qp_kernel(body, point, reference, layout)
 
 
 @kernel
@@ -556,7 +567,7 @@ class SpineControl:
     def torques(self, state: RobotState, phi: float, jac: np.ndarray, forces: np.ndarray) -> np.ndarray:
         """(4,) SPINE_JOINTS order."""
         command = self.strategy.command(phi, state, state.feet_in_base(), self.neutral_feet)
-        return _spine_torques(command, state.q, state.dq, SPINE, state.contacts, forces, jac)
+        return _spine_torques(plain(command), state.q, state.dq, SPINE, state.contacts, forces, jac)
 
 
 @kernel
@@ -571,7 +582,7 @@ def _spine_torques(
 ) -> np.ndarray:
     """SpineControl.torques: kp (target - θ) - kd θ̇ plus the spine columns of stance_torques over the feet in
     contact."""
-    target, kp, kd = command.target, command.kp, command.kd
+    target, kp, kd = SpineCommand(*command)
     carried = stance_torques_kernel(jac, forces, contacts)
     tau = np.empty(len(spine))
     for i in range(len(spine)):

@@ -13,6 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from sim.control.jit import plain
+
 
 class StateArrays(NamedTuple):
     """The base's motion and the joints' of a RobotState, as the controller's kernels take them."""
@@ -41,8 +43,8 @@ class RobotState:
 
     @cached_property
     def arrays(self) -> StateArrays:
-        """Built once per state: the swing legs and the stance MPC both hand it to their kernels."""
-        return StateArrays(self.t, self.base_rot, self.base_pos, self.base_vel, self.base_omega, self.q, self.dq)
+        """Built once per state, as the `plain` tuple the swing legs' and the stance MPC's kernels take."""
+        return plain(StateArrays(self.t, self.base_rot, self.base_pos, self.base_vel, self.base_omega, self.q, self.dq))
 
     @property
     def base_pose(self) -> np.ndarray:
