@@ -23,7 +23,7 @@ from sim.control.strategies import JOINT_KEYS, STRATEGIES, parse_gait_params, st
 from sim.defaults import SEARCH_DURATION_S
 from sim.runs.run import RunConfig, simulate, spine_replay
 from sim.runs.runlog import read_run
-from sim.runs.search_cost import SEARCH_FILE, CostTerms, CostWeights, WeightsTable, cost_terms, replay_spine_targets
+from sim.runs.search_cost import SEARCH_FILE, CostTerms, CostWeights, cost_terms, replay_spine_targets
 from spinestudy.config import ConfigModel, Float, Str, parse_config
 from spinestudy.errors import SpineStudyError
 from spinestudy.tomlfile import read_toml
@@ -94,7 +94,7 @@ class GridSection(ConfigModel):
     pitch: dict[Str, Values]  # field -> values tried for the front pitch joint
     yaw: dict[Str, Values]
     rear: RearRules = RearRules()
-    weights: WeightsTable
+    weights: CostWeights
 
     @model_validator(mode="after")
     def _fields_of_the_strategy(self) -> GridSection:
@@ -129,7 +129,7 @@ def load_grid(family: str, path: Path | None = None) -> SearchGrid:
         {name: list(values) for name, values in section.pitch.items()},
         {name: list(values) for name, values in section.yaw.items()},
         rules,
-        section.weights.weights(),
+        section.weights,
     )
     parse_gait_params(section.strategy, grid.candidates()[0], where)  # the mirrored values must be valid too
     return grid

@@ -52,25 +52,8 @@ class CostTerms:
         return float(sum(getattr(self, f.name) * getattr(weights, f.name) for f in fields(self)))
 
 
-@dataclass(frozen=True)
-class CostWeights:
-    """W1..W11, one per CostTerms field (same names)."""
-
-    pos_err: float
-    rot_err: float
-    vel_err: float
-    omega_err: float
-    touchdown_std: float
-    liftoff_std: float
-    mean_force: float
-    peak_force: float
-    spine_err: float
-    spine_range: float
-    spine_power: float
-
-
-class WeightsTable(ConfigModel):
-    """A family's [family.weights] table of search.toml: W1..W11 by CostTerms name, every one given."""
+class CostWeights(ConfigModel):
+    """W1..W11, one per CostTerms field (same names): a family's [family.weights] table of search.toml."""
 
     pos_err: Float
     rot_err: Float
@@ -84,9 +67,6 @@ class WeightsTable(ConfigModel):
     spine_range: Float
     spine_power: Float
 
-    def weights(self) -> CostWeights:
-        return CostWeights(**self.model_dump())
-
 
 def family_weights(strategy: str, path: Path = SEARCH_FILE) -> CostWeights | None:
     """The cost weights of a strategy's search family; None for a strategy no search tunes (fixed)."""
@@ -96,7 +76,7 @@ def family_weights(strategy: str, path: Path = SEARCH_FILE) -> CostWeights | Non
     raw = read_toml(path, "grid file")
     if family not in raw or "weights" not in raw[family]:
         raise SpineStudyError(f"grid file {path} has no [{family}.weights] table")
-    return parse_config(raw[family]["weights"], WeightsTable, f"{path}: [{family}.weights]").weights()
+    return parse_config(raw[family]["weights"], CostWeights, f"{path}: [{family}.weights]")
 
 
 def replay_spine_targets(log: pd.DataFrame, strategy: Strategy, neutral_feet: np.ndarray) -> np.ndarray:

@@ -83,7 +83,19 @@ def test_turning_command_is_integrated_along_the_heading() -> None:
 
 def test_weighted_sum_by_hand() -> None:
     terms = CostTerms(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11)
-    weights = CostWeights(50, 50, 50, 10, 4, 4, 0.1, 1 / 800, 0, -2, 0.002)
+    weights = CostWeights(
+        pos_err=50,
+        rot_err=50,
+        vel_err=50,
+        omega_err=10,
+        touchdown_std=4,
+        liftoff_std=4,
+        mean_force=0.1,
+        peak_force=1 / 800,
+        spine_err=0,
+        spine_range=-2,
+        spine_power=0.002,
+    )
     expected = 50 + 100 + 150 + 40 + 20 + 24 + 0.7 + 0.01 + 0 - 20 + 0.022
     assert terms.weighted(weights) == pytest.approx(expected)
 
