@@ -413,7 +413,10 @@ def _swing_leg(
     for i in range(3):
         for k in range(3):
             leg_jac[i, k] = jac[i, cols[k]]
-    carried, inertial = _inertial(leg, frames, leg_jac, state, gains, track.carried[leg], since_s)
+    if gains.feed_forward:
+        carried, inertial = _inertial(leg, frames, leg_jac, state, gains, track.carried[leg], since_s)
+    else:  # the original code's PD carries nothing along
+        carried, inertial = np.zeros(3), np.zeros(3)
     if track.held[leg]:
         target, d_target = track.held_target[leg], np.zeros(3)
     else:
@@ -423,8 +426,6 @@ def _swing_leg(
             rise = target[2] - liftoff[2]
             target, d_target = liftoff + np.array([0.0, 0.0, rise]), d_target * np.array([0.0, 0.0, 1.0])
     tracking = _track(leg, target, d_target, swing_s, frames, leg_jac, state, gains)
-    if not gains.feed_forward:
-        return tracking, carried
     return tracking + inertial, carried
 
 
