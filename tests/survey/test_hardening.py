@@ -512,7 +512,9 @@ def guess(
 @pytest.mark.slow
 def test_login_lockout_is_atomic_per_address_and_global_and_spares_the_real_admin(login_server, survey_config) -> None:
     url = login_server.url
-    admin = httpx.Client(base_url=url, timeout=30, headers={"X-Forwarded-For": "10.1.0.1"})
+    # the admin's browser is idle while 60 guesses run: it keeps no connection open for gunicorn to drop meanwhile
+    no_idle = httpx.Limits(max_keepalive_connections=0)
+    admin = httpx.Client(base_url=url, timeout=30, headers={"X-Forwarded-For": "10.1.0.1"}, limits=no_idle)
     assert guess(url, "10.1.0.1", PASSWORD, http=admin).status_code == 302  # earns this browser a device cookie
     admin.post("/admin/logout", data={"csrf_token": admin.get("/admin").text.split('content="')[1].split('"')[0]})
 
